@@ -36,8 +36,8 @@ import threading
 import time
 from pathlib import Path
 
-from graphcal.batch import BatchOptions, BatchResult, run_batch, solve_one
-from graphcal.simulate import SimulationSpec, simulate
+from graphcal.batch.runner import BatchOptions, BatchResult, run_batch, solve_one
+from graphcal.simulation.shadow import SimulationSpec, simulate
 
 
 class Mode:

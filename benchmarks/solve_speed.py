@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from graphcal.dataset import load_dataset
-from graphcal.graph import SolveOptions, build_problem, values_from_vector
-from graphcal.simulate import THESIS_TABLE_5_2, SimulationSpec, simulate
-from graphcal.solve import solve
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.graph import SolveOptions, build_problem, values_from_vector
+from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, simulate
+from graphcal.estimation.solve import solve
 
 
 def scipy_fit(problem, analytic: bool) -> tuple[np.ndarray, np.ndarray]:

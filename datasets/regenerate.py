@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from graphcal.simulate import THESIS_TABLE_5_2, THESIS_TABLE_5_2_FIXTURE, SimulationSpec, simulate
+from graphcal.simulation.shadow import THESIS_TABLE_5_2, THESIS_TABLE_5_2_FIXTURE, SimulationSpec, simulate
 
 HERE = Path(__file__).resolve().parent
 

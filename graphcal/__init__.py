@@ -1,8 +1,8 @@
 """graphcal: kinematic robot calibration with a double ball-bar, as a GTSAM factor graph."""
 
-from .errors import DatasetError, GraphcalError, ModelError, SolveError
-from .kinematics import forward, jacobians, joint_jacobian, parameter_jacobian, tool_positions
-from .model import RobotModel, builtin_robots, load_robot
+from graphcal.errors import DatasetError, GraphcalError, ModelError, SolveError
+from graphcal.robot.kinematics import forward, jacobians, joint_jacobian, parameter_jacobian, tool_positions
+from graphcal.robot.model import RobotModel, builtin_robots, load_robot
 
 __version__ = "0.1.0"
 

@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
-from .errors import GraphcalError
+from graphcal.errors import GraphcalError
 
 
 def atomic_write(path: Path | str, data: str | bytes) -> Path:

@@ -20,9 +20,9 @@ And what does fixing one of them with a 1 cm / 10 mrad error do to the rest
 (Tables 3.2-3.8)? Both are computed from the poses of the bundled IRB 140
 dataset.""",
 """
-from graphcal.dataset import load_dataset
-from graphcal.study import dataset_identifiability, sensitivity
-from graphcal.model import THESIS_FIXED
+from graphcal.data.dataset import load_dataset
+from graphcal.studies.study import dataset_identifiability, sensitivity
+from graphcal.robot.model import THESIS_FIXED
 
 dataset = load_dataset("irb140_table52")
 ident = dataset_identifiability(dataset)
@@ -60,9 +60,9 @@ geometry comes back (Table 5.3).""",
 import tempfile
 from pathlib import Path
 import numpy as np
-from graphcal.simulate import simulate, SimulationSpec, THESIS_TABLE_5_2
-from graphcal.dataset import load_dataset
-from graphcal.study import dynamics_comparison
+from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
+from graphcal.data.dataset import load_dataset
+from graphcal.studies.study import dynamics_comparison
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(n_poses=2000, seed=600, gravity=True, errors=THESIS_TABLE_5_2, torque_noise=0.002))
@@ -73,9 +73,9 @@ print(comparison.text())
 """## The tool-position error of both models near the measured region, after the
 best-fit base frame (the ball-bar cannot see the base frame):""",
 """
-from graphcal.gravity import motor_torques, deflection
-from graphcal.kinematics import tool_positions
-from graphcal.metrics import position_rms
+from graphcal.robot.gravity import motor_torques, deflection
+from graphcal.robot.kinematics import tool_positions
+from graphcal.robot.geometry import position_rms
 
 q = sim.q_true + np.random.default_rng(0).normal(0, 0.05, sim.q_true.shape)
 tau = motor_torques(sim.true, q)
@@ -89,8 +89,8 @@ print(f"with the correction {e_with * 1e6:.1f} um, without {e_without * 1e6:.1f}
 and backlash from a simulated clamping experiment, and the friction model from a
 velocity sweep.""",
 """
-from graphcal.dynamics import DEFAULT_FRICTION, simulate_clamping, fit_clamping, simulate_friction, fit_friction, friction_figure
-from graphcal.model import load_robot
+from graphcal.dynamics.dynamics import DEFAULT_FRICTION, simulate_clamping, fit_clamping, simulate_friction, fit_friction, friction_figure
+from graphcal.robot.model import load_robot
 
 rng = np.random.default_rng(1)
 robot = load_robot("irb140")
@@ -113,9 +113,9 @@ two assumed rod lengths (eqs. 3.2-3.4). Both on the same simulated IRB 6640 data
 """
 import tempfile
 from pathlib import Path
-from graphcal.simulate import simulate, SimulationSpec
-from graphcal.dataset import load_dataset
-from graphcal.scale import compare_methods
+from graphcal.simulation.shadow import simulate, SimulationSpec
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.scale import compare_methods
 
 tmp = Path(tempfile.mkdtemp())
 rows = []
@@ -135,7 +135,7 @@ summary
 """,
 """## Nothing fixing the scale is refused with the three ways out:""",
 """
-from graphcal.solve import solve
+from graphcal.estimation.solve import solve
 from graphcal.errors import GraphcalError
 sim = simulate(SimulationSpec(n_poses=100, seed=2, rod_length_known=False))
 try:
@@ -155,9 +155,9 @@ verifies the result.""",
 """
 import tempfile
 from pathlib import Path
-from graphcal.simulate import simulate, SimulationSpec, THESIS_TABLE_5_2
-from graphcal.dataset import load_dataset
-from graphcal.solve import solve
+from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.solve import solve
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(robot="irb140", n_poses=500, noise=3e-5, seed=1, errors=THESIS_TABLE_5_2))
@@ -183,7 +183,7 @@ print("rms of (error / std):", round(float(np.sqrt(np.mean(np.square(list(z.valu
 """## Verification against a simulated tracker (thesis 5.5): random poses, 20 um noise,
 an unknown base frame that each model gets fitted.""",
 """
-from graphcal.verify import VerificationSpec, load_models, load_truth, load_verification, simulate_verification, verify
+from graphcal.verification.verify import VerificationSpec, load_models, load_truth, load_verification, simulate_verification, verify
 
 result.write_json(tmp / "result.json")
 measured = simulate_verification(load_truth(path), VerificationSpec(path="random", n_poses=50))
@@ -204,10 +204,10 @@ is identified both ways, and is measured along the square.""",
 """
 import tempfile, dataclasses
 from pathlib import Path
-from graphcal.simulate import simulate, SimulationSpec, THESIS_TABLE_5_2
-from graphcal.dataset import load_dataset
-from graphcal.solve import solve
-from graphcal.verify import VerificationSpec, load_models, load_truth, load_verification, simulate_verification, verify
+from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.solve import solve
+from graphcal.verification.verify import VerificationSpec, load_models, load_truth, load_verification, simulate_verification, verify
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(robot="irb140", n_poses=3000, seed=7, gravity=True, torque_noise=0.002,
@@ -249,10 +249,10 @@ import tempfile
 from pathlib import Path
 
 import graphcal
-from graphcal.crossval import crossval
-from graphcal.dataset import load_dataset
-from graphcal.sockets import import_sockets
-from graphcal.solve import solve
+from graphcal.studies.crossval import crossval
+from graphcal.data.dataset import load_dataset
+from graphcal.data.sockets import import_sockets
+from graphcal.estimation.solve import solve
 
 # the shared data sit beside the repository: ../shared/real/mukca/panda_2
 RAW = Path(graphcal.__file__).resolve().parents[2] / "shared" / "real" / "mukca" / "panda_2"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from graphcal.simulate import SimulationSpec, simulate
+from graphcal.simulation.shadow import SimulationSpec, simulate
 
 
 @pytest.fixture(scope="session")

@@ -11,16 +11,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graphcal.batch import (
+from graphcal.batch.runner import (
     BatchOptions, add_batch_parsers, expand_datasets, output_names, read_summary, resolve_start_method, run_batch,
     solve_one,
 )
-from graphcal.dataset import load_dataset
+from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError
-from graphcal.fleet import FleetOptions, fleet_report, load_fleet
-from graphcal.model import load_robot
-from graphcal.simulate import SimulationSpec, random_errors, simulate
-from graphcal.solve import solve
+from graphcal.batch.fleet import FleetOptions, fleet_report, load_fleet
+from graphcal.robot.model import load_robot
+from graphcal.simulation.shadow import SimulationSpec, random_errors, simulate
+from graphcal.estimation.solve import solve
 
 from .helpers import set_cell
 
@@ -117,12 +117,12 @@ def test_dask_local_cluster_identical(fleet_dir: Path, sequential, tmp_path: Pat
 
 
 def test_unexpected_exception_recorded(fleet_dir: Path, tmp_path: Path, monkeypatch) -> None:
-    import graphcal.solve
+    import graphcal.estimation.solve
 
     def boom(*args, **kwargs):
         raise ZeroDivisionError("simulated surprise\nsecond line")
 
-    monkeypatch.setattr(graphcal.solve, "solve", boom)
+    monkeypatch.setattr(graphcal.estimation.solve, "solve", boom)
     batch = run_batch([str(fleet_dir / "robot0")], tmp_path)
     (outcome,) = batch.outcomes
     assert (outcome.status, outcome.error_type, outcome.message) == ("error", "ZeroDivisionError", "simulated surprise")
@@ -268,7 +268,7 @@ def test_fleet_refuses_mixed_types(tmp_path: Path) -> None:
 
 
 def test_solve_one_rank_deficient_writes_nothing(fleet_dir: Path, tmp_path: Path) -> None:
-    from graphcal.graph import SolveOptions
+    from graphcal.estimation.graph import SolveOptions
 
     outcome = solve_one(str(fleet_dir / "robot0"), SolveOptions(free=("d1",)))
     assert outcome.status == "rank-deficient" and outcome.result is None and "d1" in outcome.message

@@ -15,14 +15,14 @@ from hypothesis import strategies as st
 from factors.point import PointBatch
 from graphcal import jacobians, load_robot, tool_positions
 from graphcal.cli import main
-from graphcal.crossval import block_cv_score, crossval, fixture_groups, restrict, select_fixed
-from graphcal.dataset import load_dataset
+from graphcal.studies.crossval import block_cv_score, crossval, fixture_groups, restrict, select_fixed
+from graphcal.data.dataset import load_dataset
 from graphcal.errors import SolveError
-from graphcal.graph import THETA_KEY, SolveOptions, fixture_key, resolve_fixed
-from graphcal.ik import position_ik
-from graphcal.model import RobotModel
-from graphcal.sockets import import_sockets
-from graphcal.solve import solve
+from graphcal.estimation.graph import THETA_KEY, SolveOptions, fixture_key, resolve_fixed
+from graphcal.robot.ik import position_ik
+from graphcal.robot.model import RobotModel
+from graphcal.data.sockets import import_sockets
+from graphcal.estimation.solve import solve
 
 from .helpers import random_joints
 
@@ -300,7 +300,7 @@ def test_import_sockets_leaves_nothing_when_the_data_fail_validation(tmp_path, c
 
 def _independent_crossval(ds, sizes):
     """The independent least-squares fit (tests/independent_sockets.py) on graphcal's folds: (fold, test) -> m."""
-    from graphcal.crossval import folds
+    from graphcal.studies.crossval import folds
 
     from .independent_sockets import consistency, fit_sockets
 

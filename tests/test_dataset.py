@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from graphcal.cli import main
-from graphcal.dataset import load_dataset
+from graphcal.data.dataset import load_dataset
 
 from .helpers import set_cell
 

@@ -9,14 +9,14 @@ import pytest
 
 from graphcal import load_robot, tool_positions
 from graphcal.cli import main
-from graphcal.dataset import load_dataset
-from graphcal.graph import SolveOptions, build_problem
-from graphcal.gravity import GRAVITY, deflection, gravity_torques, motor_torques
-from graphcal.kinematics import link_frames
-from graphcal.metrics import best_fit_transform, position_rms
-from graphcal.simulate import THESIS_TABLE_5_2, SimulationSpec, simulate
-from graphcal.solve import solve
-from graphcal.study import dynamics_comparison
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.graph import SolveOptions, build_problem
+from graphcal.robot.gravity import GRAVITY, deflection, gravity_torques, motor_torques
+from graphcal.robot.kinematics import link_frames
+from graphcal.robot.geometry import best_fit_transform, position_rms
+from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, simulate
+from graphcal.estimation.solve import solve
+from graphcal.studies.study import dynamics_comparison
 
 from .helpers import random_joints
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from graphcal import load_robot
-from graphcal.dataset import load_dataset
-from graphcal.dynamics import (
+from graphcal.data.dataset import load_dataset
+from graphcal.dynamics.dynamics import (
     DEFAULT_FRICTION,
     FRICTION_NAMES,
     FrictionParameters,
@@ -29,7 +29,7 @@ from graphcal.dynamics import (
     simulate_friction,
 )
 from graphcal.errors import DatasetError, GraphcalError
-from graphcal.simulate import SimulationSpec, simulate
+from graphcal.simulation.shadow import SimulationSpec, simulate
 
 #: Thesis Table 5.1, rad/(N m), motor side.
 TABLE_5_1 = (0.056, 0.077, 0.095, 0.089, 0.373, 2.647)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from graphcal.cli import main
-from graphcal.dataset import load_dataset
-from graphcal.identifiability import analyse, observability
-from graphcal.model import THESIS_FIXED
-from graphcal.study import dataset_identifiability, sensitivity
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.identifiability import analyse, observability
+from graphcal.robot.model import THESIS_FIXED
+from graphcal.studies.study import dataset_identifiability, sensitivity
 
 
 @pytest.fixture(scope="module")

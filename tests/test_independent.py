@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graphcal.dataset import load_dataset
-from graphcal.solve import solve
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.solve import solve
 
 from .independent_sim import NOMINAL_DH, ml_fit, position_error, simulate
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from graphcal import forward, jacobians, joint_jacobian, load_robot, parameter_jacobian, tool_positions
-from graphcal.model import RobotModel
+from graphcal.robot.model import RobotModel
 
 from .helpers import random_joints
 
@@ -126,7 +126,7 @@ def test_default_parameter_jacobian_shape_and_alpha6_column_is_zero():
 
 
 def test_geometric_jacobian_matches_finite_differences():
-    from graphcal.kinematics import geometric_jacobian
+    from graphcal.robot.kinematics import geometric_jacobian
 
     for name in ("irb140", "panda"):
         model = load_robot(name)

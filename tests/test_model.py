@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from graphcal import ModelError, load_robot
-from graphcal.model import THESIS_FIXED, builtin_robots, default_fixed
+from graphcal.robot.model import THESIS_FIXED, builtin_robots, default_fixed
 
 PI = math.pi
 

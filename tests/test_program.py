@@ -19,12 +19,12 @@ import numpy as np
 import pytest
 
 from graphcal import cli
-from graphcal.dataset import load_dataset
+from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError
-from graphcal.kinematics import tool_positions
-from graphcal.model import load_robot
-from graphcal.plots_robot import figure_png, program_figure, robot_figure, stick_points
-from graphcal.program import (
+from graphcal.robot.kinematics import tool_positions
+from graphcal.robot.model import load_robot
+from graphcal.report.robot_plots import figure_png, program_figure, robot_figure, stick_points
+from graphcal.program.program import (
     ProgramError,
     ProgramOptions,
     add_program_parsers,
@@ -37,9 +37,9 @@ from graphcal.program import (
     simulate_program,
     simulate_program_cmd,
 )
-from graphcal.simulate import THESIS_TABLE_4_1, default_setup, random_errors
-from graphcal.solve import solve
-from graphcal.table42 import SCALE_CHAIN, TABLE_4_2_ROWS, Table42Options, table_4_2
+from graphcal.simulation.shadow import THESIS_TABLE_4_1, default_setup, random_errors
+from graphcal.estimation.solve import solve
+from graphcal.studies.table42 import SCALE_CHAIN, TABLE_4_2_ROWS, Table42Options, table_4_2
 
 #: Thesis Tables B.1 (IRB6640) and B.2 (IRB140): joint limits in degrees (identical tables).
 THESIS_LIMITS_DEG = {

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graphcal import document, plots
-from graphcal.dataset import load_dataset, resolve_dataset
+from graphcal.report import document, plots
+from graphcal.data.dataset import load_dataset, resolve_dataset
 from graphcal.errors import GraphcalError
-from graphcal.solve import solve
+from graphcal.estimation.solve import solve
 
 BUNDLED = "irb140_table52"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -189,7 +189,7 @@ def test_every_axis_is_labelled_with_a_unit(solved):
 def test_plots_leave_pyplot_alone():
     code = (
         "import sys\n"
-        "from graphcal.dataset import load_dataset\nfrom graphcal.solve import solve\nfrom graphcal import plots\n"
+        "from graphcal.data.dataset import load_dataset\nfrom graphcal.estimation.solve import solve\nfrom graphcal.report import plots\n"
         f"ds = load_dataset('{BUNDLED}'); r = solve(ds)\n"
         "plots.figure_png(plots.residual_index_figure(r))\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"

@@ -12,12 +12,12 @@ from gtsam.utils.numerical_derivative import numericalDerivative11, numericalDer
 
 from factors.distance import component_prior_factor, distance_factor
 from graphcal.cli import main
-from graphcal.dataset import load_dataset
-from graphcal.graph import SolveOptions
-from graphcal.kinematics import tool_positions
-from graphcal.scale import compare_methods
-from graphcal.simulate import SimulationSpec, simulate
-from graphcal.solve import solve
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.graph import SolveOptions
+from graphcal.robot.kinematics import tool_positions
+from graphcal.estimation.scale import compare_methods
+from graphcal.simulation.shadow import SimulationSpec, simulate
+from graphcal.estimation.solve import solve
 
 
 def test_distance_factor_jacobians():

@@ -9,8 +9,8 @@ import pytest
 
 from graphcal import load_robot, tool_positions
 from graphcal.cli import main
-from graphcal.dataset import load_dataset
-from graphcal.simulate import THESIS_TABLE_4_1, SimulationSpec, simulate
+from graphcal.data.dataset import load_dataset
+from graphcal.simulation.shadow import THESIS_TABLE_4_1, SimulationSpec, simulate
 
 
 @pytest.mark.parametrize("robot", ["irb140", "irb6640", "irb120"])

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from graphcal.cli import main
-from graphcal.dataset import load_dataset
-from graphcal.graph import SolveOptions
-from graphcal.simulate import THESIS_TABLE_4_1, SimulationSpec, simulate
-from graphcal.solve import solve
+from graphcal.data.dataset import load_dataset
+from graphcal.estimation.graph import SolveOptions
+from graphcal.simulation.shadow import THESIS_TABLE_4_1, SimulationSpec, simulate
+from graphcal.estimation.solve import solve
 
 
 def _solve_sim(tmp_path, spec: SimulationSpec, options: SolveOptions = SolveOptions(), name="ds"):
@@ -51,13 +51,13 @@ def test_covariance_is_honest_over_seeds(tmp_path):
 
 
 def test_marginals_equal_inverse_information(tmp_path):
-    from graphcal.graph import build_problem
-    from graphcal.solve import _covariance
+    from graphcal.estimation.graph import build_problem
+    from graphcal.estimation.solve import _covariance
 
     ds = load_dataset("irb140_table52")
     result = solve(ds, SolveOptions(covariance_scale="never"))
     problem = build_problem(ds, SolveOptions())
-    from graphcal.graph import values_from_vector
+    from graphcal.estimation.graph import values_from_vector
 
     values = values_from_vector(problem, result.estimates)
     jac, _ = problem.whitened_jacobian(values, robust=True)  # the Huber weights GTSAM linearises with
@@ -174,7 +174,7 @@ def test_cli_solve_bad_input(capsys, argv, fragment):
 
 
 def test_options_round_trip_through_json_reproduces_result():
-    from graphcal.graph import options_from_json
+    from graphcal.estimation.graph import options_from_json
 
     ds = load_dataset("irb140_table52")
     first = solve(ds, SolveOptions(fix=("a6",), covariance_scale="never"))

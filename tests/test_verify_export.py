@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from graphcal.dataset import load_dataset
+from graphcal.data.dataset import load_dataset
 from graphcal.errors import DatasetError, GraphcalError
-from graphcal.export import (
+from graphcal.data.export import (
     changes_table,
     exported_model,
     joint_origins,
@@ -30,12 +30,12 @@ from graphcal.export import (
     rpy_from_matrix,
     urdf,
 )
-from graphcal.kinematics import forward, parameter_jacobian, tool_positions
-from graphcal.metrics import position_rms
-from graphcal.model import load_robot
-from graphcal.simulate import THESIS_TABLE_5_2, SimulationSpec, random_errors, simulate
-from graphcal.solve import solve
-from graphcal.verify import (
+from graphcal.robot.kinematics import forward, parameter_jacobian, tool_positions
+from graphcal.robot.geometry import position_rms
+from graphcal.robot.model import load_robot
+from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, random_errors, simulate
+from graphcal.estimation.solve import solve
+from graphcal.verification.verify import (
     SQUARE_ORIENTATION,
     VerificationSpec,
     add_verify_parsers,

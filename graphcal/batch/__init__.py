@@ -1,0 +1,1 @@
+"""Many datasets at once: the batch runner, its summary table, fleet statistics."""

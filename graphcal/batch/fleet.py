@@ -1,0 +1,514 @@
+"""Fleet report: one robot type, many robots, each calibrated by ``graphcal batch``.
+
+From a batch directory (``summary.csv``/``summary.parquet`` and the result
+JSONs, :mod:`graphcal.batch`) of datasets of one robot type, each dataset
+one robot:
+
+1. **Distribution.** For every parameter estimated on every robot, the
+   deviation from nominal (identified - nominal) across the fleet: mean,
+   std, min, max, median, MAD; :meth:`FleetReport.figure` draws them as
+   box plots with every robot as a point (lengths in um, angles in mrad).
+2. **Outliers.** A robot is flagged on a parameter when its robust z-score
+   ``z = (x - median) / (1.4826 MAD)`` exceeds ``z_threshold`` (3.5, the
+   Iglewicz-Hoaglin modified z-score). The spread ``1.4826 MAD`` is
+   floored at the median of the robots' own stds of that parameter, so a
+   fleet more alike than its measurements can tell does not flag noise.
+   Flags need at least ``min_robots`` (3) robots.
+3. **Scale from the fleet** (the thesis's further work, section 6.1,
+   "Solution for scalability", first bullet). A ball-bar fit fixes the
+   robot's size only through the rod length: the sphere condition
+   ``||p(q; DH) - c|| = l`` is unchanged when every length (the a_i and
+   d_i, the fixture centre and l) is multiplied by the same factor, since
+   the tool position is homogeneous of degree one in the lengths. When a
+   rod is only roughly measured and held at its rough value l_r, the fit
+   returns the robot scaled by ``l_r / l_true``: every identified length
+   is off by that factor. One robot cannot tell this from its own link
+   errors, but a fleet can: the manufacturing errors of its links are
+   small (tens to hundreds of um on lengths of hundreds of mm) and
+   scatter around the nominal, while a rod error scales all lengths of a
+   robot together. So for robot i the scale factor
+
+       s_i = sum_k(L_id,k L_nom,k) / sum_k(L_nom,k ** 2)
+
+   (the least-squares ratio of identified to nominal over the robot's
+   large free lengths: a1, a2, d4, d6 for the IRB 140; lengths whose
+   |nominal| is at least ``scale_min_fraction`` of the largest) estimates
+   ``l_r / l_true`` to about the relative size of its link errors (~5e-4
+   for the IRB 140, i.e. ~0.1 mm on a 0.25 m rod), and ``l_r / s_i`` is a
+   corrected rod length. The fleet's mean and std of s say how well the
+   rods were measured; with one rod shared by the whole fleet, ``l_r /
+   mean(s)`` estimates it with the standard error of the mean. Precise
+   rod measurement, the costly step, becomes a rough one plus the fleet.
+   Fixed lengths (d1, d3, d5 by default) do not enter s: they are held at
+   nominal (d1's share of the scale goes into the fixture height, to which
+   it is tied).
+
+A robot flagged on all its large lengths at once, with an outlying s_i,
+points to its rod rather than its links.
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import html
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from graphcal.errors import GraphcalError
+from graphcal.io import atomic_write
+from graphcal.robot.model import is_angle
+
+#: 1 / Phi^-1(3/4): MAD to std for normal data.
+MAD_TO_STD = 1.4826
+#: Robust z-score beyond which a robot is flagged (Iglewicz and Hoaglin 1993).
+Z_THRESHOLD = 3.5
+UM, MRAD, PPM = 1e6, 1e3, 1e6
+
+
+@dataclass(frozen=True)
+class FleetOptions:
+    """Options of :func:`fleet_report`.
+
+    z_threshold : flag a robot when |robust z| of a parameter exceeds this.
+    min_robots : fewest robots for which flags are computed.
+    scale_min_fraction : lengths entering the scale factor have |nominal| at
+        least this fraction of the largest |nominal| length (free ones only).
+    scale_lengths : explicit names for the scale factor (overrides the rule).
+    """
+
+    z_threshold: float = Z_THRESHOLD
+    min_robots: int = 3
+    scale_min_fraction: float = 0.1
+    scale_lengths: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.z_threshold > 0:
+            raise GraphcalError(f"the z threshold must be positive, got {self.z_threshold}")
+        if not 0 <= self.scale_min_fraction <= 1:
+            raise GraphcalError(f"scale_min_fraction must be in [0, 1], got {self.scale_min_fraction}")
+
+
+@dataclass(frozen=True, eq=False)
+class FleetReport:
+    """The fleet analysis. SI units in every table (m, rad); the text shows um, mrad, ppm.
+
+    Attributes
+    ----------
+    robot : the robot type (the results' ``robot``).
+    robots : robot (dataset) names, in batch order.
+    deviation, stddev : (robots x parameters) identified - nominal and its std, m or rad.
+    z : (robots x parameters) robust z-scores (NaN with fewer than ``min_robots``).
+    stats : per parameter: unit, n, mean, std, min, max, median, mad, spread
+        (the z denominator), flagged (comma-separated robots).
+    flags : one row per flag: robot, parameter, unit, deviation, median, z.
+    scale : per robot: s, s_std (from the solve's covariance), rod_length
+        (as solved, m), rod_fixed, rod_corrected (rod_length / s, m), z.
+    scale_lengths : the lengths s is computed from.
+    excluded : (dataset, status, message) of datasets left out (not converged).
+    notes : what was left out of the analysis and why.
+    """
+
+    robot: str
+    robots: tuple[str, ...]
+    deviation: pd.DataFrame
+    stddev: pd.DataFrame
+    z: pd.DataFrame
+    stats: pd.DataFrame
+    flags: pd.DataFrame
+    scale: pd.DataFrame
+    scale_lengths: tuple[str, ...]
+    excluded: tuple[tuple[str, str, str], ...]
+    notes: tuple[str, ...]
+    options: FleetOptions
+
+    # ------------------------------------------------------------- numbers
+    @property
+    def scale_mean(self) -> float:
+        """Mean scale factor of the fleet (dimensionless)."""
+        return float(self.scale["s"].mean()) if len(self.scale) else math.nan
+
+    @property
+    def scale_std(self) -> float:
+        """Std of the scale factors across robots (ddof 1)."""
+        return float(self.scale["s"].std(ddof=1)) if len(self.scale) > 1 else math.nan
+
+    @property
+    def scale_sem(self) -> float:
+        """Standard error of :attr:`scale_mean`."""
+        return self.scale_std / math.sqrt(len(self.scale)) if len(self.scale) > 1 else math.nan
+
+    @property
+    def shared_rod(self) -> float | None:
+        """The rod length (m) when every robot was solved with the same fixed rod, else None."""
+        if not len(self.scale) or not self.scale["rod_fixed"].all():
+            return None
+        rods = self.scale["rod_length"].unique()
+        return float(rods[0]) if len(rods) == 1 else None
+
+    @property
+    def flagged_robots(self) -> tuple[str, ...]:
+        """Robots with at least one flag, in batch order."""
+        names = set(self.flags["robot"])
+        return tuple(r for r in self.robots if r in names)
+
+    # ----------------------------------------------------------------- text
+    def text(self) -> str:
+        """The fleet tables as plain text."""
+        lines = [f"[[Fleet]] {self.robot}: {len(self.robots)} robot(s) ({', '.join(self.robots)})"]
+        for name, status, message in self.excluded:
+            lines.append(f"  left out {name}: {status}: {message}")
+        lines += [f"  note: {n}" for n in self.notes]
+        lines.append("[[Parameters]] deviation from nominal across robots (lengths um, angles mrad)")
+        lines.append(f"  {'name':<8} {'unit':>4} {'n':>3} {'mean':>9} {'std':>9} {'min':>9} {'max':>9} "
+                     f"{'median':>9} {'spread':>9}  flagged")
+        for name, r in self.stats.iterrows():
+            k = MRAD if r["unit"] == "rad" else UM
+            unit = "mrad" if r["unit"] == "rad" else "um"
+            cells = " ".join(f"{_fmt(r[c] * k):>9}" for c in ("mean", "std", "min", "max", "median", "spread"))
+            lines.append(f"  {name:<8} {unit:>4} {int(r['n']):>3} {cells}  {r['flagged']}")
+        lines.append(
+            f"[[Flagged]] |robust z| > {self.options.z_threshold:g}, z = (x - median) / max(1.4826 MAD, median std)"
+        )
+        if len(self.robots) < self.options.min_robots:
+            lines.append(f"  not computed: fewer than {self.options.min_robots} robots")
+        elif not len(self.flags):
+            lines.append("  none")
+        for r in self.flags.itertuples(index=False):
+            k, unit = (MRAD, "mrad") if r.unit == "rad" else (UM, "um")
+            lines.append(f"  {r.robot:<20} {r.parameter:<8} deviation {r.deviation * k:10.2f} {unit:<4} "
+                         f"(fleet median {r.median * k:.2f}) z {r.z:+.1f}")
+        lines.append(f"[[Scale]] s = identified / nominal (least squares over {', '.join(self.scale_lengths) or 'none'})"
+                     "; rod / s corrects a roughly measured rod")
+        if not len(self.scale):
+            lines.append("  not computed: no free lengths to compare")
+        else:
+            lines.append(f"  {'robot':<20} {'s - 1 ppm':>10} {'+/- ppm':>8} {'rod m':>10} {'rod/s m':>10} {'z':>6}")
+            for name, r in self.scale.iterrows():
+                rod = f"{r['rod_length']:.6f}" + ("" if r["rod_fixed"] else "*")
+                lines.append(f"  {name:<20} {(r['s'] - 1) * PPM:10.1f} {_fmt(r['s_std'] * PPM):>8} {rod:>10} "
+                             f"{r['rod_corrected']:10.6f} {_fmt(r['z']):>6}")
+            if not self.scale["rod_fixed"].all():
+                lines.append("  * rod estimated by the solve (not held at a measured value)")
+            lines.append(f"  fleet: mean s - 1 = {(self.scale_mean - 1) * PPM:.1f} ppm, std {_fmt(self.scale_std * PPM)} ppm, "
+                         f"standard error {_fmt(self.scale_sem * PPM)} ppm ({len(self.scale)} robots)")
+            rod = self.shared_rod
+            if rod is not None:
+                est = rod / self.scale_mean
+                sem = rod * self.scale_sem / self.scale_mean**2
+                lines.append(f"  one rod for the fleet: {rod:.6f} m as measured -> {est:.6f} m +/- {_fmt(sem * 1e6)} um "
+                             "from the fleet's mean scale")
+        return "\n".join(lines) + "\n"
+
+    # --------------------------------------------------------------- figure
+    def figure(self) -> Figure:
+        """Box plots of the deviations (lengths um, angles mrad) and the scale factors (ppm).
+
+        Every robot is a point; flagged ones are red and labelled.
+        """
+        from graphcal.report.plots import new_figure
+
+        lengths = [p for p in self.stats.index if self.stats.loc[p, "unit"] == "m"]
+        angles = [p for p in self.stats.index if self.stats.loc[p, "unit"] == "rad"]
+        panels = [(lengths, UM, "deviation from nominal [um]", "lengths"),
+                  (angles, MRAD, "deviation from nominal [mrad]", "angles")]
+        panels = [p for p in panels if p[0]]
+        n_panels = len(panels) + (1 if len(self.scale) else 0)
+        fig = new_figure(max(6.0, 0.45 * len(self.stats) + 4.0), 3.2 * max(n_panels, 1))
+        axes = fig.subplots(max(n_panels, 1), 1, squeeze=False)[:, 0]
+        flagged = {(r.robot, r.parameter) for r in self.flags.itertuples(index=False)}
+        offsets = _jitter(len(self.robots))
+        for ax, (names, k, label, title) in zip(axes, panels):
+            data = [self.deviation[p].to_numpy() * k for p in names]
+            ax.boxplot(data, positions=range(len(names)), widths=0.5, showfliers=False)
+            for j, p in enumerate(names):
+                for i, robot in enumerate(self.robots):
+                    v = self.deviation.loc[robot, p] * k
+                    red = (robot, p) in flagged
+                    ax.plot(j + offsets[i], v, "o", ms=4, color="tab:red" if red else "tab:blue",
+                            alpha=0.9 if red else 0.6)
+                    if red:
+                        ax.annotate(robot, (j + offsets[i], v), xytext=(4, 2), textcoords="offset points",
+                                    fontsize=7, color="tab:red")
+            ax.set_xticks(range(len(names)), names)
+            ax.axhline(0.0, color="0.6", lw=0.8)
+            ax.set_ylabel(label)
+            ax.set_title(f"{self.robot}: {title} across {len(self.robots)} robots", fontsize=10)
+        if len(self.scale):
+            ax = axes[len(panels)]
+            ppm = (self.scale["s"].to_numpy() - 1.0) * PPM
+            err = np.nan_to_num(self.scale["s_std"].to_numpy() * PPM)
+            x = np.arange(len(self.scale))
+            ax.errorbar(x, ppm, yerr=err, fmt="o", ms=4, color="tab:blue")
+            ax.axhline((self.scale_mean - 1.0) * PPM, color="tab:green", lw=1.0,
+                       label=f"fleet mean {(self.scale_mean - 1) * PPM:.0f} ppm")
+            ax.axhline(0.0, color="0.6", lw=0.8)
+            ax.set_xticks(x, list(self.scale.index), rotation=45, ha="right", fontsize=7)
+            ax.set_ylabel("scale s - 1 [ppm]")
+            ax.set_title(f"scale factor identified / nominal ({', '.join(self.scale_lengths)})", fontsize=10)
+            ax.legend(fontsize=8, loc="best")
+        return fig
+
+    def png(self) -> bytes:
+        """:meth:`figure` as PNG bytes."""
+        from graphcal.report.plots import figure_png
+
+        return figure_png(self.figure())
+
+    # ----------------------------------------------------------------- HTML
+    def html(self) -> str:
+        """One self-contained HTML page: the tables and the figure (embedded PNG)."""
+        esc = html.escape
+        image = base64.b64encode(self.png()).decode("ascii")
+        text = esc(self.text())
+        return (
+            "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<title>Fleet report: {esc(self.robot)}</title>\n"
+            "<style>body{font-family:sans-serif;margin:20px auto;max-width:1100px;color:#1b1f24}"
+            "pre{font-size:0.85em;background:#f6f8fa;padding:10px;overflow-x:auto}"
+            "img{max-width:100%;border:1px solid #dde3e8}</style>\n</head>\n<body>\n"
+            f"<h1>Fleet report: {esc(self.robot)}, {len(self.robots)} robots</h1>\n"
+            f"<pre>{text}</pre>\n"
+            f"<figure><img src=\"data:image/png;base64,{image}\" alt=\"fleet parameter distributions\">"
+            "<figcaption>Deviation of each identified parameter from nominal, every robot a point "
+            "(red: flagged), and each robot's scale factor.</figcaption></figure>\n"
+            "</body>\n</html>\n"
+        )
+
+
+def _fmt(value: float) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.2f}"
+
+
+def _jitter(n: int) -> np.ndarray:
+    """Deterministic horizontal offsets for n points of a strip plot."""
+    if n <= 1:
+        return np.zeros(n)
+    return np.linspace(-0.18, 0.18, n)
+
+
+# ----------------------------------------------------------------- analysis
+def _covariance(result: Mapping[str, Any], names: Sequence[str]) -> np.ndarray:
+    """Covariance of ``names`` from a result JSON's correlation block and stds (NaN when missing)."""
+    corr = result.get("correlation") or {}
+    order = list(corr.get("names", []))
+    std = np.array([result["parameters"][n]["stddev"] or math.nan for n in names], dtype=float)
+    if not all(n in order for n in names):
+        return np.diag(std**2)
+    idx = [order.index(n) for n in names]
+    matrix = np.array([[math.nan if v is None else v for v in row] for row in corr["matrix"]], dtype=float)
+    return matrix[np.ix_(idx, idx)] * np.outer(std, std)
+
+
+def scale_factor(result: Mapping[str, Any], lengths: Sequence[str]) -> tuple[float, float]:
+    """Least-squares ratio of identified to nominal over ``lengths``, and its std.
+
+    ``s = sum(L_id L_nom) / sum(L_nom^2)``; the std propagates the solve's
+    covariance of the lengths (the measurement noise only, not the link
+    errors, which dominate the spread across a fleet).
+    """
+    params = result["parameters"]
+    nom = np.array([params[n]["nominal"] for n in lengths], dtype=float)
+    est = np.array([params[n]["estimate"] for n in lengths], dtype=float)
+    w = nom / float(nom @ nom)
+    cov = _covariance(result, lengths)
+    return float(w @ est), float(math.sqrt(max(float(w @ cov @ w), 0.0)))
+
+
+def _median(values: np.ndarray) -> float:
+    """Median of the finite values (NaN when there are none), without numpy's all-NaN warning."""
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if finite.size else math.nan
+
+
+def _robust_z(values: np.ndarray, floor: float) -> tuple[np.ndarray, float, float, float]:
+    median = float(np.median(values))
+    mad = float(np.median(np.abs(values - median)))
+    spread = max(MAD_TO_STD * mad, floor if math.isfinite(floor) else 0.0)
+    if spread <= 0:
+        return np.zeros_like(values), median, mad, spread
+    return (values - median) / spread, median, mad, spread
+
+
+def fleet_report(
+    results: Sequence[Mapping[str, Any]],
+    names: Sequence[str] | None = None,
+    options: FleetOptions = FleetOptions(),
+    excluded: Sequence[tuple[str, str, str]] = (),
+) -> FleetReport:
+    """Analyse a fleet from its result JSONs (one robot each, one robot type).
+
+    Parameters
+    ----------
+    results : result dicts in the contract of ``dataset-format.md`` (SI).
+    names : robot names (default: each result's ``dataset``), unique.
+    options : thresholds and the scale-factor lengths.
+    excluded : datasets left out before (shown in the report).
+
+    Returns
+    -------
+    FleetReport. Raises :class:`GraphcalError` for no results, duplicate
+    names or more than one robot type.
+    """
+    if not results:
+        raise GraphcalError("the fleet has no solved dataset to analyse")
+    names = [str(r.get("dataset", f"robot{i}")) for i, r in enumerate(results)] if names is None else list(names)
+    if len(set(names)) != len(names):
+        raise GraphcalError(f"fleet robot names must be unique, got {', '.join(names)}")
+    types = sorted({str(r["robot"]) for r in results})
+    if len(types) > 1:
+        raise GraphcalError(f"a fleet is one robot type, these results are of {', '.join(types)}: choose one with --robot")
+    notes = []
+    order = list(results[0]["parameters"])
+    free = [p for p in order if all(p in r["parameters"] and not r["parameters"][p]["fixed"] for r in results)]
+    mixed = [p for p in order if p not in free and any(p in r["parameters"] and not r["parameters"][p]["fixed"]
+                                                       for r in results)]
+    if mixed:
+        notes.append(f"left out {', '.join(mixed)}: estimated on some robots and fixed on others")
+    dev = pd.DataFrame(
+        [[r["parameters"][p]["estimate"] - r["parameters"][p]["nominal"] for p in free] for r in results],
+        index=names, columns=free, dtype=float,
+    )
+    std = pd.DataFrame(
+        [[math.nan if r["parameters"][p]["stddev"] is None else r["parameters"][p]["stddev"] for p in free]
+         for r in results],
+        index=names, columns=free, dtype=float,
+    )
+    z = pd.DataFrame(np.nan, index=names, columns=free)
+    enough = len(results) >= options.min_robots
+    stats_rows, flag_rows = [], []
+    for p in free:
+        x = dev[p].to_numpy()
+        zp, median, mad, spread = _robust_z(x, _median(std[p].to_numpy()))
+        if enough:
+            z[p] = zp
+        hits = [n for n, v in zip(names, zp) if enough and abs(v) > options.z_threshold]
+        for n in hits:
+            flag_rows.append({"robot": n, "parameter": p, "unit": "rad" if is_angle(p) else "m",
+                              "deviation": float(dev.loc[n, p]), "median": median, "z": float(z.loc[n, p])})
+        stats_rows.append({
+            "name": p, "unit": "rad" if is_angle(p) else "m", "n": len(x), "mean": float(np.mean(x)),
+            "std": float(np.std(x, ddof=1)) if len(x) > 1 else math.nan, "min": float(np.min(x)),
+            "max": float(np.max(x)), "median": median, "mad": mad, "spread": spread, "flagged": ", ".join(hits),
+        })
+    stats = pd.DataFrame.from_records(
+        stats_rows, columns=["name", "unit", "n", "mean", "std", "min", "max", "median", "mad", "spread", "flagged"]
+    ).set_index("name")
+    flags = pd.DataFrame.from_records(flag_rows, columns=["robot", "parameter", "unit", "deviation", "median", "z"])
+    if len(flags):  # batch order of robots, then parameter order
+        flags = flags.sort_values(["robot", "parameter"], key=lambda c: c.map(
+            {n: i for i, n in enumerate(names)} if c.name == "robot" else {q: i for i, q in enumerate(free)}
+        )).reset_index(drop=True)
+
+    lengths = _scale_lengths(results[0], free, options)
+    scale_rows = []
+    if lengths:
+        for n, r in zip(names, results):
+            s, s_std = scale_factor(r, lengths)
+            rod = float(r["rod_length"]["estimate"])
+            scale_rows.append({"robot": n, "s": s, "s_std": s_std, "rod_length": rod,
+                               "rod_fixed": bool(r["rod_length"]["fixed"]), "rod_corrected": rod / s})
+    else:
+        notes.append("no scale factor: no free length with a nominal value large enough")
+    scale = pd.DataFrame.from_records(
+        scale_rows, columns=["robot", "s", "s_std", "rod_length", "rod_fixed", "rod_corrected"]
+    ).set_index("robot")
+    scale["z"] = math.nan
+    if enough and len(scale):
+        scale["z"] = _robust_z(scale["s"].to_numpy(), _median(scale["s_std"].to_numpy()))[0]
+    return FleetReport(
+        robot=types[0], robots=tuple(names), deviation=dev, stddev=std, z=z, stats=stats, flags=flags,
+        scale=scale, scale_lengths=tuple(lengths), excluded=tuple(excluded), notes=tuple(notes), options=options,
+    )
+
+
+def _scale_lengths(result: Mapping[str, Any], free: Sequence[str], options: FleetOptions) -> list[str]:
+    params = result["parameters"]
+    if options.scale_lengths is not None:
+        bad = [n for n in options.scale_lengths if n not in free or is_angle(n)]
+        if bad:
+            raise GraphcalError(f"scale lengths must be lengths estimated on every robot: {', '.join(bad)}")
+        return list(options.scale_lengths)
+    candidates = [p for p in free if not is_angle(p)]
+    if not candidates:
+        return []
+    largest = max(abs(params[p]["nominal"]) for p in candidates)
+    return [p for p in candidates if largest > 0 and abs(params[p]["nominal"]) >= options.scale_min_fraction * largest]
+
+
+# ------------------------------------------------------------------ loading
+def load_fleet(
+    batch_dir: Path | str, robot: str | None = None, options: FleetOptions = FleetOptions()
+) -> FleetReport:
+    """:func:`fleet_report` of a ``graphcal batch`` output directory.
+
+    Uses the datasets whose status is ``converged`` (the others are listed
+    as left out), reading each ``<dataset>.json``. ``robot`` selects one
+    robot type from a mixed batch.
+    """
+    from graphcal.batch.runner import read_summary
+
+    batch_dir = Path(batch_dir)
+    summary = read_summary(batch_dir)
+    results, names, excluded = [], [], []
+    for row in summary.itertuples(index=False):
+        name, status = str(row.dataset), str(row.status)
+        if robot is not None and not pd.isna(row.robot) and str(row.robot) != robot:
+            continue
+        if status != "converged":
+            message = "" if pd.isna(row.message) else str(row.message)
+            excluded.append((name, status, message))
+            continue
+        path = batch_dir / f"{name}.json"
+        try:
+            result = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise GraphcalError(f"{path}: listed in the summary but missing; re-run graphcal batch") from None
+        except json.JSONDecodeError as exc:
+            raise GraphcalError(f"{path}: not valid JSON (line {exc.lineno}): re-run graphcal batch") from None
+        results.append(result)
+        names.append(name)
+    if not results:
+        which = f" of robot {robot}" if robot else ""
+        raise GraphcalError(f"{batch_dir}: no converged dataset{which} in the summary to build a fleet from")
+    return fleet_report(results, names, options, excluded)
+
+
+# ---------------------------------------------------------------------- CLI
+def cmd_fleet(args: argparse.Namespace) -> int:
+    """``graphcal fleet``: print the fleet tables; write the HTML page and the PNG when asked."""
+    for path, flag in ((args.html, "--html"), (args.plot, "--plot")):
+        if path is not None and not path.parent.is_dir():
+            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
+    report = load_fleet(args.summary_dir, robot=args.robot, options=FleetOptions(z_threshold=args.threshold))
+    print(report.text(), end="")
+    if args.plot is not None:
+        atomic_write(args.plot, report.png())
+    if args.html is not None:
+        atomic_write(args.html, report.html())
+    return 0
+
+
+def add_fleet_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``graphcal fleet`` and return its parser."""
+    p = subparsers.add_parser(
+        "fleet", help="fleet report of a batch: parameter distributions, outlier robots, scale from the fleet",
+        description="From a graphcal batch output directory of one robot type: each parameter's deviation across "
+                    "robots, robots far outside the fleet (robust z-score), and each robot's scale factor "
+                    "(identified / nominal lengths) with the rod length it implies.",
+    )
+    p.add_argument("summary_dir", type=Path, metavar="SUMMARY_DIR", help="the --out directory of graphcal batch")
+    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the report as one self-contained HTML page")
+    p.add_argument("--plot", type=Path, metavar="OUT.png", help="write the distribution plots as PNG")
+    p.add_argument("--robot", metavar="NAME", help="use only the datasets of this robot (for a mixed batch)")
+    p.add_argument("--threshold", type=float, default=Z_THRESHOLD, metavar="Z",
+                   help=f"flag robots beyond this robust z-score (default {Z_THRESHOLD:g})")
+    p.set_defaults(func=cmd_fleet)
+    return p

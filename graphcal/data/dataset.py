@@ -1,0 +1,516 @@
+"""Datasets in the graphcal contract (``shared/dataset-format.md``).
+
+A dataset is a directory with ``experiment.toml`` (the set-up) and
+``poses.csv`` (one row per recorded pose). :func:`load_dataset` reads and
+validates both into an immutable :class:`Dataset`; every malformed input
+raises :class:`~graphcal.errors.DatasetError` with a one-line message that
+names the file, and the row and column where there is one.
+
+Row numbers count data rows of ``poses.csv`` from 1; row R is on line R + 1
+of the file (line 1 is the header).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from graphcal.errors import DatasetError, GraphcalError, where
+from graphcal.data.tables import numeric_columns, read_table, readonly
+from graphcal.robot.model import RobotModel, load_robot
+
+EXPERIMENT = "experiment.toml"
+POSES = "poses.csv"
+FIXTURE_KINDS = ("sphere", "socket")
+#: Readings may exceed a joint limit by this much (rad) before they are refused:
+#: encoder noise on a pose recorded at the limit must not reject the dataset.
+LIMIT_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class Fixture:
+    """One gimbal (or socket) position: ``centre`` is a rough guess in m, base frame."""
+
+    id: int
+    centre: tuple[float, float, float]
+    kind: str = "sphere"
+    group: str | None = None
+
+
+@dataclass(frozen=True)
+class FixtureDistance:
+    """A measured distance (m) between two fixture centres, with its std (m)."""
+
+    between: tuple[int, int]
+    distance: float
+    sigma: float
+
+
+@dataclass(frozen=True)
+class ParameterPrior:
+    """A measured value (m or rad) of one robot parameter, with its std: ``[[parameter_prior]]``.
+
+    A prior on a link length fixes the scale when the rod length is unknown
+    (the thesis's further-work idea for repaired robots).
+    """
+
+    name: str
+    value: float
+    sigma: float
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """Joint stiffness correction of thesis eq. 5.1: ``q = q_meas - tau * k / G``.
+
+    ``spring_constant`` k in rad/(N m) (motor side) and ``gear_ratio`` G
+    (motor turns per joint turn), per joint. ``spring_constant_sigma``
+    (rad/(N m)) and ``torque_sigma`` (N m) are the uncertainties of k and
+    of the torque readings, per joint; zero when not given.
+    """
+
+    spring_constant: tuple[float, ...]
+    gear_ratio: tuple[float, ...]
+    spring_constant_sigma: tuple[float, ...]
+    torque_sigma: tuple[float, ...]
+
+    def correction(self, tau: np.ndarray) -> np.ndarray:
+        """Joint deflection ``tau * k / G`` (rad), shape of ``tau`` (N, n), tau in N m."""
+        return tau * np.asarray(self.spring_constant) / np.asarray(self.gear_ratio)
+
+    def correction_variance(self, tau: np.ndarray) -> np.ndarray:
+        """Variance (rad^2) of the correction per pose and joint, (N, n).
+
+        First-order propagation of the spring-constant and torque
+        uncertainties: ``(tau sk / G)^2 + (k st / G)^2``.
+        """
+        k = np.asarray(self.spring_constant)
+        g = np.asarray(self.gear_ratio)
+        sk = np.asarray(self.spring_constant_sigma)
+        st = np.asarray(self.torque_sigma)
+        return (tau * sk / g) ** 2 + (k * st / g) ** 2
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """A validated, immutable ball-bar dataset. SI units (m, rad, N m).
+
+    Attributes
+    ----------
+    q_measured : (N, n) array, rad
+        Joint readings as the controller reported them.
+    q : (N, n) array, rad
+        Joint positions for kinematics: ``q_measured`` corrected for joint
+        compliance when ``dynamics`` is given, else equal to it.
+    fixture_id : (N,) int array
+        Fixture of each pose.
+    torques : (N, n) array or None, N m
+        Motor torques ``tau1..taun`` when the file has them.
+    rows : (N,) int array
+        Data row of each pose in ``poses.csv`` (row R is file line R + 1).
+    fingerprint : str
+        SHA-256 of experiment.toml, poses.csv and a robot TOML given by path, as read
+        (empty when built in memory).
+    extra : DataFrame
+        Every other column of ``poses.csv``, kept as text, indexed like the poses.
+    """
+
+    path: Path
+    robot: RobotModel
+    robot_spec: str
+    rod_length: float
+    rod_length_known: bool
+    rod_length_sigma: float | None
+    joint_noise: np.ndarray
+    fixtures: tuple[Fixture, ...]
+    fixture_distances: tuple[FixtureDistance, ...]
+    dynamics: Dynamics | None
+    fixed: tuple[str, ...] | None
+    priors: tuple[ParameterPrior, ...]
+    q_measured: np.ndarray
+    q: np.ndarray
+    fixture_id: np.ndarray
+    torques: np.ndarray | None
+    rows: np.ndarray
+    extra: pd.DataFrame = field(repr=False)
+    config: Mapping[str, Any] = field(repr=False, default_factory=dict)
+    fingerprint: str = ""
+
+    @property
+    def name(self) -> str:
+        """The dataset directory's name."""
+        return self.path.name
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.q.shape[0])
+
+    @property
+    def fixture_ids(self) -> tuple[int, ...]:
+        return tuple(f.id for f in self.fixtures)
+
+    def fixture(self, fixture_id: int) -> Fixture:
+        """The fixture with this id."""
+        for f in self.fixtures:
+            if f.id == fixture_id:
+                return f
+        raise DatasetError(f"{self.path / EXPERIMENT}: no [[fixture]] with id {fixture_id}")
+
+    def poses_per_fixture(self) -> dict[int, int]:
+        """Number of poses recorded on each fixture id."""
+        return {f.id: int(np.sum(self.fixture_id == f.id)) for f in self.fixtures}
+
+    def subset(self, mask: np.ndarray) -> "Dataset":
+        """A dataset of the poses where ``mask`` (N,) is true; nothing else changes."""
+        mask = np.asarray(mask, dtype=bool)
+        return replace(
+            self,
+            q_measured=readonly(self.q_measured[mask]),
+            q=readonly(self.q[mask]),
+            fixture_id=readonly(self.fixture_id[mask]),
+            torques=None if self.torques is None else readonly(self.torques[mask]),
+            rows=readonly(self.rows[mask]),
+            extra=self.extra[mask].reset_index(drop=True),
+        )
+
+
+# ------------------------------------------------------------------ locating
+def bundled_datasets() -> list[str]:
+    """Names of the datasets bundled with graphcal."""
+    root = resources.files("graphcal.bundled")
+    return sorted(p.name for p in root.iterdir() if p.is_dir() and (p / EXPERIMENT).is_file())
+
+
+def resolve_dataset(spec: str | Path) -> Path:
+    """A dataset directory from a path, or from a bundled dataset's name."""
+    path = Path(spec)
+    if path.is_dir():
+        return path
+    if path.exists():
+        raise DatasetError(f"{path}: is a file; a dataset is a directory holding {EXPERIMENT} and {POSES}")
+    names = bundled_datasets()
+    if str(spec) in names:
+        return Path(str(resources.files("graphcal.bundled").joinpath(str(spec))))
+    raise DatasetError(
+        f"{path}: no such dataset directory, and no bundled dataset of that name "
+        f"(bundled: {', '.join(names) or 'none'})"
+    )
+
+
+# ------------------------------------------------------------- TOML section
+def _read_toml(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found (a dataset directory needs {EXPERIMENT} and {POSES})")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise DatasetError(f"{path}: TOML syntax error: {exc}") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a UTF-8 text file") from None
+
+
+def _number(value: Any, what: str, *, positive: bool = False, nonnegative: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DatasetError(f"{what} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise DatasetError(f"{what} must be finite, got {value}")
+    if positive and value <= 0:
+        raise DatasetError(f"{what} must be positive, got {value}")
+    if nonnegative and value < 0:
+        raise DatasetError(f"{what} must not be negative, got {value}")
+    return value
+
+
+def _per_joint(value: Any, n: int, what: str, *, positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
+    """A scalar (applied to every joint) or a list of n numbers."""
+    if isinstance(value, list):
+        if len(value) != n:
+            raise DatasetError(f"{what} has {len(value)} entries; the robot has {n} joints")
+        return tuple(
+            _number(v, f"{what}[{i}]", positive=positive, nonnegative=nonnegative) for i, v in enumerate(value)
+        )
+    return (_number(value, what, positive=positive, nonnegative=nonnegative),) * n
+
+
+def _table(config: Mapping[str, Any], key: str, toml_path: Path) -> Mapping[str, Any]:
+    value = config.get(key, {})
+    if not isinstance(value, dict):
+        raise DatasetError(f"{toml_path}: '{key}' must be a table [{key}]")
+    return value
+
+
+def _tables(value: Any, key: str, toml_path: Path) -> list[Mapping[str, Any]]:
+    """An array of tables ``[[key]]``, refused with a clear message when it is anything else."""
+    if value is None or value == []:
+        return []
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise DatasetError(f"{toml_path}: '{key}' must be an array of tables [[{key}]], got {value!r}")
+    return value
+
+
+def _fixtures(config: Mapping[str, Any], toml_path: Path) -> tuple[Fixture, ...]:
+    raw = config.get("fixture")
+    if not raw:
+        raise DatasetError(f"{toml_path}: no [[fixture]] table; at least one fixture is needed")
+    raw = _tables(raw, "fixture", toml_path)
+    fixtures = []
+    seen: set[int] = set()
+    for k, fx in enumerate(raw):
+        what = f"{toml_path}: [[fixture]] #{k + 1}"
+        fid = fx.get("id")
+        if isinstance(fid, bool) or not isinstance(fid, int):
+            raise DatasetError(f"{what}: 'id' must be an integer, got {fid!r}")
+        if fid in seen:
+            raise DatasetError(f"{what}: duplicate fixture id {fid}")
+        seen.add(fid)
+        centre = fx.get("centre")
+        if not isinstance(centre, list) or len(centre) != 3:
+            raise DatasetError(f"{what}: 'centre' must be [x, y, z] in m, got {centre!r}")
+        kind = fx.get("kind", "sphere")
+        if kind not in FIXTURE_KINDS:
+            raise DatasetError(f"{what}: 'kind' must be 'sphere' or 'socket', got {kind!r}")
+        group = fx.get("group")
+        if group is not None and not isinstance(group, str):
+            raise DatasetError(f"{what}: 'group' must be a string (e.g. the board placement), got {group!r}")
+        fixtures.append(
+            Fixture(
+                id=fid,
+                centre=tuple(_number(c, f"{what}: centre") for c in centre),  # type: ignore[arg-type]
+                kind=kind,
+                group=group,
+            )
+        )
+    return tuple(fixtures)
+
+
+def _distances(config: Mapping[str, Any], ids: set[int], toml_path: Path) -> tuple[FixtureDistance, ...]:
+    out = []
+    for k, fd in enumerate(_tables(config.get("fixture_distance", []), "fixture_distance", toml_path)):
+        what = f"{toml_path}: [[fixture_distance]] #{k + 1}"
+        between = fd.get("between")
+        if (
+            not isinstance(between, list)
+            or len(between) != 2
+            or not all(isinstance(b, int) and not isinstance(b, bool) for b in between)
+        ):
+            raise DatasetError(f"{what}: 'between' must be two fixture ids, got {between!r}")
+        for b in between:
+            if b not in ids:
+                raise DatasetError(f"{what}: fixture id {b} has no [[fixture]]")
+        if between[0] == between[1]:
+            raise DatasetError(f"{what}: 'between' names fixture {between[0]} twice")
+        out.append(
+            FixtureDistance(
+                between=(between[0], between[1]),
+                distance=_number(fd.get("distance"), f"{what}: 'distance'", positive=True),
+                sigma=_number(fd.get("sigma", 1e-5), f"{what}: 'sigma'", positive=True),
+            )
+        )
+    return tuple(out)
+
+
+def _priors(config: Mapping[str, Any], robot: RobotModel, toml_path: Path) -> tuple[ParameterPrior, ...]:
+    out = []
+    for k, pr in enumerate(_tables(config.get("parameter_prior", []), "parameter_prior", toml_path)):
+        what = f"{toml_path}: [[parameter_prior]] #{k + 1}"
+        name = pr.get("name")
+        if not isinstance(name, str):
+            raise DatasetError(f"{what}: 'name' must be a parameter name such as 'a2'")
+        try:
+            robot.check_names([name])
+        except GraphcalError as exc:
+            raise DatasetError(f"{what}: {exc}") from None
+        out.append(ParameterPrior(name, _number(pr.get("value"), f"{what}: 'value'"),
+                                  _number(pr.get("sigma"), f"{what}: 'sigma'", positive=True)))
+    return tuple(out)
+
+
+def _dynamics(config: Mapping[str, Any], robot: RobotModel, toml_path: Path) -> Dynamics | None:
+    if "dynamics" not in config:
+        return None
+    dyn = _table(config, "dynamics", toml_path)
+    n = robot.n_joints
+    what = f"{toml_path}: [dynamics]"
+    k = dyn.get("spring_constant", robot.spring_constant)
+    g = dyn.get("gear_ratio", robot.gear_ratio)
+    if k is None:
+        raise DatasetError(f"{what}: no 'spring_constant' (rad/(N m)), and robot '{robot.name}' has none")
+    if g is None:
+        raise DatasetError(f"{what}: no 'gear_ratio', and robot '{robot.name}' has none")
+    return Dynamics(
+        spring_constant=_per_joint(list(k) if isinstance(k, tuple) else k, n, f"{what} spring_constant",
+                                   nonnegative=True),
+        gear_ratio=_per_joint(list(g) if isinstance(g, tuple) else g, n, f"{what} gear_ratio", positive=True),
+        spring_constant_sigma=_per_joint(
+            dyn.get("spring_constant_sigma", 0.0), n, f"{what} spring_constant_sigma", nonnegative=True
+        ),
+        torque_sigma=_per_joint(dyn.get("torque_sigma", 0.0), n, f"{what} torque_sigma", nonnegative=True),
+    )
+
+
+# ------------------------------------------------------------------- CSV part
+def _check_columns(path: Path, header: list[str], n: int, robot: RobotModel) -> None:
+    missing = [f"q{i + 1}" for i in range(n) if f"q{i + 1}" not in header]
+    if missing:
+        raise DatasetError(
+            f"{path}: missing joint column(s) {', '.join(missing)}; robot '{robot.name}' has {n} joints "
+            f"and needs q1..q{n} in rad"
+        )
+
+
+def _check_limits(path: Path, q: np.ndarray, rows: np.ndarray, robot: RobotModel) -> None:
+    lo = np.asarray(robot.lower) - LIMIT_TOLERANCE
+    hi = np.asarray(robot.upper) + LIMIT_TOLERANCE
+    bad = (q < lo) | (q > hi)
+    if not bad.any():
+        return
+    k, j = np.argwhere(bad)[0]
+    count = int(bad.any(axis=1).sum())
+    raise DatasetError(
+        f"{where(path, int(rows[k]), f'q{j + 1}')}: {q[k, j]:.6g} rad is outside joint {j + 1}'s limits "
+        f"[{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}] deg "
+        f"({count} row(s) outside); the readings may be in degrees, poses.csv takes radians"
+    )
+
+
+# --------------------------------------------------------------------- loader
+def load_dataset(spec: str | Path) -> Dataset:
+    """Load and validate a dataset directory (path or bundled name)."""
+    root = resolve_dataset(spec)
+    toml_path = root / EXPERIMENT
+    csv_path = root / POSES
+    config = _read_toml(toml_path)
+
+    robot_spec = config.get("robot")
+    if not isinstance(robot_spec, str) or not robot_spec:
+        raise DatasetError(f"{toml_path}: 'robot' must name a built-in model or a robot TOML path")
+    try:
+        robot = load_robot(robot_spec, base_dir=toml_path.parent)
+    except GraphcalError as exc:
+        raise DatasetError(f"{toml_path}: robot: {exc}") from None
+    n = robot.n_joints
+
+    ballbar = _table(config, "ballbar", toml_path)
+    fixtures = _fixtures(config, toml_path)
+    ids = {f.id for f in fixtures}
+    needs_rod = any(f.kind == "sphere" for f in fixtures)
+    if "rod_length" not in ballbar and needs_rod:
+        raise DatasetError(f"{toml_path}: [ballbar] has no 'rod_length' (m)")
+    rod_length = _number(
+        ballbar.get("rod_length", 0.0), f"{toml_path}: [ballbar] rod_length", positive=needs_rod, nonnegative=True
+    )
+    known = ballbar.get("rod_length_known", True)
+    if not isinstance(known, bool):
+        raise DatasetError(f"{toml_path}: [ballbar] rod_length_known must be true or false, got {known!r}")
+    sigma = ballbar.get("rod_length_sigma")
+    if sigma is not None:
+        sigma = _number(sigma, f"{toml_path}: [ballbar] rod_length_sigma", positive=True)
+
+    joints = _table(config, "joints", toml_path)
+    if "noise_sigma" not in joints:
+        raise DatasetError(f"{toml_path}: [joints] has no 'noise_sigma' (rad, per-joint encoder noise std)")
+    noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
+
+    distances = _distances(config, ids, toml_path)
+    priors = _priors(config, robot, toml_path)
+    dynamics = _dynamics(config, robot, toml_path)
+
+    ident = _table(config, "identification", toml_path)
+    fixed = ident.get("fixed")
+    if fixed is not None:
+        if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
+            raise DatasetError(f"{toml_path}: [identification] fixed must be a list of parameter names")
+        try:
+            fixed = robot.check_names(fixed)
+        except GraphcalError as exc:
+            raise DatasetError(f"{toml_path}: [identification] fixed: {exc}") from None
+
+    header, body, rows = read_table(csv_path, "a header row q1,...,q6 and one row per pose")
+    _check_columns(csv_path, header, n, robot)
+    qcols = [f"q{i + 1}" for i in range(n)]
+    q_measured = numeric_columns(csv_path, header, body, rows, qcols)
+
+    if "fixture" in header:
+        fcol = numeric_columns(csv_path, header, body, rows, ["fixture"])[:, 0]
+        not_int = fcol != np.round(fcol)
+        unknown = ~np.isin(fcol, list(ids))
+        bad = not_int | unknown
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise DatasetError(
+                f"{where(csv_path, int(rows[k]), 'fixture')}: fixture id {body[k][header.index('fixture')].strip()} "
+                f"has no [[fixture]] in {EXPERIMENT} (ids: {', '.join(map(str, sorted(ids)))})"
+            )
+        fixture_id = fcol.astype(int)
+    elif len(fixtures) > 1:
+        raise DatasetError(
+            f"{csv_path}: no 'fixture' column, but {EXPERIMENT} has {len(fixtures)} fixtures; "
+            "add a column giving each pose's fixture id"
+        )
+    else:
+        fixture_id = np.full(len(body), fixtures[0].id, dtype=int)
+
+    empty = [f.id for f in fixtures if not np.any(fixture_id == f.id)]
+    if empty:
+        raise DatasetError(
+            f"{csv_path}: no pose uses fixture id(s) {', '.join(map(str, empty))} of {EXPERIMENT}; "
+            "remove the [[fixture]] or record poses on it"
+        )
+    _check_limits(csv_path, q_measured, rows, robot)
+
+    tcols = [f"tau{i + 1}" for i in range(n)]
+    has_tau = all(t in header for t in tcols)
+    torques = numeric_columns(csv_path, header, body, rows, tcols) if has_tau else None
+    if dynamics is not None and torques is None:
+        missing = [t for t in tcols if t not in header]
+        raise DatasetError(
+            f"{csv_path}: {EXPERIMENT} has a [dynamics] block but poses.csv lacks torque column(s) "
+            f"{', '.join(missing)} (motor torques in N m)"
+        )
+    q = q_measured - dynamics.correction(torques) if dynamics is not None else q_measured
+
+    known_cols = set(qcols) | set(tcols) | {"fixture"}
+    extra_names = [h for h in header if h not in known_cols]
+    extra = pd.DataFrame(
+        {h: [r[header.index(h)] for r in body] for h in extra_names}, index=pd.RangeIndex(len(body))
+    )
+
+    return Dataset(
+        path=root,
+        robot=robot,
+        robot_spec=robot_spec,
+        rod_length=rod_length,
+        rod_length_known=known,
+        rod_length_sigma=sigma,
+        joint_noise=readonly(np.asarray(noise)),
+        fixtures=fixtures,
+        fixture_distances=distances,
+        dynamics=dynamics,
+        fixed=fixed,
+        priors=priors,
+        q_measured=readonly(q_measured),
+        q=readonly(np.array(q)),
+        fixture_id=readonly(fixture_id),
+        torques=None if torques is None else readonly(torques),
+        rows=readonly(rows),
+        extra=extra,
+        config=config,
+        fingerprint=_fingerprint(toml_path, csv_path, *([Path(robot.path)] if robot.path and Path(robot.path).is_file() else [])),
+    )
+
+
+def _fingerprint(*paths: Path) -> str:
+    """SHA-256 over the files' bytes: a result records it to tell if its dataset changed."""
+    digest = hashlib.sha256()
+    for path in paths:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()

@@ -1,0 +1,508 @@
+"""Export of a calibrated model: robot TOML, URDF, and a table of changes.
+
+The calibrated model comes from a result JSON (``graphcal solve --json``):
+its ``model`` block (the full identified kinematics, ``shared/dataset-format.md``)
+applied to the nominal robot named by its ``robot`` entry (a built-in name
+or a robot TOML path), which supplies everything the result does not carry
+(joint limits, gear ratios, masses, spring constants). Spring constants
+estimated in the graph (``spring_constants`` block) replace the nominal
+ones.
+
+Three exports, all written atomically:
+
+- :func:`robot_toml`: a robot TOML file in graphcal's own format
+  (:meth:`graphcal.model.RobotModel.to_dict`), every identified value at
+  full precision, citing the source result. It loads back with
+  ``load_robot(path)`` (or ``robot = "path"`` in ``experiment.toml``) to
+  exactly the same parameters. The top-level ``nominal_robot`` key names
+  the nominal model, so ``graphcal verify calibrated.toml`` can compare
+  against it; graphcal's loader ignores the key otherwise.
+- :func:`urdf`: one revolute joint per DH joint, origins ``xyz rpy`` from
+  the constant parts of the joint transforms, rotation about the joint's
+  local ``z``, and a fixed joint to a ``ball`` link at the tool point (see
+  :func:`joint_origins` for the folding). Chaining the URDF joints
+  reproduces :func:`graphcal.kinematics.forward` exactly (both standard
+  and modified DH, and Hayati ``beta``); URDF joint zero is the
+  controller's zero (the joint offsets ``theta_i`` are folded into the
+  origins).
+- :func:`changes_table`: plain text, one line per parameter: nominal and
+  calibrated value in mm or deg (what controllers take) and the change in
+  um or mrad, with the result's std and ``(fixed)``.
+
+Command line::
+
+    graphcal export RESULT.json [--toml OUT.toml] [--urdf OUT.urdf] [--changes OUT.txt] [--nominal NAME]
+
+Without any output flag the table of changes is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import tomli_w
+
+from graphcal.errors import GraphcalError, ModelError
+from graphcal.io import atomic_write, check_output_dir
+from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle, load_robot
+
+#: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
+_OPS = {
+    "dh": (("rot", "theta", 2), ("trans", "d", 2), ("trans", "a", 0), ("rot", "alpha", 0), ("rot", "beta", 1)),
+    "mdh": (("rot", "alpha", 0), ("trans", "a", 0), ("rot", "beta", 1), ("rot", "theta", 2), ("trans", "d", 2)),
+}
+
+
+# ============================================================ loading results
+@dataclass(frozen=True, eq=False)
+class CalibratedModel:
+    """A calibrated model read from a result JSON, with its nominal.
+
+    Attributes
+    ----------
+    calibrated : RobotModel
+        The nominal robot with the result's ``model`` block (and estimated
+        spring constants) applied; SI units.
+    nominal : RobotModel
+        The nominal robot (the result's ``robot``, or the override).
+    nominal_spec : str
+        How the nominal was named: a built-in name or an absolute path.
+    source : str
+        Path of the result JSON.
+    result : dict
+        The parsed result JSON.
+    """
+
+    calibrated: RobotModel
+    nominal: RobotModel
+    nominal_spec: str
+    source: str
+    result: Mapping[str, Any] = field(repr=False)
+
+    def stddev(self) -> dict[str, float]:
+        """The result's marginal std of every robot parameter (m, rad; 0 for fixed)."""
+        out = {}
+        for name, entry in dict(self.result.get("parameters", {})).items():
+            if isinstance(entry, Mapping) and isinstance(entry.get("stddev"), (int, float)):
+                out[name] = float(entry["stddev"])
+        return out
+
+    def fixed(self) -> set[str]:
+        """Names of the parameters the result held fixed."""
+        return {n for n, e in dict(self.result.get("parameters", {})).items()
+                if isinstance(e, Mapping) and e.get("fixed")}
+
+
+def resolve_robot(spec: str, bases: Sequence[Path]) -> tuple[RobotModel, str]:
+    """Load a robot spec (built-in name or TOML path); returns the model and its name or absolute path.
+
+    A relative path is tried against ``bases`` in turn, then as given (current directory).
+    """
+    if spec.endswith(".toml") or "/" in spec or "\\" in spec or spec.startswith("."):
+        path = Path(spec)
+        if not path.is_absolute():
+            for base in bases:
+                if (base / path).is_file():
+                    path = base / path
+                    break
+        model = load_robot(path)
+        return model, str(path.resolve())
+    return load_robot(spec), spec
+
+
+def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str) -> RobotModel:
+    """The nominal robot with a result-contract ``model`` block applied.
+
+    Parameters
+    ----------
+    nominal : RobotModel
+        Supplies limits, masses, gear ratios and the parameters the block lacks.
+    block : mapping
+        ``{"convention": "dh" | "mdh" | [per joint], "joints": [{a, alpha, d, theta, beta}, ...],
+        "tool": [x, y, z]}``, m and rad.
+    origin : str
+        Names the block in error messages (e.g. ``"result.json: model"``).
+    """
+    if not isinstance(block, Mapping):
+        raise ModelError(f"{origin}: must be a table with 'convention', 'joints' and 'tool'")
+    joints = block.get("joints")
+    if not isinstance(joints, list) or not joints:
+        raise ModelError(f"{origin}: 'joints' must be a non-empty list of {{a, alpha, d, theta}} tables")
+    n = len(joints)
+    if n != nominal.n_joints:
+        raise ModelError(f"{origin}: has {n} joints, the nominal robot '{nominal.name}' has {nominal.n_joints}")
+    conv = block.get("convention", "dh")
+    if isinstance(conv, str):
+        conv_list = [conv] * n
+    elif isinstance(conv, list) and len(conv) == n:
+        conv_list = list(conv)
+    else:
+        raise ModelError(f"{origin}: 'convention' must be 'dh', 'mdh' or one per joint")
+    values: dict[str, list[float]] = {k: [] for k in ("a", "alpha", "d", "theta", "beta")}
+    for i, joint in enumerate(joints):
+        if not isinstance(joint, Mapping):
+            raise ModelError(f"{origin}: joint {i + 1} must be a table")
+        conv_list[i] = joint.get("convention", conv_list[i])
+        if conv_list[i] not in CONVENTIONS:
+            raise ModelError(f"{origin}: joint {i + 1}: unknown convention {conv_list[i]!r} (use 'dh' or 'mdh')")
+        for key in values:
+            default = 0.0 if key == "beta" else getattr(nominal, key)[i]
+            value = joint.get(key, default)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ModelError(f"{origin}: joint {i + 1} '{key}' must be a finite number (m or rad), got {value!r}")
+            values[key].append(float(value))
+    tool = block.get("tool", list(nominal.tool))
+    if (not isinstance(tool, list) or len(tool) != 3
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in tool)):
+        raise ModelError(f"{origin}: 'tool' must be [x, y, z] in m")
+    has_beta = tuple(nominal.has_beta[i] or values["beta"][i] != 0.0 for i in range(n))
+    return replace(
+        nominal,
+        a=tuple(values["a"]), alpha=tuple(values["alpha"]), d=tuple(values["d"]), theta=tuple(values["theta"]),
+        beta=tuple(values["beta"]), has_beta=has_beta, convention=tuple(conv_list),
+        tool=tuple(float(v) for v in tool),
+    )
+
+
+def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[float, ...] | None:
+    """The nominal spring constants with the result's estimates (``spring<i>``) put in."""
+    block = result.get("spring_constants")
+    if not isinstance(block, Mapping) or not block:
+        return nominal.spring_constant
+    k = list(nominal.spring_constant) if nominal.spring_constant is not None else [math.nan] * nominal.n_joints
+    for name, entry in block.items():
+        if not (isinstance(name, str) and name.startswith("spring") and name[6:].isdigit()):
+            continue
+        i = int(name[6:]) - 1
+        if 0 <= i < nominal.n_joints and isinstance(entry, Mapping) and isinstance(entry.get("estimate"), (int, float)):
+            k[i] = float(entry["estimate"])
+    if any(math.isnan(v) for v in k):
+        return nominal.spring_constant
+    return tuple(k)
+
+
+def read_result_json(path: Path | str) -> dict[str, Any]:
+    """Parse a result JSON; one-line :class:`GraphcalError` when it is missing or malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise GraphcalError(f"{path}: result JSON not found")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise GraphcalError(f"{path}: not a UTF-8 text file") from None
+    except json.JSONDecodeError as exc:
+        raise GraphcalError(f"{path}: JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    if not isinstance(data, dict):
+        raise GraphcalError(f"{path}: a result JSON is an object with 'robot' and 'model' (from graphcal solve --json)")
+    return data
+
+
+def load_result(path: Path | str, nominal: str | None = None) -> CalibratedModel:
+    """The calibrated and the nominal model of a result JSON.
+
+    Parameters
+    ----------
+    path : result JSON written by ``graphcal solve --json``.
+    nominal : optional override of the result's ``robot`` (built-in name or TOML path).
+
+    A relative robot path is looked up next to the dataset the result was
+    solved from (``dataset_path``, as ``experiment.toml`` does), then next
+    to the result, then in the current directory.
+    """
+    path = Path(path)
+    data = read_result_json(path)
+    spec = nominal if nominal is not None else data.get("robot")
+    if not isinstance(spec, str) or not spec:
+        raise GraphcalError(f"{path}: no 'robot' entry naming the nominal model; give one with --nominal NAME")
+    bases = []
+    dataset_path = data.get("dataset_path")
+    if nominal is None and isinstance(dataset_path, str) and dataset_path:
+        bases.append(Path(dataset_path))
+    bases.append(path.parent)
+    try:
+        nominal_model, nominal_spec = resolve_robot(spec, bases)
+    except GraphcalError as exc:
+        raise GraphcalError(f"{path}: nominal robot: {exc}") from None
+    if "model" in data:
+        calibrated = model_from_block(nominal_model, data["model"], f"{path}: 'model'")
+    elif "dh" in data and nominal_model.is_standard_six_axis:
+        dh = np.asarray(data["dh"], dtype=float)
+        if dh.shape != (6, 4) or not np.all(np.isfinite(dh)):
+            raise GraphcalError(f"{path}: 'dh' must be a 6x4 table [a, alpha, d, theta] in m and rad")
+        calibrated = replace(nominal_model, a=tuple(dh[:, 0]), alpha=tuple(dh[:, 1]), d=tuple(dh[:, 2]),
+                             theta=tuple(dh[:, 3]))
+    else:
+        raise GraphcalError(f"{path}: no 'model' block: not a result of graphcal solve --json")
+    calibrated = replace(calibrated, spring_constant=_spring_estimates(data, nominal_model))
+    return CalibratedModel(calibrated=calibrated, nominal=nominal_model, nominal_spec=nominal_spec,
+                           source=str(path), result=data)
+
+
+# ================================================================ robot TOML
+def _summary(cal: CalibratedModel) -> str:
+    r = cal.result
+    parts = [f"result {cal.source}"]
+    if r.get("dataset"):
+        parts.append(f"dataset {r['dataset']}")
+    if isinstance(r.get("n_poses"), int):
+        parts.append(f"{r['n_poses']} poses")
+    if isinstance(r.get("residual_rms"), (int, float)):
+        parts.append(f"residual rms {r['residual_rms'] * 1e6:.1f} um")
+    if "status" in r:
+        parts.append(f"status {r['status']}")
+    return ", ".join(parts)
+
+
+def exported_model(cal: CalibratedModel) -> RobotModel:
+    """The calibrated model with the name, description and source the export writes."""
+    nominal = cal.nominal
+    return replace(
+        cal.calibrated,
+        name=f"{nominal.name}-calibrated",
+        description=f"{nominal.description or nominal.name}, calibrated by graphcal".strip(),
+        source=f"Identified by graphcal ({_summary(cal)}); nominal model {cal.nominal_spec}: {nominal.source}".strip(),
+    )
+
+
+def robot_toml(cal: CalibratedModel) -> str:
+    """Robot TOML text of the calibrated model (full precision; loads back exactly).
+
+    ``load_robot(path)`` of the written file equals :func:`exported_model`
+    field for field. ``nominal_robot`` (the nominal's built-in name or
+    absolute path) and the ``[calibration]`` table (source result, dataset,
+    residual) are extra keys the robot loader ignores.
+    """
+    model = exported_model(cal)
+    data = model.to_dict()
+    joints = data.pop("joint")
+    data["nominal_robot"] = cal.nominal_spec
+    r = cal.result
+    calib: dict[str, Any] = {"result": str(Path(cal.source).resolve())}
+    for key in ("dataset", "dataset_path", "status"):
+        if isinstance(r.get(key), str):
+            calib[key] = r[key]
+    for key in ("n_poses", "residual_rms", "converged"):
+        if isinstance(r.get(key), (int, float, bool)):
+            calib[key] = r[key]
+    data["calibration"] = calib
+    data["joint"] = joints
+    header = (
+        "# Calibrated robot model written by graphcal export (SI: m, rad).\n"
+        f"# Source: {_summary(cal)}.\n"
+        "# Load with robot = \"<this file>\" in experiment.toml or graphcal.load_robot(path).\n"
+    )
+    return header + tomli_w.dumps(data)
+
+
+# ====================================================================== URDF
+def _rot(axis: int, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    m = np.eye(4)
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
+    return m
+
+
+def _trans(axis: int, value: float) -> np.ndarray:
+    m = np.eye(4)
+    m[axis, 3] = value
+    return m
+
+
+def joint_origins(model: RobotModel) -> tuple[list[np.ndarray], np.ndarray]:
+    """Constant joint origins (4, 4) that, chained with ``Rot_z(q_i)``, give the tool frame.
+
+    The chain ``A_1 ... A_n Trans(tool)`` is split at every joint rotation
+    ``Rot_z(q_i)``: everything before it since the previous joint rotation,
+    including ``Rot_z(theta_i)``, is joint i's origin. For standard DH,
+    ``O_1 = Rot_z(theta_1)`` and
+    ``O_i = Trans_z(d_{i-1}) Trans_x(a_{i-1}) Rot_x(alpha_{i-1}) Rot_y(beta_{i-1}) Rot_z(theta_i)``;
+    for modified DH ``O_i = Trans_z(d_{i-1}) Rot_x(alpha_i) Trans_x(a_i) Rot_y(beta_i) Rot_z(theta_i)``
+    (``d_0 = 0``). What follows the last joint rotation, up to the tool
+    point, is the fixed ``ball`` joint.
+
+    Returns
+    -------
+    origins : list of n (4, 4) arrays, m
+        ``O_i`` such that ``forward(model, q) = O_1 Rz(q_1) O_2 Rz(q_2) ... O_n Rz(q_n) T_ball``.
+    ball : (4, 4) array, m
+        ``T_ball``: the constant transform from the last joint frame to the tool frame.
+    """
+    origins: list[np.ndarray] = []
+    current = np.eye(4)
+    for i in range(model.n_joints):
+        for kind, pkind, axis in _OPS[model.convention[i]]:
+            value = getattr(model, pkind)[i]
+            if pkind == "beta" and not model.has_beta[i] and value == 0.0:
+                continue
+            current = current @ (_rot(axis, value) if kind == "rot" else _trans(axis, value))
+            if pkind == "theta":
+                origins.append(current)
+                current = np.eye(4)
+    current = current @ np.vstack([np.column_stack([np.eye(3), model.tool]), [0.0, 0.0, 0.0, 1.0]])
+    return origins, current
+
+
+def rpy_from_matrix(rot: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll, pitch, yaw (rad) of a rotation: ``R = Rot_z(yaw) Rot_y(pitch) Rot_x(roll)``.
+
+    At gimbal lock (``|pitch| = pi/2`` to 1e-12) roll is set to 0 and the
+    whole rotation about z goes into yaw.
+    """
+    r = np.asarray(rot, dtype=float)
+    cp = math.hypot(r[0, 0], r[1, 0])
+    pitch = math.atan2(-r[2, 0], cp)
+    if cp < 1e-12:
+        return 0.0, pitch, math.atan2(-r[0, 1], r[1, 1])
+    return math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])
+
+
+def _numbers(values: Sequence[float]) -> str:
+    return " ".join(repr(float(v) + 0.0) for v in values)
+
+
+def _origin_xml(t: np.ndarray) -> str:
+    return f'<origin xyz="{_numbers(t[:3, 3])}" rpy="{_numbers(rpy_from_matrix(t[:3, :3]))}"/>'
+
+
+def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:
+    """URDF text of ``model``: links ``base_link``, ``link1..linkn``, ``ball``.
+
+    Joint ``joint<i>`` is revolute about its local z with ``<origin>`` from
+    :func:`joint_origins`, limits from the model (rad). Effort and velocity
+    limits are not known to graphcal: they are written as 0 and must be
+    taken from the robot's data sheet before the file drives a simulator.
+    ``ball_joint`` is fixed; the ``ball`` link's frame is graphcal's tool
+    frame (origin at the tool point, axes of the last DH frame). Numbers
+    are written at full precision (m, rad).
+    """
+    origins, ball = joint_origins(model)
+    robot_name = name or model.name
+    lines = ['<?xml version="1.0"?>']
+    lines.append(f"<!-- {model.name}: written by graphcal export; lengths in m, angles in rad. -->")
+    if source:
+        lines.append(f"<!-- Source: {source.replace('--', '- -')} -->")
+    lines.append("<!-- Joint zero is the controller's zero: the DH joint offsets theta_i are in the origins. -->")
+    lines.append("<!-- effort and velocity limits are placeholders (0): take them from the data sheet. -->")
+    lines.append(f"<robot name={quoteattr(robot_name)}>")
+    links = ["base_link"] + [f"link{i + 1}" for i in range(model.n_joints)] + ["ball"]
+    for link in links:
+        lines.append(f'  <link name="{link}"/>')
+    for i, origin in enumerate(origins):
+        lines.append(f'  <joint name="joint{i + 1}" type="revolute">')
+        lines.append(f'    <parent link="{links[i]}"/>')
+        lines.append(f'    <child link="{links[i + 1]}"/>')
+        lines.append(f"    {_origin_xml(origin)}")
+        lines.append('    <axis xyz="0 0 1"/>')
+        lines.append(f'    <limit lower="{repr(model.lower[i])}" upper="{repr(model.upper[i])}" effort="0" velocity="0"/>')
+        lines.append("  </joint>")
+    lines.append('  <joint name="ball_joint" type="fixed">')
+    lines.append(f'    <parent link="{links[-2]}"/>')
+    lines.append('    <child link="ball"/>')
+    lines.append(f"    {_origin_xml(ball)}")
+    lines.append("  </joint>")
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
+
+
+# =========================================================== changes table
+def changes_table(
+    nominal: RobotModel,
+    calibrated: RobotModel,
+    stddev: Mapping[str, float] | None = None,
+    fixed: set[str] | None = None,
+    source: str = "",
+) -> str:
+    """Plain-text table of every parameter: nominal, calibrated, change.
+
+    One line per parameter, joint by joint (``a_i, alpha_i, d_i, theta_i[, beta_i]``),
+    then the tool offset. Values in mm (lengths) or deg (angles) as a
+    controller takes them, 4 and 6 decimals; the change in um or mrad,
+    with the result's std in the same unit, or ``(fixed)``.
+    """
+    stddev = dict(stddev or {})
+    fixed = set(fixed or ())
+    names: list[str] = []
+    for i in range(nominal.n_joints):
+        names += [f"{k}{i + 1}" for k in ("a", "alpha", "d", "theta")]
+        if nominal.has_beta[i] or calibrated.has_beta[i]:
+            names.append(f"beta{i + 1}")
+    names += ["tool_x", "tool_y", "tool_z"]
+    conv = sorted(set(calibrated.convention))
+    formula = {
+        "dh": "A_i = Rot_z(q_i + theta_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i) Rot_y(beta_i)",
+        "mdh": "A_i = Rot_x(alpha_i) Trans_x(a_i) Rot_y(beta_i) Rot_z(q_i + theta_i) Trans_z(d_i)",
+    }
+    lines = [f"# Changes of {calibrated.name} against nominal {nominal.name}, for entering in a robot controller."]
+    if source:
+        lines.append(f"# Source: {source}.")
+    for c in conv:
+        lines.append(f"# {c}: {formula[c]}")
+    lines.append("# Values in mm (lengths) and deg (angles); change = calibrated - nominal in um and mrad.")
+    lines.append(f"{'parameter':<10} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
+    for name in names:
+        angle = is_angle(name)
+        nom = nominal.value(name) if not name.startswith("beta") or nominal.has_beta[int(name[4:]) - 1] else 0.0
+        cal = calibrated.value(name) if not name.startswith("beta") or calibrated.has_beta[int(name[4:]) - 1] else 0.0
+        show, small, unit, small_unit, digits = (
+            (math.degrees, 1e3, "deg", "mrad", 6) if angle else ((lambda v: v * 1e3), 1e6, "mm", "um", 4)
+        )
+        change = (cal - nom) * small
+        if name in fixed:
+            std = "(fixed)"
+        elif name in stddev:
+            std = f"{stddev[name] * small:10.3f}"
+        else:
+            std = ""
+        lines.append(f"{name:<10} {unit:<4} {show(nom):>16.{digits}f} {show(cal):>16.{digits}f} "
+                     f"{change:>+12.3f} {small_unit:<4} {std:>10}")
+    if calibrated.spring_constant is not None and nominal.spring_constant is not None \
+            and calibrated.spring_constant != nominal.spring_constant:
+        lines.append("# Spring constants (rad/(N m), motor side):")
+        for i, (kn, kc) in enumerate(zip(nominal.spring_constant, calibrated.spring_constant)):
+            lines.append(f"{f'spring{i + 1}':<10} {'':<4} {kn:>16.6g} {kc:>16.6g}")
+    return "\n".join(lines) + "\n"
+
+
+# ======================================================================= CLI
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
+    for flag in ("toml", "urdf", "changes"):
+        check_output_dir(getattr(args, flag), f"--{flag}")
+    cal = load_result(args.result, nominal=args.nominal)
+    model = exported_model(cal)
+    table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=_summary(cal))
+    if args.toml is None and args.urdf is None and args.changes is None:
+        print(table, end="")
+        return 0
+    if args.toml is not None:
+        atomic_write(args.toml, robot_toml(cal))
+        print(f"wrote {args.toml}: robot TOML of {model.name} (loads with robot = \"{args.toml}\")")
+    if args.urdf is not None:
+        atomic_write(args.urdf, urdf(model, source=_summary(cal)))
+        print(f"wrote {args.urdf}: URDF, {model.n_joints} revolute joints and a fixed ball joint")
+    if args.changes is not None:
+        atomic_write(args.changes, table)
+        print(f"wrote {args.changes}: changes against nominal {cal.nominal.name}")
+    return 0
+
+
+def add_export_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``export`` on ``subparsers`` (from ``ArgumentParser.add_subparsers()``)."""
+    p = subparsers.add_parser("export", help="write a calibrated model as robot TOML, URDF, or a table of changes")
+    p.add_argument("result", type=Path, metavar="RESULT.json", help="result JSON from graphcal solve --json")
+    p.add_argument("--toml", type=Path, metavar="OUT.toml", help="robot TOML that loads back as robot = \"OUT.toml\"")
+    p.add_argument("--urdf", type=Path, metavar="OUT.urdf", help="URDF with joint origins from the DH table")
+    p.add_argument("--changes", type=Path, metavar="OUT.txt", help="plain-text table of changes against nominal")
+    p.add_argument("--nominal", metavar="NAME", help="nominal robot (built-in name or TOML path) instead of the result's")
+    p.set_defaults(func=cmd_export)
+    return p

@@ -1,0 +1,130 @@
+"""Import socket-calibration recordings (the MUKCa layout) as a graphcal dataset.
+
+The layout: one sub-directory per board placement, each with ``hole_0.csv``
+and ``hole_1.csv``, headerless CSV of joint angles in rad, one row per pose
+with the tool ball seated in that socket; the two sockets of a board are a
+known distance apart. The dataset gets one ``socket`` fixture per placement
+and socket (ids ``2 p`` and ``2 p + 1`` for placement ``p`` in sorted
+order, ``group`` = the placement's name) with its centre guessed from the
+nominal kinematics, and a ``[[fixture_distance]]`` between the two sockets
+of each placement.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import tomli_w
+
+from graphcal.data.dataset import EXPERIMENT, POSES, load_dataset
+from graphcal.errors import DatasetError, where
+from graphcal.io import atomic_directory
+from graphcal.robot.kinematics import tool_positions
+from graphcal.robot.model import load_robot
+
+HOLES = ("hole_0.csv", "hole_1.csv")
+
+
+@dataclass(frozen=True)
+class Placement:
+    """One board placement: its name and the joint readings (n, joints) rad of each socket."""
+
+    name: str
+    holes: tuple[np.ndarray, np.ndarray]
+
+
+def read_joint_csv(path: Path, n_joints: int) -> np.ndarray:
+    """A headerless CSV of joint angles (rad), (n, n_joints); errors name file, row and column."""
+    try:
+        table = pd.read_csv(path, header=None, dtype=str, skip_blank_lines=True, keep_default_na=False)
+    except pd.errors.EmptyDataError:
+        raise DatasetError(f"{path}: empty file; expected rows of {n_joints} joint angles in rad") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise DatasetError(f"{path}: not a CSV of joint angles: {str(exc).splitlines()[0]}") from None
+    if table.shape[1] != n_joints:
+        raise DatasetError(f"{path}: has {table.shape[1]} columns; the robot has {n_joints} joints")
+    values = table.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        # headerless: data row r+1 is file line r+1, so report it as 'line'
+        raise DatasetError(f"{path}: line {r + 1}, column {c + 1}: '{table.iat[r, c]}' is not a finite number")
+    return values
+
+
+def read_placements(root: Path, n_joints: int) -> list[Placement]:
+    """Every sub-directory of ``root`` holding both hole files, in sorted order."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: not a directory of board placements")
+    out = []
+    for sub in sorted(p for p in root.iterdir() if p.is_dir()):
+        files = [sub / h for h in HOLES]
+        present = [f.is_file() for f in files]
+        if not any(present):
+            continue
+        if not all(present):
+            missing = [f.name for f, ok in zip(files, present) if not ok]
+            raise DatasetError(f"{sub}: has {', '.join(f.name for f, ok in zip(files, present) if ok)} "
+                               f"but not {', '.join(missing)}")
+        out.append(Placement(sub.name, tuple(read_joint_csv(f, n_joints) for f in files)))  # type: ignore[arg-type]
+    if not out:
+        raise DatasetError(f"{root}: no sub-directory holds {HOLES[0]} and {HOLES[1]}")
+    return out
+
+
+def import_sockets(
+    root: Path | str,
+    outdir: Path | str,
+    robot: str = "panda",
+    distance: float = 0.05,
+    distance_sigma: float = 1e-5,
+    noise: float = 1e-4,
+    overwrite: bool = False,
+) -> Path:
+    """Write a socket dataset in the contract from a MUKCa-style directory.
+
+    ``distance`` (m) separates the two sockets of a board, known to
+    ``distance_sigma`` (m); ``noise`` (rad) is the per-joint encoder noise
+    written to ``[joints] noise_sigma``.
+    """
+    if not distance > 0 or not distance_sigma > 0 or not noise > 0:
+        raise DatasetError("--distance, --distance-sigma and --noise must be positive")
+    model = load_robot(robot)
+    if robot.endswith(".toml") or "/" in robot:  # a path: absolute, so the dataset finds it from OUTDIR
+        robot = str(Path(robot).resolve())
+    placements = read_placements(Path(root), model.n_joints)
+    fixtures, distances, rows = [], [], []
+    for p, placement in enumerate(placements):
+        for h, q in enumerate(placement.holes):
+            fid = 2 * p + h
+            centre = tool_positions(model, q).mean(axis=0)
+            fixtures.append({"id": fid, "centre": centre.tolist(), "kind": "socket", "group": placement.name})
+            for qk in q:
+                rows.append([*map(float, qk), fid, placement.name, h])
+        distances.append({"between": [2 * p, 2 * p + 1], "distance": distance, "sigma": distance_sigma})
+    experiment = {
+        "robot": robot,
+        "joints": {"noise_sigma": noise},
+        "fixture": fixtures,
+        "fixture_distance": distances,
+    }
+    header = [f"q{i + 1}" for i in range(model.n_joints)] + ["fixture", "placement", "hole"]
+    lines = [",".join(header)] + [",".join(repr(v) if isinstance(v, float) else str(v) for v in r) for r in rows]
+    source = {"imported_from": str(Path(root).resolve()), "placements": [p.name for p in placements],
+              "poses": {p.name: [int(h.shape[0]) for h in p.holes] for p in placements}}
+    with atomic_directory(outdir, overwrite=overwrite) as tmp:
+        (tmp / EXPERIMENT).write_text(
+            f"# Imported by graphcal import-sockets from {Path(root).resolve()}\n" + tomli_w.dumps(experiment)
+        )
+        (tmp / POSES).write_text("\n".join(lines) + "\n")
+        (tmp / "import.json").write_text(json.dumps(source, indent=2) + "\n")
+        load_dataset(tmp)  # validate (joint limits, ...) before the dataset appears under its name
+    return Path(outdir)
+
+
+__all__ = ["Placement", "import_sockets", "read_joint_csv", "read_placements", "where"]

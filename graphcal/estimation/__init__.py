@@ -1,0 +1,1 @@
+"""Estimation: solve options, noise models, the factor graph, Levenberg-Marquardt, results, identifiability, scale."""

@@ -1,0 +1,211 @@
+"""Text, Markdown and HTML reports of a :class:`~graphcal.result.CalibrationResult`.
+
+The text report follows lmfit's ``fit_report``: a statistics block, one
+line per parameter (``estimate +/- std``, or ``(fixed)``), then the
+correlations above a threshold sorted by size. Deviations from nominal are
+shown like thesis Table 5.2: lengths in um, angles in mrad, always labelled.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from graphcal.robot.model import DH_KINDS, is_angle
+from graphcal.estimation.result import OUTLIER_THRESHOLD
+
+if TYPE_CHECKING:  # pragma: no cover
+    from graphcal.estimation.result import CalibrationResult
+
+
+def _is_robot_angle(result: "CalibrationResult", name: str) -> bool:
+    return name in result.nominal.parameter_names and is_angle(name)
+
+
+def deviation_text(value: float, angle: bool, width: int = 10) -> str:
+    """A deviation in um (lengths, m in) or mrad (angles, rad in), with its unit."""
+    if not math.isfinite(value):
+        return f"{'n/a':>{width}}"
+    return f"{value * 1e3:>{width}.3f} mrad" if angle else f"{value * 1e6:>{width}.2f} um"
+
+
+def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
+    counts = {fid: int(np.sum(result.fixture_id == fid)) for fid in result.layout.fixture_ids}
+    per_fix = ", ".join(f"fixture {fid}: {c}" for fid, c in counts.items())
+    n_free = len(result.layout.free)
+    n_fix = 3 * len(result.layout.fixture_ids)
+    rod = "rod length" if result.layout.rod_free else "no rod length"
+    sig = result.sigmas
+    basis = result.descriptions.get("covariance_basis", f"reduced chi-square {result.reduced_chi2:.4g}")
+    scale = (
+        f"scaled by the {basis}" if result.covariance_scaled
+        else f"not scaled ({basis}" + (", at most 1" if result.options.covariance_scale == "auto" else ", scaling off") + ")"
+    )
+    rows = [
+        ("status", f"{result.status}: {result.message}"),
+        ("dataset", f"{result.dataset_name} (robot {result.robot_spec})"),
+        ("poses", f"{result.n_poses} ({per_fix})"),
+        ("variables", f"{len(result.names)}: {n_free} robot parameters, "
+                      + (f"{len(result.layout.compliance)} spring constants, " if result.layout.compliance else "")
+                      + f"{n_fix} fixture coordinates, {rod}"),
+        ("iterations", f"{result.iterations} (gtsam.LevenbergMarquardtOptimizer)"),
+        ("initial error", f"{result.initial_error:.6g} (GTSAM graph error: half the sum of the robust losses)"),
+        ("final error", f"{result.final_error:.6g}"),
+        ("chi-square", f"{result.chi2:.6g} (sum of squared whitened residuals, not robust)"),
+        ("degrees of freedom", f"{result.dof}"),
+        ("reduced chi-square", f"{result.reduced_chi2:.6g}"),
+        ("residual rms", f"{result.residual_rms * 1e6:.2f} um (max {np.max(np.abs(result.residuals)) * 1e6:.2f} um)"),
+        ("final step", f"{result.final_step:.3g} std (remaining Gauss-Newton step)"),
+        ("noise model", f"{result.descriptions.get('noise', '')}; per-pose sigma "
+                        f"{sig.min() * 1e6:.2f} .. {sig.max() * 1e6:.2f} um, median {np.median(sig) * 1e6:.2f} um"),
+        ("covariance", f"gtsam.Marginals at the solution, {scale}"),
+        ("fixed parameters", f"{result.descriptions.get('fixed', '')}: {', '.join(result.layout.fixed) or 'none'}"),
+        ("rod length", result.descriptions.get("rod", "")),
+        ("scale fixed by", result.descriptions.get("scale", "")),
+        ("priors", result.descriptions.get("priors", "none")),
+        ("robust", result.descriptions.get("robust", "")),
+        ("outliers", f"{len(result.outliers)} pose(s) beyond {OUTLIER_THRESHOLD:g} sigma (listed below)"),
+        ("excluded rows", f"{len(result.excluded_rows)}: {result.descriptions.get('excluded', 'none')}"),
+    ]
+    for name, info in result.spring_constants().items():
+        prior = f"prior +/- {info['prior_sigma']:.3g}" if info["prior_sigma"] else "no prior"
+        rows.append((f"compliance {name}", f"{info['estimate']:.5g} +/- {info['stddev']:.3g} rad/(N m) ({prior}); "
+                     f"{'seen' if info['seen_by_data'] else 'NOT seen'} by the data"))
+    if result.rank is not None:
+        cond = result.rank.condition_number
+        rows.append(("identifiability", f"rank {result.rank.rank} of {result.rank.n_params}, "
+                     f"scaled condition number {cond:.4g}"
+                     + (f"; {result.rank.describe()}" if not result.rank.full_rank else "")))
+    return rows
+
+
+def _parameter_lines(result: "CalibrationResult") -> list[tuple[str, str, str, str]]:
+    """(name, estimate, deviation +/- std, init) for every row of the table."""
+    out = []
+    for name, row in result.table.iterrows():
+        angle = _is_robot_angle(result, str(name))
+        unit = row["unit"]
+        est = f"{row['estimate']:.9g} {unit}"
+        if row["fixed"]:
+            out.append((str(name), est, "(fixed)", ""))
+            continue
+        if unit == "rad/(N m)":  # spring constants: no um/mrad scaling
+            dev, std = f"{row['deviation']:+.4g} {unit}", f"{row['stddev']:.3g} {unit}"
+            out.append((str(name), est, f"{dev} +/- {std}", f"(init = {row['nominal']:.6g} {unit})"))
+            continue
+        dev = deviation_text(row["deviation"], angle).strip()
+        std = deviation_text(row["stddev"], angle).strip()
+        init = "guess" if str(name).startswith("fixture") else "init"
+        out.append((str(name), est, f"{dev} +/- {std}", f"({init} = {row['nominal']:.9g} {unit})"))
+    return out
+
+
+def correlation_pairs(result: "CalibrationResult", min_correl: float) -> list[tuple[str, str, float]]:
+    corr = result.correlation.to_numpy()
+    names = result.names
+    pairs = []
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            c = corr[i, j]
+            if math.isfinite(c) and abs(c) >= min_correl:
+                pairs.append((names[i], names[j], float(c)))
+    return sorted(pairs, key=lambda p: -abs(p[2]))
+
+
+def deviation_table(result: "CalibrationResult") -> list[list[str]]:
+    """Thesis Table 5.2's layout: per link a_i, alpha_i, d_i, theta_i; lr, x, y, z on link 1.
+
+    Lengths in um, angles in mrad, ``f`` for fixed parameters; x, y, z are
+    the fixture's move from its guess (fixture 0 when there are several).
+    """
+    table = result.table
+    header = ["Link", "a_i [um]", "alpha_i [mrad]", "d_i [um]", "theta_i [mrad]", "lr [um]", "x [um]", "y [um]", "z [um]"]
+    rows = [header]
+    fid = result.layout.fixture_ids[0]
+    for i in range(result.nominal.n_joints):
+        cells = [str(i + 1)]
+        for kind in DH_KINDS:
+            row = table.loc[f"{kind}{i + 1}"]
+            scale = 1e3 if kind in ("alpha", "theta") else 1e6
+            cells.append("f" if row["fixed"] else f"{row['deviation'] * scale:.2f}")
+        if i == 0:
+            rod = table.loc["rod_length"]
+            cells.append("f" if rod["fixed"] else f"{rod['deviation'] * 1e6:.2f}")
+            for axis in "xyz":
+                cells.append(f"{table.loc[f'fixture{fid}_{axis}']['deviation'] * 1e6:.2f}")
+        else:
+            cells.extend([""] * 4)
+        rows.append(cells)
+    return rows
+
+
+def _text_table(rows: list[list[str]], indent: str = "    ") -> list[str]:
+    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
+    return [indent + "  ".join(cell.rjust(w) for cell, w in zip(r, widths)).rstrip() for r in rows]
+
+
+def calibration_report(result: "CalibrationResult", fmt: str = "text", min_correl: float = 0.5) -> str:
+    """The fit report as plain text or Markdown."""
+    if fmt not in ("text", "markdown"):
+        raise ValueError(f"fmt must be 'text' or 'markdown', got {fmt!r}")
+    stats = statistics_rows(result)
+    params = _parameter_lines(result)
+    corrs = correlation_pairs(result, min_correl)
+    dev = deviation_table(result)
+    if fmt == "markdown":
+        lines = [f"# graphcal calibration: {result.dataset_name}", "", "## Statistics", "",
+                 "| item | value |", "| --- | --- |"]
+        lines += [f"| {k} | {v} |" for k, v in stats]
+        lines += ["", "## Parameters", "", "deviation = estimate - nominal; lengths in um, angles in mrad", "",
+                  "| name | estimate | deviation +/- std | initial |", "| --- | --- | --- | --- |"]
+        lines += [f"| {n} | {e} | {d} | {i.strip('()')} |" for n, e, d, i in params]
+        lines += ["", "## Deviations in the layout of thesis Table 5.2", "",
+                  "| " + " | ".join(dev[0]) + " |", "|" + " --- |" * len(dev[0])]
+        lines += ["| " + " | ".join(r) + " |" for r in dev[1:]]
+        lines += ["", f"## Correlations (|C| >= {min_correl})", ""]
+        lines += [f"- C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["none"]
+        lines += ["", f"## Outliers (|residual| > {OUTLIER_THRESHOLD:g} sigma)", ""]
+        lines += ["- " + line.strip() for line in _outlier_lines(result)] or ["none"]
+        return "\n".join(lines) + "\n"
+    width = max(len(k) for k, _ in stats)
+    lines = ["[[Calibration]]"]
+    lines += [f"    {k:<{width}} = {v}" for k, v in stats]
+    lines += ["[[Parameters]] (deviation = estimate - nominal; lengths in um, angles in mrad)"]
+    nw = max(len(p[0]) for p in params)
+    ew = max(len(p[1]) for p in params)
+    dw = max(len(p[2]) for p in params)
+    lines += [f"    {n + ':':<{nw + 1}} {e:>{ew}}  {d:<{dw}}  {i}".rstrip() for n, e, d, i in params]
+    lines += ["[[Deviations]] (thesis Table 5.2 layout; f = fixed; x, y, z = fixture move from its guess)"]
+    lines += _text_table(dev)
+    lines += [f"[[Correlations]] (unreported correlations are < {min_correl:.3f})"]
+    lines += [f"    C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["    none"]
+    lines += [f"[[Outliers]] (|residual| > {OUTLIER_THRESHOLD:g} sigma; row = poses.csv data row)"]
+    lines += _outlier_lines(result) or ["    none"]
+    return "\n".join(lines) + "\n"
+
+
+def _outlier_lines(result: "CalibrationResult") -> list[str]:
+    return [
+        f"    row {int(r.row):>6}  fixture {int(r.fixture)}  residual {r.residual * 1e6:>10.2f} um  "
+        f"({r.z:+.1f} sigma)"
+        for r in result.outliers.itertuples()
+    ]
+
+
+def calibration_html_table(result: "CalibrationResult") -> str:
+    """A compact HTML summary for notebooks (``_repr_html_``)."""
+    rows = "".join(
+        f"<tr><td>{html.escape(n)}</td><td>{html.escape(e)}</td><td>{html.escape(d)}</td>"
+        f"<td>{html.escape(i)}</td></tr>"
+        for n, e, d, i in _parameter_lines(result)
+    )
+    stats = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in statistics_rows(result))
+    return (
+        f"<h4>graphcal calibration: {html.escape(result.dataset_name)}</h4>"
+        f"<table>{stats}</table>"
+        "<table><tr><th>name</th><th>estimate</th><th>deviation +/- std (um, mrad)</th><th>initial</th></tr>"
+        f"{rows}</table>"
+    )

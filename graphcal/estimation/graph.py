@@ -1,0 +1,730 @@
+"""Dataset + model + options -> GTSAM factor graph and initial values.
+
+This module owns the GTSAM keys and the name <-> key mapping:
+
+- ``p0``: one Vector variable holding every *free* robot parameter, in the
+  order of :attr:`Layout.free` (named ``a1``, ``theta3``, ...);
+- ``f<id>``: one Point3 per fixture (``fixture<id>_x/_y/_z``), m;
+- ``l0``: the rod length (``rod_length``), a 1-vector, m, when estimated.
+
+Fixed parameters are not variables at all: they are constants of the
+factors, held exactly at their nominal values (no prior, so nothing can
+pull them, and they cannot bias the free ones). The measured rod length
+enters as a prior with its ``rod_length_sigma``, or as a constant when no
+sigma is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Mapping, Sequence
+
+import gtsam
+import numpy as np
+
+from factors.distance import component_prior_factor, distance_factor, distance_residual
+from factors.point import PointBatch
+from factors.sphere import SphereBatch
+
+from graphcal.data.dataset import Dataset
+from graphcal.errors import GraphcalError, SolveError
+from graphcal.robot.kinematics import jacobians
+from graphcal.robot.model import RobotModel, default_fixed, is_angle
+
+THETA_KEY = gtsam.symbol("p", 0)
+ROD_KEY = gtsam.symbol("l", 0)
+#: Smallest per-pose residual std (m) a noise model may have.
+MIN_SIGMA = 1e-9
+ROBUST_KINDS = ("huber", "cauchy", "none")
+
+
+def robust_weights(z: np.ndarray, kind: str, k: float) -> np.ndarray:
+    """IRLS weights of whitened residuals ``z`` for GTSAM's Huber and Cauchy M-estimators."""
+    a = np.abs(z)
+    if kind == "huber":
+        return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+    if kind == "cauchy":
+        return 1.0 / (1.0 + (z / k) ** 2)
+    return np.ones_like(z)
+
+
+def pose_noise(sigma: float | np.ndarray, kind: str, k: float) -> gtsam.noiseModel.Base:
+    """One pose's noise model, optionally robust (threshold k sigma).
+
+    ``sigma`` is a residual std (m) for a sphere pose, or a 3x3 covariance
+    (m^2) for a socket pose (the robust loss then acts on the Mahalanobis norm).
+    """
+    if np.ndim(sigma) == 2:
+        # smart=False: GTSAM's "smart" constructor treats off-diagonals below an absolute
+        # tolerance as zero, which is wrong for covariances of (tens of um)^2
+        base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(sigma), False)
+    else:
+        base = gtsam.noiseModel.Isotropic.Sigma(1, float(sigma))
+    if kind == "huber":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
+    if kind == "cauchy":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), base)
+    return base
+
+
+@dataclass(frozen=True)
+class ExtraRow:
+    """A factor other than the sphere factors, mirrored for the numpy Jacobian.
+
+    kind ``"rod"`` (prior on the rod), ``"distance"`` (between fixtures
+    ``a`` and ``b``) or ``"parameter"`` (prior on free parameter ``name``).
+    """
+
+    kind: str
+    value: float
+    sigma: float
+    name: str = ""
+    a: int = 0
+    b: int = 0
+
+
+def fixture_key(fixture_id: int) -> int:
+    """GTSAM key of fixture ``fixture_id``'s centre."""
+    return gtsam.symbol("f", fixture_id)
+
+
+def fixture_names(fixture_id: int) -> tuple[str, str, str]:
+    """``fixture<id>_x``, ``_y``, ``_z``."""
+    return tuple(f"fixture{fixture_id}_{a}" for a in "xyz")  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """How to set up and solve the identification.
+
+    fixed : the whole fixed set, overriding the dataset's ``[identification]``
+        and the default (None: use those).
+    fix, free : names added to / removed from the fixed set.
+    noise : ``"propagated"`` (joint noise through the joint Jacobian, the
+        default) or ``"isotropic"`` (every pose ``isotropic_sigma`` m).
+    covariance_scale : ``"auto"`` scales the covariance by the reduced
+        chi-square when it exceeds 1, ``"always"``, or ``"never"``.
+    rank_tolerance : relative singular value (of the column-scaled,
+        whitened Jacobian) below which a direction counts as unobservable.
+    rod : ``"auto"`` follows the dataset (prior with ``rod_length_sigma``,
+        fixed when known without sigma, estimated when unknown); ``"free"``
+        estimates it with no prior; ``"fixed"`` holds it at the dataset's value.
+    robust : ``"huber"`` (default), ``"cauchy"`` or ``"none"``: the M-estimator
+        wrapped around each pose's noise model, with its threshold at
+        ``robust_threshold`` per-pose sigmas.
+    priors : extra ``(name, value, sigma)`` priors on robot parameters
+        (m or rad), added to the dataset's ``[[parameter_prior]]``; a
+        parameter with a prior is estimated.
+    exclude_rows : poses.csv rows left out of the fit (reported as excluded).
+    noise_scale : multiply every pose's noise std by this; None (default)
+        estimates it from the data when the robust scale of the whitened
+        residuals exceeds 1.5 (and the loss is robust), 1.0 never scales.
+    socket_sigma : seating error of the ball in a socket (m, per axis, isotropic),
+        added to the propagated joint noise of every socket pose:
+        ``Sigma = J_q Sigma_q J_q^T + socket_sigma^2 I``. A socket is not a
+        perfect point: the ball's play in it and how it is pressed in move the
+        centre by a tenth of a millimetre whatever the joints read. The default
+        0.15 mm is the level of the MUKCa Panda data: with it the inlier
+        reduced chi-square of one solve on all nine placements is 1.17 (0.1 mm:
+        1.77, 0.2 mm: 0.80). Not used for sphere poses or with ``noise="isotropic"``.
+    compliance : spring constants to estimate with the geometry, named
+        ``spring1..springn`` (rad/(N m), motor side; beyond the thesis). Needs
+        ``[dynamics]`` and torques; a ``spring_constant_sigma`` becomes their prior.
+    """
+
+    fixed: tuple[str, ...] | None = None
+    fix: tuple[str, ...] = ()
+    free: tuple[str, ...] = ()
+    noise: str = "propagated"
+    isotropic_sigma: float | None = None
+    max_iterations: int = 100
+    relative_tolerance: float = 1e-12
+    covariance_scale: str = "auto"
+    rank_tolerance: float = 1e-8
+    rod: str = "auto"
+    robust: str = "huber"
+    robust_threshold: float = 3.0
+    priors: tuple[tuple[str, float, float], ...] = ()
+    exclude_rows: tuple[int, ...] = ()
+    compliance: tuple[str, ...] = ()
+    noise_scale: float | None = None
+    socket_sigma: float = 1.5e-4
+
+    def __post_init__(self) -> None:
+        if not self.socket_sigma >= 0:
+            raise SolveError("socket_sigma (the socket seating error, m) must be zero or positive")
+        if self.noise_scale is not None and not self.noise_scale > 0:
+            raise SolveError("noise_scale must be positive")
+        if self.robust not in ROBUST_KINDS:
+            raise SolveError(f"robust must be one of {', '.join(ROBUST_KINDS)}, got '{self.robust}'")
+        if not self.robust_threshold > 0:
+            raise SolveError("the robust threshold (in per-pose sigmas) must be positive")
+        if self.rod not in ("auto", "free", "fixed"):
+            raise SolveError(f"rod must be auto, free or fixed, got '{self.rod}'")
+        if self.noise not in ("propagated", "isotropic"):
+            raise SolveError(f"noise must be 'propagated' or 'isotropic', got '{self.noise}'")
+        if self.noise == "isotropic" and not (self.isotropic_sigma and self.isotropic_sigma > 0):
+            raise SolveError("--isotropic-noise needs a positive residual std SIGMA in m (isotropic_sigma)")
+        if self.covariance_scale not in ("auto", "always", "never"):
+            raise SolveError(f"covariance_scale must be auto, always or never, got '{self.covariance_scale}'")
+        if self.max_iterations < 1:
+            raise SolveError("max_iterations must be at least 1")
+
+
+def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:
+    """The options a result was solved with, resolved (the actual fixed set), as JSON data."""
+    return {
+        "fixed": list(fixed),
+        "noise": options.noise,
+        "isotropic_sigma": options.isotropic_sigma,
+        "max_iterations": options.max_iterations,
+        "relative_tolerance": options.relative_tolerance,
+        "covariance_scale": options.covariance_scale,
+        "rank_tolerance": options.rank_tolerance,
+        "rod": options.rod,
+        "robust": options.robust,
+        "robust_threshold": options.robust_threshold,
+        "priors": [list(p) for p in options.priors],
+        "exclude_rows": list(options.exclude_rows),
+        "compliance": list(options.compliance),
+        "noise_scale": options.noise_scale,
+        "socket_sigma": options.socket_sigma,
+    }
+
+
+def options_from_json(data: Mapping) -> SolveOptions:
+    """Inverse of :func:`options_to_json`: re-solving with these reproduces the result."""
+    return SolveOptions(
+        fixed=tuple(data["fixed"]),
+        noise=data.get("noise", "propagated"),
+        isotropic_sigma=data.get("isotropic_sigma"),
+        max_iterations=int(data.get("max_iterations", 100)),
+        relative_tolerance=float(data.get("relative_tolerance", 1e-12)),
+        covariance_scale=data.get("covariance_scale", "auto"),
+        rank_tolerance=float(data.get("rank_tolerance", 1e-8)),
+        rod=data.get("rod", "auto"),
+        robust=data.get("robust", "huber"),
+        robust_threshold=float(data.get("robust_threshold", 3.0)),
+        priors=tuple((str(n), float(v), float(sd)) for n, v, sd in data.get("priors", [])),
+        exclude_rows=tuple(int(r) for r in data.get("exclude_rows", [])),
+        compliance=tuple(data.get("compliance", [])),
+        noise_scale=data.get("noise_scale"),
+        socket_sigma=float(data.get("socket_sigma", 0.0)),
+    )
+
+
+def spring_name(joint_index0: int) -> str:
+    """``spring<i>``: the name of joint i's spring constant (rad/(N m), motor side)."""
+    return f"spring{joint_index0 + 1}"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which quantities are variables, and their names in covariance order.
+
+    ``free`` are the free geometric parameters and ``compliance`` the
+    estimated spring constants; together (:attr:`theta_names`) they form the
+    Vector variable ``p0``.
+    """
+
+    free: tuple[str, ...]
+    fixed: tuple[str, ...]
+    fixture_ids: tuple[int, ...]
+    rod_free: bool
+    compliance: tuple[str, ...] = ()
+
+    @property
+    def theta_names(self) -> tuple[str, ...]:
+        return self.free + self.compliance
+
+    @property
+    def estimated_names(self) -> tuple[str, ...]:
+        """Free parameters, spring constants, fixture coordinates, then ``rod_length`` when estimated."""
+        names = list(self.theta_names)
+        for fid in self.fixture_ids:
+            names.extend(fixture_names(fid))
+        if self.rod_free:
+            names.append("rod_length")
+        return tuple(names)
+
+    def blocks(self) -> list[tuple[int, tuple[str, ...]]]:
+        """(key, names) of every variable, in :attr:`estimated_names` order."""
+        out: list[tuple[int, tuple[str, ...]]] = []
+        if self.theta_names:
+            out.append((THETA_KEY, self.theta_names))
+        out.extend((fixture_key(fid), fixture_names(fid)) for fid in self.fixture_ids)
+        if self.rod_free:
+            out.append((ROD_KEY, ("rod_length",)))
+        return out
+
+
+def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) -> tuple[str, ...]:
+    """The fixed set: override, else ``[identification]``, else default; then +fix -free."""
+    for what, names in (("fix", options.fix), ("free", options.free), ("fixed", options.fixed or ())):
+        try:
+            model.check_names(names)
+        except GraphcalError as exc:
+            raise SolveError(f"--{what}: {exc}") from None
+    if options.fixed is not None:
+        base = options.fixed
+    elif dataset.fixed is not None:
+        base = dataset.fixed
+    else:
+        base = default_fixed(model)
+    prior_names = {p[0] for p in all_priors(dataset, options)}
+    for name in prior_names:
+        if name in options.fix or (options.fixed is not None and name in options.fixed):
+            raise SolveError(f"parameter '{name}' has a prior but is held fixed; free it or drop the prior")
+    fixed = [
+        n for n in model.parameter_names
+        if (n in base or n in options.fix) and n not in options.free and n not in prior_names
+    ]
+    return tuple(fixed)
+
+
+def _compliance_joints(model: RobotModel, dataset: Dataset, options: SolveOptions) -> list[int]:
+    """0-based joints whose spring constants are estimated (``options.compliance``)."""
+    if not options.compliance:
+        return []
+    if dataset.dynamics is None or dataset.torques is None:
+        raise SolveError(
+            f"{dataset.path}: estimating spring constants needs a [dynamics] block and torque columns tau1..tau{model.n_joints}"
+        )
+    valid = [spring_name(j) for j in range(model.n_joints)]
+    for name in options.compliance:
+        if name not in valid:
+            raise SolveError(f"--compliance: unknown spring constant '{name}' (use {', '.join(valid)})")
+    return [j for j in range(model.n_joints) if spring_name(j) in options.compliance]
+
+
+def all_priors(dataset: Dataset, options: SolveOptions) -> list[tuple[str, float, float]]:
+    """``(name, value, sigma)`` of every parameter prior: the dataset's, then the options'."""
+    return [(p.name, p.value, p.sigma) for p in dataset.priors] + list(options.priors)
+
+
+def scale_fixed_by(model: RobotModel, dataset: Dataset, layout: "Layout", priors, has_sphere: bool = True) -> list[str]:
+    """What fixes the global scale (thesis 3.4); empty when nothing does.
+
+    The sphere constraint is homogeneous in every length (links, fixture
+    centres, rod), so some length must be known: the rod, a fixture
+    distance, a prior on a non-zero length, or a fixed non-zero length
+    other than ``d1`` (which the fixture's height absorbs).
+    """
+    reasons = []
+    if has_sphere and (not layout.rod_free or (dataset.rod_length_known and dataset.rod_length_sigma is not None)):
+        reasons.append("the rod length")
+    if dataset.fixture_distances:
+        reasons.append("fixture distance(s)")
+    for name, value, _ in priors:
+        if not is_angle(name) and abs(value) > 0:
+            reasons.append(f"the prior on {name}")
+    for name in layout.fixed:
+        if name != "d1" and not is_angle(name) and abs(model.value(name)) > 1e-9:
+            reasons.append(f"fixed {name}")
+    return reasons
+
+
+@dataclass(eq=False)
+class Problem:
+    """A built identification problem: the graph, its initial values, and what they mean."""
+
+    dataset: Dataset
+    model: RobotModel
+    options: SolveOptions
+    layout: Layout
+    graph: gtsam.NonlinearFactorGraph
+    initial: gtsam.Values
+    batch: SphereBatch | None
+    sigmas: np.ndarray
+    extra_rows: tuple[ExtraRow, ...] = ()
+    excluded_rows: tuple[int, ...] = ()
+    descriptions: dict[str, str] = field(default_factory=dict)
+    point_batch: PointBatch | None = None
+    sphere_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    socket_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    socket_whiten: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    rod_value: float = 0.0
+
+    @property
+    def n_poses(self) -> int:
+        return self.dataset.n_poses
+
+    @property
+    def n_pose_rows(self) -> int:
+        """Rows of the pose factors: 1 per sphere pose, 3 per socket pose."""
+        return int(self.sphere_index.size + 3 * self.socket_index.size)
+
+    def pose_residuals(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray]:
+        """Per pose, in dataset order: residual (m) and whitened size z.
+
+        Sphere poses: the signed radial residual and residual / sigma. Socket
+        poses: the distance of the ball from the socket centre and its
+        Mahalanobis norm under the 3x3 covariance.
+        """
+        residual = np.zeros(self.n_poses)
+        z = np.zeros(self.n_poses)
+        if self.batch is not None:
+            r = self.batch.rows(values).residual
+            residual[self.sphere_index] = r
+            z[self.sphere_index] = r / self.sigmas[self.sphere_index]
+        if self.point_batch is not None:
+            r3 = self.point_batch.rows(values).residual
+            residual[self.socket_index] = np.linalg.norm(r3, axis=1)
+            z[self.socket_index] = np.linalg.norm(np.einsum("nij,nj->ni", self.socket_whiten, r3), axis=1)
+        return residual, z
+
+    def model_at(self, values: gtsam.Values) -> RobotModel:
+        """The robot model with the free parameters taken from ``values``."""
+        if not self.layout.free:
+            return self.model
+        theta = values.atVector(THETA_KEY)
+        return self.model.with_parameters(dict(zip(self.layout.free, theta.tolist())))
+
+    def springs_at(self, values: gtsam.Values) -> dict[str, float]:
+        """Estimated spring constants (rad/(N m)) at ``values``, by name."""
+        if not self.layout.compliance:
+            return {}
+        theta = values.atVector(THETA_KEY)
+        nf = len(self.layout.free)
+        return dict(zip(self.layout.compliance, theta[nf:].tolist()))
+
+    def fixtures_at(self, values: gtsam.Values) -> dict[int, np.ndarray]:
+        """Fixture centres (m) at ``values``."""
+        return {fid: np.array(values.atPoint3(fixture_key(fid))) for fid in self.layout.fixture_ids}
+
+    def rod_at(self, values: gtsam.Values) -> float:
+        """Rod length (m) at ``values``."""
+        return float(values.atVector(ROD_KEY)[0]) if self.layout.rod_free else self.rod_value
+
+    def vector_at(self, values: gtsam.Values) -> np.ndarray:
+        """All estimated quantities as one vector in :attr:`Layout.estimated_names` order."""
+        parts = [np.asarray(values.atVector(key)) for key, _ in self.layout.blocks()]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened Jacobian and residual; rows: sphere poses, socket poses (3 each), then the
+        other factors; columns: estimated names.
+
+        Built with numpy from the same batch evaluations the factors use. With
+        ``robust`` the pose rows carry the square root of the M-estimator's
+        IRLS weight at ``values`` (on the Mahalanobis norm for socket poses),
+        as GTSAM's linearisation does.
+        """
+        names = self.layout.estimated_names
+        col = {n: i for i, n in enumerate(names)}
+        ns, npt = self.sphere_index.size, self.socket_index.size
+        m = len(self.extra_rows)
+        n_rows = ns + 3 * npt
+        jac = np.zeros((n_rows + m, len(names)))
+        res = np.zeros(n_rows + m)
+        ntheta = len(self.layout.theta_names)
+        o = self.options
+        if self.batch is not None:
+            rows = self.batch.rows(values)
+            w = 1.0 / self.sigmas[self.sphere_index]
+            if robust:
+                w = w * np.sqrt(robust_weights(rows.residual * w, o.robust, o.robust_threshold))
+            jac[:ns, :ntheta] = rows.d_theta * w[:, None]
+            fids = self.dataset.fixture_id[self.sphere_index]
+            for fid in set(fids.tolist()):
+                sel = fids == fid
+                c0 = col[fixture_names(fid)[0]]
+                jac[:ns, c0 : c0 + 3][sel] = rows.d_centre[sel] * w[sel, None]
+            if self.layout.rod_free:
+                jac[:ns, col["rod_length"]] = rows.d_radius * w
+            res[:ns] = rows.residual * w
+        if self.point_batch is not None:
+            rows3 = self.point_batch.rows(values)
+            wm = self.socket_whiten  # (n, 3, 3)
+            r3 = np.einsum("nij,nj->ni", wm, rows3.residual)
+            if robust:
+                wt = np.sqrt(robust_weights(np.linalg.norm(r3, axis=1), o.robust, o.robust_threshold))
+                wm = wm * wt[:, None, None]
+                r3 = r3 * wt[:, None]
+            block = slice(ns, n_rows)
+            jac[block, :ntheta] = np.einsum("nij,njp->nip", wm, rows3.d_theta).reshape(3 * npt, ntheta)
+            fids = self.dataset.fixture_id[self.socket_index]
+            for fid in set(fids.tolist()):
+                sel = np.repeat(fids == fid, 3)
+                c0 = col[fixture_names(fid)[0]]
+                jac[block, c0 : c0 + 3][sel] = (-wm).reshape(3 * npt, 3)[sel]
+            res[block] = r3.reshape(-1)
+        theta = values.atVector(THETA_KEY) if self.layout.theta_names else np.zeros(0)
+        for i, row in enumerate(self.extra_rows, start=n_rows):
+            if row.kind == "rod":
+                jac[i, col["rod_length"]] = 1.0 / row.sigma
+                res[i] = (self.rod_at(values) - row.value) / row.sigma
+            elif row.kind == "parameter":
+                jac[i, col[row.name]] = 1.0 / row.sigma
+                res[i] = (theta[col[row.name]] - row.value) / row.sigma
+            else:
+                r, u = distance_residual(values.atPoint3(fixture_key(row.a)), values.atPoint3(fixture_key(row.b)),
+                                         row.value)
+                ca, cb = col[fixture_names(row.a)[0]], col[fixture_names(row.b)[0]]
+                jac[i, ca : ca + 3] = u / row.sigma
+                jac[i, cb : cb + 3] = -u / row.sigma
+                res[i] = r / row.sigma
+        return jac, res
+
+
+def joint_variances(dataset: Dataset, estimated_springs: Sequence[int] = ()) -> np.ndarray:
+    """Per-pose joint variance (N, n) rad^2: encoder noise, plus the stiffness correction's own
+    variance when the dataset has ``[dynamics]`` (without the spring-constant part for the
+    joints in ``estimated_springs``, whose uncertainty is then a variable's)."""
+    var_q = np.broadcast_to(dataset.joint_noise**2, dataset.q.shape)
+    if dataset.dynamics is not None and dataset.torques is not None:
+        dyn = dataset.dynamics
+        if estimated_springs:
+            sk = np.array(dyn.spring_constant_sigma)
+            sk[list(estimated_springs)] = 0.0
+            dyn = replace(dyn, spring_constant_sigma=tuple(sk))
+        var_q = var_q + dyn.correction_variance(dataset.torques)
+    return np.asarray(var_q)
+
+
+def sphere_sigmas(
+    dataset: Dataset,
+    model: RobotModel,
+    centres: Mapping[int, np.ndarray],
+    options: SolveOptions,
+    var_q: np.ndarray,
+    index: np.ndarray,
+) -> np.ndarray:
+    """Residual std (m) of the sphere poses ``index``: joint noise through the joint Jacobian.
+
+    ``sigma_k^2 = u_k^T J_q Sigma_q J_q^T u_k`` with ``Sigma_q`` diagonal
+    (:func:`joint_variances`), evaluated at the initial model and fixture guess.
+    """
+    if options.noise == "isotropic":
+        return np.full(index.size, float(options.isotropic_sigma) * (options.noise_scale or 1.0))
+    jac = jacobians(model, dataset.q[index], ())
+    c = np.array([centres[int(f)] for f in dataset.fixture_id[index]])
+    diff = jac.position - c
+    u = diff / np.linalg.norm(diff, axis=1)[:, None]
+    ujq = np.einsum("ni,nij->nj", u, jac.joints)  # (N, n) dr/dq
+    return np.maximum(np.sqrt(np.sum(ujq**2 * var_q[index], axis=1)), MIN_SIGMA)
+
+
+def socket_covariances(
+    dataset: Dataset, model: RobotModel, options: SolveOptions, var_q: np.ndarray, index: np.ndarray
+) -> np.ndarray:
+    """Ball-position covariance (m^2) of the socket poses ``index``, (n, 3, 3).
+
+    ``J_q Sigma_q J_q^T + socket_sigma^2 I`` (``var_q`` and the seating term
+    both carry ``options.noise_scale``).
+    """
+    if options.noise == "isotropic":
+        sigma = float(options.isotropic_sigma) * (options.noise_scale or 1.0)
+        return np.broadcast_to(np.eye(3) * sigma**2, (index.size, 3, 3)).copy()
+    jq = jacobians(model, dataset.q[index], ()).joints
+    cov = np.einsum("nij,nj,nkj->nik", jq, var_q[index], jq)
+    seat = options.socket_sigma * (options.noise_scale or 1.0)
+    return cov + np.eye(3) * (seat**2 + MIN_SIGMA**2)
+
+
+def build_problem(
+    dataset: Dataset,
+    options: SolveOptions = SolveOptions(),
+    model: RobotModel | None = None,
+    centres: Mapping[int, Sequence[float]] | None = None,
+    rod_length: float | None = None,
+    check_scale: bool = True,
+) -> Problem:
+    """Build the factor graph of ``dataset``: one factor per pose, plus priors.
+
+    Poses on ``sphere`` fixtures get a sphere factor (1 row), poses on
+    ``socket`` fixtures a point factor (3 rows). ``model`` is the starting
+    model (default the dataset's nominal robot); its fixed parameters are
+    the constants of the factors. ``centres`` (fixture id -> m) and
+    ``rod_length`` (m) override the starting fixture guesses and rod length;
+    priors stay on the dataset's measured values. ``check_scale`` False skips
+    the refusal of scale-free problems (for identifiability studies, which
+    want to see the scale direction).
+    """
+    model = dataset.robot if model is None else model
+    excluded: tuple[int, ...] = ()
+    if options.exclude_rows:
+        unknown = sorted(set(options.exclude_rows) - set(dataset.rows.tolist()))
+        if unknown:
+            raise SolveError(f"{dataset.path}: cannot exclude row(s) {unknown}: poses.csv has no such row")
+        keep = ~np.isin(dataset.rows, options.exclude_rows)
+        excluded = tuple(int(r) for r in dataset.rows[~keep])
+        dataset = dataset.subset(keep)
+    kinds = {f.id: f.kind for f in dataset.fixtures}
+    on_socket = np.array([kinds[int(f)] == "socket" for f in dataset.fixture_id], dtype=bool)
+    sphere_index, socket_index = np.flatnonzero(~on_socket), np.flatnonzero(on_socket)
+    fixed = resolve_fixed(model, dataset, options)
+    free = tuple(n for n in model.parameter_names if n not in fixed)
+    springs = _compliance_joints(model, dataset, options)
+    has_sphere = sphere_index.size > 0
+    rod_sigma = dataset.rod_length_sigma if dataset.rod_length_known and options.rod == "auto" and has_sphere else None
+    if not has_sphere:
+        rod_free = False
+    elif options.rod == "auto":
+        rod_free = (not dataset.rod_length_known) or rod_sigma is not None
+    else:
+        rod_free = options.rod == "free"
+    rod0 = dataset.rod_length if rod_length is None else float(rod_length)
+    layout = Layout(free=free, fixed=fixed, fixture_ids=dataset.fixture_ids, rod_free=rod_free,
+                    compliance=tuple(spring_name(j) for j in springs))
+    priors = all_priors(dataset, options)
+    if check_scale and not scale_fixed_by(model, dataset, layout, priors, has_sphere):
+        raise SolveError(
+            f"{dataset.path}: nothing fixes the scale: "
+            + ("the rod length is unknown and " if has_sphere else "")
+            + "the constraints are unchanged when every length grows together (thesis 3.4); fix it one of "
+            "three ways: (1) measure the rod (rod_length_known = true, with rod_length_sigma), "
+            "(2) measure the distance between two fixture positions ([[fixture_distance]]), or "
+            "(3) give a known link length ([[parameter_prior]] name = \"a2\", value, sigma; or --prior a2=VALUE:SIGMA)"
+        )
+
+    theta0 = np.concatenate([model.parameter_vector(free),
+                             np.asarray(dataset.dynamics.spring_constant)[springs] if springs else []])
+    theta_key = THETA_KEY if layout.theta_names else None
+    centre_keys = {fid: fixture_key(fid) for fid in dataset.fixture_ids}
+    batch = point_batch = None
+    if has_sphere:
+        batch = SphereBatch(
+            point_model=_point_model(model, dataset, free, springs, sphere_index),
+            theta_key=theta_key, theta_value=theta0,
+            centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "sphere"},
+            fixture_of_pose=dataset.fixture_id[sphere_index],
+            radius_key=ROD_KEY if rod_free else None, radius_value=rod0,
+        )
+    if socket_index.size:
+        point_batch = PointBatch(
+            point_model=_point_model(model, dataset, free, springs, socket_index),
+            theta_key=theta_key, theta_value=theta0,
+            centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "socket"},
+            fixture_of_pose=dataset.fixture_id[socket_index],
+        )
+    initial = gtsam.Values()
+    if layout.theta_names:
+        initial.insert(THETA_KEY, theta0)
+    start = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
+    if centres is not None:
+        start.update({fid: np.asarray(c, dtype=float) for fid, c in centres.items()})
+    for fid, c in start.items():
+        initial.insert(fixture_key(fid), c)
+    if rod_free:
+        initial.insert(ROD_KEY, np.array([rod0]))
+
+    var_q = joint_variances(dataset, springs) * (options.noise_scale or 1.0) ** 2
+    sigmas = np.zeros(dataset.n_poses)
+    graph = gtsam.NonlinearFactorGraph()
+    k = options.robust_threshold
+    if batch is not None:
+        sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
+        for factor in batch.factors([pose_noise(s, options.robust, k) for s in sigmas[sphere_index]]):
+            graph.add(factor)
+    socket_whiten = np.zeros((0, 3, 3))
+    if point_batch is not None:
+        covs = socket_covariances(dataset, model, options, var_q, socket_index)
+        socket_whiten = np.linalg.inv(np.linalg.cholesky(covs))
+        sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
+        noises = [pose_noise(c, options.robust, k) for c in covs]
+        for factor in point_batch.factors(noises):
+            graph.add(factor)
+    extra: list[ExtraRow] = []
+    if rod_sigma is not None:
+        graph.add(
+            gtsam.PriorFactorVector(ROD_KEY, np.array([dataset.rod_length]), gtsam.noiseModel.Isotropic.Sigma(1, rod_sigma))
+        )
+        extra.append(ExtraRow("rod", dataset.rod_length, rod_sigma))
+    for fd in dataset.fixture_distances:
+        a, b = fd.between
+        graph.add(distance_factor(fixture_key(a), fixture_key(b), fd.distance, gtsam.noiseModel.Isotropic.Sigma(1, fd.sigma)))
+        extra.append(ExtraRow("distance", fd.distance, fd.sigma, a=a, b=b))
+    if springs:
+        sk = dataset.dynamics.spring_constant_sigma
+        priors = priors + [(spring_name(j), dataset.dynamics.spring_constant[j], sk[j]) for j in springs if sk[j] > 0]
+    theta_names = layout.theta_names
+    for name, value, sigma in priors:
+        graph.add(component_prior_factor(THETA_KEY, theta_names.index(name), len(theta_names), value,
+                                         gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
+        extra.append(ExtraRow("parameter", value, sigma, name=name))
+
+    descriptions = {
+        "robust": (
+            "none (plain least squares)" if options.robust == "none"
+            else f"{options.robust.capitalize()} M-estimator, threshold {k:g} per-pose sigma"
+        ),
+        "scale": ", ".join(scale_fixed_by(model, dataset, layout, all_priors(dataset, options), has_sphere)) or "nothing",
+        "priors": "; ".join(f"{n} = {v:.9g} +/- {s:.3g}" for n, v, s in priors) or "none",
+        "excluded": ", ".join(map(str, excluded)) or "none",
+        "fixed": "constants of the factors (not graph variables), held exactly at nominal; no prior",
+        "noise": (
+            f"isotropic, {options.isotropic_sigma:.3g} m per pose (user's choice)"
+            if options.noise == "isotropic"
+            else "per pose, joint noise propagated through the joint Jacobian"
+            + (" incl. stiffness-correction variance" if dataset.dynamics is not None else "")
+            + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * 1e6:.0f} um seating error per axis"
+               if point_batch is not None else "")
+            + (f"; scaled by {options.noise_scale:.4g} from the data (robust scale of the whitened residuals)"
+               if options.noise_scale not in (None, 1.0) else "")
+        ),
+        "rod": (
+            "no sphere fixtures (socket poses only)"
+            if not has_sphere
+            else f"prior {dataset.rod_length:.6f} m +/- {rod_sigma * 1e6:.1f} um (measured)"
+            if rod_sigma is not None
+            else "estimated, no prior"
+            + (" (rod_length_known = false)" if not dataset.rod_length_known else " (user's choice)")
+            if rod_free
+            else f"held fixed at {rod0:.6f} m"
+            + (" (known, no sigma given)" if options.rod == "auto" else " (user's choice)")
+        ),
+    }
+    return Problem(
+        dataset=dataset,
+        model=model,
+        options=options,
+        layout=layout,
+        graph=graph,
+        initial=initial,
+        batch=batch,
+        sigmas=sigmas,
+        extra_rows=tuple(extra),
+        excluded_rows=excluded,
+        descriptions=descriptions,
+        point_batch=point_batch,
+        sphere_index=sphere_index,
+        socket_index=socket_index,
+        socket_whiten=socket_whiten,
+        rod_value=rod0,
+    )
+
+
+def _point_model(model: RobotModel, dataset: Dataset, free: tuple[str, ...], springs: list[int], index: np.ndarray):
+    """The vectorised point model of the poses ``index``: theta -> (points, dpoints/dtheta)."""
+    q = np.asarray(dataset.q)[index]
+    nf = len(free)
+    if springs:
+        dyn = dataset.dynamics
+        k0 = np.asarray(dyn.spring_constant, dtype=float)
+        tau_over_g = np.asarray(dataset.torques)[index] / np.asarray(dyn.gear_ratio)
+        q_meas = np.asarray(dataset.q_measured)[index]
+
+    def point_model(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = model.with_parameters(dict(zip(free, theta[:nf].tolist()))) if free else model
+        if not springs:
+            jac = jacobians(m, q, free)
+            return jac.position, jac.parameters
+        k = k0.copy()
+        k[springs] = theta[nf:]
+        jac = jacobians(m, q_meas - tau_over_g * k, free)  # eq. 5.1 with the current k
+        dk = jac.joints[:, :, springs] * -tau_over_g[:, None, springs]
+        return jac.position, np.concatenate([jac.parameters, dk], axis=2)
+
+    return point_model
+
+
+def values_from_vector(problem: Problem, x: Sequence[float]) -> gtsam.Values:
+    """gtsam.Values from a vector in :attr:`Layout.estimated_names` order."""
+    x = np.asarray(x, dtype=float)
+    values = gtsam.Values()
+    i = 0
+    for key, names in problem.layout.blocks():
+        values.insert(key, x[i : i + len(names)].copy())
+        i += len(names)
+    return values

@@ -1,0 +1,437 @@
+"""Identifiability of the calibration parameters (thesis 3.5).
+
+Works on the whitened identification Jacobian (rows: poses and priors,
+columns: named parameters). Columns are scaled to unit norm so that metres
+and radians compare; the numerical rank is the number of singular values
+above ``tolerance`` times the largest. Directions in the null space tie
+parameters together: each *group* is a set of parameters that move
+together without changing any residual (for example ``d1`` and
+``fixture0_z``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: A null-space component below this (unit null vectors, scaled columns) does not tie a parameter.
+GROUP_THRESHOLD = 1e-3
+
+
+@dataclass(frozen=True)
+class RankAnalysis:
+    """Rank, conditioning and null space of a column-scaled Jacobian.
+
+    singular_values are those of the column-scaled matrix, descending;
+    ``condition_number`` is their ratio (inf when rank-deficient);
+    ``zero_columns`` are parameters that do not affect any residual;
+    ``groups`` are sets of parameters tied by the null space, each with
+    the null direction ``directions[i]`` (dict name -> coefficient, in
+    column-scaled units, largest entry 1).
+    """
+
+    names: tuple[str, ...]
+    singular_values: np.ndarray
+    rank: int
+    tolerance: float
+    condition_number: float
+    zero_columns: tuple[str, ...]
+    groups: tuple[tuple[str, ...], ...]
+    directions: tuple[dict[str, float], ...]
+
+    @property
+    def n_params(self) -> int:
+        return len(self.names)
+
+    @property
+    def full_rank(self) -> bool:
+        return self.rank == self.n_params
+
+    @property
+    def non_identifiable(self) -> tuple[str, ...]:
+        """Every parameter in a zero column or a null-space group, in column order."""
+        tied = set(self.zero_columns).union(*self.groups) if self.groups else set(self.zero_columns)
+        return tuple(n for n in self.names if n in tied)
+
+    def describe(self) -> str:
+        """One line: ``alpha6 (zero column); d1 ~ fixture0_z; ...``."""
+        parts = [f"{n} (zero column)" for n in self.zero_columns]
+        for direction in self.directions:
+            items = sorted(direction.items(), key=lambda kv: -abs(kv[1]))
+            head, rest = items[0][0], [n for n, _ in items[1:]]
+            parts.append(f"{head} ~ {', '.join(rest)}" if rest else f"{head} (unobservable)")
+        return "; ".join(parts)
+
+
+def analyse_rank(jacobian: np.ndarray, names: tuple[str, ...] | list[str], tolerance: float = 1e-8) -> RankAnalysis:
+    """Numerical rank and null-space groups of a Jacobian (rows x len(names))."""
+    names = tuple(names)
+    jac = np.asarray(jacobian, dtype=float)
+    norms = np.linalg.norm(jac, axis=0)
+    top = norms.max() if norms.size else 0.0
+    zero = norms <= 1e-12 * max(top, 1e-300)
+    keep = np.flatnonzero(~zero)
+    scaled = jac[:, keep] / norms[keep]
+    if keep.size:
+        _, s, vt = np.linalg.svd(scaled, full_matrices=False)
+    else:
+        s, vt = np.zeros(0), np.zeros((0, 0))
+    rank = int(np.sum(s > tolerance * s[0])) if s.size else 0
+    kept_names = [names[i] for i in keep]
+    groups, directions = _null_groups(vt[rank:], kept_names)
+    cond = float(s[0] / s[-1]) if s.size and rank == keep.size and rank == len(names) else float("inf")
+    return RankAnalysis(
+        names=names,
+        singular_values=s,
+        rank=rank,
+        tolerance=tolerance,
+        condition_number=cond,
+        zero_columns=tuple(names[i] for i in np.flatnonzero(zero)),
+        groups=groups,
+        directions=directions,
+    )
+
+
+def _null_groups(null_rows: np.ndarray, names: list[str]) -> tuple[tuple[tuple[str, ...], ...], tuple[dict[str, float], ...]]:
+    """Connected groups of parameters tied by the null space, and one direction per group."""
+    if null_rows.size == 0:
+        return (), ()
+    proj = null_rows.T @ null_rows  # projector onto the null space, in parameter coordinates
+    involved = np.flatnonzero(np.diag(proj) > GROUP_THRESHOLD)
+    # connected components of "share a null direction"
+    parent = {i: i for i in involved}
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a in involved:
+        for b in involved:
+            if a < b and abs(proj[a, b]) > GROUP_THRESHOLD:
+                parent[find(a)] = find(b)
+    comps: dict[int, list[int]] = {}
+    for i in involved:
+        comps.setdefault(find(i), []).append(int(i))
+    groups, directions = [], []
+    for members in sorted(comps.values(), key=lambda m: m[0]):
+        sub = proj[np.ix_(members, members)]
+        w, v = np.linalg.eigh(sub)
+        vec = v[:, -1]
+        vec = vec / vec[np.argmax(np.abs(vec))]
+        groups.append(tuple(names[i] for i in members))
+        directions.append({names[i]: float(c) for i, c in zip(members, vec) if abs(c) > 1e-6})
+    return tuple(groups), tuple(directions)
+
+
+# ---------------------------------------------------------------------------
+# Full identifiability analysis of a dataset (thesis 3.5, Table 3.1)
+# ---------------------------------------------------------------------------
+
+#: Physical thresholds above which a parameter's std makes it non-identifiable.
+DEFAULT_THRESHOLD_LENGTH = 1e-3  # m
+DEFAULT_THRESHOLD_ANGLE = 1e-3  # rad
+#: Scaled condition number verdicts (Nahvi and Hollerbach's practice).
+GOOD_CONDITION = 100.0
+UNUSABLE_CONDITION = 600.0
+
+
+@dataclass(frozen=True)
+class Observability:
+    """Observability indices of a pose set from the singular values of the
+    column-scaled, whitened identification Jacobian (``n_rows`` rows).
+
+    O1 (Borm and Menq) = (s_1 ... s_m)^(1/m) / sqrt(n_rows);
+    O2 = s_m / s_1 (inverse condition number);
+    O3 = s_m (minimum singular value);
+    O4 (noise amplification, Nahvi and Hollerbach) = s_m^2 / s_1.
+    """
+
+    o1: float
+    o2: float
+    o3: float
+    o4: float
+    condition_number: float
+    n_rows: int
+    n_params: int
+
+    @property
+    def verdict(self) -> str:
+        c = self.condition_number
+        if c < GOOD_CONDITION:
+            return f"good (scaled condition number {c:.4g} < {GOOD_CONDITION:g})"
+        if c > UNUSABLE_CONDITION:
+            return f"unusable (scaled condition number {c:.4g} > {UNUSABLE_CONDITION:g})"
+        return f"marginal (scaled condition number {c:.4g} between {GOOD_CONDITION:g} and {UNUSABLE_CONDITION:g})"
+
+    def to_json(self) -> dict[str, float | str | int]:
+        return {"O1": self.o1, "O2": self.o2, "O3": self.o3, "O4": self.o4,
+                "condition_number": self.condition_number, "verdict": self.verdict,
+                "n_rows": self.n_rows, "n_params": self.n_params}
+
+
+def observability(singular_values: np.ndarray, n_rows: int) -> Observability:
+    """The indices O1..O4 and the condition number from singular values (any order)."""
+    s = np.sort(np.asarray(singular_values, dtype=float))[::-1]
+    m = s.size
+    if m == 0 or s[-1] <= 0:
+        return Observability(0.0, 0.0, 0.0, 0.0, float("inf"), n_rows, m)
+    o1 = float(np.exp(np.mean(np.log(s))) / np.sqrt(n_rows))
+    return Observability(o1, float(s[-1] / s[0]), float(s[-1]), float(s[-1] ** 2 / s[0]),
+                         float(s[0] / s[-1]), n_rows, m)
+
+
+def _unit(name: str) -> str:
+    """``"angle"`` for robot angles (alpha, theta, beta), else ``"length"``."""
+    from graphcal.robot.model import _NAME_RE
+
+    match = _NAME_RE.match(name)
+    return "angle" if match and match.group(1) in ("alpha", "theta", "beta") else "length"
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """What a dataset can identify, at one point (nominal or a solution).
+
+    All decisions are made on the whitened Jacobian with unit-norm columns
+    (so metres and radians compare); ``tolerance`` is the relative singular
+    value (SVD), relative |R_ii| (pivoted QR) and relative residual norm
+    (greedy selection) below which a direction counts as unobservable.
+    Standard deviations are in SI units (m, rad) under the dataset's noise:
+    ``conditional_std`` is each parameter's std with every other one known
+    (1/sqrt of its information), ``marginal_std`` its std when all
+    identifiable parameters are estimated together.
+    """
+
+    names: tuple[str, ...]
+    at: str
+    tolerance: float
+    threshold_length: float
+    threshold_angle: float
+    rank_svd: int
+    rank_qr: int
+    singular_values: np.ndarray
+    qr_diagonal: np.ndarray
+    qr_order: tuple[str, ...]
+    rank: RankAnalysis
+    non_identifiable: tuple[str, ...]
+    reasons: dict[str, str]
+    conditional_std: dict[str, float]
+    marginal_std: dict[str, float]
+    suggested_fixed: tuple[str, ...]
+    observability: Observability
+    n_rows: int
+    n_joints: int = 0
+    dependencies: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    @property
+    def n_params(self) -> int:
+        return len(self.names)
+
+    @property
+    def identifiable(self) -> tuple[str, ...]:
+        return tuple(n for n in self.names if n not in self.non_identifiable)
+
+    @property
+    def full_rank(self) -> bool:
+        return self.rank_svd == self.n_params
+
+    def mark(self, name: str) -> str:
+        """Thesis Table 3.1 marks: '0' zero Jacobian, 'n' non-identifiable, '-' identifiable, 'f' not analysed."""
+        if name not in self.names:
+            return "f"
+        if name in self.rank.zero_columns:
+            return "0"
+        return "n" if name in self.non_identifiable else "-"
+
+    def table_3_1(self, n_joints: int, fixture_id: int = 0) -> list[list[str]]:
+        """Thesis Table 3.1's layout: per link a_i alpha_i d_i theta_i; lr x y z on link 1."""
+        rows = [["Link", "a_i", "alpha_i", "d_i", "theta_i", "lr", "x", "y", "z"]]
+        for i in range(n_joints):
+            cells = [str(i + 1)] + [self.mark(f"{k}{i + 1}") for k in ("a", "alpha", "d", "theta")]
+            if i == 0:
+                cells += [self.mark("rod_length")] + [self.mark(f"fixture{fixture_id}_{a}") for a in "xyz"]
+            else:
+                cells += [""] * 4
+            rows.append(cells)
+        return rows
+
+    def summary(self) -> str:
+        """A text report: ranks, non-identifiable parameters with reasons, groups, indices."""
+        lines = [
+            f"[[Identifiability]] at the {self.at}, {self.n_params} parameters, {self.n_rows} rows",
+            f"    rank (SVD)           = {self.rank_svd} of {self.n_params} (relative tolerance {self.tolerance:g})",
+            f"    rank (pivoted QR)    = {self.rank_qr} of {self.n_params} (Khalil and Gautier; |R_ii| relative tolerance {self.tolerance:g})",
+            f"    full rank            = {'yes' if self.full_rank else 'no'}",
+            f"    non-identifiable     = {len(self.non_identifiable)}: {', '.join(self.non_identifiable) or 'none'}",
+        ]
+        for name in self.non_identifiable:
+            lines.append(f"        {name}: {self.reasons[name]}")
+        for name, direction in self.dependencies.items():
+            ties = " ".join(f"{c:+.3g} {n}" for n, c in direction.items() if n != name)
+            lines.append(f"    group {name:<14} = {name} ~ {', '.join(n for n in direction if n != name) or '-'}"
+                         f"   (direction +1 {name} {ties})")
+        lines.append(f"    suggested fixed set  = {', '.join(self.suggested_fixed) or 'none'}")
+        o = self.observability
+        lines.append(f"    observability        = O1 {o.o1:.4g}, O2 {o.o2:.4g}, O3 {o.o3:.4g}, O4 {o.o4:.4g} "
+                     f"(identifiable set, unit-norm columns)")
+        lines.append(f"    verdict              = {o.verdict}")
+        lines.append("[[Table 3.1]] (-: identifiable, n: non-identifiable, 0: zero Jacobian, f: not analysed)")
+        fid = next((int(n[7:-2]) for n in self.names if n.startswith("fixture")), 0)
+        table = self.table_3_1(self.n_joints, fid)
+        widths = [max(len(r[c]) for r in table) for c in range(len(table[0]))]
+        lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths)).rstrip() for r in table]
+        return "\n".join(lines) + "\n"
+
+    def to_json(self) -> dict:
+        def num(v: float) -> float | None:
+            return float(v) if np.isfinite(v) else None
+
+        return {
+            "at": self.at,
+            "rank": self.rank_svd,
+            "rank_qr": self.rank_qr,
+            "n_params": self.n_params,
+            "tolerance": self.tolerance,
+            "names": list(self.names),
+            "non_identifiable": list(self.non_identifiable),
+            "reasons": dict(self.reasons),
+            "zero_columns": list(self.rank.zero_columns),
+            "groups": [list(d) for d in self.dependencies.values()],
+            "dependencies": {k: dict(v) for k, v in self.dependencies.items()},
+            "null_space_components": [list(g) for g in self.rank.groups],
+            "condition_number": num(self.singular_values[0] / self.singular_values[-1])
+            if self.singular_values.size and self.singular_values[-1] > 0 else None,
+            "identifiable_condition_number": num(self.observability.condition_number),
+            "observability": self.observability.to_json(),
+            "suggested_fixed": list(self.suggested_fixed),
+            "conditional_std": {k: num(v) for k, v in self.conditional_std.items()},
+            "marginal_std": {k: num(v) for k, v in self.marginal_std.items()},
+            "thresholds": {"length_m": self.threshold_length, "angle_rad": self.threshold_angle},
+        }
+
+
+def keep_priority(names: tuple[str, ...], preferred_fixed: tuple[str, ...]) -> list[str]:
+    """Order in which parameters are admitted to the identifiable set.
+
+    Fixture coordinates first (the thesis keeps them and fixes d1, theta1),
+    then robot parameters in model order, then the preferred fixed set
+    (thesis choices) in its own order, the rod length last (the scale).
+    """
+    preferred = [n for n in preferred_fixed if n in names]
+    fixtures = [n for n in names if n.startswith("fixture")]
+    rest = [n for n in names if n not in preferred and n not in fixtures and n != "rod_length"]
+    tail = ["rod_length"] if "rod_length" in names and "rod_length" not in preferred else []
+    return fixtures + rest + preferred + tail
+
+
+def analyse(
+    jacobian: np.ndarray,
+    names: tuple[str, ...],
+    *,
+    at: str = "nominal",
+    tolerance: float = 1e-8,
+    threshold_length: float = DEFAULT_THRESHOLD_LENGTH,
+    threshold_angle: float = DEFAULT_THRESHOLD_ANGLE,
+    preferred_fixed: tuple[str, ...] = (),
+    n_joints: int = 0,
+) -> Identifiability:
+    """Identifiability of ``names`` from a whitened Jacobian (rows x len(names)).
+
+    1. SVD and pivoted QR ranks of the column-scaled Jacobian;
+    2. greedy selection of an independent set in :func:`keep_priority`
+       order: a parameter whose scaled column lies (to ``tolerance``) in the
+       span of those already admitted is dependent (or a zero column);
+    3. marginal std of the admitted set; an admitted parameter whose std
+       exceeds the physical threshold is non-identifiable too.
+    """
+    from scipy.linalg import qr
+
+    names = tuple(names)
+    jac = np.asarray(jacobian, dtype=float)
+    rank = analyse_rank(jac, names, tolerance)
+    norms = np.linalg.norm(jac, axis=0)
+    scaled = jac / np.where(norms > 0, norms, 1.0)
+    s = np.linalg.svd(scaled, compute_uv=False)
+    rank_svd = int(np.sum(s > tolerance * s[0])) if s.size else 0
+    _, r, piv = qr(scaled, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(r))
+    rank_qr = int(np.sum(diag > tolerance * diag[0])) if diag.size else 0
+
+    with np.errstate(divide="ignore"):
+        conditional = dict(zip(names, 1.0 / norms))
+    index = {n: i for i, n in enumerate(names)}
+    reasons: dict[str, str] = {}
+    admitted: list[str] = []
+    basis = np.zeros((jac.shape[0], 0))
+    dependencies: dict[str, dict[str, float]] = {}
+    for name in keep_priority(names, preferred_fixed):
+        i = index[name]
+        if name in rank.zero_columns:
+            reasons[name] = "zero Jacobian column: it moves no residual"
+            continue
+        col = scaled[:, i]
+        resid = col - basis @ (basis.T @ col)
+        resid = resid - basis @ (basis.T @ resid)
+        rel = float(np.linalg.norm(resid))
+        limit = threshold_angle if _unit(name) == "angle" else threshold_length
+        std_given = 1.0 / (norms[i] * rel) if rel > 0 else float("inf")
+        if rel < tolerance or std_given > limit:
+            coef = np.linalg.lstsq(scaled[:, [index[a] for a in admitted]], col, rcond=None)[0] if admitted else []
+            # ties are meaningful when the column lies (nearly) in the span of the admitted ones
+            ties = {a: -float(c) for a, c in zip(admitted, coef) if abs(c) > GROUP_THRESHOLD} if rel < 0.1 else {}
+            dependencies[name] = {name: 1.0, **ties}
+            tied = ", ".join(ties) or ("no strong tie: its column is small" if rel >= 0.1 else "nothing admitted")
+            if rel < tolerance:
+                reasons[name] = f"linearly dependent (relative residual {rel:.1e}): {name} ~ {tied}"
+            else:
+                unit, scale = ("mrad", 1e3) if _unit(name) == "angle" else ("mm", 1e3)
+                reasons[name] = (f"weakly identifiable: std {std_given * scale:.3g} {unit} given the others "
+                                 f"exceeds {limit * scale:g} {unit} (relative residual {rel:.1e}): {name} ~ {tied}")
+            continue
+        basis = np.column_stack([basis, resid / rel])
+        admitted.append(name)
+
+    def marginal(selected: list[str]) -> dict[str, float]:
+        if not selected:
+            return {}
+        idx = [index[n] for n in selected]
+        cov = np.linalg.pinv(jac[:, idx].T @ jac[:, idx])
+        return dict(zip(selected, np.sqrt(np.clip(np.diag(cov), 0, None))))
+
+    std = marginal(admitted)
+    for name in admitted:
+        limit = threshold_angle if _unit(name) == "angle" else threshold_length
+        if std[name] > limit:
+            unit, scale = ("mrad", 1e3) if _unit(name) == "angle" else ("mm", 1e3)
+            reasons[name] = f"std {std[name] * scale:.3g} {unit} exceeds {limit * scale:g} {unit}"
+    good = [n for n in admitted if n not in reasons]
+    std = marginal(good)
+    marginal_std = {n: std.get(n, float("inf")) for n in names}
+    non_identifiable = tuple(n for n in names if n in reasons)
+    idx = [index[n] for n in good]
+    sv = np.linalg.svd(scaled[:, idx], compute_uv=False) if idx else np.zeros(0)
+    return Identifiability(
+        names=names,
+        at=at,
+        tolerance=tolerance,
+        threshold_length=threshold_length,
+        threshold_angle=threshold_angle,
+        rank_svd=rank_svd,
+        rank_qr=rank_qr,
+        singular_values=s,
+        qr_diagonal=diag / diag[0] if diag.size else diag,
+        qr_order=tuple(names[i] for i in piv),
+        rank=rank,
+        non_identifiable=non_identifiable,
+        reasons=reasons,
+        conditional_std=conditional,
+        marginal_std=marginal_std,
+        suggested_fixed=tuple(n for n in non_identifiable if n in keep_priority(names, preferred_fixed)),
+        observability=observability(sv, jac.shape[0]),
+        n_rows=int(jac.shape[0]),
+        n_joints=n_joints,
+        dependencies=dependencies,
+    )

@@ -1,0 +1,301 @@
+"""The result of an identification: :class:`CalibrationResult` and its JSON contract."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from graphcal.estimation.graph import Layout, SolveOptions, fixture_names, options_to_json
+from graphcal.estimation.identifiability import RankAnalysis
+from graphcal.io import atomic_write, json_number
+from graphcal.robot.model import RobotModel, is_angle
+
+#: A pose whose whitened residual exceeds this many sigma is listed as an outlier.
+OUTLIER_THRESHOLD = 3.0
+#: A free parameter whose std exceeds this is reported non-identifiable (m, rad).
+NON_IDENTIFIABLE_STD = {"length": 1e-3, "angle": 1e-3}
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationResult:
+    """Everything an identification produced. SI units (m, rad).
+
+    ``names`` (``layout.estimated_names``) orders ``estimates``, ``initial``
+    and ``covariance``: free robot parameters, fixture coordinates, then the
+    rod length when it was estimated. ``residuals`` and ``sigmas`` (m) are
+    per pose, in dataset order, with ``rows`` their poses.csv rows.
+    ``final_error`` and ``initial_error`` are GTSAM's graph error (half the sum of the
+    robust losses); ``chi2`` is the plain sum of squared whitened residuals.
+    """
+
+    dataset_name: str
+    dataset_path: str
+    robot_spec: str
+    nominal: RobotModel
+    identified: RobotModel
+    layout: Layout
+    options: SolveOptions
+    estimates: np.ndarray
+    initial: np.ndarray
+    covariance: np.ndarray
+    covariance_scale: float
+    fixture_guess: Mapping[int, tuple[float, float, float]]
+    rod_length: float
+    rod_length_nominal: float
+    residuals: np.ndarray
+    sigmas: np.ndarray
+    rows: np.ndarray
+    fixture_id: np.ndarray
+    status: str
+    message: str
+    iterations: int
+    initial_error: float
+    final_error: float
+    chi2: float
+    dof: int
+    final_step: float
+    rank: RankAnalysis | None
+    descriptions: Mapping[str, str] = field(default_factory=dict)
+    excluded_rows: tuple[int, ...] = ()
+    reduced_chi2_inliers: float = float("nan")
+    pose_z: np.ndarray | None = None
+    spring_nominal: Mapping[str, float] = field(default_factory=dict)
+    spring_prior_sigma: Mapping[str, float] = field(default_factory=dict)
+    dataset_fingerprint: str = ""
+
+    # -------------------------------------------------------------- basics
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.layout.estimated_names
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "converged"
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.residuals.size)
+
+    @property
+    def reduced_chi2(self) -> float:
+        return self.chi2 / self.dof if self.dof > 0 else float("nan")
+
+    @property
+    def covariance_scaled(self) -> bool:
+        return self.covariance_scale != 1.0
+
+    @property
+    def stddev(self) -> np.ndarray:
+        """Marginal std of every estimated quantity, in :attr:`names` order."""
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    @property
+    def correlation(self) -> pd.DataFrame:
+        """Correlation matrix of the estimated quantities, labelled by name."""
+        std = self.stddev
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = self.covariance / np.outer(std, std)
+        return pd.DataFrame(corr, index=self.names, columns=self.names)
+
+    @property
+    def residual_rms(self) -> float:
+        """RMS of the per-pose residuals (radial for sphere poses, distance for socket poses), m."""
+        return float(np.sqrt(np.mean(self.residuals**2)))
+
+    @property
+    def whitened_residuals(self) -> np.ndarray:
+        """Residuals in units of their std: r / sigma for sphere poses, the Mahalanobis
+        norm for socket poses (dimensionless)."""
+        return self.residuals / self.sigmas if self.pose_z is None else self.pose_z
+
+    @property
+    def outliers(self) -> pd.DataFrame:
+        """Poses whose whitened residual exceeds :data:`OUTLIER_THRESHOLD` sigma.
+
+        Columns: ``row`` (poses.csv data row), ``fixture``, ``residual`` (m),
+        ``sigma`` (m), ``z`` (residual / sigma); sorted by |z|, largest first.
+        """
+        z = self.whitened_residuals
+        sel = np.abs(z) > OUTLIER_THRESHOLD
+        df = pd.DataFrame({
+            "row": self.rows[sel], "fixture": self.fixture_id[sel], "residual": self.residuals[sel],
+            "sigma": self.sigmas[sel], "z": z[sel],
+        })
+        return df.reindex(df["z"].abs().sort_values(ascending=False).index).reset_index(drop=True)
+
+    def fixture_centre(self, fixture_id: int) -> np.ndarray:
+        """Estimated centre of a fixture, m."""
+        i = self.names.index(fixture_names(fixture_id)[0])
+        return self.estimates[i : i + 3].copy()
+
+    def fixture_stddev(self, fixture_id: int) -> np.ndarray:
+        i = self.names.index(fixture_names(fixture_id)[0])
+        return self.stddev[i : i + 3].copy()
+
+    @property
+    def rod_length_std(self) -> float:
+        return float(self.stddev[self.names.index("rod_length")]) if self.layout.rod_free else 0.0
+
+    # --------------------------------------------------------------- table
+    @property
+    def table(self) -> pd.DataFrame:
+        """One row per robot parameter, fixture coordinate and the rod length.
+
+        Columns: ``nominal``, ``estimate``, ``stddev``, ``deviation`` (all SI),
+        ``fixed`` (bool), ``unit`` ("m" or "rad").
+        """
+        std = dict(zip(self.names, self.stddev))
+        est = dict(zip(self.names, self.estimates))
+        records = []
+        for name in self.nominal.parameter_names:
+            nominal = self.nominal.value(name)
+            fixed = name in self.layout.fixed
+            estimate = nominal if fixed else est[name]
+            records.append((name, nominal, estimate, 0.0 if fixed else std[name], fixed,
+                            "rad" if is_angle(name) else "m"))
+        for name in self.layout.compliance:
+            records.append((name, self.spring_nominal[name], est[name], std[name], False, "rad/(N m)"))
+        for fid in self.layout.fixture_ids:
+            for axis, name in enumerate(fixture_names(fid)):
+                records.append((name, self.fixture_guess[fid][axis], est[name], std[name], False, "m"))
+        records.append(("rod_length", self.rod_length_nominal, self.rod_length, self.rod_length_std,
+                        not self.layout.rod_free, "m"))
+        df = pd.DataFrame.from_records(
+            records, columns=["name", "nominal", "estimate", "stddev", "fixed", "unit"]
+        ).set_index("name")
+        df.insert(2, "deviation", df["estimate"] - df["nominal"])
+        return df
+
+    def spring_constants(self) -> dict[str, dict[str, float | bool | None]]:
+        """Estimated spring constants with their std, prior std and whether the data see them.
+
+        Seen: the data shrink the std below 70 % of the prior's (or, without a
+        prior, below 20 % of the value).
+        """
+        out = {}
+        for name in self.layout.compliance:
+            i = self.names.index(name)
+            est, std = float(self.estimates[i]), float(self.stddev[i])
+            prior = self.spring_prior_sigma.get(name)
+            seen = std < 0.7 * prior if prior else std < 0.2 * abs(est)
+            out[name] = {"nominal": self.spring_nominal[name], "estimate": est, "stddev": json_number(std),
+                         "prior_sigma": prior, "seen_by_data": bool(seen)}
+        return out
+
+    def non_identifiable(self) -> tuple[str, ...]:
+        """Free quantities in the null space, or with a std above 1 mm / 1 mrad."""
+        tied = set(self.rank.non_identifiable) if self.rank is not None else set()
+        out = []
+        for name, s in zip(self.names, self.stddev):
+            kind = "angle" if name in self.nominal.parameter_names and is_angle(name) else "length"
+            if name in tied or not math.isfinite(s) or s > NON_IDENTIFIABLE_STD[kind]:
+                out.append(name)
+        return tuple(out)
+
+    # ---------------------------------------------------------------- JSON
+    def to_json(self) -> dict[str, Any]:
+        """The result in the contract of ``shared/dataset-format.md`` (plus added fields)."""
+        table = self.table
+        params = {}
+        for name in self.nominal.parameter_names:
+            row = table.loc[name]
+            params[name] = {
+                "nominal": float(row["nominal"]),
+                "estimate": float(row["estimate"]),
+                "stddev": json_number(row["stddev"]),
+                "fixed": bool(row["fixed"]),
+            }
+        fixtures = {
+            str(fid): {
+                "centre": self.fixture_centre(fid).tolist(),
+                "stddev": [json_number(v) for v in self.fixture_stddev(fid)],
+                "guess": list(self.fixture_guess[fid]),
+            }
+            for fid in self.layout.fixture_ids
+        }
+        out: dict[str, Any] = {"robot": self.robot_spec}
+        if self.nominal.is_standard_six_axis:
+            out["dh"] = self.identified.dh.tolist()
+            out["dh_nominal"] = self.nominal.dh.tolist()
+        out.update(
+            {
+                "parameters": params,
+                "rod_length": {
+                    "estimate": self.rod_length,
+                    "stddev": json_number(self.rod_length_std),
+                    "fixed": not self.layout.rod_free,
+                },
+                "fixtures": fixtures,
+                "residual_rms": self.residual_rms,
+                "iterations": self.iterations,
+                "converged": self.converged,
+                "identifiability": {
+                    "rank": self.rank.rank if self.rank else None,
+                    "n_params": len(self.names),
+                    "condition_number": json_number(self.rank.condition_number) if self.rank else None,
+                    "non_identifiable": list(self.non_identifiable()),
+                    "groups": [list(g) for g in self.rank.groups] if self.rank else [],
+                    "fixed": list(self.layout.fixed),
+                },
+                "model": self.identified.model_block(),
+                "status": self.status,
+                "message": self.message,
+                "dataset": self.dataset_name,
+                "dataset_path": self.dataset_path,
+                "dataset_sha256": self.dataset_fingerprint,
+                "options": options_to_json(self.options, self.layout.fixed),
+                "n_poses": self.n_poses,
+                "residual_max": float(np.max(np.abs(self.residuals))),
+                "chi2": json_number(self.chi2),
+                "dof": self.dof,
+                "reduced_chi2": json_number(self.reduced_chi2),
+                "covariance_scaled": self.covariance_scaled,
+                "covariance_scale": json_number(self.covariance_scale),
+                "initial_error": json_number(self.initial_error),
+                "final_error": json_number(self.final_error),
+                "fixed_parameters_enforced_as": self.descriptions.get("fixed", ""),
+                "robust": self.descriptions.get("robust", ""),
+                "scale_fixed_by": self.descriptions.get("scale", ""),
+                "outlier_threshold": OUTLIER_THRESHOLD,
+                "n_outliers": int(len(self.outliers)),
+                "outliers": [
+                    {"row": int(r.row), "fixture": int(r.fixture), "residual": float(r.residual),
+                     "sigma": float(r.sigma), "z": float(r.z)}
+                    for r in self.outliers.itertuples()
+                ],
+                "excluded_rows": list(self.excluded_rows),
+                "spring_constants": self.spring_constants(),
+                "reduced_chi2_inliers": json_number(self.reduced_chi2_inliers),
+                "correlation": {
+                    "names": list(self.names),
+                    "matrix": [[json_number(v) for v in row] for row in self.correlation.to_numpy()],
+                },
+            }
+        )
+        return out
+
+    def write_json(self, path: Path | str) -> Path:
+        """Write :meth:`to_json` atomically."""
+        return atomic_write(path, json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n")
+
+    # -------------------------------------------------------------- report
+    def report(self, fmt: str = "text", min_correl: float = 0.5) -> str:
+        """A fit report in the spirit of lmfit's (``fmt`` "text" or "markdown")."""
+        from graphcal.estimation.fit_report import calibration_report
+
+        return calibration_report(self, fmt=fmt, min_correl=min_correl)
+
+    def __str__(self) -> str:
+        return self.report()
+
+    def _repr_html_(self) -> str:
+        from graphcal.estimation.fit_report import calibration_html_table
+
+        return calibration_html_table(self)
+

@@ -1,0 +1,265 @@
+"""Solve the identification: GTSAM Levenberg-Marquardt, then GTSAM marginals.
+
+:func:`solve` builds the graph (:mod:`graphcal.graph`), checks that the
+problem is observable at the starting point (rank of the column-scaled,
+whitened Jacobian), runs ``gtsam.LevenbergMarquardtOptimizer``, and takes
+the covariance of every estimated quantity from ``gtsam.Marginals``.
+A rank-deficient problem or a solver that did not converge is reported as
+the result's ``status`` with a reason naming what caused it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gtsam
+import numpy as np
+
+from graphcal.data.dataset import Dataset
+from graphcal.errors import SolveError
+from graphcal.estimation.graph import Problem, SolveOptions, build_problem
+from graphcal.estimation.identifiability import RankAnalysis, analyse_rank
+from graphcal.robot.model import RobotModel
+from graphcal.estimation.result import OUTLIER_THRESHOLD, CalibrationResult
+
+#: The final Gauss-Newton step must be below this fraction of each std to count as converged.
+STEP_TOLERANCE = 1e-2
+
+
+#: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
+NOISE_SCALE_TRIGGER = 1.5
+MAX_SCALE_PASSES = 3
+
+
+def robust_scale(rows: np.ndarray) -> float:
+    """Robust std of whitened residual rows (1.4826 x median |z|; 1 for a correct noise model)."""
+    return float(1.4826 * np.median(np.abs(rows))) if rows.size else 1.0
+
+
+MAX_RESTARTS = 3
+
+
+def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
+    """Largest remaining Gauss-Newton step in units of the (linearised) std, or inf if singular."""
+    try:
+        step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+        std = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac)))
+    except np.linalg.LinAlgError:
+        return float("inf")
+    return float(np.max(np.abs(step) / std)) if step.size else 0.0
+
+
+def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int) -> tuple[gtsam.Values, int]:
+    """gtsam.LevenbergMarquardtOptimizer from ``start``; returns the values and the iterations."""
+    options = problem.options
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max(1, max_iterations))
+    params.setRelativeErrorTol(options.relative_tolerance)
+    params.setAbsoluteErrorTol(0.0)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
+    values = optimizer.optimize()
+    return values, int(optimizer.iterations())
+
+
+def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
+    """Joint marginal covariance of all variables from gtsam.Marginals, in layout order."""
+    marginals = gtsam.Marginals(problem.graph, values)
+    blocks = problem.layout.blocks()
+    keys = gtsam.KeyVector([key for key, _ in blocks])
+    joint = marginals.jointMarginalCovariance(keys)
+    sizes = [len(names) for _, names in blocks]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    cov = np.zeros((offsets[-1], offsets[-1]))
+    for i, (ki, _) in enumerate(blocks):
+        for j, (kj, _) in enumerate(blocks):
+            cov[offsets[i] : offsets[i + 1], offsets[j] : offsets[j + 1]] = joint.at(ki, kj)
+    return cov
+
+
+def _result(
+    problem: Problem,
+    values: gtsam.Values,
+    *,
+    status: str,
+    message: str,
+    iterations: int,
+    initial_error: float,
+    covariance: np.ndarray,
+    scale: float,
+    final_step: float,
+    rank: RankAnalysis | None,
+) -> CalibrationResult:
+    ds = problem.dataset
+    jac, res = problem.whitened_jacobian(values)
+    residuals, z = problem.pose_residuals(values)
+    final_error = float(problem.graph.error(values))  # GTSAM's (robust) cost
+    n_rows = problem.n_pose_rows + len(problem.extra_rows)
+    return CalibrationResult(
+        dataset_name=ds.name,
+        dataset_path=str(ds.path),
+        dataset_fingerprint=ds.fingerprint,
+        robot_spec=ds.robot_spec,
+        nominal=problem.model,
+        identified=problem.model_at(values),
+        layout=problem.layout,
+        options=problem.options,
+        estimates=problem.vector_at(values),
+        initial=problem.vector_at(problem.initial),
+        covariance=covariance,
+        covariance_scale=scale,
+        fixture_guess={f.id: f.centre for f in ds.fixtures},
+        rod_length=problem.rod_at(values),
+        rod_length_nominal=ds.rod_length,
+        residuals=residuals,
+        pose_z=z,
+        sigmas=problem.sigmas,
+        rows=np.asarray(ds.rows),
+        fixture_id=np.asarray(ds.fixture_id),
+        status=status,
+        message=message,
+        iterations=iterations,
+        initial_error=initial_error,
+        final_error=final_error,
+        chi2=float(np.sum(res**2)),
+        dof=n_rows - len(problem.layout.estimated_names),
+        final_step=final_step,
+        rank=rank,
+        descriptions=problem.descriptions,
+        excluded_rows=problem.excluded_rows,
+        spring_nominal={n: ds.dynamics.spring_constant[int(n[6:]) - 1] for n in problem.layout.compliance},
+        spring_prior_sigma={
+            n: ds.dynamics.spring_constant_sigma[int(n[6:]) - 1]
+            for n in problem.layout.compliance if ds.dynamics.spring_constant_sigma[int(n[6:]) - 1] > 0
+        },
+        reduced_chi2_inliers=inlier_reduced_chi2(res[: problem.n_pose_rows], len(problem.layout.estimated_names)),
+    )
+
+
+def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER_THRESHOLD) -> float:
+    """Reduced chi-square of the poses within ``threshold`` sigma (outliers would inflate it).
+
+    Corrected for the truncation: a unit normal cut at 3 has variance 0.9733.
+    """
+    from math import erf, exp, pi, sqrt
+
+    inl = z[np.abs(z) <= threshold]
+    dof = inl.size - n_params
+    if dof <= 0:
+        return float("nan")
+    c = threshold
+    truncated_var = 1.0 - 2.0 * c * exp(-c * c / 2.0) / sqrt(2.0 * pi) / erf(c / sqrt(2.0))
+    return float(np.sum(inl**2) / dof / truncated_var)
+
+
+def _rank_message(rank: RankAnalysis, where: str) -> str:
+    return (
+        f"the problem is rank-deficient {where} (rank {rank.rank} of {rank.n_params}): "
+        f"{rank.describe()}; fix one parameter of each group (--fix NAME) or add a measurement "
+        "that observes it"
+    )
+
+
+def solve(dataset: Dataset, options: SolveOptions = SolveOptions(), model: RobotModel | None = None) -> CalibrationResult:
+    """Identify the robot's parameters, fixture centres and rod length from ``dataset``.
+
+    Parameters
+    ----------
+    dataset : the recorded poses and set-up
+    options : fixed/free sets, noise model, tolerances
+    model : starting model (default: the dataset's nominal robot)
+
+    Returns
+    -------
+    CalibrationResult with ``status`` ``"converged"``, ``"max-iterations"``,
+    ``"stalled"`` or ``"rank-deficient"`` and a ``message`` saying why.
+    """
+    problem = build_problem(dataset, options, model)
+    names = problem.layout.estimated_names
+    nan_cov = np.full((len(names), len(names)), np.nan)
+
+    n_rows = problem.n_pose_rows + len(problem.extra_rows)
+    if n_rows <= len(names):
+        raise SolveError(f"{dataset.path}: {n_rows} residual rows for {len(names)} unknowns; record more poses "
+                         "(or fix more parameters)")
+    jac0, _ = problem.whitened_jacobian(problem.initial)
+    initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
+    rank0 = analyse_rank(jac0, names, options.rank_tolerance)
+    if not rank0.full_rank:
+        return _result(
+            problem, problem.initial, status="rank-deficient", message=_rank_message(rank0, "at the start"),
+            iterations=0, initial_error=initial_error, covariance=nan_cov, scale=1.0,
+            final_step=float("nan"), rank=rank0,
+        )
+
+    budget = options.max_iterations
+    values, iterations = _optimize(problem, problem.initial, budget)
+    if options.noise_scale is None and options.robust != "none":
+        # The robust threshold is in per-pose sigmas: when the data scatter far more than the
+        # joint noise predicts (real data: seating, unmodelled errors), the threshold would cut
+        # into the good poses. Estimate the scale robustly and solve again with it.
+        for _ in range(MAX_SCALE_PASSES):
+            scale_estimate = robust_scale(problem.whitened_jacobian(values)[1][: problem.n_pose_rows])
+            if scale_estimate < NOISE_SCALE_TRIGGER:
+                break
+            factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
+            problem = build_problem(dataset, replace(options, noise_scale=factor), model)
+            values, more = _optimize(problem, values, budget - iterations)
+            iterations += more
+
+    # LM can stop on its relative-decrease rule while a real step remains (flat, poorly
+    # conditioned valleys); restart it (fresh lambda) while the Gauss-Newton step is large.
+    for _ in range(MAX_RESTARTS):
+        jac, res = problem.whitened_jacobian(values, robust=True)
+        if _step_in_std(jac, res) <= STEP_TOLERANCE or iterations >= budget:
+            break
+        values, more = _optimize(problem, values, budget - iterations)
+        iterations += more
+
+    jac, res = problem.whitened_jacobian(values, robust=True)
+    rank = analyse_rank(jac, names, options.rank_tolerance)
+    if not rank.full_rank:
+        return _result(
+            problem, values, status="rank-deficient", message=_rank_message(rank, "at the solution"),
+            iterations=iterations, initial_error=initial_error, covariance=nan_cov, scale=1.0,
+            final_step=float("nan"), rank=rank,
+        )
+    try:
+        covariance = _covariance(problem, values)
+    except RuntimeError as exc:  # gtsam's IndeterminantLinearSystemException
+        return _result(
+            problem, values, status="rank-deficient",
+            message=f"gtsam.Marginals failed ({str(exc).splitlines()[0]}): {rank.describe() or 'ill-conditioned'}",
+            iterations=iterations, initial_error=initial_error, covariance=nan_cov, scale=1.0,
+            final_step=float("nan"), rank=rank,
+        )
+
+    # Convergence check independent of LM's own stopping rule: the remaining
+    # Gauss-Newton step, in units of each quantity's standard deviation.
+    step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+    final_step = float(np.max(np.abs(step) / np.sqrt(np.diag(covariance))))
+
+    plain = problem.whitened_jacobian(values)[1]
+    if options.robust == "none":
+        red = float(np.sum(plain**2)) / max(plain.size - len(names), 1)
+        basis = "reduced chi-square"
+    else:  # outliers must not inflate the scale: use the inliers
+        red = inlier_reduced_chi2(plain[: problem.n_pose_rows], len(names))
+        basis = "inlier reduced chi-square"
+    mode = options.covariance_scale
+    scale = red if (mode == "always" or (mode == "auto" and red > 1.0)) and np.isfinite(red) else 1.0
+    problem.descriptions["covariance_basis"] = f"{basis} {red:.4g}"
+
+    if iterations >= budget:
+        status, message = "max-iterations", f"stopped at the limit of {budget} LM iterations (--max-iterations)"
+    elif final_step > STEP_TOLERANCE:
+        status, message = "stalled", (
+            f"LM stopped but a Gauss-Newton step of {final_step:.2g} std remains; "
+            "the start may be too far from the solution"
+        )
+    else:
+        status, message = "converged", f"converged in {iterations} iterations"
+    return _result(
+        problem, values, status=status, message=message, iterations=iterations,
+        initial_error=initial_error, covariance=covariance * scale, scale=scale,
+        final_step=final_step, rank=rank,
+    )

@@ -1,0 +1,1 @@
+"""Reports: the HTML/Markdown document and its plots, robot and program pictures."""

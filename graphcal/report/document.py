@@ -1,0 +1,682 @@
+"""The full calibration report: one self-contained HTML file, or Markdown with PNGs.
+
+Both formats are rendered from the same list of sections (:data:`SECTIONS`),
+each a heading with an id and a few blocks (paragraphs, tables, figures):
+
+- Statistics: the statistics block of the lmfit-style text report;
+- Parameters: estimate, deviation from nominal and std (um or mrad), fixed;
+- Deviations: thesis Table 5.2's layout (:func:`graphcal.report.deviation_table`);
+- Correlations: heat map and the strongest pairs;
+- Residuals: histogram, residual against pose index, outliers;
+- Poses on the fitted sphere: thesis Figs 3.4/3.5;
+- Identifiability: thesis Table 3.1 marks, non-identifiable parameters with
+  reasons, dependencies;
+- Observability: O1..O4, condition number, verdict.
+
+The HTML is one file: inline CSS, images as base64 ``data:`` URIs, no
+external URL of any kind, every text escaped. Values are SI inside
+graphcal; the report shows lengths in um (or mm for positions) and angles
+in mrad, always labelled.
+
+``graphcal report DATASET_OR_RESULT --html OUT.html --markdown OUT.md``
+solves a dataset (or re-solves the dataset of a ``graphcal solve --json``
+result, checking that it still gives the same estimates) and writes both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import html
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping, Sequence, Union
+
+import numpy as np
+
+from graphcal.errors import GraphcalError
+from graphcal.io import atomic_write
+from graphcal.robot.model import is_angle
+
+if TYPE_CHECKING:  # pragma: no cover
+    from graphcal.data.dataset import Dataset
+    from graphcal.estimation.identifiability import Identifiability
+    from graphcal.estimation.result import CalibrationResult
+
+# The plotting, solving and reporting modules (matplotlib, GTSAM) are imported
+# where they are used, so that registering the sub-command costs nothing.
+
+#: (id, heading) of every section, in order. Both formats use these ids.
+SECTIONS: tuple[tuple[str, str], ...] = (
+    ("statistics", "Statistics"),
+    ("parameters", "Parameters"),
+    ("deviations", "Deviations in the layout of thesis Table 5.2"),
+    ("correlations", "Correlations"),
+    ("residuals", "Residuals"),
+    ("sphere", "Poses on the fitted sphere"),
+    ("identifiability", "Identifiability"),
+    ("observability", "Observability"),
+)
+#: Correlations at least this large (in magnitude) are listed under the heat map.
+MIN_CORREL = 0.5
+#: Relative (and absolute, m or rad) tolerance for "the re-solve gives the JSON's estimates".
+MATCH_RTOL = 1e-9
+MATCH_ATOL = 1e-15
+#: ... or within this fraction of the std: the same optimum reached along another LM path.
+MATCH_STD = 1e-3
+
+
+# ------------------------------------------------------------------- blocks
+@dataclass(frozen=True)
+class Para:
+    """A paragraph of plain text."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table: a header row and body rows of plain-text cells."""
+
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    caption: str = ""
+
+
+@dataclass(frozen=True)
+class Image:
+    """A figure: ``key`` names its PNG in the images mapping."""
+
+    key: str
+    alt: str
+    caption: str
+
+
+Block = Union[Para, Table, Image]
+
+
+@dataclass(frozen=True)
+class Section:
+    id: str
+    heading: str
+    blocks: tuple[Block, ...]
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]], caption: str = "") -> Table:
+    return Table(tuple(header), tuple(tuple(str(c) for c in r) for r in rows), caption)
+
+
+# ------------------------------------------------------------------ figures
+def figure_pngs(result: CalibrationResult, dataset: Dataset) -> dict[str, bytes]:
+    """Every figure of the report as PNG bytes, keyed as the sections refer to them."""
+    from graphcal.report.plots import (correlation_figure, figure_png, residual_histogram_figure, residual_index_figure,
+                        sphere_figure)
+
+    figures = {
+        "correlation": correlation_figure(result),
+        "residual_histogram": residual_histogram_figure(result),
+        "residual_index": residual_index_figure(result),
+        "sphere": sphere_figure(result, dataset),
+    }
+    return {key: figure_png(fig) for key, fig in figures.items()}
+
+
+# ----------------------------------------------------------------- sections
+def _statistics(result: CalibrationResult) -> Section:
+    from graphcal.estimation.fit_report import statistics_rows
+
+    rows = list(statistics_rows(result))
+    return Section("statistics", "Statistics", (
+        Para(f"Fit of {result.n_poses} poses of {result.dataset_name} (robot {result.robot_spec}); "
+             f"the same statistics as the text report of graphcal solve."),
+        _table(("item", "value"), rows),
+    ))
+
+
+def _unit_cells(value: float, angle: bool) -> str:
+    from graphcal.estimation.fit_report import deviation_text
+
+    return deviation_text(value, angle).strip()
+
+
+def _parameters(result: CalibrationResult) -> Section:
+    rows = []
+    for name, row in result.table.iterrows():
+        name = str(name)
+        angle = name in result.nominal.parameter_names and is_angle(name)
+        fixed = bool(row["fixed"])
+        rows.append((
+            name,
+            f"{row['estimate']:.9g} {row['unit']}",
+            f"{row['nominal']:.9g} {row['unit']}",
+            "0 (fixed)" if fixed else _unit_cells(row["deviation"], angle),
+            "-" if fixed else _unit_cells(row["stddev"], angle),
+            "fixed" if fixed else "",
+        ))
+    return Section("parameters", "Parameters", (
+        Para("deviation = estimate - nominal (for fixture coordinates: - the guess); lengths in um, angles in "
+             "mrad; std is the marginal standard deviation from gtsam.Marginals. Fixed parameters are "
+             f"{result.descriptions.get('fixed', 'held at nominal')}."),
+        _table(("name", "estimate (m or rad)", "nominal / guess (m or rad)", "deviation (um or mrad)",
+                "std (um or mrad)", "fixed"), rows),
+    ))
+
+
+def _deviations(result: CalibrationResult) -> Section:
+    from graphcal.estimation.fit_report import deviation_table
+
+    table = deviation_table(result)
+    fid = result.layout.fixture_ids[0]
+    return Section("deviations", SECTIONS[2][1], (
+        Para(f"Deviation from nominal per link (lengths in um, angles in mrad); f = fixed; lr = rod length; "
+             f"x, y, z = the move of fixture {fid}'s centre from its guess (um)."),
+        _table(table[0], table[1:]),
+    ))
+
+
+def _correlations_section(result: CalibrationResult) -> Section:
+    from graphcal.estimation.fit_report import correlation_pairs
+
+    pairs = correlation_pairs(result, MIN_CORREL)
+    rows = [(a, b, f"{c:+.4f}") for a, b, c in pairs]
+    blocks: list[Block] = [
+        Image("correlation", "correlation heat map of the estimated parameters",
+              "Correlation matrix of the estimates (dimensionless, -1 .. 1; blue negative, red positive)."),
+    ]
+    if rows:
+        blocks.append(_table(("parameter", "parameter", "correlation"), rows,
+                             f"Pairs with |C| >= {MIN_CORREL}, largest first."))
+    else:
+        blocks.append(Para(f"No pair of estimates correlates with |C| >= {MIN_CORREL}."))
+    return Section("correlations", "Correlations", tuple(blocks))
+
+
+def _residuals(result: CalibrationResult) -> Section:
+    from graphcal.estimation.result import OUTLIER_THRESHOLD
+
+    r = result.residuals
+    z = result.whitened_residuals
+    blocks: list[Block] = [
+        Para(f"Sphere residual ||p(q) - c|| - l per pose: rms {result.residual_rms * 1e6:.2f} um, "
+             f"max |r| {np.max(np.abs(r)) * 1e6:.2f} um, mean {np.mean(r) * 1e6:+.2f} um; "
+             f"whitened rms {math.sqrt(float(np.mean(z**2))):.3f}; reduced chi-square {result.reduced_chi2:.4g}."),
+        Image("residual_histogram", "histogram of the residuals in um and of the whitened residuals",
+              "Residuals (um) with the normal density expected from the per-pose sigmas, and residuals divided by "
+              "their sigma with N(0, 1)."),
+        Image("residual_index", "residual in um against pose index, coloured by fixture",
+              "Residual (um) against pose index, coloured by fixture; the grey dashes mark +/- 2 sigma of each pose."),
+    ]
+    outliers = result.outliers
+    if len(outliers):
+        rows = [(str(int(o.row)), str(int(o.fixture)), f"{o.residual * 1e6:.2f} um", f"{o.sigma * 1e6:.2f} um",
+                 f"{o.z:+.2f}") for o in outliers.itertuples()]
+        blocks.append(_table(("poses.csv row", "fixture", "residual (um)", "sigma (um)", "residual / sigma"), rows,
+                             f"Outliers: poses beyond {OUTLIER_THRESHOLD:g} sigma."))
+    else:
+        blocks.append(Para(f"No pose lies beyond {OUTLIER_THRESHOLD:g} sigma."))
+    if result.excluded_rows:
+        blocks.append(Para("Excluded from the fit (poses.csv rows): "
+                           + ", ".join(map(str, result.excluded_rows)) + "."))
+    return Section("residuals", "Residuals", tuple(blocks))
+
+
+def _sphere(result: CalibrationResult, dataset: Dataset) -> Section:
+    from graphcal.report.plots import fitted_poses, sphere_deviations
+
+    dev = sphere_deviations(result, dataset)
+    _, fixture_id = fitted_poses(result, dataset)
+    rows = []
+    for fid in result.layout.fixture_ids:
+        sel = fixture_id == fid
+        c, s = result.fixture_centre(fid), result.fixture_stddev(fid)
+        moved = (c - np.asarray(result.fixture_guess[fid], dtype=float)) * 1e6
+        rows.append((
+            str(fid), str(int(sel.sum())),
+            ", ".join(f"{v * 1e3:.3f}" for v in c),
+            ", ".join(f"{v * 1e6:.2f}" for v in s),
+            ", ".join(f"{v:.1f}" for v in moved),
+            f"{math.sqrt(float(np.mean(dev['nominal'][sel] ** 2))) * 1e6:.1f}",
+            f"{math.sqrt(float(np.mean(dev['identified'][sel] ** 2))) * 1e6:.2f}",
+        ))
+    return Section("sphere", "Poses on the fitted sphere", (
+        Para("Like thesis Figs 3.4 and 3.5: the tool points p(q) of the identified model on each fixture's fitted "
+             f"sphere (radius = rod length {result.rod_length:.6f} m), and every pose's distance from the "
+             "sphere's surface for the nominal and for the identified model."),
+        Image("sphere", "tool points on the fitted sphere, and their radial deviation in um",
+              "Left: tool points (mm) and the fitted sphere. Right: radial deviation (um) from the fitted sphere, "
+              "nominal model against identified model."),
+        _table(("fixture", "poses", "centre (mm)", "centre std (um)", "move from guess (um)",
+                "rms deviation, nominal (um)", "rms deviation, identified (um)"), rows),
+    ))
+
+
+def _identifiability(ident: Identifiability, n_joints: int, fixed: Sequence[str]) -> Section:
+    fid = next((int(n[len("fixture"):-2]) for n in ident.names if n.startswith("fixture")), 0)
+    marks = ident.table_3_1(n_joints, fid)
+    blocks: list[Block] = [
+        Para(f"Linearised at the {ident.at} over {ident.n_params} parameters and {ident.n_rows} rows: rank "
+             f"{ident.rank_svd} (SVD) / {ident.rank_qr} (pivoted QR) of {ident.n_params}, relative tolerance "
+             f"{ident.tolerance:g}; a parameter with a std above {ident.threshold_length * 1e3:g} mm or "
+             f"{ident.threshold_angle * 1e3:g} mrad counts as non-identifiable."),
+        _table(marks[0], marks[1:], "Thesis Table 3.1 marks: - identifiable, n non-identifiable, "
+                                    "0 zero Jacobian column, f not analysed."),
+    ]
+    if ident.non_identifiable:
+        blocks.append(_table(("parameter", "reason"), [(n, ident.reasons[n]) for n in ident.non_identifiable],
+                             "Non-identifiable parameters."))
+    else:
+        blocks.append(Para("Every analysed parameter is identifiable."))
+    deps = []
+    for name, direction in ident.dependencies.items():
+        others = [n for n in direction if n != name]
+        coeffs = " ".join(f"{c:+.3g} {n}" for n, c in direction.items())
+        deps.append((name, ", ".join(others) or "-", coeffs))
+    if deps:
+        blocks.append(_table(("parameter", "tied to", "null direction (unit-norm columns)"), deps, "Dependencies."))
+    used = ", ".join(fixed) or "none"
+    blocks.append(Para(f"Suggested fixed set: {', '.join(ident.suggested_fixed) or 'none'}. "
+                       f"Fixed in this solve: {used}."))
+    return Section("identifiability", "Identifiability", tuple(blocks))
+
+
+def _observability(ident: Identifiability) -> Section:
+    from graphcal.estimation.identifiability import GOOD_CONDITION, UNUSABLE_CONDITION
+
+    o = ident.observability
+    rows = [
+        ("O1", f"{o.o1:.4g}", "(s_1 ... s_m)^(1/m) / sqrt(n_rows) (Borm and Menq)"),
+        ("O2", f"{o.o2:.4g}", "s_m / s_1, inverse condition number"),
+        ("O3", f"{o.o3:.4g}", "s_m, minimum singular value"),
+        ("O4", f"{o.o4:.4g}", "s_m^2 / s_1, noise amplification (Nahvi and Hollerbach)"),
+        ("condition number", f"{o.condition_number:.4g}", "s_1 / s_m"),
+    ]
+    return Section("observability", "Observability", (
+        Para(f"Singular values s_1 >= ... >= s_m of the whitened identification Jacobian with unit-norm columns "
+             f"(dimensionless), over the {o.n_params} identifiable parameters and {o.n_rows} rows."),
+        _table(("index", "value (dimensionless)", "definition"), rows),
+        Para(f"Verdict: {o.verdict}. A scaled condition number below {GOOD_CONDITION:g} is good, above "
+             f"{UNUSABLE_CONDITION:g} unusable."),
+    ))
+
+
+def report_sections(result: CalibrationResult, dataset: Dataset, ident: Identifiability) -> tuple[Section, ...]:
+    """The report's sections, in :data:`SECTIONS` order, as format-free blocks."""
+    return (
+        _statistics(result),
+        _parameters(result),
+        _deviations(result),
+        _correlations_section(result),
+        _residuals(result),
+        _sphere(result, dataset),
+        _identifiability(ident, result.nominal.n_joints, result.layout.fixed),
+        _observability(ident),
+    )
+
+
+def _title(result: CalibrationResult) -> str:
+    return f"graphcal calibration report: {result.dataset_name}"
+
+
+def _subtitle(result: CalibrationResult) -> str:
+    from graphcal import __version__
+
+    return (f"robot {result.robot_spec}, {result.n_poses} poses, status {result.status}; "
+            f"dataset {result.dataset_path}; graphcal {__version__}")
+
+
+# --------------------------------------------------------------------- HTML
+_CSS = """
+body { font-family: "DejaVu Sans", "Liberation Sans", Helvetica, Arial, sans-serif; color: #1b1f24;
+       margin: 0; background: #ffffff; }
+main { max-width: 1120px; margin: 0 auto; padding: 18px 28px 40px; }
+h1 { font-size: 1.55em; margin: 0.2em 0; color: #0b3d6e; }
+h2 { font-size: 1.2em; margin: 1.4em 0 0.5em; padding: 4px 8px; background: #e8f0f8;
+     border-left: 5px solid #2c6fb7; color: #0b3d6e; }
+p.sub { color: #555; margin: 0 0 0.8em; font-size: 0.92em; }
+nav { font-size: 0.9em; margin: 0.6em 0 0.4em; }
+nav a { margin-right: 1em; color: #2c6fb7; text-decoration: none; }
+table { border-collapse: collapse; margin: 0.5em 0 0.9em; font-size: 0.84em; }
+caption { caption-side: top; text-align: left; font-style: italic; color: #444; padding: 2px 0; }
+th, td { border: 1px solid #c8d0d8; padding: 2px 8px; text-align: left; vertical-align: top; }
+th { background: #f0f3f6; }
+tr:nth-child(even) td { background: #fafbfc; }
+td.num { font-family: "DejaVu Sans Mono", "Liberation Mono", monospace; text-align: right; white-space: nowrap; }
+figure { margin: 0.6em 0 1em; }
+figure img { max-width: 100%; height: auto; border: 1px solid #dde3e8; }
+figcaption { font-size: 0.85em; color: #444; }
+"""
+
+
+_NUMBER_CELL = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)(e[+-]?\d+)?( (um|mrad|mm|m|rad))?( \(fixed\))?$")
+
+
+def _is_number_cell(text: str) -> bool:
+    """A cell holding one number (optionally with its unit), or a Table 3.1/5.2 mark: right-aligned."""
+    return bool(_NUMBER_CELL.match(text)) or text in ("f", "-", "n", "0", "e", "a")
+
+
+def _html_block(block: Block, images: Mapping[str, bytes]) -> str:
+    esc = html.escape
+    if isinstance(block, Para):
+        return f"<p>{esc(block.text)}</p>"
+    if isinstance(block, Image):
+        data = base64.b64encode(images[block.key]).decode("ascii")
+        return (f'<figure id="fig-{esc(block.key)}"><img src="data:image/png;base64,{data}" alt="{esc(block.alt)}">'
+                f"<figcaption>{esc(block.caption)}</figcaption></figure>")
+    caption = f"<caption>{esc(block.caption)}</caption>" if block.caption else ""
+    head = "".join(f"<th>{esc(c)}</th>" for c in block.header)
+    body = "".join(
+        "<tr>" + "".join(f'<td class="num">{esc(c)}</td>' if _is_number_cell(c) else f"<td>{esc(c)}</td>"
+                         for c in row) + "</tr>"
+        for row in block.rows
+    )
+    return f"<table>{caption}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def render_html(result: CalibrationResult, sections: Sequence[Section], images: Mapping[str, bytes]) -> str:
+    """One self-contained HTML page of ``sections`` with ``images`` (key -> PNG) embedded."""
+    esc = html.escape
+    nav = "".join(f'<a href="#{esc(s.id)}">{esc(s.heading)}</a>' for s in sections)
+    body = "\n".join(
+        f'<section id="{esc(s.id)}"><h2>{esc(s.heading)}</h2>\n'
+        + "\n".join(_html_block(b, images) for b in s.blocks) + "\n</section>"
+        for s in sections
+    )
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+        f"<title>{esc(_title(result))}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n<main>\n"
+        f"<h1>{esc(_title(result))}</h1>\n<p class=\"sub\">{esc(_subtitle(result))}</p>\n"
+        f"<nav>{nav}</nav>\n{body}\n</main>\n</body>\n</html>\n"
+    )
+
+
+def report_html(result: CalibrationResult, dataset: Dataset, ident: Identifiability) -> str:
+    """The full report as one self-contained HTML page (images as data URIs, inline CSS).
+
+    Parameters
+    ----------
+    result : the identification (SI units inside; the page shows um, mm and mrad)
+    dataset : the dataset it was solved from (the poses for the sphere plot)
+    ident : identifiability at the solution, e.g.
+        ``graphcal.study.dataset_identifiability(dataset, at="solution", result=result)``
+    """
+    return render_html(result, report_sections(result, dataset, ident), figure_pngs(result, dataset))
+
+
+# ----------------------------------------------------------------- Markdown
+def _md_cell(text: str) -> str:
+    return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
+
+
+def _md_text(text: str) -> str:
+    """Plain text safe in Markdown: escape the characters that would start markup."""
+    out = text.replace("\\", "\\\\")
+    for ch in "*_`[]<>#|":
+        out = out.replace(ch, "\\" + ch)
+    return out
+
+
+def _md_block(block: Block, links: Mapping[str, str]) -> list[str]:
+    if isinstance(block, Para):
+        return [_md_text(block.text), ""]
+    if isinstance(block, Image):
+        return [f"![{_md_text(block.alt)}]({links[block.key]})", "", f"*{_md_text(block.caption)}*", ""]
+    lines = [f"*{_md_text(block.caption)}*", ""] if block.caption else []
+    lines.append("| " + " | ".join(_md_cell(c) for c in block.header) + " |")
+    lines.append("|" + " --- |" * len(block.header))
+    lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in block.rows]
+    return lines + [""]
+
+
+def render_markdown(result: CalibrationResult, sections: Sequence[Section], links: Mapping[str, str]) -> str:
+    """Markdown of ``sections``; ``links`` maps each image key to its URL (relative path or data URI)."""
+    lines = [f"# {_md_text(_title(result))}", "", _md_text(_subtitle(result)), ""]
+    lines += [f"- [{_md_text(s.heading)}](#{s.id})" for s in sections] + [""]
+    for s in sections:
+        lines += [f'<a id="{s.id}"></a>', "", f"## {_md_text(s.heading)}", ""]
+        for block in s.blocks:
+            lines += _md_block(block, links)
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def image_filenames(prefix: str = "") -> dict[str, str]:
+    """File name of each figure's PNG in a Markdown report: ``<prefix><key>.png``."""
+    keys = ("correlation", "residual_histogram", "residual_index", "sphere")
+    return {key: f"{prefix}{key}.png" for key in keys}
+
+
+def _data_uri(png: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+
+
+def markdown_parts(
+    result: CalibrationResult, dataset: Dataset, ident: Identifiability, linked: bool, prefix: str = "",
+    images: Mapping[str, bytes] | None = None,
+) -> tuple[str, dict[str, bytes]]:
+    """The Markdown text and the PNG files it links (file name -> bytes), nothing written.
+
+    ``linked`` False embeds the images as data URIs and returns no files.
+    """
+    images = figure_pngs(result, dataset) if images is None else images
+    sections = report_sections(result, dataset, ident)
+    if not linked:
+        return render_markdown(result, sections, {k: _data_uri(v) for k, v in images.items()}), {}
+    names = image_filenames(prefix)
+    return render_markdown(result, sections, names), {names[k]: images[k] for k in names}
+
+
+def report_markdown(
+    result: CalibrationResult, dataset: Dataset, ident: Identifiability, image_dir: Path | str | None = None,
+    *, image_prefix: str = "",
+) -> str:
+    """The full report as Markdown.
+
+    Parameters
+    ----------
+    result, dataset, ident : as for :func:`report_html`
+    image_dir : None embeds the figures as ``data:`` URIs (one self-contained
+        file). A directory writes them there (atomically) as
+        ``<image_prefix><figure>.png`` and links them by file name, i.e.
+        relative to a Markdown file saved in ``image_dir``.
+    image_prefix : prefix of the PNG file names, e.g. ``"report_"``.
+    """
+    text, files = markdown_parts(result, dataset, ident, linked=image_dir is not None, prefix=image_prefix)
+    if image_dir is not None:
+        for name, data in files.items():
+            atomic_write(Path(image_dir) / name, data)
+    return text
+
+
+# ---------------------------------------------------------------- the CLI
+def report_identifiability(result: CalibrationResult, dataset: Dataset) -> Identifiability:
+    """Identifiability at the solution over the poses the result was fitted to."""
+    from graphcal.studies.study import dataset_identifiability
+
+    fitted = dataset.subset(np.isin(dataset.rows, result.rows))
+    return dataset_identifiability(fitted, at="solution", result=result)
+
+
+def _solve_flag_defaults() -> dict[str, Any]:
+    from graphcal.cli import add_solve_flags
+
+    parser = argparse.ArgumentParser(add_help=False)
+    add_solve_flags(parser)
+    return vars(parser.parse_args([]))
+
+
+def _solve_dataset(dataset: Dataset, args: argparse.Namespace) -> CalibrationResult:
+    """Solve as ``graphcal solve`` does with the same flags (including the outlier refit)."""
+    from dataclasses import replace
+
+    from graphcal.cli import solve_options
+    from graphcal.estimation.solve import solve
+
+    options = solve_options(args)
+    result = solve(dataset, options)
+    if getattr(args, "exclude_outliers", False) and result.status != "rank-deficient" and len(result.outliers):
+        rows = tuple(sorted(set(options.exclude_rows) | {int(r) for r in result.outliers["row"]}))
+        result = solve(dataset, replace(options, exclude_rows=rows))
+    return result
+
+
+def _read_result_json(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise GraphcalError(f"{path}: not a readable result JSON ({type(exc).__name__}: {exc}); "
+                            "give a dataset directory, a bundled dataset name or a graphcal solve --json file") \
+            from None
+    missing = [k for k in ("dataset_path", "options", "parameters") if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise GraphcalError(f"{path}: not a graphcal result JSON (no {', '.join(missing)}); "
+                            "write one with graphcal solve DATASET --json OUT.json")
+    return data
+
+
+def _recorded_estimates(data: Mapping[str, Any], path: Path) -> dict[str, float]:
+    """Every estimate the result JSON records: robot parameters, fixture centres, rod length (m, rad)."""
+    try:
+        out = {name: float(p["estimate"]) for name, p in data["parameters"].items()}
+        for fid, fixture in (data.get("fixtures") or {}).items():
+            for axis, value in zip("xyz", fixture["centre"]):
+                out[f"fixture{int(fid)}_{axis}"] = float(value)
+        if "rod_length" in data:
+            out["rod_length"] = float(data["rod_length"]["estimate"])
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise GraphcalError(f"{path}: malformed result JSON: bad estimate entry ({type(exc).__name__}: {exc})") \
+            from None
+    return out
+
+
+def check_same_estimates(result: CalibrationResult, data: Mapping[str, Any], path: Path) -> None:
+    """Raise unless re-solving gave the estimates recorded in the result JSON ``data``.
+
+    A recorded ``dataset_sha256`` that differs from the dataset's files means
+    the dataset changed. Estimates agree when they are within
+    :data:`MATCH_RTOL` relative, :data:`MATCH_ATOL` absolute (m or rad) or
+    :data:`MATCH_STD` of their std of each other (LM may converge to the
+    same optimum along another path, e.g. after a noise-scale pass).
+    """
+    recorded = data.get("dataset_sha256")
+    if recorded and result.dataset_fingerprint and recorded != result.dataset_fingerprint:
+        raise GraphcalError(f"{path}: the dataset changed since this result was written: the files of "
+                            f"{result.dataset_path} no longer match its sha256; re-run graphcal solve --json")
+    table = result.table
+    for name, old in _recorded_estimates(data, path).items():
+        if name not in table.index:
+            raise GraphcalError(f"{path}: the dataset changed since this result was written: "
+                                f"re-solving {result.dataset_path} has no parameter '{name}'")
+        new = float(table.loc[name, "estimate"])
+        std = float(table.loc[name, "stddev"])
+        if not math.isclose(new, old, rel_tol=MATCH_RTOL, abs_tol=max(MATCH_ATOL, MATCH_STD * std)):
+            rel = abs(new - old) / max(abs(old), abs(new))
+            raise GraphcalError(
+                f"{path}: the dataset changed since this result was written: re-solving {result.dataset_path} "
+                f"gives {name} = {new:.12g}, the JSON has {old:.12g} (relative difference {rel:.2g} > "
+                f"{MATCH_RTOL:g}, more than {MATCH_STD:g} std); re-run graphcal solve --json"
+            )
+
+
+def _resolve_from_json(path: Path, args: argparse.Namespace) -> tuple[CalibrationResult, Dataset]:
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.graph import options_from_json
+    from graphcal.estimation.solve import solve
+
+    data = _read_result_json(path)
+    defaults = _solve_flag_defaults()
+    changed = sorted(k for k, v in defaults.items() if getattr(args, k, v) != v)
+    if changed:
+        flags = ", ".join("--" + k.replace("_", "-") for k in changed)
+        raise GraphcalError(f"{path}: {flags} cannot change a result JSON (it re-solves with its own options); "
+                            "give the dataset instead")
+    try:
+        dataset = load_dataset(data["dataset_path"])
+        options = options_from_json(data["options"])
+    except GraphcalError as exc:
+        raise GraphcalError(f"{path}: cannot re-solve its dataset: {exc}") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise GraphcalError(f"{path}: malformed options in the result JSON ({type(exc).__name__}: {exc})") from None
+    result = solve(dataset, options)
+    if result.status == "rank-deficient":
+        raise GraphcalError(f"{path}: the dataset changed since this result was written: {result.message}")
+    check_same_estimates(result, data, path)
+    return result, dataset
+
+
+def _load_or_solve(spec: str, args: argparse.Namespace) -> tuple[CalibrationResult, Dataset]:
+    from graphcal.data.dataset import load_dataset
+
+    path = Path(spec)
+    if path.is_file():
+        return _resolve_from_json(path, args)
+    dataset = load_dataset(spec)
+    result = _solve_dataset(dataset, args)
+    if result.status == "rank-deficient":
+        raise GraphcalError(f"{dataset.path}: {result.message}")
+    return result, dataset
+
+
+def _check_outputs(html_path: Path | None, md_path: Path | None) -> None:
+    for path, flag in ((html_path, "--html"), (md_path, "--markdown")):
+        if path is not None and not path.parent.is_dir():
+            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
+        if path is not None and path.is_dir():
+            raise GraphcalError(f"{path}: {flag} is a directory; give a file name")
+    if html_path is not None and md_path is not None and html_path.resolve() == md_path.resolve():
+        raise GraphcalError(f"{html_path}: --html and --markdown name the same file")
+
+
+def render_outputs(
+    result: CalibrationResult, dataset: Dataset, ident: Identifiability, html_path: Path | None, md_path: Path | None,
+) -> dict[Path, str | bytes]:
+    """Everything ``graphcal report`` writes (path -> content), rendered in memory first."""
+    images = figure_pngs(result, dataset)
+    out: dict[Path, str | bytes] = {}
+    if md_path is not None:
+        text, files = markdown_parts(result, dataset, ident, linked=True, prefix=f"{md_path.stem}_", images=images)
+        out.update({md_path.parent / name: data for name, data in files.items()})
+        out[md_path] = text
+    if html_path is not None:
+        out[html_path] = render_html(result, report_sections(result, dataset, ident), images)
+    return out
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``graphcal report``: print the text report, write the HTML and/or Markdown report.
+
+    Returns 0 when the solve converged, 1 when it did not (the report is
+    still written). Every user error raises :class:`GraphcalError` before
+    anything is written.
+    """
+    _check_outputs(args.html, args.markdown)
+    result, dataset = _load_or_solve(args.dataset_or_result, args)
+    ident = report_identifiability(result, dataset)
+    outputs = render_outputs(result, dataset, ident, args.html, args.markdown)
+    print(result.report(), end="")
+    print(ident.summary(), end="")
+    for path, content in outputs.items():
+        atomic_write(path, content)
+    return 0 if result.converged else 1
+
+
+def add_report_parser(subparsers: "argparse._SubParsersAction[argparse.ArgumentParser]") -> argparse.ArgumentParser:
+    """Register ``graphcal report`` on the CLI's sub-parsers and return its parser."""
+    from graphcal.cli import add_solve_flags
+
+    p = subparsers.add_parser(
+        "report", help="full calibration report with plots: one self-contained HTML file and/or Markdown",
+        description="Solve a dataset (or re-solve the dataset of a graphcal solve --json result) and write the "
+                    "full report: statistics, parameters, Table 5.2 deviations, correlations, residuals, the poses "
+                    "on the fitted sphere, identifiability and observability.",
+    )
+    p.add_argument("dataset_or_result", metavar="DATASET_OR_RESULT",
+                   help="dataset directory, bundled dataset name (e.g. irb140_table52) or result JSON of graphcal solve")
+    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the report as one self-contained HTML file")
+    p.add_argument("--markdown", type=Path, metavar="OUT.md",
+                   help="write the report as Markdown, with its PNGs beside it (OUT_<figure>.png)")
+    add_solve_flags(p)
+    p.set_defaults(func=cmd_report)
+    return p

@@ -1,0 +1,225 @@
+"""Vectorised forward kinematics and analytic tool-point Jacobians.
+
+Every function takes joint positions ``q`` of shape (N, n_joints) in rad and
+works on all N poses at once; the only Python loop is over the few
+elementary motions of the chain, never over poses.
+
+A joint transform is a product of elementary motions (rotations about, and
+translations along, a local axis). Walking the chain once gives, for every
+motion, its axis ``w`` and its origin ``o`` in the base frame; the tool
+point ``p`` then moves by
+
+- ``w x (p - o)`` per radian of a rotation (theta_i, q_i, alpha_i, beta_i),
+- ``w`` per metre of a translation (a_i, d_i, tool components),
+
+which is the table of ``design.md``: ``dp/dtheta_i = z_{i-1} x (p - o_{i-1})``,
+``dp/dd_i = z_{i-1}``, ``dp/da_i = x_i``, ``dp/dalpha_i = x_i x (p - o_i)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from graphcal.errors import ModelError
+from graphcal.robot.model import TOOL_NAMES, RobotModel
+
+# (kind, parameter kind, local axis index) in application order.
+_DH_OPS = (("rot", "theta", 2), ("trans", "d", 2), ("trans", "a", 0), ("rot", "alpha", 0), ("rot", "beta", 1))
+_MDH_OPS = (("rot", "alpha", 0), ("trans", "a", 0), ("rot", "beta", 1), ("rot", "theta", 2), ("trans", "d", 2))
+
+
+@dataclass(frozen=True)
+class PoseJacobians:
+    """Tool points and their analytic Jacobians for N poses.
+
+    Attributes
+    ----------
+    position : (N, 3) array, m
+        Tool point (ball centre) in the base frame.
+    parameters : (N, 3, P) array
+        dp/dparameter, m/m for lengths and m/rad for angles, columns in the
+        order of ``names``.
+    joints : (N, 3, n_joints) array, m/rad
+        dp/dq.
+    names : tuple of str
+        Parameter names of the columns of ``parameters``.
+    """
+
+    position: np.ndarray
+    parameters: np.ndarray
+    joints: np.ndarray
+    names: tuple[str, ...]
+
+
+def _as_poses(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 1:
+        q = q[None, :]
+    if q.ndim != 2 or q.shape[1] != model.n_joints:
+        raise ModelError(
+            f"joint array has shape {q.shape}; robot '{model.name}' needs (N, {model.n_joints}) in rad"
+        )
+    return q
+
+
+def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> list[np.ndarray]:
+    """Columns of ``R @ Rot_axis(angle)`` from the columns of R, each (N, 3)."""
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    c = np.cos(angle)
+    s = np.sin(angle)
+    if np.ndim(angle):
+        c = c[:, None]
+        s = s[:, None]
+    out = list(cols)
+    out[i] = c * cols[i] + s * cols[j]
+    out[j] = c * cols[j] - s * cols[i]
+    return out
+
+
+def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None = None):
+    """Walk the chain for all poses.
+
+    Returns the final rotation columns, the tool point, and, for every
+    parameter name in ``record`` plus every joint, the (kind, axis, origin)
+    of its elementary motion. When ``links`` is a list, the frame after
+    each joint's transform is appended to it as (columns, origin).
+    """
+    n_poses = q.shape[0]
+    cols = [np.zeros((n_poses, 3)) for _ in range(3)]
+    for k in range(3):
+        cols[k][:, k] = 1.0
+    origin = np.zeros((n_poses, 3))
+    motions: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
+    joints: list[tuple[np.ndarray, np.ndarray]] = []
+    for i in range(model.n_joints):
+        ops = _DH_OPS if model.convention[i] == "dh" else _MDH_OPS
+        for kind, pkind, axis in ops:
+            value = getattr(model, pkind)[i]
+            name = f"{pkind}{i + 1}"
+            if pkind == "theta":
+                joints.append((cols[axis], origin))
+                if record is not None and name in record:
+                    motions[name] = ("rot", cols[axis], origin)
+                cols = _rotate(cols, axis, q[:, i] + value)
+                continue
+            if record is not None and name in record:
+                motions[name] = (kind, cols[axis], origin)
+            if value == 0.0:
+                continue
+            if kind == "rot":
+                cols = _rotate(cols, axis, value)
+            else:
+                origin = origin + value * cols[axis]
+        if links is not None:
+            links.append((cols, origin))
+    for axis, name in enumerate(TOOL_NAMES):
+        if record is not None and name in record:
+            motions[name] = ("trans", cols[axis], origin)
+        value = model.tool[axis]
+        if value != 0.0:
+            origin = origin + value * cols[axis]
+    return cols, origin, motions, joints
+
+
+def forward(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Tool frames for joint positions ``q``.
+
+    Parameters
+    ----------
+    model : RobotModel
+    q : (N, n_joints) or (n_joints,) array, rad
+
+    Returns
+    -------
+    (N, 4, 4) array (or (4, 4) for a single pose): homogeneous transforms of
+    the tool frame (frame n rotated, origin at the tool point) in the base
+    frame, translation in m.
+    """
+    single = np.ndim(q) == 1
+    q = _as_poses(model, q)
+    cols, origin, _, _ = _walk(model, q, None)
+    frames = np.zeros((q.shape[0], 4, 4))
+    frames[:, :3, 0] = cols[0]
+    frames[:, :3, 1] = cols[1]
+    frames[:, :3, 2] = cols[2]
+    frames[:, :3, 3] = origin
+    frames[:, 3, 3] = 1.0
+    return frames[0] if single else frames
+
+
+def link_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Frames of every link (after each joint's transform A_i), shape (N, n_joints, 4, 4), m.
+
+    Link i's frame is frame i of the chain; the tool offset is not applied.
+    """
+    q = _as_poses(model, q)
+    links: list[tuple[list[np.ndarray], np.ndarray]] = []
+    _walk(model, q, None, links)
+    out = np.zeros((q.shape[0], model.n_joints, 4, 4))
+    for i, (cols, origin) in enumerate(links):
+        for k in range(3):
+            out[:, i, :3, k] = cols[k]
+        out[:, i, :3, 3] = origin
+        out[:, i, 3, 3] = 1.0
+    return out
+
+
+def joint_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis ``z_{i-1}`` (unit) and a point ``o_{i-1}`` (m) of every joint, base frame, each (N, n_joints, 3)."""
+    q = _as_poses(model, q)
+    _, _, _, joints = _walk(model, q, None)
+    return np.stack([a for a, _ in joints], axis=1), np.stack([o for _, o in joints], axis=1)
+
+
+def geometric_jacobian(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool frames (N, 4, 4) and the geometric Jacobian (N, 6, n_joints): rows 0-2 the tool
+    point's velocity (m/rad), rows 3-5 the tool frame's angular velocity (rad/rad), base frame."""
+    q = _as_poses(model, q)
+    frames = forward(model, q)
+    axes, origins = joint_axes(model, q)
+    p = frames[:, None, :3, 3]
+    jac = np.concatenate([np.cross(axes, p - origins), axes], axis=2).transpose(0, 2, 1)
+    return frames, jac
+
+
+def tool_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Tool points (ball centres) in the base frame, (N, 3) in m, for q (N, n_joints) rad."""
+    q = _as_poses(model, q)
+    return _walk(model, q, None)[1]
+
+
+def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = None) -> PoseJacobians:
+    """Tool points with their parameter and joint Jacobians, one vectorised pass.
+
+    Parameters
+    ----------
+    model : RobotModel
+    q : (N, n_joints) array, rad
+    names : parameter names for the columns; default ``model.dh_names``
+        (the 24 DH parameters of a six-axis robot, grouped a, alpha, d, theta).
+    """
+    q = _as_poses(model, q)
+    names = tuple(model.dh_names if names is None else model.check_names(names))
+    _, p, motions, joints = _walk(model, q, set(names))
+    jp = np.empty((q.shape[0], 3, len(names)))
+    for c, name in enumerate(names):
+        kind, axis, origin = motions[name]
+        jp[:, :, c] = np.cross(axis, p - origin) if kind == "rot" else axis
+    jq = np.empty((q.shape[0], 3, model.n_joints))
+    for i, (axis, origin) in enumerate(joints):
+        jq[:, :, i] = np.cross(axis, p - origin)
+    return PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
+
+
+def parameter_jacobian(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
+    """dp/dparameter, shape (N, 3, P); default parameters ``model.dh_names`` (P = 4n)."""
+    return jacobians(model, q, names).parameters
+
+
+def joint_jacobian(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """dp/dq of the tool point, shape (N, 3, n_joints), m/rad."""
+    return jacobians(model, q, ()).joints
+

@@ -1,0 +1,372 @@
+"""A shadow-robot simulator that writes datasets in the graphcal contract.
+
+The shadow robot (thesis 4.2) is the nominal model plus chosen or random
+parameter errors. For each target on the ball-bar sphere the nominal robot
+is commanded there (numerical IK with a random wrist, so the tool
+re-orients from pose to pose); the shadow robot, tied to the fixture by the
+rod, then makes the least joint motion that puts its own tool ball exactly
+on the sphere. Its joint positions plus Gaussian encoder noise are the
+readings. The truth (true DH, rod length, fixture centres, true joints)
+goes to ``truth.json`` and ``truth_poses.csv`` beside the dataset.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+import tomli_w
+
+from graphcal.data.dataset import EXPERIMENT, POSES
+from graphcal.errors import GraphcalError
+from graphcal.robot.gravity import deflection, motor_torques
+from graphcal.robot.ik import position_ik, project_to_sphere
+from graphcal.io import atomic_directory
+from graphcal.robot.kinematics import tool_positions
+from graphcal.robot.model import RobotModel, default_fixed, load_robot
+
+#: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
+NOISE_FREE_SIGMA = 1e-9
+
+#: Thesis Table 4.1: errors introduced in the IRB140 simulation (m).
+THESIS_TABLE_4_1 = {"a1": 162e-6, "a2": 324e-6, "a3": 68e-6, "d4": 631e-6, "d6": 268e-6}
+
+#: Thesis Table 5.2: errors identified on the real IRB140 without dynamics,
+#: known rod (lengths in m, angles in rad; the thesis prints um and mrad).
+THESIS_TABLE_5_2 = {
+    "a1": -907.40e-6, "a2": 260.14e-6, "a3": -573.76e-6, "a4": -147.74e-6, "a5": -7.66e-6, "a6": -73.19e-6,
+    "alpha1": 0.50e-3, "alpha2": -0.91e-3, "alpha3": -0.58e-3, "alpha4": -0.70e-3, "alpha5": 0.10e-3,
+    "d2": -41.61e-6, "d4": 924.68e-6, "d6": 314.99e-6,
+    "theta2": 2.99e-3, "theta3": -2.07e-3, "theta4": -1.34e-3,
+}  # fmt: skip
+
+#: Thesis Table 5.2's fixture deviation from the rough guess (x, y, z), m.
+THESIS_TABLE_5_2_FIXTURE = (2368.26e-6, 1719.73e-6, -7996.23e-6)
+
+
+def errors_from_spec(spec: str | Mapping[str, float]) -> dict[str, float] | None:
+    """Shadow-robot errors from the command line's ``--errors``: ``random`` (None: draw them),
+    ``none``, ``thesis-4.1``, ``thesis-5.2``, or a ``{name: value}`` mapping (m, rad)."""
+    named = {"random": None, "none": {}, "thesis-4.1": THESIS_TABLE_4_1, "thesis-5.2": THESIS_TABLE_5_2}
+    if isinstance(spec, str):
+        chosen = named[spec]
+        return None if chosen is None else dict(chosen)
+    return dict(spec)
+
+
+def random_errors(
+    model: RobotModel,
+    rng: np.random.Generator,
+    length_sigma: float = 3e-4,
+    angle_sigma: float = 5e-4,
+    exclude: Sequence[str] | None = None,
+) -> dict[str, float]:
+    """Gaussian errors (m, rad) for every DH parameter not in ``exclude``.
+
+    ``exclude`` defaults to the model's default fixed set, so the errors are
+    ones an identification with default options can see.
+    """
+    exclude = set(default_fixed(model) if exclude is None else exclude)
+    out = {}
+    for name in model.dh_names:
+        if name in exclude:
+            continue
+        sigma = length_sigma if name[0] in "ad" and not name.startswith("alpha") else angle_sigma
+        out[name] = float(rng.normal(0.0, sigma))
+    return out
+
+
+def default_setup(model: RobotModel) -> tuple[tuple[float, float, float], float]:
+    """A fixture centre and rod length (m) that suit the robot's size.
+
+    Scaled by the summed link lengths L: centre (0.37 L, 0, 0.12 L), rod
+    0.2 L (the IRB140 gets about (0.45, 0, 0.15) and 0.25 m).
+    """
+    size = sum(abs(v) for v in model.a + model.d)
+    return (round(0.37 * size, 3), 0.0, round(0.12 * size, 3)), round(0.2 * size, 3)
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """What to simulate. Lengths in m, angles in rad.
+
+    ``errors`` None draws random errors (``random_errors``) from ``seed``;
+    ``fixtures`` None uses :func:`default_setup`'s centre. ``fixture_guess_error``
+    is the std (m) of the rough fixture guess written to experiment.toml;
+    ``fixture_guess_offset`` overrides it with a fixed offset (true - guess).
+    ``cap_angle`` is the half angle (rad) of the cap of the sphere, around
+    +z, that targets are drawn from. ``distance_sigma`` (m), with several
+    fixtures, writes a ``[[fixture_distance]]`` between consecutive fixtures:
+    the true distance plus Gaussian noise of that std. ``gravity`` deflects
+    the joints by the robot's lumped-mass gravity torques through its spring
+    constants (:mod:`graphcal.gravity`): the readings become
+    ``q_true + tau_motor k / G + noise`` and the motor torques (plus
+    ``torque_noise`` N m) go to ``tau1..taun``; ``write_dynamics`` adds the
+    ``[dynamics]`` block (with ``spring_constant_sigma`` and
+    ``torque_sigma`` when given) so the loader applies eq. 5.1. ``limit_margin`` keeps the true joints
+    that far (rad) inside the limits.
+    """
+
+    robot: str = "irb140"
+    n_poses: int = 500
+    noise: float | tuple[float, ...] = 1e-4
+    seed: int = 1
+    errors: Mapping[str, float] | None = None
+    fixtures: tuple[tuple[float, float, float], ...] | None = None
+    rod_length: float | None = None
+    rod_length_known: bool = True
+    rod_length_sigma: float | None = None
+    fixture_guess_error: float = 3e-3
+    fixture_guess_offset: tuple[float, float, float] | None = None
+    cap_angle: float = 1.5
+    limit_margin: float = 0.02
+    fixed: tuple[str, ...] | None = None
+    distance_sigma: float | None = None
+    gravity: bool = False
+    torque_noise: float = 0.0
+    write_dynamics: bool = True
+    spring_constant_sigma: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """A simulated experiment, in memory; :meth:`write` makes it a dataset.
+
+    ``q_true`` (N, n) rad are the shadow robot's joints, on the sphere to
+    ``sphere_residual`` (N,) m; ``q_measured`` adds the encoder noise.
+    """
+
+    spec: SimulationSpec
+    nominal: RobotModel
+    true: RobotModel
+    errors: Mapping[str, float]
+    rod_length: float
+    fixtures: Mapping[int, tuple[float, float, float]]
+    fixture_guess: Mapping[int, tuple[float, float, float]]
+    noise_sigma: np.ndarray
+    q_true: np.ndarray
+    q_measured: np.ndarray
+    fixture_id: np.ndarray
+    sphere_residual: np.ndarray
+    distances: tuple[tuple[int, int, float, float], ...] = ()
+    torques: np.ndarray | None = None
+    extra_truth: Mapping[str, object] = field(default_factory=dict)
+
+    def experiment(self) -> dict:
+        """The experiment.toml content as a dict."""
+        ballbar: dict[str, object] = {
+            "rod_length": self.rod_length,
+            "rod_length_known": self.spec.rod_length_known,
+        }
+        if self.spec.rod_length_sigma is not None:
+            ballbar["rod_length_sigma"] = self.spec.rod_length_sigma
+        # noise-free simulations still write a positive sigma: the noise model needs one
+        noise = np.maximum(self.noise_sigma, NOISE_FREE_SIGMA).tolist()
+        out: dict[str, object] = {
+            "robot": self.spec.robot,
+            "ballbar": ballbar,
+            "joints": {"noise_sigma": noise[0] if len(set(noise)) == 1 else noise},
+            "fixture": [{"id": i, "centre": list(c)} for i, c in self.fixture_guess.items()],
+        }
+        if self.distances:
+            out["fixture_distance"] = [
+                {"between": [a, b], "distance": d, "sigma": sd} for a, b, d, sd in self.distances
+            ]
+        if self.torques is not None and self.spec.write_dynamics:
+            dyn: dict[str, object] = {
+                "spring_constant": list(self.nominal.spring_constant or ()),
+                "gear_ratio": list(self.nominal.gear_ratio or ()),
+            }
+            if self.spec.spring_constant_sigma is not None:
+                dyn["spring_constant_sigma"] = list(self.spec.spring_constant_sigma)
+            if self.spec.torque_noise:
+                dyn["torque_sigma"] = self.spec.torque_noise
+            out["dynamics"] = dyn
+        if self.spec.fixed is not None:
+            out["identification"] = {"fixed": list(self.spec.fixed)}
+        return out
+
+    def truth(self) -> dict:
+        """The truth.json content."""
+        return {
+            "robot": self.spec.robot,
+            "seed": self.spec.seed,
+            "n_poses": int(self.q_true.shape[0]),
+            "dh": self.true.dh.tolist(),
+            "dh_nominal": self.nominal.dh.tolist(),
+            "errors": dict(self.errors),
+            "rod_length": self.rod_length,
+            "fixtures": {str(i): list(c) for i, c in self.fixtures.items()},
+            "noise_sigma": self.noise_sigma.tolist(),
+            "sphere_residual_max": float(np.max(np.abs(self.sphere_residual))),
+            "gravity": bool(self.spec.gravity),
+            "model": self.true.model_block(),
+            **self.extra_truth,
+        }
+
+    def poses_csv(self) -> str:
+        """poses.csv text: q1..qn (rad) and, with several fixtures, the fixture id."""
+        n = self.nominal.n_joints
+        multi = len(self.fixtures) > 1
+        header = [f"q{i + 1}" for i in range(n)] + (["fixture"] if multi else [])
+        if self.torques is not None:
+            header += [f"tau{i + 1}" for i in range(n)]
+        lines = [",".join(header)]
+        for k in range(self.q_measured.shape[0]):
+            row = [repr(float(v)) for v in self.q_measured[k]]
+            if multi:
+                row.append(str(int(self.fixture_id[k])))
+            if self.torques is not None:
+                row += [repr(float(v)) for v in self.torques[k]]
+            lines.append(",".join(row))
+        return "\n".join(lines) + "\n"
+
+    def truth_csv(self) -> str:
+        """truth_poses.csv text: the shadow robot's true joints (rad) and fixture id."""
+        n = self.nominal.n_joints
+        lines = [",".join([f"q{i + 1}" for i in range(n)] + ["fixture"])]
+        for k in range(self.q_true.shape[0]):
+            lines.append(",".join([repr(float(v)) for v in self.q_true[k]] + [str(int(self.fixture_id[k]))]))
+        return "\n".join(lines) + "\n"
+
+    def write(self, outdir: Path | str, overwrite: bool = False) -> Path:
+        """Write the dataset (experiment.toml, poses.csv) and the truth, atomically."""
+        outdir = Path(outdir)
+        with atomic_directory(outdir, overwrite=overwrite) as tmp:
+            (tmp / EXPERIMENT).write_text(
+                "# Simulated by graphcal (shadow robot); the truth is in truth.json.\n"
+                + tomli_w.dumps(self.experiment())
+            )
+            (tmp / POSES).write_text(self.poses_csv())
+            (tmp / "truth.json").write_text(json.dumps(self.truth(), indent=2) + "\n")
+            (tmp / "truth_poses.csv").write_text(self.truth_csv())
+        return outdir
+
+
+def _sphere_targets(rng: np.random.Generator, centre: np.ndarray, radius: float, cap: float, m: int) -> np.ndarray:
+    """m points uniformly on the cap of half angle ``cap`` (rad) around +z."""
+    cos_t = rng.uniform(math.cos(cap), 1.0, m)
+    sin_t = np.sqrt(1.0 - cos_t**2)
+    phi = rng.uniform(-math.pi, math.pi, m)
+    dirs = np.column_stack([sin_t * np.cos(phi), sin_t * np.sin(phi), cos_t])
+    return centre + radius * dirs
+
+
+def _random_joints(model: RobotModel, rng: np.random.Generator, targets: np.ndarray) -> np.ndarray:
+    """Starting joints: base turned toward the target, the rest random inside the limits."""
+    lo, hi = np.asarray(model.lower), np.asarray(model.upper)
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    q = mid + half * rng.uniform(-0.6, 0.6, (targets.shape[0], model.n_joints))
+    q[:, 0] = np.clip(np.arctan2(targets[:, 1], targets[:, 0]) - model.theta[0], lo[0], hi[0])
+    return q
+
+
+def reach_sphere(
+    nominal: RobotModel,
+    true: RobotModel,
+    centre: np.ndarray,
+    radius: float,
+    n: int,
+    rng: np.random.Generator,
+    cap: float,
+    margin: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """n true joint configurations of the shadow robot on one sphere.
+
+    Returns ``(q_true (n, joints), residual (n,))``. Raises GraphcalError when
+    the sphere is mostly out of reach.
+    """
+    found: list[np.ndarray] = []
+    total = 0
+    attempts = 0
+    lo = np.asarray(nominal.lower) + margin
+    hi = np.asarray(nominal.upper) - margin
+    while total < n and attempts < 20:
+        attempts += 1
+        m = max(64, 3 * (n - total))
+        targets = _sphere_targets(rng, centre, radius, cap, m)
+        q, ok = position_ik(nominal, targets, _random_joints(nominal, rng, targets))
+        q, on_sphere = project_to_sphere(true, q, centre, radius)
+        ok &= on_sphere & np.all((q >= lo) & (q <= hi), axis=1)
+        found.append(q[ok])
+        total += int(ok.sum())
+    if total < n:
+        raise GraphcalError(
+            f"only {total} of {n} poses on the sphere (centre {list(np.round(centre, 4))} m, "
+            f"rod {radius} m) are reachable inside the joint limits of {nominal.name}; "
+            "move the fixture or shorten the rod"
+        )
+    q_true = np.concatenate(found)[:n]
+    residual = np.linalg.norm(tool_positions(true, q_true) - centre, axis=1) - radius
+    return q_true, residual
+
+
+def simulate(spec: SimulationSpec) -> Simulation:
+    """Run the shadow-robot simulation described by ``spec`` (seeded, reproducible)."""
+    if spec.n_poses < 1:
+        raise GraphcalError(f"--poses must be at least 1, got {spec.n_poses}")
+    nominal = load_robot(spec.robot)
+    rng = np.random.default_rng(spec.seed)
+    errors = dict(random_errors(nominal, rng) if spec.errors is None else spec.errors)
+    true = nominal.with_errors(errors)
+    centre0, rod0 = default_setup(nominal)
+    centres = spec.fixtures if spec.fixtures is not None else (centre0,)
+    rod = rod0 if spec.rod_length is None else spec.rod_length
+    if rod <= 0:
+        raise GraphcalError(f"rod length must be positive, got {rod} m")
+    noise = np.broadcast_to(np.asarray(spec.noise, dtype=float), (nominal.n_joints,)).copy()
+    if np.any(noise < 0):
+        raise GraphcalError("encoder noise must not be negative")
+
+    counts = [spec.n_poses // len(centres) + (1 if k < spec.n_poses % len(centres) else 0) for k in range(len(centres))]
+    q_parts, res_parts, ids = [], [], []
+    for fid, (centre, count) in enumerate(zip(centres, counts)):
+        q_true, residual = reach_sphere(
+            nominal, true, np.asarray(centre, float), rod, count, rng, spec.cap_angle, spec.limit_margin
+        )
+        q_parts.append(q_true)
+        res_parts.append(residual)
+        ids.append(np.full(count, fid, dtype=int))
+    q_true = np.concatenate(q_parts)
+    fixture_id = np.concatenate(ids)
+    q_measured = q_true + rng.normal(0.0, 1.0, q_true.shape) * noise
+    torques = None
+    if spec.gravity:
+        tau_motor = motor_torques(true, q_true)
+        q_measured = q_measured + deflection(true, tau_motor)
+        torques = tau_motor + rng.normal(0.0, spec.torque_noise, tau_motor.shape)
+
+    fixtures = {fid: tuple(float(v) for v in c) for fid, c in enumerate(centres)}
+    guess = {}
+    for fid, c in fixtures.items():
+        offset = (
+            np.asarray(spec.fixture_guess_offset)
+            if spec.fixture_guess_offset is not None
+            else rng.normal(0.0, spec.fixture_guess_error, 3)
+        )
+        guess[fid] = tuple(float(v) for v in np.asarray(c) - offset)
+    distances = []
+    if spec.distance_sigma is not None:
+        for a in range(len(centres) - 1):
+            true_d = float(np.linalg.norm(np.subtract(fixtures[a], fixtures[a + 1])))
+            distances.append((a, a + 1, true_d + float(rng.normal(0.0, spec.distance_sigma)), spec.distance_sigma))
+    return Simulation(
+        spec=spec,
+        nominal=nominal,
+        true=true,
+        errors=errors,
+        rod_length=float(rod),
+        fixtures=fixtures,
+        fixture_guess=guess,
+        noise_sigma=noise,
+        q_true=q_true,
+        q_measured=q_measured,
+        fixture_id=fixture_id,
+        sphere_residual=np.concatenate(res_parts),
+        distances=tuple(distances),
+        torques=torques,
+    )

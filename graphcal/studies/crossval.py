@@ -1,0 +1,306 @@
+"""Cross-validation by fixture group: train on some board placements, judge on the others.
+
+Socket data have no external reference, so a calibrated model is judged on
+placements it has not seen, by two numbers per held-out placement:
+
+- **consistency**: the rms distance (m) of the predicted ball centres from
+  their socket's mean, pooled over the placement's sockets (0 for a perfect
+  model: every pose of a socket puts the ball at one point);
+- **distortion**: ``| ||mean_0 - mean_1|| - d |`` (m), the error of the
+  distance between the two socket means against the measured distance ``d``.
+
+Two references say what the data allow: each placement's **floor** (its
+consistency when the same parameters are fitted to it alone; no model of the
+family does much better there) and the in-sample consistency of one fit to
+all placements. On the MUKCa Panda data the floor is 302 / 182 um and the
+all-placements fit 390 / 282 um (mean / median), so held-out scores of a few
+hundred um are the set-up's seating and repeatability, not a missing
+parameter.
+
+Groups come from ``[[fixture]] group`` (the importer writes the placement's
+name there); fixtures without a group form one group each.
+
+``crossval(..., select="block-cv")`` also chooses, per training fold and
+from the training placements only, which parameters to hold at nominal
+(:func:`select_fixed`): backward elimination scored by leave-a-block-of-
+consecutive-poses-out cross-validation inside the training data. One
+placement's poses cover one region of the workspace, so the full parameter
+set over-fits it; on the MUKCa Panda data this lowers the held-out
+consistency trained on one placement from 721 to 651 um (mean) and 525 to
+509 um (median), and changes nothing measurable trained on four.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from graphcal.data.dataset import Dataset
+from graphcal.errors import SolveError
+from graphcal.estimation.graph import SolveOptions, resolve_fixed
+from graphcal.robot.kinematics import jacobians, tool_positions
+from graphcal.robot.model import RobotModel
+from graphcal.estimation.result import CalibrationResult
+from graphcal.estimation.solve import solve
+
+
+def fixture_groups(dataset: Dataset) -> dict[str, tuple[int, ...]]:
+    """Group name -> fixture ids, in first-appearance order."""
+    out: dict[str, list[int]] = {}
+    for f in dataset.fixtures:
+        out.setdefault(f.group if f.group is not None else f"fixture{f.id}", []).append(f.id)
+    return {g: tuple(ids) for g, ids in out.items()}
+
+
+def restrict(dataset: Dataset, fixture_ids: tuple[int, ...]) -> Dataset:
+    """The dataset limited to the poses, fixtures and distances of ``fixture_ids``."""
+    keep = set(fixture_ids)
+    part = dataset.subset(np.isin(dataset.fixture_id, list(keep)))
+    return replace(
+        part,
+        fixtures=tuple(f for f in dataset.fixtures if f.id in keep),
+        fixture_distances=tuple(d for d in dataset.fixture_distances if set(d.between) <= keep),
+    )
+
+
+def judge(model: RobotModel, dataset: Dataset, fixture_ids: tuple[int, ...]) -> tuple[float, float]:
+    """(consistency, distortion) in m of ``model`` on the poses of ``fixture_ids``."""
+    p = tool_positions(model, dataset.q)
+    sq, means = [], {}
+    for fid in fixture_ids:
+        sel = dataset.fixture_id == fid
+        mean = p[sel].mean(axis=0)
+        means[fid] = mean
+        sq.append(np.sum((p[sel] - mean) ** 2, axis=1))
+    consistency = float(np.sqrt(np.mean(np.concatenate(sq))))
+    distortion = float("nan")
+    for d in dataset.fixture_distances:
+        if set(d.between) <= set(fixture_ids):
+            a, b = d.between
+            distortion = abs(float(np.linalg.norm(means[a] - means[b])) - d.distance)
+    return consistency, distortion
+
+
+SELECT_KINDS = ("block-cv",)
+
+
+def _point_fit(dataset: Dataset, free: tuple[str, ...], keep: np.ndarray, sigma: float = 3e-4,
+               iterations: int = 30) -> RobotModel:
+    """Plain isotropic Gauss-Newton fit of ``free`` on the kept socket poses (for the selection only).
+
+    Every residual is ``p(q) - c_f`` (m, all three components, std ``sigma``),
+    every fixture centre is free, each fixture distance is a residual with its
+    own sigma; the other parameters stay at the dataset's nominal values.
+    Rank deficiency is tolerated (minimum-norm steps).
+    """
+    model = dataset.robot
+    fids = sorted(f.id for f in dataset.fixtures if np.any(keep & (dataset.fixture_id == f.id)))
+    sel = keep & np.isin(dataset.fixture_id, fids)
+    q, col = dataset.q[sel], np.searchsorted(fids, dataset.fixture_id[sel])
+    n, k, m = len(q), len(free), 3 * len(fids)
+    x = model.parameter_vector(free)
+    p = tool_positions(model, q)
+    centres = np.array([p[col == i].mean(axis=0) for i in range(len(fids))])
+    index = {f: i for i, f in enumerate(fids)}
+    dists = [(index[d.between[0]], index[d.between[1]], d.distance, d.sigma)
+             for d in dataset.fixture_distances if set(d.between) <= set(fids)]
+    rows = (np.arange(n) * 3)[:, None] + np.arange(3)
+    for _ in range(iterations):
+        jac = jacobians(model.with_parameters(dict(zip(free, x))), q, free)
+        a = np.zeros((3 * n + len(dists), k + m))
+        a[: 3 * n, :k] = jac.parameters.reshape(3 * n, k) / sigma
+        a[rows, k + 3 * col[:, None] + np.arange(3)] = -1.0 / sigma
+        b = np.concatenate([((jac.position - centres[col]) / sigma).ravel(), np.zeros(len(dists))])
+        for r, (i, j, dist, sd) in enumerate(dists):
+            d = centres[i] - centres[j]
+            norm = np.linalg.norm(d)
+            a[3 * n + r, k + 3 * i : k + 3 * i + 3] = d / norm / sd
+            a[3 * n + r, k + 3 * j : k + 3 * j + 3] = -d / norm / sd
+            b[3 * n + r] = (norm - dist) / sd
+        step = np.linalg.lstsq(a, -b, rcond=None)[0]
+        x = x + step[:k]
+        centres = centres + step[k:].reshape(-1, 3)
+        if np.max(np.abs(step)) < 1e-10:
+            break
+    return model.with_parameters(dict(zip(free, x)))
+
+
+def block_cv_score(dataset: Dataset, free: tuple[str, ...], blocks: int = 5,
+                   keep: np.ndarray | None = None) -> float:
+    """Inner cross-validation score (m) of fitting ``free`` on ``dataset``'s socket poses.
+
+    Each fixture's poses are cut into ``blocks`` runs of consecutive poses (the
+    recording order, so each run is a region of configurations); each run is
+    left out in turn, the rest fitted (:func:`_point_fit`), and the left-out
+    poses judged by their rms distance from the mean predicted centre of their
+    socket's kept poses.
+    """
+    keep = np.ones(dataset.n_poses, bool) if keep is None else keep
+    block = np.full(dataset.n_poses, -1)
+    for f in dataset.fixtures:
+        idx = np.flatnonzero(keep & (dataset.fixture_id == f.id))
+        block[idx] = (np.arange(len(idx)) * blocks) // max(len(idx), 1)
+    sq = []
+    for b in range(blocks):
+        train = keep & (block != b)
+        p = tool_positions(_point_fit(dataset, free, train), dataset.q)
+        for f in dataset.fixtures:
+            own = dataset.fixture_id == f.id
+            held = own & keep & (block == b)
+            if held.any() and (own & train).any():
+                sq.append(np.sum((p[held] - p[own & train].mean(axis=0)) ** 2, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(sq))))
+
+
+def select_fixed(dataset: Dataset, options: SolveOptions | None = None, blocks: int = 5,
+                 min_free: int = 6) -> tuple[str, ...]:
+    """Parameters to hold at nominal in addition to the options' fixed set, chosen from ``dataset`` alone.
+
+    Backward elimination: starting from every parameter the options leave
+    free, repeatedly hold at nominal the one whose removal most lowers
+    :func:`block_cv_score`; stop when no removal lowers it (or ``min_free``
+    remain). Socket fixtures only; the poses in ``options.exclude_rows`` are
+    left out.
+    """
+    if any(f.kind != "socket" for f in dataset.fixtures):
+        raise SolveError(f"{dataset.path}: parameter selection by block cross-validation needs socket fixtures only")
+    options = SolveOptions() if options is None else options
+    fixed = resolve_fixed(dataset.robot, dataset, options)
+    current = [n for n in dataset.robot.parameter_names if n not in fixed]
+    keep = ~np.isin(dataset.rows, list(options.exclude_rows))
+    best = block_cv_score(dataset, tuple(current), blocks, keep)
+    while len(current) > min_free:
+        score, name = min((block_cv_score(dataset, tuple(c for c in current if c != n), blocks, keep), n)
+                          for n in current)
+        if score >= best:
+            break
+        best = score
+        current.remove(name)
+    return tuple(n for n in dataset.robot.parameter_names if n not in fixed and n not in current)
+
+
+@dataclass(frozen=True)
+class CrossValidation:
+    """Per fold and held-out group: consistency and distortion of nominal and calibrated models (m).
+
+    ``table`` has one row per (fold, held-out group); its ``floor`` column is
+    the held-out group's consistency when the same parameters are fitted to
+    that group alone (its own poses, in-sample): no model of this parameter
+    set does much better on that group (the fit minimises the weighted,
+    robust residuals, not exactly this rms), so it bounds what any training
+    set can reach there. ``in_sample`` is each group's consistency (m) under one fit
+    to all groups together.
+    """
+
+    table: pd.DataFrame
+    in_sample: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> pd.DataFrame:
+        """Mean and median over folds and held-out groups, per training size, in um."""
+        t = self.table
+        cols = ["nominal_consistency", "consistency", "floor", "nominal_distortion", "distortion"]
+        agg = t.groupby("train_size")[cols].agg(["mean", "median"]) * 1e6
+        agg.columns = [f"{c}_{s}_um" for c, s in agg.columns]
+        return agg
+
+    def text(self) -> str:
+        lines = ["[[Cross-validation]] by fixture group: train on some placements, judge on the others (um)",
+                 "    consistency = rms distance of the predicted ball centres from their socket mean; "
+                 "distortion = | distance between the socket means - measured distance |",
+                 "    floor = the held-out placement fitted to itself (in-sample): about the best any model "
+                 "with these parameters can do there"]
+        s = self.summary()
+        lines.append(f"    {'train on':>8} {'folds':>6} {'nominal cons.':>14} {'calibrated cons. mean/median':>30} "
+                     f"{'floor mean/median':>20} {'nominal dist.':>14} {'calibrated dist. mean/median':>30}")
+        for k, row in s.iterrows():
+            n = int((self.table["train_size"] == k).sum())
+            lines.append(
+                f"    {int(k):>8} {n:>6} {row['nominal_consistency_mean_um']:>14.1f} "
+                f"{row['consistency_mean_um']:>16.1f} / {row['consistency_median_um']:<11.1f} "
+                f"{row['floor_mean_um']:>9.1f} / {row['floor_median_um']:<8.1f} "
+                f"{row['nominal_distortion_mean_um']:>14.1f} {row['distortion_mean_um']:>16.1f} / "
+                f"{row['distortion_median_um']:<11.1f}"
+            )
+        if self.in_sample:
+            v = np.array(list(self.in_sample.values())) * 1e6
+            lines.append(f"    one fit to all {len(v)} groups, judged on each (in-sample): consistency "
+                         f"{v.mean():.1f} / {np.median(v):.1f} um (mean/median); "
+                         + ", ".join(f"{g} {c * 1e6:.0f}" for g, c in self.in_sample.items()))
+        return "\n".join(lines) + "\n"
+
+    def figure(self):
+        """Held-out consistency per training size (box plot, um), calibrated against nominal and the floor."""
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(7, 4))
+        ax = fig.add_subplot(1, 1, 1)
+        sizes = sorted(self.table["train_size"].unique())
+        data = [self.table.loc[self.table["train_size"] == k, "consistency"] * 1e6 for k in sizes]
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(sizes) + 1), [f"train on {int(k)}" for k in sizes])
+        nominal = self.table["nominal_consistency"].median() * 1e6
+        ax.axhline(nominal, color="grey", ls="--", label=f"nominal model (median {nominal:.0f} um)")
+        floor = self.table["floor"].median() * 1e6
+        ax.axhline(floor, color="tab:green", ls=":", label=f"floor: each placement fitted to itself (median {floor:.0f} um)")
+        ax.set_ylabel("held-out consistency [um]")
+        ax.set_yscale("log")
+        ax.legend()
+        ax.set_title("Cross-validation by fixture group")
+        return fig
+
+
+def folds(groups: list[str], train_size: int) -> list[tuple[str, ...]]:
+    """Training sets of ``train_size`` groups: each group once (size 1) or rotating windows."""
+    if not 1 <= train_size < len(groups):
+        raise SolveError(f"--train-size {train_size}: needs 1 <= size < {len(groups)} groups")
+    return [tuple(groups[(i + j) % len(groups)] for j in range(train_size)) for i in range(len(groups))]
+
+
+def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: SolveOptions = SolveOptions(),
+             select: str | None = None, blocks: int = 5) -> CrossValidation:
+    """Train on every fold of each size, judge every held-out group.
+
+    ``select="block-cv"`` chooses, per fold and from its training placements
+    only, extra parameters to hold at nominal (:func:`select_fixed` with
+    ``blocks``); the table's ``selected_fix`` column lists them. The floor of
+    each group and the all-groups fit use ``options`` without selection.
+    """
+    if select is not None and select not in SELECT_KINDS:
+        raise SolveError(f"select must be one of {', '.join(SELECT_KINDS)} or None, got '{select}'")
+    groups = fixture_groups(dataset)
+    names = list(groups)
+    if len(names) < 2:
+        raise SolveError(f"{dataset.path}: cross-validation needs at least two fixture groups")
+
+    def part_of(train: tuple[str, ...]) -> Dataset:
+        return restrict(dataset, tuple(i for g in train for i in groups[g]))
+
+    def fit(train: tuple[str, ...], extra: tuple[str, ...] = ()) -> CalibrationResult:
+        result = solve(part_of(train), replace(options, fix=tuple(options.fix) + extra) if extra else options)
+        if result.status == "rank-deficient":
+            raise SolveError(f"{dataset.path}: training on {', '.join(train)}: {result.message}")
+        return result
+
+    alone = {g: fit((g,)) for g in names}
+    floor = {g: judge(alone[g].identified, dataset, groups[g])[0] for g in names}
+    together = fit(tuple(names)).identified
+    in_sample = {g: judge(together, dataset, groups[g])[0] for g in names}
+    records = []
+    for size in train_sizes:
+        for train in folds(names, size):
+            extra = select_fixed(part_of(train), options, blocks) if select else ()
+            result = alone[train[0]] if size == 1 and not extra else fit(train, extra)
+            for test in names:
+                if test in train:
+                    continue
+                nominal = judge(dataset.robot, dataset, groups[test])
+                calibrated = judge(result.identified, dataset, groups[test])
+                records.append({
+                    "train_size": size, "train": "+".join(train), "test": test, "status": result.status,
+                    "nominal_consistency": nominal[0], "consistency": calibrated[0], "floor": floor[test],
+                    "nominal_distortion": nominal[1], "distortion": calibrated[1],
+                    "selected_fix": ",".join(extra),
+                })
+    return CrossValidation(pd.DataFrame.from_records(records), in_sample)
