@@ -63,6 +63,7 @@ import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
+from itertools import zip_longest
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -85,7 +86,8 @@ SIMULATED_INPUTS = {
     # a small fleet of IRB140s (random errors) for batch + fleet (fleet flags robots only from 3 on)
     "inputs/fleet/irb140_s11": ("--robot", "irb140", "--poses", "200", "--seed", "11"),
     "inputs/fleet/irb140_s12": ("--robot", "irb140", "--poses", "200", "--seed", "12"),
-    "inputs/fleet/irb140_s13": ("--robot", "irb140", "--poses", "200", "--seed", "13", "--no-rod-known"),
+    # rod unknown and nothing else fixing the scale: this one fails (the batch records it, carries on, exits 1)
+    "inputs/fleet/irb140_s13_no_scale": ("--robot", "irb140", "--poses", "200", "--seed", "13", "--no-rod-known"),
     # torques and [dynamics]: the eq. 5.1 correction, --compare-dynamics, --compliance
     "inputs/gravity140": ("--robot", "irb140", "--poses", "300", "--gravity", "--torque-noise", "0.01",
                           "--seed", "5"),
@@ -115,6 +117,7 @@ class Step:
     name: str
     args: tuple[str, ...]  # graphcal arguments, paths relative to the working directory
     after: tuple[str, ...] = ()  # steps whose outputs this one reads
+    expect: int = 0  # the exit status a user gets (the comparison is between the sides, this only annotates)
     command: str = field(init=False)
 
     def __post_init__(self) -> None:
@@ -125,8 +128,8 @@ def steps(help_pages: bool = True) -> list[Step]:
     """The command lines, as a user would chain them. Output paths: ``<step name>/...``."""
     out: list[Step] = []
 
-    def add(name: str, *args: str, after: tuple[str, ...] = ()) -> None:
-        out.append(Step(name, tuple(args), after))
+    def add(name: str, *args: str, after: tuple[str, ...] = (), expect: int = 0) -> None:
+        out.append(Step(name, tuple(args), after, expect))
 
     # the slow ones first (two workers pack better)
     add("program-irb140", "program", "--robot", "irb140", "--rapid", "program-irb140/program.mod",
@@ -138,9 +141,9 @@ def steps(help_pages: bool = True) -> list[Step]:
             after=(f"solve-{key}",))
         add(f"report-dataset-{key}", "report", ds, "--html", f"report-dataset-{key}/report.html",
             "--markdown", f"report-dataset-{key}/report.md")
-    add("batch", "batch", DATASETS["irb140"], DATASETS["irb6640"], "inputs/fleet/*", "--out", "batch/out")
+    add("batch", "batch", DATASETS["irb140"], DATASETS["irb6640"], "inputs/fleet/*", "--out", "batch/out", expect=1)
     add("batch-jobs2", "batch", DATASETS["irb140"], DATASETS["irb6640"], "inputs/fleet/*", "--out",
-        "batch-jobs2/out", "--jobs", "2")
+        "batch-jobs2/out", "--jobs", "2", expect=1)
     add("fleet-irb140", "fleet", "batch/out", "--robot", "irb140", "--html", "fleet-irb140/fleet.html",
         "--plot", "fleet-irb140/fleet.png", after=("batch",))
     add("fleet-irb6640", "fleet", "batch/out", "--robot", "irb6640", "--html", "fleet-irb6640/fleet.html",
@@ -176,7 +179,6 @@ def steps(help_pages: bool = True) -> list[Step]:
         "all", "--json", "identifiability-solution-irb140/identifiability.json")
     add("solve-gravity", "solve", "inputs/gravity140", "--compare-dynamics", "--compliance", "spring2,spring3",
         "--json", "solve-gravity/result.json", "--report", "solve-gravity/report.md")
-    add("info-gravity", "info", "inputs/gravity140")
     add("simulate-clamping", "simulate-clamping", "simulate-clamping/clamping.csv", "--seed", "2")
     add("clamping", "clamping", "simulate-clamping/clamping.csv", "--robot", "irb140", "--toml",
         "clamping/dynamics.toml", after=("simulate-clamping",))
@@ -184,8 +186,10 @@ def steps(help_pages: bool = True) -> list[Step]:
     add("friction", "friction", "simulate-friction/friction.csv", "--plot", "friction/friction.png",
         "--json", "friction/friction.json", after=("simulate-friction",))
     # refusals: one line, exit status 2, nothing written
-    add("error-fleet-mixed", "fleet", "batch/out", "--html", "error-fleet-mixed/fleet.html", after=("batch",))
-    add("error-solve-file", "solve", "inputs/irb140_table52/poses.csv", "--json", "error-solve-file/result.json")
+    add("error-fleet-mixed", "fleet", "batch/out", "--html", "error-fleet-mixed/fleet.html", after=("batch",),
+        expect=2)
+    add("error-solve-file", "solve", "inputs/irb140_table52/poses.csv", "--json", "error-solve-file/result.json",
+        expect=2)
     add("version", "--version")
     if help_pages:
         add("help", "--help")
@@ -197,6 +201,10 @@ def steps(help_pages: bool = True) -> list[Step]:
 
 
 # ------------------------------------------------------------------ running
+class HarnessError(Exception):
+    """The comparison could not be made (exit status 2)."""
+
+
 BOOTSTRAP = (
     "import sys, runpy; root = sys.argv.pop(1); sys.path.insert(0, root); "
     "sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in type(f).__module__ + repr(f)]; "
@@ -218,9 +226,9 @@ class Tree:
     def check_import(self, cwd: Path) -> None:
         """Make sure commands import this tree's graphcal and factors, not an installed copy."""
         def which(argv: list[str]) -> list[str]:
-            r = subprocess.run(argv, cwd=cwd, env=self.env, capture_output=True, text=True)
+            r = subprocess.run(argv, cwd=cwd, env=self.env, capture_output=True, text=True, check=False)
             if r.returncode != 0:
-                raise SystemExit(f"{self.label}: importing graphcal from {self.root} failed:\n{r.stderr}")
+                raise HarnessError(f"{self.label}: importing graphcal from {self.root} failed:\n{r.stderr}")
             return r.stdout.split()
 
         files = which([sys.executable, "-c", WHICH])
@@ -231,11 +239,11 @@ class Tree:
             files = which([sys.executable, "-c", BOOTSTRAP.replace(
                 "runpy.run_module('graphcal', run_name='__main__', alter_sys=True)", WHICH), str(self.root)])
             if not all(Path(f).resolve().is_relative_to(self.root) for f in files):
-                raise SystemExit(f"{self.label}: cannot make Python import graphcal from {self.root}: {files}")
+                raise HarnessError(f"{self.label}: cannot make Python import graphcal from {self.root}: {files}")
         print(f"{self.label:9s} {self.root}: imports {', '.join(files)} ({self.how})")
 
     def run(self, args: tuple[str, ...], cwd: Path) -> subprocess.CompletedProcess[bytes]:
-        return subprocess.run([*self.launcher, *args], cwd=cwd, env=self.env, capture_output=True)
+        return subprocess.run([*self.launcher, *args], cwd=cwd, env=self.env, capture_output=True, check=False)
 
 
 @dataclass
@@ -293,11 +301,11 @@ def make_inputs(baseline: Tree, inputs: Path, sockets: Path, scratch: Path, work
     done = run_steps(baseline, gen, scratch, scratch / "_logs", workers)
     for s in gen:
         if done[s.name].rc != 0:
-            raise SystemExit(f"making the input {s.args[1]} failed:\n"
+            raise HarnessError(f"making the input {s.args[1]} failed:\n"
                              + (scratch / "_logs" / f"{s.name}.stderr").read_text())
     shutil.copytree(baseline.root / "datasets" / "irb140_table52", scratch / "inputs" / "irb140_table52")
     if not sockets.is_dir():
-        raise SystemExit(f"{sockets}: the socket recordings for import-sockets are missing (--sockets DIR)")
+        raise HarnessError(f"{sockets}: the socket recordings for import-sockets are missing (--sockets DIR)")
     shutil.copytree(sockets, scratch / "inputs" / "panda_2")
     (scratch / "inputs").rename(inputs)
 
@@ -308,6 +316,10 @@ class Diff:
     what: str  # file path relative to the step's directory, or stdout / stderr / exit status
     detail: str
     volatile: str = ""  # why, when masking a known volatile field makes the two equal
+
+
+def _excerpt(line: str, start: int, width: int = 90) -> str:
+    return ("..." if start else "") + line[start:start + width] + ("..." if len(line) > start + width else "")
 
 
 def first_difference(a: bytes, b: bytes) -> str:
@@ -329,9 +341,10 @@ def first_difference(a: bytes, b: bytes) -> str:
         if x != y:
             col = next((j for j in range(min(len(x), len(y))) if x[j] != y[j]), min(len(x), len(y)))
             lo = max(0, col - 40)
-            cut = (lambda s: ("..." if lo else "") + s[lo:lo + 90] + ("..." if len(s) > lo + 90 else ""))
             where = f"line {i + 1}" + (f" col {col + 1}" if lo else "")
-            return f"{where}: {cut(x)!r} vs {cut(y)!r}"
+            n = sum(p != q for p, q in zip_longest(la, lb))
+            more = f" ({n} of {max(len(la), len(lb))} lines differ)" if n > 1 else ""
+            return f"{where}: {_excerpt(x, lo)!r} vs {_excerpt(y, lo)!r}{more}"
     return f"same lines, different bytes (line endings?), {len(a)} vs {len(b)} bytes"
 
 
@@ -387,13 +400,21 @@ def compare_tree_files(trees: list[Tree], rel: str) -> list[Diff]:
 def archive(rev: str, dest: Path) -> Path:
     dest.mkdir(parents=True)
     git = subprocess.Popen(["git", "-C", str(REPO), "archive", rev], stdout=subprocess.PIPE)
-    tar = subprocess.run(["tar", "-x", "-C", str(dest)], stdin=git.stdout)
+    tar = subprocess.run(["tar", "-x", "-C", str(dest)], stdin=git.stdout, check=False)
     if git.wait() != 0 or tar.returncode != 0:
-        raise SystemExit(f"git archive {rev} | tar -x failed")
+        raise HarnessError(f"git archive {rev} | tar -x failed")
     return dest
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return run(argv)
+    except HarnessError as exc:
+        print(f"layout_outputs: {exc}", file=sys.stderr)
+        return 2
+
+
+def run(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", default=DEFAULT_BASELINE, help=f"git revision (default {DEFAULT_BASELINE})")
     cur = ap.add_mutually_exclusive_group()
@@ -411,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     if args.keep:
         if args.keep.exists() and any(args.keep.iterdir()):
-            raise SystemExit(f"--keep {args.keep}: not empty")
+            raise HarnessError(f"--keep {args.keep}: not empty")
         args.keep.mkdir(parents=True, exist_ok=True)
         tmp = args.keep.resolve()
     else:
@@ -471,9 +492,10 @@ def main(argv: list[str] | None = None) -> int:
                   + ("counted as differences: --strict)" if args.strict else "not counted, reported here)"))
             for name, d in volatile:
                 print(f"  {name}: {d.what}: {d.volatile}\n      {d.detail}")
-        bad_rc = [r[0] for r in rows if not r[0].startswith(("error-",)) and r[3] != "0/0"]
-        if bad_rc:
-            print(f"\nnote: non-zero exit status in {', '.join(bad_rc)} (see the logs)")
+        odd = [f"{s.name} ({t[s.name].rc}, expected {s.expect})" for s in todo for t in timing
+               if t[s.name].rc != s.expect]
+        if odd:
+            print(f"\nnote: unexpected exit status: {'; '.join(odd)} (logs: <side>/logs/<command>.stderr)")
         print(f"\n{len(rows)} commands per side; {failed} with differences; total {time.perf_counter() - t0:.1f} s"
               + (f"; kept in {tmp}" if args.keep else ""))
         return 1 if failed else 0

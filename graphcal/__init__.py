@@ -1,22 +1,104 @@
-"""graphcal: kinematic robot calibration with a double ball-bar, as a GTSAM factor graph."""
+"""graphcal: kinematic robot calibration with a double ball-bar, as a GTSAM factor graph.
 
-from graphcal.errors import DatasetError, GraphcalError, ModelError, SolveError
-from graphcal.robot.kinematics import forward, jacobians, joint_jacobian, parameter_jacobian, tool_positions
-from graphcal.robot.model import RobotModel, builtin_robots, load_robot
+``import graphcal`` is the public API::
+
+    import graphcal
+    dataset = graphcal.load_dataset("irb140_table52")
+    result = graphcal.solve(dataset)
+    print(result.report())
+
+The names below are loaded on first use (PEP 562), so that ``import
+graphcal`` and the command line's ``--help`` stay instant; each lives in the
+stage subpackage named in :data:`_PUBLIC`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "DatasetError",
-    "GraphcalError",
-    "ModelError",
-    "RobotModel",
-    "SolveError",
-    "builtin_robots",
-    "forward",
-    "jacobians",
-    "joint_jacobian",
-    "load_robot",
-    "parameter_jacobian",
-    "tool_positions",
-]
+#: Public name -> the module that defines it.
+_PUBLIC: dict[str, str] = {
+    # errors
+    "GraphcalError": "graphcal.errors",
+    "ModelError": "graphcal.errors",
+    "DatasetError": "graphcal.errors",
+    "SolveError": "graphcal.errors",
+    # robot
+    "RobotModel": "graphcal.robot.model",
+    "load_robot": "graphcal.robot.model",
+    "builtin_robots": "graphcal.robot.model",
+    "forward": "graphcal.robot.kinematics",
+    "tool_positions": "graphcal.robot.kinematics",
+    "jacobians": "graphcal.robot.kinematics",
+    "joint_jacobian": "graphcal.robot.kinematics",
+    "parameter_jacobian": "graphcal.robot.kinematics",
+    # data
+    "Dataset": "graphcal.data.dataset",
+    "load_dataset": "graphcal.data.dataset",
+    # estimation
+    "SolveOptions": "graphcal.estimation.options",
+    "solve": "graphcal.estimation.solve",
+    "CalibrationResult": "graphcal.estimation.result",
+    "resolve_result_json": "graphcal.estimation.resolve",
+    # studies
+    "identifiability": "graphcal.studies.study",
+    "sensitivity": "graphcal.studies.study",
+    "crossval": "graphcal.studies.crossval",
+    # simulation
+    "SimulationSpec": "graphcal.simulation.shadow",
+    "simulate": "graphcal.simulation.shadow",
+    # verification
+    "load_verification": "graphcal.verification.verify",
+    "verify": "graphcal.verification.verify",
+    # dynamics
+    "fit_clamping": "graphcal.dynamics.dynamics",
+    "fit_friction": "graphcal.dynamics.dynamics",
+    # programs
+    "ProgramOptions": "graphcal.program.options",
+    "make_program": "graphcal.program.program",
+    # batch
+    "BatchOptions": "graphcal.batch.options",
+    "run_batch": "graphcal.batch.runner",
+}
+
+#: Names whose module attribute is spelled differently.
+_ALIASES = {"identifiability": "dataset_identifiability"}
+
+__all__ = sorted(_PUBLIC) + ["__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'graphcal' has no attribute '{name}'")
+    value = getattr(importlib.import_module(module), _ALIASES.get(name, name))
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from graphcal.batch.options import BatchOptions
+    from graphcal.batch.runner import run_batch
+    from graphcal.data.dataset import Dataset, load_dataset
+    from graphcal.dynamics.dynamics import fit_clamping, fit_friction
+    from graphcal.errors import DatasetError, GraphcalError, ModelError, SolveError
+    from graphcal.estimation.options import SolveOptions
+    from graphcal.estimation.resolve import resolve_result_json
+    from graphcal.estimation.result import CalibrationResult
+    from graphcal.estimation.solve import solve
+    from graphcal.program.options import ProgramOptions
+    from graphcal.program.program import make_program
+    from graphcal.robot.kinematics import forward, jacobians, joint_jacobian, parameter_jacobian, tool_positions
+    from graphcal.robot.model import RobotModel, builtin_robots, load_robot
+    from graphcal.simulation.shadow import SimulationSpec, simulate
+    from graphcal.studies.crossval import crossval
+    from graphcal.studies.study import dataset_identifiability as identifiability
+    from graphcal.studies.study import sensitivity
+    from graphcal.verification.verify import load_verification, verify

@@ -11,13 +11,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graphcal.batch.runner import (
-    BatchOptions, add_batch_parsers, expand_datasets, output_names, read_summary, resolve_start_method, run_batch,
-    solve_one,
-)
+from graphcal.cli import build_parser
+from graphcal.batch.runner import expand_datasets, output_names, read_summary, resolve_start_method, run_batch, solve_one
+from graphcal.batch.options import BatchOptions
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError
-from graphcal.batch.fleet import FleetOptions, fleet_report, load_fleet
+from graphcal.batch.fleet import fleet_report, load_fleet
+from graphcal.batch.options import FleetOptions
 from graphcal.robot.model import load_robot
 from graphcal.simulation.shadow import SimulationSpec, random_errors, simulate
 from graphcal.estimation.solve import solve
@@ -164,9 +164,7 @@ def test_start_method() -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="graphcal")
-    add_batch_parsers(parser.add_subparsers(dest="command", required=True))
-    return parser
+    return build_parser()
 
 
 def test_cli_batch_and_fleet(fleet_dir: Path, tmp_path: Path, capsys) -> None:
@@ -268,7 +266,7 @@ def test_fleet_refuses_mixed_types(tmp_path: Path) -> None:
 
 
 def test_solve_one_rank_deficient_writes_nothing(fleet_dir: Path, tmp_path: Path) -> None:
-    from graphcal.estimation.graph import SolveOptions
+    from graphcal.estimation.options import SolveOptions
 
     outcome = solve_one(str(fleet_dir / "robot0"), SolveOptions(free=("d1",)))
     assert outcome.status == "rank-deficient" and outcome.result is None and "d1" in outcome.message

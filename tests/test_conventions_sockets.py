@@ -18,7 +18,8 @@ from graphcal.cli import main
 from graphcal.studies.crossval import block_cv_score, crossval, fixture_groups, restrict, select_fixed
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import THETA_KEY, SolveOptions, fixture_key, resolve_fixed
+from graphcal.estimation.graph import THETA_KEY, fixture_key, resolve_fixed
+from graphcal.estimation.options import SolveOptions
 from graphcal.robot.ik import position_ik
 from graphcal.robot.model import RobotModel
 from graphcal.data.sockets import import_sockets

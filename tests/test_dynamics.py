@@ -10,7 +10,8 @@ import pytest
 from graphcal import load_robot, tool_positions
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
-from graphcal.estimation.graph import SolveOptions, build_problem
+from graphcal.estimation.graph import build_problem
+from graphcal.estimation.options import SolveOptions
 from graphcal.robot.gravity import GRAVITY, deflection, gravity_torques, motor_torques
 from graphcal.robot.kinematics import link_frames
 from graphcal.robot.geometry import best_fit_transform, position_rms

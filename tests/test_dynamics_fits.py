@@ -10,13 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graphcal.cli import build_parser
+
 from graphcal import load_robot
 from graphcal.data.dataset import load_dataset
 from graphcal.dynamics.dynamics import (
     DEFAULT_FRICTION,
     FRICTION_NAMES,
     FrictionParameters,
-    add_dynamics_parsers,
     dynamics_toml,
     fit_clamping,
     fit_clamping_joint,
@@ -38,10 +39,7 @@ BACKLASH = (0.03, 0.03, 0.025, 0.02, 0.02, 0.02)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers()
-    add_dynamics_parsers(sub)
-    return parser
+    return build_parser()
 
 
 def _run(*argv: str) -> int:

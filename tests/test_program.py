@@ -23,21 +23,13 @@ from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import load_robot
-from graphcal.report.robot_plots import figure_png, program_figure, robot_figure, stick_points
-from graphcal.program.program import (
-    ProgramError,
-    ProgramOptions,
-    add_program_parsers,
-    add_simulate_program_flags,
-    excursion,
-    load_program,
-    make_program,
-    parse_rapid,
-    plan_targets,
-    simulate_program,
-    simulate_program_cmd,
-)
-from graphcal.simulation.shadow import THESIS_TABLE_4_1, default_setup, random_errors
+from graphcal.report.robot_plots import program_figure, robot_figure, stick_points
+from graphcal.figures import figure_png
+from graphcal.program.program import excursion, load_program, make_program, parse_rapid, plan_targets
+from graphcal.simulation.program_run import simulate_program
+from graphcal.program.options import ProgramError, ProgramOptions
+from graphcal.simulation.shadow import THESIS_TABLE_4_1, random_errors
+from graphcal.robot.geometry import default_setup
 from graphcal.estimation.solve import solve
 from graphcal.studies.table42 import SCALE_CHAIN, TABLE_4_2_ROWS, Table42Options, table_4_2
 
@@ -163,14 +155,9 @@ def test_unreachable_targets_are_reported_not_dropped(tmp_path, capsys):
 
 
 def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
-    """graphcal's parser with the program hooks added (as cli.py will once they are wired in)."""
+    """graphcal's parser and its sub-commands."""
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "program" not in sub.choices:
-        add_program_parsers(sub)
-    simulate = sub.choices["simulate"]
-    if not any("--program" in a.option_strings for a in simulate._actions):
-        add_simulate_program_flags(simulate)
     return parser, sub
 
 
@@ -195,7 +182,7 @@ def test_program_and_simulate_commands(tmp_path, capsys):
         "simulate", str(tmp_path / "ds"), "--program", str(tmp_path / "p.csv"), "--errors", "thesis-4.1",
         "--noise", "1e-4", "--seed", "3",
     ])
-    assert simulate_program_cmd(args) == 0
+    assert args.func(args) == 0
     assert "recorded spiral poses" in capsys.readouterr().out
     ds = load_dataset(tmp_path / "ds")
     assert ds.n_poses == program.kinds.count("spiral")

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from graphcal import cli
 from graphcal.report import document, plots
 from graphcal.data.dataset import load_dataset, resolve_dataset
 from graphcal.errors import GraphcalError
@@ -47,28 +48,9 @@ def html_text(solved) -> str:
     return document.report_html(*solved)
 
 
-def _cli_has_report() -> bool:
-    from graphcal import cli
-
-    parser = cli.build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return "report" in sub.choices
-
-
 def _run(argv: list[str]) -> int:
-    """Run ``graphcal report ...`` as the CLI does (its main once it registers report)."""
-    from graphcal import cli
-
-    if _cli_has_report():
-        return cli.main(argv)
-    parser = argparse.ArgumentParser(prog="graphcal")
-    document.add_report_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except GraphcalError as exc:  # what cli.main does with it
-        print(f"graphcal: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+    """Run ``graphcal report ...`` as the command line does."""
+    return cli.main(argv)
 
 
 # --------------------------------------------------------------------- HTML

@@ -13,7 +13,7 @@ from gtsam.utils.numerical_derivative import numericalDerivative11, numericalDer
 from factors.distance import component_prior_factor, distance_factor
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
-from graphcal.estimation.graph import SolveOptions
+from graphcal.estimation.options import SolveOptions
 from graphcal.robot.kinematics import tool_positions
 from graphcal.estimation.scale import compare_methods
 from graphcal.simulation.shadow import SimulationSpec, simulate

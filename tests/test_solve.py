@@ -9,7 +9,7 @@ import pytest
 
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
-from graphcal.estimation.graph import SolveOptions
+from graphcal.estimation.options import SolveOptions
 from graphcal.simulation.shadow import THESIS_TABLE_4_1, SimulationSpec, simulate
 from graphcal.estimation.solve import solve
 
@@ -174,7 +174,7 @@ def test_cli_solve_bad_input(capsys, argv, fragment):
 
 
 def test_options_round_trip_through_json_reproduces_result():
-    from graphcal.estimation.graph import options_from_json
+    from graphcal.estimation.options import options_from_json
 
     ds = load_dataset("irb140_table52")
     first = solve(ds, SolveOptions(fix=("a6",), covariance_scale="never"))

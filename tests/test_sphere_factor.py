@@ -10,7 +10,8 @@ from gtsam.utils.numerical_derivative import numericalDerivative31, numericalDer
 from factors.sphere import SphereBatch, sphere_residual
 from graphcal import jacobians, load_robot
 from graphcal.data.dataset import load_dataset
-from graphcal.estimation.graph import ROD_KEY, THETA_KEY, SolveOptions, build_problem, fixture_key
+from graphcal.estimation.graph import ROD_KEY, THETA_KEY, build_problem, fixture_key
+from graphcal.estimation.options import SolveOptions
 
 from .helpers import random_joints
 

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from graphcal.cli import build_parser
 from scipy.spatial.transform import Rotation
 
 from graphcal.data.dataset import load_dataset
@@ -38,7 +40,6 @@ from graphcal.estimation.solve import solve
 from graphcal.verification.verify import (
     SQUARE_ORIENTATION,
     VerificationSpec,
-    add_verify_parsers,
     load_models,
     load_truth,
     load_verification,
@@ -68,9 +69,7 @@ def calibrated(tmp_path_factory):
 
 
 def _cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="graphcal")
-    add_verify_parsers(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

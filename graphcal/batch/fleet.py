@@ -63,37 +63,15 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from graphcal.errors import GraphcalError
+from graphcal.batch.options import FleetOptions
 from graphcal.io import atomic_write
 from graphcal.robot.model import is_angle
 
 #: 1 / Phi^-1(3/4): MAD to std for normal data.
 MAD_TO_STD = 1.4826
-#: Robust z-score beyond which a robot is flagged (Iglewicz and Hoaglin 1993).
-Z_THRESHOLD = 3.5
 UM, MRAD, PPM = 1e6, 1e3, 1e6
 
 
-@dataclass(frozen=True)
-class FleetOptions:
-    """Options of :func:`fleet_report`.
-
-    z_threshold : flag a robot when |robust z| of a parameter exceeds this.
-    min_robots : fewest robots for which flags are computed.
-    scale_min_fraction : lengths entering the scale factor have |nominal| at
-        least this fraction of the largest |nominal| length (free ones only).
-    scale_lengths : explicit names for the scale factor (overrides the rule).
-    """
-
-    z_threshold: float = Z_THRESHOLD
-    min_robots: int = 3
-    scale_min_fraction: float = 0.1
-    scale_lengths: tuple[str, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not self.z_threshold > 0:
-            raise GraphcalError(f"the z threshold must be positive, got {self.z_threshold}")
-        if not 0 <= self.scale_min_fraction <= 1:
-            raise GraphcalError(f"scale_min_fraction must be in [0, 1], got {self.scale_min_fraction}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,7 +191,7 @@ class FleetReport:
 
         Every robot is a point; flagged ones are red and labelled.
         """
-        from graphcal.report.plots import new_figure
+        from graphcal.figures import new_figure
 
         lengths = [p for p in self.stats.index if self.stats.loc[p, "unit"] == "m"]
         angles = [p for p in self.stats.index if self.stats.loc[p, "unit"] == "rad"]
@@ -258,7 +236,7 @@ class FleetReport:
 
     def png(self) -> bytes:
         """:meth:`figure` as PNG bytes."""
-        from graphcal.report.plots import figure_png
+        from graphcal.figures import figure_png
 
         return figure_png(self.figure())
 
@@ -482,33 +460,5 @@ def load_fleet(
 
 
 # ---------------------------------------------------------------------- CLI
-def cmd_fleet(args: argparse.Namespace) -> int:
-    """``graphcal fleet``: print the fleet tables; write the HTML page and the PNG when asked."""
-    for path, flag in ((args.html, "--html"), (args.plot, "--plot")):
-        if path is not None and not path.parent.is_dir():
-            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
-    report = load_fleet(args.summary_dir, robot=args.robot, options=FleetOptions(z_threshold=args.threshold))
-    print(report.text(), end="")
-    if args.plot is not None:
-        atomic_write(args.plot, report.png())
-    if args.html is not None:
-        atomic_write(args.html, report.html())
-    return 0
 
 
-def add_fleet_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``graphcal fleet`` and return its parser."""
-    p = subparsers.add_parser(
-        "fleet", help="fleet report of a batch: parameter distributions, outlier robots, scale from the fleet",
-        description="From a graphcal batch output directory of one robot type: each parameter's deviation across "
-                    "robots, robots far outside the fleet (robust z-score), and each robot's scale factor "
-                    "(identified / nominal lengths) with the rod length it implies.",
-    )
-    p.add_argument("summary_dir", type=Path, metavar="SUMMARY_DIR", help="the --out directory of graphcal batch")
-    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the report as one self-contained HTML page")
-    p.add_argument("--plot", type=Path, metavar="OUT.png", help="write the distribution plots as PNG")
-    p.add_argument("--robot", metavar="NAME", help="use only the datasets of this robot (for a mixed batch)")
-    p.add_argument("--threshold", type=float, default=Z_THRESHOLD, metavar="Z",
-                   help=f"flag robots beyond this robust z-score (default {Z_THRESHOLD:g})")
-    p.set_defaults(func=cmd_fleet)
-    return p

@@ -62,8 +62,9 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import pandas as pd
 
+from graphcal.batch.options import START_METHODS, BatchOptions
 from graphcal.errors import GraphcalError
-from graphcal.estimation.graph import SolveOptions
+from graphcal.estimation.options import SolveOptions
 from graphcal.io import atomic_write
 
 #: The summary's leading columns, then ``<parameter>_deviation`` (estimate -
@@ -84,42 +85,10 @@ SUMMARY_COLUMNS = (
 WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Characters that make a DATASET argument a glob pattern.
 GLOB_CHARACTERS = "*?["
-START_METHODS = ("auto", "fork", "forkserver", "spawn")
 #: Modules a forkserver imports once, so that each worker it forks starts warm.
 FORKSERVER_PRELOAD = ["graphcal.batch.runner", "graphcal.data.dataset", "graphcal.estimation.solve", "graphcal.estimation.fit_report"]
 
 
-@dataclass(frozen=True)
-class BatchOptions:
-    """How to run a batch.
-
-    Parameters
-    ----------
-    solve : options of every solve (the ``graphcal solve`` flags).
-    exclude_outliers : after each solve, refit without the poses beyond 3
-        sigma (``graphcal solve --exclude-outliers``).
-    jobs : number of worker processes on this machine (1: in this process).
-    scheduler : address of a Dask distributed scheduler (e.g.
-        ``tcp://10.0.0.5:8786``); overrides ``jobs``.
-    start_method : multiprocessing start method of the ``jobs`` workers:
-        ``"auto"`` (default, :func:`resolve_start_method`), ``"fork"``,
-        ``"forkserver"`` or ``"spawn"``.
-    progress : show a progress bar on stderr: None (default) shows it only
-        when stderr is a terminal; True or False force it.
-    """
-
-    solve: SolveOptions = SolveOptions()
-    exclude_outliers: bool = False
-    jobs: int = 1
-    scheduler: str | None = None
-    start_method: str = "auto"
-    progress: bool | None = None
-
-    def __post_init__(self) -> None:
-        if self.jobs < 1:
-            raise GraphcalError(f"--jobs must be at least 1, got {self.jobs}")
-        if self.start_method not in START_METHODS:
-            raise GraphcalError(f"start method must be one of {', '.join(START_METHODS)}, got '{self.start_method}'")
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,10 +181,7 @@ def solve_one(dataset: str, options: SolveOptions = SolveOptions(), exclude_outl
     start = time.perf_counter()
     try:
         ds = load_dataset(dataset)
-        result = solve(ds, options)
-        if exclude_outliers and result.status != "rank-deficient" and len(result.outliers):
-            rows = tuple(sorted(set(options.exclude_rows) | set(int(r) for r in result.outliers["row"])))
-            result = solve(ds, replace(options, exclude_rows=rows))
+        result = solve(ds, options, refit_outliers=exclude_outliers)
         if result.status == "rank-deficient":
             return SolveOutcome(dataset, result.status, result.message, seconds=time.perf_counter() - start)
         # A JSON round trip: exactly what <name>.json holds, and plain data for pickling.
@@ -639,66 +605,7 @@ def format_summary(summary: pd.DataFrame) -> str:
 
 
 # ---------------------------------------------------------------------- CLI
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got '{text}'")
-    return value
 
 
-def cmd_batch(args: argparse.Namespace) -> int:
-    """``graphcal batch``: 0 when every dataset converged, 1 when any failed (everything is still written)."""
-    from graphcal.cli import solve_options
-
-    options = BatchOptions(
-        solve=solve_options(args), exclude_outliers=bool(getattr(args, "exclude_outliers", False)),
-        jobs=args.jobs, scheduler=args.scheduler, start_method=args.start_method, progress=args.progress,
-    )
-    batch = run_batch(args.datasets, args.out, options)
-    for path in batch.skipped:
-        print(f"graphcal batch: skipped {path}: a glob match that is not a directory", file=sys.stderr)
-    print(format_summary(batch.summary), end="")
-    n = len(batch.outcomes)
-    print(f"{n - batch.n_failed} of {n} dataset(s) converged in {batch.seconds:.1f} s ({batch.runner}); "
-          f"results and summary.csv/summary.parquet in {batch.out_dir}")
-    if os.environ.get("GRAPHCAL_DEBUG"):
-        for o in batch.outcomes:
-            if o.traceback:
-                print(f"--- {o.dataset}\n{o.traceback}", file=sys.stderr)
-    return batch.exit_code
 
 
-def add_batch_parsers(subparsers: Any) -> None:
-    """Register ``batch`` and ``fleet`` on the CLI's sub-parsers.
-
-    ``subparsers`` is the object ``ArgumentParser.add_subparsers()`` returns;
-    each command sets ``func`` to its ``cmd_...(args) -> int``.
-    """
-    from graphcal.cli import add_solve_flags
-    from graphcal.batch.fleet import add_fleet_parser
-
-    p = subparsers.add_parser(
-        "batch", help="solve many datasets (paths or globs), in parallel or on a Dask cluster",
-        description="Solve every dataset with the same options; write <name>.json, <name>.md and "
-                    "summary.csv/summary.parquet in DIR. A failed dataset is recorded and the batch carries on; "
-                    "exit status 1 when any dataset failed.",
-    )
-    p.add_argument("datasets", nargs="+", metavar="DATASET",
-                   help="dataset directory, glob (quote it, e.g. 'runs/*') or bundled dataset name")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--jobs", type=_positive_int, default=1, metavar="N",
-                   help="solve in N worker processes on this machine (default 1: in this process)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on an existing Dask distributed cluster, e.g. tcp://host:8786 (workers need graphcal "
-                        "and the dataset paths)")
-    p.add_argument("--start-method", choices=START_METHODS, default="auto",
-                   help="how --jobs starts its workers: auto (default: fork when safe, else forkserver), "
-                        "fork, forkserver, spawn")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bar on stderr (default: only when stderr is a terminal)")
-    add_solve_flags(p)
-    p.set_defaults(func=cmd_batch)
-    add_fleet_parser(subparsers)

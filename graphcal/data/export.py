@@ -50,7 +50,7 @@ import numpy as np
 import tomli_w
 
 from graphcal.errors import GraphcalError, ModelError
-from graphcal.io import atomic_write, check_output_dir
+from graphcal.data.results import read_result_json
 from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle, load_robot
 
 #: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
@@ -188,22 +188,6 @@ def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[f
     return tuple(k)
 
 
-def read_result_json(path: Path | str) -> dict[str, Any]:
-    """Parse a result JSON; one-line :class:`GraphcalError` when it is missing or malformed."""
-    path = Path(path)
-    if not path.is_file():
-        raise GraphcalError(f"{path}: result JSON not found")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise GraphcalError(f"{path}: not a UTF-8 text file") from None
-    except json.JSONDecodeError as exc:
-        raise GraphcalError(f"{path}: JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
-    if not isinstance(data, dict):
-        raise GraphcalError(f"{path}: a result JSON is an object with 'robot' and 'model' (from graphcal solve --json)")
-    return data
-
-
 def load_result(path: Path | str, nominal: str | None = None) -> CalibratedModel:
     """The calibrated and the nominal model of a result JSON.
 
@@ -246,7 +230,7 @@ def load_result(path: Path | str, nominal: str | None = None) -> CalibratedModel
 
 
 # ================================================================ robot TOML
-def _summary(cal: CalibratedModel) -> str:
+def export_summary(cal: CalibratedModel) -> str:
     r = cal.result
     parts = [f"result {cal.source}"]
     if r.get("dataset"):
@@ -267,7 +251,7 @@ def exported_model(cal: CalibratedModel) -> RobotModel:
         cal.calibrated,
         name=f"{nominal.name}-calibrated",
         description=f"{nominal.description or nominal.name}, calibrated by graphcal".strip(),
-        source=f"Identified by graphcal ({_summary(cal)}); nominal model {cal.nominal_spec}: {nominal.source}".strip(),
+        source=f"Identified by graphcal ({export_summary(cal)}); nominal model {cal.nominal_spec}: {nominal.source}".strip(),
     )
 
 
@@ -295,7 +279,7 @@ def robot_toml(cal: CalibratedModel) -> str:
     data["joint"] = joints
     header = (
         "# Calibrated robot model written by graphcal export (SI: m, rad).\n"
-        f"# Source: {_summary(cal)}.\n"
+        f"# Source: {export_summary(cal)}.\n"
         "# Load with robot = \"<this file>\" in experiment.toml or graphcal.load_robot(path).\n"
     )
     return header + tomli_w.dumps(data)
@@ -474,35 +458,5 @@ def changes_table(
 # ======================================================================= CLI
 
 
-def cmd_export(args: argparse.Namespace) -> int:
-    """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
-    for flag in ("toml", "urdf", "changes"):
-        check_output_dir(getattr(args, flag), f"--{flag}")
-    cal = load_result(args.result, nominal=args.nominal)
-    model = exported_model(cal)
-    table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=_summary(cal))
-    if args.toml is None and args.urdf is None and args.changes is None:
-        print(table, end="")
-        return 0
-    if args.toml is not None:
-        atomic_write(args.toml, robot_toml(cal))
-        print(f"wrote {args.toml}: robot TOML of {model.name} (loads with robot = \"{args.toml}\")")
-    if args.urdf is not None:
-        atomic_write(args.urdf, urdf(model, source=_summary(cal)))
-        print(f"wrote {args.urdf}: URDF, {model.n_joints} revolute joints and a fixed ball joint")
-    if args.changes is not None:
-        atomic_write(args.changes, table)
-        print(f"wrote {args.changes}: changes against nominal {cal.nominal.name}")
-    return 0
 
 
-def add_export_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register ``export`` on ``subparsers`` (from ``ArgumentParser.add_subparsers()``)."""
-    p = subparsers.add_parser("export", help="write a calibrated model as robot TOML, URDF, or a table of changes")
-    p.add_argument("result", type=Path, metavar="RESULT.json", help="result JSON from graphcal solve --json")
-    p.add_argument("--toml", type=Path, metavar="OUT.toml", help="robot TOML that loads back as robot = \"OUT.toml\"")
-    p.add_argument("--urdf", type=Path, metavar="OUT.urdf", help="URDF with joint origins from the DH table")
-    p.add_argument("--changes", type=Path, metavar="OUT.txt", help="plain-text table of changes against nominal")
-    p.add_argument("--nominal", metavar="NAME", help="nominal robot (built-in name or TOML path) instead of the result's")
-    p.set_defaults(func=cmd_export)
-    return p

@@ -110,6 +110,7 @@ from typing import TYPE_CHECKING, Any, Literal, Mapping, Sequence
 
 import numpy as np
 
+from graphcal.dynamics.options import DEFAULT_BAND
 from graphcal.errors import DatasetError, GraphcalError, where
 from graphcal.io import atomic_write, check_output_dir, json_number
 from graphcal.robot.model import RobotModel, load_robot
@@ -120,8 +121,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 CLAMPING_COLUMNS = ("joint", "motor_position", "motor_torque")
 FRICTION_COLUMNS = ("joint", "velocity", "torque")
-#: Default band: points with |tau| below this fraction of the joint's max |tau| are dropped.
-DEFAULT_BAND = 0.3
+
 #: Bounds of the Stribeck exponent alpha in the friction fit.
 ALPHA_BOUNDS = (0.1, 5.0)
 #: Friction parameter names (thesis eq. 3.6) and their units, in fit order.
@@ -1041,7 +1041,7 @@ def friction_figure(result: FrictionResult, width: float = 4.0, height: float = 
     :class:`matplotlib.figure.Figure` with its own Agg canvas; pyplot is
     not used.
     """
-    from graphcal.report.plots import new_figure
+    from graphcal.figures import new_figure
 
     n = len(result.fits)
     ncols = min(3, max(n, 1))
@@ -1072,119 +1072,17 @@ def friction_figure(result: FrictionResult, width: float = 4.0, height: float = 
 
 
 # ====================================================================== CLI
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--band takes a fraction between 0 and 1, got '{text}'") from None
-    if not 0.0 < value < 1.0:
-        raise argparse.ArgumentTypeError(f"--band takes a fraction between 0 and 1, got '{text}'")
-    return value
-
-
-def _nonneg_floats(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'") from None
-    if not all(math.isfinite(v) and v >= 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected non-negative numbers, got '{text}'")
-    return values
 
 
 
 
-def cmd_clamping(args: argparse.Namespace) -> int:
-    """``graphcal clamping FILE``: per-joint k and backlash table, then the [dynamics] block."""
-    check_output_dir(args.toml, "--toml")
-    robot = load_robot(args.robot) if args.robot else None
-    result = fit_clamping(args.file, band=args.band, regress=args.regress)
-    print(result.table(robot))
-    block = dynamics_toml(result, robot, source=args.file)
-    print(block, end="")
-    if args.toml is not None:
-        atomic_write(args.toml, block)
-        print(f"wrote {args.toml}")
-    return 0
 
 
-def cmd_friction(args: argparse.Namespace) -> int:
-    """``graphcal friction FILE``: eq. 3.6 per joint; exit 1 when a fit did not converge."""
-    check_output_dir(args.plot, "--plot")
-    check_output_dir(args.json, "--json")
-    result = fit_friction(args.file)
-    print(result.table(), end="")
-    if args.plot is not None:
-        from graphcal.report.plots import figure_png
-
-        atomic_write(args.plot, figure_png(friction_figure(result)))
-        print(f"wrote {args.plot}")
-    if args.json is not None:
-        atomic_write(args.json, json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n")
-        print(f"wrote {args.json}")
-    return 0 if result.converged else 1
 
 
-def cmd_simulate_clamping(args: argparse.Namespace) -> int:
-    """``graphcal simulate-clamping OUT.csv``: a clamping file from the robot's spring constants."""
-    check_output_dir(args.out, "output")
-    robot = load_robot(args.robot)
-    if robot.spring_constant is None:
-        raise GraphcalError(f"robot '{robot.name}' has no spring constants (spring_constant per [[joint]], "
-                            "rad/(N m)) to simulate with")
-    n = robot.n_joints
-    backlash = args.backlash if len(args.backlash) != 1 else args.backlash * n
-    if len(backlash) != n:
-        raise GraphcalError(f"--backlash needs one value or {n} (one per joint), got {len(backlash)}")
-    data = simulate_clamping(robot.spring_constant, backlash, np.random.default_rng(args.seed), args.out)
-    print(f"wrote {args.out}: clamping sweeps of {n} joints of a {robot.name}, {data.joint.size} samples; "
-          f"true k [{', '.join(f'{v:g}' for v in robot.spring_constant)}] rad/(N m), backlash "
-          f"[{', '.join(f'{v:g}' for v in backlash)}] rad (motor side); noise 1% of max torque, 2e-05 rad")
-    return 0
 
 
-def cmd_simulate_friction(args: argparse.Namespace) -> int:
-    """``graphcal simulate-friction OUT.csv``: a friction file from :data:`DEFAULT_FRICTION`."""
-    check_output_dir(args.out, "output")
-    data = simulate_friction(DEFAULT_FRICTION, np.random.default_rng(args.seed), args.out)
-    print(f"wrote {args.out}: friction sweeps of {len(DEFAULT_FRICTION)} joints at {len(SIM_SPEEDS)} speeds "
-          f"({SIM_SPEEDS[0]:g}..{SIM_SPEEDS[-1]:g} rad/s), {data.joint.size} samples; true parameters:")
-    for j, p in enumerate(DEFAULT_FRICTION, start=1):
-        print(f"  joint {j}: " + ", ".join(f"{k} {v:g}" for k, v in p.as_dict().items()))
-    return 0
 
 
-def add_dynamics_parsers(subparsers: Any) -> None:
-    """Register ``clamping``, ``friction``, ``simulate-clamping``, ``simulate-friction``.
 
-    ``subparsers`` is the object ``ArgumentParser.add_subparsers()`` returns;
-    each command sets ``func`` to its ``cmd_...(args) -> int``.
-    """
-    p = subparsers.add_parser("clamping", help="spring constants and backlash from a clamping file (thesis 3.6)")
-    p.add_argument("file", type=Path, metavar="FILE", help="CSV: joint, motor_position (rad), motor_torque (N m)")
-    p.add_argument("--band", type=_fraction, default=DEFAULT_BAND, metavar="FRACTION",
-                   help="leave out |tau| below this fraction of each joint's max |tau| (default 0.3)")
-    p.add_argument("--regress", choices=("torque", "position"), default="torque",
-                   help="regress torque on position (default: the encoder is the precise sensor) or position on torque")
-    p.add_argument("--robot", metavar="NAME", help="robot model (built-in name or TOML path) for gear ratios")
-    p.add_argument("--toml", type=Path, metavar="OUT", help="write the [dynamics] block here")
-    p.set_defaults(func=cmd_clamping)
 
-    p = subparsers.add_parser("friction", help="friction model eq. 3.6 from a velocity sweep file")
-    p.add_argument("file", type=Path, metavar="FILE", help="CSV: joint, velocity (rad/s), torque (N m)")
-    p.add_argument("--plot", type=Path, metavar="FILE.png", help="write Fig. 3.12-style plots here")
-    p.add_argument("--json", type=Path, metavar="OUT", help="write the parameters as JSON")
-    p.set_defaults(func=cmd_friction)
-
-    p = subparsers.add_parser("simulate-clamping", help="write a simulated clamping file")
-    p.add_argument("out", type=Path, metavar="OUT.csv")
-    p.add_argument("--robot", default="irb140", help="robot with spring constants (default irb140)")
-    p.add_argument("--backlash", type=_nonneg_floats, default=(0.02,), metavar="B",
-                   help="backlash in rad, motor side: one value or one per joint (default 0.02)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    p.set_defaults(func=cmd_simulate_clamping)
-
-    p = subparsers.add_parser("simulate-friction", help="write a simulated friction file")
-    p.add_argument("out", type=Path, metavar="OUT.csv")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    p.set_defaults(func=cmd_simulate_friction)

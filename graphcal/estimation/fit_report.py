@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from graphcal.robot.model import DH_KINDS, is_angle
-from graphcal.estimation.result import OUTLIER_THRESHOLD
+from graphcal.estimation.options import OUTLIER_THRESHOLD
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult

@@ -11,13 +11,12 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from graphcal.estimation.graph import Layout, SolveOptions, fixture_names, options_to_json
+from graphcal.estimation.graph import Layout, fixture_names
+from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_to_json
 from graphcal.estimation.identifiability import RankAnalysis
 from graphcal.io import atomic_write, json_number
 from graphcal.robot.model import RobotModel, is_angle
 
-#: A pose whose whitened residual exceeds this many sigma is listed as an outlier.
-OUTLIER_THRESHOLD = 3.0
 #: A free parameter whose std exceeds this is reported non-identifiable (m, rad).
 NON_IDENTIFIABLE_STD = {"length": 1e-3, "angle": 1e-3}
 
@@ -63,6 +62,8 @@ class CalibrationResult:
     rank: RankAnalysis | None
     descriptions: Mapping[str, str] = field(default_factory=dict)
     excluded_rows: tuple[int, ...] = ()
+    #: True when this is the refit without outliers (:func:`graphcal.estimation.solve.refit_without_outliers`).
+    refit: bool = False
     reduced_chi2_inliers: float = float("nan")
     pose_z: np.ndarray | None = None
     spring_nominal: Mapping[str, float] = field(default_factory=dict)

@@ -17,10 +17,12 @@ import numpy as np
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import Problem, SolveOptions, build_problem
+from graphcal.estimation.graph import Problem, build_problem
+from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.identifiability import RankAnalysis, analyse_rank
 from graphcal.robot.model import RobotModel
-from graphcal.estimation.result import OUTLIER_THRESHOLD, CalibrationResult
+from graphcal.estimation.result import CalibrationResult
+from graphcal.estimation.options import OUTLIER_THRESHOLD
 
 #: The final Gauss-Newton step must be below this fraction of each std to count as converged.
 STEP_TOLERANCE = 1e-2
@@ -159,7 +161,13 @@ def _rank_message(rank: RankAnalysis, where: str) -> str:
     )
 
 
-def solve(dataset: Dataset, options: SolveOptions = SolveOptions(), model: RobotModel | None = None) -> CalibrationResult:
+def solve(
+    dataset: Dataset,
+    options: SolveOptions = SolveOptions(),
+    model: RobotModel | None = None,
+    *,
+    refit_outliers: bool = False,
+) -> CalibrationResult:
     """Identify the robot's parameters, fixture centres and rod length from ``dataset``.
 
     Parameters
@@ -167,12 +175,36 @@ def solve(dataset: Dataset, options: SolveOptions = SolveOptions(), model: Robot
     dataset : the recorded poses and set-up
     options : fixed/free sets, noise model, tolerances
     model : starting model (default: the dataset's nominal robot)
+    refit_outliers : solve, then solve again without the poses beyond
+        :data:`OUTLIER_THRESHOLD` sigma (``graphcal solve --exclude-outliers``);
+        see :func:`refit_without_outliers`.
 
     Returns
     -------
     CalibrationResult with ``status`` ``"converged"``, ``"max-iterations"``,
     ``"stalled"`` or ``"rank-deficient"`` and a ``message`` saying why.
     """
+    result = _solve_once(dataset, options, model)
+    return refit_without_outliers(dataset, options, result, model) if refit_outliers else result
+
+
+def refit_without_outliers(
+    dataset: Dataset, options: SolveOptions, result: CalibrationResult, model: RobotModel | None = None
+) -> CalibrationResult:
+    """Solve again without the poses ``result`` flags beyond 3 sigma, on top of ``options.exclude_rows``.
+
+    Returns ``result`` itself when it has no outliers or is rank-deficient;
+    otherwise the new result, with ``refit`` True and every left-out row in
+    ``excluded_rows`` (they are reported, not dropped silently).
+    """
+    if result.status == "rank-deficient" or not len(result.outliers):
+        return result
+    rows = tuple(sorted(set(options.exclude_rows) | {int(r) for r in result.outliers["row"]}))
+    return replace(_solve_once(dataset, replace(options, exclude_rows=rows), model), refit=True)
+
+
+def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | None) -> CalibrationResult:
+    """One identification: graph, rank check, LM (with noise-scale passes and restarts), marginals."""
     problem = build_problem(dataset, options, model)
     names = problem.layout.estimated_names
     nan_cov = np.full((len(names), len(names)), np.nan)

@@ -105,7 +105,8 @@ from graphcal.robot.ik import project_to_sphere
 from graphcal.io import atomic_write, check_output_dir, parse_point
 from graphcal.robot.kinematics import jacobians, link_frames, tool_positions
 from graphcal.robot.model import RobotModel, load_robot
-from graphcal.simulation.shadow import Simulation, SimulationSpec, default_setup, errors_from_spec, random_errors
+from graphcal.robot.geometry import default_setup
+from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
 
 #: Target kinds, in the CSV's ``kind`` column.
 KINDS = ("dock", "transport", "spiral")
@@ -118,50 +119,9 @@ LIMIT_ZONE = 0.5
 RAPID_NO_AXIS = "9E9"
 
 
-class ProgramError(GraphcalError):
-    """A program cannot be planned, solved, written or read as asked."""
 
 
 # ---------------------------------------------------------------- options
-@dataclass(frozen=True)
-class SpiralOptions:
-    """Shape of every spiral (thesis 4.2: radius, density, spacing, cardan limit and rate).
-
-    Attributes
-    ----------
-    radius : float, rad
-        Angular radius of the spiral on the sphere (seen from the fixture).
-    density : float, revolutions
-        Number of turns from the spiral's centre to its rim.
-    spacing : float, m
-        Arc length on the sphere between consecutive targets (spirals and
-        transport paths); shortened a little so that every spiral and
-        transport path ends on a target.
-    orientation_limit : float, rad
-        Largest tilt of the tool z axis from the rod direction (the cardan
-        joint's range). Zero keeps the tool pointing at the fixture.
-    orientation_rate : float, rad per m
-        How fast the tilt vector moves per metre of ball travel; rounded per
-        spiral so that each spiral ends with tilt zero (whole rosette petals).
-    """
-
-    radius: float = 0.3
-    density: float = 4.0
-    spacing: float = 0.02
-    orientation_limit: float = 0.6
-    orientation_rate: float = 3.0
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.radius < math.pi / 2:
-            raise ProgramError(f"spiral radius must be in (0, pi/2) rad, got {self.radius}")
-        if not self.density > 0.0:
-            raise ProgramError(f"spiral density must be positive (revolutions), got {self.density}")
-        if not self.spacing > 0.0:
-            raise ProgramError(f"target spacing must be positive (m), got {self.spacing}")
-        if not 0.0 <= self.orientation_limit < math.pi / 2:
-            raise ProgramError(f"orientation limit must be in [0, pi/2) rad, got {self.orientation_limit}")
-        if self.orientation_rate < 0.0:
-            raise ProgramError(f"orientation rate must not be negative (rad/m), got {self.orientation_rate}")
 
 
 #: Default spiral centres (directions from the fixture, base frame, robot
@@ -170,97 +130,8 @@ class SpiralOptions:
 #: robot's side (cf. thesis Fig. 4.6). Lower on the robot's side, and on its
 #: left there, the wrist of the IRB140 and IRB6640 meets its singularity
 #: (tool axis along the forearm) and targets become unreachable.
-DEFAULT_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
-    (0.0, 0.0, 1.0),
-    (0.819, 0.0, 0.574),
-    (0.0, 0.819, 0.574),
-    (-0.483, -0.129, 0.866),
-    (-0.25, -0.433, 0.866),
-    (0.0, -0.819, 0.574),
-)
 
 
-@dataclass(frozen=True)
-class ProgramOptions:
-    """What program to make. Directions are unit-free, lengths m, angles rad.
-
-    Attributes
-    ----------
-    directions : sequence of (3,) tuples
-        Spiral centres, as directions from the fixture centre in the base
-        frame (normalised here); one spiral each, run in this order.
-    spiral : SpiralOptions
-        Shape of every spiral.
-    dock : (3,) tuple or None
-        Direction of the dock from the fixture centre; None: straight up (+z).
-    limit_margin : float, rad
-        Targets are kept this far inside the joint limits (so the shadow
-        robot's small corrections stay inside too).
-    max_joint_step : float, rad
-        Largest change of any joint between consecutive targets before the
-        target is reported unreachable (a configuration jump).
-    max_excursion : float, m
-        Largest distance of the nominal ball from the sphere halfway along
-        the joint-space move from the previous target (what the rod and the
-        soft servo must take up) before the target is reported unreachable.
-    start : (6,) tuple or None, rad
-        Joints to start the IK from at the first target; None: the
-        solution nearest the zero position over a batch of seeds.
-    tolerance : float, m
-        Position tolerance of the IK (the ball on the sphere).
-    cardan_limit : float or None, rad
-        Largest tilt of the tool axis from the rod that the cardan joint
-        takes; a solution beyond it is unreachable. None: the schedule's
-        ``spiral.orientation_limit`` plus 0.05 rad, the room the IK has to
-        let the tool lag behind its schedule near a wrist singularity.
-    orientation_damping : float
-        Weight ``mu`` of joint motion against tool-axis error in the IK's
-        secondary task (:func:`track_ik`): larger values give smoother
-        joints and a tool axis that follows its schedule less closely.
-    roll_limit : float, rad
-        Amplitude of the roll schedule: the last joint (the roll about the
-        tool axis, which the ball-bar leaves free) sweeps
-        ``roll_limit sin(roll_rate s / roll_limit)`` along the program's arc
-        length s (m). Without it the roll would stay where the dock left it
-        and the parameters it moves (a6, ...) would not be observed.
-    roll_rate : float, rad per m
-        Largest rate of the roll schedule.
-    centring : float
-        Weight of the IK's pull of every joint towards the middle of its
-        range (:func:`track_ik`), against the tool-axis error; 0 turns it off.
-    """
-
-    @property
-    def tilt_limit(self) -> float:
-        """The cardan limit in force, rad."""
-        return self.spiral.orientation_limit + 0.05 if self.cardan_limit is None else self.cardan_limit
-
-    directions: tuple[tuple[float, float, float], ...] = DEFAULT_DIRECTIONS
-    spiral: SpiralOptions = SpiralOptions()
-    dock: tuple[float, float, float] | None = None
-    limit_margin: float = 0.02
-    max_joint_step: float = 0.6
-    max_excursion: float = 2e-3
-    start: tuple[float, ...] | None = None
-    tolerance: float = 1e-10
-    cardan_limit: float | None = None
-    orientation_damping: float = 0.1
-    roll_limit: float = 2.5
-    roll_rate: float = 10.0
-    centring: float = 0.1
-
-    def __post_init__(self) -> None:
-        if len(self.directions) == 0:
-            raise ProgramError("a program needs at least one spiral direction")
-        for d in self.directions:
-            if len(d) != 3 or not np.linalg.norm(d) > 0:
-                raise ProgramError(f"spiral direction {d} must be a non-zero vector X,Y,Z")
-        if self.dock is not None and (len(self.dock) != 3 or not np.linalg.norm(self.dock) > 0):
-            raise ProgramError(f"dock direction {self.dock} must be a non-zero vector X,Y,Z")
-        if self.roll_limit < 0 or self.roll_rate < 0:
-            raise ProgramError("roll_limit and roll_rate must not be negative")
-        if self.limit_margin < 0 or self.max_joint_step <= 0 or self.tolerance <= 0 or self.max_excursion <= 0:
-            raise ProgramError("limit_margin must be >= 0; max_joint_step, max_excursion and tolerance positive")
 
 
 # ------------------------------------------------------------ target path
@@ -1185,272 +1056,22 @@ def load_program(path: Path | str) -> Program:
 
 
 # -------------------------------------------------------------- simulation
-ProgramLike = Program | str | Path
 
 
-def _as_programs(programs: ProgramLike | Sequence[ProgramLike]) -> list[Program]:
-    items = [programs] if isinstance(programs, (Program, str, Path)) else list(programs)
-    if not items:
-        raise ProgramError("simulate_program needs at least one program")
-    return [p if isinstance(p, Program) else load_program(p) for p in items]
 
 
-def simulate_program(
-    programs: ProgramLike | Sequence[ProgramLike],
-    errors: Mapping[str, float] | None = None,
-    noise: float | Sequence[float] = 1e-4,
-    seed: int = 1,
-    *,
-    rod_length: float | None = None,
-    fixtures: Sequence[Sequence[float]] | None = None,
-    rod_length_known: bool = True,
-    rod_length_sigma: float | None = None,
-    fixture_guess_error: float = 3e-3,
-    distance_sigma: float | None = None,
-    fixed: Sequence[str] | None = None,
-    gravity: bool = False,
-    torque_noise: float = 0.0,
-) -> Simulation:
-    """A shadow robot runs one program per fixture; its spiral poses become a dataset.
-
-    At every target the shadow robot (nominal model plus ``errors``) makes
-    the least joint motion from the programmed joints that puts its own
-    tool ball on the true sphere (:func:`graphcal.ik.project_to_sphere`);
-    the readings are its joints plus Gaussian encoder noise (and, with
-    ``gravity``, the gravity deflection of :mod:`graphcal.gravity`, as in
-    :func:`graphcal.simulate.simulate`). Only spiral targets are recorded;
-    transport and dock targets are not (they are the motion between the
-    measurements).
-
-    Parameters
-    ----------
-    programs : a Program, a program CSV path, or a sequence of them (one per
-        fixture, fixture ids 0, 1, ... in this order); all for one robot.
-    errors : shadow robot errors {name: value} (m, rad); None draws
-        :func:`graphcal.simulate.random_errors` from ``seed``.
-    noise : encoder noise std, rad, one value or one per joint.
-    seed : random seed (errors, noise, fixture guesses, distances).
-    rod_length : the true rod length, m (default: the programs' rod).
-    fixtures : the true fixture centres, m, one per program (default: the
-        programs' fixtures); the robot is pulled onto the true sphere.
-    rod_length_known, rod_length_sigma, fixture_guess_error, distance_sigma,
-    fixed, gravity, torque_noise : as in :class:`graphcal.simulate.SimulationSpec`.
-
-    Returns
-    -------
-    graphcal.simulate.Simulation, ``.write(outdir)`` writes the dataset and
-    ``truth.json``; ``truth.json`` also records the program (targets,
-    recorded poses, largest shadow correction).
-    """
-    progs = _as_programs(programs)
-    robots = {p.robot for p in progs}
-    if len(robots) > 1:
-        raise ProgramError(f"the programs are for different robots ({', '.join(sorted(robots))}); "
-                           "a dataset holds one robot")
-    nominal = progs[0].model()
-    rods = {p.rod_length for p in progs}
-    if rod_length is None and len(rods) > 1:
-        raise ProgramError("the programs were made for different rod lengths; give the true rod length")
-    rod = float(progs[0].rod_length if rod_length is None else rod_length)
-    if not rod > 0:
-        raise ProgramError(f"rod length must be positive, got {rod} m")
-    if fixtures is not None and len(fixtures) != len(progs):
-        raise ProgramError(f"{len(fixtures)} fixture centre(s) given for {len(progs)} program(s); give one per program")
-    centres = [tuple(float(v) for v in (p.fixture if fixtures is None else fixtures[i])) for i, p in enumerate(progs)]
-    noise_arr = np.broadcast_to(np.asarray(noise, dtype=float), (nominal.n_joints,)).copy()
-    if np.any(noise_arr < 0):
-        raise ProgramError("encoder noise must not be negative")
-    rng = np.random.default_rng(seed)
-    errs = dict(random_errors(nominal, rng) if errors is None else errors)
-    true = nominal.with_errors(errs)
-
-    q_parts, res_parts, ids, motions = [], [], [], []
-    for fid, (prog, centre) in enumerate(zip(progs, centres)):
-        q_cmd = prog.joints[prog.recorded]
-        if q_cmd.shape[0] == 0:
-            raise ProgramError(f"program {fid} has no spiral targets to record")
-        q_true, ok = project_to_sphere(true, q_cmd, np.asarray(centre), rod)
-        if not ok.all():
-            bad = int(np.flatnonzero(~ok)[0])
-            raise ProgramError(f"program {fid}: the shadow robot cannot reach the sphere at spiral target "
-                               f"{int(prog.target[prog.recorded][bad])}; its errors are too large for the program")
-        residual = np.linalg.norm(tool_positions(true, q_true) - np.asarray(centre), axis=1) - rod
-        q_parts.append(q_true)
-        res_parts.append(residual)
-        ids.append(np.full(q_true.shape[0], fid, dtype=int))
-        motions.append(float(np.max(np.abs(q_true - q_cmd))))
-    q_true = np.concatenate(q_parts)
-    fixture_id = np.concatenate(ids)
-    q_measured = q_true + rng.normal(0.0, 1.0, q_true.shape) * noise_arr
-    torques = None
-    if gravity:
-        if nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None:
-            raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")
-        tau = motor_torques(true, q_true)
-        q_measured = q_measured + deflection(true, tau)
-        torques = tau + rng.normal(0.0, torque_noise, tau.shape)
-    fixture_map = {fid: c for fid, c in enumerate(centres)}
-    guess = {fid: tuple(float(v) for v in np.asarray(c) - rng.normal(0.0, fixture_guess_error, 3))
-             for fid, c in fixture_map.items()}
-    distances = []
-    if distance_sigma is not None:
-        for a in range(len(centres) - 1):
-            true_d = float(np.linalg.norm(np.subtract(centres[a], centres[a + 1])))
-            distances.append((a, a + 1, true_d + float(rng.normal(0.0, distance_sigma)), float(distance_sigma)))
-    spec = SimulationSpec(
-        robot=progs[0].robot, n_poses=int(q_true.shape[0]), noise=tuple(noise_arr.tolist()), seed=seed,
-        errors=errs, fixtures=tuple(centres), rod_length=rod, rod_length_known=rod_length_known,
-        rod_length_sigma=rod_length_sigma, fixture_guess_error=fixture_guess_error,
-        fixed=tuple(fixed) if fixed is not None else None, distance_sigma=distance_sigma,
-        gravity=gravity, torque_noise=torque_noise,
-    )
-    program_truth = {
-        "program": [
-            {"targets": p.n_targets, "planned": p.n_planned, "recorded": int(p.recorded.sum()),
-             "unreachable": len(p.unreachable), "fixture_programmed": list(p.fixture),
-             "rod_length_programmed": p.rod_length, "max_shadow_correction_rad": m}
-            for p, m in zip(progs, motions)
-        ],
-        "recorded": "spiral targets only; transport and dock targets are not recorded",
-    }
-    return Simulation(
-        spec=spec, nominal=nominal, true=true, errors=errs, rod_length=rod, fixtures=fixture_map,
-        fixture_guess=guess, noise_sigma=noise_arr, q_true=q_true, q_measured=q_measured,
-        fixture_id=fixture_id, sphere_residual=np.concatenate(res_parts), distances=tuple(distances),
-        torques=torques, extra_truth=program_truth,
-    )
 
 
 # -------------------------------------------------------------------- CLI
 
 
-def add_program_parsers(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register ``graphcal program`` on the CLI's sub-command set; returns its parser."""
-    d = SpiralOptions()
-    p = subparsers.add_parser(
-        "program",
-        help="make a ball-bar program: spirals on the sphere, IK of the nominal robot, RAPID + CSV",
-        description="Spirals of targets on the ball-bar sphere (thesis 4.2, Figs 4.4-4.6), joined by "
-                    "transport paths and a dock, solved by IK of the nominal robot on one arm "
-                    "configuration inside the joint limits; unreachable targets are listed, not dropped "
-                    "silently. SI units: m, rad.",
-    )
-    p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
-    p.add_argument("--fixture", type=parse_point, metavar="X,Y,Z",
-                   help="fixture (sphere) centre in m, base frame (default: scaled to the robot)")
-    p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")
-    p.add_argument("--spiral", type=parse_point, action="append", metavar="DX,DY,DZ",
-                   help="centre direction of a spiral from the fixture, base frame; repeat for several "
-                        "(default: six spirals over the top of the sphere)")
-    p.add_argument("--dock", type=parse_point, metavar="DX,DY,DZ",
-                   help="direction of the dock from the fixture (default: straight up, 0,0,1)")
-    p.add_argument("--radius", type=float, default=d.radius, help=f"spiral radius, rad (default {d.radius})")
-    p.add_argument("--density", type=float, default=d.density,
-                   help=f"spiral density, revolutions (default {d.density:g})")
-    p.add_argument("--spacing", type=float, default=d.spacing,
-                   help=f"distance between targets, m (default {d.spacing})")
-    p.add_argument("--poses", type=int, metavar="N",
-                   help="choose the spacing for about N recorded spiral targets (overrides --spacing)")
-    p.add_argument("--orientation-limit", type=float, default=d.orientation_limit,
-                   help="largest scheduled tilt of the tool from the rod (cardan joint), rad "
-                        f"(default {d.orientation_limit})")
-    p.add_argument("--orientation-rate", type=float, default=d.orientation_rate,
-                   help=f"rate of re-orientation, rad per m of ball travel (default {d.orientation_rate})")
-    p.add_argument("--cardan-limit", type=float,
-                   help="tilt beyond which a target is unreachable, rad (default: orientation limit + 0.05)")
-    p.add_argument("--roll-limit", type=float, default=ProgramOptions.roll_limit,
-                   help=f"amplitude of the last joint's roll schedule, rad (default {ProgramOptions.roll_limit})")
-    p.add_argument("--roll-rate", type=float, default=ProgramOptions.roll_rate,
-                   help=f"rate of the roll schedule, rad per m (default {ProgramOptions.roll_rate})")
-    p.add_argument("--limit-margin", type=float, default=ProgramOptions.limit_margin,
-                   help=f"keep the joints this far inside their limits, rad (default {ProgramOptions.limit_margin})")
-    p.add_argument("--max-joint-step", type=float, default=ProgramOptions.max_joint_step,
-                   help=f"largest joint change between targets, rad (default {ProgramOptions.max_joint_step})")
-    p.add_argument("--rapid", type=Path, metavar="OUT.mod", help="write the RAPID module here")
-    p.add_argument("--module", default="GraphcalBallbar", help="RAPID module name (default GraphcalBallbar)")
-    p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")
-    p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the program: the robot at a spiral target, the sphere, spirals, transport "
-                        "paths, the tool orientation along a spiral, joints and tilt along the program")
-    p.add_argument("--strict", action="store_true", help="exit with status 2 when any target is unreachable")
-    p.set_defaults(func=program_cmd)
-    return p
-
-
-def program_options_from_args(args: argparse.Namespace, rod_length: float) -> ProgramOptions:
-    """ProgramOptions from the ``graphcal program`` flags."""
-    directions = tuple(args.spiral) if args.spiral else DEFAULT_DIRECTIONS
-    spiral = SpiralOptions(radius=args.radius, density=args.density, spacing=args.spacing,
-                           orientation_limit=args.orientation_limit, orientation_rate=args.orientation_rate)
-    if args.poses is not None:
-        if args.poses < len(directions):
-            raise ProgramError(f"--poses {args.poses}: need at least one pose per spiral ({len(directions)})")
-        spiral = replace(spiral, spacing=spacing_for_poses(args.poses, len(directions), spiral, rod_length))
-    return ProgramOptions(directions=directions, spiral=spiral, dock=args.dock, limit_margin=args.limit_margin,
-                          max_joint_step=args.max_joint_step, cardan_limit=args.cardan_limit,
-                          roll_limit=args.roll_limit, roll_rate=args.roll_rate)
 
 
 
 
-def program_cmd(args: argparse.Namespace) -> int:
-    """``graphcal program``: plan, solve, report, write RAPID/CSV/plot. Exit 0 (2 with --strict and losses)."""
-    for path, flag in ((args.rapid, "--rapid"), (args.csv, "--csv"), (args.plot, "--plot")):
-        check_output_dir(path, flag)
-    model = load_robot(args.robot)
-    centre0, rod0 = default_setup(model)
-    fixture = args.fixture if args.fixture is not None else centre0
-    rod = args.rod_length if args.rod_length is not None else rod0
-    options = program_options_from_args(args, rod)
-    program = solve_path(model, plan_targets(fixture, rod, options), options, robot=args.robot)
-    print(program.summary(), end="")
-    if program.unreachable and args.strict:  # before writing anything: no files on failure
-        raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
-                           "(--strict); nothing written")
-    if args.rapid is not None:
-        program.write_rapid(args.rapid, args.module)
-        print(f"wrote {args.rapid}: RAPID module {args.module}, {program.n_targets} jointtargets (deg)")
-    if args.csv is not None:
-        program.write_csv(args.csv)
-        print(f"wrote {args.csv}: {program.n_targets} targets (rad)")
-    if args.plot is not None:
-        from graphcal.report.robot_plots import program_figure, save_png
-
-        save_png(program_figure(program), args.plot)
-        print(f"wrote {args.plot}")
-    if program.unreachable:
-        print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
-              "(listed above)")
-    return 0
 
 
-def add_simulate_program_flags(parser: argparse.ArgumentParser) -> None:
-    """Add ``--program`` to the ``graphcal simulate`` parser (see :func:`simulate_program_cmd`)."""
-    parser.add_argument(
-        "--program", type=Path, action="append", metavar="PROGRAM.csv",
-        help="run this program (from graphcal program --csv) with the shadow robot instead of random poses; "
-             "repeat for several fixtures. The robot and the set-up come from the program; --fixture and "
-             "--rod-length then give the TRUE centre(s) and rod of the cell (default: the programmed ones); "
-             "--poses and --robot are not used. Only spiral targets are recorded.",
-    )
 
 
-def simulate_program_cmd(args: argparse.Namespace) -> int:
-    """``graphcal simulate OUTDIR --program P.csv ...``: the shadow robot runs the program(s)."""
-    errors = errors_from_spec(args.errors)
-    programs = [load_program(p) for p in args.program]
-    noise = args.noise[0] if len(args.noise) == 1 else tuple(args.noise)
-    sim = simulate_program(
-        programs, errors=errors, noise=noise, seed=args.seed, rod_length=args.rod_length,
-        fixtures=tuple(args.fixture) if args.fixture else None, rod_length_known=args.rod_known,
-        distance_sigma=args.distance_sigma, fixed=args.fixed, gravity=args.gravity, torque_noise=args.torque_noise,
-    )
-    sim.write(args.outdir, overwrite=args.overwrite)
-    lost = sum(len(p.unreachable) for p in programs)
-    print(
-        f"wrote {args.outdir}: {sim.q_true.shape[0]} recorded spiral poses of a shadow {sim.nominal.name} from "
-        f"{len(programs)} program(s) ({sum(p.n_targets for p in programs)} targets, {lost} unreachable when the "
-        f"program was made); rod {sim.rod_length} m, noise "
-        f"{', '.join(f'{v * 1e6:g}' for v in sorted(set(sim.noise_sigma.tolist())))} urad, "
-        f"max sphere residual before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
-    )
-    return 0
+
+

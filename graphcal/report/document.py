@@ -62,11 +62,6 @@ SECTIONS: tuple[tuple[str, str], ...] = (
 )
 #: Correlations at least this large (in magnitude) are listed under the heat map.
 MIN_CORREL = 0.5
-#: Relative (and absolute, m or rad) tolerance for "the re-solve gives the JSON's estimates".
-MATCH_RTOL = 1e-9
-MATCH_ATOL = 1e-15
-#: ... or within this fraction of the std: the same optimum reached along another LM path.
-MATCH_STD = 1e-3
 
 
 # ------------------------------------------------------------------- blocks
@@ -112,8 +107,8 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], caption: str = 
 # ------------------------------------------------------------------ figures
 def figure_pngs(result: CalibrationResult, dataset: Dataset) -> dict[str, bytes]:
     """Every figure of the report as PNG bytes, keyed as the sections refer to them."""
-    from graphcal.report.plots import (correlation_figure, figure_png, residual_histogram_figure, residual_index_figure,
-                        sphere_figure)
+    from graphcal.report.plots import correlation_figure, residual_histogram_figure, residual_index_figure, sphere_figure
+    from graphcal.figures import figure_png
 
     figures = {
         "correlation": correlation_figure(result),
@@ -195,7 +190,7 @@ def _correlations_section(result: CalibrationResult) -> Section:
 
 
 def _residuals(result: CalibrationResult) -> Section:
-    from graphcal.estimation.result import OUTLIER_THRESHOLD
+    from graphcal.estimation.options import OUTLIER_THRESHOLD
 
     r = result.residuals
     z = result.whitened_residuals
@@ -499,134 +494,20 @@ def report_identifiability(result: CalibrationResult, dataset: Dataset) -> Ident
     return dataset_identifiability(fitted, at="solution", result=result)
 
 
-def _solve_flag_defaults() -> dict[str, Any]:
-    from graphcal.cli import add_solve_flags
-
-    parser = argparse.ArgumentParser(add_help=False)
-    add_solve_flags(parser)
-    return vars(parser.parse_args([]))
 
 
-def _solve_dataset(dataset: Dataset, args: argparse.Namespace) -> CalibrationResult:
-    """Solve as ``graphcal solve`` does with the same flags (including the outlier refit)."""
-    from dataclasses import replace
-
-    from graphcal.cli import solve_options
-    from graphcal.estimation.solve import solve
-
-    options = solve_options(args)
-    result = solve(dataset, options)
-    if getattr(args, "exclude_outliers", False) and result.status != "rank-deficient" and len(result.outliers):
-        rows = tuple(sorted(set(options.exclude_rows) | {int(r) for r in result.outliers["row"]}))
-        result = solve(dataset, replace(options, exclude_rows=rows))
-    return result
 
 
-def _read_result_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise GraphcalError(f"{path}: not a readable result JSON ({type(exc).__name__}: {exc}); "
-                            "give a dataset directory, a bundled dataset name or a graphcal solve --json file") \
-            from None
-    missing = [k for k in ("dataset_path", "options", "parameters") if not isinstance(data, dict) or k not in data]
-    if missing:
-        raise GraphcalError(f"{path}: not a graphcal result JSON (no {', '.join(missing)}); "
-                            "write one with graphcal solve DATASET --json OUT.json")
-    return data
 
 
-def _recorded_estimates(data: Mapping[str, Any], path: Path) -> dict[str, float]:
-    """Every estimate the result JSON records: robot parameters, fixture centres, rod length (m, rad)."""
-    try:
-        out = {name: float(p["estimate"]) for name, p in data["parameters"].items()}
-        for fid, fixture in (data.get("fixtures") or {}).items():
-            for axis, value in zip("xyz", fixture["centre"]):
-                out[f"fixture{int(fid)}_{axis}"] = float(value)
-        if "rod_length" in data:
-            out["rod_length"] = float(data["rod_length"]["estimate"])
-    except (AttributeError, KeyError, TypeError, ValueError) as exc:
-        raise GraphcalError(f"{path}: malformed result JSON: bad estimate entry ({type(exc).__name__}: {exc})") \
-            from None
-    return out
 
 
-def check_same_estimates(result: CalibrationResult, data: Mapping[str, Any], path: Path) -> None:
-    """Raise unless re-solving gave the estimates recorded in the result JSON ``data``.
-
-    A recorded ``dataset_sha256`` that differs from the dataset's files means
-    the dataset changed. Estimates agree when they are within
-    :data:`MATCH_RTOL` relative, :data:`MATCH_ATOL` absolute (m or rad) or
-    :data:`MATCH_STD` of their std of each other (LM may converge to the
-    same optimum along another path, e.g. after a noise-scale pass).
-    """
-    recorded = data.get("dataset_sha256")
-    if recorded and result.dataset_fingerprint and recorded != result.dataset_fingerprint:
-        raise GraphcalError(f"{path}: the dataset changed since this result was written: the files of "
-                            f"{result.dataset_path} no longer match its sha256; re-run graphcal solve --json")
-    table = result.table
-    for name, old in _recorded_estimates(data, path).items():
-        if name not in table.index:
-            raise GraphcalError(f"{path}: the dataset changed since this result was written: "
-                                f"re-solving {result.dataset_path} has no parameter '{name}'")
-        new = float(table.loc[name, "estimate"])
-        std = float(table.loc[name, "stddev"])
-        if not math.isclose(new, old, rel_tol=MATCH_RTOL, abs_tol=max(MATCH_ATOL, MATCH_STD * std)):
-            rel = abs(new - old) / max(abs(old), abs(new))
-            raise GraphcalError(
-                f"{path}: the dataset changed since this result was written: re-solving {result.dataset_path} "
-                f"gives {name} = {new:.12g}, the JSON has {old:.12g} (relative difference {rel:.2g} > "
-                f"{MATCH_RTOL:g}, more than {MATCH_STD:g} std); re-run graphcal solve --json"
-            )
 
 
-def _resolve_from_json(path: Path, args: argparse.Namespace) -> tuple[CalibrationResult, Dataset]:
-    from graphcal.data.dataset import load_dataset
-    from graphcal.estimation.graph import options_from_json
-    from graphcal.estimation.solve import solve
-
-    data = _read_result_json(path)
-    defaults = _solve_flag_defaults()
-    changed = sorted(k for k, v in defaults.items() if getattr(args, k, v) != v)
-    if changed:
-        flags = ", ".join("--" + k.replace("_", "-") for k in changed)
-        raise GraphcalError(f"{path}: {flags} cannot change a result JSON (it re-solves with its own options); "
-                            "give the dataset instead")
-    try:
-        dataset = load_dataset(data["dataset_path"])
-        options = options_from_json(data["options"])
-    except GraphcalError as exc:
-        raise GraphcalError(f"{path}: cannot re-solve its dataset: {exc}") from None
-    except (KeyError, TypeError, ValueError) as exc:
-        raise GraphcalError(f"{path}: malformed options in the result JSON ({type(exc).__name__}: {exc})") from None
-    result = solve(dataset, options)
-    if result.status == "rank-deficient":
-        raise GraphcalError(f"{path}: the dataset changed since this result was written: {result.message}")
-    check_same_estimates(result, data, path)
-    return result, dataset
 
 
-def _load_or_solve(spec: str, args: argparse.Namespace) -> tuple[CalibrationResult, Dataset]:
-    from graphcal.data.dataset import load_dataset
-
-    path = Path(spec)
-    if path.is_file():
-        return _resolve_from_json(path, args)
-    dataset = load_dataset(spec)
-    result = _solve_dataset(dataset, args)
-    if result.status == "rank-deficient":
-        raise GraphcalError(f"{dataset.path}: {result.message}")
-    return result, dataset
 
 
-def _check_outputs(html_path: Path | None, md_path: Path | None) -> None:
-    for path, flag in ((html_path, "--html"), (md_path, "--markdown")):
-        if path is not None and not path.parent.is_dir():
-            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
-        if path is not None and path.is_dir():
-            raise GraphcalError(f"{path}: {flag} is a directory; give a file name")
-    if html_path is not None and md_path is not None and html_path.resolve() == md_path.resolve():
-        raise GraphcalError(f"{html_path}: --html and --markdown name the same file")
 
 
 def render_outputs(
@@ -644,39 +525,5 @@ def render_outputs(
     return out
 
 
-def cmd_report(args: argparse.Namespace) -> int:
-    """``graphcal report``: print the text report, write the HTML and/or Markdown report.
-
-    Returns 0 when the solve converged, 1 when it did not (the report is
-    still written). Every user error raises :class:`GraphcalError` before
-    anything is written.
-    """
-    _check_outputs(args.html, args.markdown)
-    result, dataset = _load_or_solve(args.dataset_or_result, args)
-    ident = report_identifiability(result, dataset)
-    outputs = render_outputs(result, dataset, ident, args.html, args.markdown)
-    print(result.report(), end="")
-    print(ident.summary(), end="")
-    for path, content in outputs.items():
-        atomic_write(path, content)
-    return 0 if result.converged else 1
 
 
-def add_report_parser(subparsers: "argparse._SubParsersAction[argparse.ArgumentParser]") -> argparse.ArgumentParser:
-    """Register ``graphcal report`` on the CLI's sub-parsers and return its parser."""
-    from graphcal.cli import add_solve_flags
-
-    p = subparsers.add_parser(
-        "report", help="full calibration report with plots: one self-contained HTML file and/or Markdown",
-        description="Solve a dataset (or re-solve the dataset of a graphcal solve --json result) and write the "
-                    "full report: statistics, parameters, Table 5.2 deviations, correlations, residuals, the poses "
-                    "on the fitted sphere, identifiability and observability.",
-    )
-    p.add_argument("dataset_or_result", metavar="DATASET_OR_RESULT",
-                   help="dataset directory, bundled dataset name (e.g. irb140_table52) or result JSON of graphcal solve")
-    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the report as one self-contained HTML file")
-    p.add_argument("--markdown", type=Path, metavar="OUT.md",
-                   help="write the report as Markdown, with its PNGs beside it (OUT_<figure>.png)")
-    add_solve_flags(p)
-    p.set_defaults(func=cmd_report)
-    return p

@@ -21,56 +21,22 @@ The plots:
 
 from __future__ import annotations
 
-import io
 from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from graphcal.errors import GraphcalError
+from graphcal.figures import IDENTIFIED_COLOUR, NOMINAL_COLOUR, Axes, Figure, figure_png, fixture_colour, new_figure
 from graphcal.robot.kinematics import tool_positions
+from graphcal.units import MM, UM
 
 if TYPE_CHECKING:  # pragma: no cover
-    from matplotlib.axes import Axes
-
     from graphcal.data.dataset import Dataset
     from graphcal.robot.model import RobotModel
     from graphcal.estimation.result import CalibrationResult
 
-#: Metres to micrometres and to millimetres.
-UM = 1e6
-MM = 1e3
-#: Matplotlib's default qualitative cycle, one colour per fixture.
-FIXTURE_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
-                   "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
-NOMINAL_COLOUR = "tab:red"
-IDENTIFIED_COLOUR = "tab:blue"
-
 
 # ------------------------------------------------------------------ helpers
-def new_figure(width: float, height: float, dpi: float = 100.0) -> Figure:
-    """A ``Figure`` of ``width`` x ``height`` inches with its own Agg canvas."""
-    fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def figure_png(fig: Figure, dpi: float | None = None) -> bytes:
-    """The figure rendered as PNG bytes (``dpi`` default: the figure's own).
-
-    The PNG carries no software/version metadata, so the same figure gives
-    the same bytes on every run.
-    """
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=dpi if dpi is not None else fig.dpi,
-                metadata={"Software": None})
-    return buffer.getvalue()
-
-
-def fixture_colour(fixture_id: int) -> str:
-    """The colour used for fixture ``fixture_id`` in every plot."""
-    return FIXTURE_COLOURS[fixture_id % len(FIXTURE_COLOURS)]
 
 
 def radial_deviation(model: "RobotModel", q: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:

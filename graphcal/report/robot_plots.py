@@ -24,14 +24,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
-from matplotlib.figure import Figure
 
+from graphcal.figures import Axes, Figure, figure_png, new_figure
 from graphcal.io import atomic_write
 from graphcal.robot.kinematics import forward, link_frames
 
 if TYPE_CHECKING:  # pragma: no cover
-    from matplotlib.axes import Axes
-
     from graphcal.robot.model import RobotModel
     from graphcal.program.program import Program
 
@@ -42,9 +40,6 @@ TRANSPORT_COLOUR = "0.45"
 DOCK_COLOUR = "black"
 ROBOT_COLOUR = "tab:red"
 UNREACHABLE_COLOUR = "red"
-
-
-from graphcal.report.plots import figure_png, new_figure  # noqa: E402  (one place makes figures)
 
 
 def save_png(fig: Figure, path: Path | str, dpi: float | None = None) -> Path:

@@ -1,4 +1,4 @@
-"""Accuracy metrics for predicted tool positions.
+"""Geometry of a cell: a fixture set-up that suits a robot, and accuracy metrics for tool positions.
 
 The ball-bar cannot see the robot's base frame (thesis 5.5: the verification
 had to define it from measurements), so predictions are compared after the
@@ -8,6 +8,8 @@ best-fit rigid transform between predicted and true points (Kabsch).
 from __future__ import annotations
 
 import numpy as np
+
+from graphcal.robot.model import RobotModel
 
 
 def best_fit_transform(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -29,3 +31,14 @@ def position_rms(predicted: np.ndarray, true: np.ndarray, align: bool = True) ->
         rot, t = best_fit_transform(predicted, true)
         predicted = predicted @ rot.T + t
     return float(np.sqrt(np.mean(np.sum((predicted - np.asarray(true)) ** 2, axis=1))))
+
+
+def default_setup(model: RobotModel) -> tuple[tuple[float, float, float], float]:
+    """A fixture centre and rod length (m) that suit the robot's size.
+
+    Scaled by the summed link lengths L: centre (0.37 L, 0, 0.12 L), rod
+    0.2 L (the IRB140 gets about (0.45, 0, 0.15) and 0.25 m).
+    """
+    size = sum(abs(v) for v in model.a + model.d)
+    return (round(0.37 * size, 3), 0.0, round(0.12 * size, 3)), round(0.2 * size, 3)
+

@@ -27,6 +27,7 @@ from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
+from graphcal.robot.geometry import default_setup
 from graphcal.robot.model import RobotModel, default_fixed, load_robot
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
@@ -80,14 +81,6 @@ def random_errors(
     return out
 
 
-def default_setup(model: RobotModel) -> tuple[tuple[float, float, float], float]:
-    """A fixture centre and rod length (m) that suit the robot's size.
-
-    Scaled by the summed link lengths L: centre (0.37 L, 0, 0.12 L), rod
-    0.2 L (the IRB140 gets about (0.45, 0, 0.15) and 0.25 m).
-    """
-    size = sum(abs(v) for v in model.a + model.d)
-    return (round(0.37 * size, 3), 0.0, round(0.12 * size, 3)), round(0.2 * size, 3)
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,8 @@ import pandas as pd
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import SolveOptions, resolve_fixed
+from graphcal.estimation.graph import resolve_fixed
+from graphcal.estimation.options import SolveOptions
 from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import RobotModel
 from graphcal.estimation.result import CalibrationResult

@@ -14,7 +14,8 @@ import numpy as np
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import SolveOptions, build_problem, fixture_names
+from graphcal.estimation.graph import build_problem, fixture_names
+from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.identifiability import (
     DEFAULT_THRESHOLD_ANGLE,
     DEFAULT_THRESHOLD_LENGTH,

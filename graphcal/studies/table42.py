@@ -40,8 +40,10 @@ import numpy as np
 import pandas as pd
 
 from graphcal.data.dataset import load_dataset
-from graphcal.estimation.graph import SolveOptions
-from graphcal.program.program import Program, ProgramOptions, make_program, simulate_program, spacing_for_poses
+from graphcal.estimation.options import SolveOptions
+from graphcal.program.program import Program, make_program, spacing_for_poses
+from graphcal.simulation.program_run import simulate_program
+from graphcal.program.options import ProgramOptions
 from graphcal.simulation.shadow import THESIS_TABLE_4_1
 from graphcal.estimation.solve import solve
 

@@ -91,7 +91,8 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from graphcal.errors import DatasetError, GraphcalError, where
-from graphcal.data.export import add_export_parser, load_result, model_from_block, resolve_robot
+from graphcal.simulation.options import DEFAULT_POSES
+from graphcal.data.export import load_result, model_from_block, resolve_robot
 from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.io import atomic_write, check_output_dir, json_number, parse_point
 from graphcal.data.dataset import LIMIT_TOLERANCE
@@ -724,7 +725,7 @@ class Verification:
         (mrad) when orientations were measured, else the signed height
         error dpz per pose (mm).
         """
-        from graphcal.report.plots import IDENTIFIED_COLOUR, NOMINAL_COLOUR, new_figure
+        from graphcal.figures import IDENTIFIED_COLOUR, NOMINAL_COLOUR, new_figure
 
         ref = self.results[-1].fit
         to_base = lambda p: (np.asarray(p) - ref.translation) @ ref.rotation  # noqa: E731
@@ -921,8 +922,7 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
                        robot_spec=ds.robot_spec, path=str(root))
 
 
-#: Default number of poses per path kind.
-DEFAULT_POSES = {"square": 40, "random": 50}
+
 #: Tool frame of the square path: tool z pointing down, tool x along the base x (forward).
 SQUARE_ORIENTATION = np.diag([1.0, -1.0, -1.0])
 
@@ -1205,88 +1205,7 @@ def simulate_verification(truth: ShadowTruth, spec: VerificationSpec = Verificat
 # ====================================================================== CLI
 
 
-def cmd_verify(args: argparse.Namespace) -> int:
-    """``graphcal verify MODEL_OR_RESULT VERIFICATION.csv``: Tables 5.5-5.7, AP, plots."""
-    check_output_dir(args.plot, "--plot")
-    check_output_dir(args.json, "--json")
-    models = load_models(args.model, nominal=args.nominal)
-    data = load_verification(args.verification)
-    result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance)
-    print(result.text(), end="")
-    if args.plot is not None:
-        from graphcal.report.plots import figure_png
-
-        atomic_write(args.plot, figure_png(result.figure()))
-        print(f"wrote {args.plot}")
-    if args.json is not None:
-        atomic_write(args.json, json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n")
-        print(f"wrote {args.json}")
-    return 0
 
 
-def cmd_simulate_verification(args: argparse.Namespace) -> int:
-    """``graphcal simulate-verification OUT.csv --truth DATASET_DIR``."""
-    check_output_dir(args.out, "output")
-    truth = load_truth(args.truth)
-    spec = VerificationSpec(
-        path=args.path, n_poses=args.poses, noise_position=args.noise_position,
-        noise_orientation=args.noise_orientation, repeats=args.repeats, seed=args.seed,
-        joint_noise=args.joint_noise, orientation=args.orientation, centre=args.centre, side=args.side,
-        marker_offset=args.marker_offset or (0.0, 0.0, 0.0),
-    )
-    sim = simulate_verification(truth, spec)
-    out, truth_path = sim.write(args.out)
-    n = sim.q_command.shape[0] // spec.repeats
-    print(f"wrote {out}: {spec.path} path of {n} poses x {spec.repeats} visit(s) of the shadow "
-          f"{truth.nominal.name} from {truth.path}, noise {spec.noise_position * 1e6:g} um"
-          + (f", {spec.noise_orientation * 1e3:g} mrad" if spec.orientation else "")
-          + (", gravity deflection" if sim.gravity else "") + f"; true frames in {truth_path}")
-    return 0
 
 
-def add_verify_parsers(subparsers: Any) -> None:
-    """Register ``verify``, ``export`` and ``simulate-verification``.
-
-    ``subparsers`` is the object ``ArgumentParser.add_subparsers()`` returns;
-    each command sets ``func`` to its ``cmd_...(args) -> int``.
-    """
-    p = subparsers.add_parser("verify", help="errors of the nominal and the calibrated model against measured poses "
-                                             "(thesis Tables 5.5-5.7, ISO 9283 AP)")
-    p.add_argument("model", metavar="MODEL_OR_RESULT",
-                   help="result JSON of graphcal solve --json, or a robot TOML / built-in name")
-    p.add_argument("verification", type=Path, metavar="VERIFICATION.csv",
-                   help="CSV: q1..qn (rad), px, py, pz (m)[, gx, gy, gz (rad)][, target][, tau1..taun]")
-    p.add_argument("--nominal", metavar="NAME", help="nominal robot to compare with (built-in name or TOML path)")
-    p.add_argument("--plot", type=Path, metavar="FILE.png", help="write Figs 5.11-5.13-style plots here")
-    p.add_argument("--json", type=Path, metavar="OUT", help="write the numbers as JSON (SI units)")
-    p.add_argument("--fit-tool-offset", action="store_true",
-                   help="fit a constant marker offset in the tool frame jointly with the base frame")
-    p.add_argument("--compliance", action=argparse.BooleanOptionalAction, default=True,
-                   help="correct the joints with the file's tau1..taun (eq. 5.1) when it has them (default on)")
-    p.set_defaults(func=cmd_verify)
-
-    add_export_parser(subparsers)
-
-    p = subparsers.add_parser("simulate-verification",
-                              help="write a simulated verification CSV of a simulated dataset's shadow robot")
-    p.add_argument("out", type=Path, metavar="OUTFILE.csv")
-    p.add_argument("--truth", type=Path, required=True, metavar="DATASET_DIR",
-                   help="dataset directory written by graphcal simulate (its truth.json is the shadow robot)")
-    p.add_argument("--path", choices=tuple(DEFAULT_POSES), default="square",
-                   help="square (thesis Fig. 5.10, default) or random poses")
-    p.add_argument("--poses", type=int, help="poses along the path (default 40 square, 50 random)")
-    p.add_argument("--noise-position", type=float, default=20e-6, metavar="M",
-                   help="measurement noise std per axis, m (default 2e-05)")
-    p.add_argument("--noise-orientation", type=float, default=1e-4, metavar="RAD",
-                   help="orientation measurement noise std per axis, rad (default 1e-04)")
-    p.add_argument("--orientation", action=argparse.BooleanOptionalAction, default=True,
-                   help="write measured orientations gx, gy, gz (default on)")
-    p.add_argument("--repeats", type=int, default=1, metavar="K", help="visits of the whole path (default 1)")
-    p.add_argument("--joint-noise", type=float, default=0.0, metavar="RAD",
-                   help="the arm's unseen repeatability per visit, rad (default 0)")
-    p.add_argument("--centre", type=parse_point, metavar="X,Y,Z", help="square centre, m (default scaled to the robot)")
-    p.add_argument("--side", type=float, metavar="M", help="square side, m (default scaled to the robot)")
-    p.add_argument("--marker-offset", type=parse_point, metavar="X,Y,Z",
-                   help="measured point in the tool frame, m (default: the tool point)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
-    p.set_defaults(func=cmd_simulate_verification)

@@ -1,0 +1,73 @@
+"""Options of a batch and of a fleet report: plain data, cheap to import (the command line reads the defaults)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from graphcal.errors import GraphcalError
+from graphcal.estimation.options import SolveOptions
+
+#: Start methods of the ``--jobs`` workers (``auto``: :func:`graphcal.batch.runner.resolve_start_method`).
+START_METHODS = ("auto", "fork", "forkserver", "spawn")
+
+
+@dataclass(frozen=True)
+class BatchOptions:
+    """How to run a batch.
+
+    Parameters
+    ----------
+    solve : options of every solve (the ``graphcal solve`` flags).
+    exclude_outliers : after each solve, refit without the poses beyond 3
+        sigma (``graphcal solve --exclude-outliers``).
+    jobs : number of worker processes on this machine (1: in this process).
+    scheduler : address of a Dask distributed scheduler (e.g.
+        ``tcp://10.0.0.5:8786``); overrides ``jobs``.
+    start_method : multiprocessing start method of the ``jobs`` workers:
+        ``"auto"`` (default, :func:`resolve_start_method`), ``"fork"``,
+        ``"forkserver"`` or ``"spawn"``.
+    progress : show a progress bar on stderr: None (default) shows it only
+        when stderr is a terminal; True or False force it.
+    """
+
+    solve: SolveOptions = SolveOptions()
+    exclude_outliers: bool = False
+    jobs: int = 1
+    scheduler: str | None = None
+    start_method: str = "auto"
+    progress: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.jobs < 1:
+            raise GraphcalError(f"--jobs must be at least 1, got {self.jobs}")
+        if self.start_method not in START_METHODS:
+            raise GraphcalError(f"start method must be one of {', '.join(START_METHODS)}, got '{self.start_method}'")
+
+
+
+#: Robust z-score beyond which a robot is flagged (Iglewicz and Hoaglin 1993).
+Z_THRESHOLD = 3.5
+
+
+@dataclass(frozen=True)
+class FleetOptions:
+    """Options of :func:`fleet_report`.
+
+    z_threshold : flag a robot when |robust z| of a parameter exceeds this.
+    min_robots : fewest robots for which flags are computed.
+    scale_min_fraction : lengths entering the scale factor have |nominal| at
+        least this fraction of the largest |nominal| length (free ones only).
+    scale_lengths : explicit names for the scale factor (overrides the rule).
+    """
+
+    z_threshold: float = Z_THRESHOLD
+    min_robots: int = 3
+    scale_min_fraction: float = 0.1
+    scale_lengths: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.z_threshold > 0:
+            raise GraphcalError(f"the z threshold must be positive, got {self.z_threshold}")
+        if not 0 <= self.scale_min_fraction <= 1:
+            raise GraphcalError(f"scale_min_fraction must be in [0, 1], got {self.scale_min_fraction}")
+

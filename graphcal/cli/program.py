@@ -1,0 +1,112 @@
+"""``graphcal program``: plan a measurement program (thesis 4.2) and write RAPID, CSV and a picture."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+from graphcal.cli.args import point
+from graphcal.io import check_output_dir
+from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
+
+
+def program_options_from_args(args: argparse.Namespace, rod_length: float) -> ProgramOptions:
+    """ProgramOptions from the ``graphcal program`` flags (``--poses N`` chooses the spacing)."""
+    from graphcal.program.program import spacing_for_poses
+
+    directions = tuple(args.spiral) if args.spiral else DEFAULT_DIRECTIONS
+    spiral = SpiralOptions(radius=args.radius, density=args.density, spacing=args.spacing,
+                           orientation_limit=args.orientation_limit, orientation_rate=args.orientation_rate)
+    if args.poses is not None:
+        if args.poses < len(directions):
+            raise ProgramError(f"--poses {args.poses}: need at least one pose per spiral ({len(directions)})")
+        spiral = replace(spiral, spacing=spacing_for_poses(args.poses, len(directions), spiral, rod_length))
+    return ProgramOptions(directions=directions, spiral=spiral, dock=args.dock, limit_margin=args.limit_margin,
+                          max_joint_step=args.max_joint_step, cardan_limit=args.cardan_limit,
+                          roll_limit=args.roll_limit, roll_rate=args.roll_rate)
+
+
+def cmd_program(args: argparse.Namespace) -> int:
+    """``graphcal program``: plan, solve, report, write RAPID/CSV/plot. Exit 0 (2 with --strict and losses)."""
+    from graphcal.program.program import plan_targets, solve_path
+    from graphcal.report.robot_plots import program_figure, save_png
+    from graphcal.robot.model import load_robot
+    from graphcal.robot.geometry import default_setup
+
+    for path, flag in ((args.rapid, "--rapid"), (args.csv, "--csv"), (args.plot, "--plot")):
+        check_output_dir(path, flag)
+    model = load_robot(args.robot)
+    centre0, rod0 = default_setup(model)
+    fixture = args.fixture if args.fixture is not None else centre0
+    rod = args.rod_length if args.rod_length is not None else rod0
+    options = program_options_from_args(args, rod)
+    program = solve_path(model, plan_targets(fixture, rod, options), options, robot=args.robot)
+    print(program.summary(), end="")
+    if program.unreachable and args.strict:  # before writing anything: no files on failure
+        raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
+                           "(--strict); nothing written")
+    if args.rapid is not None:
+        program.write_rapid(args.rapid, args.module)
+        print(f"wrote {args.rapid}: RAPID module {args.module}, {program.n_targets} jointtargets (deg)")
+    if args.csv is not None:
+        program.write_csv(args.csv)
+        print(f"wrote {args.csv}: {program.n_targets} targets (rad)")
+    if args.plot is not None:
+        save_png(program_figure(program), args.plot)
+        print(f"wrote {args.plot}")
+    if program.unreachable:
+        print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
+              "(listed above)")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``program`` to the sub-commands."""
+    d = SpiralOptions()
+    p = sub.add_parser(
+        "program",
+        help="make a ball-bar program: spirals on the sphere, IK of the nominal robot, RAPID + CSV",
+        description="Spirals of targets on the ball-bar sphere (thesis 4.2, Figs 4.4-4.6), joined by "
+                    "transport paths and a dock, solved by IK of the nominal robot on one arm "
+                    "configuration inside the joint limits; unreachable targets are listed, not dropped "
+                    "silently. SI units: m, rad.",
+    )
+    p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
+    p.add_argument("--fixture", type=point, metavar="X,Y,Z",
+                   help="fixture (sphere) centre in m, base frame (default: scaled to the robot)")
+    p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")
+    p.add_argument("--spiral", type=point, action="append", metavar="DX,DY,DZ",
+                   help="centre direction of a spiral from the fixture, base frame; repeat for several "
+                        "(default: six spirals over the top of the sphere)")
+    p.add_argument("--dock", type=point, metavar="DX,DY,DZ",
+                   help="direction of the dock from the fixture (default: straight up, 0,0,1)")
+    p.add_argument("--radius", type=float, default=d.radius, help=f"spiral radius, rad (default {d.radius})")
+    p.add_argument("--density", type=float, default=d.density,
+                   help=f"spiral density, revolutions (default {d.density:g})")
+    p.add_argument("--spacing", type=float, default=d.spacing,
+                   help=f"distance between targets, m (default {d.spacing})")
+    p.add_argument("--poses", type=int, metavar="N",
+                   help="choose the spacing for about N recorded spiral targets (overrides --spacing)")
+    p.add_argument("--orientation-limit", type=float, default=d.orientation_limit,
+                   help="largest scheduled tilt of the tool from the rod (cardan joint), rad "
+                        f"(default {d.orientation_limit})")
+    p.add_argument("--orientation-rate", type=float, default=d.orientation_rate,
+                   help=f"rate of re-orientation, rad per m of ball travel (default {d.orientation_rate})")
+    p.add_argument("--cardan-limit", type=float,
+                   help="tilt beyond which a target is unreachable, rad (default: orientation limit + 0.05)")
+    p.add_argument("--roll-limit", type=float, default=ProgramOptions.roll_limit,
+                   help=f"amplitude of the last joint's roll schedule, rad (default {ProgramOptions.roll_limit})")
+    p.add_argument("--roll-rate", type=float, default=ProgramOptions.roll_rate,
+                   help=f"rate of the roll schedule, rad per m (default {ProgramOptions.roll_rate})")
+    p.add_argument("--limit-margin", type=float, default=ProgramOptions.limit_margin,
+                   help=f"keep the joints this far inside their limits, rad (default {ProgramOptions.limit_margin})")
+    p.add_argument("--max-joint-step", type=float, default=ProgramOptions.max_joint_step,
+                   help=f"largest joint change between targets, rad (default {ProgramOptions.max_joint_step})")
+    p.add_argument("--rapid", type=Path, metavar="OUT.mod", help="write the RAPID module here")
+    p.add_argument("--module", default="GraphcalBallbar", help="RAPID module name (default GraphcalBallbar)")
+    p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")
+    p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the program: the robot at a spiral target, the sphere, spirals, transport "
+                        "paths, the tool orientation along a spiral, joints and tilt along the program")
+    p.add_argument("--strict", action="store_true", help="exit with status 2 when any target is unreachable")
+    p.set_defaults(func=cmd_program)

@@ -1,0 +1,77 @@
+"""``graphcal report``: the full calibration report (HTML and/or Markdown with plots)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from graphcal.cli.args import add_solve_flags, changed_solve_flags, solve_options
+from graphcal.errors import GraphcalError
+from graphcal.io import atomic_write
+
+
+def _check_outputs(html_path: Path | None, md_path: Path | None) -> None:
+    for path, flag in ((html_path, "--html"), (md_path, "--markdown")):
+        if path is not None and not path.parent.is_dir():
+            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
+        if path is not None and path.is_dir():
+            raise GraphcalError(f"{path}: {flag} is a directory; give a file name")
+    if html_path is not None and md_path is not None and html_path.resolve() == md_path.resolve():
+        raise GraphcalError(f"{html_path}: --html and --markdown name the same file")
+
+
+def _load_or_solve(spec: str, args: argparse.Namespace):
+    """A result JSON is re-solved with its own options; a dataset is solved with the flags."""
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.resolve import resolve_result_json
+    from graphcal.estimation.solve import solve
+
+    path = Path(spec)
+    if path.is_file():
+        changed = changed_solve_flags(args)
+        if changed:
+            raise GraphcalError(f"{path}: {', '.join(changed)} cannot change a result JSON (it re-solves with "
+                                "its own options); give the dataset instead")
+        return resolve_result_json(path)
+    dataset = load_dataset(spec)
+    result = solve(dataset, solve_options(args), refit_outliers=args.exclude_outliers)
+    if result.status == "rank-deficient":
+        raise GraphcalError(f"{dataset.path}: {result.message}")
+    return result, dataset
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``graphcal report``: print the text report, write the HTML and/or Markdown report.
+
+    Returns 0 when the solve converged, 1 when it did not (the report is
+    still written). Every user error raises :class:`GraphcalError` before
+    anything is written.
+    """
+    from graphcal.report.document import render_outputs, report_identifiability
+
+    _check_outputs(args.html, args.markdown)
+    result, dataset = _load_or_solve(args.dataset_or_result, args)
+    ident = report_identifiability(result, dataset)
+    outputs = render_outputs(result, dataset, ident, args.html, args.markdown)
+    print(result.report(), end="")
+    print(ident.summary(), end="")
+    for path, content in outputs.items():
+        atomic_write(path, content)
+    return 0 if result.converged else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``report`` to the sub-commands."""
+    p = sub.add_parser(
+        "report", help="full calibration report with plots: one self-contained HTML file and/or Markdown",
+        description="Solve a dataset (or re-solve the dataset of a graphcal solve --json result) and write the "
+                    "full report: statistics, parameters, Table 5.2 deviations, correlations, residuals, the poses "
+                    "on the fitted sphere, identifiability and observability.",
+    )
+    p.add_argument("dataset_or_result", metavar="DATASET_OR_RESULT",
+                   help="dataset directory, bundled dataset name (e.g. irb140_table52) or result JSON of graphcal solve")
+    p.add_argument("--html", type=Path, metavar="OUT.html", help="write the report as one self-contained HTML file")
+    p.add_argument("--markdown", type=Path, metavar="OUT.md",
+                   help="write the report as Markdown, with its PNGs beside it (OUT_<figure>.png)")
+    add_solve_flags(p)
+    p.set_defaults(func=cmd_report)

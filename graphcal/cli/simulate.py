@@ -1,0 +1,111 @@
+"""``graphcal simulate``: a shadow robot on the ball-bar, at random poses or running a program."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from graphcal.cli.args import errors_spec, floats, names, point
+
+
+def _noise(args: argparse.Namespace) -> float | tuple[float, ...]:
+    return args.noise[0] if len(args.noise) == 1 else tuple(args.noise)
+
+
+def _noise_text(sim) -> str:
+    return ", ".join(f"{v * 1e6:g}" for v in sorted(set(sim.noise_sigma.tolist())))
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from graphcal.simulation.shadow import SimulationSpec, errors_from_spec, simulate
+
+    if args.program:
+        return _simulate_program(args)
+    spec = SimulationSpec(
+        robot=args.robot,
+        n_poses=args.poses,
+        noise=_noise(args),
+        seed=args.seed,
+        errors=errors_from_spec(args.errors),
+        fixtures=tuple(args.fixture) if args.fixture else None,
+        rod_length=args.rod_length,
+        rod_length_known=args.rod_known,
+        fixed=args.fixed,
+        distance_sigma=args.distance_sigma,
+        gravity=args.gravity,
+        torque_noise=args.torque_noise,
+    )
+    sim = simulate(spec)
+    sim.write(args.outdir, overwrite=args.overwrite)
+    print(
+        f"wrote {args.outdir}: {sim.q_true.shape[0]} poses of a shadow {sim.nominal.name} on "
+        f"{len(sim.fixtures)} fixture(s), rod {sim.rod_length} m, noise {_noise_text(sim)} urad, "
+        f"max sphere residual before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
+    )
+    return 0
+
+
+def _simulate_program(args: argparse.Namespace) -> int:
+    """``graphcal simulate OUTDIR --program P.csv ...``: the shadow robot runs the program(s)."""
+    import numpy as np
+
+    from graphcal.program.program import load_program
+    from graphcal.simulation.program_run import simulate_program
+    from graphcal.simulation.shadow import errors_from_spec
+
+    programs = [load_program(p) for p in args.program]
+    sim = simulate_program(
+        programs, errors=errors_from_spec(args.errors), noise=_noise(args), seed=args.seed,
+        rod_length=args.rod_length, fixtures=tuple(args.fixture) if args.fixture else None,
+        rod_length_known=args.rod_known, distance_sigma=args.distance_sigma, fixed=args.fixed,
+        gravity=args.gravity, torque_noise=args.torque_noise,
+    )
+    sim.write(args.outdir, overwrite=args.overwrite)
+    lost = sum(len(p.unreachable) for p in programs)
+    print(
+        f"wrote {args.outdir}: {sim.q_true.shape[0]} recorded spiral poses of a shadow {sim.nominal.name} from "
+        f"{len(programs)} program(s) ({sum(p.n_targets for p in programs)} targets, {lost} unreachable when the "
+        f"program was made); rod {sim.rod_length} m, noise {_noise_text(sim)} urad, "
+        f"max sphere residual before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``simulate`` to the sub-commands."""
+    p = sub.add_parser("simulate", help="simulate a shadow robot on the ball-bar and write a dataset")
+    p.add_argument("outdir", metavar="OUTDIR", type=Path)
+    p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
+    p.add_argument("--poses", type=int, default=500, help="number of poses (default 500)")
+    p.add_argument(
+        "--noise", type=lambda t: floats(t, None, "--noise"), default=(1e-4,),
+        help="encoder noise std in rad, one value or one per joint (default 1e-4)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument(
+        "--errors", type=errors_spec, default="random",
+        help="shadow robot errors: random (default), none, thesis-4.1, thesis-5.2, or NAME=VALUE,... in m/rad",
+    )
+    p.add_argument("--fixture", type=point, action="append", help="fixture centre X,Y,Z in m (repeat for several)")
+    p.add_argument("--rod-length", type=float, help="rod length in m (default: scaled to the robot)")
+    p.add_argument(
+        "--rod-known", action=argparse.BooleanOptionalAction, default=True,
+        help="write rod_length_known (default: known)",
+    )
+    p.add_argument("--fixed", type=names, help="write [identification] fixed = NAMES (comma-separated)")
+    p.add_argument("--gravity", action="store_true",
+                   help="deflect the joints by gravity through the spring constants and write torques + [dynamics]")
+    p.add_argument("--torque-noise", type=float, default=0.0, help="motor torque noise std, N m (default 0)")
+    p.add_argument("--distance-sigma", type=float, metavar="SIGMA",
+                   help="with several fixtures, write the measured distance between consecutive ones, std SIGMA m")
+    p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")
+    p.add_argument(
+        "--program", type=Path, action="append", metavar="PROGRAM.csv",
+        help="run this program (from graphcal program --csv) with the shadow robot instead of random poses; "
+             "repeat for several fixtures. The robot and the set-up come from the program; --fixture and "
+             "--rod-length then give the TRUE centre(s) and rod of the cell (default: the programmed ones); "
+             "--poses and --robot are not used. Only spiral targets are recorded.",
+    )
+    p.set_defaults(func=cmd_simulate)

@@ -1,0 +1,170 @@
+"""``graphcal solve``, ``identifiability``, ``sensitivity`` and ``crossval``: identify, and judge what was identified."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from graphcal.cli.args import add_solve_flags, names, solve_options
+from graphcal.errors import GraphcalError
+from graphcal.io import atomic_write, check_output_dir
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.solve import refit_without_outliers, solve
+
+    check_output_dir(args.json, "--json")
+    check_output_dir(args.report, "--report")
+    dataset = load_dataset(args.dataset)
+    options = solve_options(args)
+    if args.scale_method == "interpolate":
+        from graphcal.estimation.scale import interpolate_rod_length
+
+        interp = interpolate_rod_length(dataset, options)
+        print(f"[[Scale]] thesis interpolation (eqs. 3.2-3.4): rods {interp.rod_lengths[0]:.6f}, "
+              f"{interp.rod_lengths[1]:.6f} m give fixture distances {interp.distances[0]:.6f}, "
+              f"{interp.distances[1]:.6f} m; measured {interp.measured_distance:.6f} m -> rod {interp.rod_length:.6f} m")
+        result = interp.result
+        if args.exclude_outliers:
+            result = refit_without_outliers(dataset, options, result)
+    else:
+        result = solve(dataset, options, refit_outliers=args.exclude_outliers)
+    if result.refit:
+        rows = result.options.exclude_rows
+        print(f"[[Refit]] excluding {len(rows)} pose(s) beyond 3 sigma: rows {', '.join(map(str, rows))}")
+    if result.status == "rank-deficient":
+        raise GraphcalError(f"{dataset.path}: {result.message}")
+    print(result.report(), end="")
+    if args.compare_dynamics:
+        from graphcal.studies.study import dynamics_comparison
+
+        print(dynamics_comparison(dataset, options).text(), end="")
+    if args.json is not None:
+        result.write_json(args.json)
+    if args.report is not None:
+        atomic_write(args.report, result.report(fmt="markdown"))
+    return 0 if result.converged else 1
+
+
+def _check_names(dataset, parameter_names, flag: str) -> None:
+    try:
+        dataset.robot.check_names(parameter_names)
+    except GraphcalError as exc:
+        raise GraphcalError(f"{flag}: {exc}") from None
+
+
+def cmd_identifiability(args: argparse.Namespace) -> int:
+    from graphcal.data.dataset import load_dataset
+    from graphcal.studies.study import dataset_identifiability
+
+    check_output_dir(args.json, "--json")
+    dataset = load_dataset(args.dataset)
+    params = None if args.free in (None, ("all",)) else args.free
+    if params is not None:
+        _check_names(dataset, [p for p in params if p != "rod_length" and not p.startswith("fixture")], "--free")
+    ident = dataset_identifiability(
+        dataset, parameters=params, at=args.at, tolerance=args.tolerance,
+        threshold_length=args.threshold_length, threshold_angle=args.threshold_angle,
+    )
+    print(ident.summary(), end="")
+    if args.json is not None:
+        atomic_write(args.json, json.dumps(ident.to_json(), indent=2, allow_nan=False) + "\n")
+    return 0
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    from graphcal.data.dataset import load_dataset
+    from graphcal.robot.model import THESIS_FIXED
+    from graphcal.studies.study import sensitivity
+
+    check_output_dir(args.json, "--json")
+    dataset = load_dataset(args.dataset)
+    params = args.parameters or (THESIS_FIXED[1:] + ("rod_length",))
+    _check_names(dataset, [p for p in params if p != "rod_length"], "--parameters")
+    out = []
+    for name in params:
+        s = sensitivity(dataset, name, error=args.error,
+                        threshold_length=args.threshold_length, threshold_angle=args.threshold_angle)
+        print(s.text())
+        out.append(s.to_json())
+    if args.json is not None:
+        atomic_write(args.json, json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+def cmd_crossval(args: argparse.Namespace) -> int:
+    from graphcal.data.dataset import load_dataset
+    from graphcal.figures import figure_png
+    from graphcal.studies.crossval import crossval
+
+    check_output_dir(args.json, "--json")
+    check_output_dir(args.plot, "--plot")
+    dataset = load_dataset(args.dataset)
+    cv = crossval(dataset, tuple(args.train_size), solve_options(args),
+                  select=None if args.select == "none" else args.select, blocks=args.select_blocks)
+    print(cv.text(), end="")
+    print(cv.table.assign(consistency_um=cv.table["consistency"] * 1e6,
+                          distortion_um=cv.table["distortion"] * 1e6)
+          [["train", "test", "consistency_um", "distortion_um", "status"]].to_string(index=False,
+                                                                                    float_format="%.1f"))
+    png = figure_png(cv.figure()) if args.plot is not None else None  # render before writing anything
+    if args.json is not None:
+        table = cv.table.astype(object).where(cv.table.notna(), None)  # NaN is not JSON
+        atomic_write(args.json, json.dumps({"table": table.to_dict(orient="records"), "in_sample": cv.in_sample},
+                                           indent=2, allow_nan=False) + "\n")
+    if png is not None:
+        atomic_write(args.plot, png)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``solve``, ``identifiability``, ``sensitivity`` and ``crossval`` to the sub-commands."""
+    p = sub.add_parser("solve", help="identify the robot's parameters from a dataset")
+    p.add_argument("dataset", metavar="DATASET")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the result JSON (the contract) here")
+    p.add_argument("--report", type=Path, metavar="OUT.md", help="write the report as Markdown here")
+    p.add_argument("--scale-method", choices=("graph", "interpolate"), default="graph",
+                   help="graph: estimate the rod with the distance factors in one solve (default); "
+                        "interpolate: the thesis's two-rod interpolation (section 3.4), for comparison")
+    p.add_argument("--compare-dynamics", action="store_true",
+                   help="also identify without the stiffness correction and show both (thesis Tables 5.2 vs 5.3)")
+    add_solve_flags(p)
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("identifiability", help="rank, null space, Table 3.1, observability of a dataset")
+    p.add_argument("dataset", metavar="DATASET")
+    p.add_argument("--free", type=names, default=None,
+                   help="parameters to analyse: all (default: every robot parameter, fixtures, rod) or NAMES")
+    p.add_argument("--at", choices=("nominal", "solution"), default="nominal",
+                   help="linearise at the nominal model (default) or at the identified solution")
+    p.add_argument("--tolerance", type=float, default=1e-8, help="relative rank tolerance (default 1e-8)")
+    p.add_argument("--threshold-length", type=float, default=1e-3, help="std limit for lengths, m (default 1e-3)")
+    p.add_argument("--threshold-angle", type=float, default=1e-3, help="std limit for angles, rad (default 1e-3)")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the analysis as JSON")
+    p.set_defaults(func=cmd_identifiability)
+
+    p = sub.add_parser("sensitivity", help="thesis Tables 3.2-3.8: fix a parameter with an error, re-solve")
+    p.add_argument("dataset", metavar="DATASET")
+    p.add_argument("--parameters", type=names,
+                   help="parameters to fix with an error (default d1,d3,d5,theta1,theta5,theta6,rod_length)")
+    p.add_argument("--error", type=float, default=0.01, help="error in m or rad (default 0.01)")
+    p.add_argument("--threshold-length", type=float, default=50e-6, help="affected above this, m (default 5e-5)")
+    p.add_argument("--threshold-angle", type=float, default=50e-6, help="affected above this, rad (default 5e-5)")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the tables as JSON")
+    p.set_defaults(func=cmd_sensitivity)
+
+    p = sub.add_parser("crossval", help="train on some fixture groups (placements), judge on the others")
+    p.add_argument("dataset", metavar="DATASET")
+    p.add_argument("--by", choices=("fixture-group",), default="fixture-group")
+    p.add_argument("--train-size", type=lambda t: [int(v) for v in t.split(",")], default=[1],
+                   help="placements to train on, comma-separated sizes (default 1)")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write every fold's numbers as JSON")
+    p.add_argument("--plot", type=Path, metavar="OUT.png", help="box plot of held-out consistency")
+    p.add_argument("--select", choices=("none", "block-cv"), default="none",
+                   help="block-cv: per training fold, fix at nominal the parameters whose removal improves an "
+                        "inner cross-validation on the training poses only (slow)")
+    p.add_argument("--select-blocks", type=int, default=5, help="inner cross-validation blocks (default 5)")
+    add_solve_flags(p)
+    p.set_defaults(func=cmd_crossval)

@@ -1,0 +1,127 @@
+"""``graphcal verify``, ``simulate-verification`` and ``export``: check a calibration, hand it to a controller."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from graphcal.cli.args import point
+from graphcal.io import atomic_write, check_output_dir
+from graphcal.simulation.options import DEFAULT_POSES
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """``graphcal verify MODEL_OR_RESULT VERIFICATION.csv``: Tables 5.5-5.7, AP, plots."""
+    from graphcal.figures import figure_png
+    from graphcal.verification.verify import load_models, load_verification, verify
+
+    check_output_dir(args.plot, "--plot")
+    check_output_dir(args.json, "--json")
+    models = load_models(args.model, nominal=args.nominal)
+    data = load_verification(args.verification)
+    result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance)
+    print(result.text(), end="")
+    if args.plot is not None:
+        atomic_write(args.plot, figure_png(result.figure()))
+        print(f"wrote {args.plot}")
+    if args.json is not None:
+        atomic_write(args.json, json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_simulate_verification(args: argparse.Namespace) -> int:
+    """``graphcal simulate-verification OUT.csv --truth DATASET_DIR``."""
+    from graphcal.verification.verify import VerificationSpec, load_truth, simulate_verification
+
+    check_output_dir(args.out, "output")
+    truth = load_truth(args.truth)
+    spec = VerificationSpec(
+        path=args.path, n_poses=args.poses, noise_position=args.noise_position,
+        noise_orientation=args.noise_orientation, repeats=args.repeats, seed=args.seed,
+        joint_noise=args.joint_noise, orientation=args.orientation, centre=args.centre, side=args.side,
+        marker_offset=args.marker_offset or (0.0, 0.0, 0.0),
+    )
+    sim = simulate_verification(truth, spec)
+    out, truth_path = sim.write(args.out)
+    n = sim.q_command.shape[0] // spec.repeats
+    print(f"wrote {out}: {spec.path} path of {n} poses x {spec.repeats} visit(s) of the shadow "
+          f"{truth.nominal.name} from {truth.path}, noise {spec.noise_position * 1e6:g} um"
+          + (f", {spec.noise_orientation * 1e3:g} mrad" if spec.orientation else "")
+          + (", gravity deflection" if sim.gravity else "") + f"; true frames in {truth_path}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
+    from graphcal.data.export import changes_table, export_summary, exported_model, load_result, robot_toml, urdf
+
+    for flag in ("toml", "urdf", "changes"):
+        check_output_dir(getattr(args, flag), f"--{flag}")
+    cal = load_result(args.result, nominal=args.nominal)
+    model = exported_model(cal)
+    table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=export_summary(cal))
+    if args.toml is None and args.urdf is None and args.changes is None:
+        print(table, end="")
+        return 0
+    if args.toml is not None:
+        atomic_write(args.toml, robot_toml(cal))
+        print(f"wrote {args.toml}: robot TOML of {model.name} (loads with robot = \"{args.toml}\")")
+    if args.urdf is not None:
+        atomic_write(args.urdf, urdf(model, source=export_summary(cal)))
+        print(f"wrote {args.urdf}: URDF, {model.n_joints} revolute joints and a fixed ball joint")
+    if args.changes is not None:
+        atomic_write(args.changes, table)
+        print(f"wrote {args.changes}: changes against nominal {cal.nominal.name}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``verify``, ``export`` and ``simulate-verification`` to the sub-commands."""
+    p = sub.add_parser("verify", help="errors of the nominal and the calibrated model against measured poses "
+                                      "(thesis Tables 5.5-5.7, ISO 9283 AP)")
+    p.add_argument("model", metavar="MODEL_OR_RESULT",
+                   help="result JSON of graphcal solve --json, or a robot TOML / built-in name")
+    p.add_argument("verification", type=Path, metavar="VERIFICATION.csv",
+                   help="CSV: q1..qn (rad), px, py, pz (m)[, gx, gy, gz (rad)][, target][, tau1..taun]")
+    p.add_argument("--nominal", metavar="NAME", help="nominal robot to compare with (built-in name or TOML path)")
+    p.add_argument("--plot", type=Path, metavar="FILE.png", help="write Figs 5.11-5.13-style plots here")
+    p.add_argument("--json", type=Path, metavar="OUT", help="write the numbers as JSON (SI units)")
+    p.add_argument("--fit-tool-offset", action="store_true",
+                   help="fit a constant marker offset in the tool frame jointly with the base frame")
+    p.add_argument("--compliance", action=argparse.BooleanOptionalAction, default=True,
+                   help="correct the joints with the file's tau1..taun (eq. 5.1) when it has them (default on)")
+    p.set_defaults(func=cmd_verify)
+
+    p = sub.add_parser("export", help="write a calibrated model as robot TOML, URDF, or a table of changes")
+    p.add_argument("result", type=Path, metavar="RESULT.json", help="result JSON from graphcal solve --json")
+    p.add_argument("--toml", type=Path, metavar="OUT.toml", help="robot TOML that loads back as robot = \"OUT.toml\"")
+    p.add_argument("--urdf", type=Path, metavar="OUT.urdf", help="URDF with joint origins from the DH table")
+    p.add_argument("--changes", type=Path, metavar="OUT.txt", help="plain-text table of changes against nominal")
+    p.add_argument("--nominal", metavar="NAME", help="nominal robot (built-in name or TOML path) instead of the result's")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("simulate-verification",
+                       help="write a simulated verification CSV of a simulated dataset's shadow robot")
+    p.add_argument("out", type=Path, metavar="OUTFILE.csv")
+    p.add_argument("--truth", type=Path, required=True, metavar="DATASET_DIR",
+                   help="dataset directory written by graphcal simulate (its truth.json is the shadow robot)")
+    p.add_argument("--path", choices=tuple(DEFAULT_POSES), default="square",
+                   help="square (thesis Fig. 5.10, default) or random poses")
+    p.add_argument("--poses", type=int, help="poses along the path (default 40 square, 50 random)")
+    p.add_argument("--noise-position", type=float, default=20e-6, metavar="M",
+                   help="measurement noise std per axis, m (default 2e-05)")
+    p.add_argument("--noise-orientation", type=float, default=1e-4, metavar="RAD",
+                   help="orientation measurement noise std per axis, rad (default 1e-04)")
+    p.add_argument("--orientation", action=argparse.BooleanOptionalAction, default=True,
+                   help="write measured orientations gx, gy, gz (default on)")
+    p.add_argument("--repeats", type=int, default=1, metavar="K", help="visits of the whole path (default 1)")
+    p.add_argument("--joint-noise", type=float, default=0.0, metavar="RAD",
+                   help="the arm's unseen repeatability per visit, rad (default 0)")
+    p.add_argument("--centre", type=point, metavar="X,Y,Z", help="square centre, m (default scaled to the robot)")
+    p.add_argument("--side", type=float, metavar="M", help="square side, m (default scaled to the robot)")
+    p.add_argument("--marker-offset", type=point, metavar="X,Y,Z",
+                   help="measured point in the tool frame, m (default: the tool point)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.set_defaults(func=cmd_simulate_verification)
