@@ -26,9 +26,9 @@ NOMINAL_COLOUR = "tab:red"
 IDENTIFIED_COLOUR = "tab:blue"
 
 
-def new_figure(width: float, height: float, dpi: float = 100.0) -> Figure:
-    """A ``Figure`` of ``width`` x ``height`` inches with its own Agg canvas."""
-    fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
+def new_figure(width: float, height: float, dpi: float = 100.0, layout: str | None = "constrained") -> Figure:
+    """A ``Figure`` of ``width`` x ``height`` inches with its own Agg canvas (``layout`` as matplotlib's)."""
+    fig = Figure(figsize=(width, height), dpi=dpi, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 

@@ -51,17 +51,6 @@ def json_number(value: float | None) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def parse_point(text: str) -> tuple[float, float, float]:
-    """``X,Y,Z`` (three finite numbers, m) for argparse; raises ArgumentTypeError otherwise."""
-    import argparse
-
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected X,Y,Z (three finite numbers, m), got '{text}'")
-    return values  # type: ignore[return-value]
 
 
 def _umask() -> int:

@@ -12,7 +12,9 @@ import pandas as pd
 import pytest
 
 from graphcal.cli import build_parser
-from graphcal.batch.runner import expand_datasets, output_names, read_summary, resolve_start_method, run_batch, solve_one
+from graphcal.batch.runner import expand_datasets, output_names, resolve_start_method, run_batch
+from graphcal.batch.worker import solve_one
+from graphcal.batch.summary import read_summary
 from graphcal.batch.options import BatchOptions
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError

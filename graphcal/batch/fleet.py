@@ -49,10 +49,8 @@ points to its rod rather than its links.
 
 from __future__ import annotations
 
-import argparse
 import base64
 import html
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,11 +58,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from graphcal.errors import GraphcalError
 from graphcal.batch.options import FleetOptions
-from graphcal.io import atomic_write
+from graphcal.batch.summary import read_summary
+from graphcal.data.results import read_result_json
+from graphcal.figures import Figure, figure_png, new_figure
 from graphcal.robot.model import is_angle
 
 #: 1 / Phi^-1(3/4): MAD to std for normal data.
@@ -191,8 +190,6 @@ class FleetReport:
 
         Every robot is a point; flagged ones are red and labelled.
         """
-        from graphcal.figures import new_figure
-
         lengths = [p for p in self.stats.index if self.stats.loc[p, "unit"] == "m"]
         angles = [p for p in self.stats.index if self.stats.loc[p, "unit"] == "rad"]
         panels = [(lengths, UM, "deviation from nominal [um]", "lengths"),
@@ -236,8 +233,6 @@ class FleetReport:
 
     def png(self) -> bytes:
         """:meth:`figure` as PNG bytes."""
-        from graphcal.figures import figure_png
-
         return figure_png(self.figure())
 
     # ----------------------------------------------------------------- HTML
@@ -431,8 +426,6 @@ def load_fleet(
     as left out), reading each ``<dataset>.json``. ``robot`` selects one
     robot type from a mixed batch.
     """
-    from graphcal.batch.runner import read_summary
-
     batch_dir = Path(batch_dir)
     summary = read_summary(batch_dir)
     results, names, excluded = [], [], []
@@ -444,14 +437,7 @@ def load_fleet(
             message = "" if pd.isna(row.message) else str(row.message)
             excluded.append((name, status, message))
             continue
-        path = batch_dir / f"{name}.json"
-        try:
-            result = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise GraphcalError(f"{path}: listed in the summary but missing; re-run graphcal batch") from None
-        except json.JSONDecodeError as exc:
-            raise GraphcalError(f"{path}: not valid JSON (line {exc.lineno}): re-run graphcal batch") from None
-        results.append(result)
+        results.append(read_result_json(batch_dir / f"{name}.json", what=" (listed in the summary): re-run graphcal batch"))
         names.append(name)
     if not results:
         which = f" of robot {robot}" if robot else ""

@@ -43,42 +43,30 @@ everything.
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures as cf
 import contextlib
+import importlib
 import glob
-import io
 import json
-import math
 import multiprocessing
 import os
 import sys
 import threading
 import time
-import traceback
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import pandas as pd
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
-from graphcal.batch.options import START_METHODS, BatchOptions
+from graphcal.batch.options import BatchOptions
+from graphcal.batch.summary import summary_table, write_summary
+from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
 from graphcal.errors import GraphcalError
-from graphcal.estimation.options import SolveOptions
 from graphcal.io import atomic_write
 
-#: The summary's leading columns, then ``<parameter>_deviation`` (estimate -
-#: nominal) and ``<parameter>_std`` for every robot parameter (m or rad; 0
-#: for fixed ones). ``dataset`` is the output name, ``path`` the dataset as
-#: solved; ``poses`` the poses used; ``residual_rms``, ``rod_length`` and
-#: ``rod_length_std`` in m; ``status`` the solver's (``converged``,
-#: ``max-iterations``, ``stalled``, ``rank-deficient``) or ``error``;
-#: ``error_type`` the exception's class name for errors, else empty;
-#: ``message`` the solver's message or the error's one line.
-SUMMARY_COLUMNS = (
-    "dataset", "path", "robot", "poses", "status", "error_type", "message", "iterations",
-    "residual_rms", "condition_number", "rod_length", "rod_length_std",
-)
 #: Environment every worker process gets: one BLAS/OpenMP thread each, so
 #: N workers on N cores do not compete with each other's BLAS threads
 #: (the sequential runner limits this process the same way).
@@ -86,45 +74,13 @@ WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_
 #: Characters that make a DATASET argument a glob pattern.
 GLOB_CHARACTERS = "*?["
 #: Modules a forkserver imports once, so that each worker it forks starts warm.
-FORKSERVER_PRELOAD = ["graphcal.batch.runner", "graphcal.data.dataset", "graphcal.estimation.solve", "graphcal.estimation.fit_report"]
+FORKSERVER_PRELOAD = ["graphcal.batch.runner", "graphcal.batch.worker", "graphcal.data.dataset", "graphcal.estimation.solve", "graphcal.estimation.fit_report"]
 
 
 
 
-@dataclass(frozen=True, eq=False)
-class SolveOutcome:
-    """What one dataset's solve produced, as it comes back from a worker.
-
-    ``result`` is the result JSON dict and ``report`` the Markdown report,
-    both None when the solve raised or was rank-deficient. ``error_type``
-    and ``error`` (one line) describe an exception; ``status`` and
-    ``message`` the solver's verdict, or ``"error"`` and the error message.
-    ``seconds`` is the wall time of load + solve + JSON + report, s.
-    """
-
-    dataset: str
-    status: str
-    message: str
-    result: Mapping[str, Any] | None = None
-    report: str | None = None
-    error_type: str | None = None
-    error: str | None = None
-    traceback: str | None = None
-    seconds: float = 0.0
-
-    @property
-    def ok(self) -> bool:
-        """True when the solve converged (what makes ``graphcal solve`` exit 0)."""
-        return self.status == "converged"
 
 
-@dataclass(frozen=True, eq=False)
-class DatasetEntry:
-    """One dataset of a batch: input position, what to load, output name."""
-
-    index: int
-    dataset: str
-    name: str
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,57 +106,10 @@ class BatchResult:
 
 
 # ------------------------------------------------------------------ worker
-def one_line(exc: BaseException) -> str:
-    """The first non-empty line of an exception's message (or its type when it has none)."""
-    for line in str(exc).splitlines():
-        if line.strip():
-            return line.strip()
-    return type(exc).__name__
 
 
-def solve_one(dataset: str, options: SolveOptions = SolveOptions(), exclude_outliers: bool = False) -> SolveOutcome:
-    """Load and solve one dataset; never raises for a dataset's own problems.
-
-    Parameters
-    ----------
-    dataset : dataset directory or bundled dataset name.
-    options : solve options.
-    exclude_outliers : refit without the poses beyond 3 sigma, as
-        ``graphcal solve --exclude-outliers`` does.
-
-    Returns
-    -------
-    SolveOutcome with the result JSON dict and Markdown report, or the
-    error's type and one-line message. A rank-deficient problem gives
-    status ``"rank-deficient"`` and no result, as ``graphcal solve``
-    writes no result file for it.
-    """
-    from graphcal.data.dataset import load_dataset
-    from graphcal.estimation.solve import solve
-
-    start = time.perf_counter()
-    try:
-        ds = load_dataset(dataset)
-        result = solve(ds, options, refit_outliers=exclude_outliers)
-        if result.status == "rank-deficient":
-            return SolveOutcome(dataset, result.status, result.message, seconds=time.perf_counter() - start)
-        # A JSON round trip: exactly what <name>.json holds, and plain data for pickling.
-        data = json.loads(json.dumps(result.to_json(), allow_nan=False))
-        report = result.report(fmt="markdown")
-        return SolveOutcome(dataset, result.status, result.message, data, report,
-                            seconds=time.perf_counter() - start)
-    except GraphcalError as exc:
-        return SolveOutcome(dataset, "error", one_line(exc), error_type=type(exc).__name__, error=one_line(exc),
-                            seconds=time.perf_counter() - start)
-    except Exception as exc:  # noqa: BLE001 - a surprise in one dataset must not stop the batch
-        return SolveOutcome(dataset, "error", one_line(exc), error_type=type(exc).__name__, error=one_line(exc),
-                            traceback=traceback.format_exc(), seconds=time.perf_counter() - start)
 
 
-def _worker_failure(dataset: str, exc: BaseException) -> SolveOutcome:
-    """An outcome for a task that died outside :func:`solve_one` (a killed worker, a lost connection)."""
-    return SolveOutcome(dataset, "error", one_line(exc), error_type=type(exc).__name__, error=one_line(exc),
-                        traceback="".join(traceback.format_exception(exc)))
 
 
 # --------------------------------------------------------------- expansion
@@ -295,8 +204,6 @@ def resolve_start_method(method: str = "auto") -> str:
 
 def _init_worker() -> None:
     """Worker initializer: one BLAS/OpenMP thread (N workers share N cores)."""
-    from threadpoolctl import threadpool_limits
-
     threadpool_limits(1)
 
 
@@ -320,7 +227,6 @@ def _environment(values: Mapping[str, str]) -> Iterator[None]:
                 os.environ[k] = v
 
 
-Done = Callable[[int, SolveOutcome], None]
 
 
 class _Progress:
@@ -339,8 +245,6 @@ class _Progress:
 
     def start(self) -> None:
         if self.bar is None and self.enabled:
-            from tqdm import tqdm
-
             class _Bar(tqdm):  # type: ignore[misc]
                 monitor_interval = 0  # no monitor thread
 
@@ -368,8 +272,6 @@ def _run_sequential(entries: Sequence[DatasetEntry], options: BatchOptions, done
     2-core machine under load, 2.0 s with one thread against 5.6-7.4 s
     with two for the same ten solves (equal when the machine is idle).
     """
-    from threadpoolctl import threadpool_limits
-
     progress.start()
     with threadpool_limits(1):
         for e in entries:
@@ -402,64 +304,10 @@ def _run_processes(entries: Sequence[DatasetEntry], options: BatchOptions, done:
 
 
 #: Seconds to wait for a Dask scheduler to answer.
-SCHEDULER_TIMEOUT = 10
 
 
-def _probe_scheduler(address: str) -> None:
-    """Open and close one plain TCP comm to the scheduler; raise OSError/ValueError when it does not answer.
-
-    A ``Client`` that fails to connect lingers and blocks the interpreter's
-    exit for another 20 s while it tries to close; probing first avoids
-    creating one. Secure addresses (``tls://``, ``wss://``) need the
-    security settings ``Client`` reads from the Dask configuration and go
-    straight to it.
-    """
-    import asyncio
-
-    if address.startswith(("tls://", "wss://")):
-        return
-    try:
-        asyncio.get_running_loop()
-        return  # inside an event loop (a notebook): asyncio.run is not allowed, let Client connect
-    except RuntimeError:
-        pass
-    from distributed.comm import connect
-
-    async def probe() -> None:
-        comm = await connect(address, timeout=SCHEDULER_TIMEOUT)
-        await comm.close()
-
-    asyncio.run(probe())
 
 
-def _run_dask(entries: Sequence[DatasetEntry], options: BatchOptions, done: Done, progress: _Progress) -> None:
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - a runtime dependency
-        raise GraphcalError(f"--scheduler needs dask.distributed ({exc}); pip install 'dask[distributed]'") from None
-    address = str(options.scheduler)
-    try:
-        _probe_scheduler(address)
-        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT}s", set_as_default=False)
-    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ValueError for a bad address
-        raise GraphcalError(f"--scheduler {address}: cannot connect ({one_line(exc)})") from None
-    with client:
-        futures = {
-            client.submit(solve_one, e.dataset, options.solve, options.exclude_outliers, pure=False): e
-            for e in entries
-        }
-        progress.start()
-        try:
-            for fut in as_completed(list(futures), loop=client.loop):
-                e = futures[fut]
-                try:
-                    outcome = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a worker lost, a task that could not be unpickled
-                    outcome = _worker_failure(e.dataset, exc)
-                done(e.index, outcome)
-        except BaseException:
-            client.cancel(list(futures))
-            raise
 
 
 def run_batch(
@@ -508,7 +356,7 @@ def run_batch(
     start = time.perf_counter()
     try:
         if options.scheduler is not None:
-            _run_dask(entries, options, done, progress)
+            importlib.import_module("graphcal.batch.cluster").run_dask(entries, options, done, progress)  # dask: 1.3 s of imports
         elif options.jobs > 1 and len(entries) > 1:
             _run_processes(entries, options, done, progress)
         else:
@@ -534,74 +382,16 @@ def write_outcome(out_dir: Path, name: str, outcome: SolveOutcome) -> None:
         atomic_write(out_dir / f"{name}.md", outcome.report)
 
 
-def _nan(value: Any) -> float:
-    return float("nan") if value is None else float(value)
 
 
-def summary_row(entry: DatasetEntry, outcome: SolveOutcome) -> dict[str, Any]:
-    """One summary row (SI units; NaN where the dataset gave no value)."""
-    r = outcome.result
-    row: dict[str, Any] = {
-        "dataset": entry.name, "path": entry.dataset, "robot": r["robot"] if r else None,
-        "poses": r["n_poses"] if r else None, "status": outcome.status, "error_type": outcome.error_type,
-        "message": outcome.message, "iterations": r["iterations"] if r else None,
-        "residual_rms": _nan(r["residual_rms"]) if r else math.nan,
-        "condition_number": _nan(r["identifiability"]["condition_number"]) if r else math.nan,
-        "rod_length": _nan(r["rod_length"]["estimate"]) if r else math.nan,
-        "rod_length_std": _nan(r["rod_length"]["stddev"]) if r else math.nan,
-    }
-    if r:
-        for pname, p in r["parameters"].items():
-            row[f"{pname}_deviation"] = float(p["estimate"]) - float(p["nominal"])
-            row[f"{pname}_std"] = _nan(p["stddev"])
-    return row
 
 
-def summary_table(entries: Sequence[DatasetEntry], outcomes: Sequence[SolveOutcome]) -> pd.DataFrame:
-    """The summary: one row per dataset, in input order, failed ones included."""
-    rows = [summary_row(e, o) for e, o in zip(entries, outcomes)]
-    columns = list(SUMMARY_COLUMNS)
-    for row in rows:
-        columns += [c for c in row if c not in columns]
-    df = pd.DataFrame.from_records(rows, columns=columns)
-    for col in ("poses", "iterations"):
-        df[col] = df[col].astype("Int64")
-    for col in ("dataset", "path", "robot", "status", "error_type", "message"):
-        df[col] = df[col].astype("string")
-    for col in columns[len(SUMMARY_COLUMNS) - 4:]:
-        df[col] = df[col].astype("float64")
-    return df
 
 
-def write_summary(out_dir: Path, summary: pd.DataFrame) -> None:
-    """``summary.csv`` and ``summary.parquet`` (pyarrow), atomically."""
-    atomic_write(out_dir / "summary.csv", summary.to_csv(index=False, float_format="%.17g"))
-    buffer = io.BytesIO()
-    summary.to_parquet(buffer, engine="pyarrow", index=False)
-    atomic_write(out_dir / "summary.parquet", buffer.getvalue())
 
 
-def read_summary(out_dir: Path | str) -> pd.DataFrame:
-    """The summary of a batch directory (``summary.parquet``, else ``summary.csv``)."""
-    out_dir = Path(out_dir)
-    if (out_dir / "summary.parquet").is_file():
-        return pd.read_parquet(out_dir / "summary.parquet", engine="pyarrow")
-    if (out_dir / "summary.csv").is_file():
-        return pd.read_csv(out_dir / "summary.csv", keep_default_na=False, na_values=[""])
-    raise GraphcalError(f"{out_dir}: no summary.parquet or summary.csv here; run graphcal batch ... --out {out_dir}")
 
 
-def format_summary(summary: pd.DataFrame) -> str:
-    """A plain-text table of the summary: dataset, status, poses, rms (um), condition, rod (m), message."""
-    lines = [f"{'dataset':<24} {'status':<15} {'poses':>6} {'rms um':>8} {'cond':>9} {'rod m':>10}  message"]
-    for r in summary.itertuples(index=False):
-        poses = "" if pd.isna(r.poses) else str(int(r.poses))
-        rms = "" if math.isnan(r.residual_rms) else f"{r.residual_rms * 1e6:.2f}"
-        cond = "" if math.isnan(r.condition_number) else f"{r.condition_number:.3g}"
-        rod = "" if math.isnan(r.rod_length) else f"{r.rod_length:.6f}"
-        msg = r.message if pd.isna(r.error_type) else f"{r.error_type}: {r.message}"
-        lines.append(f"{r.dataset:<24} {r.status:<15} {poses:>6} {rms:>8} {cond:>9} {rod:>10}  {msg}")
-    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------- CLI

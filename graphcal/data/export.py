@@ -38,8 +38,6 @@ Without any output flag the table of changes is printed.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path

@@ -21,10 +21,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
 
 
-def _is_robot_angle(result: "CalibrationResult", name: str) -> bool:
-    return name in result.nominal.parameter_names and is_angle(name)
-
-
 def deviation_text(value: float, angle: bool, width: int = 10) -> str:
     """A deviation in um (lengths, m in) or mrad (angles, rad in), with its unit."""
     if not math.isfinite(value):
@@ -86,7 +82,7 @@ def _parameter_lines(result: "CalibrationResult") -> list[tuple[str, str, str, s
     """(name, estimate, deviation +/- std, init) for every row of the table."""
     out = []
     for name, row in result.table.iterrows():
-        angle = _is_robot_angle(result, str(name))
+        angle = is_angle(str(name))
         unit = row["unit"]
         est = f"{row['estimate']:.9g} {unit}"
         if row["fixed"]:

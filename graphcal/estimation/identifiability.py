@@ -14,116 +14,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import qr
 
+from graphcal.estimation.rank import GROUP_THRESHOLD, RankAnalysis, analyse_rank
+from graphcal.robot.model import is_angle
 #: A null-space component below this (unit null vectors, scaled columns) does not tie a parameter.
-GROUP_THRESHOLD = 1e-3
 
 
-@dataclass(frozen=True)
-class RankAnalysis:
-    """Rank, conditioning and null space of a column-scaled Jacobian.
-
-    singular_values are those of the column-scaled matrix, descending;
-    ``condition_number`` is their ratio (inf when rank-deficient);
-    ``zero_columns`` are parameters that do not affect any residual;
-    ``groups`` are sets of parameters tied by the null space, each with
-    the null direction ``directions[i]`` (dict name -> coefficient, in
-    column-scaled units, largest entry 1).
-    """
-
-    names: tuple[str, ...]
-    singular_values: np.ndarray
-    rank: int
-    tolerance: float
-    condition_number: float
-    zero_columns: tuple[str, ...]
-    groups: tuple[tuple[str, ...], ...]
-    directions: tuple[dict[str, float], ...]
-
-    @property
-    def n_params(self) -> int:
-        return len(self.names)
-
-    @property
-    def full_rank(self) -> bool:
-        return self.rank == self.n_params
-
-    @property
-    def non_identifiable(self) -> tuple[str, ...]:
-        """Every parameter in a zero column or a null-space group, in column order."""
-        tied = set(self.zero_columns).union(*self.groups) if self.groups else set(self.zero_columns)
-        return tuple(n for n in self.names if n in tied)
-
-    def describe(self) -> str:
-        """One line: ``alpha6 (zero column); d1 ~ fixture0_z; ...``."""
-        parts = [f"{n} (zero column)" for n in self.zero_columns]
-        for direction in self.directions:
-            items = sorted(direction.items(), key=lambda kv: -abs(kv[1]))
-            head, rest = items[0][0], [n for n, _ in items[1:]]
-            parts.append(f"{head} ~ {', '.join(rest)}" if rest else f"{head} (unobservable)")
-        return "; ".join(parts)
 
 
-def analyse_rank(jacobian: np.ndarray, names: tuple[str, ...] | list[str], tolerance: float = 1e-8) -> RankAnalysis:
-    """Numerical rank and null-space groups of a Jacobian (rows x len(names))."""
-    names = tuple(names)
-    jac = np.asarray(jacobian, dtype=float)
-    norms = np.linalg.norm(jac, axis=0)
-    top = norms.max() if norms.size else 0.0
-    zero = norms <= 1e-12 * max(top, 1e-300)
-    keep = np.flatnonzero(~zero)
-    scaled = jac[:, keep] / norms[keep]
-    if keep.size:
-        _, s, vt = np.linalg.svd(scaled, full_matrices=False)
-    else:
-        s, vt = np.zeros(0), np.zeros((0, 0))
-    rank = int(np.sum(s > tolerance * s[0])) if s.size else 0
-    kept_names = [names[i] for i in keep]
-    groups, directions = _null_groups(vt[rank:], kept_names)
-    cond = float(s[0] / s[-1]) if s.size and rank == keep.size and rank == len(names) else float("inf")
-    return RankAnalysis(
-        names=names,
-        singular_values=s,
-        rank=rank,
-        tolerance=tolerance,
-        condition_number=cond,
-        zero_columns=tuple(names[i] for i in np.flatnonzero(zero)),
-        groups=groups,
-        directions=directions,
-    )
 
 
-def _null_groups(null_rows: np.ndarray, names: list[str]) -> tuple[tuple[tuple[str, ...], ...], tuple[dict[str, float], ...]]:
-    """Connected groups of parameters tied by the null space, and one direction per group."""
-    if null_rows.size == 0:
-        return (), ()
-    proj = null_rows.T @ null_rows  # projector onto the null space, in parameter coordinates
-    involved = np.flatnonzero(np.diag(proj) > GROUP_THRESHOLD)
-    # connected components of "share a null direction"
-    parent = {i: i for i in involved}
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a in involved:
-        for b in involved:
-            if a < b and abs(proj[a, b]) > GROUP_THRESHOLD:
-                parent[find(a)] = find(b)
-    comps: dict[int, list[int]] = {}
-    for i in involved:
-        comps.setdefault(find(i), []).append(int(i))
-    groups, directions = [], []
-    for members in sorted(comps.values(), key=lambda m: m[0]):
-        sub = proj[np.ix_(members, members)]
-        w, v = np.linalg.eigh(sub)
-        vec = v[:, -1]
-        vec = vec / vec[np.argmax(np.abs(vec))]
-        groups.append(tuple(names[i] for i in members))
-        directions.append({names[i]: float(c) for i, c in zip(members, vec) if abs(c) > 1e-6})
-    return tuple(groups), tuple(directions)
 
 
 # ---------------------------------------------------------------------------
@@ -181,14 +82,6 @@ def observability(singular_values: np.ndarray, n_rows: int) -> Observability:
     o1 = float(np.exp(np.mean(np.log(s))) / np.sqrt(n_rows))
     return Observability(o1, float(s[-1] / s[0]), float(s[-1]), float(s[-1] ** 2 / s[0]),
                          float(s[0] / s[-1]), n_rows, m)
-
-
-def _unit(name: str) -> str:
-    """``"angle"`` for robot angles (alpha, theta, beta), else ``"length"``."""
-    from graphcal.robot.model import _NAME_RE
-
-    match = _NAME_RE.match(name)
-    return "angle" if match and match.group(1) in ("alpha", "theta", "beta") else "length"
 
 
 @dataclass(frozen=True)
@@ -347,8 +240,6 @@ def analyse(
     3. marginal std of the admitted set; an admitted parameter whose std
        exceeds the physical threshold is non-identifiable too.
     """
-    from scipy.linalg import qr
-
     names = tuple(names)
     jac = np.asarray(jacobian, dtype=float)
     rank = analyse_rank(jac, names, tolerance)
@@ -376,7 +267,7 @@ def analyse(
         resid = col - basis @ (basis.T @ col)
         resid = resid - basis @ (basis.T @ resid)
         rel = float(np.linalg.norm(resid))
-        limit = threshold_angle if _unit(name) == "angle" else threshold_length
+        limit = threshold_angle if is_angle(name) else threshold_length
         std_given = 1.0 / (norms[i] * rel) if rel > 0 else float("inf")
         if rel < tolerance or std_given > limit:
             coef = np.linalg.lstsq(scaled[:, [index[a] for a in admitted]], col, rcond=None)[0] if admitted else []
@@ -387,7 +278,7 @@ def analyse(
             if rel < tolerance:
                 reasons[name] = f"linearly dependent (relative residual {rel:.1e}): {name} ~ {tied}"
             else:
-                unit, scale = ("mrad", 1e3) if _unit(name) == "angle" else ("mm", 1e3)
+                unit, scale = ("mrad", 1e3) if is_angle(name) else ("mm", 1e3)
                 reasons[name] = (f"weakly identifiable: std {std_given * scale:.3g} {unit} given the others "
                                  f"exceeds {limit * scale:g} {unit} (relative residual {rel:.1e}): {name} ~ {tied}")
             continue
@@ -403,9 +294,9 @@ def analyse(
 
     std = marginal(admitted)
     for name in admitted:
-        limit = threshold_angle if _unit(name) == "angle" else threshold_length
+        limit = threshold_angle if is_angle(name) else threshold_length
         if std[name] > limit:
-            unit, scale = ("mrad", 1e3) if _unit(name) == "angle" else ("mm", 1e3)
+            unit, scale = ("mrad", 1e3) if is_angle(name) else ("mm", 1e3)
             reasons[name] = f"std {std[name] * scale:.3g} {unit} exceeds {limit * scale:g} {unit}"
     good = [n for n in admitted if n not in reasons]
     std = marginal(good)

@@ -11,9 +11,10 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from graphcal.estimation.fit_report import calibration_html_table, calibration_report
 from graphcal.estimation.graph import Layout, fixture_names
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_to_json
-from graphcal.estimation.identifiability import RankAnalysis
+from graphcal.estimation.rank import RankAnalysis
 from graphcal.io import atomic_write, json_number
 from graphcal.robot.model import RobotModel, is_angle
 
@@ -288,15 +289,11 @@ class CalibrationResult:
     # -------------------------------------------------------------- report
     def report(self, fmt: str = "text", min_correl: float = 0.5) -> str:
         """A fit report in the spirit of lmfit's (``fmt`` "text" or "markdown")."""
-        from graphcal.estimation.fit_report import calibration_report
-
         return calibration_report(self, fmt=fmt, min_correl=min_correl)
 
     def __str__(self) -> str:
         return self.report()
 
     def _repr_html_(self) -> str:
-        from graphcal.estimation.fit_report import calibration_html_table
-
         return calibration_html_table(self)
 

@@ -11,6 +11,7 @@ the result's ``status`` with a reason naming what caused it.
 from __future__ import annotations
 
 from dataclasses import replace
+from math import erf, exp, pi, sqrt
 
 import gtsam
 import numpy as np
@@ -19,7 +20,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import Problem, build_problem
 from graphcal.estimation.options import SolveOptions
-from graphcal.estimation.identifiability import RankAnalysis, analyse_rank
+from graphcal.estimation.rank import RankAnalysis, analyse_rank
 from graphcal.robot.model import RobotModel
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.options import OUTLIER_THRESHOLD
@@ -142,8 +143,6 @@ def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER
 
     Corrected for the truncation: a unit normal cut at 3 has variance 0.9733.
     """
-    from math import erf, exp, pi, sqrt
-
     inl = z[np.abs(z) <= threshold]
     dof = inl.size - n_params
     if dof <= 0:

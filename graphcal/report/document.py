@@ -25,29 +25,37 @@ result, checking that it still gives the same estimates) and writes both.
 
 from __future__ import annotations
 
-import argparse
 import base64
 import html
-import json
 import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping, Sequence, Union
+from typing import TYPE_CHECKING, Mapping, Sequence, Union
 
 import numpy as np
 
-from graphcal.errors import GraphcalError
+from graphcal import __version__
+from graphcal.estimation.fit_report import correlation_pairs, deviation_table, deviation_text, statistics_rows
+from graphcal.estimation.identifiability import GOOD_CONDITION, UNUSABLE_CONDITION
+from graphcal.estimation.options import OUTLIER_THRESHOLD
+from graphcal.figures import figure_png
 from graphcal.io import atomic_write
+from graphcal.report.plots import (
+    correlation_figure,
+    fitted_poses,
+    residual_histogram_figure,
+    residual_index_figure,
+    sphere_deviations,
+    sphere_figure,
+)
 from graphcal.robot.model import is_angle
+from graphcal.studies.study import dataset_identifiability
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.data.dataset import Dataset
     from graphcal.estimation.identifiability import Identifiability
     from graphcal.estimation.result import CalibrationResult
-
-# The plotting, solving and reporting modules (matplotlib, GTSAM) are imported
-# where they are used, so that registering the sub-command costs nothing.
 
 #: (id, heading) of every section, in order. Both formats use these ids.
 SECTIONS: tuple[tuple[str, str], ...] = (
@@ -107,8 +115,6 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], caption: str = 
 # ------------------------------------------------------------------ figures
 def figure_pngs(result: CalibrationResult, dataset: Dataset) -> dict[str, bytes]:
     """Every figure of the report as PNG bytes, keyed as the sections refer to them."""
-    from graphcal.report.plots import correlation_figure, residual_histogram_figure, residual_index_figure, sphere_figure
-    from graphcal.figures import figure_png
 
     figures = {
         "correlation": correlation_figure(result),
@@ -121,8 +127,6 @@ def figure_pngs(result: CalibrationResult, dataset: Dataset) -> dict[str, bytes]
 
 # ----------------------------------------------------------------- sections
 def _statistics(result: CalibrationResult) -> Section:
-    from graphcal.estimation.fit_report import statistics_rows
-
     rows = list(statistics_rows(result))
     return Section("statistics", "Statistics", (
         Para(f"Fit of {result.n_poses} poses of {result.dataset_name} (robot {result.robot_spec}); "
@@ -132,8 +136,6 @@ def _statistics(result: CalibrationResult) -> Section:
 
 
 def _unit_cells(value: float, angle: bool) -> str:
-    from graphcal.estimation.fit_report import deviation_text
-
     return deviation_text(value, angle).strip()
 
 
@@ -161,8 +163,6 @@ def _parameters(result: CalibrationResult) -> Section:
 
 
 def _deviations(result: CalibrationResult) -> Section:
-    from graphcal.estimation.fit_report import deviation_table
-
     table = deviation_table(result)
     fid = result.layout.fixture_ids[0]
     return Section("deviations", SECTIONS[2][1], (
@@ -173,8 +173,6 @@ def _deviations(result: CalibrationResult) -> Section:
 
 
 def _correlations_section(result: CalibrationResult) -> Section:
-    from graphcal.estimation.fit_report import correlation_pairs
-
     pairs = correlation_pairs(result, MIN_CORREL)
     rows = [(a, b, f"{c:+.4f}") for a, b, c in pairs]
     blocks: list[Block] = [
@@ -190,8 +188,6 @@ def _correlations_section(result: CalibrationResult) -> Section:
 
 
 def _residuals(result: CalibrationResult) -> Section:
-    from graphcal.estimation.options import OUTLIER_THRESHOLD
-
     r = result.residuals
     z = result.whitened_residuals
     blocks: list[Block] = [
@@ -219,8 +215,6 @@ def _residuals(result: CalibrationResult) -> Section:
 
 
 def _sphere(result: CalibrationResult, dataset: Dataset) -> Section:
-    from graphcal.report.plots import fitted_poses, sphere_deviations
-
     dev = sphere_deviations(result, dataset)
     _, fixture_id = fitted_poses(result, dataset)
     rows = []
@@ -278,8 +272,6 @@ def _identifiability(ident: Identifiability, n_joints: int, fixed: Sequence[str]
 
 
 def _observability(ident: Identifiability) -> Section:
-    from graphcal.estimation.identifiability import GOOD_CONDITION, UNUSABLE_CONDITION
-
     o = ident.observability
     rows = [
         ("O1", f"{o.o1:.4g}", "(s_1 ... s_m)^(1/m) / sqrt(n_rows) (Borm and Menq)"),
@@ -316,8 +308,6 @@ def _title(result: CalibrationResult) -> str:
 
 
 def _subtitle(result: CalibrationResult) -> str:
-    from graphcal import __version__
-
     return (f"robot {result.robot_spec}, {result.n_poses} poses, status {result.status}; "
             f"dataset {result.dataset_path}; graphcal {__version__}")
 
@@ -488,7 +478,6 @@ def report_markdown(
 # ---------------------------------------------------------------- the CLI
 def report_identifiability(result: CalibrationResult, dataset: Dataset) -> Identifiability:
     """Identifiability at the solution over the poses the result was fitted to."""
-    from graphcal.studies.study import dataset_identifiability
 
     fitted = dataset.subset(np.isin(dataset.rows, result.rows))
     return dataset_identifiability(fitted, at="solution", result=result)

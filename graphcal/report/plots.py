@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from graphcal.errors import GraphcalError
-from graphcal.figures import IDENTIFIED_COLOUR, NOMINAL_COLOUR, Axes, Figure, figure_png, fixture_colour, new_figure
+from graphcal.figures import IDENTIFIED_COLOUR, NOMINAL_COLOUR, Axes, Figure, fixture_colour, new_figure
 from graphcal.robot.kinematics import tool_positions
 from graphcal.units import MM, UM
 

@@ -58,9 +58,13 @@ def parse_parameter_name(name: str) -> tuple[str, int]:
 
 
 def is_angle(name: str) -> bool:
-    """True for angular parameters (rad), False for lengths (m)."""
-    kind, _ = parse_parameter_name(name)
-    return kind in ("alpha", "theta", "beta")
+    """True for a robot's angular parameters (``alpha``, ``theta``, ``beta``: rad).
+
+    False for every other name: link and tool lengths (m), fixture
+    coordinates, the rod length, spring constants.
+    """
+    match = _NAME_RE.match(name)
+    return bool(match) and match.group(1) in ("alpha", "theta", "beta")
 
 
 @dataclass(frozen=True)

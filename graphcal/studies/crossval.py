@@ -39,6 +39,7 @@ import pandas as pd
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
+from graphcal.figures import Figure, new_figure
 from graphcal.estimation.graph import resolve_fixed
 from graphcal.estimation.options import SolveOptions
 from graphcal.robot.kinematics import jacobians, tool_positions
@@ -231,11 +232,9 @@ class CrossValidation:
                          + ", ".join(f"{g} {c * 1e6:.0f}" for g, c in self.in_sample.items()))
         return "\n".join(lines) + "\n"
 
-    def figure(self):
+    def figure(self) -> Figure:
         """Held-out consistency per training size (box plot, um), calibrated against nominal and the floor."""
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(7, 4))
+        fig = new_figure(7, 4, layout=None)
         ax = fig.add_subplot(1, 1, 1)
         sizes = sorted(self.table["train_size"].unique())
         data = [self.table.loc[self.table["train_size"] == k, "consistency"] * 1e6 for k in sizes]

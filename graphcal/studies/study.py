@@ -11,21 +11,24 @@ from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
+import pandas as pd
 
 from graphcal.data.dataset import Dataset
+from graphcal.data.tables import readonly
 from graphcal.errors import SolveError
+from graphcal.estimation.fit_report import deviation_table
 from graphcal.estimation.graph import build_problem, fixture_names
-from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.identifiability import (
     DEFAULT_THRESHOLD_ANGLE,
     DEFAULT_THRESHOLD_LENGTH,
     Identifiability,
     analyse,
 )
-from graphcal.robot.ik import position_ik, project_to_sphere
-from graphcal.robot.model import THESIS_FIXED, RobotModel, default_fixed, is_angle
+from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
+from graphcal.robot.ik import position_ik, project_to_sphere
+from graphcal.robot.model import THESIS_FIXED, RobotModel, default_fixed, is_angle
 
 
 def _preferred_fixed(model: RobotModel) -> tuple[str, ...]:
@@ -159,7 +162,6 @@ def exact_dataset(dataset: Dataset, truth: RobotModel, centres: dict[int, np.nda
             q[sel], ok = project_to_sphere(truth, q[sel], c, rod)
         if not ok.all():
             raise SolveError(f"{dataset.path}: could not place {int((~ok).sum())} poses on the sphere")
-    from graphcal.data.tables import readonly
 
     return replace(dataset, q=readonly(q), q_measured=readonly(q), dynamics=None, torques=None)
 
@@ -231,7 +233,6 @@ class DynamicsComparison:
 
     def table(self):
         """DataFrame per free parameter: deviations and stds without/with (SI), and the change."""
-        import pandas as pd
 
         a, b = self.without.table, self.with_correction.table
         names = [n for n in a.index if not a.loc[n, "fixed"] and n in b.index and not n.startswith("spring")]
@@ -242,8 +243,6 @@ class DynamicsComparison:
         })
 
     def text(self) -> str:
-        from graphcal.estimation.fit_report import deviation_table
-
         lines = ["[[Dynamics comparison]] identification without (thesis Table 5.2) and with (Table 5.3) "
                  "the joint-stiffness correction of eq. 5.1, same poses; lengths in um, angles in mrad"]
         for label, r in (("without", self.without), ("with", self.with_correction)):
@@ -252,7 +251,7 @@ class DynamicsComparison:
         df = self.table()
         lines.append(f"    {'name':<12} {'without':>22} {'with':>22} {'change':>10}")
         for name, row in df.iterrows():
-            scale, unit = (1e3, "mrad") if _is_angle_name(str(name)) else (1e6, "um")
+            scale, unit = (1e3, "mrad") if is_angle(str(name)) else (1e6, "um")
             lines.append(
                 f"    {str(name):<12} {row['without'] * scale:>10.2f} +/- {row['without_std'] * scale:<7.2f}"
                 f" {row['with'] * scale:>10.2f} +/- {row['with_std'] * scale:<7.2f} {row['change'] * scale:>10.2f} {unit}"
@@ -263,10 +262,6 @@ class DynamicsComparison:
             lines.append(f"    [{label}]")
             lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(x, widths)).rstrip() for x in rows]
         return "\n".join(lines) + "\n"
-
-
-def _is_angle_name(name: str) -> bool:
-    return not name.startswith(("fixture", "rod")) and is_angle(name)
 
 
 def dynamics_comparison(dataset: Dataset, options: SolveOptions = SolveOptions()) -> DynamicsComparison:
