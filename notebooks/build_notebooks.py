@@ -89,16 +89,18 @@ print(f"with the correction {e_with * 1e6:.1f} um, without {e_without * 1e6:.1f}
 and backlash from a simulated clamping experiment, and the friction model from a
 velocity sweep.""",
 """
-from graphcal.dynamics.dynamics import DEFAULT_FRICTION, simulate_clamping, fit_clamping, simulate_friction, fit_friction, friction_figure
+from graphcal.dynamics.clamping import fit_clamping
+from graphcal.dynamics.friction import fit_friction, friction_figure
+from graphcal.simulation.dynamics import DEFAULT_FRICTION, simulate_clamping, simulate_friction
 from graphcal.robot.model import load_robot
 
 rng = np.random.default_rng(1)
 robot = load_robot("irb140")
 clamp = simulate_clamping(robot.spring_constant, (0.02,) * 6, rng)
 clamping = fit_clamping(clamp)
-print(clamping.table(robot))
+print(clamping.report(robot))
 friction = fit_friction(simulate_friction(DEFAULT_FRICTION, rng))
-print(friction.table())
+print(friction.report())
 friction_figure(friction)
 """,
 ])
@@ -183,14 +185,16 @@ print("rms of (error / std):", round(float(np.sqrt(np.mean(np.square(list(z.valu
 """## Verification against a simulated tracker (thesis 5.5): random poses, 20 um noise,
 an unknown base frame that each model gets fitted.""",
 """
-from graphcal.verification.verify import VerificationSpec, load_models, load_truth, load_verification, simulate_verification, verify
+from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
+from graphcal.verification.data import load_models, load_verification
+from graphcal.verification.verify import verify
 
 result.write_json(tmp / "result.json")
 measured = simulate_verification(load_truth(path), VerificationSpec(path="random", n_poses=50))
 csv_path, _ = measured.write(tmp / "measured.csv")
-report = verify(load_models(tmp / "result.json"), load_verification(csv_path))
-print(report.text())
-report.figure()
+verification = verify(load_models(tmp / "result.json"), load_verification(csv_path))
+print(verification.report())
+verification.figure()
 """,
 ])
 
@@ -207,7 +211,9 @@ from pathlib import Path
 from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.solve import solve
-from graphcal.verification.verify import VerificationSpec, load_models, load_truth, load_verification, simulate_verification, verify
+from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
+from graphcal.verification.data import load_models, load_verification
+from graphcal.verification.verify import verify
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(robot="irb140", n_poses=3000, seed=7, gravity=True, torque_noise=0.002,
@@ -225,12 +231,12 @@ data = load_verification(csv_path)
 """## Table 5.6: the model identified without the dynamics (the measured joints are corrected
 only for the model that was identified with the correction).""",
 """
-print(verify(load_models(tmp / "without.json"), data, compliance=False).text())
+print(verify(load_models(tmp / "without.json"), data, compliance=False).report())
 """,
 """## Table 5.7: identified with the stiffness correction, joints corrected the same way:""",
 """
 v = verify(load_models(tmp / "with.json"), data)
-print(v.text())
+print(v.report())
 v.figure()
 """,
 ])
@@ -240,7 +246,7 @@ books["sockets.ipynb"] = nb([
 
 The MUKCa project recorded a Panda with its tool ball seated in one of two
 sockets 50 mm apart, on a board put down at nine places (MIT licence,
-`../shared/real/mukca/panda_2`). No external measurement: every pose of a
+vendored in the repository as `tests/data/mukca/panda_2` with its licence). No external measurement: every pose of a
 socket must put the ball at one point. This notebook imports the recordings,
 calibrates a seven-axis modified-DH model with point factors, and judges it
 on placements it has not seen.""",
@@ -254,8 +260,8 @@ from graphcal.data.dataset import load_dataset
 from graphcal.data.sockets import import_sockets
 from graphcal.estimation.solve import solve
 
-# the shared data sit beside the repository: ../shared/real/mukca/panda_2
-RAW = Path(graphcal.__file__).resolve().parents[2] / "shared" / "real" / "mukca" / "panda_2"
+# the recordings, vendored with their MIT licence: tests/data/mukca/panda_2
+RAW = Path(graphcal.__file__).resolve().parents[1] / "tests" / "data" / "mukca" / "panda_2"
 tmp = Path(tempfile.mkdtemp())
 dataset = load_dataset(import_sockets(RAW, tmp / "panda", robot="panda", distance=0.05))
 print(dataset.n_poses, "poses on", len(dataset.fixtures), "sockets")

@@ -27,7 +27,7 @@ from graphcal.estimation.solve import solve
 
 from .helpers import random_joints
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "real" / "mukca" / "panda_2"
+REAL = Path(__file__).resolve().parent / "data" / "mukca" / "panda_2"  # vendored, MIT (data/mukca/LICENSE)
 
 
 def _rx(a):

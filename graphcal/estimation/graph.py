@@ -16,7 +16,7 @@ sigma is given.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import gtsam
@@ -29,42 +29,16 @@ from factors.sphere import SphereBatch
 from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
+from graphcal.estimation.noise import joint_variances, pose_noise, robust_weights, socket_covariances, sphere_sigmas
 from graphcal.estimation.options import SolveOptions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
 THETA_KEY = gtsam.symbol("p", 0)
 ROD_KEY = gtsam.symbol("l", 0)
-#: Smallest per-pose residual std (m) a noise model may have.
-MIN_SIGMA = 1e-9
 
 
-def robust_weights(z: np.ndarray, kind: str, k: float) -> np.ndarray:
-    """IRLS weights of whitened residuals ``z`` for GTSAM's Huber and Cauchy M-estimators."""
-    a = np.abs(z)
-    if kind == "huber":
-        return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
-    if kind == "cauchy":
-        return 1.0 / (1.0 + (z / k) ** 2)
-    return np.ones_like(z)
 
 
-def pose_noise(sigma: float | np.ndarray, kind: str, k: float) -> gtsam.noiseModel.Base:
-    """One pose's noise model, optionally robust (threshold k sigma).
-
-    ``sigma`` is a residual std (m) for a sphere pose, or a 3x3 covariance
-    (m^2) for a socket pose (the robust loss then acts on the Mahalanobis norm).
-    """
-    if np.ndim(sigma) == 2:
-        # smart=False: GTSAM's "smart" constructor treats off-diagonals below an absolute
-        # tolerance as zero, which is wrong for covariances of (tens of um)^2
-        base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(sigma), False)
-    else:
-        base = gtsam.noiseModel.Isotropic.Sigma(1, float(sigma))
-    if kind == "huber":
-        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
-    if kind == "cauchy":
-        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), base)
-    return base
 
 
 @dataclass(frozen=True)
@@ -353,59 +327,10 @@ class Problem:
         return jac, res
 
 
-def joint_variances(dataset: Dataset, estimated_springs: Sequence[int] = ()) -> np.ndarray:
-    """Per-pose joint variance (N, n) rad^2: encoder noise, plus the stiffness correction's own
-    variance when the dataset has ``[dynamics]`` (without the spring-constant part for the
-    joints in ``estimated_springs``, whose uncertainty is then a variable's)."""
-    var_q = np.broadcast_to(dataset.joint_noise**2, dataset.q.shape)
-    if dataset.dynamics is not None and dataset.torques is not None:
-        dyn = dataset.dynamics
-        if estimated_springs:
-            sk = np.array(dyn.spring_constant_sigma)
-            sk[list(estimated_springs)] = 0.0
-            dyn = replace(dyn, spring_constant_sigma=tuple(sk))
-        var_q = var_q + dyn.correction_variance(dataset.torques)
-    return np.asarray(var_q)
 
 
-def sphere_sigmas(
-    dataset: Dataset,
-    model: RobotModel,
-    centres: Mapping[int, np.ndarray],
-    options: SolveOptions,
-    var_q: np.ndarray,
-    index: np.ndarray,
-) -> np.ndarray:
-    """Residual std (m) of the sphere poses ``index``: joint noise through the joint Jacobian.
-
-    ``sigma_k^2 = u_k^T J_q Sigma_q J_q^T u_k`` with ``Sigma_q`` diagonal
-    (:func:`joint_variances`), evaluated at the initial model and fixture guess.
-    """
-    if options.noise == "isotropic":
-        return np.full(index.size, float(options.isotropic_sigma) * (options.noise_scale or 1.0))
-    jac = jacobians(model, dataset.q[index], ())
-    c = np.array([centres[int(f)] for f in dataset.fixture_id[index]])
-    diff = jac.position - c
-    u = diff / np.linalg.norm(diff, axis=1)[:, None]
-    ujq = np.einsum("ni,nij->nj", u, jac.joints)  # (N, n) dr/dq
-    return np.maximum(np.sqrt(np.sum(ujq**2 * var_q[index], axis=1)), MIN_SIGMA)
 
 
-def socket_covariances(
-    dataset: Dataset, model: RobotModel, options: SolveOptions, var_q: np.ndarray, index: np.ndarray
-) -> np.ndarray:
-    """Ball-position covariance (m^2) of the socket poses ``index``, (n, 3, 3).
-
-    ``J_q Sigma_q J_q^T + socket_sigma^2 I`` (``var_q`` and the seating term
-    both carry ``options.noise_scale``).
-    """
-    if options.noise == "isotropic":
-        sigma = float(options.isotropic_sigma) * (options.noise_scale or 1.0)
-        return np.broadcast_to(np.eye(3) * sigma**2, (index.size, 3, 3)).copy()
-    jq = jacobians(model, dataset.q[index], ()).joints
-    cov = np.einsum("nij,nj,nkj->nik", jq, var_q[index], jq)
-    seat = options.socket_sigma * (options.noise_scale or 1.0)
-    return cov + np.eye(3) * (seat**2 + MIN_SIGMA**2)
 
 
 def build_problem(

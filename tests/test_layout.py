@@ -1,0 +1,82 @@
+"""The architecture stays as drawn in the README: cheap command-line start, small modules, a public API, a complete wheel."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import graphcal
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Lines a module may have (issue 14: "no module over about 600 lines").
+MAX_MODULE_LINES = 600
+HEAVY = ("gtsam", "pandas", "matplotlib", "scipy", "pyarrow", "factors")
+
+
+def test_building_the_parser_loads_no_heavy_module():
+    code = (
+        "import sys\n"
+        "from graphcal.cli import build_parser\n"
+        "build_parser().format_help()\n"
+        f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "", f"building the parser imported: {proc.stdout.strip()}"
+
+
+def test_help_runs_and_lists_every_command():
+    proc = subprocess.run([sys.executable, "-m", "graphcal", "--help"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    for command in ("info", "solve", "report", "identifiability", "sensitivity", "simulate", "program", "clamping",
+                    "friction", "simulate-clamping", "simulate-friction", "import-sockets", "crossval", "verify",
+                    "simulate-verification", "batch", "fleet", "export"):
+        assert re.search(rf"^    {re.escape(command)}(\s|$)", proc.stdout, re.M), command
+
+
+def test_no_module_over_the_size_limit():
+    sizes = {p.relative_to(ROOT).as_posix(): len(p.read_text().splitlines())
+             for top in ("graphcal", "factors") for p in (ROOT / top).rglob("*.py")
+             if "bundled" not in p.parts}
+    assert len(sizes) > 30
+    too_big = {name: n for name, n in sizes.items() if n > MAX_MODULE_LINES}
+    assert not too_big, f"modules over {MAX_MODULE_LINES} lines: {too_big}"
+
+
+def test_import_graphcal_is_cheap_and_every_public_name_resolves():
+    proc = subprocess.run(
+        [sys.executable, "-c", f"import sys, graphcal; print(' '.join(m for m in {HEAVY!r} if m in sys.modules))"],
+        capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "", proc.stdout + proc.stderr
+    assert len(graphcal.__all__) >= 20
+    for name in graphcal.__all__:
+        assert getattr(graphcal, name) is not None, name
+    assert callable(graphcal.solve) and callable(graphcal.load_dataset)
+    with pytest.raises(AttributeError):
+        graphcal.no_such_name  # noqa: B018
+
+
+def test_the_wheel_holds_every_subpackage_and_data_file(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path), str(ROOT)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (wheel,) = tmp_path.glob("graphcal-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    packages = [p.parent.relative_to(ROOT).as_posix() for top in ("graphcal", "factors")
+                for p in (ROOT / top).rglob("__init__.py") if "bundled" not in p.parts]
+    assert {"graphcal", "graphcal/cli", "graphcal/estimation", "factors"} <= set(packages)
+    missing = [f"{pkg}/__init__.py" for pkg in packages if f"{pkg}/__init__.py" not in names]
+    assert not missing, f"packages missing from the wheel: {missing}"
+    modules = [p.relative_to(ROOT).as_posix() for top in ("graphcal", "factors") for p in (ROOT / top).rglob("*.py")
+               if "bundled" not in p.parts]
+    assert not [m for m in modules if m not in names]
+    robots = [f"graphcal/robot/builtin/{p.name}" for p in (ROOT / "graphcal/robot/builtin").glob("*.toml")]
+    bundled = [f"graphcal/bundled/{p.relative_to(ROOT / 'datasets').as_posix()}"
+               for p in (ROOT / "datasets").glob("*/*") if p.suffix in (".toml", ".csv", ".json")]
+    assert robots and bundled
+    assert not [f for f in robots + bundled if f not in names]
