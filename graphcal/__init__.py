@@ -44,18 +44,18 @@ _PUBLIC: dict[str, str] = {
     "CalibrationResult": "graphcal.estimation.result",
     "resolve_result_json": "graphcal.estimation.resolve",
     # studies
-    "identifiability": "graphcal.studies.study",
-    "sensitivity": "graphcal.studies.study",
+    "identifiability": "graphcal.studies.identifiability",
+    "sensitivity": "graphcal.studies.sensitivity",
     "crossval": "graphcal.studies.crossval",
     # simulation
     "SimulationSpec": "graphcal.simulation.shadow",
     "simulate": "graphcal.simulation.shadow",
     # verification
-    "load_verification": "graphcal.verification.verify",
+    "load_verification": "graphcal.verification.data",
     "verify": "graphcal.verification.verify",
     # dynamics
-    "fit_clamping": "graphcal.dynamics.dynamics",
-    "fit_friction": "graphcal.dynamics.dynamics",
+    "fit_clamping": "graphcal.dynamics.clamping",
+    "fit_friction": "graphcal.dynamics.friction",
     # programs
     "ProgramOptions": "graphcal.program.options",
     "make_program": "graphcal.program.program",
@@ -87,7 +87,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.batch.options import BatchOptions
     from graphcal.batch.runner import run_batch
     from graphcal.data.dataset import Dataset, load_dataset
-    from graphcal.dynamics.dynamics import fit_clamping, fit_friction
+    from graphcal.dynamics.clamping import fit_clamping
+    from graphcal.dynamics.friction import fit_friction
     from graphcal.errors import DatasetError, GraphcalError, ModelError, SolveError
     from graphcal.estimation.options import SolveOptions
     from graphcal.estimation.resolve import resolve_result_json
@@ -99,6 +100,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.robot.model import RobotModel, builtin_robots, load_robot
     from graphcal.simulation.shadow import SimulationSpec, simulate
     from graphcal.studies.crossval import crossval
-    from graphcal.studies.study import dataset_identifiability as identifiability
-    from graphcal.studies.study import sensitivity
-    from graphcal.verification.verify import load_verification, verify
+    from graphcal.studies.identifiability import dataset_identifiability as identifiability
+    from graphcal.studies.sensitivity import sensitivity
+    from graphcal.verification.data import load_verification
+    from graphcal.verification.verify import verify

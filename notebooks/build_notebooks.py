@@ -21,7 +21,8 @@ And what does fixing one of them with a 1 cm / 10 mrad error do to the rest
 dataset.""",
 """
 from graphcal.data.dataset import load_dataset
-from graphcal.studies.study import dataset_identifiability, sensitivity
+from graphcal.studies.identifiability import dataset_identifiability
+from graphcal.studies.sensitivity import sensitivity
 from graphcal.robot.model import THESIS_FIXED
 
 dataset = load_dataset("irb140_table52")
@@ -62,7 +63,7 @@ from pathlib import Path
 import numpy as np
 from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
 from graphcal.data.dataset import load_dataset
-from graphcal.studies.study import dynamics_comparison
+from graphcal.studies.dynamics_comparison import dynamics_comparison
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(n_poses=2000, seed=600, gravity=True, errors=THESIS_TABLE_5_2, torque_noise=0.002))

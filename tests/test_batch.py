@@ -119,12 +119,12 @@ def test_dask_local_cluster_identical(fleet_dir: Path, sequential, tmp_path: Pat
 
 
 def test_unexpected_exception_recorded(fleet_dir: Path, tmp_path: Path, monkeypatch) -> None:
-    import graphcal.estimation.solve
+    import graphcal.batch.worker
 
     def boom(*args, **kwargs):
         raise ZeroDivisionError("simulated surprise\nsecond line")
 
-    monkeypatch.setattr(graphcal.estimation.solve, "solve", boom)
+    monkeypatch.setattr(graphcal.batch.worker, "solve", boom)
     batch = run_batch([str(fleet_dir / "robot0")], tmp_path)
     (outcome,) = batch.outcomes
     assert (outcome.status, outcome.error_type, outcome.message) == ("error", "ZeroDivisionError", "simulated surprise")

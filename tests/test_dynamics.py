@@ -17,7 +17,7 @@ from graphcal.robot.kinematics import link_frames
 from graphcal.robot.geometry import best_fit_transform, position_rms
 from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, simulate
 from graphcal.estimation.solve import solve
-from graphcal.studies.study import dynamics_comparison
+from graphcal.studies.dynamics_comparison import dynamics_comparison
 
 from .helpers import random_joints
 

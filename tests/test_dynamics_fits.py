@@ -14,21 +14,10 @@ from graphcal.cli import build_parser
 
 from graphcal import load_robot
 from graphcal.data.dataset import load_dataset
-from graphcal.dynamics.dynamics import (
-    DEFAULT_FRICTION,
-    FRICTION_NAMES,
-    FrictionParameters,
-    dynamics_toml,
-    fit_clamping,
-    fit_clamping_joint,
-    fit_friction,
-    friction_figure,
-    friction_torque,
-    load_clamping,
-    load_friction,
-    simulate_clamping,
-    simulate_friction,
-)
+from graphcal.dynamics.clamping import dynamics_toml, fit_clamping, fit_clamping_joint
+from graphcal.dynamics.data import load_clamping, load_friction
+from graphcal.dynamics.friction import FRICTION_NAMES, FrictionParameters, fit_friction, friction_figure, friction_torque
+from graphcal.simulation.dynamics import DEFAULT_FRICTION, simulate_clamping, simulate_friction
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.simulation.shadow import SimulationSpec, simulate
 
@@ -201,6 +190,23 @@ def test_friction_figure_has_units():
     assert len(axes) == 2
     for ax in axes:
         assert ax.get_xlabel() == "motor velocity [rad/s]" and ax.get_ylabel() == "motor torque [N m]"
+
+
+def test_results_speak_the_protocol(tmp_path):
+    clamping = fit_clamping(simulate_clamping(TABLE_5_1[:2], 0.02, np.random.default_rng(0)))
+    df = clamping.table()
+    assert list(df.index) == [1, 2] and df.index.name == "joint"
+    assert df.loc[2, "k"] == clamping.fit(2).k and df.loc[1, "backlash"] == clamping.fit(1).backlash  # SI
+    assert clamping.report().startswith("clamping fit: <clamping data>") and "robot k" in clamping.report(
+        load_robot("irb140"))
+    assert "<pre>clamping fit" in clamping._repr_html_() and "<table" in clamping._repr_html_()
+    friction = fit_friction(simulate_friction(DEFAULT_FRICTION[:2], np.random.default_rng(0)))
+    df = friction.table()
+    assert list(df.index) == [1, 2] and list(df.columns[:5]) == list(FRICTION_NAMES)
+    assert df.loc[2, "Fc"] == friction.fit(2).parameters.fc and df.loc[1, "Fv_std"] == friction.fit(1).std.fv
+    assert friction.report().startswith("friction fit: <friction data>")
+    path = friction.write_json(tmp_path / "f.json")
+    assert json.loads(path.read_text()) == json.loads(json.dumps(friction.to_json()))
 
 
 # ------------------------------------------------------------------- files

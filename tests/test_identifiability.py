@@ -11,7 +11,8 @@ from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.identifiability import analyse, observability
 from graphcal.robot.model import THESIS_FIXED
-from graphcal.studies.study import dataset_identifiability, sensitivity
+from graphcal.studies.identifiability import dataset_identifiability
+from graphcal.studies.sensitivity import sensitivity
 
 
 @pytest.fixture(scope="module")

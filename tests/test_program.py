@@ -25,7 +25,10 @@ from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import load_robot
 from graphcal.report.robot_plots import program_figure, robot_figure, stick_points
 from graphcal.figures import figure_png
-from graphcal.program.program import excursion, load_program, make_program, parse_rapid, plan_targets
+from graphcal.program.program import load_program, make_program
+from graphcal.program.rapid import parse_rapid
+from graphcal.program.spirals import plan_targets
+from graphcal.program.tracking import excursion
 from graphcal.simulation.program_run import simulate_program
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.simulation.shadow import THESIS_TABLE_4_1, random_errors
@@ -116,6 +119,20 @@ def test_csv_round_trip_is_exact(programs, tmp_path):
     assert any(line.startswith("q1,q2,q3,q4,q5,q6,kind") for line in header)
 
 
+def test_program_speaks_the_result_protocol(programs):
+    program = programs["irb140"]
+    table = program.table()
+    assert len(table) == program.n_targets and table.index.name == "index"
+    assert list(table.columns) == (["kind", "spiral", "target", "recorded"] + [f"q{i}" for i in range(1, 7)]
+                                   + ["sphere_error", "tool_tilt"])
+    np.testing.assert_array_equal(table[[f"q{i}" for i in range(1, 7)]].to_numpy(), program.joints)
+    assert tuple(table["kind"]) == program.kinds and table["recorded"].sum() == program.kinds.count("spiral")
+    np.testing.assert_array_equal(table["target"], program.target)
+    assert program.report().startswith("program for irb140")
+    html = program._repr_html_()
+    assert html.startswith("<pre>program for irb140") and "<table" in html
+
+
 def test_malformed_files_give_one_line_errors(tmp_path):
     with pytest.raises(ProgramError, match="not a RAPID module"):
         parse_rapid("PROC main()\nENDPROC\n")
@@ -142,8 +159,8 @@ def test_unreachable_targets_are_reported_not_dropped(tmp_path, capsys):
     assert all(u.reason for u in program.unreachable)
     assert {u.spiral for u in program.unreachable if u.kind == "spiral"} == {1}
     assert "position not reached" in program.unreachable[0].reason or "tilt" in program.unreachable[0].reason
-    # Listed in the summary, the CSV (and read back), and the RAPID header.
-    assert f"{len(program.unreachable)} unreachable target(s) left out" in program.summary()
+    # Listed in the report, the CSV (and read back), and the RAPID header.
+    assert f"{len(program.unreachable)} unreachable target(s) left out" in program.report()
     path = program.write_csv(tmp_path / "p.csv")
     back = load_program(path)
     assert [(u.target, u.spiral, u.reason) for u in back.unreachable] == [

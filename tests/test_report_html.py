@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graphcal import cli
+from graphcal import cli, figures
 from graphcal.report import document, plots
 from graphcal.data.dataset import load_dataset, resolve_dataset
 from graphcal.estimation.solve import solve
@@ -155,27 +155,27 @@ def test_identified_sphere_deviation_is_the_residual(solved):
 
 def test_every_axis_is_labelled_with_a_unit(solved):
     result, dataset, _ = solved
-    figures = [plots.correlation_figure(result), plots.residual_histogram_figure(result),
+    figs = [plots.correlation_figure(result), plots.residual_histogram_figure(result),
                plots.residual_index_figure(result), plots.sphere_figure(result, dataset)]
-    for fig in figures:
+    for fig in figs:
         for ax in fig.axes:
             labels = [ax.get_xlabel(), ax.get_ylabel()] + ([ax.get_zlabel()] if hasattr(ax, "get_zlabel") else [])
             labels = [lab for lab in labels if lab] or [ax.get_ylabel()]
             for label in labels:
                 assert re.search(r"\((um|mm|count|dimensionless|name|0-based)[^)]*\)", label), label
-    fig = figures[0]
+    fig = figs[0]
     image = fig.axes[0].images[0]
     assert image.get_clim() == (-1.0, 1.0) and image.get_cmap().name == "RdBu_r"
     assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == list(result.names)
-    assert plots.figure_png(fig).startswith(PNG_MAGIC)
+    assert figures.figure_png(fig).startswith(PNG_MAGIC)
 
 
 def test_plots_leave_pyplot_alone():
     code = (
         "import sys\n"
-        "from graphcal.data.dataset import load_dataset\nfrom graphcal.estimation.solve import solve\nfrom graphcal.report import plots\n"
+        "from graphcal.data.dataset import load_dataset\nfrom graphcal.estimation.solve import solve\nfrom graphcal import figures\nfrom graphcal.report import plots\n"
         f"ds = load_dataset('{BUNDLED}'); r = solve(ds)\n"
-        "plots.figure_png(plots.residual_index_figure(r))\n"
+        "figures.figure_png(plots.residual_index_figure(r))\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

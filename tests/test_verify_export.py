@@ -9,7 +9,6 @@ errors.
 
 from __future__ import annotations
 
-import argparse
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import replace
@@ -37,17 +36,11 @@ from graphcal.robot.geometry import position_rms
 from graphcal.robot.model import load_robot
 from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, random_errors, simulate
 from graphcal.estimation.solve import solve
-from graphcal.verification.verify import (
-    SQUARE_ORIENTATION,
-    VerificationSpec,
-    load_models,
-    load_truth,
-    load_verification,
-    pose_ik,
-    position_accuracy,
-    simulate_verification,
-    verify,
-)
+from graphcal.robot.ik import pose_ik
+from graphcal.simulation.verification import SQUARE_ORIENTATION, VerificationSpec, load_truth, simulate_verification
+from graphcal.verification.accuracy import position_accuracy
+from graphcal.verification.data import load_models, load_verification
+from graphcal.verification.verify import verify
 from tests.helpers import random_joints
 
 #: Simulated measurement noise (m per axis) and the mean 3-D length of such noise, sqrt(8/pi) sigma.
@@ -117,15 +110,19 @@ def test_acceptance_random_poses(calibrated, tmp_path):
     assert angle < 1e-3 and np.linalg.norm(fit.translation - sim.base_translation) < 1e-3
     tool_angle = np.linalg.norm(Rotation.from_matrix(fit.tool_rotation @ sim.tool_rotation.T).as_rotvec())
     assert tool_angle < 1e-3
-    # table layout of thesis Tables 5.5-5.7
+    # the numbers of thesis Tables 5.5-5.7, one row per model, SI; the report prints them in mm, mrad
     table = out.table()
-    assert list(table.columns) == ["nominal", "calibrated", "improvement [%]"]
+    assert list(table.index) == ["nominal", "calibrated"]
+    assert list(table.columns) == ["dpx", "dpy", "dpz", "dp_mean", "dp_rms", "dp_max",
+                                   "dgx", "dgy", "dgz", "dg_mean", "dg_rms", "dg_max"]
+    assert table.loc["calibrated", "dp_mean"] == pytest.approx(cal["dp_mean"])
+    text = out.report()
+    assert "Improvement of calibrated over nominal: position" in text
     for row in ("|dpx| mean [mm]", "|dpy| mean [mm]", "|dpz| mean [mm]", "|dgx| mean [mrad]",
                 "|dgy| mean [mrad]", "|dgz| mean [mrad]", "|dp| rms [mm]"):
-        assert row in table.index
-    assert table.loc["|dp| mean [mm]", "calibrated"] == pytest.approx(cal["dp_mean"] * 1e3)
-    text = out.text()
-    assert "Improvement of calibrated over nominal: position" in text
+        assert row in text
+    assert f"|dp| mean [mm]      {table.loc['nominal', 'dp_mean'] * 1e3:.4f}" in text
+    assert "<pre>" in out._repr_html_()
     json_out = out.to_json()
     assert json_out["improvement_percent"]["position"] == pytest.approx(out.improvement_position)
 

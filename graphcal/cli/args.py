@@ -12,7 +12,6 @@ import argparse
 import math
 from typing import NoReturn
 
-from graphcal.errors import GraphcalError
 from graphcal.estimation.options import SolveOptions
 
 _SOLVE_DEFAULTS = SolveOptions()

@@ -15,7 +15,8 @@ from graphcal.io import atomic_write
 
 def cmd_batch(args: argparse.Namespace) -> int:
     """``graphcal batch``: 0 when every dataset converged, 1 when any failed (everything is still written)."""
-    from graphcal.batch.runner import format_summary, run_batch
+    from graphcal.batch.runner import run_batch
+    from graphcal.batch.summary import format_summary
 
     options = BatchOptions(
         solve=solve_options(args), exclude_outliers=bool(getattr(args, "exclude_outliers", False)),

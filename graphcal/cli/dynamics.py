@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from graphcal.cli.args import fraction, non_negative_floats
@@ -14,13 +13,13 @@ from graphcal.io import atomic_write, check_output_dir
 
 def cmd_clamping(args: argparse.Namespace) -> int:
     """``graphcal clamping FILE``: per-joint k and backlash table, then the [dynamics] block."""
-    from graphcal.dynamics.dynamics import dynamics_toml, fit_clamping
+    from graphcal.dynamics.clamping import dynamics_toml, fit_clamping
     from graphcal.robot.model import load_robot
 
     check_output_dir(args.toml, "--toml")
     robot = load_robot(args.robot) if args.robot else None
     result = fit_clamping(args.file, band=args.band, regress=args.regress)
-    print(result.table(robot))
+    print(result.report(robot))
     block = dynamics_toml(result, robot, source=args.file)
     print(block, end="")
     if args.toml is not None:
@@ -31,18 +30,18 @@ def cmd_clamping(args: argparse.Namespace) -> int:
 
 def cmd_friction(args: argparse.Namespace) -> int:
     """``graphcal friction FILE``: eq. 3.6 per joint; exit 1 when a fit did not converge."""
-    from graphcal.dynamics.dynamics import fit_friction, friction_figure
+    from graphcal.dynamics.friction import fit_friction, friction_figure
     from graphcal.figures import figure_png
 
     check_output_dir(args.plot, "--plot")
     check_output_dir(args.json, "--json")
     result = fit_friction(args.file)
-    print(result.table(), end="")
+    print(result.report(), end="")
     if args.plot is not None:
         atomic_write(args.plot, figure_png(friction_figure(result)))
         print(f"wrote {args.plot}")
     if args.json is not None:
-        atomic_write(args.json, json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n")
+        result.write_json(args.json)
         print(f"wrote {args.json}")
     return 0 if result.converged else 1
 
@@ -51,7 +50,7 @@ def cmd_simulate_clamping(args: argparse.Namespace) -> int:
     """``graphcal simulate-clamping OUT.csv``: a clamping file from the robot's spring constants."""
     import numpy as np
 
-    from graphcal.dynamics.dynamics import simulate_clamping
+    from graphcal.simulation.dynamics import simulate_clamping
     from graphcal.robot.model import load_robot
 
     check_output_dir(args.out, "output")
@@ -74,7 +73,7 @@ def cmd_simulate_friction(args: argparse.Namespace) -> int:
     """``graphcal simulate-friction OUT.csv``: a friction file from :data:`DEFAULT_FRICTION`."""
     import numpy as np
 
-    from graphcal.dynamics.dynamics import DEFAULT_FRICTION, SIM_SPEEDS, simulate_friction
+    from graphcal.simulation.dynamics import DEFAULT_FRICTION, SIM_SPEEDS, simulate_friction
 
     check_output_dir(args.out, "output")
     data = simulate_friction(DEFAULT_FRICTION, np.random.default_rng(args.seed), args.out)

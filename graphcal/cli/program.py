@@ -13,7 +13,7 @@ from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOp
 
 def program_options_from_args(args: argparse.Namespace, rod_length: float) -> ProgramOptions:
     """ProgramOptions from the ``graphcal program`` flags (``--poses N`` chooses the spacing)."""
-    from graphcal.program.program import spacing_for_poses
+    from graphcal.program.spirals import spacing_for_poses
 
     directions = tuple(args.spiral) if args.spiral else DEFAULT_DIRECTIONS
     spiral = SpiralOptions(radius=args.radius, density=args.density, spacing=args.spacing,
@@ -29,7 +29,8 @@ def program_options_from_args(args: argparse.Namespace, rod_length: float) -> Pr
 
 def cmd_program(args: argparse.Namespace) -> int:
     """``graphcal program``: plan, solve, report, write RAPID/CSV/plot. Exit 0 (2 with --strict and losses)."""
-    from graphcal.program.program import plan_targets, solve_path
+    from graphcal.program.program import solve_path
+    from graphcal.program.spirals import plan_targets
     from graphcal.report.robot_plots import program_figure, save_png
     from graphcal.robot.model import load_robot
     from graphcal.robot.geometry import default_setup
@@ -42,7 +43,7 @@ def cmd_program(args: argparse.Namespace) -> int:
     rod = args.rod_length if args.rod_length is not None else rod0
     options = program_options_from_args(args, rod)
     program = solve_path(model, plan_targets(fixture, rod, options), options, robot=args.robot)
-    print(program.summary(), end="")
+    print(program.report(), end="")
     if program.unreachable and args.strict:  # before writing anything: no files on failure
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")

@@ -38,7 +38,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         raise GraphcalError(f"{dataset.path}: {result.message}")
     print(result.report(), end="")
     if args.compare_dynamics:
-        from graphcal.studies.study import dynamics_comparison
+        from graphcal.studies.dynamics_comparison import dynamics_comparison
 
         print(dynamics_comparison(dataset, options).text(), end="")
     if args.json is not None:
@@ -57,7 +57,7 @@ def _check_names(dataset, parameter_names, flag: str) -> None:
 
 def cmd_identifiability(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
-    from graphcal.studies.study import dataset_identifiability
+    from graphcal.studies.identifiability import dataset_identifiability
 
     check_output_dir(args.json, "--json")
     dataset = load_dataset(args.dataset)
@@ -77,7 +77,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
     from graphcal.robot.model import THESIS_FIXED
-    from graphcal.studies.study import sensitivity
+    from graphcal.studies.sensitivity import sensitivity
 
     check_output_dir(args.json, "--json")
     dataset = load_dataset(args.dataset)

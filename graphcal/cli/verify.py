@@ -14,14 +14,15 @@ from graphcal.simulation.options import DEFAULT_POSES
 def cmd_verify(args: argparse.Namespace) -> int:
     """``graphcal verify MODEL_OR_RESULT VERIFICATION.csv``: Tables 5.5-5.7, AP, plots."""
     from graphcal.figures import figure_png
-    from graphcal.verification.verify import load_models, load_verification, verify
+    from graphcal.verification.data import load_models, load_verification
+    from graphcal.verification.verify import verify
 
     check_output_dir(args.plot, "--plot")
     check_output_dir(args.json, "--json")
     models = load_models(args.model, nominal=args.nominal)
     data = load_verification(args.verification)
     result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance)
-    print(result.text(), end="")
+    print(result.report(), end="")
     if args.plot is not None:
         atomic_write(args.plot, figure_png(result.figure()))
         print(f"wrote {args.plot}")
@@ -33,7 +34,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def cmd_simulate_verification(args: argparse.Namespace) -> int:
     """``graphcal simulate-verification OUT.csv --truth DATASET_DIR``."""
-    from graphcal.verification.verify import VerificationSpec, load_truth, simulate_verification
+    from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
 
     check_output_dir(args.out, "output")
     truth = load_truth(args.truth)

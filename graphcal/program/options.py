@@ -56,6 +56,12 @@ class SpiralOptions:
             raise ProgramError(f"orientation rate must not be negative (rad/m), got {self.orientation_rate}")
 
 
+#: Default spiral centres (directions from the fixture, base frame, robot
+#: base towards -x): the top of the sphere, three 55 deg from vertical (away
+#: from the robot and to both sides) and two 30 deg from vertical on the
+#: robot's side (cf. thesis Fig. 4.6). Lower on the robot's side, and on its
+#: left there, the wrist of the IRB140 and IRB6640 meets its singularity
+#: (tool axis along the forearm) and targets become unreachable.
 DEFAULT_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
     (0.0, 0.0, 1.0),
     (0.819, 0.0, 0.574),

@@ -50,7 +50,7 @@ from graphcal.report.plots import (
     sphere_figure,
 )
 from graphcal.robot.model import is_angle
-from graphcal.studies.study import dataset_identifiability
+from graphcal.studies.identifiability import dataset_identifiability
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.data.dataset import Dataset

@@ -9,7 +9,7 @@ written as a dataset with its truth beside it.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 

@@ -249,8 +249,9 @@ def _sphere_targets(rng: np.random.Generator, centre: np.ndarray, radius: float,
     return centre + radius * dirs
 
 
-def _random_joints(model: RobotModel, rng: np.random.Generator, targets: np.ndarray) -> np.ndarray:
-    """Starting joints: base turned toward the target, the rest random inside the limits."""
+def ik_seeds_toward(model: RobotModel, rng: np.random.Generator, targets: np.ndarray) -> np.ndarray:
+    """IK starting joints, one per target (m, 3): the base turned toward the target, the other
+    joints uniform in the middle 60 % of their ranges."""
     lo, hi = np.asarray(model.lower), np.asarray(model.upper)
     mid, half = (lo + hi) / 2, (hi - lo) / 2
     q = mid + half * rng.uniform(-0.6, 0.6, (targets.shape[0], model.n_joints))
@@ -282,7 +283,7 @@ def reach_sphere(
         attempts += 1
         m = max(64, 3 * (n - total))
         targets = _sphere_targets(rng, centre, radius, cap, m)
-        q, ok = position_ik(nominal, targets, _random_joints(nominal, rng, targets))
+        q, ok = position_ik(nominal, targets, ik_seeds_toward(nominal, rng, targets))
         q, on_sphere = project_to_sphere(true, q, centre, radius)
         ok &= on_sphere & np.all((q >= lo) & (q <= hi), axis=1)
         found.append(q[ok])

@@ -39,13 +39,13 @@ import pandas as pd
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.figures import Figure, new_figure
 from graphcal.estimation.graph import resolve_fixed
 from graphcal.estimation.options import SolveOptions
-from graphcal.robot.kinematics import jacobians, tool_positions
-from graphcal.robot.model import RobotModel
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
+from graphcal.figures import Figure, new_figure
+from graphcal.robot.kinematics import jacobians, tool_positions
+from graphcal.robot.model import RobotModel
 
 
 def fixture_groups(dataset: Dataset) -> dict[str, tuple[int, ...]]:

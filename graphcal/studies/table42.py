@@ -41,11 +41,12 @@ import pandas as pd
 
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.options import SolveOptions
-from graphcal.program.program import Program, make_program, spacing_for_poses
-from graphcal.simulation.program_run import simulate_program
-from graphcal.program.options import ProgramOptions
-from graphcal.simulation.shadow import THESIS_TABLE_4_1
 from graphcal.estimation.solve import solve
+from graphcal.program.options import ProgramOptions
+from graphcal.program.program import Program, make_program
+from graphcal.program.spirals import spacing_for_poses
+from graphcal.simulation.program_run import simulate_program
+from graphcal.simulation.shadow import THESIS_TABLE_4_1
 
 #: Row order of thesis Table 4.2.
 TABLE_4_2_ROWS = tuple(f"{k}{i}" for k in ("a", "d", "alpha", "theta") for i in range(1, 7))

@@ -1,0 +1,440 @@
+"""Inverse kinematics along a program's targets (thesis 4.2): task-priority tracking of the nominal robot.
+
+:func:`track_path` solves the IK of the *nominal* model for every planned
+target of a :class:`~graphcal.program.spirals.TargetPath`, in order, with
+:func:`track_ik`, a task-priority Gauss-Newton: the ball position (3 DOF) is
+the hard primary task; in its null space a secondary task pulls the tool z
+axis towards its schedule (2 DOF) while penalising joint motion from the
+previous target (weight ``orientation_damping``). The roll about the tool
+axis is not constrained by the ball-bar (the cardan joint has 2 DOF, the
+gimbal 3, so the rod may spin); it follows a roll schedule of the last joint
+(``roll_limit``, ``roll_rate``) so that the parameters it moves are
+observed. Along a path the tool axis is tracked by one damped step per
+target (resolved rate): near the wrist singularity (tool axis along the
+forearm) the tool lags behind its schedule instead of spinning joint 4, and
+the wrist may pass through the singularity smoothly. Joint limits (thesis
+Tables B.1, B.2, less ``limit_margin``) are an active set (a joint that
+reaches its limit is held there) and, within 0.5 rad of a limit, the joint
+regulariser pulls inwards.
+
+The solver is vectorised over a batch of targets (every array operation
+works on (M, ...) stacks; the start is found from 64 seeds in one batch).
+Along a path it runs target by target, a Python loop over the few hundred
+targets of a program, because each target is warm-started from the
+previous solution (with a linear predictor from the two before): that
+chain is what keeps the arm in one configuration. Checking the finished
+program is one vectorised pass (:func:`excursion`).
+
+A target is **unreachable** (:class:`Unreachable`) when the ball cannot be
+put there inside the limits, the tool tilt would exceed the cardan limit,
+the arm configuration would change (sign of the determinant of the
+wrist-point Jacobian over joints 1-3: a shoulder or elbow flip), a joint
+would jump more than ``max_joint_step`` from the previous target, or the
+joint-space move from the previous target would take the ball more than
+``max_excursion`` off the sphere. Unreachable targets are left out of the
+program and listed in ``Program.unreachable``, in the CSV and RAPID headers
+and on the command line, never dropped silently.
+
+Between two targets the controller interpolates in joint space, so the
+nominal ball leaves the sphere by roughly ``spacing**2 / (8 l)`` (0.2 mm
+for 20 mm on a 0.25 m rod), which the soft-servoed robot and the rod take
+up. SI units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from graphcal.program.options import ProgramError, ProgramOptions
+from graphcal.program.spirals import TargetPath, _unit
+from graphcal.robot.kinematics import jacobians, link_frames, tool_positions
+from graphcal.robot.model import RobotModel
+
+#: Within this distance (rad) of a joint limit the IK's joint regulariser
+#: pulls the joint back towards the inside of its range.
+LIMIT_ZONE = 0.5
+
+
+@dataclass(frozen=True)
+class Unreachable:
+    """A planned target left out of the program, and why.
+
+    ``target`` is its index in the planned :class:`TargetPath`; ``spiral``
+    is -1 for transport and dock targets.
+    """
+
+    target: int
+    kind: str
+    spiral: int
+    reason: str
+
+    def __str__(self) -> str:
+        where = f"spiral {self.spiral}" if self.spiral >= 0 else self.kind
+        return f"target {self.target} ({where}): {self.reason}"
+
+
+def _tool_kinematics(model: RobotModel, shifted: RobotModel, q: np.ndarray):
+    """Tool point, tool z axis and their joint Jacobians for q (M, n) rad.
+
+    The tool axis Jacobian is the difference of the position Jacobians of
+    the tool point and of a point 1 m further along the tool z axis
+    (``shifted``), which works for either DH convention.
+    """
+    jp = jacobians(model, q, ())
+    jz = jacobians(shifted, q, ())
+    return jp.position, jp.joints, jz.position - jp.position, jz.joints - jp.joints
+
+
+def _damped_pinv(jac: np.ndarray, damping: float | np.ndarray) -> np.ndarray:
+    """Damped pseudo-inverses J^T (J J^T + mu^2 I)^-1 of a stack (M, r, n) -> (M, n, r)."""
+    r = jac.shape[1]
+    mu2 = np.broadcast_to(np.asarray(damping, float) ** 2, (jac.shape[0],))
+    jjt = jac @ jac.transpose(0, 2, 1) + mu2[:, None, None] * np.eye(r)
+    return np.linalg.solve(jjt, jac).transpose(0, 2, 1)
+
+
+def _arm_sign(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Arm configuration (M,) +/-1: sign of det d(wrist point)/d(q1, q2, q3).
+
+    The wrist point is the origin of frame 4; the sign flips only when the
+    shoulder or the elbow passes a singular pose.
+    """
+    frames = link_frames(model, q)
+    m = q.shape[0]
+    base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
+    chain = np.concatenate([base, frames], axis=1)  # frame 0..n
+    wrist = chain[:, 4, :3, 3]
+    cols = []
+    for i in range(3):
+        k = i if model.convention[i] == "dh" else i + 1
+        z, o = chain[:, k, :3, 2], chain[:, k, :3, 3]
+        cols.append(np.cross(z, wrist - o))
+    return np.sign(np.linalg.det(np.stack(cols, axis=2)))
+
+
+def track_ik(
+    model: RobotModel,
+    positions: np.ndarray,
+    tool_axis: np.ndarray,
+    q0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_ref: np.ndarray | None = None,
+    tol: float = 1e-10,
+    max_iter: int = 80,
+    orientation_damping: float = 0.05,
+    max_step: float = 0.2,
+    orientation_iterations: int | None = None,
+    centring: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joints that put the tool point on ``positions`` and the tool z axis near ``tool_axis``.
+
+    Task-priority Gauss-Newton, vectorised over M targets: the position is
+    the primary task (solved exactly when reachable); in its null space the
+    secondary task minimises
+
+        ||z(q) - tool_axis||^2 + mu^2 ||q - q_ref||^2 + nu^2 sum_j ((q_j - m_j) / h_j)^2,
+
+    (``mu = orientation_damping``, ``nu = centring``, ``m_j`` and ``h_j`` the
+    middle and half-width of joint j's range),
+
+    so the tool axis follows its schedule where that costs little joint
+    motion and yields (lags behind the schedule) near a wrist singularity
+    instead of spinning joint 4. Without ``q_ref`` the secondary task is
+    plain damped least squares on the tool axis, iterated to convergence.
+    Joints are clipped to ``[lower, upper]``; a joint that hits a limit is
+    held there for the remaining iterations (an active set).
+
+    Parameters
+    ----------
+    model : RobotModel
+    positions : (M, 3) array, m
+    tool_axis : (M, 3) array of unit vectors
+    q0 : (M, n) array, rad, starting joints
+    lower, upper : (n,) arrays, rad, joint limits to respect
+    q_ref : (M, n) array, rad, or None: joints to stay near (the previous
+        target; :func:`track_path` puts the roll schedule in its last joint)
+    tol : m, position tolerance
+    max_iter : iterations
+    orientation_damping : mu above (tool-axis error, unitless, per rad of joint motion)
+    max_step : rad, largest joint step norm per iteration
+    centring : nu above: a weak pull of every joint towards the middle of
+        its range (with ``q_ref``), so that a wrist that keeps turning one way
+        unwinds instead of running into its limit
+    orientation_iterations : number of iterations with the tool-axis task
+        (None: all). Along a path 1 gives resolved-rate tracking: one damped
+        step towards the scheduled axis per target, then minimum-norm
+        position corrections.
+
+    Returns
+    -------
+    q : (M, n) array, rad
+    position_error : (M,) array, m
+    at_limit : (M, n) bool array, joints at a limit
+    """
+    shifted = model.with_parameters(tool_z=model.tool[2] + 1.0)
+    q = np.clip(np.array(q0, dtype=float), lower, upper)
+    m, n = q.shape
+    locked = np.zeros((m, n), dtype=bool)
+    eye = np.eye(n)
+    mu2 = orientation_damping**2
+    nu2 = centring**2
+    mid = 0.5 * (lower + upper)
+    weight = 1.0 / (0.5 * (upper - lower)) ** 2
+    active = np.ones(m, dtype=bool)
+    best = np.full(m, np.inf)
+    stalled = np.zeros(m, dtype=int)
+    for it in range(max_iter):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        p, jp, z, jz = _tool_kinematics(model, shifted, q[idx])
+        ep = positions[idx] - p
+        eo = tool_axis[idx] - z
+        err = np.linalg.norm(ep, axis=1)
+        free = (~locked[idx]).astype(float)
+        jp = jp * free[:, None, :]
+        jz = jz * free[:, None, :]
+        pinv_p = _damped_pinv(jp, 1e-4 * np.minimum(err, 1.0) + 1e-6)
+        dq1 = (pinv_p @ ep[:, :, None])[:, :, 0]
+        null = (eye - pinv_p @ jp) * free[:, None, :] * free[:, :, None]
+        a = jz @ null
+        rhs = eo - (jz @ dq1[:, :, None])[:, :, 0]
+        if orientation_iterations is not None and it >= orientation_iterations:
+            x = 0.0
+        elif q_ref is None:
+            x = (_damped_pinv(a, orientation_damping) @ rhs[:, :, None])[:, :, 0]
+        else:
+            b = (q[idx] + dq1 - q_ref[idx]) * free
+            c = (q[idx] + dq1 - mid) * free * weight
+            lhs = a.transpose(0, 2, 1) @ a + mu2 * null + nu2 * (null * weight[None, None, :]) @ null + 1e-12 * eye
+            g = (a.transpose(0, 2, 1) @ rhs[:, :, None] - mu2 * (null @ b[:, :, None])
+                 - nu2 * (null @ c[:, :, None]))
+            x = (null @ np.linalg.solve(lhs, g))[:, :, 0]
+        dq = dq1 + x
+        norm = np.linalg.norm(dq, axis=1)
+        dq *= np.minimum(1.0, max_step / np.maximum(norm, 1e-300))[:, None]
+        new = q[idx] + dq
+        locked[idx] |= (new < lower) | (new > upper)
+        q[idx] = np.clip(new, lower, upper)
+        done = (err < tol) & (norm < 1e-10)
+        # Give up on a target whose position error has stopped falling (out of reach).
+        better = err < 0.99 * best[idx]
+        best[idx] = np.minimum(best[idx], err)
+        stalled[idx] = np.where(better | (err < tol), 0, stalled[idx] + 1)
+        active[idx[done | (stalled[idx] >= 10)]] = False
+    err = np.linalg.norm(positions - tool_positions(model, q), axis=1)
+    at_limit = (q <= lower + 1e-12) | (q >= upper - 1e-12)
+    return q, err, at_limit
+
+
+def _start_joints(model: RobotModel, position: np.ndarray, axis: np.ndarray, lower: np.ndarray,
+                  upper: np.ndarray, tol: float, seeds: int = 64, roll: float = 0.0) -> np.ndarray | None:
+    """A start for the path: the IK solution nearest the zero position over a batch of seeds.
+
+    ``roll`` (rad) is the scheduled last joint; the seeds start there.
+    """
+    rng = np.random.default_rng(0)
+    mid = np.clip(np.zeros(model.n_joints), lower, upper)
+    mid[-1] = np.clip(roll, lower[-1], upper[-1])
+    q0 = np.vstack([mid, rng.uniform(lower, upper, (seeds - 1, model.n_joints))])
+    q0[:, 0] = np.clip(math.atan2(position[1], position[0]) - model.theta[0], lower[0], upper[0])
+    q0[1:, 0] += rng.normal(0.0, 0.05, seeds - 1)
+    q0[:, -1] = mid[-1]
+    m = q0.shape[0]
+    q, err, _ = track_ik(model, np.repeat(position[None], m, 0), np.repeat(axis[None], m, 0),
+                         np.clip(q0, lower, upper), lower, upper, tol=tol, max_iter=120)
+    z = _tool_z(model, q)
+    tilt_err = np.arccos(np.clip(np.sum(z * axis, axis=1), -1.0, 1.0))
+    ok = err < tol
+    if not ok.any():
+        return None
+    cost = np.linalg.norm(q - mid, axis=1) + 10.0 * tilt_err
+    cost[~ok] = np.inf
+    return q[int(np.argmin(cost))]
+
+
+def _tool_z(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Tool z axes (M, 3) for joints q (M, n) rad (the last frame's z column)."""
+    return link_frames(model, q)[:, -1, :3, 2]
+
+
+def excursion(model: RobotModel, q: np.ndarray, centre: np.ndarray, rod_length: float) -> np.ndarray:
+    """Distance (N-1,) m of the tool ball from the sphere halfway between consecutive joint rows.
+
+    The controller interpolates ``MoveAbsJ`` in joint space; the midpoint
+    ``(q[k] + q[k+1]) / 2`` is where the nominal ball is furthest from the
+    sphere for a short move (about ``spacing**2 / (8 l)`` on a smooth path).
+
+    Parameters
+    ----------
+    model : RobotModel
+    q : (N, n) array, rad, consecutive targets
+    centre : (3,) array, m
+    rod_length : float, m
+    """
+    q = np.asarray(q, dtype=float)
+    mid = 0.5 * (q[1:] + q[:-1])
+    return np.abs(np.linalg.norm(tool_positions(model, mid) - np.asarray(centre), axis=1) - rod_length)
+
+class TrackedPath(NamedTuple):
+    """The IK solution along a path (:func:`track_path`).
+
+    Attributes
+    ----------
+    target : (N,) int array
+        Index in the planned path of each target kept, in order.
+    joints : (N, n) array, rad
+        Joints of the nominal robot at the targets kept.
+    unreachable : tuple of Unreachable
+        The planned targets left out, with the reason.
+    """
+
+    target: np.ndarray
+    joints: np.ndarray
+    unreachable: tuple[Unreachable, ...]
+
+
+def track_path(model: RobotModel, path: TargetPath, options: ProgramOptions = ProgramOptions()) -> TrackedPath:
+    """IK of the nominal ``model`` for every planned target, in order, on one arm configuration.
+
+    Each target is warm-started from the previous solution (plus a linear
+    predictor from the two before); the first reachable target starts from
+    ``options.start`` or from the best of a batch of seeds. Targets that
+    fail (see the module docstring) are left out and listed with the reason.
+
+    Parameters
+    ----------
+    model : RobotModel (the nominal robot, six joints)
+    path : TargetPath
+    options : ProgramOptions (limit margin, joint step, start, tolerance)
+
+    Returns
+    -------
+    TrackedPath
+
+    Raises
+    ------
+    ProgramError
+        When the robot has not six joints, the limit margin leaves no joint
+        range, or no target is reachable.
+    """
+    if model.n_joints != 6:
+        raise ProgramError(f"robot '{model.name}' has {model.n_joints} joints; programs need six")
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    if np.any(lower >= upper):
+        raise ProgramError(f"limit margin {options.limit_margin} rad leaves no joint range on {model.name}")
+    zone = np.minimum(LIMIT_ZONE, 0.25 * (upper - lower))
+    keep: list[int] = []
+    joints: list[np.ndarray] = []
+    unreachable: list[Unreachable] = []
+    q_prev: np.ndarray | None = None
+    q_prev2: np.ndarray | None = None
+    sign_ref = 0.0
+    for k in range(path.n_targets):
+        kind, sp = path.kinds[k], int(path.spiral[k])
+        attempts = _attempts(model, path, options, k, lower, upper, zone, q_prev, q_prev2)
+        if attempts is None:
+            unreachable.append(Unreachable(k, kind, sp, "no IK solution inside the joint limits from 64 seeds"))
+            continue
+        q, reason, sign = _solve_target(model, path, options, k, attempts, lower, upper, q_prev, sign_ref)
+        if reason:
+            unreachable.append(Unreachable(k, kind, sp, reason))
+            q_prev2 = None
+            continue
+        if q_prev is None:
+            sign_ref = sign
+        keep.append(k)
+        joints.append(q)
+        q_prev2, q_prev = q_prev, q
+    if not keep:
+        raise ProgramError(
+            f"no target of the program is reachable by {model.name} (fixture "
+            f"{np.round(path.centre, 4).tolist()} m, rod {path.rod_length} m): move the fixture or shorten the rod"
+        )
+    return TrackedPath(target=np.asarray(keep), joints=np.array(joints), unreachable=tuple(unreachable))
+
+
+#: One IK attempt at a target: (start joints, joints to stay near or None, tool-axis iterations or None).
+_Attempt = tuple[np.ndarray, np.ndarray | None, int | None]
+
+
+def _attempts(model: RobotModel, path: TargetPath, options: ProgramOptions, k: int, lower: np.ndarray,
+              upper: np.ndarray, zone: np.ndarray, q_prev: np.ndarray | None,
+              q_prev2: np.ndarray | None) -> list[_Attempt] | None:
+    """The IK attempts at target ``k``, in the order they are tried.
+
+    Without a previous solution: one attempt from ``options.start`` or the
+    best of a batch of seeds (None when no seed reaches the target). Then:
+    from the previous joints (and first from the linear predictor of the two
+    before) with one, three and all iterations of the tool-axis task.
+    """
+    if q_prev is None:
+        guess = (np.asarray(options.start, dtype=float) if options.start is not None
+                 else _start_joints(model, path.positions[k], path.tool_axis[k], lower, upper, options.tolerance,
+                                    roll=float(path.roll[k])))
+        return None if guess is None else [(guess, None, None)]
+    # Stay near the previous joints, but away from the limits (so a
+    # wrist that keeps turning one way unwinds), and follow the roll schedule.
+    ref = np.clip(q_prev, lower + zone, upper - zone)
+    ref[-1] = np.clip(path.roll[k], lower[-1] + zone[-1], upper[-1] - zone[-1])
+    attempts: list[_Attempt] = [(q_prev, ref, 1), (q_prev, ref, 3), (q_prev, ref, None)]
+    if q_prev2 is not None:
+        attempts.insert(0, (2 * q_prev - q_prev2, ref, 1))
+    return attempts
+
+
+def _solve_target(model: RobotModel, path: TargetPath, options: ProgramOptions, k: int,
+                  attempts: list[_Attempt], lower: np.ndarray, upper: np.ndarray, q_prev: np.ndarray | None,
+                  sign_ref: float) -> tuple[np.ndarray, str, float]:
+    """Try the ``attempts`` at target ``k`` in order until one is usable.
+
+    Returns the joints (n,) rad of the last attempt, why the target is
+    unreachable (the first attempt's reason; "" when an attempt is usable)
+    and the arm sign of the joints.
+    """
+    pos, axis = path.positions[k : k + 1], path.tool_axis[k : k + 1]
+    first_reason = ""
+    for guess, ref, iterations in attempts:
+        q, err, at_limit = track_ik(
+            model, pos, axis, guess[None], lower, upper, q_ref=None if ref is None else ref[None],
+            tol=options.tolerance, orientation_damping=options.orientation_damping,
+            orientation_iterations=iterations, centring=options.centring,
+        )
+        reason, sign = _rejection(model, path, options, k, q[0], float(err[0]), at_limit[0], q_prev, sign_ref)
+        first_reason = first_reason or reason
+        if not reason or (reason.startswith("position") and guess is q_prev):
+            break  # reached, or out of reach from the previous joints whatever the tool does
+    return q[0], (first_reason if reason else ""), sign
+
+
+def _rejection(model: RobotModel, path: TargetPath, options: ProgramOptions, k: int, q: np.ndarray, err: float,
+               at_limit: np.ndarray, q_prev: np.ndarray | None, sign_ref: float) -> tuple[str, float]:
+    """Why the IK solution q of target k is unusable ("" if usable), and its arm sign."""
+    if err >= options.tolerance:
+        lim = [f"q{i + 1}" for i in np.flatnonzero(at_limit)]
+        return f"position not reached (off by {err:.2e} m)" + (
+            f" with {', '.join(lim)} at the joint limit" if lim else ""), 0.0
+    limit = options.tilt_limit
+    z = _tool_z(model, q[None])[0]
+    tilt = math.acos(float(np.clip(z @ _unit(path.centre - path.positions[k]), -1.0, 1.0)))
+    sign = float(_arm_sign(model, q[None])[0])
+    if tilt > limit:
+        return f"tool tilt {tilt:.3f} rad beyond the cardan limit {limit:.3f} rad", sign
+    if q_prev is not None and sign != sign_ref:
+        return "the arm configuration would change (shoulder or elbow passes a singular pose)", sign
+    if q_prev is not None and np.max(np.abs(q - q_prev)) > options.max_joint_step:
+        j = int(np.argmax(np.abs(q - q_prev)))
+        return (f"q{j + 1} would jump {abs(q[j] - q_prev[j]):.3f} rad from the previous target "
+                f"(more than {options.max_joint_step} rad)"), sign
+    if q_prev is not None:
+        off = float(excursion(model, np.vstack([q_prev, q]), path.centre, path.rod_length)[0])
+        if off > options.max_excursion:
+            return (f"the joint move from the previous target would take the ball {off:.2e} m off "
+                    f"the sphere (more than {options.max_excursion} m)"), sign
+    return "", sign

@@ -1,0 +1,130 @@
+"""Identifiability of a dataset (thesis 3.5, Table 3.1): rank, null space and observability.
+
+It works from the dataset's own poses, at nominal or at the solution, so it
+answers "what can *these* poses identify".
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Sequence
+
+import numpy as np
+
+from graphcal.data.dataset import Dataset
+from graphcal.data.tables import readonly
+from graphcal.errors import SolveError
+from graphcal.estimation.graph import build_problem
+from graphcal.estimation.identifiability import (
+    DEFAULT_THRESHOLD_ANGLE,
+    DEFAULT_THRESHOLD_LENGTH,
+    Identifiability,
+    analyse,
+)
+from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.result import CalibrationResult
+from graphcal.estimation.solve import solve
+from graphcal.robot.ik import position_ik, project_to_sphere
+from graphcal.robot.model import RobotModel, default_fixed
+
+
+def _preferred_fixed(model: RobotModel) -> tuple[str, ...]:
+    try:
+        return default_fixed(model)
+    except Exception:  # noqa: BLE001 - robots without a default fixed set
+        return ()
+
+
+def exact_dataset(dataset: Dataset, truth: RobotModel, centres: dict[int, np.ndarray], rod: float) -> Dataset:
+    """The dataset's poses moved (least joint motion) onto the truth's spheres (or into its
+    sockets): noise-free readings."""
+    q = np.array(dataset.q)
+    kinds = {f.id: f.kind for f in dataset.fixtures}
+    for fid, c in centres.items():
+        sel = dataset.fixture_id == fid
+        if kinds[fid] == "socket":  # the ball exactly in the socket
+            q[sel], ok = position_ik(truth, np.broadcast_to(c, (int(sel.sum()), 3)), q[sel], tol=1e-12)
+        else:
+            q[sel], ok = project_to_sphere(truth, q[sel], c, rod)
+        if not ok.all():
+            raise SolveError(f"{dataset.path}: could not place {int((~ok).sum())} poses on the sphere")
+
+    return replace(dataset, q=readonly(q), q_measured=readonly(q), dynamics=None, torques=None)
+
+
+
+def dataset_identifiability(
+    dataset: Dataset,
+    parameters: Sequence[str] | None = None,
+    at: str = "nominal",
+    result: CalibrationResult | None = None,
+    tolerance: float = 1e-8,
+    threshold_length: float = DEFAULT_THRESHOLD_LENGTH,
+    threshold_angle: float = DEFAULT_THRESHOLD_ANGLE,
+    options: SolveOptions = SolveOptions(),
+) -> Identifiability:
+    """Identifiability of ``parameters`` (default: every robot parameter, all
+    fixture coordinates and the rod length) with the dataset's poses and noise.
+
+    ``at`` is ``"nominal"`` (nominal model, fixture guesses, measured rod) or
+    ``"solution"`` (the identified model, fixtures and rod of ``result``,
+    solving with ``options`` first when no result is given).
+    """
+    model = dataset.robot
+    if parameters is None:
+        robot_params = tuple(n for n in model.parameter_names if not n.startswith("tool_"))
+        if any(model.tool):
+            robot_params = model.parameter_names
+        rod = True
+    else:
+        model.check_names([p for p in parameters if p != "rod_length" and not p.startswith("fixture")])
+        robot_params = tuple(n for n in model.parameter_names if n in parameters)
+        rod = "rod_length" in parameters
+    centres = None
+    rod_length = None
+    if at == "solution":
+        if result is None:
+            result = solve(dataset, options)
+            if result.status == "rank-deficient":
+                raise SolveError(f"{dataset.path}: cannot analyse at the solution: {result.message}")
+        model = result.identified
+        centres = {fid: result.fixture_centre(fid) for fid in result.layout.fixture_ids}
+        rod_length = result.rod_length
+    elif at != "nominal":
+        raise SolveError(f"--at must be 'nominal' or 'solution', got '{at}'")
+    fixed = tuple(n for n in model.parameter_names if n not in robot_params)
+    opts = replace(options, fixed=fixed, fix=(), free=(), rod="free" if rod else "fixed")
+    # Structural identifiability: linearise where the poses are consistent with the
+    # point (readings moved onto its sphere by the least joint motion), so that exact
+    # symmetries such as the global scale show as exact null directions, not as
+    # directions the residuals' noise happens to make weakly observable.
+    point_centres = centres or {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
+    point_rod = dataset.rod_length if rod_length is None else rod_length
+    consistent = exact_dataset(dataset, model, point_centres, point_rod)
+    # The moved poses differ from the readings by about the joint noise, so their
+    # propagated noise model (sphere sigmas and socket covariances alike) is the dataset's.
+    problem = build_problem(consistent, opts, model=model, centres=centres, rod_length=rod_length, check_scale=False)
+    jac, _ = problem.whitened_jacobian(problem.initial)
+    names = problem.layout.estimated_names
+    if parameters is not None:
+        keep = [i for i, n in enumerate(names) if n in parameters or n in robot_params or (rod and n == "rod_length")
+                or (n.startswith("fixture") and n in parameters)]
+        if any(p.startswith("fixture") for p in parameters):
+            jac, names = jac[:, keep], tuple(names[i] for i in keep)
+    preferred = _preferred_fixed(dataset.robot) + ("rod_length",)
+    return analyse(
+        jac, names, at=at, tolerance=tolerance, threshold_length=threshold_length,
+        threshold_angle=threshold_angle, preferred_fixed=preferred, n_joints=model.n_joints,
+    )
+
+
+# ---------------------------------------------------------------- sensitivity
+
+
+
+
+
+
+# ---------------------------------------------------------- dynamics comparison
+
+

@@ -1,0 +1,262 @@
+"""The verification measurement and the models it judges (thesis 5.5).
+
+The robot is sent to joint positions (``MoveAbsJ``); an external system (a
+laser tracker, an optical CMM such as the thesis's Nikon K600) measures
+where the tool really is, in its own frame. This module reads that
+measurement (:func:`load_verification`) and the model(s) to verify against
+it (:func:`load_models`); :mod:`graphcal.verification.verify` compares them.
+
+Verification CSV
+----------------
+A header row, then one row per measured pose; columns in any order, other
+columns are ignored. SI units (m, rad, N m).
+
+========================  ========  ===================================================
+column                    required  meaning
+========================  ========  ===================================================
+``q1`` ... ``qn``         yes       joint positions as the controller reports them, rad
+``px``, ``py``, ``pz``    yes       measured position of the tool point, m, in the
+                                    measurement system's frame
+``gx``, ``gy``, ``gz``    no        measured orientation of the tool (marker) frame in
+                                    the measurement frame as a rotation vector, rad:
+                                    ``R = exp([g]x)``, axis ``g/|g|``, angle ``|g|``
+                                    (from a quaternion: scipy's
+                                    ``Rotation.from_quat([qx, qy, qz, qw]).as_rotvec()``)
+``target``                no        integer id of the commanded pose: rows with the same
+                                    id are repeated visits (ISO 9283 AP and RP)
+``tau1`` ... ``taun``     no        motor torques, N m: the joints are corrected for
+                                    compliance, ``q - tau k / G`` (thesis eq. 5.1), as
+                                    the dataset loader does with ``[dynamics]``
+========================  ========  ===================================================
+
+The measured point is the tool point of the model (the ball centre, the
+origin of the tool frame) unless ``fit_tool_offset`` is asked for, which
+fits a constant marker offset in the tool frame. Row numbers in messages
+count data rows from 1 (row R is line R + 1).
+
+MODEL_OR_RESULT
+---------------
+A result JSON of ``graphcal solve --json`` (the calibrated model is its
+``model`` block, the nominal the robot its ``robot`` entry names), or a
+robot TOML / built-in name (compared against ``--nominal``, or the file's
+``nominal_robot`` as ``graphcal export`` writes it; alone otherwise).
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from graphcal.data.export import load_result, resolve_robot
+from graphcal.data.tables import numeric_columns, read_table
+from graphcal.errors import DatasetError, GraphcalError, where
+from graphcal.robot.model import RobotModel, load_robot
+
+POSITION_COLUMNS = ("px", "py", "pz")
+ROTVEC_COLUMNS = ("gx", "gy", "gz")
+TARGET_COLUMN = "target"
+#: Fewest poses that determine a base frame (6 dof) with some redundancy.
+MIN_POSES = 4
+_Q_RE = re.compile(r"^q([1-9][0-9]*)$")
+_TAU_RE = re.compile(r"^tau([1-9][0-9]*)$")
+
+
+# ===================================================================== data
+@dataclass(frozen=True, eq=False)
+class VerificationData:
+    """A loaded verification CSV. SI units.
+
+    Attributes
+    ----------
+    path : str
+        The file it came from.
+    q : (N, n) array, rad
+        Joint positions as the controller reports them.
+    position : (N, 3) array, m
+        Measured tool points, measurement frame.
+    rotvec : (N, 3) array or None, rad
+        Measured tool (marker) frame orientations as rotation vectors, measurement frame.
+    target : (N,) int array or None
+        Commanded-pose id of every row; equal ids are repeated visits.
+    torques : (N, n) array or None, N m
+        Motor torques ``tau1..taun``.
+    rows : (N,) int array
+        Data row of each pose in the file (row R is line R + 1).
+    """
+
+    path: str
+    q: np.ndarray
+    position: np.ndarray
+    rotvec: np.ndarray | None
+    target: np.ndarray | None
+    torques: np.ndarray | None
+    rows: np.ndarray
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.q.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.q.shape[1])
+
+    @property
+    def rotation(self) -> np.ndarray | None:
+        """Measured orientations as rotation matrices, (N, 3, 3), or None."""
+        return None if self.rotvec is None else Rotation.from_rotvec(np.array(self.rotvec)).as_matrix()
+
+    @property
+    def n_repeated_targets(self) -> int:
+        """Number of targets visited at least twice."""
+        if self.target is None:
+            return 0
+        _, counts = np.unique(self.target, return_counts=True)
+        return int(np.sum(counts >= 2))
+
+
+def _joint_columns(header: list[str], regex: re.Pattern[str], prefix: str, path: Path) -> list[str]:
+    """The contiguous ``<prefix>1..<prefix>n`` columns of the header ([] when none)."""
+    found = sorted(int(m.group(1)) for h in header if (m := regex.match(h)))
+    if not found:
+        return []
+    for k in range(1, found[-1] + 1):
+        if k not in found:
+            raise DatasetError(
+                f"{where(path, column=f'{prefix}{k}')}: missing from the header (line 1), "
+                f"which has {prefix}{found[-1]}: give {prefix}1..{prefix}{found[-1]}"
+            )
+    return [f"{prefix}{k}" for k in range(1, found[-1] + 1)]
+
+
+def load_verification(path: Path | str) -> VerificationData:
+    """Read and validate a verification CSV (format in the module docstring).
+
+    Raises :class:`~graphcal.errors.DatasetError` with a one-line message
+    naming the file, and the row and column where there is one.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: verification file not found")
+    needs = "q1..qn (rad), px, py, pz (m)"
+    header, body, arr = read_table(path, f"a verification file needs a header row {needs} and one row per pose",
+                                   allow_empty=True)
+    rows = arr.tolist()
+    seen = set(header)
+    q_cols = _joint_columns(header, _Q_RE, "q", path)
+    if not q_cols:
+        raise DatasetError(f"{where(path, column='q1')}: missing from the header (line 1); a verification file needs {needs}")
+    for c in POSITION_COLUMNS:
+        if c not in seen:
+            raise DatasetError(f"{where(path, column=c)}: missing from the header (line 1); a verification file needs {needs}")
+    present = [c for c in ROTVEC_COLUMNS if c in seen]
+    if present and len(present) != 3:
+        missing = next(c for c in ROTVEC_COLUMNS if c not in seen)
+        raise DatasetError(
+            f"{where(path, column=missing)}: missing from the header (line 1); an orientation needs all of "
+            "gx, gy, gz (rotation vector, rad)"
+        )
+    tau_cols = _joint_columns(header, _TAU_RE, "tau", path)
+    if tau_cols and len(tau_cols) != len(q_cols):
+        raise DatasetError(
+            f"{path}: has {len(tau_cols)} torque columns tau1..tau{len(tau_cols)} for {len(q_cols)} joints; "
+            f"give tau1..tau{len(q_cols)} or none"
+        )
+    if not body:
+        raise DatasetError(f"{path}: the table has a header but no data rows")
+
+    def column(name: str) -> np.ndarray:
+        return numeric_columns(path, header, body, arr, [name])[:, 0]
+
+    q = np.column_stack([column(c) for c in q_cols])
+    position = np.column_stack([column(c) for c in POSITION_COLUMNS])
+    rotvec = np.column_stack([column(c) for c in ROTVEC_COLUMNS]) if present else None
+    torques = np.column_stack([column(c) for c in tau_cols]) if tau_cols else None
+    target = None
+    if TARGET_COLUMN in seen:
+        values = column(TARGET_COLUMN)
+        bad = values != np.round(values)
+        if bad.any():
+            k = int(np.argmax(bad))
+            cell = body[k][header.index(TARGET_COLUMN)].strip()
+            raise DatasetError(f"{where(path, rows[k], TARGET_COLUMN)}: '{cell}' is not an integer target id")
+        target = values.astype(int)
+    if len(body) < MIN_POSES:
+        raise DatasetError(
+            f"{path}: {len(body)} poses; at least {MIN_POSES} are needed to fit the base frame (6 dof)"
+        )
+    spread = np.linalg.svd(position - position.mean(axis=0), compute_uv=False)
+    if spread[1] < 1e-6 * max(spread[0], 1e-300) or spread[0] < 1e-9:
+        raise DatasetError(
+            f"{path}: the measured points (px, py, pz) lie on one line; the base frame's rotation about it "
+            "is not determined: measure poses that span a plane or a volume"
+        )
+    for a in (q, position, rotvec, torques, arr, target):
+        if a is not None:
+            a.setflags(write=False)
+    return VerificationData(path=str(path), q=q, position=position, rotvec=rotvec, target=target,
+                            torques=torques, rows=arr)
+
+
+# =================================================================== models
+@dataclass(frozen=True, eq=False)
+class ModelsToVerify:
+    """The model(s) a verification compares.
+
+    ``calibrated`` is the model under test; ``nominal`` the reference it
+    is compared with (None: the model is verified alone). ``source`` is
+    MODEL_OR_RESULT as given; ``kind`` is ``"result"`` or ``"robot"``.
+    """
+
+    calibrated: RobotModel
+    nominal: RobotModel | None
+    source: str
+    kind: str
+
+    def labelled(self) -> list[tuple[str, RobotModel]]:
+        """``[("nominal", ...), ("calibrated", ...)]``, or ``[("model", ...)]`` alone."""
+        if self.nominal is None:
+            return [("model", self.calibrated)]
+        return [("nominal", self.nominal), ("calibrated", self.calibrated)]
+
+
+def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
+    """Load MODEL_OR_RESULT: a result JSON, a robot TOML path or a built-in robot name.
+
+    Parameters
+    ----------
+    spec : a ``graphcal solve --json`` result (``*.json``), robot TOML path or built-in name.
+    nominal : the nominal robot to compare with (built-in name or TOML path). For a
+        result, default its ``robot``; for a robot TOML, default its
+        ``nominal_robot`` key (as ``graphcal export`` writes it), else none.
+    """
+    text = str(spec)
+    if text.endswith(".json"):
+        cal = load_result(text, nominal=nominal)
+        return ModelsToVerify(calibrated=cal.calibrated, nominal=cal.nominal, source=text, kind="result")
+    model = load_robot(text)
+    ref = nominal
+    bases: list[Path] = []
+    if model.path and Path(model.path).is_file():
+        bases.append(Path(model.path).parent)
+        if ref is None:
+            try:
+                ref = tomllib.loads(Path(model.path).read_text()).get("nominal_robot")
+            except (tomllib.TOMLDecodeError, OSError):  # pragma: no cover - load_robot parsed it already
+                ref = None
+            ref = ref if isinstance(ref, str) and ref else None
+    reference = None
+    if ref is not None:
+        try:
+            reference, _ = resolve_robot(ref, bases)
+        except GraphcalError as exc:
+            raise GraphcalError(f"{text}: nominal robot: {exc}") from None
+        if reference.n_joints != model.n_joints:
+            raise GraphcalError(f"{text}: has {model.n_joints} joints, the nominal '{reference.name}' "
+                                f"has {reference.n_joints}")
+    return ModelsToVerify(calibrated=model, nominal=reference, source=text, kind="robot")
+
