@@ -8,7 +8,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Mapping
 
 from graphcal.errors import GraphcalError
 
@@ -37,10 +37,26 @@ def atomic_write(path: Path | str, data: str | bytes) -> Path:
     return path
 
 
-def check_output_dir(path: Path | None, flag: str) -> None:
-    """Refuse an output path whose directory does not exist (before any work is done)."""
-    if path is not None and not Path(path).parent.is_dir():
-        raise GraphcalError(f"{path}: {flag} directory {Path(path).parent} does not exist")
+def check_outputs(outputs: Mapping[str, Path | str | None]) -> None:
+    """Refuse bad output paths before any work is done: ``{flag: path}``, None for a flag not given.
+
+    Each path's directory must exist and the path must not be a directory;
+    two flags may not name the same file (one would overwrite the other).
+    """
+    seen: dict[Path, str] = {}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        path = Path(path)
+        if not path.parent.is_dir():
+            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
+        if path.is_dir():
+            raise GraphcalError(f"{path}: {flag} is a directory; give a file name")
+        key = path.resolve()
+        if key in seen:
+            raise GraphcalError(f"{path}: {seen[key]} and {flag} name the same file")
+        seen[key] = flag
+
 
 
 def json_number(value: float | None) -> float | None:

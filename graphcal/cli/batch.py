@@ -9,8 +9,7 @@ from pathlib import Path
 
 from graphcal.batch.options import START_METHODS, Z_THRESHOLD, BatchOptions, FleetOptions
 from graphcal.cli.args import add_solve_flags, positive_int, solve_options
-from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write
+from graphcal.io import atomic_write, check_outputs
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -40,9 +39,7 @@ def cmd_fleet(args: argparse.Namespace) -> int:
     """``graphcal fleet``: print the fleet tables; write the HTML page and the PNG when asked."""
     from graphcal.batch.fleet import load_fleet
 
-    for path, flag in ((args.html, "--html"), (args.plot, "--plot")):
-        if path is not None and not path.parent.is_dir():
-            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
+    check_outputs({"--html": args.html, "--plot": args.plot})
     report = load_fleet(args.summary_dir, robot=args.robot, options=FleetOptions(z_threshold=args.threshold))
     print(report.text(), end="")
     if args.plot is not None:

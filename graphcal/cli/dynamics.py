@@ -8,7 +8,7 @@ from pathlib import Path
 from graphcal.cli.args import fraction, non_negative_floats
 from graphcal.dynamics.options import DEFAULT_BAND
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_output_dir
+from graphcal.io import atomic_write, check_outputs
 
 
 def cmd_clamping(args: argparse.Namespace) -> int:
@@ -16,7 +16,7 @@ def cmd_clamping(args: argparse.Namespace) -> int:
     from graphcal.dynamics.clamping import dynamics_toml, fit_clamping
     from graphcal.robot.model import load_robot
 
-    check_output_dir(args.toml, "--toml")
+    check_outputs({"--toml": args.toml})
     robot = load_robot(args.robot) if args.robot else None
     result = fit_clamping(args.file, band=args.band, regress=args.regress)
     print(result.report(robot))
@@ -33,8 +33,7 @@ def cmd_friction(args: argparse.Namespace) -> int:
     from graphcal.dynamics.friction import fit_friction, friction_figure
     from graphcal.figures import figure_png
 
-    check_output_dir(args.plot, "--plot")
-    check_output_dir(args.json, "--json")
+    check_outputs({"--plot": args.plot, "--json": args.json})
     result = fit_friction(args.file)
     print(result.report(), end="")
     if args.plot is not None:
@@ -53,7 +52,7 @@ def cmd_simulate_clamping(args: argparse.Namespace) -> int:
     from graphcal.simulation.dynamics import simulate_clamping
     from graphcal.robot.model import load_robot
 
-    check_output_dir(args.out, "output")
+    check_outputs({"output": args.out})
     robot = load_robot(args.robot)
     if robot.spring_constant is None:
         raise GraphcalError(f"robot '{robot.name}' has no spring constants (spring_constant per [[joint]], "
@@ -75,7 +74,7 @@ def cmd_simulate_friction(args: argparse.Namespace) -> int:
 
     from graphcal.simulation.dynamics import DEFAULT_FRICTION, SIM_SPEEDS, simulate_friction
 
-    check_output_dir(args.out, "output")
+    check_outputs({"output": args.out})
     data = simulate_friction(DEFAULT_FRICTION, np.random.default_rng(args.seed), args.out)
     print(f"wrote {args.out}: friction sweeps of {len(DEFAULT_FRICTION)} joints at {len(SIM_SPEEDS)} speeds "
           f"({SIM_SPEEDS[0]:g}..{SIM_SPEEDS[-1]:g} rad/s), {data.joint.size} samples; true parameters:")

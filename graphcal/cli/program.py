@@ -7,7 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from graphcal.cli.args import point
-from graphcal.io import check_output_dir
+from graphcal.io import check_outputs
 from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
 
 
@@ -35,8 +35,7 @@ def cmd_program(args: argparse.Namespace) -> int:
     from graphcal.robot.model import load_robot
     from graphcal.robot.geometry import default_setup
 
-    for path, flag in ((args.rapid, "--rapid"), (args.csv, "--csv"), (args.plot, "--plot")):
-        check_output_dir(path, flag)
+    check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot})
     model = load_robot(args.robot)
     centre0, rod0 = default_setup(model)
     fixture = args.fixture if args.fixture is not None else centre0

@@ -7,17 +7,7 @@ from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, changed_solve_flags, solve_options
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write
-
-
-def _check_outputs(html_path: Path | None, md_path: Path | None) -> None:
-    for path, flag in ((html_path, "--html"), (md_path, "--markdown")):
-        if path is not None and not path.parent.is_dir():
-            raise GraphcalError(f"{path}: {flag} directory {path.parent} does not exist")
-        if path is not None and path.is_dir():
-            raise GraphcalError(f"{path}: {flag} is a directory; give a file name")
-    if html_path is not None and md_path is not None and html_path.resolve() == md_path.resolve():
-        raise GraphcalError(f"{html_path}: --html and --markdown name the same file")
+from graphcal.io import atomic_write, check_outputs
 
 
 def _load_or_solve(spec: str, args: argparse.Namespace):
@@ -49,7 +39,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     """
     from graphcal.report.document import render_outputs, report_identifiability
 
-    _check_outputs(args.html, args.markdown)
+    check_outputs({"--html": args.html, "--markdown": args.markdown})
     result, dataset = _load_or_solve(args.dataset_or_result, args)
     ident = report_identifiability(result, dataset)
     outputs = render_outputs(result, dataset, ident, args.html, args.markdown)

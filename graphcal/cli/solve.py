@@ -8,15 +8,14 @@ from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, names, solve_options
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_output_dir
+from graphcal.io import atomic_write, check_outputs
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
     from graphcal.estimation.solve import refit_without_outliers, solve
 
-    check_output_dir(args.json, "--json")
-    check_output_dir(args.report, "--report")
+    check_outputs({"--json": args.json, "--report": args.report})
     dataset = load_dataset(args.dataset)
     options = solve_options(args)
     if args.scale_method == "interpolate":
@@ -59,7 +58,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
     from graphcal.studies.identifiability import dataset_identifiability
 
-    check_output_dir(args.json, "--json")
+    check_outputs({"--json": args.json})
     dataset = load_dataset(args.dataset)
     params = None if args.free in (None, ("all",)) else args.free
     if params is not None:
@@ -79,7 +78,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from graphcal.robot.model import THESIS_FIXED
     from graphcal.studies.sensitivity import sensitivity
 
-    check_output_dir(args.json, "--json")
+    check_outputs({"--json": args.json})
     dataset = load_dataset(args.dataset)
     params = args.parameters or (THESIS_FIXED[1:] + ("rod_length",))
     _check_names(dataset, [p for p in params if p != "rod_length"], "--parameters")
@@ -99,8 +98,7 @@ def cmd_crossval(args: argparse.Namespace) -> int:
     from graphcal.figures import figure_png
     from graphcal.studies.crossval import crossval
 
-    check_output_dir(args.json, "--json")
-    check_output_dir(args.plot, "--plot")
+    check_outputs({"--json": args.json, "--plot": args.plot})
     dataset = load_dataset(args.dataset)
     cv = crossval(dataset, tuple(args.train_size), solve_options(args),
                   select=None if args.select == "none" else args.select, blocks=args.select_blocks)

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from graphcal.cli.args import point
-from graphcal.io import atomic_write, check_output_dir
+from graphcal.io import atomic_write, check_outputs
 from graphcal.simulation.options import DEFAULT_POSES
 
 
@@ -17,8 +17,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from graphcal.verification.data import load_models, load_verification
     from graphcal.verification.verify import verify
 
-    check_output_dir(args.plot, "--plot")
-    check_output_dir(args.json, "--json")
+    check_outputs({"--plot": args.plot, "--json": args.json})
     models = load_models(args.model, nominal=args.nominal)
     data = load_verification(args.verification)
     result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance)
@@ -36,7 +35,7 @@ def cmd_simulate_verification(args: argparse.Namespace) -> int:
     """``graphcal simulate-verification OUT.csv --truth DATASET_DIR``."""
     from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
 
-    check_output_dir(args.out, "output")
+    check_outputs({"output": args.out})
     truth = load_truth(args.truth)
     spec = VerificationSpec(
         path=args.path, n_poses=args.poses, noise_position=args.noise_position,
@@ -58,8 +57,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
     from graphcal.data.export import changes_table, export_summary, exported_model, load_result, robot_toml, urdf
 
-    for flag in ("toml", "urdf", "changes"):
-        check_output_dir(getattr(args, flag), f"--{flag}")
+    check_outputs({"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes})
     cal = load_result(args.result, nominal=args.nominal)
     model = exported_model(cal)
     table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=export_summary(cal))

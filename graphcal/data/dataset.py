@@ -25,6 +25,7 @@ import pandas as pd
 
 from graphcal.errors import DatasetError, GraphcalError, where
 from graphcal.data.tables import numeric_columns, read_table, readonly
+from graphcal.robot.gravity import stiffness_deflection
 from graphcal.robot.model import RobotModel, load_robot
 
 EXPERIMENT = "experiment.toml"
@@ -84,7 +85,7 @@ class Dynamics:
 
     def correction(self, tau: np.ndarray) -> np.ndarray:
         """Joint deflection ``tau * k / G`` (rad), shape of ``tau`` (N, n), tau in N m."""
-        return tau * np.asarray(self.spring_constant) / np.asarray(self.gear_ratio)
+        return stiffness_deflection(tau, self.spring_constant, self.gear_ratio)
 
     def correction_variance(self, tau: np.ndarray) -> np.ndarray:
         """Variance (rad^2) of the correction per pose and joint, (N, n).

@@ -99,12 +99,6 @@ class ClampingFit:
     residual_rms_torque: float
     regress: str
 
-    def model_position(self, torque: np.ndarray) -> np.ndarray:
-        """Fitted motor position (rad) at motor torques ``torque`` (N m), beyond the band."""
-        tau = np.asarray(torque, dtype=float)
-        return self.phi0 + np.sign(tau) * self.backlash / 2 + self.k * tau
-
-
 def _ols(X: np.ndarray, y: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ordinary least squares: coefficients, covariance scaled by s^2, residuals."""
     n, p = X.shape

@@ -240,18 +240,6 @@ class Problem:
         theta = values.atVector(THETA_KEY)
         return self.model.with_parameters(dict(zip(self.layout.free, theta.tolist())))
 
-    def springs_at(self, values: gtsam.Values) -> dict[str, float]:
-        """Estimated spring constants (rad/(N m)) at ``values``, by name."""
-        if not self.layout.compliance:
-            return {}
-        theta = values.atVector(THETA_KEY)
-        nf = len(self.layout.free)
-        return dict(zip(self.layout.compliance, theta[nf:].tolist()))
-
-    def fixtures_at(self, values: gtsam.Values) -> dict[int, np.ndarray]:
-        """Fixture centres (m) at ``values``."""
-        return {fid: np.array(values.atPoint3(fixture_key(fid))) for fid in self.layout.fixture_ids}
-
     def rod_at(self, values: gtsam.Values) -> float:
         """Rod length (m) at ``values``."""
         return float(values.atVector(ROD_KEY)[0]) if self.layout.rod_free else self.rod_value

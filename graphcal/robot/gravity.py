@@ -53,8 +53,18 @@ def motor_torques(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return gravity_torques(model, q) / np.asarray(model.gear_ratio)
 
 
+def stiffness_deflection(tau_motor: np.ndarray, spring_constant, gear_ratio) -> np.ndarray:
+    """Thesis eq. 5.1: the joint deflection (rad) ``tau * k / G``, the one place it is written.
+
+    ``tau_motor`` (N, n) motor torques in N m, ``spring_constant`` k (n,) in
+    rad/(N m) on the motor side, ``gear_ratio`` G (n,) motor turns per joint
+    turn. The corrected joints are ``q_measured - stiffness_deflection(...)``.
+    """
+    return tau_motor * np.asarray(spring_constant) / np.asarray(gear_ratio)
+
+
 def deflection(model: RobotModel, tau_motor: np.ndarray) -> np.ndarray:
-    """Arm-side joint deflection (rad) ``tau_motor * k / G`` for motor torques (N, n) in N m."""
+    """Arm-side joint deflection (rad) of ``model`` for motor torques (N, n) in N m (eq. 5.1)."""
     if model.spring_constant is None or model.gear_ratio is None:
         raise ModelError(f"robot '{model.name}' needs spring constants and gear ratios for deflection")
-    return tau_motor * np.asarray(model.spring_constant) / np.asarray(model.gear_ratio)
+    return stiffness_deflection(tau_motor, model.spring_constant, model.gear_ratio)

@@ -34,7 +34,6 @@ from graphcal.errors import ModelError
 
 CONVENTIONS = ("dh", "mdh")
 DH_KINDS = ("a", "alpha", "d", "theta")
-LENGTH_KINDS = ("a", "d")
 TOOL_NAMES = ("tool_x", "tool_y", "tool_z")
 
 _NAME_RE = re.compile(r"^(a|alpha|d|theta|beta)([1-9][0-9]*)$")

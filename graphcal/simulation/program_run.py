@@ -15,10 +15,9 @@ import numpy as np
 
 from graphcal.program.options import ProgramError
 from graphcal.program.program import Program, load_program
-from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import project_to_sphere
 from graphcal.robot.kinematics import tool_positions
-from graphcal.simulation.shadow import Simulation, SimulationSpec, random_errors
+from graphcal.simulation.shadow import Simulation, SimulationSpec, random_errors, record
 
 #: A program, or the path of a program CSV.
 ProgramLike = Program | str | Path
@@ -115,24 +114,9 @@ def simulate_program(
         res_parts.append(residual)
         ids.append(np.full(q_true.shape[0], fid, dtype=int))
         motions.append(float(np.max(np.abs(q_true - q_cmd))))
+    if gravity and (nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None):
+        raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")
     q_true = np.concatenate(q_parts)
-    fixture_id = np.concatenate(ids)
-    q_measured = q_true + rng.normal(0.0, 1.0, q_true.shape) * noise_arr
-    torques = None
-    if gravity:
-        if nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None:
-            raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")
-        tau = motor_torques(true, q_true)
-        q_measured = q_measured + deflection(true, tau)
-        torques = tau + rng.normal(0.0, torque_noise, tau.shape)
-    fixture_map = {fid: c for fid, c in enumerate(centres)}
-    guess = {fid: tuple(float(v) for v in np.asarray(c) - rng.normal(0.0, fixture_guess_error, 3))
-             for fid, c in fixture_map.items()}
-    distances = []
-    if distance_sigma is not None:
-        for a in range(len(centres) - 1):
-            true_d = float(np.linalg.norm(np.subtract(centres[a], centres[a + 1])))
-            distances.append((a, a + 1, true_d + float(rng.normal(0.0, distance_sigma)), float(distance_sigma)))
     spec = SimulationSpec(
         robot=progs[0].robot, n_poses=int(q_true.shape[0]), noise=tuple(noise_arr.tolist()), seed=seed,
         errors=errs, fixtures=tuple(centres), rod_length=rod, rod_length_known=rod_length_known,
@@ -149,10 +133,5 @@ def simulate_program(
         ],
         "recorded": "spiral targets only; transport and dock targets are not recorded",
     }
-    return Simulation(
-        spec=spec, nominal=nominal, true=true, errors=errs, rod_length=rod, fixtures=fixture_map,
-        fixture_guess=guess, noise_sigma=noise_arr, q_true=q_true, q_measured=q_measured,
-        fixture_id=fixture_id, sphere_residual=np.concatenate(res_parts), distances=tuple(distances),
-        torques=torques, extra_truth=program_truth,
-    )
-
+    return record(spec, nominal, true, errs, centres, rod, noise_arr, q_true, np.concatenate(ids),
+                  np.concatenate(res_parts), rng, extra_truth=program_truth)

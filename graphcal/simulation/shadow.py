@@ -325,8 +325,34 @@ def simulate(spec: SimulationSpec) -> Simulation:
         q_parts.append(q_true)
         res_parts.append(residual)
         ids.append(np.full(count, fid, dtype=int))
-    q_true = np.concatenate(q_parts)
-    fixture_id = np.concatenate(ids)
+    return record(spec, nominal, true, errors, centres, float(rod), noise, np.concatenate(q_parts),
+                  np.concatenate(ids), np.concatenate(res_parts), rng)
+
+
+def record(
+    spec: SimulationSpec,
+    nominal: RobotModel,
+    true: RobotModel,
+    errors: Mapping[str, float],
+    centres: Sequence[Sequence[float]],
+    rod: float,
+    noise: np.ndarray,
+    q_true: np.ndarray,
+    fixture_id: np.ndarray,
+    sphere_residual: np.ndarray,
+    rng: np.random.Generator,
+    extra_truth: Mapping[str, object] | None = None,
+) -> Simulation:
+    """The shadow robot's encoders record its true joints: one recorder for every simulator.
+
+    The readings are ``q_true`` (N, n) rad plus Gaussian encoder noise
+    ``noise`` (n,) rad and, with ``spec.gravity``, the gravity deflection
+    (eq. 5.1 through the true robot's spring constants) with motor torques
+    (N m, plus ``spec.torque_noise``). Each fixture centre (m) gets a guess
+    off by ``spec.fixture_guess_offset`` or a random ``spec.fixture_guess_error``;
+    with ``spec.distance_sigma`` the distances between consecutive fixtures
+    are measured with that std. Random draws in this order, from ``rng``.
+    """
     q_measured = q_true + rng.normal(0.0, 1.0, q_true.shape) * noise
     torques = None
     if spec.gravity:
@@ -352,7 +378,7 @@ def simulate(spec: SimulationSpec) -> Simulation:
         spec=spec,
         nominal=nominal,
         true=true,
-        errors=errors,
+        errors=dict(errors),
         rod_length=float(rod),
         fixtures=fixtures,
         fixture_guess=guess,
@@ -360,7 +386,8 @@ def simulate(spec: SimulationSpec) -> Simulation:
         q_true=q_true,
         q_measured=q_measured,
         fixture_id=fixture_id,
-        sphere_residual=np.concatenate(res_parts),
+        sphere_residual=sphere_residual,
         distances=tuple(distances),
         torques=torques,
+        extra_truth=dict(extra_truth or {}),
     )

@@ -225,10 +225,3 @@ def table_4_2(options: Table42Options = Table42Options(), workdir: Path | str | 
     return Table42(runs=runs, summary=summary, options=options, n_poses=n_poses, statuses=tuple(statuses),
                    unreachable=tuple(len(p.unreachable) for p in programs))
 
-
-def main() -> None:  # pragma: no cover - a convenience for `python -m graphcal.table42`
-    print(table_4_2().text(), end="")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    main()
