@@ -38,6 +38,7 @@ _PUBLIC: dict[str, str] = {
     # data
     "Dataset": "graphcal.data.dataset",
     "load_dataset": "graphcal.data.dataset",
+    "import_sockets": "graphcal.data.sockets",
     # estimation
     "SolveOptions": "graphcal.estimation.options",
     "solve": "graphcal.estimation.solve",
@@ -52,6 +53,7 @@ _PUBLIC: dict[str, str] = {
     "simulate": "graphcal.simulation.shadow",
     # verification
     "load_verification": "graphcal.verification.data",
+    "load_models": "graphcal.verification.data",
     "verify": "graphcal.verification.verify",
     # dynamics
     "fit_clamping": "graphcal.dynamics.clamping",
@@ -87,6 +89,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.batch.options import BatchOptions
     from graphcal.batch.runner import run_batch
     from graphcal.data.dataset import Dataset, load_dataset
+    from graphcal.data.sockets import import_sockets
     from graphcal.dynamics.clamping import fit_clamping
     from graphcal.dynamics.friction import fit_friction
     from graphcal.errors import DatasetError, GraphcalError, ModelError, SolveError
@@ -102,5 +105,5 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.studies.crossval import crossval
     from graphcal.studies.identifiability import dataset_identifiability as identifiability
     from graphcal.studies.sensitivity import sensitivity
-    from graphcal.verification.data import load_verification
+    from graphcal.verification.data import load_models, load_verification
     from graphcal.verification.verify import verify

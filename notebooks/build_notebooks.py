@@ -20,14 +20,13 @@ And what does fixing one of them with a 1 cm / 10 mrad error do to the rest
 (Tables 3.2-3.8)? Both are computed from the poses of the bundled IRB 140
 dataset.""",
 """
-from graphcal.data.dataset import load_dataset
+from graphcal import load_dataset, sensitivity
 from graphcal.studies.identifiability import dataset_identifiability
-from graphcal.studies.sensitivity import sensitivity
 from graphcal.robot.model import THESIS_FIXED
 
 dataset = load_dataset("irb140_table52")
 ident = dataset_identifiability(dataset)
-print(ident.summary())
+print(ident.report())
 """,
 """## The thesis finds exactly eight non-identifiable quantities: alpha6, d1, d3, d5,
 theta1, theta5, theta6 and the rod length. `theta6` is marked `0` here: with
@@ -39,13 +38,13 @@ sorted(ident.non_identifiable)
 """## With the thesis's fixed set and a known rod the problem is full rank:""",
 """
 free = [n for n in dataset.robot.dh_names if n not in THESIS_FIXED] + ["fixture0_x", "fixture0_y", "fixture0_z"]
-print(dataset_identifiability(dataset, parameters=free).summary())
+print(dataset_identifiability(dataset, parameters=free).report())
 """,
 """## Tables 3.2-3.8: fix one parameter with an error, re-solve on noise-free poses,
 mark what moves by more than 50 um / 50 urad (f: fixed, e: error, -: not affected, a: affected).""",
 """
 for name in ("d1", "d3", "d5", "theta1", "theta5", "theta6", "rod_length"):
-    print(sensitivity(dataset, name).text())
+    print(sensitivity(dataset, name).report())
 """,
 ])
 
@@ -61,21 +60,21 @@ geometry comes back (Table 5.3).""",
 import tempfile
 from pathlib import Path
 import numpy as np
-from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
-from graphcal.data.dataset import load_dataset
+from graphcal import simulate, SimulationSpec, load_dataset
+from graphcal.simulation.shadow import THESIS_TABLE_5_2
 from graphcal.studies.dynamics_comparison import dynamics_comparison
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(n_poses=2000, seed=600, gravity=True, errors=THESIS_TABLE_5_2, torque_noise=0.002))
 dataset = load_dataset(sim.write(tmp / "gravity"))
 comparison = dynamics_comparison(dataset)
-print(comparison.text())
+print(comparison.report())
 """,
 """## The tool-position error of both models near the measured region, after the
 best-fit base frame (the ball-bar cannot see the base frame):""",
 """
 from graphcal.robot.gravity import motor_torques, deflection
-from graphcal.robot.kinematics import tool_positions
+from graphcal import tool_positions
 from graphcal.robot.geometry import position_rms
 
 q = sim.q_true + np.random.default_rng(0).normal(0, 0.05, sim.q_true.shape)
@@ -90,10 +89,9 @@ print(f"with the correction {e_with * 1e6:.1f} um, without {e_without * 1e6:.1f}
 and backlash from a simulated clamping experiment, and the friction model from a
 velocity sweep.""",
 """
-from graphcal.dynamics.clamping import fit_clamping
-from graphcal.dynamics.friction import fit_friction, friction_figure
+from graphcal import fit_clamping, fit_friction, load_robot
+from graphcal.dynamics.friction import friction_figure
 from graphcal.simulation.dynamics import DEFAULT_FRICTION, simulate_clamping, simulate_friction
-from graphcal.robot.model import load_robot
 
 rng = np.random.default_rng(1)
 robot = load_robot("irb140")
@@ -116,8 +114,7 @@ two assumed rod lengths (eqs. 3.2-3.4). Both on the same simulated IRB 6640 data
 """
 import tempfile
 from pathlib import Path
-from graphcal.simulation.shadow import simulate, SimulationSpec
-from graphcal.data.dataset import load_dataset
+from graphcal import simulate, SimulationSpec, load_dataset
 from graphcal.estimation.scale import compare_methods
 
 tmp = Path(tempfile.mkdtemp())
@@ -138,8 +135,7 @@ summary
 """,
 """## Nothing fixing the scale is refused with the three ways out:""",
 """
-from graphcal.estimation.solve import solve
-from graphcal.errors import GraphcalError
+from graphcal import solve, GraphcalError
 sim = simulate(SimulationSpec(n_poses=100, seed=2, rod_length_known=False))
 try:
     solve(load_dataset(sim.write(tmp / "noscale")))
@@ -158,9 +154,8 @@ verifies the result.""",
 """
 import tempfile
 from pathlib import Path
-from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
-from graphcal.data.dataset import load_dataset
-from graphcal.estimation.solve import solve
+from graphcal import simulate, SimulationSpec, load_dataset, solve
+from graphcal.simulation.shadow import THESIS_TABLE_5_2
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(robot="irb140", n_poses=500, noise=3e-5, seed=1, errors=THESIS_TABLE_5_2))
@@ -171,7 +166,7 @@ print(result.report())
 """,
 """## The parameter table is a pandas DataFrame (SI units); deviations in um and mrad:""",
 """
-table = result.table
+table = result.table()
 table.assign(deviation_um_or_mrad=table["deviation"] * table["unit"].map({"m": 1e6, "rad": 1e3}))[
     ["nominal", "estimate", "deviation_um_or_mrad", "stddev", "fixed"]].head(12)
 """,
@@ -187,8 +182,7 @@ print("rms of (error / std):", round(float(np.sqrt(np.mean(np.square(list(z.valu
 an unknown base frame that each model gets fitted.""",
 """
 from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
-from graphcal.verification.data import load_models, load_verification
-from graphcal.verification.verify import verify
+from graphcal import load_models, load_verification, verify
 
 result.write_json(tmp / "result.json")
 measured = simulate_verification(load_truth(path), VerificationSpec(path="random", n_poses=50))
@@ -209,12 +203,9 @@ is identified both ways, and is measured along the square.""",
 """
 import tempfile, dataclasses
 from pathlib import Path
-from graphcal.simulation.shadow import simulate, SimulationSpec, THESIS_TABLE_5_2
-from graphcal.data.dataset import load_dataset
-from graphcal.estimation.solve import solve
+from graphcal import simulate, SimulationSpec, load_dataset, solve, load_models, load_verification, verify
+from graphcal.simulation.shadow import THESIS_TABLE_5_2
 from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
-from graphcal.verification.data import load_models, load_verification
-from graphcal.verification.verify import verify
 
 tmp = Path(tempfile.mkdtemp())
 sim = simulate(SimulationSpec(robot="irb140", n_poses=3000, seed=7, gravity=True, torque_noise=0.002,
@@ -256,10 +247,7 @@ import tempfile
 from pathlib import Path
 
 import graphcal
-from graphcal.studies.crossval import crossval
-from graphcal.data.dataset import load_dataset
-from graphcal.data.sockets import import_sockets
-from graphcal.estimation.solve import solve
+from graphcal import crossval, load_dataset, import_sockets, solve
 
 # the recordings, vendored with their MIT licence: tests/data/mukca/panda_2
 RAW = Path(graphcal.__file__).resolve().parents[1] / "tests" / "data" / "mukca" / "panda_2"
@@ -281,7 +269,7 @@ The *floor* is each held-out placement fitted to itself: no model with these
 parameters does much better there.""",
 """
 cv = crossval(dataset, (1, 4))
-print(cv.text())
+print(cv.report())
 cv.figure()
 """,
 """## Per held-out placement, trained on four: the held-out score against the floor
@@ -290,7 +278,7 @@ inconsistent even fitted to itself (about 1 mm), so no calibration can make
 it agree; the others have floors of 140-360 um, which is what the set-up's seating
 and repeatability allow.""",
 """
-t = cv.table[cv.table.train_size == 4]
+t = cv.table()[cv.table().train_size == 4]
 per = (t.groupby("test")[["consistency", "floor"]].mean() * 1e6).round(0)
 per["in_sample_all"] = [round(cv.in_sample[g] * 1e6) for g in per.index]
 per.rename(columns={"consistency": "held_out_um", "floor": "floor_um", "in_sample_all": "all_placements_um"})

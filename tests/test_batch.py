@@ -219,7 +219,7 @@ def test_fleet_flags_outlier_robot(tmp_path: Path) -> None:
     assert z.stack().idxmax() == ("r4", "a2")
     assert z.drop(index="r4").max().max() < flag["z"] / 3
     assert report.stats.loc["a2", "max"] == report.deviation.loc["r4", "a2"]
-    assert "r4" in report.text() and report.figure().axes
+    assert "r4" in report.report() and report.figure().axes
     # a threshold no robot reaches flags none
     quiet = fleet_report([json.loads((tmp_path / "out" / f"r{i}.json").read_text()) for i in range(7)],
                          options=FleetOptions(z_threshold=1e6))

@@ -259,8 +259,8 @@ def test_real_panda_calibration_and_crossvalidation(tmp_path):
     assert result.converged
     assert result.residual_rms < 1e-3
     cv = crossval(ds, (1, 4), SolveOptions(noise="isotropic", isotropic_sigma=3e-4, robust="cauchy"))
-    s = cv.summary()
-    print("\n" + cv.text())
+    s = cv.by_train_size()
+    print("\n" + cv.report())
     nominal = s.loc[1, "nominal_consistency_median_um"]
     assert nominal > 3000  # several millimetres
     assert s.loc[1, "consistency_median_um"] < nominal / 5
@@ -281,7 +281,7 @@ def test_block_cv_parameter_selection_uses_the_training_poses_only(tmp_path):
     assert block_cv_score(one, kept) < block_cv_score(one, free)
     two = restrict(ds, groups["mid_left"] + groups["mid_right"])
     cv = crossval(two, (1,), options, select="block-cv")
-    fold = cv.table.set_index("train").loc["mid_left"]
+    fold = cv.table().set_index("train").loc["mid_left"]
     assert fold["selected_fix"] == ",".join(extra) and fold["status"] == "converged"
     with pytest.raises(SolveError, match="select"):
         crossval(two, (1,), options, select="aic")
@@ -344,8 +344,8 @@ def test_real_panda_graphcal_against_an_independent_least_squares_fit(tmp_path):
                                     m.tool, ds.q) - tool_positions(m, ds.q))) < 1e-12
     ref = _independent_crossval(ds, (1, 4))
     cv = crossval(ds, (1, 4))
-    t = cv.table
-    print("\n" + cv.text())
+    t = cv.table()
+    print("\n" + cv.report())
     for size in (1, 4):
         ours = t[t.train_size == size]
         theirs = np.array([ref[size, tr, te] for tr, te in zip(ours.train, ours.test)])
@@ -363,8 +363,8 @@ def test_real_panda_block_cv_selection_beats_least_squares_trained_on_one_placem
     than fitting all of them (graphcal default and the independent least squares), mean and median."""
     ds = load_dataset(import_sockets(REAL, tmp_path / "panda"))
     ref = _independent_crossval(ds, (1,))
-    t = crossval(ds, (1,), select="block-cv").table
-    plain = crossval(ds, (1,)).table
+    t = crossval(ds, (1,), select="block-cv").table()
+    plain = crossval(ds, (1,)).table()
     theirs = np.array([ref[1, tr, te] for tr, te in zip(t.train, t.test)])
     print(f"\ntrain on 1: block-cv {t.consistency.mean() * 1e6:.0f} / {t.consistency.median() * 1e6:.0f} um, "
           f"all parameters {plain.consistency.mean() * 1e6:.0f} / {plain.consistency.median() * 1e6:.0f} um, "

@@ -100,8 +100,8 @@ def test_stiffness_correction_predicts_four_times_better(tmp_path, seed):
           f"without {e_without * 1e6:.2f} um, ratio {e_without / e_with:.2f}")
     assert e_without >= 4 * e_with
     # the correction recovers d4, which the uncorrected fit bends to absorb gravity (Table 5.2 vs 5.3)
-    dev = comp.with_correction.table["deviation"]
-    std = comp.with_correction.table["stddev"]
+    dev = comp.with_correction.table()["deviation"]
+    std = comp.with_correction.table()["stddev"]
     assert abs(dev["d4"] - THESIS_TABLE_5_2["d4"]) < 4 * std["d4"]
 
 

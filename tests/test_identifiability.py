@@ -41,7 +41,7 @@ def test_thesis_fixed_set_with_known_rod_is_full_rank(bundled):
     free = [n for n in bundled.robot.dh_names if n not in THESIS_FIXED] + ["fixture0_x", "fixture0_y", "fixture0_z"]
     ident = dataset_identifiability(bundled, parameters=free)
     assert ident.full_rank and ident.n_params == 20 and ident.non_identifiable == ()
-    assert "full rank            = yes" in ident.summary()
+    assert "full rank            = yes" in ident.report()
 
 
 def test_sensitivity_d1_matches_table_3_2(bundled):

@@ -225,7 +225,7 @@ def test_simulated_program_solves_to_the_shadow_errors(programs, tmp_path):
     assert model.within_limits(sim.q_true).all()
     result = solve(load_dataset(sim.write(tmp_path / "ds")))
     assert result.converged, result.message
-    table = result.table
+    table = result.table()
     free = [n for n in model.dh_names if not table.loc[n, "fixed"]]
     assert len(free) == 17
     std = table.loc[free, "stddev"].to_numpy()
@@ -261,7 +261,7 @@ def test_table_4_2_qualitative_claims():
         assert ratio.drop(list(SCALE_CHAIN)).max() < ratio[list(SCALE_CHAIN)].max()
         assert table.rod_shift(noise, SCALE_CHAIN) > 3.0 * table.rod_shift(noise, others)
     # The printed table has the thesis's layout: 24 rows a1..a6, d1..d6, alpha1..6, theta1..6.
-    text = table.text()
+    text = table.report()
     rows = [line.split()[0] for line in text.splitlines()[4:]]
     assert rows == list(TABLE_4_2_ROWS)
     assert "Known rod" in text and "Unknown rod" in text and "um" in text and "urad" in text

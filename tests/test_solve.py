@@ -24,7 +24,7 @@ def test_thesis_table_4_1_noise_free_exact_recovery(tmp_path):
     """Table 4.1: a1 162, a2 324, a3 68, d4 631, d6 268 um come back to better than 1 um."""
     sim, result = _solve_sim(tmp_path, SimulationSpec(n_poses=500, noise=0.0, seed=41, errors=THESIS_TABLE_4_1))
     assert result.status == "converged"
-    dev = result.table["deviation"]
+    dev = result.table()["deviation"]
     for name, error in THESIS_TABLE_4_1.items():
         assert abs(dev[name] - error) < 1e-6, (name, dev[name], error)
     others = [n for n in result.layout.free if n not in THESIS_TABLE_4_1]

@@ -92,7 +92,7 @@ def test_acceptance_random_poses(calibrated, tmp_path):
     csv_path, truth_path = sim.write(tmp_path / "random.csv")
     assert truth_path.is_file()
     out = verify(load_models(json_path), load_verification(csv_path))
-    nominal, cal = out.result("nominal").summary(), out.result("calibrated").summary()
+    nominal, cal = out.result("nominal").as_dict(), out.result("calibrated").as_dict()
 
     ident = position_rms(tool_positions(result.identified, sim.q_true), tool_positions(truth.true, sim.q_true))
     ident_cov = _identification_rms(result, sim.q_true)
@@ -149,7 +149,7 @@ def test_square_path_cli_and_plot(calibrated, tmp_path, capsys):
     assert "ISO 9283 position accuracy AP_p" in text and "|dpz| mean [mm]" in text
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     out = verify(load_models(json_path), data)
-    assert out.result("calibrated").summary()["dp_mean"] < out.result("nominal").summary()["dp_mean"]
+    assert out.result("calibrated").as_dict()["dp_mean"] < out.result("nominal").as_dict()["dp_mean"]
     assert len(out.figure().axes) == 4
 
 
@@ -200,8 +200,8 @@ def test_gravity_compliance(tmp_path):
     data = load_verification_from(vsim)
     assert data.torques is not None
     models = load_models(tmp_path / "r.json")
-    with_c = verify(models, data).result("calibrated").summary()["dp_mean"]
-    without = verify(models, data, compliance=False).result("calibrated").summary()["dp_mean"]
+    with_c = verify(models, data).result("calibrated").as_dict()["dp_mean"]
+    without = verify(models, data, compliance=False).result("calibrated").as_dict()["dp_mean"]
     assert with_c < 0.7 * without
 
 
@@ -213,11 +213,11 @@ def test_tool_offset_fit(calibrated):
     data = load_verification_from(simulate_verification(truth, VerificationSpec(path="random", seed=4,
                                                                                 marker_offset=offset)))
     models = load_models(json_path)
-    plain = verify(models, data).result("calibrated").summary()["dp_mean"]
+    plain = verify(models, data).result("calibrated").as_dict()["dp_mean"]
     fitted = verify(models, data, fit_tool_offset=True)
     cal = fitted.result("calibrated")
     assert np.linalg.norm(cal.fit.tool_offset - offset) < 1e-4
-    assert cal.summary()["dp_mean"] < 0.2 * plain
+    assert cal.as_dict()["dp_mean"] < 0.2 * plain
     assert not fitted.notes
     square = load_verification_from(simulate_verification(truth, VerificationSpec(n_poses=16, seed=4)))
     notes = verify(models, square, fit_tool_offset=True).notes

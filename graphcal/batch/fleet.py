@@ -64,6 +64,7 @@ from graphcal.batch.options import FleetOptions
 from graphcal.batch.summary import read_summary
 from graphcal.data.results import read_result_json
 from graphcal.figures import Figure, figure_png, new_figure
+from graphcal.protocol import Reportable
 from graphcal.robot.model import is_angle
 
 #: 1 / Phi^-1(3/4): MAD to std for normal data.
@@ -74,7 +75,7 @@ UM, MRAD, PPM = 1e6, 1e3, 1e6
 
 
 @dataclass(frozen=True, eq=False)
-class FleetReport:
+class FleetReport(Reportable):
     """The fleet analysis. SI units in every table (m, rad); the text shows um, mrad, ppm.
 
     Attributes
@@ -137,7 +138,11 @@ class FleetReport:
         return tuple(r for r in self.robots if r in names)
 
     # ----------------------------------------------------------------- text
-    def text(self) -> str:
+    def table(self) -> pd.DataFrame:
+        """Per parameter statistics across the fleet, SI: :attr:`stats`."""
+        return self.stats
+
+    def report(self) -> str:
         """The fleet tables as plain text."""
         lines = [f"[[Fleet]] {self.robot}: {len(self.robots)} robot(s) ({', '.join(self.robots)})"]
         for name, status, message in self.excluded:
@@ -240,7 +245,7 @@ class FleetReport:
         """One self-contained HTML page: the tables and the figure (embedded PNG)."""
         esc = html.escape
         image = base64.b64encode(self.png()).decode("ascii")
-        text = esc(self.text())
+        text = esc(self.report())
         return (
             "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             f"<title>Fleet report: {esc(self.robot)}</title>\n"

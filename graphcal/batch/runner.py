@@ -62,10 +62,11 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from graphcal.batch.options import BatchOptions
-from graphcal.batch.summary import summary_table, write_summary
+from graphcal.batch.summary import format_summary, summary_table, write_summary
 from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
 from graphcal.errors import GraphcalError
 from graphcal.io import atomic_write
+from graphcal.protocol import Reportable
 
 #: Environment every worker process gets: one BLAS/OpenMP thread each, so
 #: N workers on N cores do not compete with each other's BLAS threads
@@ -84,7 +85,7 @@ FORKSERVER_PRELOAD = ["graphcal.batch.runner", "graphcal.batch.worker", "graphca
 
 
 @dataclass(frozen=True, eq=False)
-class BatchResult:
+class BatchResult(Reportable):
     """A finished batch: the outcomes in input order and the summary table."""
 
     entries: tuple[DatasetEntry, ...]
@@ -98,6 +99,16 @@ class BatchResult:
     @property
     def n_failed(self) -> int:
         return sum(not o.ok for o in self.outcomes)
+
+    def table(self) -> pd.DataFrame:
+        """The summary: one row per dataset (``summary.csv``)."""
+        return self.summary
+
+    def report(self) -> str:
+        """The summary table and one line of totals, as ``graphcal batch`` prints them."""
+        n = len(self.outcomes)
+        return (format_summary(self.summary) + f"{n - self.n_failed} of {n} dataset(s) converged in "
+                f"{self.seconds:.1f} s ({self.runner}); results and summary.csv/summary.parquet in {self.out_dir}\n")
 
     @property
     def exit_code(self) -> int:

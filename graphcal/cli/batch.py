@@ -15,7 +15,6 @@ from graphcal.io import atomic_write, check_outputs
 def cmd_batch(args: argparse.Namespace) -> int:
     """``graphcal batch``: 0 when every dataset converged, 1 when any failed (everything is still written)."""
     from graphcal.batch.runner import run_batch
-    from graphcal.batch.summary import format_summary
 
     options = BatchOptions(
         solve=solve_options(args), exclude_outliers=bool(getattr(args, "exclude_outliers", False)),
@@ -24,10 +23,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     batch = run_batch(args.datasets, args.out, options)
     for path in batch.skipped:
         print(f"graphcal batch: skipped {path}: a glob match that is not a directory", file=sys.stderr)
-    print(format_summary(batch.summary), end="")
-    n = len(batch.outcomes)
-    print(f"{n - batch.n_failed} of {n} dataset(s) converged in {batch.seconds:.1f} s ({batch.runner}); "
-          f"results and summary.csv/summary.parquet in {batch.out_dir}")
+    print(batch.report(), end="")
     if os.environ.get("GRAPHCAL_DEBUG"):
         for o in batch.outcomes:
             if o.traceback:
@@ -41,7 +37,7 @@ def cmd_fleet(args: argparse.Namespace) -> int:
 
     check_outputs({"--html": args.html, "--plot": args.plot})
     report = load_fleet(args.summary_dir, robot=args.robot, options=FleetOptions(z_threshold=args.threshold))
-    print(report.text(), end="")
+    print(report.report(), end="")
     if args.plot is not None:
         atomic_write(args.plot, report.png())
     if args.html is not None:

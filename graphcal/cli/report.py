@@ -44,7 +44,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     ident = report_identifiability(result, dataset)
     outputs = render_outputs(result, dataset, ident, args.html, args.markdown)
     print(result.report(), end="")
-    print(ident.summary(), end="")
+    print(ident.report(), end="")
     for path, content in outputs.items():
         atomic_write(path, content)
     return 0 if result.converged else 1

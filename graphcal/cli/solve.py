@@ -39,7 +39,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.compare_dynamics:
         from graphcal.studies.dynamics_comparison import dynamics_comparison
 
-        print(dynamics_comparison(dataset, options).text(), end="")
+        print(dynamics_comparison(dataset, options).report(), end="")
     if args.json is not None:
         result.write_json(args.json)
     if args.report is not None:
@@ -67,7 +67,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
         dataset, parameters=params, at=args.at, tolerance=args.tolerance,
         threshold_length=args.threshold_length, threshold_angle=args.threshold_angle,
     )
-    print(ident.summary(), end="")
+    print(ident.report(), end="")
     if args.json is not None:
         atomic_write(args.json, json.dumps(ident.to_json(), indent=2, allow_nan=False) + "\n")
     return 0
@@ -86,7 +86,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     for name in params:
         s = sensitivity(dataset, name, error=args.error,
                         threshold_length=args.threshold_length, threshold_angle=args.threshold_angle)
-        print(s.text())
+        print(s.report())
         out.append(s.to_json())
     if args.json is not None:
         atomic_write(args.json, json.dumps(out, indent=2) + "\n")
@@ -102,16 +102,14 @@ def cmd_crossval(args: argparse.Namespace) -> int:
     dataset = load_dataset(args.dataset)
     cv = crossval(dataset, tuple(args.train_size), solve_options(args),
                   select=None if args.select == "none" else args.select, blocks=args.select_blocks)
-    print(cv.text(), end="")
-    print(cv.table.assign(consistency_um=cv.table["consistency"] * 1e6,
-                          distortion_um=cv.table["distortion"] * 1e6)
+    print(cv.report(), end="")
+    folds = cv.table()
+    print(folds.assign(consistency_um=folds["consistency"] * 1e6, distortion_um=folds["distortion"] * 1e6)
           [["train", "test", "consistency_um", "distortion_um", "status"]].to_string(index=False,
                                                                                     float_format="%.1f"))
     png = figure_png(cv.figure()) if args.plot is not None else None  # render before writing anything
     if args.json is not None:
-        table = cv.table.astype(object).where(cv.table.notna(), None)  # NaN is not JSON
-        atomic_write(args.json, json.dumps({"table": table.to_dict(orient="records"), "in_sample": cv.in_sample},
-                                           indent=2, allow_nan=False) + "\n")
+        cv.write_json(args.json)
     if png is not None:
         atomic_write(args.plot, png)
     return 0

@@ -81,7 +81,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
 def _parameter_lines(result: "CalibrationResult") -> list[tuple[str, str, str, str]]:
     """(name, estimate, deviation +/- std, init) for every row of the table."""
     out = []
-    for name, row in result.table.iterrows():
+    for name, row in result.table().iterrows():
         angle = is_angle(str(name))
         unit = row["unit"]
         est = f"{row['estimate']:.9g} {unit}"
@@ -117,7 +117,7 @@ def deviation_table(result: "CalibrationResult") -> list[list[str]]:
     Lengths in um, angles in mrad, ``f`` for fixed parameters; x, y, z are
     the fixture's move from its guess (fixture 0 when there are several).
     """
-    table = result.table
+    table = result.table()
     header = ["Link", "a_i [um]", "alpha_i [mrad]", "d_i [um]", "theta_i [mrad]", "lr [um]", "x [um]", "y [um]", "z [um]"]
     rows = [header]
     fid = result.layout.fixture_ids[0]

@@ -14,9 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 from scipy.linalg import qr
 
 from graphcal.estimation.rank import GROUP_THRESHOLD, RankAnalysis, analyse_rank
+from graphcal.protocol import Reportable
 from graphcal.robot.model import is_angle
 #: A null-space component below this (unit null vectors, scaled columns) does not tie a parameter.
 
@@ -85,7 +87,7 @@ def observability(singular_values: np.ndarray, n_rows: int) -> Observability:
 
 
 @dataclass(frozen=True)
-class Identifiability:
+class Identifiability(Reportable):
     """What a dataset can identify, at one point (nominal or a solution).
 
     All decisions are made on the whitened Jacobian with unit-norm columns
@@ -151,7 +153,19 @@ class Identifiability:
             rows.append(cells)
         return rows
 
-    def summary(self) -> str:
+    def table(self) -> pd.DataFrame:
+        """One row per analysed parameter: identifiable, conditional and marginal std (m or rad), reason."""
+        return pd.DataFrame(
+            {
+                "identifiable": [n not in self.non_identifiable for n in self.names],
+                "conditional_std": [self.conditional_std.get(n, np.nan) for n in self.names],
+                "marginal_std": [self.marginal_std.get(n, np.nan) for n in self.names],
+                "reason": [self.reasons.get(n, "") for n in self.names],
+            },
+            index=pd.Index(self.names, name="name"),
+        )
+
+    def report(self) -> str:
         """A text report: ranks, non-identifiable parameters with reasons, groups, indices."""
         lines = [
             f"[[Identifiability]] at the {self.at}, {self.n_params} parameters, {self.n_rows} rows",

@@ -79,7 +79,7 @@ def check_same_estimates(result: CalibrationResult, data: Mapping[str, Any], pat
     if recorded and result.dataset_fingerprint and recorded != result.dataset_fingerprint:
         raise GraphcalError(f"{path}: the dataset changed since this result was written: the files of "
                             f"{result.dataset_path} no longer match its sha256; re-run graphcal solve --json")
-    table = result.table
+    table = result.table()
     for name, old in _recorded_estimates(data, path).items():
         if name not in table.index:
             raise GraphcalError(f"{path}: the dataset changed since this result was written: "

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -15,7 +13,8 @@ from graphcal.estimation.fit_report import calibration_html_table, calibration_r
 from graphcal.estimation.graph import Layout, fixture_names
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_to_json
 from graphcal.estimation.rank import RankAnalysis
-from graphcal.io import atomic_write, json_number
+from graphcal.io import json_number
+from graphcal.protocol import Reportable
 from graphcal.robot.model import RobotModel, is_angle
 
 #: A free parameter whose std exceeds this is reported non-identifiable (m, rad).
@@ -23,7 +22,7 @@ NON_IDENTIFIABLE_STD = {"length": 1e-3, "angle": 1e-3}
 
 
 @dataclass(frozen=True, eq=False)
-class CalibrationResult:
+class CalibrationResult(Reportable):
     """Everything an identification produced. SI units (m, rad).
 
     ``names`` (``layout.estimated_names``) orders ``estimates``, ``initial``
@@ -145,7 +144,6 @@ class CalibrationResult:
         return float(self.stddev[self.names.index("rod_length")]) if self.layout.rod_free else 0.0
 
     # --------------------------------------------------------------- table
-    @property
     def table(self) -> pd.DataFrame:
         """One row per robot parameter, fixture coordinate and the rod length.
 
@@ -203,7 +201,7 @@ class CalibrationResult:
     # ---------------------------------------------------------------- JSON
     def to_json(self) -> dict[str, Any]:
         """The result in the contract of ``shared/dataset-format.md`` (plus added fields)."""
-        table = self.table
+        table = self.table()
         params = {}
         for name in self.nominal.parameter_names:
             row = table.loc[name]
@@ -281,10 +279,6 @@ class CalibrationResult:
             }
         )
         return out
-
-    def write_json(self, path: Path | str) -> Path:
-        """Write :meth:`to_json` atomically."""
-        return atomic_write(path, json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n")
 
     # -------------------------------------------------------------- report
     def report(self, fmt: str = "text", min_correl: float = 0.5) -> str:

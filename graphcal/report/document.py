@@ -141,7 +141,7 @@ def _unit_cells(value: float, angle: bool) -> str:
 
 def _parameters(result: CalibrationResult) -> Section:
     rows = []
-    for name, row in result.table.iterrows():
+    for name, row in result.table().iterrows():
         name = str(name)
         angle = name in result.nominal.parameter_names and is_angle(name)
         fixed = bool(row["fixed"])

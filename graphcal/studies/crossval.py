@@ -44,6 +44,7 @@ from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
 from graphcal.figures import Figure, new_figure
+from graphcal.protocol import Reportable
 from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import RobotModel
 
@@ -184,10 +185,10 @@ def select_fixed(dataset: Dataset, options: SolveOptions | None = None, blocks: 
 
 
 @dataclass(frozen=True)
-class CrossValidation:
+class CrossValidation(Reportable):
     """Per fold and held-out group: consistency and distortion of nominal and calibrated models (m).
 
-    ``table`` has one row per (fold, held-out group); its ``floor`` column is
+    ``folds`` (also :meth:`table`) has one row per (fold, held-out group); its ``floor`` column is
     the held-out group's consistency when the same parameters are fitted to
     that group alone (its own poses, in-sample): no model of this parameter
     set does much better on that group (the fit minimises the weighted,
@@ -196,28 +197,37 @@ class CrossValidation:
     to all groups together.
     """
 
-    table: pd.DataFrame
+    folds: pd.DataFrame
     in_sample: dict[str, float] = field(default_factory=dict)
 
-    def summary(self) -> pd.DataFrame:
+    def by_train_size(self) -> pd.DataFrame:
         """Mean and median over folds and held-out groups, per training size, in um."""
-        t = self.table
+        t = self.folds
         cols = ["nominal_consistency", "consistency", "floor", "nominal_distortion", "distortion"]
         agg = t.groupby("train_size")[cols].agg(["mean", "median"]) * 1e6
         agg.columns = [f"{c}_{s}_um" for c, s in agg.columns]
         return agg
 
-    def text(self) -> str:
+    def table(self) -> pd.DataFrame:
+        """One row per (fold, held-out group), m: :attr:`folds`."""
+        return self.folds
+
+    def to_json(self) -> dict:
+        """Every fold's numbers (NaN as null) and the in-sample scores, m."""
+        folds = self.folds.astype(object).where(self.folds.notna(), None)  # NaN is not JSON
+        return {"table": folds.to_dict(orient="records"), "in_sample": self.in_sample}
+
+    def report(self) -> str:
         lines = ["[[Cross-validation]] by fixture group: train on some placements, judge on the others (um)",
                  "    consistency = rms distance of the predicted ball centres from their socket mean; "
                  "distortion = | distance between the socket means - measured distance |",
                  "    floor = the held-out placement fitted to itself (in-sample): about the best any model "
                  "with these parameters can do there"]
-        s = self.summary()
+        s = self.by_train_size()
         lines.append(f"    {'train on':>8} {'folds':>6} {'nominal cons.':>14} {'calibrated cons. mean/median':>30} "
                      f"{'floor mean/median':>20} {'nominal dist.':>14} {'calibrated dist. mean/median':>30}")
         for k, row in s.iterrows():
-            n = int((self.table["train_size"] == k).sum())
+            n = int((self.folds["train_size"] == k).sum())
             lines.append(
                 f"    {int(k):>8} {n:>6} {row['nominal_consistency_mean_um']:>14.1f} "
                 f"{row['consistency_mean_um']:>16.1f} / {row['consistency_median_um']:<11.1f} "
@@ -236,13 +246,13 @@ class CrossValidation:
         """Held-out consistency per training size (box plot, um), calibrated against nominal and the floor."""
         fig = new_figure(7, 4, layout=None)
         ax = fig.add_subplot(1, 1, 1)
-        sizes = sorted(self.table["train_size"].unique())
-        data = [self.table.loc[self.table["train_size"] == k, "consistency"] * 1e6 for k in sizes]
+        sizes = sorted(self.folds["train_size"].unique())
+        data = [self.folds.loc[self.folds["train_size"] == k, "consistency"] * 1e6 for k in sizes]
         ax.boxplot(data)
         ax.set_xticks(range(1, len(sizes) + 1), [f"train on {int(k)}" for k in sizes])
-        nominal = self.table["nominal_consistency"].median() * 1e6
+        nominal = self.folds["nominal_consistency"].median() * 1e6
         ax.axhline(nominal, color="grey", ls="--", label=f"nominal model (median {nominal:.0f} um)")
-        floor = self.table["floor"].median() * 1e6
+        floor = self.folds["floor"].median() * 1e6
         ax.axhline(floor, color="tab:green", ls=":", label=f"floor: each placement fitted to itself (median {floor:.0f} um)")
         ax.set_ylabel("held-out consistency [um]")
         ax.set_yscale("log")

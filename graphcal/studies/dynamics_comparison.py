@@ -12,11 +12,12 @@ from graphcal.estimation.fit_report import deviation_table
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
+from graphcal.protocol import Reportable
 from graphcal.robot.model import is_angle
 
 
 @dataclass(frozen=True)
-class DynamicsComparison:
+class DynamicsComparison(Reportable):
     """The same data identified without and with the stiffness correction (thesis Tables 5.2 vs 5.3)."""
 
     without: CalibrationResult
@@ -25,7 +26,7 @@ class DynamicsComparison:
     def table(self):
         """DataFrame per free parameter: deviations and stds without/with (SI), and the change."""
 
-        a, b = self.without.table, self.with_correction.table
+        a, b = self.without.table(), self.with_correction.table()
         names = [n for n in a.index if not a.loc[n, "fixed"] and n in b.index and not n.startswith("spring")]
         return pd.DataFrame({
             "without": a.loc[names, "deviation"], "without_std": a.loc[names, "stddev"],
@@ -33,7 +34,7 @@ class DynamicsComparison:
             "change": b.loc[names, "deviation"] - a.loc[names, "deviation"],
         })
 
-    def text(self) -> str:
+    def report(self) -> str:
         lines = ["[[Dynamics comparison]] identification without (thesis Table 5.2) and with (Table 5.3) "
                  "the joint-stiffness correction of eq. 5.1, same poses; lengths in um, angles in mrad"]
         for label, r in (("without", self.without), ("with", self.with_correction)):

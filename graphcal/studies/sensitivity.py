@@ -6,18 +6,20 @@ from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
+import pandas as pd
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
+from graphcal.protocol import Reportable
 from graphcal.robot.model import THESIS_FIXED, is_angle
 from graphcal.studies.identifiability import exact_dataset
 
 
 @dataclass(frozen=True)
-class Sensitivity:
+class Sensitivity(Reportable):
     """What fixing one parameter with an error does to the others (thesis Tables 3.2-3.8).
 
     ``moved`` maps every estimated quantity to its change (m or rad) from the
@@ -35,7 +37,8 @@ class Sensitivity:
     residual_rms: float
     n_joints: int
 
-    def table(self, fixture_id: int = 0) -> list[list[str]]:
+    def table_rows(self, fixture_id: int = 0) -> list[list[str]]:
+        """The thesis table's rows (marks as text), header first."""
         rows = [["Link", "a_i", "alpha_i", "d_i", "theta_i", "lr", "x", "y", "z"]]
         for i in range(self.n_joints):
             cells = [str(i + 1)] + [self.marks.get(f"{k}{i + 1}", "f") for k in ("a", "alpha", "d", "theta")]
@@ -47,8 +50,14 @@ class Sensitivity:
             rows.append(cells)
         return rows
 
-    def text(self) -> str:
-        rows = self.table()
+    def table(self) -> pd.DataFrame:
+        """One row per parameter: its thesis mark and its change from the truth (m or rad; NaN when held fixed)."""
+        names = list(self.marks)
+        return pd.DataFrame({"mark": [self.marks[n] for n in names], "moved": [self.moved.get(n, np.nan) for n in names]},
+                            index=pd.Index(names, name="name"))
+
+    def report(self) -> str:
+        rows = self.table_rows()
         widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
         head = (f"[[Sensitivity]] {self.parameter} fixed with an error of {self.error:g} "
                 f"{'rad' if self.parameter != 'rod_length' and is_angle(self.parameter) else 'm'}; "
@@ -99,7 +108,7 @@ def sensitivity(
         raise SolveError(f"{dataset.path}: sensitivity of {parameter}: {result.message}")
     moved: dict[str, float] = {}
     marks: dict[str, str] = {}
-    table = result.table
+    table = result.table()
     for name in truth.parameter_names:
         if name.startswith("tool_"):
             continue

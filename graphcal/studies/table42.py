@@ -45,6 +45,7 @@ from graphcal.estimation.solve import solve
 from graphcal.program.options import ProgramOptions
 from graphcal.program.program import Program, make_program
 from graphcal.program.spirals import spacing_for_poses
+from graphcal.protocol import Reportable
 from graphcal.simulation.program_run import simulate_program
 from graphcal.simulation.shadow import THESIS_TABLE_4_1
 
@@ -86,7 +87,7 @@ class Table42Options:
 
 
 @dataclass(frozen=True, eq=False)
-class Table42:
+class Table42(Reportable):
     """The study's result.
 
     Attributes
@@ -112,7 +113,11 @@ class Table42:
     statuses: tuple[str, ...]
     unreachable: tuple[int, ...] = ()
 
-    def text(self) -> str:
+    def table(self) -> pd.DataFrame:
+        """Per parameter and case, SI: :attr:`summary`."""
+        return self.summary
+
+    def report(self) -> str:
         """The table in the thesis's layout: um for lengths, urad for angles, mean +/- spread over seeds."""
         width = 21
         head = f"{'':8} {'':>9} | {'Known rod':^{2 * width + 1}} | {'Unknown rod':^{2 * width + 1}}"
@@ -203,7 +208,7 @@ def table_4_2(options: Table42Options = Table42Options(), workdir: Path | str | 
                 for known in (True, False):
                     result = solve(dataset, SolveOptions(rod="fixed" if known else "free"))
                     statuses.append(result.status)
-                    table = result.table
+                    table = result.table()
                     for name in TABLE_4_2_ROWS:
                         records.append({
                             "seed": seed, "noise": label, "rod": "known" if known else "unknown",

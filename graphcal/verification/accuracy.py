@@ -143,7 +143,7 @@ class ModelErrors:
         """|dg| per pose, (N,) rad, or None."""
         return None if self.orientation_error is None else np.linalg.norm(self.orientation_error, axis=1)
 
-    def summary(self) -> dict[str, float]:
+    def as_dict(self) -> dict[str, float]:
         """The table entries, SI: ``dpx..dpz`` (mean |.|), ``dp_mean/rms/max``, ``dgx..``, ``dg_..``, AP."""
         dp = self.position_error
         n = self.position_norm
@@ -163,7 +163,7 @@ class ModelErrors:
     def to_json(self) -> dict[str, Any]:
         return {
             "robot": self.model.name,
-            **self.summary(),
+            **self.as_dict(),
             "frames": self.fit.to_json(),
             "accuracy": None if self.accuracy is None else self.accuracy.to_json(),
         }

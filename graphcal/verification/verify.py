@@ -88,14 +88,14 @@ class Verification(Reportable):
         """Reduction of the mean 3-D position error, calibrated against nominal, percent."""
         if len(self.results) < 2:
             return None
-        return improvement(self.results[0].summary()["dp_mean"], self.results[-1].summary()["dp_mean"])
+        return improvement(self.results[0].as_dict()["dp_mean"], self.results[-1].as_dict()["dp_mean"])
 
     @property
     def improvement_orientation(self) -> float | None:
         """Reduction of the mean orientation error |dg|, percent (None without orientations)."""
         if len(self.results) < 2 or self.data.rotvec is None:
             return None
-        return improvement(self.results[0].summary()["dg_mean"], self.results[-1].summary()["dg_mean"])
+        return improvement(self.results[0].as_dict()["dg_mean"], self.results[-1].as_dict()["dg_mean"])
 
     def table(self) -> pd.DataFrame:
         """The numbers of thesis Tables 5.5-5.7 in SI units: one row per model, indexed by its label.
@@ -107,7 +107,7 @@ class Verification(Reportable):
         ``ap_mean`` (ISO 9283 AP_p), m. :meth:`report` shows them in mm and mrad
         with the improvement.
         """
-        summaries = [r.summary() for r in self.results]
+        summaries = [r.as_dict() for r in self.results]
         columns = [key for key, *_ in _TABLE_ROWS if key in summaries[0]]
         return pd.DataFrame([[s[key] for key in columns] for s in summaries], columns=columns,
                             index=pd.Index([r.label for r in self.results], name="model"))
@@ -115,7 +115,7 @@ class Verification(Reportable):
     def _report_table(self) -> pd.DataFrame:
         """Thesis Tables 5.5-5.7 as printed: one row per quantity (mm, mrad), one column per model,
         and ``improvement [%]`` when two models are compared."""
-        summaries = [r.summary() for r in self.results]
+        summaries = [r.as_dict() for r in self.results]
         records = []
         index = []
         for key, label, scale, unit in _TABLE_ROWS:

@@ -1,0 +1,75 @@
+"""Every result object speaks one protocol: report() -> str, table() -> DataFrame, _repr_html_(), JSON where it has a file form."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import json
+import pkgutil
+
+import pandas as pd
+import pytest
+
+import graphcal
+from graphcal.protocol import Reportable
+from graphcal.simulation.shadow import SimulationSpec, simulate
+from graphcal.studies.dynamics_comparison import dynamics_comparison
+from graphcal.studies.sensitivity import sensitivity
+
+#: Classes with a report() that are results (everything in graphcal that has one).
+RESULT_CLASSES = {"CalibrationResult", "Identifiability", "Sensitivity", "DynamicsComparison", "CrossValidation",
+                  "Table42", "Verification", "Program", "ClampingResult", "FrictionResult", "FleetReport",
+                  "BatchResult"}
+
+
+def _classes_with_report():
+    found = {}
+    for info in pkgutil.walk_packages(graphcal.__path__, "graphcal."):
+        if info.name.startswith(("graphcal.cli", "graphcal.bundled")) or info.name.endswith("__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if (inspect.isclass(obj) and obj.__module__ == module.__name__ and obj is not Reportable
+                    and callable(vars(obj).get("report"))):
+                found[name] = obj
+    return found
+
+
+def test_every_class_with_a_report_is_a_reportable_result():
+    found = _classes_with_report()
+    assert set(found) == RESULT_CLASSES
+    for name, cls in found.items():
+        assert issubclass(cls, Reportable), name
+        assert callable(getattr(cls, "table")) and not isinstance(inspect.getattr_static(cls, "table"), property), name
+
+
+@pytest.fixture(scope="module")
+def gravity_dataset(tmp_path_factory):
+    sim = simulate(SimulationSpec(robot="irb140", n_poses=120, seed=5, gravity=True, torque_noise=0.0))
+    return graphcal.load_dataset(sim.write(tmp_path_factory.mktemp("protocol") / "ds"))
+
+
+def _check(result, tmp_path, has_json: bool) -> None:
+    text = result.report()
+    assert isinstance(text, str) and text.strip()
+    table = result.table()
+    assert isinstance(table, pd.DataFrame) and len(table) > 0
+    page = result._repr_html_()
+    assert "<table" in page
+    if has_json:
+        path = result.write_json(tmp_path / f"{type(result).__name__}.json")
+        assert json.loads(path.read_text()) == json.loads(json.dumps(result.to_json()))
+
+
+def test_calibration_identifiability_sensitivity_comparison(gravity_dataset, tmp_path):
+    result = graphcal.solve(gravity_dataset)
+    _check(result, tmp_path, has_json=True)
+    assert set(result.table().columns) >= {"nominal", "estimate", "stddev", "fixed"}
+    ident = graphcal.identifiability(gravity_dataset)
+    _check(ident, tmp_path, has_json=True)
+    assert ident.table()["identifiable"].sum() == len(ident.identifiable)
+    sens = sensitivity(gravity_dataset, "d1", error=0.01)
+    _check(sens, tmp_path, has_json=True)
+    assert sens.table().loc["d1", "mark"] == "e"
+    comparison = dynamics_comparison(gravity_dataset)
+    _check(comparison, tmp_path, has_json=False)
