@@ -211,3 +211,26 @@ def test_max_iterations_is_a_budget_over_all_lm_runs():
     result = solve(load_dataset("irb140_table52"), SolveOptions(max_iterations=2))
     assert result.status == "max-iterations" and result.iterations <= 2
     assert "limit of 2 LM iterations" in result.message
+
+
+def test_whitened_jacobian_is_computed_once_per_point_and_lm_errors_are_gtsams():
+    """The solve reuses LM's own graph errors and one whitened Jacobian per point; both equal a fresh computation."""
+    from graphcal.estimation.graph import build_problem, values_from_vector
+
+    dataset = load_dataset("irb140_table52")
+    result = solve(dataset)
+    problem = build_problem(dataset, result.options)
+    values = values_from_vector(problem, result.estimates)
+    jac, res = problem.whitened_jacobian(values)
+    again = problem.whitened_jacobian(values)
+    assert again[0] is jac and again[1] is res
+    assert not jac.flags.writeable and not res.flags.writeable
+    fresh_jac, fresh_res = problem._whitened_jacobian(values)
+    np.testing.assert_array_equal(jac, fresh_jac)
+    np.testing.assert_array_equal(res, fresh_res)
+    robust_jac, _ = problem.whitened_jacobian(values, robust=True)
+    assert robust_jac is not jac
+    start_jac, _ = problem.whitened_jacobian(problem.initial)
+    assert not np.array_equal(start_jac, jac)
+    assert result.final_error == float(problem.graph.error(values))
+    assert result.initial_error == float(problem.graph.error(problem.initial))

@@ -204,6 +204,8 @@ class Problem:
     socket_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     socket_whiten: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
     rod_value: float = 0.0
+    #: (robust, estimates) -> (jacobian, residual) of the last few :meth:`whitened_jacobian` calls.
+    _whitened: dict = field(default_factory=dict, repr=False)
 
     @property
     def n_poses(self) -> int:
@@ -250,6 +252,23 @@ class Problem:
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened Jacobian and residual at ``values`` (see :meth:`_whitened_jacobian`), computed once per point.
+
+        The solve asks for the same point several times (rank check, step
+        check, covariance scale, result); the arrays are read-only.
+        """
+        key = (robust, self.vector_at(values).tobytes())
+        cached = self._whitened.get(key)
+        if cached is None:
+            jac, res = self._whitened_jacobian(values, robust)
+            jac.flags.writeable = False
+            res.flags.writeable = False
+            if len(self._whitened) >= 4:
+                self._whitened.pop(next(iter(self._whitened)))
+            cached = self._whitened[key] = (jac, res)
+        return cached
+
+    def _whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Whitened Jacobian and residual; rows: sphere poses, socket poses (3 each), then the
         other factors; columns: estimated names.
 

@@ -52,16 +52,22 @@ def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
     return float(np.max(np.abs(step) / std)) if step.size else 0.0
 
 
-def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int) -> tuple[gtsam.Values, int]:
-    """gtsam.LevenbergMarquardtOptimizer from ``start``; returns the values and the iterations."""
+def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int) -> tuple[gtsam.Values, int, float, float]:
+    """gtsam.LevenbergMarquardtOptimizer from ``start``.
+
+    Returns the values, the iterations, and GTSAM's graph error at the start
+    and at the returned values (LM computes both; asking the graph again
+    would be one more pass over every factor).
+    """
     options = problem.options
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max(1, max_iterations))
     params.setRelativeErrorTol(options.relative_tolerance)
     params.setAbsoluteErrorTol(0.0)
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
+    start_error = float(optimizer.error())
     values = optimizer.optimize()
-    return values, int(optimizer.iterations())
+    return values, int(optimizer.iterations()), start_error, float(optimizer.error())
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
@@ -91,11 +97,14 @@ def _result(
     scale: float,
     final_step: float,
     rank: RankAnalysis | None,
+    final_error: float | None = None,
 ) -> CalibrationResult:
+    """The result at ``values``; ``final_error`` is GTSAM's graph error there (computed when None)."""
     ds = problem.dataset
     jac, res = problem.whitened_jacobian(values)
     residuals, z = problem.pose_residuals(values)
-    final_error = float(problem.graph.error(values))  # GTSAM's (robust) cost
+    if final_error is None:
+        final_error = float(problem.graph.error(values))  # GTSAM's (robust) cost
     n_rows = problem.n_pose_rows + len(problem.extra_rows)
     return CalibrationResult(
         dataset_name=ds.name,
@@ -213,17 +222,17 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
         raise SolveError(f"{dataset.path}: {n_rows} residual rows for {len(names)} unknowns; record more poses "
                          "(or fix more parameters)")
     jac0, _ = problem.whitened_jacobian(problem.initial)
-    initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
     if not rank0.full_rank:
+        initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
         return _result(
             problem, problem.initial, status="rank-deficient", message=_rank_message(rank0, "at the start"),
             iterations=0, initial_error=initial_error, covariance=nan_cov, scale=1.0,
-            final_step=float("nan"), rank=rank0,
+            final_step=float("nan"), rank=rank0, final_error=initial_error,
         )
 
     budget = options.max_iterations
-    values, iterations = _optimize(problem, problem.initial, budget)
+    values, iterations, initial_error, final_error = _optimize(problem, problem.initial, budget)
     if options.noise_scale is None and options.robust != "none":
         # The robust threshold is in per-pose sigmas: when the data scatter far more than the
         # joint noise predicts (real data: seating, unmodelled errors), the threshold would cut
@@ -234,7 +243,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
                 break
             factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
             problem = build_problem(dataset, replace(options, noise_scale=factor), model)
-            values, more = _optimize(problem, values, budget - iterations)
+            values, more, _, final_error = _optimize(problem, values, budget - iterations)
             iterations += more
 
     # LM can stop on its relative-decrease rule while a real step remains (flat, poorly
@@ -243,7 +252,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
         jac, res = problem.whitened_jacobian(values, robust=True)
         if _step_in_std(jac, res) <= STEP_TOLERANCE or iterations >= budget:
             break
-        values, more = _optimize(problem, values, budget - iterations)
+        values, more, _, final_error = _optimize(problem, values, budget - iterations)
         iterations += more
 
     jac, res = problem.whitened_jacobian(values, robust=True)
@@ -252,7 +261,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
         return _result(
             problem, values, status="rank-deficient", message=_rank_message(rank, "at the solution"),
             iterations=iterations, initial_error=initial_error, covariance=nan_cov, scale=1.0,
-            final_step=float("nan"), rank=rank,
+            final_step=float("nan"), rank=rank, final_error=final_error,
         )
     try:
         covariance = _covariance(problem, values)
@@ -261,7 +270,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
             problem, values, status="rank-deficient",
             message=f"gtsam.Marginals failed ({str(exc).splitlines()[0]}): {rank.describe() or 'ill-conditioned'}",
             iterations=iterations, initial_error=initial_error, covariance=nan_cov, scale=1.0,
-            final_step=float("nan"), rank=rank,
+            final_step=float("nan"), rank=rank, final_error=final_error,
         )
 
     # Convergence check independent of LM's own stopping rule: the remaining
@@ -292,5 +301,5 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
     return _result(
         problem, values, status=status, message=message, iterations=iterations,
         initial_error=initial_error, covariance=covariance * scale, scale=scale,
-        final_step=final_step, rank=rank,
+        final_step=final_step, rank=rank, final_error=final_error,
     )
