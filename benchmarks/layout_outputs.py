@@ -68,7 +68,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BASELINE = "3754ec6"
-DEFAULT_SOCKETS = Path("/work/shared/real/mukca/panda_2")
+#: The MUKCa Panda socket recordings, vendored in the repository (MIT, tests/data/mukca/LICENSE).
+DEFAULT_SOCKETS = REPO / "tests" / "data" / "mukca" / "panda_2"
 
 #: Every graphcal command (the 18 of ``graphcal --help``); each must be run by at least one step.
 COMMANDS = (

@@ -80,3 +80,50 @@ def test_the_wheel_holds_every_subpackage_and_data_file(tmp_path):
                for p in (ROOT / "datasets").glob("*/*") if p.suffix in (".toml", ".csv", ".json")]
     assert robots and bundled
     assert not [f for f in robots + bundled if f not in names]
+
+
+#: One forbidden import per contract in pyproject.toml: (file, import line, contract name it must break).
+FORBIDDEN = [
+    ("graphcal/robot/model.py", "import graphcal.estimation.solve", "Stages form one-way layers"),
+    ("graphcal/estimation/fit_report.py", "from graphcal.estimation.result import CalibrationResult",
+     "Sibling modules inside each stage have no import cycles"),
+    ("factors/sphere.py", "import pandas", "factors knows no robot"),
+    ("graphcal/data/tables.py", "import argparse", "argparse only in graphcal.cli"),
+    ("graphcal/report/document.py", "import gtsam", "gtsam and factors only behind graphcal.estimation"),
+    ("graphcal/studies/crossval.py", "import matplotlib.pyplot", "matplotlib only in graphcal.figures"),
+]
+
+
+def _lint_imports(root: Path) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("lint-imports")
+    return subprocess.run([str(exe)], cwd=root, capture_output=True, text=True, timeout=120,
+                          env={"PATH": str(exe.parent), "PYTHONPATH": str(root), "HOME": str(root)})
+
+
+@pytest.fixture(scope="module")
+def tree_copy(tmp_path_factory) -> Path:
+    import shutil
+
+    root = tmp_path_factory.mktemp("tree")
+    for name in ("graphcal", "factors"):
+        shutil.copytree(ROOT / name, root / name, symlinks=True, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", root / "pyproject.toml")
+    proc = _lint_imports(root)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return root
+
+
+@pytest.mark.parametrize(("path", "line", "contract"), FORBIDDEN, ids=[c for _, _, c in FORBIDDEN])
+def test_each_contract_fails_on_a_forbidden_import(tree_copy, path, line, contract):
+    target = tree_copy / path
+    original = target.read_text()
+    key = "from __future__ import annotations\n"
+    assert key in original
+    target.write_text(original.replace(key, key + line + "\n", 1))
+    try:
+        proc = _lint_imports(tree_copy)
+    finally:
+        target.write_text(original)
+    assert proc.returncode != 0
+    broken = [ln for ln in proc.stdout.splitlines() if ln.endswith("BROKEN")]
+    assert any(contract in ln for ln in broken), proc.stdout

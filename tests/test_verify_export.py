@@ -26,7 +26,7 @@ from graphcal.data.export import (
     changes_table,
     exported_model,
     joint_origins,
-    load_result,
+    load_calibrated_model,
     robot_toml,
     rpy_from_matrix,
     urdf,
@@ -259,7 +259,7 @@ def test_toml_round_trip_exact(calibrated, tmp_path, capsys):
     ds_dir, json_path, result = calibrated
     assert _cli(["export", str(json_path), "--toml", str(tmp_path / "cal.toml"),
                  "--urdf", str(tmp_path / "cal.urdf"), "--changes", str(tmp_path / "cal.txt")]) == 0
-    cal = load_result(json_path)
+    cal = load_calibrated_model(json_path)
     expected = exported_model(cal)
     loaded = load_robot(str(tmp_path / "cal.toml"))
     assert loaded == expected
@@ -286,7 +286,7 @@ def test_toml_round_trip_exact(calibrated, tmp_path, capsys):
 
 def test_changes_table(calibrated):
     _, json_path, result = calibrated
-    cal = load_result(json_path)
+    cal = load_calibrated_model(json_path)
     text = changes_table(cal.nominal, exported_model(cal), cal.stddev(), cal.fixed(), source="test")
     lines = {line.split()[0]: line for line in text.splitlines() if not line.startswith("#")}
     a2 = lines["a2"].split()
@@ -333,7 +333,7 @@ def _urdf_tool_frames(text: str, q: np.ndarray) -> np.ndarray:
 def test_urdf_matches_forward(kind, calibrated):
     """URDF joint origins chained with the joint rotations reproduce graphcal's forward kinematics."""
     if kind == "irb140-calibrated":
-        model = exported_model(load_result(calibrated[1]))
+        model = exported_model(load_calibrated_model(calibrated[1]))
     elif kind == "panda":
         nominal = load_robot("panda")
         model = nominal.with_errors(random_errors(nominal, np.random.default_rng(2), exclude=()))

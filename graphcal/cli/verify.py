@@ -55,10 +55,10 @@ def cmd_simulate_verification(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
-    from graphcal.data.export import changes_table, export_summary, exported_model, load_result, robot_toml, urdf
+    from graphcal.data.export import changes_table, export_summary, exported_model, load_calibrated_model, robot_toml, urdf
 
     check_outputs({"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes})
-    cal = load_result(args.result, nominal=args.nominal)
+    cal = load_calibrated_model(args.result, nominal=args.nominal)
     model = exported_model(cal)
     table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=export_summary(cal))
     if args.toml is None and args.urdf is None and args.changes is None:

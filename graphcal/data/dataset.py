@@ -384,26 +384,19 @@ def _check_limits(path: Path, q: np.ndarray, rows: np.ndarray, robot: RobotModel
 
 
 # --------------------------------------------------------------------- loader
-def load_dataset(spec: str | Path) -> Dataset:
-    """Load and validate a dataset directory (path or bundled name)."""
-    root = resolve_dataset(spec)
-    toml_path = root / EXPERIMENT
-    csv_path = root / POSES
-    config = _read_toml(toml_path)
-
+def _robot(config: Mapping[str, Any], toml_path: Path) -> tuple[str, RobotModel]:
+    """``robot = NAME_OR_PATH``: the spec as written and the loaded model."""
     robot_spec = config.get("robot")
     if not isinstance(robot_spec, str) or not robot_spec:
         raise DatasetError(f"{toml_path}: 'robot' must name a built-in model or a robot TOML path")
     try:
-        robot = load_robot(robot_spec, base_dir=toml_path.parent)
+        return robot_spec, load_robot(robot_spec, base_dir=toml_path.parent)
     except GraphcalError as exc:
         raise DatasetError(f"{toml_path}: robot: {exc}") from None
-    n = robot.n_joints
 
-    ballbar = _table(config, "ballbar", toml_path)
-    fixtures = _fixtures(config, toml_path)
-    ids = {f.id for f in fixtures}
-    needs_rod = any(f.kind == "sphere" for f in fixtures)
+
+def _ballbar(ballbar: Mapping[str, Any], toml_path: Path, needs_rod: bool) -> tuple[float, bool, float | None]:
+    """``[ballbar]``: rod length (m), whether it is known, its sigma (m) or None."""
     if "rod_length" not in ballbar and needs_rod:
         raise DatasetError(f"{toml_path}: [ballbar] has no 'rod_length' (m)")
     rod_length = _number(
@@ -415,31 +408,26 @@ def load_dataset(spec: str | Path) -> Dataset:
     sigma = ballbar.get("rod_length_sigma")
     if sigma is not None:
         sigma = _number(sigma, f"{toml_path}: [ballbar] rod_length_sigma", positive=True)
+    return rod_length, known, sigma
 
-    joints = _table(config, "joints", toml_path)
-    if "noise_sigma" not in joints:
-        raise DatasetError(f"{toml_path}: [joints] has no 'noise_sigma' (rad, per-joint encoder noise std)")
-    noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
 
-    distances = _distances(config, ids, toml_path)
-    priors = _priors(config, robot, toml_path)
-    dynamics = _dynamics(config, robot, toml_path)
+def _fixed(config: Mapping[str, Any], robot: RobotModel, toml_path: Path) -> tuple[str, ...] | None:
+    """``[identification] fixed``: the fixed set as given, checked against the robot's names (None: not given)."""
+    fixed = _table(config, "identification", toml_path).get("fixed")
+    if fixed is None:
+        return None
+    if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
+        raise DatasetError(f"{toml_path}: [identification] fixed must be a list of parameter names")
+    try:
+        return robot.check_names(fixed)
+    except GraphcalError as exc:
+        raise DatasetError(f"{toml_path}: [identification] fixed: {exc}") from None
 
-    ident = _table(config, "identification", toml_path)
-    fixed = ident.get("fixed")
-    if fixed is not None:
-        if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
-            raise DatasetError(f"{toml_path}: [identification] fixed must be a list of parameter names")
-        try:
-            fixed = robot.check_names(fixed)
-        except GraphcalError as exc:
-            raise DatasetError(f"{toml_path}: [identification] fixed: {exc}") from None
 
-    header, body, rows = read_table(csv_path, "a header row q1,...,q6 and one row per pose")
-    _check_columns(csv_path, header, n, robot)
-    qcols = [f"q{i + 1}" for i in range(n)]
-    q_measured = numeric_columns(csv_path, header, body, rows, qcols)
-
+def _fixture_ids(csv_path: Path, header: list[str], body: list[list[str]], rows: np.ndarray,
+                 fixtures: tuple[Fixture, ...]) -> np.ndarray:
+    """Each pose's fixture id: the ``fixture`` column, or the one fixture's id when there is no column."""
+    ids = {f.id for f in fixtures}
     if "fixture" in header:
         fcol = numeric_columns(csv_path, header, body, rows, ["fixture"])[:, 0]
         not_int = fcol != np.round(fcol)
@@ -451,15 +439,46 @@ def load_dataset(spec: str | Path) -> Dataset:
                 f"{where(csv_path, int(rows[k]), 'fixture')}: fixture id {body[k][header.index('fixture')].strip()} "
                 f"has no [[fixture]] in {EXPERIMENT} (ids: {', '.join(map(str, sorted(ids)))})"
             )
-        fixture_id = fcol.astype(int)
-    elif len(fixtures) > 1:
+        return fcol.astype(int)
+    if len(fixtures) > 1:
         raise DatasetError(
             f"{csv_path}: no 'fixture' column, but {EXPERIMENT} has {len(fixtures)} fixtures; "
             "add a column giving each pose's fixture id"
         )
-    else:
-        fixture_id = np.full(len(body), fixtures[0].id, dtype=int)
+    return np.full(len(body), fixtures[0].id, dtype=int)
 
+
+def load_dataset(spec: str | Path) -> Dataset:
+    """Load and validate a dataset directory (path or bundled name)."""
+    root = resolve_dataset(spec)
+    toml_path = root / EXPERIMENT
+    csv_path = root / POSES
+    config = _read_toml(toml_path)
+
+    robot_spec, robot = _robot(config, toml_path)
+    n = robot.n_joints
+    ballbar = _table(config, "ballbar", toml_path)
+    fixtures = _fixtures(config, toml_path)
+    ids = {f.id for f in fixtures}
+    rod_length, known, sigma = _ballbar(ballbar, toml_path, needs_rod=any(f.kind == "sphere" for f in fixtures))
+
+    joints = _table(config, "joints", toml_path)
+    if "noise_sigma" not in joints:
+        raise DatasetError(f"{toml_path}: [joints] has no 'noise_sigma' (rad, per-joint encoder noise std)")
+    noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
+
+    distances = _distances(config, ids, toml_path)
+    priors = _priors(config, robot, toml_path)
+    dynamics = _dynamics(config, robot, toml_path)
+
+    fixed = _fixed(config, robot, toml_path)
+
+    header, body, rows = read_table(csv_path, "a header row q1,...,q6 and one row per pose")
+    _check_columns(csv_path, header, n, robot)
+    qcols = [f"q{i + 1}" for i in range(n)]
+    q_measured = numeric_columns(csv_path, header, body, rows, qcols)
+
+    fixture_id = _fixture_ids(csv_path, header, body, rows, fixtures)
     empty = [f.id for f in fixtures if not np.any(fixture_id == f.id)]
     if empty:
         raise DatasetError(

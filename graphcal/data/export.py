@@ -186,7 +186,7 @@ def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[f
     return tuple(k)
 
 
-def load_result(path: Path | str, nominal: str | None = None) -> CalibratedModel:
+def load_calibrated_model(path: Path | str, nominal: str | None = None) -> CalibratedModel:
     """The calibrated and the nominal model of a result JSON.
 
     Parameters

@@ -340,6 +340,119 @@ class Problem:
 
 
 
+def _without_excluded_rows(dataset: Dataset, options: SolveOptions) -> tuple[Dataset, tuple[int, ...]]:
+    """The dataset without ``options.exclude_rows`` (poses.csv rows), and the rows left out."""
+    if not options.exclude_rows:
+        return dataset, ()
+    unknown = sorted(set(options.exclude_rows) - set(dataset.rows.tolist()))
+    if unknown:
+        raise SolveError(f"{dataset.path}: cannot exclude row(s) {unknown}: poses.csv has no such row")
+    keep = ~np.isin(dataset.rows, options.exclude_rows)
+    return dataset.subset(keep), tuple(int(r) for r in dataset.rows[~keep])
+
+
+def _rod_state(dataset: Dataset, options: SolveOptions, has_sphere: bool) -> tuple[bool, float | None]:
+    """Whether the rod length is a variable, and the sigma (m) of its prior (None: no prior)."""
+    rod_sigma = dataset.rod_length_sigma if dataset.rod_length_known and options.rod == "auto" and has_sphere else None
+    if not has_sphere:
+        return False, rod_sigma
+    if options.rod == "auto":
+        return (not dataset.rod_length_known) or rod_sigma is not None, rod_sigma
+    return options.rod == "free", rod_sigma
+
+
+def _refuse_scale_free(dataset: Dataset, has_sphere: bool) -> SolveError:
+    return SolveError(
+        f"{dataset.path}: nothing fixes the scale: "
+        + ("the rod length is unknown and " if has_sphere else "")
+        + "the constraints are unchanged when every length grows together (thesis 3.4); fix it one of "
+        "three ways: (1) measure the rod (rod_length_known = true, with rod_length_sigma), "
+        "(2) measure the distance between two fixture positions ([[fixture_distance]]), or "
+        "(3) give a known link length ([[parameter_prior]] name = \"a2\", value, sigma; or --prior a2=VALUE:SIGMA)"
+    )
+
+
+def _initial_values(layout: Layout, theta0: np.ndarray, start: Mapping[int, np.ndarray], rod0: float) -> gtsam.Values:
+    """The starting point: theta, every fixture centre (m), the rod length (m) when it is a variable."""
+    initial = gtsam.Values()
+    if layout.theta_names:
+        initial.insert(THETA_KEY, theta0)
+    for fid, c in start.items():
+        initial.insert(fixture_key(fid), c)
+    if layout.rod_free:
+        initial.insert(ROD_KEY, np.array([rod0]))
+    return initial
+
+
+def _add_measurement_priors(
+    graph: gtsam.NonlinearFactorGraph,
+    dataset: Dataset,
+    layout: Layout,
+    priors: list[tuple[str, float, float]],
+    springs: list[int],
+    rod_sigma: float | None,
+) -> tuple[list[ExtraRow], list[tuple[str, float, float]]]:
+    """Rod prior, fixture distances, parameter and spring priors; returns their rows and all parameter priors."""
+    extra: list[ExtraRow] = []
+    if rod_sigma is not None:
+        graph.add(
+            gtsam.PriorFactorVector(ROD_KEY, np.array([dataset.rod_length]), gtsam.noiseModel.Isotropic.Sigma(1, rod_sigma))
+        )
+        extra.append(ExtraRow("rod", dataset.rod_length, rod_sigma))
+    for fd in dataset.fixture_distances:
+        a, b = fd.between
+        graph.add(distance_factor(fixture_key(a), fixture_key(b), fd.distance, gtsam.noiseModel.Isotropic.Sigma(1, fd.sigma)))
+        extra.append(ExtraRow("distance", fd.distance, fd.sigma, a=a, b=b))
+    if springs:
+        sk = dataset.dynamics.spring_constant_sigma
+        priors = priors + [(spring_name(j), dataset.dynamics.spring_constant[j], sk[j]) for j in springs if sk[j] > 0]
+    theta_names = layout.theta_names
+    for name, value, sigma in priors:
+        graph.add(component_prior_factor(THETA_KEY, theta_names.index(name), len(theta_names), value,
+                                         gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
+        extra.append(ExtraRow("parameter", value, sigma, name=name))
+    return extra, priors
+
+
+def _descriptions(
+    dataset: Dataset, model: RobotModel, options: SolveOptions, layout: Layout, priors: list[tuple[str, float, float]],
+    excluded: tuple[int, ...], has_sphere: bool, has_socket: bool, rod_sigma: float | None, rod0: float,
+) -> dict[str, str]:
+    """How each part of the problem was set up, in words, for the report."""
+    k = options.robust_threshold
+    return {
+        "robust": (
+            "none (plain least squares)" if options.robust == "none"
+            else f"{options.robust.capitalize()} M-estimator, threshold {k:g} per-pose sigma"
+        ),
+        "scale": ", ".join(scale_fixed_by(model, dataset, layout, all_priors(dataset, options), has_sphere)) or "nothing",
+        "priors": "; ".join(f"{n} = {v:.9g} +/- {s:.3g}" for n, v, s in priors) or "none",
+        "excluded": ", ".join(map(str, excluded)) or "none",
+        "fixed": "constants of the factors (not graph variables), held exactly at nominal; no prior",
+        "noise": (
+            f"isotropic, {options.isotropic_sigma:.3g} m per pose (user's choice)"
+            if options.noise == "isotropic"
+            else "per pose, joint noise propagated through the joint Jacobian"
+            + (" incl. stiffness-correction variance" if dataset.dynamics is not None else "")
+            + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * 1e6:.0f} um seating error per axis"
+               if has_socket else "")
+            + (f"; scaled by {options.noise_scale:.4g} from the data (robust scale of the whitened residuals)"
+               if options.noise_scale not in (None, 1.0) else "")
+        ),
+        "rod": (
+            "no sphere fixtures (socket poses only)"
+            if not has_sphere
+            else f"prior {dataset.rod_length:.6f} m +/- {rod_sigma * 1e6:.1f} um (measured)"
+            if rod_sigma is not None
+            else "estimated, no prior"
+            + (" (rod_length_known = false)" if not dataset.rod_length_known else " (user's choice)")
+            if layout.rod_free
+            else f"held fixed at {rod0:.6f} m"
+            + (" (known, no sigma given)" if options.rod == "auto" else " (user's choice)")
+        ),
+    }
+
+
 def build_problem(
     dataset: Dataset,
     options: SolveOptions = SolveOptions(),
@@ -360,14 +473,7 @@ def build_problem(
     want to see the scale direction).
     """
     model = dataset.robot if model is None else model
-    excluded: tuple[int, ...] = ()
-    if options.exclude_rows:
-        unknown = sorted(set(options.exclude_rows) - set(dataset.rows.tolist()))
-        if unknown:
-            raise SolveError(f"{dataset.path}: cannot exclude row(s) {unknown}: poses.csv has no such row")
-        keep = ~np.isin(dataset.rows, options.exclude_rows)
-        excluded = tuple(int(r) for r in dataset.rows[~keep])
-        dataset = dataset.subset(keep)
+    dataset, excluded = _without_excluded_rows(dataset, options)
     kinds = {f.id: f.kind for f in dataset.fixtures}
     on_socket = np.array([kinds[int(f)] == "socket" for f in dataset.fixture_id], dtype=bool)
     sphere_index, socket_index = np.flatnonzero(~on_socket), np.flatnonzero(on_socket)
@@ -375,26 +481,13 @@ def build_problem(
     free = tuple(n for n in model.parameter_names if n not in fixed)
     springs = _compliance_joints(model, dataset, options)
     has_sphere = sphere_index.size > 0
-    rod_sigma = dataset.rod_length_sigma if dataset.rod_length_known and options.rod == "auto" and has_sphere else None
-    if not has_sphere:
-        rod_free = False
-    elif options.rod == "auto":
-        rod_free = (not dataset.rod_length_known) or rod_sigma is not None
-    else:
-        rod_free = options.rod == "free"
+    rod_free, rod_sigma = _rod_state(dataset, options, has_sphere)
     rod0 = dataset.rod_length if rod_length is None else float(rod_length)
     layout = Layout(free=free, fixed=fixed, fixture_ids=dataset.fixture_ids, rod_free=rod_free,
                     compliance=tuple(spring_name(j) for j in springs))
     priors = all_priors(dataset, options)
     if check_scale and not scale_fixed_by(model, dataset, layout, priors, has_sphere):
-        raise SolveError(
-            f"{dataset.path}: nothing fixes the scale: "
-            + ("the rod length is unknown and " if has_sphere else "")
-            + "the constraints are unchanged when every length grows together (thesis 3.4); fix it one of "
-            "three ways: (1) measure the rod (rod_length_known = true, with rod_length_sigma), "
-            "(2) measure the distance between two fixture positions ([[fixture_distance]]), or "
-            "(3) give a known link length ([[parameter_prior]] name = \"a2\", value, sigma; or --prior a2=VALUE:SIGMA)"
-        )
+        raise _refuse_scale_free(dataset, has_sphere)
 
     theta0 = np.concatenate([model.parameter_vector(free),
                              np.asarray(dataset.dynamics.spring_constant)[springs] if springs else []])
@@ -416,16 +509,10 @@ def build_problem(
             centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "socket"},
             fixture_of_pose=dataset.fixture_id[socket_index],
         )
-    initial = gtsam.Values()
-    if layout.theta_names:
-        initial.insert(THETA_KEY, theta0)
     start = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
     if centres is not None:
         start.update({fid: np.asarray(c, dtype=float) for fid, c in centres.items()})
-    for fid, c in start.items():
-        initial.insert(fixture_key(fid), c)
-    if rod_free:
-        initial.insert(ROD_KEY, np.array([rod0]))
+    initial = _initial_values(layout, theta0, start, rod0)
 
     var_q = joint_variances(dataset, springs) * (options.noise_scale or 1.0) ** 2
     sigmas = np.zeros(dataset.n_poses)
@@ -440,59 +527,9 @@ def build_problem(
         covs = socket_covariances(dataset, model, options, var_q, socket_index)
         socket_whiten = np.linalg.inv(np.linalg.cholesky(covs))
         sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
-        noises = [pose_noise(c, options.robust, k) for c in covs]
-        for factor in point_batch.factors(noises):
+        for factor in point_batch.factors([pose_noise(c, options.robust, k) for c in covs]):
             graph.add(factor)
-    extra: list[ExtraRow] = []
-    if rod_sigma is not None:
-        graph.add(
-            gtsam.PriorFactorVector(ROD_KEY, np.array([dataset.rod_length]), gtsam.noiseModel.Isotropic.Sigma(1, rod_sigma))
-        )
-        extra.append(ExtraRow("rod", dataset.rod_length, rod_sigma))
-    for fd in dataset.fixture_distances:
-        a, b = fd.between
-        graph.add(distance_factor(fixture_key(a), fixture_key(b), fd.distance, gtsam.noiseModel.Isotropic.Sigma(1, fd.sigma)))
-        extra.append(ExtraRow("distance", fd.distance, fd.sigma, a=a, b=b))
-    if springs:
-        sk = dataset.dynamics.spring_constant_sigma
-        priors = priors + [(spring_name(j), dataset.dynamics.spring_constant[j], sk[j]) for j in springs if sk[j] > 0]
-    theta_names = layout.theta_names
-    for name, value, sigma in priors:
-        graph.add(component_prior_factor(THETA_KEY, theta_names.index(name), len(theta_names), value,
-                                         gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
-        extra.append(ExtraRow("parameter", value, sigma, name=name))
-
-    descriptions = {
-        "robust": (
-            "none (plain least squares)" if options.robust == "none"
-            else f"{options.robust.capitalize()} M-estimator, threshold {k:g} per-pose sigma"
-        ),
-        "scale": ", ".join(scale_fixed_by(model, dataset, layout, all_priors(dataset, options), has_sphere)) or "nothing",
-        "priors": "; ".join(f"{n} = {v:.9g} +/- {s:.3g}" for n, v, s in priors) or "none",
-        "excluded": ", ".join(map(str, excluded)) or "none",
-        "fixed": "constants of the factors (not graph variables), held exactly at nominal; no prior",
-        "noise": (
-            f"isotropic, {options.isotropic_sigma:.3g} m per pose (user's choice)"
-            if options.noise == "isotropic"
-            else "per pose, joint noise propagated through the joint Jacobian"
-            + (" incl. stiffness-correction variance" if dataset.dynamics is not None else "")
-            + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * 1e6:.0f} um seating error per axis"
-               if point_batch is not None else "")
-            + (f"; scaled by {options.noise_scale:.4g} from the data (robust scale of the whitened residuals)"
-               if options.noise_scale not in (None, 1.0) else "")
-        ),
-        "rod": (
-            "no sphere fixtures (socket poses only)"
-            if not has_sphere
-            else f"prior {dataset.rod_length:.6f} m +/- {rod_sigma * 1e6:.1f} um (measured)"
-            if rod_sigma is not None
-            else "estimated, no prior"
-            + (" (rod_length_known = false)" if not dataset.rod_length_known else " (user's choice)")
-            if rod_free
-            else f"held fixed at {rod0:.6f} m"
-            + (" (known, no sigma given)" if options.rod == "auto" else " (user's choice)")
-        ),
-    }
+    extra, priors = _add_measurement_priors(graph, dataset, layout, priors, springs, rod_sigma)
     return Problem(
         dataset=dataset,
         model=model,
@@ -504,7 +541,8 @@ def build_problem(
         sigmas=sigmas,
         extra_rows=tuple(extra),
         excluded_rows=excluded,
-        descriptions=descriptions,
+        descriptions=_descriptions(dataset, model, options, layout, priors, excluded, has_sphere,
+                                   point_batch is not None, rod_sigma, rod0),
         point_batch=point_batch,
         sphere_index=sphere_index,
         socket_index=socket_index,

@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.export import load_result, resolve_robot
+from graphcal.data.export import load_calibrated_model, resolve_robot
 from graphcal.data.tables import numeric_columns, read_table
 from graphcal.errors import DatasetError, GraphcalError, where
 from graphcal.robot.model import RobotModel, load_robot
@@ -236,7 +236,7 @@ def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
     """
     text = str(spec)
     if text.endswith(".json"):
-        cal = load_result(text, nominal=nominal)
+        cal = load_calibrated_model(text, nominal=nominal)
         return ModelsToVerify(calibrated=cal.calibrated, nominal=cal.nominal, source=text, kind="result")
     model = load_robot(text)
     ref = nominal
