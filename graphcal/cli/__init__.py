@@ -18,12 +18,12 @@ import sys
 from typing import Callable, Sequence
 
 from graphcal import __version__
-from graphcal.cli import batch, dataset, dynamics, program, report, simulate, solve, verify
+from graphcal.cli import batch, crossval, dataset, dynamics, program, report, simulate, sockets, solve, verify
 from graphcal.cli.args import OneLineParser
 from graphcal.errors import GraphcalError
 
 #: Command modules in the order their commands appear in ``graphcal --help``.
-COMMAND_MODULES = (dataset, solve, simulate, program, report, dynamics, verify, batch)
+COMMAND_MODULES = (dataset, solve, sockets, crossval, simulate, program, report, dynamics, verify, batch)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -133,6 +133,12 @@ def errors_spec(text: str) -> str | dict[str, float]:
     return out
 
 
+def _short(value: float) -> str:
+    """A number as the help texts write it: ``1.5e-4`` (not ``0.00015`` or ``1.5e-04``)."""
+    mantissa, _, exponent = f"{value:.1e}".partition("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
 def add_solve_flags(p: argparse.ArgumentParser) -> None:
     """Flags shared by the commands that run an identification (defaults from :class:`SolveOptions`)."""
     d = _SOLVE_DEFAULTS
@@ -145,7 +151,7 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--socket-sigma", type=non_negative, default=d.socket_sigma, metavar="SIGMA",
         help="seating error of the ball in a socket fixture, m per axis, added to the joint noise "
-             f"(default {d.socket_sigma:g})",
+             f"(default {_short(d.socket_sigma)})",
     )
     p.add_argument(
         "--covariance-scale", choices=("auto", "always", "never"), default=d.covariance_scale,

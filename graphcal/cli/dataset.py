@@ -1,9 +1,8 @@
-"""``graphcal info`` and ``graphcal import-sockets``: look at a dataset, make one from socket recordings."""
+"""``graphcal info``: what a dataset holds."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -14,30 +13,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_import_sockets(args: argparse.Namespace) -> int:
-    from graphcal.data.dataset import load_dataset
-    from graphcal.data.sockets import import_sockets
-
-    out = import_sockets(args.dir, args.outdir, robot=args.robot, distance=args.distance,
-                         distance_sigma=args.distance_sigma, noise=args.noise, overwrite=args.overwrite)
-    ds = load_dataset(out)
-    print(f"wrote {out}: {ds.n_poses} poses on {len(ds.fixtures)} socket fixtures "
-          f"({len(ds.fixture_distances)} placements, {args.distance} m apart)")
-    return 0
-
-
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``info`` and ``import-sockets`` to the sub-commands."""
+    """Add ``info`` to the sub-commands."""
     p = sub.add_parser("info", help="summarise a dataset (path or bundled name)")
     p.add_argument("dataset", metavar="DATASET")
     p.set_defaults(func=cmd_info)
-
-    p = sub.add_parser("import-sockets", help="import socket recordings (one sub-directory per placement)")
-    p.add_argument("dir", metavar="DIR", type=Path)
-    p.add_argument("outdir", metavar="OUTDIR", type=Path)
-    p.add_argument("--robot", default="panda", help="built-in model or robot TOML (default panda)")
-    p.add_argument("--distance", type=float, default=0.05, help="distance between the two sockets, m (default 0.05)")
-    p.add_argument("--distance-sigma", type=float, default=1e-5, help="its std, m (default 1e-5)")
-    p.add_argument("--noise", type=float, default=1e-4, help="joint noise std written to the dataset, rad")
-    p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")
-    p.set_defaults(func=cmd_import_sockets)
