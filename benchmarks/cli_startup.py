@@ -39,7 +39,6 @@ Run: ``python benchmarks/cli_startup.py [--baseline 3754ec6] [--current /work/ma
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import shutil
@@ -51,7 +50,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from layout_outputs import DEFAULT_BASELINE, REPO, HarnessError, Tree, archive
+from layout_outputs import HarnessError, Tree, baseline_and_current, tree_arguments, work_directory
 
 HEAVY = ("gtsam", "pandas", "matplotlib", "scipy", "pyarrow", "numpy", "dask", "factors")
 DATASET = "irb140_12k"
@@ -125,29 +124,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--baseline", default=DEFAULT_BASELINE, help=f"git revision (default {DEFAULT_BASELINE})")
-    cur = ap.add_mutually_exclusive_group()
-    cur.add_argument("--current", type=Path, default=REPO, help=f"tree to judge (default {REPO})")
-    cur.add_argument("--current-rev", metavar="REV", help="judge a second git archive of REV instead")
+    ap = tree_arguments(__doc__)
     ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds (default 7)")
-    ap.add_argument("--keep", type=Path, metavar="DIR", help="work in DIR (new or empty) and keep it")
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
-    if args.keep:
-        if args.keep.exists() and any(args.keep.iterdir()):
-            raise HarnessError(f"--keep {args.keep}: not empty")
-        args.keep.mkdir(parents=True, exist_ok=True)
-        tmp = args.keep.resolve()
-    else:
-        tmp = Path(tempfile.mkdtemp(prefix="graphcal-startup-"))
+    tmp = work_directory(args.keep, "graphcal-startup-")
     try:
-        trees = [Tree("baseline", archive(args.baseline, tmp / "trees" / "baseline"))]
-        trees.append(Tree("current", archive(args.current_rev, tmp / "trees" / "current"))
-                     if args.current_rev else Tree("current", args.current))
-        print(f"baseline = git archive {args.baseline}; current = "
-              + (f"git archive {args.current_rev}" if args.current_rev else str(trees[1].root)))
+        trees = baseline_and_current(args, tmp)
         scratch = {}
         for t in trees:
             scratch[t.label] = tmp / "run" / t.label

@@ -407,6 +407,37 @@ def archive(rev: str, dest: Path) -> Path:
     return dest
 
 
+def tree_arguments(doc: str) -> argparse.ArgumentParser:
+    """The options both benchmark scripts share: the baseline, the tree to judge, a directory to keep."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--baseline", default=DEFAULT_BASELINE, help=f"git revision (default {DEFAULT_BASELINE})")
+    cur = ap.add_mutually_exclusive_group()
+    cur.add_argument("--current", type=Path, default=REPO, help=f"tree to judge (default {REPO})")
+    cur.add_argument("--current-rev", metavar="REV", help="judge a second git archive of REV instead")
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="work in DIR (new or empty) and keep everything")
+    return ap
+
+
+def work_directory(keep: Path | None, prefix: str) -> Path:
+    """``keep`` (new or empty, created) or a fresh temporary directory."""
+    if keep is None:
+        return Path(tempfile.mkdtemp(prefix=prefix))
+    if keep.exists() and any(keep.iterdir()):
+        raise HarnessError(f"--keep {keep}: not empty")
+    keep.mkdir(parents=True, exist_ok=True)
+    return keep.resolve()
+
+
+def baseline_and_current(args: argparse.Namespace, tmp: Path) -> list[Tree]:
+    """The two trees of :func:`tree_arguments`' options, archived under ``tmp/trees``; prints which they are."""
+    trees = [Tree("baseline", archive(args.baseline, tmp / "trees" / "baseline"))]
+    trees.append(Tree("current", archive(args.current_rev, tmp / "trees" / "current"))
+                 if args.current_rev else Tree("current", args.current))
+    print(f"baseline = git archive {args.baseline}; current = "
+          + (f"git archive {args.current_rev}" if args.current_rev else str(trees[1].root)))
+    return trees
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         return run(argv)
@@ -416,12 +447,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--baseline", default=DEFAULT_BASELINE, help=f"git revision (default {DEFAULT_BASELINE})")
-    cur = ap.add_mutually_exclusive_group()
-    cur.add_argument("--current", type=Path, default=REPO, help=f"tree to judge (default {REPO})")
-    cur.add_argument("--current-rev", metavar="REV", help="judge a second git archive of REV instead")
-    ap.add_argument("--keep", type=Path, metavar="DIR", help="work in DIR (new or empty) and keep everything")
+    ap = tree_arguments(__doc__)
     ap.add_argument("--sockets", type=Path, default=DEFAULT_SOCKETS, help="socket recordings for import-sockets")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="commands run at a time")
     ap.add_argument("--separate-paths", action="store_true",
@@ -431,21 +457,9 @@ def run(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
-    if args.keep:
-        if args.keep.exists() and any(args.keep.iterdir()):
-            raise HarnessError(f"--keep {args.keep}: not empty")
-        args.keep.mkdir(parents=True, exist_ok=True)
-        tmp = args.keep.resolve()
-    else:
-        tmp = Path(tempfile.mkdtemp(prefix="graphcal-layout-"))
+    tmp = work_directory(args.keep, "graphcal-layout-")
     try:
-        trees = [Tree("baseline", archive(args.baseline, tmp / "trees" / "baseline"))]
-        if args.current_rev:
-            trees.append(Tree("current", archive(args.current_rev, tmp / "trees" / "current")))
-        else:
-            trees.append(Tree("current", args.current))
-        print(f"baseline = git archive {args.baseline}; current = "
-              + (f"git archive {args.current_rev}" if args.current_rev else str(trees[1].root)))
+        trees = baseline_and_current(args, tmp)
         (tmp / "check").mkdir()
         for t in trees:
             t.check_import(tmp / "check")
