@@ -1,4 +1,4 @@
-"""The full calibration report (graphcal.document, graphcal.plots, ``graphcal report``).
+"""The full calibration report (graphcal.report.document, graphcal.report.plots, ``graphcal report``).
 
 The HTML must be one self-contained file that a real browser renders: the
 Chromium test fails (it does not skip) when Chromium is missing, because CI

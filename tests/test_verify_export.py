@@ -1,4 +1,4 @@
-"""Verification against external measurements (graphcal.verify) and model export (graphcal.export).
+"""Verification against external measurements (graphcal.verification) and model export (graphcal.data.export).
 
 The acceptance (issue 8): on simulated data (an IRB140 shadow robot with
 the errors of thesis Table 5.2, identified from a simulated ball-bar run),

@@ -1,1 +1,4 @@
-"""Many datasets at once: the batch runner, its summary table, fleet statistics."""
+"""Many datasets at once: ``options`` (plain data), ``worker`` (one dataset's solve), ``runner``
+(sequential, processes), ``cluster`` (Dask, loaded only for ``--scheduler``), ``summary`` (the summary table),
+``fleet`` (one robot type across a fleet).
+"""

@@ -1,7 +1,7 @@
 """Batch calibration: many datasets, one machine or a Dask cluster.
 
 ``graphcal batch DATASET... --out DIR`` solves every dataset (paths, globs
-or bundled names) with the same :class:`~graphcal.graph.SolveOptions` and
+or bundled names) with the same :class:`~graphcal.estimation.options.SolveOptions` and
 writes, in ``DIR``:
 
 - ``<name>.json``: the result contract (``CalibrationResult.to_json()``),

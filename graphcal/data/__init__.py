@@ -1,1 +1,9 @@
-"""Data in and out: the dataset contract (experiment.toml + poses.csv), CSV tables, socket imports, result-JSON reading, model export."""
+"""Data in and out: the dataset and result contract (``shared/dataset-format.md``).
+
+- ``dataset``: ``experiment.toml`` + ``poses.csv``, validated (:func:`load_dataset`);
+- ``tables``: the CSV reader every file format uses (errors name file, row, column);
+- ``info``: a plain-text summary of a dataset;
+- ``sockets``: socket recordings imported as a dataset;
+- ``results``: reading a result JSON;
+- ``export``: a calibrated model as robot TOML, URDF, a table of changes.
+"""

@@ -11,7 +11,7 @@ ones.
 Three exports, all written atomically:
 
 - :func:`robot_toml`: a robot TOML file in graphcal's own format
-  (:meth:`graphcal.model.RobotModel.to_dict`), every identified value at
+  (:meth:`graphcal.robot.model.RobotModel.to_dict`), every identified value at
   full precision, citing the source result. It loads back with
   ``load_robot(path)`` (or ``robot = "path"`` in ``experiment.toml``) to
   exactly the same parameters. The top-level ``nominal_robot`` key names
@@ -21,7 +21,7 @@ Three exports, all written atomically:
   the constant parts of the joint transforms, rotation about the joint's
   local ``z``, and a fixed joint to a ``ball`` link at the tool point (see
   :func:`joint_origins` for the folding). Chaining the URDF joints
-  reproduces :func:`graphcal.kinematics.forward` exactly (both standard
+  reproduces :func:`graphcal.robot.kinematics.forward` exactly (both standard
   and modified DH, and Hayati ``beta``); URDF joint zero is the
   controller's zero (the joint offsets ``theta_i`` are folded into the
   origins).

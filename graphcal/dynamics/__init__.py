@@ -1,1 +1,3 @@
-"""Joint dynamics: clamping (spring constants, backlash) and friction (eq. 3.6) fits."""
+"""Joint dynamics (thesis 3.6): ``data`` (clamping and friction files), ``clamping`` (spring
+constants and backlash), ``friction`` (eq. 3.6); ``options`` holds the defaults.
+"""

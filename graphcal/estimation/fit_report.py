@@ -1,4 +1,4 @@
-"""Text, Markdown and HTML reports of a :class:`~graphcal.result.CalibrationResult`.
+"""Text, Markdown and HTML reports of a :class:`~graphcal.estimation.result.CalibrationResult`.
 
 The text report follows lmfit's ``fit_report``: a statistics block, one
 line per parameter (``estimate +/- std``, or ``(fixed)``), then the

@@ -1,6 +1,6 @@
 """Solve the identification: GTSAM Levenberg-Marquardt, then GTSAM marginals.
 
-:func:`solve` builds the graph (:mod:`graphcal.graph`), checks that the
+:func:`solve` builds the graph (:mod:`graphcal.estimation.graph`), checks that the
 problem is observable at the starting point (rank of the column-scaled,
 whitened Jacobian), runs ``gtsam.LevenbergMarquardtOptimizer``, and takes
 the covariance of every estimated quantity from ``gtsam.Marginals``.

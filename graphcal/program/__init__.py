@@ -1,1 +1,3 @@
-"""Measurement programs (thesis 4.2): spirals and transport paths, tracking IK, RAPID export."""
+"""Measurement programs (thesis 4.2): ``options`` (plain data), ``spirals`` (targets on the
+sphere), ``tracking`` (the IK that follows them), ``rapid`` (RAPID modules), ``program`` (:class:`Program`).
+"""

@@ -1,1 +1,3 @@
-"""Reports: the HTML/Markdown document and its plots, robot and program pictures."""
+"""Reports: ``document`` (one HTML file or Markdown with PNGs), ``plots`` (the result's figures),
+``robot_plots`` (the robot, the sphere, programs).
+"""

@@ -386,7 +386,7 @@ def report_html(result: CalibrationResult, dataset: Dataset, ident: Identifiabil
     result : the identification (SI units inside; the page shows um, mm and mrad)
     dataset : the dataset it was solved from (the poses for the sphere plot)
     ident : identifiability at the solution, e.g.
-        ``graphcal.study.dataset_identifiability(dataset, at="solution", result=result)``
+        ``graphcal.studies.identifiability.dataset_identifiability(dataset, at="solution", result=result)``
     """
     return render_html(result, report_sections(result, dataset, ident), figure_pngs(result, dataset))
 

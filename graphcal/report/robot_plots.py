@@ -15,7 +15,7 @@ axis label names its unit.
 The stick figure joins, for every standard-DH joint i, the origin of frame
 i-1, the point ``d_i`` along its z axis, and the origin of frame i (``a_i``
 along the new x axis), so offsets look like the links they are; frames
-come from :func:`graphcal.kinematics.link_frames`.
+come from :func:`graphcal.robot.kinematics.link_frames`.
 """
 
 from __future__ import annotations

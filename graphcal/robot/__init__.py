@@ -1,1 +1,9 @@
-"""The robot: kinematic models (DH, MDH, Hayati), forward kinematics and Jacobians, inverse kinematics, gravity, built-in robots."""
+"""The robot: kinematic models and what follows from them alone.
+
+- ``model``: :class:`RobotModel` (DH, modified DH, Hayati's beta), named parameters, TOML I/O;
+- ``kinematics``: vectorised forward kinematics and analytic Jacobians;
+- ``ik``: inverse kinematics (position, pose, onto a sphere);
+- ``gravity``: gravity torques and the joint deflection of eq. 5.1;
+- ``geometry``: a fixture set-up that suits a robot, best-fit rigid transforms;
+- ``builtin/``: the built-in robots, one TOML file each, sources cited.
+"""

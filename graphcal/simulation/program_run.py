@@ -50,10 +50,10 @@ def simulate_program(
 
     At every target the shadow robot (nominal model plus ``errors``) makes
     the least joint motion from the programmed joints that puts its own
-    tool ball on the true sphere (:func:`graphcal.ik.project_to_sphere`);
+    tool ball on the true sphere (:func:`graphcal.robot.ik.project_to_sphere`);
     the readings are its joints plus Gaussian encoder noise (and, with
-    ``gravity``, the gravity deflection of :mod:`graphcal.gravity`, as in
-    :func:`graphcal.simulate.simulate`). Only spiral targets are recorded;
+    ``gravity``, the gravity deflection of :mod:`graphcal.robot.gravity`, as in
+    :func:`graphcal.simulation.shadow.simulate`). Only spiral targets are recorded;
     transport and dock targets are not (they are the motion between the
     measurements).
 
@@ -62,18 +62,18 @@ def simulate_program(
     programs : a Program, a program CSV path, or a sequence of them (one per
         fixture, fixture ids 0, 1, ... in this order); all for one robot.
     errors : shadow robot errors {name: value} (m, rad); None draws
-        :func:`graphcal.simulate.random_errors` from ``seed``.
+        :func:`graphcal.simulation.shadow.random_errors` from ``seed``.
     noise : encoder noise std, rad, one value or one per joint.
     seed : random seed (errors, noise, fixture guesses, distances).
     rod_length : the true rod length, m (default: the programs' rod).
     fixtures : the true fixture centres, m, one per program (default: the
         programs' fixtures); the robot is pulled onto the true sphere.
     rod_length_known, rod_length_sigma, fixture_guess_error, distance_sigma,
-    fixed, gravity, torque_noise : as in :class:`graphcal.simulate.SimulationSpec`.
+    fixed, gravity, torque_noise : as in :class:`graphcal.simulation.shadow.SimulationSpec`.
 
     Returns
     -------
-    graphcal.simulate.Simulation, ``.write(outdir)`` writes the dataset and
+    graphcal.simulation.shadow.Simulation, ``.write(outdir)`` writes the dataset and
     ``truth.json``; ``truth.json`` also records the program (targets,
     recorded poses, largest shadow correction).
     """

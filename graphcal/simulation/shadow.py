@@ -96,7 +96,7 @@ class SimulationSpec:
     fixtures, writes a ``[[fixture_distance]]`` between consecutive fixtures:
     the true distance plus Gaussian noise of that std. ``gravity`` deflects
     the joints by the robot's lumped-mass gravity torques through its spring
-    constants (:mod:`graphcal.gravity`): the readings become
+    constants (:mod:`graphcal.robot.gravity`): the readings become
     ``q_true + tau_motor k / G + noise`` and the motor torques (plus
     ``torque_noise`` N m) go to ``tau1..taun``; ``write_dynamics`` adds the
     ``[dynamics]`` block (with ``spring_constant_sigma`` and

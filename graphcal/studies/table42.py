@@ -13,7 +13,7 @@ parameters with the ball-bar length known and unknown. Its claims:
 
 Here every run is a program from :mod:`graphcal.program` (spirals, IK of
 the nominal robot), run by the shadow robot (:func:`graphcal.program.simulate_program`)
-and solved with :func:`graphcal.solve.solve`, over several seeds (noise,
+and solved with :func:`graphcal.estimation.solve.solve`, over several seeds (noise,
 fixture guess), so the table shows mean +/- spread instead of one draw.
 
 Scale. With the rod unknown, one sphere cannot tell a robot from the

@@ -1,1 +1,4 @@
-"""Verification against an external measurement system (thesis 5.5): data, frames, accuracy."""
+"""Verification against an external measurement system (thesis 5.5): ``data`` (the verification
+CSV, the models to compare), ``frames`` (best-fit base and tool frames), ``accuracy`` (errors, ISO 9283),
+``verify`` (:class:`Verification`).
+"""
