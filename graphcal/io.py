@@ -8,20 +8,13 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Iterator, Mapping
+from typing import Iterable, Iterator, Mapping
 
 from graphcal.errors import GraphcalError
 
 
-def atomic_write(path: Path | str, data: str | bytes) -> Path:
-    """Write text or bytes to ``path`` through a temporary file in the same directory.
-
-    The file appears complete or not at all; an existing file is replaced
-    only once the new content is on disk.
-    """
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise GraphcalError(f"{path}: directory {path.parent} does not exist")
+def _stage(path: Path, data: str | bytes) -> Path:
+    """Write ``data`` to a new temporary file beside ``path`` (on disk, usual permissions); return its path."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual permissions
@@ -29,20 +22,66 @@ def atomic_write(path: Path | str, data: str | bytes) -> Path:
             fh.write(data.encode() if isinstance(data, str) else data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    return path
+    return Path(tmp)
 
 
-def check_outputs(outputs: Mapping[str, Path | str | None]) -> None:
+def _cannot_write(path: Path, exc: OSError) -> GraphcalError:
+    return GraphcalError(f"{path}: cannot write it ({exc.strerror or type(exc).__name__})")
+
+
+def write_outputs(contents: Mapping[Path | str, str | bytes]) -> list[Path]:
+    """Write several files as one set: all of them or none.
+
+    Every file is first written to a temporary file beside it; only when
+    all are on disk are they moved into place (each move is atomic), so a
+    reader never sees a half-written file and a failure leaves no file of
+    the set behind. A failure is one :class:`GraphcalError` line naming the file.
+    """
+    staged: list[tuple[Path, Path]] = []
+    try:
+        for path, data in contents.items():
+            path = Path(path)
+            if not path.parent.is_dir():
+                raise GraphcalError(f"{path}: directory {path.parent} does not exist")
+            try:
+                staged.append((path, _stage(path, data)))
+            except OSError as exc:
+                raise _cannot_write(path, exc) from None
+        for path, tmp in staged:
+            try:
+                os.replace(tmp, path)
+            except OSError as exc:
+                raise _cannot_write(path, exc) from None
+    finally:
+        for _, tmp in staged:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+    return [path for path, _ in staged]
+
+
+def atomic_write(path: Path | str, data: str | bytes) -> Path:
+    """Write text or bytes to ``path`` atomically (:func:`write_outputs` of one file)."""
+    return write_outputs({path: data})[0]
+
+
+def check_outputs(
+    outputs: Mapping[str, Path | str | None],
+    inputs: Iterable[Path | str | None] = (),
+    replace_existing: bool = True,
+) -> None:
     """Refuse bad output paths before any work is done: ``{flag: path}``, None for a flag not given.
 
-    Each path's directory must exist and the path must not be a directory;
-    two flags may not name the same file (one would overwrite the other).
+    Each path's directory must exist and be writable (tried with a
+    temporary file), the path must not be a directory, must not be one of
+    the command's ``inputs`` (files it reads), and two flags may not name
+    the same file (one would overwrite the other). With ``replace_existing``
+    False an existing file is refused too (``--overwrite`` replaces it).
     """
+    read = {Path(p).resolve() for p in inputs if p is not None}
     seen: dict[Path, str] = {}
     for flag, path in outputs.items():
         if path is None:
@@ -53,10 +92,21 @@ def check_outputs(outputs: Mapping[str, Path | str | None]) -> None:
         if path.is_dir():
             raise GraphcalError(f"{path}: {flag} is a directory; give a file name")
         key = path.resolve()
+        if key in read:
+            raise GraphcalError(f"{path}: {flag} names a file this command reads; writing it would destroy the "
+                                "input: give another file name")
         if key in seen:
             raise GraphcalError(f"{path}: {seen[key]} and {flag} name the same file")
+        if not replace_existing and path.exists():
+            raise GraphcalError(f"{path}: exists (use --overwrite to replace it)")
         seen[key] = flag
-
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".graphcal-probe.", dir=path.parent)
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            raise GraphcalError(f"{path}: {flag} directory {path.parent} is not writable "
+                                f"({exc.strerror or type(exc).__name__})") from None
 
 
 def json_number(value: float | None) -> float | None:

@@ -39,9 +39,13 @@ class Reportable:
         """The result as JSON data (SI units)."""
         raise NotImplementedError(f"{type(self).__name__} has no file form")
 
+    def json_text(self) -> str:
+        """:meth:`to_json` as strict JSON text (no NaN), as :meth:`write_json` writes it."""
+        return json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n"
+
     def write_json(self, path: Path | str) -> Path:
         """Write :meth:`to_json` to ``path`` as strict JSON, atomically."""
-        return atomic_write(path, json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n")
+        return atomic_write(path, self.json_text())
 
     def _repr_html_(self) -> str:
         return f"<pre>{html.escape(self.report())}</pre>\n{self.table().to_html()}"

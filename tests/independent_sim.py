@@ -3,7 +3,7 @@
 Nothing here imports graphcal: the forward kinematics, the sphere projection,
 the dataset writer and the identification are written from the thesis
 (Collin 2016, appendix A) and the dataset contract
-(``/work/shared/dataset-format.md``) alone, using only numpy and scipy.
+(``docs/dataset-format.md``) alone, using only numpy and scipy.
 That makes it a reference graphcal can be checked against without the
 check sharing graphcal's own bugs.
 

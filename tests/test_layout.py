@@ -127,3 +127,13 @@ def test_each_contract_fails_on_a_forbidden_import(tree_copy, path, line, contra
     assert proc.returncode != 0
     broken = [ln for ln in proc.stdout.splitlines() if ln.endswith("BROKEN")]
     assert any(contract in ln for ln in broken), proc.stdout
+
+
+def test_the_vendored_dataset_contract_matches_the_shared_one():
+    """docs/dataset-format.md is the project's copy of the fixed contract; beside ../shared it must be identical."""
+    ours = ROOT / "docs" / "dataset-format.md"
+    assert "poses.csv" in ours.read_text() and "experiment.toml" in ours.read_text()
+    shared = ROOT.parent / "shared" / "dataset-format.md"
+    if not shared.is_file():
+        pytest.skip("no ../shared beside the repository (a user's clone): nothing to compare with")
+    assert ours.read_bytes() == shared.read_bytes(), "docs/dataset-format.md differs from ../shared/dataset-format.md"

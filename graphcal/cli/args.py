@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 from typing import NoReturn
 
 from graphcal.estimation.options import SolveOptions
@@ -137,6 +138,14 @@ def _short(value: float) -> str:
     """A number as the help texts write it: ``1.5e-4`` (not ``0.00015`` or ``1.5e-04``)."""
     mantissa, _, exponent = f"{value:.1e}".partition("e")
     return f"{mantissa}e{int(exponent)}"
+
+
+def dataset_files(spec: str) -> list[Path]:
+    """The files of a dataset that a command reads (``experiment.toml``, ``poses.csv``): never an output."""
+    from graphcal.data.dataset import EXPERIMENT, POSES, resolve_dataset
+
+    root = resolve_dataset(spec)
+    return [root / EXPERIMENT, root / POSES]
 
 
 def add_solve_flags(p: argparse.ArgumentParser) -> None:

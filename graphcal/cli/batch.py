@@ -9,7 +9,7 @@ from pathlib import Path
 
 from graphcal.batch.options import START_METHODS, Z_THRESHOLD, BatchOptions, FleetOptions
 from graphcal.cli.args import add_solve_flags, positive_int, solve_options
-from graphcal.io import atomic_write, check_outputs
+from graphcal.io import check_outputs, write_outputs
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -38,10 +38,12 @@ def cmd_fleet(args: argparse.Namespace) -> int:
     check_outputs({"--html": args.html, "--plot": args.plot})
     report = load_fleet(args.summary_dir, robot=args.robot, options=FleetOptions(z_threshold=args.threshold))
     print(report.report(), end="")
+    outputs = {}
     if args.plot is not None:
-        atomic_write(args.plot, report.png())
+        outputs[args.plot] = report.png()
     if args.html is not None:
-        atomic_write(args.html, report.html())
+        outputs[args.html] = report.html()
+    write_outputs(outputs)
     return 0
 
 

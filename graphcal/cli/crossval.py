@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, solve_options
-from graphcal.io import atomic_write, check_outputs
+from graphcal.cli.args import add_solve_flags, dataset_files, solve_options
+from graphcal.io import check_outputs, write_outputs
 
 
 def cmd_crossval(args: argparse.Namespace) -> int:
@@ -14,7 +14,7 @@ def cmd_crossval(args: argparse.Namespace) -> int:
     from graphcal.figures import figure_png
     from graphcal.studies.crossval import crossval
 
-    check_outputs({"--json": args.json, "--plot": args.plot})
+    check_outputs({"--json": args.json, "--plot": args.plot}, inputs=dataset_files(args.dataset))
     dataset = load_dataset(args.dataset)
     cv = crossval(dataset, tuple(args.train_size), solve_options(args),
                   select=None if args.select == "none" else args.select, blocks=args.select_blocks)
@@ -23,11 +23,12 @@ def cmd_crossval(args: argparse.Namespace) -> int:
     print(folds.assign(consistency_um=folds["consistency"] * 1e6, distortion_um=folds["distortion"] * 1e6)
           [["train", "test", "consistency_um", "distortion_um", "status"]].to_string(index=False,
                                                                                     float_format="%.1f"))
-    png = figure_png(cv.figure()) if args.plot is not None else None  # render before writing anything
+    outputs = {}
     if args.json is not None:
-        cv.write_json(args.json)
-    if png is not None:
-        atomic_write(args.plot, png)
+        outputs[args.json] = cv.json_text()
+    if args.plot is not None:
+        outputs[args.plot] = figure_png(cv.figure())
+    write_outputs(outputs)
     return 0
 
 

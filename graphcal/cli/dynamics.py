@@ -8,7 +8,7 @@ from pathlib import Path
 from graphcal.cli.args import fraction, non_negative_floats
 from graphcal.dynamics.options import DEFAULT_BAND
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_outputs
+from graphcal.io import atomic_write, check_outputs, write_outputs
 
 
 def cmd_clamping(args: argparse.Namespace) -> int:
@@ -16,7 +16,7 @@ def cmd_clamping(args: argparse.Namespace) -> int:
     from graphcal.dynamics.clamping import dynamics_toml, fit_clamping
     from graphcal.robot.model import load_robot
 
-    check_outputs({"--toml": args.toml})
+    check_outputs({"--toml": args.toml}, inputs=[args.file])
     robot = load_robot(args.robot) if args.robot else None
     result = fit_clamping(args.file, band=args.band, regress=args.regress)
     print(result.report(robot))
@@ -33,15 +33,16 @@ def cmd_friction(args: argparse.Namespace) -> int:
     from graphcal.dynamics.friction import fit_friction, friction_figure
     from graphcal.figures import figure_png
 
-    check_outputs({"--plot": args.plot, "--json": args.json})
+    check_outputs({"--plot": args.plot, "--json": args.json}, inputs=[args.file])
     result = fit_friction(args.file)
     print(result.report(), end="")
+    outputs = {}
     if args.plot is not None:
-        atomic_write(args.plot, figure_png(friction_figure(result)))
-        print(f"wrote {args.plot}")
+        outputs[args.plot] = figure_png(friction_figure(result))
     if args.json is not None:
-        result.write_json(args.json)
-        print(f"wrote {args.json}")
+        outputs[args.json] = result.json_text()
+    for path in write_outputs(outputs):
+        print(f"wrote {path}")
     return 0 if result.converged else 1
 
 
@@ -52,7 +53,7 @@ def cmd_simulate_clamping(args: argparse.Namespace) -> int:
     from graphcal.simulation.dynamics import simulate_clamping
     from graphcal.robot.model import load_robot
 
-    check_outputs({"output": args.out})
+    check_outputs({"output": args.out}, replace_existing=args.overwrite)
     robot = load_robot(args.robot)
     if robot.spring_constant is None:
         raise GraphcalError(f"robot '{robot.name}' has no spring constants (spring_constant per [[joint]], "
@@ -74,7 +75,7 @@ def cmd_simulate_friction(args: argparse.Namespace) -> int:
 
     from graphcal.simulation.dynamics import DEFAULT_FRICTION, SIM_SPEEDS, simulate_friction
 
-    check_outputs({"output": args.out})
+    check_outputs({"output": args.out}, replace_existing=args.overwrite)
     data = simulate_friction(DEFAULT_FRICTION, np.random.default_rng(args.seed), args.out)
     print(f"wrote {args.out}: friction sweeps of {len(DEFAULT_FRICTION)} joints at {len(SIM_SPEEDS)} speeds "
           f"({SIM_SPEEDS[0]:g}..{SIM_SPEEDS[-1]:g} rad/s), {data.joint.size} samples; true parameters:")
@@ -107,9 +108,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--backlash", type=non_negative_floats, default=(0.02,), metavar="B",
                    help="backlash in rad, motor side: one value or one per joint (default 0.02)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT.csv if it exists")
     p.set_defaults(func=cmd_simulate_clamping)
 
     p = sub.add_parser("simulate-friction", help="write a simulated friction file")
     p.add_argument("out", type=Path, metavar="OUT.csv")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT.csv if it exists")
     p.set_defaults(func=cmd_simulate_friction)

@@ -7,7 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from graphcal.cli.args import point
-from graphcal.io import check_outputs
+from graphcal.io import check_outputs, write_outputs
 from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
 
 
@@ -31,7 +31,8 @@ def cmd_program(args: argparse.Namespace) -> int:
     """``graphcal program``: plan, solve, report, write RAPID/CSV/plot. Exit 0 (2 with --strict and losses)."""
     from graphcal.program.program import solve_path
     from graphcal.program.spirals import plan_targets
-    from graphcal.report.robot_plots import program_figure, save_png
+    from graphcal.figures import figure_png
+    from graphcal.report.robot_plots import program_figure
     from graphcal.robot.model import load_robot
     from graphcal.robot.geometry import default_setup
 
@@ -46,15 +47,19 @@ def cmd_program(args: argparse.Namespace) -> int:
     if program.unreachable and args.strict:  # before writing anything: no files on failure
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
+    outputs, lines = {}, []
     if args.rapid is not None:
-        program.write_rapid(args.rapid, args.module)
-        print(f"wrote {args.rapid}: RAPID module {args.module}, {program.n_targets} jointtargets (deg)")
+        outputs[args.rapid] = program.rapid(args.module)
+        lines.append(f"wrote {args.rapid}: RAPID module {args.module}, {program.n_targets} jointtargets (deg)")
     if args.csv is not None:
-        program.write_csv(args.csv)
-        print(f"wrote {args.csv}: {program.n_targets} targets (rad)")
+        outputs[args.csv] = program.csv()
+        lines.append(f"wrote {args.csv}: {program.n_targets} targets (rad)")
     if args.plot is not None:
-        save_png(program_figure(program), args.plot)
-        print(f"wrote {args.plot}")
+        outputs[args.plot] = figure_png(program_figure(program))
+        lines.append(f"wrote {args.plot}")
+    write_outputs(outputs)
+    for line in lines:
+        print(line)
     if program.unreachable:
         print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
               "(listed above)")

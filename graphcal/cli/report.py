@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, changed_solve_flags, solve_options
+from graphcal.cli.args import add_solve_flags, changed_solve_flags, dataset_files, solve_options
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_outputs
+from graphcal.io import check_outputs, write_outputs
 
 
 def _load_or_solve(spec: str, args: argparse.Namespace):
@@ -39,14 +39,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     """
     from graphcal.report.document import render_outputs, report_identifiability
 
-    check_outputs({"--html": args.html, "--markdown": args.markdown})
+    spec = Path(args.dataset_or_result)
+    check_outputs({"--html": args.html, "--markdown": args.markdown},
+                  inputs=[spec] if spec.is_file() else dataset_files(args.dataset_or_result))
     result, dataset = _load_or_solve(args.dataset_or_result, args)
     ident = report_identifiability(result, dataset)
     outputs = render_outputs(result, dataset, ident, args.html, args.markdown)
     print(result.report(), end="")
     print(ident.report(), end="")
-    for path, content in outputs.items():
-        atomic_write(path, content)
+    write_outputs(outputs)
     return 0 if result.converged else 1
 
 

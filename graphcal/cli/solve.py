@@ -6,16 +6,16 @@ import argparse
 import json
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, names, solve_options
+from graphcal.cli.args import add_solve_flags, dataset_files, names, solve_options
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_outputs
+from graphcal.io import atomic_write, check_outputs, write_outputs
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
     from graphcal.estimation.solve import refit_without_outliers, solve
 
-    check_outputs({"--json": args.json, "--report": args.report})
+    check_outputs({"--json": args.json, "--report": args.report}, inputs=dataset_files(args.dataset))
     dataset = load_dataset(args.dataset)
     options = solve_options(args)
     if args.scale_method == "interpolate":
@@ -40,10 +40,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
         from graphcal.studies.dynamics_comparison import dynamics_comparison
 
         print(dynamics_comparison(dataset, options).report(), end="")
+    outputs = {}
     if args.json is not None:
-        result.write_json(args.json)
+        outputs[args.json] = result.json_text()
     if args.report is not None:
-        atomic_write(args.report, result.report(fmt="markdown"))
+        outputs[args.report] = result.report(fmt="markdown")
+    write_outputs(outputs)
     return 0 if result.converged else 1
 
 
@@ -58,7 +60,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
     from graphcal.studies.identifiability import dataset_identifiability
 
-    check_outputs({"--json": args.json})
+    check_outputs({"--json": args.json}, inputs=dataset_files(args.dataset))
     dataset = load_dataset(args.dataset)
     params = None if args.free in (None, ("all",)) else args.free
     if params is not None:
@@ -78,7 +80,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from graphcal.robot.model import THESIS_FIXED
     from graphcal.studies.sensitivity import sensitivity
 
-    check_outputs({"--json": args.json})
+    check_outputs({"--json": args.json}, inputs=dataset_files(args.dataset))
     dataset = load_dataset(args.dataset)
     params = args.parameters or (THESIS_FIXED[1:] + ("rod_length",))
     _check_names(dataset, [p for p in params if p != "rod_length"], "--parameters")

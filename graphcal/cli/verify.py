@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from graphcal.cli.args import point
-from graphcal.io import atomic_write, check_outputs
+from graphcal.io import check_outputs, write_outputs
 from graphcal.simulation.options import DEFAULT_POSES
 
 
@@ -17,17 +16,20 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from graphcal.verification.data import load_models, load_verification
     from graphcal.verification.verify import verify
 
-    check_outputs({"--plot": args.plot, "--json": args.json})
+    model_file = Path(args.model)
+    check_outputs({"--plot": args.plot, "--json": args.json},
+                  inputs=[args.verification] + ([model_file] if model_file.is_file() else []))
     models = load_models(args.model, nominal=args.nominal)
     data = load_verification(args.verification)
     result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance)
     print(result.report(), end="")
+    outputs = {}
     if args.plot is not None:
-        atomic_write(args.plot, figure_png(result.figure()))
-        print(f"wrote {args.plot}")
+        outputs[args.plot] = figure_png(result.figure())
     if args.json is not None:
-        atomic_write(args.json, json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n")
-        print(f"wrote {args.json}")
+        outputs[args.json] = result.json_text()
+    for path in write_outputs(outputs):
+        print(f"wrote {path}")
     return 0
 
 
@@ -35,7 +37,10 @@ def cmd_simulate_verification(args: argparse.Namespace) -> int:
     """``graphcal simulate-verification OUT.csv --truth DATASET_DIR``."""
     from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
 
-    check_outputs({"output": args.out})
+    out = Path(args.out)
+    check_outputs({"output": out, "output's truth": out.with_name(out.stem + ".truth.json")},
+                  inputs=[Path(args.truth) / "experiment.toml", Path(args.truth) / "poses.csv"],
+                  replace_existing=args.overwrite)
     truth = load_truth(args.truth)
     spec = VerificationSpec(
         path=args.path, n_poses=args.poses, noise_position=args.noise_position,
@@ -57,22 +62,25 @@ def cmd_export(args: argparse.Namespace) -> int:
     """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
     from graphcal.data.export import changes_table, export_summary, exported_model, load_calibrated_model, robot_toml, urdf
 
-    check_outputs({"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes})
+    check_outputs({"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes}, inputs=[args.result])
     cal = load_calibrated_model(args.result, nominal=args.nominal)
     model = exported_model(cal)
     table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=export_summary(cal))
     if args.toml is None and args.urdf is None and args.changes is None:
         print(table, end="")
         return 0
+    outputs, lines = {}, []
     if args.toml is not None:
-        atomic_write(args.toml, robot_toml(cal))
-        print(f"wrote {args.toml}: robot TOML of {model.name} (loads with robot = \"{args.toml}\")")
+        outputs[args.toml] = robot_toml(cal)
+        lines.append(f"wrote {args.toml}: robot TOML of {model.name} (loads with robot = \"{args.toml}\")")
     if args.urdf is not None:
-        atomic_write(args.urdf, urdf(model, source=export_summary(cal)))
-        print(f"wrote {args.urdf}: URDF, {model.n_joints} revolute joints and a fixed ball joint")
+        outputs[args.urdf] = urdf(model, source=export_summary(cal))
+        lines.append(f"wrote {args.urdf}: URDF, {model.n_joints} revolute joints and a fixed ball joint")
     if args.changes is not None:
-        atomic_write(args.changes, table)
-        print(f"wrote {args.changes}: changes against nominal {cal.nominal.name}")
+        outputs[args.changes] = table
+        lines.append(f"wrote {args.changes}: changes against nominal {cal.nominal.name}")
+    write_outputs(outputs)
+    print("\n".join(lines))
     return 0
 
 
@@ -123,4 +131,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--marker-offset", type=point, metavar="X,Y,Z",
                    help="measured point in the tool frame, m (default: the tool point)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUTFILE.csv and its .truth.json if they exist")
     p.set_defaults(func=cmd_simulate_verification)

@@ -1,4 +1,4 @@
-"""Data in and out: the dataset and result contract (``shared/dataset-format.md``).
+"""Data in and out: the dataset and result contract (``docs/dataset-format.md``).
 
 - ``dataset``: ``experiment.toml`` + ``poses.csv``, validated (:func:`load_dataset`);
 - ``tables``: the CSV reader every file format uses (errors name file, row, column);

@@ -1,4 +1,4 @@
-"""Datasets in the graphcal contract (``shared/dataset-format.md``).
+"""Datasets in the graphcal contract (``docs/dataset-format.md``).
 
 A dataset is a directory with ``experiment.toml`` (the set-up) and
 ``poses.csv`` (one row per recorded pose). :func:`load_dataset` reads and

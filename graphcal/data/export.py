@@ -1,7 +1,7 @@
 """Export of a calibrated model: robot TOML, URDF, and a table of changes.
 
 The calibrated model comes from a result JSON (``graphcal solve --json``):
-its ``model`` block (the full identified kinematics, ``shared/dataset-format.md``)
+its ``model`` block (the full identified kinematics, ``docs/dataset-format.md``)
 applied to the nominal robot named by its ``robot`` entry (a built-in name
 or a robot TOML path), which supplies everything the result does not carry
 (joint limits, gear ratios, masses, spring constants). Spring constants

@@ -200,7 +200,7 @@ class CalibrationResult(Reportable):
 
     # ---------------------------------------------------------------- JSON
     def to_json(self) -> dict[str, Any]:
-        """The result in the contract of ``shared/dataset-format.md`` (plus added fields)."""
+        """The result in the contract of ``docs/dataset-format.md`` (plus added fields)."""
         table = self.table()
         params = {}
         for name in self.nominal.parameter_names:

@@ -29,7 +29,7 @@ from scipy.spatial.transform import Rotation
 from graphcal.data.dataset import load_dataset
 from graphcal.data.export import model_from_block
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write
+from graphcal.io import write_outputs
 from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import pose_ik
 from graphcal.robot.kinematics import forward, link_frames
@@ -204,8 +204,7 @@ class SimulatedVerification:
         """Write the CSV and, beside it, ``<stem>.truth.json``, each atomically."""
         path = Path(path)
         truth_path = path.with_name(path.stem + ".truth.json")
-        atomic_write(path, self.csv_text())
-        atomic_write(truth_path, json.dumps(self.truth_json(), indent=2) + "\n")
+        write_outputs({path: self.csv_text(), truth_path: json.dumps(self.truth_json(), indent=2) + "\n"})
         return path, truth_path
 
 

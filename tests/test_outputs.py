@@ -1,0 +1,143 @@
+"""The output policy (issue 15, items 1 and 3): outputs are checked before any work and written as one set.
+
+No output may overwrite a file the command reads, two flags may not name one
+file, generated files are not replaced without --overwrite, and an output that
+cannot be written (a directory, an unwritable place) is one line and exit 2
+before anything is computed or written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import pytest
+
+from graphcal.cli import main
+from graphcal.data.dataset import resolve_dataset
+
+#: A place no one can create a file in, root included.
+UNWRITABLE = Path("/proc/self")
+
+
+def _digest(root: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.iterdir()) if p.is_file()}
+
+
+def _refused(capsys, argv: list[str], *needles: str) -> str:
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.fixture()
+def ds(tmp_path: Path) -> Path:
+    return Path(shutil.copytree(resolve_dataset("irb140_table52"), tmp_path / "ds"))
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory) -> tuple[Path, Path]:
+    """(dataset dir, result JSON) of the bundled dataset."""
+    root = tmp_path_factory.mktemp("solved")
+    ds = Path(shutil.copytree(resolve_dataset("irb140_table52"), root / "ds"))
+    assert main(["solve", str(ds), "--json", str(root / "r.json")]) == 0
+    return ds, root / "r.json"
+
+
+@pytest.mark.parametrize("target", ["poses.csv", "experiment.toml"])
+@pytest.mark.parametrize("flag", ["--json", "--report"])
+def test_solve_refuses_to_overwrite_its_dataset(ds, capsys, flag, target):
+    before = _digest(ds)
+    _refused(capsys, ["solve", ds, flag, ds / target], flag, "reads")
+    assert _digest(ds) == before
+
+
+def test_other_commands_refuse_to_overwrite_their_inputs(solved, tmp_path, capsys):
+    ds, result = solved
+    copy = tmp_path / "r.json"
+    shutil.copy(result, copy)
+    before = copy.read_bytes()
+    _refused(capsys, ["export", copy, "--toml", copy], "--toml", "reads")
+    _refused(capsys, ["report", copy, "--html", copy], "--html", "reads")
+    assert copy.read_bytes() == before
+
+    assert main(["simulate-clamping", str(tmp_path / "c.csv")]) == 0
+    assert main(["simulate-friction", str(tmp_path / "f.csv")]) == 0
+    capsys.readouterr()
+    for argv, flag in ((["clamping", tmp_path / "c.csv", "--toml", tmp_path / "c.csv"], "--toml"),
+                       (["friction", tmp_path / "f.csv", "--plot", tmp_path / "f.csv"], "--plot"),
+                       (["friction", tmp_path / "f.csv", "--json", tmp_path / "f.csv"], "--json")):
+        data = Path(argv[1]).read_bytes()
+        _refused(capsys, argv, flag, "reads")
+        assert Path(argv[1]).read_bytes() == data
+
+
+def test_verify_refuses_to_overwrite_its_measurements(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path / "sim"), "--poses", "120", "--seed", "3"]) == 0
+    assert main(["solve", str(tmp_path / "sim"), "--json", str(tmp_path / "r.json")]) == 0
+    assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "sim")]) == 0
+    capsys.readouterr()
+    data = (tmp_path / "m.csv").read_bytes()
+    _refused(capsys, ["verify", tmp_path / "r.json", tmp_path / "m.csv", "--json", tmp_path / "m.csv"], "--json", "reads")
+    assert (tmp_path / "m.csv").read_bytes() == data
+    # a simulated file is not replaced without --overwrite; with it, it is
+    _refused(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", tmp_path / "sim"], "exists", "--overwrite")
+    assert (tmp_path / "m.csv").read_bytes() == data
+    assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "sim"),
+                 "--seed", "9", "--overwrite"]) == 0
+    assert (tmp_path / "m.csv").read_bytes() != data
+
+
+@pytest.mark.parametrize("command", ["simulate-clamping", "simulate-friction"])
+def test_simulated_dynamics_files_are_not_replaced_without_overwrite(tmp_path, capsys, command):
+    out = tmp_path / "x.csv"
+    out.write_text("mine\n")
+    _refused(capsys, [command, out], "exists", "--overwrite")
+    assert out.read_text() == "mine\n"
+    assert main([command, str(out), "--overwrite"]) == 0
+    assert out.read_text() != "mine\n"
+
+
+def test_two_outputs_with_one_name_are_refused(ds, tmp_path, capsys):
+    x = tmp_path / "x"
+    _refused(capsys, ["solve", ds, "--json", x, "--report", x], "--json and --report name the same file")
+    _refused(capsys, ["program", "--rapid", x, "--csv", x], "--rapid and --csv name the same file")
+    _refused(capsys, ["crossval", ds, "--json", x, "--plot", x], "--json and --plot name the same file")
+    assert not x.exists()
+
+
+def test_an_output_that_is_a_directory_is_refused_before_any_work(ds, tmp_path, capsys):
+    (tmp_path / "d").mkdir()
+    _refused(capsys, ["solve", ds, "--json", tmp_path / "d"], "--json is a directory")
+    _refused(capsys, ["export", tmp_path / "no.json", "--urdf", tmp_path / "d"], "--urdf is a directory")
+
+
+def test_an_unwritable_output_is_one_line_and_nothing_is_written(ds, tmp_path, capsys):
+    good = tmp_path / "good.json"
+    line = _refused(capsys, ["solve", ds, "--json", good, "--report", UNWRITABLE / "r.md"], "--report", "not writable")
+    assert "internal error" not in line
+    assert not good.exists()
+    _refused(capsys, ["simulate-clamping", UNWRITABLE / "c.csv"], "not writable")
+    _refused(capsys, ["program", "--csv", tmp_path / "p.csv", "--plot", UNWRITABLE / "p.png"], "--plot", "not writable")
+    assert not (tmp_path / "p.csv").exists()
+
+
+def test_write_outputs_is_all_or_none(tmp_path):
+    from graphcal.errors import GraphcalError
+    from graphcal.io import write_outputs
+
+    keep = tmp_path / "keep.txt"
+    keep.write_text("old\n")
+    with pytest.raises(GraphcalError, match="cannot write it"):
+        write_outputs({tmp_path / "new.txt": "new\n", keep: "replaced\n", UNWRITABLE / "x.txt": "x"})
+    assert not (tmp_path / "new.txt").exists()
+    assert keep.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]  # no temporary file left behind
+    assert write_outputs({tmp_path / "new.txt": "new\n", keep: b"replaced\n"}) == [tmp_path / "new.txt", keep]
+    assert keep.read_text() == "replaced\n" and (tmp_path / "new.txt").read_text() == "new\n"
