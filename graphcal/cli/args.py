@@ -68,6 +68,25 @@ def fraction(text: str) -> float:
     return value
 
 
+def seed(text: str) -> int:
+    """A random seed: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number, zero or more; got '{text}'")
+    return value
+
+
+def positive(text: str) -> float:
+    """A finite number > 0 (a std or a length in SI units)."""
+    value = floats(text, 1)[0]
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got '{text}'")
+    return value
+
+
 def positive_int(text: str) -> int:
     """An integer >= 1."""
     try:
@@ -103,8 +122,8 @@ def prior(text: str) -> tuple[str, float, float]:
         out = (name.strip(), float(value), float(sigma))
     except ValueError:
         out = None
-    if not sep or not sep2 or out is None or not out[2] > 0:
-        raise argparse.ArgumentTypeError(f"--prior takes NAME=VALUE:SIGMA with a positive SIGMA, got '{text}'")
+    if not sep or not sep2 or out is None or not out[2] > 0 or not all(map(math.isfinite, out[1:])):
+        raise argparse.ArgumentTypeError(f"--prior takes NAME=VALUE:SIGMA, finite, with a positive SIGMA; got '{text}'")
     return out
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, dataset_files, solve_options
+from graphcal.cli.args import add_solve_flags, dataset_files, positive_int, solve_options
 from graphcal.io import check_outputs, write_outputs
 
 
@@ -44,6 +44,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--select", choices=("none", "block-cv"), default="none",
                    help="block-cv: per training fold, fix at nominal the parameters whose removal improves an "
                         "inner cross-validation on the training poses only (slow)")
-    p.add_argument("--select-blocks", type=int, default=5, help="inner cross-validation blocks (default 5)")
+    p.add_argument("--select-blocks", type=positive_int, default=5, help="inner cross-validation blocks (default 5)")
     add_solve_flags(p)
     p.set_defaults(func=cmd_crossval)

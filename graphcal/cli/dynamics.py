@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import fraction, non_negative_floats
+from graphcal.cli.args import fraction, non_negative_floats, seed
 from graphcal.dynamics.options import DEFAULT_BAND
 from graphcal.errors import GraphcalError
 from graphcal.io import atomic_write, check_outputs, write_outputs
@@ -107,12 +107,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default="irb140", help="robot with spring constants (default irb140)")
     p.add_argument("--backlash", type=non_negative_floats, default=(0.02,), metavar="B",
                    help="backlash in rad, motor side: one value or one per joint (default 0.02)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=seed, default=1, help="random seed (default 1)")
     p.add_argument("--overwrite", action="store_true", help="replace OUT.csv if it exists")
     p.set_defaults(func=cmd_simulate_clamping)
 
     p = sub.add_parser("simulate-friction", help="write a simulated friction file")
     p.add_argument("out", type=Path, metavar="OUT.csv")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=seed, default=1, help="random seed (default 1)")
     p.add_argument("--overwrite", action="store_true", help="replace OUT.csv if it exists")
     p.set_defaults(func=cmd_simulate_friction)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import errors_spec, floats, names, point
+from graphcal.cli.args import errors_spec, floats, names, non_negative, point, positive, seed
 
 
 def _noise(args: argparse.Namespace) -> float | tuple[float, ...]:
@@ -83,7 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--noise", type=lambda t: floats(t, None, "--noise"), default=(1e-4,),
         help="encoder noise std in rad, one value or one per joint (default 1e-4)",
     )
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=seed, default=1, help="random seed (default 1)")
     p.add_argument(
         "--errors", type=errors_spec, default="random",
         help="shadow robot errors: random (default), none, thesis-4.1, thesis-5.2, or NAME=VALUE,... in m/rad",
@@ -97,8 +97,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fixed", type=names, help="write [identification] fixed = NAMES (comma-separated)")
     p.add_argument("--gravity", action="store_true",
                    help="deflect the joints by gravity through the spring constants and write torques + [dynamics]")
-    p.add_argument("--torque-noise", type=float, default=0.0, help="motor torque noise std, N m (default 0)")
-    p.add_argument("--distance-sigma", type=float, metavar="SIGMA",
+    p.add_argument("--torque-noise", type=non_negative, default=0.0, help="motor torque noise std, N m (default 0)")
+    p.add_argument("--distance-sigma", type=positive, metavar="SIGMA",
                    help="with several fixtures, write the measured distance between consecutive ones, std SIGMA m")
     p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")
     p.add_argument(

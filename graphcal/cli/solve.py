@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, dataset_files, names, solve_options
+from graphcal.cli.args import add_solve_flags, dataset_files, names, positive, solve_options
 from graphcal.errors import GraphcalError
 from graphcal.io import atomic_write, check_outputs, write_outputs
 
@@ -65,6 +65,11 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     params = None if args.free in (None, ("all",)) else args.free
     if params is not None:
         _check_names(dataset, [p for p in params if p != "rod_length" and not p.startswith("fixture")], "--free")
+        fixture_names = {f"fixture{f.id}_{axis}" for f in dataset.fixtures for axis in "xyz"}
+        unknown = [p for p in params if p.startswith("fixture") and p not in fixture_names]
+        if unknown:
+            raise GraphcalError(f"--free: {', '.join(unknown)}: no such fixture coordinate (this dataset has "
+                                f"{', '.join(sorted(fixture_names))})")
     ident = dataset_identifiability(
         dataset, parameters=params, at=args.at, tolerance=args.tolerance,
         threshold_length=args.threshold_length, threshold_angle=args.threshold_angle,
@@ -115,9 +120,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="parameters to analyse: all (default: every robot parameter, fixtures, rod) or NAMES")
     p.add_argument("--at", choices=("nominal", "solution"), default="nominal",
                    help="linearise at the nominal model (default) or at the identified solution")
-    p.add_argument("--tolerance", type=float, default=1e-8, help="relative rank tolerance (default 1e-8)")
-    p.add_argument("--threshold-length", type=float, default=1e-3, help="std limit for lengths, m (default 1e-3)")
-    p.add_argument("--threshold-angle", type=float, default=1e-3, help="std limit for angles, rad (default 1e-3)")
+    p.add_argument("--tolerance", type=positive, default=1e-8, help="relative rank tolerance (default 1e-8)")
+    p.add_argument("--threshold-length", type=positive, default=1e-3, help="std limit for lengths, m (default 1e-3)")
+    p.add_argument("--threshold-angle", type=positive, default=1e-3, help="std limit for angles, rad (default 1e-3)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the analysis as JSON")
     p.set_defaults(func=cmd_identifiability)
 
@@ -125,8 +130,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", metavar="DATASET")
     p.add_argument("--parameters", type=names,
                    help="parameters to fix with an error (default d1,d3,d5,theta1,theta5,theta6,rod_length)")
-    p.add_argument("--error", type=float, default=0.01, help="error in m or rad (default 0.01)")
-    p.add_argument("--threshold-length", type=float, default=50e-6, help="affected above this, m (default 5e-5)")
-    p.add_argument("--threshold-angle", type=float, default=50e-6, help="affected above this, rad (default 5e-5)")
+    p.add_argument("--error", type=positive, default=0.01, help="error in m or rad (default 0.01)")
+    p.add_argument("--threshold-length", type=positive, default=50e-6, help="affected above this, m (default 5e-5)")
+    p.add_argument("--threshold-angle", type=positive, default=50e-6, help="affected above this, rad (default 5e-5)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write the tables as JSON")
     p.set_defaults(func=cmd_sensitivity)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import point
+from graphcal.cli.args import point, seed
 from graphcal.io import check_outputs, write_outputs
 from graphcal.simulation.options import DEFAULT_POSES
 
@@ -130,6 +130,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--side", type=float, metavar="M", help="square side, m (default scaled to the robot)")
     p.add_argument("--marker-offset", type=point, metavar="X,Y,Z",
                    help="measured point in the tool frame, m (default: the tool point)")
-    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument("--seed", type=seed, default=1, help="random seed (default 1)")
     p.add_argument("--overwrite", action="store_true", help="replace OUTFILE.csv and its .truth.json if they exist")
     p.set_defaults(func=cmd_simulate_verification)

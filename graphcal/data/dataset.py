@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
+import difflib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -384,6 +385,41 @@ def _check_limits(path: Path, q: np.ndarray, rows: np.ndarray, robot: RobotModel
 
 
 # --------------------------------------------------------------------- loader
+#: The keys of experiment.toml that graphcal reads, per table ("" is the top level). The contract lets other
+#: tools add fields freely, so an unknown key is kept; one that is a near miss of a known key is a typo.
+KNOWN_KEYS: dict[str, tuple[str, ...]] = {
+    "": ("robot", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "identification", "parameter_prior"),
+    "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
+    "joints": ("noise_sigma",),
+    "fixture": ("id", "centre", "kind", "group"),
+    "fixture_distance": ("between", "distance", "sigma"),
+    "dynamics": ("spring_constant", "gear_ratio", "spring_constant_sigma", "torque_sigma"),
+    "identification": ("fixed",),
+    "parameter_prior": ("name", "value", "sigma"),
+}
+
+
+def _check_key_spelling(config: Mapping[str, Any], toml_path: Path) -> None:
+    """Refuse a key or table that is a near miss of one graphcal reads (``rod_lenght_sigma``), naming the right one."""
+    def check(keys, table: str) -> None:
+        known = KNOWN_KEYS[table]
+        for key in keys:
+            if key in known:
+                continue
+            close = difflib.get_close_matches(key, known, n=1, cutoff=0.8)
+            if close:
+                where_ = f"[{table}]" if table else "the top level"
+                kind = "table" if not table and isinstance(config.get(key), (dict, list)) else "key"
+                raise DatasetError(f"{toml_path}: unknown {kind} '{key}' in {where_}; did you mean '{close[0]}'?")
+
+    check(config.keys(), "")
+    for table in KNOWN_KEYS:
+        value = config.get(table)
+        for entry in value if isinstance(value, list) else [value]:
+            if table and isinstance(entry, dict):
+                check(entry.keys(), table)
+
+
 def _robot(config: Mapping[str, Any], toml_path: Path) -> tuple[str, RobotModel]:
     """``robot = NAME_OR_PATH``: the spec as written and the loaded model."""
     robot_spec = config.get("robot")
@@ -455,6 +491,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     csv_path = root / POSES
     config = _read_toml(toml_path)
 
+    _check_key_spelling(config, toml_path)
     robot_spec, robot = _robot(config, toml_path)
     n = robot.n_joints
     ballbar = _table(config, "ballbar", toml_path)

@@ -6,6 +6,7 @@ defaults without loading the solver.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -94,6 +95,17 @@ class SolveOptions:
             raise SolveError(f"covariance_scale must be auto, always or never, got '{self.covariance_scale}'")
         if self.max_iterations < 1:
             raise SolveError("max_iterations must be at least 1")
+        both = sorted(set(self.fix) & set(self.free))
+        if both:
+            raise SolveError(f"--fix and --free both name {', '.join(both)}; say once whether each is fixed")
+        for name, value, sigma in self.priors:
+            if not (math.isfinite(value) and math.isfinite(sigma) and sigma > 0):
+                raise SolveError(f"prior on {name}: value {value:g}, sigma {sigma:g}: the value must be finite and the "
+                                 "sigma finite and positive (m or rad)")
+        fixed_with_prior = sorted({name for name, _, _ in self.priors} & set(self.fix))
+        if fixed_with_prior:
+            raise SolveError(f"{', '.join(fixed_with_prior)}: --fix holds it at nominal and a prior estimates it; "
+                             "give one or the other")
 
 
 def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:

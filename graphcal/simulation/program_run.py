@@ -17,7 +17,7 @@ from graphcal.program.options import ProgramError
 from graphcal.program.program import Program, load_program
 from graphcal.robot.ik import project_to_sphere
 from graphcal.robot.kinematics import tool_positions
-from graphcal.simulation.shadow import Simulation, SimulationSpec, random_errors, record
+from graphcal.simulation.shadow import Simulation, SimulationSpec, check_simulation_values, random_errors, record
 
 #: A program, or the path of a program CSV.
 ProgramLike = Program | str | Path
@@ -92,6 +92,8 @@ def simulate_program(
     if fixtures is not None and len(fixtures) != len(progs):
         raise ProgramError(f"{len(fixtures)} fixture centre(s) given for {len(progs)} program(s); give one per program")
     centres = [tuple(float(v) for v in (p.fixture if fixtures is None else fixtures[i])) for i, p in enumerate(progs)]
+    check_simulation_values(SimulationSpec(robot=progs[0].robot, noise=noise, seed=seed, torque_noise=torque_noise,
+                                           distance_sigma=distance_sigma), nominal.n_joints)
     noise_arr = np.broadcast_to(np.asarray(noise, dtype=float), (nominal.n_joints,)).copy()
     if np.any(noise_arr < 0):
         raise ProgramError("encoder noise must not be negative")

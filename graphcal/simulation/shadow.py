@@ -299,11 +299,27 @@ def reach_sphere(
     return q_true, residual
 
 
+def check_simulation_values(spec: SimulationSpec, n_joints: int) -> None:
+    """Refuse values no simulation can use, in one line naming the option (before any random draw)."""
+    noise = np.atleast_1d(np.asarray(spec.noise, dtype=float))
+    if noise.size not in (1, n_joints):
+        raise GraphcalError(f"--noise needs one value or {n_joints} (one per joint), got {noise.size}")
+    if not np.all(np.isfinite(noise)):
+        raise GraphcalError("--noise must be finite")
+    if spec.seed is not None and int(spec.seed) < 0:
+        raise GraphcalError(f"--seed must be zero or more, got {spec.seed}")
+    if not (np.isfinite(spec.torque_noise) and spec.torque_noise >= 0):
+        raise GraphcalError(f"--torque-noise must be zero or more (N m), got {spec.torque_noise}")
+    if spec.distance_sigma is not None and not (np.isfinite(spec.distance_sigma) and spec.distance_sigma > 0):
+        raise GraphcalError(f"--distance-sigma must be positive (m), got {spec.distance_sigma}")
+
+
 def simulate(spec: SimulationSpec) -> Simulation:
     """Run the shadow-robot simulation described by ``spec`` (seeded, reproducible)."""
     if spec.n_poses < 1:
         raise GraphcalError(f"--poses must be at least 1, got {spec.n_poses}")
     nominal = load_robot(spec.robot)
+    check_simulation_values(spec, nominal.n_joints)
     rng = np.random.default_rng(spec.seed)
     errors = dict(random_errors(nominal, rng) if spec.errors is None else spec.errors)
     true = nominal.with_errors(errors)

@@ -1,0 +1,72 @@
+"""Typos and simple bad values (issue 15, items 6 and 7): one line naming what is wrong, exit 2, never exit 3 or 0."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from graphcal.cli import main
+from graphcal.data.dataset import resolve_dataset
+
+
+def _one_line_error(capsys, argv, *needles) -> str:
+    with pytest.raises(SystemExit) as stop:  # argparse errors exit through SystemExit(2)
+        code = main([str(a) for a in argv])
+        raise SystemExit(code)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.fixture()
+def ds(tmp_path: Path) -> Path:
+    return Path(shutil.copytree(resolve_dataset("irb140_table52"), tmp_path / "ds"))
+
+
+@pytest.mark.parametrize(("edit", "needles"), [
+    (lambda t: t.replace("rod_length_known = true", "rod_length_known = true\nrod_lenght_sigma = 1e-5"),
+     ("unknown key 'rod_lenght_sigma' in [ballbar]", "did you mean 'rod_length_sigma'?")),
+    (lambda t: t + '\n[identificaton]\nfixed = ["d1"]\n',
+     ("unknown table 'identificaton'", "did you mean 'identification'?")),
+    (lambda t: t.replace("noise_sigma", "noise_sigmaa"),
+     ("unknown key 'noise_sigmaa' in [joints]", "did you mean 'noise_sigma'?")),
+    (lambda t: t.replace("centre =", "center ="), ("unknown key 'center' in [fixture]", "'centre'")),
+])
+def test_a_misspelt_key_in_experiment_toml_names_the_right_one(ds, capsys, edit, needles):
+    toml = ds / "experiment.toml"
+    toml.write_text(edit(toml.read_text()))
+    _one_line_error(capsys, ["info", ds], "experiment.toml", *needles)
+
+
+def test_an_added_field_that_is_no_near_miss_is_kept(ds, capsys):
+    """The contract lets other tools add fields freely."""
+    toml = ds / "experiment.toml"
+    toml.write_text(toml.read_text() + '\n[operator]\nname = "ann"\nshift = 2\n')
+    assert main(["info", str(ds)]) == 0
+
+
+@pytest.mark.parametrize(("argv", "needles"), [
+    (["simulate", "{tmp}/x", "--noise", "1e-4,1e-4"], ("--noise needs one value or 6", "got 2")),
+    (["simulate", "{tmp}/x", "--seed", "-1"], ("--seed",)),
+    (["simulate-clamping", "{tmp}/c.csv", "--seed", "-1"], ("--seed",)),
+    (["simulate-friction", "{tmp}/f.csv", "--seed", "-1"], ("--seed",)),
+    (["simulate-verification", "{tmp}/m.csv", "--truth", "{tmp}", "--seed", "-1"], ("--seed",)),
+    (["simulate", "{tmp}/x", "--torque-noise", "-1", "--gravity"], ("--torque-noise",)),
+    (["simulate", "{tmp}/x", "--distance-sigma", "-1"], ("--distance-sigma",)),
+    (["crossval", "irb140_table52", "--select-blocks", "0"], ("--select-blocks",)),
+    (["solve", "irb140_table52", "--prior", "a2=nan:1e-5"], ("--prior", "finite")),
+    (["solve", "irb140_table52", "--prior", "a2=0.36:inf"], ("--prior", "finite")),
+    (["solve", "irb140_table52", "--fix", "a2", "--free", "a2"], ("--fix and --free both name a2",)),
+    (["solve", "irb140_table52", "--fix", "a2", "--prior", "a2=0.36:1e-5"], ("a2", "--fix", "prior")),
+    (["identifiability", "irb140_table52", "--free", "fixture9_x"], ("fixture9_x", "no such fixture")),
+    (["identifiability", "irb140_table52", "--tolerance", "-1"], ("--tolerance",)),
+])
+def test_simple_bad_values_are_one_line_and_exit_2(tmp_path, capsys, argv, needles):
+    _one_line_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *needles)
+    assert not (tmp_path / "x").exists() and not (tmp_path / "c.csv").exists()
