@@ -70,3 +70,40 @@ def test_an_added_field_that_is_no_near_miss_is_kept(ds, capsys):
 def test_simple_bad_values_are_one_line_and_exit_2(tmp_path, capsys, argv, needles):
     _one_line_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *needles)
     assert not (tmp_path / "x").exists() and not (tmp_path / "c.csv").exists()
+
+
+# ------------------------------------------------------------------ units (item 2)
+def test_a_rod_length_in_mm_is_named(ds, capsys):
+    toml = ds / "experiment.toml"
+    toml.write_text(toml.read_text().replace("rod_length = 0.245", "rod_length = 245"))
+    _one_line_error(capsys, ["solve", ds], "rod_length 245 m", "in mm it would be 0.245 m")
+
+
+def test_a_fixture_centre_in_mm_is_named(ds, capsys):
+    toml = ds / "experiment.toml"
+    text = toml.read_text()
+    start = text.index("centre = [")
+    end = text.index("]", start) + 1
+    toml.write_text(text[:start] + "centre = [451.6, -1.7, 155.0]" + text[end:])
+    _one_line_error(capsys, ["info", ds], "[[fixture]] id 0", "in mm")
+
+
+def test_a_socket_distance_in_mm_is_named(tmp_path, capsys):
+    recordings = Path(__file__).resolve().parent / "data" / "mukca" / "panda_2"
+    _one_line_error(capsys, ["import-sockets", recordings, tmp_path / "out", "--distance", "50"],
+                    "--distance 50 m", "in mm it would be 0.05 m")
+    assert not (tmp_path / "out").exists()
+
+
+def test_tracker_positions_in_mm_are_named(tmp_path, capsys):
+    import pandas as pd
+
+    assert main(["simulate", str(tmp_path / "ds"), "--poses", "120", "--seed", "3"]) == 0
+    assert main(["solve", str(tmp_path / "ds"), "--json", str(tmp_path / "r.json")]) == 0
+    assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "ds")]) == 0
+    capsys.readouterr()
+    table = pd.read_csv(tmp_path / "m.csv")
+    table[["px", "py", "pz"]] *= 1000.0
+    table.to_csv(tmp_path / "mm.csv", index=False)
+    _one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "mm.csv"], "look like mm", "divide px, py, pz by 1000")
+    assert main(["verify", str(tmp_path / "r.json"), str(tmp_path / "m.csv")]) == 0

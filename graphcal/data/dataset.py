@@ -26,6 +26,7 @@ import pandas as pd
 
 from graphcal.errors import DatasetError, GraphcalError, where
 from graphcal.data.tables import numeric_columns, read_table, readonly
+from graphcal.robot.geometry import unit_hint
 from graphcal.robot.gravity import stiffness_deflection
 from graphcal.robot.model import RobotModel, load_robot
 
@@ -420,6 +421,19 @@ def _check_key_spelling(config: Mapping[str, Any], toml_path: Path) -> None:
                 check(entry.keys(), table)
 
 
+def _check_units(toml_path: Path, robot: RobotModel, rod_length: float, fixtures: tuple[Fixture, ...],
+                 distances: tuple[FixtureDistance, ...]) -> None:
+    """Refuse lengths no cell of this robot can have, naming the likely mm-for-m mistake."""
+    checks = [(rod_length, "[ballbar] rod_length")]
+    checks += [(float(np.linalg.norm(f.centre)), f"[[fixture]] id {f.id}: the centre's distance from the base")
+               for f in fixtures]
+    checks += [(d.distance, f"[[fixture_distance]] {d.between[0]}-{d.between[1]}: distance") for d in distances]
+    for length, what in checks:
+        hint = unit_hint(length, robot, what)
+        if hint:
+            raise DatasetError(f"{toml_path}: {hint}")
+
+
 def _robot(config: Mapping[str, Any], toml_path: Path) -> tuple[str, RobotModel]:
     """``robot = NAME_OR_PATH``: the spec as written and the loaded model."""
     robot_spec = config.get("robot")
@@ -505,6 +519,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
 
     distances = _distances(config, ids, toml_path)
+    _check_units(toml_path, robot, rod_length if any(f.kind == "sphere" for f in fixtures) else 0.0, fixtures, distances)
     priors = _priors(config, robot, toml_path)
     dynamics = _dynamics(config, robot, toml_path)
 

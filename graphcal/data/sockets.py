@@ -24,6 +24,7 @@ from graphcal.data.dataset import EXPERIMENT, POSES, load_dataset
 from graphcal.errors import DatasetError, where
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
+from graphcal.robot.geometry import unit_hint
 from graphcal.robot.model import load_robot
 
 HOLES = ("hole_0.csv", "hole_1.csv")
@@ -95,6 +96,9 @@ def import_sockets(
     if not distance > 0 or not distance_sigma > 0 or not noise > 0:
         raise DatasetError("--distance, --distance-sigma and --noise must be positive")
     model = load_robot(robot)
+    hint = unit_hint(distance, model, "--distance")
+    if hint:
+        raise DatasetError(hint)
     if robot.endswith(".toml") or "/" in robot:  # a path: absolute, so the dataset finds it from OUTDIR
         robot = str(Path(robot).resolve())
     placements = read_placements(Path(root), model.n_joints)

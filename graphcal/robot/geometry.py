@@ -33,6 +33,24 @@ def position_rms(predicted: np.ndarray, true: np.ndarray, align: bool = True) ->
     return float(np.sqrt(np.mean(np.sum((predicted - np.asarray(true)) ** 2, axis=1))))
 
 
+def robot_size(model: RobotModel) -> float:
+    """Summed link lengths and offsets ``sum |a_i| + |d_i|``, m: an upper bound of the robot's reach."""
+    return float(sum(abs(v) for v in model.a + model.d))
+
+
+def unit_hint(length: float, model: RobotModel, what: str) -> str | None:
+    """A message when a length (m) cannot be one in this robot's cell but could be the same number in mm.
+
+    Anything beyond twice the robot's size (:func:`robot_size`) is out of
+    its cell; returns None for a plausible length.
+    """
+    size = robot_size(model)
+    if not abs(length) > 2.0 * size:
+        return None
+    return (f"{what} {length:g} m is more than twice the size of the {model.name} ({size:.3g} m): lengths are in "
+            f"metres; in mm it would be {length / 1000:g} m")
+
+
 def default_setup(model: RobotModel) -> tuple[tuple[float, float, float], float]:
     """A fixture centre and rod length (m) that suit the robot's size.
 

@@ -33,6 +33,7 @@ from graphcal.io import write_outputs
 from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import pose_ik
 from graphcal.robot.kinematics import forward, link_frames
+from graphcal.robot.geometry import robot_size
 from graphcal.robot.model import RobotModel
 from graphcal.simulation.options import DEFAULT_POSES
 from graphcal.simulation.shadow import ik_seeds_toward
@@ -206,11 +207,6 @@ class SimulatedVerification:
         truth_path = path.with_name(path.stem + ".truth.json")
         write_outputs({path: self.csv_text(), truth_path: json.dumps(self.truth_json(), indent=2) + "\n"})
         return path, truth_path
-
-
-def robot_size(model: RobotModel) -> float:
-    """Summed link lengths and offsets ``sum |a_i| + |d_i|``, m."""
-    return float(sum(abs(v) for v in model.a + model.d))
 
 
 def square_points(centre: Sequence[float], side: float, n: int) -> np.ndarray:

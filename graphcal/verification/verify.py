@@ -338,6 +338,28 @@ def evaluate(
                        position_error=position_error, orientation_error=orientation_error, accuracy=accuracy)
 
 
+#: Measured positions spread this many times more than the model's predicted ones: not metres.
+UNIT_SPREAD_RATIO = 30.0
+
+
+def _spread(points: np.ndarray) -> float:
+    """RMS distance of points (N, 3) from their centroid, m."""
+    return float(np.sqrt(np.mean(np.sum((points - points.mean(axis=0)) ** 2, axis=1))))
+
+
+def _check_position_units(data: VerificationData, model: RobotModel) -> None:
+    """Refuse measured positions whose spread the robot cannot make in metres (a tracker export in mm)."""
+    _check_joints(model, data)
+    predicted = _spread(forward(model, data.q)[:, :3, 3])
+    measured = _spread(data.position)
+    if predicted > 0 and measured > UNIT_SPREAD_RATIO * predicted:
+        raise DatasetError(
+            f"{data.path}: the measured positions px, py, pz spread {measured:.4g} units where the robot's poses "
+            f"spread {predicted:.3g} m ({measured / predicted:.0f} times): they look like mm; the verification CSV "
+            "is in metres (divide px, py, pz by 1000)"
+        )
+
+
 def verify(
     models: ModelsToVerify,
     data: VerificationData,
@@ -353,6 +375,7 @@ def verify(
     fit_tool_offset : fit a constant marker offset in the tool frame jointly with the base.
     compliance : correct the joints with the file's torques (eq. 5.1) when it has them.
     """
+    _check_position_units(data, models.labelled()[0][1])
     results = tuple(evaluate(label, model, data, fit_tool_offset, compliance) for label, model in models.labelled())
     notes = []
     for r in results:
