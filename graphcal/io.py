@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import math
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -13,9 +15,45 @@ from typing import Iterable, Iterator, Mapping
 from graphcal.errors import GraphcalError
 
 
+def _temp_prefix(path: Path) -> str:
+    """Temporary names beside ``path`` carry the writing process's id: ``.NAME.graphcal-PID.XXXX.tmp``."""
+    return f".{path.name}.graphcal-{os.getpid()}."
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Remove the temporary files and directories a killed graphcal left beside ``path``.
+
+    They are named ``.NAME.graphcal-PID.XXXX.tmp`` (or ``.old``); one whose
+    process is gone is debris from an interrupted write. Returns what was removed.
+    """
+    removed = []
+    for entry in path.parent.glob(f".{glob.escape(path.name)}.graphcal-*.*"):
+        match = re.fullmatch(rf"\.{re.escape(path.name)}\.graphcal-(\d+)\..+\.(tmp|old)", entry.name)
+        if not match or _pid_alive(int(match.group(1))):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                entry.unlink()
+        removed.append(entry)
+    return removed
+
+
 def _stage(path: Path, data: str | bytes) -> Path:
     """Write ``data`` to a new temporary file beside ``path`` (on disk, usual permissions); return its path."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    remove_stale_temporaries(path)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual permissions
         with os.fdopen(fd, "wb") as fh:
@@ -141,7 +179,9 @@ def atomic_directory(path: Path | str, overwrite: bool = False) -> Iterator[Path
     parent = path.parent
     if not parent.is_dir():
         raise GraphcalError(f"{path}: parent directory {parent} does not exist")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+    remove_stale_temporaries(path)
+    tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".tmp", dir=parent))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700: give the dataset the user's usual permissions
     try:
         yield tmp
     except BaseException:
@@ -149,7 +189,7 @@ def atomic_directory(path: Path | str, overwrite: bool = False) -> Iterator[Path
         raise
     old = None
     if path.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
+        old = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".old", dir=parent))
         os.rmdir(old)
         os.replace(path, old)
     os.replace(tmp, path)

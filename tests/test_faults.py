@@ -1,0 +1,73 @@
+"""Faults (issue 15, item 8): a killed write leaves no file half-written, and its debris is cleaned by the next run."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from graphcal.cli import main
+from graphcal.data.dataset import resolve_dataset
+from graphcal.io import atomic_directory, remove_stale_temporaries, write_outputs
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_debris_of_a_dead_writer_is_removed_by_the_next_write(tmp_path):
+    dead = _dead_pid()
+    debris = [tmp_path / f".r.json.graphcal-{dead}.x1y2.tmp", tmp_path / f".ds.graphcal-{dead}.abcd.tmp"]
+    debris[0].write_text("half a result")
+    debris[1].mkdir()
+    (debris[1] / "poses.csv").write_text("q1\n")
+    alive = tmp_path / f".r.json.graphcal-{os.getpid()}.live.tmp"  # a writer still running: left alone
+    alive.write_text("in progress")
+    foreign = tmp_path / ".r.json.someone-else.tmp"  # not ours: left alone
+    foreign.write_text("x")
+    write_outputs({tmp_path / "r.json": "{}\n"})
+    with atomic_directory(tmp_path / "ds") as build:
+        (build / "a.txt").write_text("a")
+    assert not any(p.exists() for p in debris)
+    assert alive.exists() and foreign.exists()
+    assert remove_stale_temporaries(tmp_path / "r.json") == []
+
+
+def test_directories_are_made_with_the_users_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        assert main(["simulate", str(tmp_path / "ds"), "--poses", "30", "--seed", "1"]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "ds").stat().st_mode & 0o777 == 0o755
+
+
+def test_solve_killed_at_random_moments_leaves_a_complete_result_or_none(tmp_path):
+    ds = Path(shutil.copytree(resolve_dataset("irb140_table52"), tmp_path / "ds"))
+    inputs = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in ds.iterdir()}
+    out = tmp_path / "r.json"
+    rng = random.Random(14)
+    for _ in range(4):
+        proc = subprocess.Popen([sys.executable, "-m", "graphcal", "solve", str(ds), "--json", str(out),
+                                 "--report", str(tmp_path / "r.md")],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.2, 1.5))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        assert proc.poll() is not None
+        if out.exists():
+            json.loads(out.read_text())  # complete, never half-written
+        assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in ds.iterdir()} == inputs
+    assert main(["solve", str(ds), "--json", str(out)]) == 0
+    leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".r.json.")]
+    assert leftovers == [], leftovers
+    assert json.loads(out.read_text())["converged"] is True
