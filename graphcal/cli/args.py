@@ -197,7 +197,7 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compliance", type=names, metavar="NAMES",
                    help="estimate these spring constants with the geometry, e.g. spring2,spring3 (needs [dynamics])")
     p.add_argument("--exclude-outliers", action="store_true",
-                   help="solve, then refit without the poses beyond 3 sigma (they are listed as excluded)")
+                   help="solve, then refit without the outliers (the poses the noise model does not explain; listed as excluded)")
 
 
 def solve_options(args: argparse.Namespace) -> SolveOptions:

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from graphcal.robot.model import DH_KINDS, is_angle
-from graphcal.estimation.options import OUTLIER_THRESHOLD
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
@@ -63,7 +62,8 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         ("scale fixed by", result.descriptions.get("scale", "")),
         ("priors", result.descriptions.get("priors", "none")),
         ("robust", result.descriptions.get("robust", "")),
-        ("outliers", f"{len(result.outliers)} pose(s) beyond {OUTLIER_THRESHOLD:g} sigma (listed below)"),
+        ("outliers", f"{len(result.outliers)} pose(s) beyond {result.outlier_threshold_text()} "
+                     f"({result.outliers_expected:.2g} expected by chance in {result.rows.size} poses; listed below)"),
         ("excluded rows", f"{len(result.excluded_rows)}: {result.descriptions.get('excluded', 'none')}"),
     ]
     for name, info in result.spring_constants().items():
@@ -163,7 +163,7 @@ def calibration_report(result: "CalibrationResult", fmt: str = "text", min_corre
         lines += ["| " + " | ".join(r) + " |" for r in dev[1:]]
         lines += ["", f"## Correlations (|C| >= {min_correl})", ""]
         lines += [f"- C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["none"]
-        lines += ["", f"## Outliers (|residual| > {OUTLIER_THRESHOLD:g} sigma)", ""]
+        lines += ["", f"## Outliers (|residual| > {result.outlier_threshold_text()})", ""]
         lines += ["- " + line.strip() for line in _outlier_lines(result)] or ["none"]
         return "\n".join(lines) + "\n"
     width = max(len(k) for k, _ in stats)
@@ -178,7 +178,7 @@ def calibration_report(result: "CalibrationResult", fmt: str = "text", min_corre
     lines += _text_table(dev)
     lines += [f"[[Correlations]] (unreported correlations are < {min_correl:.3f})"]
     lines += [f"    C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["    none"]
-    lines += [f"[[Outliers]] (|residual| > {OUTLIER_THRESHOLD:g} sigma; row = poses.csv data row)"]
+    lines += [f"[[Outliers]] (|residual| > {result.outlier_threshold_text()}; row = poses.csv data row)"]
     lines += _outlier_lines(result) or ["    none"]
     return "\n".join(lines) + "\n"
 

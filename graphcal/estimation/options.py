@@ -15,7 +15,7 @@ from graphcal.errors import SolveError
 #: M-estimators a pose's noise model can be wrapped in (``none``: plain least squares).
 ROBUST_KINDS = ("huber", "cauchy", "none")
 
-#: A pose whose whitened residual exceeds this many sigmas is listed as an outlier.
+#: The least outlier threshold, in sigmas (it grows with the number of poses: graphcal.estimation.outliers).
 OUTLIER_THRESHOLD = 3.0
 
 

@@ -12,6 +12,7 @@ import pandas as pd
 from graphcal.estimation.fit_report import calibration_html_table, calibration_report
 from graphcal.estimation.graph import Layout, fixture_names
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_to_json
+from graphcal.estimation.outliers import expected_by_chance, pose_thresholds, threshold
 from graphcal.estimation.rank import RankAnalysis
 from graphcal.io import json_number
 from graphcal.protocol import Reportable
@@ -66,6 +67,8 @@ class CalibrationResult(Reportable):
     refit: bool = False
     reduced_chi2_inliers: float = float("nan")
     pose_z: np.ndarray | None = None
+    #: Residual dimension of each pose: 1 (sphere) or 3 (socket); None: all 1.
+    pose_dims: np.ndarray | None = None
     spring_nominal: Mapping[str, float] = field(default_factory=dict)
     spring_prior_sigma: Mapping[str, float] = field(default_factory=dict)
     dataset_fingerprint: str = ""
@@ -116,14 +119,36 @@ class CalibrationResult(Reportable):
         return self.residuals / self.sigmas if self.pose_z is None else self.pose_z
 
     @property
+    def dims(self) -> np.ndarray:
+        """Residual dimension of each pose: 1 (sphere) or 3 (socket)."""
+        return np.ones(self.rows.size, dtype=int) if self.pose_dims is None else np.asarray(self.pose_dims)
+
+    @property
+    def outlier_thresholds(self) -> np.ndarray:
+        """Per pose, the whitened size (sigmas) beyond which it is an outlier (:mod:`graphcal.estimation.outliers`)."""
+        return pose_thresholds(self.dims)
+
+    @property
+    def outliers_expected(self) -> float:
+        """How many outliers data that follow the noise model would show, on average."""
+        return expected_by_chance(self.dims)
+
+    def outlier_threshold_text(self) -> str:
+        """The threshold(s) in words, e.g. ``3.84 sigma`` or ``3.84 sigma (sphere), 4.2 sigma (socket)``."""
+        levels = {int(d): threshold(self.rows.size, int(d)) for d in np.unique(self.dims)}
+        if len(levels) == 1:
+            return f"{next(iter(levels.values())):.3g} sigma"
+        return ", ".join(f"{t:.3g} sigma ({'sphere' if d == 1 else 'socket'})" for d, t in sorted(levels.items()))
+
+    @property
     def outliers(self) -> pd.DataFrame:
-        """Poses whose whitened residual exceeds :data:`OUTLIER_THRESHOLD` sigma.
+        """Poses the noise model does not explain: whitened residual beyond :attr:`outlier_thresholds`.
 
         Columns: ``row`` (poses.csv data row), ``fixture``, ``residual`` (m),
         ``sigma`` (m), ``z`` (residual / sigma); sorted by |z|, largest first.
         """
         z = self.whitened_residuals
-        sel = np.abs(z) > OUTLIER_THRESHOLD
+        sel = np.abs(z) > self.outlier_thresholds
         df = pd.DataFrame({
             "row": self.rows[sel], "fixture": self.fixture_id[sel], "residual": self.residuals[sel],
             "sigma": self.sigmas[sel], "z": z[sel],
@@ -262,7 +287,10 @@ class CalibrationResult(Reportable):
                 "fixed_parameters_enforced_as": self.descriptions.get("fixed", ""),
                 "robust": self.descriptions.get("robust", ""),
                 "scale_fixed_by": self.descriptions.get("scale", ""),
-                "outlier_threshold": OUTLIER_THRESHOLD,
+                "outlier_threshold": float(np.min(self.outlier_thresholds)) if self.rows.size else OUTLIER_THRESHOLD,
+                "outlier_thresholds": {("sphere" if d == 1 else "socket"): threshold(self.rows.size, int(d))
+                                       for d in np.unique(self.dims)},
+                "outliers_expected_by_chance": self.outliers_expected,
                 "n_outliers": int(len(self.outliers)),
                 "outliers": [
                     {"row": int(r.row), "fixture": int(r.fixture), "residual": float(r.residual),

@@ -124,6 +124,7 @@ def _result(
         rod_length_nominal=ds.rod_length,
         residuals=residuals,
         pose_z=z,
+        pose_dims=np.where(np.isin(np.arange(problem.n_poses), problem.socket_index), 3, 1),
         sigmas=problem.sigmas,
         rows=np.asarray(ds.rows),
         fixture_id=np.asarray(ds.fixture_id),

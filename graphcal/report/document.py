@@ -38,7 +38,6 @@ import numpy as np
 from graphcal import __version__
 from graphcal.estimation.fit_report import correlation_pairs, deviation_table, deviation_text, statistics_rows
 from graphcal.estimation.identifiability import GOOD_CONDITION, UNUSABLE_CONDITION
-from graphcal.estimation.options import OUTLIER_THRESHOLD
 from graphcal.figures import figure_png
 from graphcal.io import atomic_write
 from graphcal.report.plots import (
@@ -205,9 +204,11 @@ def _residuals(result: CalibrationResult) -> Section:
         rows = [(str(int(o.row)), str(int(o.fixture)), f"{o.residual * 1e6:.2f} um", f"{o.sigma * 1e6:.2f} um",
                  f"{o.z:+.2f}") for o in outliers.itertuples()]
         blocks.append(_table(("poses.csv row", "fixture", "residual (um)", "sigma (um)", "residual / sigma"), rows,
-                             f"Outliers: poses beyond {OUTLIER_THRESHOLD:g} sigma."))
+                             f"Outliers: poses beyond {result.outlier_threshold_text()} "
+                             f"({result.outliers_expected:.2g} expected by chance in {result.rows.size} poses)."))
     else:
-        blocks.append(Para(f"No pose lies beyond {OUTLIER_THRESHOLD:g} sigma."))
+        blocks.append(Para(f"No pose lies beyond {result.outlier_threshold_text()} "
+                           f"({result.outliers_expected:.2g} expected by chance in {result.rows.size} poses)."))
     if result.excluded_rows:
         blocks.append(Para("Excluded from the fit (poses.csv rows): "
                            + ", ".join(map(str, result.excluded_rows)) + "."))
