@@ -272,3 +272,49 @@ def test_solve_one_rank_deficient_writes_nothing(fleet_dir: Path, tmp_path: Path
 
     outcome = solve_one(str(fleet_dir / "robot0"), SolveOptions(free=("d1",)))
     assert outcome.status == "rank-deficient" and outcome.result is None and "d1" in outcome.message
+
+
+def test_a_rerun_removes_the_result_of_a_dataset_that_now_fails(tmp_path: Path) -> None:
+    """Issue 15, item 5: no outdated calibration beside a summary that says the dataset failed."""
+    data = tmp_path / "data"
+    data.mkdir()
+    for i in range(2):
+        simulate(SimulationSpec(n_poses=N_POSES, seed=300 + i)).write(data / f"r{i}")
+    out = tmp_path / "out"
+    first = run_batch([str(data / "r*")], out)
+    assert first.exit_code == 0 and (out / "r1.json").is_file() and (out / "r1.md").is_file()
+    _break_cell(data / "r1")
+    second = run_batch([str(data / "r*")], out)
+    assert second.exit_code == 1
+    assert not (out / "r1.json").exists() and not (out / "r1.md").exists()
+    assert (out / "r0.json").is_file()
+    assert list(read_summary(out)["status"]) == ["converged", "error"]
+
+
+def test_a_second_batch_into_the_same_out_is_refused(fleet_dir: Path, tmp_path: Path) -> None:
+    import fcntl
+    import os
+
+    from graphcal.batch.runner import LOCK_NAME
+
+    out = tmp_path / "out"
+    out.mkdir()
+    fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # as a running batch holds it
+    try:
+        with pytest.raises(GraphcalError, match="another graphcal batch is writing"):
+            run_batch([str(fleet_dir / "robot0")], out)
+        assert not (out / "summary.csv").exists()
+    finally:
+        os.close(fd)
+    assert run_batch([str(fleet_dir / "robot0")], out).exit_code == 0
+
+
+def test_a_truncated_summary_is_one_line(fleet_dir: Path, tmp_path: Path) -> None:
+    """Issue 15, item 7: fleet on a damaged summary.parquet is a one-line error, not an internal error."""
+    out = tmp_path / "out"
+    run_batch([str(fleet_dir / "robot0"), str(fleet_dir / "robot1")], out)
+    data = (out / "summary.parquet").read_bytes()
+    (out / "summary.parquet").write_bytes(data[: len(data) // 2])
+    with pytest.raises(GraphcalError, match="summary.parquet: not a readable summary"):
+        read_summary(out)

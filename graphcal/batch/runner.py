@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import fcntl
 import importlib
 import glob
 import json
@@ -65,7 +66,7 @@ from graphcal.batch.options import BatchOptions
 from graphcal.batch.summary import format_summary, summary_table, write_summary
 from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write
+from graphcal.io import write_outputs
 from graphcal.protocol import Reportable
 
 #: Environment every worker process gets: one BLAS/OpenMP thread each, so
@@ -349,7 +350,12 @@ def run_batch(
     if not out_dir.parent.is_dir():
         raise GraphcalError(f"{out_dir}: --out parent directory {out_dir.parent} does not exist")
     out_dir.mkdir(exist_ok=True)
+    with _out_dir_lock(out_dir):
+        return _run_locked(entries, skipped, out_dir, options)
 
+
+def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> BatchResult:
+    """:func:`run_batch` with the output directory locked."""
     outcomes: list[SolveOutcome | None] = [None] * len(entries)
     progress = _Progress(len(entries), options.progress)
 
@@ -386,11 +392,41 @@ def run_batch(
 
 # ------------------------------------------------------------------ outputs
 def write_outcome(out_dir: Path, name: str, outcome: SolveOutcome) -> None:
-    """``<name>.json`` and ``<name>.md`` of a solved dataset (nothing for a failed one)."""
+    """``<name>.json`` and ``<name>.md`` of a solved dataset, as one set.
+
+    A dataset that failed this time has none: an earlier run's result of
+    the same name is removed, so that no outdated calibration stands beside
+    a summary that says the dataset failed.
+    """
+    outputs = {}
     if outcome.result is not None:
-        atomic_write(out_dir / f"{name}.json", json.dumps(outcome.result, indent=2, allow_nan=False) + "\n")
+        outputs[out_dir / f"{name}.json"] = json.dumps(outcome.result, indent=2, allow_nan=False) + "\n"
     if outcome.report is not None:
-        atomic_write(out_dir / f"{name}.md", outcome.report)
+        outputs[out_dir / f"{name}.md"] = outcome.report
+    write_outputs(outputs)
+    for stale in (out_dir / f"{name}.json", out_dir / f"{name}.md"):
+        if stale not in outputs:
+            with contextlib.suppress(FileNotFoundError):
+                stale.unlink()
+
+
+#: The lock file that keeps a second batch out of an output directory.
+LOCK_NAME = ".graphcal-batch.lock"
+
+
+@contextlib.contextmanager
+def _out_dir_lock(out_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out_dir`` for the batch; refuse when another batch holds it."""
+    fd = os.open(out_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise GraphcalError(f"{out_dir}: another graphcal batch is writing this --out directory; wait for it "
+                                "or give another one") from None
+        yield
+    finally:
+        os.close(fd)
 
 
 

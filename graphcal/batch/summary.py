@@ -11,7 +11,7 @@ import pandas as pd
 
 from graphcal.batch.worker import DatasetEntry, SolveOutcome
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write
+from graphcal.io import write_outputs
 
 #: The summary's leading columns, then ``<parameter>_deviation`` (estimate -
 #: nominal) and ``<parameter>_std`` for every robot parameter (m or rad; 0
@@ -67,20 +67,25 @@ def summary_table(entries: Sequence[DatasetEntry], outcomes: Sequence[SolveOutco
 
 
 def write_summary(out_dir: Path, summary: pd.DataFrame) -> None:
-    """``summary.csv`` and ``summary.parquet`` (pyarrow), atomically."""
-    atomic_write(out_dir / "summary.csv", summary.to_csv(index=False, float_format="%.17g"))
+    """``summary.csv`` and ``summary.parquet`` (pyarrow), as one set: both of the same batch, or neither."""
     buffer = io.BytesIO()
     summary.to_parquet(buffer, engine="pyarrow", index=False)
-    atomic_write(out_dir / "summary.parquet", buffer.getvalue())
+    write_outputs({out_dir / "summary.csv": summary.to_csv(index=False, float_format="%.17g"),
+                   out_dir / "summary.parquet": buffer.getvalue()})
 
 
 def read_summary(out_dir: Path | str) -> pd.DataFrame:
     """The summary of a batch directory (``summary.parquet``, else ``summary.csv``)."""
     out_dir = Path(out_dir)
-    if (out_dir / "summary.parquet").is_file():
-        return pd.read_parquet(out_dir / "summary.parquet", engine="pyarrow")
-    if (out_dir / "summary.csv").is_file():
-        return pd.read_csv(out_dir / "summary.csv", keep_default_na=False, na_values=[""])
+    for name, read in (("summary.parquet", lambda f: pd.read_parquet(f, engine="pyarrow")),
+                       ("summary.csv", lambda f: pd.read_csv(f, keep_default_na=False, na_values=[""]))):
+        path = out_dir / name
+        if path.is_file():
+            try:
+                return read(path)
+            except Exception as exc:  # noqa: BLE001 - pyarrow and pandas raise many kinds for a damaged file
+                raise GraphcalError(f"{path}: not a readable summary ({type(exc).__name__}); "
+                                    "re-run graphcal batch") from None
     raise GraphcalError(f"{out_dir}: no summary.parquet or summary.csv here; run graphcal batch ... --out {out_dir}")
 
 
