@@ -71,3 +71,47 @@ def test_solve_killed_at_random_moments_leaves_a_complete_result_or_none(tmp_pat
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".r.json.")]
     assert leftovers == [], leftovers
     assert json.loads(out.read_text())["converged"] is True
+
+
+def _children(pid: int) -> set[int]:
+    """Every descendant of ``pid`` now alive (from /proc)."""
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parents[int(stat.parent.name)] = int(fields[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, pp in parents.items() if pp in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_batch_killed_with_sigkill_leaves_no_worker_running(tmp_path):
+    """Issue 15, item 4: workers end with their parent (the kernel's parent-death signal)."""
+    for i in range(4):
+        assert main(["simulate", str(tmp_path / f"r{i}"), "--poses", "4000", "--seed", str(40 + i)]) == 0
+    proc = subprocess.Popen([sys.executable, "-m", "graphcal", "batch", str(tmp_path / "r*"), "--out",
+                             str(tmp_path / "out"), "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: set[int] = set()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(workers) < 2 and proc.poll() is None:
+        workers |= _children(proc.pid)
+        time.sleep(0.05)
+    assert workers, "the batch started no worker"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    assert not [w for w in workers if _alive(w)], "workers outlived the killed batch"

@@ -45,12 +45,14 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import fcntl
 import importlib
 import glob
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -214,8 +216,27 @@ def resolve_start_method(method: str = "auto") -> str:
     return "forkserver" if "forkserver" in available else "spawn"
 
 
+#: prctl(2) option: the signal the kernel sends a process when its parent dies (Linux).
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to end this worker when the process that started it dies (Linux; elsewhere nothing).
+
+    A batch killed with SIGKILL cannot stop its workers itself; without this
+    they would run on, orphaned, blocked on a pipe no one reads.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() == 1:  # the parent died before the request took effect
+        os._exit(1)
+
+
 def _init_worker() -> None:
-    """Worker initializer: one BLAS/OpenMP thread (N workers share N cores)."""
+    """Worker initializer: end with the parent, one BLAS/OpenMP thread (N workers share N cores)."""
+    _die_with_parent()
     threadpool_limits(1)
 
 
