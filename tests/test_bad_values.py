@@ -107,3 +107,15 @@ def test_tracker_positions_in_mm_are_named(tmp_path, capsys):
     table.to_csv(tmp_path / "mm.csv", index=False)
     _one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "mm.csv"], "look like mm", "divide px, py, pz by 1000")
     assert main(["verify", str(tmp_path / "r.json"), str(tmp_path / "m.csv")]) == 0
+
+
+def test_export_with_another_robot_as_nominal_is_refused(tmp_path, capsys):
+    """Issue 15, item 6: --nominal must be the robot the result was solved from (same nominal values)."""
+    ds = Path(shutil.copytree(resolve_dataset("irb140_table52"), tmp_path / "ds"))
+    assert main(["solve", str(ds), "--json", str(tmp_path / "r.json")]) == 0
+    capsys.readouterr()
+    _one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "irb120", "--toml", tmp_path / "x.toml"],
+                    "--nominal irb120", "not the robot it was solved for")
+    assert not (tmp_path / "x.toml").exists()
+    _one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "panda"], "--nominal panda", "not the robot")
+    assert main(["export", str(tmp_path / "r.json"), "--nominal", "irb140", "--toml", str(tmp_path / "x.toml")]) == 0

@@ -186,6 +186,26 @@ def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[f
     return tuple(k)
 
 
+#: Nominal values (m or rad) of the result and of a --nominal robot must agree to this.
+NOMINAL_TOLERANCE = 1e-9
+
+
+def _check_same_nominal(path: Path, data: Mapping[str, Any], model: RobotModel, spec: str) -> None:
+    """Refuse a --nominal robot whose nominal parameters are not the ones the result was solved from."""
+    params = data.get("parameters")
+    if not isinstance(params, dict):
+        return
+    names = [n for n in params if isinstance(params[n], dict) and "nominal" in params[n]]
+    if len(names) != len(model.parameter_names) or set(names) != set(model.parameter_names):
+        raise GraphcalError(f"{path}: --nominal {spec} has parameters {len(model.parameter_names)} "
+                            f"({model.n_joints} joints); the result has {len(names)}: not the robot it was solved for")
+    for name in model.parameter_names:
+        recorded, given = float(params[name]["nominal"]), model.value(name)
+        if not math.isclose(recorded, given, rel_tol=NOMINAL_TOLERANCE, abs_tol=NOMINAL_TOLERANCE):
+            raise GraphcalError(f"{path}: --nominal {spec} has {name} = {given:.9g}, the result was solved from a "
+                                f"nominal {name} = {recorded:.9g}: not the robot it was solved for")
+
+
 def load_calibrated_model(path: Path | str, nominal: str | None = None) -> CalibratedModel:
     """The calibrated and the nominal model of a result JSON.
 
@@ -212,6 +232,8 @@ def load_calibrated_model(path: Path | str, nominal: str | None = None) -> Calib
         nominal_model, nominal_spec = resolve_robot(spec, bases)
     except GraphcalError as exc:
         raise GraphcalError(f"{path}: nominal robot: {exc}") from None
+    if nominal is not None:
+        _check_same_nominal(path, data, nominal_model, spec)
     if "model" in data:
         calibrated = model_from_block(nominal_model, data["model"], f"{path}: 'model'")
     elif "dh" in data and nominal_model.is_standard_six_axis:
