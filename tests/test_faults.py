@@ -115,3 +115,28 @@ def test_batch_killed_with_sigkill_leaves_no_worker_running(tmp_path):
     while time.monotonic() < deadline and any(_alive(w) for w in workers):
         time.sleep(0.1)
     assert not [w for w in workers if _alive(w)], "workers outlived the killed batch"
+
+
+def test_import_sockets_quotes_placement_names_and_names_the_source_file(tmp_path, capsys):
+    """Issue 15, item 8: a comma in a placement name; a bad reading named in its source file, not a temporary one."""
+    raw = Path(__file__).resolve().parent / "data" / "mukca" / "panda_2"
+    src = tmp_path / "src"
+    names = sorted(p.name for p in raw.iterdir() if p.is_dir())[:2]
+    shutil.copytree(raw / names[0], src / "front, left")
+    shutil.copytree(raw / names[1], src / names[1])
+    assert main(["import-sockets", str(src), str(tmp_path / "ds")]) == 0
+    from graphcal.data.dataset import load_dataset
+
+    ds = load_dataset(tmp_path / "ds")
+    assert "front, left" in set(ds.extra["placement"])
+    lines = (src / names[1] / "hole_1.csv").read_text().splitlines()
+    cells = lines[2].split(",")
+    cells[3] = "171.9"  # degrees, not radians
+    lines[2] = ",".join(cells)
+    (src / names[1] / "hole_1.csv").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["import-sockets", str(src), str(tmp_path / "ds2")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{src / names[1] / 'hole_1.csv'}: line 3, column 4" in err, err
+    assert ".tmp" not in err and "degrees" in err
+    assert not (tmp_path / "ds2").exists()

@@ -370,19 +370,28 @@ def _check_columns(path: Path, header: list[str], n: int, robot: RobotModel) -> 
         )
 
 
-def _check_limits(path: Path, q: np.ndarray, rows: np.ndarray, robot: RobotModel) -> None:
+def limit_violation(q: np.ndarray, robot: RobotModel) -> tuple[int, int, str] | None:
+    """The first reading of ``q`` (N, n) rad outside the robot's limits (beyond :data:`LIMIT_TOLERANCE`).
+
+    Returns ``(pose index, joint index, what is wrong)`` or None when every reading is inside.
+    """
     lo = np.asarray(robot.lower) - LIMIT_TOLERANCE
     hi = np.asarray(robot.upper) + LIMIT_TOLERANCE
     bad = (q < lo) | (q > hi)
     if not bad.any():
-        return
-    k, j = np.argwhere(bad)[0]
+        return None
+    k, j = (int(v) for v in np.argwhere(bad)[0])
     count = int(bad.any(axis=1).sum())
-    raise DatasetError(
-        f"{where(path, int(rows[k]), f'q{j + 1}')}: {q[k, j]:.6g} rad is outside joint {j + 1}'s limits "
-        f"[{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}] deg "
-        f"({count} row(s) outside); the readings may be in degrees, poses.csv takes radians"
-    )
+    return k, j, (f"{q[k, j]:.6g} rad is outside joint {j + 1}'s limits "
+                  f"[{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}] deg "
+                  f"({count} row(s) outside); the readings may be in degrees, poses.csv takes radians")
+
+
+def _check_limits(path: Path, q: np.ndarray, rows: np.ndarray, robot: RobotModel) -> None:
+    found = limit_violation(q, robot)
+    if found is not None:
+        k, j, text = found
+        raise DatasetError(f"{where(path, int(rows[k]), f'q{j + 1}')}: {text}")
 
 
 # --------------------------------------------------------------------- loader

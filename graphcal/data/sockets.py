@@ -12,6 +12,9 @@ of each placement.
 
 from __future__ import annotations
 
+import csv
+import io
+
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +23,7 @@ import numpy as np
 import pandas as pd
 import tomli_w
 
-from graphcal.data.dataset import EXPERIMENT, POSES, load_dataset
+from graphcal.data.dataset import EXPERIMENT, POSES, limit_violation, load_dataset
 from graphcal.errors import DatasetError, where
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
@@ -102,6 +105,12 @@ def import_sockets(
     if robot.endswith(".toml") or "/" in robot:  # a path: absolute, so the dataset finds it from OUTDIR
         robot = str(Path(robot).resolve())
     placements = read_placements(Path(root), model.n_joints)
+    for placement in placements:
+        for hole, q in zip(HOLES, placement.holes):
+            found = limit_violation(q, model)
+            if found is not None:
+                k, j, text = found
+                raise DatasetError(f"{Path(root) / placement.name / hole}: line {k + 1}, column {j + 1}: {text}")
     fixtures, distances, rows = [], [], []
     for p, placement in enumerate(placements):
         for h, q in enumerate(placement.holes):
@@ -118,14 +127,17 @@ def import_sockets(
         "fixture_distance": distances,
     }
     header = [f"q{i + 1}" for i in range(model.n_joints)] + ["fixture", "placement", "hole"]
-    lines = [",".join(header)] + [",".join(repr(v) if isinstance(v, float) else str(v) for v in r) for r in rows]
+    table = io.StringIO()
+    writer = csv.writer(table, lineterminator="\n")  # quotes a placement name with a comma in it
+    writer.writerow(header)
+    writer.writerows([repr(v) if isinstance(v, float) else str(v) for v in r] for r in rows)
     source = {"imported_from": str(Path(root).resolve()), "placements": [p.name for p in placements],
               "poses": {p.name: [int(h.shape[0]) for h in p.holes] for p in placements}}
     with atomic_directory(outdir, overwrite=overwrite) as tmp:
         (tmp / EXPERIMENT).write_text(
             f"# Imported by graphcal import-sockets from {Path(root).resolve()}\n" + tomli_w.dumps(experiment)
         )
-        (tmp / POSES).write_text("\n".join(lines) + "\n")
+        (tmp / POSES).write_text(table.getvalue())
         (tmp / "import.json").write_text(json.dumps(source, indent=2) + "\n")
         load_dataset(tmp)  # validate (joint limits, ...) before the dataset appears under its name
     return Path(outdir)
