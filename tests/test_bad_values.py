@@ -10,18 +10,7 @@ import pytest
 from graphcal.cli import main
 from graphcal.data.dataset import resolve_dataset
 
-
-def _one_line_error(capsys, argv, *needles) -> str:
-    with pytest.raises(SystemExit) as stop:  # argparse errors exit through SystemExit(2)
-        code = main([str(a) for a in argv])
-        raise SystemExit(code)
-    err = capsys.readouterr().err
-    assert stop.value.code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err and "internal error" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
+from .helpers import one_line_error
 
 
 @pytest.fixture()
@@ -41,7 +30,7 @@ def ds(tmp_path: Path) -> Path:
 def test_a_misspelt_key_in_experiment_toml_names_the_right_one(ds, capsys, edit, needles):
     toml = ds / "experiment.toml"
     toml.write_text(edit(toml.read_text()))
-    _one_line_error(capsys, ["info", ds], "experiment.toml", *needles)
+    one_line_error(capsys, ["info", ds], "experiment.toml", *needles)
 
 
 def test_an_added_field_that_is_no_near_miss_is_kept(ds, capsys):
@@ -68,7 +57,7 @@ def test_an_added_field_that_is_no_near_miss_is_kept(ds, capsys):
     (["identifiability", "irb140_table52", "--tolerance", "-1"], ("--tolerance",)),
 ])
 def test_simple_bad_values_are_one_line_and_exit_2(tmp_path, capsys, argv, needles):
-    _one_line_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *needles)
+    one_line_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *needles)
     assert not (tmp_path / "x").exists() and not (tmp_path / "c.csv").exists()
 
 
@@ -76,7 +65,7 @@ def test_simple_bad_values_are_one_line_and_exit_2(tmp_path, capsys, argv, needl
 def test_a_rod_length_in_mm_is_named(ds, capsys):
     toml = ds / "experiment.toml"
     toml.write_text(toml.read_text().replace("rod_length = 0.245", "rod_length = 245"))
-    _one_line_error(capsys, ["solve", ds], "rod_length 245 m", "in mm it would be 0.245 m")
+    one_line_error(capsys, ["solve", ds], "rod_length 245 m", "in mm it would be 0.245 m")
 
 
 def test_a_fixture_centre_in_mm_is_named(ds, capsys):
@@ -85,12 +74,12 @@ def test_a_fixture_centre_in_mm_is_named(ds, capsys):
     start = text.index("centre = [")
     end = text.index("]", start) + 1
     toml.write_text(text[:start] + "centre = [451.6, -1.7, 155.0]" + text[end:])
-    _one_line_error(capsys, ["info", ds], "[[fixture]] id 0", "in mm")
+    one_line_error(capsys, ["info", ds], "[[fixture]] id 0", "in mm")
 
 
 def test_a_socket_distance_in_mm_is_named(tmp_path, capsys):
     recordings = Path(__file__).resolve().parent / "data" / "mukca" / "panda_2"
-    _one_line_error(capsys, ["import-sockets", recordings, tmp_path / "out", "--distance", "50"],
+    one_line_error(capsys, ["import-sockets", recordings, tmp_path / "out", "--distance", "50"],
                     "--distance 50 m", "in mm it would be 0.05 m")
     assert not (tmp_path / "out").exists()
 
@@ -105,7 +94,7 @@ def test_tracker_positions_in_mm_are_named(tmp_path, capsys):
     table = pd.read_csv(tmp_path / "m.csv")
     table[["px", "py", "pz"]] *= 1000.0
     table.to_csv(tmp_path / "mm.csv", index=False)
-    _one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "mm.csv"], "look like mm", "divide px, py, pz by 1000")
+    one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "mm.csv"], "look like mm", "divide px, py, pz by 1000")
     assert main(["verify", str(tmp_path / "r.json"), str(tmp_path / "m.csv")]) == 0
 
 
@@ -114,8 +103,8 @@ def test_export_with_another_robot_as_nominal_is_refused(tmp_path, capsys):
     ds = Path(shutil.copytree(resolve_dataset("irb140_table52"), tmp_path / "ds"))
     assert main(["solve", str(ds), "--json", str(tmp_path / "r.json")]) == 0
     capsys.readouterr()
-    _one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "irb120", "--toml", tmp_path / "x.toml"],
+    one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "irb120", "--toml", tmp_path / "x.toml"],
                     "--nominal irb120", "not the robot it was solved for")
     assert not (tmp_path / "x.toml").exists()
-    _one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "panda"], "--nominal panda", "not the robot")
+    one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "panda"], "--nominal panda", "not the robot")
     assert main(["export", str(tmp_path / "r.json"), "--nominal", "irb140", "--toml", str(tmp_path / "x.toml")]) == 0

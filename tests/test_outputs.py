@@ -17,23 +17,14 @@ import pytest
 from graphcal.cli import main
 from graphcal.data.dataset import resolve_dataset
 
+from .helpers import one_line_error
+
 #: A place no one can create a file in, root included.
 UNWRITABLE = Path("/proc/self")
 
 
 def _digest(root: Path) -> dict[str, str]:
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.iterdir()) if p.is_file()}
-
-
-def _refused(capsys, argv: list[str], *needles: str) -> str:
-    code = main([str(a) for a in argv])
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture()
@@ -54,7 +45,7 @@ def solved(tmp_path_factory) -> tuple[Path, Path]:
 @pytest.mark.parametrize("flag", ["--json", "--report"])
 def test_solve_refuses_to_overwrite_its_dataset(ds, capsys, flag, target):
     before = _digest(ds)
-    _refused(capsys, ["solve", ds, flag, ds / target], flag, "reads")
+    one_line_error(capsys, ["solve", ds, flag, ds / target], flag, "reads")
     assert _digest(ds) == before
 
 
@@ -63,8 +54,8 @@ def test_other_commands_refuse_to_overwrite_their_inputs(solved, tmp_path, capsy
     copy = tmp_path / "r.json"
     shutil.copy(result, copy)
     before = copy.read_bytes()
-    _refused(capsys, ["export", copy, "--toml", copy], "--toml", "reads")
-    _refused(capsys, ["report", copy, "--html", copy], "--html", "reads")
+    one_line_error(capsys, ["export", copy, "--toml", copy], "--toml", "reads")
+    one_line_error(capsys, ["report", copy, "--html", copy], "--html", "reads")
     assert copy.read_bytes() == before
 
     assert main(["simulate-clamping", str(tmp_path / "c.csv")]) == 0
@@ -74,7 +65,7 @@ def test_other_commands_refuse_to_overwrite_their_inputs(solved, tmp_path, capsy
                        (["friction", tmp_path / "f.csv", "--plot", tmp_path / "f.csv"], "--plot"),
                        (["friction", tmp_path / "f.csv", "--json", tmp_path / "f.csv"], "--json")):
         data = Path(argv[1]).read_bytes()
-        _refused(capsys, argv, flag, "reads")
+        one_line_error(capsys, argv, flag, "reads")
         assert Path(argv[1]).read_bytes() == data
 
 
@@ -84,10 +75,10 @@ def test_verify_refuses_to_overwrite_its_measurements(tmp_path, capsys):
     assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "sim")]) == 0
     capsys.readouterr()
     data = (tmp_path / "m.csv").read_bytes()
-    _refused(capsys, ["verify", tmp_path / "r.json", tmp_path / "m.csv", "--json", tmp_path / "m.csv"], "--json", "reads")
+    one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "m.csv", "--json", tmp_path / "m.csv"], "--json", "reads")
     assert (tmp_path / "m.csv").read_bytes() == data
     # a simulated file is not replaced without --overwrite; with it, it is
-    _refused(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", tmp_path / "sim"], "exists", "--overwrite")
+    one_line_error(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", tmp_path / "sim"], "exists", "--overwrite")
     assert (tmp_path / "m.csv").read_bytes() == data
     assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "sim"),
                  "--seed", "9", "--overwrite"]) == 0
@@ -98,33 +89,33 @@ def test_verify_refuses_to_overwrite_its_measurements(tmp_path, capsys):
 def test_simulated_dynamics_files_are_not_replaced_without_overwrite(tmp_path, capsys, command):
     out = tmp_path / "x.csv"
     out.write_text("mine\n")
-    _refused(capsys, [command, out], "exists", "--overwrite")
+    one_line_error(capsys, [command, out], "exists", "--overwrite")
     assert out.read_text() == "mine\n"
     assert main([command, str(out), "--overwrite"]) == 0
     assert out.read_text() != "mine\n"
 
 
-def test_two_outputs_with_one_name_are_refused(ds, tmp_path, capsys):
+def test_two_outputs_with_one_name_areone_line_error(ds, tmp_path, capsys):
     x = tmp_path / "x"
-    _refused(capsys, ["solve", ds, "--json", x, "--report", x], "--json and --report name the same file")
-    _refused(capsys, ["program", "--rapid", x, "--csv", x], "--rapid and --csv name the same file")
-    _refused(capsys, ["crossval", ds, "--json", x, "--plot", x], "--json and --plot name the same file")
+    one_line_error(capsys, ["solve", ds, "--json", x, "--report", x], "--json and --report name the same file")
+    one_line_error(capsys, ["program", "--rapid", x, "--csv", x], "--rapid and --csv name the same file")
+    one_line_error(capsys, ["crossval", ds, "--json", x, "--plot", x], "--json and --plot name the same file")
     assert not x.exists()
 
 
 def test_an_output_that_is_a_directory_is_refused_before_any_work(ds, tmp_path, capsys):
     (tmp_path / "d").mkdir()
-    _refused(capsys, ["solve", ds, "--json", tmp_path / "d"], "--json is a directory")
-    _refused(capsys, ["export", tmp_path / "no.json", "--urdf", tmp_path / "d"], "--urdf is a directory")
+    one_line_error(capsys, ["solve", ds, "--json", tmp_path / "d"], "--json is a directory")
+    one_line_error(capsys, ["export", tmp_path / "no.json", "--urdf", tmp_path / "d"], "--urdf is a directory")
 
 
 def test_an_unwritable_output_is_one_line_and_nothing_is_written(ds, tmp_path, capsys):
     good = tmp_path / "good.json"
-    line = _refused(capsys, ["solve", ds, "--json", good, "--report", UNWRITABLE / "r.md"], "--report", "not writable")
+    line = one_line_error(capsys, ["solve", ds, "--json", good, "--report", UNWRITABLE / "r.md"], "--report", "not writable")
     assert "internal error" not in line
     assert not good.exists()
-    _refused(capsys, ["simulate-clamping", UNWRITABLE / "c.csv"], "not writable")
-    _refused(capsys, ["program", "--csv", tmp_path / "p.csv", "--plot", UNWRITABLE / "p.png"], "--plot", "not writable")
+    one_line_error(capsys, ["simulate-clamping", UNWRITABLE / "c.csv"], "not writable")
+    one_line_error(capsys, ["program", "--csv", tmp_path / "p.csv", "--plot", UNWRITABLE / "p.png"], "--plot", "not writable")
     assert not (tmp_path / "p.csv").exists()
 
 
