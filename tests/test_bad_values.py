@@ -108,3 +108,14 @@ def test_export_with_another_robot_as_nominal_is_refused(tmp_path, capsys):
     assert not (tmp_path / "x.toml").exists()
     one_line_error(capsys, ["export", tmp_path / "r.json", "--nominal", "panda"], "--nominal panda", "not the robot")
     assert main(["export", str(tmp_path / "r.json"), "--nominal", "irb140", "--toml", str(tmp_path / "x.toml")]) == 0
+
+
+@pytest.mark.parametrize(("flags", "needles"), [
+    (["--fixed", "dd1"], ("--fixed", "unknown parameter name 'dd1'")),
+    (["--noise", "5"], ("the simulated dataset would not load", "outside joint 1's limits")),
+])
+def test_simulate_never_writes_a_dataset_its_loader_rejects(tmp_path, capsys, flags, needles):
+    """Issue 15, item 11."""
+    line = one_line_error(capsys, ["simulate", tmp_path / "s", *flags], *needles)
+    assert ".tmp" not in line
+    assert list(tmp_path.iterdir()) == []

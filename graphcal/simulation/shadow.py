@@ -21,7 +21,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import tomli_w
 
-from graphcal.data.dataset import EXPERIMENT, POSES
+from graphcal.data.dataset import EXPERIMENT, POSES, load_dataset
 from graphcal.errors import GraphcalError
 from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import position_ik, project_to_sphere
@@ -237,6 +237,11 @@ class Simulation:
             (tmp / POSES).write_text(self.poses_csv())
             (tmp / "truth.json").write_text(json.dumps(self.truth(), indent=2) + "\n")
             (tmp / "truth_poses.csv").write_text(self.truth_csv())
+            try:  # a dataset graphcal cannot load is never written (the directory is removed)
+                load_dataset(tmp)
+            except GraphcalError as exc:
+                raise GraphcalError(f"{outdir}: the simulated dataset would not load: "
+                                    + str(exc).replace(str(tmp), str(outdir))) from None
         return outdir
 
 
@@ -320,6 +325,11 @@ def simulate(spec: SimulationSpec) -> Simulation:
         raise GraphcalError(f"--poses must be at least 1, got {spec.n_poses}")
     nominal = load_robot(spec.robot)
     check_simulation_values(spec, nominal.n_joints)
+    if spec.fixed is not None:
+        try:
+            nominal.check_names(spec.fixed)
+        except GraphcalError as exc:
+            raise GraphcalError(f"--fixed: {exc}") from None
     rng = np.random.default_rng(spec.seed)
     errors = dict(random_errors(nominal, rng) if spec.errors is None else spec.errors)
     true = nominal.with_errors(errors)
