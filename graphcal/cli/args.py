@@ -68,15 +68,20 @@ def fraction(text: str) -> float:
     return value
 
 
-def seed(text: str) -> int:
-    """A random seed: an integer >= 0."""
+def _whole_number(text: str, least: int, message: str) -> int:
+    """An integer >= ``least``; anything else raises ``message`` (with the text given)."""
     try:
         value = int(text)
     except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"a seed is a whole number, zero or more; got '{text}'")
+        value = least - 1
+    if value < least:
+        raise argparse.ArgumentTypeError(message.format(text=text))
     return value
+
+
+def seed(text: str) -> int:
+    """A random seed: an integer >= 0."""
+    return _whole_number(text, 0, "a seed is a whole number, zero or more; got '{text}'")
 
 
 def positive(text: str) -> float:
@@ -89,13 +94,7 @@ def positive(text: str) -> float:
 
 def positive_int(text: str) -> int:
     """An integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got '{text}'")
-    return value
+    return _whole_number(text, 1, "must be a positive integer, got '{text}'")
 
 
 def point(text: str) -> tuple[float, float, float]:

@@ -97,8 +97,19 @@ def _csv_text(header: Sequence[str], columns: Sequence[np.ndarray]) -> str:
     return "\n".join(lines) + "\n"
 
 
+class _JointSamples:
+    """What clamping and friction samples share: a ``joint`` array (N,) of 1-based joint numbers."""
+
+    joint: np.ndarray
+
+    @property
+    def joints(self) -> tuple[int, ...]:
+        """The joint numbers present, ascending."""
+        return tuple(int(j) for j in np.unique(self.joint))
+
+
 @dataclass(frozen=True, eq=False)
-class ClampingData:
+class ClampingData(_JointSamples):
     """Samples of a clamping experiment, motor side. All arrays (N,).
 
     Attributes
@@ -124,11 +135,6 @@ class ClampingData:
     time: np.ndarray | None
     rows: np.ndarray
 
-    @property
-    def joints(self) -> tuple[int, ...]:
-        """The joint numbers present, ascending."""
-        return tuple(int(j) for j in np.unique(self.joint))
-
     def write(self, path: Path | str) -> Path:
         """Write the samples as a clamping CSV file, atomically."""
         header = ["joint"] + (["time"] if self.time is not None else []) + ["motor_position", "motor_torque"]
@@ -137,7 +143,7 @@ class ClampingData:
 
 
 @dataclass(frozen=True, eq=False)
-class FrictionData:
+class FrictionData(_JointSamples):
     """Samples of a friction experiment, motor side. All arrays (N,).
 
     Attributes
@@ -159,11 +165,6 @@ class FrictionData:
     velocity: np.ndarray
     torque: np.ndarray
     rows: np.ndarray
-
-    @property
-    def joints(self) -> tuple[int, ...]:
-        """The joint numbers present, ascending."""
-        return tuple(int(j) for j in np.unique(self.joint))
 
     def write(self, path: Path | str) -> Path:
         """Write the samples as a friction CSV file, atomically."""
