@@ -62,13 +62,13 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import pandas as pd
 from threadpoolctl import threadpool_limits
-from tqdm import tqdm
 
 from graphcal.batch.options import BatchOptions
 from graphcal.batch.summary import format_summary, summary_table, write_summary
 from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
 from graphcal.errors import GraphcalError
 from graphcal.io import write_outputs
+from graphcal.progress import progress, progress_enabled
 from graphcal.protocol import Reportable
 
 #: Environment every worker process gets: one BLAS/OpenMP thread each, so
@@ -263,25 +263,19 @@ def _environment(values: Mapping[str, str]) -> Iterator[None]:
 
 
 class _Progress:
-    """A tqdm bar on stderr, created by :meth:`start` (after the workers are forked).
+    """The batch's bar (:func:`graphcal.progress.progress`), created by :meth:`start` after the workers are forked.
 
-    ``enabled`` None shows it only when stderr is a terminal (so CI logs
-    stay quiet). The bar runs without tqdm's monitor thread, so the
-    process stays single-threaded (see :func:`resolve_start_method`).
+    ``enabled`` None shows it only when stderr is a terminal (or
+    ``GRAPHCAL_PROGRESS=1``), so CI logs stay quiet.
     """
 
     def __init__(self, total: int, enabled: bool | None) -> None:
-        if enabled is None:
-            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
-        self.total, self.enabled, self.failed = total, enabled, 0
+        self.total, self.enabled, self.failed = total, progress_enabled(enabled), 0
         self.bar: Any = None
 
     def start(self) -> None:
         if self.bar is None and self.enabled:
-            class _Bar(tqdm):  # type: ignore[misc]
-                monitor_interval = 0  # no monitor thread
-
-            self.bar = _Bar(total=self.total, desc="graphcal batch", unit="dataset", file=sys.stderr, leave=False)
+            self.bar = progress("batch", total=self.total, unit="dataset", enabled=True, delay=0)
 
     def update(self, outcome: SolveOutcome) -> None:
         self.start()
