@@ -37,6 +37,8 @@ def progress_enabled(enabled: bool | None = None) -> bool:
 class _Silent:
     """What :func:`progress` returns when nothing is shown: the same calls, doing nothing."""
 
+    disable = True  # as a disabled tqdm bar says
+
     def update(self, n: int = 1) -> None:
         pass
 
@@ -71,5 +73,5 @@ def progress(label: str, total: int | None = None, unit: str = "it", enabled: bo
         monitor_interval = 0  # no monitor thread
 
     tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    return _Bar(total=total, desc=f"graphcal {label}", unit=unit, file=sys.stderr, leave=False,
+    return _Bar(total=total, desc=f"graphcal {label}", unit=f" {unit}", file=sys.stderr, leave=False,
                 delay=(2.0 if tty else 0.0) if delay is None else delay, mininterval=0.5, dynamic_ncols=tty)

@@ -15,9 +15,15 @@ from __future__ import annotations
 
 import html
 import json
+import os
+import platform
+import shlex
+from datetime import datetime, timezone
+from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
+from graphcal import __version__
 from graphcal.io import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -39,13 +45,54 @@ class Reportable:
         """The result as JSON data (SI units)."""
         raise NotImplementedError(f"{type(self).__name__} has no file form")
 
-    def json_text(self) -> str:
-        """:meth:`to_json` as strict JSON text (no NaN), as :meth:`write_json` writes it."""
-        return json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n"
+    def json_text(self, provenance: Mapping[str, Any] | None = None) -> str:
+        """:meth:`to_json` as strict JSON text (no NaN), as :meth:`write_json` writes it.
 
-    def write_json(self, path: Path | str) -> Path:
-        """Write :meth:`to_json` to ``path`` as strict JSON, atomically."""
-        return atomic_write(path, self.json_text())
+        ``provenance`` (see :func:`provenance`) is added as the last key,
+        ``"provenance"``: everything before it depends only on the inputs.
+        """
+        return json_text(self.to_json(), provenance)
+
+    def write_json(self, path: Path | str, provenance: Mapping[str, Any] | None = None) -> Path:
+        """Write :meth:`to_json` (and ``provenance``) to ``path`` as strict JSON, atomically."""
+        return atomic_write(path, self.json_text(provenance))
 
     def _repr_html_(self) -> str:
         return f"<pre>{html.escape(self.report())}</pre>\n{self.table().to_html()}"
+
+
+def json_text(data: Mapping[str, Any], provenance: Mapping[str, Any] | None = None) -> str:
+    """``data`` as strict JSON text (indent 2, no NaN), with ``provenance`` as its last key when given."""
+    if provenance is not None:
+        data = {**{k: v for k, v in data.items() if k != "provenance"}, "provenance": dict(provenance)}
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"
+
+
+def _version(package: str) -> str | None:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def provenance(command: Sequence[str] | None = None) -> dict[str, Any]:
+    """Where a file came from: graphcal's version, the command line, the time, the software under it.
+
+    ``{"graphcal": "0.1.0", "command": "graphcal solve ds --json r.json",
+    "created": "2026-12-15T01:02:03Z", "python": "3.11.7", "gtsam": "4.3...",
+    "numpy": "..."}``. ``created`` is UTC to the second, or
+    ``SOURCE_DATE_EPOCH`` when that is set (for byte-reproducible files).
+    Every graphcal JSON file the command line writes carries it as its
+    last key, ``"provenance"``; it is the only part of the file that
+    changes between two runs of one command on one input.
+    """
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    when = datetime.fromtimestamp(int(epoch), timezone.utc) if epoch.isdigit() else datetime.now(timezone.utc)
+    return {
+        "graphcal": __version__,
+        "command": shlex.join(command) if command is not None else None,
+        "created": when.strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "python": platform.python_version(),
+        "gtsam": _version("gtsam"),
+        "numpy": _version("numpy"),
+    }

@@ -49,6 +49,7 @@ def test_an_added_field_that_is_no_near_miss_is_kept(ds, capsys):
     (["simulate", "{tmp}/x", "--torque-noise", "-1", "--gravity"], ("--torque-noise",)),
     (["simulate", "{tmp}/x", "--distance-sigma", "-1"], ("--distance-sigma",)),
     (["crossval", "irb140_table52", "--select-blocks", "0"], ("--select-blocks",)),
+    (["crossval", "irb140_table52", "--train-size", "a,b"], ("--train-size", "whole numbers", "'a,b'")),
     (["solve", "irb140_table52", "--prior", "a2=nan:1e-5"], ("--prior", "finite")),
     (["solve", "irb140_table52", "--prior", "a2=0.36:inf"], ("--prior", "finite")),
     (["solve", "irb140_table52", "--fix", "a2", "--free", "a2"], ("--fix and --free both name a2",)),
@@ -57,7 +58,8 @@ def test_an_added_field_that_is_no_near_miss_is_kept(ds, capsys):
     (["identifiability", "irb140_table52", "--tolerance", "-1"], ("--tolerance",)),
 ])
 def test_simple_bad_values_are_one_line_and_exit_2(tmp_path, capsys, argv, needles):
-    one_line_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *needles)
+    line = one_line_error(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *needles)
+    assert "<lambda>" not in line and "np.float64" not in line, line  # no internals in a message (item 7)
     assert not (tmp_path / "x").exists() and not (tmp_path / "c.csv").exists()
 
 
@@ -119,3 +121,29 @@ def test_simulate_never_writes_a_dataset_its_loader_rejects(tmp_path, capsys, fl
     line = one_line_error(capsys, ["simulate", tmp_path / "s", *flags], *needles)
     assert ".tmp" not in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_warning_is_one_line_and_a_failure_shows_only_its_error(capsys, monkeypatch):
+    """numpy's RuntimeWarning is one 'graphcal: warning:' line, never Python's two-line form (item 7)."""
+    import warnings
+
+    import numpy as np
+
+    from graphcal.cli import dataset as dataset_cli
+    from graphcal.errors import GraphcalError
+
+    def warns(args):
+        np.sqrt(np.array([-1.0]))
+        return 0
+
+    def warns_then_fails(args):
+        warnings.warn("a side effect", RuntimeWarning)
+        raise GraphcalError("the real problem")
+
+    monkeypatch.setattr(dataset_cli, "cmd_info", warns)
+    assert main(["info", "irb140_table52"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["graphcal: warning: RuntimeWarning: invalid value encountered in sqrt"]
+    monkeypatch.setattr(dataset_cli, "cmd_info", warns_then_fails)
+    assert main(["info", "irb140_table52"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == ["graphcal: error: the real problem"]

@@ -23,7 +23,8 @@ def test_sensitivity_command_prints_and_writes_json(tmp_path, capsys):
     text = capsys.readouterr().out
     assert text.count("[[Sensitivity]]") == 2
     data = json.loads(out.read_text())
-    assert [d["parameter"] for d in data] == ["d1", "d3"]
+    assert [d["parameter"] for d in data["tables"]] == ["d1", "d3"]
+    assert data["provenance"]["command"].startswith("graphcal sensitivity irb140_table52")
 
 
 def test_socket_sigma_flag_rejects_bad_values_in_one_line(capsys):
@@ -34,3 +35,16 @@ def test_socket_sigma_flag_rejects_bad_values_in_one_line(capsys):
         err = capsys.readouterr().err
         assert err.startswith("graphcal: error: graphcal solve: argument --socket-sigma") and why in err
         assert err.count("\n") == 1
+
+
+def test_progress_only_when_asked_for_or_on_a_terminal(capsys, monkeypatch, tmp_path):
+    """Long commands show progress on stderr; not when stderr is not a terminal, unless GRAPHCAL_PROGRESS=1."""
+    monkeypatch.delenv("GRAPHCAL_PROGRESS", raising=False)
+    assert main(["solve", "irb140_table52"]) == 0
+    assert capsys.readouterr().err == ""  # pytest's stderr is no terminal
+    monkeypatch.setenv("GRAPHCAL_PROGRESS", "1")
+    assert main(["solve", "irb140_table52"]) == 0
+    err = capsys.readouterr().err
+    assert "graphcal solve irb140_table52 (400 poses)" in err and "iteration" in err, err
+    assert main(["report", "irb140_table52", "--markdown", str(tmp_path / "r.md")]) == 0
+    assert "graphcal report irb140_table52" in capsys.readouterr().err

@@ -132,3 +132,73 @@ def test_write_outputs_is_all_or_none(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]  # no temporary file left behind
     assert write_outputs({tmp_path / "new.txt": "new\n", keep: b"replaced\n"}) == [tmp_path / "new.txt", keep]
     assert keep.read_text() == "replaced\n" and (tmp_path / "new.txt").read_text() == "new\n"
+
+
+def test_every_written_file_is_named_on_stdout(solved, tmp_path, capsys):
+    """'wrote FILE' for each output of solve, report and crossval (issue 15: "wrote FILE" lines)."""
+    ds, _ = solved
+    runs = [
+        (["solve", ds, "--json", tmp_path / "r.json", "--report", tmp_path / "r.md"], ["r.json", "r.md"], 0),
+        (["identifiability", ds, "--json", tmp_path / "i.json"], ["i.json"], 0),
+        (["report", ds, "--markdown", tmp_path / "rep.md"], ["rep.md", "rep_sphere.png"], 0),
+    ]
+    for argv, names, code in runs:
+        assert main([str(a) for a in argv]) == code
+        out = capsys.readouterr().out.splitlines()
+        wrote = [line for line in out if line.startswith("wrote ")]
+        for name in names:
+            assert any(line.split(":")[0] == f"wrote {tmp_path / name}" for line in wrote), (name, wrote)
+            assert (tmp_path / name).is_file()
+
+
+def test_result_json_carries_its_provenance_outside_the_deterministic_part(solved, tmp_path, capsys, monkeypatch):
+    """Version, command line and time in the result JSON's last key; every other byte depends only on the input."""
+    import json
+
+    from graphcal import __version__
+
+    ds, _ = solved
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")  # 2026-01-01T00:00:00Z
+    argv = ["solve", str(ds), "--json", str(tmp_path / "a.json")]
+    assert main(argv) == 0
+    monkeypatch.delenv("SOURCE_DATE_EPOCH")
+    assert main(["solve", str(ds), "--json", str(tmp_path / "b.json")]) == 0
+    capsys.readouterr()
+    a, b = (json.loads((tmp_path / n).read_text()) for n in ("a.json", "b.json"))
+    assert list(a)[-1] == "provenance"
+    assert a["provenance"]["graphcal"] == __version__
+    assert a["provenance"]["command"] == "graphcal " + " ".join(argv)
+    assert a["provenance"]["created"] == "2026-01-01T00:00:00Z"
+    assert b["provenance"]["created"] != a["provenance"]["created"]
+    a.pop("provenance"), b.pop("provenance")
+    assert json.dumps(a) == json.dumps(b)
+
+
+def test_a_result_is_reported_from_another_directory(solved, tmp_path, capsys, monkeypatch):
+    """The result records its dataset by absolute path: ``report RESULT.json`` works from anywhere (item 11)."""
+    ds, _ = solved
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(ds.parent)
+    assert main(["solve", ds.name, "--json", str(work / "r.json")]) == 0
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["report", str(work / "r.json"), "--markdown", "rep.md"]) == 0
+    assert (elsewhere / "rep.md").is_file()
+    capsys.readouterr()
+
+
+def test_markdown_image_links_survive_spaces_in_the_file_name(solved, tmp_path, capsys):
+    """A report saved as 'my report.md' links its PNGs so that Markdown finds them (item 11)."""
+    import re
+    from urllib.parse import unquote
+
+    _, result = solved
+    out = tmp_path / "my report (v2).md"
+    assert main(["report", str(result), "--markdown", str(out)]) == 0
+    capsys.readouterr()
+    links = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", out.read_text())
+    assert len(links) >= 4
+    for link in links:
+        assert (tmp_path / unquote(link)).is_file(), link

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from typing import Callable, Sequence
 
 from graphcal import __version__
@@ -44,6 +45,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
+    # the command line as given, for the provenance of the files the command writes
+    args.command_line = ["graphcal", *(sys.argv[1:] if argv is None else [str(a) for a in argv])]
+    with warnings.catch_warnings(record=True) as caught:
+        code = _run(func, args)
+    if code in (0, 1) and not sys.stderr.closed:  # a failure's one line says what went wrong; its side warnings would only confuse
+        for text in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+            print(f"graphcal: warning: {text}", file=sys.stderr)
+    return code
+
+
+def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """``func(args)``, every failure turned into one stderr line and an exit status."""
     try:
         # graphcal's linear algebra is many small BLAS calls: extra BLAS threads only spin
         # against each other (3-4x slower when the other core is busy), so use one.

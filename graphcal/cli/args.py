@@ -97,6 +97,12 @@ def positive_int(text: str) -> int:
     return _whole_number(text, 1, "must be a positive integer, got '{text}'")
 
 
+def positive_ints(text: str) -> tuple[int, ...]:
+    """Comma-separated integers >= 1 (``--train-size 1,4``)."""
+    parts = [t.strip() for t in text.split(",")]
+    return tuple(_whole_number(t, 1, f"takes comma-separated whole numbers, 1 or more; got '{text}'") for t in parts)
+
+
 def point(text: str) -> tuple[float, float, float]:
     """``X,Y,Z``: three finite numbers, m."""
     try:

@@ -13,21 +13,31 @@ from graphcal.io import check_outputs, write_outputs
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    """``graphcal batch``: 0 when every dataset converged, 1 when any failed (everything is still written)."""
-    from graphcal.batch.runner import run_batch
+    """``graphcal batch``: 0 when every dataset converged, 1 when any failed (everything is still written).
+
+    Stopped by SIGINT or SIGTERM, it writes what finished and the summary
+    (the rest marked ``interrupted``), prints one line on stderr and exits
+    130 or 143 (128 + the signal's number).
+    """
+    from graphcal.batch.runner import BatchInterrupted, run_batch
 
     options = BatchOptions(
         solve=solve_options(args), exclude_outliers=bool(getattr(args, "exclude_outliers", False)),
         jobs=args.jobs, scheduler=args.scheduler, start_method=args.start_method, progress=args.progress,
     )
-    batch = run_batch(args.datasets, args.out, options)
+    try:
+        batch = run_batch(args.datasets, args.out, options)
+    except BatchInterrupted as stop:
+        batch = stop.result
     for path in batch.skipped:
         print(f"graphcal batch: skipped {path}: a glob match that is not a directory", file=sys.stderr)
-    print(batch.report(), end="")
+    print(batch.report(), end="", flush=True)
     if os.environ.get("GRAPHCAL_DEBUG"):
         for o in batch.outcomes:
             if o.traceback:
                 print(f"--- {o.dataset}\n{o.traceback}", file=sys.stderr)
+    if batch.interrupted_by is not None:
+        print(f"graphcal: {batch.interruption}", file=sys.stderr)
     return batch.exit_code
 
 

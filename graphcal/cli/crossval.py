@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, dataset_files, positive_int, solve_options
-from graphcal.io import check_outputs, write_outputs
+from graphcal.cli.args import add_solve_flags, dataset_files, positive_int, positive_ints, solve_options
+from graphcal.cli.output import stamp, write
+from graphcal.io import check_outputs
 
 
 def cmd_crossval(args: argparse.Namespace) -> int:
@@ -25,10 +26,10 @@ def cmd_crossval(args: argparse.Namespace) -> int:
                                                                                     float_format="%.1f"))
     outputs = {}
     if args.json is not None:
-        outputs[args.json] = cv.json_text()
+        outputs[args.json] = cv.json_text(stamp(args))
     if args.plot is not None:
         outputs[args.plot] = figure_png(cv.figure())
-    write_outputs(outputs)
+    write(outputs)
     return 0
 
 
@@ -37,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("crossval", help="train on some fixture groups (placements), judge on the others")
     p.add_argument("dataset", metavar="DATASET")
     p.add_argument("--by", choices=("fixture-group",), default="fixture-group")
-    p.add_argument("--train-size", type=lambda t: [int(v) for v in t.split(",")], default=[1],
+    p.add_argument("--train-size", type=positive_ints, default=(1,),
                    help="placements to train on, comma-separated sizes (default 1)")
     p.add_argument("--json", type=Path, metavar="OUT", help="write every fold's numbers as JSON")
     p.add_argument("--plot", type=Path, metavar="OUT.png", help="box plot of held-out consistency")

@@ -8,7 +8,8 @@ from pathlib import Path
 from graphcal.cli.args import fraction, non_negative_floats, seed
 from graphcal.dynamics.options import DEFAULT_BAND
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_outputs, write_outputs
+from graphcal.cli.output import stamp, write
+from graphcal.io import check_outputs
 
 
 def cmd_clamping(args: argparse.Namespace) -> int:
@@ -23,8 +24,7 @@ def cmd_clamping(args: argparse.Namespace) -> int:
     block = dynamics_toml(result, robot, source=args.file)
     print(block, end="")
     if args.toml is not None:
-        atomic_write(args.toml, block)
-        print(f"wrote {args.toml}")
+        write({args.toml: block}, {args.toml: "the [dynamics] block"})
     return 0
 
 
@@ -40,9 +40,8 @@ def cmd_friction(args: argparse.Namespace) -> int:
     if args.plot is not None:
         outputs[args.plot] = figure_png(friction_figure(result))
     if args.json is not None:
-        outputs[args.json] = result.json_text()
-    for path in write_outputs(outputs):
-        print(f"wrote {path}")
+        outputs[args.json] = result.json_text(stamp(args))
+    write(outputs)
     return 0 if result.converged else 1
 
 

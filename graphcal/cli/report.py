@@ -7,7 +7,8 @@ from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, changed_solve_flags, dataset_files, solve_options
 from graphcal.errors import GraphcalError
-from graphcal.io import check_outputs, write_outputs
+from graphcal.cli.output import write
+from graphcal.io import check_outputs
 
 
 def _load_or_solve(spec: str, args: argparse.Namespace):
@@ -47,7 +48,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     outputs = render_outputs(result, dataset, ident, args.html, args.markdown)
     print(result.report(), end="")
     print(ident.report(), end="")
-    write_outputs(outputs)
+    write(outputs)
     return 0 if result.converged else 1
 
 

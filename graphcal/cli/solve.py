@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, dataset_files, names, positive, solve_options
 from graphcal.errors import GraphcalError
-from graphcal.io import atomic_write, check_outputs, write_outputs
+from graphcal.cli.output import stamp, write
+from graphcal.io import check_outputs
+from graphcal.protocol import json_text
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
@@ -42,10 +43,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(dynamics_comparison(dataset, options).report(), end="")
     outputs = {}
     if args.json is not None:
-        outputs[args.json] = result.json_text()
+        outputs[args.json] = result.json_text(stamp(args))
     if args.report is not None:
         outputs[args.report] = result.report(fmt="markdown")
-    write_outputs(outputs)
+    write(outputs, {args.json: "result JSON", args.report: "report (Markdown)"})
     return 0 if result.converged else 1
 
 
@@ -76,7 +77,7 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
     )
     print(ident.report(), end="")
     if args.json is not None:
-        atomic_write(args.json, json.dumps(ident.to_json(), indent=2, allow_nan=False) + "\n")
+        write({args.json: json_text(ident.to_json(), stamp(args))})
     return 0
 
 
@@ -96,7 +97,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
         print(s.report())
         out.append(s.to_json())
     if args.json is not None:
-        atomic_write(args.json, json.dumps(out, indent=2) + "\n")
+        write({args.json: json_text({"tables": out}, stamp(args))})
     return 0
 
 

@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from graphcal.cli.args import point, seed
-from graphcal.io import check_outputs, write_outputs
+from graphcal.cli.output import stamp, write
+from graphcal.io import check_outputs
 from graphcal.simulation.options import DEFAULT_POSES
 
 
@@ -27,9 +28,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if args.plot is not None:
         outputs[args.plot] = figure_png(result.figure())
     if args.json is not None:
-        outputs[args.json] = result.json_text()
-    for path in write_outputs(outputs):
-        print(f"wrote {path}")
+        outputs[args.json] = result.json_text(stamp(args))
+    write(outputs)
     return 0
 
 
@@ -69,18 +69,17 @@ def cmd_export(args: argparse.Namespace) -> int:
     if args.toml is None and args.urdf is None and args.changes is None:
         print(table, end="")
         return 0
-    outputs, lines = {}, []
+    outputs, notes = {}, {}
     if args.toml is not None:
         outputs[args.toml] = robot_toml(cal)
-        lines.append(f"wrote {args.toml}: robot TOML of {model.name} (loads with robot = \"{args.toml}\")")
+        notes[args.toml] = f"robot TOML of {model.name} (loads with robot = \"{args.toml}\")"
     if args.urdf is not None:
         outputs[args.urdf] = urdf(model, source=export_summary(cal))
-        lines.append(f"wrote {args.urdf}: URDF, {model.n_joints} revolute joints and a fixed ball joint")
+        notes[args.urdf] = f"URDF, {model.n_joints} revolute joints and a fixed ball joint"
     if args.changes is not None:
         outputs[args.changes] = table
-        lines.append(f"wrote {args.changes}: changes against nominal {cal.nominal.name}")
-    write_outputs(outputs)
-    print("\n".join(lines))
+        notes[args.changes] = f"changes against nominal {cal.nominal.name}"
+    write(outputs, notes)
     return 0
 
 

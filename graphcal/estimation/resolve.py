@@ -38,7 +38,7 @@ def resolve_result_json(path: Path | str) -> tuple[CalibrationResult, Dataset]:
     path = Path(path)
     data = read_result_json(path, required=RESOLVE_KEYS)
     try:
-        dataset = load_dataset(data["dataset_path"])
+        dataset = load_dataset(_dataset_location(data["dataset_path"], path))
         options = options_from_json(data["options"])
     except GraphcalError as exc:
         raise GraphcalError(f"{path}: cannot re-solve its dataset: {exc}") from None
@@ -49,6 +49,14 @@ def resolve_result_json(path: Path | str) -> tuple[CalibrationResult, Dataset]:
         raise GraphcalError(f"{path}: the dataset changed since this result was written: {result.message}")
     check_same_estimates(result, data, path)
     return result, dataset
+
+
+def _dataset_location(recorded: Any, result_path: Path) -> Any:
+    """The recorded ``dataset_path``; a relative one (older results) is tried from here, then beside the result."""
+    if not isinstance(recorded, str) or not recorded or Path(recorded).is_absolute() or Path(recorded).is_dir():
+        return recorded
+    beside = result_path.parent / recorded
+    return str(beside) if beside.is_dir() else recorded
 
 
 def _recorded_estimates(data: Mapping[str, Any], path: Path) -> dict[str, float]:

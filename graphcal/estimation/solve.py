@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 from math import erf, exp, pi, sqrt
+from pathlib import Path
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -24,6 +26,7 @@ from graphcal.estimation.rank import RankAnalysis, analyse_rank
 from graphcal.robot.model import RobotModel
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.options import OUTLIER_THRESHOLD
+from graphcal.progress import progress
 
 #: The final Gauss-Newton step must be below this fraction of each std to count as converged.
 STEP_TOLERANCE = 1e-2
@@ -52,7 +55,8 @@ def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
     return float(np.max(np.abs(step) / std)) if step.size else 0.0
 
 
-def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int) -> tuple[gtsam.Values, int, float, float]:
+def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None
+              ) -> tuple[gtsam.Values, int, float, float]:
     """gtsam.LevenbergMarquardtOptimizer from ``start``.
 
     Returns the values, the iterations, and GTSAM's graph error at the start
@@ -64,6 +68,12 @@ def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int) -> tup
     params.setMaxIterations(max(1, max_iterations))
     params.setRelativeErrorTol(options.relative_tolerance)
     params.setAbsoluteErrorTol(0.0)
+    if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
+        def hook(iteration: int, before: float, after: float) -> None:
+            bar.update(1)
+            bar.set_postfix_str(f"error {after:.6g}")
+
+        params.iterationHook = hook
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
     start_error = float(optimizer.error())
     values = optimizer.optimize()
@@ -108,7 +118,7 @@ def _result(
     n_rows = problem.n_pose_rows + len(problem.extra_rows)
     return CalibrationResult(
         dataset_name=ds.name,
-        dataset_path=str(ds.path),
+        dataset_path=str(Path(ds.path).resolve()),  # absolute: the result is read from anywhere
         dataset_fingerprint=ds.fingerprint,
         robot_spec=ds.robot_spec,
         nominal=problem.model,
@@ -214,6 +224,12 @@ def refit_without_outliers(
 
 def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | None) -> CalibrationResult:
     """One identification: graph, rank check, LM (with noise-scale passes and restarts), marginals."""
+    with progress(f"solve {dataset.name} ({dataset.n_poses} poses)", unit="iteration") as bar:
+        return _solve_steps(dataset, options, model, bar)
+
+
+def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | None, bar: Any) -> CalibrationResult:
+    """:func:`_solve_once`, its LM iterations counted on ``bar`` (:func:`graphcal.progress.progress`)."""
     problem = build_problem(dataset, options, model)
     names = problem.layout.estimated_names
     nan_cov = np.full((len(names), len(names)), np.nan)
@@ -233,7 +249,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
         )
 
     budget = options.max_iterations
-    values, iterations, initial_error, final_error = _optimize(problem, problem.initial, budget)
+    values, iterations, initial_error, final_error = _optimize(problem, problem.initial, budget, bar)
     if options.noise_scale is None and options.robust != "none":
         # The robust threshold is in per-pose sigmas: when the data scatter far more than the
         # joint noise predicts (real data: seating, unmodelled errors), the threshold would cut
@@ -244,7 +260,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
                 break
             factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
             problem = build_problem(dataset, replace(options, noise_scale=factor), model)
-            values, more, _, final_error = _optimize(problem, values, budget - iterations)
+            values, more, _, final_error = _optimize(problem, values, budget - iterations, bar)
             iterations += more
 
     # LM can stop on its relative-decrease rule while a real step remains (flat, poorly
@@ -253,7 +269,7 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
         jac, res = problem.whitened_jacobian(values, robust=True)
         if _step_in_std(jac, res) <= STEP_TOLERANCE or iterations >= budget:
             break
-        values, more, _, final_error = _optimize(problem, values, budget - iterations)
+        values, more, _, final_error = _optimize(problem, values, budget - iterations, bar)
         iterations += more
 
     jac, res = problem.whitened_jacobian(values, robust=True)

@@ -32,6 +32,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Sequence, Union
+from urllib.parse import quote
 
 import numpy as np
 
@@ -40,6 +41,7 @@ from graphcal.estimation.fit_report import correlation_pairs, deviation_table, d
 from graphcal.estimation.identifiability import GOOD_CONDITION, UNUSABLE_CONDITION
 from graphcal.figures import figure_png
 from graphcal.io import atomic_write
+from graphcal.progress import progress
 from graphcal.report.plots import (
     correlation_figure,
     fitted_poses,
@@ -114,14 +116,18 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]], caption: str = 
 # ------------------------------------------------------------------ figures
 def figure_pngs(result: CalibrationResult, dataset: Dataset) -> dict[str, bytes]:
     """Every figure of the report as PNG bytes, keyed as the sections refer to them."""
-
     figures = {
-        "correlation": correlation_figure(result),
-        "residual_histogram": residual_histogram_figure(result),
-        "residual_index": residual_index_figure(result),
-        "sphere": sphere_figure(result, dataset),
+        "correlation": correlation_figure,
+        "residual_histogram": residual_histogram_figure,
+        "residual_index": residual_index_figure,
+        "sphere": lambda r: sphere_figure(r, dataset),
     }
-    return {key: figure_png(fig) for key, fig in figures.items()}
+    out = {}
+    with progress(f"report {result.dataset_name}", total=len(figures), unit="figure") as bar:
+        for key, draw in figures.items():
+            out[key] = figure_png(draw(result))
+            bar.update(1)
+    return out
 
 
 # ----------------------------------------------------------------- sections
@@ -451,7 +457,9 @@ def markdown_parts(
     if not linked:
         return render_markdown(result, sections, {k: _data_uri(v) for k, v in images.items()}), {}
     names = image_filenames(prefix)
-    return render_markdown(result, sections, names), {names[k]: images[k] for k in names}
+    # link by URL (a space or parenthesis in a file name would end a Markdown link early)
+    links = {k: quote(v) for k, v in names.items()}
+    return render_markdown(result, sections, links), {names[k]: images[k] for k in names}
 
 
 def report_markdown(

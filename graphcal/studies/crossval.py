@@ -44,6 +44,7 @@ from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
 from graphcal.figures import Figure, new_figure
+from graphcal.progress import progress
 from graphcal.protocol import Reportable
 from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import RobotModel
@@ -293,15 +294,21 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
             raise SolveError(f"{dataset.path}: training on {', '.join(train)}: {result.message}")
         return result
 
-    alone = {g: fit((g,)) for g in names}
-    floor = {g: judge(alone[g].identified, dataset, groups[g])[0] for g in names}
-    together = fit(tuple(names)).identified
-    in_sample = {g: judge(together, dataset, groups[g])[0] for g in names}
-    records = []
-    for size in train_sizes:
-        for train in folds(names, size):
+    all_folds = [(size, train) for size in train_sizes for train in folds(names, size)]
+    with progress(f"crossval {dataset.name}", total=len(names) + 1 + len(all_folds), unit="fit") as bar:
+        alone = {}
+        for g in names:
+            alone[g] = fit((g,))
+            bar.update(1)
+        floor = {g: judge(alone[g].identified, dataset, groups[g])[0] for g in names}
+        together = fit(tuple(names)).identified
+        bar.update(1)
+        in_sample = {g: judge(together, dataset, groups[g])[0] for g in names}
+        records = []
+        for size, train in all_folds:
             extra = select_fixed(part_of(train), options, blocks) if select else ()
             result = alone[train[0]] if size == 1 and not extra else fit(train, extra)
+            bar.update(1)
             for test in names:
                 if test in train:
                     continue
