@@ -67,7 +67,11 @@ def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: A
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max(1, max_iterations))
     params.setRelativeErrorTol(options.relative_tolerance)
-    params.setAbsoluteErrorTol(0.0)
+    # Stop when an iteration lowered the error by less than a step of STEP_TOLERANCE std can: for a
+    # Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J metric) and the
+    # decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds the step below
+    # STEP_TOLERANCE std. The restart loop in _solve_steps checks the next step explicitly.
+    params.setAbsoluteErrorTol(0.5 * STEP_TOLERANCE**2)
     if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
         def hook(iteration: int, before: float, after: float) -> None:
             bar.update(1)
