@@ -35,6 +35,8 @@ STEP_TOLERANCE = 1e-2
 #: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
 NOISE_SCALE_TRIGGER = 1.5
 MAX_SCALE_PASSES = 3
+#: LM iterations before the noise scale is first estimated (when it is estimated).
+SCOUT_ITERATIONS = 3
 
 
 def robust_scale(rows: np.ndarray) -> float:
@@ -253,8 +255,13 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         )
 
     budget = options.max_iterations
-    values, iterations, initial_error, final_error = _optimize(problem, problem.initial, budget, bar)
-    if options.noise_scale is None and options.robust != "none":
+    rescale = options.noise_scale is None and options.robust != "none"
+    # When the noise scale is to be estimated, the first LM only scouts (SCOUT_ITERATIONS): its
+    # residuals are enough to estimate the scale, and converging fully at a wrong scale is wasted
+    # work. The restart loop below carries LM on to convergence when no rescale is needed.
+    first_budget = min(budget, SCOUT_ITERATIONS) if rescale else budget
+    values, iterations, initial_error, final_error = _optimize(problem, problem.initial, first_budget, bar)
+    if rescale:
         # The robust threshold is in per-pose sigmas: when the data scatter far more than the
         # joint noise predicts (real data: seating, unmodelled errors), the threshold would cut
         # into the good poses. Estimate the scale robustly and solve again with it.
