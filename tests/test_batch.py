@@ -227,6 +227,9 @@ def test_fleet_flags_outlier_robot(tmp_path: Path) -> None:
 
 
 def test_fleet_scale_recovers_rough_rod(tmp_path: Path) -> None:
+    """Each rod roughly measured and held at its rough value (``rod="fixed"``, the thesis's way, 6.1)."""
+    from graphcal.estimation.options import SolveOptions
+
     rough = 0.25
     offsets = (0.01, -0.008, 0.006, 0.012, -0.004)  # each rod was really this much longer than measured
     truth, link = {}, {}
@@ -239,15 +242,16 @@ def test_fleet_scale_recovers_rough_rod(tmp_path: Path) -> None:
         link[f"r{i}"] = sum((v + sim.errors.get(k, 0.0)) * v for k, v in nominal.items()) / sum(
             v * v for v in nominal.values())
         toml = path / "experiment.toml"
-        text, n = re.subn(r"(?m)^rod_length = .*$", f"rod_length = {rough!r}", toml.read_text())
+        text, n = re.subn(r"(?m)^rod_length = .*$", f"rod_length = {rough!r}\nrod_length_sigma = 0.005",
+                          toml.read_text())
         assert n == 1
         toml.write_text(text)
         truth[f"r{i}"] = true
-    run_batch([str(tmp_path / "r*")], tmp_path / "out")
+    run_batch([str(tmp_path / "r*")], tmp_path / "out", BatchOptions(solve=SolveOptions(rod="fixed")))
     report = load_fleet(tmp_path / "out")
     assert report.scale_lengths == ("a1", "a2", "d4", "d6")
     for name, row in report.scale.iterrows():
-        assert row["rod_fixed"] and row["rod_length"] == rough
+        assert row["rod_fixed"] and not row["rod_exact"] and row["rod_length"] == rough
         # the fit returns the true robot scaled by rough / true: s is exactly that times the
         # true robot's own length ratio, up to the measurement noise (s_std ~1e-4)
         assert row["s"] == pytest.approx(rough / truth[name] * link[name], abs=4 * row["s_std"])
@@ -258,6 +262,36 @@ def test_fleet_scale_recovers_rough_rod(tmp_path: Path) -> None:
     assert report.scale_mean == pytest.approx(expected, abs=1e-3)
     assert report.scale_std == pytest.approx(np.std([rough / t for t in truth.values()], ddof=1), rel=0.2)
     assert report.shared_rod == rough
+
+
+def test_fleet_suggests_no_rod_correction_when_every_rod_was_held_fixed(sequential) -> None:
+    """Issue 15, item 11: rods held fixed as known exactly (rod_length_known, no sigma) are not corrected."""
+    report = load_fleet(sequential.out_dir)
+    assert report.robots == ("robot0", "robot1", "robot2", "robot3")
+    assert report.scale["rod_fixed"].all() and report.scale["rod_exact"].all() and report.rods_exact
+    assert report.scale["rod_corrected"].isna().all()
+    assert report.shared_rod is None
+    text = report.report()
+    assert "one rod for the fleet" not in text
+    assert "no rod correction: every rod length was held fixed in the solves as known exactly" in text
+    assert "0.245000          -" in text  # the rod/s column is empty
+
+
+def test_fleet_counts_one_dataset_solved_twice_once(fleet_dir: Path, tmp_path: Path) -> None:
+    """Issue 15, item 11: two results of one dataset (same dataset_sha256) are one robot, and the report says so."""
+    out = tmp_path / "out"
+    specs = [str(fleet_dir / f"robot{i}") for i in (0, 1, 2)] + [str(fleet_dir / "robot0")]
+    assert run_batch(specs, out).exit_code == 0
+    sha = json.loads((out / "robot0.json").read_text())["dataset_sha256"]
+    assert json.loads((out / "robot0-2.json").read_text())["dataset_sha256"] == sha
+    report = load_fleet(out)
+    assert report.robots == ("robot0", "robot1", "robot2")
+    assert list(report.deviation.index) == ["robot0", "robot1", "robot2"]
+    assert report.stats["n"].eq(3).all() and len(report.scale) == 3
+    note = f"2 results of one dataset (sha256 {sha[:12]}...) counted once: robot0 used, robot0-2 left out"
+    assert note in report.notes
+    text = report.report()
+    assert text.startswith("[[Fleet]] irb140: 3 robot(s) (robot0, robot1, robot2)") and note in text
 
 
 def test_fleet_refuses_mixed_types(tmp_path: Path) -> None:
@@ -318,3 +352,37 @@ def test_a_truncated_summary_is_one_line(fleet_dir: Path, tmp_path: Path) -> Non
     (out / "summary.parquet").write_bytes(data[: len(data) // 2])
     with pytest.raises(GraphcalError, match="summary.parquet: not a readable summary"):
         read_summary(out)
+
+
+def test_an_interrupted_batch_writes_the_summary_of_what_finished(fleet_dir: Path, tmp_path: Path, monkeypatch) -> None:
+    """Issue 15, item 4 (library side): a KeyboardInterrupt mid-batch keeps what finished, marks the rest."""
+    import signal
+
+    import graphcal.batch.runner
+    from graphcal.batch.runner import BatchInterrupted
+
+    out = tmp_path / "out"
+    specs = [str(fleet_dir / f"robot{i}") for i in range(3)]
+    assert run_batch(specs, out).exit_code == 0  # an earlier run's results, r1 and r2 included
+    calls = []
+
+    def interrupted_second(dataset, *args):
+        calls.append(dataset)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return solve_one(dataset, *args)
+
+    monkeypatch.setattr(graphcal.batch.runner, "solve_one", interrupted_second)
+    with pytest.raises(BatchInterrupted) as stop:
+        run_batch(specs, out)
+    batch = stop.value.result
+    assert batch.exit_code == 130 and batch.n_finished == 1 and batch.interrupted_by == signal.SIGINT
+    assert str(stop.value).startswith("interrupted by SIGINT after 1 of 3 datasets;")
+    summary = read_summary(out)
+    assert list(summary["status"]) == ["converged", "interrupted", "interrupted"]
+    assert summary["message"].iloc[1] == "not run: the batch was stopped by SIGINT before this dataset finished"
+    # no earlier run's calibration beside a summary that says this batch did not run it
+    assert sorted(p.name for p in out.glob("*.json")) == ["robot0.json"]
+    assert "2 not run" in batch.report()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

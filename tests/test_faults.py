@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import hashlib
+import importlib.resources
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -13,8 +15,12 @@ import sys
 import time
 from pathlib import Path
 
+import pandas as pd
+import pytest
+
+from graphcal.batch.summary import read_summary
 from graphcal.cli import main
-from graphcal.data.dataset import resolve_dataset
+from graphcal.data.dataset import load_dataset, resolve_dataset
 from graphcal.io import atomic_directory, remove_stale_temporaries, write_outputs
 
 
@@ -97,24 +103,178 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _group(pgid: int) -> list[int]:
+    """Processes of process group ``pgid`` still alive (not zombies), from /proc."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _gone(pids: set[int], pgid: int, timeout: float = 15.0) -> None:
+    """Wait until none of ``pids`` and no process of group ``pgid`` is alive; fail naming the survivors."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and ([p for p in pids if _alive(p)] or _group(pgid)):
+        time.sleep(0.05)
+    survivors = sorted({p for p in pids if _alive(p)} | set(_group(pgid)))
+    assert not survivors, f"processes outlived the killed command: {survivors}"
+
+
+def _digests(directory: Path) -> dict[str, str]:
+    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def _debris(directory: Path) -> list[str]:
+    """Temporary files and directories of graphcal writes (``.NAME.graphcal-PID.XXXX.tmp`` or ``.old``)."""
+    return sorted(p.name for p in directory.iterdir() if re.fullmatch(r"\..+\.graphcal-\d+\..+\.(tmp|old)", p.name))
+
+
 def test_batch_killed_with_sigkill_leaves_no_worker_running(tmp_path):
-    """Issue 15, item 4: workers end with their parent (the kernel's parent-death signal)."""
+    """Issue 15, item 4: workers end with their parent (the kernel's parent-death signal).
+
+    Killed once while the first solves run and once at a random moment after
+    the first result is written: no process of it is left, no input changed,
+    every output is complete or absent, and the next run cleans up.
+    """
+    data = tmp_path / "data"
+    data.mkdir()
     for i in range(4):
-        assert main(["simulate", str(tmp_path / f"r{i}"), "--poses", "4000", "--seed", str(40 + i)]) == 0
-    proc = subprocess.Popen([sys.executable, "-m", "graphcal", "batch", str(tmp_path / "r*"), "--out",
-                             str(tmp_path / "out"), "--jobs", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert main(["simulate", str(data / f"r{i}"), "--poses", "4000", "--seed", str(40 + i)]) == 0
+    inputs = _digests(data)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "graphcal", "batch", str(data / "r*"), "--out", str(out), "--jobs", "2"]
+    rng = random.Random(4)
+    for wait_for_a_result in (False, True):
+        started = time.time()
+        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        workers: set[int] = set()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None and (
+            len(workers) < 2 or (wait_for_a_result and not [p for p in out.glob("*.json")
+                                                            if p.stat().st_mtime >= started])
+        ):
+            workers |= _children(proc.pid)
+            time.sleep(0.02)
+        assert workers, "the batch started no worker"
+        if wait_for_a_result:
+            time.sleep(rng.uniform(0.0, 0.3))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        _gone(workers, proc.pid)
+        assert _digests(data) == inputs
+        for result in out.glob("*.json"):
+            assert json.loads(result.read_text())["converged"] is True  # complete, never half-written
+        if (out / "summary.csv").exists():  # a batch killed before its end has none, or the last complete one
+            assert len(pd.read_csv(out / "summary.csv")) == 4 and len(read_summary(out)) == 4
+    # what a killed writer leaves (the kills above rarely land inside a write): the next run removes it
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    planted = [out / f".r0.json.graphcal-{dead.pid}.k1l2.tmp", out / f".summary.csv.graphcal-{dead.pid}.k3l4.tmp"]
+    for path in planted:
+        path.write_text("half")
+    assert main(command[3:]) == 0
+    assert _debris(out) == []
+    assert list(read_summary(out)["status"]) == ["converged"] * 4
+    assert sorted(p.name for p in out.glob("*.json")) == [f"r{i}.json" for i in range(4)]
+    assert _digests(data) == inputs
+
+
+def test_simulate_killed_at_random_moments_leaves_a_complete_dataset_or_none(tmp_path):
+    """Issue 15, acceptance: kill -9 of ``graphcal simulate`` at random moments, half of them inside its write."""
+    robot = tmp_path / "robot.toml"  # an input of the command
+    robot.write_bytes((importlib.resources.files("graphcal.robot.builtin") / "irb140.toml").read_bytes())
+    digest = hashlib.sha256(robot.read_bytes()).hexdigest()
+    out = tmp_path / "sim"
+    command = [sys.executable, "-m", "graphcal", "simulate", str(out), "--robot", str(robot), "--poses", "10000",
+               "--seed", "3", "--overwrite"]
+    rng = random.Random(15)
+    debris_seen = set()
+    for k in range(6):
+        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        if k % 2:  # a random moment of the write: once its temporary directory exists
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and proc.poll() is None and not list(tmp_path.glob(".sim.graphcal-*.tmp")):
+                time.sleep(0.005)
+            time.sleep(rng.uniform(0.0, 0.1))  # it lives about 0.14 s (2-core machine)
+        else:  # a random moment of the whole run
+            time.sleep(rng.uniform(0.2, 2.0))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        _gone({proc.pid}, proc.pid)
+        if out.exists():
+            assert load_dataset(out).q.shape == (10000, 6)  # complete, never half-written
+        assert hashlib.sha256(robot.read_bytes()).hexdigest() == digest
+        debris_seen |= set(_debris(tmp_path))
+    assert debris_seen, "no kill landed inside the write: the test did not test it"
+    assert main(command[3:]) == 0
+    assert _debris(tmp_path) == []
+    assert load_dataset(out).q.shape == (10000, 6)
+    assert hashlib.sha256(robot.read_bytes()).hexdigest() == digest
+
+
+@pytest.fixture(scope="module")
+def slow_batch(tmp_path_factory) -> Path:
+    """r0: a quick dataset; r1..r5: slow ones (16000 poses, seconds each), so a signal finds solves running."""
+    root = tmp_path_factory.mktemp("slow")
+    assert main(["simulate", str(root / "r0"), "--poses", "1000", "--seed", "60"]) == 0
+    assert main(["simulate", str(root / "r1"), "--poses", "16000", "--seed", "61"]) == 0
+    for i in range(2, 6):
+        shutil.copytree(root / "r1", root / f"r{i}")
+    return root
+
+
+@pytest.mark.parametrize(("signum", "jobs"), [(signal.SIGINT, 2), (signal.SIGTERM, 2), (signal.SIGINT, 1)],
+                         ids=["SIGINT-jobs2", "SIGTERM-jobs2", "SIGINT-jobs1"])
+def test_batch_stopped_by_a_signal_keeps_what_finished_and_writes_the_summary(slow_batch, tmp_path, signum, jobs):
+    """Issue 15, item 4: SIGINT/SIGTERM end the workers at once, keep the finished results, write the summary."""
+    inputs = _digests(slow_batch)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "graphcal", "batch", str(slow_batch / "r*"), "--out", str(out),
+                             "--jobs", str(jobs)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
     workers: set[int] = set()
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(workers) < 2 and proc.poll() is None:
+    while time.monotonic() < deadline and proc.poll() is None and not list(out.glob("*.json")):
         workers |= _children(proc.pid)
-        time.sleep(0.05)
-    assert workers, "the batch started no worker"
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(timeout=30)
-    deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and any(_alive(w) for w in workers):
-        time.sleep(0.1)
-    assert not [w for w in workers if _alive(w)], "workers outlived the killed batch"
+        time.sleep(0.02)
+    assert proc.poll() is None, "the batch ended before the signal"
+    assert len(workers) >= (2 if jobs > 1 else 0)
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    stdout, stderr = proc.communicate(timeout=30)  # returns once every holder of its pipes (the workers) is gone
+    elapsed = time.monotonic() - sent
+    assert proc.returncode == 128 + signum, stderr.decode()
+    print(f"{signal.Signals(signum).name} --jobs {jobs}: exited {elapsed:.2f} s after the signal")
+    assert elapsed < 2.0, f"the batch took {elapsed:.2f} s to stop"
+    _gone(workers, proc.pid, timeout=2.0)
+    assert _digests(slow_batch) == inputs
+
+    summary = read_summary(out)
+    assert list(summary["dataset"]) == [f"r{i}" for i in range(6)]
+    csv = pd.read_csv(out / "summary.csv", keep_default_na=False)
+    assert list(csv["dataset"]) == list(summary["dataset"]) and list(csv["status"]) == list(summary["status"])
+    finished = list(summary.loc[summary["status"] != "interrupted", "dataset"])
+    assert 1 <= len(finished) < 6 and "r0" in finished
+    assert (summary.loc[summary["dataset"].isin(finished), "status"] == "converged").all()
+    not_run = summary[summary["status"] == "interrupted"]
+    assert not_run["message"].str.startswith(f"not run: the batch was stopped by {signal.Signals(signum).name}").all()
+    assert not_run["poses"].isna().all()
+    assert sorted(p.stem for p in out.glob("*.json")) == finished
+    assert sorted(p.stem for p in out.glob("*.md")) == finished
+    for name in finished:
+        assert json.loads((out / f"{name}.json").read_text())["converged"] is True
+    assert _debris(out) == []
+    lines = stderr.decode().splitlines()
+    assert lines == [f"graphcal: interrupted by {signal.Signals(signum).name} after {len(finished)} of 6 datasets; "
+                     f"{out / 'summary.csv'} covers the {len(finished)} that finished and marks the other "
+                     f"{6 - len(finished)} 'interrupted'"], lines
+    assert "interrupted" in stdout.decode()
 
 
 def test_import_sockets_quotes_placement_names_and_names_the_source_file(tmp_path, capsys):

@@ -43,6 +43,21 @@ one robot:
    nominal (d1's share of the scale goes into the fixture height, to which
    it is tied).
 
+   A rod is "held at its rough value" when the solves hold it fixed by
+   choice (``SolveOptions(rod="fixed")``, the result's ``options.rod``)
+   or give it a prior (``rod_length_sigma``; the solve's rod estimate
+   then moves with the scale, and s with it, while rod / s stays the
+   corrected rod). A rod the solve held fixed
+   because the dataset declares it known exactly (``rod_length_known``
+   without ``rod_length_sigma``, ``rod = "auto"``) gets no correction:
+   there s - 1 is the links' common scale error, not a rod error, and the
+   report says the rods were fixed. Nor does a robot whose scale was also
+   fixed by something else (a fixture distance, a prior on a length: the
+   result's ``scale_fixed_by``).
+4. **One robot, one dataset.** Results of the same dataset (the same
+   ``dataset_sha256``, e.g. one dataset given twice to ``graphcal batch``)
+   are one robot: the first is used and the report says so.
+
 A robot flagged on all its large lengths at once, with an outlying s_i,
 points to its rod rather than its links.
 """
@@ -70,6 +85,10 @@ from graphcal.robot.model import is_angle
 #: 1 / Phi^-1(3/4): MAD to std for normal data.
 MAD_TO_STD = 1.4826
 UM, MRAD, PPM = 1e6, 1e3, 1e6
+#: Rod lengths (m) closer than this are one rod for :attr:`FleetReport.shared_rod`.
+SHARED_ROD_TOLERANCE = 1e-9
+#: ``scale_fixed_by`` of a result whose scale only the rod fixed.
+SCALE_BY_ROD = "the rod length"
 
 
 
@@ -88,7 +107,10 @@ class FleetReport(Reportable):
         (the z denominator), flagged (comma-separated robots).
     flags : one row per flag: robot, parameter, unit, deviation, median, z.
     scale : per robot: s, s_std (from the solve's covariance), rod_length
-        (as solved, m), rod_fixed, rod_corrected (rod_length / s, m), z.
+        (as solved, m), rod_fixed (held fixed in the solve), rod_exact (held
+        fixed because the dataset declares it known exactly), rod_corrected
+        (rod_length / s, m; NaN where no correction applies: an exact rod,
+        or a scale fixed by more than the rod), z.
     scale_lengths : the lengths s is computed from.
     excluded : (dataset, status, message) of datasets left out (not converged).
     notes : what was left out of the analysis and why.
@@ -124,12 +146,22 @@ class FleetReport(Reportable):
         return self.scale_std / math.sqrt(len(self.scale)) if len(self.scale) > 1 else math.nan
 
     @property
+    def rods_exact(self) -> bool:
+        """True when every robot's rod was held fixed in its solve as known exactly (no correction applies)."""
+        return bool(len(self.scale)) and bool(self.scale["rod_exact"].all())
+
+    @property
     def shared_rod(self) -> float | None:
-        """The rod length (m) when every robot was solved with the same fixed rod, else None."""
-        if not len(self.scale) or not self.scale["rod_fixed"].all():
+        """The rod length (m) when every robot's rod can be corrected and all were solved at the same value, else None.
+
+        The same value to ``SHARED_ROD_TOLERANCE``: a roughly measured rod
+        (a prior) stays at its measured value, the data being blind to the
+        scale.
+        """
+        if not len(self.scale) or not self.scale["rod_corrected"].notna().all():
             return None
-        rods = self.scale["rod_length"].unique()
-        return float(rods[0]) if len(rods) == 1 else None
+        rods = self.scale["rod_length"].to_numpy()
+        return float(rods[0]) if np.ptp(rods) <= SHARED_ROD_TOLERANCE else None
 
     @property
     def flagged_robots(self) -> tuple[str, ...]:
@@ -175,10 +207,23 @@ class FleetReport(Reportable):
             lines.append(f"  {'robot':<20} {'s - 1 ppm':>10} {'+/- ppm':>8} {'rod m':>10} {'rod/s m':>10} {'z':>6}")
             for name, r in self.scale.iterrows():
                 rod = f"{r['rod_length']:.6f}" + ("" if r["rod_fixed"] else "*")
+                corrected = "-" if pd.isna(r["rod_corrected"]) else f"{r['rod_corrected']:.6f}"
                 lines.append(f"  {name:<20} {(r['s'] - 1) * PPM:10.1f} {_fmt(r['s_std'] * PPM):>8} {rod:>10} "
-                             f"{r['rod_corrected']:10.6f} {_fmt(r['z']):>6}")
+                             f"{corrected:>10} {_fmt(r['z']):>6}")
             if not self.scale["rod_fixed"].all():
                 lines.append("  * rod estimated by the solve (not held at a measured value)")
+            exact = self.scale["rod_exact"]
+            if self.rods_exact:
+                lines.append("  no rod correction: every rod length was held fixed in the solves as known exactly "
+                             "(rod_length_known without rod_length_sigma), so s - 1 is the links' common scale error, "
+                             "not a rod error")
+            elif exact.any():
+                lines.append(f"  no rod correction for {', '.join(self.scale.index[exact])}: rod held fixed in the "
+                             "solve as known exactly")
+            other = self.scale[~exact & self.scale["rod_corrected"].isna()]
+            if len(other):
+                lines.append(f"  no rod correction for {', '.join(other.index)}: the scale was fixed by more than the "
+                             "rod (the result's scale_fixed_by)")
             lines.append(f"  fleet: mean s - 1 = {(self.scale_mean - 1) * PPM:.1f} ppm, std {_fmt(self.scale_std * PPM)} ppm, "
                          f"standard error {_fmt(self.scale_sem * PPM)} ppm ({len(self.scale)} robots)")
             rod = self.shared_rod
@@ -340,10 +385,12 @@ def fleet_report(
     names = [str(r.get("dataset", f"robot{i}")) for i, r in enumerate(results)] if names is None else list(names)
     if len(set(names)) != len(names):
         raise GraphcalError(f"fleet robot names must be unique, got {', '.join(names)}")
+    if len(names) != len(results):
+        raise GraphcalError(f"fleet: {len(results)} results but {len(names)} names")
     types = sorted({str(r["robot"]) for r in results})
     if len(types) > 1:
         raise GraphcalError(f"a fleet is one robot type, these results are of {', '.join(types)}: choose one with --robot")
-    notes = []
+    results, names, notes = _one_result_per_dataset(results, names)
     order = list(results[0]["parameters"])
     free = [p for p in order if all(p in r["parameters"] and not r["parameters"][p]["fixed"] for r in results)]
     mixed = [p for p in order if p not in free and any(p in r["parameters"] and not r["parameters"][p]["fixed"]
@@ -391,12 +438,15 @@ def fleet_report(
         for n, r in zip(names, results):
             s, s_std = scale_factor(r, lengths)
             rod = float(r["rod_length"]["estimate"])
+            exact = _rod_exact(r)
+            correctable = not exact and r.get("scale_fixed_by", SCALE_BY_ROD) == SCALE_BY_ROD
             scale_rows.append({"robot": n, "s": s, "s_std": s_std, "rod_length": rod,
-                               "rod_fixed": bool(r["rod_length"]["fixed"]), "rod_corrected": rod / s})
+                               "rod_fixed": bool(r["rod_length"]["fixed"]), "rod_exact": exact,
+                               "rod_corrected": rod / s if correctable else math.nan})
     else:
         notes.append("no scale factor: no free length with a nominal value large enough")
     scale = pd.DataFrame.from_records(
-        scale_rows, columns=["robot", "s", "s_std", "rod_length", "rod_fixed", "rod_corrected"]
+        scale_rows, columns=["robot", "s", "s_std", "rod_length", "rod_fixed", "rod_exact", "rod_corrected"]
     ).set_index("robot")
     scale["z"] = math.nan
     if enough and len(scale):
@@ -405,6 +455,41 @@ def fleet_report(
         robot=types[0], robots=tuple(names), deviation=dev, stddev=std, z=z, stats=stats, flags=flags,
         scale=scale, scale_lengths=tuple(lengths), excluded=tuple(excluded), notes=tuple(notes), options=options,
     )
+
+
+def _rod_exact(result: Mapping[str, Any]) -> bool:
+    """Whether the solve held the rod fixed because the dataset declares it known exactly.
+
+    That is a fixed rod under ``rod = "auto"`` (the dataset's word); one
+    held fixed by ``rod = "fixed"`` is the user's choice (a rough rod held
+    at its rough value, the case the fleet's scale corrects).
+    """
+    if not result["rod_length"]["fixed"]:
+        return False
+    return (result.get("options") or {}).get("rod", "auto") != "fixed"
+
+
+def _one_result_per_dataset(
+    results: Sequence[Mapping[str, Any]], names: Sequence[str]
+) -> tuple[list[Mapping[str, Any]], list[str], list[str]]:
+    """The first result of each dataset (``dataset_sha256``), their names, and a note per dataset counted once.
+
+    Results without a fingerprint are each their own robot.
+    """
+    first: dict[str, int] = {}
+    repeats: dict[str, list[str]] = {}
+    keep = []
+    for i, r in enumerate(results):
+        sha = r.get("dataset_sha256")
+        if sha and sha in first:
+            repeats[sha].append(names[i])
+            continue
+        if sha:
+            first[sha], repeats[sha] = i, []
+        keep.append(i)
+    notes = [f"{1 + len(rest)} results of one dataset (sha256 {sha[:12]}...) counted once: {names[first[sha]]} used, "
+             f"{', '.join(rest)} left out" for sha, rest in repeats.items() if rest]
+    return [results[i] for i in keep], [names[i] for i in keep], notes
 
 
 def _scale_lengths(result: Mapping[str, Any], free: Sequence[str], options: FleetOptions) -> list[str]:

@@ -33,6 +33,16 @@ result is absolute.
 A dataset that fails, with a :class:`~graphcal.errors.GraphcalError` (a
 malformed file, a rank-deficient problem) or with any other exception, is
 recorded with its error type and one-line message and the batch carries on.
+
+SIGINT (Ctrl-C) or SIGTERM stops the batch at once: the ``--jobs`` workers
+are killed without waiting for their current solves, every result that
+finished is kept (written as it arrived), the summary is written with the
+datasets not run marked ``interrupted``, and :func:`run_batch` raises
+:class:`BatchInterrupted` (a ``KeyboardInterrupt``) carrying that
+:class:`BatchResult`; ``graphcal batch`` then exits 130 (SIGINT) or 143
+(SIGTERM). :func:`run_batch` handles these two signals itself while it
+runs, from the main thread, unless the program has installed its own
+handlers for them (then a ``KeyboardInterrupt`` still stops it the same way).
 "Failed" here means the same as ``graphcal solve`` exiting non-zero: an
 error, a rank-deficient problem (no result file, as with ``graphcal
 solve``), or a solve that did not converge (its result and report are
@@ -51,6 +61,7 @@ import importlib
 import glob
 import json
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import sys
@@ -64,7 +75,7 @@ import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from graphcal.batch.options import BatchOptions
-from graphcal.batch.summary import format_summary, summary_table, write_summary
+from graphcal.batch.summary import INTERRUPTED, format_summary, not_run, summary_table, write_summary
 from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
 from graphcal.errors import GraphcalError
 from graphcal.io import write_outputs
@@ -81,12 +92,6 @@ GLOB_CHARACTERS = "*?["
 FORKSERVER_PRELOAD = ["graphcal.batch.runner", "graphcal.batch.worker", "graphcal.data.dataset", "graphcal.estimation.solve", "graphcal.estimation.fit_report"]
 
 
-
-
-
-
-
-
 @dataclass(frozen=True, eq=False)
 class BatchResult(Reportable):
     """A finished batch: the outcomes in input order and the summary table."""
@@ -98,10 +103,28 @@ class BatchResult(Reportable):
     seconds: float
     skipped: tuple[str, ...] = field(default=())
     runner: str = ""
+    #: The signal (SIGINT, SIGTERM) that stopped the batch, None when it ran to the end.
+    interrupted_by: int | None = None
 
     @property
     def n_failed(self) -> int:
+        """Datasets that did not converge, the ones not run (interrupted) included."""
         return sum(not o.ok for o in self.outcomes)
+
+    @property
+    def n_finished(self) -> int:
+        """Datasets whose solve finished (converged or not): all of them unless the batch was interrupted."""
+        return sum(o.status != INTERRUPTED for o in self.outcomes)
+
+    @property
+    def interruption(self) -> str:
+        """One line on what an interrupted batch left (empty when it ran to the end)."""
+        if self.interrupted_by is None:
+            return ""
+        n, k = len(self.outcomes), self.n_finished
+        return (f"interrupted by {_name(self.interrupted_by)} after {k} of {n} datasets; "
+                f"{self.out_dir / 'summary.csv'} covers the {k} that finished and marks the other {n - k} "
+                f"'{INTERRUPTED}'")
 
     def table(self) -> pd.DataFrame:
         """The summary: one row per dataset (``summary.csv``)."""
@@ -110,20 +133,96 @@ class BatchResult(Reportable):
     def report(self) -> str:
         """The summary table and one line of totals, as ``graphcal batch`` prints them."""
         n = len(self.outcomes)
-        return (format_summary(self.summary) + f"{n - self.n_failed} of {n} dataset(s) converged in "
+        stopped = "" if self.interrupted_by is None else (
+            f" before {_name(self.interrupted_by)} stopped the batch ({n - self.n_finished} not run)")
+        return (format_summary(self.summary) + f"{n - self.n_failed} of {n} dataset(s) converged{stopped} in "
                 f"{self.seconds:.1f} s ({self.runner}); results and summary.csv/summary.parquet in {self.out_dir}\n")
 
     @property
     def exit_code(self) -> int:
-        """0 when every dataset converged, 1 otherwise."""
+        """0 when every dataset converged, 1 otherwise; 128 + the signal's number when a signal stopped it."""
+        if self.interrupted_by is not None:
+            return 128 + int(self.interrupted_by)
         return 0 if self.n_failed == 0 else 1
 
 
-# ------------------------------------------------------------------ worker
+def _name(signum: int) -> str:
+    return signal.Signals(signum).name
 
 
+class BatchInterrupted(KeyboardInterrupt):
+    """:func:`run_batch` stopped by SIGINT or SIGTERM, after writing what finished and the summary.
+
+    ``result`` is the batch as written: the datasets not run have status
+    ``interrupted``, ``result.interrupted_by`` is the signal and
+    ``result.exit_code`` 128 + its number (130 for SIGINT, 143 for SIGTERM).
+    """
+
+    def __init__(self, result: BatchResult) -> None:
+        super().__init__(result.interruption)
+        self.result = result
 
 
+class _Interrupts:
+    """SIGINT and SIGTERM during a batch.
+
+    The first one raises KeyboardInterrupt in the main thread, unless an
+    outcome is being written (:meth:`held`): then it waits until the files
+    are on disk and recorded, so that no result is half-recorded. Later
+    signals are only noted: the batch is already stopping, and what it does
+    then (kill the workers, write the summary) takes a fraction of a second.
+    """
+
+    HANDLED = ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL))
+
+    def __init__(self) -> None:
+        self.pid = os.getpid()
+        self.signum: int | None = None
+        self.finishing = False
+        self._hold = 0
+        self._pending = False
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if os.getpid() != self.pid:  # a forked worker before _init_worker reset its handlers
+            if signum == signal.SIGINT:
+                signal.signal(signum, signal.SIG_IGN)
+                return
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if self._hold:
+            self._pending = True
+        elif not self.finishing:
+            raise KeyboardInterrupt(_name(signum))
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """A block a signal does not interrupt: it is raised when the block has ended."""
+        self._hold += 1
+        try:
+            yield
+        finally:
+            self._hold -= 1
+        if not self._hold and self._pending:
+            self._pending = False
+            raise KeyboardInterrupt(_name(self.signum or signal.SIGINT))
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[None]:
+        """Handle SIGINT and SIGTERM for the block (main thread only; a handler the program set is left alone)."""
+        previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for signum, default in self.HANDLED:
+                if signal.getsignal(signum) is default:
+                    previous[signum] = signal.signal(signum, self._handle)
+        try:
+            yield
+        finally:
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
 
 
 # --------------------------------------------------------------- expansion
@@ -235,7 +334,14 @@ def _die_with_parent() -> None:
 
 
 def _init_worker() -> None:
-    """Worker initializer: end with the parent, one BLAS/OpenMP thread (N workers share N cores)."""
+    """Worker initializer: end with the parent, one BLAS/OpenMP thread (N workers share N cores).
+
+    A worker ignores SIGINT (a Ctrl-C in the terminal reaches every process
+    of the group: the parent stops the batch and kills its workers) and dies
+    on SIGTERM, whatever handlers it inherited from the parent by fork.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()
     threadpool_limits(1)
 
@@ -258,8 +364,6 @@ def _environment(values: Mapping[str, str]) -> Iterator[None]:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-
-
 
 
 class _Progress:
@@ -311,13 +415,14 @@ def _run_processes(entries: Sequence[DatasetEntry], options: BatchOptions, done:
     if method == "forkserver":
         context.set_forkserver_preload(FORKSERVER_PRELOAD)
     workers = min(options.jobs, len(entries))
-    with _environment(WORKER_ENVIRONMENT), cf.ProcessPoolExecutor(
-        workers, mp_context=context, initializer=_init_worker
-    ) as pool:
-        # Every worker is started by the first submit, before any thread of ours (the progress bar) exists.
-        futures = {pool.submit(solve_one, e.dataset, options.solve, options.exclude_outliers): e for e in entries}
-        progress.start()
+    futures: dict[cf.Future, DatasetEntry] = {}
+    with _environment(WORKER_ENVIRONMENT):
+        pool = cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
         try:
+            # Every worker is started by the first submit, before any thread of ours (the progress bar) exists.
+            for e in entries:
+                futures[pool.submit(solve_one, e.dataset, options.solve, options.exclude_outliers)] = e
+            progress.start()
             for fut in cf.as_completed(futures):
                 e = futures[fut]
                 try:
@@ -325,16 +430,40 @@ def _run_processes(entries: Sequence[DatasetEntry], options: BatchOptions, done:
                 except Exception as exc:  # noqa: BLE001 - e.g. BrokenProcessPool: record, carry on
                     outcome = _worker_failure(e.dataset, exc)
                 done(e.index, outcome)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
+        except BaseException as exc:
+            _stop_workers(pool)
+            if isinstance(exc, KeyboardInterrupt):  # keep what came back before the workers were killed
+                for fut, e in futures.items():
+                    if fut.done() and not fut.cancelled() and fut.exception() is None:
+                        done(e.index, fut.result())
             raise
+        pool.shutdown(wait=True)
 
 
-#: Seconds to wait for a Dask scheduler to answer.
+#: Seconds to wait for killed workers to be gone.
+WORKER_EXIT_TIMEOUT = 5.0
 
 
+def _stop_workers(pool: cf.ProcessPoolExecutor) -> None:
+    """Kill the pool's workers now (SIGKILL: no solve is waited for) and wait until they are gone.
 
-
+    ``ProcessPoolExecutor`` can kill its workers only from Python 3.14
+    (``kill_workers``); before, ``shutdown`` waits for the running tasks,
+    so the processes are taken from the pool (``_processes``).
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        with contextlib.suppress(Exception):  # already gone
+            process.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
+    sentinels = []
+    for process in processes:
+        with contextlib.suppress(ValueError):  # closed
+            sentinels.append(process.sentinel)
+    deadline = time.monotonic() + WORKER_EXIT_TIMEOUT
+    while sentinels and time.monotonic() < deadline:
+        ready = multiprocessing.connection.wait(sentinels, timeout=max(deadline - time.monotonic(), 0.0))
+        sentinels = [s for s in sentinels if s not in ready]
 
 
 def run_batch(
@@ -356,7 +485,9 @@ def run_batch(
     BatchResult, outcomes in input order. Raises :class:`GraphcalError`
     only for problems of the whole batch (a glob matching nothing, an
     output directory that cannot be made, a scheduler that cannot be
-    reached); a dataset's own failure is recorded in its outcome.
+    reached); a dataset's own failure is recorded in its outcome. Raises
+    :class:`BatchInterrupted` when SIGINT or SIGTERM stopped it, after
+    writing the summary (the datasets not run marked ``interrupted``).
     """
     out_dir = Path(out_dir)
     entries, skipped = batch_entries(specs)
@@ -373,11 +504,15 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
     """:func:`run_batch` with the output directory locked."""
     outcomes: list[SolveOutcome | None] = [None] * len(entries)
     progress = _Progress(len(entries), options.progress)
+    interrupts = _Interrupts()
 
     def done(index: int, outcome: SolveOutcome) -> None:
-        outcomes[index] = outcome
-        write_outcome(out_dir, entries[index].name, outcome)
-        progress.update(outcome)
+        if outcomes[index] is not None:  # delivered again while the batch stops
+            return
+        with interrupts.held():  # on disk and recorded, or neither
+            write_outcome(out_dir, entries[index].name, outcome)
+            outcomes[index] = outcome
+            progress.update(outcome)
 
     if options.scheduler is not None:
         runner = f"dask distributed ({options.scheduler})"
@@ -386,23 +521,34 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
     else:
         runner = "sequential (this process)"
     start = time.perf_counter()
-    try:
-        if options.scheduler is not None:
-            importlib.import_module("graphcal.batch.cluster").run_dask(entries, options, done, progress)  # dask: 1.3 s of imports
-        elif options.jobs > 1 and len(entries) > 1:
-            _run_processes(entries, options, done, progress)
-        else:
-            _run_sequential(entries, options, done, progress)
-    finally:
-        progress.close()
-    seconds = time.perf_counter() - start
-    missing = [e.dataset for e, o in zip(entries, outcomes) if o is None]
-    if missing:  # pragma: no cover - every runner reports every task
-        raise GraphcalError(f"the batch lost {len(missing)} dataset(s): {', '.join(missing)}")
-    final = tuple(o for o in outcomes if o is not None)
-    summary = summary_table(entries, final)
-    write_summary(out_dir, summary)
-    return BatchResult(entries, final, summary, out_dir, seconds, skipped, runner)
+    with interrupts.installed():
+        try:
+            if options.scheduler is not None:
+                importlib.import_module("graphcal.batch.cluster").run_dask(entries, options, done, progress)  # dask: 1.3 s of imports
+            elif options.jobs > 1 and len(entries) > 1:
+                _run_processes(entries, options, done, progress)
+            else:
+                _run_sequential(entries, options, done, progress)
+        except KeyboardInterrupt:  # SIGINT or SIGTERM (not through our handler: SIGINT); the workers are gone
+            interrupts.signum = interrupts.signum or signal.SIGINT
+        finally:
+            interrupts.finishing = True  # a signal from here on is noted, and reported once the summary is written
+            progress.close()
+        seconds = time.perf_counter() - start
+        missing = [e.dataset for e, o in zip(entries, outcomes) if o is None]
+        if missing and interrupts.signum is None:  # pragma: no cover - every runner reports every task
+            raise GraphcalError(f"the batch lost {len(missing)} dataset(s): {', '.join(missing)}")
+        name = _name(interrupts.signum or signal.SIGINT)
+        final = tuple(o if o is not None else not_run(e.dataset, name) for e, o in zip(entries, outcomes))
+        for e, o in zip(entries, outcomes):
+            if o is None:  # no earlier run's result beside a summary that says this one was not run
+                write_outcome(out_dir, e.name, final[e.index])
+        summary = summary_table(entries, final)
+        write_summary(out_dir, summary)
+    result = BatchResult(entries, final, summary, out_dir, seconds, skipped, runner, interrupts.signum)
+    if interrupts.signum is not None:
+        raise BatchInterrupted(result)
+    return result
 
 
 # ------------------------------------------------------------------ outputs
@@ -442,22 +588,3 @@ def _out_dir_lock(out_dir: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-# ---------------------------------------------------------------------- CLI
-
-
-
-

@@ -18,13 +18,25 @@ from graphcal.io import write_outputs
 #: for fixed ones). ``dataset`` is the output name, ``path`` the dataset as
 #: solved; ``poses`` the poses used; ``residual_rms``, ``rod_length`` and
 #: ``rod_length_std`` in m; ``status`` the solver's (``converged``,
-#: ``max-iterations``, ``stalled``, ``rank-deficient``) or ``error``;
-#: ``error_type`` the exception's class name for errors, else empty;
-#: ``message`` the solver's message or the error's one line.
+#: ``max-iterations``, ``stalled``, ``rank-deficient``), ``error``, or
+#: ``interrupted`` for a dataset not run because the batch was stopped
+#: (SIGINT, SIGTERM) before it finished; ``error_type`` the exception's
+#: class name for errors, else empty; ``message`` the solver's message, the
+#: error's one line, or why it was not run.
 SUMMARY_COLUMNS = (
     "dataset", "path", "robot", "poses", "status", "error_type", "message", "iterations",
     "residual_rms", "condition_number", "rod_length", "rod_length_std",
 )
+
+
+#: ``status`` of a dataset the batch did not finish (stopped by a signal).
+INTERRUPTED = "interrupted"
+
+
+def not_run(dataset: str, signal_name: str) -> SolveOutcome:
+    """The outcome recorded for a dataset that had not finished when the batch was stopped by ``signal_name``."""
+    return SolveOutcome(dataset, INTERRUPTED, f"not run: the batch was stopped by {signal_name} before this dataset "
+                                              "finished")
 
 
 def _nan(value: Any) -> float:
