@@ -54,8 +54,12 @@ class Reportable:
         return json_text(self.to_json(), provenance)
 
     def write_json(self, path: Path | str, provenance: Mapping[str, Any] | None = None) -> Path:
-        """Write :meth:`to_json` (and ``provenance``) to ``path`` as strict JSON, atomically."""
-        return atomic_write(path, self.json_text(provenance))
+        """Write :meth:`to_json` to ``path`` as strict JSON, atomically, with its ``provenance``.
+
+        ``provenance`` defaults to :func:`provenance` with no command line
+        (the library was called directly).
+        """
+        return atomic_write(path, self.json_text(provenance if provenance is not None else _provenance()))
 
     def _repr_html_(self) -> str:
         return f"<pre>{html.escape(self.report())}</pre>\n{self.table().to_html()}"
@@ -73,6 +77,10 @@ def _version(package: str) -> str | None:
         return metadata.version(package)
     except metadata.PackageNotFoundError:
         return None
+
+
+def _provenance() -> dict[str, Any]:
+    return provenance()
 
 
 def provenance(command: Sequence[str] | None = None) -> dict[str, Any]:

@@ -55,15 +55,25 @@ def _roundtrip(result) -> dict:
     return json.loads(json.dumps(result.to_json(), allow_nan=False))
 
 
+def _deterministic_part(path: Path) -> bytes:
+    """A file's bytes; for a result JSON, everything before its last key, the provenance (time, command)."""
+    data = path.read_bytes()
+    if path.suffix == ".json":
+        head, sep, _ = data.partition(b',\n  "provenance": {')
+        assert sep, f"{path} has no provenance"
+        return head
+    return data
+
+
 def _same_outputs(a: Path, b: Path) -> None:
-    """Every result file and summary.csv byte-identical; summary.parquet equal as a table."""
+    """Every result file (but its provenance) and summary.csv byte-identical; summary.parquet equal as a table."""
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir())
     for name in names:
         if name.endswith(".parquet"):
             pd.testing.assert_frame_equal(pd.read_parquet(a / name), pd.read_parquet(b / name))
         else:
-            assert (a / name).read_bytes() == (b / name).read_bytes(), name
+            assert _deterministic_part(a / name) == _deterministic_part(b / name), name
 
 
 def test_batch_equals_one_at_a_time(fleet_dir: Path, sequential) -> None:
@@ -71,7 +81,9 @@ def test_batch_equals_one_at_a_time(fleet_dir: Path, sequential) -> None:
     for i in range(4):
         path = str(fleet_dir / f"robot{i}")
         result = solve(load_dataset(path))
-        assert json.loads((out / f"robot{i}.json").read_text()) == _roundtrip(result)
+        written = json.loads((out / f"robot{i}.json").read_text())
+        assert written.pop("provenance")["graphcal"]
+        assert written == _roundtrip(result)
         assert (out / f"robot{i}.md").read_text() == result.report(fmt="markdown")
 
 
@@ -105,7 +117,7 @@ def test_spawn_identical(fleet_dir: Path, sequential, tmp_path: Path) -> None:
     specs = [str(fleet_dir / "robot1"), str(fleet_dir / "robot9")]
     batch = run_batch(specs, tmp_path, BatchOptions(jobs=2, start_method="spawn"))
     assert batch.runner == "2 processes (spawn)"
-    assert (tmp_path / "robot1.json").read_bytes() == (sequential.out_dir / "robot1.json").read_bytes()
+    assert _deterministic_part(tmp_path / "robot1.json") == _deterministic_part(sequential.out_dir / "robot1.json")
     assert [o.status for o in batch.outcomes] == ["converged", "error"]
 
 
@@ -191,6 +203,18 @@ def test_cli_batch_and_fleet(fleet_dir: Path, tmp_path: Path, capsys) -> None:
     assert (tmp_path / "fleet.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (tmp_path / "fleet.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "data:image/png;base64," in page
+
+
+def test_cli_batch_results_record_the_command_line(fleet_dir: Path, tmp_path: Path, capsys) -> None:
+    """Every result of one batch carries the same provenance: the batch's own command line (issue 15)."""
+    from graphcal.cli import main
+
+    argv = ["batch", str(fleet_dir / "robot0"), str(fleet_dir / "robot1"), "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    capsys.readouterr()
+    stamps = [json.loads((tmp_path / "out" / f"robot{i}.json").read_text())["provenance"] for i in (0, 1)]
+    assert stamps[0] == stamps[1]
+    assert stamps[0]["command"] == "graphcal " + " ".join(argv)
 
 
 # -------------------------------------------------------------------- fleet

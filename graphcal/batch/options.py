@@ -26,6 +26,8 @@ class BatchOptions:
     start_method : multiprocessing start method of the ``jobs`` workers:
         ``"auto"`` (default, :func:`resolve_start_method`), ``"fork"``,
         ``"forkserver"`` or ``"spawn"``.
+    command : the command line that started the batch, for the
+        ``provenance`` of every result JSON (one stamp for the whole batch).
     progress : show a progress bar on stderr: None (default) shows it only
         when stderr is a terminal; True or False force it.
     """
@@ -36,6 +38,8 @@ class BatchOptions:
     scheduler: str | None = None
     start_method: str = "auto"
     progress: bool | None = None
+    #: the command line recorded in each result's ``provenance`` (None: the library was called directly)
+    command: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.jobs < 1:

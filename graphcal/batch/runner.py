@@ -59,7 +59,6 @@ import ctypes
 import fcntl
 import importlib
 import glob
-import json
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -80,7 +79,7 @@ from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_fail
 from graphcal.errors import GraphcalError
 from graphcal.io import write_outputs
 from graphcal.progress import progress, progress_enabled
-from graphcal.protocol import Reportable
+from graphcal.protocol import Reportable, json_text, provenance
 
 #: Environment every worker process gets: one BLAS/OpenMP thread each, so
 #: N workers on N cores do not compete with each other's BLAS threads
@@ -505,12 +504,13 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
     outcomes: list[SolveOutcome | None] = [None] * len(entries)
     progress = _Progress(len(entries), options.progress)
     interrupts = _Interrupts()
+    stamp = provenance(options.command)  # one for the whole batch: results of one dataset stay identical
 
     def done(index: int, outcome: SolveOutcome) -> None:
         if outcomes[index] is not None:  # delivered again while the batch stops
             return
         with interrupts.held():  # on disk and recorded, or neither
-            write_outcome(out_dir, entries[index].name, outcome)
+            write_outcome(out_dir, entries[index].name, outcome, stamp)
             outcomes[index] = outcome
             progress.update(outcome)
 
@@ -542,7 +542,7 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
         final = tuple(o if o is not None else not_run(e.dataset, name) for e, o in zip(entries, outcomes))
         for e, o in zip(entries, outcomes):
             if o is None:  # no earlier run's result beside a summary that says this one was not run
-                write_outcome(out_dir, e.name, final[e.index])
+                write_outcome(out_dir, e.name, final[e.index], stamp)
         summary = summary_table(entries, final)
         write_summary(out_dir, summary)
     result = BatchResult(entries, final, summary, out_dir, seconds, skipped, runner, interrupts.signum)
@@ -552,16 +552,17 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
 
 
 # ------------------------------------------------------------------ outputs
-def write_outcome(out_dir: Path, name: str, outcome: SolveOutcome) -> None:
+def write_outcome(out_dir: Path, name: str, outcome: SolveOutcome, stamp: Mapping[str, Any] | None = None) -> None:
     """``<name>.json`` and ``<name>.md`` of a solved dataset, as one set.
 
     A dataset that failed this time has none: an earlier run's result of
     the same name is removed, so that no outdated calibration stands beside
-    a summary that says the dataset failed.
+    a summary that says the dataset failed. ``stamp`` is the JSON's
+    ``provenance`` (:func:`graphcal.protocol.provenance`).
     """
     outputs = {}
     if outcome.result is not None:
-        outputs[out_dir / f"{name}.json"] = json.dumps(outcome.result, indent=2, allow_nan=False) + "\n"
+        outputs[out_dir / f"{name}.json"] = json_text(outcome.result, stamp)
     if outcome.report is not None:
         outputs[out_dir / f"{name}.md"] = outcome.report
     write_outputs(outputs)

@@ -24,6 +24,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     options = BatchOptions(
         solve=solve_options(args), exclude_outliers=bool(getattr(args, "exclude_outliers", False)),
         jobs=args.jobs, scheduler=args.scheduler, start_method=args.start_method, progress=args.progress,
+        command=tuple(getattr(args, "command_line", ())) or None,
     )
     try:
         batch = run_batch(args.datasets, args.out, options)
