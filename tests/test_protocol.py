@@ -58,7 +58,9 @@ def _check(result, tmp_path, has_json: bool) -> None:
     assert "<table" in page
     if has_json:
         path = result.write_json(tmp_path / f"{type(result).__name__}.json")
-        assert json.loads(path.read_text()) == json.loads(json.dumps(result.to_json()))
+        written = json.loads(path.read_text())
+        assert written.pop("provenance")["command"] is None  # the library, not the command line, wrote it
+        assert written == json.loads(json.dumps(result.to_json()))
 
 
 def test_calibration_identifiability_sensitivity_comparison(gravity_dataset, tmp_path):
