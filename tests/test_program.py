@@ -14,6 +14,9 @@ import argparse
 import json
 import math
 import re
+import shlex
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,12 +28,13 @@ from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import load_robot
 from graphcal.report.robot_plots import program_figure, robot_figure, stick_points
 from graphcal.figures import figure_png
-from graphcal.program.program import load_program, make_program
+from graphcal.program import tracking
+from graphcal.program.program import Program, load_program, make_program
 from graphcal.program.rapid import parse_rapid
-from graphcal.program.spirals import plan_targets
-from graphcal.program.tracking import excursion
+from graphcal.program.spirals import plan_targets, spacing_for_poses
+from graphcal.program.tracking import Unreachable, excursion
 from graphcal.simulation.program_run import simulate_program
-from graphcal.program.options import ProgramError, ProgramOptions
+from graphcal.program.options import ProgramError, ProgramOptions, SpiralOptions
 from graphcal.simulation.shadow import THESIS_TABLE_4_1, random_errors
 from graphcal.robot.geometry import default_setup
 from graphcal.estimation.solve import solve
@@ -304,3 +308,146 @@ def test_plan_targets_geometry():
         assert math.isclose(angle.max(), np.degrees(0.3), rel_tol=0.02)  # radius 0.3 rad
     assert path.kinds[0] == path.kinds[-1] == "dock"
     assert np.all(np.abs(path.roll) <= ProgramOptions().roll_limit + 1e-12)
+
+
+# ------------------------------------------------------------------ issue 15, item 11
+def _run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """``graphcal ARGV`` in this process: exit status, stdout, stderr."""
+    code = cli.main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_recorded_poses_grow_with_poses_and_losses_are_counted(capsys):
+    """--poses N: the recorded poses grow with N, and the command says how many it planned, kept and why not.
+
+    Before the fix, the issue's fixture recorded 21 poses for --poses 100 and 204 for 200 (the tool lagged
+    its schedule at the coarse spacing and every later target was lost), and nothing said what was planned.
+    """
+    recorded = []
+    for n in (100, 200, 400):
+        _, out, _ = _run_cli(["program", "--robot", "irb140", "--fixture", "0.45,0.1,0.15", "--rod-length", "0.25",
+                              "--poses", str(n)], capsys)
+        m = re.search(r"recorded poses: (\d+) of (\d+) planned spiral targets kept", out)
+        assert m, out
+        kept, planned = int(m.group(1)), int(m.group(2))
+        assert f"--poses {n}: {planned} spiral targets planned" in out and f"{kept} kept as recorded poses" in out
+        assert n <= planned <= n + 6  # one spiral target more at most per spiral (each ends on a target)
+        assert kept >= 0.95 * planned, out
+        # Every target left out is counted under a cause, and the counts add up.
+        total = re.search(r"(\d+) unreachable target\(s\) left out, by cause:", out)
+        if kept < planned:
+            assert total and f"{planned - kept} left out (causes below)" in out
+            causes = re.findall(r"^    (\d+) [a-z].*\((.*)\): targets [\d, -]+$", out, flags=re.M)
+            assert sum(int(c) for c, _ in causes) == int(total.group(1))
+        recorded.append(kept)
+    assert recorded[0] < recorded[1] < recorded[2], recorded
+
+
+def test_program_size_costs_one_guide_and_a_vectorised_pass(monkeypatch):
+    """Any spacing follows the same guide (a few hundred targets solved one by one); the rest is vectorised.
+
+    Before the fix every target was solved one by one (3000 poses: 10 s here, 94 s in the issue).
+    """
+    calls = []
+    solve_target = tracking._solve_target
+    monkeypatch.setattr(tracking, "_solve_target", lambda *a, **k: calls.append(1) or solve_target(*a, **k))
+    fixture, rod = (0.35, -0.3, 0.2), 0.25
+    spiral = SpiralOptions(spacing=spacing_for_poses(20000, 6, SpiralOptions(), rod))
+    options = ProgramOptions(spiral=spiral)
+    start = time.perf_counter()
+    program = make_program("irb140", fixture, rod, options)
+    elapsed = time.perf_counter() - start
+    guide = program.path.guide()
+    assert guide.n_targets < 400 < 20000 <= program.n_planned_recorded
+    assert len(calls) <= guide.n_targets  # one by one along the guide only
+    assert elapsed < 20.0  # a few seconds (the old loop took about a minute for 20,000 poses)
+    assert program.n_recorded >= 0.99 * program.n_planned_recorded and not program.incomplete
+    # The vectorised pass keeps every promise of the target-by-target tracker.
+    model = load_robot("irb140")
+    assert np.max(np.abs(program.sphere_error())) < 1e-9
+    assert model.within_limits(program.joints).all()
+    assert np.max(program.tool_tilt()) <= options.tilt_limit + 1e-9
+    assert np.max(np.abs(np.diff(program.joints, axis=0))) <= options.max_joint_step
+    assert excursion(model, program.joints, np.asarray(fixture), rod).max() <= options.max_excursion
+    assert set(program.target.tolist()) | {u.target for u in program.unreachable} == set(range(program.n_planned))
+
+
+def test_coarse_programs_get_via_points():
+    """Recorded targets further apart than motion_spacing get transport via-points: the rod is never stretched."""
+    options = ProgramOptions(spiral=SpiralOptions(spacing=0.1))
+    path = plan_targets((0.35, -0.3, 0.2), 0.25, options)
+    assert np.all(np.diff(path.arc) <= options.motion_spacing + 1e-12)
+    assert np.all(np.linalg.norm(np.diff(path.positions, axis=0), axis=1) <= options.motion_spacing + 1e-12)
+    recorded = np.array([k == "spiral" for k in path.kinds])
+    rec_arc = path.arc[recorded]
+    steps = np.diff(rec_arc)[np.diff(path.spiral[recorded]) == 0]
+    assert 0.09 < steps.min() <= steps.max() <= 0.1 + 1e-12  # the recorded targets keep the asked spacing
+    guide = path.guide()
+    assert guide.arc[-1] == pytest.approx(path.arc[-1], rel=1e-9)  # one arc-length coordinate for both
+
+
+def test_program_progress_only_when_asked(monkeypatch, capsys):
+    options = ProgramOptions(directions=((0.0, 0.0, 1.0),))
+    monkeypatch.setenv("GRAPHCAL_PROGRESS", "0")
+    make_program("irb140", (0.35, -0.3, 0.2), 0.25, options)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setenv("GRAPHCAL_PROGRESS", "1")
+    make_program("irb140", (0.35, -0.3, 0.2), 0.25, options)
+    assert "graphcal program" in capsys.readouterr().err
+
+
+def test_program_that_cannot_reach_its_dock_is_refused(tmp_path, capsys):
+    """A program that cannot start at or return to its dock exits 2 with one line and writes nothing.
+
+    Before the fix the README's example ended mid-transport (its dock unreachable) and exited 0.
+    """
+    outputs = [tmp_path / "p.mod", tmp_path / "p.csv", tmp_path / "p.png"]
+    code, out, err = _run_cli([
+        "program", "--robot", "irb140", "--fixture", "0.454,0,0.147", "--rod-length", "0.245", "--dock", "0,0,-1",
+        "--rapid", str(outputs[0]), "--csv", str(outputs[1]), "--plot", str(outputs[2]),
+    ], capsys)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("graphcal: error: the program cannot be completed: ")
+    assert "the start dock (target 0) is unreachable" in err and "the end dock (target" in err
+    assert "nothing written" in err and "NOT COMPLETE" in out
+    assert not any(p.exists() for p in outputs) and list(tmp_path.iterdir()) == []
+
+
+def test_incomplete_names_the_dock_and_where_the_program_would_stop():
+    complete = make_program("irb140", (0.35, -0.3, 0.2), 0.25)
+    assert complete.incomplete == "" and "NOT COMPLETE" not in complete.report()
+    # The same program with its last two targets (transport, dock) unreachable ends mid-transport.
+    n = complete.n_targets
+    lost = tuple(Unreachable(k, complete.kinds[k], -1, "tool tilt 0.722 rad beyond the cardan limit 0.650 rad")
+                 for k in (n - 2, n - 1))
+    cut = Program(robot="irb140", fixture=complete.fixture, rod_length=complete.rod_length,
+                  joints=complete.joints[:-2], kinds=complete.kinds[:-2], spiral=complete.spiral[:-2],
+                  target=complete.target[:-2], n_planned=n, unreachable=lost)
+    assert cut.incomplete.startswith("the program cannot be completed: the end dock (target "
+                                     f"{n - 1}) is unreachable (tool tilt 0.722 rad")
+    assert f"the robot would stop at target {n - 3} (transport) with the rod attached" in cut.incomplete
+    assert "NOT COMPLETE" in cut.report()
+
+
+def _readme_program_command() -> list[str]:
+    """The ``graphcal program`` example of README.md, as arguments (after ``graphcal``)."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    lines = [line for line in readme.splitlines() if line.startswith("graphcal program ")]
+    assert len(lines) == 1, lines
+    return shlex.split(lines[0].split("#")[0])[1:]
+
+
+def test_readme_program_example_completes(tmp_path, capsys, monkeypatch):
+    """The README's program example, exactly as written there, makes a complete program (exit 0)."""
+    argv = _readme_program_command()
+    assert argv[0] == "program" and "--rapid" in argv and "--csv" in argv
+    monkeypatch.chdir(tmp_path)  # its OUT.* files land here
+    code, out, err = _run_cli(argv, capsys)
+    assert code == 0, err
+    assert err == "" and "NOT COMPLETE" not in out
+    written = [argv[argv.index(flag) + 1] for flag in ("--rapid", "--csv", "--plot") if flag in argv]
+    assert all((tmp_path / name).is_file() for name in written)
+    program = load_program(tmp_path / argv[argv.index("--csv") + 1])
+    assert program.incomplete == "" and program.kinds[0] == program.kinds[-1] == "dock"
+    assert program.n_recorded > 250

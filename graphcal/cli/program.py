@@ -28,11 +28,14 @@ def program_options_from_args(args: argparse.Namespace, rod_length: float) -> Pr
 
 
 def cmd_program(args: argparse.Namespace) -> int:
-    """``graphcal program``: plan, solve, report, write RAPID/CSV/plot. Exit 0 (2 with --strict and losses)."""
+    """``graphcal program``: plan, solve, report, write RAPID/CSV/plot.
+
+    Exit 0; 2 (nothing written) when the program cannot be completed (its
+    start or end dock is unreachable), or with ``--strict`` when any target
+    is unreachable.
+    """
     from graphcal.program.program import solve_path
     from graphcal.program.spirals import plan_targets
-    from graphcal.figures import figure_png
-    from graphcal.report.robot_plots import program_figure
     from graphcal.robot.model import load_robot
     from graphcal.robot.geometry import default_setup
 
@@ -44,7 +47,14 @@ def cmd_program(args: argparse.Namespace) -> int:
     options = program_options_from_args(args, rod)
     program = solve_path(model, plan_targets(fixture, rod, options), options, robot=args.robot)
     print(program.report(), end="")
-    if program.unreachable and args.strict:  # before writing anything: no files on failure
+    if args.poses is not None:
+        print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "
+              f"(at most {options.spiral.spacing * 1e3:.1f} mm apart along each spiral), "
+              f"{program.n_recorded} kept as recorded poses")
+    # before writing anything: no files on failure
+    if program.incomplete:
+        raise ProgramError(f"{program.incomplete} (--fixture, --spiral, --dock); nothing written")
+    if program.unreachable and args.strict:
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
     outputs, lines = {}, []
@@ -55,6 +65,9 @@ def cmd_program(args: argparse.Namespace) -> int:
         outputs[args.csv] = program.csv()
         lines.append(f"wrote {args.csv}: {program.n_targets} targets (rad)")
     if args.plot is not None:
+        from graphcal.figures import figure_png
+        from graphcal.report.robot_plots import program_figure
+
         outputs[args.plot] = figure_png(program_figure(program))
         lines.append(f"wrote {args.plot}")
     write_outputs(outputs)
@@ -62,7 +75,7 @@ def cmd_program(args: argparse.Namespace) -> int:
         print(line)
     if program.unreachable:
         print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
-              "(listed above)")
+              "(counted by cause above; each with its reason in the CSV and RAPID headers)")
     return 0
 
 
@@ -74,8 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="make a ball-bar program: spirals on the sphere, IK of the nominal robot, RAPID + CSV",
         description="Spirals of targets on the ball-bar sphere (thesis 4.2, Figs 4.4-4.6), joined by "
                     "transport paths and a dock, solved by IK of the nominal robot on one arm "
-                    "configuration inside the joint limits; unreachable targets are listed, not dropped "
-                    "silently. SI units: m, rad.",
+                    "configuration inside the joint limits; unreachable targets are counted by cause, not "
+                    "dropped silently, and a program that cannot return to its dock is refused (exit 2). "
+                    "SI units: m, rad.",
     )
     p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
     p.add_argument("--fixture", type=point, metavar="X,Y,Z",
@@ -113,5 +127,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the program: the robot at a spiral target, the sphere, spirals, transport "
                         "paths, the tool orientation along a spiral, joints and tilt along the program")
-    p.add_argument("--strict", action="store_true", help="exit with status 2 when any target is unreachable")
+    p.add_argument("--strict", action="store_true", help="exit with status 2 when any target is unreachable "
+                   "(without it, only an unreachable dock is)")
     p.set_defaults(func=cmd_program)

@@ -120,6 +120,16 @@ class ProgramOptions:
     centring : float
         Weight of the IK's pull of every joint towards the middle of its
         range (:func:`track_ik`), against the tool-axis error; 0 turns it off.
+    motion_spacing : float, m
+        Largest arc length on the sphere between consecutive targets of the
+        program, and the spacing of the *guide* that the IK follows target
+        by target (:func:`graphcal.program.follow.track_path`). Transport
+        paths use the smaller of it and ``spiral.spacing``; recorded spiral
+        targets further apart than this get transport via-points between
+        them along the spiral, so that the rod is never stretched by a long
+        joint-space move. Programs of any spacing follow the same guide:
+        the same arm configuration and tool-axis lag, so a finer program
+        keeps (about) the same fraction of its targets.
     """
 
     @property
@@ -140,6 +150,7 @@ class ProgramOptions:
     roll_limit: float = 2.5
     roll_rate: float = 10.0
     centring: float = 0.1
+    motion_spacing: float = 0.02
 
     def __post_init__(self) -> None:
         if len(self.directions) == 0:
@@ -153,4 +164,6 @@ class ProgramOptions:
             raise ProgramError("roll_limit and roll_rate must not be negative")
         if self.limit_margin < 0 or self.max_joint_step <= 0 or self.tolerance <= 0 or self.max_excursion <= 0:
             raise ProgramError("limit_margin must be >= 0; max_joint_step, max_excursion and tolerance positive")
+        if not self.motion_spacing > 0.0:
+            raise ProgramError(f"motion spacing must be positive (m), got {self.motion_spacing}")
 

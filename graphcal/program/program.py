@@ -9,11 +9,13 @@ module each:
    spirals joined by transport paths on the sphere, dock, with a schedule
    of the tool's tilt from the rod and of the last joint's roll.
 2. **Inverse kinematics** of the nominal model along them
-   (:func:`graphcal.program.tracking.track_path`), on one arm configuration
+   (:func:`graphcal.program.follow.track_path`), on one arm configuration
    inside the joint limits; :func:`solve_path` makes the :class:`Program`.
    Targets that cannot be reached are left out and listed in
-   :attr:`Program.unreachable`, in the CSV and RAPID headers and on the
-   command line, never dropped silently.
+   :attr:`Program.unreachable`, in the CSV and RAPID headers and, counted
+   by cause, on the command line, never dropped silently. A program whose
+   dock is unreachable cannot be completed (:attr:`Program.incomplete`);
+   the command line refuses it.
 3. **Export**: :meth:`Program.rapid` writes a RAPID module
    (:mod:`graphcal.program.rapid`, whose
    :func:`~graphcal.program.rapid.parse_rapid` reads it back);
@@ -44,7 +46,8 @@ from graphcal.io import atomic_write
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.rapid import rapid_module
 from graphcal.program.spirals import KINDS, TargetPath, _unit, plan_targets
-from graphcal.program.tracking import Unreachable, excursion, track_path
+from graphcal.program.follow import track_path
+from graphcal.program.tracking import Unreachable, excursion
 from graphcal.protocol import Reportable
 from graphcal.robot.kinematics import link_frames, tool_positions
 from graphcal.robot.model import RobotModel, load_robot
@@ -118,6 +121,42 @@ class Program(Reportable):
     def n_spirals(self) -> int:
         return int(self.spiral.max() + 1) if (self.spiral >= 0).any() else 0
 
+    @property
+    def n_recorded(self) -> int:
+        """Number of recorded poses (spiral targets) in the program."""
+        return self.kinds.count("spiral")
+
+    @property
+    def n_planned_recorded(self) -> int:
+        """Number of planned spiral targets: the recorded ones plus those left out."""
+        return self.n_recorded + sum(u.kind == "spiral" for u in self.unreachable)
+
+    @property
+    def incomplete(self) -> str:
+        """Why the robot cannot run the program from its dock back to its dock ("" when it can).
+
+        The ball-bar is attached and released at the dock, so a program
+        whose first or last planned target (the dock) is unreachable would
+        start, or leave the robot, somewhere on the sphere with the rod
+        attached. Targets left out between the docks are harmless: the
+        move between the kept targets around them is checked like any other.
+        """
+        lost = {u.target: u for u in self.unreachable}
+        problems = []
+        if self.n_targets and int(self.target[0]) != 0:
+            reason = f" ({lost[0].reason})" if 0 in lost else ""
+            problems.append(f"the start dock (target 0) is unreachable{reason}, so the program would start at "
+                            f"target {int(self.target[0])} ({self.kinds[0]})")
+        end = self.n_planned - 1
+        if self.n_targets and int(self.target[-1]) != end:
+            reason = f" ({lost[end].reason})" if end in lost else ""
+            problems.append(f"the end dock (target {end}) is unreachable{reason}, so the robot would stop at "
+                            f"target {int(self.target[-1])} ({self.kinds[-1]}) with the rod attached")
+        if not problems:
+            return ""
+        return ("the program cannot be completed: " + "; ".join(problems)
+                + ". Move the fixture, or choose other spiral or dock directions")
+
     def model(self) -> RobotModel:
         """The nominal robot model the program was made for."""
         return load_robot(self.robot)
@@ -136,26 +175,40 @@ class Program(Reportable):
 
     # ------------------------------------------------------------ protocol
     def report(self) -> str:
-        """A few lines: targets per kind, spirals, unreachable targets and their reasons."""
+        """A few lines: recorded poses planned and kept, targets per kind, targets left out counted by cause.
+
+        Each target left out is listed with its reason when there are at
+        most :data:`LIST_UNREACHABLE` of them; beyond that they are counted
+        by cause with their target ranges (every reason is in the CSV and
+        RAPID headers). A program that cannot be completed says why last.
+        """
         counts = {k: self.kinds.count(k) for k in KINDS}
-        err = np.abs(self.sphere_error())
+        model = self.model()
+        err = np.abs(self.sphere_error(model))
+        lost_recorded = self.n_planned_recorded - self.n_recorded
         lines = [
             f"program for {self.robot}: fixture [{', '.join(f'{v:.4f}' for v in self.fixture)}] m, "
             f"rod {self.rod_length:.4f} m",
+            f"  recorded poses: {self.n_recorded} of {self.n_planned_recorded} planned spiral targets kept"
+            + (f", {lost_recorded} left out (causes below)" if lost_recorded else ""),
             f"  {self.n_targets} of {self.n_planned} planned targets exported: {counts['spiral']} spiral "
             f"(recorded) in {self.n_spirals} spirals, {counts['transport']} transport, {counts['dock']} dock",
             f"  nominal tool ball on the sphere to {err.max():.1e} m; joints inside the limits: "
-            f"{'yes' if self.model().within_limits(self.joints).all() else 'NO'}",
+            f"{'yes' if model.within_limits(self.joints).all() else 'NO'}",
         ]
         if self.n_targets > 1:
-            off = excursion(self.model(), self.joints, np.asarray(self.fixture), self.rod_length)
+            off = excursion(model, self.joints, np.asarray(self.fixture), self.rod_length)
             lines.append(f"  largest excursion of the ball off the sphere between targets (joint-space "
                          f"midpoint): {off.max():.1e} m")
         if self.unreachable:
-            lines.append(f"  {len(self.unreachable)} unreachable target(s) left out:")
-            lines += [f"    {u}" for u in self.unreachable]
+            lines.append(f"  {len(self.unreachable)} unreachable target(s) left out, by cause:")
+            lines += [f"    {line}" for line in _by_cause(self.unreachable)]
+            if len(self.unreachable) <= LIST_UNREACHABLE:
+                lines += [f"    {u}" for u in self.unreachable]
         else:
             lines.append("  unreachable targets: none")
+        if self.incomplete:
+            lines.append(f"  NOT COMPLETE: {self.incomplete}")
         return "\n".join(lines) + "\n"
 
     def table(self) -> pd.DataFrame:
@@ -214,6 +267,37 @@ class Program(Reportable):
     def write_csv(self, path: Path | str) -> Path:
         """Write :meth:`csv` to ``path`` atomically."""
         return atomic_write(path, self.csv())
+
+
+#: :meth:`Program.report` lists every target left out, with its reason, up to this many.
+LIST_UNREACHABLE = 12
+
+
+def _ranges(values: Sequence[int]) -> str:
+    """Sorted integers as ranges: ``[3, 4, 5, 9]`` -> ``"3-5, 9"``."""
+    out: list[str] = []
+    values = sorted(values)
+    start = prev = values[0]
+    for v in [*values[1:], None]:
+        if v is not None and v == prev + 1:
+            prev = v
+            continue
+        out.append(f"{start}" if start == prev else f"{start}-{prev}")
+        if v is not None:
+            start = prev = v
+    return ", ".join(out)
+
+
+def _by_cause(unreachable: Sequence[Unreachable]) -> list[str]:
+    """One line per cause: how many targets of each kind it left out, and their planned indices."""
+    groups: dict[str, list[Unreachable]] = {}
+    for u in unreachable:
+        groups.setdefault(u.cause, []).append(u)
+    lines = []
+    for cause, items in sorted(groups.items(), key=lambda item: -len(item[1])):
+        kinds = [f"{n} {k}" for k in KINDS[::-1] if (n := sum(u.kind == k for u in items))]
+        lines.append(f"{len(items)} {cause} ({', '.join(kinds)}): targets {_ranges([u.target for u in items])}")
+    return lines
 
 
 def solve_path(model: RobotModel, path: TargetPath, options: ProgramOptions = ProgramOptions(),

@@ -27,17 +27,28 @@ length). :func:`plan_targets` lays out a whole program:
   zero), where the ball-bar is attached and released:
   dock -> transport -> spiral 1 -> transport -> spiral 2 ... -> transport -> dock;
 - the last joint (the roll about the tool axis, which the ball-bar leaves
-  free) gets a roll schedule along the program's arc length.
+  free) gets a roll schedule along the program's arc length;
+- no two consecutive targets are further apart than
+  ``ProgramOptions.motion_spacing`` (20 mm): transport paths use the
+  smaller of it and the spacing, and recorded spiral targets further apart
+  get transport *via-points* between them along the spiral (with its tilt
+  schedule), which the robot flies through without recording.
 
-The result is a :class:`TargetPath`, the input of the IK
-(:mod:`graphcal.program.tracking`). SI units: m, rad.
+Every target carries its arc length along the whole program
+(:attr:`TargetPath.arc`), a coordinate that does not depend on the
+spacing: :meth:`TargetPath.guide` is the same program at
+``motion_spacing``, which the IK follows target by target, and every
+program is solved by interpolating its joints along the guide's
+(:mod:`graphcal.program.tracking`, :mod:`graphcal.program.follow`).
+
+The result is a :class:`TargetPath`, the input of the IK. SI units: m, rad.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, replace
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -73,6 +84,12 @@ class TargetPath:
         Scheduled position of the last joint (the roll about the tool axis).
     rates : tuple of float, rad per m
         The orientation rate each spiral actually uses (after rounding).
+    arc : (M,) array, m, or None
+        Arc length on the sphere from the start dock along the planned
+        curves (spirals and great circles), non-decreasing; the same
+        coordinate whatever the spacing.
+    options : ProgramOptions or None
+        The options the path was planned with (:meth:`guide` needs them).
     """
 
     centre: np.ndarray
@@ -84,10 +101,26 @@ class TargetPath:
     spiral: np.ndarray
     roll: np.ndarray
     rates: tuple[float, ...] = ()
+    arc: np.ndarray | None = None
+    options: ProgramOptions | None = None
 
     @property
     def n_targets(self) -> int:
         return int(self.positions.shape[0])
+
+    def guide(self) -> "TargetPath | None":
+        """The same program planned at ``options.motion_spacing`` (the path the IK follows target by target).
+
+        None when the path was not made by :func:`plan_targets`; the path
+        itself when it is already at that spacing.
+        """
+        if self.options is None or self.arc is None:
+            return None
+        options = self.options
+        if options.spiral.spacing == options.motion_spacing:
+            return self
+        return plan_targets(self.centre, self.rod_length,
+                            replace(options, spiral=replace(options.spiral, spacing=options.motion_spacing)))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -150,9 +183,19 @@ def _tool_axis(normal: np.ndarray, b1: np.ndarray, tilt: np.ndarray) -> np.ndarr
     return _unit(-np.cos(angle)[:, None] * normal + sinc[:, None] * (tilt[:, :1] * e1 + tilt[:, 1:] * e2))
 
 
-def spiral_targets(
-    centre: np.ndarray, rod_length: float, direction: np.ndarray, options: SpiralOptions
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+class Spiral(NamedTuple):
+    """One spiral's targets (:func:`spiral_targets`), recorded targets and via-points in order."""
+
+    positions: np.ndarray  #: (M, 3) m
+    tool_axis: np.ndarray  #: (M, 3) unit vectors
+    tilt: np.ndarray  #: (M,) rad, tool axis from the rod direction
+    rate: float  #: rad per m, the orientation rate used
+    arc: np.ndarray  #: (M,) m, arc length from the spiral's centre
+    recorded: np.ndarray  #: (M,) bool, False for the via-points between recorded targets
+
+
+def spiral_targets(centre: np.ndarray, rod_length: float, direction: np.ndarray, options: SpiralOptions,
+                   motion_spacing: float | None = None) -> Spiral:
     """One spiral's targets.
 
     Parameters
@@ -161,13 +204,13 @@ def spiral_targets(
     rod_length : float, m
     direction : (3,) array, the spiral's centre direction from ``centre``
     options : SpiralOptions
+    motion_spacing : m or None: recorded targets further apart than this get
+        evenly spaced via-points between them (along the spiral, with its
+        tilt schedule)
 
     Returns
     -------
-    positions : (M, 3) array, m
-    tool_axis : (M, 3) array of unit vectors
-    tilt : (M,) array, rad, tool axis from the rod direction
-    rate : float, rad per m, the orientation rate used
+    Spiral
     """
     axis = _unit(direction)
     b1, b2 = _spiral_basis(axis)
@@ -178,14 +221,19 @@ def spiral_targets(
                + np.sin(theta)[:, None] * (np.cos(phi)[:, None] * b1 + np.sin(phi)[:, None] * b2))
     s_dense = _cumulative(rod_length * normals)
     total = float(s_dense[-1])
-    s = np.linspace(0.0, total, int(math.ceil(total / options.spacing - 1e-9)) + 1)
+    n_recorded = int(math.ceil(total / options.spacing - 1e-9)) + 1
+    sub = 1
+    if motion_spacing is not None and n_recorded > 1:
+        sub = max(1, int(math.ceil(total / (n_recorded - 1) / motion_spacing - 1e-9)))
+    s = np.linspace(0.0, total, (n_recorded - 1) * sub + 1)
     t_k = np.interp(s, s_dense, t)
     theta, phi = options.radius * t_k, 2 * math.pi * options.density * t_k
     n = (np.cos(theta)[:, None] * axis
          + np.sin(theta)[:, None] * (np.cos(phi)[:, None] * b1 + np.sin(phi)[:, None] * b2))
     tilt, rate = _tilt_schedule(s, total, options)
     tool = _tool_axis(n, np.broadcast_to(b1, n.shape), tilt)
-    return np.asarray(centre) + rod_length * n, tool, np.linalg.norm(tilt, axis=1), rate
+    recorded = np.arange(s.size) % sub == 0
+    return Spiral(np.asarray(centre) + rod_length * n, tool, np.linalg.norm(tilt, axis=1), rate, s, recorded)
 
 
 def great_circle(a: np.ndarray, b: np.ndarray, rod_length: float, spacing: float) -> np.ndarray:
@@ -219,6 +267,12 @@ def great_circle(a: np.ndarray, b: np.ndarray, rod_length: float, spacing: float
     return (np.sin((1 - f) * angle)[:, None] * a + np.sin(f * angle)[:, None] * b) / sin
 
 
+def _arc_along(directions: np.ndarray, rod_length: float) -> np.ndarray:
+    """Arc length (K,) m along consecutive unit ``directions`` (K, 3) joined by great circles, from the first."""
+    cos = np.clip(np.sum(directions[1:] * directions[:-1], axis=1), -1.0, 1.0)
+    return np.concatenate([[0.0], np.cumsum(rod_length * np.arccos(cos))])
+
+
 def plan_targets(centre: Sequence[float], rod_length: float, options: ProgramOptions = ProgramOptions()) -> TargetPath:
     """All targets of a program: dock, spirals joined by transport paths, dock.
 
@@ -238,43 +292,53 @@ def plan_targets(centre: Sequence[float], rod_length: float, options: ProgramOpt
     if not rod_length > 0:
         raise ProgramError(f"rod length must be positive (m), got {rod_length}")
     sp = options.spiral
+    transport_spacing = min(sp.spacing, options.motion_spacing)
     dock = _unit(np.asarray(options.dock if options.dock is not None else (0.0, 0.0, 1.0)))
     pos: list[np.ndarray] = []
     axis: list[np.ndarray] = []
     tilt: list[np.ndarray] = []
     kinds: list[str] = []
     spiral: list[np.ndarray] = []
+    arcs: list[np.ndarray] = []
     rates: list[float] = []
+    end = 0.0  # arc length (m) of the last point added
 
-    def add(p: np.ndarray, a: np.ndarray, tl: np.ndarray, kind: str, index: int) -> None:
+    def add(p: np.ndarray, a: np.ndarray, tl: np.ndarray, kind: str | list[str], index: np.ndarray | int,
+            arc: np.ndarray) -> None:
         pos.append(p)
         axis.append(a)
         tilt.append(tl)
-        kinds.extend([kind] * len(p))
-        spiral.append(np.full(len(p), index, dtype=int))
+        kinds.extend([kind] * len(p) if isinstance(kind, str) else kind)
+        spiral.append(np.broadcast_to(np.asarray(index, dtype=int), (len(p),)))
+        arcs.append(arc)
 
-    def transport(a: np.ndarray, b: np.ndarray) -> None:
-        n = great_circle(a, b, rod_length, sp.spacing)
-        add(centre + rod_length * n, -n, np.zeros(len(n)), "transport", -1)
+    def transport(a: np.ndarray, b: np.ndarray) -> float:
+        """Add the great circle from a to b (end points excluded); the arc length at b."""
+        n = great_circle(a, b, rod_length, transport_spacing)
+        arc = end + _arc_along(np.vstack([a[None], n, b[None]]), rod_length)
+        add(centre + rod_length * n, -n, np.zeros(len(n)), "transport", -1, arc[1:-1])
+        return float(arc[-1])
 
-    add(centre + rod_length * dock[None], -dock[None], np.zeros(1), "dock", -1)
+    add(centre + rod_length * dock[None], -dock[None], np.zeros(1), "dock", -1, np.zeros(1))
     last = dock
     for k, direction in enumerate(options.directions):
-        p, a, tl, rate = spiral_targets(centre, rod_length, np.asarray(direction, float), sp)
-        first = _unit(p[0] - centre)
-        transport(last, first)
-        add(p, a, tl, "spiral", k)
-        rates.append(rate)
-        last = _unit(p[-1] - centre)
-    transport(last, dock)
-    add(centre + rod_length * dock[None], -dock[None], np.zeros(1), "dock", -1)
+        sp_k = spiral_targets(centre, rod_length, np.asarray(direction, float), sp, options.motion_spacing)
+        end = transport(last, _unit(sp_k.positions[0] - centre))
+        add(sp_k.positions, sp_k.tool_axis, sp_k.tilt, ["spiral" if r else "transport" for r in sp_k.recorded],
+            np.where(sp_k.recorded, k, -1), end + sp_k.arc)
+        end += float(sp_k.arc[-1])
+        rates.append(sp_k.rate)
+        last = _unit(sp_k.positions[-1] - centre)
+    end = transport(last, dock)
+    add(centre + rod_length * dock[None], -dock[None], np.zeros(1), "dock", -1, np.array([end]))
     positions = np.concatenate(pos)
-    travelled = _cumulative(positions)
+    arc = np.maximum.accumulate(np.concatenate(arcs))  # rounding only: the arcs are built in order
     if options.roll_limit > 0 and options.roll_rate > 0:
-        roll = options.roll_limit * np.sin(options.roll_rate / options.roll_limit * travelled)
+        roll = options.roll_limit * np.sin(options.roll_rate / options.roll_limit * arc)
     else:
         roll = np.zeros(len(positions))
     return TargetPath(
         centre=centre, rod_length=float(rod_length), positions=positions, tool_axis=np.concatenate(axis),
         tilt=np.concatenate(tilt), kinds=tuple(kinds), spiral=np.concatenate(spiral), roll=roll, rates=tuple(rates),
+        arc=arc, options=options,
     )

@@ -1,6 +1,6 @@
 """Inverse kinematics along a program's targets (thesis 4.2): task-priority tracking of the nominal robot.
 
-:func:`track_path` solves the IK of the *nominal* model for every planned
+:func:`track_chain` solves the IK of the *nominal* model for every planned
 target of a :class:`~graphcal.program.spirals.TargetPath`, in order, with
 :func:`track_ik`, a task-priority Gauss-Newton: the ball position (3 DOF) is
 the hard primary task; in its null space a secondary task pulls the tool z
@@ -19,11 +19,12 @@ regulariser pulls inwards.
 
 The solver is vectorised over a batch of targets (every array operation
 works on (M, ...) stacks; the start is found from 64 seeds in one batch).
-Along a path it runs target by target, a Python loop over the few hundred
-targets of a program, because each target is warm-started from the
-previous solution (with a linear predictor from the two before): that
-chain is what keeps the arm in one configuration. Checking the finished
-program is one vectorised pass (:func:`excursion`).
+The chain that keeps the arm in one configuration (:func:`track_chain`)
+runs target by target, each warm-started from the previous solution (with
+a linear predictor from the two before), but only along a program's
+*guide*, a few hundred targets whatever the spacing;
+:func:`graphcal.program.follow.track_path` solves the program itself from
+the guide in one vectorised pass.
 
 A target is **unreachable** (:class:`Unreachable`) when the ball cannot be
 put there inside the limits, the tool tilt would exceed the cardan limit,
@@ -45,13 +46,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.spirals import TargetPath, _unit
-from graphcal.robot.kinematics import jacobians, link_frames, tool_positions
+from graphcal.robot.kinematics import link_frames, tool_positions
 from graphcal.robot.model import RobotModel
 
 #: Within this distance (rad) of a joint limit the IK's joint regulariser
@@ -76,17 +77,54 @@ class Unreachable:
         where = f"spiral {self.spiral}" if self.spiral >= 0 else self.kind
         return f"target {self.target} ({where}): {self.reason}"
 
+    @property
+    def cause(self) -> str:
+        """The kind of reason, without its numbers (for counting targets left out by cause)."""
+        for start, cause in _CAUSES:
+            if start in self.reason:
+                if start == "position not reached" and "joint limit" in self.reason:
+                    return "position out of reach inside the joint limits"
+                return cause
+        return self.reason
 
-def _tool_kinematics(model: RobotModel, shifted: RobotModel, q: np.ndarray):
-    """Tool point, tool z axis and their joint Jacobians for q (M, n) rad.
 
-    The tool axis Jacobian is the difference of the position Jacobians of
-    the tool point and of a point 1 m further along the tool z axis
-    (``shifted``), which works for either DH convention.
+#: Phrases of the reasons the tracker gives, and the cause each one names.
+_CAUSES = (
+    ("position not reached", "position out of reach"),
+    ("no IK solution", "no IK solution inside the joint limits"),
+    ("beyond the cardan limit", "tool tilt beyond the cardan limit"),
+    ("arm configuration would change", "the arm configuration would change"),
+    ("would jump", "a joint would jump more than max_joint_step"),
+    ("off the sphere", "the joint move would take the ball off the sphere (the rod)"),
+)
+
+
+def _joint_frame_index(model: RobotModel) -> list[int]:
+    """Index in the chain (frame 0 = base) of the frame whose z axis is joint i's axis and whose origin is on it.
+
+    Standard DH: frame i-1 (the joint rotates about z_{i-1}); modified DH
+    (and Hayati's beta after alpha, a): frame i.
     """
-    jp = jacobians(model, q, ())
-    jz = jacobians(shifted, q, ())
-    return jp.position, jp.joints, jz.position - jp.position, jz.joints - jp.joints
+    return [i if model.convention[i] == "dh" else i + 1 for i in range(model.n_joints)]
+
+
+def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Tool point (M, 3), its joint Jacobian (M, 3, n), tool z axis (M, 3) and its Jacobian (M, 3, n).
+
+    One walk of the chain for q (M, n) rad: a revolute joint with axis w
+    through o moves the tool point by ``w x (p - o)`` and turns the tool
+    axis by ``w x z`` per radian.
+    """
+    frames = link_frames(model, q)
+    base = np.broadcast_to(np.eye(4), (q.shape[0], 1, 4, 4))
+    chain = np.concatenate([base, frames], axis=1)[:, _joint_frame_index(model)]
+    rot = frames[:, -1, :3, :3]
+    p = frames[:, -1, :3, 3] + rot @ np.asarray(model.tool, dtype=float)
+    z = rot[:, :, 2]
+    axes, origins = chain[:, :, :3, 2], chain[:, :, :3, 3]
+    jp = np.cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
+    jz = np.cross(axes, z[:, None, :]).transpose(0, 2, 1)
+    return p, jp, z, jz
 
 
 def _damped_pinv(jac: np.ndarray, damping: float | np.ndarray) -> np.ndarray:
@@ -109,8 +147,7 @@ def _arm_sign(model: RobotModel, q: np.ndarray) -> np.ndarray:
     chain = np.concatenate([base, frames], axis=1)  # frame 0..n
     wrist = chain[:, 4, :3, 3]
     cols = []
-    for i in range(3):
-        k = i if model.convention[i] == "dh" else i + 1
+    for k in _joint_frame_index(model)[:3]:
         z, o = chain[:, k, :3, 2], chain[:, k, :3, 3]
         cols.append(np.cross(z, wrist - o))
     return np.sign(np.linalg.det(np.stack(cols, axis=2)))
@@ -157,7 +194,7 @@ def track_ik(
     q0 : (M, n) array, rad, starting joints
     lower, upper : (n,) arrays, rad, joint limits to respect
     q_ref : (M, n) array, rad, or None: joints to stay near (the previous
-        target; :func:`track_path` puts the roll schedule in its last joint)
+        target; :func:`track_chain` puts the roll schedule in its last joint)
     tol : m, position tolerance
     max_iter : iterations
     orientation_damping : mu above (tool-axis error, unitless, per rad of joint motion)
@@ -176,7 +213,6 @@ def track_ik(
     position_error : (M,) array, m
     at_limit : (M, n) bool array, joints at a limit
     """
-    shifted = model.with_parameters(tool_z=model.tool[2] + 1.0)
     q = np.clip(np.array(q0, dtype=float), lower, upper)
     m, n = q.shape
     locked = np.zeros((m, n), dtype=bool)
@@ -192,7 +228,7 @@ def track_ik(
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        p, jp, z, jz = _tool_kinematics(model, shifted, q[idx])
+        p, jp, z, jz = _tool_kinematics(model, q[idx])
         ep = positions[idx] - p
         eo = tool_axis[idx] - z
         err = np.linalg.norm(ep, axis=1)
@@ -281,8 +317,9 @@ def excursion(model: RobotModel, q: np.ndarray, centre: np.ndarray, rod_length: 
     mid = 0.5 * (q[1:] + q[:-1])
     return np.abs(np.linalg.norm(tool_positions(model, mid) - np.asarray(centre), axis=1) - rod_length)
 
+
 class TrackedPath(NamedTuple):
-    """The IK solution along a path (:func:`track_path`).
+    """The IK solution along a path (:func:`track_chain`, :func:`graphcal.program.follow.track_path`).
 
     Attributes
     ----------
@@ -292,43 +329,29 @@ class TrackedPath(NamedTuple):
         Joints of the nominal robot at the targets kept.
     unreachable : tuple of Unreachable
         The planned targets left out, with the reason.
+    sign : float
+        The arm configuration kept (:func:`_arm_sign` of the first target kept).
     """
 
     target: np.ndarray
     joints: np.ndarray
     unreachable: tuple[Unreachable, ...]
+    sign: float = 0.0
 
 
-def track_path(model: RobotModel, path: TargetPath, options: ProgramOptions = ProgramOptions()) -> TrackedPath:
-    """IK of the nominal ``model`` for every planned target, in order, on one arm configuration.
+def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lower: np.ndarray,
+                 upper: np.ndarray, bar: Any) -> TrackedPath:
+    """IK target by target along ``path``, on one arm configuration inside ``[lower, upper]`` (rad).
 
     Each target is warm-started from the previous solution (plus a linear
     predictor from the two before); the first reachable target starts from
     ``options.start`` or from the best of a batch of seeds. Targets that
-    fail (see the module docstring) are left out and listed with the reason.
+    fail (see the module docstring) are left out and listed with the
+    reason. ``bar`` counts the targets (:func:`graphcal.progress.progress`).
+    :func:`graphcal.program.follow.track_path` runs it along a program's guide.
 
-    Parameters
-    ----------
-    model : RobotModel (the nominal robot, six joints)
-    path : TargetPath
-    options : ProgramOptions (limit margin, joint step, start, tolerance)
-
-    Returns
-    -------
-    TrackedPath
-
-    Raises
-    ------
-    ProgramError
-        When the robot has not six joints, the limit margin leaves no joint
-        range, or no target is reachable.
+    Raises :class:`ProgramError` when no target is reachable.
     """
-    if model.n_joints != 6:
-        raise ProgramError(f"robot '{model.name}' has {model.n_joints} joints; programs need six")
-    lower = np.asarray(model.lower) + options.limit_margin
-    upper = np.asarray(model.upper) - options.limit_margin
-    if np.any(lower >= upper):
-        raise ProgramError(f"limit margin {options.limit_margin} rad leaves no joint range on {model.name}")
     zone = np.minimum(LIMIT_ZONE, 0.25 * (upper - lower))
     keep: list[int] = []
     joints: list[np.ndarray] = []
@@ -337,6 +360,7 @@ def track_path(model: RobotModel, path: TargetPath, options: ProgramOptions = Pr
     q_prev2: np.ndarray | None = None
     sign_ref = 0.0
     for k in range(path.n_targets):
+        bar.update(1)
         kind, sp = path.kinds[k], int(path.spiral[k])
         attempts = _attempts(model, path, options, k, lower, upper, zone, q_prev, q_prev2)
         if attempts is None:
@@ -357,7 +381,8 @@ def track_path(model: RobotModel, path: TargetPath, options: ProgramOptions = Pr
             f"no target of the program is reachable by {model.name} (fixture "
             f"{np.round(path.centre, 4).tolist()} m, rod {path.rod_length} m): move the fixture or shorten the rod"
         )
-    return TrackedPath(target=np.asarray(keep), joints=np.array(joints), unreachable=tuple(unreachable))
+    return TrackedPath(target=np.asarray(keep), joints=np.array(joints), unreachable=tuple(unreachable),
+                       sign=sign_ref)
 
 
 #: One IK attempt at a target: (start joints, joints to stay near or None, tool-axis iterations or None).
