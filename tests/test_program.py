@@ -451,3 +451,14 @@ def test_readme_program_example_completes(tmp_path, capsys, monkeypatch):
     program = load_program(tmp_path / argv[argv.index("--csv") + 1])
     assert program.incomplete == "" and program.kinds[0] == program.kinds[-1] == "dock"
     assert program.n_recorded > 250
+
+
+def test_program_without_a_fixture_uses_the_first_default_centre_that_completes(tmp_path, capsys):
+    """No --fixture: the IRB140's default centre cannot return to its dock, so the next candidate is used, and said."""
+    from graphcal.cli import main
+
+    assert main(["program", "--robot", "irb140", "--csv", str(tmp_path / "p.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "default fixture: 1 centre(s) gave no complete program ((0.454, 0, 0.147) m: the end dock" in out
+    assert "using (0.35, -0.301, 0.2) m" in out and "NOT COMPLETE" not in out
+    assert (tmp_path / "p.csv").is_file()

@@ -27,6 +27,12 @@ def program_options_from_args(args: argparse.Namespace, rod_length: float) -> Pr
                           roll_limit=args.roll_limit, roll_rate=args.roll_rate)
 
 
+def _short_reason(incomplete: str) -> str:
+    """'the end dock (target 342) is unreachable (...)' out of :attr:`Program.incomplete`."""
+    reason = incomplete.split(": ", 1)[-1]
+    return reason.split(", so ", 1)[0]
+
+
 def cmd_program(args: argparse.Namespace) -> int:
     """``graphcal program``: plan, solve, report, write RAPID/CSV/plot.
 
@@ -34,18 +40,24 @@ def cmd_program(args: argparse.Namespace) -> int:
     start or end dock is unreachable), or with ``--strict`` when any target
     is unreachable.
     """
-    from graphcal.program.program import solve_path
+    from graphcal.program.program import first_complete_program, solve_path
     from graphcal.program.spirals import plan_targets
     from graphcal.robot.model import load_robot
-    from graphcal.robot.geometry import default_setup
+    from graphcal.robot.geometry import default_fixture_candidates, default_setup
 
     check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot})
     model = load_robot(args.robot)
-    centre0, rod0 = default_setup(model)
-    fixture = args.fixture if args.fixture is not None else centre0
+    _, rod0 = default_setup(model)
     rod = args.rod_length if args.rod_length is not None else rod0
     options = program_options_from_args(args, rod)
-    program = solve_path(model, plan_targets(fixture, rod, options), options, robot=args.robot)
+    if args.fixture is not None:
+        program = solve_path(model, plan_targets(args.fixture, rod, options), options, robot=args.robot)
+    else:  # no fixture given: the first default centre whose program can be completed
+        program, tried = first_complete_program(model, default_fixture_candidates(model), rod, options, args.robot)
+        if tried and not program.incomplete:
+            skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {_short_reason(why)}" for centre, why in tried)
+            print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
+                  f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
     print(program.report(), end="")
     if args.poses is not None:
         print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "

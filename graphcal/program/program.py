@@ -330,6 +330,29 @@ def solve_path(model: RobotModel, path: TargetPath, options: ProgramOptions = Pr
     )
 
 
+def first_complete_program(model: RobotModel, centres: Sequence[Sequence[float]], rod_length: float,
+                           options: ProgramOptions = ProgramOptions(), robot: str | None = None,
+                           ) -> tuple[Program, list[tuple[tuple[float, ...], str]]]:
+    """The program of the first fixture centre in ``centres`` (m) whose program can be completed.
+
+    Returns that program and the centres tried before it with why each
+    failed (``Program.incomplete``). When none completes, the first
+    centre's program is returned (with its ``incomplete`` reason) and every
+    centre is listed.
+    """
+    tried: list[tuple[tuple[float, ...], str]] = []
+    first = None
+    for centre in centres:
+        program = solve_path(model, plan_targets(tuple(centre), rod_length, options), options, robot=robot)
+        if not program.incomplete:
+            return program, tried
+        first = first or program
+        tried.append((tuple(float(c) for c in centre), program.incomplete))
+    if first is None:
+        raise ProgramError("no fixture centre to plan a program for")
+    return first, tried
+
+
 def make_program(robot: str | RobotModel, fixture: Sequence[float], rod_length: float,
                  options: ProgramOptions = ProgramOptions()) -> Program:
     """Plan the targets and solve the IK: the whole program for a robot, fixture and rod.

@@ -51,6 +51,20 @@ def unit_hint(length: float, model: RobotModel, what: str) -> str | None:
             f"metres; in mm it would be {length / 1000:g} m")
 
 
+#: Fixture centres to try for a default program, as fractions of the summed link lengths L (x, y, z):
+#: the default set-up's centre first, then centres off to either side and higher, where the wrist
+#: does not wind to a joint limit over the spirals (the IRB140's (0.45, 0, 0.15) does: its joint 4
+#: reaches -300 deg and the end dock falls outside the cardan limit).
+DEFAULT_FIXTURE_FRACTIONS = ((0.37, 0.0, 0.12), (0.285, -0.245, 0.163), (0.366, -0.163, 0.244),
+                             (0.244, 0.244, 0.244), (0.407, -0.081, 0.203), (0.244, -0.285, 0.203))
+
+
+def default_fixture_candidates(model: RobotModel) -> list[tuple[float, float, float]]:
+    """Fixture centres (m) to try, in order, when no fixture is given: :data:`DEFAULT_FIXTURE_FRACTIONS` x L."""
+    size = sum(abs(v) for v in model.a + model.d)
+    return [tuple(round(f * size, 3) for f in frac) for frac in DEFAULT_FIXTURE_FRACTIONS]  # type: ignore[misc]
+
+
 def default_setup(model: RobotModel) -> tuple[tuple[float, float, float], float]:
     """A fixture centre and rod length (m) that suit the robot's size.
 
