@@ -12,7 +12,7 @@ import pytest
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 
-from .helpers import set_cell
+from .helpers import one_line_error, set_cell
 
 
 def test_round_trip_from_simulator(small_sim, dataset_dir):
@@ -140,7 +140,7 @@ def _breakers():
         lines = (d / "poses.csv").read_text().splitlines()
         out = [lines[0]] + [",".join(repr(float(v) * 57.29577951308232) for v in r.split(",")) for r in lines[1:]]
         (d / "poses.csv").write_text("\n".join(out) + "\n")
-        return d, ["poses.csv", "row", "outside joint", "limits", "may be in degrees"]
+        return d, ["poses.csv", "row", "outside joint", "limits", "looks like degrees; poses.csv must be in rad"]
 
     def zero_rod(d):
         _edit(d / "experiment.toml", "rod_length = 0.245", "rod_length = 0.0")
@@ -228,3 +228,54 @@ def test_console_script_error_has_no_traceback(tmp_path):
     assert proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert "no such dataset directory" in proc.stderr
+
+
+# ------------------------------------- separators, BOM, row numbers (issue 15, item 11)
+def test_semicolon_separated_poses_csv_gets_a_hint(capsys, dataset_dir):
+    csv = dataset_dir / "poses.csv"
+    csv.write_text(csv.read_text().replace(",", ";"))
+    one_line_error(capsys, ["info", dataset_dir], "poses.csv", "line 1",
+                   "looks semicolon-separated: graphcal reads comma-separated CSV")
+
+
+def test_tab_separated_poses_csv_gets_a_hint(capsys, dataset_dir):
+    csv = dataset_dir / "poses.csv"
+    csv.write_text(csv.read_text().replace(",", "\t"))
+    one_line_error(capsys, ["info", dataset_dir], "poses.csv", "looks tab-separated: graphcal reads comma-separated CSV")
+
+
+def test_a_bom_in_poses_csv_is_tolerated(dataset_dir):
+    """Excel's "CSV UTF-8" starts the file with a byte-order mark (and ends lines with CRLF)."""
+    csv = dataset_dir / "poses.csv"
+    before = load_dataset(dataset_dir)
+    csv.write_bytes(b"\xef\xbb\xbf" + csv.read_bytes().replace(b"\n", b"\r\n"))
+    after = load_dataset(dataset_dir)
+    assert np.array_equal(after.q_measured, before.q_measured) and np.array_equal(after.rows, before.rows)
+
+
+def test_a_bom_in_experiment_toml_is_tolerated(dataset_dir):
+    """Notepad writes a byte-order mark; tomllib refuses one, so the loader drops it."""
+    toml = dataset_dir / "experiment.toml"
+    toml.write_bytes(b"\xef\xbb\xbf" + toml.read_bytes())
+    assert load_dataset(dataset_dir).rod_length == 0.245
+
+
+def test_a_non_utf8_experiment_toml_names_the_line(capsys, dataset_dir):
+    toml = dataset_dir / "experiment.toml"
+    toml.write_bytes(toml.read_bytes().replace(b"[ballbar]", b"[ballbar] # \xe9t\xe9"))
+    one_line_error(capsys, ["info", dataset_dir], "experiment.toml", "not a UTF-8 text file", "byte 0xe9 at line")
+
+
+def test_a_blank_line_does_not_shift_row_numbers(capsys, dataset_dir):
+    """Rows count data rows (blank lines are none); the message gives the file's true line beside the row."""
+    csv = dataset_dir / "poses.csv"
+    lines = csv.read_text().splitlines()
+    lines.insert(3, "")  # a blank line before data row 3
+    lines.insert(0, "")  # and one before the header: data row 5 is now on file line 8
+    csv.write_text("\n".join(lines) + "\n")
+    ds = load_dataset(dataset_dir)
+    assert ds.rows.tolist() == list(range(1, 61))
+    cells = lines[7].split(",")
+    lines[7] = ",".join(["abc"] + cells[1:])
+    csv.write_text("\n".join(lines) + "\n")
+    one_line_error(capsys, ["info", dataset_dir], "poses.csv: row 5 (line 8), column 'q1'", "'abc'")

@@ -21,6 +21,8 @@ from graphcal.simulation.dynamics import DEFAULT_FRICTION, simulate_clamping, si
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.simulation.shadow import SimulationSpec, simulate
 
+from .helpers import one_line_error
+
 #: Thesis Table 5.1, rad/(N m), motor side.
 TABLE_5_1 = (0.056, 0.077, 0.095, 0.089, 0.373, 2.647)
 #: Backlash, rad (motor side): 0.2-0.3 mrad on the joint side with the IRB 140's gear ratios.
@@ -206,7 +208,9 @@ def test_results_speak_the_protocol(tmp_path):
     assert df.loc[2, "Fc"] == friction.fit(2).parameters.fc and df.loc[1, "Fv_std"] == friction.fit(1).std.fv
     assert friction.report().startswith("friction fit: <friction data>")
     path = friction.write_json(tmp_path / "f.json")
-    assert json.loads(path.read_text()) == json.loads(json.dumps(friction.to_json()))
+    written = json.loads(path.read_text())
+    written.pop("provenance", None)  # graphcal version, command, time: outside the deterministic part
+    assert written == json.loads(json.dumps(friction.to_json()))
 
 
 # ------------------------------------------------------------------- files
@@ -228,7 +232,7 @@ GOOD = "joint,motor_position,motor_torque\n1,0.1,1.0\n1,0.2,2.0\n"
         ("joint,motor_position,motor_torque\n1,0.1,1.0\n1,abc,2.0\n",
          ["clamp.csv", "row 2 (line 3)", "column 'motor_position'", "'abc' is not a finite number"]),
         ("joint,motor_position,motor_torque\n1,0.1,1.0\n\n1,0.2,nan\n",
-         ["row 3 (line 4)", "column 'motor_torque'", "not a finite number"]),
+         ["row 2 (line 4)", "column 'motor_torque'", "not a finite number"]),  # a blank line is no row
         ("joint,motor_position,motor_torque\n0,0.1,1.0\n", ["row 1 (line 2)", "column 'joint'", "1-based integer"]),
         ("joint,motor_position,motor_torque\n1.5,0.1,1.0\n", ["row 1 (line 2)", "column 'joint'"]),
         ("joint,motor_position,motor_torque\n1,0.1\n", ["row 1 (line 2)", "has 2 fields, the header has 3"]),
@@ -327,3 +331,43 @@ def test_cli_errors_are_graphcal_errors(tmp_path):
         _run("simulate-clamping", tmp_path / "c.csv", "--backlash", "0.1,0.2")
     with pytest.raises(SystemExit):
         _parser().parse_args(["clamping", str(bad), "--band", "2"])
+
+
+# ------------------------------------------------- unit mistakes (issue 15, item 2)
+def test_clamping_file_in_degrees_is_refused(tmp_path, capsys):
+    """A clamping sweep of +-0.2 rad written in degrees spans 23 "rad" with the tool clamped."""
+    data = simulate_clamping(TABLE_5_1, 0.02, np.random.default_rng(0))
+    path = tmp_path / "clamp_deg.csv"
+    text = ["joint,motor_position,motor_torque"] + [
+        f"{j},{float(np.degrees(p))!r},{float(t)!r}" for j, p, t in zip(data.joint, data.position, data.torque)]
+    path.write_text("\n".join(text) + "\n")
+    one_line_error(capsys, ["clamping", path], "clamp_deg.csv", "column 'motor_position'", "joint 1",
+                   "looks like degrees; the file must be in rad")
+    # the same sweep in rad loads
+    assert load_clamping(data.write(tmp_path / "clamp_rad.csv")).joints == (1, 2, 3, 4, 5, 6)
+
+
+def test_friction_file_in_degrees_is_refused(tmp_path, capsys):
+    """A sweep up to 300 rad/s is 17,000 "rad/s" in degrees per second: faster than any robot motor."""
+    data = simulate_friction(DEFAULT_FRICTION[:2], np.random.default_rng(0))
+    path = tmp_path / "friction_deg.csv"
+    text = ["joint,velocity,torque"] + [f"{j},{float(np.degrees(v))!r},{float(t)!r}"
+                                        for j, v, t in zip(data.joint, data.velocity, data.torque)]
+    path.write_text("\n".join(text) + "\n")
+    line = one_line_error(capsys, ["friction", path], "friction_deg.csv", "column 'velocity'", "rad/s",
+                          "looks like degrees; the file must be in rad/s")
+    assert "row " in line and "(line " in line
+    assert load_friction(data.write(tmp_path / "friction_rad.csv")).joints == (1, 2)
+
+
+def test_a_wild_value_is_not_called_degrees(tmp_path):
+    """A value beyond the limit even as degrees is a bad value, not a unit mistake."""
+    path = _clamping_file(tmp_path, GOOD + "1,1e300,3.0\n")
+    with pytest.raises(DatasetError, match=r"row 3 \(line 4\), column 'motor_position'.*not a plausible value"):
+        load_clamping(path)
+
+
+def test_tab_separated_clamping_file_gets_a_hint(tmp_path):
+    path = _clamping_file(tmp_path, GOOD.replace(",", "\t"))
+    with pytest.raises(DatasetError, match="line 1: .*looks tab-separated: graphcal reads comma-separated CSV"):
+        load_clamping(path)

@@ -6,8 +6,10 @@ validates both into an immutable :class:`Dataset`; every malformed input
 raises :class:`~graphcal.errors.DatasetError` with a one-line message that
 names the file, and the row and column where there is one.
 
-Row numbers count data rows of ``poses.csv`` from 1; row R is on line R + 1
-of the file (line 1 is the header).
+Row numbers count data rows of ``poses.csv`` from 1, blank lines not counted
+(row R is the R-th entry of ``pandas.read_csv``); messages give the file line
+beside the row, "row 5 (line 7)" (:mod:`graphcal.data.tables`). A UTF-8
+byte-order mark at the start of ``experiment.toml`` or ``poses.csv`` is tolerated.
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from graphcal.errors import DatasetError, GraphcalError, where
-from graphcal.data.tables import numeric_columns, read_table, readonly
+from graphcal.errors import DatasetError, GraphcalError
+from graphcal.data.tables import Table, degrees_hint, quoted, read_table, read_text, readonly, shown
 from graphcal.robot.geometry import unit_hint
 from graphcal.robot.gravity import stiffness_deflection
 from graphcal.robot.model import RobotModel, load_robot
@@ -118,7 +120,7 @@ class Dataset:
     torques : (N, n) array or None, N m
         Motor torques ``tau1..taun`` when the file has them.
     rows : (N,) int array
-        Data row of each pose in ``poses.csv`` (row R is file line R + 1).
+        Data row of each pose in ``poses.csv``, from 1 (blank lines not counted).
     fingerprint : str
         SHA-256 of experiment.toml, poses.csv and a robot TOML given by path, as read
         (empty when built in memory).
@@ -212,17 +214,18 @@ def resolve_dataset(spec: str | Path) -> Path:
 def _read_toml(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise DatasetError(f"{path}: file not found (a dataset directory needs {EXPERIMENT} and {POSES})")
+    text = read_text(path)  # a byte-order mark (Notepad writes one) is dropped
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise DatasetError(f"{path}: TOML syntax error: {exc}") from None
-    except UnicodeDecodeError:
-        raise DatasetError(f"{path}: not a UTF-8 text file") from None
+        raise DatasetError(f"{path}: TOML syntax error: {shown(str(exc), None)}") from None
+    except ValueError:  # tomllib's int() of more than 4300 digits
+        raise DatasetError(f"{path}: an integer too long to read (more than 4300 digits)") from None
 
 
 def _number(value: Any, what: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise DatasetError(f"{what} must be a number, got {value!r}")
+        raise DatasetError(f"{what} must be a number, got {quoted(value)}")
     value = float(value)
     if not math.isfinite(value):
         raise DatasetError(f"{what} must be finite, got {value}")
@@ -256,7 +259,7 @@ def _tables(value: Any, key: str, toml_path: Path) -> list[Mapping[str, Any]]:
     if value is None or value == []:
         return []
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-        raise DatasetError(f"{toml_path}: '{key}' must be an array of tables [[{key}]], got {value!r}")
+        raise DatasetError(f"{toml_path}: '{key}' must be an array of tables [[{key}]], got {quoted(value)}")
     return value
 
 
@@ -270,20 +273,20 @@ def _fixtures(config: Mapping[str, Any], toml_path: Path) -> tuple[Fixture, ...]
     for k, fx in enumerate(raw):
         what = f"{toml_path}: [[fixture]] #{k + 1}"
         fid = fx.get("id")
-        if isinstance(fid, bool) or not isinstance(fid, int):
-            raise DatasetError(f"{what}: 'id' must be an integer, got {fid!r}")
+        if isinstance(fid, bool) or not isinstance(fid, int) or abs(fid) >= 2**31:
+            raise DatasetError(f"{what}: 'id' must be an integer (|id| < 2^31), got {quoted(fid)}")
         if fid in seen:
             raise DatasetError(f"{what}: duplicate fixture id {fid}")
         seen.add(fid)
         centre = fx.get("centre")
         if not isinstance(centre, list) or len(centre) != 3:
-            raise DatasetError(f"{what}: 'centre' must be [x, y, z] in m, got {centre!r}")
+            raise DatasetError(f"{what}: 'centre' must be [x, y, z] in m, got {quoted(centre)}")
         kind = fx.get("kind", "sphere")
         if kind not in FIXTURE_KINDS:
-            raise DatasetError(f"{what}: 'kind' must be 'sphere' or 'socket', got {kind!r}")
+            raise DatasetError(f"{what}: 'kind' must be 'sphere' or 'socket', got {quoted(kind)}")
         group = fx.get("group")
         if group is not None and not isinstance(group, str):
-            raise DatasetError(f"{what}: 'group' must be a string (e.g. the board placement), got {group!r}")
+            raise DatasetError(f"{what}: 'group' must be a string (e.g. the board placement), got {quoted(group)}")
         fixtures.append(
             Fixture(
                 id=fid,
@@ -305,7 +308,7 @@ def _distances(config: Mapping[str, Any], ids: set[int], toml_path: Path) -> tup
             or len(between) != 2
             or not all(isinstance(b, int) and not isinstance(b, bool) for b in between)
         ):
-            raise DatasetError(f"{what}: 'between' must be two fixture ids, got {between!r}")
+            raise DatasetError(f"{what}: 'between' must be two fixture ids, got {quoted(between)}")
         for b in between:
             if b not in ids:
                 raise DatasetError(f"{what}: fixture id {b} has no [[fixture]]")
@@ -361,19 +364,20 @@ def _dynamics(config: Mapping[str, Any], robot: RobotModel, toml_path: Path) -> 
 
 
 # ------------------------------------------------------------------- CSV part
-def _check_columns(path: Path, header: list[str], n: int, robot: RobotModel) -> None:
-    missing = [f"q{i + 1}" for i in range(n) if f"q{i + 1}" not in header]
+def _check_columns(table: Table, n: int, robot: RobotModel) -> None:
+    missing = [f"q{i + 1}" for i in range(n) if f"q{i + 1}" not in table.header]
     if missing:
         raise DatasetError(
-            f"{path}: missing joint column(s) {', '.join(missing)}; robot '{robot.name}' has {n} joints "
+            f"{table.path}: missing joint column(s) {', '.join(missing)}; robot '{robot.name}' has {n} joints "
             f"and needs q1..q{n} in rad"
         )
 
 
-def limit_violation(q: np.ndarray, robot: RobotModel) -> tuple[int, int, str] | None:
+def limit_violation(q: np.ndarray, robot: RobotModel, file: str = "poses.csv") -> tuple[int, int, str] | None:
     """The first reading of ``q`` (N, n) rad outside the robot's limits (beyond :data:`LIMIT_TOLERANCE`).
 
-    Returns ``(pose index, joint index, what is wrong)`` or None when every reading is inside.
+    Returns ``(pose index, joint index, what is wrong)`` or None when every reading is inside;
+    ``file`` names the file in the degrees hint (:func:`~graphcal.data.tables.degrees_hint`).
     """
     lo = np.asarray(robot.lower) - LIMIT_TOLERANCE
     hi = np.asarray(robot.upper) + LIMIT_TOLERANCE
@@ -382,16 +386,14 @@ def limit_violation(q: np.ndarray, robot: RobotModel) -> tuple[int, int, str] | 
         return None
     k, j = (int(v) for v in np.argwhere(bad)[0])
     count = int(bad.any(axis=1).sum())
-    return k, j, (f"{q[k, j]:.6g} rad is outside joint {j + 1}'s limits "
-                  f"[{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}] deg "
-                  f"({count} row(s) outside); the readings may be in degrees, poses.csv takes radians")
-
-
-def _check_limits(path: Path, q: np.ndarray, rows: np.ndarray, robot: RobotModel) -> None:
-    found = limit_violation(q, robot)
-    if found is not None:
-        k, j, text = found
-        raise DatasetError(f"{where(path, int(rows[k]), f'q{j + 1}')}: {text}")
+    value = float(q[k, j])
+    what = (f"{value:.6g} rad is outside joint {j + 1}'s limits "
+            f"[{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}] deg "
+            f"({count} row(s) outside)")
+    # Beyond a turn (or the joint's own range when it is larger) no reading in rad can be: degrees.
+    turn = max(2 * math.pi, abs(float(robot.lower[j])), abs(float(robot.upper[j]))) + LIMIT_TOLERANCE
+    hint = degrees_hint(value, turn, what, file)
+    return k, j, hint or f"{what}; the readings may be in degrees, {file} must be in rad"
 
 
 # --------------------------------------------------------------------- loader
@@ -463,7 +465,7 @@ def _ballbar(ballbar: Mapping[str, Any], toml_path: Path, needs_rod: bool) -> tu
     )
     known = ballbar.get("rod_length_known", True)
     if not isinstance(known, bool):
-        raise DatasetError(f"{toml_path}: [ballbar] rod_length_known must be true or false, got {known!r}")
+        raise DatasetError(f"{toml_path}: [ballbar] rod_length_known must be true or false, got {quoted(known)}")
     sigma = ballbar.get("rod_length_sigma")
     if sigma is not None:
         sigma = _number(sigma, f"{toml_path}: [ballbar] rod_length_sigma", positive=True)
@@ -483,28 +485,25 @@ def _fixed(config: Mapping[str, Any], robot: RobotModel, toml_path: Path) -> tup
         raise DatasetError(f"{toml_path}: [identification] fixed: {exc}") from None
 
 
-def _fixture_ids(csv_path: Path, header: list[str], body: list[list[str]], rows: np.ndarray,
-                 fixtures: tuple[Fixture, ...]) -> np.ndarray:
+def _fixture_ids(table: Table, fixtures: tuple[Fixture, ...]) -> np.ndarray:
     """Each pose's fixture id: the ``fixture`` column, or the one fixture's id when there is no column."""
     ids = {f.id for f in fixtures}
-    if "fixture" in header:
-        fcol = numeric_columns(csv_path, header, body, rows, ["fixture"])[:, 0]
-        not_int = fcol != np.round(fcol)
-        unknown = ~np.isin(fcol, list(ids))
-        bad = not_int | unknown
+    if "fixture" in table.header:
+        fcol = table.numeric(["fixture"])[:, 0]
+        bad = ~np.isin(fcol, list(ids))  # the ids are integers: a non-integer is not one of them
         if bad.any():
             k = int(np.argmax(bad))
             raise DatasetError(
-                f"{where(csv_path, int(rows[k]), 'fixture')}: fixture id {body[k][header.index('fixture')].strip()} "
+                f"{table.where(k, 'fixture')}: fixture id {table.cell(k, 'fixture')} "
                 f"has no [[fixture]] in {EXPERIMENT} (ids: {', '.join(map(str, sorted(ids)))})"
             )
         return fcol.astype(int)
     if len(fixtures) > 1:
         raise DatasetError(
-            f"{csv_path}: no 'fixture' column, but {EXPERIMENT} has {len(fixtures)} fixtures; "
+            f"{table.path}: no 'fixture' column, but {EXPERIMENT} has {len(fixtures)} fixtures; "
             "add a column giving each pose's fixture id"
         )
-    return np.full(len(body), fixtures[0].id, dtype=int)
+    return np.full(len(table.body), fixtures[0].id, dtype=int)
 
 
 def load_dataset(spec: str | Path) -> Dataset:
@@ -534,23 +533,26 @@ def load_dataset(spec: str | Path) -> Dataset:
 
     fixed = _fixed(config, robot, toml_path)
 
-    header, body, rows = read_table(csv_path, "a header row q1,...,q6 and one row per pose")
-    _check_columns(csv_path, header, n, robot)
+    table = read_table(csv_path, "a header row q1,...,q6 and one row per pose")
+    header, body = table.header, table.body
+    _check_columns(table, n, robot)
     qcols = [f"q{i + 1}" for i in range(n)]
-    q_measured = numeric_columns(csv_path, header, body, rows, qcols)
+    q_measured = table.numeric(qcols)
 
-    fixture_id = _fixture_ids(csv_path, header, body, rows, fixtures)
+    fixture_id = _fixture_ids(table, fixtures)
     empty = [f.id for f in fixtures if not np.any(fixture_id == f.id)]
     if empty:
         raise DatasetError(
             f"{csv_path}: no pose uses fixture id(s) {', '.join(map(str, empty))} of {EXPERIMENT}; "
             "remove the [[fixture]] or record poses on it"
         )
-    _check_limits(csv_path, q_measured, rows, robot)
+    found = limit_violation(q_measured, robot)
+    if found is not None:
+        raise DatasetError(f"{table.where(found[0], f'q{found[1] + 1}')}: {found[2]}")
 
     tcols = [f"tau{i + 1}" for i in range(n)]
     has_tau = all(t in header for t in tcols)
-    torques = numeric_columns(csv_path, header, body, rows, tcols) if has_tau else None
+    torques = table.numeric(tcols) if has_tau else None
     if dynamics is not None and torques is None:
         missing = [t for t in tcols if t not in header]
         raise DatasetError(
@@ -582,7 +584,7 @@ def load_dataset(spec: str | Path) -> Dataset:
         q=readonly(np.array(q)),
         fixture_id=readonly(fixture_id),
         torques=None if torques is None else readonly(torques),
-        rows=readonly(rows),
+        rows=readonly(table.rows),
         extra=extra,
         config=config,
         fingerprint=_fingerprint(toml_path, csv_path, *([Path(robot.path)] if robot.path and Path(robot.path).is_file() else [])),

@@ -1,80 +1,227 @@
-"""Reading the CSV tables graphcal takes (poses, clamping and friction samples).
+"""Reading the CSV tables graphcal takes (poses, clamping, friction and verification samples).
 
 One reader for all of them, so every table gets the same checks and the
-same one-line messages naming file, row and column: row R counts data rows
-from 1 and sits on file line R + 1 (line 1 is the header); blank lines are
-skipped but keep the numbering.
+same one-line messages naming file, row and column.
+
+Row numbers: row R is the R-th data row of the file, counted from 1 (the
+header is not a row, blank lines are not rows), so a blank line does not
+shift the rows after it: row R of a table is the R-th entry of
+``pandas.read_csv(path)``. Messages give the file line beside it, as the
+file has it ("row 5 (line 7)" when a blank line comes before row 5); a
+row is on line R + 1 only when the header is on line 1 and no blank line
+precedes the row.
+
+Tolerated, because spreadsheets write them: a UTF-8 byte-order mark, CRLF
+line ends, blank lines (also before the header), spaces around a cell.
+Refused with a hint: a semicolon- or tab-separated file (graphcal reads
+comma-separated CSV), text that is not UTF-8.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
-from graphcal.errors import DatasetError, where
+from graphcal.errors import DatasetError
+
+#: A UTF-8 byte-order mark, as Excel writes at the start of a "CSV UTF-8" file.
+BOM = b"\xef\xbb\xbf"
+#: Longest cell text a message quotes in full.
+SHOWN_CHARS = 40
 
 
-def read_table(path: Path, expect: str, allow_empty: bool = False) -> tuple[list[str], list[list[str]], np.ndarray]:
-    """Header, data rows (as text) and their row numbers.
+def shown(text: str, limit: int | None = SHOWN_CHARS) -> str:
+    """Text as a message quotes it: control characters escaped (a message stays one line), cut at ``limit``."""
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    if limit is not None and len(text) > limit:
+        text = f"{text[:limit - 10]}...({len(text)} characters)"
+    return text
+
+
+def located(path: Path | str, row: int | None = None, line: int | None = None, column: str | None = None) -> str:
+    """The location prefix ``file[: row R (line L)][, column 'C']`` of a message.
+
+    ``row`` is the data row (from 1, blank lines not counted), ``line`` its
+    line in the file; the same form as :func:`graphcal.errors.where`, with
+    the true line.
+    """
+    parts = []
+    if row is not None:
+        parts.append(f"row {row}" + (f" (line {line})" if line is not None else ""))
+    if column is not None:
+        parts.append(f"column '{column}'")
+    return f"{path}: {', '.join(parts)}" if parts else str(path)
+
+
+def decode_text(path: Path, data: bytes) -> str:
+    """``data`` (a file's bytes) as text: UTF-8, a leading byte-order mark dropped.
+
+    A byte that is not UTF-8 is refused naming its line and column, so a
+    file saved as Latin-1 or UTF-16 (or damaged) says where.
+    """
+    if data.startswith(BOM):
+        data = data[len(BOM):]
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        hint = " (UTF-16? save it as UTF-8)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise DatasetError(f"{path}: not a UTF-8 text file: byte 0x{data[exc.start]:02x} at line {line}, "
+                           f"column {column}{hint}") from None
+
+
+def read_text(path: Path) -> str:
+    """A text file's content (:func:`decode_text`); a file that cannot be read is one line naming it."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot read it ({type(exc).__name__}: {exc.strerror or exc})") from None
+    return decode_text(path, data)
+
+
+def quoted(value: object) -> str:
+    """A value (of a TOML or JSON file) as a message quotes it: its repr, :func:`shown`."""
+    return shown(repr(value))
+
+
+def _separator_hint(fields: Sequence[str]) -> str:
+    """'; looks semicolon-separated ...' when a one-field line holds semicolons or tabs, else ''."""
+    if len(fields) != 1:
+        return ""
+    for sep, name in ((";", "semicolon"), ("\t", "tab")):
+        if sep in fields[0]:
+            return f"; looks {name}-separated: graphcal reads comma-separated CSV (a comma between cells, a dot for decimals)"
+    return ""
+
+
+@dataclass(frozen=True, eq=False)
+class Table:
+    """A CSV table as text: its header, data rows, and where each row is in the file.
+
+    ``rows[k]`` is the data row number of ``body[k]`` (1..N) and ``lines[k]``
+    its line in the file (the line it starts on); ``header_line`` is the
+    header's line.
+    """
+
+    path: Path
+    header: list[str]
+    body: list[list[str]]
+    rows: np.ndarray
+    lines: np.ndarray
+    header_line: int = 1
+
+    def where(self, k: int | None = None, column: str | None = None) -> str:
+        """Location of data row index ``k`` (0-based; None: no row) and ``column``."""
+        if k is None:
+            return located(self.path, column=column)
+        return located(self.path, int(self.rows[k]), int(self.lines[k]), column)
+
+    def cell(self, k: int, column: str) -> str:
+        """The text of row index ``k``, ``column``, stripped and quotable (:func:`shown`)."""
+        return shown(self.body[k][self.header.index(column)].strip())
+
+    def missing(self, column: str, needs: str) -> DatasetError:
+        """The error for a required ``column`` not in the header; ``needs`` says what the file needs."""
+        return DatasetError(f"{self.where(column=column)}: missing from the header (line {self.header_line}); {needs}")
+
+    def numeric(self, names: Sequence[str]) -> np.ndarray:
+        """The named columns as a finite float array (N, len(names)); the first bad cell is named."""
+        return numeric_columns(self, names)
+
+
+def read_table(path: Path, expect: str, allow_empty: bool = False) -> Table:
+    """Read a CSV table (as text): header, data rows and their row and line numbers.
 
     ``expect`` completes the message for an empty file ("a header row q1..q6
     and one row per pose"). Checks: file present, UTF-8, CSV syntax, a header,
-    no duplicate column, at least one row (unless ``allow_empty``: the caller
-    checks its columns first, then the rows), every row as wide as the header.
+    comma-separated, no duplicate column, at least one row (unless ``allow_empty``:
+    the caller checks its columns first, then the rows), every row as wide as the header.
     """
     if not path.is_file():
         raise DatasetError(f"{path}: file not found")
+    text = read_text(path)
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header: list[str] | None = None
+    header_line = 0
+    body: list[list[str]] = []
+    lines: list[int] = []
+    previous = 0
     try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            body: list[list[str]] = []
-            rows: list[int] = []
-            for fields in reader:
-                if not fields or all(not c.strip() for c in fields):
-                    continue
-                body.append(fields)
-                rows.append(reader.line_num - 1)
-    except UnicodeDecodeError:
-        raise DatasetError(f"{path}: not a UTF-8 text file") from None
+        for fields in reader:
+            start, previous = previous + 1, reader.line_num
+            if not fields or all(not c.strip() for c in fields):
+                continue
+            if header is None:
+                header, header_line = fields, start
+                continue
+            body.append(fields)
+            lines.append(start)
     except csv.Error as exc:
-        raise DatasetError(f"{path}: CSV syntax error: {exc}") from None
-    if header is None or all(not h.strip() for h in header):
+        raise DatasetError(f"{path}: CSV syntax error at line {reader.line_num}: {exc}") from None
+    if header is None:
         raise DatasetError(f"{path}: empty file; expected {expect}")
     header = [h.strip() for h in header]
+    hint = _separator_hint(header)
+    if hint:
+        raise DatasetError(f"{path}: line {header_line}: the header '{shown(header[0])}' is one column{hint}")
     seen: set[str] = set()
     for h in header:
+        if not h:
+            raise DatasetError(f"{path}: line {header_line}: an empty column name in the header")
         if h in seen:
-            raise DatasetError(f"{path}: duplicate column '{h}' in the header")
+            raise DatasetError(f"{path}: duplicate column '{shown(h)}' in the header")
         seen.add(h)
     if not body and not allow_empty:
         raise DatasetError(f"{path}: the table has a header but no data rows")
+    table = Table(path=path, header=header, body=body, rows=np.arange(1, len(body) + 1),
+                  lines=np.asarray(lines, dtype=int), header_line=header_line)
     width = len(header)
-    for fields, row in zip(body, rows):
+    for k, fields in enumerate(body):
         if len(fields) != width:
-            raise DatasetError(f"{where(path, row)}: has {len(fields)} fields, the header has {width}")
-    return header, body, np.asarray(rows, dtype=int)
+            raise DatasetError(f"{table.where(k)}: has {len(fields)} fields, the header has {width}"
+                               f"{_separator_hint(fields)}")
+    return table
 
 
-def numeric_columns(
-    path: Path, header: list[str], body: list[list[str]], rows: np.ndarray, names: Sequence[str]
-) -> np.ndarray:
-    """The named columns as a finite float array (N, len(names)); the first bad cell is named."""
-    out = np.empty((len(body), len(names)))
+def numeric_columns(table: Table, names: Sequence[str]) -> np.ndarray:
+    """The named columns of ``table`` as a finite float array (N, len(names)); the first bad cell is named."""
+    out = np.empty((len(table.body), len(names)))
     for c, name in enumerate(names):
-        j = header.index(name)
-        text = pd.Series([r[j].strip() for r in body], dtype=object)
+        j = table.header.index(name)
+        text = pd.Series([r[j].strip() for r in table.body], dtype=object)
         values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
         bad = ~np.isfinite(values)
         if bad.any():
             k = int(np.argmax(bad))
-            raise DatasetError(f"{where(path, int(rows[k]), name)}: '{text[k]}' is not a finite number")
+            raise DatasetError(f"{table.where(k, name)}: '{shown(text[k])}' is not a finite number")
         out[:, c] = values
     return out
+
+
+def degrees_hint(value: float, limit: float, what: str, file: str = "the file", unit: str = "rad") -> str | None:
+    """The likely unit mistake of an angle (``unit`` rad) or angular velocity (rad/s) beyond ``limit``.
+
+    The one wording of a degrees-for-radians mistake, for every file kind (as
+    :func:`graphcal.robot.geometry.unit_hint` is for mm-for-m): None when
+    ``|value| <= limit``, else ``"WHAT: looks like degrees; FILE must be in UNIT
+    (...)"``; a value beyond ``limit`` even as degrees is called implausible.
+    ``what`` states the value and why it cannot be one in ``unit``.
+    """
+    if not abs(value) > limit:
+        return None
+    if not abs(math.radians(value)) <= limit:  # no unit mistake either: a bad value
+        return f"{what}: not a plausible value in {unit}, nor in degrees"
+    return (f"{what}: looks like degrees; {file} must be in {unit} "
+            f"(read as degrees it would be {math.radians(value):.4g} {unit})")
 
 
 def readonly(a: np.ndarray) -> np.ndarray:

@@ -36,31 +36,47 @@ column          required meaning
 ``torque``      yes      motor torque, N m
 =============== ======== ============================================
 
-In both files, messages count rows as in ``poses.csv``: row R is on file
-line R + 1 (line 1 is the header); blank lines are skipped. Every malformed input raises
+In both files, messages count rows as in ``poses.csv`` (:mod:`graphcal.data.tables`):
+row R is the R-th data row (blank lines are skipped and not counted), and
+the message gives its file line beside it. Every malformed input raises
 :class:`~graphcal.errors.DatasetError` with a one-line message naming the
 file, and the row and column where there is one.
+
+Angles in degrees are refused (:func:`~graphcal.data.tables.degrees_hint`):
+a clamping sweep whose motor position spans more than one motor turn
+(:data:`CLAMPED_SPAN`, 2 pi rad) while the tool is clamped, or a friction
+velocity beyond :data:`MAX_MOTOR_SPEED` (2000 rad/s, about 19,000 rpm:
+faster than a robot's servo motors run), is read as degrees.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from graphcal.data.tables import numeric_columns, read_table, readonly
-from graphcal.errors import DatasetError, where
+from graphcal.data.tables import Table, degrees_hint, read_table, readonly
+from graphcal.errors import DatasetError
 from graphcal.io import atomic_write
 
 CLAMPING_COLUMNS = ("joint", "motor_position", "motor_torque")
 FRICTION_COLUMNS = ("joint", "velocity", "torque")
+#: Largest motor travel (rad) of one joint's clamping sweep: the tool is clamped, so more than a
+#: motor turn is a file in degrees (a sweep of +-0.2 rad is 23 "rad" in degrees).
+CLAMPED_SPAN = 2 * math.pi
+#: Fastest motor speed (rad/s, motor side) a friction file may hold: about 19,000 rpm, beyond the
+#: servo motors of robot arms (3,000-6,000 rpm); a sweep to 300 rad/s is 17,000 "rad/s" in degrees.
+MAX_MOTOR_SPEED = 2000.0
+#: Largest joint number a file may name (a robot arm has a handful).
+MAX_JOINT = 99
 
 
 def _read_table(path: Path | str, required: Sequence[str], optional: Sequence[str], kind: str
-                ) -> tuple[Path, dict[str, np.ndarray], np.ndarray]:
-    """Read a numeric CSV table: the named columns as float arrays, and the data rows.
+                ) -> tuple[Table, dict[str, np.ndarray]]:
+    """Read a numeric CSV table: the table and its named columns as float arrays.
 
     ``kind`` names the file in messages ("clamping", "friction"). Raises
     :class:`DatasetError` naming file, row and column on any problem.
@@ -69,24 +85,43 @@ def _read_table(path: Path | str, required: Sequence[str], optional: Sequence[st
     needs = ", ".join(required)
     if not path.is_file():
         raise DatasetError(f"{path}: {kind} file not found")
-    header, body, rows = read_table(path, f"a {kind} file needs a header row {needs} and one row per sample")
-    missing = [c for c in required if c not in header]
+    table = read_table(path, f"a {kind} file needs a header row {needs} and one row per sample")
+    missing = [c for c in required if c not in table.header]
     if missing:
-        raise DatasetError(
-            f"{where(path, column=missing[0])}: missing from the header (line 1); "
-            f"a {kind} file needs columns {needs}"
-        )
-    names = [*required, *(c for c in optional if c in header)]
-    out = dict(zip(names, numeric_columns(path, header, body, rows, names).T))
+        raise table.missing(missing[0], f"a {kind} file needs columns {needs}")
+    names = [*required, *(c for c in optional if c in table.header)]
+    out = dict(zip(names, table.numeric(names).T))
     joint = out["joint"]
-    bad = (joint != np.round(joint)) | (joint < 1)
+    bad = (joint != np.round(joint)) | (joint < 1) | (joint > MAX_JOINT)
     if bad.any():
         k = int(np.argmax(bad))
-        raise DatasetError(
-            f"{where(path, rows[k], 'joint')}: '{body[k][header.index('joint')].strip()}' "
-            "is not a joint number (a 1-based integer)"
-        )
-    return path, out, rows
+        raise DatasetError(f"{table.where(k, 'joint')}: '{table.cell(k, 'joint')}' is not a joint number "
+                           f"(a 1-based integer up to {MAX_JOINT})")
+    return table, out
+
+
+def _check_clamped_span(table: Table, joint: np.ndarray, position: np.ndarray) -> None:
+    """Refuse a joint whose motor moves more than :data:`CLAMPED_SPAN` while clamped: degrees, not rad."""
+    for j in np.unique(joint):
+        idx = np.flatnonzero(joint == j)
+        with np.errstate(over="ignore", invalid="ignore"):  # 1e308 - -1e308: inf, refused below
+            span = float(np.max(position[idx]) - np.min(position[idx]))
+            far = np.abs(position[idx] - np.median(position[idx]))
+        hint = degrees_hint(span, CLAMPED_SPAN, f"joint {int(j)}'s motor_position spans {span:.6g} rad, more "
+                            f"than a motor turn ({CLAMPED_SPAN:.4g} rad) with the tool clamped")
+        if hint:
+            k = int(idx[np.argmax(far)])
+            raise DatasetError(f"{table.where(k, 'motor_position')}: {hint}")
+
+
+def _check_motor_speed(table: Table, velocity: np.ndarray) -> None:
+    """Refuse a velocity beyond :data:`MAX_MOTOR_SPEED`: a file in degrees per second."""
+    k = int(np.argmax(np.abs(velocity)))
+    v = float(velocity[k])
+    hint = degrees_hint(v, MAX_MOTOR_SPEED, f"velocity {v:.6g} rad/s is faster than a robot motor runs "
+                        f"({MAX_MOTOR_SPEED:g} rad/s, {MAX_MOTOR_SPEED * 30 / math.pi:,.0f} rpm)", unit="rad/s")
+    if hint:
+        raise DatasetError(f"{table.where(k, 'velocity')}: {hint}")
 
 
 def _csv_text(header: Sequence[str], columns: Sequence[np.ndarray]) -> str:
@@ -125,7 +160,7 @@ class ClampingData(_JointSamples):
     time : (N,) array, s, or None
         Sample times when the file has a ``time`` column.
     rows : (N,) int array
-        Data row of each sample in the file (row R is file line R + 1).
+        Data row of each sample in the file, from 1 (blank lines not counted).
     """
 
     path: Path | None
@@ -157,7 +192,7 @@ class FrictionData(_JointSamples):
     torque : (N,) array, N m
         Motor torque.
     rows : (N,) int array
-        Data row of each sample in the file (row R is file line R + 1).
+        Data row of each sample in the file, from 1 (blank lines not counted).
     """
 
     path: Path | None
@@ -173,26 +208,28 @@ class FrictionData(_JointSamples):
 
 def load_clamping(path: Path | str) -> ClampingData:
     """Read and validate a clamping CSV file (format in the module docstring)."""
-    path, cols, rows = _read_table(path, CLAMPING_COLUMNS, ("time",), "clamping")
+    table, cols = _read_table(path, CLAMPING_COLUMNS, ("time",), "clamping")
+    _check_clamped_span(table, cols["joint"], cols["motor_position"])
     return ClampingData(
-        path=path,
+        path=table.path,
         joint=readonly(cols["joint"].astype(int)),
         position=readonly(cols["motor_position"]),
         torque=readonly(cols["motor_torque"]),
         time=readonly(cols["time"]) if "time" in cols else None,
-        rows=readonly(rows),
+        rows=readonly(table.rows),
     )
 
 
 def load_friction(path: Path | str) -> FrictionData:
     """Read and validate a friction CSV file (format in the module docstring)."""
-    path, cols, rows = _read_table(path, FRICTION_COLUMNS, (), "friction")
+    table, cols = _read_table(path, FRICTION_COLUMNS, (), "friction")
+    _check_motor_speed(table, cols["velocity"])
     return FrictionData(
-        path=path,
+        path=table.path,
         joint=readonly(cols["joint"].astype(int)),
         velocity=readonly(cols["velocity"]),
         torque=readonly(cols["torque"]),
-        rows=readonly(rows),
+        rows=readonly(table.rows),
     )
 
 

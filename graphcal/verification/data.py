@@ -32,7 +32,8 @@ column                    required  meaning
 The measured point is the tool point of the model (the ball centre, the
 origin of the tool frame) unless ``fit_tool_offset`` is asked for, which
 fits a constant marker offset in the tool frame. Row numbers in messages
-count data rows from 1 (row R is line R + 1).
+count data rows from 1, blank lines not counted; the message gives the
+file line beside it (:mod:`graphcal.data.tables`).
 
 MODEL_OR_RESULT
 ---------------
@@ -53,8 +54,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from graphcal.data.export import load_calibrated_model, resolve_robot
-from graphcal.data.tables import numeric_columns, read_table
-from graphcal.errors import DatasetError, GraphcalError, where
+from graphcal.data.tables import Table, read_table
+from graphcal.errors import DatasetError, GraphcalError
 from graphcal.robot.model import RobotModel, load_robot
 
 POSITION_COLUMNS = ("px", "py", "pz")
@@ -62,6 +63,11 @@ ROTVEC_COLUMNS = ("gx", "gy", "gz")
 TARGET_COLUMN = "target"
 #: Fewest poses that determine a base frame (6 dof) with some redundancy.
 MIN_POSES = 4
+#: Largest |px|, |py|, |pz| (m) read as a position: beyond it (a damaged cell, not a unit mistake,
+#: which :mod:`graphcal.verification.verify` names) the base-frame fit would only overflow.
+MAX_POSITION = 1e6
+#: Largest |target| id (an integer a float holds exactly).
+MAX_TARGET = 1e15
 _Q_RE = re.compile(r"^q([1-9][0-9]*)$")
 _TAU_RE = re.compile(r"^tau([1-9][0-9]*)$")
 
@@ -86,7 +92,10 @@ class VerificationData:
     torques : (N, n) array or None, N m
         Motor torques ``tau1..taun``.
     rows : (N,) int array
-        Data row of each pose in the file (row R is line R + 1).
+        Data row of each pose in the file, from 1 (blank lines not counted).
+    lines : (N,) int array or None
+        The file line of each pose (None: not read from a file); messages name it
+        beside the row (:func:`graphcal.data.tables.located`).
     """
 
     path: str
@@ -96,6 +105,7 @@ class VerificationData:
     target: np.ndarray | None
     torques: np.ndarray | None
     rows: np.ndarray
+    lines: np.ndarray | None = None
 
     @property
     def n_poses(self) -> int:
@@ -119,17 +129,14 @@ class VerificationData:
         return int(np.sum(counts >= 2))
 
 
-def _joint_columns(header: list[str], regex: re.Pattern[str], prefix: str, path: Path) -> list[str]:
+def _joint_columns(table: Table, regex: re.Pattern[str], prefix: str) -> list[str]:
     """The contiguous ``<prefix>1..<prefix>n`` columns of the header ([] when none)."""
-    found = sorted(int(m.group(1)) for h in header if (m := regex.match(h)))
+    found = sorted(int(m.group(1)) for h in table.header if (m := regex.match(h)))
     if not found:
         return []
     for k in range(1, found[-1] + 1):
         if k not in found:
-            raise DatasetError(
-                f"{where(path, column=f'{prefix}{k}')}: missing from the header (line 1), "
-                f"which has {prefix}{found[-1]}: give {prefix}1..{prefix}{found[-1]}"
-            )
+            raise table.missing(f"{prefix}{k}", f"it has {prefix}{found[-1]}: give {prefix}1..{prefix}{found[-1]}")
     return [f"{prefix}{k}" for k in range(1, found[-1] + 1)]
 
 
@@ -143,24 +150,21 @@ def load_verification(path: Path | str) -> VerificationData:
     if not path.is_file():
         raise DatasetError(f"{path}: verification file not found")
     needs = "q1..qn (rad), px, py, pz (m)"
-    header, body, arr = read_table(path, f"a verification file needs a header row {needs} and one row per pose",
-                                   allow_empty=True)
-    rows = arr.tolist()
+    table = read_table(path, f"a verification file needs a header row {needs} and one row per pose",
+                       allow_empty=True)
+    header, body = table.header, table.body
     seen = set(header)
-    q_cols = _joint_columns(header, _Q_RE, "q", path)
+    q_cols = _joint_columns(table, _Q_RE, "q")
     if not q_cols:
-        raise DatasetError(f"{where(path, column='q1')}: missing from the header (line 1); a verification file needs {needs}")
+        raise table.missing("q1", f"a verification file needs {needs}")
     for c in POSITION_COLUMNS:
         if c not in seen:
-            raise DatasetError(f"{where(path, column=c)}: missing from the header (line 1); a verification file needs {needs}")
+            raise table.missing(c, f"a verification file needs {needs}")
     present = [c for c in ROTVEC_COLUMNS if c in seen]
     if present and len(present) != 3:
         missing = next(c for c in ROTVEC_COLUMNS if c not in seen)
-        raise DatasetError(
-            f"{where(path, column=missing)}: missing from the header (line 1); an orientation needs all of "
-            "gx, gy, gz (rotation vector, rad)"
-        )
-    tau_cols = _joint_columns(header, _TAU_RE, "tau", path)
+        raise table.missing(missing, "an orientation needs all of gx, gy, gz (rotation vector, rad)")
+    tau_cols = _joint_columns(table, _TAU_RE, "tau")
     if tau_cols and len(tau_cols) != len(q_cols):
         raise DatasetError(
             f"{path}: has {len(tau_cols)} torque columns tau1..tau{len(tau_cols)} for {len(q_cols)} joints; "
@@ -170,7 +174,7 @@ def load_verification(path: Path | str) -> VerificationData:
         raise DatasetError(f"{path}: the table has a header but no data rows")
 
     def column(name: str) -> np.ndarray:
-        return numeric_columns(path, header, body, arr, [name])[:, 0]
+        return table.numeric([name])[:, 0]
 
     q = np.column_stack([column(c) for c in q_cols])
     position = np.column_stack([column(c) for c in POSITION_COLUMNS])
@@ -179,27 +183,34 @@ def load_verification(path: Path | str) -> VerificationData:
     target = None
     if TARGET_COLUMN in seen:
         values = column(TARGET_COLUMN)
-        bad = values != np.round(values)
+        bad = (values != np.round(values)) | (np.abs(values) > MAX_TARGET)
         if bad.any():
             k = int(np.argmax(bad))
-            cell = body[k][header.index(TARGET_COLUMN)].strip()
-            raise DatasetError(f"{where(path, rows[k], TARGET_COLUMN)}: '{cell}' is not an integer target id")
+            raise DatasetError(f"{table.where(k, TARGET_COLUMN)}: '{table.cell(k, TARGET_COLUMN)}' is not an "
+                               f"integer target id (up to {MAX_TARGET:.0e})")
         target = values.astype(int)
     if len(body) < MIN_POSES:
         raise DatasetError(
             f"{path}: {len(body)} poses; at least {MIN_POSES} are needed to fit the base frame (6 dof)"
         )
-    spread = np.linalg.svd(position - position.mean(axis=0), compute_uv=False)
+    big = np.abs(position) > MAX_POSITION
+    if big.any():
+        k, c = (int(v) for v in np.argwhere(big)[0])
+        raise DatasetError(f"{table.where(k, POSITION_COLUMNS[c])}: {position[k, c]:.6g} m is not a measured "
+                           f"position (more than {MAX_POSITION:g} m from the measurement frame's origin)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        spread = np.linalg.svd(position - position.mean(axis=0), compute_uv=False)
     if spread[1] < 1e-6 * max(spread[0], 1e-300) or spread[0] < 1e-9:
         raise DatasetError(
             f"{path}: the measured points (px, py, pz) lie on one line; the base frame's rotation about it "
             "is not determined: measure poses that span a plane or a volume"
         )
-    for a in (q, position, rotvec, torques, arr, target):
+    rows, lines = table.rows, table.lines
+    for a in (q, position, rotvec, torques, rows, lines, target):
         if a is not None:
             a.setflags(write=False)
     return VerificationData(path=str(path), q=q, position=position, rotvec=rotvec, target=target,
-                            torques=torques, rows=arr)
+                            torques=torques, rows=rows, lines=lines)
 
 
 # =================================================================== models
