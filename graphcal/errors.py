@@ -34,7 +34,9 @@ def where(path: Path | str, row: int | None = None, column: str | None = None) -
     """Format a location prefix ``file[: row R][, column 'C']`` for messages.
 
     ``row`` counts data rows from 1 (the header of a CSV is not a row); the
-    file line number is ``row + 1`` and is given too so editors can jump there.
+    file line is given as ``row + 1``, true for a file with no blank lines.
+    A reader that knows each row's line uses
+    :func:`graphcal.data.tables.located`, which names the true line.
     """
     text = str(path)
     parts = []

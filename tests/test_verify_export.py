@@ -411,6 +411,9 @@ def test_bad_verification_csv(tmp_path, text, fragment):
     [
         (GOOD_HEADER, lambda r: r.replace("0.4,0.5", "95.0,0.5", 1) if r.startswith("0.2") else r,
          "row 3 (line 4), column 'q5': 95 rad is outside joint 5's limits"),
+        # a blank line before the row: the row number counts data rows, the line is the file's own
+        (GOOD_HEADER, lambda r: "\n" + r.replace("0.4,0.5", "95.0,0.5", 1) if r.startswith("0.2") else r,
+         "row 3 (line 5), column 'q5': 95 rad is outside joint 5's limits"),
         ("q1,q2,q3,q4,q5,px,py,pz", lambda r: ",".join(r.split(",")[:5] + r.split(",")[6:]),
          "has joint columns q1..q5, robot 'irb140' has 6 joints"),
     ],

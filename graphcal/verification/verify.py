@@ -31,14 +31,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.dataset import LIMIT_TOLERANCE
-from graphcal.errors import DatasetError, GraphcalError, where
+from graphcal.data.dataset import limit_violation
+from graphcal.data.tables import located
+from graphcal.errors import DatasetError, GraphcalError
 from graphcal.figures import IDENTIFIED_COLOUR, NOMINAL_COLOUR, Figure, new_figure
 from graphcal.io import json_number
 from graphcal.protocol import Reportable
@@ -278,16 +280,12 @@ def _check_joints(model: RobotModel, data: VerificationData) -> None:
         raise DatasetError(
             f"{data.path}: has joint columns q1..q{data.n_joints}, robot '{model.name}' has {model.n_joints} joints"
         )
-    lo = np.asarray(model.lower) - LIMIT_TOLERANCE
-    hi = np.asarray(model.upper) + LIMIT_TOLERANCE
-    bad = (data.q < lo) | (data.q > hi)
-    if bad.any():
-        k, j = map(int, np.argwhere(bad)[0])
-        hint = " (degrees instead of radians?)" if abs(data.q[k, j]) > 2 * math.pi + 0.1 else ""
-        raise DatasetError(
-            f"{where(data.path, int(data.rows[k]), f'q{j + 1}')}: {data.q[k, j]:.6g} rad is outside joint {j + 1}'s "
-            f"limits [{model.lower[j]:.4f}, {model.upper[j]:.4f}] rad of robot '{model.name}'{hint}"
-        )
+    found = limit_violation(data.q, model, file=Path(data.path).name)
+    if found is not None:
+        k, j, what = found
+        line = int(data.lines[k]) if data.lines is not None else None
+        raise DatasetError(f"{located(data.path, int(data.rows[k]), line, f'q{j + 1}')}: {what} "
+                           f"of robot '{model.name}'")
 
 
 def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool = True) -> np.ndarray:
