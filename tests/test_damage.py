@@ -28,6 +28,8 @@ from hypothesis import strategies as st
 
 from graphcal.cli import main
 
+from .helpers import set_cell
+
 BUNDLED = Path(__file__).resolve().parents[1] / "datasets" / "irb140_table52"
 
 # ------------------------------------------------------------------ damage
@@ -226,6 +228,17 @@ def check_promise(capsys, argv: list, inputs: list[Path], out_dir: Path, output:
     return code, lines
 
 
+def _copy_inputs(pristine: dict[str, Path], case: Path) -> tuple[Path, dict[str, Path]]:
+    """Fresh copies of every input under ``case``: the dataset directory and ``{input name: path}``."""
+    ds = case / "ds"
+    shutil.copytree(pristine["ds"], ds)
+    copies = {"poses.csv": ds / "poses.csv", "experiment.toml": ds / "experiment.toml"}
+    for key in ("clamping", "friction", "verification", "result"):
+        copies[key] = case / pristine[key].name
+        shutil.copyfile(pristine[key], copies[key])
+    return ds, copies
+
+
 def _run_damaged(capsys, workdir: Path, pristine: dict[str, Path], command: str, target: str,
                  damage_list: list) -> tuple[int, list[str]]:
     """Copy the inputs of ``command``, damage ``target`` with each damage, run, check the promise."""
@@ -233,12 +246,7 @@ def _run_damaged(capsys, workdir: Path, pristine: dict[str, Path], command: str,
     try:
         out_dir = case / "out"
         out_dir.mkdir()
-        ds = case / "ds"
-        shutil.copytree(pristine["ds"], ds)
-        copies = {"poses.csv": ds / "poses.csv", "experiment.toml": ds / "experiment.toml"}
-        for key in ("clamping", "friction", "verification", "result"):
-            copies[key] = case / pristine[key].name
-            shutil.copyfile(pristine[key], copies[key])
+        ds, copies = _copy_inputs(pristine, case)
         path = copies[target]
         fmt = {"csv": "csv", "toml": "toml", "json": "json"}[path.suffix[1:]]
         data = path.read_bytes()
@@ -347,12 +355,7 @@ def _raw_json(edit, literal: str):
 
 def _cell(row: int, column: str, value: str):
     def apply(path: Path) -> None:
-        lines = path.read_text().splitlines()
-        header = lines[0].split(",")
-        cells = lines[row].split(",")
-        cells[header.index(column)] = value
-        lines[row] = ",".join(cells)
-        path.write_text("\n".join(lines) + "\n")
+        set_cell(path, row, column, value)
     return apply
 
 
@@ -397,12 +400,7 @@ def test_found_defects_are_one_line_errors(capsys, tmp_path, pristine, command, 
     case.mkdir()
     out_dir = case / "out"
     out_dir.mkdir()
-    ds = case / "ds"
-    shutil.copytree(pristine["ds"], ds)
-    copies = {"poses.csv": ds / "poses.csv", "experiment.toml": ds / "experiment.toml"}
-    for key in ("clamping", "friction", "verification", "result"):
-        copies[key] = case / pristine[key].name
-        shutil.copyfile(pristine[key], copies[key])
+    ds, copies = _copy_inputs(pristine, case)
     edit(copies[target])
     r = copies["result"]
     out = out_dir / ("out.toml" if command in ("clamping", "export") else "out.json")
