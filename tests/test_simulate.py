@@ -94,3 +94,22 @@ def test_unreachable_sphere_is_an_error(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "reachable" in err and err.count("\n") == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_a_simulated_dataset_carries_its_robot_file(tmp_path, monkeypatch, capsys):
+    """simulate --robot arm.toml (a relative path) copies the TOML into the dataset, which then loads anywhere."""
+    from importlib import resources
+
+    from graphcal.cli import main
+    from graphcal.data.dataset import load_dataset
+
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "arm.toml").write_text(resources.files("graphcal.robot.builtin").joinpath("irb140.toml").read_text())
+    monkeypatch.chdir(work)
+    assert main(["simulate", "sim", "--robot", "arm.toml", "--poses", "40"]) == 0
+    capsys.readouterr()
+    assert (work / "sim" / "arm.toml").read_bytes() == (work / "arm.toml").read_bytes()
+    monkeypatch.chdir(tmp_path)
+    (work / "arm.toml").unlink()
+    assert load_dataset(work / "sim").n_poses == 40

@@ -332,7 +332,8 @@ def builtin_robots() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
-def _looks_like_path(spec: str) -> bool:
+def looks_like_path(spec: str) -> bool:
+    """Whether a robot spec names a TOML file (``arm.toml``, ``./arm``, ``dir/arm``) rather than a built-in robot."""
     return spec.endswith(".toml") or "/" in spec or "\\" in spec or spec.startswith(".")
 
 
@@ -343,7 +344,7 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None) -> RobotMod
     directory). Raises :class:`ModelError` for unknown names, missing or
     malformed files.
     """
-    if isinstance(spec, str) and not _looks_like_path(spec):
+    if isinstance(spec, str) and not looks_like_path(spec):
         names = builtin_robots()
         if spec.lower() in names:
             text = resources.files("graphcal.robot.builtin").joinpath(f"{spec.lower()}.toml").read_text()

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -28,7 +29,7 @@ from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import default_setup
-from graphcal.robot.model import RobotModel, default_fixed, load_robot
+from graphcal.robot.model import RobotModel, default_fixed, load_robot, looks_like_path
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
 NOISE_FREE_SIGMA = 1e-9
@@ -230,9 +231,13 @@ class Simulation:
         """Write the dataset (experiment.toml, poses.csv) and the truth, atomically."""
         outdir = Path(outdir)
         with atomic_directory(outdir, overwrite=overwrite) as tmp:
+            experiment = self.experiment()
+            copied = _copy_robot_file(self.spec.robot, tmp)
+            if copied is not None:  # the dataset carries its robot: it loads from anywhere
+                experiment["robot"] = copied
             (tmp / EXPERIMENT).write_text(
                 "# Simulated by graphcal (shadow robot); the truth is in truth.json.\n"
-                + tomli_w.dumps(self.experiment())
+                + tomli_w.dumps(experiment)
             )
             (tmp / POSES).write_text(self.poses_csv())
             (tmp / "truth.json").write_text(json.dumps(self.truth(), indent=2) + "\n")
@@ -243,6 +248,16 @@ class Simulation:
                 raise GraphcalError(f"{outdir}: the simulated dataset would not load: "
                                     + str(exc).replace(str(tmp), str(outdir))) from None
         return outdir
+
+
+def _copy_robot_file(robot: str, directory: Path) -> str | None:
+    """Copy a robot TOML file (not a built-in name) into the dataset ``directory``; return its name there."""
+    if not looks_like_path(robot):
+        return None
+    source = Path(robot)
+    name = source.name if source.name not in (EXPERIMENT, POSES, "truth.json", "truth_poses.csv") else "robot.toml"
+    shutil.copyfile(source, directory / name)
+    return name
 
 
 def _sphere_targets(rng: np.random.Generator, centre: np.ndarray, radius: float, cap: float, m: int) -> np.ndarray:
