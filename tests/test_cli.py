@@ -48,3 +48,18 @@ def test_progress_only_when_asked_for_or_on_a_terminal(capsys, monkeypatch, tmp_
     assert "graphcal solve irb140_table52 (400 poses)" in err and "iteration" in err, err
     assert main(["report", "irb140_table52", "--markdown", str(tmp_path / "r.md")]) == 0
     assert "graphcal report irb140_table52" in capsys.readouterr().err
+
+
+def test_the_command_line_runs_every_blas_on_one_thread():
+    """graphcal's BLAS calls are small: the command line asks every OpenBLAS (numpy's, scipy's) for one thread."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    code = ("import graphcal.cli, numpy, scipy.linalg, threadpoolctl, json; "
+            "print(json.dumps([(i['internal_api'], i['num_threads']) for i in threadpoolctl.threadpool_info() "
+            "if i['user_api'] == 'blas']))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    blas = json.loads(out)
+    assert blas and all(threads == 1 for _, threads in blas), blas

@@ -18,7 +18,13 @@ import sys
 import warnings
 from typing import Callable, Sequence
 
-from graphcal import __version__
+# graphcal's linear algebra is many small BLAS calls: extra BLAS threads only spin against each other
+# (3-4x slower when the other core is busy, and CPU burnt even when it is idle). threadpoolctl (below)
+# limits the BLAS libraries loaded when a command starts; scipy's own OpenBLAS loads later, so the
+# command line asks every OpenBLAS for one thread before any is loaded. A user's setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from graphcal import __version__  # noqa: E402 - after the thread setting, before numpy can load
 from graphcal.cli import batch, crossval, dataset, dynamics, program, report, simulate, sockets, solve, verify
 from graphcal.cli.args import OneLineParser
 from graphcal.errors import GraphcalError
@@ -58,8 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
     """``func(args)``, every failure turned into one stderr line and an exit status."""
     try:
-        # graphcal's linear algebra is many small BLAS calls: extra BLAS threads only spin
-        # against each other (3-4x slower when the other core is busy), so use one.
+        # one BLAS thread for the BLAS libraries already loaded (see OPENBLAS_NUM_THREADS above)
         from threadpoolctl import threadpool_limits
 
         with threadpool_limits(limits=1, user_api="blas"):
