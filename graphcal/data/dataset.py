@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import pandas as pd
 
 from graphcal.errors import DatasetError, GraphcalError
+from graphcal.lazy import pandas as pd
 from graphcal.data.tables import Table, degrees_hint, quoted, read_table, read_text, readonly, shown
 from graphcal.robot.geometry import unit_hint
 from graphcal.robot.gravity import stiffness_deflection
@@ -124,8 +124,9 @@ class Dataset:
     fingerprint : str
         SHA-256 of experiment.toml, poses.csv and a robot TOML given by path, as read
         (empty when built in memory).
-    extra : DataFrame
-        Every other column of ``poses.csv``, kept as text, indexed like the poses.
+    extra_text : mapping column -> (N,) tuple of str
+        Every other column of ``poses.csv``, kept as text; :attr:`extra` is
+        the same as a DataFrame.
     """
 
     path: Path
@@ -145,7 +146,7 @@ class Dataset:
     fixture_id: np.ndarray
     torques: np.ndarray | None
     rows: np.ndarray
-    extra: pd.DataFrame = field(repr=False)
+    extra_text: Mapping[str, tuple[str, ...]] = field(repr=False)
     config: Mapping[str, Any] = field(repr=False, default_factory=dict)
     fingerprint: str = ""
 
@@ -183,8 +184,13 @@ class Dataset:
             fixture_id=readonly(self.fixture_id[mask]),
             torques=None if self.torques is None else readonly(self.torques[mask]),
             rows=readonly(self.rows[mask]),
-            extra=self.extra[mask].reset_index(drop=True),
+            extra_text={name: tuple(np.asarray(cells, dtype=object)[mask]) for name, cells in self.extra_text.items()},
         )
+
+    @property
+    def extra(self) -> pd.DataFrame:
+        """Every other column of ``poses.csv`` as text, indexed like the poses (0 .. N-1)."""
+        return pd.DataFrame(dict(self.extra_text), index=pd.RangeIndex(self.n_poses), dtype=object)
 
 
 # ------------------------------------------------------------------ locating
@@ -563,9 +569,7 @@ def load_dataset(spec: str | Path) -> Dataset:
 
     known_cols = set(qcols) | set(tcols) | {"fixture"}
     extra_names = [h for h in header if h not in known_cols]
-    extra = pd.DataFrame(
-        {h: [r[header.index(h)] for r in body] for h in extra_names}, index=pd.RangeIndex(len(body))
-    )
+    extra = {h: tuple(r[header.index(h)] for r in body) for h in extra_names}
 
     return Dataset(
         path=root,
@@ -585,7 +589,7 @@ def load_dataset(spec: str | Path) -> Dataset:
         fixture_id=readonly(fixture_id),
         torques=None if torques is None else readonly(torques),
         rows=readonly(table.rows),
-        extra=extra,
+        extra_text=extra,
         config=config,
         fingerprint=_fingerprint(toml_path, csv_path, *([Path(robot.path)] if robot.path and Path(robot.path).is_file() else [])),
     )

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-import pandas as pd
 
 from graphcal.errors import DatasetError
 
@@ -192,13 +191,37 @@ def read_table(path: Path, expect: str, allow_empty: bool = False) -> Table:
     return table
 
 
+def _float_or_nan(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def parse_floats(cells: Sequence[str]) -> np.ndarray:
+    """Decimal numbers as floats (N,), NaN where a cell is not one (empty, text, ``1_000``, non-ASCII digits).
+
+    numpy parses the whole column in one call; only a column with a bad
+    cell is parsed again cell by cell. Python's ``float`` would also take
+    ``1_000`` and full-width digits: a CSV number has neither.
+    """
+    try:
+        values = np.array(cells, dtype=float)
+    except ValueError:
+        values = np.array([_float_or_nan(c) for c in cells], dtype=float)
+    joined = "".join(cells)
+    if "_" in joined or not joined.isascii():
+        values[[k for k, c in enumerate(cells) if "_" in c or not c.isascii()]] = math.nan
+    return values.reshape(len(cells))
+
+
 def numeric_columns(table: Table, names: Sequence[str]) -> np.ndarray:
     """The named columns of ``table`` as a finite float array (N, len(names)); the first bad cell is named."""
     out = np.empty((len(table.body), len(names)))
     for c, name in enumerate(names):
         j = table.header.index(name)
-        text = pd.Series([r[j].strip() for r in table.body], dtype=object)
-        values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
+        text = [r[j].strip() for r in table.body]
+        values = parse_floats(text)
         bad = ~np.isfinite(values)
         if bad.any():
             k = int(np.argmax(bad))

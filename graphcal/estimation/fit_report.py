@@ -62,7 +62,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         ("scale fixed by", result.descriptions.get("scale", "")),
         ("priors", result.descriptions.get("priors", "none")),
         ("robust", result.descriptions.get("robust", "")),
-        ("outliers", f"{len(result.outliers)} pose(s) beyond {result.outlier_threshold_text()} "
+        ("outliers", f"{len(result.outlier_list)} pose(s) beyond {result.outlier_threshold_text()} "
                      f"({result.outliers_expected:.2g} expected by chance in {result.rows.size} poses; listed below)"),
         ("excluded rows", f"{len(result.excluded_rows)}: {result.descriptions.get('excluded', 'none')}"),
     ]
@@ -81,7 +81,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
 def _parameter_lines(result: "CalibrationResult") -> list[tuple[str, str, str, str]]:
     """(name, estimate, deviation +/- std, init) for every row of the table."""
     out = []
-    for name, row in result.table().iterrows():
+    for name, row in result.parameter_rows().items():
         angle = is_angle(str(name))
         unit = row["unit"]
         est = f"{row['estimate']:.9g} {unit}"
@@ -100,7 +100,7 @@ def _parameter_lines(result: "CalibrationResult") -> list[tuple[str, str, str, s
 
 
 def correlation_pairs(result: "CalibrationResult", min_correl: float) -> list[tuple[str, str, float]]:
-    corr = result.correlation.to_numpy()
+    corr = result.correlation_matrix
     names = result.names
     pairs = []
     for i in range(len(names)):
@@ -117,21 +117,21 @@ def deviation_table(result: "CalibrationResult") -> list[list[str]]:
     Lengths in um, angles in mrad, ``f`` for fixed parameters; x, y, z are
     the fixture's move from its guess (fixture 0 when there are several).
     """
-    table = result.table()
+    table = result.parameter_rows()
     header = ["Link", "a_i [um]", "alpha_i [mrad]", "d_i [um]", "theta_i [mrad]", "lr [um]", "x [um]", "y [um]", "z [um]"]
     rows = [header]
     fid = result.layout.fixture_ids[0]
     for i in range(result.nominal.n_joints):
         cells = [str(i + 1)]
         for kind in DH_KINDS:
-            row = table.loc[f"{kind}{i + 1}"]
+            row = table[f"{kind}{i + 1}"]
             scale = 1e3 if kind in ("alpha", "theta") else 1e6
             cells.append("f" if row["fixed"] else f"{row['deviation'] * scale:.2f}")
         if i == 0:
-            rod = table.loc["rod_length"]
+            rod = table["rod_length"]
             cells.append("f" if rod["fixed"] else f"{rod['deviation'] * 1e6:.2f}")
             for axis in "xyz":
-                cells.append(f"{table.loc[f'fixture{fid}_{axis}']['deviation'] * 1e6:.2f}")
+                cells.append(f"{table[f'fixture{fid}_{axis}']['deviation'] * 1e6:.2f}")
         else:
             cells.extend([""] * 4)
         rows.append(cells)
@@ -187,7 +187,7 @@ def _outlier_lines(result: "CalibrationResult") -> list[str]:
     return [
         f"    row {int(r.row):>6}  fixture {int(r.fixture)}  residual {r.residual * 1e6:>10.2f} um  "
         f"({r.z:+.1f} sigma)"
-        for r in result.outliers.itertuples()
+        for r in result.outlier_list
     ]
 
 

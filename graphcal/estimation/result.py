@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
-import pandas as pd
 
 from graphcal.estimation.fit_report import calibration_html_table, calibration_report
 from graphcal.estimation.graph import Layout, fixture_names
@@ -15,8 +14,23 @@ from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options
 from graphcal.estimation.outliers import expected_by_chance, pose_thresholds, threshold
 from graphcal.estimation.rank import RankAnalysis
 from graphcal.io import json_number
+from graphcal.lazy import pandas as pd
 from graphcal.protocol import Reportable
 from graphcal.robot.model import RobotModel, is_angle
+
+#: The columns of :meth:`CalibrationResult.table` (and keys of :meth:`~CalibrationResult.parameter_rows`).
+PARAMETER_COLUMNS = ("nominal", "estimate", "deviation", "stddev", "fixed", "unit")
+
+
+class Outlier(NamedTuple):
+    """A pose the noise model does not explain (:attr:`CalibrationResult.outlier_list`)."""
+
+    row: int  #: poses.csv data row
+    fixture: int
+    residual: float  #: m
+    sigma: float  #: m
+    z: float  #: residual / sigma
+
 
 #: A free parameter whose std exceeds this is reported non-identifiable (m, rad).
 NON_IDENTIFIABLE_STD = {"length": 1e-3, "angle": 1e-3}
@@ -100,12 +114,16 @@ class CalibrationResult(Reportable):
         return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
 
     @property
-    def correlation(self) -> pd.DataFrame:
-        """Correlation matrix of the estimated quantities, labelled by name."""
+    def correlation_matrix(self) -> np.ndarray:
+        """Correlation matrix of the estimated quantities (P, P), in :attr:`names` order."""
         std = self.stddev
         with np.errstate(invalid="ignore", divide="ignore"):
-            corr = self.covariance / np.outer(std, std)
-        return pd.DataFrame(corr, index=self.names, columns=self.names)
+            return self.covariance / np.outer(std, std)
+
+    @property
+    def correlation(self) -> pd.DataFrame:
+        """Correlation matrix of the estimated quantities, labelled by name."""
+        return pd.DataFrame(self.correlation_matrix, index=self.names, columns=self.names)
 
     @property
     def residual_rms(self) -> float:
@@ -141,19 +159,22 @@ class CalibrationResult(Reportable):
         return ", ".join(f"{t:.3g} sigma ({'sphere' if d == 1 else 'socket'})" for d, t in sorted(levels.items()))
 
     @property
-    def outliers(self) -> pd.DataFrame:
+    def outlier_list(self) -> list[Outlier]:
         """Poses the noise model does not explain: whitened residual beyond :attr:`outlier_thresholds`.
 
-        Columns: ``row`` (poses.csv data row), ``fixture``, ``residual`` (m),
-        ``sigma`` (m), ``z`` (residual / sigma); sorted by |z|, largest first.
+        Each an :class:`Outlier` (poses.csv data row, fixture, residual m,
+        sigma m, z = residual / sigma), sorted by |z|, largest first.
         """
         z = self.whitened_residuals
-        sel = np.abs(z) > self.outlier_thresholds
-        df = pd.DataFrame({
-            "row": self.rows[sel], "fixture": self.fixture_id[sel], "residual": self.residuals[sel],
-            "sigma": self.sigmas[sel], "z": z[sel],
-        })
-        return df.reindex(df["z"].abs().sort_values(ascending=False).index).reset_index(drop=True)
+        sel = np.flatnonzero(np.abs(z) > self.outlier_thresholds)
+        sel = sel[np.argsort(-np.abs(z[sel]), kind="stable")]
+        return [Outlier(int(self.rows[k]), int(self.fixture_id[k]), float(self.residuals[k]), float(self.sigmas[k]),
+                        float(z[k])) for k in sel]
+
+    @property
+    def outliers(self) -> pd.DataFrame:
+        """:attr:`outlier_list` as a table: columns ``row``, ``fixture``, ``residual`` (m), ``sigma`` (m), ``z``."""
+        return pd.DataFrame(self.outlier_list, columns=list(Outlier._fields))
 
     def fixture_centre(self, fixture_id: int) -> np.ndarray:
         """Estimated centre of a fixture, m."""
@@ -170,11 +191,18 @@ class CalibrationResult(Reportable):
 
     # --------------------------------------------------------------- table
     def table(self) -> pd.DataFrame:
-        """One row per robot parameter, fixture coordinate and the rod length.
+        """One row per robot parameter, fixture coordinate and the rod length (:meth:`parameter_rows`).
 
-        Columns: ``nominal``, ``estimate``, ``stddev``, ``deviation`` (all SI),
+        Columns: ``nominal``, ``estimate``, ``deviation``, ``stddev`` (all SI),
         ``fixed`` (bool), ``unit`` ("m" or "rad").
         """
+        df = pd.DataFrame.from_dict(self.parameter_rows(), orient="index", columns=list(PARAMETER_COLUMNS))
+        df.index.name = "name"
+        return df
+
+    def parameter_rows(self) -> dict[str, dict[str, Any]]:
+        """``{name: {nominal, estimate, deviation, stddev, fixed, unit}}`` for every robot parameter,
+        spring constant, fixture coordinate and the rod length, in that order (SI units)."""
         std = dict(zip(self.names, self.stddev))
         est = dict(zip(self.names, self.estimates))
         records = []
@@ -191,11 +219,9 @@ class CalibrationResult(Reportable):
                 records.append((name, self.fixture_guess[fid][axis], est[name], std[name], False, "m"))
         records.append(("rod_length", self.rod_length_nominal, self.rod_length, self.rod_length_std,
                         not self.layout.rod_free, "m"))
-        df = pd.DataFrame.from_records(
-            records, columns=["name", "nominal", "estimate", "stddev", "fixed", "unit"]
-        ).set_index("name")
-        df.insert(2, "deviation", df["estimate"] - df["nominal"])
-        return df
+        return {name: {"nominal": nominal, "estimate": estimate, "deviation": estimate - nominal, "stddev": std,
+                       "fixed": fixed, "unit": unit}
+                for name, nominal, estimate, std, fixed, unit in records}
 
     def spring_constants(self) -> dict[str, dict[str, float | bool | None]]:
         """Estimated spring constants with their std, prior std and whether the data see them.
@@ -226,10 +252,11 @@ class CalibrationResult(Reportable):
     # ---------------------------------------------------------------- JSON
     def to_json(self) -> dict[str, Any]:
         """The result in the contract of ``docs/dataset-format.md`` (plus added fields)."""
-        table = self.table()
+        table = self.parameter_rows()
+        outliers = self.outlier_list
         params = {}
         for name in self.nominal.parameter_names:
-            row = table.loc[name]
+            row = table[name]
             params[name] = {
                 "nominal": float(row["nominal"]),
                 "estimate": float(row["estimate"]),
@@ -291,18 +318,18 @@ class CalibrationResult(Reportable):
                 "outlier_thresholds": {("sphere" if d == 1 else "socket"): threshold(self.rows.size, int(d))
                                        for d in np.unique(self.dims)},
                 "outliers_expected_by_chance": self.outliers_expected,
-                "n_outliers": int(len(self.outliers)),
+                "n_outliers": len(outliers),
                 "outliers": [
                     {"row": int(r.row), "fixture": int(r.fixture), "residual": float(r.residual),
                      "sigma": float(r.sigma), "z": float(r.z)}
-                    for r in self.outliers.itertuples()
+                    for r in outliers
                 ],
                 "excluded_rows": list(self.excluded_rows),
                 "spring_constants": self.spring_constants(),
                 "reduced_chi2_inliers": json_number(self.reduced_chi2_inliers),
                 "correlation": {
                     "names": list(self.names),
-                    "matrix": [[json_number(v) for v in row] for row in self.correlation.to_numpy()],
+                    "matrix": [[json_number(v) for v in row] for row in self.correlation_matrix],
                 },
             }
         )

@@ -222,9 +222,10 @@ def refit_without_outliers(
     otherwise the new result, with ``refit`` True and every left-out row in
     ``excluded_rows`` (they are reported, not dropped silently).
     """
-    if result.status == "rank-deficient" or not len(result.outliers):
+    outliers = result.outlier_list
+    if result.status == "rank-deficient" or not outliers:
         return result
-    rows = tuple(sorted(set(options.exclude_rows) | {int(r) for r in result.outliers["row"]}))
+    rows = tuple(sorted(set(options.exclude_rows) | {r.row for r in outliers}))
     return replace(_solve_once(dataset, replace(options, exclude_rows=rows), model), refit=True)
 
 

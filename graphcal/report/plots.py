@@ -118,7 +118,7 @@ def correlation_figure(result: "CalibrationResult") -> Figure:
     labelled with its parameter name. Undefined entries (zero std) are
     left blank.
     """
-    corr = result.correlation.to_numpy()
+    corr = result.correlation_matrix
     names = list(result.names)
     n = len(names)
     size = min(12.0, 3.0 + 0.28 * n)

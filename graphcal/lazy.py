@@ -1,0 +1,36 @@
+"""Heavy libraries imported on first use: the solve path builds no table and pays no pandas import.
+
+``from graphcal.lazy import pandas as pd`` binds a stand-in; the first
+attribute access (``pd.DataFrame``) imports pandas (about 0.3 s with
+pyarrow) and every later one is the real module's attribute. A module
+whose every use of pandas builds a table (``table()``, a summary, a CSV
+reader of its own) imports pandas directly; the modules on the path of
+``graphcal solve`` (the dataset loader, the result) use this.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+from typing import Any
+
+
+class LazyModule:
+    """A module imported when one of its attributes is first used."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+        self._module: ModuleType | None = None
+
+    def __getattr__(self, attr: str) -> Any:
+        if self._module is None:
+            self._module = importlib.import_module(self._name)
+        return getattr(self._module, attr)
+
+    def __repr__(self) -> str:
+        state = "imported" if self._module is not None else "not imported yet"
+        return f"<lazy module '{self._name}' ({state})>"
+
+
+#: pandas, imported on first use.
+pandas = LazyModule("pandas")
