@@ -14,9 +14,7 @@ byte-order mark at the start of ``experiment.toml`` or ``poses.csv`` is tolerate
 
 from __future__ import annotations
 
-import hashlib
 import math
-import tomllib
 import difflib
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -27,7 +25,7 @@ import numpy as np
 
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.lazy import pandas as pd
-from graphcal.data.tables import Table, degrees_hint, quoted, read_table, read_text, readonly, shown
+from graphcal.data.tables import Table, degrees_hint, fingerprint, quoted, read_table, read_toml, readonly
 from graphcal.robot.geometry import unit_hint
 from graphcal.robot.gravity import stiffness_deflection
 from graphcal.robot.model import RobotModel, load_robot
@@ -217,18 +215,6 @@ def resolve_dataset(spec: str | Path) -> Path:
 
 
 # ------------------------------------------------------------- TOML section
-def _read_toml(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise DatasetError(f"{path}: file not found (a dataset directory needs {EXPERIMENT} and {POSES})")
-    text = read_text(path)  # a byte-order mark (Notepad writes one) is dropped
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise DatasetError(f"{path}: TOML syntax error: {shown(str(exc), None)}") from None
-    except ValueError:  # tomllib's int() of more than 4300 digits
-        raise DatasetError(f"{path}: an integer too long to read (more than 4300 digits)") from None
-
-
 def _number(value: Any, what: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise DatasetError(f"{what} must be a number, got {quoted(value)}")
@@ -517,7 +503,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     root = resolve_dataset(spec)
     toml_path = root / EXPERIMENT
     csv_path = root / POSES
-    config = _read_toml(toml_path)
+    config = read_toml(toml_path, f"a dataset directory needs {EXPERIMENT} and {POSES}")
 
     _check_key_spelling(config, toml_path)
     robot_spec, robot = _robot(config, toml_path)
@@ -591,13 +577,5 @@ def load_dataset(spec: str | Path) -> Dataset:
         rows=readonly(table.rows),
         extra_text=extra,
         config=config,
-        fingerprint=_fingerprint(toml_path, csv_path, *([Path(robot.path)] if robot.path and Path(robot.path).is_file() else [])),
+        fingerprint=fingerprint(toml_path, csv_path, *([Path(robot.path)] if robot.path and Path(robot.path).is_file() else [])),
     )
-
-
-def _fingerprint(*paths: Path) -> str:
-    """SHA-256 over the files' bytes: a result records it to tell if its dataset changed."""
-    digest = hashlib.sha256()
-    for path in paths:
-        digest.update(path.read_bytes())
-    return digest.hexdigest()

@@ -20,11 +20,13 @@ comma-separated CSV), text that is not UTF-8.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import math
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -252,3 +254,27 @@ def readonly(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
+
+
+def read_toml(path: Path, needed: str = "") -> dict[str, Any]:
+    """A TOML file's tables; a missing file, a syntax error or an over-long integer is one DatasetError line.
+
+    ``needed`` says, for a missing file, what needs it (e.g. "a dataset directory needs experiment.toml").
+    """
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found" + (f" ({needed})" if needed else ""))
+    text = read_text(path)  # a byte-order mark (Notepad writes one) is dropped
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DatasetError(f"{path}: TOML syntax error: {shown(str(exc), None)}") from None
+    except ValueError:  # tomllib's int() of more than 4300 digits
+        raise DatasetError(f"{path}: an integer too long to read (more than 4300 digits)") from None
+
+
+def fingerprint(*paths: Path) -> str:
+    """SHA-256 over the files' bytes: a result records it to tell if its dataset changed."""
+    digest = hashlib.sha256()
+    for path in paths:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
