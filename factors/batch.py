@@ -12,6 +12,8 @@ Point3 centre per fixture, and optionally a 1-vector radius.
 
 from __future__ import annotations
 
+import functools
+
 from typing import Callable, Mapping, Sequence
 
 import gtsam
@@ -34,6 +36,12 @@ class PoseBatch:
     centre_keys : mapping fixture id -> Point3 key
     fixture_of_pose : (N,) int array, the fixture id of each pose
     radius_key : int or None; None holds ``radius_value`` (m) constant.
+    whiten : None, or per pose the factor's whitening: (N,) 1/sigma for
+        1-row poses, (N, d, d) W with W^T W = Sigma^-1 for d-row poses. The
+        factors then return whitened rows and share one unit noise model
+        (:meth:`factors` with a single model): one C++ noise model for all
+        poses instead of one each, the same cost and the same robust loss
+        (an M-estimator on a unit model sees the whitened residual).
     """
 
     #: rows per pose (residual dimension)
@@ -50,6 +58,7 @@ class PoseBatch:
         fixture_of_pose: np.ndarray,
         radius_key: int | None = None,
         radius_value: float = 0.0,
+        whiten: np.ndarray | None = None,
     ) -> None:
         self.point_model = point_model
         self.theta_key = theta_key
@@ -58,6 +67,7 @@ class PoseBatch:
         self.fixture_of_pose = np.asarray(fixture_of_pose, dtype=int)
         self.radius_key = radius_key if self.uses_radius else None
         self.radius_value = float(radius_value)
+        self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
         self.evaluations = 0
         # (theta bytes, {fixture: centre bytes}, radius bytes, residual, d_theta, d_centre, d_radius)
         self._cache: tuple | None = None
@@ -90,14 +100,17 @@ class PoseBatch:
         """Evaluate all poses at ``values`` and cache the rows with the state they belong to."""
         rows = self.rows(values)
         n, d = self.n_poses, self.dim
+        blocks = [rows.residual.reshape(n, d, 1), rows.d_theta.reshape(n, d, -1), rows.d_centre.reshape(n, d, 3),
+                  None if rows.d_radius is None else rows.d_radius.reshape(n, d, 1)]
+        if self.whiten is not None:
+            w = self.whiten
+            blocks = [None if b is None else (b * w[:, None, None] if w.ndim == 1 else np.einsum("nij,njp->nip", w, b))
+                      for b in blocks]
         self._cache = (
             None if self.theta_key is None else values.atVector(self.theta_key).tobytes(),
             {fid: values.atPoint3(key).tobytes() for fid, key in self.centre_keys.items()},
             None if self.radius_key is None else values.atVector(self.radius_key).tobytes(),
-            rows.residual.reshape(n, d),
-            rows.d_theta.reshape(n, d, -1),
-            rows.d_centre.reshape(n, d, 3),
-            None if rows.d_radius is None else rows.d_radius.reshape(n, d, 1),
+            blocks[0][:, :, 0], blocks[1], blocks[2], blocks[3],
         )
         return self._cache
 
@@ -111,40 +124,45 @@ class PoseBatch:
         return keys
 
     def factor(self, k: int, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
-        """The factor of pose k, returning row k of the batch.
-
-        The cache is valid for the values it was computed at: every call
-        compares this factor's own variables (theta, its centre, the radius)
-        with the cached state, byte for byte, and re-evaluates the whole
-        batch when any differs. This is the hot path; it avoids method calls.
-        """
+        """The factor of pose k, returning row k of the batch (:func:`_pose_error` bound to it)."""
         fixture = int(self.fixture_of_pose[k])
-        tkey, ckey, rkey = self.theta_key, self.centre_keys[fixture], self.radius_key
-        batch = self
+        return gtsam.CustomFactor(noise, self.keys_of(k),
+                                  functools.partial(_pose_error, self, k, self.centre_keys[fixture], fixture))
 
-        def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
-            c = batch._cache
-            if (
-                c is None
-                or (tkey is not None and values.atVector(tkey).tobytes() != c[0])
-                or values.atPoint3(ckey).tobytes() != c[1][fixture]
-                or (rkey is not None and values.atVector(rkey).tobytes() != c[2])
-            ):
-                c = batch._refresh(values)
-            if H is not None:
-                if tkey is not None:
-                    H[0] = c[4][k]
-                    H[1] = c[5][k]
-                    if rkey is not None:
-                        H[2] = c[6][k]
-                else:
-                    H[0] = c[5][k]
-                    if rkey is not None:
-                        H[1] = c[6][k]
-            return c[3][k]
-
-        return gtsam.CustomFactor(noise, self.keys_of(k), error)
-
-    def factors(self, noises: Sequence[gtsam.noiseModel.Base]) -> list[gtsam.CustomFactor]:
-        """One factor per pose, with pose k's noise model ``noises[k]``."""
+    def factors(self, noises: gtsam.noiseModel.Base | Sequence[gtsam.noiseModel.Base]) -> list[gtsam.CustomFactor]:
+        """One factor per pose: with pose k's noise model ``noises[k]``, or all with one shared model."""
+        if isinstance(noises, gtsam.noiseModel.Base):
+            return [self.factor(k, noises) for k in range(self.n_poses)]
         return [self.factor(k, noises[k]) for k in range(self.n_poses)]
+
+
+def _pose_error(batch: PoseBatch, k: int, ckey: int, fixture: int, this: gtsam.CustomFactor, values: gtsam.Values,
+                H: list | None) -> np.ndarray:
+    """Pose k's row of ``batch`` at ``values`` (and its Jacobian blocks into ``H``): the factors' hot path.
+
+    The cache is valid for the values it was computed at: every call
+    compares this factor's own variables (theta, its centre, the radius)
+    with the cached state, byte for byte, and re-evaluates the whole batch
+    when any differs. One ``functools.partial`` per factor holds
+    (batch, k, centre key, fixture): smaller than a closure per factor.
+    """
+    c = batch._cache
+    tkey, rkey = batch.theta_key, batch.radius_key
+    if (
+        c is None
+        or (tkey is not None and values.atVector(tkey).tobytes() != c[0])
+        or values.atPoint3(ckey).tobytes() != c[1][fixture]
+        or (rkey is not None and values.atVector(rkey).tobytes() != c[2])
+    ):
+        c = batch._refresh(values)
+    if H is not None:
+        if tkey is not None:
+            H[0] = c[4][k]
+            H[1] = c[5][k]
+            if rkey is not None:
+                H[2] = c[6][k]
+        else:
+            H[0] = c[5][k]
+            if rkey is not None:
+                H[1] = c[6][k]
+    return c[3][k]

@@ -29,7 +29,7 @@ from factors.sphere import SphereBatch
 from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
-from graphcal.estimation.noise import joint_variances, pose_noise, robust_weights, socket_covariances, sphere_sigmas
+from graphcal.estimation.noise import joint_variances, robust_weights, socket_covariances, sphere_sigmas, unit_noise
 from graphcal.estimation.options import SolveOptions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
@@ -493,41 +493,43 @@ def build_problem(
                              np.asarray(dataset.dynamics.spring_constant)[springs] if springs else []])
     theta_key = THETA_KEY if layout.theta_names else None
     centre_keys = {fid: fixture_key(fid) for fid in dataset.fixture_ids}
+    start = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
+    if centres is not None:
+        start.update({fid: np.asarray(c, dtype=float) for fid, c in centres.items()})
+    initial = _initial_values(layout, theta0, start, rod0)
+
+    # Each pose's noise (the joint noise through its Jacobian at the start) whitens its rows inside
+    # the batch; all factors of a batch share one unit noise model (robust when asked for).
+    var_q = joint_variances(dataset, springs) * (options.noise_scale or 1.0) ** 2
+    sigmas = np.zeros(dataset.n_poses)
+    graph = gtsam.NonlinearFactorGraph()
+    k = options.robust_threshold
     batch = point_batch = None
     if has_sphere:
+        sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
         batch = SphereBatch(
             point_model=_point_model(model, dataset, free, springs, sphere_index),
             theta_key=theta_key, theta_value=theta0,
             centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "sphere"},
             fixture_of_pose=dataset.fixture_id[sphere_index],
             radius_key=ROD_KEY if rod_free else None, radius_value=rod0,
+            whiten=1.0 / sigmas[sphere_index],
         )
+        for factor in batch.factors(unit_noise(1, options.robust, k)):
+            graph.add(factor)
+    socket_whiten = np.zeros((0, 3, 3))
     if socket_index.size:
+        covs = socket_covariances(dataset, model, options, var_q, socket_index)
+        socket_whiten = np.linalg.inv(np.linalg.cholesky(covs))  # W^T W = Sigma^-1
+        sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
         point_batch = PointBatch(
             point_model=_point_model(model, dataset, free, springs, socket_index),
             theta_key=theta_key, theta_value=theta0,
             centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "socket"},
             fixture_of_pose=dataset.fixture_id[socket_index],
+            whiten=socket_whiten,
         )
-    start = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
-    if centres is not None:
-        start.update({fid: np.asarray(c, dtype=float) for fid, c in centres.items()})
-    initial = _initial_values(layout, theta0, start, rod0)
-
-    var_q = joint_variances(dataset, springs) * (options.noise_scale or 1.0) ** 2
-    sigmas = np.zeros(dataset.n_poses)
-    graph = gtsam.NonlinearFactorGraph()
-    k = options.robust_threshold
-    if batch is not None:
-        sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
-        for factor in batch.factors([pose_noise(s, options.robust, k) for s in sigmas[sphere_index]]):
-            graph.add(factor)
-    socket_whiten = np.zeros((0, 3, 3))
-    if point_batch is not None:
-        covs = socket_covariances(dataset, model, options, var_q, socket_index)
-        socket_whiten = np.linalg.inv(np.linalg.cholesky(covs))
-        sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
-        for factor in point_batch.factors([pose_noise(c, options.robust, k) for c in covs]):
+        for factor in point_batch.factors(unit_noise(3, options.robust, k)):
             graph.add(factor)
     extra, priors = _add_measurement_priors(graph, dataset, layout, priors, springs, rod_sigma)
     return Problem(

@@ -33,18 +33,16 @@ def robust_weights(z: np.ndarray, kind: str, k: float) -> np.ndarray:
     return np.ones_like(z)
 
 
-def pose_noise(sigma: float | np.ndarray, kind: str, k: float) -> gtsam.noiseModel.Base:
-    """One pose's noise model, optionally robust (threshold k sigma).
+def unit_noise(dim: int, kind: str, k: float) -> gtsam.noiseModel.Base:
+    """The noise model of pre-whitened rows (``dim`` of them), optionally robust (threshold ``k``).
 
-    ``sigma`` is a residual std (m) for a sphere pose, or a 3x3 covariance
-    (m^2) for a socket pose (the robust loss then acts on the Mahalanobis norm).
+    The per-pose whitening is done by the factor batch
+    (:class:`factors.batch.PoseBatch` ``whiten``), so one model serves all
+    poses; the M-estimator sees the whitened residual, as it would through a
+    per-pose ``Isotropic.Sigma(1, sigma)`` or ``Gaussian.Covariance(S)`` model
+    (for a socket: the Mahalanobis norm of its 3-D residual).
     """
-    if np.ndim(sigma) == 2:
-        # smart=False: GTSAM's "smart" constructor treats off-diagonals below an absolute
-        # tolerance as zero, which is wrong for covariances of (tens of um)^2
-        base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(sigma), False)
-    else:
-        base = gtsam.noiseModel.Isotropic.Sigma(1, float(sigma))
+    base = gtsam.noiseModel.Unit.Create(dim)
     if kind == "huber":
         return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
     if kind == "cauchy":
