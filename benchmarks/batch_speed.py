@@ -23,7 +23,7 @@ stays up between runs with graphcal imported, so only its ``first`` run
 shows what one ``graphcal batch`` command pays. ``solve s`` is the sum of the per-dataset times measured inside
 the workers (load + solve + JSON + report), so a ratio below 2 splits into
 start-up cost (time - solve s / 2) and slower solves (solve s above the
-sequential one). Every run's outputs are checked to be byte-identical.
+sequential one). Every run's outputs are checked to be byte-identical (a result JSON up to its provenance).
 Run: ``python benchmarks/batch_speed.py [--datasets 20] [--poses 2000] [--repeat 3]``.
 """
 
@@ -59,7 +59,9 @@ class Mode:
 
 
 def outputs(directory: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(directory.iterdir()) if p.suffix in (".json", ".md", ".csv")}
+    # a result JSON's last key, its provenance (the time), differs between runs; every byte before it may not
+    return {p.name: p.read_bytes().partition(b',\n  "provenance": {')[0]
+            for p in sorted(directory.iterdir()) if p.suffix in (".json", ".md", ".csv")}
 
 
 def main() -> None:

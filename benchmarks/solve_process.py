@@ -12,7 +12,9 @@ covariance are all in the time, on both sides:
   squares: the cheapest honest baseline);
 - ``scipy-fd``: the same with scipy's default 2-point finite differences.
 
-Runs are interleaved (graphcal, scipy-jac, scipy-fd, graphcal, ...) so that
+Every child runs with ``OPENBLAS_NUM_THREADS=1`` (graphcal's command line
+sets it for itself; the baselines get the same), so no side is charged for
+idle BLAS threads spinning. Runs are interleaved (graphcal, scipy-jac, scipy-fd, graphcal, ...) so that
 load on the machine hits all alike; each figure is the median of
 ``--pairs`` runs. CPU time (user + system) and peak RSS come from
 ``os.wait4`` for each child. Prints seconds and ratios graphcal / baseline.
@@ -51,7 +53,9 @@ def child_scipy(dataset: str, out: str, analytic: bool) -> None:
 def run(argv: list[str]) -> tuple[float, float, float]:
     """Run a child process; return (CPU s, wall s, peak RSS MiB)."""
     start = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # every child with one BLAS thread, as graphcal's command line runs itself: the same policy on both sides
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - start
     proc.returncode = os.waitstatus_to_exitcode(status)

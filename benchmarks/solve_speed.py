@@ -18,6 +18,10 @@ Prints seconds per pose and the ratio graphcal / scipy. Run:
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the command line runs (graphcal/cli/__init__.py), for both sides
+
 import argparse
 import tempfile
 import time
@@ -33,7 +37,10 @@ from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, simulat
 from graphcal.estimation.solve import solve
 
 
-def scipy_fit(problem, analytic: bool) -> tuple[np.ndarray, np.ndarray]:
+def scipy_fit(problem, analytic: bool, timed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """least_squares on ``problem``'s whitened rows, then inv(J^T J); ``timed`` excludes building the problem."""
+    if timed:
+        _START[0] = time.perf_counter()
     x0 = problem.vector_at(problem.initial)
 
     def fun(x):
@@ -47,12 +54,16 @@ def scipy_fit(problem, analytic: bool) -> tuple[np.ndarray, np.ndarray]:
     return fit.x, np.linalg.inv(j.T @ j)
 
 
+#: when the timed part of a run began (scipy_fit with timed=True resets it after building its problem)
+_START = [0.0]
+
+
 def best_of(fn, repeat: int) -> tuple[float, object]:
     best, out = float("inf"), None
     for _ in range(repeat):
-        t = time.perf_counter()
+        _START[0] = time.perf_counter()
         out = fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.perf_counter() - _START[0])
     return best, out
 
 
@@ -60,6 +71,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="1000,4000,12000,48000")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--no-scipy", action="store_true", help="graphcal only (for the largest sizes)")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     print(f"{'poses':>7} {'graphcal s':>11} {'us/pose':>8} {'scipy-jac s':>12} {'ratio':>6} "
@@ -71,9 +83,14 @@ def main() -> None:
             plain = SolveOptions(robust="none")  # the same objective as scipy's least squares
             t_gc, result = best_of(lambda: solve(ds, plain), args.repeat)
             t_hu, huber = best_of(lambda: solve(ds, SolveOptions()), args.repeat)
-            problem = build_problem(ds, plain)
-            t_sj, (x_sj, _) = best_of(lambda: scipy_fit(problem, True), args.repeat)
-            t_fd, (x_fd, _) = best_of(lambda: scipy_fit(problem, False), max(1, args.repeat - 2))
+            if args.no_scipy:
+                print(f"{n:>7} {t_gc:>11.3f} {t_gc / n * 1e6:>8.1f} {'-':>12} {'-':>6} {'-':>11} {'-':>6} "
+                      f"{result.iterations:>5} {'-':>13} {t_hu:>8.3f} {huber.iterations:>5}")
+                continue
+            # a fresh problem per run: its memo of whitened Jacobians must not carry over between runs
+            t_sj, (x_sj, _) = best_of(lambda: scipy_fit(build_problem(ds, plain), True, timed=True), args.repeat)
+            t_fd, (x_fd, _) = best_of(lambda: scipy_fit(build_problem(ds, plain), False, timed=True),
+                                      max(1, args.repeat - 2))
             agree = np.max(np.abs(result.estimates - x_sj) / result.stddev)
             print(f"{n:>7} {t_gc:>11.3f} {t_gc / n * 1e6:>8.1f} {t_sj:>12.3f} {t_gc / t_sj:>6.2f} "
                   f"{t_fd:>11.3f} {t_gc / t_fd:>6.2f} {result.iterations:>5} {agree:>13.2e} "
