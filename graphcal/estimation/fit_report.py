@@ -75,6 +75,11 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         rows.append(("identifiability", f"rank {result.rank.rank} of {result.rank.n_params}, "
                      f"scaled condition number {cond:.4g}"
                      + (f"; {result.rank.describe()}" if not result.rank.full_rank else "")))
+    tied = result.descriptions.get("tied_at_nominal")
+    if tied:
+        rows.append(("away from nominal", f"identifiable only away from nominal: tied at the nominal geometry "
+                     f"through {tied}; the rank was judged at a solution with weak priors toward nominal, and "
+                     "the estimates carry no prior"))
     return rows
 
 

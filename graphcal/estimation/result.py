@@ -294,6 +294,7 @@ class CalibrationResult(Reportable):
                     "non_identifiable": list(self.non_identifiable()),
                     "groups": [list(g) for g in self.rank.groups] if self.rank else [],
                     "fixed": list(self.layout.fixed),
+                    "tied_at_nominal": self.descriptions.get("tied_at_nominal", ""),
                 },
                 "model": self.identified.model_block(),
                 "status": self.status,

@@ -20,10 +20,10 @@ import numpy as np
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import Problem, build_problem
+from graphcal.estimation.graph import Problem, all_priors, build_problem
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import RankAnalysis, analyse_rank
-from graphcal.robot.model import RobotModel
+from graphcal.robot.model import RobotModel, is_angle
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.options import OUTLIER_THRESHOLD
 from graphcal.progress import progress
@@ -35,6 +35,13 @@ STEP_TOLERANCE = 1e-2
 #: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
 NOISE_SCALE_TRIGGER = 1.5
 MAX_SCALE_PASSES = 3
+#: Std of the weak priors toward nominal that let a solve tied at the nominal geometry find where the robot
+#: is (m for lengths, rad for angles): far wider than any calibration error, so the data decide.
+WEAK_PRIOR_SIGMA = {"length": 0.01, "angle": 0.05}
+#: A tie at nominal counts as broken by the data only when the scaled condition number at the weak-prior
+#: solution is below this: a Panda ball 7 mm off the joint-7 axis gives about 460, a ball on the axis
+#: (tied only through the calibration errors themselves) 5.6e5.
+AWAY_CONDITION_LIMIT = 1e4
 #: LM iterations before the noise scale is first estimated (when it is estimated).
 SCOUT_ITERATIONS = 3
 
@@ -178,10 +185,30 @@ def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER
     return float(np.sum(inl**2) / dof / truncated_var)
 
 
-def _rank_message(rank: RankAnalysis, where: str) -> str:
+def _away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotModel | None, problem: Problem,
+                       rank0: RankAnalysis, bar: Any) -> tuple[gtsam.Values, int, RankAnalysis]:
+    """Solve with weak priors toward nominal on the parameters tied at the start (:data:`WEAK_PRIOR_SIGMA`).
+
+    Returns that solution (values of ``problem``'s variables), its LM
+    iterations, and the rank of the data alone (``problem``, no weak prior)
+    there. The weak priors only choose where the rank is judged and where
+    the real solve starts; the result carries none of them.
+    """
+    robot = problem.model
+    tied = sorted({n for group in rank0.groups for n in group if n in robot.parameter_names})
+    held = {name for name, _, _ in all_priors(dataset, options)}
+    weak = tuple((n, robot.value(n), WEAK_PRIOR_SIGMA["angle" if is_angle(n) else "length"])
+                 for n in tied if n not in held)
+    weak_problem = build_problem(dataset, replace(options, priors=tuple(options.priors) + weak), model)
+    values, iterations, _, _ = _optimize(weak_problem, weak_problem.initial, options.max_iterations, bar)
+    jac, _ = problem.whitened_jacobian(values)
+    return values, iterations, analyse_rank(jac, problem.layout.estimated_names, options.rank_tolerance)
+
+
+def _rank_message(rank: RankAnalysis, where: str, detail: str = "") -> str:
     return (
         f"the problem is rank-deficient {where} (rank {rank.rank} of {rank.n_params}): "
-        f"{rank.describe()}; fix one parameter of each group (--fix NAME) or add a measurement "
+        f"{rank.describe()}{detail}; fix one parameter of each group (--fix NAME) or add a measurement "
         "that observes it"
     )
 
@@ -247,13 +274,25 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
                          "(or fix more parameters)")
     jac0, _ = problem.whitened_jacobian(problem.initial)
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
+    start, iterations = problem.initial, 0
     if not rank0.full_rank:
-        initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
-        return _result(
-            problem, problem.initial, status="rank-deficient", message=_rank_message(rank0, "at the start"),
-            iterations=0, initial_error=initial_error, covariance=nan_cov, scale=1.0,
-            final_step=float("nan"), rank=rank0, final_error=initial_error,
-        )
+        # Tied at the nominal geometry (a ball on a joint axis, parallel axes) need not mean tied where
+        # the robot really is: solve once with weak priors toward nominal on the tied parameters, and
+        # decide the rank from the data alone at that solution.
+        start, iterations, rank_there = _away_from_nominal(dataset, options, model, problem, rank0, bar)
+        if not rank_there.full_rank or not rank_there.condition_number <= AWAY_CONDITION_LIMIT:
+            initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
+            there = ("the data alone are rank-deficient there too" if not rank_there.full_rank else
+                     f"its scaled condition number there is {rank_there.condition_number:.3g}, above "
+                     f"{AWAY_CONDITION_LIMIT:.0e}")
+            return _result(
+                problem, problem.initial, status="rank-deficient",
+                message=_rank_message(rank0, "at the start", f"; tried away from nominal (weak priors toward "
+                                                             f"nominal): {there}"),
+                iterations=0, initial_error=initial_error, covariance=nan_cov, scale=1.0,
+                final_step=float("nan"), rank=rank0, final_error=initial_error,
+            )
+        problem.descriptions["tied_at_nominal"] = rank0.describe()
 
     budget = options.max_iterations
     rescale = options.noise_scale is None and options.robust != "none"
@@ -261,7 +300,10 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     # residuals are enough to estimate the scale, and converging fully at a wrong scale is wasted
     # work. The restart loop below carries LM on to convergence when no rescale is needed.
     first_budget = min(budget, SCOUT_ITERATIONS) if rescale else budget
-    values, iterations, initial_error, final_error = _optimize(problem, problem.initial, first_budget, bar)
+    values, more, initial_error, final_error = _optimize(problem, start, max(1, first_budget - iterations), bar)
+    iterations += more
+    if start is not problem.initial:  # the error at the nominal start, as for any solve
+        initial_error = float(problem.graph.error(problem.initial))
     if rescale:
         # The robust threshold is in per-pose sigmas: when the data scatter far more than the
         # joint noise predicts (real data: seating, unmodelled errors), the threshold would cut
