@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 from graphcal import __version__
+from graphcal.errors import GraphcalError
 from graphcal.io import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -95,7 +96,15 @@ def provenance(command: Sequence[str] | None = None) -> dict[str, Any]:
     changes between two runs of one command on one input.
     """
     epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
-    when = datetime.fromtimestamp(int(epoch), timezone.utc) if epoch.isdigit() else datetime.now(timezone.utc)
+    when = datetime.now(timezone.utc)
+    if epoch:
+        try:
+            if not (epoch.isascii() and epoch.isdigit()):
+                raise ValueError(epoch)
+            when = datetime.fromtimestamp(int(epoch), timezone.utc)
+        except (ValueError, OverflowError, OSError):
+            raise GraphcalError(f"SOURCE_DATE_EPOCH={epoch!r}: not a Unix time in whole seconds (unset it, or give "
+                                "one such as 1767225600)") from None
     return {
         "graphcal": __version__,
         "command": shlex.join(command) if command is not None else None,

@@ -56,3 +56,17 @@ def test_a_full_rank_start_is_untouched(name):
     result = solve(load_dataset(name))
     assert "tied_at_nominal" not in result.descriptions
     assert "away from nominal" not in result.report()
+
+
+def test_the_finding_survives_a_noise_rescale_and_the_iteration_budget_holds(tmp_path):
+    """Noise declared 5x too small (the solve rescales it) keeps the report line; max_iterations is a limit."""
+    path = simulate(SimulationSpec(robot="panda", n_poses=400, noise=1e-4, seed=0, errors=ERRORS)).write(tmp_path / "s")
+    toml = path / "experiment.toml"
+    toml.write_text(toml.read_text().replace("noise_sigma = 0.0001", "noise_sigma = 2e-05"))
+    result = solve(load_dataset(path), FREE)
+    assert result.converged and result.options.noise_scale > 1.5  # the problem was rebuilt with an estimated scale
+    assert "scaled by" in result.descriptions["noise"]
+    assert "identifiable only away from nominal" in result.report()
+    for limit in (2, 3, 6):
+        capped = solve(load_dataset(path), SolveOptions(free=("d6", "theta6"), max_iterations=limit))
+        assert capped.iterations <= limit, (limit, capped.iterations, capped.message)

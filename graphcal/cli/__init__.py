@@ -28,6 +28,7 @@ from graphcal import __version__  # noqa: E402 - after the thread setting, befor
 from graphcal.cli import batch, crossval, dataset, dynamics, program, report, simulate, sockets, solve, verify
 from graphcal.cli.args import OneLineParser
 from graphcal.errors import GraphcalError
+from graphcal.protocol import provenance
 
 #: Command modules in the order their commands appear in ``graphcal --help``.
 COMMAND_MODULES = (dataset, solve, sockets, crossval, simulate, program, report, dynamics, verify, batch)
@@ -67,6 +68,8 @@ def _run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) ->
         # one BLAS thread for the BLAS libraries already loaded (see OPENBLAS_NUM_THREADS above)
         from threadpoolctl import threadpool_limits
 
+        # the provenance of this command's JSON files, made first: a bad SOURCE_DATE_EPOCH stops it before any work
+        args.provenance = provenance(getattr(args, "command_line", None))
         with threadpool_limits(limits=1, user_api="blas"):
             return func(args)
     except GraphcalError as exc:

@@ -26,4 +26,5 @@ def write(outputs: Mapping[Path | str, str | bytes], notes: Mapping[Path | str, 
 
 def stamp(args: argparse.Namespace) -> dict[str, Any]:
     """The provenance of this command's JSON files: version, the command line as given, the time."""
-    return provenance(getattr(args, "command_line", None))
+    stamped = getattr(args, "provenance", None)
+    return stamped if stamped is not None else provenance(getattr(args, "command_line", None))

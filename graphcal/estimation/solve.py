@@ -186,19 +186,22 @@ def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER
 
 
 def _away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotModel | None, problem: Problem,
-                       rank0: RankAnalysis, bar: Any) -> tuple[gtsam.Values, int, RankAnalysis]:
+                       rank0: RankAnalysis, bar: Any) -> tuple[gtsam.Values, int, RankAnalysis] | None:
     """Solve with weak priors toward nominal on the parameters tied at the start (:data:`WEAK_PRIOR_SIGMA`).
 
     Returns that solution (values of ``problem``'s variables), its LM
     iterations, and the rank of the data alone (``problem``, no weak prior)
     there. The weak priors only choose where the rank is judged and where
-    the real solve starts; the result carries none of them.
+    the real solve starts; the result carries none of them. None when no
+    tied robot parameter can take a weak prior (nothing is tried).
     """
     robot = problem.model
     tied = sorted({n for group in rank0.groups for n in group if n in robot.parameter_names})
     held = {name for name, _, _ in all_priors(dataset, options)}
     weak = tuple((n, robot.value(n), WEAK_PRIOR_SIGMA["angle" if is_angle(n) else "length"])
                  for n in tied if n not in held)
+    if not weak:
+        return None
     weak_problem = build_problem(dataset, replace(options, priors=tuple(options.priors) + weak), model)
     values, iterations, _, _ = _optimize(weak_problem, weak_problem.initial, options.max_iterations, bar)
     jac, _ = problem.whitened_jacobian(values)
@@ -274,34 +277,41 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
                          "(or fix more parameters)")
     jac0, _ = problem.whitened_jacobian(problem.initial)
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
-    start, iterations = problem.initial, 0
+    start, iterations, tied = problem.initial, 0, ""
     if not rank0.full_rank:
         # Tied at the nominal geometry (a ball on a joint axis, parallel axes) need not mean tied where
         # the robot really is: solve once with weak priors toward nominal on the tied parameters, and
         # decide the rank from the data alone at that solution.
-        start, iterations, rank_there = _away_from_nominal(dataset, options, model, problem, rank0, bar)
-        if not rank_there.full_rank or not rank_there.condition_number <= AWAY_CONDITION_LIMIT:
+        away = _away_from_nominal(dataset, options, model, problem, rank0, bar)
+        if away is None or not away[2].full_rank or not away[2].condition_number <= AWAY_CONDITION_LIMIT:
             initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
-            there = ("the data alone are rank-deficient there too" if not rank_there.full_rank else
-                     f"its scaled condition number there is {rank_there.condition_number:.3g}, above "
-                     f"{AWAY_CONDITION_LIMIT:.0e}")
+            if away is None:  # no robot parameter in the groups to put a weak prior on: nothing was tried
+                detail = ""
+            elif not away[2].full_rank:
+                detail = "; tried away from nominal (weak priors toward nominal): the data alone are rank-deficient there too"
+            else:
+                detail = (f"; tried away from nominal (weak priors toward nominal): its scaled condition number there "
+                          f"is {away[2].condition_number:.3g}, above {AWAY_CONDITION_LIMIT:.0e}")
             return _result(
                 problem, problem.initial, status="rank-deficient",
-                message=_rank_message(rank0, "at the start", f"; tried away from nominal (weak priors toward "
-                                                             f"nominal): {there}"),
+                message=_rank_message(rank0, "at the start", detail),
                 iterations=0, initial_error=initial_error, covariance=nan_cov, scale=1.0,
                 final_step=float("nan"), rank=rank0, final_error=initial_error,
             )
-        problem.descriptions["tied_at_nominal"] = rank0.describe()
+        start, iterations, tied = away[0], away[1], rank0.describe()
 
     budget = options.max_iterations
     rescale = options.noise_scale is None and options.robust != "none"
     # When the noise scale is to be estimated, the first LM only scouts (SCOUT_ITERATIONS): its
     # residuals are enough to estimate the scale, and converging fully at a wrong scale is wasted
     # work. The restart loop below carries LM on to convergence when no rescale is needed.
-    first_budget = min(budget, SCOUT_ITERATIONS) if rescale else budget
-    values, more, initial_error, final_error = _optimize(problem, start, max(1, first_budget - iterations), bar)
-    iterations += more
+    remaining = budget - iterations  # a solve away from nominal has spent some of the budget
+    if remaining > 0:
+        first_budget = min(remaining, SCOUT_ITERATIONS) if rescale else remaining
+        values, more, initial_error, final_error = _optimize(problem, start, first_budget, bar)
+        iterations += more
+    else:
+        values, final_error = start, float(problem.graph.error(start))
     if start is not problem.initial:  # the error at the nominal start, as for any solve
         initial_error = float(problem.graph.error(problem.initial))
     if rescale:
@@ -310,12 +320,14 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         # into the good poses. Estimate the scale robustly and solve again with it.
         for _ in range(MAX_SCALE_PASSES):
             scale_estimate = robust_scale(problem.whitened_jacobian(values)[1][: problem.n_pose_rows])
-            if scale_estimate < NOISE_SCALE_TRIGGER:
+            if scale_estimate < NOISE_SCALE_TRIGGER or iterations >= budget:
                 break
             factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
             problem = build_problem(dataset, replace(options, noise_scale=factor), model)
             values, more, _, final_error = _optimize(problem, values, budget - iterations, bar)
             iterations += more
+    if tied:  # the problem may have been rebuilt with a new noise scale: say it on the one that stands
+        problem.descriptions["tied_at_nominal"] = tied
 
     # LM can stop on its relative-decrease rule while a real step remains (flat, poorly
     # conditioned valleys); restart it (fresh lambda) while the Gauss-Newton step is large.
