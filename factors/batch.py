@@ -13,8 +13,7 @@ Point3 centre per fixture, and optionally a 1-vector radius.
 from __future__ import annotations
 
 import functools
-
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping
 
 import gtsam
 import numpy as np
@@ -39,7 +38,7 @@ class PoseBatch:
     whiten : None, or per pose the factor's whitening: (N,) 1/sigma for
         1-row poses, (N, d, d) W with W^T W = Sigma^-1 for d-row poses. The
         factors then return whitened rows and share one unit noise model
-        (:meth:`factors` with a single model): one C++ noise model for all
+        (:meth:`factors`): one C++ noise model for all
         poses instead of one each, the same cost and the same robust loss
         (an M-estimator on a unit model sees the whitened residual).
     """
@@ -96,9 +95,13 @@ class PoseBatch:
         self.evaluations += 1
         return self.evaluate(points, jac, centres, self._radius(values))
 
-    def _refresh(self, values: gtsam.Values) -> tuple:
-        """Evaluate all poses at ``values`` and cache the rows with the state they belong to."""
-        rows = self.rows(values)
+    def whitened(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """``rows`` (of :meth:`rows`) as the factors return them: residual (N, d), d_theta (N, d, P),
+        d_centre (N, d, 3), d_radius (N, d, 1) or None, each whitened by ``whiten`` when it is set.
+
+        The one place the per-pose whitening is applied: the factors' cache and
+        the solver's vectorised whitened Jacobian both read it.
+        """
         n, d = self.n_poses, self.dim
         blocks = [rows.residual.reshape(n, d, 1), rows.d_theta.reshape(n, d, -1), rows.d_centre.reshape(n, d, 3),
                   None if rows.d_radius is None else rows.d_radius.reshape(n, d, 1)]
@@ -106,11 +109,15 @@ class PoseBatch:
             w = self.whiten
             blocks = [None if b is None else (b * w[:, None, None] if w.ndim == 1 else np.einsum("nij,njp->nip", w, b))
                       for b in blocks]
+        return blocks[0][:, :, 0], blocks[1], blocks[2], blocks[3]
+
+    def _refresh(self, values: gtsam.Values) -> tuple:
+        """Evaluate all poses at ``values`` and cache the whitened rows with the state they belong to."""
         self._cache = (
             None if self.theta_key is None else values.atVector(self.theta_key).tobytes(),
             {fid: values.atPoint3(key).tobytes() for fid, key in self.centre_keys.items()},
             None if self.radius_key is None else values.atVector(self.radius_key).tobytes(),
-            blocks[0][:, :, 0], blocks[1], blocks[2], blocks[3],
+            *self.whitened(self.rows(values)),
         )
         return self._cache
 
@@ -129,11 +136,9 @@ class PoseBatch:
         return gtsam.CustomFactor(noise, self.keys_of(k),
                                   functools.partial(_pose_error, self, k, self.centre_keys[fixture], fixture))
 
-    def factors(self, noises: gtsam.noiseModel.Base | Sequence[gtsam.noiseModel.Base]) -> list[gtsam.CustomFactor]:
-        """One factor per pose: with pose k's noise model ``noises[k]``, or all with one shared model."""
-        if isinstance(noises, gtsam.noiseModel.Base):
-            return [self.factor(k, noises) for k in range(self.n_poses)]
-        return [self.factor(k, noises[k]) for k in range(self.n_poses)]
+    def factors(self, noise: gtsam.noiseModel.Base) -> list[gtsam.CustomFactor]:
+        """One factor per pose, all sharing the noise model ``noise`` (a unit model when ``whiten`` is set)."""
+        return [self.factor(k, noise) for k in range(self.n_poses)]
 
 
 def _pose_error(batch: PoseBatch, k: int, ckey: int, fixture: int, this: gtsam.CustomFactor, values: gtsam.Values,

@@ -202,7 +202,6 @@ class Problem:
     point_batch: PointBatch | None = None
     sphere_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     socket_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    socket_whiten: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
     rod_value: float = 0.0
     #: (robust, estimates) -> (jacobian, residual) of the last few :meth:`whitened_jacobian` calls.
     _whitened: dict = field(default_factory=dict, repr=False)
@@ -230,9 +229,9 @@ class Problem:
             residual[self.sphere_index] = r
             z[self.sphere_index] = r / self.sigmas[self.sphere_index]
         if self.point_batch is not None:
-            r3 = self.point_batch.rows(values).residual
-            residual[self.socket_index] = np.linalg.norm(r3, axis=1)
-            z[self.socket_index] = np.linalg.norm(np.einsum("nij,nj->ni", self.socket_whiten, r3), axis=1)
+            rows3 = self.point_batch.rows(values)
+            residual[self.socket_index] = np.linalg.norm(rows3.residual, axis=1)
+            z[self.socket_index] = np.linalg.norm(self.point_batch.whitened(rows3)[0], axis=1)
         return residual, z
 
     def model_at(self, values: gtsam.Values) -> RobotModel:
@@ -286,35 +285,30 @@ class Problem:
         res = np.zeros(n_rows + m)
         ntheta = len(self.layout.theta_names)
         o = self.options
-        if self.batch is not None:
-            rows = self.batch.rows(values)
-            w = 1.0 / self.sigmas[self.sphere_index]
-            if robust:
-                w = w * np.sqrt(robust_weights(rows.residual * w, o.robust, o.robust_threshold))
-            jac[:ns, :ntheta] = rows.d_theta * w[:, None]
+        if self.batch is not None:  # the factors' own whitened rows (factors.batch.PoseBatch.whitened)
+            r, d_theta, d_centre, d_radius = self.batch.whitened(self.batch.rows(values))
+            wt = np.sqrt(robust_weights(r[:, 0], o.robust, o.robust_threshold)) if robust else np.ones(ns)
+            jac[:ns, :ntheta] = d_theta[:, 0, :] * wt[:, None]
             fids = self.dataset.fixture_id[self.sphere_index]
             for fid in set(fids.tolist()):
                 sel = fids == fid
                 c0 = col[fixture_names(fid)[0]]
-                jac[:ns, c0 : c0 + 3][sel] = rows.d_centre[sel] * w[sel, None]
+                jac[:ns, c0 : c0 + 3][sel] = d_centre[sel, 0, :] * wt[sel, None]
             if self.layout.rod_free:
-                jac[:ns, col["rod_length"]] = rows.d_radius * w
-            res[:ns] = rows.residual * w
+                jac[:ns, col["rod_length"]] = d_radius[:, 0, 0] * wt
+            res[:ns] = r[:, 0] * wt
         if self.point_batch is not None:
-            rows3 = self.point_batch.rows(values)
-            wm = self.socket_whiten  # (n, 3, 3)
-            r3 = np.einsum("nij,nj->ni", wm, rows3.residual)
-            if robust:
+            r3, d_theta3, d_centre3, _ = self.point_batch.whitened(self.point_batch.rows(values))
+            if robust:  # the IRLS weight of the Mahalanobis norm scales all three rows of a pose
                 wt = np.sqrt(robust_weights(np.linalg.norm(r3, axis=1), o.robust, o.robust_threshold))
-                wm = wm * wt[:, None, None]
-                r3 = r3 * wt[:, None]
+                r3, d_theta3, d_centre3 = r3 * wt[:, None], d_theta3 * wt[:, None, None], d_centre3 * wt[:, None, None]
             block = slice(ns, n_rows)
-            jac[block, :ntheta] = np.einsum("nij,njp->nip", wm, rows3.d_theta).reshape(3 * npt, ntheta)
+            jac[block, :ntheta] = d_theta3.reshape(3 * npt, ntheta)
             fids = self.dataset.fixture_id[self.socket_index]
             for fid in set(fids.tolist()):
                 sel = np.repeat(fids == fid, 3)
                 c0 = col[fixture_names(fid)[0]]
-                jac[block, c0 : c0 + 3][sel] = (-wm).reshape(3 * npt, 3)[sel]
+                jac[block, c0 : c0 + 3][sel] = d_centre3.reshape(3 * npt, 3)[sel]
             res[block] = r3.reshape(-1)
         theta = values.atVector(THETA_KEY) if self.layout.theta_names else np.zeros(0)
         for i, row in enumerate(self.extra_rows, start=n_rows):
@@ -517,17 +511,15 @@ def build_problem(
         )
         for factor in batch.factors(unit_noise(1, options.robust, k)):
             graph.add(factor)
-    socket_whiten = np.zeros((0, 3, 3))
     if socket_index.size:
         covs = socket_covariances(dataset, model, options, var_q, socket_index)
-        socket_whiten = np.linalg.inv(np.linalg.cholesky(covs))  # W^T W = Sigma^-1
         sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
         point_batch = PointBatch(
             point_model=_point_model(model, dataset, free, springs, socket_index),
             theta_key=theta_key, theta_value=theta0,
             centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "socket"},
             fixture_of_pose=dataset.fixture_id[socket_index],
-            whiten=socket_whiten,
+            whiten=np.linalg.inv(np.linalg.cholesky(covs)),  # W^T W = Sigma^-1
         )
         for factor in point_batch.factors(unit_noise(3, options.robust, k)):
             graph.add(factor)
@@ -548,7 +540,6 @@ def build_problem(
         point_batch=point_batch,
         sphere_index=sphere_index,
         socket_index=socket_index,
-        socket_whiten=socket_whiten,
         rod_value=rod0,
     )
 
