@@ -34,6 +34,12 @@ def progress_enabled(enabled: bool | None = None) -> bool:
         return False
 
 
+class _Bar(tqdm):  # type: ignore[misc]
+    """A tqdm bar without tqdm's monitor thread."""
+
+    monitor_interval = 0
+
+
 class _Silent:
     """What :func:`progress` returns when nothing is shown: the same calls, doing nothing."""
 
@@ -43,9 +49,6 @@ class _Silent:
         pass
 
     def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
-        pass
-
-    def set_description_str(self, desc: str = "", refresh: bool = True) -> None:
         pass
 
     def close(self) -> None:
@@ -68,10 +71,6 @@ def progress(label: str, total: int | None = None, unit: str = "it", enabled: bo
     """
     if not progress_enabled(enabled):
         return _Silent()
-
-    class _Bar(tqdm):  # type: ignore[misc]
-        monitor_interval = 0  # no monitor thread
-
     tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
     return _Bar(total=total, desc=f"graphcal {label}", unit=f" {unit}", file=sys.stderr, leave=False,
                 delay=(2.0 if tty else 0.0) if delay is None else delay, mininterval=0.5, dynamic_ncols=tty)
