@@ -9,8 +9,6 @@ exits non-zero; it never shows a traceback for these.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 
 class GraphcalError(Exception):
     """Base of every error graphcal raises on purpose."""
@@ -28,22 +26,3 @@ class DatasetError(GraphcalError):
 
 class SolveError(GraphcalError):
     """The identification problem cannot be set up or solved as asked."""
-
-
-def where(path: Path | str, row: int | None = None, column: str | None = None) -> str:
-    """Format a location prefix ``file[: row R][, column 'C']`` for messages.
-
-    ``row`` counts data rows from 1 (the header of a CSV is not a row); the
-    file line is given as ``row + 1``, true for a file with no blank lines.
-    A reader that knows each row's line uses
-    :func:`graphcal.data.tables.located`, which names the true line.
-    """
-    text = str(path)
-    parts = []
-    if row is not None:
-        parts.append(f"row {row} (line {row + 1})")
-    if column is not None:
-        parts.append(f"column '{column}'")
-    if parts:
-        text += ": " + ", ".join(parts)
-    return text

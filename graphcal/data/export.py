@@ -49,7 +49,7 @@ import tomli_w
 
 from graphcal.errors import GraphcalError, ModelError
 from graphcal.data.results import read_result_json
-from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle, load_robot
+from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle, load_robot, looks_like_path
 
 #: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
 _OPS = {
@@ -103,7 +103,7 @@ def resolve_robot(spec: str, bases: Sequence[Path]) -> tuple[RobotModel, str]:
 
     A relative path is tried against ``bases`` in turn, then as given (current directory).
     """
-    if spec.endswith(".toml") or "/" in spec or "\\" in spec or spec.startswith("."):
+    if looks_like_path(spec):
         path = Path(spec)
         if not path.is_absolute():
             for base in bases:

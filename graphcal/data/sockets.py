@@ -24,11 +24,11 @@ import pandas as pd
 import tomli_w
 
 from graphcal.data.dataset import EXPERIMENT, POSES, limit_violation, load_dataset
-from graphcal.errors import DatasetError, where
+from graphcal.errors import DatasetError
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import unit_hint
-from graphcal.robot.model import load_robot
+from graphcal.robot.model import load_robot, looks_like_path
 
 HOLES = ("hole_0.csv", "hole_1.csv")
 
@@ -102,7 +102,7 @@ def import_sockets(
     hint = unit_hint(distance, model, "--distance")
     if hint:
         raise DatasetError(hint)
-    if robot.endswith(".toml") or "/" in robot:  # a path: absolute, so the dataset finds it from OUTDIR
+    if looks_like_path(robot):  # a path: absolute, so the dataset finds it from OUTDIR
         robot = str(Path(robot).resolve())
     placements = read_placements(Path(root), model.n_joints)
     for placement in placements:
@@ -143,4 +143,4 @@ def import_sockets(
     return Path(outdir)
 
 
-__all__ = ["Placement", "import_sockets", "read_joint_csv", "read_placements", "where"]
+__all__ = ["Placement", "import_sockets", "read_joint_csv", "read_placements"]

@@ -51,8 +51,7 @@ def located(path: Path | str, row: int | None = None, line: int | None = None, c
     """The location prefix ``file[: row R (line L)][, column 'C']`` of a message.
 
     ``row`` is the data row (from 1, blank lines not counted), ``line`` its
-    line in the file; the same form as :func:`graphcal.errors.where`, with
-    the true line.
+    line in the file (the one location format of every message).
     """
     parts = []
     if row is not None:

@@ -61,7 +61,7 @@ DEFAULT_FIXTURE_FRACTIONS = ((0.37, 0.0, 0.12), (0.285, -0.245, 0.163), (0.366, 
 
 def default_fixture_candidates(model: RobotModel) -> list[tuple[float, float, float]]:
     """Fixture centres (m) to try, in order, when no fixture is given: :data:`DEFAULT_FIXTURE_FRACTIONS` x L."""
-    size = sum(abs(v) for v in model.a + model.d)
+    size = robot_size(model)
     return [tuple(round(f * size, 3) for f in frac) for frac in DEFAULT_FIXTURE_FRACTIONS]  # type: ignore[misc]
 
 
@@ -71,6 +71,5 @@ def default_setup(model: RobotModel) -> tuple[tuple[float, float, float], float]
     Scaled by the summed link lengths L: centre (0.37 L, 0, 0.12 L), rod
     0.2 L (the IRB140 gets about (0.45, 0, 0.15) and 0.25 m).
     """
-    size = sum(abs(v) for v in model.a + model.d)
-    return (round(0.37 * size, 3), 0.0, round(0.12 * size, 3)), round(0.2 * size, 3)
+    return default_fixture_candidates(model)[0], round(0.2 * robot_size(model), 3)
 

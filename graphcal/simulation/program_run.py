@@ -92,11 +92,9 @@ def simulate_program(
     if fixtures is not None and len(fixtures) != len(progs):
         raise ProgramError(f"{len(fixtures)} fixture centre(s) given for {len(progs)} program(s); give one per program")
     centres = [tuple(float(v) for v in (p.fixture if fixtures is None else fixtures[i])) for i, p in enumerate(progs)]
-    check_simulation_values(SimulationSpec(robot=progs[0].robot, noise=noise, seed=seed, torque_noise=torque_noise,
-                                           distance_sigma=distance_sigma), nominal.n_joints)
-    noise_arr = np.broadcast_to(np.asarray(noise, dtype=float), (nominal.n_joints,)).copy()
-    if np.any(noise_arr < 0):
-        raise ProgramError("encoder noise must not be negative")
+    noise_arr = check_simulation_values(SimulationSpec(robot=progs[0].robot, noise=noise, seed=seed,
+                                                       torque_noise=torque_noise, distance_sigma=distance_sigma),
+                                        nominal.n_joints)
     rng = np.random.default_rng(seed)
     errs = dict(random_errors(nominal, rng) if errors is None else errors)
     true = nominal.with_errors(errs)

@@ -319,19 +319,25 @@ def reach_sphere(
     return q_true, residual
 
 
-def check_simulation_values(spec: SimulationSpec, n_joints: int) -> None:
-    """Refuse values no simulation can use, in one line naming the option (before any random draw)."""
+def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
+    """Refuse values no simulation can use, in one line naming the option (before any random draw).
+
+    Returns the encoder noise per joint, (n_joints,) rad.
+    """
     noise = np.atleast_1d(np.asarray(spec.noise, dtype=float))
     if noise.size not in (1, n_joints):
         raise GraphcalError(f"--noise needs one value or {n_joints} (one per joint), got {noise.size}")
     if not np.all(np.isfinite(noise)):
         raise GraphcalError("--noise must be finite")
+    if np.any(noise < 0):
+        raise GraphcalError("encoder noise must not be negative")
     if spec.seed is not None and int(spec.seed) < 0:
         raise GraphcalError(f"--seed must be zero or more, got {spec.seed}")
     if not (np.isfinite(spec.torque_noise) and spec.torque_noise >= 0):
         raise GraphcalError(f"--torque-noise must be zero or more (N m), got {spec.torque_noise}")
     if spec.distance_sigma is not None and not (np.isfinite(spec.distance_sigma) and spec.distance_sigma > 0):
         raise GraphcalError(f"--distance-sigma must be positive (m), got {spec.distance_sigma}")
+    return np.broadcast_to(noise, (n_joints,)).copy()
 
 
 def simulate(spec: SimulationSpec) -> Simulation:
@@ -339,7 +345,7 @@ def simulate(spec: SimulationSpec) -> Simulation:
     if spec.n_poses < 1:
         raise GraphcalError(f"--poses must be at least 1, got {spec.n_poses}")
     nominal = load_robot(spec.robot)
-    check_simulation_values(spec, nominal.n_joints)
+    noise = check_simulation_values(spec, nominal.n_joints)
     if spec.fixed is not None:
         try:
             nominal.check_names(spec.fixed)
@@ -353,9 +359,6 @@ def simulate(spec: SimulationSpec) -> Simulation:
     rod = rod0 if spec.rod_length is None else spec.rod_length
     if rod <= 0:
         raise GraphcalError(f"rod length must be positive, got {rod} m")
-    noise = np.broadcast_to(np.asarray(spec.noise, dtype=float), (nominal.n_joints,)).copy()
-    if np.any(noise < 0):
-        raise GraphcalError("encoder noise must not be negative")
 
     counts = [spec.n_poses // len(centres) + (1 if k < spec.n_poses % len(centres) else 0) for k in range(len(centres))]
     q_parts, res_parts, ids = [], [], []
