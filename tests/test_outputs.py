@@ -210,3 +210,22 @@ def test_a_bad_source_date_epoch_is_one_line_before_any_work(ds, tmp_path, capsy
     monkeypatch.setenv("SOURCE_DATE_EPOCH", epoch)
     one_line_error(capsys, ["solve", ds, "--json", tmp_path / "r.json"], "SOURCE_DATE_EPOCH", "not a Unix time")
     assert not (tmp_path / "r.json").exists()
+
+
+def test_program_and_fleet_refuse_to_overwrite_what_they_read(tmp_path, capsys):
+    """program --robot FILE.toml and fleet DIR read files too: an output may not name one of them."""
+    from importlib import resources
+
+    robot = tmp_path / "arm.toml"
+    text = resources.files("graphcal.robot.builtin").joinpath("irb140.toml").read_text()
+    robot.write_text(text)
+    one_line_error(capsys, ["program", "--robot", robot, "--fixture", "0.35,-0.3,0.2", "--csv", robot],
+                   "--csv names a file this command reads")
+    assert robot.read_text() == text
+    out = tmp_path / "batch"
+    assert main(["batch", "irb140_table52", "--out", str(out)]) == 0
+    capsys.readouterr()
+    for target in ("summary.csv", "irb140_table52.json"):
+        before = (out / target).read_bytes()
+        one_line_error(capsys, ["fleet", out, "--html", out / target], "--html names a file this command reads")
+        assert (out / target).read_bytes() == before

@@ -172,6 +172,12 @@ def dataset_files(spec: str) -> list[Path]:
     return [root / EXPERIMENT, root / POSES]
 
 
+def spec_files(spec: str | Path) -> list[Path]:
+    """The file a robot or model spec names (a robot TOML, a result JSON): never an output; [] for a built-in name."""
+    path = Path(spec)
+    return [path] if path.is_file() else []
+
+
 def add_solve_flags(p: argparse.ArgumentParser) -> None:
     """Flags shared by the commands that run an identification (defaults from :class:`SolveOptions`)."""
     d = _SOLVE_DEFAULTS

@@ -46,7 +46,9 @@ def cmd_fleet(args: argparse.Namespace) -> int:
     """``graphcal fleet``: print the fleet tables; write the HTML page and the PNG when asked."""
     from graphcal.batch.fleet import load_fleet
 
-    check_outputs({"--html": args.html, "--plot": args.plot})
+    read = Path(args.summary_dir)  # the summary and the result JSONs load_fleet reads
+    check_outputs({"--html": args.html, "--plot": args.plot},
+                  inputs=[read / "summary.parquet", read / "summary.csv", *read.glob("*.json")])
     report = load_fleet(args.summary_dir, robot=args.robot, options=FleetOptions(z_threshold=args.threshold))
     print(report.report(), end="")
     outputs = {}

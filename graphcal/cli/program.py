@@ -6,8 +6,9 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from graphcal.cli.args import point
-from graphcal.io import check_outputs, write_outputs
+from graphcal.cli.args import point, spec_files
+from graphcal.cli.output import write
+from graphcal.io import check_outputs
 from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
 
 
@@ -40,24 +41,22 @@ def cmd_program(args: argparse.Namespace) -> int:
     start or end dock is unreachable), or with ``--strict`` when any target
     is unreachable.
     """
-    from graphcal.program.program import first_complete_program, solve_path
-    from graphcal.program.spirals import plan_targets
+    from graphcal.program.program import first_complete_program
     from graphcal.robot.model import load_robot
     from graphcal.robot.geometry import default_fixture_candidates, default_setup
 
-    check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot})
+    check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot}, inputs=spec_files(args.robot))
     model = load_robot(args.robot)
     _, rod0 = default_setup(model)
     rod = args.rod_length if args.rod_length is not None else rod0
     options = program_options_from_args(args, rod)
-    if args.fixture is not None:
-        program = solve_path(model, plan_targets(args.fixture, rod, options), options, robot=args.robot)
-    else:  # no fixture given: the first default centre whose program can be completed
-        program, tried = first_complete_program(model, default_fixture_candidates(model), rod, options, args.robot)
-        if tried and not program.incomplete:
-            skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {_short_reason(why)}" for centre, why in tried)
-            print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
-                  f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
+    # no fixture given: the first default centre whose program can be completed
+    centres = [args.fixture] if args.fixture is not None else default_fixture_candidates(model)
+    program, tried = first_complete_program(model, centres, rod, options, args.robot)
+    if tried and not program.incomplete:
+        skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {_short_reason(why)}" for centre, why in tried)
+        print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
+              f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
     print(program.report(), end="")
     if args.poses is not None:
         print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "
@@ -69,22 +68,19 @@ def cmd_program(args: argparse.Namespace) -> int:
     if program.unreachable and args.strict:
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
-    outputs, lines = {}, []
+    outputs, notes = {}, {}
     if args.rapid is not None:
         outputs[args.rapid] = program.rapid(args.module)
-        lines.append(f"wrote {args.rapid}: RAPID module {args.module}, {program.n_targets} jointtargets (deg)")
+        notes[args.rapid] = f"RAPID module {args.module}, {program.n_targets} jointtargets (deg)"
     if args.csv is not None:
         outputs[args.csv] = program.csv()
-        lines.append(f"wrote {args.csv}: {program.n_targets} targets (rad)")
+        notes[args.csv] = f"{program.n_targets} targets (rad)"
     if args.plot is not None:
         from graphcal.figures import figure_png
         from graphcal.report.robot_plots import program_figure
 
         outputs[args.plot] = figure_png(program_figure(program))
-        lines.append(f"wrote {args.plot}")
-    write_outputs(outputs)
-    for line in lines:
-        print(line)
+    write(outputs, notes)
     if program.unreachable:
         print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
               "(counted by cause above; each with its reason in the CSV and RAPID headers)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import point, seed
+from graphcal.cli.args import point, seed, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.io import check_outputs
 from graphcal.simulation.options import DEFAULT_POSES
@@ -17,9 +17,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from graphcal.verification.data import load_models, load_verification
     from graphcal.verification.verify import verify
 
-    model_file = Path(args.model)
-    check_outputs({"--plot": args.plot, "--json": args.json},
-                  inputs=[args.verification] + ([model_file] if model_file.is_file() else []))
+    check_outputs({"--plot": args.plot, "--json": args.json}, inputs=[args.verification, *spec_files(args.model)])
     models = load_models(args.model, nominal=args.nominal)
     data = load_verification(args.verification)
     result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance)
