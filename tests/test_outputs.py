@@ -229,3 +229,17 @@ def test_program_and_fleet_refuse_to_overwrite_what_they_read(tmp_path, capsys):
         before = (out / target).read_bytes()
         one_line_error(capsys, ["fleet", out, "--html", out / target], "--html names a file this command reads")
         assert (out / target).read_bytes() == before
+
+
+def test_an_output_may_not_replace_the_robot_toml_a_dataset_names(tmp_path, capsys):
+    """The robot TOML a dataset's experiment.toml names is an input of solve too (simulate copies it there)."""
+    from importlib import resources
+
+    robot = tmp_path / "arm.toml"
+    robot.write_text(resources.files("graphcal.robot.builtin").joinpath("irb140.toml").read_text())
+    assert main(["simulate", str(tmp_path / "ds"), "--robot", str(robot), "--poses", "60"]) == 0
+    capsys.readouterr()
+    copied = tmp_path / "ds" / "arm.toml"
+    before = copied.read_bytes()
+    one_line_error(capsys, ["solve", tmp_path / "ds", "--json", copied], "--json names a file this command reads")
+    assert copied.read_bytes() == before

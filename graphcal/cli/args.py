@@ -165,11 +165,22 @@ def _short(value: float) -> str:
 
 
 def dataset_files(spec: str) -> list[Path]:
-    """The files of a dataset that a command reads (``experiment.toml``, ``poses.csv``): never an output."""
+    """The files of a dataset that a command reads (``experiment.toml``, ``poses.csv``, and the robot TOML
+    its experiment names, if any): never an output."""
     from graphcal.data.dataset import EXPERIMENT, POSES, resolve_dataset
+    from graphcal.data.tables import read_toml
+    from graphcal.errors import GraphcalError
+    from graphcal.robot.model import looks_like_path
 
     root = resolve_dataset(spec)
-    return [root / EXPERIMENT, root / POSES]
+    files = [root / EXPERIMENT, root / POSES]
+    try:
+        robot = read_toml(root / EXPERIMENT).get("robot")
+    except GraphcalError:  # the loader names what is wrong with the file, once the command reads it
+        return files
+    if isinstance(robot, str) and looks_like_path(robot):
+        files += spec_files(robot if Path(robot).is_absolute() else root / robot)
+    return files
 
 
 def spec_files(spec: str | Path) -> list[Path]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import fraction, non_negative_floats, seed
+from graphcal.cli.args import fraction, non_negative_floats, seed, spec_files
 from graphcal.dynamics.options import DEFAULT_BAND
 from graphcal.errors import GraphcalError
 from graphcal.cli.output import stamp, write
@@ -17,7 +17,7 @@ def cmd_clamping(args: argparse.Namespace) -> int:
     from graphcal.dynamics.clamping import dynamics_toml, fit_clamping
     from graphcal.robot.model import load_robot
 
-    check_outputs({"--toml": args.toml}, inputs=[args.file])
+    check_outputs({"--toml": args.toml}, inputs=[args.file, *spec_files(args.robot or "")])
     robot = load_robot(args.robot) if args.robot else None
     result = fit_clamping(args.file, band=args.band, regress=args.regress)
     print(result.report(robot))
@@ -52,7 +52,7 @@ def cmd_simulate_clamping(args: argparse.Namespace) -> int:
     from graphcal.simulation.dynamics import simulate_clamping
     from graphcal.robot.model import load_robot
 
-    check_outputs({"output": args.out}, replace_existing=args.overwrite)
+    check_outputs({"output": args.out}, inputs=spec_files(args.robot), replace_existing=args.overwrite)
     robot = load_robot(args.robot)
     if robot.spring_constant is None:
         raise GraphcalError(f"robot '{robot.name}' has no spring constants (spring_constant per [[joint]], "
