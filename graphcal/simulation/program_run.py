@@ -95,6 +95,8 @@ def simulate_program(
     noise_arr = check_simulation_values(SimulationSpec(robot=progs[0].robot, noise=noise, seed=seed,
                                                        torque_noise=torque_noise, distance_sigma=distance_sigma),
                                         nominal.n_joints)
+    if gravity and (nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None):
+        raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")
     rng = np.random.default_rng(seed)
     errs = dict(random_errors(nominal, rng) if errors is None else errors)
     true = nominal.with_errors(errs)
@@ -114,8 +116,6 @@ def simulate_program(
         res_parts.append(residual)
         ids.append(np.full(q_true.shape[0], fid, dtype=int))
         motions.append(float(np.max(np.abs(q_true - q_cmd))))
-    if gravity and (nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None):
-        raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")
     q_true = np.concatenate(q_parts)
     spec = SimulationSpec(
         robot=progs[0].robot, n_poses=int(q_true.shape[0]), noise=tuple(noise_arr.tolist()), seed=seed,
