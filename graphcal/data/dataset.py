@@ -511,7 +511,8 @@ def load_dataset(spec: str | Path) -> Dataset:
     ballbar = _table(config, "ballbar", toml_path)
     fixtures = _fixtures(config, toml_path)
     ids = {f.id for f in fixtures}
-    rod_length, known, sigma = _ballbar(ballbar, toml_path, needs_rod=any(f.kind == "sphere" for f in fixtures))
+    has_sphere = any(f.kind == "sphere" for f in fixtures)  # a rod only ties sphere fixtures
+    rod_length, known, sigma = _ballbar(ballbar, toml_path, needs_rod=has_sphere)
 
     joints = _table(config, "joints", toml_path)
     if "noise_sigma" not in joints:
@@ -519,7 +520,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
 
     distances = _distances(config, ids, toml_path)
-    _check_units(toml_path, robot, rod_length if any(f.kind == "sphere" for f in fixtures) else 0.0, fixtures, distances)
+    _check_units(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances)
     priors = _priors(config, robot, toml_path)
     dynamics = _dynamics(config, robot, toml_path)
 
