@@ -5,7 +5,8 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-from gtsam.utils.numerical_derivative import numericalDerivative31, numericalDerivative32, numericalDerivative33
+from gtsam.utils.numerical_derivative import (numericalDerivative21, numericalDerivative22, numericalDerivative31,
+                                              numericalDerivative32, numericalDerivative33)
 
 from factors.sphere import SphereBatch, sphere_residual
 from graphcal import jacobians, load_robot
@@ -95,3 +96,51 @@ def test_sphere_residual_vectorised():
     np.testing.assert_allclose(rows.residual, [0.0, 1.0])
     np.testing.assert_allclose(rows.d_theta[:, 0], [1.0, 0.0])
     np.testing.assert_allclose(rows.d_centre, [[-1, 0, 0], [0, -1, 0]])
+
+
+@pytest.mark.parametrize("kind", ["sphere", "socket"])
+def test_whitened_factor_jacobians_match_numerical_derivative(kind):
+    """The batch whitens rows and Jacobians alike (as build_problem makes them: whiten + one unit noise model)."""
+    from factors.point import PointBatch
+
+    model = load_robot("irb140")
+    names = model.parameter_names
+    q = random_joints(model, 5, seed=3)
+    fixture_of_pose = np.zeros(5, dtype=int)
+    rng = np.random.default_rng(3)
+
+    def point_model(theta):
+        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q, names)
+        return jac.position, jac.parameters
+
+    theta0 = model.parameter_vector(names)
+    if kind == "sphere":
+        whiten = 1.0 / rng.uniform(5e-5, 2e-4, 5)
+        batch = SphereBatch(point_model, THETA_KEY, theta0, {0: fixture_key(0)}, fixture_of_pose, None, 0.25,
+                            whiten=whiten)
+    else:
+        a = rng.normal(0, 1e-4, (5, 3, 3))
+        covs = a @ a.transpose(0, 2, 1) + 1e-9 * np.eye(3)
+        whiten = np.linalg.inv(np.linalg.cholesky(covs))
+        batch = PointBatch(point_model, THETA_KEY, theta0, {0: fixture_key(0)}, fixture_of_pose, whiten=whiten)
+    theta = theta0 + rng.normal(0, 1e-3, len(names))
+    centre = np.array([0.45, 0.1, 0.15])
+    unit = gtsam.noiseModel.Unit.Create(batch.dim)
+    for k in range(5):
+        factor = batch.factor(k, unit)
+
+        def err(th, c, factor=factor):
+            v = gtsam.Values()
+            v.insert(THETA_KEY, th)
+            v.insert(fixture_key(0), c)
+            return factor.unwhitenedError(v)
+
+        values = gtsam.Values()
+        values.insert(THETA_KEY, theta)
+        values.insert(fixture_key(0), centre)
+        a, b = factor.linearize(values).jacobian()
+        numeric = np.hstack([numericalDerivative21(err, theta, centre, delta=1e-7),
+                             numericalDerivative22(err, theta, centre, delta=1e-7)])
+        scale = np.max(np.abs(numeric))
+        np.testing.assert_allclose(a, numeric, atol=1e-5 * scale)
+        np.testing.assert_allclose(-b, err(theta, centre), rtol=1e-12)
