@@ -21,6 +21,9 @@ import numpy as np
 #: ``point_model(theta) -> (points (N, 3), dpoints/dtheta (N, 3, P))``.
 PointModel = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
+#: evaluations a batch keeps (LM's current and trial points, and one more)
+MEMO_SIZE = 3
+
 
 class PoseBatch:
     """All poses' constraints, evaluated together and cached.
@@ -68,8 +71,10 @@ class PoseBatch:
         self.radius_value = float(radius_value)
         self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
         self.evaluations = 0
-        # (theta bytes, {fixture: centre bytes}, radius bytes, residual, d_theta, d_centre, d_radius)
+        # the factors' hot-path cache: (theta bytes, {fixture: centre bytes}, radius bytes, residual,
+        # d_theta, d_centre, d_radius), one of the memo's entries
         self._cache: tuple | None = None
+        self._memo: tuple = ()
 
     @property
     def n_poses(self) -> int:
@@ -86,14 +91,47 @@ class PoseBatch:
     def _radius(self, values: gtsam.Values) -> float:
         return self.radius_value if self.radius_key is None else float(values.atVector(self.radius_key)[0])
 
-    def rows(self, values: gtsam.Values):
-        """Evaluate every pose at ``values`` (one vectorised pass, no cache)."""
+    def _state(self, values: gtsam.Values) -> tuple:
+        """The batch's variables at ``values`` as bytes: (theta, {fixture: centre}, radius); None for a constant."""
+        return (
+            None if self.theta_key is None else values.atVector(self.theta_key).tobytes(),
+            {fid: values.atPoint3(key).tobytes() for fid, key in self.centre_keys.items()},
+            None if self.radius_key is None else values.atVector(self.radius_key).tobytes(),
+        )
+
+    def _evaluation(self, values: gtsam.Values) -> tuple:
+        """(state, rows, whitened rows) at ``values``, evaluated once per state.
+
+        The last :data:`MEMO_SIZE` states are kept: LM alternates between its
+        current point and a trial point, and the solver's numpy side (rank and
+        step checks, the result) reads the points the factors were evaluated
+        at. The arrays are read-only.
+        """
+        state = self._state(values)
+        for entry in self._memo:
+            if entry[0] == state:
+                return entry
         centres = np.empty((self.n_poses, 3))
         for fid, key in self.centre_keys.items():
             centres[self.fixture_of_pose == fid] = values.atPoint3(key)
         points, jac = self.point_model(self._theta(values))
         self.evaluations += 1
-        return self.evaluate(points, jac, centres, self._radius(values))
+        rows = self.evaluate(points, jac, centres, self._radius(values))
+        white = self.whitened(rows)
+        for a in (*vars(rows).values(), *white):
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+        entry = (state, rows, white)
+        self._memo = (entry, *self._memo[: MEMO_SIZE - 1])
+        return entry
+
+    def rows(self, values: gtsam.Values):
+        """Every pose's rows at ``values`` (one vectorised pass per state, see :meth:`_evaluation`)."""
+        return self._evaluation(values)[1]
+
+    def whitened_rows(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """:meth:`whitened` of :meth:`rows` at ``values``, from the same memo."""
+        return self._evaluation(values)[2]
 
     def whitened(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """``rows`` (of :meth:`rows`) as the factors return them: residual (N, d), d_theta (N, d, P),
@@ -112,13 +150,9 @@ class PoseBatch:
         return blocks[0][:, :, 0], blocks[1], blocks[2], blocks[3]
 
     def _refresh(self, values: gtsam.Values) -> tuple:
-        """Evaluate all poses at ``values`` and cache the whitened rows with the state they belong to."""
-        self._cache = (
-            None if self.theta_key is None else values.atVector(self.theta_key).tobytes(),
-            {fid: values.atPoint3(key).tobytes() for fid, key in self.centre_keys.items()},
-            None if self.radius_key is None else values.atVector(self.radius_key).tobytes(),
-            *self.whitened(self.rows(values)),
-        )
+        """Point the factors' cache at the whitened rows of ``values`` (with the state they belong to)."""
+        state, _, white = self._evaluation(values)
+        self._cache = (*state, *white)
         return self._cache
 
     # ------------------------------------------------------------- factors

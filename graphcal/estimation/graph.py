@@ -231,7 +231,7 @@ class Problem:
         if self.point_batch is not None:
             rows3 = self.point_batch.rows(values)
             residual[self.socket_index] = np.linalg.norm(rows3.residual, axis=1)
-            z[self.socket_index] = np.linalg.norm(self.point_batch.whitened(rows3)[0], axis=1)
+            z[self.socket_index] = np.linalg.norm(self.point_batch.whitened_rows(values)[0], axis=1)
         return residual, z
 
     def model_at(self, values: gtsam.Values) -> RobotModel:
@@ -286,7 +286,7 @@ class Problem:
         ntheta = len(self.layout.theta_names)
         o = self.options
         if self.batch is not None:  # the factors' own whitened rows (factors.batch.PoseBatch.whitened)
-            r, d_theta, d_centre, d_radius = self.batch.whitened(self.batch.rows(values))
+            r, d_theta, d_centre, d_radius = self.batch.whitened_rows(values)
             wt = np.sqrt(robust_weights(r[:, 0], o.robust, o.robust_threshold)) if robust else np.ones(ns)
             jac[:ns, :ntheta] = d_theta[:, 0, :] * wt[:, None]
             fids = self.dataset.fixture_id[self.sphere_index]
@@ -298,7 +298,7 @@ class Problem:
                 jac[:ns, col["rod_length"]] = d_radius[:, 0, 0] * wt
             res[:ns] = r[:, 0] * wt
         if self.point_batch is not None:
-            r3, d_theta3, d_centre3, _ = self.point_batch.whitened(self.point_batch.rows(values))
+            r3, d_theta3, d_centre3, _ = self.point_batch.whitened_rows(values)
             if robust:  # the IRLS weight of the Mahalanobis norm scales all three rows of a pose
                 wt = np.sqrt(robust_weights(np.linalg.norm(r3, axis=1), o.robust, o.robust_threshold))
                 r3, d_theta3, d_centre3 = r3 * wt[:, None], d_theta3 * wt[:, None, None], d_centre3 * wt[:, None, None]

@@ -11,7 +11,7 @@ the result's ``status`` with a reason naming what caused it.
 from __future__ import annotations
 
 from dataclasses import replace
-from math import erf, exp, pi, sqrt
+from math import erf, exp, isfinite, pi, sqrt
 from pathlib import Path
 from typing import Any
 
@@ -66,7 +66,14 @@ def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
 
 def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None
               ) -> tuple[gtsam.Values, int, float, float]:
-    """gtsam.LevenbergMarquardtOptimizer from ``start``.
+    """gtsam.LevenbergMarquardtOptimizer from ``start``, one ``iterate()`` at a time.
+
+    After each iteration the remaining Gauss-Newton step is checked at the
+    new values (:func:`_step_in_std`, from the rows the factors were just
+    evaluated with); LM stops when it is below :data:`STEP_TOLERANCE` std.
+    That saves the one more iteration LM's error-decrease rule needs to see
+    convergence (a linearisation and an error pass over every factor). LM's
+    own rule still stops it too.
 
     Returns the values, the iterations, and GTSAM's graph error at the start
     and at the returned values (LM computes both; asking the graph again
@@ -76,21 +83,25 @@ def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: A
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max(1, max_iterations))
     params.setRelativeErrorTol(options.relative_tolerance)
-    # Stop when an iteration lowered the error by less than a step of STEP_TOLERANCE std can: for a
-    # Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J metric) and the
-    # decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds the step below
-    # STEP_TOLERANCE std. The restart loop in _solve_steps checks the next step explicitly.
+    # LM's own rule: an iteration that lowered the error by less than a step of STEP_TOLERANCE std can.
+    # For a Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J metric) and
+    # the decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds the step below
+    # STEP_TOLERANCE std.
     params.setAbsoluteErrorTol(0.5 * STEP_TOLERANCE**2)
-    if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
-        def hook(iteration: int, before: float, after: float) -> None:
-            bar.update(1)
-            bar.set_postfix_str(f"error {after:.6g}")
-
-        params.iterationHook = hook
     optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
-    start_error = float(optimizer.error())
-    values = optimizer.optimize()
-    return values, int(optimizer.iterations()), start_error, float(optimizer.error())
+    start_error = error = float(optimizer.error())
+    while optimizer.iterations() < max(1, max_iterations):
+        optimizer.iterate()
+        new_error = float(optimizer.error())
+        if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
+            bar.update(1)
+            bar.set_postfix_str(f"error {new_error:.6g}")
+        if not isfinite(new_error) or gtsam.checkConvergence(params, error, new_error):
+            break
+        error = new_error
+        if _step_in_std(*problem.whitened_jacobian(optimizer.values(), robust=True)) <= STEP_TOLERANCE:
+            break
+    return optimizer.values(), int(optimizer.iterations()), start_error, float(optimizer.error())
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
