@@ -6,8 +6,8 @@ caches the rows, and each factor returns its own. Subclasses say what a
 pose's residual is (:class:`factors.sphere.SphereBatch`: the ball on a
 sphere; :class:`factors.point.PointBatch`: the ball in a socket).
 
-Variables: a Vector ``theta`` (the model parameters; or a constant), one
-Point3 centre per fixture, and optionally a 1-vector radius.
+Variables: one Vector state ``x``; the model parameters ``theta``, one
+centre per fixture and the radius are slices of it (or constants).
 """
 
 from __future__ import annotations
@@ -28,16 +28,26 @@ MEMO_SIZE = 3
 class PoseBatch:
     """All poses' constraints, evaluated together and cached.
 
+    The factors share one Vector variable ``key``, the state ``x`` (size
+    ``n_state``): theta, the fixture centres and the radius are slices of it
+    (or constants). One key per factor is the cheapest a ``CustomFactor`` gets:
+    measured on GTSAM 4.3, 1.5 us per error call and 2.9 us per linearisation
+    with one key, 2.3 and 5.4 us with three (theta, a Point3 centre, the radius).
+
     Parameters
     ----------
     point_model : PointModel
         Vectorised points and their theta-Jacobian for all N poses.
-    theta_key : int or None
-        Key of the Vector variable ``theta``; None holds ``theta_value`` constant.
-    theta_value : (P,) array, the constant theta when ``theta_key`` is None.
-    centre_keys : mapping fixture id -> Point3 key
+    key : int
+        Key of the Vector state variable.
+    n_state : int
+        Size of the state.
+    theta_cols : slice or None
+        Where theta sits in the state; None holds ``theta_value`` constant.
+    theta_value : (P,) array, the constant theta when ``theta_cols`` is None.
+    centre_cols : mapping fixture id -> first state column of its centre (x, y, z; m)
     fixture_of_pose : (N,) int array, the fixture id of each pose
-    radius_key : int or None; None holds ``radius_value`` (m) constant.
+    radius_col : int or None; None holds ``radius_value`` (m) constant.
     whiten : None, or per pose the factor's whitening: (N,) 1/sigma for
         1-row poses, (N, d, d) W with W^T W = Sigma^-1 for d-row poses. The
         factors then return whitened rows and share one unit noise model
@@ -48,31 +58,34 @@ class PoseBatch:
 
     #: rows per pose (residual dimension)
     dim = 1
-    #: whether the residual depends on the radius variable
+    #: whether the residual depends on the radius
     uses_radius = True
 
     def __init__(
         self,
         point_model: PointModel,
-        theta_key: int | None,
+        key: int,
+        n_state: int,
+        theta_cols: slice | None,
         theta_value: np.ndarray,
-        centre_keys: Mapping[int, int],
+        centre_cols: Mapping[int, int],
         fixture_of_pose: np.ndarray,
-        radius_key: int | None = None,
+        radius_col: int | None = None,
         radius_value: float = 0.0,
         whiten: np.ndarray | None = None,
     ) -> None:
         self.point_model = point_model
-        self.theta_key = theta_key
+        self.key = key
+        self.n_state = int(n_state)
+        self.theta_cols = theta_cols
         self.theta_value = np.asarray(theta_value, dtype=float)
-        self.centre_keys = dict(centre_keys)
+        self.centre_cols = dict(centre_cols)
         self.fixture_of_pose = np.asarray(fixture_of_pose, dtype=int)
-        self.radius_key = radius_key if self.uses_radius else None
+        self.radius_col = radius_col if self.uses_radius else None
         self.radius_value = float(radius_value)
         self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
         self.evaluations = 0
-        # the factors' hot-path cache: (theta bytes, {fixture: centre bytes}, radius bytes, residual,
-        # d_theta, d_centre, d_radius), one of the memo's entries
+        # the factors' hot-path cache, one of the memo's entries: (state bytes, residual (N, d), rows (N, d, n_state))
         self._cache: tuple | None = None
         self._memo: tuple = ()
 
@@ -85,45 +98,49 @@ class PoseBatch:
         raise NotImplementedError
 
     # --------------------------------------------------------------- state
-    def _theta(self, values: gtsam.Values) -> np.ndarray:
-        return self.theta_value if self.theta_key is None else values.atVector(self.theta_key)
-
-    def _radius(self, values: gtsam.Values) -> float:
-        return self.radius_value if self.radius_key is None else float(values.atVector(self.radius_key)[0])
-
-    def _state(self, values: gtsam.Values) -> tuple:
-        """The batch's variables at ``values`` as bytes: (theta, {fixture: centre}, radius); None for a constant."""
-        return (
-            None if self.theta_key is None else values.atVector(self.theta_key).tobytes(),
-            {fid: values.atPoint3(key).tobytes() for fid, key in self.centre_keys.items()},
-            None if self.radius_key is None else values.atVector(self.radius_key).tobytes(),
-        )
-
     def _evaluation(self, values: gtsam.Values) -> tuple:
-        """(state, rows, whitened rows) at ``values``, evaluated once per state.
+        """(state bytes, rows, whitened rows, whitened state rows) at ``values``, evaluated once per state.
 
         The last :data:`MEMO_SIZE` states are kept: LM alternates between its
         current point and a trial point, and the solver's numpy side (rank and
         step checks, the result) reads the points the factors were evaluated
         at. The arrays are read-only.
         """
-        state = self._state(values)
+        x = values.atVector(self.key)
+        state = x.tobytes()
         for entry in self._memo:
             if entry[0] == state:
                 return entry
+        theta = self.theta_value if self.theta_cols is None else x[self.theta_cols]
+        radius = self.radius_value if self.radius_col is None else float(x[self.radius_col])
         centres = np.empty((self.n_poses, 3))
-        for fid, key in self.centre_keys.items():
-            centres[self.fixture_of_pose == fid] = values.atPoint3(key)
-        points, jac = self.point_model(self._theta(values))
+        for fid, c in self.centre_cols.items():
+            centres[self.fixture_of_pose == fid] = x[c : c + 3]
+        points, jac = self.point_model(theta)
         self.evaluations += 1
-        rows = self.evaluate(points, jac, centres, self._radius(values))
+        rows = self.evaluate(points, jac, centres, radius)
         white = self.whitened(rows)
-        for a in (*vars(rows).values(), *white):
+        full = self._state_rows(white)
+        for a in (*vars(rows).values(), *white, *full):
             if isinstance(a, np.ndarray):
                 a.flags.writeable = False
-        entry = (state, rows, white)
+        entry = (state, rows, white, full)
         self._memo = (entry, *self._memo[: MEMO_SIZE - 1])
         return entry
+
+    def _state_rows(self, white: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The whitened residual (N, d) and its Jacobian on the whole state (N, d, n_state)."""
+        residual, d_theta, d_centre, d_radius = white
+        n, d = residual.shape
+        full = np.zeros((n, d, self.n_state))
+        if self.theta_cols is not None:
+            full[:, :, self.theta_cols] = d_theta
+        for fid, c in self.centre_cols.items():
+            sel = self.fixture_of_pose == fid
+            full[sel, :, c : c + 3] = d_centre[sel]
+        if self.radius_col is not None:
+            full[:, :, self.radius_col] = d_radius[:, :, 0]
+        return residual, full
 
     def rows(self, values: gtsam.Values):
         """Every pose's rows at ``values`` (one vectorised pass per state, see :meth:`_evaluation`)."""
@@ -132,6 +149,10 @@ class PoseBatch:
     def whitened_rows(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """:meth:`whitened` of :meth:`rows` at ``values``, from the same memo."""
         return self._evaluation(values)[2]
+
+    def state_rows(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray]:
+        """What the factors return at ``values``: whitened residual (N, d) and Jacobian (N, d, n_state)."""
+        return self._evaluation(values)[3]
 
     def whitened(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """``rows`` (of :meth:`rows`) as the factors return them: residual (N, d), d_theta (N, d, P),
@@ -150,58 +171,33 @@ class PoseBatch:
         return blocks[0][:, :, 0], blocks[1], blocks[2], blocks[3]
 
     def _refresh(self, values: gtsam.Values) -> tuple:
-        """Point the factors' cache at the whitened rows of ``values`` (with the state they belong to)."""
-        state, _, white = self._evaluation(values)
-        self._cache = (*state, *white)
+        """Point the factors' cache at the state rows of ``values`` (with the state they belong to)."""
+        entry = self._evaluation(values)
+        self._cache = (entry[0], *entry[3])
         return self._cache
 
     # ------------------------------------------------------------- factors
-    def keys_of(self, k: int) -> list[int]:
-        """The variable keys of pose k's factor, in Jacobian order."""
-        keys = [] if self.theta_key is None else [self.theta_key]
-        keys.append(self.centre_keys[int(self.fixture_of_pose[k])])
-        if self.radius_key is not None:
-            keys.append(self.radius_key)
-        return keys
-
     def factor(self, k: int, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
-        """The factor of pose k, returning row k of the batch (:func:`_pose_error` bound to it)."""
-        fixture = int(self.fixture_of_pose[k])
-        return gtsam.CustomFactor(noise, self.keys_of(k),
-                                  functools.partial(_pose_error, self, k, self.centre_keys[fixture], fixture))
+        """The factor of pose k on the state, returning row k of the batch (:func:`_pose_error` bound to it)."""
+        return gtsam.CustomFactor(noise, [self.key], functools.partial(_pose_error, self, k))
 
     def factors(self, noise: gtsam.noiseModel.Base) -> list[gtsam.CustomFactor]:
         """One factor per pose, all sharing the noise model ``noise`` (a unit model when ``whiten`` is set)."""
         return [self.factor(k, noise) for k in range(self.n_poses)]
 
 
-def _pose_error(batch: PoseBatch, k: int, ckey: int, fixture: int, this: gtsam.CustomFactor, values: gtsam.Values,
+def _pose_error(batch: PoseBatch, k: int, this: gtsam.CustomFactor, values: gtsam.Values,
                 H: list | None) -> np.ndarray:
-    """Pose k's row of ``batch`` at ``values`` (and its Jacobian blocks into ``H``): the factors' hot path.
+    """Pose k's row of ``batch`` at ``values`` (and its Jacobian into ``H``): the factors' hot path.
 
-    The cache is valid for the values it was computed at: every call
-    compares this factor's own variables (theta, its centre, the radius)
-    with the cached state, byte for byte, and re-evaluates the whole batch
-    when any differs. One ``functools.partial`` per factor holds
-    (batch, k, centre key, fixture): smaller than a closure per factor.
+    The cache is valid for the state it was computed at: every call compares
+    the state at ``values`` with the cached one, byte for byte, and
+    re-evaluates the whole batch when it differs. One ``functools.partial``
+    per factor holds (batch, k): smaller than a closure per factor.
     """
     c = batch._cache
-    tkey, rkey = batch.theta_key, batch.radius_key
-    if (
-        c is None
-        or (tkey is not None and values.atVector(tkey).tobytes() != c[0])
-        or values.atPoint3(ckey).tobytes() != c[1][fixture]
-        or (rkey is not None and values.atVector(rkey).tobytes() != c[2])
-    ):
+    if c is None or values.atVector(batch.key).tobytes() != c[0]:
         c = batch._refresh(values)
     if H is not None:
-        if tkey is not None:
-            H[0] = c[4][k]
-            H[1] = c[5][k]
-            if rkey is not None:
-                H[2] = c[6][k]
-        else:
-            H[0] = c[5][k]
-            if rkey is not None:
-                H[1] = c[6][k]
-    return c[3][k]
+        H[0] = c[2][k]
+    return c[1][k]

@@ -4,8 +4,8 @@ prior on one component of a vector variable (a link length).
 Both are GTSAM ``CustomFactor``s with analytic Jacobians; nothing here
 knows about robots.
 
-- distance: ``r = ||c_a - c_b|| - d``, ``dr/dc_a = u^T``, ``dr/dc_b = -u^T``,
-  ``u = (c_a - c_b) / ||c_a - c_b||``;
+- distance between two 3-slices of a vector variable: ``r = ||c_a - c_b|| - d``,
+  ``dr/dc_a = u^T``, ``dr/dc_b = -u^T``, ``u = (c_a - c_b) / ||c_a - c_b||``;
 - component prior: ``r = x[i] - value``, ``dr/dx = e_i^T``.
 """
 
@@ -24,17 +24,22 @@ def distance_residual(a: np.ndarray, b: np.ndarray, distance: float) -> tuple[fl
     return norm - distance, diff / norm
 
 
-def distance_factor(key_a: int, key_b: int, distance: float, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
-    """A measured distance (m) between the Point3 variables ``key_a`` and ``key_b``."""
+def distance_factor(key: int, a: int, b: int, dim: int, distance: float, noise: gtsam.noiseModel.Base
+                    ) -> gtsam.CustomFactor:
+    """A measured distance (m) between two points of the Vector variable ``key`` (size ``dim``):
+    ``x[a:a+3]`` and ``x[b:b+3]``."""
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
-        r, u = distance_residual(values.atPoint3(key_a), values.atPoint3(key_b), distance)
+        x = values.atVector(key)
+        r, u = distance_residual(x[a : a + 3], x[b : b + 3], distance)
         if H is not None:
-            H[0] = u.reshape(1, 3)
-            H[1] = -u.reshape(1, 3)
+            row = np.zeros((1, dim))
+            row[0, a : a + 3] += u
+            row[0, b : b + 3] -= u
+            H[0] = row
         return np.array([r])
 
-    return gtsam.CustomFactor(noise, [key_a, key_b], error)
+    return gtsam.CustomFactor(noise, [key], error)
 
 
 def component_prior_factor(

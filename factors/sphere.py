@@ -6,9 +6,9 @@ A pose k on fixture f gives the scalar residual
 
 with ``p_k(theta)`` a point that depends on a parameter vector ``theta``
 through a caller-supplied, vectorised *point model* (robot kinematics for
-graphcal; nothing here knows about robots), ``c_f`` a Point3 variable and
-``l`` the sphere radius (the rod length), a 1-vector variable or a
-constant. Jacobians are analytic:
+graphcal; nothing here knows about robots), ``c_f`` the fixture's centre and
+``l`` the sphere radius (the rod length); each a slice of the state variable
+or a constant. Jacobians are analytic:
 
     dr/dtheta = u^T dp/dtheta,   dr/dc = -u^T,   dr/dl = -1,   u = (p - c) / ||p - c||
 
@@ -66,8 +66,8 @@ def sphere_residual(
 class SphereBatch(PoseBatch):
     """All poses' sphere constraints ``||p - c|| - l``, evaluated together and cached.
 
-    See :class:`factors.batch.PoseBatch` for the parameters; ``radius_key``
-    (or the constant ``radius_value``, m) is the sphere's radius.
+    See :class:`factors.batch.PoseBatch` for the parameters; the state column
+    ``radius_col`` (or the constant ``radius_value``, m) is the sphere's radius.
     """
 
     dim = 1

@@ -8,7 +8,7 @@ from pathlib import Path
 import gtsam
 import numpy as np
 import pytest
-from gtsam.utils.numerical_derivative import numericalDerivative21, numericalDerivative22
+from gtsam.utils.numerical_derivative import numericalDerivative11
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -18,7 +18,7 @@ from graphcal.cli import main
 from graphcal.studies.crossval import block_cv_score, crossval, fixture_groups, restrict, select_fixed
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import THETA_KEY, fixture_key, resolve_fixed
+from graphcal.estimation.graph import STATE_KEY, resolve_fixed
 from graphcal.estimation.options import SolveOptions
 from graphcal.robot.ik import position_ik
 from graphcal.robot.model import RobotModel
@@ -127,25 +127,27 @@ def test_point_factor_jacobians():
         jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q, names)
         return jac.position, jac.parameters
 
-    batch = PointBatch(point_model, THETA_KEY, model.parameter_vector(names), {0: fixture_key(0)}, np.zeros(3, int))
-    theta = model.parameter_vector(names) + np.random.default_rng(0).normal(0, 1e-3, len(names))
-    centre = np.array([0.4, 0.1, 0.2])
+    p = len(names)
+    batch = PointBatch(point_model, STATE_KEY, p + 3, slice(0, p), model.parameter_vector(names), {0: p},
+                       np.zeros(3, int))
+    x = np.concatenate([model.parameter_vector(names) + np.random.default_rng(0).normal(0, 1e-3, p), [0.4, 0.1, 0.2]])
     cov = np.diag([1e-8, 2e-8, 3e-8])
+
+    def values(z):
+        v = gtsam.Values()
+        v.insert(STATE_KEY, np.asarray(z, dtype=float))
+        return v
+
     for k in range(3):
         f = batch.factor(k, gtsam.noiseModel.Gaussian.Covariance(cov))
 
-        def err(th, c, f=f):
-            v = gtsam.Values()
-            v.insert(THETA_KEY, th)
-            v.insert(fixture_key(0), c)
-            return f.unwhitenedError(v)
+        def err(z, f=f):
+            return f.unwhitenedError(values(z))
 
-        v = gtsam.Values()
-        v.insert(THETA_KEY, theta)
-        v.insert(fixture_key(0), centre)
-        a, _ = f.linearize(v).jacobian()
-        whitened_numeric = np.linalg.inv(np.linalg.cholesky(cov)) @ np.hstack(
-            [numericalDerivative21(err, theta, centre, 1e-6), numericalDerivative22(err, theta, centre, 1e-6)])
+        ball = tool_positions(model.with_parameters(dict(zip(names, x[:p].tolist()))), q[k : k + 1])[0]
+        np.testing.assert_allclose(err(x), ball - x[p:], atol=1e-12)  # p - c from the forward kinematics
+        a, _ = f.linearize(values(x)).jacobian()
+        whitened_numeric = np.linalg.inv(np.linalg.cholesky(cov)) @ numericalDerivative11(err, x, 1e-6)
         np.testing.assert_allclose(np.abs(a), np.abs(whitened_numeric), rtol=1e-5, atol=1e-3)
 
 

@@ -8,7 +8,7 @@ import json
 import gtsam
 import numpy as np
 import pytest
-from gtsam.utils.numerical_derivative import numericalDerivative11, numericalDerivative21, numericalDerivative22
+from gtsam.utils.numerical_derivative import numericalDerivative11
 
 from factors.distance import component_prior_factor, distance_factor
 from graphcal.cli import main
@@ -21,23 +21,23 @@ from graphcal.estimation.solve import solve
 
 
 def test_distance_factor_jacobians():
+    """Points x[1:4] and x[5:8] of one Vector variable (the state's fixture centres)."""
     noise = gtsam.noiseModel.Isotropic.Sigma(1, 1e-5)
-    f = distance_factor(1, 2, 0.9, noise)
+    f = distance_factor(7, 1, 5, 9, 0.9, noise)
     a, b = np.array([0.4, 0.5, 0.1]), np.array([0.3, -0.4, 0.2])
+    x = np.concatenate([[0.3], a, [-1.0], b, [2.0]])
 
-    def err(x, y):
+    def err(z):
         v = gtsam.Values()
-        v.insert(1, x)
-        v.insert(2, y)
+        v.insert(7, z)
         return f.unwhitenedError(v)
 
     v = gtsam.Values()
-    v.insert(1, a)
-    v.insert(2, b)
+    v.insert(7, x)
     jac, _ = f.linearize(v).jacobian()
-    numeric = np.hstack([numericalDerivative21(err, a, b, 1e-7), numericalDerivative22(err, a, b, 1e-7)])
-    np.testing.assert_allclose(jac * 1e-5, numeric, atol=1e-8)
-    assert err(a, b)[0] == pytest.approx(np.linalg.norm(a - b) - 0.9)
+    np.testing.assert_allclose(jac * 1e-5, numericalDerivative11(err, x, 1e-7), atol=1e-8)
+    assert err(x)[0] == pytest.approx(np.linalg.norm(a - b) - 0.9)
+    assert np.all(jac[0, [0, 4, 8]] == 0.0)
 
 
 def test_component_prior_factor_jacobian():

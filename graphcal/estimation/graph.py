@@ -1,11 +1,18 @@
 """Dataset + model + options -> GTSAM factor graph and initial values.
 
-This module owns the GTSAM keys and the name <-> key mapping:
+This module owns the GTSAM key and the name <-> column mapping. The graph
+has one Vector variable, the state ``x0``, in :attr:`Layout.estimated_names`
+order:
 
-- ``p0``: one Vector variable holding every *free* robot parameter, in the
-  order of :attr:`Layout.free` (named ``a1``, ``theta3``, ...);
-- ``f<id>``: one Point3 per fixture (``fixture<id>_x/_y/_z``), m;
-- ``l0``: the rod length (``rod_length``), a 1-vector, m, when estimated.
+- every *free* robot parameter, in the order of :attr:`Layout.free` (named
+  ``a1``, ``theta3``, ...; m or rad), then the estimated spring constants;
+- each fixture's centre (``fixture<id>_x/_y/_z``), m;
+- the rod length (``rod_length``), m, when estimated.
+
+One variable rather than a parameter vector, a Point3 per fixture and a
+rod variable: a factor with one key costs GTSAM about half as much per call
+as one with three (see :class:`factors.batch.PoseBatch`), and every pose
+factor touches the parameters anyway, so the graph loses no sparsity.
 
 Fixed parameters are not variables at all: they are constants of the
 factors, held exactly at their nominal values (no prior, so nothing can
@@ -33,8 +40,8 @@ from graphcal.estimation.noise import joint_variances, robust_weights, socket_co
 from graphcal.estimation.options import SolveOptions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
-THETA_KEY = gtsam.symbol("p", 0)
-ROD_KEY = gtsam.symbol("l", 0)
+#: the state variable: every estimated quantity, in :attr:`Layout.estimated_names` order
+STATE_KEY = gtsam.symbol("x", 0)
 
 
 
@@ -55,11 +62,6 @@ class ExtraRow:
     name: str = ""
     a: int = 0
     b: int = 0
-
-
-def fixture_key(fixture_id: int) -> int:
-    """GTSAM key of fixture ``fixture_id``'s centre."""
-    return gtsam.symbol("f", fixture_id)
 
 
 def fixture_names(fixture_id: int) -> tuple[str, str, str]:
@@ -83,8 +85,8 @@ class Layout:
     """Which quantities are variables, and their names in covariance order.
 
     ``free`` are the free geometric parameters and ``compliance`` the
-    estimated spring constants; together (:attr:`theta_names`) they form the
-    Vector variable ``p0``.
+    estimated spring constants; together (:attr:`theta_names`) they are the
+    first columns of the state variable ``x0`` (:data:`STATE_KEY`).
     """
 
     free: tuple[str, ...]
@@ -107,15 +109,18 @@ class Layout:
             names.append("rod_length")
         return tuple(names)
 
-    def blocks(self) -> list[tuple[int, tuple[str, ...]]]:
-        """(key, names) of every variable, in :attr:`estimated_names` order."""
-        out: list[tuple[int, tuple[str, ...]]] = []
-        if self.theta_names:
-            out.append((THETA_KEY, self.theta_names))
-        out.extend((fixture_key(fid), fixture_names(fid)) for fid in self.fixture_ids)
-        if self.rod_free:
-            out.append((ROD_KEY, ("rod_length",)))
-        return out
+    @property
+    def n_state(self) -> int:
+        """Size of the state variable."""
+        return len(self.theta_names) + 3 * len(self.fixture_ids) + int(self.rod_free)
+
+    def column(self, name: str) -> int:
+        """The state column of ``name`` (an estimated name)."""
+        return self.estimated_names.index(name)
+
+    def centre_column(self, fixture_id: int) -> int:
+        """The state column of ``fixture<id>_x`` (y and z follow)."""
+        return len(self.theta_names) + 3 * self.fixture_ids.index(fixture_id)
 
 
 def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) -> tuple[str, ...]:
@@ -238,17 +243,16 @@ class Problem:
         """The robot model with the free parameters taken from ``values``."""
         if not self.layout.free:
             return self.model
-        theta = values.atVector(THETA_KEY)
+        theta = values.atVector(STATE_KEY)[: len(self.layout.free)]
         return self.model.with_parameters(dict(zip(self.layout.free, theta.tolist())))
 
     def rod_at(self, values: gtsam.Values) -> float:
         """Rod length (m) at ``values``."""
-        return float(values.atVector(ROD_KEY)[0]) if self.layout.rod_free else self.rod_value
+        return float(values.atVector(STATE_KEY)[-1]) if self.layout.rod_free else self.rod_value
 
     def vector_at(self, values: gtsam.Values) -> np.ndarray:
-        """All estimated quantities as one vector in :attr:`Layout.estimated_names` order."""
-        parts = [np.asarray(values.atVector(key)) for key, _ in self.layout.blocks()]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        """All estimated quantities as one vector in :attr:`Layout.estimated_names` order (the state)."""
+        return np.array(values.atVector(STATE_KEY), dtype=float)
 
     def whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Whitened Jacobian and residual at ``values`` (see :meth:`_whitened_jacobian`), computed once per point.
@@ -283,45 +287,30 @@ class Problem:
         n_rows = ns + 3 * npt
         jac = np.zeros((n_rows + m, len(names)))
         res = np.zeros(n_rows + m)
-        ntheta = len(self.layout.theta_names)
         o = self.options
-        if self.batch is not None:  # the factors' own whitened rows (factors.batch.PoseBatch.whitened)
-            r, d_theta, d_centre, d_radius = self.batch.whitened_rows(values)
+        if self.batch is not None:  # the factors' own whitened rows (factors.batch.PoseBatch.state_rows)
+            r, rows = self.batch.state_rows(values)
             wt = np.sqrt(robust_weights(r[:, 0], o.robust, o.robust_threshold)) if robust else np.ones(ns)
-            jac[:ns, :ntheta] = d_theta[:, 0, :] * wt[:, None]
-            fids = self.dataset.fixture_id[self.sphere_index]
-            for fid in set(fids.tolist()):
-                sel = fids == fid
-                c0 = col[fixture_names(fid)[0]]
-                jac[:ns, c0 : c0 + 3][sel] = d_centre[sel, 0, :] * wt[sel, None]
-            if self.layout.rod_free:
-                jac[:ns, col["rod_length"]] = d_radius[:, 0, 0] * wt
+            jac[:ns] = rows[:, 0, :] * wt[:, None]
             res[:ns] = r[:, 0] * wt
         if self.point_batch is not None:
-            r3, d_theta3, d_centre3, _ = self.point_batch.whitened_rows(values)
+            r3, rows3 = self.point_batch.state_rows(values)
             if robust:  # the IRLS weight of the Mahalanobis norm scales all three rows of a pose
                 wt = np.sqrt(robust_weights(np.linalg.norm(r3, axis=1), o.robust, o.robust_threshold))
-                r3, d_theta3, d_centre3 = r3 * wt[:, None], d_theta3 * wt[:, None, None], d_centre3 * wt[:, None, None]
-            block = slice(ns, n_rows)
-            jac[block, :ntheta] = d_theta3.reshape(3 * npt, ntheta)
-            fids = self.dataset.fixture_id[self.socket_index]
-            for fid in set(fids.tolist()):
-                sel = np.repeat(fids == fid, 3)
-                c0 = col[fixture_names(fid)[0]]
-                jac[block, c0 : c0 + 3][sel] = d_centre3.reshape(3 * npt, 3)[sel]
-            res[block] = r3.reshape(-1)
-        theta = values.atVector(THETA_KEY) if self.layout.theta_names else np.zeros(0)
+                r3, rows3 = r3 * wt[:, None], rows3 * wt[:, None, None]
+            jac[ns:n_rows] = rows3.reshape(3 * npt, len(names))
+            res[ns:n_rows] = r3.reshape(-1)
+        x = values.atVector(STATE_KEY)
         for i, row in enumerate(self.extra_rows, start=n_rows):
             if row.kind == "rod":
                 jac[i, col["rod_length"]] = 1.0 / row.sigma
                 res[i] = (self.rod_at(values) - row.value) / row.sigma
             elif row.kind == "parameter":
                 jac[i, col[row.name]] = 1.0 / row.sigma
-                res[i] = (theta[col[row.name]] - row.value) / row.sigma
+                res[i] = (x[col[row.name]] - row.value) / row.sigma
             else:
-                r, u = distance_residual(values.atPoint3(fixture_key(row.a)), values.atPoint3(fixture_key(row.b)),
-                                         row.value)
                 ca, cb = col[fixture_names(row.a)[0]], col[fixture_names(row.b)[0]]
+                r, u = distance_residual(x[ca : ca + 3], x[cb : cb + 3], row.value)
                 jac[i, ca : ca + 3] = u / row.sigma
                 jac[i, cb : cb + 3] = -u / row.sigma
                 res[i] = r / row.sigma
@@ -367,14 +356,11 @@ def _refuse_scale_free(dataset: Dataset, has_sphere: bool) -> SolveError:
 
 
 def _initial_values(layout: Layout, theta0: np.ndarray, start: Mapping[int, np.ndarray], rod0: float) -> gtsam.Values:
-    """The starting point: theta, every fixture centre (m), the rod length (m) when it is a variable."""
+    """The starting state: theta, every fixture centre (m), the rod length (m) when it is a variable."""
+    x0 = np.concatenate([np.asarray(theta0, dtype=float), *(np.asarray(start[fid], dtype=float) for fid in layout.fixture_ids),
+                         [rod0] if layout.rod_free else []])
     initial = gtsam.Values()
-    if layout.theta_names:
-        initial.insert(THETA_KEY, theta0)
-    for fid, c in start.items():
-        initial.insert(fixture_key(fid), c)
-    if layout.rod_free:
-        initial.insert(ROD_KEY, np.array([rod0]))
+    initial.insert(STATE_KEY, x0)
     return initial
 
 
@@ -388,21 +374,21 @@ def _add_measurement_priors(
 ) -> tuple[list[ExtraRow], list[tuple[str, float, float]]]:
     """Rod prior, fixture distances, parameter and spring priors; returns their rows and all parameter priors."""
     extra: list[ExtraRow] = []
+    n = layout.n_state
     if rod_sigma is not None:
-        graph.add(
-            gtsam.PriorFactorVector(ROD_KEY, np.array([dataset.rod_length]), gtsam.noiseModel.Isotropic.Sigma(1, rod_sigma))
-        )
+        graph.add(component_prior_factor(STATE_KEY, layout.column("rod_length"), n, dataset.rod_length,
+                                         gtsam.noiseModel.Isotropic.Sigma(1, rod_sigma)))
         extra.append(ExtraRow("rod", dataset.rod_length, rod_sigma))
     for fd in dataset.fixture_distances:
         a, b = fd.between
-        graph.add(distance_factor(fixture_key(a), fixture_key(b), fd.distance, gtsam.noiseModel.Isotropic.Sigma(1, fd.sigma)))
+        graph.add(distance_factor(STATE_KEY, layout.centre_column(a), layout.centre_column(b), n, fd.distance,
+                                  gtsam.noiseModel.Isotropic.Sigma(1, fd.sigma)))
         extra.append(ExtraRow("distance", fd.distance, fd.sigma, a=a, b=b))
     if springs:
         sk = dataset.dynamics.spring_constant_sigma
         priors = priors + [(spring_name(j), dataset.dynamics.spring_constant[j], sk[j]) for j in springs if sk[j] > 0]
-    theta_names = layout.theta_names
     for name, value, sigma in priors:
-        graph.add(component_prior_factor(THETA_KEY, theta_names.index(name), len(theta_names), value,
+        graph.add(component_prior_factor(STATE_KEY, layout.column(name), n, value,
                                          gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
         extra.append(ExtraRow("parameter", value, sigma, name=name))
     return extra, priors
@@ -485,8 +471,9 @@ def build_problem(
 
     theta0 = np.concatenate([model.parameter_vector(free),
                              np.asarray(dataset.dynamics.spring_constant)[springs] if springs else []])
-    theta_key = THETA_KEY if layout.theta_names else None
-    centre_keys = {fid: fixture_key(fid) for fid in dataset.fixture_ids}
+    theta_cols = slice(0, len(layout.theta_names)) if layout.theta_names else None
+    centre_cols = {fid: layout.centre_column(fid) for fid in dataset.fixture_ids}
+    rod_col = layout.column("rod_length") if rod_free else None
     start = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
     if centres is not None:
         start.update({fid: np.asarray(c, dtype=float) for fid, c in centres.items()})
@@ -503,10 +490,10 @@ def build_problem(
         sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
         batch = SphereBatch(
             point_model=_point_model(model, dataset, free, springs, sphere_index),
-            theta_key=theta_key, theta_value=theta0,
-            centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "sphere"},
+            key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
+            centre_cols={f: c for f, c in centre_cols.items() if kinds[f] == "sphere"},
             fixture_of_pose=dataset.fixture_id[sphere_index],
-            radius_key=ROD_KEY if rod_free else None, radius_value=rod0,
+            radius_col=rod_col, radius_value=rod0,
             whiten=1.0 / sigmas[sphere_index],
         )
         for factor in batch.factors(unit_noise(1, options.robust, k)):
@@ -516,8 +503,8 @@ def build_problem(
         sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
         point_batch = PointBatch(
             point_model=_point_model(model, dataset, free, springs, socket_index),
-            theta_key=theta_key, theta_value=theta0,
-            centre_keys={f: k for f, k in centre_keys.items() if kinds[f] == "socket"},
+            key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
+            centre_cols={f: c for f, c in centre_cols.items() if kinds[f] == "socket"},
             fixture_of_pose=dataset.fixture_id[socket_index],
             whiten=np.linalg.inv(np.linalg.cholesky(covs)),  # W^T W = Sigma^-1
         )
@@ -570,10 +557,6 @@ def _point_model(model: RobotModel, dataset: Dataset, free: tuple[str, ...], spr
 
 def values_from_vector(problem: Problem, x: Sequence[float]) -> gtsam.Values:
     """gtsam.Values from a vector in :attr:`Layout.estimated_names` order."""
-    x = np.asarray(x, dtype=float)
     values = gtsam.Values()
-    i = 0
-    for key, names in problem.layout.blocks():
-        values.insert(key, x[i : i + len(names)].copy())
-        i += len(names)
+    values.insert(STATE_KEY, np.array(x, dtype=float))
     return values

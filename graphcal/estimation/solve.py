@@ -20,7 +20,7 @@ import numpy as np
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import Problem, all_priors, build_problem
+from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import RankAnalysis, analyse_rank
 from graphcal.robot.model import RobotModel, is_angle
@@ -105,18 +105,8 @@ def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: A
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
-    """Joint marginal covariance of all variables from gtsam.Marginals, in layout order."""
-    marginals = gtsam.Marginals(problem.graph, values)
-    blocks = problem.layout.blocks()
-    keys = gtsam.KeyVector([key for key, _ in blocks])
-    joint = marginals.jointMarginalCovariance(keys)
-    sizes = [len(names) for _, names in blocks]
-    offsets = np.concatenate([[0], np.cumsum(sizes)])
-    cov = np.zeros((offsets[-1], offsets[-1]))
-    for i, (ki, _) in enumerate(blocks):
-        for j, (kj, _) in enumerate(blocks):
-            cov[offsets[i] : offsets[i + 1], offsets[j] : offsets[j + 1]] = joint.at(ki, kj)
-    return cov
+    """Marginal covariance of the state (all estimated quantities, layout order) from gtsam.Marginals."""
+    return np.array(gtsam.Marginals(problem.graph, values).marginalCovariance(STATE_KEY))
 
 
 def _result(
