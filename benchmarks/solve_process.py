@@ -18,6 +18,8 @@ idle BLAS threads spinning. Runs are interleaved (graphcal, scipy-jac, scipy-fd,
 load on the machine hits all alike; each figure is the median of
 ``--pairs`` runs. CPU time (user + system) and peak RSS come from
 ``os.wait4`` for each child. Prints seconds and ratios graphcal / baseline.
+Children run byte-compiled, as an installed package does (one untimed run
+of each kind first; ``PYTHONDONTWRITEBYTECODE`` is dropped for them).
 
 ``python benchmarks/solve_process.py [--sizes 12000] [--pairs 5]``
 """
@@ -53,8 +55,11 @@ def child_scipy(dataset: str, out: str, analytic: bool) -> None:
 def run(argv: list[str]) -> tuple[float, float, float]:
     """Run a child process; return (CPU s, wall s, peak RSS MiB)."""
     start = time.perf_counter()
-    # every child with one BLAS thread, as graphcal's command line runs itself: the same policy on both sides
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    # every child with one BLAS thread, as graphcal's command line runs itself: the same policy on both sides;
+    # and byte-compiled, as an installed package is (pip compiles at install; PYTHONDONTWRITEBYTECODE would
+    # have every child compile graphcal's sources again, about 60 ms for graphcal solve)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["OPENBLAS_NUM_THREADS"] = "1"
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - start
@@ -89,6 +94,8 @@ def main() -> None:
                 "scipy-fd": me + ["scipy-fd", str(ds), str(Path(tmp) / "f.json")],
             }
             times: dict[str, list[tuple[float, float, float]]] = {k: [] for k in runs}
+            for argv in runs.values():  # one untimed run each: byte-compiles, warms the file cache
+                run(argv)
             for _ in range(args.pairs):
                 for kind, argv in runs.items():
                     times[kind].append(run(argv))

@@ -64,44 +64,73 @@ def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
     return float(np.max(np.abs(step) / std)) if step.size else 0.0
 
 
-def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None
-              ) -> tuple[gtsam.Values, int, float, float]:
-    """gtsam.LevenbergMarquardtOptimizer from ``start``, one ``iterate()`` at a time.
+class _LM:
+    """gtsam.LevenbergMarquardtOptimizer on ``problem`` from ``start``, run one ``iterate()`` at a time.
 
     After each iteration the remaining Gauss-Newton step is checked at the
     new values (:func:`_step_in_std`, from the rows the factors were just
-    evaluated with); LM stops when it is below :data:`STEP_TOLERANCE` std.
-    That saves the one more iteration LM's error-decrease rule needs to see
-    convergence (a linearisation and an error pass over every factor). LM's
-    own rule still stops it too.
-
-    Returns the values, the iterations, and GTSAM's graph error at the start
-    and at the returned values (LM computes both; asking the graph again
-    would be one more pass over every factor).
+    evaluated with); :meth:`run` stops when it is below
+    :data:`STEP_TOLERANCE` std. That saves the one more iteration LM's
+    error-decrease rule needs to see convergence (a linearisation and an
+    error pass over every factor). LM's own rule still stops it too.
+    :meth:`run` can be called again to carry on (a scout run, then the rest
+    of the budget) without a new optimizer: no second pass for the start
+    error, and LM keeps its damping.
     """
-    options = problem.options
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(max(1, max_iterations))
-    params.setRelativeErrorTol(options.relative_tolerance)
-    # LM's own rule: an iteration that lowered the error by less than a step of STEP_TOLERANCE std can.
-    # For a Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J metric) and
-    # the decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds the step below
-    # STEP_TOLERANCE std.
-    params.setAbsoluteErrorTol(0.5 * STEP_TOLERANCE**2)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
-    start_error = error = float(optimizer.error())
-    while optimizer.iterations() < max(1, max_iterations):
-        optimizer.iterate()
-        new_error = float(optimizer.error())
-        if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
-            bar.update(1)
-            bar.set_postfix_str(f"error {new_error:.6g}")
-        if not isfinite(new_error) or gtsam.checkConvergence(params, error, new_error):
-            break
-        error = new_error
-        if _step_in_std(*problem.whitened_jacobian(optimizer.values(), robust=True)) <= STEP_TOLERANCE:
-            break
-    return optimizer.values(), int(optimizer.iterations()), start_error, float(optimizer.error())
+
+    def __init__(self, problem: Problem, start: gtsam.Values, bar: Any = None) -> None:
+        self.problem, self.bar = problem, bar
+        params = gtsam.LevenbergMarquardtParams()
+        params.setRelativeErrorTol(problem.options.relative_tolerance)
+        # LM's own rule: an iteration that lowered the error by less than a step of STEP_TOLERANCE std
+        # can. For a Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J
+        # metric) and the decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds
+        # the step below STEP_TOLERANCE std.
+        params.setAbsoluteErrorTol(0.5 * STEP_TOLERANCE**2)
+        self.params = params
+        self.optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
+        #: GTSAM's graph error at the start (LM computes it; asking the graph again would be one more pass)
+        self.start_error = float(self.optimizer.error())
+        self.converged = False
+
+    @property
+    def iterations(self) -> int:
+        return int(self.optimizer.iterations())
+
+    @property
+    def values(self) -> gtsam.Values:
+        return self.optimizer.values()
+
+    @property
+    def error(self) -> float:
+        """GTSAM's graph error at :attr:`values`."""
+        return float(self.optimizer.error())
+
+    def run(self, max_iterations: int) -> int:
+        """Up to ``max_iterations`` more iterations (at least one unless converged); returns how many ran."""
+        first, optimizer = self.iterations, self.optimizer
+        while not self.converged and self.iterations - first < max(1, max_iterations):
+            error = float(optimizer.error())
+            optimizer.iterate()
+            new_error = float(optimizer.error())
+            bar = self.bar
+            if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
+                bar.update(1)
+                bar.set_postfix_str(f"error {new_error:.6g}")
+            self.converged = (
+                not isfinite(new_error)
+                or gtsam.checkConvergence(self.params, error, new_error)
+                or _step_in_std(*self.problem.whitened_jacobian(optimizer.values(), robust=True)) <= STEP_TOLERANCE
+            )
+        return self.iterations - first
+
+
+def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None
+              ) -> tuple[gtsam.Values, int, float, float]:
+    """:class:`_LM` from ``start`` for up to ``max_iterations``: values, iterations, start and final error."""
+    lm = _LM(problem, start, bar)
+    lm.run(max_iterations)
+    return lm.values, lm.iterations, lm.start_error, lm.error
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
@@ -307,10 +336,11 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     # residuals are enough to estimate the scale, and converging fully at a wrong scale is wasted
     # work. The restart loop below carries LM on to convergence when no rescale is needed.
     remaining = budget - iterations  # a solve away from nominal has spent some of the budget
+    lm = None
     if remaining > 0:
-        first_budget = min(remaining, SCOUT_ITERATIONS) if rescale else remaining
-        values, more, initial_error, final_error = _optimize(problem, start, first_budget, bar)
-        iterations += more
+        lm = _LM(problem, start, bar)
+        iterations += lm.run(min(remaining, SCOUT_ITERATIONS) if rescale else remaining)
+        values, initial_error, final_error = lm.values, lm.start_error, lm.error
     else:
         values, final_error = start, float(problem.graph.error(start))
     if start is not problem.initial:  # the error at the nominal start, as for any solve
@@ -325,19 +355,23 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
                 break
             factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
             problem = build_problem(dataset, replace(options, noise_scale=factor), model)
-            values, more, _, final_error = _optimize(problem, values, budget - iterations, bar)
-            iterations += more
+            lm = _LM(problem, values, bar)
+            iterations += lm.run(budget - iterations)
+            values, final_error = lm.values, lm.error
     if tied:  # the problem may have been rebuilt with a new noise scale: say it on the one that stands
         problem.descriptions["tied_at_nominal"] = tied
 
-    # LM can stop on its relative-decrease rule while a real step remains (flat, poorly
-    # conditioned valleys); restart it (fresh lambda) while the Gauss-Newton step is large.
+    # The scout run carries on to convergence (the same optimizer); LM can also stop on its
+    # relative-decrease rule while a real step remains (flat, poorly conditioned valleys): restart it
+    # (fresh lambda) while the Gauss-Newton step is large.
     for _ in range(MAX_RESTARTS):
         jac, res = problem.whitened_jacobian(values, robust=True)
         if _step_in_std(jac, res) <= STEP_TOLERANCE or iterations >= budget:
             break
-        values, more, _, final_error = _optimize(problem, values, budget - iterations, bar)
-        iterations += more
+        if lm is None or lm.converged:
+            lm = _LM(problem, values, bar)
+        iterations += lm.run(budget - iterations)
+        values, final_error = lm.values, lm.error
 
     jac, res = problem.whitened_jacobian(values, robust=True)
     rank = analyse_rank(jac, names, options.rank_tolerance)
