@@ -12,17 +12,21 @@ centre per fixture and the radius are slices of it (or constants).
 
 from __future__ import annotations
 
-import functools
 from typing import Callable, Mapping
 
 import gtsam
 import numpy as np
 
-#: ``point_model(theta) -> (points (N, 3), dpoints/dtheta (N, 3, P))``.
-PointModel = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+#: ``point_model(theta, part) -> (points (n, 3), dpoints/dtheta (n, 3, P))`` of the poses ``part``
+#: (a slice of the batch's N poses, n of them).
+PointModel = Callable[[np.ndarray, slice], tuple[np.ndarray, np.ndarray]]
 
-#: evaluations a batch keeps (LM's current and trial points, and one more)
-MEMO_SIZE = 3
+#: poses evaluated at a time: bounds the kinematics' temporaries (about 2.4 KB per pose) whatever N is
+CHUNK = 8192
+
+#: evaluations a batch keeps: LM evaluates each point once, linearises at it when it accepts it, and
+#: the solver's numpy side reads the last accepted point (one more evaluation after a rejected last trial)
+MEMO_SIZE = 1
 
 
 class PoseBatch:
@@ -99,105 +103,118 @@ class PoseBatch:
 
     # --------------------------------------------------------------- state
     def _evaluation(self, values: gtsam.Values) -> tuple:
-        """(state bytes, rows, whitened rows, whitened state rows) at ``values``, evaluated once per state.
+        """(state bytes, residual (N, d), whitened residual (N, d), whitened state rows (N, d, n_state)) at
+        ``values``, evaluated once per state.
 
         The last :data:`MEMO_SIZE` states are kept: LM alternates between its
         current point and a trial point, and the solver's numpy side (rank and
-        step checks, the result) reads the points the factors were evaluated
-        at. The arrays are read-only.
+        step checks, the result) reads the point the factors were evaluated
+        at. The arrays are read-only; nothing else of an evaluation is kept.
         """
         x = values.atVector(self.key)
         state = x.tobytes()
         for entry in self._memo:
             if entry[0] == state:
                 return entry
+        # the arrays of the point the new one evicts go before the new ones are made
+        self._cache = None
+        self._memo = self._memo[: MEMO_SIZE - 1]
         theta = self.theta_value if self.theta_cols is None else x[self.theta_cols]
         radius = self.radius_value if self.radius_col is None else float(x[self.radius_col])
         centres = np.empty((self.n_poses, 3))
         for fid, c in self.centre_cols.items():
             centres[self.fixture_of_pose == fid] = x[c : c + 3]
-        points, jac = self.point_model(theta)
+        n, d = self.n_poses, self.dim
+        residual, white, full = np.empty((n, d)), np.empty((n, d)), np.zeros((n, d, self.n_state))
+        for start in range(0, n, CHUNK):
+            part = slice(start, min(n, start + CHUNK))
+            points, jac = self.point_model(theta, part)
+            rows = self.evaluate(points, jac, centres[part], radius)
+            residual[part] = np.reshape(rows.residual, (-1, d))
+            white[part] = self.whiten_rows(residual[part, :, None], part)[:, :, 0]
+            full[part] = self.whiten_rows(self._state_rows(rows, part), part)
         self.evaluations += 1
-        rows = self.evaluate(points, jac, centres, radius)
-        white = self.whitened(rows)
-        full = self._state_rows(white)
-        for a in (*vars(rows).values(), *white, *full):
-            if isinstance(a, np.ndarray):
-                a.flags.writeable = False
-        entry = (state, rows, white, full)
+        for a in (residual, white, full):
+            a.flags.writeable = False
+        entry = (state, residual, white, full)
         self._memo = (entry, *self._memo[: MEMO_SIZE - 1])
         return entry
 
-    def _state_rows(self, white: tuple) -> tuple[np.ndarray, np.ndarray]:
-        """The whitened residual (N, d) and its Jacobian on the whole state (N, d, n_state)."""
-        residual, d_theta, d_centre, d_radius = white
-        n, d = residual.shape
+    def _state_rows(self, rows, part: slice) -> np.ndarray:
+        """The Jacobian rows of :meth:`evaluate` for the poses ``part`` on the whole state, (n, d, n_state)."""
+        fixture = self.fixture_of_pose[part]
+        n, d = fixture.size, self.dim
         full = np.zeros((n, d, self.n_state))
         if self.theta_cols is not None:
-            full[:, :, self.theta_cols] = d_theta
+            full[:, :, self.theta_cols] = rows.d_theta.reshape(n, d, -1)
+        d_centre = rows.d_centre.reshape(n, d, 3)
         for fid, c in self.centre_cols.items():
-            sel = self.fixture_of_pose == fid
+            sel = fixture == fid
             full[sel, :, c : c + 3] = d_centre[sel]
         if self.radius_col is not None:
-            full[:, :, self.radius_col] = d_radius[:, :, 0]
-        return residual, full
+            full[:, :, self.radius_col] = rows.d_radius.reshape(n, d)
+        return full
 
-    def rows(self, values: gtsam.Values):
-        """Every pose's rows at ``values`` (one vectorised pass per state, see :meth:`_evaluation`)."""
+    def whiten_rows(self, a: np.ndarray, part: slice) -> np.ndarray:
+        """Rows (n, d, m) of the poses ``part`` whitened by ``whiten`` (each pose's 1/sigma or W).
+
+        The one place the per-pose whitening is applied: the factors and the
+        solver's vectorised whitened Jacobian both read its result.
+        """
+        if self.whiten is None:
+            return a
+        w = self.whiten[part]
+        return a * w[:, None, None] if w.ndim == 1 else np.einsum("nij,njp->nip", w, a)
+
+    def residuals(self, values: gtsam.Values) -> np.ndarray:
+        """Every pose's residual (N, d) at ``values`` (one vectorised pass per state, see :meth:`_evaluation`)."""
         return self._evaluation(values)[1]
 
-    def whitened_rows(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """:meth:`whitened` of :meth:`rows` at ``values``, from the same memo."""
+    def whitened_residuals(self, values: gtsam.Values) -> np.ndarray:
+        """:meth:`residuals` whitened (N, d), from the same memo."""
         return self._evaluation(values)[2]
 
     def state_rows(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray]:
         """What the factors return at ``values``: whitened residual (N, d) and Jacobian (N, d, n_state)."""
-        return self._evaluation(values)[3]
-
-    def whitened(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """``rows`` (of :meth:`rows`) as the factors return them: residual (N, d), d_theta (N, d, P),
-        d_centre (N, d, 3), d_radius (N, d, 1) or None, each whitened by ``whiten`` when it is set.
-
-        The one place the per-pose whitening is applied: the factors' cache and
-        the solver's vectorised whitened Jacobian both read it.
-        """
-        n, d = self.n_poses, self.dim
-        blocks = [rows.residual.reshape(n, d, 1), rows.d_theta.reshape(n, d, -1), rows.d_centre.reshape(n, d, 3),
-                  None if rows.d_radius is None else rows.d_radius.reshape(n, d, 1)]
-        if self.whiten is not None:
-            w = self.whiten
-            blocks = [None if b is None else (b * w[:, None, None] if w.ndim == 1 else np.einsum("nij,njp->nip", w, b))
-                      for b in blocks]
-        return blocks[0][:, :, 0], blocks[1], blocks[2], blocks[3]
+        entry = self._evaluation(values)
+        return entry[2], entry[3]
 
     def _refresh(self, values: gtsam.Values) -> tuple:
         """Point the factors' cache at the state rows of ``values`` (with the state they belong to)."""
         entry = self._evaluation(values)
-        self._cache = (entry[0], *entry[3])
+        self._cache = (entry[0], entry[2], entry[3])
         return self._cache
 
     # ------------------------------------------------------------- factors
     def factor(self, k: int, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
-        """The factor of pose k on the state, returning row k of the batch (:func:`_pose_error` bound to it)."""
-        return gtsam.CustomFactor(noise, [self.key], functools.partial(_pose_error, self, k))
+        """The factor of pose k on the state, returning row k of the batch (a :class:`_PoseError`)."""
+        return gtsam.CustomFactor(noise, [self.key], _PoseError(self, k))
 
     def factors(self, noise: gtsam.noiseModel.Base) -> list[gtsam.CustomFactor]:
         """One factor per pose, all sharing the noise model ``noise`` (a unit model when ``whiten`` is set)."""
         return [self.factor(k, noise) for k in range(self.n_poses)]
 
 
-def _pose_error(batch: PoseBatch, k: int, this: gtsam.CustomFactor, values: gtsam.Values,
-                H: list | None) -> np.ndarray:
-    """Pose k's row of ``batch`` at ``values`` (and its Jacobian into ``H``): the factors' hot path.
+class _PoseError:
+    """Pose k's row of a batch at the values GTSAM passes (and its Jacobian into ``H``): the factors' hot path.
 
     The cache is valid for the state it was computed at: every call compares
     the state at ``values`` with the cached one, byte for byte, and
-    re-evaluates the whole batch when it differs. One ``functools.partial``
-    per factor holds (batch, k): smaller than a closure per factor.
+    re-evaluates the whole batch when it differs. Two slots per factor:
+    measured 290 B per factor with the C++ ``CustomFactor``, against 450 B
+    for a ``functools.partial`` (whose calls are 0.06 us faster).
     """
-    c = batch._cache
-    if c is None or values.atVector(batch.key).tobytes() != c[0]:
-        c = batch._refresh(values)
-    if H is not None:
-        H[0] = c[2][k]
-    return c[1][k]
+
+    __slots__ = ("batch", "k")
+
+    def __init__(self, batch: PoseBatch, k: int) -> None:
+        self.batch, self.k = batch, k
+
+    def __call__(self, this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        batch = self.batch
+        c = batch._cache
+        if c is None or values.atVector(batch.key).tobytes() != c[0]:
+            c = batch._refresh(values)
+        if H is not None:
+            H[0] = c[2][self.k]
+        return c[1][self.k]

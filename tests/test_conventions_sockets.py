@@ -123,8 +123,8 @@ def test_point_factor_jacobians():
     names = model.parameter_names
     q = random_joints(model, 3, seed=1)
 
-    def point_model(theta):
-        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q, names)
+    def point_model(theta, part=slice(None)):
+        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q[part], names)
         return jac.position, jac.parameters
 
     p = len(names)

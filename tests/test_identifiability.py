@@ -110,3 +110,20 @@ def test_cli_identifiability_bad_input(capsys):
     assert main(["identifiability", "irb140_table52", "--free", "a1,zz9"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "zz9" in err
+
+
+def test_rank_from_chunked_r_matches_the_svd_of_the_whole_jacobian(monkeypatch):
+    """analyse_rank factors the scaled Jacobian chunk by chunk; singular values and null groups are the SVD's."""
+    import graphcal.estimation.rank as rank_module
+    from graphcal.estimation.rank import analyse_rank
+
+    rng = np.random.default_rng(2)
+    jac = rng.normal(size=(50, 6)) * np.array([1e3, 1.0, 1e-2, 5.0, 1.0, 1.0])
+    jac[:, 5] = 2.0 * jac[:, 1] - 0.5 * jac[:, 3]  # one tied group: b, d, f
+    names = ("a", "b", "c", "d", "e", "f")
+    monkeypatch.setattr(rank_module, "QR_CHUNK", 7)
+    got = analyse_rank(jac, names)
+    scaled = jac / np.linalg.norm(jac, axis=0)
+    np.testing.assert_allclose(got.singular_values[:5], np.linalg.svd(scaled, compute_uv=False)[:5], rtol=1e-12)
+    assert got.rank == 5
+    assert got.groups == (("b", "d", "f"),)

@@ -18,8 +18,8 @@ from .helpers import random_joints
 
 
 def _point_model(model, q, names):
-    def point_model(theta):
-        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q, names)
+    def point_model(theta, part=slice(None)):
+        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q[part], names)
         return jac.position, jac.parameters
 
     return point_model
@@ -79,7 +79,8 @@ def test_batch_caches_one_evaluation_per_point():
     x[problem.layout.column("fixture0_x")] += 1e-4
     problem.graph.error(_values(x))
     assert problem.batch.evaluations == before + 2
-    problem.graph.error(problem.initial)  # LM's current point is still in the memo
+    problem.graph.linearize(_values(x))  # LM linearises at the point it accepted: no new evaluation
+    problem.whitened_jacobian(_values(x))
     assert problem.batch.evaluations == before + 2
 
 
@@ -128,3 +129,36 @@ def test_whitened_factor_jacobians_match_numerical_derivative(kind):
         scale = np.max(np.abs(numeric))
         np.testing.assert_allclose(a, numeric, atol=1e-5 * scale)
         np.testing.assert_allclose(-b, err(x), rtol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["sphere", "socket"])
+def test_chunked_evaluation_matches_one_pass(kind, monkeypatch):
+    """The batch evaluates CHUNK poses at a time; the rows do not depend on where the chunks fall."""
+    import factors.batch as batch_module
+    from factors.point import PointBatch
+
+    model = load_robot("irb140")
+    names = model.parameter_names
+    p = len(names)
+    q = random_joints(model, 11, seed=5)
+    fixture_of_pose = np.array([0, 1, 1, 0, 0, 1, 0, 1, 1, 1, 0])
+    rng = np.random.default_rng(5)
+    theta0 = model.parameter_vector(names)
+    if kind == "sphere":
+        make = lambda: SphereBatch(_point_model(model, q, names), STATE_KEY, p + 7, slice(0, p), theta0,  # noqa: E731
+                                   {0: p, 1: p + 3}, fixture_of_pose, p + 6, 0.25, whiten=1.0 / rng.uniform(5e-5, 2e-4, 11))
+    else:
+        w = np.linalg.inv(np.linalg.cholesky(np.eye(3) * 1e-8 + np.einsum("nij,nkj->nik", *(2 * [rng.normal(0, 1e-4, (11, 3, 3))]))))
+        make = lambda: PointBatch(_point_model(model, q, names), STATE_KEY, p + 6, slice(0, p), theta0,  # noqa: E731
+                                  {0: p, 1: p + 3}, fixture_of_pose, whiten=w)
+    one = make()
+    x = np.concatenate([theta0 + rng.normal(0, 1e-3, p), [0.45, 0.1, 0.15, 0.4, -0.2, 0.3], [0.27] if kind == "sphere" else []])
+    want = one.state_rows(_values(x)), one.residuals(_values(x))
+    monkeypatch.setattr(batch_module, "CHUNK", 4)
+    chunked = one.__class__.__new__(one.__class__)
+    chunked.__dict__.update({**one.__dict__, "_memo": (), "_cache": None})
+    got = chunked.state_rows(_values(x)), chunked.residuals(_values(x))
+    np.testing.assert_array_equal(got[0][0], want[0][0])
+    np.testing.assert_array_equal(got[0][1], want[0][1])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert want[0][1].shape == (11, one.dim, x.size)

@@ -208,7 +208,7 @@ class Problem:
     sphere_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     socket_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     rod_value: float = 0.0
-    #: (robust, estimates) -> (jacobian, residual) of the last few :meth:`whitened_jacobian` calls.
+    #: (robust, estimates) -> (jacobian, residual) of the last :meth:`whitened_jacobian` call (54 MB at 200,000 poses).
     _whitened: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -230,13 +230,12 @@ class Problem:
         residual = np.zeros(self.n_poses)
         z = np.zeros(self.n_poses)
         if self.batch is not None:
-            r = self.batch.rows(values).residual
+            r = self.batch.residuals(values)[:, 0]
             residual[self.sphere_index] = r
             z[self.sphere_index] = r / self.sigmas[self.sphere_index]
         if self.point_batch is not None:
-            rows3 = self.point_batch.rows(values)
-            residual[self.socket_index] = np.linalg.norm(rows3.residual, axis=1)
-            z[self.socket_index] = np.linalg.norm(self.point_batch.whitened_rows(values)[0], axis=1)
+            residual[self.socket_index] = np.linalg.norm(self.point_batch.residuals(values), axis=1)
+            z[self.socket_index] = np.linalg.norm(self.point_batch.whitened_residuals(values), axis=1)
         return residual, z
 
     def model_at(self, values: gtsam.Values) -> RobotModel:
@@ -266,10 +265,14 @@ class Problem:
             jac, res = self._whitened_jacobian(values, robust)
             jac.flags.writeable = False
             res.flags.writeable = False
-            if len(self._whitened) >= 4:
+            if len(self._whitened) >= 1:
                 self._whitened.pop(next(iter(self._whitened)))
             cached = self._whitened[key] = (jac, res)
         return cached
+
+    def forget_whitened(self) -> None:
+        """Drop :meth:`whitened_jacobian`'s memo (LM's linear system is about to need the memory)."""
+        self._whitened.clear()
 
     def _whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Whitened Jacobian and residual; rows: sphere poses, socket poses (3 each), then the
@@ -291,8 +294,8 @@ class Problem:
         if self.batch is not None:  # the factors' own whitened rows (factors.batch.PoseBatch.state_rows)
             r, rows = self.batch.state_rows(values)
             wt = np.sqrt(robust_weights(r[:, 0], o.robust, o.robust_threshold)) if robust else np.ones(ns)
-            jac[:ns] = rows[:, 0, :] * wt[:, None]
-            res[:ns] = r[:, 0] * wt
+            np.multiply(rows[:, 0, :], wt[:, None], out=jac[:ns])  # no N x P temporary
+            np.multiply(r[:, 0], wt, out=res[:ns])
         if self.point_batch is not None:
             r3, rows3 = self.point_batch.state_rows(values)
             if robust:  # the IRLS weight of the Mahalanobis norm scales all three rows of a pose
@@ -532,7 +535,8 @@ def build_problem(
 
 
 def _point_model(model: RobotModel, dataset: Dataset, free: tuple[str, ...], springs: list[int], index: np.ndarray):
-    """The vectorised point model of the poses ``index``: theta -> (points, dpoints/dtheta)."""
+    """The vectorised point model of the poses ``index``: (theta, part) -> (points, dpoints/dtheta) of
+    ``index[part]``."""
     q = np.asarray(dataset.q)[index]
     nf = len(free)
     if springs:
@@ -541,15 +545,16 @@ def _point_model(model: RobotModel, dataset: Dataset, free: tuple[str, ...], spr
         tau_over_g = np.asarray(dataset.torques)[index] / np.asarray(dyn.gear_ratio)
         q_meas = np.asarray(dataset.q_measured)[index]
 
-    def point_model(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def point_model(theta: np.ndarray, part: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         m = model.with_parameters(dict(zip(free, theta[:nf].tolist()))) if free else model
         if not springs:
-            jac = jacobians(m, q, free)
+            jac = jacobians(m, q[part], free)
             return jac.position, jac.parameters
         k = k0.copy()
         k[springs] = theta[nf:]
-        jac = jacobians(m, q_meas - tau_over_g * k, free)  # eq. 5.1 with the current k
-        dk = jac.joints[:, :, springs] * -tau_over_g[:, None, springs]
+        t = tau_over_g[part]
+        jac = jacobians(m, q_meas[part] - t * k, free)  # eq. 5.1 with the current k
+        dk = jac.joints[:, :, springs] * -t[:, None, springs]
         return jac.position, np.concatenate([jac.parameters, dk], axis=2)
 
     return point_model

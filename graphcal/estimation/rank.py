@@ -1,6 +1,6 @@
 """The rank check of a solve: which directions of the whitened Jacobian the data do not see.
 
-Numpy only (an SVD), so that every solve can run it without loading the
+Numpy only (a QR and an SVD), so that every solve can run it without loading the
 full identifiability analysis (:mod:`graphcal.estimation.identifiability`,
 which needs SciPy's pivoted QR).
 """
@@ -68,9 +68,10 @@ def analyse_rank(jacobian: np.ndarray, names: tuple[str, ...] | list[str], toler
     top = norms.max() if norms.size else 0.0
     zero = norms <= 1e-12 * max(top, 1e-300)
     keep = np.flatnonzero(~zero)
-    scaled = jac[:, keep] / norms[keep]
     if keep.size:
-        _, s, vt = np.linalg.svd(scaled, full_matrices=False)
+        # the SVD of R (P x P) of a QR of the scaled Jacobian: the same singular values and right vectors,
+        # without the N x P left vectors or a scaled copy (each 54 MB at 200,000 poses)
+        _, s, vt = np.linalg.svd(_scaled_r(jac, keep, norms[keep]), full_matrices=False)
     else:
         s, vt = np.zeros(0), np.zeros((0, 0))
     rank = int(np.sum(s > tolerance * s[0])) if s.size else 0
@@ -87,6 +88,16 @@ def analyse_rank(jacobian: np.ndarray, names: tuple[str, ...] | list[str], toler
         groups=groups,
         directions=directions,
     )
+
+
+#: rows of the Jacobian scaled and factored at a time by :func:`_scaled_r`
+QR_CHUNK = 16384
+
+
+def _scaled_r(jac: np.ndarray, keep: np.ndarray, norms: np.ndarray) -> np.ndarray:
+    """R of a QR of ``jac[:, keep] / norms``, factored chunk by chunk (R of the stacked chunks' Rs)."""
+    parts = [np.linalg.qr(jac[i : i + QR_CHUNK, keep] / norms, mode="r") for i in range(0, jac.shape[0], QR_CHUNK)]
+    return parts[0] if len(parts) == 1 else np.linalg.qr(np.vstack(parts), mode="r")
 
 
 def _null_groups(null_rows: np.ndarray, names: list[str]) -> tuple[tuple[tuple[str, ...], ...], tuple[dict[str, float], ...]]:

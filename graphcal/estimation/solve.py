@@ -54,14 +54,45 @@ def robust_scale(rows: np.ndarray) -> float:
 MAX_RESTARTS = 3
 
 
+def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
+    """The Gauss-Newton step ``argmin ||jac dx + res||`` (columns' units), or None when ``jac`` is singular.
+
+    From the column-scaled normal equations (a Cholesky factor of P x P; no
+    copy of the N x P Jacobian, which at 200,000 poses is 54 MB a copy);
+    when they are too ill-conditioned for that (scaled condition number
+    above 1e5), from ``lstsq`` on the Jacobian itself.
+    """
+    jtj = jac.T @ jac
+    norms = np.sqrt(np.diag(jtj))
+    if not np.all(norms > 0):
+        return None
+    try:
+        chol = np.linalg.cholesky(jtj / np.outer(norms, norms))
+        d = np.diag(chol)
+        if d.min() >= 1e-5 * d.max():
+            g = jac.T @ res / norms
+            return -np.linalg.solve(chol.T, np.linalg.solve(chol, g)) / norms
+    except np.linalg.LinAlgError:
+        pass
+    try:
+        step, _, rank, _ = np.linalg.lstsq(jac, -res, rcond=None)
+    except np.linalg.LinAlgError:
+        return None
+    return step if rank == jac.shape[1] else None
+
+
 def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
     """Largest remaining Gauss-Newton step in units of the (linearised) std, or inf if singular."""
+    if jac.shape[1] == 0:
+        return 0.0
+    step = gauss_newton_step(jac, res)
+    if step is None:
+        return float("inf")
     try:
-        step = np.linalg.lstsq(jac, -res, rcond=None)[0]
         std = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac)))
     except np.linalg.LinAlgError:
         return float("inf")
-    return float(np.max(np.abs(step) / std)) if step.size else 0.0
+    return float(np.max(np.abs(step) / std))
 
 
 class _LM:
@@ -111,6 +142,7 @@ class _LM:
         first, optimizer = self.iterations, self.optimizer
         while not self.converged and self.iterations - first < max(1, max_iterations):
             error = float(optimizer.error())
+            self.problem.forget_whitened()  # 54 MB at 200,000 poses that LM's linear system can use
             optimizer.iterate()
             new_error = float(optimizer.error())
             bar = self.bar
@@ -393,8 +425,8 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
 
     # Convergence check independent of LM's own stopping rule: the remaining
     # Gauss-Newton step, in units of each quantity's standard deviation.
-    step = np.linalg.lstsq(jac, -res, rcond=None)[0]
-    final_step = float(np.max(np.abs(step) / np.sqrt(np.diag(covariance))))
+    step = gauss_newton_step(jac, res)
+    final_step = float(np.max(np.abs(step) / np.sqrt(np.diag(covariance)))) if step is not None else float("inf")
 
     plain = problem.whitened_jacobian(values)[1]
     if options.robust == "none":
