@@ -18,7 +18,8 @@ idle BLAS threads spinning. Runs are interleaved (graphcal, scipy-jac, scipy-fd,
 load on the machine hits all alike; each figure is the median of
 ``--pairs`` runs. CPU time (user + system) and peak RSS come from
 ``os.wait4`` for each child. Prints seconds and ratios graphcal / baseline.
-Children run byte-compiled, as an installed package does (one untimed run
+The last line per size is graphcal's peak RSS above a process that only
+imports what it imports, per pose. Children run byte-compiled, as an installed package does (one untimed run
 of each kind first; ``PYTHONDONTWRITEBYTECODE`` is dropped for them).
 
 ``python benchmarks/solve_process.py [--sizes 12000] [--pairs 5]``
@@ -50,6 +51,10 @@ def child_scipy(dataset: str, out: str, analytic: bool) -> None:
     x, cov = scipy_fit(problem, analytic)
     Path(out).write_text(json.dumps({"names": list(problem.layout.estimated_names), "x": x.tolist(),
                                      "std": np.sqrt(np.diag(cov)).tolist()}))
+
+
+#: the import baseline: a process that imports what ``graphcal solve`` imports, and stops
+IMPORTS = [sys.executable, "-c", "import graphcal.cli, graphcal.cli.solve, graphcal.data.dataset, graphcal.estimation.solve"]
 
 
 def run(argv: list[str]) -> tuple[float, float, float]:
@@ -103,6 +108,9 @@ def main() -> None:
             for kind, (cpu, wall, rss) in med.items():
                 ratio = "" if kind == "graphcal" else f"{med['graphcal'][0] / cpu:10.2f}"
                 print(f"{n:>7} {kind:>10} {cpu:7.2f} {wall:7.2f} {rss:6.0f} {ratio:>10}")
+            base = statistics.median(run(IMPORTS)[2] for _ in range(3))
+            print(f"{n:>7} graphcal peak RSS above its imports ({base:.0f} MiB): "
+                  f"{(med['graphcal'][2] - base) * 2**20 / n:.0f} B per pose")
 
 
 if __name__ == "__main__":

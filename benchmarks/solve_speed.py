@@ -12,8 +12,10 @@ has 11,939), times in the same process:
   scipy's default 2-point finite differences, plus the covariance
   ``inv(J^T J)`` so both sides deliver the same thing.
 
-Prints seconds per pose and the ratio graphcal / scipy. Run:
-``python benchmarks/solve_speed.py [--sizes 1000,4000,12000,48000] [--repeat 3]``.
+Runs are interleaved round by round (graphcal, Huber, scipy-jac, scipy-fd,
+graphcal, ...) and each figure is the median of ``--repeat`` rounds. Prints
+seconds per pose and the ratio graphcal / scipy. Run:
+``python benchmarks/solve_speed.py [--sizes 1000,4000,12000,48000] [--repeat 5]``.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the command line runs (graphcal/cli/__init__.py), for both sides
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -58,19 +61,28 @@ def scipy_fit(problem, analytic: bool, timed: bool = False) -> tuple[np.ndarray,
 _START = [0.0]
 
 
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
+def timed(fn) -> tuple[float, object]:
+    """(seconds, result) of one call of ``fn`` (:func:`scipy_fit` with ``timed`` resets the start)."""
+    _START[0] = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - _START[0], out
+
+
+def interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, object]]:
+    """Each of ``fns`` run ``repeat`` times, round by round (so load hits all alike): median s and a result."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    out: dict[str, object] = {}
     for _ in range(repeat):
-        _START[0] = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - _START[0])
-    return best, out
+        for name, fn in fns.items():
+            t, out[name] = timed(fn)
+            times[name].append(t)
+    return {k: (statistics.median(v), out[k]) for k, v in times.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="1000,4000,12000,48000")
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5, help="interleaved rounds; each figure is their median")
     parser.add_argument("--no-scipy", action="store_true", help="graphcal only (for the largest sizes)")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -81,16 +93,18 @@ def main() -> None:
             sim = simulate(SimulationSpec(n_poses=n, seed=n, errors=THESIS_TABLE_5_2))
             ds = load_dataset(sim.write(Path(tmp) / f"n{n}"))
             plain = SolveOptions(robust="none")  # the same objective as scipy's least squares
-            t_gc, result = best_of(lambda: solve(ds, plain), args.repeat)
-            t_hu, huber = best_of(lambda: solve(ds, SolveOptions()), args.repeat)
+            fns = {"graphcal": lambda: solve(ds, plain), "huber": lambda: solve(ds, SolveOptions())}
+            if not args.no_scipy:
+                # a fresh problem per run: its memo of whitened Jacobians must not carry over between runs
+                fns["scipy-jac"] = lambda: scipy_fit(build_problem(ds, plain), True, timed=True)
+                fns["scipy-fd"] = lambda: scipy_fit(build_problem(ds, plain), False, timed=True)
+            med = interleaved(fns, args.repeat)
+            (t_gc, result), (t_hu, huber) = med["graphcal"], med["huber"]
             if args.no_scipy:
                 print(f"{n:>7} {t_gc:>11.3f} {t_gc / n * 1e6:>8.1f} {'-':>12} {'-':>6} {'-':>11} {'-':>6} "
                       f"{result.iterations:>5} {'-':>13} {t_hu:>8.3f} {huber.iterations:>5}")
                 continue
-            # a fresh problem per run: its memo of whitened Jacobians must not carry over between runs
-            t_sj, (x_sj, _) = best_of(lambda: scipy_fit(build_problem(ds, plain), True, timed=True), args.repeat)
-            t_fd, (x_fd, _) = best_of(lambda: scipy_fit(build_problem(ds, plain), False, timed=True),
-                                      max(1, args.repeat - 2))
+            (t_sj, (x_sj, _)), (t_fd, _) = med["scipy-jac"], med["scipy-fd"]
             agree = np.max(np.abs(result.estimates - x_sj) / result.stddev)
             print(f"{n:>7} {t_gc:>11.3f} {t_gc / n * 1e6:>8.1f} {t_sj:>12.3f} {t_gc / t_sj:>6.2f} "
                   f"{t_fd:>11.3f} {t_gc / t_fd:>6.2f} {result.iterations:>5} {agree:>13.2e} "

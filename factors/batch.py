@@ -22,7 +22,7 @@ import numpy as np
 PointModel = Callable[[np.ndarray, slice], tuple[np.ndarray, np.ndarray]]
 
 #: poses evaluated at a time: bounds the kinematics' temporaries (about 2.4 KB per pose) whatever N is
-CHUNK = 8192
+CHUNK = 2048
 
 #: evaluations a batch keeps: LM evaluates each point once, linearises at it when it accepts it, and
 #: the solver's numpy side reads the last accepted point (one more evaluation after a rejected last trial)

@@ -234,3 +234,32 @@ def test_whitened_jacobian_is_computed_once_per_point_and_lm_errors_are_gtsams()
     assert not np.array_equal(start_jac, jac)
     assert result.final_error == float(problem.graph.error(values))
     assert result.initial_error == float(problem.graph.error(problem.initial))
+
+
+@pytest.mark.parametrize("case", ["none", "huber", "cauchy", "sockets", "prior+distance"])
+def test_covariance_is_gtsam_marginals_of_the_nonlinear_graph(tmp_path, case):
+    """The solve's covariance (Marginals on one JacobianFactor of the rows the factors return) equals
+    ``gtsam.Marginals(problem.graph, values)`` linearising every factor itself, M-estimators included."""
+    import gtsam
+
+    from graphcal.data.sockets import import_sockets
+    from graphcal.estimation.graph import STATE_KEY, build_problem, values_from_vector
+
+    if case == "sockets":
+        from .test_conventions_sockets import REAL
+
+        ds, options = load_dataset(import_sockets(REAL, tmp_path / "panda")), SolveOptions()
+    elif case == "prior+distance":
+        sim = simulate(SimulationSpec(robot="irb6640", n_poses=300, seed=8, fixtures=((1.6, 0.3, 0.4), (1.5, -0.4, 0.9)),
+                                      rod_length_known=False, distance_sigma=1e-5))
+        ds = load_dataset(sim.write(tmp_path / "two"))
+        options = SolveOptions(priors=(("a2", ds.robot.value("a2"), 1e-4),))
+    else:
+        ds, options = load_dataset("irb140_table52"), SolveOptions(robust=case)
+    result = solve(ds, options)
+    assert result.status == "converged"
+    problem = build_problem(ds, result.options)
+    values = values_from_vector(problem, result.estimates)
+    want = np.array(gtsam.Marginals(problem.graph, values).marginalCovariance(STATE_KEY)) * result.covariance_scale
+    std = np.sqrt(np.diag(want))
+    assert np.max(np.abs(result.covariance - want) / np.outer(std, std)) < 1e-9

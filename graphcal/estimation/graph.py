@@ -548,7 +548,7 @@ def _point_model(model: RobotModel, dataset: Dataset, free: tuple[str, ...], spr
     def point_model(theta: np.ndarray, part: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
         m = model.with_parameters(dict(zip(free, theta[:nf].tolist()))) if free else model
         if not springs:
-            jac = jacobians(m, q[part], free)
+            jac = jacobians(m, q[part], free, joints=False)
             return jac.position, jac.parameters
         k = k0.copy()
         k[springs] = theta[nf:]

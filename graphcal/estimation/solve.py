@@ -166,8 +166,18 @@ def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: A
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
-    """Marginal covariance of the state (all estimated quantities, layout order) from gtsam.Marginals."""
-    return np.array(gtsam.Marginals(problem.graph, values).marginalCovariance(STATE_KEY))
+    """Marginal covariance of the state (all estimated quantities, layout order) from gtsam.Marginals.
+
+    Marginals runs on the graph linearised at ``values``, built from the rows
+    the factors return there (:meth:`Problem.whitened_jacobian` with the
+    M-estimator's weights, which is what GTSAM's linearisation gives: a test
+    checks it against ``gtsam.Marginals(problem.graph, values)``), as one
+    ``JacobianFactor`` on the state: that saves a pass over every factor.
+    """
+    jac, res = problem.whitened_jacobian(values, robust=True)
+    linear = gtsam.GaussianFactorGraph()
+    linear.add(gtsam.JacobianFactor(STATE_KEY, np.asarray(jac), -np.asarray(res), gtsam.noiseModel.Unit.Create(res.size)))
+    return np.array(gtsam.Marginals(linear, values).marginalCovariance(STATE_KEY))
 
 
 def _result(

@@ -43,14 +43,14 @@ class PoseJacobians:
         dp/dparameter, m/m for lengths and m/rad for angles, columns in the
         order of ``names``.
     joints : (N, 3, n_joints) array, m/rad
-        dp/dq.
+        dp/dq (None when not asked for).
     names : tuple of str
         Parameter names of the columns of ``parameters``.
     """
 
     position: np.ndarray
     parameters: np.ndarray
-    joints: np.ndarray
+    joints: np.ndarray | None
     names: tuple[str, ...]
 
 
@@ -191,7 +191,8 @@ def tool_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return _walk(model, q, None)[1]
 
 
-def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = None) -> PoseJacobians:
+def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = None, *,
+              joints: bool = True) -> PoseJacobians:
     """Tool points with their parameter and joint Jacobians, one vectorised pass.
 
     Parameters
@@ -200,17 +201,21 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     q : (N, n_joints) array, rad
     names : parameter names for the columns; default ``model.dh_names``
         (the 24 DH parameters of a six-axis robot, grouped a, alpha, d, theta).
+    joints : False leaves ``PoseJacobians.joints`` None (the solve's point model needs
+        only the parameter columns; about 15 % of the time).
     """
     q = _as_poses(model, q)
     names = tuple(model.dh_names if names is None else model.check_names(names))
-    _, p, motions, joints = _walk(model, q, set(names))
+    _, p, motions, joint_motions = _walk(model, q, set(names))
     jp = np.empty((q.shape[0], 3, len(names)))
     for c, name in enumerate(names):
         kind, axis, origin = motions[name]
         jp[:, :, c] = np.cross(axis, p - origin) if kind == "rot" else axis
-    jq = np.empty((q.shape[0], 3, model.n_joints))
-    for i, (axis, origin) in enumerate(joints):
-        jq[:, :, i] = np.cross(axis, p - origin)
+    jq = None
+    if joints:
+        jq = np.empty((q.shape[0], 3, model.n_joints))
+        for i, (axis, origin) in enumerate(joint_motions):
+            jq[:, :, i] = np.cross(axis, p - origin)
     return PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
 
 
