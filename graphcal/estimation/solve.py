@@ -30,6 +30,9 @@ from graphcal.progress import progress
 
 #: The final Gauss-Newton step must be below this fraction of each std to count as converged.
 STEP_TOLERANCE = 1e-2
+#: LM stops once the remaining Gauss-Newton step is below this fraction of each std: the estimates then
+#: agree with a solve run to full convergence within 1e-3 std (a tenth of :data:`STEP_TOLERANCE`).
+LM_STEP_STOP = 1e-3
 
 
 #: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
@@ -101,7 +104,7 @@ class _LM:
     After each iteration the remaining Gauss-Newton step is checked at the
     new values (:func:`_step_in_std`, from the rows the factors were just
     evaluated with); :meth:`run` stops when it is below
-    :data:`STEP_TOLERANCE` std. That saves the one more iteration LM's
+    :data:`LM_STEP_STOP` std. That saves the one more iteration LM's
     error-decrease rule needs to see convergence (a linearisation and an
     error pass over every factor). LM's own rule still stops it too.
     :meth:`run` can be called again to carry on (a scout run, then the rest
@@ -152,7 +155,7 @@ class _LM:
             self.converged = (
                 not isfinite(new_error)
                 or gtsam.checkConvergence(self.params, error, new_error)
-                or _step_in_std(*self.problem.whitened_jacobian(optimizer.values(), robust=True)) <= STEP_TOLERANCE
+                or _step_in_std(*self.problem.whitened_jacobian(optimizer.values(), robust=True)) <= LM_STEP_STOP
             )
         return self.iterations - first
 
