@@ -61,6 +61,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         ("rod length", result.descriptions.get("rod", "")),
         ("scale fixed by", result.descriptions.get("scale", "")),
         ("priors", result.descriptions.get("priors", "none")),
+        ("weak priors", result.descriptions.get("weak_priors", "none")),
         ("robust", result.descriptions.get("robust", "")),
         ("outliers", f"{len(result.outlier_list)} pose(s) beyond {result.outlier_threshold_text()} "
                      f"({result.outliers_expected:.2g} expected by chance in {result.rows.size} poses; listed below)"),
@@ -77,9 +78,11 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
                      + (f"; {result.rank.describe()}" if not result.rank.full_rank else "")))
     tied = result.descriptions.get("tied_at_nominal")
     if tied:
+        carry = ("the estimates carry the weak priors (see Data and prior)" if result.options.weak_priors
+                 else "the estimates carry no prior")
         rows.append(("away from nominal", f"identifiable only away from nominal: tied at the nominal geometry "
-                     f"through {tied}; the rank was judged at a solution with weak priors toward nominal, and "
-                     "the estimates carry no prior"))
+                     f"through {tied}; the rank of the data alone was judged at a solution with weak priors "
+                     f"toward nominal; {carry}"))
     return rows
 
 
@@ -148,6 +151,10 @@ def _text_table(rows: list[list[str]], indent: str = "    ") -> list[str]:
     return [indent + "  ".join(cell.rjust(w) for cell, w in zip(r, widths)).rstrip() for r in rows]
 
 
+PRIOR_HEADER = ("posterior std / prior std, per parameter with a prior: near 0 the data determined it, "
+                "from 0.7 on the prior did")
+
+
 def calibration_report(result: "CalibrationResult", fmt: str = "text", min_correl: float = 0.5) -> str:
     """The fit report as plain text or Markdown."""
     if fmt not in ("text", "markdown"):
@@ -166,6 +173,9 @@ def calibration_report(result: "CalibrationResult", fmt: str = "text", min_corre
         lines += ["", "## Deviations in the layout of thesis Table 5.2", "",
                   "| " + " | ".join(dev[0]) + " |", "|" + " --- |" * len(dev[0])]
         lines += ["| " + " | ".join(r) + " |" for r in dev[1:]]
+        if result.prior_shares():
+            lines += ["", "## Data and prior", "", PRIOR_HEADER, ""]
+            lines += ["- " + line.strip() for line in prior_lines(result)]
         lines += ["", f"## Correlations (|C| >= {min_correl})", ""]
         lines += [f"- C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["none"]
         lines += ["", f"## Outliers (|residual| > {result.outlier_threshold_text()})", ""]
@@ -181,11 +191,44 @@ def calibration_report(result: "CalibrationResult", fmt: str = "text", min_corre
     lines += [f"    {n + ':':<{nw + 1}} {e:>{ew}}  {d:<{dw}}  {i}".rstrip() for n, e, d, i in params]
     lines += ["[[Deviations]] (thesis Table 5.2 layout; f = fixed; x, y, z = fixture move from its guess)"]
     lines += _text_table(dev)
+    if result.prior_shares():
+        lines += [f"[[Data and prior]] ({PRIOR_HEADER})"]
+        lines += prior_lines(result)
     lines += [f"[[Correlations]] (unreported correlations are < {min_correl:.3f})"]
     lines += [f"    C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["    none"]
     lines += [f"[[Outliers]] (|residual| > {result.outlier_threshold_text()}; row = poses.csv data row)"]
     lines += _outlier_lines(result) or ["    none"]
     return "\n".join(lines) + "\n"
+
+
+#: Parameters whose posterior/prior std ratio is below this are summarised in one line of the report.
+SHOWN_RATIO = 0.05
+
+
+def prior_lines(result: "CalibrationResult") -> list[str]:
+    """The Data and prior section: per parameter with a prior, its std against the prior's, largest ratio first."""
+    shares = sorted(result.prior_shares().items(), key=lambda kv: -kv[1]["ratio"])
+    out, rest = [], []
+    for name, info in shares:
+        if info["ratio"] < SHOWN_RATIO:
+            rest.append(info["ratio"])
+            continue
+        angle = is_angle(name)
+        kind = "weak prior" if info["weak"] else "prior"
+        out.append(f"    {name + ':':<10} std {_short(info['stddev'], angle)}, {kind} {_short(info['prior_sigma'], angle)}, "
+                   f"ratio {info['ratio']:.3f}: " + ("the prior" if info["determined_by"] == "prior" else "the data")
+                   + ("" if info["determined_by"] == "prior" else (" (with help from the prior)" if info["ratio"] > 0.3 else "")))
+    if rest:
+        out.append(f"    {len(rest)} {'more' if out else 'parameters'}, each ratio below {SHOWN_RATIO:g} "
+                   f"(largest {max(rest):.2g}): the data")
+    return out
+
+
+def _short(value: float, angle: bool) -> str:
+    """A std in mrad or urad (angles), mm or um (lengths), labelled."""
+    if angle:
+        return f"{value * 1e3:.3g} mrad" if value >= 1e-3 else f"{value * 1e6:.3g} urad"
+    return f"{value * 1e3:.3g} mm" if value >= 1e-3 else f"{value * 1e6:.3g} um"
 
 
 def _outlier_lines(result: "CalibrationResult") -> list[str]:

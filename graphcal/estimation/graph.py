@@ -38,6 +38,7 @@ from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
 from graphcal.estimation.noise import joint_variances, robust_weights, socket_covariances, sphere_sigmas, unit_noise
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, weak_priors
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
 #: the state variable: every estimated quantity, in :attr:`Layout.estimated_names` order
@@ -53,7 +54,9 @@ class ExtraRow:
     """A factor other than the sphere factors, mirrored for the numpy Jacobian.
 
     kind ``"rod"`` (prior on the rod), ``"distance"`` (between fixtures
-    ``a`` and ``b``) or ``"parameter"`` (prior on free parameter ``name``).
+    ``a`` and ``b``), ``"parameter"`` (prior on free parameter ``name``) or
+    ``"weak"`` (a weak prior toward nominal on ``name``,
+    :mod:`graphcal.estimation.priors`; these rows come last).
     """
 
     kind: str
@@ -216,6 +219,16 @@ class Problem:
         return self.dataset.n_poses
 
     @property
+    def n_weak_rows(self) -> int:
+        """Rows of the weak priors toward nominal (the last rows of :meth:`whitened_jacobian`)."""
+        return sum(row.kind == "weak" for row in self.extra_rows)
+
+    @property
+    def prior_sigma(self) -> dict[str, float]:
+        """Std (m or rad) of every parameter prior, the user's and the weak ones, by name."""
+        return {row.name: row.sigma for row in self.extra_rows if row.kind in ("parameter", "weak")}
+
+    @property
     def n_pose_rows(self) -> int:
         """Rows of the pose factors: 1 per sphere pose, 3 per socket pose."""
         return int(self.sphere_index.size + 3 * self.socket_index.size)
@@ -253,12 +266,18 @@ class Problem:
         """All estimated quantities as one vector in :attr:`Layout.estimated_names` order (the state)."""
         return np.array(values.atVector(STATE_KEY), dtype=float)
 
-    def whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def whitened_jacobian(self, values: gtsam.Values, robust: bool = False, weak: bool = True
+                          ) -> tuple[np.ndarray, np.ndarray]:
         """Whitened Jacobian and residual at ``values`` (see :meth:`_whitened_jacobian`), computed once per point.
 
         The solve asks for the same point several times (rank check, step
-        check, covariance scale, result); the arrays are read-only.
+        check, covariance scale, result); the arrays are read-only. ``weak``
+        False leaves out the weak priors' rows: the data (and the user's
+        priors) alone, which is what decides identifiability.
         """
+        if not weak and self.n_weak_rows:
+            jac, res = self.whitened_jacobian(values, robust)
+            return jac[: -self.n_weak_rows], res[: -self.n_weak_rows]
         key = (robust, self.vector_at(values).tobytes())
         cached = self._whitened.get(key)
         if cached is None:
@@ -308,7 +327,7 @@ class Problem:
             if row.kind == "rod":
                 jac[i, col["rod_length"]] = 1.0 / row.sigma
                 res[i] = (self.rod_at(values) - row.value) / row.sigma
-            elif row.kind == "parameter":
+            elif row.kind in ("parameter", "weak"):
                 jac[i, col[row.name]] = 1.0 / row.sigma
                 res[i] = (x[col[row.name]] - row.value) / row.sigma
             else:
@@ -371,11 +390,13 @@ def _add_measurement_priors(
     graph: gtsam.NonlinearFactorGraph,
     dataset: Dataset,
     layout: Layout,
+    options: SolveOptions,
     priors: list[tuple[str, float, float]],
     springs: list[int],
     rod_sigma: float | None,
 ) -> tuple[list[ExtraRow], list[tuple[str, float, float]]]:
-    """Rod prior, fixture distances, parameter and spring priors; returns their rows and all parameter priors."""
+    """Rod prior, fixture distances, parameter and spring priors, then the weak priors toward nominal
+    (``options.weak_priors``); returns their rows and the parameter priors (not the weak ones)."""
     extra: list[ExtraRow] = []
     n = layout.n_state
     if rod_sigma is not None:
@@ -390,10 +411,12 @@ def _add_measurement_priors(
     if springs:
         sk = dataset.dynamics.spring_constant_sigma
         priors = priors + [(spring_name(j), dataset.dynamics.spring_constant[j], sk[j]) for j in springs if sk[j] > 0]
-    for name, value, sigma in priors:
-        graph.add(component_prior_factor(STATE_KEY, layout.column(name), n, value,
-                                         gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
-        extra.append(ExtraRow("parameter", value, sigma, name=name))
+    weak = weak_priors(dataset.robot, layout.free, [p[0] for p in priors]) if options.weak_priors else []
+    for kind, entries in (("parameter", priors), ("weak", weak)):
+        for name, value, sigma in entries:
+            graph.add(component_prior_factor(STATE_KEY, layout.column(name), n, value,
+                                             gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
+            extra.append(ExtraRow(kind, value, sigma, name=name))
     return extra, priors
 
 
@@ -410,6 +433,12 @@ def _descriptions(
         ),
         "scale": ", ".join(scale_fixed_by(model, dataset, layout, all_priors(dataset, options), has_sphere)) or "nothing",
         "priors": "; ".join(f"{n} = {v:.9g} +/- {s:.3g}" for n, v, s in priors) or "none",
+        "weak_priors": (
+            f"toward nominal on the free robot parameters without a prior: lengths +/- "
+            f"{WEAK_PRIOR_SIGMA['length'] * 1e3:g} mm, angles +/- {WEAK_PRIOR_SIGMA['angle'] * 1e3:g} mrad; "
+            "not used to judge identifiability"
+            if options.weak_priors else "none (weak_priors off)"
+        ),
         "excluded": ", ".join(map(str, excluded)) or "none",
         "fixed": "constants of the factors (not graph variables), held exactly at nominal; no prior",
         "noise": (
@@ -513,7 +542,7 @@ def build_problem(
         )
         for factor in point_batch.factors(unit_noise(3, options.robust, k)):
             graph.add(factor)
-    extra, priors = _add_measurement_priors(graph, dataset, layout, priors, springs, rod_sigma)
+    extra, priors = _add_measurement_priors(graph, dataset, layout, options, priors, springs, rod_sigma)
     return Problem(
         dataset=dataset,
         model=model,

@@ -53,6 +53,11 @@ class SolveOptions:
         0.15 mm is the level of the MUKCa Panda data: with it the inlier
         reduced chi-square of one solve on all nine placements is 1.17 (0.1 mm:
         1.77, 0.2 mm: 0.80). Not used for sphere poses or with ``noise="isotropic"``.
+    weak_priors : weak priors toward nominal on every free robot parameter
+        without a prior of its own (10 mm on lengths, 50 mrad on angles;
+        :mod:`graphcal.estimation.priors`). They keep parameters the data
+        barely see from drifting and never decide identifiability; the report
+        says, per parameter, whether the data or the prior determined it.
     compliance : spring constants to estimate with the geometry, named
         ``spring1..springn`` (rad/(N m), motor side; beyond the thesis). Needs
         ``[dynamics]`` and torques; a ``spring_constant_sigma`` becomes their prior.
@@ -75,6 +80,7 @@ class SolveOptions:
     compliance: tuple[str, ...] = ()
     noise_scale: float | None = None
     socket_sigma: float = 1.5e-4
+    weak_priors: bool = True
 
     def __post_init__(self) -> None:
         if not self.socket_sigma >= 0:
@@ -126,6 +132,7 @@ def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:
         "compliance": list(options.compliance),
         "noise_scale": options.noise_scale,
         "socket_sigma": options.socket_sigma,
+        "weak_priors": options.weak_priors,
     }
 
 
@@ -147,5 +154,6 @@ def options_from_json(data: Mapping) -> SolveOptions:
         compliance=tuple(data.get("compliance", [])),
         noise_scale=data.get("noise_scale"),
         socket_sigma=float(data.get("socket_sigma", 0.0)),
+        weak_priors=bool(data.get("weak_priors", False)),
     )
 

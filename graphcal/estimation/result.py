@@ -13,6 +13,7 @@ from graphcal.estimation.graph import Layout, fixture_names
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_to_json
 from graphcal.estimation.outliers import expected_by_chance, pose_thresholds, threshold
 from graphcal.estimation.rank import RankAnalysis
+from graphcal.estimation.priors import prior_shares
 from graphcal.io import json_number
 from graphcal.lazy import pandas as pd
 from graphcal.protocol import Reportable
@@ -85,6 +86,10 @@ class CalibrationResult(Reportable):
     pose_dims: np.ndarray | None = None
     spring_nominal: Mapping[str, float] = field(default_factory=dict)
     spring_prior_sigma: Mapping[str, float] = field(default_factory=dict)
+    #: std (m or rad) of every robot parameter's prior, the user's and the weak ones toward nominal
+    prior_sigma: Mapping[str, float] = field(default_factory=dict)
+    #: the robot parameters whose prior is a weak prior toward nominal (SolveOptions.weak_priors)
+    weak_prior_names: tuple[str, ...] = ()
     dataset_fingerprint: str = ""
 
     # -------------------------------------------------------------- basics
@@ -239,6 +244,11 @@ class CalibrationResult(Reportable):
                          "prior_sigma": prior, "seen_by_data": bool(seen)}
         return out
 
+    def prior_shares(self) -> dict[str, dict[str, float | bool | str]]:
+        """Per robot parameter with a prior: std, prior std, their ratio, weak or not, and whether the data or
+        the prior determined it (:func:`graphcal.estimation.priors.prior_shares`)."""
+        return prior_shares(dict(zip(self.names, self.stddev.tolist())), self.prior_sigma, self.weak_prior_names)
+
     def non_identifiable(self) -> tuple[str, ...]:
         """Free quantities in the null space, or with a std above 1 mm / 1 mrad."""
         tied = set(self.rank.non_identifiable) if self.rank is not None else set()
@@ -295,6 +305,8 @@ class CalibrationResult(Reportable):
                     "groups": [list(g) for g in self.rank.groups] if self.rank else [],
                     "fixed": list(self.layout.fixed),
                     "tied_at_nominal": self.descriptions.get("tied_at_nominal", ""),
+                    "priors": {n: {k: json_number(v) if isinstance(v, float) else v for k, v in info.items()}
+                               for n, info in self.prior_shares().items()},
                 },
                 "model": self.identified.model_block(),
                 "status": self.status,

@@ -21,9 +21,10 @@ import numpy as np
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem
+from graphcal.estimation.priors import weak_priors
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import RankAnalysis, analyse_rank
-from graphcal.robot.model import RobotModel, is_angle
+from graphcal.robot.model import RobotModel
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.options import OUTLIER_THRESHOLD
 from graphcal.progress import progress
@@ -38,9 +39,6 @@ LM_STEP_STOP = 1e-3
 #: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
 NOISE_SCALE_TRIGGER = 1.5
 MAX_SCALE_PASSES = 3
-#: Std of the weak priors toward nominal that let a solve tied at the nominal geometry find where the robot
-#: is (m for lengths, rad for angles): far wider than any calibration error, so the data decide.
-WEAK_PRIOR_SIGMA = {"length": 0.01, "angle": 0.05}
 #: A tie at nominal counts as broken by the data only when the scaled condition number at the weak-prior
 #: solution is below this: a Panda ball 7 mm off the joint-7 axis gives about 460, a ball on the axis
 #: (tied only through the calibration errors themselves) 5.6e5.
@@ -199,11 +197,11 @@ def _result(
 ) -> CalibrationResult:
     """The result at ``values``; ``final_error`` is GTSAM's graph error there (computed when None)."""
     ds = problem.dataset
-    jac, res = problem.whitened_jacobian(values)
+    _, res = problem.whitened_jacobian(values, weak=False)  # the data's rows: chi-square and dof
     residuals, z = problem.pose_residuals(values)
     if final_error is None:
         final_error = float(problem.graph.error(values))  # GTSAM's (robust) cost
-    n_rows = problem.n_pose_rows + len(problem.extra_rows)
+    n_rows = problem.n_pose_rows + len(problem.extra_rows) - problem.n_weak_rows
     return CalibrationResult(
         dataset_name=ds.name,
         dataset_path=str(Path(ds.path).resolve()),  # absolute: the result is read from anywhere
@@ -238,6 +236,8 @@ def _result(
         descriptions=problem.descriptions,
         excluded_rows=problem.excluded_rows,
         spring_nominal={n: ds.dynamics.spring_constant[int(n[6:]) - 1] for n in problem.layout.compliance},
+        prior_sigma={n: sd for n, sd in problem.prior_sigma.items() if n in problem.model.parameter_names},
+        weak_prior_names=tuple(row.name for row in problem.extra_rows if row.kind == "weak"),
         spring_prior_sigma={
             n: ds.dynamics.spring_constant_sigma[int(n[6:]) - 1]
             for n in problem.layout.compliance if ds.dynamics.spring_constant_sigma[int(n[6:]) - 1] > 0
@@ -262,24 +262,28 @@ def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER
 
 def _away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotModel | None, problem: Problem,
                        rank0: RankAnalysis, bar: Any) -> tuple[gtsam.Values, int, RankAnalysis] | None:
-    """Solve with weak priors toward nominal on the parameters tied at the start (:data:`WEAK_PRIOR_SIGMA`).
+    """Solve with weak priors toward nominal (:mod:`graphcal.estimation.priors`) where the start is tied.
 
-    Returns that solution (values of ``problem``'s variables), its LM
-    iterations, and the rank of the data alone (``problem``, no weak prior)
-    there. The weak priors only choose where the rank is judged and where
-    the real solve starts; the result carries none of them. None when no
-    tied robot parameter can take a weak prior (nothing is tried).
+    With ``options.weak_priors`` (the default) ``problem`` carries them on
+    every free robot parameter and is solved as it is; without, a copy with
+    weak priors on the tied robot parameters is. Returns that solution
+    (values of ``problem``'s variables), its LM iterations, and the rank of
+    the data alone (no weak prior) there. None when no tied robot parameter
+    can take a weak prior (nothing is tried).
     """
     robot = problem.model
     tied = sorted({n for group in rank0.groups for n in group if n in robot.parameter_names})
-    held = {name for name, _, _ in all_priors(dataset, options)}
-    weak = tuple((n, robot.value(n), WEAK_PRIOR_SIGMA["angle" if is_angle(n) else "length"])
-                 for n in tied if n not in held)
-    if not weak:
-        return None
-    weak_problem = build_problem(dataset, replace(options, priors=tuple(options.priors) + weak), model)
+    if options.weak_priors:
+        if not tied:
+            return None
+        weak_problem = problem
+    else:
+        weak = weak_priors(robot, tied, [name for name, _, _ in all_priors(dataset, options)])
+        if not weak:
+            return None
+        weak_problem = build_problem(dataset, replace(options, priors=tuple(options.priors) + tuple(weak)), model)
     values, iterations, _, _ = _optimize(weak_problem, weak_problem.initial, options.max_iterations, bar)
-    jac, _ = problem.whitened_jacobian(values)
+    jac, _ = problem.whitened_jacobian(values, weak=False)
     return values, iterations, analyse_rank(jac, problem.layout.estimated_names, options.rank_tolerance)
 
 
@@ -346,11 +350,11 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     names = problem.layout.estimated_names
     nan_cov = np.full((len(names), len(names)), np.nan)
 
-    n_rows = problem.n_pose_rows + len(problem.extra_rows)
+    n_rows = problem.n_pose_rows + len(problem.extra_rows) - problem.n_weak_rows  # weak priors are not data
     if n_rows <= len(names):
         raise SolveError(f"{dataset.path}: {n_rows} residual rows for {len(names)} unknowns; record more poses "
                          "(or fix more parameters)")
-    jac0, _ = problem.whitened_jacobian(problem.initial)
+    jac0, _ = problem.whitened_jacobian(problem.initial, weak=False)  # identifiability: the data alone
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
     start, iterations, tied = problem.initial, 0, ""
     if not rank0.full_rank:
@@ -418,8 +422,8 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         iterations += lm.run(budget - iterations)
         values, final_error = lm.values, lm.error
 
+    rank = analyse_rank(problem.whitened_jacobian(values, robust=True, weak=False)[0], names, options.rank_tolerance)
     jac, res = problem.whitened_jacobian(values, robust=True)
-    rank = analyse_rank(jac, names, options.rank_tolerance)
     if not rank.full_rank:
         return _result(
             problem, values, status="rank-deficient", message=_rank_message(rank, "at the solution"),
@@ -441,7 +445,7 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     step = gauss_newton_step(jac, res)
     final_step = float(np.max(np.abs(step) / np.sqrt(np.diag(covariance)))) if step is not None else float("inf")
 
-    plain = problem.whitened_jacobian(values)[1]
+    plain = problem.whitened_jacobian(values, weak=False)[1]  # the data's residuals (and the user's priors)
     if options.robust == "none":
         red = float(np.sum(plain**2)) / max(plain.size - len(names), 1)
         basis = "reduced chi-square"

@@ -93,7 +93,7 @@ def dataset_identifiability(
     elif at != "nominal":
         raise SolveError(f"--at must be 'nominal' or 'solution', got '{at}'")
     fixed = tuple(n for n in model.parameter_names if n not in robot_params)
-    opts = replace(options, fixed=fixed, fix=(), free=(), rod="free" if rod else "fixed")
+    opts = replace(options, fixed=fixed, fix=(), free=(), rod="free" if rod else "fixed", weak_priors=False)  # the data alone
     # Structural identifiability: linearise where the poses are consistent with the
     # point (readings moved onto its sphere by the least joint motion), so that exact
     # symmetries such as the global scale show as exact null directions, not as
