@@ -1,10 +1,12 @@
-"""Identifiability decided where the robot is, not at its nominal geometry (issue 17, first part).
+"""Identifiability decided where the robot is, not at its nominal geometry (issue 17).
 
 At the Panda's nominal geometry the ball lies on the joint-7 axis, so d6 and
 theta6 are tied to alpha7, a7 and d7 there. A real ball sits millimetres off
-the axis, and then the data see them. The solve judges the rank at a
-solution with weak priors toward nominal and, when the data alone have full
-rank there, estimates them with no prior.
+the axis, and then the data see them. The solve judges the rank of the data
+alone at a solution with weak priors toward nominal and, when it is full
+there, estimates them; the built-in Panda frees them by default
+(``free_if_identified``) and holds them at nominal, saying why, where the
+data do not see them.
 """
 
 from __future__ import annotations
@@ -28,10 +30,12 @@ def _dataset(tmp_path, seed: int, errors: dict[str, float]):
 
 
 def test_a_ball_off_the_joint_axis_makes_d6_and_theta6_identifiable(tmp_path):
-    """10 seeds: d6 and theta6, tied at nominal, are freed and recovered within 3 sigma; the report says why."""
+    """10 seeds: the default solve frees d6 and theta6 (tied at nominal) and recovers them within 3 sigma;
+    the report says they are identified only away from nominal."""
     z = []
     for seed in range(10):
-        result = solve(_dataset(tmp_path, seed, ERRORS), FREE)
+        result = solve(_dataset(tmp_path, seed, ERRORS))
+        assert {"d6", "theta6"} <= set(result.layout.free)
         assert result.converged and result.rank.full_rank, result.message
         for name in ("d6", "theta6"):
             i = result.names.index(name)
@@ -70,3 +74,50 @@ def test_the_finding_survives_a_noise_rescale_and_the_iteration_budget_holds(tmp
     for limit in (2, 3, 6):
         capped = solve(load_dataset(path), SolveOptions(free=("d6", "theta6"), max_iterations=limit))
         assert capped.iterations <= limit, (limit, capped.iterations, capped.message)
+
+
+def test_the_default_holds_d6_and_theta6_at_nominal_where_the_data_do_not_see_them(tmp_path):
+    """A ball on the joint-7 axis: the default solve converges with d6 and theta6 held, and says why."""
+    result = solve(_dataset(tmp_path, 1, {"a4": 2e-4}))
+    assert result.converged, result.message
+    assert {"d6", "theta6"} <= set(result.layout.fixed)
+    assert result.to_json()["identifiability"]["held_at_nominal"] == ["d6", "theta6"]
+    text = result.report()
+    assert "held at nominal" in text and "free by default only where the data identify them" in text
+    assert "theta6" in result.descriptions["held_because"]
+    i = result.names.index("a4")
+    assert abs(result.estimates[i] - result.nominal.value("a4") - 2e-4) < 3 * result.stddev[i]
+
+
+def test_the_report_separates_what_the_data_and_what_a_prior_determined(tmp_path):
+    """The Data and prior section: the posterior/prior std ratio per parameter with a prior, and who won."""
+    ds = _dataset(tmp_path, 2, ERRORS)
+    a4 = ds.robot.value("a4")
+    result = solve(ds, SolveOptions(priors=(("a4", a4, 1e-6),)))  # a prior far tighter than the data
+    shares = result.prior_shares()
+    assert shares["a4"]["determined_by"] == "prior" and not shares["a4"]["weak"] and shares["a4"]["ratio"] > 0.9
+    for name in ("d6", "theta6"):  # weakly seen 7 mm off the axis: the data still carry more than the prior
+        assert shares[name]["weak"] and shares[name]["determined_by"] == "data"
+        assert shares[name]["ratio"] == pytest.approx(result.stddev[result.names.index(name)]
+                                                      / shares[name]["prior_sigma"])
+    assert shares["d6"]["prior_sigma"] == 0.01 and shares["theta6"]["prior_sigma"] == 0.05
+    text = result.report()
+    section = text[text.index("[[Data and prior]]"):text.index("[[Correlations]]")]
+    assert "a4:" in section and "prior 1 um" in section and ": the prior" in section
+    assert "d6:" in section and "weak prior 10 mm" in section
+    assert "theta6:" in section and "weak prior 50 mrad" in section
+    markdown = result.report(fmt="markdown")
+    assert "## Data and prior" in markdown
+    json_priors = result.to_json()["identifiability"]["priors"]
+    assert json_priors["a4"]["determined_by"] == "prior" and json_priors["d6"]["weak"] is True
+
+
+def test_weak_priors_leave_the_thesis_cases_unchanged():
+    """The bundled IRB140 set: every estimate moves by less than 0.1 std (measured: below 1e-3), stds by < 1 %."""
+    ds = load_dataset("irb140_table52")
+    on, off = solve(ds), solve(ds, SolveOptions(weak_priors=False))
+    assert on.names == off.names and on.converged and off.converged
+    assert np.max(np.abs(on.estimates - off.estimates) / off.stddev) < 0.1
+    assert np.max(np.abs(on.stddev / off.stddev - 1)) < 0.01
+    assert off.prior_shares() == {} and "[[Data and prior]]" not in off.report()
+    assert max(info["ratio"] for info in on.prior_shares().values()) < 0.05

@@ -83,6 +83,10 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         rows.append(("away from nominal", f"identifiable only away from nominal: tied at the nominal geometry "
                      f"through {tied}; the rank of the data alone was judged at a solution with weak priors "
                      f"toward nominal; {carry}"))
+    if result.descriptions.get("held_at_nominal"):
+        rows.append(("held at nominal", f"{result.descriptions['held_at_nominal']}: free by default only where the "
+                     f"data identify them (robot file: free_if_identified); tied here even away from nominal: "
+                     f"{result.descriptions.get('held_because', '')}"))
     return rows
 
 
@@ -202,7 +206,7 @@ def calibration_report(result: "CalibrationResult", fmt: str = "text", min_corre
 
 
 #: Parameters whose posterior/prior std ratio is below this are summarised in one line of the report.
-SHOWN_RATIO = 0.05
+SHOWN_RATIO = 0.01
 
 
 def prior_lines(result: "CalibrationResult") -> list[str]:

@@ -344,8 +344,54 @@ def _solve_once(dataset: Dataset, options: SolveOptions, model: RobotModel | Non
         return _solve_steps(dataset, options, model, bar)
 
 
-def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | None, bar: Any) -> CalibrationResult:
-    """:func:`_solve_once`, its LM iterations counted on ``bar`` (:func:`graphcal.progress.progress`)."""
+def _held_by_default(problem: Problem, dataset: Dataset, options: SolveOptions, rank: RankAnalysis) -> tuple[str, ...]:
+    """The tied parameters that are free only by default, where the data identify them (the robot file's
+    ``free_if_identified``; not when a fixed set or ``--free`` names them)."""
+    if options.fixed is not None or dataset.fixed is not None:
+        return ()
+    tied = set(rank.zero_columns).union(*rank.groups)
+    return tuple(n for n in problem.layout.free
+                 if n in problem.model.free_if_identified and n in tied and n not in options.free)
+
+
+def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotModel | None, problem: Problem,
+                             rank0: RankAnalysis, bar: Any) -> CalibrationResult | tuple[gtsam.Values, int, str]:
+    """A start tied at the nominal geometry: (start values, LM iterations spent, the ties) away from nominal
+    where the data alone have full rank there; else the solve with the default-only free parameters held
+    (:func:`_held_by_default`), or the rank-deficient result naming the dependency."""
+    names = problem.layout.estimated_names
+    # Tied at the nominal geometry (a ball on a joint axis, parallel axes) need not mean tied where
+    # the robot really is: solve once with weak priors toward nominal on the tied parameters, and
+    # decide the rank from the data alone at that solution.
+    away = _away_from_nominal(dataset, options, model, problem, rank0, bar)
+    if away is not None and away[2].full_rank and away[2].condition_number <= AWAY_CONDITION_LIMIT:
+        return away[0], away[1], rank0.describe()
+    if away is None:  # no robot parameter in the groups to put a weak prior on: nothing was tried
+        detail = ""
+    elif not away[2].full_rank:
+        detail = "; tried away from nominal (weak priors toward nominal): the data alone are rank-deficient there too"
+    else:
+        detail = (f"; tried away from nominal (weak priors toward nominal): its scaled condition number there "
+                  f"is {away[2].condition_number:.3g}, above {AWAY_CONDITION_LIMIT:.0e}")
+    defaults = _held_by_default(problem, dataset, options, rank0)
+    if defaults:  # free only where identified: hold them at nominal, say why, and solve again
+        return _solve_steps(dataset, replace(options, fix=tuple(options.fix) + defaults), model, bar,
+                            held=(defaults, rank0.describe() + detail))
+    initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
+    return _result(
+        problem, problem.initial, status="rank-deficient",
+        message=_rank_message(rank0, "at the start", detail),
+        iterations=0, initial_error=initial_error, covariance=np.full((len(names), len(names)), np.nan), scale=1.0,
+        final_step=float("nan"), rank=rank0, final_error=initial_error,
+    )
+
+
+def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | None, bar: Any,
+                 held: tuple[tuple[str, ...], str] | None = None) -> CalibrationResult:
+    """:func:`_solve_once`, its LM iterations counted on ``bar`` (:func:`graphcal.progress.progress`).
+
+    ``held``: (parameters, why) held at nominal by a first attempt (see :func:`_held_by_default`).
+    """
     problem = build_problem(dataset, options, model)
     names = problem.layout.estimated_names
     nan_cov = np.full((len(names), len(names)), np.nan)
@@ -358,26 +404,10 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
     start, iterations, tied = problem.initial, 0, ""
     if not rank0.full_rank:
-        # Tied at the nominal geometry (a ball on a joint axis, parallel axes) need not mean tied where
-        # the robot really is: solve once with weak priors toward nominal on the tied parameters, and
-        # decide the rank from the data alone at that solution.
-        away = _away_from_nominal(dataset, options, model, problem, rank0, bar)
-        if away is None or not away[2].full_rank or not away[2].condition_number <= AWAY_CONDITION_LIMIT:
-            initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
-            if away is None:  # no robot parameter in the groups to put a weak prior on: nothing was tried
-                detail = ""
-            elif not away[2].full_rank:
-                detail = "; tried away from nominal (weak priors toward nominal): the data alone are rank-deficient there too"
-            else:
-                detail = (f"; tried away from nominal (weak priors toward nominal): its scaled condition number there "
-                          f"is {away[2].condition_number:.3g}, above {AWAY_CONDITION_LIMIT:.0e}")
-            return _result(
-                problem, problem.initial, status="rank-deficient",
-                message=_rank_message(rank0, "at the start", detail),
-                iterations=0, initial_error=initial_error, covariance=nan_cov, scale=1.0,
-                final_step=float("nan"), rank=rank0, final_error=initial_error,
-            )
-        start, iterations, tied = away[0], away[1], rank0.describe()
+        begun = _start_away_from_nominal(dataset, options, model, problem, rank0, bar)
+        if isinstance(begun, CalibrationResult):
+            return begun
+        start, iterations, tied = begun
 
     budget = options.max_iterations
     rescale = options.noise_scale is None and options.robust != "none"
@@ -409,6 +439,9 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
             values, final_error = lm.values, lm.error
     if tied:  # the problem may have been rebuilt with a new noise scale: say it on the one that stands
         problem.descriptions["tied_at_nominal"] = tied
+    if held:
+        problem.descriptions["held_at_nominal"] = ", ".join(held[0])
+        problem.descriptions["held_because"] = held[1]
 
     # The scout run carries on to convergence (the same optimizer); LM can also stop on its
     # relative-decrease rule while a real step remains (flat, poorly conditioned valleys): restart it

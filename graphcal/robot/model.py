@@ -92,6 +92,10 @@ class RobotModel:
     com: tuple[tuple[float, float, float], ...] | None = None
     payload: float = 0.0
     fixed_default: tuple[str, ...] | None = None
+    #: parameters free by default only where the data identify them (TOML ``free_if_identified``): tied
+    #: at the nominal geometry, they are estimated when the data see them away from it and held at nominal
+    #: otherwise, with the reason in the report
+    free_if_identified: tuple[str, ...] = ()
     description: str = ""
     source: str = ""
     path: str | None = field(default=None, compare=False)
@@ -285,6 +289,8 @@ class RobotModel:
             out["payload"] = self.payload
         if self.fixed_default is not None:
             out["default_fixed"] = list(self.fixed_default)
+        if self.free_if_identified:
+            out["free_if_identified"] = list(self.free_if_identified)
         out["joint"] = joints
         return out
 
@@ -389,12 +395,12 @@ def _number(value: Any, what: str) -> float:
     return value
 
 
-def _fixed_default(data: Mapping[str, Any], origin: str) -> tuple[str, ...] | None:
-    value = data.get("default_fixed")
+def _fixed_default(data: Mapping[str, Any], origin: str, key: str = "default_fixed") -> tuple[str, ...] | None:
+    value = data.get(key)
     if value is None:
         return None
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ModelError(f"{origin}: 'default_fixed' must be a list of parameter names")
+        raise ModelError(f"{origin}: '{key}' must be a list of parameter names")
     for name in value:
         parse_parameter_name(name)
     return tuple(value)
@@ -469,6 +475,7 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
             com=tuple(com) if com else None,
             payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
             fixed_default=_fixed_default(data, origin),
+            free_if_identified=_fixed_default(data, origin, "free_if_identified") or (),
             description=str(data.get("description", "")),
             source=str(data.get("source", "")),
             path=origin,
