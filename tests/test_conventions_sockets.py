@@ -335,7 +335,10 @@ def test_real_panda_graphcal_against_an_independent_least_squares_fit(tmp_path):
     the parameter list and the folds; its own forward kinematics agrees with
     graphcal's (checked here) so the comparison is of estimators only. With
     all parameters free the two are about equal here (graphcal's median is
-    not above, its mean within 2 %); the gain comes from choosing the
+    not above, its mean within 2 %) when d6 and theta6 were held; with them
+    free by default (issue 17), graphcal's weak priors and estimated seating
+    error make it at least as good in mean and median, trained on one
+    placement and on four. The larger gain comes from choosing the
     parameters (next test).
     """
     ds = load_dataset(import_sockets(REAL, tmp_path / "panda"))
@@ -344,6 +347,9 @@ def test_real_panda_graphcal_against_an_independent_least_squares_fit(tmp_path):
     m = ds.robot
     assert np.max(np.abs(mdh_points(np.array(m.a), np.array(m.alpha), np.array(m.d), np.array(m.theta),
                                     m.tool, ds.q) - tool_positions(m, ds.q))) < 1e-12
+    # the default free set no longer holds d6 and theta6: the data see them away from nominal
+    assert {"d6", "theta6"} <= set(solve(ds).layout.free)
+    assert {"d6", "theta6"} <= set(ds.robot.parameter_names) - set(resolve_fixed(ds.robot, ds, SolveOptions()))
     ref = _independent_crossval(ds, (1, 4))
     cv = crossval(ds, (1, 4))
     t = cv.table()
@@ -353,8 +359,9 @@ def test_real_panda_graphcal_against_an_independent_least_squares_fit(tmp_path):
         theirs = np.array([ref[size, tr, te] for tr, te in zip(ours.train, ours.test)])
         print(f"train on {size}: graphcal {ours.consistency.mean() * 1e6:.0f} / {ours.consistency.median() * 1e6:.0f} um,"
               f" independent least squares {theirs.mean() * 1e6:.0f} / {np.median(theirs) * 1e6:.0f} um (mean/median)")
-        assert ours.consistency.median() <= 1.005 * np.median(theirs)
-        assert ours.consistency.mean() <= 1.02 * theirs.mean()
+        # at least as good with the same free set (weak priors, the estimated seating error, Huber)
+        assert ours.consistency.median() <= np.median(theirs)
+        assert ours.consistency.mean() <= theirs.mean()
         assert (ours.floor <= ours.consistency).all()  # nothing beats a placement fitted to itself
     # the fit to all placements at once, judged in-sample, sets what a held-out score can hope for
     assert np.median(list(cv.in_sample.values())) < t[t.train_size == 4].consistency.median()
@@ -394,3 +401,23 @@ def test_crossval_command_writes_table_json_and_plot(tmp_path, capsys):
     assert main(["crossval", str(ds_dir), "--train-size", "1", "--json", str(out_json),
                  "--plot", str(tmp_path / "missing" / "cv.png")]) == 2
     assert not out_json.exists()
+
+
+def test_socket_seating_error_is_estimated_from_the_residuals(tmp_path):
+    """Ball seated 0.1 mm (per axis) off the socket centre: the default solve estimates the seating error
+    (inlier reduced chi-square 1) and reports it with its std; a given one is used as given."""
+    nominal = load_robot("panda")
+    true = nominal.with_errors({"a2": 3e-4, "d5": -2e-4, "theta4": -6e-4, "tool_x": 5e-4})
+    sockets = [(0.45, 0.2, 0.1), (0.45, 0.25, 0.1), (0.3, -0.35, 0.2), (0.35, -0.35, 0.2),
+               (0.55, 0.0, 0.35), (0.55, 0.05, 0.35)]
+    ds = load_dataset(_socket_dataset(tmp_path, true, "panda", sockets, 60, 1e-5, seed=9, seat=1e-4))
+    result = solve(ds)
+    assert result.converged, result.message
+    seat, std = result.seating
+    assert abs(seat - 1e-4) < 0.15e-4 and abs(seat - 1e-4) < 4 * std and 0 < std < 1e-5
+    assert result.options.socket_sigma == seat and abs(result.reduced_chi2_inliers - 1) < 0.01
+    assert "estimated (inlier reduced chi-square 1)" in result.report()
+    assert result.to_json()["socket_seating"] == {"sigma": seat, "stddev": std, "estimated": True}
+    given = solve(ds, SolveOptions(socket_sigma=2e-4))
+    assert given.seating == (2e-4, None) and given.to_json()["socket_seating"]["estimated"] is False
+    assert "200.0 um per axis (given)" in given.report()

@@ -201,7 +201,7 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--socket-sigma", type=non_negative, default=d.socket_sigma, metavar="SIGMA",
         help="seating error of the ball in a socket fixture, m per axis, added to the joint noise "
-             f"(default {_short(d.socket_sigma)})",
+             "(default: estimated from the residuals, inlier reduced chi-square 1)",
     )
     p.add_argument(
         "--covariance-scale", choices=("auto", "always", "never"), default=d.covariance_scale,

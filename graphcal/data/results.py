@@ -104,7 +104,7 @@ OPTIONS = {
     "fixed": "names", "noise": "string", "isotropic_sigma": "number?", "max_iterations": "integer",
     "relative_tolerance": "number", "covariance_scale": "string", "rank_tolerance": "number", "rod": "string",
     "robust": "string", "robust_threshold": "number", "priors": "priors", "exclude_rows": "rows",
-    "compliance": "names", "noise_scale": "number?", "socket_sigma": "number", "weak_priors": "bool",
+    "compliance": "names", "noise_scale": "number?", "socket_sigma": "number?", "weak_priors": "bool",
 }
 #: Each ``parameters`` (and ``spring_constants``) entry and the ``rod_length`` entry.
 ESTIMATE = {"nominal": "number", "estimate": "number", "stddev": "number?", "fixed": "bool"}

@@ -83,6 +83,9 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         rows.append(("away from nominal", f"identifiable only away from nominal: tied at the nominal geometry "
                      f"through {tied}; the rank of the data alone was judged at a solution with weak priors "
                      f"toward nominal; {carry}"))
+    if result.seating is not None:
+        rows.append(("socket seating", result.descriptions.get("seating")
+                     or f"{result.seating[0] * 1e6:.1f} um per axis (given)"))
     if result.descriptions.get("held_at_nominal"):
         rows.append(("held at nominal", f"{result.descriptions['held_at_nominal']}: free by default only where the "
                      f"data identify them (robot file: free_if_identified); tied here even away from nominal: "

@@ -23,7 +23,7 @@ sigma is given.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence
 
 import gtsam
@@ -37,16 +37,14 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
 from graphcal.estimation.noise import joint_variances, robust_weights, socket_covariances, sphere_sigmas, unit_noise
+from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, weak_priors
+from graphcal.estimation.seating import SEATING_START
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
 #: the state variable: every estimated quantity, in :attr:`Layout.estimated_names` order
 STATE_KEY = gtsam.symbol("x", 0)
-
-
-
-
 
 
 @dataclass(frozen=True)
@@ -65,65 +63,6 @@ class ExtraRow:
     name: str = ""
     a: int = 0
     b: int = 0
-
-
-def fixture_names(fixture_id: int) -> tuple[str, str, str]:
-    """``fixture<id>_x``, ``_y``, ``_z``."""
-    return tuple(f"fixture{fixture_id}_{a}" for a in "xyz")  # type: ignore[return-value]
-
-
-
-
-
-
-
-
-def spring_name(joint_index0: int) -> str:
-    """``spring<i>``: the name of joint i's spring constant (rad/(N m), motor side)."""
-    return f"spring{joint_index0 + 1}"
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Which quantities are variables, and their names in covariance order.
-
-    ``free`` are the free geometric parameters and ``compliance`` the
-    estimated spring constants; together (:attr:`theta_names`) they are the
-    first columns of the state variable ``x0`` (:data:`STATE_KEY`).
-    """
-
-    free: tuple[str, ...]
-    fixed: tuple[str, ...]
-    fixture_ids: tuple[int, ...]
-    rod_free: bool
-    compliance: tuple[str, ...] = ()
-
-    @property
-    def theta_names(self) -> tuple[str, ...]:
-        return self.free + self.compliance
-
-    @property
-    def estimated_names(self) -> tuple[str, ...]:
-        """Free parameters, spring constants, fixture coordinates, then ``rod_length`` when estimated."""
-        names = list(self.theta_names)
-        for fid in self.fixture_ids:
-            names.extend(fixture_names(fid))
-        if self.rod_free:
-            names.append("rod_length")
-        return tuple(names)
-
-    @property
-    def n_state(self) -> int:
-        """Size of the state variable."""
-        return len(self.theta_names) + 3 * len(self.fixture_ids) + int(self.rod_free)
-
-    def column(self, name: str) -> int:
-        """The state column of ``name`` (an estimated name)."""
-        return self.estimated_names.index(name)
-
-    def centre_column(self, fixture_id: int) -> int:
-        """The state column of ``fixture<id>_x`` (y and z follow)."""
-        return len(self.theta_names) + 3 * self.fixture_ids.index(fixture_id)
 
 
 def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) -> tuple[str, ...]:
@@ -211,6 +150,10 @@ class Problem:
     sphere_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     socket_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     rod_value: float = 0.0
+    #: the socket poses' ball covariance without the seating term, (n_socket, 3, 3) m^2 (None: no socket poses)
+    socket_joint_cov: np.ndarray | None = None
+    #: the std (m) of an estimated seating error (graphcal.estimation.solve); None when it was given
+    seating_std: float | None = None
     #: (robust, estimates) -> (jacobian, residual) of the last :meth:`whitened_jacobian` call (54 MB at 200,000 poses).
     _whitened: dict = field(default_factory=dict, repr=False)
 
@@ -485,6 +428,8 @@ def build_problem(
     want to see the scale direction).
     """
     model = dataset.robot if model is None else model
+    if options.socket_sigma is None:  # to be estimated (graphcal.estimation.solve): start from the usual level
+        options = replace(options, socket_sigma=SEATING_START)
     dataset, excluded = _without_excluded_rows(dataset, options)
     kinds = {f.id: f.kind for f in dataset.fixtures}
     on_socket = np.array([kinds[int(f)] == "socket" for f in dataset.fixture_id], dtype=bool)
@@ -517,7 +462,7 @@ def build_problem(
     sigmas = np.zeros(dataset.n_poses)
     graph = gtsam.NonlinearFactorGraph()
     k = options.robust_threshold
-    batch = point_batch = None
+    batch = point_batch = socket_joint_cov = None
     if has_sphere:
         sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
         batch = SphereBatch(
@@ -532,6 +477,8 @@ def build_problem(
             graph.add(factor)
     if socket_index.size:
         covs = socket_covariances(dataset, model, options, var_q, socket_index)
+        seat = options.socket_sigma * (options.noise_scale or 1.0) if options.noise != "isotropic" else 0.0
+        socket_joint_cov = covs - np.eye(3) * seat**2
         sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
         point_batch = PointBatch(
             point_model=_point_model(model, dataset, free, springs, socket_index),
@@ -560,6 +507,7 @@ def build_problem(
         sphere_index=sphere_index,
         socket_index=socket_index,
         rod_value=rod0,
+        socket_joint_cov=socket_joint_cov,
     )
 
 

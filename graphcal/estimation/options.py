@@ -49,10 +49,11 @@ class SolveOptions:
         added to the propagated joint noise of every socket pose:
         ``Sigma = J_q Sigma_q J_q^T + socket_sigma^2 I``. A socket is not a
         perfect point: the ball's play in it and how it is pressed in move the
-        centre by a tenth of a millimetre whatever the joints read. The default
-        0.15 mm is the level of the MUKCa Panda data: with it the inlier
-        reduced chi-square of one solve on all nine placements is 1.17 (0.1 mm:
-        1.77, 0.2 mm: 0.80). Not used for sphere poses or with ``noise="isotropic"``.
+        centre by a tenth of a millimetre whatever the joints read. None (the
+        default) estimates it from the residuals: the value at which the
+        inlier reduced chi-square is 1 (:mod:`graphcal.estimation.seating`),
+        reported with its std; the noise scale is then not estimated. Not used
+        for sphere poses or with ``noise="isotropic"``.
     weak_priors : weak priors toward nominal on every free robot parameter
         without a prior of its own (10 mm on lengths, 50 mrad on angles;
         :mod:`graphcal.estimation.priors`). They keep parameters the data
@@ -79,11 +80,11 @@ class SolveOptions:
     exclude_rows: tuple[int, ...] = ()
     compliance: tuple[str, ...] = ()
     noise_scale: float | None = None
-    socket_sigma: float = 1.5e-4
+    socket_sigma: float | None = None
     weak_priors: bool = True
 
     def __post_init__(self) -> None:
-        if not self.socket_sigma >= 0:
+        if self.socket_sigma is not None and not self.socket_sigma >= 0:
             raise SolveError("socket_sigma (the socket seating error, m) must be zero or positive")
         if self.noise_scale is not None and not self.noise_scale > 0:
             raise SolveError("noise_scale must be positive")
@@ -153,7 +154,7 @@ def options_from_json(data: Mapping) -> SolveOptions:
         exclude_rows=tuple(int(r) for r in data.get("exclude_rows", [])),
         compliance=tuple(data.get("compliance", [])),
         noise_scale=data.get("noise_scale"),
-        socket_sigma=float(data.get("socket_sigma", 0.0)),
+        socket_sigma=None if data.get("socket_sigma", 0.0) is None else float(data.get("socket_sigma", 0.0)),
         weak_priors=bool(data.get("weak_priors", False)),
     )
 

@@ -90,6 +90,8 @@ class CalibrationResult(Reportable):
     prior_sigma: Mapping[str, float] = field(default_factory=dict)
     #: the robot parameters whose prior is a weak prior toward nominal (SolveOptions.weak_priors)
     weak_prior_names: tuple[str, ...] = ()
+    #: socket poses: (seating error m per axis, its std m when estimated from the residuals, else None)
+    seating: tuple[float, float | None] | None = None
     dataset_fingerprint: str = ""
 
     # -------------------------------------------------------------- basics
@@ -310,6 +312,8 @@ class CalibrationResult(Reportable):
                                for n, info in self.prior_shares().items()},
                 },
                 "model": self.identified.model_block(),
+                **({"socket_seating": {"sigma": self.seating[0], "stddev": json_number(self.seating[1]),
+                                       "estimated": self.seating[1] is not None}} if self.seating else {}),
                 "status": self.status,
                 "message": self.message,
                 "dataset": self.dataset_name,

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import replace
 from math import erf, exp, isfinite, pi, sqrt
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gtsam
 import numpy as np
@@ -22,6 +22,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem
 from graphcal.estimation.priors import weak_priors
+from graphcal.estimation.seating import estimate_seating
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import RankAnalysis, analyse_rank
 from graphcal.robot.model import RobotModel
@@ -238,6 +239,8 @@ def _result(
         spring_nominal={n: ds.dynamics.spring_constant[int(n[6:]) - 1] for n in problem.layout.compliance},
         prior_sigma={n: sd for n, sd in problem.prior_sigma.items() if n in problem.model.parameter_names},
         weak_prior_names=tuple(row.name for row in problem.extra_rows if row.kind == "weak"),
+        seating=None if problem.socket_joint_cov is None or problem.options.noise == "isotropic" else (
+            float(problem.options.socket_sigma), problem.seating_std),
         spring_prior_sigma={
             n: ds.dynamics.spring_constant_sigma[int(n[6:]) - 1]
             for n in problem.layout.compliance if ds.dynamics.spring_constant_sigma[int(n[6:]) - 1] > 0
@@ -386,6 +389,65 @@ def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: Rob
     )
 
 
+class _Fit(NamedTuple):
+    """Where a solve stands: its problem, values, optimizer, LM iterations spent and GTSAM's error."""
+
+    problem: Problem
+    values: gtsam.Values
+    lm: "_LM | None"
+    iterations: int
+    final_error: float
+
+
+def _refit(dataset: Dataset, options: SolveOptions, model: RobotModel | None, state: _Fit, budget: int, bar: Any) -> _Fit:
+    """The problem rebuilt with ``options`` and LM carried on from ``state``'s values."""
+    problem = build_problem(dataset, options, model)
+    lm = _LM(problem, state.values, bar)
+    iterations = state.iterations + lm.run(budget - state.iterations)
+    return _Fit(problem, lm.values, lm, iterations, lm.error)
+
+
+def _rescale_noise(dataset: Dataset, options: SolveOptions, model: RobotModel | None, state: _Fit, budget: int,
+                   bar: Any) -> _Fit:
+    """The robust threshold is in per-pose sigmas: when the data scatter far more than the joint noise
+    predicts (real data: unmodelled errors), the threshold would cut into the good poses. Estimate the
+    scale robustly and solve again with it."""
+    for _ in range(MAX_SCALE_PASSES):
+        problem = state.problem
+        scale_estimate = robust_scale(problem.whitened_jacobian(state.values)[1][: problem.n_pose_rows])
+        if scale_estimate < NOISE_SCALE_TRIGGER or state.iterations >= budget:
+            break
+        factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
+        state = _refit(dataset, replace(options, noise_scale=factor), model, state, budget, bar)
+    return state
+
+
+def _seating_at(problem: Problem, values: gtsam.Values) -> tuple[float, float]:
+    """(seating error, std), m, at which the inlier reduced chi-square of the pose rows at ``values`` is 1."""
+    pose_rows = problem.whitened_jacobian(values, weak=False)[1]
+    ns = problem.sphere_index.size
+    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov, pose_rows[:ns],
+                            len(problem.layout.estimated_names), inlier_reduced_chi2)
+
+
+def _fit_seating(dataset: Dataset, options: SolveOptions, model: RobotModel | None, state: _Fit, budget: int,
+                 bar: Any) -> _Fit:
+    """Estimate the socket seating error (:mod:`graphcal.estimation.seating`) and solve again with it, until it
+    moves by less than 1 %; the result says it with its std."""
+    seat = state.problem.options.socket_sigma
+    for _ in range(MAX_SCALE_PASSES + 1):
+        new, std = _seating_at(state.problem, state.values)
+        if abs(new - seat) <= 0.01 * max(seat, 1e-6) or state.iterations >= budget:
+            break
+        state = _refit(dataset, replace(options, socket_sigma=new), model, state, budget, bar)
+        seat = state.problem.options.socket_sigma
+    state.problem.descriptions["seating"] = (
+        f"{seat * 1e6:.1f} um +/- {std * 1e6:.2g} um per axis, estimated (inlier reduced chi-square 1)"
+        if np.isfinite(std) else f"{seat * 1e6:.1f} um per axis, estimated (inlier reduced chi-square 1; no std)")
+    state.problem.seating_std = std
+    return state
+
+
 def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | None, bar: Any,
                  held: tuple[tuple[str, ...], str] | None = None) -> CalibrationResult:
     """:func:`_solve_once`, its LM iterations counted on ``bar`` (:func:`graphcal.progress.progress`).
@@ -410,33 +472,27 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         start, iterations, tied = begun
 
     budget = options.max_iterations
-    rescale = options.noise_scale is None and options.robust != "none"
-    # When the noise scale is to be estimated, the first LM only scouts (SCOUT_ITERATIONS): its
-    # residuals are enough to estimate the scale, and converging fully at a wrong scale is wasted
-    # work. The restart loop below carries LM on to convergence when no rescale is needed.
+    seating = options.socket_sigma is None and problem.socket_joint_cov is not None and options.noise != "isotropic"
+    rescale = not seating and options.noise_scale is None and options.robust != "none"
+    # When the noise scale or the seating error is to be estimated, the first LM only scouts
+    # (SCOUT_ITERATIONS): its residuals are enough to estimate them, and converging fully at a wrong
+    # scale is wasted work. The restart loop below carries LM on to convergence when no rescale is needed.
     remaining = budget - iterations  # a solve away from nominal has spent some of the budget
     lm = None
     if remaining > 0:
         lm = _LM(problem, start, bar)
-        iterations += lm.run(min(remaining, SCOUT_ITERATIONS) if rescale else remaining)
+        iterations += lm.run(min(remaining, SCOUT_ITERATIONS) if rescale or seating else remaining)
         values, initial_error, final_error = lm.values, lm.start_error, lm.error
     else:
         values, final_error = start, float(problem.graph.error(start))
     if start is not problem.initial:  # the error at the nominal start, as for any solve
         initial_error = float(problem.graph.error(problem.initial))
+    state = _Fit(problem, values, lm, iterations, final_error)
     if rescale:
-        # The robust threshold is in per-pose sigmas: when the data scatter far more than the
-        # joint noise predicts (real data: seating, unmodelled errors), the threshold would cut
-        # into the good poses. Estimate the scale robustly and solve again with it.
-        for _ in range(MAX_SCALE_PASSES):
-            scale_estimate = robust_scale(problem.whitened_jacobian(values)[1][: problem.n_pose_rows])
-            if scale_estimate < NOISE_SCALE_TRIGGER or iterations >= budget:
-                break
-            factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
-            problem = build_problem(dataset, replace(options, noise_scale=factor), model)
-            lm = _LM(problem, values, bar)
-            iterations += lm.run(budget - iterations)
-            values, final_error = lm.values, lm.error
+        state = _rescale_noise(dataset, options, model, state, budget, bar)
+    if seating:
+        state = _fit_seating(dataset, options, model, state, budget, bar)
+    problem, values, lm, iterations, final_error = state
     if tied:  # the problem may have been rebuilt with a new noise scale: say it on the one that stands
         problem.descriptions["tied_at_nominal"] = tied
     if held:
