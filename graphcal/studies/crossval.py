@@ -12,8 +12,8 @@ placements it has not seen, by two numbers per held-out placement:
 Two references say what the data allow: each placement's **floor** (its
 consistency when the same parameters are fitted to it alone; no model of the
 family does much better there) and the in-sample consistency of one fit to
-all placements. On the MUKCa Panda data the floor is 302 / 182 um and the
-all-placements fit 390 / 282 um (mean / median), so held-out scores of a few
+all placements. On the MUKCa Panda data the floor is 300 / 182 um and the
+all-placements fit 390 / 281 um (mean / median), so held-out scores of a few
 hundred um are the set-up's seating and repeatability, not a missing
 parameter.
 
@@ -26,7 +26,7 @@ from the training placements only, which parameters to hold at nominal
 consecutive-poses-out cross-validation inside the training data. One
 placement's poses cover one region of the workspace, so the full parameter
 set over-fits it; on the MUKCa Panda data this lowers the held-out
-consistency trained on one placement from 721 to 651 um (mean) and 525 to
+consistency trained on one placement from 716 to 641 um (mean) and 526 to
 509 um (median), and changes nothing measurable trained on four.
 """
 
