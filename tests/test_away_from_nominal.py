@@ -42,8 +42,9 @@ def test_a_ball_off_the_joint_axis_makes_d6_and_theta6_identifiable(tmp_path):
             z.append((result.estimates[i] - result.nominal.value(name) - ERRORS[name]) / result.stddev[i])
     assert np.max(np.abs(z)) < 3, np.round(z, 2)
     text = result.report()
-    assert "identifiable only away from nominal: tied at the nominal geometry through" in text
+    assert "identifiable only away from nominal: " in text and "; tied at the nominal geometry through" in text
     assert "d6" in result.to_json()["identifiability"]["tied_at_nominal"]
+    assert {"d6", "theta6"} <= set(result.to_json()["identifiability"]["identified_away_from_nominal"])
 
 
 def test_a_ball_on_the_axis_is_still_refused_with_the_dependency_named(tmp_path):

@@ -80,9 +80,10 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
     if tied:
         carry = ("the estimates carry the weak priors (see Data and prior)" if result.options.weak_priors
                  else "the estimates carry no prior")
-        rows.append(("away from nominal", f"identifiable only away from nominal: tied at the nominal geometry "
-                     f"through {tied}; the rank of the data alone was judged at a solution with weak priors "
-                     f"toward nominal; {carry}"))
+        names = result.descriptions.get("identified_away", "")
+        rows.append(("away from nominal", f"identifiable only away from nominal: {names}; tied at the nominal "
+                     f"geometry through {tied}; the rank of the data alone was judged at a solution with weak "
+                     f"priors toward nominal; {carry}"))
     if result.seating is not None:
         rows.append(("socket seating", result.descriptions.get("seating")
                      or f"{result.seating[0] * 1e6:.1f} um per axis (given)"))

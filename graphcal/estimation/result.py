@@ -307,6 +307,8 @@ class CalibrationResult(Reportable):
                     "groups": [list(g) for g in self.rank.groups] if self.rank else [],
                     "fixed": list(self.layout.fixed),
                     "tied_at_nominal": self.descriptions.get("tied_at_nominal", ""),
+                    "identified_away_from_nominal": [n for n in self.descriptions.get("identified_away", "").split(", ")
+                                                     if n],
                     "held_at_nominal": [n for n in self.descriptions.get("held_at_nominal", "").split(", ") if n],
                     "priors": {n: {k: json_number(v) if isinstance(v, float) else v for k, v in info.items()}
                                for n, info in self.prior_shares().items()},

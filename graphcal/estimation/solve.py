@@ -358,7 +358,7 @@ def _held_by_default(problem: Problem, dataset: Dataset, options: SolveOptions, 
 
 
 def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotModel | None, problem: Problem,
-                             rank0: RankAnalysis, bar: Any) -> CalibrationResult | tuple[gtsam.Values, int, str]:
+                             rank0: RankAnalysis, bar: Any) -> CalibrationResult | tuple[gtsam.Values, int, tuple[str, tuple[str, ...]]]:
     """A start tied at the nominal geometry: (start values, LM iterations spent, the ties) away from nominal
     where the data alone have full rank there; else the solve with the default-only free parameters held
     (:func:`_held_by_default`), or the rank-deficient result naming the dependency."""
@@ -368,7 +368,7 @@ def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: Rob
     # decide the rank from the data alone at that solution.
     away = _away_from_nominal(dataset, options, model, problem, rank0, bar)
     if away is not None and away[2].full_rank and away[2].condition_number <= AWAY_CONDITION_LIMIT:
-        return away[0], away[1], rank0.describe()
+        return away[0], away[1], (rank0.describe(), rank0.non_identifiable)
     if away is None:  # no robot parameter in the groups to put a weak prior on: nothing was tried
         detail = ""
     elif not away[2].full_rank:
@@ -464,7 +464,7 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
                          "(or fix more parameters)")
     jac0, _ = problem.whitened_jacobian(problem.initial, weak=False)  # identifiability: the data alone
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
-    start, iterations, tied = problem.initial, 0, ""
+    start, iterations, tied = problem.initial, 0, None
     if not rank0.full_rank:
         begun = _start_away_from_nominal(dataset, options, model, problem, rank0, bar)
         if isinstance(begun, CalibrationResult):
@@ -494,7 +494,8 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         state = _fit_seating(dataset, options, model, state, budget, bar)
     problem, values, lm, iterations, final_error = state
     if tied:  # the problem may have been rebuilt with a new noise scale: say it on the one that stands
-        problem.descriptions["tied_at_nominal"] = tied
+        problem.descriptions["tied_at_nominal"] = tied[0]
+        problem.descriptions["identified_away"] = ", ".join(tied[1])
     if held:
         problem.descriptions["held_at_nominal"] = ", ".join(held[0])
         problem.descriptions["held_because"] = held[1]
