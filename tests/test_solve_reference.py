@@ -4,7 +4,9 @@
 solve as it was before the speed work (commit 24a8c49, default options), on
 the bundled dataset and on 12,000 simulated poses (seed 12000, Table 5.2
 errors). Every estimate must stay within 1e-3 of its std and every std
-within 0.1 %.
+within 0.1 %. The solve runs as it did then: without the weak priors toward
+nominal that came later (issue 17; what they change is tested in
+``test_away_from_nominal.py``).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 import pytest
 
 from graphcal.data.dataset import load_dataset
+from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
 from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, simulate
 
@@ -30,7 +33,7 @@ def test_estimates_and_stds_as_before_the_speed_work(name, tmp_path):
     else:
         dataset = load_dataset(name)
     ref = REFERENCE[name]
-    result = solve(dataset)
+    result = solve(dataset, SolveOptions(weak_priors=False))
     assert result.status == ref["status"] == "converged"
     assert list(result.names) == ref["names"]
     std = np.asarray(ref["stddev"])
