@@ -1,0 +1,202 @@
+"""Robots from a URDF: the serial chain from a base link to a tip link.
+
+Parsed with ``urdf_parser_py`` (the ROS project's URDF parser; it needs only
+lxml and PyYAML, no mesh library). The chain from ``base`` (default: the
+root link) to ``tip`` keeps its movable joints (revolute, continuous,
+prismatic) with their ``origin`` (xyz, rpy), ``axis`` and ``limit``; each
+fixed joint is folded into the origin of the next movable joint, and the
+fixed joints after the last one into the tip offset. A URDF origin is
+``Trans(xyz) Rot_z(yaw) Rot_y(pitch) Rot_x(roll)``; a revolute joint then
+rotates by ``q`` about its axis, a prismatic one translates by ``q`` along it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from urdf_parser_py import xml_reflection
+from urdf_parser_py.urdf import URDF
+
+from graphcal.errors import ModelError
+
+#: URDF joint types in a chain: movable ones, and fixed (folded into the next transform).
+MOVABLE = ("revolute", "continuous", "prismatic")
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """A movable joint of the chain.
+
+    ``xyz`` (m) and ``rpy`` (rad) place its frame in the previous movable joint's frame (fixed joints
+    between them folded in); ``axis`` is a unit vector in its own frame; ``lower``/``upper`` its limits
+    (rad or m; +/- inf for a continuous joint).
+    """
+
+    name: str
+    kind: str
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+
+
+@dataclass(frozen=True)
+class UrdfChain:
+    """The serial chain of a URDF from ``base`` to ``tip``: movable joints and the tip's fixed offset."""
+
+    name: str
+    path: str
+    base: str
+    tip: str
+    joints: tuple[UrdfJoint, ...]
+    tip_xyz: tuple[float, float, float]
+    tip_rpy: tuple[float, float, float]
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Tip frames (N, 4, 4), m, in the base link's frame for joint values ``q`` (N, n_joints), rad or m."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if q.shape[1] != self.n_joints:
+            raise ModelError(f"{self.path}: joint array has shape {q.shape}; the chain {self.base} -> {self.tip} "
+                             f"needs (N, {self.n_joints})")
+        frames = np.broadcast_to(np.eye(4), (q.shape[0], 4, 4)).copy()
+        for i, joint in enumerate(self.joints):
+            frames = frames @ transform(joint.xyz, joint.rpy)
+            axis = np.asarray(joint.axis)
+            motion = np.broadcast_to(np.eye(4), (q.shape[0], 4, 4)).copy()
+            if joint.kind == "prismatic":
+                motion[:, :3, 3] = q[:, i, None] * axis
+            else:
+                motion[:, :3, :3] = axis_rotation(axis, q[:, i])
+            frames = frames @ motion
+        return frames @ transform(self.tip_xyz, self.tip_rpy)
+
+    def tool_positions(self, q: np.ndarray) -> np.ndarray:
+        """The tip link's origin (N, 3), m, in the base link's frame."""
+        return self.forward(q)[:, :3, 3]
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """``Rot_z(yaw) Rot_y(pitch) Rot_x(roll)`` (3, 3), the URDF convention (fixed axes x, y, z)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def matrix_rpy(rot: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of :func:`rpy_matrix` (pitch in [-pi/2, pi/2])."""
+    pitch = math.atan2(-rot[2, 0], math.hypot(rot[0, 0], rot[1, 0]))
+    if abs(abs(pitch) - math.pi / 2) < 1e-12:  # gimbal lock: put the whole turn in yaw
+        return 0.0, pitch, math.atan2(-rot[0, 1], rot[1, 1])
+    return math.atan2(rot[2, 1], rot[2, 2]), pitch, math.atan2(rot[1, 0], rot[0, 0])
+
+
+def transform(xyz, rpy) -> np.ndarray:
+    """The homogeneous transform ``Trans(xyz) Rot(rpy)`` (4, 4)."""
+    out = np.eye(4)
+    out[:3, :3] = rpy_matrix(rpy)
+    out[:3, 3] = xyz
+    return out
+
+
+def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotations (N, 3, 3) by ``angle`` (N,) rad about the unit ``axis`` (Rodrigues)."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+def _xyz_rpy(origin) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    if origin is None:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    xyz = tuple(float(v) for v in (origin.xyz or (0.0, 0.0, 0.0)))
+    rpy = tuple(float(v) for v in (origin.rpy or (0.0, 0.0, 0.0)))
+    return xyz, rpy  # type: ignore[return-value]
+
+
+def _parse(path: Path):
+    """The parsed URDF (``urdf_parser_py.urdf.Robot``), its parser's complaints kept out of the terminal."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
+    complaints: list[str] = []
+    previous = xml_reflection.core.on_error
+    xml_reflection.core.on_error = complaints.append
+    try:
+        return URDF.from_xml_string(text.encode())
+    except Exception as exc:  # lxml's XMLSyntaxError, the parser's own AssertionError/KeyError
+        raise ModelError(f"{path}: not a URDF the parser reads ({type(exc).__name__}: {exc})") from None
+    finally:
+        xml_reflection.core.on_error = previous
+
+
+def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
+    """The chain of the URDF at ``path`` from ``base`` (default: the root link) to the link ``tip``.
+
+    Raises :class:`~graphcal.errors.ModelError` naming the file for a tip or
+    base that is not a link, a tip not below the base (with the links that
+    are), a ``mimic`` joint or a floating/planar joint in the chain.
+    """
+    path = Path(path)
+    robot = _parse(path)
+    links = [link.name for link in robot.links]
+    root = robot.get_root()
+    base = root if base is None else base
+    for what, name in (("base", base), ("tip", tip)):
+        if name not in links:
+            raise ModelError(f"{path}: {what} link '{name}' is not a link of this URDF (links: {', '.join(links)})")
+    below = _links_below(robot, base)
+    if tip not in below or tip == base:
+        raise ModelError(f"{path}: tip link '{tip}' is not below the base link '{base}' "
+                         f"(links below it: {', '.join(n for n in below if n != base) or 'none'})")
+    joints: list[UrdfJoint] = []
+    pending = np.eye(4)
+    for name in robot.get_chain(base, tip, links=False):
+        joint = robot.joint_map[name]
+        xyz, rpy = _xyz_rpy(joint.origin)
+        if joint.type == "fixed":
+            pending = pending @ transform(xyz, rpy)
+            continue
+        if joint.type not in MOVABLE:
+            raise ModelError(f"{path}: joint '{name}' is {joint.type}; a chain joint must be revolute, continuous, "
+                             "prismatic or fixed")
+        if joint.mimic is not None:
+            raise ModelError(f"{path}: joint '{name}' mimics '{joint.mimic.joint}'; mimic joints in the chain "
+                             f"{base} -> {tip} are not supported")
+        folded = pending @ transform(xyz, rpy)
+        axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+        if not np.linalg.norm(axis) > 0:
+            raise ModelError(f"{path}: joint '{name}' has a zero axis")
+        axis = axis / np.linalg.norm(axis)
+        if joint.type == "continuous" or joint.limit is None:
+            lower, upper = -math.inf, math.inf
+        else:
+            lower, upper = float(joint.limit.lower), float(joint.limit.upper)
+        joints.append(UrdfJoint(name=name, kind="prismatic" if joint.type == "prismatic" else "revolute",
+                                xyz=tuple(float(v) for v in folded[:3, 3]), rpy=matrix_rpy(folded[:3, :3]),
+                                axis=tuple(float(v) for v in axis), lower=lower, upper=upper))
+        pending = np.eye(4)
+    if not joints:
+        raise ModelError(f"{path}: the chain {base} -> {tip} has no movable joint")
+    return UrdfChain(name=robot.name or path.stem, path=str(path), base=base, tip=tip, joints=tuple(joints),
+                     tip_xyz=tuple(float(v) for v in pending[:3, 3]), tip_rpy=matrix_rpy(pending[:3, :3]))
+
+
+def _links_below(robot, base: str) -> list[str]:
+    """``base`` and every link below it, depth first."""
+    out, stack = [], [base]
+    while stack:
+        link = stack.pop()
+        out.append(link)
+        stack.extend(child for _, child in reversed(robot.child_map.get(link, [])))
+    return out

@@ -1,0 +1,99 @@
+"""Robots from a URDF (issue 18, first part): the chain from base to tip, fixed joints folded, refusals."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graphcal import load_robot
+from graphcal.errors import ModelError
+from graphcal.robot.kinematics import forward
+from graphcal.robot.urdf import load_urdf, matrix_rpy, rpy_matrix, transform
+
+URDF = Path(__file__).resolve().parent / "data" / "mukca" / "urdf"  # vendored, MIT (data/mukca/LICENSE)
+
+
+def _random_q(chain, n, seed):
+    rng = np.random.default_rng(seed)
+    lo = np.array([max(j.lower, -3.0) for j in chain.joints])
+    hi = np.array([min(j.upper, 3.0) for j in chain.joints])
+    return rng.uniform(lo, hi, (n, chain.n_joints))
+
+
+def _naive_forward(path, base, tip, q):
+    """Every joint of the chain composed as the URDF says, fixed ones included (no folding): a reference."""
+    from urdf_parser_py.urdf import URDF as Parser
+
+    robot = Parser.from_xml_string(Path(path).read_bytes())
+    out = []
+    for qk in q:
+        frame, i = np.eye(4), 0
+        for name in robot.get_chain(base, tip, links=False):
+            joint = robot.joint_map[name]
+            o = joint.origin
+            frame = frame @ transform(o.xyz if o else (0, 0, 0), o.rpy if o else (0, 0, 0))
+            if joint.type != "fixed":
+                axis = np.asarray(joint.axis if joint.axis is not None else (1, 0, 0), float)
+                axis /= np.linalg.norm(axis)
+                k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+                motion = np.eye(4)
+                if joint.type == "prismatic":
+                    motion[:3, 3] = qk[i] * axis
+                else:
+                    motion[:3, :3] = np.eye(3) + np.sin(qk[i]) * k + (1 - np.cos(qk[i])) * k @ k
+                frame = frame @ motion
+                i += 1
+        out.append(frame)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name, n_joints, base", [("panda", 7, "panda_link0"), ("iiwa14", 7, "base_link"),
+                                                   ("gen3lite", 6, "world")])
+def test_the_three_mukca_urdfs_load_and_fold_their_fixed_joints_exactly(name, n_joints, base):
+    chain = load_urdf(URDF / f"{name}.urdf", "ball_link")
+    assert chain.n_joints == n_joints and chain.base == base and chain.tip == "ball_link"
+    q = _random_q(chain, 20, seed=n_joints)
+    np.testing.assert_allclose(chain.forward(q), _naive_forward(URDF / f"{name}.urdf", base, "ball_link", q),
+                               atol=1e-12)
+
+
+def test_the_panda_urdf_is_the_built_in_panda():
+    """Franka's URDF and graphcal's modified-DH Panda (Franka's published table) agree: flange and ball."""
+    flange = load_urdf(URDF / "panda.urdf", "panda_link8")
+    model = load_robot("panda")
+    q = _random_q(flange, 50, seed=1)
+    ours = forward(replace(model, tool=(0.0, 0.0, 0.107)), q)
+    np.testing.assert_allclose(flange.forward(q), ours, atol=1e-9)
+    ball = load_urdf(URDF / "panda.urdf", "ball_link")
+    np.testing.assert_allclose(ball.tool_positions(q), forward(replace(model, tool=ball.tip_xyz), q)[:, :3, 3], atol=1e-9)
+    assert abs(ball.tip_xyz[2] - model.tool[2]) < 1e-4  # the TOML's 0.2405 m: flange + hand + ball
+    for joint, lo, hi in zip(ball.joints, model.lower, model.upper):  # limits come from the URDF
+        assert (joint.lower, joint.upper) == pytest.approx((lo, hi), abs=1e-4)
+
+
+def test_rpy_round_trip():
+    rng = np.random.default_rng(3)
+    for rpy in rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi], (50, 3)):
+        np.testing.assert_allclose(matrix_rpy(rpy_matrix(rpy)), rpy, atol=1e-12)
+        r = rpy_matrix(rpy)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+
+
+def test_refusals_name_the_file_and_what_is_wrong(tmp_path):
+    path = URDF / "panda.urdf"
+    with pytest.raises(ModelError, match=r"panda\.urdf: tip link 'nope' is not a link of this URDF \(links: panda_link0"):
+        load_urdf(path, "nope")
+    with pytest.raises(ModelError, match=r"tip link 'panda_link0' is not below the base link 'panda_link7' "
+                                         r"\(links below it: panda_link8"):
+        load_urdf(path, "panda_link0", base="panda_link7")
+    with pytest.raises(ModelError, match="joint 'panda_finger_joint2' mimics 'panda_finger_joint1'"):
+        load_urdf(path, "panda_rightfinger")
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot name='x'><link name='a'/>")
+    with pytest.raises(ModelError, match=r"broken\.urdf: not a URDF the parser reads"):
+        load_urdf(broken, "a")
+    with pytest.raises(ModelError, match=r"missing\.urdf: cannot read the URDF"):
+        load_urdf(tmp_path / "missing.urdf", "a")
