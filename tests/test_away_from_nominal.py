@@ -79,13 +79,17 @@ def test_the_finding_survives_a_noise_rescale_and_the_iteration_budget_holds(tmp
 
 def test_the_default_holds_d6_and_theta6_at_nominal_where_the_data_do_not_see_them(tmp_path):
     """A ball on the joint-7 axis: the default solve converges with d6 and theta6 held, and says why."""
-    result = solve(_dataset(tmp_path, 1, {"a4": 2e-4}))
+    ds = _dataset(tmp_path, 1, {"a4": 2e-4})
+    result = solve(ds)
     assert result.converged, result.message
     assert {"d6", "theta6"} <= set(result.layout.fixed)
     assert result.to_json()["identifiability"]["held_at_nominal"] == ["d6", "theta6"]
     text = result.report()
     assert "held at nominal" in text and "free by default only where the data identify them" in text
     assert "theta6" in result.descriptions["held_because"]
+    for limit in (1, 3):  # the first attempt's iterations count against the budget
+        capped = solve(ds, SolveOptions(max_iterations=limit))
+        assert capped.iterations <= limit and capped.status == "max-iterations", (limit, capped.message)
     i = result.names.index("a4")
     assert abs(result.estimates[i] - result.nominal.value("a4") - 2e-4) < 3 * result.stddev[i]
 

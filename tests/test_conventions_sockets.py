@@ -415,9 +415,46 @@ def test_socket_seating_error_is_estimated_from_the_residuals(tmp_path):
     assert result.converged, result.message
     seat, std = result.seating
     assert abs(seat - 1e-4) < 0.15e-4 and abs(seat - 1e-4) < 4 * std and 0 < std < 1e-5
-    assert result.options.socket_sigma == seat and abs(result.reduced_chi2_inliers - 1) < 0.01
+    assert result.options.socket_sigma is None and abs(result.reduced_chi2_inliers - 1) < 0.01  # re-solving re-estimates
     assert "estimated (inlier reduced chi-square 1)" in result.report()
     assert result.to_json()["socket_seating"] == {"sigma": seat, "stddev": std, "estimated": True}
     given = solve(ds, SolveOptions(socket_sigma=2e-4))
     assert given.seating == (2e-4, None) and given.to_json()["socket_seating"]["estimated"] is False
     assert "200.0 um per axis (given)" in given.report()
+
+
+def test_mixed_sphere_and_socket_data_estimate_the_noise_scale_and_the_seating_apart(tmp_path):
+    """Sphere poses with their noise declared 5x too small and sockets seated 150 um off: the noise scale comes
+    from the sphere poses and the seating error from the socket poses (not one soaking up the other), and the
+    result's options re-solve to the same numbers."""
+    from graphcal.estimation.options import options_from_json
+    from graphcal.simulation.shadow import SimulationSpec, simulate
+
+    errors = {"tool_x": -5.7e-3, "tool_y": -4.3e-3, "a2": 2e-4, "theta3": 1e-3}
+    sim = simulate(SimulationSpec(robot="panda", n_poses=300, noise=1e-4, seed=4, errors=errors))
+    path = sim.write(tmp_path / "mixed")
+    rng = np.random.default_rng(7)
+    rows = []
+    for fid, c in {1: (0.45, 0.25, 0.05), 2: (0.45, -0.25, 0.05)}.items():
+        q0 = sim.q_true[rng.choice(len(sim.q_true), 300)]
+        q, ok = position_ik(sim.true, np.asarray(c) + rng.normal(0, 1.5e-4, (300, 3)), q0)
+        q = q[ok & sim.true.within_limits(q, -0.01)][:120] + rng.normal(0, 1e-4, (120, 7))
+        rows += [",".join([repr(float(v)) for v in r] + [str(fid)]) for r in q]
+    lines = (path / "poses.csv").read_text().splitlines()
+    body = [",".join(line.split(",")[:7] + ["0"]) for line in lines[1:]]
+    (path / "poses.csv").write_text("\n".join([",".join(lines[0].split(",")[:7] + ["fixture"])] + body + rows) + "\n")
+    toml = (path / "experiment.toml").read_text().replace("noise_sigma = 0.0001", "noise_sigma = 2e-05")
+    for fid, c in {1: (0.45, 0.25, 0.05), 2: (0.45, -0.25, 0.05)}.items():
+        g = np.asarray(c) + rng.normal(0, 2e-3, 3)
+        toml += f'\n[[fixture]]\nid = {fid}\ncentre = {[float(v) for v in g]!r}\nkind = "socket"\n'
+    (path / "experiment.toml").write_text(toml)
+    ds = load_dataset(path)
+    result = solve(ds)
+    assert result.converged, result.message
+    assert 4.0 < result.options.noise_scale < 6.0  # the sphere poses' 5x
+    seat, std = result.seating
+    assert abs(seat - 1.5e-4) < 4 * std and std < 2e-5
+    assert len(result.outlier_list) < 5
+    again = solve(ds, options_from_json(result.to_json()["options"]))
+    assert again.seating[1] is not None  # estimated again, not taken as given
+    assert np.max(np.abs(again.estimates - result.estimates) / result.stddev) < 0.05

@@ -258,7 +258,7 @@ def test_covariance_is_gtsam_marginals_of_the_nonlinear_graph(tmp_path, case):
         ds, options = load_dataset("irb140_table52"), SolveOptions(robust=case)
     result = solve(ds, options)
     assert result.status == "converged"
-    problem = build_problem(ds, result.options)
+    problem = build_problem(ds, result.problem_options)
     values = values_from_vector(problem, result.estimates)
     want = np.array(gtsam.Marginals(problem.graph, values).marginalCovariance(STATE_KEY)) * result.covariance_scale
     std = np.sqrt(np.diag(want))

@@ -85,8 +85,10 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
                      f"geometry through {tied}; the rank of the data alone was judged at a solution with weak "
                      f"priors toward nominal; {carry}"))
     if result.seating is not None:
+        given = result.options.socket_sigma or 0.0
         rows.append(("socket seating", result.descriptions.get("seating")
-                     or f"{result.seating[0] * 1e6:.1f} um per axis (given)"))
+                     or f"{given * 1e6:.1f} um per axis (given)"
+                     + (f", {result.seating[0] * 1e6:.1f} um with the noise scale" if result.options.noise_scale else "")))
     if result.descriptions.get("held_at_nominal"):
         rows.append(("held at nominal", f"{result.descriptions['held_at_nominal']}: free by default only where the "
                      f"data identify them (robot file: free_if_identified); tied here even away from nominal: "

@@ -389,7 +389,8 @@ def _descriptions(
             if options.noise == "isotropic"
             else "per pose, joint noise propagated through the joint Jacobian"
             + (" incl. stiffness-correction variance" if dataset.dynamics is not None else "")
-            + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * 1e6:.0f} um seating error per axis"
+            + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * (options.noise_scale or 1.0) * 1e6:.0f}"
+               " um seating error per axis"
                if has_socket else "")
             + (f"; scaled by {options.noise_scale:.4g} from the data (robust scale of the whitened residuals)"
                if options.noise_scale not in (None, 1.0) else "")

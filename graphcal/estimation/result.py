@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, NamedTuple
 
 import numpy as np
@@ -90,7 +90,8 @@ class CalibrationResult(Reportable):
     prior_sigma: Mapping[str, float] = field(default_factory=dict)
     #: the robot parameters whose prior is a weak prior toward nominal (SolveOptions.weak_priors)
     weak_prior_names: tuple[str, ...] = ()
-    #: socket poses: (seating error m per axis, its std m when estimated from the residuals, else None)
+    #: socket poses: (seating error m per axis as the noise model has it, its std m when estimated from the
+    #: residuals, else None)
     seating: tuple[float, float | None] | None = None
     dataset_fingerprint: str = ""
 
@@ -245,6 +246,14 @@ class CalibrationResult(Reportable):
             out[name] = {"nominal": self.spring_nominal[name], "estimate": est, "stddev": json_number(std),
                          "prior_sigma": prior, "seen_by_data": bool(seen)}
         return out
+
+    @property
+    def problem_options(self) -> SolveOptions:
+        """Options that build this result's problem exactly: :attr:`options` (which re-estimate what the solve
+        estimated) with an estimated seating error in place."""
+        if self.seating is None or self.options.socket_sigma is not None:
+            return self.options
+        return replace(self.options, socket_sigma=self.seating[0] / (self.options.noise_scale or 1.0))
 
     def prior_shares(self) -> dict[str, dict[str, float | bool | str]]:
         """Per robot parameter with a prior: std, prior std, their ratio, weak or not, and whether the data or

@@ -61,8 +61,8 @@ def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
 
     From the column-scaled normal equations (a Cholesky factor of P x P; no
     copy of the N x P Jacobian, which at 200,000 poses is 54 MB a copy);
-    when they are too ill-conditioned for that (scaled condition number
-    above 1e5), from ``lstsq`` on the Jacobian itself.
+    when the factor's pivots span more than 1e5 (too ill-conditioned for the
+    normal equations), from ``lstsq`` on the column-scaled Jacobian.
     """
     jtj = jac.T @ jac
     norms = np.sqrt(np.diag(jtj))
@@ -76,11 +76,11 @@ def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
             return -np.linalg.solve(chol.T, np.linalg.solve(chol, g)) / norms
     except np.linalg.LinAlgError:
         pass
-    try:
-        step, _, rank, _ = np.linalg.lstsq(jac, -res, rcond=None)
+    try:  # column-scaled, as the rank check judges it
+        step, _, rank, _ = np.linalg.lstsq(jac / norms, -res, rcond=None)
     except np.linalg.LinAlgError:
         return None
-    return step if rank == jac.shape[1] else None
+    return step / norms if rank == jac.shape[1] else None
 
 
 def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
@@ -211,7 +211,8 @@ def _result(
         nominal=problem.model,
         identified=problem.model_at(values),
         layout=problem.layout,
-        options=problem.options,
+        # the options that reproduce the result: an estimated seating error is estimated again
+        options=replace(problem.options, socket_sigma=None) if problem.seating_std is not None else problem.options,
         estimates=problem.vector_at(values),
         initial=problem.vector_at(problem.initial),
         covariance=covariance,
@@ -240,7 +241,7 @@ def _result(
         prior_sigma={n: sd for n, sd in problem.prior_sigma.items() if n in problem.model.parameter_names},
         weak_prior_names=tuple(row.name for row in problem.extra_rows if row.kind == "weak"),
         seating=None if problem.socket_joint_cov is None or problem.options.noise == "isotropic" else (
-            float(problem.options.socket_sigma), problem.seating_std),
+            float(problem.options.socket_sigma) * (problem.options.noise_scale or 1.0), problem.seating_std),
         spring_prior_sigma={
             n: ds.dynamics.spring_constant_sigma[int(n[6:]) - 1]
             for n in problem.layout.compliance if ds.dynamics.spring_constant_sigma[int(n[6:]) - 1] > 0
@@ -379,7 +380,7 @@ def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: Rob
     defaults = _held_by_default(problem, dataset, options, rank0)
     if defaults:  # free only where identified: hold them at nominal, say why, and solve again
         return _solve_steps(dataset, replace(options, fix=tuple(options.fix) + defaults), model, bar,
-                            held=(defaults, rank0.describe() + detail))
+                            held=(defaults, rank0.describe() + detail), spent=0 if away is None else away[1])
     initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
     return _result(
         problem, problem.initial, status="rank-deficient",
@@ -408,13 +409,14 @@ def _refit(dataset: Dataset, options: SolveOptions, model: RobotModel | None, st
 
 
 def _rescale_noise(dataset: Dataset, options: SolveOptions, model: RobotModel | None, state: _Fit, budget: int,
-                   bar: Any) -> _Fit:
+                   bar: Any, seating: bool = False) -> _Fit:
     """The robust threshold is in per-pose sigmas: when the data scatter far more than the joint noise
     predicts (real data: unmodelled errors), the threshold would cut into the good poses. Estimate the
     scale robustly and solve again with it."""
     for _ in range(MAX_SCALE_PASSES):
         problem = state.problem
-        scale_estimate = robust_scale(problem.whitened_jacobian(state.values)[1][: problem.n_pose_rows])
+        rows = problem.sphere_index.size if seating else problem.n_pose_rows  # sockets: the seating's job
+        scale_estimate = robust_scale(problem.whitened_jacobian(state.values)[1][:rows])
         if scale_estimate < NOISE_SCALE_TRIGGER or state.iterations >= budget:
             break
         factor = scale_estimate * problem.options.noise_scale if problem.options.noise_scale else scale_estimate
@@ -423,36 +425,49 @@ def _rescale_noise(dataset: Dataset, options: SolveOptions, model: RobotModel | 
 
 
 def _seating_at(problem: Problem, values: gtsam.Values) -> tuple[float, float]:
-    """(seating error, std), m, at which the inlier reduced chi-square of the pose rows at ``values`` is 1."""
-    pose_rows = problem.whitened_jacobian(values, weak=False)[1]
-    ns = problem.sphere_index.size
-    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov, pose_rows[:ns],
+    """(seating error, std), m, at which the inlier reduced chi-square of the socket rows at ``values`` is 1.
+
+    In the units of the covariance: the seating term of ``socket_sigma`` is scaled by the noise scale."""
+    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov, np.zeros(0),
                             len(problem.layout.estimated_names), inlier_reduced_chi2)
 
 
 def _fit_seating(dataset: Dataset, options: SolveOptions, model: RobotModel | None, state: _Fit, budget: int,
                  bar: Any) -> _Fit:
     """Estimate the socket seating error (:mod:`graphcal.estimation.seating`) and solve again with it, until it
-    moves by less than 1 %; the result says it with its std."""
-    seat = state.problem.options.socket_sigma
+    moves by less than 1 %; the result says it with its std, or that the iteration budget ran out first."""
+    scale = state.problem.options.noise_scale or 1.0
+    seat = state.problem.options.socket_sigma * scale  # as the covariance has it
+    estimated, std, refits = False, float("nan"), 0
     for _ in range(MAX_SCALE_PASSES + 1):
         new, std = _seating_at(state.problem, state.values)
-        if abs(new - seat) <= 0.01 * max(seat, 1e-6) or state.iterations >= budget:
+        if abs(new - seat) <= 0.01 * max(seat, 1e-6):
+            estimated = True
             break
-        state = _refit(dataset, replace(options, socket_sigma=new), model, state, budget, bar)
-        seat = state.problem.options.socket_sigma
-    state.problem.descriptions["seating"] = (
-        f"{seat * 1e6:.1f} um +/- {std * 1e6:.2g} um per axis, estimated (inlier reduced chi-square 1)"
-        if np.isfinite(std) else f"{seat * 1e6:.1f} um per axis, estimated (inlier reduced chi-square 1; no std)")
-    state.problem.seating_std = std
+        if state.iterations >= budget:
+            break
+        state = _refit(dataset, replace(state.problem.options, socket_sigma=new / scale), model, state, budget, bar)
+        seat, refits = new, refits + 1
+    else:
+        estimated = True  # the passes ran out with the last estimate in use
+    if estimated:
+        state.problem.descriptions["seating"] = (
+            f"{seat * 1e6:.1f} um +/- {std * 1e6:.2g} um per axis, estimated (inlier reduced chi-square 1)"
+            if np.isfinite(std) else f"{seat * 1e6:.1f} um per axis, estimated (inlier reduced chi-square 1; no std)")
+        state.problem.seating_std = std
+    else:
+        state.problem.descriptions["seating"] = (
+            f"{seat * 1e6:.1f} um per axis, " + ("an estimate not yet converged" if refits else "the starting value")
+            + ": the iteration budget (--max-iterations) ran out before the seating error was estimated")
     return state
 
 
 def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | None, bar: Any,
-                 held: tuple[tuple[str, ...], str] | None = None) -> CalibrationResult:
+                 held: tuple[tuple[str, ...], str] | None = None, spent: int = 0) -> CalibrationResult:
     """:func:`_solve_once`, its LM iterations counted on ``bar`` (:func:`graphcal.progress.progress`).
 
-    ``held``: (parameters, why) held at nominal by a first attempt (see :func:`_held_by_default`).
+    ``held``: (parameters, why) held at nominal by a first attempt (see :func:`_held_by_default`) and
+    ``spent`` the LM iterations that attempt used (they count against ``options.max_iterations``).
     """
     problem = build_problem(dataset, options, model)
     names = problem.layout.estimated_names
@@ -464,7 +479,7 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
                          "(or fix more parameters)")
     jac0, _ = problem.whitened_jacobian(problem.initial, weak=False)  # identifiability: the data alone
     rank0 = analyse_rank(jac0, names, options.rank_tolerance)
-    start, iterations, tied = problem.initial, 0, None
+    start, iterations, tied = problem.initial, spent, None
     if not rank0.full_rank:
         begun = _start_away_from_nominal(dataset, options, model, problem, rank0, bar)
         if isinstance(begun, CalibrationResult):
@@ -473,7 +488,9 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
 
     budget = options.max_iterations
     seating = options.socket_sigma is None and problem.socket_joint_cov is not None and options.noise != "isotropic"
-    rescale = not seating and options.noise_scale is None and options.robust != "none"
+    # the noise scale from the sphere poses when the seating error takes up the socket poses' excess
+    rescale = (options.noise_scale is None and options.robust != "none"
+               and not (seating and problem.sphere_index.size == 0))
     # When the noise scale or the seating error is to be estimated, the first LM only scouts
     # (SCOUT_ITERATIONS): its residuals are enough to estimate them, and converging fully at a wrong
     # scale is wasted work. The restart loop below carries LM on to convergence when no rescale is needed.
@@ -483,13 +500,14 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         lm = _LM(problem, start, bar)
         iterations += lm.run(min(remaining, SCOUT_ITERATIONS) if rescale or seating else remaining)
         values, initial_error, final_error = lm.values, lm.start_error, lm.error
-    else:
-        values, final_error = start, float(problem.graph.error(start))
+    else:  # the budget went on a first attempt (away from nominal)
+        values = start
+        initial_error = final_error = float(problem.graph.error(start))
     if start is not problem.initial:  # the error at the nominal start, as for any solve
         initial_error = float(problem.graph.error(problem.initial))
     state = _Fit(problem, values, lm, iterations, final_error)
     if rescale:
-        state = _rescale_noise(dataset, options, model, state, budget, bar)
+        state = _rescale_noise(dataset, options, model, state, budget, bar, seating)
     if seating:
         state = _fit_seating(dataset, options, model, state, budget, bar)
     problem, values, lm, iterations, final_error = state

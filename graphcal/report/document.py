@@ -489,7 +489,8 @@ def report_identifiability(result: CalibrationResult, dataset: Dataset) -> Ident
     """Identifiability at the solution over the poses the result was fitted to."""
 
     fitted = dataset.subset(np.isin(dataset.rows, result.rows))
-    return dataset_identifiability(fitted, at="solution", result=result)
+    # the result's noise model: its noise scale and seating error
+    return dataset_identifiability(fitted, at="solution", result=result, options=result.problem_options)
 
 
 
