@@ -24,11 +24,6 @@ PointModel = Callable[[np.ndarray, slice], tuple[np.ndarray, np.ndarray]]
 #: poses evaluated at a time: bounds the kinematics' temporaries (about 2.4 KB per pose) whatever N is
 CHUNK = 2048
 
-#: evaluations a batch keeps: LM evaluates each point once, linearises at it when it accepts it, and
-#: the solver's numpy side reads the last accepted point (one more evaluation after a rejected last trial)
-MEMO_SIZE = 1
-
-
 class PoseBatch:
     """All poses' constraints, evaluated together and cached.
 
@@ -89,9 +84,10 @@ class PoseBatch:
         self.radius_value = float(radius_value)
         self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
         self.evaluations = 0
-        # the factors' hot-path cache, one of the memo's entries: (state bytes, residual (N, d), rows (N, d, n_state))
-        self._cache: tuple | None = None
-        self._memo: tuple = ()
+        # the one evaluation kept: (state bytes, residual (N, d), whitened residual (N, d), whitened state rows
+        # (N, d, n_state)). LM evaluates each point once and linearises at it when it accepts it; the solver's
+        # numpy side reads the last accepted point (one more evaluation after a rejected last trial).
+        self._memo: tuple | None = None
 
     @property
     def n_poses(self) -> int:
@@ -104,21 +100,17 @@ class PoseBatch:
     # --------------------------------------------------------------- state
     def _evaluation(self, values: gtsam.Values) -> tuple:
         """(state bytes, residual (N, d), whitened residual (N, d), whitened state rows (N, d, n_state)) at
-        ``values``, evaluated once per state.
+        ``values``, evaluated once per state and kept until the state changes.
 
-        The last :data:`MEMO_SIZE` states are kept: LM alternates between its
-        current point and a trial point, and the solver's numpy side (rank and
-        step checks, the result) reads the point the factors were evaluated
-        at. The arrays are read-only; nothing else of an evaluation is kept.
+        The factors and the solver's numpy side (rank and step checks, the
+        result) read the same evaluation. The arrays are read-only; nothing
+        else of an evaluation is kept.
         """
         x = values.atVector(self.key)
         state = x.tobytes()
-        for entry in self._memo:
-            if entry[0] == state:
-                return entry
-        # the arrays of the point the new one evicts go before the new ones are made
-        self._cache = None
-        self._memo = self._memo[: MEMO_SIZE - 1]
+        if self._memo is not None and self._memo[0] == state:
+            return self._memo
+        self._memo = None  # the old point's arrays go before the new ones are made
         theta = self.theta_value if self.theta_cols is None else x[self.theta_cols]
         radius = self.radius_value if self.radius_col is None else float(x[self.radius_col])
         centres = np.empty((self.n_poses, 3))
@@ -136,9 +128,8 @@ class PoseBatch:
         self.evaluations += 1
         for a in (residual, white, full):
             a.flags.writeable = False
-        entry = (state, residual, white, full)
-        self._memo = (entry, *self._memo[: MEMO_SIZE - 1])
-        return entry
+        self._memo = (state, residual, white, full)
+        return self._memo
 
     def _state_rows(self, rows, part: slice) -> np.ndarray:
         """The Jacobian rows of :meth:`evaluate` for the poses ``part`` on the whole state, (n, d, n_state)."""
@@ -179,12 +170,6 @@ class PoseBatch:
         entry = self._evaluation(values)
         return entry[2], entry[3]
 
-    def _refresh(self, values: gtsam.Values) -> tuple:
-        """Point the factors' cache at the state rows of ``values`` (with the state they belong to)."""
-        entry = self._evaluation(values)
-        self._cache = (entry[0], entry[2], entry[3])
-        return self._cache
-
     # ------------------------------------------------------------- factors
     def factor(self, k: int, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
         """The factor of pose k on the state, returning row k of the batch (a :class:`_PoseError`)."""
@@ -198,8 +183,8 @@ class PoseBatch:
 class _PoseError:
     """Pose k's row of a batch at the values GTSAM passes (and its Jacobian into ``H``): the factors' hot path.
 
-    The cache is valid for the state it was computed at: every call compares
-    the state at ``values`` with the cached one, byte for byte, and
+    The batch's evaluation is valid for the state it was computed at: every
+    call compares the state at ``values`` with it, byte for byte, and
     re-evaluates the whole batch when it differs. Two slots per factor:
     measured 290 B per factor with the C++ ``CustomFactor``, against 450 B
     for a ``functools.partial`` (whose calls are 0.06 us faster).
@@ -212,9 +197,9 @@ class _PoseError:
 
     def __call__(self, this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
         batch = self.batch
-        c = batch._cache
+        c = batch._memo
         if c is None or values.atVector(batch.key).tobytes() != c[0]:
-            c = batch._refresh(values)
+            c = batch._evaluation(values)
         if H is not None:
-            H[0] = c[2][self.k]
-        return c[1][self.k]
+            H[0] = c[3][self.k]
+        return c[2][self.k]

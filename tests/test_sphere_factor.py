@@ -156,7 +156,7 @@ def test_chunked_evaluation_matches_one_pass(kind, monkeypatch):
     want = one.state_rows(_values(x)), one.residuals(_values(x))
     monkeypatch.setattr(batch_module, "CHUNK", 4)
     chunked = one.__class__.__new__(one.__class__)
-    chunked.__dict__.update({**one.__dict__, "_memo": (), "_cache": None})
+    chunked.__dict__.update({**one.__dict__, "_memo": None})
     got = chunked.state_rows(_values(x)), chunked.residuals(_values(x))
     np.testing.assert_array_equal(got[0][0], want[0][0])
     np.testing.assert_array_equal(got[0][1], want[0][1])

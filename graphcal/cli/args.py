@@ -158,12 +158,6 @@ def errors_spec(text: str) -> str | dict[str, float]:
     return out
 
 
-def _short(value: float) -> str:
-    """A number as the help texts write it: ``1.5e-4`` (not ``0.00015`` or ``1.5e-04``)."""
-    mantissa, _, exponent = f"{value:.1e}".partition("e")
-    return f"{mantissa}e{int(exponent)}"
-
-
 def dataset_files(spec: str) -> list[Path]:
     """The files of a dataset that a command reads (``experiment.toml``, ``poses.csv``, and the robot TOML
     its experiment names, if any): never an output."""

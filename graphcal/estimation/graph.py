@@ -154,8 +154,9 @@ class Problem:
     socket_joint_cov: np.ndarray | None = None
     #: the std (m) of an estimated seating error (graphcal.estimation.solve); None when it was given
     seating_std: float | None = None
-    #: (robust, estimates) -> (jacobian, residual) of the last :meth:`whitened_jacobian` call (54 MB at 200,000 poses).
-    _whitened: dict = field(default_factory=dict, repr=False)
+    #: ((robust, state bytes), (jacobian, residual)) of the last :meth:`whitened_jacobian` call (54 MB at
+    #: 200,000 poses), or None
+    _whitened: tuple | None = field(default=None, repr=False)
 
     @property
     def n_poses(self) -> int:
@@ -175,6 +176,11 @@ class Problem:
     def n_pose_rows(self) -> int:
         """Rows of the pose factors: 1 per sphere pose, 3 per socket pose."""
         return int(self.sphere_index.size + 3 * self.socket_index.size)
+
+    @property
+    def n_data_rows(self) -> int:
+        """Rows of the data and the user's priors: every row but the weak priors'."""
+        return self.n_pose_rows + len(self.extra_rows) - self.n_weak_rows
 
     def pose_residuals(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray]:
         """Per pose, in dataset order: residual (m) and whitened size z.
@@ -222,19 +228,17 @@ class Problem:
             jac, res = self.whitened_jacobian(values, robust)
             return jac[: -self.n_weak_rows], res[: -self.n_weak_rows]
         key = (robust, self.vector_at(values).tobytes())
-        cached = self._whitened.get(key)
-        if cached is None:
+        if self._whitened is None or self._whitened[0] != key:
+            self._whitened = None  # the old arrays go before the new ones are made
             jac, res = self._whitened_jacobian(values, robust)
             jac.flags.writeable = False
             res.flags.writeable = False
-            if len(self._whitened) >= 1:
-                self._whitened.pop(next(iter(self._whitened)))
-            cached = self._whitened[key] = (jac, res)
-        return cached
+            self._whitened = (key, (jac, res))
+        return self._whitened[1]
 
     def forget_whitened(self) -> None:
         """Drop :meth:`whitened_jacobian`'s memo (LM's linear system is about to need the memory)."""
-        self._whitened.clear()
+        self._whitened = None
 
     def _whitened_jacobian(self, values: gtsam.Values, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Whitened Jacobian and residual; rows: sphere poses, socket poses (3 each), then the

@@ -32,7 +32,7 @@ def whitened_socket_rows(residual: np.ndarray, joint_cov: np.ndarray, seat: floa
     return np.linalg.solve(chol, residual[:, :, None])[:, :, 0].reshape(-1)
 
 
-def estimate_seating(residual: np.ndarray, joint_cov: np.ndarray, other_rows: np.ndarray, n_params: int,
+def estimate_seating(residual: np.ndarray, joint_cov: np.ndarray, n_params: int,
                      statistic: Callable[[np.ndarray, int], float]) -> tuple[float, float]:
     """(seating error, its std), m: where ``statistic`` (an inlier reduced chi-square) of the whitened rows is 1.
 
@@ -40,12 +40,11 @@ def estimate_seating(residual: np.ndarray, joint_cov: np.ndarray, other_rows: np
     ----------
     residual : (N, 3) socket residuals, m
     joint_cov : (N, 3, 3) their covariance without the seating term, m^2
-    other_rows : the other whitened rows (sphere poses), which the seating does not change
     n_params : estimated quantities (the statistic's degrees of freedom are rows minus these)
     statistic : ``statistic(rows, n_params)``, decreasing in the seating error
     """
     def red(seat: float) -> float:
-        return statistic(np.concatenate([whitened_socket_rows(residual, joint_cov, seat), other_rows]), n_params)
+        return statistic(whitened_socket_rows(residual, joint_cov, seat), n_params)
 
     if not red(0.0) > 1.0:  # the joint noise alone explains the scatter
         return 0.0, float("nan")
@@ -58,5 +57,5 @@ def estimate_seating(residual: np.ndarray, joint_cov: np.ndarray, other_rows: np
     seat = 0.5 * (lo + hi)
     h = 0.01 * seat
     slope = (red(seat + h) - red(seat - h)) / (2 * h)
-    dof = residual.size + other_rows.size - n_params
+    dof = residual.size - n_params
     return seat, float(np.sqrt(2.0 / dof) / abs(slope)) if slope and dof > 0 else float("nan")

@@ -56,44 +56,53 @@ def robust_scale(rows: np.ndarray) -> float:
 MAX_RESTARTS = 3
 
 
-def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
-    """The Gauss-Newton step ``argmin ||jac dx + res||`` (columns' units), or None when ``jac`` is singular.
+def _gauss_newton(jac: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The Gauss-Newton step ``argmin ||jac dx + res||`` and the linearised std of each column (columns' units),
+    or None when ``jac`` is singular.
 
-    From the column-scaled normal equations (a Cholesky factor of P x P; no
-    copy of the N x P Jacobian, which at 200,000 poses is 54 MB a copy);
-    when the factor's pivots span more than 1e5 (too ill-conditioned for the
-    normal equations), from ``lstsq`` on the column-scaled Jacobian.
+    From the column-scaled normal equations (``J^T J`` once, a Cholesky
+    factor of P x P; no copy of the N x P Jacobian, which at 200,000 poses is
+    54 MB a copy); when the factor's pivots span more than 1e5 (too
+    ill-conditioned for the normal equations), from ``lstsq`` on the
+    column-scaled Jacobian.
     """
     jtj = jac.T @ jac
     norms = np.sqrt(np.diag(jtj))
     if not np.all(norms > 0):
         return None
+    scaled = jtj / np.outer(norms, norms)
     try:
-        chol = np.linalg.cholesky(jtj / np.outer(norms, norms))
+        chol = np.linalg.cholesky(scaled)
         d = np.diag(chol)
         if d.min() >= 1e-5 * d.max():
             g = jac.T @ res / norms
-            return -np.linalg.solve(chol.T, np.linalg.solve(chol, g)) / norms
+            step = -np.linalg.solve(chol.T, np.linalg.solve(chol, g))
+            inv_chol = np.linalg.solve(chol, np.eye(len(d)))
+            return step / norms, np.sqrt(np.sum(inv_chol**2, axis=0)) / norms
     except np.linalg.LinAlgError:
         pass
     try:  # column-scaled, as the rank check judges it
         step, _, rank, _ = np.linalg.lstsq(jac / norms, -res, rcond=None)
+        std = np.sqrt(np.diag(np.linalg.inv(scaled))) / norms
     except np.linalg.LinAlgError:
         return None
-    return step / norms if rank == jac.shape[1] else None
+    return (step / norms, std) if rank == jac.shape[1] else None
+
+
+def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
+    """The Gauss-Newton step ``argmin ||jac dx + res||`` (columns' units), or None when ``jac`` is singular."""
+    found = _gauss_newton(jac, res)
+    return None if found is None else found[0]
 
 
 def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
     """Largest remaining Gauss-Newton step in units of the (linearised) std, or inf if singular."""
     if jac.shape[1] == 0:
         return 0.0
-    step = gauss_newton_step(jac, res)
-    if step is None:
+    found = _gauss_newton(jac, res)
+    if found is None:
         return float("inf")
-    try:
-        std = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac)))
-    except np.linalg.LinAlgError:
-        return float("inf")
+    step, std = found
     return float(np.max(np.abs(step) / std))
 
 
@@ -202,7 +211,6 @@ def _result(
     residuals, z = problem.pose_residuals(values)
     if final_error is None:
         final_error = float(problem.graph.error(values))  # GTSAM's (robust) cost
-    n_rows = problem.n_pose_rows + len(problem.extra_rows) - problem.n_weak_rows
     return CalibrationResult(
         dataset_name=ds.name,
         dataset_path=str(Path(ds.path).resolve()),  # absolute: the result is read from anywhere
@@ -232,7 +240,7 @@ def _result(
         initial_error=initial_error,
         final_error=final_error,
         chi2=float(np.sum(res**2)),
-        dof=n_rows - len(problem.layout.estimated_names),
+        dof=problem.n_data_rows - len(problem.layout.estimated_names),
         final_step=final_step,
         rank=rank,
         descriptions=problem.descriptions,
@@ -428,7 +436,7 @@ def _seating_at(problem: Problem, values: gtsam.Values) -> tuple[float, float]:
     """(seating error, std), m, at which the inlier reduced chi-square of the socket rows at ``values`` is 1.
 
     In the units of the covariance: the seating term of ``socket_sigma`` is scaled by the noise scale."""
-    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov, np.zeros(0),
+    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov,
                             len(problem.layout.estimated_names), inlier_reduced_chi2)
 
 
@@ -473,7 +481,7 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     names = problem.layout.estimated_names
     nan_cov = np.full((len(names), len(names)), np.nan)
 
-    n_rows = problem.n_pose_rows + len(problem.extra_rows) - problem.n_weak_rows  # weak priors are not data
+    n_rows = problem.n_data_rows  # weak priors are not data
     if n_rows <= len(names):
         raise SolveError(f"{dataset.path}: {n_rows} residual rows for {len(names)} unknowns; record more poses "
                          "(or fix more parameters)")

@@ -129,9 +129,8 @@ def _parse(path: Path):
         text = path.read_text()
     except OSError as exc:
         raise ModelError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
-    complaints: list[str] = []
     previous = xml_reflection.core.on_error
-    xml_reflection.core.on_error = complaints.append
+    xml_reflection.core.on_error = lambda message: None  # unknown tags (gazebo, transmission): noise here
     try:
         return URDF.from_xml_string(text.encode())
     except Exception as exc:  # lxml's XMLSyntaxError, the parser's own AssertionError/KeyError
