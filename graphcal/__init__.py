@@ -28,8 +28,8 @@ _PUBLIC: dict[str, str] = {
     "SolveError": "graphcal.errors",
     # robot
     "RobotModel": "graphcal.robot.model",
-    "load_robot": "graphcal.robot.model",
-    "builtin_robots": "graphcal.robot.model",
+    "load_robot": "graphcal.robot.files",
+    "builtin_robots": "graphcal.robot.files",
     "forward": "graphcal.robot.kinematics",
     "tool_positions": "graphcal.robot.kinematics",
     "jacobians": "graphcal.robot.kinematics",
@@ -100,7 +100,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.program.options import ProgramOptions
     from graphcal.program.program import make_program
     from graphcal.robot.kinematics import forward, jacobians, joint_jacobian, parameter_jacobian, tool_positions
-    from graphcal.robot.model import RobotModel, builtin_robots, load_robot
+    from graphcal.robot.model import RobotModel
+    from graphcal.robot.files import builtin_robots, load_robot
     from graphcal.simulation.shadow import SimulationSpec, simulate
     from graphcal.studies.crossval import crossval
     from graphcal.studies.identifiability import dataset_identifiability as identifiability

@@ -20,7 +20,7 @@ from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError
 from graphcal.batch.fleet import fleet_report, load_fleet
 from graphcal.batch.options import FleetOptions
-from graphcal.robot.model import load_robot
+from graphcal.robot.files import load_robot
 from graphcal.simulation.shadow import SimulationSpec, random_errors, simulate
 from graphcal.estimation.solve import solve
 

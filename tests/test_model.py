@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from graphcal import ModelError, load_robot
-from graphcal.robot.model import THESIS_FIXED, builtin_robots, default_fixed
+from graphcal.robot.model import THESIS_FIXED, default_fixed
+from graphcal.robot.files import builtin_robots
 
 PI = math.pi
 

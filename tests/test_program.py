@@ -25,7 +25,7 @@ from graphcal import cli
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import GraphcalError
 from graphcal.robot.kinematics import tool_positions
-from graphcal.robot.model import load_robot
+from graphcal.robot.files import load_robot
 from graphcal.report.robot_plots import program_figure, robot_figure, stick_points
 from graphcal.figures import figure_png
 from graphcal.program import tracking

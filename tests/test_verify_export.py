@@ -33,7 +33,7 @@ from graphcal.data.export import (
 )
 from graphcal.robot.kinematics import forward, parameter_jacobian, tool_positions
 from graphcal.robot.geometry import position_rms
-from graphcal.robot.model import load_robot
+from graphcal.robot.files import load_robot
 from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, random_errors, simulate
 from graphcal.estimation.solve import solve
 from graphcal.robot.ik import pose_ik

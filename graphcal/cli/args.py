@@ -164,7 +164,7 @@ def dataset_files(spec: str) -> list[Path]:
     from graphcal.data.dataset import EXPERIMENT, POSES, resolve_dataset
     from graphcal.data.tables import read_toml
     from graphcal.errors import GraphcalError
-    from graphcal.robot.model import looks_like_path
+    from graphcal.robot.files import looks_like_path
 
     root = resolve_dataset(spec)
     files = [root / EXPERIMENT, root / POSES]

@@ -15,7 +15,7 @@ from graphcal.io import check_outputs
 def cmd_clamping(args: argparse.Namespace) -> int:
     """``graphcal clamping FILE``: per-joint k and backlash table, then the [dynamics] block."""
     from graphcal.dynamics.clamping import dynamics_toml, fit_clamping
-    from graphcal.robot.model import load_robot
+    from graphcal.robot.files import load_robot
 
     check_outputs({"--toml": args.toml}, inputs=[args.file, *spec_files(args.robot or "")])
     robot = load_robot(args.robot) if args.robot else None
@@ -50,7 +50,7 @@ def cmd_simulate_clamping(args: argparse.Namespace) -> int:
     import numpy as np
 
     from graphcal.simulation.dynamics import simulate_clamping
-    from graphcal.robot.model import load_robot
+    from graphcal.robot.files import load_robot
 
     check_outputs({"output": args.out}, inputs=spec_files(args.robot), replace_existing=args.overwrite)
     robot = load_robot(args.robot)

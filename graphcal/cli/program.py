@@ -42,7 +42,7 @@ def cmd_program(args: argparse.Namespace) -> int:
     is unreachable.
     """
     from graphcal.program.program import first_complete_program
-    from graphcal.robot.model import load_robot
+    from graphcal.robot.files import load_robot
     from graphcal.robot.geometry import default_fixture_candidates, default_setup
 
     check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot}, inputs=spec_files(args.robot))

@@ -28,7 +28,8 @@ from graphcal.lazy import pandas as pd
 from graphcal.data.tables import Table, degrees_hint, fingerprint, quoted, read_table, read_toml, readonly
 from graphcal.robot.geometry import unit_hint
 from graphcal.robot.gravity import stiffness_deflection
-from graphcal.robot.model import RobotModel, load_robot
+from graphcal.robot.model import RobotModel
+from graphcal.robot.files import load_robot
 
 EXPERIMENT = "experiment.toml"
 POSES = "poses.csv"

@@ -49,7 +49,8 @@ import tomli_w
 
 from graphcal.errors import GraphcalError, ModelError
 from graphcal.data.results import read_result_json
-from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle, load_robot, looks_like_path
+from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle
+from graphcal.robot.files import load_robot, looks_like_path
 
 #: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
 _OPS = {

@@ -28,7 +28,7 @@ from graphcal.errors import DatasetError
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import unit_hint
-from graphcal.robot.model import load_robot, looks_like_path
+from graphcal.robot.files import load_robot, looks_like_path
 
 HOLES = ("hole_0.csv", "hole_1.csv")
 

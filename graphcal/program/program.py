@@ -50,7 +50,8 @@ from graphcal.program.follow import track_path
 from graphcal.program.tracking import Unreachable, excursion
 from graphcal.protocol import Reportable
 from graphcal.robot.kinematics import link_frames, tool_positions
-from graphcal.robot.model import RobotModel, load_robot
+from graphcal.robot.model import RobotModel
+from graphcal.robot.files import load_robot
 
 
 @dataclass(frozen=True, eq=False)

@@ -29,7 +29,8 @@ from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import default_setup
-from graphcal.robot.model import RobotModel, default_fixed, load_robot, looks_like_path
+from graphcal.robot.model import RobotModel, default_fixed
+from graphcal.robot.files import load_robot, looks_like_path
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
 NOISE_FREE_SIGMA = 1e-9

@@ -56,7 +56,8 @@ from scipy.spatial.transform import Rotation
 from graphcal.data.export import load_calibrated_model, resolve_robot
 from graphcal.data.tables import Table, read_table
 from graphcal.errors import DatasetError, GraphcalError
-from graphcal.robot.model import RobotModel, load_robot
+from graphcal.robot.model import RobotModel
+from graphcal.robot.files import load_robot
 
 POSITION_COLUMNS = ("px", "py", "pz")
 ROTVEC_COLUMNS = ("gx", "gy", "gz")

@@ -1,0 +1,170 @@
+"""Robot files: built-in names, robot TOML files and URDFs -> :class:`~graphcal.robot.model.RobotModel`.
+
+A robot spec is a built-in name (``"irb140"``), the path of a robot TOML
+file, or the path of a URDF (``*.urdf``, with the ``tip`` link and
+optionally the ``base`` link of the chain; :mod:`graphcal.robot.urdf`).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from graphcal.errors import ModelError
+from graphcal.robot.model import RobotModel, parse_parameter_name
+
+def builtin_robots() -> list[str]:
+    """Names of the robot models shipped with graphcal."""
+    root = resources.files("graphcal.robot.builtin")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def looks_like_path(spec: str) -> bool:
+    """Whether a robot spec names a TOML file (``arm.toml``, ``./arm``, ``dir/arm``) rather than a built-in robot."""
+    return spec.endswith(".toml") or "/" in spec or "\\" in spec or spec.startswith(".")
+
+
+def load_robot(spec: str | Path, base_dir: Path | str | None = None) -> RobotModel:
+    """Load a robot model by built-in name (``"irb140"``) or TOML file path.
+
+    Relative paths are resolved against ``base_dir`` (default: the current
+    directory). Raises :class:`ModelError` for unknown names, missing or
+    malformed files.
+    """
+    if isinstance(spec, str) and not looks_like_path(spec):
+        names = builtin_robots()
+        if spec.lower() in names:
+            text = resources.files("graphcal.robot.builtin").joinpath(f"{spec.lower()}.toml").read_text()
+            return robot_from_toml_text(text, f"<built-in {spec.lower()}>")
+        raise ModelError(
+            f"unknown robot '{spec}': built-in models are {', '.join(names)}; "
+            "or give the path to a robot TOML file"
+        )
+    path = Path(spec)
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if not path.is_file():
+        raise ModelError(f"{path}: robot model file not found")
+    return robot_from_toml_text(path.read_text(), str(path))
+
+
+def robot_from_toml_text(text: str, origin: str) -> RobotModel:
+    """Parse robot TOML text; ``origin`` names the file in error messages."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"{origin}: TOML syntax error: {exc}") from None
+    return robot_from_dict(data, origin)
+
+
+def _angle(joint: Mapping[str, Any], key: str, origin: str, index: int) -> float:
+    """A joint angle given in rad as ``key`` or in degrees as ``key_deg``."""
+    if key in joint and f"{key}_deg" in joint:
+        raise ModelError(f"{origin}: joint {index + 1} gives both '{key}' and '{key}_deg'")
+    if f"{key}_deg" in joint:
+        return math.radians(_number(joint[f"{key}_deg"], f"{origin}: joint {index + 1} '{key}_deg'"))
+    return _number(joint.get(key, 0.0), f"{origin}: joint {index + 1} '{key}'")
+
+
+def _number(value: Any, what: str) -> float:
+    """``value`` as a finite float; ``what`` locates it in the error message."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelError(f"{what} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ModelError(f"{what} must be finite, got {value}")
+    return value
+
+
+def _fixed_default(data: Mapping[str, Any], origin: str, key: str = "default_fixed") -> tuple[str, ...] | None:
+    value = data.get(key)
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ModelError(f"{origin}: '{key}' must be a list of parameter names")
+    for name in value:
+        parse_parameter_name(name)
+    return tuple(value)
+
+
+def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
+    """Build a :class:`RobotModel` from parsed robot-TOML data."""
+    joints = data.get("joint")
+    if not isinstance(joints, list) or not joints:
+        raise ModelError(f"{origin}: no [[joint]] tables: a robot needs at least one joint")
+    default_conv = data.get("convention", "dh")
+    cols: dict[str, list[Any]] = {
+        k: []
+        for k in ("a", "alpha", "d", "theta", "beta", "has_beta", "lower", "upper", "convention")
+    }
+    gear: list[float] = []
+    spring: list[float] = []
+    mass: list[float] = []
+    com: list[tuple[float, ...]] = []
+    for i, joint in enumerate(joints):
+        cols["a"].append(_number(joint.get("a", 0.0), f"{origin}: joint {i + 1} 'a'"))
+        cols["d"].append(_number(joint.get("d", 0.0), f"{origin}: joint {i + 1} 'd'"))
+        cols["alpha"].append(_angle(joint, "alpha", origin, i))
+        cols["theta"].append(_angle(joint, "theta", origin, i))
+        has_beta = "beta" in joint or "beta_deg" in joint
+        cols["has_beta"].append(has_beta)
+        cols["beta"].append(_angle(joint, "beta", origin, i))
+        cols["convention"].append(joint.get("convention", default_conv))
+        if "limits_deg" in joint:
+            lim = [math.radians(_number(v, f"{origin}: joint {i + 1} 'limits_deg'")) for v in joint["limits_deg"]]
+        elif "limits" in joint:
+            lim = [_number(v, f"{origin}: joint {i + 1} 'limits'") for v in joint["limits"]]
+        else:
+            raise ModelError(f"{origin}: joint {i + 1} has no 'limits' (rad) or 'limits_deg'")
+        if len(lim) != 2:
+            raise ModelError(f"{origin}: joint {i + 1} limits must be [lower, upper]")
+        cols["lower"].append(lim[0])
+        cols["upper"].append(lim[1])
+        if "gear_ratio" in joint:
+            gear.append(_number(joint["gear_ratio"], f"{origin}: joint {i + 1} 'gear_ratio'"))
+        if "spring_constant" in joint:
+            spring.append(_number(joint["spring_constant"], f"{origin}: joint {i + 1} 'spring_constant'"))
+        if "mass" in joint:
+            mass.append(_number(joint["mass"], f"{origin}: joint {i + 1} 'mass'"))
+            c = joint.get("com", [0.0, 0.0, 0.0])
+            if not isinstance(c, list) or len(c) != 3:
+                raise ModelError(f"{origin}: joint {i + 1} 'com' must be [x, y, z] in m (link frame)")
+            com.append(tuple(_number(v, f"{origin}: joint {i + 1} 'com'") for v in c))
+    n = len(joints)
+    for key, vals in (("gear_ratio", gear), ("spring_constant", spring), ("mass", mass)):
+        if vals and len(vals) != n:
+            raise ModelError(f"{origin}: '{key}' is given for {len(vals)} of {n} joints; give all or none")
+    tool = data.get("tool", [0.0, 0.0, 0.0])
+    if not isinstance(tool, list) or len(tool) != 3:
+        raise ModelError(f"{origin}: 'tool' must be a list of 3 numbers in m")
+    try:
+        return RobotModel(
+            name=str(data.get("name", Path(origin).stem)),
+            a=tuple(cols["a"]),
+            alpha=tuple(cols["alpha"]),
+            d=tuple(cols["d"]),
+            theta=tuple(cols["theta"]),
+            lower=tuple(cols["lower"]),
+            upper=tuple(cols["upper"]),
+            convention=tuple(cols["convention"]),
+            beta=tuple(cols["beta"]),
+            has_beta=tuple(cols["has_beta"]),
+            tool=tuple(_number(v, f"{origin}: 'tool'") for v in tool),
+            gear_ratio=tuple(gear) if gear else None,
+            spring_constant=tuple(spring) if spring else None,
+            mass=tuple(mass) if mass else None,
+            com=tuple(com) if com else None,
+            payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
+            fixed_default=_fixed_default(data, origin),
+            free_if_identified=_fixed_default(data, origin, "free_if_identified") or (),
+            description=str(data.get("description", "")),
+            source=str(data.get("source", "")),
+            path=origin,
+        )
+    except ModelError as exc:
+        raise ModelError(f"{origin}: {exc}") from None
+
+
