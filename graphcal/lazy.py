@@ -34,3 +34,10 @@ class LazyModule:
 
 #: pandas, imported on first use.
 pandas = LazyModule("pandas")
+
+#: scipy.linalg (the pivoted QR of the identifiability analysis), imported on first use.
+scipy_linalg = LazyModule("scipy.linalg")
+
+#: urdf_parser_py's modules (and with them lxml), imported when a URDF is read.
+urdf_parser = LazyModule("urdf_parser_py.urdf")
+urdf_xml_reflection = LazyModule("urdf_parser_py.xml_reflection")

@@ -393,7 +393,7 @@ def limit_violation(q: np.ndarray, robot: RobotModel, file: str = "poses.csv") -
 #: The keys of experiment.toml that graphcal reads, per table ("" is the top level). The contract lets other
 #: tools add fields freely, so an unknown key is kept; one that is a near miss of a known key is a typo.
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
-    "": ("robot", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "identification", "parameter_prior"),
+    "": ("robot", "tip", "base", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "identification", "parameter_prior"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
     "joints": ("noise_sigma",),
     "fixture": ("id", "centre", "kind", "group"),
@@ -442,9 +442,15 @@ def _robot(config: Mapping[str, Any], toml_path: Path) -> tuple[str, RobotModel]
     """``robot = NAME_OR_PATH``: the spec as written and the loaded model."""
     robot_spec = config.get("robot")
     if not isinstance(robot_spec, str) or not robot_spec:
-        raise DatasetError(f"{toml_path}: 'robot' must name a built-in model or a robot TOML path")
+        raise DatasetError(f"{toml_path}: 'robot' must name a built-in model or a robot TOML or URDF path")
+    links = {}
+    for key in ("tip", "base"):
+        if key in config:
+            if not isinstance(config[key], str) or not config[key]:
+                raise DatasetError(f"{toml_path}: '{key}' must name a link of the URDF, got {quoted(config[key])}")
+            links[key] = config[key]
     try:
-        return robot_spec, load_robot(robot_spec, base_dir=toml_path.parent)
+        return robot_spec, load_robot(robot_spec, base_dir=toml_path.parent, **links)
     except GraphcalError as exc:
         raise DatasetError(f"{toml_path}: robot: {exc}") from None
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from graphcal.robot.model import DH_KINDS, is_angle
+from graphcal.robot.model import DH_KINDS, ORIGIN_KINDS, is_angle, origin_prefix
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
@@ -58,6 +58,9 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
                         f"{sig.min() * 1e6:.2f} .. {sig.max() * 1e6:.2f} um, median {np.median(sig) * 1e6:.2f} um"),
         ("covariance", f"gtsam.Marginals at the solution, {scale}"),
         ("fixed parameters", f"{result.descriptions.get('fixed', '')}: {', '.join(result.layout.fixed) or 'none'}"),
+        *([("fixed from the data", "chosen at nominal by the identifiability analysis (fixtures kept first, "
+            "then the chain from base to tip; graphcal.estimation.free_set): "
+            + result.descriptions["chosen_fixed"])] if result.descriptions.get("chosen_fixed") else []),
         ("rod length", result.descriptions.get("rod", "")),
         ("scale fixed by", result.descriptions.get("scale", "")),
         ("priors", result.descriptions.get("priors", "none")),
@@ -136,14 +139,22 @@ def deviation_table(result: "CalibrationResult") -> list[list[str]]:
     the fixture's move from its guess (fixture 0 when there are several).
     """
     table = result.parameter_rows()
-    header = ["Link", "a_i [um]", "alpha_i [mrad]", "d_i [um]", "theta_i [mrad]", "lr [um]", "x [um]", "y [um]", "z [um]"]
-    rows = [header]
+    model = result.nominal
+    if model.is_urdf:  # the same layout over a URDF chain's joint origins
+        header = ["Joint", "x [um]", "y [um]", "z [um]", "roll [mrad]", "pitch [mrad]", "yaw [mrad]"]
+        kinds, labels = ORIGIN_KINDS, model.joint_names
+        names = [[f"{origin_prefix(j)}_{k}" for k in kinds] for j in model.joint_names]
+    else:
+        header = ["Link", "a_i [um]", "alpha_i [mrad]", "d_i [um]", "theta_i [mrad]"]
+        labels = tuple(str(i + 1) for i in range(model.n_joints))
+        names = [[f"{k}{i + 1}" for k in DH_KINDS] for i in range(model.n_joints)]
+    rows = [header + ["lr [um]", "x [um]", "y [um]", "z [um]"]]
     fid = result.layout.fixture_ids[0]
-    for i in range(result.nominal.n_joints):
-        cells = [str(i + 1)]
-        for kind in DH_KINDS:
-            row = table[f"{kind}{i + 1}"]
-            scale = 1e3 if kind in ("alpha", "theta") else 1e6
+    for i in range(model.n_joints):
+        cells = [labels[i]]
+        for name in names[i]:
+            row = table[name]
+            scale = 1e3 if is_angle(name) else 1e6
             cells.append("f" if row["fixed"] else f"{row['deviation'] * scale:.2f}")
         if i == 0:
             rod = table["rod_length"]

@@ -37,6 +37,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
 from graphcal.estimation.noise import joint_variances, robust_weights, socket_covariances, sphere_sigmas, unit_noise
+from graphcal.estimation.free_set import choose_fixed, describe_chosen
 from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, weak_priors
@@ -76,6 +77,8 @@ def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) ->
         base = options.fixed
     elif dataset.fixed is not None:
         base = dataset.fixed
+    elif chooses_from_data(model, dataset, options):
+        base = data_fixed(dataset, options)[0]
     else:
         base = default_fixed(model)
     prior_names = {p[0] for p in all_priors(dataset, options)}
@@ -87,6 +90,31 @@ def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) ->
         if (n in base or n in options.fix) and n not in options.free and n not in prior_names
     ]
     return tuple(fixed)
+
+
+def chooses_from_data(model: RobotModel, dataset: Dataset, options: SolveOptions) -> bool:
+    """Whether the fixed set is chosen from the data (:mod:`graphcal.estimation.free_set`): a URDF chain
+    without a fixed set in its robot file, the dataset or the options."""
+    return model.is_urdf and model.fixed_default is None and dataset.fixed is None and options.fixed is None
+
+
+#: the last data-chosen fixed set: (dataset, options, (fixed, reasons)); datasets are immutable
+_CHOSEN: list[tuple[Dataset, SolveOptions, tuple[tuple[str, ...], dict[str, str]]]] = []
+
+
+def data_fixed(dataset: Dataset, options: SolveOptions) -> tuple[tuple[str, ...], dict[str, str]]:
+    """The fixed set chosen from ``dataset`` at its nominal robot, with every robot parameter free
+    (:func:`graphcal.estimation.free_set.choose_fixed`), and the reason for each."""
+    opts = replace(options, fixed=(), fix=(), free=(), priors=(), weak_priors=False, noise_scale=None,
+                   socket_sigma=None, exclude_rows=())  # the rows are already out of `dataset`
+    if _CHOSEN and _CHOSEN[0][0] is dataset and _CHOSEN[0][1] == opts:
+        return _CHOSEN[0][2]
+    problem = build_problem(dataset, opts, check_scale=False)
+    jac, _ = problem.whitened_jacobian(problem.initial)
+    chosen = choose_fixed(jac, problem.layout.estimated_names, dataset.robot.parameter_names)
+    problem.forget_whitened()
+    _CHOSEN[:] = [(dataset, opts, chosen)]
+    return chosen
 
 
 def _compliance_joints(model: RobotModel, dataset: Dataset, options: SolveOptions) -> list[int]:
@@ -507,7 +535,9 @@ def build_problem(
         extra_rows=tuple(extra),
         excluded_rows=excluded,
         descriptions=_descriptions(dataset, model, options, layout, priors, excluded, has_sphere,
-                                   point_batch is not None, rod_sigma, rod0),
+                                   point_batch is not None, rod_sigma, rod0)
+        | ({"chosen_fixed": describe_chosen(data_fixed(dataset, options)[1])}
+           if chooses_from_data(dataset.robot, dataset, options) else {}),
         point_batch=point_batch,
         sphere_index=sphere_index,
         socket_index=socket_index,

@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
-from scipy.linalg import qr
+from graphcal.lazy import pandas as pd
+from graphcal.lazy import scipy_linalg
 
 from graphcal.estimation.rank import GROUP_THRESHOLD, RankAnalysis, analyse_rank
 from graphcal.protocol import Reportable
@@ -261,7 +261,7 @@ def analyse(
     scaled = jac / np.where(norms > 0, norms, 1.0)
     s = np.linalg.svd(scaled, compute_uv=False)
     rank_svd = int(np.sum(s > tolerance * s[0])) if s.size else 0
-    _, r, piv = qr(scaled, mode="economic", pivoting=True)
+    _, r, piv = scipy_linalg.qr(scaled, mode="economic", pivoting=True)
     diag = np.abs(np.diag(r))
     rank_qr = int(np.sum(diag > tolerance * diag[0])) if diag.size else 0
 

@@ -316,6 +316,8 @@ class CalibrationResult(Reportable):
                     "groups": [list(g) for g in self.rank.groups] if self.rank else [],
                     "fixed": list(self.layout.fixed),
                     "tied_at_nominal": self.descriptions.get("tied_at_nominal", ""),
+                    **({"fixed_from_data": self.descriptions["chosen_fixed"]}
+                       if self.descriptions.get("chosen_fixed") else {}),
                     "identified_away_from_nominal": [n for n in self.descriptions.get("identified_away", "").split(", ")
                                                      if n],
                     "held_at_nominal": [n for n in self.descriptions.get("held_at_nominal", "").split(", ") if n],

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 from graphcal.errors import ModelError
 from graphcal.robot.model import RobotModel, parse_parameter_name
+from graphcal.robot.urdf import parse, robot_from_urdf
 
 def builtin_robots() -> list[str]:
     """Names of the robot models shipped with graphcal."""
@@ -23,17 +24,27 @@ def builtin_robots() -> list[str]:
 
 
 def looks_like_path(spec: str) -> bool:
-    """Whether a robot spec names a TOML file (``arm.toml``, ``./arm``, ``dir/arm``) rather than a built-in robot."""
-    return spec.endswith(".toml") or "/" in spec or "\\" in spec or spec.startswith(".")
+    """Whether a robot spec names a file (``arm.toml``, ``arm.urdf``, ``./arm``, ``dir/arm``) rather than a
+    built-in robot."""
+    return spec.endswith((".toml", ".urdf")) or "/" in spec or "\\" in spec or spec.startswith(".")
 
 
-def load_robot(spec: str | Path, base_dir: Path | str | None = None) -> RobotModel:
-    """Load a robot model by built-in name (``"irb140"``) or TOML file path.
+def is_urdf_spec(spec: str | Path) -> bool:
+    """Whether a robot spec names a URDF file (``*.urdf``)."""
+    return str(spec).lower().endswith(".urdf")
+
+
+def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str | None = None,
+               base: str | None = None) -> RobotModel:
+    """Load a robot model by built-in name (``"irb140"``), robot TOML path or URDF path.
 
     Relative paths are resolved against ``base_dir`` (default: the current
-    directory). Raises :class:`ModelError` for unknown names, missing or
-    malformed files.
+    directory). A URDF needs the ``tip`` link (the ball) and takes the chain
+    from ``base`` (default: its root link). Raises :class:`ModelError` for
+    unknown names, missing or malformed files.
     """
+    if (tip is not None or base is not None) and not is_urdf_spec(spec):
+        raise ModelError(f"robot '{spec}': tip and base links are for a URDF robot (a path ending in .urdf)")
     if isinstance(spec, str) and not looks_like_path(spec):
         names = builtin_robots()
         if spec.lower() in names:
@@ -48,6 +59,12 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None) -> RobotMod
         path = Path(base_dir) / path
     if not path.is_file():
         raise ModelError(f"{path}: robot model file not found")
+    if is_urdf_spec(path):
+        if tip is None:
+            links = ", ".join(link.name for link in parse(path).links)
+            raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, --tip): "
+                             f"the link of the ball centre (links: {links})")
+        return robot_from_urdf(path, tip, base)
     return robot_from_toml_text(path.read_text(), str(path))
 
 
@@ -85,9 +102,70 @@ def _fixed_default(data: Mapping[str, Any], origin: str, key: str = "default_fix
         return None
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise ModelError(f"{origin}: '{key}' must be a list of parameter names")
-    for name in value:
-        parse_parameter_name(name)
+    if data.get("convention") != "urdf":  # a URDF chain's names are checked against its joints
+        for name in value:
+            parse_parameter_name(name)
     return tuple(value)
+
+
+def _vector(joint: Mapping[str, Any], key: str, origin: str, index: int, default=None) -> tuple[float, ...]:
+    """A joint's 3-vector ``key`` (or ``key_deg``, converted to rad)."""
+    deg = f"{key}_deg" in joint
+    value = joint.get(f"{key}_deg" if deg else key, default)
+    if not isinstance(value, list) or len(value) != 3:
+        raise ModelError(f"{origin}: joint {index + 1} '{key}' must be a list of 3 numbers")
+    out = tuple(_number(v, f"{origin}: joint {index + 1} '{key}'") for v in value)
+    return tuple(math.radians(v) for v in out) if deg else out
+
+
+def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) -> RobotModel:
+    """A robot TOML with ``convention = "urdf"``: per ``[[joint]]`` a ``name``, ``type`` (revolute or
+    prismatic), ``xyz`` (m), ``rpy`` (rad; or ``rpy_deg``), ``axis`` and ``limits`` (or ``limits_deg``)."""
+    cols: dict[str, list[Any]] = {k: [] for k in ("name", "type", "origin", "axis", "lower", "upper")}
+    for i, joint in enumerate(joints):
+        if not isinstance(joint.get("name"), str):
+            raise ModelError(f"{origin}: joint {i + 1} needs a 'name' (a URDF chain's parameters are named after it)")
+        cols["name"].append(joint["name"])
+        cols["type"].append(joint.get("type", "revolute"))
+        cols["origin"].append(_vector(joint, "xyz", origin, i, [0.0, 0.0, 0.0])
+                              + _vector(joint, "rpy", origin, i, [0.0, 0.0, 0.0]))
+        cols["axis"].append(_vector(joint, "axis", origin, i, [0.0, 0.0, 1.0]))
+        lo, hi = _limits(joint, origin, i)
+        cols["lower"].append(lo)
+        cols["upper"].append(hi)
+    tool = data.get("tool", [0.0, 0.0, 0.0])
+    if not isinstance(tool, list) or len(tool) != 3:
+        raise ModelError(f"{origin}: 'tool' must be a list of 3 numbers in m")
+    urdf = (str(data.get("urdf", "")), str(data.get("base", "")), str(data.get("tip", "")))
+    try:
+        model = RobotModel(
+            name=str(data.get("name", Path(origin).stem)), a=(), alpha=(), d=(), theta=(),
+            lower=tuple(cols["lower"]), upper=tuple(cols["upper"]), joint_names=tuple(cols["name"]),
+            joint_type=tuple(cols["type"]), axis=tuple(cols["axis"]), origin=tuple(cols["origin"]),
+            tool=tuple(_number(v, f"{origin}: 'tool'") for v in tool),
+            tip_rpy=_vector(data, "tip_rpy", origin, -1, [0.0, 0.0, 0.0]),
+            urdf=urdf if any(urdf) else None, payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
+            fixed_default=_fixed_default(data, origin),
+            description=str(data.get("description", "")), source=str(data.get("source", "")), path=origin,
+        )
+        if model.fixed_default is not None:
+            model.check_names(model.fixed_default)
+        return model
+    except ModelError as exc:
+        raise ModelError(f"{origin}: {exc}") from None
+
+
+def _limits(joint: Mapping[str, Any], origin: str, i: int) -> tuple[float, float]:
+    """A joint's ``limits`` (rad or m) or ``limits_deg``, as (lower, upper)."""
+    if "limits_deg" in joint:
+        lim = [math.radians(_number(v, f"{origin}: joint {i + 1} 'limits_deg'")) for v in joint["limits_deg"]]
+    elif "limits" in joint:
+        lim = [_number(v, f"{origin}: joint {i + 1} 'limits'") for v in joint["limits"]]
+    else:
+        raise ModelError(f"{origin}: joint {i + 1} has no 'limits' (rad) or 'limits_deg'")
+    if len(lim) != 2:
+        raise ModelError(f"{origin}: joint {i + 1} limits must be [lower, upper]")
+    return lim[0], lim[1]
 
 
 def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
@@ -96,6 +174,8 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
     if not isinstance(joints, list) or not joints:
         raise ModelError(f"{origin}: no [[joint]] tables: a robot needs at least one joint")
     default_conv = data.get("convention", "dh")
+    if default_conv == "urdf":
+        return _urdf_chain_from_dict(data, joints, origin)
     cols: dict[str, list[Any]] = {
         k: []
         for k in ("a", "alpha", "d", "theta", "beta", "has_beta", "lower", "upper", "convention")
@@ -113,16 +193,9 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
         cols["has_beta"].append(has_beta)
         cols["beta"].append(_angle(joint, "beta", origin, i))
         cols["convention"].append(joint.get("convention", default_conv))
-        if "limits_deg" in joint:
-            lim = [math.radians(_number(v, f"{origin}: joint {i + 1} 'limits_deg'")) for v in joint["limits_deg"]]
-        elif "limits" in joint:
-            lim = [_number(v, f"{origin}: joint {i + 1} 'limits'") for v in joint["limits"]]
-        else:
-            raise ModelError(f"{origin}: joint {i + 1} has no 'limits' (rad) or 'limits_deg'")
-        if len(lim) != 2:
-            raise ModelError(f"{origin}: joint {i + 1} limits must be [lower, upper]")
-        cols["lower"].append(lim[0])
-        cols["upper"].append(lim[1])
+        lo, hi = _limits(joint, origin, i)
+        cols["lower"].append(lo)
+        cols["upper"].append(hi)
         if "gear_ratio" in joint:
             gear.append(_number(joint["gear_ratio"], f"{origin}: joint {i + 1} 'gear_ratio'"))
         if "spring_constant" in joint:

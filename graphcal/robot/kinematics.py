@@ -14,6 +14,11 @@ point ``p`` then moves by
 
 which is the table of ``design.md``: ``dp/dtheta_i = z_{i-1} x (p - o_{i-1})``,
 ``dp/dd_i = z_{i-1}``, ``dp/da_i = x_i``, ``dp/dalpha_i = x_i x (p - o_i)``.
+
+A URDF joint's origin is three translations along the parent frame's axes
+(``<joint>_x, _y, _z``) and three rotations about the current z, y and x axes
+(``_yaw, _pitch, _roll``: ``Rot_z Rot_y Rot_x``), then the joint's motion
+about (revolute) or along (prismatic) its unit axis.
 """
 
 from __future__ import annotations
@@ -24,11 +29,13 @@ from typing import Sequence
 import numpy as np
 
 from graphcal.errors import ModelError
-from graphcal.robot.model import TOOL_NAMES, RobotModel
+from graphcal.robot.model import ORIGIN_KINDS, TOOL_NAMES, RobotModel, origin_prefix
 
 # (kind, parameter kind, local axis index) in application order.
 _DH_OPS = (("rot", "theta", 2), ("trans", "d", 2), ("trans", "a", 0), ("rot", "alpha", 0), ("rot", "beta", 1))
 _MDH_OPS = (("rot", "alpha", 0), ("trans", "a", 0), ("rot", "beta", 1), ("rot", "theta", 2), ("trans", "d", 2))
+# a URDF origin: (kind, index into the origin 6-vector, local axis index) in application order
+_URDF_OPS = (("trans", 0, 0), ("trans", 1, 1), ("trans", 2, 2), ("rot", 5, 2), ("rot", 4, 1), ("rot", 3, 0))
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,46 @@ def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> lis
     return out
 
 
+def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angle: np.ndarray) -> list[np.ndarray]:
+    """Columns of ``R @ Rot(axis, angle)`` for a unit ``axis`` in the frame of R (Rodrigues), each (N, 3)."""
+    for k in range(3):
+        if abs(abs(axis[k]) - 1.0) < 1e-15:  # a principal axis, the usual case: the cheap rotation
+            return _rotate(cols, k, angle if axis[k] > 0 else -angle)
+    k = np.asarray(axis)
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    rot = np.eye(3) + s * skew + (1 - c) * (skew @ skew)  # (N, 3, 3)
+    return [sum(cols[j] * rot[:, j, m, None] for j in range(3)) for m in range(3)]
+
+
+def _walk_urdf(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None, cols, origin,
+               motions: dict, joints: list) -> tuple[list[np.ndarray], np.ndarray]:
+    """The joints of a URDF chain (see :func:`_walk`); returns the last frame's columns and origin."""
+    for i in range(model.n_joints):
+        prefix = origin_prefix(model.joint_names[i])
+        for kind, c, axis in _URDF_OPS:
+            value = model.origin[i][c]
+            name = f"{prefix}_{ORIGIN_KINDS[c]}"
+            if record is not None and name in record:
+                motions[name] = (kind, cols[axis], origin)
+            if value == 0.0:
+                continue
+            if kind == "rot":
+                cols = _rotate(cols, axis, value)
+            else:
+                origin = origin + value * cols[axis]
+        unit = model.axis[i]
+        world = unit[0] * cols[0] + unit[1] * cols[1] + unit[2] * cols[2]
+        joints.append((world, origin))
+        if model.joint_type[i] == "prismatic":
+            origin = origin + q[:, i, None] * world
+        else:
+            cols = _rotate_about(cols, unit, q[:, i])
+        if links is not None:
+            links.append((cols, origin))
+    return cols, origin
+
+
 def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None = None):
     """Walk the chain for all poses.
 
@@ -94,7 +141,9 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
     origin = np.zeros((n_poses, 3))
     motions: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
     joints: list[tuple[np.ndarray, np.ndarray]] = []
-    for i in range(model.n_joints):
+    if model.is_urdf:
+        cols, origin = _walk_urdf(model, q, record, links, cols, origin, motions, joints)
+    for i in range(model.n_joints if not model.is_urdf else 0):
         ops = _DH_OPS if model.convention[i] == "dh" else _MDH_OPS
         for kind, pkind, axis in ops:
             value = getattr(model, pkind)[i]
@@ -181,7 +230,9 @@ def geometric_jacobian(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np
     frames = forward(model, q)
     axes, origins = joint_axes(model, q)
     p = frames[:, None, :3, 3]
-    jac = np.concatenate([np.cross(axes, p - origins), axes], axis=2).transpose(0, 2, 1)
+    prismatic = np.asarray(model.prismatic)[None, :, None]
+    linear = np.where(prismatic, axes, np.cross(axes, p - origins))
+    jac = np.concatenate([linear, np.where(prismatic, 0.0, axes)], axis=2).transpose(0, 2, 1)
     return frames, jac
 
 
@@ -199,13 +250,14 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     ----------
     model : RobotModel
     q : (N, n_joints) array, rad
-    names : parameter names for the columns; default ``model.dh_names``
-        (the 24 DH parameters of a six-axis robot, grouped a, alpha, d, theta).
+    names : parameter names for the columns; default ``model.joint_parameter_names``
+        (the 24 DH parameters of a six-axis robot, grouped a, alpha, d, theta; a URDF chain's
+        6 origin parameters per joint).
     joints : False leaves ``PoseJacobians.joints`` None (the solve's point model needs
         only the parameter columns; about 15 % of the time).
     """
     q = _as_poses(model, q)
-    names = tuple(model.dh_names if names is None else model.check_names(names))
+    names = tuple(model.joint_parameter_names if names is None else model.check_names(names))
     _, p, motions, joint_motions = _walk(model, q, set(names))
     jp = np.empty((q.shape[0], 3, len(names)))
     for c, name in enumerate(names):
@@ -215,16 +267,16 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     if joints:
         jq = np.empty((q.shape[0], 3, model.n_joints))
         for i, (axis, origin) in enumerate(joint_motions):
-            jq[:, :, i] = np.cross(axis, p - origin)
+            jq[:, :, i] = axis if model.prismatic[i] else np.cross(axis, p - origin)
     return PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
 
 
 def parameter_jacobian(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
-    """dp/dparameter, shape (N, 3, P); default parameters ``model.dh_names`` (P = 4n)."""
+    """dp/dparameter, shape (N, 3, P); default parameters ``model.joint_parameter_names`` (P = 4n for DH)."""
     return jacobians(model, q, names).parameters
 
 
 def joint_jacobian(model: RobotModel, q: np.ndarray) -> np.ndarray:
-    """dp/dq of the tool point, shape (N, 3, n_joints), m/rad."""
+    """dp/dq of the tool point, shape (N, 3, n_joints), m/rad (m/m for a prismatic joint)."""
     return jacobians(model, q, ()).joints
 

@@ -10,12 +10,24 @@ Denavit-Hartenberg numbers ``a`` (m), ``alpha`` (rad), ``d`` (m) and
 - ``"mdh"`` (Craig's modified):
   ``A_i = Rot_x(alpha_i) Trans_x(a_i) Rot_y(beta_i) Rot_z(q_i + theta_i) Trans_z(d_i)``
 
+- ``"urdf"`` (a chain read from a URDF, :mod:`graphcal.robot.urdf`): each joint has an
+  origin ``(x, y, z, roll, pitch, yaw)`` in the previous joint's frame, a
+  unit ``axis`` and a type,
+  ``A_i = Trans(x, y, z) Rot_z(yaw) Rot_y(pitch) Rot_x(roll) Motion_i(q_i)``,
+  ``Motion_i`` a rotation by ``q_i`` about the axis (revolute) or a
+  translation by ``q_i`` along it (prismatic). A model is all ``urdf`` or
+  none.
+
 The tool point (the ball centre) is ``tool`` (m), a 3-vector in the last
 frame, zero by default.
 
 Parameters are addressed by name everywhere: ``a1..an``, ``alpha1..alphan``,
 ``d1..dn``, ``theta1..thetan``, ``beta<i>`` for joints that declare a Hayati
-rotation, and ``tool_x``, ``tool_y``, ``tool_z``.
+rotation, and ``tool_x``, ``tool_y``, ``tool_z``. A URDF chain's parameters are
+``<joint>_x``, ``<joint>_y``, ``<joint>_z`` (m), ``<joint>_roll``,
+``<joint>_pitch``, ``<joint>_yaw`` (rad), ``<joint>`` the URDF joint's name
+with every character other than a letter, digit or ``_`` made ``_``, and the
+tool offset.
 """
 
 from __future__ import annotations
@@ -23,15 +35,20 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any, Iterable, Mapping
 
 import numpy as np
 
 from graphcal.errors import ModelError
 
-CONVENTIONS = ("dh", "mdh")
+CONVENTIONS = ("dh", "mdh", "urdf")
 DH_KINDS = ("a", "alpha", "d", "theta")
 TOOL_NAMES = ("tool_x", "tool_y", "tool_z")
+#: a URDF joint origin's components: translations (m), then the rotations (rad)
+ORIGIN_KINDS = ("x", "y", "z", "roll", "pitch", "yaw")
+ORIGIN_ANGLES = ("_roll", "_pitch", "_yaw")
+JOINT_TYPES = ("revolute", "prismatic")
 
 _NAME_RE = re.compile(r"^(a|alpha|d|theta|beta)([1-9][0-9]*)$")
 
@@ -60,16 +77,23 @@ def is_angle(name: str) -> bool:
     coordinates, the rod length, spring constants.
     """
     match = _NAME_RE.match(name)
-    return bool(match) and match.group(1) in ("alpha", "theta", "beta")
+    return (bool(match) and match.group(1) in ("alpha", "theta", "beta")) or name.endswith(ORIGIN_ANGLES)
+
+
+def origin_prefix(joint_name: str) -> str:
+    """The parameter prefix of a URDF joint: its name with every character but a letter, digit or ``_`` made ``_``."""
+    return re.sub(r"[^A-Za-z0-9_]", "_", joint_name)
 
 
 @dataclass(frozen=True)
 class RobotModel:
-    """A serial revolute robot in DH or modified-DH form. SI units throughout.
+    """A serial robot in DH, modified-DH or URDF form. SI units throughout.
 
     All per-joint fields are tuples of length ``n_joints``. Use
     :meth:`with_parameters` to derive a changed model; a model is never
-    changed in place.
+    changed in place. A URDF chain (convention ``"urdf"``) has
+    ``joint_names``, ``joint_type``, ``axis`` and ``origin`` per joint and
+    zeros in the DH fields.
     """
 
     name: str
@@ -96,19 +120,35 @@ class RobotModel:
     description: str = ""
     source: str = ""
     path: str | None = field(default=None, compare=False)
+    #: URDF chains: the URDF joint names, ``"revolute"``/``"prismatic"``, unit axes (own frame) and
+    #: origins ``(x, y, z, roll, pitch, yaw)`` (m, rad) in the previous joint's frame
+    joint_names: tuple[str, ...] = ()
+    joint_type: tuple[str, ...] = ()
+    axis: tuple[tuple[float, float, float], ...] = ()
+    origin: tuple[tuple[float, ...], ...] = ()
+    #: URDF chains: the file (absolute path), its base and tip links, and the tip's fixed rotation
+    #: ``(roll, pitch, yaw)`` in the last joint's frame (the tool point is :attr:`tool`)
+    urdf: tuple[str, str, str] | None = None
+    tip_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def __post_init__(self) -> None:
+    def _fill_defaults(self) -> int:
+        """Fill the per-joint fields left empty (a URDF chain's DH fields are zeros); returns n_joints."""
+        if self.joint_names and not self.a:
+            zeros = (0.0,) * len(self.joint_names)
+            for key in ("a", "alpha", "d", "theta"):
+                object.__setattr__(self, key, zeros)
+            object.__setattr__(self, "convention", ("urdf",) * len(self.joint_names))
         n = len(self.a)
         if n == 0:
             raise ModelError(f"robot '{self.name}' has no joints")
-        defaults = {
-            "convention": ("dh",) * n,
-            "beta": (0.0,) * n,
-            "has_beta": (False,) * n,
-        }
+        defaults = {"convention": ("dh",) * n, "beta": (0.0,) * n, "has_beta": (False,) * n}
         for key, value in defaults.items():
             if len(getattr(self, key)) == 0:
                 object.__setattr__(self, key, value)
+        return n
+
+    def __post_init__(self) -> None:
+        n = self._fill_defaults()
         for key in ("a", "alpha", "d", "theta", "lower", "upper", "beta"):
             object.__setattr__(self, key, tuple(float(v) for v in getattr(self, key)))
         object.__setattr__(self, "tool", tuple(float(v) for v in self.tool))
@@ -137,8 +177,10 @@ class RobotModel:
         for conv in self.convention:
             if conv not in CONVENTIONS:
                 raise ModelError(
-                    f"robot '{self.name}': unknown convention '{conv}' (use 'dh' or 'mdh')"
+                    f"robot '{self.name}': unknown convention '{conv}' (use 'dh', 'mdh' or 'urdf')"
                 )
+        if self.is_urdf or "urdf" in self.convention:
+            self._check_urdf(n)
         values = self.a + self.alpha + self.d + self.theta + self.beta + self.tool
         if not all(math.isfinite(v) for v in values):
             raise ModelError(f"robot '{self.name}': parameters must be finite numbers")
@@ -148,11 +190,43 @@ class RobotModel:
                     f"robot '{self.name}': joint {i + 1} limits [{lo}, {hi}] rad are not increasing"
                 )
 
+    def _check_urdf(self, n: int) -> None:
+        if set(self.convention) != {"urdf"}:
+            raise ModelError(f"robot '{self.name}': a chain is all 'urdf' joints or none")
+        object.__setattr__(self, "origin", tuple(tuple(float(v) for v in o) for o in self.origin))
+        object.__setattr__(self, "axis", tuple(tuple(float(v) for v in a) for a in self.axis))
+        for key in ("joint_names", "joint_type", "axis", "origin"):
+            if len(getattr(self, key)) != n:
+                raise ModelError(f"robot '{self.name}': '{key}' has {len(getattr(self, key))} entries, expected {n}")
+        for i, (kind, axis, origin) in enumerate(zip(self.joint_type, self.axis, self.origin)):
+            where = f"robot '{self.name}': joint '{self.joint_names[i]}'"
+            if kind not in JOINT_TYPES:
+                raise ModelError(f"{where}: type '{kind}' (use revolute or prismatic)")
+            if len(axis) != 3 or abs(math.hypot(*axis) - 1.0) > 1e-6:
+                raise ModelError(f"{where}: axis {list(axis)} is not a unit 3-vector")
+            if len(origin) != 6 or not all(math.isfinite(v) for v in origin):
+                raise ModelError(f"{where}: origin must be 6 finite numbers (x, y, z m; roll, pitch, yaw rad)")
+        prefixes = [origin_prefix(j) for j in self.joint_names]
+        clash = {p for p in prefixes if prefixes.count(p) > 1 or p in ("tool", "rod") or p.startswith("fixture")}
+        if clash:
+            raise ModelError(f"robot '{self.name}': joint names {', '.join(sorted(clash))} give clashing parameter "
+                             "names (a joint's parameters are <name>_x ... <name>_yaw)")
+
     # ------------------------------------------------------------------ shape
     @property
     def n_joints(self) -> int:
-        """Number of revolute joints."""
+        """Number of joints (revolute, or prismatic in a URDF chain)."""
         return len(self.a)
+
+    @property
+    def is_urdf(self) -> bool:
+        """True for a chain in the URDF convention (joint origins as parameters)."""
+        return bool(self.joint_names)
+
+    @property
+    def prismatic(self) -> tuple[bool, ...]:
+        """Per joint: True for a prismatic joint (q in m), False for a revolute one (q in rad)."""
+        return tuple(k == "prismatic" for k in self.joint_type) if self.is_urdf else (False,) * self.n_joints
 
     @property
     def is_standard_six_axis(self) -> bool:
@@ -181,17 +255,37 @@ class RobotModel:
         return tuple(f"{kind}{i + 1}" for kind in DH_KINDS for i in range(n))
 
     @property
+    def joint_parameter_names(self) -> tuple[str, ...]:
+        """The joints' parameters without the tool: :attr:`dh_names`, or a URDF chain's origin names
+        (``<joint>_x .. <joint>_yaw`` joint by joint)."""
+        return tuple(self._origin_index) if self.is_urdf else self.dh_names
+
+    @cached_property
+    def _origin_index(self) -> dict[str, tuple[int, int]]:
+        return {f"{origin_prefix(j)}_{k}": (i, c) for i, j in enumerate(self.joint_names)
+                for c, k in enumerate(ORIGIN_KINDS)}
+
+    @property
     def parameter_names(self) -> tuple[str, ...]:
         """Every geometric parameter of the model, in a fixed order.
 
         The DH names (:attr:`dh_names`), then ``beta<i>`` for joints that
-        declare a Hayati rotation, then the tool offset components.
+        declare a Hayati rotation, then the tool offset components; for a
+        URDF chain the origin names joint by joint, then the tool offset.
         """
+        if self.is_urdf:
+            return self.joint_parameter_names + TOOL_NAMES
         betas = tuple(f"beta{i + 1}" for i in range(self.n_joints) if self.has_beta[i])
         return self.dh_names + betas + TOOL_NAMES
 
     def value(self, name: str) -> float:
         """The value of one named parameter (m or rad)."""
+        if self.is_urdf and name not in TOOL_NAMES:
+            if name not in self._origin_index:
+                raise ModelError(f"unknown parameter name '{name}': robot '{self.name}' (a URDF chain) has "
+                                 f"{', '.join(self.joint_parameter_names[:6])}, ... and tool_x/tool_y/tool_z")
+            i, c = self._origin_index[name]
+            return self.origin[i][c]
         kind, index = parse_parameter_name(name)
         if kind == "tool":
             return self.tool[index]
@@ -229,6 +323,17 @@ class RobotModel:
         """A copy with the named parameters set (m, rad); ``self`` is unchanged."""
         updates = dict(values or {}, **kw)
         fields: dict[str, list[float]] = {}
+        if self.is_urdf:
+            origins = [list(o) for o in self.origin]
+            tool = list(self.tool)
+            for name, val in updates.items():
+                self.value(name)  # validate
+                if name in TOOL_NAMES:
+                    tool[TOOL_NAMES.index(name)] = float(val)
+                else:
+                    i, c = self._origin_index[name]
+                    origins[i][c] = float(val)
+            return replace(self, origin=tuple(tuple(o) for o in origins), tool=tuple(tool))
         for name, val in updates.items():
             self.value(name)  # validate
             kind, index = parse_parameter_name(name)
@@ -257,15 +362,15 @@ class RobotModel:
         """The model as plain data, in the layout of the robot TOML file (radians)."""
         joints = []
         for i in range(self.n_joints):
-            joint: dict[str, Any] = {
-                "a": self.a[i],
-                "alpha": self.alpha[i],
-                "d": self.d[i],
-                "theta": self.theta[i],
-            }
+            joint: dict[str, Any]
+            if self.is_urdf:
+                joint = {"name": self.joint_names[i], "type": self.joint_type[i],
+                         "xyz": list(self.origin[i][:3]), "rpy": list(self.origin[i][3:]), "axis": list(self.axis[i])}
+            else:
+                joint = {"a": self.a[i], "alpha": self.alpha[i], "d": self.d[i], "theta": self.theta[i]}
             if self.has_beta[i]:
                 joint["beta"] = self.beta[i]
-            if self.convention[i] != "dh":
+            if self.convention[i] != "dh" and not self.is_urdf:
                 joint["convention"] = self.convention[i]
             joint["limits"] = [self.lower[i], self.upper[i]]
             if self.gear_ratio is not None:
@@ -281,6 +386,9 @@ class RobotModel:
             out["description"] = self.description
         if self.source:
             out["source"] = self.source
+        if self.is_urdf:
+            out["convention"] = "urdf"
+            out.update(self._urdf_block())
         out["tool"] = list(self.tool)
         if self.payload:
             out["payload"] = self.payload
@@ -291,8 +399,24 @@ class RobotModel:
         out["joint"] = joints
         return out
 
+    def _urdf_block(self) -> dict[str, Any]:
+        """Where a URDF chain came from: ``urdf`` (file), ``base`` and ``tip`` links, ``tip_rpy`` (rad)."""
+        path, base, tip = self.urdf or ("", "", "")
+        return {**({"urdf": path} if path else {}), "base": base, "tip": tip, "tip_rpy": list(self.tip_rpy)}
+
     def model_block(self) -> dict[str, Any]:
-        """The result contract's ``model`` block: convention, joints, tool."""
+        """The result contract's ``model`` block: convention, joints, tool.
+
+        A URDF chain (an addition to the contract, which names only ``dh`` and ``mdh``) has
+        ``"convention": "urdf"``, per joint ``name``, ``type``, ``xyz`` (m), ``rpy`` (rad) and ``axis``,
+        and the ``urdf`` file with its ``base`` and ``tip`` links.
+        """
+        if self.is_urdf:
+            return {"convention": "urdf",
+                    "joints": [{"name": self.joint_names[i], "type": self.joint_type[i], "xyz": list(self.origin[i][:3]),
+                                "rpy": list(self.origin[i][3:]), "axis": list(self.axis[i])}
+                               for i in range(self.n_joints)],
+                    "tool": list(self.tool), **self._urdf_block()}
         conventions = set(self.convention)
         return {
             "convention": self.convention[0] if len(conventions) == 1 else list(self.convention),
@@ -312,6 +436,18 @@ class RobotModel:
 
     def __str__(self) -> str:
         lines = [f"{self.name}: {self.description}".rstrip(": ")]
+        if self.is_urdf:
+            lines.append(f"{'joint':>16} {'type':>9} {'xyz [m]':>27} {'rpy [deg]':>27} {'axis':>16} {'limits':>18}")
+            for i in range(self.n_joints):
+                xyz = " ".join(f"{v:8.5f}" for v in self.origin[i][:3])
+                rpy = " ".join(f"{math.degrees(v):8.3f}" for v in self.origin[i][3:])
+                unit = (1.0, "m") if self.prismatic[i] else (math.degrees(1.0), "deg")
+                lines.append(f"{self.joint_names[i]:>16} {self.joint_type[i]:>9} {xyz:>27} {rpy:>27} "
+                             f"{' '.join(f'{v:g}' for v in self.axis[i]):>16} "
+                             f"{self.lower[i] * unit[0]:>8.1f} {self.upper[i] * unit[0]:>8.1f} {unit[1]}")
+            if any(self.tool):
+                lines.append(f"tool [m]: {list(self.tool)}")
+            return "\n".join(lines)
         lines.append(
             f"{'joint':>5} {'conv':>4} {'a [m]':>10} {'alpha [deg]':>12} {'d [m]':>10} "
             f"{'theta [deg]':>12} {'limits [deg]':>18}"

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from urdf_parser_py import xml_reflection
-from urdf_parser_py.urdf import URDF
 
 from graphcal.errors import ModelError
+from graphcal.lazy import urdf_parser, urdf_xml_reflection
+from graphcal.robot.model import RobotModel
 
 #: URDF joint types in a chain: movable ones, and fixed (folded into the next transform).
 MOVABLE = ("revolute", "continuous", "prismatic")
@@ -95,7 +95,7 @@ def rpy_matrix(rpy) -> np.ndarray:
 def matrix_rpy(rot: np.ndarray) -> tuple[float, float, float]:
     """Inverse of :func:`rpy_matrix` (pitch in [-pi/2, pi/2])."""
     pitch = math.atan2(-rot[2, 0], math.hypot(rot[0, 0], rot[1, 0]))
-    if abs(abs(pitch) - math.pi / 2) < 1e-12:  # gimbal lock: put the whole turn in yaw
+    if abs(abs(pitch) - math.pi / 2) < 1e-9:  # gimbal lock: put the whole turn in yaw
         return 0.0, pitch, math.atan2(-rot[0, 1], rot[1, 1])
     return math.atan2(rot[2, 1], rot[2, 2]), pitch, math.atan2(rot[1, 0], rot[0, 0])
 
@@ -123,20 +123,21 @@ def _xyz_rpy(origin) -> tuple[tuple[float, float, float], tuple[float, float, fl
     return xyz, rpy  # type: ignore[return-value]
 
 
-def _parse(path: Path):
+def parse(path: Path | str):
     """The parsed URDF (``urdf_parser_py.urdf.Robot``), its parser's complaints kept out of the terminal."""
+    path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise ModelError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
-    previous = xml_reflection.core.on_error
-    xml_reflection.core.on_error = lambda message: None  # unknown tags (gazebo, transmission): noise here
+    previous = urdf_xml_reflection.core.on_error
+    urdf_xml_reflection.core.on_error = lambda message: None  # unknown tags (gazebo, transmission): noise here
     try:
-        return URDF.from_xml_string(text.encode())
+        return urdf_parser.URDF.from_xml_string(text.encode())
     except Exception as exc:  # lxml's XMLSyntaxError, the parser's own AssertionError/KeyError
         raise ModelError(f"{path}: not a URDF the parser reads ({type(exc).__name__}: {exc})") from None
     finally:
-        xml_reflection.core.on_error = previous
+        urdf_xml_reflection.core.on_error = previous
 
 
 def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
@@ -147,9 +148,19 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
     are), a ``mimic`` joint or a floating/planar joint in the chain.
     """
     path = Path(path)
-    robot = _parse(path)
+    robot = parse(path)
     links = [link.name for link in robot.links]
-    root = robot.get_root()
+    parents: dict[str, list[str]] = {}
+    for joint in robot.joints:
+        parents.setdefault(joint.child, []).append(joint.name)
+    for link, joints in parents.items():
+        if len(joints) > 1:
+            raise ModelError(f"{path}: link '{link}' is the child of joints {', '.join(joints)}: a closed chain; "
+                             "a URDF must be a tree")
+    try:
+        root = robot.get_root()
+    except AssertionError as exc:
+        raise ModelError(f"{path}: the links do not form one tree ({exc})") from None
     base = root if base is None else base
     for what, name in (("base", base), ("tip", tip)):
         if name not in links:
@@ -174,13 +185,20 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
                              f"{base} -> {tip} are not supported")
         folded = pending @ transform(xyz, rpy)
         axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-        if not np.linalg.norm(axis) > 0:
-            raise ModelError(f"{path}: joint '{name}' has a zero axis")
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+            raise ModelError(f"{path}: joint '{name}': <axis xyz=\"{' '.join(f'{v:g}' for v in axis.ravel())}\"> "
+                             "is not a unit vector")
         axis = axis / np.linalg.norm(axis)
-        if joint.type == "continuous" or joint.limit is None:
+        if joint.type == "continuous":
             lower, upper = -math.inf, math.inf
+        elif joint.limit is None or joint.limit.lower is None or joint.limit.upper is None:
+            raise ModelError(f"{path}: joint '{name}' is {joint.type} but has no <limit lower=... upper=...>: "
+                             "graphcal takes the joint limits from the URDF")
         else:
             lower, upper = float(joint.limit.lower), float(joint.limit.upper)
+            if not lower < upper:
+                raise ModelError(f"{path}: joint '{name}': <limit lower=\"{lower:g}\" upper=\"{upper:g}\"> "
+                                 "is not increasing")
         joints.append(UrdfJoint(name=name, kind="prismatic" if joint.type == "prismatic" else "revolute",
                                 xyz=tuple(float(v) for v in folded[:3, 3]), rpy=matrix_rpy(folded[:3, :3]),
                                 axis=tuple(float(v) for v in axis), lower=lower, upper=upper))
@@ -199,3 +217,26 @@ def _links_below(robot, base: str) -> list[str]:
         out.append(link)
         stack.extend(child for _, child in reversed(robot.child_map.get(link, [])))
     return out
+
+
+def robot_from_urdf(path: str | Path, tip: str, base: str | None = None) -> RobotModel:
+    """The chain ``base`` -> ``tip`` of a URDF as a :class:`RobotModel` in the ``"urdf"`` convention.
+
+    Its parameters are each joint's origin (``<joint>_x .. <joint>_yaw``,
+    fixed joints before it folded in) and the tool point: the tip link's
+    origin in the last joint's frame (``tool_x/_y/_z``, m). Joint limits come
+    from the URDF (rad, or m for a prismatic joint; +/- inf for a continuous one).
+    """
+    chain = load_urdf(path, tip, base)
+    path = str(Path(path).resolve())
+    try:
+        return RobotModel(
+            name=chain.name, a=(), alpha=(), d=(), theta=(),
+            lower=tuple(j.lower for j in chain.joints), upper=tuple(j.upper for j in chain.joints),
+            joint_names=tuple(j.name for j in chain.joints), joint_type=tuple(j.kind for j in chain.joints),
+            axis=tuple(j.axis for j in chain.joints), origin=tuple(j.xyz + j.rpy for j in chain.joints),
+            tool=chain.tip_xyz, tip_rpy=chain.tip_rpy, urdf=(path, chain.base, chain.tip),
+            description=f"URDF chain {chain.base} -> {chain.tip}", source=path, path=path,
+        )
+    except ModelError as exc:
+        raise ModelError(f"{path}: {exc}") from None

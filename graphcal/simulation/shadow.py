@@ -29,7 +29,7 @@ from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import default_setup
-from graphcal.robot.model import RobotModel, default_fixed
+from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.robot.files import load_robot, looks_like_path
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
@@ -68,18 +68,19 @@ def random_errors(
     angle_sigma: float = 5e-4,
     exclude: Sequence[str] | None = None,
 ) -> dict[str, float]:
-    """Gaussian errors (m, rad) for every DH parameter not in ``exclude``.
+    """Gaussian errors (m, rad) for every joint parameter (DH, or a URDF chain's origins) not in ``exclude``.
 
     ``exclude`` defaults to the model's default fixed set, so the errors are
-    ones an identification with default options can see.
+    ones an identification with default options can see; a URDF chain, whose
+    fixed set is chosen from the data, gets errors on every joint origin.
     """
-    exclude = set(default_fixed(model) if exclude is None else exclude)
+    if exclude is None:
+        exclude = () if model.is_urdf and model.fixed_default is None else default_fixed(model)
     out = {}
-    for name in model.dh_names:
+    for name in model.joint_parameter_names:
         if name in exclude:
             continue
-        sigma = length_sigma if name[0] in "ad" and not name.startswith("alpha") else angle_sigma
-        out[name] = float(rng.normal(0.0, sigma))
+        out[name] = float(rng.normal(0.0, angle_sigma if is_angle(name) else length_sigma))
     return out
 
 
@@ -125,6 +126,9 @@ class SimulationSpec:
     torque_noise: float = 0.0
     write_dynamics: bool = True
     spring_constant_sigma: tuple[float, ...] | None = None
+    #: a URDF robot's tip link (the ball) and base link (None: the URDF's root)
+    tip: str | None = None
+    base: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,6 +167,7 @@ class Simulation:
         noise = np.maximum(self.noise_sigma, NOISE_FREE_SIGMA).tolist()
         out: dict[str, object] = {
             "robot": self.spec.robot,
+            **{k: v for k, v in (("tip", self.spec.tip), ("base", self.spec.base)) if v is not None},
             "ballbar": ballbar,
             "joints": {"noise_sigma": noise[0] if len(set(noise)) == 1 else noise},
             "fixture": [{"id": i, "centre": list(c)} for i, c in self.fixture_guess.items()],
@@ -256,7 +261,8 @@ def _copy_robot_file(robot: str, directory: Path) -> str | None:
     if not looks_like_path(robot):
         return None
     source = Path(robot)
-    name = source.name if source.name not in (EXPERIMENT, POSES, "truth.json", "truth_poses.csv") else "robot.toml"
+    name = (source.name if source.name not in (EXPERIMENT, POSES, "truth.json", "truth_poses.csv")
+            else "robot" + source.suffix)
     shutil.copyfile(source, directory / name)
     return name
 
@@ -345,7 +351,7 @@ def simulate(spec: SimulationSpec) -> Simulation:
     """Run the shadow-robot simulation described by ``spec`` (seeded, reproducible)."""
     if spec.n_poses < 1:
         raise GraphcalError(f"--poses must be at least 1, got {spec.n_poses}")
-    nominal = load_robot(spec.robot)
+    nominal = load_robot(spec.robot, tip=spec.tip, base=spec.base)
     noise = check_simulation_values(spec, nominal.n_joints)
     if spec.fixed is not None:
         try:
