@@ -183,6 +183,19 @@ def spec_files(spec: str | Path) -> list[Path]:
     return [path] if path.is_file() else []
 
 
+def add_robot_flags(p: argparse.ArgumentParser, default: str | None) -> None:
+    """``--robot`` (a built-in name, robot TOML or URDF) with a URDF's ``--tip`` and ``--base`` links."""
+    p.add_argument("--robot", default=default,
+                   help="built-in model name, robot TOML or URDF path" + (f" (default {default})" if default else ""))
+    p.add_argument("--tip", metavar="LINK", help="a URDF robot's tip link: the link whose origin is the ball centre")
+    p.add_argument("--base", metavar="LINK", help="a URDF robot's base link (default: the URDF's root link)")
+
+
+def robot_links(args: argparse.Namespace) -> dict[str, str]:
+    """``{"tip": ..., "base": ...}`` as given on the command line (for ``load_robot``)."""
+    return {k: v for k in ("tip", "base") if (v := getattr(args, k, None)) is not None}
+
+
 def add_solve_flags(p: argparse.ArgumentParser) -> None:
     """Flags shared by the commands that run an identification (defaults from :class:`SolveOptions`)."""
     d = _SOLVE_DEFAULTS

@@ -6,7 +6,7 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from graphcal.cli.args import point, spec_files
+from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
 from graphcal.cli.output import write
 from graphcal.io import check_outputs
 from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
@@ -46,7 +46,7 @@ def cmd_program(args: argparse.Namespace) -> int:
     from graphcal.robot.geometry import default_fixture_candidates, default_setup
 
     check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot}, inputs=spec_files(args.robot))
-    model = load_robot(args.robot)
+    model = load_robot(args.robot, **robot_links(args))
     _, rod0 = default_setup(model)
     rod = args.rod_length if args.rod_length is not None else rod0
     options = program_options_from_args(args, rod)
@@ -99,7 +99,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "dropped silently, and a program that cannot return to its dock is refused (exit 2). "
                     "SI units: m, rad.",
     )
-    p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
+    add_robot_flags(p, "irb140")
     p.add_argument("--fixture", type=point, metavar="X,Y,Z",
                    help="fixture (sphere) centre in m, base frame (default: scaled to the robot)")
     p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")

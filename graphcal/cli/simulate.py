@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import errors_spec, floats, names, non_negative, point, positive, seed
+from graphcal.cli.args import add_robot_flags, errors_spec, floats, names, non_negative, point, positive, robot_links, seed
 
 
 def _noise(args: argparse.Namespace) -> float | tuple[float, ...]:
@@ -25,6 +25,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return _simulate_program(args)
     spec = SimulationSpec(
         robot=args.robot,
+        **robot_links(args),
         n_poses=args.poses,
         noise=_noise(args),
         seed=args.seed,
@@ -77,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``simulate`` to the sub-commands."""
     p = sub.add_parser("simulate", help="simulate a shadow robot on the ball-bar and write a dataset")
     p.add_argument("outdir", metavar="OUTDIR", type=Path)
-    p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
+    add_robot_flags(p, "irb140")
     p.add_argument("--poses", type=int, default=500, help="number of poses (default 500)")
     p.add_argument(
         "--noise", type=lambda t: floats(t, None, "--noise"), default=(1e-4,),

@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from graphcal.cli.args import add_robot_flags, robot_links
+
 
 def cmd_import_sockets(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
     from graphcal.data.sockets import import_sockets
 
-    out = import_sockets(args.dir, args.outdir, robot=args.robot, distance=args.distance,
+    out = import_sockets(args.dir, args.outdir, robot=args.robot, **robot_links(args), distance=args.distance,
                          distance_sigma=args.distance_sigma, noise=args.noise, overwrite=args.overwrite)
     ds = load_dataset(out)
     print(f"wrote {out}: {ds.n_poses} poses on {len(ds.fixtures)} socket fixtures "
@@ -23,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("import-sockets", help="import socket recordings (one sub-directory per placement)")
     p.add_argument("dir", metavar="DIR", type=Path)
     p.add_argument("outdir", metavar="OUTDIR", type=Path)
-    p.add_argument("--robot", default="panda", help="built-in model or robot TOML (default panda)")
+    add_robot_flags(p, "panda")
     p.add_argument("--distance", type=float, default=0.05, help="distance between the two sockets, m (default 0.05)")
     p.add_argument("--distance-sigma", type=float, default=1e-5, help="its std, m (default 1e-5)")
     p.add_argument("--noise", type=float, default=1e-4, help="joint noise std written to the dataset, rad")

@@ -73,7 +73,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         notes[args.toml] = f"robot TOML of {model.name} (loads with robot = \"{args.toml}\")"
     if args.urdf is not None:
         outputs[args.urdf] = urdf(model, source=export_summary(cal))
-        notes[args.urdf] = f"URDF, {model.n_joints} revolute joints and a fixed ball joint"
+        notes[args.urdf] = (f"the URDF {model.urdf[0]} with the calibrated joint origins" if model.is_urdf
+                            else f"URDF, {model.n_joints} revolute joints and a fixed ball joint")
     if args.changes is not None:
         outputs[args.changes] = table
         notes[args.changes] = f"changes against nominal {cal.nominal.name}"

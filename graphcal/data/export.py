@@ -50,7 +50,8 @@ import tomli_w
 from graphcal.errors import GraphcalError, ModelError
 from graphcal.data.results import read_result_json
 from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle
-from graphcal.robot.files import load_robot, looks_like_path
+from graphcal.robot.files import is_urdf_spec, load_robot, looks_like_path
+from graphcal.robot.urdf import calibrated_urdf
 
 #: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
 _OPS = {
@@ -99,8 +100,9 @@ class CalibratedModel:
                 if isinstance(e, Mapping) and e.get("fixed")}
 
 
-def resolve_robot(spec: str, bases: Sequence[Path]) -> tuple[RobotModel, str]:
-    """Load a robot spec (built-in name or TOML path); returns the model and its name or absolute path.
+def resolve_robot(spec: str, bases: Sequence[Path], **links: str) -> tuple[RobotModel, str]:
+    """Load a robot spec (built-in name, TOML or URDF path; a URDF's ``tip``/``base`` links in ``links``);
+    returns the model and its name or absolute path.
 
     A relative path is tried against ``bases`` in turn, then as given (current directory).
     """
@@ -111,7 +113,7 @@ def resolve_robot(spec: str, bases: Sequence[Path]) -> tuple[RobotModel, str]:
                 if (base / path).is_file():
                     path = base / path
                     break
-        model = load_robot(path)
+        model = load_robot(path, **links)
         return model, str(path.resolve())
     return load_robot(spec), spec
 
@@ -138,6 +140,12 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
     if n != nominal.n_joints:
         raise ModelError(f"{origin}: has {n} joints, the nominal robot '{nominal.name}' has {nominal.n_joints}")
     conv = block.get("convention", "dh")
+    if (conv == "urdf") != nominal.is_urdf:
+        raise ModelError(f"{origin}: convention {conv!r} does not match the robot '{nominal.name}' "
+                         f"({'a URDF chain' if nominal.is_urdf else 'DH/MDH'})")
+    if nominal.is_urdf:
+        return replace(nominal, origin=tuple(_urdf_origin(nominal, j, i, origin) for i, j in enumerate(joints)),
+                       tool=_tool(block, nominal, origin))
     if isinstance(conv, str):
         conv_list = [conv] * n
     elif isinstance(conv, list) and len(conv) == n:
@@ -157,17 +165,36 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ModelError(f"{origin}: joint {i + 1} '{key}' must be a finite number (m or rad), got {value!r}")
             values[key].append(float(value))
-    tool = block.get("tool", list(nominal.tool))
-    if (not isinstance(tool, list) or len(tool) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in tool)):
-        raise ModelError(f"{origin}: 'tool' must be [x, y, z] in m")
     has_beta = tuple(nominal.has_beta[i] or values["beta"][i] != 0.0 for i in range(n))
     return replace(
         nominal,
         a=tuple(values["a"]), alpha=tuple(values["alpha"]), d=tuple(values["d"]), theta=tuple(values["theta"]),
         beta=tuple(values["beta"]), has_beta=has_beta, convention=tuple(conv_list),
-        tool=tuple(float(v) for v in tool),
+        tool=_tool(block, nominal, origin),
     )
+
+
+def _finite_list(value: Any, size: int) -> bool:
+    return (isinstance(value, list) and len(value) == size
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value))
+
+
+def _tool(block: Mapping[str, Any], nominal: RobotModel, origin: str) -> tuple[float, float, float]:
+    tool = block.get("tool", list(nominal.tool))
+    if not _finite_list(tool, 3):
+        raise ModelError(f"{origin}: 'tool' must be [x, y, z] in m")
+    return tuple(float(v) for v in tool)  # type: ignore[return-value]
+
+
+def _urdf_origin(nominal: RobotModel, joint: Any, i: int, origin: str) -> tuple[float, ...]:
+    """A URDF chain's joint ``{name, xyz, rpy, ...}`` of a model block as its origin 6-vector (m, rad)."""
+    name = nominal.joint_names[i]
+    if not isinstance(joint, Mapping) or joint.get("name", name) != name:
+        raise ModelError(f"{origin}: joint {i + 1} must be a table for URDF joint '{name}'")
+    xyz, rpy = joint.get("xyz", list(nominal.origin[i][:3])), joint.get("rpy", list(nominal.origin[i][3:]))
+    if not _finite_list(xyz, 3) or not _finite_list(rpy, 3):
+        raise ModelError(f"{origin}: joint '{name}' needs 'xyz' (m) and 'rpy' (rad), 3 finite numbers each")
+    return tuple(float(v) for v in xyz + rpy)
 
 
 def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[float, ...] | None:
@@ -229,8 +256,11 @@ def load_calibrated_model(path: Path | str, nominal: str | None = None) -> Calib
     if nominal is None and isinstance(dataset_path, str) and dataset_path:
         bases.append(Path(dataset_path))
     bases.append(path.parent)
+    block = data.get("model")
+    links = {k: block[k] for k in ("tip", "base") if isinstance(block, Mapping) and isinstance(block.get(k), str)
+             and block[k] and is_urdf_spec(spec)}
     try:
-        nominal_model, nominal_spec = resolve_robot(spec, bases)
+        nominal_model, nominal_spec = resolve_robot(spec, bases, **links)
     except GraphcalError as exc:
         raise GraphcalError(f"{path}: nominal robot: {exc}") from None
     if nominal is not None:
@@ -380,6 +410,9 @@ def _origin_xml(t: np.ndarray) -> str:
 def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:
     """URDF text of ``model``: links ``base_link``, ``link1..linkn``, ``ball``.
 
+    A model read from a URDF gets its own file back instead, with only the
+    changed joint origins and the tip written (:func:`graphcal.robot.urdf.calibrated_urdf`).
+
     Joint ``joint<i>`` is revolute about its local z with ``<origin>`` from
     :func:`joint_origins`, limits from the model (rad). Effort and velocity
     limits are not known to graphcal: they are written as 0 and must be
@@ -388,6 +421,8 @@ def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:
     frame (origin at the tool point, axes of the last DH frame). Numbers
     are written at full precision (m, rad).
     """
+    if model.is_urdf:
+        return calibrated_urdf(model)
     origins, ball = joint_origins(model)
     robot_name = name or model.name
     lines = ['<?xml version="1.0"?>']
@@ -434,8 +469,8 @@ def changes_table(
     """
     stddev = dict(stddev or {})
     fixed = set(fixed or ())
-    names: list[str] = []
-    for i in range(nominal.n_joints):
+    names: list[str] = list(nominal.joint_parameter_names) if nominal.is_urdf else []
+    for i in range(0 if nominal.is_urdf else nominal.n_joints):
         names += [f"{k}{i + 1}" for k in ("a", "alpha", "d", "theta")]
         if nominal.has_beta[i] or calibrated.has_beta[i]:
             names.append(f"beta{i + 1}")
@@ -444,6 +479,7 @@ def changes_table(
     formula = {
         "dh": "A_i = Rot_z(q_i + theta_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i) Rot_y(beta_i)",
         "mdh": "A_i = Rot_x(alpha_i) Trans_x(a_i) Rot_y(beta_i) Rot_z(q_i + theta_i) Trans_z(d_i)",
+        "urdf": "A_i = Trans(x, y, z) Rot_z(yaw) Rot_y(pitch) Rot_x(roll) Motion_i(q_i) (the URDF joint origin)",
     }
     lines = [f"# Changes of {calibrated.name} against nominal {nominal.name}, for entering in a robot controller."]
     if source:
@@ -451,7 +487,8 @@ def changes_table(
     for c in conv:
         lines.append(f"# {c}: {formula[c]}")
     lines.append("# Values in mm (lengths) and deg (angles); change = calibrated - nominal in um and mrad.")
-    lines.append(f"{'parameter':<10} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
+    width = max(10, *(len(n) for n in names))
+    lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
     for name in names:
         angle = is_angle(name)
         nom = nominal.value(name) if not name.startswith("beta") or nominal.has_beta[int(name[4:]) - 1] else 0.0
@@ -466,7 +503,7 @@ def changes_table(
             std = f"{stddev[name] * small:10.3f}"
         else:
             std = ""
-        lines.append(f"{name:<10} {unit:<4} {show(nom):>16.{digits}f} {show(cal):>16.{digits}f} "
+        lines.append(f"{name:<{width}} {unit:<4} {show(nom):>16.{digits}f} {show(cal):>16.{digits}f} "
                      f"{change:>+12.3f} {small_unit:<4} {std:>10}")
     if calibrated.spring_constant is not None and nominal.spring_constant is not None \
             and calibrated.spring_constant != nominal.spring_constant:

@@ -85,6 +85,8 @@ def import_sockets(
     root: Path | str,
     outdir: Path | str,
     robot: str = "panda",
+    tip: str | None = None,
+    base: str | None = None,
     distance: float = 0.05,
     distance_sigma: float = 1e-5,
     noise: float = 1e-4,
@@ -92,13 +94,14 @@ def import_sockets(
 ) -> Path:
     """Write a socket dataset in the contract from a MUKCa-style directory.
 
-    ``distance`` (m) separates the two sockets of a board, known to
+    ``robot`` is a built-in name, robot TOML or URDF (with its ``tip`` and
+    optionally ``base`` link). ``distance`` (m) separates the two sockets of a board, known to
     ``distance_sigma`` (m); ``noise`` (rad) is the per-joint encoder noise
     written to ``[joints] noise_sigma``.
     """
     if not distance > 0 or not distance_sigma > 0 or not noise > 0:
         raise DatasetError("--distance, --distance-sigma and --noise must be positive")
-    model = load_robot(robot)
+    model = load_robot(robot, tip=tip, base=base)
     hint = unit_hint(distance, model, "--distance")
     if hint:
         raise DatasetError(hint)
@@ -122,6 +125,7 @@ def import_sockets(
         distances.append({"between": [2 * p, 2 * p + 1], "distance": distance, "sigma": distance_sigma})
     experiment = {
         "robot": robot,
+        **{k: v for k, v in (("tip", tip), ("base", base)) if v is not None},
         "joints": {"noise_sigma": noise},
         "fixture": fixtures,
         "fixture_distance": distances,

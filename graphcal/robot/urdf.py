@@ -13,6 +13,7 @@ rotates by ``q`` about its axis, a prismatic one translates by ``q`` along it.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -170,12 +171,12 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
         raise ModelError(f"{path}: tip link '{tip}' is not below the base link '{base}' "
                          f"(links below it: {', '.join(n for n in below if n != base) or 'none'})")
     joints: list[UrdfJoint] = []
-    pending = np.eye(4)
+    pending, folded = np.eye(4), False
     for name in robot.get_chain(base, tip, links=False):
         joint = robot.joint_map[name]
         xyz, rpy = _xyz_rpy(joint.origin)
         if joint.type == "fixed":
-            pending = pending @ transform(xyz, rpy)
+            pending, folded = pending @ transform(xyz, rpy), True
             continue
         if joint.type not in MOVABLE:
             raise ModelError(f"{path}: joint '{name}' is {joint.type}; a chain joint must be revolute, continuous, "
@@ -183,7 +184,7 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
         if joint.mimic is not None:
             raise ModelError(f"{path}: joint '{name}' mimics '{joint.mimic.joint}'; mimic joints in the chain "
                              f"{base} -> {tip} are not supported")
-        folded = pending @ transform(xyz, rpy)
+        origin = pending @ transform(xyz, rpy)
         axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
         if axis.shape != (3,) or not np.all(np.isfinite(axis)) or abs(np.linalg.norm(axis) - 1.0) > 1e-6:
             raise ModelError(f"{path}: joint '{name}': <axis xyz=\"{' '.join(f'{v:g}' for v in axis.ravel())}\"> "
@@ -199,10 +200,11 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
             if not lower < upper:
                 raise ModelError(f"{path}: joint '{name}': <limit lower=\"{lower:g}\" upper=\"{upper:g}\"> "
                                  "is not increasing")
+        if folded:  # the fixed joints before it, folded into its origin
+            xyz, rpy = tuple(float(v) for v in origin[:3, 3]), matrix_rpy(origin[:3, :3])
         joints.append(UrdfJoint(name=name, kind="prismatic" if joint.type == "prismatic" else "revolute",
-                                xyz=tuple(float(v) for v in folded[:3, 3]), rpy=matrix_rpy(folded[:3, :3]),
-                                axis=tuple(float(v) for v in axis), lower=lower, upper=upper))
-        pending = np.eye(4)
+                                xyz=xyz, rpy=rpy, axis=tuple(float(v) for v in axis), lower=lower, upper=upper))
+        pending, folded = np.eye(4), False
     if not joints:
         raise ModelError(f"{path}: the chain {base} -> {tip} has no movable joint")
     return UrdfChain(name=robot.name or path.stem, path=str(path), base=base, tip=tip, joints=tuple(joints),
@@ -240,3 +242,105 @@ def robot_from_urdf(path: str | Path, tip: str, base: str | None = None) -> Robo
         )
     except ModelError as exc:
         raise ModelError(f"{path}: {exc}") from None
+
+
+# ------------------------------------------------------------------ writing back
+def _number_text(value: float) -> str:
+    return repr(float(value)) if value != 0.0 else "0"
+
+
+def _same(token: str, value: float) -> bool:
+    try:
+        return float(token) == float(value)
+    except ValueError:
+        return False
+
+
+def _origin_attributes(xyz, rpy) -> str:
+    return (f'xyz="{" ".join(_number_text(v) for v in xyz)}" '
+            f'rpy="{" ".join(_number_text(v) for v in rpy)}"')
+
+
+def _joint_span(text: str, name: str, path: str) -> tuple[int, int]:
+    """Start and end offsets of the ``<joint name="NAME" ...>...</joint>`` element in the URDF text."""
+    found = [m for m in re.finditer(r"<joint\b[^>]*>.*?</joint\s*>", text, flags=re.S)
+             if re.search(r"""\bname\s*=\s*(["'])""" + re.escape(name) + r"\1", m.group(0).split(">", 1)[0])
+             and re.search(r"\btype\s*=", m.group(0).split(">", 1)[0])]  # not a <transmission>'s <joint>
+    if len(found) != 1:
+        raise ModelError(f"{path}: cannot find the element <joint name=\"{name}\"> to write its origin")
+    return found[0].start(), found[0].end()
+
+
+def _set_origin(text: str, joint: str, xyz, rpy, path: str) -> str:
+    """``text`` with the ``<origin>`` of ``<joint name=joint>`` set to ``xyz rpy`` (inserted when absent)."""
+    start, end = _joint_span(text, joint, path)
+    element = text[start:end]
+    origin = re.search(r"<origin\b[^>]*?/?>", element)
+    if origin is None:
+        head = element.index(">") + 1
+        element = element[:head] + f"<origin {_origin_attributes(xyz, rpy)}/>" + element[head:]
+        return text[:start] + element + text[end:]
+    tag = origin.group(0)
+    for key, values in (("xyz", xyz), ("rpy", rpy)):  # in place: the other attributes and their order stay
+        found = re.search(r"""\b""" + key + r"""\s*=\s*(["'])([^"']*)\1""", tag)
+        tokens = found.group(2).split() if found else []
+        if len(tokens) != 3:
+            tokens = ["0"] * 3
+        # a number that did not change keeps its text
+        value = " ".join(old if _same(old, v) else _number_text(v) for old, v in zip(tokens, values))
+        if found:
+            tag = tag[:found.start()] + f'{key}="{value}"' + tag[found.end():]
+        else:
+            cut = len(tag) - (2 if tag.endswith("/>") else 1)
+            tag = tag[:cut].rstrip() + f' {key}="{value}"' + tag[cut:]
+    element = element[:origin.start()] + tag + element[origin.end():]
+    return text[:start] + element + text[end:]
+
+
+def calibrated_urdf(model: RobotModel) -> str:
+    """The text of ``model``'s URDF with each changed joint origin and the tip written back.
+
+    Only the ``<origin>`` elements change: of each movable joint whose
+    origin differs from the file's (the fixed joints folded into it keep
+    theirs, the movable joint takes the difference), and of the last fixed
+    joint before the tip when the tool point moved. Links, inertials,
+    meshes, limits, comments and the order of everything stay as they are,
+    so a ``diff`` shows the calibration alone. Reloaded, the file gives
+    ``model``'s forward kinematics.
+    """
+    if not model.is_urdf or model.urdf is None or not model.urdf[0]:
+        raise ModelError(f"robot '{model.name}' was not read from a URDF: no URDF to write back")
+    path, base, tip = model.urdf
+    text = Path(path).read_text()
+    robot = parse(path)
+    nominal = robot_from_urdf(path, tip, base)
+    pending, folded, movable = np.eye(4), False, 0
+    chain = robot.get_chain(base, tip, links=False)
+    for name in chain:
+        joint = robot.joint_map[name]
+        xyz, rpy = _xyz_rpy(joint.origin)
+        if joint.type == "fixed":
+            pending, folded = pending @ transform(xyz, rpy), True
+            continue
+        new, old = model.origin[movable], nominal.origin[movable]
+        if new != old and not folded:  # the parameters are the file's own xyz and rpy
+            text = _set_origin(text, name, new[:3], new[3:], path)
+        elif new != old:  # the movable joint's own origin: (folded fixed joints)^-1 (calibrated origin)
+            own = np.linalg.inv(pending) @ transform(new[:3], new[3:])
+            text = _set_origin(text, name, own[:3, 3], matrix_rpy(own[:3, :3]), path)
+        pending, folded, movable = np.eye(4), False, movable + 1
+    if tuple(model.tool) != tuple(nominal.tool):
+        fixed_after = [n for n in chain[len(chain) - next(i for i, n in enumerate(reversed(chain))
+                                                          if robot.joint_map[n].type != "fixed"):]]
+        if not fixed_after:
+            raise ModelError(f"{path}: the tip link '{tip}' is the child of the last movable joint: a moved tool "
+                             "point has no fixed joint to go into (add a fixed joint to a ball link)")
+        before = np.eye(4)
+        for name in fixed_after[:-1]:
+            xyz, rpy = _xyz_rpy(robot.joint_map[name].origin)
+            before = before @ transform(xyz, rpy)
+        last = robot.joint_map[fixed_after[-1]]
+        xyz, rpy = _xyz_rpy(last.origin)
+        local = before[:3, :3].T @ (np.asarray(model.tool) - before[:3, 3])
+        text = _set_origin(text, last.name, local, rpy, path)
+    return text
