@@ -1,0 +1,225 @@
+"""Calibrating URDF robots (issue 18): the URDF convention's kinematics, the data-chosen fixed set,
+recovery on simulated iiwa14 / gen3lite / prismatic chains, the calibrated URDF written back, refusals."""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graphcal import load_robot
+from graphcal.cli import main
+from graphcal.data.dataset import load_dataset
+from graphcal.data.export import load_calibrated_model
+from graphcal.estimation.graph import data_fixed
+from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.solve import solve
+from graphcal.robot.files import robot_from_dict
+from graphcal.robot.kinematics import jacobians, tool_positions
+from graphcal.robot.model import TOOL_NAMES, is_angle
+from graphcal.robot.urdf import load_urdf
+from graphcal.simulation.shadow import SimulationSpec, simulate
+
+URDF = Path(__file__).resolve().parent / "data" / "mukca" / "urdf"  # vendored, MIT (data/mukca/LICENSE)
+
+#: a small arm with a prismatic joint and a tilted (non-principal) revolute axis, written for these tests
+PRISMATIC = """<?xml version="1.0"?>
+<robot name="slider">
+  <!-- a comment that the calibrated URDF keeps -->
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/><link name="ball"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.3" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-2.8" upper="2.8" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.05 0 0.1" rpy="1.5707963267948966 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-1.6" upper="1.6" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j3" type="prismatic"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.3 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/><limit lower="0.0" upper="0.25" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.05 0 0" rpy="0 0 0"/><axis xyz="0 0.6 0.8"/><limit lower="-2.5" upper="2.5" effort="1" velocity="1"/>
+  </joint>
+  <joint name="ball_joint" type="fixed"><parent link="l4"/><child link="ball"/><origin xyz="0.08 0.02 0.03" rpy="0 0 0"/>
+  </joint>
+</robot>
+"""
+
+
+def _q(model, n, seed):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(np.maximum(model.lower, -3.0), np.minimum(model.upper, 3.0), (n, model.n_joints))
+
+
+@pytest.fixture
+def slider(tmp_path) -> Path:
+    path = tmp_path / "slider.urdf"
+    path.write_text(PRISMATIC)
+    return path
+
+
+@pytest.mark.parametrize("name", ["panda", "iiwa14", "gen3lite"])
+def test_the_urdf_convention_is_the_chain_and_its_jacobians_are_the_finite_differences(name):
+    model = load_robot(URDF / f"{name}.urdf", tip="ball_link")
+    chain = load_urdf(URDF / f"{name}.urdf", "ball_link")
+    assert model.is_urdf and model.n_joints == chain.n_joints and len(model.parameter_names) == 6 * model.n_joints + 3
+    q = _q(model, 40, seed=7)
+    np.testing.assert_allclose(tool_positions(model, q), chain.tool_positions(q), atol=1e-12)
+    # perturbed away from nominal so that no parameter sits at a special value
+    model = model.with_errors({n: 1e-3 * ((k % 5) - 2) for k, n in enumerate(model.parameter_names)})
+    jac = jacobians(model, q, model.parameter_names)
+    h = 1e-6
+    for k, pname in enumerate(model.parameter_names):
+        fd = (tool_positions(model.with_errors({pname: h}), q) - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
+        np.testing.assert_allclose(jac.parameters[:, :, k], fd, atol=1e-8, err_msg=pname)
+    for j in range(model.n_joints):
+        step = h * np.eye(model.n_joints)[j]
+        fd = (tool_positions(model, q + step) - tool_positions(model, q - step)) / (2 * h)
+        np.testing.assert_allclose(jac.joints[:, :, j], fd, atol=1e-8)
+
+
+def test_panda_urdf_model_equals_the_built_in_mdh_panda_with_the_same_tool():
+    urdf = load_robot(URDF / "panda.urdf", tip="ball_link")
+    mdh = replace(load_robot("panda"), tool=urdf.tool)
+    q = _q(urdf, 500, seed=2)
+    assert np.abs(tool_positions(urdf, q) - tool_positions(mdh, q)).max() < 1e-9
+
+
+def test_a_prismatic_joint_and_a_tilted_axis_have_exact_jacobians(slider):
+    model = load_robot(slider, tip="ball")
+    assert model.prismatic == (False, False, True, False)
+    assert model.axis[3] == pytest.approx((0.0, 0.6, 0.8))
+    q = _q(model, 30, seed=4)
+    np.testing.assert_allclose(tool_positions(model, q), load_urdf(slider, "ball").tool_positions(q), atol=1e-12)
+    jac = jacobians(model, q, model.parameter_names)
+    h = 1e-6
+    for j in range(model.n_joints):
+        step = h * np.eye(model.n_joints)[j]
+        fd = (tool_positions(model, q + step) - tool_positions(model, q - step)) / (2 * h)
+        np.testing.assert_allclose(jac.joints[:, :, j], fd, atol=1e-8)
+    for k, pname in enumerate(model.parameter_names):
+        fd = (tool_positions(model.with_errors({pname: h}), q) - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
+        np.testing.assert_allclose(jac.parameters[:, :, k], fd, atol=1e-8, err_msg=pname)
+
+
+def test_a_urdf_chain_round_trips_through_its_robot_toml_form():
+    model = load_robot(URDF / "iiwa14.urdf", tip="ball_link")
+    changed = model.with_errors({"joint_a3_roll": 1e-3, "joint_a5_x": -2e-4, "tool_y": 1e-4})
+    back = robot_from_dict(changed.to_dict(), "x.toml")
+    assert back == changed
+    assert is_angle("joint_a3_roll") and not is_angle("joint_a3_x")
+
+
+def _simulated(tmp_path, robot, tip, fixtures, rod, seed, n, errors=None):
+    spec = SimulationSpec(robot=str(robot), tip=tip, n_poses=n, seed=seed, fixtures=fixtures, rod_length=rod,
+                          errors={} if errors is None else errors)
+    sim = simulate(spec)
+    out = sim.write(tmp_path / f"{Path(robot).stem}-{seed}-{len(errors or {})}")
+    return sim, load_dataset(out)
+
+
+def _recover(tmp_path, robot, tip, fixtures, rod, seed, n=500):
+    """Errors on the data-chosen free set, solved: (result, z-scores of robot and fixture estimates, fixed)."""
+    _, nominal_ds = _simulated(tmp_path, robot, tip, fixtures, rod, seed, n)
+    fixed, reasons = data_fixed(nominal_ds, SolveOptions())
+    model = nominal_ds.robot
+    rng = np.random.default_rng(100 + seed)
+    errors = {p: float(rng.normal(0, 5e-4 if is_angle(p) else 3e-4))
+              for p in model.parameter_names if p not in fixed}
+    sim, ds = _simulated(tmp_path, robot, tip, fixtures, rod, seed, n, errors)
+    result = solve(ds)
+    assert result.converged and result.layout.fixed == fixed
+    truth = {p: sim.true.value(p) for p in model.parameter_names if p not in fixed}
+    for fid, centre in sim.fixtures.items():
+        truth.update({f"fixture{fid}_{a}": float(c) for a, c in zip("xyz", centre)})
+    z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)] for p, v in truth.items()}
+    return result, z, fixed, reasons
+
+
+@pytest.mark.parametrize("name, fixtures, rod", [
+    ("iiwa14", ((0.5, 0.0, 0.3), (0.0, 0.5, 0.3), (-0.3, -0.4, 0.4)), 0.25),
+    ("gen3lite", ((0.35, 0.0, 0.2), (0.0, 0.35, 0.2), (0.25, -0.25, 0.35)), 0.2),
+])
+def test_simulated_urdf_robots_recover_the_identifiable_origin_errors(tmp_path, name, fixtures, rod):
+    chi2, worst, centres = [], [], []
+    for seed in (1, 2, 3):
+        result, z, fixed, reasons = _recover(tmp_path, URDF / f"{name}.urdf", "ball_link", fixtures, rod, seed)
+        worst.append(max(abs(v) for p, v in z.items() if not p.startswith("fixture")))
+        centres.append(max(abs(v) for p, v in z.items() if p.startswith("fixture")))
+        chi2.append(result.reduced_chi2)
+        assert result.rank.full_rank
+    assert max(worst) < 3.0, worst  # every identifiable origin error of every seed, within 3 sigma
+    # the fixture heights move together (correlation ~0.85): gen3lite's seed 3 has them at -2.4 .. -3.1 sigma
+    assert max(centres) < 3.5, centres
+    assert 0.8 <= float(np.mean(chi2)) <= 1.25, chi2
+    # the fixed set is named with its dependency: the base's translations are the fixtures'
+    base_joint = result.nominal.joint_names[0].replace("-", "_")
+    assert f"{base_joint}_x" in fixed and re.search(rf"{base_joint}_x ~ fixture0_x", result.descriptions["chosen_fixed"])
+    assert all(reasons[p] for p in fixed)
+    assert "fixed from the data" in result.report()
+    assert json.loads(json.dumps(result.to_json()))["identifiability"]["fixed_from_data"]
+
+
+def test_a_urdf_with_a_prismatic_joint_simulates_and_solves(tmp_path, slider):
+    result, z, fixed, _ = _recover(tmp_path, slider, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, seed=5, n=400)
+    assert max(abs(v) for v in z.values()) < 3.0, z
+    assert 0.7 < result.reduced_chi2 < 1.3
+    assert "j3_x" not in fixed or "j3_x" in result.descriptions["chosen_fixed"]
+
+
+def test_the_calibrated_urdf_changes_only_joint_origins_and_reloads_to_the_result(tmp_path, slider):
+    _, ds = _simulated(tmp_path, slider, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, 6, 300,
+                       errors={"j2_x": 4e-4, "j4_roll": 1e-3, "tool_y": -3e-4})
+    out = tmp_path / "r.json"
+    assert main(["solve", str(ds.path), "--json", str(out)]) == 0
+    assert main(["export", str(out), "--urdf", str(tmp_path / "cal.urdf")]) == 0
+    before = (ds.path / "slider.urdf").read_text().splitlines()
+    after = (tmp_path / "cal.urdf").read_text().splitlines()
+    assert len(before) == len(after)
+    changed = [(a, b) for a, b in zip(before, after) if a != b]
+    assert changed and all("<origin " in b for _, b in changed)  # nothing but origins moved
+    assert "<!-- a comment that the calibrated URDF keeps -->" in after[2]
+    cal = load_calibrated_model(out)
+    reloaded = load_robot(tmp_path / "cal.urdf", tip="ball")
+    q = _q(reloaded, 300, seed=9)
+    assert np.abs(tool_positions(reloaded, q) - tool_positions(cal.calibrated, q)).max() < 1e-9
+    assert np.abs(tool_positions(cal.calibrated, q) - tool_positions(cal.nominal, q)).max() > 1e-5
+
+
+BAD = {
+    "malformed": ("<robot name='x'><link name='a'/>", "not a URDF the parser reads"),
+    "missing tip": (PRISMATIC, "tip link 'hand' is not a link of this URDF (links: base, l1"),
+    "mimic": (PRISMATIC.replace('<axis xyz="0 0.6 0.8"/>', '<axis xyz="0 0.6 0.8"/><mimic joint="j1"/>'),
+              "joint 'j4' mimics 'j1'"),
+    "closed chain": (PRISMATIC.replace("</robot>", '<joint name="loop" type="fixed"><parent link="l4"/>'
+                                                   '<child link="l1"/></joint></robot>'),
+                     "link 'l1' is the child of joints j1, loop: a closed chain"),
+    "no limits": (PRISMATIC.replace('<limit lower="0.0" upper="0.25" effort="1" velocity="1"/>', ""),
+                  "joint 'j3' is prismatic but has no <limit"),
+    "non-unit axis": (PRISMATIC.replace('<axis xyz="0 0.6 0.8"/>', '<axis xyz="0 1 1"/>'),
+                      "joint 'j4': <axis xyz=\"0 1 1\"> is not a unit vector"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_urdfs_give_one_line_naming_the_file_and_element(tmp_path, capsys, case):
+    text, message = BAD[case]
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    out = tmp_path / "ds"
+    tip = "hand" if case == "missing tip" else "ball"
+    code = main(["simulate", str(out), "--robot", str(path), "--tip", tip, "--poses", "20"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and str(path) in err and message in err, err
+    assert not out.exists()
+
+
+def test_a_urdf_robot_without_its_tip_is_refused_with_the_links(tmp_path, capsys, slider):
+    assert main(["simulate", str(tmp_path / "ds"), "--robot", str(slider), "--poses", "20"]) == 2
+    err = capsys.readouterr().err
+    assert "needs its tip link" in err and "links: base, l1, l2, l3, l4, ball" in err
+    assert TOOL_NAMES[0] == "tool_x"
