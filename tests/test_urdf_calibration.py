@@ -223,3 +223,27 @@ def test_a_urdf_robot_without_its_tip_is_refused_with_the_links(tmp_path, capsys
     err = capsys.readouterr().err
     assert "needs its tip link" in err and "links: base, l1, l2, l3, l4, ball" in err
     assert TOOL_NAMES[0] == "tool_x"
+
+
+def test_built_in_iiwa14_is_its_urdf():
+    builtin, urdf = load_robot("iiwa14"), load_robot(URDF / "iiwa14.urdf", tip="ball_link")
+    q = _q(urdf, 200, seed=3)
+    assert np.abs(tool_positions(builtin, q) - tool_positions(urdf, q)).max() < 1e-12
+    assert builtin.limits.tolist() == urdf.limits.tolist() and "MUKCa" in builtin.source
+
+
+@pytest.mark.parametrize("name, a2, d1, fixtures, rod", [
+    ("ur5e", -0.425, 0.1625, ((0.45, 0.1, 0.15), (-0.2, 0.45, 0.3)), 0.2),
+    ("ur10e", -0.6127, 0.1807, ((0.6, 0.15, 0.2), (-0.3, 0.6, 0.4)), 0.3),
+])
+def test_built_in_universal_robots_follow_the_published_dh_and_calibrate(tmp_path, name, a2, d1, fixtures, rod):
+    model = load_robot(name)
+    assert model.value("a2") == a2 and model.value("d1") == d1 and "Universal Robots" in model.source
+    assert model.has_beta == (False, True, True, False, False, False)  # the parallel axes 2-4
+    spec = SimulationSpec(robot=name, n_poses=500, seed=4, fixtures=fixtures, rod_length=rod)
+    sim = simulate(spec)
+    result = solve(load_dataset(sim.write(tmp_path / name)))
+    assert result.converged and result.rank.full_rank and 0.8 < result.reduced_chi2 < 1.25
+    z = [(result.estimates[result.names.index(p)] - sim.true.value(p)) / result.stddev[result.names.index(p)]
+         for p in result.layout.free if p in sim.errors]
+    assert len(z) >= 10 and max(map(abs, z)) < 3.5
