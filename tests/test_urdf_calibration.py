@@ -125,15 +125,18 @@ def _simulated(tmp_path, robot, tip, fixtures, rod, seed, n, errors=None):
 def _recover(tmp_path, robot, tip, fixtures, rod, seed, n=500):
     """Errors on the data-chosen free set, solved: (result, z-scores of robot and fixture estimates, fixed)."""
     _, nominal_ds = _simulated(tmp_path, robot, tip, fixtures, rod, seed, n)
-    fixed, reasons = data_fixed(nominal_ds, SolveOptions())
+    chosen = data_fixed(nominal_ds, SolveOptions())
+    fixed, reasons = chosen.fixed, chosen.reasons
     model = nominal_ds.robot
     rng = np.random.default_rng(100 + seed)
     errors = {p: float(rng.normal(0, 5e-4 if is_angle(p) else 3e-4))
-              for p in model.parameter_names if p not in fixed}
+              for p in model.parameter_names if p not in fixed and p not in chosen.tied_at_nominal}
     sim, ds = _simulated(tmp_path, robot, tip, fixtures, rod, seed, n, errors)
     result = solve(ds)
-    assert result.converged and result.layout.fixed == fixed
-    truth = {p: sim.true.value(p) for p in model.parameter_names if p not in fixed}
+    assert result.converged
+    # fixed: the generic dependencies, and the ones tied at nominal where the data do not see them away from it
+    assert set(fixed) <= set(result.layout.fixed) <= set(fixed) | set(chosen.tied_at_nominal)
+    truth = {p: sim.true.value(p) for p in model.parameter_names if p not in result.layout.fixed}
     for fid, centre in sim.fixtures.items():
         truth.update({f"fixture{fid}_{a}": float(c) for a, c in zip("xyz", centre)})
     z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)] for p, v in truth.items()}

@@ -4,12 +4,14 @@ A URDF chain has six origin parameters per joint, far more than the data can
 identify: translations of the base are the fixture centre's, rotations of the
 base turn the fixtures, a rotation about a joint axis is the next joint's, and
 so on. The chain's default fixed set is therefore chosen from the dataset's
-own poses, at the nominal model, by the identifiability analysis
+own poses by the identifiability analysis
 (:func:`graphcal.estimation.identifiability.analyse`): columns of the
-whitened, column-scaled Jacobian are admitted in a fixed order of preference
-and a parameter whose column lies in the span of those already admitted (or
-whose std given them exceeds the physical threshold) is fixed, with its
-dependency as the reason (``joint_1_z ~ fixture0_z``).
+whitened, column-scaled Jacobian are admitted in a fixed order of preference,
+and a parameter whose column lies in the span of those already admitted is
+fixed, with its dependency as the reason (``joint_1_z ~ fixture0_z``).
+Only exact dependencies fix a parameter: one the data see weakly stays free
+(the weak priors toward nominal hold it, :mod:`graphcal.estimation.priors`,
+and the report says how much they do).
 
 The order of preference, so which member of a dependent group is kept:
 
@@ -17,30 +19,148 @@ The order of preference, so which member of a dependent group is kept:
 2. the robot's parameters from the base to the tip, per joint ``x, y, z, roll,
    pitch, yaw``, then the tool offset,
 3. the rod length last (the scale; fixed or measured in practice).
+
+Dependencies are judged where the poses meet their constraints
+(:func:`graphcal.estimation.consistent.exact_dataset`), so that exact
+symmetries are exactly null rather than blurred by the readings' noise, and at
+the nominal geometry, which gives the fixed set. Then, at a generic geometry
+near it (every origin parameter moved by about 1 mm or 1 mrad), each fixed
+parameter whose column is independent there of the free ones (and of those
+already taken back) is *tied at nominal* instead (a ball on a joint axis,
+exactly parallel or orthogonal axes, an origin rotation at pitch +/-90 deg):
+free by default where the data identify it away from nominal and held there
+otherwise, as a robot file's ``free_if_identified``
+(:func:`graphcal.estimation.solve.solve`).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, replace
+from typing import Callable
+
 import numpy as np
 
-from graphcal.estimation.identifiability import analyse
+from graphcal.data.dataset import Dataset
+from graphcal.errors import GraphcalError
+from graphcal.estimation.consistent import exact_dataset
+from graphcal.estimation.identifiability import analyse, keep_priority
+from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.rank import analyse_rank
+from graphcal.robot.model import RobotModel
+
+#: the generic geometry: every origin parameter moved by this much (m or rad, alternating sign), seeded
+GENERIC_STEP = 1e-3
+GENERIC_SEED = 20261215
+#: the solve's own rank tolerance: a chosen free set is of full rank as the solve judges it
+RANK_TOLERANCE = SolveOptions().rank_tolerance
 
 
-def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tuple[str, ...]
-                 ) -> tuple[tuple[str, ...], dict[str, str]]:
-    """The robot parameters to fix, in model order, and why (name -> reason).
+@dataclass(frozen=True)
+class ChosenFixed:
+    """A data-chosen fixed set: ``fixed`` (dependent at any geometry), ``tied_at_nominal`` (dependent at
+    the nominal geometry only) and the reason for each (name -> the analysis's reason)."""
+
+    fixed: tuple[str, ...]
+    tied_at_nominal: tuple[str, ...]
+    reasons: dict[str, str]
+
+    def describe(self) -> str:
+        """One line for the report: each fixed parameter's tie, then the tied-at-nominal ones."""
+        def tie(name: str) -> str:
+            reason = self.reasons[name]
+            return reason.split("): ", 1)[-1] if "): " in reason else f"{name}: {reason}"
+
+        text = "; ".join(tie(n) for n in self.fixed)
+        if self.tied_at_nominal:
+            text += ("; tied at the nominal geometry only (free where the data identify them away from it): "
+                     + "; ".join(tie(n) for n in self.tied_at_nominal))
+        return text
+
+
+def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tuple[str, ...],
+                 tolerance: float = RANK_TOLERANCE) -> tuple[tuple[str, ...], dict[str, str]]:
+    """The robot parameters whose columns depend exactly on those preferred to them, in model order, and why.
 
     ``jacobian`` is the whitened Jacobian (rows x ``len(names)``) with every
     robot parameter of ``robot_names`` free; only robot parameters are ever
     chosen (a fixture coordinate or the rod the data cannot see stays a
     rank problem to report, not a constant to invent).
     """
-    ident = analyse(jacobian, names, preferred_fixed=("rod_length",))
-    fixed = tuple(n for n in robot_names if n in ident.non_identifiable)
-    return fixed, {n: ident.reasons[n] for n in fixed}
+    ident = analyse(jacobian, names, preferred_fixed=("rod_length",), threshold_length=math.inf,
+                    threshold_angle=math.inf, tolerance=tolerance)
+    fixed = [n for n in robot_names if n in ident.non_identifiable]
+    reasons = {n: ident.reasons[n] for n in fixed}
+    order = keep_priority(names, ("rod_length",))
+    # Column by column each admitted one may be independent while together they are not (columns a
+    # hair apart, as an origin rotation near pitch +/-90 deg makes): judged as the solve judges its rank
+    # (the singular values), each remaining group gives up its least preferred robot parameter.
+    while True:
+        free = [i for i, n in enumerate(names) if n not in fixed]
+        rank = analyse_rank(jacobian[:, free], [names[i] for i in free], tolerance)
+        if rank.full_rank:
+            break
+        for group in rank.groups or (rank.zero_columns,):
+            robot = [n for n in group if n in robot_names]
+            if not robot:
+                return tuple(n for n in robot_names if n in fixed), reasons  # not the robot's: for the solve to report
+            name = max(robot, key=order.index)
+            fixed.append(name)
+            reasons[name] = (f"nearly dependent (scaled singular value {rank.singular_values[-1] / rank.singular_values[0]:.1e}"
+                             f"): {name} ~ {', '.join(n for n in group if n != name)}")
+    return tuple(n for n in robot_names if n in fixed), reasons
 
 
-def describe_chosen(reasons: dict[str, str]) -> str:
-    """One line for the report: ``joint_1_x ~ fixture0_x; joint_1_yaw ~ ...``, each reason's tie."""
-    return "; ".join(reason.split("): ", 1)[-1] if "): " in reason else f"{name}: {reason}"
-                     for name, reason in reasons.items())
+def generic_model(model: RobotModel) -> RobotModel:
+    """``model`` with every joint parameter moved by :data:`GENERIC_STEP` (seeded signs): a geometry with
+    none of the nominal's special alignments."""
+    signs = np.random.default_rng(GENERIC_SEED).choice([-1.0, 1.0], len(model.joint_parameter_names))
+    return model.with_errors({n: s * GENERIC_STEP for n, s in zip(model.joint_parameter_names, signs)})
+
+
+def _independent_given(jacobian: np.ndarray, names: tuple[str, ...], dependent: tuple[str, ...],
+                       tolerance: float) -> tuple[str, ...]:
+    """The members of ``dependent`` (in order) that the free set of ``jacobian`` (at the generic geometry)
+    takes back while it stays of full rank there, as the solve judges rank."""
+    admitted: list[str] = []
+    for name in dependent:
+        keep = [n for n in names if n not in dependent or n in admitted or n == name]
+        if analyse_rank(jacobian[:, [names.index(n) for n in keep]], keep, tolerance).full_rank:
+            admitted.append(name)
+    return tuple(admitted)
+
+
+#: the last choice: (dataset, options, result); datasets are immutable, so identity is the key
+_CHOSEN: list[tuple[Dataset, SolveOptions, ChosenFixed]] = []
+
+Whitened = Callable[[Dataset, RobotModel, SolveOptions], tuple[np.ndarray, tuple[str, ...]]]
+
+
+def choose_from_data(dataset: Dataset, options: SolveOptions, whitened: Whitened) -> ChosenFixed:
+    """The fixed set of ``dataset``'s robot chosen from its poses (see the module docstring).
+
+    ``whitened(dataset, model, options)`` returns the whitened Jacobian at
+    ``model`` and the start values, and its column names (the graph stage's
+    :func:`graphcal.estimation.graph.data_fixed` passes it).
+    """
+    opts = replace(options, fixed=(), fix=(), free=(), priors=(), weak_priors=False, noise_scale=None,
+                   socket_sigma=None, exclude_rows=())  # the rows are already out of `dataset`
+    if _CHOSEN and _CHOSEN[0][0] is dataset and _CHOSEN[0][1] == opts:
+        return _CHOSEN[0][2]
+    nominal = dataset.robot
+    robot_names = nominal.parameter_names
+    centres = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
+    jacobians = []
+    for model in (nominal, generic_model(nominal)):
+        try:  # judged where the poses meet the constraints: exact symmetries are exactly null there
+            at = exact_dataset(dataset, model, centres, dataset.rod_length)
+        except GraphcalError:  # poses the robot cannot place: the readings as they are
+            at = dataset
+        jacobians.append(whitened(at, model, opts))
+    (jac, names), (generic, _) = jacobians
+    at_nominal, reasons = choose_fixed(jac, names, robot_names, options.rank_tolerance)
+    tied = _independent_given(generic, names, at_nominal, options.rank_tolerance)
+    chosen = ChosenFixed(fixed=tuple(n for n in at_nominal if n not in tied), tied_at_nominal=tied, reasons=reasons)
+    _CHOSEN[:] = [(dataset, opts, chosen)]
+    return chosen
+

@@ -37,7 +37,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
 from graphcal.estimation.noise import joint_variances, robust_weights, socket_covariances, sphere_sigmas, unit_noise
-from graphcal.estimation.free_set import choose_fixed, describe_chosen
+from graphcal.estimation.free_set import ChosenFixed, choose_from_data
 from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, weak_priors
@@ -78,7 +78,7 @@ def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) ->
     elif dataset.fixed is not None:
         base = dataset.fixed
     elif chooses_from_data(model, dataset, options):
-        base = data_fixed(dataset, options)[0]
+        base = data_fixed(dataset, options).fixed
     else:
         base = default_fixed(model)
     prior_names = {p[0] for p in all_priors(dataset, options)}
@@ -98,23 +98,15 @@ def chooses_from_data(model: RobotModel, dataset: Dataset, options: SolveOptions
     return model.is_urdf and model.fixed_default is None and dataset.fixed is None and options.fixed is None
 
 
-#: the last data-chosen fixed set: (dataset, options, (fixed, reasons)); datasets are immutable
-_CHOSEN: list[tuple[Dataset, SolveOptions, tuple[tuple[str, ...], dict[str, str]]]] = []
+def data_fixed(dataset: Dataset, options: SolveOptions) -> ChosenFixed:
+    """The fixed set :mod:`graphcal.estimation.free_set` chooses from ``dataset`` (a URDF chain's default)."""
+    def whitened(at: Dataset, model: RobotModel, opts: SolveOptions) -> tuple[np.ndarray, tuple[str, ...]]:
+        problem = build_problem(at, opts, model=model, check_scale=False)
+        jac, _ = problem.whitened_jacobian(problem.initial)
+        problem.forget_whitened()
+        return jac, problem.layout.estimated_names
 
-
-def data_fixed(dataset: Dataset, options: SolveOptions) -> tuple[tuple[str, ...], dict[str, str]]:
-    """The fixed set chosen from ``dataset`` at its nominal robot, with every robot parameter free
-    (:func:`graphcal.estimation.free_set.choose_fixed`), and the reason for each."""
-    opts = replace(options, fixed=(), fix=(), free=(), priors=(), weak_priors=False, noise_scale=None,
-                   socket_sigma=None, exclude_rows=())  # the rows are already out of `dataset`
-    if _CHOSEN and _CHOSEN[0][0] is dataset and _CHOSEN[0][1] == opts:
-        return _CHOSEN[0][2]
-    problem = build_problem(dataset, opts, check_scale=False)
-    jac, _ = problem.whitened_jacobian(problem.initial)
-    chosen = choose_fixed(jac, problem.layout.estimated_names, dataset.robot.parameter_names)
-    problem.forget_whitened()
-    _CHOSEN[:] = [(dataset, opts, chosen)]
-    return chosen
+    return choose_from_data(dataset, options, whitened)
 
 
 def _compliance_joints(model: RobotModel, dataset: Dataset, options: SolveOptions) -> list[int]:
@@ -536,7 +528,7 @@ def build_problem(
         excluded_rows=excluded,
         descriptions=_descriptions(dataset, model, options, layout, priors, excluded, has_sphere,
                                    point_batch is not None, rod_sigma, rod0)
-        | ({"chosen_fixed": describe_chosen(data_fixed(dataset, options)[1])}
+        | ({"chosen_fixed": data_fixed(dataset, options).describe()}
            if chooses_from_data(dataset.robot, dataset, options) else {}),
         point_batch=point_batch,
         sphere_index=sphere_index,

@@ -20,7 +20,7 @@ import numpy as np
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
-from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem
+from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem, chooses_from_data, data_fixed
 from graphcal.estimation.priors import weak_priors
 from graphcal.estimation.seating import estimate_seating
 from graphcal.estimation.options import SolveOptions
@@ -362,8 +362,11 @@ def _held_by_default(problem: Problem, dataset: Dataset, options: SolveOptions, 
     if options.fixed is not None or dataset.fixed is not None:
         return ()
     tied = set(rank.zero_columns).union(*rank.groups)
+    free_if_identified = set(problem.model.free_if_identified)
+    if chooses_from_data(problem.dataset.robot, problem.dataset, options):  # a URDF chain's tied-at-nominal set
+        free_if_identified.update(data_fixed(problem.dataset, options).tied_at_nominal)
     return tuple(n for n in problem.layout.free
-                 if n in problem.model.free_if_identified and n in tied and n not in options.free)
+                 if n in free_if_identified and n in tied and n not in options.free)
 
 
 def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotModel | None, problem: Problem,

@@ -12,7 +12,6 @@ from typing import Sequence
 import numpy as np
 
 from graphcal.data.dataset import Dataset
-from graphcal.data.tables import readonly
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import build_problem
 from graphcal.estimation.identifiability import (
@@ -21,10 +20,10 @@ from graphcal.estimation.identifiability import (
     Identifiability,
     analyse,
 )
+from graphcal.estimation.consistent import exact_dataset
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
-from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.robot.model import RobotModel, default_fixed
 
 
@@ -33,24 +32,6 @@ def _preferred_fixed(model: RobotModel) -> tuple[str, ...]:
         return default_fixed(model)
     except Exception:  # noqa: BLE001 - robots without a default fixed set
         return ()
-
-
-def exact_dataset(dataset: Dataset, truth: RobotModel, centres: dict[int, np.ndarray], rod: float) -> Dataset:
-    """The dataset's poses moved (least joint motion) onto the truth's spheres (or into its
-    sockets): noise-free readings."""
-    q = np.array(dataset.q)
-    kinds = {f.id: f.kind for f in dataset.fixtures}
-    for fid, c in centres.items():
-        sel = dataset.fixture_id == fid
-        if kinds[fid] == "socket":  # the ball exactly in the socket
-            q[sel], ok = position_ik(truth, np.broadcast_to(c, (int(sel.sum()), 3)), q[sel], tol=1e-12)
-        else:
-            q[sel], ok = project_to_sphere(truth, q[sel], c, rod)
-        if not ok.all():
-            raise SolveError(f"{dataset.path}: could not place {int((~ok).sum())} poses on the sphere")
-
-    return replace(dataset, q=readonly(q), q_measured=readonly(q), dynamics=None, torques=None)
-
 
 
 def dataset_identifiability(

@@ -15,7 +15,7 @@ from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
 from graphcal.protocol import Reportable
 from graphcal.robot.model import THESIS_FIXED, is_angle
-from graphcal.studies.identifiability import exact_dataset
+from graphcal.estimation.consistent import exact_dataset
 
 
 @dataclass(frozen=True)
