@@ -15,6 +15,8 @@ from graphcal import load_robot
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 from graphcal.data.export import load_calibrated_model
+from graphcal.data.export import urdf as urdf_text
+from graphcal.data.sockets import import_sockets
 from graphcal.estimation.graph import data_fixed
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
@@ -23,6 +25,7 @@ from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import TOOL_NAMES, is_angle
 from graphcal.robot.urdf import load_urdf
 from graphcal.simulation.shadow import SimulationSpec, simulate
+from graphcal.studies.crossval import crossval
 
 URDF = Path(__file__).resolve().parent / "data" / "mukca" / "urdf"  # vendored, MIT (data/mukca/LICENSE)
 
@@ -250,3 +253,23 @@ def test_built_in_universal_robots_follow_the_published_dh_and_calibrate(tmp_pat
     z = [(result.estimates[result.names.index(p)] - sim.true.value(p)) / result.stddev[result.names.index(p)]
          for p in result.layout.free if p in sim.errors]
     assert len(z) >= 10 and max(map(abs, z)) < 3.5
+
+
+def test_panda_urdf_crossvalidates_as_the_mdh_panda_on_real_socket_data(tmp_path):
+    """MUKCa panda_2 (vendored), trained on one placement and judged on the others: the URDF chain's
+    held-out consistency within 5 % of the modified-DH Panda's, mean and median (train on 4: see the
+    issue note, it takes minutes)."""
+    real = Path(__file__).resolve().parent / "data" / "mukca" / "panda_2"
+    mdh = load_dataset(import_sockets(real, tmp_path / "mdh"))
+    urdf = load_dataset(import_sockets(real, tmp_path / "urdf", robot=str(URDF / "panda.urdf"), tip="ball_link"))
+    assert urdf.robot.is_urdf and urdf.n_poses == mdh.n_poses
+    a, b = (crossval(ds, (1,)).by_train_size().loc[1] for ds in (mdh, urdf))
+    for stat in ("consistency_mean_um", "consistency_median_um"):
+        assert abs(b[stat] / a[stat] - 1) < 0.05, (stat, a[stat], b[stat])
+    result = solve(urdf)
+    assert result.converged and result.rank.full_rank
+    # the calibrated URDF's forward kinematics is the result's
+    text = tmp_path / "cal.urdf"
+    text.write_text(urdf_text(result.identified))
+    reloaded = load_robot(text, tip="ball_link")
+    assert np.abs(tool_positions(reloaded, urdf.q) - tool_positions(result.identified, urdf.q)).max() < 1e-9

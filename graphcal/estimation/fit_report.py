@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from graphcal.estimation.priors import uses_weak_priors
 from graphcal.robot.model import DH_KINDS, ORIGIN_KINDS, is_angle, origin_prefix
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -81,7 +82,8 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
                      + (f"; {result.rank.describe()}" if not result.rank.full_rank else "")))
     tied = result.descriptions.get("tied_at_nominal")
     if tied:
-        carry = ("the estimates carry the weak priors (see Data and prior)" if result.options.weak_priors
+        carry = ("the estimates carry the weak priors (see Data and prior)"
+                 if uses_weak_priors(result.nominal, result.options.weak_priors)
                  else "the estimates carry no prior")
         names = result.descriptions.get("identified_away", "")
         rows.append(("away from nominal", f"identifiable only away from nominal: {names}; tied at the nominal "

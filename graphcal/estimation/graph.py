@@ -40,7 +40,7 @@ from graphcal.estimation.noise import joint_variances, robust_weights, socket_co
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data
 from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
-from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, weak_priors
+from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, uses_weak_priors, weak_priors
 from graphcal.estimation.seating import SEATING_START
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
@@ -378,7 +378,8 @@ def _add_measurement_priors(
     if springs:
         sk = dataset.dynamics.spring_constant_sigma
         priors = priors + [(spring_name(j), dataset.dynamics.spring_constant[j], sk[j]) for j in springs if sk[j] > 0]
-    weak = weak_priors(dataset.robot, layout.free, [p[0] for p in priors]) if options.weak_priors else []
+    weak = (weak_priors(dataset.robot, layout.free, [p[0] for p in priors])
+            if uses_weak_priors(dataset.robot, options.weak_priors) else [])
     for kind, entries in (("parameter", priors), ("weak", weak)):
         for name, value, sigma in entries:
             graph.add(component_prior_factor(STATE_KEY, layout.column(name), n, value,
@@ -404,7 +405,9 @@ def _descriptions(
             f"toward nominal on the free robot parameters without a prior: lengths +/- "
             f"{WEAK_PRIOR_SIGMA['length'] * 1e3:g} mm, angles +/- {WEAK_PRIOR_SIGMA['angle'] * 1e3:g} mrad; "
             "not used to judge identifiability"
-            if options.weak_priors else "none (weak_priors off)"
+            if uses_weak_priors(dataset.robot, options.weak_priors)
+            else "none (a URDF chain: its free set is chosen exactly independent)" if options.weak_priors
+            else "none (weak_priors off)"
         ),
         "excluded": ", ".join(map(str, excluded)) or "none",
         "fixed": "constants of the factors (not graph variables), held exactly at nominal; no prior",

@@ -120,6 +120,8 @@ class Identifiability(Reportable):
     n_rows: int
     n_joints: int = 0
     dependencies: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: a URDF chain's joint parameter prefixes (Table 3.1 then shows each joint's origin), else empty
+    joint_prefixes: tuple[str, ...] = ()
 
     @property
     def n_params(self) -> int:
@@ -142,10 +144,18 @@ class Identifiability(Reportable):
         return "n" if name in self.non_identifiable else "-"
 
     def table_3_1(self, n_joints: int, fixture_id: int = 0) -> list[list[str]]:
-        """Thesis Table 3.1's layout: per link a_i alpha_i d_i theta_i; lr x y z on link 1."""
-        rows = [["Link", "a_i", "alpha_i", "d_i", "theta_i", "lr", "x", "y", "z"]]
-        for i in range(n_joints):
-            cells = [str(i + 1)] + [self.mark(f"{k}{i + 1}") for k in ("a", "alpha", "d", "theta")]
+        """Thesis Table 3.1's layout: per link a_i alpha_i d_i theta_i (a URDF chain: per joint its origin's
+        x y z roll pitch yaw); lr x y z on link 1."""
+        if self.joint_prefixes:
+            rows = [["Joint", "x", "y", "z", "roll", "pitch", "yaw", "lr", "x", "y", "z"]]
+            labels = self.joint_prefixes
+            names = [[f"{j}_{k}" for k in ("x", "y", "z", "roll", "pitch", "yaw")] for j in labels]
+        else:
+            rows = [["Link", "a_i", "alpha_i", "d_i", "theta_i", "lr", "x", "y", "z"]]
+            labels = tuple(str(i + 1) for i in range(n_joints))
+            names = [[f"{k}{i + 1}" for k in ("a", "alpha", "d", "theta")] for i in range(n_joints)]
+        for i in range(len(labels)):
+            cells = [labels[i]] + [self.mark(n) for n in names[i]]
             if i == 0:
                 cells += [self.mark("rod_length")] + [self.mark(f"fixture{fixture_id}_{a}") for a in "xyz"]
             else:
@@ -244,6 +254,7 @@ def analyse(
     threshold_angle: float = DEFAULT_THRESHOLD_ANGLE,
     preferred_fixed: tuple[str, ...] = (),
     n_joints: int = 0,
+    joint_prefixes: tuple[str, ...] = (),
 ) -> Identifiability:
     """Identifiability of ``names`` from a whitened Jacobian (rows x len(names)).
 
@@ -339,4 +350,5 @@ def analyse(
         n_rows=int(jac.shape[0]),
         n_joints=n_joints,
         dependencies=dependencies,
+        joint_prefixes=joint_prefixes,
     )

@@ -32,6 +32,19 @@ WEAK_PRIOR_SIGMA = {"length": 0.01, "angle": 0.05}
 PRIOR_DOMINATES = 0.7
 
 
+def uses_weak_priors(model: RobotModel, weak_priors_option: bool) -> bool:
+    """Whether a solve puts weak priors on every free robot parameter (``SolveOptions.weak_priors``).
+
+    Not for a URDF chain: its free set is chosen from the data to be exactly independent, in a redundant
+    parametrisation (six origin numbers per joint) where a prior toward nominal on each free one is a
+    different, arbitrary prior on the geometry. Measured on the MUKCa panda_2 recordings (held-out
+    consistency trained on one placement, mean / median): 763 / 552 um with them, 722 / 526 um
+    without, the modified-DH Panda with them 716 / 526 um. Weak priors still go on the parameters tied at
+    nominal while the solve looks for them away from it.
+    """
+    return weak_priors_option and not model.is_urdf
+
+
 def weak_sigma(name: str) -> float:
     """The weak prior's std of parameter ``name`` (m or rad)."""
     return WEAK_PRIOR_SIGMA["angle" if is_angle(name) else "length"]

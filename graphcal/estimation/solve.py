@@ -21,7 +21,7 @@ import numpy as np
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem, chooses_from_data, data_fixed
-from graphcal.estimation.priors import weak_priors
+from graphcal.estimation.priors import uses_weak_priors, weak_priors
 from graphcal.estimation.seating import estimate_seating
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import RankAnalysis, analyse_rank
@@ -285,7 +285,7 @@ def _away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotMode
     """
     robot = problem.model
     tied = sorted({n for group in rank0.groups for n in group if n in robot.parameter_names})
-    if options.weak_priors:
+    if uses_weak_priors(robot, options.weak_priors):
         if not tied:
             return None
         weak_problem = problem

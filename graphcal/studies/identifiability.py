@@ -24,7 +24,7 @@ from graphcal.estimation.consistent import exact_dataset
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
-from graphcal.robot.model import RobotModel, default_fixed
+from graphcal.robot.model import RobotModel, default_fixed, origin_prefix
 
 
 def _preferred_fixed(model: RobotModel) -> tuple[str, ...]:
@@ -96,6 +96,7 @@ def dataset_identifiability(
     return analyse(
         jac, names, at=at, tolerance=tolerance, threshold_length=threshold_length,
         threshold_angle=threshold_angle, preferred_fixed=preferred, n_joints=model.n_joints,
+        joint_prefixes=tuple(origin_prefix(j) for j in model.joint_names),
     )
 
 
