@@ -35,6 +35,7 @@ _PUBLIC: dict[str, str] = {
     "jacobians": "graphcal.robot.kinematics",
     "joint_jacobian": "graphcal.robot.kinematics",
     "parameter_jacobian": "graphcal.robot.kinematics",
+    "calibrated_urdf": "graphcal.robot.urdf",
     # data
     "Dataset": "graphcal.data.dataset",
     "load_dataset": "graphcal.data.dataset",
@@ -102,6 +103,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.robot.kinematics import forward, jacobians, joint_jacobian, parameter_jacobian, tool_positions
     from graphcal.robot.model import RobotModel
     from graphcal.robot.files import builtin_robots, load_robot
+    from graphcal.robot.urdf import calibrated_urdf
     from graphcal.simulation.shadow import SimulationSpec, simulate
     from graphcal.studies.crossval import crossval
     from graphcal.studies.identifiability import dataset_identifiability as identifiability

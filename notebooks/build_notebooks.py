@@ -285,6 +285,88 @@ per.rename(columns={"consistency": "held_out_um", "floor": "floor_um", "in_sampl
 """,
 ])
 
+books["urdf.ipynb"] = nb([
+"""## # Any robot from its URDF: a KUKA LBR iiwa 14 on sockets
+
+A URDF describes a serial arm joint by joint: each joint's origin (xyz, rpy)
+in its parent's frame, its axis and its limits. graphcal reads the chain from
+the base to the ball's link, makes every joint origin six named parameters
+(`joint_a3_x` ... `joint_a3_yaw`), chooses from the data which of them can be
+identified, and writes the calibrated origins back into the same file. The
+URDF here is MUKCa's iiwa 14 (MIT licence, vendored as
+`tests/data/mukca/urdf/iiwa14.urdf`), tip link `ball_link`.""",
+"""
+import difflib
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import graphcal
+from graphcal import SimulationSpec, calibrated_urdf, load_dataset, load_robot, simulate, solve, tool_positions
+
+URDF = Path(graphcal.__file__).resolve().parents[1] / "tests" / "data" / "mukca" / "urdf" / "iiwa14.urdf"
+nominal = load_robot(URDF, tip="ball_link")
+print(nominal)
+print(len(nominal.parameter_names), "parameters:", ", ".join(nominal.parameter_names[:8]), "...")
+""",
+"""## A shadow iiwa with errors on every joint origin (0.3 mm, 0.5 mrad) puts its ball
+in six sockets, three boards of two sockets 50 mm apart (distance known to
+10 um), 80 poses each from random starts, seated to 50 um per axis.""",
+"""
+tmp = Path(tempfile.mkdtemp())
+boards = [(0.5, 0.1, 0.2), (0.3, -0.4, 0.3), (0.1, 0.55, 0.4)]
+sockets = tuple(c for x, y, z in boards for c in ((x, y, z), (x + 0.05, y, z)))
+spec = SimulationSpec(robot=str(URDF), tip="ball_link", n_poses=480, seed=7, fixtures=sockets,
+                      fixture_kind="socket", seat_sigma=5e-5, distance_sigma=1e-5)
+sim = simulate(spec)
+dataset = load_dataset(sim.write(tmp / "iiwa_sockets"))
+print(dataset.n_poses, "poses on", len(dataset.fixtures), "sockets; errors on", len(sim.errors), "origin parameters")
+""",
+"""## Identifiability of the URDF parametrisation. With every origin parameter free the
+rank is far below the parameter count: the base's six are the sockets' (they
+move with it), a translation along a joint axis is the previous joint's,
+a rotation about it the next one's, and so on. Table 3.1's layout, per joint.""",
+"""
+ident = graphcal.identifiability(dataset)
+print(ident.report().split("[[Table 3.1]]")[0][:1500], "...")
+print("[[Table 3.1]]" + ident.report().split("[[Table 3.1]]")[1])
+""",
+"""## The solve chooses the fixed set itself, from the same analysis at the poses moved
+onto their constraints (fixtures kept first, then the chain from base to tip),
+and names each fixed parameter's dependency.""",
+"""
+result = solve(dataset)
+stats = result.report().split("[[Parameters]]")[0]
+print("\\n".join(line for line in stats.splitlines() if not line.lstrip().startswith("fixed from the data")))
+print("fixed from the data:", result.descriptions["chosen_fixed"][:600], "...")
+""",
+"""## Against the truth: the free parameters' estimates absorb the errors of the fixed
+ones (a fixed parameter's error is some combination of the free ones), so the
+fair comparison is the ball position over the workspace, after the best-fit
+base frame (the sockets cannot see the base).""",
+"""
+from graphcal.robot.geometry import position_rms
+
+rng = np.random.default_rng(1)
+q = rng.uniform(np.array(nominal.lower) * 0.8, np.array(nominal.upper) * 0.8, (2000, nominal.n_joints))
+truth = tool_positions(sim.true, q)
+for name, model in (("nominal", nominal), ("calibrated", result.identified)):
+    print(f"{name:>10}: ball position rms error {position_rms(tool_positions(model, q), truth) * 1e6:8.1f} um")
+""",
+"""## The calibrated URDF: the input file with only the changed joint origins (and the
+tip) rewritten; links, inertials, meshes, limits and comments untouched.""",
+"""
+written = tmp / "iiwa14_calibrated.urdf"
+written.write_text(calibrated_urdf(result.identified))
+diff = list(difflib.unified_diff(URDF.read_text().splitlines(), written.read_text().splitlines(), "iiwa14.urdf",
+                                 "iiwa14_calibrated.urdf", n=0, lineterm=""))
+print("\\n".join(diff))
+reloaded = load_robot(written, tip="ball_link")
+print("reloaded FK vs the result:", np.abs(tool_positions(reloaded, q) - tool_positions(result.identified, q)).max(), "m")
+""",
+])
+
 out = Path(sys.argv[1])
 for name, book in books.items():
     nbf.write(book, out / name)

@@ -11,11 +11,14 @@ data do not see them.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.resolve import resolve_result_json
 from graphcal.estimation.solve import solve
 from graphcal.simulation.shadow import SimulationSpec, simulate
 
@@ -126,3 +129,14 @@ def test_weak_priors_leave_the_thesis_cases_unchanged():
     assert np.max(np.abs(on.stddev / off.stddev - 1)) < 0.01
     assert off.prior_shares() == {} and "[[Data and prior]]" not in off.report()
     assert max(info["ratio"] for info in on.prior_shares().values()) < 0.05
+
+
+def test_a_re_solved_result_keeps_the_reason_it_held_d6_and_theta6(tmp_path):
+    """graphcal report RESULT.json re-solves with the recorded (resolved) fixed set; the held-at-nominal line
+    comes back from the JSON."""
+    ds = _dataset(tmp_path, 1, {"a4": 2e-4})
+    out = tmp_path / "r.json"
+    out.write_text(json.dumps(solve(ds).to_json()))
+    again, _ = resolve_result_json(out)
+    assert again.descriptions["held_at_nominal"] == "d6, theta6"
+    assert "held at nominal" in again.report() and "as recorded in the result JSON" in again.report()

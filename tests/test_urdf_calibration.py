@@ -273,3 +273,40 @@ def test_panda_urdf_crossvalidates_as_the_mdh_panda_on_real_socket_data(tmp_path
     text.write_text(urdf_text(result.identified))
     reloaded = load_robot(text, tip="ball_link")
     assert np.abs(tool_positions(reloaded, urdf.q) - tool_positions(result.identified, urdf.q)).max() < 1e-9
+
+
+def test_socket_simulation_of_a_urdf_robot_estimates_the_seating_and_the_program_refuses_it(tmp_path, capsys):
+    out = tmp_path / "s"
+    args = ["simulate", str(out), "--robot", str(URDF / "gen3lite.urdf"), "--tip", "ball_link", "--sockets",
+            "--seat-sigma", "5e-5", "--poses", "240", "--distance-sigma", "1e-5", "--seed", "2"]
+    for c in ("0.35,0,0.2", "0.4,0,0.2", "0,0.35,0.25", "0,0.4,0.25"):
+        args += [f"--fixture={c}"]
+    assert main(args) == 0
+    assert "4 socket(s), seating error 5e-05 m per axis" in capsys.readouterr().out
+    ds = load_dataset(out)
+    assert {f.kind for f in ds.fixtures} == {"socket"} and len(ds.fixture_distances) == 3
+    result = solve(ds)
+    assert result.converged and result.rank.full_rank
+    assert abs(result.seating[0] - 5e-5) < 3 * result.seating[1]
+    assert main(["program", "--robot", str(URDF / "gen3lite.urdf"), "--tip", "ball_link", "--fixture", "0.35,0,0.2",
+                 "--rod-length", "0.2"]) == 2
+    assert "is a URDF chain; programs are planned for six-axis DH/MDH robots" in capsys.readouterr().err
+
+
+def test_identifiability_report_and_export_of_a_urdf_result(tmp_path, capsys, slider):
+    _, ds = _simulated(tmp_path, slider, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, 8, 200,
+                       errors={"j2_x": 4e-4})
+    assert main(["identifiability", str(ds.path)]) == 0
+    text = capsys.readouterr().out
+    assert "Joint  x  y  z  roll  pitch  yaw" in text and re.search(r"j1 +n +n +n", text)
+    out = tmp_path / "r.json"
+    assert main(["solve", str(ds.path), "--json", str(out)]) == 0
+    model = json.loads(out.read_text())["model"]
+    assert model["convention"] == "urdf" and [j["name"] for j in model["joints"]] == ["j1", "j2", "j3", "j4"]
+    assert model["tip"] == "ball" and model["urdf"].endswith("slider.urdf")
+    assert main(["report", str(out), "--markdown", str(tmp_path / "r.md")]) == 0
+    assert "fixed from the data" in (tmp_path / "r.md").read_text()
+    capsys.readouterr()
+    assert main(["export", str(out)]) == 0
+    changes = capsys.readouterr().out
+    assert "# urdf: A_i = Trans(x, y, z)" in changes and re.search(r"j2_x +mm", changes)

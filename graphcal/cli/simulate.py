@@ -37,13 +37,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         distance_sigma=args.distance_sigma,
         gravity=args.gravity,
         torque_noise=args.torque_noise,
+        fixture_kind="socket" if args.sockets else "sphere",
+        seat_sigma=args.seat_sigma,
     )
     sim = simulate(spec)
     sim.write(args.outdir, overwrite=args.overwrite)
+    where = (f"{len(sim.fixtures)} socket(s), seating error {args.seat_sigma:g} m per axis" if args.sockets
+             else f"{len(sim.fixtures)} fixture(s), rod {sim.rod_length} m")
+    off = "ball offset from the socket centre" if args.sockets else "sphere residual"
     print(
-        f"wrote {args.outdir}: {sim.q_true.shape[0]} poses of a shadow {sim.nominal.name} on "
-        f"{len(sim.fixtures)} fixture(s), rod {sim.rod_length} m, noise {_noise_text(sim)} urad, "
-        f"max sphere residual before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
+        f"wrote {args.outdir}: {sim.q_true.shape[0]} poses of a shadow {sim.nominal.name} on {where}, "
+        f"noise {_noise_text(sim)} urad, max {off} before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
     )
     return 0
 
@@ -99,6 +103,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gravity", action="store_true",
                    help="deflect the joints by gravity through the spring constants and write torques + [dynamics]")
     p.add_argument("--torque-noise", type=non_negative, default=0.0, help="motor torque noise std, N m (default 0)")
+    p.add_argument("--sockets", action="store_true",
+                   help="every --fixture is a socket: the ball seated in it (point constraint, no rod)")
+    p.add_argument("--seat-sigma", type=non_negative, default=0.0, metavar="SIGMA",
+                   help="with --sockets: the ball's seating error in the socket, m per axis (default 0)")
     p.add_argument("--distance-sigma", type=positive, metavar="SIGMA",
                    help="with several fixtures, write the measured distance between consecutive ones, std SIGMA m")
     p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")

@@ -8,6 +8,7 @@ no longer agree) is refused with one line saying so.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -48,7 +49,22 @@ def resolve_result_json(path: Path | str) -> tuple[CalibrationResult, Dataset]:
     if result.status == "rank-deficient":
         raise GraphcalError(f"{path}: the dataset changed since this result was written: {result.message}")
     check_same_estimates(result, data, path)
-    return result, dataset
+    return _with_recorded_reasons(result, data), dataset
+
+
+def _with_recorded_reasons(result: CalibrationResult, data: Mapping[str, Any]) -> CalibrationResult:
+    """The re-solve holds the recorded fixed set as given; the reasons the first solve had for it (a fixed set
+    chosen from the data, parameters held at nominal) come back from the JSON's identifiability block."""
+    ident = data.get("identifiability") if isinstance(data.get("identifiability"), Mapping) else {}
+    extra = {}
+    if isinstance(ident.get("fixed_from_data"), str) and ident["fixed_from_data"]:
+        extra["chosen_fixed"] = ident["fixed_from_data"]
+    held = ident.get("held_at_nominal")
+    if isinstance(held, list) and held and all(isinstance(n, str) for n in held):
+        extra["held_at_nominal"] = ", ".join(held)
+        extra["held_because"] = "as recorded in the result JSON (tied at the solution of its first solve)"
+    extra = {k: v for k, v in extra.items() if not result.descriptions.get(k)}
+    return replace(result, descriptions={**result.descriptions, **extra}) if extra else result
 
 
 def _dataset_location(recorded: Any, result_path: Path) -> Any:

@@ -161,7 +161,10 @@ def _parameters(result: CalibrationResult) -> Section:
     return Section("parameters", "Parameters", (
         Para("deviation = estimate - nominal (for fixture coordinates: - the guess); lengths in um, angles in "
              "mrad; std is the marginal standard deviation from gtsam.Marginals. Fixed parameters are "
-             f"{result.descriptions.get('fixed', 'held at nominal')}."),
+             f"{result.descriptions.get('fixed', 'held at nominal')}."
+             + (f" The fixed set was chosen from the data (fixed from the data: the identifiability analysis "
+                f"at nominal, fixtures kept first, then the chain from base to tip): "
+                f"{result.descriptions['chosen_fixed']}." if result.descriptions.get("chosen_fixed") else "")),
         _table(("name", "estimate (m or rad)", "nominal / guess (m or rad)", "deviation (um or mrad)",
                 "std (um or mrad)", "fixed"), rows),
     ))

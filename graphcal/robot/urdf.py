@@ -251,7 +251,7 @@ def _number_text(value: float) -> str:
 
 def _same(token: str, value: float) -> bool:
     try:
-        return float(token) == float(value)
+        return math.isclose(float(token), float(value), rel_tol=1e-14, abs_tol=1e-15)  # round-off of the folding
     except ValueError:
         return False
 

@@ -129,6 +129,10 @@ class SimulationSpec:
     #: a URDF robot's tip link (the ball) and base link (None: the URDF's root)
     tip: str | None = None
     base: str | None = None
+    #: "sphere" (ball-bar, the default) or "socket": the ball seated in every fixture, off its centre by
+    #: ``seat_sigma`` (m) per axis at random
+    fixture_kind: str = "sphere"
+    seat_sigma: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,12 +169,14 @@ class Simulation:
             ballbar["rod_length_sigma"] = self.spec.rod_length_sigma
         # noise-free simulations still write a positive sigma: the noise model needs one
         noise = np.maximum(self.noise_sigma, NOISE_FREE_SIGMA).tolist()
+        sockets = self.spec.fixture_kind == "socket"
         out: dict[str, object] = {
             "robot": self.spec.robot,
             **{k: v for k, v in (("tip", self.spec.tip), ("base", self.spec.base)) if v is not None},
-            "ballbar": ballbar,
+            **({} if sockets else {"ballbar": ballbar}),
             "joints": {"noise_sigma": noise[0] if len(set(noise)) == 1 else noise},
-            "fixture": [{"id": i, "centre": list(c)} for i, c in self.fixture_guess.items()],
+            "fixture": [{"id": i, "centre": list(c), **({"kind": "socket"} if sockets else {})}
+                        for i, c in self.fixture_guess.items()],
         }
         if self.distances:
             out["fixture_distance"] = [
@@ -201,6 +207,7 @@ class Simulation:
             "errors": dict(self.errors),
             "rod_length": self.rod_length,
             "fixtures": {str(i): list(c) for i, c in self.fixtures.items()},
+            "fixture_kind": self.spec.fixture_kind,
             "noise_sigma": self.noise_sigma.tolist(),
             "sphere_residual_max": float(np.max(np.abs(self.sphere_residual))),
             "gravity": bool(self.spec.gravity),
@@ -326,6 +333,29 @@ def reach_sphere(
     return q_true, residual
 
 
+def reach_socket(nominal: RobotModel, true: RobotModel, centre: np.ndarray, n: int, rng: np.random.Generator,
+                 margin: float, seat: float) -> tuple[np.ndarray, np.ndarray]:
+    """n true joint configurations of the shadow robot with its ball in the socket at ``centre`` (m), each
+    from a random start (so in a spread of orientations), the ball off the centre by N(0, ``seat``) m per
+    axis. Returns ``(q_true (n, joints), distance of the ball from the centre (n,) m)``."""
+    found: list[np.ndarray] = []
+    lo, hi = np.asarray(nominal.lower) + margin, np.asarray(nominal.upper) - margin
+    mid, half = (lo + hi) / 2, np.minimum((hi - lo) / 2, np.pi)  # continuous joints: one turn either way
+    for _ in range(20):
+        m = max(64, 3 * (n - sum(len(f) for f in found)))
+        targets = centre + rng.normal(0.0, seat, (m, 3)) if seat > 0 else np.broadcast_to(centre, (m, 3))
+        seeds = mid + half * rng.uniform(-0.8, 0.8, (m, nominal.n_joints))
+        q, ok = position_ik(true, targets, seeds, tol=1e-12)
+        found.append(q[ok & np.all((q >= lo) & (q <= hi), axis=1)])
+        if sum(len(f) for f in found) >= n:
+            break
+    q_true = np.concatenate(found)[:n]
+    if len(q_true) < n:
+        raise GraphcalError(f"only {len(q_true)} of {n} poses put the ball in the socket at "
+                            f"{list(np.round(centre, 4))} m inside the joint limits of {nominal.name}; move the socket")
+    return q_true, np.linalg.norm(tool_positions(true, q_true) - centre, axis=1)
+
+
 def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
     """Refuse values no simulation can use, in one line naming the option (before any random draw).
 
@@ -369,10 +399,16 @@ def simulate(spec: SimulationSpec) -> Simulation:
 
     counts = [spec.n_poses // len(centres) + (1 if k < spec.n_poses % len(centres) else 0) for k in range(len(centres))]
     q_parts, res_parts, ids = [], [], []
+    if spec.fixture_kind not in ("sphere", "socket"):
+        raise GraphcalError(f"fixture kind must be 'sphere' or 'socket', got '{spec.fixture_kind}'")
     for fid, (centre, count) in enumerate(zip(centres, counts)):
-        q_true, residual = reach_sphere(
-            nominal, true, np.asarray(centre, float), rod, count, rng, spec.cap_angle, spec.limit_margin
-        )
+        if spec.fixture_kind == "socket":
+            q_true, residual = reach_socket(nominal, true, np.asarray(centre, float), count, rng, spec.limit_margin,
+                                            spec.seat_sigma)
+        else:
+            q_true, residual = reach_sphere(
+                nominal, true, np.asarray(centre, float), rod, count, rng, spec.cap_angle, spec.limit_margin
+            )
         q_parts.append(q_true)
         res_parts.append(residual)
         ids.append(np.full(count, fid, dtype=int))
