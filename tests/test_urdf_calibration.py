@@ -310,3 +310,23 @@ def test_identifiability_report_and_export_of_a_urdf_result(tmp_path, capsys, sl
     assert main(["export", str(out)]) == 0
     changes = capsys.readouterr().out
     assert "# urdf: A_i = Trans(x, y, z)" in changes and re.search(r"j2_x +mm", changes)
+
+
+def test_batch_fleet_and_verify_with_urdf_robots(tmp_path, capsys):
+    robot = str(URDF / "gen3lite.urdf")
+    (tmp_path / "runs").mkdir()
+    for seed in (1, 2, 3):
+        assert main(["simulate", str(tmp_path / "runs" / f"g{seed}"), "--robot", robot, "--tip", "ball_link",
+                     "--poses", "200", "--fixture=0.35,0,0.2", "--fixture=0,0.35,0.2", "--rod-length", "0.2",
+                     "--seed", str(seed)]) == 0
+    assert main(["batch", str(tmp_path / "runs" / "g*"), "--out", str(tmp_path / "res")]) == 0
+    assert "3 of 3 dataset(s) converged" in capsys.readouterr().out
+    assert main(["fleet", str(tmp_path / "res")]) == 0
+    fleet = capsys.readouterr().out
+    assert "[[Fleet]] gen3lite.urdf: 3 robot(s)" in fleet and re.search(r"joint_2_x +um +3 ", fleet)
+    ver = tmp_path / "ver.csv"
+    assert main(["simulate-verification", str(ver), "--truth", str(tmp_path / "runs" / "g1"), "--path", "random",
+                 "--poses", "40"]) == 0
+    assert main(["verify", str(tmp_path / "res" / "g1.json"), str(ver)]) == 0
+    position = float(re.search(r"position ([-\d.]+) %", capsys.readouterr().out).group(1))
+    assert position > 80  # mean |dp|, calibrated over nominal

@@ -181,13 +181,14 @@ class FleetReport(Reportable):
             lines.append(f"  left out {name}: {status}: {message}")
         lines += [f"  note: {n}" for n in self.notes]
         lines.append("[[Parameters]] deviation from nominal across robots (lengths um, angles mrad)")
-        lines.append(f"  {'name':<8} {'unit':>4} {'n':>3} {'mean':>9} {'std':>9} {'min':>9} {'max':>9} "
+        w = max([8, *(len(str(n)) for n in self.stats.index)])
+        lines.append(f"  {'name':<{w}} {'unit':>4} {'n':>3} {'mean':>9} {'std':>9} {'min':>9} {'max':>9} "
                      f"{'median':>9} {'spread':>9}  flagged")
         for name, r in self.stats.iterrows():
             k = MRAD if r["unit"] == "rad" else UM
             unit = "mrad" if r["unit"] == "rad" else "um"
             cells = " ".join(f"{_fmt(r[c] * k):>9}" for c in ("mean", "std", "min", "max", "median", "spread"))
-            lines.append(f"  {name:<8} {unit:>4} {int(r['n']):>3} {cells}  {r['flagged']}")
+            lines.append(f"  {name:<{w}} {unit:>4} {int(r['n']):>3} {cells}  {r['flagged']}")
         lines.append(
             f"[[Flagged]] |robust z| > {self.options.z_threshold:g}, z = (x - median) / max(1.4826 MAD, median std)"
         )
@@ -197,7 +198,7 @@ class FleetReport(Reportable):
             lines.append("  none")
         for r in self.flags.itertuples(index=False):
             k, unit = (MRAD, "mrad") if r.unit == "rad" else (UM, "um")
-            lines.append(f"  {r.robot:<20} {r.parameter:<8} deviation {r.deviation * k:10.2f} {unit:<4} "
+            lines.append(f"  {r.robot:<20} {r.parameter:<{w}} deviation {r.deviation * k:10.2f} {unit:<4} "
                          f"(fleet median {r.median * k:.2f}) z {r.z:+.1f}")
         lines.append(f"[[Scale]] s = identified / nominal (least squares over {', '.join(self.scale_lengths) or 'none'})"
                      "; rod / s corrects a roughly measured rod")
