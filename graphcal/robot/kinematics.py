@@ -98,22 +98,27 @@ def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angl
     return [sum(cols[j] * rot[:, j, m, None] for j in range(3)) for m in range(3)]
 
 
+def _motion(cols: list[np.ndarray], origin: np.ndarray, kind: str, axis: int, value: float, name: str,
+            record: set[str] | None, motions: dict) -> tuple[list[np.ndarray], np.ndarray]:
+    """One constant elementary motion (a rotation by ``value`` rad about, or a translation by ``value`` m
+    along, the current frame's ``axis``), recorded under ``name`` when asked for; the frame after it."""
+    if record is not None and name in record:
+        motions[name] = (kind, cols[axis], origin)
+    if value == 0.0:
+        return cols, origin
+    if kind == "rot":
+        return _rotate(cols, axis, value), origin
+    return cols, origin + value * cols[axis]
+
+
 def _walk_urdf(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None, cols, origin,
                motions: dict, joints: list) -> tuple[list[np.ndarray], np.ndarray]:
     """The joints of a URDF chain (see :func:`_walk`); returns the last frame's columns and origin."""
     for i in range(model.n_joints):
         prefix = origin_prefix(model.joint_names[i])
         for kind, c, axis in _URDF_OPS:
-            value = model.origin[i][c]
-            name = f"{prefix}_{ORIGIN_KINDS[c]}"
-            if record is not None and name in record:
-                motions[name] = (kind, cols[axis], origin)
-            if value == 0.0:
-                continue
-            if kind == "rot":
-                cols = _rotate(cols, axis, value)
-            else:
-                origin = origin + value * cols[axis]
+            cols, origin = _motion(cols, origin, kind, axis, model.origin[i][c], f"{prefix}_{ORIGIN_KINDS[c]}",
+                                   record, motions)
         unit = model.axis[i]
         world = unit[0] * cols[0] + unit[1] * cols[1] + unit[2] * cols[2]
         joints.append((world, origin))
@@ -154,14 +159,7 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
                     motions[name] = ("rot", cols[axis], origin)
                 cols = _rotate(cols, axis, q[:, i] + value)
                 continue
-            if record is not None and name in record:
-                motions[name] = (kind, cols[axis], origin)
-            if value == 0.0:
-                continue
-            if kind == "rot":
-                cols = _rotate(cols, axis, value)
-            else:
-                origin = origin + value * cols[axis]
+            cols, origin = _motion(cols, origin, kind, axis, value, name, record, motions)
         if links is not None:
             links.append((cols, origin))
     for axis, name in enumerate(TOOL_NAMES):
