@@ -93,7 +93,7 @@ def test_refusals_name_the_file_and_what_is_wrong(tmp_path):
         load_urdf(path, "panda_rightfinger")
     broken = tmp_path / "broken.urdf"
     broken.write_text("<robot name='x'><link name='a'/>")
-    with pytest.raises(ModelError, match=r"broken\.urdf: not a URDF the parser reads"):
+    with pytest.raises(ModelError, match=r"broken\.urdf: not well-formed XML at line 1, column"):
         load_urdf(broken, "a")
     with pytest.raises(ModelError, match=r"missing\.urdf: cannot read the URDF"):
         load_urdf(tmp_path / "missing.urdf", "a")

@@ -23,7 +23,7 @@ from graphcal.estimation.solve import solve
 from graphcal.robot.files import robot_from_dict
 from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import TOOL_NAMES, is_angle
-from graphcal.robot.urdf import load_urdf
+from graphcal.robot.urdf import calibrated_urdf, load_urdf
 from graphcal.simulation.shadow import SimulationSpec, simulate
 from graphcal.studies.crossval import crossval
 
@@ -197,7 +197,9 @@ def test_the_calibrated_urdf_changes_only_joint_origins_and_reloads_to_the_resul
 
 
 BAD = {
-    "malformed": ("<robot name='x'><link name='a'/>", "not a URDF the parser reads"),
+    "malformed": ("<robot name='x'><link name='a'/>", "not well-formed XML at line 1"),
+    "short axis": (PRISMATIC.replace('<axis xyz="0 0.6 0.8"/>', '<axis xyz="0 0.6"/>'),
+                   "joint 'j4': <axis xyz=\"0 0.6\"> must be 3 numbers"),
     "missing tip": (PRISMATIC, "tip link 'hand' is not a link of this URDF (links: base, l1"),
     "mimic": (PRISMATIC.replace('<axis xyz="0 0.6 0.8"/>', '<axis xyz="0 0.6 0.8"/><mimic joint="j1"/>'),
               "joint 'j4' mimics 'j1'"),
@@ -330,3 +332,59 @@ def test_batch_fleet_and_verify_with_urdf_robots(tmp_path, capsys):
     assert main(["verify", str(tmp_path / "res" / "g1.json"), str(ver)]) == 0
     position = float(re.search(r"position ([-\d.]+) %", capsys.readouterr().out).group(1))
     assert position > 80  # mean |dp|, calibrated over nominal
+
+
+def _continuous(slider: Path) -> Path:
+    """The slider with its wrist joint continuous (no limits) and a joint named like a DH parameter."""
+    text = slider.read_text().replace('<joint name="j4" type="revolute">', '<joint name="beta_j4" type="continuous">')
+    text = text.replace('<limit lower="-2.5" upper="2.5" effort="1" velocity="1"/>', "")
+    path = slider.with_name("continuous.urdf")
+    path.write_text(text)
+    return path
+
+
+def test_continuous_joints_simulate_round_trip_and_export(tmp_path, slider, capsys):
+    path = _continuous(slider)
+    model = load_robot(path, tip="ball")
+    assert model.lower[3] == -np.inf and model.upper[3] == np.inf
+    assert robot_from_dict(model.to_dict(), "x.toml") == model  # inf limits survive the robot TOML
+    for kind in ("sphere", "socket"):
+        sim = simulate(SimulationSpec(robot=str(path), tip="ball", n_poses=60, seed=1, fixture_kind=kind,
+                                      fixtures=((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), rod_length=0.15))
+        assert np.all(np.isfinite(sim.q_true)) and sim.q_true.shape == (60, 4)
+    _, ds = _simulated(tmp_path, path, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, 3, 200,
+                       errors={"j2_x": 3e-4})
+    out = tmp_path / "r.json"
+    assert main(["solve", str(ds.path), "--json", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["export", str(out)]) == 0  # a joint named beta_j4 is not a Hayati beta
+    assert re.search(r"beta_j4_roll +deg", capsys.readouterr().out)
+    assert main(["export", str(out), "--toml", str(tmp_path / "cal.toml")]) == 0
+    calibrated = load_robot(tmp_path / "cal.toml")
+    assert calibrated.upper[3] == np.inf and calibrated == replace(load_calibrated_model(out).calibrated,
+                                                                   name=calibrated.name, description=calibrated.description,
+                                                                   source=calibrated.source)
+    ver = tmp_path / "ver.csv"
+    assert main(["simulate-verification", str(ver), "--truth", str(ds.path), "--path", "random", "--poses", "30"]) == 0
+    assert main(["verify", str(tmp_path / "cal.toml"), str(ver)]) == 0  # its nominal_robot is the URDF, with its tip
+    assert "Improvement of calibrated over nominal" in capsys.readouterr().out
+
+
+def test_write_back_ignores_commented_out_xml(tmp_path, slider):
+    text = slider.read_text().replace('<joint name="j2" type="revolute">',
+                                      '<!-- <joint name="j2" type="revolute"> an old one --><joint name="j2" type="revolute">'
+                                      '<!-- <origin xyz="9 9 9"/> -->')
+    path = tmp_path / "commented.urdf"
+    path.write_text(text)
+    model = load_robot(path, tip="ball").with_errors({"j2_x": 1e-3, "j2_roll": 2e-3})
+    written = calibrated_urdf(model)
+    assert '<!-- <origin xyz="9 9 9"/> -->' in written and "an old one" in written
+    (tmp_path / "back.urdf").write_text(written)
+    q = _q(model, 50, seed=2)
+    assert np.abs(tool_positions(load_robot(tmp_path / "back.urdf", tip="ball"), q) - tool_positions(model, q)).max() < 1e-9
+
+
+def test_sensitivity_refuses_a_urdf_chain(tmp_path, slider, capsys):
+    _, ds = _simulated(tmp_path, slider, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, 3, 100)
+    assert main(["sensitivity", str(ds.path)]) == 2
+    assert "is a URDF chain" in capsys.readouterr().err

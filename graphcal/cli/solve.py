@@ -83,11 +83,16 @@ def cmd_identifiability(args: argparse.Namespace) -> int:
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
     from graphcal.data.dataset import load_dataset
+    from graphcal.errors import GraphcalError
     from graphcal.robot.model import THESIS_FIXED
     from graphcal.studies.sensitivity import sensitivity
 
     check_outputs({"--json": args.json}, inputs=dataset_files(args.dataset))
     dataset = load_dataset(args.dataset)
+    if dataset.robot.is_urdf:
+        raise GraphcalError(f"{dataset.path}: sensitivity (thesis Tables 3.2-3.8) fixes one DH parameter of the "
+                            f"thesis's set with an error; robot '{dataset.robot.name}' is a URDF chain "
+                            "(graphcal identifiability shows its dependencies)")
     params = args.parameters or (THESIS_FIXED[1:] + ("rod_length",))
     _check_names(dataset, [p for p in params if p != "rod_length"], "--parameters")
     out = []

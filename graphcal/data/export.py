@@ -491,8 +491,9 @@ def changes_table(
     lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
     for name in names:
         angle = is_angle(name)
-        nom = nominal.value(name) if not name.startswith("beta") or nominal.has_beta[int(name[4:]) - 1] else 0.0
-        cal = calibrated.value(name) if not name.startswith("beta") or calibrated.has_beta[int(name[4:]) - 1] else 0.0
+        beta = name.startswith("beta") and not nominal.is_urdf
+        nom = nominal.value(name) if not beta or nominal.has_beta[int(name[4:]) - 1] else 0.0
+        cal = calibrated.value(name) if not beta or calibrated.has_beta[int(name[4:]) - 1] else 0.0
         show, small, unit, small_unit, digits = (
             (math.degrees, 1e3, "deg", "mrad", 6) if angle else ((lambda v: v * 1e3), 1e6, "mm", "um", 4)
         )

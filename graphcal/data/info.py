@@ -56,6 +56,8 @@ def format_info(ds: Dataset) -> str:
         )
     if ds.fixed is not None:
         lines.append(f"fixed      {', '.join(ds.fixed)} (from [identification])")
+    elif robot.is_urdf and robot.fixed_default is None:
+        lines.append("fixed      chosen from the data when solving (a URDF chain: graphcal.estimation.free_set)")
     else:
         try:
             lines.append(f"fixed      {', '.join(default_fixed(robot))} (default)")

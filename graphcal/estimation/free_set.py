@@ -10,8 +10,9 @@ whitened, column-scaled Jacobian are admitted in a fixed order of preference,
 and a parameter whose column lies in the span of those already admitted is
 fixed, with its dependency as the reason (``joint_1_z ~ fixture0_z``).
 Only exact dependencies fix a parameter: one the data see weakly stays free
-(the weak priors toward nominal hold it, :mod:`graphcal.estimation.priors`,
-and the report says how much they do).
+(its std says how weakly; a URDF chain takes no weak priors toward nominal,
+:func:`graphcal.estimation.priors.uses_weak_priors`, whichever its fixed set,
+so that re-solving a result with its recorded fixed set gives the same numbers).
 
 The order of preference, so which member of a dependent group is kept:
 
@@ -145,8 +146,9 @@ def choose_from_data(dataset: Dataset, options: SolveOptions, whitened: Whitened
     """
     opts = replace(options, fixed=(), fix=(), free=(), priors=(), weak_priors=False, noise_scale=None,
                    socket_sigma=None, exclude_rows=())  # the rows are already out of `dataset`
-    if _CHOSEN and _CHOSEN[0][0] is dataset and _CHOSEN[0][1] == opts:
-        return _CHOSEN[0][2]
+    hit = _CHOSEN[0] if _CHOSEN else None  # one read: another thread may replace the entry
+    if hit is not None and hit[0] is dataset and hit[1] == opts:
+        return hit[2]
     nominal = dataset.robot
     robot_names = nominal.parameter_names
     centres = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}

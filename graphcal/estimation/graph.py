@@ -406,7 +406,8 @@ def _descriptions(
             f"{WEAK_PRIOR_SIGMA['length'] * 1e3:g} mm, angles +/- {WEAK_PRIOR_SIGMA['angle'] * 1e3:g} mrad; "
             "not used to judge identifiability"
             if uses_weak_priors(dataset.robot, options.weak_priors)
-            else "none (a URDF chain: its free set is chosen exactly independent)" if options.weak_priors
+            else "none (a URDF chain: weak priors on its redundant origin parameters cost held-out accuracy)"
+            if options.weak_priors
             else "none (weak_priors off)"
         ),
         "excluded": ", ".join(map(str, excluded)) or "none",

@@ -130,13 +130,26 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
         cols["origin"].append(_vector(joint, "xyz", origin, i, [0.0, 0.0, 0.0])
                               + _vector(joint, "rpy", origin, i, [0.0, 0.0, 0.0]))
         cols["axis"].append(_vector(joint, "axis", origin, i, [0.0, 0.0, 1.0]))
-        lo, hi = _limits(joint, origin, i)
+        lo, hi = _limits(joint, origin, i, continuous=True)
         cols["lower"].append(lo)
         cols["upper"].append(hi)
+        for key in ("gear_ratio", "spring_constant"):
+            if key in joint:
+                cols.setdefault(key, []).append(_number(joint[key], f"{origin}: joint {i + 1} '{key}'"))
+        if "mass" in joint or "com" in joint:
+            raise ModelError(f"{origin}: joint {i + 1}: 'mass' and 'com' (the gravity model) are for DH/MDH chains")
+    per_joint = {}
+    for key in ("gear_ratio", "spring_constant"):
+        if key in cols and len(cols[key]) != len(joints):
+            raise ModelError(f"{origin}: '{key}' is given for {len(cols[key])} of {len(joints)} joints; give all or none")
+        per_joint[key] = tuple(cols[key]) if key in cols else None
     tool = data.get("tool", [0.0, 0.0, 0.0])
     if not isinstance(tool, list) or len(tool) != 3:
         raise ModelError(f"{origin}: 'tool' must be a list of 3 numbers in m")
-    urdf = (str(data.get("urdf", "")), str(data.get("base", "")), str(data.get("tip", "")))
+    urdf_file = str(data.get("urdf", ""))
+    if urdf_file and not Path(urdf_file).is_absolute() and not origin.startswith("<"):  # beside the TOML file
+        urdf_file = str((Path(origin).parent / urdf_file).resolve())
+    urdf = (urdf_file, str(data.get("base", "")), str(data.get("tip", "")))
     try:
         model = RobotModel(
             name=str(data.get("name", Path(origin).stem)), a=(), alpha=(), d=(), theta=(),
@@ -146,21 +159,29 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
             tip_rpy=_vector(data, "tip_rpy", origin, -1, [0.0, 0.0, 0.0]),
             urdf=urdf if any(urdf) else None, payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
             fixed_default=_fixed_default(data, origin),
+            free_if_identified=_fixed_default(data, origin, "free_if_identified") or (), **per_joint,
             description=str(data.get("description", "")), source=str(data.get("source", "")), path=origin,
         )
-        if model.fixed_default is not None:
-            model.check_names(model.fixed_default)
+        for names in (model.fixed_default or (), model.free_if_identified):
+            model.check_names(names)
         return model
     except ModelError as exc:
         raise ModelError(f"{origin}: {exc}") from None
 
 
-def _limits(joint: Mapping[str, Any], origin: str, i: int) -> tuple[float, float]:
-    """A joint's ``limits`` (rad or m) or ``limits_deg``, as (lower, upper)."""
+def _limit(value: Any, what: str, continuous: bool) -> float:
+    """A limit: finite, or +/- inf for a URDF chain's continuous joint (TOML ``inf``)."""
+    if continuous and isinstance(value, float) and math.isinf(value):
+        return value
+    return _number(value, what)
+
+
+def _limits(joint: Mapping[str, Any], origin: str, i: int, continuous: bool = False) -> tuple[float, float]:
+    """A joint's ``limits`` (rad or m) or ``limits_deg``, as (lower, upper); ``continuous`` allows +/- inf."""
     if "limits_deg" in joint:
-        lim = [math.radians(_number(v, f"{origin}: joint {i + 1} 'limits_deg'")) for v in joint["limits_deg"]]
+        lim = [math.radians(_limit(v, f"{origin}: joint {i + 1} 'limits_deg'", continuous)) for v in joint["limits_deg"]]
     elif "limits" in joint:
-        lim = [_number(v, f"{origin}: joint {i + 1} 'limits'") for v in joint["limits"]]
+        lim = [_limit(v, f"{origin}: joint {i + 1} 'limits'", continuous) for v in joint["limits"]]
     else:
         raise ModelError(f"{origin}: joint {i + 1} has no 'limits' (rad) or 'limits_deg'")
     if len(lim) != 2:

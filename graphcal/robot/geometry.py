@@ -36,8 +36,9 @@ def position_rms(predicted: np.ndarray, true: np.ndarray, align: bool = True) ->
 def robot_size(model: RobotModel) -> float:
     """Summed link lengths and offsets ``sum |a_i| + |d_i|`` (a URDF chain: the lengths of the joint origins'
     translations and of the tool offset), m: an upper bound of the robot's reach."""
-    if model.is_urdf:
-        return float(sum(np.linalg.norm(o[:3]) for o in model.origin) + np.linalg.norm(model.tool))
+    if model.is_urdf:  # prismatic joints add their stroke
+        stroke = sum(max(abs(lo), abs(hi)) for lo, hi, p in zip(model.lower, model.upper, model.prismatic) if p)
+        return float(sum(np.linalg.norm(o[:3]) for o in model.origin) + np.linalg.norm(model.tool) + stroke)
     return float(sum(abs(v) for v in model.a + model.d))
 
 

@@ -182,12 +182,16 @@ def forward(model: RobotModel, q: np.ndarray) -> np.ndarray:
     Returns
     -------
     (N, 4, 4) array (or (4, 4) for a single pose): homogeneous transforms of
-    the tool frame (frame n rotated, origin at the tool point) in the base
-    frame, translation in m.
+    the tool frame (frame n rotated, origin at the tool point; for a URDF
+    chain the tip link's frame) in the base frame, translation in m.
     """
     single = np.ndim(q) == 1
     q = _as_poses(model, q)
     cols, origin, _, _ = _walk(model, q, None)
+    if model.is_urdf:  # the tip link's fixed rotation (it does not move the ball)
+        roll, pitch, yaw = model.tip_rpy
+        for axis, angle in ((2, yaw), (1, pitch), (0, roll)):
+            cols = _rotate(cols, axis, angle) if angle else cols
     frames = np.zeros((q.shape[0], 4, 4))
     frames[:, :3, 0] = cols[0]
     frames[:, :3, 1] = cols[1]

@@ -1,6 +1,6 @@
 """Robot kinematic models: a frozen :class:`RobotModel` and its TOML files.
 
-A model is a serial chain of revolute joints. Each joint carries the four
+A model is a serial chain of joints (revolute; a URDF chain's may be prismatic). A DH joint carries the four
 Denavit-Hartenberg numbers ``a`` (m), ``alpha`` (rad), ``d`` (m) and
 ``theta`` (rad, the joint offset), an optional Hayati rotation ``beta``
 (rad) and its convention:
@@ -349,6 +349,15 @@ class RobotModel:
     def deviations(self, other: "RobotModel") -> dict[str, float]:
         """``other - self`` for every parameter (m, rad)."""
         return {n: other.value(n) - self.value(n) for n in self.parameter_names}
+
+    def sampling_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per joint the middle and half-width (rad or m) of the range that poses are drawn from: the
+        limits, or one turn either way of zero for a continuous joint (infinite limits)."""
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        mid = np.where(finite, (np.where(finite, lo, 0) + np.where(finite, hi, 0)) / 2, 0.0)
+        half = np.where(finite, (np.where(finite, hi, 0) - np.where(finite, lo, 0)) / 2, math.pi)
+        return mid, half
 
     def within_limits(self, q: np.ndarray, tol: float = 0.0) -> np.ndarray:
         """Boolean mask (N,) of joint rows inside the limits (rad), with a tolerance."""

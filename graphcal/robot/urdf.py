@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 import re
+import tempfile
+from xml.etree import ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +23,7 @@ import numpy as np
 
 from graphcal.errors import ModelError
 from graphcal.lazy import urdf_parser, urdf_xml_reflection
+from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
 
 #: URDF joint types in a chain: movable ones, and fixed (folded into the next transform).
@@ -131,14 +134,41 @@ def parse(path: Path | str):
         text = path.read_text()
     except OSError as exc:
         raise ModelError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
+    _check_elements(text, path)
     previous = urdf_xml_reflection.core.on_error
     urdf_xml_reflection.core.on_error = lambda message: None  # unknown tags (gazebo, transmission): noise here
     try:
         return urdf_parser.URDF.from_xml_string(text.encode())
     except Exception as exc:  # lxml's XMLSyntaxError, the parser's own AssertionError/KeyError
-        raise ModelError(f"{path}: not a URDF the parser reads ({type(exc).__name__}: {exc})") from None
+        said = " ".join(str(exc).split())  # the parser's messages run over several lines
+        raise ModelError(f"{path}: not a URDF the parser reads ({type(exc).__name__}: {said})") from None
     finally:
         urdf_xml_reflection.core.on_error = previous
+
+
+def _check_elements(text: str, path: Path) -> None:
+    """The faults the parser reports without naming the element: XML that is not well formed (line and
+    column), a ``<joint>`` without name or type, an ``<origin>`` or ``<axis>`` that is not 3 numbers."""
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError as exc:
+        line, column = exc.position
+        raise ModelError(f"{path}: not well-formed XML at line {line}, column {column + 1}") from None
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        if not name or not joint.get("type"):
+            raise ModelError(f"{path}: a <joint{f' name={name!r}' if name else ''}> needs a name and a type")
+        for element, key in (("origin", "xyz"), ("origin", "rpy"), ("axis", "xyz")):
+            child = joint.find(element)
+            value = None if child is None else child.get(key)
+            if value is None:
+                continue
+            try:
+                ok = len([float(v) for v in value.split()]) == 3
+            except ValueError:
+                ok = False
+            if not ok:
+                raise ModelError(f"{path}: joint '{name}': <{element} {key}=\"{value}\"> must be 3 numbers")
 
 
 def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
@@ -261,9 +291,15 @@ def _origin_attributes(xyz, rpy) -> str:
             f'rpy="{" ".join(_number_text(v) for v in rpy)}"')
 
 
+def _without_comments(text: str) -> str:
+    """``text`` with every ``<!-- ... -->`` blanked out (same length: offsets into it are offsets into ``text``)."""
+    return re.sub(r"<!--.*?-->", lambda m: " " * len(m.group(0)), text, flags=re.S)
+
+
 def _joint_span(text: str, name: str, path: str) -> tuple[int, int]:
-    """Start and end offsets of the ``<joint name="NAME" ...>...</joint>`` element in the URDF text."""
-    found = [m for m in re.finditer(r"<joint\b[^>]*>.*?</joint\s*>", text, flags=re.S)
+    """Start and end offsets of the ``<joint name="NAME" ...>...</joint>`` element in the URDF text
+    (comments do not count)."""
+    found = [m for m in re.finditer(r"<joint\b[^>]*>.*?</joint\s*>", _without_comments(text), flags=re.S)
              if re.search(r"""\bname\s*=\s*(["'])""" + re.escape(name) + r"\1", m.group(0).split(">", 1)[0])
              and re.search(r"\btype\s*=", m.group(0).split(">", 1)[0])]  # not a <transmission>'s <joint>
     if len(found) != 1:
@@ -275,7 +311,7 @@ def _set_origin(text: str, joint: str, xyz, rpy, path: str) -> str:
     """``text`` with the ``<origin>`` of ``<joint name=joint>`` set to ``xyz rpy`` (inserted when absent)."""
     start, end = _joint_span(text, joint, path)
     element = text[start:end]
-    origin = re.search(r"<origin\b[^>]*?/?>", element)
+    origin = re.search(r"<origin\b[^>]*?/?>", _without_comments(element))
     if origin is None:
         head = element.index(">") + 1
         element = element[:head] + f"<origin {_origin_attributes(xyz, rpy)}/>" + element[head:]
@@ -311,6 +347,8 @@ def calibrated_urdf(model: RobotModel) -> str:
     if not model.is_urdf or model.urdf is None or not model.urdf[0]:
         raise ModelError(f"robot '{model.name}' was not read from a URDF: no URDF to write back")
     path, base, tip = model.urdf
+    if not Path(path).is_file():
+        raise ModelError(f"{path}: the URDF robot '{model.name}' was read from is not there any more")
     text = Path(path).read_text()
     robot = parse(path)
     nominal = robot_from_urdf(path, tip, base)
@@ -343,4 +381,19 @@ def calibrated_urdf(model: RobotModel) -> str:
         xyz, rpy = _xyz_rpy(last.origin)
         local = before[:3, :3].T @ (np.asarray(model.tool) - before[:3, 3])
         text = _set_origin(text, last.name, local, rpy, path)
+    _check_written(text, model, path)
     return text
+
+
+def _check_written(text: str, model: RobotModel, path: str) -> None:
+    """Refuse a written URDF whose chain is not ``model``'s: the ball 1e-9 m apart or more at random joints."""
+    with tempfile.TemporaryDirectory() as tmp:
+        written = Path(tmp) / Path(path).name
+        written.write_text(text)
+        back = robot_from_urdf(written, model.urdf[2], model.urdf[1])
+    mid, half = model.sampling_range()
+    q = mid + half * np.random.default_rng(0).uniform(-1.0, 1.0, (64, model.n_joints))
+    apart = float(np.max(np.abs(tool_positions(back, q) - tool_positions(model, q))))
+    if not apart < 1e-9:
+        raise ModelError(f"{path}: the URDF written back puts the ball {apart:.1e} m from the calibrated chain's; "
+                         "not written")

@@ -202,8 +202,7 @@ class Simulation:
             "robot": self.spec.robot,
             "seed": self.spec.seed,
             "n_poses": int(self.q_true.shape[0]),
-            "dh": self.true.dh.tolist(),
-            "dh_nominal": self.nominal.dh.tolist(),
+            **({} if self.true.is_urdf else {"dh": self.true.dh.tolist(), "dh_nominal": self.nominal.dh.tolist()}),
             "errors": dict(self.errors),
             "rod_length": self.rod_length,
             "fixtures": {str(i): list(c) for i, c in self.fixtures.items()},
@@ -287,7 +286,7 @@ def ik_seeds_toward(model: RobotModel, rng: np.random.Generator, targets: np.nda
     """IK starting joints, one per target (m, 3): the base turned toward the target, the other
     joints uniform in the middle 60 % of their ranges."""
     lo, hi = np.asarray(model.lower), np.asarray(model.upper)
-    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    mid, half = model.sampling_range()
     q = mid + half * rng.uniform(-0.6, 0.6, (targets.shape[0], model.n_joints))
     q[:, 0] = np.clip(np.arctan2(targets[:, 1], targets[:, 0]) - model.theta[0], lo[0], hi[0])
     return q
@@ -340,7 +339,7 @@ def reach_socket(nominal: RobotModel, true: RobotModel, centre: np.ndarray, n: i
     axis. Returns ``(q_true (n, joints), distance of the ball from the centre (n,) m)``."""
     found: list[np.ndarray] = []
     lo, hi = np.asarray(nominal.lower) + margin, np.asarray(nominal.upper) - margin
-    mid, half = (lo + hi) / 2, np.minimum((hi - lo) / 2, np.pi)  # continuous joints: one turn either way
+    mid, half = nominal.sampling_range()  # continuous joints: one turn either way
     for _ in range(20):
         m = max(64, 3 * (n - sum(len(f) for f in found)))
         targets = centre + rng.normal(0.0, seat, (m, 3)) if seat > 0 else np.broadcast_to(centre, (m, 3))

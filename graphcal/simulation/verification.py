@@ -231,8 +231,8 @@ def _inside(model: RobotModel, q: np.ndarray, margin: float) -> np.ndarray:
 
 def _square_joints(nominal: RobotModel, points: np.ndarray, rng: np.random.Generator, margin: float) -> np.ndarray:
     """Joints (n, joints) of the nominal model on the square with the tool pointing down."""
-    lo, hi = np.asarray(nominal.lower), np.asarray(nominal.upper)
-    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    mid, half = nominal.sampling_range()
+    lo, hi = mid - half, mid + half
     centre = points.mean(axis=0)
     seeds = ik_seeds_toward(nominal, rng, np.tile(centre, (48, 1)))
     seeds[0, 1:] = mid[1:]  # the first seed: every joint but the base in the middle of its range
@@ -261,8 +261,7 @@ def _square_joints(nominal: RobotModel, points: np.ndarray, rng: np.random.Gener
 def _random_joints_above_floor(nominal: RobotModel, n: int, rng: np.random.Generator) -> np.ndarray:
     """n joint vectors uniform in the middle 70 % of the ranges whose tool and every link frame
     stay above 0.1 L (L: :func:`robot_size`), by rejection."""
-    lo, hi = np.asarray(nominal.lower), np.asarray(nominal.upper)
-    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    mid, half = nominal.sampling_range()
     floor = 0.1 * robot_size(nominal)
     found: list[np.ndarray] = []
     total = 0

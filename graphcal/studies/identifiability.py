@@ -24,7 +24,7 @@ from graphcal.estimation.consistent import exact_dataset
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
-from graphcal.robot.model import RobotModel, default_fixed, origin_prefix
+from graphcal.robot.model import TOOL_NAMES, RobotModel, default_fixed, origin_prefix
 
 
 def _preferred_fixed(model: RobotModel) -> tuple[str, ...]:
@@ -53,7 +53,7 @@ def dataset_identifiability(
     """
     model = dataset.robot
     if parameters is None:
-        robot_params = tuple(n for n in model.parameter_names if not n.startswith("tool_"))
+        robot_params = tuple(n for n in model.parameter_names if n not in TOOL_NAMES)
         if any(model.tool):
             robot_params = model.parameter_names
         rod = True

@@ -14,7 +14,7 @@ from graphcal.estimation.graph import fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
 from graphcal.protocol import Reportable
-from graphcal.robot.model import THESIS_FIXED, is_angle
+from graphcal.robot.model import THESIS_FIXED, TOOL_NAMES, is_angle
 from graphcal.estimation.consistent import exact_dataset
 
 
@@ -88,6 +88,9 @@ def sensitivity(
     (or ``fixed``), with ``parameter`` in it; the rod is held fixed.
     """
     truth = dataset.robot
+    if truth.is_urdf:
+        raise SolveError(f"{dataset.path}: sensitivity (thesis Tables 3.2-3.8) fixes one DH parameter of the thesis's "
+                         f"set with an error; robot '{truth.name}' is a URDF chain (see graphcal identifiability)")
     centres = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
     exact = exact_dataset(dataset, truth, centres, dataset.rod_length)
     base = tuple(fixed) if fixed is not None else THESIS_FIXED
@@ -100,7 +103,7 @@ def sensitivity(
         start_rod = dataset.rod_length
         fixed_set = tuple(dict.fromkeys((*base, parameter)))
         model = truth.with_errors({parameter: error})
-    opts = SolveOptions(fixed=fixed_set + tuple(n for n in truth.parameter_names if n.startswith("tool_")),
+    opts = SolveOptions(fixed=fixed_set + tuple(n for n in truth.parameter_names if n in TOOL_NAMES),
                         rod="fixed", covariance_scale="never")
     exact = replace(exact, rod_length=start_rod)
     result = solve(exact, opts, model=model)
@@ -110,7 +113,7 @@ def sensitivity(
     marks: dict[str, str] = {}
     table = result.table()
     for name in truth.parameter_names:
-        if name.startswith("tool_"):
+        if name in TOOL_NAMES:
             continue
         if name == parameter:
             marks[name] = "e"

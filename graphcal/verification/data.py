@@ -57,7 +57,7 @@ from graphcal.data.export import load_calibrated_model, resolve_robot
 from graphcal.data.tables import Table, read_table
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.robot.model import RobotModel
-from graphcal.robot.files import load_robot
+from graphcal.robot.files import is_urdf_spec, load_robot
 
 POSITION_COLUMNS = ("px", "py", "pz")
 ROTVEC_COLUMNS = ("gx", "gy", "gz")
@@ -264,7 +264,9 @@ def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
     reference = None
     if ref is not None:
         try:
-            reference, _ = resolve_robot(ref, bases)
+            links = ({"tip": model.urdf[2], **({"base": model.urdf[1]} if model.urdf[1] else {})}
+                     if is_urdf_spec(ref) and model.urdf is not None else {})
+            reference, _ = resolve_robot(ref, bases, **links)
         except GraphcalError as exc:
             raise GraphcalError(f"{text}: nominal robot: {exc}") from None
         if reference.n_joints != model.n_joints:
