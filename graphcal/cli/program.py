@@ -7,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
+from graphcal.cli.plan import add_prediction_flags
 from graphcal.cli.output import write
 from graphcal.io import check_outputs
 from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
@@ -68,6 +69,11 @@ def cmd_program(args: argparse.Namespace) -> int:
     if program.unreachable and args.strict:
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
+    if args.predict:
+        from graphcal.cli.plan import noise_value
+        from graphcal.studies.planning import predict
+
+        print(predict(program, noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma).report(), end="")
     outputs, notes = {}, {}
     if args.rapid is not None:
         outputs[args.rapid] = program.rapid(args.module)
@@ -135,6 +141,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the program: the robot at a spiral target, the sphere, spirals, transport "
                         "paths, the tool orientation along a spiral, joints and tilt along the program")
+    p.add_argument("--predict", action="store_true",
+                   help="print the std every free parameter will have (graphcal plan), from the program alone")
+    add_prediction_flags(p)
     p.add_argument("--strict", action="store_true", help="exit with status 2 when any target is unreachable "
                    "(without it, only an unreachable dock is)")
     p.set_defaults(func=cmd_program)
