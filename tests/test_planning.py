@@ -10,7 +10,9 @@ import pytest
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.solve import solve
-from graphcal.program.program import make_program
+from graphcal.program.program import load_program, make_program
+from graphcal.robot.files import load_robot
+from graphcal.robot.kinematics import forward
 from graphcal.simulation.program_run import simulate_program
 from graphcal.studies.planning import predict, relative_differences
 
@@ -60,3 +62,43 @@ def test_plan_and_program_predict_print_the_same_stds(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["rank"] == data["n_params"] and data["std"]["alpha5"] > 0
     assert main(["plan", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_program_runs_every_spiral_in_both_wrist_configurations(tmp_path, capsys):
+    """The default program (--wrist both): a second pass with the wrist flipped after a stop at the dock;
+    the same flange poses, continuous passes, and the wrist parameters far better seen (predicted and run)."""
+    csv, mod = tmp_path / "p.csv", tmp_path / "p.mod"
+    args = ["program", "--robot", "irb140", "--fixture", ",".join(map(str, FIXTURE)), "--rod-length", str(ROD)]
+    assert main([*args, "--csv", str(csv), "--rapid", str(mod)]) == 0
+    out = capsys.readouterr().out
+    assert "wrist as planned: spirals 1-6" in out and "wrist flipped: q4 +/- 180 deg, -q5, q6 +/- 180 deg: spirals 7-12" in out
+    both = load_program(csv)
+    assert both.wrist.any() and not both.wrist[: both.n_targets // 2].any()
+    a, b = np.split(both.joints, 2)
+    model = load_robot("irb140")
+    assert np.abs(forward(model, a) - forward(model, b)).max() < 1e-12  # the same flange pose
+    recorded_a, recorded_b = a[both.recorded[: len(a)]], b[both.recorded[len(a):]]
+    assert np.all(recorded_a[:, 4] * recorded_b[:, 4] < 0)  # joint 5 mirrored at every recorded pose
+    for part in (a, b):  # each pass is continuous; the flip happens at the dock, with the ball-bar left there
+        assert np.abs(np.diff(part, axis=0)).max() < 0.6
+    text = mod.read_text()
+    assert text.count("Stop;") == 2 and "leave the ball-bar in its dock" in text
+    assert 380 <= both.n_recorded <= 400  # 30 mm spacing: two passes of about 200
+    one = make_program("irb140", FIXTURE, ROD)
+    p_one, p_both = predict(one), predict(both)
+    for name in ("alpha5", "theta4"):
+        assert p_both.std[name] < p_one.std[name] / 5, (name, p_one.std[name], p_both.std[name])
+    sim = simulate_program(both, noise=1e-4, seed=3)
+    result = solve(load_dataset(sim.write(tmp_path / "run")))
+    rel = relative_differences(p_both, dict(zip(result.names, result.stddev)))
+    assert max(abs(v) for v in rel.values()) < 0.20
+
+
+def test_a_program_that_cannot_flip_says_why_and_keeps_its_poses(capsys):
+    assert main(["program", "--robot", "irb140", "--fixture", "0.35,-0.3,0.2", "--rod-length", "0.25",
+                 "--wrist", "one"]) == 0
+    assert "wrist flipped" not in capsys.readouterr().out
+    code = main(["program", "--robot", "irb140", "--fixture", "0.45,0.1,0.15", "--rod-length", "0.25", "--poses", "200"])
+    out = capsys.readouterr().out
+    assert "one wrist configuration only: the program in the IK's configuration cannot be completed" in out
+    assert "--poses 200: 2" in out and code == 2  # its end dock is out of the cardan limit: refused, as before

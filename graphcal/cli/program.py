@@ -10,7 +10,7 @@ from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
 from graphcal.cli.plan import add_prediction_flags
 from graphcal.cli.output import write
 from graphcal.io import check_outputs
-from graphcal.program.options import DEFAULT_DIRECTIONS, ProgramError, ProgramOptions, SpiralOptions
+from graphcal.program.options import DEFAULT_DIRECTIONS, WRIST_MODES, ProgramError, ProgramOptions, SpiralOptions
 
 
 def program_options_from_args(args: argparse.Namespace, rod_length: float) -> ProgramOptions:
@@ -18,15 +18,21 @@ def program_options_from_args(args: argparse.Namespace, rod_length: float) -> Pr
     from graphcal.program.spirals import spacing_for_poses
 
     directions = tuple(args.spiral) if args.spiral else DEFAULT_DIRECTIONS
-    spiral = SpiralOptions(radius=args.radius, density=args.density, spacing=args.spacing,
+    passes = 2 if args.wrist == "both" else 1
+    spacing = args.spacing if args.spacing is not None else BOTH_WRISTS_SPACING if passes == 2 else SpiralOptions.spacing
+    spiral = SpiralOptions(radius=args.radius, density=args.density, spacing=spacing,
                            orientation_limit=args.orientation_limit, orientation_rate=args.orientation_rate)
     if args.poses is not None:
-        if args.poses < len(directions):
-            raise ProgramError(f"--poses {args.poses}: need at least one pose per spiral ({len(directions)})")
-        spiral = replace(spiral, spacing=spacing_for_poses(args.poses, len(directions), spiral, rod_length))
+        if args.poses < len(directions) * passes:
+            raise ProgramError(f"--poses {args.poses}: need at least one pose per spiral ({len(directions) * passes})")
+        spiral = replace(spiral, spacing=spacing_for_poses(args.poses // passes, len(directions), spiral, rod_length))
     return ProgramOptions(directions=directions, spiral=spiral, dock=args.dock, limit_margin=args.limit_margin,
                           max_joint_step=args.max_joint_step, cardan_limit=args.cardan_limit,
-                          roll_limit=args.roll_limit, roll_rate=args.roll_rate)
+                          roll_limit=args.roll_limit, roll_rate=args.roll_rate, wrist=args.wrist)
+
+
+#: ``--spacing``'s default with both wrist configurations: two passes of about 200 recorded poses each
+BOTH_WRISTS_SPACING = 0.03
 
 
 def _short_reason(incomplete: str) -> str:
@@ -54,6 +60,12 @@ def cmd_program(args: argparse.Namespace) -> int:
     # no fixture given: the first default centre whose program can be completed
     centres = [args.fixture] if args.fixture is not None else default_fixture_candidates(model)
     program, tried = first_complete_program(model, centres, rod, options, args.robot)
+    if options.wrist == "both" and not program.wrist.any():  # one pass after all: its spacing, not half of it
+        note = program.wrist_note or "the program in the IK's configuration cannot be completed"
+        single = program_options_from_args(argparse.Namespace(**{**vars(args), "wrist": "one"}), rod)
+        program, tried = first_complete_program(model, centres, rod, single, args.robot)
+        program = replace(program, wrist_note=note)
+        options = single
     if tried and not program.incomplete:
         skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {_short_reason(why)}" for centre, why in tried)
         print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
@@ -117,8 +129,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--radius", type=float, default=d.radius, help=f"spiral radius, rad (default {d.radius})")
     p.add_argument("--density", type=float, default=d.density,
                    help=f"spiral density, revolutions (default {d.density:g})")
-    p.add_argument("--spacing", type=float, default=d.spacing,
-                   help=f"distance between targets, m (default {d.spacing})")
+    p.add_argument("--spacing", type=float,
+                   help=f"distance between targets, m (default {d.spacing}; {BOTH_WRISTS_SPACING} with --wrist both, "
+                        "the default: two passes)")
+    p.add_argument("--wrist", choices=WRIST_MODES, default="both",
+                   help="both (default): run every spiral again with the wrist flipped (q4 +/- 180 deg, -q5, "
+                        "q6 +/- 180 deg) after leaving the ball-bar in its dock; one: the IK's configuration only")
     p.add_argument("--poses", type=int, metavar="N",
                    help="choose the spacing for about N recorded spiral targets (overrides --spacing)")
     p.add_argument("--orientation-limit", type=float, default=d.orientation_limit,

@@ -72,6 +72,10 @@ DEFAULT_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
 )
 
 
+#: :attr:`ProgramOptions.wrist`: every spiral in both wrist configurations, or in the IK's only.
+WRIST_MODES = ("both", "one")
+
+
 @dataclass(frozen=True)
 class ProgramOptions:
     """What program to make. Directions are unit-free, lengths m, angles rad.
@@ -117,6 +121,13 @@ class ProgramOptions:
         and the parameters it moves (a6, ...) would not be observed.
     roll_rate : float, rad per m
         Largest rate of the roll schedule.
+    wrist : str
+        ``"both"`` (``graphcal program``'s default): every spiral is run in both wrist configurations,
+        first as the IK plans it, then, after the robot has left the ball-bar
+        in its dock and flipped its wrist (``q4 +/- pi, -q5, q6 +/- pi``: the
+        same flange pose), again (thesis 6.1: "two configurations for joint
+        five"); where the flip leaves the joint limits the program keeps one.
+        ``"one"`` (the library's default): the IK's configuration only.
     centring : float
         Weight of the IK's pull of every joint towards the middle of its
         range (:func:`track_ik`), against the tool-axis error; 0 turns it off.
@@ -151,6 +162,7 @@ class ProgramOptions:
     roll_rate: float = 10.0
     centring: float = 0.1
     motion_spacing: float = 0.02
+    wrist: str = "one"
 
     def __post_init__(self) -> None:
         if len(self.directions) == 0:
@@ -166,4 +178,6 @@ class ProgramOptions:
             raise ProgramError("limit_margin must be >= 0; max_joint_step, max_excursion and tolerance positive")
         if not self.motion_spacing > 0.0:
             raise ProgramError(f"motion spacing must be positive (m), got {self.motion_spacing}")
+        if self.wrist not in WRIST_MODES:
+            raise ProgramError(f"wrist must be one of {', '.join(WRIST_MODES)}, got '{self.wrist}'")
 

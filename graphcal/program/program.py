@@ -35,7 +35,7 @@ from __future__ import annotations
 import html
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -92,6 +92,10 @@ class Program(Reportable):
     n_planned: int
     unreachable: tuple[Unreachable, ...] = ()
     path: TargetPath | None = None
+    #: per target the wrist configuration: 0 as the IK planned it, 1 flipped (``q4 +/- pi, -q5, q6 +/- pi``)
+    wrist: np.ndarray | None = None
+    #: why the program runs its spirals in one wrist configuration only, when asked for both ("" otherwise)
+    wrist_note: str = ""
 
     def __post_init__(self) -> None:
         q = np.asarray(self.joints, dtype=float)
@@ -106,6 +110,10 @@ class Program(Reportable):
         bad = sorted(set(self.kinds) - set(KINDS))
         if bad:
             raise ProgramError(f"unknown target kind '{bad[0]}' (use {', '.join(KINDS)})")
+        wrist = np.zeros(q.shape[0], dtype=int) if self.wrist is None else np.asarray(self.wrist, dtype=int)
+        if wrist.shape != (q.shape[0],) or not np.isin(wrist, (0, 1)).all():
+            raise ProgramError("program wrist configurations must be 0 or 1, one per target")
+        object.__setattr__(self, "wrist", wrist)
 
     # ------------------------------------------------------------ basics
     @property
@@ -198,9 +206,11 @@ class Program(Reportable):
             f"{'yes' if model.within_limits(self.joints).all() else 'NO'}",
         ]
         if self.n_targets > 1:
-            off = excursion(model, self.joints, np.asarray(self.fixture), self.rod_length)
+            pass_of = np.concatenate([[True], self.wrist[1:] == self.wrist[:-1]])  # the flip at the dock is no move
+            off = excursion(model, self.joints, np.asarray(self.fixture), self.rod_length)[pass_of[1:]]
             lines.append(f"  largest excursion of the ball off the sphere between targets (joint-space "
                          f"midpoint): {off.max():.1e} m")
+        lines += self._wrist_lines()
         if self.unreachable:
             lines.append(f"  {len(self.unreachable)} unreachable target(s) left out, by cause:")
             lines += [f"    {line}" for line in _by_cause(self.unreachable)]
@@ -212,17 +222,34 @@ class Program(Reportable):
             lines.append(f"  NOT COMPLETE: {self.incomplete}")
         return "\n".join(lines) + "\n"
 
+    def _wrist_lines(self) -> list[str]:
+        """Which wrist configuration each spiral uses (and why only one, when both were asked for)."""
+        lines = []
+        for config, label in ((0, "as planned"), (1, "flipped: q4 +/- 180 deg, -q5, q6 +/- 180 deg")):
+            sel = (self.wrist == config) & (self.spiral >= 0)
+            if sel.any():
+                q5 = np.degrees(self.joints[sel, 4])
+                lines.append(f"  wrist {label}: spirals {_ranges(sorted(set((self.spiral[sel] + 1).tolist())))}, "
+                             f"q5 {q5.min():.0f} .. {q5.max():.0f} deg")
+        if self.wrist.any():
+            lines.append("  between the two passes the robot leaves the ball-bar in its dock, flips its wrist "
+                         "(the same flange pose) and takes it again (a Stop in the RAPID module)")
+        if self.wrist_note:
+            lines.append(f"  one wrist configuration only: {self.wrist_note}")
+        return lines
+
     def table(self) -> pd.DataFrame:
         """One row per exported target, in the order the robot runs them.
 
         Index ``index`` (0 .. N-1, the program order). Columns: ``kind``,
         ``spiral`` (-1 for transport and dock), ``target`` (index in the
-        planned path), ``recorded`` (bool), ``q1 .. qn`` (rad),
+        planned path), ``recorded`` (bool), ``wrist`` (0 as planned, 1 flipped), ``q1 .. qn`` (rad),
         ``sphere_error`` (m, :meth:`sphere_error` of the nominal robot) and
         ``tool_tilt`` (rad, :meth:`tool_tilt`).
         """
         model = self.model()
-        columns = {"kind": list(self.kinds), "spiral": self.spiral, "target": self.target, "recorded": self.recorded}
+        columns = {"kind": list(self.kinds), "spiral": self.spiral, "target": self.target, "recorded": self.recorded,
+                   "wrist": self.wrist}
         columns.update({f"q{j + 1}": self.joints[:, j] for j in range(self.joints.shape[1])})
         columns.update(sphere_error=self.sphere_error(model), tool_tilt=self.tool_tilt(model))
         return pd.DataFrame(columns, index=pd.RangeIndex(self.n_targets, name="index"))
@@ -256,9 +283,11 @@ class Program(Reportable):
             f"# unreachable = {len(self.unreachable)}",
         ]
         lines += [f"# unreachable {u}" for u in self.unreachable]
-        lines.append(",".join([f"q{i + 1}" for i in range(n)] + ["kind", "spiral", "target"]))
-        for row, kind, sp, tg in zip(self.joints, self.kinds, self.spiral, self.target):
-            lines.append(",".join([repr(float(v)) for v in row] + [kind, str(int(sp)), str(int(tg))]))
+        if self.wrist_note:
+            lines.append(f"# wrist_note = {self.wrist_note}")
+        lines.append(",".join([f"q{i + 1}" for i in range(n)] + ["kind", "spiral", "target", "wrist"]))
+        for row, kind, sp, tg, w in zip(self.joints, self.kinds, self.spiral, self.target, self.wrist):
+            lines.append(",".join([repr(float(v)) for v in row] + [kind, str(int(sp)), str(int(tg)), str(int(w))]))
         return "\n".join(lines) + "\n"
 
     def write_rapid(self, path: Path | str, module: str = "GraphcalBallbar") -> Path:
@@ -344,7 +373,8 @@ def first_complete_program(model: RobotModel, centres: Sequence[Sequence[float]]
     tried: list[tuple[tuple[float, ...], str]] = []
     first = None
     for centre in centres:
-        program = solve_path(model, plan_targets(tuple(centre), rod_length, options), options, robot=robot)
+        program = with_both_wrists(solve_path(model, plan_targets(tuple(centre), rod_length, options), options,
+                                              robot=robot), model, options)
         if not program.incomplete:
             return program, tried
         first = first or program
@@ -367,7 +397,54 @@ def make_program(robot: str | RobotModel, fixture: Sequence[float], rod_length: 
     """
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
-    return solve_path(model, plan_targets(fixture, rod_length, options), options, robot=spec)
+    return with_both_wrists(solve_path(model, plan_targets(fixture, rod_length, options), options, robot=spec),
+                            model, options)
+
+
+def flipped_wrist(model: RobotModel, joints: np.ndarray, margin: float) -> tuple[np.ndarray | None, str]:
+    """``joints`` (N, 6) rad in the other wrist configuration, ``q4 +/- pi, -q5, q6 +/- pi``, with the signs
+    that keep every target inside the limits less ``margin``; (None, why) when no signs do.
+
+    For a spherical wrist (joints 4-6 meeting in one point) the flange pose, so the ball and the tool
+    axis, is the same in both configurations.
+    """
+    tried = []
+    for s4 in (math.pi, -math.pi):
+        for s6 in (math.pi, -math.pi):
+            flipped = np.array(joints, dtype=float)
+            flipped[:, 3] += s4
+            flipped[:, 4] *= -1.0
+            flipped[:, 5] += s6
+            inside = model.within_limits(flipped, tol=-margin)
+            if inside.all():
+                return flipped, ""
+            tried.append(int((~inside).sum()))
+    return None, (f"the flipped wrist leaves the joint limits at {min(tried)} of {len(joints)} targets "
+                  "whichever way joints 4 and 6 turn")
+
+
+def with_both_wrists(program: Program, model: RobotModel, options: ProgramOptions) -> Program:
+    """``program`` run twice, the second time with the wrist flipped (``ProgramOptions.wrist == "both"``):
+    the same spirals, transport paths and docks, target indices and spirals numbered on after the first pass.
+    The program itself when asked for one configuration, when it cannot be completed, or (with the reason
+    in ``wrist_note``) when the flip leaves the limits or the wrist is not spherical."""
+    if options.wrist != "both" or program.incomplete or model.n_joints != 6:
+        return program
+    if abs(model.a[3]) + abs(model.a[4]) + abs(model.d[4]) > 1e-9 or model.is_urdf:
+        return replace(program, wrist_note="the wrist is not spherical (a4, a5 or d5 not zero): a flip moves the flange")
+    flipped, why = flipped_wrist(model, program.joints, options.limit_margin)
+    if flipped is None:
+        return replace(program, wrist_note=why)
+    n, k = program.n_planned, program.n_spirals
+    shifted = tuple(replace(u, target=u.target + n, spiral=u.spiral + k if u.spiral >= 0 else -1)
+                    for u in program.unreachable)
+    return replace(
+        program, joints=np.vstack([program.joints, flipped]), kinds=program.kinds * 2,
+        spiral=np.concatenate([program.spiral, np.where(program.spiral >= 0, program.spiral + k, -1)]),
+        target=np.concatenate([program.target, program.target + n]), n_planned=2 * n,
+        unreachable=program.unreachable + shifted, path=None,
+        wrist=np.concatenate([np.zeros(program.n_targets, int), np.ones(program.n_targets, int)]),
+    )
 
 
 # ------------------------------------------------------------------ CSV in
@@ -427,7 +504,7 @@ def load_program(path: Path | str) -> Program:
         if key not in meta:
             raise ProgramError(f"{path}: missing header line '# {key} = ...'")
     q = np.empty((len(rows), len(qcols)))
-    kinds, spiral, target = [], [], []
+    kinds, spiral, target, wrist = [], [], [], []
     for r, cells in enumerate(rows):
         line = cells[-1]
         for j, col in enumerate(qcols):
@@ -444,8 +521,9 @@ def load_program(path: Path | str) -> Program:
         try:
             spiral.append(int(cells[header.index("spiral")]) if "spiral" in header else -1)
             target.append(int(cells[header.index("target")]) if "target" in header else r)
+            wrist.append(int(cells[header.index("wrist")]) if "wrist" in header else 0)
         except ValueError:
-            raise ProgramError(f"{path}: line {line}: 'spiral' and 'target' must be integers") from None
+            raise ProgramError(f"{path}: line {line}: 'spiral', 'target' and 'wrist' must be integers") from None
     try:
         fixture = tuple(float(v) for v in meta["fixture"].split(","))
         rod = float(meta["rod_length"])
@@ -456,4 +534,4 @@ def load_program(path: Path | str) -> Program:
         raise ProgramError(f"{path}: '# fixture = X, Y, Z' needs three numbers (m)")
     return Program(robot=meta["robot"], fixture=fixture, rod_length=rod, joints=q, kinds=tuple(kinds),
                    spiral=np.array(spiral), target=np.array(target), n_planned=planned,
-                   unreachable=tuple(unreachable))
+                   unreachable=tuple(unreachable), wrist=np.array(wrist), wrist_note=meta.get("wrist_note", ""))

@@ -66,8 +66,18 @@ def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str =
         lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{ext}]];")
     lines += ["", "    PROC main()"]
     previous = None
-    for name, kind, spiral in zip(names, program.kinds, program.spiral):
+    wrist = program.wrist
+    for k, (name, kind, spiral) in enumerate(zip(names, program.kinds, program.spiral)):
         label = f"spiral {spiral}" if kind == "spiral" else kind
+        if k and wrist[k] != wrist[k - 1]:  # at the dock: leave the ball-bar, flip the wrist, take it again
+            lines += ["        ! the other wrist configuration: the same flange pose, joint 5 mirrored",
+                      '        TPWrite "graphcal: leave the ball-bar in its dock; the wrist flips next";',
+                      "        Stop;",
+                      f"        MoveAbsJ {name}, {speed}, fine, {tool};",
+                      '        TPWrite "graphcal: take the ball-bar again, then continue";',
+                      "        Stop;"]
+            previous = label
+            continue
         if label != previous:
             lines.append(f"        ! {label}")
             previous = label
