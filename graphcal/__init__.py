@@ -49,6 +49,7 @@ _PUBLIC: dict[str, str] = {
     "identifiability": "graphcal.studies.identifiability",
     "sensitivity": "graphcal.studies.sensitivity",
     "crossval": "graphcal.studies.crossval",
+    "predict": "graphcal.studies.planning",
     # simulation
     "SimulationSpec": "graphcal.simulation.shadow",
     "simulate": "graphcal.simulation.shadow",
@@ -106,6 +107,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.robot.urdf import calibrated_urdf
     from graphcal.simulation.shadow import SimulationSpec, simulate
     from graphcal.studies.crossval import crossval
+    from graphcal.studies.planning import predict
     from graphcal.studies.identifiability import dataset_identifiability as identifiability
     from graphcal.studies.sensitivity import sensitivity
     from graphcal.verification.data import load_models, load_verification

@@ -19,7 +19,7 @@ from graphcal.studies.sensitivity import sensitivity
 #: Classes with a report() that are results (everything in graphcal that has one).
 RESULT_CLASSES = {"CalibrationResult", "Identifiability", "Sensitivity", "DynamicsComparison", "CrossValidation",
                   "Table42", "Verification", "Program", "ClampingResult", "FrictionResult", "FleetReport",
-                  "BatchResult"}
+                  "BatchResult", "Prediction"}
 
 
 def _classes_with_report():
@@ -75,3 +75,10 @@ def test_calibration_identifiability_sensitivity_comparison(gravity_dataset, tmp
     assert sens.table().loc["d1", "mark"] == "e"
     comparison = dynamics_comparison(gravity_dataset)
     _check(comparison, tmp_path, has_json=False)
+
+
+def test_a_prediction_speaks_the_protocol(tmp_path):
+    program = graphcal.make_program("irb140", (0.35, -0.3, 0.2), 0.25)
+    prediction = graphcal.predict(program, noise=1e-4)
+    _check(prediction, tmp_path, has_json=True)
+    assert set(prediction.table().columns) == {"std", "unit", "std_um_or_mrad"}

@@ -89,7 +89,7 @@ class Prediction(Reportable):
         return "\n".join(lines) + "\n"
 
     def _repr_html_(self) -> str:
-        return f"<pre>{html.escape(self.report())}</pre>"
+        return f"<pre>{html.escape(self.report())}</pre>\n{self.table().to_html()}"
 
     def to_json(self) -> dict:
         def num(v: float) -> float | None:
