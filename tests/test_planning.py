@@ -102,3 +102,23 @@ def test_a_program_that_cannot_flip_says_why_and_keeps_its_poses(capsys):
     out = capsys.readouterr().out
     assert "one wrist configuration only: the program in the IK's configuration cannot be completed" in out
     assert "--poses 200: 2" in out and code == 2  # its end dock is out of the cardan limit: refused, as before
+
+
+def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_program(tmp_path, capsys):
+    box = "0.25,-0.35,0.2,0.3,-0.3,0.2"  # four candidates on a 2 x 2 grid
+    out, js = tmp_path / "best.csv", tmp_path / "search.json"
+    assert main(["setup", "--robot", "irb140", "--box", box, "--rod-length", "0.25", "--poses", "300", "--steps", "2",
+                 "--csv", str(out), "--json", str(js)]) == 0
+    printed = capsys.readouterr().out
+    assert "criterion         = D-optimality" in printed and "[[Prediction]]" in printed
+    data = json.loads(js.read_text())
+    usable = [c for c in data["candidates"] if c["complete"]]
+    assert len(data["candidates"]) == 4 and usable
+    best = min(usable, key=lambda c: c["d_criterion"])
+    assert [list(best["fixture"])] == data["fixtures"]
+    program = load_program(out)
+    assert list(program.fixture) == data["fixtures"][0] and program.wrist.any()
+    again = predict(program)
+    assert abs(again.n_poses - 300) <= 12
+    for name, s in data["prediction"]["std"].items():
+        assert abs(again.std[name] / s - 1) < 1e-6

@@ -19,7 +19,7 @@ from graphcal.studies.sensitivity import sensitivity
 #: Classes with a report() that are results (everything in graphcal that has one).
 RESULT_CLASSES = {"CalibrationResult", "Identifiability", "Sensitivity", "DynamicsComparison", "CrossValidation",
                   "Table42", "Verification", "Program", "ClampingResult", "FrictionResult", "FleetReport",
-                  "BatchResult", "Prediction"}
+                  "BatchResult", "Prediction", "SetupSearch"}
 
 
 def _classes_with_report():
@@ -82,3 +82,7 @@ def test_a_prediction_speaks_the_protocol(tmp_path):
     prediction = graphcal.predict(program, noise=1e-4)
     _check(prediction, tmp_path, has_json=True)
     assert set(prediction.table().columns) == {"std", "unit", "std_um_or_mrad"}
+    from graphcal.studies.setup_search import search_setup
+
+    found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.3, 0.2)), 0.25, 200, steps=2)
+    _check(found, tmp_path, has_json=True)

@@ -48,3 +48,45 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write the prediction as JSON")
     add_solve_flags(p)
     p.set_defaults(func=cmd_plan)
+    register_setup(sub)
+
+
+def cmd_setup(args: argparse.Namespace) -> int:
+    from graphcal.studies.setup_search import search_setup
+
+    check_outputs({"--csv": args.csv, "--json": args.json}, inputs=[])
+    lo, hi = args.box[:3], args.box[3:]
+    found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
+                         n_fixtures=args.fixtures, steps=args.steps)
+    print(found.report(), end="")
+    outputs, notes = {}, {}
+    if args.csv is not None:
+        for k, program in enumerate(found.programs):
+            path = args.csv if len(found.programs) == 1 else args.csv.with_name(f"{args.csv.stem}_{k}{args.csv.suffix}")
+            outputs[path] = program.csv()
+            notes[path] = f"the best program{'' if len(found.programs) == 1 else f' for fixture {k}'} (rad)"
+    if args.json is not None:
+        outputs[args.json] = found.json_text(stamp(args))
+    write(outputs, notes)
+    return 0
+
+
+def register_setup(sub: argparse._SubParsersAction) -> None:
+    """Add ``setup`` to the sub-commands."""
+    p = sub.add_parser(
+        "setup", help="search fixture positions in a box for the best predicted uncertainty, write the best program",
+        description="Plans a program (both wrist configurations where the robot allows) at every point of a grid "
+                    "over the box where a fixture can stand, predicts what each identifies (graphcal plan) and keeps "
+                    "the best by D-optimality (the mean log std of the free robot parameters). SI units: m, rad.",
+    )
+    p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
+    p.add_argument("--box", type=lambda s: floats(s, 6, "--box"), required=True, metavar="X0,Y0,Z0,X1,Y1,Z1",
+                   help="lower and upper corner of the box where a fixture can stand, m, base frame")
+    p.add_argument("--rod-length", type=float, required=True, metavar="L", help="rod length, m")
+    p.add_argument("--poses", type=int, default=400, help="recorded poses in all (default 400)")
+    p.add_argument("--fixtures", type=int, choices=(1, 2), default=1, help="fixtures to place (default 1)")
+    p.add_argument("--steps", type=int, default=3, help="grid points per axis of the box (default 3)")
+    p.add_argument("--noise", type=floats, default=[1e-4], metavar="SIGMA", help="joint noise std, rad (default 1e-4)")
+    p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the best program (one per fixture) here")
+    p.add_argument("--json", type=Path, metavar="OUT.json", help="write every candidate and the best prediction")
+    p.set_defaults(func=cmd_setup)
