@@ -367,6 +367,72 @@ print("reloaded FK vs the result:", np.abs(tool_positions(reloaded, q) - tool_po
 """,
 ])
 
+books["planning.ipynb"] = nb([
+"""## # Planning a calibration before the robot moves
+
+Which program, which fixture position, and how good will the result be?
+`graphcal.predict` answers the last question from a program's nominal poses
+and the joint noise alone: the poses become a noise-free dataset of the
+nominal robot on its sphere, and the solve's own covariance
+(`gtsam.Marginals`) at that point is what a real run will report. This notebook
+predicts an IRB 140 program in one and in both wrist configurations, checks
+the prediction against a simulated run, and searches a box of fixture
+positions for the best predicted uncertainty.""",
+"""
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+
+from graphcal import load_dataset, make_program, predict, solve
+from graphcal.program.options import ProgramOptions
+from graphcal.simulation.program_run import simulate_program
+from graphcal.studies.setup_search import search_setup
+
+fixture, rod = (0.35, -0.3, 0.2), 0.25
+one = make_program("irb140", fixture, rod)                                  # the IK's wrist configuration
+both = make_program("irb140", fixture, rod, replace(ProgramOptions(wrist="both"),
+                                                    spiral=replace(ProgramOptions().spiral, spacing=0.03)))
+print(both.report())
+""",
+"""## Predicted stds (mrad, um) at 100 urad joint noise. The second pass, with the wrist
+flipped (`q4 +/- 180 deg, -q5, q6 +/- 180 deg`), decorrelates the wrist parameters:
+alpha5's Jacobian column changes sign between the configurations.""",
+"""
+p_one, p_both = predict(one, noise=1e-4), predict(both, noise=1e-4)
+table = pd.DataFrame({"one configuration": p_one.table()["std_um_or_mrad"],
+                      "both configurations": p_both.table()["std_um_or_mrad"]}).round(3)
+print(f"recorded poses: {p_one.n_poses} and {p_both.n_poses}")
+table.loc[["alpha4", "alpha5", "theta4", "a5", "a6", "d6", "theta2", "d4"]]
+""",
+"""## The check: the shadow robot (random errors, 100 urad noise) runs the two-pass
+program, graphcal solves the recording, and its stds are compared with the
+prediction made before anything was measured.""",
+"""
+sim = simulate_program(both, noise=1e-4, seed=3)
+result = solve(load_dataset(sim.write(Path(tempfile.mkdtemp()) / "run")))
+measured = pd.Series(dict(zip(result.names, result.stddev)))
+check = pd.DataFrame({"predicted": pd.Series(p_both.std), "simulated run": measured})
+check["ratio"] = check["simulated run"] / check["predicted"]
+print(f"largest |ratio - 1|: {abs(check['ratio'] - 1).max():.3f}")
+check.round(7)
+""",
+"""## What the flip cannot do: theta4's column is the same in both configurations (the ball
+and joint 4's axis do not move). The data see theta4 only through the tool's tilt
+from the rod times d6, and the cardan limit bounds that tilt. So theta4 stays near
+0.24 mrad, while alpha5 drops tenfold.
+
+## Choosing the set-up: a 2 x 2 grid of fixture positions beside the robot, each with a
+program in both wrist configurations for a 300-pose budget, ranked by D-optimality
+(the mean log std of the free robot parameters).""",
+"""
+found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2)
+print(found.report().split("[[Predicted std]]")[0])
+found.table()[["fixture", "complete", "poses", "wrist_configurations", "d_criterion", "worst_wrist", "worst_wrist_std"]]
+""",
+])
+
 out = Path(sys.argv[1])
 for name, book in books.items():
     nbf.write(book, out / name)
