@@ -122,3 +122,12 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     assert abs(again.n_poses - 300) <= 12
     for name, s in data["prediction"]["std"].items():
         assert abs(again.std[name] / s - 1) < 1e-6
+
+
+def test_a_wrist_that_is_not_spherical_keeps_one_configuration_and_says_why():
+    from graphcal.program.options import ProgramOptions
+
+    program = make_program("ur5e", (0.45, 0.1, 0.15), 0.2, ProgramOptions(wrist="both"))
+    assert not program.wrist.any()
+    assert program.wrist_note.startswith("the flipped wrist moves the flange by up to")
+    assert "one wrist configuration only: the flipped wrist moves the flange" in program.report()

@@ -49,7 +49,7 @@ from graphcal.program.spirals import KINDS, TargetPath, _unit, plan_targets
 from graphcal.program.follow import track_path
 from graphcal.program.tracking import Unreachable, excursion
 from graphcal.protocol import Reportable
-from graphcal.robot.kinematics import link_frames, tool_positions
+from graphcal.robot.kinematics import forward, link_frames, tool_positions
 from graphcal.robot.model import RobotModel
 from graphcal.robot.files import load_robot
 
@@ -430,11 +430,13 @@ def with_both_wrists(program: Program, model: RobotModel, options: ProgramOption
     in ``wrist_note``) when the flip leaves the limits or the wrist is not spherical."""
     if options.wrist != "both" or program.incomplete or model.n_joints != 6:
         return program
-    if abs(model.a[3]) + abs(model.a[4]) + abs(model.d[4]) > 1e-9 or model.is_urdf:
-        return replace(program, wrist_note="the wrist is not spherical (a4, a5 or d5 not zero): a flip moves the flange")
     flipped, why = flipped_wrist(model, program.joints, options.limit_margin)
     if flipped is None:
         return replace(program, wrist_note=why)
+    moved = float(np.max(np.abs(forward(model, flipped) - forward(model, program.joints))))
+    if moved > 1e-9:  # the identity holds for a spherical wrist with joint 4-5 and 5-6 axes at right angles
+        return replace(program, wrist_note=f"the flipped wrist moves the flange by up to {moved:.1e} (m or rad): "
+                                           "the wrist is not spherical")
     n, k = program.n_planned, program.n_spirals
     shifted = tuple(replace(u, target=u.target + n, spiral=u.spiral + k if u.spiral >= 0 else -1)
                     for u in program.unreachable)
