@@ -423,13 +423,15 @@ and joint 4's axis do not move). The data see theta4 only through the tool's til
 from the rod times d6, and the cardan limit bounds that tilt. So theta4 stays near
 0.24 mrad, while alpha5 drops tenfold.
 
-## Choosing the set-up: a 2 x 2 grid of fixture positions beside the robot, each with a
-program in both wrist configurations for a 300-pose budget, ranked by D-optimality
+## Choosing the set-up: a 2 x 2 grid of fixture positions beside the robot and two turns of
+the spiral pattern about the base z axis, each with a program in both wrist configurations
+for a 300-pose budget, ranked by D-optimality
 (the mean log std of the free robot parameters).""",
 """
-found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2)
+found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0, -20.0))
 print(found.report().split("[[Predicted std]]")[0])
-found.table()[["fixture", "complete", "poses", "wrist_configurations", "d_criterion", "worst_wrist", "worst_wrist_std"]]
+found.table()[["fixture", "turn_deg", "complete", "poses", "wrist_configurations", "d_criterion", "worst_wrist",
+               "worst_wrist_std"]]
 """,
 ])
 

@@ -108,16 +108,17 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     box = "0.25,-0.35,0.2,0.3,-0.3,0.2"  # four candidates on a 2 x 2 grid
     out, js = tmp_path / "best.csv", tmp_path / "search.json"
     assert main(["setup", "--robot", "irb140", "--box", box, "--rod-length", "0.25", "--poses", "300", "--steps", "2",
-                 "--csv", str(out), "--json", str(js)]) == 0
+                 "--turns", "0,30", "--csv", str(out), "--json", str(js)]) == 0
     printed = capsys.readouterr().out
     assert "criterion         = D-optimality" in printed and "[[Prediction]]" in printed
     data = json.loads(js.read_text())
     usable = [c for c in data["candidates"] if c["complete"]]
-    assert len(data["candidates"]) == 4 and usable
+    assert len(data["candidates"]) == 8 and usable  # 4 positions x 2 turns of the spirals
     best = min(usable, key=lambda c: c["d_criterion"])
     assert [list(best["fixture"])] == data["fixtures"]
     program = load_program(out)
     assert list(program.fixture) == data["fixtures"][0] and program.wrist.any()
+    assert {c["turn_deg"] for c in data["candidates"]} == {0.0, 30.0}
     again = predict(program)
     assert abs(again.n_poses - 300) <= 12
     for name, s in data["prediction"]["std"].items():

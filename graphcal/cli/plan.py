@@ -57,7 +57,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
     check_outputs({"--csv": args.csv, "--json": args.json}, inputs=[])
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
-                         n_fixtures=args.fixtures, steps=args.steps)
+                         n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns))
     print(found.report(), end="")
     outputs, notes = {}, {}
     if args.csv is not None:
@@ -86,6 +86,9 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--poses", type=int, default=400, help="recorded poses in all (default 400)")
     p.add_argument("--fixtures", type=int, choices=(1, 2), default=1, help="fixtures to place (default 1)")
     p.add_argument("--steps", type=int, default=3, help="grid points per axis of the box (default 3)")
+    p.add_argument("--turns", type=floats, default=[0.0, 45.0, -45.0], metavar="DEG,...",
+                   help="turns of the spiral pattern about the base z axis to try at every position, deg "
+                        "(default 0,45,-45)")
     p.add_argument("--noise", type=floats, default=[1e-4], metavar="SIGMA", help="joint noise std, rad (default 1e-4)")
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the best program (one per fixture) here")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write every candidate and the best prediction")

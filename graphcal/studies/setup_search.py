@@ -2,7 +2,8 @@
 
 Given a robot, the box of floor space where a fixture can stand and a pose
 budget, :func:`search_setup` plans a program at every fixture position of a
-grid over the box (both wrist configurations where the robot allows,
+grid over the box, with the spiral pattern turned about the base z axis by
+each of :data:`DIRECTION_TURNS` (both wrist configurations where the robot allows,
 :attr:`graphcal.program.options.ProgramOptions.wrist`), predicts what each
 would identify (:func:`graphcal.studies.planning.predict`) and keeps the
 best. With ``n_fixtures=2`` the best single positions are paired, each
@@ -39,6 +40,14 @@ from graphcal.studies.planning import Prediction, predict
 
 #: the wrist parameters the report singles out: those of joints 4 to 6
 WRIST_JOINTS = ("4", "5", "6")
+#: turns (deg, about the base z axis) of the default spiral directions that the search tries at every position
+DIRECTION_TURNS = (0.0, 45.0, -45.0)
+
+
+def turned(directions: Sequence[Sequence[float]], degrees: float) -> tuple[tuple[float, float, float], ...]:
+    """``directions`` turned by ``degrees`` about the base z axis (the spirals' pattern around the fixture)."""
+    c, s = math.cos(math.radians(degrees)), math.sin(math.radians(degrees))
+    return tuple((round(c * x - s * y, 6), round(s * x + c * y, 6), float(z)) for x, y, z in directions)
 
 
 def d_criterion(prediction: Prediction) -> float:
@@ -105,23 +114,29 @@ def _grid(box: Sequence[Sequence[float]], steps: int) -> list[tuple[float, float
 
 def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_length: float, poses: int,
                  noise: float = 1e-4, n_fixtures: int = 1, steps: int = 3,
-                 options: ProgramOptions = ProgramOptions(wrist="both"), pair_from: int = 4) -> SetupSearch:
-    """The fixture position(s) in ``box`` (two corners, m) whose program gives the best D-optimality.
+                 options: ProgramOptions = ProgramOptions(wrist="both"), pair_from: int = 4,
+                 turns: Sequence[float] = DIRECTION_TURNS) -> SetupSearch:
+    """The fixture position(s) in ``box`` (two corners, m) and spiral directions whose program gives the
+    best D-optimality.
 
-    ``steps`` grid points per axis of the box; ``poses`` recorded poses in all
-    (the spacing is chosen for them: per configuration and per fixture);
-    ``n_fixtures`` 1 or 2 (pairs of the ``pair_from`` best single positions).
+    ``steps`` grid points per axis of the box; at each, ``options.directions``
+    turned about the base z axis by each of ``turns`` (deg); ``poses`` recorded
+    poses in all (the spacing is chosen for them: per configuration and per
+    fixture); ``n_fixtures`` 1 or 2 (pairs of the ``pair_from`` best single
+    set-ups).
     """
     if n_fixtures not in (1, 2):
         raise GraphcalError(f"the set-up search places 1 or 2 fixtures, got {n_fixtures}")
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
     rows, found = [], []
-    for fixture in _grid(box, steps):
-        program = _program(spec, model, fixture, rod_length, poses // n_fixtures, options)
+    for fixture, turn in itertools.product(_grid(box, steps), turns):
+        program = _program(spec, model, fixture, rod_length, poses // n_fixtures,
+                           replace(options, directions=turned(options.directions, turn)))
         complete = program is not None and not program.incomplete
         prediction = predict(program, noise=noise) if complete else None
-        rows.append({"fixture": fixture, "complete": complete, "poses": prediction.n_poses if prediction else 0,
+        rows.append({"fixture": fixture, "turn_deg": float(turn), "complete": complete,
+                     "poses": prediction.n_poses if prediction else 0,
                      "wrist_configurations": int(program.wrist.max()) + 1 if program is not None else 0,
                      "d_criterion": d_criterion(prediction) if prediction else math.nan,
                      "worst_wrist": wrist_worst(prediction)[0] if prediction else "",
@@ -137,7 +152,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
         for (_, _, a, _), (_, _, b, _) in itertools.combinations(found[:pair_from], 2):
             prediction = predict([a, b], noise=noise)
             pairs.append((d_criterion(prediction), (a, b), prediction))
-            rows.append({"fixture": (a.fixture, b.fixture), "complete": True, "poses": prediction.n_poses,
+            rows.append({"fixture": (a.fixture, b.fixture), "turn_deg": math.nan, "complete": True,
+                         "poses": prediction.n_poses,
                          "wrist_configurations": int(max(a.wrist.max(), b.wrist.max())) + 1,
                          "d_criterion": pairs[-1][0], "worst_wrist": wrist_worst(prediction)[0],
                          "worst_wrist_std": wrist_worst(prediction)[1]})
