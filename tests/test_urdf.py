@@ -11,7 +11,8 @@ import pytest
 from graphcal import load_robot
 from graphcal.errors import ModelError
 from graphcal.robot.kinematics import forward
-from graphcal.robot.urdf import load_urdf, matrix_rpy, rpy_matrix, transform
+from graphcal.robot.urdf import load_urdf, matrix_rpy, robot_from_urdf, rpy_matrix
+from tests.urdf_reference import naive_forward
 
 URDF = Path(__file__).resolve().parent / "data" / "mukca" / "urdf"  # vendored, MIT (data/mukca/LICENSE)
 
@@ -23,40 +24,14 @@ def _random_q(chain, n, seed):
     return rng.uniform(lo, hi, (n, chain.n_joints))
 
 
-def _naive_forward(path, base, tip, q):
-    """Every joint of the chain composed as the URDF says, fixed ones included (no folding): a reference."""
-    from urdf_parser_py.urdf import URDF as Parser
-
-    robot = Parser.from_xml_string(Path(path).read_bytes())
-    out = []
-    for qk in q:
-        frame, i = np.eye(4), 0
-        for name in robot.get_chain(base, tip, links=False):
-            joint = robot.joint_map[name]
-            o = joint.origin
-            frame = frame @ transform(o.xyz if o else (0, 0, 0), o.rpy if o else (0, 0, 0))
-            if joint.type != "fixed":
-                axis = np.asarray(joint.axis if joint.axis is not None else (1, 0, 0), float)
-                axis /= np.linalg.norm(axis)
-                k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-                motion = np.eye(4)
-                if joint.type == "prismatic":
-                    motion[:3, 3] = qk[i] * axis
-                else:
-                    motion[:3, :3] = np.eye(3) + np.sin(qk[i]) * k + (1 - np.cos(qk[i])) * k @ k
-                frame = frame @ motion
-                i += 1
-        out.append(frame)
-    return np.array(out)
-
-
 @pytest.mark.parametrize("name, n_joints, base", [("panda", 7, "panda_link0"), ("iiwa14", 7, "base_link"),
                                                    ("gen3lite", 6, "world")])
 def test_the_three_mukca_urdfs_load_and_fold_their_fixed_joints_exactly(name, n_joints, base):
     chain = load_urdf(URDF / f"{name}.urdf", "ball_link")
     assert chain.n_joints == n_joints and chain.base == base and chain.tip == "ball_link"
     q = _random_q(chain, 20, seed=n_joints)
-    np.testing.assert_allclose(chain.forward(q), _naive_forward(URDF / f"{name}.urdf", base, "ball_link", q),
+    model = robot_from_urdf(URDF / f"{name}.urdf", "ball_link")  # the folded chain, through graphcal's kinematics
+    np.testing.assert_allclose(forward(model, q), naive_forward(URDF / f"{name}.urdf", base, "ball_link", q),
                                atol=1e-12)
 
 
@@ -66,9 +41,10 @@ def test_the_panda_urdf_is_the_built_in_panda():
     model = load_robot("panda")
     q = _random_q(flange, 50, seed=1)
     ours = forward(replace(model, tool=(0.0, 0.0, 0.107)), q)
-    np.testing.assert_allclose(flange.forward(q), ours, atol=1e-9)
+    np.testing.assert_allclose(forward(robot_from_urdf(URDF / "panda.urdf", "panda_link8"), q), ours, atol=1e-9)
     ball = load_urdf(URDF / "panda.urdf", "ball_link")
-    np.testing.assert_allclose(ball.tool_positions(q), forward(replace(model, tool=ball.tip_xyz), q)[:, :3, 3], atol=1e-9)
+    np.testing.assert_allclose(naive_forward(URDF / "panda.urdf", "panda_link0", "ball_link", q)[:, :3, 3],
+                               forward(replace(model, tool=ball.tip_xyz), q)[:, :3, 3], atol=1e-9)
     assert abs(ball.tip_xyz[2] - model.tool[2]) < 1e-4  # the TOML's 0.2405 m: flange + hand + ball
     for joint, lo, hi in zip(ball.joints, model.lower, model.upper):  # limits come from the URDF
         assert (joint.lower, joint.upper) == pytest.approx((lo, hi), abs=1e-4)

@@ -25,6 +25,7 @@ from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import TOOL_NAMES, is_angle
 from graphcal.robot.urdf import calibrated_urdf, load_urdf
 from graphcal.simulation.shadow import SimulationSpec, simulate
+from tests.urdf_reference import naive_forward
 from graphcal.studies.crossval import crossval
 
 URDF = Path(__file__).resolve().parent / "data" / "mukca" / "urdf"  # vendored, MIT (data/mukca/LICENSE)
@@ -71,7 +72,8 @@ def test_the_urdf_convention_is_the_chain_and_its_jacobians_are_the_finite_diffe
     chain = load_urdf(URDF / f"{name}.urdf", "ball_link")
     assert model.is_urdf and model.n_joints == chain.n_joints and len(model.parameter_names) == 6 * model.n_joints + 3
     q = _q(model, 40, seed=7)
-    np.testing.assert_allclose(tool_positions(model, q), chain.tool_positions(q), atol=1e-12)
+    np.testing.assert_allclose(tool_positions(model, q),
+                               naive_forward(URDF / f"{name}.urdf", chain.base, "ball_link", q)[:, :3, 3], atol=1e-12)
     # perturbed away from nominal so that no parameter sits at a special value
     model = model.with_errors({n: 1e-3 * ((k % 5) - 2) for k, n in enumerate(model.parameter_names)})
     jac = jacobians(model, q, model.parameter_names)
@@ -97,7 +99,7 @@ def test_a_prismatic_joint_and_a_tilted_axis_have_exact_jacobians(slider):
     assert model.prismatic == (False, False, True, False)
     assert model.axis[3] == pytest.approx((0.0, 0.6, 0.8))
     q = _q(model, 30, seed=4)
-    np.testing.assert_allclose(tool_positions(model, q), load_urdf(slider, "ball").tool_positions(q), atol=1e-12)
+    np.testing.assert_allclose(tool_positions(model, q), naive_forward(slider, "base", "ball", q)[:, :3, 3], atol=1e-12)
     jac = jacobians(model, q, model.parameter_names)
     h = 1e-6
     for j in range(model.n_joints):

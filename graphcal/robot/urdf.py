@@ -18,6 +18,7 @@ import tempfile
 from xml.etree import ElementTree
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -64,28 +65,6 @@ class UrdfChain:
     def n_joints(self) -> int:
         return len(self.joints)
 
-    def forward(self, q: np.ndarray) -> np.ndarray:
-        """Tip frames (N, 4, 4), m, in the base link's frame for joint values ``q`` (N, n_joints), rad or m."""
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        if q.shape[1] != self.n_joints:
-            raise ModelError(f"{self.path}: joint array has shape {q.shape}; the chain {self.base} -> {self.tip} "
-                             f"needs (N, {self.n_joints})")
-        frames = np.broadcast_to(np.eye(4), (q.shape[0], 4, 4)).copy()
-        for i, joint in enumerate(self.joints):
-            frames = frames @ transform(joint.xyz, joint.rpy)
-            axis = np.asarray(joint.axis)
-            motion = np.broadcast_to(np.eye(4), (q.shape[0], 4, 4)).copy()
-            if joint.kind == "prismatic":
-                motion[:, :3, 3] = q[:, i, None] * axis
-            else:
-                motion[:, :3, :3] = axis_rotation(axis, q[:, i])
-            frames = frames @ motion
-        return frames @ transform(self.tip_xyz, self.tip_rpy)
-
-    def tool_positions(self, q: np.ndarray) -> np.ndarray:
-        """The tip link's origin (N, 3), m, in the base link's frame."""
-        return self.forward(q)[:, :3, 3]
-
 
 def rpy_matrix(rpy) -> np.ndarray:
     """``Rot_z(yaw) Rot_y(pitch) Rot_x(roll)`` (3, 3), the URDF convention (fixed axes x, y, z)."""
@@ -110,13 +89,6 @@ def transform(xyz, rpy) -> np.ndarray:
     out[:3, :3] = rpy_matrix(rpy)
     out[:3, 3] = xyz
     return out
-
-
-def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotations (N, 3, 3) by ``angle`` (N,) rad about the unit ``axis`` (Rodrigues)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * k + (1 - c) * (k @ k)
 
 
 def _xyz_rpy(origin) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -171,6 +143,27 @@ def _check_elements(text: str, path: Path) -> None:
                 raise ModelError(f"{path}: joint '{name}': <{element} {key}=\"{value}\"> must be 3 numbers")
 
 
+def _segments(robot, base: str, tip: str) -> tuple[list[tuple[tuple[str, ...], str]], tuple[str, ...]]:
+    """The chain ``base`` -> ``tip`` as ``[(fixed joints before it, movable joint)]`` and the fixed joints
+    after the last movable one (names, in chain order)."""
+    segments, fixed = [], []
+    for name in robot.get_chain(base, tip, links=False):
+        if robot.joint_map[name].type == "fixed":
+            fixed.append(name)
+        else:
+            segments.append((tuple(fixed), name))
+            fixed = []
+    return segments, tuple(fixed)
+
+
+def _composed(robot, names: Sequence[str]) -> np.ndarray:
+    """The product (4, 4) of the named joints' origins."""
+    out = np.eye(4)
+    for name in names:
+        out = out @ transform(*_xyz_rpy(robot.joint_map[name].origin))
+    return out
+
+
 def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
     """The chain of the URDF at ``path`` from ``base`` (default: the root link) to the link ``tip``.
 
@@ -201,20 +194,16 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
         raise ModelError(f"{path}: tip link '{tip}' is not below the base link '{base}' "
                          f"(links below it: {', '.join(n for n in below if n != base) or 'none'})")
     joints: list[UrdfJoint] = []
-    pending, folded = np.eye(4), False
-    for name in robot.get_chain(base, tip, links=False):
+    segments, after = _segments(robot, base, tip)
+    for fixed, name in segments:
         joint = robot.joint_map[name]
         xyz, rpy = _xyz_rpy(joint.origin)
-        if joint.type == "fixed":
-            pending, folded = pending @ transform(xyz, rpy), True
-            continue
         if joint.type not in MOVABLE:
             raise ModelError(f"{path}: joint '{name}' is {joint.type}; a chain joint must be revolute, continuous, "
                              "prismatic or fixed")
         if joint.mimic is not None:
             raise ModelError(f"{path}: joint '{name}' mimics '{joint.mimic.joint}'; mimic joints in the chain "
                              f"{base} -> {tip} are not supported")
-        origin = pending @ transform(xyz, rpy)
         axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
         if axis.shape != (3,) or not np.all(np.isfinite(axis)) or abs(np.linalg.norm(axis) - 1.0) > 1e-6:
             raise ModelError(f"{path}: joint '{name}': <axis xyz=\"{' '.join(f'{v:g}' for v in axis.ravel())}\"> "
@@ -230,15 +219,16 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
             if not lower < upper:
                 raise ModelError(f"{path}: joint '{name}': <limit lower=\"{lower:g}\" upper=\"{upper:g}\"> "
                                  "is not increasing")
-        if folded:  # the fixed joints before it, folded into its origin
+        if fixed:  # the fixed joints before it, folded into its origin
+            origin = _composed(robot, fixed) @ transform(xyz, rpy)
             xyz, rpy = tuple(float(v) for v in origin[:3, 3]), matrix_rpy(origin[:3, :3])
         joints.append(UrdfJoint(name=name, kind="prismatic" if joint.type == "prismatic" else "revolute",
                                 xyz=xyz, rpy=rpy, axis=tuple(float(v) for v in axis), lower=lower, upper=upper))
-        pending, folded = np.eye(4), False
     if not joints:
         raise ModelError(f"{path}: the chain {base} -> {tip} has no movable joint")
+    tip_frame = _composed(robot, after)
     return UrdfChain(name=robot.name or path.stem, path=str(path), base=base, tip=tip, joints=tuple(joints),
-                     tip_xyz=tuple(float(v) for v in pending[:3, 3]), tip_rpy=matrix_rpy(pending[:3, :3]))
+                     tip_xyz=tuple(float(v) for v in tip_frame[:3, 3]), tip_rpy=matrix_rpy(tip_frame[:3, :3]))
 
 
 def _links_below(robot, base: str) -> list[str]:
@@ -352,32 +342,19 @@ def calibrated_urdf(model: RobotModel) -> str:
     text = Path(path).read_text()
     robot = parse(path)
     nominal = robot_from_urdf(path, tip, base)
-    pending, folded, movable = np.eye(4), False, 0
-    chain = robot.get_chain(base, tip, links=False)
-    for name in chain:
-        joint = robot.joint_map[name]
-        xyz, rpy = _xyz_rpy(joint.origin)
-        if joint.type == "fixed":
-            pending, folded = pending @ transform(xyz, rpy), True
-            continue
-        new, old = model.origin[movable], nominal.origin[movable]
-        if new != old and not folded:  # the parameters are the file's own xyz and rpy
+    segments, after = _segments(robot, base, tip)
+    for (fixed, name), new, old in zip(segments, model.origin, nominal.origin):
+        if new != old and not fixed:  # the parameters are the file's own xyz and rpy
             text = _set_origin(text, name, new[:3], new[3:], path)
         elif new != old:  # the movable joint's own origin: (folded fixed joints)^-1 (calibrated origin)
-            own = np.linalg.inv(pending) @ transform(new[:3], new[3:])
+            own = np.linalg.inv(_composed(robot, fixed)) @ transform(new[:3], new[3:])
             text = _set_origin(text, name, own[:3, 3], matrix_rpy(own[:3, :3]), path)
-        pending, folded, movable = np.eye(4), False, movable + 1
     if tuple(model.tool) != tuple(nominal.tool):
-        fixed_after = [n for n in chain[len(chain) - next(i for i, n in enumerate(reversed(chain))
-                                                          if robot.joint_map[n].type != "fixed"):]]
-        if not fixed_after:
+        if not after:
             raise ModelError(f"{path}: the tip link '{tip}' is the child of the last movable joint: a moved tool "
                              "point has no fixed joint to go into (add a fixed joint to a ball link)")
-        before = np.eye(4)
-        for name in fixed_after[:-1]:
-            xyz, rpy = _xyz_rpy(robot.joint_map[name].origin)
-            before = before @ transform(xyz, rpy)
-        last = robot.joint_map[fixed_after[-1]]
+        before = _composed(robot, after[:-1])
+        last = robot.joint_map[after[-1]]
         xyz, rpy = _xyz_rpy(last.origin)
         local = before[:3, :3].T @ (np.asarray(model.tool) - before[:3, 3])
         text = _set_origin(text, last.name, local, rpy, path)
