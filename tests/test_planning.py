@@ -132,3 +132,11 @@ def test_a_wrist_that_is_not_spherical_keeps_one_configuration_and_says_why():
     assert not program.wrist.any()
     assert program.wrist_note.startswith("the flipped wrist moves the flange by up to")
     assert "one wrist configuration only: the flipped wrist moves the flange" in program.report()
+
+
+def test_setup_refuses_clashing_outputs_before_searching(tmp_path, capsys):
+    out = tmp_path / "best.csv"
+    code = main(["setup", "--box", "0.25,-0.35,0.2,0.3,-0.3,0.2", "--rod-length", "0.25", "--fixtures", "2",
+                 "--csv", str(out), "--json", str(tmp_path / "best_1.csv")])
+    assert code == 2 and "best_1.csv" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # nothing written, and no search run

@@ -390,3 +390,13 @@ def test_sensitivity_refuses_a_urdf_chain(tmp_path, slider, capsys):
     _, ds = _simulated(tmp_path, slider, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, 3, 100)
     assert main(["sensitivity", str(ds.path)]) == 2
     assert "is a URDF chain" in capsys.readouterr().err
+
+
+def test_export_refuses_to_write_over_the_urdf_it_reads(tmp_path, slider, capsys):
+    _, ds = _simulated(tmp_path, slider, "ball", ((0.35, 0.1, 0.35), (0.3, -0.2, 0.5)), 0.15, 4, 100)
+    out = tmp_path / "r.json"
+    assert main(["solve", str(ds.path), "--json", str(out)]) == 0
+    source = ds.path / "slider.urdf"
+    before = source.read_text()
+    assert main(["export", str(out), "--urdf", str(source)]) == 2
+    assert "names a file this command reads" in capsys.readouterr().err and source.read_text() == before

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, floats, solve_options
+from graphcal.cli.args import add_solve_flags, floats, solve_options, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.io import check_outputs
 
@@ -27,10 +27,15 @@ def noise_value(values: list[float] | tuple[float, ...]) -> float | tuple[float,
     return values[0] if len(values) == 1 else tuple(values)
 
 
-def add_prediction_flags(p: argparse.ArgumentParser) -> None:
-    """``--noise`` and ``--rod-length-sigma``: what the recording will have."""
+def add_noise_flag(p: argparse.ArgumentParser) -> None:
+    """``--noise``: the joint noise the recording will have (read with :func:`noise_value`)."""
     p.add_argument("--noise", type=floats, default=[1e-4], metavar="SIGMA",
                    help="joint (encoder) noise std, rad: one value or one per joint (default 1e-4)")
+
+
+def add_prediction_flags(p: argparse.ArgumentParser) -> None:
+    """``--noise`` and ``--rod-length-sigma``: what the recording will have."""
+    add_noise_flag(p)
     p.add_argument("--rod-length-sigma", type=float, metavar="M",
                    help="the measured rod length's std, m (default: known exactly)")
 
@@ -54,21 +59,27 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_setup(args: argparse.Namespace) -> int:
     from graphcal.studies.setup_search import search_setup
 
-    check_outputs({"--csv": args.csv, "--json": args.json}, inputs=[])
+    csvs = _setup_csvs(args.csv, args.fixtures)
+    check_outputs({**{f"--csv ({k})": c for k, c in enumerate(csvs)}, "--json": args.json}, inputs=spec_files(args.robot))
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns))
     print(found.report(), end="")
     outputs, notes = {}, {}
-    if args.csv is not None:
-        for k, program in enumerate(found.programs):
-            path = args.csv if len(found.programs) == 1 else args.csv.with_name(f"{args.csv.stem}_{k}{args.csv.suffix}")
-            outputs[path] = program.csv()
-            notes[path] = f"the best program{'' if len(found.programs) == 1 else f' for fixture {k}'} (rad)"
+    for k, (path, program) in enumerate(zip(csvs, found.programs)):
+        outputs[path] = program.csv()
+        notes[path] = f"the best program{'' if len(csvs) == 1 else f' for fixture {k}'} (rad)"
     if args.json is not None:
         outputs[args.json] = found.json_text(stamp(args))
     write(outputs, notes)
     return 0
+
+
+def _setup_csvs(csv: Path | None, fixtures: int) -> list[Path]:
+    """``--csv OUT.csv``: the best program's file, or with two fixtures ``OUT_0.csv`` and ``OUT_1.csv``."""
+    if csv is None:
+        return []
+    return [csv] if fixtures == 1 else [csv.with_name(f"{csv.stem}_{k}{csv.suffix}") for k in range(fixtures)]
 
 
 def register_setup(sub: argparse._SubParsersAction) -> None:
@@ -89,7 +100,7 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--turns", type=floats, default=[0.0, 45.0, -45.0], metavar="DEG,...",
                    help="turns of the spiral pattern about the base z axis to try at every position, deg "
                         "(default 0,45,-45)")
-    p.add_argument("--noise", type=floats, default=[1e-4], metavar="SIGMA", help="joint noise std, rad (default 1e-4)")
+    add_noise_flag(p)
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the best program (one per fixture) here")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write every candidate and the best prediction")
     p.set_defaults(func=cmd_setup)

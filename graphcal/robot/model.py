@@ -355,9 +355,8 @@ class RobotModel:
         limits, or one turn either way of zero for a continuous joint (infinite limits)."""
         lo, hi = np.asarray(self.lower), np.asarray(self.upper)
         finite = np.isfinite(lo) & np.isfinite(hi)
-        mid = np.where(finite, (np.where(finite, lo, 0) + np.where(finite, hi, 0)) / 2, 0.0)
-        half = np.where(finite, (np.where(finite, hi, 0) - np.where(finite, lo, 0)) / 2, math.pi)
-        return mid, half
+        lo, hi = np.where(finite, lo, -math.pi), np.where(finite, hi, math.pi)
+        return (lo + hi) / 2, (hi - lo) / 2
 
     def within_limits(self, q: np.ndarray, tol: float = 0.0) -> np.ndarray:
         """Boolean mask (N,) of joint rows inside the limits (rad), with a tolerance."""
