@@ -60,10 +60,12 @@ def cmd_export(args: argparse.Namespace) -> int:
     """``graphcal export RESULT.json``: robot TOML, URDF, table of changes."""
     from graphcal.data.export import changes_table, export_summary, exported_model, load_calibrated_model, robot_toml, urdf
 
-    cal = load_calibrated_model(args.result, nominal=args.nominal)  # reads only: nothing written before the check
-    read = [args.result, cal.nominal_spec, cal.calibrated.urdf[0] if cal.calibrated.urdf else None]
-    check_outputs({"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes},
-                  inputs=[f for spec in read if spec for f in spec_files(spec)])
+    flags = {"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes}
+    check_outputs(flags, inputs=[args.result])  # before any work
+    cal = load_calibrated_model(args.result, nominal=args.nominal)
+    # and the files the result names, once they are known: the nominal robot, the URDF it writes back
+    read = [cal.nominal_spec, cal.calibrated.urdf[0] if cal.calibrated.urdf else None]
+    check_outputs(flags, inputs=[args.result, *(f for spec in read if spec for f in spec_files(spec))])
     model = exported_model(cal)
     table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=export_summary(cal))
     if args.toml is None and args.urdf is None and args.changes is None:
