@@ -16,6 +16,7 @@ from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward
 from graphcal.simulation.program_run import simulate_program
 from graphcal.studies.planning import predict, relative_differences
+from graphcal.studies.setup_search import search_setup, thesis_example
 
 FIXTURE, ROD = (0.35, -0.3, 0.2), 0.25
 
@@ -111,18 +112,31 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     box = "0.25,-0.35,0.2,0.3,-0.3,0.2"  # four candidates on a 2 x 2 grid
     out, js = tmp_path / "best.csv", tmp_path / "search.json"
     assert main(["setup", "--robot", "irb140", "--box", box, "--rod-length", "0.25", "--poses", "300", "--steps", "2",
-                 "--turns", "0,30", "--csv", str(out), "--json", str(js)]) == 0
+                 "--turns", "0,30", "--refine", "0", "--csv", str(out), "--json", str(js)]) == 0
     printed = capsys.readouterr().out
     assert "criterion         = D-optimality" in printed and "[[Prediction]]" in printed
     data = json.loads(js.read_text())
-    usable = [c for c in data["candidates"] if c["complete"]]
-    assert len(data["candidates"]) == 8 and usable  # 4 positions x 2 turns of the spirals
+    # compared with the thesis example at the same budget, planned here on its own
+    _, example = thesis_example("irb140", 0.25, 300)
+    against = data["thesis_example"]
+    assert against["fixture"] == [0.454, 0.0, 0.147] and against["prediction"]["n_poses"] == example.n_poses
+    for name, ratio in against["ratios"].items():
+        assert ratio == pytest.approx(data["prediction"]["std"][name] / example.std[name], rel=1e-6)
+    wrist_ok = all(r <= 1 / 3 for n, r in against["ratios"].items() if n[-1] in "456" and n[0] in "adt")
+    assert against["beats"] == (wrist_ok and max(against["ratios"].values()) <= 1.0)
+    worst = max(against["ratios"], key=against["ratios"].get)
+    assert f"the worst std ratio (the targets are chosen for it): {worst} {against['ratios'][worst]:.3f}" in printed
+    assert "[[Against the thesis example]] one fixture at (0.454, 0.000, 0.147) m" in printed
+    grid = [c for c in data["candidates"] if c["pattern"] == "6 spirals"]
+    usable = [c for c in grid if c["complete"]]
+    assert len(grid) == 8 and usable  # 4 positions x 2 turns of the spirals
     best = min(usable, key=lambda c: c["d_criterion"])
     assert [list(best["fixture"])] == data["fixtures"]
+    assert [c["pattern"] for c in data["candidates"][8:]] == ["6 spirals, chosen"]  # --refine 0: no 16 spirals
     program = load_program(out)
     assert list(program.fixture) == data["fixtures"][0] and program.wrist.any()
     assert program.choice_note.startswith("300 of ") and "recorded targets  = 300 of " in printed
-    assert {c["turn_deg"] for c in data["candidates"]} == {0.0, 30.0}
+    assert {c["turn_deg"] for c in grid} == {0.0, 30.0}
     again = predict(program)
     assert abs(again.n_poses - 300) <= 12
     for name, s in data["prediction"]["std"].items():
@@ -144,3 +158,40 @@ def test_setup_refuses_clashing_outputs_before_searching(tmp_path, capsys):
                  "--csv", str(out), "--json", str(tmp_path / "best_1.csv")])
     assert code == 2 and "best_1.csv" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())  # nothing written, and no search run
+
+
+def test_the_set_up_search_refines_the_best_position_with_a_denser_pattern_and_keeps_the_better():
+    from dataclasses import replace
+    from math import radians
+
+    from graphcal.program.options import cap_directions
+    from graphcal.studies.setup_search import goal_ratio, goal_stds
+
+    box = ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2))  # one position
+    found = search_setup("irb140", box, ROD, 120, steps=1, turns=(0.0,), refine=1,
+                         refine_directions=cap_directions(8, radians(90.0)))
+    table = found.candidates
+    assert list(table["pattern"]) == ["6 spirals", "6 spirals, chosen", "8 spirals, chosen"]
+    goals = goal_stds(found.reference, 1.0)
+    worst = goal_ratio(found.prediction, goals)[1]
+    assert worst == pytest.approx(table["worst_ratio"].iloc[1:].min(), rel=1e-9)  # the better of the two kept
+    assert max(found.ratios.values()) == pytest.approx(worst, rel=1e-9)
+    assert found.beats_reference is (goal_ratio(found.prediction, goal_stds(found.reference))[1] <= 1.0)
+    assert "[[Against the thesis example]]" in found.report()
+    assert "Against the thesis example" not in replace(found, reference=None).report()
+
+
+def test_cap_directions_spread_over_the_cap():
+    from math import acos, degrees, radians
+
+    from graphcal.errors import GraphcalError
+    from graphcal.program.options import cap_directions
+
+    dirs = np.array(cap_directions(16, radians(100.0)))
+    assert dirs.shape == (16, 3) and np.allclose(np.linalg.norm(dirs, axis=1), 1.0, atol=1e-3)
+    assert max(degrees(acos(z)) for z in dirs[:, 2]) <= 100.0
+    angles = np.degrees(np.arccos(np.clip(dirs @ dirs.T, -1, 1)))[~np.eye(16, dtype=bool)]
+    assert angles.min() > 20.0  # evenly spread: no two spirals on top of each other
+    with pytest.raises(GraphcalError, match="cap_directions"):
+        cap_directions(0, 1.0)
+

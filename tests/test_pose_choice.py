@@ -99,6 +99,19 @@ def test_chosen_targets_beat_evenly_spaced_ones_and_keep_the_motion_fine(tmp_pat
     assert worst < 0.8 * max(p_even.std["alpha5"], p_even.std["theta4"]), (p_chosen.std, p_even.std)
     with pytest.raises(GraphcalError, match="cannot favour d5"):
         choose_recorded(pool, 100, favour=("d5",))
+    # chosen against goals (the set-up search's: each std against a reference's), the worst std / goal over
+    # every parameter is lower than for the targets chosen for alpha5 and theta4, and than evenly spaced ones
+    goals = dict(p_even.std)
+    against = predict(choose_recorded(pool, 200, targets=goals))
+    assert against.n_poses == 200
+
+    def worst_ratio(p):
+        return max(p.std[n] / g for n, g in goals.items())
+
+    assert worst_ratio(against) < min(worst_ratio(p_chosen), worst_ratio(p_even)), (
+        worst_ratio(against), worst_ratio(p_chosen), worst_ratio(p_even))
+    with pytest.raises(GraphcalError, match="cannot favour d5"):
+        choose_recorded(pool, 100, targets={"d5": 1e-4})
 
 
 def test_the_default_program_at_the_issue_fixture_sees_the_wrist(tmp_path, capsys):

@@ -63,7 +63,8 @@ def cmd_setup(args: argparse.Namespace) -> int:
     check_outputs({**{f"--csv ({k})": c for k, c in enumerate(csvs)}, "--json": args.json}, inputs=spec_files(args.robot))
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
-                         n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns))
+                         n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
+                         against_thesis=not args.no_reference, refine=args.refine)
     print(found.report(), end="")
     outputs, notes = {}, {}
     for k, (path, program) in enumerate(zip(csvs, found.programs)):
@@ -87,8 +88,11 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "setup", help="search fixture positions in a box for the best predicted uncertainty, write the best program",
         description="Plans a program (both wrist configurations where the robot allows) at every point of a grid "
-                    "over the box where a fixture can stand, predicts what each identifies (graphcal plan) and keeps "
-                    "the best by D-optimality (the mean log std of the free robot parameters). SI units: m, rad.",
+                    "over the box where a fixture can stand, predicts what each identifies (graphcal plan) and ranks "
+                    "them by D-optimality (the mean log std of the free robot parameters). The best are planned "
+                    "again denser, recording the targets that come closest to the goal against the thesis example "
+                    "set-up at the same budget (every wrist std 3x smaller, no std larger), and the report gives "
+                    "every std's ratio to the example's. SI units: m, rad.",
     )
     p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
     p.add_argument("--box", type=lambda s: floats(s, 6, "--box"), required=True, metavar="X0,Y0,Z0,X1,Y1,Z1",
@@ -100,6 +104,14 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--turns", type=floats, default=[0.0, 45.0, -45.0], metavar="DEG,...",
                    help="turns of the spiral pattern about the base z axis to try at every position, deg "
                         "(default 0,45,-45)")
+    p.add_argument("--refine", type=int, default=1, metavar="K",
+                   help="re-plan the K best positions with 16 spirals over the sphere (a denser pattern; about "
+                        "1.5 min each for an IRB 140) and keep it where it beats the default pattern (default 1; 0: "
+                        "the default pattern only)")
+    p.add_argument("--no-reference", action="store_true",
+                   help="do not compare with the thesis example set-up (one fixture at the robot's default "
+                        "position, one wrist configuration, the same budget); the targets are then chosen for "
+                        "alpha5 and theta4")
     add_noise_flag(p)
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the best program (one per fixture) here")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write every candidate and the best prediction")

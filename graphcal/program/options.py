@@ -72,6 +72,29 @@ DEFAULT_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
 )
 
 
+
+def cap_directions(n: int, cap: float) -> tuple[tuple[float, float, float], ...]:
+    """``n`` spiral directions spread evenly (a Fibonacci lattice) over the cap within ``cap`` rad of the
+    base z axis, from the top down: the set-up search's dense pattern (:data:`DENSE_DIRECTIONS`).
+
+    Directions the robot cannot reach at a fixture are left out of its program (with the reason), so a
+    wide cap costs only planning time.
+    """
+    if n < 1 or not 0.0 < cap <= math.pi:
+        raise ProgramError(f"cap_directions needs n >= 1 and a cap in (0, pi] rad, got {n} and {cap}")
+    out = []
+    for k in range(n):
+        z = 1.0 - (1.0 - math.cos(cap)) * (k + 0.5) / n
+        r, phi = math.sqrt(max(0.0, 1.0 - z * z)), (k + 0.5) * math.pi * (3.0 - math.sqrt(5.0))
+        out.append((round(r * math.cos(phi), 4), round(r * math.sin(phi), 4), round(z, 4)))
+    return tuple(out)
+
+
+#: the set-up search's dense pattern: 16 spirals over the cap within 100 deg of vertical. Measured on the
+#: IRB 140 at (0.35, -0.301, 0.2), 288 chosen poses: a 125 deg cap gave larger std ratios against the
+#: thesis example (worst 0.60 against 0.54) and took 4 x the planning time; 24 directions took over 7 min.
+DENSE_DIRECTIONS = cap_directions(16, math.radians(100.0))
+
 #: spiral targets planned per recorded pose when the recorded ones are chosen
 #: (:func:`graphcal.studies.pose_choice.choose_recorded`)
 POOL_FACTOR = 6

@@ -22,7 +22,7 @@ programs see worst. SI units: m, rad.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -78,9 +78,13 @@ def greedy_choice(rows: np.ndarray, poses: int, favour: Sequence[int], scale: np
 
 def choose_recorded(program: Program, poses: int, noise: float | Sequence[float] = 1e-4,
                     favour: Sequence[str] = FAVOURED, options: SolveOptions = SolveOptions(),
-                    motion_spacing: float = 0.02) -> Program:
+                    motion_spacing: float = 0.02, targets: Mapping[str, float] | None = None) -> Program:
     """``program`` recording only the ``poses`` spiral targets that give the smallest largest predicted std
     of ``favour`` (names of free parameters; lengths weighed as angles over the rod length).
+
+    With ``targets`` (name -> std, m or rad; free robot parameters and ``fixture0_x/y/z``) the choice
+    minimises the largest ``std / target`` over those names instead, and ``favour`` is not used (the set-up
+    search's choice against a reference: :func:`graphcal.studies.setup_search.goal_stds`).
 
     A tenth of the budget is spread evenly over the spiral targets first (every spiral is seen), the rest
     chosen greedily. Unchosen spiral targets become transport via-points where two kept targets would
@@ -93,19 +97,26 @@ def choose_recorded(program: Program, poses: int, noise: float | Sequence[float]
         return program
     pool = predict(program, noise=noise, options=options)
     names = [n for n in pool.std if not n.startswith("fixture") and n != "rod_length"]
-    missing = [n for n in favour if n not in names]
+    columns = names + [f"fixture0_{a}" for a in "xyz"]  # pose_rows' columns
+    wanted = list(targets) if targets is not None else list(favour)
+    missing = [n for n in wanted if n not in columns]
     if missing:
         raise GraphcalError(f"cannot favour {', '.join(missing)}: not a free parameter of this solve "
                             f"(free: {', '.join(names)})")
     rows = pose_rows(program, names, noise)
-    scale = np.array([1.0 if is_angle(n) else program.rod_length ** -2 for n in names] + [program.rod_length ** -2] * 3)
+    if targets is not None:
+        scale = np.array([targets[n] ** -2 if n in targets else 0.0 for n in columns])
+    else:
+        scale = np.array([1.0 if is_angle(n) else program.rod_length ** -2 for n in names] + [program.rod_length ** -2] * 3)
     seed = np.unique(np.linspace(0, rows.shape[0] - 1, max(poses // 10, min(poses, rows.shape[1]))).round().astype(int))
-    keep = greedy_choice(rows, poses, [names.index(n) for n in favour], scale, seed)
+    keep = greedy_choice(rows, poses, [columns.index(n) for n in wanted], scale, seed)
     recorded = np.flatnonzero(program.recorded)
     chosen = np.zeros(program.n_targets, dtype=bool)
     chosen[recorded[keep]] = True
+    aim = (f"std of {', '.join(favour)}" if targets is None else
+           f"ratio of std to goal over {len(targets)} parameters")
     note = (f"{poses} of {program.n_recorded} spiral targets recorded, chosen for the smallest largest predicted "
-            f"std of {', '.join(favour)}; the others are via-points where the motion needs them")
+            f"{aim}; the others are via-points where the motion needs them")
     return _thinned(program, chosen, motion_spacing, note)
 
 

@@ -24,18 +24,19 @@ import html
 import itertools
 import math
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from graphcal.errors import GraphcalError
 from graphcal.lazy import pandas as pd
-from graphcal.program.options import POOL_FACTOR, ProgramOptions
+from graphcal.program.options import DENSE_DIRECTIONS, POOL_FACTOR, ProgramOptions
 from graphcal.program.passes import program_or_one_wrist
 from graphcal.program.program import Program
 from graphcal.program.spirals import spacing_for_poses
 from graphcal.protocol import Reportable
 from graphcal.robot.files import load_robot
+from graphcal.robot.geometry import default_setup
 from graphcal.robot.model import RobotModel, is_angle
 from graphcal.studies.planning import Prediction, predict
 from graphcal.studies.pose_choice import choose_recorded
@@ -64,6 +65,57 @@ def wrist_worst(prediction: Prediction) -> tuple[str, float]:
     return max(wrist.items(), key=lambda kv: kv[1]) if wrist else ("", math.nan)
 
 
+#: the set-up search's goal against the thesis example: every wrist std this many times smaller, no std larger
+WRIST_GOAL = 3.0
+
+
+def is_wrist(name: str) -> bool:
+    """Whether ``name`` is a robot parameter of joints 4-6 (not a fixture coordinate, tool or rod)."""
+    return not name.startswith(("fixture", "tool", "rod")) and name[-1] in WRIST_JOINTS
+
+
+def thesis_example(robot: str | RobotModel, rod_length: float, poses: int, noise: float = 1e-4,
+                   options: ProgramOptions = ProgramOptions()) -> tuple[Program, Prediction]:
+    """The thesis's example set-up for ``robot`` at a budget of ``poses``, and its prediction.
+
+    One fixture where :func:`graphcal.robot.geometry.default_setup` puts it (the robot's size scaled: the
+    IRB 140 gets (0.454, 0, 0.147) m), the default spiral pattern (cf. thesis Fig. 4.6) in the IK's one wrist
+    configuration (thesis 4.2; :attr:`ProgramOptions.wrist` ``"one"``), every spiral target recorded, the
+    spacing chosen for ``poses``; ``rod_length`` is the search's.
+    """
+    model = robot if isinstance(robot, RobotModel) else load_robot(robot)
+    spec = robot if isinstance(robot, str) else model.name
+    fixture, _ = default_setup(model)
+    program = _program(spec, model, fixture, rod_length, poses, replace(options, wrist="one", split=True))
+    if program is None or program.incomplete:
+        raise GraphcalError(f"the thesis example set-up of {spec} (fixture {list(fixture)} m, rod {rod_length} m) "
+                            "cannot be completed: nothing to compare with")
+    return program, predict(program, noise=noise)
+
+
+def goal_stds(reference: Prediction, wrist_goal: float = WRIST_GOAL) -> dict[str, float]:
+    """The std each parameter must reach to beat ``reference``: its std over ``wrist_goal`` for the wrist
+    parameters (:func:`is_wrist`), its std for the other robot parameters and the fixture coordinates
+    (m or rad; the rod, when estimated, is left out)."""
+    return {n: s / wrist_goal if is_wrist(n) else s for n, s in reference.std.items()
+            if n != "rod_length" and (not n.startswith("fixture") or n.startswith("fixture0_"))}
+
+
+def goal_ratio(prediction: Prediction, goals: Mapping[str, float]) -> tuple[str, float]:
+    """The parameter with the largest ``std / goal`` and that ratio (<= 1: every goal met)."""
+    ratios = _goal_ratios(prediction, goals)
+    return max(ratios.items(), key=lambda kv: kv[1]) if ratios else ("", math.nan)
+
+
+def _goal_key(name: str) -> str:
+    """The goal that applies to ``name``: every fixture's coordinate is held to the reference fixture's."""
+    return "fixture0_" + name.rsplit("_", 1)[1] if name.startswith("fixture") else name
+
+
+def _goal_ratios(prediction: Prediction, goals: Mapping[str, float]) -> dict[str, float]:
+    return {n: s / goals[_goal_key(n)] for n, s in prediction.std.items() if _goal_key(n) in goals}
+
+
 @dataclass(frozen=True)
 class SetupSearch(Reportable):
     """Every candidate set-up tried (``candidates``: one row each) and the best: its program(s) and prediction."""
@@ -74,6 +126,23 @@ class SetupSearch(Reportable):
     candidates: pd.DataFrame
     programs: tuple[Program, ...]
     prediction: Prediction
+    #: the thesis example at the same budget (:func:`thesis_example`), or None when not compared
+    reference: Prediction | None = None
+    reference_fixture: tuple[float, float, float] | None = None
+
+    @property
+    def ratios(self) -> dict[str, float]:
+        """Each std over the thesis example's (fixture coordinates against its fixture's); empty without one."""
+        if self.reference is None:
+            return {}
+        return _goal_ratios(self.prediction, goal_stds(self.reference, 1.0))
+
+    @property
+    def beats_reference(self) -> bool | None:
+        """Whether every wrist std is :data:`WRIST_GOAL` x smaller than the thesis example's and none larger."""
+        if self.reference is None:
+            return None
+        return goal_ratio(self.prediction, goal_stds(self.reference))[1] <= 1.0
 
     @property
     def fixtures(self) -> tuple[tuple[float, float, float], ...]:
@@ -96,14 +165,39 @@ class SetupSearch(Reportable):
                  f"    recorded poses    = {self.prediction.n_poses}",
                  f"    worst wrist std   = {name} {std * k:.4g} {unit}"]
         lines += [f"    recorded targets  = {p.choice_note}" for p in self.programs if p.choice_note]
-        return "\n".join(lines) + "\n" + self.prediction.report()
+        return "\n".join(lines + self._reference_lines()) + "\n" + self.prediction.report()
+
+    def _reference_lines(self) -> list[str]:
+        if self.reference is None:
+            return []
+        ratios = self.ratios
+        wrist = {n: r for n, r in ratios.items() if is_wrist(n)}
+        other = {n: r for n, r in ratios.items() if not is_wrist(n)}
+        name, worst = goal_ratio(self.prediction, goal_stds(self.reference))
+        largest = max(ratios.items(), key=lambda kv: kv[1])
+        where = ", ".join(f"{v:.3f}" for v in self.reference_fixture or ())
+        def listed(d: dict[str, float]) -> str:
+            return ", ".join(f"{n} {r:.2f}" for n, r in sorted(d.items(), key=lambda kv: -kv[1]))
+        verdict = "met" if worst <= 1.0 else f"not met (worst: {name})"
+        return [f"[[Against the thesis example]] one fixture at ({where}) m, the default spirals in one wrist "
+                f"configuration, {self.reference.n_poses} poses: std ratios (chosen / example)",
+                f"    wrist (joints 4-6) = {listed(wrist)}",
+                f"    others             = {listed(other)}",
+                f"    criterion          = the worst std ratio (the targets are chosen for it): "
+                f"{largest[0]} {largest[1]:.3f}",
+                f"    goal               = every wrist ratio <= {1 / WRIST_GOAL:.3f}, every other <= 1: {verdict}; "
+                f"worst ratio to goal {worst:.3f}"]
 
     def _repr_html_(self) -> str:
         return f"<pre>{html.escape(self.report())}</pre>\n{self.candidates.to_html()}"
 
     def to_json(self) -> dict:
+        against = None if self.reference is None else {
+            "fixture": list(self.reference_fixture or ()), "prediction": self.reference.to_json(),
+            "ratios": self.ratios, "wrist_goal": WRIST_GOAL, "beats": self.beats_reference}
         return {"robot": self.robot, "rod_length": self.rod_length, "poses": self.poses,
                 "fixtures": [list(f) for f in self.fixtures], "prediction": self.prediction.to_json(),
+                "thesis_example": against,
                 "candidates": self.candidates.astype(object).where(self.candidates.notna(), None).to_dict("records")}
 
 
@@ -118,7 +212,8 @@ def _grid(box: Sequence[Sequence[float]], steps: int) -> list[tuple[float, float
 def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_length: float, poses: int,
                  noise: float = 1e-4, n_fixtures: int = 1, steps: int = 3,
                  options: ProgramOptions = ProgramOptions(wrist="both", split=False), pair_from: int = 4,
-                 turns: Sequence[float] = DIRECTION_TURNS, choose: bool = True) -> SetupSearch:
+                 turns: Sequence[float] = DIRECTION_TURNS, choose: bool = True, against_thesis: bool = True,
+                 refine: int = 1, refine_directions: Sequence[Sequence[float]] = DENSE_DIRECTIONS) -> SetupSearch:
     """The fixture position(s) in ``box`` (two corners, m) and spiral directions whose program gives the
     best D-optimality.
 
@@ -132,23 +227,45 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     set-up's program(s) are planned again :data:`~graphcal.program.options.POOL_FACTOR` times denser
     (in several passes where needed) and record the targets
     :func:`~graphcal.studies.pose_choice.choose_recorded` picks for the wrist; the prediction is then theirs.
+
+    With ``against_thesis`` the search also predicts the thesis example at the same budget
+    (:func:`thesis_example`), and the recorded targets are chosen for the smallest *worst std ratio* against
+    it: the largest, over every robot parameter and fixture coordinate, of the std over the example's. The
+    ``refine`` best positions are then planned once more with ``refine_directions`` (default
+    :data:`DENSE_DIRECTIONS`, 16 spirals: a pool that covers more of the sphere), chosen the same way, and the
+    program with the smallest worst ratio is kept, whichever pattern it has. The report says whether the
+    issue's goal is met (:attr:`SetupSearch.beats_reference`: every wrist std :data:`WRIST_GOAL` x smaller,
+    none larger).
     """
     if n_fixtures not in (1, 2):
         raise GraphcalError(f"the set-up search places 1 or 2 fixtures, got {n_fixtures}")
+    if refine < 0:
+        raise GraphcalError(f"--refine takes the number of best positions to re-plan (0 or more), got {refine}")
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
+    reference = thesis_example(spec if isinstance(robot, str) else model, rod_length, poses, noise) \
+        if against_thesis else None
+    # chosen and ranked for the smallest worst std ratio over every parameter: it keeps the others from
+    # paying for the wrist (a 3 x wrist goal in the choice let alpha1 reach 1.86 x the example's std)
+    goals = None if reference is None else goal_stds(reference[1], 1.0)
+
+    def row(fixture, turn: float, programs: Sequence[Program], prediction: Prediction | None, pattern: str) -> dict:
+        return {"fixture": fixture, "turn_deg": turn, "pattern": pattern, "complete": prediction is not None,
+                "poses": prediction.n_poses if prediction else 0,
+                "wrist_configurations": max((int(p.wrist.max()) + 1 for p in programs), default=0),
+                "d_criterion": d_criterion(prediction) if prediction else math.nan,
+                "worst_wrist": wrist_worst(prediction)[0] if prediction else "",
+                "worst_wrist_std": wrist_worst(prediction)[1] if prediction else math.nan,
+                "worst_ratio": goal_ratio(prediction, goals)[1] if prediction and goals else math.nan}
+
     rows, found = [], []
     for fixture, turn in itertools.product(_grid(box, steps), turns):
         turned_options = replace(options, directions=turned(options.directions, turn))
         program = _program(spec, model, fixture, rod_length, poses // n_fixtures, turned_options)
         complete = program is not None and not program.incomplete
         prediction = predict(program, noise=noise) if complete else None
-        rows.append({"fixture": fixture, "turn_deg": float(turn), "complete": complete,
-                     "poses": prediction.n_poses if prediction else 0,
-                     "wrist_configurations": int(program.wrist.max()) + 1 if program is not None else 0,
-                     "d_criterion": d_criterion(prediction) if prediction else math.nan,
-                     "worst_wrist": wrist_worst(prediction)[0] if prediction else "",
-                     "worst_wrist_std": wrist_worst(prediction)[1] if prediction else math.nan})
+        rows.append(row(fixture, float(turn), [program] if program else [], prediction,
+                        f"{len(options.directions)} spirals"))
         if prediction is not None:
             found.append((d_criterion(prediction), fixture, program, prediction, turned_options))
     if not found:
@@ -162,22 +279,49 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
                 continue
             prediction = predict([a, b], noise=noise)
             pairs.append((d_criterion(prediction), (a, b), prediction))
-            rows.append({"fixture": (a.fixture, b.fixture), "turn_deg": math.nan, "complete": True,
-                         "poses": prediction.n_poses,
-                         "wrist_configurations": int(max(a.wrist.max(), b.wrist.max())) + 1,
-                         "d_criterion": pairs[-1][0], "worst_wrist": wrist_worst(prediction)[0],
-                         "worst_wrist_std": wrist_worst(prediction)[1]})
+            rows.append(row((a.fixture, b.fixture), math.nan, (a, b), prediction, "pair"))
         if pairs:
             pairs.sort(key=lambda item: item[0])
             best = pairs[0][1], pairs[0][2]
     if choose:
         used = {id(item[2]): item[4] for item in found}  # each program's own options (its turn of the spirals)
-        chosen = tuple(_chosen(spec, model, p, used[id(p)], rod_length, poses // len(best[0]), noise)
+        per = poses // len(best[0])
+        chosen = tuple(_chosen(spec, model, p.fixture, used[id(p)], rod_length, per, noise, goals) or p
                        for p in best[0])
         if chosen != best[0]:
             best = chosen, predict(list(chosen), noise=noise)
+            rows.append(row(_where(chosen), math.nan, chosen, best[1], f"{len(options.directions)} spirals, chosen"))
+        if goals is not None and refine > 0:
+            dense = replace(options, directions=tuple(tuple(float(v) for v in d) for d in refine_directions))
+            sets = [best[0]] if len(best[0]) == 2 else [(item[2],) for item in _distinct(found)[:refine]]
+            for programs in sets:
+                refined = [_chosen(spec, model, p.fixture, dense, rod_length, per, noise, goals) for p in programs]
+                if any(p is None for p in refined):
+                    continue
+                prediction = predict(refined, noise=noise)
+                rows.append(row(_where(refined), math.nan, refined, prediction,
+                                f"{len(refine_directions)} spirals, chosen"))
+                if goal_ratio(prediction, goals)[1] < goal_ratio(best[1], goals)[1]:
+                    best = tuple(refined), prediction
     return SetupSearch(robot=spec, rod_length=rod_length, poses=poses, candidates=pd.DataFrame(rows),
-                       programs=best[0], prediction=best[1])
+                       programs=best[0], prediction=best[1],
+                       reference=None if reference is None else reference[1],
+                       reference_fixture=None if reference is None else reference[0].fixture)
+
+
+def _where(programs: Sequence[Program]):
+    """The candidates table's ``fixture``: one position, or a tuple of them."""
+    return programs[0].fixture if len(programs) == 1 else tuple(p.fixture for p in programs)
+
+
+def _distinct(found: list) -> list:
+    """``found`` (sorted best first) with one entry per fixture position, its best turn."""
+    seen, out = set(), []
+    for item in found:
+        if item[1] not in seen:
+            seen.add(item[1])
+            out.append(item)
+    return out
 
 
 def _program(spec: str, model: RobotModel, fixture: tuple[float, float, float], rod_length: float, poses: int,
@@ -196,11 +340,11 @@ def _program(spec: str, model: RobotModel, fixture: tuple[float, float, float], 
     return program
 
 
-def _chosen(spec: str, model: RobotModel, program: Program, options: ProgramOptions, rod_length: float,
-            poses: int, noise: float) -> Program:
-    """``program``'s set-up planned POOL_FACTOR times denser, recording the ``poses`` targets chosen for the
-    wrist; ``program`` itself when the dense one cannot be completed."""
-    pool = _program(spec, model, program.fixture, rod_length, poses * POOL_FACTOR, replace(options, split=True))
+def _chosen(spec: str, model: RobotModel, fixture: tuple[float, float, float], options: ProgramOptions,
+            rod_length: float, poses: int, noise: float, goals: Mapping[str, float] | None = None) -> Program | None:
+    """The program at ``fixture`` planned POOL_FACTOR times denser, recording the ``poses`` targets chosen for
+    the wrist (or, with ``goals``, for the smallest largest std / goal); None when it cannot be completed."""
+    pool = _program(spec, model, fixture, rod_length, poses * POOL_FACTOR, replace(options, split=True))
     if pool is None or pool.incomplete:
-        return program
-    return choose_recorded(pool, poses, noise=noise, motion_spacing=options.motion_spacing)
+        return None
+    return choose_recorded(pool, poses, noise=noise, motion_spacing=options.motion_spacing, targets=goals)
