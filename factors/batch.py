@@ -86,8 +86,9 @@ class PoseBatch:
         self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
         self.evaluations = 0
         # the one evaluation kept: (state bytes, residual (N, d), whitened residual (N, d), whitened state rows
-        # (N, d, n_state)). LM evaluates each point once and linearises at it when it accepts it; the solver's
-        # numpy side reads the last accepted point (one more evaluation after a rejected last trial).
+        # (N, d, n_state), the Values it was made at). LM evaluates each point once and linearises at it when
+        # it accepts it; the solver's numpy side reads the last accepted point (one more evaluation after a
+        # rejected last trial).
         self._memo: tuple | None = None
 
     @property
@@ -109,7 +110,8 @@ class PoseBatch:
         """
         x = values.atVector(self.key)
         state = x.tobytes()
-        if self._memo is not None and self._memo[0] == state:
+        if self._memo is not None and self._memo[0] == state:  # the same state in other Values: check those next
+            self._memo = (*self._memo[:4], gtsam.Values(values))
             return self._memo
         self._memo = None  # the old point's arrays go before the new ones are made
         theta = self.theta_value if self.theta_cols is None else x[self.theta_cols]
@@ -129,7 +131,7 @@ class PoseBatch:
         self.evaluations += 1
         for a in (residual, white, full):
             a.flags.writeable = False
-        self._memo = (state, residual, white, full)
+        self._memo = (state, residual, white, full, gtsam.Values(values))
         return self._memo
 
     def _state_rows(self, rows, part: slice) -> np.ndarray:
@@ -185,8 +187,11 @@ class _PoseError:
     """Pose k's row of a batch at the values GTSAM passes (and its Jacobian into ``H``): the factors' hot path.
 
     The batch's evaluation is valid for the state it was computed at: every
-    call compares the state at ``values`` with it, byte for byte, and
-    re-evaluates the whole batch when it differs. Two slots per factor:
+    call compares ``values`` with the Values it was made at
+    (``gtsam.Values.equals`` with tolerance 0: every entry equal, 0.33 us
+    against 0.53 us for reading the state out to compare its bytes), and on
+    a difference :meth:`PoseBatch._evaluation` compares the state byte for
+    byte and re-evaluates the whole batch when that differs. Two slots per factor:
     measured 290 B per factor with the C++ ``CustomFactor``, against 450 B
     for a ``functools.partial`` (whose calls are 0.06 us faster).
     """
@@ -199,7 +204,7 @@ class _PoseError:
     def __call__(self, this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
         batch = self.batch
         c = batch._memo
-        if c is None or values.atVector(batch.key).tobytes() != c[0]:
+        if c is None or not values.equals(c[4], 0.0):
             c = batch._evaluation(values)
         if H is not None:
             H[0] = c[3][self.k]

@@ -502,15 +502,35 @@ and joint 4's axis do not move). The data see theta4 only through the tool's til
 from the rod times d6, and the cardan limit bounds that tilt. So theta4 stays near
 0.24 mrad, while alpha5 drops tenfold.
 
-## Choosing the set-up: a 2 x 2 grid of fixture positions beside the robot and two turns of
-the spiral pattern about the base z axis, each with a program in both wrist configurations
-for a 300-pose budget, ranked by D-optimality
-(the mean log std of the free robot parameters).""",
+## Choosing the set-up: a 2 x 2 grid of fixture positions beside the robot, each with a
+program in both wrist configurations for a 300-pose budget, ranked by D-optimality (the
+mean log std of the free robot parameters). The best position is planned again six
+times denser and records the 300 targets with the smallest *worst std ratio* against
+the thesis example set-up at the same budget: one fixture at the robot's default
+position, the default spirals in one wrist configuration. `refine=0` keeps this
+notebook quick; `graphcal setup` by default also re-plans the best position with 16
+spirals over the sphere (about 1.5 min on an IRB 140; the README gives a full run).""",
 """
-found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0, -20.0))
-print(found.report().split("[[Predicted std]]")[0])
-found.table()[["fixture", "turn_deg", "complete", "poses", "wrist_configurations", "d_criterion", "worst_wrist",
-               "worst_wrist_std"]]
+found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0,), refine=0)
+print(found.report().split("[[Prediction]]")[0])
+found.table()[["fixture", "pattern", "complete", "poses", "wrist_configurations", "d_criterion", "worst_ratio"]]
+""",
+"""## Every std against the thesis example's (chosen / example): below 1 is better. The
+issue's goal is every wrist std 3 x smaller and none larger (`found.beats_reference`).""",
+"""
+ratios = pd.Series(found.ratios, name="std ratio").sort_values(ascending=False)
+print("goal met:", found.beats_reference)
+ratios.round(3).to_frame().T
+""",
+"""## The simulated check of the chosen set-up: the shadow robot runs the chosen program,
+and the solve's stds are compared with the prediction the search made.""",
+"""
+best = found.programs[0]
+run = solve(load_dataset(simulate_program(best, noise=1e-4, seed=4).write(Path(tempfile.mkdtemp()) / "best")))
+chosen_check = pd.DataFrame({"predicted": pd.Series(found.prediction.std),
+                             "simulated run": pd.Series(dict(zip(run.names, run.stddev)))})
+chosen_check["ratio"] = chosen_check["simulated run"] / chosen_check["predicted"]
+print(f"{run.n_poses} poses; largest |ratio - 1|: {abs(chosen_check['ratio'] - 1).max():.3f}")
 """,
 ])
 

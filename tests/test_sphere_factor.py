@@ -82,6 +82,17 @@ def test_batch_caches_one_evaluation_per_point():
     problem.graph.linearize(_values(x))  # LM linearises at the point it accepted: no new evaluation
     problem.whitened_jacobian(_values(x))
     assert problem.batch.evaluations == before + 2
+    # the factors' check is exact: one ulp in one entry, or a NaN, is a new point, and each factor's row is
+    # the one a fresh evaluation there gives
+    for name, change in (("a2", lambda v: np.nextafter(v, np.inf)), ("fixture0_y", lambda v: np.nan)):
+        y = x.copy()
+        y[problem.layout.column(name)] = change(y[problem.layout.column(name)])
+        error = problem.graph.at(7).unwhitenedError(_values(y))
+        assert problem.batch.evaluations == before + 3
+        fresh = build_problem(ds, SolveOptions())
+        np.testing.assert_array_equal(error, fresh.graph.at(7).unwhitenedError(_values(y)))
+        before += 1
+        assert problem.batch.evaluations == before + 2
 
 
 def test_sphere_residual_vectorised():
