@@ -50,6 +50,8 @@ _PUBLIC: dict[str, str] = {
     "sensitivity": "graphcal.studies.sensitivity",
     "crossval": "graphcal.studies.crossval",
     "predict": "graphcal.studies.planning",
+    "search_setup": "graphcal.studies.setup_search",
+    "thesis_example": "graphcal.studies.setup_search",
     # simulation
     "SimulationSpec": "graphcal.simulation.shadow",
     "simulate": "graphcal.simulation.shadow",
@@ -114,6 +116,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.studies.crossval import crossval
     from graphcal.studies.planning import predict
     from graphcal.studies.pose_choice import choose_recorded
+    from graphcal.studies.setup_search import search_setup, thesis_example
     from graphcal.verification.constancy import fixed_point, rod_constancy
     from graphcal.studies.identifiability import dataset_identifiability as identifiability
     from graphcal.studies.sensitivity import sensitivity

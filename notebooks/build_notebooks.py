@@ -464,10 +464,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from graphcal import load_dataset, make_program, predict, solve
-from graphcal.program.options import ProgramOptions
+from graphcal import ProgramOptions, load_dataset, make_program, predict, search_setup, solve
 from graphcal.simulation.program_run import simulate_program
-from graphcal.studies.setup_search import search_setup
 
 fixture, rod = (0.35, -0.3, 0.2), 0.25
 one = make_program("irb140", fixture, rod)                                  # the IK's wrist configuration

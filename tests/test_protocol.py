@@ -82,7 +82,6 @@ def test_a_prediction_speaks_the_protocol(tmp_path):
     prediction = graphcal.predict(program, noise=1e-4)
     _check(prediction, tmp_path, has_json=True)
     assert set(prediction.table().columns) == {"std", "unit", "std_um_or_mrad"}
-    from graphcal.studies.setup_search import search_setup
-
-    found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.3, 0.2)), 0.25, 200, steps=2, turns=(0.0,))
+    found = graphcal.search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.3, 0.2)), 0.25, 200, steps=2,
+                                  turns=(0.0,), refine=0)
     _check(found, tmp_path, has_json=True)
