@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
@@ -16,23 +15,23 @@ from graphcal.program.options import (DEFAULT_DIRECTIONS, FAVOURED, POOL_FACTOR,
 
 def program_options_from_args(args: argparse.Namespace, rod_length: float) -> ProgramOptions:
     """ProgramOptions from the ``graphcal program`` flags (``--poses N`` chooses the spacing)."""
-    from graphcal.program.spirals import spacing_for_poses
+    from graphcal.program.spirals import options_for_poses
 
     directions = tuple(args.spiral) if args.spiral else DEFAULT_DIRECTIONS
     passes = 2 if args.wrist == "both" else 1
     spacing = args.spacing if args.spacing is not None else BOTH_WRISTS_SPACING if passes == 2 else SpiralOptions.spacing
     spiral = SpiralOptions(radius=args.radius, density=args.density, spacing=spacing,
                            orientation_limit=args.orientation_limit, orientation_rate=args.orientation_rate)
+    options = ProgramOptions(directions=directions, spiral=spiral, dock=args.dock, limit_margin=args.limit_margin,
+                             max_joint_step=args.max_joint_step, cardan_limit=args.cardan_limit,
+                             roll_limit=args.roll_limit, roll_rate=args.roll_rate, wrist=args.wrist,
+                             split=not args.one_pass)
     poses = chosen_poses(args)
-    if poses is not None:
-        if poses < len(directions) * passes:
-            raise ProgramError(f"--poses {poses}: need at least one pose per spiral ({len(directions) * passes})")
-        planned = poses * (POOL_FACTOR if choosing(args) else 1)
-        spiral = replace(spiral, spacing=spacing_for_poses(planned // passes, len(directions), spiral, rod_length))
-    return ProgramOptions(directions=directions, spiral=spiral, dock=args.dock, limit_margin=args.limit_margin,
-                          max_joint_step=args.max_joint_step, cardan_limit=args.cardan_limit,
-                          roll_limit=args.roll_limit, roll_rate=args.roll_rate, wrist=args.wrist,
-                          split=not args.one_pass)
+    if poses is None:
+        return options
+    if poses < len(directions) * passes:
+        raise ProgramError(f"--poses {poses}: need at least one pose per spiral ({len(directions) * passes})")
+    return options_for_poses(options, poses * (POOL_FACTOR if choosing(args) else 1), rod_length)
 
 
 #: ``--spacing``'s default with both wrist configurations: two passes of about 200 recorded poses each

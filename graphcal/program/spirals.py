@@ -148,6 +148,14 @@ def spacing_for_poses(n_poses: int, n_spirals: int, options: SpiralOptions, rod_
     return spiral_length(options, rod_length) / per
 
 
+def options_for_poses(options: ProgramOptions, poses: int, rod_length: float) -> ProgramOptions:
+    """``options`` with the spiral spacing (m) that gives about ``poses`` recorded spiral targets in all: half
+    per wrist configuration when ``options.wrist`` is ``"both"``, at least one per spiral."""
+    per = max(poses // (2 if options.wrist == "both" else 1), len(options.directions))
+    spacing = spacing_for_poses(per, len(options.directions), options.spiral, rod_length)
+    return replace(options, spiral=replace(options.spiral, spacing=spacing))
+
+
 def _cumulative(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 

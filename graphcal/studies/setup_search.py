@@ -33,7 +33,7 @@ from graphcal.lazy import pandas as pd
 from graphcal.program.options import DENSE_DIRECTIONS, POOL_FACTOR, ProgramOptions
 from graphcal.program.passes import program_or_one_wrist
 from graphcal.program.program import Program
-from graphcal.program.spirals import spacing_for_poses
+from graphcal.program.spirals import options_for_poses
 from graphcal.protocol import Reportable
 from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_setup
@@ -328,9 +328,7 @@ def _program(spec: str, model: RobotModel, fixture: tuple[float, float, float], 
              options: ProgramOptions) -> Program | None:
     """The program at ``fixture`` for about ``poses`` recorded poses (both wrists when it can; else one)."""
     def for_budget(wrist: str) -> ProgramOptions:
-        per = max(poses // (2 if wrist == "both" else 1), len(options.directions))
-        spacing = spacing_for_poses(per, len(options.directions), options.spiral, rod_length)
-        return replace(options, spiral=replace(options.spiral, spacing=spacing), wrist=wrist)
+        return options_for_poses(replace(options, wrist=wrist), poses, rod_length)
 
     try:
         program, _, _ = program_or_one_wrist(model, [fixture], rod_length, for_budget(options.wrist),
