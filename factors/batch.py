@@ -111,7 +111,7 @@ class PoseBatch:
         x = values.atVector(self.key)
         state = x.tobytes()
         if self._memo is not None and self._memo[0] == state:  # the same state in other Values: check those next
-            self._memo = (*self._memo[:4], gtsam.Values(values))
+            self._memo = (*self._memo[:4], _stamp(values, x))
             return self._memo
         self._memo = None  # the old point's arrays go before the new ones are made
         theta = self.theta_value if self.theta_cols is None else x[self.theta_cols]
@@ -131,7 +131,7 @@ class PoseBatch:
         self.evaluations += 1
         for a in (residual, white, full):
             a.flags.writeable = False
-        self._memo = (state, residual, white, full, gtsam.Values(values))
+        self._memo = (state, residual, white, full, _stamp(values, x))
         return self._memo
 
     def _state_rows(self, rows, part: slice) -> np.ndarray:
@@ -183,13 +183,22 @@ class PoseBatch:
         return [self.factor(k, noise) for k in range(self.n_poses)]
 
 
+def _stamp(values: gtsam.Values, x: np.ndarray) -> gtsam.Values:
+    """What the factors compare the next ``values`` with: a copy of ``values``, or empty Values (equal to
+    none) when the state has an infinity or a NaN, which ``Values.equals`` does not tell apart (+inf equals
+    -inf there); the byte comparison in :meth:`PoseBatch._evaluation` then decides."""
+    return gtsam.Values(values) if np.isfinite(x).all() else gtsam.Values()
+
+
 class _PoseError:
     """Pose k's row of a batch at the values GTSAM passes (and its Jacobian into ``H``): the factors' hot path.
 
     The batch's evaluation is valid for the state it was computed at: every
     call compares ``values`` with the Values it was made at
-    (``gtsam.Values.equals`` with tolerance 0: every entry equal, 0.33 us
-    against 0.53 us for reading the state out to compare its bytes), and on
+    (``gtsam.Values.equals`` with tolerance 0: the same keys, every entry
+    IEEE-equal, +0 and -0 alike; 0.33 us against 0.53 us for reading the
+    state out to compare its bytes; a state with an infinity or NaN is
+    never matched this way, see :func:`_stamp`), and on
     a difference :meth:`PoseBatch._evaluation` compares the state byte for
     byte and re-evaluates the whole batch when that differs. Two slots per factor:
     measured 290 B per factor with the C++ ``CustomFactor``, against 450 B

@@ -507,7 +507,7 @@ times denser and records the 300 targets with the smallest *worst std ratio* aga
 the thesis example set-up at the same budget: one fixture at the robot's default
 position, the default spirals in one wrist configuration. `refine=0` keeps this
 notebook quick; `graphcal setup` by default also re-plans the best position with 16
-spirals over the sphere (about 1.5 min on an IRB 140; the README gives a full run).""",
+spirals over the cap within 100 deg of vertical (about 1.5 min on an IRB 140; the README gives a full run).""",
 """
 found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0,), refine=0)
 print(found.report().split("[[Prediction]]")[0])

@@ -125,7 +125,9 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     wrist_ok = all(r <= 1 / 3 for n, r in against["ratios"].items() if n[-1] in "456" and n[0] in "adt")
     assert against["beats"] == (wrist_ok and max(against["ratios"].values()) <= 1.0)
     worst = max(against["ratios"], key=against["ratios"].get)
-    assert f"the worst std ratio (the targets are chosen for it): {worst} {against['ratios'][worst]:.3f}" in printed
+    assert f"worst std ratio    = {worst} {against['ratios'][worst]:.3f}" in printed
+    kept = "the 6 spirals, the targets chosen for the smallest worst std ratio against the thesis example"
+    assert f"kept              = {kept}" in printed
     assert "[[Against the thesis example]] one fixture at (0.454, 0.000, 0.147) m" in printed
     grid = [c for c in data["candidates"] if c["pattern"] == "6 spirals"]
     usable = [c for c in grid if c["complete"]]
@@ -158,6 +160,12 @@ def test_setup_refuses_clashing_outputs_before_searching(tmp_path, capsys):
                  "--csv", str(out), "--json", str(tmp_path / "best_1.csv")])
     assert code == 2 and "best_1.csv" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())  # nothing written, and no search run
+    box = ["setup", "--box", "0.25,-0.35,0.2,0.3,-0.3,0.2", "--rod-length", "0.25"]
+    assert main(box + ["--refine", "2", "--no-reference"]) == 2
+    assert "--refine re-plans against the thesis example" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main(box + ["--refine", "-1"])
+    assert stop.value.code == 2 and "expected a whole number >= 0, got '-1'" in capsys.readouterr().err
 
 
 def test_the_set_up_search_refines_the_best_position_with_a_denser_pattern_and_keeps_the_better():
@@ -168,10 +176,12 @@ def test_the_set_up_search_refines_the_best_position_with_a_denser_pattern_and_k
     from graphcal.studies.setup_search import goal_ratio, goal_stds
 
     box = ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2))  # one position
-    found = search_setup("irb140", box, ROD, 120, steps=1, turns=(0.0,), refine=1,
-                         refine_directions=cap_directions(8, radians(90.0)))
+    found = search_setup("irb140", box, ROD, 60, steps=1, turns=(0.0,), refine=1,
+                         refine_directions=cap_directions(6, radians(80.0)))
     table = found.candidates
-    assert list(table["pattern"]) == ["6 spirals", "6 spirals, chosen", "8 spirals, chosen"]
+    assert list(table["pattern"]) == ["6 spirals", "6 spirals, chosen", "6 cap spirals, chosen"]
+    refined_kept = table["worst_ratio"].iloc[2] < table["worst_ratio"].iloc[1]
+    assert found.kept.startswith("the 6 spirals of cap_directions" if refined_kept else "the 6 spirals, the targets")
     goals = goal_stds(found.reference, 1.0)
     worst = goal_ratio(found.prediction, goals)[1]
     assert worst == pytest.approx(table["worst_ratio"].iloc[1:].min(), rel=1e-9)  # the better of the two kept
@@ -195,3 +205,20 @@ def test_cap_directions_spread_over_the_cap():
     with pytest.raises(GraphcalError, match="cap_directions"):
         cap_directions(0, 1.0)
 
+
+
+def test_two_fixtures_pair_two_positions_and_are_held_to_the_example_fixture():
+    from graphcal.errors import GraphcalError
+
+    box = ((0.25, -0.35, 0.2), (0.3, -0.35, 0.2))  # two positions
+    found = search_setup("irb140", box, ROD, 80, n_fixtures=2, steps=2, turns=(0.0,), refine=0)
+    assert len(found.programs) == 2 and found.fixtures[0] != found.fixtures[1]
+    assert sum(p.n_recorded for p in found.programs) == found.prediction.n_poses == 80
+    ratios = found.ratios
+    for axis in "xyz":  # both fixtures' coordinates against the example's one fixture
+        for k in (0, 1):
+            name = f"fixture{k}_{axis}"
+            assert ratios[name] == pytest.approx(found.prediction.std[name] / found.reference.std[f"fixture0_{axis}"])
+    with pytest.raises(GraphcalError, match="two fixtures need two positions"):
+        search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2)), ROD, 120, n_fixtures=2, steps=1,
+                     turns=(0.0, 30.0), refine=0, against_thesis=False)

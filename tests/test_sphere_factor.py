@@ -84,15 +84,15 @@ def test_batch_caches_one_evaluation_per_point():
     assert problem.batch.evaluations == before + 2
     # the factors' check is exact: one ulp in one entry, or a NaN, is a new point, and each factor's row is
     # the one a fresh evaluation there gives
-    for name, change in (("a2", lambda v: np.nextafter(v, np.inf)), ("fixture0_y", lambda v: np.nan)):
+    fresh = build_problem(ds, SolveOptions())
+    for name, value in (("a2", np.nextafter(x[problem.layout.column("a2")], np.inf)), ("fixture0_y", np.nan),
+                        ("fixture0_y", np.inf), ("fixture0_y", -np.inf), ("fixture0_y", -np.inf)):
         y = x.copy()
-        y[problem.layout.column(name)] = change(y[problem.layout.column(name)])
+        y[problem.layout.column(name)] = value
         error = problem.graph.at(7).unwhitenedError(_values(y))
-        assert problem.batch.evaluations == before + 3
-        fresh = build_problem(ds, SolveOptions())
         np.testing.assert_array_equal(error, fresh.graph.at(7).unwhitenedError(_values(y)))
-        before += 1
-        assert problem.batch.evaluations == before + 2
+    # each change a new point (+inf after NaN, -inf after +inf), the repeated -inf the same one
+    assert problem.batch.evaluations == before + 2 + 4
 
 
 def test_sphere_residual_vectorised():

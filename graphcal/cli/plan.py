@@ -7,6 +7,7 @@ from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, floats, solve_options, spec_files
 from graphcal.cli.output import stamp, write
+from graphcal.errors import GraphcalError
 from graphcal.io import check_outputs
 
 
@@ -64,7 +65,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
-                         against_thesis=not args.no_reference, refine=args.refine)
+                         against_thesis=not args.no_reference, refine=_refine(args))
     print(found.report(), end="")
     outputs, notes = {}, {}
     for k, (path, program) in enumerate(zip(csvs, found.programs)):
@@ -74,6 +75,26 @@ def cmd_setup(args: argparse.Namespace) -> int:
         outputs[args.json] = found.json_text(stamp(args))
     write(outputs, notes)
     return 0
+
+
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
+    return value
+
+
+def _refine(args: argparse.Namespace) -> int:
+    """``--refine``: 1 by default, 0 without the thesis comparison (the re-planning is chosen against it)."""
+    if args.refine is None:
+        return 0 if args.no_reference else 1
+    if args.refine > 0 and args.no_reference:
+        raise GraphcalError("--refine re-plans against the thesis example; it cannot go with --no-reference")
+    return args.refine
 
 
 def _setup_csvs(csv: Path | None, fixtures: int) -> list[Path]:
@@ -90,9 +111,9 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
         description="Plans a program (both wrist configurations where the robot allows) at every point of a grid "
                     "over the box where a fixture can stand, predicts what each identifies (graphcal plan) and ranks "
                     "them by D-optimality (the mean log std of the free robot parameters). The best are planned "
-                    "again denser, recording the targets that come closest to the goal against the thesis example "
-                    "set-up at the same budget (every wrist std 3x smaller, no std larger), and the report gives "
-                    "every std's ratio to the example's. SI units: m, rad.",
+                    "again denser, recording the targets with the smallest worst std ratio against the thesis "
+                    "example set-up at the same budget, and the report gives every std's ratio to the example's and "
+                    "whether every wrist std is 3x smaller and none larger. SI units: m, rad.",
     )
     p.add_argument("--robot", default="irb140", help="built-in model name or robot TOML path (default irb140)")
     p.add_argument("--box", type=lambda s: floats(s, 6, "--box"), required=True, metavar="X0,Y0,Z0,X1,Y1,Z1",
@@ -104,10 +125,11 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--turns", type=floats, default=[0.0, 45.0, -45.0], metavar="DEG,...",
                    help="turns of the spiral pattern about the base z axis to try at every position, deg "
                         "(default 0,45,-45)")
-    p.add_argument("--refine", type=int, default=1, metavar="K",
-                   help="re-plan the K best positions with 16 spirals over the sphere (a denser pattern; about "
-                        "1.5 min each for an IRB 140) and keep it where it beats the default pattern (default 1; 0: "
-                        "the default pattern only)")
+    p.add_argument("--refine", type=_count, default=None, metavar="K",
+                   help="re-plan the K best positions with 16 spirals over the cap within 100 deg of vertical "
+                        "(about 1.5 min each for an IRB 140) and keep one where its worst std ratio against the "
+                        "thesis example is smaller (default 1; 0: the default pattern only; with --fixtures 2 the "
+                        "best pair is re-planned)")
     p.add_argument("--no-reference", action="store_true",
                    help="do not compare with the thesis example set-up (one fixture at the robot's default "
                         "position, one wrist configuration, the same budget); the targets are then chosen for "

@@ -30,7 +30,7 @@ import numpy as np
 
 from graphcal.errors import GraphcalError
 from graphcal.lazy import pandas as pd
-from graphcal.program.options import DENSE_DIRECTIONS, POOL_FACTOR, ProgramOptions
+from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOURED, POOL_FACTOR, ProgramOptions
 from graphcal.program.passes import program_or_one_wrist
 from graphcal.program.program import Program
 from graphcal.program.spirals import options_for_poses
@@ -89,7 +89,8 @@ def thesis_example(robot: str | RobotModel, rod_length: float, poses: int, noise
     program = _program(spec, model, fixture, rod_length, poses, replace(options, wrist="one", split=True))
     if program is None or program.incomplete:
         raise GraphcalError(f"the thesis example set-up of {spec} (fixture {list(fixture)} m, rod {rod_length} m) "
-                            "cannot be completed: nothing to compare with")
+                            "cannot be completed: nothing to compare with (graphcal setup --no-reference searches "
+                            "without it)")
     return program, predict(program, noise=noise)
 
 
@@ -98,7 +99,8 @@ def goal_stds(reference: Prediction, wrist_goal: float = WRIST_GOAL) -> dict[str
     parameters (:func:`is_wrist`), its std for the other robot parameters and the fixture coordinates
     (m or rad; the rod, when estimated, is left out)."""
     return {n: s / wrist_goal if is_wrist(n) else s for n, s in reference.std.items()
-            if n != "rod_length" and (not n.startswith("fixture") or n.startswith("fixture0_"))}
+            if n != "rod_length" and (not n.startswith("fixture") or n.startswith("fixture0_"))
+            and math.isfinite(s) and s > 0}
 
 
 def goal_ratio(prediction: Prediction, goals: Mapping[str, float]) -> tuple[str, float]:
@@ -129,6 +131,8 @@ class SetupSearch(Reportable):
     #: the thesis example at the same budget (:func:`thesis_example`), or None when not compared
     reference: Prediction | None = None
     reference_fixture: tuple[float, float, float] | None = None
+    #: which candidate program was kept, and why
+    kept: str = ""
 
     @property
     def ratios(self) -> dict[str, float]:
@@ -163,6 +167,7 @@ class SetupSearch(Reportable):
                  f"(lower is better) {d_criterion(self.prediction):.4f}",
                  f"    best fixture(s)   = {where} m",
                  f"    recorded poses    = {self.prediction.n_poses}",
+                 f"    kept              = {self.kept}",
                  f"    worst wrist std   = {name} {std * k:.4g} {unit}"]
         lines += [f"    recorded targets  = {p.choice_note}" for p in self.programs if p.choice_note]
         return "\n".join(lines + self._reference_lines()) + "\n" + self.prediction.report()
@@ -174,7 +179,7 @@ class SetupSearch(Reportable):
         wrist = {n: r for n, r in ratios.items() if is_wrist(n)}
         other = {n: r for n, r in ratios.items() if not is_wrist(n)}
         name, worst = goal_ratio(self.prediction, goal_stds(self.reference))
-        largest = max(ratios.items(), key=lambda kv: kv[1])
+        largest = max(ratios.items(), key=lambda kv: kv[1], default=("", math.nan))
         where = ", ".join(f"{v:.3f}" for v in self.reference_fixture or ())
         def listed(d: dict[str, float]) -> str:
             return ", ".join(f"{n} {r:.2f}" for n, r in sorted(d.items(), key=lambda kv: -kv[1]))
@@ -183,8 +188,7 @@ class SetupSearch(Reportable):
                 f"configuration, {self.reference.n_poses} poses: std ratios (chosen / example)",
                 f"    wrist (joints 4-6) = {listed(wrist)}",
                 f"    others             = {listed(other)}",
-                f"    criterion          = the worst std ratio (the targets are chosen for it): "
-                f"{largest[0]} {largest[1]:.3f}",
+                f"    worst std ratio    = {largest[0]} {largest[1]:.3f}",
                 f"    goal               = every wrist ratio <= {1 / WRIST_GOAL:.3f}, every other <= 1: {verdict}; "
                 f"worst ratio to goal {worst:.3f}"]
 
@@ -243,8 +247,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
         raise GraphcalError(f"--refine takes the number of best positions to re-plan (0 or more), got {refine}")
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
-    reference = thesis_example(spec if isinstance(robot, str) else model, rod_length, poses, noise) \
-        if against_thesis else None
+    reference = thesis_example(spec if isinstance(robot, str) else model, rod_length, poses, noise,
+                               replace(options, directions=DEFAULT_DIRECTIONS)) if against_thesis else None
     # chosen and ranked for the smallest worst std ratio over every parameter: it keeps the others from
     # paying for the wrist (a 3 x wrist goal in the choice let alpha1 reach 1.86 x the example's std)
     goals = None if reference is None else goal_stds(reference[1], 1.0)
@@ -274,39 +278,61 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     best = (found[0][2],), found[0][3]
     if n_fixtures == 2:
         pairs = []
-        for (_, _, a, _, _), (_, _, b, _, _) in itertools.combinations(found[:pair_from], 2):
-            if a.fixture == b.fixture:  # two turns of one position are not two fixtures
-                continue
+        for (_, _, a, _, _), (_, _, b, _, _) in itertools.combinations(_distinct(found)[:pair_from], 2):
             prediction = predict([a, b], noise=noise)
             pairs.append((d_criterion(prediction), (a, b), prediction))
             rows.append(row((a.fixture, b.fixture), math.nan, (a, b), prediction, "pair"))
-        if pairs:
-            pairs.sort(key=lambda item: item[0])
-            best = pairs[0][1], pairs[0][2]
+        if not pairs:
+            raise GraphcalError(f"two fixtures need two positions with a complete program; in the box {list(box)} "
+                                f"only {found[0][1]} has one")
+        pairs.sort(key=lambda item: item[0])
+        best = pairs[0][1], pairs[0][2]
+    pattern = f"{len(options.directions)} spirals"
+    kept = f"the {pattern}, every target recorded (D-optimality)"
+
+    def better(prediction: Prediction) -> bool:  # than the best so far: the worst std ratio, else D-optimality
+        if goals is not None:
+            return goal_ratio(prediction, goals)[1] < goal_ratio(best[1], goals)[1]
+        return True  # without a reference the targets are chosen for the wrist (FAVOURED), as graphcal program does
+
     if choose:
         used = {id(item[2]): item[4] for item in found}  # each program's own options (its turn of the spirals)
         per = poses // len(best[0])
-        chosen = tuple(_chosen(spec, model, p.fixture, used[id(p)], rod_length, per, noise, goals) or p
-                       for p in best[0])
-        if chosen != best[0]:
-            best = chosen, predict(list(chosen), noise=noise)
-            rows.append(row(_where(chosen), math.nan, chosen, best[1], f"{len(options.directions)} spirals, chosen"))
+        chosen = [_chosen(spec, model, p.fixture, used[id(p)], rod_length, per, noise, goals) for p in best[0]]
+        if all(p is not None for p in chosen):
+            prediction = _predicted(chosen, noise)
+            rows.append(row(_where(chosen), math.nan, chosen, prediction, f"{pattern}, chosen"))
+            if prediction is not None and better(prediction):
+                best, kept = (tuple(chosen), prediction), f"the {pattern}, {_aim(goals)}"
         if goals is not None and refine > 0:
             dense = replace(options, directions=tuple(tuple(float(v) for v in d) for d in refine_directions))
             sets = [best[0]] if len(best[0]) == 2 else [(item[2],) for item in _distinct(found)[:refine]]
             for programs in sets:
                 refined = [_chosen(spec, model, p.fixture, dense, rod_length, per, noise, goals) for p in programs]
-                if any(p is None for p in refined):
-                    continue
-                prediction = predict(refined, noise=noise)
-                rows.append(row(_where(refined), math.nan, refined, prediction,
-                                f"{len(refine_directions)} spirals, chosen"))
-                if goal_ratio(prediction, goals)[1] < goal_ratio(best[1], goals)[1]:
+                prediction = _predicted(refined, noise) if all(p is not None for p in refined) else None
+                rows.append(row(_where([p or q for p, q in zip(refined, programs)]), math.nan,
+                                [p for p in refined if p is not None], prediction,
+                                f"{len(refine_directions)} cap spirals, chosen"))
+                if prediction is not None and better(prediction):
                     best = tuple(refined), prediction
+                    kept = f"the {len(refine_directions)} spirals of cap_directions, {_aim(goals)}"
     return SetupSearch(robot=spec, rod_length=rod_length, poses=poses, candidates=pd.DataFrame(rows),
                        programs=best[0], prediction=best[1],
                        reference=None if reference is None else reference[1],
-                       reference_fixture=None if reference is None else reference[0].fixture)
+                       reference_fixture=None if reference is None else reference[0].fixture, kept=kept)
+
+
+def _aim(goals: Mapping[str, float] | None) -> str:
+    return ("the targets chosen for the smallest worst std ratio against the thesis example" if goals is not None
+            else f"the targets chosen for {', '.join(FAVOURED)}")
+
+
+def _predicted(programs: Sequence[Program], noise: float) -> Prediction | None:
+    """The prediction of ``programs``, or None when they cannot identify the free parameters."""
+    try:
+        return predict(list(programs), noise=noise)
+    except GraphcalError:
+        return None
 
 
 def _where(programs: Sequence[Program]):
