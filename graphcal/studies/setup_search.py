@@ -80,7 +80,7 @@ def thesis_example(robot: str | RobotModel, rod_length: float, poses: int, noise
 
     One fixture where :func:`graphcal.robot.geometry.default_setup` puts it (the robot's size scaled: the
     IRB 140 gets (0.454, 0, 0.147) m), the default spiral pattern (cf. thesis Fig. 4.6) in the IK's one wrist
-    configuration (thesis 4.2; :attr:`ProgramOptions.wrist` ``"one"``), every spiral target recorded, the
+    configuration (thesis 4.2; ``ProgramOptions.wrist`` ``"one"``), every spiral target recorded, the
     spacing chosen for ``poses``; ``rod_length`` is the search's.
     """
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
@@ -238,7 +238,7 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     ``refine`` best positions are then planned once more with ``refine_directions`` (default
     :data:`DENSE_DIRECTIONS`, 16 spirals: a pool that covers more of the sphere), chosen the same way, and the
     program with the smallest worst ratio is kept, whichever pattern it has. The report says whether the
-    issue's goal is met (:attr:`SetupSearch.beats_reference`: every wrist std :data:`WRIST_GOAL` x smaller,
+    issue's goal is met (``SetupSearch.beats_reference``: every wrist std :data:`WRIST_GOAL` x smaller,
     none larger).
     """
     if n_fixtures not in (1, 2):
