@@ -38,6 +38,10 @@ pandas = LazyModule("pandas")
 #: scipy.linalg (the pivoted QR of the identifiability analysis), imported on first use.
 scipy_linalg = LazyModule("scipy.linalg")
 
+#: scipy.spatial.transform (rotation vectors of the pose IK), imported on first use: the solve path reaches
+#: graphcal.robot.ik (the data-chosen fixed set) without needing it, and scipy costs it about 30 MiB.
+scipy_transform = LazyModule("scipy.spatial.transform")
+
 #: urdf_parser_py's modules (and with them lxml), imported when a URDF is read.
 urdf_parser = LazyModule("urdf_parser_py.urdf")
 urdf_xml_reflection = LazyModule("urdf_parser_py.xml_reflection")

@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scipy.spatial.transform import Rotation
-
+from graphcal.lazy import scipy_transform
 from graphcal.robot.kinematics import geometric_jacobian, jacobians
 from graphcal.robot.model import RobotModel
 
@@ -159,6 +158,6 @@ def _pose_error(model: RobotModel, q: np.ndarray, position: np.ndarray, rotation
     """Stacked ``[dp; scale * dw]`` (M, 6) and its joint Jacobian (M, 6, n)."""
     frames, jac = geometric_jacobian(model, q)
     rot, p = frames[:, :3, :3], frames[:, :3, 3]
-    dw = Rotation.from_matrix(rotation @ rot.transpose(0, 2, 1)).as_rotvec()
+    dw = scipy_transform.Rotation.from_matrix(rotation @ rot.transpose(0, 2, 1)).as_rotvec()
     jac[:, 3:] *= scale
     return np.hstack([position - p, scale * dw]), jac
