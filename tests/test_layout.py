@@ -139,13 +139,15 @@ def test_the_vendored_dataset_contract_matches_the_shared_one():
     assert ours.read_bytes() == shared.read_bytes(), "docs/dataset-format.md differs from ../shared/dataset-format.md"
 
 
-def test_the_solve_path_imports_no_module_it_does_not_need(tmp_path):
-    """`graphcal solve DS --json OUT` imports neither pandas, matplotlib nor scipy (issue 16: each costs start-up
-    time and memory; scipy alone about 30 MiB)."""
+@pytest.mark.parametrize("argv", [["solve", "irb140_table52", "--json", "r.json"], ["simulate", "sim", "--poses", "50"]],
+                         ids=["solve", "simulate"])
+def test_solve_and_simulate_import_no_module_they_do_not_need(argv, tmp_path):
+    """`graphcal solve DS --json OUT` and `graphcal simulate` import neither pandas, matplotlib nor scipy
+    (issue 16: each costs start-up time and memory; scipy alone about 30 MiB)."""
     code = (
         "import sys\n"
         "from graphcal.cli import main\n"
-        f"code = main(['solve', 'irb140_table52', '--json', {str(tmp_path / 'r.json')!r}])\n"
+        f"code = main({argv!r})\n"
         "print(code, ' '.join(m for m in ('pandas', 'matplotlib', 'scipy', 'pyarrow') if m in sys.modules))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)

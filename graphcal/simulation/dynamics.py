@@ -17,6 +17,7 @@ from graphcal.data.tables import readonly
 from graphcal.dynamics.data import ClampingData, FrictionData
 from graphcal.dynamics.friction import FrictionParameters
 from graphcal.errors import GraphcalError
+from graphcal.simulation.defaults import FRICTION_VALUES
 
 #: Default largest motor deflection of a simulated clamping sweep, rad (motor side).
 SIM_DEFLECTION = 0.2
@@ -108,14 +109,7 @@ def simulate_clamping(
 
 #: Illustrative motor-side friction of a six-axis arm for simulations (not measured data):
 #: Fc, Fs (N m), vs (rad/s), alpha, Fv (N m s/rad) per joint.
-DEFAULT_FRICTION: tuple[FrictionParameters, ...] = (
-    FrictionParameters(0.40, 0.20, 8.0, 1.0, 1.5e-3),
-    FrictionParameters(0.45, 0.25, 6.0, 1.2, 1.8e-3),
-    FrictionParameters(0.30, 0.15, 6.0, 1.0, 1.2e-3),
-    FrictionParameters(0.12, 0.06, 10.0, 0.8, 4.0e-4),
-    FrictionParameters(0.10, 0.05, 10.0, 1.5, 3.0e-4),
-    FrictionParameters(0.05, 0.03, 12.0, 1.0, 1.5e-4),
-)
+DEFAULT_FRICTION: tuple[FrictionParameters, ...] = tuple(FrictionParameters(*row) for row in FRICTION_VALUES)
 #: Default constant motor speeds of a simulated friction sweep, rad/s.
 SIM_SPEEDS = tuple(np.geomspace(0.5, 300.0, 16).tolist())
 

@@ -26,13 +26,13 @@ from graphcal.data.dataset import EXPERIMENT, POSES, load_dataset
 from graphcal.errors import GraphcalError
 from graphcal.data.compliance import FRICTION_KEYS
 from graphcal.robot.gravity import deflection, friction_torque, motor_torques
-from graphcal.simulation.dynamics import DEFAULT_FRICTION
 from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.io import atomic_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import default_setup
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.robot.files import load_robot, looks_like_path
+from graphcal.simulation.defaults import FRICTION_VALUES
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
 NOISE_FREE_SIGMA = 1e-9
@@ -204,7 +204,7 @@ class Simulation:
                 dyn["torque_sigma"] = self.spec.torque_noise
             out["dynamics"] = dyn
             if self.velocities is not None and self.spec.write_friction:
-                params = np.array([p.as_array() for p in DEFAULT_FRICTION[: self.nominal.n_joints]])
+                params = default_friction(self.nominal.n_joints)
                 out["friction"] = {k: params[:, i].tolist() for i, k in enumerate(FRICTION_KEYS)}
         if self.spec.fixed is not None:
             out["identification"] = {"fixed": list(self.spec.fixed)}
@@ -278,6 +278,12 @@ class Simulation:
                 raise GraphcalError(f"{outdir}: the simulated dataset would not load: "
                                     + str(exc).replace(str(tmp), str(outdir))) from None
         return outdir
+
+
+def default_friction(n_joints: int) -> np.ndarray:
+    """The simulated joints' friction (:data:`graphcal.simulation.defaults.FRICTION_VALUES`), (n_joints, 5):
+    ``Fc, Fs, vs, alpha, Fv`` per joint."""
+    return np.array(FRICTION_VALUES[:n_joints], dtype=float)
 
 
 def _copy_robot_file(robot: str, directory: Path) -> str | None:
@@ -486,8 +492,8 @@ def record(
     if spec.gravity and spec.friction:  # drawn last: the other draws stay as they were without friction
         velocities = spec.joint_speed * rng.uniform(0.2, 1.0, q_true.shape)
         motor = velocities * np.asarray(true.gear_ratio)
-        torques = torques + np.column_stack([friction_torque(motor[:, j], DEFAULT_FRICTION[j].as_array())
-                                             for j in range(q_true.shape[1])])
+        params = default_friction(q_true.shape[1])
+        torques = torques + np.column_stack([friction_torque(motor[:, j], params[j]) for j in range(q_true.shape[1])])
     return Simulation(
         spec=spec,
         nominal=nominal,
