@@ -89,8 +89,9 @@ def test_batch_caches_one_evaluation_per_point():
                         ("fixture0_y", np.inf), ("fixture0_y", -np.inf), ("fixture0_y", -np.inf)):
         y = x.copy()
         y[problem.layout.column(name)] = value
-        error = problem.graph.at(7).unwhitenedError(_values(y))
-        np.testing.assert_array_equal(error, fresh.graph.at(7).unwhitenedError(_values(y)))
+        with np.errstate(invalid="ignore"):  # an infinite centre: inf / inf in the unit vector, as expected
+            error = problem.graph.at(7).unwhitenedError(_values(y))
+            np.testing.assert_array_equal(error, fresh.graph.at(7).unwhitenedError(_values(y)))
     # each change a new point (+inf after NaN, -inf after +inf), the repeated -inf the same one
     assert problem.batch.evaluations == before + 2 + 4
 
