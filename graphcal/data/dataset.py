@@ -587,7 +587,7 @@ def load_dataset(spec: str | Path) -> Dataset:
         fixed=fixed,
         priors=priors,
         q_measured=readonly(q_measured),
-        q=readonly(np.array(q)),
+        q=readonly(q),  # without [dynamics] the same (read-only) array: 48 B per pose not copied
         fixture_id=readonly(fixture_id),
         torques=None if torques is None else readonly(torques),
         rows=readonly(table.rows),
