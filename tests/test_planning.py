@@ -207,11 +207,14 @@ def test_cap_directions_spread_over_the_cap():
 
 
 
-def test_two_fixtures_pair_two_positions_and_are_held_to_the_example_fixture():
+def test_two_fixtures_pair_two_positions_and_are_held_to_the_example_fixture(monkeypatch, capsys):
     from graphcal.errors import GraphcalError
 
     box = ((0.25, -0.35, 0.2), (0.3, -0.35, 0.2))  # two positions
+    monkeypatch.setenv("GRAPHCAL_PROGRESS", "1")  # a long search says how far it is
     found = search_setup("irb140", box, ROD, 80, n_fixtures=2, steps=2, turns=(0.0,), refine=0)
+    shown = capsys.readouterr().err
+    assert "graphcal setup irb140" in shown and "program" in shown and "6 spirals, chosen" in shown
     assert len(found.programs) == 2 and found.fixtures[0] != found.fixtures[1]
     assert sum(p.n_recorded for p in found.programs) == found.prediction.n_poses == 80
     ratios = found.ratios

@@ -34,6 +34,7 @@ from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOU
 from graphcal.program.passes import program_or_one_wrist
 from graphcal.program.program import Program
 from graphcal.program.spirals import options_for_poses
+from graphcal.progress import progress
 from graphcal.protocol import Reportable
 from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_setup
@@ -247,13 +248,29 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
         raise GraphcalError(f"--refine takes the number of best positions to re-plan (0 or more), got {refine}")
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
+    grid = _grid(box, steps)
+    total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine, 1 if n_fixtures == 2 else len(grid))
+                                                                            if choose and against_thesis else 0)
+    with progress(f"setup {spec}", total=total, unit="program") as bar:
+        return _search(robot, model, spec, grid, rod_length, poses, noise, n_fixtures, options, pair_from, turns,
+                       choose, against_thesis, refine, refine_directions, bar)
+
+
+def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, poses: int, noise: float,
+            n_fixtures: int, options: ProgramOptions, pair_from: int, turns: Sequence[float], choose: bool,
+            against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], bar) -> SetupSearch:
+    """:func:`search_setup`'s work, one program planned per step of ``bar``."""
+    bar.set_postfix_str("the thesis example")
     reference = thesis_example(spec if isinstance(robot, str) else model, rod_length, poses, noise,
                                replace(options, directions=DEFAULT_DIRECTIONS)) if against_thesis else None
+    bar.update(int(against_thesis))
     # chosen and ranked for the smallest worst std ratio over every parameter: it keeps the others from
     # paying for the wrist (a 3 x wrist goal in the choice let alpha1 reach 1.86 x the example's std)
     goals = None if reference is None else goal_stds(reference[1], 1.0)
 
     def row(fixture, turn: float, programs: Sequence[Program], prediction: Prediction | None, pattern: str) -> dict:
+        bar.update(1)
+        bar.set_postfix_str(pattern)
         return {"fixture": fixture, "turn_deg": turn, "pattern": pattern, "complete": prediction is not None,
                 "poses": prediction.n_poses if prediction else 0,
                 "wrist_configurations": max((int(p.wrist.max()) + 1 for p in programs), default=0),
@@ -263,7 +280,7 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
                 "worst_ratio": goal_ratio(prediction, goals)[1] if prediction and goals else math.nan}
 
     rows, found = [], []
-    for fixture, turn in itertools.product(_grid(box, steps), turns):
+    for fixture, turn in itertools.product(grid, turns):
         turned_options = replace(options, directions=turned(options.directions, turn))
         program = _program(spec, model, fixture, rod_length, poses // n_fixtures, turned_options)
         complete = program is not None and not program.incomplete
@@ -273,7 +290,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
         if prediction is not None:
             found.append((d_criterion(prediction), fixture, program, prediction, turned_options))
     if not found:
-        raise GraphcalError(f"no fixture position in the box {list(box)} gives a program that can be completed")
+        raise GraphcalError(f"no fixture position in the box {[grid[0], grid[-1]]} gives a program that can be "
+                            "completed")
     found.sort(key=lambda item: item[0])
     best = (found[0][2],), found[0][3]
     if n_fixtures == 2:
@@ -283,8 +301,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
             pairs.append((d_criterion(prediction), (a, b), prediction))
             rows.append(row((a.fixture, b.fixture), math.nan, (a, b), prediction, "pair"))
         if not pairs:
-            raise GraphcalError(f"two fixtures need two positions with a complete program; in the box {list(box)} "
-                                f"only {found[0][1]} has one")
+            raise GraphcalError(f"two fixtures need two positions with a complete program; in the box "
+                                f"{[grid[0], grid[-1]]} only {found[0][1]} has one")
         pairs.sort(key=lambda item: item[0])
         best = pairs[0][1], pairs[0][2]
     pattern = f"{len(options.directions)} spirals"
