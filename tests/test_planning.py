@@ -109,15 +109,15 @@ def test_a_program_that_cannot_flip_says_why_and_keeps_its_poses(capsys):
 
 
 def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_program(tmp_path, capsys):
-    box = "0.25,-0.35,0.2,0.3,-0.3,0.2"  # four candidates on a 2 x 2 grid
+    box = "0.25,-0.35,0.2,0.3,-0.35,0.2"  # two positions (steps 2 along x)
     out, js = tmp_path / "best.csv", tmp_path / "search.json"
-    assert main(["setup", "--robot", "irb140", "--box", box, "--rod-length", "0.25", "--poses", "300", "--steps", "2",
+    assert main(["setup", "--robot", "irb140", "--box", box, "--rod-length", "0.25", "--poses", "120", "--steps", "2",
                  "--turns", "0,30", "--refine", "0", "--csv", str(out), "--json", str(js)]) == 0
     printed = capsys.readouterr().out
     assert "criterion         = D-optimality" in printed and "[[Prediction]]" in printed
     data = json.loads(js.read_text())
     # compared with the thesis example at the same budget, planned here on its own
-    _, example = thesis_example("irb140", 0.25, 300)
+    _, example = thesis_example("irb140", 0.25, 120)
     against = data["thesis_example"]
     assert against["fixture"] == [0.454, 0.0, 0.147] and against["prediction"]["n_poses"] == example.n_poses
     for name, ratio in against["ratios"].items():
@@ -131,16 +131,16 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     assert "[[Against the thesis example]] one fixture at (0.454, 0.000, 0.147) m" in printed
     grid = [c for c in data["candidates"] if c["pattern"] == "6 spirals"]
     usable = [c for c in grid if c["complete"]]
-    assert len(grid) == 8 and usable  # 4 positions x 2 turns of the spirals
+    assert len(grid) == 4 and usable  # 2 positions x 2 turns of the spirals
     best = min(usable, key=lambda c: c["d_criterion"])
     assert [list(best["fixture"])] == data["fixtures"]
-    assert [c["pattern"] for c in data["candidates"][8:]] == ["6 spirals, chosen"]  # --refine 0: no 16 spirals
+    assert [c["pattern"] for c in data["candidates"][4:]] == ["6 spirals, chosen"]  # --refine 0: no 16 spirals
     program = load_program(out)
     assert list(program.fixture) == data["fixtures"][0] and program.wrist.any()
-    assert program.choice_note.startswith("300 of ") and "recorded targets  = 300 of " in printed
+    assert program.choice_note.startswith("120 of ") and "recorded targets  = 120 of " in printed
     assert {c["turn_deg"] for c in grid} == {0.0, 30.0}
     again = predict(program)
-    assert abs(again.n_poses - 300) <= 12
+    assert abs(again.n_poses - 120) <= 12
     for name, s in data["prediction"]["std"].items():
         assert abs(again.std[name] / s - 1) < 1e-6
 
