@@ -92,6 +92,11 @@ def positive(text: str) -> float:
     return value
 
 
+def non_negative_int(text: str) -> int:
+    """An integer >= 0 (a count that may be zero)."""
+    return _whole_number(text, 0, "expected a whole number >= 0, got '{text}'")
+
+
 def positive_int(text: str) -> int:
     """An integer >= 1."""
     return _whole_number(text, 1, "must be a positive integer, got '{text}'")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, floats, solve_options, spec_files
+from graphcal.cli.args import add_solve_flags, floats, non_negative_int, solve_options, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.errors import GraphcalError
 from graphcal.io import check_outputs
@@ -77,17 +77,6 @@ def cmd_setup(args: argparse.Namespace) -> int:
     return 0
 
 
-def _count(text: str) -> int:
-    """An argparse type: a whole number >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got '{text}'")
-    return value
-
-
 def _refine(args: argparse.Namespace) -> int:
     """``--refine``: 1 by default, 0 without the thesis comparison (the re-planning is chosen against it)."""
     if args.refine is None:
@@ -125,7 +114,7 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--turns", type=floats, default=[0.0, 45.0, -45.0], metavar="DEG,...",
                    help="turns of the spiral pattern about the base z axis to try at every position, deg "
                         "(default 0,45,-45)")
-    p.add_argument("--refine", type=_count, default=None, metavar="K",
+    p.add_argument("--refine", type=non_negative_int, default=None, metavar="K",
                    help="re-plan the K best positions with 16 spirals over the cap within 100 deg of vertical "
                         "(about 1.5 min each for an IRB 140) and keep one where its worst std ratio against the "
                         "thesis example is smaller (default 1; 0: the default pattern only; with --fixtures 2 the "

@@ -62,7 +62,7 @@ def d_criterion(prediction: Prediction) -> float:
 
 def wrist_worst(prediction: Prediction) -> tuple[str, float]:
     """The free wrist parameter (joints 4-6) with the largest predicted std, and that std (m or rad)."""
-    wrist = {n: s for n, s in prediction.std.items() if not n.startswith(("fixture", "tool")) and n[-1] in WRIST_JOINTS}
+    wrist = {n: s for n, s in prediction.std.items() if is_wrist(n)}
     return max(wrist.items(), key=lambda kv: kv[1]) if wrist else ("", math.nan)
 
 
