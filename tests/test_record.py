@@ -286,7 +286,10 @@ def test_live_estimates_converge_to_the_batch_solve_and_the_stop_rule_fires_at_t
 
 
 def test_on_a_terminal_the_server_shows_a_live_table(simulated, tmp_path):
-    """stdout a terminal (a pty): rich's live view with each std against its target and the poses per fixture."""
+    """stdout a terminal (a pty): rich's live view with each std against its target and the poses per fixture.
+
+    The terminal is 24 lines, shorter than the view: rich crops the view from the bottom, so the stop rule's
+    note must be a line of its own above it (it was cropped away)."""
     import pty
     import select
 
@@ -295,7 +298,7 @@ def test_on_a_terminal_the_server_shows_a_live_table(simulated, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "graphcal", "record", str(tmp_path / "rec"), "--listen",
                              "127.0.0.1:0", "--experiment", str(experiment), "--update-every", "100",
                              "--until-std", "20mm,0.5rad"], stdout=slave, stderr=subprocess.PIPE, cwd=ROOT,
-                            env={**os.environ, "COLUMNS": "140", "TERM": "xterm"})
+                            env={**os.environ, "COLUMNS": "140", "LINES": "24", "TERM": "xterm"})
     os.close(slave)
     seen = b""
 
@@ -324,6 +327,7 @@ def test_on_a_terminal_the_server_shows_a_live_table(simulated, tmp_path):
     text = re.sub(rb"\x1b\[[0-9;?]*[A-Za-z]", b"", seen).decode("utf-8", "replace")
     assert "live estimate at 200 poses" in text and "target" in text and "20000 um" in text
     assert "poses per fixture  fixture 0: 200" in text and "below" in text, text[-3000:]
+    assert "[green]" not in text and "[red]" not in text  # styles, not their markup
     assert replies[99] == "ok 100" or replies[99].startswith("identified")
     assert replies[-1] == "identified 200"
 

@@ -223,11 +223,11 @@ class RecordServer:
             note = (f"identified: every free parameter's std is below {self.until[0] * 1e6:g} um / "
                     f"{self.until[1] * 1e3:g} mrad at {estimate.n_poses} poses")
         if self.view is not None:
-            self.view.show(estimate, note)
+            self.view.show(estimate)
         else:
             self.say(estimate.line(length, angle))
-            if note:
-                self.say(note)
+        if note:  # a line of its own above a live view, which a short terminal crops from the bottom
+            self.say(note)
 
     def _reply(self, text: str, sel: selectors.BaseSelector) -> None:
         assert self._client is not None

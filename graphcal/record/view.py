@@ -17,9 +17,13 @@ from graphcal.robot.model import is_angle
 TREND = 6
 
 
-def live_renderable(estimate: LiveEstimate, until: tuple[float, float] | None, trend: list[tuple[int, float]],
-                    note: str = "") -> Group:
-    """The view of one update: a parameter table (std, target, status), the rms trend, poses per fixture."""
+def live_renderable(estimate: LiveEstimate, until: tuple[float, float] | None, trend: list[tuple[int, float]]
+                    ) -> Group:
+    """The view of one update: a parameter table (std, target, status), the rms trend, poses per fixture.
+
+    Taller than the terminal, rich crops it from the bottom: what must not be missed (the stop rule firing) is
+    printed above it (:meth:`LiveView.say`), not in it.
+    """
     table = Table(title=f"graphcal record: live estimate at {estimate.n_poses} poses "
                         f"(update {estimate.seconds * 1e3:.0f} ms)", expand=False)
     for column, justify in (("parameter", "left"), ("estimate", "right"), ("std", "right"), ("target", "right"),
@@ -31,15 +35,14 @@ def live_renderable(estimate: LiveEstimate, until: tuple[float, float] | None, t
         angle = is_angle(name)
         unit, k = ("mrad", 1e3) if angle else ("um", 1e6)
         target = None if until is None else (until[1] if angle else until[0])
-        status = "" if target is None else ("[green]below[/green]" if std < target else "[red]above[/red]")
+        status = Text("") if target is None else (Text("below", style="green") if std < target
+                                                  else Text("above", style="red"))
         table.add_row(name, f"{value:.6g} {'rad' if angle else 'm'}", f"{std * k:.4g} {unit}",
                       "" if target is None else f"{target * k:g} {unit}", status)
     rms = "  ".join(f"{n}: {r * 1e6:.2f} um" for n, r in trend[-TREND:])
     fixtures = ", ".join(f"fixture {fid}: {count}" for fid, count in sorted(estimate.per_fixture.items()))
     lines = [Text(f"residual rms by poses stored  {rms}"),
              Text(f"poses per fixture  {fixtures}; {estimate.outliers} beyond the robust threshold")]
-    if note:
-        lines.append(Text(note, style="bold green"))
     return Group(table, *lines)
 
 
@@ -53,9 +56,9 @@ class LiveView:
         self.live = Live(console=self.console, auto_refresh=False, transient=False)
         self.live.start()
 
-    def show(self, estimate: LiveEstimate, note: str = "") -> None:
+    def show(self, estimate: LiveEstimate) -> None:
         self.trend.append((estimate.n_poses, estimate.residual_rms))
-        self.live.update(live_renderable(estimate, self.until, self.trend, note), refresh=True)
+        self.live.update(live_renderable(estimate, self.until, self.trend), refresh=True)
 
     def say(self, text: str) -> None:
         self.console.print(text, markup=False, highlight=False)
