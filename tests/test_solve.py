@@ -233,7 +233,32 @@ def test_whitened_jacobian_is_computed_once_per_point_and_lm_errors_are_gtsams()
     start_jac, _ = problem.whitened_jacobian(problem.initial)
     assert not np.array_equal(start_jac, jac)
     assert result.final_error == float(problem.graph.error(values))
-    assert result.initial_error == float(problem.graph.error(problem.initial))
+    # the start error from the numpy side (Problem.error: no pass over the factors), GTSAM's to rounding
+    assert result.initial_error == pytest.approx(float(problem.graph.error(problem.initial)), rel=1e-12, abs=0)
+
+
+def test_the_first_iteration_is_a_gauss_newton_step_kept_when_it_lowers_gtsams_error():
+    """LM's first iteration is done on the numpy side (gauss_newton_start): the least-squares step of the IRLS
+    rows at the start, taken because it lowers GTSAM's own graph error; the solve then ends where a solve
+    with GTSAM's LM alone from nominal ends."""
+    from graphcal.estimation.graph import build_problem
+    from graphcal.estimation.lm import LMRun, gauss_newton_start
+
+    dataset = load_dataset("irb140_table52")
+    problem = build_problem(dataset, SolveOptions(noise_scale=1.0))
+    moved, stepped = gauss_newton_start(problem, problem.initial)
+    assert stepped == 1
+    jac, res = problem._whitened_jacobian(problem.initial, robust=True)
+    want = problem.vector_at(problem.initial) + np.linalg.lstsq(jac, -res, rcond=None)[0]
+    std = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac)))
+    assert np.max(np.abs(problem.vector_at(moved) - want) / std) < 1e-6
+    assert problem.graph.error(moved) < 0.1 * problem.graph.error(problem.initial)
+    result = solve(dataset, SolveOptions(noise_scale=1.0))
+    lm = LMRun(problem, problem.initial)  # GTSAM's LM alone, to its own convergence
+    lm.run(50)
+    alone = problem.vector_at(lm.values)
+    assert result.iterations <= lm.iterations
+    assert np.max(np.abs(result.estimates - alone) / result.stddev) < 1e-3
 
 
 @pytest.mark.parametrize("case", ["none", "huber", "cauchy", "sockets", "prior+distance"])
@@ -262,4 +287,10 @@ def test_covariance_is_gtsam_marginals_of_the_nonlinear_graph(tmp_path, case):
     values = values_from_vector(problem, result.estimates)
     want = np.array(gtsam.Marginals(problem.graph, values).marginalCovariance(STATE_KEY)) * result.covariance_scale
     std = np.sqrt(np.diag(want))
-    assert np.max(np.abs(result.covariance - want) / np.outer(std, std)) < 1e-9
+    # round-off of two eliminations of one system: 0 to 3e-13 here, 4e-10 to 1.2e-9 for the 79 unknowns of the
+    # Panda socket case (the figure moves with the solution's last digits)
+    assert np.max(np.abs(result.covariance - want) / np.outer(std, std)) < 1e-8
+    # Problem.error (numpy, the M-estimators' losses) is GTSAM's graph error, at the solution and away from it
+    away = values_from_vector(problem, result.estimates + 3 * std * np.where(np.arange(std.size) % 2, 1, -1))
+    for at in (values, away, problem.initial):
+        assert problem.error(at) == pytest.approx(float(problem.graph.error(at)), rel=1e-12, abs=0)

@@ -36,7 +36,8 @@ from factors.sphere import SphereBatch
 from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
 from graphcal.robot.kinematics import jacobians
-from graphcal.estimation.noise import joint_variances, robust_weights, socket_covariances, sphere_sigmas, unit_noise
+from graphcal.estimation.noise import (joint_variances, robust_loss, robust_weights, socket_covariances, sphere_sigmas,
+                                      unit_noise)
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data
 from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
@@ -256,6 +257,18 @@ class Problem:
             self._whitened = (key, (jac, res))
         return self._whitened[1]
 
+    def error(self, values: gtsam.Values) -> float:
+        """GTSAM's graph error at ``values`` (``graph.error``), from the batch evaluation the factors use:
+        no pass over the factors. The pose rows under the M-estimator, the other factors' ``r^2 / 2``."""
+        z = [np.zeros(0)]
+        if self.batch is not None:
+            z.append(np.abs(self.batch.whitened_residuals(values)[:, 0]))
+        if self.point_batch is not None:  # the Mahalanobis norm of each socket pose's residual
+            z.append(np.linalg.norm(self.point_batch.whitened_residuals(values), axis=1))
+        o = self.options
+        loss = robust_loss(np.concatenate(z), o.robust, o.robust_threshold)
+        return float(np.sum(loss) + 0.5 * np.sum(self._extra_rows(values)[1] ** 2))
+
     def forget_whitened(self) -> None:
         """Drop :meth:`whitened_jacobian`'s memo (LM's linear system is about to need the memory)."""
         self._whitened = None
@@ -270,7 +283,6 @@ class Problem:
         as GTSAM's linearisation does.
         """
         names = self.layout.estimated_names
-        col = {n: i for i, n in enumerate(names)}
         ns, npt = self.sphere_index.size, self.socket_index.size
         m = len(self.extra_rows)
         n_rows = ns + 3 * npt
@@ -289,8 +301,15 @@ class Problem:
                 r3, rows3 = r3 * wt[:, None], rows3 * wt[:, None, None]
             jac[ns:n_rows] = rows3.reshape(3 * npt, len(names))
             res[ns:n_rows] = r3.reshape(-1)
+        jac[n_rows:], res[n_rows:] = self._extra_rows(values)
+        return jac, res
+
+    def _extra_rows(self, values: gtsam.Values) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened Jacobian (m, P) and residual (m,) of the factors other than the poses' (:attr:`extra_rows`)."""
+        col = {n: i for i, n in enumerate(self.layout.estimated_names)}
+        jac, res = np.zeros((len(self.extra_rows), len(col))), np.zeros(len(self.extra_rows))
         x = values.atVector(STATE_KEY)
-        for i, row in enumerate(self.extra_rows, start=n_rows):
+        for i, row in enumerate(self.extra_rows):
             if row.kind == "rod":
                 jac[i, col["rod_length"]] = 1.0 / row.sigma
                 res[i] = (self.rod_at(values) - row.value) / row.sigma

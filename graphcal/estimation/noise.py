@@ -33,6 +33,17 @@ def robust_weights(z: np.ndarray, kind: str, k: float) -> np.ndarray:
     return np.ones_like(z)
 
 
+def robust_loss(z: np.ndarray, kind: str, k: float) -> np.ndarray:
+    """GTSAM's error of whitened residual norms ``z`` under its Huber and Cauchy M-estimators (``kind``, threshold
+    ``k``), or ``z^2 / 2`` for ``"none"``: what ``NoiseModelFactor.error`` adds per factor."""
+    a = np.abs(z)
+    if kind == "huber":
+        return np.where(a <= k, 0.5 * a**2, k * a - 0.5 * k**2)
+    if kind == "cauchy":
+        return 0.5 * k**2 * np.log1p((a / k) ** 2)
+    return 0.5 * a**2
+
+
 def unit_noise(dim: int, kind: str, k: float) -> gtsam.noiseModel.Base:
     """The noise model of pre-whitened rows (``dim`` of them), optionally robust (threshold ``k``).
 

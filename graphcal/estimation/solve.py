@@ -11,7 +11,7 @@ the result's ``status`` with a reason naming what caused it.
 from __future__ import annotations
 
 from dataclasses import replace
-from math import erf, exp, isfinite, pi, sqrt
+from math import erf, exp, pi, sqrt
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -21,6 +21,8 @@ import numpy as np
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError
 from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem, chooses_from_data, data_fixed
+from graphcal.estimation.lm import (STEP_TOLERANCE, LMRun, gauss_newton_start,
+                                    gauss_newton_step, optimize, step_in_std)
 from graphcal.estimation.priors import uses_weak_priors, weak_priors
 from graphcal.estimation.seating import estimate_seating
 from graphcal.estimation.options import SolveOptions
@@ -30,11 +32,6 @@ from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.options import OUTLIER_THRESHOLD
 from graphcal.progress import progress
 
-#: The final Gauss-Newton step must be below this fraction of each std to count as converged.
-STEP_TOLERANCE = 1e-2
-#: LM stops once the remaining Gauss-Newton step is below this fraction of each std: the estimates then
-#: agree with a solve run to full convergence within 1e-3 std (a tenth of :data:`STEP_TOLERANCE`).
-LM_STEP_STOP = 1e-3
 
 
 #: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
@@ -56,124 +53,16 @@ def robust_scale(rows: np.ndarray) -> float:
 MAX_RESTARTS = 3
 
 
-def _gauss_newton(jac: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """The Gauss-Newton step ``argmin ||jac dx + res||`` and the linearised std of each column (columns' units),
-    or None when ``jac`` is singular.
-
-    From the column-scaled normal equations (``J^T J`` once, a Cholesky
-    factor of P x P; no copy of the N x P Jacobian, which at 200,000 poses is
-    54 MB a copy); when the factor's pivots span more than 1e5 (too
-    ill-conditioned for the normal equations), from ``lstsq`` on the
-    column-scaled Jacobian.
-    """
-    jtj = jac.T @ jac
-    norms = np.sqrt(np.diag(jtj))
-    if not np.all(norms > 0):
-        return None
-    scaled = jtj / np.outer(norms, norms)
-    try:
-        chol = np.linalg.cholesky(scaled)
-        d = np.diag(chol)
-        if d.min() >= 1e-5 * d.max():
-            g = jac.T @ res / norms
-            step = -np.linalg.solve(chol.T, np.linalg.solve(chol, g))
-            inv_chol = np.linalg.solve(chol, np.eye(len(d)))
-            return step / norms, np.sqrt(np.sum(inv_chol**2, axis=0)) / norms
-    except np.linalg.LinAlgError:
-        pass
-    try:  # column-scaled, as the rank check judges it
-        step, _, rank, _ = np.linalg.lstsq(jac / norms, -res, rcond=None)
-        std = np.sqrt(np.diag(np.linalg.inv(scaled))) / norms
-    except np.linalg.LinAlgError:
-        return None
-    return (step / norms, std) if rank == jac.shape[1] else None
 
 
-def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
-    """The Gauss-Newton step ``argmin ||jac dx + res||`` (columns' units), or None when ``jac`` is singular."""
-    found = _gauss_newton(jac, res)
-    return None if found is None else found[0]
 
 
-def _step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
-    """Largest remaining Gauss-Newton step in units of the (linearised) std, or inf if singular."""
-    if jac.shape[1] == 0:
-        return 0.0
-    found = _gauss_newton(jac, res)
-    if found is None:
-        return float("inf")
-    step, std = found
-    return float(np.max(np.abs(step) / std))
 
 
-class _LM:
-    """gtsam.LevenbergMarquardtOptimizer on ``problem`` from ``start``, run one ``iterate()`` at a time.
-
-    After each iteration the remaining Gauss-Newton step is checked at the
-    new values (:func:`_step_in_std`, from the rows the factors were just
-    evaluated with); :meth:`run` stops when it is below
-    :data:`LM_STEP_STOP` std. That saves the one more iteration LM's
-    error-decrease rule needs to see convergence (a linearisation and an
-    error pass over every factor). LM's own rule still stops it too.
-    :meth:`run` can be called again to carry on (a scout run, then the rest
-    of the budget) without a new optimizer: no second pass for the start
-    error, and LM keeps its damping.
-    """
-
-    def __init__(self, problem: Problem, start: gtsam.Values, bar: Any = None) -> None:
-        self.problem, self.bar = problem, bar
-        params = gtsam.LevenbergMarquardtParams()
-        params.setRelativeErrorTol(problem.options.relative_tolerance)
-        # LM's own rule: an iteration that lowered the error by less than a step of STEP_TOLERANCE std
-        # can. For a Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J
-        # metric) and the decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds
-        # the step below STEP_TOLERANCE std.
-        params.setAbsoluteErrorTol(0.5 * STEP_TOLERANCE**2)
-        self.params = params
-        self.optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
-        #: GTSAM's graph error at the start (LM computes it; asking the graph again would be one more pass)
-        self.start_error = float(self.optimizer.error())
-        self.converged = False
-
-    @property
-    def iterations(self) -> int:
-        return int(self.optimizer.iterations())
-
-    @property
-    def values(self) -> gtsam.Values:
-        return self.optimizer.values()
-
-    @property
-    def error(self) -> float:
-        """GTSAM's graph error at :attr:`values`."""
-        return float(self.optimizer.error())
-
-    def run(self, max_iterations: int) -> int:
-        """Up to ``max_iterations`` more iterations (at least one unless converged); returns how many ran."""
-        first, optimizer = self.iterations, self.optimizer
-        while not self.converged and self.iterations - first < max(1, max_iterations):
-            error = float(optimizer.error())
-            self.problem.forget_whitened()  # 54 MB at 200,000 poses that LM's linear system can use
-            optimizer.iterate()
-            new_error = float(optimizer.error())
-            bar = self.bar
-            if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
-                bar.update(1)
-                bar.set_postfix_str(f"error {new_error:.6g}")
-            self.converged = (
-                not isfinite(new_error)
-                or gtsam.checkConvergence(self.params, error, new_error)
-                or _step_in_std(*self.problem.whitened_jacobian(optimizer.values(), robust=True)) <= LM_STEP_STOP
-            )
-        return self.iterations - first
 
 
-def _optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None
-              ) -> tuple[gtsam.Values, int, float, float]:
-    """:class:`_LM` from ``start`` for up to ``max_iterations``: values, iterations, start and final error."""
-    lm = _LM(problem, start, bar)
-    lm.run(max_iterations)
-    return lm.values, lm.iterations, lm.start_error, lm.error
+
+
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
@@ -294,7 +183,7 @@ def _away_from_nominal(dataset: Dataset, options: SolveOptions, model: RobotMode
         if not weak:
             return None
         weak_problem = build_problem(dataset, replace(options, priors=tuple(options.priors) + tuple(weak)), model)
-    values, iterations, _, _ = _optimize(weak_problem, weak_problem.initial, options.max_iterations, bar)
+    values, iterations, _, _ = optimize(weak_problem, weak_problem.initial, options.max_iterations, bar)
     jac, _ = problem.whitened_jacobian(values, weak=False)
     return values, iterations, analyse_rank(jac, problem.layout.estimated_names, options.rank_tolerance)
 
@@ -406,7 +295,7 @@ class _Fit(NamedTuple):
 
     problem: Problem
     values: gtsam.Values
-    lm: "_LM | None"
+    lm: "LMRun | None"
     iterations: int
     final_error: float
 
@@ -414,7 +303,7 @@ class _Fit(NamedTuple):
 def _refit(dataset: Dataset, options: SolveOptions, model: RobotModel | None, state: _Fit, budget: int, bar: Any) -> _Fit:
     """The problem rebuilt with ``options`` and LM carried on from ``state``'s values."""
     problem = build_problem(dataset, options, model)
-    lm = _LM(problem, state.values, bar)
+    lm = LMRun(problem, state.values, bar)
     iterations = state.iterations + lm.run(budget - state.iterations)
     return _Fit(problem, lm.values, lm, iterations, lm.error)
 
@@ -488,8 +377,8 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     if n_rows <= len(names):
         raise SolveError(f"{dataset.path}: {n_rows} residual rows for {len(names)} unknowns; record more poses "
                          "(or fix more parameters)")
-    jac0, _ = problem.whitened_jacobian(problem.initial, weak=False)  # identifiability: the data alone
-    rank0 = analyse_rank(jac0, names, options.rank_tolerance)
+    # identifiability: the data alone (the rows are not kept: 32 MB at 200,000 poses)
+    rank0 = analyse_rank(problem.whitened_jacobian(problem.initial, weak=False)[0], names, options.rank_tolerance)
     start, iterations, tied = problem.initial, spent, None
     if not rank0.full_rank:
         begun = _start_away_from_nominal(dataset, options, model, problem, rank0, bar)
@@ -506,16 +395,19 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     # (SCOUT_ITERATIONS): its residuals are enough to estimate them, and converging fully at a wrong
     # scale is wasted work. The restart loop below carries LM on to convergence when no rescale is needed.
     remaining = budget - iterations  # a solve away from nominal has spent some of the budget
+    initial_error = problem.error(problem.initial)  # at the nominal start, as for any solve
     lm = None
     if remaining > 0:
-        lm = _LM(problem, start, bar)
-        iterations += lm.run(min(remaining, SCOUT_ITERATIONS) if rescale or seating else remaining)
-        values, initial_error, final_error = lm.values, lm.start_error, lm.error
+        begin, stepped = gauss_newton_start(problem, start) if remaining > 1 else (start, 0)
+        if stepped and bar is not None and not bar.disable:
+            bar.update(1)
+        lm = LMRun(problem, begin, bar)
+        iterations += stepped + lm.run(min(remaining, SCOUT_ITERATIONS) - stepped if rescale or seating
+                                       else remaining - stepped)
+        values, final_error = lm.values, lm.error
     else:  # the budget went on a first attempt (away from nominal)
         values = start
-        initial_error = final_error = float(problem.graph.error(start))
-    if start is not problem.initial:  # the error at the nominal start, as for any solve
-        initial_error = float(problem.graph.error(problem.initial))
+        final_error = problem.error(start)
     state = _Fit(problem, values, lm, iterations, final_error)
     if rescale:
         state = _rescale_noise(dataset, options, model, state, budget, bar, seating)
@@ -534,10 +426,10 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     # (fresh lambda) while the Gauss-Newton step is large.
     for _ in range(MAX_RESTARTS):
         jac, res = problem.whitened_jacobian(values, robust=True)
-        if _step_in_std(jac, res) <= STEP_TOLERANCE or iterations >= budget:
+        if step_in_std(jac, res) <= STEP_TOLERANCE or iterations >= budget:
             break
         if lm is None or lm.converged:
-            lm = _LM(problem, values, bar)
+            lm = LMRun(problem, values, bar)
         iterations += lm.run(budget - iterations)
         values, final_error = lm.values, lm.error
 

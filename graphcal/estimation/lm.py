@@ -1,0 +1,164 @@
+"""GTSAM's Levenberg-Marquardt driven one iteration at a time, and the Gauss-Newton steps that check it.
+
+:class:`LMRun` runs ``gtsam.LevenbergMarquardtOptimizer`` on a built
+:class:`~graphcal.estimation.graph.Problem` and stops it when the remaining
+Gauss-Newton step (:func:`step_in_std`, from the numpy side's rows) is below
+:data:`LM_STEP_STOP` std; :func:`gauss_newton_start` does LM's first
+iteration on the numpy side. SI units: the state's (m, rad).
+"""
+
+from __future__ import annotations
+
+from math import isfinite
+from typing import Any
+
+import gtsam
+import numpy as np
+
+from graphcal.estimation.graph import Problem, values_from_vector
+
+#: The final Gauss-Newton step must be below this fraction of each std to count as converged.
+STEP_TOLERANCE = 1e-2
+
+
+#: LM stops once the remaining Gauss-Newton step is below this fraction of each std: the estimates then
+#: agree with a solve run to full convergence within 1e-3 std (a tenth of :data:`STEP_TOLERANCE`).
+LM_STEP_STOP = 1e-3
+
+
+def gauss_newton(jac: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The Gauss-Newton step ``argmin ||jac dx + res||`` and the linearised std of each column (columns' units),
+    or None when ``jac`` is singular.
+
+    From the column-scaled normal equations (``J^T J`` once, a Cholesky
+    factor of P x P; no copy of the N x P Jacobian, which at 200,000 poses is
+    54 MB a copy); when the factor's pivots span more than 1e5 (too
+    ill-conditioned for the normal equations), from ``lstsq`` on the
+    column-scaled Jacobian.
+    """
+    jtj = jac.T @ jac
+    norms = np.sqrt(np.diag(jtj))
+    if not np.all(norms > 0):
+        return None
+    scaled = jtj / np.outer(norms, norms)
+    try:
+        chol = np.linalg.cholesky(scaled)
+        d = np.diag(chol)
+        if d.min() >= 1e-5 * d.max():
+            g = jac.T @ res / norms
+            step = -np.linalg.solve(chol.T, np.linalg.solve(chol, g))
+            inv_chol = np.linalg.solve(chol, np.eye(len(d)))
+            return step / norms, np.sqrt(np.sum(inv_chol**2, axis=0)) / norms
+    except np.linalg.LinAlgError:
+        pass
+    try:  # column-scaled, as the rank check judges it
+        step, _, rank, _ = np.linalg.lstsq(jac / norms, -res, rcond=None)
+        std = np.sqrt(np.diag(np.linalg.inv(scaled))) / norms
+    except np.linalg.LinAlgError:
+        return None
+    return (step / norms, std) if rank == jac.shape[1] else None
+
+
+def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
+    """The Gauss-Newton step ``argmin ||jac dx + res||`` (columns' units), or None when ``jac`` is singular."""
+    found = gauss_newton(jac, res)
+    return None if found is None else found[0]
+
+
+def step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
+    """Largest remaining Gauss-Newton step in units of the (linearised) std, or inf if singular."""
+    if jac.shape[1] == 0:
+        return 0.0
+    found = gauss_newton(jac, res)
+    if found is None:
+        return float("inf")
+    step, std = found
+    return float(np.max(np.abs(step) / std))
+
+
+class LMRun:
+    """gtsam.LevenbergMarquardtOptimizer on ``problem`` from ``start``, run one ``iterate()`` at a time.
+
+    After each iteration the remaining Gauss-Newton step is checked at the
+    new values (:func:`step_in_std`, from the rows the factors were just
+    evaluated with); :meth:`run` stops when it is below
+    :data:`LM_STEP_STOP` std. That saves the one more iteration LM's
+    error-decrease rule needs to see convergence (a linearisation and an
+    error pass over every factor). LM's own rule still stops it too.
+    :meth:`run` can be called again to carry on (a scout run, then the rest
+    of the budget) without a new optimizer: no second pass for the start
+    error, and LM keeps its damping.
+    """
+
+    def __init__(self, problem: Problem, start: gtsam.Values, bar: Any = None) -> None:
+        self.problem, self.bar = problem, bar
+        params = gtsam.LevenbergMarquardtParams()
+        params.setRelativeErrorTol(problem.options.relative_tolerance)
+        # LM's own rule: an iteration that lowered the error by less than a step of STEP_TOLERANCE std
+        # can. For a Gauss-Newton step dx, |dx_i| / std_i <= ||J dx|| (Cauchy-Schwarz in the J^T J
+        # metric) and the decrease is ||J dx||^2 / 2, so a decrease below STEP_TOLERANCE^2 / 2 bounds
+        # the step below STEP_TOLERANCE std.
+        params.setAbsoluteErrorTol(0.5 * STEP_TOLERANCE**2)
+        self.params = params
+        self.optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, start, params)
+        #: GTSAM's graph error at the start (LM computes it; asking the graph again would be one more pass)
+        self.start_error = float(self.optimizer.error())
+        self.converged = False
+
+    @property
+    def iterations(self) -> int:
+        return int(self.optimizer.iterations())
+
+    @property
+    def values(self) -> gtsam.Values:
+        return self.optimizer.values()
+
+    @property
+    def error(self) -> float:
+        """GTSAM's graph error at :attr:`values`."""
+        return float(self.optimizer.error())
+
+    def run(self, max_iterations: int) -> int:
+        """Up to ``max_iterations`` more iterations (at least one unless converged); returns how many ran."""
+        first, optimizer = self.iterations, self.optimizer
+        while not self.converged and self.iterations - first < max(1, max_iterations):
+            error = float(optimizer.error())
+            self.problem.forget_whitened()  # 54 MB at 200,000 poses that LM's linear system can use
+            optimizer.iterate()
+            new_error = float(optimizer.error())
+            bar = self.bar
+            if bar is not None and not bar.disable:  # a person is watching: one line per LM iteration
+                bar.update(1)
+                bar.set_postfix_str(f"error {new_error:.6g}")
+            self.converged = (
+                not isfinite(new_error)
+                or gtsam.checkConvergence(self.params, error, new_error)
+                or step_in_std(*self.problem.whitened_jacobian(optimizer.values(), robust=True)) <= LM_STEP_STOP
+            )
+        return self.iterations - first
+
+
+def gauss_newton_start(problem: Problem, start: gtsam.Values) -> tuple[gtsam.Values, int]:
+    """LM's first iteration done on the numpy side: the Gauss-Newton step from ``start`` (the IRLS rows the rank
+    check's evaluation gives), kept when it lowers the graph error (:meth:`Problem.error`); and 1, or
+    ``start`` and 0 when it does not.
+
+    LM's first iteration from ``start`` (lambda 1e-5) takes nearly this step, at the cost of a linearisation
+    and an elimination over every factor; here it costs one batch evaluation at the new point, which LM's
+    start-error pass then reads.
+    """
+    before = problem.error(start)
+    found = gauss_newton(*problem.whitened_jacobian(start, robust=True))
+    problem.forget_whitened()  # its N x P rows (32 MB at 200,000 poses) before the evaluation at the new point
+    if found is None or not np.all(np.isfinite(found[0])):
+        return start, 0
+    moved = values_from_vector(problem, problem.vector_at(start) + found[0])
+    return (moved, 1) if problem.error(moved) < before else (start, 0)
+
+
+def optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None
+              ) -> tuple[gtsam.Values, int, float, float]:
+    """:class:`LMRun` from ``start`` for up to ``max_iterations``: values, iterations, start and final error."""
+    lm = LMRun(problem, start, bar)
+    lm.run(max_iterations)
+    return lm.values, lm.iterations, lm.start_error, lm.error
