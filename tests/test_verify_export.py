@@ -28,7 +28,6 @@ from graphcal.data.export import (
     joint_origins,
     load_calibrated_model,
     robot_toml,
-    rpy_from_matrix,
     urdf,
 )
 from graphcal.robot.kinematics import forward, parameter_jacobian, tool_positions
@@ -37,6 +36,7 @@ from graphcal.robot.files import load_robot
 from graphcal.simulation.shadow import THESIS_TABLE_5_2, SimulationSpec, random_errors, simulate
 from graphcal.estimation.solve import solve
 from graphcal.robot.ik import pose_ik
+from graphcal.robot.urdf import matrix_rpy
 from graphcal.simulation.verification import SQUARE_ORIENTATION, VerificationSpec, load_truth, simulate_verification
 from graphcal.verification.accuracy import position_accuracy
 from graphcal.verification.data import load_models, load_verification
@@ -362,11 +362,11 @@ def test_urdf_matches_forward(kind, calibrated):
 
 
 def test_rpy_gimbal_lock():
-    """URDF rpy of rotations with pitch at +/- 90 deg still compose back exactly."""
-    for pitch in (math.pi / 2, -math.pi / 2):
+    """URDF rpy of rotations with pitch at and near +/- 90 deg still compose back exactly."""
+    for pitch in (math.pi / 2, -math.pi / 2, math.pi / 2 - 1e-10, -math.pi / 2 + 1e-7, math.pi / 2 - 1e-13):
         for yaw, roll in ((0.3, 0.0), (0.3, -1.1), (-2.0, 2.5)):
             rot = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
-            r, p, y = rpy_from_matrix(rot)
+            r, p, y = matrix_rpy(rot)
             back = Rotation.from_euler("ZYX", [y, p, r]).as_matrix()
             assert np.allclose(back, rot, atol=1e-12)
 

@@ -51,7 +51,7 @@ from graphcal.errors import GraphcalError, ModelError
 from graphcal.data.results import read_result_json
 from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle
 from graphcal.robot.files import is_urdf_spec, load_robot, looks_like_path
-from graphcal.robot.urdf import calibrated_urdf
+from graphcal.robot.urdf import calibrated_urdf, matrix_rpy
 
 #: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
 _OPS = {
@@ -385,26 +385,12 @@ def joint_origins(model: RobotModel) -> tuple[list[np.ndarray], np.ndarray]:
     return origins, current
 
 
-def rpy_from_matrix(rot: np.ndarray) -> tuple[float, float, float]:
-    """URDF roll, pitch, yaw (rad) of a rotation: ``R = Rot_z(yaw) Rot_y(pitch) Rot_x(roll)``.
-
-    At gimbal lock (``|pitch| = pi/2`` to 1e-12) roll is set to 0 and the
-    whole rotation about z goes into yaw.
-    """
-    r = np.asarray(rot, dtype=float)
-    cp = math.hypot(r[0, 0], r[1, 0])
-    pitch = math.atan2(-r[2, 0], cp)
-    if cp < 1e-12:
-        return 0.0, pitch, math.atan2(-r[0, 1], r[1, 1])
-    return math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])
-
-
 def _numbers(values: Sequence[float]) -> str:
     return " ".join(repr(float(v) + 0.0) for v in values)
 
 
 def _origin_xml(t: np.ndarray) -> str:
-    return f'<origin xyz="{_numbers(t[:3, 3])}" rpy="{_numbers(rpy_from_matrix(t[:3, :3]))}"/>'
+    return f'<origin xyz="{_numbers(t[:3, 3])}" rpy="{_numbers(matrix_rpy(t[:3, :3]))}"/>'
 
 
 def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:

@@ -76,11 +76,19 @@ def rpy_matrix(rpy) -> np.ndarray:
 
 
 def matrix_rpy(rot: np.ndarray) -> tuple[float, float, float]:
-    """Inverse of :func:`rpy_matrix` (pitch in [-pi/2, pi/2])."""
-    pitch = math.atan2(-rot[2, 0], math.hypot(rot[0, 0], rot[1, 0]))
-    if abs(abs(pitch) - math.pi / 2) < 1e-9:  # gimbal lock: put the whole turn in yaw
-        return 0.0, pitch, math.atan2(-rot[0, 1], rot[1, 1])
-    return math.atan2(rot[2, 1], rot[2, 2]), pitch, math.atan2(rot[1, 0], rot[0, 0])
+    """URDF roll, pitch, yaw (rad) of a rotation (3, 3): the inverse of :func:`rpy_matrix`, pitch in
+    [-pi/2, pi/2].
+
+    At gimbal lock (``cos(pitch)`` below 1e-12) roll is set to 0 and the whole rotation about z goes into
+    yaw; nearer it than that, roll and yaw come from entries of size ``cos(pitch)``, and the rotation they
+    compose stays exact to rounding either way.
+    """
+    r = np.asarray(rot, dtype=float)
+    cp = math.hypot(r[0, 0], r[1, 0])
+    pitch = math.atan2(-r[2, 0], cp)
+    if cp < 1e-12:
+        return 0.0, pitch, math.atan2(-r[0, 1], r[1, 1])
+    return math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])
 
 
 def transform(xyz, rpy) -> np.ndarray:
