@@ -258,6 +258,8 @@ def test_the_first_iteration_is_a_gauss_newton_step_kept_when_it_lowers_gtsams_e
     lm.run(50)
     alone = problem.vector_at(lm.values)
     assert result.iterations <= lm.iterations
+    assert f"iterations         = {result.iterations} (the first a Gauss-Newton step from the start, then gtsam." \
+        in result.report()
     assert np.max(np.abs(result.estimates - alone) / result.stddev) < 1e-3
 
 

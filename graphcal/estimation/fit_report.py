@@ -40,6 +40,8 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         f"scaled by the {basis}" if result.covariance_scaled
         else f"not scaled ({basis}" + (", at most 1" if result.options.covariance_scale == "auto" else ", scaling off") + ")"
     )
+    first = result.descriptions.get("first_step")
+    how = f"the first {first}, then gtsam.LevenbergMarquardtOptimizer" if first else "gtsam.LevenbergMarquardtOptimizer"
     rows = [
         ("status", f"{result.status}: {result.message}"),
         ("dataset", f"{result.dataset_name} (robot {result.robot_spec})"),
@@ -47,7 +49,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         ("variables", f"{len(result.names)}: {n_free} robot parameters, "
                       + (f"{len(result.layout.compliance)} spring constants, " if result.layout.compliance else "")
                       + f"{n_fix} fixture coordinates, {rod}"),
-        ("iterations", f"{result.iterations} (gtsam.LevenbergMarquardtOptimizer)"),
+        ("iterations", f"{result.iterations} ({how})"),
         ("initial error", f"{result.initial_error:.6g} (GTSAM graph error: half the sum of the robust losses)"),
         ("final error", f"{result.final_error:.6g}"),
         ("chi-square", f"{result.chi2:.6g} (sum of squared whitened residuals, not robust)"),

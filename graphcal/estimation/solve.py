@@ -396,7 +396,7 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     # scale is wasted work. The restart loop below carries LM on to convergence when no rescale is needed.
     remaining = budget - iterations  # a solve away from nominal has spent some of the budget
     initial_error = problem.error(problem.initial)  # at the nominal start, as for any solve
-    lm = None
+    lm, stepped = None, 0
     if remaining > 0:
         begin, stepped = gauss_newton_start(problem, start) if remaining > 1 else (start, 0)
         if stepped and bar is not None and not bar.disable:
@@ -417,6 +417,8 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     if tied:  # the problem may have been rebuilt with a new noise scale: say it on the one that stands
         problem.descriptions["tied_at_nominal"] = tied[0]
         problem.descriptions["identified_away"] = ", ".join(tied[1])
+    if stepped:  # the report says which iteration was not GTSAM's
+        problem.descriptions["first_step"] = "a Gauss-Newton step from the start"
     if held:
         problem.descriptions["held_at_nominal"] = ", ".join(held[0])
         problem.descriptions["held_because"] = held[1]
