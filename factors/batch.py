@@ -174,13 +174,16 @@ class PoseBatch:
         return entry[2], entry[3]
 
     # ------------------------------------------------------------- factors
-    def factor(self, k: int, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    def factor(self, k: int, noise: gtsam.noiseModel.Base, keys: gtsam.KeyVector | None = None
+               ) -> gtsam.CustomFactor:
         """The factor of pose k on the state, returning row k of the batch (a :class:`_PoseError`)."""
-        return gtsam.CustomFactor(noise, [self.key], _PoseError(self, k))
+        return gtsam.CustomFactor(noise, gtsam.KeyVector([self.key]) if keys is None else keys, _PoseError(self, k))
 
     def factors(self, noise: gtsam.noiseModel.Base) -> list[gtsam.CustomFactor]:
-        """One factor per pose, all sharing the noise model ``noise`` (a unit model when ``whiten`` is set)."""
-        return [self.factor(k, noise) for k in range(self.n_poses)]
+        """One factor per pose, all sharing the noise model ``noise`` (a unit model when ``whiten`` is set) and
+        one ``KeyVector`` (a Python list converted per factor costs 0.2 us more each)."""
+        keys = gtsam.KeyVector([self.key])
+        return [self.factor(k, noise, keys) for k in range(self.n_poses)]
 
 
 def _stamp(values: gtsam.Values, x: np.ndarray) -> gtsam.Values:

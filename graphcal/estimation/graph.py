@@ -248,6 +248,7 @@ class Problem:
         if not weak and self.n_weak_rows:
             jac, res = self.whitened_jacobian(values, robust)
             return jac[: -self.n_weak_rows], res[: -self.n_weak_rows]
+        robust = robust and self.options.robust != "none"  # without an M-estimator the rows are the same
         key = (robust, self.vector_at(values).tobytes())
         if self._whitened is None or self._whitened[0] != key:
             self._whitened = None  # the old arrays go before the new ones are made
