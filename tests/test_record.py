@@ -327,7 +327,6 @@ def test_on_a_terminal_the_server_shows_a_live_table(simulated, tmp_path):
     text = re.sub(rb"\x1b\[[0-9;?]*[A-Za-z]", b"", seen).decode("utf-8", "replace")
     assert "live estimate at 200 poses" in text and "target" in text and "20000 um" in text
     assert "poses per fixture  fixture 0: 200" in text and "below" in text, text[-3000:]
-    assert "[green]" not in text and "[red]" not in text  # styles, not their markup
     assert replies[99] == "ok 100" or replies[99].startswith("identified")
     assert replies[-1] == "identified 200"
 

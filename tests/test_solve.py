@@ -241,7 +241,7 @@ def test_the_first_iteration_is_a_gauss_newton_step_kept_when_it_lowers_gtsams_e
     """LM's first iteration is done on the numpy side (gauss_newton_start): the least-squares step of the IRLS
     rows at the start, taken because it lowers GTSAM's own graph error; the solve then ends where a solve
     with GTSAM's LM alone from nominal ends."""
-    from graphcal.estimation.graph import build_problem
+    from graphcal.estimation.graph import build_problem, values_from_vector
     from graphcal.estimation.lm import LMRun, gauss_newton_start
 
     dataset = load_dataset("irb140_table52")
@@ -258,8 +258,11 @@ def test_the_first_iteration_is_a_gauss_newton_step_kept_when_it_lowers_gtsams_e
     lm.run(50)
     alone = problem.vector_at(lm.values)
     assert result.iterations <= lm.iterations
-    assert f"iterations         = {result.iterations} (the first a Gauss-Newton step from the start, then gtsam." \
-        in result.report()
+    assert (f"iterations         = {result.iterations} (gtsam.LevenbergMarquardtOptimizer; one of them a "
+            "Gauss-Newton step that began the main run)") in result.report()
+    # a start that has converged takes no step: LM's one iteration decides, as without the Gauss-Newton start
+    at_solution = values_from_vector(problem, alone)
+    assert gauss_newton_start(problem, at_solution) == (at_solution, 0)
     assert np.max(np.abs(result.estimates - alone) / result.stddev) < 1e-3
 
 

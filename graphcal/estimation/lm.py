@@ -138,22 +138,33 @@ class LMRun:
         return self.iterations - first
 
 
-def gauss_newton_start(problem: Problem, start: gtsam.Values) -> tuple[gtsam.Values, int]:
-    """LM's first iteration done on the numpy side: the Gauss-Newton step from ``start`` (the IRLS rows the rank
-    check's evaluation gives), kept when it lowers the graph error (:meth:`Problem.error`); and 1, or
-    ``start`` and 0 when it does not.
+#: the Gauss-Newton start is kept when the error falls by at least this fraction of the fall its linear model
+#: predicts: LM's ``minModelFidelity`` (GTSAM's default)
+MIN_MODEL_FIDELITY = 1e-3
 
-    LM's first iteration from ``start`` (lambda 1e-5) takes nearly this step, at the cost of a linearisation
-    and an elimination over every factor; here it costs one batch evaluation at the new point, which LM's
+
+def gauss_newton_start(problem: Problem, start: gtsam.Values) -> tuple[gtsam.Values, int]:
+    """LM's first iteration done on the numpy side: ``start`` moved by the Gauss-Newton step of its IRLS rows
+    (built from the batch evaluation the rank check made there), and 1; or ``start`` and 0.
+
+    The step is kept as LM keeps one: when GTSAM's graph error (:meth:`Problem.error`) falls by at least
+    :data:`MIN_MODEL_FIDELITY` of the fall the rows predict. It is not taken when it is already below
+    :data:`LM_STEP_STOP` std (the start has converged: LM's one iteration then decides, as without it). LM's
+    first iteration from ``start`` (lambda 1e-5) takes nearly this step, at the cost of a linearisation and an
+    elimination over every factor; here it costs one batch evaluation at the new point, which LM's
     start-error pass then reads.
     """
     before = problem.error(start)
-    found = gauss_newton(*problem.whitened_jacobian(start, robust=True))
-    problem.forget_whitened()  # its N x P rows (32 MB at 200,000 poses) before the evaluation at the new point
-    if found is None or not np.all(np.isfinite(found[0])):
+    jac, res = problem.whitened_jacobian(start, robust=True)
+    found = gauss_newton(jac, res)
+    if found is None or not np.all(np.isfinite(found[0])) or np.max(np.abs(found[0]) / found[1]) <= LM_STEP_STOP:
         return start, 0
-    moved = values_from_vector(problem, problem.vector_at(start) + found[0])
-    return (moved, 1) if problem.error(moved) < before else (start, 0)
+    step = found[0]
+    predicted = 0.5 * (res @ res - np.sum((res + jac @ step) ** 2))
+    problem.forget_whitened()  # its N x P rows (32 MB at 200,000 poses) before the evaluation at the new point
+    moved = values_from_vector(problem, problem.vector_at(start) + step)
+    fell = before - problem.error(moved)
+    return (moved, 1) if fell > 0 and fell >= MIN_MODEL_FIDELITY * predicted else (start, 0)
 
 
 def optimize(problem: Problem, start: gtsam.Values, max_iterations: int, bar: Any = None

@@ -41,7 +41,8 @@ MAX_SCALE_PASSES = 3
 #: solution is below this: a Panda ball 7 mm off the joint-7 axis gives about 460, a ball on the axis
 #: (tied only through the calibration errors themselves) 5.6e5.
 AWAY_CONDITION_LIMIT = 1e4
-#: LM iterations before the noise scale is first estimated (when it is estimated).
+#: Iterations before the noise scale is first estimated (when it is estimated); the Gauss-Newton start
+#: (:func:`graphcal.estimation.lm.gauss_newton_start`) counts as one.
 SCOUT_ITERATIONS = 3
 
 
@@ -281,7 +282,7 @@ def _start_away_from_nominal(dataset: Dataset, options: SolveOptions, model: Rob
     if defaults:  # free only where identified: hold them at nominal, say why, and solve again
         return _solve_steps(dataset, replace(options, fix=tuple(options.fix) + defaults), model, bar,
                             held=(defaults, rank0.describe() + detail), spent=0 if away is None else away[1])
-    initial_error = float(problem.graph.error(problem.initial))  # GTSAM's (robust) cost at the start
+    initial_error = problem.error(problem.initial)  # GTSAM's (robust) cost at the start
     return _result(
         problem, problem.initial, status="rank-deficient",
         message=_rank_message(rank0, "at the start", detail),
@@ -418,7 +419,7 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
         problem.descriptions["tied_at_nominal"] = tied[0]
         problem.descriptions["identified_away"] = ", ".join(tied[1])
     if stepped:  # the report says which iteration was not GTSAM's
-        problem.descriptions["first_step"] = "a Gauss-Newton step from the start"
+        problem.descriptions["gauss_newton_start"] = "one of them a Gauss-Newton step that began the main run"
     if held:
         problem.descriptions["held_at_nominal"] = ", ".join(held[0])
         problem.descriptions["held_because"] = held[1]
