@@ -50,6 +50,23 @@ def test_the_panda_urdf_is_the_built_in_panda():
         assert (joint.lower, joint.upper) == pytest.approx((lo, hi), abs=1e-4)
 
 
+def test_rpy_near_gimbal_lock_composes_back_to_rounding():
+    """Rotations that carry ordinary rounding (products), pitch within 1e-13 to 1e-6 of +/- 90 deg: the rpy
+    compose back to the rotation to rounding (roll and yaw from entries of size cos(pitch) alone would carry
+    their rounding divided by cos(pitch): 3e-6 at 1e-10 from the lock)."""
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for offset in (0.0, 1e-13, 1e-12, 1e-11, 1e-10, 1e-8, 1e-6):
+        for sign in (1.0, -1.0):
+            for _ in range(40):
+                exact = rpy_matrix((rng.uniform(-np.pi, np.pi), sign * (np.pi / 2 - offset), rng.uniform(-np.pi, np.pi)))
+                a = rpy_matrix(rng.uniform(-np.pi, np.pi, 3))
+                rot = a @ (a.T @ exact)  # the same rotation, with rounding in every entry
+                worst = max(worst, float(np.max(np.abs(rpy_matrix(matrix_rpy(rot)) - rot))))
+                assert abs(matrix_rpy(rot)[1]) <= np.pi / 2 + 1e-15
+    assert worst < 1e-14
+
+
 def test_rpy_round_trip():
     rng = np.random.default_rng(3)
     for rpy in rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi], (50, 3)):

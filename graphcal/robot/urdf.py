@@ -79,16 +79,17 @@ def matrix_rpy(rot: np.ndarray) -> tuple[float, float, float]:
     """URDF roll, pitch, yaw (rad) of a rotation (3, 3): the inverse of :func:`rpy_matrix`, pitch in
     [-pi/2, pi/2].
 
-    At gimbal lock (``cos(pitch)`` below 1e-12) roll is set to 0 and the whole rotation about z goes into
-    yaw; nearer it than that, roll and yaw come from entries of size ``cos(pitch)``, and the rotation they
-    compose stays exact to rounding either way.
+    Roll from the last row; yaw and pitch then from the entries of size one that roll leaves (the rotation
+    ``R Rot_x(-roll) = Rot_z(yaw) Rot_y(pitch)``), so near gimbal lock, where roll and yaw are only defined
+    together, the angles still compose back to ``rot`` to rounding. At the lock itself (``R[2, 1] = R[2, 2] = 0``)
+    roll is 0 and the whole turn about z is yaw.
     """
     r = np.asarray(rot, dtype=float)
-    cp = math.hypot(r[0, 0], r[1, 0])
-    pitch = math.atan2(-r[2, 0], cp)
-    if cp < 1e-12:
-        return 0.0, pitch, math.atan2(-r[0, 1], r[1, 1])
-    return math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])
+    roll = math.atan2(r[2, 1], r[2, 2])
+    cr, sr = math.cos(roll), math.sin(roll)
+    yaw = math.atan2(sr * r[0, 2] - cr * r[0, 1], cr * r[1, 1] - sr * r[1, 2])
+    pitch = math.atan2(-r[2, 0], math.cos(yaw) * r[0, 0] + math.sin(yaw) * r[1, 0])
+    return roll, pitch, yaw
 
 
 def transform(xyz, rpy) -> np.ndarray:
