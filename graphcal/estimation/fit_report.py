@@ -40,9 +40,9 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         f"scaled by the {basis}" if result.covariance_scaled
         else f"not scaled ({basis}" + (", at most 1" if result.options.covariance_scale == "auto" else ", scaling off") + ")"
     )
-    how = "; ".join(["gtsam.LevenbergMarquardtOptimizer"]
-                    + ([result.descriptions["gauss_newton_start"]] if result.descriptions.get("gauss_newton_start")
-                       else []))
+    how = "gtsam.LevenbergMarquardtOptimizer"
+    if result.descriptions.get("gauss_newton_start"):
+        how += "; " + result.descriptions["gauss_newton_start"]
     rows = [
         ("status", f"{result.status}: {result.message}"),
         ("dataset", f"{result.dataset_name} (robot {result.robot_spec})"),

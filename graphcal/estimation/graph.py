@@ -260,14 +260,10 @@ class Problem:
 
     def error(self, values: gtsam.Values) -> float:
         """GTSAM's graph error at ``values`` (``graph.error``), from the batch evaluation the factors use:
-        no pass over the factors. The pose rows under the M-estimator, the other factors' ``r^2 / 2``."""
-        z = [np.zeros(0)]
-        if self.batch is not None:
-            z.append(np.abs(self.batch.whitened_residuals(values)[:, 0]))
-        if self.point_batch is not None:  # the Mahalanobis norm of each socket pose's residual
-            z.append(np.linalg.norm(self.point_batch.whitened_residuals(values), axis=1))
+        no pass over the factors. Each pose's whitened size (:meth:`pose_residuals`) under the M-estimator,
+        the other factors' ``r^2 / 2``."""
         o = self.options
-        loss = robust_loss(np.concatenate(z), o.robust, o.robust_threshold)
+        loss = robust_loss(self.pose_residuals(values)[1], o.robust, o.robust_threshold)
         return float(np.sum(loss) + 0.5 * np.sum(self._extra_rows(values)[1] ** 2))
 
     def forget_whitened(self) -> None:

@@ -67,13 +67,12 @@ def gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray | None:
 
 def step_in_std(jac: np.ndarray, res: np.ndarray) -> float:
     """Largest remaining Gauss-Newton step in units of the (linearised) std, or inf if singular."""
-    if jac.shape[1] == 0:
-        return 0.0
-    found = gauss_newton(jac, res)
-    if found is None:
-        return float("inf")
-    step, std = found
-    return float(np.max(np.abs(step) / std))
+    return 0.0 if jac.shape[1] == 0 else _largest_in_std(gauss_newton(jac, res))
+
+
+def _largest_in_std(found: tuple[np.ndarray, np.ndarray] | None) -> float:
+    """The largest ``|step| / std`` of a :func:`gauss_newton` result, or inf when there is none."""
+    return float("inf") if found is None else float(np.max(np.abs(found[0]) / found[1]))
 
 
 class LMRun:
@@ -157,7 +156,7 @@ def gauss_newton_start(problem: Problem, start: gtsam.Values) -> tuple[gtsam.Val
     before = problem.error(start)
     jac, res = problem.whitened_jacobian(start, robust=True)
     found = gauss_newton(jac, res)
-    if found is None or not np.all(np.isfinite(found[0])) or np.max(np.abs(found[0]) / found[1]) <= LM_STEP_STOP:
+    if found is None or not np.all(np.isfinite(found[0])) or _largest_in_std(found) <= LM_STEP_STOP:
         return start, 0
     step = found[0]
     predicted = 0.5 * (res @ res - np.sum((res + jac @ step) ** 2))

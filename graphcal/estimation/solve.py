@@ -33,7 +33,6 @@ from graphcal.estimation.options import OUTLIER_THRESHOLD
 from graphcal.progress import progress
 
 
-
 #: Estimate a noise scale when the robust scale of the whitened residuals exceeds this.
 NOISE_SCALE_TRIGGER = 1.5
 MAX_SCALE_PASSES = 3
@@ -52,18 +51,6 @@ def robust_scale(rows: np.ndarray) -> float:
 
 
 MAX_RESTARTS = 3
-
-
-
-
-
-
-
-
-
-
-
-
 
 
 def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
