@@ -141,3 +141,16 @@ def test_geometric_jacobian_matches_finite_differences():
             dr = (fp[:, :3, :3] - fm[:, :3, :3]) / (2 * h) @ frames[:, :3, :3].transpose(0, 2, 1)
             omega = np.stack([dr[:, 2, 1], dr[:, 0, 2], dr[:, 1, 0]], axis=1)
             np.testing.assert_allclose(jac[:, 3:, i], omega, atol=1e-8)
+
+
+def test_the_fast_cross_product_is_numpys_bit_for_bit():
+    """The Jacobians' cross products (``_cross``, written into a column of the Jacobian) are ``np.cross``'s, the
+    same floating-point operations, so no result moves by even one rounding."""
+    from graphcal.robot.kinematics import _cross
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(500, 3)), rng.normal(size=(500, 3)) * 1e3
+    out = np.zeros((500, 3, 2))
+    _cross(a, b, out[:, :, 1])
+    assert np.array_equal(out[:, :, 1], np.cross(a, b))
+    assert not out[:, :, 0].any()

@@ -266,6 +266,25 @@ def test_the_first_iteration_is_a_gauss_newton_step_kept_when_it_lowers_gtsams_e
     assert np.max(np.abs(result.estimates - alone) / result.stddev) < 1e-3
 
 
+def test_the_gauss_newton_step_is_computed_once_for_the_same_read_only_rows():
+    """The solve asks for the step at its final values three times; for the same read-only rows (the memo of
+    Problem.whitened_jacobian) the answer is kept, for other or writeable rows it is computed."""
+    from graphcal.estimation.lm import gauss_newton
+
+    rng = np.random.default_rng(5)
+    jac, res = rng.normal(size=(40, 4)), rng.normal(size=40)
+    fresh = gauss_newton(jac, res)  # writeable rows: nothing kept
+    assert gauss_newton(jac, res) is not fresh
+    jac.flags.writeable = res.flags.writeable = False
+    first = gauss_newton(jac, res)
+    assert gauss_newton(jac, res) is first and not first[0].flags.writeable
+    np.testing.assert_allclose(first[0], np.linalg.lstsq(jac, -res, rcond=None)[0], rtol=1e-10)
+    other = jac.copy()
+    other.flags.writeable = False
+    assert gauss_newton(other, res) is not first
+    np.testing.assert_array_equal(gauss_newton(other, res)[0], first[0])
+
+
 @pytest.mark.parametrize("case", ["none", "huber", "cauchy", "sockets", "prior+distance"])
 def test_covariance_is_gtsam_marginals_of_the_nonlinear_graph(tmp_path, case):
     """The solve's covariance (Marginals on one JacobianFactor of the rows the factors return) equals

@@ -9,6 +9,7 @@ iteration on the numpy side. SI units: the state's (m, rad).
 
 from __future__ import annotations
 
+import weakref
 from math import isfinite
 from typing import Any
 
@@ -26,16 +27,36 @@ STEP_TOLERANCE = 1e-2
 LM_STEP_STOP = 1e-3
 
 
+#: the last :func:`gauss_newton` answer for read-only rows, with weak references to those rows: the solve
+#: asks for the step at its final values three times (LM's step check, the restart check, the final step)
+_LAST: list[tuple[weakref.ref, weakref.ref, tuple[np.ndarray, np.ndarray] | None] | None] = [None]
+
+
 def gauss_newton(jac: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The Gauss-Newton step ``argmin ||jac dx + res||`` and the linearised std of each column (columns' units),
-    or None when ``jac`` is singular.
+    or None when ``jac`` is singular. The arrays returned are read-only.
 
     From the column-scaled normal equations (``J^T J`` once, a Cholesky
     factor of P x P; no copy of the N x P Jacobian, which at 200,000 poses is
     54 MB a copy); when the factor's pivots span more than 1e5 (too
     ill-conditioned for the normal equations), from ``lstsq`` on the
-    column-scaled Jacobian.
+    column-scaled Jacobian. Asked again for the same read-only arrays (the
+    memo of :meth:`Problem.whitened_jacobian`), the answer is not computed again.
     """
+    frozen = not jac.flags.writeable and not res.flags.writeable
+    last = _LAST[0]
+    if frozen and last is not None and last[0]() is jac and last[1]() is res:
+        return last[2]
+    found = _gauss_newton(jac, res)
+    if found is not None:
+        for a in found:
+            a.flags.writeable = False
+    _LAST[0] = (weakref.ref(jac), weakref.ref(res), found) if frozen else None
+    return found
+
+
+def _gauss_newton(jac: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`gauss_newton`, computed."""
     jtj = jac.T @ jac
     norms = np.sqrt(np.diag(jtj))
     if not np.all(norms > 0):
@@ -142,7 +163,8 @@ class LMRun:
 MIN_MODEL_FIDELITY = 1e-3
 
 
-def gauss_newton_start(problem: Problem, start: gtsam.Values) -> tuple[gtsam.Values, int]:
+def gauss_newton_start(problem: Problem, start: gtsam.Values, error: float | None = None
+                       ) -> tuple[gtsam.Values, int]:
     """LM's first iteration done on the numpy side: ``start`` moved by the Gauss-Newton step of its IRLS rows
     (built from the batch evaluation the rank check made there), and 1; or ``start`` and 0.
 
@@ -151,9 +173,9 @@ def gauss_newton_start(problem: Problem, start: gtsam.Values) -> tuple[gtsam.Val
     :data:`LM_STEP_STOP` std (the start has converged: LM's one iteration then decides, as without it). LM's
     first iteration from ``start`` (lambda 1e-5) takes nearly this step, at the cost of a linearisation and an
     elimination over every factor; here it costs one batch evaluation at the new point, which LM's
-    start-error pass then reads.
+    start-error pass then reads. ``error``: :meth:`Problem.error` at ``start`` when the caller has it.
     """
-    before = problem.error(start)
+    before = problem.error(start) if error is None else error
     jac, res = problem.whitened_jacobian(start, robust=True)
     found = gauss_newton(jac, res)
     if found is None or not np.all(np.isfinite(found[0])) or _largest_in_std(found) <= LM_STEP_STOP:

@@ -386,7 +386,8 @@ def _solve_steps(dataset: Dataset, options: SolveOptions, model: RobotModel | No
     initial_error = problem.error(problem.initial)  # at the nominal start, as for any solve
     lm, stepped = None, 0
     if remaining > 0:
-        begin, stepped = gauss_newton_start(problem, start) if remaining > 1 else (start, 0)
+        begin, stepped = (gauss_newton_start(problem, start, initial_error if start is problem.initial else None)
+                          if remaining > 1 else (start, 0))
         if stepped and bar is not None and not bar.disable:
             bar.update(1)
         lm = LMRun(problem, begin, bar)

@@ -86,6 +86,17 @@ def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> lis
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of (N, 3) arrays written into ``out`` (an (N, 3) view), the same floating-point
+    operations; ``np.cross`` costs about 60 us a call in axis handling, 8 calls per solve evaluation."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    out[:, 0] = a1 * b2 - a2 * b1
+    out[:, 1] = a2 * b0 - a0 * b2
+    out[:, 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angle: np.ndarray) -> list[np.ndarray]:
     """Columns of ``R @ Rot(axis, angle)`` for a unit ``axis`` in the frame of R (Rodrigues), each (N, 3)."""
     for k in range(3):
@@ -264,12 +275,18 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     jp = np.empty((q.shape[0], 3, len(names)))
     for c, name in enumerate(names):
         kind, axis, origin = motions[name]
-        jp[:, :, c] = np.cross(axis, p - origin) if kind == "rot" else axis
+        if kind == "rot":
+            _cross(axis, p - origin, jp[:, :, c])
+        else:
+            jp[:, :, c] = axis
     jq = None
     if joints:
         jq = np.empty((q.shape[0], 3, model.n_joints))
         for i, (axis, origin) in enumerate(joint_motions):
-            jq[:, :, i] = axis if model.prismatic[i] else np.cross(axis, p - origin)
+            if model.prismatic[i]:
+                jq[:, :, i] = axis
+            else:
+                _cross(axis, p - origin, jq[:, :, i])
     return PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
 
 
