@@ -144,13 +144,16 @@ def test_geometric_jacobian_matches_finite_differences():
 
 
 def test_the_fast_cross_product_is_numpys_bit_for_bit():
-    """The Jacobians' cross products (``_cross``, written into a column of the Jacobian) are ``np.cross``'s, the
+    """The cross products (``cross``: the Jacobians, written into a column, and the tracking IK) are ``np.cross``'s, the
     same floating-point operations, so no result moves by even one rounding."""
-    from graphcal.robot.kinematics import _cross
+    from graphcal.robot.kinematics import cross
 
     rng = np.random.default_rng(3)
     a, b = rng.normal(size=(500, 3)), rng.normal(size=(500, 3)) * 1e3
     out = np.zeros((500, 3, 2))
-    _cross(a, b, out[:, :, 1])
+    cross(a, b, out[:, :, 1])
     assert np.array_equal(out[:, :, 1], np.cross(a, b))
     assert not out[:, :, 0].any()
+    stacked, one = rng.normal(size=(7, 6, 3)), rng.normal(size=(7, 1, 3))  # broadcast, as the tracking IK has it
+    assert np.array_equal(cross(stacked, one), np.cross(stacked, one))
+    assert np.array_equal(cross(a[0], b[0]), np.cross(a[0], b[0]))

@@ -52,7 +52,7 @@ import numpy as np
 
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.spirals import TargetPath, _unit
-from graphcal.robot.kinematics import link_frames, tool_positions
+from graphcal.robot.kinematics import cross, link_frames, tool_positions
 from graphcal.robot.model import RobotModel
 
 #: Within this distance (rad) of a joint limit the IK's joint regulariser
@@ -122,8 +122,8 @@ def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.n
     p = frames[:, -1, :3, 3] + rot @ np.asarray(model.tool, dtype=float)
     z = rot[:, :, 2]
     axes, origins = chain[:, :, :3, 2], chain[:, :, :3, 3]
-    jp = np.cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
-    jz = np.cross(axes, z[:, None, :]).transpose(0, 2, 1)
+    jp = cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
+    jz = cross(axes, z[:, None, :]).transpose(0, 2, 1)
     return p, jp, z, jz
 
 
@@ -149,7 +149,7 @@ def _arm_sign(model: RobotModel, q: np.ndarray) -> np.ndarray:
     cols = []
     for k in _joint_frame_index(model)[:3]:
         z, o = chain[:, k, :3, 2], chain[:, k, :3, 3]
-        cols.append(np.cross(z, wrist - o))
+        cols.append(cross(z, wrist - o))
     return np.sign(np.linalg.det(np.stack(cols, axis=2)))
 
 

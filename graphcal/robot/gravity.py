@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 
 from graphcal.errors import ModelError
-from graphcal.robot.kinematics import joint_axes, link_frames, tool_positions
+from graphcal.robot.kinematics import cross, joint_axes, link_frames, tool_positions
 from graphcal.robot.model import RobotModel
 
 GRAVITY = 9.81  # m/s^2
@@ -44,7 +44,7 @@ def gravity_torques(model: RobotModel, q: np.ndarray) -> np.ndarray:
     z_axes, origins = joint_axes(model, q)
     for m, c, last in zip(masses, points, owner):
         for i in range(last + 1):
-            tau[:, i] += GRAVITY * m * np.cross(z_axes[:, i], c - origins[:, i])[:, 2]
+            tau[:, i] += GRAVITY * m * cross(z_axes[:, i], c - origins[:, i])[:, 2]
     return tau
 
 

@@ -86,14 +86,18 @@ def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> lis
     return out
 
 
-def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """``np.cross(a, b)`` of (N, 3) arrays written into ``out`` (an (N, 3) view), the same floating-point
-    operations; ``np.cross`` costs about 60 us a call in axis handling, 8 calls per solve evaluation."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    out[:, 0] = a1 * b2 - a2 * b1
-    out[:, 1] = a2 * b0 - a0 * b2
-    out[:, 2] = a0 * b1 - a1 * b0
+def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``np.cross(a, b)`` over the last axis of (..., 3) arrays (broadcast), the same floating-point operations,
+    written into ``out`` when given (a (..., 3) view); ``np.cross`` spends about 60 us a call on axis
+    handling, which dominates for the few poses a tracking IK step or a chunk of the solve has."""
+    a, b = np.asarray(a), np.asarray(b)
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
     return out
 
 
@@ -244,7 +248,7 @@ def geometric_jacobian(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np
     axes, origins = joint_axes(model, q)
     p = frames[:, None, :3, 3]
     prismatic = np.asarray(model.prismatic)[None, :, None]
-    linear = np.where(prismatic, axes, np.cross(axes, p - origins))
+    linear = np.where(prismatic, axes, cross(axes, p - origins))
     jac = np.concatenate([linear, np.where(prismatic, 0.0, axes)], axis=2).transpose(0, 2, 1)
     return frames, jac
 
@@ -276,7 +280,7 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     for c, name in enumerate(names):
         kind, axis, origin = motions[name]
         if kind == "rot":
-            _cross(axis, p - origin, jp[:, :, c])
+            cross(axis, p - origin, jp[:, :, c])
         else:
             jp[:, :, c] = axis
     jq = None
@@ -286,7 +290,7 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
             if model.prismatic[i]:
                 jq[:, :, i] = axis
             else:
-                _cross(axis, p - origin, jq[:, :, i])
+                cross(axis, p - origin, jq[:, :, i])
     return PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
 
 
