@@ -225,3 +225,43 @@ def test_two_fixtures_pair_two_positions_and_are_held_to_the_example_fixture(mon
     with pytest.raises(GraphcalError, match="two fixtures need two positions"):
         search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2)), ROD, 120, n_fixtures=2, steps=1,
                      turns=(0.0, 30.0), refine=0, against_thesis=False)
+
+
+def test_random_reachable_poses_bound_what_a_program_could_identify_and_meet_the_wrist_goal():
+    """reachable_bound: poses a ball-bar can take (on the sphere, inside the limits less the margin, the tool
+    within the cardan limit of the rod, the ball above the floor, the programs' arm configuration), the best
+    300 of them for the smallest largest std / goal; their stds are the prediction's rows'. At the thesis
+    example's own fixture they meet issue 19's goal against the example: every wrist std 3 x smaller, none
+    larger (the spiral programs reach about 2 x)."""
+    from graphcal.program.tracking import _arm_sign
+    from graphcal.robot.kinematics import link_frames, tool_positions
+    from graphcal.studies.pose_bound import reachable_bound, reachable_poses
+    from graphcal.studies.pose_choice import pose_rows
+    from graphcal.studies.setup_search import goal_stds, is_wrist
+
+    model = load_robot("irb140")
+    example, reference = thesis_example("irb140", 0.25, 300)
+    # the rows are the prediction's: the example's stds from its own recorded poses
+    names = [n for n in reference.std if not n.startswith("fixture")]
+    rows = pose_rows(example, names)
+    own = np.sqrt(np.diag(np.linalg.inv(rows.T @ rows)))
+    np.testing.assert_allclose(own, [reference.std[n] for n in names + ["fixture0_x", "fixture0_y", "fixture0_z"]],
+                               rtol=5e-3)
+
+    fixture = example.fixture
+    q = reachable_poses(model, fixture, 0.25, 20_000, 0.65, seed=3)
+    ball = tool_positions(model, q)
+    assert q.shape[0] > 500
+    np.testing.assert_allclose(np.linalg.norm(ball - np.asarray(fixture), axis=1), 0.25, atol=1e-12)
+    assert np.all(q >= np.asarray(model.lower) + 0.02) and np.all(q <= np.asarray(model.upper) - 0.02)
+    rod = (np.asarray(fixture) - ball) / 0.25
+    assert np.all(np.sum(link_frames(model, q)[:, -1, :3, 2] * rod, axis=1) >= np.cos(0.65) - 1e-12)
+    assert np.all(ball[:, 2] > 0.05) and np.all(_arm_sign(model, q) == 1.0)
+
+    goals = goal_stds(reference, 3.0)
+    bound = reachable_bound(model, fixture, 0.25, 300, goals, n_draws=100_000)
+    assert bound.joints.shape == (300, 6) and bound.pool > 3000
+    assert bound.worst[1] <= 1.0, bound.worst
+    for name, std in bound.std.items():
+        if name in goals:
+            assert std <= (reference.std[name] / 3.0 if is_wrist(name) else reference.std[name])

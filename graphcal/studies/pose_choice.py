@@ -31,22 +31,27 @@ from graphcal.estimation.options import SolveOptions
 from graphcal.program.options import FAVOURED
 from graphcal.program.program import Program
 from graphcal.robot.kinematics import jacobians, tool_positions
-from graphcal.robot.model import is_angle
+from graphcal.robot.model import RobotModel, is_angle
 from graphcal.studies.planning import predict
 
 
 
 def pose_rows(program: Program, names: Sequence[str], noise: float | Sequence[float] = 1e-4) -> np.ndarray:
-    """Whitened rows (N_recorded, len(names) + 3) of the sphere residuals at the program's recorded targets.
+    """Whitened rows (N_recorded, len(names) + 3) of the sphere residuals at the program's recorded targets
+    (:func:`sphere_rows`)."""
+    return sphere_rows(program.model(), program.joints[program.recorded], program.fixture, names, noise)
+
+
+def sphere_rows(model: RobotModel, q: np.ndarray, fixture: Sequence[float], names: Sequence[str],
+                noise: float | Sequence[float] = 1e-4) -> np.ndarray:
+    """Whitened rows (N, len(names) + 3) of the sphere residuals of poses ``q`` (N, n) rad about ``fixture`` (m).
 
     Columns: ``names`` (robot parameters), then the fixture centre x, y, z. Each row is the gradient of
     ``||p(q) - c|| - l`` divided by its std, ``sqrt(sum_j (sigma_j n . dp/dq_j)^2)`` (the joint noise
     ``sigma`` rad carried to the sphere, as the solve does).
     """
-    model = program.model()
-    q = program.joints[program.recorded]
     jac = jacobians(model, q, names)
-    n = jac.position - np.asarray(program.fixture)
+    n = jac.position - np.asarray(fixture, dtype=float)
     n /= np.linalg.norm(n, axis=1)[:, None]
     rows = np.hstack([np.einsum("ni,nij->nj", n, jac.parameters), -n])
     sigma = np.broadcast_to(np.asarray(noise, dtype=float), (model.n_joints,))
