@@ -235,7 +235,8 @@ def test_random_reachable_poses_bound_what_a_program_could_identify_and_meet_the
     larger (the spiral programs reach about 2 x)."""
     from graphcal.program.tracking import _arm_sign
     from graphcal.robot.kinematics import link_frames, tool_positions
-    from graphcal.studies.pose_bound import reachable_bound, reachable_poses
+    from graphcal.program.scatter import reachable_poses
+    from graphcal.studies.pose_bound import reachable_bound
     from graphcal.studies.pose_choice import pose_rows
     from graphcal.studies.setup_search import goal_stds, is_wrist
 

@@ -19,9 +19,9 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from graphcal.errors import GraphcalError
-from graphcal.program.tracking import _arm_sign
-from graphcal.robot.ik import project_to_sphere
-from graphcal.robot.kinematics import link_frames, tool_positions
+from graphcal.program.options import ProgramOptions
+from graphcal.program.program import Program
+from graphcal.program.scatter import reachable_poses, scatter_program
 from graphcal.robot.model import RobotModel
 from graphcal.studies.pose_choice import greedy_choice, sphere_rows
 
@@ -42,26 +42,6 @@ class PoseBound:
         return name, float(self.ratio[name])
 
 
-def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: float, n_draws: int,
-                    cardan_limit: float, seed: int = 0, limit_margin: float = 0.02, floor: float = 0.05,
-                    arm_sign: float = 1.0) -> np.ndarray:
-    """Joint positions (M, n) rad on the sphere of ``rod_length`` m about ``fixture`` from ``n_draws``
-    uniform random draws inside the joint limits: those that converge onto it within the limits less
-    ``limit_margin`` rad, with the tool z axis within ``cardan_limit`` rad of the rod (ball -> fixture),
-    the ball above ``floor`` m and the arm configuration ``arm_sign`` (:func:`graphcal.program.tracking._arm_sign`)."""
-    rng = np.random.default_rng(seed)
-    lower, upper = np.asarray(model.lower), np.asarray(model.upper)
-    q = lower + (upper - lower) * rng.random((n_draws, model.n_joints))
-    q, on = project_to_sphere(model, q, np.asarray(fixture, dtype=float), rod_length)
-    keep = on & np.all((q >= lower + limit_margin) & (q <= upper - limit_margin), axis=1)
-    q = q[keep]
-    ball = tool_positions(model, q)
-    rod = np.asarray(fixture, dtype=float) - ball
-    rod /= np.linalg.norm(rod, axis=1)[:, None]
-    tilt = np.arccos(np.clip(np.sum(link_frames(model, q)[:, -1, :3, 2] * rod, axis=1), -1.0, 1.0))
-    return q[(tilt <= cardan_limit) & (ball[:, 2] > floor) & (_arm_sign(model, q) == arm_sign)]
-
-
 def reachable_bound(model: RobotModel, fixture: Sequence[float], rod_length: float, poses: int,
                     targets: Mapping[str, float], noise: float = 1e-4, cardan_limit: float = 0.65,
                     n_draws: int = 200_000, seed: int = 0) -> PoseBound:
@@ -71,18 +51,81 @@ def reachable_bound(model: RobotModel, fixture: Sequence[float], rod_length: flo
     prediction, and ``fixture0_x/y/z``. A tenth of the budget is drawn at random first, as
     :func:`graphcal.studies.pose_choice.choose_recorded` spreads its first tenth.
     """
-    names = [n for n in targets if not n.startswith("fixture")]
     q = reachable_poses(model, fixture, rod_length, n_draws, cardan_limit, seed)
     if q.shape[0] < poses:
         raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
                             f"(rod {rod_length} m, cardan limit {cardan_limit} rad); {poses} asked for")
-    rows = sphere_rows(model, q, fixture, names, noise)
-    columns = names + [f"fixture0_{a}" for a in "xyz"]
-    goal = np.array([targets.get(c, np.inf) for c in columns])
-    wanted = [i for i, g in enumerate(goal) if np.isfinite(g)]
-    first = np.random.default_rng(seed + 1).choice(q.shape[0], max(poses // 10, len(columns)), replace=False)
-    chosen = greedy_choice(rows, poses, wanted, np.where(np.isfinite(goal), goal, 1.0) ** -2.0, first)
-    std = np.sqrt(np.diag(np.linalg.inv(rows[chosen].T @ rows[chosen])))
-    return PoseBound(joints=q[chosen], pool=int(q.shape[0]),
-                     std={c: float(std[i]) for i, c in enumerate(columns)},
-                     ratio={columns[i]: float(std[i] / goal[i]) for i in wanted})
+    chooser = _Chooser(model, q, fixture, targets, noise)
+    first = np.random.default_rng(seed + 1).choice(q.shape[0], max(poses // 10, len(chooser.columns)), replace=False)
+    return chooser.bound(chooser.choose(poses, first))
+
+
+class _Chooser:
+    """The greedy choice among pool poses ``q`` for the smallest largest std / target."""
+
+    def __init__(self, model: RobotModel, q: np.ndarray, fixture: Sequence[float], targets: Mapping[str, float],
+                 noise: float) -> None:
+        names = [n for n in targets if not n.startswith("fixture")]
+        self.q = q
+        self.rows = sphere_rows(model, q, fixture, names, noise)
+        self.columns = names + [f"fixture0_{a}" for a in "xyz"]
+        self.goal = np.array([targets.get(c, np.inf) for c in self.columns])
+        self.wanted = [i for i, g in enumerate(self.goal) if np.isfinite(g)]
+
+    def choose(self, poses: int, seed: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
+        """Indices into the pool: ``seed``, then the best additions among ``allowed`` (default all)."""
+        rows = self.rows if allowed is None else np.where(allowed[:, None], self.rows, 0.0)
+        return greedy_choice(rows, poses, self.wanted, np.where(np.isfinite(self.goal), self.goal, 1.0) ** -2.0, seed)
+
+    def bound(self, chosen: np.ndarray) -> PoseBound:
+        rows = self.rows[chosen]
+        std = np.sqrt(np.diag(np.linalg.inv(rows.T @ rows)))
+        return PoseBound(joints=self.q[chosen], pool=int(self.q.shape[0]),
+                         std={c: float(std[i]) for i, c in enumerate(self.columns)},
+                         ratio={self.columns[i]: float(std[i] / self.goal[i]) for i in self.wanted})
+
+
+#: rounds of :func:`scattered_choice`: a program planned through the chosen poses, the poses it could not
+#: reach replaced by the next best the pool has
+ROUNDS = 6
+
+
+def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float, poses: int,
+                     targets: Mapping[str, float], noise: float = 1e-4, options: ProgramOptions = ProgramOptions(),
+                     n_draws: int = 200_000, seed: int = 0) -> Program:
+    """A scattered program (:func:`graphcal.program.scatter.scatter_program`) recording ``poses`` poses chosen
+    from the reachable ones for the smallest largest std / target: the bound's choice (:func:`reachable_bound`),
+    planned; the poses the program cannot reach are replaced by the best others, the ones it reached kept, for
+    up to :data:`ROUNDS` rounds. The program with the smallest largest std / target is returned."""
+    q = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit, seed, options.limit_margin)
+    if q.shape[0] < poses:
+        raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
+                            f"(rod {rod_length} m, cardan limit {options.tilt_limit} rad); {poses} asked for")
+    chooser = _Chooser(model, q, fixture, targets, noise)
+    allowed = np.ones(q.shape[0], dtype=bool)
+    chosen = chooser.choose(poses, np.random.default_rng(seed + 1).choice(
+        q.shape[0], max(poses // 10, len(chooser.columns)), replace=False))
+    best: tuple[float, Program] | None = None
+    for round_ in range(ROUNDS):
+        note = (f"{poses} poses chosen from {q.shape[0]} random reachable ones ({n_draws} drawn) for the smallest "
+                f"largest std / target, in {round_ + 1} round(s) of planning")
+        program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note)
+        kept = _kept(q[chosen], program)
+        worst = chooser.bound(chosen[kept]).worst[1] if kept.sum() > len(chooser.columns) else np.inf
+        if best is None or worst < best[0]:
+            best = (worst, program)
+        if kept.all():
+            break
+        allowed[chosen[~kept]] = False  # not reachable in a tour: the next best instead
+        chosen = chooser.choose(poses, chosen[kept], allowed)
+    assert best is not None
+    return best[1]
+
+
+def _kept(chosen: np.ndarray, program: Program) -> np.ndarray:
+    """Which rows of ``chosen`` (K, n) the program records (q1..q5 and the ball: joints 4 and 6 may be turned)."""
+    recorded = program.joints[program.recorded]
+    from_ball = np.linalg.norm(chosen[:, None, :3] - recorded[None, :, :3], axis=2).min(axis=1) if recorded.size else \
+        np.full(len(chosen), np.inf)
+    q5 = np.abs(chosen[:, None, 4] - recorded[None, :, 4]).min(axis=1) if recorded.size else np.full(len(chosen), np.inf)
+    return (from_ball < 1e-12) & (q5 < 1e-12)

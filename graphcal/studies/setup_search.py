@@ -40,6 +40,7 @@ from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_setup
 from graphcal.robot.model import RobotModel, is_angle
 from graphcal.studies.planning import Prediction, predict
+from graphcal.studies.pose_bound import scattered_choice
 from graphcal.studies.pose_choice import choose_recorded
 
 #: the wrist parameters the report singles out: those of joints 4 to 6
@@ -218,7 +219,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
                  noise: float = 1e-4, n_fixtures: int = 1, steps: int = 3,
                  options: ProgramOptions = ProgramOptions(wrist="both", split=False), pair_from: int = 4,
                  turns: Sequence[float] = DIRECTION_TURNS, choose: bool = True, against_thesis: bool = True,
-                 refine: int = 1, refine_directions: Sequence[Sequence[float]] = DENSE_DIRECTIONS) -> SetupSearch:
+                 refine: int = 1, refine_directions: Sequence[Sequence[float]] = DENSE_DIRECTIONS,
+                 scatter: bool = True) -> SetupSearch:
     """The fixture position(s) in ``box`` (two corners, m) and spiral directions whose program gives the
     best D-optimality.
 
@@ -238,7 +240,11 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     it: the largest, over every robot parameter and fixture coordinate, of the std over the example's. The
     ``refine`` best positions are then planned once more with ``refine_directions`` (default
     :data:`DENSE_DIRECTIONS`, 16 spirals: a pool that covers more of the sphere), chosen the same way, and the
-    program with the smallest worst ratio is kept, whichever pattern it has. The report says whether the
+    program with the smallest worst ratio is kept, whichever pattern it has. With ``scatter`` (one fixture) the
+    ``refine`` best positions (at least one) also get a scattered program
+    (:func:`graphcal.studies.pose_bound.scattered_choice`: poses drawn over the whole sphere and the cardan's
+    range, chosen for the wrist goal itself, joined by moves on the sphere). A program that meets the goal is
+    preferred to one that does not, then the smaller worst ratio. The report says whether the
     issue's goal is met (``SetupSearch.beats_reference``: every wrist std :data:`WRIST_GOAL` x smaller,
     none larger).
     """
@@ -251,14 +257,16 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     grid = _grid(box, steps)
     total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine, 1 if n_fixtures == 2 else len(grid))
                                                                             if choose and against_thesis else 0)
+    total += min(max(refine, 1), len(grid)) if scatter and choose and against_thesis and n_fixtures == 1 else 0
     with progress(f"setup {spec}", total=total, unit="program") as bar:
         return _search(robot, model, spec, grid, rod_length, poses, noise, n_fixtures, options, pair_from, turns,
-                       choose, against_thesis, refine, refine_directions, bar)
+                       choose, against_thesis, refine, refine_directions, scatter, bar)
 
 
 def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, poses: int, noise: float,
             n_fixtures: int, options: ProgramOptions, pair_from: int, turns: Sequence[float], choose: bool,
-            against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], bar) -> SetupSearch:
+            against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], scatter: bool,
+            bar) -> SetupSearch:
     """:func:`search_setup`'s work, one program planned per step of ``bar``."""
     bar.set_postfix_str("the thesis example")
     reference = thesis_example(spec if isinstance(robot, str) else model, rod_length, poses, noise,
@@ -267,6 +275,7 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     # chosen and ranked for the smallest worst std ratio over every parameter: it keeps the others from
     # paying for the wrist (a 3 x wrist goal in the choice let alpha1 reach 1.86 x the example's std)
     goals = None if reference is None else goal_stds(reference[1], 1.0)
+    wrist_goals = None if reference is None else goal_stds(reference[1])  # the issue's goal: wrist 3 x, none larger
 
     def row(fixture, turn: float, programs: Sequence[Program], prediction: Prediction | None, pattern: str) -> dict:
         bar.update(1)
@@ -308,9 +317,11 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     pattern = f"{len(options.directions)} spirals"
     kept = f"the {pattern}, every target recorded (D-optimality)"
 
-    def better(prediction: Prediction) -> bool:  # than the best so far: the worst std ratio, else D-optimality
+    def better(prediction: Prediction) -> bool:  # than the best so far: the goal met, then the worst std ratio
         if goals is not None:
-            return goal_ratio(prediction, goals)[1] < goal_ratio(best[1], goals)[1]
+            meets = [goal_ratio(p, wrist_goals)[1] <= 1.0 for p in (prediction, best[1])]
+            return meets[0] > meets[1] or (meets[0] == meets[1]
+                                           and goal_ratio(prediction, goals)[1] < goal_ratio(best[1], goals)[1])
         return True  # without a reference the targets are chosen for the wrist (FAVOURED), as graphcal program does
 
     if choose:
@@ -334,6 +345,18 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                 if prediction is not None and better(prediction):
                     best = tuple(refined), prediction
                     kept = f"the {len(refine_directions)} spirals of cap_directions, {_aim(goals)}"
+        if wrist_goals is not None and scatter and len(best[0]) == 1:  # scattered poses at the best positions
+            for item in _distinct(found)[:max(refine, 1)]:
+                bar.set_postfix_str("scattered poses")
+                try:
+                    program = scattered_choice(model, spec, item[1], rod_length, poses, wrist_goals, noise, options)
+                except GraphcalError:
+                    program = None
+                prediction = _predicted([program], noise) if program is not None and not program.incomplete else None
+                rows.append(row(item[1], math.nan, [program] if program else [], prediction, "scattered poses, chosen"))
+                if prediction is not None and better(prediction):
+                    best, kept = ((program,), prediction), ("scattered poses (graphcal.program.scatter), chosen for the "
+                                                            "wrist goal against the thesis example")
     return SetupSearch(robot=spec, rod_length=rod_length, poses=poses, candidates=pd.DataFrame(rows),
                        programs=best[0], prediction=best[1],
                        reference=None if reference is None else reference[1],

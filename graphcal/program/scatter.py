@@ -1,0 +1,299 @@
+"""Scattered programs: recorded poses spread over the whole sphere and the cardan's range of tool tilts.
+
+A spiral program (:mod:`graphcal.program.spirals`) visits caps of the
+sphere with a rosette of tool tilts: it leaves much of the (ball position,
+tool tilt) space a ball-bar can take unvisited, and the wrist parameters
+are seen worst there (issue 19). A scattered program records given poses
+instead, typically chosen from :func:`reachable_poses` (random joint
+positions moved onto the sphere, kept where the ball-bar can take them).
+Each wrist configuration runs as one pass: dock, the poses in a
+nearest-neighbour tour, dock. Between two consecutive targets the joints
+move along a straight line in joint space, pulled back onto the sphere at
+via-points (:func:`graphcal.robot.ik.project_to_sphere`, transport targets)
+so that no joint moves more than ``ProgramOptions.max_joint_step`` between
+targets and the ball leaves the sphere by at most ``max_excursion`` at the
+joint-space midpoints; every via-point stays inside the joint limits less
+``limit_margin``, within the cardan limit and in the pass's wrist and arm
+configuration. A pose that cannot be reached that way from the last one
+kept is left out and listed in :attr:`Program.unreachable`. SI units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from graphcal.program.options import ProgramError, ProgramOptions
+from graphcal.program.passes import flipped_wrist
+from graphcal.program.program import Program
+from graphcal.program.tracking import Unreachable, _arm_sign, excursion, track_ik
+from graphcal.robot.ik import project_to_sphere
+from graphcal.robot.kinematics import link_frames, tool_positions
+from graphcal.robot.model import RobotModel
+
+#: the finest via-point spacing tried (rad of the largest joint move) before a move is given up
+FINEST_STEP = 0.01
+
+
+def tool_tilts(model: RobotModel, q: np.ndarray, fixture: Sequence[float]) -> np.ndarray:
+    """Angle (N,) rad between the tool z axis and the rod (ball -> fixture) at joint rows ``q`` (N, n)."""
+    rod = np.asarray(fixture, dtype=float) - tool_positions(model, q)
+    rod /= np.linalg.norm(rod, axis=1)[:, None]
+    return np.arccos(np.clip(np.sum(link_frames(model, q)[:, -1, :3, 2] * rod, axis=1), -1.0, 1.0))
+
+
+def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: float, n_draws: int,
+                    cardan_limit: float, seed: int = 0, limit_margin: float = 0.02, floor: float = 0.05,
+                    arm_sign: float = 1.0) -> np.ndarray:
+    """Joint positions (M, n) rad on the sphere of ``rod_length`` m about ``fixture`` from ``n_draws``
+    uniform random draws inside the joint limits: those that converge onto it within the limits less
+    ``limit_margin`` rad, with the tool z axis within ``cardan_limit`` rad of the rod (ball -> fixture),
+    the ball above ``floor`` m and the arm configuration ``arm_sign`` (:func:`graphcal.program.tracking._arm_sign`)."""
+    rng = np.random.default_rng(seed)
+    lower, upper = np.asarray(model.lower), np.asarray(model.upper)
+    q = lower + (upper - lower) * rng.random((n_draws, model.n_joints))
+    q, on = project_to_sphere(model, q, np.asarray(fixture, dtype=float), rod_length)
+    q = q[on & model.within_limits(q, tol=-limit_margin)]
+    ball = tool_positions(model, q)
+    return q[(tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor) & (_arm_sign(model, q) == arm_sign)]
+
+
+def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float, poses: np.ndarray,
+                    options: ProgramOptions = ProgramOptions(), note: str = "") -> Program:
+    """The program that records ``poses`` (K, n) rad (each on the sphere), one pass per wrist configuration
+    (the sign of q5: ``wrist`` 0 where it is positive), each from the dock through a nearest-neighbour tour
+    of its poses back to the dock. ``note`` says how the poses were chosen (``Program.choice_note``)."""
+    centre = np.asarray(fixture, dtype=float)
+    q = np.array(poses, dtype=float)
+    if q.ndim != 2 or q.shape[1] != model.n_joints or q.shape[0] == 0:
+        raise ProgramError(f"a scattered program needs (K, {model.n_joints}) poses, got shape {q.shape}")
+    off = np.abs(np.linalg.norm(tool_positions(model, q) - centre, axis=1) - rod_length)
+    if off.max() > options.tolerance * 1e3:
+        raise ProgramError(f"pose {int(np.argmax(off))} is {off.max():.2e} m off the sphere")
+    parts, lost, planned = [], [], 0
+    for wrist, group in ((0, q[q[:, 4] >= 0]), (1, q[q[:, 4] < 0])):
+        if group.size == 0:
+            continue
+        dock = _dock(model, centre, rod_length, group[0], options)
+        if dock is None:
+            lost.append(Unreachable(planned, "dock", -1, "no dock pose in this wrist configuration"))
+            planned += len(group) + 2
+            continue
+        rows, kinds, targets, dropped, planned = _tour(model, centre, rod_length, dock, group, options, planned)
+        lost += dropped
+        parts.append((wrist, rows, kinds, targets))
+    if not parts:
+        raise ProgramError("no pass of the scattered program can be planned: no dock pose in either wrist "
+                           "configuration")
+    joints = np.vstack([r for _, r, _, _ in parts])
+    wrist = np.concatenate([np.full(len(r), w) for w, r, _, _ in parts])
+    passes = np.concatenate([np.full(len(r), i) for i, (_, r, _, _) in enumerate(parts)])
+    kinds = tuple(k for _, _, ks, _ in parts for k in ks)
+    return Program(robot=robot, fixture=tuple(centre), rod_length=rod_length, joints=joints, kinds=kinds,
+                   spiral=np.where(np.array(kinds) == "spiral", passes, -1),
+                   target=np.concatenate([t for _, _, _, t in parts]), n_planned=planned,
+                   unreachable=tuple(lost), wrist=wrist, passes=passes,
+                   wrist_note="scattered poses: wrist 0 has q5 > 0, wrist 1 q5 < 0",
+                   pass_note="one pass per wrist configuration", choice_note=note)
+
+
+def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, seed: np.ndarray,
+          options: ProgramOptions) -> np.ndarray | None:
+    """Joints at the dock (tool pointing at the fixture) in ``seed``'s wrist configuration, or None."""
+    direction = np.asarray(options.dock if options.dock is not None else (0.0, 0.0, 1.0), dtype=float)
+    direction /= np.linalg.norm(direction)
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    q, err, _ = track_ik(model, (centre + rod_length * direction)[None], -direction[None], seed[None], lower, upper)
+    if err[0] >= 1e-9:
+        return None
+    q, on = project_to_sphere(model, q, centre, rod_length)  # to rounding: the tracker stops at 1e-9 m
+    if not on[0] or not model.within_limits(q, tol=-options.limit_margin)[0]:
+        return None
+    if np.sign(q[0, 4]) != np.sign(seed[4]):
+        flipped, _ = flipped_wrist(model, q, options.limit_margin)
+        if flipped is None:
+            return None
+        q = flipped
+    return q[0]
+
+
+def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.ndarray, group: np.ndarray,
+          options: ProgramOptions, planned: int):
+    """One pass: dock, ``group`` in a nearest-neighbour order joined by via-points, dock; its rows, kinds and
+    planned-target indices, the poses left out, and the planned count after it. A pose the end dock cannot be
+    reached from is left out (the last ones first) until it can."""
+    first_target = planned
+    planned += 1
+    segments: list[tuple[list, np.ndarray, list[int]]] = []  # per kept pose: via-points, pose, planned indices
+    lost: list[Unreachable] = []
+    left = list(range(len(group)))
+    here = dock
+    while left:
+        near = min(left, key=lambda i: float(np.max(np.abs(_near(model, group[i], here) - here))))
+        left.remove(near)
+        pose = _near(model, group[near], here)
+        vias, why = _route(model, centre, rod_length, here, pose, options)
+        n = 1 + (0 if vias is None else len(vias))
+        if vias is None:
+            lost.append(Unreachable(planned, "spiral", 0, why))
+        else:
+            segments.append((list(vias), pose, list(range(planned, planned + n))))
+            here = pose
+        planned += n
+    end = dock.copy()
+    while True:
+        here = segments[-1][1] if segments else dock
+        vias, why = _route(model, centre, rod_length, here, end, options)
+        if vias is not None or not segments:
+            break
+        dropped = segments.pop()
+        lost.append(Unreachable(dropped[2][-1], "spiral", 0, f"no move from it to the end dock ({why})"))
+    rows = [dock] + [r for vs, pose, _ in segments for r in (*vs, pose)]
+    kinds = ["dock"] + [k for vs, _, _ in segments for k in (*["transport"] * len(vs), "spiral")]
+    targets = [first_target] + [t for _, _, ts in segments for t in ts]
+    if vias is None:  # not even from the start dock: the pass cannot be completed, and says so
+        lost.append(Unreachable(planned, "dock", -1, why))
+        return np.array(rows), kinds, np.array(targets), lost, planned + 1
+    rows += list(vias) + [end]
+    kinds += ["transport"] * len(vias) + ["dock"]
+    targets += list(range(planned, planned + len(vias) + 1))
+    return np.array(rows), kinds, np.array(targets), lost, planned + len(vias) + 1
+
+
+def _near(model: RobotModel, pose: np.ndarray, here: np.ndarray) -> np.ndarray:
+    """``pose`` with joints 4 and 6 turned by whole turns (the same flange pose) towards ``here``, inside the
+    limits. (Joint 6 is not otherwise free, even with the ball on its axis: it turns the directions in which
+    a6 and the other last-link parameters move the ball.)"""
+    out = np.array(pose, dtype=float)
+    for j in (3, 5):
+        best = out[j]
+        for k in (-2, -1, 1, 2):
+            turned = pose[j] + 2 * math.pi * k
+            if model.lower[j] <= turned <= model.upper[j] and abs(turned - here[j]) < abs(best - here[j]):
+                best = turned
+        out[j] = best
+    return out
+
+
+#: arc (rad, seen from the fixture) between the ball's waypoints on a move by way of the tool pointing at the fixture
+ARC_STEP = 0.1
+
+
+def _route(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
+           options: ProgramOptions) -> tuple[np.ndarray | None, str]:
+    """Via-points from ``a`` to ``b`` (:func:`_join`); where the straight move leaves the cardan range or the
+    limits, by way of the tool pointing at the fixture: upright at ``a``'s ball, along the great circle to
+    ``b``'s ball (a waypoint every :data:`ARC_STEP` rad), then ``b``."""
+    vias, why = _bisected(model, centre, rod_length, a, b, options, BISECTIONS)
+    if vias is not None:
+        return vias, why
+    ways = _upright_arc(model, centre, rod_length, a, b, options)
+    if ways is None:
+        return None, why + "; no way with the tool pointing at the fixture"
+    out: list[np.ndarray] = []
+    points = [a, *ways, b]
+    for k in range(len(points) - 1):
+        leg, leg_why = _join(model, centre, rod_length, points[k], points[k + 1], options)
+        if leg is None:
+            return None, f"{why}; by way of the tool pointing at the fixture: {leg_why}"
+        out += list(leg) + ([points[k + 1]] if k + 1 < len(points) - 1 else [])
+    return np.array(out), ""
+
+
+#: how many times a move that leaves the cardan range or the limits is split at a midpoint with the tool turned
+#: towards the fixture, before it goes by way of the tool pointing at the fixture
+BISECTIONS = 2
+
+
+def _bisected(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
+              options: ProgramOptions, depth: int) -> tuple[np.ndarray | None, str]:
+    """:func:`_join`, or, ``depth`` times over, the move split at its joint-space midpoint moved onto the sphere
+    with the tool turned towards the fixture (:func:`_upright`)."""
+    vias, why = _join(model, centre, rod_length, a, b, options)
+    if vias is not None or depth == 0:
+        return vias, why
+    mid, on = project_to_sphere(model, 0.5 * (a + b)[None], centre, rod_length)
+    mid = _upright(model, centre, mid[0], options) if on[0] else None
+    if mid is None:
+        return None, why
+    first, _ = _bisected(model, centre, rod_length, a, mid, options, depth - 1)
+    second, _ = _bisected(model, centre, rod_length, mid, b, options, depth - 1) if first is not None else (None, "")
+    if first is None or second is None:
+        return None, why
+    return np.vstack([first.reshape(-1, a.size), mid[None], second.reshape(-1, a.size)]), ""
+
+
+def _upright_arc(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
+                 options: ProgramOptions) -> list[np.ndarray] | None:
+    """Joints with the tool pointing at the fixture at ``a``'s ball, along the great circle, and at ``b``'s
+    ball, in ``a``'s wrist and arm configuration (each IK from the one before), or None."""
+    u, v = (tool_positions(model, np.array([a, b])) - centre) / rod_length
+    angle = float(np.arccos(np.clip(u @ v, -1.0, 1.0)))
+    n = max(1, int(math.ceil(angle / ARC_STEP)))
+    if angle > 1e-9:
+        w = (v - np.cos(angle) * u) / np.sin(angle)
+        arc = [np.cos(t) * u + np.sin(t) * w for t in np.linspace(0.0, angle, n + 1)]
+    else:
+        arc = [u, v]
+    ways, seed = [], a
+    for direction in arc:
+        q = _upright(model, centre, seed, options, centre + rod_length * direction)
+        if q is None:
+            return None
+        ways.append(q)
+        seed = q
+    return ways
+
+
+def _upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: ProgramOptions,
+             ball: np.ndarray | None = None) -> np.ndarray | None:
+    """Joints with the ball at ``ball`` (default: where ``q`` has it) and the tool pointing at the fixture (tilt 0,
+    or at most half the cardan limit), in ``q``'s wrist and arm configuration, from ``q``; None when the IK does
+    not get there inside the limits less the margin."""
+    ball = tool_positions(model, q[None]) if ball is None else np.asarray(ball, dtype=float)[None]
+    rod = (centre - ball) / np.linalg.norm(centre - ball)
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    out, _, _ = track_ik(model, ball, rod[None] if rod.ndim == 1 else rod, q[None], lower, upper)
+    # onto the sphere to rounding (the tracker stops at 1e-9 m; and where the tilt task held the position back)
+    out, on = project_to_sphere(model, out, centre, float(np.linalg.norm(centre - ball)))
+    if not on[0] or not model.within_limits(out, tol=-options.limit_margin)[0]:
+        return None
+    if _arm_sign(model, out)[0] != _arm_sign(model, q[None])[0]:
+        return None
+    if np.sign(out[0, 4]) != np.sign(q[4]):  # the IK went over to the other wrist: the same flange pose there
+        out, _ = flipped_wrist(model, out, options.limit_margin)
+        if out is None:
+            return None
+    return out[0] if tool_tilts(model, out, centre)[0] <= 0.5 * options.tilt_limit else None
+
+
+def _join(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
+          options: ProgramOptions) -> tuple[np.ndarray | None, str]:
+    """Via-points (k, n) on the sphere from ``a`` to ``b`` (neither included), or (None, why)."""
+    span = float(np.max(np.abs(b - a)))
+    step = min(options.max_joint_step, 0.2)
+    sign5, arm = np.sign(a[4]), _arm_sign(model, a[None])[0]
+    while step >= FINEST_STEP:
+        n = max(1, int(math.ceil(span / step)))
+        s = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
+        vias, on = project_to_sphere(model, a + s * (b - a), centre, rod_length)
+        if vias.size:
+            if not on.all():
+                return None, "a via-point does not reach the sphere"
+            if not model.within_limits(vias, tol=-options.limit_margin).all():
+                return None, "the move leaves the joint limits"
+            if np.max(tool_tilts(model, vias, centre)) > options.tilt_limit:
+                return None, f"the move tilts the tool beyond the cardan limit {options.tilt_limit:.3f} rad"
+            if np.any(np.sign(vias[:, 4]) != sign5) or np.any(_arm_sign(model, vias) != arm):
+                return None, "the move would change the wrist or arm configuration"
+        path = np.vstack([a[None], vias, b[None]])
+        if np.max(np.abs(np.diff(path, axis=0))) <= options.max_joint_step and \
+                np.max(excursion(model, path, centre, rod_length)) <= options.max_excursion:
+            return vias, ""
+        step /= 2
+    return None, (f"no joint move from the previous target stays within {options.max_excursion} m of the sphere "
+                  f"with via-points {FINEST_STEP} rad apart")

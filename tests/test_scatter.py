@@ -1,0 +1,67 @@
+"""Scattered programs (graphcal.program.scatter) and the set-up search's choice of them (issue 19)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graphcal.program.options import ProgramOptions
+from graphcal.program.program import load_program
+from graphcal.program.scatter import reachable_poses, scatter_program, tool_tilts
+from graphcal.program.tracking import _arm_sign, excursion
+from graphcal.robot.files import load_robot
+from graphcal.robot.kinematics import tool_positions
+from graphcal.studies.planning import predict
+from graphcal.studies.pose_bound import scattered_choice
+from graphcal.studies.setup_search import goal_ratio, goal_stds, is_wrist, thesis_example
+
+FIXTURE, ROD = (0.25, -0.35, 0.10), 0.25
+
+
+def test_a_scattered_program_records_the_poses_it_can_join_and_every_move_is_one_a_ball_bar_can_make(tmp_path):
+    """Every target on the sphere, inside the limits less the margin and the cardan limit; every move within the
+    joint step and the excursion; one pass per wrist configuration from the dock back to the dock; every pose
+    either recorded (the same ball, q5 and arm) or listed as unreachable with its reason; the CSV reads back."""
+    model = load_robot("irb140")
+    options = ProgramOptions()
+    poses = reachable_poses(model, FIXTURE, ROD, 4000, options.tilt_limit, seed=2)[:40]
+    program = scatter_program(model, "irb140", FIXTURE, ROD, poses, options, note="forty")
+    q = program.joints
+    assert not program.incomplete
+    assert np.abs(np.linalg.norm(tool_positions(model, q) - np.asarray(FIXTURE), axis=1) - ROD).max() < 1e-12
+    assert model.within_limits(q, tol=-options.limit_margin + 1e-12).all()
+    assert tool_tilts(model, q, FIXTURE).max() <= options.tilt_limit + 1e-12
+    assert np.all(_arm_sign(model, q) == 1.0)
+    for p in range(program.n_passes):
+        rows = np.flatnonzero(program.passes == p)
+        kinds = [program.kinds[i] for i in rows]
+        assert kinds[0] == kinds[-1] == "dock" and "dock" not in kinds[1:-1]
+        assert len(set(np.sign(q[rows, 4][1:-1]))) == 1  # one wrist configuration per pass
+        assert np.abs(np.diff(q[rows], axis=0)).max() <= options.max_joint_step + 1e-12
+        assert excursion(model, q[rows], np.asarray(FIXTURE), ROD).max() <= options.max_excursion + 1e-12
+    recorded = q[program.recorded]
+    balls = tool_positions(model, recorded)
+    given = tool_positions(model, poses)
+    found = [np.min(np.linalg.norm(balls - b, axis=1) + np.abs(recorded[:, 4] - p[4])) < 1e-9
+             for b, p in zip(given, poses)]
+    assert sum(found) == program.n_recorded
+    lost = [u for u in program.unreachable if u.kind == "spiral"]
+    assert program.n_recorded + len(lost) == len(poses) and all(u.reason for u in lost)
+    assert program.choice_note == "forty"
+    back = load_program(program.write_csv(tmp_path / "scattered.csv"))
+    np.testing.assert_allclose(back.joints, q, atol=1e-9)
+    assert back.kinds == program.kinds
+
+
+def test_scattered_poses_meet_the_wrist_goal_against_the_thesis_example():
+    """Issue 19's goal on the IRB 140 at the search's best position: the scattered program's predicted stds,
+    at most the example's 300 poses, every wrist std 3 x smaller than the example's and none larger. The
+    spiral programs there reach 2 x (the README's table)."""
+    model = load_robot("irb140")
+    _, reference = thesis_example("irb140", ROD, 300)
+    goals = goal_stds(reference)
+    program = scattered_choice(model, "irb140", FIXTURE, ROD, 300, goals, n_draws=100_000)
+    assert not program.incomplete and program.n_recorded <= 300
+    prediction = predict(program, noise=1e-4)
+    assert goal_ratio(prediction, goals)[1] <= 1.0, goal_ratio(prediction, goals)
+    wrist = [prediction.std[n] / reference.std[n] for n in reference.std if is_wrist(n)]
+    assert max(wrist) <= 1 / 3
