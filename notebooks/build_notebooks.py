@@ -497,19 +497,26 @@ check.round(7)
 """,
 """## What the flip cannot do: theta4's column is the same in both configurations (the ball
 and joint 4's axis do not move). The data see theta4 only through the tool's tilt
-from the rod times d6, and the cardan limit bounds that tilt. So theta4 stays near
-0.24 mrad, while alpha5 drops tenfold.
+from the rod times d6, and the cardan limit bounds that tilt. With these spirals theta4
+stays near 0.24 mrad, while alpha5 drops tenfold; poses spread over the whole sphere and
+the cardan's range of tilts see it better (the scattered program below).
 
 ## Choosing the set-up: a 2 x 2 grid of fixture positions beside the robot, each with a
 program in both wrist configurations for a 300-pose budget, ranked by D-optimality (the
 mean log std of the free robot parameters). The best position is planned again six
 times denser and records the 300 targets with the smallest *worst std ratio* against
 the thesis example set-up at the same budget: one fixture at the robot's default
-position, the default spirals in one wrist configuration. `refine=0` keeps this
-notebook quick; `graphcal setup` by default also re-plans the best position with 16
-spirals over the cap within 100 deg of vertical (about 1.5 min on an IRB 140; the README gives a full run).""",
+position, the default spirals in one wrist configuration. The best position then also
+gets a **scattered program** (`graphcal.program.scatter`): poses drawn at random over the
+whole sphere and the cardan's range of tool tilts, chosen for the issue's goal itself, and
+joined into one dock-to-dock pass per wrist configuration by moves on the sphere; a program
+that meets the goal is preferred. `refine=0` and 50,000 random draws for the scattered
+poses (200,000 by default) keep this notebook quick; `graphcal setup`
+by default also re-plans the best position with 16 spirals over the cap within 100 deg of
+vertical (about 1.5 min on an IRB 140; the README gives a full run).""",
 """
-found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0,), refine=0)
+found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0,), refine=0,
+                     scatter_draws=50_000)
 print(found.report().split("[[Prediction]]")[0])
 found.table()[["fixture", "pattern", "complete", "poses", "wrist_configurations", "d_criterion", "worst_ratio"]]
 """,

@@ -65,7 +65,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
-                         against_thesis=not args.no_reference, refine=_refine(args))
+                         against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter)
     print(found.report(), end="")
     outputs, notes = {}, {}
     for k, (path, program) in enumerate(zip(csvs, found.programs)):
@@ -123,6 +123,10 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
                    help="do not compare with the thesis example set-up (one fixture at the robot's default "
                         "position, one wrist configuration, the same budget); the targets are then chosen for "
                         "alpha5 and theta4")
+    p.add_argument("--no-scatter", action="store_true",
+                   help="spiral programs only: do not also plan a scattered program (poses drawn over the whole "
+                        "sphere and the cardan's range, chosen for the wrist goal, joined by moves on the sphere; "
+                        "about 15 s each for an IRB 140) at the best positions (one fixture, against the example)")
     add_noise_flag(p)
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the best program (one per fixture) here")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write every candidate and the best prediction")

@@ -33,6 +33,8 @@ from graphcal.robot.ik import project_to_sphere
 from graphcal.robot.kinematics import link_frames, tool_positions
 from graphcal.robot.model import RobotModel
 
+#: how many kept poses a pose is tried from (each time the nearest not yet tried) before it is left out
+RETRIES = 3
 #: the finest via-point spacing tried (rad of the largest joint move) before a move is given up
 FINEST_STEP = 0.01
 
@@ -129,19 +131,35 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
     planned += 1
     segments: list[tuple[list, np.ndarray, list[int]]] = []  # per kept pose: via-points, pose, planned indices
     lost: list[Unreachable] = []
+    reasons: dict[int, str] = {}
     left = list(range(len(group)))
-    here = dock
+    here, tried = dock, {i: 0 for i in left}  # a pose not joined from here is tried again from later ones
+    failed: set[int] = set()  # the poses not joined from the current one
     while left:
-        near = min(left, key=lambda i: float(np.max(np.abs(_near(model, group[i], here) - here))))
-        left.remove(near)
+        ready = [i for i in left if i not in failed]
+        if not ready:  # none joins from here: the ones tried most often go
+            worst = max(left, key=lambda i: tried[i])
+            left.remove(worst)
+            lost.append(Unreachable(planned, "spiral", 0, reasons[worst]))
+            planned += 1
+            failed.discard(worst)
+            continue
+        near = min(ready, key=lambda i: float(np.max(np.abs(_near(model, group[i], here) - here))))
         pose = _near(model, group[near], here)
         vias, why = _route(model, centre, rod_length, here, pose, options)
-        n = 1 + (0 if vias is None else len(vias))
         if vias is None:
-            lost.append(Unreachable(planned, "spiral", 0, why))
-        else:
-            segments.append((list(vias), pose, list(range(planned, planned + n))))
-            here = pose
+            tried[near] += 1
+            reasons[near] = why
+            failed.add(near)
+            if tried[near] >= RETRIES:
+                left.remove(near)
+                lost.append(Unreachable(planned, "spiral", 0, why))
+                planned += 1
+            continue
+        left.remove(near)
+        n = 1 + len(vias)
+        segments.append((list(vias), pose, list(range(planned, planned + n))))
+        here, failed = pose, set()
         planned += n
     end = dock.copy()
     while True:

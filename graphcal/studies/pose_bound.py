@@ -85,6 +85,9 @@ class _Chooser:
                          ratio={self.columns[i]: float(std[i] / self.goal[i]) for i in self.wanted})
 
 
+#: the recorded poses of :func:`scattered_choice` keep this much (rad) inside the cardan limit, so that the moves
+#: between them, which tilt the tool on the way, can stay inside it
+TILT_HEADROOM = 0.03
 #: rounds of :func:`scattered_choice`: a program planned through the chosen poses, the poses it could not
 #: reach replaced by the next best the pool has
 ROUNDS = 6
@@ -97,7 +100,8 @@ def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], ro
     from the reachable ones for the smallest largest std / target: the bound's choice (:func:`reachable_bound`),
     planned; the poses the program cannot reach are replaced by the best others, the ones it reached kept, for
     up to :data:`ROUNDS` rounds. The program with the smallest largest std / target is returned."""
-    q = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit, seed, options.limit_margin)
+    q = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit - TILT_HEADROOM, seed,
+                        options.limit_margin)
     if q.shape[0] < poses:
         raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
                             f"(rod {rod_length} m, cardan limit {options.tilt_limit} rad); {poses} asked for")

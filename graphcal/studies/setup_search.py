@@ -220,7 +220,7 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
                  options: ProgramOptions = ProgramOptions(wrist="both", split=False), pair_from: int = 4,
                  turns: Sequence[float] = DIRECTION_TURNS, choose: bool = True, against_thesis: bool = True,
                  refine: int = 1, refine_directions: Sequence[Sequence[float]] = DENSE_DIRECTIONS,
-                 scatter: bool = True) -> SetupSearch:
+                 scatter: bool = True, scatter_draws: int = 200_000) -> SetupSearch:
     """The fixture position(s) in ``box`` (two corners, m) and spiral directions whose program gives the
     best D-optimality.
 
@@ -244,7 +244,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     ``refine`` best positions (at least one) also get a scattered program
     (:func:`graphcal.studies.pose_bound.scattered_choice`: poses drawn over the whole sphere and the cardan's
     range, chosen for the wrist goal itself, joined by moves on the sphere). A program that meets the goal is
-    preferred to one that does not, then the smaller worst ratio. The report says whether the
+    preferred to one that does not, then the smaller worst ratio (``scatter_draws`` random draws for its pool).
+    The report says whether the
     issue's goal is met (``SetupSearch.beats_reference``: every wrist std :data:`WRIST_GOAL` x smaller,
     none larger).
     """
@@ -260,12 +261,12 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     total += min(max(refine, 1), len(grid)) if scatter and choose and against_thesis and n_fixtures == 1 else 0
     with progress(f"setup {spec}", total=total, unit="program") as bar:
         return _search(robot, model, spec, grid, rod_length, poses, noise, n_fixtures, options, pair_from, turns,
-                       choose, against_thesis, refine, refine_directions, scatter, bar)
+                       choose, against_thesis, refine, refine_directions, (scatter_draws if scatter else 0), bar)
 
 
 def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, poses: int, noise: float,
             n_fixtures: int, options: ProgramOptions, pair_from: int, turns: Sequence[float], choose: bool,
-            against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], scatter: bool,
+            against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], scatter: int,
             bar) -> SetupSearch:
     """:func:`search_setup`'s work, one program planned per step of ``bar``."""
     bar.set_postfix_str("the thesis example")
@@ -349,7 +350,8 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
             for item in _distinct(found)[:max(refine, 1)]:
                 bar.set_postfix_str("scattered poses")
                 try:
-                    program = scattered_choice(model, spec, item[1], rod_length, poses, wrist_goals, noise, options)
+                    program = scattered_choice(model, spec, item[1], rod_length, poses, wrist_goals, noise, options,
+                                               n_draws=scatter)
                 except GraphcalError:
                     program = None
                 prediction = _predicted([program], noise) if program is not None and not program.incomplete else None
