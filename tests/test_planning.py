@@ -112,7 +112,7 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     box = "0.25,-0.35,0.2,0.3,-0.35,0.2"  # two positions (steps 2 along x)
     out, js = tmp_path / "best.csv", tmp_path / "search.json"
     assert main(["setup", "--robot", "irb140", "--box", box, "--rod-length", "0.25", "--poses", "120", "--steps", "2",
-                 "--turns", "0,30", "--refine", "0", "--csv", str(out), "--json", str(js)]) == 0
+                 "--turns", "0,30", "--refine", "0", "--no-scatter", "--csv", str(out), "--json", str(js)]) == 0
     printed = capsys.readouterr().out
     assert "criterion         = D-optimality" in printed and "[[Prediction]]" in printed
     data = json.loads(js.read_text())
@@ -177,7 +177,7 @@ def test_the_set_up_search_refines_the_best_position_with_a_denser_pattern_and_k
 
     box = ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2))  # one position
     found = search_setup("irb140", box, ROD, 60, steps=1, turns=(0.0,), refine=1,
-                         refine_directions=cap_directions(6, radians(80.0)))
+                         refine_directions=cap_directions(6, radians(80.0)), scatter=False)
     table = found.candidates
     assert list(table["pattern"]) == ["6 spirals", "6 spirals, chosen", "6 cap spirals, chosen"]
     refined_kept = table["worst_ratio"].iloc[2] < table["worst_ratio"].iloc[1]

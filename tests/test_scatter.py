@@ -65,3 +65,21 @@ def test_scattered_poses_meet_the_wrist_goal_against_the_thesis_example():
     assert goal_ratio(prediction, goals)[1] <= 1.0, goal_ratio(prediction, goals)
     wrist = [prediction.std[n] / reference.std[n] for n in reference.std if is_wrist(n)]
     assert max(wrist) <= 1 / 3
+
+
+def test_the_set_up_search_keeps_a_scattered_program_that_meets_the_goal(tmp_path):
+    """With a scattered program at the best position (the default), the search keeps it when it meets the goal
+    and the spirals do not; its candidate row says so, and the program it keeps re-predicts identically."""
+    from graphcal.studies.setup_search import search_setup
+
+    found = search_setup("irb140", (FIXTURE, FIXTURE), ROD, 300, steps=1, turns=(0.0,), refine=0,
+                         scatter_draws=50_000)
+    patterns = list(found.candidates["pattern"])
+    assert patterns == ["6 spirals", "6 spirals, chosen", "scattered poses, chosen"]
+    assert found.beats_reference is True
+    assert found.kept.startswith("scattered poses (graphcal.program.scatter)")
+    program = found.programs[0]
+    assert program.n_recorded <= 300 and not program.incomplete
+    again = predict(load_program(program.write_csv(tmp_path / "best.csv")), noise=1e-4)
+    for name, std in found.prediction.std.items():
+        assert abs(again.std[name] / std - 1) < 1e-6

@@ -52,14 +52,27 @@ def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: flo
     """Joint positions (M, n) rad on the sphere of ``rod_length`` m about ``fixture`` from ``n_draws``
     uniform random draws inside the joint limits: those that converge onto it within the limits less
     ``limit_margin`` rad, with the tool z axis within ``cardan_limit`` rad of the rod (ball -> fixture),
-    the ball above ``floor`` m and the arm configuration ``arm_sign`` (:func:`graphcal.program.tracking._arm_sign`)."""
+    the ball above ``floor`` m, the arm configuration ``arm_sign`` (:func:`graphcal.program.tracking._arm_sign`)
+    and the robot facing the fixture (:func:`_facing`)."""
     rng = np.random.default_rng(seed)
     lower, upper = np.asarray(model.lower), np.asarray(model.upper)
     q = lower + (upper - lower) * rng.random((n_draws, model.n_joints))
     q, on = project_to_sphere(model, q, np.asarray(fixture, dtype=float), rod_length)
     q = q[on & model.within_limits(q, tol=-limit_margin)]
     ball = tool_positions(model, q)
-    return q[(tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor) & (_arm_sign(model, q) == arm_sign)]
+    keep = (tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor) & (_arm_sign(model, q) == arm_sign)
+    return q[keep & _facing(model, q, fixture)]
+
+
+def _facing(model: RobotModel, q: np.ndarray, fixture: Sequence[float]) -> np.ndarray:
+    """(N,) bool: the robot faces the fixture (joint 1 within 90 deg of its azimuth, the wrist point on its side of
+    the base): the branch a program's tour stays in. Reaching the sphere over the robot's own head, backwards,
+    is another branch, which straight joint moves cannot join (and which would pass the ball-bar over the robot)."""
+    azimuth = math.atan2(fixture[1], fixture[0])
+    if math.hypot(fixture[0], fixture[1]) < 1e-9:
+        return np.ones(q.shape[0], dtype=bool)
+    wrist = link_frames(model, q)[:, min(4, model.n_joints - 1), :2, 3]
+    return (np.cos(q[:, 0] - azimuth) > 0) & (wrist @ np.asarray(fixture[:2], dtype=float) > 0)
 
 
 def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float, poses: np.ndarray,
@@ -144,8 +157,10 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             planned += 1
             failed.discard(worst)
             continue
-        near = min(ready, key=lambda i: float(np.max(np.abs(_near(model, group[i], here) - here))))
-        pose = _near(model, group[near], here)
+        margin = options.limit_margin
+        # nearest by the arm and joints 4-5 (joint 6 turns the flange about the ball's axis: its move is cheap)
+        near = min(ready, key=lambda i: float(np.max(np.abs(_near(model, group[i], here, margin) - here)[:5])))
+        pose = _near(model, group[near], here, margin)
         vias, why = _route(model, centre, rod_length, here, pose, options)
         if vias is None:
             tried[near] += 1
@@ -181,16 +196,17 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
     return np.array(rows), kinds, np.array(targets), lost, planned + len(vias) + 1
 
 
-def _near(model: RobotModel, pose: np.ndarray, here: np.ndarray) -> np.ndarray:
+def _near(model: RobotModel, pose: np.ndarray, here: np.ndarray, margin: float) -> np.ndarray:
     """``pose`` with joints 4 and 6 turned by whole turns (the same flange pose) towards ``here``, inside the
-    limits. (Joint 6 is not otherwise free, even with the ball on its axis: it turns the directions in which
+    limits less ``margin`` rad. (Joint 6 is not otherwise free, even with the ball on its axis: it turns the directions in which
     a6 and the other last-link parameters move the ball.)"""
     out = np.array(pose, dtype=float)
     for j in (3, 5):
         best = out[j]
         for k in (-2, -1, 1, 2):
             turned = pose[j] + 2 * math.pi * k
-            if model.lower[j] <= turned <= model.upper[j] and abs(turned - here[j]) < abs(best - here[j]):
+            if model.lower[j] + margin <= turned <= model.upper[j] - margin and \
+                    abs(turned - here[j]) < abs(best - here[j]):
                 best = turned
         out[j] = best
     return out
