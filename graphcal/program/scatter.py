@@ -92,8 +92,11 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
         if group.size == 0:
             continue
         dock = _dock(model, centre, rod_length, group[0], options)
-        if dock is None:
-            lost.append(Unreachable(planned, "dock", -1, "no dock pose in this wrist configuration"))
+        if dock is None:  # the pass cannot be run: its dock and every pose of it are listed as left out
+            why = "no dock pose in this wrist configuration"
+            lost += [Unreachable(planned, "dock", -1, why)]
+            lost += [Unreachable(planned + 1 + k, "spiral", len(parts), why) for k in range(len(group))]
+            lost += [Unreachable(planned + 1 + len(group), "dock", -1, why)]
             planned += len(group) + 2
             continue
         rows, kinds, targets, dropped, planned = _tour(model, centre, rod_length, dock, group, options, planned)
