@@ -83,3 +83,29 @@ def test_the_set_up_search_keeps_a_scattered_program_that_meets_the_goal(tmp_pat
     again = predict(load_program(program.write_csv(tmp_path / "best.csv")), noise=1e-4)
     for name, std in found.prediction.std.items():
         assert abs(again.std[name] / std - 1) < 1e-6
+
+
+def test_a_dock_outside_the_cardan_limit_is_not_taken_and_small_budgets_are_refused():
+    """The dock's IK is started from several poses and its tilt checked (a review found a first seed giving a
+    dock 0.98 rad from the rod, beyond the 0.65 rad cardan, and every pose of that pass lost); every target of
+    the program is inside the cardan limit and the planned targets add up. A budget below the unknowns is
+    refused with a message; a difficult set-up ends in a program or a GraphcalError, never a crash."""
+    import pytest
+
+    from graphcal.errors import GraphcalError
+    from graphcal.studies.pose_bound import reachable_bound
+
+    model = load_robot("irb140")
+    options = ProgramOptions()
+    fixture = (0.4, 0.0, 0.3)
+    poses = reachable_poses(model, fixture, ROD, 4000, options.tilt_limit, seed=4)[:30]
+    program = scatter_program(model, "irb140", fixture, ROD, poses, options)
+    assert tool_tilts(model, program.joints, fixture).max() <= options.tilt_limit + 1e-12
+    assert program.n_recorded > 15 and not program.incomplete
+    assert np.all(np.diff(program.target) > 0) and program.n_targets + len(program.unreachable) == program.n_planned
+    _, reference = thesis_example("irb140", ROD, 300)
+    goals = dict(list(goal_stds(reference).items())[:12])
+    with pytest.raises(GraphcalError, match="8 poses cannot identify 15 unknowns"):
+        reachable_bound(model, FIXTURE, ROD, 8, goals, n_draws=20_000)
+    chosen = scattered_choice(model, "irb140", fixture, ROD, 40, goals, n_draws=20_000)
+    assert not chosen.incomplete and chosen.n_recorded <= 40

@@ -21,6 +21,7 @@ kept is left out and listed in :attr:`Program.unreachable`. SI units: m, rad.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -87,64 +88,82 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
     off = np.abs(np.linalg.norm(tool_positions(model, q) - centre, axis=1) - rod_length)
     if off.max() > options.tolerance * 1e3:
         raise ProgramError(f"pose {int(np.argmax(off))} is {off.max():.2e} m off the sphere")
-    parts, lost, planned = [], [], 0
+    parts, dockless = [], []
     for wrist, group in ((0, q[q[:, 4] >= 0]), (1, q[q[:, 4] < 0])):
         if group.size == 0:
             continue
-        dock = _dock(model, centre, rod_length, group[0], options)
-        if dock is None:  # the pass cannot be run: its dock and every pose of it are listed as left out
-            why = "no dock pose in this wrist configuration"
-            lost += [Unreachable(planned, "dock", -1, why)]
-            lost += [Unreachable(planned + 1 + k, "spiral", len(parts), why) for k in range(len(group))]
-            lost += [Unreachable(planned + 1 + len(group), "dock", -1, why)]
-            planned += len(group) + 2
+        dock = _dock(model, centre, rod_length, group, options, [p[1][0] for p in parts])
+        if dock is None:  # the pass cannot be run: every pose of it is listed as left out
+            dockless.append((wrist, len(group)))
             continue
-        rows, kinds, targets, dropped, planned = _tour(model, centre, rod_length, dock, group, options, planned)
-        lost += dropped
-        parts.append((wrist, rows, kinds, targets))
+        parts.append((wrist, *_tour(model, centre, rod_length, dock, group, options, wrist)))
     if not parts:
         raise ProgramError("no pass of the scattered program can be planned: no dock pose in either wrist "
-                           "configuration")
-    joints = np.vstack([r for _, r, _, _ in parts])
-    wrist = np.concatenate([np.full(len(r), w) for w, r, _, _ in parts])
-    passes = np.concatenate([np.full(len(r), i) for i, (_, r, _, _) in enumerate(parts)])
-    kinds = tuple(k for _, _, ks, _ in parts for k in ks)
+                           "configuration within the joint limits and the cardan limit")
+    # planned order: the first pass's start dock, the poses of a pass without a dock, then the passes
+    n_lost = sum(n for _, n in dockless)
+    why = "no dock pose in this wrist configuration within the joint limits and the cardan limit"
+    lost = [Unreachable(1 + k, "spiral", w, why) for w, n in dockless for k in range(n)]
+    targets, offset = [], 0
+    for _, _, _, local, dropped, n in parts:
+        shift = offset + n_lost
+        targets.append(np.where(local == 0, local + offset, local + shift) if offset == 0 else local + shift)
+        lost += [replace(u, target=u.target + (offset if offset == 0 and u.target == 0 else shift)) for u in dropped]
+        offset += n
+    joints = np.vstack([p[1] for p in parts])
+    wrist = np.concatenate([np.full(len(p[1]), p[0]) for p in parts])
+    passes = np.concatenate([np.full(len(p[1]), i) for i, p in enumerate(parts)])
+    kinds = tuple(k for p in parts for k in p[2])
     return Program(robot=robot, fixture=tuple(centre), rod_length=rod_length, joints=joints, kinds=kinds,
-                   spiral=np.where(np.array(kinds) == "spiral", passes, -1),
-                   target=np.concatenate([t for _, _, _, t in parts]), n_planned=planned,
-                   unreachable=tuple(lost), wrist=wrist, passes=passes,
-                   wrist_note="scattered poses: wrist 0 has q5 > 0, wrist 1 q5 < 0",
+                   spiral=np.where(np.array(kinds) == "spiral", wrist, -1),
+                   target=np.concatenate(targets), n_planned=offset + n_lost,
+                   unreachable=tuple(sorted(lost, key=lambda u: u.target)), wrist=wrist, passes=passes,
+                   wrist_note="scattered poses: wrist 0 has q5 > 0, wrist 1 q5 < 0 (spiral 0 and 1)",
                    pass_note="one pass per wrist configuration", choice_note=note)
 
 
-def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, seed: np.ndarray,
-          options: ProgramOptions) -> np.ndarray | None:
-    """Joints at the dock (tool pointing at the fixture) in ``seed``'s wrist configuration, or None."""
+#: how many of a pass's poses the dock's IK is started from, one after the other, before the dock is given up
+DOCK_SEEDS = 8
+
+
+def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, group: np.ndarray, options: ProgramOptions,
+          others: Sequence[np.ndarray] = ()) -> np.ndarray | None:
+    """Joints at the dock (the tool pointing at the fixture) in the wrist and arm configuration of ``group``'s
+    poses, inside the limits less the margin and the cardan limit: the IK started from the first
+    :data:`DOCK_SEEDS` poses, then the other passes' docks (``others``) flipped; None when none gets there."""
     direction = np.asarray(options.dock if options.dock is not None else (0.0, 0.0, 1.0), dtype=float)
     direction /= np.linalg.norm(direction)
     lower = np.asarray(model.lower) + options.limit_margin
     upper = np.asarray(model.upper) - options.limit_margin
-    q, err, _ = track_ik(model, (centre + rod_length * direction)[None], -direction[None], seed[None], lower, upper)
-    if err[0] >= 1e-9:
-        return None
-    q, on = project_to_sphere(model, q, centre, rod_length)  # to rounding: the tracker stops at 1e-9 m
-    if not on[0] or not model.within_limits(q, tol=-options.limit_margin)[0]:
-        return None
-    if np.sign(q[0, 4]) != np.sign(seed[4]):
-        flipped, _ = flipped_wrist(model, q, options.limit_margin)
-        if flipped is None:
-            return None
-        q = flipped
-    return q[0]
+    sign5, arm = np.sign(group[0, 4]), _arm_sign(model, group[:1])[0]
+
+    def usable(q: np.ndarray | None) -> bool:
+        return (q is not None and np.sign(q[0, 4]) == sign5 and _arm_sign(model, q)[0] == arm
+                and model.within_limits(q, tol=-options.limit_margin)[0]
+                and tool_tilts(model, q, centre)[0] <= options.tilt_limit)
+
+    for seed in group[:DOCK_SEEDS]:
+        q, err, _ = track_ik(model, (centre + rod_length * direction)[None], -direction[None], seed[None], lower, upper)
+        if err[0] >= 1e-9:
+            continue
+        q, on = project_to_sphere(model, q, centre, rod_length)  # to rounding: the tracker stops at 1e-9 m
+        if on[0] and np.sign(q[0, 4]) != sign5:
+            q, _ = flipped_wrist(model, q, options.limit_margin)
+        if on[0] and usable(q):
+            return q[0]
+    for other in others:  # the same flange pose in the other wrist configuration
+        q, _ = flipped_wrist(model, other[None], options.limit_margin)
+        if usable(q):
+            return q[0]
+    return None
 
 
 def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.ndarray, group: np.ndarray,
-          options: ProgramOptions, planned: int):
+          options: ProgramOptions, spiral: int):
     """One pass: dock, ``group`` in a nearest-neighbour order joined by via-points, dock; its rows, kinds and
-    planned-target indices, the poses left out, and the planned count after it. A pose the end dock cannot be
-    reached from is left out (the last ones first) until it can."""
-    first_target = planned
-    planned += 1
+    planned-target indices (from 0, the dock), the targets left out, and the planned count. A pose the end dock
+    cannot be reached from is left out (the last ones first) until it can; ``spiral`` numbers its poses."""
+    first_target, planned = 0, 1
     segments: list[tuple[list, np.ndarray, list[int]]] = []  # per kept pose: via-points, pose, planned indices
     lost: list[Unreachable] = []
     reasons: dict[int, str] = {}
@@ -156,7 +175,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
         if not ready:  # none joins from here: the ones tried most often go
             worst = max(left, key=lambda i: tried[i])
             left.remove(worst)
-            lost.append(Unreachable(planned, "spiral", 0, reasons[worst]))
+            lost.append(Unreachable(planned, "spiral", spiral, reasons[worst]))
             planned += 1
             failed.discard(worst)
             continue
@@ -171,7 +190,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             failed.add(near)
             if tried[near] >= RETRIES:
                 left.remove(near)
-                lost.append(Unreachable(planned, "spiral", 0, why))
+                lost.append(Unreachable(planned, "spiral", spiral, why))
                 planned += 1
             continue
         left.remove(near)
@@ -186,7 +205,8 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
         if vias is not None or not segments:
             break
         dropped = segments.pop()
-        lost.append(Unreachable(dropped[2][-1], "spiral", 0, f"no move from it to the end dock ({why})"))
+        lost.append(Unreachable(dropped[2][-1], "spiral", spiral, f"no move from it to the end dock ({why})"))
+        lost += [Unreachable(t, "transport", -1, "a via-point to a pose left out") for t in dropped[2][:-1]]
     rows = [dock] + [r for vs, pose, _ in segments for r in (*vs, pose)]
     kinds = ["dock"] + [k for vs, _, _ in segments for k in (*["transport"] * len(vs), "spiral")]
     targets = [first_target] + [t for _, _, ts in segments for t in ts]
@@ -254,7 +274,7 @@ def _bisected(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.nd
         return vias, why
     mid, on = project_to_sphere(model, 0.5 * (a + b)[None], centre, rod_length)
     mid = _upright(model, centre, mid[0], options) if on[0] else None
-    if mid is None:
+    if mid is None or _arm_sign(model, mid[None])[0] != _arm_sign(model, a[None])[0] or np.sign(mid[4]) != np.sign(a[4]):
         return None, why
     first, _ = _bisected(model, centre, rod_length, a, mid, options, depth - 1)
     second, _ = _bisected(model, centre, rod_length, mid, b, options, depth - 1) if first is not None else (None, "")

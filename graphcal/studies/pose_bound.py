@@ -19,7 +19,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from graphcal.errors import GraphcalError
-from graphcal.program.options import ProgramOptions
+from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program
 from graphcal.program.scatter import reachable_poses, scatter_program
 from graphcal.robot.model import RobotModel
@@ -56,8 +56,8 @@ def reachable_bound(model: RobotModel, fixture: Sequence[float], rod_length: flo
         raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
                             f"(rod {rod_length} m, cardan limit {cardan_limit} rad); {poses} asked for")
     chooser = _Chooser(model, q, fixture, targets, noise)
-    first = np.random.default_rng(seed + 1).choice(q.shape[0], max(poses // 10, len(chooser.columns)), replace=False)
-    return chooser.bound(chooser.choose(poses, first))
+    chooser.check(poses)
+    return chooser.bound(chooser.choose(poses, chooser.first(poses, seed)))
 
 
 class _Chooser:
@@ -71,6 +71,18 @@ class _Chooser:
         self.columns = names + [f"fixture0_{a}" for a in "xyz"]
         self.goal = np.array([targets.get(c, np.inf) for c in self.columns])
         self.wanted = [i for i, g in enumerate(self.goal) if np.isfinite(g)]
+
+    def check(self, poses: int) -> None:
+        """Refuse a budget that cannot identify the columns."""
+        if poses < len(self.columns):
+            raise GraphcalError(f"{poses} poses cannot identify {len(self.columns)} unknowns "
+                                f"({', '.join(self.columns)}); ask for at least {len(self.columns)}")
+
+    def first(self, poses: int, seed: int, allowed: np.ndarray | None = None) -> np.ndarray:
+        """A tenth of the budget drawn at random (at least the columns' count, at most ``poses``) among ``allowed``."""
+        pool = np.flatnonzero(np.ones(self.q.shape[0], dtype=bool) if allowed is None else allowed)
+        size = min(max(poses // 10, len(self.columns)), poses, pool.size)
+        return np.random.default_rng(seed + 1).choice(pool, size, replace=False)
 
     def choose(self, poses: int, seed: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
         """Indices into the pool: ``seed``, then the best additions among ``allowed`` (default all)."""
@@ -106,23 +118,33 @@ def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], ro
         raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
                             f"(rod {rod_length} m, cardan limit {options.tilt_limit} rad); {poses} asked for")
     chooser = _Chooser(model, q, fixture, targets, noise)
+    chooser.check(poses)
     allowed = np.ones(q.shape[0], dtype=bool)
-    chosen = chooser.choose(poses, np.random.default_rng(seed + 1).choice(
-        q.shape[0], max(poses // 10, len(chooser.columns)), replace=False))
+    chosen = chooser.choose(poses, chooser.first(poses, seed))
     best: tuple[float, Program] | None = None
+    why = ""
     for round_ in range(ROUNDS):
         note = (f"{poses} poses chosen from {q.shape[0]} random reachable ones ({n_draws} drawn) for the smallest "
                 f"largest std / target, in {round_ + 1} round(s) of planning")
-        program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note)
-        kept = _kept(q[chosen], program)
-        worst = chooser.bound(chosen[kept]).worst[1] if kept.sum() > len(chooser.columns) else np.inf
-        if best is None or worst < best[0]:
-            best = (worst, program)
+        try:
+            program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note)
+        except ProgramError as exc:  # no dock for these poses: other poses may have one
+            program, why = None, str(exc)
+        kept = np.zeros(len(chosen), dtype=bool) if program is None else _kept(q[chosen], program)
+        if program is not None and not program.incomplete and kept.sum() > len(chooser.columns):
+            worst = chooser.bound(chosen[kept]).worst[1]
+            if best is None or worst < best[0]:
+                best = (worst, program)
         if kept.all():
             break
         allowed[chosen[~kept]] = False  # not reachable in a tour: the next best instead
-        chosen = chooser.choose(poses, chosen[kept], allowed)
-    assert best is not None
+        if allowed.sum() < poses:
+            break
+        seed_rows = chosen[kept] if kept.any() else chooser.first(poses, seed + round_ + 1, allowed)
+        chosen = chooser.choose(poses, seed_rows, allowed)
+    if best is None:
+        raise GraphcalError(f"no scattered program at fixture {list(fixture)} m records enough poses to identify "
+                            f"the parameters{': ' + why if why else ''}")
     return best[1]
 
 
