@@ -6,8 +6,8 @@ import numpy as np
 
 from graphcal.program.options import ProgramOptions
 from graphcal.program.program import load_program
-from graphcal.program.scatter import reachable_poses, scatter_program, tool_tilts
-from graphcal.program.tracking import _arm_sign, excursion
+from graphcal.program.scatter import reachable_poses, scatter_program
+from graphcal.program.tracking import _arm_sign, excursion, tool_tilts
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import tool_positions
 from graphcal.studies.planning import predict

@@ -45,11 +45,11 @@ import pandas as pd
 from graphcal.io import atomic_write
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.rapid import rapid_module
-from graphcal.program.spirals import KINDS, TargetPath, _unit
+from graphcal.program.spirals import KINDS, TargetPath
 from graphcal.program.follow import track_path
-from graphcal.program.tracking import Unreachable, excursion
+from graphcal.program.tracking import Unreachable, excursion, tool_tilts
 from graphcal.protocol import Reportable
-from graphcal.robot.kinematics import link_frames, tool_positions
+from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
 from graphcal.robot.files import load_robot
 
@@ -202,10 +202,7 @@ class Program(Reportable):
 
     def tool_tilt(self, model: RobotModel | None = None) -> np.ndarray:
         """Angle (N,) rad between the tool z axis and the rod (ball -> fixture) at every target."""
-        model = self.model() if model is None else model
-        frames = link_frames(model, self.joints)
-        rod = _unit(np.asarray(self.fixture) - tool_positions(model, self.joints))
-        return np.arccos(np.clip(np.sum(frames[:, -1, :3, 2] * rod, axis=1), -1.0, 1.0))
+        return tool_tilts(self.model() if model is None else model, self.joints, self.fixture)
 
     # ------------------------------------------------------------ protocol
     def report(self) -> str:

@@ -29,7 +29,7 @@ import numpy as np
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.passes import flipped_wrist
 from graphcal.program.program import Program
-from graphcal.program.tracking import Unreachable, _arm_sign, excursion, track_ik
+from graphcal.program.tracking import Unreachable, _arm_sign, excursion, tool_tilts, track_ik
 from graphcal.robot.ik import project_to_sphere
 from graphcal.robot.kinematics import link_frames, tool_positions
 from graphcal.robot.model import RobotModel
@@ -38,13 +38,6 @@ from graphcal.robot.model import RobotModel
 RETRIES = 3
 #: the finest via-point spacing tried (rad of the largest joint move) before a move is given up
 FINEST_STEP = 0.01
-
-
-def tool_tilts(model: RobotModel, q: np.ndarray, fixture: Sequence[float]) -> np.ndarray:
-    """Angle (N,) rad between the tool z axis and the rod (ball -> fixture) at joint rows ``q`` (N, n)."""
-    rod = np.asarray(fixture, dtype=float) - tool_positions(model, q)
-    rod /= np.linalg.norm(rod, axis=1)[:, None]
-    return np.arccos(np.clip(np.sum(link_frames(model, q)[:, -1, :3, 2] * rod, axis=1), -1.0, 1.0))
 
 
 def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: float, n_draws: int,
@@ -61,8 +54,8 @@ def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: flo
     q, on = project_to_sphere(model, q, np.asarray(fixture, dtype=float), rod_length)
     q = q[on & model.within_limits(q, tol=-limit_margin)]
     ball = tool_positions(model, q)
-    keep = (tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor) & (_arm_sign(model, q) == arm_sign)
-    return q[keep & _facing(model, q, fixture)]
+    q = q[(tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor) & (_arm_sign(model, q) == arm_sign)]
+    return q[_facing(model, q, fixture)]
 
 
 def _facing(model: RobotModel, q: np.ndarray, fixture: Sequence[float]) -> np.ndarray:
@@ -105,11 +98,11 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
     why = "no dock pose in this wrist configuration within the joint limits and the cardan limit"
     lost = [Unreachable(1 + k, "spiral", w, why) for w, n in dockless for k in range(n)]
     targets, offset = [], 0
-    for _, _, _, local, dropped, n in parts:
-        shift = offset + n_lost
-        targets.append(np.where(local == 0, local + offset, local + shift) if offset == 0 else local + shift)
-        lost += [replace(u, target=u.target + (offset if offset == 0 and u.target == 0 else shift)) for u in dropped]
+    for _, _, _, local, dropped, n in parts:  # every target but the first dock (0) comes after the dockless poses
+        targets.append(local + offset + n_lost)
+        lost += [replace(u, target=u.target + offset + n_lost) for u in dropped]
         offset += n
+    targets[0][0] = 0
     joints = np.vstack([p[1] for p in parts])
     wrist = np.concatenate([np.full(len(p[1]), p[0]) for p in parts])
     passes = np.concatenate([np.full(len(p[1]), i) for i, p in enumerate(parts)])
@@ -163,7 +156,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
     """One pass: dock, ``group`` in a nearest-neighbour order joined by via-points, dock; its rows, kinds and
     planned-target indices (from 0, the dock), the targets left out, and the planned count. A pose the end dock
     cannot be reached from is left out (the last ones first) until it can; ``spiral`` numbers its poses."""
-    first_target, planned = 0, 1
+    planned, margin = 1, options.limit_margin
     segments: list[tuple[list, np.ndarray, list[int]]] = []  # per kept pose: via-points, pose, planned indices
     lost: list[Unreachable] = []
     reasons: dict[int, str] = {}
@@ -179,7 +172,6 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             planned += 1
             failed.discard(worst)
             continue
-        margin = options.limit_margin
         # nearest by the arm and joints 4-5 (joint 6 turns the flange about the ball's axis: its move is cheap)
         near = min(ready, key=lambda i: float(np.max(np.abs(_near(model, group[i], here, margin) - here)[:5])))
         pose = _near(model, group[near], here, margin)
@@ -209,7 +201,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
         lost += [Unreachable(t, "transport", -1, "a via-point to a pose left out") for t in dropped[2][:-1]]
     rows = [dock] + [r for vs, pose, _ in segments for r in (*vs, pose)]
     kinds = ["dock"] + [k for vs, _, _ in segments for k in (*["transport"] * len(vs), "spiral")]
-    targets = [first_target] + [t for _, _, ts in segments for t in ts]
+    targets = [0] + [t for _, _, ts in segments for t in ts]
     if vias is None:  # not even from the start dock: the pass cannot be completed, and says so
         lost.append(Unreachable(planned, "dock", -1, why))
         return np.array(rows), kinds, np.array(targets), lost, planned + 1
@@ -314,7 +306,7 @@ def _upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Prog
     rod = (centre - ball) / np.linalg.norm(centre - ball)
     lower = np.asarray(model.lower) + options.limit_margin
     upper = np.asarray(model.upper) - options.limit_margin
-    out, _, _ = track_ik(model, ball, rod[None] if rod.ndim == 1 else rod, q[None], lower, upper)
+    out, _, _ = track_ik(model, ball, rod, q[None], lower, upper)
     # onto the sphere to rounding (the tracker stops at 1e-9 m; and where the tilt task held the position back)
     out, on = project_to_sphere(model, out, centre, float(np.linalg.norm(centre - ball)))
     if not on[0] or not model.within_limits(out, tol=-options.limit_margin)[0]:

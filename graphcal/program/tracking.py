@@ -294,6 +294,12 @@ def _start_joints(model: RobotModel, position: np.ndarray, axis: np.ndarray, low
     return q[int(np.argmin(cost))]
 
 
+def tool_tilts(model: RobotModel, q: np.ndarray, fixture) -> np.ndarray:
+    """Angle (N,) rad between the tool z axis and the rod (ball -> fixture) at joint rows ``q`` (N, n)."""
+    rod = _unit(np.asarray(fixture, dtype=float) - tool_positions(model, q))
+    return np.arccos(np.clip(np.sum(link_frames(model, q)[:, -1, :3, 2] * rod, axis=1), -1.0, 1.0))
+
+
 def _tool_z(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool z axes (M, 3) for joints q (M, n) rad (the last frame's z column)."""
     return link_frames(model, q)[:, -1, :3, 2]

@@ -51,12 +51,7 @@ def reachable_bound(model: RobotModel, fixture: Sequence[float], rod_length: flo
     prediction, and ``fixture0_x/y/z``. A tenth of the budget is drawn at random first, as
     :func:`graphcal.studies.pose_choice.choose_recorded` spreads its first tenth.
     """
-    q = reachable_poses(model, fixture, rod_length, n_draws, cardan_limit, seed)
-    if q.shape[0] < poses:
-        raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
-                            f"(rod {rod_length} m, cardan limit {cardan_limit} rad); {poses} asked for")
-    chooser = _Chooser(model, q, fixture, targets, noise)
-    chooser.check(poses)
+    chooser = _Chooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws, cardan_limit, seed)
     return chooser.bound(chooser.choose(poses, chooser.first(poses, seed)))
 
 
@@ -72,11 +67,22 @@ class _Chooser:
         self.goal = np.array([targets.get(c, np.inf) for c in self.columns])
         self.wanted = [i for i, g in enumerate(self.goal) if np.isfinite(g)]
 
-    def check(self, poses: int) -> None:
-        """Refuse a budget that cannot identify the columns."""
-        if poses < len(self.columns):
-            raise GraphcalError(f"{poses} poses cannot identify {len(self.columns)} unknowns "
-                                f"({', '.join(self.columns)}); ask for at least {len(self.columns)}")
+    @classmethod
+    def drawn(cls, model: RobotModel, fixture: Sequence[float], rod_length: float, poses: int,
+              targets: Mapping[str, float], noise: float, n_draws: int, cardan_limit: float, seed: int,
+              limit_margin: float = 0.02) -> "_Chooser":
+        """The choice among :func:`reachable_poses` of ``n_draws`` draws; a budget the pool or the unknowns
+        cannot meet is refused."""
+        q = reachable_poses(model, fixture, rod_length, n_draws, cardan_limit, seed, limit_margin)
+        if q.shape[0] < poses:
+            raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture "
+                                f"{list(fixture)} m (rod {rod_length} m, cardan limit {cardan_limit} rad); "
+                                f"{poses} asked for")
+        chooser = cls(model, q, fixture, targets, noise)
+        if poses < len(chooser.columns):
+            raise GraphcalError(f"{poses} poses cannot identify {len(chooser.columns)} unknowns "
+                                f"({', '.join(chooser.columns)}); ask for at least {len(chooser.columns)}")
+        return chooser
 
     def first(self, poses: int, seed: int, allowed: np.ndarray | None = None) -> np.ndarray:
         """A tenth of the budget drawn at random (at least the columns' count, at most ``poses``) among ``allowed``."""
@@ -112,13 +118,9 @@ def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], ro
     from the reachable ones for the smallest largest std / target: the bound's choice (:func:`reachable_bound`),
     planned; the poses the program cannot reach are replaced by the best others, the ones it reached kept, for
     up to :data:`ROUNDS` rounds. The program with the smallest largest std / target is returned."""
-    q = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit - TILT_HEADROOM, seed,
-                        options.limit_margin)
-    if q.shape[0] < poses:
-        raise GraphcalError(f"only {q.shape[0]} of {n_draws} random poses are reachable at fixture {list(fixture)} m "
-                            f"(rod {rod_length} m, cardan limit {options.tilt_limit} rad); {poses} asked for")
-    chooser = _Chooser(model, q, fixture, targets, noise)
-    chooser.check(poses)
+    chooser = _Chooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws,
+                             options.tilt_limit - TILT_HEADROOM, seed, options.limit_margin)
+    q = chooser.q
     allowed = np.ones(q.shape[0], dtype=bool)
     chosen = chooser.choose(poses, chooser.first(poses, seed))
     best: tuple[float, Program] | None = None
@@ -149,9 +151,10 @@ def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], ro
 
 
 def _kept(chosen: np.ndarray, program: Program) -> np.ndarray:
-    """Which rows of ``chosen`` (K, n) the program records (q1..q5 and the ball: joints 4 and 6 may be turned)."""
-    recorded = program.joints[program.recorded]
-    from_ball = np.linalg.norm(chosen[:, None, :3] - recorded[None, :, :3], axis=2).min(axis=1) if recorded.size else \
-        np.full(len(chosen), np.inf)
-    q5 = np.abs(chosen[:, None, 4] - recorded[None, :, 4]).min(axis=1) if recorded.size else np.full(len(chosen), np.inf)
-    return (from_ball < 1e-12) & (q5 < 1e-12)
+    """Which rows of ``chosen`` (K, n) the program records: a recorded target with the same joints 1-3 and 5 (the
+    program may turn joints 4 and 6 by whole turns)."""
+    same = [0, 1, 2, 4]
+    recorded = program.joints[program.recorded][:, same]
+    if not recorded.size:
+        return np.zeros(len(chosen), dtype=bool)
+    return np.abs(chosen[:, None, same] - recorded[None]).max(axis=2).min(axis=1) < 1e-12

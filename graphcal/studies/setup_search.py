@@ -352,7 +352,7 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                 try:
                     program = scattered_choice(model, spec, item[1], rod_length, poses, wrist_goals, noise, options,
                                                n_draws=scatter)
-                except (GraphcalError, np.linalg.LinAlgError):
+                except GraphcalError:
                     program = None
                 prediction = _predicted([program], noise) if program is not None and not program.incomplete else None
                 rows.append(row(item[1], math.nan, [program] if program else [], prediction, "scattered poses, chosen"))
