@@ -34,12 +34,18 @@ def remove_stale_temporaries(path: Path) -> list[Path]:
     """Remove the temporary files and directories a killed graphcal left beside ``path``.
 
     They are named ``.NAME.graphcal-PID.XXXX.tmp`` (or ``.old``); one whose
-    process is gone is debris from an interrupted write. Returns what was removed.
+    process is gone is debris from an interrupted write. A ``.old`` is the
+    previous output moved aside: when ``path`` itself is missing (the
+    process died between moving it aside and moving the new one in) it is
+    put back instead of removed. Returns what was removed.
     """
     removed = []
-    for entry in path.parent.glob(f".{glob.escape(path.name)}.graphcal-*.*"):
+    for entry in sorted(path.parent.glob(f".{glob.escape(path.name)}.graphcal-*.*")):
         match = re.fullmatch(rf"\.{re.escape(path.name)}\.graphcal-(\d+)\..+\.(tmp|old)", entry.name)
         if not match or _pid_alive(int(match.group(1))):
+            continue
+        if match.group(2) == "old" and not os.path.lexists(path):
+            os.replace(entry, path)
             continue
         if entry.is_dir() and not entry.is_symlink():
             shutil.rmtree(entry, ignore_errors=True)
@@ -75,11 +81,16 @@ def write_outputs(contents: Mapping[Path | str, str | bytes]) -> list[Path]:
     """Write several files as one set: all of them or none.
 
     Every file is first written to a temporary file beside it; only when
-    all are on disk are they moved into place (each move is atomic), so a
-    reader never sees a half-written file and a failure leaves no file of
-    the set behind. A failure is one :class:`GraphcalError` line naming the file.
+    all are on disk are they moved into place, one atomic rename each, so a
+    reader never sees a half-written file. If a write or a rename fails, the
+    files already moved are put back as they were (the previous file, kept
+    as a hard link until the set is complete, or no file), and the failure
+    is one :class:`GraphcalError` line naming the file. What this cannot
+    cover is the process being killed between two renames: each file is
+    then whole, some of the set new and the rest as before.
     """
     staged: list[tuple[Path, Path]] = []
+    moved: list[tuple[Path, Path | None]] = []
     try:
         for path, data in contents.items():
             path = Path(path)
@@ -91,14 +102,47 @@ def write_outputs(contents: Mapping[Path | str, str | bytes]) -> list[Path]:
                 raise _cannot_write(path, exc) from None
         for path, tmp in staged:
             try:
+                backup = _keep_previous(path)
                 os.replace(tmp, path)
             except OSError as exc:
+                _put_back(moved)
                 raise _cannot_write(path, exc) from None
+            moved.append((path, backup))
+        for _, backup in moved:
+            if backup is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(backup)
+    except BaseException:
+        _put_back(moved)
+        raise
     finally:
         for _, tmp in staged:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
     return [path for path, _ in staged]
+
+
+def _keep_previous(path: Path) -> Path | None:
+    """A hard link to the file at ``path`` (``.NAME.graphcal-PID.XXXX.old``), or None if there is none."""
+    if not path.is_file() or path.is_symlink():
+        return None
+    backup = Path(tempfile.mktemp(prefix=_temp_prefix(path), suffix=".old", dir=path.parent))
+    try:
+        os.link(path, backup)
+    except OSError:  # a file system without hard links
+        shutil.copy2(path, backup)
+    return backup
+
+
+def _put_back(moved: list[tuple[Path, Path | None]]) -> None:
+    """Undo the renames of a set that failed: the previous file back, or the new one removed."""
+    while moved:
+        path, backup = moved.pop()
+        with contextlib.suppress(OSError):
+            if backup is None:
+                path.unlink()
+            else:
+                os.replace(backup, path)
 
 
 def atomic_write(path: Path | str, data: str | bytes) -> Path:
@@ -163,23 +207,71 @@ def _umask() -> int:
     return mask
 
 
+def check_output_directory(
+    path: Path | str,
+    inputs: Iterable[Path | str | None] = (),
+    overwrite: bool = False,
+    marker: str | None = None,
+) -> None:
+    """Refuse an output directory before any work is done; nothing is touched.
+
+    ``path`` may not be, contain or lie inside any of ``inputs`` (the files
+    and directories the command reads): replacing it would delete them. An
+    existing non-empty ``path`` is refused unless ``overwrite``; with
+    ``overwrite`` it is replaced only if it holds ``marker`` (a file every
+    output of the command holds, such as a dataset's ``experiment.toml``),
+    so that replacing an output never removes a directory of the user's.
+    """
+    path = Path(path)
+    out = path.resolve()
+    for given in inputs:
+        if given is None:
+            continue
+        source = Path(given).resolve()
+        if source == out:
+            relation = "is"
+        elif out in source.parents:
+            relation = "holds"
+        elif source in out.parents:
+            relation = "lies inside"
+        else:
+            continue
+        raise GraphcalError(f"{path}: the output directory {relation} the input {given}; writing it would delete "
+                            "what the command reads: give a directory outside the inputs")
+    if not path.parent.is_dir():
+        raise GraphcalError(f"{path}: parent directory {path.parent} does not exist")
+    remove_stale_temporaries(path)  # a previous output a killed write had moved aside comes back first
+    if path.exists() and not path.is_dir():
+        raise GraphcalError(f"{path}: exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()):
+        if not overwrite:
+            raise GraphcalError(f"{path}: directory exists and is not empty (use --overwrite to replace it)")
+        if path.is_symlink():
+            raise GraphcalError(f"{path}: is a symbolic link; replacing it would remove the link, not an output: "
+                                "give the directory it points to, or another name")
+        if marker is not None and not (path / marker).is_file():
+            raise GraphcalError(f"{path}: holds no {marker}, so it is not an output of this command; replacing "
+                                "it would delete it: remove it yourself or give another directory")
+
+
 @contextlib.contextmanager
-def atomic_directory(path: Path | str, overwrite: bool = False) -> Iterator[Path]:
+def atomic_directory(
+    path: Path | str,
+    overwrite: bool = False,
+    inputs: Iterable[Path | str | None] = (),
+    marker: str | None = None,
+) -> Iterator[Path]:
     """Build a directory under a temporary name, then move it into place.
 
     Yields the temporary directory to fill. On success it is renamed to
     ``path``; on any error it is removed and ``path`` is left as it was.
-    A non-empty existing ``path`` is refused unless ``overwrite``.
+    ``path`` is first checked by :func:`check_output_directory` (never an
+    input, never inside or around one; an existing one replaced only with
+    ``overwrite`` and only when it holds ``marker``).
     """
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise GraphcalError(f"{path}: exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not overwrite:
-        raise GraphcalError(f"{path}: directory exists and is not empty (use --overwrite to replace it)")
+    check_output_directory(path, inputs, overwrite=overwrite, marker=marker)
     parent = path.parent
-    if not parent.is_dir():
-        raise GraphcalError(f"{path}: parent directory {parent} does not exist")
-    remove_stale_temporaries(path)
     tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".tmp", dir=parent))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700: give the dataset the user's usual permissions
     try:
@@ -192,6 +284,12 @@ def atomic_directory(path: Path | str, overwrite: bool = False) -> Iterator[Path
         old = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".old", dir=parent))
         os.rmdir(old)
         os.replace(path, old)
-    os.replace(tmp, path)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        if old is not None:
+            os.replace(old, path)
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)

@@ -21,6 +21,7 @@ import pytest
 from graphcal.batch.summary import read_summary
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset, resolve_dataset
+from graphcal.errors import GraphcalError
 from graphcal.io import atomic_directory, remove_stale_temporaries, write_outputs
 
 
@@ -46,6 +47,21 @@ def test_debris_of_a_dead_writer_is_removed_by_the_next_write(tmp_path):
     assert not any(p.exists() for p in debris)
     assert alive.exists() and foreign.exists()
     assert remove_stale_temporaries(tmp_path / "r.json") == []
+
+
+def test_a_dataset_moved_aside_by_a_killed_write_comes_back(tmp_path):
+    """Killed between moving the old dataset aside and moving the new one in: the next write restores it."""
+    aside = tmp_path / f".ds.graphcal-{_dead_pid()}.k3j2.old"
+    aside.mkdir()
+    (aside / "experiment.toml").write_text("robot = 'irb140'\n")
+    with pytest.raises(GraphcalError, match="not empty"):
+        with atomic_directory(tmp_path / "ds") as build:  # without overwrite the restored one is kept
+            (build / "a.txt").write_text("a")
+    assert (tmp_path / "ds" / "experiment.toml").read_text() == "robot = 'irb140'\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+    with atomic_directory(tmp_path / "ds", overwrite=True, marker="experiment.toml") as build:
+        (build / "experiment.toml").write_text("robot = 'panda'\n")
+    assert (tmp_path / "ds" / "experiment.toml").read_text() == "robot = 'panda'\n"
 
 
 def test_directories_are_made_with_the_users_umask(tmp_path):

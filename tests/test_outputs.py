@@ -134,6 +134,21 @@ def test_write_outputs_is_all_or_none(tmp_path):
     assert keep.read_text() == "replaced\n" and (tmp_path / "new.txt").read_text() == "new\n"
 
 
+def test_a_failed_rename_puts_the_set_back(tmp_path):
+    """The second rename fails (a directory stands where the file goes): the first file is restored."""
+    from graphcal.errors import GraphcalError
+    from graphcal.io import write_outputs
+
+    keep, fresh, blocker = tmp_path / "keep.txt", tmp_path / "fresh.txt", tmp_path / "blocked"
+    keep.write_text("old\n")
+    (blocker / "inside").mkdir(parents=True)
+    with pytest.raises(GraphcalError, match="blocked: cannot write it"):
+        write_outputs({keep: "replaced\n", fresh: "new\n", blocker: "x"})
+    assert keep.read_text() == "old\n"
+    assert not fresh.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blocked", "keep.txt"]  # no .tmp or .old left
+
+
 def test_every_written_file_is_named_on_stdout(solved, tmp_path, capsys):
     """'wrote FILE' for each output of solve, report and crossval (issue 15: "wrote FILE" lines)."""
     ds, _ = solved

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from graphcal.cli.args import (add_robot_flags, errors_spec, floats, names, non_negative, point, positive, robot_links,
+                               seed, spec_files)
 from graphcal.errors import GraphcalError
-from graphcal.cli.args import add_robot_flags, errors_spec, floats, names, non_negative, point, positive, robot_links, seed
 
 
 def _noise(args: argparse.Namespace) -> float | tuple[float, ...]:
@@ -20,10 +21,14 @@ def _noise_text(sim) -> str:
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from graphcal.data.dataset import EXPERIMENT
+    from graphcal.io import check_output_directory
     from graphcal.simulation.shadow import SimulationSpec, errors_from_spec, simulate
 
+    inputs = [*(args.program or ()), *spec_files(args.robot)]
+    check_output_directory(args.outdir, inputs, overwrite=args.overwrite, marker=EXPERIMENT)
     if args.program:
-        return _simulate_program(args)
+        return _simulate_program(args, inputs)
     if args.stream is not None:
         raise GraphcalError("--stream sends a program's recorded poses: give the program with --program")
     spec = SimulationSpec(
@@ -45,7 +50,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         seat_sigma=args.seat_sigma,
     )
     sim = simulate(spec)
-    sim.write(args.outdir, overwrite=args.overwrite)
+    sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
     where = (f"{len(sim.fixtures)} socket(s), seating error {args.seat_sigma:g} m per axis" if args.sockets
              else f"{len(sim.fixtures)} fixture(s), rod {sim.rod_length} m")
     off = "ball offset from the socket centre" if args.sockets else "sphere residual"
@@ -56,7 +61,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_program(args: argparse.Namespace) -> int:
+def _simulate_program(args: argparse.Namespace, inputs: list[Path]) -> int:
     """``graphcal simulate OUTDIR --program P.csv ...``: the shadow robot runs the program(s)."""
     import numpy as np
 
@@ -76,7 +81,7 @@ def _simulate_program(args: argparse.Namespace) -> int:
         rod_length_known=args.rod_known, distance_sigma=args.distance_sigma, fixed=args.fixed,
         gravity=args.gravity, torque_noise=args.torque_noise,
     )
-    sim.write(args.outdir, overwrite=args.overwrite)
+    sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
     if address is not None:
         from graphcal.record.client import stream_csv
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import point, seed, spec_files
+from graphcal.cli.args import dataset_files, point, seed, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.io import check_outputs
 from graphcal.simulation.options import DEFAULT_POSES
@@ -63,7 +63,8 @@ def cmd_simulate_verification(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     check_outputs({"output": out, "output's truth": out.with_name(out.stem + ".truth.json")},
-                  inputs=[Path(args.truth) / "experiment.toml", Path(args.truth) / "poses.csv"],
+                  inputs=[*dataset_files(str(args.truth)), *(Path(args.truth) / f for f in ("truth.json",
+                                                                                        "truth_poses.csv"))],
                   replace_existing=args.overwrite)
     truth = load_truth(args.truth)
     spec = VerificationSpec(

@@ -25,7 +25,7 @@ import tomli_w
 
 from graphcal.data.dataset import EXPERIMENT, POSES, limit_violation, load_dataset
 from graphcal.errors import DatasetError
-from graphcal.io import atomic_directory
+from graphcal.io import atomic_directory, check_output_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import unit_hint
 from graphcal.robot.files import load_robot, looks_like_path
@@ -101,6 +101,8 @@ def import_sockets(
     """
     if not distance > 0 or not distance_sigma > 0 or not noise > 0:
         raise DatasetError("--distance, --distance-sigma and --noise must be positive")
+    robot_file = Path(robot) if looks_like_path(robot) else None
+    check_output_directory(outdir, inputs=(root, robot_file), overwrite=overwrite, marker=EXPERIMENT)
     model = load_robot(robot, tip=tip, base=base)
     hint = unit_hint(distance, model, "--distance")
     if hint:
@@ -137,7 +139,7 @@ def import_sockets(
     writer.writerows([repr(v) if isinstance(v, float) else str(v) for v in r] for r in rows)
     source = {"imported_from": str(Path(root).resolve()), "placements": [p.name for p in placements],
               "poses": {p.name: [int(h.shape[0]) for h in p.holes] for p in placements}}
-    with atomic_directory(outdir, overwrite=overwrite) as tmp:
+    with atomic_directory(outdir, overwrite=overwrite, inputs=(root, robot_file), marker=EXPERIMENT) as tmp:
         (tmp / EXPERIMENT).write_text(
             f"# Imported by graphcal import-sockets from {Path(root).resolve()}\n" + tomli_w.dumps(experiment)
         )

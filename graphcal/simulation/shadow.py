@@ -17,7 +17,7 @@ import math
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import tomli_w
@@ -170,6 +170,11 @@ class Simulation:
     #: joint velocities (N, n) rad/s at the recorded poses (``spec.friction``)
     velocities: np.ndarray | None = None
 
+    @property
+    def input_files(self) -> list[Path]:
+        """The files this simulation was made from (its robot file; none for a built-in robot)."""
+        return [Path(self.spec.robot)] if looks_like_path(self.spec.robot) else []
+
     def experiment(self) -> dict:
         """The experiment.toml content as a dict."""
         ballbar: dict[str, object] = {
@@ -257,10 +262,15 @@ class Simulation:
             lines.append(",".join([repr(float(v)) for v in self.q_true[k]] + [str(int(self.fixture_id[k]))]))
         return "\n".join(lines) + "\n"
 
-    def write(self, outdir: Path | str, overwrite: bool = False) -> Path:
-        """Write the dataset (experiment.toml, poses.csv) and the truth, atomically."""
+    def write(self, outdir: Path | str, overwrite: bool = False, inputs: Iterable[Path | str] = ()) -> Path:
+        """Write the dataset (experiment.toml, poses.csv) and the truth, atomically.
+
+        ``outdir`` may not be, hold or lie inside the robot file or any of ``inputs`` (the files the
+        simulation was made from, such as its programs); with ``overwrite`` it replaces only a dataset.
+        """
         outdir = Path(outdir)
-        with atomic_directory(outdir, overwrite=overwrite) as tmp:
+        with atomic_directory(outdir, overwrite=overwrite, inputs=[*self.input_files, *inputs],
+                              marker=EXPERIMENT) as tmp:
             experiment = self.experiment()
             copied = _copy_robot_file(self.spec.robot, tmp)
             if copied is not None:  # the dataset carries its robot: it loads from anywhere
