@@ -22,6 +22,12 @@ import numpy as np
 #: ``point_model(theta, part) -> (points (M, 3) m, d points / d theta (M, 3, P))`` for the poses ``part``
 PointModel = Callable[[np.ndarray, slice], tuple[np.ndarray, np.ndarray]]
 
+#: ``noise_model(theta, part, points, centres) -> (w, dw/dtheta, dw/dcentre)``: the whitening of the poses
+#: ``part`` at ``theta`` (their points (n, 3) and centres (n, 3) given), (n,) 1/sigma or (n, d, d) W, with its
+#: derivatives (n, P) and (n, 3), or (n, d, d, P) and (n, d, d, 3); a derivative may be None (zero)
+NoiseModel = Callable[[np.ndarray, slice, np.ndarray, np.ndarray],
+                      tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
+
 #: poses evaluated at a time: bounds the kinematics' temporaries (about 2.4 KB per pose) whatever N is
 CHUNK = 2048
 
@@ -54,6 +60,10 @@ class PoseBatch:
         (:meth:`factors`): one C++ noise model for all
         poses instead of one each, the same cost and the same robust loss
         (an M-estimator on a unit model sees the whitened residual).
+    noise_model : None, or a :data:`NoiseModel` giving the whitening at the
+        current state instead of a constant ``whiten``: the rows are then
+        ``W(x) r(x)`` with Jacobian ``W dr/dx + (dW/dx) r``, and
+        :attr:`whiten` is the whitening of the last evaluation.
     """
 
     #: rows per pose (residual dimension)
@@ -73,6 +83,7 @@ class PoseBatch:
         radius_col: int | None = None,
         radius_value: float = 0.0,
         whiten: np.ndarray | None = None,
+        noise_model: NoiseModel | None = None,
     ) -> None:
         self.point_model = point_model
         self.key = key
@@ -84,6 +95,7 @@ class PoseBatch:
         self.radius_col = radius_col if self.uses_radius else None
         self.radius_value = float(radius_value)
         self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
+        self.noise_model = noise_model
         self.evaluations = 0
         # the one evaluation kept: (state bytes, residual (N, d), whitened residual (N, d), whitened state rows
         # (N, d, n_state), the Values it was made at). LM evaluates each point once and linearises at it when
@@ -121,13 +133,19 @@ class PoseBatch:
             centres[self.fixture_of_pose == fid] = x[c : c + 3]
         n, d = self.n_poses, self.dim
         residual, white, full = np.empty((n, d)), np.empty((n, d)), np.zeros((n, d, self.n_state))
+        if self.noise_model is not None:
+            self.whiten = np.empty((n,) if d == 1 else (n, d, d))
         for start in range(0, n, CHUNK):
             part = slice(start, min(n, start + CHUNK))
             points, jac = self.point_model(theta, part)
             rows = self.evaluate(points, jac, centres[part], radius)
             residual[part] = np.reshape(rows.residual, (-1, d))
+            if self.noise_model is not None:
+                self.whiten[part], dw_theta, dw_centre = self.noise_model(theta, part, points, centres[part])
             white[part] = self.whiten_rows(residual[part, :, None], part)[:, :, 0]
             full[part] = self.whiten_rows(self._state_rows(rows, part), part)
+            if self.noise_model is not None:
+                full[part] += self._whitening_rows(residual[part], dw_theta, dw_centre, part)
         self.evaluations += 1
         for a in (residual, white, full):
             a.flags.writeable = False
@@ -148,6 +166,20 @@ class PoseBatch:
         if self.radius_col is not None:
             full[:, :, self.radius_col] = rows.d_radius.reshape(n, d)
         return full
+
+    def _whitening_rows(self, residual: np.ndarray, dw_theta: np.ndarray | None, dw_centre: np.ndarray | None,
+                        part: slice) -> np.ndarray:
+        """``(dW/dx) r`` of the poses ``part`` on the whole state, (n, d, n_state): the whitening's own change."""
+        n, d = residual.shape
+
+        def times_residual(dw: np.ndarray | None, m: int) -> np.ndarray:
+            if dw is None:
+                return np.zeros((n, d, m))
+            return dw[:, None, :] * residual[:, :, None] if d == 1 else np.einsum("nijm,nj->nim", dw, residual)
+
+        p = self.theta_value.size if self.theta_cols is None else self.theta_cols.stop - self.theta_cols.start
+        return self._state_rows(_Rows(times_residual(dw_theta, p), times_residual(dw_centre, 3), np.zeros((n, d))),
+                                part)
 
     def whiten_rows(self, a: np.ndarray, part: slice) -> np.ndarray:
         """Rows (n, d, m) of the poses ``part`` whitened by ``whiten`` (each pose's 1/sigma or W).
@@ -184,6 +216,15 @@ class PoseBatch:
         one ``KeyVector`` (a Python list converted per factor costs 0.2 us more each)."""
         keys = gtsam.KeyVector([self.key])
         return [self.factor(k, noise, keys) for k in range(self.n_poses)]
+
+
+class _Rows:
+    """Jacobian rows in the form :meth:`PoseBatch._state_rows` reads (d_theta, d_centre, d_radius)."""
+
+    __slots__ = ("d_theta", "d_centre", "d_radius")
+
+    def __init__(self, d_theta: np.ndarray, d_centre: np.ndarray, d_radius: np.ndarray) -> None:
+        self.d_theta, self.d_centre, self.d_radius = d_theta, d_centre, d_radius
 
 
 def _stamp(values: gtsam.Values, x: np.ndarray) -> gtsam.Values:

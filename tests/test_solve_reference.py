@@ -1,12 +1,11 @@
-"""The solve's numbers do not move when it is made faster (issue 16).
+"""The solve's numbers do not move when it is made faster.
 
 ``tests/data/solve_reference.json`` holds the estimates and stds of the
-solve as it was before the speed work (commit 24a8c49, default options), on
-the bundled dataset and on 12,000 simulated poses (seed 12000, Table 5.2
-errors). Every estimate must stay within 1e-3 of its std and every std
-within 0.1 %. The solve runs as it did then: without the weak priors toward
-nominal that came later (issue 17; what they change is tested in
-``test_away_from_nominal.py``).
+solve (default options but the weak priors, with the noise model at the
+current parameters) on the bundled dataset and on 12,000 simulated poses
+(seed 12000, Table 5.2 errors). Every estimate must stay within 1e-3 of its
+std and every std within 0.1 %; a change of the estimator itself writes the
+file again, with its shifts stated in the commit.
 """
 
 from __future__ import annotations

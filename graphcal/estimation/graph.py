@@ -35,9 +35,9 @@ from factors.sphere import SphereBatch
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError, SolveError
-from graphcal.robot.kinematics import jacobians
-from graphcal.estimation.noise import (joint_variances, robust_loss, robust_weights, socket_covariances, sphere_sigmas,
-                                      unit_noise)
+from graphcal.robot.kinematics import jacobians, second_order_jacobians
+from graphcal.estimation.noise import (joint_variances, robust_loss, robust_weights, socket_covariances, socket_whitening,
+                                      sphere_sigmas, sphere_whitening, unit_noise)
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data
 from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
@@ -163,6 +163,7 @@ class Problem:
     graph: gtsam.NonlinearFactorGraph
     initial: gtsam.Values
     batch: SphereBatch | None
+    #: per pose, the residual std (m) at the start (:meth:`sigmas_at` for another point)
     sigmas: np.ndarray
     extra_rows: tuple[ExtraRow, ...] = ()
     excluded_rows: tuple[int, ...] = ()
@@ -213,13 +214,37 @@ class Problem:
         residual = np.zeros(self.n_poses)
         z = np.zeros(self.n_poses)
         if self.batch is not None:
-            r = self.batch.residuals(values)[:, 0]
-            residual[self.sphere_index] = r
-            z[self.sphere_index] = r / self.sigmas[self.sphere_index]
+            residual[self.sphere_index] = self.batch.residuals(values)[:, 0]
+            z[self.sphere_index] = self.batch.whitened_residuals(values)[:, 0]
         if self.point_batch is not None:
             residual[self.socket_index] = np.linalg.norm(self.point_batch.residuals(values), axis=1)
             z[self.socket_index] = np.linalg.norm(self.point_batch.whitened_residuals(values), axis=1)
         return residual, z
+
+    def sigmas_at(self, values: gtsam.Values) -> np.ndarray:
+        """Per pose, in dataset order, the residual std (m) at ``values`` (:attr:`sigmas` at the start):
+        sphere poses' ``1 / w``, socket poses' rms per axis of the 3x3 covariance."""
+        sigmas = np.array(self.sigmas)
+        if self.batch is not None:
+            self.batch.residuals(values)  # the whitening of this point
+            sigmas[self.sphere_index] = 1.0 / self.batch.whiten
+        if self.point_batch is not None:
+            self.point_batch.residuals(values)
+            w = self.point_batch.whiten
+            cov = np.linalg.inv(np.einsum("nki,nkj->nij", w, w))  # Sigma = (W^T W)^-1
+            sigmas[self.socket_index] = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 3.0)
+        return sigmas
+
+    def socket_joint_cov_at(self, values: gtsam.Values) -> np.ndarray:
+        """:attr:`socket_joint_cov` at ``values``: the socket poses' ball covariance without the seating term,
+        (n_socket, 3, 3) m^2, from the whitening there."""
+        if self.point_batch.noise_model is None:
+            return self.socket_joint_cov
+        self.point_batch.residuals(values)  # the whitening of this point
+        w = self.point_batch.whiten
+        cov = np.linalg.inv(np.einsum("nki,nkj->nij", w, w))  # Sigma = (W^T W)^-1
+        seat = self.options.socket_sigma * (self.options.noise_scale or 1.0)
+        return cov - np.eye(3) * seat**2
 
     def model_at(self, values: gtsam.Values) -> RobotModel:
         """The robot model with the free parameters taken from ``values``."""
@@ -501,22 +526,26 @@ def build_problem(
         start.update({fid: np.asarray(c, dtype=float) for fid, c in centres.items()})
     initial = _initial_values(layout, theta0, start, rod0)
 
-    # Each pose's noise (the joint noise through its Jacobian at the start) whitens its rows inside
-    # the batch; all factors of a batch share one unit noise model (robust when asked for).
+    # Each pose's noise (the joint noise through its Jacobian at the current parameters,
+    # graphcal.estimation.noise) whitens its rows inside the batch; all factors of a batch share one
+    # unit noise model (robust when asked for). ``sigmas`` are the stds at the start.
     var_q = joint_variances(dataset, springs) * (options.noise_scale or 1.0) ** 2
+    propagated = options.noise != "isotropic"
     sigmas = np.zeros(dataset.n_poses)
     graph = gtsam.NonlinearFactorGraph()
     k = options.robust_threshold
     batch = point_batch = socket_joint_cov = None
     if has_sphere:
         sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
+        chain = _Chain(model, dataset, free, springs, sphere_index, second_order=propagated)
         batch = SphereBatch(
-            point_model=_point_model(model, dataset, free, springs, sphere_index),
+            point_model=chain.point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
             centre_cols={f: c for f, c in centre_cols.items() if kinds[f] == "sphere"},
             fixture_of_pose=dataset.fixture_id[sphere_index],
             radius_col=rod_col, radius_value=rod0,
             whiten=1.0 / sigmas[sphere_index],
+            noise_model=chain.sphere_noise(var_q[sphere_index]) if propagated else None,
         )
         for factor in batch.factors(unit_noise(1, options.robust, k)):
             graph.add(factor)
@@ -525,12 +554,14 @@ def build_problem(
         seat = options.socket_sigma * (options.noise_scale or 1.0) if options.noise != "isotropic" else 0.0
         socket_joint_cov = covs - np.eye(3) * seat**2
         sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
+        chain = _Chain(model, dataset, free, springs, socket_index, second_order=propagated)
         point_batch = PointBatch(
-            point_model=_point_model(model, dataset, free, springs, socket_index),
+            point_model=chain.point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
             centre_cols={f: c for f, c in centre_cols.items() if kinds[f] == "socket"},
             fixture_of_pose=dataset.fixture_id[socket_index],
             whiten=np.linalg.inv(np.linalg.cholesky(covs)),  # W^T W = Sigma^-1
+            noise_model=chain.socket_noise(var_q[socket_index], seat**2) if propagated else None,
         )
         for factor in point_batch.factors(unit_noise(3, options.robust, k)):
             graph.add(factor)
@@ -558,30 +589,78 @@ def build_problem(
     )
 
 
-def _point_model(model: RobotModel, dataset: Dataset, free: tuple[str, ...], springs: list[int], index: np.ndarray):
-    """The vectorised point model of the poses ``index``: (theta, part) -> (points, dpoints/dtheta) of
-    ``index[part]``."""
-    q = np.asarray(dataset.q)[index]
-    nf = len(free)
-    if springs:
-        dyn = dataset.dynamics
-        k0 = np.asarray(dyn.spring_constant, dtype=float)
-        tau_over_g = np.asarray(dataset.load_torques)[index] / np.asarray(dyn.gear_ratio)  # friction filtered
-        q_meas = np.asarray(dataset.q_measured)[index]
+class _Chain:
+    """The kinematics of the poses ``index`` at the batch's theta, shared by its point model and its noise
+    model: one walk of the chain per (theta, chunk of poses), the last one kept.
 
-    def point_model(theta: np.ndarray, part: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
-        m = model.with_parameters(dict(zip(free, theta[:nf].tolist()))) if free else model
-        if not springs:
-            jac = jacobians(m, q[part], free, joints=False)
-            return jac.position, jac.parameters
-        k = k0.copy()
-        k[springs] = theta[nf:]
-        t = tau_over_g[part]
-        jac = jacobians(m, q_meas[part] - t * k, free)  # eq. 5.1 with the current k
-        dk = jac.joints[:, :, springs] * -t[:, None, springs]
-        return jac.position, np.concatenate([jac.parameters, dk], axis=2)
+    theta is the free parameters (``free``), then the estimated spring
+    constants (``springs``, 0-based joints): the joints are then eq. 5.1's
+    ``q_measured - tau / G k`` with the current k.
+    """
 
-    return point_model
+    def __init__(self, model: RobotModel, dataset: Dataset, free: tuple[str, ...], springs: list[int],
+                 index: np.ndarray, second_order: bool) -> None:
+        self.model, self.free, self.springs, self.second_order = model, free, springs, second_order
+        self.q = np.asarray(dataset.q)[index]
+        if springs:
+            dyn = dataset.dynamics
+            self.k0 = np.asarray(dyn.spring_constant, dtype=float)
+            self.tau_over_g = np.asarray(dataset.load_torques)[index] / np.asarray(dyn.gear_ratio)  # friction filtered
+            self.q_meas = np.asarray(dataset.q_measured)[index]
+        self._last: tuple | None = None
+
+    def at(self, theta: np.ndarray, part: slice) -> tuple:
+        """(points (n, 3), dp/dtheta (n, 3, P), J_q (n, 3, J) or None, dJ_q/dtheta (n, 3, J, P) or None)."""
+        key = (theta.tobytes(), part.start, part.stop)
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        self._last = None
+        nf = len(self.free)
+        m = self.model.with_parameters(dict(zip(self.free, theta[:nf].tolist()))) if self.free else self.model
+        if self.springs:
+            k = self.k0.copy()
+            k[self.springs] = theta[nf:]
+            t = self.tau_over_g[part]
+            q = self.q_meas[part] - t * k
+        else:
+            q = self.q[part]
+        if self.second_order:
+            so = second_order_jacobians(m, q, self.free)
+            jac, d_jq = so.first, so.joints_by_parameter
+        else:
+            jac, d_jq = jacobians(m, q, self.free, joints=bool(self.springs)), None
+        dp = jac.parameters
+        if self.springs:  # dq/dk_j = -tau_j / G_j
+            dp = np.concatenate([dp, jac.joints[:, :, self.springs] * -t[:, None, self.springs]], axis=2)
+            if d_jq is not None:
+                d_jq = np.concatenate([d_jq, so.joints_by_joint[..., self.springs] * -t[:, None, None, self.springs]],
+                                      axis=3)
+        out = (jac.position, dp, jac.joints, d_jq)
+        self._last = (key, out)
+        return out
+
+    def point_model(self, theta: np.ndarray, part: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """The batch's point model: (points, dpoints/dtheta) of the poses ``part``."""
+        points, dp, _, _ = self.at(theta, part)
+        return points, dp
+
+    def sphere_noise(self, var_q: np.ndarray):
+        """The sphere batch's noise model (:func:`graphcal.estimation.noise.sphere_whitening`) with the joint
+        variances ``var_q`` (n_index, J) rad^2."""
+        def noise_model(theta: np.ndarray, part: slice, points: np.ndarray, centres: np.ndarray):
+            _, dp, jq, d_jq = self.at(theta, part)
+            return sphere_whitening(points, dp, jq, d_jq, centres, var_q[part])
+
+        return noise_model
+
+    def socket_noise(self, var_q: np.ndarray, seat_var: float):
+        """The socket batch's noise model (:func:`graphcal.estimation.noise.socket_whitening`)."""
+        def noise_model(theta: np.ndarray, part: slice, points: np.ndarray, centres: np.ndarray):
+            _, _, jq, d_jq = self.at(theta, part)
+            w, dw = socket_whitening(jq, d_jq, var_q[part], seat_var)
+            return w, dw, None
+
+        return noise_model
 
 
 def values_from_vector(problem: Problem, x: Sequence[float]) -> gtsam.Values:

@@ -4,6 +4,17 @@ A sphere pose's residual std is ``|u^T J_q| sigma_q`` (``u`` the unit rod
 direction, ``J_q`` the joint Jacobian of the tool point); a socket pose has
 the 3x3 covariance ``J_q Sigma_q J_q^T + socket_sigma^2 I``. Each is wrapped
 in GTSAM's Huber or Cauchy M-estimator when the solve is robust.
+
+The noise is in the joints, so a pose's residual std depends on the
+parameters: every length scales it. The solve therefore whitens at the
+current parameters, with the whitening's own derivative in the Jacobian
+(:func:`sphere_whitening`, :func:`socket_whitening`): the whitened residual
+``r / sigma`` is then the pose's first-order distance from the constraint in
+joint space, the errors-in-variables objective. A whitening held at the
+start would let the solve lower its chi-square by shrinking every length
+together (residuals and nothing else scale), biasing every length low by
+about ``N sigma_rod^2 / rod^2`` where a rod prior sets the scale, and
+reporting that scale as seen by the data.
 """
 
 from __future__ import annotations
@@ -115,3 +126,63 @@ def socket_covariances(
     seat = options.socket_sigma * (options.noise_scale or 1.0)
     return cov + np.eye(3) * (seat**2 + MIN_SIGMA**2)
 
+
+
+def sphere_whitening(
+    point: np.ndarray, d_point: np.ndarray, jq: np.ndarray, d_jq: np.ndarray, centres: np.ndarray, var_q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Whitening ``1 / sigma`` of n sphere poses at the current parameters, and its derivatives.
+
+    ``sigma^2 = sum_j (u . J_q,j)^2 var_j`` with ``u = (p - c) / |p - c|``.
+
+    Parameters
+    ----------
+    point : (n, 3) m, the tool points; d_point : (n, 3, P), dp/dtheta
+    jq : (n, 3, J) m/rad, the joint Jacobian; d_jq : (n, 3, J, P), dJ_q/dtheta
+    centres : (n, 3) m, each pose's sphere centre
+    var_q : (n, J) rad^2, the joint variances
+
+    Returns
+    -------
+    w (n,) 1/m; dw/dtheta (n, P); dw/dcentre (n, 3). A std below
+    :data:`MIN_SIGMA` is held there, with zero derivative.
+    """
+    diff = point - centres
+    dist = np.linalg.norm(diff, axis=1)
+    u = diff / dist[:, None]
+    g = np.einsum("ni,nij->nj", u, jq)  # dr/dq, (n, J)
+    sigma = np.sqrt(np.sum(g**2 * var_q, axis=1))
+    proj = (np.eye(3) - u[:, :, None] * u[:, None, :]) / dist[:, None, None]  # du/dp, (n, 3, 3)
+    du = np.einsum("nik,nkp->nip", proj, d_point)
+    dg = np.einsum("nip,nij->njp", du, jq) + np.einsum("ni,nijp->njp", u, d_jq)
+    dg_c = -np.einsum("nik,nij->njk", proj, jq)
+    gv = g * var_q
+    held = sigma < MIN_SIGMA
+    sigma = np.maximum(sigma, MIN_SIGMA)
+    scale = np.where(held, 0.0, -1.0 / sigma**3)[:, None]  # d(1/sigma) = -d(sigma^2) / (2 sigma^3)
+    return 1.0 / sigma, np.einsum("nj,njp->np", gv, dg) * scale, np.einsum("nj,njk->nk", gv, dg_c) * scale
+
+
+def socket_whitening(jq: np.ndarray, d_jq: np.ndarray, var_q: np.ndarray, seat_var: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Whitening ``W`` (``W^T W = Sigma^-1``, ``W = L^-1`` of the Cholesky factor) of n socket poses at the
+    current parameters, and ``dW/dtheta``.
+
+    ``Sigma = J_q diag(var_q) J_q^T + seat_var I``; with ``L L^T = Sigma``,
+    ``dW = -Phi(W dSigma W^T) W`` (``Phi`` the lower triangle, diagonal halved).
+
+    Parameters
+    ----------
+    jq : (n, 3, J) m/rad; d_jq : (n, 3, J, P); var_q : (n, J) rad^2; seat_var : m^2
+
+    Returns
+    -------
+    W (n, 3, 3) 1/m and dW/dtheta (n, 3, 3, P).
+    """
+    cov = np.einsum("nij,nj,nkj->nik", jq, var_q, jq) + np.eye(3) * (seat_var + MIN_SIGMA**2)
+    w = np.linalg.inv(np.linalg.cholesky(cov))
+    half = np.einsum("nijp,nj,nkj->nikp", d_jq, var_q, jq)
+    d_cov = half + half.transpose(0, 2, 1, 3)
+    inner = np.einsum("nij,njkp,nlk->nilp", w, d_cov, w)
+    lower = np.tril(np.ones((3, 3))) - 0.5 * np.eye(3)
+    return w, -np.einsum("nijp,njk->nikp", inner * lower[None, :, :, None], w)

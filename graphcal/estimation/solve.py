@@ -108,7 +108,7 @@ def _result(
         residuals=residuals,
         pose_z=z,
         pose_dims=np.where(np.isin(np.arange(problem.n_poses), problem.socket_index), 3, 1),
-        sigmas=problem.sigmas,
+        sigmas=problem.sigmas_at(values),
         rows=np.asarray(ds.rows),
         fixture_id=np.asarray(ds.fixture_id),
         status=status,
@@ -316,7 +316,7 @@ def _seating_at(problem: Problem, values: gtsam.Values) -> tuple[float, float]:
     """(seating error, std), m, at which the inlier reduced chi-square of the socket rows at ``values`` is 1.
 
     In the units of the covariance: the seating term of ``socket_sigma`` is scaled by the noise scale."""
-    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov,
+    return estimate_seating(problem.point_batch.residuals(values), problem.socket_joint_cov_at(values),
                             len(problem.layout.estimated_names), inlier_reduced_chi2)
 
 

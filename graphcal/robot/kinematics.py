@@ -114,11 +114,12 @@ def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angl
 
 
 def _motion(cols: list[np.ndarray], origin: np.ndarray, kind: str, axis: int, value: float, name: str,
-            record: set[str] | None, motions: dict) -> tuple[list[np.ndarray], np.ndarray]:
+            record: set[str] | None, motions: dict, before: int) -> tuple[list[np.ndarray], np.ndarray]:
     """One constant elementary motion (a rotation by ``value`` rad about, or a translation by ``value`` m
-    along, the current frame's ``axis``), recorded under ``name`` when asked for; the frame after it."""
+    along, the current frame's ``axis``), recorded under ``name`` when asked for, with ``before`` the
+    first joint it moves; the frame after it."""
     if record is not None and name in record:
-        motions[name] = (kind, cols[axis], origin)
+        motions[name] = (kind, cols[axis], origin, before)
     if value == 0.0:
         return cols, origin
     if kind == "rot":
@@ -133,7 +134,7 @@ def _walk_urdf(model: RobotModel, q: np.ndarray, record: set[str] | None, links:
         prefix = origin_prefix(model.joint_names[i])
         for kind, c, axis in _URDF_OPS:
             cols, origin = _motion(cols, origin, kind, axis, model.origin[i][c], f"{prefix}_{ORIGIN_KINDS[c]}",
-                                   record, motions)
+                                   record, motions, i)
         unit = model.axis[i]
         world = unit[0] * cols[0] + unit[1] * cols[1] + unit[2] * cols[2]
         joints.append((world, origin))
@@ -149,9 +150,9 @@ def _walk_urdf(model: RobotModel, q: np.ndarray, record: set[str] | None, links:
 def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None = None):
     """Walk the chain for all poses.
 
-    Returns the final rotation columns, the tool point, and, for every
-    parameter name in ``record`` plus every joint, the (kind, axis, origin)
-    of its elementary motion. When ``links`` is a list, the frame after
+    Returns the final rotation columns, the tool point, for every parameter
+    name in ``record`` the (kind, axis, origin, first joint it moves) of its
+    elementary motion, and every joint's (axis, origin). When ``links`` is a list, the frame after
     each joint's transform is appended to it as (columns, origin).
     """
     n_poses = q.shape[0]
@@ -159,7 +160,7 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
     for k in range(3):
         cols[k][:, k] = 1.0
     origin = np.zeros((n_poses, 3))
-    motions: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
+    motions: dict[str, tuple[str, np.ndarray, np.ndarray, int]] = {}
     joints: list[tuple[np.ndarray, np.ndarray]] = []
     if model.is_urdf:
         cols, origin = _walk_urdf(model, q, record, links, cols, origin, motions, joints)
@@ -171,15 +172,15 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
             if pkind == "theta":
                 joints.append((cols[axis], origin))
                 if record is not None and name in record:
-                    motions[name] = ("rot", cols[axis], origin)
+                    motions[name] = ("rot", cols[axis], origin, len(joints))
                 cols = _rotate(cols, axis, q[:, i] + value)
                 continue
-            cols, origin = _motion(cols, origin, kind, axis, value, name, record, motions)
+            cols, origin = _motion(cols, origin, kind, axis, value, name, record, motions, len(joints))
         if links is not None:
             links.append((cols, origin))
     for axis, name in enumerate(TOOL_NAMES):
         if record is not None and name in record:
-            motions[name] = ("trans", cols[axis], origin)
+            motions[name] = ("trans", cols[axis], origin, model.n_joints)
         value = model.tool[axis]
         if value != 0.0:
             origin = origin + value * cols[axis]
@@ -278,7 +279,7 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     _, p, motions, joint_motions = _walk(model, q, set(names))
     jp = np.empty((q.shape[0], 3, len(names)))
     for c, name in enumerate(names):
-        kind, axis, origin = motions[name]
+        kind, axis, origin, _ = motions[name]
         if kind == "rot":
             cross(axis, p - origin, jp[:, :, c])
         else:
@@ -292,6 +293,73 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
             else:
                 cross(axis, p - origin, jq[:, :, i])
     return PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
+
+
+@dataclass(frozen=True)
+class SecondOrderJacobians:
+    """:class:`PoseJacobians` with the derivatives of the joint Jacobian ``J_q = dp/dq``.
+
+    Attributes
+    ----------
+    first : PoseJacobians
+        Tool points, ``dp/dparameter`` (N, 3, P) and ``dp/dq`` (N, 3, n).
+    joints_by_parameter : (N, 3, n, P) array
+        ``d J_q / d parameter``: m/rad per m for lengths, per rad for angles.
+    joints_by_joint : (N, 3, n, n) array
+        ``d J_q / d q`` (last axis the joint moved), m/rad^2.
+    """
+
+    first: PoseJacobians
+    joints_by_parameter: np.ndarray
+    joints_by_joint: np.ndarray
+
+
+def second_order_jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str]) -> SecondOrderJacobians:
+    """Tool points, their first Jacobians and the derivatives of the joint Jacobian, one walk.
+
+    Joint i's column is ``w_i x (p - o_i)`` (``w_i`` for a prismatic joint).
+    A motion k (a parameter or a joint: a rotation about ``a`` through
+    ``o_k``, or a translation along ``a``) moves the tool point by ``dp_k``
+    and, when it comes before joint i in the chain, turns that joint's axis
+    by ``a x w_i`` and moves its origin by ``a x (o_i - o_k)`` (by ``a`` for a
+    translation), so
+
+        d(w_i x (p - o_i)) = dw_i x (p - o_i) + w_i x (dp_k - do_i).
+
+    Used to propagate the joint noise at the current parameters
+    (:mod:`graphcal.estimation.noise`).
+    """
+    q = _as_poses(model, q)
+    names = tuple(model.check_names(names))
+    _, p, motions, joint_motions = _walk(model, q, set(names))
+    n_poses, n = q.shape[0], model.n_joints
+    jp = np.empty((n_poses, 3, len(names)))
+    jq = np.empty((n_poses, 3, n))
+    for i, (w, o) in enumerate(joint_motions):
+        jq[:, :, i] = w if model.prismatic[i] else cross(w, p - o)
+    moves = []
+    for c, name in enumerate(names):
+        kind, axis, origin, before = motions[name]
+        jp[:, :, c] = cross(axis, p - origin) if kind == "rot" else axis
+        moves.append((kind, axis, origin, before, jp[:, :, c]))
+    for i, (w, o) in enumerate(joint_motions):
+        moves.append(("trans" if model.prismatic[i] else "rot", w, o, i + 1, jq[:, :, i]))
+    second = np.zeros((n_poses, 3, n, len(moves)))
+    for m, (kind, axis, origin, before, dp) in enumerate(moves):
+        for i, (w, o) in enumerate(joint_motions):
+            moved = i >= before
+            if model.prismatic[i]:
+                if moved and kind == "rot":
+                    second[:, :, i, m] = cross(axis, w)
+                continue
+            shift = dp
+            if moved:
+                shift = dp - (cross(axis, o - origin) if kind == "rot" else axis)
+                if kind == "rot":
+                    second[:, :, i, m] = cross(cross(axis, w), p - o)
+            second[:, :, i, m] += cross(w, shift)
+    first = PoseJacobians(position=p, parameters=jp, joints=jq, names=names)
+    return SecondOrderJacobians(first, second[..., : len(names)], second[..., len(names):])
 
 
 def parameter_jacobian(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
