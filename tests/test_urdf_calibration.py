@@ -21,7 +21,7 @@ from graphcal.estimation.graph import data_fixed
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
 from graphcal.robot.files import robot_from_dict
-from graphcal.robot.kinematics import jacobians, tool_positions
+from graphcal.robot.kinematics import forward, jacobians, joint_axes, link_frames, tool_positions
 from graphcal.robot.model import TOOL_NAMES, is_angle
 from graphcal.robot.urdf import calibrated_urdf, load_urdf
 from graphcal.simulation.shadow import SimulationSpec, simulate
@@ -400,3 +400,44 @@ def test_export_refuses_to_write_over_the_urdf_it_reads(tmp_path, slider, capsys
     before = source.read_text()
     assert main(["export", str(out), "--urdf", str(source)]) == 2
     assert "names a file this command reads" in capsys.readouterr().err and source.read_text() == before
+
+
+def _turn_about_last_axis(model, nominal, q) -> np.ndarray:
+    """Per pose, the angle (rad) by which ``model``'s last link turns its tip frame about the last joint's
+    axis, from ``nominal``'s: the tip frame in the frame of the link before the last joint, compared."""
+    import gtsam
+
+    def local(m):
+        before = link_frames(m, q)[:, -2, :3, :3]
+        return np.einsum("nji,njk->nik", before, forward(m, q)[:, :3, :3])
+
+    a, b = local(nominal), local(model)
+    tip = forward(nominal, q)[:, :3, :3]
+    axis = np.einsum("nji,nj->ni", tip, joint_axes(nominal, q)[0][:, -1])  # in the nominal tip frame
+    turn = np.array([gtsam.Rot3.Logmap(gtsam.Rot3(r)) for r in np.einsum("nji,njk->nik", a, b)])
+    return np.einsum("ni,ni->n", turn, axis)
+
+
+def test_the_exported_panda_urdf_keeps_its_flange_where_the_ball_cannot_see_it(tmp_path):
+    """The last joint's origin rotation about its own axis turns the tool offset about that axis: the ball
+    cannot tell the two apart. It is held (as the built-in Panda holds theta7) and the tool offset takes the
+    ball's place, so the exported URDF's flange is turned about joint 7 by no more than 3 std of what the data
+    say (the chain had put 639 mrad, 36.6 deg, there against a 19 mrad std). The tip frame is compared in the
+    frame of link 6, so that the offsets the data do see upstream (joint 4's, 22 mrad) do not enter."""
+    real = Path(__file__).resolve().parent / "data" / "mukca" / "panda_2"
+    ds = load_dataset(import_sockets(real, tmp_path / "urdf", robot=str(URDF / "panda.urdf"), tip="ball_link"))
+    result = solve(ds)
+    assert "panda_joint7_pitch" in result.layout.fixed
+    text = tmp_path / "cal.urdf"
+    text.write_text(urdf_text(result.identified))
+    exported = load_robot(text, tip="ball_link")
+    q = ds.q[::25]
+    turn = _turn_about_last_axis(exported, ds.robot, q)
+    names = [n for n in result.names if n in result.layout.free]
+    columns = [list(result.names).index(n) for n in names]
+    cov = np.asarray(result.covariance)[np.ix_(columns, columns)]
+    h = 1e-7
+    grad = np.stack([(_turn_about_last_axis(result.identified.with_parameters(
+        {n: result.identified.value(n) + h}), ds.robot, q) - turn) / h for n in names], axis=1)
+    std = np.sqrt(np.einsum("np,pk,nk->n", grad, cov, grad))
+    assert np.all(np.abs(turn) <= 3 * std + 1e-9), (turn, std)

@@ -19,7 +19,12 @@ The order of preference, so which member of a dependent group is kept:
 1. the fixture centres (they are what a base-frame error looks like to the data),
 2. the robot's parameters from the base to the tip, per joint ``x, y, z, roll,
    pitch, yaw``, then the tool offset,
-3. the rod length last (the scale; fixed or measured in practice).
+3. the last joint's origin rotation about its own axis (:func:`graphcal.robot.model.own_axis_rotations`):
+   it is that joint's zero offset, which turns the tool offset about the axis
+   and so trades with it; held, the tool offset takes the ball's place and the
+   exported flange keeps its nominal orientation, as a DH robot holds its last
+   ``theta``,
+4. the rod length last (the scale; fixed or measured in practice).
 
 Dependencies are judged where the poses meet their constraints
 (:func:`graphcal.estimation.consistent.exact_dataset`), so that exact
@@ -48,7 +53,7 @@ from graphcal.estimation.consistent import exact_dataset
 from graphcal.estimation.identifiability import analyse, keep_priority
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import analyse_rank
-from graphcal.robot.model import RobotModel
+from graphcal.robot.model import RobotModel, own_axis_rotations
 
 #: the generic geometry: every origin parameter moved by this much (m or rad, alternating sign), seeded
 GENERIC_STEP = 1e-3
@@ -80,19 +85,21 @@ class ChosenFixed:
 
 
 def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tuple[str, ...],
-                 tolerance: float = RANK_TOLERANCE) -> tuple[tuple[str, ...], dict[str, str]]:
+                 tolerance: float = RANK_TOLERANCE, last: tuple[str, ...] = ()) -> tuple[tuple[str, ...], dict[str, str]]:
     """The robot parameters whose columns depend exactly on those preferred to them, in model order, and why.
 
     ``jacobian`` is the whitened Jacobian (rows x ``len(names)``) with every
     robot parameter of ``robot_names`` free; only robot parameters are ever
     chosen (a fixture coordinate or the rod the data cannot see stays a
-    rank problem to report, not a constant to invent).
+    rank problem to report, not a constant to invent). ``last`` are the
+    robot parameters least preferred (after the tool offset).
     """
-    ident = analyse(jacobian, names, preferred_fixed=("rod_length",), threshold_length=math.inf,
+    preferred_fixed = (*last, "rod_length")
+    ident = analyse(jacobian, names, preferred_fixed=preferred_fixed, threshold_length=math.inf,
                     threshold_angle=math.inf, tolerance=tolerance)
     fixed = [n for n in robot_names if n in ident.non_identifiable]
     reasons = {n: ident.reasons[n] for n in fixed}
-    order = keep_priority(names, ("rod_length",))
+    order = keep_priority(names, preferred_fixed)
     # Column by column each admitted one may be independent while together they are not (columns a
     # hair apart, as an origin rotation near pitch +/-90 deg makes): judged as the solve judges its rank
     # (the singular values), each remaining group gives up its least preferred robot parameter.
@@ -160,7 +167,8 @@ def choose_from_data(dataset: Dataset, options: SolveOptions, whitened: Whitened
             at = dataset
         jacobians.append(whitened(at, model, opts))
     (jac, names), (generic, _) = jacobians
-    at_nominal, reasons = choose_fixed(jac, names, robot_names, options.rank_tolerance)
+    last = own_axis_rotations(nominal, nominal.n_joints - 1)
+    at_nominal, reasons = choose_fixed(jac, names, robot_names, options.rank_tolerance, last)
     tied = _independent_given(generic, names, at_nominal, options.rank_tolerance)
     chosen = ChosenFixed(fixed=tuple(n for n in at_nominal if n not in tied), tied_at_nominal=tied, reasons=reasons)
     _CHOSEN[:] = [(dataset, opts, chosen)]

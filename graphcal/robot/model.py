@@ -493,3 +493,23 @@ def default_fixed(model: RobotModel) -> tuple[str, ...]:
         f"{'/'.join(sorted(set(model.convention)))} model; name the fixed parameters "
         "in [identification] fixed"
     )
+
+
+def own_axis_rotations(model: RobotModel, joint: int) -> tuple[str, ...]:
+    """The origin rotations of URDF joint ``joint`` (0-based) that turn about the joint's own axis.
+
+    The origin is ``Rot_z(yaw) Rot_y(pitch) Rot_x(roll)`` before the joint's
+    motion about ``axis``; a rotation whose axis, seen in the joint's frame,
+    is that axis is the joint's zero offset under another name (on the last
+    joint it trades with the tool offset, which the ball cannot tell apart).
+    Empty for a prismatic joint or a DH model.
+    """
+    if not model.is_urdf or model.joint_type[joint] == "prismatic":
+        return ()
+    roll, pitch, _ = model.origin[joint][3:6]
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    # each rotation's axis in the joint's frame: x; Rot_x(roll)^T y; (Rot_y(pitch) Rot_x(roll))^T z
+    axes = {"roll": (1.0, 0.0, 0.0), "pitch": (0.0, cr, -sr), "yaw": (-sp, sr * cp, cr * cp)}
+    unit = np.asarray(model.axis[joint], dtype=float)
+    prefix = origin_prefix(model.joint_names[joint])
+    return tuple(f"{prefix}_{kind}" for kind, a in axes.items() if abs(abs(float(np.dot(a, unit))) - 1.0) < 1e-9)
