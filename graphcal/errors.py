@@ -26,3 +26,7 @@ class DatasetError(GraphcalError):
 
 class SolveError(GraphcalError):
     """The identification problem cannot be set up or solved as asked."""
+
+
+class GraphcalWarning(UserWarning):
+    """Something possible but unlikely a user should look at (the command line prints one line each)."""

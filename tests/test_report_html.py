@@ -72,7 +72,7 @@ def test_html_has_every_section_and_no_external_reference(html_text):
 def test_html_shows_the_tables(html_text, solved):
     result, _, ident = solved
     assert "<th>a_i [um]</th>" in html_text  # Table 5.2 layout
-    assert "-935.11 um" in html_text  # a1 deviation of the bundled dataset
+    assert "-934.15 um" in html_text  # a1 deviation of the bundled dataset
     assert "(fixed)" in html_text and "mrad" in html_text
     assert "zero Jacobian column" in html_text  # alpha6's reason
     assert f"{ident.observability.o1:.4g}" in html_text

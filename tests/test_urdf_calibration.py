@@ -25,6 +25,7 @@ from graphcal.robot.kinematics import forward, jacobians, joint_axes, link_frame
 from graphcal.robot.model import TOOL_NAMES, is_angle
 from graphcal.robot.urdf import calibrated_urdf, load_urdf
 from graphcal.simulation.shadow import SimulationSpec, simulate
+from tests.helpers import one_line_error
 from tests.urdf_reference import naive_forward
 from graphcal.studies.crossval import crossval
 
@@ -441,3 +442,17 @@ def test_the_exported_panda_urdf_keeps_its_flange_where_the_ball_cannot_see_it(t
         {n: result.identified.value(n) + h}), ds.robot, q) - turn) / h for n in names], axis=1)
     std = np.sqrt(np.einsum("np,pk,nk->n", grad, cov, grad))
     assert np.all(np.abs(turn) <= 3 * std + 1e-9), (turn, std)
+
+
+def test_a_chain_of_120_joints_is_refused_at_once(tmp_path, capsys):
+    """A URDF of 120 links in a row (a conveyor, a whole tree taken as a chain) is refused with its length when
+    it is read, before any kinematics (it took 30 to 100 s to fail)."""
+    links = "".join(f'<link name="l{i}"/>' for i in range(121))
+    joints = "".join(f'<joint name="j{i}" type="revolute"><origin xyz="0.01 0 0" rpy="0 0 0"/><parent link="l{i}"/>'
+                     f'<child link="l{i + 1}"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>'
+                     "</joint>" for i in range(120))
+    path = tmp_path / "long.urdf"
+    path.write_text(f'<robot name="long">{links}{joints}</robot>')
+    one_line_error(capsys, ["simulate", str(tmp_path / "out"), "--robot", str(path), "--tip", "l120"],
+                   "120 movable joints", "at most 16")
+    assert not (tmp_path / "out").exists()

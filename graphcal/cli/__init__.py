@@ -28,7 +28,7 @@ from graphcal import __version__  # noqa: E402 - after the thread setting, befor
 from graphcal.cli import (batch, crossval, dataset, dynamics, plan, program, record, report, simulate, sockets, solve,
                           verify)
 from graphcal.cli.args import OneLineParser
-from graphcal.errors import GraphcalError
+from graphcal.errors import GraphcalError, GraphcalWarning
 from graphcal.protocol import provenance
 
 #: Command modules in the order their commands appear in ``graphcal --help``.
@@ -58,7 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         code = _run(func, args)
     if code in (0, 1) and not sys.stderr.closed:  # a failure's one line says what went wrong; its side warnings would only confuse
-        for text in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+        for text in dict.fromkeys(str(w.message) if issubclass(w.category, GraphcalWarning)
+                                  else f"{w.category.__name__}: {w.message}" for w in caught):
             print(f"graphcal: warning: {text}", file=sys.stderr)
     return code
 

@@ -67,6 +67,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
             + result.descriptions["chosen_fixed"])] if result.descriptions.get("chosen_fixed") else []),
         ("rod length", result.descriptions.get("rod", "")),
         ("scale fixed by", result.descriptions.get("scale", "")),
+        *[("WARNING", text) for text in result.far_from_nominal],
         ("priors", result.descriptions.get("priors", "none")),
         ("weak priors", result.descriptions.get("weak_priors", "none")),
         ("robust", result.descriptions.get("robust", "")),

@@ -456,7 +456,7 @@ def _descriptions(
         "noise": (
             f"isotropic, {options.isotropic_sigma:.3g} m per pose (user's choice)"
             if options.noise == "isotropic"
-            else "per pose, joint noise propagated through the joint Jacobian"
+            else "per pose, joint noise propagated through the joint Jacobian at the current parameters"
             + (" incl. stiffness-correction variance" if dataset.dynamics is not None else "")
             + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * (options.noise_scale or 1.0) * 1e6:.0f}"
                " um seating error per axis"

@@ -8,6 +8,7 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
+from graphcal.estimation.far import far_from_nominal
 from graphcal.estimation.fit_report import calibration_html_table, calibration_report
 from graphcal.estimation.graph import Layout, fixture_names
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_to_json
@@ -99,6 +100,12 @@ class CalibrationResult(Reportable):
     @property
     def names(self) -> tuple[str, ...]:
         return self.layout.estimated_names
+
+    @property
+    def far_from_nominal(self) -> tuple[str, ...]:
+        """What the solve moved beyond any manufacturing error, with the likely cause
+        (:mod:`graphcal.estimation.far`); empty when nothing did."""
+        return far_from_nominal(self)
 
     @property
     def converged(self) -> bool:

@@ -10,6 +10,7 @@ the result's ``status`` with a reason naming what caused it.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 from math import erf, exp, pi, sqrt
 from pathlib import Path
@@ -19,7 +20,7 @@ import gtsam
 import numpy as np
 
 from graphcal.data.dataset import Dataset
-from graphcal.errors import SolveError
+from graphcal.errors import GraphcalWarning, SolveError
 from graphcal.estimation.graph import STATE_KEY, Problem, all_priors, build_problem, chooses_from_data, data_fixed
 from graphcal.estimation.lm import (STEP_TOLERANCE, LMRun, gauss_newton_start,
                                     gauss_newton_step, optimize, step_in_std)
@@ -208,7 +209,10 @@ def solve(
     ``"stalled"`` or ``"rank-deficient"`` and a ``message`` saying why.
     """
     result = _solve_once(dataset, options, model)
-    return refit_without_outliers(dataset, options, result, model) if refit_outliers else result
+    result = refit_without_outliers(dataset, options, result, model) if refit_outliers else result
+    for text in result.far_from_nominal:
+        warnings.warn(f"{dataset.path}: {text}", GraphcalWarning, stacklevel=2)
+    return result
 
 
 def refit_without_outliers(

@@ -47,6 +47,9 @@ DH_KINDS = ("a", "alpha", "d", "theta")
 TOOL_NAMES = ("tool_x", "tool_y", "tool_z")
 #: a URDF joint origin's components: translations (m), then the rotations (rad)
 ORIGIN_KINDS = ("x", "y", "z", "roll", "pitch", "yaw")
+#: the most joints a chain may have: an arm of up to 7 with a track and a positioner is 10, a URDF's whole
+#: tree of a humanoid or a conveyor of links is not one chain to calibrate
+MAX_JOINTS = 16
 ORIGIN_ANGLES = ("_roll", "_pitch", "_yaw")
 JOINT_TYPES = ("revolute", "prismatic")
 
@@ -149,6 +152,9 @@ class RobotModel:
 
     def __post_init__(self) -> None:
         n = self._fill_defaults()
+        if n > MAX_JOINTS:
+            raise ModelError(f"robot '{self.name}': {n} joints; graphcal calibrates chains of at most {MAX_JOINTS} "
+                             "(an arm, with a track or a positioner)")
         for key in ("a", "alpha", "d", "theta", "lower", "upper", "beta"):
             object.__setattr__(self, key, tuple(float(v) for v in getattr(self, key)))
         object.__setattr__(self, "tool", tuple(float(v) for v in self.tool))

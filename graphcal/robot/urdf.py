@@ -25,7 +25,7 @@ import numpy as np
 from graphcal.errors import ModelError
 from graphcal.lazy import urdf_parser, urdf_xml_reflection
 from graphcal.robot.kinematics import tool_positions
-from graphcal.robot.model import RobotModel
+from graphcal.robot.model import MAX_JOINTS, RobotModel
 
 #: URDF joint types in a chain: movable ones, and fixed (folded into the next transform).
 MOVABLE = ("revolute", "continuous", "prismatic")
@@ -204,6 +204,10 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
                          f"(links below it: {', '.join(n for n in below if n != base) or 'none'})")
     joints: list[UrdfJoint] = []
     segments, after = _segments(robot, base, tip)
+    if len(segments) > MAX_JOINTS:
+        raise ModelError(f"{path}: the chain {base} -> {tip} has {len(segments)} movable joints; graphcal calibrates "
+                         f"chains of at most {MAX_JOINTS} (an arm, with a track or a positioner): give the arm's own "
+                         "base and tip links")
     for fixed, name in segments:
         joint = robot.joint_map[name]
         xyz, rpy = _xyz_rpy(joint.origin)
