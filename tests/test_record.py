@@ -22,6 +22,7 @@ from graphcal.estimation.solve import solve
 from graphcal.record import Client
 from graphcal.record.server import parse_address
 from graphcal.record.store import PoseStore, RecordError
+from tests.helpers import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -395,3 +396,78 @@ def test_an_over_long_line_gets_one_reply(simulated, tmp_path):
         raw.close()
     finally:
         server.stop()
+
+
+def test_rows_and_headers_the_loader_would_read_otherwise_are_refused(simulated, tmp_path):
+    """A CR ends the loader's row, a quote starts a quoted cell: such rows and header names are refused,
+    and the dataset keeps loading."""
+    _, experiment, lines = simulated
+    for name in ('"note', "no\rte", "\ufeffq0"):
+        store = PoseStore.open(tmp_path / f"h{len(name)}{name.isprintable()}", experiment)
+        with pytest.raises(RecordError, match="quote or a control character"):
+            store.start(lines[0] + "," + name)
+    store = PoseStore.open(tmp_path / "rec", experiment)
+    store.start(lines[0] + ",note")
+    assert store.append(lines[1] + ",fine") == 1
+    with pytest.raises(RecordError, match="line break"):
+        store.append(lines[2] + ",a\rb")
+    assert load_dataset(tmp_path / "rec").n_poses == 1
+
+
+def test_the_resume_counts_rows_as_the_loader_does(simulated, tmp_path):
+    """Vertical tab, form feed, the separators, NEL and the Unicode line breaks in a cell are text to the
+    loader, not line ends: 25 rows stored are 25 on resume."""
+    _, experiment, lines = simulated
+    store = PoseStore.open(tmp_path / "rec", experiment)
+    store.start(lines[0] + ",note")
+    marks = ["\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x85", "\u2028", "\u2029"]
+    for k in range(25):
+        store.append(f"{lines[k + 1]},a{marks[k % len(marks)]}b")
+    assert store.n_poses == 25 == load_dataset(tmp_path / "rec").n_poses
+    assert PoseStore.open(tmp_path / "rec", experiment).n_poses == 25
+
+
+def test_a_complete_last_row_without_its_line_end_is_kept(simulated, tmp_path):
+    _, experiment, lines = simulated
+    store = PoseStore.open(tmp_path / "rec", experiment)
+    store.start(lines[0])
+    for line in lines[1:4]:
+        store.append(line)
+    with open(tmp_path / "rec" / "poses.csv", "a") as f:
+        f.write(lines[4])  # the whole row, not its newline
+    again = PoseStore.open(tmp_path / "rec", experiment)
+    assert again.n_poses == 4 and "kept the last row" in again.note
+    assert again.append(lines[5]) == 5
+    assert _rows(tmp_path / "rec" / "poses.csv") == lines[:6] and load_dataset(tmp_path / "rec").n_poses == 5
+
+
+def test_symbolic_links_inside_outdir_are_refused(simulated, tmp_path):
+    """A poses.csv linked to a file outside OUTDIR: the resume would cut that file; it is refused untouched."""
+    _, experiment, lines = simulated
+    store = PoseStore.open(tmp_path / "rec", experiment)
+    store.start(lines[0])
+    store.append(lines[1])
+    outside = tmp_path / "precious.csv"
+    outside.write_text("keep me, no newline")
+    (tmp_path / "rec" / "poses.csv").unlink()
+    (tmp_path / "rec" / "poses.csv").symlink_to(outside)
+    with pytest.raises(RecordError, match="is a symbolic link"):
+        PoseStore.open(tmp_path / "rec", experiment)
+    assert outside.read_text() == "keep me, no newline"
+    (tmp_path / "rec" / "poses.csv").unlink()
+    (tmp_path / "rec" / "result.json").symlink_to(outside)
+    with pytest.raises(RecordError, match="result.json: is a symbolic link"):
+        PoseStore.open(tmp_path / "rec", experiment)
+
+
+def test_record_refuses_a_misspelt_experiment_and_a_file_as_outdir(simulated, tmp_path, capsys):
+    _, experiment, _ = simulated
+    typo = tmp_path / "typo.toml"
+    typo.write_text(experiment.read_text().replace("rod_length_known", "rod_lenght_known"))
+    one_line_error(capsys, ["record", tmp_path / "out", "--listen", "127.0.0.1:0", "--experiment", typo],
+                   str(typo), "rod_lenght_known", "did you mean 'rod_length_known'")
+    assert not (tmp_path / "out").exists()
+    (tmp_path / "file").write_text("not a directory")
+    one_line_error(capsys, ["record", tmp_path / "file", "--listen", "127.0.0.1:0", "--experiment", experiment],
+                   "file: exists and is not a directory")
+    assert (tmp_path / "file").read_text() == "not a directory"

@@ -2,31 +2,42 @@
 
 Every pose accepted is appended as one CSV line, flushed and ``fsync``-ed
 before it is acknowledged, so a pose answered ``ok`` survives a crash of the
-server or of the machine. A pose is checked before it is written (column
-count, numbers, NaN, joint limits, fixture id): nothing malformed is ever
-appended. A server killed mid-write can leave a partial last line (never
-acknowledged); :class:`PoseStore` cuts it off when it opens the directory
-again, and says so. SI units (rad, N m).
+server or of the machine. The rule for what is accepted is the loader's
+(:func:`graphcal.data.dataset.load_dataset`): the experiment is loaded as the
+loader will load ``OUTDIR`` before anything is written; a header or a row is
+stored only if ``poses.csv`` with it appended reads back, cell for cell and
+row for row, as the loader reads it (no quotes, no line break inside a row,
+the numbers the loader parses, joint limits, fixture ids); the pose count a
+resumed recording answers is the loader's own row count. A server killed
+mid-write can leave a last line without its line end (never acknowledged);
+:class:`PoseStore` keeps it when it is a complete row and cuts it off
+otherwise, and says which. The files inside ``OUTDIR`` are never symbolic
+links. SI units (rad, N m).
 """
 
 from __future__ import annotations
 
-import contextlib
+import csv
+import io
 import math
 import os
 import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from graphcal.data.dataset import EXPERIMENT, POSES, limit_violation
-from graphcal.data.tables import decode_text, parse_floats, read_toml
-from graphcal.errors import DatasetError
+from graphcal.data.dataset import EXPERIMENT, POSES, limit_violation, load_dataset
+from graphcal.data.tables import Table, decode_text, parse_floats, read_table, read_toml, shown
+from graphcal.errors import DatasetError, GraphcalError
 from graphcal.io import atomic_write
 from graphcal.robot.files import load_robot, looks_like_path
 from graphcal.robot.model import RobotModel
+
+#: The files a recording writes into ``OUTDIR`` besides the dataset: the solve of the poses stored.
+RESULTS = ("result.json", "result.md")
 
 
 class RecordError(DatasetError):
@@ -41,6 +52,48 @@ def _differences(a: Any, b: Any, where: str = "") -> list[str]:
             out += _differences(a.get(key), b.get(key), f"{where}.{key}" if where else key)
         return out
     return [] if a == b else [where or "(the whole file)"]
+
+
+def _refuse_links(directory: Path, names: list[str]) -> None:
+    """Refuse a symbolic link at any of ``names`` (paths inside ``directory``) or at a folder on the way there:
+    the store would write through it, outside ``directory``."""
+    for name in names:
+        path = directory
+        for part in Path(name).parts:
+            path = path / part
+            if path.is_symlink():
+                raise RecordError(f"{path}: is a symbolic link; graphcal record writes only its own files inside "
+                                  "OUTDIR: remove the link or give another OUTDIR")
+
+
+def _open_nofollow(path: Path, flags: int) -> int:
+    """``os.open`` that refuses a symbolic link at ``path``; an OSError becomes a RecordError naming the file."""
+    try:
+        return os.open(path, flags | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except OSError as exc:
+        raise RecordError(f"{path}: cannot open it ({exc.strerror or exc})") from None
+
+
+def _header_of(text: str) -> tuple[str, ...] | None:
+    """The header as the loader reads it from ``text`` (its first record with a non-blank cell), or None."""
+    for fields in csv.reader(io.StringIO(text, newline="")):
+        if fields and any(c.strip() for c in fields):
+            return tuple(c.strip() for c in fields)
+    return None
+
+
+def _staged_rows(robot: RobotModel | None, ids: list[int], needs: tuple[str, ...]) -> str:
+    """A ``poses.csv`` the loader reads for any valid experiment: one pose per fixture, every joint at the
+    reading nearest 0 inside its limits, zero torques and velocities."""
+    if robot is None:
+        return "q1\n0\n"
+    header = list(needs) + ([] if "fixture" in needs else ["fixture"])
+    q = np.clip(0.0, np.asarray(robot.lower, dtype=float), np.asarray(robot.upper, dtype=float))
+    rows = []
+    for fid in ids:
+        values = {**{f"q{i + 1}": repr(float(v)) for i, v in enumerate(q)}, "fixture": str(fid)}
+        rows.append(",".join(values.get(name, "0") for name in header))
+    return "\n".join([",".join(header), *rows]) + "\n"
 
 
 @dataclass
@@ -59,46 +112,51 @@ class PoseStore:
     def open(cls, directory: Path | str, experiment: Path | str) -> "PoseStore":
         """Start or resume the recording in ``directory`` with ``experiment`` (an experiment.toml).
 
-        A directory holding another experiment is refused with the keys that differ; a robot file
-        named by a relative path is copied beside the stored experiment, as the dataset contract reads it.
+        The experiment is refused, before anything is written, with the message the loader gives for it. A
+        directory holding another experiment is refused with the keys that differ; a robot file named by a
+        relative path is copied beside the stored experiment, as the dataset contract reads it.
         """
         directory, experiment = Path(directory), Path(experiment)
+        if directory.exists() and not directory.is_dir():
+            raise RecordError(f"{directory}: exists and is not a directory; OUTDIR is the dataset directory to grow")
         config = read_toml(experiment, "graphcal record needs --experiment experiment.toml")
         stored = directory / EXPERIMENT
         robot_spec = config.get("robot")
-        if not isinstance(robot_spec, str):
-            raise RecordError(f"{experiment}: no 'robot = ...' naming the robot")
-        fixtures = [f for f in (config.get("fixture") or []) if isinstance(f, dict)]
-        if not fixtures or any(not isinstance(f.get("id"), int) for f in fixtures):
-            raise RecordError(f"{experiment}: every [[fixture]] needs an integer id")
-        ids = tuple(int(f["id"]) for f in fixtures)
-        links = {k: config[k] for k in ("tip", "base") if isinstance(config.get(k), str)}
-        relative = looks_like_path(robot_spec) and not Path(robot_spec).is_absolute()
+        relative = isinstance(robot_spec, str) and looks_like_path(robot_spec) and not Path(robot_spec).is_absolute()
         if relative and ".." in Path(robot_spec).parts:
             raise RecordError(f"{experiment}: robot = '{robot_spec}' lies outside the experiment's directory; put "
                               "the robot file beside it or give an absolute path")
-        if stored.is_file():
+        if directory.is_dir():
+            _refuse_links(directory, [EXPERIMENT, POSES, *RESULTS, *([robot_spec] if relative else [])])
+        resuming = stored.is_file()
+        if resuming:
             differ = _differences(read_toml(stored), config)
             if differ:
                 raise RecordError(f"{experiment}: differs from the experiment {stored} is recording with "
                                   f"({', '.join(differ[:5])}); give that one, or another OUTDIR")
-            robot = load_robot(robot_spec, base_dir=directory, **links)
-        else:  # checked where it is before anything is written: a bad experiment leaves no OUTDIR behind
-            robot = load_robot(robot_spec, base_dir=experiment.parent, **links)
-            directory.mkdir(parents=True, exist_ok=True)
-            if relative and not (directory / robot_spec).exists():
-                (directory / robot_spec).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(experiment.parent / robot_spec, directory / robot_spec)
+        base = directory if resuming else experiment.parent
+        fixtures = [f for f in (config.get("fixture") or []) if isinstance(f, dict)]
+        ids = [f["id"] for f in fixtures if isinstance(f.get("id"), int) and not isinstance(f.get("id"), bool)]
+        links = {k: config[k] for k in ("tip", "base") if isinstance(config.get(k), str)}
+        try:
+            robot: RobotModel | None = load_robot(robot_spec, base_dir=base, **links) if isinstance(
+                robot_spec, str) and robot_spec else None
+        except GraphcalError:
+            robot = None  # the loader below says why, naming the experiment
+        needs = _needs(robot, ids, config)
+        _check_experiment(experiment, base, robot_spec if relative else None, _staged_rows(robot, ids or [0], needs))
+        if robot is None or not ids:  # pragma: no cover - the loader refuses these
+            raise RecordError(f"{experiment}: not an experiment the dataset loader reads")
+        if not resuming:
+            try:
+                directory.mkdir(parents=True, exist_ok=True)
+                if relative and not (directory / robot_spec).exists():
+                    (directory / robot_spec).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(experiment.parent / robot_spec, directory / robot_spec)
+            except OSError as exc:
+                raise RecordError(f"{directory}: cannot create the recording there ({exc.strerror or exc})") from None
             atomic_write(stored, experiment.read_bytes())
-        n = robot.n_joints
-        needs = tuple(f"q{i + 1}" for i in range(n))
-        if len(ids) > 1:
-            needs += ("fixture",)
-        if "dynamics" in config:
-            needs += tuple(f"tau{i + 1}" for i in range(n))
-        if "friction" in config:
-            needs += tuple(f"dq{i + 1}" for i in range(n))
-        store = cls(directory=directory, robot=robot, fixture_ids=ids, needs=needs)
+        store = cls(directory=directory, robot=robot, fixture_ids=tuple(ids), needs=needs)
         store._resume()
         return store
 
@@ -107,46 +165,109 @@ class PoseStore:
         return self.directory / POSES
 
     def _resume(self) -> None:
-        """Read the stored header and count the poses; cut off a partial last line (never acknowledged)."""
-        if not self.poses_path.is_file():
+        """Read the stored header and count the poses as the loader does; a last line without its line end is
+        kept when it is a complete row, else cut off (never acknowledged). A file the loader cannot read, or
+        whose rows the store would not have accepted, is refused."""
+        path = self.poses_path
+        if not path.is_file():
             return
-        data = self.poses_path.read_bytes()
-        if data and not data.endswith(b"\n"):
-            cut = data.rfind(b"\n") + 1
-            with open(self.poses_path, "r+b") as f:
-                f.truncate(cut)
-                f.flush()
-                os.fsync(f.fileno())
-            self.note = f"cut off a partial last line of {self.poses_path} ({len(data) - cut} bytes, never acknowledged)"
-            data = data[:cut]
-        lines = decode_text(self.poses_path, data).splitlines()
-        if lines:
-            self.header = tuple(c.strip() for c in lines[0].split(","))
-            self.n_poses = sum(1 for line in lines[1:] if line.strip())
+        fd = _open_nofollow(path, os.O_RDWR)
+        try:
+            with os.fdopen(os.dup(fd), "rb") as f:
+                data = f.read()
+            text = decode_text(path, data)
+            end = max(text.rfind("\n"), text.rfind("\r")) + 1
+            tail = text[end:]
+            if tail:
+                text = text[:end]
+                self.header = _header_of(text)
+                try:
+                    kept = self.header is not None and bool(self.check(tail))
+                except RecordError:
+                    kept = False
+                if kept:
+                    os.lseek(fd, 0, os.SEEK_END)
+                    os.write(fd, b"\n")
+                    text += tail + "\n"
+                    self.note = (f"kept the last row of {path}: complete but without its line end (the server "
+                                 "stopped before acknowledging it)")
+                else:
+                    cut = len(data) - len(tail.encode("utf-8"))
+                    os.ftruncate(fd, cut)
+                    self.note = (f"cut off a partial last line of {path} ({len(data) - cut} bytes, never "
+                                 "acknowledged)")
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+        try:
+            table = read_table(path, "a header row q1,...,q6 and one row per pose", allow_empty=True)
+            self._check_header(tuple(table.header))
+            self.header = tuple(table.header)
+            self._check_table(table)
+            if list(csv.reader(io.StringIO(text + "x\n", newline="")))[-1:] != [["x"]]:
+                raise RecordError(f"{path}: ends inside a quoted cell, so a row appended would join it")
+        except DatasetError as exc:
+            raise RecordError(f"{exc}; the recording cannot resume on it: repair {path.name} or give another "
+                              "OUTDIR") from None
+        self.n_poses = len(table.body)
 
-    def start(self, header_line: str) -> None:
-        """Accept a client's header: the stored one when resuming, else one with every column it needs."""
-        header = tuple(c.strip() for c in header_line.strip().split(","))
-        if self.header is not None:
-            if header != self.header:
-                raise RecordError(f"the header differs from {self.poses_path}'s ({','.join(self.header)})")
-            return
-        if any(not c for c in header):
-            raise RecordError("the header has an empty column name")
+    def _check_header(self, header: tuple[str, ...]) -> None:
+        """A header the loader reads as these names, with every column the experiment needs."""
+        for name in header:
+            if not name:
+                raise RecordError("the header has an empty column name")
+            if '"' in name or not name.isprintable():
+                raise RecordError(f"the header's column name '{shown(name)}' holds a quote or a control character; "
+                                  "poses.csv names are plain text")
+        if len(set(header)) != len(header):
+            raise RecordError("the header names a column twice")
         missing = [c for c in self.needs if c not in header]
         if missing:
             raise RecordError(f"the header lacks {', '.join(missing)} (the experiment needs them)")
-        if len(set(header)) != len(header):
-            raise RecordError("the header names a column twice")
+
+    def _check_table(self, table: Table) -> None:
+        """The loader's checks of the rows of a stored ``poses.csv``: numbers, joint limits, fixture ids."""
+        columns = sorted(self.parsed, key=table.header.index)
+        values = table.numeric(columns)
+        q = values[:, [columns.index(f"q{i + 1}") for i in range(self.robot.n_joints)]]
+        found = limit_violation(q, self.robot)
+        if found is not None:
+            raise RecordError(f"{table.where(found[0], f'q{found[1] + 1}')}: {found[2]}")
+        if "fixture" in columns:
+            bad = ~np.isin(values[:, columns.index("fixture")], list(self.fixture_ids))
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise RecordError(f"{table.where(k, 'fixture')}: fixture id {table.cell(k, 'fixture')} is not one "
+                                  f"of the experiment's fixture ids {list(self.fixture_ids)}")
+
+    def start(self, header_line: str) -> None:
+        """Accept a client's header: the stored one when resuming, else one with every column it needs."""
+        header = tuple(c.strip() for c in header_line.split(","))
+        if self.header is not None:
+            if header != self.header:
+                raise RecordError(f"the header differs from {self.poses_path}'s ({shown(','.join(self.header))})")
+            return
+        self._check_header(header)
         self._append(",".join(header) + "\n")
         self.header = header
 
     def check(self, line: str) -> str:
-        """``line`` as it will be stored, or RecordError with the reason (nothing is written)."""
+        """``line`` as it will be stored, or RecordError with the reason (nothing is written).
+
+        The row is read as the loader reads it: a quote would start a quoted cell, a CR ends the row; the
+        cells the loader parses as numbers are parsed as it parses them, then the joint limits and the
+        fixture id; every other cell is kept as text.
+        """
         assert self.header is not None
         if '"' in line:
             raise RecordError("a quoted cell: poses.csv rows are plain comma-separated values")
-        cells = [c.strip() for c in line.strip().split(",")]
+        if "\r" in line or "\n" in line:
+            raise RecordError("a line break (CR or LF) inside the row: the loader would end the row there")
+        try:
+            line.encode("utf-8")
+        except UnicodeEncodeError:
+            raise RecordError("not UTF-8 text") from None
+        cells = [c.strip() for c in line.split(",")]
         if len(cells) != len(self.header):
             raise RecordError(f"{len(cells)} columns, the header has {len(self.header)}")
         values = {}
@@ -155,9 +276,9 @@ class PoseStore:
                 continue
             value = float(parse_floats([cell])[0])  # as the loader reads them (no 1_0, no non-ASCII digits)
             if math.isnan(value) and cell.lower() not in ("nan", "+nan", "-nan"):
-                raise RecordError(f"column '{name}': '{cell}' is not a number")
+                raise RecordError(f"column '{name}': '{shown(cell)}' is not a number")
             if not math.isfinite(value):
-                raise RecordError(f"column '{name}': '{cell}' is not finite")
+                raise RecordError(f"column '{name}': '{shown(cell)}' is not finite")
             values[name] = value
         q = np.array([[values[f"q{i + 1}"] for i in range(self.robot.n_joints)]])
         found = limit_violation(q, self.robot)
@@ -166,8 +287,8 @@ class PoseStore:
         if "fixture" in values:
             fid = values["fixture"]
             if fid != int(fid) or int(fid) not in self.fixture_ids:
-                raise RecordError(f"column 'fixture': {cells[self.header.index('fixture')]} is not one of the "
-                                  f"experiment's fixture ids {list(self.fixture_ids)}")
+                raise RecordError(f"column 'fixture': {shown(cells[self.header.index('fixture')])} is not one of "
+                                  f"the experiment's fixture ids {list(self.fixture_ids)}")
         return ",".join(cells) + "\n"
 
     @property
@@ -187,14 +308,56 @@ class PoseStore:
 
     def _append(self, text: str) -> None:
         """Append, flush and fsync; on a write error (a full disk) the file is cut back to where it was."""
-        size = self.poses_path.stat().st_size if self.poses_path.exists() else 0
+        data = text.encode("utf-8")
+        fd = _open_nofollow(self.poses_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
         try:
-            with open(self.poses_path, "a", encoding="utf-8", newline="") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
+            size = os.fstat(fd).st_size
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view):]
+                os.fsync(fd)
+            except OSError as exc:
+                try:
+                    os.ftruncate(fd, size)
+                    os.fsync(fd)
+                except OSError:
+                    pass
+                raise RecordError(f"not stored: writing {self.poses_path} failed ({exc.strerror or exc})") from None
+        finally:
+            os.close(fd)
+
+
+def _needs(robot: RobotModel | None, ids: list[int], config: dict[str, Any]) -> tuple[str, ...]:
+    """The columns the experiment needs: q1..qn, ``fixture`` with several fixtures, the torques with
+    ``[dynamics]``, the joint velocities with ``[friction]``."""
+    n = robot.n_joints if robot is not None else 0
+    needs = tuple(f"q{i + 1}" for i in range(n))
+    if len(ids) > 1:
+        needs += ("fixture",)
+    if "dynamics" in config:
+        needs += tuple(f"tau{i + 1}" for i in range(n))
+    if "friction" in config:
+        needs += tuple(f"dq{i + 1}" for i in range(n))
+    return needs
+
+
+def _check_experiment(experiment: Path, base: Path, robot_file: str | None, rows: str) -> None:
+    """Load ``experiment`` as the loader will load ``OUTDIR``: staged in a temporary directory beside a
+    ``poses.csv`` of valid ``rows`` (and the robot file named by ``robot_file``, relative to ``base``); the
+    loader's refusal names ``experiment``."""
+    with tempfile.TemporaryDirectory(prefix="graphcal-record-") as tmp:
+        staged = Path(tmp)
+        try:
+            (staged / EXPERIMENT).write_bytes(experiment.read_bytes())
+            if robot_file is not None and (base / robot_file).is_file():
+                (staged / robot_file).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(base / robot_file, staged / robot_file)
+            (staged / POSES).write_text(rows, encoding="utf-8")
         except OSError as exc:
-            with contextlib.suppress(OSError), open(self.poses_path, "r+b") as f:
-                f.truncate(size)
-                os.fsync(f.fileno())
-            raise RecordError(f"not stored: writing {self.poses_path} failed ({exc.strerror or exc})") from None
+            raise RecordError(f"{experiment}: cannot check it ({exc.strerror or exc})") from None
+        try:
+            load_dataset(staged)
+        except GraphcalError as exc:
+            text = str(exc).replace(str(staged / EXPERIMENT), str(experiment)).replace(str(staged), str(base))
+            raise RecordError(text) from None
