@@ -41,9 +41,9 @@ def simulated(tmp_path_factory):
 class Server:
     """``graphcal record`` as a real process on a free loopback port."""
 
-    def __init__(self, outdir: Path, experiment: Path, *extra: str) -> None:
+    def __init__(self, outdir: Path, experiment: Path, *extra: str, listen: str = "127.0.0.1:0") -> None:
         self.proc = subprocess.Popen([sys.executable, "-m", "graphcal", "record", str(outdir), "--listen",
-                                      "127.0.0.1:0", "--experiment", str(experiment), *extra],
+                                      listen, "--experiment", str(experiment), *extra],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         self.lines: list[str] = []
         deadline = time.monotonic() + 60
@@ -471,3 +471,161 @@ def test_record_refuses_a_misspelt_experiment_and_a_file_as_outdir(simulated, tm
     one_line_error(capsys, ["record", tmp_path / "file", "--listen", "127.0.0.1:0", "--experiment", experiment],
                    "file: exists and is not a directory")
     assert (tmp_path / "file").read_text() == "not a directory"
+
+
+def _serving(store, **options):
+    """A RecordServer (no live estimate) serving ``store`` on a free loopback port in a thread."""
+    import io
+    import threading
+
+    from graphcal.record.server import RecordServer
+
+    log = io.StringIO()
+    server = RecordServer(store, ("127.0.0.1", 0), log=log, **options)
+    thread = threading.Thread(target=server.serve, kwargs={"install_signals": False})
+    thread.start()
+    return server, thread, log
+
+
+def test_the_address_is_bound_before_outdir_is_created(simulated, tmp_path, capsys):
+    _, experiment, _ = simulated
+    taken = socket.create_server(("127.0.0.1", 0))
+    try:
+        port = taken.getsockname()[1]
+        one_line_error(capsys, ["record", tmp_path / "out", "--listen", f"127.0.0.1:{port}", "--experiment",
+                                experiment], f"cannot listen on 127.0.0.1:{port}", "in use")
+    finally:
+        taken.close()
+    assert not (tmp_path / "out").exists()
+    one_line_error(capsys, ["record", tmp_path / "out", "--listen", "127.0.0.1:0", "--experiment", experiment,
+                            "--update-every", "0"], "--update-every", "positive")
+    assert not (tmp_path / "out").exists()
+    from graphcal.record.server import open_recording
+
+    with pytest.raises(RecordError, match="update_every must be a whole number of poses"):
+        open_recording(tmp_path / "out", experiment, ("127.0.0.1", 0), live=False, update_every=0)
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_ipv6_loopback_address_is_served(simulated, tmp_path):
+    import threading
+
+    from graphcal.record.server import open_recording
+
+    _, experiment, lines = simulated
+    try:
+        socket.create_server(("::1", 0), family=socket.AF_INET6).close()
+    except OSError:
+        pytest.skip("no IPv6 loopback on this machine")
+    address = parse_address("[::1]:0")
+    assert address == ("::1", 0)
+    server = open_recording(tmp_path / "rec", experiment, address, live=False, log=open(tmp_path / "log", "w"))
+    thread = threading.Thread(target=server.serve, kwargs={"install_signals": False})
+    thread.start()
+    try:
+        with Client("::1", server.address[1], header=lines[0].split(",")) as client:
+            assert client.ready == 0 and client.send_line(lines[1]) == "ok 1"
+    finally:
+        server.stop()
+        thread.join(timeout=60)
+    assert _rows(tmp_path / "rec" / "poses.csv") == lines[:2]
+
+
+def test_a_silent_client_is_closed_and_the_seat_is_free(simulated, tmp_path):
+    """A client that connects and sends nothing (a bridge that lost power) holds the seat only until the idle
+    timeout; connections have TCP keepalive."""
+    _, experiment, lines = simulated
+    server, thread, log = _serving(PoseStore.open(tmp_path / "rec", experiment), idle_timeout=0.3)
+    try:
+        silent = socket.create_connection(server.address, timeout=30)
+        with silent.makefile("r") as reader:
+            assert reader.readline().startswith("error: nothing received for 0.3 s; closed")
+            assert reader.readline() == ""  # closed by the server
+        silent.close()
+        with Client(*server.address, header=lines[0].split(",")) as client:
+            assert client.ready == 0
+            assert server._client.getsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE) == 1
+            assert client.send_line(lines[1]) == "ok 1"
+    finally:
+        server.stop()
+        thread.join(timeout=60)
+    assert "closed a client that sent nothing for 0.3 s" in log.getvalue()
+
+
+def test_a_result_that_cannot_be_written_is_said_and_the_server_serves_on(simulated, tmp_path):
+    _, experiment, lines = simulated
+    out = tmp_path / "rec"
+    PoseStore.open(out, experiment)
+    (out / "result.json").mkdir()  # a directory in the way
+    server = Server(out, experiment, "--no-live")
+    try:
+        with Client("127.0.0.1", server.port, header=lines[0].split(",")) as client:
+            for line in lines[1:41]:
+                assert client.send_line(line).startswith("ok ")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not any("result not written" in ln for ln in server.lines):
+            server.lines.append(server.proc.stdout.readline().rstrip("\n"))
+        assert any("result.json: cannot write it" in ln for ln in server.lines), server.lines
+        with Client("127.0.0.1", server.port, header=lines[0].split(",")) as client:  # still serving
+            assert client.ready == 40
+    finally:
+        code, log = server.stop()
+    assert code == 0, log
+    assert load_dataset(out).n_poses == 40
+
+
+def test_control_characters_from_the_network_are_escaped(simulated, tmp_path):
+    _, experiment, lines = simulated
+    server, thread, log = _serving(PoseStore.open(tmp_path / "rec", experiment))
+    try:
+        raw = socket.create_connection(server.address, timeout=30)
+        with raw.makefile("rb") as reader:
+            raw.sendall((lines[0] + "\n").encode())
+            assert reader.readline() == b"ready 0\n"
+            evil = "\x1b]0;owned\x07\x1b[2J" + lines[1][lines[1].index(","):]
+            raw.sendall((evil + "\n").encode())
+            reply = reader.readline()
+        raw.close()
+    finally:
+        server.stop()
+        thread.join(timeout=60)
+    assert reply.startswith(b"error: column 'q1': '\\x1b]0;owned\\x07\\x1b[2J' is not a number")
+    assert b"\x1b" not in reply and "\x1b" not in log.getvalue() and "\\x1b]0;owned" in log.getvalue()
+
+
+def test_the_bundled_client_resumes_from_ready(simulated, tmp_path):
+    """A restarted server answers ready N: stream_csv (and simulate --stream) sends only the rows after N."""
+    from graphcal.record.client import stream_csv
+
+    _, experiment, lines = simulated
+    text = "\n".join(lines[:101]) + "\n"
+    for run in range(2):
+        server, thread, _ = _serving(PoseStore.open(tmp_path / "rec", experiment))
+        try:
+            stored, errors = stream_csv(text if run == 0 else "\n".join(lines[:151]) + "\n", *server.address)
+        finally:
+            server.stop()
+            thread.join(timeout=60)
+        assert not errors and stored == (100 if run == 0 else 150)
+    assert _rows(tmp_path / "rec" / "poses.csv") == lines[:151]  # no pose twice
+
+
+def test_simulate_stream_without_a_server_is_one_line_and_writes_nothing(simulated, tmp_path, capsys):
+    root, _, _ = simulated
+    free = socket.create_server(("127.0.0.1", 0))
+    port = free.getsockname()[1]
+    free.close()  # nothing listens there now
+    one_line_error(capsys, ["simulate", tmp_path / "sim", "--program", root / "p.csv", "--stream",
+                            f"127.0.0.1:{port}"], f"cannot connect to the recording server at 127.0.0.1:{port}")
+    assert not (tmp_path / "sim").exists()
+
+
+def test_a_remote_address_needs_allow_remote_and_warns(simulated, tmp_path, capsys):
+    _, experiment, _ = simulated
+    one_line_error(capsys, ["record", tmp_path / "out", "--listen", "0.0.0.0:0", "--experiment", experiment],
+                   "not a loopback address", "allow_remote")
+    assert not (tmp_path / "out").exists()
+    server = Server(tmp_path / "out", experiment, "--allow-remote", "--no-live", listen="0.0.0.0:0")
+    code, log = server.stop()
+    assert code == 0
+    assert "graphcal: warning: listening on 0.0.0.0:" in log and "plaintext and unauthenticated" in log

@@ -3,27 +3,34 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+
+from graphcal.cli.args import non_negative, positive, positive_int
+from graphcal.record.options import IDLE_TIMEOUT, UPDATE_EVERY
 
 
 def cmd_record(args: argparse.Namespace) -> int:
     """``graphcal record OUTDIR --listen HOST:PORT --experiment experiment.toml``: serve until SIGINT/SIGTERM."""
-    from graphcal.record.server import RecordServer, parse_address
-    from graphcal.record.store import PoseStore
-
-    from graphcal.estimation.live import LiveEstimator
+    from graphcal.record.server import format_address, is_loopback, open_recording, parse_address
 
     address = parse_address(args.listen, allow_remote=args.allow_remote)
     until = _until(args.until_std) if args.until_std else None
-    store = PoseStore.open(args.outdir, args.experiment)
-    live = None if args.no_live else LiveEstimator(store.directory)
-    server = RecordServer(store, address, live=live, update_every=args.update_every, until=until,
-                          update_seconds=args.update_seconds)
-    if store.note:
-        server.say(store.note)
-    host, port = server.address
-    server.say(f"recording into {store.directory}: {store.n_poses} poses stored; listening on {host}:{port}")
-    server.serve()
+    server = open_recording(args.outdir, args.experiment, address, live=not args.no_live,
+                            update_every=args.update_every, until=until, update_seconds=args.update_seconds,
+                            idle_timeout=args.idle_timeout)
+    where = format_address(*server.address)
+    try:
+        remote = not is_loopback(address[0])
+    except ValueError:  # a host name
+        remote = True
+    if remote:
+        print(f"graphcal: warning: listening on {where} for other machines: the record protocol is plaintext and "
+              "unauthenticated, anyone who reaches the port can add poses to OUTDIR (keep it on a trusted network "
+              "or behind a firewall or an SSH tunnel)", file=sys.stderr, flush=True)
+    store = server.store
+    server.serve(announce=(*([store.note] if store.note else []),
+                           f"recording into {store.directory}: {store.n_poses} poses stored; listening on {where}"))
     server.say(f"stopped: {store.n_poses} poses in {store.poses_path}")
     return 0
 
@@ -70,11 +77,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the dataset contract's experiment file; copied into OUTDIR (a resumed OUTDIR must hold "
                         "the same)")
     p.add_argument("--allow-remote", action="store_true",
-                   help="listen on an address that is not loopback (other machines can then send poses)")
-    p.add_argument("--update-every", type=int, default=50, metavar="K",
-                   help="update the live estimate (GTSAM ISAM2) every K poses (default 50)")
-    p.add_argument("--update-seconds", type=float, metavar="T",
+                   help="listen on an address that is not loopback (other machines can then send poses; the "
+                        "protocol is plaintext and unauthenticated: a trusted network only)")
+    p.add_argument("--update-every", type=positive_int, default=UPDATE_EVERY, metavar="K",
+                   help=f"update the live estimate (GTSAM ISAM2) every K poses (default {UPDATE_EVERY})")
+    p.add_argument("--update-seconds", type=non_negative, metavar="T",
                    help="also update it when T seconds have passed since the last update (and a pose came in)")
+    p.add_argument("--idle-timeout", type=positive, default=IDLE_TIMEOUT, metavar="SECONDS",
+                   help=f"close a client that sends nothing for this long, freeing the seat for a bridge that "
+                        f"reconnects (default {IDLE_TIMEOUT:g} s; TCP keepalive also finds a peer that lost power)")
     p.add_argument("--until-std", metavar="LENGTH,ANGLE",
                    help="stop rule, e.g. 20um,0.1mrad: once every free parameter's live std is below its target, "
                         "rows are answered 'identified N' so that the controller can stop")

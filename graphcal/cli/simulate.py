@@ -81,14 +81,14 @@ def _simulate_program(args: argparse.Namespace, inputs: list[Path]) -> int:
         rod_length_known=args.rod_known, distance_sigma=args.distance_sigma, fixed=args.fixed,
         gravity=args.gravity, torque_noise=args.torque_noise,
     )
-    sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
-    if address is not None:
+    if address is not None:  # first: a server that cannot be reached leaves no OUTDIR
         from graphcal.record.client import stream_csv
 
         stored, errors = stream_csv(sim.poses_csv(), *address, rate=args.rate)
         print(f"streamed to {address[0]}:{address[1]}: the server holds {stored} of the {sim.q_true.shape[0]} "
               "poses (it stops early once it answers 'identified')"
               + (f"; {len(errors)} refused, the first: {errors[0]}" if errors else ""))
+    sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
     lost = sum(len(p.unreachable) for p in programs)
     print(
         f"wrote {args.outdir}: {sim.q_true.shape[0]} recorded spiral poses of a shadow {sim.nominal.name} from "

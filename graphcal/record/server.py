@@ -17,15 +17,23 @@ The protocol (fixed, so that any controller bridge can speak it):
    writes ``OUTDIR/result.json`` and ``OUTDIR/result.md`` (the solve
    contract), then waits for the next client.
 
-A second client while one is connected gets ``error: ...`` and is closed.
-SIGINT or SIGTERM: the lines in hand are finished, the result is written,
+A second client while one is connected gets ``error: ...`` and is closed; a
+client that sends nothing for ``idle_timeout`` seconds gets ``error: ...``
+and is closed, and TCP keepalive finds a peer that lost power sooner, so
+the seat is free for a bridge that reconnects. A result that cannot be
+written is said and the server serves on. Control characters from the
+network are escaped in the log and in the replies. SIGINT or SIGTERM: the
+lines in hand are finished, the result is written,
 :meth:`RecordServer.serve` returns. Loopback addresses only, unless
-``allow_remote``. SI units.
+``allow_remote``: the protocol is plaintext and unauthenticated, so anyone
+who reaches the port can add poses. SI units.
 """
 
 from __future__ import annotations
 
 import ipaddress
+import math
+import os
 import selectors
 import signal
 import socket
@@ -36,46 +44,97 @@ from pathlib import Path
 from typing import Callable, TextIO
 
 from graphcal.data.dataset import load_dataset
+from graphcal.data.tables import shown
 from graphcal.errors import GraphcalError
 from graphcal.estimation.live import LiveEstimator
 from graphcal.estimation.solve import solve
 from graphcal.io import write_outputs
-from graphcal.record.store import PoseStore, RecordError
+from graphcal.record.options import IDLE_TIMEOUT, UPDATE_EVERY
+from graphcal.record.store import RESULTS, PoseStore, RecordError
 from graphcal.record.view import LiveView
 
 #: Longest line accepted (bytes): a pose is a few hundred.
 MAX_LINE = 65536
+#: TCP keepalive: first probe after this many idle seconds, then every KEEPALIVE_INTERVAL s, KEEPALIVE_COUNT
+#: unanswered probes close the connection (a peer that lost power is found in about a minute).
+KEEPALIVE_IDLE, KEEPALIVE_INTERVAL, KEEPALIVE_COUNT = 30, 10, 3
 
 
 def parse_address(text: str, allow_remote: bool = False) -> tuple[str, int]:
-    """``HOST:PORT`` (port 0: any free one); a host that is not loopback only with ``allow_remote``."""
+    """``HOST:PORT`` or ``[IPV6]:PORT`` (port 0: any free one); a host that is not loopback only with
+    ``allow_remote``."""
     host, sep, port = text.rpartition(":")
     if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise RecordError(f"--listen {text}: give HOST:PORT, e.g. 127.0.0.1:5005")
+        raise RecordError(f"address '{shown(text)}': give HOST:PORT, e.g. 127.0.0.1:5005 or [::1]:5005")
     host = host.strip("[]") or "127.0.0.1"
     try:
-        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
+        loopback = is_loopback(host)
     except ValueError:
         if allow_remote:  # a host name: only where other machines are meant
             return host, int(port)
-        raise RecordError(f"--listen {text}: '{host}' is not an IP address (or localhost)") from None
+        raise RecordError(f"address '{shown(text)}': '{shown(host)}' is not an IP address (or localhost)") from None
     if not loopback and not allow_remote:
-        raise RecordError(f"--listen {text}: {host} is not a loopback address; the server accepts other machines "
-                          "only when asked (--allow-remote)")
+        raise RecordError(f"address '{shown(text)}': {host} is not a loopback address; the server accepts other "
+                          "machines only when they are allowed (allow_remote)")
     return host, int(port)
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an IP address or ``localhost``) is this machine only; ValueError for a host name."""
+    return host == "localhost" or ipaddress.ip_address(host).is_loopback
+
+
+def format_address(host: str, port: int) -> str:
+    """``HOST:PORT``, an IPv6 address in brackets (``[::1]:5005``)."""
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+
+
+def listen(address: tuple[str, int]) -> socket.socket:
+    """A listening socket on ``address`` (IPv4, IPv6 or a host name); RecordError when it cannot be bound (a port
+    in use, an address not on this machine)."""
+    host, port = address
+    where = format_address(host, port)
+    try:
+        family, _, _, _, sockaddr = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                                       flags=socket.AI_PASSIVE)[0]
+    except (socket.gaierror, UnicodeError) as exc:
+        raise RecordError(f"cannot listen on {shown(where)}: {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        return socket.create_server(sockaddr, family=family)
+    except OSError as exc:
+        reason = os.strerror(exc.errno) if exc.errno else str(exc)
+        raise RecordError(f"cannot listen on {where}: {reason}") from None
+
+
+def _escaped(text: str) -> str:
+    """``text`` with control characters escaped: bytes from the network never reach a terminal raw."""
+    return shown(text, None)
+
+
+def check_options(update_every: int = UPDATE_EVERY, update_seconds: float | None = None, idle_timeout: float = IDLE_TIMEOUT,
+                  **_: object) -> None:
+    """Refuse a live-update interval or an idle timeout the server cannot keep, naming the parameter."""
+    if isinstance(update_every, bool) or not isinstance(update_every, int) or update_every < 1:
+        raise RecordError(f"update_every must be a whole number of poses, 1 or more; got {update_every!r}")
+    if update_seconds is not None and not (math.isfinite(update_seconds) and update_seconds >= 0):
+        raise RecordError(f"update_seconds must be zero or a positive number of seconds; got {update_seconds!r}")
+    if not (math.isfinite(idle_timeout) and idle_timeout > 0):
+        raise RecordError(f"idle_timeout must be a positive number of seconds; got {idle_timeout!r}")
 
 
 class RecordServer:
     """Serve one recording directory (:class:`~graphcal.record.store.PoseStore`) on ``address``."""
 
-    def __init__(self, store: PoseStore, address: tuple[str, int], log: TextIO | None = None,
+    def __init__(self, store: PoseStore, address: tuple[str, int] | socket.socket, log: TextIO | None = None,
                  on_result: Callable[[Path], None] | None = None, live: LiveEstimator | None = None,
-                 update_every: int = 50, until: tuple[float, float] | None = None,
-                 update_seconds: float | None = None) -> None:
+                 update_every: int = UPDATE_EVERY, until: tuple[float, float] | None = None,
+                 update_seconds: float | None = None, idle_timeout: float = IDLE_TIMEOUT) -> None:
+        check_options(update_every=update_every, update_seconds=update_seconds, idle_timeout=idle_timeout)
         self.store = store
         self.live = live
-        self.update_every = max(int(update_every), 1)
+        self.update_every = update_every
         self.update_seconds = update_seconds
+        self.idle_timeout = float(idle_timeout)
         self._last_time = time.monotonic()
         self.until = until
         self.identified = False
@@ -86,16 +145,21 @@ class RecordServer:
         if live is not None and getattr(self.log, "isatty", lambda: False)():
             self.view = LiveView(self.log, until)
         self.on_result = on_result
-        self.listener = socket.create_server(address, reuse_port=False)
+        self.listener = address if isinstance(address, socket.socket) else listen(address)
         self.listener.setblocking(False)
         self.address = self.listener.getsockname()[:2]
         self._stop = threading.Event()
         self._client: socket.socket | None = None
         self._buffer = b""
         self._discarding = False
-        self._started = False
+        self._started: bool | None = False
+        self._heard = time.monotonic()
+        #: the pose count of the last result written (a client that stored nothing new is not solved again)
+        self._solved = -1
 
     def say(self, text: str) -> None:
+        """One line in the log (control characters escaped)."""
+        text = _escaped(text)
         if self.view is not None:
             self.view.say(text)
         else:
@@ -105,8 +169,12 @@ class RecordServer:
         """Ask :meth:`serve` to finish the lines in hand and return (thread-safe, signal-safe)."""
         self._stop.set()
 
-    def serve(self, install_signals: bool = True) -> None:
-        """Accept clients until :meth:`stop` (or SIGINT/SIGTERM); the result after each client and at the end."""
+    def serve(self, install_signals: bool = True, announce: tuple[str, ...] = ()) -> None:
+        """Accept clients until :meth:`stop` (or SIGINT/SIGTERM); the result after each client and at the end.
+
+        ``announce``: lines said once SIGINT and SIGTERM are handled (a "listening on" line a supervisor waits
+        for: a signal sent after it stops the server cleanly).
+        """
         previous = {}
         if install_signals and threading.current_thread() is threading.main_thread():
             for signum in (signal.SIGINT, signal.SIGTERM):
@@ -114,6 +182,8 @@ class RecordServer:
         sel = selectors.DefaultSelector()
         sel.register(self.listener, selectors.EVENT_READ, "listener")
         try:
+            for line in announce:
+                self.say(line)
             while not self._stop.is_set():
                 # the client's events first: a client that left frees the seat for one that just arrived
                 for key, _ in sorted(sel.select(timeout=0.1), key=lambda kv: kv[0].data == "listener"):
@@ -121,6 +191,12 @@ class RecordServer:
                         self._accept(sel)
                     else:
                         self._read(sel)
+                if self._client is not None and time.monotonic() - self._heard > self.idle_timeout:
+                    self._reply(f"error: nothing received for {self.idle_timeout:g} s; closed (connect again: the "
+                                "recording resumes)", sel)
+                    if self._client is not None:
+                        self.say(f"closed a client that sent nothing for {self.idle_timeout:g} s")
+                        self._close_client(sel)
             if self._client is not None:  # stopped with a client connected: its complete lines are in
                 self._close_client(sel)
         finally:
@@ -138,15 +214,17 @@ class RecordServer:
             return
         conn.setblocking(True)
         conn.settimeout(10.0)
+        _keepalive(conn)
         if self._client is not None:
             with _quiet():
                 conn.sendall(b"error: another client is recording; one at a time\n")
             conn.close()
-            self.say(f"refused a second client from {peer[0]}:{peer[1]}")
+            self.say(f"refused a second client from {format_address(*peer[:2])}")
             return
         self._client, self._buffer, self._started, self._discarding = conn, b"", False, False
+        self._heard = time.monotonic()
         sel.register(conn, selectors.EVENT_READ, "client")
-        self.say(f"client {peer[0]}:{peer[1]} connected")
+        self.say(f"client {format_address(*peer[:2])} connected")
 
     def _read(self, sel: selectors.BaseSelector) -> None:
         assert self._client is not None
@@ -159,6 +237,7 @@ class RecordServer:
                 self.say(f"the client left mid-line: {len(self._buffer)} bytes not stored")
             self._close_client(sel)
             return
+        self._heard = time.monotonic()
         self._buffer += data
         if self._discarding:  # the rest of an over-long line, already answered
             if b"\n" not in self._buffer:
@@ -232,7 +311,7 @@ class RecordServer:
     def _reply(self, text: str, sel: selectors.BaseSelector) -> None:
         assert self._client is not None
         try:
-            self._client.sendall((text + "\n").encode("utf-8"))
+            self._client.sendall((_escaped(text) + "\n").encode("utf-8"))
         except OSError:
             self._close_client(sel)
             return
@@ -246,11 +325,12 @@ class RecordServer:
         self._client.close()
         self._client = None
         self.say(f"client gone; {self.store.n_poses} poses stored in {self.store.poses_path}")
-        if solve_now and self.store.n_poses:
+        if solve_now and self.store.n_poses and self.store.n_poses != self._solved:
             self.write_result()
 
     def write_result(self) -> Path | None:
-        """Solve the stored dataset and write ``result.json`` and ``result.md`` atomically (None: not solvable)."""
+        """Solve the stored dataset and write ``result.json`` and ``result.md`` atomically (None: not solvable, or
+        not written: said in the log, and the server serves on)."""
         try:
             dataset = load_dataset(self.store.directory)
             result = solve(dataset)
@@ -259,13 +339,43 @@ class RecordServer:
         except (GraphcalError, RuntimeError) as exc:  # RuntimeError: GTSAM's own exceptions
             self.say(f"no result yet: {exc}")
             return None
-        path = self.store.directory / "result.json"
-        write_outputs({path: result.json_text(), self.store.directory / "result.md": result.report(fmt="markdown")})
+        path = self.store.directory / RESULTS[0]
+        try:
+            write_outputs({path: result.json_text(), self.store.directory / RESULTS[1]: result.report(fmt="markdown")})
+        except (GraphcalError, OSError) as exc:  # a full disk, a directory in the way: the recording goes on
+            self.say(f"result not written: {exc}; the poses are stored, the next client's end tries again")
+            return None
+        self._solved = dataset.n_poses
         self.say(f"wrote {path} and result.md: {result.status}, {dataset.n_poses} poses, "
                  f"residual rms {result.residual_rms * 1e6:.2f} um")
         if self.on_result is not None:
             self.on_result(path)
         return path
+
+
+def _keepalive(conn: socket.socket) -> None:
+    """TCP keepalive on a client's connection (the probe timings where the platform has them)."""
+    with _quiet():
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
+        for name, value in (("TCP_KEEPIDLE", KEEPALIVE_IDLE), ("TCP_KEEPINTVL", KEEPALIVE_INTERVAL),
+                            ("TCP_KEEPCNT", KEEPALIVE_COUNT)):
+            if hasattr(socket, name):
+                conn.setsockopt(socket.IPPROTO_TCP, getattr(socket, name), value)
+
+
+def open_recording(outdir: Path | str, experiment: Path | str, address: tuple[str, int], *, live: bool = True,
+                   **options) -> RecordServer:
+    """The server of ``graphcal record``: bind ``address`` first (a port in use or an address not on this machine
+    is refused before ``outdir`` is touched), then open the store (:meth:`PoseStore.open`) and the live estimator;
+    ``options`` go to :class:`RecordServer`. The caller calls :meth:`RecordServer.serve`."""
+    check_options(**options)
+    listener = listen(address)
+    try:
+        store = PoseStore.open(outdir, experiment)
+        return RecordServer(store, listener, live=LiveEstimator(store.directory) if live else None, **options)
+    except BaseException:
+        listener.close()
+        raise
 
 
 class _quiet:
