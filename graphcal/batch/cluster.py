@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Sequence
 
 from dask.distributed import Client, as_completed
 from distributed.comm import connect
+from distributed.security import Security
 
 from graphcal.batch.options import BatchOptions
 from graphcal.batch.worker import DatasetEntry, Done, _worker_failure, one_line, solve_one
@@ -23,24 +24,35 @@ if TYPE_CHECKING:  # pragma: no cover
 SCHEDULER_TIMEOUT = 10
 
 
-def _probe_scheduler(address: str) -> None:
-    """Open and close one plain TCP comm to the scheduler; raise OSError/ValueError when it does not answer.
+def security(options: BatchOptions) -> Security | None:
+    """The ``distributed.security.Security`` of the options' TLS files (encryption required), or None (none
+    given: Dask's own configuration applies)."""
+    if options.tls_ca_file is None:
+        return None
+    return Security(tls_ca_file=options.tls_ca_file, tls_client_cert=options.tls_cert,
+                    tls_client_key=options.tls_key, require_encryption=True)
+
+
+def _probe_scheduler(address: str, secure: Security | None = None) -> None:
+    """Open and close one comm to the scheduler; raise OSError/ValueError when it does not answer.
 
     A ``Client`` that fails to connect lingers and blocks the interpreter's
     exit for another 20 s while it tries to close; probing first avoids
-    creating one. Secure addresses (``tls://``, ``wss://``) need the
-    security settings ``Client`` reads from the Dask configuration and go
-    straight to it.
+    creating one. A secure address (``tls://``, ``wss://``) is probed with
+    ``secure``; without it, it needs the security settings ``Client``
+    reads from the Dask configuration and goes straight to it.
     """
-    if address.startswith(("tls://", "wss://")):
+    if address.startswith(("tls://", "wss://")) and secure is None:
         return
     try:
         asyncio.get_running_loop()
         return  # inside an event loop (a notebook): asyncio.run is not allowed, let Client connect
     except RuntimeError:
         pass
+    arguments = secure.get_connection_args("client") if secure is not None else {}
+
     async def probe() -> None:
-        comm = await connect(address, timeout=SCHEDULER_TIMEOUT)
+        comm = await connect(address, timeout=SCHEDULER_TIMEOUT, **arguments)
         await comm.close()
 
     asyncio.run(probe())
@@ -48,11 +60,15 @@ def _probe_scheduler(address: str) -> None:
 
 def run_dask(entries: Sequence[DatasetEntry], options: BatchOptions, done: Done, progress: _Progress) -> None:
     address = str(options.scheduler)
+    secure = security(options)
     try:
-        _probe_scheduler(address)
-        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT}s", set_as_default=False)
+        _probe_scheduler(address, secure)
+        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT}s", set_as_default=False,
+                        **({"security": secure} if secure is not None else {}))
     except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ValueError for a bad address
-        raise GraphcalError(f"--scheduler {address}: cannot connect ({one_line(exc)})") from None
+        hint = ("; a tls:// scheduler needs certificates: --tls-ca-file, --tls-cert and --tls-key, or Dask's "
+                "distributed.comm.tls configuration") if address.startswith("tls://") and secure is None else ""
+        raise GraphcalError(f"--scheduler {address}: cannot connect ({one_line(exc)}){hint}") from None
     with client:
         futures = {
             client.submit(solve_one, e.dataset, options.solve, options.exclude_outliers, pure=False): e

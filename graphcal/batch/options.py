@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from graphcal.errors import GraphcalError
 from graphcal.estimation.options import SolveOptions
@@ -22,7 +23,16 @@ class BatchOptions:
         sigma (``graphcal solve --exclude-outliers``).
     jobs : number of worker processes on this machine (1: in this process).
     scheduler : address of a Dask distributed scheduler (e.g.
-        ``tcp://10.0.0.5:8786``); overrides ``jobs``.
+        ``tcp://10.0.0.5:8786``, or ``tls://10.0.0.5:8786`` encrypted and
+        authenticated by certificates); overrides ``jobs``. ``tcp://`` is
+        plaintext and unauthenticated: whoever reaches the scheduler can run
+        code on its workers, and the batch unpickles what they return.
+    tls_ca_file, tls_cert, tls_key : with a ``tls://`` scheduler, the CA
+        certificate that signed the cluster's certificates, and this
+        client's certificate and key (PEM files; the key may be in the
+        certificate file), passed as ``distributed.security.Security``
+        with encryption required. None: Dask's own configuration
+        (``distributed.comm.tls``) applies.
     start_method : multiprocessing start method of the ``jobs`` workers:
         ``"auto"`` (default, :func:`resolve_start_method`), ``"fork"``,
         ``"forkserver"`` or ``"spawn"``.
@@ -40,12 +50,29 @@ class BatchOptions:
     progress: bool | None = None
     #: the command line recorded in each result's ``provenance`` (None: the library was called directly)
     command: tuple[str, ...] | None = None
+    tls_ca_file: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
 
     def __post_init__(self) -> None:
         if self.jobs < 1:
             raise GraphcalError(f"--jobs must be at least 1, got {self.jobs}")
         if self.start_method not in START_METHODS:
             raise GraphcalError(f"start method must be one of {', '.join(START_METHODS)}, got '{self.start_method}'")
+        files = {"tls_ca_file": self.tls_ca_file, "tls_cert": self.tls_cert, "tls_key": self.tls_key}
+        given = [name for name, path in files.items() if path is not None]
+        if not given:
+            return
+        if self.scheduler is None or not str(self.scheduler).startswith("tls://"):
+            raise GraphcalError(f"{', '.join(given)}: certificates are for a tls:// scheduler address, got "
+                                f"scheduler={self.scheduler!r}")
+        if self.tls_ca_file is None:
+            raise GraphcalError("tls_ca_file: the CA certificate is needed to check the scheduler's certificate")
+        if self.tls_key is not None and self.tls_cert is None:
+            raise GraphcalError("tls_key: a key needs its certificate (tls_cert)")
+        for name in given:
+            if not Path(str(files[name])).is_file():
+                raise GraphcalError(f"{name} {files[name]}: file not found")
 
 
 

@@ -25,6 +25,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         solve=solve_options(args), exclude_outliers=bool(getattr(args, "exclude_outliers", False)),
         jobs=args.jobs, scheduler=args.scheduler, start_method=args.start_method, progress=args.progress,
         command=tuple(getattr(args, "command_line", ())) or None,
+        tls_ca_file=args.tls_ca_file, tls_cert=args.tls_cert, tls_key=args.tls_key,
     )
     try:
         batch = run_batch(args.datasets, args.out, options)
@@ -74,8 +75,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", type=positive_int, default=1, metavar="N",
                    help="solve in N worker processes on this machine (default 1: in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on an existing Dask distributed cluster, e.g. tcp://host:8786 (workers need graphcal "
-                        "and the dataset paths)")
+                   help="run on an existing Dask distributed cluster, e.g. tls://host:8786 with --tls-* (workers "
+                        "need graphcal and the dataset paths); tcp:// is plaintext and unauthenticated: whoever "
+                        "reaches the scheduler runs code on its workers and the batch unpickles their results")
+    p.add_argument("--tls-ca-file", metavar="CA.pem",
+                   help="with a tls:// --scheduler: the CA certificate that signed the cluster's certificates")
+    p.add_argument("--tls-cert", metavar="CERT.pem", help="with a tls:// --scheduler: this client's certificate")
+    p.add_argument("--tls-key", metavar="KEY.pem",
+                   help="with a tls:// --scheduler: this client's private key (when not in --tls-cert)")
     p.add_argument("--start-method", choices=START_METHODS, default="auto",
                    help="how --jobs starts its workers: auto (default: fork when safe, else forkserver), "
                         "fork, forkserver, spawn")
