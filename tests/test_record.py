@@ -623,7 +623,7 @@ def test_simulate_stream_without_a_server_is_one_line_and_writes_nothing(simulat
 def test_a_remote_address_needs_allow_remote_and_warns(simulated, tmp_path, capsys):
     _, experiment, _ = simulated
     one_line_error(capsys, ["record", tmp_path / "out", "--listen", "0.0.0.0:0", "--experiment", experiment],
-                   "not a loopback address", "allow_remote")
+                   "not a loopback address", "--allow-remote")
     assert not (tmp_path / "out").exists()
     server = Server(tmp_path / "out", experiment, "--allow-remote", "--no-live", listen="0.0.0.0:0")
     code, log = server.stop()

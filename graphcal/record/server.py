@@ -65,17 +65,17 @@ def parse_address(text: str, allow_remote: bool = False) -> tuple[str, int]:
     ``allow_remote``."""
     host, sep, port = text.rpartition(":")
     if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise RecordError(f"address '{shown(text)}': give HOST:PORT, e.g. 127.0.0.1:5005 or [::1]:5005")
+        raise RecordError(f"--listen {shown(text)}: give HOST:PORT, e.g. 127.0.0.1:5005 or [::1]:5005")
     host = host.strip("[]") or "127.0.0.1"
     try:
         loopback = is_loopback(host)
     except ValueError:
         if allow_remote:  # a host name: only where other machines are meant
             return host, int(port)
-        raise RecordError(f"address '{shown(text)}': '{shown(host)}' is not an IP address (or localhost)") from None
+        raise RecordError(f"--listen {shown(text)}: '{shown(host)}' is not an IP address (or localhost)") from None
     if not loopback and not allow_remote:
-        raise RecordError(f"address '{shown(text)}': {host} is not a loopback address; the server accepts other "
-                          "machines only when they are allowed (allow_remote)")
+        raise RecordError(f"--listen {shown(text)}: {host} is not a loopback address; the server accepts other "
+                          "machines only when asked (--allow-remote)")
     return host, int(port)
 
 
