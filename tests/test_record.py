@@ -467,6 +467,11 @@ def test_record_refuses_a_misspelt_experiment_and_a_file_as_outdir(simulated, tm
     one_line_error(capsys, ["record", tmp_path / "out", "--listen", "127.0.0.1:0", "--experiment", typo],
                    str(typo), "rod_lenght_known", "did you mean 'rod_length_known'")
     assert not (tmp_path / "out").exists()
+    shapeless = tmp_path / "shapeless.toml"
+    shapeless.write_text('robot = "irb140"\nfixture = 5\n[ballbar]\nrod_length = 0.25\n[joints]\nnoise_sigma = 1e-4\n')
+    one_line_error(capsys, ["record", tmp_path / "out", "--listen", "127.0.0.1:0", "--experiment", shapeless],
+                   str(shapeless), "'fixture' must be an array of tables")
+    assert not (tmp_path / "out").exists()
     (tmp_path / "file").write_text("not a directory")
     one_line_error(capsys, ["record", tmp_path / "file", "--listen", "127.0.0.1:0", "--experiment", experiment],
                    "file: exists and is not a directory")

@@ -135,7 +135,8 @@ class PoseStore:
                 raise RecordError(f"{experiment}: differs from the experiment {stored} is recording with "
                                   f"({', '.join(differ[:5])}); give that one, or another OUTDIR")
         base = directory if resuming else experiment.parent
-        fixtures = [f for f in (config.get("fixture") or []) if isinstance(f, dict)]
+        raw = config.get("fixture")
+        fixtures = [f for f in raw if isinstance(f, dict)] if isinstance(raw, list) else []
         ids = [f["id"] for f in fixtures if isinstance(f.get("id"), int) and not isinstance(f.get("id"), bool)]
         links = {k: config[k] for k in ("tip", "base") if isinstance(config.get(k), str)}
         try:
