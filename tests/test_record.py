@@ -547,6 +547,7 @@ def test_a_silent_client_is_closed_and_the_seat_is_free(simulated, tmp_path):
             assert reader.readline().startswith("error: nothing received for 0.3 s; closed")
             assert reader.readline() == ""  # closed by the server
         silent.close()
+        server.idle_timeout = 3600.0  # the next client is not silent, however slow the machine
         with Client(*server.address, header=lines[0].split(",")) as client:
             assert client.ready == 0
             assert server._client.getsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE) == 1
