@@ -17,7 +17,9 @@ Where the solves run (:class:`BatchOptions`):
 
 - ``jobs=1``, no scheduler: one after the other in this process;
 - ``jobs=N``: a :class:`concurrent.futures.ProcessPoolExecutor` of N worker
-  processes on this machine (start method: see :func:`resolve_start_method`);
+  processes on this machine (start method: see :func:`resolve_start_method`;
+  the workers end with the batch, and a pool broken by a worker that died
+  runs once more for the datasets left unfinished: :mod:`graphcal.batch.pool`);
 - ``scheduler=ADDRESS``: the tasks go to an existing Dask distributed
   cluster through ``dask.distributed.Client(ADDRESS)``. The workers need
   graphcal installed and must see the dataset paths (a shared file
@@ -53,18 +55,12 @@ everything.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
-import ctypes
 import fcntl
 import importlib
 import glob
-import multiprocessing
-import multiprocessing.connection
 import os
 import signal
-import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,22 +71,16 @@ from threadpoolctl import threadpool_limits
 
 from graphcal.batch.interrupts import Interrupts, signal_name
 from graphcal.batch.options import BatchOptions
+from graphcal.batch.pool import resolve_start_method, run_processes
 from graphcal.batch.summary import INTERRUPTED, format_summary, not_run, summary_table, write_summary
-from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
+from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, solve_one
 from graphcal.errors import GraphcalError
 from graphcal.io import write_outputs
 from graphcal.progress import progress, progress_enabled
 from graphcal.protocol import Reportable, json_text, provenance
 
-#: Environment every worker process gets: one BLAS/OpenMP thread each, so
-#: N workers on N cores do not compete with each other's BLAS threads
-#: (the sequential runner limits this process the same way).
-WORKER_ENVIRONMENT = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Characters that make a DATASET argument a glob pattern.
 GLOB_CHARACTERS = "*?["
-#: Modules a forkserver imports once, so that each worker it forks starts warm.
-FORKSERVER_PRELOAD = ["graphcal.batch.runner", "graphcal.batch.worker", "graphcal.data.dataset", "graphcal.estimation.solve", "graphcal.estimation.fit_report"]
-
 
 @dataclass(frozen=True, eq=False)
 class BatchResult(Reportable):
@@ -225,81 +215,6 @@ def batch_entries(specs: Sequence[str | Path]) -> tuple[tuple[DatasetEntry, ...]
 
 
 # ------------------------------------------------------------------ runners
-def resolve_start_method(method: str = "auto") -> str:
-    """The multiprocessing start method for ``--jobs`` workers.
-
-    ``"auto"`` picks ``"fork"`` on Linux when this process runs a single
-    Python thread (forking a multi-threaded process can deadlock the
-    child), else ``"forkserver"`` where available, else ``"spawn"``. Fork
-    is the fastest by far: the workers inherit the imported numpy, pandas,
-    scipy and GTSAM, where spawn and forkserver pay about 0.6 s of imports
-    (2-core development machine) before the first solve, which is a large
-    part of a batch of small datasets. GTSAM itself is fork-safe (the wheel
-    has no TBB thread pool). A forked worker would also inherit the
-    parent's OpenBLAS thread count and, with N workers on N cores,
-    oversubscribe the machine (measured: each solve 3-4x slower), so
-    every worker limits BLAS to one thread (:func:`_init_worker`).
-    Results do not depend on the method.
-    """
-    if method != "auto":
-        return method
-    available = multiprocessing.get_all_start_methods()
-    if "fork" in available and sys.platform.startswith("linux") and threading.active_count() == 1:
-        return "fork"
-    return "forkserver" if "forkserver" in available else "spawn"
-
-
-#: prctl(2) option: the signal the kernel sends a process when its parent dies (Linux).
-PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """Ask the kernel to end this worker when the process that started it dies (Linux; elsewhere nothing).
-
-    A batch killed with SIGKILL cannot stop its workers itself; without this
-    they would run on, orphaned, blocked on a pipe no one reads.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() == 1:  # the parent died before the request took effect
-        os._exit(1)
-
-
-def _init_worker() -> None:
-    """Worker initializer: end with the parent, one BLAS/OpenMP thread (N workers share N cores).
-
-    A worker ignores SIGINT (a Ctrl-C in the terminal reaches every process
-    of the group: the parent stops the batch and kills its workers) and dies
-    on SIGTERM, whatever handlers it inherited from the parent by fork.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _die_with_parent()
-    threadpool_limits(1)
-
-
-@contextlib.contextmanager
-def _environment(values: Mapping[str, str]) -> Iterator[None]:
-    """Set environment variables for the processes started inside the block, then restore them.
-
-    BLAS libraries read their thread count when they load, before any
-    worker initializer could run, so the variables must be in the
-    environment the worker inherits.
-    """
-    old = {k: os.environ.get(k) for k in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 class _Progress:
     """The batch's bar (:func:`graphcal.progress.progress`), created by :meth:`start` after the workers are forked.
 
@@ -341,79 +256,6 @@ def _run_sequential(entries: Sequence[DatasetEntry], options: BatchOptions, done
     with threadpool_limits(1):
         for e in entries:
             done(e.index, solve_one(e.dataset, options.solve, options.exclude_outliers))
-
-
-#: Seconds between two looks at the worker pool's futures (and at a signal noted meanwhile).
-POLL_INTERVAL = 0.05
-
-
-def _run_processes(entries: Sequence[DatasetEntry], options: BatchOptions, done: Done, progress: _Progress,
-                   interrupts: Interrupts | None = None) -> None:
-    method = resolve_start_method(options.start_method)
-    context = multiprocessing.get_context(method)
-    if method == "forkserver":
-        context.set_forkserver_preload(FORKSERVER_PRELOAD)
-    workers = min(options.jobs, len(entries))
-    futures: dict[cf.Future, DatasetEntry] = {}
-    with _environment(WORKER_ENVIRONMENT):
-        pool = cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
-        if interrupts is not None:  # from here a signal is only noted, and the wait loop raises it
-            interrupts.polled = True
-        try:
-            # Every worker is started by the first submit, before any thread of ours (the progress bar) exists.
-            for e in entries:
-                futures[pool.submit(solve_one, e.dataset, options.solve, options.exclude_outliers)] = e
-            progress.start()
-            pending = set(futures)
-            while pending:
-                finished, pending = cf.wait(pending, timeout=POLL_INTERVAL, return_when=cf.FIRST_COMPLETED)
-                for fut in sorted(finished, key=lambda f: futures[f].index):
-                    e = futures[fut]
-                    try:
-                        outcome = fut.result()
-                    except Exception as exc:  # noqa: BLE001 - e.g. BrokenProcessPool: record, carry on
-                        outcome = _worker_failure(e.dataset, exc)
-                    done(e.index, outcome)
-                if interrupts is not None:
-                    interrupts.check()
-        except BaseException as exc:
-            if interrupts is not None:
-                interrupts.polled = False
-            _stop_workers(pool)
-            if isinstance(exc, KeyboardInterrupt):  # keep what came back before the workers were killed
-                for fut, e in futures.items():
-                    if fut.done() and not fut.cancelled() and fut.exception() is None:
-                        done(e.index, fut.result())
-            raise
-        if interrupts is not None:
-            interrupts.polled = False
-        pool.shutdown(wait=True)
-
-
-#: Seconds to wait for killed workers to be gone.
-WORKER_EXIT_TIMEOUT = 5.0
-
-
-def _stop_workers(pool: cf.ProcessPoolExecutor) -> None:
-    """Kill the pool's workers now (SIGKILL: no solve is waited for) and wait until they are gone.
-
-    ``ProcessPoolExecutor`` can kill its workers only from Python 3.14
-    (``kill_workers``); before, ``shutdown`` waits for the running tasks,
-    so the processes are taken from the pool (``_processes``).
-    """
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    for process in processes:
-        with contextlib.suppress(Exception):  # already gone
-            process.kill()
-    pool.shutdown(wait=False, cancel_futures=True)
-    sentinels = []
-    for process in processes:
-        with contextlib.suppress(ValueError):  # closed
-            sentinels.append(process.sentinel)
-    deadline = time.monotonic() + WORKER_EXIT_TIMEOUT
-    while sentinels and time.monotonic() < deadline:
-        ready = multiprocessing.connection.wait(sentinels, timeout=max(deadline - time.monotonic(), 0.0))
-        sentinels = [s for s in sentinels if s not in ready]
 
 
 def run_batch(
@@ -477,7 +319,7 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
             if options.scheduler is not None:
                 importlib.import_module("graphcal.batch.cluster").run_dask(entries, options, done, progress)  # dask: 1.3 s of imports
             elif options.jobs > 1 and len(entries) > 1:
-                _run_processes(entries, options, done, progress, interrupts)
+                runner = run_processes(entries, options, done, progress, interrupts)
             else:
                 _run_sequential(entries, options, done, progress)
         except KeyboardInterrupt:  # SIGINT or SIGTERM (not through our handler: SIGINT); the workers are gone
@@ -508,9 +350,12 @@ def write_outcome(out_dir: Path, name: str, outcome: SolveOutcome, stamp: Mappin
 
     A dataset that failed this time has none: an earlier run's result of
     the same name is removed, so that no outdated calibration stands beside
-    a summary that says the dataset failed. ``stamp`` is the JSON's
-    ``provenance`` (:func:`graphcal.protocol.provenance`).
+    a summary that says the dataset failed; but one lost with a worker that
+    died (``outcome.keep_earlier``: it was not solved at all) keeps it.
+    ``stamp`` is the JSON's ``provenance`` (:func:`graphcal.protocol.provenance`).
     """
+    if outcome.keep_earlier:
+        return
     outputs = {}
     if outcome.result is not None:
         outputs[out_dir / f"{name}.json"] = json_text(outcome.result, stamp)

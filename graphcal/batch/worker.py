@@ -23,6 +23,9 @@ class SolveOutcome:
     and ``error`` (one line) describe an exception; ``status`` and
     ``message`` the solver's verdict, or ``"error"`` and the error message.
     ``seconds`` is the wall time of load + solve + JSON + report, s.
+    ``keep_earlier`` is True for a dataset lost with a worker that died (it
+    was not solved, neither well nor badly): an earlier run's result of it
+    stays in the output directory.
     """
 
     dataset: str
@@ -34,6 +37,7 @@ class SolveOutcome:
     error: str | None = None
     traceback: str | None = None
     seconds: float = 0.0
+    keep_earlier: bool = False
 
     @property
     def ok(self) -> bool:
