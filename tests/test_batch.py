@@ -379,7 +379,13 @@ def test_a_truncated_summary_is_one_line(fleet_dir: Path, tmp_path: Path) -> Non
 
 
 def test_an_interrupted_batch_writes_the_summary_of_what_finished(fleet_dir: Path, tmp_path: Path, monkeypatch) -> None:
-    """Issue 15, item 4 (library side): a KeyboardInterrupt mid-batch keeps what finished, marks the rest."""
+    """Issue 15, item 4 (library side): a KeyboardInterrupt mid-batch keeps what finished, marks the rest.
+
+    The batch handles SIGINT and SIGTERM while it runs and gives back the
+    handlers it found. The test sets the default ones first, as a command
+    typed at a terminal has them: a background job's shell ignores SIGINT,
+    and the batch leaves an ignored signal ignored.
+    """
     import signal
 
     import graphcal.batch.runner
@@ -388,17 +394,24 @@ def test_an_interrupted_batch_writes_the_summary_of_what_finished(fleet_dir: Pat
     out = tmp_path / "out"
     specs = [str(fleet_dir / f"robot{i}") for i in range(3)]
     assert run_batch(specs, out).exit_code == 0  # an earlier run's results, r1 and r2 included
-    calls = []
+    calls, during = [], []
 
     def interrupted_second(dataset, *args):
         calls.append(dataset)
+        during.append((signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)))
         if len(calls) == 2:
             raise KeyboardInterrupt
         return solve_one(dataset, *args)
 
     monkeypatch.setattr(graphcal.batch.runner, "solve_one", interrupted_second)
-    with pytest.raises(BatchInterrupted) as stop:
-        run_batch(specs, out)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler), signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        with pytest.raises(BatchInterrupted) as stop:
+            run_batch(specs, out)
+        after = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGINT, inherited[0])
+        signal.signal(signal.SIGTERM, inherited[1])
     batch = stop.value.result
     assert batch.exit_code == 130 and batch.n_finished == 1 and batch.interrupted_by == signal.SIGINT
     assert str(stop.value).startswith("interrupted by SIGINT after 1 of 3 datasets;")
@@ -408,5 +421,5 @@ def test_an_interrupted_batch_writes_the_summary_of_what_finished(fleet_dir: Pat
     # no earlier run's calibration beside a summary that says this batch did not run it
     assert sorted(p.name for p in out.glob("*.json")) == ["robot0.json"]
     assert "2 not run" in batch.report()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    assert all(h not in (signal.default_int_handler, signal.SIG_DFL) for pair in during for h in pair)  # the batch's
+    assert after == (signal.default_int_handler, signal.SIG_DFL)  # given back

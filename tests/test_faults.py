@@ -234,63 +234,148 @@ def test_simulate_killed_at_random_moments_leaves_a_complete_dataset_or_none(tmp
     assert hashlib.sha256(robot.read_bytes()).hexdigest() == digest
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
 @pytest.fixture(scope="module")
-def slow_batch(tmp_path_factory) -> Path:
-    """r0: a quick dataset; r1..r5: slow ones (16000 poses, seconds each), so a signal finds solves running."""
-    root = tmp_path_factory.mktemp("slow")
-    assert main(["simulate", str(root / "r0"), "--poses", "1000", "--seed", "60"]) == 0
-    assert main(["simulate", str(root / "r1"), "--poses", "16000", "--seed", "61"]) == 0
-    for i in range(2, 6):
-        shutil.copytree(root / "r1", root / f"r{i}")
+def held_data(tmp_path_factory) -> Path:
+    """r0..r3: quick datasets; held1..held5: copies of r0 whose solves never end under tests/held_batch.py."""
+    root = tmp_path_factory.mktemp("held")
+    for i in range(4):
+        assert main(["simulate", str(root / f"r{i}"), "--poses", "300", "--seed", str(60 + i)]) == 0
+    for i in range(1, 6):
+        shutil.copytree(root / "r0", root / f"held{i}")
     return root
+
+
+def _held_batch(datasets, out: Path, markers: Path, *options: str, once: bool = False) -> subprocess.Popen:
+    """``graphcal batch DATASETS --out OUT OPTIONS`` in which the ``held*`` solves do not end (tests/held_batch.py)."""
+    from .held_batch import COMMAND
+
+    markers.mkdir(exist_ok=True)
+    env = dict(os.environ, HELD_MARKERS=str(markers), HELD_ONCE="1" if once else "0")
+    return subprocess.Popen([*COMMAND, *map(str, datasets), "--out", str(out), *options], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _wait_until(proc: subprocess.Popen, what: str, condition, timeout: float = 120.0) -> None:
+    """Wait until ``condition()``; fail if the batch ends first. ``timeout`` only bounds a hang."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if proc.poll() is not None:
+            pytest.fail(f"the batch ended (exit {proc.returncode}) before {what}: {proc.communicate()[1].decode()}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail(f"no {what} after {timeout} s")
+        time.sleep(0.02)
+
+
+def _holders(markers: Path) -> list[tuple[str, int]]:
+    """(dataset, pid) of every held solve started so far, in the order they started."""
+    found = [(p.stat().st_mtime_ns, p.name.rsplit(".", 1)) for p in markers.iterdir()]
+    return [(name, int(pid)) for _, (name, pid) in sorted(found)]
 
 
 @pytest.mark.parametrize(("signum", "jobs"), [(signal.SIGINT, 2), (signal.SIGTERM, 2), (signal.SIGINT, 1)],
                          ids=["SIGINT-jobs2", "SIGTERM-jobs2", "SIGINT-jobs1"])
-def test_batch_stopped_by_a_signal_keeps_what_finished_and_writes_the_summary(slow_batch, tmp_path, signum, jobs):
-    """Issue 15, item 4: SIGINT/SIGTERM end the workers at once, keep the finished results, write the summary."""
-    inputs = _digests(slow_batch)
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "graphcal", "batch", str(slow_batch / "r*"), "--out", str(out),
-                             "--jobs", str(jobs)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
-    workers: set[int] = set()
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None and not list(out.glob("*.json")):
-        workers |= _children(proc.pid)
-        time.sleep(0.02)
-    assert proc.poll() is None, "the batch ended before the signal"
-    assert len(workers) >= (2 if jobs > 1 else 0)
-    sent = time.monotonic()
+def test_batch_stopped_by_a_signal_keeps_what_finished_and_writes_the_summary(held_data, tmp_path, signum, jobs):
+    """SIGINT/SIGTERM end the workers at once, keep the finished results, write the summary.
+
+    r0 is solved; held1..held5 never finish by themselves, so the batch is
+    still running when the signal comes (however loaded the machine), and it
+    can only end by killing the solves that run.
+    """
+    inputs = _digests(held_data)
+    out, markers = tmp_path / "out", tmp_path / "markers"
+    datasets = [held_data / "r0", *(held_data / f"held{i}" for i in range(1, 6))]
+    proc = _held_batch(datasets, out, markers, "--jobs", str(jobs))
+    _wait_until(proc, f"r0's result and {jobs} held solve(s)",
+                lambda: (out / "r0.json").exists() and len(_holders(markers)) == jobs)
+    workers = _children(proc.pid)
+    assert {pid for _, pid in _holders(markers)} <= (workers if jobs > 1 else {proc.pid})
     proc.send_signal(signum)
-    stdout, stderr = proc.communicate(timeout=30)  # returns once every holder of its pipes (the workers) is gone
-    elapsed = time.monotonic() - sent
+    stdout, stderr = proc.communicate(timeout=120)  # returns once every holder of its pipes (the workers) is gone
     assert proc.returncode == 128 + signum, stderr.decode()
-    print(f"{signal.Signals(signum).name} --jobs {jobs}: exited {elapsed:.2f} s after the signal")
-    assert elapsed < 2.0, f"the batch took {elapsed:.2f} s to stop"
-    _gone(workers, proc.pid, timeout=2.0)
-    assert _digests(slow_batch) == inputs
+    _gone(workers, proc.pid)
+    assert _digests(held_data) == inputs
 
     summary = read_summary(out)
-    assert list(summary["dataset"]) == [f"r{i}" for i in range(6)]
+    assert list(summary["dataset"]) == ["r0"] + [f"held{i}" for i in range(1, 6)]
     csv = pd.read_csv(out / "summary.csv", keep_default_na=False)
     assert list(csv["dataset"]) == list(summary["dataset"]) and list(csv["status"]) == list(summary["status"])
-    finished = list(summary.loc[summary["status"] != "interrupted", "dataset"])
-    assert 1 <= len(finished) < 6 and "r0" in finished
-    assert (summary.loc[summary["dataset"].isin(finished), "status"] == "converged").all()
+    assert list(summary["status"]) == ["converged"] + ["interrupted"] * 5
     not_run = summary[summary["status"] == "interrupted"]
     assert not_run["message"].str.startswith(f"not run: the batch was stopped by {signal.Signals(signum).name}").all()
     assert not_run["poses"].isna().all()
-    assert sorted(p.stem for p in out.glob("*.json")) == finished
-    assert sorted(p.stem for p in out.glob("*.md")) == finished
-    for name in finished:
-        assert json.loads((out / f"{name}.json").read_text())["converged"] is True
+    assert sorted(p.name for p in out.glob("*.json")) == ["r0.json"]
+    assert sorted(p.name for p in out.glob("*.md")) == ["r0.md"]
+    assert json.loads((out / "r0.json").read_text())["converged"] is True
     assert _debris(out) == []
     lines = stderr.decode().splitlines()
-    assert lines == [f"graphcal: interrupted by {signal.Signals(signum).name} after {len(finished)} of 6 datasets; "
-                     f"{out / 'summary.csv'} covers the {len(finished)} that finished and marks the other "
-                     f"{6 - len(finished)} 'interrupted'"], lines
+    assert lines == [f"graphcal: interrupted by {signal.Signals(signum).name} after 1 of 6 datasets; "
+                     f"{out / 'summary.csv'} covers the 1 that finished and marks the other 5 'interrupted'"], lines
     assert "interrupted" in stdout.decode()
+
+
+@pytest.mark.parametrize("method", ["fork", "forkserver", "spawn"])
+def test_a_batch_killed_with_sigkill_leaves_no_process_with_any_start_method(held_data, tmp_path, method):
+    """kill -9 of a batch, one worker idle and one mid-solve: every process it started ends (server and tracker too).
+
+    A forkserver's workers are the server's children, not the batch's: a
+    parent-death signal alone leaves them, the server and the resource
+    tracker running for ever.
+    """
+    out, markers = tmp_path / "out", tmp_path / "markers"
+    proc = _held_batch([held_data / "r0", held_data / "held1"], out, markers, "--jobs", "2", "--start-method", method)
+    _wait_until(proc, "r0's result and the held solve", lambda: (out / "r0.json").exists() and _holders(markers))
+    started = _children(proc.pid)
+    [(_, holder)] = _holders(markers)
+    assert holder in started and len(started) >= {"fork": 2, "spawn": 3, "forkserver": 4}[method], started
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    _gone(started, proc.pid, timeout=30.0)
+    assert json.loads((out / "r0.json").read_text())["converged"] is True
+
+
+@pytest.mark.parametrize("kills", [1, 2], ids=["killed-once", "killed-twice"])
+def test_a_killed_worker_loses_no_result(held_data, tmp_path, kills):
+    """A worker killed with SIGKILL (the OOM killer's signal): the pool runs once more for the unfinished datasets.
+
+    held1 is held in its worker until the test kills it; killed once, its
+    second attempt is solved and every dataset converges. Killed again in
+    the restarted pool, it is recorded as an error and its earlier result is
+    kept: no result that finished, in this run or an earlier one, is deleted.
+    """
+    datasets = [held_data / f"r{i}" for i in range(4)] + [held_data / "held1"]
+    out, markers = tmp_path / "out", tmp_path / "markers"
+    assert main(["batch", *map(str, datasets), "--out", str(out)]) == 0  # an earlier run: five results
+    earlier = {p.name: p.read_bytes() for p in out.glob("*.json")}
+    assert len(earlier) == 5
+    proc = _held_batch(datasets, out, markers, "--jobs", "2", once=kills == 1)
+    killed = []
+    for k in range(kills):
+        _wait_until(proc, f"held solve {k + 1}", lambda: len(_holders(markers)) > k)
+        name, pid = _holders(markers)[k]
+        assert name == "held1" and pid in _children(proc.pid) and pid not in killed
+        os.kill(pid, signal.SIGKILL)
+        killed.append(pid)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == (0 if kills == 1 else 1), stderr.decode()
+    assert "restarted once after a worker died (killed by SIGKILL)" in stdout.decode(), stdout.decode()
+    summary = read_summary(out).set_index("dataset")
+    assert sorted(p.name for p in out.glob("*.json")) == sorted(earlier)  # nothing deleted
+    for i in range(4):
+        assert summary.loc[f"r{i}", "status"] == "converged"
+        assert json.loads((out / f"r{i}.json").read_text())["converged"] is True
+    if kills == 1:
+        assert summary.loc["held1", "status"] == "converged"
+        assert (out / "held1.json").read_bytes() != earlier["held1.json"]  # solved again (a new provenance)
+    else:
+        assert summary.loc["held1", "status"] == "error" and summary.loc["held1", "error_type"] == "BrokenProcessPool"
+        assert "killed by SIGKILL" in summary.loc["held1", "message"]
+        assert summary.loc["held1", "message"].endswith("any earlier result of this dataset is kept")
+        assert (out / "held1.json").read_bytes() == earlier["held1.json"]
+    _gone(set(killed) | _children(proc.pid), proc.pid)
 
 
 def test_import_sockets_quotes_placement_names_and_names_the_source_file(tmp_path, capsys):

@@ -184,8 +184,9 @@ def run_processes(entries: Sequence[DatasetEntry], options: BatchOptions, done: 
             interrupts.polled = False
     runner = f"{workers} processes ({methods[0]})"
     if len(methods) > 1:
-        again = "" if methods[1] == methods[0] else f", {methods[1]}"
-        runner += f"; restarted once{again} after a worker died ({deaths[0]})"
+        runner += f"; restarted once after a worker died ({deaths[0]})"
+        if methods[1] != methods[0]:
+            runner += f", with {methods[1]}"
     return runner
 
 
@@ -246,14 +247,23 @@ def _run_pool(entries: Sequence[DatasetEntry], method: str, workers: int, option
                     if fut.done() and not fut.cancelled() and fut.exception() is None:
                         done(e.index, fut.result())
             raise
+        deaths = ""
         if unfinished:
+            manager = getattr(pool, "_executor_manager_thread", None)
+            if manager is not None:  # it ends the other workers (SIGTERM) and reaps them all
+                manager.join(timeout=WORKER_EXIT_TIMEOUT)
+            deaths = _deaths(processes.values())
             _stop_workers(pool)
         pool.shutdown(wait=True)
-    return sorted(unfinished, key=lambda e: e.index), _deaths(processes.values()) if unfinished else ""
+    return sorted(unfinished, key=lambda e: e.index), deaths
 
 
 def _deaths(processes) -> str:
-    """How the pool's workers that died by themselves ended ("killed by SIGKILL", "exit code 1")."""
+    """How the workers of a broken pool that died by themselves ended ("killed by SIGKILL", "exit code 1").
+
+    The pool ends the other workers with SIGTERM; a worker still unreaped
+    is not counted.
+    """
     how = []
     for process in processes:
         code = process.exitcode
