@@ -3,10 +3,23 @@ import nbformat as nbf
 import sys
 from pathlib import Path
 
+class Long(str):
+    """A code cell that computes for seconds: marked so that tests/test_notebooks.py gives it the long timeout."""
+
+
+def cell(c):
+    if c.startswith("## ") or c.startswith("#  "):
+        return nbf.v4.new_markdown_cell(c[3:])
+    code = nbf.v4.new_code_cell(c.strip("\n"))
+    if isinstance(c, Long):
+        code.metadata["graphcal"] = {"long": True}
+    return code
+
+
 def nb(cells):
     n = nbf.v4.new_notebook()
     n.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    n.cells = [nbf.v4.new_markdown_cell(c[3:]) if c.startswith("## ") or c.startswith("#  ") else nbf.v4.new_code_cell(c.strip("\n")) for c in cells]
+    n.cells = [cell(c) for c in cells]
     return n
 
 books = {}
@@ -176,7 +189,7 @@ The sphere constraint cannot tell a robot from a uniformly larger one (thesis
 3.4). graphcal puts the measured distance between two fixture positions in the
 graph and estimates the rod length jointly; the thesis interpolated between
 two assumed rod lengths (eqs. 3.2-3.4). Both on the same simulated IRB 6640 data:""",
-"""
+Long("""
 import tempfile
 from pathlib import Path
 from graphcal import simulate, SimulationSpec, load_dataset
@@ -193,7 +206,7 @@ for seed in (1, 2, 3):
 import pandas as pd
 result = pd.concat(rows)
 result
-""",
+"""),
 """
 summary = result.groupby(level=0)[["rod_error_um", "length_rms_um", "angle_rms_urad"]].agg(lambda x: (x.abs()).mean())
 summary
@@ -346,11 +359,11 @@ consistency (rms distance of the predicted ball centres from their socket's
 mean) and distortion (error of the 50 mm between the two socket means).
 The *floor* is each held-out placement fitted to itself: no model with these
 parameters does much better there.""",
-"""
+Long("""
 cv = crossval(dataset, (1, 4))
 print(cv.report())
 cv.figure()
-""",
+"""),
 """## Per held-out placement, trained on four: the held-out score against the floor
 and the in-sample score of one fit to all placements. The "high" placement is
 inconsistent even fitted to itself (about 1 mm), so no calibration can make
@@ -514,12 +527,12 @@ that meets the goal is preferred. `refine=0` and 50,000 random draws for the sca
 poses (200,000 by default) keep this notebook quick; `graphcal setup`
 by default also re-plans the best position with 16 spirals over the cap within 100 deg of
 vertical (about 1.5 min on an IRB 140; the README gives a full run).""",
-"""
+Long("""
 found = search_setup("irb140", ((0.25, -0.35, 0.2), (0.3, -0.3, 0.2)), rod, 300, steps=2, turns=(0.0,), refine=0,
                      scatter_draws=50_000)
 print(found.report().split("[[Prediction]]")[0])
 found.table()[["fixture", "pattern", "complete", "poses", "wrist_configurations", "d_criterion", "worst_ratio"]]
-""",
+"""),
 """## Every std against the thesis example's (chosen / example): below 1 is better. The
 issue's goal is every wrist std 3 x smaller and none larger (`found.beats_reference`).""",
 """
