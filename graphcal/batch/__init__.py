@@ -1,4 +1,5 @@
 """Many datasets at once: ``options`` (plain data), ``worker`` (one dataset's solve), ``runner``
-(sequential, processes), ``cluster`` (Dask, loaded only for ``--scheduler``), ``summary`` (the summary table),
-``fleet`` (one robot type across a fleet).
+(the batch, sequential), ``pool`` (the ``--jobs`` worker processes), ``interrupts`` (SIGINT, SIGTERM),
+``cluster`` (Dask, loaded only for ``--scheduler``), ``summary`` (the summary table), ``fleet`` (one robot
+type across a fleet).
 """
