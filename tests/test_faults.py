@@ -369,7 +369,7 @@ def test_a_killed_worker_loses_no_result(held_data, tmp_path, kills):
         assert json.loads((out / f"r{i}.json").read_text())["converged"] is True
     if kills == 1:
         assert summary.loc["held1", "status"] == "converged"
-        assert (out / "held1.json").read_bytes() != earlier["held1.json"]  # solved again (a new provenance)
+        assert "--jobs 2" in json.loads((out / "held1.json").read_text())["provenance"]["command"]  # this run's
     else:
         assert summary.loc["held1", "status"] == "error" and summary.loc["held1", "error_type"] == "BrokenProcessPool"
         assert "killed by SIGKILL" in summary.loc["held1", "message"]
