@@ -341,8 +341,9 @@ def test_a_batch_killed_with_sigkill_leaves_no_process_with_any_start_method(hel
 def test_a_killed_worker_loses_no_result(held_data, tmp_path, kills):
     """A worker killed with SIGKILL (the OOM killer's signal): the pool runs once more for the unfinished datasets.
 
-    held1 is held in its worker until the test kills it; killed once, its
-    second attempt is solved and every dataset converges. Killed again in
+    held1 is held in its worker until the test kills it, after the other
+    datasets are solved (so that the kill breaks no other solve); killed
+    once, its second attempt is solved and every dataset converges. Killed again in
     the restarted pool, it is recorded as an error and its earlier result is
     kept: no result that finished, in this run or an earlier one, is deleted.
     """
@@ -353,8 +354,17 @@ def test_a_killed_worker_loses_no_result(held_data, tmp_path, kills):
     assert len(earlier) == 5
     proc = _held_batch(datasets, out, markers, "--jobs", "2", once=kills == 1)
     killed = []
+
+    def others_solved_in_this_run() -> bool:  # the kill then breaks no other dataset's solve
+        try:
+            return all("--jobs 2" in json.loads((out / f"r{i}.json").read_text())["provenance"]["command"]
+                       for i in range(4))
+        except (OSError, ValueError, KeyError):  # a result being replaced
+            return False
+
     for k in range(kills):
         _wait_until(proc, f"held solve {k + 1}", lambda: len(_holders(markers)) > k)
+        _wait_until(proc, "the other datasets' results of this run", others_solved_in_this_run)
         name, pid = _holders(markers)[k]
         assert name == "held1" and pid in _children(proc.pid) and pid not in killed
         os.kill(pid, signal.SIGKILL)
