@@ -15,6 +15,42 @@ from typing import Iterable, Iterator, Mapping
 from graphcal.errors import GraphcalError
 
 
+#: A UTF-8 byte-order mark, as Excel and Notepad write at the start of a file.
+BOM = b"\xef\xbb\xbf"
+
+
+def decode_utf8(data: bytes, origin: Path | str, error: type[GraphcalError] = GraphcalError) -> str:
+    """``data`` (the bytes of the file ``origin``) as text: UTF-8, a leading byte-order mark dropped.
+
+    The one decoding of every text file graphcal reads. A byte that is not
+    UTF-8 raises ``error`` naming the file, the byte, its line and column
+    and its byte offset from the start of the file (counted from 0), so a
+    file saved as Latin-1 or UTF-16 (or damaged) says where.
+    """
+    if data.startswith(BOM):
+        data = data[len(BOM):]
+        skipped = len(BOM)
+    else:
+        skipped = 0
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        hint = " (UTF-16? save it as UTF-8)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise error(f"{origin}: not a UTF-8 text file: byte 0x{data[exc.start]:02x} at line {line}, column {column} "
+                    f"(byte offset {exc.start + skipped}){hint}") from None
+
+
+def read_text(path: Path | str, error: type[GraphcalError] = GraphcalError) -> str:
+    """A text file's content (:func:`decode_utf8`); a file that cannot be read is one ``error`` line naming it."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: cannot read it ({type(exc).__name__}: {exc.strerror or exc})") from None
+    return decode_utf8(data, path, error)
+
+
 def _temp_prefix(path: Path) -> str:
     """Temporary names beside ``path`` carry the writing process's id: ``.NAME.graphcal-PID.XXXX.tmp``."""
     return f".{path.name}.graphcal-{os.getpid()}."

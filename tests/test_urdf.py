@@ -88,5 +88,5 @@ def test_refusals_name_the_file_and_what_is_wrong(tmp_path):
     broken.write_text("<robot name='x'><link name='a'/>")
     with pytest.raises(ModelError, match=r"broken\.urdf: not well-formed XML at line 1, column"):
         load_urdf(broken, "a")
-    with pytest.raises(ModelError, match=r"missing\.urdf: cannot read the URDF"):
+    with pytest.raises(ModelError, match=r"missing\.urdf: cannot read it"):
         load_urdf(tmp_path / "missing.urdf", "a")

@@ -24,6 +24,7 @@ import pandas as pd
 import tomli_w
 
 from graphcal.data.dataset import EXPERIMENT, POSES, limit_violation, load_dataset
+from graphcal.data.tables import read_text
 from graphcal.errors import DatasetError
 from graphcal.io import atomic_directory, check_output_directory
 from graphcal.robot.kinematics import tool_positions
@@ -43,11 +44,12 @@ class Placement:
 
 def read_joint_csv(path: Path, n_joints: int) -> np.ndarray:
     """A headerless CSV of joint angles (rad), (n, n_joints); errors name file, row and column."""
+    text = read_text(path)
     try:
-        table = pd.read_csv(path, header=None, dtype=str, skip_blank_lines=True, keep_default_na=False)
+        table = pd.read_csv(io.StringIO(text), header=None, dtype=str, skip_blank_lines=True, keep_default_na=False)
     except pd.errors.EmptyDataError:
         raise DatasetError(f"{path}: empty file; expected rows of {n_joints} joint angles in rad") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+    except pd.errors.ParserError as exc:
         raise DatasetError(f"{path}: not a CSV of joint angles: {str(exc).splitlines()[0]}") from None
     if table.shape[1] != n_joints:
         raise DatasetError(f"{path}: has {table.shape[1]} columns; the robot has {n_joints} joints")

@@ -31,9 +31,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from graphcal.errors import DatasetError
+from graphcal.io import decode_utf8
+from graphcal.io import read_text as read_file_text
 
-#: A UTF-8 byte-order mark, as Excel writes at the start of a "CSV UTF-8" file.
-BOM = b"\xef\xbb\xbf"
 #: Longest cell text a message quotes in full.
 SHOWN_CHARS = 40
 
@@ -62,30 +62,14 @@ def located(path: Path | str, row: int | None = None, line: int | None = None, c
 
 
 def decode_text(path: Path, data: bytes) -> str:
-    """``data`` (a file's bytes) as text: UTF-8, a leading byte-order mark dropped.
-
-    A byte that is not UTF-8 is refused naming its line and column, so a
-    file saved as Latin-1 or UTF-16 (or damaged) says where.
-    """
-    if data.startswith(BOM):
-        data = data[len(BOM):]
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
-        hint = " (UTF-16? save it as UTF-8)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
-        raise DatasetError(f"{path}: not a UTF-8 text file: byte 0x{data[exc.start]:02x} at line {line}, "
-                           f"column {column}{hint}") from None
+    """``data`` (a file's bytes) as text (:func:`graphcal.io.decode_utf8`); a byte that is not UTF-8 is a
+    :class:`DatasetError` naming its line, column and byte offset."""
+    return decode_utf8(data, path, DatasetError)
 
 
 def read_text(path: Path) -> str:
-    """A text file's content (:func:`decode_text`); a file that cannot be read is one line naming it."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise DatasetError(f"{path}: cannot read it ({type(exc).__name__}: {exc.strerror or exc})") from None
-    return decode_text(path, data)
+    """A text file's content (:func:`graphcal.io.read_text`); a file that cannot be read is one line naming it."""
+    return read_file_text(path, DatasetError)
 
 
 def quoted(value: object) -> str:

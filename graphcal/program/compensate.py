@@ -34,7 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from graphcal.data.export import load_calibrated_model
-from graphcal.io import json_number
+from graphcal.io import json_number, read_text
 from graphcal.lazy import pandas as pd
 from graphcal.program.options import ProgramError
 from graphcal.program.program import load_program
@@ -259,4 +259,4 @@ def compensate(program: Path | str, result: Path | str, nominal: str | None = No
                             names=tuple(f"target {int(t)} (row {i + 1})" for i, t in enumerate(prog.target)),
                             kinds=("program",) * len(why), original=prog.joints, compensated=new,
                             shift=_shift(cal.nominal, prog.joints, new), left=left, text=f"{first}\n{note}{rest}")
-    return compensate_rapid(program.read_text(), cal.nominal, cal.calibrated, origin=str(program), result=str(result))
+    return compensate_rapid(read_text(program, ProgramError), cal.nominal, cal.calibrated, origin=str(program), result=str(result))

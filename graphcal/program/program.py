@@ -42,7 +42,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from graphcal.io import atomic_write
+from graphcal.io import atomic_write, read_text
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.rapid import rapid_module
 from graphcal.program.spirals import KINDS, TargetPath
@@ -52,6 +52,7 @@ from graphcal.protocol import Reportable
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
 from graphcal.robot.files import load_robot
+from graphcal.units import JOINT_ANGLE, POSITION, ROD
 
 
 @dataclass(frozen=True, eq=False)
@@ -408,7 +409,7 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
     unreachable: list[Unreachable] = []
     rows: list[list[str]] = []
     header: list[str] | None = None
-    for number, raw in enumerate(path.read_text().splitlines(), start=1):
+    for number, raw in enumerate(read_text(path, ProgramError).splitlines(), start=1):
         line = raw.strip()
         if not line:
             continue
@@ -433,6 +434,19 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
     if header is None or not rows:
         raise ProgramError(f"{path}: no program rows (expected a header q1..q6,kind,spiral,target and targets)")
     return meta, unreachable, header, rows
+
+
+#: Largest spiral, target, wrist or pass number a program CSV holds (an int64 holds it; a real program has
+#: thousands of targets).
+MAX_INDEX = 1e12
+
+
+def _index(text: str) -> int:
+    """A program CSV's integer cell; ValueError for one that is not an integer or beyond :data:`MAX_INDEX`."""
+    value = int(text)
+    if abs(value) > MAX_INDEX:
+        raise ValueError(text)
+    return value
 
 
 def load_program(path: Path | str) -> Program:
@@ -467,22 +481,30 @@ def load_program(path: Path | str) -> Program:
             raise ProgramError(f"{path}: line {line}, column 'kind': '{kind}' is not one of {', '.join(KINDS)}")
         kinds.append(kind)
         try:
-            spiral.append(int(cells[header.index("spiral")]) if "spiral" in header else -1)
-            target.append(int(cells[header.index("target")]) if "target" in header else r)
-            wrist.append(int(cells[header.index("wrist")]) if "wrist" in header else 0)
+            spiral.append(_index(cells[header.index("spiral")]) if "spiral" in header else -1)
+            target.append(_index(cells[header.index("target")]) if "target" in header else r)
+            wrist.append(_index(cells[header.index("wrist")]) if "wrist" in header else 0)
             if "pass" in header:
-                passes.append(int(cells[header.index("pass")]))
+                passes.append(_index(cells[header.index("pass")]))
         except ValueError:
-            raise ProgramError(f"{path}: line {line}: 'spiral', 'target', 'wrist' and 'pass' must be integers"
-                               ) from None
+            raise ProgramError(f"{path}: line {line}: 'spiral', 'target', 'wrist' and 'pass' must be integers "
+                               f"(below {MAX_INDEX:.0e})") from None
     try:
         fixture = tuple(float(v) for v in meta["fixture"].split(","))
         rod = float(meta["rod_length"])
-        planned = int(meta.get("planned", len(rows)))
+        planned = _index(meta.get("planned", str(len(rows))))
     except ValueError:
         raise ProgramError(f"{path}: malformed fixture, rod_length or planned header line") from None
     if len(fixture) != 3:
         raise ProgramError(f"{path}: '# fixture = X, Y, Z' needs three numbers (m)")
+    for found in (ROD.problem(rod, "rod_length"), *(POSITION.problem(v, f"fixture {c}") for c, v in zip("xyz", fixture))):
+        if found is not None:
+            raise ProgramError(f"{path}: '# {found.split(' ', 1)[0]} = ...' line: {found}")
+    big = np.abs(q) > JOINT_ANGLE.high
+    if big.any():
+        r, j = (int(v) for v in np.argwhere(big)[0])
+        raise ProgramError(f"{path}: line {rows[r][-1]}, column '{qcols[j]}': "
+                           f"{JOINT_ANGLE.problem(q[r, j], 'joint angle')}; a program CSV is in rad")
     return Program(robot=meta["robot"], fixture=fixture, rod_length=rod, joints=q, kinds=tuple(kinds),
                    spiral=np.array(spiral), target=np.array(target), n_planned=planned,
                    unreachable=tuple(unreachable), wrist=np.array(wrist), wrist_note=meta.get("wrist_note", ""),

@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from graphcal.errors import ModelError
+from graphcal.io import read_text
+from graphcal.robot.geometry import check_dimensions
 from graphcal.robot.model import RobotModel, parse_parameter_name
 from graphcal.robot.urdf import parse, robot_from_urdf
 
@@ -64,8 +66,8 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
             links = ", ".join(link.name for link in parse(path).links)
             raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, --tip): "
                              f"the link of the ball centre (links: {links})")
-        return robot_from_urdf(path, tip, base)
-    return robot_from_toml_text(path.read_text(), str(path))
+        return check_dimensions(robot_from_urdf(path, tip, base), str(path))
+    return robot_from_toml_text(read_text(path, ModelError), str(path))
 
 
 def robot_from_toml_text(text: str, origin: str) -> RobotModel:
@@ -74,7 +76,9 @@ def robot_from_toml_text(text: str, origin: str) -> RobotModel:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{origin}: TOML syntax error: {exc}") from None
-    return robot_from_dict(data, origin)
+    except ValueError:  # tomllib's int() of more than 4300 digits
+        raise ModelError(f"{origin}: an integer too long to read (more than 4300 digits)") from None
+    return check_dimensions(robot_from_dict(data, origin), origin)
 
 
 def _angle(joint: Mapping[str, Any], key: str, origin: str, index: int) -> float:
@@ -89,11 +93,30 @@ def _angle(joint: Mapping[str, Any], key: str, origin: str, index: int) -> float
 def _number(value: Any, what: str) -> float:
     """``value`` as a finite float; ``what`` locates it in the error message."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ModelError(f"{what} must be a number, got {value!r}")
-    value = float(value)
+        raise ModelError(f"{what} must be a number, got {_shown(value)}")
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond a float's range
+        raise ModelError(f"{what} must be a finite number, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(value):
         raise ModelError(f"{what} must be finite, got {value}")
     return value
+
+
+def _shown(value: Any) -> str:
+    """A TOML value as a message quotes it: its repr, cut at 40 characters (a message stays short)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:30]}...({len(text)} characters)"
+
+
+def _joint_tables(joints: Any, origin: str) -> list[Mapping[str, Any]]:
+    """The ``[[joint]]`` tables: a non-empty list of tables."""
+    if not isinstance(joints, list) or not joints:
+        raise ModelError(f"{origin}: no [[joint]] tables: a robot needs at least one joint")
+    for i, joint in enumerate(joints):
+        if not isinstance(joint, dict):
+            raise ModelError(f"{origin}: joint {i + 1} must be a [[joint]] table, got {_shown(joint)}")
+    return joints
 
 
 def _fixed_default(data: Mapping[str, Any], origin: str, key: str = "default_fixed") -> tuple[str, ...] | None:
@@ -112,9 +135,10 @@ def _vector(joint: Mapping[str, Any], key: str, origin: str, index: int, default
     """A joint's 3-vector ``key`` (or ``key_deg``, converted to rad)."""
     deg = f"{key}_deg" in joint
     value = joint.get(f"{key}_deg" if deg else key, default)
+    where = f"joint {index + 1} '{key}'" if index >= 0 else f"'{key}'"
     if not isinstance(value, list) or len(value) != 3:
-        raise ModelError(f"{origin}: joint {index + 1} '{key}' must be a list of 3 numbers")
-    out = tuple(_number(v, f"{origin}: joint {index + 1} '{key}'") for v in value)
+        raise ModelError(f"{origin}: {where} must be a list of 3 numbers, got {_shown(value)}")
+    out = tuple(_number(v, f"{origin}: {where}") for v in value)
     return tuple(math.radians(v) for v in out) if deg else out
 
 
@@ -178,22 +202,21 @@ def _limit(value: Any, what: str, continuous: bool) -> float:
 
 def _limits(joint: Mapping[str, Any], origin: str, i: int, continuous: bool = False) -> tuple[float, float]:
     """A joint's ``limits`` (rad or m) or ``limits_deg``, as (lower, upper); ``continuous`` allows +/- inf."""
-    if "limits_deg" in joint:
-        lim = [math.radians(_limit(v, f"{origin}: joint {i + 1} 'limits_deg'", continuous)) for v in joint["limits_deg"]]
-    elif "limits" in joint:
-        lim = [_limit(v, f"{origin}: joint {i + 1} 'limits'", continuous) for v in joint["limits"]]
-    else:
+    key = "limits_deg" if "limits_deg" in joint else "limits"
+    if key not in joint:
         raise ModelError(f"{origin}: joint {i + 1} has no 'limits' (rad) or 'limits_deg'")
-    if len(lim) != 2:
-        raise ModelError(f"{origin}: joint {i + 1} limits must be [lower, upper]")
+    given = joint[key]
+    if not isinstance(given, list) or len(given) != 2:
+        raise ModelError(f"{origin}: joint {i + 1} '{key}' must be [lower, upper], got {_shown(given)}")
+    lim = [_limit(v, f"{origin}: joint {i + 1} '{key}'", continuous) for v in given]
+    if key == "limits_deg":
+        lim = [math.radians(v) for v in lim]
     return lim[0], lim[1]
 
 
 def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
     """Build a :class:`RobotModel` from parsed robot-TOML data."""
-    joints = data.get("joint")
-    if not isinstance(joints, list) or not joints:
-        raise ModelError(f"{origin}: no [[joint]] tables: a robot needs at least one joint")
+    joints = _joint_tables(data.get("joint"), origin)
     default_conv = data.get("convention", "dh")
     if default_conv == "urdf":
         return _urdf_chain_from_dict(data, joints, origin)

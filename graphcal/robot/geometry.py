@@ -7,9 +7,13 @@ best-fit rigid transform between predicted and true points (Kabsch).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from graphcal.errors import ModelError
 from graphcal.robot.model import RobotModel
+from graphcal.units import ANGLE, JOINT_ANGLE, LINK
 
 
 def best_fit_transform(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -31,6 +35,46 @@ def position_rms(predicted: np.ndarray, true: np.ndarray, align: bool = True) ->
         rot, t = best_fit_transform(predicted, true)
         predicted = predicted @ rot.T + t
     return float(np.sqrt(np.mean(np.sum((predicted - np.asarray(true)) ** 2, axis=1))))
+
+
+def check_dimensions(model: RobotModel, origin: str) -> RobotModel:
+    """``model`` when every dimension is one a real robot can have (:mod:`graphcal.units`), else a ModelError.
+
+    Lengths (DH ``a``, ``d``, joint origins, tool, centres of mass) are
+    refused beyond :data:`~graphcal.units.LINK` (a robot TOML in mm), fixed
+    angles beyond :data:`~graphcal.units.ANGLE` and revolute joint limits
+    beyond :data:`~graphcal.units.JOINT_ANGLE` (in degrees); ``origin``
+    names the file in the message.
+    """
+    def check(table, value: float, what: str) -> None:
+        found = table.problem(value, what)
+        if found is not None:
+            raise ModelError(f"{origin}: {found}")
+
+    names = model.joint_names or tuple(str(i + 1) for i in range(model.n_joints))
+    for i, name in enumerate(names):
+        joint = f"joint '{name}'" if model.is_urdf else f"joint {name}"
+        if model.is_urdf:
+            for key, value in zip(("x", "y", "z"), model.origin[i][:3]):
+                check(LINK, value, f"{joint} origin {key}")
+            for key, value in zip(("roll", "pitch", "yaw"), model.origin[i][3:]):
+                check(ANGLE, value, f"{joint} origin {key}")
+        else:
+            check(LINK, model.a[i], f"{joint} 'a'")
+            check(LINK, model.d[i], f"{joint} 'd'")
+            for key in ("alpha", "theta", "beta"):
+                check(ANGLE, getattr(model, key)[i], f"{joint} '{key}'")
+        if not model.prismatic[i]:
+            for key, value in (("lower", model.lower[i]), ("upper", model.upper[i])):
+                if math.isfinite(value):  # a continuous joint has none
+                    check(JOINT_ANGLE, value, f"{joint} {key} limit")
+        for value in (model.com[i] if model.com is not None else ()):
+            check(LINK, value, f"{joint} 'com'")
+    for key, value in zip("xyz", model.tool):
+        check(LINK, value, f"tool {key}")
+    for key, value in zip(("roll", "pitch", "yaw"), model.tip_rpy):
+        check(ANGLE, value, f"tip_rpy {key}")
+    return model
 
 
 def robot_size(model: RobotModel) -> float:

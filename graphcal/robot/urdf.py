@@ -23,6 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from graphcal.errors import ModelError
+from graphcal.io import read_text
 from graphcal.lazy import urdf_parser, urdf_xml_reflection
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
@@ -111,10 +112,7 @@ def _xyz_rpy(origin) -> tuple[tuple[float, float, float], tuple[float, float, fl
 def parse(path: Path | str):
     """The parsed URDF (``urdf_parser_py.urdf.Robot``), its parser's complaints kept out of the terminal."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read the URDF ({exc.strerror or exc})") from None
+    text = read_text(path, ModelError)
     _check_elements(text, path)
     previous = urdf_xml_reflection.core.on_error
     urdf_xml_reflection.core.on_error = lambda message: None  # unknown tags (gazebo, transmission): noise here
@@ -348,7 +346,7 @@ def calibrated_urdf(model: RobotModel) -> str:
     path, base, tip = model.urdf
     if not Path(path).is_file():
         raise ModelError(f"{path}: the URDF robot '{model.name}' was read from is not there any more")
-    text = Path(path).read_text()
+    text = read_text(path, ModelError)
     robot = parse(path)
     nominal = robot_from_urdf(path, tip, base)
     segments, after = _segments(robot, base, tip)

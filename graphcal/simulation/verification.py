@@ -29,7 +29,7 @@ from scipy.spatial.transform import Rotation
 from graphcal.data.dataset import load_dataset
 from graphcal.data.export import model_from_block
 from graphcal.errors import GraphcalError
-from graphcal.io import write_outputs
+from graphcal.io import read_text, write_outputs
 from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import pose_ik
 from graphcal.robot.kinematics import forward, link_frames
@@ -62,8 +62,8 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
         raise GraphcalError(f"{truth_path}: not found; --truth takes a dataset directory written by graphcal simulate")
     ds = load_dataset(root)
     try:
-        truth = json.loads(truth_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        truth = json.loads(read_text(truth_path))
+    except json.JSONDecodeError as exc:
         raise GraphcalError(f"{truth_path}: not valid JSON: {exc}") from None
     if not isinstance(truth, dict):
         raise GraphcalError(f"{truth_path}: must be a JSON object with the true 'model' (or 'dh')")

@@ -56,6 +56,7 @@ from scipy.spatial.transform import Rotation
 from graphcal.data.export import load_calibrated_model, resolve_robot
 from graphcal.data.tables import Table, read_table
 from graphcal.errors import DatasetError, GraphcalError
+from graphcal.io import read_text
 from graphcal.robot.model import RobotModel
 from graphcal.robot.files import is_urdf_spec, load_robot
 
@@ -257,8 +258,8 @@ def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
         bases.append(Path(model.path).parent)
         if ref is None:
             try:
-                ref = tomllib.loads(Path(model.path).read_text()).get("nominal_robot")
-            except (tomllib.TOMLDecodeError, OSError):  # pragma: no cover - load_robot parsed it already
+                ref = tomllib.loads(read_text(model.path)).get("nominal_robot")
+            except (tomllib.TOMLDecodeError, GraphcalError):  # pragma: no cover - load_robot parsed it already
                 ref = None
             ref = ref if isinstance(ref, str) and ref else None
     reference = None
