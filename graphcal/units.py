@@ -4,7 +4,7 @@ graphcal computes in SI (m, rad, N m) everywhere; only reports show mm, um,
 mrad, urad and ppm, always labelled.
 
 The plausibility table (:data:`LINK`, :data:`ROD`, :data:`POSITION`,
-:data:`ANGLE`, :data:`JOINT_NOISE`) is the one place that says how large a
+:data:`TRACKER`, :data:`ANGLE`, :data:`JOINT_ANGLE`, :data:`JOINT_NOISE`) is the one place that says how large a
 length, a position, an angle or a joint noise can be. Every reader and every
 flag checks its values against it (:meth:`Plausible.check`), so a value
 written in mm where m is meant, or in degrees where rad is meant, is refused
@@ -54,25 +54,38 @@ class Plausible:
     positive: bool = False
     likely: float | None = None
 
+    def plausible(self, values: float | np.ndarray) -> np.ndarray:
+        """Per value (in :attr:`unit`): whether it is plausible (a bool array of ``values``' shape)."""
+        v = np.asarray(values, dtype=float)
+        with np.errstate(invalid="ignore"):
+            size = np.abs(v)
+            inside = np.isfinite(v) & (size >= self.low) & (size <= self.high)
+            return inside & (v > 0) if self.positive else inside | (v == 0)
+
     def problem(self, value: float, what: str) -> str | None:
         """Why ``value`` (in :attr:`unit`) cannot be the ``what`` it is meant to be, or None when it can."""
         value = float(value)
+        if self.plausible(value):
+            return None
         stated = f"{what} {_number(value)} {self.unit}"
         if not math.isfinite(value):
             return f"{stated} is not a finite number"
         size = abs(value)
-        if size == 0.0 and not self.positive or self.low <= size <= self.high and not (self.positive and value < 0):
-            return None
         if self.positive and not value > 0:
             return f"{stated} is not a plausible {self.quantity}: it must be positive ({self.reason})"
         if size < self.low:
             return f"{stated} is not a plausible {self.quantity} ({self.reason})"
         name, factor = self.mistake
         other = value * factor
-        if size > self.high and self.low <= abs(other) <= self.high:
+        if self.mistaken(value):
             return (f"{stated} is not a plausible {self.quantity} ({self.reason}); "
                     f"in {name} it would be {_number(other)} {self.unit}")
         return f"{stated} is not a plausible {self.quantity} ({self.reason}), nor in {name}"
+
+    def mistaken(self, value: float) -> bool:
+        """Whether ``value`` is implausible as it is but plausible in the :attr:`mistake` unit."""
+        size, other = abs(float(value)), abs(float(value) * self.mistake[1])
+        return math.isfinite(size) and size > self.high and self.low <= other <= self.high
 
     def check(self, value: float, what: str, error: type[GraphcalError] = GraphcalError) -> float:
         """``value`` as a float when plausible, else ``error`` with :meth:`problem`'s line; warns when unlikely."""
@@ -115,3 +128,5 @@ JOINT_NOISE = Plausible("joint noise", "rad", 3e-3, "a joint reading's noise std
 #: A revolute joint's position or limit: some wrists turn +/- 400 deg, continuous joints aside none turns 4 times.
 JOINT_ANGLE = Plausible("joint angle", "rad", 8.0 * math.pi, "a revolute joint turns at most 4 turns each way, "
                         "25.1 rad", ("deg", math.pi / 180))
+#: A tracker's measured position, in the tracker's frame: the tracker stands beside the robot it measures.
+TRACKER = Plausible("tracker position", "m", 10.0, "a tracker measures a robot within 10 m of itself", ("mm", 1e-3))

@@ -114,7 +114,7 @@ def test_export_with_another_robot_as_nominal_is_refused(tmp_path, capsys):
 
 @pytest.mark.parametrize(("flags", "needles"), [
     (["--fixed", "dd1"], ("--fixed", "unknown parameter name 'dd1'")),
-    (["--noise", "5"], ("the simulated dataset would not load", "outside joint 1's limits")),
+    (["--noise", "5"], ("noise 5 rad", "not a plausible joint noise")),
 ])
 def test_simulate_never_writes_a_dataset_its_loader_rejects(tmp_path, capsys, flags, needles):
     """Issue 15, item 11."""

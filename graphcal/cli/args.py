@@ -38,6 +38,18 @@ def floats(text: str, n: int | None = None, what: str = "value") -> tuple[float,
     return values
 
 
+def joint_noise(text: str, flag: str = "--noise") -> tuple[float, ...]:
+    """``--noise``: one joint noise std or one per joint, rad, each plausible (:data:`graphcal.units.JOINT_NOISE`)."""
+    from graphcal.units import JOINT_NOISE
+
+    values = floats(text, None, flag)
+    for j, value in enumerate(values):
+        found = JOINT_NOISE.problem(value, flag if len(values) == 1 else f"{flag}[{j + 1}]")
+        if found is not None:
+            raise argparse.ArgumentTypeError(found)
+    return values
+
+
 def non_negative(text: str) -> float:
     """A finite number >= 0 (a std in SI units)."""
     value = floats(text, 1)[0]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, floats, non_negative_int, solve_options, spec_files
+from graphcal.cli.args import add_solve_flags, floats, joint_noise, non_negative_int, solve_options, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.errors import GraphcalError
 from graphcal.io import check_outputs
@@ -30,7 +30,7 @@ def noise_value(values: list[float] | tuple[float, ...]) -> float | tuple[float,
 
 def add_noise_flag(p: argparse.ArgumentParser) -> None:
     """``--noise``: the joint noise the recording will have (read with :func:`noise_value`)."""
-    p.add_argument("--noise", type=floats, default=[1e-4], metavar="SIGMA",
+    p.add_argument("--noise", type=joint_noise, default=[1e-4], metavar="SIGMA",
                    help="joint (encoder) noise std, rad: one value or one per joint (default 1e-4)")
 
 

@@ -50,8 +50,8 @@ def _frame_arg(value: str, key: str, n: int) -> tuple[float, ...]:
         numbers = value.split(",")
     try:
         out = tuple(float(v) for v in numbers)
-    except (TypeError, ValueError):
-        raise GraphcalError(f"{flag}: '{value}' is not {n} numbers") from None
+    except (TypeError, ValueError, OverflowError):
+        raise GraphcalError(f"{flag}: '{value}' is not {n} finite numbers") from None
     if len(out) != n:
         raise GraphcalError(f"{flag}: {n} numbers needed, got {len(out)}")
     return out

@@ -30,6 +30,7 @@ from graphcal.data.tables import Table, degrees_hint, fingerprint, quoted, read_
 from graphcal.robot.geometry import unit_hint
 from graphcal.robot.model import RobotModel
 from graphcal.robot.files import load_robot
+from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 EXPERIMENT = "experiment.toml"
 POSES = "poses.csv"
@@ -199,7 +200,10 @@ def resolve_dataset(spec: str | Path) -> Path:
 def _number(value: Any, what: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise DatasetError(f"{what} must be a number, got {quoted(value)}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond a float's range
+        raise DatasetError(f"{what} must be finite, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(value):
         raise DatasetError(f"{what} must be finite, got {value}")
     if positive and value <= 0:
@@ -426,8 +430,16 @@ def _check_key_spelling(config: Mapping[str, Any], toml_path: Path) -> None:
 
 
 def _check_units(toml_path: Path, robot: RobotModel, rod_length: float, fixtures: tuple[Fixture, ...],
-                 distances: tuple[FixtureDistance, ...]) -> None:
-    """Refuse lengths no cell of this robot can have, naming the likely mm-for-m mistake."""
+                 distances: tuple[FixtureDistance, ...], noise: tuple[float, ...]) -> None:
+    """Refuse values no cell can have (:mod:`graphcal.units`), then lengths no cell of this robot can have,
+    naming the likely mm-for-m or degrees-for-rad mistake."""
+    plausible = [(ROD, rod_length, "[ballbar] rod_length")] if rod_length else []
+    plausible += [(POSITION, c, f"[[fixture]] id {f.id}: centre {axis}") for f in fixtures for axis, c in zip("xyz", f.centre)]
+    plausible += [(ROD, d.distance, f"[[fixture_distance]] {d.between[0]}-{d.between[1]}: distance") for d in distances]
+    plausible += [(JOINT_NOISE, v, "[joints] noise_sigma" + (f"[{j + 1}]" if len(set(noise)) > 1 else ""))
+                  for j, v in enumerate(noise) if len(set(noise)) > 1 or j == 0]
+    for table, value, what in plausible:
+        table.check(value, f"{toml_path}: {what}", DatasetError)
     checks = [(rod_length, "[ballbar] rod_length")]
     checks += [(float(np.linalg.norm(f.centre)), f"[[fixture]] id {f.id}: the centre's distance from the base")
                for f in fixtures]
@@ -527,7 +539,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
 
     distances = _distances(config, ids, toml_path)
-    _check_units(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances)
+    _check_units(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances, noise)
     priors = _priors(config, robot, toml_path)
     dynamics = _dynamics(config, robot, toml_path)
 

@@ -49,6 +49,7 @@ import tomli_w
 
 from graphcal.errors import GraphcalError, ModelError
 from graphcal.data.results import read_result_json
+from graphcal.robot.geometry import check_dimensions
 from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle
 from graphcal.robot.files import is_urdf_spec, load_robot, looks_like_path
 from graphcal.robot.urdf import calibrated_urdf, matrix_rpy
@@ -144,8 +145,9 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
         raise ModelError(f"{origin}: convention {conv!r} does not match the robot '{nominal.name}' "
                          f"({'a URDF chain' if nominal.is_urdf else 'DH/MDH'})")
     if nominal.is_urdf:
-        return replace(nominal, origin=tuple(_urdf_origin(nominal, j, i, origin) for i, j in enumerate(joints)),
-                       tool=_tool(block, nominal, origin))
+        return check_dimensions(replace(nominal, origin=tuple(_urdf_origin(nominal, j, i, origin)
+                                                              for i, j in enumerate(joints)),
+                                        tool=_tool(block, nominal, origin)), origin)
     if isinstance(conv, str):
         conv_list = [conv] * n
     elif isinstance(conv, list) and len(conv) == n:
@@ -166,12 +168,12 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
                 raise ModelError(f"{origin}: joint {i + 1} '{key}' must be a finite number (m or rad), got {value!r}")
             values[key].append(float(value))
     has_beta = tuple(nominal.has_beta[i] or values["beta"][i] != 0.0 for i in range(n))
-    return replace(
+    return check_dimensions(replace(
         nominal,
         a=tuple(values["a"]), alpha=tuple(values["alpha"]), d=tuple(values["d"]), theta=tuple(values["theta"]),
         beta=tuple(values["beta"]), has_beta=has_beta, convention=tuple(conv_list),
         tool=_tool(block, nominal, origin),
-    )
+    ), origin)
 
 
 def _finite_list(value: Any, size: int) -> bool:

@@ -32,6 +32,7 @@ import numpy as np
 
 from graphcal.errors import DatasetError
 from graphcal.io import decode_utf8
+from graphcal.units import Plausible
 from graphcal.io import read_text as read_file_text
 
 #: Longest cell text a message quotes in full.
@@ -116,6 +117,18 @@ class Table:
     def missing(self, column: str, needs: str) -> DatasetError:
         """The error for a required ``column`` not in the header; ``needs`` says what the file needs."""
         return DatasetError(f"{self.where(column=column)}: missing from the header (line {self.header_line}); {needs}")
+
+    def check_plausible(self, values: np.ndarray, names: Sequence[str], quantity: Plausible, fix: str = "") -> None:
+        """Refuse the first cell of ``values`` (N, len(names), the named columns) that ``quantity`` finds
+        implausible (:mod:`graphcal.units`), naming its row and column; ``fix`` is added when the value
+        looks written in the other unit (a file in mm)."""
+        bad = ~quantity.plausible(values)
+        if bad.any():
+            k, c = (int(v) for v in np.argwhere(bad)[0])
+            value = float(values[k, c])
+            found = quantity.problem(value, names[c])
+            raise DatasetError(f"{self.where(k, names[c])}: {found}" + (f"; {fix}" if fix and quantity.mistaken(value)
+                                                                         else ""))
 
     def numeric(self, names: Sequence[str]) -> np.ndarray:
         """The named columns as a finite float array (N, len(names)); the first bad cell is named."""

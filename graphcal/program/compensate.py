@@ -34,6 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from graphcal.data.export import load_calibrated_model
+from graphcal.data.tables import shown
 from graphcal.io import json_number, read_text
 from graphcal.lazy import pandas as pd
 from graphcal.program.options import ProgramError
@@ -43,6 +44,7 @@ from graphcal.protocol import Reportable
 from graphcal.robot.ik import pose_ik
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
+from graphcal.units import JOINT_ANGLE, POSITION
 
 _LIST = r"\[([^\[\]]*)\]"
 _JOINT_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+jointtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*){_LIST}(\s*,\s*{_LIST}\s*\]\s*;)",
@@ -154,8 +156,42 @@ def _nominal_ik(nominal: RobotModel, pose: np.ndarray, conf: tuple[int, int, int
 def _numbers(text: str, n: int, what: str) -> list[float]:
     items = [v.strip() for v in text.split(",")]
     if len(items) != n or not all(re.fullmatch(_NUM, v) for v in items):
-        raise ProgramError(f"{what}: expected {n} numbers, got '{text.strip()}'")
-    return [float(v) for v in items]
+        raise ProgramError(f"{what}: expected {n} numbers, got '{shown(text.strip())}'")
+    values = [float(v) for v in items]
+    if not all(math.isfinite(v) for v in values):
+        raise ProgramError(f"{what}: expected {n} finite numbers, got '{shown(text.strip())}'")
+    return values
+
+
+#: Largest |cf1|, |cf4|, |cf6| of a robtarget: the quadrant of a joint that turns at most 4 turns each way.
+MAX_QUADRANT = 16
+#: A robtarget's quaternion must have unit norm to this (RAPID's own tolerance is tighter).
+QUATERNION_TOLERANCE = 1e-2
+
+
+def _joint_degrees(values: list[float], n: int, what: str) -> np.ndarray:
+    """A jointtarget's first ``n`` axes (deg) in rad (1, n), each a plausible joint angle."""
+    q = np.radians(values[:n])
+    for j, (deg, rad) in enumerate(zip(values, q)):
+        if JOINT_ANGLE.problem(rad, "") is not None:
+            raise ProgramError(f"{what}: axis {j + 1} {deg:.6g} deg is not a plausible joint angle ({JOINT_ANGLE.reason})")
+    return q[None]
+
+
+def _robtarget(m: re.Match, what: str) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
+    """A robtarget's position (3,) m (from mm), quaternion [w, x, y, z] and cf1, cf4, cf6, each checked."""
+    trans = np.asarray(_numbers(m.group(3), 3, what)) * 1e-3
+    for axis, value in zip("xyz", trans):
+        POSITION.check(value, f"{what}: {axis}", ProgramError)
+    quat = np.asarray(_numbers(m.group(5), 4, what))
+    if abs(float(np.linalg.norm(quat)) - 1.0) > QUATERNION_TOLERANCE:
+        raise ProgramError(f"{what}: the orientation [{', '.join(f'{v:.6g}' for v in quat)}] is not a unit quaternion "
+                           f"(norm {np.linalg.norm(quat):.6g})")
+    conf = _numbers(m.group(7), 4, what)[:3]
+    if not all(v == int(v) and abs(v) <= MAX_QUADRANT for v in conf):
+        raise ProgramError(f"{what}: cf1, cf4, cf6 must be quadrant numbers (integers up to {MAX_QUADRANT}), got "
+                           f"{', '.join(f'{v:g}' for v in conf)}")
+    return trans, quat, tuple(int(v) for v in conf)  # type: ignore[return-value]
 
 
 def compensate_rapid(text: str, nominal: RobotModel, calibrated: RobotModel, origin: str = "<RAPID>",
@@ -169,7 +205,7 @@ def compensate_rapid(text: str, nominal: RobotModel, calibrated: RobotModel, ori
         m = _JOINT_RE.search(code)
         if m is not None:
             what = f"{origin}: line {k + 1}: jointtarget {m.group(2)}"
-            q = np.radians(_numbers(m.group(3), 6, what)[:n])[None]
+            q = _joint_degrees(_numbers(m.group(3), 6, what), n, what)
             new, why = compensate_joints(nominal, calibrated, q)
             axes = ",".join(f"{v:.6f}" for v in np.degrees(new[0])) + "".join(
                 f",{v}" for v in m.group(3).split(",")[n:])
@@ -189,9 +225,7 @@ def compensate_rapid(text: str, nominal: RobotModel, calibrated: RobotModel, ori
                                    "line of the form NAME:=[[...],...]; nothing written")
             continue
         what = f"{origin}: line {k + 1}: robtarget {m.group(2)}"
-        trans = np.asarray(_numbers(m.group(3), 3, what)) * 1e-3
-        quat = np.asarray(_numbers(m.group(5), 4, what))
-        conf = tuple(int(v) for v in _numbers(m.group(7), 4, what)[:3])
+        trans, quat, conf = _robtarget(m, what)
         pose = np.eye(4)
         pose[:3, :3] = Rotation.from_quat([quat[1], quat[2], quat[3], quat[0]]).as_matrix()
         pose[:3, 3] = trans

@@ -42,6 +42,8 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from graphcal.data.dataset import limit_violation
+from graphcal.errors import GraphcalError
 from graphcal.io import atomic_write, read_text
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.rapid import rapid_module
@@ -505,8 +507,17 @@ def load_program(path: Path | str) -> Program:
         r, j = (int(v) for v in np.argwhere(big)[0])
         raise ProgramError(f"{path}: line {rows[r][-1]}, column '{qcols[j]}': "
                            f"{JOINT_ANGLE.problem(q[r, j], 'joint angle')}; a program CSV is in rad")
-    return Program(robot=meta["robot"], fixture=fixture, rod_length=rod, joints=q, kinds=tuple(kinds),
-                   spiral=np.array(spiral), target=np.array(target), n_planned=planned,
-                   unreachable=tuple(unreachable), wrist=np.array(wrist), wrist_note=meta.get("wrist_note", ""),
-                   passes=np.array(passes) if passes else None, pass_note=meta.get("pass_note", ""),
-                   choice_note=meta.get("choice_note", ""))
+    program = Program(robot=meta["robot"], fixture=fixture, rod_length=rod, joints=q, kinds=tuple(kinds),
+                      spiral=np.array(spiral), target=np.array(target), n_planned=planned,
+                      unreachable=tuple(unreachable), wrist=np.array(wrist), wrist_note=meta.get("wrist_note", ""),
+                      passes=np.array(passes) if passes else None, pass_note=meta.get("pass_note", ""),
+                      choice_note=meta.get("choice_note", ""))
+    try:
+        model = program.model()
+    except GraphcalError:  # a robot that cannot be loaded is refused by what uses it (compensate takes its own)
+        return program
+    found = limit_violation(q, model, file="a program CSV")
+    if found is not None:
+        r, j, why = found
+        raise ProgramError(f"{path}: line {rows[r][-1]}, column '{qcols[j]}': {why}")
+    return program

@@ -53,6 +53,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from graphcal.program.options import ProgramError, ProgramOptions, SpiralOptions
+from graphcal.units import POSITION, ROD
 
 #: Target kinds, in the CSV's ``kind`` column.
 KINDS = ("dock", "transport", "spiral")
@@ -281,6 +282,13 @@ def _arc_along(directions: np.ndarray, rod_length: float) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(rod_length * np.arccos(cos))])
 
 
+def check_setup(centre: Sequence[float], rod_length: float) -> None:
+    """Refuse a fixture centre or rod length no cell can have (:mod:`graphcal.units`: m, not mm)."""
+    ROD.check(rod_length, "rod_length", ProgramError)
+    for axis, value in zip("xyz", centre):
+        POSITION.check(value, f"fixture {axis}", ProgramError)
+
+
 def plan_targets(centre: Sequence[float], rod_length: float, options: ProgramOptions = ProgramOptions()) -> TargetPath:
     """All targets of a program: dock, spirals joined by transport paths, dock.
 
@@ -297,8 +305,7 @@ def plan_targets(centre: Sequence[float], rod_length: float, options: ProgramOpt
     centre = np.asarray(centre, dtype=float)
     if centre.shape != (3,) or not np.all(np.isfinite(centre)):
         raise ProgramError(f"fixture centre must be X,Y,Z in m, got {centre.tolist()}")
-    if not rod_length > 0:
-        raise ProgramError(f"rod length must be positive (m), got {rod_length}")
+    check_setup(centre, rod_length)
     sp = options.spiral
     transport_spacing = min(sp.spacing, options.motion_spacing)
     dock = _unit(np.asarray(options.dock if options.dock is not None else (0.0, 0.0, 1.0)))

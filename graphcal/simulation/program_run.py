@@ -93,7 +93,8 @@ def simulate_program(
         raise ProgramError(f"{len(fixtures)} fixture centre(s) given for {len(progs)} program(s); give one per program")
     centres = [tuple(float(v) for v in (p.fixture if fixtures is None else fixtures[i])) for i, p in enumerate(progs)]
     noise_arr = check_simulation_values(SimulationSpec(robot=progs[0].robot, noise=noise, seed=seed,
-                                                       torque_noise=torque_noise, distance_sigma=distance_sigma),
+                                                       torque_noise=torque_noise, distance_sigma=distance_sigma,
+                                                       rod_length=rod, fixtures=tuple(centres)),
                                         nominal.n_joints)
     if gravity and (nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None):
         raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")

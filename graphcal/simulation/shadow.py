@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,7 @@ from graphcal.robot.geometry import default_setup
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.robot.files import load_robot, looks_like_path
 from graphcal.simulation.defaults import FRICTION_VALUES
+from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
 NOISE_FREE_SIGMA = 1e-9
@@ -401,6 +403,14 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
         raise GraphcalError("--noise must be finite")
     if np.any(noise < 0):
         raise GraphcalError("encoder noise must not be negative")
+    for j, value in enumerate(noise if len(set(noise.tolist())) > 1 else noise[:1]):
+        if value > 0:  # zero: a noise-free simulation
+            JOINT_NOISE.check(value, f"noise[{j + 1}]" if noise.size > 1 else "noise")
+    if spec.rod_length is not None:
+        ROD.check(spec.rod_length, "rod_length")
+    for k, centre in enumerate(spec.fixtures or ()):
+        for axis, value in zip("xyz", centre):
+            POSITION.check(value, f"fixtures[{k + 1}] {axis}")
     if spec.seed is not None and int(spec.seed) < 0:
         raise GraphcalError(f"--seed must be zero or more, got {spec.seed}")
     if not (np.isfinite(spec.torque_noise) and spec.torque_noise >= 0):
@@ -414,10 +424,39 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
     return np.broadcast_to(noise, (n_joints,)).copy()
 
 
+#: Peak memory of a simulation per pose, bytes: the IK batches that put the ball on the sphere (three
+#: candidates per pose still to find) and the dataset's text, for a robot of up to 7 joints.
+BYTES_PER_POSE = 5000
+
+
+def available_memory() -> int | None:
+    """Bytes of memory the system can give a new allocation without swapping (None: unknown)."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_pose_count(n_poses: int) -> None:
+    """Refuse a number of poses whose simulation cannot fit in memory (:data:`BYTES_PER_POSE`)."""
+    available = available_memory()
+    if available is not None and n_poses * BYTES_PER_POSE > available:
+        raise GraphcalError(f"n_poses {n_poses}: simulating them needs about {n_poses * BYTES_PER_POSE / 1e9:.3g} GB "
+                            f"of memory and {available / 1e9:.3g} GB are available; simulate at most "
+                            f"{available // BYTES_PER_POSE} poses (or several datasets)")
+
+
 def simulate(spec: SimulationSpec) -> Simulation:
     """Run the shadow-robot simulation described by ``spec`` (seeded, reproducible)."""
     if spec.n_poses < 1:
         raise GraphcalError(f"--poses must be at least 1, got {spec.n_poses}")
+    check_pose_count(spec.n_poses)
     nominal = load_robot(spec.robot, tip=spec.tip, base=spec.base)
     noise = check_simulation_values(spec, nominal.n_joints)
     if spec.fixed is not None:

@@ -42,6 +42,7 @@ from graphcal.robot.model import RobotModel, is_angle
 from graphcal.studies.planning import Prediction, predict
 from graphcal.studies.pose_bound import scattered_choice
 from graphcal.studies.pose_choice import choose_recorded
+from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 #: the wrist parameters the report singles out: those of joints 4 to 6
 WRIST_JOINTS = ("4", "5", "6")
@@ -253,6 +254,14 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
         raise GraphcalError(f"the set-up search places 1 or 2 fixtures, got {n_fixtures}")
     if refine < 0:
         raise GraphcalError(f"--refine takes the number of best positions to re-plan (0 or more), got {refine}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise GraphcalError(f"steps (grid points per axis of the box) must be 1 or more, got {steps}")
+    ROD.check(rod_length, "rod_length")
+    for corner, name in zip(box, ("lower", "upper")):
+        for axis, value in zip("xyz", corner):
+            POSITION.check(value, f"box {name} corner {axis}")
+    for j, value in enumerate(np.atleast_1d(np.asarray(noise, dtype=float))):
+        JOINT_NOISE.check(value, f"noise[{j + 1}]" if np.ndim(noise) else "noise")
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
     grid = _grid(box, steps)

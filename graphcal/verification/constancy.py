@@ -30,9 +30,14 @@ from graphcal.data.tables import read_table
 from graphcal.errors import DatasetError
 from graphcal.lazy import pandas as pd
 from graphcal.protocol import Reportable
+from graphcal.units import ROD, TRACKER
 
 #: the thesis's tracker tolerance (Nikon K600, 90 um): the default band of both checks, m
 TRACKER_BAND = 90e-6
+#: Points whose smallest spread is below this fraction of their largest lie on one plane: no sphere.
+SPHERE_SPREAD = 1e-9
+#: What to do with a tracker file in mm.
+MM_FIX = "the positions look like mm: a tracker CSV is in m (divide px, py, pz by 1000)"
 
 
 def load_points(path: Path | str) -> np.ndarray:
@@ -42,15 +47,36 @@ def load_points(path: Path | str) -> np.ndarray:
     if missing:
         raise DatasetError(f"{path}: missing column(s) {', '.join(missing)} (the tracked point, m)")
     points = table.numeric(["px", "py", "pz"])
+    table.check_plausible(points, ["px", "py", "pz"], TRACKER, MM_FIX)
     if points.shape[0] < 4:
         raise DatasetError(f"{path}: {points.shape[0]} point(s); a sphere fit needs at least 4")
     return points
 
 
+def _points(points: np.ndarray, source: str) -> np.ndarray:
+    """Tracker points (N, 3) m given as an array: at least 4, each coordinate a plausible tracker position."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 4:
+        raise DatasetError(f"{source}: tracker points must be (N, 3) with N >= 4, got shape {p.shape}")
+    bad = ~TRACKER.plausible(p)
+    if bad.any():
+        k, c = (int(v) for v in np.argwhere(bad)[0])
+        raise DatasetError(f"{source}: point {k + 1}: {TRACKER.problem(p[k, c], 'p' + 'xyz'[c])}")
+    return p
+
+
 def fit_sphere(points: np.ndarray, iterations: int = 20) -> tuple[np.ndarray, float]:
     """Centre (3,) m and radius m of the sphere through ``points`` (N, 3): eq. 3.1's algebraic fit
-    ``|p|^2 = 2 p.c + (R^2 - |c|^2)`` by linear least squares, then Gauss-Newton on ``|p - c| - R``."""
+    ``|p|^2 = 2 p.c + (R^2 - |c|^2)`` by linear least squares, then Gauss-Newton on ``|p - c| - R``.
+
+    Points on one plane determine no sphere (on a circle its centre could be anywhere on the circle's
+    axis): they are a :class:`DatasetError`, as is a fit that does not converge.
+    """
     p = np.asarray(points, dtype=float)
+    spread = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
+    if not spread[-1] > SPHERE_SPREAD * spread[0]:
+        raise DatasetError(f"the {len(p)} tracker points lie on one plane (spread {spread[-1]:.3g} m across it, "
+                           f"{spread[0]:.3g} m along it): they determine no sphere; record over a cap of the sphere")
     a = np.column_stack([2.0 * p, np.ones(len(p))])
     x = np.linalg.lstsq(a, np.sum(p**2, axis=1), rcond=None)[0]
     centre = x[:3]
@@ -63,6 +89,8 @@ def fit_sphere(points: np.ndarray, iterations: int = 20) -> tuple[np.ndarray, fl
         centre, radius = centre + step[:3], radius + float(step[3])
         if np.linalg.norm(step) < 1e-15:
             break
+    if not (np.all(np.isfinite(centre)) and np.isfinite(radius)):
+        raise DatasetError(f"the sphere fit of the {len(p)} tracker points does not converge")
     return centre, radius
 
 
@@ -174,10 +202,16 @@ class FixedPoint(Reportable):
 def rod_constancy(points: np.ndarray | Path | str, band: float = TRACKER_BAND) -> RodConstancy:
     """Table 5.4's check on tracker points (N, 3) m of the cardan joint (or a tracker CSV)."""
     source = str(points) if isinstance(points, (str, Path)) else "<points>"
-    p = load_points(points) if isinstance(points, (str, Path)) else np.asarray(points, dtype=float)
+    p = load_points(points) if isinstance(points, (str, Path)) else _points(points, source)
     if not band > 0:
         raise DatasetError(f"the band must be positive (m), got {band}")
-    centre, radius = fit_sphere(p)
+    try:
+        centre, radius = fit_sphere(p)
+    except DatasetError as exc:
+        raise DatasetError(f"{source}: {exc}") from None
+    if not ROD.plausible(radius):
+        raise DatasetError(f"{source}: the sphere through the points has radius {radius:.6g} m, not a plausible rod "
+                           f"length ({ROD.reason}): the points are not on a ball-bar's sphere")
     return RodConstancy(source=source, centre=centre, radius=radius,
                         residual=np.linalg.norm(p - centre, axis=1) - radius, band=band)
 
@@ -185,7 +219,7 @@ def rod_constancy(points: np.ndarray | Path | str, band: float = TRACKER_BAND) -
 def fixed_point(points: np.ndarray | Path | str, band: float = TRACKER_BAND) -> FixedPoint:
     """Fig. 5.8's check on tracker points (N, 3) m of the gimbal (or a tracker CSV)."""
     source = str(points) if isinstance(points, (str, Path)) else "<points>"
-    p = load_points(points) if isinstance(points, (str, Path)) else np.asarray(points, dtype=float)
+    p = load_points(points) if isinstance(points, (str, Path)) else _points(points, source)
     if not band > 0:
         raise DatasetError(f"the band must be positive (m), got {band}")
     mean = p.mean(axis=0)

@@ -47,7 +47,7 @@ from graphcal.protocol import Reportable
 from graphcal.robot.gravity import deflection
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
-from graphcal.units import MM, MRAD
+from graphcal.units import ANGLE, LINK, MM, MRAD, POSITION
 from graphcal.verification.accuracy import ModelErrors, improvement, position_accuracy, thesis_improvement
 from graphcal.verification.data import ModelsToVerify, VerificationData
 from graphcal.verification.frames import FrameFit, fit_frames
@@ -416,15 +416,21 @@ def verify(
     tool_offset : ``(x, y, z)`` m, the measured point in the tool frame (a measured TCP, thesis Fig. 5.9),
         used as it is (with ``fit_tool_offset`` only its start).
     """
-    _check_position_units(data, models.labelled()[0][1])
     base = None
     if base_frame is not None:
         values = np.asarray(base_frame, dtype=float)
         if values.shape != (6,) or not np.all(np.isfinite(values)):
             raise GraphcalError(f"the base frame needs X,Y,Z (m) and a rotation vector RX,RY,RZ (rad), got {base_frame}")
+        for key, value in zip(("x", "y", "z"), values[:3]):
+            POSITION.check(value, f"base_frame {key}")
+        for key, value in zip(("rx", "ry", "rz"), values[3:]):
+            ANGLE.check(value, f"base_frame {key}")
         base = (Rotation.from_rotvec(values[3:]).as_matrix(), values[:3])
     if tool_offset is not None and (len(tool_offset) != 3 or not np.all(np.isfinite(tool_offset))):
         raise GraphcalError(f"the tool offset needs X,Y,Z in m, got {tool_offset}")
+    for key, value in zip("xyz", tool_offset if tool_offset is not None else ()):
+        LINK.check(value, f"tool_offset {key}")
+    _check_position_units(data, models.labelled()[0][1])
     results = tuple(evaluate(label, model, data, fit_tool_offset, compliance, base, tool_offset)
                     for label, model in models.labelled())
     notes = []
