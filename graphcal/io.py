@@ -276,6 +276,7 @@ def check_output_directory(
                             "what the command reads: give a directory outside the inputs")
     if not path.parent.is_dir():
         raise GraphcalError(f"{path}: parent directory {path.parent} does not exist")
+    check_writable_directory(path.parent, f"{path}: its parent directory {path.parent}")
     remove_stale_temporaries(path)  # a previous output a killed write had moved aside comes back first
     if path.exists() and not path.is_dir():
         raise GraphcalError(f"{path}: exists and is not a directory")
@@ -288,6 +289,15 @@ def check_output_directory(
         if marker is not None and not (path / marker).is_file():
             raise GraphcalError(f"{path}: holds no {marker}, so it is not an output of this command; replacing "
                                 "it would delete it: remove it yourself or give another directory")
+
+
+def check_writable_directory(path: Path | str, what: str) -> None:
+    """Refuse a directory that no file can be made in (read-only, not the user's), tried with a temporary
+    directory; ``what`` names it in the one-line message ("WHAT is not writable")."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".graphcal-probe.", dir=path))
+    except OSError as exc:
+        raise GraphcalError(f"{what} is not writable ({exc.strerror or type(exc).__name__})") from None
 
 
 @contextlib.contextmanager
@@ -308,7 +318,10 @@ def atomic_directory(
     path = Path(path)
     check_output_directory(path, inputs, overwrite=overwrite, marker=marker)
     parent = path.parent
-    tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".tmp", dir=parent))
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(path), suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise GraphcalError(f"{path}: cannot write it ({exc.strerror or type(exc).__name__})") from None
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700: give the dataset the user's usual permissions
     try:
         yield tmp

@@ -78,7 +78,7 @@ from graphcal.batch.options import BatchOptions
 from graphcal.batch.summary import INTERRUPTED, format_summary, not_run, summary_table, write_summary
 from graphcal.batch.worker import DatasetEntry, Done, SolveOutcome, _worker_failure, solve_one
 from graphcal.errors import GraphcalError
-from graphcal.io import write_outputs
+from graphcal.io import check_writable_directory, write_outputs
 from graphcal.progress import progress, progress_enabled
 from graphcal.protocol import Reportable, json_text, provenance
 
@@ -445,7 +445,11 @@ def run_batch(
         raise GraphcalError(f"{out_dir}: --out exists and is not a directory")
     if not out_dir.parent.is_dir():
         raise GraphcalError(f"{out_dir}: --out parent directory {out_dir.parent} does not exist")
-    out_dir.mkdir(exist_ok=True)
+    try:
+        out_dir.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise GraphcalError(f"{out_dir}: cannot make the --out directory ({exc.strerror or type(exc).__name__})") from None
+    check_writable_directory(out_dir, f"{out_dir}: the --out directory")
     with _out_dir_lock(out_dir):
         return _run_locked(entries, skipped, out_dir, options)
 
