@@ -25,12 +25,11 @@ import numpy as np
 
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.lazy import pandas as pd
+from graphcal.data.cell import check_cell
 from graphcal.data.compliance import FRICTION_KEYS, Dynamics, Friction
 from graphcal.data.tables import Table, degrees_hint, fingerprint, quoted, read_table, read_toml, readonly
-from graphcal.robot.geometry import unit_hint
 from graphcal.robot.model import RobotModel
 from graphcal.robot.files import load_robot
-from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 EXPERIMENT = "experiment.toml"
 POSES = "poses.csv"
@@ -200,10 +199,9 @@ def resolve_dataset(spec: str | Path) -> Path:
 def _number(value: Any, what: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise DatasetError(f"{what} must be a number, got {quoted(value)}")
-    try:
-        value = float(value)
-    except OverflowError:  # an integer beyond a float's range
-        raise DatasetError(f"{what} must be finite, got an integer of {len(str(abs(value)))} digits") from None
+    if isinstance(value, int) and abs(value) > 1e308:  # beyond a float's range
+        raise DatasetError(f"{what} must be finite, got an integer of {len(str(abs(value)))} digits")
+    value = float(value)
     if not math.isfinite(value):
         raise DatasetError(f"{what} must be finite, got {value}")
     if positive and value <= 0:
@@ -429,27 +427,6 @@ def _check_key_spelling(config: Mapping[str, Any], toml_path: Path) -> None:
                 check(entry.keys(), table)
 
 
-def _check_units(toml_path: Path, robot: RobotModel, rod_length: float, fixtures: tuple[Fixture, ...],
-                 distances: tuple[FixtureDistance, ...], noise: tuple[float, ...]) -> None:
-    """Refuse values no cell can have (:mod:`graphcal.units`), then lengths no cell of this robot can have,
-    naming the likely mm-for-m or degrees-for-rad mistake."""
-    plausible = [(ROD, rod_length, "[ballbar] rod_length")] if rod_length else []
-    plausible += [(POSITION, c, f"[[fixture]] id {f.id}: centre {axis}") for f in fixtures for axis, c in zip("xyz", f.centre)]
-    plausible += [(ROD, d.distance, f"[[fixture_distance]] {d.between[0]}-{d.between[1]}: distance") for d in distances]
-    plausible += [(JOINT_NOISE, v, "[joints] noise_sigma" + (f"[{j + 1}]" if len(set(noise)) > 1 else ""))
-                  for j, v in enumerate(noise) if len(set(noise)) > 1 or j == 0]
-    for table, value, what in plausible:
-        table.check(value, f"{toml_path}: {what}", DatasetError)
-    checks = [(rod_length, "[ballbar] rod_length")]
-    checks += [(float(np.linalg.norm(f.centre)), f"[[fixture]] id {f.id}: the centre's distance from the base")
-               for f in fixtures]
-    checks += [(d.distance, f"[[fixture_distance]] {d.between[0]}-{d.between[1]}: distance") for d in distances]
-    for length, what in checks:
-        hint = unit_hint(length, robot, what)
-        if hint:
-            raise DatasetError(f"{toml_path}: {hint}")
-
-
 def _robot(config: Mapping[str, Any], toml_path: Path) -> tuple[str, RobotModel]:
     """``robot = NAME_OR_PATH``: the spec as written and the loaded model."""
     robot_spec = config.get("robot")
@@ -539,7 +516,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
 
     distances = _distances(config, ids, toml_path)
-    _check_units(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances, noise)
+    check_cell(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances, noise)
     priors = _priors(config, robot, toml_path)
     dynamics = _dynamics(config, robot, toml_path)
 
