@@ -242,3 +242,15 @@ def test_fuzz_verification_csv(tmp_path_factory, good, damage_list):
     models = load_models(str(good["result"]))
     path = _case(tmp_path_factory, good, "verification", damage_list, None, "csv")
     read_or_refuse(lambda p: verify(models, load_verification(p)).report(), path)
+
+
+@_settings(150)
+@given(damage_list=damages, changes=changes_or_none)
+def test_fuzz_truth_json(tmp_path_factory, good, damage_list, changes):
+    from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
+
+    case = tmp_path_factory.mktemp("truth")
+    shutil.copytree(good["result"].parent / "ds", case / "ds")
+    truth = case / "ds" / "truth.json"
+    truth.write_bytes(damaged(truth.read_bytes(), "json", damage_list, changes))
+    read_or_refuse(lambda d: simulate_verification(load_truth(d), VerificationSpec(n_poses=8)), case / "ds")

@@ -159,3 +159,20 @@ def test_a_program_csv_of_a_wrong_value_is_one_line(tmp_path, capsys, program_fi
     for needle in needles:
         assert needle in str(caught.value), str(caught.value)
     one_line_error(capsys, ["plan", path], "p.csv", *needles)
+
+
+def test_a_batch_summary_that_is_not_utf8_is_one_line(tmp_path, capsys):
+    (tmp_path / "summary.csv").write_bytes(b"dataset,status\nr\xe9bot,ok\n")
+    one_line_error(capsys, ["fleet", tmp_path], "summary.csv", "byte 0xe9 at line 2, column 2", "byte offset 16")
+
+
+def test_a_truth_json_with_an_integer_beyond_a_float_is_one_line(tmp_path, capsys, result_json):
+    import json
+
+    ds = Path(shutil.copytree(result_json.parent / "ds", tmp_path / "ds"))
+    truth = json.loads((ds / "truth.json").read_text())
+    truth["model"]["joints"][1]["a"] = 10**400
+    (ds / "truth.json").write_text(json.dumps(truth))
+    one_line_error(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", ds], "truth.json",
+                   "joint 2 'a' must be a finite number")
+    assert not (tmp_path / "m.csv").exists()

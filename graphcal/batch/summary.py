@@ -11,7 +11,7 @@ import pandas as pd
 
 from graphcal.batch.worker import DatasetEntry, SolveOutcome
 from graphcal.errors import GraphcalError
-from graphcal.io import write_outputs
+from graphcal.io import read_text, write_outputs
 
 #: The summary's leading columns, then ``<parameter>_deviation`` (estimate -
 #: nominal) and ``<parameter>_std`` for every robot parameter (m or rad; 0
@@ -90,11 +90,14 @@ def read_summary(out_dir: Path | str) -> pd.DataFrame:
     """The summary of a batch directory (``summary.parquet``, else ``summary.csv``)."""
     out_dir = Path(out_dir)
     for name, read in (("summary.parquet", lambda f: pd.read_parquet(f, engine="pyarrow")),
-                       ("summary.csv", lambda f: pd.read_csv(f, keep_default_na=False, na_values=[""]))):
+                       ("summary.csv", lambda f: pd.read_csv(io.StringIO(read_text(f)), keep_default_na=False,
+                                                             na_values=[""]))):
         path = out_dir / name
         if path.is_file():
             try:
                 return read(path)
+            except GraphcalError:  # not UTF-8: the decoder's line names the byte
+                raise
             except Exception as exc:  # noqa: BLE001 - pyarrow and pandas raise many kinds for a damaged file
                 raise GraphcalError(f"{path}: not a readable summary ({type(exc).__name__}); "
                                     "re-run graphcal batch") from None

@@ -164,7 +164,7 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
         for key in values:
             default = 0.0 if key == "beta" else getattr(nominal, key)[i]
             value = joint.get(key, default)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not _finite(value):
                 raise ModelError(f"{origin}: joint {i + 1} '{key}' must be a finite number (m or rad), got {value!r}")
             values[key].append(float(value))
     has_beta = tuple(nominal.has_beta[i] or values["beta"][i] != 0.0 for i in range(n))
@@ -176,9 +176,14 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
     ), origin)
 
 
+def _finite(value: Any) -> bool:
+    """Whether ``value`` is a number a float holds, finite (an integer beyond 1e308 is not)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and (abs(value) <= 1e308 if isinstance(value, int) else math.isfinite(value)))
+
+
 def _finite_list(value: Any, size: int) -> bool:
-    return (isinstance(value, list) and len(value) == size
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value))
+    return isinstance(value, list) and len(value) == size and all(_finite(v) for v in value)
 
 
 def _tool(block: Mapping[str, Any], nominal: RobotModel, origin: str) -> tuple[float, float, float]:
