@@ -18,6 +18,7 @@ from graphcal.cli import main
 from .helpers import one_line_error
 
 BOX = "0.3,-0.3,0.1,0.5,0.3,0.3"
+SOCKETS = str(Path(__file__).resolve().parent / "data" / "mukca" / "panda_2")
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +113,18 @@ def test_an_unlikely_joint_noise_is_a_warning_not_an_error(cell, tmp_path, capsy
     (["plan", "{cell}/p.csv", "--noise", "0.0057", "--json", "{out}/plan.json"], ("--noise 0.0057 rad", "in deg")),
     (["program", "--noise", "1e-4,0.0057,1e-4,1e-4,1e-4,1e-4", "--csv", "{out}/p.csv"], ("--noise[2] 0.0057 rad",)),
     (["simulate", "{out}/ds", "--program", "{cell}/p.csv", "--noise", "0.0057"], ("noise 0.0057 rad",)),
+    (["simulate-verification", "{out}/v.csv", "--truth", "{cell}/ds", "--joint-noise", "0.0057"],
+     ("joint_noise 0.0057 rad", "in deg")),
+    (["simulate-verification", "{out}/v.csv", "--truth", "{cell}/ds", "--marker-offset", "0,0,65"],
+     ("marker_offset z 65 m", "in mm it would be 0.065 m")),
+    (["simulate-verification", "{out}/v.csv", "--truth", "{cell}/ds", "--centre", "450,0,300"],
+     ("centre x 450 m", "in mm")),
+    (["simulate-verification", "{out}/v.csv", "--truth", "{cell}/ds", "--poses", "1000000000"], ("n_poses", "GB")),
+    (["import-sockets", SOCKETS, "{out}/s", "--noise", "0.0057"], ("noise 0.0057 rad", "in deg")),
+    (["solve", "{cell}/ds", "--prior", "a2=360:1e-3", "--json", "{out}/r.json"],
+     ("prior on a2: value 360 m", "in mm it would be 0.36 m")),
+    (["solve", "{cell}/ds", "--prior", "alpha2=90:1e-3", "--json", "{out}/r.json"], ("alpha2: value 90 rad", "in deg")),
+    (["solve", "{cell}/ds", "--prior", "a2=0.36:1e-300", "--json", "{out}/r.json"], ("sigma 1e-300 m", "finer")),
 ])
 def test_an_impossible_value_is_one_line_naming_the_unit_and_nothing_is_created(cell, tmp_path, capsys, argv,
                                                                                   needles):

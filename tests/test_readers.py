@@ -176,3 +176,16 @@ def test_a_truth_json_with_an_integer_beyond_a_float_is_one_line(tmp_path, capsy
     one_line_error(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", ds], "truth.json",
                    "joint 2 'a' must be a finite number")
     assert not (tmp_path / "m.csv").exists()
+
+
+def test_a_truth_json_dh_table_of_a_wrong_shape_is_one_line(tmp_path, capsys, result_json):
+    import json
+
+    ds = Path(shutil.copytree(result_json.parent / "ds", tmp_path / "ds"))
+    truth = json.loads((ds / "truth.json").read_text())
+    del truth["model"]
+    truth["dh"] = [[0.07, 1.0], [0.36]]  # ragged: not a 6x4 table
+    (ds / "truth.json").write_text(json.dumps(truth))
+    one_line_error(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", ds], "truth.json",
+                   "'dh' must be a 6x4 table")
+    assert not (tmp_path / "m.csv").exists()

@@ -29,6 +29,7 @@ from graphcal.errors import DatasetError
 from graphcal.io import atomic_directory, check_output_directory
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.geometry import unit_hint
+from graphcal.units import JOINT_NOISE
 from graphcal.robot.files import load_robot, looks_like_path
 
 HOLES = ("hole_0.csv", "hole_1.csv")
@@ -103,6 +104,7 @@ def import_sockets(
     """
     if not distance > 0 or not distance_sigma > 0 or not noise > 0:
         raise DatasetError("--distance, --distance-sigma and --noise must be positive")
+    JOINT_NOISE.check(noise, "noise", DatasetError)
     robot_file = Path(robot) if looks_like_path(robot) else None
     check_output_directory(outdir, inputs=(root, robot_file), overwrite=overwrite, marker=EXPERIMENT)
     model = load_robot(robot, tip=tip, base=base)

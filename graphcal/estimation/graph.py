@@ -41,7 +41,7 @@ from graphcal.estimation.noise import (joint_variances, robust_loss, robust_weig
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data
 from graphcal.estimation.layout import Layout, fixture_names, spring_name
 from graphcal.estimation.options import SolveOptions
-from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, uses_weak_priors, weak_priors
+from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, check_prior, uses_weak_priors, weak_priors
 from graphcal.estimation.seating import SEATING_START
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 
@@ -126,8 +126,11 @@ def _compliance_joints(model: RobotModel, dataset: Dataset, options: SolveOption
 
 
 def all_priors(dataset: Dataset, options: SolveOptions) -> list[tuple[str, float, float]]:
-    """``(name, value, sigma)`` of every parameter prior: the dataset's, then the options'."""
-    return [(p.name, p.value, p.sigma) for p in dataset.priors] + list(options.priors)
+    """``(name, value, sigma)`` of every parameter prior: the dataset's, then the options'; each checked."""
+    priors = [(p.name, p.value, p.sigma) for p in dataset.priors] + list(options.priors)
+    for prior in priors:
+        check_prior(*prior)
+    return priors
 
 
 def scale_fixed_by(model: RobotModel, dataset: Dataset, layout: "Layout", priors, has_sphere: bool = True) -> list[str]:

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 from typing import Iterable, Mapping
 
+from graphcal.errors import SolveError
 from graphcal.robot.model import RobotModel, is_angle
+from graphcal.units import ANGLE, LINK, POSITION, ROD
 
 #: The weak prior's std per kind of parameter: lengths in m, angles in rad.
 WEAK_PRIOR_SIGMA = {"length": 0.01, "angle": 0.05}
@@ -70,3 +72,21 @@ def prior_shares(stddev: Mapping[str, float], prior_sigma: Mapping[str, float], 
         out[name] = {"stddev": std, "prior_sigma": float(sigma), "ratio": ratio, "weak": name in weak,
                      "determined_by": "prior" if ratio >= PRIOR_DOMINATES else "data"}
     return out
+
+
+#: The finest std a prior can have (m or rad): below it no measurement of a robot can reach, and the
+#: prior's weight 1/sigma^2 swamps every other factor of the graph.
+FINEST_PRIOR_SIGMA = 1e-9
+
+
+def check_prior(name: str, value: float, sigma: float) -> None:
+    """Refuse a parameter prior whose value no robot cell can have (:mod:`graphcal.units`: a length in mm, an
+    angle in degrees) or whose sigma is finer than :data:`FINEST_PRIOR_SIGMA`; spring constants are not checked."""
+    if name.startswith("spring"):
+        return
+    table = (ANGLE if is_angle(name) else POSITION if name.startswith("fixture")
+             else ROD if name == "rod_length" else LINK)
+    table.check(value, f"prior on {name}: value", SolveError)
+    if not sigma >= FINEST_PRIOR_SIGMA:
+        raise SolveError(f"prior on {name}: sigma {sigma:g} {table.unit} is finer than any measurement "
+                         f"(at least {FINEST_PRIOR_SIGMA:g} {table.unit})")

@@ -36,7 +36,8 @@ from graphcal.robot.kinematics import forward, link_frames
 from graphcal.robot.geometry import robot_size
 from graphcal.robot.model import RobotModel
 from graphcal.simulation.options import DEFAULT_POSES
-from graphcal.simulation.shadow import ik_seeds_toward
+from graphcal.simulation.shadow import check_pose_count, ik_seeds_toward
+from graphcal.units import JOINT_NOISE, LINK, POSITION
 from graphcal.verification.data import MIN_POSES, POSITION_COLUMNS, ROTVEC_COLUMNS, TARGET_COLUMN
 
 
@@ -70,7 +71,10 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
     if "model" in truth:
         true = model_from_block(ds.robot, truth["model"], f"{truth_path}: 'model'")
     elif "dh" in truth:
-        dh = np.asarray(truth["dh"], dtype=float)
+        try:
+            dh = np.asarray(truth["dh"], dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            dh = np.empty(0)
         if dh.shape != (ds.robot.n_joints, 4):
             raise GraphcalError(f"{truth_path}: 'dh' must be a {ds.robot.n_joints}x4 table [a, alpha, d, theta]")
         true = model_from_block(ds.robot, {"convention": list(ds.robot.convention),
@@ -318,6 +322,15 @@ def simulate_verification(truth: ShadowTruth, spec: VerificationSpec = Verificat
     for name in ("noise_position", "noise_orientation", "joint_noise"):
         if not getattr(spec, name) >= 0:
             raise GraphcalError(f"--{name.replace('_', '-')} must not be negative, got {getattr(spec, name)}")
+    if spec.joint_noise > 0:  # zero: the arm repeats exactly
+        JOINT_NOISE.check(spec.joint_noise, "joint_noise")
+    for axis, value in zip("xyz", spec.centre if spec.centre is not None else ()):
+        POSITION.check(value, f"centre {axis}")
+    for axis, value in zip("xyz", spec.marker_offset):
+        LINK.check(value, f"marker_offset {axis}")
+    if spec.side is not None:
+        LINK.check(spec.side, "side")
+    check_pose_count(n * spec.repeats)
     nominal, true = truth.nominal, truth.true
     rng = np.random.default_rng(spec.seed)
     size = robot_size(nominal)
