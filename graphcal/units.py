@@ -18,8 +18,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Iterable
-
 import numpy as np
 
 from graphcal.errors import GraphcalError
@@ -56,7 +54,7 @@ class Plausible:
 
     def plausible(self, values: float | np.ndarray) -> np.ndarray:
         """Per value (in :attr:`unit`): whether it is plausible (a bool array of ``values``' shape)."""
-        v = np.asarray(values, dtype=float)
+        v = np.asarray(values, dtype=float) if not isinstance(values, int) else np.asarray(_float(values))
         with np.errstate(invalid="ignore"):
             size = np.abs(v)
             inside = np.isfinite(v) & (size >= self.low) & (size <= self.high)
@@ -64,7 +62,7 @@ class Plausible:
 
     def problem(self, value: float, what: str) -> str | None:
         """Why ``value`` (in :attr:`unit`) cannot be the ``what`` it is meant to be, or None when it can."""
-        value = float(value)
+        value = _float(value)
         if self.plausible(value):
             return None
         stated = f"{what} {_number(value)} {self.unit}"
@@ -84,7 +82,7 @@ class Plausible:
 
     def mistaken(self, value: float) -> bool:
         """Whether ``value`` is implausible as it is but plausible in the :attr:`mistake` unit."""
-        size, other = abs(float(value)), abs(float(value) * self.mistake[1])
+        size, other = abs(_float(value)), abs(_float(value) * self.mistake[1])
         return math.isfinite(size) and size > self.high and self.low <= other <= self.high
 
     def check(self, value: float, what: str, error: type[GraphcalError] = GraphcalError) -> float:
@@ -92,21 +90,20 @@ class Plausible:
         found = self.problem(value, what)
         if found is not None:
             raise error(found)
-        value = float(value)
+        value = _float(value)
         if self.likely is not None and abs(value) > self.likely:
             name, factor = self.mistake
             warnings.warn(f"{what} {_number(value)} {self.unit} is an unlikely {self.quantity} ({self.reason}); "
                           f"in {name} it would be {_number(value * factor)} {self.unit}", stacklevel=2)
         return value
 
-    def check_all(self, values: Iterable[float] | np.ndarray, what: str,
-                  error: type[GraphcalError] = GraphcalError) -> np.ndarray:
-        """Every entry of ``values`` checked (:meth:`check`); the first bad one is named with its index (from 1)."""
-        array = np.asarray(values, dtype=float)
-        flat = array.reshape(-1)
-        for k, value in enumerate(flat):
-            self.check(value, f"{what}[{k + 1}]" if flat.size > 1 else what, error)
-        return array
+
+def _float(value: float) -> float:
+    """``value`` as a float; an integer beyond a float's range is +/- inf."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def _number(value: float) -> str:
