@@ -25,7 +25,7 @@ import numpy as np
 
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.lazy import pandas as pd
-from graphcal.data.cell import check_cell
+from graphcal.data.setup_checks import check_setup
 from graphcal.data.compliance import FRICTION_KEYS, Dynamics, Friction
 from graphcal.data.tables import Table, degrees_hint, fingerprint, quoted, read_table, read_toml, readonly
 from graphcal.robot.model import RobotModel
@@ -516,7 +516,7 @@ def load_dataset(spec: str | Path) -> Dataset:
     noise = _per_joint(joints["noise_sigma"], n, f"{toml_path}: [joints] noise_sigma", positive=True)
 
     distances = _distances(config, ids, toml_path)
-    check_cell(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances, noise)
+    check_setup(toml_path, robot, rod_length if has_sphere else 0.0, fixtures, distances, noise)
     priors = _priors(config, robot, toml_path)
     dynamics = _dynamics(config, robot, toml_path)
 

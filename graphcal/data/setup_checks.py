@@ -20,7 +20,7 @@ from graphcal.robot.model import RobotModel
 from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 
-def check_cell(toml_path: Path, robot: RobotModel, rod_length: float, fixtures: Sequence, distances: Sequence,
+def check_setup(toml_path: Path, robot: RobotModel, rod_length: float, fixtures: Sequence, distances: Sequence,
                noise: Sequence[float]) -> None:
     """Refuse a rod length (m, 0: no rod), fixtures (``.id``, ``.centre`` m), fixture distances (``.between``,
     ``.distance`` m) or joint noise (rad, per joint) no cell, or no cell of ``robot``, can have."""
