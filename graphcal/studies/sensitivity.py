@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 from typing import Sequence
 
@@ -9,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from graphcal.data.dataset import Dataset
-from graphcal.errors import SolveError
+from graphcal.errors import GraphcalWarning, SolveError
 from graphcal.estimation.graph import fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
@@ -106,7 +107,9 @@ def sensitivity(
     opts = SolveOptions(fixed=fixed_set + tuple(n for n in truth.parameter_names if n in TOOL_NAMES),
                         rod="fixed", covariance_scale="never")
     exact = replace(exact, rod_length=start_rod)
-    result = solve(exact, opts, model=model)
+    with warnings.catch_warnings():  # a compensation far from nominal is what this study measures
+        warnings.simplefilter("ignore", GraphcalWarning)
+        result = solve(exact, opts, model=model)
     if result.status == "rank-deficient":
         raise SolveError(f"{dataset.path}: sensitivity of {parameter}: {result.message}")
     moved: dict[str, float] = {}
