@@ -67,6 +67,7 @@ _PUBLIC: dict[str, str] = {
     # programs
     "ProgramOptions": "graphcal.program.options",
     "make_program": "graphcal.program.passes",
+    "plan_program": "graphcal.studies.program_plan",
     "choose_recorded": "graphcal.studies.pose_choice",
     "compensate": "graphcal.program.compensate",
     # batch
@@ -116,6 +117,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from graphcal.studies.crossval import crossval
     from graphcal.studies.planning import predict
     from graphcal.studies.pose_choice import choose_recorded
+    from graphcal.studies.program_plan import plan_program
     from graphcal.studies.setup_search import search_setup, thesis_example
     from graphcal.verification.constancy import fixed_point, rod_constancy
     from graphcal.studies.identifiability import dataset_identifiability as identifiability

@@ -114,12 +114,12 @@ def test_chosen_targets_beat_evenly_spaced_ones_and_keep_the_motion_fine(tmp_pat
         choose_recorded(pool, 100, targets={"d5": 1e-4})
 
 
-def test_the_default_program_at_the_issue_fixture_sees_the_wrist(tmp_path, capsys):
-    """Issue 19's acceptance: the default program at 0.45,0.10,0.15 (rod 0.25 m) completes, records at most
-    400 poses, and they give alpha5 and theta4 stds of at most 0.15 mrad at 100 urad, as a run confirms."""
+def test_the_spiral_program_at_the_issue_fixture_sees_the_wrist(tmp_path, capsys):
+    """The spiral program (--pattern spirals, its own defaults) at 0.45,0.10,0.15 (rod 0.25 m) completes, records
+    at most 400 poses, and they give alpha5 and theta4 stds of at most 0.15 mrad at 100 urad, as a run confirms."""
     csv, mod = tmp_path / "p.csv", tmp_path / "p.mod"
     assert main(["program", "--robot", "irb140", "--fixture", "0.45,0.10,0.15", "--rod-length", "0.25",
-                 "--csv", str(csv), "--rapid", str(mod)]) == 0
+                 "--pattern", "spirals", "--csv", str(csv), "--rapid", str(mod)]) == 0
     out = capsys.readouterr().out
     assert "NOT COMPLETE" not in out and "wrist flipped" in out and "recorded targets: 400 of 2400" in out
     program = load_program(csv)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, floats, non_negative_int, solve_options, spec_files
+from graphcal.cli.args import add_solve_flags, floats, non_negative_int, point, solve_options, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.errors import GraphcalError
 from graphcal.io import check_outputs
@@ -15,7 +15,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from graphcal.studies.planning import predict
 
     check_outputs({"--json": args.json}, inputs=list(args.programs))
-    prediction = predict([str(p) for p in args.programs], noise=noise_value(args.noise), options=solve_options(args),
+    programs: list = [str(p) for p in args.programs]
+    if args.tool is not None:
+        from dataclasses import replace
+
+        from graphcal.program.program import load_program
+
+        programs = [replace(load_program(p), tool=tuple(args.tool)) for p in programs]
+    prediction = predict(programs, noise=noise_value(args.noise), options=solve_options(args),
                          rod_length_sigma=args.rod_length_sigma)
     print(prediction.report(), end="")
     if args.json is not None:
@@ -50,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "CSV (graphcal program --csv) per fixture. SI units: m, rad.",
     )
     p.add_argument("programs", nargs="+", type=Path, metavar="PROGRAM.csv")
+    p.add_argument("--tool", type=point, metavar="X,Y,Z",
+                   help="the ball centre in the last link's frame the programs' joints are for, m (default: the "
+                        "CSV's '# tool' line, which graphcal program --tool writes, else the robot file's tool)")
     add_prediction_flags(p)
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write the prediction as JSON")
     add_solve_flags(p)

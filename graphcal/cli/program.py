@@ -13,10 +13,40 @@ from graphcal.program.options import (DEFAULT_DIRECTIONS, FAVOURED, POOL_FACTOR,
                                       ProgramOptions, SpiralOptions)
 
 
+#: flags that shape a spiral program (``--pattern spirals``; any of them given implies it), with their defaults
+SPIRAL_FLAGS: dict[str, object] = {
+    "spiral": None, "radius": SpiralOptions.radius, "density": SpiralOptions.density, "spacing": None,
+    "wrist": "both", "favour": FAVOURED, "record_all": False, "one_pass": False,
+    "orientation_limit": SpiralOptions.orientation_limit, "orientation_rate": SpiralOptions.orientation_rate,
+    "roll_limit": ProgramOptions.roll_limit, "roll_rate": ProgramOptions.roll_rate,
+}
+
+
+def _given(args: argparse.Namespace) -> list[str]:
+    """The spiral flags given on the command line (their value is not the None the parser stores)."""
+    return [f"--{dest.replace('_', '-')}" for dest in SPIRAL_FLAGS if getattr(args, dest) not in (None, False)]
+
+
+def pattern(args: argparse.Namespace) -> str:
+    """``--pattern``, or ``spirals`` when a spiral flag is given, else ``scattered``; a scattered program with a
+    spiral flag is refused."""
+    given = _given(args)
+    if args.pattern == "scattered" and given:
+        raise ProgramError(f"{', '.join(given)} shape(s) a spiral program; give --pattern spirals or leave "
+                           f"{'it' if len(given) == 1 else 'them'} out")
+    return args.pattern or ("spirals" if given else "scattered")
+
+
+def _spiral_value(args: argparse.Namespace, dest: str):
+    value = getattr(args, dest)
+    return SPIRAL_FLAGS[dest] if value is None else value
+
+
 def program_options_from_args(args: argparse.Namespace, rod_length: float) -> ProgramOptions:
     """ProgramOptions from the ``graphcal program`` flags (``--poses N`` chooses the spacing)."""
     from graphcal.program.spirals import options_for_poses
 
+    args = argparse.Namespace(**{**vars(args), **{d: _spiral_value(args, d) for d in SPIRAL_FLAGS}})
     directions = tuple(args.spiral) if args.spiral else DEFAULT_DIRECTIONS
     passes = 2 if args.wrist == "both" else 1
     spacing = args.spacing if args.spacing is not None else BOTH_WRISTS_SPACING if passes == 2 else SpiralOptions.spacing
@@ -57,31 +87,28 @@ def cmd_program(args: argparse.Namespace) -> int:
     start or end dock is unreachable), or with ``--strict`` when any target
     is unreachable.
     """
-    from graphcal.program.passes import program_or_one_wrist, short_reason
+    from graphcal.cli.plan import noise_value
     from graphcal.robot.files import load_robot
-    from graphcal.robot.geometry import default_fixture_candidates, default_setup
 
     check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot}, inputs=spec_files(args.robot))
-    model = load_robot(args.robot, **robot_links(args))
-    _, rod0 = default_setup(model)
-    rod = args.rod_length if args.rod_length is not None else rod0
-    options = program_options_from_args(args, rod)
-    # no fixture given: the first default centre whose program can be completed
-    centres = [args.fixture] if args.fixture is not None else default_fixture_candidates(model)
-    single = program_options_from_args(argparse.Namespace(**{**vars(args), "wrist": "one"}), rod)
-    program, tried, options = program_or_one_wrist(model, centres, rod, options, single, args.robot)
-    if choosing(args) and not program.incomplete:
-        from graphcal.cli.plan import noise_value
-        from graphcal.studies.pose_choice import choose_recorded
+    kind = pattern(args)
+    if args.tool is not None and kind == "spirals":
+        raise ProgramError("--tool is for the scattered program (the default --pattern); spiral programs use the "
+                           "robot file's tool")
+    if kind == "scattered":
+        from graphcal.studies.program_plan import DEFAULT_POSES as SCATTERED_POSES
+        from graphcal.studies.program_plan import plan_program
 
-        program = choose_recorded(program, chosen_poses(args), noise=noise_value(args.noise), favour=args.favour,
-                                  motion_spacing=options.motion_spacing)
-    if tried and not program.incomplete:
-        skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {short_reason(why)}" for centre, why in tried)
-        print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
-              f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
+        options = ProgramOptions(dock=args.dock, limit_margin=args.limit_margin, max_joint_step=args.max_joint_step,
+                                 cardan_limit=args.cardan_limit)
+        program = plan_program(args.robot if not robot_links(args) else load_robot(args.robot, **robot_links(args)),
+                               args.fixture, args.rod_length,
+                               poses=args.poses if args.poses is not None else SCATTERED_POSES, tool=args.tool,
+                               noise=noise_value(args.noise), options=options)
+    else:
+        program, options = _spiral_program(args)
     print(program.report(), end="")
-    if args.poses is not None and not choosing(args):
+    if kind == "spirals" and args.poses is not None and not choosing(args):
         print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "
               f"(at most {options.spiral.spacing * 1e3:.1f} mm apart along each spiral), "
               f"{program.n_recorded} kept as recorded poses")
@@ -92,7 +119,6 @@ def cmd_program(args: argparse.Namespace) -> int:
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
     if args.predict:
-        from graphcal.cli.plan import noise_value
         from graphcal.studies.planning import predict
 
         print(predict(program, noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma).report(), end="")
@@ -115,42 +141,81 @@ def cmd_program(args: argparse.Namespace) -> int:
     return 0
 
 
+def _spiral_program(args: argparse.Namespace):
+    """``--pattern spirals``: the spiral program and its options (the recorded targets chosen unless
+    ``--record-all`` or ``--spacing``)."""
+    from graphcal.cli.plan import noise_value
+    from graphcal.program.passes import program_or_one_wrist, short_reason
+    from graphcal.robot.files import load_robot
+    from graphcal.robot.geometry import default_fixture_candidates, default_setup
+
+    model = load_robot(args.robot, **robot_links(args))
+    _, rod0 = default_setup(model)
+    rod = args.rod_length if args.rod_length is not None else rod0
+    options = program_options_from_args(args, rod)
+    # no fixture given: the first default centre whose program can be completed
+    centres = [args.fixture] if args.fixture is not None else default_fixture_candidates(model)
+    single = program_options_from_args(argparse.Namespace(**{**vars(args), "wrist": "one"}), rod)
+    program, tried, options = program_or_one_wrist(model, centres, rod, options, single, args.robot)
+    if choosing(args) and not program.incomplete:
+        from graphcal.studies.pose_choice import choose_recorded
+
+        program = choose_recorded(program, chosen_poses(args), noise=noise_value(args.noise),
+                                  favour=_spiral_value(args, "favour"), motion_spacing=options.motion_spacing)
+    if tried and not program.incomplete:
+        skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {short_reason(why)}" for centre, why in tried)
+        print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
+              f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
+    return program, options
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``program`` to the sub-commands."""
     d = SpiralOptions()
     p = sub.add_parser(
         "program",
-        help="make a ball-bar program: spirals on the sphere, IK of the nominal robot, RAPID + CSV",
-        description="Spirals of targets on the ball-bar sphere (thesis 4.2, Figs 4.4-4.6), joined by "
-                    "transport paths and a dock, solved by IK of the nominal robot on one arm "
-                    "configuration inside the joint limits; unreachable targets are counted by cause, not "
-                    "dropped silently, and a program that cannot return to its dock is refused (exit 2). "
+        help="make a ball-bar program: poses chosen for every free parameter (or spirals), RAPID + CSV",
+        description="By default (--pattern scattered) the recorded poses are chosen among random poses a ball-bar "
+                    "can take at the set-up, for the smallest largest predicted std against that of as many random "
+                    "ones, and joined in one pass per wrist configuration from the dock back to the dock; the "
+                    "report prints the prediction: the scaled condition number and every std against the "
+                    "reachable-pose bound (the best poses of the pool, not joined by moves). --pattern spirals "
+                    "plans the spirals of thesis 4.2 (Figs 4.4-4.6) instead. Unreachable targets are counted by "
+                    "cause, not dropped silently, and a program that cannot return to its dock is refused (exit 2). "
                     "SI units: m, rad.",
     )
     add_robot_flags(p, "irb140")
     p.add_argument("--fixture", type=point, metavar="X,Y,Z",
                    help="fixture (sphere) centre in m, base frame (default: scaled to the robot)")
     p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")
+    p.add_argument("--tool", type=point, metavar="X,Y,Z",
+                   help="the ball centre in the last link's frame, m: where the ball sits beyond the flange on its "
+                        "dock or tool changer (default: the robot file's tool; the built-in robots' is 0,0,0, the "
+                        "ball's centre on the flange face, except the Panda's hand). The report shows how it "
+                        "changes the bound's stds against the robot file's tool; scattered programs only")
+    p.add_argument("--pattern", choices=("scattered", "spirals"),
+                   help="scattered (default): poses chosen for every free parameter; spirals: the spiral program "
+                        "of thesis 4.2 (implied by any of the spiral flags below)")
     p.add_argument("--spiral", type=point, action="append", metavar="DX,DY,DZ",
                    help="centre direction of a spiral from the fixture, base frame; repeat for several "
                         "(default: six spirals over the top of the sphere)")
     p.add_argument("--dock", type=point, metavar="DX,DY,DZ",
                    help="direction of the dock from the fixture (default: straight up, 0,0,1)")
-    p.add_argument("--radius", type=float, default=d.radius, help=f"spiral radius, rad (default {d.radius})")
-    p.add_argument("--density", type=float, default=d.density,
+    p.add_argument("--radius", type=float, help=f"spiral radius, rad (default {d.radius})")
+    p.add_argument("--density", type=float,
                    help=f"spiral density, revolutions (default {d.density:g})")
     p.add_argument("--spacing", type=float,
                    help="record every spiral target, this far apart, m (as --record-all; default with --record-all "
                         f"{d.spacing}, {BOTH_WRISTS_SPACING} with --wrist both)")
-    p.add_argument("--wrist", choices=WRIST_MODES, default="both",
+    p.add_argument("--wrist", choices=WRIST_MODES,
                    help="both (default): run every spiral again with the wrist flipped (q4 +/- 180 deg, -q5, "
                         "q6 +/- 180 deg) after leaving the ball-bar in its dock; one: the IK's configuration only")
     p.add_argument("--poses", type=int, metavar="N",
-                   help=f"record N poses (default {DEFAULT_POSES}), chosen among {POOL_FACTOR} x N planned spiral "
-                        "targets for the smallest largest predicted std of --favour (the others become via-points); "
-                        "with --record-all: the spacing for about N recorded targets")
+                   help=f"record N poses (default {DEFAULT_POSES}); spirals: chosen among {POOL_FACTOR} x N planned "
+                        "spiral targets for the smallest largest predicted std of --favour (the others become "
+                        "via-points), with --record-all the spacing for about N recorded targets")
     p.add_argument("--favour", type=lambda v: tuple(n.strip() for n in v.split(",") if n.strip()),
-                   default=FAVOURED, metavar="NAMES",
+                   metavar="NAMES",
                    help=f"free parameters whose largest predicted std the recorded targets minimise "
                         f"(default {','.join(FAVOURED)}: the wrist, thesis 6.1)")
     p.add_argument("--record-all", action="store_true",
@@ -158,16 +223,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--one-pass", action="store_true",
                    help="run the spirals of each wrist configuration in one pass from the dock back to the dock "
                         "(default: where that pass cannot return to its dock, the fewest passes that can)")
-    p.add_argument("--orientation-limit", type=float, default=d.orientation_limit,
+    p.add_argument("--orientation-limit", type=float,
                    help="largest scheduled tilt of the tool from the rod (cardan joint), rad "
                         f"(default {d.orientation_limit})")
-    p.add_argument("--orientation-rate", type=float, default=d.orientation_rate,
+    p.add_argument("--orientation-rate", type=float,
                    help=f"rate of re-orientation, rad per m of ball travel (default {d.orientation_rate})")
     p.add_argument("--cardan-limit", type=float,
                    help="tilt beyond which a target is unreachable, rad (default: orientation limit + 0.05)")
-    p.add_argument("--roll-limit", type=float, default=ProgramOptions.roll_limit,
+    p.add_argument("--roll-limit", type=float,
                    help=f"amplitude of the last joint's roll schedule, rad (default {ProgramOptions.roll_limit})")
-    p.add_argument("--roll-rate", type=float, default=ProgramOptions.roll_rate,
+    p.add_argument("--roll-rate", type=float,
                    help=f"rate of the roll schedule, rad per m (default {ProgramOptions.roll_rate})")
     p.add_argument("--limit-margin", type=float, default=ProgramOptions.limit_margin,
                    help=f"keep the joints this far inside their limits, rad (default {ProgramOptions.limit_margin})")

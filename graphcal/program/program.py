@@ -35,7 +35,7 @@ from __future__ import annotations
 import html
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -103,6 +103,10 @@ class Program(Reportable):
     pass_note: str = ""
     #: how the recorded targets were chosen among the planned spiral targets ("" when all are recorded)
     choice_note: str = ""
+    #: the ball centre in the last link's frame (m) the program was planned for; None: the robot file's ``tool``
+    tool: tuple[float, float, float] | None = None
+    #: what the planner predicted for the program (report lines, also in the CSV header); () when nothing
+    prediction_note: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         q = np.asarray(self.joints, dtype=float)
@@ -112,6 +116,12 @@ class Program(Reportable):
         object.__setattr__(self, "spiral", np.asarray(self.spiral, dtype=int))
         object.__setattr__(self, "target", np.asarray(self.target, dtype=int))
         object.__setattr__(self, "fixture", tuple(float(v) for v in self.fixture))
+        if self.tool is not None:
+            tool = tuple(float(v) for v in self.tool)
+            if len(tool) != 3 or not all(math.isfinite(v) for v in tool):
+                raise ProgramError(f"a program's tool must be three finite numbers X, Y, Z (m), got {self.tool}")
+            object.__setattr__(self, "tool", tool)
+        object.__setattr__(self, "prediction_note", tuple(self.prediction_note))
         if not (len(self.kinds) == q.shape[0] == self.spiral.size == self.target.size):
             raise ProgramError("program joints, kinds, spiral and target have different lengths")
         bad = sorted(set(self.kinds) - set(KINDS))
@@ -192,8 +202,9 @@ class Program(Reportable):
                 + ". Move the fixture, or choose other spiral or dock directions")
 
     def model(self) -> RobotModel:
-        """The nominal robot model the program was made for."""
-        return load_robot(self.robot)
+        """The nominal robot model the program was made for (with its :attr:`tool`, when it has one)."""
+        model = load_robot(self.robot)
+        return model if self.tool is None else replace(model, tool=self.tool)
 
     def sphere_error(self, model: RobotModel | None = None) -> np.ndarray:
         """``||p(q) - c|| - l`` (N,) in m of ``model``'s tool ball (default: nominal) at every target."""
@@ -219,7 +230,8 @@ class Program(Reportable):
         lost_recorded = self.n_planned_recorded - self.n_recorded
         lines = [
             f"program for {self.robot}: fixture [{', '.join(f'{v:.4f}' for v in self.fixture)}] m, "
-            f"rod {self.rod_length:.4f} m",
+            f"rod {self.rod_length:.4f} m, tool [{', '.join(f'{v:.4f}' for v in model.tool)}] m (ball centre in the "
+            f"last link's frame{'' if self.tool is not None else FILE_TOOL})",
             f"  recorded poses: {self.n_recorded} of {self.n_planned_recorded} planned spiral targets kept"
             + (f", {lost_recorded} left out (causes below)" if lost_recorded else ""),
             f"  {self.n_targets} of {self.n_planned} planned targets exported: {counts['spiral']} spiral "
@@ -242,6 +254,7 @@ class Program(Reportable):
             lines.append("  unreachable targets: none")
         if self.incomplete:
             lines.append(f"  NOT COMPLETE: {self.incomplete}")
+        lines += [f"  {line}" for line in self.prediction_note]
         return "\n".join(lines) + "\n"
 
     def _wrist_lines(self) -> list[str]:
@@ -309,6 +322,7 @@ class Program(Reportable):
             f"# robot = {self.robot}",
             f"# fixture = {', '.join(repr(v) for v in self.fixture)}",
             f"# rod_length = {self.rod_length!r}",
+            *([f"# tool = {', '.join(repr(v) for v in self.tool)}"] if self.tool is not None else []),
             f"# planned = {self.n_planned}",
             f"# unreachable = {len(self.unreachable)}",
         ]
@@ -318,6 +332,7 @@ class Program(Reportable):
         for key in ("pass_note", "choice_note"):
             if getattr(self, key):
                 lines.append(f"# {key} = {getattr(self, key)}")
+        lines += [f"# prediction: {line}" for line in self.prediction_note]
         lines.append(",".join([f"q{i + 1}" for i in range(n)] + ["kind", "spiral", "target", "wrist", "pass"]))
         for row, kind, sp, tg, w, ps in zip(self.joints, self.kinds, self.spiral, self.target, self.wrist,
                                             self.passes):
@@ -334,6 +349,8 @@ class Program(Reportable):
         return atomic_write(path, self.csv())
 
 
+#: how :meth:`Program.report` says the tool is the robot file's
+FILE_TOOL = ", the robot file's"
 #: :meth:`Program.report` lists every target left out, with its reason, up to this many.
 LIST_UNREACHABLE = 12
 
@@ -404,7 +421,7 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
 
     Each row's cells are followed by its line number in the file.
     """
-    meta: dict[str, str] = {}
+    meta: dict = {}  # key -> value; "prediction" -> its lines
     unreachable: list[Unreachable] = []
     rows: list[list[str]] = []
     header: list[str] | None = None
@@ -414,7 +431,9 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
             continue
         if line.startswith("#"):
             body = line[1:].strip()
-            if body.startswith("unreachable target"):
+            if body.startswith("prediction:"):
+                meta.setdefault("prediction", []).append(body[len("prediction:"):].strip())
+            elif body.startswith("unreachable target"):
                 m = _UNREACHABLE_RE.match(body[len("unreachable "):])
                 if m:
                     sp = int(m.group(2)) if m.group(2) is not None else -1
@@ -483,8 +502,17 @@ def load_program(path: Path | str) -> Program:
         raise ProgramError(f"{path}: malformed fixture, rod_length or planned header line") from None
     if len(fixture) != 3:
         raise ProgramError(f"{path}: '# fixture = X, Y, Z' needs three numbers (m)")
+    tool = None
+    if "tool" in meta:
+        try:
+            tool = tuple(float(v) for v in meta["tool"].split(","))
+        except ValueError:
+            raise ProgramError(f"{path}: malformed tool header line (# tool = X, Y, Z, m)") from None
+        if len(tool) != 3 or not all(math.isfinite(v) for v in tool):
+            raise ProgramError(f"{path}: '# tool = X, Y, Z' needs three finite numbers (m)")
     return Program(robot=meta["robot"], fixture=fixture, rod_length=rod, joints=q, kinds=tuple(kinds),
                    spiral=np.array(spiral), target=np.array(target), n_planned=planned,
                    unreachable=tuple(unreachable), wrist=np.array(wrist), wrist_note=meta.get("wrist_note", ""),
                    passes=np.array(passes) if passes else None, pass_note=meta.get("pass_note", ""),
-                   choice_note=meta.get("choice_note", ""))
+                   choice_note=meta.get("choice_note", ""), tool=tool,
+                   prediction_note=tuple(meta.get("prediction", ())))

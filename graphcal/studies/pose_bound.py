@@ -51,11 +51,11 @@ def reachable_bound(model: RobotModel, fixture: Sequence[float], rod_length: flo
     prediction, and ``fixture0_x/y/z``. A tenth of the budget is drawn at random first, as
     :func:`graphcal.studies.pose_choice.choose_recorded` spreads its first tenth.
     """
-    chooser = _Chooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws, cardan_limit, seed)
+    chooser = PoseChooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws, cardan_limit, seed)
     return chooser.bound(chooser.choose(poses, chooser.first(poses, seed)))
 
 
-class _Chooser:
+class PoseChooser:
     """The greedy choice among pool poses ``q`` for the smallest largest std / target."""
 
     def __init__(self, model: RobotModel, q: np.ndarray, fixture: Sequence[float], targets: Mapping[str, float],
@@ -70,7 +70,7 @@ class _Chooser:
     @classmethod
     def drawn(cls, model: RobotModel, fixture: Sequence[float], rod_length: float, poses: int,
               targets: Mapping[str, float], noise: float, n_draws: int, cardan_limit: float, seed: int,
-              limit_margin: float = 0.02) -> "_Chooser":
+              limit_margin: float = 0.02) -> "PoseChooser":
         """The choice among :func:`reachable_poses` of ``n_draws`` draws; a budget the pool or the unknowns
         cannot meet is refused."""
         q = reachable_poses(model, fixture, rod_length, n_draws, cardan_limit, seed, limit_margin)
@@ -118,16 +118,25 @@ def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], ro
     from the reachable ones for the smallest largest std / target: the bound's choice (:func:`reachable_bound`),
     planned; the poses the program cannot reach are replaced by the best others, the ones it reached kept, for
     up to :data:`ROUNDS` rounds. The program with the smallest largest std / target is returned."""
-    chooser = _Chooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws,
+    chooser = PoseChooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws,
                              options.tilt_limit - TILT_HEADROOM, seed, options.limit_margin)
+    return planned_choice(chooser, model, robot, fixture, rod_length, poses, options, seed,
+                          f"({n_draws} drawn) for the smallest largest std / target")
+
+
+def planned_choice(chooser: "PoseChooser", model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float,
+                   poses: int, options: ProgramOptions, seed: int, aim: str,
+                   chosen: np.ndarray | None = None) -> Program:
+    """:func:`scattered_choice`'s rounds among ``chooser``'s pool, from ``chosen`` (default: its own first choice);
+    ``aim`` ends the program's choice note (how the poses were drawn and chosen)."""
     q = chooser.q
     allowed = np.ones(q.shape[0], dtype=bool)
-    chosen = chooser.choose(poses, chooser.first(poses, seed))
+    if chosen is None:
+        chosen = chooser.choose(poses, chooser.first(poses, seed))
     best: tuple[float, Program] | None = None
     why = ""
     for round_ in range(ROUNDS):
-        note = (f"{poses} poses chosen from {q.shape[0]} random reachable ones ({n_draws} drawn) for the smallest "
-                f"largest std / target, in {round_ + 1} round(s) of planning")
+        note = f"{poses} poses chosen from {q.shape[0]} random reachable ones {aim}, in {round_ + 1} round(s) of planning"
         try:
             program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note)
         except ProgramError as exc:  # no dock for these poses: other poses may have one

@@ -1,0 +1,208 @@
+"""The default program: recorded poses chosen for every free parameter, planned, and what it will identify.
+
+:func:`plan_program` is what ``graphcal program`` runs unless spirals are asked for. At a set-up (robot,
+tool, fixture, rod) it
+
+1. draws the poses a ball-bar can take there (:func:`graphcal.program.scatter.reachable_poses`: random joint
+   positions moved onto the sphere, inside the joint limits less the margin, the tool within the cardan limit
+   less :data:`graphcal.studies.pose_bound.TILT_HEADROOM`, the ball above the floor, the robot facing the
+   fixture), the *pool*;
+2. predicts ``poses`` of them drawn at random (the *random reference*: what a program of random poses would
+   give; its stds are the scale of every parameter, so the choice weighs none by its unit or name);
+3. builds the *reachable-pose bound*: the ``poses`` pool poses with the smallest largest std / reference std
+   (the greedy rank-one choice of :class:`graphcal.studies.pose_bound.PoseChooser`). They need not form a
+   path, so their stds are what a program of that many poses can reach at the set-up (as far as the greedy
+   choice finds it);
+4. plans those poses as a scattered program (one pass per wrist configuration from the dock through a tour
+   back to the dock, :func:`graphcal.studies.pose_bound.planned_choice`), replacing the poses no move reaches
+   by the next best of the pool;
+5. predicts the program (:func:`graphcal.studies.planning.predict`) and keeps the prediction's summary in
+   :attr:`Program.prediction_note`: the scaled condition number, every std against the bound and against the
+   random reference, and, for a tool other than the robot file's, how the tool changes the bound.
+
+SI units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from graphcal.errors import GraphcalError
+from graphcal.program.options import ProgramError, ProgramOptions
+from graphcal.program.program import Program
+from graphcal.program.scatter import reachable_poses
+from graphcal.robot.files import load_robot
+from graphcal.robot.geometry import default_fixture_candidates, default_setup
+from graphcal.robot.model import RobotModel, is_angle
+from graphcal.studies.planning import Prediction, predict
+from graphcal.studies.pose_bound import TILT_HEADROOM, PoseBound, PoseChooser, planned_choice
+
+#: recorded poses of the default program
+DEFAULT_POSES = 400
+#: random joint positions drawn for the pool (about 5 % of them are reachable poses on an IRB 140)
+DEFAULT_DRAWS = 200_000
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The pool at a set-up, its random reference and its reachable-pose bound (:func:`reachable_reference`)."""
+
+    chooser: PoseChooser  #: the greedy choice over the pool, against the random reference's stds
+    chosen: np.ndarray  #: pool indices of the bound's poses
+    bound: PoseBound  #: the bound's stds
+    random: Prediction  #: the prediction of ``poses`` random pool poses
+    draws: int  #: random joint positions drawn for the pool
+
+
+def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], rod_length: float, poses: int,
+                        noise: float | Sequence[float] = 1e-4, options: ProgramOptions = ProgramOptions(),
+                        n_draws: int = DEFAULT_DRAWS, seed: int = 0,
+                        tool: Sequence[float] | None = None) -> Reference:
+    """The pool of reachable poses at the set-up, the prediction of ``poses`` random ones and the bound.
+
+    ``model`` is the robot with ``tool`` (None: the robot file's, ``spec``). The free parameters are the
+    default solve's; the bound's stds cover them and the fixture centre.
+    """
+    pool = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit - TILT_HEADROOM, seed,
+                           options.limit_margin)
+    if pool.shape[0] < poses:
+        raise GraphcalError(f"only {pool.shape[0]} of {n_draws} random poses are reachable at fixture "
+                            f"{list(fixture)} m (rod {rod_length} m, cardan limit {options.tilt_limit} rad); "
+                            f"{poses} asked for")
+    pick = np.sort(np.random.default_rng(seed + 2).choice(pool.shape[0], poses, replace=False))
+    random = predict(_poses_program(spec, fixture, rod_length, pool[pick], tool), noise=noise)
+    targets = {n: s for n, s in random.std.items() if n != "rod_length" and math.isfinite(s) and s > 0}
+    chooser = PoseChooser(model, pool, fixture, targets, _scalar(noise))
+    if poses < len(chooser.columns):
+        raise GraphcalError(f"{poses} poses cannot identify {len(chooser.columns)} unknowns "
+                            f"({', '.join(chooser.columns)}); ask for at least {len(chooser.columns)}")
+    chosen = chooser.choose(poses, chooser.first(poses, seed))
+    return Reference(chooser=chooser, chosen=chosen, bound=chooser.bound(chosen), random=random, draws=n_draws)
+
+
+def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None, rod: float | None = None, *,
+                 poses: int = DEFAULT_POSES, tool: Sequence[float] | None = None,
+                 noise: float | Sequence[float] = 1e-4, options: ProgramOptions = ProgramOptions(),
+                 n_draws: int = DEFAULT_DRAWS, seed: int = 0, compare_tool: bool = True) -> Program:
+    """A program recording ``poses`` poses chosen for every free parameter, with its prediction.
+
+    Parameters
+    ----------
+    robot : built-in name, robot TOML path or RobotModel (six joints, DH/MDH)
+    fixture : (3,) m, base frame; None: the first of the robot's default centres
+        (:func:`graphcal.robot.geometry.default_fixture_candidates`) where a program can be planned
+    rod : rod length, m; None: :func:`graphcal.robot.geometry.default_setup`'s
+    poses : recorded poses
+    tool : the ball centre in the last link's frame, m (where the ball sits beyond the flange on its dock or
+        tool changer); None: the robot file's ``tool``
+    noise : joint noise std, rad (one value or one per joint), for the choice and the prediction
+    options : limits, cardan limit, joint step and excursion of the moves (``directions`` and the spiral shape
+        are not used)
+    n_draws, seed : random joint positions drawn for the pool, and the seed of the draw
+    compare_tool : with a ``tool`` other than the robot file's, also build the bound at the file's tool and
+        report how the tool changes every std
+
+    Returns
+    -------
+    Program, whose ``prediction_note`` gives the scaled condition number and every std against the
+    reachable-pose bound (:mod:`graphcal.studies.program_plan`) and against random poses.
+    """
+    model = robot if isinstance(robot, RobotModel) else load_robot(robot)
+    spec = robot if isinstance(robot, str) else model.name
+    if model.n_joints != 6:
+        raise ProgramError(f"robot '{model.name}' has {model.n_joints} joints; programs need six")
+    if model.is_urdf:
+        raise ProgramError(f"robot '{model.name}' is a URDF chain; programs are planned for six-axis DH/MDH robots "
+                           "(record a URDF robot with its own motion, or simulate random poses)")
+    if poses < 1:
+        raise ProgramError(f"poses must be at least 1, got {poses}")
+    file_model = model
+    if tool is not None:
+        tool = tuple(float(v) for v in tool)
+        if len(tool) != 3 or not all(math.isfinite(v) for v in tool):
+            raise ProgramError(f"tool must be three finite numbers X, Y, Z (m), got {list(tool)}")
+        model = replace(model, tool=tool)
+    _, rod0 = default_setup(file_model)
+    rod = rod0 if rod is None else float(rod)
+    if not (math.isfinite(rod) and rod > 0):
+        raise ProgramError(f"rod_length must be positive (m), got {rod}")
+    centres = [tuple(float(v) for v in fixture)] if fixture is not None else default_fixture_candidates(file_model)
+    tried: list[tuple[Sequence[float], str]] = []
+    for centre in centres:
+        try:
+            ref = reachable_reference(model, spec, centre, rod, poses, noise, options, n_draws, seed, tool)
+            aim = (f"({n_draws} drawn) for the smallest largest std / the std of {poses} random ones (every free "
+                   "parameter)")
+            program = planned_choice(ref.chooser, model, spec, centre, rod, poses, options, seed, aim, ref.chosen)
+        except GraphcalError as exc:
+            if fixture is not None:
+                raise
+            tried.append((centre, str(exc)))
+            continue
+        break
+    else:
+        raise ProgramError("no default fixture centre gives a program: " + "; ".join(
+            f"({', '.join(f'{c:g}' for c in centre)}) m: {why}" for centre, why in tried) + " (give a fixture)")
+    program = replace(program, tool=tool)
+    prediction = predict(program, noise=noise)
+    lines = prediction_lines(prediction, ref)
+    if compare_tool and tool is not None and tuple(tool) != tuple(file_model.tool):
+        other = reachable_reference(file_model, spec, program.fixture, rod, poses, noise, options, n_draws, seed)
+        lines.append(tool_line(tool, file_model.tool, ref.bound, other.bound))
+    note = program.choice_note
+    if tried:
+        note += ("; default fixture: " + "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m gave none"
+                                                   for centre, _ in tried)
+                 + f", used ({', '.join(f'{c:g}' for c in program.fixture)}) m")
+    return replace(program, prediction_note=tuple(lines), choice_note=note)
+
+
+def prediction_lines(prediction: Prediction, ref: Reference) -> list[str]:
+    """The program's prediction against the bound and the random reference, a few report lines."""
+    bound, random = ref.bound.std, ref.random.std
+    names = [n for n in bound if n in prediction.std]
+    to_bound = {n: prediction.std[n] / bound[n] for n in names}
+    to_random = {n: prediction.std[n] / random[n] for n in names if n in random}
+    noise = ", ".join(f"{v * 1e6:g}" for v in sorted(set(prediction.noise)))
+    worst = max(to_bound, key=to_bound.__getitem__)
+    worst_random = max(to_random, key=to_random.__getitem__)
+    n = ref.bound.joints.shape[0]
+    return [
+        f"prediction ({prediction.n_poses} recorded poses, joint noise {noise} urad): scaled condition number "
+        f"{prediction.condition_number:.0f}, rank {prediction.rank} of {prediction.n_params}",
+        f"  std / reachable-pose bound (the best {n} of {ref.bound.pool} reachable poses, not joined by moves): "
+        f"worst {to_bound[worst]:.2f} ({worst}), median {float(np.median(list(to_bound.values()))):.2f}",
+        f"  std / {n} random reachable poses' std: worst {to_random[worst_random]:.2f} ({worst_random}), median "
+        f"{float(np.median(list(to_random.values()))):.2f}",
+        "  std (bound) in um or mrad: " + ", ".join(f"{name} {_shown(name, prediction.std[name])} "
+                                                   f"({_shown(name, bound[name])})" for name in names),
+    ]
+
+
+def tool_line(tool: Sequence[float], file_tool: Sequence[float], with_tool: PoseBound, without: PoseBound) -> str:
+    """How the tool changes the bound's stds: the ratio per name, this tool's over the robot file's."""
+    ratios = {n: with_tool.std[n] / without.std[n] for n in with_tool.std if n in without.std}
+    return (f"  tool [{', '.join(f'{v:g}' for v in tool)}] m against the robot file's "
+            f"[{', '.join(f'{v:g}' for v in file_tool)}] m, bound std ratio (this tool / the file's): "
+            + ", ".join(f"{n} {r:.2f}" for n, r in ratios.items()))
+
+
+def _shown(name: str, std: float) -> str:
+    return f"{std * (1e3 if is_angle(name) else 1e6):.3g}"
+
+
+def _scalar(noise: float | Sequence[float]) -> float | np.ndarray:
+    return float(noise) if np.ndim(noise) == 0 else np.asarray(noise, dtype=float)
+
+
+def _poses_program(spec: str, fixture: Sequence[float], rod_length: float, q: np.ndarray,
+                   tool: Sequence[float] | None) -> Program:
+    """Poses ``q`` as a program that records every one of them (not a path: for predicting only)."""
+    n = q.shape[0]
+    return Program(robot=spec, fixture=tuple(fixture), rod_length=rod_length, joints=q, kinds=("spiral",) * n,
+                   spiral=np.zeros(n, dtype=int), target=np.arange(n), n_planned=n,
+                   tool=None if tool is None else tuple(tool))
