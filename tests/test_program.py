@@ -408,7 +408,7 @@ def test_program_that_cannot_reach_its_dock_is_refused(tmp_path, capsys):
     outputs = [tmp_path / "p.mod", tmp_path / "p.csv", tmp_path / "p.png"]
     code, out, err = _run_cli([
         "program", "--robot", "irb140", "--fixture", "0.454,0,0.147", "--rod-length", "0.245", "--dock", "0,0,-1",
-        "--rapid", str(outputs[0]), "--csv", str(outputs[1]), "--plot", str(outputs[2]),
+        "--pattern", "spirals", "--rapid", str(outputs[0]), "--csv", str(outputs[1]), "--plot", str(outputs[2]),
     ], capsys)
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("graphcal: error: the program cannot be completed: ")

@@ -432,7 +432,7 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
         if line.startswith("#"):
             body = line[1:].strip()
             if body.startswith("prediction:"):
-                meta.setdefault("prediction", []).append(body[len("prediction:"):].strip())
+                meta.setdefault("prediction", []).append(body[len("prediction:"):].removeprefix(" "))
             elif body.startswith("unreachable target"):
                 m = _UNREACHABLE_RE.match(body[len("unreachable "):])
                 if m:

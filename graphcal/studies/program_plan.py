@@ -8,7 +8,8 @@ tool, fixture, rod) it
    less :data:`graphcal.studies.pose_bound.TILT_HEADROOM`, the ball above the floor, the robot facing the
    fixture), the *pool*;
 2. predicts ``poses`` of them drawn at random (the *random reference*: what a program of random poses would
-   give; its stds are the scale of every parameter, so the choice weighs none by its unit or name);
+   give; its stds are the scale of every parameter, so the choice weighs none by its unit or name; at least
+   :data:`MIN_RANDOM` poses);
 3. builds the *reachable-pose bound*: the ``poses`` pool poses with the smallest largest std / reference std
    (the greedy rank-one choice of :class:`graphcal.studies.pose_bound.PoseChooser`). They need not form a
    path, so their stds are what a program of that many poses can reach at the set-up (as far as the greedy
@@ -45,6 +46,9 @@ from graphcal.studies.pose_bound import TILT_HEADROOM, PoseBound, PoseChooser, p
 DEFAULT_POSES = 400
 #: random joint positions drawn for the pool (about 5 % of them are reachable poses on an IRB 140)
 DEFAULT_DRAWS = 200_000
+#: the fewest random poses predicted for the reference: below it, this many, their stds scaled by
+#: ``sqrt(MIN_RANDOM / poses)`` (the stds of random poses fall as one over the root of their number)
+MIN_RANDOM = 100
 
 
 @dataclass(frozen=True)
@@ -69,12 +73,16 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     """
     pool = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit - TILT_HEADROOM, seed,
                            options.limit_margin)
-    if pool.shape[0] < poses:
+    if pool.shape[0] < max(poses, MIN_RANDOM):
         raise GraphcalError(f"only {pool.shape[0]} of {n_draws} random poses are reachable at fixture "
                             f"{list(fixture)} m (rod {rod_length} m, cardan limit {options.tilt_limit} rad); "
-                            f"{poses} asked for")
-    pick = np.sort(np.random.default_rng(seed + 2).choice(pool.shape[0], poses, replace=False))
+                            f"{max(poses, MIN_RANDOM)} needed")
+    n_random = max(poses, MIN_RANDOM)
+    pick = np.sort(np.random.default_rng(seed + 2).choice(pool.shape[0], n_random, replace=False))
     random = predict(_poses_program(spec, fixture, rod_length, pool[pick], tool), noise=noise)
+    if n_random > poses:
+        scale = math.sqrt(n_random / poses)
+        random = replace(random, n_poses=poses, std={n: s * scale for n, s in random.std.items()})
     targets = {n: s for n, s in random.std.items() if n != "rod_length" and math.isfinite(s) and s > 0}
     chooser = PoseChooser(model, pool, fixture, targets, _scalar(noise))
     if poses < len(chooser.columns):
