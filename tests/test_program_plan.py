@@ -150,3 +150,25 @@ def test_the_default_program_refuses_what_it_cannot_plan(capsys):
     with pytest.raises(GraphcalError, match="tool must be three finite numbers"):
         plan_program("irb140", FIXTURE, ROD, poses=10, tool=(0.0, float("inf"), 0.0))
     one_line_error(capsys, ["program", "--robot", "panda"], "has 7 joints")
+
+
+def test_the_greedy_choice_is_that_of_covariances_inverted_afresh():
+    """greedy_choice updates every row's product with the covariance by rank one (refreshed every REFRESH
+    additions): it picks, step by step, the row a fresh inversion of every candidate's information matrix
+    picks, over more additions than REFRESH."""
+    from graphcal.studies.pose_choice import REFRESH, greedy_choice
+
+    rng = np.random.default_rng(4)
+    rows = rng.normal(size=(240, 7)) * rng.uniform(0.1, 10.0, 7)
+    scale, favour, seed = rng.uniform(0.5, 2.0, 7), [0, 3, 5, 6], np.arange(10)
+    poses = 10 + REFRESH + 30
+    chosen = list(seed)
+    base = rows[seed].T @ rows[seed]
+    eps = 1e-12 * np.trace(base) / 7 * np.eye(7)
+    for _ in range(poses - len(seed)):
+        info = rows[chosen].T @ rows[chosen] + eps
+        trial = np.linalg.inv(info[None] + np.einsum("ni,nj->nij", rows, rows))
+        score = (np.diagonal(trial, axis1=1, axis2=2)[:, favour] * scale[favour]).max(axis=1)
+        score[chosen] = np.inf
+        chosen.append(int(np.argmin(score)))
+    np.testing.assert_array_equal(greedy_choice(rows, poses, favour, scale, seed), np.sort(chosen))

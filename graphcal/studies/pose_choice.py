@@ -59,25 +59,37 @@ def sphere_rows(model: RobotModel, q: np.ndarray, fixture: Sequence[float], name
     return rows / std[:, None]
 
 
+#: :func:`greedy_choice` recomputes its products with the covariance from scratch every this many additions (the
+#: rank-one updates in between drift by rounding)
+REFRESH = 50
+
+
 def greedy_choice(rows: np.ndarray, poses: int, favour: Sequence[int], scale: np.ndarray,
                   seed: np.ndarray) -> np.ndarray:
     """Indices (sorted) of ``poses`` rows: ``seed`` first, then one at a time the row that most lowers
-    ``max_j scale_j var_j`` over the columns ``favour`` (Sherman-Morrison updates of the covariance)."""
+    ``max_j scale_j var_j`` over the columns ``favour`` (Sherman-Morrison updates of the covariance, and of
+    every row's product with it)."""
     info = rows[seed].T @ rows[seed]
     info += 1e-12 * np.trace(info) / info.shape[0] * np.eye(info.shape[0])
     cov = np.linalg.inv(info)
     chosen = np.zeros(rows.shape[0], dtype=bool)
     chosen[seed] = True
     fav = np.asarray(favour)
-    for _ in range(poses - int(chosen.sum())):
-        cr = rows @ cov
-        denom = 1.0 + np.einsum("ij,ij->i", cr, rows)
+    for step in range(poses - int(chosen.sum())):
+        if step % REFRESH == 0:
+            cr = rows @ cov  # row i: cov r_i
+            quad = np.einsum("ij,ij->i", cr, rows)  # r_i' cov r_i
+        denom = 1.0 + quad
         after = (np.diag(cov)[fav][None, :] - cr[:, fav] ** 2 / denom[:, None]) * scale[fav]
         score = after.max(axis=1)
         score[chosen] = np.inf
         best = int(np.argmin(score))
         chosen[best] = True
-        cov -= np.outer(cr[best], cr[best]) / denom[best]
+        u, d = cr[best].copy(), denom[best]
+        w = rows @ u  # r_i' cov r_best
+        cr -= np.outer(w, u) / d
+        quad -= w ** 2 / d
+        cov -= np.outer(u, u) / d
     return np.flatnonzero(chosen)
 
 
