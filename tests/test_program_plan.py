@@ -172,3 +172,23 @@ def test_the_greedy_choice_is_that_of_covariances_inverted_afresh():
         score[chosen] = np.inf
         chosen.append(int(np.argmin(score)))
     np.testing.assert_array_equal(greedy_choice(rows, poses, favour, scale, seed), np.sort(chosen))
+
+
+def test_a_poorly_conditioned_bound_is_traded_for_conditioning_on_the_irb6640():
+    """At the README's IRB 6640 set-up (1.62, -1.13, 0.32) m, rod 0.8 m, the bound's own poses give a scaled
+    condition number of about 270 (the floor leaves little of the sphere below the fixture: fixture z and theta2
+    are seen together): the program's choice blends the goal with the column norms until its poses are under
+    CONDITION_AIM, and the planned program stays within 1.5 x of the bound with a condition number under 200."""
+    from graphcal.studies.program_plan import CONDITION_AIM
+
+    fixture, rod = (1.62, -1.13, 0.32), 0.8
+    model = load_robot("irb6640")
+    ref = reachable_reference(model, "irb6640", fixture, rod, 400)
+    assert ref.chooser.condition(ref.chosen) > 200 and ref.blend > 0 and ref.condition <= CONDITION_AIM
+    program = plan_program("irb6640", fixture, rod)
+    prediction = predict(program)
+    assert prediction.condition_number < 200, prediction.condition_number
+    assert max(prediction.std[n] / s for n, s in ref.bound.std.items()) <= 1.5
+    names = [n for n in prediction.std if not n.startswith("fixture")]
+    own, cond = independent_prediction(model, program.joints[program.recorded], fixture, rod, names)
+    assert cond < 200 and max(own[n] / s for n, s in ref.bound.std.items()) <= 1.5

@@ -13,6 +13,8 @@ what one does. SI units: m, rad.
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -83,6 +85,19 @@ class PoseChooser:
             raise GraphcalError(f"{poses} poses cannot identify {len(chooser.columns)} unknowns "
                                 f"({', '.join(chooser.columns)}); ask for at least {len(chooser.columns)}")
         return chooser
+
+    def aimed(self, goal: np.ndarray) -> "PoseChooser":
+        """The same pool and rows, choosing against ``goal`` (one std per column, m or rad; inf: not wanted)."""
+        out = copy.copy(self)
+        out.goal = np.asarray(goal, dtype=float)
+        out.wanted = [i for i, g in enumerate(out.goal) if np.isfinite(g)]
+        return out
+
+    def condition(self, chosen: np.ndarray) -> float:
+        """The scaled condition number of the rows ``chosen`` (every column scaled to unit norm)."""
+        rows = self.rows[chosen]
+        s = np.linalg.svd(rows / np.linalg.norm(rows, axis=0), compute_uv=False)
+        return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
 
     def first(self, poses: int, seed: int, allowed: np.ndarray | None = None) -> np.ndarray:
         """A tenth of the budget drawn at random (at least the columns' count, at most ``poses``) among ``allowed``."""

@@ -60,6 +60,10 @@ class Reference:
     bound: PoseBound  #: the bound's stds
     random: Prediction  #: the prediction of ``poses`` random pool poses
     draws: int  #: random joint positions drawn for the pool
+    aimed: PoseChooser  #: the choice the program starts from: against the blended goal (:func:`aimed_choice`)
+    aimed_chosen: np.ndarray  #: pool indices of its poses
+    blend: float  #: its weight of the conditioning goal (:data:`BLENDS`)
+    condition: float  #: the scaled condition number of its poses
 
 
 def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], rod_length: float, poses: int,
@@ -88,8 +92,42 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     if poses < len(chooser.columns):
         raise GraphcalError(f"{poses} poses cannot identify {len(chooser.columns)} unknowns "
                             f"({', '.join(chooser.columns)}); ask for at least {len(chooser.columns)}")
-    chosen = chooser.choose(poses, chooser.first(poses, seed))
-    return Reference(chooser=chooser, chosen=chosen, bound=chooser.bound(chosen), random=random, draws=n_draws)
+    first = chooser.first(poses, seed)
+    chosen = chooser.choose(poses, first)
+    aimed, aimed_chosen, blend, condition = aimed_choice(chooser, poses, first, chosen)
+    return Reference(chooser=chooser, chosen=chosen, bound=chooser.bound(chosen), random=random, draws=n_draws,
+                     aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition)
+
+
+#: weights ``t`` of the conditioning goal tried in turn by :func:`aimed_choice`
+BLENDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+#: the scaled condition number :func:`aimed_choice` aims under (Schroer's 100 is the textbook ideal; 600 is
+#: where graphcal's rank check calls a problem unusable)
+CONDITION_AIM = 175.0
+
+
+def aimed_choice(chooser: PoseChooser, poses: int, first: np.ndarray,
+                 chosen: np.ndarray) -> tuple[PoseChooser, np.ndarray, float, float]:
+    """The choice the program records: the bound's own (``chosen``) when its scaled condition number is under
+    :data:`CONDITION_AIM`, else the first of :data:`BLENDS` whose choice is. The goal of blend ``t`` is
+    ``g_j = r_j^(1 - t) (1 / n_j)^t`` (each factor over its geometric mean), ``r_j`` the random reference's
+    std and ``n_j`` the root mean square of column j over the pool: minimising the largest ``std_j n_j`` is
+    minimising the largest std of the column-scaled problem, whose conditioning the scaled condition number
+    measures, at some cost in the largest std / bound. Returns the chooser, its poses, ``t`` and the
+    condition number (the last blend's when none is under the aim)."""
+    condition = chooser.condition(chosen)
+    if condition <= CONDITION_AIM:
+        return chooser, chosen, 0.0, condition
+    random = np.where(np.isfinite(chooser.goal), chooser.goal, np.nan)
+    norm = 1.0 / np.sqrt(np.mean(chooser.rows ** 2, axis=0))
+    r, n = random / np.exp(np.nanmean(np.log(random))), norm / np.exp(np.mean(np.log(norm)))
+    for t in BLENDS[1:]:
+        aimed = chooser.aimed(np.where(np.isfinite(random), r ** (1 - t) * n ** t, np.inf))
+        chosen = aimed.choose(poses, first)
+        condition = aimed.condition(chosen)
+        if condition <= CONDITION_AIM:
+            break
+    return aimed, chosen, t, condition
 
 
 def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None, rod: float | None = None, *,
@@ -144,8 +182,11 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
         try:
             ref = reachable_reference(model, spec, centre, rod, poses, noise, options, n_draws, seed, tool)
             aim = (f"({n_draws} drawn) for the smallest largest std / the std of {poses} random ones (every free "
-                   "parameter)")
-            program = planned_choice(ref.chooser, model, spec, centre, rod, poses, options, seed, aim, ref.chosen)
+                   "parameter)" + (f", blended {ref.blend:g} with one over the column norms for a scaled condition "
+                                   f"number under {CONDITION_AIM:g} (the bound's poses give {ref.chooser.condition(ref.chosen):.0f})"
+                                   if ref.blend else ""))
+            program = planned_choice(ref.aimed, model, spec, centre, rod, poses, options, seed, aim,
+                                     ref.aimed_chosen)
         except GraphcalError as exc:
             if fixture is not None:
                 raise
