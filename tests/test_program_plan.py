@@ -134,6 +134,10 @@ def test_a_tool_offset_is_planned_for_recorded_in_the_csv_and_predicted_with(tmp
     assert main(["plan", str(bare), "--tool", "0,0,0.15"]) == 0
     assert capsys.readouterr().out.split("[[Predicted std]]")[1] == planned.split("[[Predicted std]]")[1].split(
         "wrote")[0]
+    # a simulated dataset names the robot file, whose tool is not the program's: refused, nothing written
+    one_line_error(capsys, ["simulate", "--program", csv, tmp_path / "sim"], "planned for tool [0.0, 0.0, 0.15]",
+                   "a TOML file with that tool")
+    assert not (tmp_path / "sim").exists()
 
 
 def test_the_default_program_refuses_what_it_cannot_plan(capsys):

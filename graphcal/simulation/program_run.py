@@ -82,6 +82,11 @@ def simulate_program(
     if len(robots) > 1:
         raise ProgramError(f"the programs are for different robots ({', '.join(sorted(robots))}); "
                            "a dataset holds one robot")
+    tooled = [k for k, p in enumerate(progs) if p.tool is not None]
+    if tooled:  # the dataset names the robot file, whose tool is not the program's
+        raise ProgramError(f"program {tooled[0]} is planned for tool {list(progs[tooled[0]].tool)} m (its '# tool' "
+                           "line); a simulated dataset carries the robot file's tool: give the robot a TOML file with "
+                           "that tool instead")
     nominal = progs[0].model()
     rods = {p.rod_length for p in progs}
     if rod_length is None and len(rods) > 1:
