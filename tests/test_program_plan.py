@@ -154,6 +154,11 @@ def test_the_default_program_refuses_what_it_cannot_plan(capsys):
     with pytest.raises(GraphcalError, match="tool must be three finite numbers"):
         plan_program("irb140", FIXTURE, ROD, poses=10, tool=(0.0, float("inf"), 0.0))
     one_line_error(capsys, ["program", "--robot", "panda"], "has 7 joints")
+    one_line_error(capsys, [*base, "--noise", "0"], "noise must be one positive std")
+    one_line_error(capsys, [*base, "--limit-margin", "5"], "limit_margin 5.0 rad leaves no joint range")
+    one_line_error(capsys, [*base, "--rod-length", "-0.25"], "rod_length must be positive")
+    one_line_error(capsys, [*base, "--fixture", "10,0,0"], "only 0 of 200000 random poses are reachable",
+                   "[10.0, 0.0, 0.0]")
 
 
 def test_the_greedy_choice_is_that_of_covariances_inverted_afresh():

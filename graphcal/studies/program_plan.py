@@ -79,7 +79,8 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
                            options.limit_margin)
     if pool.shape[0] < max(poses, MIN_RANDOM):
         raise GraphcalError(f"only {pool.shape[0]} of {n_draws} random poses are reachable at fixture "
-                            f"{list(fixture)} m (rod {rod_length} m, cardan limit {options.tilt_limit} rad); "
+                            f"{list(fixture)} m (rod {rod_length} m, cardan limit {options.tilt_limit:g} rad less "
+                            f"{TILT_HEADROOM:g}); "
                             f"{max(poses, MIN_RANDOM)} needed")
     n_random = max(poses, MIN_RANDOM)
     pick = np.sort(np.random.default_rng(seed + 2).choice(pool.shape[0], n_random, replace=False))
@@ -166,6 +167,12 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
                            "(record a URDF robot with its own motion, or simulate random poses)")
     if poses < 1:
         raise ProgramError(f"poses must be at least 1, got {poses}")
+    sigma = np.asarray(noise, dtype=float)
+    if sigma.ndim > 1 or sigma.size not in (1, model.n_joints) or not np.all(np.isfinite(sigma) & (sigma > 0)):
+        raise ProgramError(f"noise must be one positive std (rad) or one per joint ({model.n_joints}), got "
+                           f"{sigma.tolist()}: the choice weighs every pose by it")
+    if np.any(np.asarray(model.lower) + options.limit_margin >= np.asarray(model.upper) - options.limit_margin):
+        raise ProgramError(f"limit_margin {options.limit_margin} rad leaves no joint range on {model.name}")
     file_model = model
     if tool is not None:
         tool = tuple(float(v) for v in tool)
