@@ -74,7 +74,7 @@ def test_the_default_program_meets_the_reachable_pose_bound_on_the_irb140(tmp_pa
     """The issue's set-up (IRB 140 at (0.45, 0.10, 0.15) m, rod 0.25 m, 400 poses) through the command line with
     its defaults: every free parameter's std within 1.5 x of the reachable-pose bound and the scaled condition
     number under 200, by graphcal's prediction and by the independent numpy one of the written CSV's recorded
-    poses. The spiral default it replaces gave condition 632 and 28 x the random poses' std at the worst."""
+    poses."""
     csv = tmp_path / "p.csv"
     assert main(["program", "--robot", "irb140", "--fixture", "0.45,0.10,0.15", "--rod-length", "0.25",
                  "--csv", str(csv)]) == 0
@@ -185,7 +185,7 @@ def test_the_greedy_choice_is_that_of_covariances_inverted_afresh():
 
 def test_a_poorly_conditioned_bound_is_traded_for_conditioning_on_the_irb6640():
     """At the README's IRB 6640 set-up (1.62, -1.13, 0.32) m, rod 0.8 m, the bound's own poses give a scaled
-    condition number of about 270 (the floor leaves little of the sphere below the fixture: fixture z and theta2
+    condition number above 200 (the floor leaves little of the sphere below the fixture: fixture z and theta2
     are seen together): the program's choice blends the goal with the column norms until its poses are under
     CONDITION_AIM, and the planned program stays within 1.5 x of the bound with a condition number under 200."""
     from graphcal.studies.program_plan import CONDITION_AIM

@@ -44,7 +44,7 @@ from graphcal.studies.pose_bound import TILT_HEADROOM, PoseBound, PoseChooser, p
 
 #: recorded poses of the default program
 DEFAULT_POSES = 400
-#: random joint positions drawn for the pool (about 5 % of them are reachable poses on an IRB 140)
+#: random joint positions drawn for the pool (most never reach the sphere within the limits and the cardan)
 DEFAULT_DRAWS = 200_000
 #: the fewest random poses predicted for the reference: below it, this many, their stds scaled by
 #: ``sqrt(MIN_RANDOM / poses)`` (the stds of random poses fall as one over the root of their number)
