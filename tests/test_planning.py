@@ -53,7 +53,7 @@ def test_the_prediction_scales_with_the_noise_and_knows_the_rod_prior(program):
 
 def test_plan_and_program_predict_print_the_same_stds(tmp_path, capsys):
     csv = tmp_path / "p.csv"
-    args = ["--robot", "irb140", "--fixture", ",".join(map(str, FIXTURE)), "--rod-length", str(ROD)]
+    args = ["--robot", "irb140", "--fixture", ",".join(map(str, FIXTURE)), "--rod-length", str(ROD), "--poses", "120"]
     assert main(["program", *args, "--csv", str(csv), "--predict"]) == 0
     printed = capsys.readouterr().out
     assert "[[Prediction]] irb140: " in printed and "nothing measured" in printed
