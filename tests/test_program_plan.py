@@ -201,3 +201,19 @@ def test_a_poorly_conditioned_bound_is_traded_for_conditioning_on_the_irb6640():
     names = [n for n in prediction.std if not n.startswith("fixture")]
     own, cond = independent_prediction(model, program.joints[program.recorded], fixture, rod, names)
     assert cond < 200 and max(own[n] / s for n, s in ref.bound.std.items()) <= 1.5
+
+
+def test_the_tour_turns_every_pose_as_the_single_pose_turn_does():
+    """The scattered tour's nearest pose is measured on every candidate at once (_near_all): the same joints,
+    bit for bit, as _near of each candidate alone, joints 4 and 6 turned by whole turns inside the limits."""
+    from graphcal.program.scatter import _near, _near_all
+
+    from .helpers import random_joints
+
+    for robot in ("irb140", "irb6640"):
+        model = load_robot(robot)
+        poses, here = random_joints(model, 300, seed=1), random_joints(model, 3, seed=2)
+        for h in here:
+            together = _near_all(model, poses, h, 0.02)
+            np.testing.assert_array_equal(together, np.array([_near(model, p, h, 0.02) for p in poses]))
+            assert np.any(together[:, [3, 5]] != poses[:, [3, 5]])

@@ -173,7 +173,8 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             failed.discard(worst)
             continue
         # nearest by the arm and joints 4-5 (joint 6 turns the flange about the ball's axis: its move is cheap)
-        near = min(ready, key=lambda i: float(np.max(np.abs(_near(model, group[i], here, margin) - here)[:5])))
+        gap = np.max(np.abs(_near_all(model, group[ready], here, margin) - here)[:, :5], axis=1)
+        near = ready[int(np.argmin(gap))]
         pose = _near(model, group[near], here, margin)
         vias, why = _route(model, centre, rod_length, here, pose, options)
         if vias is None:
@@ -224,6 +225,20 @@ def _near(model: RobotModel, pose: np.ndarray, here: np.ndarray, margin: float) 
                     abs(turned - here[j]) < abs(best - here[j]):
                 best = turned
         out[j] = best
+    return out
+
+
+def _near_all(model: RobotModel, poses: np.ndarray, here: np.ndarray, margin: float) -> np.ndarray:
+    """:func:`_near` of every row of ``poses`` (K, n) at once."""
+    out = np.array(poses, dtype=float)
+    for j in (3, 5):
+        best = out[:, j].copy()
+        for k in (-2, -1, 1, 2):
+            turned = poses[:, j] + 2 * math.pi * k
+            better = ((model.lower[j] + margin <= turned) & (turned <= model.upper[j] - margin)
+                      & (np.abs(turned - here[j]) < np.abs(best - here[j])))
+            best = np.where(better, turned, best)
+        out[:, j] = best
     return out
 
 
