@@ -13,6 +13,8 @@ what one does. SI units: m, rad.
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -51,11 +53,11 @@ def reachable_bound(model: RobotModel, fixture: Sequence[float], rod_length: flo
     prediction, and ``fixture0_x/y/z``. A tenth of the budget is drawn at random first, as
     :func:`graphcal.studies.pose_choice.choose_recorded` spreads its first tenth.
     """
-    chooser = _Chooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws, cardan_limit, seed)
+    chooser = PoseChooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws, cardan_limit, seed)
     return chooser.bound(chooser.choose(poses, chooser.first(poses, seed)))
 
 
-class _Chooser:
+class PoseChooser:
     """The greedy choice among pool poses ``q`` for the smallest largest std / target."""
 
     def __init__(self, model: RobotModel, q: np.ndarray, fixture: Sequence[float], targets: Mapping[str, float],
@@ -70,7 +72,7 @@ class _Chooser:
     @classmethod
     def drawn(cls, model: RobotModel, fixture: Sequence[float], rod_length: float, poses: int,
               targets: Mapping[str, float], noise: float, n_draws: int, cardan_limit: float, seed: int,
-              limit_margin: float = 0.02) -> "_Chooser":
+              limit_margin: float = 0.02) -> "PoseChooser":
         """The choice among :func:`reachable_poses` of ``n_draws`` draws; a budget the pool or the unknowns
         cannot meet is refused."""
         q = reachable_poses(model, fixture, rod_length, n_draws, cardan_limit, seed, limit_margin)
@@ -83,6 +85,19 @@ class _Chooser:
             raise GraphcalError(f"{poses} poses cannot identify {len(chooser.columns)} unknowns "
                                 f"({', '.join(chooser.columns)}); ask for at least {len(chooser.columns)}")
         return chooser
+
+    def aimed(self, goal: np.ndarray) -> "PoseChooser":
+        """The same pool and rows, choosing against ``goal`` (one std per column, m or rad; inf: not wanted)."""
+        out = copy.copy(self)
+        out.goal = np.asarray(goal, dtype=float)
+        out.wanted = [i for i, g in enumerate(out.goal) if np.isfinite(g)]
+        return out
+
+    def condition(self, chosen: np.ndarray) -> float:
+        """The scaled condition number of the rows ``chosen`` (every column scaled to unit norm)."""
+        rows = self.rows[chosen]
+        s = np.linalg.svd(rows / np.linalg.norm(rows, axis=0), compute_uv=False)
+        return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
 
     def first(self, poses: int, seed: int, allowed: np.ndarray | None = None) -> np.ndarray:
         """A tenth of the budget drawn at random (at least the columns' count, at most ``poses``) among ``allowed``."""
@@ -118,16 +133,25 @@ def scattered_choice(model: RobotModel, robot: str, fixture: Sequence[float], ro
     from the reachable ones for the smallest largest std / target: the bound's choice (:func:`reachable_bound`),
     planned; the poses the program cannot reach are replaced by the best others, the ones it reached kept, for
     up to :data:`ROUNDS` rounds. The program with the smallest largest std / target is returned."""
-    chooser = _Chooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws,
+    chooser = PoseChooser.drawn(model, fixture, rod_length, poses, targets, noise, n_draws,
                              options.tilt_limit - TILT_HEADROOM, seed, options.limit_margin)
+    return planned_choice(chooser, model, robot, fixture, rod_length, poses, options, seed,
+                          f"({n_draws} drawn) for the smallest largest std / target")
+
+
+def planned_choice(chooser: "PoseChooser", model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float,
+                   poses: int, options: ProgramOptions, seed: int, aim: str,
+                   chosen: np.ndarray | None = None) -> Program:
+    """:func:`scattered_choice`'s rounds among ``chooser``'s pool, from ``chosen`` (default: its own first choice);
+    ``aim`` ends the program's choice note (how the poses were drawn and chosen)."""
     q = chooser.q
     allowed = np.ones(q.shape[0], dtype=bool)
-    chosen = chooser.choose(poses, chooser.first(poses, seed))
+    if chosen is None:
+        chosen = chooser.choose(poses, chooser.first(poses, seed))
     best: tuple[float, Program] | None = None
     why = ""
     for round_ in range(ROUNDS):
-        note = (f"{poses} poses chosen from {q.shape[0]} random reachable ones ({n_draws} drawn) for the smallest "
-                f"largest std / target, in {round_ + 1} round(s) of planning")
+        note = f"{poses} poses chosen from {q.shape[0]} random reachable ones {aim}, in {round_ + 1} round(s) of planning"
         try:
             program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note)
         except ProgramError as exc:  # no dock for these poses: other poses may have one
