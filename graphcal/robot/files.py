@@ -118,6 +118,17 @@ def _vector(joint: Mapping[str, Any], key: str, origin: str, index: int, default
     return tuple(math.radians(v) for v in out) if deg else out
 
 
+def _radii(data: Mapping[str, Any], joints: list, origin: str) -> dict[str, Any]:
+    """The collision capsules' ``link_radius`` (per joint, all or none) and ``base_radius`` (m)."""
+    given = [i for i, joint in enumerate(joints) if "link_radius" in joint]
+    if given and len(given) != len(joints):
+        raise ModelError(f"{origin}: 'link_radius' is given for {len(given)} of {len(joints)} joints; give all or none")
+    radii = tuple(_number(j["link_radius"], f"{origin}: joint {i + 1} 'link_radius'") for i, j in enumerate(joints)
+                  ) if given else None
+    base = _number(data["base_radius"], f"{origin}: 'base_radius'") if "base_radius" in data else None
+    return {"link_radius": radii, "base_radius": base}
+
+
 def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) -> RobotModel:
     """A robot TOML with ``convention = "urdf"``: per ``[[joint]]`` a ``name``, ``type`` (revolute or
     prismatic), ``xyz`` (m), ``rpy`` (rad; or ``rpy_deg``), ``axis`` and ``limits`` (or ``limits_deg``)."""
@@ -160,6 +171,7 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
             urdf=urdf if any(urdf) else None, payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
             fixed_default=_fixed_default(data, origin),
             free_if_identified=_fixed_default(data, origin, "free_if_identified") or (), **per_joint,
+            **_radii(data, joints, origin),
             description=str(data.get("description", "")), source=str(data.get("source", "")), path=origin,
         )
         for names in (model.fixed_default or (), model.free_if_identified):
@@ -254,6 +266,7 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
             payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
             fixed_default=_fixed_default(data, origin),
             free_if_identified=_fixed_default(data, origin, "free_if_identified") or (),
+            **_radii(data, joints, origin),
             description=str(data.get("description", "")),
             source=str(data.get("source", "")),
             path=origin,

@@ -133,6 +133,11 @@ class RobotModel:
     #: ``(roll, pitch, yaw)`` in the last joint's frame (the tool point is :attr:`tool`)
     urdf: tuple[str, str, str] | None = None
     tip_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the collision check's capsule radius (m) of every link (the body joint i moves), TOML ``link_radius``;
+    #: None when the file gives none (:mod:`graphcal.cell` then estimates them from the robot's size)
+    link_radius: tuple[float, ...] | None = None
+    #: the capsule radius (m) of the fixed base (the chain before joint 1), TOML ``base_radius``
+    base_radius: float | None = None
 
     def _fill_defaults(self) -> int:
         """Fill the per-joint fields left empty (a URDF chain's DH fields are zeros); returns n_joints."""
@@ -171,6 +176,7 @@ class RobotModel:
             if len(self.com) != n or any(len(c) != 3 for c in self.com):
                 raise ModelError(f"robot '{self.name}': 'com' needs one [x, y, z] (m, link frame) per joint")
         object.__setattr__(self, "payload", float(self.payload))
+        self._check_radii(n)
         for key in ("gear_ratio", "spring_constant", "mass"):
             value = getattr(self, key)
             if value is not None:
@@ -195,6 +201,19 @@ class RobotModel:
                 raise ModelError(
                     f"robot '{self.name}': joint {i + 1} limits [{lo}, {hi}] rad are not increasing"
                 )
+
+    def _check_radii(self, n: int) -> None:
+        """``link_radius`` (one per joint) and ``base_radius``: finite and >= 0, m."""
+        if self.link_radius is not None:
+            object.__setattr__(self, "link_radius", tuple(float(v) for v in self.link_radius))
+            if len(self.link_radius) != n:
+                raise ModelError(f"robot '{self.name}': 'link_radius' has {len(self.link_radius)} entries, expected {n}")
+        if self.base_radius is not None:
+            object.__setattr__(self, "base_radius", float(self.base_radius))
+        for i, r in [*enumerate(self.link_radius or ()), (-1, self.base_radius if self.base_radius is not None else 0)]:
+            if not (math.isfinite(r) and r >= 0):
+                what = f"joint {i + 1} 'link_radius'" if i >= 0 else "'base_radius'"
+                raise ModelError(f"robot '{self.name}': {what} {r:g} m must be zero or positive")
 
     def _check_urdf(self, n: int) -> None:
         if set(self.convention) != {"urdf"}:
@@ -394,6 +413,8 @@ class RobotModel:
             if self.mass is not None and self.com is not None:
                 joint["mass"] = self.mass[i]
                 joint["com"] = list(self.com[i])
+            if self.link_radius is not None:
+                joint["link_radius"] = self.link_radius[i]
             joints.append(joint)
         out: dict[str, Any] = {"name": self.name}
         if self.description:
@@ -410,6 +431,8 @@ class RobotModel:
             out["default_fixed"] = list(self.fixed_default)
         if self.free_if_identified:
             out["free_if_identified"] = list(self.free_if_identified)
+        if self.base_radius is not None:
+            out["base_radius"] = self.base_radius
         out["joint"] = joints
         return out
 

@@ -1,0 +1,360 @@
+"""Collision check of a joint-space motion: the robot against the cell, the rod and itself.
+
+:func:`check_motion` samples the motion (every target, and the straight
+joint-space move between consecutive targets at ``step`` of the largest
+joint's travel or finer) and computes at every sample, with coal (the
+maintained successor of FCL, :mod:`coal`), the distance between
+
+- every robot body (base, links, tool, ball) and the cell: the floor (the
+  body that stands on it excepted), the fixture's stand, boxes, cylinders;
+- the rod and every robot body it is not attached to;
+- every two robot bodies that do not touch by construction
+  (:func:`graphcal.cell.bodies.checked_pairs`).
+
+Between two passes the ball-bar stays in its dock: the rod is held where
+the last dock left it while the robot changes its configuration. A
+distance below the cell's margin is a collision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import coal
+import numpy as np
+
+from graphcal.cell.bodies import Capsule, body_names, checked_pairs, link_radii, robot_capsules
+from graphcal.cell.description import Cell, CellError
+
+from graphcal.robot.model import RobotModel
+from graphcal.units import MM
+
+#: The default sampling of a move: one sample per degree of the largest joint's travel.
+DEFAULT_STEP = math.radians(1.0)
+#: :meth:`CollisionCheck.report` lists this many collisions, then counts the rest.
+LIST_COLLISIONS = 12
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The closest pair of bodies where a target or a move comes closest.
+
+    ``where`` is the target's index in the motion (a move from target
+    ``where`` to ``where + 1`` when ``fraction`` > 0, at that fraction of it),
+    ``distance`` the clearance between bodies ``first`` and ``second`` (m,
+    negative when they overlap).
+    """
+
+    where: int
+    fraction: float
+    first: str
+    second: str
+    distance: float
+
+    @property
+    def on_move(self) -> bool:
+        return self.fraction > 0.0
+
+    def describe(self, label: str) -> str:
+        overlap = (f"{-self.distance * MM:.1f} mm into each other" if self.distance < 0
+                   else f"{self.distance * MM:.1f} mm apart")
+        where = (f"move {label} -> next target (at {self.fraction:.0%})" if self.on_move else label)
+        return f"{where}: {self.first} vs {self.second}, {overlap}"
+
+
+@dataclass(frozen=True)
+class CollisionCheck:
+    """The outcome of :func:`check_motion`.
+
+    Attributes
+    ----------
+    collisions : tuple of Contact
+        Per target and per move that collides (clearance below ``margin``), its closest pair.
+    closest : tuple of Contact
+        Per pass, where it comes closest.
+    labels : tuple of str
+        Per target, how messages name it (``target 12 (spiral 3)``).
+    n_samples : int
+        Poses checked (targets and samples of the moves between them).
+    step : float
+        Sampling of the moves, rad of the largest joint's travel.
+    margin : float
+        The cell's margin, m.
+    radii_note : str
+        Where the link radii come from.
+    """
+
+    collisions: tuple[Contact, ...]
+    closest: tuple[Contact, ...]
+    labels: tuple[str, ...]
+    n_samples: int
+    step: float
+    margin: float
+    radii_note: str
+
+    @property
+    def clean(self) -> bool:
+        return not self.collisions
+
+    @property
+    def clearance(self) -> float:
+        """The smallest clearance over the whole motion, m."""
+        return min(c.distance for c in self.closest)
+
+    def clearance_lines(self) -> list[str]:
+        """One line per pass: its smallest clearance and where."""
+        return [f"  pass {k}: smallest clearance {c.distance * MM:.1f} mm ({c.first} vs {c.second}, "
+                f"{'move from ' if c.on_move else ''}{self.labels[c.where]})" for k, c in enumerate(self.closest)]
+
+    def report(self) -> str:
+        """The sampling, the clearance per pass, and every collision (the first :data:`LIST_COLLISIONS`)."""
+        lines = [f"collision check: {len(self.labels)} targets and the moves between them, {self.n_samples} poses "
+                 f"(moves sampled every {math.degrees(self.step):g} deg of the largest joint's travel); "
+                 f"{self.radii_note}"]
+        lines += self.clearance_lines()
+        if self.clean:
+            lines.append(f"  collisions: none (every clearance at least {self.margin * MM:g} mm)")
+        else:
+            targets = sum(not c.on_move for c in self.collisions)
+            lines.append(f"  COLLISIONS: {targets} target(s), {len(self.collisions) - targets} move(s) closer than "
+                         f"{self.margin * MM:g} mm:")
+            lines += [f"    {c.describe(self.labels[c.where])}" for c in self.collisions[:LIST_COLLISIONS]]
+            if len(self.collisions) > LIST_COLLISIONS:
+                lines.append(f"    ... and {len(self.collisions) - LIST_COLLISIONS} more")
+        return "\n".join(lines) + "\n"
+
+
+def _frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Centres (N, 3), rotations (N, 3, 3) whose z axis runs a -> b, and the length (m) of segments a -> b."""
+    axis = b - a
+    length = np.linalg.norm(axis, axis=1)
+    z = np.where(length[:, None] > 0, axis / np.maximum(length, 1e-300)[:, None], [0.0, 0.0, 1.0])
+    helper = np.where(np.abs(z[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    y = np.cross(z, x)
+    return (a + b) / 2, np.stack([x, y, z], axis=2), float(length.max())
+
+
+class _Shapes:
+    """coal shapes and per-sample transforms of a set of capsules."""
+
+    def __init__(self, capsules: Sequence[Capsule]):
+        self.capsules = list(capsules)
+        self.shapes, self.centres, self.rotations = [], [], []
+        for c in self.capsules:
+            centre, rot, length = _frames(c.a, c.b)
+            self.shapes.append(coal.Sphere(c.radius) if length == 0.0 else coal.Capsule(c.radius, length))
+            self.centres.append(centre)
+            self.rotations.append(rot)
+
+    def transform(self, k: int, s: int):
+        return coal.Transform3s(self.rotations[k][s], self.centres[k][s])
+
+
+def _cell_shapes(cell: Cell, fixture: np.ndarray) -> list[tuple[str, object, object]]:
+    """The cell's obstacles as (name, coal shape, coal transform)."""
+    out = []
+    eye = np.eye(3)
+    if cell.floor is not None:
+        out.append(("floor", coal.Halfspace(np.array([0.0, 0.0, 1.0]), cell.floor), coal.Transform3s()))
+    bottom = cell.floor if cell.floor is not None else 0.0
+    if cell.stand_radius > 0 and fixture[2] > bottom:
+        height = fixture[2] - bottom
+        out.append(("stand", coal.Cylinder(cell.stand_radius, height),
+                    coal.Transform3s(eye, np.array([fixture[0], fixture[1], bottom + height / 2]))))
+    for box in cell.boxes:
+        lo, hi = np.asarray(box.lower), np.asarray(box.upper)
+        out.append((f"box '{box.name}'", coal.Box(*(hi - lo)), coal.Transform3s(eye, (lo + hi) / 2)))
+    for cyl in cell.cylinders:
+        centre = np.array([*cyl.centre, (cyl.bottom + cyl.top) / 2])
+        out.append((f"cylinder '{cyl.name}'", coal.Cylinder(cyl.radius, cyl.top - cyl.bottom),
+                    coal.Transform3s(eye, centre)))
+    return out
+
+
+def check_setup(cell: Cell, fixture: Sequence[float], rod_length: float) -> None:
+    """Refuse a fixture (gimbal centre) below the floor or inside an obstacle, and a rod thinner than nothing."""
+    x, y, z = (float(v) for v in fixture)
+    if cell.floor is not None and z <= cell.floor:
+        raise CellError(f"{cell.origin}: the fixture ({x:g}, {y:g}, {z:g}) m is not above the floor "
+                        f"(z {cell.floor:g} m)")
+    for box in cell.boxes:
+        if all(lo < v < hi for v, lo, hi in zip((x, y, z), box.lower, box.upper)):
+            raise CellError(f"{cell.origin}: the fixture ({x:g}, {y:g}, {z:g}) m is inside box '{box.name}'")
+    for cyl in cell.cylinders:
+        if cyl.bottom < z < cyl.top and math.hypot(x - cyl.centre[0], y - cyl.centre[1]) < cyl.radius:
+            raise CellError(f"{cell.origin}: the fixture ({x:g}, {y:g}, {z:g}) m is inside cylinder '{cyl.name}'")
+    if not rod_length > cell.ball_radius:
+        raise CellError(f"rod_length {rod_length:g} m is not longer than the ball's radius ({cell.ball_radius:g} m)")
+
+
+def sample_motion(joints: np.ndarray, step: float = DEFAULT_STEP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every target and the straight joint-space moves between them, at most ``step`` rad of any joint apart.
+
+    Returns the joints (M, n), each sample's target index (M,) and its fraction of the move to the next (M,).
+    """
+    if not step > 0:
+        raise CellError(f"step {step:g} rad: the sampling of a move must be positive")
+    q = np.asarray(joints, dtype=float)
+    travel = np.abs(np.diff(q, axis=0)).max(axis=1) if len(q) > 1 else np.zeros(0)
+    counts = np.append(np.maximum(1, np.ceil(travel / step).astype(int)), 1)
+    where = np.repeat(np.arange(len(q)), counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    fraction = (np.arange(counts.sum()) - starts) / np.repeat(counts, counts)
+    nxt = np.minimum(where + 1, len(q) - 1)
+    samples = q[where] + fraction[:, None] * (q[nxt] - q[where])
+    return samples, where, fraction
+
+
+def _closest(values: np.ndarray, names: list[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample the smallest distance and the index of its pair."""
+    if not names:
+        return np.full(values.shape[0], np.inf), np.zeros(values.shape[0], dtype=int)
+    k = np.argmin(values, axis=1)
+    return values[np.arange(values.shape[0]), k], k
+
+
+def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float], rod_length: float,
+                 cell: Cell, *, passes: np.ndarray | None = None, labels: Sequence[str] | None = None,
+                 step: float = DEFAULT_STEP) -> CollisionCheck:
+    """Check every target of ``joints`` (N, n_joints) rad and the moves between them for collisions.
+
+    Parameters
+    ----------
+    model : RobotModel (its ``link_radius`` give the links' capsules)
+    joints : (N, n_joints) array, rad, in the order the robot runs them
+    fixture : the gimbal centre (x, y, z), m, base frame
+    rod_length : m, the rod from the ball centre to the gimbal centre
+    cell : Cell
+    passes : (N,) int array, the pass of every target (None: one pass); between passes the rod stays in
+        the dock the previous pass ended at
+    labels : per target, how messages name it (default ``target K``)
+    step : the sampling of the moves, rad of the largest joint's travel
+
+    Returns
+    -------
+    CollisionCheck
+    """
+    fixture = np.asarray(fixture, dtype=float)
+    check_setup(cell, fixture, rod_length)
+    q = np.atleast_2d(np.asarray(joints, dtype=float))
+    passes = np.zeros(len(q), dtype=int) if passes is None else np.asarray(passes, dtype=int)
+    labels = tuple(labels) if labels is not None else tuple(f"target {k}" for k in range(len(q)))
+    samples, where, fraction = sample_motion(q, step)
+    between = (fraction > 0) & (passes[np.minimum(where + 1, len(q) - 1)] != passes[where])
+    n = model.n_joints
+    robot = robot_capsules(model, samples, cell)
+    ball = next(c for c in robot if c.body == n + 2).a.copy()
+    ball[between] = _dock_ball(ball, between)
+    rod = Capsule(n + 3, cell.rod_radius, ball, np.broadcast_to(fixture, ball.shape))
+    shapes = _Shapes([*robot, rod])
+    names = body_names(model)
+    solid = {c.body for c in robot if np.linalg.norm(c.b - c.a, axis=1).max() > 0}
+    allowed = set(checked_pairs(n + 4, solid)) - set(touching_pairs(model, cell))
+    pairs = [(i, j) for i, ci in enumerate(shapes.capsules) for j, cj in enumerate(shapes.capsules)
+             if i < j and (min(ci.body, cj.body), max(ci.body, cj.body)) in allowed]
+    obstacles = _cell_shapes(cell, fixture)
+    standing = min(solid) if solid else None  # the body that stands on the floor
+    against_cell = [(k, o) for k, c in enumerate(robot) for o, (name, _, _) in enumerate(obstacles)
+                    if not (name == "floor" and c.body == standing)]
+    pair_names = ([(names[shapes.capsules[i].body], names[shapes.capsules[j].body]) for i, j in pairs]
+                  + [(names[robot[k].body], obstacles[o][0]) for k, o in against_cell])
+    distances = _distances(shapes, pairs, obstacles, against_cell, len(samples))
+    best, which = _closest(distances, pair_names)
+    _, _, found = link_radii(model)
+    note = (f"link radii from the robot file, {_cell_note(cell)}" if found
+            else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm, "
+                 f"{_cell_note(cell)}")
+    return _summary(best, which, pair_names, where, fraction, passes, labels, cell.margin, step, note)
+
+
+#: Random configurations inside the joint limits in which two robot bodies are tried against each other.
+TOUCH_SAMPLES = 400
+#: Two bodies that overlap in at least this fraction of them touch by construction and are not checked.
+TOUCH_FRACTION = 0.95
+
+
+def touching_pairs(model: RobotModel, cell: Cell) -> tuple[tuple[int, int], ...]:
+    """Pairs of robot bodies (numbers as :func:`body_names`) whose capsules overlap nearly everywhere.
+
+    Two housings of one joint (the IRB 120's upper arm and forearm about
+    its elbow, a wrist's last link and the ball on its flange) overlap in
+    every configuration: their capsules are a coarse picture of one joint,
+    not a collision. Such pairs overlap in :data:`TOUCH_FRACTION` or more of
+    :data:`TOUCH_SAMPLES` random configurations inside the joint limits
+    (seed 0) and are left out of the check.
+    """
+    lo, hi = model.sampling_range()
+    q = np.random.default_rng(0).uniform(lo, hi, (TOUCH_SAMPLES, model.n_joints))
+    capsules = robot_capsules(model, q, cell)
+    shapes = _Shapes(capsules)
+    solid = {c.body for c in capsules if np.linalg.norm(c.b - c.a, axis=1).max() > 0}
+    body_pairs = checked_pairs(model.n_joints + 3, solid)
+    pairs = [(i, j) for i, ci in enumerate(capsules) for j, cj in enumerate(capsules)
+             if i < j and (min(ci.body, cj.body), max(ci.body, cj.body)) in body_pairs]
+    distances = _distances(shapes, pairs, [], [], TOUCH_SAMPLES)
+    out = []
+    for bodies in body_pairs:
+        cols = [k for k, (i, j) in enumerate(pairs)
+                if (min(capsules[i].body, capsules[j].body), max(capsules[i].body, capsules[j].body)) == bodies]
+        if cols and np.mean(distances[:, cols].min(axis=1) < 0) >= TOUCH_FRACTION:
+            out.append(bodies)
+    return tuple(out)
+
+
+def _dock_ball(ball: np.ndarray, between: np.ndarray) -> np.ndarray:
+    """For the samples between two passes, the ball where the last dock before them left it."""
+    idx = np.arange(len(ball))
+    last = np.maximum.accumulate(np.where(~between, idx, 0))
+    return ball[last[between]]
+
+
+def _cell_note(cell: Cell) -> str:
+    floor = "no floor" if cell.floor is None else f"floor z {cell.floor:g} m"
+    return (f"cell {cell.origin}: {floor}, stand {cell.stand_radius * MM:g} mm, rod {cell.rod_radius * MM:g} mm, "
+            f"ball {cell.ball_radius * MM:g} mm, tool {cell.tool_radius * MM:g} mm (radii), "
+            f"{len(cell.boxes)} box(es), {len(cell.cylinders)} cylinder(s)")
+
+
+def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int) -> np.ndarray:
+    """(n_samples, pairs) coal distances, m: the body pairs, then the bodies against the obstacles."""
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    out = np.empty((n_samples, len(pairs) + len(against_cell)))
+    used = sorted({k for pair in pairs for k in pair} | {k for k, _ in against_cell})
+    for s in range(n_samples):
+        tf = {k: shapes.transform(k, s) for k in used}
+        col = 0
+        for i, j in pairs:
+            out[s, col] = coal.distance(shapes.shapes[i], tf[i], shapes.shapes[j], tf[j], request, result)
+            col += 1
+        for k, o in against_cell:
+            _, shape, pose = obstacles[o]
+            out[s, col] = coal.distance(shapes.shapes[k], tf[k], shape, pose, request, result)
+            col += 1
+    return out
+
+
+def _summary(best, which, pair_names, where, fraction, passes, labels, margin, step, note) -> CollisionCheck:
+    """Per target and move its closest sample; the collisions and each pass's closest."""
+    collisions, closest = [], []
+    key = where * 2 + (fraction > 0)
+    order = np.lexsort((best, key))
+    first = order[np.concatenate([[True], key[order][1:] != key[order][:-1]])]  # the closest sample of each
+    for s in first:
+        if best[s] < margin:
+            collisions.append(_contact(s, best, which, pair_names, where, fraction))
+    for p in range(int(passes.max()) + 1 if passes.size else 0):
+        in_pass = np.flatnonzero(passes[where] == p)
+        s = in_pass[np.argmin(best[in_pass])]
+        closest.append(_contact(s, best, which, pair_names, where, fraction))
+    return CollisionCheck(collisions=tuple(collisions), closest=tuple(closest), labels=tuple(labels),
+                          n_samples=len(best), step=step, margin=margin, radii_note=note)
+
+
+def _contact(s, best, which, pair_names, where, fraction) -> Contact:
+    first, second = pair_names[which[s]]
+    return Contact(where=int(where[s]), fraction=float(fraction[s]), first=first, second=second,
+                   distance=float(best[s]))
