@@ -25,14 +25,15 @@ from typing import Callable, Sequence
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from graphcal import __version__  # noqa: E402 - after the thread setting, before numpy can load
-from graphcal.cli import (batch, crossval, dataset, dynamics, plan, program, record, report, simulate, sockets, solve,
-                          verify)
+from graphcal.cli import (batch, check, crossval, dataset, dynamics, plan, program, record, report, simulate, sockets,
+                          solve, verify)
 from graphcal.cli.args import OneLineParser
 from graphcal.errors import GraphcalError, GraphcalWarning
 from graphcal.protocol import provenance
 
 #: Command modules in the order their commands appear in ``graphcal --help``.
-COMMAND_MODULES = (dataset, solve, sockets, crossval, simulate, program, plan, report, dynamics, verify, batch, record)
+COMMAND_MODULES = (dataset, solve, sockets, crossval, simulate, program, check, plan, report, dynamics, verify, batch,
+                   record)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
+from graphcal.cli.check import add_cell_flag
 from graphcal.cli.plan import add_prediction_flags
 from graphcal.cli.output import write
 from graphcal.io import check_outputs
@@ -65,6 +66,7 @@ def cmd_program(args: argparse.Namespace) -> int:
     model = load_robot(args.robot, **robot_links(args))
     _, rod0 = default_setup(model)
     rod = args.rod_length if args.rod_length is not None else rod0
+    cell = _cell(args, rod)
     options = program_options_from_args(args, rod)
     # no fixture given: the first default centre whose program can be completed
     centres = [args.fixture] if args.fixture is not None else default_fixture_candidates(model)
@@ -81,6 +83,10 @@ def cmd_program(args: argparse.Namespace) -> int:
         print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
               f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
     print(program.report(), end="")
+    if not program.incomplete:
+        from graphcal.program.collision import check_program
+
+        print(check_program(program, cell, model).report(), end="")
     if args.poses is not None and not choosing(args):
         print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "
               f"(at most {options.spiral.spacing * 1e3:.1f} mm apart along each spiral), "
@@ -113,6 +119,17 @@ def cmd_program(args: argparse.Namespace) -> int:
         print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
               "(counted by cause above; each with its reason in the CSV and RAPID headers)")
     return 0
+
+
+def _cell(args: argparse.Namespace, rod: float):
+    """``--cell`` read, and the fixture checked against it, before any planning."""
+    from graphcal.cell.check import check_setup
+    from graphcal.cell.description import load_cell
+
+    cell = load_cell(args.cell)
+    if args.fixture is not None:
+        check_setup(cell, args.fixture, rod)
+    return cell
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -173,6 +190,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"keep the joints this far inside their limits, rad (default {ProgramOptions.limit_margin})")
     p.add_argument("--max-joint-step", type=float, default=ProgramOptions.max_joint_step,
                    help=f"largest joint change between targets, rad (default {ProgramOptions.max_joint_step})")
+    add_cell_flag(p)
     p.add_argument("--rapid", type=Path, metavar="OUT.mod", help="write the RAPID module here")
     p.add_argument("--module", default="GraphcalBallbar", help="RAPID module name (default GraphcalBallbar)")
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")

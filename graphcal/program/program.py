@@ -435,22 +435,29 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
     return meta, unreachable, header, rows
 
 
-def load_program(path: Path | str) -> Program:
+def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequence[float] | None = None,
+                 rod_length: float | None = None) -> Program:
     """Read a program CSV written by :meth:`Program.csv` (joints in rad).
 
+    ``robot``, ``fixture`` (m) and ``rod_length`` (m), when given, replace
+    the CSV's set-up lines (a program written elsewhere may have none).
     Raises :class:`ProgramError` naming the file, line and column of anything malformed.
     """
     path = Path(path)
     if not path.is_file():
         raise ProgramError(f"{path}: program file not found")
     meta, unreachable, header, rows = _read_program_csv(path)
+    for key, value in (("robot", robot), ("fixture", fixture), ("rod_length", rod_length)):
+        if value is not None:
+            meta[key] = (str(value) if key == "robot" else ", ".join(repr(float(v)) for v in value)
+                         if key == "fixture" else repr(float(value)))
     qcols = [c for c in header if re.fullmatch(r"q\d+", c)]
     for col in ("kind",):
         if col not in header:
             raise ProgramError(f"{path}: missing column '{col}'")
     for key in ("robot", "fixture", "rod_length"):
         if key not in meta:
-            raise ProgramError(f"{path}: missing header line '# {key} = ...'")
+            raise ProgramError(f"{path}: missing header line '# {key} = ...' (or give {key})")
     q = np.empty((len(rows), len(qcols)))
     kinds, spiral, target, wrist, passes = [], [], [], [], []
     for r, cells in enumerate(rows):
