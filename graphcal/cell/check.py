@@ -126,8 +126,8 @@ class CollisionCheck:
         return "\n".join(lines) + "\n"
 
 
-def _frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Centres (N, 3), rotations (N, 3, 3) whose z axis runs a -> b, and the length (m) of segments a -> b."""
+def _frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres (N, 3), rotations (N, 3, 3) whose z axis runs a -> b, and the lengths (N,) of segments a -> b, m."""
     axis = b - a
     length = np.linalg.norm(axis, axis=1)
     z = np.where(length[:, None] > 0, axis / np.maximum(length, 1e-300)[:, None], [0.0, 0.0, 1.0])
@@ -135,20 +135,31 @@ def _frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
     x = np.cross(helper, z)
     x /= np.linalg.norm(x, axis=1)[:, None]
     y = np.cross(z, x)
-    return (a + b) / 2, np.stack([x, y, z], axis=2), float(length.max())
+    return (a + b) / 2, np.stack([x, y, z], axis=2), length
+
+
+def _shape(radius: float, length: float):
+    return coal.Sphere(radius) if length == 0.0 else coal.Capsule(radius, length)
 
 
 class _Shapes:
-    """coal shapes and per-sample transforms of a set of capsules."""
+    """coal shapes and per-sample transforms of a set of capsules (one shape per sample where the length varies:
+    the rod held in its dock between passes, a prismatic joint's link)."""
 
     def __init__(self, capsules: Sequence[Capsule]):
         self.capsules = list(capsules)
-        self.shapes, self.centres, self.rotations = [], [], []
+        self.centres, self.rotations, self.lengths, self.fixed = [], [], [], []
         for c in self.capsules:
             centre, rot, length = _frames(c.a, c.b)
-            self.shapes.append(coal.Sphere(c.radius) if length == 0.0 else coal.Capsule(c.radius, length))
             self.centres.append(centre)
             self.rotations.append(rot)
+            self.lengths.append(length)
+            same = np.ptp(length) <= 1e-12
+            self.fixed.append(_shape(c.radius, float(length[0])) if same else None)
+
+    def shape(self, k: int, s: int):
+        fixed = self.fixed[k]
+        return fixed if fixed is not None else _shape(self.capsules[k].radius, float(self.lengths[k][s]))
 
     def transform(self, k: int, s: int):
         return coal.Transform3s(self.rotations[k][s], self.centres[k][s])
@@ -326,13 +337,14 @@ def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int) 
     used = sorted({k for pair in pairs for k in pair} | {k for k, _ in against_cell})
     for s in range(n_samples):
         tf = {k: shapes.transform(k, s) for k in used}
+        body = {k: shapes.shape(k, s) for k in used}
         col = 0
         for i, j in pairs:
-            out[s, col] = coal.distance(shapes.shapes[i], tf[i], shapes.shapes[j], tf[j], request, result)
+            out[s, col] = coal.distance(body[i], tf[i], body[j], tf[j], request, result)
             col += 1
         for k, o in against_cell:
             _, shape, pose = obstacles[o]
-            out[s, col] = coal.distance(shapes.shapes[k], tf[k], shape, pose, request, result)
+            out[s, col] = coal.distance(body[k], tf[k], shape, pose, request, result)
             col += 1
     return out
 

@@ -1,0 +1,179 @@
+"""The collision check: coal's distances against a closed form, the cell file, check-program, graphcal program."""
+
+import math
+
+import numpy as np
+import pytest
+
+from graphcal.cell.bodies import Capsule, robot_capsules
+from graphcal.cell.check import _distances, _Shapes, check_motion, sample_motion
+from graphcal.cell.description import DEFAULT_CELL, Box, Cell, CellError, load_cell
+from graphcal.cli import main
+from graphcal.robot.files import builtin_robots, load_robot, robot_from_toml_text
+from graphcal.robot.kinematics import forward
+from tests.helpers import one_line_error
+
+#: IRB 140 joints (deg): the wrist bent down and the arm reaching forward, low: link 5 dips below the floor
+FLOOR_HIT = (0, 85, 0, 0, -90, 0)
+#: a target clear of everything and its wrist flip (the same flange pose): one fixture fits both
+CLEAR, FLIPPED = (0, 30, -20, 0, 80, 0), (0, 30, -20, 180, -80, 180)
+
+
+def segment_distance(p1, q1, p2, q2) -> float:
+    """The distance between segments p1-q1 and p2-q2 (closest points by clamped parameters, Ericson 5.1.9)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+    if a <= 1e-300 and e <= 1e-300:
+        return float(np.linalg.norm(r))
+    if a <= 1e-300:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = d1 @ r
+        if e <= 1e-300:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = d1 @ d2
+            denom = a * e - b * b
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-300 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = min(max(-c / a, 0.0), 1.0), 0.0
+            elif t > 1.0:
+                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
+    return float(np.linalg.norm((p1 + s * d1) - (p2 + t * d2)))
+
+
+def test_coal_capsule_distances_match_the_closed_form():
+    rng = np.random.default_rng(7)
+    n = 300
+    a1, b1 = rng.uniform(-0.5, 0.5, (n, 3)), rng.uniform(-0.5, 0.5, (n, 3))
+    a2, b2 = rng.uniform(-0.5, 0.5, (n, 3)), rng.uniform(-0.5, 0.5, (n, 3))
+    b2[:50] = a2[:50] + (b1[:50] - a1[:50]) * 0.7  # parallel pairs
+    b2[50:80] = a2[50:80]  # a sphere against a capsule
+    r1, r2 = 0.01, 0.02
+    shapes = _Shapes([Capsule(0, r1, a1, b1), Capsule(1, r2, a2, b2)])
+    got = _distances(shapes, [(0, 1)], [], [], n)[:, 0]
+    want = np.array([segment_distance(a1[k], b1[k], a2[k], b2[k]) for k in range(n)]) - r1 - r2
+    separated = want > 0
+    assert separated.sum() > 250
+    assert np.abs(got[separated] - want[separated]).max() < 1e-9
+    assert (got[~separated] < 1e-9).all()  # overlapping capsules: a negative (signed) distance
+
+
+def test_every_builtin_robot_has_link_radii():
+    for name in builtin_robots():
+        model = load_robot(name)
+        assert model.link_radius is not None and len(model.link_radius) == model.n_joints, name
+        assert all(0.01 < r < 0.5 for r in model.link_radius), name
+        assert "Link radii" in model.source, name
+
+
+def test_robot_file_link_radius_checked():
+    joint = "[[joint]]\na = 0.3\nd = 0.2\nlimits_deg = [-90, 90]\n"
+    with pytest.raises(Exception, match="'link_radius' -0.05 m must be zero or positive"):
+        robot_from_toml_text(joint + "link_radius = -0.05\n", "bad.toml")
+    with pytest.raises(Exception, match="'link_radius' is given for 1 of 2 joints"):
+        robot_from_toml_text(joint + "link_radius = 0.05\n" + joint, "bad.toml")
+
+
+def test_sampling_is_at_most_one_degree_of_any_joint():
+    q = np.radians([[0, 0, 0, 0, 0, 0], [0, 0, 0, 170, 0, 0], [10, 0, 0, 170, 0, 0.5]])
+    samples, where, fraction = sample_motion(q)
+    assert np.abs(np.diff(samples, axis=0)).max() <= math.radians(1.0) + 1e-12
+    assert np.allclose(samples[where == 0][0], q[0]) and np.allclose(samples[-1], q[-1])
+    assert len(samples) == 170 + 10 + 1 and (fraction[where == 2] == 0).all()
+
+
+def test_link_capsules_follow_the_chain():
+    model = load_robot("irb140")
+    capsules = robot_capsules(model, np.zeros((1, 6)), DEFAULT_CELL)
+    column = next(c for c in capsules if c.body == 1)
+    assert np.allclose(column.a[0], 0) and np.allclose(column.b[0], [0, 0, 0.352])  # d1 along the base axis
+    forearm = next(c for c in capsules if c.body == 4)
+    assert np.isclose(np.linalg.norm(forearm.b[0] - forearm.a[0]), 0.380) and forearm.radius == 0.04
+    ball = next(c for c in capsules if c.body == 8)
+    assert np.allclose(ball.a[0], forward(model, np.zeros(6))[:3, 3])
+
+
+def _program(tmp_path, targets, fixture, name="p.csv"):
+    """A hand-written program CSV for the IRB 140: joints in deg, kinds dock ... dock."""
+    lines = ["# robot = irb140", f"# fixture = {', '.join(map(str, fixture))}", "# rod_length = 0.25",
+             "q1,q2,q3,q4,q5,q6,kind,spiral,target"]
+    for k, q in enumerate(targets):
+        kind = "dock" if k in (0, len(targets) - 1) else "spiral"
+        lines.append(",".join([*(repr(math.radians(v)) for v in q), kind, "0" if kind == "spiral" else "-1", str(k)]))
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _fixture(q):
+    """The fixture 0.25 m out along the tool axis of the IRB 140 at joints q (deg)."""
+    frame = forward(load_robot("irb140"), np.radians(q))
+    return tuple(float(v) for v in frame[:3, 3] + 0.25 * frame[:3, 2])
+
+
+def test_colliding_program_refused_naming_the_target(tmp_path, capsys):
+    path = _program(tmp_path, [CLEAR, FLOOR_HIT, FLOOR_HIT], _fixture(FLOOR_HIT))
+    assert main(["check-program", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "target 1 (spiral 0): link 5 vs floor, 40.2 mm into each other" in out, out
+    assert "COLLISIONS: 2 target(s)" in out
+
+
+def test_clean_program_passes(tmp_path, capsys):
+    path = _program(tmp_path, [CLEAR, CLEAR], _fixture(CLEAR))
+    assert main(["check-program", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "collisions: none" in out and "pass 0: smallest clearance 7.5 mm (link 5 vs ball" in out, out
+
+
+def test_the_move_between_clear_targets_is_checked(tmp_path, capsys):
+    """The wrist flip swings the flange through a box that neither end touches."""
+    path = _program(tmp_path, [CLEAR, FLIPPED], _fixture(CLEAR))
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[[box]]\nname = "post"\nmin = [0.68, -0.02, 0.60]\nmax = [0.72, 0.02, 0.64]\n')
+    assert main(["check-program", str(path), "--cell", str(cell)]) == 1
+    out = capsys.readouterr().out
+    assert "COLLISIONS: 0 target(s), 1 move(s)" in out, out
+    assert "move target 0 (dock) -> next target" in out and "box 'post'" in out, out
+
+
+def test_the_default_cell_is_the_floor_and_the_stand(tmp_path):
+    cell = tmp_path / "cell.toml"
+    cell.write_text("floor = -0.1\n[stand]\nradius = 0.0\n")
+    assert load_cell(cell) == Cell(floor=-0.1, stand_radius=0.0)
+    assert load_cell(None) == DEFAULT_CELL
+    model, q = load_robot("irb140"), np.radians([FLOOR_HIT])
+    low = check_motion(model, q, _fixture(FLOOR_HIT), 0.25, load_cell(cell))
+    assert low.clean  # the floor 0.1 m lower: link 5 clears it
+
+
+@pytest.mark.parametrize("text, needles", [
+    ("[rod]\nradius = -0.01\n", ("[rod] radius -0.01 m is negative",)),
+    ("[[box]]\nmin = [300, -200, 0]\nmax = [900, 200, 400]\n", ("box 'box 1' min[0] 300 m", "in mm it would be 0.3 m")),
+    ("[stand]\nradious = 0.02\n", ("unknown key 'radious' in [stand]; did you mean 'radius'?",)),
+    ("[[cylinders]]\nradius = 0.1\n", ("unknown key 'cylinders'", "did you mean 'cylinder'?")),
+    ("[[box]]\nname = 'table'\nmin = [0.2, -0.1, 0.0]\nmax = [0.1, 0.1, 0.1]\n", ("min x 0.2 m is not below max x 0.1 m",)),
+    ("floor = 'ground'\n", ("'floor' must be a number (m)",)),
+    ("[[box]]\nname = 'cabinet'\nmin = [0.3, 0.0, 0.0]\nmax = [0.6, 0.3, 0.5]\n", ("inside box 'cabinet'",)),
+    ("[[cylinder]]\nname = 'pillar'\ncentre = [0.45, 0.1]\nradius = 0.05\nz = [0, 1]\n",
+     ("inside cylinder 'pillar'",)),
+    ("floor = 0.2\n", ("is not above the floor (z 0.2 m)",)),
+])
+def test_bad_cell_one_line(tmp_path, capsys, text, needles):
+    cell = tmp_path / "cell.toml"
+    cell.write_text(text)
+    path = _program(tmp_path, [CLEAR, CLEAR], (0.45, 0.1, 0.15))
+    one_line_error(capsys, ["check-program", path, "--cell", cell], str(cell), *needles)
+    # graphcal program reads the cell and checks the fixture before it plans, and writes nothing
+    out = tmp_path / "out.csv"
+    one_line_error(capsys, ["program", "--fixture", "0.45,0.1,0.15", "--rod-length", "0.25", "--cell", cell,
+                            "--csv", out], *needles)
+    assert not out.exists()
+
+
+def test_cell_errors_name_the_file():
+    with pytest.raises(CellError, match="nowhere.toml: cell file not found"):
+        load_cell("nowhere.toml")
+    assert Box("b", (0, 0, 0), (1, 1, 1)).name == "b"
