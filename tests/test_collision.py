@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from graphcal.cell.bodies import Capsule, robot_capsules
-from graphcal.cell.check import _distances, _Shapes, check_motion, sample_motion
+from graphcal.cell.check import _cell_shapes, _distances, _Shapes, check_motion, sample_motion
 from graphcal.cell.description import DEFAULT_CELL, Box, Cell, CellError, load_cell
 from graphcal.cli import main
 from graphcal.robot.files import builtin_robots, load_robot, robot_from_toml_text
@@ -177,3 +177,40 @@ def test_cell_errors_name_the_file():
     with pytest.raises(CellError, match="nowhere.toml: cell file not found"):
         load_cell("nowhere.toml")
     assert Box("b", (0, 0, 0), (1, 1, 1)).name == "b"
+
+
+URDF = """<robot name="boxarm">
+  <link name="base_link"><collision><geometry><cylinder radius="0.1" length="0.2"/></geometry>
+    <origin xyz="0 0 0.1"/></collision></link>
+  <link name="link1"><collision><origin xyz="0.25 0 0"/><geometry><box size="0.5 0.08 0.06"/></geometry></collision>
+  </link>
+  <link name="link2"><collision><geometry><mesh filename="package://nowhere/link2.stl"/></geometry></collision></link>
+  <link name="ball_link"/>
+  <joint name="j1" type="revolute"><parent link="base_link"/><child link="link1"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="link1"/><child link="link2"/><origin xyz="0.5 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="tip" type="fixed"><parent link="link2"/><child link="ball_link"/><origin xyz="0.3 0 0"/></joint>
+</robot>
+"""
+
+
+def test_urdf_collision_geometry_where_present(tmp_path):
+    path = tmp_path / "boxarm.urdf"
+    path.write_text(URDF)
+    model = load_robot(path, tip="ball_link")
+    tilt = np.array([[0.0, 0.0], [math.radians(45), -math.radians(90)]])  # link 1 level, then 45 deg down
+    capsules = robot_capsules(model, tilt, DEFAULT_CELL)
+    shapes = {c.body: type(c.shape).__name__ for c in capsules if c.shape is not None}
+    assert shapes == {0: "Cylinder", 1: "Box"}  # link 2's mesh cannot be read: it keeps its capsule
+    assert any(c.body == 2 and c.shape is None for c in capsules)
+    box = next(c for c in capsules if c.body == 1)
+    floor = _cell_shapes(Cell(stand_radius=0.0), np.zeros(3))
+    height = _distances(_Shapes([box]), [], floor, [(0, 0)], 2)[:, 0]
+    # link 1's box (0.06 m high, its axis at z 0.3) level, then pitched 45 deg about y: its far lower corner
+    lowest = 0.3 - 0.5 * math.sin(math.pi / 4) - 0.03 * math.cos(math.pi / 4)
+    assert abs(height[0] - 0.27) < 1e-9 and abs(height[1] - lowest) < 1e-9
+    check = check_motion(model, tilt, (0.2, 0.6, 0.2), 0.5, Cell(stand_radius=0.0))
+    assert "the URDF's collision geometry for base, link 1" in check.report()
+    joint2 = check.collisions[-1]  # link 2 (its joint sphere) goes deepest
+    assert (joint2.where, joint2.first, joint2.second) == (1, "link 2", "floor")

@@ -10,7 +10,9 @@ elbow and wrist links) is a sphere of its radius about its joint. The fixed
 base is the chain before joint 1 (``base_radius``). The tool is a capsule
 from the flange to the ball centre (its round end on the flange face; none
 when the ball is closer to the flange than the tool's radius), the ball a sphere about it, and the rod
-a capsule from the ball centre to the gimbal centre.
+a capsule from the ball centre to the gimbal centre. A URDF robot's body
+with ``<collision>`` geometry of its own is that geometry instead
+(:mod:`graphcal.cell.urdf_geometry`).
 
 Bodies are numbered along the chain (base 0, link ``i`` as ``i``, the tool
 ``n + 1``, the ball ``n + 2``, the rod ``n + 3``); two bodies are checked
@@ -25,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphcal.cell.description import Cell
+from graphcal.cell.urdf_geometry import urdf_collision_shapes
 from graphcal.robot.geometry import robot_size
 from graphcal.robot.kinematics import link_frames
 from graphcal.robot.model import RobotModel
@@ -37,12 +40,23 @@ _SHORT = 1e-9
 
 @dataclass(frozen=True)
 class Capsule:
-    """A capsule of ``radius`` (m) from ``a`` to ``b`` (each (N, 3), m, base frame) of body ``body``."""
+    """A capsule of ``radius`` (m) from ``a`` to ``b`` (each (N, 3), m, base frame) of body ``body``.
+
+    A URDF's own collision geometry is a coal ``shape`` placed by ``frame``
+    (N, 4, 4) instead (``a`` = ``b`` = the frame's origin, ``radius`` 0).
+    """
 
     body: int
     radius: float
     a: np.ndarray
     b: np.ndarray
+    shape: object | None = None
+    frame: np.ndarray | None = None
+
+    @property
+    def solid(self) -> bool:
+        """Whether it is more than a sphere about a joint (a segment of the chain, or a URDF shape)."""
+        return self.shape is not None or bool(np.linalg.norm(self.b - self.a, axis=1).max() > 0)
 
 
 def body_names(model: RobotModel) -> list[str]:
@@ -60,9 +74,8 @@ def link_radii(model: RobotModel) -> tuple[float, tuple[float, ...], bool]:
     return (model.base_radius if model.base_radius is not None else r), (r,) * model.n_joints, False
 
 
-def _segments(model: RobotModel, q: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray]]:
+def _segments(model: RobotModel, q: np.ndarray, frames: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray]]:
     """The chain's translations as (body, start (N, 3), end (N, 3)), base frame, from the base to the flange."""
-    frames = link_frames(model, q)
     n_poses, n = q.shape[0], model.n_joints
     origin = np.zeros((n_poses, 3))
     rot = np.broadcast_to(np.eye(3), (n_poses, 3, 3))
@@ -89,7 +102,8 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
     base_r, radii, _ = link_radii(model)
     n = model.n_joints
     radius = {0: base_r, **{i + 1: r for i, r in enumerate(radii)}, n + 1: cell.tool_radius}
-    segments = _segments(model, q)
+    frames = link_frames(model, q)
+    segments = _segments(model, q, frames)
     flange, ball = segments[-1][1], segments[-1][2]
     reach = np.linalg.norm(ball - flange, axis=1)[:, None]
     if reach.max() > cell.tool_radius:  # the tool's round end sits on the flange face, not behind it
@@ -99,13 +113,35 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
     capsules = [Capsule(body, radius[body], a, b) for body, a, b in segments
                 if np.linalg.norm(b - a, axis=1).max() > _SHORT]
     with_length = {c.body for c in capsules}
-    frames = link_frames(model, q)
     for i in range(n):  # a link with no length of its own: a sphere about its joint
         if i + 1 not in with_length:
             centre = frames[:, i, :3, 3]
             capsules.append(Capsule(i + 1, radius[i + 1], centre, centre))
     capsules.append(Capsule(n + 2, cell.ball_radius, ball, ball))
-    return capsules
+    return _with_urdf_geometry(model, capsules, frames)
+
+
+def _with_urdf_geometry(model: RobotModel, capsules: list[Capsule], frames: np.ndarray) -> list[Capsule]:
+    """The capsules of every body that has a URDF's own collision geometry replaced by it."""
+    geometry = urdf_collision_shapes(model)
+    if not geometry:
+        return capsules
+    out = [c for c in capsules if c.body not in geometry]
+    n_poses = frames.shape[0]
+    for body, parts in geometry.items():
+        body_frame = np.broadcast_to(np.eye(4), (n_poses, 4, 4)) if body == 0 else frames[:, body - 1]
+        for shape, local in parts:
+            frame = body_frame @ local
+            origin = frame[:, :3, 3]
+            out.append(Capsule(body, 0.0, origin, origin, shape=shape, frame=frame))
+    return out
+
+
+def geometry_note(model: RobotModel) -> str:
+    """Which bodies of a URDF robot are its own collision geometry ("" for none)."""
+    bodies = sorted(urdf_collision_shapes(model))
+    names = body_names(model)
+    return f"the URDF's collision geometry for {', '.join(names[b] for b in bodies)}" if bodies else ""
 
 
 def checked_pairs(n_bodies: int, solid: set[int]) -> list[tuple[int, int]]:

@@ -25,7 +25,7 @@ from typing import Sequence
 import coal
 import numpy as np
 
-from graphcal.cell.bodies import Capsule, body_names, checked_pairs, link_radii, robot_capsules
+from graphcal.cell.bodies import Capsule, body_names, checked_pairs, geometry_note, link_radii, robot_capsules
 from graphcal.cell.description import Cell, CellError
 
 from graphcal.robot.model import RobotModel
@@ -150,12 +150,15 @@ class _Shapes:
         self.capsules = list(capsules)
         self.centres, self.rotations, self.lengths, self.fixed = [], [], [], []
         for c in self.capsules:
-            centre, rot, length = _frames(c.a, c.b)
-            self.centres.append(centre)
-            self.rotations.append(rot)
+            if c.shape is not None:  # a URDF's own collision shape
+                centre, rot, length = c.frame[:, :3, 3], c.frame[:, :3, :3], np.zeros(len(c.frame))
+            else:
+                centre, rot, length = _frames(c.a, c.b)
+            self.centres.append(np.ascontiguousarray(centre))
+            self.rotations.append(np.ascontiguousarray(rot))
             self.lengths.append(length)
             same = np.ptp(length) <= 1e-12
-            self.fixed.append(_shape(c.radius, float(length[0])) if same else None)
+            self.fixed.append(c.shape if c.shape is not None else _shape(c.radius, float(length[0])) if same else None)
 
     def shape(self, k: int, s: int):
         fixed = self.fixed[k]
@@ -263,7 +266,7 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
     rod = Capsule(n + 3, cell.rod_radius, ball, np.broadcast_to(fixture, ball.shape))
     shapes = _Shapes([*robot, rod])
     names = body_names(model)
-    solid = {c.body for c in robot if np.linalg.norm(c.b - c.a, axis=1).max() > 0}
+    solid = {c.body for c in robot if c.solid}
     allowed = set(checked_pairs(n + 4, solid)) - set(touching_pairs(model, cell))
     pairs = [(i, j) for i, ci in enumerate(shapes.capsules) for j, cj in enumerate(shapes.capsules)
              if i < j and (min(ci.body, cj.body), max(ci.body, cj.body)) in allowed]
@@ -276,9 +279,9 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
     distances = _distances(shapes, pairs, obstacles, against_cell, len(samples))
     best, which = _closest(distances, pair_names)
     _, _, found = link_radii(model)
-    note = (f"link radii from the robot file, {_cell_note(cell)}" if found
-            else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm, "
-                 f"{_cell_note(cell)}")
+    note = ("link radii from the robot file" if found
+            else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm")
+    note = ", ".join(filter(None, [note, geometry_note(model), _cell_note(cell)]))
     return _summary(best, which, pair_names, where, fraction, passes, labels, cell.margin, step, note)
 
 
@@ -302,7 +305,7 @@ def touching_pairs(model: RobotModel, cell: Cell) -> tuple[tuple[int, int], ...]
     q = np.random.default_rng(0).uniform(lo, hi, (TOUCH_SAMPLES, model.n_joints))
     capsules = robot_capsules(model, q, cell)
     shapes = _Shapes(capsules)
-    solid = {c.body for c in capsules if np.linalg.norm(c.b - c.a, axis=1).max() > 0}
+    solid = {c.body for c in capsules if c.solid}
     body_pairs = checked_pairs(model.n_joints + 3, solid)
     pairs = [(i, j) for i, ci in enumerate(capsules) for j, cj in enumerate(capsules)
              if i < j and (min(ci.body, cj.body), max(ci.body, cj.body)) in body_pairs]
