@@ -9,7 +9,8 @@ origin of the next joint. A link with no length of its own (the IRB 140's
 elbow and wrist links) is a sphere of its radius about its joint. The fixed
 base is the chain before joint 1 (``base_radius``). The tool is a capsule
 from the flange to the ball centre (its round end on the flange face; none
-when the ball is closer to the flange than the tool's radius), the ball a sphere about it, and the rod
+when the ball is closer to the flange than the tool's radius), the ball a sphere about it (the last link's
+round end, like the tool's, on the flange face), and the rod
 a capsule from the ball centre to the gimbal centre. A URDF robot's body
 with ``<collision>`` geometry of its own is that geometry instead
 (:mod:`graphcal.cell.urdf_geometry`).
@@ -105,6 +106,11 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
     frames = link_frames(model, q)
     segments = _segments(model, q, frames)
     flange, ball = segments[-1][1], segments[-1][2]
+    last = max(k for k, seg in enumerate(segments[:-1]) if np.linalg.norm(seg[2] - seg[1], axis=1).max() > _SHORT)
+    body, start, end = segments[last]
+    length = np.linalg.norm(end - start, axis=1)[:, None]
+    if body == n and length.min() > radius[n]:  # the last link's round end sits on the flange face, not beyond it
+        segments[last] = (body, start, end - radius[n] * (end - start) / length)
     reach = np.linalg.norm(ball - flange, axis=1)[:, None]
     if reach.max() > cell.tool_radius:  # the tool's round end sits on the flange face, not behind it
         segments[-1] = (n + 1, flange + cell.tool_radius * (ball - flange) / reach, ball)

@@ -96,6 +96,7 @@ _CAUSES = (
     ("arm configuration would change", "the arm configuration would change"),
     ("would jump", "a joint would jump more than max_joint_step"),
     ("off the sphere", "the joint move would take the ball off the sphere (the rod)"),
+    ("collides", "a collision (graphcal.program.collision)"),
 )
 
 
