@@ -214,3 +214,28 @@ def test_urdf_collision_geometry_where_present(tmp_path):
     assert "the URDF's collision geometry for base, link 1" in check.report()
     joint2 = check.collisions[-1]  # link 2 (its joint sphere) goes deepest
     assert (joint2.where, joint2.first, joint2.second) == (1, "link 2", "floor")
+
+
+def test_a_target_whose_moves_collide_is_left_out(tmp_path):
+    """Dock, the wrist flipped (the same ball, so on the sphere), dock: both moves swing through a post."""
+    from graphcal.program.collision import avoid_collisions
+    from graphcal.program.program import load_program
+
+    program = load_program(_program(tmp_path, [CLEAR, FLIPPED, CLEAR], _fixture(CLEAR)))
+    cell = Cell(boxes=(Box("post", (0.68, -0.02, 0.60), (0.72, 0.02, 0.64)),))
+    kept, check = avoid_collisions(program, cell)
+    assert check.clean and kept.n_targets == 2 and kept.kinds == ("dock", "dock")
+    (lost,) = kept.unreachable
+    assert str(lost).startswith("target 1 (spiral 0): collides on the move to it: link ") and "box 'post'" in str(lost)
+    assert lost.cause == "a collision (graphcal.program.collision)"
+
+
+def test_program_refused_when_it_collides(tmp_path, capsys):
+    """A box about the robot's base column: every target collides, the docks too; nothing is written."""
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[[box]]\nname = "cage"\nmin = [-0.2, -0.2, 0.1]\nmax = [0.2, 0.2, 0.2]\n')
+    out = tmp_path / "p.csv"
+    one_line_error(capsys, ["program", "--fixture", "0.45,0.1,0.15", "--rod-length", "0.25", "--wrist", "one",
+                            "--record-all", "--spacing", "0.1", "--cell", cell, "--csv", out],
+                   "the program collides at", "leaving them out cannot make it clear", "nothing written")
+    assert not out.exists()

@@ -82,11 +82,14 @@ def cmd_program(args: argparse.Namespace) -> int:
         skipped = "; ".join(f"({', '.join(f'{c:g}' for c in centre)}) m: {short_reason(why)}" for centre, why in tried)
         print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
               f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
-    print(program.report(), end="")
+    collision = None
     if not program.incomplete:
-        from graphcal.program.collision import check_program
+        from graphcal.program.collision import avoid_collisions
 
-        print(check_program(program, cell, model).report(), end="")
+        program, collision = avoid_collisions(program, cell, model, options)
+    print(program.report(), end="")
+    if collision is not None:
+        print(collision.report(), end="")
     if args.poses is not None and not choosing(args):
         print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "
               f"(at most {options.spiral.spacing * 1e3:.1f} mm apart along each spiral), "
@@ -94,6 +97,9 @@ def cmd_program(args: argparse.Namespace) -> int:
     # before writing anything: no files on failure
     if program.incomplete:
         raise ProgramError(f"{program.incomplete} (--fixture, --spiral, --dock); nothing written")
+    if collision is not None and not collision.clean:
+        raise ProgramError(f"the program collides at {len(collision.collisions)} target(s) or move(s) (listed above) "
+                           "and leaving them out cannot make it clear (--fixture, --spiral, --cell); nothing written")
     if program.unreachable and args.strict:
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
