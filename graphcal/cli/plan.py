@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, floats, non_negative_int, solve_options, spec_files
+from graphcal.cli.check import add_cell_flag
 from graphcal.cli.output import stamp, write
 from graphcal.errors import GraphcalError
 from graphcal.io import check_outputs
@@ -60,6 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_setup(args: argparse.Namespace) -> int:
     from graphcal.studies.setup_search import search_setup
 
+    from graphcal.cell.description import load_cell
+
+    load_cell(args.cell)  # a bad cell file stops the search before it starts
     csvs = _setup_csvs(args.csv, args.fixtures)
     check_outputs({**{f"--csv ({k})": c for k, c in enumerate(csvs)}, "--json": args.json}, inputs=spec_files(args.robot))
     lo, hi = args.box[:3], args.box[3:]
@@ -67,6 +71,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
                          against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter)
     print(found.report(), end="")
+    _check_collisions(found.programs, args.cell)
     outputs, notes = {}, {}
     for k, (path, program) in enumerate(zip(csvs, found.programs)):
         outputs[path] = program.csv()
@@ -75,6 +80,20 @@ def cmd_setup(args: argparse.Namespace) -> int:
         outputs[args.json] = found.json_text(stamp(args))
     write(outputs, notes)
     return 0
+
+
+def _check_collisions(programs, cell_file: Path | None) -> None:
+    """Print the collision check of every program kept; refuse them (nothing written) when one collides."""
+    from graphcal.program.collision import check_program
+
+    checks = [check_program(program, cell_file) for program in programs]
+    for check in checks:
+        print(check.report(), end="")
+    bad = [k for k, check in enumerate(checks) if not check.clean]
+    if bad:
+        n = sum(len(checks[k].collisions) for k in bad)
+        raise GraphcalError(f"the best program{'' if len(checks) == 1 else 's'} collide{'s' if len(checks) == 1 else ''} "
+                            f"at {n} target(s) or move(s) (listed above); nothing written (a smaller --box, --cell)")
 
 
 def _refine(args: argparse.Namespace) -> int:
@@ -130,4 +149,5 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     add_noise_flag(p)
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the best program (one per fixture) here")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write every candidate and the best prediction")
+    add_cell_flag(p)
     p.set_defaults(func=cmd_setup)

@@ -38,7 +38,7 @@ def check_program(program: Program, cell: Cell | Path | str | None = None, model
 MAX_ROUNDS = 6
 
 
-def _left_out(program: Program, drop: dict[int, str], options: ProgramOptions) -> Program | None:
+def _left_out(program: Program, drop: dict[int, str], model: RobotModel, options: ProgramOptions) -> Program | None:
     """``program`` without the targets in ``drop`` (index -> reason); None when that cannot be run: a dock
     dropped, or a move left that takes the ball further off the sphere than ``options.max_excursion``."""
     if any(program.kinds[k] == "dock" for k in drop):
@@ -47,7 +47,6 @@ def _left_out(program: Program, drop: dict[int, str], options: ProgramOptions) -
     keep[list(drop)] = False
     q, passes = program.joints[keep], program.passes[keep]
     within = passes[1:] == passes[:-1]  # the change of configuration at the dock is no move on the sphere
-    model = program.model()
     if within.any() and excursion(model, q, np.asarray(program.fixture), program.rod_length)[within].max() \
             > options.max_excursion:
         return None
@@ -62,15 +61,17 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
                      options: ProgramOptions = ProgramOptions(), step: float = DEFAULT_STEP,
                      ) -> tuple[Program, CollisionCheck]:
     """Leave out the targets where ``program`` collides, while what is left can be run; returns the program
-    and its check (not clean when the collisions cannot be left out: a dock collides, or leaving targets out
-    would take the ball off the sphere between the kept ones).
+    and its check: the clean program, or ``program`` and its own check when the collisions cannot be left
+    out (a dock collides, leaving targets out would take the ball off the sphere between the kept ones, or
+    :data:`MAX_ROUNDS` rounds do not clear it).
 
     A target that collides is left out; of a move that collides, the target it goes to (the one it comes
     from when that is a dock). Each is listed in :attr:`Program.unreachable` with the bodies and the
     distance. The result is checked again, up to :data:`MAX_ROUNDS` times.
     """
     cell = cell if isinstance(cell, Cell) else load_cell(cell)
-    check = check_program(program, cell, model, step)
+    model = program.model() if model is None else model
+    first = check = check_program(program, cell, model, step)
     current = program
     for _ in range(MAX_ROUNDS):
         if check.clean:
@@ -80,9 +81,9 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
             k = c.where + 1 if c.on_move and current.kinds[c.where + 1] != "dock" else c.where
             drop.setdefault(k, f"collides{' on the move to it' if k != c.where else ''}: "
                                + c.describe(check.labels[c.where]).split(": ", 1)[1])
-        shorter = _left_out(current, drop, options)
+        shorter = _left_out(current, drop, model, options)
         if shorter is None:
-            return current, check
+            break
         current = shorter
         check = check_program(current, cell, model, step)
-    return current, check
+    return program, first
