@@ -239,3 +239,24 @@ def test_program_refused_when_it_collides(tmp_path, capsys):
                             "--record-all", "--spacing", "0.1", "--cell", cell, "--csv", out],
                    "the program collides at", "leaving them out cannot make it clear", "nothing written")
     assert not out.exists()
+
+
+def test_a_target_in_collision_is_turned_about_its_ball_until_clear():
+    """One spiral over the top: a box 4 mm into the wrist at the spiral's outermost target (58)."""
+    from graphcal.program.collision import avoid_collisions, check_program
+    from graphcal.program.options import ProgramOptions, SpiralOptions
+    from graphcal.program.passes import make_program
+
+    options = ProgramOptions(directions=((0, 0, 1),), wrist="one", spiral=SpiralOptions(spacing=0.05))
+    program = make_program("irb140", (0.45, 0.1, 0.15), 0.25, options)
+    cell = Cell(boxes=(Box("lamp", (0.5839, 0.0698, 0.421), (0.6139, 0.1298, 0.481)),))
+    before = check_program(program, cell)
+    assert not before.clean and before.clearance < -3.9e-3 and "target 58 (spiral 0): link 5 vs box 'lamp'" in \
+        before.report()
+    replanned, check = avoid_collisions(program, cell, options=options)
+    assert check.clean and check.clearance > 1e-3
+    assert replanned.n_targets == program.n_targets and not replanned.unreachable  # every target kept
+    assert np.abs(replanned.sphere_error()).max() < 1e-9  # still on the sphere
+    assert replanned.tool_tilt().max() <= options.tilt_limit
+    turned = np.flatnonzero(np.abs(replanned.joints - program.joints).max(axis=1) > 0)
+    assert 58 in turned and len(turned) < 30

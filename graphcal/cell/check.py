@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import coal
@@ -259,10 +260,24 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
     labels = tuple(labels) if labels is not None else tuple(f"target {k}" for k in range(len(q)))
     samples, where, fraction = sample_motion(q, step)
     between = (fraction > 0) & (passes[np.minimum(where + 1, len(q) - 1)] != passes[where])
+    best, which, pair_names = clearances(model, samples, fixture, cell, between)
+    _, _, found = link_radii(model)
+    note = ("link radii from the robot file" if found
+            else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm")
+    note = ", ".join(filter(None, [note, geometry_note(model), _cell_note(cell)]))
+    return _summary(best, which, pair_names, where, fraction, passes, labels, cell.margin, step, note)
+
+
+def clearances(model: RobotModel, samples: np.ndarray, fixture: Sequence[float], cell: Cell,
+               between: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
+    """Per joint row of ``samples`` (M, n) rad the smallest distance (m) of any checked pair, that pair's
+    index, and every pair's names; ``between`` (M,) bool marks the rows where the rod stays in its dock."""
+    fixture = np.asarray(fixture, dtype=float)
     n = model.n_joints
     robot = robot_capsules(model, samples, cell)
     ball = next(c for c in robot if c.body == n + 2).a.copy()
-    ball[between] = _dock_ball(ball, between)
+    if between is not None and between.any():
+        ball[between] = _dock_ball(ball, between)
     rod = Capsule(n + 3, cell.rod_radius, ball, np.broadcast_to(fixture, ball.shape))
     shapes = _Shapes([*robot, rod])
     names = body_names(model)
@@ -278,11 +293,7 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
                   + [(names[robot[k].body], obstacles[o][0]) for k, o in against_cell])
     distances = _distances(shapes, pairs, obstacles, against_cell, len(samples))
     best, which = _closest(distances, pair_names)
-    _, _, found = link_radii(model)
-    note = ("link radii from the robot file" if found
-            else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm")
-    note = ", ".join(filter(None, [note, geometry_note(model), _cell_note(cell)]))
-    return _summary(best, which, pair_names, where, fraction, passes, labels, cell.margin, step, note)
+    return best, which, pair_names
 
 
 #: Random configurations inside the joint limits in which two robot bodies are tried against each other.
@@ -291,6 +302,7 @@ TOUCH_SAMPLES = 400
 TOUCH_FRACTION = 0.95
 
 
+@lru_cache(maxsize=32)
 def touching_pairs(model: RobotModel, cell: Cell) -> tuple[tuple[int, int], ...]:
     """Pairs of robot bodies (numbers as :func:`body_names`) whose capsules overlap nearly everywhere.
 

@@ -70,8 +70,15 @@ def cmd_setup(args: argparse.Namespace) -> int:
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
                          against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter)
+    found, checks = _replanned(found, args.cell, noise_value(args.noise))
     print(found.report(), end="")
-    _check_collisions(found.programs, args.cell)
+    for check in checks:
+        print(check.report(), end="")
+    bad = [check for check in checks if not check.clean]
+    if bad:
+        n = sum(len(check.collisions) for check in bad)
+        raise GraphcalError(f"the best program(s) collide at {n} target(s) or move(s) (listed above); nothing written "
+                            "(a smaller --box, --cell)")
     outputs, notes = {}, {}
     for k, (path, program) in enumerate(zip(csvs, found.programs)):
         outputs[path] = program.csv()
@@ -82,18 +89,21 @@ def cmd_setup(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_collisions(programs, cell_file: Path | None) -> None:
-    """Print the collision check of every program kept; refuse them (nothing written) when one collides."""
-    from graphcal.program.collision import check_program
+def _replanned(found, cell_file: Path | None, noise):
+    """The search with its programs re-planned about their collisions (as graphcal program does) and, where
+    that changed them, their prediction made again; and each program's collision check."""
+    from dataclasses import replace
 
-    checks = [check_program(program, cell_file) for program in programs]
-    for check in checks:
-        print(check.report(), end="")
-    bad = [k for k, check in enumerate(checks) if not check.clean]
-    if bad:
-        n = sum(len(checks[k].collisions) for k in bad)
-        raise GraphcalError(f"the best program{'' if len(checks) == 1 else 's'} collide{'s' if len(checks) == 1 else ''} "
-                            f"at {n} target(s) or move(s) (listed above); nothing written (a smaller --box, --cell)")
+    from graphcal.program.collision import avoid_collisions
+    from graphcal.studies.planning import predict
+
+    checked = [avoid_collisions(program, cell_file) for program in found.programs]
+    programs = tuple(program for program, _ in checked)
+    if any(new is not old for new, old in zip(programs, found.programs)):
+        found = replace(found, programs=programs, prediction=predict(list(programs), noise=noise),
+                        kept=f"{found.kept}; re-planned about its collisions (the prediction is the re-planned "
+                             "program's)")
+    return found, [check for _, check in checked]
 
 
 def _refine(args: argparse.Namespace) -> int:

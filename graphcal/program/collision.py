@@ -7,11 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from graphcal.cell.check import DEFAULT_STEP, CollisionCheck, check_motion
+from graphcal.cell.check import DEFAULT_STEP, CollisionCheck, check_motion, clearances
 from graphcal.cell.description import Cell, load_cell
 from graphcal.program.options import ProgramOptions
 from graphcal.program.program import Program
-from graphcal.program.tracking import Unreachable, excursion
+from graphcal.program.tracking import Unreachable, excursion, tool_tilts
+from graphcal.robot.ik import project_to_sphere
+from graphcal.robot.kinematics import joint_jacobian
 from graphcal.robot.model import RobotModel
 
 
@@ -57,6 +59,141 @@ def _left_out(program: Program, drop: dict[int, str], model: RobotModel, options
                    passes=passes, unreachable=tuple(sorted((*program.unreachable, *lost), key=lambda u: u.target)))
 
 
+#: A re-oriented target is turned until its clearance is this much above the cell's margin, m.
+REORIENT_CLEARANCE = 2e-3
+#: Targets either side of a re-oriented one that share its change, fading out.
+REORIENT_BLEND = 8
+#: Joint step of one re-orientation step, rad (the norm of the change).
+REORIENT_STEP = 0.02
+#: Re-orientation steps before a target is given up.
+REORIENT_STEPS = 80
+#: Within this of the cardan limit (rad) a re-orientation turns along the limit.
+TILT_MARGIN = 0.03
+
+
+def _reoriented(model: RobotModel, q: np.ndarray, fixture: np.ndarray, rod_length: float, cell: Cell,
+                options: ProgramOptions) -> np.ndarray | None:
+    """``q`` (n,) turned about its ball (the ball stays on the sphere: steps in the null space of the ball's
+    Jacobian, up the clearance's gradient) until its clearance is :data:`REORIENT_CLEARANCE` above the
+    margin; None when the joint limits or the cardan limit stop it first."""
+    n = model.n_joints
+    lo, hi = np.asarray(model.lower) + options.limit_margin, np.asarray(model.upper) - options.limit_margin
+    goal, h, x = cell.margin + REORIENT_CLEARANCE, 1e-5, q.copy()
+    for _ in range(REORIENT_STEPS):
+        rows = np.vstack([x, x + h * np.eye(n), x - h * np.eye(n)])
+        d = clearances(model, rows, fixture, cell)[0]
+        if d[0] >= goal:
+            return x
+        jac = joint_jacobian(model, x[None])[0]
+        null = np.eye(n) - np.linalg.pinv(jac) @ jac
+        step = null @ ((d[1:n + 1] - d[n + 1:]) / (2 * h))
+        tilt = tool_tilts(model, rows, fixture)
+        if tilt[0] > options.tilt_limit - TILT_MARGIN:  # at the cardan limit: turn along it, not beyond
+            up = null @ ((tilt[1:n + 1] - tilt[n + 1:]) / (2 * h))
+            if step @ up > 0 and up @ up > 0:
+                step = step - (step @ up) / (up @ up) * up
+        if not np.linalg.norm(step) > 1e-9:
+            return None
+        x, ok = project_to_sphere(model, (x + REORIENT_STEP * step / np.linalg.norm(step))[None], fixture,
+                                  rod_length)
+        x = x[0]
+        if not ok[0] or np.any(x < lo) or np.any(x > hi) or tool_tilts(model, x[None], fixture)[0] > options.tilt_limit:
+            return None
+    return None
+
+
+def _steps(program: Program, model: RobotModel) -> tuple[float, float]:
+    """The largest excursion off the sphere (m) and joint step (rad) of the moves inside ``program``'s passes."""
+    within = program.passes[1:] == program.passes[:-1]
+    if not within.any():
+        return 0.0, 0.0
+    off = excursion(model, program.joints, np.asarray(program.fixture), program.rod_length)[within]
+    return float(off.max()), float(np.abs(np.diff(program.joints, axis=0))[within].max())
+
+
+def _runnable(replanned: Program, original: Program, model: RobotModel, options: ProgramOptions) -> bool:
+    """Whether ``replanned`` keeps the joint and cardan limits, and its moves the sphere and the joint step
+    (``max_excursion``, ``max_joint_step``, or the ``original``'s own where it took more)."""
+    q = replanned.joints
+    lo, hi = np.asarray(model.lower), np.asarray(model.upper)
+    if np.any(q < lo) or np.any(q > hi) or tool_tilts(model, q, replanned.fixture).max() > options.tilt_limit + 1e-9:
+        return False
+    off, step = _steps(replanned, model)
+    off0, step0 = _steps(original, model)
+    return off <= max(options.max_excursion, off0) and step <= max(options.max_joint_step, step0)
+
+
+def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: Cell,
+             options: ProgramOptions = ProgramOptions()) -> Program | None:
+    """``program`` re-planned about its collisions, every target on the sphere inside the joint and cardan
+    limits: a target that collides is turned about its ball until clear (the targets
+    :data:`REORIENT_BLEND` either side turned part of the way, so the motion stays smooth); a move that
+    collides between two clear targets gets a via-point, the move's colliding pose put on the sphere and
+    turned until clear. None when that cannot be done (a dock or a move between passes collides, or a limit
+    stops it)."""
+    fixture = np.asarray(program.fixture)
+    q = program.joints.copy()
+    hit = {c.where for c in check.collisions if not c.on_move}
+    vias: dict[int, np.ndarray] = {}
+    for c in check.collisions:
+        if c.on_move and program.passes[c.where] != program.passes[c.where + 1]:
+            return None
+        if (not c.on_move and program.kinds[c.where] == "dock") or c.where in vias:
+            return None
+        if c.on_move and not {c.where, c.where + 1} & hit:  # two clear ends: a via-point on the sphere
+            start = q[c.where] + c.fraction * (q[c.where + 1] - q[c.where])
+            on, ok = project_to_sphere(model, start[None], fixture, program.rod_length)
+            via = _reoriented(model, on[0], fixture, program.rod_length, cell, options) if ok[0] else None
+            if via is None:
+                return None
+            vias[c.where] = via
+        elif c.on_move:
+            hit.update(k for k in (c.where, c.where + 1) if program.kinds[k] != "dock")
+    change: dict[int, np.ndarray] = {}
+    for k in sorted(hit):  # first from its predecessor's change, so that a run of targets turns together
+        turned = None
+        for start in ([q[k] + change[k - 1]] if k - 1 in change else []) + [q[k]]:
+            on, ok = project_to_sphere(model, start[None], fixture, program.rod_length)
+            turned = _reoriented(model, on[0], fixture, program.rod_length, cell, options) if ok[0] else None
+            if turned is not None:
+                break
+        if turned is None:
+            return None
+        change[k] = turned - q[k]
+    delta, weight = np.zeros_like(q), np.zeros(len(q))
+    for k, dk in change.items():
+        for j in range(k - REORIENT_BLEND, k + REORIENT_BLEND + 1):
+            w = 1.0 - abs(j - k) / (REORIENT_BLEND + 1)
+            if 0 <= j < len(q) and program.passes[j] == program.passes[k] and program.kinds[j] != "dock" \
+                    and w > weight[j]:
+                delta[j], weight[j] = w * dk, w
+    moved = np.flatnonzero(weight > 0)
+    q[moved], ok = project_to_sphere(model, q[moved] + delta[moved], fixture, program.rod_length)
+    if not ok.all():
+        return None
+    replanned = _with_vias(replace(program, joints=q), vias)
+    return replanned if _runnable(replanned, program, model, options) else None
+
+
+def _with_vias(program: Program, vias: dict[int, np.ndarray]) -> Program:
+    """``program`` with via-point ``vias[k]`` (joints, rad) inserted after target ``k`` (a transport target
+    of the same planned index, pass and wrist configuration)."""
+    if not vias:
+        return program
+    order = np.arange(program.n_targets)
+    after = np.array(sorted(vias))
+    rows = np.concatenate([order, after])
+    position = np.concatenate([order, after + 0.5])
+    idx = rows[np.argsort(position, kind="stable")]
+    is_via = np.sort(position)
+    is_via = is_via != np.floor(is_via)
+    joints = program.joints[idx].copy()
+    joints[is_via] = np.array([vias[k] for k in after])
+    kinds = tuple("transport" if v else program.kinds[i] for i, v in zip(idx, is_via))
+    return replace(program, joints=joints, kinds=kinds, spiral=np.where(is_via, -1, program.spiral[idx]),
+                   target=program.target[idx], wrist=program.wrist[idx], passes=program.passes[idx])
+
+
 def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, model: RobotModel | None = None,
                      options: ProgramOptions = ProgramOptions(), step: float = DEFAULT_STEP,
                      ) -> tuple[Program, CollisionCheck]:
@@ -73,7 +210,18 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
     model = program.model() if model is None else model
     first = check = check_program(program, cell, model, step)
     current = program
-    for _ in range(MAX_ROUNDS):
+    for _ in range(MAX_ROUNDS):  # first turn the colliding targets about their balls, keeping every target
+        if check.clean:
+            return current, check
+        turned = reorient(current, check, model, cell, options)
+        if turned is None:
+            break
+        current = turned
+        check = check_program(current, cell, model, step)
+    if check.clean:
+        return current, check
+    current, check = program, first
+    for _ in range(MAX_ROUNDS):  # else leave them out
         if check.clean:
             return current, check
         drop: dict[int, str] = {}
