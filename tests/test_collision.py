@@ -225,6 +225,7 @@ def test_a_target_whose_moves_collide_is_left_out(tmp_path):
     cell = Cell(boxes=(Box("post", (0.68, -0.02, 0.60), (0.72, 0.02, 0.64)),))
     kept, check = avoid_collisions(program, cell)
     assert check.clean and kept.n_targets == 2 and kept.kinds == ("dock", "dock")
+    assert "re-planned: 1 target(s) left out (listed with the targets left out); before, 2 " in check.report()
     (lost,) = kept.unreachable
     assert str(lost).startswith("target 1 (spiral 0): collides on the move to it: link ") and "box 'post'" in str(lost)
     assert lost.cause == "a collision (graphcal.program.collision)"
@@ -255,6 +256,8 @@ def test_a_target_in_collision_is_turned_about_its_ball_until_clear():
         before.report()
     replanned, check = avoid_collisions(program, cell, options=options)
     assert check.clean and check.clearance > 1e-3
+    assert "target(s) turned about the ball; before, 3 target(s) and move(s) collided, at worst link 5 vs box " \
+        "'lamp' 4.0 mm into each other" in check.report()
     assert replanned.n_targets == program.n_targets and not replanned.unreachable  # every target kept
     assert np.abs(replanned.sphere_error()).max() < 1e-9  # still on the sphere
     assert replanned.tool_tilt().max() <= options.tilt_limit

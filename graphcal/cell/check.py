@@ -85,6 +85,8 @@ class CollisionCheck:
         The cell's margin, m.
     radii_note : str
         Where the link radii come from.
+    replanned : str
+        How the motion was re-planned about its collisions before this check ("" when it was not).
     """
 
     collisions: tuple[Contact, ...]
@@ -94,6 +96,8 @@ class CollisionCheck:
     step: float
     margin: float
     radii_note: str
+    #: how the motion was re-planned about its collisions before this check ("" when it was not)
+    replanned: str = ""
 
     @property
     def clean(self) -> bool:
@@ -114,6 +118,8 @@ class CollisionCheck:
         lines = [f"collision check: {len(self.labels)} targets and the moves between them, {self.n_samples} poses "
                  f"(moves sampled every {math.degrees(self.step):g} deg of the largest joint's travel); "
                  f"{self.radii_note}"]
+        if self.replanned:
+            lines.append(f"  re-planned: {self.replanned}")
         lines += self.clearance_lines()
         if self.clean:
             lines.append(f"  collisions: none (every clearance at least {self.margin * MM:g} mm)")

@@ -197,14 +197,14 @@ def _with_vias(program: Program, vias: dict[int, np.ndarray]) -> Program:
 def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, model: RobotModel | None = None,
                      options: ProgramOptions = ProgramOptions(), step: float = DEFAULT_STEP,
                      ) -> tuple[Program, CollisionCheck]:
-    """Leave out the targets where ``program`` collides, while what is left can be run; returns the program
-    and its check: the clean program, or ``program`` and its own check when the collisions cannot be left
-    out (a dock collides, leaving targets out would take the ball off the sphere between the kept ones, or
-    :data:`MAX_ROUNDS` rounds do not clear it).
+    """``program`` re-planned about its collisions, and its check (whose ``replanned`` says how).
 
-    A target that collides is left out; of a move that collides, the target it goes to (the one it comes
-    from when that is a dock). Each is listed in :attr:`Program.unreachable` with the bodies and the
-    distance. The result is checked again, up to :data:`MAX_ROUNDS` times.
+    First every colliding target is turned about its ball and colliding moves get via-points
+    (:func:`reorient`), up to :data:`MAX_ROUNDS` rounds; where that does not clear the program, the
+    colliding targets are left out instead (of a colliding move, the target it goes to, or the one it
+    comes from when that is a dock), each listed in :attr:`Program.unreachable` with the bodies and the
+    distance, while the docks stay and the moves left keep the ball on the sphere. When neither clears
+    it, ``program`` comes back as it was with its own check (not clean).
     """
     cell = cell if isinstance(cell, Cell) else load_cell(cell)
     model = program.model() if model is None else model
@@ -212,14 +212,21 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
     current = program
     for _ in range(MAX_ROUNDS):  # first turn the colliding targets about their balls, keeping every target
         if check.clean:
-            return current, check
+            break
         turned = reorient(current, check, model, cell, options)
         if turned is None:
             break
         current = turned
         check = check_program(current, cell, model, step)
+    if check.clean and current is program:
+        return program, check
     if check.clean:
-        return current, check
+        turned = int((np.abs(current.joints[:program.n_targets] - program.joints).max(axis=1) > 0).sum()) \
+            if current.n_targets == program.n_targets else None
+        vias = current.n_targets - program.n_targets
+        what = (f"{turned} target(s) turned about the ball" if turned is not None
+                else f"targets turned about the ball and {vias} via-point(s) added")
+        return current, replace(check, replanned=f"{what}; {_before(first)}")
     current, check = program, first
     for _ in range(MAX_ROUNDS):  # else leave them out
         if check.clean:
@@ -234,4 +241,15 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
             break
         current = shorter
         check = check_program(current, cell, model, step)
+        if check.clean:
+            lost = len(current.unreachable) - len(program.unreachable)
+            return current, replace(check, replanned=f"{lost} target(s) left out (listed with the targets left out); "
+                                                     f"{_before(first)}")
     return program, first
+
+
+def _before(check: CollisionCheck) -> str:
+    """The collisions a re-planning cleared, in a few words."""
+    worst = min(check.collisions, key=lambda c: c.distance)
+    return (f"before, {len(check.collisions)} target(s) and move(s) collided, at worst {worst.first} vs "
+            f"{worst.second} {-worst.distance * 1e3:.1f} mm into each other")
