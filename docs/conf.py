@@ -61,7 +61,7 @@ nitpick_ignore_regex = [
     # Docstrings name graphcal's internal modules and helpers (graphcal.estimation.priors, track_ik, ...):
     # the site documents the public API (graphcal.__all__) and the factors package, so those names show as
     # code. A reference to a public name that does not resolve still fails the build.
-    (r"py:.*", r"graphcal\.(batch|cli|data|dynamics|estimation|program|report|robot|simulation|studies|"
+    (r"py:.*", r"graphcal\.(batch|cell|cli|data|dynamics|estimation|program|report|robot|simulation|studies|"
                r"verification|protocol|io|units|figures|lazy|progress|errors)\..*"),
     (r"py:.*", r"_?[a-z][a-z0-9_]*|_?[A-Z][A-Z0-9_]+|_?[A-Z][A-Za-z0-9]*"),  # bare names of internals
 ]

@@ -263,3 +263,16 @@ def test_a_target_in_collision_is_turned_about_its_ball_until_clear():
     assert replanned.tool_tilt().max() <= options.tilt_limit
     turned = np.flatnonzero(np.abs(replanned.joints - program.joints).max(axis=1) > 0)
     assert 58 in turned and len(turned) < 30
+
+
+@pytest.mark.parametrize("robot", ["irb140", "ur5e"])
+def test_the_broad_phase_finds_the_same_closest_pairs(robot):
+    from graphcal.cell.check import clearances
+
+    model = load_robot(robot)
+    q = np.random.default_rng(3).uniform(model.lower, model.upper, (300, model.n_joints))
+    cell = Cell(boxes=(Box("table", (0.3, -0.6, 0.0), (0.9, -0.3, 0.4)),))
+    fast = clearances(model, q, (0.45, 0.1, 0.15), cell)
+    full = clearances(model, q, (0.45, 0.1, 0.15), cell, broad_phase=False)
+    assert np.array_equal(fast[0], full[0]) and np.array_equal(fast[1], full[1])
+    assert (fast[0] < 0).sum() > 30  # random configurations collide often: the comparison sees both sides

@@ -175,24 +175,28 @@ class _Shapes:
         return coal.Transform3s(self.rotations[k][s], self.centres[k][s])
 
 
-def _cell_shapes(cell: Cell, fixture: np.ndarray) -> list[tuple[str, object, object]]:
-    """The cell's obstacles as (name, coal shape, coal transform)."""
-    out = []
+def _cell_shapes(cell: Cell, fixture: np.ndarray) -> list[tuple[str, object, object, tuple]]:
+    """The cell's obstacles as (name, coal shape, coal transform, bound): the bound is ``(z,)`` for the
+    floor, else a sphere ``(centre, radius)`` about the obstacle (m) for the broad phase."""
+    out: list[tuple[str, object, object, tuple]] = []
     eye = np.eye(3)
     if cell.floor is not None:
-        out.append(("floor", coal.Halfspace(np.array([0.0, 0.0, 1.0]), cell.floor), coal.Transform3s()))
+        out.append(("floor", coal.Halfspace(np.array([0.0, 0.0, 1.0]), cell.floor), coal.Transform3s(),
+                    (cell.floor,)))
     bottom = cell.floor if cell.floor is not None else 0.0
     if cell.stand_radius > 0 and fixture[2] > bottom:
         height = fixture[2] - bottom
-        out.append(("stand", coal.Cylinder(cell.stand_radius, height),
-                    coal.Transform3s(eye, np.array([fixture[0], fixture[1], bottom + height / 2]))))
+        centre = np.array([fixture[0], fixture[1], bottom + height / 2])
+        out.append(("stand", coal.Cylinder(cell.stand_radius, height), coal.Transform3s(eye, centre),
+                    (centre, math.hypot(cell.stand_radius, height / 2))))
     for box in cell.boxes:
         lo, hi = np.asarray(box.lower), np.asarray(box.upper)
-        out.append((f"box '{box.name}'", coal.Box(*(hi - lo)), coal.Transform3s(eye, (lo + hi) / 2)))
+        out.append((f"box '{box.name}'", coal.Box(*(hi - lo)), coal.Transform3s(eye, (lo + hi) / 2),
+                    ((lo + hi) / 2, float(np.linalg.norm(hi - lo)) / 2)))
     for cyl in cell.cylinders:
         centre = np.array([*cyl.centre, (cyl.bottom + cyl.top) / 2])
         out.append((f"cylinder '{cyl.name}'", coal.Cylinder(cyl.radius, cyl.top - cyl.bottom),
-                    coal.Transform3s(eye, centre)))
+                    coal.Transform3s(eye, centre), (centre, math.hypot(cyl.radius, (cyl.top - cyl.bottom) / 2))))
     return out
 
 
@@ -275,9 +279,11 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
 
 
 def clearances(model: RobotModel, samples: np.ndarray, fixture: Sequence[float], cell: Cell,
-               between: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
+               between: np.ndarray | None = None, broad_phase: bool = True,
+               ) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
     """Per joint row of ``samples`` (M, n) rad the smallest distance (m) of any checked pair, that pair's
-    index, and every pair's names; ``between`` (M,) bool marks the rows where the rod stays in its dock."""
+    index, and every pair's names; ``between`` (M,) bool marks the rows where the rod stays in its dock.
+    ``broad_phase``: coal computes only the pairs that can be a row's closest (the same answer, sooner)."""
     fixture = np.asarray(fixture, dtype=float)
     n = model.n_joints
     robot = robot_capsules(model, samples, cell)
@@ -293,11 +299,11 @@ def clearances(model: RobotModel, samples: np.ndarray, fixture: Sequence[float],
              if i < j and (min(ci.body, cj.body), max(ci.body, cj.body)) in allowed]
     obstacles = _cell_shapes(cell, fixture)
     standing = min(solid) if solid else None  # the body that stands on the floor
-    against_cell = [(k, o) for k, c in enumerate(robot) for o, (name, _, _) in enumerate(obstacles)
+    against_cell = [(k, o) for k, c in enumerate(robot) for o, (name, *_) in enumerate(obstacles)
                     if not (name == "floor" and c.body == standing)]
     pair_names = ([(names[shapes.capsules[i].body], names[shapes.capsules[j].body]) for i, j in pairs]
                   + [(names[robot[k].body], obstacles[o][0]) for k, o in against_cell])
-    distances = _distances(shapes, pairs, obstacles, against_cell, len(samples))
+    distances = _distances(shapes, pairs, obstacles, against_cell, len(samples), closest_only=broad_phase)
     best, which = _closest(distances, pair_names)
     return best, which, pair_names
 
@@ -351,22 +357,60 @@ def _cell_note(cell: Cell) -> str:
             f"{len(cell.boxes)} box(es), {len(cell.cylinders)} cylinder(s)")
 
 
-def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int) -> np.ndarray:
-    """(n_samples, pairs) coal distances, m: the body pairs, then the bodies against the obstacles."""
+def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample and pair a lower and an upper bound (m) of the distance, from each capsule's centre,
+    half-length and radius: the broad phase that spares coal the pairs that cannot be the closest."""
+    centre = np.stack(shapes.centres)  # (C, M, 3)
+    half = np.stack([np.full(len(c), np.inf) if cap.shape is not None else length / 2
+                     for cap, c, length in zip(shapes.capsules, shapes.centres, shapes.lengths)])  # (C, M)
+    radius = np.array([cap.radius for cap in shapes.capsules])[:, None]
+    lower, upper = [], []
+    for i, j in pairs:
+        gap = np.linalg.norm(centre[i] - centre[j], axis=1) - radius[i] - radius[j]
+        lower.append(gap - half[i] - half[j])
+        upper.append(np.where(np.isfinite(half[i]) & np.isfinite(half[j]), gap, np.inf))
+    for k, o in against_cell:
+        bound = obstacles[o][3]
+        if len(bound) == 1:  # the floor
+            gap = centre[k][:, 2] - bound[0] - radius[k]
+            lower.append(gap - half[k])
+            upper.append(np.where(np.isfinite(half[k]), gap, np.inf))
+        else:
+            lower.append(np.linalg.norm(centre[k] - bound[0], axis=1) - radius[k] - half[k] - bound[1])
+            upper.append(np.full(centre.shape[1], np.inf))
+    n = centre.shape[1]
+    return (np.stack(lower, axis=1) if lower else np.zeros((n, 0)),
+            np.stack(upper, axis=1) if upper else np.zeros((n, 0)))
+
+
+def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int, closest_only: bool = False
+               ) -> np.ndarray:
+    """(n_samples, pairs) coal distances, m: the body pairs, then the bodies against the obstacles.
+
+    ``closest_only``: only the pairs that can be a sample's closest (:func:`_bounds`) are computed, the
+    others are +inf.
+    """
     request, result = coal.DistanceRequest(), coal.DistanceResult()
-    out = np.empty((n_samples, len(pairs) + len(against_cell)))
-    used = sorted({k for pair in pairs for k in pair} | {k for k, _ in against_cell})
+    out = np.full((n_samples, len(pairs) + len(against_cell)), np.inf)
+    todo = [(0, i, j, None) for i, j in pairs] + [(1, k, None, o) for k, o in against_cell]
+    needed = None
+    if closest_only and todo:
+        lower, upper = _bounds(shapes, pairs, obstacles, against_cell)
+        needed = lower <= upper.min(axis=1, keepdims=True)
     for s in range(n_samples):
-        tf = {k: shapes.transform(k, s) for k in used}
-        body = {k: shapes.shape(k, s) for k in used}
-        col = 0
-        for i, j in pairs:
-            out[s, col] = coal.distance(body[i], tf[i], body[j], tf[j], request, result)
-            col += 1
-        for k, o in against_cell:
-            _, shape, pose = obstacles[o]
-            out[s, col] = coal.distance(body[k], tf[k], shape, pose, request, result)
-            col += 1
+        cols = range(len(todo)) if needed is None else np.flatnonzero(needed[s])
+        tf, body = {}, {}
+        for col in cols:
+            kind, i, j, o = todo[col]
+            for k in (i,) if kind else (i, j):
+                if k not in tf:
+                    tf[k], body[k] = shapes.transform(k, s), shapes.shape(k, s)
+            result.clear()  # a result keeps an overlap's depth from the call before: each call starts afresh
+            if kind == 0:
+                out[s, col] = coal.distance(body[i], tf[i], body[j], tf[j], request, result)
+            else:
+                _, shape, pose, _ = obstacles[o]
+                out[s, col] = coal.distance(body[i], tf[i], shape, pose, request, result)
     return out
 
 
