@@ -124,13 +124,14 @@ def _runnable(replanned: Program, original: Program, model: RobotModel, options:
 
 
 def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: Cell,
-             options: ProgramOptions = ProgramOptions()) -> Program | None:
+             options: ProgramOptions = ProgramOptions()) -> tuple[Program, int, int] | None:
     """``program`` re-planned about its collisions, every target on the sphere inside the joint and cardan
     limits: a target that collides is turned about its ball until clear (the targets
     :data:`REORIENT_BLEND` either side turned part of the way, so the motion stays smooth); a move that
     collides between two clear targets gets a via-point, the move's colliding pose put on the sphere and
-    turned until clear. None when that cannot be done (a dock or a move between passes collides, or a limit
-    stops it)."""
+    turned until clear. Targets a limit stops are left as they were. Returns the program, the number of
+    targets turned and of via-points added; None when nothing could be turned, or a dock or a move
+    between passes collides."""
     fixture = np.asarray(program.fixture)
     q = program.joints.copy()
     hit = {c.where for c in check.collisions if not c.on_move}
@@ -144,9 +145,8 @@ def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: C
             start = q[c.where] + c.fraction * (q[c.where + 1] - q[c.where])
             on, ok = project_to_sphere(model, start[None], fixture, program.rod_length)
             via = _reoriented(model, on[0], fixture, program.rod_length, cell, options) if ok[0] else None
-            if via is None:
-                return None
-            vias[c.where] = via
+            if via is not None:
+                vias[c.where] = via
         elif c.on_move:
             hit.update(k for k in (c.where, c.where + 1) if program.kinds[k] != "dock")
     change: dict[int, np.ndarray] = {}
@@ -157,9 +157,10 @@ def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: C
             turned = _reoriented(model, on[0], fixture, program.rod_length, cell, options) if ok[0] else None
             if turned is not None:
                 break
-        if turned is None:
-            return None
-        change[k] = turned - q[k]
+        if turned is not None:
+            change[k] = turned - q[k]
+    if not change and not vias:
+        return None
     delta, weight = np.zeros_like(q), np.zeros(len(q))
     for k, dk in change.items():
         for j in range(k - REORIENT_BLEND, k + REORIENT_BLEND + 1):
@@ -168,11 +169,13 @@ def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: C
                     and w > weight[j]:
                 delta[j], weight[j] = w * dk, w
     moved = np.flatnonzero(weight > 0)
-    q[moved], ok = project_to_sphere(model, q[moved] + delta[moved], fixture, program.rod_length)
-    if not ok.all():
+    blended, ok = project_to_sphere(model, q[moved] + delta[moved], fixture, program.rod_length)
+    keep = ok & (tool_tilts(model, blended, fixture) <= options.tilt_limit)  # a neighbour the blend tilts too far
+    q[moved[keep]] = blended[keep]                                          # stays as it was
+    if not all(keep[np.searchsorted(moved, k)] for k in change):
         return None
     replanned = _with_vias(replace(program, joints=q), vias)
-    return replanned if _runnable(replanned, program, model, options) else None
+    return (replanned, len(change), len(vias)) if _runnable(replanned, program, model, options) else None
 
 
 def _with_vias(program: Program, vias: dict[int, np.ndarray]) -> Program:
@@ -209,28 +212,21 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
     cell = cell if isinstance(cell, Cell) else load_cell(cell)
     model = program.model() if model is None else model
     first = check = check_program(program, cell, model, step)
-    current = program
+    # a program planned with a wider cardan range (a scattered one) keeps it
+    options = replace(options, cardan_limit=max(options.tilt_limit, float(program.tool_tilt(model).max())))
+    current, turned, vias, lost = program, 0, 0, 0
     for _ in range(MAX_ROUNDS):  # first turn the colliding targets about their balls, keeping every target
         if check.clean:
             break
-        turned = reorient(current, check, model, cell, options)
-        if turned is None:
+        step_taken = reorient(current, check, model, cell, options)
+        if step_taken is None:
             break
-        current = turned
+        current, n_turned, n_vias = step_taken
+        turned, vias = turned + n_turned, vias + n_vias
         check = check_program(current, cell, model, step)
-    if check.clean and current is program:
-        return program, check
-    if check.clean:
-        turned = int((np.abs(current.joints[:program.n_targets] - program.joints).max(axis=1) > 0).sum()) \
-            if current.n_targets == program.n_targets else None
-        vias = current.n_targets - program.n_targets
-        what = (f"{turned} target(s) turned about the ball" if turned is not None
-                else f"targets turned about the ball and {vias} via-point(s) added")
-        return current, replace(check, replanned=f"{what}; {_before(first)}")
-    current, check = program, first
-    for _ in range(MAX_ROUNDS):  # else leave them out
+    for _ in range(MAX_ROUNDS):  # then leave out the targets that still collide
         if check.clean:
-            return current, check
+            break
         drop: dict[int, str] = {}
         for c in check.collisions:
             k = c.where + 1 if c.on_move and current.kinds[c.where + 1] != "dock" else c.where
@@ -239,13 +235,16 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
         shorter = _left_out(current, drop, model, options)
         if shorter is None:
             break
-        current = shorter
+        current, lost = shorter, lost + len(drop)
         check = check_program(current, cell, model, step)
-        if check.clean:
-            lost = len(current.unreachable) - len(program.unreachable)
-            return current, replace(check, replanned=f"{lost} target(s) left out (listed with the targets left out); "
-                                                     f"{_before(first)}")
-    return program, first
+    if not check.clean:
+        return program, first
+    if current is program:
+        return program, check
+    done = [f"{turned} target(s) turned about the ball" if turned else "",
+            f"{vias} via-point(s) added" if vias else "",
+            f"{lost} target(s) left out (listed with the targets left out)" if lost else ""]
+    return current, replace(check, replanned="; ".join([*filter(None, done), _before(first)]))
 
 
 def _before(check: CollisionCheck) -> str:
