@@ -276,3 +276,13 @@ def test_the_broad_phase_finds_the_same_closest_pairs(robot):
     full = clearances(model, q, (0.45, 0.1, 0.15), cell, broad_phase=False)
     assert np.array_equal(fast[0], full[0]) and np.array_equal(fast[1], full[1])
     assert (fast[0] < 0).sum() > 30  # random configurations collide often: the comparison sees both sides
+
+
+def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, capsys):
+    path = _program(tmp_path, [CLEAR, FLOOR_HIT, CLEAR], _fixture(FLOOR_HIT))
+    bare = tmp_path / "bare.csv"
+    bare.write_text("\n".join(line for line in path.read_text().splitlines() if not line.startswith("#")) + "\n")
+    one_line_error(capsys, ["check-program", bare], "bare.csv: missing header line '# robot = ...' (or give robot)")
+    fixture = ",".join(map(str, _fixture(FLOOR_HIT)))
+    assert main(["check-program", str(bare), "--robot", "irb140", "--fixture", fixture, "--rod-length", "0.25"]) == 1
+    assert "target 1 (spiral 0): link 5 vs floor" in capsys.readouterr().out
