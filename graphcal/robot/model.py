@@ -134,7 +134,7 @@ class RobotModel:
     urdf: tuple[str, str, str] | None = None
     tip_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: the collision check's capsule radius (m) of every link (the body joint i moves), TOML ``link_radius``;
-    #: None when the file gives none (:mod:`graphcal.cell` then estimates them from the robot's size)
+    #: None when the file gives none (``graphcal.cell`` then estimates them from the robot's size)
     link_radius: tuple[float, ...] | None = None
     #: the capsule radius (m) of the fixed base (the chain before joint 1), TOML ``base_radius``
     base_radius: float | None = None
