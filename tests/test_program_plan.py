@@ -10,6 +10,7 @@ import pytest
 from graphcal.cli import main
 from graphcal.errors import GraphcalError
 from graphcal.program.program import load_program
+from graphcal.cell.description import load_cell
 from graphcal.robot.files import load_robot
 from graphcal.studies.planning import predict
 from graphcal.studies.program_plan import plan_program, reachable_reference
@@ -83,7 +84,7 @@ def test_the_default_program_meets_the_reachable_pose_bound_on_the_irb140(tmp_pa
     program = load_program(csv)
     assert program.n_recorded == 400 and not program.incomplete and program.n_passes == 2
     model = load_robot("irb140")
-    bound = reachable_reference(model, "irb140", FIXTURE, ROD, 400).bound.std
+    bound = reachable_reference(model, "irb140", FIXTURE, ROD, 400, cell=load_cell(None)).bound.std
     prediction = predict(program, noise=1e-4)
     assert prediction.condition_number < 200, prediction.condition_number
     assert set(bound) == {n for n in prediction.std}
@@ -156,9 +157,9 @@ def test_the_default_program_refuses_what_it_cannot_plan(capsys):
     one_line_error(capsys, ["program", "--robot", "panda"], "has 7 joints")
     one_line_error(capsys, [*base, "--noise", "0"], "--noise 0 rad is not a plausible joint noise")
     one_line_error(capsys, [*base, "--limit-margin", "5"], "limit_margin 5.0 rad leaves no joint range")
-    one_line_error(capsys, [*base, "--rod-length", "-0.25"], "rod_length -0.25 m is not a plausible length")
-    one_line_error(capsys, [*base, "--fixture", "10,0,0"], "only 0 of 200000 random poses are reachable",
-                   "[10.0, 0.0, 0.0]")
+    one_line_error(capsys, [*base, "--rod-length", "-0.25"], "rod_length -0.25 m")
+    one_line_error(capsys, [*base, "--fixture", "10,0,0.5"], "only 0 of 200000 random poses are reachable",
+                   "[10.0, 0.0, 0.5]")
 
 
 def test_the_greedy_choice_is_that_of_covariances_inverted_afresh():
@@ -192,7 +193,7 @@ def test_a_poorly_conditioned_bound_is_traded_for_conditioning_on_the_irb6640():
 
     fixture, rod = (1.62, -1.13, 0.32), 0.8
     model = load_robot("irb6640")
-    ref = reachable_reference(model, "irb6640", fixture, rod, 400)
+    ref = reachable_reference(model, "irb6640", fixture, rod, 400, cell=load_cell(None))
     assert ref.chooser.condition(ref.chosen) > 200 and ref.blend > 0 and ref.condition <= CONDITION_AIM
     program = plan_program("irb6640", fixture, rod)
     prediction = predict(program)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
+from graphcal.cli.check import add_cell_flag
 from graphcal.cli.plan import add_prediction_flags
 from graphcal.cli.output import write
 from graphcal.io import check_outputs
@@ -89,8 +90,12 @@ def cmd_program(args: argparse.Namespace) -> int:
     """
     from graphcal.cli.plan import noise_value
     from graphcal.robot.files import load_robot
+    from graphcal.robot.geometry import default_setup
 
     check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot}, inputs=spec_files(args.robot))
+    model = load_robot(args.robot, **robot_links(args))
+    _, rod0 = default_setup(model)
+    cell = _cell(args, args.rod_length if args.rod_length is not None else rod0)  # refused before any planning
     kind = pattern(args)
     if args.tool is not None and kind == "spirals":
         raise ProgramError("--tool is for the scattered program (the default --pattern); spiral programs use the "
@@ -101,13 +106,19 @@ def cmd_program(args: argparse.Namespace) -> int:
 
         options = ProgramOptions(dock=args.dock, limit_margin=args.limit_margin, max_joint_step=args.max_joint_step,
                                  cardan_limit=args.cardan_limit)
-        program = plan_program(args.robot if not robot_links(args) else load_robot(args.robot, **robot_links(args)),
-                               args.fixture, args.rod_length,
+        program = plan_program(model if robot_links(args) else args.robot, args.fixture, args.rod_length,
                                poses=args.poses if args.poses is not None else SCATTERED_POSES, tool=args.tool,
-                               noise=noise_value(args.noise), options=options)
+                               noise=noise_value(args.noise), options=options, cell=cell)
     else:
         program, options = _spiral_program(args)
+    collision = None
+    if not program.incomplete:
+        from graphcal.program.collision import avoid_collisions
+
+        program, collision = avoid_collisions(program, cell, None, options)
     print(program.report(), end="")
+    if collision is not None:
+        print(collision.report(), end="")
     if kind == "spirals" and args.poses is not None and not choosing(args):
         print(f"--poses {args.poses}: {program.n_planned_recorded} spiral targets planned "
               f"(at most {options.spiral.spacing * 1e3:.1f} mm apart along each spiral), "
@@ -115,6 +126,9 @@ def cmd_program(args: argparse.Namespace) -> int:
     # before writing anything: no files on failure
     if program.incomplete:
         raise ProgramError(f"{program.incomplete} (--fixture, --spiral, --dock); nothing written")
+    if collision is not None and not collision.clean:
+        raise ProgramError(f"the program collides at {len(collision.collisions)} target(s) or move(s) (listed above) "
+                           "and leaving them out cannot make it clear (--fixture, --spiral, --cell); nothing written")
     if program.unreachable and args.strict:
         raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
                            "(--strict); nothing written")
@@ -167,6 +181,17 @@ def _spiral_program(args: argparse.Namespace):
         print(f"default fixture: {len(tried)} centre(s) gave no complete program ({skipped}); using "
               f"({', '.join(f'{c:g}' for c in program.fixture)}) m (give --fixture to choose)")
     return program, options
+
+
+def _cell(args: argparse.Namespace, rod: float):
+    """``--cell`` read, and the fixture checked against it, before any planning."""
+    from graphcal.cell.check import check_setup
+    from graphcal.cell.description import load_cell
+
+    cell = load_cell(args.cell)
+    if args.fixture is not None:
+        check_setup(cell, args.fixture, rod)
+    return cell
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -238,6 +263,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"keep the joints this far inside their limits, rad (default {ProgramOptions.limit_margin})")
     p.add_argument("--max-joint-step", type=float, default=ProgramOptions.max_joint_step,
                    help=f"largest joint change between targets, rad (default {ProgramOptions.max_joint_step})")
+    add_cell_flag(p)
     p.add_argument("--rapid", type=Path, metavar="OUT.mod", help="write the RAPID module here")
     p.add_argument("--module", default="GraphcalBallbar", help="RAPID module name (default GraphcalBallbar)")
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")

@@ -8,7 +8,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 from graphcal.errors import GraphcalError
+
+if TYPE_CHECKING:
+    from graphcal.cell.description import Cell
 
 
 class ProgramError(GraphcalError):
@@ -177,6 +182,14 @@ class ProgramOptions:
         joint-space move. Programs of any spacing follow the same guide:
         the same arm configuration and tool-axis lag, so a finer program
         keeps (about) the same fraction of its targets.
+    cell : Cell or None
+        The cell (:mod:`graphcal.cell`) a scattered program's moves must stay
+        clear of (:func:`graphcal.program.scatter.scatter_program`): a move
+        whose joint-space samples, 1 degree apart, come within the cell's
+        margin of the cell, the rod or the robot's own links is refused like
+        one that leaves the limits, and the tour tries another pose. None:
+        not checked while planning (the command line checks and re-plans the
+        program afterwards, :mod:`graphcal.program.collision`).
     """
 
     @property
@@ -200,6 +213,7 @@ class ProgramOptions:
     motion_spacing: float = 0.02
     wrist: str = "one"
     split: bool = True
+    cell: "Cell | None" = None
 
     def __post_init__(self) -> None:
         if len(self.directions) == 0:

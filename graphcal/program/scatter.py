@@ -26,6 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
+from graphcal.cell.check import clearances, sample_motion
+from graphcal.cell.description import Cell
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.passes import flipped_wrist
 from graphcal.program.program import Program
@@ -357,7 +359,21 @@ def _join(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarra
         path = np.vstack([a[None], vias, b[None]])
         if np.max(np.abs(np.diff(path, axis=0))) <= options.max_joint_step and \
                 np.max(excursion(model, path, centre, rod_length)) <= options.max_excursion:
-            return vias, ""
+            return (vias, "") if options.cell is None else _clear(model, centre, path, vias, options.cell)
         step /= 2
     return None, (f"no joint move from the previous target stays within {options.max_excursion} m of the sphere "
                   f"with via-points {FINEST_STEP} rad apart")
+
+
+def _clear(model: RobotModel, centre: np.ndarray, path: np.ndarray, vias: np.ndarray, cell: Cell
+           ) -> tuple[np.ndarray | None, str]:
+    """``(vias, "")`` when the move ``path`` (its samples :data:`graphcal.cell.check.DEFAULT_STEP` apart)
+    stays clear of ``cell``, the rod and the robot's own links by more than the cell's margin, else
+    ``(None, why)``, naming the bodies."""
+    samples, _, _ = sample_motion(path)
+    clear, which, names = clearances(model, samples, centre, cell)
+    k = int(np.argmin(clear))
+    if clear[k] > cell.margin:
+        return vias, ""
+    a, b = names[which[k]]
+    return None, f"the move collides: {a} vs {b}, {max(0.0, -clear[k]) * 1e3:.1f} mm into each other"

@@ -28,10 +28,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from graphcal.cell.check import clearances
+from graphcal.cell.description import Cell, load_cell
 from graphcal.errors import GraphcalError
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program
@@ -70,14 +73,19 @@ class Reference:
 def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], rod_length: float, poses: int,
                         noise: float | Sequence[float] = 1e-4, options: ProgramOptions = ProgramOptions(),
                         n_draws: int = DEFAULT_DRAWS, seed: int = 0,
-                        tool: Sequence[float] | None = None) -> Reference:
+                        tool: Sequence[float] | None = None, cell: Cell | None = None) -> Reference:
     """The pool of reachable poses at the set-up, the prediction of ``poses`` random ones and the bound.
 
     ``model`` is the robot with ``tool`` (None: the robot file's, ``spec``). The free parameters are the
-    default solve's; the bound's stds cover them and the fixture centre.
+    default solve's; the bound's stds cover them and the fixture centre. With a ``cell`` the pool keeps the
+    poses at least :data:`POOL_CLEARANCE` clear of it, of the rod and of the robot's own links
+    (:func:`graphcal.cell.check.clearances`): the bound is that of the poses the cell lets the robot take.
     """
     pool = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit - TILT_HEADROOM, seed,
                            options.limit_margin)
+    if cell is not None and pool.shape[0]:
+        clear, _, _ = clearances(model, pool, fixture, cell)
+        pool = pool[clear > cell.margin + POOL_CLEARANCE]
     if pool.shape[0] < max(poses, MIN_RANDOM):
         raise GraphcalError(f"only {pool.shape[0]} of {n_draws} random poses are reachable at fixture "
                             f"{list(fixture)} m (rod {rod_length} m, cardan limit {options.tilt_limit:g} rad less "
@@ -101,8 +109,12 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
                      aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition)
 
 
+#: the clearance (m) beyond the cell's margin a pool pose keeps: room for the moves between the recorded poses,
+#: which pass closer than the poses themselves
+POOL_CLEARANCE = 0.005
+
 #: weights ``t`` of the conditioning goal tried in turn by :func:`aimed_choice`
-BLENDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+BLENDS = tuple(k / 20 for k in range(11))
 #: the scaled condition number :func:`aimed_choice` aims under (Schroer's 100 is the textbook ideal; 600 is
 #: where graphcal's rank check calls a problem unusable)
 CONDITION_AIM = 175.0
@@ -135,7 +147,8 @@ def aimed_choice(chooser: PoseChooser, poses: int, first: np.ndarray,
 def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None, rod: float | None = None, *,
                  poses: int = DEFAULT_POSES, tool: Sequence[float] | None = None,
                  noise: float | Sequence[float] = 1e-4, options: ProgramOptions = ProgramOptions(),
-                 n_draws: int = DEFAULT_DRAWS, seed: int = 0, compare_tool: bool = True) -> Program:
+                 n_draws: int = DEFAULT_DRAWS, seed: int = 0, compare_tool: bool = True,
+                 cell: Cell | Path | str | None = None) -> Program:
     """A program recording ``poses`` poses chosen for every free parameter, with its prediction.
 
     Parameters
@@ -153,6 +166,8 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
     n_draws, seed : random joint positions drawn for the pool, and the seed of the draw
     compare_tool : with a ``tool`` other than the robot file's, also build the bound at the file's tool and
         report how the tool changes every std
+    cell : the cell (:func:`graphcal.cell.description.load_cell`: a Cell, a cell.toml path, or None for the
+        default cell, the floor at z = 0 and the fixture's stand); the pool keeps only the poses clear of it
 
     Returns
     -------
@@ -161,6 +176,8 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
     """
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
+    cell = cell if isinstance(cell, Cell) else load_cell(cell)
+    options = replace(options, cell=cell)
     if model.n_joints != 6:
         raise ProgramError(f"robot '{model.name}' has {model.n_joints} joints; programs need six")
     if model.is_urdf:
@@ -194,7 +211,7 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
     tried: list[tuple[Sequence[float], str]] = []
     for centre in centres:
         try:
-            ref = reachable_reference(model, spec, centre, rod, poses, noise, options, n_draws, seed, tool)
+            ref = reachable_reference(model, spec, centre, rod, poses, noise, options, n_draws, seed, tool, cell)
             aim = (f"({n_draws} drawn) for the smallest largest std / the std of {poses} random ones (every free "
                    "parameter)" + (f", blended {ref.blend:g} with one over the column norms for a scaled condition "
                                    f"number under {CONDITION_AIM:g} (the bound's poses give {ref.chooser.condition(ref.chosen):.0f})"
@@ -214,7 +231,8 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
     prediction = predict(program, noise=noise)
     lines = prediction_lines(prediction, ref)
     if compare_tool and tool is not None and tuple(tool) != tuple(file_model.tool):
-        other = reachable_reference(file_model, spec, program.fixture, rod, poses, noise, options, n_draws, seed)
+        other = reachable_reference(file_model, spec, program.fixture, rod, poses, noise, options, n_draws, seed,
+                                    cell=cell)
         lines.append(tool_line(tool, file_model.tool, ref.bound, other.bound))
     note = program.choice_note
     if tried:

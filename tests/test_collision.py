@@ -1,0 +1,288 @@
+"""The collision check: coal's distances against a closed form, the cell file, check-program, graphcal program."""
+
+import math
+
+import numpy as np
+import pytest
+
+from graphcal.cell.bodies import Capsule, robot_capsules
+from graphcal.cell.check import _cell_shapes, _distances, _Shapes, check_motion, sample_motion
+from graphcal.cell.description import DEFAULT_CELL, Box, Cell, CellError, load_cell
+from graphcal.cli import main
+from graphcal.robot.files import builtin_robots, load_robot, robot_from_toml_text
+from graphcal.robot.kinematics import forward
+from tests.helpers import one_line_error
+
+#: IRB 140 joints (deg): the wrist bent down and the arm reaching forward, low: link 5 dips below the floor
+FLOOR_HIT = (0, 85, 0, 0, -90, 0)
+#: a target clear of everything and its wrist flip (the same flange pose): one fixture fits both
+CLEAR, FLIPPED = (0, 30, -20, 0, 80, 0), (0, 30, -20, 180, -80, 180)
+
+
+def segment_distance(p1, q1, p2, q2) -> float:
+    """The distance between segments p1-q1 and p2-q2 (closest points by clamped parameters, Ericson 5.1.9)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+    if a <= 1e-300 and e <= 1e-300:
+        return float(np.linalg.norm(r))
+    if a <= 1e-300:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = d1 @ r
+        if e <= 1e-300:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = d1 @ d2
+            denom = a * e - b * b
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-300 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = min(max(-c / a, 0.0), 1.0), 0.0
+            elif t > 1.0:
+                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
+    return float(np.linalg.norm((p1 + s * d1) - (p2 + t * d2)))
+
+
+def test_coal_capsule_distances_match_the_closed_form():
+    rng = np.random.default_rng(7)
+    n = 300
+    a1, b1 = rng.uniform(-0.5, 0.5, (n, 3)), rng.uniform(-0.5, 0.5, (n, 3))
+    a2, b2 = rng.uniform(-0.5, 0.5, (n, 3)), rng.uniform(-0.5, 0.5, (n, 3))
+    b2[:50] = a2[:50] + (b1[:50] - a1[:50]) * 0.7  # parallel pairs
+    b2[50:80] = a2[50:80]  # a sphere against a capsule
+    r1, r2 = 0.01, 0.02
+    shapes = _Shapes([Capsule(0, r1, a1, b1), Capsule(1, r2, a2, b2)])
+    got = _distances(shapes, [(0, 1)], [], [], n)[:, 0]
+    want = np.array([segment_distance(a1[k], b1[k], a2[k], b2[k]) for k in range(n)]) - r1 - r2
+    separated = want > 0
+    assert separated.sum() > 250
+    assert np.abs(got[separated] - want[separated]).max() < 1e-9
+    assert (got[~separated] < 1e-9).all()  # overlapping capsules: a negative (signed) distance
+
+
+def test_every_builtin_robot_has_link_radii():
+    for name in builtin_robots():
+        model = load_robot(name)
+        assert model.link_radius is not None and len(model.link_radius) == model.n_joints, name
+        assert all(0.01 < r < 0.5 for r in model.link_radius), name
+        assert "Link radii" in model.source, name
+
+
+def test_robot_file_link_radius_checked():
+    joint = "[[joint]]\na = 0.3\nd = 0.2\nlimits_deg = [-90, 90]\n"
+    with pytest.raises(Exception, match="'link_radius' -0.05 m must be zero or positive"):
+        robot_from_toml_text(joint + "link_radius = -0.05\n", "bad.toml")
+    with pytest.raises(Exception, match="'link_radius' is given for 1 of 2 joints"):
+        robot_from_toml_text(joint + "link_radius = 0.05\n" + joint, "bad.toml")
+
+
+def test_sampling_is_at_most_one_degree_of_any_joint():
+    q = np.radians([[0, 0, 0, 0, 0, 0], [0, 0, 0, 170, 0, 0], [10, 0, 0, 170, 0, 0.5]])
+    samples, where, fraction = sample_motion(q)
+    assert np.abs(np.diff(samples, axis=0)).max() <= math.radians(1.0) + 1e-12
+    assert np.allclose(samples[where == 0][0], q[0]) and np.allclose(samples[-1], q[-1])
+    assert len(samples) == 170 + 10 + 1 and (fraction[where == 2] == 0).all()
+
+
+def test_link_capsules_follow_the_chain():
+    model = load_robot("irb140")
+    capsules = robot_capsules(model, np.zeros((1, 6)), DEFAULT_CELL)
+    column = next(c for c in capsules if c.body == 1)
+    assert np.allclose(column.a[0], 0) and np.allclose(column.b[0], [0, 0, 0.352])  # d1 along the base axis
+    forearm = next(c for c in capsules if c.body == 4)
+    assert np.isclose(np.linalg.norm(forearm.b[0] - forearm.a[0]), 0.380) and forearm.radius == 0.04
+    ball = next(c for c in capsules if c.body == 8)
+    assert np.allclose(ball.a[0], forward(model, np.zeros(6))[:3, 3])
+
+
+def _program(tmp_path, targets, fixture, name="p.csv"):
+    """A hand-written program CSV for the IRB 140: joints in deg, kinds dock ... dock."""
+    lines = ["# robot = irb140", f"# fixture = {', '.join(map(str, fixture))}", "# rod_length = 0.25",
+             "q1,q2,q3,q4,q5,q6,kind,spiral,target"]
+    for k, q in enumerate(targets):
+        kind = "dock" if k in (0, len(targets) - 1) else "spiral"
+        lines.append(",".join([*(repr(math.radians(v)) for v in q), kind, "0" if kind == "spiral" else "-1", str(k)]))
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _fixture(q):
+    """The fixture 0.25 m out along the tool axis of the IRB 140 at joints q (deg)."""
+    frame = forward(load_robot("irb140"), np.radians(q))
+    return tuple(float(v) for v in frame[:3, 3] + 0.25 * frame[:3, 2])
+
+
+def test_colliding_program_refused_naming_the_target(tmp_path, capsys):
+    path = _program(tmp_path, [CLEAR, FLOOR_HIT, FLOOR_HIT], _fixture(FLOOR_HIT))
+    assert main(["check-program", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "target 1 (spiral 0): link 5 vs floor, 40.2 mm into each other" in out, out
+    assert "COLLISIONS: 2 target(s)" in out
+
+
+def test_clean_program_passes(tmp_path, capsys):
+    path = _program(tmp_path, [CLEAR, CLEAR], _fixture(CLEAR))
+    assert main(["check-program", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "collisions: none" in out and "pass 0: smallest clearance 7.5 mm (link 5 vs ball" in out, out
+
+
+def test_the_move_between_clear_targets_is_checked(tmp_path, capsys):
+    """The wrist flip swings the flange through a box that neither end touches."""
+    path = _program(tmp_path, [CLEAR, FLIPPED], _fixture(CLEAR))
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[[box]]\nname = "post"\nmin = [0.68, -0.02, 0.60]\nmax = [0.72, 0.02, 0.64]\n')
+    assert main(["check-program", str(path), "--cell", str(cell)]) == 1
+    out = capsys.readouterr().out
+    assert "COLLISIONS: 0 target(s), 1 move(s)" in out, out
+    assert "move target 0 (dock) -> next target" in out and "box 'post'" in out, out
+
+
+def test_the_default_cell_is_the_floor_and_the_stand(tmp_path):
+    cell = tmp_path / "cell.toml"
+    cell.write_text("floor = -0.1\n[stand]\nradius = 0.0\n")
+    assert load_cell(cell) == Cell(floor=-0.1, stand_radius=0.0)
+    assert load_cell(None) == DEFAULT_CELL
+    model, q = load_robot("irb140"), np.radians([FLOOR_HIT])
+    low = check_motion(model, q, _fixture(FLOOR_HIT), 0.25, load_cell(cell))
+    assert low.clean  # the floor 0.1 m lower: link 5 clears it
+
+
+@pytest.mark.parametrize("text, needles", [
+    ("[rod]\nradius = -0.01\n", ("[rod] radius -0.01 m is negative",)),
+    ("[[box]]\nmin = [300, -200, 0]\nmax = [900, 200, 400]\n", ("box 'box 1' min[0] 300 m", "in mm it would be 0.3 m")),
+    ("[stand]\nradious = 0.02\n", ("unknown key 'radious' in [stand]; did you mean 'radius'?",)),
+    ("[[cylinders]]\nradius = 0.1\n", ("unknown key 'cylinders'", "did you mean 'cylinder'?")),
+    ("[[box]]\nname = 'table'\nmin = [0.2, -0.1, 0.0]\nmax = [0.1, 0.1, 0.1]\n", ("min x 0.2 m is not below max x 0.1 m",)),
+    ("floor = 'ground'\n", ("'floor' must be a number (m)",)),
+    ("[[box]]\nname = 'cabinet'\nmin = [0.3, 0.0, 0.0]\nmax = [0.6, 0.3, 0.5]\n", ("inside box 'cabinet'",)),
+    ("[[cylinder]]\nname = 'pillar'\ncentre = [0.45, 0.1]\nradius = 0.05\nz = [0, 1]\n",
+     ("inside cylinder 'pillar'",)),
+    ("floor = 0.2\n", ("is not above the floor (z 0.2 m)",)),
+])
+def test_bad_cell_one_line(tmp_path, capsys, text, needles):
+    cell = tmp_path / "cell.toml"
+    cell.write_text(text)
+    path = _program(tmp_path, [CLEAR, CLEAR], (0.45, 0.1, 0.15))
+    one_line_error(capsys, ["check-program", path, "--cell", cell], str(cell), *needles)
+    # graphcal program reads the cell and checks the fixture before it plans, and writes nothing
+    out = tmp_path / "out.csv"
+    one_line_error(capsys, ["program", "--fixture", "0.45,0.1,0.15", "--rod-length", "0.25", "--cell", cell,
+                            "--csv", out], *needles)
+    assert not out.exists()
+
+
+def test_cell_errors_name_the_file():
+    with pytest.raises(CellError, match="nowhere.toml: cell file not found"):
+        load_cell("nowhere.toml")
+    assert Box("b", (0, 0, 0), (1, 1, 1)).name == "b"
+
+
+URDF = """<robot name="boxarm">
+  <link name="base_link"><collision><geometry><cylinder radius="0.1" length="0.2"/></geometry>
+    <origin xyz="0 0 0.1"/></collision></link>
+  <link name="link1"><collision><origin xyz="0.25 0 0"/><geometry><box size="0.5 0.08 0.06"/></geometry></collision>
+  </link>
+  <link name="link2"><collision><geometry><mesh filename="package://nowhere/link2.stl"/></geometry></collision></link>
+  <link name="ball_link"/>
+  <joint name="j1" type="revolute"><parent link="base_link"/><child link="link1"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="link1"/><child link="link2"/><origin xyz="0.5 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="tip" type="fixed"><parent link="link2"/><child link="ball_link"/><origin xyz="0.3 0 0"/></joint>
+</robot>
+"""
+
+
+def test_urdf_collision_geometry_where_present(tmp_path):
+    path = tmp_path / "boxarm.urdf"
+    path.write_text(URDF)
+    model = load_robot(path, tip="ball_link")
+    tilt = np.array([[0.0, 0.0], [math.radians(45), -math.radians(90)]])  # link 1 level, then 45 deg down
+    capsules = robot_capsules(model, tilt, DEFAULT_CELL)
+    shapes = {c.body: type(c.shape).__name__ for c in capsules if c.shape is not None}
+    assert shapes == {0: "Cylinder", 1: "Box"}  # link 2's mesh cannot be read: it keeps its capsule
+    assert any(c.body == 2 and c.shape is None for c in capsules)
+    box = next(c for c in capsules if c.body == 1)
+    floor = _cell_shapes(Cell(stand_radius=0.0), np.zeros(3))
+    height = _distances(_Shapes([box]), [], floor, [(0, 0)], 2)[:, 0]
+    # link 1's box (0.06 m high, its axis at z 0.3) level, then pitched 45 deg about y: its far lower corner
+    lowest = 0.3 - 0.5 * math.sin(math.pi / 4) - 0.03 * math.cos(math.pi / 4)
+    assert abs(height[0] - 0.27) < 1e-9 and abs(height[1] - lowest) < 1e-9
+    check = check_motion(model, tilt, (0.2, 0.6, 0.2), 0.5, Cell(stand_radius=0.0))
+    assert "the URDF's collision geometry for base, link 1" in check.report()
+    joint2 = check.collisions[-1]  # link 2 (its joint sphere) goes deepest
+    assert (joint2.where, joint2.first, joint2.second) == (1, "link 2", "floor")
+
+
+def test_a_target_whose_moves_collide_is_left_out(tmp_path):
+    """Dock, the wrist flipped (the same ball, so on the sphere), dock: both moves swing through a post."""
+    from graphcal.program.collision import avoid_collisions
+    from graphcal.program.program import load_program
+
+    program = load_program(_program(tmp_path, [CLEAR, FLIPPED, CLEAR], _fixture(CLEAR)))
+    cell = Cell(boxes=(Box("post", (0.68, -0.02, 0.60), (0.72, 0.02, 0.64)),))
+    kept, check = avoid_collisions(program, cell)
+    assert check.clean and kept.n_targets == 2 and kept.kinds == ("dock", "dock")
+    assert "re-planned: 1 target(s) left out (listed with the targets left out); before, 2 " in check.report()
+    (lost,) = kept.unreachable
+    assert str(lost).startswith("target 1 (spiral 0): collides on the move to it: link ") and "box 'post'" in str(lost)
+    assert lost.cause == "a collision (graphcal.program.collision)"
+
+
+def test_program_refused_when_it_collides(tmp_path, capsys):
+    """A box about the robot's base column: every target collides, the docks too; nothing is written."""
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[[box]]\nname = "cage"\nmin = [-0.2, -0.2, 0.1]\nmax = [0.2, 0.2, 0.2]\n')
+    out = tmp_path / "p.csv"
+    one_line_error(capsys, ["program", "--fixture", "0.45,0.1,0.15", "--rod-length", "0.25", "--wrist", "one",
+                            "--record-all", "--spacing", "0.1", "--cell", cell, "--csv", out],
+                   "the program collides at", "leaving them out cannot make it clear", "nothing written")
+    assert not out.exists()
+
+
+def test_a_target_in_collision_is_turned_about_its_ball_until_clear():
+    """One spiral over the top: a box 4 mm into the wrist at the spiral's outermost target (58)."""
+    from graphcal.program.collision import avoid_collisions, check_program
+    from graphcal.program.options import ProgramOptions, SpiralOptions
+    from graphcal.program.passes import make_program
+
+    options = ProgramOptions(directions=((0, 0, 1),), wrist="one", spiral=SpiralOptions(spacing=0.05))
+    program = make_program("irb140", (0.45, 0.1, 0.15), 0.25, options)
+    cell = Cell(boxes=(Box("lamp", (0.5839, 0.0698, 0.421), (0.6139, 0.1298, 0.481)),))
+    before = check_program(program, cell)
+    assert not before.clean and before.clearance < -3.9e-3 and "target 58 (spiral 0): link 5 vs box 'lamp'" in \
+        before.report()
+    replanned, check = avoid_collisions(program, cell, options=options)
+    assert check.clean and check.clearance > 1e-3
+    assert "target(s) turned about the ball; before, 3 target(s) and move(s) collided, at worst link 5 vs box " \
+        "'lamp' 4.0 mm into each other" in check.report()
+    assert replanned.n_targets == program.n_targets and not replanned.unreachable  # every target kept
+    assert np.abs(replanned.sphere_error()).max() < 1e-9  # still on the sphere
+    assert replanned.tool_tilt().max() <= options.tilt_limit
+    turned = np.flatnonzero(np.abs(replanned.joints - program.joints).max(axis=1) > 0)
+    assert 58 in turned and len(turned) < 30
+
+
+@pytest.mark.parametrize("robot", ["irb140", "ur5e"])
+def test_the_broad_phase_finds_the_same_closest_pairs(robot):
+    from graphcal.cell.check import clearances
+
+    model = load_robot(robot)
+    q = np.random.default_rng(3).uniform(model.lower, model.upper, (300, model.n_joints))
+    cell = Cell(boxes=(Box("table", (0.3, -0.6, 0.0), (0.9, -0.3, 0.4)),))
+    fast = clearances(model, q, (0.45, 0.1, 0.15), cell)
+    full = clearances(model, q, (0.45, 0.1, 0.15), cell, broad_phase=False)
+    assert np.array_equal(fast[0], full[0]) and np.array_equal(fast[1], full[1])
+    assert (fast[0] < 0).sum() > 30  # random configurations collide often: the comparison sees both sides
+
+
+def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, capsys):
+    path = _program(tmp_path, [CLEAR, FLOOR_HIT, CLEAR], _fixture(FLOOR_HIT))
+    bare = tmp_path / "bare.csv"
+    bare.write_text("\n".join(line for line in path.read_text().splitlines() if not line.startswith("#")) + "\n")
+    one_line_error(capsys, ["check-program", bare], "bare.csv: missing header line '# robot = ...' (or give robot)")
+    fixture = ",".join(map(str, _fixture(FLOOR_HIT)))
+    assert main(["check-program", str(bare), "--robot", "irb140", "--fixture", fixture, "--rod-length", "0.25"]) == 1
+    assert "target 1 (spiral 0): link 5 vs floor" in capsys.readouterr().out
