@@ -183,7 +183,7 @@ class ProgramOptions:
         the same arm configuration and tool-axis lag, so a finer program
         keeps (about) the same fraction of its targets.
     cell : Cell or None
-        The cell (:mod:`graphcal.cell`) a scattered program's moves must stay
+        The cell (``graphcal.cell``) a scattered program's moves must stay
         clear of (:func:`graphcal.program.scatter.scatter_program`): a move
         whose joint-space samples, 1 degree apart, come within the cell's
         margin of the cell, the rod or the robot's own links is refused like
