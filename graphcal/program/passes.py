@@ -32,6 +32,7 @@ import numpy as np
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program, solve_path
 from graphcal.program.spirals import plan_targets
+from graphcal.program.tracking import reused_prefixes
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
@@ -56,7 +57,16 @@ def solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float,
     Spirals keep their direction's index (0-based) in ``Program.spiral``.
     When no pass can be completed the one-pass program is returned, with
     its :attr:`~graphcal.program.program.Program.incomplete` reason.
+
+    The trial passes from one start share their dock, transport and first
+    spirals: the IK solves that prefix once (:func:`reused_prefixes`).
     """
+    with reused_prefixes():
+        return _solve_passes(model, fixture, rod_length, options, robot)
+
+
+def _solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float, options: ProgramOptions,
+                  robot: str | None) -> Program:
     directions = options.directions
     whole = _pass(model, fixture, rod_length, options, directions, robot)
     if not whole.incomplete or not options.split or len(directions) == 1 or int(whole.target[0]) != 0:
@@ -228,7 +238,14 @@ def program_or_one_wrist(model: RobotModel, centres: Sequence[Sequence[float]], 
     """:func:`first_complete_program` with ``both`` (asking for both wrist configurations); when its
     program runs one configuration only, the program with ``one`` instead (its spacing is for one pass, so
     the pose count holds), with the reason in ``wrist_note``. Returns the program, the centres tried before
-    it, and the options used."""
+    it, and the options used. Both share their guide's IK where their spirals agree (:func:`reused_prefixes`)."""
+    with reused_prefixes():
+        return _program_or_one_wrist(model, centres, rod_length, both, one, robot)
+
+
+def _program_or_one_wrist(model: RobotModel, centres: Sequence[Sequence[float]], rod_length: float,
+                          both: ProgramOptions, one: ProgramOptions, robot: str | None,
+                          ) -> tuple[Program, list[tuple[tuple[float, ...], str]], ProgramOptions]:
     program, tried = first_complete_program(model, centres, rod_length, both, robot)
     if both.wrist != "both" or program.wrist.any():
         return program, tried, both

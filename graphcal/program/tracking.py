@@ -45,8 +45,10 @@ up. SI units: m, rad.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 
@@ -345,6 +347,99 @@ class TrackedPath(NamedTuple):
     sign: float = 0.0
 
 
+@dataclass
+class _Chain:
+    """A solved chain, target by target: what :func:`track_chain` knew before each target.
+
+    ``state[k]`` is (targets kept, targets left out, previous joints, the
+    joints before them, arm sign) before target ``k`` was solved (``state``
+    has one entry more than the targets solved); the lists
+    ``keep``, ``joints`` and ``unreachable`` only grow, so a prefix of the
+    chain is their first entries.
+    """
+
+    key: tuple
+    path: TargetPath
+    keep: list[int]
+    joints: list[np.ndarray]
+    unreachable: list[Unreachable]
+    state: list[tuple[int, int, np.ndarray | None, np.ndarray | None, float]]
+
+
+@dataclass
+class ChainCounts:
+    """Targets :func:`track_chain` solved and took from a solved prefix inside :func:`reused_prefixes`."""
+
+    solved: int = 0
+    reused: int = 0
+
+
+class _Solved(NamedTuple):
+    chains: list[_Chain]
+    counts: ChainCounts
+
+
+#: The chains solved inside :func:`reused_prefixes` (None outside it), the most recent first.
+_SOLVED: ContextVar[_Solved | None] = ContextVar("graphcal_solved_chains", default=None)
+#: Chains kept by :func:`reused_prefixes`.
+MAX_CHAINS = 64
+
+
+@contextmanager
+def reused_prefixes() -> Iterator[ChainCounts]:
+    """Inside this context :func:`track_chain` resumes a path from the longest prefix it has already solved.
+
+    The tracker is sequential and deterministic, so a path whose first
+    targets are the same (positions, tool axes, roll schedule, kinds and
+    spirals, the same model, limits, sphere and options) as a path solved
+    before has the same solution there: trial passes that differ only after
+    a shared run of spirals cost only the targets after it. Nested contexts
+    share the outer one's chains (and counts, which the context yields).
+    """
+    outer = _SOLVED.get()
+    if outer is not None:
+        yield outer.counts
+        return
+    token = _SOLVED.set(_Solved([], ChainCounts()))
+    try:
+        yield _SOLVED.get().counts
+    finally:
+        _SOLVED.reset(token)
+
+
+def _chain_key(model: RobotModel, path: TargetPath, options: ProgramOptions, lower: np.ndarray,
+               upper: np.ndarray) -> tuple:
+    """Everything besides the targets that a chain's solution depends on."""
+    start = None if options.start is None else tuple(float(v) for v in options.start)
+    return (id(model), lower.tobytes(), upper.tobytes(), np.asarray(path.centre, float).tobytes(),
+            float(path.rod_length), options.tolerance, options.orientation_damping, options.centring,
+            options.tilt_limit, options.max_joint_step, options.max_excursion, start)
+
+
+def _shared_prefix(a: TargetPath, b: TargetPath) -> int:
+    """Number of leading targets that ``a`` and ``b`` have exactly alike."""
+    n = min(a.n_targets, b.n_targets)
+    same = (np.all(a.positions[:n] == b.positions[:n], axis=1) & np.all(a.tool_axis[:n] == b.tool_axis[:n], axis=1)
+            & (a.roll[:n] == b.roll[:n]) & (a.spiral[:n] == b.spiral[:n])
+            & (np.asarray(a.kinds[:n]) == np.asarray(b.kinds[:n])))
+    return n if same.all() else int(np.argmin(same))
+
+
+def _resumed(key: tuple, path: TargetPath) -> _Chain:
+    """A chain for ``path``: the longest prefix solved before (with the same key), or an empty one."""
+    best, length = None, 0
+    solved = _SOLVED.get()
+    for chain in solved.chains if solved is not None else ():
+        if chain.key == key:
+            shared = min(_shared_prefix(chain.path, path), len(chain.state) - 1)
+            if shared > length:
+                best, length = chain, shared
+    if best is None:
+        return _Chain(key, path, [], [], [], [(0, 0, None, None, 0.0)])
+    kept, lost = best.state[length][:2]
+    return _Chain(key, path, best.keep[:kept], best.joints[:kept], best.unreachable[:lost], best.state[:length + 1])
+
+
 def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lower: np.ndarray,
                  upper: np.ndarray, bar: Any) -> TrackedPath:
     """IK target by target along ``path``, on one arm configuration inside ``[lower, upper]`` (rad).
@@ -354,34 +449,41 @@ def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lo
     ``options.start`` or from the best of a batch of seeds. Targets that
     fail (see the module docstring) are left out and listed with the
     reason. ``bar`` counts the targets (:func:`graphcal.progress.progress`).
-    :func:`graphcal.program.follow.track_path` runs it along a program's guide.
+    :func:`graphcal.program.follow.track_path` runs it along a program's guide;
+    inside :func:`reused_prefixes` a prefix solved before is not solved again.
 
     Raises :class:`ProgramError` when no target is reachable.
     """
     zone = np.minimum(LIMIT_ZONE, 0.25 * (upper - lower))
-    keep: list[int] = []
-    joints: list[np.ndarray] = []
-    unreachable: list[Unreachable] = []
-    q_prev: np.ndarray | None = None
-    q_prev2: np.ndarray | None = None
-    sign_ref = 0.0
-    for k in range(path.n_targets):
+    chain = _resumed(_chain_key(model, path, options, lower, upper), path)
+    keep, joints, unreachable, state = chain.keep, chain.joints, chain.unreachable, chain.state
+    _, _, q_prev, q_prev2, sign_ref = state[-1]
+    reused = len(state) - 1
+    bar.update(reused)
+    for k in range(reused, path.n_targets):
         bar.update(1)
         kind, sp = path.kinds[k], int(path.spiral[k])
         attempts = _attempts(model, path, options, k, lower, upper, zone, q_prev, q_prev2)
         if attempts is None:
             unreachable.append(Unreachable(k, kind, sp, "no IK solution inside the joint limits from 64 seeds"))
-            continue
-        q, reason, sign = _solve_target(model, path, options, k, attempts, lower, upper, q_prev, sign_ref)
-        if reason:
-            unreachable.append(Unreachable(k, kind, sp, reason))
-            q_prev2 = None
-            continue
-        if q_prev is None:
-            sign_ref = sign
-        keep.append(k)
-        joints.append(q)
-        q_prev2, q_prev = q_prev, q
+        else:
+            q, reason, sign = _solve_target(model, path, options, k, attempts, lower, upper, q_prev, sign_ref)
+            if reason:
+                unreachable.append(Unreachable(k, kind, sp, reason))
+                q_prev2 = None
+            else:
+                if q_prev is None:
+                    sign_ref = sign
+                keep.append(k)
+                joints.append(q)
+                q_prev2, q_prev = q_prev, q
+        state.append((len(keep), len(unreachable), q_prev, q_prev2, sign_ref))
+    solved = _SOLVED.get()
+    if solved is not None:
+        solved.chains.insert(0, chain)
+        del solved.chains[MAX_CHAINS:]
+        solved.counts.reused += reused
+        solved.counts.solved += path.n_targets - reused
     if not keep:
         raise ProgramError(
             f"no target of the program is reachable by {model.name} (fixture "

@@ -1,0 +1,89 @@
+"""Programs planned in seconds: the IK's reuse of solved prefixes and the closed-form IK give the same programs.
+
+The programs must not change for being planned faster: a fixed set-up's
+program is compared with the one the target-by-target tracker gave before
+it reused prefixes (its counts and joint sums, to 1e-9 rad), and every trial
+pass solved from a shared prefix with the same pass solved afresh.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphcal.program.options import ProgramOptions, SpiralOptions
+from graphcal.program.passes import plan_program
+from graphcal.program.spirals import plan_targets
+from graphcal.program.tracking import reused_prefixes, track_chain
+from graphcal.progress import progress
+from graphcal.robot.files import load_robot
+
+#: The six default spiral directions, written out so that a change of the defaults does not move this set-up.
+DIRECTIONS = ((0.0, 0.0, 1.0), (0.819, 0.0, 0.574), (0.0, 0.819, 0.574), (-0.483, -0.129, 0.866),
+              (-0.25, -0.433, 0.866), (0.0, -0.819, 0.574))
+FIXTURE = (0.45, 0.10, 0.15)
+ROD = 0.25
+
+
+def _options(**changes) -> ProgramOptions:
+    settings = {"directions": DIRECTIONS, "spiral": SpiralOptions(spacing=0.01), "wrist": "both", "split": True}
+    return ProgramOptions(**{**settings, **changes})
+
+
+def test_fixed_setup_program_is_the_one_planned_before():
+    """The IRB 140 at (0.45, 0.10, 0.15) m, rod 0.25 m, six spirals 10 mm apart, both wrists, split passes: the
+    program the tracker planned before it reused solved prefixes (counts and joint sums measured then)."""
+    program = plan_program(load_robot("irb140"), FIXTURE, ROD, _options(), robot="irb140")
+    assert (program.n_targets, program.n_planned, len(program.unreachable), program.n_passes,
+            program.n_recorded) == (1414, 1414, 0, 6, 1152)
+    assert program.joints.sum() == pytest.approx(2868.4550998297677, abs=1e-9)
+    assert np.abs(program.joints).sum() == pytest.approx(9272.105523987782, abs=1e-9)
+    assert "3 passes, spirals 0-2, 3, 4-5" in program.pass_note
+
+
+def _fresh(model, path, options, lower, upper):
+    with progress("test", total=path.n_targets) as bar:
+        return track_chain(model, path, options, lower, upper, bar)
+
+
+def test_trial_passes_from_a_shared_prefix_equal_the_passes_solved_afresh():
+    """Guides of the trial passes directions[0:k] share the dock, transport and first spirals: inside
+    reused_prefixes each is solved from the longest prefix solved before, exactly as if solved alone, and only
+    the targets after the shared prefix are solved."""
+    model = load_robot("irb140")
+    options = _options()
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    guides = [plan_targets(FIXTURE, ROD, _options(directions=DIRECTIONS[:k], spiral=SpiralOptions(spacing=0.02)))
+              for k in (4, 3, 2)]
+    with reused_prefixes() as counts:
+        shared = [_fresh(model, g, options, lower, upper) for g in guides]
+    alone = [_fresh(model, g, options, lower, upper) for g in guides]
+    for a, b in zip(shared, alone):
+        assert np.array_equal(a.target, b.target) and np.array_equal(a.joints, b.joints)
+        assert a.unreachable == b.unreachable and a.sign == b.sign
+    total = sum(g.n_targets for g in guides)
+    assert counts.solved + counts.reused == total
+    # the 3- and 2-spiral passes solve only their way back to the dock
+    back = sum(int(np.sum(np.arange(g.n_targets) > np.flatnonzero(g.spiral == len(DIRECTIONS[:k]) - 1)[-1]))
+               for g, k in zip(guides[1:], (3, 2)))
+    assert counts.solved == guides[0].n_targets + back, (counts, total)
+
+
+def test_a_prefix_is_not_reused_across_options_or_fixtures():
+    """A chain solved with other IK options or at another fixture is not a prefix of this one."""
+    model = load_robot("irb140")
+    options = _options()
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    guide = plan_targets(FIXTURE, ROD, _options(directions=DIRECTIONS[:1], spiral=SpiralOptions(spacing=0.02)))
+    moved = plan_targets((0.45, 0.10, 0.16), ROD, _options(directions=DIRECTIONS[:1],
+                                                             spiral=SpiralOptions(spacing=0.02)))
+    with reused_prefixes() as counts:
+        _fresh(model, guide, options, lower, upper)
+        _fresh(model, guide, _options(centring=1.0), lower, upper)
+        _fresh(model, moved, options, lower, upper)
+        assert counts.reused == 0
+        again = _fresh(model, guide, options, lower, upper)
+        assert counts.reused == guide.n_targets
+    assert np.array_equal(again.joints, _fresh(model, guide, options, lower, upper).joints)
