@@ -110,6 +110,42 @@ def _joint_frame_index(model: RobotModel) -> list[int]:
     return [i if model.convention[i] == "dh" else i + 1 for i in range(model.n_joints)]
 
 
+def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Frames 0 (the base) to n of the chain, (M, n + 1, 4, 4), for joints q (M, n) rad (no tool offset).
+
+    For a standard-DH chain without Hayati rotations, the product of the
+    links' ``A_i`` matrices, all links at once (few array operations: the
+    tracker calls this for one target at a time); otherwise
+    :func:`~graphcal.robot.kinematics.link_frames`. Both agree to rounding.
+    """
+    m, n = q.shape
+    if model.is_urdf or any(model.has_beta) or any(c != "dh" for c in model.convention):
+        base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
+        return np.concatenate([base, link_frames(model, q)], axis=1)
+    angle = q + np.asarray(model.theta)
+    ct, st = np.cos(angle), np.sin(angle)
+    alpha = np.asarray(model.alpha)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    a = np.asarray(model.a)
+    link = np.zeros((m, n, 4, 4))
+    link[..., 0, 0], link[..., 0, 1], link[..., 0, 2], link[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+    link[..., 1, 0], link[..., 1, 1], link[..., 1, 2], link[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+    link[..., 2, 1], link[..., 2, 2], link[..., 2, 3] = sa, ca, np.asarray(model.d)
+    link[..., 3, 3] = 1.0
+    out = np.empty((m, n + 1, 4, 4))
+    out[:, 0] = np.eye(4)
+    out[:, 1] = link[:, 0]
+    for i in range(1, n):
+        np.matmul(out[:, i], link[:, i], out=out[:, i + 1])
+    return out
+
+
+def _tool_point(model: RobotModel, chain: np.ndarray) -> np.ndarray:
+    """Tool points (M, 3) m from :func:`_chain_frames`."""
+    last = chain[:, -1]
+    return last[:, :3, 3] + last[:, :3, :3] @ np.asarray(model.tool, dtype=float)
+
+
 def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Tool point (M, 3), its joint Jacobian (M, 3, n), tool z axis (M, 3) and its Jacobian (M, 3, n).
 
@@ -117,12 +153,10 @@ def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.n
     through o moves the tool point by ``w x (p - o)`` and turns the tool
     axis by ``w x z`` per radian.
     """
-    frames = link_frames(model, q)
-    base = np.broadcast_to(np.eye(4), (q.shape[0], 1, 4, 4))
-    chain = np.concatenate([base, frames], axis=1)[:, _joint_frame_index(model)]
-    rot = frames[:, -1, :3, :3]
-    p = frames[:, -1, :3, 3] + rot @ np.asarray(model.tool, dtype=float)
-    z = rot[:, :, 2]
+    frames = _chain_frames(model, q)
+    chain = frames[:, _joint_frame_index(model)]
+    p = _tool_point(model, frames)
+    z = frames[:, -1, :3, 2]
     axes, origins = chain[:, :, :3, 2], chain[:, :, :3, 3]
     jp = cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
     jz = cross(axes, z[:, None, :]).transpose(0, 2, 1)
@@ -143,10 +177,7 @@ def _arm_sign(model: RobotModel, q: np.ndarray) -> np.ndarray:
     The wrist point is the origin of frame 4; the sign flips only when the
     shoulder or the elbow passes a singular pose.
     """
-    frames = link_frames(model, q)
-    m = q.shape[0]
-    base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
-    chain = np.concatenate([base, frames], axis=1)  # frame 0..n
+    chain = _chain_frames(model, q)  # frame 0..n
     wrist = chain[:, 4, :3, 3]
     cols = []
     for k in _joint_frame_index(model)[:3]:
@@ -265,7 +296,7 @@ def track_ik(
         best[idx] = np.minimum(best[idx], err)
         stalled[idx] = np.where(better | (err < tol), 0, stalled[idx] + 1)
         active[idx[done | (stalled[idx] >= 10)]] = False
-    err = np.linalg.norm(positions - tool_positions(model, q), axis=1)
+    err = np.linalg.norm(positions - _tool_point(model, _chain_frames(model, q)), axis=1)
     at_limit = (q <= lower + 1e-12) | (q >= upper - 1e-12)
     return q, err, at_limit
 
@@ -304,7 +335,7 @@ def tool_tilts(model: RobotModel, q: np.ndarray, fixture) -> np.ndarray:
 
 def _tool_z(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool z axes (M, 3) for joints q (M, n) rad (the last frame's z column)."""
-    return link_frames(model, q)[:, -1, :3, 2]
+    return _chain_frames(model, q)[:, -1, :3, 2]
 
 
 def excursion(model: RobotModel, q: np.ndarray, centre: np.ndarray, rod_length: float) -> np.ndarray:
