@@ -22,6 +22,10 @@ Cases (``--cases``, comma-separated):
 - ``setup6640``: the README's IRB 6640 box (``0.81,-1.13,0.32,1.62,1.13,0.97``,
   rod 0.8 m, 400 poses, ``--steps 2``): about 20 minutes for the baseline.
 
+The current code's ``setup`` runs with ``--jobs`` (default 2: the wall time
+on two cores; the CPU time is the parent's and its workers'), which the
+baseline does not have.
+
 Run: ``python benchmarks/program_speed.py [--cases program,refine] [--repeat 3] [--baseline REV]``.
 """
 
@@ -46,7 +50,7 @@ def _cases() -> dict[str, list[str]]:
     from graphcal.program.options import DENSE_DIRECTIONS
 
     program = ["program", "--robot", "irb140", "--fixture", "0.45,0.10,0.15", "--rod-length", "0.25"]
-    dense = [a for d in DENSE_DIRECTIONS for a in ("--spiral", ",".join(f"{float(v):.6f}" for v in d))]
+    dense = ["--spiral=" + ",".join(f"{float(v):.6f}" for v in d) for d in DENSE_DIRECTIONS]
     return {
         "program": program,
         "refine": program + dense,
@@ -75,7 +79,7 @@ def _run(code: Path, argv: list[str], csv: Path, cwd: Path) -> tuple[float, floa
     with tempfile.TemporaryFile(mode="w+") as out, tempfile.TemporaryFile(mode="w+") as err:
         start = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-c", script], stdout=out, stderr=err, env=env, cwd=cwd)
-        _, status, usage = os.wait4(proc.pid, 0)
+        _, status, usage = os.wait4(proc.pid, 0)  # its workers' CPU too: they are waited for by the child
         wall = time.perf_counter() - start
         proc.returncode = os.waitstatus_to_exitcode(status)
         if proc.returncode != 0:
@@ -112,6 +116,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--cases", default="program,refine", help="comma-separated, of: " + ", ".join(_cases()))
     parser.add_argument("--repeat", type=int, default=3, help="rounds per case (setup cases: 1)")
+    parser.add_argument("--jobs", type=int, default=2, help="the current code's setup --jobs (default 2)")
     parser.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
     args = parser.parse_args()
     cases = _cases()
@@ -127,7 +132,8 @@ def main() -> None:
             best: dict[str, tuple[float, float, str]] = {}
             for _ in range(rounds):
                 for label, code in (("baseline", base), ("current", ROOT)):
-                    cpu, wall, text = _run(code, argv, work / f"{name}-{label}.csv", work)
+                    jobs = ["--jobs", str(args.jobs)] if label == "current" and name.startswith("setup") else []
+                    cpu, wall, text = _run(code, argv + jobs, work / f"{name}-{label}.csv", work)
                     if label not in best or cpu < best[label][0]:
                         best[label] = (cpu, wall, text)
             for label in ("baseline", "current"):

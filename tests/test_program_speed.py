@@ -87,3 +87,33 @@ def test_a_prefix_is_not_reused_across_options_or_fixtures():
         again = _fresh(model, guide, options, lower, upper)
         assert counts.reused == guide.n_targets
     assert np.array_equal(again.joints, _fresh(model, guide, options, lower, upper).joints)
+
+
+def test_the_set_up_search_gives_the_same_result_with_two_worker_processes():
+    """Candidates, then the chosen, refined and scattered programs, planned by two forked workers: the same
+    candidates table, programs and prediction as in one process."""
+    from math import radians
+
+    from graphcal.program.options import cap_directions
+    from graphcal.studies.setup_search import search_setup
+
+    box = ((0.25, -0.35, 0.2), (0.3, -0.35, 0.2))
+    runs = [search_setup("irb140", box, ROD, 60, steps=2, turns=(0.0,), refine=1,
+                         refine_directions=cap_directions(3, radians(80.0)), scatter_draws=5_000, jobs=jobs)
+            for jobs in (1, 2)]
+    one, two = runs
+    assert list(one.candidates["pattern"]) == ["6 spirals"] * 2 + ["6 spirals, chosen", "3 cap spirals, chosen",
+                                                                   "scattered poses, chosen"]
+    assert one.candidates.equals(two.candidates)
+    assert one.kept == two.kept and len(one.programs) == len(two.programs)
+    for a, b in zip(one.programs, two.programs):
+        assert np.array_equal(a.joints, b.joints) and a.kinds == b.kinds
+    assert one.prediction.std == two.prediction.std
+
+
+def test_the_set_up_search_refuses_no_workers():
+    from graphcal.errors import GraphcalError
+    from graphcal.studies.setup_search import search_setup
+
+    with pytest.raises(GraphcalError, match="jobs must be 1 or more"):
+        search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2)), ROD, 60, jobs=0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, floats, non_negative_int, solve_options, spec_files
+from graphcal.cli.args import add_solve_flags, floats, non_negative_int, positive_int, solve_options, spec_files
 from graphcal.cli.output import stamp, write
 from graphcal.errors import GraphcalError
 from graphcal.io import check_outputs
@@ -65,7 +65,8 @@ def cmd_setup(args: argparse.Namespace) -> int:
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
-                         against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter)
+                         against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter,
+                         jobs=args.jobs)
     print(found.report(), end="")
     outputs, notes = {}, {}
     for k, (path, program) in enumerate(zip(csvs, found.programs)):
@@ -123,6 +124,9 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
                    help="do not compare with the thesis example set-up (one fixture at the robot's default "
                         "position, one wrist configuration, the same budget); the targets are then chosen for "
                         "alpha5 and theta4")
+    p.add_argument("--jobs", type=positive_int, default=1, metavar="N",
+                   help="plan the candidates in N worker processes on this machine (default 1: in this process); "
+                        "the result is the same")
     p.add_argument("--no-scatter", action="store_true",
                    help="spiral programs only: do not also plan a scattered program (poses drawn over the whole "
                         "sphere and the cardan's range, chosen for the wrist goal, joined by moves on the sphere; "

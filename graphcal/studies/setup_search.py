@@ -23,8 +23,12 @@ from __future__ import annotations
 import html
 import itertools
 import math
+import multiprocessing
+import os
+from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -220,7 +224,7 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
                  options: ProgramOptions = ProgramOptions(wrist="both", split=False), pair_from: int = 4,
                  turns: Sequence[float] = DIRECTION_TURNS, choose: bool = True, against_thesis: bool = True,
                  refine: int = 1, refine_directions: Sequence[Sequence[float]] = DENSE_DIRECTIONS,
-                 scatter: bool = True, scatter_draws: int = 200_000) -> SetupSearch:
+                 scatter: bool = True, scatter_draws: int = 200_000, jobs: int = 1) -> SetupSearch:
     """The fixture position(s) in ``box`` (two corners, m) and spiral directions whose program gives the
     best D-optimality.
 
@@ -248,7 +252,12 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     The report says whether the
     issue's goal is met (``SetupSearch.beats_reference``: every wrist std :data:`WRIST_GOAL` x smaller,
     none larger).
+
+    ``jobs`` worker processes plan the candidates (and then the chosen, refined and scattered programs) at
+    the same time; each is planned as on its own, so the result does not depend on ``jobs``.
     """
+    if jobs < 1:
+        raise GraphcalError(f"jobs must be 1 or more worker processes, got {jobs}")
     if n_fixtures not in (1, 2):
         raise GraphcalError(f"the set-up search places 1 or 2 fixtures, got {n_fixtures}")
     if refine < 0:
@@ -259,16 +268,46 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine, 1 if n_fixtures == 2 else len(grid))
                                                                             if choose and against_thesis else 0)
     total += min(max(refine, 1), len(grid)) if scatter and choose and against_thesis and n_fixtures == 1 else 0
-    with progress(f"setup {spec}", total=total, unit="program") as bar:
+    with progress(f"setup {spec}", total=total, unit="program") as bar, _workers(jobs) as submit:
         return _search(robot, model, spec, grid, rod_length, poses, noise, n_fixtures, options, pair_from, turns,
-                       choose, against_thesis, refine, refine_directions, (scatter_draws if scatter else 0), bar)
+                       choose, against_thesis, refine, refine_directions, (scatter_draws if scatter else 0), bar,
+                       submit)
+
+
+class _Now:
+    """A finished :class:`~concurrent.futures.Future`-like result, computed when asked for (one process)."""
+
+    def __init__(self, fn: Callable[..., Any], args: tuple) -> None:
+        self._call = (fn, args)
+
+    def result(self) -> Any:
+        fn, args = self._call
+        return fn(*args)
+
+
+@contextmanager
+def _workers(jobs: int) -> Iterator[Callable[..., "Future | _Now"]]:
+    """``submit(fn, *args)``: in ``jobs`` forked worker processes, or (``jobs`` 1) in this one when the result
+    is asked for, so that the work happens in the same order as without workers."""
+    if jobs == 1:
+        yield lambda fn, *args: _Now(fn, args)
+        return
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_quiet_worker) as pool:
+        yield pool.submit
+
+
+def _quiet_worker() -> None:
+    """A worker draws no progress bars of its own (the search's bar counts its programs)."""
+    os.environ["GRAPHCAL_PROGRESS"] = "0"
 
 
 def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, poses: int, noise: float,
             n_fixtures: int, options: ProgramOptions, pair_from: int, turns: Sequence[float], choose: bool,
             against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], scatter: int,
-            bar) -> SetupSearch:
-    """:func:`search_setup`'s work, one program planned per step of ``bar``."""
+            bar, submit: Callable[..., Any]) -> SetupSearch:
+    """:func:`search_setup`'s work, one program planned per step of ``bar``, by ``submit`` (:func:`_workers`)."""
     bar.set_postfix_str("the thesis example")
     reference = thesis_example(spec if isinstance(robot, str) else model, rod_length, poses, noise,
                                replace(options, directions=DEFAULT_DIRECTIONS)) if against_thesis else None
@@ -290,11 +329,12 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                 "worst_ratio": goal_ratio(prediction, goals)[1] if prediction and goals else math.nan}
 
     rows, found = [], []
-    for fixture, turn in itertools.product(grid, turns):
-        turned_options = replace(options, directions=turned(options.directions, turn))
-        program = _program(spec, model, fixture, rod_length, poses // n_fixtures, turned_options)
-        complete = program is not None and not program.incomplete
-        prediction = predict(program, noise=noise) if complete else None
+    candidates = [(fixture, turn, replace(options, directions=turned(options.directions, turn)))
+                  for fixture, turn in itertools.product(grid, turns)]
+    planned = [submit(_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
+               for fixture, _, turned_options in candidates]
+    for (fixture, turn, turned_options), future in zip(candidates, planned):
+        program, prediction = future.result()
         rows.append(row(fixture, float(turn), [program] if program else [], prediction,
                         f"{len(options.directions)} spirals"))
         if prediction is not None:
@@ -328,17 +368,27 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     if choose:
         used = {id(item[2]): item[4] for item in found}  # each program's own options (its turn of the spirals)
         per = poses // len(best[0])
-        chosen = [_chosen(spec, model, p.fixture, used[id(p)], rod_length, per, noise, goals) for p in best[0]]
+        # every program below is planned at once by the workers; they are compared in this order
+        chosen_jobs = [submit(_chosen, spec, model, p.fixture, used[id(p)], rod_length, per, noise, goals)
+                       for p in best[0]]
+        dense = replace(options, directions=tuple(tuple(float(v) for v in d) for d in refine_directions))
+        sets = ([] if goals is None or refine <= 0 else
+                [best[0]] if len(best[0]) == 2 else [(item[2],) for item in _distinct(found)[:refine]])
+        refine_jobs = [[submit(_chosen, spec, model, p.fixture, dense, rod_length, per, noise, goals)
+                        for p in programs] for programs in sets]
+        scatter_items = (_distinct(found)[:max(refine, 1)] if wrist_goals is not None and scatter
+                         and len(best[0]) == 1 else [])
+        scatter_jobs = [submit(_scattered, model, spec, item[1], rod_length, poses, wrist_goals, noise, options,
+                               scatter) for item in scatter_items]
+        chosen = [job.result() for job in chosen_jobs]
         if all(p is not None for p in chosen):
             prediction = _predicted(chosen, noise)
             rows.append(row(_where(chosen), math.nan, chosen, prediction, f"{pattern}, chosen"))
             if prediction is not None and better(prediction):
                 best, kept = (tuple(chosen), prediction), f"the {pattern}, {_aim(goals)}"
-        if goals is not None and refine > 0:
-            dense = replace(options, directions=tuple(tuple(float(v) for v in d) for d in refine_directions))
-            sets = [best[0]] if len(best[0]) == 2 else [(item[2],) for item in _distinct(found)[:refine]]
-            for programs in sets:
-                refined = [_chosen(spec, model, p.fixture, dense, rod_length, per, noise, goals) for p in programs]
+        if sets:
+            for programs, jobs in zip(sets, refine_jobs):
+                refined = [job.result() for job in jobs]
                 prediction = _predicted(refined, noise) if all(p is not None for p in refined) else None
                 rows.append(row(_where([p or q for p, q in zip(refined, programs)]), math.nan,
                                 [p for p in refined if p is not None], prediction,
@@ -346,14 +396,10 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                 if prediction is not None and better(prediction):
                     best = tuple(refined), prediction
                     kept = f"the {len(refine_directions)} spirals of cap_directions, {_aim(goals)}"
-        if wrist_goals is not None and scatter and len(best[0]) == 1:  # scattered poses at the best positions
-            for item in _distinct(found)[:max(refine, 1)]:
+        if scatter_items and len(best[0]) == 1:  # scattered poses at the best positions
+            for item, job in zip(scatter_items, scatter_jobs):
                 bar.set_postfix_str("scattered poses")
-                try:
-                    program = scattered_choice(model, spec, item[1], rod_length, poses, wrist_goals, noise, options,
-                                               n_draws=scatter)
-                except GraphcalError:
-                    program = None
+                program = job.result()
                 prediction = _predicted([program], noise) if program is not None and not program.incomplete else None
                 rows.append(row(item[1], math.nan, [program] if program else [], prediction, "scattered poses, chosen"))
                 if prediction is not None and better(prediction):
@@ -363,6 +409,23 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                        programs=best[0], prediction=best[1],
                        reference=None if reference is None else reference[1],
                        reference_fixture=None if reference is None else reference[0].fixture, kept=kept)
+
+
+def _candidate(spec: str, model: RobotModel, fixture: tuple[float, float, float], rod_length: float, poses: int,
+               options: ProgramOptions, noise: float) -> tuple[Program | None, Prediction | None]:
+    """One grid candidate: its program (:func:`_program`) and, when it can be completed, its prediction."""
+    program = _program(spec, model, fixture, rod_length, poses, options)
+    complete = program is not None and not program.incomplete
+    return program, (predict(program, noise=noise) if complete else None)
+
+
+def _scattered(model: RobotModel, spec: str, fixture: tuple[float, float, float], rod_length: float, poses: int,
+               goals: Mapping[str, float], noise: float, options: ProgramOptions, draws: int) -> Program | None:
+    """The scattered program chosen for ``goals`` at ``fixture`` (None when it cannot be planned)."""
+    try:
+        return scattered_choice(model, spec, fixture, rod_length, poses, goals, noise, options, n_draws=draws)
+    except GraphcalError:
+        return None
 
 
 def _aim(goals: Mapping[str, float] | None) -> str:
