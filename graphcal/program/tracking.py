@@ -110,6 +110,36 @@ def _joint_frame_index(model: RobotModel) -> list[int]:
     return [i if model.convention[i] == "dh" else i + 1 for i in range(model.n_joints)]
 
 
+class _Links(NamedTuple):
+    """A standard-DH chain's constants for :func:`_chain_frames` (None for other chains)."""
+
+    theta: np.ndarray
+    cos_alpha: np.ndarray
+    sin_alpha: np.ndarray
+    a: np.ndarray
+    d: np.ndarray
+
+
+#: :func:`_links` of the models seen lately, by id (each with the model, so that a reused id is not mistaken)
+_LINKS: dict[int, tuple[RobotModel, _Links | None, list[int], np.ndarray]] = {}
+
+
+def _constants(model: RobotModel) -> tuple[_Links | None, list[int], np.ndarray]:
+    """The DH constants (None when not a standard-DH chain without Hayati rotations), the joint frame index
+    (:func:`_joint_frame_index`) and the tool offset (3,) m of ``model``, computed once per model."""
+    entry = _LINKS.get(id(model))
+    if entry is None or entry[0] is not model:
+        links = None
+        if not (model.is_urdf or any(model.has_beta) or any(c != "dh" for c in model.convention)):
+            alpha = np.asarray(model.alpha)
+            links = _Links(np.asarray(model.theta), np.cos(alpha), np.sin(alpha), np.asarray(model.a),
+                           np.asarray(model.d))
+        if len(_LINKS) > 32:
+            _LINKS.clear()
+        entry = _LINKS[id(model)] = (model, links, _joint_frame_index(model), np.asarray(model.tool, dtype=float))
+    return entry[1], entry[2], entry[3]
+
+
 def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Frames 0 (the base) to n of the chain, (M, n + 1, 4, 4), for joints q (M, n) rad (no tool offset).
 
@@ -119,18 +149,17 @@ def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     :func:`~graphcal.robot.kinematics.link_frames`. Both agree to rounding.
     """
     m, n = q.shape
-    if model.is_urdf or any(model.has_beta) or any(c != "dh" for c in model.convention):
+    links = _constants(model)[0]
+    if links is None:
         base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
         return np.concatenate([base, link_frames(model, q)], axis=1)
-    angle = q + np.asarray(model.theta)
+    angle = q + links.theta
     ct, st = np.cos(angle), np.sin(angle)
-    alpha = np.asarray(model.alpha)
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    a = np.asarray(model.a)
+    ca, sa, a = links.cos_alpha, links.sin_alpha, links.a
     link = np.zeros((m, n, 4, 4))
     link[..., 0, 0], link[..., 0, 1], link[..., 0, 2], link[..., 0, 3] = ct, -st * ca, st * sa, a * ct
     link[..., 1, 0], link[..., 1, 1], link[..., 1, 2], link[..., 1, 3] = st, ct * ca, -ct * sa, a * st
-    link[..., 2, 1], link[..., 2, 2], link[..., 2, 3] = sa, ca, np.asarray(model.d)
+    link[..., 2, 1], link[..., 2, 2], link[..., 2, 3] = sa, ca, links.d
     link[..., 3, 3] = 1.0
     out = np.empty((m, n + 1, 4, 4))
     out[:, 0] = np.eye(4)
@@ -143,7 +172,7 @@ def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
 def _tool_point(model: RobotModel, chain: np.ndarray) -> np.ndarray:
     """Tool points (M, 3) m from :func:`_chain_frames`."""
     last = chain[:, -1]
-    return last[:, :3, 3] + last[:, :3, :3] @ np.asarray(model.tool, dtype=float)
+    return last[:, :3, 3] + last[:, :3, :3] @ _constants(model)[2]
 
 
 def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -154,7 +183,7 @@ def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.n
     axis by ``w x z`` per radian.
     """
     frames = _chain_frames(model, q)
-    chain = frames[:, _joint_frame_index(model)]
+    chain = frames[:, _constants(model)[1]]
     p = _tool_point(model, frames)
     z = frames[:, -1, :3, 2]
     axes, origins = chain[:, :, :3, 2], chain[:, :, :3, 3]
