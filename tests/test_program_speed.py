@@ -117,3 +117,27 @@ def test_the_set_up_search_refuses_no_workers():
 
     with pytest.raises(GraphcalError, match="jobs must be 1 or more"):
         search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.35, 0.2)), ROD, 60, jobs=0)
+
+
+def test_chains_solved_together_equal_chains_solved_one_by_one():
+    """Guides at several fixtures and spiral sets advanced together (one vectorised IK call per round and kind
+    of attempt): every chain is the one track_chain solves on its own, targets, joints and reasons."""
+    from graphcal.program.tracking import solve_chains_together
+
+    model = load_robot("irb140")
+    options = _options()
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    guides = [plan_targets(fixture, ROD, _options(directions=DIRECTIONS[a:b], spiral=SpiralOptions(spacing=0.02)))
+              for fixture, (a, b) in (((0.45, 0.10, 0.15), (0, 6)), ((0.25, -0.35, 0.10), (0, 3)),
+                                      ((0.5, 0.35, 0.3), (2, 6)), ((0.375, 0.0, 0.2), (5, 6)))]
+    with reused_prefixes() as counts:
+        solve_chains_together(model, guides, options, lower, upper)
+        assert counts.solved == sum(g.n_targets for g in guides)
+        together = [_fresh(model, g, options, lower, upper) for g in guides]
+        assert counts.reused == sum(g.n_targets for g in guides)
+    for guide, a in zip(guides, together):
+        b = _fresh(model, guide, options, lower, upper)
+        assert np.array_equal(a.target, b.target) and np.array_equal(a.joints, b.joints)
+        assert a.unreachable == b.unreachable and a.sign == b.sign
+    assert any(t.unreachable for t in together)  # the attempts that fail are compared too

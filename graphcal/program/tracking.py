@@ -442,7 +442,7 @@ class _Solved(NamedTuple):
 #: The chains solved inside :func:`reused_prefixes` (None outside it), the most recent first.
 _SOLVED: ContextVar[_Solved | None] = ContextVar("graphcal_solved_chains", default=None)
 #: Chains kept by :func:`reused_prefixes`.
-MAX_CHAINS = 64
+MAX_CHAINS = 256
 
 
 @contextmanager
@@ -551,6 +551,97 @@ def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lo
         )
     return TrackedPath(target=np.asarray(keep), joints=np.array(joints), unreachable=tuple(unreachable),
                        sign=sign_ref)
+
+
+def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: ProgramOptions, lower: np.ndarray,
+                          upper: np.ndarray) -> None:
+    """:func:`track_chain` along several paths at once, into the chains of :func:`reused_prefixes`.
+
+    Every chain takes its targets one after the other as in
+    :func:`track_chain` (the same attempts, in the same order, with the same
+    checks), but the chains advance together: each round solves the next
+    target of every chain in one vectorised :func:`track_ik` call per kind of
+    attempt, so the IK's array overhead is paid once per round, not once
+    per chain. The IK of each row depends on that row alone, so a chain
+    solved here equals the chain solved on its own; a later
+    :func:`track_chain` along one of the paths (inside the same
+    :func:`reused_prefixes`) finds it solved. Nothing happens outside
+    :func:`reused_prefixes`.
+    """
+    solved = _SOLVED.get()
+    if solved is None or not paths:
+        return
+    zone = np.minimum(LIMIT_ZONE, 0.25 * (upper - lower))
+    chains = [_resumed(_chain_key(model, path, options, lower, upper), path) for path in paths]
+    first = [len(chain.state) - 1 for chain in chains]
+    while True:
+        live = [i for i, (chain, path) in enumerate(zip(chains, paths)) if len(chain.state) - 1 < path.n_targets]
+        if not live:
+            break
+        tries: dict[int, list] = {}  # chain -> [attempts, next attempt, first reason]
+        for i in live:
+            chain, path = chains[i], paths[i]
+            k = len(chain.state) - 1
+            _, _, q_prev, q_prev2, _ = chain.state[-1]
+            attempts = _attempts(model, path, options, k, lower, upper, zone, q_prev, q_prev2)
+            if attempts is None:
+                chain.unreachable.append(Unreachable(k, path.kinds[k], int(path.spiral[k]),
+                                                     "no IK solution inside the joint limits from 64 seeds"))
+                _advance(chain)
+            else:
+                tries[i] = [attempts, 0, ""]
+        while tries:
+            groups: dict[tuple[int | None, bool], list[int]] = {}
+            for i, (attempts, r, _) in tries.items():
+                _, ref, iterations = attempts[r]
+                groups.setdefault((iterations, ref is None), []).append(i)
+            for (iterations, no_ref), members in groups.items():
+                ks = [len(chains[i].state) - 1 for i in members]
+                rows = [tries[i][0][tries[i][1]] for i in members]
+                q, err, at_limit = track_ik(
+                    model, np.array([paths[i].positions[k] for i, k in zip(members, ks)]),
+                    np.array([paths[i].tool_axis[k] for i, k in zip(members, ks)]),
+                    np.array([guess for guess, _, _ in rows]), lower, upper,
+                    q_ref=None if no_ref else np.array([ref for _, ref, _ in rows]), tol=options.tolerance,
+                    orientation_damping=options.orientation_damping, orientation_iterations=iterations,
+                    centring=options.centring,
+                )
+                for row, (i, k, (guess, _, _)) in enumerate(zip(members, ks, rows)):
+                    chain, path = chains[i], paths[i]
+                    _, _, q_prev, _, sign_ref = chain.state[-1]
+                    reason, sign = _rejection(model, path, options, k, q[row], float(err[row]), at_limit[row],
+                                              q_prev, sign_ref)
+                    entry = tries[i]
+                    entry[2] = entry[2] or reason
+                    if (reason and not (reason.startswith("position") and guess is q_prev)
+                            and entry[1] + 1 < len(entry[0])):
+                        entry[1] += 1
+                        continue
+                    del tries[i]
+                    _advance(chain, q[row], entry[2] if reason else "", sign)
+    for chain, reused in zip(chains, first):
+        solved.chains.insert(0, chain)
+        solved.counts.reused += reused
+        solved.counts.solved += chain.path.n_targets - reused
+    del solved.chains[MAX_CHAINS:]
+
+
+def _advance(chain: _Chain, q: np.ndarray | None = None, reason: str | None = None, sign: float = 0.0) -> None:
+    """Record the outcome at the chain's next target: no IK start (``q`` None), left out for ``reason``, or
+    kept at joints ``q``; as :func:`track_chain` does."""
+    k = len(chain.state) - 1
+    _, _, q_prev, q_prev2, sign_ref = chain.state[-1]
+    path = chain.path
+    if reason:
+        chain.unreachable.append(Unreachable(k, path.kinds[k], int(path.spiral[k]), reason))
+        q_prev2 = None
+    elif q is not None:
+        if q_prev is None:
+            sign_ref = sign
+        chain.keep.append(k)
+        chain.joints.append(q)
+        q_prev2, q_prev = q_prev, q
+    chain.state.append((len(chain.keep), len(chain.unreachable), q_prev, q_prev2, sign_ref))
 
 
 #: One IK attempt at a target: (start joints, joints to stay near or None, tool-axis iterations or None).

@@ -37,7 +37,8 @@ from graphcal.lazy import pandas as pd
 from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOURED, POOL_FACTOR, ProgramOptions
 from graphcal.program.passes import program_or_one_wrist
 from graphcal.program.program import Program
-from graphcal.program.spirals import options_for_poses
+from graphcal.program.spirals import options_for_poses, plan_targets
+from graphcal.program.tracking import reused_prefixes, solve_chains_together
 from graphcal.progress import progress
 from graphcal.protocol import Reportable
 from graphcal.robot.files import load_robot
@@ -268,7 +269,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine, 1 if n_fixtures == 2 else len(grid))
                                                                             if choose and against_thesis else 0)
     total += min(max(refine, 1), len(grid)) if scatter and choose and against_thesis and n_fixtures == 1 else 0
-    with progress(f"setup {spec}", total=total, unit="program") as bar, _workers(jobs) as submit:
+    # the chains solved before the workers fork are theirs too (the candidates' guides, solved together)
+    with reused_prefixes(), progress(f"setup {spec}", total=total, unit="program") as bar, _workers(jobs) as submit:
         return _search(robot, model, spec, grid, rod_length, poses, noise, n_fixtures, options, pair_from, turns,
                        choose, against_thesis, refine, refine_directions, (scatter_draws if scatter else 0), bar,
                        submit)
@@ -331,6 +333,9 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     rows, found = [], []
     candidates = [(fixture, turn, replace(options, directions=turned(options.directions, turn)))
                   for fixture, turn in itertools.product(grid, turns)]
+    bar.set_postfix_str("the candidates' IK, together")
+    _solve_guides(model, [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
+                  rod_length, options)
     planned = [submit(_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
                for fixture, _, turned_options in candidates]
     for (fixture, turn, turned_options), future in zip(candidates, planned):
@@ -409,6 +414,27 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                        programs=best[0], prediction=best[1],
                        reference=None if reference is None else reference[1],
                        reference_fixture=None if reference is None else reference[0].fixture, kept=kept)
+
+
+def _solve_guides(model: RobotModel, planned: Sequence[tuple[tuple[float, float, float], ProgramOptions]],
+                  rod_length: float, options: ProgramOptions) -> None:
+    """Solve the IK along the guides of the candidates' programs (fixture, options) all at once
+    (:func:`~graphcal.program.tracking.solve_chains_together`), so that planning each candidate finds its
+    guide solved (inside :func:`~graphcal.program.tracking.reused_prefixes`); the programs are the same."""
+    if model.n_joints != 6 or model.is_urdf:
+        return  # no program is planned for them
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    if np.any(lower >= upper):
+        return
+    guides = []
+    for fixture, candidate in planned:
+        try:
+            path = plan_targets(fixture, rod_length, candidate)
+        except GraphcalError:
+            continue
+        guides.append(path.guide() or path)
+    solve_chains_together(model, guides, options, lower, upper)
 
 
 def _candidate(spec: str, model: RobotModel, fixture: tuple[float, float, float], rod_length: float, poses: int,
