@@ -32,7 +32,7 @@ import numpy as np
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program, solve_path
 from graphcal.program.spirals import plan_targets
-from graphcal.program.tracking import reused_prefixes
+from graphcal.program.tracking import reused_prefixes, solve_chains_together
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
@@ -77,11 +77,17 @@ def _solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float
     start = 0
     while start < len(directions):
         longest = len(directions) - 1 if start == 0 else len(directions)  # the whole pass is known to fail
+        if start == 0:  # the trials from the first start, and the longest trial from every other start
+            _solve_trials(model, fixture, rod_length, options, [directions[:stop] for stop in range(longest, 0, -1)]
+                          + [directions[first:] for first in range(1, len(directions))])
         for stop in range(longest, start, -1):
             part = _pass(model, fixture, rod_length, options, directions[start:stop], robot)
             if not part.incomplete:
                 parts.append((start, part))
                 break
+            if stop == longest and start > 0:
+                _solve_trials(model, fixture, rod_length, options,
+                              [directions[start:shorter] for shorter in range(stop - 1, start, -1)])
         else:  # the spiral alone: once more with a stronger pull to the middle of the joint ranges
             stop = start + 1
             retry = replace(options, centring=max(options.centring, RETRY_CENTRING))
@@ -103,6 +109,26 @@ def _solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float
     if left_out:
         note += f"; left out, no pass with it can be completed: {'; '.join(left_out)}"
     return _joined(parts, note)
+
+
+def _solve_trials(model: RobotModel, fixture: Sequence[float], rod_length: float, options: ProgramOptions,
+                  trials: Sequence[Sequence[Sequence[float]]]) -> None:
+    """Solve the guides' IK of the trial passes ``trials`` (their spiral directions) together, after the
+    longest trial from the same start: each only on its way back to the dock after the spirals it shares
+    (:func:`~graphcal.program.tracking.solve_chains_together`); the passes are planned as before, finding
+    their guides solved."""
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    if model.n_joints != 6 or model.is_urdf or np.any(lower >= upper) or not trials:
+        return
+    guides = []
+    for directions in trials:
+        try:
+            path = plan_targets(fixture, rod_length, replace(options, directions=tuple(directions)))
+        except ProgramError:
+            continue  # (the trial's own planning says so, if it is reached)
+        guides.append(path.guide() or path)
+    solve_chains_together(model, guides, options, lower, upper)
 
 
 def short_reason(incomplete: str) -> str:
