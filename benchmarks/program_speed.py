@@ -116,6 +116,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--cases", default="program,refine", help="comma-separated, of: " + ", ".join(_cases()))
     parser.add_argument("--repeat", type=int, default=3, help="rounds per case (setup cases: 1)")
+    parser.add_argument("--current", help="git revision to measure instead of this checkout's working tree")
     parser.add_argument("--jobs", type=int, default=2, help="the current code's setup --jobs (default 2)")
     parser.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
     args = parser.parse_args()
@@ -123,7 +124,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         base = _extract(args.baseline, (work / "baseline"))
-        print(f"baseline {args.baseline} (git archive), current {ROOT}; CPU = user + system s of the child; "
+        current = ROOT if args.current is None else _extract(args.current, work / "current")
+        print(f"baseline {args.baseline} (git archive), current {args.current or ROOT}; CPU = user + system s of the child; "
               f"load average {os.getloadavg()[0]:.1f}")
         print(f"{'case':>10} {'code':>9} {'cpu s':>8} {'wall s':>8}  (best of the rounds)")
         for name in args.cases.split(","):
@@ -131,7 +133,7 @@ def main() -> None:
             rounds = 1 if name.startswith("setup") else args.repeat
             best: dict[str, tuple[float, float, str]] = {}
             for _ in range(rounds):
-                for label, code in (("baseline", base), ("current", ROOT)):
+                for label, code in (("baseline", base), ("current", current)):
                     jobs = ["--jobs", str(args.jobs)] if label == "current" and name.startswith("setup") else []
                     cpu, wall, text = _run(code, argv + jobs, work / f"{name}-{label}.csv", work)
                     if label not in best or cpu < best[label][0]:
