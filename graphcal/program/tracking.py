@@ -606,11 +606,12 @@ def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: P
                     orientation_damping=options.orientation_damping, orientation_iterations=iterations,
                     centring=options.centring,
                 )
+                known = _known(model, q, [chains[i].state[-1][2] for i in members], [paths[i] for i in members])
                 for row, (i, k, (guess, _, _)) in enumerate(zip(members, ks, rows)):
                     chain, path = chains[i], paths[i]
                     _, _, q_prev, _, sign_ref = chain.state[-1]
                     reason, sign = _rejection(model, path, options, k, q[row], float(err[row]), at_limit[row],
-                                              q_prev, sign_ref)
+                                              q_prev, sign_ref, known[row])
                     entry = tries[i]
                     entry[2] = entry[2] or reason
                     if (reason and not (reason.startswith("position") and guess is q_prev)
@@ -624,6 +625,22 @@ def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: P
         solved.counts.reused += reused
         solved.counts.solved += chain.path.n_targets - reused
     del solved.chains[MAX_CHAINS:]
+
+
+def _known(model: RobotModel, q: np.ndarray, q_prev: list[np.ndarray | None],
+           paths: list[TargetPath]) -> list[tuple[np.ndarray, float, float]]:
+    """For :func:`_rejection` of IK solutions q (M, n): each row's tool z axis, arm sign and excursion from its
+    ``q_prev`` (m; NaN without one), computed for all rows at once, each as for that row alone."""
+    z, sign = _tool_z(model, q), _arm_sign(model, q)
+    off = np.full(q.shape[0], np.nan)
+    rows = [r for r, prev in enumerate(q_prev) if prev is not None]
+    if rows:
+        mid = 0.5 * (q[rows] + np.array([q_prev[r] for r in rows]))
+        ball = tool_positions(model, mid)
+        for j, r in enumerate(rows):
+            off[r] = abs(float(np.linalg.norm(ball[j:j + 1] - np.asarray(paths[r].centre), axis=1)[0])
+                         - paths[r].rod_length)
+    return [(z[r], float(sign[r]), float(off[r])) for r in range(q.shape[0])]
 
 
 def _advance(chain: _Chain, q: np.ndarray | None = None, reason: str | None = None, sign: float = 0.0) -> None:
@@ -698,16 +715,22 @@ def _solve_target(model: RobotModel, path: TargetPath, options: ProgramOptions, 
 
 
 def _rejection(model: RobotModel, path: TargetPath, options: ProgramOptions, k: int, q: np.ndarray, err: float,
-               at_limit: np.ndarray, q_prev: np.ndarray | None, sign_ref: float) -> tuple[str, float]:
-    """Why the IK solution q of target k is unusable ("" if usable), and its arm sign."""
+               at_limit: np.ndarray, q_prev: np.ndarray | None, sign_ref: float,
+               known: tuple[np.ndarray, float, float] | None = None) -> tuple[str, float]:
+    """Why the IK solution q of target k is unusable ("" if usable), and its arm sign.
+
+    ``known``: the tool z axis (3,), the arm sign and the excursion from
+    ``q_prev`` (m) of ``q``, computed for many solutions at once
+    (:func:`_known`); computed here when None.
+    """
     if err >= options.tolerance:
         lim = [f"q{i + 1}" for i in np.flatnonzero(at_limit)]
         return f"position not reached (off by {err:.2e} m)" + (
             f" with {', '.join(lim)} at the joint limit" if lim else ""), 0.0
     limit = options.tilt_limit
-    z = _tool_z(model, q[None])[0]
+    z = _tool_z(model, q[None])[0] if known is None else known[0]
     tilt = math.acos(float(np.clip(z @ _unit(path.centre - path.positions[k]), -1.0, 1.0)))
-    sign = float(_arm_sign(model, q[None])[0])
+    sign = float(_arm_sign(model, q[None])[0]) if known is None else known[1]
     if tilt > limit:
         return f"tool tilt {tilt:.3f} rad beyond the cardan limit {limit:.3f} rad", sign
     if q_prev is not None and sign != sign_ref:
@@ -717,7 +740,8 @@ def _rejection(model: RobotModel, path: TargetPath, options: ProgramOptions, k: 
         return (f"q{j + 1} would jump {abs(q[j] - q_prev[j]):.3f} rad from the previous target "
                 f"(more than {options.max_joint_step} rad)"), sign
     if q_prev is not None:
-        off = float(excursion(model, np.vstack([q_prev, q]), path.centre, path.rod_length)[0])
+        off = float(excursion(model, np.vstack([q_prev, q]), path.centre, path.rod_length)[0]) if known is None \
+            else known[2]
         if off > options.max_excursion:
             return (f"the joint move from the previous target would take the ball {off:.2e} m off "
                     f"the sphere (more than {options.max_excursion} m)"), sign
