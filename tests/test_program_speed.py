@@ -8,6 +8,8 @@ pass solved from a shared prefix with the same pass solved afresh.
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -86,6 +88,8 @@ def test_a_prefix_is_not_reused_across_options_or_fixtures():
         assert counts.reused == 0
         again = _fresh(model, guide, options, lower, upper)
         assert counts.reused == guide.n_targets
+        _fresh(pickle.loads(pickle.dumps(model)), guide, options, lower, upper)  # the robot as a worker gets it
+        assert counts.reused == 2 * guide.n_targets
     assert np.array_equal(again.joints, _fresh(model, guide, options, lower, upper).joints)
 
 

@@ -469,9 +469,12 @@ def reused_prefixes() -> Iterator[ChainCounts]:
 
 def _chain_key(model: RobotModel, path: TargetPath, options: ProgramOptions, lower: np.ndarray,
                upper: np.ndarray) -> tuple:
-    """Everything besides the targets that a chain's solution depends on."""
+    """Everything besides the targets that a chain's solution depends on (the robot by value: a model
+    unpickled in a worker process is the same robot)."""
     start = None if options.start is None else tuple(float(v) for v in options.start)
-    return (id(model), lower.tobytes(), upper.tobytes(), np.asarray(path.centre, float).tobytes(),
+    geometry = np.array([model.a, model.alpha, model.d, model.theta, model.beta], dtype=float).tobytes()
+    robot = (model.name, geometry, tuple(model.convention), tuple(model.has_beta), tuple(model.tool))
+    return (robot, lower.tobytes(), upper.tobytes(), np.asarray(path.centre, float).tobytes(),
             float(path.rod_length), options.tolerance, options.orientation_damping, options.centring,
             options.tilt_limit, options.max_joint_step, options.max_excursion, start)
 
