@@ -123,11 +123,12 @@ def _solve_trials(model: RobotModel, fixture: Sequence[float], rod_length: float
         return
     guides = []
     for directions in trials:
-        try:
-            path = plan_targets(fixture, rod_length, replace(options, directions=tuple(directions)))
+        guide = replace(options, directions=tuple(directions),
+                        spiral=replace(options.spiral, spacing=options.motion_spacing))
+        try:  # the trial's guide (TargetPath.guide: the same targets at the motion spacing)
+            guides.append(plan_targets(fixture, rod_length, guide))
         except ProgramError:
             continue  # (the trial's own planning says so, if it is reached)
-        guides.append(path.guide() or path)
     solve_chains_together(model, guides, options, lower, upper)
 
 

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -160,14 +161,24 @@ def _cumulative(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
+@lru_cache(maxsize=16)
+def _rosette_arc(limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rosette's parameter ``u`` over 30 petals and the tilt travelled (rad) along it, for a tilt
+    ``limit`` (rad); the same for every spiral of a program, so computed once (read-only arrays)."""
+    u = np.linspace(0.0, 60.0 * math.pi, 30001)
+    rosette = limit * np.sin(u)[:, None] * np.column_stack([np.cos(ROSETTE_RATIO * u), np.sin(ROSETTE_RATIO * u)])
+    arc = _cumulative(rosette)
+    u.flags.writeable = False
+    arc.flags.writeable = False
+    return u, arc
+
+
 def _tilt_schedule(s: np.ndarray, total: float, options: SpiralOptions) -> tuple[np.ndarray, float]:
     """Tilt vectors (len(s), 2) in rad along a spiral of arc length ``total`` (m), and the rate used."""
     limit, rate = options.orientation_limit, options.orientation_rate
     if limit == 0.0 or rate == 0.0 or total == 0.0:
         return np.zeros((s.size, 2)), 0.0
-    u = np.linspace(0.0, 60.0 * math.pi, 30001)
-    rosette = limit * np.sin(u)[:, None] * np.column_stack([np.cos(ROSETTE_RATIO * u), np.sin(ROSETTE_RATIO * u)])
-    arc = _cumulative(rosette)  # tilt travelled (rad) as a function of u
+    u, arc = _rosette_arc(limit)
     u_nominal = np.interp(rate * total, arc, u)
     petals = max(1, int(round(u_nominal / math.pi)))
     if petals * math.pi > u[-1]:
