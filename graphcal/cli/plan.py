@@ -117,7 +117,7 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
                         "(default 0,45,-45)")
     p.add_argument("--refine", type=non_negative_int, default=None, metavar="K",
                    help="re-plan the K best positions with 16 spirals over the cap within 100 deg of vertical "
-                        "(about 1.5 min each for an IRB 140) and keep one where its worst std ratio against the "
+                        "(about 30 s each for an IRB 140) and keep one where its worst std ratio against the "
                         "thesis example is smaller (default 1; 0: the default pattern only; with --fixtures 2 the "
                         "best pair is re-planned)")
     p.add_argument("--no-reference", action="store_true",

@@ -296,8 +296,13 @@ def _workers(jobs: int) -> Iterator[Callable[..., "Future | _Now"]]:
         return
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with ProcessPoolExecutor(jobs, mp_context=context, initializer=_quiet_worker) as pool:
+    pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_quiet_worker)
+    try:
         yield pool.submit
+    except BaseException:  # an error or Ctrl-C: the candidates not started yet are not planned
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _quiet_worker() -> None:
