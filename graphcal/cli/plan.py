@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_solve_flags, floats, joint_noise, non_negative_int, point, solve_options, spec_files
+from graphcal.cli.args import (add_solve_flags, floats, joint_noise, non_negative_int, point, positive_int,
+                               solve_options, spec_files)
 from graphcal.cli.check import add_cell_flag
 from graphcal.cli.output import stamp, write
 from graphcal.errors import GraphcalError
@@ -79,7 +80,8 @@ def cmd_setup(args: argparse.Namespace) -> int:
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),
-                         against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter)
+                         against_thesis=not args.no_reference, refine=_refine(args), scatter=not args.no_scatter,
+                         jobs=args.jobs)
     found, checks = _replanned(found, args.cell, noise_value(args.noise))
     print(found.report(), end="")
     for check in checks:
@@ -155,13 +157,16 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
                         "(default 0,45,-45)")
     p.add_argument("--refine", type=non_negative_int, default=None, metavar="K",
                    help="re-plan the K best positions with 16 spirals over the cap within 100 deg of vertical "
-                        "(about 1.5 min each for an IRB 140) and keep one where its worst std ratio against the "
+                        "(about 30 s each for an IRB 140) and keep one where its worst std ratio against the "
                         "thesis example is smaller (default 1; 0: the default pattern only; with --fixtures 2 the "
                         "best pair is re-planned)")
     p.add_argument("--no-reference", action="store_true",
                    help="do not compare with the thesis example set-up (one fixture at the robot's default "
                         "position, one wrist configuration, the same budget); the targets are then chosen for "
                         "alpha5 and theta4")
+    p.add_argument("--jobs", type=positive_int, default=1, metavar="N",
+                   help="plan the candidates in N worker processes on this machine (default 1: in this process); "
+                        "the result is the same")
     p.add_argument("--no-scatter", action="store_true",
                    help="spiral programs only: do not also plan a scattered program (poses drawn over the whole "
                         "sphere and the cardan's range, chosen for the wrist goal, joined by moves on the sphere; "

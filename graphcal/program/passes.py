@@ -32,6 +32,7 @@ import numpy as np
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program, solve_path
 from graphcal.program.spirals import plan_targets
+from graphcal.program.tracking import reused_prefixes, solve_chains_together
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
@@ -56,7 +57,16 @@ def solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float,
     Spirals keep their direction's index (0-based) in ``Program.spiral``.
     When no pass can be completed the one-pass program is returned, with
     its :attr:`~graphcal.program.program.Program.incomplete` reason.
+
+    The trial passes from one start share their dock, transport and first
+    spirals: the IK solves that prefix once (:func:`reused_prefixes`).
     """
+    with reused_prefixes():
+        return _solve_passes(model, fixture, rod_length, options, robot)
+
+
+def _solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float, options: ProgramOptions,
+                  robot: str | None) -> Program:
     directions = options.directions
     whole = _pass(model, fixture, rod_length, options, directions, robot)
     if not whole.incomplete or not options.split or len(directions) == 1 or int(whole.target[0]) != 0:
@@ -67,11 +77,17 @@ def solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float,
     start = 0
     while start < len(directions):
         longest = len(directions) - 1 if start == 0 else len(directions)  # the whole pass is known to fail
+        if start == 0:  # the trials from the first start, and the longest trial from every other start
+            _solve_trials(model, fixture, rod_length, options, [directions[:stop] for stop in range(longest, 0, -1)]
+                          + [directions[first:] for first in range(1, len(directions))])
         for stop in range(longest, start, -1):
             part = _pass(model, fixture, rod_length, options, directions[start:stop], robot)
             if not part.incomplete:
                 parts.append((start, part))
                 break
+            if stop == longest and start > 0:
+                _solve_trials(model, fixture, rod_length, options,
+                              [directions[start:shorter] for shorter in range(stop - 1, start, -1)])
         else:  # the spiral alone: once more with a stronger pull to the middle of the joint ranges
             stop = start + 1
             retry = replace(options, centring=max(options.centring, RETRY_CENTRING))
@@ -93,6 +109,27 @@ def solve_passes(model: RobotModel, fixture: Sequence[float], rod_length: float,
     if left_out:
         note += f"; left out, no pass with it can be completed: {'; '.join(left_out)}"
     return _joined(parts, note)
+
+
+def _solve_trials(model: RobotModel, fixture: Sequence[float], rod_length: float, options: ProgramOptions,
+                  trials: Sequence[Sequence[Sequence[float]]]) -> None:
+    """Solve the guides' IK of the trial passes ``trials`` (their spiral directions) together, after the
+    longest trial from the same start: each only on its way back to the dock after the spirals it shares
+    (:func:`~graphcal.program.tracking.solve_chains_together`); the passes are planned as before, finding
+    their guides solved."""
+    lower = np.asarray(model.lower) + options.limit_margin
+    upper = np.asarray(model.upper) - options.limit_margin
+    if model.n_joints != 6 or model.is_urdf or np.any(lower >= upper) or not trials:
+        return
+    guides = []
+    for directions in trials:
+        guide = replace(options, directions=tuple(directions),
+                        spiral=replace(options.spiral, spacing=options.motion_spacing))
+        try:  # the trial's guide (TargetPath.guide: the same targets at the motion spacing)
+            guides.append(plan_targets(fixture, rod_length, guide))
+        except ProgramError:
+            continue  # (the trial's own planning says so, if it is reached)
+    solve_chains_together(model, guides, options, lower, upper)
 
 
 def short_reason(incomplete: str) -> str:
@@ -228,7 +265,14 @@ def program_or_one_wrist(model: RobotModel, centres: Sequence[Sequence[float]], 
     """:func:`first_complete_program` with ``both`` (asking for both wrist configurations); when its
     program runs one configuration only, the program with ``one`` instead (its spacing is for one pass, so
     the pose count holds), with the reason in ``wrist_note``. Returns the program, the centres tried before
-    it, and the options used."""
+    it, and the options used. Both share their guide's IK where their spirals agree (:func:`reused_prefixes`)."""
+    with reused_prefixes():
+        return _program_or_one_wrist(model, centres, rod_length, both, one, robot)
+
+
+def _program_or_one_wrist(model: RobotModel, centres: Sequence[Sequence[float]], rod_length: float,
+                          both: ProgramOptions, one: ProgramOptions, robot: str | None,
+                          ) -> tuple[Program, list[tuple[tuple[float, ...], str]], ProgramOptions]:
     program, tried = first_complete_program(model, centres, rod_length, both, robot)
     if both.wrist != "both" or program.wrist.any():
         return program, tried, both

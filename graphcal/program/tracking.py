@@ -45,8 +45,10 @@ up. SI units: m, rad.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 
@@ -109,6 +111,71 @@ def _joint_frame_index(model: RobotModel) -> list[int]:
     return [i if model.convention[i] == "dh" else i + 1 for i in range(model.n_joints)]
 
 
+class _Links(NamedTuple):
+    """A standard-DH chain's constants for :func:`_chain_frames` (None for other chains)."""
+
+    theta: np.ndarray
+    cos_alpha: np.ndarray
+    sin_alpha: np.ndarray
+    a: np.ndarray
+    d: np.ndarray
+
+
+#: :func:`_links` of the models seen lately, by id (each with the model, so that a reused id is not mistaken)
+_LINKS: dict[int, tuple[RobotModel, _Links | None, list[int], np.ndarray]] = {}
+
+
+def _constants(model: RobotModel) -> tuple[_Links | None, list[int], np.ndarray]:
+    """The DH constants (None when not a standard-DH chain without Hayati rotations), the joint frame index
+    (:func:`_joint_frame_index`) and the tool offset (3,) m of ``model``, computed once per model."""
+    entry = _LINKS.get(id(model))
+    if entry is None or entry[0] is not model:
+        links = None
+        if not (model.is_urdf or any(model.has_beta) or any(c != "dh" for c in model.convention)):
+            alpha = np.asarray(model.alpha)
+            links = _Links(np.asarray(model.theta), np.cos(alpha), np.sin(alpha), np.asarray(model.a),
+                           np.asarray(model.d))
+        if len(_LINKS) > 32:
+            _LINKS.clear()
+        entry = _LINKS[id(model)] = (model, links, _joint_frame_index(model), np.asarray(model.tool, dtype=float))
+    return entry[1], entry[2], entry[3]
+
+
+def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Frames 0 (the base) to n of the chain, (M, n + 1, 4, 4), for joints q (M, n) rad (no tool offset).
+
+    For a standard-DH chain without Hayati rotations, the product of the
+    links' ``A_i`` matrices, all links at once (few array operations: the
+    tracker calls this for one target at a time); otherwise
+    :func:`~graphcal.robot.kinematics.link_frames`. Both agree to rounding.
+    """
+    m, n = q.shape
+    links = _constants(model)[0]
+    if links is None:
+        base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
+        return np.concatenate([base, link_frames(model, q)], axis=1)
+    angle = q + links.theta
+    ct, st = np.cos(angle), np.sin(angle)
+    ca, sa, a = links.cos_alpha, links.sin_alpha, links.a
+    link = np.zeros((m, n, 4, 4))
+    link[..., 0, 0], link[..., 0, 1], link[..., 0, 2], link[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+    link[..., 1, 0], link[..., 1, 1], link[..., 1, 2], link[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+    link[..., 2, 1], link[..., 2, 2], link[..., 2, 3] = sa, ca, links.d
+    link[..., 3, 3] = 1.0
+    out = np.empty((m, n + 1, 4, 4))
+    out[:, 0] = np.eye(4)
+    out[:, 1] = link[:, 0]
+    for i in range(1, n):
+        np.matmul(out[:, i], link[:, i], out=out[:, i + 1])
+    return out
+
+
+def _tool_point(model: RobotModel, chain: np.ndarray) -> np.ndarray:
+    """Tool points (M, 3) m from :func:`_chain_frames`."""
+    last = chain[:, -1]
+    return last[:, :3, 3] + last[:, :3, :3] @ _constants(model)[2]
+
+
 def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Tool point (M, 3), its joint Jacobian (M, 3, n), tool z axis (M, 3) and its Jacobian (M, 3, n).
 
@@ -116,12 +183,10 @@ def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.n
     through o moves the tool point by ``w x (p - o)`` and turns the tool
     axis by ``w x z`` per radian.
     """
-    frames = link_frames(model, q)
-    base = np.broadcast_to(np.eye(4), (q.shape[0], 1, 4, 4))
-    chain = np.concatenate([base, frames], axis=1)[:, _joint_frame_index(model)]
-    rot = frames[:, -1, :3, :3]
-    p = frames[:, -1, :3, 3] + rot @ np.asarray(model.tool, dtype=float)
-    z = rot[:, :, 2]
+    frames = _chain_frames(model, q)
+    chain = frames[:, _constants(model)[1]]
+    p = _tool_point(model, frames)
+    z = frames[:, -1, :3, 2]
     axes, origins = chain[:, :, :3, 2], chain[:, :, :3, 3]
     jp = cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
     jz = cross(axes, z[:, None, :]).transpose(0, 2, 1)
@@ -142,10 +207,7 @@ def _arm_sign(model: RobotModel, q: np.ndarray) -> np.ndarray:
     The wrist point is the origin of frame 4; the sign flips only when the
     shoulder or the elbow passes a singular pose.
     """
-    frames = link_frames(model, q)
-    m = q.shape[0]
-    base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
-    chain = np.concatenate([base, frames], axis=1)  # frame 0..n
+    chain = _chain_frames(model, q)  # frame 0..n
     wrist = chain[:, 4, :3, 3]
     cols = []
     for k in _joint_frame_index(model)[:3]:
@@ -264,7 +326,7 @@ def track_ik(
         best[idx] = np.minimum(best[idx], err)
         stalled[idx] = np.where(better | (err < tol), 0, stalled[idx] + 1)
         active[idx[done | (stalled[idx] >= 10)]] = False
-    err = np.linalg.norm(positions - tool_positions(model, q), axis=1)
+    err = np.linalg.norm(positions - _tool_point(model, _chain_frames(model, q)), axis=1)
     at_limit = (q <= lower + 1e-12) | (q >= upper - 1e-12)
     return q, err, at_limit
 
@@ -303,7 +365,7 @@ def tool_tilts(model: RobotModel, q: np.ndarray, fixture) -> np.ndarray:
 
 def _tool_z(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool z axes (M, 3) for joints q (M, n) rad (the last frame's z column)."""
-    return link_frames(model, q)[:, -1, :3, 2]
+    return _chain_frames(model, q)[:, -1, :3, 2]
 
 
 def excursion(model: RobotModel, q: np.ndarray, centre: np.ndarray, rod_length: float) -> np.ndarray:
@@ -346,6 +408,102 @@ class TrackedPath(NamedTuple):
     sign: float = 0.0
 
 
+@dataclass
+class _Chain:
+    """A solved chain, target by target: what :func:`track_chain` knew before each target.
+
+    ``state[k]`` is (targets kept, targets left out, previous joints, the
+    joints before them, arm sign) before target ``k`` was solved (``state``
+    has one entry more than the targets solved); the lists
+    ``keep``, ``joints`` and ``unreachable`` only grow, so a prefix of the
+    chain is their first entries.
+    """
+
+    key: tuple
+    path: TargetPath
+    keep: list[int]
+    joints: list[np.ndarray]
+    unreachable: list[Unreachable]
+    state: list[tuple[int, int, np.ndarray | None, np.ndarray | None, float]]
+
+
+@dataclass
+class ChainCounts:
+    """Targets :func:`track_chain` solved and took from a solved prefix inside :func:`reused_prefixes`."""
+
+    solved: int = 0
+    reused: int = 0
+
+
+class _Solved(NamedTuple):
+    chains: list[_Chain]
+    counts: ChainCounts
+
+
+#: The chains solved inside :func:`reused_prefixes` (None outside it), the most recent first.
+_SOLVED: ContextVar[_Solved | None] = ContextVar("graphcal_solved_chains", default=None)
+#: Chains kept by :func:`reused_prefixes`.
+MAX_CHAINS = 256
+
+
+@contextmanager
+def reused_prefixes() -> Iterator[ChainCounts]:
+    """Inside this context :func:`track_chain` resumes a path from the longest prefix it has already solved.
+
+    The tracker is sequential and deterministic, so a path whose first
+    targets are the same (positions, tool axes, roll schedule, kinds and
+    spirals, the same model, limits, sphere and options) as a path solved
+    before has the same solution there: trial passes that differ only after
+    a shared run of spirals cost only the targets after it. Nested contexts
+    share the outer one's chains (and counts, which the context yields).
+    """
+    outer = _SOLVED.get()
+    if outer is not None:
+        yield outer.counts
+        return
+    token = _SOLVED.set(_Solved([], ChainCounts()))
+    try:
+        yield _SOLVED.get().counts
+    finally:
+        _SOLVED.reset(token)
+
+
+def _chain_key(model: RobotModel, path: TargetPath, options: ProgramOptions, lower: np.ndarray,
+               upper: np.ndarray) -> tuple:
+    """Everything besides the targets that a chain's solution depends on (the robot by value: a model
+    unpickled in a worker process is the same robot)."""
+    start = None if options.start is None else tuple(float(v) for v in options.start)
+    geometry = np.array([model.a, model.alpha, model.d, model.theta, model.beta], dtype=float).tobytes()
+    robot = (model.name, geometry, tuple(model.convention), tuple(model.has_beta), tuple(model.tool))
+    return (robot, lower.tobytes(), upper.tobytes(), np.asarray(path.centre, float).tobytes(),
+            float(path.rod_length), options.tolerance, options.orientation_damping, options.centring,
+            options.tilt_limit, options.max_joint_step, options.max_excursion, start)
+
+
+def _shared_prefix(a: TargetPath, b: TargetPath) -> int:
+    """Number of leading targets that ``a`` and ``b`` have exactly alike."""
+    n = min(a.n_targets, b.n_targets)
+    same = (np.all(a.positions[:n] == b.positions[:n], axis=1) & np.all(a.tool_axis[:n] == b.tool_axis[:n], axis=1)
+            & (a.roll[:n] == b.roll[:n]) & (a.spiral[:n] == b.spiral[:n])
+            & (np.asarray(a.kinds[:n]) == np.asarray(b.kinds[:n])))
+    return n if same.all() else int(np.argmin(same))
+
+
+def _resumed(key: tuple, path: TargetPath) -> _Chain:
+    """A chain for ``path``: the longest prefix solved before (with the same key), or an empty one."""
+    best, length = None, 0
+    solved = _SOLVED.get()
+    for chain in solved.chains if solved is not None else ():
+        if chain.key == key:
+            shared = min(_shared_prefix(chain.path, path), len(chain.state) - 1)
+            if shared > length:
+                best, length = chain, shared
+    if best is None:
+        return _Chain(key, path, [], [], [], [(0, 0, None, None, 0.0)])
+    kept, lost = best.state[length][:2]
+    return _Chain(key, path, best.keep[:kept], best.joints[:kept], best.unreachable[:lost], best.state[:length + 1])
+
+
 def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lower: np.ndarray,
                  upper: np.ndarray, bar: Any) -> TrackedPath:
     """IK target by target along ``path``, on one arm configuration inside ``[lower, upper]`` (rad).
@@ -355,34 +513,41 @@ def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lo
     ``options.start`` or from the best of a batch of seeds. Targets that
     fail (see the module docstring) are left out and listed with the
     reason. ``bar`` counts the targets (:func:`graphcal.progress.progress`).
-    :func:`graphcal.program.follow.track_path` runs it along a program's guide.
+    :func:`graphcal.program.follow.track_path` runs it along a program's guide;
+    inside :func:`reused_prefixes` a prefix solved before is not solved again.
 
     Raises :class:`ProgramError` when no target is reachable.
     """
     zone = np.minimum(LIMIT_ZONE, 0.25 * (upper - lower))
-    keep: list[int] = []
-    joints: list[np.ndarray] = []
-    unreachable: list[Unreachable] = []
-    q_prev: np.ndarray | None = None
-    q_prev2: np.ndarray | None = None
-    sign_ref = 0.0
-    for k in range(path.n_targets):
+    chain = _resumed(_chain_key(model, path, options, lower, upper), path)
+    keep, joints, unreachable, state = chain.keep, chain.joints, chain.unreachable, chain.state
+    _, _, q_prev, q_prev2, sign_ref = state[-1]
+    reused = len(state) - 1
+    bar.update(reused)
+    for k in range(reused, path.n_targets):
         bar.update(1)
         kind, sp = path.kinds[k], int(path.spiral[k])
         attempts = _attempts(model, path, options, k, lower, upper, zone, q_prev, q_prev2)
         if attempts is None:
             unreachable.append(Unreachable(k, kind, sp, "no IK solution inside the joint limits from 64 seeds"))
-            continue
-        q, reason, sign = _solve_target(model, path, options, k, attempts, lower, upper, q_prev, sign_ref)
-        if reason:
-            unreachable.append(Unreachable(k, kind, sp, reason))
-            q_prev2 = None
-            continue
-        if q_prev is None:
-            sign_ref = sign
-        keep.append(k)
-        joints.append(q)
-        q_prev2, q_prev = q_prev, q
+        else:
+            q, reason, sign = _solve_target(model, path, options, k, attempts, lower, upper, q_prev, sign_ref)
+            if reason:
+                unreachable.append(Unreachable(k, kind, sp, reason))
+                q_prev2 = None
+            else:
+                if q_prev is None:
+                    sign_ref = sign
+                keep.append(k)
+                joints.append(q)
+                q_prev2, q_prev = q_prev, q
+        state.append((len(keep), len(unreachable), q_prev, q_prev2, sign_ref))
+    solved = _SOLVED.get()
+    if solved is not None:
+        solved.chains.insert(0, chain)
+        del solved.chains[MAX_CHAINS:]
+        solved.counts.reused += reused
+        solved.counts.solved += path.n_targets - reused
     if not keep:
         raise ProgramError(
             f"no target of the program is reachable by {model.name} (fixture "
@@ -390,6 +555,114 @@ def track_chain(model: RobotModel, path: TargetPath, options: ProgramOptions, lo
         )
     return TrackedPath(target=np.asarray(keep), joints=np.array(joints), unreachable=tuple(unreachable),
                        sign=sign_ref)
+
+
+def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: ProgramOptions, lower: np.ndarray,
+                          upper: np.ndarray) -> None:
+    """:func:`track_chain` along several paths at once, into the chains of :func:`reused_prefixes`.
+
+    Every chain takes its targets one after the other as in
+    :func:`track_chain` (the same attempts, in the same order, with the same
+    checks), but the chains advance together: each round solves the next
+    target of every chain in one vectorised :func:`track_ik` call per kind of
+    attempt, so the IK's array overhead is paid once per round, not once
+    per chain. The IK of each row depends on that row alone, so a chain
+    solved here equals the chain solved on its own; a later
+    :func:`track_chain` along one of the paths (inside the same
+    :func:`reused_prefixes`) finds it solved. Nothing happens outside
+    :func:`reused_prefixes`.
+    """
+    solved = _SOLVED.get()
+    if solved is None or not paths:
+        return
+    zone = np.minimum(LIMIT_ZONE, 0.25 * (upper - lower))
+    chains = [_resumed(_chain_key(model, path, options, lower, upper), path) for path in paths]
+    first = [len(chain.state) - 1 for chain in chains]
+    while True:
+        live = [i for i, (chain, path) in enumerate(zip(chains, paths)) if len(chain.state) - 1 < path.n_targets]
+        if not live:
+            break
+        tries: dict[int, list] = {}  # chain -> [attempts, next attempt, first reason]
+        for i in live:
+            chain, path = chains[i], paths[i]
+            k = len(chain.state) - 1
+            _, _, q_prev, q_prev2, _ = chain.state[-1]
+            attempts = _attempts(model, path, options, k, lower, upper, zone, q_prev, q_prev2)
+            if attempts is None:
+                chain.unreachable.append(Unreachable(k, path.kinds[k], int(path.spiral[k]),
+                                                     "no IK solution inside the joint limits from 64 seeds"))
+                _advance(chain)
+            else:
+                tries[i] = [attempts, 0, ""]
+        while tries:
+            groups: dict[tuple[int | None, bool], list[int]] = {}
+            for i, (attempts, r, _) in tries.items():
+                _, ref, iterations = attempts[r]
+                groups.setdefault((iterations, ref is None), []).append(i)
+            for (iterations, no_ref), members in groups.items():
+                ks = [len(chains[i].state) - 1 for i in members]
+                rows = [tries[i][0][tries[i][1]] for i in members]
+                q, err, at_limit = track_ik(
+                    model, np.array([paths[i].positions[k] for i, k in zip(members, ks)]),
+                    np.array([paths[i].tool_axis[k] for i, k in zip(members, ks)]),
+                    np.array([guess for guess, _, _ in rows]), lower, upper,
+                    q_ref=None if no_ref else np.array([ref for _, ref, _ in rows]), tol=options.tolerance,
+                    orientation_damping=options.orientation_damping, orientation_iterations=iterations,
+                    centring=options.centring,
+                )
+                known = _known(model, q, [chains[i].state[-1][2] for i in members], [paths[i] for i in members])
+                for row, (i, k, (guess, _, _)) in enumerate(zip(members, ks, rows)):
+                    chain, path = chains[i], paths[i]
+                    _, _, q_prev, _, sign_ref = chain.state[-1]
+                    reason, sign = _rejection(model, path, options, k, q[row], float(err[row]), at_limit[row],
+                                              q_prev, sign_ref, known[row])
+                    entry = tries[i]
+                    entry[2] = entry[2] or reason
+                    if (reason and not (reason.startswith("position") and guess is q_prev)
+                            and entry[1] + 1 < len(entry[0])):
+                        entry[1] += 1
+                        continue
+                    del tries[i]
+                    _advance(chain, q[row], entry[2] if reason else "", sign)
+    for chain, reused in zip(chains, first):
+        solved.chains.insert(0, chain)
+        solved.counts.reused += reused
+        solved.counts.solved += chain.path.n_targets - reused
+    del solved.chains[MAX_CHAINS:]
+
+
+def _known(model: RobotModel, q: np.ndarray, q_prev: list[np.ndarray | None],
+           paths: list[TargetPath]) -> list[tuple[np.ndarray, float, float]]:
+    """For :func:`_rejection` of IK solutions q (M, n): each row's tool z axis, arm sign and excursion from its
+    ``q_prev`` (m; NaN without one), computed for all rows at once, each as for that row alone."""
+    z, sign = _tool_z(model, q), _arm_sign(model, q)
+    off = np.full(q.shape[0], np.nan)
+    rows = [r for r, prev in enumerate(q_prev) if prev is not None]
+    if rows:
+        mid = 0.5 * (q[rows] + np.array([q_prev[r] for r in rows]))
+        ball = tool_positions(model, mid)
+        for j, r in enumerate(rows):
+            off[r] = abs(float(np.linalg.norm(ball[j:j + 1] - np.asarray(paths[r].centre), axis=1)[0])
+                         - paths[r].rod_length)
+    return [(z[r], float(sign[r]), float(off[r])) for r in range(q.shape[0])]
+
+
+def _advance(chain: _Chain, q: np.ndarray | None = None, reason: str | None = None, sign: float = 0.0) -> None:
+    """Record the outcome at the chain's next target: no IK start (``q`` None), left out for ``reason``, or
+    kept at joints ``q``; as :func:`track_chain` does."""
+    k = len(chain.state) - 1
+    _, _, q_prev, q_prev2, sign_ref = chain.state[-1]
+    path = chain.path
+    if reason:
+        chain.unreachable.append(Unreachable(k, path.kinds[k], int(path.spiral[k]), reason))
+        q_prev2 = None
+    elif q is not None:
+        if q_prev is None:
+            sign_ref = sign
+        chain.keep.append(k)
+        chain.joints.append(q)
+        q_prev2, q_prev = q_prev, q
+    chain.state.append((len(chain.keep), len(chain.unreachable), q_prev, q_prev2, sign_ref))
 
 
 #: One IK attempt at a target: (start joints, joints to stay near or None, tool-axis iterations or None).
@@ -446,16 +719,22 @@ def _solve_target(model: RobotModel, path: TargetPath, options: ProgramOptions, 
 
 
 def _rejection(model: RobotModel, path: TargetPath, options: ProgramOptions, k: int, q: np.ndarray, err: float,
-               at_limit: np.ndarray, q_prev: np.ndarray | None, sign_ref: float) -> tuple[str, float]:
-    """Why the IK solution q of target k is unusable ("" if usable), and its arm sign."""
+               at_limit: np.ndarray, q_prev: np.ndarray | None, sign_ref: float,
+               known: tuple[np.ndarray, float, float] | None = None) -> tuple[str, float]:
+    """Why the IK solution q of target k is unusable ("" if usable), and its arm sign.
+
+    ``known``: the tool z axis (3,), the arm sign and the excursion from
+    ``q_prev`` (m) of ``q``, computed for many solutions at once
+    (:func:`_known`); computed here when None.
+    """
     if err >= options.tolerance:
         lim = [f"q{i + 1}" for i in np.flatnonzero(at_limit)]
         return f"position not reached (off by {err:.2e} m)" + (
             f" with {', '.join(lim)} at the joint limit" if lim else ""), 0.0
     limit = options.tilt_limit
-    z = _tool_z(model, q[None])[0]
+    z = _tool_z(model, q[None])[0] if known is None else known[0]
     tilt = math.acos(float(np.clip(z @ _unit(path.centre - path.positions[k]), -1.0, 1.0)))
-    sign = float(_arm_sign(model, q[None])[0])
+    sign = float(_arm_sign(model, q[None])[0]) if known is None else known[1]
     if tilt > limit:
         return f"tool tilt {tilt:.3f} rad beyond the cardan limit {limit:.3f} rad", sign
     if q_prev is not None and sign != sign_ref:
@@ -465,7 +744,8 @@ def _rejection(model: RobotModel, path: TargetPath, options: ProgramOptions, k: 
         return (f"q{j + 1} would jump {abs(q[j] - q_prev[j]):.3f} rad from the previous target "
                 f"(more than {options.max_joint_step} rad)"), sign
     if q_prev is not None:
-        off = float(excursion(model, np.vstack([q_prev, q]), path.centre, path.rod_length)[0])
+        off = float(excursion(model, np.vstack([q_prev, q]), path.centre, path.rod_length)[0]) if known is None \
+            else known[2]
         if off > options.max_excursion:
             return (f"the joint move from the previous target would take the ball {off:.2e} m off "
                     f"the sphere (more than {options.max_excursion} m)"), sign
