@@ -21,6 +21,7 @@ kept is left out and listed in :attr:`Program.unreachable`. SI units: m, rad.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import replace
 from typing import Sequence
 
@@ -370,10 +371,18 @@ def _clear(model: RobotModel, centre: np.ndarray, path: np.ndarray, vias: np.nda
     """``(vias, "")`` when the move ``path`` (its samples :data:`graphcal.cell.check.DEFAULT_STEP` apart)
     stays clear of ``cell``, the rod and the robot's own links by more than the cell's margin, else
     ``(None, why)``, naming the bodies."""
-    samples, _, _ = sample_motion(path)
-    clear, which, names = clearances(model, samples, centre, cell)
+    why = _collision(model, centre.tobytes(), path.tobytes(), path.shape, cell)
+    return (vias, "") if not why else (None, why)
+
+
+@lru_cache(maxsize=8192)
+def _collision(model: RobotModel, centre: bytes, path: bytes, shape: tuple[int, ...], cell: Cell) -> str:
+    """Why the move ``path`` (bytes of a (k, n) array) collides, or ""; kept, since a scattered program's
+    rounds of planning try the same moves again."""
+    samples, _, _ = sample_motion(np.frombuffer(path).reshape(shape))
+    clear, which, names = clearances(model, samples, np.frombuffer(centre), cell)
     k = int(np.argmin(clear))
     if clear[k] > cell.margin:
-        return vias, ""
+        return ""
     a, b = names[which[k]]
-    return None, f"the move collides: {a} vs {b}, {max(0.0, -clear[k]) * 1e3:.1f} mm into each other"
+    return f"the move collides: {a} vs {b}, {max(0.0, -clear[k]) * 1e3:.1f} mm into each other"
