@@ -28,7 +28,7 @@ from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.files import load_robot
 from graphcal.report.robot_plots import program_figure, robot_figure, stick_points
 from graphcal.figures import figure_png
-from graphcal.program import tracking
+from graphcal.program import chains
 from graphcal.program.passes import make_program
 from graphcal.program.program import Program, load_program
 from graphcal.program.rapid import parse_rapid
@@ -353,8 +353,8 @@ def test_program_size_costs_one_guide_and_a_vectorised_pass(monkeypatch):
     Before the fix every target was solved one by one (3000 poses: 10 s here, 94 s in the issue).
     """
     calls = []
-    solve_target = tracking._solve_target
-    monkeypatch.setattr(tracking, "_solve_target", lambda *a, **k: calls.append(1) or solve_target(*a, **k))
+    solve_target = chains._solve_target
+    monkeypatch.setattr(chains, "_solve_target", lambda *a, **k: calls.append(1) or solve_target(*a, **k))
     fixture, rod = (0.35, -0.3, 0.2), 0.25
     spiral = SpiralOptions(spacing=spacing_for_poses(20000, 6, SpiralOptions(), rod))
     options = ProgramOptions(spiral=spiral)

@@ -16,7 +16,7 @@ import pytest
 from graphcal.program.options import ProgramOptions, SpiralOptions
 from graphcal.program.passes import plan_program
 from graphcal.program.spirals import plan_targets
-from graphcal.program.tracking import reused_prefixes, track_chain
+from graphcal.program.chains import reused_prefixes, track_chain
 from graphcal.progress import progress
 from graphcal.robot.files import load_robot
 
@@ -126,7 +126,7 @@ def test_the_set_up_search_refuses_no_workers():
 def test_chains_solved_together_equal_chains_solved_one_by_one():
     """Guides at several fixtures and spiral sets advanced together (one vectorised IK call per round and kind
     of attempt): every chain is the one track_chain solves on its own, targets, joints and reasons."""
-    from graphcal.program.tracking import solve_chains_together
+    from graphcal.program.chains import solve_chains_together
 
     model = load_robot("irb140")
     options = _options()

@@ -19,7 +19,8 @@ from graphcal.studies.sensitivity import sensitivity
 #: Classes with a report() that are results (everything in graphcal that has one).
 RESULT_CLASSES = {"CalibrationResult", "Identifiability", "Sensitivity", "DynamicsComparison", "CrossValidation",
                   "Table42", "Verification", "Program", "ClampingResult", "FrictionResult", "FleetReport",
-                  "BatchResult", "Prediction", "SetupSearch", "RodConstancy", "FixedPoint", "Compensation"}
+                  "BatchResult", "Prediction", "SetupSearch", "RodConstancy", "FixedPoint", "Compensation",
+                  "CollisionCheck"}
 
 
 def _classes_with_report():
@@ -85,3 +86,19 @@ def test_a_prediction_speaks_the_protocol(tmp_path):
     found = graphcal.search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.3, 0.2)), 0.25, 200, steps=2,
                                   turns=(0.0,), refine=0)
     _check(found, tmp_path, has_json=True)
+
+
+def test_a_collision_check_speaks_the_protocol(tmp_path):
+    from graphcal.cell.description import load_cell
+    from graphcal.cli import main
+    from graphcal.program.collision import check_program
+    from graphcal.program.program import load_program
+
+    csv = tmp_path / "p.csv"
+    assert main(["program", "--pattern", "spirals", "--robot", "irb140", "--fixture", "0.35,-0.3,0.2",
+                              "--rod-length", "0.25", "--record-all", "--wrist", "one", "--csv", str(csv)]) == 0
+    program = load_program(csv)
+    check = check_program(program, load_cell(None), program.model())
+    _check(check, tmp_path, has_json=False)
+    closest = check.table().query("kind == 'closest'")
+    assert len(closest) == program.n_passes and closest["distance_m"].min() == check.clearance

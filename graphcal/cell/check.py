@@ -26,6 +26,8 @@ from typing import Sequence
 import coal
 import numpy as np
 
+from graphcal.lazy import pandas as pd
+from graphcal.protocol import Reportable
 from graphcal.cell.bodies import Capsule, body_names, checked_pairs, geometry_note, link_radii, robot_capsules
 from graphcal.cell.description import Cell, CellError
 
@@ -66,7 +68,7 @@ class Contact:
 
 
 @dataclass(frozen=True)
-class CollisionCheck:
+class CollisionCheck(Reportable):
     """The outcome of :func:`check_motion`.
 
     Attributes
@@ -112,6 +114,17 @@ class CollisionCheck:
         """One line per pass: its smallest clearance and where."""
         return [f"  pass {k}: smallest clearance {c.distance * MM:.1f} mm ({c.first} vs {c.second}, "
                 f"{'move from ' if c.on_move else ''}{self.labels[c.where]})" for k, c in enumerate(self.closest)]
+
+    def table(self) -> "pd.DataFrame":
+        """One row per pass (its closest approach) and per collision: ``kind`` (closest / collision), the
+        pass, the target's label, the two bodies, the distance (m, negative when they overlap), and whether it
+        is on the move to the next target (at ``fraction`` of it)."""
+        rows = [("closest", k, self.labels[c.where], c.first, c.second, c.distance, c.on_move, c.fraction)
+                for k, c in enumerate(self.closest)]
+        rows += [("collision", None, self.labels[c.where], c.first, c.second, c.distance, c.on_move, c.fraction)
+                 for c in self.collisions]
+        return pd.DataFrame(rows, columns=["kind", "pass", "target", "first", "second", "distance_m", "on_move",
+                                           "fraction"])
 
     def report(self) -> str:
         """The sampling, the clearance per pass, and every collision (the first :data:`LIST_COLLISIONS`)."""

@@ -1,6 +1,6 @@
 """A whole program from its guide (thesis 4.2): :func:`track_path`, the IK for every target, vectorised.
 
-The target-by-target tracker (:func:`graphcal.program.tracking.track_chain`)
+The target-by-target tracker (:func:`graphcal.program.chains.track_chain`)
 keeps the arm in one configuration by warm-starting every target from the
 one before; it runs only along the program's *guide*
 (:meth:`~graphcal.program.spirals.TargetPath.guide`: the same program at
@@ -29,8 +29,8 @@ import numpy as np
 
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.spirals import TargetPath, _unit
-from graphcal.program.tracking import (LIMIT_ZONE, TrackedPath, Unreachable, _arm_sign, _tool_z, track_chain,
-                                       track_ik)
+from graphcal.program.chains import TrackedPath, track_chain
+from graphcal.program.tracking import LIMIT_ZONE, Unreachable, _arm_sign, _tool_z, track_ik
 from graphcal.progress import progress
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
@@ -41,7 +41,7 @@ def track_path(model: RobotModel, path: TargetPath, options: ProgramOptions = Pr
 
     The IK follows the path's *guide* (:meth:`TargetPath.guide`, the same
     program at ``options.motion_spacing``) target by target
-    (:func:`~graphcal.program.tracking.track_chain`): each target
+    (:func:`~graphcal.program.chains.track_chain`): each target
     warm-started from the previous solution (plus a linear predictor from
     the two before), the first reachable one from ``options.start`` or from
     the best of a batch of seeds. A path at another spacing is then solved in one vectorised
@@ -166,7 +166,7 @@ def _target_reasons(model: RobotModel, centre: np.ndarray, positions: np.ndarray
     """Why IK solutions q (M, n) at ``positions`` (M, 3) m are unusable on their own, ``{index: reason}``.
 
     The tracker's position, cardan-limit and arm-configuration checks
-    (:func:`~graphcal.program.tracking._rejection`), with the same reasons;
+    (:func:`~graphcal.program.chains._rejection`), with the same reasons;
     the moves between targets are :func:`_continuity_reasons`.
     """
     z = _tool_z(model, q)

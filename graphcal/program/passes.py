@@ -32,7 +32,7 @@ import numpy as np
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program, solve_path
 from graphcal.program.spirals import plan_targets
-from graphcal.program.tracking import reused_prefixes, solve_chains_together
+from graphcal.program.chains import reused_prefixes, solve_chains_together
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
@@ -115,7 +115,7 @@ def _solve_trials(model: RobotModel, fixture: Sequence[float], rod_length: float
                   trials: Sequence[Sequence[Sequence[float]]]) -> None:
     """Solve the guides' IK of the trial passes ``trials`` (their spiral directions) together, after the
     longest trial from the same start: each only on its way back to the dock after the spirals it shares
-    (:func:`~graphcal.program.tracking.solve_chains_together`); the passes are planned as before, finding
+    (:func:`~graphcal.program.chains.solve_chains_together`); the passes are planned as before, finding
     their guides solved."""
     lower = np.asarray(model.lower) + options.limit_margin
     upper = np.asarray(model.upper) - options.limit_margin

@@ -38,7 +38,7 @@ from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOU
 from graphcal.program.passes import program_or_one_wrist
 from graphcal.program.program import Program
 from graphcal.program.spirals import options_for_poses, plan_targets
-from graphcal.program.tracking import reused_prefixes, solve_chains_together
+from graphcal.program.chains import reused_prefixes, solve_chains_together
 from graphcal.progress import progress
 from graphcal.protocol import Reportable
 from graphcal.robot.files import load_robot
@@ -433,8 +433,8 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
 def _solve_guides(model: RobotModel, planned: Sequence[tuple[tuple[float, float, float], ProgramOptions]],
                   rod_length: float, options: ProgramOptions) -> None:
     """Solve the IK along the guides of the candidates' programs (fixture, options) all at once
-    (:func:`~graphcal.program.tracking.solve_chains_together`), so that planning each candidate finds its
-    guide solved (inside :func:`~graphcal.program.tracking.reused_prefixes`); the programs are the same."""
+    (:func:`~graphcal.program.chains.solve_chains_together`), so that planning each candidate finds its
+    guide solved (inside :func:`~graphcal.program.chains.reused_prefixes`); the programs are the same."""
     if model.n_joints != 6 or model.is_urdf:
         return  # no program is planned for them
     lower = np.asarray(model.lower) + options.limit_margin
