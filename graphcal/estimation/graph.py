@@ -232,22 +232,24 @@ class Problem:
             self.batch.residuals(values)  # the whitening of this point
             sigmas[self.sphere_index] = 1.0 / self.batch.whiten
         if self.point_batch is not None:
-            self.point_batch.residuals(values)
-            w = self.point_batch.whiten
-            cov = np.linalg.inv(np.einsum("nki,nkj->nij", w, w))  # Sigma = (W^T W)^-1
+            cov = self._socket_cov_at(values)
             sigmas[self.socket_index] = np.sqrt(np.trace(cov, axis1=1, axis2=2) / 3.0)
         return sigmas
+
+    def _socket_cov_at(self, values: gtsam.Values) -> np.ndarray:
+        """The socket poses' ball covariance (n_socket, 3, 3) m^2 at ``values``, seating term included:
+        ``(W^T W)^-1`` of the whitening the batch used there."""
+        self.point_batch.residuals(values)  # the whitening of this point
+        w = self.point_batch.whiten
+        return np.linalg.inv(np.einsum("nki,nkj->nij", w, w))
 
     def socket_joint_cov_at(self, values: gtsam.Values) -> np.ndarray:
         """:attr:`socket_joint_cov` at ``values``: the socket poses' ball covariance without the seating term,
         (n_socket, 3, 3) m^2, from the whitening there."""
         if self.point_batch.noise_model is None:
             return self.socket_joint_cov
-        self.point_batch.residuals(values)  # the whitening of this point
-        w = self.point_batch.whiten
-        cov = np.linalg.inv(np.einsum("nki,nkj->nij", w, w))  # Sigma = (W^T W)^-1
         seat = self.options.socket_sigma * (self.options.noise_scale or 1.0)
-        return cov - np.eye(3) * seat**2
+        return self._socket_cov_at(values) - np.eye(3) * seat**2
 
     def model_at(self, values: gtsam.Values) -> RobotModel:
         """The robot model with the free parameters taken from ``values``."""
@@ -348,12 +350,6 @@ class Problem:
                 jac[i, cb : cb + 3] = -u / row.sigma
                 res[i] = r / row.sigma
         return jac, res
-
-
-
-
-
-
 
 
 def _without_excluded_rows(dataset: Dataset, options: SolveOptions) -> tuple[Dataset, tuple[int, ...]]:
