@@ -140,8 +140,7 @@ def write_outputs(contents: Mapping[Path | str, str | bytes]) -> list[Path]:
             try:
                 backup = _keep_previous(path)
                 os.replace(tmp, path)
-            except OSError as exc:
-                _put_back(moved)
+            except OSError as exc:  # the files already moved are put back below
                 raise _cannot_write(path, exc) from None
             moved.append((path, backup))
         for _, backup in moved:

@@ -63,8 +63,7 @@ def run_dask(entries: Sequence[DatasetEntry], options: BatchOptions, done: Done,
     secure = security(options)
     try:
         _probe_scheduler(address, secure)
-        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT}s", set_as_default=False,
-                        **({"security": secure} if secure is not None else {}))
+        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT}s", set_as_default=False, security=secure)
     except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ValueError for a bad address
         hint = ("; a tls:// scheduler needs certificates: --tls-ca-file, --tls-cert and --tls-key, or Dask's "
                 "distributed.comm.tls configuration") if address.startswith("tls://") and secure is None else ""

@@ -221,13 +221,15 @@ def cell_from_dict(data: Mapping[str, Any], origin: str) -> Cell:
                 boxes=boxes, cylinders=cylinders, origin=origin)
 
 
-def load_cell(path: Path | str | None) -> Cell:
-    """The cell described by the TOML file at ``path`` (None: :data:`DEFAULT_CELL`).
+def load_cell(path: "Cell | Path | str | None") -> Cell:
+    """The cell described by the TOML file at ``path`` (None: :data:`DEFAULT_CELL`; a Cell: itself).
 
     Raises :class:`CellError` naming the file and the key for anything malformed.
     """
     if path is None:
         return DEFAULT_CELL
+    if isinstance(path, Cell):
+        return path
     path = Path(path)
     if not path.is_file():
         raise CellError(f"{path}: cell file not found")

@@ -30,7 +30,7 @@ def check_program(program: Program, cell: Cell | Path | str | None = None, model
     ``model`` is the robot the program runs on (default: the program's
     nominal robot); between two passes the rod stays in its dock.
     """
-    cell = cell if isinstance(cell, Cell) else load_cell(cell)
+    cell = load_cell(cell)
     model = program.model() if model is None else model
     return check_motion(model, program.joints, program.fixture, program.rod_length, cell, passes=program.passes,
                         labels=target_labels(program), step=step)
@@ -209,7 +209,7 @@ def avoid_collisions(program: Program, cell: Cell | Path | str | None = None, mo
     distance, while the docks stay and the moves left keep the ball on the sphere. When neither clears
     it, ``program`` comes back as it was with its own check (not clean).
     """
-    cell = cell if isinstance(cell, Cell) else load_cell(cell)
+    cell = load_cell(cell)
     model = program.model() if model is None else model
     first = check = check_program(program, cell, model, step)
     # a program planned with a wider cardan range (a scattered one) keeps it

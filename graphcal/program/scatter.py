@@ -176,9 +176,9 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             failed.discard(worst)
             continue
         # nearest by the arm and joints 4-5 (joint 6 turns the flange about the ball's axis: its move is cheap)
-        gap = np.max(np.abs(_near_all(model, group[ready], here, margin) - here)[:, :5], axis=1)
-        near = ready[int(np.argmin(gap))]
-        pose = _near(model, group[near], here, margin)
+        turned = _near_all(model, group[ready], here, margin)
+        k = int(np.argmin(np.max(np.abs(turned - here)[:, :5], axis=1)))
+        near, pose = ready[k], turned[k]
         vias, why = _route(model, centre, rod_length, here, pose, options)
         if vias is None:
             tried[near] += 1

@@ -29,6 +29,12 @@ from typing import Sequence
 from graphcal.errors import GraphcalError
 
 
+
+def format_address(host: str, port: int) -> str:
+    """``HOST:PORT``, an IPv6 address in brackets (``[::1]:5005``)."""
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+
+
 class Client:
     """One recording connection: the header on connect, then :meth:`send` per pose.
 
@@ -40,7 +46,7 @@ class Client:
     """
 
     def __init__(self, host: str, port: int, header: Sequence[str], timeout: float = 30.0) -> None:
-        self.where = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+        self.where = format_address(host, port)
         try:
             self.sock = socket.create_connection((host, port), timeout=timeout)
         except OSError as exc:

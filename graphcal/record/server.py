@@ -49,6 +49,7 @@ from graphcal.errors import GraphcalError
 from graphcal.estimation.live import LiveEstimator
 from graphcal.estimation.solve import solve
 from graphcal.io import write_outputs
+from graphcal.record.client import format_address
 from graphcal.record.options import IDLE_TIMEOUT, UPDATE_EVERY
 from graphcal.record.store import RESULTS, PoseStore, RecordError
 from graphcal.record.view import LiveView
@@ -82,11 +83,6 @@ def parse_address(text: str, allow_remote: bool = False) -> tuple[str, int]:
 def is_loopback(host: str) -> bool:
     """Whether ``host`` (an IP address or ``localhost``) is this machine only; ValueError for a host name."""
     return host == "localhost" or ipaddress.ip_address(host).is_loopback
-
-
-def format_address(host: str, port: int) -> str:
-    """``HOST:PORT``, an IPv6 address in brackets (``[::1]:5005``)."""
-    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
 
 
 def listen(address: tuple[str, int]) -> socket.socket:

@@ -73,13 +73,15 @@ class Reference:
 def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], rod_length: float, poses: int,
                         noise: float | Sequence[float] = 1e-4, options: ProgramOptions = ProgramOptions(),
                         n_draws: int = DEFAULT_DRAWS, seed: int = 0,
-                        tool: Sequence[float] | None = None, cell: Cell | None = None) -> Reference:
+                        tool: Sequence[float] | None = None, cell: Cell | None = None,
+                        aim: bool = True) -> Reference:
     """The pool of reachable poses at the set-up, the prediction of ``poses`` random ones and the bound.
 
     ``model`` is the robot with ``tool`` (None: the robot file's, ``spec``). The free parameters are the
     default solve's; the bound's stds cover them and the fixture centre. With a ``cell`` the pool keeps the
     poses at least :data:`POOL_CLEARANCE` clear of it, of the rod and of the robot's own links
     (:func:`graphcal.cell.check.clearances`): the bound is that of the poses the cell lets the robot take.
+    ``aim`` False leaves out the program's own choice (:func:`aimed_choice`): ``aimed`` is then the bound's.
     """
     pool = reachable_poses(model, fixture, rod_length, n_draws, options.tilt_limit - TILT_HEADROOM, seed,
                            options.limit_margin)
@@ -104,7 +106,8 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
                             f"({', '.join(chooser.columns)}); ask for at least {len(chooser.columns)}")
     first = chooser.first(poses, seed)
     chosen = chooser.choose(poses, first)
-    aimed, aimed_chosen, blend, condition = aimed_choice(chooser, poses, first, chosen)
+    aimed, aimed_chosen, blend, condition = (aimed_choice(chooser, poses, first, chosen) if aim
+                                             else (chooser, chosen, 0.0, chooser.condition(chosen)))
     return Reference(chooser=chooser, chosen=chosen, bound=chooser.bound(chosen), random=random, draws=n_draws,
                      aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition)
 
@@ -176,7 +179,7 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
     """
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
-    cell = cell if isinstance(cell, Cell) else load_cell(cell)
+    cell = load_cell(cell)
     options = replace(options, cell=cell)
     if model.n_joints != 6:
         raise ProgramError(f"robot '{model.name}' has {model.n_joints} joints; programs need six")
@@ -232,7 +235,7 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
     lines = prediction_lines(prediction, ref)
     if compare_tool and tool is not None and tuple(tool) != tuple(file_model.tool):
         other = reachable_reference(file_model, spec, program.fixture, rod, poses, noise, options, n_draws, seed,
-                                    cell=cell)
+                                    cell=cell, aim=False)  # only its bound is compared
         lines.append(tool_line(tool, file_model.tool, ref.bound, other.bound))
     note = program.choice_note
     if tried:
