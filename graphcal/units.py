@@ -54,7 +54,7 @@ class Plausible:
 
     def plausible(self, values: float | np.ndarray) -> np.ndarray:
         """Per value (in :attr:`unit`): whether it is plausible (a bool array of ``values``' shape)."""
-        v = np.asarray(values, dtype=float) if not isinstance(values, int) else np.asarray(_float(values))
+        v = np.asarray(values, dtype=float) if not isinstance(values, int) else np.asarray(as_float(values))
         with np.errstate(invalid="ignore"):
             size = np.abs(v)
             inside = np.isfinite(v) & (size >= self.low) & (size <= self.high)
@@ -62,7 +62,7 @@ class Plausible:
 
     def problem(self, value: float, what: str) -> str | None:
         """Why ``value`` (in :attr:`unit`) cannot be the ``what`` it is meant to be, or None when it can."""
-        value = _float(value)
+        value = as_float(value)
         if self.plausible(value):
             return None
         stated = f"{what} {_number(value)} {self.unit}"
@@ -82,7 +82,7 @@ class Plausible:
 
     def mistaken(self, value: float) -> bool:
         """Whether ``value`` is implausible as it is but plausible in the :attr:`mistake` unit."""
-        size, other = abs(_float(value)), abs(_float(value) * self.mistake[1])
+        size, other = abs(as_float(value)), abs(as_float(value) * self.mistake[1])
         return math.isfinite(size) and size > self.high and self.low <= other <= self.high
 
     def check(self, value: float, what: str, error: type[GraphcalError] = GraphcalError) -> float:
@@ -90,7 +90,7 @@ class Plausible:
         found = self.problem(value, what)
         if found is not None:
             raise error(found)
-        value = _float(value)
+        value = as_float(value)
         if self.likely is not None and abs(value) > self.likely:
             name, factor = self.mistake
             warnings.warn(f"{what} {_number(value)} {self.unit} is an unlikely {self.quantity} ({self.reason}); "
@@ -98,7 +98,7 @@ class Plausible:
         return value
 
 
-def _float(value: float) -> float:
+def as_float(value: float) -> float:
     """``value`` as a float; an integer beyond a float's range is +/- inf."""
     try:
         return float(value)

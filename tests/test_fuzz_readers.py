@@ -138,7 +138,38 @@ def good(tmp_path_factory) -> dict[str, Path]:
     assert main(["solve", str(root / "ds"), "--json", str(root / "r.json")]) == 0
     assert main(["simulate-verification", str(root / "m.csv"), "--truth", str(root / "ds"), "--poses", "12"]) == 0
     files["result"], files["verification"] = root / "r.json", root / "m.csv"
+    (root / "cell.toml").write_text(CELL)
+    files["cell"] = root / "cell.toml"
     return files
+
+
+#: a cell file with every part (docs/cell.md)
+CELL = """floor = 0.0
+margin = 0.001
+
+[stand]
+radius = 0.03
+
+[rod]
+radius = 0.008
+
+[ball]
+radius = 0.0125
+
+[tool]
+radius = 0.02
+
+[[box]]
+name = "table"
+min = [0.3, -0.6, 0.0]
+max = [0.9, -0.3, 0.4]
+
+[[cylinder]]
+name = "pillar"
+centre = [-0.4, 0.4]
+radius = 0.1
+z = [0.0, 2.0]
+"""
 
 
 def _case(tmp_path_factory, good, name, damage_list, changes, fmt) -> Path:
@@ -254,3 +285,14 @@ def test_fuzz_truth_json(tmp_path_factory, good, damage_list, changes):
     truth = case / "ds" / "truth.json"
     truth.write_bytes(damaged(truth.read_bytes(), "json", damage_list, changes))
     read_or_refuse(lambda d: simulate_verification(load_truth(d), VerificationSpec(n_poses=8)), case / "ds")
+
+
+# ------------------------------------------------------------------ cells
+@_settings(300)
+@given(damage_list=damages, changes=changes_or_none)
+def test_fuzz_cell_toml(tmp_path_factory, good, damage_list, changes):
+    from graphcal.cell.check import check_setup
+    from graphcal.cell.description import load_cell
+
+    read_or_refuse(lambda p: check_setup(load_cell(p), (0.35, -0.3, 0.2), 0.25),
+                   _case(tmp_path_factory, good, "cell", damage_list, changes, "toml"))

@@ -138,3 +138,15 @@ def test_the_library_refuses_too(recordings, tmp_path):
     with pytest.raises(GraphcalError, match="is the input"):
         import_sockets(recordings, recordings, overwrite=True)
     assert _digest(recordings) == before
+
+
+@pytest.mark.parametrize("command", ["program", "setup"])
+def test_program_and_setup_never_write_over_their_cell_file(tmp_path, capsys, command):
+    cell = tmp_path / "cell.toml"
+    cell.write_text("floor = 0.0\n")
+    before = cell.read_bytes()
+    argv = (["program", "--fixture", "0.35,-0.3,0.2"] if command == "program"
+            else ["setup", "--box", "0.25,-0.35,0.1,0.5,0.35,0.3"])
+    one_line_error(capsys, [*argv, "--robot", "irb140", "--rod-length", "0.25", "--cell", str(cell),
+                            "--csv", str(cell)], str(cell))
+    assert cell.read_bytes() == before

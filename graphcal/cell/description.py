@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from graphcal.io import read_text
+from graphcal.units import as_float
 from graphcal.errors import GraphcalError
 
 
@@ -125,7 +127,7 @@ def _length(value: Any, what: str, origin: str, *, non_negative: bool = False) -
     """A finite length in m (``non_negative``: >= 0); a number too large for metres is named as mm."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CellError(f"{origin}: {what} must be a number (m), got {value!r}")
-    value = float(value)
+    value = as_float(value)  # an integer beyond a float is infinite, refused next
     if not math.isfinite(value):
         raise CellError(f"{origin}: {what} must be finite, got {value}")
     if non_negative and value < 0:
@@ -234,7 +236,7 @@ def load_cell(path: "Cell | Path | str | None") -> Cell:
     if not path.is_file():
         raise CellError(f"{path}: cell file not found")
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(read_text(path, CellError))
+    except tomllib.TOMLDecodeError as exc:
         raise CellError(f"{path}: TOML syntax error: {exc}") from None
     return cell_from_dict(data, str(path))

@@ -76,7 +76,8 @@ def cmd_setup(args: argparse.Namespace) -> int:
 
     load_cell(args.cell)  # a bad cell file stops the search before it starts
     csvs = _setup_csvs(args.csv, args.fixtures)
-    check_outputs({**{f"--csv ({k})": c for k, c in enumerate(csvs)}, "--json": args.json}, inputs=spec_files(args.robot))
+    check_outputs({**{f"--csv ({k})": c for k, c in enumerate(csvs)}, "--json": args.json},
+                  inputs=[*spec_files(args.robot), args.cell])
     lo, hi = args.box[:3], args.box[3:]
     found = search_setup(args.robot, (lo, hi), args.rod_length, args.poses, noise=noise_value(args.noise),
                          n_fixtures=args.fixtures, steps=args.steps, turns=tuple(args.turns),

@@ -92,7 +92,8 @@ def cmd_program(args: argparse.Namespace) -> int:
     from graphcal.robot.files import load_robot
     from graphcal.robot.geometry import default_setup
 
-    check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot}, inputs=spec_files(args.robot))
+    check_outputs({"--rapid": args.rapid, "--csv": args.csv, "--plot": args.plot},
+                  inputs=[*spec_files(args.robot), args.cell])
     model = load_robot(args.robot, **robot_links(args))
     _, rod0 = default_setup(model)
     cell = _cell(args, args.rod_length if args.rod_length is not None else rod0)  # refused before any planning
