@@ -58,6 +58,18 @@ class Server:
                 return
         raise AssertionError("the server did not start listening")
 
+    def wait_for(self, text: str, timeout: float = 120.0) -> str:
+        """Read the server's log until a line holding ``text``; ``timeout`` only bounds a hang."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise AssertionError(f"the server ended before '{text}': {self.proc.stderr.read()}")
+            self.lines.append(line.rstrip("\n"))
+            if text in line:
+                return line
+        raise AssertionError(f"no '{text}' from the server in {timeout} s")
+
     def stop(self, signum: int = signal.SIGTERM) -> tuple[int, str]:
         self.proc.send_signal(signum)
         out, err = self.proc.communicate(timeout=60)
@@ -134,7 +146,7 @@ def test_a_client_killed_mid_line_loses_that_line_only_and_the_next_resumes(simu
         raw.sendall(lines[2][:25].encode())  # half a line, then the client dies
         reader.close()
         raw.close()
-        time.sleep(0.5)
+        server.wait_for("client gone")  # the seat is free: no sleep that a loaded machine outlasts
         with Client("127.0.0.1", server.port, header=lines[0].split(",")) as client:
             assert client.ready == 1
             assert client.send_line(lines[2]) == "ok 2"
