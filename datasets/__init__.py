@@ -1,1 +1,1 @@
-"""Datasets bundled with graphcal, importable as ``graphcal.bundled``."""
+"""Datasets bundled with graphcal, importable as ``graphcal.bundled``; ``regenerate`` writes them again."""

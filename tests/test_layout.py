@@ -13,7 +13,7 @@ import pytest
 import graphcal
 
 ROOT = Path(__file__).resolve().parents[1]
-#: Lines a module may have (issue 14: "no module over about 600 lines").
+#: Lines a module may have.
 MAX_MODULE_LINES = 600
 HEAVY = ("gtsam", "pandas", "matplotlib", "scipy", "pyarrow", "factors")
 
@@ -179,3 +179,17 @@ def test_no_module_imports_by_a_string():
                 if called in ("import_module", "__import__", "LazyModule") and name not in STRING_IMPORTERS:
                     found.append(f"{name}:{node.lineno}: {called}")
     assert not found, found
+
+
+def test_every_subpackage_docstring_names_its_modules():
+    """A new module is named in its subpackage's docstring, so the map a reader opens first stays true."""
+    import ast
+
+    stale = {}
+    for init in sorted((ROOT / "graphcal").glob("*/__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+        missing = [p.stem for p in sorted(init.parent.glob("*.py"))
+                   if p.stem != "__init__" and not re.search(rf"``{p.stem}``", doc)]
+        if missing:
+            stale[init.parent.name] = missing
+    assert not stale, f"subpackage docstrings that do not name their modules: {stale}"

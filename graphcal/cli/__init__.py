@@ -8,6 +8,12 @@ that needs them, so ``graphcal --help`` is instant.
 
 Every sub-command prints to stdout; errors print one line to stderr, exit
 non-zero and never show a traceback (set ``GRAPHCAL_DEBUG=1`` to see one).
+
+The command modules: ``solve`` (solve, identifiability, sensitivity), ``report``, ``dataset`` (info),
+``plan``, ``program``, ``check`` (check-program), ``simulate``, ``sockets`` (import-sockets), ``record``,
+``verify`` (verify, simulate-verification, export), ``crossval``, ``dynamics`` (clamping, friction and
+their simulations), ``batch`` (batch, fleet); shared by them: ``args`` (argument types, shared flags),
+``flags`` (library parameter names to flags), ``output`` (writing a command's outputs).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``graphcal plan``: the uncertainty a program will give, before the robot moves (issue 19)."""
+"""``graphcal plan``: the uncertainty a program will give, before the robot moves."""
 
 from __future__ import annotations
 

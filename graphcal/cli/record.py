@@ -1,4 +1,4 @@
-"""``graphcal record``: a recording server that grows a dataset from a joint stream (issue 21)."""
+"""``graphcal record``: a recording server that grows a dataset from a joint stream."""
 
 from __future__ import annotations
 

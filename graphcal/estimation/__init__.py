@@ -6,10 +6,18 @@
   settled; ``free_set``: a URDF chain's fixed set chosen from the data;
 - ``graph``: the set-up stage (``decide_setup``) and ``build_problem``; ``problem``: the factor graph built
   from a set-up, its keys and the numpy mirror of its Jacobian; ``newton``: the Gauss-Newton step of its rows;
+- ``consistent``: a dataset moved onto its constraints, where structural identifiability is judged;
+- ``outliers``: poses the noise model does not explain; ``seating``: the socket seating error;
+  ``far``: parameters moved beyond any plausible error, and the likely cause;
+- ``layout``: the names of the estimated quantities and their columns; ``chain``: a batch's kinematics at its
+  current parameters; ``priors``: weak priors toward nominal and what the data determined against them;
 - ``rank``: the rank check of a solve; ``identifiability``: the full analysis (thesis 3.5);
 - ``solve``: the pipeline of stages, GTSAM Levenberg-Marquardt and marginals; ``lm``: LM driven one iteration
   at a time; ``result``: :class:`CalibrationResult`; ``diagnostics``: its :class:`Status` and what the
   solve found on its way;
-- ``fit_report``: the lmfit-style text and Markdown report;
+- ``result_json`` with ``result_schema``: the result's file form, written and read back; ``evaluate``: a result
+  read from a file evaluated on its dataset, no solve;
+- ``fit_report``: the lmfit-style text and Markdown report; ``report_sections``: the sections made of the result;
+- ``live``: the estimate while the robot is still recording (``gtsam.ISAM2``);
 - ``scale``: the thesis's two-rod interpolation (3.4); ``resolve``: re-solving a result JSON.
 """

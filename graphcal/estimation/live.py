@@ -1,4 +1,4 @@
-"""The estimate while the robot is still recording: new poses into ``gtsam.ISAM2`` as they arrive (issue 21).
+"""The estimate while the robot is still recording: new poses into ``gtsam.ISAM2`` as they arrive.
 
 :class:`LiveEstimator` takes the poses as they are recorded (:meth:`LiveEstimator.add`,
 arrays; it reads no file), builds the factors

@@ -3,7 +3,7 @@
 Most controllers cannot take new kinematic parameters. The calibrated model
 can still be used: every target of a program is rewritten so that the real
 robot (the calibrated model) puts its tool where the nominal model would
-have put it (issue 20, part 4).
+have put it.
 
 - A joint target ``q`` (RAPID ``jointtarget``, or a row of the program CSV)
   meant the nominal tool pose ``T = F_nom(q)``; it becomes

@@ -1,6 +1,7 @@
 """The robot: kinematic models and what follows from them alone.
 
 - ``model``: :class:`RobotModel` (DH, modified DH, Hayati's beta), named parameters, TOML I/O;
+- ``files``: built-in names, robot TOML files and URDFs read into a model; ``urdf``: a URDF's serial chain;
 - ``kinematics``: vectorised forward kinematics and analytic Jacobians;
 - ``ik``: inverse kinematics (position, pose, onto a sphere);
 - ``gravity``: gravity torques and the joint deflection of eq. 5.1;

@@ -1,4 +1,4 @@
-"""Uncertainty predicted before measuring: what a program will identify, and how well (issue 19).
+"""Uncertainty predicted before measuring: what a program will identify, and how well.
 
 A program's nominal targets are where the robot will be. Linearised there,
 with the joint noise the encoders will have, the solve's own covariance is

@@ -1,4 +1,5 @@
 """Verification against an external measurement system (thesis 5.5): ``data`` (the verification
 CSV, the models to compare), ``frames`` (best-fit base and tool frames), ``accuracy`` (errors, ISO 9283),
-``verify`` (:class:`Verification`).
+``verify`` (:class:`Verification`), ``constancy`` (the ball-bar's checks, 5.4: a constant rod, a still
+fixed point).
 """
