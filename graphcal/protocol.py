@@ -173,7 +173,7 @@ def _typed(hint: Any, value: Any) -> Any:
     if origin is tuple:
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_typed(args[0], v) for v in value)
-        return tuple(_typed(a, v) for a, v in zip(args, value)) if args else tuple(value)
+        return tuple(_typed(a, v) for a, v in zip(args, value, strict=True)) if args else tuple(value)
     if origin in (dict, Mapping, typing.Mapping) or (isinstance(origin, type) and issubclass(origin, Mapping)):
         key, item = args if args else (Any, Any)
         return {(int(k) if key is int else k): _typed(item, v) for k, v in value.items()}

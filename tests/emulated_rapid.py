@@ -338,7 +338,7 @@ class Controller:
             raise Refused(f"a call of a routine that is not declared: {name}")
         if len(args) != len(routine.params):
             raise Refused(f"{name} takes {len(routine.params)} argument(s), given {len(args)}")
-        frame = dict(zip(routine.params, args))
+        frame = dict(zip(routine.params, args, strict=True))
         try:
             self.block(routine.body, frame)
         except _Return as r:

@@ -231,7 +231,7 @@ class Controller:
             if kwargs or len(args) != len(user[2]):
                 raise Refused(f"{name} takes {len(user[2])} argument(s)")
             try:
-                self.block(user[3], dict(zip(user[2], args)))
+                self.block(user[3], dict(zip(user[2], args, strict=True)))
             except _Return as r:
                 return r.value
             return None

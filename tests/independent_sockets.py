@@ -52,7 +52,7 @@ def fit_sockets(nominal: dict[str, float], free: list[str], n_joints: int, q: np
     """
     def unpack(x):
         values = dict(nominal)
-        values.update(zip(free, x[: len(free)]))
+        values.update(zip(free, x[: len(free)], strict=True))
         return values, x[len(free):].reshape(-1, 3)
 
     def residual(x):

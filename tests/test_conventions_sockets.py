@@ -124,7 +124,7 @@ def test_point_factor_jacobians():
     q = random_joints(model, 3, seed=1)
 
     def point_model(theta, part=slice(None)):
-        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q[part], names)
+        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist(), strict=True))), q[part], names)
         return jac.position, jac.parameters
 
     p = len(names)
@@ -144,7 +144,7 @@ def test_point_factor_jacobians():
         def err(z, f=f):
             return f.unwhitenedError(values(z))
 
-        ball = tool_positions(model.with_parameters(dict(zip(names, x[:p].tolist()))), q[k : k + 1])[0]
+        ball = tool_positions(model.with_parameters(dict(zip(names, x[:p].tolist(), strict=True))), q[k : k + 1])[0]
         np.testing.assert_allclose(err(x), ball - x[p:], atol=1e-12)  # p - c from the forward kinematics
         a, _ = f.linearize(values(x)).jacobian()
         whitened_numeric = np.linalg.inv(np.linalg.cholesky(cov)) @ numericalDerivative11(err, x, 1e-6)
@@ -200,7 +200,7 @@ def test_socket_constraint_recovers_seven_axis_errors(tmp_path):
     ds = load_dataset(_socket_dataset(tmp_path, true, "panda", sockets, 40, 2e-5, seed=5))
     result = solve(ds, SolveOptions(robust="none"))
     assert result.converged, result.message
-    z = [(result.identified.value(n) - true.value(n)) / s for n, s in zip(result.names, result.stddev)
+    z = [(result.identified.value(n) - true.value(n)) / s for n, s in zip(result.names, result.stddev, strict=True)
          if n in true.parameter_names]
     assert len(z) == len(result.layout.free) and np.max(np.abs(z)) < 4
     assert result.to_json()["model"]["convention"] == "mdh" and "dh" not in result.to_json()
@@ -220,7 +220,7 @@ def test_socket_seating_error_enters_the_noise_model(tmp_path):
     seated = solve(ds, SolveOptions(robust="none", socket_sigma=1e-4))
     assert 0.8 < seated.reduced_chi2 < 1.25
     assert "100 um seating error per axis" in seated.report()
-    z = np.array([(seated.identified.value(n) - true.value(n)) / s for n, s in zip(seated.names, seated.stddev)
+    z = np.array([(seated.identified.value(n) - true.value(n)) / s for n, s in zip(seated.names, seated.stddev, strict=True)
                   if n in true.parameter_names])
     assert np.max(np.abs(z)) < 4 and 0.5 < np.sqrt(np.mean(z**2)) < 1.5
     joints_only = solve(ds, SolveOptions(robust="none", socket_sigma=0.0))
@@ -356,7 +356,7 @@ def test_real_panda_graphcal_against_an_independent_least_squares_fit(tmp_path):
     print("\n" + cv.report())
     for size in (1, 4):
         ours = t[t.train_size == size]
-        theirs = np.array([ref[size, tr, te] for tr, te in zip(ours.train, ours.test)])
+        theirs = np.array([ref[size, tr, te] for tr, te in zip(ours.train, ours.test, strict=True)])
         print(f"train on {size}: graphcal {ours.consistency.mean() * 1e6:.0f} / {ours.consistency.median() * 1e6:.0f} um,"
               f" independent least squares {theirs.mean() * 1e6:.0f} / {np.median(theirs) * 1e6:.0f} um (mean/median)")
         # at least as good with the same free set (weak priors, the estimated seating error, Huber)
@@ -374,7 +374,7 @@ def test_real_panda_block_cv_selection_beats_least_squares_trained_on_one_placem
     ref = _independent_crossval(ds, (1,))
     t = crossval(ds, (1,), select="block-cv").table()
     plain = crossval(ds, (1,)).table()
-    theirs = np.array([ref[1, tr, te] for tr, te in zip(t.train, t.test)])
+    theirs = np.array([ref[1, tr, te] for tr, te in zip(t.train, t.test, strict=True)])
     print(f"\ntrain on 1: block-cv {t.consistency.mean() * 1e6:.0f} / {t.consistency.median() * 1e6:.0f} um, "
           f"all parameters {plain.consistency.mean() * 1e6:.0f} / {plain.consistency.median() * 1e6:.0f} um, "
           f"independent least squares {theirs.mean() * 1e6:.0f} / {np.median(theirs) * 1e6:.0f} um (mean/median)")

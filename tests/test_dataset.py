@@ -38,7 +38,7 @@ def test_dynamics_correction_applied(dataset_dir):
     rng = np.random.default_rng(0)
     tau = rng.normal(0, 20, (len(text) - 1, 6))
     lines = [text[0] + ",tau1,tau2,tau3,tau4,tau5,tau6,comment"]
-    for row, t in zip(text[1:], tau):
+    for row, t in zip(text[1:], tau, strict=True):
         lines.append(row + "," + ",".join(repr(float(v)) for v in t) + ",hello")
     (dataset_dir / "poses.csv").write_text("\n".join(lines) + "\n")
     with (dataset_dir / "experiment.toml").open("a") as fh:

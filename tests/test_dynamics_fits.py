@@ -44,7 +44,7 @@ def test_clamping_recovers_table_5_1_and_backlash_within_3_std(tmp_path, seed):
     path = simulate_clamping(TABLE_5_1, BACKLASH, np.random.default_rng(seed), tmp_path / "c.csv").path
     result = fit_clamping(path)
     assert [f.joint for f in result.fits] == [1, 2, 3, 4, 5, 6]
-    for f, k, b in zip(result.fits, TABLE_5_1, BACKLASH):
+    for f, k, b in zip(result.fits, TABLE_5_1, BACKLASH, strict=True):
         assert abs(f.k - k) < 3 * f.k_std, (f.joint, f.k, f.k_std, k)
         assert abs(f.backlash - b) < 3 * f.backlash_std, (f.joint, f.backlash, f.backlash_std, b)
         assert abs(f.phi0) < 3 * f.phi0_std
@@ -59,7 +59,7 @@ def test_clamping_std_is_honest_over_seeds():
     z = []
     for seed in range(10, 20):
         data = simulate_clamping(TABLE_5_1, BACKLASH, np.random.default_rng(seed))
-        for f, k, b in zip(fit_clamping(data).fits, TABLE_5_1, BACKLASH):
+        for f, k, b in zip(fit_clamping(data).fits, TABLE_5_1, BACKLASH, strict=True):
             z += [(f.k - k) / f.k_std, (f.backlash - b) / f.backlash_std]
     rms = float(np.sqrt(np.mean(np.square(z))))
     assert 0.7 < rms < 1.4, rms
@@ -69,7 +69,7 @@ def test_clamping_std_is_honest_over_seeds():
 def test_position_regression_is_exact_without_torque_noise():
     data = simulate_clamping(TABLE_5_1, BACKLASH, np.random.default_rng(3), torque_noise=0.0, position_noise=1e-6)
     for regress in ("torque", "position"):
-        for f, k, b in zip(fit_clamping(data, regress=regress).fits, TABLE_5_1, BACKLASH):
+        for f, k, b in zip(fit_clamping(data, regress=regress).fits, TABLE_5_1, BACKLASH, strict=True):
             assert f.k == pytest.approx(k, rel=1e-4) and f.backlash == pytest.approx(b, rel=1e-3)
             assert f.regress == regress
 
@@ -130,11 +130,11 @@ def test_dynamics_block_loads_as_a_dataset_dynamics(tmp_path):
 
 # ------------------------------------------------------------------ friction
 def _assert_recovered(result, truth):
-    for f, p in zip(result.fits, truth):
+    for f, p in zip(result.fits, truth, strict=True):
         assert f.converged, f.message
         assert not f.at_bound
         est, std, true = f.parameters.as_array(), f.std.as_array(), p.as_array()
-        for name, e, s, t in zip(FRICTION_NAMES, est, std, true):
+        for name, e, s, t in zip(FRICTION_NAMES, est, std, true, strict=True):
             assert abs(e - t) < 3 * s, (f.joint, name, e, s, t)
             assert s < 0.1 * abs(t), (f.joint, name, s, t)
 
@@ -145,7 +145,7 @@ def test_friction_recovers_eq_3_6_within_3_std(tmp_path, seed):
     result = fit_friction(data.path)
     assert [f.joint for f in result.fits] == [1, 2, 3, 4, 5, 6]
     _assert_recovered(result, DEFAULT_FRICTION)
-    for f, p in zip(result.fits, DEFAULT_FRICTION):
+    for f, p in zip(result.fits, DEFAULT_FRICTION, strict=True):
         assert f.residual_rms == pytest.approx(0.02 * (p.fc + p.fs), rel=0.15)
 
 
@@ -153,7 +153,7 @@ def test_friction_std_is_honest_over_seeds():
     z = []
     for seed in range(10, 16):
         result = fit_friction(simulate_friction(DEFAULT_FRICTION[:3], np.random.default_rng(seed)))
-        for f, p in zip(result.fits, DEFAULT_FRICTION):
+        for f, p in zip(result.fits, DEFAULT_FRICTION, strict=True):
             z.append((f.parameters.as_array() - p.as_array()) / f.std.as_array())
     rms = float(np.sqrt(np.mean(np.square(z))))
     assert 0.6 < rms < 1.5, rms
@@ -315,7 +315,7 @@ def test_cli_simulate_and_fit_friction(tmp_path, capsys):
     doc = json.loads(out_json.read_text())
     assert doc["units"]["Fv"] == "N m s/rad"
     j2 = doc["joints"]["2"]
-    for name, p in zip(FRICTION_NAMES, DEFAULT_FRICTION[1].as_array()):
+    for name, p in zip(FRICTION_NAMES, DEFAULT_FRICTION[1].as_array(), strict=True):
         assert abs(j2[name]["value"] - p) < 3 * j2[name]["stddev"]
 
 
@@ -339,7 +339,7 @@ def test_clamping_file_in_degrees_is_refused(tmp_path, capsys):
     data = simulate_clamping(TABLE_5_1, 0.02, np.random.default_rng(0))
     path = tmp_path / "clamp_deg.csv"
     text = ["joint,motor_position,motor_torque"] + [
-        f"{j},{float(np.degrees(p))!r},{float(t)!r}" for j, p, t in zip(data.joint, data.position, data.torque)]
+        f"{j},{float(np.degrees(p))!r},{float(t)!r}" for j, p, t in zip(data.joint, data.position, data.torque, strict=True)]
     path.write_text("\n".join(text) + "\n")
     one_line_error(capsys, ["clamping", path], "clamp_deg.csv", "column 'motor_position'", "joint 1",
                    "looks like degrees; the file must be in rad")
@@ -352,7 +352,7 @@ def test_friction_file_in_degrees_is_refused(tmp_path, capsys):
     data = simulate_friction(DEFAULT_FRICTION[:2], np.random.default_rng(0))
     path = tmp_path / "friction_deg.csv"
     text = ["joint,velocity,torque"] + [f"{j},{float(np.degrees(v))!r},{float(t)!r}"
-                                        for j, v, t in zip(data.joint, data.velocity, data.torque)]
+                                        for j, v, t in zip(data.joint, data.velocity, data.torque, strict=True)]
     path.write_text("\n".join(text) + "\n")
     line = one_line_error(capsys, ["friction", path], "friction_deg.csv", "column 'velocity'", "rad/s",
                           "looks like degrees; the file must be in rad/s")

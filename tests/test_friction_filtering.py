@@ -37,7 +37,7 @@ def _z_scores(directory):
     truth = np.array(json.loads((directory / "truth.json").read_text())["dh"])
     result = solve(load_dataset(directory))
     z = {}
-    for name, est, std in zip(result.names, result.estimates, result.stddev):
+    for name, est, std in zip(result.names, result.estimates, result.stddev, strict=True):
         kind = max((k for k in DH if name.startswith(k) and name[len(k):].isdigit()), key=len, default=None)
         if kind is not None:
             z[name] = (est - truth[int(name[len(kind):]) - 1, DH.index(kind)]) / std

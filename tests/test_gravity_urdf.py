@@ -68,11 +68,11 @@ def test_gravity_torques_from_the_urdf_inertials_are_the_potentials_slope():
     q = rng.uniform(np.maximum(model.lower, -3.0), np.minimum(model.upper, 3.0), (12, model.n_joints))
     tau = gravity_torques(model, q)
     h = 1e-3
-    for row, got in zip(q, tau):
+    for row, got in zip(q, tau, strict=True):
         want = []
         for i, name in enumerate(model.joint_names):
             def v(step: float) -> float:
-                values = dict(zip(model.joint_names, row))
+                values = dict(zip(model.joint_names, row, strict=True))
                 values[name] += step
                 return potential(text, values)
             want.append((-v(2 * h) + 8 * v(h) - 8 * v(-h) + v(-2 * h)) / (12 * h))  # five-point stencil

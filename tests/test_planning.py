@@ -35,7 +35,7 @@ def test_the_prediction_is_what_a_simulated_run_of_the_program_gives(program, tm
         sim = simulate_program(program, noise=1e-4, seed=seed)
         result = solve(load_dataset(sim.write(tmp_path / f"run{seed}")))
         assert result.converged
-        rel = relative_differences(prediction, dict(zip(result.names, result.stddev)))
+        rel = relative_differences(prediction, dict(zip(result.names, result.stddev, strict=True)))
         assert set(rel) == set(prediction.std)  # every free parameter and fixture coordinate
         worst.append(max(abs(v) for v in rel.values()))
     assert max(worst) < 0.20, worst  # each std within 20 %
@@ -96,7 +96,7 @@ def test_program_runs_every_spiral_in_both_wrist_configurations(tmp_path, capsys
         assert p_both.std[name] < p_one.std[name] / 5, (name, p_one.std[name], p_both.std[name])
     sim = simulate_program(both, noise=1e-4, seed=3)
     result = solve(load_dataset(sim.write(tmp_path / "run")))
-    rel = relative_differences(p_both, dict(zip(result.names, result.stddev)))
+    rel = relative_differences(p_both, dict(zip(result.names, result.stddev, strict=True)))
     assert max(abs(v) for v in rel.values()) < 0.20
 
 

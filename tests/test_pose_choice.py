@@ -128,6 +128,6 @@ def test_the_spiral_program_at_the_issue_fixture_sees_the_wrist(tmp_path, capsys
     assert prediction.std["alpha5"] <= 0.15e-3 and prediction.std["theta4"] <= 0.15e-3, prediction.std
     sim = simulate_program(program, noise=1e-4, seed=5)
     result = solve(load_dataset(sim.write(tmp_path / "run")))
-    rel = relative_differences(prediction, dict(zip(result.names, result.stddev)))
+    rel = relative_differences(prediction, dict(zip(result.names, result.stddev, strict=True)))
     assert max(abs(v) for v in rel.values()) < 0.20, rel
     assert mod.read_text().count("Stop;") == 2 * (program.n_passes - 1)

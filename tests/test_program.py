@@ -110,7 +110,7 @@ def test_rapid_text_parses_back_to_the_same_joints(programs):
     assert list(parsed.names) == [f"jt{k + 1:04d}" for k in range(program.n_targets)]
     # Recorded targets stop (fine); transport moves fly by.
     moves = [line.strip() for line in text.splitlines() if line.strip().startswith("MoveAbsJ")]
-    assert all(("fine" in m) == (k != "transport") for m, k in zip(moves, program.kinds))
+    assert all(("fine" in m) == (k != "transport") for m, k in zip(moves, program.kinds, strict=True))
 
 
 def test_csv_round_trip_is_exact(programs, tmp_path):
@@ -238,7 +238,7 @@ def test_simulated_program_solves_to_the_shadow_errors(programs, tmp_path):
     std = table.loc[free, "stddev"].to_numpy()
     assert np.all(std < 1e-3)  # the program observes every free parameter (< 1 mm, 1 mrad)
     z = np.array([(table.loc[n, "deviation"] - errors.get(n, 0.0)) / table.loc[n, "stddev"] for n in free])
-    assert np.all(np.abs(z) < 3.0), dict(zip(free, np.round(z, 2)))
+    assert np.all(np.abs(z) < 3.0), dict(zip(free, np.round(z, 2), strict=True))
     for fid in (0, 1):
         fixture_z = (result.fixture_centre(fid) - np.asarray(sim.fixtures[fid])) / result.fixture_stddev(fid)
         assert np.all(np.abs(fixture_z) < 3.0)

@@ -69,7 +69,7 @@ def independent_prediction(model, q: np.ndarray, fixture, rod: float, names, noi
     white = jac / sigma[:, None]
     std = np.sqrt(np.diag(np.linalg.inv(white.T @ white)))
     s = np.linalg.svd(white / np.linalg.norm(white, axis=0), compute_uv=False)
-    return dict(zip(list(names) + ["fixture0_x", "fixture0_y", "fixture0_z"], std)), float(s[0] / s[-1])
+    return dict(zip(list(names) + ["fixture0_x", "fixture0_y", "fixture0_z"], std, strict=True)), float(s[0] / s[-1])
 
 
 def test_the_default_program_meets_the_reachable_pose_bound_on_the_irb140(tmp_path, capsys):

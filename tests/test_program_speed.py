@@ -61,14 +61,14 @@ def test_trial_passes_from_a_shared_prefix_equal_the_passes_solved_afresh():
     with reused_prefixes() as counts:
         shared = [_fresh(model, g, options, lower, upper) for g in guides]
     alone = [_fresh(model, g, options, lower, upper) for g in guides]
-    for a, b in zip(shared, alone):
+    for a, b in zip(shared, alone, strict=True):
         assert np.array_equal(a.target, b.target) and np.array_equal(a.joints, b.joints)
         assert a.unreachable == b.unreachable and a.sign == b.sign
     total = sum(g.n_targets for g in guides)
     assert counts.solved + counts.reused == total
     # the 3- and 2-spiral passes solve only their way back to the dock
     back = sum(int(np.sum(np.arange(g.n_targets) > np.flatnonzero(g.spiral == len(DIRECTIONS[:k]) - 1)[-1]))
-               for g, k in zip(guides[1:], (3, 2)))
+               for g, k in zip(guides[1:], (3, 2), strict=True))
     assert counts.solved == guides[0].n_targets + back, (counts, total)
 
 
@@ -110,7 +110,7 @@ def test_the_set_up_search_gives_the_same_result_with_two_worker_processes():
                                                                    "scattered poses, chosen"]
     assert one.candidates.equals(two.candidates)
     assert one.kept == two.kept and len(one.programs) == len(two.programs)
-    for a, b in zip(one.programs, two.programs):
+    for a, b in zip(one.programs, two.programs, strict=True):
         assert np.array_equal(a.joints, b.joints) and a.kinds == b.kinds
     assert one.prediction.std == two.prediction.std
 
@@ -140,7 +140,7 @@ def test_chains_solved_together_equal_chains_solved_one_by_one():
         assert counts.solved == sum(g.n_targets for g in guides)
         together = [_fresh(model, g, options, lower, upper) for g in guides]
         assert counts.reused == sum(g.n_targets for g in guides)
-    for guide, a in zip(guides, together):
+    for guide, a in zip(guides, together, strict=True):
         b = _fresh(model, guide, options, lower, upper)
         assert np.array_equal(a.target, b.target) and np.array_equal(a.joints, b.joints)
         assert a.unreachable == b.unreachable and a.sign == b.sign

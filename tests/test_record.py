@@ -98,7 +98,7 @@ def test_a_streamed_program_is_the_dataset_and_its_result_is_the_batch_solve(sim
     recorded = json.loads((out / "result.json").read_text())
     batch = solve(load_dataset(root / "sim"))
     assert recorded["status"] == batch.status
-    for name, est, std in zip(batch.names, batch.estimates, batch.stddev):
+    for name, est, std in zip(batch.names, batch.estimates, batch.stddev, strict=True):
         entry = recorded["parameters"].get(name)
         if entry is not None:
             assert abs(entry["estimate"] - est) <= 1e-3 * std and entry["stddev"] == pytest.approx(std, rel=0.01)
@@ -251,7 +251,7 @@ def test_live_estimates_converge_to_the_batch_solve_and_the_stop_rule_fires_at_t
     total = len(text.splitlines()) - 1
     assert total >= 1900
     full = solve(load_dataset(tmp_path / "sim"))
-    robot = [(n, s) for n, s in zip(full.names, full.stddev) if not n.startswith("fixture")]
+    robot = [(n, s) for n, s in zip(full.names, full.stddev, strict=True) if not n.startswith("fixture")]
     from graphcal.robot.model import is_angle
 
     until = (1.5 * max(s for n, s in robot if not is_angle(n)), 1.5 * max(s for n, s in robot if is_angle(n)))

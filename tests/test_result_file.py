@@ -99,7 +99,7 @@ def test_a_result_file_of_format_1_still_loads():
     ref = results_report = with_poses(old, load_dataset("irb140_table52")).report().splitlines()
     expected = V1_REPORT.read_text().splitlines()
     assert len(ref) == len(expected)
-    differ = [e.strip() for e, g in zip(expected, results_report) if e != g]
+    differ = [e.strip() for e, g in zip(expected, results_report, strict=True) if e != g]
     assert len(differ) == len(V1_UNRECORDED) and all(d.startswith(V1_UNRECORDED) for d in differ), differ
 
 

@@ -43,7 +43,7 @@ def test_a_scattered_program_records_the_poses_it_can_join_and_every_move_is_one
     balls = tool_positions(model, recorded)
     given = tool_positions(model, poses)
     found = [np.min(np.linalg.norm(balls - b, axis=1) + np.abs(recorded[:, 4] - p[4])) < 1e-9
-             for b, p in zip(given, poses)]
+             for b, p in zip(given, poses, strict=True)]
     assert sum(found) == program.n_recorded
     lost = [u for u in program.unreachable if u.kind == "spiral"]
     assert program.n_recorded + len(lost) == len(poses) and all(u.reason for u in lost)
@@ -131,6 +131,6 @@ def test_moves_solved_together_are_the_moves_solved_one_by_one():
         together = _routes(model, centre, ROD, moves, options)
         alone = [_route(model, centre, ROD, a, b, options) for a, b in moves]
         assert sum(v is None for v, _ in alone) >= 3 and sum(v is not None for v, _ in alone) >= 10
-        for (v1, why1), (v2, why2) in zip(together, alone):
+        for (v1, why1), (v2, why2) in zip(together, alone, strict=True):
             assert why1 == why2
             assert (v1 is None and v2 is None) or np.array_equal(v1, v2)

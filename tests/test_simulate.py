@@ -67,7 +67,7 @@ def test_cli_simulate_writes_dataset_and_truth(tmp_path, capsys):
     ds = load_dataset(out)
     assert ds.n_poses == 120
     true_model = load_robot("irb140").with_parameters(
-        {n: v for n, v in zip(ds.robot.dh_names, np.array(truth["dh"]).T.ravel())}
+        {n: v for n, v in zip(ds.robot.dh_names, np.array(truth["dh"]).T.ravel(), strict=True)}
     )
     q_true = np.loadtxt(out / "truth_poses.csv", delimiter=",", skiprows=1)[:, :6]
     centre = np.array(truth["fixtures"]["0"])

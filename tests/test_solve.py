@@ -41,7 +41,7 @@ def test_covariance_is_honest_over_seeds(tmp_path):
         sim, result = _solve_sim(tmp_path, SimulationSpec(n_poses=300, seed=200 + seed), name=f"s{seed}")
         assert result.converged
         truth = sim.true.parameters()
-        for name, est, std in zip(result.names, result.estimates, result.stddev):
+        for name, est, std in zip(result.names, result.estimates, result.stddev, strict=True):
             if name in truth:
                 z.append((est - truth[name]) / std)
     z = np.asarray(z)

@@ -37,6 +37,6 @@ def test_estimates_and_stds_as_before_the_speed_work(name, tmp_path):
     assert list(result.names) == ref["names"]
     std = np.asarray(ref["stddev"])
     shift = np.abs(result.estimates - np.asarray(ref["estimates"])) / std
-    assert shift.max() < 1e-3, dict(zip(result.names, shift.round(6)))
+    assert shift.max() < 1e-3, dict(zip(result.names, shift.round(6), strict=True))
     ratio = result.stddev / std - 1
-    assert np.abs(ratio).max() < 1e-3, dict(zip(result.names, ratio.round(6)))
+    assert np.abs(ratio).max() < 1e-3, dict(zip(result.names, ratio.round(6), strict=True))

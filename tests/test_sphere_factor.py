@@ -19,7 +19,7 @@ from .helpers import random_joints
 
 def _point_model(model, q, names):
     def point_model(theta, part=slice(None)):
-        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist()))), q[part], names)
+        jac = jacobians(model.with_parameters(dict(zip(names, theta.tolist(), strict=True))), q[part], names)
         return jac.position, jac.parameters
 
     return point_model
@@ -46,7 +46,7 @@ def test_factor_jacobians_match_numerical_derivative(seed):
     centres = {0: np.array([0.45, 0.1, 0.15]), 1: np.array([0.4, -0.2, 0.3])}
     x = np.concatenate([theta, centres[0], centres[1], [0.27]])
     noise = gtsam.noiseModel.Isotropic.Sigma(1, 1e-4)
-    ball = tool_positions(model.with_parameters(dict(zip(names, theta.tolist()))), q)
+    ball = tool_positions(model.with_parameters(dict(zip(names, theta.tolist(), strict=True))), q)
     for k in range(len(q)):
         factor = batch.factor(k, noise)
         assert factor.keys() == [STATE_KEY]

@@ -46,7 +46,7 @@ def test_the_panda_urdf_is_the_built_in_panda():
     np.testing.assert_allclose(naive_forward(URDF / "panda.urdf", "panda_link0", "ball_link", q)[:, :3, 3],
                                forward(replace(model, tool=ball.tip_xyz), q)[:, :3, 3], atol=1e-9)
     assert abs(ball.tip_xyz[2] - model.tool[2]) < 1e-4  # the TOML's 0.2405 m: flange + hand + ball
-    for joint, lo, hi in zip(ball.joints, model.lower, model.upper):  # limits come from the URDF
+    for joint, lo, hi in zip(ball.joints, model.lower, model.upper, strict=True):  # limits come from the URDF
         assert (joint.lower, joint.upper) == pytest.approx((lo, hi), abs=1e-4)
 
 

@@ -144,7 +144,7 @@ def _recover(tmp_path, robot, tip, fixtures, rod, seed, n=500):
     assert set(fixed) <= set(result.layout.fixed) <= set(fixed) | set(chosen.tied_at_nominal)
     truth = {p: sim.true.value(p) for p in model.parameter_names if p not in result.layout.fixed}
     for fid, centre in sim.fixtures.items():
-        truth.update({f"fixture{fid}_{a}": float(c) for a, c in zip("xyz", centre)})
+        truth.update({f"fixture{fid}_{a}": float(c) for a, c in zip("xyz", centre, strict=True)})
     z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)] for p, v in truth.items()}
     return result, z, fixed, reasons
 
@@ -189,7 +189,7 @@ def test_the_calibrated_urdf_changes_only_joint_origins_and_reloads_to_the_resul
     before = (ds.path / "slider.urdf").read_text().splitlines()
     after = (tmp_path / "cal.urdf").read_text().splitlines()
     assert len(before) == len(after)
-    changed = [(a, b) for a, b in zip(before, after) if a != b]
+    changed = [(a, b) for a, b in zip(before, after, strict=True) if a != b]
     assert changed and all("<origin " in b for _, b in changed)  # nothing but origins moved
     assert "<!-- a comment that the calibrated URDF keeps -->" in after[2]
     cal = load_calibrated_model(out)

@@ -371,7 +371,7 @@ def fleet_report(
         zp, median, mad, spread = _robust_z(x, _median(std[p].to_numpy()))
         if enough:
             z[p] = zp
-        hits = [n for n, v in zip(names, zp) if enough and abs(v) > options.z_threshold]
+        hits = [n for n, v in zip(names, zp, strict=True) if enough and abs(v) > options.z_threshold]
         for n in hits:
             flag_rows.append({"robot": n, "parameter": p, "unit": "rad" if is_angle(p) else "m",
                               "deviation": float(dev.loc[n, p]), "median": median, "z": float(z.loc[n, p])})
@@ -392,7 +392,7 @@ def fleet_report(
     lengths = _scale_lengths(results[0], free, options)
     scale_rows = []
     if lengths:
-        for n, r in zip(names, results):
+        for n, r in zip(names, results, strict=True):
             s, s_std = scale_factor(r, lengths)
             rod = float(r.rod_length)
             exact = _rod_exact(r)

@@ -210,7 +210,7 @@ def batch_entries(specs: Sequence[str | Path]) -> tuple[tuple[DatasetEntry, ...]
     """Expand ``specs`` (:func:`expand_datasets`) and name each dataset's outputs."""
     datasets, skipped = expand_datasets(specs)
     names = output_names(datasets)
-    return tuple(DatasetEntry(i, d, n) for i, (d, n) in enumerate(zip(datasets, names))), tuple(skipped)
+    return tuple(DatasetEntry(i, d, n) for i, (d, n) in enumerate(zip(datasets, names, strict=True))), tuple(skipped)
 
 
 # ------------------------------------------------------------------ runners
@@ -333,12 +333,12 @@ def _run_locked(entries, skipped, out_dir: Path, options: BatchOptions) -> Batch
             interrupts.finishing = True  # a signal from here on is noted, and reported once the summary is written
             progress.close()
         seconds = time.perf_counter() - start
-        missing = [e.dataset for e, o in zip(entries, outcomes) if o is None]
+        missing = [e.dataset for e, o in zip(entries, outcomes, strict=True) if o is None]
         if missing and interrupts.signum is None:  # pragma: no cover - every runner reports every task
             raise GraphcalError(f"the batch lost {len(missing)} dataset(s): {', '.join(missing)}")
         name = signal_name(interrupts.signum or signal.SIGINT)
-        final = tuple(o if o is not None else not_run(e.dataset, name) for e, o in zip(entries, outcomes))
-        for e, o in zip(entries, outcomes):
+        final = tuple(o if o is not None else not_run(e.dataset, name) for e, o in zip(entries, outcomes, strict=True))
+        for e, o in zip(entries, outcomes, strict=True):
             if o is None:  # no earlier run's result beside a summary that says this one was not run
                 write_outcome(out_dir, e.name, final[e.index], stamp)
         summary = summary_table(entries, final)

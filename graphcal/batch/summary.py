@@ -64,7 +64,7 @@ def summary_row(entry: DatasetEntry, outcome: SolveOutcome) -> dict[str, Any]:
 
 def summary_table(entries: Sequence[DatasetEntry], outcomes: Sequence[SolveOutcome]) -> pd.DataFrame:
     """The summary: one row per dataset, in input order, failed ones included."""
-    rows = [summary_row(e, o) for e, o in zip(entries, outcomes)]
+    rows = [summary_row(e, o) for e, o in zip(entries, outcomes, strict=True)]
     columns = list(SUMMARY_COLUMNS)
     for row in rows:
         columns += [c for c in row if c not in columns]

@@ -224,7 +224,7 @@ def check_setup(cell: Cell, fixture: Sequence[float], rod_length: float) -> None
         raise CellError(f"{cell.origin}: the fixture ({x:g}, {y:g}, {z:g}) m is not above the floor "
                         f"(z {cell.floor:g} m)")
     for box in cell.boxes:
-        if all(lo < v < hi for v, lo, hi in zip((x, y, z), box.lower, box.upper)):
+        if all(lo < v < hi for v, lo, hi in zip((x, y, z), box.lower, box.upper, strict=True)):
             raise CellError(f"{cell.origin}: the fixture ({x:g}, {y:g}, {z:g}) m is inside box '{box.name}'")
     for cyl in cell.cylinders:
         if cyl.bottom < z < cyl.top and math.hypot(x - cyl.centre[0], y - cyl.centre[1]) < cyl.radius:
@@ -437,7 +437,7 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray
     upper = np.full(lower.shape, np.inf)
     both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
     if both:
-        cols, first, second = (np.array(v) for v in zip(*both))
+        cols, first, second = (np.array(v) for v in zip(*both, strict=True))
         for start in range(0, n, BOUND_CHUNK):  # every pair at once, a chunk of samples at a time
             rows = slice(start, start + BOUND_CHUNK)
             ends = np.stack([np.stack([cap.a[rows], cap.b[rows]]) for cap in caps])  # (C, 2, m, 3)

@@ -171,7 +171,7 @@ def _boxes(data: Mapping[str, Any], origin: str) -> tuple[Box, ...]:
                 raise CellError(f"{origin}: box '{name}' needs '{key}' = [x, y, z] (m)")
         lo = _lengths(item["min"], 3, f"box '{name}' min", origin)
         hi = _lengths(item["max"], 3, f"box '{name}' max", origin)
-        for axis, a, b in zip("xyz", lo, hi):
+        for axis, a, b in zip("xyz", lo, hi, strict=True):
             if not a < b:
                 raise CellError(f"{origin}: box '{name}': min {axis} {a:g} m is not below max {axis} {b:g} m")
         boxes.append(Box(name, lo, hi))  # type: ignore[arg-type]

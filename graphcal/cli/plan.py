@@ -96,7 +96,7 @@ def cmd_setup(args: argparse.Namespace) -> int:
         raise GraphcalError(f"the best program(s) collide at {n} target(s) or move(s) (listed above); nothing written "
                             "(a smaller --box, --cell)")
     outputs, notes = {}, {}
-    for k, (path, program) in enumerate(zip(csvs, found.programs)):
+    for k, (path, program) in enumerate(zip(csvs, found.programs, strict=True)):
         outputs[path] = program.csv()
         notes[path] = f"the best program{'' if len(csvs) == 1 else f' for fixture {k}'} (rad)"
     if args.json is not None:

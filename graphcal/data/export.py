@@ -522,7 +522,7 @@ def changes_table(
     if calibrated.spring_constant is not None and nominal.spring_constant is not None \
             and calibrated.spring_constant != nominal.spring_constant:
         lines.append("# Spring constants (rad/(N m), motor side):")
-        for i, (kn, kc) in enumerate(zip(nominal.spring_constant, calibrated.spring_constant)):
+        for i, (kn, kc) in enumerate(zip(nominal.spring_constant, calibrated.spring_constant, strict=True)):
             lines.append(f"{f'spring{i + 1}':<10} {'':<4} {kn:>16.6g} {kc:>16.6g}")
     return "\n".join(lines) + "\n"
 

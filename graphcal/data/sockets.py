@@ -73,8 +73,8 @@ def read_placements(root: Path, n_joints: int) -> list[Placement]:
         if not any(present):
             continue
         if not all(present):
-            missing = [f.name for f, ok in zip(files, present) if not ok]
-            raise DatasetError(f"{sub}: has {', '.join(f.name for f, ok in zip(files, present) if ok)} "
+            missing = [f.name for f, ok in zip(files, present, strict=True) if not ok]
+            raise DatasetError(f"{sub}: has {', '.join(f.name for f, ok in zip(files, present, strict=True) if ok)} "
                                f"but not {', '.join(missing)}")
         out.append(Placement(sub.name, tuple(read_joint_csv(f, n_joints) for f in files)))  # type: ignore[arg-type]
     if not out:
@@ -113,7 +113,7 @@ def import_sockets(
         robot = str(Path(robot).resolve())
     placements = read_placements(Path(root), model.n_joints)
     for placement in placements:
-        for hole, q in zip(HOLES, placement.holes):
+        for hole, q in zip(HOLES, placement.holes, strict=True):
             found = limit_violation(q, model)
             if found is not None:
                 k, j, text = found

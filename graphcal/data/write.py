@@ -68,11 +68,11 @@ def poses_text(dataset: Dataset) -> str:
     """poses.csv's text: the header, then one row per pose (readings, not the compliance-corrected ``q``)."""
     blocks: list[list[str]] = [[repr(float(v)) for v in row] for row in dataset.q_measured]
     if len(dataset.fixtures) > 1:
-        for row, fid in zip(blocks, dataset.fixture_id):
+        for row, fid in zip(blocks, dataset.fixture_id, strict=True):
             row.append(str(int(fid)))
     for values in (dataset.torques, dataset.velocities):
         if values is not None:
-            for row, v in zip(blocks, np.asarray(values)):
+            for row, v in zip(blocks, np.asarray(values), strict=True):
                 row += [repr(float(x)) for x in v]
     extra = list(dataset.extra_text.values())
     lines = [csv_line(poses_columns(dataset))]

@@ -90,7 +90,7 @@ def _read_table(path: Path | str, required: Sequence[str], optional: Sequence[st
     if missing:
         raise table.missing(missing[0], f"a {kind} file needs columns {needs}")
     names = [*required, *(c for c in optional if c in table.header)]
-    out = dict(zip(names, table.numeric(names).T))
+    out = dict(zip(names, table.numeric(names).T, strict=True))
     joint = out["joint"]
     bad = (joint != np.round(joint)) | (joint < 1) | (joint > MAX_JOINT)
     if bad.any():
@@ -127,7 +127,7 @@ def _check_motor_speed(table: Table, velocity: np.ndarray) -> None:
 def _csv_text(header: Sequence[str], columns: Sequence[np.ndarray]) -> str:
     """CSV text with ints as ints and floats in their shortest round-trip form."""
     lines = [",".join(header)]
-    for values in zip(*columns):
+    for values in zip(*columns, strict=True):
         lines.append(",".join(str(int(v)) if isinstance(v, (int, np.integer)) else repr(float(v)) for v in values))
     return "\n".join(lines) + "\n"
 

@@ -82,7 +82,7 @@ class FrictionParameters:
 
     def as_dict(self) -> dict[str, float]:
         """``{"Fc": .., "Fs": .., "vs": .., "alpha": .., "Fv": ..}`` (thesis names)."""
-        return dict(zip(FRICTION_NAMES, self.as_array().tolist()))
+        return dict(zip(FRICTION_NAMES, self.as_array().tolist(), strict=True))
 
     def torque(self, velocity: np.ndarray) -> np.ndarray:
         """Friction torque (N m) at motor velocities ``velocity`` (rad/s), any shape."""
@@ -284,7 +284,7 @@ class FrictionResult(Reportable):
             zero = f", {f.n_zero} at v = 0 left out" if f.n_zero else ""
             lines.append(f"joint {f.joint}: {f.n_points} points{zero}, rms {f.residual_rms:.4g} N m, {status}")
             for name, value, std, init in zip(FRICTION_NAMES, f.parameters.as_array(), f.std.as_array(),
-                                              f.initial.as_array()):
+                                              f.initial.as_array(), strict=True):
                 flag = "  (at bound)" if name in f.at_bound else ""
                 lines.append(f"  {name:<6} {value:>12.6g} +/- {std:<10.3g} {_UNIT_TEXT[name]:<10}"
                              f" (init = {init:.4g}){flag}")
@@ -325,7 +325,7 @@ class FrictionResult(Reportable):
         for f in self.fits:
             entry: dict[str, Any] = {
                 name: {"value": json_number(val), "stddev": json_number(sd)}
-                for name, val, sd in zip(FRICTION_NAMES, f.parameters.as_array(), f.std.as_array())
+                for name, val, sd in zip(FRICTION_NAMES, f.parameters.as_array(), f.std.as_array(), strict=True)
             }
             entry.update(
                 initial={k: json_number(v) for k, v in f.initial.as_dict().items()},

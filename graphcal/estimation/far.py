@@ -36,7 +36,7 @@ SCALE_RATIO = 0.05
 
 def far_from_nominal(result: "CalibrationResult") -> tuple[str, ...]:
     """Sentences naming what moved too far and its likely cause; empty when nothing did."""
-    values = dict(zip(result.names, np.asarray(result.estimates, dtype=float).tolist()))
+    values = dict(zip(result.names, np.asarray(result.estimates, dtype=float).tolist(), strict=True))
     far = []
     for name in result.layout.free:
         if name.startswith("spring"):

@@ -176,7 +176,7 @@ def deviation_table(result: "CalibrationResult") -> list[list[str]]:
 
 def _text_table(rows: list[list[str]], indent: str = "    ") -> list[str]:
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
-    return [indent + "  ".join(cell.rjust(w) for cell, w in zip(r, widths)).rstrip() for r in rows]
+    return [indent + "  ".join(cell.rjust(w) for cell, w in zip(r, widths, strict=True)).rstrip() for r in rows]
 
 
 PRIOR_HEADER = ("posterior std / prior std, per parameter with a prior: near 0 the data determined it, "

@@ -123,7 +123,7 @@ def generic_model(model: RobotModel) -> RobotModel:
     """``model`` with every joint parameter moved by :data:`GENERIC_STEP` (seeded signs): a geometry with
     none of the nominal's special alignments."""
     signs = np.random.default_rng(GENERIC_SEED).choice([-1.0, 1.0], len(model.joint_parameter_names))
-    return model.with_errors({n: s * GENERIC_STEP for n, s in zip(model.joint_parameter_names, signs)})
+    return model.with_errors({n: s * GENERIC_STEP for n, s in zip(model.joint_parameter_names, signs, strict=True)})
 
 
 def _independent_given(jacobian: np.ndarray, names: tuple[str, ...], dependent: tuple[str, ...],

@@ -213,7 +213,7 @@ class Identifiability(Reportable):
         fid = next((int(n[7:-2]) for n in self.names if n.startswith("fixture")), 0)
         table = self.table_3_1(self.n_joints, fid)
         widths = [max(len(r[c]) for r in table) for c in range(len(table[0]))]
-        lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths)).rstrip() for r in table]
+        lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in table]
         return "\n".join(lines) + "\n"
 
     def to_json(self) -> dict:
@@ -314,7 +314,7 @@ def analyse(
     rank_qr = int(np.sum(diag > tolerance * diag[0])) if diag.size else 0
 
     with np.errstate(divide="ignore"):
-        conditional = dict(zip(names, 1.0 / norms))
+        conditional = dict(zip(names, 1.0 / norms, strict=True))
     index = {n: i for i, n in enumerate(names)}
     reasons: dict[str, str] = {}
     admitted: list[str] = []
@@ -336,7 +336,7 @@ def analyse(
         if rel < tolerance or std_given > limit:
             coef = np.linalg.lstsq(scaled[:, [index[a] for a in admitted]], col, rcond=None)[0] if admitted else []
             # ties are meaningful when the column lies (nearly) in the span of the admitted ones
-            ties = {a: -float(c) for a, c in zip(admitted, coef) if abs(c) > GROUP_THRESHOLD} if rel < 0.1 else {}
+            ties = {a: -float(c) for a, c in zip(admitted, coef, strict=True) if abs(c) > GROUP_THRESHOLD} if rel < 0.1 else {}
             dependencies[name] = {name: 1.0, **ties}
             tied = ", ".join(ties) or ("no strong tie: its column is small" if rel >= 0.1 else "nothing admitted")
             if rel < tolerance:
@@ -354,7 +354,7 @@ def analyse(
             return {}
         idx = [index[n] for n in selected]
         cov = np.linalg.pinv(jac[:, idx].T @ jac[:, idx])
-        return dict(zip(selected, np.sqrt(np.clip(np.diag(cov), 0, None))))
+        return dict(zip(selected, np.sqrt(np.clip(np.diag(cov), 0, None)), strict=True))
 
     std = marginal(admitted)
     for name in admitted:

@@ -47,7 +47,7 @@ class LiveEstimate:
 
     def worst(self, length: float, angle: float) -> tuple[str, float]:
         """The free robot parameter furthest above its target (std / target largest), and that ratio."""
-        ratios = {n: s / (angle if is_angle(n) else length) for n, s in zip(self.names, self.stddev)
+        ratios = {n: s / (angle if is_angle(n) else length) for n, s in zip(self.names, self.stddev, strict=True)
                   if not n.startswith("fixture") and n != "rod_length"}
         return max(ratios.items(), key=lambda kv: kv[1]) if ratios else ("", 0.0)
 
@@ -159,7 +159,7 @@ class LiveEstimator:
             return None
         self.parts.append(chunk)
         self.n_done = dataset.n_poses
-        residuals, z = zip(*(p.pose_residuals(values) for p in self.parts))
+        residuals, z = zip(*(p.pose_residuals(values) for p in self.parts), strict=True)
         r, zz = np.concatenate(residuals), np.concatenate(z)
         threshold = self.options.robust_threshold if self.options.robust != "none" else math.inf
         self.latest = LiveEstimate(n_poses=self.n_done, names=self.names,

@@ -55,4 +55,4 @@ def pose_thresholds(dims: np.ndarray) -> np.ndarray:
 def expected_by_chance(dims: np.ndarray) -> float:
     """How many poses data following the noise model would have flagged, on average."""
     dims = np.asarray(dims, dtype=int)
-    return float(sum(tail(t, int(d)) for t, d in zip(pose_thresholds(dims), dims)))
+    return float(sum(tail(t, int(d)) for t, d in zip(pose_thresholds(dims), dims, strict=True)))

@@ -193,7 +193,7 @@ class Problem:
         if not self.layout.free:
             return self.model
         theta = values.atVector(STATE_KEY)[: len(self.layout.free)]
-        return self.model.with_parameters(dict(zip(self.layout.free, theta.tolist())))
+        return self.model.with_parameters(dict(zip(self.layout.free, theta.tolist(), strict=True)))
 
     def rod_at(self, values: gtsam.Values) -> float:
         """Rod length (m) at ``values``."""

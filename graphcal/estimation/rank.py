@@ -129,6 +129,6 @@ def _null_groups(null_rows: np.ndarray, names: list[str]) -> tuple[tuple[tuple[s
         vec = v[:, -1]
         vec = vec / vec[np.argmax(np.abs(vec))]
         groups.append(tuple(names[i] for i in members))
-        directions.append({names[i]: float(c) for i, c in zip(members, vec) if abs(c) > 1e-6})
+        directions.append({names[i]: float(c) for i, c in zip(members, vec, strict=True) if abs(c) > 1e-6})
     return tuple(groups), tuple(directions)
 

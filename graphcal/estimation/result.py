@@ -247,8 +247,8 @@ class CalibrationResult(Reportable):
     def parameter_rows(self) -> dict[str, dict[str, Any]]:
         """``{name: {nominal, estimate, deviation, stddev, fixed, unit}}`` for every robot parameter,
         spring constant, fixture coordinate and the rod length, in that order (SI units)."""
-        std = dict(zip(self.names, self.stddev))
-        est = dict(zip(self.names, self.estimates))
+        std = dict(zip(self.names, self.stddev, strict=True))
+        est = dict(zip(self.names, self.estimates, strict=True))
         records = []
         for name in self.nominal.parameter_names:
             nominal = self.nominal.value(name)
@@ -294,13 +294,13 @@ class CalibrationResult(Reportable):
     def prior_shares(self) -> dict[str, dict[str, float | bool | str]]:
         """Per robot parameter with a prior: std, prior std, their ratio, weak or not, and whether the data or
         the prior determined it (:func:`graphcal.estimation.priors.prior_shares`)."""
-        return prior_shares(dict(zip(self.names, self.stddev.tolist())), self.prior_sigma, self.weak_prior_names)
+        return prior_shares(dict(zip(self.names, self.stddev.tolist(), strict=True)), self.prior_sigma, self.weak_prior_names)
 
     def non_identifiable(self) -> tuple[str, ...]:
         """Free quantities in the null space, or with a std above 1 mm / 1 mrad."""
         tied = set(self.rank.non_identifiable) if self.rank is not None else set()
         out = []
-        for name, s in zip(self.names, self.stddev):
+        for name, s in zip(self.names, self.stddev, strict=True):
             kind = "angle" if name in self.nominal.parameter_names and is_angle(name) else "length"
             if name in tied or not math.isfinite(s) or s > NON_IDENTIFIABLE_STD[kind]:
                 out.append(name)

@@ -421,10 +421,10 @@ def _check_summary(data: Mapping[str, Any], solution: Mapping[str, Any], layout:
     summary = {n: data["parameters"][n]["estimate"] for n in layout.free}
     summary.update({n: data.get("spring_constants", {})[n]["estimate"] for n in layout.compliance})
     for fid in layout.fixture_ids:
-        summary.update(zip(fixture_names(fid), data["fixtures"][str(fid)]["centre"]))
+        summary.update(zip(fixture_names(fid), data["fixtures"][str(fid)]["centre"], strict=True))
     if layout.rod_free:
         summary["rod_length"] = data["rod_length"]["estimate"]
-    for name, value in zip(solution["names"], solution["estimates"]):
+    for name, value in zip(solution["names"], solution["estimates"], strict=True):
         if name in summary and value is not None and float(summary[name]) != float(value):
             raise GraphcalError(f"{where}: the estimate of {name} is {float(summary[name]):.12g} in the summary and "
                                 f"{float(value):.12g} in the solution block: the file was edited since graphcal "

@@ -218,7 +218,7 @@ def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: P
     chains = [_resumed(_chain_key(model, path, options, lower, upper), path) for path in paths]
     first = [len(chain.state) - 1 for chain in chains]
     while True:
-        live = [i for i, (chain, path) in enumerate(zip(chains, paths)) if len(chain.state) - 1 < path.n_targets]
+        live = [i for i, (chain, path) in enumerate(zip(chains, paths, strict=True)) if len(chain.state) - 1 < path.n_targets]
         if not live:
             break
         tries: dict[int, list] = {}  # chain -> [attempts, next attempt, first reason]
@@ -242,15 +242,15 @@ def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: P
                 ks = [len(chains[i].state) - 1 for i in members]
                 rows = [tries[i][0][tries[i][1]] for i in members]
                 q, err, at_limit = track_ik(
-                    model, np.array([paths[i].positions[k] for i, k in zip(members, ks)]),
-                    np.array([paths[i].tool_axis[k] for i, k in zip(members, ks)]),
+                    model, np.array([paths[i].positions[k] for i, k in zip(members, ks, strict=True)]),
+                    np.array([paths[i].tool_axis[k] for i, k in zip(members, ks, strict=True)]),
                     np.array([guess for guess, _, _ in rows]), lower, upper,
                     q_ref=None if no_ref else np.array([ref for _, ref, _ in rows]), tol=options.tolerance,
                     orientation_damping=options.orientation_damping, orientation_iterations=iterations,
                     centring=options.centring,
                 )
                 known = _known(model, q, [chains[i].state[-1][2] for i in members], [paths[i] for i in members])
-                for row, (i, k, (guess, _, _)) in enumerate(zip(members, ks, rows)):
+                for row, (i, k, (guess, _, _)) in enumerate(zip(members, ks, rows, strict=True)):
                     chain, path = chains[i], paths[i]
                     _, _, q_prev, _, sign_ref = chain.state[-1]
                     reason, sign = _rejection(model, path, options, k, q[row], float(err[row]), at_limit[row],
@@ -263,7 +263,7 @@ def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: P
                         continue
                     del tries[i]
                     _advance(chain, q[row], entry[2] if reason else "", sign)
-    for chain, reused in zip(chains, first):
+    for chain, reused in zip(chains, first, strict=True):
         solved.chains.insert(0, chain)
         solved.counts.reused += reused
         solved.counts.solved += chain.path.n_targets - reused

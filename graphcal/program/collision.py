@@ -21,7 +21,7 @@ from graphcal.robot.model import RobotModel
 def target_labels(program: Program) -> tuple[str, ...]:
     """Per target how the check names it: ``target 12 (spiral 3)``, ``target 0 (dock)``, the planned index."""
     return tuple(f"target {int(t)} ({f'spiral {int(s)}' if k == 'spiral' else k})"
-                 for t, k, s in zip(program.target, program.kinds, program.spiral))
+                 for t, k, s in zip(program.target, program.kinds, program.spiral, strict=True))
 
 
 def check_program(program: Program, cell: Cell | Path | str | None = None, model: RobotModel | None = None,
@@ -55,7 +55,7 @@ def _left_out(program: Program, drop: dict[int, str], model: RobotModel, options
         return None
     lost = tuple(Unreachable(int(program.target[k]), program.kinds[k], int(program.spiral[k]), why)
                  for k, why in sorted(drop.items()))
-    return replace(program, joints=q, kinds=tuple(k for k, m in zip(program.kinds, keep) if m),
+    return replace(program, joints=q, kinds=tuple(k for k, m in zip(program.kinds, keep, strict=True) if m),
                    spiral=program.spiral[keep], target=program.target[keep], wrist=program.wrist[keep],
                    passes=passes, unreachable=tuple(sorted((*program.unreachable, *lost), key=lambda u: u.target)))
 
@@ -205,7 +205,7 @@ def _with_vias(program: Program, vias: dict[int, np.ndarray]) -> Program:
     is_via = is_via != np.floor(is_via)
     joints = program.joints[idx].copy()
     joints[is_via] = np.array([vias[k] for k in after])
-    kinds = tuple("transport" if v else program.kinds[i] for i, v in zip(idx, is_via))
+    kinds = tuple("transport" if v else program.kinds[i] for i, v in zip(idx, is_via, strict=True))
     return replace(program, joints=joints, kinds=kinds, spiral=np.where(is_via, -1, program.spiral[idx]),
                    target=program.target[idx], wrist=program.wrist[idx], passes=program.passes[idx])
 

@@ -95,7 +95,7 @@ class Compensation(Reportable):
         limit = LARGE_JOINT_CHANGE if limit is None else limit
         left = {m for m, _ in self.left}
         dq = np.abs(self.compensated - self.original)
-        found = [(name, int(np.argmax(row)) + 1, float(row.max())) for name, row in zip(self.names, dq)
+        found = [(name, int(np.argmax(row)) + 1, float(row.max())) for name, row in zip(self.names, dq, strict=True)
                  if name not in left and row.max() > limit]
         return sorted(found, key=lambda item: -item[2])
 
@@ -150,7 +150,7 @@ def compensate_joints(nominal: RobotModel, calibrated: RobotModel, q: np.ndarray
     out, ok = pose_ik(calibrated, target[:, :3, 3], target[:, :3, :3], q, tol=POSE_TOLERANCE)
     inside = calibrated.within_limits(out, tol=-margin)
     why = ["" if good and lim else "the IK of the calibrated model does not converge" if not good else
-           "the compensated joints leave the joint limits" for good, lim in zip(ok, inside)]
+           "the compensated joints leave the joint limits" for good, lim in zip(ok, inside, strict=True)]
     out[~(ok & inside)] = q[~(ok & inside)]
     return out, why
 
@@ -165,7 +165,7 @@ def _nominal_ik(nominal: RobotModel, pose: np.ndarray, conf: tuple[int, int, int
     rng = np.random.default_rng(0)
     lo, hi = np.asarray(nominal.lower), np.asarray(nominal.upper)
     start = rng.uniform(np.maximum(lo, -math.pi), np.minimum(hi, math.pi), (seeds, nominal.n_joints))
-    for col, cf in zip((0, 3, 5), conf):  # half the seeds in the quadrants asked for
+    for col, cf in zip((0, 3, 5), conf, strict=True):  # half the seeds in the quadrants asked for
         start[: seeds // 2, col] = (cf + rng.uniform(0.05, 0.95, seeds // 2)) * math.pi / 2
     q, ok = pose_ik(nominal, np.repeat(pose[None, :3, 3], seeds, 0), np.repeat(pose[None, :3, :3], seeds, 0),
                     np.clip(start, lo, hi), tol=POSE_TOLERANCE)
@@ -202,7 +202,7 @@ QUATERNION_TOLERANCE = 1e-2
 def _joint_degrees(values: list[float], n: int, what: str) -> np.ndarray:
     """A jointtarget's first ``n`` axes (deg) in rad (1, n), each a plausible joint angle."""
     q = np.radians(values[:n])
-    for j, (deg, rad) in enumerate(zip(values, q)):
+    for j, (deg, rad) in enumerate(zip(values, q, strict=True)):
         if JOINT_ANGLE.problem(rad, "") is not None:
             raise ProgramError(f"{what}: axis {j + 1} {deg:.6g} deg is not a plausible joint angle ({JOINT_ANGLE.reason})")
     return q[None]
@@ -211,7 +211,7 @@ def _joint_degrees(values: list[float], n: int, what: str) -> np.ndarray:
 def _robtarget(m: re.Match, what: str) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
     """A robtarget's position (3,) m (from mm), quaternion [w, x, y, z] and cf1, cf4, cf6, each checked."""
     trans = np.asarray(_numbers(m.group(3), 3, what)) * 1e-3
-    for axis, value in zip("xyz", trans):
+    for axis, value in zip("xyz", trans, strict=True):
         POSITION.check(value, f"{what}: {axis}", ProgramError)
     quat = np.asarray(_numbers(m.group(5), 4, what))
     if abs(float(np.linalg.norm(quat)) - 1.0) > QUATERNION_TOLERANCE:
@@ -314,7 +314,7 @@ def compensate(program: Path | str, result: Path | str, nominal: str | None = No
     if program.suffix.lower() == ".csv":
         prog = load_program(program)
         new, why = compensate_joints(cal.nominal, cal.calibrated, prog.joints)
-        left = tuple((f"target {int(t)} (row {i + 1})", w) for i, (t, w) in enumerate(zip(prog.target, why)) if w)
+        left = tuple((f"target {int(t)} (row {i + 1})", w) for i, (t, w) in enumerate(zip(prog.target, why, strict=True)) if w)
         text = replace(prog, joints=new).csv()
         note = (f"# compensated = for the calibration {result}: {len(why) - len(left)} of {len(why)} targets; "
                 f"{len(left)} left as they were" + "".join(f"; {n}: {w}" for n, w in left) + "\n")

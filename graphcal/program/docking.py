@@ -51,7 +51,7 @@ def backed_off(model: RobotModel, dock: np.ndarray, options: ProgramOptions = Pr
     position = frame[None, :3, 3] - away[:, None] * frame[None, :3, 2]
     rotation = np.broadcast_to(frame[:3, :3], (steps, 3, 3))
     out, prev = [], np.asarray(dock, dtype=float)
-    for p, r in zip(position, rotation):  # each from the one before: the same configuration throughout
+    for p, r in zip(position, rotation, strict=True):  # each from the one before: the same configuration throughout
         q, ok = pose_ik(model, p[None], r[None], prev[None])
         if not ok[0]:
             return None, f"no joints back the tool off the docked ball by {DOCK_CLEARANCE * 1e3:g} mm"

@@ -34,7 +34,7 @@ def solve_moves(model: RobotModel, centre: np.ndarray, rod_length: float, moves:
     (:func:`_joins`), then :func:`route` of each move they do not join."""
     first = _joins(model, centre, rod_length, moves, options)
     return [found if found[0] is not None else route(model, centre, rod_length, a, b, options)
-            for (a, b), found in zip(moves, first)]
+            for (a, b), found in zip(moves, first, strict=True)]
 
 
 #: arc (rad, seen from the fixture) between the ball's waypoints on a move by way of the tool pointing at the fixture
@@ -175,7 +175,7 @@ def _joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list
     n = model.n_joints
     counts = [max(1, int(math.ceil(float(np.max(np.abs(b - a))) / step))) - 1 for a, b in moves]
     starts = np.concatenate([[0], np.cumsum(counts)])
-    rows = [a + np.linspace(0.0, 1.0, c + 2)[1:-1, None] * (b - a) for (a, b), c in zip(moves, counts)]
+    rows = [a + np.linspace(0.0, 1.0, c + 2)[1:-1, None] * (b - a) for (a, b), c in zip(moves, counts, strict=True)]
     vias, on = project_to_sphere(model, np.vstack(rows) if starts[-1] else np.zeros((0, n)), centre, rod_length)
     ends = np.array([a for a, _ in moves])
     ok = on & model.within_limits(vias, tol=-options.limit_margin)

@@ -141,12 +141,12 @@ def _joined(parts: Sequence[tuple[int, Program]], note: str) -> Program:
     """Passes (each with the index of its first spiral) one after the other: targets and spirals numbered on."""
     offsets = np.cumsum([0] + [p.n_planned for _, p in parts])
     unreachable = tuple(replace(u, target=u.target + int(off), spiral=u.spiral + first if u.spiral >= 0 else -1)
-                        for (first, p), off in zip(parts, offsets) for u in p.unreachable)
+                        for (first, p), off in zip(parts, offsets[:-1], strict=True) for u in p.unreachable)
     head = parts[0][1]
     return replace(
         head, joints=np.vstack([p.joints for _, p in parts]), kinds=sum((p.kinds for _, p in parts), ()),
         spiral=np.concatenate([np.where(p.spiral >= 0, p.spiral + first, -1) for first, p in parts]),
-        target=np.concatenate([p.target + int(off) for (_, p), off in zip(parts, offsets)]),
+        target=np.concatenate([p.target + int(off) for (_, p), off in zip(parts, offsets[:-1], strict=True)]),
         n_planned=int(offsets[-1]), unreachable=unreachable, path=None,
         wrist=np.zeros(sum(p.n_targets for _, p in parts), dtype=int),
         passes=np.concatenate([np.full(p.n_targets, i) for i, (_, p) in enumerate(parts)]), pass_note=note,

@@ -367,7 +367,7 @@ class Program(Reportable):
         lines += [f"# prediction: {line}" for line in self.prediction_note]
         lines.append(",".join([f"q{i + 1}" for i in range(n)] + ["kind", "spiral", "target", "wrist", "pass"]))
         for row, kind, sp, tg, w, ps in zip(self.joints, self.kinds, self.spiral, self.target, self.wrist,
-                                            self.passes):
+                                            self.passes, strict=True):
             lines.append(",".join([repr(float(v)) for v in row]
                                   + [kind, str(int(sp)), str(int(tg)), str(int(w)), str(int(ps))]))
         return "\n".join(lines) + "\n"
@@ -576,7 +576,7 @@ def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequenc
 def _checked_header(path: Path, meta: dict, rod: float, fixture: tuple, q: np.ndarray, rows: list, qcols: list
                     ) -> tuple[float, float, float] | None:
     """The program CSV's rod, fixture and joints checked against the plausibility table; its tool (m) or None."""
-    for found in (ROD.problem(rod, "rod_length"), *(POSITION.problem(v, f"fixture {c}") for c, v in zip("xyz", fixture))):
+    for found in (ROD.problem(rod, "rod_length"), *(POSITION.problem(v, f"fixture {c}") for c, v in zip("xyz", fixture, strict=True))):
         if found is not None:
             raise ProgramError(f"{path}: '# {found.split(' ', 1)[0]} = ...' line: {found}")
     big = np.abs(q) > JOINT_ANGLE.high
@@ -592,7 +592,7 @@ def _checked_header(path: Path, meta: dict, rod: float, fixture: tuple, q: np.nd
             raise ProgramError(f"{path}: malformed tool header line (# tool = X, Y, Z, m)") from None
         if len(tool) != 3 or not all(math.isfinite(v) for v in tool):
             raise ProgramError(f"{path}: '# tool = X, Y, Z' needs three finite numbers (m)")
-        for c, v in zip("xyz", tool):
+        for c, v in zip("xyz", tool, strict=True):
             found = LINK.problem(v, f"tool {c}")
             if found is not None:
                 raise ProgramError(f"{path}: '# tool = ...' line: {found}")

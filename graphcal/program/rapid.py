@@ -56,7 +56,7 @@ def target_declarations(program: Program, names: list[str]) -> list[str]:
         lines.append(f"    ! {len(program.unreachable)} planned target(s) unreachable and left out:")
         lines += [f"    !   {u}" for u in program.unreachable]
     ext = ",".join([RAPID_NO_AXIS] * 6)
-    for name, row in zip(names, np.degrees(program.joints)):
+    for name, row in zip(names, np.degrees(program.joints), strict=True):
         axes = ",".join(f"{_no_negative_zero(v, 6):.6f}" for v in row)
         lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{ext}]];")
     return lines
@@ -86,7 +86,7 @@ def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str =
     lines += ["", "    PROC main()"]
     previous = None
     wrist, starts = program.wrist, program.pass_starts
-    for k, (name, kind, spiral) in enumerate(zip(names, program.kinds, program.spiral)):
+    for k, (name, kind, spiral) in enumerate(zip(names, program.kinds, program.spiral, strict=True)):
         label = f"spiral {spiral}" if kind == "spiral" else kind
         if starts[k]:  # at the dock: leave the ball-bar, change the configuration, take it again
             if wrist[k] != wrist[k - 1]:

@@ -76,7 +76,7 @@ def _support(options: RecordOptions, axes: int, head: str) -> list[str]:
     if options.torques:
         cells += [f"gcTorque(gcTau{i + 1})" for i in range(axes)]
     ends = ['","'] * (len(cells) - 1) + ['"\\0A"']  # a comma after each value, the line feed after the last
-    values = [f"        SocketSend gcSock \\Str:={cell} + {end};" for cell, end in zip(cells, ends)]
+    values = [f"        SocketSend gcSock \\Str:={cell} + {end};" for cell, end in zip(cells, ends, strict=True)]
     taus = [f"    VAR num gcTau{i + 1};" for i in range(axes)] if options.torques else []
     read_taus = ([f"        gcTau{i + 1} := GetMotorTorque(\\AxisNo:={i + 1});" for i in range(axes)]
                  if options.torques else [])
@@ -270,7 +270,7 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
     recorded = 0
     previous = None
     last_leave = max((k for k, r in roles.items() if r == "leave"), default=-1)
-    for k, (name, kind) in enumerate(zip(names, program.kinds)):
+    for k, (name, kind) in enumerate(zip(names, program.kinds, strict=True)):
         label = f"spiral {program.spiral[k]}" if kind == "spiral" else kind
         if label != previous and kind != "dock":
             lines.append(f"        ! {label}")

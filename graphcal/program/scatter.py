@@ -317,7 +317,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             _advance(state.copy(), model, dock, group, options.limit_margin, spiral, ahead)
         except _Enough:
             pass
-        for (a, b), found in zip(pending, solve_moves(model, centre, rod_length, list(pending.values()), options)):
+        for (a, b), found in zip(pending, solve_moves(model, centre, rod_length, list(pending.values()), options), strict=True):
             memo[(*key, a, b)] = found
     vias, why = state.end
     segments, lost, planned = state.segments, state.lost, state.planned

@@ -299,7 +299,7 @@ def _arc_along(directions: np.ndarray, rod_length: float) -> np.ndarray:
 def check_setup(centre: Sequence[float], rod_length: float) -> None:
     """Refuse a fixture centre or rod length no cell can have (:mod:`graphcal.units`: m, not mm)."""
     ROD.check(rod_length, "rod_length", ProgramError)
-    for axis, value in zip("xyz", centre):
+    for axis, value in zip("xyz", centre, strict=True):
         POSITION.check(value, f"fixture {axis}", ProgramError)
 
 

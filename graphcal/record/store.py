@@ -286,7 +286,7 @@ class PoseStore:
         if len(cells) != len(self.header):
             raise RecordError(f"{len(cells)} columns, the header has {len(self.header)}")
         values = {}
-        for name, cell in zip(self.header, cells):
+        for name, cell in zip(self.header, cells, strict=True):
             if name not in self.parsed:
                 continue
             value = float(parse_floats([cell])[0])  # as the loader reads them (no 1_0, no non-ASCII digits)

@@ -29,7 +29,7 @@ def live_renderable(estimate: LiveEstimate, until: tuple[float, float] | None, t
     for column, justify in (("parameter", "left"), ("estimate", "right"), ("std", "right"), ("target", "right"),
                             ("", "left")):
         table.add_column(column, justify=justify)
-    for name, value, std in zip(estimate.names, estimate.estimates, estimate.stddev):
+    for name, value, std in zip(estimate.names, estimate.estimates, estimate.stddev, strict=True):
         if name.startswith("fixture") or name == "rod_length":
             continue
         angle = is_angle(name)

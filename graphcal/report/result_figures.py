@@ -86,19 +86,19 @@ def verification_figure(verification: Verification, width: float = 10.0, height:
     axes[0, 1].set_aspect("equal", adjustable="box")
     axes[0, 1].set_title(f"zoom on the lower right corner (x {path_measured[k, 0]:.1f} mm, "
                          f"y {path_measured[k, 1]:.1f} mm)", fontsize=10)
-    for r, (label, _, colour) in zip(verification.results, curves):
+    for r, (label, _, colour) in zip(verification.results, curves, strict=True):
         axes[1, 0].plot(index + 1, r.position_norm * MM, "-o", color=colour, ms=3, lw=1, label=label)
     axes[1, 0].set_xlabel("measurement (file order)")
     axes[1, 0].set_ylabel("|dp| [mm]")
     axes[1, 0].set_title("position error", fontsize=10)
     axes[1, 0].legend(fontsize=8)
     if verification.data.rotvec is not None:
-        for r, (label, _, colour) in zip(verification.results, curves):
+        for r, (label, _, colour) in zip(verification.results, curves, strict=True):
             axes[1, 1].plot(index + 1, r.orientation_norm * MRAD, "-o", color=colour, ms=3, lw=1, label=label)
         axes[1, 1].set_ylabel("|dg| [mrad]")
         axes[1, 1].set_title("orientation error", fontsize=10)
     else:
-        for r, (label, _, colour) in zip(verification.results, curves):
+        for r, (label, _, colour) in zip(verification.results, curves, strict=True):
             axes[1, 1].plot(index + 1, r.position_error[:, 2] * MM, "-o", color=colour, ms=3, lw=1, label=label)
         axes[1, 1].axhline(0.0, color="black", lw=0.5)
         axes[1, 1].set_ylabel("dpz [mm]")
@@ -142,7 +142,7 @@ def fleet_figure(fleet: FleetReport) -> Figure:
     axes = fig.subplots(max(n_panels, 1), 1, squeeze=False)[:, 0]
     flagged = {(r.robot, r.parameter) for r in fleet.flags.itertuples(index=False)}
     offsets = _jitter(len(fleet.robots))
-    for ax, (names, k, label, title) in zip(axes, panels):
+    for ax, (names, k, label, title) in zip(axes, panels, strict=False):
         data = [fleet.deviation[p].to_numpy() * k for p in names]
         ax.boxplot(data, positions=range(len(names)), widths=0.5, showfliers=False)
         for j, p in enumerate(names):
@@ -190,7 +190,7 @@ def friction_figure(result: FrictionResult, width: float = 4.0, height: float = 
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     data = result.data
-    for ax, f in zip(axes.flat, result.fits):
+    for ax, f in zip(axes.flat, result.fits, strict=True):
         sel = data.joint == f.joint
         v, tau = data.velocity[sel], data.torque[sel]
         ax.plot(v, tau, ".", ms=3, alpha=0.5, color="tab:blue", label="measured")

@@ -55,9 +55,9 @@ def check_dimensions(model: RobotModel, origin: str) -> RobotModel:
     for i, name in enumerate(names):
         joint = f"joint '{name}'" if model.is_urdf else f"joint {name}"
         if model.is_urdf:
-            for key, value in zip(("x", "y", "z"), model.origin[i][:3]):
+            for key, value in zip(("x", "y", "z"), model.origin[i][:3], strict=True):
                 check(LINK, value, f"{joint} origin {key}")
-            for key, value in zip(("roll", "pitch", "yaw"), model.origin[i][3:]):
+            for key, value in zip(("roll", "pitch", "yaw"), model.origin[i][3:], strict=True):
                 check(ANGLE, value, f"{joint} origin {key}")
         else:
             check(LINK, model.a[i], f"{joint} 'a'")
@@ -70,9 +70,9 @@ def check_dimensions(model: RobotModel, origin: str) -> RobotModel:
                     check(JOINT_ANGLE, value, f"{joint} {key} limit")
         for value in (model.com[i] if model.com is not None else ()):
             check(LINK, value, f"{joint} 'com'")
-    for key, value in zip("xyz", model.tool):
+    for key, value in zip("xyz", model.tool, strict=True):
         check(LINK, value, f"tool {key}")
-    for key, value in zip(("roll", "pitch", "yaw"), model.tip_rpy):
+    for key, value in zip(("roll", "pitch", "yaw"), model.tip_rpy, strict=True):
         check(ANGLE, value, f"tip_rpy {key}")
     return model
 
@@ -81,7 +81,7 @@ def robot_size(model: RobotModel) -> float:
     """Summed link lengths and offsets ``sum |a_i| + |d_i|`` (a URDF chain: the lengths of the joint origins'
     translations and of the tool offset), m: an upper bound of the robot's reach."""
     if model.is_urdf:  # prismatic joints add their stroke
-        stroke = sum(max(abs(lo), abs(hi)) for lo, hi, p in zip(model.lower, model.upper, model.prismatic) if p)
+        stroke = sum(max(abs(lo), abs(hi)) for lo, hi, p in zip(model.lower, model.upper, model.prismatic, strict=True) if p)
         return float(sum(np.linalg.norm(o[:3]) for o in model.origin) + np.linalg.norm(model.tool) + stroke)
     return float(sum(abs(v) for v in model.a + model.d))
 

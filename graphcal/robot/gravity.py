@@ -42,7 +42,7 @@ def gravity_torques(model: RobotModel, q: np.ndarray) -> np.ndarray:
         owner.append(model.n_joints - 1)
     tau = np.zeros((q.shape[0], model.n_joints))
     z_axes, origins = joint_axes(model, q)
-    for m, c, last in zip(masses, points, owner):
+    for m, c, last in zip(masses, points, owner, strict=True):
         for i in range(last + 1):
             tau[:, i] += GRAVITY * m * cross(z_axes[:, i], c - origins[:, i])[:, 2]
     return tau

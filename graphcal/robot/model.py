@@ -196,7 +196,7 @@ class RobotModel:
         values = self.a + self.alpha + self.d + self.theta + self.beta + self.tool
         if not all(math.isfinite(v) for v in values):
             raise ModelError(f"robot '{self.name}': parameters must be finite numbers")
-        for i, (lo, hi) in enumerate(zip(self.lower, self.upper)):
+        for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
             if not lo < hi:
                 raise ModelError(
                     f"robot '{self.name}': joint {i + 1} limits [{lo}, {hi}] rad are not increasing"
@@ -223,7 +223,7 @@ class RobotModel:
         for key in ("joint_names", "joint_type", "axis", "origin"):
             if len(getattr(self, key)) != n:
                 raise ModelError(f"robot '{self.name}': '{key}' has {len(getattr(self, key))} entries, expected {n}")
-        for i, (kind, axis, origin) in enumerate(zip(self.joint_type, self.axis, self.origin)):
+        for i, (kind, axis, origin) in enumerate(zip(self.joint_type, self.axis, self.origin, strict=True)):
             where = f"robot '{self.name}': joint '{self.joint_names[i]}'"
             if kind not in JOINT_TYPES:
                 raise ModelError(f"{where}: type '{kind}' (use revolute or prismatic)")

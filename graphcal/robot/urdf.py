@@ -357,7 +357,7 @@ def _set_origin(text: str, joint: str, xyz, rpy, path: str) -> str:
         if len(tokens) != 3:
             tokens = ["0"] * 3
         # a number that did not change keeps its text
-        value = " ".join(old if _same(old, v) else _number_text(v) for old, v in zip(tokens, values))
+        value = " ".join(old if _same(old, v) else _number_text(v) for old, v in zip(tokens, values, strict=True))
         if found:
             tag = tag[:found.start()] + f'{key}="{value}"' + tag[found.end():]
         else:
@@ -387,7 +387,7 @@ def calibrated_urdf(model: RobotModel) -> str:
     robot = parse(path)
     nominal = robot_from_urdf(path, tip, base)
     segments, after = _segments(robot, base, tip)
-    for (fixed, name), new, old in zip(segments, model.origin, nominal.origin):
+    for (fixed, name), new, old in zip(segments, model.origin, nominal.origin, strict=True):
         if new != old and not fixed:  # the parameters are the file's own xyz and rpy
             text = _set_origin(text, name, new[:3], new[3:], path)
         elif new != old:  # the movable joint's own origin: (folded fixed joints)^-1 (calibrated origin)

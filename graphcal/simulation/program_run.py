@@ -115,7 +115,7 @@ def simulate_program(
     true = nominal.with_errors(errs)
 
     q_parts, res_parts, ids, motions = [], [], [], []
-    for fid, (prog, centre) in enumerate(zip(progs, centres)):
+    for fid, (prog, centre) in enumerate(zip(progs, centres, strict=True)):
         q_cmd = prog.joints[prog.recorded]
         if q_cmd.shape[0] == 0:
             raise ProgramError(f"program {fid} has no spiral targets to record")
@@ -143,7 +143,7 @@ def simulate_program(
             {"targets": p.n_targets, "planned": p.n_planned, "recorded": int(p.recorded.sum()),
              "unreachable": len(p.unreachable), "fixture_programmed": list(p.fixture),
              "rod_length_programmed": p.rod_length, "max_shadow_correction_rad": m}
-            for p, m in zip(progs, motions)
+            for p, m in zip(progs, motions, strict=True)
         ],
         "recorded": "spiral targets only; transport and dock targets are not recorded",
     }

@@ -395,7 +395,7 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
     if spec.rod_length is not None:
         ROD.check(spec.rod_length, "rod_length")
     for k, centre in enumerate(spec.fixtures or ()):
-        for axis, value in zip("xyz", centre):
+        for axis, value in zip("xyz", centre, strict=True):
             POSITION.check(value, f"fixtures[{k + 1}] {axis}")
     if spec.seed is not None and int(spec.seed) < 0:
         raise GraphcalError(f"{param('seed')} must be zero or more, got {spec.seed}")
@@ -464,7 +464,7 @@ def simulate(spec: SimulationSpec) -> Simulation:
     q_parts, res_parts, ids = [], [], []
     if spec.fixture_kind not in ("sphere", "socket"):
         raise GraphcalError(f"fixture kind must be 'sphere' or 'socket', got '{spec.fixture_kind}'")
-    for fid, (centre, count) in enumerate(zip(centres, counts)):
+    for fid, (centre, count) in enumerate(zip(centres, counts, strict=True)):
         if spec.fixture_kind == "socket":
             q_true, residual = reach_socket(nominal, true, np.asarray(centre, float), count, rng, spec.limit_margin,
                                             spec.seat_sigma)

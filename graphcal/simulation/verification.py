@@ -78,7 +78,7 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
         if dh.shape != (ds.robot.n_joints, 4):
             raise GraphcalError(f"{truth_path}: 'dh' must be a {ds.robot.n_joints}x4 table [a, alpha, d, theta]")
         true = model_from_block(ds.robot, {"convention": list(ds.robot.convention),
-                                           "joints": [dict(zip(("a", "alpha", "d", "theta"), row)) for row in dh.tolist()],
+                                           "joints": [dict(zip(("a", "alpha", "d", "theta"), row, strict=True)) for row in dh.tolist()],
                                            "tool": list(ds.robot.tool)}, f"{truth_path}: 'dh'")
     else:
         raise GraphcalError(f"{truth_path}: has neither 'model' nor 'dh': not written by graphcal simulate")
@@ -324,9 +324,9 @@ def simulate_verification(truth: ShadowTruth, spec: VerificationSpec = Verificat
             raise GraphcalError(f"{param(name)} must not be negative, got {getattr(spec, name)}")
     if spec.joint_noise > 0:  # zero: the arm repeats exactly
         JOINT_NOISE.check(spec.joint_noise, "joint_noise")
-    for axis, value in zip("xyz", spec.centre if spec.centre is not None else ()):
+    for axis, value in zip("xyz", spec.centre if spec.centre is not None else (), strict=False):
         POSITION.check(value, f"centre {axis}")
-    for axis, value in zip("xyz", spec.marker_offset):
+    for axis, value in zip("xyz", spec.marker_offset, strict=True):
         LINK.check(value, f"marker_offset {axis}")
     if spec.side is not None:
         LINK.check(spec.side, "side")

@@ -112,7 +112,7 @@ def _point_fit(dataset: Dataset, free: tuple[str, ...], keep: np.ndarray, sigma:
              for d in dataset.fixture_distances if set(d.between) <= set(fids)]
     rows = (np.arange(n) * 3)[:, None] + np.arange(3)
     for _ in range(iterations):
-        jac = jacobians(model.with_parameters(dict(zip(free, x))), q, free)
+        jac = jacobians(model.with_parameters(dict(zip(free, x, strict=True))), q, free)
         a = np.zeros((3 * n + len(dists), k + m))
         a[: 3 * n, :k] = jac.parameters.reshape(3 * n, k) / sigma
         a[rows, k + 3 * col[:, None] + np.arange(3)] = -1.0 / sigma
@@ -128,7 +128,7 @@ def _point_fit(dataset: Dataset, free: tuple[str, ...], keep: np.ndarray, sigma:
         centres = centres + step[k:].reshape(-1, 3)
         if np.max(np.abs(step)) < 1e-10:
             break
-    return model.with_parameters(dict(zip(free, x)))
+    return model.with_parameters(dict(zip(free, x, strict=True)))
 
 
 def block_cv_score(dataset: Dataset, free: tuple[str, ...], blocks: int = 5,

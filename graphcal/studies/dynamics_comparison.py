@@ -52,7 +52,7 @@ class DynamicsComparison(Reportable):
             rows = deviation_table(r)
             widths = [max(len(x[c]) for x in rows) for c in range(len(rows[0]))]
             lines.append(f"    [{label}]")
-            lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(x, widths)).rstrip() for x in rows]
+            lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(x, widths, strict=True)).rstrip() for x in rows]
         return "\n".join(lines) + "\n"
 
 

@@ -241,14 +241,14 @@ def scattered(robot: str | RobotModel, fixture: Sequence[float] | None = None, r
         tool = tuple(float(v) for v in tool)
         if len(tool) != 3 or not all(math.isfinite(v) for v in tool):
             raise ProgramError(f"tool must be three finite numbers X, Y, Z (m), got {list(tool)}")
-        for c, v in zip("xyz", tool):
+        for c, v in zip("xyz", tool, strict=True):
             LINK.check(v, f"tool {c}", ProgramError)
         model = replace(model, tool=tool)
     _, rod0 = default_setup(file_model)
     rod = rod0 if rod is None else float(rod)
     ROD.check(rod, "rod_length", ProgramError)
     if fixture is not None:
-        for c, v in zip("xyz", fixture):
+        for c, v in zip("xyz", fixture, strict=True):
             POSITION.check(float(v), f"fixture {c}", ProgramError)
     centres = [tuple(float(v) for v in fixture)] if fixture is not None else default_fixture_candidates(file_model)
     tried: list[tuple[Sequence[float], str]] = []

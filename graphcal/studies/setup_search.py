@@ -204,7 +204,7 @@ def _grid(box: Sequence[Sequence[float]], steps: int) -> list[tuple[float, float
     lo, hi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
     if lo.shape != (3,) or hi.shape != (3,) or np.any(hi < lo):
         raise GraphcalError(f"the fixture box needs a lower and an upper corner X,Y,Z (m) with lower <= upper, got {box}")
-    axes = [np.linspace(a, b, steps) if b > a else np.array([a]) for a, b in zip(lo, hi)]
+    axes = [np.linspace(a, b, steps) if b > a else np.array([a]) for a, b in zip(lo, hi, strict=True)]
     return [tuple(round(float(v), 4) for v in p) for p in itertools.product(*axes)]
 
 
@@ -265,8 +265,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise GraphcalError(f"steps (grid points per axis of the box) must be 1 or more, got {steps}")
     ROD.check(rod_length, "rod_length")
-    for corner, name in zip(box, ("lower", "upper")):
-        for axis, value in zip("xyz", corner):
+    for corner, name in zip(box, ("lower", "upper"), strict=True):
+        for axis, value in zip("xyz", corner, strict=True):
             POSITION.check(value, f"box {name} corner {axis}")
     for j, value in enumerate(np.atleast_1d(np.asarray(noise, dtype=float))):
         JOINT_NOISE.check(value, f"noise[{j + 1}]" if np.ndim(noise) else "noise")
@@ -368,7 +368,7 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                   rod_length, options)
     planned = [submit(_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
                for fixture, _, turned_options in candidates]
-    for (fixture, turn, turned_options), future in zip(candidates, planned):
+    for (fixture, turn, turned_options), future in zip(candidates, planned, strict=True):
         program, prediction = future.result()
         rows.append(row(fixture, float(turn), [program] if program else [], prediction,
                         f"{len(options.directions)} spirals"))
@@ -417,24 +417,24 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     best = _checked_best(grid_best, [job.result() for job in grid_checks], noise, model, cell)
     rows[grid_row].update(_check_columns(best[2]))
     if choose:
-        chosen, chosen_checks = zip(*(job.result() for job in chosen_jobs))
+        chosen, chosen_checks = zip(*(job.result() for job in chosen_jobs), strict=True)
         if all(p is not None for p in chosen):
             prediction = _predicted(chosen, noise)
             rows.append(row(_where(chosen), math.nan, chosen, prediction, f"{pattern}, chosen", chosen_checks))
             if prediction is not None and better(prediction, chosen_checks):
                 best, kept = (tuple(chosen), prediction, chosen_checks), f"the {pattern}, {_aim(goals)}"
         if sets:
-            for programs, jobs in zip(sets, refine_jobs):
-                refined, refined_checks = zip(*(job.result() for job in jobs))
+            for programs, jobs in zip(sets, refine_jobs, strict=True):
+                refined, refined_checks = zip(*(job.result() for job in jobs), strict=True)
                 prediction = _predicted(refined, noise) if all(p is not None for p in refined) else None
-                rows.append(row(_where([p or q for p, q in zip(refined, programs)]), math.nan,
+                rows.append(row(_where([p or q for p, q in zip(refined, programs, strict=True)]), math.nan,
                                 [p for p in refined if p is not None], prediction,
                                 f"{len(refine_directions)} cap spirals, chosen", refined_checks))
                 if prediction is not None and better(prediction, refined_checks):
                     best = tuple(refined), prediction, refined_checks
                     kept = f"the {len(refine_directions)} spirals of cap_directions, {_aim(goals)}"
         if scatter_items and len(best[0]) == 1:  # scattered poses at the best positions
-            for item, job in zip(scatter_items, scatter_jobs):
+            for item, job in zip(scatter_items, scatter_jobs, strict=True):
                 bar.set_postfix_str("scattered poses")
                 program, check = job.result()
                 prediction = _predicted([program], noise) if program is not None and not program.incomplete else None
@@ -500,7 +500,7 @@ def _checked_best(best: tuple[tuple[Program, ...], Prediction], checked: Sequenc
     as it was, with the check of each program as planned, when the re-planned programs cannot be predicted."""
     programs = tuple(p for p, _ in checked)
     checks = tuple(c for _, c in checked)
-    if all(new is old for new, old in zip(programs, best[0])):
+    if all(new is old for new, old in zip(programs, best[0], strict=True)):
         return best[0], best[1], checks
     prediction = _predicted(programs, noise)
     if prediction is None:

@@ -197,7 +197,7 @@ def table_4_2(options: Table42Options = Table42Options(), workdir: Path | str | 
     statuses = []
     n_poses = 0
     for seed in options.seeds:
-        for label, sigma in zip(("N1", "N2"), options.noise):
+        for label, sigma in zip(("N1", "N2"), options.noise, strict=True):
             sim = simulate_program(programs, errors=options.errors, noise=sigma, seed=seed,
                                    rod_length=options.rod_length, distance_sigma=options.distance_sigma)
             n_poses = int(sim.q_true.shape[0])

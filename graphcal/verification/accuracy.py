@@ -65,7 +65,7 @@ class TargetAccuracy:
             "mean": self.mean,
             "per_target": [
                 {"target": int(t), "visits": int(n), "ap": float(a), "rp": float(r)}
-                for t, n, a, r in zip(self.target, self.visits, self.accuracy, self.repeatability)
+                for t, n, a, r in zip(self.target, self.visits, self.accuracy, self.repeatability, strict=True)
             ],
         }
 

@@ -262,8 +262,8 @@ class FixedPoint(Reportable):
         return {"points": int(d.size), "rms": float(np.sqrt(np.mean(d**2))), "max": float(d.max()),
                 "range_x": float(span[0]), "range_y": float(span[1]), "range_z": float(span[2]),
                 "within_band": self.within_band, "band": self.band,
-                **{f"noise_{c}": float(v) for c, v in zip("xyz", self.noise)}, "noise_estimated": self.noise_estimated,
-                **{f"drift_{c}": float(v) for c, v in zip("xyz", self.drift)}, "changed": self.changed}
+                **{f"noise_{c}": float(v) for c, v in zip("xyz", self.noise, strict=True)}, "noise_estimated": self.noise_estimated,
+                **{f"drift_{c}": float(v) for c, v in zip("xyz", self.drift, strict=True)}, "changed": self.changed}
 
     def table(self) -> pd.DataFrame:
         """One row per point: ``dx, dy, dz`` (m) from the mean and ``distance`` (m)."""
@@ -272,7 +272,7 @@ class FixedPoint(Reportable):
 
     def report(self) -> str:
         s = self.summary()
-        moved = [f"{c} (drift {v:.1f})" for c, v in zip("xyz", self.drift) if v > DRIFT_LIMIT]
+        moved = [f"{c} (drift {v:.1f})" for c, v in zip("xyz", self.drift, strict=True) if v > DRIFT_LIMIT]
         still = ("the fixed point stays still: its scatter is the tracker's noise" if not moved else
                  f"CHANGE: the point steps or drifts in time along {', '.join(moved)}: fasten the gimbal")
         return "\n".join([

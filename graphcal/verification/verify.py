@@ -374,14 +374,14 @@ def verify(
         values = np.asarray(base_frame, dtype=float)
         if values.shape != (6,) or not np.all(np.isfinite(values)):
             raise GraphcalError(f"the base frame needs X,Y,Z (m) and a rotation vector RX,RY,RZ (rad), got {base_frame}")
-        for key, value in zip(("x", "y", "z"), values[:3]):
+        for key, value in zip(("x", "y", "z"), values[:3], strict=True):
             POSITION.check(value, f"base_frame {key}")
-        for key, value in zip(("rx", "ry", "rz"), values[3:]):
+        for key, value in zip(("rx", "ry", "rz"), values[3:], strict=True):
             ANGLE.check(value, f"base_frame {key}")
         base = (Rotation.from_rotvec(values[3:]).as_matrix(), values[:3])
     if tool_offset is not None and (len(tool_offset) != 3 or not np.all(np.isfinite(tool_offset))):
         raise GraphcalError(f"the tool offset needs X,Y,Z in m, got {tool_offset}")
-    for key, value in zip("xyz", tool_offset if tool_offset is not None else ()):
+    for key, value in zip("xyz", tool_offset if tool_offset is not None else (), strict=False):
         LINK.check(value, f"tool_offset {key}")
     _check_position_units(data, models.labelled()[0][1])
     results = tuple(evaluate(label, model, data, fit_tool_offset, compliance, base, tool_offset)
