@@ -153,7 +153,7 @@ def test_friction_std_is_honest_over_seeds():
     z = []
     for seed in range(10, 16):
         result = fit_friction(simulate_friction(DEFAULT_FRICTION[:3], np.random.default_rng(seed)))
-        for f, p in zip(result.fits, DEFAULT_FRICTION, strict=True):
+        for f, p in zip(result.fits, DEFAULT_FRICTION[:3], strict=True):
             z.append((f.parameters.as_array() - p.as_array()) / f.std.as_array())
     rms = float(np.sqrt(np.mean(np.square(z))))
     assert 0.6 < rms < 1.5, rms
