@@ -140,9 +140,11 @@ def _independent_given(jacobian: np.ndarray, names: tuple[str, ...], dependent: 
 
 def study_options(options: SolveOptions) -> SolveOptions:
     """The options the Jacobians of :func:`choose_from_data` are taken with: every robot parameter free, no
-    prior of the options', no weak prior, the noise model unscaled (the excluded rows are already out)."""
+    prior of the options', no weak prior, the noise model unscaled (the excluded rows are already out), and
+    no spring constant: the fixed set is the geometry's, and the poses it is judged at are moved onto their
+    constraints without the dataset's torques (:func:`study_points`)."""
     return replace(options, fixed=(), fix=(), free=(), priors=(), weak_priors=False, noise_scale=None,
-                   socket_sigma=None, exclude_rows=())
+                   socket_sigma=None, exclude_rows=(), compliance=())
 
 
 def study_points(dataset: Dataset) -> list[tuple[Dataset, RobotModel]]:

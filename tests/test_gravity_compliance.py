@@ -1,0 +1,50 @@
+"""Joint compliance driven by gravity torques: the robot's own inertials, no torque columns needed."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from graphcal.data.dataset import load_dataset
+from graphcal.data.sockets import import_sockets
+from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.solve import solve
+
+DATA = Path(__file__).resolve().parent / "data" / "mukca"
+PLACEMENTS = ("back_left",)
+
+
+@pytest.fixture(scope="module")
+def panda_urdf_sockets(tmp_path_factory) -> Path:
+    """One placement of the MUKCa panda_2 recordings imported on the MUKCa Panda URDF (no inertials)."""
+    root = tmp_path_factory.mktemp("sockets")
+    for name in PLACEMENTS:
+        shutil.copytree(DATA / "panda_2" / name, root / "raw" / name)
+    return import_sockets(root / "raw", root / "ds", robot=str(DATA / "urdf" / "panda.urdf"), tip="ball_link")
+
+
+def with_dynamics(dataset_dir: Path, out: Path) -> Path:
+    """A copy of the dataset with a [dynamics] block and torque columns tau1..tau7 (seeded, N m)."""
+    shutil.copytree(dataset_dir, out)
+    poses = pd.read_csv(out / "poses.csv")
+    rng = np.random.default_rng(7)
+    for j in range(1, 8):
+        poses[f"tau{j}"] = rng.normal(0.0, 5.0, len(poses))
+    poses.to_csv(out / "poses.csv", index=False)
+    text = (out / "experiment.toml").read_text()
+    block = "[dynamics]\nspring_constant = [1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5]\ngear_ratio = 100.0\n\n"
+    (out / "experiment.toml").write_text(text.replace("[joints]", block + "[joints]", 1))
+    return out
+
+
+def test_a_urdf_chain_estimates_springs_from_its_torque_columns(panda_urdf_sockets, tmp_path):
+    # The fixed set of a URDF chain is chosen on a copy of the poses moved onto their constraints, a copy
+    # without the torques: the chooser must not ask that copy for the spring constants.
+    ds = load_dataset(with_dynamics(panda_urdf_sockets, tmp_path / "dyn"))
+    result = solve(ds, SolveOptions(compliance=("spring2", "spring4")))
+    assert result.layout.compliance == ("spring2", "spring4")
+    assert result.status.ok, result.message
