@@ -13,6 +13,7 @@ from graphcal.data.dataset import load_dataset
 from graphcal.data.sockets import import_sockets
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
+from tests.helpers import one_line_error
 
 DATA = Path(__file__).resolve().parent / "data" / "mukca"
 PLACEMENTS = ("back_left",)
@@ -48,3 +49,27 @@ def test_a_urdf_chain_estimates_springs_from_its_torque_columns(panda_urdf_socke
     result = solve(ds, SolveOptions(compliance=("spring2", "spring4")))
     assert result.layout.compliance == ("spring2", "spring4")
     assert result.status.ok, result.message
+
+
+@pytest.fixture(scope="module")
+def panda_sockets(tmp_path_factory) -> Path:
+    """The same placement on the built-in Panda, which carries published link inertials."""
+    root = tmp_path_factory.mktemp("builtin")
+    shutil.copytree(DATA / "panda_2" / PLACEMENTS[0], root / "raw" / PLACEMENTS[0])
+    return import_sockets(root / "raw", root / "ds", robot="panda")
+
+
+def test_compliance_alone_estimates_every_joint_gravity_loads(panda_sockets):
+    # No torque columns: the load is the gravity torque of the Panda's own links. Joint 1 is vertical
+    # (no gravity torque) and joint 7 carries almost none with the ball on its axis: the data see neither.
+    result = solve(load_dataset(panda_sockets), SolveOptions(compliance=("all",)))
+    assert result.status.ok, result.message
+    assert result.layout.compliance == ("spring2", "spring3", "spring4", "spring5", "spring6")
+    assert result.options.compliance == result.layout.compliance  # re-solving the result asks for the same
+    springs = result.spring_constants()
+    for name in ("spring2", "spring3", "spring4"):  # the shoulder and elbow: the data shrink the prior's std
+        assert springs[name]["seen_by_data"], springs[name]
+
+
+def test_compliance_on_a_robot_without_masses_is_one_line(panda_urdf_sockets, capsys):
+    one_line_error(capsys, ["solve", panda_urdf_sockets, "--compliance"], "tau1..tau7", "link masses", "--inertials")

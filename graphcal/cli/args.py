@@ -240,8 +240,9 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prior", type=prior, action="append", metavar="NAME=VALUE:SIGMA",
                    help="a measured parameter, e.g. a2=0.36:1e-5 (m or rad); repeatable")
     p.add_argument("--exclude-rows", type=rows, metavar="ROWS", help="leave these poses.csv rows out (comma-separated)")
-    p.add_argument("--compliance", type=names, metavar="NAMES",
-                   help="estimate these spring constants with the geometry, e.g. spring2,spring3 (needs [dynamics])")
+    p.add_argument("--compliance", type=names, metavar="NAMES", nargs="?", const=("all",),
+                   help="estimate these spring constants with the geometry, e.g. spring2,spring3 (torques from "
+                        "[dynamics], else from the robot's link masses); alone: every joint the data can see")
     p.add_argument("--exclude-outliers", action="store_true",
                    help="solve, then refit without the outliers (the poses the noise model does not explain; listed as excluded)")
 

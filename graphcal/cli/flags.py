@@ -26,6 +26,7 @@ FLAGS: dict[str, str] = {
     "free": "--free",
     "friction": "--friction",
     "gravity": "--gravity",
+    "inertials": "--inertials",
     "isotropic_sigma": "--isotropic-noise",
     "jobs": "--jobs",
     "joint_noise": "--joint-noise",

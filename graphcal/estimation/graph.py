@@ -12,10 +12,14 @@ the data (:func:`data_fixed`): it builds the all-free problem at the two geometr
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Mapping, Sequence
+
+import numpy as np
 
 from graphcal.data.dataset import Dataset
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data, study_options, study_points
+from graphcal.estimation.gravity_load import every_spring, seen_springs, wants_all, with_gravity_torques
 from graphcal.estimation.layout import Layout, fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.problem import STATE_KEY, ExtraRow, Problem, build, values_from_vector
@@ -49,6 +53,19 @@ def data_fixed(dataset: Dataset, options: SolveOptions) -> ChosenFixed:
     return choose_from_data(dataset, options, jacobians)
 
 
+def seen_compliance(dataset: Dataset, options: SolveOptions, model: RobotModel, chosen: ChosenFixed | None
+                    ) -> SolveOptions:
+    """``options`` with ``compliance`` the springs of every joint the data see
+    (:func:`graphcal.estimation.gravity_load.seen_springs`, judged by the data rows at the start)."""
+    every = replace(options, compliance=every_spring(model.n_joints))
+    probe = build(settle(dataset, every, model, chosen=chosen, check_scale=False))
+    jac, _ = probe.whitened_jacobian(probe.initial, weak=False)
+    data = np.ones(jac.shape[0], dtype=bool)
+    data[probe.n_pose_rows:] = [row.name not in every.compliance  # not a spring's prior
+                                for row in probe.extra_rows if row.kind != "weak"]
+    return replace(options, compliance=seen_springs(jac[data], probe.layout.estimated_names, options))
+
+
 def decide_setup(dataset: Dataset, options: SolveOptions = SolveOptions(), model: RobotModel | None = None, *,
                  check_scale: bool = True, rod_length: float | None = None,
                  chosen: ChosenFixed | None = None) -> Setup:
@@ -64,9 +81,13 @@ def decide_setup(dataset: Dataset, options: SolveOptions = SolveOptions(), model
     estimate_seating = options.socket_sigma is None
     options = with_seating_start(options)
     fitted, excluded = without_excluded_rows(dataset, options)
+    fitted = with_gravity_torques(fitted, options)
     if chosen is None and chooses_from_data(model, fitted, options):
         check_names(model, options)
         chosen = data_fixed(fitted, options)
+    if wants_all(options):
+        options = seen_compliance(fitted, options, model, chosen)
+        fitted = with_gravity_torques(without_excluded_rows(dataset, options)[0], options)
     return settle(fitted, options, model, excluded=excluded, chosen=chosen, check_scale=check_scale,
                   rod_length=rod_length, seating_estimated=estimate_seating)
 

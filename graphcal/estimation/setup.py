@@ -211,7 +211,9 @@ def compliance_joints(model: RobotModel, dataset: Dataset, options: SolveOptions
         return ()
     if dataset.dynamics is None or dataset.torques is None:
         raise SolveError(
-            f"{dataset.path}: estimating spring constants needs a [dynamics] block and torque columns tau1..tau{model.n_joints}"
+            f"{dataset.path}: estimating spring constants needs a [dynamics] block and torque columns "
+            f"tau1..tau{model.n_joints}, or the robot's link masses (decide the set-up with "
+            "graphcal.estimation.graph.decide_setup)"
         )
     valid = [spring_name(j) for j in range(model.n_joints)]
     for name in options.compliance:

@@ -19,6 +19,9 @@ from graphcal.robot.geometry import check_dimensions
 from graphcal.robot.model import RobotModel, parse_parameter_name
 from graphcal.robot.urdf import parse, robot_from_urdf
 
+#: per-joint keys of a robot file: the arm-side compliance (rad/(N m)) gravity deflects the joint by, its std
+COMPLIANCE_KEYS = ("compliance", "compliance_sigma")
+
 
 def builtin_robots() -> list[str]:
     """Names of the robot models shipped with graphcal."""
@@ -178,7 +181,7 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
         lo, hi = _limits(joint, origin, i, continuous=True)
         cols["lower"].append(lo)
         cols["upper"].append(hi)
-        for key in ("gear_ratio", "spring_constant"):
+        for key in ("gear_ratio", "spring_constant", *COMPLIANCE_KEYS):
             if key in joint:
                 cols.setdefault(key, []).append(_number(joint[key], f"{origin}: joint {i + 1} '{key}'"))
         if "mass" in joint:
@@ -186,7 +189,7 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
             cols.setdefault("mass", []).append(m)
             cols.setdefault("com", []).append(c)
     per_joint = {}
-    for key in ("gear_ratio", "spring_constant", "mass", "com"):
+    for key in ("gear_ratio", "spring_constant", "mass", "com", *COMPLIANCE_KEYS):
         if key in cols and len(cols[key]) != len(joints):
             raise ModelError(f"{origin}: '{key}' is given for {len(cols[key])} of {len(joints)} joints; give all or none")
         per_joint[key] = tuple(cols[key]) if key in cols else None
@@ -250,6 +253,7 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
     }
     gear: list[float] = []
     spring: list[float] = []
+    compliance: dict[str, list[float]] = {key: [] for key in COMPLIANCE_KEYS}
     mass: list[float] = []
     com: list[tuple[float, ...]] = []
     for i, joint in enumerate(joints):
@@ -272,8 +276,11 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
             m, c = _mass(joint, origin, i)
             mass.append(m)
             com.append(c)
+        for key in COMPLIANCE_KEYS:
+            if key in joint:
+                compliance[key].append(_number(joint[key], f"{origin}: joint {i + 1} '{key}'"))
     n = len(joints)
-    for key, vals in (("gear_ratio", gear), ("spring_constant", spring), ("mass", mass)):
+    for key, vals in (("gear_ratio", gear), ("spring_constant", spring), ("mass", mass), *compliance.items()):
         if vals and len(vals) != n:
             raise ModelError(f"{origin}: '{key}' is given for {len(vals)} of {n} joints; give all or none")
     tool = data.get("tool", [0.0, 0.0, 0.0])
@@ -296,6 +303,7 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
             spring_constant=tuple(spring) if spring else None,
             mass=tuple(mass) if mass else None,
             com=tuple(com) if com else None,
+            **{key: tuple(vals) if vals else None for key, vals in compliance.items()},
             payload=_number(data.get("payload", 0.0), f"{origin}: 'payload'"),
             fixed_default=_fixed_default(data, origin),
             free_if_identified=_fixed_default(data, origin, "free_if_identified") or (),

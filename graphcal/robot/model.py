@@ -114,6 +114,10 @@ class RobotModel:
     spring_constant: tuple[float, ...] | None = None
     mass: tuple[float, ...] | None = None
     com: tuple[tuple[float, float, float], ...] | None = None
+    #: per joint the arm-side compliance (rad/(N m)) gravity deflects it by, and its std: the prior of
+    #: a gravity-driven compliance estimate (TOML ``compliance``, ``compliance_sigma``); None: not given
+    compliance: tuple[float, ...] | None = None
+    compliance_sigma: tuple[float, ...] | None = None
     payload: float = 0.0
     fixed_default: tuple[str, ...] | None = None
     #: parameters free by default only where the data identify them (TOML ``free_if_identified``): tied
@@ -177,7 +181,7 @@ class RobotModel:
                 raise ModelError(f"robot '{self.name}': 'com' needs one [x, y, z] (m, link frame) per joint")
         object.__setattr__(self, "payload", float(self.payload))
         self._check_radii(n)
-        for key in ("gear_ratio", "spring_constant", "mass"):
+        for key in ("gear_ratio", "spring_constant", "mass", "compliance", "compliance_sigma"):
             value = getattr(self, key)
             if value is not None:
                 value = tuple(float(v) for v in value)
@@ -413,6 +417,9 @@ class RobotModel:
             if self.mass is not None and self.com is not None:
                 joint["mass"] = self.mass[i]
                 joint["com"] = list(self.com[i])
+            for key in ("compliance", "compliance_sigma"):
+                if getattr(self, key) is not None:
+                    joint[key] = getattr(self, key)[i]
             if self.link_radius is not None:
                 joint["link_radius"] = self.link_radius[i]
             joints.append(joint)

@@ -1,0 +1,90 @@
+"""Joint compliance driven by the robot's own weight: the torques from its inertials, when the poses have none.
+
+A dataset without torque columns (``tau1..taun`` with ``[dynamics]``) whose
+robot carries link masses and centres of mass (a robot file's ``mass`` and
+``com``, a URDF's ``<inertial>``) gets, for a compliance estimate, the gravity
+torque of every joint at every recorded pose (:func:`graphcal.robot.gravity.gravity_torques`,
+arm side, at the nominal geometry) and a ``[dynamics]`` of gear ratio 1: its
+spring constants are then the arm-side compliances ``c`` (rad/(N m)) and the
+joints in the graph are ``q_measured - tau c``. The compliance's start and prior
+are the robot file's ``compliance`` and ``compliance_sigma`` (0 and no prior when
+it gives none).
+
+``compliance = ("all",)`` asks for every joint the data can see: the springs are
+admitted in joint order where each raises the rank of the whitened Jacobian of
+the geometry, the fixtures and the springs admitted so far (a vertical first
+axis feels no gravity torque and is left out). Only the estimated joints'
+compliance priors enter the noise model; the others stay at their start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from graphcal.data.compliance import Dynamics
+from graphcal.data.dataset import Dataset
+from graphcal.data.tables import readonly
+from graphcal.errors import SolveError, param
+from graphcal.estimation.layout import spring_name
+from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.rank import analyse_rank
+from graphcal.robot.gravity import gravity_torques
+
+#: ``compliance`` naming every joint the data can see
+ALL = "all"
+
+
+def wants_all(options: SolveOptions) -> bool:
+    """Whether the options ask for the compliance of every joint the data can see."""
+    return tuple(options.compliance) == (ALL,)
+
+
+def with_gravity_torques(dataset: Dataset, options: SolveOptions) -> Dataset:
+    """``dataset`` with its robot's gravity torques as the compliance's load when the options estimate a
+    compliance and the poses carry no torques; otherwise ``dataset`` itself."""
+    if not options.compliance or dataset.torques is not None:
+        return dataset
+    robot = dataset.robot
+    if robot.mass is None or robot.com is None:
+        raise SolveError(
+            f"{dataset.path}: {param('compliance')} needs the torques on the joints: torque columns "
+            f"tau1..tau{robot.n_joints} with a [dynamics] block, or the link masses of robot '{robot.name}' "
+            f"(mass and com per [[joint]] of its robot file, <inertial> in its URDF, or {param('inertials')})")
+    n = robot.n_joints
+    estimated = [j for j in range(n) if wants_all(options) or spring_name(j) in options.compliance]
+    start = np.zeros(n) if robot.compliance is None else np.asarray(robot.compliance, dtype=float)
+    sigma = np.zeros(n)
+    if robot.compliance_sigma is not None:  # the others' uncertainty is no noise of the readings here
+        sigma[estimated] = np.asarray(robot.compliance_sigma, dtype=float)[estimated]
+    tau = gravity_torques(robot, dataset.q_measured)
+    dynamics = Dynamics(spring_constant=tuple(start.tolist()), gear_ratio=(1.0,) * n,
+                        spring_constant_sigma=tuple(sigma.tolist()), torque_sigma=(0.0,) * n)
+    return replace(dataset, dynamics=dynamics, torques=readonly(tau),
+                   q=readonly(np.asarray(dataset.q_measured) - dynamics.correction(tau)))
+
+
+def seen_springs(jacobian: np.ndarray, names: tuple[str, ...], options: SolveOptions) -> tuple[str, ...]:
+    """The spring constants of ``names`` (the columns of a whitened Jacobian with every spring) that the data
+    see: admitted in joint order when each raises the rank of the columns kept by one."""
+    springs = [n for n in names if n.startswith("spring") and n[6:].isdigit()]
+
+    def rank(keep: list[str]) -> int:
+        return analyse_rank(jacobian[:, [names.index(n) for n in keep]], keep, options.rank_tolerance).rank
+
+    kept = [n for n in names if n not in springs]
+    admitted: list[str] = []
+    now = rank(kept)
+    for name in springs:
+        more = rank(kept + [name])
+        if more > now:
+            kept.append(name)
+            admitted.append(name)
+            now = more
+    return tuple(admitted)
+
+
+def every_spring(n_joints: int) -> tuple[str, ...]:
+    """The spring constants of every joint."""
+    return tuple(spring_name(j) for j in range(n_joints))
