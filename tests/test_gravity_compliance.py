@@ -73,3 +73,44 @@ def test_compliance_alone_estimates_every_joint_gravity_loads(panda_sockets):
 
 def test_compliance_on_a_robot_without_masses_is_one_line(panda_urdf_sockets, capsys):
     one_line_error(capsys, ["solve", panda_urdf_sockets, "--compliance"], "tau1..tau7", "link masses", "--inertials")
+
+
+def test_a_urdf_without_inertials_takes_a_builtin_robots_by_link_name(tmp_path, capsys):
+    from graphcal.cli import main
+    from graphcal.robot.files import load_robot
+    from graphcal.robot.gravity import gravity_torques
+
+    raw = tmp_path / "raw"
+    shutil.copytree(DATA / "panda_2" / PLACEMENTS[0], raw / PLACEMENTS[0])
+    urdf = DATA / "urdf" / "panda.urdf"
+    assert main(["import-sockets", str(raw), str(tmp_path / "ds"), "--robot", str(urdf), "--tip", "ball_link",
+                 "--inertials", "panda"]) == 0
+    ds = load_dataset(tmp_path / "ds")
+    assert load_robot(str(urdf), tip="ball_link").mass is None  # the file itself has none
+    q = ds.q_measured[:20]
+    np.testing.assert_allclose(gravity_torques(ds.robot, q), gravity_torques(load_robot("panda"), q), atol=1e-9)
+    assert ds.robot.compliance_sigma == load_robot("panda").compliance_sigma  # the prior comes along
+    # the iiwa 14 built in carries the MUKCa URDF's link names and drake's masses
+    iiwa = load_robot(str(DATA / "urdf" / "iiwa14.urdf"), tip="ball_link", inertials="iiwa14")
+    q = np.random.default_rng(2).uniform(-1.5, 1.5, (16, 7))
+    np.testing.assert_allclose(gravity_torques(iiwa, q), gravity_torques(load_robot("iiwa14"), q), atol=1e-9)
+    assert sum(iiwa.mass) == pytest.approx(25.61)
+
+
+def test_inertials_that_miss_a_chain_link_are_refused_with_the_names(tmp_path, capsys):
+    raw = tmp_path / "raw"
+    shutil.copytree(DATA / "panda_2" / PLACEMENTS[0], raw / PLACEMENTS[0])
+    one_line_error(capsys, ["import-sockets", raw, tmp_path / "ds", "--robot", DATA / "urdf" / "panda.urdf",
+                            "--tip", "ball_link", "--inertials", DATA / "urdf" / "gen3lite.urdf"],
+                   "no link named panda_link1, panda_link2", "panda_link7", "shoulder_link")
+    assert not (tmp_path / "ds").exists()
+    one_line_error(capsys, ["import-sockets", raw, tmp_path / "ds", "--robot", DATA / "urdf" / "panda.urdf",
+                            "--tip", "ball_link", "--inertials", "irb140"], "irb140", "no link masses by link name")
+
+
+def test_solve_inertials_gives_the_compliance_its_torques(panda_urdf_sockets, tmp_path):
+    # the dataset names no inertials: the solve's own option does, and the result records it
+    result = solve(load_dataset(panda_urdf_sockets), SolveOptions(compliance=("spring2", "spring4"), inertials="panda"))
+    assert result.status.ok and result.layout.compliance == ("spring2", "spring4")
+    assert result.options.inertials == "panda"
+    assert result.spring_constants()["spring2"]["seen_by_data"]

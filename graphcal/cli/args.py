@@ -243,8 +243,18 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compliance", type=names, metavar="NAMES", nargs="?", const=("all",),
                    help="estimate these spring constants with the geometry, e.g. spring2,spring3 (torques from "
                         "[dynamics], else from the robot's link masses); alone: every joint the data can see")
+    p.add_argument("--inertials", metavar="NAME|FILE",
+                   help="a URDF robot's link masses for --compliance from a built-in robot, robot TOML or URDF, "
+                        "matched by link name")
     p.add_argument("--exclude-outliers", action="store_true",
                    help="solve, then refit without the outliers (the poses the noise model does not explain; listed as excluded)")
+
+
+def inertials_spec(spec: str | None) -> str | None:
+    """``--inertials`` as recorded: a file as its absolute path (a result is read from anywhere), a name as it is."""
+    from graphcal.robot.files import looks_like_path
+
+    return str(Path(spec).resolve()) if spec is not None and looks_like_path(spec) and Path(spec).exists() else spec
 
 
 def solve_options(args: argparse.Namespace) -> SolveOptions:
@@ -261,6 +271,7 @@ def solve_options(args: argparse.Namespace) -> SolveOptions:
         priors=tuple(args.prior or ()),
         exclude_rows=tuple(args.exclude_rows or ()),
         compliance=tuple(args.compliance or ()),
+        inertials=inertials_spec(getattr(args, "inertials", None)),
         socket_sigma=args.socket_sigma,
     )
 

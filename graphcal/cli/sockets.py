@@ -13,7 +13,8 @@ def cmd_import_sockets(args: argparse.Namespace) -> int:
     from graphcal.data.sockets import import_sockets
 
     out = import_sockets(args.dir, args.outdir, robot=args.robot, **robot_links(args), distance=args.distance,
-                         distance_sigma=args.distance_sigma, noise=args.noise, overwrite=args.overwrite)
+                         distance_sigma=args.distance_sigma, noise=args.noise, overwrite=args.overwrite,
+                         inertials=args.inertials)
     ds = load_dataset(out)
     print(f"wrote {out}: {ds.n_poses} poses on {len(ds.fixtures)} socket fixtures "
           f"({len(ds.fixture_distances)} placements, {args.distance} m apart)")
@@ -29,5 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--distance", type=float, default=0.05, help="distance between the two sockets, m (default 0.05)")
     p.add_argument("--distance-sigma", type=float, default=1e-5, help="its std, m (default 1e-5)")
     p.add_argument("--noise", type=float, default=1e-4, help="joint noise std written to the dataset, rad")
+    p.add_argument("--inertials", metavar="NAME|FILE",
+                   help="a URDF robot's link masses from a built-in robot, robot TOML or URDF, matched by link name")
     p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")
     p.set_defaults(func=cmd_import_sockets)

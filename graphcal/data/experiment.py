@@ -228,7 +228,7 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
 #: The keys of experiment.toml that graphcal reads, per table ("" is the top level). The contract lets other
 #: tools add fields freely, so an unknown key is kept; one that is a near miss of a known key is a typo.
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
-    "": ("robot", "tip", "base", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
+    "": ("robot", "tip", "base", "inertials", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
     "joints": ("noise_sigma",),
     "fixture": ("id", "centre", "kind", "group"),
@@ -274,6 +274,11 @@ def _robot(config: Mapping[str, Any], source: Path | str, base_dir: Path | None,
             if not isinstance(config[key], str) or not config[key]:
                 raise DatasetError(f"{source}: '{key}' must name a link of the URDF, got {quoted(config[key])}")
             links[key] = config[key]
+    if "inertials" in config:  # a URDF robot's link masses from another description, by link name
+        if not isinstance(config["inertials"], str) or not config["inertials"]:
+            raise DatasetError(f"{source}: 'inertials' must name a built-in robot, a robot TOML or a URDF, "
+                               f"got {quoted(config['inertials'])}")
+        links["inertials"] = config["inertials"]
     if model is not None:
         return robot_spec, model
     try:

@@ -92,20 +92,25 @@ def import_sockets(
     distance_sigma: float = 1e-5,
     noise: float = 1e-4,
     overwrite: bool = False,
+    inertials: str | None = None,
+    limits: str = "robot",
 ) -> Path:
     """Write a socket dataset in the contract from a MUKCa-style directory.
 
     ``robot`` is a built-in name, robot TOML or URDF (with its ``tip`` and
     optionally ``base`` link). ``distance`` (m) separates the two sockets of a board, known to
     ``distance_sigma`` (m); ``noise`` (rad) is the per-joint encoder noise
-    written to ``[joints] noise_sigma``.
+    written to ``[joints] noise_sigma``. ``inertials`` (a built-in robot, robot TOML or URDF) gives a URDF
+    robot its link masses by link name, written to the dataset as ``inertials``.
     """
     if not distance > 0 or not distance_sigma > 0 or not noise > 0:
         raise DatasetError(f"{param('distance')}, {param('distance_sigma')} and {param('noise')} must be positive")
     JOINT_NOISE.check(noise, "noise", DatasetError)
     robot_file = Path(robot) if looks_like_path(robot) else None
     check_output_directory(outdir, inputs=(root, robot_file), overwrite=overwrite, marker=EXPERIMENT)
-    model = load_robot(robot, tip=tip, base=base)
+    model = load_robot(robot, tip=tip, base=base, inertials=inertials)
+    if inertials is not None and looks_like_path(inertials):  # absolute, so the dataset finds it from OUTDIR
+        inertials = str(Path(inertials).resolve())
     hint = unit_hint(distance, model, "--distance")
     if hint:
         raise DatasetError(hint)
@@ -129,7 +134,7 @@ def import_sockets(
         distances.append({"between": [2 * p, 2 * p + 1], "distance": distance, "sigma": distance_sigma})
     experiment = {
         "robot": robot,
-        **{k: v for k, v in (("tip", tip), ("base", base)) if v is not None},
+        **{k: v for k, v in (("tip", tip), ("base", base), ("inertials", inertials)) if v is not None},
         "joints": {"noise_sigma": noise},
         "fixture": fixtures,
         "fixture_distance": distances,

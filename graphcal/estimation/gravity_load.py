@@ -8,7 +8,8 @@ arm side, at the nominal geometry) and a ``[dynamics]`` of gear ratio 1: its
 spring constants are then the arm-side compliances ``c`` (rad/(N m)) and the
 joints in the graph are ``q_measured - tau c``. The compliance's start and prior
 are the robot file's ``compliance`` and ``compliance_sigma`` (0 and no prior when
-it gives none).
+it gives none). ``options.inertials`` gives a URDF robot without inertials those
+of another description, matched by link name.
 
 ``compliance = ("all",)`` asks for every joint the data can see: the springs are
 admitted in joint order where each raises the rank of the whitened Jacobian of
@@ -26,11 +27,13 @@ import numpy as np
 from graphcal.data.compliance import Dynamics
 from graphcal.data.dataset import Dataset
 from graphcal.data.tables import readonly
-from graphcal.errors import SolveError, param
+from graphcal.errors import GraphcalError, SolveError, param
 from graphcal.estimation.layout import spring_name
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import analyse_rank
+from graphcal.robot.files import load_robot
 from graphcal.robot.gravity import gravity_torques
+from graphcal.robot.model import RobotModel
 
 #: ``compliance`` naming every joint the data can see
 ALL = "all"
@@ -46,7 +49,7 @@ def with_gravity_torques(dataset: Dataset, options: SolveOptions) -> Dataset:
     compliance and the poses carry no torques; otherwise ``dataset`` itself."""
     if not options.compliance or dataset.torques is not None:
         return dataset
-    robot = dataset.robot
+    robot = dataset.robot if options.inertials is None else with_inertials(dataset.robot, options.inertials)
     if robot.mass is None or robot.com is None:
         raise SolveError(
             f"{dataset.path}: {param('compliance')} needs the torques on the joints: torque columns "
@@ -63,6 +66,19 @@ def with_gravity_torques(dataset: Dataset, options: SolveOptions) -> Dataset:
                         spring_constant_sigma=tuple(sigma.tolist()), torque_sigma=(0.0,) * n)
     return replace(dataset, dynamics=dynamics, torques=readonly(tau),
                    q=readonly(np.asarray(dataset.q_measured) - dynamics.correction(tau)))
+
+
+def with_inertials(robot: RobotModel, inertials: str) -> RobotModel:
+    """``robot`` (a URDF chain) with the link masses of ``inertials`` by link name
+    (:func:`graphcal.robot.files.load_robot`)."""
+    if not robot.is_urdf or robot.urdf is None or not robot.urdf[0]:
+        raise SolveError(f"robot '{robot.name}': {param('inertials')} by link name are for a URDF robot; "
+                         "give a robot file its own mass and com per [[joint]]")
+    path, base, tip = robot.urdf
+    try:
+        return load_robot(path, tip=tip, base=base or None, inertials=inertials)
+    except GraphcalError as exc:
+        raise SolveError(f"{param('inertials')}: {exc}") from None
 
 
 def seen_springs(jacobian: np.ndarray, names: tuple[str, ...], options: SolveOptions) -> tuple[str, ...]:

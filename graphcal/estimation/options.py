@@ -76,7 +76,12 @@ class SolveOptions:
     compliance
         spring constants to estimate with the geometry, named
         ``spring1..springn`` (rad/(N m), motor side; beyond the thesis). Needs
-        ``[dynamics]`` and torques; a ``spring_constant_sigma`` becomes their prior.
+        ``[dynamics]`` and torques; a ``spring_constant_sigma`` becomes their prior. Without torque
+        columns the load is the robot's gravity torque (its link masses; gear ratio 1, arm-side
+        compliances, :mod:`graphcal.estimation.gravity_load`); ``("all",)``: every joint the data see.
+    inertials
+        a built-in robot, robot TOML or URDF whose link masses (by link name) give a URDF robot without
+        inertials its gravity torques; None: the robot's own.
     """
 
     fixed: tuple[str, ...] | None = None
@@ -94,6 +99,7 @@ class SolveOptions:
     priors: tuple[tuple[str, float, float], ...] = ()
     exclude_rows: tuple[int, ...] = ()
     compliance: tuple[str, ...] = ()
+    inertials: str | None = None
     noise_scale: float | None = None
     socket_sigma: float | None = None
     weak_priors: bool = True
@@ -146,6 +152,7 @@ def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:
         "priors": [list(p) for p in options.priors],
         "exclude_rows": list(options.exclude_rows),
         "compliance": list(options.compliance),
+        **({"inertials": options.inertials} if options.inertials is not None else {}),
         "noise_scale": options.noise_scale,
         "socket_sigma": options.socket_sigma,
         "weak_priors": options.weak_priors,
@@ -168,6 +175,7 @@ def options_from_json(data: Mapping) -> SolveOptions:
         priors=tuple((str(n), float(v), float(sd)) for n, v, sd in data.get("priors", [])),
         exclude_rows=tuple(int(r) for r in data.get("exclude_rows", [])),
         compliance=tuple(data.get("compliance", [])),
+        inertials=data.get("inertials"),
         noise_scale=data.get("noise_scale"),
         socket_sigma=None if data.get("socket_sigma", 0.0) is None else float(data.get("socket_sigma", 0.0)),
         weak_priors=bool(data.get("weak_priors", False)),

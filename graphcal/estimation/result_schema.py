@@ -115,6 +115,7 @@ OPTIONS: dict[str, tuple[Check, str]] = {
     "rank_tolerance": (_number, "a number"), "rod": (_string, "a string"), "robust": (_string, "a string"),
     "robust_threshold": (_number, "a number"), "priors": (_list(_prior), "a list of [name, value, sigma]"),
     "exclude_rows": (_list(_integer), "a list of row numbers"), "compliance": (_NAMES, "a list of names"),
+    "inertials": (_or_null(_string), "a string or null"),
     "noise_scale": (_number_or_null, "a number or null"), "socket_sigma": (_number_or_null, "a number or null"),
     "weak_priors": (_bool, "true or false"),
 }

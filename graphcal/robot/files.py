@@ -17,7 +17,7 @@ from graphcal.errors import ModelError, param
 from graphcal.io import read_text
 from graphcal.robot.geometry import check_dimensions
 from graphcal.robot.model import RobotModel, parse_parameter_name
-from graphcal.robot.urdf import parse, robot_from_urdf
+from graphcal.robot.urdf import link_masses, parse, robot_from_urdf
 
 #: per-joint keys of a robot file: the arm-side compliance (rad/(N m)) gravity deflects the joint by, its std
 COMPLIANCE_KEYS = ("compliance", "compliance_sigma")
@@ -41,16 +41,20 @@ def is_urdf_spec(spec: str | Path) -> bool:
 
 
 def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str | None = None,
-               base: str | None = None) -> RobotModel:
+               base: str | None = None, inertials: str | Path | None = None) -> RobotModel:
     """Load a robot model by built-in name (``"irb140"``), robot TOML path or URDF path.
 
     Relative paths are resolved against ``base_dir`` (default: the current
-    directory). A URDF needs the ``tip`` link (the ball) and takes the chain
+    directory). ``inertials`` (a built-in name, robot TOML or URDF) gives a URDF
+    robot its link masses by link name (:func:`load_inertials`). A URDF needs the ``tip`` link (the ball) and takes the chain
     from ``base`` (default: its root link). Raises :class:`ModelError` for
     unknown names, missing or malformed files.
     """
     if (tip is not None or base is not None) and not is_urdf_spec(spec):
         raise ModelError(f"robot '{spec}': tip and base links are for a URDF robot (a path ending in .urdf)")
+    if inertials is not None and not is_urdf_spec(spec):
+        raise ModelError(f"robot '{spec}': {param('inertials')} by link name are for a URDF robot (a path ending "
+                         "in .urdf); give a robot file its own mass and com per [[joint]]")
     if isinstance(spec, str) and not looks_like_path(spec):
         names = builtin_robots()
         if spec.lower() in names:
@@ -70,7 +74,14 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
             links = ", ".join(link.name for link in parse(path).links)
             raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, {param('tip')}): "
                              f"the link of the ball centre (links: {links})")
-        return check_dimensions(robot_from_urdf(path, tip, base), str(path))
+        if inertials is None:
+            return check_dimensions(robot_from_urdf(path, tip, base), str(path))
+        given = load_inertials(inertials, base_dir)
+        try:
+            model = robot_from_urdf(path, tip, base, given.masses, given.compliance)
+        except ModelError as exc:
+            raise ModelError(f"{exc} (inertials from {given.spec})") from None
+        return check_dimensions(model, str(path))
     return robot_from_toml_text(read_text(path, ModelError), str(path))
 
 
@@ -316,3 +327,52 @@ def robot_from_dict(data: Mapping[str, Any], origin: str) -> RobotModel:
         raise ModelError(f"{origin}: {exc}") from None
 
 
+
+
+# ------------------------------------------------------------------ inertials by link name
+# A URDF without <inertial> elements (the MUKCa iiwa 14) takes its link masses and centres of mass from a
+# built-in robot or a robot TOML whose [[joint]] tables name their ``link`` (the mass and ``com`` of everything
+# that moves with that link, in its frame), or from a URDF's own <inertial> elements. Links are matched by
+# name; two links of one name are taken to have the same frame.
+class Inertials:
+    """Link masses (kg) and centres of mass (m, link frame) by link name, with compliance priors where given."""
+
+    def __init__(self, spec: str, masses: dict, compliance: dict) -> None:
+        self.spec, self.masses, self.compliance = spec, masses, compliance
+
+
+def load_inertials(spec: str | Path, base_dir: Path | str | None = None) -> Inertials:
+    """The inertials of ``spec``: a built-in robot's name, a robot TOML or a URDF (relative to ``base_dir``)."""
+    text, origin = None, str(spec)
+    if isinstance(spec, str) and not looks_like_path(spec):
+        if spec.lower() not in builtin_robots():
+            raise ModelError(f"inertials '{spec}': not a built-in robot ({', '.join(builtin_robots())}) "
+                             "nor a robot TOML or URDF path")
+        text = resources.files("graphcal.robot.builtin").joinpath(f"{spec.lower()}.toml").read_text()
+        origin = f"<built-in {spec.lower()}>"
+    else:
+        path = Path(spec)
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+        if not path.is_file():
+            raise ModelError(f"{path}: inertials file not found")
+        if is_urdf_spec(path):
+            masses = link_masses(parse(path))
+            if not masses:
+                raise ModelError(f"{path}: no link has an <inertial> with a mass: no inertials to take")
+            return Inertials(str(spec), masses, {})
+        text, origin = read_text(path, ModelError), str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"{origin}: TOML syntax error: {exc}") from None
+    model = robot_from_dict(data, origin)
+    joints = data.get("joint", [])
+    names = [j.get("link") for j in joints]
+    if model.mass is None or model.com is None or not all(isinstance(n, str) and n for n in names):
+        raise ModelError(f"{origin}: gives no link masses by link name (each [[joint]] needs link, mass and com)")
+    masses = {name: (m, c) for name, m, c in zip(names, model.mass, model.com)}
+    compliance = {}
+    if model.compliance is not None and model.compliance_sigma is not None:
+        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma)}
+    return Inertials(str(spec), masses, compliance)

@@ -17,7 +17,7 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 from xml.etree import ElementTree
 
 import numpy as np
@@ -175,10 +175,11 @@ def _composed(robot, names: Sequence[str]) -> np.ndarray:
     return out
 
 
-def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
+def load_urdf(path: str | Path, tip: str, base: str | None = None, inertials: LinkMasses | None = None) -> UrdfChain:
     """The chain of the URDF at ``path`` from ``base`` (default: the root link) to the link ``tip``.
 
-    Raises :class:`~graphcal.errors.ModelError` naming the file for a tip or
+    ``inertials`` (masses by link name) replace the file's ``<inertial>`` elements; a chain joint whose link
+    they do not name is refused, the names listed. Raises :class:`~graphcal.errors.ModelError` naming the file for a tip or
     base that is not a link, a tip not below the base (with the links that
     are), a ``mimic`` joint or a floating/planar joint in the chain.
     """
@@ -242,30 +243,53 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None) -> UrdfChain:
     if not joints:
         raise ModelError(f"{path}: the chain {base} -> {tip} has no movable joint")
     tip_frame = _composed(robot, after)
-    mass, com = _inertials(robot, [name for _, name in segments])
+    if inertials is not None:
+        missing = [robot.joint_map[name].child for _, name in segments
+                   if robot.joint_map[name].child not in inertials]
+        if missing:
+            raise ModelError(f"{path}: the inertials given have no link named {', '.join(missing)} "
+                             f"(they name {', '.join(inertials) or 'none'})")
+    mass, com = _inertials(robot, [name for _, name in segments], inertials)
     return UrdfChain(name=robot.name or path.stem, path=str(path), base=base, tip=tip, joints=tuple(joints),
                      tip_xyz=tuple(float(v) for v in tip_frame[:3, 3]), tip_rpy=matrix_rpy(tip_frame[:3, :3]),
                      mass=mass, com=com)
 
 
-def _inertials(robot, chain: Sequence[str]) -> tuple[tuple[float, ...] | None, tuple[tuple[float, float, float], ...] | None]:
+#: link name -> (mass kg, centre of mass m in the link's frame): inertials given by link name
+LinkMasses = Mapping[str, tuple[float, tuple[float, float, float]]]
+
+
+def link_masses(robot) -> dict[str, tuple[float, tuple[float, float, float]]]:
+    """Every link of a parsed URDF with an ``<inertial>`` of positive mass: name -> (mass kg, centre m)."""
+    out = {}
+    for link in robot.links:
+        inertial = link.inertial
+        if inertial is not None and inertial.mass:
+            centre = (0.0, 0.0, 0.0) if inertial.origin is None else tuple(float(v) for v in inertial.origin.xyz)
+            out[link.name] = (float(inertial.mass), centre)
+    return out
+
+
+def _inertials(robot, chain: Sequence[str], given: LinkMasses | None = None
+               ) -> tuple[tuple[float, ...] | None, tuple[tuple[float, float, float], ...] | None]:
     """Per movable joint of ``chain`` (names) the mass (kg) and centre of mass (m, in its child link's frame) of
     everything that moves with that link and not with the next chain joint: the link's own ``<inertial>``, every
     link fixed below it, and any branch off the chain (a gripper's fingers) at its joints' zero. A link without
-    an ``<inertial>`` weighs nothing; (None, None) when no link of the chain has one."""
+    an ``<inertial>`` weighs nothing; (None, None) when no link of the chain has one. ``given``: the masses by
+    link name to use instead of the file's ``<inertial>`` elements."""
     masses, coms, found = [], [], False
     stop = set(chain)
+    own = link_masses(robot) if given is None else given
     for name in chain:
         total, moment = 0.0, np.zeros(3)
         stack = [(robot.joint_map[name].child, np.eye(4))]
         while stack:
             link, frame = stack.pop()
-            inertial = robot.link_map[link].inertial
-            if inertial is not None and inertial.mass:
+            if link in own:
                 found = True
-                centre = np.zeros(3) if inertial.origin is None else np.asarray(inertial.origin.xyz, dtype=float)
-                total += float(inertial.mass)
-                moment += float(inertial.mass) * (frame[:3, :3] @ centre + frame[:3, 3])
+                mass, centre = own[link]
+                total += float(mass)
+                moment += float(mass) * (frame[:3, :3] @ np.asarray(centre, dtype=float) + frame[:3, 3])
             for joint, child in robot.child_map.get(link, []):
                 if joint not in stop:
                     stack.append((child, frame @ transform(*_xyz_rpy(robot.joint_map[joint].origin))))
@@ -284,16 +308,23 @@ def _links_below(robot, base: str) -> list[str]:
     return out
 
 
-def robot_from_urdf(path: str | Path, tip: str, base: str | None = None) -> RobotModel:
+def robot_from_urdf(path: str | Path, tip: str, base: str | None = None, inertials: LinkMasses | None = None,
+                    compliance: Mapping[str, tuple[float, float]] | None = None) -> RobotModel:
     """The chain ``base`` -> ``tip`` of a URDF as a :class:`RobotModel` in the ``"urdf"`` convention.
 
     Its parameters are each joint's origin (``<joint>_x .. <joint>_yaw``,
     fixed joints before it folded in) and the tool point: the tip link's
     origin in the last joint's frame (``tool_x/_y/_z``, m). Joint limits come
-    from the URDF (rad, or m for a prismatic joint; +/- inf for a continuous one).
+    from the URDF (rad, or m for a prismatic joint; +/- inf for a continuous one). ``inertials`` replace the
+    file's link masses (:func:`load_urdf`); ``compliance`` (link name -> (compliance rad/(N m), its std)) gives
+    the joints' compliance prior when it names every chain joint's link.
     """
-    chain = load_urdf(path, tip, base)
+    chain = load_urdf(path, tip, base, inertials)
     path = str(Path(path).resolve())
+    links = [parse(path).joint_map[j.name].child for j in chain.joints] if compliance else []
+    prior = [compliance[link] for link in links if link in compliance] if compliance else []
+    if len(prior) != len(chain.joints):
+        prior = []
     try:
         return RobotModel(
             name=chain.name, a=(), alpha=(), d=(), theta=(),
@@ -301,7 +332,8 @@ def robot_from_urdf(path: str | Path, tip: str, base: str | None = None) -> Robo
             joint_names=tuple(j.name for j in chain.joints), joint_type=tuple(j.kind for j in chain.joints),
             axis=tuple(j.axis for j in chain.joints), origin=tuple(j.xyz + j.rpy for j in chain.joints),
             tool=chain.tip_xyz, tip_rpy=chain.tip_rpy, urdf=(path, chain.base, chain.tip), mass=chain.mass,
-            com=chain.com,
+            com=chain.com, compliance=tuple(c for c, _ in prior) or None,
+            compliance_sigma=tuple(sd for _, sd in prior) or None,
             description=f"URDF chain {chain.base} -> {chain.tip}", source=path, path=path,
         )
     except ModelError as exc:
