@@ -123,9 +123,34 @@ def test_compliance_estimated_in_the_graph_with_clamping_priors(tmp_path):
     assert "compliance spring2" in text and "rad/(N m)" in text
 
 
-def test_compliance_needs_dynamics(capsys):
-    assert main(["solve", "irb140_table52", "--compliance", "spring2"]) == 2
-    assert "needs a [dynamics] block" in capsys.readouterr().err
+def test_compliance_needs_dynamics_or_link_masses(tmp_path, capsys):
+    # the UR5e's file has no masses, and its poses no torques: nothing gives the compliance its load
+    path = simulate(SimulationSpec(robot="ur5e", n_poses=60, seed=2)).write(tmp_path / "ur")
+    assert main(["solve", str(path), "--compliance", "spring2"]) == 2
+    err = capsys.readouterr().err
+    assert "torque columns tau1..tau6 with a [dynamics] block, or the link masses" in err and len(err.splitlines()) == 1
+
+
+def test_compliance_without_torque_columns_recovers_the_spring_constants_from_gravity(tmp_path):
+    # The IRB 140's file carries masses, gear ratios and spring constants; a simulated robot deflects
+    # under its own weight and the dataset keeps no torques: the gravity torques take their place.
+    sim = simulate(SimulationSpec(n_poses=400, seed=5, noise=1e-5, gravity=True, write_dynamics=False))
+    path = sim.write(tmp_path / "g")
+    poses = (path / "poses.csv").read_text().splitlines()
+    header = poses[0].split(",")
+    keep = [i for i, name in enumerate(header) if not name.startswith("tau")]
+    (path / "poses.csv").write_text("\n".join(",".join(line.split(",")[i] for i in keep) for line in poses) + "\n")
+    ds = load_dataset(path)
+    assert ds.torques is None and ds.dynamics is None
+    true = ds.robot.spring_constant
+    # started from a wrong value (twice the file's), the solve must find the deflection the data hold
+    doubled = dataclasses.replace(ds, robot=dataclasses.replace(ds.robot, spring_constant=tuple(2 * k for k in true)))
+    result = solve(doubled, SolveOptions(compliance=("spring2", "spring3")))
+    springs = result.spring_constants()
+    for j, name in ((1, "spring2"), (2, "spring3")):
+        assert springs[name]["nominal"] == pytest.approx(2 * true[j])
+        assert abs(springs[name]["estimate"] - true[j]) < 4 * springs[name]["stddev"], (name, springs[name], true[j])
+        assert springs[name]["seen_by_data"] and springs[name]["stddev"] < 0.1 * true[j]
 
 
 def test_cli_compare_dynamics(tmp_path, capsys):

@@ -28,6 +28,7 @@ FLAGS: dict[str, str] = {
     "gravity": "--gravity",
     "inertials": "--inertials",
     "isotropic_sigma": "--isotropic-noise",
+    "limits": "--limits",
     "jobs": "--jobs",
     "joint_noise": "--joint-noise",
     "joint_speed": "--joint-speed",

@@ -14,7 +14,7 @@ def cmd_import_sockets(args: argparse.Namespace) -> int:
 
     out = import_sockets(args.dir, args.outdir, robot=args.robot, **robot_links(args), distance=args.distance,
                          distance_sigma=args.distance_sigma, noise=args.noise, overwrite=args.overwrite,
-                         inertials=args.inertials)
+                         inertials=args.inertials, limits=args.limits)
     ds = load_dataset(out)
     print(f"wrote {out}: {ds.n_poses} poses on {len(ds.fixtures)} socket fixtures "
           f"({len(ds.fixture_distances)} placements, {args.distance} m apart)")
@@ -32,5 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=float, default=1e-4, help="joint noise std written to the dataset, rad")
     p.add_argument("--inertials", metavar="NAME|FILE",
                    help="a URDF robot's link masses from a built-in robot, robot TOML or URDF, matched by link name")
+    p.add_argument("--limits", choices=("robot", "data"), default="robot",
+                   help="joint limits: robot (the robot file's; a reading outside is refused, the default) or data "
+                        "(widened to the readings, with a warning per joint)")
     p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")
     p.set_defaults(func=cmd_import_sockets)

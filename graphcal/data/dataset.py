@@ -21,6 +21,7 @@ byte-order mark at the start of ``experiment.toml`` or ``poses.csv`` is tolerate
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -39,13 +40,13 @@ from graphcal.data.experiment import (
     ParameterPrior,
 )
 from graphcal.data.tables import Table, degrees_hint, fingerprint, parse_floats, read_table, read_toml, readonly, shown
-from graphcal.errors import DatasetError
+from graphcal.errors import DatasetError, GraphcalWarning
 from graphcal.lazy import pandas as pd
 from graphcal.robot.model import RobotModel
 
 __all__ = ["EXPERIMENT", "FIXTURE_KINDS", "LIMIT_TOLERANCE", "POSES", "Dataset", "Experiment", "Fixture",
            "FixtureDistance", "ParameterPrior", "bundled_datasets", "limit_violation", "load_dataset",
-           "resolve_dataset"]
+           "in_degrees", "resolve_dataset", "widened_limits"]
 
 #: Readings may exceed a joint limit by this much (rad) before they are refused:
 #: encoder noise on a pose recorded at the limit must not reject the dataset.
@@ -215,7 +216,10 @@ def limit_violation(q: np.ndarray, robot: RobotModel, file: str = "poses.csv") -
     """The first reading of ``q`` (N, n) rad outside the robot's limits (beyond :data:`LIMIT_TOLERANCE`).
 
     Returns ``(pose index, joint index, what is wrong)`` or None when every reading is inside;
-    ``file`` names the file in the degrees hint (:func:`~graphcal.data.tables.degrees_hint`).
+    ``file`` names the file in the degrees hint (:func:`~graphcal.data.tables.degrees_hint`), which is given
+    only when the readings look like degrees: the value is beyond a turn, or it is half as far again as the
+    joint's largest limit and every reading, read as degrees, is inside the limits. A reading a little
+    beyond a limit is a limit narrower than the robot (a URDF's), not a unit.
     """
     lo = np.asarray(robot.lower) - LIMIT_TOLERANCE
     hi = np.asarray(robot.upper) + LIMIT_TOLERANCE
@@ -229,9 +233,38 @@ def limit_violation(q: np.ndarray, robot: RobotModel, file: str = "poses.csv") -
             f"[{math.degrees(robot.lower[j]):.1f}, {math.degrees(robot.upper[j]):.1f}] deg "
             f"({count} row(s) outside)")
     # Beyond a turn (or the joint's own range when it is larger) no reading in rad can be: degrees.
-    turn = max(2 * math.pi, abs(float(robot.lower[j])), abs(float(robot.upper[j]))) + LIMIT_TOLERANCE
+    reach = max(abs(float(robot.lower[j])), abs(float(robot.upper[j])))
+    turn = max(2 * math.pi, reach) + LIMIT_TOLERANCE
     hint = degrees_hint(value, turn, what, file)
-    return k, j, hint or f"{what}; the readings may be in degrees, {file} must be in rad"
+    if hint:
+        return k, j, hint
+    as_degrees = np.radians(q)
+    if abs(value) > 1.5 * reach and not ((as_degrees < lo) | (as_degrees > hi)).any():
+        return k, j, f"{what}; the readings may be in degrees, {file} must be in rad"
+    return k, j, what
+
+
+def in_degrees(text: str) -> bool:
+    """Whether a :func:`limit_violation` message says the readings look like degrees (or are no angle at all):
+    limits are never widened to such readings."""
+    return "degrees" in text
+
+
+def widened_limits(q: np.ndarray, robot: RobotModel, where: str) -> RobotModel:
+    """``robot`` with each joint's limits widened to the readings ``q`` (N, n) rad where they lie beyond
+    them, one warning per joint widened naming it, the amount and ``where`` the limits came from."""
+    lower, upper = np.asarray(robot.lower, dtype=float), np.asarray(robot.upper, dtype=float)
+    low, high = np.minimum(lower, q.min(axis=0)), np.maximum(upper, q.max(axis=0))
+    for j in np.flatnonzero((low < lower - LIMIT_TOLERANCE) | (high > upper + LIMIT_TOLERANCE)):
+        name = f" ({robot.joint_names[j]})" if robot.joint_names else ""
+        parts = [f"{side} limit {limit:.4g} rad by {abs(now - limit):.4g} rad ({math.degrees(abs(now - limit)):.1f} deg)"
+                 for side, limit, now in (("lower", lower[j], low[j]), ("upper", upper[j], high[j]))
+                 if abs(now - limit) > LIMIT_TOLERANCE]
+        warnings.warn(f"{where}: joint {j + 1}{name} reads beyond its {' and its '.join(parts)}: "
+                      f"limits widened to the data [{low[j]:.4g}, {high[j]:.4g}] rad", GraphcalWarning, stacklevel=2)
+    if np.array_equal(low, lower) and np.array_equal(high, upper):
+        return robot
+    return replace(robot, lower=tuple(low.tolist()), upper=tuple(high.tolist()))
 
 
 # ------------------------------------------------------------------- the poses
@@ -415,8 +448,13 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
             f"{rows.experiment}; remove the [[fixture]] or record poses on it"
         )
     found = limit_violation(q_measured, robot)
+    if found is not None and exp.limits == "data" and not in_degrees(found[2]):
+        robot = widened_limits(q_measured, robot, f"{path / rows.experiment}: [joints] limits = \"data\"")
+        found = None
     if found is not None:
-        raise DatasetError(f"{rows.where(found[0], f'q{found[1] + 1}')}: {found[2]}")
+        widen = "" if in_degrees(found[2]) else (f"; if the robot reaches beyond its file's limits, "
+                                                  f"[joints] limits = \"data\" in {rows.experiment} widens them")
+        raise DatasetError(f"{rows.where(found[0], f'q{found[1] + 1}')}: {found[2]}{widen}")
 
     tcols = [f"tau{i + 1}" for i in range(n)]
     has_tau = all(t in rows.names for t in tcols)

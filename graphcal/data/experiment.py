@@ -230,7 +230,7 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
     "": ("robot", "tip", "base", "inertials", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
-    "joints": ("noise_sigma",),
+    "joints": ("noise_sigma", "limits"),
     "fixture": ("id", "centre", "kind", "group"),
     "fixture_distance": ("between", "distance", "sigma"),
     "dynamics": ("spring_constant", "gear_ratio", "spring_constant_sigma", "torque_sigma"),
@@ -337,6 +337,8 @@ class Experiment:
     dynamics: Dynamics | None
     fixed: tuple[str, ...] | None
     priors: tuple[ParameterPrior, ...]
+    #: ``[joints] limits``: "robot" (the robot file's) or "data" (widened to the readings, with a warning)
+    limits: str = "robot"
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any], *, source: Path | str = "experiment",
@@ -359,6 +361,10 @@ class Experiment:
         if "noise_sigma" not in joints:
             raise DatasetError(f"{source}: [joints] has no 'noise_sigma' (rad, per-joint encoder noise std)")
         noise = _per_joint(joints["noise_sigma"], n, f"{source}: [joints] noise_sigma", positive=True)
+        limits = joints.get("limits", "robot")
+        if limits not in ("robot", "data"):
+            raise DatasetError(f"{source}: [joints] limits must be \"robot\" (the robot file's, the default) or "
+                               f"\"data\" (widened to the readings), got {quoted(limits)}")
 
         distances = _distances(config, ids, source)
         check_setup(source, model, rod_length if has_sphere else 0.0, fixtures, distances, noise)
@@ -367,7 +373,7 @@ class Experiment:
         fixed = _fixed(config, model, source)
         return cls(config=config, source=source, robot=model, robot_spec=robot_spec, rod_length=rod_length,
                    rod_length_known=known, rod_length_sigma=sigma, joint_noise=noise, fixtures=fixtures,
-                   fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors)
+                   fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors, limits=limits)
 
     @property
     def fixture_ids(self) -> tuple[int, ...]:

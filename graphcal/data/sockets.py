@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from graphcal.data.dataset import EXPERIMENT, Dataset, limit_violation
+from graphcal.data.dataset import EXPERIMENT, Dataset, in_degrees, limit_violation, widened_limits
 from graphcal.data.tables import read_text
 from graphcal.data.write import write_dataset
 from graphcal.errors import DatasetError, param
@@ -101,7 +101,9 @@ def import_sockets(
     optionally ``base`` link). ``distance`` (m) separates the two sockets of a board, known to
     ``distance_sigma`` (m); ``noise`` (rad) is the per-joint encoder noise
     written to ``[joints] noise_sigma``. ``inertials`` (a built-in robot, robot TOML or URDF) gives a URDF
-    robot its link masses by link name, written to the dataset as ``inertials``.
+    robot its link masses by link name, written to the dataset as ``inertials``. ``limits`` "robot" refuses a
+    reading outside the robot file's joint limits; "data" widens them to the readings (a warning per joint
+    widened, naming the amount) and writes ``[joints] limits = "data"``, so the dataset loads the same way.
     """
     if not distance > 0 or not distance_sigma > 0 or not noise > 0:
         raise DatasetError(f"{param('distance')}, {param('distance_sigma')} and {param('noise')} must be positive")
@@ -117,12 +119,21 @@ def import_sockets(
     if looks_like_path(robot):  # a path: absolute, so the dataset finds it from OUTDIR
         robot = str(Path(robot).resolve())
     placements = read_placements(Path(root), model.n_joints)
+    if limits not in ("robot", "data"):
+        raise DatasetError(f"{param('limits')} must be robot (the robot file's) or data (widened to the readings), "
+                           f"got {limits!r}")
     for placement in placements:
         for hole, q in zip(HOLES, placement.holes):
             found = limit_violation(q, model)
-            if found is not None:
-                k, j, text = found
-                raise DatasetError(f"{Path(root) / placement.name / hole}: line {k + 1}, column {j + 1}: {text}")
+            if found is None or (limits == "data" and not in_degrees(found[2])):
+                continue
+            k, j, text = found
+            widen = "" if in_degrees(text) else (f"; if the robot reaches beyond its file's limits, "
+                                                 f"{param('limits')} data widens them to the readings")
+            raise DatasetError(f"{Path(root) / placement.name / hole}: line {k + 1}, column {j + 1}: {text}{widen}")
+    if limits == "data":
+        model = widened_limits(np.concatenate([q for p in placements for q in p.holes]), model,
+                               f"{Path(root)}: robot {model.name}")
     fixtures, distances, rows = [], [], []
     for p, placement in enumerate(placements):
         for h, q in enumerate(placement.holes):
@@ -135,7 +146,7 @@ def import_sockets(
     experiment = {
         "robot": robot,
         **{k: v for k, v in (("tip", tip), ("base", base), ("inertials", inertials)) if v is not None},
-        "joints": {"noise_sigma": noise},
+        "joints": {"noise_sigma": noise, **({"limits": "data"} if limits == "data" else {})},
         "fixture": fixtures,
         "fixture_distance": distances,
     }

@@ -8,7 +8,10 @@ arm side, at the nominal geometry) and a ``[dynamics]`` of gear ratio 1: its
 spring constants are then the arm-side compliances ``c`` (rad/(N m)) and the
 joints in the graph are ``q_measured - tau c``. The compliance's start and prior
 are the robot file's ``compliance`` and ``compliance_sigma`` (0 and no prior when
-it gives none). ``options.inertials`` gives a URDF robot without inertials those
+it gives none). A robot file with motor-side ``spring_constant`` and
+``gear_ratio`` instead (and no ``compliance``) keeps them: the load is then the
+motor torque ``tau / G`` and the spring constants start at the file's, as a
+``[dynamics]`` block would give them. ``options.inertials`` gives a URDF robot without inertials those
 of another description, matched by link name.
 
 ``compliance = ("all",)`` asks for every joint the data can see: the springs are
@@ -57,12 +60,18 @@ def with_gravity_torques(dataset: Dataset, options: SolveOptions) -> Dataset:
             f"(mass and com per [[joint]] of its robot file, <inertial> in its URDF, or {param('inertials')})")
     n = robot.n_joints
     estimated = [j for j in range(n) if wants_all(options) or spring_name(j) in options.compliance]
-    start = np.zeros(n) if robot.compliance is None else np.asarray(robot.compliance, dtype=float)
-    sigma = np.zeros(n)
-    if robot.compliance_sigma is not None:  # the others' uncertainty is no noise of the readings here
-        sigma[estimated] = np.asarray(robot.compliance_sigma, dtype=float)[estimated]
     tau = gravity_torques(robot, dataset.q_measured)
-    dynamics = Dynamics(spring_constant=tuple(start.tolist()), gear_ratio=(1.0,) * n,
+    sigma = np.zeros(n)
+    if robot.compliance is None and robot.spring_constant is not None and robot.gear_ratio is not None:
+        # the robot file's motor-side spring constants: the load is the motor torque, tau / G
+        start, gear = np.asarray(robot.spring_constant, dtype=float), np.asarray(robot.gear_ratio, dtype=float)
+        tau = tau / gear
+    else:
+        start = np.zeros(n) if robot.compliance is None else np.asarray(robot.compliance, dtype=float)
+        gear = np.ones(n)
+        if robot.compliance_sigma is not None:  # the others' uncertainty is no noise of the readings here
+            sigma[estimated] = np.asarray(robot.compliance_sigma, dtype=float)[estimated]
+    dynamics = Dynamics(spring_constant=tuple(start.tolist()), gear_ratio=tuple(gear.tolist()),
                         spring_constant_sigma=tuple(sigma.tolist()), torque_sigma=(0.0,) * n)
     return replace(dataset, dynamics=dynamics, torques=readonly(tau),
                    q=readonly(np.asarray(dataset.q_measured) - dynamics.correction(tau)))
