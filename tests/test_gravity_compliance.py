@@ -114,3 +114,18 @@ def test_solve_inertials_gives_the_compliance_its_torques(panda_urdf_sockets, tm
     assert result.status.ok and result.layout.compliance == ("spring2", "spring4")
     assert result.options.inertials == "panda"
     assert result.spring_constants()["spring2"]["seen_by_data"]
+
+
+def test_simulate_inertials_writes_them_to_the_dataset(tmp_path, capsys):
+    from graphcal.cli import main
+
+    urdf = DATA / "urdf" / "iiwa14.urdf"
+    argv = ["simulate", str(tmp_path / "sim"), "--robot", str(urdf), "--tip", "ball_link", "--sockets",
+            "--fixture=0.5,0,0.3", "--poses", "40"]
+    assert main([*argv, "--inertials", "iiwa14"]) == 0
+    ds = load_dataset(tmp_path / "sim")
+    assert ds.experiment["inertials"] == "iiwa14" and ds.robot.mass == (5.76, 6.35, 3.5, 3.5, 3.5, 1.8, 1.2)
+    capsys.readouterr()
+    one_line_error(capsys, [*argv[:1], tmp_path / "other", *argv[2:], "--inertials", "panda"],
+                   "no link named link_1", "link_7", "panda_link1")
+    assert not (tmp_path / "other").exists()

@@ -35,7 +35,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from graphcal.io import check_output_directory
     from graphcal.simulation.shadow import SimulationSpec, errors_from_spec, simulate
 
-    inputs = [*(args.program or ()), *spec_files(args.robot)]
+    inputs = [*(args.program or ()), *spec_files(args.robot), *spec_files(args.inertials or "")]
     check_output_directory(args.outdir, inputs, overwrite=args.overwrite, marker=EXPERIMENT)
     if args.program:
         return _simulate_program(args, inputs)
@@ -44,6 +44,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     spec = SimulationSpec(
         robot=args.robot,
         **robot_links(args),
+        inertials=args.inertials,
         n_poses=args.poses,
         noise=_noise(args),
         seed=args.seed,
@@ -114,6 +115,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate a shadow robot on the ball-bar and write a dataset")
     p.add_argument("outdir", metavar="OUTDIR", type=Path)
     add_robot_flags(p, "irb140")
+    p.add_argument("--inertials", metavar="NAME|FILE",
+                   help="a URDF robot's link masses from a built-in robot, robot TOML or URDF, matched by link name "
+                        "(written to the dataset for --compliance)")
     p.add_argument("--poses", type=int, default=500, help="number of poses (default 500)")
     p.add_argument(
         "--noise", type=lambda t: floats(t, None, "--noise"), default=(1e-4,),

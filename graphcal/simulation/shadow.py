@@ -131,6 +131,9 @@ class SimulationSpec:
     #: a URDF robot's tip link (the ball) and base link (None: the URDF's root)
     tip: str | None = None
     base: str | None = None
+    #: a URDF robot's link masses by link name from a built-in robot, robot TOML or URDF (written to the
+    #: dataset as ``inertials``; a file by its absolute path)
+    inertials: str | None = None
     #: "sphere" (ball-bar, the default) or "socket": the ball seated in every fixture, off its centre by
     #: ``seat_sigma`` (m) per axis at random
     fixture_kind: str = "sphere"
@@ -171,6 +174,12 @@ class Simulation:
     velocities: np.ndarray | None = None
 
     @property
+    def _inertials(self) -> str | None:
+        """``inertials`` as the dataset names it: a file by its absolute path."""
+        given = self.spec.inertials
+        return str(Path(given).resolve()) if given is not None and looks_like_path(given) else given
+
+    @property
     def input_files(self) -> list[Path]:
         """The files this simulation was made from (its robot file; none for a built-in robot)."""
         return [Path(self.spec.robot)] if looks_like_path(self.spec.robot) else []
@@ -188,7 +197,8 @@ class Simulation:
         sockets = self.spec.fixture_kind == "socket"
         out: dict[str, object] = {
             "robot": self.spec.robot,
-            **{k: v for k, v in (("tip", self.spec.tip), ("base", self.spec.base)) if v is not None},
+            **{k: v for k, v in (("tip", self.spec.tip), ("base", self.spec.base), ("inertials", self._inertials))
+               if v is not None},
             **({} if sockets else {"ballbar": ballbar}),
             "joints": {"noise_sigma": noise[0] if len(set(noise)) == 1 else noise},
             "fixture": [{"id": i, "centre": list(c), **({"kind": "socket"} if sockets else {})}
@@ -261,7 +271,7 @@ class Simulation:
         simulation was made from, such as its programs); with ``overwrite`` it replaces only a dataset.
         """
         outdir = Path(outdir)
-        named = load_robot(self.spec.robot, tip=self.spec.tip, base=self.spec.base)
+        named = load_robot(self.spec.robot, tip=self.spec.tip, base=self.spec.base, inertials=self.spec.inertials)
         if tuple(named.tool) != tuple(self.nominal.tool):
             raise GraphcalError(f"{outdir}: the simulated robot has tool {list(self.nominal.tool)} m and the robot "
                                 f"'{self.spec.robot}' the dataset would name has {list(named.tool)} m; simulated "
@@ -444,7 +454,7 @@ def simulate(spec: SimulationSpec) -> Simulation:
     if spec.n_poses < 1:
         raise GraphcalError(f"{param('n_poses')} must be at least 1, got {spec.n_poses}")
     check_pose_count(spec.n_poses)
-    nominal = load_robot(spec.robot, tip=spec.tip, base=spec.base)
+    nominal = load_robot(spec.robot, tip=spec.tip, base=spec.base, inertials=spec.inertials)
     noise = check_simulation_values(spec, nominal.n_joints)
     if spec.fixed is not None:
         try:
