@@ -71,6 +71,18 @@ def test_compliance_alone_estimates_every_joint_gravity_loads(panda_sockets):
         assert springs[name]["seen_by_data"], springs[name]
 
 
+def test_the_calibrated_robot_carries_the_estimated_compliances(panda_sockets, tmp_path):
+    from graphcal.data.export import load_calibrated_model
+
+    result = solve(load_dataset(panda_sockets), SolveOptions(compliance=("spring2", "spring4")))
+    (tmp_path / "r.json").write_text(result.json_text())
+    calibrated = load_calibrated_model(tmp_path / "r.json").calibrated
+    springs = result.spring_constants()
+    assert calibrated.spring_constant is None  # the Panda's file has arm-side compliances, no motor side
+    assert calibrated.compliance[1] == springs["spring2"]["estimate"] != 0.0
+    assert calibrated.compliance[3] == springs["spring4"]["estimate"] and calibrated.compliance[2] == 0.0
+
+
 def test_compliance_on_a_robot_without_masses_is_one_line(panda_urdf_sockets, capsys):
     one_line_error(capsys, ["solve", panda_urdf_sockets, "--compliance"], "tau1..tau7", "link masses", "--inertials")
 

@@ -242,7 +242,8 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exclude-rows", type=rows, metavar="ROWS", help="leave these poses.csv rows out (comma-separated)")
     p.add_argument("--compliance", type=names, metavar="NAMES", nargs="?", const=("all",),
                    help="estimate these spring constants with the geometry, e.g. spring2,spring3 (torques from "
-                        "[dynamics], else from the robot's link masses); alone: every joint the data can see")
+                        "[dynamics], else from the robot's link masses); alone (after the dataset) or all: every "
+                        "joint the data can see")
     p.add_argument("--inertials", metavar="NAME|FILE",
                    help="a URDF robot's link masses for --compliance from a built-in robot, robot TOML or URDF, "
                         "matched by link name")

@@ -302,7 +302,11 @@ def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | N
                              theta=tuple(dh[:, 3]))
     else:
         raise GraphcalError(f"{path}: no 'model' block: not the result JSON graphcal solve writes")
-    if springs:
+    if springs and nominal_model.compliance is not None and nominal_model.spring_constant is None:
+        # arm-side compliances, estimated against the robot's gravity torques (graphcal.estimation.gravity_load)
+        estimated = _spring_estimates(data, replace(nominal_model, spring_constant=nominal_model.compliance))
+        calibrated = replace(calibrated, compliance=estimated)
+    elif springs:
         calibrated = replace(calibrated, spring_constant=_spring_estimates(data, nominal_model))
     return nominal_model, calibrated, nominal_spec
 
