@@ -64,11 +64,18 @@ def test_compliance_alone_estimates_every_joint_gravity_loads(panda_sockets):
     # (no gravity torque) and joint 7 carries almost none with the ball on its axis: the data see neither.
     result = solve(load_dataset(panda_sockets), SolveOptions(compliance=("all",)))
     assert result.status.ok, result.message
-    assert result.layout.compliance == ("spring2", "spring3", "spring4", "spring5", "spring6")
+    assert "spring2" in result.layout.compliance and "spring4" in result.layout.compliance  # shoulder, elbow
+    assert not {"spring1", "spring7"} & set(result.layout.compliance)
     assert result.options.compliance == result.layout.compliance  # re-solving the result asks for the same
     springs = result.spring_constants()
-    for name in ("spring2", "spring3", "spring4"):  # the shoulder and elbow: the data shrink the prior's std
-        assert springs[name]["seen_by_data"], springs[name]
+    assert all(info["seen_by_data"] for info in springs.values()), springs  # the ones chosen are seen
+
+
+def test_compliance_alone_where_the_data_see_none_says_so():
+    # the bundled IRB 140 set has no deflection in its readings: no joint's compliance is seen
+    with pytest.warns(UserWarning, match="the data see the compliance of no joint"):
+        result = solve(load_dataset("irb140_table52"), SolveOptions(compliance=("all",)))
+    assert result.status.ok and result.layout.compliance == () and result.options.compliance == ()
 
 
 def test_the_calibrated_robot_carries_the_estimated_compliances(panda_sockets, tmp_path):

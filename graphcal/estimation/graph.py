@@ -12,12 +12,14 @@ the data (:func:`data_fixed`): it builds the all-free problem at the two geometr
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 from typing import Mapping, Sequence
 
 import numpy as np
 
 from graphcal.data.dataset import Dataset
+from graphcal.errors import GraphcalWarning
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data, study_options, study_points
 from graphcal.estimation.gravity_load import every_spring, seen_springs, wants_all, with_gravity_torques
 from graphcal.estimation.layout import Layout, fixture_names
@@ -63,7 +65,14 @@ def seen_compliance(dataset: Dataset, options: SolveOptions, model: RobotModel, 
     data = np.ones(jac.shape[0], dtype=bool)
     data[probe.n_pose_rows:] = [row.name not in every.compliance  # not a spring's prior
                                 for row in probe.extra_rows if row.kind != "weak"]
-    return replace(options, compliance=seen_springs(jac[data], probe.layout.estimated_names, options))
+    dyn = probe.dataset.dynamics
+    start = {n: dyn.spring_constant[int(n[6:]) - 1] for n in every.compliance}
+    prior = {n: dyn.spring_constant_sigma[int(n[6:]) - 1] for n in every.compliance}
+    seen = seen_springs(jac[data], probe.layout.estimated_names, options, start, prior)
+    if not seen:
+        warnings.warn(f"{dataset.path}: the data see the compliance of no joint; solved for the geometry alone",
+                      GraphcalWarning, stacklevel=3)
+    return replace(options, compliance=seen)
 
 
 def decide_setup(dataset: Dataset, options: SolveOptions = SolveOptions(), model: RobotModel | None = None, *,

@@ -17,12 +17,14 @@ of another description, matched by link name.
 ``compliance = ("all",)`` asks for every joint the data can see: the springs are
 admitted in joint order where each raises the rank of the whitened Jacobian of
 the geometry, the fixtures and the springs admitted so far (a vertical first
-axis feels no gravity torque and is left out). Only the estimated joints'
+axis feels no gravity torque and is left out), and kept where the data alone
+predict a std the result would call seen (:func:`seen_springs`). Only the estimated joints'
 compliance priors enter the noise model; the others stay at their start.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -90,24 +92,43 @@ def with_inertials(robot: RobotModel, inertials: str) -> RobotModel:
         raise SolveError(f"{param('inertials')}: {exc}") from None
 
 
-def seen_springs(jacobian: np.ndarray, names: tuple[str, ...], options: SolveOptions) -> tuple[str, ...]:
-    """The spring constants of ``names`` (the columns of a whitened Jacobian with every spring) that the data
-    see: admitted in joint order when each raises the rank of the columns kept by one."""
+def seen_springs(jacobian: np.ndarray, names: tuple[str, ...], options: SolveOptions,
+                 start: dict[str, float], prior: dict[str, float]) -> tuple[str, ...]:
+    """The spring constants of ``names`` (the columns of a whitened Jacobian of the data rows, every spring in
+    it) that the data see: admitted in joint order where each raises the rank of the columns kept by one, then
+    kept where the std predicted with its prior (``prior``, name -> sigma) is below 70 % of the prior's, or,
+    without a prior, the data's alone below 20 % of its start (``start``): the test
+    :meth:`graphcal.estimation.result.CalibrationResult.spring_constants` applies to the estimate."""
     springs = [n for n in names if n.startswith("spring") and n[6:].isdigit()]
 
-    def rank(keep: list[str]) -> int:
-        return analyse_rank(jacobian[:, [names.index(n) for n in keep]], keep, options.rank_tolerance).rank
+    def columns(keep: list[str]) -> np.ndarray:
+        return jacobian[:, [names.index(n) for n in keep]]
 
     kept = [n for n in names if n not in springs]
     admitted: list[str] = []
-    now = rank(kept)
+    now = analyse_rank(columns(kept), kept, options.rank_tolerance).rank
     for name in springs:
-        more = rank(kept + [name])
+        more = analyse_rank(columns(kept + [name]), kept + [name], options.rank_tolerance).rank
         if more > now:
             kept.append(name)
             admitted.append(name)
             now = more
-    return tuple(admitted)
+    if not admitted:
+        return ()
+    jac = columns(kept)
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = jac / norms
+    cov = np.linalg.pinv(scaled.T @ scaled, hermitian=True) / np.outer(norms, norms)
+    var = {n: max(float(cov[i, i]), 1e-300) for i, n in enumerate(kept)}
+
+    def seen(name: str) -> bool:
+        sigma = prior.get(name)
+        if sigma:  # the std the estimate will have, the prior's rows with the data's
+            return (1.0 / var[name] + 1.0 / sigma**2) ** -0.5 < 0.7 * sigma
+        return math.sqrt(var[name]) < 0.2 * abs(start.get(name, 0.0))
+
+    return tuple(n for n in admitted if seen(n))
 
 
 def every_spring(n_joints: int) -> tuple[str, ...]:
