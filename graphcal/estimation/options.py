@@ -78,7 +78,7 @@ class SolveOptions:
         ``spring1..springn`` (rad/(N m), motor side; beyond the thesis). Needs
         ``[dynamics]`` and torques; a ``spring_constant_sigma`` becomes their prior. Without torque
         columns the load is the robot's gravity torque (its link masses; gear ratio 1, arm-side
-        compliances, :mod:`graphcal.estimation.gravity_load`); ``("all",)``: every joint the data see.
+        compliances, ``graphcal.estimation.gravity_load``); ``("all",)``: every joint the data see.
     inertials
         a built-in robot, robot TOML or URDF whose link masses (by link name) give a URDF robot without
         inertials its gravity torques; None: the robot's own.

@@ -45,9 +45,10 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
     """Load a robot model by built-in name (``"irb140"``), robot TOML path or URDF path.
 
     Relative paths are resolved against ``base_dir`` (default: the current
-    directory). ``inertials`` (a built-in name, robot TOML or URDF) gives a URDF
-    robot its link masses by link name (:func:`load_inertials`). A URDF needs the ``tip`` link (the ball) and takes the chain
-    from ``base`` (default: its root link). Raises :class:`ModelError` for
+    directory). A URDF needs the ``tip`` link (the ball) and takes the chain
+    from ``base`` (default: its root link); ``inertials`` (a built-in name,
+    robot TOML or URDF) gives it its link masses by link name
+    (``graphcal.robot.files.load_inertials``). Raises :class:`ModelError` for
     unknown names, missing or malformed files.
     """
     if (tip is not None or base is not None) and not is_urdf_spec(spec):
