@@ -228,9 +228,9 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
 #: The keys of experiment.toml that graphcal reads, per table ("" is the top level). The contract lets other
 #: tools add fields freely, so an unknown key is kept; one that is a near miss of a known key is a typo.
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
-    "": ("robot", "tip", "base", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
+    "": ("robot", "tip", "base", "inertials", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
-    "joints": ("noise_sigma",),
+    "joints": ("noise_sigma", "limits"),
     "fixture": ("id", "centre", "kind", "group"),
     "fixture_distance": ("between", "distance", "sigma"),
     "dynamics": ("spring_constant", "gear_ratio", "spring_constant_sigma", "torque_sigma"),
@@ -274,6 +274,11 @@ def _robot(config: Mapping[str, Any], source: Path | str, base_dir: Path | None,
             if not isinstance(config[key], str) or not config[key]:
                 raise DatasetError(f"{source}: '{key}' must name a link of the URDF, got {quoted(config[key])}")
             links[key] = config[key]
+    if "inertials" in config:  # a URDF robot's link masses from another description, by link name
+        if not isinstance(config["inertials"], str) or not config["inertials"]:
+            raise DatasetError(f"{source}: 'inertials' must name a built-in robot, a robot TOML or a URDF, "
+                               f"got {quoted(config['inertials'])}")
+        links["inertials"] = config["inertials"]
     if model is not None:
         return robot_spec, model
     try:
@@ -332,6 +337,8 @@ class Experiment:
     dynamics: Dynamics | None
     fixed: tuple[str, ...] | None
     priors: tuple[ParameterPrior, ...]
+    #: ``[joints] limits``: "robot" (the robot file's) or "data" (widened to the readings, with a warning)
+    limits: str = "robot"
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any], *, source: Path | str = "experiment",
@@ -354,6 +361,10 @@ class Experiment:
         if "noise_sigma" not in joints:
             raise DatasetError(f"{source}: [joints] has no 'noise_sigma' (rad, per-joint encoder noise std)")
         noise = _per_joint(joints["noise_sigma"], n, f"{source}: [joints] noise_sigma", positive=True)
+        limits = joints.get("limits", "robot")
+        if limits not in ("robot", "data"):
+            raise DatasetError(f"{source}: [joints] limits must be \"robot\" (the robot file's, the default) or "
+                               f"\"data\" (widened to the readings), got {quoted(limits)}")
 
         distances = _distances(config, ids, source)
         check_setup(source, model, rod_length if has_sphere else 0.0, fixtures, distances, noise)
@@ -362,7 +373,7 @@ class Experiment:
         fixed = _fixed(config, model, source)
         return cls(config=config, source=source, robot=model, robot_spec=robot_spec, rod_length=rod_length,
                    rod_length_known=known, rod_length_sigma=sigma, joint_noise=noise, fixtures=fixtures,
-                   fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors)
+                   fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors, limits=limits)
 
     @property
     def fixture_ids(self) -> tuple[int, ...]:
