@@ -57,7 +57,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         torque_noise=args.torque_noise,
         friction=args.friction, joint_speed=args.joint_speed,
         fixture_kind="socket" if args.sockets else "sphere",
-        seat_sigma=args.seat_sigma,
+        seat_sigma=args.seat_sigma, quantum=args.quantum,
     )
     sim = simulate(spec)
     sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
@@ -89,7 +89,7 @@ def _simulate_program(args: argparse.Namespace, inputs: list[Path]) -> int:
         programs, errors=errors_from_spec(args.errors), noise=_noise(args), seed=args.seed,
         rod_length=args.rod_length, fixtures=tuple(args.fixture) if args.fixture else None,
         rod_length_known=args.rod_known, distance_sigma=args.distance_sigma, fixed=args.fixed,
-        gravity=args.gravity, torque_noise=args.torque_noise,
+        gravity=args.gravity, torque_noise=args.torque_noise, friction=args.friction, quantum=args.quantum,
     )
     if address is not None:  # first: a server that cannot be reached leaves no OUTDIR
         from graphcal.record.client import stream_csv
@@ -136,7 +136,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--torque-noise", type=non_negative, default=0.0, help="motor torque noise std, N m (default 0)")
     p.add_argument("--friction", action="store_true",
                    help="with --gravity: record while moving (joint velocities dq1..dqn), the torques holding the "
-                        "friction of eq. 3.6; writes the true [friction] block, so the loader filters it out")
+                        "friction of eq. 3.6; with --program at rest at every target (dq = 0), the torques holding "
+                        "stiction, the static friction with the sign of each joint's last motion (columns "
+                        "approach1..approachn); writes the true [friction] block, so the loader filters it out")
+    p.add_argument("--quantum", type=non_negative, default=0.0, metavar="RAD",
+                   help="the encoders' resolution: readings rounded to multiples of it, and noise_sigma written "
+                        "as sqrt(noise^2 + quantum^2/12) (default 0: exact; the thesis's IRB 140: 0.01 deg, "
+                        "1.745e-4 rad)")
     p.add_argument("--joint-speed", type=positive, default=0.05, metavar="RAD_S",
                    help="with --friction: each joint moves at this times U(0.2, 1), rad/s (default 0.05)")
     p.add_argument("--sockets", action="store_true",

@@ -12,6 +12,12 @@ velocity ``G dq`` is subtracted first (thesis 5.3, Tables 5.3 and 5.7:
 
     q = q_measured - (tau - tau_f(G dq)) k / G
 
+Eq. 3.6 is zero at rest, but a joint that stops holds stiction: at a fine point (``dq = 0``) the
+torque keeps the static friction ``Fc + Fs`` with the sign of the joint's last motion. The optional
+columns ``approach1..approachn`` (+1, -1, or 0 when not known) give that sign per pose; with them
+and ``[friction]`` the static friction ``(Fc + Fs) approach`` is subtracted at every pose where
+``dq = 0`` (:meth:`Dynamics.load_torque`).
+
 Both blocks and the velocity columns are graphcal extensions of the
 dataset contract; a dataset without them reads as the contract says.
 """
@@ -47,6 +53,17 @@ class Friction:
             out[:, j] = friction_torque(v[:, j], x)
         return out
 
+    @property
+    def static(self) -> np.ndarray:
+        """The static friction ``Fc + Fs`` per joint (n,) N m: eq. 3.6's limit as the velocity goes to zero."""
+        return np.array([x[0] + x[1] for x in self.parameters], dtype=float)
+
+    def stiction(self, motor_velocity: np.ndarray, approach: np.ndarray) -> np.ndarray:
+        """Stiction torques (N, n) N m: ``(Fc + Fs) approach`` where the velocity is zero, else zero;
+        ``approach`` (N, n) the sign of each joint's last motion (+1, -1, 0)."""
+        v = np.asarray(motor_velocity, dtype=float)
+        return np.where(v == 0, self.static * np.asarray(approach, dtype=float), 0.0)
+
 
 @dataclass(frozen=True)
 class Dynamics:
@@ -65,18 +82,27 @@ class Dynamics:
     torque_sigma: tuple[float, ...]
     friction: Friction | None = None
 
-    def load_torque(self, tau: np.ndarray, velocity: np.ndarray | None = None) -> np.ndarray:
+    def load_torque(self, tau: np.ndarray, velocity: np.ndarray | None = None,
+                    approach: np.ndarray | None = None) -> np.ndarray:
         """The torque (N, n) N m the joint spring feels: ``tau`` less the friction at the motor velocity
-        ``G dq`` (``velocity`` dq (N, n) joint side, rad/s) when there is a ``[friction]`` block."""
+        ``G dq`` (``velocity`` dq (N, n) joint side, rad/s) when there is a ``[friction]`` block, and less
+        the stiction ``(Fc + Fs) approach`` at rest (``dq = 0``) when ``approach`` (N, n), the sign of each
+        joint's last motion, is given."""
         if self.friction is None:
             return np.asarray(tau, dtype=float)
         if velocity is None:
             raise ValueError("friction filtering needs the joint velocities dq1..dqn")
-        return np.asarray(tau, dtype=float) - self.friction.torque(np.asarray(velocity) * np.asarray(self.gear_ratio))
+        motor = np.asarray(velocity) * np.asarray(self.gear_ratio)
+        out = np.asarray(tau, dtype=float) - self.friction.torque(motor)
+        if approach is not None:
+            out = out - self.friction.stiction(motor, approach)
+        return out
 
-    def correction(self, tau: np.ndarray, velocity: np.ndarray | None = None) -> np.ndarray:
+    def correction(self, tau: np.ndarray, velocity: np.ndarray | None = None,
+                   approach: np.ndarray | None = None) -> np.ndarray:
         """Joint deflection ``(tau - tau_f) * k / G`` (rad), shape of ``tau`` (N, n), tau in N m."""
-        return stiffness_deflection(self.load_torque(tau, velocity), self.spring_constant, self.gear_ratio)
+        return stiffness_deflection(self.load_torque(tau, velocity, approach), self.spring_constant,
+                                    self.gear_ratio)
 
     def correction_variance(self, tau: np.ndarray) -> np.ndarray:
         """Variance (rad^2) of the correction per pose and joint, (N, n).

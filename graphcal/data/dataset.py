@@ -101,6 +101,9 @@ class Dataset:
     fingerprint: str = ""
     #: joint velocities ``dq1..dqn`` (N, n) rad/s when the file has them (friction filtering, ``[friction]``)
     velocities: np.ndarray | None = None
+    #: the sign of each joint's last motion ``approach1..approachn`` (N, n) when the file has them and
+    #: ``[friction]``: the stiction at rest is filtered with it (also kept in :attr:`extra_text`)
+    approach: np.ndarray | None = None
 
     @classmethod
     def from_arrays(cls, experiment: Mapping[str, Any], q: Any, fixture_id: Any = None, torques: Any = None,
@@ -142,7 +145,7 @@ class Dataset:
         friction filtering."""
         if self.torques is None or self.dynamics is None:
             return self.torques
-        return self.dynamics.load_torque(self.torques, self.velocities)
+        return self.dynamics.load_torque(self.torques, self.velocities, self.approach)
 
     @property
     def name(self) -> str:
@@ -178,6 +181,7 @@ class Dataset:
             fixture_id=readonly(self.fixture_id[mask]),
             torques=None if self.torques is None else readonly(self.torques[mask]),
             velocities=None if self.velocities is None else readonly(self.velocities[mask]),
+            approach=None if self.approach is None else readonly(self.approach[mask]),
             rows=readonly(self.rows[mask]),
             extra_text={name: tuple(np.asarray(cells, dtype=object)[mask]) for name, cells in self.extra_text.items()},
         )
@@ -430,7 +434,8 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
         if missing:
             raise DatasetError(rows.lacks("velocities", "[friction]", missing, n))
         velocities = rows.numeric(vcols)
-    q = q_measured - dynamics.correction(torques, velocities) if dynamics is not None else q_measured
+    approach = _approach(rows, n) if velocities is not None else None  # also kept as text: the writer writes it
+    q = q_measured - dynamics.correction(torques, velocities, approach) if dynamics is not None else q_measured
 
     known_cols = set(qcols) | set(tcols) | {"fixture"} | (set(vcols) if velocities is not None else set())
     extra = rows.extra([h for h in rows.names if h not in known_cols])
@@ -457,7 +462,23 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
         config=exp.config,
         fingerprint=digest,
         velocities=None if velocities is None else readonly(velocities),
+        approach=None if approach is None else readonly(approach),
     )
+
+
+def _approach(rows: _FileRows | _ArrayRows, n: int) -> np.ndarray | None:
+    """The columns ``approach1..approachn`` (the sign of each joint's last motion, for stiction at rest:
+    :mod:`graphcal.data.compliance`) when poses.csv has all of them; each cell +1, -1 or 0."""
+    cols = [f"approach{i + 1}" for i in range(n)]
+    if not all(c in rows.names for c in cols):
+        return None
+    values = rows.numeric(cols)
+    bad = ~np.isin(values, (-1.0, 0.0, 1.0))
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])
+        raise DatasetError(f"{rows.where(k, cols[j])}: {rows.text(k, cols[j])} is not the sign of the joint's last "
+                           "motion (+1, -1, or 0 when not known)")
+    return values
 
 
 def load_dataset(spec: str | Path) -> Dataset:

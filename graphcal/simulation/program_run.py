@@ -17,7 +17,14 @@ from graphcal.program.options import ProgramError
 from graphcal.program.program import Program, load_program
 from graphcal.robot.ik import project_to_sphere
 from graphcal.robot.kinematics import tool_positions
-from graphcal.simulation.shadow import Simulation, SimulationSpec, check_simulation_values, random_errors, record
+from graphcal.simulation.shadow import (
+    Simulation,
+    SimulationSpec,
+    approach_signs,
+    check_simulation_values,
+    random_errors,
+    record,
+)
 
 #: A program, or the path of a program CSV.
 ProgramLike = Program | str | Path
@@ -46,6 +53,8 @@ def simulate_program(
     gravity: bool = False,
     torque_noise: float = 0.0,
     own_tool: bool = False,
+    friction: bool = False,
+    quantum: float = 0.0,
 ) -> Simulation:
     """A shadow robot runs one program per fixture; its spiral poses become a dataset.
 
@@ -71,6 +80,13 @@ def simulate_program(
         programs' fixtures); the robot is pulled onto the true sphere.
     rod_length_known, rod_length_sigma, fixture_guess_error, distance_sigma,
     fixed, gravity, torque_noise : as in :class:`graphcal.simulation.shadow.SimulationSpec`.
+    friction : with ``gravity``: the torques hold stiction. The robot stops at every target (a fine
+        point, ``dq = 0``, where eq. 3.6 is zero); each joint holds its static friction ``Fc + Fs``
+        (:data:`graphcal.simulation.dynamics.DEFAULT_FRICTION`) with the sign of its last motion in the
+        program's order (transport and dock targets included), written as ``approach1..approachn``
+        beside ``dq1..dqn = 0`` and the true ``[friction]`` block, so the loader filters it out.
+    quantum : the encoders' resolution, rad (0: exact): readings rounded to multiples of it, and the
+        written noise_sigma ``sqrt(noise**2 + quantum**2 / 12)``.
     own_tool : simulate programs planned for a tool of their own (:attr:`Program.tool`, the same for all)
         with that tool. The simulation is then for memory only (:meth:`Simulation.dataset`): the dataset
         it would write names the robot file, whose tool is not the program's.
@@ -106,7 +122,8 @@ def simulate_program(
     noise_arr = check_simulation_values(SimulationSpec(robot=progs[0].robot, tip=progs[0].tip, base=progs[0].base,
                                                        noise=noise, seed=seed,
                                                        torque_noise=torque_noise, distance_sigma=distance_sigma,
-                                                       rod_length=rod, fixtures=tuple(centres)),
+                                                       rod_length=rod, fixtures=tuple(centres), gravity=gravity,
+                                                       friction=friction, quantum=quantum),
                                         nominal.n_joints)
     if gravity and (nominal.mass is None or nominal.spring_constant is None or nominal.gear_ratio is None):
         raise ProgramError(f"robot '{nominal.name}' has no masses, spring constants or gear ratios for gravity")
@@ -114,7 +131,7 @@ def simulate_program(
     errs = dict(random_errors(nominal, rng) if errors is None else errors)
     true = nominal.with_errors(errs)
 
-    q_parts, res_parts, ids, motions = [], [], [], []
+    q_parts, res_parts, ids, motions, approach = [], [], [], [], []
     for fid, (prog, centre) in enumerate(zip(progs, centres)):
         q_cmd = prog.joints[prog.recorded]
         if q_cmd.shape[0] == 0:
@@ -129,6 +146,9 @@ def simulate_program(
         res_parts.append(residual)
         ids.append(np.full(q_true.shape[0], fid, dtype=int))
         motions.append(float(np.max(np.abs(q_true - q_cmd))))
+        path = np.array(prog.joints, dtype=float)  # where the robot stops, target after target
+        path[prog.recorded] = q_true
+        approach.append(approach_signs(path)[prog.recorded])
     q_true = np.concatenate(q_parts)
     spec = SimulationSpec(
         robot=progs[0].robot, tip=progs[0].tip, base=progs[0].base, n_poses=int(q_true.shape[0]),
@@ -136,7 +156,7 @@ def simulate_program(
         errors=errs, fixtures=tuple(centres), rod_length=rod, rod_length_known=rod_length_known,
         rod_length_sigma=rod_length_sigma, fixture_guess_error=fixture_guess_error,
         fixed=tuple(fixed) if fixed is not None else None, distance_sigma=distance_sigma,
-        gravity=gravity, torque_noise=torque_noise,
+        gravity=gravity, torque_noise=torque_noise, friction=friction, quantum=quantum,
     )
     program_truth = {
         "program": [
@@ -148,4 +168,5 @@ def simulate_program(
         "recorded": "spiral targets only; transport and dock targets are not recorded",
     }
     return record(spec, nominal, true, errs, centres, rod, noise_arr, q_true, np.concatenate(ids),
-                  np.concatenate(res_parts), rng, extra_truth=program_truth)
+                  np.concatenate(res_parts), rng, extra_truth=program_truth,
+                  approach=np.concatenate(approach) if friction else None)

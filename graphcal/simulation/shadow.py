@@ -142,6 +142,9 @@ class SimulationSpec:
     friction: bool = False
     joint_speed: float = 0.05
     write_friction: bool = True
+    #: the encoders resolve this, rad (0: exact readings): every reading is rounded to a multiple of it and
+    #: the written noise_sigma holds its variance, ``sqrt(noise**2 + quantum**2 / 12)``
+    quantum: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +172,9 @@ class Simulation:
     extra_truth: Mapping[str, object] = field(default_factory=dict)
     #: joint velocities (N, n) rad/s at the recorded poses (``spec.friction``)
     velocities: np.ndarray | None = None
+    #: at fine points (a program's poses, at rest): the sign of each joint's last motion (N, n), whose
+    #: stiction the torques hold; written as the columns ``approach1..approachn``
+    approach: np.ndarray | None = None
 
     @property
     def input_files(self) -> list[Path]:
@@ -184,7 +190,8 @@ class Simulation:
         if self.spec.rod_length_sigma is not None:
             ballbar["rod_length_sigma"] = self.spec.rod_length_sigma
         # noise-free simulations still write a positive sigma: the noise model needs one
-        noise = np.maximum(self.noise_sigma, NOISE_FREE_SIGMA).tolist()
+        sigma = quantised_sigma(self.noise_sigma, self.spec.quantum) if self.spec.quantum else self.noise_sigma
+        noise = np.maximum(sigma, NOISE_FREE_SIGMA).tolist()
         sockets = self.spec.fixture_kind == "socket"
         out: dict[str, object] = {
             "robot": self.spec.robot,
@@ -239,7 +246,9 @@ class Simulation:
         :meth:`experiment`; its robot is :attr:`nominal` (with a program's own tool, when it has one);
         ``path`` is the directory it names (nothing is written)."""
         q = self.q_true if exact else self.q_measured
-        return Dataset.from_arrays(self.experiment(), q, self.fixture_id, self.torques, self.velocities,
+        extra = None if self.approach is None else {
+            f"approach{j + 1}": tuple(str(int(v)) for v in self.approach[:, j]) for j in range(self.approach.shape[1])}
+        return Dataset.from_arrays(self.experiment(), q, self.fixture_id, self.torques, self.velocities, extra,
                                    robot=self.nominal, path=path)
 
     def poses_csv(self) -> str:
@@ -406,6 +415,10 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
                             "torques)")
     if spec.friction and not (np.isfinite(spec.joint_speed) and spec.joint_speed > 0):
         raise GraphcalError(f"{param('joint_speed')} must be positive (rad/s), got {spec.joint_speed}")
+    if not (np.isfinite(spec.quantum) and spec.quantum >= 0):
+        raise GraphcalError(f"{param('quantum')} must be zero or more (rad), got {spec.quantum}")
+    if spec.quantum:
+        JOINT_NOISE.check(spec.quantum, "quantum")
     if spec.distance_sigma is not None and not (np.isfinite(spec.distance_sigma) and spec.distance_sigma > 0):
         raise GraphcalError(f"{param('distance_sigma')} must be positive (m), got {spec.distance_sigma}")
     return np.broadcast_to(noise, (n_joints,)).copy()
@@ -492,6 +505,7 @@ def record(
     sphere_residual: np.ndarray,
     rng: np.random.Generator,
     extra_truth: Mapping[str, object] | None = None,
+    approach: np.ndarray | None = None,
 ) -> Simulation:
     """The shadow robot's encoders record its true joints: one recorder for every simulator.
 
@@ -502,6 +516,12 @@ def record(
     off by ``spec.fixture_guess_offset`` or a random ``spec.fixture_guess_error``;
     with ``spec.distance_sigma`` the distances between consecutive fixtures
     are measured with that std. Random draws in this order, from ``rng``.
+
+    With ``spec.friction`` the torques hold friction: without ``approach`` the robot records while moving
+    (each joint at ``spec.joint_speed`` times U(0.2, 1) rad/s, eq. 3.6 at the motor velocity); with
+    ``approach`` (N, n), the sign of each joint's last motion, it records at rest (fine points, ``dq = 0``)
+    and the torques hold the stiction ``(Fc + Fs) approach``. With ``spec.quantum`` the readings are
+    rounded to multiples of it.
     """
     q_measured = q_true + rng.normal(0.0, 1.0, q_true.shape) * noise
     torques = None
@@ -525,11 +545,17 @@ def record(
             true_d = float(np.linalg.norm(np.subtract(fixtures[a], fixtures[a + 1])))
             distances.append((a, a + 1, true_d + float(rng.normal(0.0, spec.distance_sigma)), spec.distance_sigma))
     velocities = None
-    if spec.gravity and spec.friction:  # drawn last: the other draws stay as they were without friction
+    if spec.gravity and spec.friction and approach is not None:  # at rest: stiction, no draw
+        velocities = np.zeros(q_true.shape)
+        params = default_friction(q_true.shape[1])
+        torques = torques + (params[:, 0] + params[:, 1]) * np.asarray(approach, dtype=float)
+    elif spec.gravity and spec.friction:  # drawn last: the other draws stay as they were without friction
         velocities = spec.joint_speed * rng.uniform(0.2, 1.0, q_true.shape)
         motor = velocities * np.asarray(true.gear_ratio)
         params = default_friction(q_true.shape[1])
         torques = torques + np.column_stack([friction_torque(motor[:, j], params[j]) for j in range(q_true.shape[1])])
+    if spec.quantum:
+        q_measured = quantise(q_measured, spec.quantum)
     return Simulation(
         spec=spec,
         nominal=nominal,
@@ -547,4 +573,32 @@ def record(
         torques=torques,
         extra_truth=dict(extra_truth or {}),
         velocities=velocities,
+        approach=None if velocities is None or approach is None else np.asarray(approach, dtype=int),
     )
+
+
+def quantise(q: np.ndarray, quantum: float) -> np.ndarray:
+    """Encoder readings rounded to multiples of ``quantum`` (rad): a reading that resolves only ``quantum``
+    (the thesis 4.3: 0.01 deg, 175 urad, on the IRB 140) errs uniformly by up to half of it, variance
+    ``quantum**2 / 12`` (:func:`quantised_sigma`)."""
+    return np.round(np.asarray(q, dtype=float) / quantum) * quantum
+
+
+def quantised_sigma(sigma: np.ndarray | float, quantum: float) -> np.ndarray:
+    """The encoder noise std with quantisation: ``sqrt(sigma**2 + quantum**2 / 12)`` (rad)."""
+    return np.sqrt(np.asarray(sigma, dtype=float) ** 2 + quantum**2 / 12.0)
+
+
+def approach_signs(path: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
+    """The sign of each joint's last motion on arriving at every point of ``path`` (M, n) rad, visited in
+    order from ``start`` (n,) (default: the first point, whose sign is then 0, not known): +1 or -1, kept
+    through points where a joint does not move; 0 until a joint first moves."""
+    q = np.asarray(path, dtype=float)
+    previous = q[0] if start is None else np.asarray(start, dtype=float)
+    step = np.diff(np.vstack([previous, q]), axis=0)
+    out = np.zeros(q.shape, dtype=int)
+    last = np.zeros(q.shape[1], dtype=int)
+    for k, d in enumerate(step):
+        last = np.where(d != 0, np.sign(d).astype(int), last)
+        out[k] = last
+    return out
