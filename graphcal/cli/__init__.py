@@ -30,6 +30,7 @@ from graphcal.cli import (
     crossval,
     dataset,
     dynamics,
+    frames,
     plan,
     program,
     record,
@@ -45,8 +46,8 @@ from graphcal.protocol import provenance
 from graphcal.version import __version__  # noqa: E402 - after the thread setting, before numpy can load
 
 #: Command modules in the order their commands appear in ``graphcal --help``.
-COMMAND_MODULES = (dataset, solve, sockets, crossval, simulate, program, check, plan, report, dynamics, verify, batch,
-                   record)
+COMMAND_MODULES = (dataset, solve, sockets, crossval, simulate, program, check, plan, report, dynamics, verify, frames,
+                   batch, record)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,309 @@
+"""The robot's base frame measured as the thesis measured it (5.5), and the TCP frame from three markers.
+
+Base frame
+----------
+A tracker (the thesis: a Nikon K600) records one marker while the robot
+makes five motions:
+
+- ``joint1``: a marker on link 1 while joint 1 turns (the others still):
+  it runs on a circle about axis 1. The circle fit gives the axis: its
+  direction is the plane's normal, its centre a point on the axis.
+- ``joint2``: a marker on link 2 while joint 2 turns: the circle's centre
+  is a point on axis 2.
+- ``x``, ``y`` and optionally ``z``: a marker on the last link while the
+  tool moves along a straight line along the base x (y, z) axis, in the
+  direction of the axis. The line fits give the base axes; without ``z``
+  it is ``x cross y``. The three are made one rotation (the nearest, in the
+  least-squares sense, to the measured directions).
+
+The base origin then lies on axis 1, the nominal distance below the height
+of axis 2 ("z moved down the nominal distance", 352 mm on the IRB 140): in
+the robot's nominal model the point of axis 1 level with axis 2 has base
+coordinates ``P``; measured it is the foot of axis 2's centre on axis 1,
+``P_m``; the translation is ``t = P_m - R P``. The joint axes of a real
+robot need not be where the nominal model puts them, which is what the
+report's angle between axis 1 and the base z axis shows.
+
+Tracker CSV for the base frame: a header row ``motion, px, py, pz`` (other
+columns are ignored), one row per tracker measurement in the order
+recorded; ``motion`` is ``joint1``, ``joint2``, ``x``, ``y`` or ``z``;
+``px, py, pz`` the marker's position in the tracker's frame, m. A circle
+needs at least :data:`MIN_CIRCLE` points over at least
+:data:`MIN_ARC` rad of arc, a line :data:`MIN_LINE` points.
+
+The result, :class:`BaseFrame`, writes the TOML file
+``graphcal verify --base-frame`` reads (``base_frame = [x, y, z, rx, ry,
+rz]``, the translation in m and the rotation vector in rad of the
+measurement frame <- robot base).
+
+TCP frame
+---------
+Three markers on the tool, at the TCP frame's origin and on its x and y
+axes, give the TCP frame (thesis Fig. 5.9): ``x`` from the origin towards
+the x marker, ``z = x cross y'`` with ``y'`` towards the y marker, and ``y =
+z cross x`` (the y axis, the least accurate, redefined so that the frame is
+orthogonal): :func:`tcp_frames`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+from scipy.spatial.transform import Rotation
+
+from graphcal.data.tables import read_table
+from graphcal.errors import DatasetError, GraphcalError
+from graphcal.protocol import Reportable
+from graphcal.robot.kinematics import joint_axes
+from graphcal.robot.model import RobotModel
+from graphcal.units import LINK, TRACKER
+from graphcal.verification.frames import project_rotation
+
+#: The motions of a base-frame tracker file.
+MOTIONS = ("joint1", "joint2", "x", "y", "z")
+#: Fewest points of a circle fit (3 determine it; one more checks it).
+MIN_CIRCLE = 4
+#: Smallest arc, rad, a circle fit accepts: on a shorter one its centre is poorly determined.
+MIN_ARC = math.radians(20.0)
+#: Fewest points of a line fit.
+MIN_LINE = 3
+#: The measured axis directions must be this close to orthogonal (|cos| of the angle between two).
+MAX_SKEW = 0.1
+#: Points whose spread across a plane is below this fraction of their spread along it lie on a line.
+LINE_SPREAD = 1e-6
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle fitted to tracker points: ``centre`` (3,) m, unit ``normal`` (3,) (the axis it turns
+    about), ``radius`` m, ``rms`` m (of the distances from the circle), ``arc`` rad covered, ``n`` points."""
+
+    centre: np.ndarray
+    normal: np.ndarray
+    radius: float
+    rms: float
+    arc: float
+    n: int
+
+
+@dataclass(frozen=True)
+class Line:
+    """A line fitted to tracker points: a point ``origin`` (3,) m on it, unit ``direction`` (3,) (the
+    direction of travel, first point to last), ``length`` m travelled, ``rms`` m off it, ``n`` points."""
+
+    origin: np.ndarray
+    direction: np.ndarray
+    length: float
+    rms: float
+    n: int
+
+
+def fit_circle(points: np.ndarray, what: str = "circle", iterations: int = 20) -> Circle:
+    """The circle through ``points`` (N, 3) m: the plane by SVD, then the algebraic circle fit in it
+    refined by Gauss-Newton on the distances from the circle. The normal points along the right-hand
+    turn of the points in the order given."""
+    p = np.asarray(points, dtype=float)
+    if p.shape[0] < MIN_CIRCLE:
+        raise DatasetError(f"{what}: {p.shape[0]} point(s); a circle fit needs at least {MIN_CIRCLE}")
+    mean = p.mean(axis=0)
+    _, s, vt = np.linalg.svd(p - mean, full_matrices=False)
+    if not s[1] > LINE_SPREAD * s[0]:
+        raise DatasetError(f"{what}: the points lie on a line; they determine no circle (turn the joint further)")
+    u, v, normal = vt[0], vt[1], vt[2]
+    xy = np.column_stack([(p - mean) @ u, (p - mean) @ v])
+    a = np.column_stack([2.0 * xy, np.ones(len(xy))])
+    x = np.linalg.lstsq(a, np.sum(xy**2, axis=1), rcond=None)[0]
+    c, r = x[:2], float(np.sqrt(max(x[2] + x[:2] @ x[:2], 0.0)))
+    for _ in range(iterations):
+        d = xy - c
+        dist = np.linalg.norm(d, axis=1)
+        jac = np.column_stack([-d / dist[:, None], -np.ones(len(xy))])
+        step = np.linalg.lstsq(jac, -(dist - r), rcond=None)[0]
+        c, r = c + step[:2], r + float(step[2])
+        if np.linalg.norm(step) < 1e-15:
+            break
+    d = xy - c
+    angle = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    if angle[-1] < angle[0]:
+        normal = -normal
+    arc = float(np.ptp(angle))
+    if arc < MIN_ARC:
+        raise DatasetError(f"{what}: the points cover {math.degrees(arc):.3g} deg of arc; a circle fit needs "
+                           f"{math.degrees(MIN_ARC):.3g} deg or more (turn the joint further)")
+    rms = float(np.sqrt(np.mean((np.linalg.norm(d, axis=1) - r) ** 2 + ((p - mean) @ vt[2]) ** 2)))
+    return Circle(centre=mean + c[0] * u + c[1] * v, normal=normal, radius=r, rms=rms, arc=arc, n=len(p))
+
+
+def fit_line(points: np.ndarray, what: str = "line") -> Line:
+    """The line through ``points`` (N, 3) m (SVD), directed from the first point towards the last."""
+    p = np.asarray(points, dtype=float)
+    if p.shape[0] < MIN_LINE:
+        raise DatasetError(f"{what}: {p.shape[0]} point(s); a line fit needs at least {MIN_LINE}")
+    mean = p.mean(axis=0)
+    _, s, vt = np.linalg.svd(p - mean, full_matrices=False)
+    direction = vt[0] if (p[-1] - p[0]) @ vt[0] >= 0 else -vt[0]
+    along = (p - mean) @ direction
+    if not s[0] > 0:
+        raise DatasetError(f"{what}: the points do not move; they determine no direction")
+    rms = float(np.sqrt(np.mean(np.sum((p - mean - along[:, None] * direction) ** 2, axis=1))))
+    return Line(origin=mean, direction=direction, length=float(np.ptp(along)), rms=rms, n=len(p))
+
+
+def nominal_axis_points(model: RobotModel) -> tuple[np.ndarray, np.ndarray, float]:
+    """In the nominal model's base frame (at zero joints): a point on axis 1 and its unit direction, and
+    the height of axis 2 above the base origin along axis 1 (m)."""
+    axes, points = joint_axes(model, np.zeros(model.n_joints))
+    a1, p1, a2, p2 = axes[0, 0], points[0, 0], axes[0, 1], points[0, 1]
+    if abs(a1 @ a2) > MAX_SKEW:
+        raise GraphcalError(f"robot '{model.name}': axes 1 and 2 are not perpendicular (angle "
+                            f"{math.degrees(math.acos(np.clip(a1 @ a2, -1, 1))):.3g} deg); the base frame from "
+                            "their circles needs them so")
+    return p1, a1, float(p2 @ a1)
+
+
+@dataclass(frozen=True, eq=False)
+class BaseFrame(Reportable):
+    """A measured base frame (see the module docstring). SI units.
+
+    ``rotation`` (3, 3): the robot base axes in the tracker frame; ``translation`` (3,) m: the base
+    origin in the tracker frame; ``circles`` and ``lines``: the fits by motion; ``height`` m: the nominal
+    height of axis 2 above the base origin, along axis 1; ``source``: the tracker file.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    circles: Mapping[str, Circle]
+    lines: Mapping[str, Line]
+    height: float
+    source: str
+    robot: str
+
+    @property
+    def rotation_vector(self) -> np.ndarray:
+        return Rotation.from_matrix(self.rotation).as_rotvec()
+
+    @property
+    def values(self) -> list[float]:
+        """``[x, y, z, rx, ry, rz]``: ``graphcal verify --base-frame``'s six numbers (m, rad)."""
+        return [*map(float, self.translation), *map(float, self.rotation_vector)]
+
+    @property
+    def axis_tilt(self) -> float:
+        """Angle (rad) between the measured axis 1 and the base z axis from the linear moves."""
+        n, z = self.circles["joint1"].normal, self.rotation[:, 2]
+        return float(math.atan2(np.linalg.norm(np.cross(n, z)), n @ z))
+
+    def toml(self) -> str:
+        """The ``--base-frame`` file: ``base_frame = [x, y, z, rx, ry, rz]`` (m, rad)."""
+        numbers = ", ".join(repr(v) for v in self.values)
+        return (f"# base frame measured from {self.source} (thesis 5.5): tracker frame <- robot base of {self.robot}\n"
+                f"# translation x, y, z (m), rotation vector rx, ry, rz (rad)\nbase_frame = [{numbers}]\n")
+
+    def table(self) -> pd.DataFrame:
+        """One row per fit: kind, points, radius or length (m), rms (m)."""
+        rows = [[m, "circle", c.n, c.radius, c.rms] for m, c in self.circles.items()]
+        rows += [[m, "line", ln.n, ln.length, ln.rms] for m, ln in self.lines.items()]
+        return pd.DataFrame(rows, columns=["motion", "fit", "points", "size", "rms"]).set_index("motion")
+
+    def report(self) -> str:
+        t, rv = self.translation, self.rotation_vector
+        lines = [f"Base frame of {self.robot} from {self.source} (thesis 5.5: circles of joints 1 and 2, axes from "
+                 "linear moves):",
+                 f"  translation [{', '.join(f'{v * 1e3:.3f}' for v in t)}] mm, rotation vector "
+                 f"[{', '.join(f'{math.degrees(v):.4f}' for v in rv)}] deg (tracker frame <- robot base)",
+                 f"  origin {self.height * 1e3:.3f} mm (the nominal height of axis 2) below axis 2's centre, on axis 1"]
+        for m, c in self.circles.items():
+            lines.append(f"  {m}: circle of {c.n} points, radius {c.radius * 1e3:.3f} mm over "
+                         f"{math.degrees(c.arc):.1f} deg, rms {c.rms * 1e6:.1f} um")
+        for m, ln in self.lines.items():
+            lines.append(f"  {m}: line of {ln.n} points, {ln.length * 1e3:.1f} mm long, rms {ln.rms * 1e6:.1f} um")
+        lines.append(f"  axis 1 is {math.degrees(self.axis_tilt) * 60:.2f} arcmin from the base z axis of the linear "
+                     "moves")
+        return "\n".join(lines) + "\n"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"source": self.source, "robot": self.robot, "base_frame": self.values,
+                "rotation": self.rotation.tolist(), "translation": self.translation.tolist(),
+                "height": self.height, "axis_tilt": self.axis_tilt,
+                "circles": {m: {"centre": c.centre.tolist(), "normal": c.normal.tolist(), "radius": c.radius,
+                                "rms": c.rms, "arc": c.arc, "points": c.n} for m, c in self.circles.items()},
+                "lines": {m: {"direction": ln.direction.tolist(), "length": ln.length, "rms": ln.rms,
+                              "points": ln.n} for m, ln in self.lines.items()}}
+
+
+def base_frame_from_points(motions: Mapping[str, np.ndarray], model: RobotModel, height: float | None = None,
+                           source: str = "<tracker points>") -> BaseFrame:
+    """The base frame from the tracker points of each motion (``joint1``, ``joint2``, ``x``, ``y``,
+    optionally ``z``; (N, 3) m each) and the nominal ``model``; ``height`` (m) overrides the model's height
+    of axis 2 above the base origin."""
+    missing = [m for m in MOTIONS[:4] if m not in motions]
+    if missing:
+        raise DatasetError(f"{source}: no points of motion {', '.join(missing)} (needs {', '.join(MOTIONS[:4])}; "
+                           "z optional)")
+    p1, a1, h2 = nominal_axis_points(model)
+    if height is not None:
+        LINK.check(height, "height")
+        h2 = float(height)
+    c1 = fit_circle(motions["joint1"], f"{source}: motion joint1")
+    c2 = fit_circle(motions["joint2"], f"{source}: motion joint2")
+    lines = {m: fit_line(motions[m], f"{source}: motion {m}") for m in ("x", "y", "z") if m in motions}
+    dx, dy = lines["x"].direction, lines["y"].direction
+    dz = lines["z"].direction if "z" in lines else np.cross(dx, dy)
+    for a, u, b, w in (("x", dx, "y", dy), ("x", dx, "z", dz), ("y", dy, "z", dz)):
+        cos = float(u @ w / (np.linalg.norm(u) * np.linalg.norm(w)))
+        if abs(cos) > MAX_SKEW:
+            raise DatasetError(f"{source}: the {a} and {b} moves are {math.degrees(math.acos(np.clip(cos, -1, 1))):.3g} "
+                               "deg apart, not along two base axes")
+    rotation = project_rotation(np.column_stack([dx, dy, dz / np.linalg.norm(dz)]))
+    normal = c1.normal if c1.normal @ rotation @ a1 >= 0 else -c1.normal  # axis 1 along the model's
+    c1 = Circle(c1.centre, normal, c1.radius, c1.rms, c1.arc, c1.n)
+    foot = c1.centre + normal * ((c2.centre - c1.centre) @ normal)  # on axis 1, level with axis 2
+    # down axis 1 by the nominal height to the base origin's level, then across to the origin (no way
+    # across when axis 1 passes through the base origin, as on the IRB 140)
+    translation = foot - normal * h2 - rotation @ (p1 - (p1 @ a1) * a1)
+    return BaseFrame(rotation=rotation, translation=translation, circles={"joint1": c1, "joint2": c2},
+                     lines=lines, height=h2, source=source, robot=model.name)
+
+
+def load_motions(path: Path | str) -> dict[str, np.ndarray]:
+    """The points (N, 3) m of each motion of a base-frame tracker CSV (format in the module docstring)."""
+    table = read_table(Path(path), "a header row motion,px,py,pz and one row per tracker measurement (m)")
+    missing = [c for c in ("motion", "px", "py", "pz") if c not in table.header]
+    if missing:
+        raise table.missing(missing[0], "a base-frame tracker file needs motion, px, py, pz (m)")
+    points = table.numeric(["px", "py", "pz"])
+    table.check_plausible(points, ["px", "py", "pz"], TRACKER,
+                          "the positions look like mm: a tracker CSV is in m (divide px, py, pz by 1000)")
+    motion = [table.cell(k, "motion").strip() for k in range(len(table.body))]
+    for k, m in enumerate(motion):
+        if m not in MOTIONS:
+            raise DatasetError(f"{table.where(k, 'motion')}: '{m}' is not a motion ({', '.join(MOTIONS)})")
+    return {m: points[[k for k, v in enumerate(motion) if v == m]] for m in MOTIONS if m in motion}
+
+
+def measure_base_frame(path: Path | str, model: RobotModel, height: float | None = None) -> BaseFrame:
+    """:func:`base_frame_from_points` of a base-frame tracker CSV."""
+    return base_frame_from_points(load_motions(path), model, height=height, source=str(path))
+
+
+def tcp_frames(origin: np.ndarray, x_marker: np.ndarray, y_marker: np.ndarray) -> np.ndarray:
+    """The TCP frames (N, 3, 3) from three markers per pose (each (N, 3) m): at the origin, on the x axis,
+    on the y axis. ``x`` towards the x marker; ``z = x cross (y marker - origin)``, normalised; ``y = z
+    cross x`` (redefined, so that the frame is orthogonal)."""
+    o, px, py = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (origin, x_marker, y_marker))
+    x = px - o
+    y = py - o
+    nx = np.linalg.norm(x, axis=1)
+    z = np.cross(x, y)
+    nz = np.linalg.norm(z, axis=1)
+    bad = ~((nx > 0) & (nz > 1e-6 * nx * np.linalg.norm(y, axis=1)))
+    if bad.any():
+        raise DatasetError(f"pose {int(np.argmax(bad)) + 1}: the three markers lie on one line; they define no frame")
+    x = x / nx[:, None]
+    z = z / nz[:, None]
+    return np.stack([x, np.cross(z, x), z], axis=2)
