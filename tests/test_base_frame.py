@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from graphcal.cli import main
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward, link_frames
-from graphcal.verification.base_frame import base_frame_from_points, fit_circle, tcp_frames
+from graphcal.verification.base_frame import BaseFrame, base_frame_from_points, fit_circle, tcp_frames
 from tests.helpers import one_line_error
 
 SIGMA = 50e-6  # marker noise per axis, m
@@ -96,7 +96,10 @@ def test_base_frame_writes_the_file_verify_reads(tmp_path, capsys):
     assert main(["base-frame", str(tracker), str(out), "--robot", "irb140", "--json", str(tmp_path / "b.json")]) == 0
     printed = capsys.readouterr().out
     assert "joint1: circle of 100 points" in printed and "arcmin from the base z axis" in printed
-    values = json.loads((tmp_path / "b.json").read_text())["base_frame"]
+    written = json.loads((tmp_path / "b.json").read_text())
+    values = written["base_frame"]
+    again = BaseFrame.from_json(written)
+    assert printed.startswith(again.report()) and again.toml() == out.read_text()
     assert np.linalg.norm(np.subtract(values[:3], translation)) < 4 * SIGMA  # well inside the marker noise
     # a verification measured in the tracker frame, judged in the measured base frame
     rng = np.random.default_rng(5)

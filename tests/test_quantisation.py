@@ -10,7 +10,8 @@ import numpy as np
 
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.solve import solve
-from graphcal.simulation.shadow import SimulationSpec, quantised_sigma, simulate
+from graphcal.simulation.encoders import quantised_sigma
+from graphcal.simulation.shadow import SimulationSpec, simulate
 from tests.helpers import one_line_error
 
 QUANTUM = math.radians(0.01)  # 1.745e-4 rad

@@ -16,8 +16,8 @@ from graphcal.estimation.solve import solve
 from graphcal.program.passes import make_program
 from graphcal.robot.files import load_robot
 from graphcal.simulation.dynamics import DEFAULT_FRICTION
+from graphcal.simulation.encoders import approach_signs
 from graphcal.simulation.program_run import simulate_program
-from graphcal.simulation.shadow import approach_signs
 from tests.helpers import one_line_error, set_cell
 
 DH = ("a", "alpha", "d", "theta")

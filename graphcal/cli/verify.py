@@ -17,14 +17,17 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from graphcal.verification.data import load_models, load_verification
     from graphcal.verification.verify import verify
 
-    frame_files = [Path(v) for v in (args.base_frame, args.tool_offset) if v and v.endswith(".toml")]
+    frame_files = [Path(v) for v in (args.base_frame, args.tool_offset, args.tool_rotation) if v and v.endswith(".toml")]
     check_outputs({"--plot": args.plot, "--json": args.json},
                   inputs=[args.verification, *spec_files(args.model), *frame_files])
     models = load_models(args.model, nominal=args.nominal)
     data = load_verification(args.verification)
+    dynamics, source = _dynamics(args.dynamics, models)
     result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance,
                     base_frame=_frame_arg(args.base_frame, "base_frame", 6) if args.base_frame else None,
-                    tool_offset=_frame_arg(args.tool_offset, "tool_offset", 3) if args.tool_offset else None)
+                    tool_offset=_frame_arg(args.tool_offset, "tool_offset", 3) if args.tool_offset else None,
+                    tool_rotation=_frame_arg(args.tool_rotation, "tool_rotation", 3) if args.tool_rotation else None,
+                    dynamics=dynamics, dynamics_source=source)
     print(result.report(), end="")
     outputs = {}
     if args.plot is not None:
@@ -35,6 +38,19 @@ def cmd_verify(args: argparse.Namespace) -> int:
         outputs[args.json] = result.json_text(stamp(args))
     write(outputs)
     return 0
+
+
+def _dynamics(value: str | None, models):
+    """``--dynamics``: a dataset directory's [dynamics] block, ``model`` for the models' own spring constants;
+    by default a result's dataset's block when it has one. Returns (Dynamics or None, the dataset named)."""
+    from graphcal.verification.data import load_dynamics
+
+    if value == "model":
+        return None, ""
+    directory = value if value is not None else models.dataset
+    if directory is None:
+        return None, ""
+    return load_dynamics(directory), str(directory)
 
 
 def _frame_arg(value: str, key: str, n: int) -> tuple[float, ...]:
@@ -205,8 +221,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tool-offset", metavar="X,Y,Z",
                    help="the measured point in the tool frame, m (a measured TCP; or a TOML file with "
                         "tool_offset = [...]), used instead of zero")
+    p.add_argument("--tool-rotation", metavar="RX,RY,RZ",
+                   help="the measured TCP rotation: the measured (marker) frame in the tool frame as a rotation "
+                        "vector, rad (or a TOML file with tool_rotation = [...]), used instead of fitting it")
     p.add_argument("--compliance", action=argparse.BooleanOptionalAction, default=True,
                    help="correct the joints with the file's tau1..taun (eq. 5.1) when it has them (default on)")
+    p.add_argument("--dynamics", metavar="DATASET_DIR",
+                   help="correct the joints with this dataset's [dynamics] block, filtering its [friction] out of "
+                        "the torques first (the file's dq1..dqn, approach1..approachn), as the solve's loader does "
+                        "(default: a result's own dataset when it has [dynamics]; 'model': the models' spring "
+                        "constants, no friction filter)")
     p.set_defaults(func=cmd_verify)
     register_checks(sub)
     register_compensate(sub)

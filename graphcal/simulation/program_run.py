@@ -17,10 +17,10 @@ from graphcal.program.options import ProgramError
 from graphcal.program.program import Program, load_program
 from graphcal.robot.ik import project_to_sphere
 from graphcal.robot.kinematics import tool_positions
+from graphcal.simulation.encoders import approach_signs
 from graphcal.simulation.shadow import (
     Simulation,
     SimulationSpec,
-    approach_signs,
     check_simulation_values,
     random_errors,
     record,

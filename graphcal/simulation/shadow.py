@@ -32,6 +32,7 @@ from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.simulation.defaults import FRICTION_VALUES
+from graphcal.simulation.encoders import quantise, quantised_sigma
 from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
@@ -577,28 +578,3 @@ def record(
     )
 
 
-def quantise(q: np.ndarray, quantum: float) -> np.ndarray:
-    """Encoder readings rounded to multiples of ``quantum`` (rad): a reading that resolves only ``quantum``
-    (the thesis 4.3: 0.01 deg, 175 urad, on the IRB 140) errs uniformly by up to half of it, variance
-    ``quantum**2 / 12`` (:func:`quantised_sigma`)."""
-    return np.round(np.asarray(q, dtype=float) / quantum) * quantum
-
-
-def quantised_sigma(sigma: np.ndarray | float, quantum: float) -> np.ndarray:
-    """The encoder noise std with quantisation: ``sqrt(sigma**2 + quantum**2 / 12)`` (rad)."""
-    return np.sqrt(np.asarray(sigma, dtype=float) ** 2 + quantum**2 / 12.0)
-
-
-def approach_signs(path: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
-    """The sign of each joint's last motion on arriving at every point of ``path`` (M, n) rad, visited in
-    order from ``start`` (n,) (default: the first point, whose sign is then 0, not known): +1 or -1, kept
-    through points where a joint does not move; 0 until a joint first moves."""
-    q = np.asarray(path, dtype=float)
-    previous = q[0] if start is None else np.asarray(start, dtype=float)
-    step = np.diff(np.vstack([previous, q]), axis=0)
-    out = np.zeros(q.shape, dtype=int)
-    last = np.zeros(q.shape[1], dtype=int)
-    for k, d in enumerate(step):
-        last = np.where(d != 0, np.sign(d).astype(int), last)
-        out[k] = last
-    return out

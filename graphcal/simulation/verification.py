@@ -26,6 +26,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from graphcal.data.compliance import Friction
 from graphcal.data.dataset import load_dataset
 from graphcal.data.export import model_from_block
 from graphcal.errors import GraphcalError, param
@@ -35,6 +36,7 @@ from graphcal.robot.gravity import deflection, motor_torques
 from graphcal.robot.ik import pose_ik
 from graphcal.robot.kinematics import forward, link_frames
 from graphcal.robot.model import RobotModel
+from graphcal.simulation.encoders import approach_signs
 from graphcal.simulation.options import DEFAULT_POSES
 from graphcal.simulation.shadow import check_pose_count, ik_seeds_toward
 from graphcal.units import JOINT_NOISE, LINK, POSITION
@@ -53,6 +55,8 @@ class ShadowTruth:
     gravity: bool
     robot_spec: str
     path: str
+    #: the dataset's ``[friction]`` block: the robot stops at every verification pose holding stiction
+    friction: Friction | None = None
 
 
 def load_truth(dataset_dir: Path | str) -> ShadowTruth:
@@ -82,7 +86,8 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
                                            "tool": list(ds.robot.tool)}, f"{truth_path}: 'dh'")
     else:
         raise GraphcalError(f"{truth_path}: has neither 'model' nor 'dh': not written by graphcal simulate")
-    return ShadowTruth(nominal=ds.robot, true=true, gravity=bool(truth.get("gravity", False)),
+    return ShadowTruth(friction=None if ds.dynamics is None else ds.dynamics.friction,
+                       nominal=ds.robot, true=true, gravity=bool(truth.get("gravity", False)),
                        robot_spec=ds.robot_spec, path=str(root))
 
 
@@ -116,7 +121,10 @@ class VerificationSpec:
     ``noise_orientation`` (rad per axis). ``gravity`` None follows the truth
     dataset: with gravity the arm sags from the commanded joints by the
     deflection of its own gravity torques and the file gets the motor
-    torques ``tau1..taun``.
+    torques ``tau1..taun``. When the truth dataset has a ``[friction]`` block
+    the robot stops at every pose (``MoveAbsJ`` fine points): its torques also
+    hold the stiction ``(Fc + Fs)`` with the sign of each joint's last motion
+    along the path, and the file gets ``dq1..dqn = 0`` and ``approach1..approachn``.
     """
 
     path: str = "square"
@@ -161,9 +169,13 @@ class SimulatedVerification:
     base_translation: np.ndarray
     tool_rotation: np.ndarray
     gravity: bool
+    #: with the truth's ``[friction]``: at rest (zeros) and the sign of each joint's last motion, (N, n)
+    velocities: np.ndarray | None = None
+    approach: np.ndarray | None = None
 
     def csv_text(self) -> str:
-        """The verification CSV: q1..qn, px, py, pz[, gx, gy, gz], target[, tau1..taun]."""
+        """The verification CSV: q1..qn, px, py, pz[, gx, gy, gz], target[, tau1..taun][, dq1..dqn,
+        approach1..approachn]."""
         n = self.q_command.shape[1]
         header = [f"q{i + 1}" for i in range(n)] + list(POSITION_COLUMNS)
         if self.rotvec is not None:
@@ -171,6 +183,8 @@ class SimulatedVerification:
         header.append(TARGET_COLUMN)
         if self.torques is not None:
             header += [f"tau{i + 1}" for i in range(n)]
+        if self.approach is not None:
+            header += [f"dq{i + 1}" for i in range(n)] + [f"approach{i + 1}" for i in range(n)]
         lines = [",".join(header)]
         for k in range(self.q_command.shape[0]):
             row = [repr(float(v)) for v in self.q_command[k]] + [repr(float(v)) for v in self.position[k]]
@@ -179,6 +193,8 @@ class SimulatedVerification:
             row.append(str(int(self.target[k])))
             if self.torques is not None:
                 row += [repr(float(v)) for v in self.torques[k]]
+            if self.approach is not None:
+                row += [repr(float(v)) for v in self.velocities[k]] + [str(int(v)) for v in self.approach[k]]
             lines.append(",".join(row))
         return "\n".join(lines) + "\n"
 
@@ -353,6 +369,11 @@ def simulate_verification(truth: ShadowTruth, spec: VerificationSpec = Verificat
     q_arm = sagged_joints(true, q_command) if gravity else q_command.copy()
     q_arm = q_arm + rng.normal(0.0, 1.0, q_arm.shape) * spec.joint_noise
     torques = motor_torques(true, q_arm) if gravity else None
+    velocities = approach = None
+    if torques is not None and truth.friction is not None:  # stopped at every pose (MoveAbsJ fine points)
+        approach = approach_signs(q_command)
+        velocities = np.zeros(q_command.shape)
+        torques = torques + truth.friction.static * approach
     frames = forward(true, q_arm)
     u = np.asarray(spec.marker_offset, dtype=float)
     points = (frames[:, :3, 3] + frames[:, :3, :3] @ u) @ rb.T + tb
@@ -364,4 +385,5 @@ def simulate_verification(truth: ShadowTruth, spec: VerificationSpec = Verificat
         rotvec = Rotation.from_matrix(noise @ rot).as_rotvec()
     return SimulatedVerification(spec=spec, truth=truth, q_command=q_command, q_true=q_arm, target=target,
                                  position=position, rotvec=rotvec, torques=torques, base_rotation=rb,
-                                 base_translation=tb, tool_rotation=rt, gravity=bool(gravity))
+                                 base_translation=tb, tool_rotation=rt, gravity=bool(gravity),
+                                 velocities=velocities, approach=approach)

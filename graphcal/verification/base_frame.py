@@ -58,7 +58,7 @@ from scipy.spatial.transform import Rotation
 
 from graphcal.data.tables import read_table
 from graphcal.errors import DatasetError, GraphcalError
-from graphcal.protocol import Reportable
+from graphcal.protocol import Reportable, dataclass_from, plain
 from graphcal.robot.kinematics import joint_axes
 from graphcal.robot.model import RobotModel
 from graphcal.units import LINK, TRACKER
@@ -230,10 +230,17 @@ class BaseFrame(Reportable):
         return {"source": self.source, "robot": self.robot, "base_frame": self.values,
                 "rotation": self.rotation.tolist(), "translation": self.translation.tolist(),
                 "height": self.height, "axis_tilt": self.axis_tilt,
-                "circles": {m: {"centre": c.centre.tolist(), "normal": c.normal.tolist(), "radius": c.radius,
-                                "rms": c.rms, "arc": c.arc, "points": c.n} for m, c in self.circles.items()},
-                "lines": {m: {"direction": ln.direction.tolist(), "length": ln.length, "rms": ln.rms,
-                              "points": ln.n} for m, ln in self.lines.items()}}
+                "circles": {m: plain(c) for m, c in self.circles.items()},
+                "lines": {m: plain(ln) for m, ln in self.lines.items()}}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> BaseFrame:
+        """The base frame :meth:`to_json` wrote."""
+        return cls(rotation=np.asarray(data["rotation"], dtype=float),
+                   translation=np.asarray(data["translation"], dtype=float),
+                   circles={m: dataclass_from(Circle, c) for m, c in data["circles"].items()},
+                   lines={m: dataclass_from(Line, ln) for m, ln in data["lines"].items()},
+                   height=float(data["height"]), source=str(data["source"]), robot=str(data["robot"]))
 
 
 def base_frame_from_points(motions: Mapping[str, np.ndarray], model: RobotModel, height: float | None = None,
@@ -291,19 +298,23 @@ def measure_base_frame(path: Path | str, model: RobotModel, height: float | None
     return base_frame_from_points(load_motions(path), model, height=height, source=str(path))
 
 
+def collinear_markers(origin: np.ndarray, x_marker: np.ndarray, y_marker: np.ndarray) -> np.ndarray:
+    """(N,) bool: the poses whose three markers (each (N, 3) m) lie on one line and define no frame."""
+    o, px, py = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (origin, x_marker, y_marker))
+    x, y = px - o, py - o
+    nx, ny = np.linalg.norm(x, axis=1), np.linalg.norm(y, axis=1)
+    return ~((nx > 0) & (np.linalg.norm(np.cross(x, y), axis=1) > 1e-6 * nx * ny))
+
+
 def tcp_frames(origin: np.ndarray, x_marker: np.ndarray, y_marker: np.ndarray) -> np.ndarray:
     """The TCP frames (N, 3, 3) from three markers per pose (each (N, 3) m): at the origin, on the x axis,
     on the y axis. ``x`` towards the x marker; ``z = x cross (y marker - origin)``, normalised; ``y = z
     cross x`` (redefined, so that the frame is orthogonal)."""
     o, px, py = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (origin, x_marker, y_marker))
-    x = px - o
-    y = py - o
-    nx = np.linalg.norm(x, axis=1)
-    z = np.cross(x, y)
-    nz = np.linalg.norm(z, axis=1)
-    bad = ~((nx > 0) & (nz > 1e-6 * nx * np.linalg.norm(y, axis=1)))
+    bad = collinear_markers(o, px, py)
     if bad.any():
         raise DatasetError(f"pose {int(np.argmax(bad)) + 1}: the three markers lie on one line; they define no frame")
-    x = x / nx[:, None]
-    z = z / nz[:, None]
+    x = (px - o) / np.linalg.norm(px - o, axis=1)[:, None]
+    z = np.cross(x, py - o)
+    z = z / np.linalg.norm(z, axis=1)[:, None]
     return np.stack([x, np.cross(z, x), z], axis=2)

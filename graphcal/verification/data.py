@@ -27,6 +27,17 @@ column                    required  meaning
 ``tau1`` ... ``taun``     no        motor torques, N m: the joints are corrected for
                                     compliance, ``q - tau k / G`` (thesis eq. 5.1), as
                                     the dataset loader does with ``[dynamics]``
+``dq1`` ... ``dqn``       no        joint velocities, rad/s (0 at rest): with the
+                                    dataset's ``[friction]`` block the friction of eq. 3.6
+                                    is filtered out of the torques first
+``approach1`` ...         no        the sign of each joint's last motion (+1, -1, 0):
+                                    at rest the stiction ``(Fc + Fs) approach`` is filtered
+                                    out too (:mod:`graphcal.data.compliance`)
+``xpx, xpy, xpz``,        no        instead of ``gx, gy, gz``: the positions (m) of two
+``ypx, ypy, ypz``                   more markers, on the TCP frame's x and y axes
+                                    (thesis Fig. 5.9; ``px, py, pz`` is the one at its
+                                    origin): the orientation is the frame they define
+                                    (:func:`graphcal.verification.base_frame.tcp_frames`)
 ========================  ========  ===================================================
 
 The measured point is the tool point of the model (the ball centre, the
@@ -53,16 +64,21 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from graphcal.data.compliance import Dynamics
+from graphcal.data.experiment import Experiment
 from graphcal.data.export import load_calibrated_model, resolve_robot
-from graphcal.data.tables import Table, read_table
+from graphcal.data.tables import Table, read_table, read_toml
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.io import read_text
 from graphcal.robot.files import is_urdf_spec, load_robot
 from graphcal.robot.model import RobotModel
 from graphcal.units import TRACKER
+from graphcal.verification.base_frame import collinear_markers, tcp_frames
 
 POSITION_COLUMNS = ("px", "py", "pz")
 ROTVEC_COLUMNS = ("gx", "gy", "gz")
+#: the markers on the TCP frame's x and y axes (their positions, m), an orientation instead of gx, gy, gz
+MARKER_COLUMNS = ("xpx", "xpy", "xpz", "ypx", "ypy", "ypz")
 TARGET_COLUMN = "target"
 #: Fewest poses that determine a base frame (6 dof) with some redundancy.
 MIN_POSES = 4
@@ -73,6 +89,8 @@ MAX_POSITION = 1e6
 MAX_TARGET = 1e15
 _Q_RE = re.compile(r"^q([1-9][0-9]*)$")
 _TAU_RE = re.compile(r"^tau([1-9][0-9]*)$")
+_DQ_RE = re.compile(r"^dq([1-9][0-9]*)$")
+_APPROACH_RE = re.compile(r"^approach([1-9][0-9]*)$")
 
 
 # ===================================================================== data
@@ -109,6 +127,10 @@ class VerificationData:
     torques: np.ndarray | None
     rows: np.ndarray
     lines: np.ndarray | None = None
+    #: joint velocities ``dq1..dqn`` (N, n) rad/s, when the file has them (friction filtering)
+    velocities: np.ndarray | None = None
+    #: the sign of each joint's last motion ``approach1..approachn`` (N, n), when the file has them (stiction)
+    approach: np.ndarray | None = None
 
     @property
     def n_poses(self) -> int:
@@ -143,6 +165,40 @@ def _joint_columns(table: Table, regex: re.Pattern[str], prefix: str) -> list[st
     return [f"{prefix}{k}" for k in range(1, found[-1] + 1)]
 
 
+def _marker_columns(table: Table, rotvec: bool) -> bool:
+    """Whether the file gives the orientation by the markers xpx..ypz (all of them, and no gx, gy, gz)."""
+    markers = [c for c in MARKER_COLUMNS if c in table.header]
+    if markers and len(markers) != len(MARKER_COLUMNS):
+        missing = next(c for c in MARKER_COLUMNS if c not in table.header)
+        raise table.missing(missing, "a TCP frame from markers needs xpx, xpy, xpz and ypx, ypy, ypz (m)")
+    if markers and rotvec:
+        raise DatasetError(f"{table.path}: has both gx, gy, gz and the markers xpx..ypz; give one orientation")
+    return bool(markers)
+
+
+def _marker_orientation(table: Table, position: np.ndarray) -> np.ndarray:
+    """The orientations (N, 3) rad, rotation vectors, of the TCP frames the markers px, xpx, ypx define."""
+    marked = table.numeric(list(MARKER_COLUMNS))
+    table.check_plausible(marked, list(MARKER_COLUMNS), TRACKER,
+                          "the markers look like mm: a verification CSV is in m (divide by 1000)")
+    bad = collinear_markers(position, marked[:, :3], marked[:, 3:])
+    if bad.any():
+        raise DatasetError(f"{table.where(int(np.argmax(bad)), 'xpx')}: the markers at px, xpx and ypx lie on one "
+                           "line; they define no TCP frame")
+    return Rotation.from_matrix(tcp_frames(position, marked[:, :3], marked[:, 3:])).as_rotvec()
+
+
+def _approach(table: Table, columns: list[str]) -> np.ndarray:
+    """The columns ``approach1..approachn`` (N, n): each cell +1, -1 or 0."""
+    values = table.numeric(columns)
+    bad = ~np.isin(values, (-1.0, 0.0, 1.0))
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])
+        raise DatasetError(f"{table.where(k, columns[j])}: {table.cell(k, columns[j])} is not the sign of the joint's "
+                           "last motion (+1, -1, or 0 when not known)")
+    return values
+
+
 def load_verification(path: Path | str) -> VerificationData:
     """Read and validate a verification CSV (format in the module docstring).
 
@@ -167,12 +223,19 @@ def load_verification(path: Path | str) -> VerificationData:
     if present and len(present) != 3:
         missing = next(c for c in ROTVEC_COLUMNS if c not in seen)
         raise table.missing(missing, "an orientation needs all of gx, gy, gz (rotation vector, rad)")
+    markers = _marker_columns(table, bool(present))
     tau_cols = _joint_columns(table, _TAU_RE, "tau")
     if tau_cols and len(tau_cols) != len(q_cols):
         raise DatasetError(
             f"{path}: has {len(tau_cols)} torque columns tau1..tau{len(tau_cols)} for {len(q_cols)} joints; "
             f"give tau1..tau{len(q_cols)} or none"
         )
+    dq_cols = _joint_columns(table, _DQ_RE, "dq")
+    approach_cols = _joint_columns(table, _APPROACH_RE, "approach")
+    for cols, prefix in ((dq_cols, "dq"), (approach_cols, "approach")):
+        if cols and len(cols) != len(q_cols):
+            raise DatasetError(f"{path}: has {len(cols)} columns {prefix}1..{prefix}{len(cols)} for {len(q_cols)} "
+                               f"joints; give {prefix}1..{prefix}{len(q_cols)} or none")
     if not body:
         raise DatasetError(f"{path}: the table has a header but no data rows")
 
@@ -182,7 +245,11 @@ def load_verification(path: Path | str) -> VerificationData:
     q = np.column_stack([column(c) for c in q_cols])
     position = np.column_stack([column(c) for c in POSITION_COLUMNS])
     rotvec = np.column_stack([column(c) for c in ROTVEC_COLUMNS]) if present else None
+    if markers:
+        rotvec = _marker_orientation(table, position)
     torques = np.column_stack([column(c) for c in tau_cols]) if tau_cols else None
+    velocities = np.column_stack([column(c) for c in dq_cols]) if dq_cols else None
+    approach = _approach(table, approach_cols) if approach_cols else None
     target = None
     if TARGET_COLUMN in seen:
         values = column(TARGET_COLUMN)
@@ -210,11 +277,11 @@ def load_verification(path: Path | str) -> VerificationData:
             "is not determined: measure poses that span a plane or a volume"
         )
     rows, lines = table.rows, table.lines
-    for a in (q, position, rotvec, torques, rows, lines, target):
+    for a in (q, position, rotvec, torques, rows, lines, target, velocities, approach):
         if a is not None:
             a.setflags(write=False)
     return VerificationData(path=str(path), q=q, position=position, rotvec=rotvec, target=target,
-                            torques=torques, rows=rows, lines=lines)
+                            torques=torques, rows=rows, lines=lines, velocities=velocities, approach=approach)
 
 
 # =================================================================== models
@@ -231,6 +298,8 @@ class ModelsToVerify:
     nominal: RobotModel | None
     source: str
     kind: str
+    #: a result's dataset directory (its ``dataset_path``, found as the result's own loader finds it), or None
+    dataset: str | None = None
 
     def labelled(self) -> list[tuple[str, RobotModel]]:
         """``[("nominal", ...), ("calibrated", ...)]``, or ``[("model", ...)]`` alone."""
@@ -252,7 +321,8 @@ def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
     text = str(spec)
     if text.endswith(".json"):
         cal = load_calibrated_model(text, nominal=nominal)
-        return ModelsToVerify(calibrated=cal.calibrated, nominal=cal.nominal, source=text, kind="result")
+        return ModelsToVerify(calibrated=cal.calibrated, nominal=cal.nominal, source=text, kind="result",
+                              dataset=_dataset_directory(cal.result.get("dataset_path"), Path(text)))
     model = load_robot(text)
     ref = nominal
     bases: list[Path] = []
@@ -277,3 +347,24 @@ def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
                                 f"has {reference.n_joints}")
     return ModelsToVerify(calibrated=model, nominal=reference, source=text, kind="robot")
 
+
+
+def _dataset_directory(recorded: object, result: Path) -> str | None:
+    """A result's ``dataset_path`` as a directory holding experiment.toml: as recorded, else beside the result."""
+    if not isinstance(recorded, str) or not recorded:
+        return None
+    for candidate in (Path(recorded), result.parent / recorded):
+        if (candidate / "experiment.toml").is_file():
+            return str(candidate)
+    return None
+
+
+def load_dynamics(directory: Path | str) -> Dynamics | None:
+    """The ``[dynamics]`` block (with ``[friction]``) of a dataset directory's experiment.toml, as the dataset
+    loader reads it (None when it has none)."""
+    root = Path(directory)
+    source = root / "experiment.toml"
+    if not source.is_file():
+        raise DatasetError(f"{root}: no experiment.toml; the dynamics come from a dataset directory")
+    return Experiment.from_mapping(read_toml(source, "a dataset's experiment.toml"), source=source,
+                                   base_dir=root).dynamics

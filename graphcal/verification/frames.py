@@ -17,7 +17,10 @@ tool frame (zero unless fitted), the prediction of pose k is
 noted in the report). Orientations, when measured, do not enter the base
 fit; the constant tool (marker) frame rotation ``R_t`` is then the
 least-squares rotation average of ``(R_b R_k)^T R_measured,k`` (projection
-onto SO(3)).
+onto SO(3)), unless it is given: a measured TCP rotation (the markers'
+placement on the tool, thesis Fig. 5.9) is used as it is, so that a
+misplaced TCP shows in the orientation errors instead of being absorbed
+by the fitted ``R_t``.
 """
 
 from __future__ import annotations
@@ -63,6 +66,8 @@ class FrameFit:
     tool_rotation: np.ndarray | None
     #: the base frame was given (measured, thesis 5.5: circle fits of joints 1 and 2), not fitted
     base_measured: bool = False
+    #: the tool rotation ``R_t`` was given (a measured TCP rotation), not fitted
+    tool_rotation_measured: bool = False
 
     @property
     def tool_offset_measured(self) -> bool:
@@ -81,6 +86,7 @@ class FrameFit:
             "tool_offset": self.tool_offset.tolist(),
             "tool_offset_fitted": self.tool_offset_fitted,
             "base_measured": self.base_measured,
+            "tool_rotation_measured": self.tool_rotation_measured,
         }
         if self.tool_offset_fitted:
             out["tool_offset_spread"] = self.tool_offset_spread
@@ -119,6 +125,7 @@ def fit_frames(
     tool_offset: Sequence[float] | None = None,
     max_iter: int = 50,
     base: tuple[np.ndarray, np.ndarray] | None = None,
+    tool_rotation: np.ndarray | None = None,
 ) -> FrameFit:
     """Best-fit base frame (and tool offset, tool rotation) of one model.
 
@@ -135,6 +142,8 @@ def fit_frames(
     tool_offset : (3,) m, the known (or starting) ``u``; default zero.
     base : ``(R_b (3, 3), t_b (3,) m)``, a measured base frame, used as it is (no base fit; with
         ``fit_tool_offset`` only ``u`` is fitted, linear least squares).
+    tool_rotation : (3, 3), a measured ``R_t`` (the marker frame in the tool frame), used as it is
+        with measured orientations instead of their rotation average.
     """
     frames = np.asarray(frames, dtype=float)
     position = np.asarray(position, dtype=float)
@@ -164,9 +173,14 @@ def fit_frames(
             if np.linalg.norm(x) < 1e-14:
                 break
         spread = _offset_spread(rb @ rk, centred=True)
-    tool_rotation = None
-    if rotation is not None:
-        tool_rotation = project_rotation(np.einsum("nji,njk->ik", rb @ rk, np.asarray(rotation, dtype=float)))
+    measured_rt = tool_rotation is not None and rotation is not None
+    if measured_rt:
+        rt = np.asarray(tool_rotation, dtype=float)
+    elif rotation is not None:
+        rt = project_rotation(np.einsum("nji,njk->ik", rb @ rk, np.asarray(rotation, dtype=float)))
+    else:
+        rt = None
     return FrameFit(rotation=rb, translation=t, tool_offset=u, tool_offset_fitted=fit_tool_offset,
-                    tool_offset_spread=spread, tool_rotation=tool_rotation, base_measured=base is not None)
+                    tool_offset_spread=spread, tool_rotation=rt, base_measured=base is not None,
+                    tool_rotation_measured=measured_rt)
 

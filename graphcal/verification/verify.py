@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from graphcal.data.compliance import Dynamics
 from graphcal.data.dataset import limit_violation
 from graphcal.data.tables import located
 from graphcal.errors import DatasetError, GraphcalError, param
@@ -88,6 +89,10 @@ class Verification(Reportable):
     source: str
     compliance_applied: bool = False
     notes: tuple[str, ...] = ()
+    #: the dataset whose ``[dynamics]`` (and ``[friction]``) the compliance correction used ("": the models')
+    dynamics_source: str = ""
+    #: that block had ``[friction]``: the friction (and, with ``approach1..``, the stiction) was filtered first
+    friction_filtered: bool = False
 
     def result(self, label: str) -> ModelErrors:
         """The :class:`ModelErrors` labelled ``label`` ("nominal", "calibrated" or "model")."""
@@ -165,7 +170,10 @@ class Verification(Reportable):
         parts = [f"{d.n_poses} poses", "positions" + (" and orientations" if d.rotvec is not None else "") + " measured"]
         if d.target is not None:
             parts.append(f"{len(np.unique(d.target))} targets, {d.n_repeated_targets} visited repeatedly")
-        if self.compliance_applied:
+        if self.compliance_applied and self.dynamics_source:
+            parts.append(f"joints corrected for compliance with tau (eq. 5.1) by the [dynamics] of "
+                         f"{self.dynamics_source}" + (", friction filtered" if self.friction_filtered else ""))
+        elif self.compliance_applied:
             parts.append("joints corrected for compliance with tau (eq. 5.1)")
         lines = [f"Verification of {self.source} on {d.path}: " + ", ".join(parts)]
         lines.append(_frames_heading(self.results[0].fit))
@@ -215,6 +223,8 @@ class Verification(Reportable):
             "n_poses": self.data.n_poses,
             "orientation_measured": self.data.rotvec is not None,
             "compliance_applied": self.compliance_applied,
+            "dynamics_source": self.dynamics_source,
+            "friction_filtered": self.friction_filtered,
             "models": {r.label: r.to_json() for r in self.results},
             "improvement_percent": {"position": json_number(self.improvement_position),
                                     "orientation": json_number(self.improvement_orientation),
@@ -233,7 +243,9 @@ class Verification(Reportable):
         state = data["state"]
         results = tuple(dataclass_from(ModelErrors, r, model=_model(r["model"])) for r in state["results"])
         return cls(data=dataclass_from(VerificationData, state["data"]), results=results, source=data["source"],
-                   compliance_applied=bool(data["compliance_applied"]), notes=tuple(data["notes"]))
+                   compliance_applied=bool(data["compliance_applied"]), notes=tuple(data["notes"]),
+                   dynamics_source=str(data.get("dynamics_source", "")),
+                   friction_filtered=bool(data.get("friction_filtered", False)))
 
 
 def _frames_heading(fit: FrameFit) -> str:
@@ -242,7 +254,8 @@ def _frames_heading(fit: FrameFit) -> str:
             "Base frame fitted separately for each model (best fit)")
     tool = ("; tool offset measured (given)" if fit.tool_offset_measured else
             "; tool offset fitted" if fit.tool_offset_fitted else "; tool offset zero (the ball centre)")
-    rotation = "; tool rotation fitted" if fit.tool_rotation is not None else ""
+    rotation = ("; tool rotation measured (given)" if fit.tool_rotation_measured else
+                "; tool rotation fitted" if fit.tool_rotation is not None else "")
     return f"{base}{tool}{rotation} (measurement frame <- robot base):"
 
 
@@ -274,15 +287,27 @@ def _check_joints(model: RobotModel, data: VerificationData) -> None:
                            f"of robot '{model.name}'")
 
 
-def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool = True) -> np.ndarray:
+def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool = True,
+                     dynamics: Dynamics | None = None) -> np.ndarray:
     """Joint positions for the kinematics: ``q - tau k / G`` when the file has torques.
 
-    Uses the model's spring constants and gear ratios (a result's estimated
-    spring constants when it has them). Without torques, or with
+    With ``dynamics`` (a dataset's ``[dynamics]`` block, :func:`~graphcal.verification.data.load_dynamics`)
+    its spring constants and gear ratios, with the friction of its ``[friction]`` block (eq. 3.6 at the
+    velocities ``dq1..dqn``, and the stiction at rest with ``approach1..approachn``) filtered out of the
+    torques first, as the dataset loader does for the solve. Without, the model's spring constants and
+    gear ratios (a result's estimated spring constants when it has them). Without torques, or with
     ``compliance`` False, the readings as they are.
     """
     if data.torques is None or not compliance:
         return np.asarray(data.q)
+    if dynamics is not None:
+        if len(dynamics.spring_constant) != data.n_joints:
+            raise DatasetError(f"{data.path}: has {data.n_joints} joints, the dataset's [dynamics] block "
+                               f"{len(dynamics.spring_constant)}")
+        if dynamics.friction is not None and data.velocities is None:
+            raise DatasetError(f"{data.path}: the dataset's [friction] block filters the torques: the file needs "
+                               f"the joint velocities dq1..dq{data.n_joints} (rad/s, 0 at rest)")
+        return np.asarray(data.q) - dynamics.correction(data.torques, data.velocities, data.approach)
     try:
         return np.asarray(data.q) - deflection(model, data.torques)
     except GraphcalError as exc:
@@ -298,6 +323,8 @@ def evaluate(
     compliance: bool = True,
     base: tuple[np.ndarray, np.ndarray] | None = None,
     tool_offset: Sequence[float] | None = None,
+    tool_rotation: np.ndarray | None = None,
+    dynamics: Dynamics | None = None,
 ) -> ModelErrors:
     """Fit one model's frames to the measurements and compute its errors.
 
@@ -305,10 +332,10 @@ def evaluate(
     :mod:`graphcal.verification.accuracy`.
     """
     _check_joints(model, data)
-    frames = forward(model, corrected_joints(model, data, compliance))
+    frames = forward(model, corrected_joints(model, data, compliance, dynamics))
     measured_rot = data.rotation
     fit = fit_frames(frames, data.position, measured_rot, fit_tool_offset=fit_tool_offset, tool_offset=tool_offset,
-                     base=base)
+                     base=base, tool_rotation=tool_rotation)
     rk, ok = frames[:, :3, :3], frames[:, :3, 3]
     predicted = (ok + rk @ fit.tool_offset) @ fit.rotation.T + fit.translation
     position_error = (data.position - predicted) @ fit.rotation
@@ -354,6 +381,9 @@ def verify(
     compliance: bool = True,
     base_frame: Sequence[float] | None = None,
     tool_offset: Sequence[float] | None = None,
+    tool_rotation: Sequence[float] | None = None,
+    dynamics: Dynamics | None = None,
+    dynamics_source: str = "",
 ) -> Verification:
     """Verify the model(s) against measured poses: best-fit frames, errors, AP.
 
@@ -368,6 +398,10 @@ def verify(
         every model is judged in it instead of its own best-fit base.
     tool_offset : ``(x, y, z)`` m, the measured point in the tool frame (a measured TCP, thesis Fig. 5.9),
         used as it is (with ``fit_tool_offset`` only its start).
+    tool_rotation : ``(rx, ry, rz)`` rad, a measured TCP rotation ``R_t`` (the measured marker frame in the
+        tool frame, as a rotation vector), used with measured orientations instead of fitting ``R_t``.
+    dynamics : a dataset's ``[dynamics]`` (and ``[friction]``) block for the compliance correction
+        (:func:`corrected_joints`), named ``dynamics_source`` in the report; None: the models' own.
     """
     base = None
     if base_frame is not None:
@@ -383,8 +417,19 @@ def verify(
         raise GraphcalError(f"the tool offset needs X,Y,Z in m, got {tool_offset}")
     for key, value in zip("xyz", tool_offset if tool_offset is not None else ()):
         LINK.check(value, f"tool_offset {key}")
+    rt = None
+    if tool_rotation is not None:
+        values = np.asarray(tool_rotation, dtype=float)
+        if values.shape != (3,) or not np.all(np.isfinite(values)):
+            raise GraphcalError(f"the tool rotation needs a rotation vector RX,RY,RZ (rad), got {tool_rotation}")
+        for key, value in zip(("rx", "ry", "rz"), values):
+            ANGLE.check(value, f"tool_rotation {key}")
+        if data.rotvec is None:
+            raise DatasetError(f"{data.path}: a measured tool rotation needs measured orientations (gx, gy, gz, or "
+                               "the markers xpx..ypz)")
+        rt = Rotation.from_rotvec(values).as_matrix()
     _check_position_units(data, models.labelled()[0][1])
-    results = tuple(evaluate(label, model, data, fit_tool_offset, compliance, base, tool_offset)
+    results = tuple(evaluate(label, model, data, fit_tool_offset, compliance, base, tool_offset, rt, dynamics)
                     for label, model in models.labelled())
     notes = []
     for r in results:
@@ -393,6 +438,8 @@ def verify(
                 f"{r.label}: the tool offset is poorly determined (the tool hardly re-orients: spread "
                 f"{r.fit.tool_offset_spread:.3g}); it trades off against the base translation"
             )
-    return Verification(data=data, results=results, source=models.source,
-                        compliance_applied=data.torques is not None and compliance, notes=tuple(notes))
+    applied = data.torques is not None and compliance
+    return Verification(data=data, results=results, source=models.source, compliance_applied=applied,
+                        notes=tuple(notes), dynamics_source=dynamics_source if applied and dynamics is not None else "",
+                        friction_filtered=applied and dynamics is not None and dynamics.friction is not None)
 
