@@ -131,6 +131,17 @@ def test_verify_filters_friction_with_the_datasets_dynamics(dynamic_cell):
     np.testing.assert_allclose(corrected_joints(MODEL, data, True, stiffer),
                                data.q - (data.torques - static * data.approach) * 1.1 * k / g, atol=1e-15)
     assert dynamics.spring_constant == load_dataset(ds).dynamics.spring_constant
+    # a calibrated model with estimated spring constants keeps them (as the solve applied them)
+    estimated = dataclasses.replace(MODEL, spring_constant=(MODEL.spring_constant[0], 1.2 * k[1],
+                                                            *MODEL.spring_constant[2:]))
+    pair = dataclasses.replace(models, calibrated=estimated, nominal=MODEL)
+    used = verify(pair, data, dynamics=dynamics)
+    k_used = np.array([k[0], 1.2 * k[1], *k[2:]])
+    q = data.q - (data.torques - static * data.approach) * k_used / g
+    frames = forward(estimated, q)
+    np.testing.assert_allclose(used.result("calibrated").predicted,
+                               frames[:, :3, 3] @ used.result("calibrated").fit.rotation.T
+                               + used.result("calibrated").fit.translation, atol=1e-12)
 
 
 def test_verify_of_a_result_uses_its_datasets_dynamics_by_default(dynamic_cell, capsys):

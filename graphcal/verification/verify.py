@@ -30,7 +30,7 @@ Command line::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -352,6 +352,17 @@ def evaluate(
                        position_error=position_error, orientation_error=orientation_error, accuracy=accuracy)
 
 
+def _model_dynamics(dynamics: Dynamics | None, model: RobotModel, nominal: RobotModel | None) -> Dynamics | None:
+    """The dataset's block for ``model``: with the spring constants a result estimated (those where the
+    calibrated model's differ from its nominal's), as the solve applied them, the block's elsewhere."""
+    if dynamics is None or nominal is None or model is nominal or None in (model.spring_constant,
+                                                                          nominal.spring_constant):
+        return dynamics
+    k = tuple(m if m != n else d for m, n, d in zip(model.spring_constant, nominal.spring_constant,
+                                                    dynamics.spring_constant))
+    return replace(dynamics, spring_constant=k)
+
+
 #: Measured positions spread this many times more than the model's predicted ones: not metres.
 UNIT_SPREAD_RATIO = 30.0
 
@@ -429,7 +440,8 @@ def verify(
                                "the markers xpx..ypz)")
         rt = Rotation.from_rotvec(values).as_matrix()
     _check_position_units(data, models.labelled()[0][1])
-    results = tuple(evaluate(label, model, data, fit_tool_offset, compliance, base, tool_offset, rt, dynamics)
+    results = tuple(evaluate(label, model, data, fit_tool_offset, compliance, base, tool_offset, rt,
+                             _model_dynamics(dynamics, model, models.nominal))
                     for label, model in models.labelled())
     notes = []
     for r in results:
