@@ -39,6 +39,7 @@ FLAGS: dict[str, str] = {
     "out_dir": "--out",
     "overwrite": "--overwrite",
     "path": "--path",
+    "quantum": "--quantum",
     "refine": "--refine",
     "repeats": "--repeats",
     "robot": "--robot",
