@@ -111,3 +111,29 @@ def test_simulate_program_friction_writes_stiction_and_is_no_longer_ignored(tmp_
     set_cell(out / "poses.csv", 3, "approach2", "2")
     with pytest.raises(DatasetError, match=r"row 3 .*'approach2': 2 is not the sign of the joint's last motion"):
         load_dataset(out)
+
+
+def test_without_approach_columns_the_sign_comes_from_the_dq_history(stiction_sets, tmp_path):
+    """A recording with moving rows and rows at rest: at rest, the sign of the last non-zero dq before."""
+    filtered, _ = stiction_sets
+    ds = load_dataset(filtered)
+    n = 12
+    dq = np.zeros((n, 6))
+    dq[0] = [0.1, -0.1, 0.1, -0.1, 0.1, -0.1]  # moving, then at rest
+    dq[5] = [-0.2, 0.0, 0.2, 0.0, -0.2, 0.0]  # moving again (joints 2, 4, 6 stay at rest)
+    exp = {k: v for k, v in ds.experiment.items()}
+    history = type(ds).from_arrays(exp, ds.q_measured[:n], torques=ds.torques[:n], velocities=dq,
+                                   robot=ds.robot)
+    expected = np.zeros((n, 6))
+    expected[:5] = np.sign(dq[0])
+    expected[5:] = np.where(dq[5] != 0, np.sign(dq[5]), np.sign(dq[0]))
+    np.testing.assert_array_equal(history.approach, expected)
+    robot = load_robot("irb140")
+    g, k = np.asarray(robot.gear_ratio), np.asarray(robot.spring_constant)
+    static = np.array([p.fc + p.fs for p in DEFAULT_FRICTION])
+    fric = np.column_stack([p.torque(dq[:, j] * g[j]) for j, p in enumerate(DEFAULT_FRICTION)])
+    stiction = np.where(dq == 0, static * expected, 0.0)
+    np.testing.assert_allclose(history.q, ds.q_measured[:n] - (ds.torques[:n] - fric - stiction) * k / g, atol=1e-15)
+    moving = type(ds).from_arrays(exp, ds.q_measured[:n], torques=ds.torques[:n], velocities=dq + 0.3,
+                                  robot=ds.robot)
+    assert moving.approach is None  # never at rest: eq. 3.6 alone

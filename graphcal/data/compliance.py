@@ -14,9 +14,11 @@ velocity ``G dq`` is subtracted first (thesis 5.3, Tables 5.3 and 5.7:
 
 Eq. 3.6 is zero at rest, but a joint that stops holds stiction: at a fine point (``dq = 0``) the
 torque keeps the static friction ``Fc + Fs`` with the sign of the joint's last motion. The optional
-columns ``approach1..approachn`` (+1, -1, or 0 when not known) give that sign per pose; with them
-and ``[friction]`` the static friction ``(Fc + Fs) approach`` is subtracted at every pose where
-``dq = 0`` (:meth:`Dynamics.load_torque`).
+columns ``approach1..approachn`` (+1, -1, or 0 when not known) give that sign per pose; without
+them it is read from the ``dq`` history (:func:`approach_from_velocities`: the sign of the last
+non-zero velocity in the rows before, in their recorded order). With ``[friction]`` the static
+friction ``(Fc + Fs) approach`` is subtracted at every pose where ``dq = 0``
+(:meth:`Dynamics.load_torque`).
 
 Both blocks and the velocity columns are graphcal extensions of the
 dataset contract; a dataset without them reads as the contract says.
@@ -34,6 +36,18 @@ from graphcal.robot.gravity import friction_torque, stiffness_deflection
 FRICTION_KEYS = ("Fc", "Fs", "vs", "alpha", "Fv")
 #: their units
 FRICTION_UNITS = {"Fc": "N m", "Fs": "N m", "vs": "rad/s", "alpha": "1", "Fv": "N m s/rad"}
+
+
+def approach_from_velocities(velocity: np.ndarray) -> np.ndarray:
+    """The sign of each joint's last motion (N, n) from the velocities (N, n) rad/s in recorded order: at a
+    row with ``dq = 0`` the sign of the last non-zero ``dq`` before it, 0 before any (not known)."""
+    v = np.sign(np.asarray(velocity, dtype=float))
+    out = np.zeros_like(v)
+    last = np.zeros(v.shape[1])
+    for k, row in enumerate(v):
+        last = np.where(row != 0, row, last)
+        out[k] = last
+    return out
 
 
 @dataclass(frozen=True)

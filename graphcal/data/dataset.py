@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from graphcal.data.compliance import Dynamics
+from graphcal.data.compliance import Dynamics, approach_from_velocities
 from graphcal.data.experiment import (
     EXPERIMENT,
     FIXTURE_KINDS,
@@ -101,8 +101,8 @@ class Dataset:
     fingerprint: str = ""
     #: joint velocities ``dq1..dqn`` (N, n) rad/s when the file has them (friction filtering, ``[friction]``)
     velocities: np.ndarray | None = None
-    #: the sign of each joint's last motion ``approach1..approachn`` (N, n) when the file has them and
-    #: ``[friction]``: the stiction at rest is filtered with it (also kept in :attr:`extra_text`)
+    #: the sign of each joint's last motion (N, n) with ``[friction]``: the columns ``approach1..approachn``
+    #: (also kept in :attr:`extra_text`), or from the ``dq`` history; the stiction at rest is filtered with it
     approach: np.ndarray | None = None
 
     @classmethod
@@ -434,7 +434,7 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
         if missing:
             raise DatasetError(rows.lacks("velocities", "[friction]", missing, n))
         velocities = rows.numeric(vcols)
-    approach = _approach(rows, n) if velocities is not None else None  # also kept as text: the writer writes it
+    approach = _approach(rows, n, velocities) if velocities is not None else None  # columns: kept as text too
     q = q_measured - dynamics.correction(torques, velocities, approach) if dynamics is not None else q_measured
 
     known_cols = set(qcols) | set(tcols) | {"fixture"} | (set(vcols) if velocities is not None else set())
@@ -466,12 +466,14 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
     )
 
 
-def _approach(rows: _FileRows | _ArrayRows, n: int) -> np.ndarray | None:
-    """The columns ``approach1..approachn`` (the sign of each joint's last motion, for stiction at rest:
-    :mod:`graphcal.data.compliance`) when poses.csv has all of them; each cell +1, -1 or 0."""
+def _approach(rows: _FileRows | _ArrayRows, n: int, velocities: np.ndarray) -> np.ndarray | None:
+    """The sign of each joint's last motion, for stiction at rest (:mod:`graphcal.data.compliance`): the
+    columns ``approach1..approachn`` when poses.csv has all of them (each cell +1, -1 or 0), else from the
+    ``dq`` history when a pose at rest follows motion (None when none does)."""
     cols = [f"approach{i + 1}" for i in range(n)]
     if not all(c in rows.names for c in cols):
-        return None
+        derived = approach_from_velocities(velocities)
+        return derived if np.any((velocities == 0) & (derived != 0)) else None
     values = rows.numeric(cols)
     bad = ~np.isin(values, (-1.0, 0.0, 1.0))
     if bad.any():

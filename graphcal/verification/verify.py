@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.compliance import Dynamics
+from graphcal.data.compliance import Dynamics, approach_from_velocities
 from graphcal.data.dataset import limit_violation
 from graphcal.data.tables import located
 from graphcal.errors import DatasetError, GraphcalError, param
@@ -293,8 +293,8 @@ def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool
 
     With ``dynamics`` (a dataset's ``[dynamics]`` block, :func:`~graphcal.verification.data.load_dynamics`)
     its spring constants and gear ratios, with the friction of its ``[friction]`` block (eq. 3.6 at the
-    velocities ``dq1..dqn``, and the stiction at rest with ``approach1..approachn``) filtered out of the
-    torques first, as the dataset loader does for the solve. Without, the model's spring constants and
+    velocities ``dq1..dqn``, and the stiction at rest with ``approach1..approachn`` or the ``dq``
+    history) filtered out of the torques first, as the dataset loader does for the solve. Without, the model's spring constants and
     gear ratios (a result's estimated spring constants when it has them). Without torques, or with
     ``compliance`` False, the readings as they are.
     """
@@ -307,7 +307,10 @@ def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool
         if dynamics.friction is not None and data.velocities is None:
             raise DatasetError(f"{data.path}: the dataset's [friction] block filters the torques: the file needs "
                                f"the joint velocities dq1..dq{data.n_joints} (rad/s, 0 at rest)")
-        return np.asarray(data.q) - dynamics.correction(data.torques, data.velocities, data.approach)
+        approach = data.approach
+        if approach is None and data.velocities is not None:
+            approach = approach_from_velocities(data.velocities)
+        return np.asarray(data.q) - dynamics.correction(data.torques, data.velocities, approach)
     try:
         return np.asarray(data.q) - deflection(model, data.torques)
     except GraphcalError as exc:
