@@ -140,9 +140,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "stiction, the static friction with the sign of each joint's last motion (columns "
                         "approach1..approachn); writes the true [friction] block, so the loader filters it out")
     p.add_argument("--quantum", type=non_negative, default=0.0, metavar="RAD",
-                   help="the encoders' resolution: readings rounded to multiples of it, and noise_sigma written "
-                        "as sqrt(noise^2 + quantum^2/12) (default 0: exact; the thesis's IRB 140: 0.01 deg, "
-                        "1.745e-4 rad)")
+                   help="the encoders' resolution: readings rounded to multiples of it, written as [joints] "
+                        "quantum, whose variance quantum^2/12 the noise model adds (default 0: exact; the thesis's "
+                        "IRB 140: 0.01 deg, 1.745e-4 rad)")
     p.add_argument("--joint-speed", type=positive, default=0.05, metavar="RAD_S",
                    help="with --friction: each joint moves at this times U(0.2, 1), rad/s (default 0.05)")
     p.add_argument("--sockets", action="store_true",

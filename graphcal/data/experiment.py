@@ -24,6 +24,7 @@ from graphcal.data.tables import quoted
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.robot.files import load_robot
 from graphcal.robot.model import RobotModel
+from graphcal.units import JOINT_NOISE
 
 EXPERIMENT = "experiment.toml"
 POSES = "poses.csv"
@@ -87,6 +88,19 @@ def _per_joint(value: Any, n: int, what: str, *, positive: bool = False, nonnega
             _number(v, f"{what}[{i}]", positive=positive, nonnegative=nonnegative) for i, v in enumerate(value)
         )
     return (_number(value, what, positive=positive, nonnegative=nonnegative),) * n
+
+
+def _quantised(joints: Mapping[str, Any], noise: tuple[float, ...], source: Path | str) -> tuple[float, ...]:
+    """The joint noise with ``[joints] quantum`` (the encoders' resolution, rad, scalar or per joint): a
+    reading rounded to it errs uniformly, variance ``quantum**2 / 12``, added to ``noise_sigma**2``."""
+    if "quantum" not in joints:
+        return noise
+    what = f"{source}: [joints] quantum"
+    quantum = _per_joint(joints["quantum"], len(noise), what, nonnegative=True)
+    for j, q in enumerate(quantum):
+        if q > 0:
+            JOINT_NOISE.check(q, f"{what}[{j}]" if len(set(quantum)) > 1 else what, DatasetError)
+    return tuple(math.sqrt(s**2 + q**2 / 12.0) for s, q in zip(noise, quantum))
 
 
 def _table(config: Mapping[str, Any], key: str, source: Path | str) -> Mapping[str, Any]:
@@ -230,7 +244,7 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
     "": ("robot", "tip", "base", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
-    "joints": ("noise_sigma",),
+    "joints": ("noise_sigma", "quantum"),
     "fixture": ("id", "centre", "kind", "group"),
     "fixture_distance": ("between", "distance", "sigma"),
     "dynamics": ("spring_constant", "gear_ratio", "spring_constant_sigma", "torque_sigma"),
@@ -357,6 +371,7 @@ class Experiment:
 
         distances = _distances(config, ids, source)
         check_setup(source, model, rod_length if has_sphere else 0.0, fixtures, distances, noise)
+        noise = _quantised(joints, noise, source)
         priors = _priors(config, model, source)
         dynamics = _dynamics(config, model, source)
         fixed = _fixed(config, model, source)

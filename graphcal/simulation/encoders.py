@@ -1,7 +1,7 @@
 """What the simulated encoders and torque readings see beyond noise: quantisation, the direction of approach.
 
-:func:`quantise` rounds readings to the encoders' resolution (thesis 4.3), whose variance
-:func:`quantised_sigma` adds to the noise model; :func:`approach_signs` gives the sign of each
+:func:`quantise` rounds readings to the encoders' resolution (thesis 4.3), whose variance the
+noise model adds (``[joints] quantum``); :func:`approach_signs` gives the sign of each
 joint's last motion along a path of fine points, with which a joint at rest holds its stiction.
 """
 
@@ -13,13 +13,8 @@ import numpy as np
 def quantise(q: np.ndarray, quantum: float) -> np.ndarray:
     """Encoder readings rounded to multiples of ``quantum`` (rad): a reading that resolves only ``quantum``
     (the thesis 4.3: 0.01 deg, 175 urad, on the IRB 140) errs uniformly by up to half of it, variance
-    ``quantum**2 / 12`` (:func:`quantised_sigma`)."""
+    ``quantum**2 / 12`` (``[joints] quantum`` adds it to the noise model)."""
     return np.round(np.asarray(q, dtype=float) / quantum) * quantum
-
-
-def quantised_sigma(sigma: np.ndarray | float, quantum: float) -> np.ndarray:
-    """The encoder noise std with quantisation: ``sqrt(sigma**2 + quantum**2 / 12)`` (rad)."""
-    return np.sqrt(np.asarray(sigma, dtype=float) ** 2 + quantum**2 / 12.0)
 
 
 def approach_signs(path: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:

@@ -85,8 +85,8 @@ def simulate_program(
         (:data:`graphcal.simulation.dynamics.DEFAULT_FRICTION`) with the sign of its last motion in the
         program's order (transport and dock targets included), written as ``approach1..approachn``
         beside ``dq1..dqn = 0`` and the true ``[friction]`` block, so the loader filters it out.
-    quantum : the encoders' resolution, rad (0: exact): readings rounded to multiples of it, and the
-        written noise_sigma ``sqrt(noise**2 + quantum**2 / 12)``.
+    quantum : the encoders' resolution, rad (0: exact): readings rounded to multiples of it, written as
+        ``[joints] quantum`` (the loader's noise model adds ``quantum**2 / 12``).
     own_tool : simulate programs planned for a tool of their own (:attr:`Program.tool`, the same for all)
         with that tool. The simulation is then for memory only (:meth:`Simulation.dataset`): the dataset
         it would write names the robot file, whose tool is not the program's.

@@ -32,7 +32,7 @@ from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.simulation.defaults import FRICTION_VALUES
-from graphcal.simulation.encoders import quantise, quantised_sigma
+from graphcal.simulation.encoders import quantise
 from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
@@ -143,8 +143,8 @@ class SimulationSpec:
     friction: bool = False
     joint_speed: float = 0.05
     write_friction: bool = True
-    #: the encoders resolve this, rad (0: exact readings): every reading is rounded to a multiple of it and
-    #: the written noise_sigma holds its variance, ``sqrt(noise**2 + quantum**2 / 12)``
+    #: the encoders resolve this, rad (0: exact readings): every reading is rounded to a multiple of it,
+    #: written as ``[joints] quantum``, whose variance ``quantum**2 / 12`` the loader adds to the noise
     quantum: float = 0.0
 
 
@@ -191,14 +191,14 @@ class Simulation:
         if self.spec.rod_length_sigma is not None:
             ballbar["rod_length_sigma"] = self.spec.rod_length_sigma
         # noise-free simulations still write a positive sigma: the noise model needs one
-        sigma = quantised_sigma(self.noise_sigma, self.spec.quantum) if self.spec.quantum else self.noise_sigma
-        noise = np.maximum(sigma, NOISE_FREE_SIGMA).tolist()
+        noise = np.maximum(self.noise_sigma, NOISE_FREE_SIGMA).tolist()
         sockets = self.spec.fixture_kind == "socket"
         out: dict[str, object] = {
             "robot": self.spec.robot,
             **{k: v for k, v in (("tip", self.spec.tip), ("base", self.spec.base)) if v is not None},
             **({} if sockets else {"ballbar": ballbar}),
-            "joints": {"noise_sigma": noise[0] if len(set(noise)) == 1 else noise},
+            "joints": {"noise_sigma": noise[0] if len(set(noise)) == 1 else noise,
+                       **({"quantum": self.spec.quantum} if self.spec.quantum else {})},
             "fixture": [{"id": i, "centre": list(c), **({"kind": "socket"} if sockets else {})}
                         for i, c in self.fixture_guess.items()],
         }
@@ -419,7 +419,7 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
     if not (np.isfinite(spec.quantum) and spec.quantum >= 0):
         raise GraphcalError(f"{param('quantum')} must be zero or more (rad), got {spec.quantum}")
     if spec.quantum:
-        JOINT_NOISE.check(spec.quantum, "quantum")
+        JOINT_NOISE.check(spec.quantum, param("quantum"))
     if spec.distance_sigma is not None and not (np.isfinite(spec.distance_sigma) and spec.distance_sigma > 0):
         raise GraphcalError(f"{param('distance_sigma')} must be positive (m), got {spec.distance_sigma}")
     return np.broadcast_to(noise, (n_joints,)).copy()
