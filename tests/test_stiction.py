@@ -101,7 +101,7 @@ def test_simulate_program_friction_writes_stiction_and_is_no_longer_ignored(tmp_
     csv = make_program("irb140", FIXTURE, ROD).write_csv(tmp_path / "p.csv")
     out = tmp_path / "run"
     assert main(["simulate", str(out), "--program", str(csv), "--gravity", "--friction", "--noise", "1e-4"]) == 0
-    capsys.readouterr()
+    assert "the torques holding stiction" in capsys.readouterr().out
     ds = load_dataset(out)
     assert ds.dynamics.friction is not None and np.all(ds.velocities == 0)
     assert ds.approach is not None and set(np.unique(ds.approach)) <= {-1.0, 0.0, 1.0}

@@ -105,6 +105,8 @@ def _simulate_program(args: argparse.Namespace, inputs: list[Path]) -> int:
         f"{len(programs)} program(s) ({sum(p.n_targets for p in programs)} targets, {lost} unreachable when the "
         f"program was made); rod {sim.rod_length} m, noise {_noise_text(sim)} urad, "
         f"max sphere residual before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
+        + ("; at rest at every target, the torques holding stiction (approach1..approachn)"
+           if sim.approach is not None else "")
     )
     return 0
 
