@@ -372,8 +372,8 @@ def load_inertials(spec: str | Path, base_dir: Path | str | None = None) -> Iner
     names = [j.get("link") for j in joints]
     if model.mass is None or model.com is None or not all(isinstance(n, str) and n for n in names):
         raise ModelError(f"{origin}: gives no link masses by link name (each [[joint]] needs link, mass and com)")
-    masses = {name: (m, c) for name, m, c in zip(names, model.mass, model.com)}
+    masses = {name: (m, c) for name, m, c in zip(names, model.mass, model.com, strict=True)}
     compliance = {}
     if model.compliance is not None and model.compliance_sigma is not None:
-        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma)}
+        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma, strict=True)}
     return Inertials(str(spec), masses, compliance)
