@@ -50,3 +50,32 @@ def test_a_clean_simulated_solve_lists_no_outliers_and_says_what_chance_predicts
     assert math.isclose(stats["outliers_expected_by_chance"], FALSE_ALARM, rel_tol=1e-6)
     assert stats["outlier_thresholds"]["sphere"] == pytest.approx(threshold(5000, 1))
     assert "expected by chance in 5000 poses" in result.report()
+
+
+def test_the_robust_threshold_of_a_socket_pose_is_the_chi_quantile_of_the_same_tail(tmp_path):
+    """A clean 3-row socket pose has a chi-3 Mahalanobis norm, beyond 3 for 2.9 % of clean poses: the Huber
+    threshold on it is 3.76 (the tail of 3 sigma on one row), so clean poses between 3 and 3.76 keep their
+    full weight in the graph GTSAM solves and in the rows the covariance is taken from."""
+    from graphcal.estimation.graph import build_problem
+    from graphcal.estimation.noise import robust_loss
+    from graphcal.estimation.outliers import equivalent_threshold
+
+    assert equivalent_threshold(3.0, 3) == pytest.approx(3.7625, abs=1e-4)
+    assert tail(equivalent_threshold(3.0, 3), 3) == pytest.approx(tail(3.0, 1), rel=1e-9)
+    sim = simulate(SimulationSpec(n_poses=400, seed=4, errors={}, fixture_kind="socket", fixture_guess_error=0.0,
+                                  fixtures=((0.45, 0.1, 0.15), (0.4, -0.2, 0.25)), distance_sigma=1e-5))
+    ds = graphcal.load_dataset(sim.write(tmp_path / "ds"))
+    problem = build_problem(ds, graphcal.SolveOptions(socket_sigma=0.0))
+    values = problem.initial
+    z = problem.pose_residuals(values)[1][problem.socket_index]
+    between = (z > 3.0) & (z <= 3.7)
+    assert between.sum() >= 3  # clean poses the old 3-sigma threshold down-weighted
+    assert problem.sphere_index.size == 0  # the graph's first factors are the socket poses', in order
+    factor_error = np.array([problem.graph.at(i).error(values) for i in range(problem.socket_index.size)])
+    np.testing.assert_allclose(factor_error[between], 0.5 * z[between] ** 2, rtol=1e-9)
+    np.testing.assert_allclose(factor_error,
+                               robust_loss(z, "huber", equivalent_threshold(3.0, 3)), rtol=1e-9)
+    jac, res = problem.whitened_jacobian(values, robust=True)
+    plain = problem.whitened_jacobian(values, robust=False)[1]
+    rows = problem.sphere_index.size + 3 * np.flatnonzero(between)[:, None] + np.arange(3)
+    np.testing.assert_allclose(res[rows], plain[rows], rtol=1e-12)

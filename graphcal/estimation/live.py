@@ -28,6 +28,7 @@ from graphcal.data.dataset import Dataset, Experiment
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.estimation.graph import STATE_KEY, Problem, build_problem
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.outliers import equivalent_threshold
 from graphcal.robot.model import is_angle
 
 
@@ -161,7 +162,13 @@ class LiveEstimator:
         self.n_done = dataset.n_poses
         residuals, z = zip(*(p.pose_residuals(values) for p in self.parts))
         r, zz = np.concatenate(residuals), np.concatenate(z)
-        threshold = self.options.robust_threshold if self.options.robust != "none" else math.inf
+        k = self.options.robust_threshold if self.options.robust != "none" else math.inf
+        thresholds = []
+        for p in self.parts:  # a socket pose's 3-D norm against the chi quantile of the same tail
+            t = np.full(p.n_poses, k)
+            t[p.socket_index] = equivalent_threshold(k, 3)
+            thresholds.append(t)
+        threshold = np.concatenate(thresholds)
         self.latest = LiveEstimate(n_poses=self.n_done, names=self.names,
                                    estimates=np.array(values.atVector(STATE_KEY)),
                                    stddev=np.sqrt(np.clip(np.diag(cov), 0.0, None)),

@@ -43,6 +43,23 @@ def threshold(n_poses: int, dims: int) -> float:
     return hi
 
 
+def equivalent_threshold(k: float, dims: int) -> float:
+    """The level (sigmas) on the norm of a ``dims``-D whitened residual with the tail of ``k`` on a 1-D one.
+
+    A robust threshold is given in 1-D sigmas (3: 0.27 % of clean rows beyond it); the Mahalanobis norm of a
+    clean 3-D socket residual is chi with 3 degrees of freedom and exceeds 3 for 2.9 % of clean poses, so
+    the M-estimator of a 3-row pose uses the chi quantile of the same tail (3.76 for ``k`` 3).
+    """
+    if dims == 1 or not math.isfinite(k):
+        return k
+    target = tail(k, 1)
+    lo, hi = k, k + 40.0
+    for _ in range(100):  # bisection: tail is decreasing in t, and tail(k, 3) > tail(k, 1)
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if tail(mid, dims) > target else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def pose_thresholds(dims: np.ndarray) -> np.ndarray:
     """Per pose (``dims`` (N,) of 1 or 3): its flagging level in sigmas."""
     dims = np.asarray(dims, dtype=int)

@@ -45,6 +45,7 @@ from graphcal.estimation.noise import (
     unit_noise,
 )
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.outliers import equivalent_threshold
 from graphcal.estimation.setup import Setup
 from graphcal.robot.model import RobotModel
 
@@ -230,7 +231,9 @@ class Problem:
         no pass over the factors. Each pose's whitened size (:meth:`pose_residuals`) under the M-estimator,
         the other factors' ``r^2 / 2``."""
         o = self.options
-        loss = robust_loss(self.pose_residuals(values)[1], o.robust, o.robust_threshold)
+        k = np.full(self.n_poses, o.robust_threshold)
+        k[self.socket_index] = equivalent_threshold(o.robust_threshold, 3)
+        loss = robust_loss(self.pose_residuals(values)[1], o.robust, k)
         return float(np.sum(loss) + 0.5 * np.sum(self._extra_rows(values)[1] ** 2))
 
     def forget_whitened(self) -> None:
@@ -270,7 +273,8 @@ class Problem:
         if self.point_batch is not None:
             r3, rows3 = self.point_batch.state_rows(values)
             if robust:  # the IRLS weight of the Mahalanobis norm scales all three rows of a pose
-                wt = np.sqrt(robust_weights(np.linalg.norm(r3, axis=1), o.robust, o.robust_threshold))
+                wt = np.sqrt(robust_weights(np.linalg.norm(r3, axis=1), o.robust,
+                                            equivalent_threshold(o.robust_threshold, 3)))
                 r3, rows3 = r3 * wt[:, None], rows3 * wt[:, None, None]
             jac[ns:n_rows] = rows3.reshape(3 * npt, len(names))
             res[ns:n_rows] = r3.reshape(-1)
@@ -393,7 +397,8 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
             whiten=np.linalg.inv(np.linalg.cholesky(covs)),  # W^T W = Sigma^-1
             noise_model=chain.socket_noise(var_q[socket_index], seat**2) if propagated else None,
         )
-        for factor in point_batch.factors(unit_noise(3, options.robust, k)):
+        # the threshold on a 3-row pose's Mahalanobis norm: the chi quantile of the 1-D threshold's tail
+        for factor in point_batch.factors(unit_noise(3, options.robust, equivalent_threshold(k, 3))):
             graph.add(factor)
     return Problem(
         setup=setup,

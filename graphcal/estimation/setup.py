@@ -20,6 +20,7 @@ from graphcal.errors import GraphcalError, SolveError, param
 from graphcal.estimation.free_set import ChosenFixed
 from graphcal.estimation.layout import Layout, spring_name
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.outliers import equivalent_threshold
 from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, check_prior, uses_weak_priors, weak_priors
 from graphcal.estimation.seating import SEATING_START
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
@@ -313,6 +314,8 @@ def describe(setup: Setup) -> dict[str, str]:
         "robust": (
             "none (plain least squares)" if options.robust == "none"
             else f"{options.robust.capitalize()} M-estimator, threshold {k:g} per-pose sigma"
+            + (f" ({equivalent_threshold(k, 3):.3g} on a socket pose's 3-D norm, the chi quantile of the same tail)"
+               if setup.has_socket else "")
         ),
         "scale": ", ".join(setup.scale_fixed_by) or "nothing",
         "priors": "; ".join(f"{p.name} = {p.value:.9g} +/- {p.sigma:.3g}" for p in setup.user_priors) or "none",
