@@ -423,6 +423,37 @@ def test_socket_seating_error_is_estimated_from_the_residuals(tmp_path):
     assert "200.0 um per axis (given)" in given.report()
 
 
+def test_the_seating_estimate_does_not_collapse_when_most_poses_are_beyond_3_sigma_at_zero_seating():
+    """Seated 300 um off, joints read to 0.1 urad: at zero seating every row is thousands of sigma out, so the
+    inlier statistic has no rows (undefined) or only the smallest few, and once read as "the joint noise
+    explains it" (0). The estimate is the root the statistic crosses coming down from large seating errors."""
+    from graphcal.estimation.seating import estimate_seating
+    from graphcal.estimation.solve import inlier_reduced_chi2
+
+    rng = np.random.default_rng(3)
+    residual = rng.normal(0.0, 3e-4, (200, 3))
+    joint_cov = np.broadcast_to(np.eye(3) * (0.5 * 1e-7) ** 2, (200, 3, 3))
+    seat, std = estimate_seating(residual, joint_cov, 30, inlier_reduced_chi2)
+    assert abs(seat - 3e-4) < 0.1 * 3e-4 and 0 < std < 3e-5
+    # a few rows near zero at zero seating (the smallest of many) read as well explained there
+    residual[:40] *= 1e-4
+    seat, _ = estimate_seating(residual, joint_cov, 30, inlier_reduced_chi2)
+    assert seat > 1e-4
+    # the joint noise alone explaining the scatter still gives 0
+    assert estimate_seating(rng.normal(0.0, 1e-8, (200, 3)), joint_cov * 4e4, 30, inlier_reduced_chi2)[0] == 0.0
+
+
+def test_a_solve_of_sockets_seated_far_beyond_the_joint_noise_estimates_the_seating(tmp_path):
+    nominal = load_robot("panda")
+    true = nominal.with_errors({"a2": 3e-4, "d5": -2e-4})
+    sockets = [(0.45, 0.2, 0.1), (0.45, 0.25, 0.1), (0.3, -0.35, 0.2), (0.35, -0.35, 0.2)]
+    ds = load_dataset(_socket_dataset(tmp_path, true, "panda", sockets, 40, 1e-7, seed=5, seat=3e-4))
+    result = solve(ds)
+    seat, std = result.seating
+    assert result.diagnostics.seating.estimated and 2e-4 < seat < 4e-4, result.seating
+    assert abs(result.reduced_chi2_inliers - 1) < 0.05
+
+
 def test_mixed_sphere_and_socket_data_estimate_the_noise_scale_and_the_seating_apart(tmp_path):
     """Sphere poses with their noise declared 5x too small and sockets seated 150 um off: the noise scale comes
     from the sphere poses and the seating error from the socket poses (not one soaking up the other), and the

@@ -7,8 +7,11 @@ declared with the dataset; ``s`` depends on the socket, the ball and the
 person, so unless the user gives it (``SolveOptions.socket_sigma``) it is
 the value at which the whitened residuals of the inliers have reduced
 chi-square 1 (:func:`graphcal.estimation.solve.inlier_reduced_chi2`, the
-same statistic the covariance scale uses), found by bisection with the
-residuals held at the current solution. Its std follows from the
+same statistic the covariance scale uses), with the residuals held at the
+current solution. The statistic counts only the rows within the cut, so at
+a seating error far too small most rows are beyond it and the few left
+read as well explained: the estimate is the largest root (searched down
+from :data:`SEATING_MAX`, then bisected), never the spurious one near 0. Its std follows from the
 statistic's own: a reduced chi-square of ``dof`` degrees of freedom has std
 ``sqrt(2 / dof)``, carried to ``s`` through the statistic's slope there.
 """
@@ -24,6 +27,8 @@ import numpy as np
 SEATING_START = 1.5e-4
 #: The largest seating error (m) the bisection considers.
 SEATING_MAX = 0.01
+#: Decades below :data:`SEATING_MAX` the search for the largest root covers (down to 0.1 nm), 8 steps each.
+GRID_DECADES = 8
 
 
 def whitened_socket_rows(residual: np.ndarray, joint_cov: np.ndarray, seat: float) -> np.ndarray:
@@ -44,18 +49,32 @@ def estimate_seating(residual: np.ndarray, joint_cov: np.ndarray, n_params: int,
     statistic : ``statistic(rows, n_params)``, decreasing in the seating error
     """
     def red(seat: float) -> float:
-        return statistic(whitened_socket_rows(residual, joint_cov, seat), n_params)
+        value = statistic(whitened_socket_rows(residual, joint_cov, seat), n_params)
+        # too few rows within the cut to say anything (NaN): the seating is far too small to explain them
+        return value if np.isfinite(value) else np.inf
 
-    if not red(0.0) > 1.0:  # the joint noise alone explains the scatter
-        return 0.0, float("nan")
+    # The statistic is not monotonic at small seating errors: when most rows lie beyond the cut, the few
+    # left are the smallest and their chi-square is small, which reads as "the joint noise alone explains
+    # the scatter". The estimate is the largest root, found going down from SEATING_MAX on a log grid,
+    # then bisected: the smallest seating error above which the statistic stays below 1.
+    if red(SEATING_MAX) > 1.0:
+        return SEATING_MAX, float("nan")
+    grid = SEATING_MAX * np.logspace(0.0, -GRID_DECADES, GRID_DECADES * 8 + 1)
     lo, hi = 0.0, SEATING_MAX
-    if red(hi) > 1.0:
-        return hi, float("nan")
-    for _ in range(60):  # bisection in s: 0.01 m / 2^60, far below any std
+    for s in grid[1:]:
+        if red(float(s)) > 1.0:
+            lo = float(s)
+            break
+        hi = float(s)
+    else:
+        if not red(0.0) > 1.0:  # the joint noise alone explains the scatter
+            return 0.0, float("nan")
+    for _ in range(60):  # bisection in s: far below any std
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if red(mid) > 1.0 else (lo, mid)
     seat = 0.5 * (lo + hi)
     h = 0.01 * seat
     slope = (red(seat + h) - red(seat - h)) / (2 * h)
     dof = residual.size - n_params
-    return seat, float(np.sqrt(2.0 / dof) / abs(slope)) if slope and dof > 0 else float("nan")
+    ok = np.isfinite(slope) and slope and dof > 0
+    return seat, float(np.sqrt(2.0 / dof) / abs(slope)) if ok else float("nan")
