@@ -96,7 +96,9 @@ def test_a_result_file_of_format_1_still_loads():
     table = old.table()
     for name, entry in data["parameters"].items():
         assert table.loc[name, "estimate"] == entry["estimate"] and bool(table.loc[name, "fixed"]) == entry["fixed"]
-    ref = results_report = with_poses(old, load_dataset("irb140_table52")).report().splitlines()
+    # the generalisation line came after the format-1 report was written
+    ref = results_report = [line for line in with_poses(old, load_dataset("irb140_table52")).report().splitlines()
+                            if not line.strip().startswith("generalisation ")]
     expected = V1_REPORT.read_text().splitlines()
     assert len(ref) == len(expected)
     differ = [e.strip() for e, g in zip(expected, results_report) if e != g]

@@ -27,6 +27,14 @@ def deviation_text(value: float, angle: bool, width: int = 10) -> str:
     return f"{value * 1e3:>{width}.3f} mrad" if angle else f"{value * 1e6:>{width}.2f} um"
 
 
+def _generalisation_text(result: "CalibrationResult") -> str:
+    check = result.generalisation
+    return check.verdict + (f": {'; '.join(check.reasons)}" if check.reasons else
+                            " (residuals within the noise model, few outliers, predicted error at random in-limit "
+                            f"configurations {check.predicted_error * 1e6:.0f} um against a change from nominal of "
+                            f"{check.nominal_change * 1e6:.0f} um)")
+
+
 def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
     counts = {fid: int(np.sum(result.fixture_id == fid)) for fid in result.layout.fixture_ids}
     per_fix = ", ".join(f"fixture {fid}: {c}" for fid, c in counts.items())
@@ -45,6 +53,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         how += "; one of them a Gauss-Newton step that began the main run"
     rows = [
         ("status", f"{result.status}: {result.message}"),
+        ("generalisation", _generalisation_text(result)),
         ("dataset", f"{result.dataset_name} (robot {result.robot_spec})"),
         ("poses", f"{result.n_poses} ({per_fix})"),
         ("variables", f"{len(result.names)}: {n_free} robot parameters, "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
@@ -12,6 +13,7 @@ import numpy as np
 from graphcal.estimation.diagnostics import Diagnostics, Status
 from graphcal.estimation.far import far_from_nominal
 from graphcal.estimation.fit_report import calibration_report
+from graphcal.estimation.generalisation import Generalisation, generalisation
 from graphcal.estimation.layout import Layout, fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import expected_by_chance, pose_thresholds, threshold
@@ -120,6 +122,12 @@ class CalibrationResult(Reportable):
         """What the solve moved beyond any manufacturing error, with the likely cause
         (:mod:`graphcal.estimation.far`); empty when nothing did."""
         return far_from_nominal(self)
+
+    @cached_property
+    def generalisation(self) -> Generalisation:
+        """Will the calibration generalise beyond its poses: a verdict (``ok``, ``doubtful``, ``poor``) with
+        its reasons (:mod:`graphcal.estimation.generalisation`)."""
+        return generalisation(self)
 
     @property
     def converged(self) -> bool:

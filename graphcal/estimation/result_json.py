@@ -43,7 +43,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
 
 #: The version of the result file :func:`result_to_json` writes; files without ``result_format`` are version 1.
-RESULT_FORMAT = 2
+RESULT_FORMAT = 3
 
 #: Description keys the version-1 summary records (key in ``descriptions`` -> where in the JSON).
 _V1_DESCRIPTIONS = (("fixed", "fixed_parameters_enforced_as"), ("robust", "robust"), ("scale", "scale_fixed_by"))
@@ -205,6 +205,7 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
         "reduced_chi2_inliers": json_number(r.reduced_chi2_inliers),
         "correlation": {"names": list(r.names), "matrix": [[json_number(v) for v in row] for row in r.correlation_matrix]},
         "diagnostics": r.diagnostics.to_json(),
+        "checks": {"generalisation": r.generalisation.to_json()},
         "result_format": RESULT_FORMAT,
         "solution": _solution(r),
     })
