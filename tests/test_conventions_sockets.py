@@ -390,6 +390,7 @@ def test_crossval_command_writes_table_json_and_plot(tmp_path, capsys):
                  "--json", str(out_json), "--plot", str(out_png)]) == 0
     text = capsys.readouterr().out
     assert "floor mean/median" in text and "one fit to all 9 groups" in text
+    assert text.splitlines()[-1].startswith("verdict: ok: trained on 1: calibrated ")  # far better than nominal
     import json
 
     data = json.loads(out_json.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))

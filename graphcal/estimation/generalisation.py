@@ -5,9 +5,11 @@ Two kinds of signal, each judged against what data that follow the noise model w
 - **model inadequacy**: the residuals are larger than the noise model explains
   (the reduced chi-square of the poses within 3 sigma, the covariance
   scale's statistic, beyond its upper :data:`CHI2_QUANTILE` quantile at the
-  solve's degrees of freedom: the declared noise is too small; or the plain
-  reduced chi-square of every data row above :data:`CHI2_POOR`, a residual
-  rms more than twice the noise model's: ``poor``), a large share of the poses are outliers (beyond the outlier
+  solve's degrees of freedom: the declared noise is too small; when too few
+  poses lie within 3 sigma for that statistic, the plain reduced chi-square of
+  every data row instead; ``poor`` when the plain one is above
+  :data:`CHI2_POOR`, a residual rms more than twice the noise's; outliers
+  alone, with the inliers as the noise model says, are the next signal's), a large share of the poses are outliers (beyond the outlier
   list's threshold: :data:`OUTLIER_SHARE_DOUBTFUL`, :data:`OUTLIER_SHARE_POOR`),
   or the socket seating estimate sits at a bound of its search (0 with
   residuals beyond the noise model, or :data:`graphcal.estimation.seating.SEATING_MAX`);
@@ -157,19 +159,21 @@ def generalisation(result: CalibrationResult) -> Generalisation:
     limit = float(chi2.ppf(CHI2_QUANTILE, dof) / dof) if dof > 0 else float("nan")
     basis = result.diagnostics.covariance_basis
     inlier = basis.value if basis is not None else result.reduced_chi2_inliers
-    if math.isfinite(red) and red > CHI2_POOR:
-        signals["residuals"] = "poor"
-        reasons.append(("poor", f"model inadequacy: reduced chi-square {red:.4g} of the data rows (residual rms "
-                                f"{math.sqrt(red):.2g}x the noise model's)"))
-    elif math.isfinite(inlier) and math.isfinite(limit) and inlier > limit:
-        signals["residuals"] = "poor" if inlier > CHI2_POOR else "doubtful"
+    if math.isfinite(inlier):
+        if math.isfinite(limit) and inlier > limit:
+            # the statistic of rows cut at 3 sigma saturates near 3: the size is the plain one's
+            size = max(inlier, red) if math.isfinite(red) else inlier
+            signals["residuals"] = "poor" if size > CHI2_POOR else "doubtful"
+            reasons.append((signals["residuals"],
+                            f"model inadequacy: the poses within 3 sigma have reduced chi-square {inlier:.3g}, beyond "
+                            f"its {CHI2_QUANTILE:.1%} quantile {limit:.3g} at {dof} degrees of freedom (every row: "
+                            f"{red:.3g}, residual rms {math.sqrt(size):.2g}x the noise)"))
+    elif math.isfinite(red) and math.isfinite(limit) and red > limit:  # no statistic of the inliers: too few
+        signals["residuals"] = "poor" if red > CHI2_POOR else "doubtful"
         reasons.append((signals["residuals"],
-                        f"model inadequacy: the poses within 3 sigma have reduced chi-square {inlier:.3g}, beyond its "
-                        f"{CHI2_QUANTILE:.1%} quantile {limit:.3g} at {dof} degrees of freedom (residual rms "
-                        f"{math.sqrt(inlier):.2g}x the noise)"))
-    elif not math.isfinite(inlier) and math.isfinite(red) and math.isfinite(limit) and red > limit:
-        signals["residuals"] = "doubtful"
-        reasons.append(("doubtful", f"model inadequacy: no pose within 3 sigma and reduced chi-square {red:.3g}"))
+                        f"model inadequacy: too few poses within 3 sigma for their statistic, and the reduced "
+                        f"chi-square of every data row is {red:.4g} (residual rms {math.sqrt(red):.2g}x the noise "
+                        "model's)"))
     share = float("nan")
     if result.has_poses and result.n_poses:
         share = len(result.outlier_list) / result.n_poses

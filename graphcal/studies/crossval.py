@@ -40,6 +40,7 @@ import pandas as pd
 
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError, param
+from graphcal.estimation.generalisation import VERDICTS as GENERALISATION_VERDICTS
 from graphcal.estimation.graph import resolve_fixed
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
@@ -69,9 +70,23 @@ def restrict(dataset: Dataset, fixture_ids: tuple[int, ...]) -> Dataset:
     )
 
 
-def judge(model: RobotModel, dataset: Dataset, fixture_ids: tuple[int, ...]) -> tuple[float, float]:
-    """(consistency, distortion) in m of ``model`` on the poses of ``fixture_ids``."""
-    p = tool_positions(model, dataset.q)
+def calibrated_joints(result: CalibrationResult, dataset: Dataset) -> np.ndarray:
+    """The joints (N, n) rad of ``dataset`` as ``result`` sees them: with its estimated spring constants applied
+    (eq. 5.1, ``q_measured - tau / (G k)`` with the estimated ``k``), else ``dataset.q``."""
+    if not result.layout.compliance or dataset.dynamics is None or dataset.load_torques is None:
+        return dataset.q
+    k = np.asarray(dataset.dynamics.spring_constant, dtype=float).copy()
+    for name in result.layout.compliance:
+        k[int(name[6:]) - 1] = result.estimates[result.names.index(name)]
+    tau_over_g = np.asarray(dataset.load_torques) / np.asarray(dataset.dynamics.gear_ratio)
+    return np.asarray(dataset.q_measured) - tau_over_g * k
+
+
+def judge(model: RobotModel, dataset: Dataset, fixture_ids: tuple[int, ...],
+          q: np.ndarray | None = None) -> tuple[float, float]:
+    """(consistency, distortion) in m of ``model`` on the poses of ``fixture_ids`` (joints ``q``, default
+    ``dataset.q``)."""
+    p = tool_positions(model, dataset.q if q is None else q)
     sq, means = [], {}
     for fid in fixture_ids:
         sel = dataset.fixture_id == fid
@@ -201,6 +216,40 @@ class CrossValidation(Reportable):
     folds: pd.DataFrame
     in_sample: dict[str, float] = field(default_factory=dict)
 
+    def verdict(self) -> tuple[str, str]:
+        """(``ok`` / ``doubtful`` / ``poor``, one line saying why) on held-out placements, per training size.
+
+        ``poor``: the calibrated model's mean held-out consistency is worse than the nominal model's at some
+        training size; ``doubtful``: some folds are worse than nominal, or some training fits' own
+        generalisation check (``verdict`` column) is not ``ok``; else ``ok``.
+        """
+        t = self.folds
+        worst, parts = "ok", []
+        for size, group in t.groupby("train_size"):
+            cal, nom = group["consistency"].mean(), group["nominal_consistency"].mean()
+            worse = int((group["consistency"] > group["nominal_consistency"]).sum())
+            text = (f"trained on {int(size)}: calibrated {cal * 1e6:.1f} um against nominal {nom * 1e6:.1f} um held-out "
+                    f"(mean), {worse} of {len(group)} folds worse than nominal")
+            if "verdict" in group:
+                counts = group.drop_duplicates("train")["verdict"].value_counts()
+                text += "; training fits " + ", ".join(f"{int(counts[v])} {v}" for v in GENERALISATION_VERDICTS
+                                                       if v in counts)
+                flagged = group.loc[group["consistency"] > group["nominal_consistency"], "verdict"]
+                if worse:
+                    text += f" ({int((flagged != 'ok').sum())} of the {worse} worse folds flagged by their check)"
+                if (group["verdict"] != "ok").any():
+                    worst = max(worst, "doubtful", key=GENERALISATION_VERDICTS.index)
+            if cal > nom:
+                worst = "poor"
+            elif worse:
+                worst = max(worst, "doubtful", key=GENERALISATION_VERDICTS.index)
+            parts.append(text)
+        return worst, "; ".join(parts)
+
+    def verdict_line(self) -> str:
+        verdict, why = self.verdict()
+        return f"verdict: {verdict}: {why}"
+
     def by_train_size(self) -> pd.DataFrame:
         """Mean and median over folds and held-out groups, per training size, in um."""
         t = self.folds
@@ -214,10 +263,12 @@ class CrossValidation(Reportable):
         return self.folds
 
     def to_json(self) -> dict:
-        """Every fold's numbers (NaN as null) and the in-sample scores, m."""
+        """Every fold's numbers (NaN as null), the in-sample scores, m, and the verdict."""
         folds = self.folds.astype(object).where(self.folds.notna(), None)  # NaN is not JSON
+        verdict, why = self.verdict()
         return {"table": folds.to_dict(orient="records"), "in_sample": self.in_sample,
-                "columns": {str(c): str(t) for c, t in self.folds.dtypes.items()}}
+                "columns": {str(c): str(t) for c, t in self.folds.dtypes.items()},
+                "checks": {"generalisation": {"verdict": verdict, "reasons": [why]}}}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> CrossValidation:
@@ -292,10 +343,12 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
         for g in names:
             alone[g] = fit((g,))
             bar.update(1)
-        floor = {g: judge(alone[g].identified, dataset, groups[g])[0] for g in names}
-        together = fit(tuple(names)).identified
+        floor = {g: judge(alone[g].identified, dataset, groups[g], calibrated_joints(alone[g], dataset))[0]
+                 for g in names}
+        together = fit(tuple(names))
         bar.update(1)
-        in_sample = {g: judge(together, dataset, groups[g])[0] for g in names}
+        q_together = calibrated_joints(together, dataset)
+        in_sample = {g: judge(together.identified, dataset, groups[g], q_together)[0] for g in names}
         records = []
         for size, train in all_folds:
             extra = select_fixed(part_of(train), options, blocks) if select else ()
@@ -305,11 +358,71 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
                 if test in train:
                     continue
                 nominal = judge(dataset.robot, dataset, groups[test])
-                calibrated = judge(result.identified, dataset, groups[test])
+                calibrated = judge(result.identified, dataset, groups[test], calibrated_joints(result, dataset))
                 records.append({
                     "train_size": size, "train": "+".join(train), "test": test, "status": result.status,
+                    "verdict": result.generalisation.verdict,
                     "nominal_consistency": nominal[0], "consistency": calibrated[0], "floor": floor[test],
                     "nominal_distortion": nominal[1], "distortion": calibrated[1],
                     "selected_fix": ",".join(extra),
                 })
     return CrossValidation(pd.DataFrame.from_records(records), in_sample)
+
+
+@dataclass(frozen=True)
+class ComplianceComparison(Reportable):
+    """Geometry against geometry plus compliance (``springs``), each cross-validated on the same folds.
+
+    :meth:`held_out` has one row per held-out placement: its mean held-out consistency (m) under each model
+    over the folds that hold it out; :meth:`winner` says which generalises (the lower mean and median over
+    every fold, and the placements each wins).
+    """
+
+    geometry: CrossValidation
+    compliance: CrossValidation
+    springs: tuple[str, ...]
+
+    def held_out(self) -> pd.DataFrame:
+        g = self.geometry.folds.groupby("test")["consistency"].mean()
+        c = self.compliance.folds.groupby("test")["consistency"].mean()
+        return pd.DataFrame({"geometry": g, "compliance": c})
+
+    def winner(self) -> tuple[str, str]:
+        """(``"geometry"`` or ``"compliance"``, the line saying why)."""
+        g, c = self.geometry.folds["consistency"], self.compliance.folds["consistency"]
+        per = self.held_out()
+        wins = int((per["compliance"] < per["geometry"]).sum())
+        better = "compliance" if c.mean() < g.mean() and c.median() < g.median() else "geometry"
+        name = f"geometry + compliance ({', '.join(self.springs)})" if better == "compliance" else "geometry alone"
+        return better, (f"{name} generalises better: held-out consistency geometry {g.mean() * 1e6:.1f} / "
+                        f"{g.median() * 1e6:.1f} um, with compliance {c.mean() * 1e6:.1f} / {c.median() * 1e6:.1f} um "
+                        f"(mean/median over {len(g)} folds); compliance lower on {wins} of {len(per)} held-out placements")
+
+    def table(self) -> pd.DataFrame:
+        return self.held_out()
+
+    def to_json(self) -> dict:
+        better, why = self.winner()
+        return {"geometry": self.geometry.to_json(), "compliance": self.compliance.to_json(),
+                "springs": list(self.springs), "better": better, "why": why}
+
+    def report(self) -> str:
+        per = self.held_out() * 1e6
+        lines = [f"[[Compliance]] geometry against geometry + compliance ({', '.join(self.springs)}), held-out "
+                 "consistency by placement (um, mean over the folds that hold it out)",
+                 f"    {'placement':>14} {'geometry':>10} {'compliance':>11}"]
+        lines += [f"    {str(t):>14} {row['geometry']:>10.1f} {row['compliance']:>11.1f}" for t, row in per.iterrows()]
+        lines.append("    " + self.winner()[1])
+        return "\n".join(lines) + "\n"
+
+
+def compare_compliance(dataset: Dataset, springs: tuple[str, ...], train_sizes: tuple[int, ...] = (1,),
+                       options: SolveOptions = SolveOptions()) -> ComplianceComparison:
+    """:func:`crossval` of the geometry alone (``options`` without compliance) and with the spring constants
+    ``springs`` estimated too, on the same folds; the held-out placements judged with each model's joints
+    (:func:`calibrated_joints`)."""
+    if not springs:
+        raise SolveError(f"{param('compliance')}: name the spring constants to compare (spring2,spring3, ...)")
+    geometry = crossval(dataset, train_sizes, replace(options, compliance=()))
+    compliance = crossval(dataset, train_sizes, replace(options, compliance=tuple(springs)))
+    return ComplianceComparison(geometry, compliance, tuple(springs))
