@@ -23,6 +23,7 @@ FLAGS: dict[str, str] = {
     "distance_sigma": "--distance-sigma",
     "fix": "--fix",
     "fixed": "--fixed",
+    "force": "--force",
     "free": "--free",
     "friction": "--friction",
     "gravity": "--gravity",

@@ -95,10 +95,12 @@ def cmd_export(args: argparse.Namespace) -> int:
         robot_toml,
         urdf,
     )
+    from graphcal.data.results import check_usable
 
     flags = {"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes}
     check_outputs(flags, inputs=[args.result])  # before any work
     cal = load_calibrated_model(args.result, nominal=args.nominal)
+    check_usable(cal.result, args.result, args.force)
     # and the files the result names, once they are known: the nominal robot, the URDF it writes back
     read = [cal.nominal_spec, cal.calibrated.urdf[0] if cal.calibrated.urdf else None]
     check_outputs(flags, inputs=[args.result, *(f for spec in read if spec for f in spec_files(spec))])
@@ -141,7 +143,7 @@ def cmd_compensate(args: argparse.Namespace) -> int:
     from graphcal.program.compensate import compensate
 
     check_outputs({"OUT": args.out, "--json": args.json}, inputs=[args.program, args.result])
-    result = compensate(args.program, args.result, nominal=args.nominal)
+    result = compensate(args.program, args.result, nominal=args.nominal, force=args.force)
     print(result.report(), end="")
     outputs = {args.out: result.text}
     if args.json is not None:
@@ -164,6 +166,7 @@ def register_compensate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("out", type=Path, metavar="OUT", help="the compensated program (same format)")
     p.add_argument("--nominal", metavar="NAME", help="the controller's nominal robot (default: the result's)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write the summary as JSON")
+    p.add_argument("--force", action="store_true", help="use a result whose solve did not converge")
     p.set_defaults(func=cmd_compensate)
 
 
@@ -217,6 +220,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--urdf", type=Path, metavar="OUT.urdf", help="URDF with joint origins from the DH table")
     p.add_argument("--changes", type=Path, metavar="OUT.txt", help="plain-text table of changes against nominal")
     p.add_argument("--nominal", metavar="NAME", help="nominal robot (built-in name or TOML path) instead of the result's")
+    p.add_argument("--force", action="store_true", help="export a result whose solve did not converge")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("simulate-verification",

@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from graphcal.data.tables import read_text, shown
-from graphcal.errors import GraphcalError
+from graphcal.errors import GraphcalError, GraphcalWarning, param
 
 #: Longest integer literal (digits) read: 309 digits is already beyond a double.
 MAX_INT_DIGITS = 309
@@ -183,3 +184,26 @@ def read_result_json(path: Path | str, required: Sequence[str] = (), what: str =
                             "graphcal solve writes one")
     check_result(data, path)
     return data
+
+
+def check_usable(data: Mapping[str, Any], path: Path | str, force: bool = False) -> None:
+    """Refuse to use a result JSON's calibration when its solve did not converge; warn when its generalisation
+    check (``checks.generalisation``) is not ``ok``.
+
+    A solve that stopped at its iteration limit, stalled or was rank-deficient leaves estimates where LM
+    stopped (often the nominal start itself): writing them as a calibration would call the nominal model
+    calibrated. ``force`` uses them anyway (with a warning).
+    """
+    status = str(data.get("status", "converged" if data.get("converged", True) else "not converged"))
+    if status != "converged" or data.get("converged") is False:
+        message = str(data.get("message", "")).strip()
+        text = f"{path}: the solve did not converge ({status}{': ' + message if message else ''})"
+        if not force:
+            raise GraphcalError(f"{text}; its estimates are not a calibration ({param('force')} to use them anyway)")
+        warnings.warn(GraphcalWarning(f"{text}; its estimates used anyway, as forced"), stacklevel=2)
+    check = (data.get("checks") or {}).get("generalisation") or {}
+    verdict = check.get("verdict")
+    if verdict not in (None, "ok"):
+        reasons = "; ".join(str(r) for r in check.get("reasons", []))
+        warnings.warn(GraphcalWarning(f"{path}: generalisation {verdict}" + (f": {reasons}" if reasons else "")),
+                      stacklevel=2)

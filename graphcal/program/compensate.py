@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from graphcal.data.export import load_calibrated_model
+from graphcal.data.results import check_usable
 from graphcal.data.tables import shown
 from graphcal.errors import GraphcalWarning
 from graphcal.io import json_number, read_text
@@ -305,10 +306,13 @@ def _shift(nominal: RobotModel, original: np.ndarray, compensated: np.ndarray) -
     return out
 
 
-def compensate(program: Path | str, result: Path | str, nominal: str | None = None) -> Compensation:
+def compensate(program: Path | str, result: Path | str, nominal: str | None = None,
+               force: bool = False) -> Compensation:
     """A RAPID module (``.mod``/``.modx``/``.prg``) or a program CSV rewritten for the calibration in the
-    result JSON ``result`` (see the module docstring)."""
+    result JSON ``result`` (see the module docstring). A result whose solve did not converge is refused
+    unless ``force`` (:func:`graphcal.data.results.check_usable`)."""
     program, cal = Path(program), load_calibrated_model(result, nominal=nominal)
+    check_usable(cal.result, result, force)
     if not program.is_file():
         raise ProgramError(f"{program}: program file not found")
     if program.suffix.lower() == ".csv":
