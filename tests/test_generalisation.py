@@ -57,3 +57,12 @@ def test_residuals_far_above_the_declared_noise_are_model_inadequacy(tmp_path):
     assert check.verdict == "poor" and check.signals["residuals"] == "poor", check
     assert any(r.startswith("model inadequacy:") and "reduced chi-square" in r for r in check.reasons)
     assert np.isfinite(check.chi2_limit) and 1.0 < check.chi2_limit < 1.5
+
+
+def test_the_chi_square_quantile_without_scipy_is_within_a_percent():
+    from scipy.stats import chi2
+
+    from graphcal.estimation.generalisation import chi2_quantile
+
+    for dof in (10, 30, 100, 1000, 100_000):
+        assert abs(chi2_quantile(0.999, dof) / chi2.ppf(0.999, dof) - 1) < 0.006, dof

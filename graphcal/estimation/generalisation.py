@@ -35,8 +35,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
-from scipy.stats import chi2
-
 from graphcal.estimation.seating import SEATING_MAX
 from graphcal.robot.kinematics import jacobians, tool_positions
 
@@ -60,6 +58,18 @@ RATIO_DOUBTFUL = 3.0
 #: Random in-limit configurations the prediction is judged at (a fixed seed: one result, one verdict).
 N_CONFIGURATIONS = 500
 SEED = 0
+
+
+def chi2_quantile(p: float, dof: int) -> float:
+    """The ``p`` quantile of the chi-square distribution with ``dof`` degrees of freedom (Wilson-Hilferty: the
+    cube root of chi-square / dof is nearly normal; within 0.6 % of the exact quantile from 10 degrees of
+    freedom on, which a calibration always has)."""
+    lo, hi = -10.0, 10.0
+    for _ in range(100):  # the standard normal's p quantile, by bisection on erfc
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 0.5 * math.erfc(mid / math.sqrt(2.0)) > 1.0 - p else (lo, mid)
+    z, c = 0.5 * (lo + hi), 2.0 / (9.0 * dof)
+    return dof * (1.0 - c + z * math.sqrt(c)) ** 3
 
 
 def worst(verdicts: list[str]) -> str:
@@ -156,7 +166,7 @@ def generalisation(result: CalibrationResult) -> Generalisation:
     signals: dict[str, str] = {}
     reasons: list[tuple[str, str]] = []
     red, dof = result.reduced_chi2, result.dof
-    limit = float(chi2.ppf(CHI2_QUANTILE, dof) / dof) if dof > 0 else float("nan")
+    limit = chi2_quantile(CHI2_QUANTILE, dof) / dof if dof > 0 else float("nan")
     basis = result.diagnostics.covariance_basis
     inlier = basis.value if basis is not None else result.reduced_chi2_inliers
     if math.isfinite(inlier):
