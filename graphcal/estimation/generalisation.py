@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
+
 from graphcal.estimation.seating import SEATING_MAX
 from graphcal.robot.kinematics import jacobians, tool_positions
 
