@@ -143,3 +143,19 @@ def test_a_re_solved_result_keeps_the_reason_it_held_d6_and_theta6(tmp_path):
     again, _ = resolve_result_json(out)
     assert again.diagnostics.held.names == ("d6", "theta6") and again.diagnostics.held.recorded
     assert "held at nominal" in again.report() and "as recorded in the result JSON" in again.report()
+
+
+def test_a_solve_whose_main_lm_run_never_began_says_so_and_the_command_says_why(tmp_path, capsys):
+    """A budget of 2 iterations goes on the solve away from nominal: LM's main run never leaves the start. The
+    status says so with the remedy, and ``graphcal solve`` exits 1 with a warning line naming it, not silently."""
+    from graphcal.cli import main
+
+    spec = SimulationSpec(robot="panda", n_poses=200, noise=1e-4, seed=1, errors=ERRORS)
+    path = simulate(spec).write(tmp_path / "ds")
+    result = solve(load_dataset(path), SolveOptions(max_iterations=2))
+    assert result.status == "max-iterations"
+    assert "LM's main run never began" in result.message and "raise --max-iterations" in result.message
+    assert main(["solve", str(path), "--max-iterations", "2"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert any(line.startswith("graphcal: warning: ") and "did not converge (max-iterations)" in line
+               and "never began" in line for line in err), err

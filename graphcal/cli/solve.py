@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from graphcal.cli.args import add_solve_flags, dataset_files, names, positive, solve_options
@@ -45,6 +46,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
         outputs.update(render_outputs(result, dataset, report_identifiability(result, dataset), None, args.report))
     write(outputs, {args.json: "result JSON", args.report: "report (Markdown)"})
+    if not result.converged:  # exit 1 says it did not converge; this line says why and what to do
+        print(f"graphcal: warning: {dataset.path}: did not converge ({result.status}): {result.message}",
+              file=sys.stderr)
     return 0 if result.converged else 1
 
 

@@ -463,6 +463,26 @@ def _finish(state: Fit, budget: int, bar: Any) -> Fit:
     return Fit(problem, values, lm, iterations, final_error, stepped)
 
 
+#: LM "never left its start" when its error fell by less than this fraction of the error there.
+STUCK_DECREASE = 1e-9
+
+
+def _stuck(problem: Problem, start: Start, values: gtsam.Values, final_error: float, rank: RankAnalysis) -> str:
+    """A clause for a solve that did not converge, when its main LM run never left the start: the budget went
+    on the attempt away from nominal before it began, or no step lowered the error (GTSAM's LM gives up at its
+    largest damping on a near-singular problem). Empty otherwise."""
+    if start.iterations >= start.budget:
+        return (f"; LM's main run never began: the {start.iterations} iterations of the solve away from nominal "
+                "used the whole budget; raise --max-iterations")
+    before = problem.error(start.values)
+    if not final_error < before * (1.0 - STUCK_DECREASE):
+        return (f"; LM never left its start: no step lowered the error ({before:.6g}), the problem is "
+                f"near-singular there (scaled condition number {rank.condition_number:.3g}); hold the weakly seen "
+                "parameters at nominal (--fix NAMES; graphcal identifiability lists them), record poses at "
+                "other configurations, or give the seating error when its estimate sits at a bound")
+    return ""
+
+
 def _conclude(state: Fit, start: Start, diagnostics: Diagnostics) -> CalibrationResult:
     """The result at ``state``: the rank at the solution, the covariance (gtsam.Marginals), its scale, the status."""
     problem, values, _, iterations, final_error, _ = state
@@ -506,5 +526,7 @@ def _conclude(state: Fit, start: Start, diagnostics: Diagnostics) -> Calibration
         )
     else:
         status, message = Status.CONVERGED, f"converged in {iterations} iterations"
+    if status is not Status.CONVERGED:
+        message += _stuck(problem, start, values, final_error, rank)
     return _result(problem, values, status=status, message=message, covariance=covariance * scale, scale=scale,
                    final_step=final_step, rank=rank, **{**common, "diagnostics": replace(diagnostics, covariance_basis=basis)})
