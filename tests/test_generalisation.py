@@ -66,3 +66,11 @@ def test_the_chi_square_quantile_without_scipy_is_within_a_percent():
 
     for dof in (10, 30, 100, 1000, 100_000):
         assert abs(chi2_quantile(0.999, dof) / chi2.ppf(0.999, dof) - 1) < 0.006, dof
+
+
+def test_a_solve_that_did_not_converge_is_at_best_doubtful():
+    result = solve(load_dataset("irb140_table52"), SolveOptions(max_iterations=2))
+    assert result.status == "max-iterations"
+    check = result.generalisation
+    assert check.verdict in ("doubtful", "poor") and check.signals["status"] == "doubtful"
+    assert any(r.startswith("the solve did not converge (max-iterations)") for r in check.reasons)

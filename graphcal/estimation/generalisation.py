@@ -25,7 +25,8 @@ Two kinds of signal, each judged against what data that follow the noise model w
   better than nominal there (``poor``), below :data:`RATIO_DOUBTFUL` that it
   keeps more than 1 / sqrt(2) of the nominal model's rms error (``doubtful``).
 
-The verdict is the worst signal's.
+A solve that did not converge is ``doubtful`` at best (``poor`` without a covariance). The verdict is the
+worst signal's.
 """
 
 from __future__ import annotations
@@ -166,6 +167,9 @@ def generalisation(result: CalibrationResult) -> Generalisation:
         return Generalisation("poor", (f"no covariance: {result.message}",), signals={"status": "poor"})
     signals: dict[str, str] = {}
     reasons: list[tuple[str, str]] = []
+    if not result.converged:
+        signals["status"] = "doubtful"
+        reasons.append(("doubtful", f"the solve did not converge ({result.status}): its estimates are where LM stopped"))
     red, dof = result.reduced_chi2, result.dof
     limit = chi2_quantile(CHI2_QUANTILE, dof) / dof if dof > 0 else float("nan")
     basis = result.diagnostics.covariance_basis
