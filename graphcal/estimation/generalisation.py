@@ -9,10 +9,12 @@ Two kinds of signal, each judged against what data that follow the noise model w
   poses lie within 3 sigma for that statistic, the plain reduced chi-square of
   every data row instead; ``poor`` when the plain one is above
   :data:`CHI2_POOR`, a residual rms more than twice the noise's; outliers
-  alone, with the inliers as the noise model says, are the next signal's), a large share of the poses are outliers (beyond the outlier
-  list's threshold: :data:`OUTLIER_SHARE_DOUBTFUL`, :data:`OUTLIER_SHARE_POOR`),
-  or the socket seating estimate sits at a bound of its search (0 with
-  residuals beyond the noise model, or :data:`graphcal.estimation.seating.SEATING_MAX`);
+  alone, with the inliers as the noise model says, are the next signal's),
+  a large share of the poses are outliers (beyond the outlier list's
+  threshold: :data:`OUTLIER_SHARE_DOUBTFUL`, :data:`OUTLIER_SHARE_POOR`), or
+  the socket seating estimate sits at a bound of its search (0 with
+  residuals beyond the noise model, or
+  :data:`graphcal.estimation.seating.SEATING_MAX`);
 - **prediction**: at random configurations inside the joint limits, the
   position change from the nominal model to the calibrated one, ``dp``,
   against the calibrated model's own covariance-predicted position error
