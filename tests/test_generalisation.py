@@ -74,3 +74,16 @@ def test_a_solve_that_did_not_converge_is_at_best_doubtful():
     check = result.generalisation
     assert check.verdict in ("doubtful", "poor") and check.signals["status"] == "doubtful"
     assert any(r.startswith("the solve did not converge (max-iterations)") for r in check.reasons)
+
+
+def test_a_robot_with_a_continuous_joint_is_judged_over_one_turn_of_it(tmp_path):
+    """A continuous joint has no limits (+/- inf): the random configurations turn it once round."""
+    from pathlib import Path
+
+    urdf = (Path(__file__).resolve().parent / "data" / "mukca" / "urdf" / "iiwa14.urdf").read_text()  # vendored, MIT
+    (tmp_path / "c.urdf").write_text(urdf.replace('type="revolute"', 'type="continuous"', 1))
+    sim = simulate(SimulationSpec(robot=str(tmp_path / "c.urdf"), tip="ball_link", n_poses=150, seed=4))
+    result = solve(load_dataset(sim.write(tmp_path / "ds")))
+    assert result.nominal.lower[0] == -np.inf
+    check = result.generalisation
+    assert check.verdict == "ok" and np.isfinite(check.ratio) and check.predicted_error > 0

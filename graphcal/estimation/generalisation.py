@@ -140,7 +140,10 @@ def prediction(result: CalibrationResult, n: int = N_CONFIGURATIONS, seed: int =
     model's parameter-part position error ``sqrt(tr(J Sigma J^T))`` and of its change from nominal."""
     robot = [name for name in result.names if name in result.nominal.parameter_names]
     model = result.identified
-    q = np.random.default_rng(seed).uniform(model.lower, model.upper, (n, model.n_joints))
+    # a continuous joint (no limits) turns once round
+    lower = np.where(np.isfinite(model.lower), model.lower, -np.pi)
+    upper = np.where(np.isfinite(model.upper), model.upper, np.pi)
+    q = np.random.default_rng(seed).uniform(lower, upper, (n, model.n_joints))
     dp = tool_positions(model, q) - tool_positions(result.nominal, q)
     change = float(np.sqrt(np.mean(np.sum(dp**2, axis=1))))
     if not robot:
