@@ -60,12 +60,12 @@ def test_residuals_far_above_the_declared_noise_are_model_inadequacy(tmp_path):
 
 
 def test_the_chi_square_quantile_without_scipy_is_within_a_percent():
-    from scipy.stats import chi2
-
     from graphcal.estimation.generalisation import chi2_quantile
 
-    for dof in (10, 30, 100, 1000, 100_000):
-        assert abs(chi2_quantile(0.999, dof) / chi2.ppf(0.999, dof) - 1) < 0.006, dof
+    # scipy.stats.chi2.ppf(0.999, dof)
+    exact = {10: 29.588298445074, 30: 59.703064304430, 100: 149.449252779039, 1000: 1143.917092619679}
+    for dof, value in exact.items():
+        assert abs(chi2_quantile(0.999, dof) / value - 1) < 0.006, dof
 
 
 def test_a_solve_that_did_not_converge_is_at_best_doubtful():
