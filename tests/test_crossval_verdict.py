@@ -69,3 +69,11 @@ def test_crossval_compares_geometry_with_geometry_plus_compliance(tmp_path, caps
     for board in ("board0", "board1", "board2"):
         geometry, compliance = (sum(held[m, board]) / len(held[m, board]) for m in ("geometry", "compliance"))
         assert compliance < 0.95 * geometry, (board, geometry, compliance)
+
+
+def test_compare_compliance_needs_the_spring_constants_named(capsys):
+    from .helpers import one_line_error
+
+    one_line_error(capsys, ["crossval", "irb140_table52", "--compare-compliance"], "--compliance", "spring constants")
+    one_line_error(capsys, ["crossval", "irb140_table52", "--compare-compliance", "--compliance", "spring2",
+                            "--select", "block-cv"], "--compare-compliance and --select")
