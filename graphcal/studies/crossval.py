@@ -220,8 +220,9 @@ class CrossValidation(Reportable):
         """(``ok`` / ``doubtful`` / ``poor``, one line saying why) on held-out placements, per training size.
 
         ``poor``: the calibrated model's mean held-out consistency is worse than the nominal model's at some
-        training size; ``doubtful``: some folds are worse than nominal, or some training fits' own
-        generalisation check (``verdict`` column) is not ``ok``; else ``ok``.
+        training size; ``doubtful``: some folds are worse than nominal; else ``ok``. The held-out placements
+        are measured evidence, so they decide; the training fits' own generalisation checks (``verdict``
+        column, a prediction) are counted beside them, with how many of the worse folds they flagged.
         """
         t = self.folds
         worst, parts = "ok", []
@@ -237,8 +238,6 @@ class CrossValidation(Reportable):
                 flagged = group.loc[group["consistency"] > group["nominal_consistency"], "verdict"]
                 if worse:
                     text += f" ({int((flagged != 'ok').sum())} of the {worse} worse folds flagged by their check)"
-                if (group["verdict"] != "ok").any():
-                    worst = max(worst, "doubtful", key=GENERALISATION_VERDICTS.index)
             if cal > nom:
                 worst = "poor"
             elif worse:
