@@ -1,0 +1,1 @@
+"""Built-in external positioners, one TOML file each (:mod:`graphcal.robot.positioner`)."""
