@@ -42,6 +42,7 @@ from graphcal.data.tables import Table, degrees_hint, fingerprint, parse_floats,
 from graphcal.errors import DatasetError
 from graphcal.lazy import pandas as pd
 from graphcal.robot.model import RobotModel
+from graphcal.robot.positioner import Positioner
 
 __all__ = ["EXPERIMENT", "FIXTURE_KINDS", "LIMIT_TOLERANCE", "POSES", "Dataset", "Experiment", "Fixture",
            "FixtureDistance", "ParameterPrior", "bundled_datasets", "limit_violation", "load_dataset",
@@ -101,12 +102,23 @@ class Dataset:
     fingerprint: str = ""
     #: joint velocities ``dq1..dqn`` (N, n) rad/s when the file has them (friction filtering, ``[friction]``)
     velocities: np.ndarray | None = None
+    #: the external positioner (``[positioner]``), the fixtures it carries (their centres are in its last
+    #: frame) and its readings ``e1..em`` (N, m) rad; None, (), None without one
+    positioner: Positioner | None = None
+    positioner_fixtures: tuple[int, ...] = ()
+    e: np.ndarray | None = None
+
+    @property
+    def on_positioner(self) -> np.ndarray:
+        """(N,) bool: whether each pose's fixture is carried by the positioner."""
+        return np.isin(self.fixture_id, list(self.positioner_fixtures))
 
     @classmethod
     def from_arrays(cls, experiment: Mapping[str, Any], q: Any, fixture_id: Any = None, torques: Any = None,
                     velocities: Any = None, extra: Mapping[str, Sequence[str]] | None = None, *,
                     path: Path | str | None = None, base_dir: Path | str | None = None,
-                    source: Path | str = "experiment", robot: RobotModel | None = None) -> "Dataset":
+                    source: Path | str = "experiment", robot: RobotModel | None = None,
+                    e: Any = None) -> "Dataset":
         """A dataset made in memory, checked as :func:`load_dataset` checks a directory.
 
         ``experiment`` is experiment.toml's content (the tables, as ``tomllib`` parses them); ``q`` (N, n)
@@ -117,17 +129,18 @@ class Dataset:
         is the directory the dataset names (:attr:`name`; nothing is read there); a relative robot path is
         resolved against ``base_dir`` (default: the current directory); ``source`` starts the messages about
         ``experiment``; ``robot`` is the model to use instead of the one the experiment names (which is then
-        only its name). A refusal names the parameter, and the pose and column: ``pose 12, column q3``.
+        only its name); ``e`` (N, m) the positioner's readings in rad (needed with ``[positioner]``). A
+        refusal names the parameter, and the pose and column: ``pose 12, column q3``.
         """
         setup = Experiment.from_mapping(experiment, source=source, base_dir=base_dir, robot=robot)
-        return cls.from_experiment(setup, q, fixture_id, torques, velocities, extra, path=path)
+        return cls.from_experiment(setup, q, fixture_id, torques, velocities, extra, path=path, e=e)
 
     @classmethod
     def from_experiment(cls, experiment: Experiment, q: Any, fixture_id: Any = None, torques: Any = None,
                         velocities: Any = None, extra: Mapping[str, Sequence[str]] | None = None, *,
-                        path: Path | str | None = None) -> "Dataset":
+                        path: Path | str | None = None, e: Any = None) -> "Dataset":
         """:meth:`from_arrays` for an experiment already checked (``Experiment.from_mapping``)."""
-        rows = _ArrayRows(q, fixture_id, torques, velocities, extra)
+        rows = _ArrayRows(q, fixture_id, torques, velocities, extra, e)
         return _dataset(experiment, rows, IN_MEMORY if path is None else Path(path))
 
     @property
@@ -178,6 +191,7 @@ class Dataset:
             fixture_id=readonly(self.fixture_id[mask]),
             torques=None if self.torques is None else readonly(self.torques[mask]),
             velocities=None if self.velocities is None else readonly(self.velocities[mask]),
+            e=None if self.e is None else readonly(self.e[mask]),
             rows=readonly(self.rows[mask]),
             extra_text={name: tuple(np.asarray(cells, dtype=object)[mask]) for name, cells in self.extra_text.items()},
         )
@@ -297,7 +311,7 @@ class _ArrayRows:
     experiment = "the experiment"
 
     def __init__(self, q: Any, fixture_id: Any, torques: Any, velocities: Any,
-                 extra: Mapping[str, Sequence[str]] | None) -> None:
+                 extra: Mapping[str, Sequence[str]] | None, e: Any = None) -> None:
         self.q = _array(q, "q", "an (N, n) array of joint readings in rad")
         if self.q.ndim != 2 or self.q.shape[0] < 1:
             raise DatasetError(f"q: must be an (N, n) array of joint readings in rad with N >= 1, got shape "
@@ -320,6 +334,12 @@ class _ArrayRows:
                 raise DatasetError(f"{name}: must have the shape of q, {self.q.shape}, got {arr.shape}")
             self.given[name] = arr
             self.columns.update({f"{prefix}{j + 1}": arr[:, j] for j in range(arr.shape[1])})
+        if e is not None:
+            arr = _array(e, "e", "an (N, m) array of positioner readings in rad")
+            if arr.ndim != 2 or arr.shape[0] != self.n:
+                raise DatasetError(f"e: must be an (N, m) array of positioner readings in rad with N = {self.n}, "
+                                   f"got shape {arr.shape}")
+            self.columns.update({f"e{j + 1}": arr[:, j] for j in range(arr.shape[1])})
         self.text_columns: dict[str, tuple[str, ...]] = {}
         for name, cells in (extra or {}).items():
             if not isinstance(name, str) or not name.strip() or name != name.strip():
@@ -431,8 +451,11 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
             raise DatasetError(rows.lacks("velocities", "[friction]", missing, n))
         velocities = rows.numeric(vcols)
     q = q_measured - dynamics.correction(torques, velocities) if dynamics is not None else q_measured
+    e = _positioner_readings(exp, rows)
 
     known_cols = set(qcols) | set(tcols) | {"fixture"} | (set(vcols) if velocities is not None else set())
+    if e is not None:
+        known_cols |= set(exp.positioner.joint_columns)
     extra = rows.extra([h for h in rows.names if h not in known_cols])
 
     return Dataset(
@@ -457,7 +480,45 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
         config=exp.config,
         fingerprint=digest,
         velocities=None if velocities is None else readonly(velocities),
+        positioner=exp.positioner,
+        positioner_fixtures=exp.positioner_fixtures,
+        e=None if e is None else readonly(e),
     )
+
+
+def _positioner_readings(exp: Experiment, rows: _FileRows | _ArrayRows) -> np.ndarray | None:
+    """The positioner's readings ``e1..em`` (N, m) rad, checked against its limits; None without a
+    ``[positioner]`` (whose absence with e columns present is refused: the fixture would be taken as still)."""
+    pos = exp.positioner
+    ecols = [h for h in rows.names if len(h) > 1 and h[0] == "e" and h[1:].isdigit()]
+    if pos is None:
+        if ecols:
+            raise DatasetError(f"{rows.scope('e')}: has positioner column(s) {', '.join(ecols)} but "
+                               f"{rows.experiment} has no [positioner] table naming the positioner that moves "
+                               "the fixture")
+        return None
+    names = list(pos.joint_columns)
+    missing = [c for c in names if c not in rows.names]
+    if missing:
+        raise DatasetError(f"{rows.scope('e')}: lacks positioner column(s) {', '.join(missing)} (rad); "
+                           f"positioner '{pos.name}' of {rows.experiment} has {pos.n_joints} joint(s)")
+    surplus = [c for c in ecols if c not in names]
+    if surplus:
+        raise DatasetError(f"{rows.scope('e')}: has column(s) {', '.join(surplus)} but positioner '{pos.name}' "
+                           f"has only {pos.n_joints} joint(s), {', '.join(names)}")
+    e = rows.numeric(names)
+    lo = np.asarray(pos.lower) - LIMIT_TOLERANCE
+    hi = np.asarray(pos.upper) + LIMIT_TOLERANCE
+    bad = (e < lo) | (e > hi)
+    if bad.any():
+        k, j = (int(v) for v in np.argwhere(bad)[0])
+        value = float(e[k, j])
+        what = (f"{value:.6g} rad is outside positioner joint e{j + 1}'s limits "
+                f"[{math.degrees(pos.lower[j]):.1f}, {math.degrees(pos.upper[j]):.1f}] deg")
+        turn = max(2 * math.pi, abs(pos.lower[j]), abs(pos.upper[j])) + LIMIT_TOLERANCE
+        hint = degrees_hint(value, turn, what, "poses.csv")
+        raise DatasetError(f"{rows.where(k, f'e{j + 1}')}: {hint or what + '; e columns must be in rad'}")
+    return e
 
 
 def load_dataset(spec: str | Path) -> Dataset:

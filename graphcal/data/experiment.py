@@ -24,6 +24,7 @@ from graphcal.data.tables import quoted
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.robot.files import load_robot
 from graphcal.robot.model import RobotModel
+from graphcal.robot.positioner import Positioner, load_positioner
 
 EXPERIMENT = "experiment.toml"
 POSES = "poses.csv"
@@ -224,11 +225,55 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
     return Friction(parameters=tuple(tuple(float(c[j]) for c in columns) for j in range(n)))
 
 
+#: the keys of ``[positioner]``
+POSITIONER_KEYS = ("model", "placement", "placement_rotation", "fixtures")
+
+
+def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
+                base_dir: Path | None) -> tuple[Positioner | None, tuple[int, ...]]:
+    """``[positioner]``: the positioner (its placement overridden when given) and the fixtures it carries
+    (default: every fixture); (None, ()) without the table."""
+    if "positioner" not in config:
+        return None, ()
+    block = _table(config, "positioner", source)
+    what = f"{source}: [positioner]"
+    spec = block.get("model")
+    if not isinstance(spec, str) or not spec:
+        raise DatasetError(f"{what} 'model' must name a built-in positioner or a positioner TOML path")
+    try:
+        pos = load_positioner(spec, base_dir=base_dir)
+    except GraphcalError as exc:
+        raise DatasetError(f"{what} model: {exc}") from None
+    values = {}
+    for key, names in (("placement", ("pos_x", "pos_y", "pos_z")),
+                       ("placement_rotation", ("pos_rx", "pos_ry", "pos_rz"))):
+        if key in block:
+            given = block[key]
+            unit = "m" if key == "placement" else "rad"
+            if not isinstance(given, list) or len(given) != 3:
+                raise DatasetError(f"{what} '{key}' must be three numbers in {unit}, got {quoted(given)}")
+            values.update({n: _number(v, f"{what} {key}") for n, v in zip(names, given)})
+    for name in ("pos_x", "pos_y", "pos_z"):
+        v = values.get(name, pos.value(name))
+        if abs(v) > 10.0:
+            raise DatasetError(f"{what} placement: {name} {v:g} m is not a plausible position (a robot cell "
+                               f"is within 10 m); in mm it would be {v * 1e-3:g} m")
+    pos = pos.with_parameters(values) if values else pos
+    carried = block.get("fixtures", sorted(ids))
+    if not isinstance(carried, list) or not carried or not all(
+            isinstance(f, int) and not isinstance(f, bool) for f in carried):
+        raise DatasetError(f"{what} 'fixtures' must list the fixture ids it carries, got {quoted(carried)}")
+    unknown = [f for f in carried if f not in ids]
+    if unknown:
+        raise DatasetError(f"{what} fixtures: fixture id {unknown[0]} has no [[fixture]]")
+    return pos, tuple(sorted(set(carried)))
+
+
 # ------------------------------------------------------------ the set-up
 #: The keys of experiment.toml that graphcal reads, per table ("" is the top level). The contract lets other
 #: tools add fields freely, so an unknown key is kept; one that is a near miss of a known key is a typo.
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
-    "": ("robot", "tip", "base", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior"),
+    "": ("robot", "tip", "base", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior", "positioner"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
     "joints": ("noise_sigma",),
     "fixture": ("id", "centre", "kind", "group"),
@@ -237,6 +282,7 @@ KNOWN_KEYS: dict[str, tuple[str, ...]] = {
     "friction": FRICTION_KEYS,
     "identification": ("fixed",),
     "parameter_prior": ("name", "value", "sigma"),
+    "positioner": POSITIONER_KEYS,
 }
 
 
@@ -332,6 +378,10 @@ class Experiment:
     dynamics: Dynamics | None
     fixed: tuple[str, ...] | None
     priors: tuple[ParameterPrior, ...]
+    #: the external positioner (``[positioner]``) and the fixtures it carries, whose centres are then in
+    #: its last frame
+    positioner: Positioner | None = None
+    positioner_fixtures: tuple[int, ...] = ()
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any], *, source: Path | str = "experiment",
@@ -360,9 +410,11 @@ class Experiment:
         priors = _priors(config, model, source)
         dynamics = _dynamics(config, model, source)
         fixed = _fixed(config, model, source)
+        positioner, carried = _positioner(config, ids, source, None if base_dir is None else Path(base_dir))
         return cls(config=config, source=source, robot=model, robot_spec=robot_spec, rod_length=rod_length,
                    rod_length_known=known, rod_length_sigma=sigma, joint_noise=noise, fixtures=fixtures,
-                   fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors)
+                   fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors,
+                   positioner=positioner, positioner_fixtures=carried)
 
     @property
     def fixture_ids(self) -> tuple[int, ...]:
@@ -371,9 +423,11 @@ class Experiment:
     def columns(self) -> tuple[str, ...]:
         """The ``poses.csv`` columns this experiment needs, in the order the dataset writer writes them:
         ``q1..qn``, ``fixture`` with several fixtures, ``tau1..taun`` with ``[dynamics]``, ``dq1..dqn``
-        with ``[friction]``."""
+        with ``[friction]``, ``e1..em`` with ``[positioner]``."""
         n = self.robot.n_joints
         out = tuple(f"q{i + 1}" for i in range(n)) + (("fixture",) if len(self.fixtures) > 1 else ())
+        if self.positioner is not None:
+            out += self.positioner.joint_columns
         if self.dynamics is not None:
             out += tuple(f"tau{i + 1}" for i in range(n))
             if self.dynamics.friction is not None:

@@ -57,6 +57,8 @@ def poses_columns(dataset: Dataset) -> list[str]:
     """The header :func:`poses_text` writes."""
     n = dataset.robot.n_joints
     header = [f"q{i + 1}" for i in range(n)] + (["fixture"] if len(dataset.fixtures) > 1 else [])
+    if dataset.e is not None:
+        header += [f"e{j + 1}" for j in range(dataset.e.shape[1])]
     if dataset.torques is not None:
         header += [f"tau{i + 1}" for i in range(n)]
     if dataset.velocities is not None:
@@ -70,7 +72,7 @@ def poses_text(dataset: Dataset) -> str:
     if len(dataset.fixtures) > 1:
         for row, fid in zip(blocks, dataset.fixture_id):
             row.append(str(int(fid)))
-    for values in (dataset.torques, dataset.velocities):
+    for values in (dataset.e, dataset.torques, dataset.velocities):
         if values is not None:
             for row, v in zip(blocks, np.asarray(values)):
                 row += [repr(float(x)) for x in v]

@@ -32,6 +32,7 @@ from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.simulation.defaults import FRICTION_VALUES
+from graphcal.simulation.positioner import StationPlan, plan_stations
 from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
@@ -142,6 +143,15 @@ class SimulationSpec:
     friction: bool = False
     joint_speed: float = 0.05
     write_friction: bool = True
+    #: an external positioner (a built-in name or a positioner TOML path) carrying the one gimbal at
+    #: ``gimbal`` (m, in its last frame) to ``stations`` (readings, rad; None: a default grid), the poses
+    #: shared among them; ``positioner_errors`` (None: random on its free parameters) make the true
+    #: positioner, ``positioner_noise`` (rad) its encoders' noise
+    positioner: str | None = None
+    stations: tuple[tuple[float, ...], ...] | None = None
+    gimbal: tuple[float, float, float] = (0.15, 0.0, 0.10)
+    positioner_errors: Mapping[str, float] | None = None
+    positioner_noise: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +179,10 @@ class Simulation:
     extra_truth: Mapping[str, object] = field(default_factory=dict)
     #: joint velocities (N, n) rad/s at the recorded poses (``spec.friction``)
     velocities: np.ndarray | None = None
+    #: with ``spec.positioner``: its stations and truth, and the readings ``e`` (N, m) rad true and recorded
+    stations: StationPlan | None = None
+    e_true: np.ndarray | None = None
+    e_measured: np.ndarray | None = None
 
     @property
     def input_files(self) -> list[Path]:
@@ -213,6 +227,8 @@ class Simulation:
                 out["friction"] = {k: params[:, i].tolist() for i, k in enumerate(FRICTION_KEYS)}
         if self.spec.fixed is not None:
             out["identification"] = {"fixed": list(self.spec.fixed)}
+        if self.stations is not None:
+            out["positioner"] = {"model": self.spec.positioner}
         return out
 
     def truth(self) -> dict:
@@ -230,6 +246,7 @@ class Simulation:
             "sphere_residual_max": float(np.max(np.abs(self.sphere_residual))),
             "gravity": bool(self.spec.gravity),
             "model": self.true.model_block(),
+            **({} if self.stations is None else {"positioner": self.stations.truth(self.spec.positioner_noise)}),
             **self.extra_truth,
         }
 
@@ -239,8 +256,9 @@ class Simulation:
         :meth:`experiment`; its robot is :attr:`nominal` (with a program's own tool, when it has one);
         ``path`` is the directory it names (nothing is written)."""
         q = self.q_true if exact else self.q_measured
+        e = self.e_true if exact else self.e_measured
         return Dataset.from_arrays(self.experiment(), q, self.fixture_id, self.torques, self.velocities,
-                                   robot=self.nominal, path=path)
+                                   robot=self.nominal, path=path, e=e)
 
     def poses_csv(self) -> str:
         """poses.csv text: q1..qn (rad), with several fixtures the fixture id, then torques and velocities."""
@@ -460,6 +478,8 @@ def simulate(spec: SimulationSpec) -> Simulation:
     if rod <= 0:
         raise GraphcalError(f"rod length must be positive, got {rod} m")
 
+    if spec.positioner is not None:
+        return _simulate_on_positioner(spec, nominal, true, errors, float(rod), noise, rng)
     counts = [spec.n_poses // len(centres) + (1 if k < spec.n_poses % len(centres) else 0) for k in range(len(centres))]
     q_parts, res_parts, ids = [], [], []
     if spec.fixture_kind not in ("sphere", "socket"):
@@ -477,6 +497,28 @@ def simulate(spec: SimulationSpec) -> Simulation:
         ids.append(np.full(count, fid, dtype=int))
     return record(spec, nominal, true, errors, centres, float(rod), noise, np.concatenate(q_parts),
                   np.concatenate(ids), np.concatenate(res_parts), rng)
+
+
+def _simulate_on_positioner(spec: SimulationSpec, nominal: RobotModel, true: RobotModel, errors: Mapping[str, float],
+                            rod: float, noise: np.ndarray, rng: np.random.Generator) -> Simulation:
+    """:func:`simulate` with the gimbal on ``spec.positioner``: the poses of each station on its sphere, one
+    fixture (the gimbal point in the positioner's last frame), the readings ``e`` of every pose."""
+    plan = plan_stations(spec, spec.n_poses, rng)
+    q_parts, res_parts = [], []
+    for k, (centre, count) in enumerate(zip(plan.centres, plan.counts)):
+        if count:
+            try:
+                q_true, residual = reach_sphere(nominal, true, centre, rod, count, rng, spec.cap_angle,
+                                                spec.limit_margin)
+            except GraphcalError as exc:
+                raise GraphcalError(f"positioner station {k + 1} {plan.stations[k].tolist()} rad: {exc}") from None
+            q_parts.append(q_true)
+            res_parts.append(residual)
+    q_true = np.concatenate(q_parts)
+    sim = record(spec, nominal, true, errors, [tuple(plan.gimbal)], rod, noise, q_true,
+                 np.zeros(q_true.shape[0], dtype=int), np.concatenate(res_parts), rng)
+    e_true, e_measured = plan.readings(rng, spec.positioner_noise)
+    return replace(sim, stations=plan, e_true=e_true, e_measured=e_measured)
 
 
 def record(
