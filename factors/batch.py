@@ -28,6 +28,11 @@ PointModel = Callable[[np.ndarray, slice], tuple[np.ndarray, np.ndarray]]
 NoiseModel = Callable[[np.ndarray, slice, np.ndarray, np.ndarray],
                       tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
 
+#: ``fixture_model(theta, local, part) -> (centres (n, 3), d centres / d theta (n, 3, P), d centres / d local
+#: (n, 3, 3))``: where the fixture centres of the poses ``part`` are when they move with theta and the
+#: pose (a positioner carrying the gimbal), from the centres' own state columns ``local`` (n, 3)
+FixtureModel = Callable[[np.ndarray, np.ndarray, slice], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
 #: poses evaluated at a time: bounds the kinematics' temporaries (about 2.4 KB per pose) whatever N is
 CHUNK = 2048
 
@@ -64,6 +69,11 @@ class PoseBatch:
         current state instead of a constant ``whiten``: the rows are then
         ``W(x) r(x)`` with Jacobian ``W dr/dx + (dW/dx) r``, and
         :attr:`whiten` is the whitening of the last evaluation.
+    fixture_model : None, or a :data:`FixtureModel`: each pose's centre is then
+        ``c(theta, local)`` of the centre columns ``local`` (a fixture that moves
+        with the pose), and the rows on theta and on the centre columns follow
+        by the chain rule (``dr/dtheta += dr/dc dc/dtheta``,
+        ``dr/dlocal = dr/dc dc/dlocal``, the whitening's derivatives likewise).
     """
 
     #: rows per pose (residual dimension)
@@ -84,6 +94,7 @@ class PoseBatch:
         radius_value: float = 0.0,
         whiten: np.ndarray | None = None,
         noise_model: NoiseModel | None = None,
+        fixture_model: FixtureModel | None = None,
     ) -> None:
         self.point_model = point_model
         self.key = key
@@ -96,6 +107,7 @@ class PoseBatch:
         self.radius_value = float(radius_value)
         self.whiten = None if whiten is None else np.asarray(whiten, dtype=float)
         self.noise_model = noise_model
+        self.fixture_model = fixture_model
         self.evaluations = 0
         # the one evaluation kept: (state bytes, residual (N, d), whitened residual (N, d), whitened state rows
         # (N, d, n_state), the Values it was made at). LM evaluates each point once and linearises at it when
@@ -138,10 +150,18 @@ class PoseBatch:
         for start in range(0, n, CHUNK):
             part = slice(start, min(n, start + CHUNK))
             points, jac = self.point_model(theta, part)
-            rows = self.evaluate(points, jac, centres[part], radius)
+            at, moved = centres[part], None
+            if self.fixture_model is not None:
+                at, dc_theta, dc_local = self.fixture_model(theta, at, part)
+                moved = (dc_theta, dc_local)
+            rows = self.evaluate(points, jac, at, radius)
+            if moved is not None:
+                rows = _carried(rows, d, *moved)
             residual[part] = np.reshape(rows.residual, (-1, d))
             if self.noise_model is not None:
-                self.whiten[part], dw_theta, dw_centre = self.noise_model(theta, part, points, centres[part])
+                self.whiten[part], dw_theta, dw_centre = self.noise_model(theta, part, points, at)
+                if moved is not None and dw_centre is not None:
+                    dw_theta, dw_centre = _carried_whitening(dw_theta, dw_centre, *moved)
             white[part] = self.whiten_rows(residual[part, :, None], part)[:, :, 0]
             full[part] = self.whiten_rows(self._state_rows(rows, part), part)
             if self.noise_model is not None:
@@ -221,10 +241,29 @@ class PoseBatch:
 class _Rows:
     """Jacobian rows in the form :meth:`PoseBatch._state_rows` reads (d_theta, d_centre, d_radius)."""
 
-    __slots__ = ("d_theta", "d_centre", "d_radius")
+    __slots__ = ("d_theta", "d_centre", "d_radius", "residual")
 
     def __init__(self, d_theta: np.ndarray, d_centre: np.ndarray, d_radius: np.ndarray) -> None:
         self.d_theta, self.d_centre, self.d_radius = d_theta, d_centre, d_radius
+
+
+def _carried(rows, d: int, dc_theta: np.ndarray, dc_local: np.ndarray) -> _Rows:
+    """Rows on theta and the centre columns of poses whose centre moves (``c(theta, local)``), by the chain rule."""
+    n = dc_theta.shape[0]
+    d_centre = np.reshape(rows.d_centre, (n, d, 3))
+    d_theta = np.reshape(rows.d_theta, (n, d, -1)) + np.einsum("ndi,nip->ndp", d_centre, dc_theta)
+    out = _Rows(d_theta, np.einsum("ndi,nij->ndj", d_centre, dc_local),
+                np.zeros((n, d)) if rows.d_radius is None else np.reshape(rows.d_radius, (n, d)))
+    out.residual = rows.residual
+    return out
+
+
+def _carried_whitening(dw_theta: np.ndarray | None, dw_centre: np.ndarray, dc_theta: np.ndarray,
+                       dc_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The whitening's derivatives on theta and the centre columns when the centre moves with theta."""
+    spec = "ni,nip->np" if dw_centre.ndim == 2 else "nabi,nip->nabp"
+    via = np.einsum(spec, dw_centre, dc_theta)
+    return (via if dw_theta is None else dw_theta + via), np.einsum(spec, dw_centre, dc_local)
 
 
 def _stamp(values: gtsam.Values, x: np.ndarray) -> gtsam.Values:

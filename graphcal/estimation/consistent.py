@@ -18,15 +18,21 @@ from graphcal.data.tables import readonly
 from graphcal.errors import SolveError
 from graphcal.robot.ik import position_ik, project_to_sphere
 from graphcal.robot.model import RobotModel
+from graphcal.robot.positioner import Positioner
 
 
-def exact_dataset(dataset: Dataset, truth: RobotModel, centres: dict[int, np.ndarray], rod: float) -> Dataset:
+def exact_dataset(dataset: Dataset, truth: RobotModel, centres: dict[int, np.ndarray], rod: float,
+                  positioner: Positioner | None = None) -> Dataset:
     """The dataset's poses moved (least joint motion) onto the truth's spheres (or into its
-    sockets): noise-free readings."""
+    sockets): noise-free readings. A fixture the dataset's positioner carries has its centre (in the
+    positioner's last frame) carried to each pose's readings by ``positioner`` (default the dataset's)."""
     q = np.array(dataset.q)
     kinds = {f.id: f.kind for f in dataset.fixtures}
+    positioner = dataset.positioner if positioner is None else positioner
     for fid, c in centres.items():
         sel = dataset.fixture_id == fid
+        if positioner is not None and fid in dataset.positioner_fixtures:
+            c = positioner.fixture_points(dataset.e[sel], c).centre
         if kinds[fid] == "socket":  # the ball exactly in the socket
             q[sel], ok = position_ik(truth, np.broadcast_to(c, (int(sel.sum()), 3)), q[sel], tol=1e-12)
         else:

@@ -49,6 +49,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         ("poses", f"{result.n_poses} ({per_fix})"),
         ("variables", f"{len(result.names)}: {n_free} robot parameters, "
                       + (f"{len(result.layout.compliance)} spring constants, " if result.layout.compliance else "")
+                      + (f"{len(result.layout.positioner)} positioner parameters, " if result.layout.positioner else "")
                       + f"{n_fix} fixture coordinates, {rod}"),
         ("iterations", f"{result.iterations} ({how})"),
         ("initial error", f"{result.initial_error:.6g} (GTSAM graph error: half the sum of the robust losses)"),
@@ -63,6 +64,7 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
                            if sig.size else "not in this result file (result_format 1)")),
         ("covariance", f"gtsam.Marginals at the solution, {scale}"),
         ("fixed parameters", f"{result.descriptions.get('fixed', '')}: {', '.join(result.layout.fixed) or 'none'}"),
+        *([("positioner", result.descriptions["positioner"])] if result.descriptions.get("positioner") else []),
         *([("fixed from the data", "chosen at nominal by the identifiability analysis (fixtures kept first, "
             "then the chain from base to tip; graphcal.estimation.free_set): "
             + result.descriptions["chosen_fixed"])] if result.descriptions.get("chosen_fixed") else []),

@@ -214,7 +214,26 @@ class Identifiability(Reportable):
         table = self.table_3_1(self.n_joints, fid)
         widths = [max(len(r[c]) for r in table) for c in range(len(table[0]))]
         lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths)).rstrip() for r in table]
+        table = self.positioner_table()
+        if table:
+            lines.append("[[Positioner]] (the same marks; the placement is its base frame in the robot's)")
+            widths = [max(len(r[c]) for r in table) for c in range(len(table[0]))]
+            lines += ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths)).rstrip() for r in table]
         return "\n".join(lines) + "\n"
+
+    def positioner_table(self) -> list[list[str]]:
+        """The positioner's marks (as :meth:`table_3_1`'s): per joint a, alpha, d, theta, then the placement
+        x, y, z, rx, ry, rz; empty when no positioner parameter was analysed."""
+        analysed = [n for n in self.names if n.startswith("pos_")]
+        if not analysed:
+            return []
+        joints = sorted({int(n[len(n.rstrip("0123456789")):]) for n in analysed if n[-1].isdigit()})
+        rows = [["Joint", "a_i", "alpha_i", "d_i", "theta_i", "", ""]]
+        rows += [[f"e{j}"] + [self.mark(f"pos_{k}{j}") for k in ("a", "alpha", "d", "theta")] + ["", ""]
+                 for j in joints]
+        rows += [["Place", "x", "y", "z", "rx", "ry", "rz"],
+                 [""] + [self.mark(f"pos_{k}") for k in ("x", "y", "z", "rx", "ry", "rz")]]
+        return rows
 
     def to_json(self) -> dict:
         def num(v: float) -> float | None:

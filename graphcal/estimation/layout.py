@@ -3,7 +3,7 @@
 graphcal's factor graph has one Vector variable, the state (see
 :mod:`graphcal.estimation.graph`); :class:`Layout` says which quantity is
 which column: the free robot parameters, the estimated spring constants,
-three coordinates per fixture, then the rod length when it is estimated.
+the free positioner parameters, three coordinates per fixture, then the rod length when it is estimated.
 """
 
 from __future__ import annotations
@@ -34,10 +34,17 @@ class Layout:
     fixture_ids: tuple[int, ...]
     rod_free: bool
     compliance: tuple[str, ...] = ()
+    #: the free parameters of an external positioner (``pos_...``), the last columns of theta
+    positioner: tuple[str, ...] = ()
 
     @property
     def theta_names(self) -> tuple[str, ...]:
-        return self.free + self.compliance
+        return self.free + self.compliance + self.positioner
+
+    @property
+    def n_robot_theta(self) -> int:
+        """Columns of theta the robot's chain reads: its free parameters and the spring constants."""
+        return len(self.free) + len(self.compliance)
 
     @property
     def estimated_names(self) -> tuple[str, ...]:

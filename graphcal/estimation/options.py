@@ -77,6 +77,9 @@ class SolveOptions:
         spring constants to estimate with the geometry, named
         ``spring1..springn`` (rad/(N m), motor side; beyond the thesis). Needs
         ``[dynamics]`` and torques; a ``spring_constant_sigma`` becomes their prior.
+    positioner_fixed
+        the positioner's parameters held at nominal (``pos_...``); None: its
+        default fixed set (:meth:`graphcal.robot.positioner.Positioner.default_fixed`).
     """
 
     fixed: tuple[str, ...] | None = None
@@ -97,6 +100,7 @@ class SolveOptions:
     noise_scale: float | None = None
     socket_sigma: float | None = None
     weak_priors: bool = True
+    positioner_fixed: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.socket_sigma is not None and not self.socket_sigma >= 0:
@@ -149,6 +153,7 @@ def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:
         "noise_scale": options.noise_scale,
         "socket_sigma": options.socket_sigma,
         "weak_priors": options.weak_priors,
+        **({} if options.positioner_fixed is None else {"positioner_fixed": list(options.positioner_fixed)}),
     }
 
 
@@ -171,5 +176,6 @@ def options_from_json(data: Mapping) -> SolveOptions:
         noise_scale=data.get("noise_scale"),
         socket_sigma=None if data.get("socket_sigma", 0.0) is None else float(data.get("socket_sigma", 0.0)),
         weak_priors=bool(data.get("weak_priors", False)),
+        positioner_fixed=None if data.get("positioner_fixed") is None else tuple(data["positioner_fixed"]),
     )
 

@@ -45,8 +45,10 @@ from graphcal.estimation.noise import (
     unit_noise,
 )
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.positioner import CarriedFixtures, robot_part
 from graphcal.estimation.setup import Setup
 from graphcal.robot.model import RobotModel
+from graphcal.robot.positioner import Positioner
 
 #: the state variable: every estimated quantity, in :attr:`Layout.estimated_names` order
 STATE_KEY = gtsam.symbol("x", 0)
@@ -194,6 +196,15 @@ class Problem:
             return self.model
         theta = values.atVector(STATE_KEY)[: len(self.layout.free)]
         return self.model.with_parameters(dict(zip(self.layout.free, theta.tolist())))
+
+    def positioner_at(self, values: gtsam.Values) -> Positioner | None:
+        """The positioner with its free parameters taken from ``values`` (None: the dataset has none)."""
+        pos = self.dataset.positioner
+        if pos is None or not self.layout.positioner:
+            return pos
+        start = self.layout.n_robot_theta
+        theta = values.atVector(STATE_KEY)[start : start + len(self.layout.positioner)]
+        return pos.with_parameters(dict(zip(self.layout.positioner, theta.tolist())))
 
     def rod_at(self, values: gtsam.Values) -> float:
         """Rod length (m) at ``values``."""
@@ -346,8 +357,11 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
     free, springs = layout.free, list(setup.springs)
     rod0 = setup.rod.value
 
+    pos = dataset.positioner
     theta0 = np.concatenate([model.parameter_vector(free),
-                             np.asarray(dataset.dynamics.spring_constant)[springs] if springs else []])
+                             np.asarray(dataset.dynamics.spring_constant)[springs] if springs else [],
+                             pos.parameter_vector(layout.positioner) if pos is not None else []])
+    n_theta, n_robot = len(layout.theta_names), layout.n_robot_theta
     theta_cols = slice(0, len(layout.theta_names)) if layout.theta_names else None
     centre_cols = {fid: layout.centre_column(fid) for fid in dataset.fixture_ids}
     rod_col = layout.column("rod_length") if layout.rod_free else None
@@ -368,15 +382,27 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
     if sphere_index.size:
         sigmas[sphere_index] = sphere_sigmas(dataset, model, start, options, var_q, sphere_index)
         chain = Chain(model, dataset, free, springs, sphere_index, second_order=propagated)
+        point_model = chain.point_model
+        noise_model = chain.sphere_noise(var_q[sphere_index]) if propagated else None
+        carried = None
+        if pos is not None:
+            point_model = robot_part(point_model, n_robot, n_theta, 1)
+            noise_model = None if noise_model is None else robot_part(noise_model, n_robot, n_theta, 1)
+            carried = CarriedFixtures(pos, layout.positioner, n_robot, n_theta, dataset.e[sphere_index],
+                                      dataset.on_positioner[sphere_index])
         batch = SphereBatch(
-            point_model=chain.point_model,
+            point_model=point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
             centre_cols={f: c for f, c in centre_cols.items() if kinds[f] == "sphere"},
             fixture_of_pose=dataset.fixture_id[sphere_index],
             radius_col=rod_col, radius_value=rod0,
             whiten=1.0 / sigmas[sphere_index],
-            noise_model=chain.sphere_noise(var_q[sphere_index]) if propagated else None,
+            noise_model=noise_model,
+            fixture_model=carried,
         )
+        if carried is not None and propagated:  # the starting stds about the carried centres
+            batch.residuals(initial)
+            sigmas[sphere_index] = 1.0 / batch.whiten
         for factor in batch.factors(unit_noise(1, options.robust, k)):
             graph.add(factor)
     if socket_index.size:
@@ -385,13 +411,22 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
         socket_joint_cov = covs - np.eye(3) * seat**2
         sigmas[socket_index] = np.sqrt(np.trace(covs, axis1=1, axis2=2) / 3.0)
         chain = Chain(model, dataset, free, springs, socket_index, second_order=propagated)
+        point_model = chain.point_model
+        noise_model = chain.socket_noise(var_q[socket_index], seat**2) if propagated else None
+        carried = None
+        if pos is not None:
+            point_model = robot_part(point_model, n_robot, n_theta, 1)
+            noise_model = None if noise_model is None else robot_part(noise_model, n_robot, n_theta, 1)
+            carried = CarriedFixtures(pos, layout.positioner, n_robot, n_theta, dataset.e[socket_index],
+                                      dataset.on_positioner[socket_index])
         point_batch = PointBatch(
-            point_model=chain.point_model,
+            point_model=point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
             centre_cols={f: c for f, c in centre_cols.items() if kinds[f] == "socket"},
             fixture_of_pose=dataset.fixture_id[socket_index],
             whiten=np.linalg.inv(np.linalg.cholesky(covs)),  # W^T W = Sigma^-1
-            noise_model=chain.socket_noise(var_q[socket_index], seat**2) if propagated else None,
+            noise_model=noise_model,
+            fixture_model=carried,
         )
         for factor in point_batch.factors(unit_noise(3, options.robust, k)):
             graph.add(factor)

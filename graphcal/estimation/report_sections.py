@@ -62,7 +62,7 @@ def parameters_section(result: CalibrationResult) -> Section:
     rows = []
     for name, row in result.table().iterrows():
         name = str(name)
-        angle = name in result.nominal.parameter_names and is_angle(name)
+        angle = (name in result.nominal.parameter_names or name.startswith("pos_")) and is_angle(name)
         fixed = bool(row["fixed"])
         rows.append((
             name,

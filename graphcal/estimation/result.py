@@ -23,6 +23,7 @@ from graphcal.io import json_number
 from graphcal.lazy import pandas as pd
 from graphcal.protocol import Reportable
 from graphcal.robot.model import RobotModel, is_angle
+from graphcal.robot.positioner import Positioner
 
 #: The columns of :meth:`CalibrationResult.table` (and keys of :meth:`~CalibrationResult.parameter_rows`).
 PARAMETER_COLUMNS = ("nominal", "estimate", "deviation", "stddev", "fixed", "unit")
@@ -105,6 +106,10 @@ class CalibrationResult(Reportable):
     #: what the solve found on its way: ties, held parameters, the Gauss-Newton start, the seating, the
     #: covariance basis (:mod:`graphcal.estimation.diagnostics`)
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    #: the dataset's external positioner at its nominal geometry (None: none), and the fixtures it carries
+    #: (their coordinates are in its last frame)
+    positioner: Positioner | None = None
+    positioner_fixtures: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.status, Status):  # a status read as a string
@@ -114,6 +119,14 @@ class CalibrationResult(Reportable):
     @property
     def names(self) -> tuple[str, ...]:
         return self.layout.estimated_names
+
+    @property
+    def positioner_identified(self) -> Positioner | None:
+        """The positioner with its free parameters at their estimates (None: the dataset has none)."""
+        if self.positioner is None or not self.layout.positioner:
+            return self.positioner
+        est = dict(zip(self.names, self.estimates.tolist()))
+        return self.positioner.with_parameters({n: est[n] for n in self.layout.positioner})
 
     @property
     def far_from_nominal(self) -> tuple[str, ...]:
@@ -246,7 +259,8 @@ class CalibrationResult(Reportable):
 
     def parameter_rows(self) -> dict[str, dict[str, Any]]:
         """``{name: {nominal, estimate, deviation, stddev, fixed, unit}}`` for every robot parameter,
-        spring constant, fixture coordinate and the rod length, in that order (SI units)."""
+        spring constant, positioner parameter, fixture coordinate and the rod length, in that order (SI
+        units)."""
         std = dict(zip(self.names, self.stddev))
         est = dict(zip(self.names, self.estimates))
         records = []
@@ -258,6 +272,12 @@ class CalibrationResult(Reportable):
                             "rad" if is_angle(name) else "m"))
         for name in self.layout.compliance:
             records.append((name, self.spring_nominal[name], est[name], std[name], False, "rad/(N m)"))
+        if self.positioner is not None:
+            for name in self.positioner.parameter_names:
+                nominal = self.positioner.value(name)
+                fixed = name not in self.layout.positioner
+                records.append((name, nominal, nominal if fixed else est[name], 0.0 if fixed else std[name], fixed,
+                                "rad" if is_angle(name) else "m"))
         for fid in self.layout.fixture_ids:
             for axis, name in enumerate(fixture_names(fid)):
                 records.append((name, self.fixture_guess[fid][axis], est[name], std[name], False, "m"))

@@ -38,6 +38,7 @@ from graphcal.estimation.rank import RankAnalysis
 from graphcal.estimation.result_schema import check_solution
 from graphcal.io import json_number
 from graphcal.robot.files import robot_from_dict
+from graphcal.robot.positioner import positioner_from_dict
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
@@ -80,7 +81,8 @@ def _solution(r: CalibrationResult) -> dict[str, Any]:
         "covariance": [_numbers(row) for row in np.atleast_2d(r.covariance)] if r.covariance.size else [],
         "layout": {"free": list(r.layout.free), "fixed": list(r.layout.fixed),
                    "fixture_ids": [int(f) for f in r.layout.fixture_ids], "rod_free": bool(r.layout.rod_free),
-                   "compliance": list(r.layout.compliance)},
+                   "compliance": list(r.layout.compliance),
+                   **({"positioner": list(r.layout.positioner)} if r.layout.positioner else {})},
         "rod_length_nominal": r.rod_length_nominal,
         "poses": {
             "rows": [int(v) for v in r.rows], "fixture": [int(v) for v in r.fixture_id],
@@ -146,6 +148,14 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
         for fid in r.layout.fixture_ids
     }
     out: dict[str, Any] = {"robot": r.robot_spec}
+    if r.positioner is not None:  # its parameters as the robot's, the fixtures' coordinates in its last frame
+        out["positioner"] = {
+            "name": r.positioner.name, "fixtures": [int(f) for f in r.positioner_fixtures],
+            "parameters": {n: {"nominal": float(table[n]["nominal"]), "estimate": float(table[n]["estimate"]),
+                               "stddev": json_number(table[n]["stddev"]), "fixed": bool(table[n]["fixed"])}
+                           for n in r.positioner.parameter_names},
+            "model": r.positioner.to_dict(),
+        }
     if r.nominal.is_standard_six_axis:
         out["dh"] = r.identified.dh.tolist()
         out["dh_nominal"] = r.nominal.dh.tolist()
@@ -320,7 +330,8 @@ def _fields(data: Mapping[str, Any], where: Path, fmt: int) -> dict[str, Any]:
     lay = solution["layout"]
     layout = (_v1_layout(data, nominal.parameter_names) if lay is None else
               Layout(free=tuple(lay["free"]), fixed=tuple(lay["fixed"]), fixture_ids=tuple(lay["fixture_ids"]),
-                     rod_free=bool(lay["rod_free"]), compliance=tuple(lay["compliance"])))
+                     rod_free=bool(lay["rod_free"]), compliance=tuple(lay["compliance"]),
+                     positioner=tuple(lay.get("positioner", ()))))
     if tuple(solution["names"]) != layout.estimated_names:
         raise GraphcalError(f"{where}: solution: 'names' do not follow its layout (not as graphcal solve writes it)")
     _check_summary(data, solution, layout, where)
@@ -374,7 +385,20 @@ def _fields(data: Mapping[str, Any], where: Path, fmt: int) -> dict[str, Any]:
         seating=_seating(solution["seating"]),
         recorded={} if poses is not None else {k: v for k, v in recorded.items() if v is not None},
         diagnostics=_diagnostics(data),
+        **_positioner(data, where),
     )
+
+
+def _positioner(data: Mapping[str, Any], where: Path) -> dict[str, Any]:
+    """The result's positioner (nominal) and the fixtures it carries, from its ``positioner`` block."""
+    block = data.get("positioner")
+    if block is None:
+        return {}
+    try:
+        pos = positioner_from_dict(block["model"], f"{where}: positioner: model")
+    except ModelError as exc:
+        raise GraphcalError(str(exc)) from None
+    return {"positioner": pos, "positioner_fixtures": tuple(int(f) for f in block["fixtures"])}
 
 
 def _diagnostics(data: Mapping[str, Any]) -> Diagnostics:

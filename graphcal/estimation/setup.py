@@ -109,6 +109,8 @@ class Setup:
     #: per pose of ``dataset``, whether it is on a socket fixture
     on_socket: np.ndarray
     chosen: ChosenFixed | None = None
+    #: the positioner's parameters held at nominal (``source`` ``"default"``: its default fixed set)
+    positioner_fixed: tuple[FixedParameter, ...] = ()
 
     @property
     def has_sphere(self) -> bool:
@@ -283,8 +285,20 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
     free = tuple(n for n in model.parameter_names if n not in fixed_names)
     springs = compliance_joints(model, dataset, options)
     rod = rod_setup(dataset, options, has_sphere, dataset.rod_length if rod_length is None else float(rod_length))
+    pos_fixed: tuple[FixedParameter, ...] = ()
+    pos_free: tuple[str, ...] = ()
+    if dataset.positioner is not None:
+        given = options.positioner_fixed
+        try:
+            held = dataset.positioner.default_fixed() if given is None else dataset.positioner.check_names(given)
+        except GraphcalError as exc:
+            raise SolveError(f"{param('positioner_fixed')}: {exc}") from None
+        pos_fixed = tuple(FixedParameter(n, "default" if given is None else "options",
+                                         dataset.positioner.fixed_reason(n) if given is None else "")
+                          for n in dataset.positioner.parameter_names if n in held)
+        pos_free = tuple(n for n in dataset.positioner.parameter_names if n not in held)
     layout = Layout(free=free, fixed=fixed_names, fixture_ids=dataset.fixture_ids, rod_free=rod.free,
-                    compliance=tuple(spring_name(j) for j in springs))
+                    compliance=tuple(spring_name(j) for j in springs), positioner=pos_free)
     priors = all_priors(dataset, options)
     scale = scale_fixed_by(model, dataset, layout, priors, has_sphere)
     if check_scale and not scale:
@@ -301,7 +315,8 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
     return Setup(dataset=dataset, model=model, options=options, layout=layout, fixed=fixed, priors=tuple(entries),
                  rod=rod, noise=noise, excluded_rows=excluded, springs=springs, scale_fixed_by=tuple(scale),
                  on_socket=on_socket,
-                 chosen=chosen if chooses_from_data(dataset.robot, dataset, options) else None)
+                 chosen=chosen if chooses_from_data(dataset.robot, dataset, options) else None,
+                 positioner_fixed=pos_fixed)
 
 
 def describe(setup: Setup) -> dict[str, str]:
@@ -352,4 +367,14 @@ def describe(setup: Setup) -> dict[str, str]:
     }
     if setup.chosen is not None:
         out["chosen_fixed"] = setup.chosen.describe()
+    if dataset.positioner is not None:
+        carried = ", ".join(map(str, dataset.positioner_fixtures))
+        by_reason: dict[str, list[str]] = {}
+        for f in setup.positioner_fixed:
+            by_reason.setdefault(f.reason, []).append(f.name)
+        held = "; ".join(", ".join(names) + (f" ({reason})" if reason else "") for reason, names in by_reason.items())
+        out["positioner"] = (f"{dataset.positioner.name} ({dataset.positioner.n_joints} axes, readings "
+                             f"{', '.join(dataset.positioner.joint_columns)}) carries fixture {carried}, whose "
+                             f"coordinates are in its last frame; estimated: {', '.join(layout.positioner) or 'none'}; "
+                             f"held at nominal: {held or 'none'}")
     return out

@@ -153,6 +153,8 @@ def _result(
         },
         reduced_chi2_inliers=inlier_reduced_chi2(res[: problem.n_pose_rows], len(problem.layout.estimated_names)),
         diagnostics=diagnostics,
+        positioner=ds.positioner,
+        positioner_fixtures=ds.positioner_fixtures,
     )
 
 

@@ -76,9 +76,12 @@ def parse_parameter_name(name: str) -> tuple[str, int]:
 def is_angle(name: str) -> bool:
     """True for a robot's angular parameters (``alpha``, ``theta``, ``beta``: rad).
 
-    False for every other name: link and tool lengths (m), fixture
+    True too for an external positioner's angles (``pos_alpha<i>``, ``pos_theta<i>``, ``pos_rx/ry/rz``,
+    :mod:`graphcal.robot.positioner`). False for every other name: link and tool lengths (m), fixture
     coordinates, the rod length, spring constants.
     """
+    if name.startswith("pos_"):
+        return bool(re.fullmatch(r"pos_(alpha\d+|theta\d+|r[xyz])", name))
     match = _NAME_RE.match(name)
     return (bool(match) and match.group(1) in ("alpha", "theta", "beta")) or name.endswith(ORIGIN_ANGLES)
 
