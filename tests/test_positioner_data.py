@@ -82,3 +82,35 @@ def test_bad_positioner_columns_are_one_line_errors(positioner_dir, tmp_path, ca
     (d / "experiment.toml").write_text(toml.replace('model = "positioner2"',
                                                     'model = "positioner2"\nplacement = [1300, 0, 150]'))
     one_line_error(capsys, ["info", d], "pos_x 1300 m", "in mm it would be 1.3 m")
+
+
+def test_cli_simulate_writes_a_positioner_dataset_the_solve_recovers(tmp_path, capsys):
+    import json
+
+    from graphcal.cli import main
+    from graphcal.estimation.solve import solve
+
+    out = tmp_path / "sim"
+    assert main(["simulate", str(out), "--robot", "irb6640", "--positioner", "positioner2", "--poses", "96",
+                 "--noise", "0", "--station=-0.4,-1.5", "--station=0.4,-0.5", "--station", "0,0.5",
+                 "--station", "0.3,1.5", "--gimbal", "0.12,0.02,0.08"]) == 0
+    assert "carried by positioner2 to 4 stations" in capsys.readouterr().out
+    truth = json.loads((out / "truth.json").read_text())["positioner"]
+    assert truth["gimbal_local"] == [0.12, 0.02, 0.08] and len(truth["errors"]) == 8
+    ds = load_dataset(out)
+    assert sorted({tuple(r) for r in ds.e.tolist()}) == sorted(map(tuple, truth["stations"]))
+    result = solve(ds)
+    ident = result.positioner_identified
+    worst = max(abs(ident.value(n) - truth["parameters"][n]) for n in result.layout.positioner)
+    assert worst < 1e-6
+
+
+def test_simulate_positioner_flags_are_one_line_errors(tmp_path, capsys):
+    out = tmp_path / "x"
+    one_line_error(capsys, ["simulate", out, "--station", "0,0"], "--station", "--positioner")
+    one_line_error(capsys, ["simulate", out, "--robot", "irb6640", "--positioner", "positioner2", "--station", "3,0"],
+                   "--station: station 1", "outside the limits")
+    one_line_error(capsys, ["simulate", out, "--robot", "irb6640", "--positioner", "positioner2", "--station", "0"],
+                   "--station", "2 reading(s)")
+    one_line_error(capsys, ["simulate", out, "--robot", "irb6640", "--positioner", "nope"], "unknown positioner 'nope'")
+    assert not out.exists()

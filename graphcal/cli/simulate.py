@@ -35,19 +35,33 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from graphcal.io import check_output_directory
     from graphcal.simulation.shadow import SimulationSpec, errors_from_spec, simulate
 
-    inputs = [*(args.program or ()), *spec_files(args.robot)]
+    inputs = [*(args.program or ()), *spec_files(args.robot), *(spec_files(args.positioner) if args.positioner else [])]
     check_output_directory(args.outdir, inputs, overwrite=args.overwrite, marker=EXPERIMENT)
+    if args.positioner is None and (args.station or args.gimbal or args.positioner_noise):
+        raise GraphcalError("--station, --gimbal and --positioner-noise are for a gimbal on --positioner")
     if args.program:
+        if args.positioner is not None:
+            raise GraphcalError("--positioner: a program does not move a positioner yet; simulate random poses "
+                                "on the positioner's stations instead (no --program)")
         return _simulate_program(args, inputs)
     if args.stream is not None:
         raise GraphcalError("--stream sends a program's recorded poses: give the program with --program")
+    errors = errors_from_spec(args.errors)
+    positioner = {}
+    if args.positioner is not None:
+        own = None if errors is None else {k: v for k, v in errors.items() if k.startswith("pos_")}
+        errors = None if errors is None else {k: v for k, v in errors.items() if not k.startswith("pos_")}
+        positioner = dict(positioner=args.positioner, stations=tuple(args.station) if args.station else None,
+                          positioner_errors=own, positioner_noise=args.positioner_noise or 0.0,
+                          **({"gimbal": args.gimbal} if args.gimbal else {}))
     spec = SimulationSpec(
         robot=args.robot,
         **robot_links(args),
         n_poses=args.poses,
         noise=_noise(args),
         seed=args.seed,
-        errors=errors_from_spec(args.errors),
+        errors=errors,
+        **positioner,
         fixtures=tuple(args.fixture) if args.fixture else None,
         rod_length=args.rod_length,
         rod_length_known=args.rod_known,
@@ -63,6 +77,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
     where = (f"{len(sim.fixtures)} socket(s), seating error {args.seat_sigma:g} m per axis" if args.sockets
              else f"{len(sim.fixtures)} fixture(s), rod {sim.rod_length} m")
+    if sim.stations is not None:
+        where += (f", the gimbal carried by {sim.stations.nominal.name} to {len(sim.stations.counts)} stations "
+                  "(readings e" + ", e".join(str(j + 1) for j in range(sim.stations.nominal.n_joints)) + ")")
     off = "ball offset from the socket centre" if args.sockets else "sphere residual"
     print(
         f"wrote {args.outdir}: {sim.q_true.shape[0]} poses of a shadow {sim.nominal.name} on {where}, "
@@ -145,6 +162,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --sockets: the ball's seating error in the socket, m per axis (default 0)")
     p.add_argument("--distance-sigma", type=positive, metavar="SIGMA",
                    help="with several fixtures, write the measured distance between consecutive ones, std SIGMA m")
+    p.add_argument("--positioner", metavar="NAME_OR_TOML",
+                   help="the gimbal on an external positioner (built-in positioner2, or a positioner TOML): "
+                        "the poses are shared among its stations and poses.csv gets e1, e2")
+    p.add_argument("--station", type=lambda t: floats(t, None, "--station"), action="append", metavar="E1,E2",
+                   help="with --positioner: a station's readings in rad (repeat; --station=-0.5,1 for a negative first; default a 3 x 4 grid of tilt "
+                        "and turn)")
+    p.add_argument("--gimbal", type=point, metavar="X,Y,Z",
+                   help="with --positioner: the gimbal point in its last frame, m (default 0.15,0,0.10)")
+    p.add_argument("--positioner-noise", type=non_negative, metavar="SIGMA",
+                   help="with --positioner: its encoder noise std, rad (default 0)")
     p.add_argument("--overwrite", action="store_true", help="replace OUTDIR if it exists")
     p.add_argument("--stream", metavar="HOST:PORT",
                    help="with --program: also send the recorded poses to a graphcal record server, as a robot would")

@@ -293,6 +293,9 @@ class Simulation:
         if copied is not None:  # the dataset carries its robot: it loads from anywhere
             files[copied] = Path(self.spec.robot)
             dataset = replace(dataset, config={**dataset.config, "robot": copied}, robot_spec=copied)
+        if self.stations is not None and looks_like_path(self.spec.positioner):  # carried, as the robot file is
+            files["positioner.toml"] = Path(self.spec.positioner)
+            dataset = replace(dataset, config={**dataset.config, "positioner": {"model": "positioner.toml"}})
         files["truth.json"] = json.dumps(self.truth(), indent=2) + "\n"
         files["truth_poses.csv"] = self.truth_csv()
         return write_dataset(dataset, outdir, overwrite=overwrite, inputs=[*self.input_files, *inputs],
