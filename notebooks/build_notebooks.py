@@ -100,6 +100,41 @@ d5 = sensitivity(dataset, "d5")
 print({n: d5.moved[n] for n, m in d5.marks.items() if m == "a"},
       "expected alpha5", math.atan(0.01 / 0.065), "d6", math.hypot(0.065, 0.01) - 0.065)
 """,
+"""## The IRB 6640 and its external axis
+
+The thesis set out to calibrate "the IRB 6640-185 and the external axis". The
+bundled `irb6640_positioner` dataset has the gimbal on the built-in two-axis
+positioner (tilt, then turn table), moved to 12 stations; `poses.csv` holds its
+readings `e1, e2` beside `q1..q6`. The gimbal centre at each pose is
+`T_base_positioner A_1(e1) A_2(e2) c_local`: the positioner's placement and DH
+parameters (`pos_...`) are parameters of the same graph as the robot's.
+Analysed with every positioner parameter free, the sphere cannot see six of
+its fourteen, and the analysis says what each is tied to:""",
+"""
+positioned = load_dataset("irb6640_positioner")
+both = dataset_identifiability(positioned)
+print("\\n".join(f"{n}: {both.reasons[n]}" for n in both.non_identifiable if n.startswith("pos_")))
+print(both.report().split("[[Positioner]]")[1])
+""",
+"""## `pos_d1` and `pos_theta1` move the gimbal exactly as the placement does
+(along and about the tilt axis), the last joint's four exactly as the gimbal
+point in the last frame does. Those six are the positioner's default fixed set;
+the robot's non-identifiable set is the thesis's (its `d1` and `theta1` now tie
+to the placement instead of the fixture). With that fixed set one solve
+identifies both mechanisms; against the simulation's truth every estimated
+positioner parameter is within two standard deviations:""",
+"""
+import json
+from graphcal import solve
+result = solve(positioned)
+truth = json.loads((positioned.path / "truth.json").read_text())["positioner"]["parameters"]
+rows = result.parameter_rows()
+for n in result.layout.positioner:
+    z = (rows[n]["estimate"] - truth[n]) / rows[n]["stddev"]
+    print(f"{n:11s} estimate - truth = {z:+.2f} std")
+    assert abs(z) < 3
+assert set(both.non_identifiable) - set(result.layout.fixed) - {"rod_length"} == set(positioned.positioner.default_fixed())
+""",
 ])
 
 books["dynamics.ipynb"] = nb([

@@ -114,3 +114,14 @@ def test_simulate_positioner_flags_are_one_line_errors(tmp_path, capsys):
                    "--station", "2 reading(s)")
     one_line_error(capsys, ["simulate", out, "--robot", "irb6640", "--positioner", "nope"], "unknown positioner 'nope'")
     assert not out.exists()
+
+
+def test_bundled_positioner_example_is_reproducible_and_small():
+    from datasets.regenerate import BUNDLED
+    from graphcal.data.dataset import bundled_datasets, resolve_dataset
+
+    assert "irb6640_positioner" in bundled_datasets()
+    path = resolve_dataset("irb6640_positioner")
+    ds = load_dataset("irb6640_positioner")
+    assert ds.n_poses <= 300 and ds.e.shape == (ds.n_poses, 2) and len({tuple(r) for r in ds.e.tolist()}) == 12
+    assert simulate(BUNDLED["irb6640_positioner"]).poses_csv() == (path / "poses.csv").read_text()
