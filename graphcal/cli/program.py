@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_robot_flags, point, robot_links, spec_files
+from graphcal.cli.args import add_robot_flags, floats, point, robot_links, spec_files
 from graphcal.cli.check import add_cell_flag
 from graphcal.cli.output import write
 from graphcal.cli.plan import add_prediction_flags
@@ -67,6 +67,7 @@ def cmd_program(args: argparse.Namespace) -> int:
     from graphcal.robot.geometry import default_setup
 
     recording = _recording(args)  # before any planning: a bad address or option writes nothing
+    station = _station(args)  # the positioner's station: the fixture centre and the RAPID external axes
     experiment = None
     if recording is not None:
         experiment = args.experiment or (args.rapid or args.urscript).with_name("experiment.toml")
@@ -118,6 +119,12 @@ def cmd_program(args: argparse.Namespace) -> int:
         outputs[args.rapid] = recording_module(program, recording, args.module)
         notes[args.rapid] = (f"RAPID module {args.module}, {program.n_targets} jointtargets (deg), "
                              f"{program.n_recorded} poses sent to {recording.address}")
+    elif args.rapid is not None and station is not None:
+        from graphcal.program.rapid import rapid_module
+
+        outputs[args.rapid] = rapid_module(program, args.module, external=station[0], external_note=station[1])
+        notes[args.rapid] = (f"RAPID module {args.module}, {program.n_targets} jointtargets (deg), the positioner's "
+                             "station in the external axes")
     elif args.rapid is not None:
         outputs[args.rapid] = program.rapid(args.module)
         notes[args.rapid] = f"RAPID module {args.module}, {program.n_targets} jointtargets (deg)"
@@ -139,6 +146,34 @@ def cmd_program(args: argparse.Namespace) -> int:
         print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
               "(counted by cause above; each with its reason in the CSV and RAPID headers)")
     return 0
+
+
+def _station(args: argparse.Namespace) -> tuple[tuple[float, ...], str] | None:
+    """``--positioner`` at ``--station`` with the gimbal at ``--gimbal``: sets ``args.fixture`` to the gimbal's
+    nominal centre there and returns (the readings, rad; the RAPID comment naming them), or None."""
+    given = [f for f, v in (("--station", args.station), ("--gimbal", args.gimbal)) if v is not None]
+    if args.positioner is None:
+        if given:
+            raise ProgramError(f"{', '.join(given)}: for a gimbal on --positioner")
+        return None
+    import numpy as np
+
+    from graphcal.robot.positioner import load_positioner
+
+    if args.station is None or args.gimbal is None or args.fixture is not None:
+        raise ProgramError("--positioner plans one station: give --station E1,E2 (rad) and --gimbal X,Y,Z (m, in "
+                           "its last frame), not --fixture (the gimbal's centre there is computed)")
+    if args.record is not None or args.urscript is not None or args.predict:
+        raise ProgramError("--positioner: --record, --urscript and --predict do not know the positioner yet; "
+                           "write the station's program with --rapid / --csv")
+    pos = load_positioner(args.positioner)
+    if len(args.station) != pos.n_joints or not pos.in_limits(np.asarray(args.station)).all():
+        raise ProgramError(f"--station {','.join(map(str, args.station))}: positioner '{pos.name}' takes "
+                           f"{pos.n_joints} reading(s) in rad inside its limits")
+    args.fixture = tuple(float(v) for v in pos.fixture_points(np.asarray([args.station]), args.gimbal).centre[0])
+    readings = ", ".join(f"e{j + 1} = {np.degrees(v):.6f} deg" for j, v in enumerate(args.station))
+    return tuple(args.station), (f"external axes: positioner {pos.name} at {readings}; the gimbal at "
+                                 f"[{', '.join(f'{v:.6f}' for v in args.fixture)}] m in the robot's base frame")
 
 
 #: the flags that shape a recording program; each needs --record
@@ -209,6 +244,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_robot_flags(p, "irb140")
     p.add_argument("--fixture", type=point, metavar="X,Y,Z",
                    help="fixture (sphere) centre in m, base frame (default: scaled to the robot)")
+    p.add_argument("--positioner", metavar="NAME_OR_TOML",
+                   help="the gimbal on an external positioner (built-in positioner2, or a positioner TOML): plan the "
+                        "program of one --station, its readings in the RAPID jointtargets' external axes")
+    p.add_argument("--station", type=lambda t: floats(t, None, "--station"), metavar="E1,E2",
+                   help="with --positioner: the station's readings, rad (--station=-0.5,1 for a negative first)")
+    p.add_argument("--gimbal", type=point, metavar="X,Y,Z",
+                   help="with --positioner: the gimbal point in its last frame, m")
     p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")
     p.add_argument("--tool", type=point, metavar="X,Y,Z",
                    help="the ball centre in the last link's frame, m: where the ball sits beyond the flange on its "

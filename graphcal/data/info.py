@@ -40,6 +40,16 @@ def format_info(ds: Dataset) -> str:
             f"   ({math.degrees(robot.lower[i]):7.1f} .. {math.degrees(robot.upper[i]):7.1f}, "
             f"{(qmax[i] - qmin[i]) / span:5.1%})"
         )
+    pos = ds.positioner
+    if pos is not None:
+        place = ", ".join(f"{v:.4f}" for v in pos.placement[:3])
+        lines.append(f"positioner {pos.name}: {pos.n_joints} axes at [{place}] m, carries fixture(s) "
+                     f"{', '.join(map(str, ds.positioner_fixtures))} (centres in its last frame); "
+                     f"{len({tuple(r) for r in ds.e.tolist()})} distinct readings")
+        emin, emax = ds.e.min(axis=0), ds.e.max(axis=0)
+        for j in range(pos.n_joints):
+            lines.append(f"  e{j + 1}: {math.degrees(emin[j]):8.2f} .. {math.degrees(emax[j]):8.2f}"
+                         f"   ({math.degrees(pos.lower[j]):7.1f} .. {math.degrees(pos.upper[j]):7.1f})")
     if ds.torques is None:
         lines.append("torques    none")
     else:

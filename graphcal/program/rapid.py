@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -48,14 +48,23 @@ def set_up_comment(program: Program) -> str:
             f"rod {program.rod_length:.6f} m")
 
 
-def target_declarations(program: Program, names: list[str]) -> list[str]:
+def external_axes(external: Sequence[float] | None) -> str:
+    """A jointtarget's ``extjoint`` part: the external axes ``external`` (rad, at most six; a positioner's
+    readings) in degrees to 1e-6 deg, the others 9E9."""
+    values = [] if external is None else [f"{_no_negative_zero(v, 6):.6f}" for v in np.degrees(external)]
+    if len(values) > 6:
+        raise ProgramError(f"a jointtarget has six external axes; got {len(values)}")
+    return ",".join(values + [RAPID_NO_AXIS] * (6 - len(values)))
+
+
+def target_declarations(program: Program, names: list[str], external: Sequence[float] | None = None) -> list[str]:
     """The module's comment lines on the targets left out, then one ``CONST jointtarget`` per target (axes in
-    degrees to 1e-6 deg, external axes 9E9)."""
+    degrees to 1e-6 deg, external axes ``external`` rad in degrees, else 9E9)."""
     lines = []
     if program.unreachable:
         lines.append(f"    ! {len(program.unreachable)} planned target(s) unreachable and left out:")
         lines += [f"    !   {u}" for u in program.unreachable]
-    ext = ",".join([RAPID_NO_AXIS] * 6)
+    ext = external_axes(external)
     for name, row in zip(names, np.degrees(program.joints)):
         axes = ",".join(f"{_no_negative_zero(v, 6):.6f}" for v in row)
         lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{ext}]];")
@@ -63,11 +72,13 @@ def target_declarations(program: Program, names: list[str]) -> list[str]:
 
 
 def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str = "v50",
-                 transport_speed: str = "v100", tool: str = "tool0") -> str:
+                 transport_speed: str = "v100", tool: str = "tool0", external: Sequence[float] | None = None,
+                 external_note: str = "") -> str:
     """The program as a RAPID module (:meth:`graphcal.program.program.Program.rapid`).
 
     One ``CONST jointtarget`` per target (axes in degrees, printed to
-    1e-6 deg; external axes 9E9), and a ``PROC main()`` that runs
+    1e-6 deg; external axes 9E9, or ``external``, rad, in degrees: a
+    positioner's station, ``external_note`` a comment naming it), and a ``PROC main()`` that runs
     ``MoveAbsJ`` through them in order: recorded spiral targets and
     the dock at ``speed`` with zone ``fine`` (the robot stops there),
     transport targets at ``transport_speed`` with zone ``z5``.
@@ -81,7 +92,8 @@ def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str =
         set_up_comment(program),
         f"    ! {program.n_targets} joint targets (deg): {program.kinds.count('spiral')} spiral (record), "
         f"{program.kinds.count('transport')} transport, {program.kinds.count('dock')} dock",
-        *target_declarations(program, names),
+        *([f"    ! {external_note}"] if external_note else []),
+        *target_declarations(program, names, external),
     ]
     lines += ["", "    PROC main()"]
     previous = None
