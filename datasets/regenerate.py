@@ -26,13 +26,14 @@ BUNDLED = {
     ),
     # IRB 6640 with random errors (seeded), its gimbal on the built-in two-axis positioner moved to a
     # 3 x 4 grid of tilt and turn stations (20 poses each), the positioner off nominal by random
-    # errors of 1 mm and 2 mrad; 100 urad encoder noise on the robot, exact positioner readings.
+    # errors of 1 mm and 2 mrad; 100 urad encoder noise on the robot's and the positioner's joints.
     "irb6640_positioner": SimulationSpec(
         robot="irb6640",
         n_poses=240,
         noise=1e-4,
         seed=6640,
         positioner="positioner2",
+        positioner_noise=1e-4,
     ),
 }
 

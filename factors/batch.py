@@ -24,7 +24,9 @@ PointModel = Callable[[np.ndarray, slice], tuple[np.ndarray, np.ndarray]]
 
 #: ``noise_model(theta, part, points, centres) -> (w, dw/dtheta, dw/dcentre)``: the whitening of the poses
 #: ``part`` at ``theta`` (their points (n, 3) and centres (n, 3) given), (n,) 1/sigma or (n, d, d) W, with its
-#: derivatives (n, P) and (n, 3), or (n, d, d, P) and (n, d, d, 3); a derivative may be None (zero)
+#: derivatives (n, P) and (n, 3), or (n, d, d, P) and (n, d, d, 3); a derivative may be None (zero). With a
+#: :data:`FixtureModel` it may return a fourth array, the whitening's own derivative on the centre columns
+#: (n, 3) beyond what it has through the centres (a moving fixture whose own readings are noisy)
 NoiseModel = Callable[[np.ndarray, slice, np.ndarray, np.ndarray],
                       tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
 
@@ -159,9 +161,12 @@ class PoseBatch:
                 rows = _carried(rows, d, *moved)
             residual[part] = np.reshape(rows.residual, (-1, d))
             if self.noise_model is not None:
-                self.whiten[part], dw_theta, dw_centre = self.noise_model(theta, part, points, at)
+                out = self.noise_model(theta, part, points, at)
+                self.whiten[part], dw_theta, dw_centre = out[:3]
                 if moved is not None and dw_centre is not None:
                     dw_theta, dw_centre = _carried_whitening(dw_theta, dw_centre, *moved)
+                if len(out) > 3 and out[3] is not None:
+                    dw_centre = out[3] if dw_centre is None else dw_centre + out[3]
             white[part] = self.whiten_rows(residual[part, :, None], part)[:, :, 0]
             full[part] = self.whiten_rows(self._state_rows(rows, part), part)
             if self.noise_model is not None:

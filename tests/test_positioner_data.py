@@ -82,6 +82,22 @@ def test_bad_positioner_columns_are_one_line_errors(positioner_dir, tmp_path, ca
     (d / "experiment.toml").write_text(toml.replace('model = "positioner2"',
                                                     'model = "positioner2"\nplacement = [1300, 0, 150]'))
     one_line_error(capsys, ["info", d], "pos_x 1300 m", "in mm it would be 1.3 m")
+    own = 'model = "positioner2"\nnoise_sigma = 1e-05'
+    assert own in toml
+    (d / "experiment.toml").write_text(toml.replace(own, 'model = "positioner2"\nnoise_sigma = 0.01'))
+    one_line_error(capsys, ["info", d], "[positioner] noise_sigma", "joint noise")
+    (d / "experiment.toml").write_text(toml.replace(own, 'model = "positioner2"\nnoise_sigma = [1e-4, 1e-4, 1e-4]'))
+    one_line_error(capsys, ["info", d], "[positioner] noise_sigma has 3 entries")
+
+
+def test_info_lists_the_positioner(positioner_dir, capsys):
+    from graphcal.cli import main
+
+    _, path = positioner_dir
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "positioner positioner2: 2 axes at [1.3000, 0.0000, 0.1500] m, carries fixture(s) 0" in out
+    assert "  e1:   -28.65 ..    28.65" in out
 
 
 def test_cli_simulate_writes_a_positioner_dataset_the_solve_recovers(tmp_path, capsys):
@@ -123,5 +139,6 @@ def test_bundled_positioner_example_is_reproducible_and_small():
     assert "irb6640_positioner" in bundled_datasets()
     path = resolve_dataset("irb6640_positioner")
     ds = load_dataset("irb6640_positioner")
-    assert ds.n_poses <= 300 and ds.e.shape == (ds.n_poses, 2) and len({tuple(r) for r in ds.e.tolist()}) == 12
+    assert ds.n_poses <= 300 and ds.e.shape == (ds.n_poses, 2) and ds.positioner_noise == (1e-4, 1e-4)
+    assert len({tuple(r) for r in np.round(ds.e, 2).tolist()}) == 12  # 12 stations, 100 urad noise on each reading
     assert simulate(BUNDLED["irb6640_positioner"]).poses_csv() == (path / "poses.csv").read_text()

@@ -39,11 +39,14 @@ def test_noise_free_robot_and_positioner_are_recovered_exactly(noise_free):
     assert np.max(np.abs(result.residuals)) < 1e-9
 
 
-def test_positioner_rows_match_finite_differences(noise_free):
+@pytest.mark.parametrize("positioner_noise", [0.0, 2e-4])
+def test_positioner_rows_match_finite_differences(positioner_noise):
     """The whitened Jacobian (the factors' rows, chain rule through the carried centre and the whitening's
-    own derivative) against central differences of the whitened residuals, off the solution."""
-    sim, _ = noise_free
-    ds = simulate(SimulationSpec(robot="irb6640", n_poses=36, noise=1e-4, seed=3, positioner="positioner2")).dataset()
+    own derivative, with the positioner's encoder noise in it or not) against central differences of the
+    whitened residuals, off the solution."""
+    ds = simulate(SimulationSpec(robot="irb6640", n_poses=36, noise=1e-4, seed=3, positioner="positioner2",
+                                 positioner_noise=positioner_noise)).dataset()
+    assert ds.positioner_noise == (positioner_noise,) * 2 if positioner_noise else ds.positioner_noise == (0.0, 0.0)
     problem = build_problem(ds, SolveOptions(weak_priors=False, robust="none"))
     x0 = problem.vector_at(problem.initial) + np.random.default_rng(0).normal(0, 1e-3, problem.layout.n_state)
     jac, _ = problem.whitened_jacobian(values_from_vector(problem, x0))
@@ -58,6 +61,21 @@ def test_positioner_rows_match_finite_differences(noise_free):
         r_down = problem.whitened_jacobian(values_from_vector(problem, down))[1]
         fd = (r_up - r_down) / (2 * h)
         np.testing.assert_allclose(jac[:, c], fd, rtol=1e-5, atol=1e-5 * np.max(np.abs(fd)), err_msg=names[c])
+
+
+def test_positioner_encoder_noise_is_in_the_noise_model():
+    """Readings e with 300 urad noise: with [positioner] noise_sigma the reduced chi-square is 1, without it
+    the residuals are larger than the model says."""
+    from graphcal.data.dataset import Dataset
+
+    sim = simulate(SimulationSpec(robot="irb6640", n_poses=240, noise=1e-4, seed=11, positioner="positioner2",
+                                  positioner_noise=3e-4))
+    modelled = solve(sim.dataset())
+    exp = {**sim.experiment(), "positioner": {"model": "positioner2"}}
+    unmodelled = solve(Dataset.from_arrays(exp, sim.q_measured, sim.fixture_id, e=sim.e_measured, robot=sim.nominal))
+    assert abs(modelled.reduced_chi2 - 1.0) < 0.05, modelled.reduced_chi2
+    assert unmodelled.reduced_chi2 > 1.08, unmodelled.reduced_chi2
+    assert np.median(modelled.sigmas) > 1.05 * np.median(unmodelled.sigmas)
 
 
 def test_identifiability_names_what_the_sphere_cannot_see_of_the_positioner(noise_free):

@@ -107,6 +107,8 @@ class Dataset:
     positioner: Positioner | None = None
     positioner_fixtures: tuple[int, ...] = ()
     e: np.ndarray | None = None
+    #: the positioner's encoder noise std per joint, rad (``[positioner] noise_sigma``; 0: exact readings)
+    positioner_noise: tuple[float, ...] = ()
 
     @property
     def on_positioner(self) -> np.ndarray:
@@ -483,6 +485,7 @@ def _dataset(exp: Experiment, rows: _FileRows | _ArrayRows, path: Path, digest: 
         positioner=exp.positioner,
         positioner_fixtures=exp.positioner_fixtures,
         e=None if e is None else readonly(e),
+        positioner_noise=exp.positioner_noise,
     )
 
 

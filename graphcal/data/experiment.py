@@ -25,6 +25,7 @@ from graphcal.errors import DatasetError, GraphcalError
 from graphcal.robot.files import load_robot
 from graphcal.robot.model import RobotModel
 from graphcal.robot.positioner import Positioner, load_positioner
+from graphcal.units import JOINT_NOISE
 
 EXPERIMENT = "experiment.toml"
 POSES = "poses.csv"
@@ -226,15 +227,15 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
 
 
 #: the keys of ``[positioner]``
-POSITIONER_KEYS = ("model", "placement", "placement_rotation", "fixtures")
+POSITIONER_KEYS = ("model", "placement", "placement_rotation", "fixtures", "noise_sigma")
 
 
 def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
-                base_dir: Path | None) -> tuple[Positioner | None, tuple[int, ...]]:
-    """``[positioner]``: the positioner (its placement overridden when given) and the fixtures it carries
-    (default: every fixture); (None, ()) without the table."""
+                base_dir: Path | None) -> tuple[Positioner | None, tuple[int, ...], tuple[float, ...]]:
+    """``[positioner]``: the positioner (its placement overridden when given), the fixtures it carries
+    (default: every fixture) and its encoder noise per joint (rad, default 0); (None, (), ()) without it."""
     if "positioner" not in config:
-        return None, ()
+        return None, (), ()
     block = _table(config, "positioner", source)
     what = f"{source}: [positioner]"
     spec = block.get("model")
@@ -266,7 +267,11 @@ def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
     unknown = [f for f in carried if f not in ids]
     if unknown:
         raise DatasetError(f"{what} fixtures: fixture id {unknown[0]} has no [[fixture]]")
-    return pos, tuple(sorted(set(carried)))
+    noise = _per_joint(block.get("noise_sigma", 0.0), pos.n_joints, f"{what} noise_sigma", nonnegative=True)
+    for j, v in enumerate(noise):
+        if v:
+            JOINT_NOISE.check(v, f"{what} noise_sigma" + (f"[{j + 1}]" if len(set(noise)) > 1 else ""), DatasetError)
+    return pos, tuple(sorted(set(carried))), noise
 
 
 # ------------------------------------------------------------ the set-up
@@ -382,6 +387,7 @@ class Experiment:
     #: its last frame
     positioner: Positioner | None = None
     positioner_fixtures: tuple[int, ...] = ()
+    positioner_noise: tuple[float, ...] = ()
 
     @classmethod
     def from_mapping(cls, config: Mapping[str, Any], *, source: Path | str = "experiment",
@@ -410,11 +416,11 @@ class Experiment:
         priors = _priors(config, model, source)
         dynamics = _dynamics(config, model, source)
         fixed = _fixed(config, model, source)
-        positioner, carried = _positioner(config, ids, source, None if base_dir is None else Path(base_dir))
+        positioner, carried, pos_noise = _positioner(config, ids, source, None if base_dir is None else Path(base_dir))
         return cls(config=config, source=source, robot=model, robot_spec=robot_spec, rod_length=rod_length,
                    rod_length_known=known, rod_length_sigma=sigma, joint_noise=noise, fixtures=fixtures,
                    fixture_distances=distances, dynamics=dynamics, fixed=fixed, priors=priors,
-                   positioner=positioner, positioner_fixtures=carried)
+                   positioner=positioner, positioner_fixtures=carried, positioner_noise=pos_noise)
 
     @property
     def fixture_ids(self) -> tuple[int, ...]:

@@ -44,8 +44,8 @@ def format_info(ds: Dataset) -> str:
     if pos is not None:
         place = ", ".join(f"{v:.4f}" for v in pos.placement[:3])
         lines.append(f"positioner {pos.name}: {pos.n_joints} axes at [{place}] m, carries fixture(s) "
-                     f"{', '.join(map(str, ds.positioner_fixtures))} (centres in its last frame); "
-                     f"{len({tuple(r) for r in ds.e.tolist()})} distinct readings")
+                     f"{', '.join(map(str, ds.positioner_fixtures))} (centres in its last frame), encoder noise "
+                     f"[{', '.join(f'{v * 1e6:.1f}' for v in ds.positioner_noise)}] urad")
         emin, emax = ds.e.min(axis=0), ds.e.max(axis=0)
         for j in range(pos.n_joints):
             lines.append(f"  e{j + 1}: {math.degrees(emin[j]):8.2f} .. {math.degrees(emax[j]):8.2f}"

@@ -45,7 +45,7 @@ from graphcal.estimation.noise import (
     unit_noise,
 )
 from graphcal.estimation.options import SolveOptions
-from graphcal.estimation.positioner import CarriedFixtures, robot_part
+from graphcal.estimation.positioner import CarriedFixtures, robot_part, sphere_noise_with_positioner
 from graphcal.estimation.setup import Setup
 from graphcal.robot.model import RobotModel
 from graphcal.robot.positioner import Positioner
@@ -390,6 +390,11 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
             noise_model = None if noise_model is None else robot_part(noise_model, n_robot, n_theta, 1)
             carried = CarriedFixtures(pos, layout.positioner, n_robot, n_theta, dataset.e[sphere_index],
                                       dataset.on_positioner[sphere_index])
+            var_e = np.square(dataset.positioner_noise) * (options.noise_scale or 1.0) ** 2
+            if propagated and np.any(var_e > 0):  # the positioner's encoders' noise in every carried pose's sigma
+                noise_model = sphere_noise_with_positioner(chain, carried, var_q[sphere_index],
+                                                           np.broadcast_to(var_e, (sphere_index.size, pos.n_joints)),
+                                                           n_robot, n_theta)
         batch = SphereBatch(
             point_model=point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,

@@ -171,9 +171,9 @@ class Positioner:
         """Why a default-fixed parameter cannot be seen by a ball-bar."""
         m = self.n_joints
         if self.fixed is None and name in (f"{PREFIX}d1", f"{PREFIX}theta1"):
-            return "moves the gimbal as the placement does along and about the first axis (pos_x..pos_rz carry it)"
+            return "they move the gimbal as the placement does, along and about the first axis"
         if self.fixed is None and name in tuple(f"{PREFIX}{k}{m}" for k in DH_KEYS):
-            return "moves the gimbal as its point in the last frame does (the fixture coordinates carry it)"
+            return "they move the gimbal as its point in the last frame, the fixture coordinates, does"
         return f"in the fixed set of positioner '{self.name}'"
 
     def in_limits(self, e: np.ndarray, tol: float = 0.0) -> np.ndarray:

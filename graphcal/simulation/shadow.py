@@ -228,7 +228,8 @@ class Simulation:
         if self.spec.fixed is not None:
             out["identification"] = {"fixed": list(self.spec.fixed)}
         if self.stations is not None:
-            out["positioner"] = {"model": self.spec.positioner}
+            out["positioner"] = {"model": self.spec.positioner,
+                                 **({"noise_sigma": self.spec.positioner_noise} if self.spec.positioner_noise else {})}
         return out
 
     def truth(self) -> dict:
@@ -295,7 +296,8 @@ class Simulation:
             dataset = replace(dataset, config={**dataset.config, "robot": copied}, robot_spec=copied)
         if self.stations is not None and looks_like_path(self.spec.positioner):  # carried, as the robot file is
             files["positioner.toml"] = Path(self.spec.positioner)
-            dataset = replace(dataset, config={**dataset.config, "positioner": {"model": "positioner.toml"}})
+            dataset = replace(dataset, config={**dataset.config,
+                                               "positioner": {**dataset.config["positioner"], "model": "positioner.toml"}})
         files["truth.json"] = json.dumps(self.truth(), indent=2) + "\n"
         files["truth_poses.csv"] = self.truth_csv()
         return write_dataset(dataset, outdir, overwrite=overwrite, inputs=[*self.input_files, *inputs],
