@@ -127,3 +127,21 @@ def load(path):
     from graphcal.data.dataset import load_dataset
 
     return load_dataset(path)
+
+
+def test_fix_and_free_take_positioner_names(noise_free, tmp_path, capsys):
+    from graphcal.errors import SolveError
+    from graphcal.estimation.result import CalibrationResult
+
+    _, ds = noise_free
+    held = solve(ds, SolveOptions(fix=("pos_rz",)))
+    assert "pos_rz" not in held.layout.positioner and held.parameter_rows()["pos_rz"]["fixed"]
+    assert held.options.positioner_fixed == ("pos_d1", "pos_theta1", "pos_a2", "pos_alpha2", "pos_d2",
+                                             "pos_theta2", "pos_rz")
+    back = CalibrationResult.read(held.write_json(tmp_path / "r.json"))
+    assert back.options.positioner_fixed == held.options.positioner_fixed
+    assert back.layout.positioner == held.layout.positioner
+    tied = solve(ds, SolveOptions(free=("pos_d2",)))
+    assert not tied.status.ok and "fixture0_z ~ pos_d2" in tied.message
+    with pytest.raises(SolveError, match="no parameter 'pos_q'"):
+        solve(ds, SolveOptions(fix=("pos_q",)))

@@ -23,6 +23,7 @@ from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, check_prior, uses_weak_priors, weak_priors
 from graphcal.estimation.seating import SEATING_START
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
+from graphcal.robot.positioner import is_positioner_name
 
 
 @dataclass(frozen=True)
@@ -152,10 +153,11 @@ def chooses_from_data(model: RobotModel, dataset: Dataset, options: SolveOptions
 
 
 def check_names(model: RobotModel, options: SolveOptions) -> None:
-    """Refuse a fixed, fix or free name the model does not have."""
+    """Refuse a fixed, fix or free name the model does not have (a positioner's ``pos_`` names are checked
+    against the dataset's positioner when the set-up is settled)."""
     for what, names in (("fix", options.fix), ("free", options.free), ("fixed", options.fixed or ())):
         try:
-            model.check_names(names)
+            model.check_names([n for n in names if not is_positioner_name(n)])
         except GraphcalError as exc:
             raise SolveError(f"--{what}: {exc}") from None
 
@@ -287,15 +289,24 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
     rod = rod_setup(dataset, options, has_sphere, dataset.rod_length if rod_length is None else float(rod_length))
     pos_fixed: tuple[FixedParameter, ...] = ()
     pos_free: tuple[str, ...] = ()
+    if dataset.positioner is None:
+        named = [n for n in (*options.fix, *options.free) if is_positioner_name(n)]
+        if named:
+            raise SolveError(f"{dataset.path}: {named[0]} names a positioner parameter, and the dataset has no "
+                             "[positioner]")
     if dataset.positioner is not None:
         given = options.positioner_fixed
-        try:
-            held = dataset.positioner.default_fixed() if given is None else dataset.positioner.check_names(given)
-        except GraphcalError as exc:
-            raise SolveError(f"{param('positioner_fixed')}: {exc}") from None
-        pos_fixed = tuple(FixedParameter(n, "default" if given is None else "options",
-                                         dataset.positioner.fixed_reason(n) if given is None else "")
-                          for n in dataset.positioner.parameter_names if n in held)
+        pos = dataset.positioner
+        for what, names in (("positioner_fixed", given or ()), ("fix", options.fix), ("free", options.free)):
+            try:
+                pos.check_names([n for n in names if is_positioner_name(n)])
+            except GraphcalError as exc:
+                raise SolveError(f"{param(what)}: {exc}") from None
+        base = pos.default_fixed() if given is None else tuple(given)
+        held = (set(base) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
+        pos_fixed = tuple(FixedParameter(n, ("default" if given is None else "options") if n in base else "fix",
+                                         pos.fixed_reason(n) if given is None and n in base else "")
+                          for n in pos.parameter_names if n in held)
         pos_free = tuple(n for n in dataset.positioner.parameter_names if n not in held)
     layout = Layout(free=free, fixed=fixed_names, fixture_ids=dataset.fixture_ids, rod_free=rod.free,
                     compliance=tuple(spring_name(j) for j in springs), positioner=pos_free)

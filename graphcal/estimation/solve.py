@@ -117,7 +117,8 @@ def _result(
         identified=problem.model_at(values),
         layout=problem.layout,
         # the options that reproduce the result: an estimated seating error is estimated again
-        options=replace(problem.options, socket_sigma=None) if seating_std is not None else problem.options,
+        options=_resolved_positioner(replace(problem.options, socket_sigma=None) if seating_std is not None
+                                     else problem.options, problem),
         estimates=problem.vector_at(values),
         initial=problem.vector_at(problem.initial),
         covariance=covariance,
@@ -156,6 +157,13 @@ def _result(
         positioner=ds.positioner,
         positioner_fixtures=ds.positioner_fixtures,
     )
+
+
+def _resolved_positioner(options: SolveOptions, problem: Problem) -> SolveOptions:
+    """``options`` with the positioner's fixed set as the solve held it (re-solving reproduces it)."""
+    if problem.dataset.positioner is None:
+        return options
+    return replace(options, positioner_fixed=tuple(f.name for f in problem.setup.positioner_fixed))
 
 
 def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER_THRESHOLD) -> float:
