@@ -145,3 +145,17 @@ def test_fix_and_free_take_positioner_names(noise_free, tmp_path, capsys):
     assert not tied.status.ok and "fixture0_z ~ pos_d2" in tied.message
     with pytest.raises(SolveError, match="no parameter 'pos_q'"):
         solve(ds, SolveOptions(fix=("pos_q",)))
+
+
+def test_report_measures_each_pose_from_its_station_centre():
+    from graphcal.data.dataset import load_dataset
+    from graphcal.report.document import report_identifiability
+    from graphcal.report.plots import sphere_deviations
+
+    ds = load_dataset("irb6640_positioner")
+    result = solve(ds)
+    dev = sphere_deviations(result, ds)
+    np.testing.assert_allclose(dev["identified"], result.residuals, atol=1e-12)
+    assert np.sqrt(np.mean(dev["nominal"] ** 2)) > 5 * np.sqrt(np.mean(dev["identified"] ** 2))
+    ident = report_identifiability(result, ds)
+    assert {n for n in ident.non_identifiable if n.startswith("pos_")} == set(ds.positioner.default_fixed())

@@ -97,7 +97,10 @@ def _sphere(result: CalibrationResult, dataset: Dataset) -> Section:
     return Section("sphere", "Poses on the fitted sphere", (
         Para("Like thesis Figs 3.4 and 3.5: the tool points p(q) of the identified model on each fixture's fitted "
              f"sphere (radius = rod length {result.rod_length:.6f} m), and every pose's distance from the "
-             "sphere's surface for the nominal and for the identified model."),
+             "sphere's surface for the nominal and for the identified model."
+             + (" A fixture on the positioner has its centre (and guess) in the positioner's last frame; each pose "
+                "is measured from, and drawn about, its own station's centre." if result.positioner is not None
+                else "")),
         Image("sphere", "tool points on the fitted sphere, and their radial deviation in um",
               "Left: tool points (mm) and the fitted sphere. Right: radial deviation (um) from the fitted sphere, "
               "nominal model against identified model."),
@@ -237,7 +240,7 @@ def report_identifiability(result: CalibrationResult, dataset: Dataset) -> Ident
     return linearised_identifiability(
         fitted, at="solution", model=result.identified,
         centres={fid: result.fixture_centre(fid) for fid in result.layout.fixture_ids}, rod_length=result.rod_length,
-        options=result.problem_options)
+        options=result.problem_options, positioner=result.positioner_identified)
 
 
 

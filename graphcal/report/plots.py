@@ -90,6 +90,25 @@ def fitted_poses(result: "CalibrationResult", dataset: "Dataset") -> tuple[np.nd
     return np.asarray(dataset.q)[take], np.asarray(dataset.fixture_id)[take]
 
 
+def fitted_readings(result: "CalibrationResult", dataset: "Dataset") -> np.ndarray | None:
+    """The positioner's readings ``e`` (N, m) rad of the poses the result was fitted to (None: no positioner)."""
+    if dataset.e is None:
+        return None
+    index = {int(r): i for i, r in enumerate(dataset.rows)}
+    return np.asarray(dataset.e)[[index[int(r)] for r in result.rows]]
+
+
+def pose_centres(result: "CalibrationResult", dataset: "Dataset", fid: int, sel: np.ndarray,
+                 identified: bool = True) -> np.ndarray:
+    """The fitted centre of fixture ``fid`` (3,) m, or, carried by a positioner, each pose's centre (n, 3) m
+    there: the fitted gimbal point carried by the identified (or the nominal) positioner."""
+    centre = result.fixture_centre(fid)
+    if result.positioner is None or fid not in result.positioner_fixtures:
+        return centre
+    positioner = result.positioner_identified if identified else result.positioner
+    return positioner.fixture_points(fitted_readings(result, dataset)[sel], centre).centre
+
+
 def sphere_deviations(result: "CalibrationResult", dataset: "Dataset") -> dict[str, np.ndarray]:
     """Radial deviation (m) of every fitted pose from its fixture's fitted sphere.
 
@@ -103,9 +122,10 @@ def sphere_deviations(result: "CalibrationResult", dataset: "Dataset") -> dict[s
     out = {"nominal": np.zeros(len(q)), "identified": np.zeros(len(q))}
     for fid in result.layout.fixture_ids:
         sel = fixture_id == fid
-        centre = result.fixture_centre(fid)
-        out["nominal"][sel] = radial_deviation(result.nominal, q[sel], centre, result.rod_length)
-        out["identified"][sel] = radial_deviation(result.identified, q[sel], centre, result.rod_length)
+        out["nominal"][sel] = radial_deviation(result.nominal, q[sel], pose_centres(result, dataset, fid, sel, False),
+                                               result.rod_length)
+        out["identified"][sel] = radial_deviation(result.identified, q[sel], pose_centres(result, dataset, fid, sel),
+                                                  result.rod_length)
     return out
 
 
@@ -260,9 +280,14 @@ def _sphere_panel(ax: "Axes", result: "CalibrationResult", dataset: "Dataset") -
     for fid in result.layout.fixture_ids:
         sel = fixture_id == fid
         centre = result.fixture_centre(fid)
+        carried = pose_centres(result, dataset, fid, sel)
+        if carried.ndim == 2:  # on a positioner: each pose about its own centre, drawn about the first one's
+            centre = carried[0]
+            points[sel] = points[sel] - carried + centre
         _wireframe(ax, centre, result.rod_length, "0.45")
         ax.scatter(*(points[sel] * MM).T, s=5, color=fixture_colour(fid), depthshade=False,
-                   label=f"fixture {fid}: {int(sel.sum())} poses")
+                   label=f"fixture {fid}: {int(sel.sum())} poses" + (" (each about its positioner station's "
+                                                                     "centre)" if carried.ndim == 2 else ""))
         ax.scatter(*(centre * MM), s=40, marker="+", color="black")
         extent.append(np.vstack([centre - result.rod_length, centre + result.rod_length]) * MM)
     _equal_box(ax, np.vstack(extent))
