@@ -159,3 +159,30 @@ def test_report_measures_each_pose_from_its_station_centre():
     assert np.sqrt(np.mean(dev["nominal"] ** 2)) > 5 * np.sqrt(np.mean(dev["identified"] ** 2))
     ident = report_identifiability(result, ds)
     assert {n for n in ident.non_identifiable if n.startswith("pos_")} == set(ds.positioner.default_fixed())
+
+
+TURNTABLE = """name = "turntable"
+placement = [1.35, 0.25, 0.20]
+fixed = ["pos_a1", "pos_alpha1", "pos_d1", "pos_theta1", "pos_z", "pos_rz"]
+[[joint]]
+limits_deg = [-180, 180]
+"""
+
+
+def test_one_axis_turntable_is_recovered_and_its_unseen_parameters_named(tmp_path):
+    """A vertical turntable: the sphere sees its axis (pos_x, pos_y, pos_rx, pos_ry) and the gimbal point;
+    the turn's zero and height belong to the point (the file's fixed set says so, the analysis agrees)."""
+    path = tmp_path / "turntable.toml"
+    path.write_text(TURNTABLE)
+    sim = simulate(SimulationSpec(robot="irb6640", n_poses=180, noise=0.0, seed=7, positioner=str(path),
+                                  gimbal=(0.15, 0.0, 0.25)))
+    ds = sim.dataset(exact=True)
+    assert ds.positioner.n_joints == 1 and ds.e.shape == (180, 1)
+    result = solve(ds)
+    assert result.layout.positioner == ("pos_x", "pos_y", "pos_rx", "pos_ry")
+    assert result.rank.rank == len(result.names)
+    worst = max(abs(result.positioner_identified.value(n) - sim.stations.true.value(n))
+                for n in result.layout.positioner)
+    assert worst < 1e-6 and max(abs(v) for v in sim.stations.errors.values()) > 5e-4
+    unseen = {n for n in dataset_identifiability(ds).non_identifiable if n.startswith("pos_")}
+    assert unseen == set(ds.positioner.default_fixed())
