@@ -64,6 +64,9 @@ def test_positioner_file_errors_are_one_line_model_errors():
         ({**good, "joint": [{"limits_deg": [90, -90]}]}, "must be below upper"),
         ({**good, "joint": [{}]}, "needs 'limits'"),
         ({**good, "fixed": ["pos_q1"]}, "no parameter 'pos_q1'"),
+        ({**good, "placement": [1300, 0, 150]}, "'placement' x 1300 m is not a plausible position"),
+        ({**good, "joint": [{"d": 200, "limits_deg": [-90, 90]}]}, "joint 1 'd' 200 m"),
+        ({**good, "joint": [{"a": 10**400, "limits_deg": [-90, 90]}]}, "an integer of 401 digits"),
     ):
         with pytest.raises(ModelError, match=None) as info:
             positioner_from_dict(bad, "p.toml")

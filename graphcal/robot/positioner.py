@@ -36,6 +36,7 @@ import numpy as np
 
 from graphcal.errors import ModelError
 from graphcal.io import read_text
+from graphcal.units import LINK, POSITION
 
 PREFIX = "pos_"
 DH_KEYS = ("a", "alpha", "d", "theta")
@@ -292,9 +293,16 @@ def positioner_from_toml_text(text: str, origin: str) -> Positioner:
 
 
 def _num(value: Any, what: str) -> float:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e308:  # beyond a float's range
+        raise ModelError(f"{what} must be finite, got an integer of {len(str(abs(value)))} digits")
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise ModelError(f"{what} must be a finite number, got {value!r}")
+        raise ModelError(f"{what} must be a finite number, got {_shown(value)}")
     return float(value)
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _angle(table: Mapping[str, Any], key: str, what: str) -> float:
@@ -305,7 +313,7 @@ def _angle(table: Mapping[str, Any], key: str, what: str) -> float:
 
 def _triple(value: Any, what: str) -> tuple[float, float, float]:
     if not isinstance(value, list) or len(value) != 3:
-        raise ModelError(f"{what} must be [x, y, z], got {value!r}")
+        raise ModelError(f"{what} must be [x, y, z], got {_shown(value)}")
     return tuple(_num(v, what) for v in value)  # type: ignore[return-value]
 
 
@@ -323,8 +331,8 @@ def positioner_from_dict(data: Mapping[str, Any], origin: str) -> Positioner:
     dh, lower, upper = [], [], []
     for i, joint in enumerate(joints):
         what = f"{origin}: joint {i + 1}"
-        dh.append((_num(joint.get("a", 0.0), f"{what} 'a'"), _angle(joint, "alpha", what),
-                   _num(joint.get("d", 0.0), f"{what} 'd'"), _angle(joint, "theta", what)))
+        a, d = (LINK.check(_num(joint.get(k, 0.0), f"{what} '{k}'"), f"{what} '{k}'", ModelError) for k in "ad")
+        dh.append((a, _angle(joint, "alpha", what), d, _angle(joint, "theta", what)))
         key = "limits_deg" if "limits_deg" in joint else "limits"
         lim = joint.get(key)
         if not isinstance(lim, list) or len(lim) != 2:
@@ -333,10 +341,11 @@ def positioner_from_dict(data: Mapping[str, Any], origin: str) -> Positioner:
         if key == "limits_deg":
             lo, hi = math.radians(lo), math.radians(hi)
         if not lo < hi:
-            raise ModelError(f"{what} '{key}': lower {lim[0]} must be below upper {lim[1]}")
+            raise ModelError(f"{what} '{key}': lower {_shown(lim[0])} must be below upper {_shown(lim[1])}")
         lower.append(lo)
         upper.append(hi)
-    xyz = _triple(data.get("placement"), f"{origin}: 'placement' (m)")
+    xyz = tuple(POSITION.check(v, f"{origin}: 'placement' {k}", ModelError)
+                for k, v in zip("xyz", _triple(data.get("placement"), f"{origin}: 'placement' (m)")))
     if "placement_rotation_deg" in data:
         rot = tuple(math.radians(v) for v in _triple(data["placement_rotation_deg"],
                                                      f"{origin}: 'placement_rotation_deg'"))
