@@ -159,6 +159,11 @@ def test_report_measures_each_pose_from_its_station_centre():
     assert np.sqrt(np.mean(dev["nominal"] ** 2)) > 5 * np.sqrt(np.mean(dev["identified"] ** 2))
     ident = report_identifiability(result, ds)
     assert {n for n in ident.non_identifiable if n.startswith("pos_")} == set(ds.positioner.default_fixed())
+    from graphcal.report.document import _identifiability
+    from graphcal.sections import render_markdown
+
+    md = render_markdown("t", "s", (_identifiability(ident, 6, result.layout.fixed),), {})
+    assert "| e2 | n | n | n | n |" in md and "| - | - | - | - | - | - |" in md
 
 
 TURNTABLE = """name = "turntable"

@@ -112,6 +112,7 @@ def _sphere(result: CalibrationResult, dataset: Dataset) -> Section:
 def _identifiability(ident: Identifiability, n_joints: int, fixed: Sequence[str]) -> Section:
     fid = next((int(n[len("fixture"):-2]) for n in ident.names if n.startswith("fixture")), 0)
     marks = ident.table_3_1(n_joints, fid)
+    positioner = ident.positioner_table()
     blocks: list[Block] = [
         Para(f"Linearised at the {ident.at} over {ident.n_params} parameters and {ident.n_rows} rows: rank "
              f"{ident.rank_svd} (SVD) / {ident.rank_qr} (pivoted QR) of {ident.n_params}, relative tolerance "
@@ -119,6 +120,10 @@ def _identifiability(ident: Identifiability, n_joints: int, fixed: Sequence[str]
              f"{ident.threshold_angle * 1e3:g} mrad counts as non-identifiable."),
         table(marks[0], marks[1:], "Thesis Table 3.1 marks: - identifiable, n non-identifiable, "
                                     "0 zero Jacobian column, f not analysed."),
+        *([table(positioner[0][:5], [r[:5] for r in positioner[1:-2]], "The positioner's marks per joint (the "
+                 "same marks)."),
+           table(positioner[-2][1:], [positioner[-1][1:]], "The marks of the positioner's placement in the robot's "
+                 "base frame.")] if positioner else []),
     ]
     if ident.non_identifiable:
         blocks.append(table(("parameter", "reason"), [(n, ident.reasons[n]) for n in ident.non_identifiable],
