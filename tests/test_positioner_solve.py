@@ -115,6 +115,12 @@ def test_result_json_and_report_carry_the_positioner(tmp_path, capsys):
     ident = back.positioner_identified
     for name in fresh.layout.positioner:
         assert ident.value(name) == fresh.positioner_identified.value(name)
+    import json
+
+    from graphcal.robot.positioner import positioner_from_dict
+
+    written = positioner_from_dict(json.loads(out.read_text())["positioner"]["identified_model"], "r.json")
+    assert written.parameters == fresh.positioner_identified.parameters
     rows = back.parameter_rows()
     assert rows["pos_d2"]["fixed"] and not rows["pos_x"]["fixed"] and rows["pos_rx"]["unit"] == "rad"
     from graphcal.estimation.report_sections import summary_markdown

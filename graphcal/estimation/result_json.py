@@ -155,6 +155,8 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
                                "stddev": json_number(table[n]["stddev"]), "fixed": bool(table[n]["fixed"])}
                            for n in r.positioner.parameter_names},
             "model": r.positioner.to_dict(),
+            # the identified positioner, a positioner file's tables (graphcal.robot.positioner.positioner_from_dict)
+            "identified_model": r.positioner_identified.to_dict(),
         }
     if r.nominal.is_standard_six_axis:
         out["dh"] = r.identified.dh.tolist()
