@@ -32,8 +32,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
         from graphcal.program.program import load_program
 
         programs = [replace(load_program(p), tool=tuple(args.tool)) for p in programs]
+    given = [f for f, v in (("--station", args.station), ("--gimbal", args.gimbal),
+                            ("--positioner-noise", args.positioner_noise)) if v is not None]
+    if args.positioner is None and given:
+        raise GraphcalError(f"{', '.join(given)}: for programs on --positioner")
+    if args.positioner is not None and (args.station is None or args.gimbal is None):
+        raise GraphcalError("--positioner: give each program's --station (in order) and the --gimbal")
+    positioner = {} if args.positioner is None else dict(
+        positioner=args.positioner, stations=[tuple(s) for s in args.station], gimbal=tuple(args.gimbal),
+        positioner_noise=args.positioner_noise or 0.0)
     prediction = predict(programs, noise=noise_value(args.noise), options=solve_options(args),
-                         rod_length_sigma=args.rod_length_sigma)
+                         rod_length_sigma=args.rod_length_sigma, **positioner)
     print(prediction.report(), end="")
     if args.json is not None:
         write({args.json: prediction.json_text(stamp(args))})
@@ -71,6 +80,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the ball centre in the last link's frame the programs' joints are for, m (default: the "
                         "CSV's '# tool' line, which graphcal program --tool writes, else the robot file's tool)")
     add_prediction_flags(p)
+    p.add_argument("--positioner", metavar="NAME_OR_TOML",
+                   help="the programs are one per station of this positioner (graphcal program --positioner): "
+                        "predict the robot's and the positioner's stds together")
+    p.add_argument("--station", type=lambda t: floats(t, None, "--station"), action="append", metavar="E1,E2",
+                   help="with --positioner: each program's station, rad, in the programs' order (repeat)")
+    p.add_argument("--gimbal", type=point, metavar="X,Y,Z", help="with --positioner: the gimbal point in its last "
+                   "frame, m")
+    p.add_argument("--positioner-noise", type=float, metavar="SIGMA",
+                   help="with --positioner: its encoder noise std the recording will have, rad (default 0)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write the prediction as JSON")
     add_solve_flags(p)
     p.set_defaults(func=cmd_plan)

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from graphcal.errors import GraphcalError
+from graphcal.errors import GraphcalError, param
 from graphcal.estimation.identifiability import Observability, observability
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
@@ -32,6 +32,7 @@ from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
 from graphcal.robot.model import is_angle
 from graphcal.simulation.program_run import ProgramLike, _as_programs, simulate_program
+from graphcal.studies.positioner_plan import positioner_dataset
 
 
 @dataclass(frozen=True)
@@ -106,17 +107,29 @@ class Prediction(Reportable):
 
 
 def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequence[float] = 1e-4,
-            options: SolveOptions = SolveOptions(), rod_length_sigma: float | None = None) -> Prediction:
+            options: SolveOptions = SolveOptions(), rod_length_sigma: float | None = None, *,
+            positioner: str | None = None, stations: Sequence[Sequence[float]] | None = None,
+            gimbal: Sequence[float] | None = None, positioner_noise: float = 0.0) -> Prediction:
     """The stds a solve of ``programs`` (one per fixture) will give at joint noise ``noise`` (rad).
 
     ``options`` are the solve's (its fixed set, priors, noise model);
     ``rod_length_sigma`` (m) makes the rod a measured prior as in the dataset
-    the recording will have (default: known exactly, held fixed).
+    the recording will have (default: known exactly, held fixed). With a
+    ``positioner`` the programs are one per station (``stations``, rad) about
+    the ``gimbal`` (m, its last frame), and the stds are those of the robot and
+    the positioner identified together (:mod:`graphcal.studies.positioner_plan`;
+    ``positioner_noise`` rad its encoders').
     """
     progs: list[Program] = _as_programs(programs)
     sim = simulate_program(progs, errors={}, noise=noise, fixture_guess_error=0.0, rod_length_sigma=rod_length_sigma,
                            own_tool=True)
-    dataset = sim.dataset(exact=True, path="predicted")  # the nominal poses, on the sphere: no noise drawn
+    if positioner is not None:
+        if stations is None or gimbal is None:
+            raise GraphcalError(f"{param('positioner')}: give the programs' {param('stations')} and the "
+                                f"{param('gimbal')}")
+        dataset = positioner_dataset(sim, progs, positioner, stations, gimbal, positioner_noise)
+    else:
+        dataset = sim.dataset(exact=True, path="predicted")  # the nominal poses, on the sphere: no noise drawn
     result = solve(dataset, options)
     if not result.status.ok:
         raise GraphcalError(f"the program cannot identify the free parameters: {result.message}")
