@@ -40,16 +40,25 @@ def test_program_positioner_flags_are_one_line_errors(tmp_path, capsys):
     one_line_error(capsys, ["plan", tmp_path / "p.csv", "--positioner", "positioner2"], "--station", "--gimbal")
 
 
-def test_prediction_of_station_programs_covers_robot_and_positioner():
+GIMBAL = (0.15, 0.0, 0.10)
+STATIONS = [(-0.4, -1.5), (0.4, -0.5), (0.0, 0.5), (0.3, 1.5)]
+
+
+@pytest.fixture(scope="module")
+def station_programs():
+    """One coarse spiral program per station, each about the gimbal's nominal centre there."""
     from graphcal.program.options import SpiralOptions
-    from graphcal.studies.planning import predict
 
     pos = load_positioner("positioner2")
-    gimbal = (0.15, 0.0, 0.10)
-    stations = [(-0.4, -1.5), (0.4, -0.5), (0.0, 0.5), (0.3, 1.5)]
-    programs = [make_program("irb6640", tuple(pos.fixture_points(np.array([s]), gimbal).centre[0]), 0.794,
-                             ProgramOptions(directions=((0.0, 0.0, 1.0),), spiral=SpiralOptions(spacing=0.15)))
-                for s in stations]
+    return [make_program("irb6640", tuple(pos.fixture_points(np.array([s]), GIMBAL).centre[0]), 0.794,
+                         ProgramOptions(directions=((0.0, 0.0, 1.0),), spiral=SpiralOptions(spacing=0.15)))
+            for s in STATIONS]
+
+
+def test_prediction_of_station_programs_covers_robot_and_positioner(station_programs):
+    from graphcal.studies.planning import predict
+
+    programs, stations, gimbal = station_programs, STATIONS, GIMBAL
     both = predict(programs, positioner="positioner2", stations=stations, gimbal=gimbal)
     assert both.rank == both.n_params and {"pos_a1", "pos_rz", "fixture0_x"} <= set(both.std)
     assert all(np.isfinite(v) and v > 0 for v in both.std.values())
@@ -60,3 +69,28 @@ def test_prediction_of_station_programs_covers_robot_and_positioner():
         predict(programs[:3], positioner="positioner2", stations=stations[:3], gimbal=gimbal)
     with pytest.raises(GraphcalError, match="program 1: its fixture .* mm from the gimbal at station 1"):
         predict(programs, positioner="positioner2", stations=stations[::-1], gimbal=gimbal)
+
+
+def test_simulate_runs_station_programs_on_the_true_positioner(station_programs, tmp_path, capsys):
+    import json
+
+    from graphcal.cli import main
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.solve import solve
+
+    paths = [p.write_csv(tmp_path / f"p{k}.csv") for k, p in enumerate(station_programs)]
+    out = tmp_path / "sim"
+    argv = ["simulate", str(out), *[a for p in paths for a in ("--program", str(p))], "--positioner", "positioner2",
+            *[f"--station={s[0]},{s[1]}" for s in STATIONS], "--gimbal", "0.15,0,0.1", "--positioner-noise", "1e-4", "--seed", "2"]
+    assert main(argv) == 0
+    assert "from 4 station program(s) on positioner2" in capsys.readouterr().out
+    ds = load_dataset(out)
+    assert ds.positioner_noise == (1e-4, 1e-4) and len(ds.fixtures) == 1
+    result = solve(ds)
+    truth = json.loads((out / "truth.json").read_text())["positioner"]["parameters"]
+    rows = result.parameter_rows()
+    worst = max(abs(rows[n]["estimate"] - truth[n]) / rows[n]["stddev"] for n in result.layout.positioner)
+    # 84 poses, 56 degrees of freedom: the reduced chi-square's std is 0.19
+    assert result.converged and worst < 4 and abs(result.reduced_chi2 - 1) < 0.4
+    one_line_error(capsys, argv[:4] + ["--positioner", "positioner2", "--station", "0.3,1.5", "--gimbal", "0.15,0,0.1",
+                                       "--overwrite"], "program 1: its fixture is", "mm from the gimbal")

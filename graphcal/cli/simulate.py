@@ -41,8 +41,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise GraphcalError("--station, --gimbal and --positioner-noise are for a gimbal on --positioner")
     if args.program:
         if args.positioner is not None:
-            raise GraphcalError("--positioner: a program does not move a positioner yet; simulate random poses "
-                                "on the positioner's stations instead (no --program)")
+            return _simulate_station_programs(args, inputs)
         return _simulate_program(args, inputs)
     if args.stream is not None:
         raise GraphcalError("--stream sends a program's recorded poses: give the program with --program")
@@ -85,6 +84,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"wrote {args.outdir}: {sim.q_true.shape[0]} poses of a shadow {sim.nominal.name} on {where}, "
         f"noise {_noise_text(sim)} urad, max {off} before noise {np.max(np.abs(sim.sphere_residual)):.1e} m"
     )
+    return 0
+
+
+def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path]) -> int:
+    """``graphcal simulate OUTDIR --program P1.csv ... --positioner P --station E ... --gimbal X,Y,Z``."""
+    from graphcal.simulation.shadow import errors_from_spec
+    from graphcal.simulation.station_run import simulate_station_programs
+
+    if args.station is None or args.gimbal is None:
+        raise GraphcalError("--positioner with --program: give each program's --station (in order) and the --gimbal "
+                            "they were planned for")
+    for flag, given in (("--fixture", args.fixture), ("--stream", args.stream), ("--gravity", args.gravity),
+                        ("--distance-sigma", args.distance_sigma)):
+        if given:
+            raise GraphcalError(f"{flag}: not with --positioner and --program (the positioner places the gimbal)")
+    errors = errors_from_spec(args.errors)
+    own = None if errors is None else {k: v for k, v in errors.items() if k.startswith("pos_")}
+    robot = None if errors is None else {k: v for k, v in errors.items() if not k.startswith("pos_")}
+    sim = simulate_station_programs(args.program, args.positioner, [tuple(s) for s in args.station], args.gimbal,
+                                    errors=robot, positioner_errors=own, noise=_noise(args),
+                                    positioner_noise=args.positioner_noise or 0.0, seed=args.seed,
+                                    rod_length=args.rod_length)
+    sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
+    print(f"wrote {args.outdir}: {sim.q_true.shape[0]} recorded spiral poses of a shadow {sim.nominal.name} from "
+          f"{len(args.program)} station program(s) on {sim.stations.nominal.name}; rod {sim.rod_length} m, noise "
+          f"{_noise_text(sim)} urad")
     return 0
 
 

@@ -76,7 +76,14 @@ def plan_stations(spec, n_poses: int, rng: np.random.Generator) -> StationPlan:
         raise GraphcalError(f"{param('positioner')}: the positioner carries one ball-bar gimbal at "
                             f"{param('gimbal')}; give no fixtures and no sockets with it")
     pos = load_positioner(spec.positioner)
-    stations = np.asarray(spec.stations if spec.stations is not None else default_stations(pos), dtype=float)
+    return station_plan(pos, spec.stations if spec.stations is not None else default_stations(pos), spec.gimbal,
+                        spec.positioner_errors, n_poses, rng)
+
+
+def station_plan(pos: Positioner, stations, gimbal, errors, n_poses: int, rng: np.random.Generator) -> StationPlan:
+    """The stations (m, joints) rad of ``pos`` with the gimbal at ``gimbal`` (m, its last frame), the true
+    positioner off by ``errors`` (None: random, from ``rng``) and ``n_poses`` shared among the stations."""
+    stations = np.asarray(stations, dtype=float)
     if stations.ndim != 2 or stations.shape[1] != pos.n_joints or stations.shape[0] < 1:
         raise GraphcalError(f"{param('stations')}: each station gives the {pos.n_joints} reading(s) of positioner "
                             f"'{pos.name}' in rad")
@@ -85,10 +92,10 @@ def plan_stations(spec, n_poses: int, rng: np.random.Generator) -> StationPlan:
         k = int(np.argmin(inside))
         raise GraphcalError(f"{param('stations')}: station {k + 1} {stations[k].tolist()} rad is outside the "
                             f"limits of positioner '{pos.name}'")
-    errors = dict(random_positioner_errors(pos, rng) if spec.positioner_errors is None else spec.positioner_errors)
+    errors = dict(random_positioner_errors(pos, rng) if errors is None else errors)
     pos.check_names(errors)
     true = pos.with_parameters({n: pos.value(n) + v for n, v in errors.items()})
-    gimbal = np.asarray(spec.gimbal, dtype=float)
+    gimbal = np.asarray(gimbal, dtype=float)
     m = stations.shape[0]
     counts = tuple(n_poses // m + (1 if k < n_poses % m else 0) for k in range(m))
     return StationPlan(nominal=pos, true=true, errors=errors, stations=stations,
