@@ -34,7 +34,8 @@ def test_program_positioner_flags_are_one_line_errors(tmp_path, capsys):
     one_line_error(capsys, ["program", "--station", "0,0", *out], "--station", "--positioner")
     one_line_error(capsys, [*base, "--station", "0,0"], "--gimbal")
     one_line_error(capsys, [*base, "--station", "3,0", "--gimbal", "0.15,0,0.1"], "--station 3.0,0.0", "limits")
-    one_line_error(capsys, [*base, "--station", "0,0", "--gimbal", "0.15,0,0.1", "--predict"], "--predict")
+    one_line_error(capsys, [*base, "--station", "0,0", "--gimbal", "0.15,0,0.1", "--predict"], "--predict",
+                   "graphcal plan")
     assert not (tmp_path / "p.mod").exists()
     one_line_error(capsys, ["plan", tmp_path / "p.csv", "--station", "0,0"], "--station", "for programs on --positioner")
     one_line_error(capsys, ["plan", tmp_path / "p.csv", "--positioner", "positioner2"], "--station", "--gimbal")
@@ -94,3 +95,12 @@ def test_simulate_runs_station_programs_on_the_true_positioner(station_programs,
     assert result.converged and worst < 4 and abs(result.reduced_chi2 - 1) < 0.4
     one_line_error(capsys, argv[:4] + ["--positioner", "positioner2", "--station", "0.3,1.5", "--gimbal", "0.15,0,0.1",
                                        "--overwrite"], "program 1: its fixture is", "mm from the gimbal")
+
+
+def test_record_refuses_a_positioner_experiment_in_one_line(tmp_path, capsys):
+    from graphcal.data.dataset import resolve_dataset
+
+    experiment = resolve_dataset("irb6640_positioner") / "experiment.toml"
+    one_line_error(capsys, ["record", tmp_path / "rec", "--listen", "127.0.0.1:0", "--experiment", experiment],
+                   "[positioner]", "does not record a positioner's readings yet")
+    assert not (tmp_path / "rec").exists()

@@ -163,9 +163,13 @@ def _station(args: argparse.Namespace) -> tuple[tuple[float, ...], str] | None:
     if args.station is None or args.gimbal is None or args.fixture is not None:
         raise ProgramError("--positioner plans one station: give --station E1,E2 (rad) and --gimbal X,Y,Z (m, in "
                            "its last frame), not --fixture (the gimbal's centre there is computed)")
-    if args.record is not None or args.urscript is not None or args.predict:
-        raise ProgramError("--positioner: --record, --urscript and --predict do not know the positioner yet; "
-                           "write the station's program with --rapid / --csv")
+    if args.predict:
+        raise ProgramError("--positioner with --predict: one station cannot identify the positioner; plan one "
+                           "program per station and predict them together with graphcal plan P1.csv ... "
+                           "--positioner, --station per program, --gimbal")
+    if args.record is not None or args.urscript is not None:
+        raise ProgramError("--positioner: --record and --urscript do not know the positioner yet; write the "
+                           "station's program with --rapid / --csv")
     pos = load_positioner(args.positioner)
     if len(args.station) != pos.n_joints or not pos.in_limits(np.asarray(args.station)).all():
         raise ProgramError(f"--station {','.join(map(str, args.station))}: positioner '{pos.name}' takes "

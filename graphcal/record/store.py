@@ -138,6 +138,9 @@ class PoseStore:
             setup = Experiment.from_mapping(config, source=experiment, base_dir=base)
         except GraphcalError as exc:
             raise RecordError(str(exc)) from None
+        if setup.positioner is not None:  # the live estimate takes no positioner readings yet
+            raise RecordError(f"{experiment}: [positioner]: graphcal record does not record a positioner's readings "
+                              "yet; record the station programs' poses and solve the dataset")
         robot, ids = setup.robot, setup.fixture_ids
         if not resuming:
             try:
