@@ -56,7 +56,8 @@ def test_fixture_point_derivatives_match_finite_differences():
 
 
 def test_positioner_file_errors_are_one_line_model_errors():
-    good = {"name": "p", "placement": [1, 0, 0], "joint": [{"limits_deg": [-90, 90]}]}
+    good = {"name": "p", "placement": [1, 0, 0], "joint": [{"limits_deg": [-90, 90]}],
+            "fixed": ["pos_a1", "pos_alpha1", "pos_d1", "pos_theta1", "pos_z", "pos_rz"]}
     assert positioner_from_dict(good, "p.toml").n_joints == 1
     for bad, needle in (
         ({**good, "joint": []}, "one or two [[joint]]"),
@@ -64,6 +65,7 @@ def test_positioner_file_errors_are_one_line_model_errors():
         ({**good, "joint": [{"limits_deg": [90, -90]}]}, "must be below upper"),
         ({**good, "joint": [{}]}, "needs 'limits'"),
         ({**good, "fixed": ["pos_q1"]}, "no parameter 'pos_q1'"),
+        ({k: v for k, v in good.items() if k != "fixed"}, "a one-axis positioner names its fixed set"),
         ({**good, "placement": [1300, 0, 150]}, "'placement' x 1300 m is not a plausible position"),
         ({**good, "joint": [{"d": 200, "limits_deg": [-90, 90]}]}, "joint 1 'd' 200 m"),
         ({**good, "joint": [{"a": 10**400, "limits_deg": [-90, 90]}]}, "an integer of 401 digits"),

@@ -161,8 +161,9 @@ class Positioner:
         return replace(self, dh=dh, placement=tuple(p[n] for n in placement_names()))  # type: ignore[arg-type]
 
     def default_fixed(self) -> tuple[str, ...]:
-        """The parameters held at nominal unless told otherwise: the file's ``fixed``, else (two or more
-        axes) the first joint's ``d``, ``theta`` and the last joint's ``a``, ``alpha``, ``d``, ``theta``."""
+        """The parameters held at nominal unless told otherwise: the file's ``fixed`` (a one-axis positioner's
+        file must give it), else the first joint's ``d``, ``theta`` and the last joint's ``a``, ``alpha``,
+        ``d``, ``theta``."""
         if self.fixed is not None:
             return self.fixed
         m = self.n_joints
@@ -354,6 +355,10 @@ def positioner_from_dict(data: Mapping[str, Any], origin: str) -> Positioner:
     pos = Positioner(name=name, dh=tuple(dh), placement=(*xyz, *rot), lower=tuple(lower), upper=tuple(upper),
                      description=str(data.get("description", "")))
     fixed = data.get("fixed")
+    if fixed is None and pos.n_joints == 1:
+        raise ModelError(f"{origin}: a one-axis positioner names its fixed set (fixed = [...]): its joint's four "
+                         "DH parameters and the two placement parameters along and about its axis (pos_z, pos_rz "
+                         "for a vertical axis), which its gimbal point absorbs")
     if fixed is not None:
         if not isinstance(fixed, list) or not all(isinstance(f, str) for f in fixed):
             raise ModelError(f"{origin}: 'fixed' must be a list of positioner parameter names")
