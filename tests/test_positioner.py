@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from graphcal.errors import ModelError
-from graphcal.robot.positioner import builtin_positioners, load_positioner, positioner_from_dict
+from graphcal.robot.positioner import (
+    builtin_positioners,
+    load_positioner,
+    positioner_from_dict,
+    positioner_from_toml_text,
+)
 
 
 def _perturbed():
@@ -75,3 +80,5 @@ def test_positioner_file_errors_are_one_line_model_errors():
         assert needle in str(info.value) and "\n" not in str(info.value)
     with pytest.raises(ModelError, match="unknown positioner 'nope'"):
         load_positioner("nope")
+    with pytest.raises(ModelError, match="an integer too long to read"):
+        positioner_from_toml_text('name = "p"\nplacement = [' + "9" * 5000 + ', 0, 0]\n', "p.toml")

@@ -289,7 +289,9 @@ def positioner_from_toml_text(text: str, origin: str) -> Positioner:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{origin}: not valid TOML: {exc}") from None
+        raise ModelError(f"{origin}: TOML syntax error: {exc}") from None
+    except ValueError:  # tomllib's int() of more than 4300 digits
+        raise ModelError(f"{origin}: an integer too long to read (more than 4300 digits)") from None
     return positioner_from_dict(data, origin)
 
 
