@@ -40,7 +40,6 @@ FLAGS: dict[str, str] = {
     "overwrite": "--overwrite",
     "path": "--path",
     "positioner": "--positioner",
-    "positioner_fixed": "--positioner-fixed",
     "stations": "--station",
     "gimbal": "--gimbal",
     "refine": "--refine",

@@ -301,7 +301,7 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
             try:
                 pos.check_names([n for n in names if is_positioner_name(n)])
             except GraphcalError as exc:
-                raise SolveError(f"{param(what)}: {exc}") from None
+                raise SolveError(f"{what if what == 'positioner_fixed' else param(what)}: {exc}") from None
         base = pos.default_fixed() if given is None else tuple(given)
         held = (set(base) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
         pos_fixed = tuple(FixedParameter(n, ("default" if given is None else "options") if n in base else "fix",

@@ -44,8 +44,8 @@ def simulate_station_programs(programs: ProgramLike | Sequence[ProgramLike], pos
         off = float(np.linalg.norm(np.asarray(prog.fixture, dtype=float) - centre))
         if off > 1e-6:
             raise GraphcalError(f"program {k + 1}: its fixture is {off * 1e3:.3f} mm from the gimbal at station "
-                                f"{k + 1} {plan.stations[k].tolist()} rad; plan it with --positioner, --station, "
-                                "--gimbal")
+                                f"{k + 1} {plan.stations[k].tolist()} rad; plan it for its station ({param('positioner')}, "
+                                f"{param('stations')}, {param('gimbal')})")
     sim = simulate_program(progs, errors=errors, noise=noise, seed=seed, rod_length=rod_length,
                            fixtures=[tuple(c) for c in plan.centres], fixture_guess_error=fixture_guess_error)
     e_true = plan.stations[sim.fixture_id]

@@ -38,7 +38,8 @@ def positioner_dataset(sim: Simulation, programs: Sequence, positioner: str, sta
         if off > CENTRE_TOLERANCE:
             raise GraphcalError(f"program {k + 1}: its fixture {[round(float(v), 6) for v in program.fixture]} m is "
                                 f"{off * 1e3:.3f} mm from the gimbal at station {k + 1} "
-                                f"{stations[k].tolist()} rad; plan it with --positioner, --station, --gimbal")
+                                f"{stations[k].tolist()} rad; plan it for its station ({param('positioner')}, "
+                                f"{param('stations')}, {param('gimbal')})")
     experiment = dict(sim.experiment())
     experiment["fixture"] = [{"id": 0, "centre": [float(v) for v in gimbal]}]
     experiment.pop("fixture_distance", None)
