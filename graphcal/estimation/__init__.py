@@ -11,12 +11,15 @@
   ``far``: parameters moved beyond any plausible error, and the likely cause;
 - ``layout``: the names of the estimated quantities and their columns; ``chain``: a batch's kinematics at its
   current parameters; ``priors``: weak priors toward nominal and what the data determined against them;
+- ``gravity_load``: the gravity torques that load the joints when no torque columns are recorded;
+- ``positioner``: fixture centres that move with an external positioner's joints;
 - ``rank``: the rank check of a solve; ``identifiability``: the full analysis (thesis 3.5);
 - ``solve``: the pipeline of stages, GTSAM Levenberg-Marquardt and marginals; ``lm``: LM driven one iteration
   at a time; ``result``: :class:`CalibrationResult`; ``diagnostics``: its :class:`Status` and what the
   solve found on its way;
 - ``result_json`` with ``result_schema``: the result's file form, written and read back; ``evaluate``: a result
   read from a file evaluated on its dataset, no solve;
+- ``generalisation``: will the calibration generalise beyond its poses (a verdict with reasons);
 - ``fit_report``: the lmfit-style text and Markdown report; ``report_sections``: the sections made of the result;
 - ``live``: the estimate while the robot is still recording (``gtsam.ISAM2``);
 - ``scale``: the thesis's two-rod interpolation (3.4); ``resolve``: re-solving a result JSON.

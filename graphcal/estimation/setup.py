@@ -24,6 +24,7 @@ from graphcal.estimation.outliers import equivalent_threshold
 from graphcal.estimation.priors import WEAK_PRIOR_SIGMA, check_prior, uses_weak_priors, weak_priors
 from graphcal.estimation.seating import SEATING_START
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
+from graphcal.robot.positioner import is_positioner_name
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,8 @@ class Setup:
     #: per pose of ``dataset``, whether it is on a socket fixture
     on_socket: np.ndarray
     chosen: ChosenFixed | None = None
+    #: the positioner's parameters held at nominal (``source`` ``"default"``: its default fixed set)
+    positioner_fixed: tuple[FixedParameter, ...] = ()
 
     @property
     def has_sphere(self) -> bool:
@@ -151,10 +154,11 @@ def chooses_from_data(model: RobotModel, dataset: Dataset, options: SolveOptions
 
 
 def check_names(model: RobotModel, options: SolveOptions) -> None:
-    """Refuse a fixed, fix or free name the model does not have."""
+    """Refuse a fixed, fix or free name the model does not have (a positioner's ``pos_`` names are checked
+    against the dataset's positioner when the set-up is settled)."""
     for what, names in (("fix", options.fix), ("free", options.free), ("fixed", options.fixed or ())):
         try:
-            model.check_names(names)
+            model.check_names([n for n in names if not is_positioner_name(n)])
         except GraphcalError as exc:
             raise SolveError(f"--{what}: {exc}") from None
 
@@ -286,8 +290,29 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
     free = tuple(n for n in model.parameter_names if n not in fixed_names)
     springs = compliance_joints(model, dataset, options)
     rod = rod_setup(dataset, options, has_sphere, dataset.rod_length if rod_length is None else float(rod_length))
+    pos_fixed: tuple[FixedParameter, ...] = ()
+    pos_free: tuple[str, ...] = ()
+    if dataset.positioner is None:
+        named = [n for n in (*options.fix, *options.free) if is_positioner_name(n)]
+        if named:
+            raise SolveError(f"{dataset.path}: {named[0]} names a positioner parameter, and the dataset has no "
+                             "[positioner]")
+    if dataset.positioner is not None:
+        given = options.positioner_fixed
+        pos = dataset.positioner
+        for what, names in (("positioner_fixed", given or ()), ("fix", options.fix), ("free", options.free)):
+            try:
+                pos.check_names([n for n in names if is_positioner_name(n)])
+            except GraphcalError as exc:
+                raise SolveError(f"{what if what == 'positioner_fixed' else param(what)}: {exc}") from None
+        base = pos.default_fixed() if given is None else tuple(given)
+        held = (set(base) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
+        pos_fixed = tuple(FixedParameter(n, ("default" if given is None else "options") if n in base else "fix",
+                                         pos.fixed_reason(n) if given is None and n in base else "")
+                          for n in pos.parameter_names if n in held)
+        pos_free = tuple(n for n in dataset.positioner.parameter_names if n not in held)
     layout = Layout(free=free, fixed=fixed_names, fixture_ids=dataset.fixture_ids, rod_free=rod.free,
-                    compliance=tuple(spring_name(j) for j in springs))
+                    compliance=tuple(spring_name(j) for j in springs), positioner=pos_free)
     priors = all_priors(dataset, options)
     scale = scale_fixed_by(model, dataset, layout, priors, has_sphere)
     if check_scale and not scale:
@@ -304,7 +329,8 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
     return Setup(dataset=dataset, model=model, options=options, layout=layout, fixed=fixed, priors=tuple(entries),
                  rod=rod, noise=noise, excluded_rows=excluded, springs=springs, scale_fixed_by=tuple(scale),
                  on_socket=on_socket,
-                 chosen=chosen if chooses_from_data(dataset.robot, dataset, options) else None)
+                 chosen=chosen if chooses_from_data(dataset.robot, dataset, options) else None,
+                 positioner_fixed=pos_fixed)
 
 
 def describe(setup: Setup) -> dict[str, str]:
@@ -357,4 +383,14 @@ def describe(setup: Setup) -> dict[str, str]:
     }
     if setup.chosen is not None:
         out["chosen_fixed"] = setup.chosen.describe()
+    if dataset.positioner is not None:
+        carried = ", ".join(map(str, dataset.positioner_fixtures))
+        by_reason: dict[str, list[str]] = {}
+        for f in setup.positioner_fixed:
+            by_reason.setdefault(f.reason, []).append(f.name)
+        held = "; ".join(", ".join(names) + (f" ({reason})" if reason else "") for reason, names in by_reason.items())
+        out["positioner"] = (f"{dataset.positioner.name} ({dataset.positioner.n_joints} axes, readings "
+                             f"{', '.join(dataset.positioner.joint_columns)}) carries fixture {carried}, whose "
+                             f"coordinates are in its last frame; estimated: {', '.join(layout.positioner) or 'none'}; "
+                             f"held at nominal: {held or 'none'}")
     return out

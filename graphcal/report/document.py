@@ -97,7 +97,10 @@ def _sphere(result: CalibrationResult, dataset: Dataset) -> Section:
     return Section("sphere", "Poses on the fitted sphere", (
         Para("Like thesis Figs 3.4 and 3.5: the tool points p(q) of the identified model on each fixture's fitted "
              f"sphere (radius = rod length {result.rod_length:.6f} m), and every pose's distance from the "
-             "sphere's surface for the nominal and for the identified model."),
+             "sphere's surface for the nominal and for the identified model."
+             + (" A fixture on the positioner has its centre (and guess) in the positioner's last frame; each pose "
+                "is measured from, and drawn about, its own station's centre." if result.positioner is not None
+                else "")),
         Image("sphere", "tool points on the fitted sphere, and their radial deviation in um",
               "Left: tool points (mm) and the fitted sphere. Right: radial deviation (um) from the fitted sphere, "
               "nominal model against identified model."),
@@ -109,6 +112,7 @@ def _sphere(result: CalibrationResult, dataset: Dataset) -> Section:
 def _identifiability(ident: Identifiability, n_joints: int, fixed: Sequence[str]) -> Section:
     fid = next((int(n[len("fixture"):-2]) for n in ident.names if n.startswith("fixture")), 0)
     marks = ident.table_3_1(n_joints, fid)
+    positioner = ident.positioner_table()
     blocks: list[Block] = [
         Para(f"Linearised at the {ident.at} over {ident.n_params} parameters and {ident.n_rows} rows: rank "
              f"{ident.rank_svd} (SVD) / {ident.rank_qr} (pivoted QR) of {ident.n_params}, relative tolerance "
@@ -116,6 +120,10 @@ def _identifiability(ident: Identifiability, n_joints: int, fixed: Sequence[str]
              f"{ident.threshold_angle * 1e3:g} mrad counts as non-identifiable."),
         table(marks[0], marks[1:], "Thesis Table 3.1 marks: - identifiable, n non-identifiable, "
                                     "0 zero Jacobian column, f not analysed."),
+        *([table(positioner[0][:5], [r[:5] for r in positioner[1:-2]], "The positioner's marks per joint (the "
+                 "same marks)."),
+           table(positioner[-2][1:], [positioner[-1][1:]], "The marks of the positioner's placement in the robot's "
+                 "base frame.")] if positioner else []),
     ]
     if ident.non_identifiable:
         blocks.append(table(("parameter", "reason"), [(n, ident.reasons[n]) for n in ident.non_identifiable],
@@ -237,7 +245,7 @@ def report_identifiability(result: CalibrationResult, dataset: Dataset) -> Ident
     return linearised_identifiability(
         fitted, at="solution", model=result.identified,
         centres={fid: result.fixture_centre(fid) for fid in result.layout.fixture_ids}, rod_length=result.rod_length,
-        options=result.problem_options)
+        options=result.problem_options, positioner=result.positioner_identified)
 
 
 

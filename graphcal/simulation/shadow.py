@@ -13,7 +13,6 @@ goes to ``truth.json`` and ``truth_poses.csv`` beside the dataset.
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -28,11 +27,11 @@ from graphcal.errors import GraphcalError, param
 from graphcal.robot.files import load_robot, looks_like_path
 from graphcal.robot.geometry import default_setup
 from graphcal.robot.gravity import deflection, friction_torque, motor_torques
-from graphcal.robot.ik import position_ik, project_to_sphere
-from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.simulation.defaults import FRICTION_VALUES
 from graphcal.simulation.encoders import quantise
+from graphcal.simulation.positioner import StationPlan, plan_stations
+from graphcal.simulation.reach import reach_socket, reach_sphere
 from graphcal.units import JOINT_NOISE, POSITION, ROD
 
 #: noise_sigma (rad) written for a noise-free simulation (far below any encoder's resolution).
@@ -149,6 +148,15 @@ class SimulationSpec:
     #: the encoders resolve this, rad (0: exact readings): every reading is rounded to a multiple of it,
     #: written as ``[joints] quantum``, whose variance ``quantum**2 / 12`` the loader adds to the noise
     quantum: float = 0.0
+    #: an external positioner (a built-in name or a positioner TOML path) carrying the one gimbal at
+    #: ``gimbal`` (m, in its last frame) to ``stations`` (readings, rad; None: a default grid), the poses
+    #: shared among them; ``positioner_errors`` (None: random on its free parameters) make the true
+    #: positioner, ``positioner_noise`` (rad) its encoders' noise
+    positioner: str | None = None
+    stations: tuple[tuple[float, ...], ...] | None = None
+    gimbal: tuple[float, float, float] = (0.15, 0.0, 0.10)
+    positioner_errors: Mapping[str, float] | None = None
+    positioner_noise: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,6 +193,10 @@ class Simulation:
         """``inertials`` as the dataset names it: a file by its absolute path."""
         given = self.spec.inertials
         return str(Path(given).resolve()) if given is not None and looks_like_path(given) else given
+    #: with ``spec.positioner``: its stations and truth, and the readings ``e`` (N, m) rad true and recorded
+    stations: StationPlan | None = None
+    e_true: np.ndarray | None = None
+    e_measured: np.ndarray | None = None
 
     @property
     def input_files(self) -> list[Path]:
@@ -231,6 +243,9 @@ class Simulation:
                 out["friction"] = {k: params[:, i].tolist() for i, k in enumerate(FRICTION_KEYS)}
         if self.spec.fixed is not None:
             out["identification"] = {"fixed": list(self.spec.fixed)}
+        if self.stations is not None:
+            out["positioner"] = {"model": self.spec.positioner,
+                                 **({"noise_sigma": self.spec.positioner_noise} if self.spec.positioner_noise else {})}
         return out
 
     def truth(self) -> dict:
@@ -248,6 +263,7 @@ class Simulation:
             "sphere_residual_max": float(np.max(np.abs(self.sphere_residual))),
             "gravity": bool(self.spec.gravity),
             "model": self.true.model_block(),
+            **({} if self.stations is None else {"positioner": self.stations.truth(self.spec.positioner_noise)}),
             **self.extra_truth,
         }
 
@@ -259,8 +275,9 @@ class Simulation:
         q = self.q_true if exact else self.q_measured
         extra = None if self.approach is None else {
             f"approach{j + 1}": tuple(str(int(v)) for v in self.approach[:, j]) for j in range(self.approach.shape[1])}
+        e = self.e_true if exact else self.e_measured
         return Dataset.from_arrays(self.experiment(), q, self.fixture_id, self.torques, self.velocities, extra,
-                                   robot=self.nominal, path=path)
+                                   robot=self.nominal, path=path, e=e)
 
     def poses_csv(self) -> str:
         """poses.csv text: q1..qn (rad), with several fixtures the fixture id, then torques and velocities."""
@@ -295,6 +312,10 @@ class Simulation:
         if copied is not None:  # the dataset carries its robot: it loads from anywhere
             files[copied] = Path(self.spec.robot)
             dataset = replace(dataset, config={**dataset.config, "robot": copied}, robot_spec=copied)
+        if self.stations is not None and looks_like_path(self.spec.positioner):  # carried, as the robot file is
+            files["positioner.toml"] = Path(self.spec.positioner)
+            dataset = replace(dataset, config={**dataset.config,
+                                               "positioner": {**dataset.config["positioner"], "model": "positioner.toml"}})
         files["truth.json"] = json.dumps(self.truth(), indent=2) + "\n"
         files["truth_poses.csv"] = self.truth_csv()
         return write_dataset(dataset, outdir, overwrite=overwrite, inputs=[*self.input_files, *inputs],
@@ -313,88 +334,6 @@ def _robot_file_name(robot: str) -> str | None:
         return None
     source = Path(robot)
     return source.name if source.name not in (EXPERIMENT, POSES, "truth.json", "truth_poses.csv") else "robot" + source.suffix
-
-
-def _sphere_targets(rng: np.random.Generator, centre: np.ndarray, radius: float, cap: float, m: int) -> np.ndarray:
-    """m points uniformly on the cap of half angle ``cap`` (rad) around +z."""
-    cos_t = rng.uniform(math.cos(cap), 1.0, m)
-    sin_t = np.sqrt(1.0 - cos_t**2)
-    phi = rng.uniform(-math.pi, math.pi, m)
-    dirs = np.column_stack([sin_t * np.cos(phi), sin_t * np.sin(phi), cos_t])
-    return centre + radius * dirs
-
-
-def ik_seeds_toward(model: RobotModel, rng: np.random.Generator, targets: np.ndarray) -> np.ndarray:
-    """IK starting joints, one per target (m, 3): the base turned toward the target, the other
-    joints uniform in the middle 60 % of their ranges."""
-    lo, hi = np.asarray(model.lower), np.asarray(model.upper)
-    mid, half = model.sampling_range()
-    q = mid + half * rng.uniform(-0.6, 0.6, (targets.shape[0], model.n_joints))
-    q[:, 0] = np.clip(np.arctan2(targets[:, 1], targets[:, 0]) - model.theta[0], lo[0], hi[0])
-    return q
-
-
-def reach_sphere(
-    nominal: RobotModel,
-    true: RobotModel,
-    centre: np.ndarray,
-    radius: float,
-    n: int,
-    rng: np.random.Generator,
-    cap: float,
-    margin: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """n true joint configurations of the shadow robot on one sphere.
-
-    Returns ``(q_true (n, joints), residual (n,))``. Raises GraphcalError when
-    the sphere is mostly out of reach.
-    """
-    found: list[np.ndarray] = []
-    total = 0
-    attempts = 0
-    lo = np.asarray(nominal.lower) + margin
-    hi = np.asarray(nominal.upper) - margin
-    while total < n and attempts < 20:
-        attempts += 1
-        m = max(64, 3 * (n - total))
-        targets = _sphere_targets(rng, centre, radius, cap, m)
-        q, ok = position_ik(nominal, targets, ik_seeds_toward(nominal, rng, targets))
-        q, on_sphere = project_to_sphere(true, q, centre, radius)
-        ok &= on_sphere & np.all((q >= lo) & (q <= hi), axis=1)
-        found.append(q[ok])
-        total += int(ok.sum())
-    if total < n:
-        raise GraphcalError(
-            f"only {total} of {n} poses on the sphere (centre {list(np.round(centre, 4))} m, "
-            f"rod {radius} m) are reachable inside the joint limits of {nominal.name}; "
-            "move the fixture or shorten the rod"
-        )
-    q_true = np.concatenate(found)[:n]
-    residual = np.linalg.norm(tool_positions(true, q_true) - centre, axis=1) - radius
-    return q_true, residual
-
-
-def reach_socket(nominal: RobotModel, true: RobotModel, centre: np.ndarray, n: int, rng: np.random.Generator,
-                 margin: float, seat: float) -> tuple[np.ndarray, np.ndarray]:
-    """n true joint configurations of the shadow robot with its ball in the socket at ``centre`` (m), each
-    from a random start (so in a spread of orientations), the ball off the centre by N(0, ``seat``) m per
-    axis. Returns ``(q_true (n, joints), distance of the ball from the centre (n,) m)``."""
-    found: list[np.ndarray] = []
-    lo, hi = np.asarray(nominal.lower) + margin, np.asarray(nominal.upper) - margin
-    mid, half = nominal.sampling_range()  # continuous joints: one turn either way
-    for _ in range(20):
-        m = max(64, 3 * (n - sum(len(f) for f in found)))
-        targets = centre + rng.normal(0.0, seat, (m, 3)) if seat > 0 else np.broadcast_to(centre, (m, 3))
-        seeds = mid + half * rng.uniform(-0.8, 0.8, (m, nominal.n_joints))
-        q, ok = position_ik(true, targets, seeds, tol=1e-12)
-        found.append(q[ok & np.all((q >= lo) & (q <= hi), axis=1)])
-        if sum(len(f) for f in found) >= n:
-            break
-    q_true = np.concatenate(found)[:n]
-    if len(q_true) < n:
-        raise GraphcalError(f"only {len(q_true)} of {n} poses put the ball in the socket at "
-                            f"{list(np.round(centre, 4))} m inside the joint limits of {nominal.name}; move the socket")
-    return q_true, np.linalg.norm(tool_positions(true, q_true) - centre, axis=1)
 
 
 def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
@@ -484,6 +423,8 @@ def simulate(spec: SimulationSpec) -> Simulation:
     if rod <= 0:
         raise GraphcalError(f"rod length must be positive, got {rod} m")
 
+    if spec.positioner is not None:
+        return _simulate_on_positioner(spec, nominal, true, errors, float(rod), noise, rng)
     counts = [spec.n_poses // len(centres) + (1 if k < spec.n_poses % len(centres) else 0) for k in range(len(centres))]
     q_parts, res_parts, ids = [], [], []
     if spec.fixture_kind not in ("sphere", "socket"):
@@ -501,6 +442,28 @@ def simulate(spec: SimulationSpec) -> Simulation:
         ids.append(np.full(count, fid, dtype=int))
     return record(spec, nominal, true, errors, centres, float(rod), noise, np.concatenate(q_parts),
                   np.concatenate(ids), np.concatenate(res_parts), rng)
+
+
+def _simulate_on_positioner(spec: SimulationSpec, nominal: RobotModel, true: RobotModel, errors: Mapping[str, float],
+                            rod: float, noise: np.ndarray, rng: np.random.Generator) -> Simulation:
+    """:func:`simulate` with the gimbal on ``spec.positioner``: the poses of each station on its sphere, one
+    fixture (the gimbal point in the positioner's last frame), the readings ``e`` of every pose."""
+    plan = plan_stations(spec, spec.n_poses, rng)
+    q_parts, res_parts = [], []
+    for k, (centre, count) in enumerate(zip(plan.centres, plan.counts, strict=True)):
+        if count:
+            try:
+                q_true, residual = reach_sphere(nominal, true, centre, rod, count, rng, spec.cap_angle,
+                                                spec.limit_margin)
+            except GraphcalError as exc:
+                raise GraphcalError(f"positioner station {k + 1} {plan.stations[k].tolist()} rad: {exc}") from None
+            q_parts.append(q_true)
+            res_parts.append(residual)
+    q_true = np.concatenate(q_parts)
+    sim = record(spec, nominal, true, errors, [tuple(plan.gimbal)], rod, noise, q_true,
+                 np.zeros(q_true.shape[0], dtype=int), np.concatenate(res_parts), rng)
+    e_true, e_measured = plan.readings(rng, spec.positioner_noise)
+    return replace(sim, stations=plan, e_true=e_true, e_measured=e_measured)
 
 
 def record(

@@ -38,7 +38,8 @@ from graphcal.robot.kinematics import forward, link_frames
 from graphcal.robot.model import RobotModel
 from graphcal.simulation.encoders import approach_signs
 from graphcal.simulation.options import DEFAULT_POSES
-from graphcal.simulation.shadow import check_pose_count, ik_seeds_toward
+from graphcal.simulation.reach import ik_seeds_toward
+from graphcal.simulation.shadow import check_pose_count
 from graphcal.units import JOINT_NOISE, LINK, POSITION
 from graphcal.verification.data import MIN_POSES, POSITION_COLUMNS, ROTVEC_COLUMNS, TARGET_COLUMN
 
