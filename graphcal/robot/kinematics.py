@@ -5,7 +5,9 @@ works on all N poses at once; the only Python loop is over the few
 elementary motions of the chain, never over poses.
 
 A joint transform is a product of elementary motions (rotations about, and
-translations along, a local axis). Walking the chain once gives, for every
+translations along, a local axis), which the model's chain declares
+(:attr:`graphcal.robot.chain.Chain.motions`, the same list for DH, MDH,
+Hayati and URDF chains). Walking the chain once gives, for every
 motion, its axis ``w`` and its origin ``o`` in the base frame; the tool
 point ``p`` then moves by
 
@@ -29,13 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from graphcal.errors import ModelError
-from graphcal.robot.model import ORIGIN_KINDS, TOOL_NAMES, RobotModel, origin_prefix
-
-# (kind, parameter kind, local axis index) in application order.
-_DH_OPS = (("rot", "theta", 2), ("trans", "d", 2), ("trans", "a", 0), ("rot", "alpha", 0), ("rot", "beta", 1))
-_MDH_OPS = (("rot", "alpha", 0), ("trans", "a", 0), ("rot", "beta", 1), ("rot", "theta", 2), ("trans", "d", 2))
-# a URDF origin: (kind, index into the origin 6-vector, local axis index) in application order
-_URDF_OPS = (("trans", 0, 0), ("trans", 1, 1), ("trans", 2, 2), ("rot", 5, 2), ("rot", 4, 1), ("rot", 3, 0))
+from graphcal.robot.model import TOOL_NAMES, RobotModel
 
 
 @dataclass(frozen=True)
@@ -127,33 +123,17 @@ def _motion(cols: list[np.ndarray], origin: np.ndarray, kind: str, axis: int, va
     return cols, origin + value * cols[axis]
 
 
-def _walk_urdf(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None, cols, origin,
-               motions: dict, joints: list) -> tuple[list[np.ndarray], np.ndarray]:
-    """The joints of a URDF chain (see :func:`_walk`); returns the last frame's columns and origin."""
-    for i in range(model.n_joints):
-        prefix = origin_prefix(model.joint_names[i])
-        for kind, c, axis in _URDF_OPS:
-            cols, origin = _motion(cols, origin, kind, axis, model.origin[i][c], f"{prefix}_{ORIGIN_KINDS[c]}",
-                                   record, motions, i)
-        unit = model.axis[i]
-        world = unit[0] * cols[0] + unit[1] * cols[1] + unit[2] * cols[2]
-        joints.append((world, origin))
-        if model.joint_type[i] == "prismatic":
-            origin = origin + q[:, i, None] * world
-        else:
-            cols = _rotate_about(cols, unit, q[:, i])
-        if links is not None:
-            links.append((cols, origin))
-    return cols, origin
-
-
 def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list | None = None):
-    """Walk the chain for all poses.
+    """Walk the chain's elementary motions (:attr:`graphcal.robot.chain.Chain.motions`) for all poses.
 
     Returns the final rotation columns, the tool point, for every parameter
     name in ``record`` the (kind, axis, origin, first joint it moves) of its
     elementary motion, and every joint's (axis, origin). When ``links`` is a list, the frame after
     each joint's transform is appended to it as (columns, origin).
+
+    A joint's own motion turns about (or slides along) a local axis by ``q_i``
+    plus the motion's constant (a DH joint's ``theta_i``), or about a unit
+    axis of its frame (a URDF joint, no constant).
     """
     n_poses = q.shape[0]
     cols = [np.zeros((n_poses, 3)) for _ in range(3)]
@@ -162,20 +142,23 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
     origin = np.zeros((n_poses, 3))
     motions: dict[str, tuple[str, np.ndarray, np.ndarray, int]] = {}
     joints: list[tuple[np.ndarray, np.ndarray]] = []
-    if model.is_urdf:
-        cols, origin = _walk_urdf(model, q, record, links, cols, origin, motions, joints)
-    for i in range(model.n_joints if not model.is_urdf else 0):
-        ops = _DH_OPS if model.convention[i] == "dh" else _MDH_OPS
-        for kind, pkind, axis in ops:
-            value = getattr(model, pkind)[i]
-            name = f"{pkind}{i + 1}"
-            if pkind == "theta":
-                joints.append((cols[axis], origin))
-                if record is not None and name in record:
-                    motions[name] = ("rot", cols[axis], origin, len(joints))
-                cols = _rotate(cols, axis, q[:, i] + value)
+    for i, steps in enumerate(model.chain.motions):
+        for step in steps:
+            if not step.joint:
+                cols, origin = _motion(cols, origin, step.kind, step.axis, step.value, step.name, record, motions,
+                                       len(joints))
                 continue
-            cols, origin = _motion(cols, origin, kind, axis, value, name, record, motions, len(joints))
+            axis = step.axis
+            world = cols[axis] if isinstance(axis, int) else axis[0] * cols[0] + axis[1] * cols[1] + axis[2] * cols[2]
+            joints.append((world, origin))
+            if record is not None and step.name in record:
+                motions[step.name] = (step.kind, world, origin, len(joints))
+            if step.kind == "trans":
+                origin = origin + q[:, i, None] * world
+            elif isinstance(axis, int):
+                cols = _rotate(cols, axis, q[:, i] + step.value)
+            else:
+                cols = _rotate_about(cols, axis, q[:, i])
         if links is not None:
             links.append((cols, origin))
     for axis, name in enumerate(TOOL_NAMES):
@@ -204,10 +187,9 @@ def forward(model: RobotModel, q: np.ndarray) -> np.ndarray:
     single = np.ndim(q) == 1
     q = _as_poses(model, q)
     cols, origin, _, _ = _walk(model, q, None)
-    if model.is_urdf:  # the tip link's fixed rotation (it does not move the ball)
-        roll, pitch, yaw = model.tip_rpy
-        for axis, angle in ((2, yaw), (1, pitch), (0, roll)):
-            cols = _rotate(cols, axis, angle) if angle else cols
+    roll, pitch, yaw = model.chain.tip_rpy  # the tip link's fixed rotation (it does not move the ball)
+    for axis, angle in ((2, yaw), (1, pitch), (0, roll)):
+        cols = _rotate(cols, axis, angle) if angle else cols
     frames = np.zeros((q.shape[0], 4, 4))
     frames[:, :3, 0] = cols[0]
     frames[:, :3, 1] = cols[1]

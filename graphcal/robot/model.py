@@ -33,59 +33,30 @@ tool offset.
 from __future__ import annotations
 
 import math
-import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Iterable, Mapping
 
 import numpy as np
 
 from graphcal.errors import ModelError
+from graphcal.robot.chain import (  # noqa: F401  (the model's public names since before the chain module)
+    CONVENTIONS,
+    DH_KINDS,
+    JOINT_TYPES,
+    ORIGIN_ANGLES,
+    ORIGIN_KINDS,
+    TOOL_NAMES,
+    Chain,
+    chain_of,
+    is_angle,
+    origin_prefix,
+    parse_parameter_name,
+)
 
-CONVENTIONS = ("dh", "mdh", "urdf")
-DH_KINDS = ("a", "alpha", "d", "theta")
-TOOL_NAMES = ("tool_x", "tool_y", "tool_z")
-#: a URDF joint origin's components: translations (m), then the rotations (rad)
-ORIGIN_KINDS = ("x", "y", "z", "roll", "pitch", "yaw")
 #: the most joints a chain may have: an arm of up to 7 with a track and a positioner is 10, a URDF's whole
 #: tree of a humanoid or a conveyor of links is not one chain to calibrate
 MAX_JOINTS = 16
-ORIGIN_ANGLES = ("_roll", "_pitch", "_yaw")
-JOINT_TYPES = ("revolute", "prismatic")
-
-_NAME_RE = re.compile(r"^(a|alpha|d|theta|beta)([1-9][0-9]*)$")
-
-
-def parse_parameter_name(name: str) -> tuple[str, int]:
-    """Split a joint parameter name into ``(kind, joint_index0)``.
-
-    ``"theta3"`` -> ``("theta", 2)``; ``"tool_y"`` -> ``("tool", 1)``.
-    Raises :class:`ModelError` for anything else.
-    """
-    if name in TOOL_NAMES:
-        return "tool", TOOL_NAMES.index(name)
-    match = _NAME_RE.match(name)
-    if not match:
-        raise ModelError(
-            f"unknown parameter name '{name}': expected a1.., alpha1.., d1.., theta1.., "
-            "beta1.., or tool_x/tool_y/tool_z"
-        )
-    return match.group(1), int(match.group(2)) - 1
-
-
-def is_angle(name: str) -> bool:
-    """True for a robot's angular parameters (``alpha``, ``theta``, ``beta``: rad).
-
-    False for every other name: link and tool lengths (m), fixture
-    coordinates, the rod length, spring constants.
-    """
-    match = _NAME_RE.match(name)
-    return (bool(match) and match.group(1) in ("alpha", "theta", "beta")) or name.endswith(ORIGIN_ANGLES)
-
-
-def origin_prefix(joint_name: str) -> str:
-    """The parameter prefix of a URDF joint: its name with every character but a letter, digit or ``_`` made ``_``."""
-    return re.sub(r"[^A-Za-z0-9_]", "_", joint_name)
 
 
 @dataclass(frozen=True)
@@ -191,7 +162,7 @@ class RobotModel:
                 raise ModelError(
                     f"robot '{self.name}': unknown convention '{conv}' (use 'dh', 'mdh' or 'urdf')"
                 )
-        if self.is_urdf or "urdf" in self.convention:
+        if self.joint_names or "urdf" in self.convention:
             self._check_urdf(n)
         values = self.a + self.alpha + self.d + self.theta + self.beta + self.tool
         if not all(math.isfinite(v) for v in values):
@@ -243,15 +214,21 @@ class RobotModel:
         """Number of joints (revolute, or prismatic in a URDF chain)."""
         return len(self.a)
 
+    @cached_property
+    def chain(self) -> Chain:
+        """The model's parametrisation (:mod:`graphcal.robot.chain`): names, values, elementary motions,
+        capabilities."""
+        return chain_of(self)
+
     @property
     def is_urdf(self) -> bool:
-        """True for a chain in the URDF convention (joint origins as parameters)."""
-        return bool(self.joint_names)
+        """True for a chain in the URDF convention (``chain.kind == "urdf"``)."""
+        return self.chain.kind == "urdf"
 
     @property
     def prismatic(self) -> tuple[bool, ...]:
         """Per joint: True for a prismatic joint (q in m), False for a revolute one (q in rad)."""
-        return tuple(k == "prismatic" for k in self.joint_type) if self.is_urdf else (False,) * self.n_joints
+        return self.chain.prismatic
 
     @property
     def is_standard_six_axis(self) -> bool:
@@ -283,12 +260,7 @@ class RobotModel:
     def joint_parameter_names(self) -> tuple[str, ...]:
         """The joints' parameters without the tool: :attr:`dh_names`, or a URDF chain's origin names
         (``<joint>_x .. <joint>_yaw`` joint by joint)."""
-        return tuple(self._origin_index) if self.is_urdf else self.dh_names
-
-    @cached_property
-    def _origin_index(self) -> dict[str, tuple[int, int]]:
-        return {f"{origin_prefix(j)}_{k}": (i, c) for i, j in enumerate(self.joint_names)
-                for c, k in enumerate(ORIGIN_KINDS)}
+        return self.chain.joint_parameter_names
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -298,33 +270,11 @@ class RobotModel:
         declare a Hayati rotation, then the tool offset components; for a
         URDF chain the origin names joint by joint, then the tool offset.
         """
-        if self.is_urdf:
-            return self.joint_parameter_names + TOOL_NAMES
-        betas = tuple(f"beta{i + 1}" for i in range(self.n_joints) if self.has_beta[i])
-        return self.dh_names + betas + TOOL_NAMES
+        return self.chain.parameter_names
 
     def value(self, name: str) -> float:
         """The value of one named parameter (m or rad)."""
-        if self.is_urdf and name not in TOOL_NAMES:
-            if name not in self._origin_index:
-                raise ModelError(f"unknown parameter name '{name}': robot '{self.name}' (a URDF chain) has "
-                                 f"{', '.join(self.joint_parameter_names[:6])}, ... and tool_x/tool_y/tool_z")
-            i, c = self._origin_index[name]
-            return self.origin[i][c]
-        kind, index = parse_parameter_name(name)
-        if kind == "tool":
-            return self.tool[index]
-        if index >= self.n_joints:
-            raise ModelError(
-                f"parameter '{name}' names joint {index + 1}, but robot '{self.name}' "
-                f"has {self.n_joints} joints"
-            )
-        if kind == "beta" and not self.has_beta[index]:
-            raise ModelError(
-                f"parameter '{name}': joint {index + 1} of robot '{self.name}' has no Hayati "
-                "rotation (declare beta on the joint in the robot file)"
-            )
-        return getattr(self, kind)[index]
+        return self.chain.value(name)
 
     def parameters(self) -> dict[str, float]:
         """All parameters as an ordered ``{name: value}`` dict (m, rad)."""
@@ -346,26 +296,7 @@ class RobotModel:
 
     def with_parameters(self, values: Mapping[str, float] | None = None, **kw: float) -> "RobotModel":
         """A copy with the named parameters set (m, rad); ``self`` is unchanged."""
-        updates = dict(values or {}, **kw)
-        fields: dict[str, list[float]] = {}
-        if self.is_urdf:
-            origins = [list(o) for o in self.origin]
-            tool = list(self.tool)
-            for name, val in updates.items():
-                self.value(name)  # validate
-                if name in TOOL_NAMES:
-                    tool[TOOL_NAMES.index(name)] = float(val)
-                else:
-                    i, c = self._origin_index[name]
-                    origins[i][c] = float(val)
-            return replace(self, origin=tuple(tuple(o) for o in origins), tool=tuple(tool))
-        for name, val in updates.items():
-            self.value(name)  # validate
-            kind, index = parse_parameter_name(name)
-            key = "tool" if kind == "tool" else kind
-            current = fields.setdefault(key, list(getattr(self, key)))
-            current[index] = float(val)
-        return replace(self, **{k: tuple(v) for k, v in fields.items()})
+        return self.chain.with_parameters(dict(values or {}, **kw))
 
     def with_errors(self, errors: Mapping[str, float]) -> "RobotModel":
         """A copy with ``errors`` (m, rad) added to the named parameters."""
@@ -395,16 +326,7 @@ class RobotModel:
         """The model as plain data, in the layout of the robot TOML file (radians)."""
         joints = []
         for i in range(self.n_joints):
-            joint: dict[str, Any]
-            if self.is_urdf:
-                joint = {"name": self.joint_names[i], "type": self.joint_type[i],
-                         "xyz": list(self.origin[i][:3]), "rpy": list(self.origin[i][3:]), "axis": list(self.axis[i])}
-            else:
-                joint = {"a": self.a[i], "alpha": self.alpha[i], "d": self.d[i], "theta": self.theta[i]}
-            if self.has_beta[i]:
-                joint["beta"] = self.beta[i]
-            if self.convention[i] != "dh" and not self.is_urdf:
-                joint["convention"] = self.convention[i]
+            joint = self.chain.joint_entry(i)
             joint["limits"] = [self.lower[i], self.upper[i]]
             if self.gear_ratio is not None:
                 joint["gear_ratio"] = self.gear_ratio[i]
@@ -421,9 +343,7 @@ class RobotModel:
             out["description"] = self.description
         if self.source:
             out["source"] = self.source
-        if self.is_urdf:
-            out["convention"] = "urdf"
-            out.update(self._urdf_block())
+        out.update(self.chain.file_block())
         out["tool"] = list(self.tool)
         if self.payload:
             out["payload"] = self.payload
@@ -436,66 +356,12 @@ class RobotModel:
         out["joint"] = joints
         return out
 
-    def _urdf_block(self) -> dict[str, Any]:
-        """Where a URDF chain came from: ``urdf`` (file), ``base`` and ``tip`` links, ``tip_rpy`` (rad)."""
-        path, base, tip = self.urdf or ("", "", "")
-        return {**({"urdf": path} if path else {}), "base": base, "tip": tip, "tip_rpy": list(self.tip_rpy)}
-
     def model_block(self) -> dict[str, Any]:
-        """The result contract's ``model`` block: convention, joints, tool.
-
-        A URDF chain (an addition to the contract, which names only ``dh`` and ``mdh``) has
-        ``"convention": "urdf"``, per joint ``name``, ``type``, ``xyz`` (m), ``rpy`` (rad) and ``axis``,
-        and the ``urdf`` file with its ``base`` and ``tip`` links.
-        """
-        if self.is_urdf:
-            return {"convention": "urdf",
-                    "joints": [{"name": self.joint_names[i], "type": self.joint_type[i], "xyz": list(self.origin[i][:3]),
-                                "rpy": list(self.origin[i][3:]), "axis": list(self.axis[i])}
-                               for i in range(self.n_joints)],
-                    "tool": list(self.tool), **self._urdf_block()}
-        conventions = set(self.convention)
-        return {
-            "convention": self.convention[0] if len(conventions) == 1 else list(self.convention),
-            "joints": [
-                {
-                    "a": self.a[i],
-                    "alpha": self.alpha[i],
-                    "d": self.d[i],
-                    "theta": self.theta[i],
-                    "beta": self.beta[i],
-                    **({"convention": self.convention[i]} if len(conventions) > 1 else {}),
-                }
-                for i in range(self.n_joints)
-            ],
-            "tool": list(self.tool),
-        }
+        """The result contract's ``model`` block: convention, joints, tool (:meth:`Chain.model_block`)."""
+        return self.chain.model_block()
 
     def __str__(self) -> str:
-        lines = [f"{self.name}: {self.description}".rstrip(": ")]
-        if self.is_urdf:
-            lines.append(f"{'joint':>16} {'type':>9} {'xyz [m]':>27} {'rpy [deg]':>27} {'axis':>16} {'limits':>18}")
-            for i in range(self.n_joints):
-                xyz = " ".join(f"{v:8.5f}" for v in self.origin[i][:3])
-                rpy = " ".join(f"{math.degrees(v):8.3f}" for v in self.origin[i][3:])
-                unit = (1.0, "m") if self.prismatic[i] else (math.degrees(1.0), "deg")
-                lines.append(f"{self.joint_names[i]:>16} {self.joint_type[i]:>9} {xyz:>27} {rpy:>27} "
-                             f"{' '.join(f'{v:g}' for v in self.axis[i]):>16} "
-                             f"{self.lower[i] * unit[0]:>8.1f} {self.upper[i] * unit[0]:>8.1f} {unit[1]}")
-            if any(self.tool):
-                lines.append(f"tool [m]: {list(self.tool)}")
-            return "\n".join(lines)
-        lines.append(
-            f"{'joint':>5} {'conv':>4} {'a [m]':>10} {'alpha [deg]':>12} {'d [m]':>10} "
-            f"{'theta [deg]':>12} {'limits [deg]':>18}"
-        )
-        for i in range(self.n_joints):
-            lines.append(
-                f"{i + 1:>5} {self.convention[i]:>4} {self.a[i]:>10.5f} "
-                f"{math.degrees(self.alpha[i]):>12.4f} {self.d[i]:>10.5f} "
-                f"{math.degrees(self.theta[i]):>12.4f} "
-                f"{math.degrees(self.lower[i]):>8.1f} {math.degrees(self.upper[i]):>8.1f}"
-            )
+        lines = [f"{self.name}: {self.description}".rstrip(": "), *self.chain.table_lines()]
         if any(self.tool):
             lines.append(f"tool [m]: {list(self.tool)}")
         return "\n".join(lines)
@@ -525,20 +391,6 @@ def default_fixed(model: RobotModel) -> tuple[str, ...]:
 
 
 def own_axis_rotations(model: RobotModel, joint: int) -> tuple[str, ...]:
-    """The origin rotations of URDF joint ``joint`` (0-based) that turn about the joint's own axis.
-
-    The origin is ``Rot_z(yaw) Rot_y(pitch) Rot_x(roll)`` before the joint's
-    motion about ``axis``; a rotation whose axis, seen in the joint's frame,
-    is that axis is the joint's zero offset under another name (on the last
-    joint it trades with the tool offset, which the ball cannot tell apart).
-    Empty for a prismatic joint or a DH model.
-    """
-    if not model.is_urdf or model.joint_type[joint] == "prismatic":
-        return ()
-    roll, pitch, _ = model.origin[joint][3:6]
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    # each rotation's axis in the joint's frame: x; Rot_x(roll)^T y; (Rot_y(pitch) Rot_x(roll))^T z
-    axes = {"roll": (1.0, 0.0, 0.0), "pitch": (0.0, cr, -sr), "yaw": (-sp, sr * cp, cr * cp)}
-    unit = np.asarray(model.axis[joint], dtype=float)
-    prefix = origin_prefix(model.joint_names[joint])
-    return tuple(f"{prefix}_{kind}" for kind, a in axes.items() if abs(abs(float(np.dot(a, unit))) - 1.0) < 1e-9)
+    """The origin rotations of URDF joint ``joint`` (0-based) that turn about the joint's own axis
+    (:meth:`graphcal.robot.chain.URDFChain.own_axis_rotations`); empty for a prismatic joint or a DH model."""
+    return model.chain.own_axis_rotations(joint)
