@@ -49,16 +49,11 @@ import tomli_w
 
 from graphcal.data.results import read_result_json
 from graphcal.errors import GraphcalError, ModelError, param
-from graphcal.robot.files import is_urdf_spec, load_robot, looks_like_path
+from graphcal.robot.chain import FORMULAS, TOOL_NAMES, finite_list
+from graphcal.robot.files import has_urdf_suffix, load_robot, looks_like_path
 from graphcal.robot.geometry import check_dimensions
-from graphcal.robot.model import CONVENTIONS, RobotModel, is_angle
+from graphcal.robot.model import RobotModel, is_angle
 from graphcal.robot.urdf import calibrated_urdf, matrix_rpy
-
-#: Elementary motions of one joint, in application order (the joint rotation is the ``theta`` step).
-_OPS = {
-    "dh": (("rot", "theta", 2), ("trans", "d", 2), ("trans", "a", 0), ("rot", "alpha", 0), ("rot", "beta", 1)),
-    "mdh": (("rot", "alpha", 0), ("trans", "a", 0), ("rot", "beta", 1), ("rot", "theta", 2), ("trans", "d", 2)),
-}
 
 
 # ============================================================ loading results
@@ -141,67 +136,19 @@ def model_from_block(nominal: RobotModel, block: Mapping[str, Any], origin: str)
     if n != nominal.n_joints:
         raise ModelError(f"{origin}: has {n} joints, the nominal robot '{nominal.name}' has {nominal.n_joints}")
     conv = block.get("convention", "dh")
-    if (conv == "urdf") != nominal.is_urdf:
+    chain = nominal.chain
+    if (conv == "urdf") != (chain.kind == "urdf"):
         raise ModelError(f"{origin}: convention {conv!r} does not match the robot '{nominal.name}' "
-                         f"({'a URDF chain' if nominal.is_urdf else 'DH/MDH'})")
-    if nominal.is_urdf:
-        return check_dimensions(replace(nominal, origin=tuple(_urdf_origin(nominal, j, i, origin)
-                                                              for i, j in enumerate(joints)),
-                                        tool=_tool(block, nominal, origin)), origin)
-    if isinstance(conv, str):
-        conv_list = [conv] * n
-    elif isinstance(conv, list) and len(conv) == n:
-        conv_list = list(conv)
-    else:
-        raise ModelError(f"{origin}: 'convention' must be 'dh', 'mdh' or one per joint")
-    values: dict[str, list[float]] = {k: [] for k in ("a", "alpha", "d", "theta", "beta")}
-    for i, joint in enumerate(joints):
-        if not isinstance(joint, Mapping):
-            raise ModelError(f"{origin}: joint {i + 1} must be a table")
-        conv_list[i] = joint.get("convention", conv_list[i])
-        if conv_list[i] not in CONVENTIONS:
-            raise ModelError(f"{origin}: joint {i + 1}: unknown convention {conv_list[i]!r} (use 'dh' or 'mdh')")
-        for key in values:
-            default = 0.0 if key == "beta" else getattr(nominal, key)[i]
-            value = joint.get(key, default)
-            if not _finite(value):
-                raise ModelError(f"{origin}: joint {i + 1} '{key}' must be a finite number (m or rad), got {value!r}")
-            values[key].append(float(value))
-    has_beta = tuple(nominal.has_beta[i] or values["beta"][i] != 0.0 for i in range(n))
-    return check_dimensions(replace(
-        nominal,
-        a=tuple(values["a"]), alpha=tuple(values["alpha"]), d=tuple(values["d"]), theta=tuple(values["theta"]),
-        beta=tuple(values["beta"]), has_beta=has_beta, convention=tuple(conv_list),
-        tool=_tool(block, nominal, origin),
-    ), origin)
-
-
-def _finite(value: Any) -> bool:
-    """Whether ``value`` is a number a float holds, finite (an integer beyond 1e308 is not)."""
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and (abs(value) <= 1e308 if isinstance(value, int) else math.isfinite(value)))
-
-
-def _finite_list(value: Any, size: int) -> bool:
-    return isinstance(value, list) and len(value) == size and all(_finite(v) for v in value)
+                         f"({chain.description})")
+    joined = chain.from_block(joints, conv, origin)
+    return check_dimensions(replace(joined, tool=_tool(block, nominal, origin)), origin)
 
 
 def _tool(block: Mapping[str, Any], nominal: RobotModel, origin: str) -> tuple[float, float, float]:
     tool = block.get("tool", list(nominal.tool))
-    if not _finite_list(tool, 3):
+    if not finite_list(tool, 3):
         raise ModelError(f"{origin}: 'tool' must be [x, y, z] in m")
     return tuple(float(v) for v in tool)  # type: ignore[return-value]
-
-
-def _urdf_origin(nominal: RobotModel, joint: Any, i: int, origin: str) -> tuple[float, ...]:
-    """A URDF chain's joint ``{name, xyz, rpy, ...}`` of a model block as its origin 6-vector (m, rad)."""
-    name = nominal.joint_names[i]
-    if not isinstance(joint, Mapping) or joint.get("name", name) != name:
-        raise ModelError(f"{origin}: joint {i + 1} must be a table for URDF joint '{name}'")
-    xyz, rpy = joint.get("xyz", list(nominal.origin[i][:3])), joint.get("rpy", list(nominal.origin[i][3:]))
-    if not _finite_list(xyz, 3) or not _finite_list(rpy, 3):
-        raise ModelError(f"{origin}: joint '{name}' needs 'xyz' (m) and 'rpy' (rad), 3 finite numbers each")
-    return tuple(float(v) for v in xyz + rpy)
 
 
 def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[float, ...] | None:
@@ -285,7 +232,7 @@ def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | N
         bases.append(path.parent)
         block = data.get("model")
         links = {k: block[k] for k in ("tip", "base") if isinstance(block, Mapping) and isinstance(block.get(k), str)
-                 and block[k] and is_urdf_spec(spec)}
+                 and block[k] and has_urdf_suffix(spec)}
         try:
             nominal_model, nominal_spec = resolve_robot(spec, bases, **links)
         except GraphcalError as exc:
@@ -399,13 +346,10 @@ def joint_origins(model: RobotModel) -> tuple[list[np.ndarray], np.ndarray]:
     """
     origins: list[np.ndarray] = []
     current = np.eye(4)
-    for i in range(model.n_joints):
-        for kind, pkind, axis in _OPS[model.convention[i]]:
-            value = getattr(model, pkind)[i]
-            if pkind == "beta" and not model.has_beta[i] and value == 0.0:
-                continue
-            current = current @ (_rot(axis, value) if kind == "rot" else _trans(axis, value))
-            if pkind == "theta":
+    for steps in model.chain.motions:
+        for step in steps:
+            current = current @ (_rot(step.axis, step.value) if step.kind == "rot" else _trans(step.axis, step.value))
+            if step.joint:
                 origins.append(current)
                 current = np.eye(4)
     current = current @ np.vstack([np.column_stack([np.eye(3), model.tool]), [0.0, 0.0, 0.0, 1.0]])
@@ -434,7 +378,7 @@ def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:
     frame (origin at the tool point, axes of the last DH frame). Numbers
     are written at full precision (m, rad).
     """
-    if model.is_urdf:
+    if model.chain.kind == "urdf":
         return calibrated_urdf(model)
     origins, ball = joint_origins(model)
     robot_name = name or model.name
@@ -482,31 +426,24 @@ def changes_table(
     """
     stddev = dict(stddev or {})
     fixed = set(fixed or ())
-    names: list[str] = list(nominal.joint_parameter_names) if nominal.is_urdf else []
-    for i in range(0 if nominal.is_urdf else nominal.n_joints):
-        names += [f"{k}{i + 1}" for k in ("a", "alpha", "d", "theta")]
-        if nominal.has_beta[i] or calibrated.has_beta[i]:
-            names.append(f"beta{i + 1}")
-    names += ["tool_x", "tool_y", "tool_z"]
+    names: list[str] = []
+    for i, row in enumerate(nominal.chain.joint_rows):
+        names += [*row, *dict.fromkeys(nominal.chain.extras(i) + calibrated.chain.extras(i))]
+    names += TOOL_NAMES
     conv = sorted(set(calibrated.convention))
-    formula = {
-        "dh": "A_i = Rot_z(q_i + theta_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i) Rot_y(beta_i)",
-        "mdh": "A_i = Rot_x(alpha_i) Trans_x(a_i) Rot_y(beta_i) Rot_z(q_i + theta_i) Trans_z(d_i)",
-        "urdf": "A_i = Trans(x, y, z) Rot_z(yaw) Rot_y(pitch) Rot_x(roll) Motion_i(q_i) (the URDF joint origin)",
-    }
     lines = [f"# Changes of {calibrated.name} against nominal {nominal.name}, for entering in a robot controller."]
     if source:
         lines.append(f"# Source: {source}.")
     for c in conv:
-        lines.append(f"# {c}: {formula[c]}")
+        lines.append(f"# {c}: {FORMULAS[c]}")
     lines.append("# Values in mm (lengths) and deg (angles); change = calibrated - nominal in um and mrad.")
     width = max(10, *(len(n) for n in names))
     lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
     for name in names:
         angle = is_angle(name)
-        beta = name.startswith("beta") and not nominal.is_urdf
-        nom = nominal.value(name) if not beta or nominal.has_beta[int(name[4:]) - 1] else 0.0
-        cal = calibrated.value(name) if not beta or calibrated.has_beta[int(name[4:]) - 1] else 0.0
+        # a Hayati rotation one of the two models does not declare is zero in it
+        nom = nominal.value(name) if name in nominal.parameter_names else 0.0
+        cal = calibrated.value(name) if name in calibrated.parameter_names else 0.0
         show, small, unit, small_unit, digits = (
             (math.degrees, 1e3, "deg", "mrad", 6) if angle else ((lambda v: v * 1e3), 1e6, "mm", "um", 4)
         )

@@ -56,7 +56,7 @@ from graphcal.robot.model import RobotModel
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.cell.check import CollisionCheck
-from graphcal.robot.files import is_urdf_spec, load_robot
+from graphcal.robot.files import has_urdf_suffix, load_robot
 from graphcal.units import JOINT_ANGLE, LINK, POSITION, ROD
 
 
@@ -561,7 +561,7 @@ def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequenc
                       passes=np.array(passes) if passes else None, pass_note=meta.get("pass_note", ""),
                       choice_note=meta.get("choice_note", ""), tool=tool,
                       prediction_note=tuple(meta.get("prediction", ())),
-                      **{k: meta[k] for k in ("tip", "base") if k in meta and is_urdf_spec(meta["robot"])})
+                      **{k: meta[k] for k in ("tip", "base") if k in meta and has_urdf_suffix(meta["robot"])})
     try:
         model = program.model()
     except GraphcalError:  # a robot that cannot be loaded is refused by what uses it (compensate takes its own)

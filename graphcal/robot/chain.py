@@ -248,8 +248,9 @@ class Chain:
         """The result contract's ``model`` block: convention, joints, tool."""
         raise NotImplementedError
 
-    def from_block(self, joints: list, conv: Any, tool: tuple[float, float, float], origin: str) -> RobotModel:
-        """The model with a ``model`` block's ``joints`` and ``convention`` (checked) and ``tool`` applied."""
+    def from_block(self, joints: list, conv: Any, origin: str) -> RobotModel:
+        """The model with a ``model`` block's ``joints`` and ``convention`` applied, checked (``origin``
+        names the block in messages)."""
         raise NotImplementedError
 
     def table_lines(self) -> list[str]:
@@ -379,7 +380,7 @@ class DHChain(Chain):
             "tool": list(m.tool),
         }
 
-    def from_block(self, joints: list, conv: Any, tool: tuple[float, float, float], origin: str) -> RobotModel:
+    def from_block(self, joints: list, conv: Any, origin: str) -> RobotModel:
         nominal, n = self.model, len(joints)
         if isinstance(conv, str):
             conv_list = [conv] * n
@@ -405,7 +406,7 @@ class DHChain(Chain):
         return replace(
             nominal,
             a=tuple(values["a"]), alpha=tuple(values["alpha"]), d=tuple(values["d"]), theta=tuple(values["theta"]),
-            beta=tuple(values["beta"]), has_beta=has_beta, convention=tuple(conv_list), tool=tool,
+            beta=tuple(values["beta"]), has_beta=has_beta, convention=tuple(conv_list),
         )
 
     def table_lines(self) -> list[str]:
@@ -572,9 +573,8 @@ class URDFChain(Chain):
                            for i in range(m.n_joints)],
                 "tool": list(m.tool), **self._source_block()}
 
-    def from_block(self, joints: list, conv: Any, tool: tuple[float, float, float], origin: str) -> RobotModel:
-        return replace(self.model, origin=tuple(self._block_origin(j, i, origin) for i, j in enumerate(joints)),
-                       tool=tool)
+    def from_block(self, joints: list, conv: Any, origin: str) -> RobotModel:
+        return replace(self.model, origin=tuple(self._block_origin(j, i, origin) for i, j in enumerate(joints)))
 
     def _block_origin(self, joint: Any, i: int, origin: str) -> tuple[float, ...]:
         """A model block's joint ``{name, xyz, rpy, ...}`` as its origin 6-vector (m, rad)."""

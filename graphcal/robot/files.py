@@ -32,7 +32,7 @@ def looks_like_path(spec: str) -> bool:
     return spec.endswith((".toml", ".urdf")) or "/" in spec or "\\" in spec or spec.startswith(".")
 
 
-def is_urdf_spec(spec: str | Path) -> bool:
+def has_urdf_suffix(spec: str | Path) -> bool:
     """Whether a robot spec names a URDF file (``*.urdf``)."""
     return str(spec).lower().endswith(".urdf")
 
@@ -46,7 +46,7 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
     from ``base`` (default: its root link). Raises :class:`ModelError` for
     unknown names, missing or malformed files.
     """
-    if (tip is not None or base is not None) and not is_urdf_spec(spec):
+    if (tip is not None or base is not None) and not has_urdf_suffix(spec):
         raise ModelError(f"robot '{spec}': tip and base links are for a URDF robot (a path ending in .urdf)")
     if isinstance(spec, str) and not looks_like_path(spec):
         names = builtin_robots()
@@ -62,7 +62,7 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
         path = Path(base_dir) / path
     if not path.is_file():
         raise ModelError(f"{path}: robot model file not found")
-    if is_urdf_spec(path):
+    if has_urdf_suffix(path):
         if tip is None:
             links = ", ".join(link.name for link in parse(path).links)
             raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, {param('tip')}): "

@@ -57,7 +57,7 @@ from graphcal.data.export import load_calibrated_model, resolve_robot
 from graphcal.data.tables import Table, read_table
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.io import read_text
-from graphcal.robot.files import is_urdf_spec, load_robot
+from graphcal.robot.files import has_urdf_suffix, load_robot
 from graphcal.robot.model import RobotModel
 from graphcal.units import TRACKER
 
@@ -268,7 +268,7 @@ def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
     if ref is not None:
         try:
             links = ({"tip": model.urdf[2], **({"base": model.urdf[1]} if model.urdf[1] else {})}
-                     if is_urdf_spec(ref) and model.urdf is not None else {})
+                     if has_urdf_suffix(ref) and model.urdf is not None else {})
             reference, _ = resolve_robot(ref, bases, **links)
         except GraphcalError as exc:
             raise GraphcalError(f"{text}: nominal robot: {exc}") from None
