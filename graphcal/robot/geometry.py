@@ -51,19 +51,11 @@ def check_dimensions(model: RobotModel, origin: str) -> RobotModel:
         if found is not None:
             raise ModelError(f"{origin}: {found}")
 
-    names = model.joint_names or tuple(str(i + 1) for i in range(model.n_joints))
-    for i, name in enumerate(names):
-        joint = f"joint '{name}'" if model.is_urdf else f"joint {name}"
-        if model.is_urdf:
-            for key, value in zip(("x", "y", "z"), model.origin[i][:3]):
-                check(LINK, value, f"{joint} origin {key}")
-            for key, value in zip(("roll", "pitch", "yaw"), model.origin[i][3:]):
-                check(ANGLE, value, f"{joint} origin {key}")
-        else:
-            check(LINK, model.a[i], f"{joint} 'a'")
-            check(LINK, model.d[i], f"{joint} 'd'")
-            for key in ("alpha", "theta", "beta"):
-                check(ANGLE, getattr(model, key)[i], f"{joint} '{key}'")
+    chain = model.chain
+    for i in range(model.n_joints):
+        joint = chain.joint_label(i)
+        for quantity, value, what in chain.dimensions(i):
+            check(LINK if quantity == "length" else ANGLE, value, f"{joint} {what}")
         if not model.prismatic[i]:
             for key, value in (("lower", model.lower[i]), ("upper", model.upper[i])):
                 if math.isfinite(value):  # a continuous joint has none
@@ -79,11 +71,9 @@ def check_dimensions(model: RobotModel, origin: str) -> RobotModel:
 
 def robot_size(model: RobotModel) -> float:
     """Summed link lengths and offsets ``sum |a_i| + |d_i|`` (a URDF chain: the lengths of the joint origins'
-    translations and of the tool offset), m: an upper bound of the robot's reach."""
-    if model.is_urdf:  # prismatic joints add their stroke
-        stroke = sum(max(abs(lo), abs(hi)) for lo, hi, p in zip(model.lower, model.upper, model.prismatic) if p)
-        return float(sum(np.linalg.norm(o[:3]) for o in model.origin) + np.linalg.norm(model.tool) + stroke)
-    return float(sum(abs(v) for v in model.a + model.d))
+    translations, of the tool offset and the prismatic joints' strokes), m: an upper bound of the robot's
+    reach (:meth:`graphcal.robot.chain.Chain.size`)."""
+    return model.chain.size()
 
 
 def unit_hint(length: float, model: RobotModel, what: str) -> str | None:

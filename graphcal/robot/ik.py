@@ -187,7 +187,7 @@ def spherical_wrist(model: RobotModel) -> str:
     one point (the IRB 120, 140 and 6640 files; not the UR arms, whose wrist
     axes are offset, nor URDF chains).
     """
-    if model.is_urdf or model.n_joints != 6 or any(c != "dh" for c in model.convention):
+    if model.n_joints != 6 or any(c != "dh" for c in model.convention):  # a URDF chain's are all "urdf"
         return f"robot '{model.name}' is not a six-joint standard-DH chain"
     if any(model.has_beta):
         return f"robot '{model.name}' has Hayati rotations (beta), which the closed-form IK does not take"

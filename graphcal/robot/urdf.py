@@ -378,9 +378,10 @@ def calibrated_urdf(model: RobotModel) -> str:
     so a ``diff`` shows the calibration alone. Reloaded, the file gives
     ``model``'s forward kinematics.
     """
-    if not model.is_urdf or model.urdf is None or not model.urdf[0]:
+    source = model.chain.urdf_source
+    if source is None:
         raise ModelError(f"robot '{model.name}' was not read from a URDF: no URDF to write back")
-    path, base, tip = model.urdf
+    path, base, tip = source
     if not Path(path).is_file():
         raise ModelError(f"{path}: the URDF robot '{model.name}' was read from is not there any more")
     text = read_text(path, ModelError)
