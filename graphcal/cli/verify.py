@@ -113,7 +113,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         notes[args.toml] = f"robot TOML of {model.name} (loads with robot = \"{args.toml}\")"
     if args.urdf is not None:
         outputs[args.urdf] = urdf(model, source=export_summary(cal))
-        notes[args.urdf] = (f"the URDF {model.urdf[0]} with the calibrated joint origins" if model.is_urdf
+        notes[args.urdf] = (f"the URDF {model.urdf[0]} with the calibrated joint origins" if model.chain.kind == "urdf"
                             else f"URDF, {model.n_joints} revolute joints and a fixed ball joint")
     if args.changes is not None:
         outputs[args.changes] = table

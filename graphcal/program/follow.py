@@ -72,7 +72,7 @@ def track_path(model: RobotModel, path: TargetPath, options: ProgramOptions = Pr
     """
     if model.n_joints != 6:
         raise ProgramError(f"robot '{model.name}' has {model.n_joints} joints; programs need six")
-    if model.is_urdf:  # the wrist tracking and the RAPID targets are written for a DH/MDH arm
+    if not model.chain.plans_programs:  # the wrist tracking and the RAPID targets are written for a DH/MDH arm
         raise ProgramError(f"robot '{model.name}' is a URDF chain; programs are planned for six-axis DH/MDH robots "
                            "(record a URDF robot with its own motion, or simulate random poses)")
     lower = np.asarray(model.lower) + options.limit_margin

@@ -119,7 +119,7 @@ def _solve_trials(model: RobotModel, fixture: Sequence[float], rod_length: float
     their guides solved."""
     lower = np.asarray(model.lower) + options.limit_margin
     upper = np.asarray(model.upper) - options.limit_margin
-    if model.n_joints != 6 or model.is_urdf or np.any(lower >= upper) or not trials:
+    if model.n_joints != 6 or not model.chain.plans_programs or np.any(lower >= upper) or not trials:
         return
     guides = []
     for directions in trials:

@@ -128,7 +128,7 @@ def _constants(model: RobotModel) -> tuple[_Links | None, list[int], np.ndarray]
     entry = _LINKS.get(id(model))
     if entry is None or entry[0] is not model:
         links = None
-        if not (model.is_urdf or any(model.has_beta) or any(c != "dh" for c in model.convention)):
+        if not (any(model.has_beta) or any(c != "dh" for c in model.convention)):  # a URDF chain: "urdf"
             alpha = np.asarray(model.alpha)
             links = _Links(np.asarray(model.theta), np.cos(alpha), np.sin(alpha), np.asarray(model.a),
                            np.asarray(model.d))
@@ -174,11 +174,10 @@ def _tool_point(model: RobotModel, chain: np.ndarray) -> np.ndarray:
 
 
 def _local_axes(model: RobotModel) -> np.ndarray | None:
-    """A URDF chain's joint axes (n, 3), unit, each in its joint's frame; None where every joint turns about
-    its frame's z axis (every DH and MDH chain), which :func:`_tool_kinematics` then reads off the frames."""
-    if not model.is_urdf:
-        return None
-    axes = np.asarray(model.axis, dtype=float)
+    """The joint axes (n, 3), unit, each in its joint's frame (a URDF chain's own); None where every joint
+    turns about its frame's z axis (every DH and MDH chain), which :func:`_tool_kinematics` then reads off
+    the frames."""
+    axes = np.asarray(model.chain.local_axes, dtype=float)
     if np.all(axes[:, :2] == 0.0) and np.all(axes[:, 2] > 0.0):
         return None
     return axes / np.linalg.norm(axes, axis=1, keepdims=True)

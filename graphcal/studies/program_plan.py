@@ -330,8 +330,8 @@ def _shown(name: str, std: float) -> str:
 def _spec(robot: str | RobotModel, model: RobotModel) -> tuple[str, dict[str, str]]:
     """The robot spec a program names, and its URDF tip and base links: the name or path given, else the
     model's name; a URDF chain's file (and links) however it was given."""
-    if model.is_urdf and model.urdf is not None and model.urdf[0]:
-        path, base, tip = model.urdf
+    if model.chain.urdf_source is not None:
+        path, base, tip = model.chain.urdf_source
         return path, {k: v for k, v in (("tip", tip), ("base", base)) if v}
     return (robot if isinstance(robot, str) else model.name), {}
 

@@ -96,7 +96,7 @@ def sensitivity(
     (or ``fixed``), with ``parameter`` in it; the rod is held fixed.
     """
     truth = dataset.robot
-    if truth.is_urdf:
+    if not truth.chain.dh_table:
         raise SolveError(f"{dataset.path}: sensitivity (thesis Tables 3.2-3.8) fixes one DH parameter of the thesis's "
                          f"set with an error; robot '{truth.name}' is a URDF chain (see graphcal identifiability)")
     if parameter != "rod_length":

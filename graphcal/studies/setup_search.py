@@ -513,7 +513,7 @@ def _solve_guides(model: RobotModel, planned: Sequence[tuple[tuple[float, float,
     """Solve the IK along the guides of the candidates' programs (fixture, options) all at once
     (:func:`~graphcal.program.chains.solve_chains_together`), so that planning each candidate finds its
     guide solved (inside :func:`~graphcal.program.chains.reused_prefixes`); the programs are the same."""
-    if model.n_joints != 6 or model.is_urdf:
+    if model.n_joints != 6 or not model.chain.plans_programs:
         return  # no program is planned for them
     lower = np.asarray(model.lower) + options.limit_margin
     upper = np.asarray(model.upper) - options.limit_margin
