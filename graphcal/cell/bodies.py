@@ -83,15 +83,8 @@ def _segments(model: RobotModel, q: np.ndarray, frames: np.ndarray) -> list[tupl
     out = []
     for i in range(n):
         o_next, r_next = frames[:, i, :3, 3], frames[:, i, :3, :3]
-        if model.is_urdf:  # the joint's origin, in the previous link's frame, belongs to the previous link
-            joint_point = origin + rot @ np.asarray(model.origin[i][:3])
-            out += [(i, origin, joint_point), (i + 1, joint_point, o_next)]
-        elif model.convention[i] == "mdh":  # Rot_x(alpha) Trans_x(a) ... Rot_z(q) Trans_z(d)
-            corner = origin + model.a[i] * rot[:, :, 0]
-            out += [(i, origin, corner), (i + 1, corner, o_next)]
-        else:  # Rot_z(q) Trans_z(d) Trans_x(a) Rot_x(alpha)
-            corner = origin + model.d[i] * rot[:, :, 2]
-            out += [(i + 1, origin, corner), (i + 1, corner, o_next)]
+        before, corner, after = model.chain.corner(i, origin, rot)
+        out += [(before, origin, corner), (after, corner, o_next)]
         origin, rot = o_next, r_next
     out.append((n + 1, origin, origin + rot @ np.asarray(model.tool)))
     return out

@@ -56,7 +56,7 @@ def format_info(ds: Dataset) -> str:
         )
     if ds.fixed is not None:
         lines.append(f"fixed      {', '.join(ds.fixed)} (from [identification])")
-    elif robot.is_urdf and robot.fixed_default is None:
+    elif robot.chain.fixed_from_data:
         lines.append("fixed      chosen from the data when solving (a URDF chain: graphcal.estimation.free_set)")
     else:
         try:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from graphcal.estimation.priors import uses_weak_priors
-from graphcal.robot.model import DH_KINDS, ORIGIN_KINDS, is_angle, origin_prefix
+from graphcal.robot.model import is_angle
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
@@ -147,14 +147,10 @@ def deviation_table(result: "CalibrationResult") -> list[list[str]]:
     """
     table = result.parameter_rows()
     model = result.nominal
-    if model.is_urdf:  # the same layout over a URDF chain's joint origins
-        header = ["Joint", "x [um]", "y [um]", "z [um]", "roll [mrad]", "pitch [mrad]", "yaw [mrad]"]
-        kinds, labels = ORIGIN_KINDS, model.joint_names
-        names = [[f"{origin_prefix(j)}_{k}" for k in kinds] for j in model.joint_names]
-    else:
-        header = ["Link", "a_i [um]", "alpha_i [mrad]", "d_i [um]", "theta_i [mrad]"]
-        labels = tuple(str(i + 1) for i in range(model.n_joints))
-        names = [[f"{k}{i + 1}" for k in DH_KINDS] for i in range(model.n_joints)]
+    chain = model.chain  # the same layout over a URDF chain's joint origins
+    names, labels = chain.joint_rows, chain.joint_labels
+    header = [chain.row_title, *(f"{kind} [{'mrad' if is_angle(name) else 'um'}]"
+                                 for kind, name in zip(chain.column_kinds, names[0]))]
     rows = [header + ["lr [um]", "x [um]", "y [um]", "z [um]"]]
     fid = result.layout.fixture_ids[0]
     for i in range(model.n_joints):

@@ -44,7 +44,7 @@ def uses_weak_priors(model: RobotModel, weak_priors_option: bool) -> bool:
     without, the modified-DH Panda with them 716 / 526 um. Weak priors still go on the parameters tied at
     nominal while the solve looks for them away from it.
     """
-    return weak_priors_option and not model.is_urdf
+    return weak_priors_option and not model.chain.redundant
 
 
 def weak_sigma(name: str) -> float:

@@ -146,7 +146,7 @@ def with_seating_start(options: SolveOptions) -> SolveOptions:
 def chooses_from_data(model: RobotModel, dataset: Dataset, options: SolveOptions) -> bool:
     """Whether the fixed set is chosen from the data (:mod:`graphcal.estimation.free_set`): a URDF chain
     without a fixed set in its robot file, the dataset or the options."""
-    return model.is_urdf and model.fixed_default is None and dataset.fixed is None and options.fixed is None
+    return model.chain.fixed_from_data and dataset.fixed is None and options.fixed is None
 
 
 def check_names(model: RobotModel, options: SolveOptions) -> None:

@@ -77,7 +77,7 @@ def random_errors(
     fixed set is chosen from the data, gets errors on every joint origin.
     """
     if exclude is None:
-        exclude = () if model.is_urdf and model.fixed_default is None else default_fixed(model)
+        exclude = () if model.chain.fixed_from_data else default_fixed(model)
     out = {}
     for name in model.joint_parameter_names:
         if name in exclude:
@@ -221,7 +221,7 @@ class Simulation:
             "robot": self.spec.robot,
             "seed": self.spec.seed,
             "n_poses": int(self.q_true.shape[0]),
-            **({} if self.true.is_urdf else {"dh": self.true.dh.tolist(), "dh_nominal": self.nominal.dh.tolist()}),
+            **({"dh": self.true.dh.tolist(), "dh_nominal": self.nominal.dh.tolist()} if self.true.chain.dh_table else {}),
             "errors": dict(self.errors),
             "rod_length": self.rod_length,
             "fixtures": {str(i): list(c) for i, c in self.fixtures.items()},
