@@ -28,6 +28,10 @@ rotation, and ``tool_x``, ``tool_y``, ``tool_z``. A URDF chain's parameters are
 ``<joint>_pitch``, ``<joint>_yaw`` (rad), ``<joint>`` the URDF joint's name
 with every character other than a letter, digit or ``_`` made ``_``, and the
 tool offset.
+
+The parametrisation (parameter names and values, the elementary motions of
+each joint, the model block, the capabilities that depend on it) is the
+model's :attr:`RobotModel.chain`, a :mod:`graphcal.robot.chain` class.
 """
 
 from __future__ import annotations
@@ -357,7 +361,8 @@ class RobotModel:
         return out
 
     def model_block(self) -> dict[str, Any]:
-        """The result contract's ``model`` block: convention, joints, tool (:meth:`Chain.model_block`)."""
+        """The result contract's ``model`` block: convention, joints, tool
+        (:meth:`graphcal.robot.chain.Chain.model_block`)."""
         return self.chain.model_block()
 
     def __str__(self) -> str:
