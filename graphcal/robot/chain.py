@@ -301,15 +301,11 @@ class DHChain(Chain):
         if kind == "tool":
             return m.tool[index]
         if index >= m.n_joints:
-            raise ModelError(
-                f"parameter '{name}' names joint {index + 1}, but robot '{m.name}' "
-                f"has {m.n_joints} joints"
-            )
+            raise ModelError(f"parameter '{name}' names joint {index + 1}, but robot '{m.name}' "
+                             f"has {m.n_joints} joints")
         if kind == "beta" and not m.has_beta[index]:
-            raise ModelError(
-                f"parameter '{name}': joint {index + 1} of robot '{m.name}' has no Hayati "
-                "rotation (declare beta on the joint in the robot file)"
-            )
+            raise ModelError(f"parameter '{name}': joint {index + 1} of robot '{m.name}' has no Hayati "
+                             "rotation (declare beta on the joint in the robot file)")
         return getattr(m, kind)[index]
 
     def with_parameters(self, updates: Mapping[str, float]) -> RobotModel:
@@ -366,17 +362,9 @@ class DHChain(Chain):
         conventions = set(m.convention)
         return {
             "convention": m.convention[0] if len(conventions) == 1 else list(m.convention),
-            "joints": [
-                {
-                    "a": m.a[i],
-                    "alpha": m.alpha[i],
-                    "d": m.d[i],
-                    "theta": m.theta[i],
-                    "beta": m.beta[i],
-                    **({"convention": m.convention[i]} if len(conventions) > 1 else {}),
-                }
-                for i in range(m.n_joints)
-            ],
+            "joints": [{"a": m.a[i], "alpha": m.alpha[i], "d": m.d[i], "theta": m.theta[i], "beta": m.beta[i],
+                        **({"convention": m.convention[i]} if len(conventions) > 1 else {})}
+                       for i in range(m.n_joints)],
             "tool": list(m.tool),
         }
 
@@ -411,17 +399,12 @@ class DHChain(Chain):
 
     def table_lines(self) -> list[str]:
         m = self.model
-        lines = [
-            f"{'joint':>5} {'conv':>4} {'a [m]':>10} {'alpha [deg]':>12} {'d [m]':>10} "
-            f"{'theta [deg]':>12} {'limits [deg]':>18}"
-        ]
+        lines = [f"{'joint':>5} {'conv':>4} {'a [m]':>10} {'alpha [deg]':>12} {'d [m]':>10} "
+                 f"{'theta [deg]':>12} {'limits [deg]':>18}"]
         for i in range(m.n_joints):
-            lines.append(
-                f"{i + 1:>5} {m.convention[i]:>4} {m.a[i]:>10.5f} "
-                f"{math.degrees(m.alpha[i]):>12.4f} {m.d[i]:>10.5f} "
-                f"{math.degrees(m.theta[i]):>12.4f} "
-                f"{math.degrees(m.lower[i]):>8.1f} {math.degrees(m.upper[i]):>8.1f}"
-            )
+            lines.append(f"{i + 1:>5} {m.convention[i]:>4} {m.a[i]:>10.5f} {math.degrees(m.alpha[i]):>12.4f} "
+                         f"{m.d[i]:>10.5f} {math.degrees(m.theta[i]):>12.4f} "
+                         f"{math.degrees(m.lower[i]):>8.1f} {math.degrees(m.upper[i]):>8.1f}")
         return lines
 
 
