@@ -3,7 +3,9 @@ elementary motions and their capabilities through one interface, and the rest of
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -137,3 +139,11 @@ def test_model_kind_is_asked_of_the_chain_not_branched_on():
     declared = [p.relative_to(ROOT).as_posix() for p in sources
                 if re.search(r"\(\"rot\", \"theta\", 2\)", p.read_text())]
     assert declared == ["graphcal/robot/chain.py"]
+
+
+def test_a_copied_or_pickled_model_has_its_own_chain():
+    model = load_robot("irb140")
+    assert model.chain.motions  # cached on the original
+    for other in (copy.copy(model), copy.deepcopy(model), pickle.loads(pickle.dumps(model))):
+        assert other == model and other.chain.model is other
+    assert len(pickle.dumps(model)) == len(pickle.dumps(load_robot("irb140")))

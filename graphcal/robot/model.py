@@ -224,6 +224,11 @@ class RobotModel:
         capabilities."""
         return chain_of(self)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields without the cached :attr:`chain`: a pickled or copied model builds its own chain
+        (a copy's chain would otherwise describe the original)."""
+        return {k: v for k, v in self.__dict__.items() if k != "chain"}
+
     @property
     def is_urdf(self) -> bool:
         """True for a chain in the URDF convention (``chain.kind == "urdf"``)."""
