@@ -82,10 +82,11 @@ def with_gravity_torques(dataset: Dataset, options: SolveOptions) -> Dataset:
 def with_inertials(robot: RobotModel, inertials: str) -> RobotModel:
     """``robot`` (a URDF chain) with the link masses of ``inertials`` by link name
     (:func:`graphcal.robot.files.load_robot`)."""
-    if not robot.is_urdf or robot.urdf is None or not robot.urdf[0]:
+    source = robot.chain.urdf_source
+    if source is None:
         raise SolveError(f"robot '{robot.name}': {param('inertials')} by link name are for a URDF robot; "
                          "give a robot file its own mass and com per [[joint]]")
-    path, base, tip = robot.urdf
+    path, base, tip = source
     try:
         return load_robot(path, tip=tip, base=base or None, inertials=inertials)
     except GraphcalError as exc:

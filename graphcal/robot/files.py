@@ -35,7 +35,7 @@ def looks_like_path(spec: str) -> bool:
     return spec.endswith((".toml", ".urdf")) or "/" in spec or "\\" in spec or spec.startswith(".")
 
 
-def is_urdf_spec(spec: str | Path) -> bool:
+def has_urdf_suffix(spec: str | Path) -> bool:
     """Whether a robot spec names a URDF file (``*.urdf``)."""
     return str(spec).lower().endswith(".urdf")
 
@@ -51,9 +51,9 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
     (``graphcal.robot.files.load_inertials``). Raises :class:`ModelError` for
     unknown names, missing or malformed files.
     """
-    if (tip is not None or base is not None) and not is_urdf_spec(spec):
+    if (tip is not None or base is not None) and not has_urdf_suffix(spec):
         raise ModelError(f"robot '{spec}': tip and base links are for a URDF robot (a path ending in .urdf)")
-    if inertials is not None and not is_urdf_spec(spec):
+    if inertials is not None and not has_urdf_suffix(spec):
         raise ModelError(f"robot '{spec}': {param('inertials')} by link name are for a URDF robot (a path ending "
                          "in .urdf); give a robot file its own mass and com per [[joint]]")
     if isinstance(spec, str) and not looks_like_path(spec):
@@ -70,7 +70,7 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
         path = Path(base_dir) / path
     if not path.is_file():
         raise ModelError(f"{path}: robot model file not found")
-    if is_urdf_spec(path):
+    if has_urdf_suffix(path):
         if tip is None:
             links = ", ".join(link.name for link in parse(path).links)
             raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, {param('tip')}): "
@@ -357,7 +357,7 @@ def load_inertials(spec: str | Path, base_dir: Path | str | None = None) -> Iner
             path = Path(base_dir) / path
         if not path.is_file():
             raise ModelError(f"{path}: inertials file not found")
-        if is_urdf_spec(path):
+        if has_urdf_suffix(path):
             masses = link_masses(parse(path))
             if not masses:
                 raise ModelError(f"{path}: no link has an <inertial> with a mass: no inertials to take")
