@@ -9,7 +9,7 @@ import re
 
 from graphcal import SimulationSpec, load_dataset, simulate
 from graphcal.cli import main
-from graphcal.studies.crossval import crossval
+from graphcal.studies.crossval import ComplianceComparison, crossval
 
 #: three boards of two sockets 50 mm apart, in different parts of the IRB 140's workspace
 BOARDS = ((0.45, 0.1, 0.15), (0.45, 0.15, 0.15), (0.3, -0.3, 0.3), (0.3, -0.25, 0.3), (0.55, 0.0, 0.45),
@@ -62,6 +62,8 @@ def test_crossval_compares_geometry_with_geometry_plus_compliance(tmp_path, caps
     assert text.splitlines()[-1].startswith("verdict: ")
     data = json.loads(out.read_text())
     assert data["better"] == "compliance" and data["springs"] == ["spring2", "spring3"]
+    back = ComplianceComparison.from_json(data)  # the file reads back to the same comparison
+    assert back.winner() == (data["better"], data["why"]) and back.report().strip() in text
     held = {}
     for model in ("geometry", "compliance"):
         for row in data[model]["table"]:

@@ -405,6 +405,12 @@ class ComplianceComparison(Reportable):
         return {"geometry": self.geometry.to_json(), "compliance": self.compliance.to_json(),
                 "springs": list(self.springs), "better": better, "why": why}
 
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> ComplianceComparison:
+        """The comparison from :meth:`to_json`'s form (``better`` and ``why`` follow from the folds)."""
+        return cls(CrossValidation.from_json(data["geometry"]), CrossValidation.from_json(data["compliance"]),
+                   tuple(str(s) for s in data["springs"]))
+
     def report(self) -> str:
         per = self.held_out() * 1e6
         lines = [f"[[Compliance]] geometry against geometry + compliance ({', '.join(self.springs)}), held-out "
