@@ -34,3 +34,35 @@ def one_line_error(capsys, argv, *needles: str) -> str:
     for needle in needles:
         assert needle in lines[0], lines[0]
     return lines[0]
+
+
+DH = ("a", "alpha", "d", "theta")
+
+
+def raw_and_filtered(filtered):
+    """A copy of the simulated dataset directory ``filtered`` beside it, named ``raw``, without its
+    ``[friction]`` block (eq. 5.1 on the raw torques): ``(filtered, raw)``."""
+    import shutil
+
+    raw = filtered.parent / "raw"
+    shutil.copytree(filtered, raw)
+    text = (raw / "experiment.toml").read_text()
+    (raw / "experiment.toml").write_text(text[: text.index("[friction]")])
+    return filtered, raw
+
+
+def dh_z_scores(directory) -> dict:
+    """Solve the simulated dataset ``directory``; each DH parameter's (estimate - truth) / std, by name."""
+    import json
+
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.solve import solve
+
+    truth = np.array(json.loads((directory / "truth.json").read_text())["dh"])
+    result = solve(load_dataset(directory))
+    z = {}
+    for name, est, std in zip(result.names, result.estimates, result.stddev, strict=True):
+        kind = max((k for k in DH if name.startswith(k) and name[len(k):].isdigit()), key=len, default=None)
+        if kind is not None:
+            z[name] = (est - truth[int(name[len(kind):]) - 1, DH.index(kind)]) / std
+    return z

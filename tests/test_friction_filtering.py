@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 
 import numpy as np
@@ -11,12 +10,10 @@ import pytest
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import DatasetError
-from graphcal.estimation.solve import solve
 from graphcal.robot.files import load_robot
 from graphcal.simulation.dynamics import DEFAULT_FRICTION
 from graphcal.simulation.shadow import SimulationSpec, simulate
-
-DH = ("a", "alpha", "d", "theta")
+from tests.helpers import dh_z_scores, raw_and_filtered
 
 
 @pytest.fixture(scope="module")
@@ -26,22 +23,8 @@ def friction_sets(tmp_path_factory):
     root = tmp_path_factory.mktemp("friction")
     spec = SimulationSpec(robot="irb140", n_poses=600, seed=3, gravity=True, friction=True)  # random DH errors
     filtered = simulate(spec).write(root / "filtered")
-    raw = root / "raw"
-    shutil.copytree(filtered, raw)
-    text = (raw / "experiment.toml").read_text()
-    (raw / "experiment.toml").write_text(text[: text.index("[friction]")])
-    return filtered, raw
+    return raw_and_filtered(filtered)
 
-
-def _z_scores(directory):
-    truth = np.array(json.loads((directory / "truth.json").read_text())["dh"])
-    result = solve(load_dataset(directory))
-    z = {}
-    for name, est, std in zip(result.names, result.estimates, result.stddev, strict=True):
-        kind = max((k for k in DH if name.startswith(k) and name[len(k):].isdigit()), key=len, default=None)
-        if kind is not None:
-            z[name] = (est - truth[int(name[len(kind):]) - 1, DH.index(kind)]) / std
-    return z
 
 
 def test_the_loader_subtracts_the_friction_torque_before_eq_5_1(friction_sets):
@@ -64,7 +47,7 @@ def test_the_loader_subtracts_the_friction_torque_before_eq_5_1(friction_sets):
 
 def test_without_filtering_the_friction_biases_the_calibration_and_with_it_the_truth_is_recovered(friction_sets):
     filtered, raw = friction_sets
-    z_filtered, z_raw = _z_scores(filtered), _z_scores(raw)
+    z_filtered, z_raw = dh_z_scores(filtered), dh_z_scores(raw)
     assert max(abs(v) for v in z_filtered.values()) < 4.0, z_filtered  # within noise
     assert max(abs(v) for v in z_raw.values()) > 8.0, z_raw  # a clear bias
     worst = max(z_raw, key=lambda n: abs(z_raw[n]))

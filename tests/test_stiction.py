@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
-import shutil
 
 import numpy as np
 import pytest
@@ -12,15 +10,13 @@ import pytest
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 from graphcal.errors import DatasetError
-from graphcal.estimation.solve import solve
 from graphcal.program.passes import make_program
 from graphcal.robot.files import load_robot
 from graphcal.simulation.dynamics import DEFAULT_FRICTION
 from graphcal.simulation.encoders import approach_signs
 from graphcal.simulation.program_run import simulate_program
-from tests.helpers import one_line_error, set_cell
+from tests.helpers import dh_z_scores, one_line_error, raw_and_filtered, set_cell
 
-DH = ("a", "alpha", "d", "theta")
 FIXTURE, ROD = (0.35, -0.3, 0.2), 0.25
 
 
@@ -49,22 +45,8 @@ def stiction_sets(tmp_path_factory):
     program = _from_below(make_program("irb140", FIXTURE, ROD))
     sim = simulate_program(program, noise=2e-5, seed=3, gravity=True, friction=True)
     filtered = sim.write(root / "filtered")
-    raw = root / "raw"
-    shutil.copytree(filtered, raw)
-    text = (raw / "experiment.toml").read_text()
-    (raw / "experiment.toml").write_text(text[: text.index("[friction]")])
-    return filtered, raw
+    return raw_and_filtered(filtered)
 
-
-def _z_scores(directory):
-    truth = np.array(json.loads((directory / "truth.json").read_text())["dh"])
-    result = solve(load_dataset(directory))
-    z = {}
-    for name, est, std in zip(result.names, result.estimates, result.stddev, strict=True):
-        kind = max((k for k in DH if name.startswith(k) and name[len(k):].isdigit()), key=len, default=None)
-        if kind is not None:
-            z[name] = (est - truth[int(name[len(kind):]) - 1, DH.index(kind)]) / std
-    return z
 
 
 def test_the_loader_subtracts_the_static_friction_with_the_sign_of_the_last_motion(stiction_sets):
@@ -85,7 +67,7 @@ def test_the_loader_subtracts_the_static_friction_with_the_sign_of_the_last_moti
 
 def test_without_filtering_stiction_biases_the_calibration_and_with_it_the_truth_is_recovered(stiction_sets):
     filtered, raw = stiction_sets
-    z_filtered, z_raw = _z_scores(filtered), _z_scores(raw)
+    z_filtered, z_raw = dh_z_scores(filtered), dh_z_scores(raw)
     worst_raw, worst_filtered = max(abs(v) for v in z_raw.values()), max(abs(v) for v in z_filtered.values())
     assert worst_raw > 6.0, z_raw  # a clear bias (8.4 here: a5)
     assert worst_filtered < 3.0, z_filtered  # within noise (1.7 here: d4)
