@@ -139,6 +139,27 @@ class RobotModel:
         if n > MAX_JOINTS:
             raise ModelError(f"robot '{self.name}': {n} joints; graphcal calibrates chains of at most {MAX_JOINTS} "
                              "(an arm, with a track or a positioner)")
+        self._check_per_joint(n)
+        self._check_radii(n)
+        for conv in self.convention:
+            if conv not in CONVENTIONS:
+                raise ModelError(
+                    f"robot '{self.name}': unknown convention '{conv}' (use 'dh', 'mdh' or 'urdf')"
+                )
+        if self.joint_names or "urdf" in self.convention:
+            self._check_urdf(n)
+        values = self.a + self.alpha + self.d + self.theta + self.beta + self.tool
+        if not all(math.isfinite(v) for v in values):
+            raise ModelError(f"robot '{self.name}': parameters must be finite numbers")
+        for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
+            if not lo < hi:
+                raise ModelError(
+                    f"robot '{self.name}': joint {i + 1} limits [{lo}, {hi}] rad are not increasing"
+                )
+
+    def _check_per_joint(self, n: int) -> None:
+        """The per-joint tuples as floats, one entry per joint; the tool a 3-vector (m), ``com`` one
+        [x, y, z] per joint (m), the optional dynamics tuples one per joint."""
         for key in ("a", "alpha", "d", "theta", "lower", "upper", "beta"):
             object.__setattr__(self, key, tuple(float(v) for v in getattr(self, key)))
         object.__setattr__(self, "tool", tuple(float(v) for v in self.tool))
@@ -155,7 +176,6 @@ class RobotModel:
             if len(self.com) != n or any(len(c) != 3 for c in self.com):
                 raise ModelError(f"robot '{self.name}': 'com' needs one [x, y, z] (m, link frame) per joint")
         object.__setattr__(self, "payload", float(self.payload))
-        self._check_radii(n)
         for key in ("gear_ratio", "spring_constant", "mass", "compliance", "compliance_sigma"):
             value = getattr(self, key)
             if value is not None:
@@ -165,21 +185,6 @@ class RobotModel:
                     raise ModelError(
                         f"robot '{self.name}': '{key}' has {len(value)} entries, expected {n}"
                     )
-        for conv in self.convention:
-            if conv not in CONVENTIONS:
-                raise ModelError(
-                    f"robot '{self.name}': unknown convention '{conv}' (use 'dh', 'mdh' or 'urdf')"
-                )
-        if self.joint_names or "urdf" in self.convention:
-            self._check_urdf(n)
-        values = self.a + self.alpha + self.d + self.theta + self.beta + self.tool
-        if not all(math.isfinite(v) for v in values):
-            raise ModelError(f"robot '{self.name}': parameters must be finite numbers")
-        for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
-            if not lo < hi:
-                raise ModelError(
-                    f"robot '{self.name}': joint {i + 1} limits [{lo}, {hi}] rad are not increasing"
-                )
 
     def _check_radii(self, n: int) -> None:
         """``link_radius`` (one per joint) and ``base_radius``: finite and >= 0, m."""

@@ -205,41 +205,12 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None, inertials: Li
     if tip not in below or tip == base:
         raise ModelError(f"{path}: tip link '{tip}' is not below the base link '{base}' "
                          f"(links below it: {', '.join(n for n in below if n != base) or 'none'})")
-    joints: list[UrdfJoint] = []
     segments, after = _segments(robot, base, tip)
     if len(segments) > MAX_JOINTS:
         raise ModelError(f"{path}: the chain {base} -> {tip} has {len(segments)} movable joints; graphcal calibrates "
                          f"chains of at most {MAX_JOINTS} (an arm, with a track or a positioner): give the arm's own "
                          "base and tip links")
-    for fixed, name in segments:
-        joint = robot.joint_map[name]
-        xyz, rpy = _xyz_rpy(joint.origin)
-        if joint.type not in MOVABLE:
-            raise ModelError(f"{path}: joint '{name}' is {joint.type}; a chain joint must be revolute, continuous, "
-                             "prismatic or fixed")
-        if joint.mimic is not None:
-            raise ModelError(f"{path}: joint '{name}' mimics '{joint.mimic.joint}'; mimic joints in the chain "
-                             f"{base} -> {tip} are not supported")
-        axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or abs(np.linalg.norm(axis) - 1.0) > 1e-6:
-            raise ModelError(f"{path}: joint '{name}': <axis xyz=\"{' '.join(f'{v:g}' for v in axis.ravel())}\"> "
-                             "is not a unit vector")
-        axis = axis / np.linalg.norm(axis)
-        if joint.type == "continuous":
-            lower, upper = -math.inf, math.inf
-        elif joint.limit is None or joint.limit.lower is None or joint.limit.upper is None:
-            raise ModelError(f"{path}: joint '{name}' is {joint.type} but has no <limit lower=... upper=...>: "
-                             "graphcal takes the joint limits from the URDF")
-        else:
-            lower, upper = float(joint.limit.lower), float(joint.limit.upper)
-            if not lower < upper:
-                raise ModelError(f"{path}: joint '{name}': <limit lower=\"{lower:g}\" upper=\"{upper:g}\"> "
-                                 "is not increasing")
-        if fixed:  # the fixed joints before it, folded into its origin
-            origin = _composed(robot, fixed) @ transform(xyz, rpy)
-            xyz, rpy = tuple(float(v) for v in origin[:3, 3]), matrix_rpy(origin[:3, :3])
-        joints.append(UrdfJoint(name=name, kind="prismatic" if joint.type == "prismatic" else "revolute",
-                                xyz=xyz, rpy=rpy, axis=tuple(float(v) for v in axis), lower=lower, upper=upper))
+    joints = [_chain_joint(path, robot, fixed, name, base, tip) for fixed, name in segments]
     if not joints:
         raise ModelError(f"{path}: the chain {base} -> {tip} has no movable joint")
     tip_frame = _composed(robot, after)
@@ -253,6 +224,39 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None, inertials: Li
     return UrdfChain(name=robot.name or path.stem, path=str(path), base=base, tip=tip, joints=tuple(joints),
                      tip_xyz=tuple(float(v) for v in tip_frame[:3, 3]), tip_rpy=matrix_rpy(tip_frame[:3, :3]),
                      mass=mass, com=com)
+
+
+def _chain_joint(path: Path, robot, fixed: tuple[str, ...], name: str, base: str, tip: str) -> UrdfJoint:
+    """The movable joint ``name`` of the chain, checked, with the fixed joints ``fixed`` before it folded
+    into its origin."""
+    joint = robot.joint_map[name]
+    xyz, rpy = _xyz_rpy(joint.origin)
+    if joint.type not in MOVABLE:
+        raise ModelError(f"{path}: joint '{name}' is {joint.type}; a chain joint must be revolute, continuous, "
+                         "prismatic or fixed")
+    if joint.mimic is not None:
+        raise ModelError(f"{path}: joint '{name}' mimics '{joint.mimic.joint}'; mimic joints in the chain "
+                         f"{base} -> {tip} are not supported")
+    axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+        raise ModelError(f"{path}: joint '{name}': <axis xyz=\"{' '.join(f'{v:g}' for v in axis.ravel())}\"> "
+                         "is not a unit vector")
+    axis = axis / np.linalg.norm(axis)
+    if joint.type == "continuous":
+        lower, upper = -math.inf, math.inf
+    elif joint.limit is None or joint.limit.lower is None or joint.limit.upper is None:
+        raise ModelError(f"{path}: joint '{name}' is {joint.type} but has no <limit lower=... upper=...>: "
+                         "graphcal takes the joint limits from the URDF")
+    else:
+        lower, upper = float(joint.limit.lower), float(joint.limit.upper)
+        if not lower < upper:
+            raise ModelError(f"{path}: joint '{name}': <limit lower=\"{lower:g}\" upper=\"{upper:g}\"> "
+                             "is not increasing")
+    if fixed:  # the fixed joints before it, folded into its origin
+        origin = _composed(robot, fixed) @ transform(xyz, rpy)
+        xyz, rpy = tuple(float(v) for v in origin[:3, 3]), matrix_rpy(origin[:3, :3])
+    return UrdfJoint(name=name, kind="prismatic" if joint.type == "prismatic" else "revolute",
+                     xyz=xyz, rpy=rpy, axis=tuple(float(v) for v in axis), lower=lower, upper=upper)
 
 
 #: link name -> (mass kg, centre of mass m in the link's frame): inertials given by link name
