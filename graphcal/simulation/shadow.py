@@ -352,6 +352,12 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
     for j, value in enumerate(noise if len(set(noise.tolist())) > 1 else noise[:1]):
         if value > 0:  # zero: a noise-free simulation
             JOINT_NOISE.check(value, f"noise[{j + 1}]" if noise.size > 1 else "noise")
+    _check_set_up_values(spec)
+    return np.broadcast_to(noise, (n_joints,)).copy()
+
+
+def _check_set_up_values(spec: SimulationSpec) -> None:
+    """The set-up, seed, dynamics and encoder values of ``spec``, each in one line naming it."""
     if spec.rod_length is not None:
         ROD.check(spec.rod_length, "rod_length")
     for k, centre in enumerate(spec.fixtures or ()):
@@ -372,7 +378,6 @@ def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:
         JOINT_NOISE.check(spec.quantum, param("quantum"))
     if spec.distance_sigma is not None and not (np.isfinite(spec.distance_sigma) and spec.distance_sigma > 0):
         raise GraphcalError(f"{param('distance_sigma')} must be positive (m), got {spec.distance_sigma}")
-    return np.broadcast_to(noise, (n_joints,)).copy()
 
 
 #: Peak memory of a simulation per pose, bytes: the IK batches that put the ball on the sphere (three

@@ -199,6 +199,34 @@ def _approach(table: Table, columns: list[str]) -> np.ndarray:
     return values
 
 
+def _dynamics_columns(table: Table, path: Path, n: int) -> tuple[list[str], list[str], list[str]]:
+    """The columns ``tau1..``, ``dq1..`` and ``approach1..``: each none or one per joint (``n``)."""
+    tau_cols = _joint_columns(table, _TAU_RE, "tau")
+    if tau_cols and len(tau_cols) != n:
+        raise DatasetError(
+            f"{path}: has {len(tau_cols)} torque columns tau1..tau{len(tau_cols)} for {n} joints; "
+            f"give tau1..tau{n} or none"
+        )
+    dq_cols = _joint_columns(table, _DQ_RE, "dq")
+    approach_cols = _joint_columns(table, _APPROACH_RE, "approach")
+    for cols, prefix in ((dq_cols, "dq"), (approach_cols, "approach")):
+        if cols and len(cols) != n:
+            raise DatasetError(f"{path}: has {len(cols)} columns {prefix}1..{prefix}{len(cols)} for {n} "
+                               f"joints; give {prefix}1..{prefix}{n} or none")
+    return tau_cols, dq_cols, approach_cols
+
+
+def _targets(table: Table) -> np.ndarray:
+    """The ``target`` column: integer target ids (N,)."""
+    values = table.numeric([TARGET_COLUMN])[:, 0]
+    bad = (values != np.round(values)) | (np.abs(values) > MAX_TARGET)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise DatasetError(f"{table.where(k, TARGET_COLUMN)}: '{table.cell(k, TARGET_COLUMN)}' is not an "
+                           f"integer target id (up to {MAX_TARGET:.0e})")
+    return values.astype(int)
+
+
 def load_verification(path: Path | str) -> VerificationData:
     """Read and validate a verification CSV (format in the module docstring).
 
@@ -224,18 +252,7 @@ def load_verification(path: Path | str) -> VerificationData:
         missing = next(c for c in ROTVEC_COLUMNS if c not in seen)
         raise table.missing(missing, "an orientation needs all of gx, gy, gz (rotation vector, rad)")
     markers = _marker_columns(table, bool(present))
-    tau_cols = _joint_columns(table, _TAU_RE, "tau")
-    if tau_cols and len(tau_cols) != len(q_cols):
-        raise DatasetError(
-            f"{path}: has {len(tau_cols)} torque columns tau1..tau{len(tau_cols)} for {len(q_cols)} joints; "
-            f"give tau1..tau{len(q_cols)} or none"
-        )
-    dq_cols = _joint_columns(table, _DQ_RE, "dq")
-    approach_cols = _joint_columns(table, _APPROACH_RE, "approach")
-    for cols, prefix in ((dq_cols, "dq"), (approach_cols, "approach")):
-        if cols and len(cols) != len(q_cols):
-            raise DatasetError(f"{path}: has {len(cols)} columns {prefix}1..{prefix}{len(cols)} for {len(q_cols)} "
-                               f"joints; give {prefix}1..{prefix}{len(q_cols)} or none")
+    tau_cols, dq_cols, approach_cols = _dynamics_columns(table, path, len(q_cols))
     if not body:
         raise DatasetError(f"{path}: the table has a header but no data rows")
 
@@ -250,15 +267,7 @@ def load_verification(path: Path | str) -> VerificationData:
     torques = np.column_stack([column(c) for c in tau_cols]) if tau_cols else None
     velocities = np.column_stack([column(c) for c in dq_cols]) if dq_cols else None
     approach = _approach(table, approach_cols) if approach_cols else None
-    target = None
-    if TARGET_COLUMN in seen:
-        values = column(TARGET_COLUMN)
-        bad = (values != np.round(values)) | (np.abs(values) > MAX_TARGET)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise DatasetError(f"{table.where(k, TARGET_COLUMN)}: '{table.cell(k, TARGET_COLUMN)}' is not an "
-                               f"integer target id (up to {MAX_TARGET:.0e})")
-        target = values.astype(int)
+    target = _targets(table) if TARGET_COLUMN in seen else None
     if len(body) < MIN_POSES:
         raise DatasetError(
             f"{path}: {len(body)} poses; at least {MIN_POSES} are needed to fit the base frame (6 dof)"
