@@ -145,3 +145,36 @@ def test_chains_solved_together_equal_chains_solved_one_by_one():
         assert np.array_equal(a.target, b.target) and np.array_equal(a.joints, b.joints)
         assert a.unreachable == b.unreachable and a.sign == b.sign
     assert any(t.unreachable for t in together)  # the attempts that fail are compared too
+
+
+def test_rotation_vectors_are_scipys():
+    """The pose IK's orientation error: the rotation vector of a matrix, as scipy's ``as_rotvec`` gives it, to
+    1e-15 rad, over random rotations and the hard cases (the identity, angles of 1e-9 rad and about pi)."""
+    from scipy.spatial.transform import Rotation
+
+    from graphcal.robot.ik import rotation_vectors
+
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(600, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.concatenate([rng.uniform(0, np.pi, 300), [0.0] * 50, [1e-9] * 50, [1e-3] * 50, [0.99e-3] * 50,
+                             [np.pi - 1e-7] * 50, [np.pi * 0.999] * 50])
+    vectors = axes * angles[:, None]
+    matrices = Rotation.from_rotvec(vectors).as_matrix()
+    ours, theirs = rotation_vectors(matrices), Rotation.from_matrix(matrices).as_rotvec()
+    assert np.allclose(ours, theirs, rtol=0, atol=2e-15)
+    assert np.allclose(ours, vectors, rtol=0, atol=1e-8)
+
+
+def test_the_dock_moves_import_no_scipy():
+    """The IK of the moves into and out of the dock (the pose IK) needs no scipy: a ``graphcal program`` run
+    does not pay its import (about a quarter of a second)."""
+    import subprocess
+    import sys
+
+    probe = ("import sys, numpy as np\nfrom graphcal.robot.files import load_robot\nfrom graphcal.robot.ik import pose_ik\n"
+             "from graphcal.robot.kinematics import forward\nm = load_robot('irb140')\nq = np.full((1, 6), 0.3)\n"
+             "f = forward(m, q)\nq2, ok = pose_ik(m, f[:, :3, 3], f[:, :3, :3], q + 0.05)\n"
+             "print(bool(ok[0]), 'scipy.spatial' in sys.modules)")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert run.stdout.split() == ["True", "False"], run.stderr[-2000:]

@@ -21,7 +21,6 @@ import math
 
 import numpy as np
 
-from graphcal.lazy import scipy_transform
 from graphcal.robot.kinematics import geometric_jacobian, jacobians
 from graphcal.robot.model import RobotModel
 
@@ -166,9 +165,45 @@ def _pose_error(model: RobotModel, q: np.ndarray, position: np.ndarray, rotation
     """Stacked ``[dp; scale * dw]`` (M, 6) and its joint Jacobian (M, 6, n)."""
     frames, jac = geometric_jacobian(model, q)
     rot, p = frames[:, :3, :3], frames[:, :3, 3]
-    dw = scipy_transform.Rotation.from_matrix(rotation @ rot.transpose(0, 2, 1)).as_rotvec()
+    dw = rotation_vectors(rotation @ rot.transpose(0, 2, 1))
     jac[:, 3:] *= scale
     return np.hstack([position - p, scale * dw]), jac
+
+
+def rotation_vectors(rotation: np.ndarray) -> np.ndarray:
+    """The rotation vectors (M, 3) (axis times angle in [0, pi], rad) of rotation matrices (M, 3, 3).
+
+    By way of the unit quaternion (Shepperd's choice of its largest component, which keeps every case
+    well conditioned), ``2 atan2(|v|, w) v / |v|`` with ``w >= 0``: scipy's ``as_rotvec`` without its import."""
+    m = np.asarray(rotation, dtype=float)
+    trace = np.einsum("nii->n", m)
+    diag = np.einsum("nii->ni", m)
+    choice = np.argmax(np.column_stack([diag, trace]), axis=1)
+    quat = np.empty((m.shape[0], 4))  # x, y, z, w
+    for i in range(3):  # the rows whose largest component is the i-th of the vector part
+        rows = choice == i
+        if not rows.any():
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        r = m[rows]
+        quat[rows, i] = 1.0 - trace[rows] + 2.0 * r[:, i, i]
+        quat[rows, j] = r[:, j, i] + r[:, i, j]
+        quat[rows, k] = r[:, k, i] + r[:, i, k]
+        quat[rows, 3] = r[:, k, j] - r[:, j, k]
+    rows = choice == 3
+    r = m[rows]
+    quat[rows, 0] = r[:, 2, 1] - r[:, 1, 2]
+    quat[rows, 1] = r[:, 0, 2] - r[:, 2, 0]
+    quat[rows, 2] = r[:, 1, 0] - r[:, 0, 1]
+    quat[rows, 3] = 1.0 + trace[rows]
+    quat /= np.linalg.norm(quat, axis=1)[:, None]
+    quat[quat[:, 3] < 0] *= -1.0
+    vec = np.linalg.norm(quat[:, :3], axis=1)
+    angle = 2.0 * np.arctan2(vec, quat[:, 3])
+    small = angle < 1e-3  # angle / sin(angle / 2) by its series: 2 + angle^2 / 12 + 7 angle^4 / 2880
+    scale = np.where(small, 2.0 + angle ** 2 / 12.0 + 7.0 * angle ** 4 / 2880.0,
+                     angle / np.where(small, 1.0, np.sin(0.5 * angle)))
+    return scale[:, None] * quat[:, :3]
 
 
 #: Branches of :func:`spherical_wrist_ik`, in its order: (shoulder, elbow, wrist), each 0 or 1.
