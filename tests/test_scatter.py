@@ -134,3 +134,32 @@ def test_moves_solved_together_are_the_moves_solved_one_by_one():
         for (v1, why1), (v2, why2) in zip(together, alone):
             assert why1 == why2
             assert (v1 is None and v2 is None) or np.array_equal(v1, v2)
+
+
+def test_the_first_tries_solved_together_give_each_move_its_own_reason():
+    """The straight moves tried together (:func:`graphcal.program.moves._joins`) say for each move that fails why
+    its first try failed, as :func:`graphcal.program.moves._join` of the move alone finds it: a move then goes on
+    from there (finer via-points, or the way round) with the same answer as if it had been tried afresh."""
+    from graphcal.cell.description import load_cell
+    from graphcal.program.moves import FINER, _join, _joins
+
+    model = load_robot("irb140")
+    centre = np.asarray((0.45, 0.10, 0.15))
+    rng = np.random.default_rng(6)
+    seen = set()
+    for options in (ProgramOptions(), ProgramOptions(cell=load_cell(None))):
+        poses = reachable_poses(model, centre, ROD, 6000, options.tilt_limit, seed=7)
+        starts = rng.choice(len(poses), 60, replace=False)
+        near = np.argsort(np.abs(poses[starts, None] - poses[None]).max(axis=2), axis=1)
+        moves = [(poses[i], poses[near[k, 1 + k % 12]]) for k, i in enumerate(starts)]
+        for (a, b), (vias, first) in zip(moves, _joins(model, centre, ROD, moves, options)):
+            alone = _join(model, centre, ROD, a, b, options)
+            if vias is not None:
+                assert first == "" and np.array_equal(vias, alone[0])
+                continue
+            seen.add(first if first == FINER else first.split(":")[0][:20])
+            again = _join(model, centre, ROD, a, b, options, first)
+            assert again[1] == alone[1] and ((again[0] is None and alone[0] is None) or np.array_equal(again[0], alone[0]))
+            if first != FINER:
+                assert alone[0] is None and alone[1] == first
+    assert len(seen) >= 3, seen  # the cardan, the limits, finer via-points or a collision

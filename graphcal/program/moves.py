@@ -31,9 +31,9 @@ FINEST_STEP = 0.01
 def solve_moves(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list[tuple[np.ndarray, np.ndarray]],
             options: ProgramOptions) -> list[tuple[np.ndarray | None, str]]:
     """:func:`route` of every move ``(a, b)``, the same answers: the straight joins first, all together
-    (:func:`_joins`), then :func:`route` of each move they do not join."""
+    (:func:`_joins`), then :func:`route` of each move they do not join, from where its first try left it."""
     first = _joins(model, centre, rod_length, moves, options)
-    return [found if found[0] is not None else route(model, centre, rod_length, a, b, options)
+    return [(found[0], "") if found[0] is not None else route(model, centre, rod_length, a, b, options, found[1])
             for (a, b), found in zip(moves, first)]
 
 
@@ -42,11 +42,13 @@ ARC_STEP = 0.1
 
 
 def route(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
-           options: ProgramOptions) -> tuple[np.ndarray | None, str]:
+           options: ProgramOptions, first: str | None = None) -> tuple[np.ndarray | None, str]:
     """Via-points from ``a`` to ``b`` (:func:`_join`); where the straight move leaves the cardan range or the
     limits, by way of the tool pointing at the fixture: upright at ``a``'s ball, along the great circle to
-    ``b``'s ball (a waypoint every :data:`ARC_STEP` rad), then ``b``."""
-    vias, why = _bisected(model, centre, rod_length, a, b, options, BISECTIONS)
+    ``b``'s ball (a waypoint every :data:`ARC_STEP` rad), then ``b``. ``first``: the outcome of the straight
+    move's first try when it is known and did not join (:func:`_join`). The legs of the way round are tried
+    together first (:func:`_joins`), then each that did not join on its own, in their order."""
+    vias, why = _bisected(model, centre, rod_length, a, b, options, BISECTIONS, first)
     if vias is not None:
         return vias, why
     ways = upright_arc(model, centre, rod_length, a, b, options)
@@ -54,11 +56,13 @@ def route(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarra
         return None, why + "; no way with the tool pointing at the fixture"
     out: list[np.ndarray] = []
     points = [a, *ways, b]
-    for k in range(len(points) - 1):
-        leg, leg_why = _join(model, centre, rod_length, points[k], points[k + 1], options)
+    legs = list(zip(points[:-1], points[1:]))
+    for k, ((start, end), (leg, tried)) in enumerate(zip(legs, _joins(model, centre, rod_length, legs, options))):
         if leg is None:
-            return None, f"{why}; by way of the tool pointing at the fixture: {leg_why}"
-        out += list(leg) + ([points[k + 1]] if k + 1 < len(points) - 1 else [])
+            leg, leg_why = _join(model, centre, rod_length, start, end, options, tried)
+            if leg is None:
+                return None, f"{why}; by way of the tool pointing at the fixture: {leg_why}"
+        out += list(leg) + ([end] if k + 1 < len(legs) else [])
     return np.array(out), ""
 
 
@@ -68,10 +72,10 @@ BISECTIONS = 2
 
 
 def _bisected(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
-              options: ProgramOptions, depth: int) -> tuple[np.ndarray | None, str]:
-    """:func:`_join`, or, ``depth`` times over, the move split at its joint-space midpoint moved onto the sphere
-    with the tool turned towards the fixture (:func:`upright`)."""
-    vias, why = _join(model, centre, rod_length, a, b, options)
+              options: ProgramOptions, depth: int, first: str | None = None) -> tuple[np.ndarray | None, str]:
+    """:func:`_join` (``first`` as there), or, ``depth`` times over, the move split at its joint-space midpoint
+    moved onto the sphere with the tool turned towards the fixture (:func:`upright`)."""
+    vias, why = _join(model, centre, rod_length, a, b, options, first)
     if vias is not None or depth == 0:
         return vias, why
     mid, on = project_to_sphere(model, 0.5 * (a + b)[None], centre, rod_length)
@@ -135,11 +139,20 @@ def upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Progr
     return out[0] if tool_tilts(model, out, centre)[0] <= 0.5 * options.tilt_limit else None
 
 
+#: the outcome of a straight move's first try (:func:`_joins`) that calls for finer via-points: a joint step or
+#: the ball's excursion too large
+FINER = "finer via-points"
+
+
 def _join(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
-          options: ProgramOptions) -> tuple[np.ndarray | None, str]:
-    """Via-points (k, n) on the sphere from ``a`` to ``b`` (neither included), or (None, why)."""
+          options: ProgramOptions, first: str | None = None) -> tuple[np.ndarray | None, str]:
+    """Via-points (k, n) on the sphere from ``a`` to ``b`` (neither included), or (None, why). ``first``, the
+    outcome of the first try (via-points ``min(max_joint_step, 0.2)`` rad apart) when it is known and did not
+    join: why it failed, or :data:`FINER` (the tries go on from the next finer spacing)."""
+    if first is not None and first != FINER:
+        return None, first
     span = float(np.max(np.abs(b - a)))
-    step = min(options.max_joint_step, 0.2)
+    step = min(options.max_joint_step, 0.2) / (2.0 if first == FINER else 1.0)
     sign5, arm = wrist_of(model, a[None])[0], arm_of(model, a[None])[0]
     while step >= FINEST_STEP:
         n = max(1, int(math.ceil(span / step)))
@@ -164,11 +177,12 @@ def _join(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarra
 
 
 def _joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list[tuple[np.ndarray, np.ndarray]],
-           options: ProgramOptions) -> list[tuple[np.ndarray | None, str]]:
+           options: ProgramOptions) -> list[tuple[np.ndarray | None, str | None]]:
     """For every move ``(a, b)``, :func:`_join`'s first try (via-points at ``min(max_joint_step, 0.2)`` rad), all
     moves' via-points moved onto the sphere, checked and collision-checked together: ``(vias, "")`` where that
-    try joins, else ``(None, "")`` (:func:`route` then decides, with its reason)."""
-    out: list[tuple[np.ndarray | None, str]] = [(None, "")] * len(moves)
+    try joins, else ``(None, why)`` with :func:`_join`'s reason, or :data:`FINER` where it would try finer
+    via-points (None: not tried)."""
+    out: list[tuple[np.ndarray | None, str | None]] = [(None, None)] * len(moves)
     step = min(options.max_joint_step, 0.2)
     if not moves or step < FINEST_STEP:
         return out
@@ -178,26 +192,52 @@ def _joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list
     rows = [a + np.linspace(0.0, 1.0, c + 2)[1:-1, None] * (b - a) for (a, b), c in zip(moves, counts)]
     vias, on = project_to_sphere(model, np.vstack(rows) if starts[-1] else np.zeros((0, n)), centre, rod_length)
     ends = np.array([a for a, _ in moves])
-    ok = on & model.within_limits(vias, tol=-options.limit_margin)
+    # the first check each via-point fails, in _join's order (0: none)
+    failed = np.zeros(len(vias), dtype=int)
     if vias.size:
-        ok &= tool_tilts(model, vias, centre) <= options.tilt_limit
         owner = np.repeat(np.arange(len(moves)), counts)
-        ok &= (wrist_of(model, vias) == wrist_of(model, ends)[owner]) & (arm_of(model, vias) == arm_of(model, ends)[owner])
+        same = (wrist_of(model, vias) == wrist_of(model, ends)[owner]) & (arm_of(model, vias) == arm_of(model, ends)[owner])
+        checks = (on, model.within_limits(vias, tol=-options.limit_margin),
+                  tool_tilts(model, vias, centre) <= options.tilt_limit, same)
+        for code, ok in reversed(list(enumerate(checks, start=1))):
+            failed[~ok] = code
+    reasons = {1: "a via-point does not reach the sphere", 2: "the move leaves the joint limits",
+               3: f"the move tilts the tool beyond the cardan limit {options.tilt_limit:.3f} rad",
+               4: "the move would change the wrist or arm configuration"}
     paths = [np.vstack([a[None], vias[starts[k]:starts[k + 1]], b[None]]) for k, (a, b) in enumerate(moves)]
     mids = np.vstack([0.5 * (p[1:] + p[:-1]) for p in paths])
     off = np.abs(np.linalg.norm(tool_positions(model, mids) - centre, axis=1) - rod_length)
     mid_starts = np.concatenate([[0], np.cumsum([len(p) - 1 for p in paths])])
-    joined = [k for k, p in enumerate(paths)
-              if ok[starts[k]:starts[k + 1]].all() and np.max(np.abs(np.diff(p, axis=0))) <= options.max_joint_step
-              and np.max(off[mid_starts[k]:mid_starts[k + 1]]) <= options.max_excursion]
+    joined = []
+    for k, p in enumerate(paths):
+        codes = failed[starts[k]:starts[k + 1]]
+        if codes.any():
+            out[k] = (None, reasons[int(codes[codes > 0].min())])
+        elif np.max(np.abs(np.diff(p, axis=0))) <= options.max_joint_step and \
+                np.max(off[mid_starts[k]:mid_starts[k + 1]]) <= options.max_excursion:
+            joined.append(k)
+        else:
+            out[k] = (None, FINER)
     if options.cell is not None and joined:
         samples = [sample_motion(paths[k])[0] for k in joined]
-        clear, _, _ = clearances(model, np.vstack(samples), centre, options.cell, within=options.cell.margin)
+        clear, which, names = clearances(model, np.vstack(samples), centre, options.cell, within=options.cell.margin)
         bounds = np.concatenate([[0], np.cumsum([len(x) for x in samples])])
-        joined = [k for i, k in enumerate(joined) if clear[bounds[i]:bounds[i + 1]].min() > options.cell.margin]
+        kept = []
+        for i, k in enumerate(joined):
+            s = bounds[i] + int(np.argmin(clear[bounds[i]:bounds[i + 1]]))
+            if clear[s] > options.cell.margin:
+                kept.append(k)
+            else:
+                out[k] = (None, _collides(names[which[s]], clear[s]))
+        joined = kept
     for k in joined:
         out[k] = (vias[starts[k]:starts[k + 1]], "")
     return out
+
+
+def _collides(pair: tuple[str, str], clearance: float) -> str:
+    a, b = pair
+    return f"the move collides: {a} vs {b}, {max(0.0, -clearance) * 1e3:.1f} mm into each other"
 
 
 def _clear(model: RobotModel, centre: np.ndarray, path: np.ndarray, vias: np.ndarray, cell: Cell
@@ -218,5 +258,4 @@ def _collision(model: RobotModel, centre: bytes, path: bytes, shape: tuple[int, 
     k = int(np.argmin(clear))
     if clear[k] > cell.margin:
         return ""
-    a, b = names[which[k]]
-    return f"the move collides: {a} vs {b}, {max(0.0, -clear[k]) * 1e3:.1f} mm into each other"
+    return _collides(names[which[k]], clear[k])
