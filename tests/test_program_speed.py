@@ -178,3 +178,21 @@ def test_the_dock_moves_import_no_scipy():
              "print(bool(ok[0]), 'scipy.spatial' in sys.modules)")
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert run.stdout.split() == ["True", "False"], run.stderr[-2000:]
+
+
+def test_the_projection_gives_up_only_rows_that_end_outside_the_bounds():
+    """The pool's projection onto the sphere gives up the rows far outside the joint limits (less the margin) for
+    their step: every row that ends on the sphere inside the bounds is the same, to the bit, as without."""
+    from graphcal.robot.ik import project_to_sphere
+
+    for name, fixture, rod in (("irb140", (0.45, 0.10, 0.15), 0.25), ("panda", (0.476, 0.0, 0.154), 0.257)):
+        model = load_robot(name)
+        lower, upper = np.asarray(model.lower), np.asarray(model.upper)
+        draws = lower + (upper - lower) * np.random.default_rng(8).random((6000, model.n_joints))
+        bounds = (lower + 0.02, upper - 0.02)
+        plain, on = project_to_sphere(model, draws, np.asarray(fixture), rod)
+        pruned, on_pruned = project_to_sphere(model, draws, np.asarray(fixture), rod, within=bounds)
+        inside = on & model.within_limits(plain, tol=-0.02)
+        assert inside.sum() > 500 and (on & ~on_pruned).sum() > 1000  # rows given up, and rows kept
+        assert np.array_equal(on_pruned & model.within_limits(pruned, tol=-0.02), inside)
+        assert np.array_equal(pruned[inside], plain[inside])

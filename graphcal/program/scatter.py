@@ -53,9 +53,10 @@ def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: flo
     lower, upper = np.asarray(model.lower), np.asarray(model.upper)
     draws = lower + (upper - lower) * rng.random((n_draws, model.n_joints))
     kept = []
+    within = (lower + limit_margin, upper - limit_margin)
     for start in range(0, n_draws, DRAW_CHUNK):
         q, on = project_to_sphere(model, draws[start:start + DRAW_CHUNK], np.asarray(fixture, dtype=float),
-                                  rod_length)
+                                  rod_length, within=within)
         q = q[on & model.within_limits(q, tol=-limit_margin)]
         ball = tool_positions(model, q)
         q = q[(tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor)

@@ -76,6 +76,7 @@ def project_to_sphere(
     radius: float | np.ndarray,
     tol: float = 1e-13,
     max_iter: int = 50,
+    within: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The least joint motion from ``q0`` that puts the tool point on a sphere.
 
@@ -88,6 +89,10 @@ def project_to_sphere(
     centre : (3,) or (N, 3) array, m
     radius : m, scalar or (N,)
     tol : m, residual tolerance
+    within : joint bounds (lower, upper), (n,) rad each, for a caller that keeps only the rows that end inside
+        them: a row outside them by more than :data:`GIVE_UP` times its step (and more than
+        :data:`GIVE_UP_MIN` rad) is given up, not converged (the steps shrink as a row converges: it would not
+        come back inside)
 
     Returns
     -------
@@ -99,7 +104,7 @@ def project_to_sphere(
     radius = np.broadcast_to(np.asarray(radius, dtype=float), (q.shape[0],))
     r = np.full(q.shape[0], np.inf)
     active = np.arange(q.shape[0])  # the rows not yet on the sphere: a converged row takes no further step
-    for _ in range(max_iter):
+    for it in range(max_iter):
         jac = jacobians(model, q[active], ())
         diff = jac.position - centre[active]
         dist = np.linalg.norm(diff, axis=1)
@@ -109,8 +114,26 @@ def project_to_sphere(
             break
         active, diff, dist, ra, jq = active[keep], diff[keep], dist[keep], ra[keep], jac.joints[keep]
         jr = np.einsum("ni,nij->nj", diff / dist[:, None], jq)
-        q[active] -= jr * (ra / np.einsum("nj,nj->n", jr, jr))[:, None]
+        step = jr * (ra / np.einsum("nj,nj->n", jr, jr))[:, None]
+        if within is not None and it in GIVE_UP_AT:
+            here = q[active]
+            outside = np.maximum(np.maximum(within[0] - here, here - within[1]), 0.0).max(axis=1)
+            going = (outside > GIVE_UP * np.abs(step).max(axis=1)) & (outside > GIVE_UP_MIN)
+            if going.any():
+                r[active[going]] = np.inf
+                active, step = active[~going], step[~going]
+        q[active] -= step
     return q, np.abs(r) < tol
+
+
+#: how many times its step a row of :func:`project_to_sphere` may be outside its ``within`` bounds and go on (a
+#: row that ends inside them is seen at most about 3.5 times its step outside them)
+GIVE_UP = 8.0
+#: the iterations (from 0) at which :func:`project_to_sphere` looks for the rows to give up (the check costs a
+#: good part of a step)
+GIVE_UP_AT = frozenset((2, 4))
+#: rad: a row closer than this to its ``within`` bounds goes on whatever its step
+GIVE_UP_MIN = 1e-3
 
 
 def pose_ik(
