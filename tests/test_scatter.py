@@ -163,3 +163,36 @@ def test_the_first_tries_solved_together_give_each_move_its_own_reason():
             if first != FINER:
                 assert alone[0] is None and alone[1] == first
     assert len(seen) >= 3, seen  # the cardan, the limits, finer via-points or a collision
+
+
+def test_a_tour_replayed_is_the_same_program_and_solves_no_move_again():
+    """The rounds of a scattered program's planning replay the tour before (:func:`graphcal.program.scatter.tour_order`,
+    :func:`graphcal.program.scatter.pass_docks`): the poses it recorded, replayed, give the same targets with no
+    move solved again; a new pose goes into its own wrist configuration's pass where it lengthens the tour least."""
+    from graphcal.program.configurations import wrist_of
+    from graphcal.program.scatter import pass_docks, tour_order
+    from graphcal.studies.pose_bound import _kept
+
+    model = load_robot("irb140")
+    options = ProgramOptions()
+    pool = reachable_poses(model, FIXTURE, ROD, 6000, options.tilt_limit - 0.03, seed=3)
+    poses = pool[:50]
+    memo: dict = {}
+    first = scatter_program(model, "irb140", FIXTURE, ROD, poses, options, memo=memo)
+    kept = poses[_kept(poses, first, model)]
+    assert first.n_passes == 2 and len(kept) > 30
+    solved = len(memo)
+    order = tour_order(model, first, kept)
+    assert sorted(order) == list(range(len(kept)))  # each where the program records it
+    again = scatter_program(model, "irb140", FIXTURE, ROD, kept, options, memo=memo, order=order,
+                            docks=pass_docks(first))
+    assert len(memo) == solved
+    assert again.kinds == first.kinds and np.array_equal(again.joints, first.joints)
+    # a new pose: between the two recorded poses of its wrist configuration it is nearest to, in order
+    new = pool[60]
+    order = tour_order(model, first, np.vstack([kept, new[None]]))
+    recorded = first.joints[first.recorded]
+    rank = order[-1]
+    assert rank != round(rank) and sorted(order[:-1]) == list(range(len(kept)))
+    neighbours = [i for i in (int(np.floor(rank)), int(np.floor(rank)) + 1) if 0 <= i < len(recorded)]
+    assert neighbours and set(wrist_of(model, recorded[neighbours])) == set(wrist_of(model, new[None]))

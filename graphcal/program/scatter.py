@@ -27,7 +27,15 @@ from typing import Sequence
 
 import numpy as np
 
-from graphcal.program.configurations import arm_of, flips, near_turns_all, wrist_of, wrist_passes, wrist_singularity
+from graphcal.program.configurations import (
+    arm_of,
+    flips,
+    near_turns_all,
+    turnable,
+    wrist_of,
+    wrist_passes,
+    wrist_singularity,
+)
 from graphcal.program.moves import solve_moves
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.passes import flipped_wrist
@@ -81,12 +89,61 @@ def _facing(model: RobotModel, q: np.ndarray, fixture: Sequence[float]) -> np.nd
     return (np.cos(q[:, 0] - azimuth) > 0) & (wrist @ np.asarray(fixture[:2], dtype=float) > 0)
 
 
-def _wrist_groups(model: RobotModel, q: np.ndarray) -> list[tuple[int, np.ndarray]]:
-    """The passes' poses, each with its wrist index: :func:`wrist_of` >= 0 (0) and < 0 (1), or every pose (0)."""
+def _wrist_masks(model: RobotModel, q: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """The passes' rows of ``q``, each with its wrist index: :func:`wrist_of` >= 0 (0) and < 0 (1), or every
+    row (0)."""
     if not wrist_passes(model):
-        return [(0, q)]
+        return [(0, np.ones(q.shape[0], dtype=bool))]
     sign = wrist_of(model, q)
-    return [(0, q[sign >= 0]), (1, q[sign < 0])]
+    return [(0, sign >= 0), (1, sign < 0)]
+
+
+def pass_docks(program: Program) -> dict[int, np.ndarray]:
+    """The dock joints of every pass of a scattered program, by wrist index (its first target)."""
+    out = {}
+    for p in np.unique(program.passes):
+        first = int(np.flatnonzero(program.passes == p)[0])
+        if program.kinds[first] == "dock":
+            out[int(program.wrist[first])] = program.joints[first]
+    return out
+
+
+def tour_order(model: RobotModel, program: Program, poses: np.ndarray) -> np.ndarray:
+    """(K,) the order in which a tour replaying ``program`` visits ``poses`` (K, n) rad: a pose the program
+    records (to whole turns of the :func:`graphcal.program.configurations.turnable` joints) where the program
+    records it, another one inserted into its wrist configuration's pass where it lengthens the tour least (the
+    tour's distance: the largest move of every joint but the last, turnable joints to whole turns)."""
+    recorded = program.joints[program.recorded]
+    turn = list(turnable(model))
+    n = model.n_joints
+
+    def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # row by row (broadcast)
+        diff = a - b
+        diff[..., turn] = np.remainder(diff[..., turn] + math.pi, 2 * math.pi) - math.pi
+        return np.abs(diff[..., :n - 1]).max(axis=-1)
+
+    order = np.full(len(poses), np.inf)
+    if not recorded.size:
+        return np.arange(len(poses), dtype=float)
+    diff = poses[:, None, :] - recorded[None]
+    diff[..., turn] = np.remainder(diff[..., turn] + math.pi, 2 * math.pi) - math.pi
+    gap = np.abs(diff).max(axis=2)
+    same = gap.min(axis=1) < 1e-12
+    order[same] = np.argmin(gap[same], axis=1).astype(float)
+    sign, own = wrist_of(model, recorded), wrist_of(model, poses)
+    for k in np.flatnonzero(~same):
+        rows = np.flatnonzero((sign >= 0) == (own[k] >= 0))
+        if not rows.size:
+            order[k] = len(recorded) + k
+            continue
+        to = distance(poses[k][None], recorded[rows])
+        between = distance(recorded[rows[:-1]], recorded[rows[1:]]) if rows.size > 1 else np.zeros(0)
+        cost = np.concatenate([[to[0]], to[:-1] + to[1:] - between, [to[-1]]])  # before the first .. after the last
+        best = int(np.argmin(cost))
+        before = rows[best - 1] if best > 0 else rows[0] - 1.0
+        after = rows[best] if best < rows.size else rows[-1] + 1.0
+        order[k] = 0.5 * (before + after) + 1e-6 * k  # several in one gap: in their own order
+    return order
 
 
 def docked(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np.ndarray,
@@ -111,12 +168,15 @@ def docked(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np
 
 
 def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float, poses: np.ndarray,
-                    options: ProgramOptions = ProgramOptions(), note: str = "", memo: dict | None = None) -> Program:
+                    options: ProgramOptions = ProgramOptions(), note: str = "", memo: dict | None = None,
+                    order: np.ndarray | None = None, docks: dict[int, np.ndarray] | None = None) -> Program:
     """The program that records ``poses`` (K, n) rad (each on the sphere), one pass per wrist configuration
     (the sign of q5: ``wrist`` 0 where it is positive; one pass where :func:`wrist_passes` is False), each from
     the dock through a nearest-neighbour tour of its poses back to the dock. ``note`` says how the poses were
     chosen (``Program.choice_note``); ``memo`` (a dict, filled) keeps the moves solved for the next call with the
-    same fixture, rod and options."""
+    same fixture, rod and options. ``order`` (K,): the tour goes on to the first pose in this order (the
+    smallest value) that its moves join instead of the nearest, and ``docks`` (wrist index -> joints) the passes'
+    docks: a tour planned before, replayed (:func:`tour_order`, :func:`pass_docks`)."""
     centre = np.asarray(fixture, dtype=float)
     q = np.array(poses, dtype=float)
     if q.ndim != 2 or q.shape[1] != model.n_joints or q.shape[0] == 0:
@@ -125,14 +185,18 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
     if off.max() > options.tolerance * 1e3:
         raise ProgramError(f"pose {int(np.argmax(off))} is {off.max():.2e} m off the sphere")
     parts, dockless = [], []
-    for wrist, group in _wrist_groups(model, q):
+    rank = np.arange(len(q), dtype=float) if order is None else np.asarray(order, dtype=float)
+    for wrist, mask in _wrist_masks(model, q):
+        group = q[mask]
         if group.size == 0:
             continue
-        dock = _dock(model, centre, rod_length, group, options, [p[1][0] for p in parts])
+        dock = (docks[wrist] if docks is not None and wrist in docks
+                else _dock(model, centre, rod_length, group, options, [p[1][0] for p in parts]))
         if dock is None:  # the pass cannot be run: every pose of it is listed as left out
             dockless.append((wrist, len(group)))
             continue
-        parts.append((wrist, *_tour(model, centre, rod_length, dock, group, options, wrist, memo)))
+        parts.append((wrist, *_tour(model, centre, rod_length, dock, group, options, wrist, memo,
+                                    None if order is None else rank[mask])))
     if not parts:
         raise ProgramError("no pass of the scattered program can be planned: no dock pose in either wrist "
                            "configuration within the joint limits and the cardan limit")
@@ -235,11 +299,12 @@ class _Pass:
 
 
 def _advance(state: _Pass, model: RobotModel, dock: np.ndarray, group: np.ndarray, margin: float, spiral: int,
-             routes) -> tuple[np.ndarray, np.ndarray] | None:
+             routes, rank: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """Plan the pass ``state`` on while ``routes(a, b)`` knows the moves it asks for: returns the first move
-    ``(a, b)`` it does not know (``state`` as it was before asking), or None with the pass planned. A pose not
-    joined from the current one is tried again from later ones; one the end dock cannot be reached from is left
-    out (the last ones first) until it can."""
+    ``(a, b)`` it does not know (``state`` as it was before asking), or None with the pass planned. The next pose
+    is the nearest not yet joined (or, with ``rank``, the first in its order); a pose not joined from the current
+    one is tried again from later ones; one the end dock cannot be reached from is left out (the last ones
+    first) until it can."""
     while state.left:
         ready = [i for i in state.left if i not in state.failed]
         if not ready:  # none joins from here: the ones tried most often go
@@ -249,10 +314,13 @@ def _advance(state: _Pass, model: RobotModel, dock: np.ndarray, group: np.ndarra
             state.planned += 1
             state.failed.discard(worst)
             continue
-        # nearest by every joint but the last (it turns the flange about the ball's axis: its move is cheap)
-        turned = near_turns_all(model, group[ready], state.here, margin)
-        k = int(np.argmin(np.max(np.abs(turned - state.here)[:, :model.n_joints - 1], axis=1)))
-        near, pose = ready[k], turned[k]
+        if rank is None:  # nearest by every joint but the last (it turns the flange about the ball's axis: cheap)
+            turned = near_turns_all(model, group[ready], state.here, margin)
+            k = int(np.argmin(np.max(np.abs(turned - state.here)[:, :model.n_joints - 1], axis=1)))
+            near, pose = ready[k], turned[k]
+        else:
+            near = ready[int(np.argmin(rank[ready]))]
+            pose = near_turns_all(model, group[near][None], state.here, margin)[0]
         known = routes(state.here, pose)
         if known is None:
             return state.here, pose
@@ -286,7 +354,7 @@ def _advance(state: _Pass, model: RobotModel, dock: np.ndarray, group: np.ndarra
 
 
 def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.ndarray, group: np.ndarray,
-          options: ProgramOptions, spiral: int, memo: dict | None = None):
+          options: ProgramOptions, spiral: int, memo: dict | None = None, rank: np.ndarray | None = None):
     """One pass: dock, ``group`` in a nearest-neighbour order joined by via-points, dock; its rows, kinds and
     planned-target indices (from 0, the dock), the targets left out, and the planned count (:func:`_advance`).
 
@@ -302,7 +370,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
 
     state = _Pass(left=list(range(len(group))), tried={i: 0 for i in range(len(group))}, here=dock)
     optimistic = (np.zeros((0, model.n_joints)), "")
-    while (move := _advance(state, model, dock, group, options.limit_margin, spiral, known)) is not None:
+    while (move := _advance(state, model, dock, group, options.limit_margin, spiral, known, rank)) is not None:
         pending = {(move[0].tobytes(), move[1].tobytes()): move}
 
         def ahead(a: np.ndarray, b: np.ndarray):
@@ -315,7 +383,7 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             return optimistic
 
         try:
-            _advance(state.copy(), model, dock, group, options.limit_margin, spiral, ahead)
+            _advance(state.copy(), model, dock, group, options.limit_margin, spiral, ahead, rank)
         except _Enough:
             pass
         for (a, b), found in zip(pending, solve_moves(model, centre, rod_length, list(pending.values()), options)):

@@ -26,7 +26,7 @@ from graphcal.errors import GraphcalError
 from graphcal.program.configurations import turnable
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program
-from graphcal.program.scatter import reachable_poses, scatter_program
+from graphcal.program.scatter import pass_docks, reachable_poses, scatter_program, tour_order
 from graphcal.robot.model import RobotModel
 from graphcal.studies.pose_choice import greedy_choice, sphere_rows
 
@@ -162,10 +162,11 @@ def planned_choice(chooser: "PoseChooser", model: RobotModel, robot: str, fixtur
     best: tuple[float, Program] | None = None
     why = ""
     memo: dict = {}  # the moves solved, for the rounds after
+    order = docks = None  # the rounds after the first replay the tour before, the new poses inserted (most moves known)
     for round_ in range(ROUNDS):
         note = f"{poses} poses chosen from {q.shape[0]} random reachable ones {aim}, in {round_ + 1} round(s) of planning"
         try:
-            program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note, memo)
+            program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note, memo, order, docks)
         except ProgramError as exc:  # no dock for these poses: other poses may have one
             program, why = None, str(exc)
         kept = np.zeros(len(chosen), dtype=bool) if program is None else _kept(q[chosen], program, model)
@@ -180,6 +181,8 @@ def planned_choice(chooser: "PoseChooser", model: RobotModel, robot: str, fixtur
             break
         seed_rows = chosen[kept] if kept.any() else chooser.first(poses, seed + round_ + 1, allowed)
         chosen = chooser.choose(poses, seed_rows, allowed)
+        replay = program is not None and kept.any()
+        order, docks = (tour_order(model, program, q[chosen]), pass_docks(program)) if replay else (None, None)
     if best is None:
         raise GraphcalError(f"no scattered program at fixture {list(fixture)} m records enough poses to identify "
                             f"the parameters{': ' + why if why else ''}")
