@@ -216,6 +216,7 @@ def test_the_tour_turns_every_pose_as_the_single_pose_turn_does():
         model = load_robot(robot)
         poses, here = random_joints(model, 300, seed=1), random_joints(model, 3, seed=2)
         for h in here:
+            poses[:20, 3], poses[20:40, 5] = h[3] + np.pi, h[5] - np.pi  # two turns equally near: the first kept
             together = _near_all(model, poses, h, 0.02)
             np.testing.assert_array_equal(together, np.array([_near(model, p, h, 0.02) for p in poses]))
             assert np.any(together[:, [3, 5]] != poses[:, [3, 5]])

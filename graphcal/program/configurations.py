@@ -109,14 +109,17 @@ def near_turns(model: RobotModel, pose: np.ndarray, here: np.ndarray, margin: fl
 
 
 def near_turns_all(model: RobotModel, poses: np.ndarray, here: np.ndarray, margin: float) -> np.ndarray:
-    """:func:`near_turns` of every row of ``poses`` (K, n) at once."""
+    """:func:`near_turns` of every row of ``poses`` (K, n) at once (the same values: the turns tried in its order,
+    the first of the nearest kept)."""
     out = np.array(poses, dtype=float)
     for j in turnable(model):
-        best = out[:, j].copy()
-        for k in (-2, -1, 1, 2):
-            turned = poses[:, j] + 2 * math.pi * k
-            better = ((model.lower[j] + margin <= turned) & (turned <= model.upper[j] - margin)
-                      & (np.abs(turned - here[j]) < np.abs(best - here[j])))
-            best = np.where(better, turned, best)
-        out[:, j] = best
+        turned = poses[:, j, None] + _TURNS
+        inside = (model.lower[j] + margin <= turned) & (turned <= model.upper[j] - margin)
+        inside[:, 0] = True  # the pose itself, as it is
+        gap = np.where(inside, np.abs(turned - here[j]), np.inf)
+        out[:, j] = turned[np.arange(len(turned)), np.argmin(gap, axis=1)]
     return out
+
+
+#: the whole turns :func:`near_turns` tries, in its order (none first)
+_TURNS = 2 * math.pi * np.array([0.0, -2.0, -1.0, 1.0, 2.0])
