@@ -196,3 +196,40 @@ def test_a_tour_replayed_is_the_same_program_and_solves_no_move_again():
     assert rank != round(rank) and sorted(order[:-1]) == list(range(len(kept)))
     neighbours = [i for i in (int(np.floor(rank)), int(np.floor(rank)) + 1) if 0 <= i < len(recorded)]
     assert neighbours and set(wrist_of(model, recorded[neighbours])) == set(wrist_of(model, new[None]))
+
+
+def test_the_upright_pose_in_closed_form_is_the_one_the_tracker_converges_to():
+    """A detour's poses with the tool pointing at the fixture come in closed form on a spherical-wrist arm with the
+    ball on the last axis (:func:`graphcal.program.moves._upright_closed_form`): the ball where asked, the tool
+    axis along the rod, the seed's arm and wrist configuration and last joint, inside the limits; where the
+    tracking IK reaches the same configuration with the tool upright it is the same pose (to 1e-9 rad). The
+    Panda (no closed form) and a tool off the last axis are left to the tracker."""
+    from dataclasses import replace
+
+    from graphcal.program.configurations import arm_of, wrist_of
+    from graphcal.program.moves import _upright_closed_form
+    from graphcal.program.tracking import track_ik
+
+    model = load_robot("irb140")
+    centre, options = np.asarray((0.45, 0.10, 0.15)), ProgramOptions()
+    pool = reachable_poses(model, centre, ROD, 20_000, options.tilt_limit, seed=9)[:150]
+    lower, upper = np.asarray(model.lower) + 0.02, np.asarray(model.upper) - 0.02
+    found = same = 0
+    for q in pool:
+        ball = tool_positions(model, q[None])
+        rod = (centre - ball) / np.linalg.norm(centre - ball)
+        up = _upright_closed_form(model, ball[0], rod[0], q, 0.02)
+        if up is None:
+            continue
+        found += 1
+        assert np.abs(tool_positions(model, up[None]) - ball).max() < 1e-12
+        assert tool_tilts(model, up[None], centre)[0] < 1e-7
+        assert arm_of(model, up[None])[0] == arm_of(model, q[None])[0] and up[4] * q[4] > 0 and up[5] == q[5]
+        assert model.within_limits(up[None], tol=-0.02)[0]
+        tracked, err, _ = track_ik(model, ball, rod, q[None], lower, upper)
+        if err[0] < 1e-9 and tool_tilts(model, tracked, centre)[0] < 1e-9 and wrist_of(model, tracked)[0] == wrist_of(model, q[None])[0]:
+            assert np.abs(tracked[0] - up).max() < 1e-9
+            same += 1
+    assert found > 100 and same > 80, (found, same)
+    assert _upright_closed_form(load_robot("panda"), ball[0], rod[0], np.zeros(7), 0.02) is None
+    assert _upright_closed_form(replace(model, tool=(0.01, 0.0, 0.1)), ball[0], rod[0], pool[0], 0.02) is None

@@ -16,11 +16,11 @@ import numpy as np
 
 from graphcal.cell.check import clearances, sample_motion
 from graphcal.cell.description import Cell
-from graphcal.program.configurations import arm_of, flips, wrist_of
+from graphcal.program.configurations import arm_of, flips, near_turns_all, wrist_of
 from graphcal.program.options import ProgramOptions
 from graphcal.program.passes import flipped_wrist
 from graphcal.program.tracking import excursion, tool_tilts, track_ik
-from graphcal.robot.ik import project_to_sphere
+from graphcal.robot.ik import project_to_sphere, spherical_wrist, tool_pose_ik
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
 
@@ -124,7 +124,11 @@ def upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Progr
     rod = (centre - ball) / np.linalg.norm(centre - ball)
     lower = np.asarray(model.lower) + options.limit_margin
     upper = np.asarray(model.upper) - options.limit_margin
-    out, _, _ = track_ik(model, ball, rod, q[None], lower, upper)
+    out = _upright_closed_form(model, ball[0], rod[0], q, options.limit_margin)
+    if out is None:
+        out, _, _ = track_ik(model, ball, rod, q[None], lower, upper)
+    else:
+        out = out[None]
     # onto the sphere to rounding (the tracker stops at 1e-9 m; and where the tilt task held the position back)
     out, on = project_to_sphere(model, out, centre, float(np.linalg.norm(centre - ball)))
     if not on[0] or not model.within_limits(out, tol=-options.limit_margin)[0]:
@@ -142,6 +146,42 @@ def upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Progr
 #: the outcome of a straight move's first try (:func:`_joins`) that calls for finer via-points: a joint step or
 #: the ball's excursion too large
 FINER = "finer via-points"
+
+
+def _upright_closed_form(model: RobotModel, ball: np.ndarray, axis: np.ndarray, q: np.ndarray,
+                         margin: float) -> np.ndarray | None:
+    """The joints :func:`upright`'s tracking IK converges to, in closed form where the robot allows it: the
+    ball at ``ball`` with the tool z axis along ``axis``, in ``q``'s arm and wrist configuration, the branch
+    (:func:`graphcal.robot.ik.tool_pose_ik`) nearest ``q``, its last joint at ``q``'s (turning it about the
+    tool axis moves neither) and joints 4 and 6 turned by whole turns towards ``q``. None (the tracker then)
+    where the robot has no closed form, the ball is off the last joint's axis, or the branch is not inside the
+    limits less ``margin``."""
+    if not _closed_form_upright(model):
+        return None
+    x = np.cross(axis, (1.0, 0.0, 0.0) if abs(axis[0]) < 0.9 else (0.0, 1.0, 0.0))
+    x /= np.linalg.norm(x)
+    rotation = np.column_stack([x, np.cross(axis, x), axis])
+    solutions, reached = tool_pose_ik(model, ball[None], rotation[None])
+    candidates = solutions[0][reached[0]]
+    if not candidates.size:
+        return None
+    candidates[:, -1] = q[-1]
+    here = q[None]
+    candidates = candidates[(arm_of(model, candidates) == arm_of(model, here)[0])
+                            & (wrist_of(model, candidates) == wrist_of(model, here)[0])]
+    if not candidates.size:
+        return None
+    candidates = near_turns_all(model, candidates, q, margin)
+    best = candidates[int(np.argmin(np.abs(candidates - q).max(axis=1)))]
+    return best if model.within_limits(best[None], tol=-margin)[0] else None
+
+
+@lru_cache(maxsize=32)
+def _closed_form_upright(model: RobotModel) -> bool:
+    """Whether :func:`_upright_closed_form` applies: a spherical wrist (:func:`graphcal.robot.ik.spherical_wrist`)
+    whose last joint turns about the flange's z axis (alpha6 = 0) with the ball on that axis."""
+    return (not spherical_wrist(model) and model.alpha[-1] == 0.0 and model.a[-1] == 0.0
+            and model.tool[0] == 0.0 and model.tool[1] == 0.0)
 
 
 def _join(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarray, b: np.ndarray,
