@@ -233,3 +233,49 @@ def test_the_upright_pose_in_closed_form_is_the_one_the_tracker_converges_to():
     assert found > 100 and same > 80, (found, same)
     assert _upright_closed_form(load_robot("panda"), ball[0], rod[0], np.zeros(7), 0.02) is None
     assert _upright_closed_form(replace(model, tool=(0.01, 0.0, 0.1)), ball[0], rod[0], pool[0], 0.02) is None
+
+
+def test_the_way_round_solved_at_once_is_the_way_solved_pose_by_pose():
+    """The detour by way of the tool pointing at the fixture solves its closed-form poses all at once
+    (:func:`graphcal.program.moves._closed_form_arc`): the same poses, bit for bit, as :func:`upright` of each
+    from the one before, and the same refusals, with the default cell."""
+    from graphcal.cell.description import load_cell
+    from graphcal.program import moves
+
+    model = load_robot("irb140")
+    centre, options = np.asarray((0.45, 0.10, 0.15)), ProgramOptions(cell=load_cell(None))
+    pool = reachable_poses(model, centre, ROD, 20_000, options.tilt_limit, seed=10)
+    rng = np.random.default_rng(11)
+    refused = 0
+    for _ in range(40):
+        a, b = pool[rng.integers(len(pool))], pool[rng.integers(len(pool))]
+        together = moves.upright_arc(model, centre, ROD, a, b, options)
+        ways, seed = [], a
+        u, v = (tool_positions(model, np.array([a, b])) - centre) / ROD
+        for direction in _arc(u, v):
+            seed = moves.upright(model, centre, seed, options, centre + ROD * direction)
+            if seed is None:
+                ways = None
+                break
+            ways.append(seed)
+        if ways is None:
+            refused += 1
+            assert together is None
+        else:
+            assert together is not None and len(together) == len(ways)
+            assert all(np.array_equal(x, y) for x, y in zip(together, ways))
+    assert 0 < refused < 40
+
+
+def _arc(u: np.ndarray, v: np.ndarray) -> list[np.ndarray]:
+    """upright_arc's ball directions from u to v (a waypoint every ARC_STEP rad)."""
+    import math
+
+    from graphcal.program.moves import ARC_STEP
+
+    angle = float(np.arccos(np.clip(u @ v, -1.0, 1.0)))
+    n = max(1, int(math.ceil(angle / ARC_STEP)))
+    if angle <= 1e-9:
+        return [u, v]
+    w = (v - np.cos(angle) * u) / np.sin(angle)
+    return [np.cos(t) * u + np.sin(t) * w for t in np.linspace(0.0, angle, n + 1)]

@@ -105,8 +105,9 @@ def upright_arc(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.
         arc = [np.cos(t) * u + np.sin(t) * w for t in np.linspace(0.0, angle, n + 1)]
     else:
         arc = [u, v]
-    ways, seed = [], a
-    for direction in arc:
+    ways = _closed_form_arc(model, centre, rod_length, arc, a, options)
+    seed = ways[-1] if ways else a
+    for direction in arc[len(ways):]:
         q = upright(model, centre, seed, options, centre + rod_length * direction)
         if q is None:
             return None
@@ -158,22 +159,70 @@ def _upright_closed_form(model: RobotModel, ball: np.ndarray, axis: np.ndarray, 
     limits less ``margin``."""
     if not _closed_form_upright(model):
         return None
+    solutions, reached = tool_pose_ik(model, ball[None], _upright_frame(axis)[None])
+    return _nearest_branch(model, solutions[0], _same_configuration(model, solutions[0], reached[0], q), q, margin)
+
+
+def _upright_frame(axis: np.ndarray) -> np.ndarray:
+    """A flange orientation (3, 3) with its z axis along ``axis`` (its turn about it is the last joint's)."""
     x = np.cross(axis, (1.0, 0.0, 0.0) if abs(axis[0]) < 0.9 else (0.0, 1.0, 0.0))
     x /= np.linalg.norm(x)
-    rotation = np.column_stack([x, np.cross(axis, x), axis])
-    solutions, reached = tool_pose_ik(model, ball[None], rotation[None])
-    candidates = solutions[0][reached[0]]
+    return np.column_stack([x, np.cross(axis, x), axis])
+
+
+def _same_configuration(model: RobotModel, solutions: np.ndarray, reached: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(..., 8) bool: the closed-form branches ``solutions`` (..., 8, n) reached and in ``q``'s arm and wrist
+    configuration (neither depends on the last joint)."""
+    ok = reached.copy()
+    rows = solutions[ok]
+    ok[ok] = (arm_of(model, rows) == arm_of(model, q[None])[0]) & (wrist_of(model, rows) == wrist_of(model, q[None])[0])
+    return ok
+
+
+def _nearest_branch(model: RobotModel, solutions: np.ndarray, ok: np.ndarray, q: np.ndarray,
+                    margin: float) -> np.ndarray | None:
+    """Of the branches ``solutions[ok]`` (8, n), with ``q``'s last joint and joints 4 and 6 turned towards ``q``,
+    the nearest ``q``; None when there is none or it is not inside the limits less ``margin``."""
+    candidates = solutions[ok]
     if not candidates.size:
         return None
     candidates[:, -1] = q[-1]
-    here = q[None]
-    candidates = candidates[(arm_of(model, candidates) == arm_of(model, here)[0])
-                            & (wrist_of(model, candidates) == wrist_of(model, here)[0])]
-    if not candidates.size:
-        return None
     candidates = near_turns_all(model, candidates, q, margin)
     best = candidates[int(np.argmin(np.abs(candidates - q).max(axis=1)))]
     return best if model.within_limits(best[None], tol=-margin)[0] else None
+
+
+def _closed_form_arc(model: RobotModel, centre: np.ndarray, rod_length: float, arc: list[np.ndarray], a: np.ndarray,
+                     options: ProgramOptions) -> list[np.ndarray]:
+    """The first poses of :func:`upright_arc`'s way, each :func:`upright` of the one before, as far as they come
+    from the closed form and pass :func:`upright`'s checks: the same poses, the closed-form branches of every
+    waypoint solved at once and the checks made together."""
+    if not _closed_form_upright(model) or not arc:
+        return []
+    balls = [(centre + rod_length * direction)[None] for direction in arc]
+    axes = [((centre - ball) / np.linalg.norm(centre - ball))[0] for ball in balls]
+    solutions, reached = tool_pose_ik(model, np.vstack(balls), np.array([_upright_frame(axis) for axis in axes]))
+    ok = _same_configuration(model, solutions, reached, a)  # every pose keeps a's configurations
+    ways, seed = [], a
+    for k in range(len(arc)):
+        pose = _nearest_branch(model, solutions[k], ok[k], seed, options.limit_margin)
+        if pose is None:
+            break
+        ways.append(pose)
+        seed = pose
+    if not ways:
+        return []
+    poses = np.array(ways)
+    radius = np.array([np.linalg.norm(centre - ball) for ball in balls[:len(ways)]])
+    out, on = project_to_sphere(model, poses, centre, radius)
+    here = np.vstack([a[None], out[:-1]])
+    good = (on & model.within_limits(out, tol=-options.limit_margin) & (arm_of(model, out) == arm_of(model, here))
+            & (wrist_of(model, out) == wrist_of(model, here)) & (tool_tilts(model, out, centre) <= 0.5 * options.tilt_limit))
+    # each pose as upright() gives it: where the projection moved one, the next was solved from another seed
+    moved = np.any(out != poses, axis=1)
+    stop = min(int(np.argmin(good)) if not good.all() else len(ways),
+               int(np.argmax(moved)) + 1 if moved.any() else len(ways))
+    return list(out[:stop])
 
 
 @lru_cache(maxsize=32)
