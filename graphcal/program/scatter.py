@@ -66,9 +66,9 @@ def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: flo
         q, on = project_to_sphere(model, draws[start:start + DRAW_CHUNK], np.asarray(fixture, dtype=float),
                                   rod_length, within=within)
         q = q[on & model.within_limits(q, tol=-limit_margin)]
-        ball = tool_positions(model, q)
-        q = q[(tool_tilts(model, q, fixture) <= cardan_limit) & (ball[:, 2] > floor)
-              & (arm_of(model, q) == arm_sign)]
+        q = q[tool_positions(model, q)[:, 2] > floor]  # the tests one after another, each on the rows left
+        q = q[tool_tilts(model, q, fixture) <= cardan_limit]
+        q = q[arm_of(model, q) == arm_sign]
         kept.append(q[_facing(model, q, fixture)])
     return np.vstack(kept) if kept else np.zeros((0, model.n_joints))
 
