@@ -72,6 +72,26 @@ def test_the_greedy_choice_matches_a_brute_force_one_with_explicit_inverses():
     assert chosen.tolist() == sorted(expected)
 
 
+def test_the_greedy_choice_over_many_columns_matches_the_brute_force_one():
+    """More favoured columns than the choice's bound takes (it scores every row over the columns of the largest
+    variance first, and fully only where that bound can win): the same rows as the brute-force choice."""
+    from graphcal.studies.pose_choice import LEADING
+
+    rng = np.random.default_rng(5)
+    rows = rng.normal(size=(90, 12)) * rng.uniform(0.1, 3.0, 12)
+    seed = np.arange(0, 90, 7)
+    scale = rng.uniform(0.5, 2.0, 12)
+    favour = [0, 1, 2, 4, 5, 6, 8, 9, 10, 11]
+    assert len(favour) > LEADING
+    chosen = greedy_choice(rows, 40, favour, scale, seed)
+    expected = list(seed)
+    while len(expected) < 40:
+        scores = {i: max((np.diag(np.linalg.inv(rows[expected + [i]].T @ rows[expected + [i]])) * scale)[favour])
+                  for i in range(90) if i not in expected}
+        expected.append(min(scores, key=scores.get))
+    assert chosen.tolist() == sorted(expected)
+
+
 def test_chosen_targets_beat_evenly_spaced_ones_and_keep_the_motion_fine(tmp_path):
     pool = make_program("irb140", (0.35, -0.3, 0.2), ROD, ProgramOptions(wrist="both", spiral=SpiralOptions(spacing=0.01)))
     chosen = choose_recorded(pool, 200)

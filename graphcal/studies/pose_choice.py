@@ -79,10 +79,7 @@ def greedy_choice(rows: np.ndarray, poses: int, favour: Sequence[int], scale: np
             cr = rows @ cov  # row i: cov r_i
             quad = np.einsum("ij,ij->i", cr, rows)  # r_i' cov r_i
         denom = 1.0 + quad
-        after = (np.diag(cov)[fav][None, :] - cr[:, fav] ** 2 / denom[:, None]) * scale[fav]
-        score = after.max(axis=1)
-        score[chosen] = np.inf
-        best = int(np.argmin(score))
+        best = _best_addition(cr, denom, np.diag(cov), scale, fav, chosen)
         chosen[best] = True
         u, d = cr[best].copy(), denom[best]
         w = rows @ u  # r_i' cov r_best
@@ -90,6 +87,32 @@ def greedy_choice(rows: np.ndarray, poses: int, favour: Sequence[int], scale: np
         quad -= w ** 2 / d
         cov -= np.outer(u, u) / d
     return np.flatnonzero(chosen)
+
+
+#: the favoured columns with the largest scaled variance whose scores bound every row's from below
+#: (:func:`_best_addition`)
+LEADING = 6
+
+
+def _best_addition(cr: np.ndarray, denom: np.ndarray, var: np.ndarray, scale: np.ndarray, fav: np.ndarray,
+                   chosen: np.ndarray) -> int:
+    """The row not ``chosen`` whose addition gives the smallest ``max_j (var_j - cr_ij^2 / denom_i) scale_j`` over
+    the columns ``fav`` (the first of the smallest). Its score over the :data:`LEADING` columns of the largest
+    ``var_j scale_j`` is at most a row's score (the same terms, fewer of them): the full score is needed only
+    where that bound is no more than the full score of the row with the smallest bound."""
+    def scores(rows: np.ndarray | slice, cols: np.ndarray) -> np.ndarray:
+        return ((var[cols][None, :] - cr[rows][:, cols] ** 2 / denom[rows][:, None]) * scale[cols]).max(axis=1)
+
+    if fav.size <= LEADING:
+        score = scores(slice(None), fav)
+        score[chosen] = np.inf
+        return int(np.argmin(score))
+    lead = fav[np.argsort(-(var[fav] * scale[fav]), kind="stable")[:LEADING]]
+    bound = scores(slice(None), lead)
+    bound[chosen] = np.inf
+    first = int(np.argmin(bound))
+    rows = np.flatnonzero(bound <= scores(np.array([first]), fav)[0])
+    return int(rows[np.argmin(scores(rows, fav))])
 
 
 def choose_recorded(program: Program, poses: int, noise: float | Sequence[float] = 1e-4,
