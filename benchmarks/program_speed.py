@@ -15,6 +15,11 @@ Cases (``--cases``, comma-separated):
 
 - ``program``: ``graphcal program --robot irb140 --fixture 0.45,0.10,0.15
   --rod-length 0.25`` (the issue's command, defaults otherwise);
+- ``table``: the other rows of the README's table of default programs, one case each (``program6640``:
+  the IRB 6640 at its default set-up, ``program6640box``: at (1.62, -1.13, 0.32) m, rod 0.8 m,
+  ``programpanda``: the built-in Panda, ``programurdf``: ``panda.urdf --tip ball_link``,
+  ``programurdf8``: ``panda.urdf --tip panda_link8 --tool 0,0,0.2405``), each run in the
+  baseline's and the current code, as ``program``;
 - ``refine``: the same with the 16 spirals of ``DENSE_DIRECTIONS`` (the
   set-up search's refine step: the pool split into passes);
 - ``setup140``: ``graphcal setup`` over the README's IRB 140 box (``--box
@@ -33,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -51,8 +57,14 @@ def _cases() -> dict[str, list[str]]:
 
     program = ["program", "--robot", "irb140", "--fixture", "0.45,0.10,0.15", "--rod-length", "0.25"]
     dense = ["--spiral=" + ",".join(f"{float(v):.6f}" for v in d) for d in DENSE_DIRECTIONS]
+    urdf = str(ROOT / "tests" / "data" / "mukca" / "urdf" / "panda.urdf")
     return {
         "program": program,
+        "program6640": ["program", "--robot", "irb6640"],
+        "program6640box": ["program", "--robot", "irb6640", "--fixture", "1.62,-1.13,0.32", "--rod-length", "0.8"],
+        "programpanda": ["program", "--robot", "panda"],
+        "programurdf": ["program", "--robot", urdf, "--tip", "ball_link"],
+        "programurdf8": ["program", "--robot", urdf, "--tip", "panda_link8", "--tool", "0,0,0.2405"],
         "refine": program + dense,
         "setup140": ["setup", "--robot", "irb140", "--box", "0.25,-0.35,0.1,0.5,0.35,0.3", "--rod-length", "0.25",
                      "--poses", "400"],
@@ -112,23 +124,39 @@ def _report_difference(old: str, new: str) -> str:
     return "report differs: " + "; ".join(f"{a.strip()!r} -> {b.strip()!r}" for a, b in changed[:4])
 
 
+def _quality(text: str) -> str:
+    """The prediction of a ``program`` report in a few words: condition number, worst and median std / bound,
+    the recorded poses and targets, and whether the collision check is clean."""
+    cond = re.search(r"scaled condition number ([0-9.]+)", text)
+    bound = re.search(r"std / reachable-pose bound .*?: worst ([0-9.]+) \((\S+)\), median ([0-9.]+)", text)
+    recorded = re.search(r"(\d+) of (\d+) planned targets exported: (\d+) spiral", text)
+    clean = "clean" if "collisions: none" in text else "COLLIDES"
+    if not (cond and bound and recorded):
+        return "no prediction"
+    return (f"condition {cond.group(1)}, std / bound worst {bound.group(1)} ({bound.group(2)}), median "
+            f"{bound.group(3)}, {recorded.group(3)} recorded of {recorded.group(1)} targets, {clean}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
-    parser.add_argument("--cases", default="program,refine", help="comma-separated, of: " + ", ".join(_cases()))
+    parser.add_argument("--cases", default="program,refine",
+                        help="comma-separated, of: table, " + ", ".join(_cases()))
     parser.add_argument("--repeat", type=int, default=3, help="rounds per case (setup cases: 1)")
     parser.add_argument("--current", help="git revision to measure instead of this checkout's working tree")
     parser.add_argument("--jobs", type=int, default=2, help="the current code's setup --jobs (default 2)")
     parser.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
     args = parser.parse_args()
     cases = _cases()
+    names = [n for name in args.cases.split(",")
+             for n in ([k for k in cases if k.startswith("program") and k != "program"] if name == "table" else [name])]
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         base = _extract(args.baseline, (work / "baseline"))
         current = ROOT if args.current is None else _extract(args.current, work / "current")
         print(f"baseline {args.baseline} (git archive), current {args.current or ROOT}; CPU = user + system s of the child; "
               f"load average {os.getloadavg()[0]:.1f}")
-        print(f"{'case':>10} {'code':>9} {'cpu s':>8} {'wall s':>8}  (best of the rounds)")
-        for name in args.cases.split(","):
+        print(f"{'case':>14} {'code':>9} {'cpu s':>8} {'wall s':>8}  (best of the rounds)")
+        for name in names:
             argv = cases[name]
             rounds = 1 if name.startswith("setup") else args.repeat
             best: dict[str, tuple[float, float, str]] = {}
@@ -139,9 +167,9 @@ def main() -> None:
                     if label not in best or cpu < best[label][0]:
                         best[label] = (cpu, wall, text)
             for label in ("baseline", "current"):
-                print(f"{name:>10} {label:>9} {best[label][0]:8.2f} {best[label][1]:8.2f}")
+                print(f"{name:>14} {label:>9} {best[label][0]:8.2f} {best[label][1]:8.2f}  {_quality(best[label][2])}")
             ratio = best["baseline"][0] / best["current"][0]
-            print(f"{name:>10} {'ratio':>9} {ratio:8.2f}x CPU, {best['baseline'][1] / best['current'][1]:.2f}x wall; "
+            print(f"{name:>14} {'ratio':>9} {ratio:8.2f}x CPU, {best['baseline'][1] / best['current'][1]:.2f}x wall; "
                   f"{_compare(work / f'{name}-baseline.csv', work / f'{name}-current.csv')}; "
                   f"{_report_difference(best['baseline'][2], best['current'][2])}")
 
