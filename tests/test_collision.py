@@ -292,6 +292,22 @@ def test_the_broad_phase_bound_of_two_capsules_is_their_segments_distance():
     assert np.abs(got - want).max() < 1e-12
 
 
+def test_segment_distances_stacked_are_the_distances_of_each_part():
+    """The broad phase bounds every capsule against every obstacle's bounding sphere in one call of stacked rows:
+    the same distances, bit for bit, as one call per capsule."""
+    from graphcal.cell.check import segment_distances
+
+    rng = np.random.default_rng(12)
+    parts = [tuple(rng.uniform(-0.5, 0.5, (m, 3)) for _ in range(2)) for m in (1, 7, 300, 33)]
+    centre = rng.uniform(-0.5, 0.5, 3)
+    alone = [segment_distances(a, b, np.broadcast_to(centre, a.shape), np.broadcast_to(centre, a.shape))
+             for a, b in parts]
+    rows = sum(len(a) for a, _ in parts)
+    together = segment_distances(np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts]),
+                                 np.broadcast_to(centre, (rows, 3)), np.broadcast_to(centre, (rows, 3)))
+    assert np.array_equal(together, np.concatenate(alone))
+
+
 @pytest.mark.parametrize("robot", ["irb140", "ur5e"])
 def test_the_clearance_screen_finds_every_pair_within_it(robot):
     from graphcal.cell.check import clearances

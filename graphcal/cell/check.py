@@ -446,6 +446,7 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray
                                                                             (second, 1)))).reshape(len(cols), m)
             gap -= (radius[first] + radius[second])[:, None]
             lower[rows, cols], upper[rows, cols] = (gap - BOUND_SLACK).T, (gap + BOUND_SLACK).T
+    spheres = []  # (column, capsule, obstacle's bounding sphere): their segment distances in one call
     for col, (k, o) in enumerate(against_cell, start=len(pairs)):
         ck, bound = caps[k], obstacles[o][3]
         if not capsule[k]:
@@ -454,8 +455,13 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray
             gap = np.minimum(ck.a[:, 2], ck.b[:, 2]) - bound[0] - radius[k]
             lower[:, col], upper[:, col] = gap - BOUND_SLACK, gap + BOUND_SLACK
         else:
-            centre = np.broadcast_to(bound[0], ck.a.shape)
-            lower[:, col] = segment_distances(ck.a, ck.b, centre, centre) - radius[k] - bound[1] - BOUND_SLACK
+            spheres.append((col, k, bound))
+    if spheres:
+        centres = np.concatenate([np.broadcast_to(bound[0], (n, 3)) for _, _, bound in spheres])
+        gaps = segment_distances(np.concatenate([caps[k].a for _, k, _ in spheres]),
+                                 np.concatenate([caps[k].b for _, k, _ in spheres]), centres, centres).reshape(-1, n)
+        for (col, k, bound), gap in zip(spheres, gaps):
+            lower[:, col] = gap - radius[k] - bound[1] - BOUND_SLACK
     return lower, upper
 
 
