@@ -127,7 +127,7 @@ def project_to_sphere(
 
 
 #: how many times its step a row of :func:`project_to_sphere` may be outside its ``within`` bounds and go on (a
-#: row that ends inside them is seen at most about 3.5 times its step outside them)
+#: row that ends inside them comes back from a few times its step)
 GIVE_UP = 8.0
 #: the iterations (from 0) at which :func:`project_to_sphere` looks for the rows to give up (the check costs a
 #: good part of a step)
