@@ -98,6 +98,14 @@ def _wrist_masks(model: RobotModel, q: np.ndarray) -> list[tuple[int, np.ndarray
     return [(0, sign >= 0), (1, sign < 0)]
 
 
+def _pass_of(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(M,) the wrist index of every row's pass (:func:`_wrist_masks`)."""
+    out = np.zeros(q.shape[0], dtype=int)
+    for wrist, mask in _wrist_masks(model, q):
+        out[mask] = wrist
+    return out
+
+
 def pass_docks(program: Program) -> dict[int, np.ndarray]:
     """The dock joints of every pass of a scattered program, by wrist index (its first target)."""
     out = {}
@@ -130,9 +138,9 @@ def tour_order(model: RobotModel, program: Program, poses: np.ndarray) -> np.nda
     gap = np.abs(diff).max(axis=2)
     same = gap.min(axis=1) < 1e-12
     order[same] = np.argmin(gap[same], axis=1).astype(float)
-    sign, own = wrist_of(model, recorded), wrist_of(model, poses)
+    passes, own = _pass_of(model, recorded), _pass_of(model, poses)
     for k in np.flatnonzero(~same):
-        rows = np.flatnonzero((sign >= 0) == (own[k] >= 0))
+        rows = np.flatnonzero(passes == own[k])
         if not rows.size:
             order[k] = len(recorded) + k
             continue
