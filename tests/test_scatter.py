@@ -134,3 +134,148 @@ def test_moves_solved_together_are_the_moves_solved_one_by_one():
         for (v1, why1), (v2, why2) in zip(together, alone, strict=True):
             assert why1 == why2
             assert (v1 is None and v2 is None) or np.array_equal(v1, v2)
+
+
+def test_the_first_tries_solved_together_give_each_move_its_own_reason():
+    """The straight moves tried together (:func:`graphcal.program.moves._joins`) say for each move that fails why
+    its first try failed, as :func:`graphcal.program.moves._join` of the move alone finds it: a move then goes on
+    from there (finer via-points, or the way round) with the same answer as if it had been tried afresh."""
+    from graphcal.cell.description import load_cell
+    from graphcal.program.moves import FINER, _join, _joins
+
+    model = load_robot("irb140")
+    centre = np.asarray((0.45, 0.10, 0.15))
+    rng = np.random.default_rng(6)
+    seen = set()
+    for options in (ProgramOptions(), ProgramOptions(cell=load_cell(None))):
+        poses = reachable_poses(model, centre, ROD, 6000, options.tilt_limit, seed=7)
+        starts = rng.choice(len(poses), 60, replace=False)
+        near = np.argsort(np.abs(poses[starts, None] - poses[None]).max(axis=2), axis=1)
+        moves = [(poses[i], poses[near[k, 1 + k % 12]]) for k, i in enumerate(starts)]
+        for (a, b), (vias, first) in zip(moves, _joins(model, centre, ROD, moves, options), strict=True):
+            alone = _join(model, centre, ROD, a, b, options)
+            if vias is not None:
+                assert first == "" and np.array_equal(vias, alone[0])
+                continue
+            seen.add(first if first == FINER else first.split(":")[0][:20])
+            again = _join(model, centre, ROD, a, b, options, first)
+            assert again[1] == alone[1] and ((again[0] is None and alone[0] is None) or np.array_equal(again[0], alone[0]))
+            if first != FINER:
+                assert alone[0] is None and alone[1] == first
+    assert len(seen) >= 3, seen  # the cardan, the limits, finer via-points or a collision
+
+
+def test_a_tour_replayed_is_the_same_program_and_solves_no_move_again():
+    """The rounds of a scattered program's planning replay the tour before (:func:`graphcal.program.scatter.tour_order`,
+    :func:`graphcal.program.scatter.pass_docks`): the poses it recorded, replayed, give the same targets with no
+    move solved again; a new pose goes into its own wrist configuration's pass where it lengthens the tour least."""
+    from graphcal.program.configurations import wrist_of
+    from graphcal.program.scatter import pass_docks, tour_order
+    from graphcal.studies.pose_bound import _kept
+
+    model = load_robot("irb140")
+    options = ProgramOptions()
+    pool = reachable_poses(model, FIXTURE, ROD, 6000, options.tilt_limit - 0.03, seed=3)
+    poses = pool[:50]
+    memo: dict = {}
+    first = scatter_program(model, "irb140", FIXTURE, ROD, poses, options, memo=memo)
+    kept = poses[_kept(poses, first, model)]
+    assert first.n_passes == 2 and len(kept) > 30
+    solved = len(memo)
+    order = tour_order(model, first, kept)
+    assert sorted(order) == list(range(len(kept)))  # each where the program records it
+    again = scatter_program(model, "irb140", FIXTURE, ROD, kept, options, memo=memo, order=order,
+                            docks=pass_docks(first))
+    assert len(memo) == solved
+    assert again.kinds == first.kinds and np.array_equal(again.joints, first.joints)
+    # a new pose: between the two recorded poses of its wrist configuration it is nearest to, in order
+    new = pool[60]
+    order = tour_order(model, first, np.vstack([kept, new[None]]))
+    recorded = first.joints[first.recorded]
+    rank = order[-1]
+    assert rank != round(rank) and sorted(order[:-1]) == list(range(len(kept)))
+    neighbours = [i for i in (int(np.floor(rank)), int(np.floor(rank)) + 1) if 0 <= i < len(recorded)]
+    assert neighbours and set(wrist_of(model, recorded[neighbours])) == set(wrist_of(model, new[None]))
+
+
+def test_the_upright_pose_in_closed_form_is_the_one_the_tracker_converges_to():
+    """A detour's poses with the tool pointing at the fixture come in closed form on a spherical-wrist arm with the
+    ball on the last axis (:func:`graphcal.program.moves._upright_closed_form`): the ball where asked, the tool
+    axis along the rod, the seed's arm and wrist configuration and last joint, inside the limits; where the
+    tracking IK reaches the same configuration with the tool upright it is the same pose (to 1e-9 rad). The
+    Panda (no closed form) and a tool off the last axis are left to the tracker."""
+    from dataclasses import replace
+
+    from graphcal.program.configurations import arm_of, wrist_of
+    from graphcal.program.moves import _upright_closed_form
+    from graphcal.program.tracking import track_ik
+
+    model = load_robot("irb140")
+    centre, options = np.asarray((0.45, 0.10, 0.15)), ProgramOptions()
+    pool = reachable_poses(model, centre, ROD, 20_000, options.tilt_limit, seed=9)[:150]
+    lower, upper = np.asarray(model.lower) + 0.02, np.asarray(model.upper) - 0.02
+    found = same = 0
+    for q in pool:
+        ball = tool_positions(model, q[None])
+        rod = (centre - ball) / np.linalg.norm(centre - ball)
+        up = _upright_closed_form(model, ball[0], rod[0], q, 0.02)
+        if up is None:
+            continue
+        found += 1
+        assert np.abs(tool_positions(model, up[None]) - ball).max() < 1e-12
+        assert tool_tilts(model, up[None], centre)[0] < 1e-7
+        assert arm_of(model, up[None])[0] == arm_of(model, q[None])[0] and up[4] * q[4] > 0 and up[5] == q[5]
+        assert model.within_limits(up[None], tol=-0.02)[0]
+        tracked, err, _ = track_ik(model, ball, rod, q[None], lower, upper)
+        if err[0] < 1e-9 and tool_tilts(model, tracked, centre)[0] < 1e-9 and wrist_of(model, tracked)[0] == wrist_of(model, q[None])[0]:
+            assert np.abs(tracked[0] - up).max() < 1e-9
+            same += 1
+    assert found > 100 and same > 80, (found, same)
+    assert _upright_closed_form(load_robot("panda"), ball[0], rod[0], np.zeros(7), 0.02) is None
+    assert _upright_closed_form(replace(model, tool=(0.01, 0.0, 0.1)), ball[0], rod[0], pool[0], 0.02) is None
+
+
+def test_the_way_round_solved_at_once_is_the_way_solved_pose_by_pose():
+    """The detour by way of the tool pointing at the fixture solves its closed-form poses all at once
+    (:func:`graphcal.program.moves._closed_form_arc`): the same poses, bit for bit, as :func:`upright` of each
+    from the one before, and the same refusals, with the default cell."""
+    from graphcal.cell.description import load_cell
+    from graphcal.program import moves
+
+    model = load_robot("irb140")
+    centre, options = np.asarray((0.45, 0.10, 0.15)), ProgramOptions(cell=load_cell(None))
+    pool = reachable_poses(model, centre, ROD, 20_000, options.tilt_limit, seed=10)
+    rng = np.random.default_rng(11)
+    refused = 0
+    for _ in range(40):
+        a, b = pool[rng.integers(len(pool))], pool[rng.integers(len(pool))]
+        together = moves.upright_arc(model, centre, ROD, a, b, options)
+        ways, seed = [], a
+        u, v = (tool_positions(model, np.array([a, b])) - centre) / ROD
+        for direction in _arc(u, v):
+            seed = moves.upright(model, centre, seed, options, centre + ROD * direction)
+            if seed is None:
+                ways = None
+                break
+            ways.append(seed)
+        if ways is None:
+            refused += 1
+            assert together is None
+        else:
+            assert together is not None and len(together) == len(ways)
+            assert all(np.array_equal(x, y) for x, y in zip(together, ways, strict=True))
+    assert 0 < refused < 40
+
+
+def _arc(u: np.ndarray, v: np.ndarray) -> list[np.ndarray]:
+    """upright_arc's ball directions from u to v (a waypoint every ARC_STEP rad)."""
+    import math
+
+    from graphcal.program.moves import ARC_STEP
+
+    angle = float(np.arccos(np.clip(u @ v, -1.0, 1.0)))
+    n = max(1, int(math.ceil(angle / ARC_STEP)))
+    if angle <= 1e-9:
+        return [u, v]
+    w = (v - np.cos(angle) * u) / np.sin(angle)
+    return [np.cos(t) * u + np.sin(t) * w for t in np.linspace(0.0, angle, n + 1)]
