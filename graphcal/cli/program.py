@@ -106,6 +106,18 @@ def cmd_program(args: argparse.Namespace) -> int:
         from graphcal.studies.planning import predict
 
         print(predict(program, noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma).report(), end="")
+    outputs, notes = _program_files(args, program, recording, experiment, station)
+    write(outputs, notes)
+    if program.unreachable:
+        print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
+              "(counted by cause above; each with its reason in the CSV and RAPID headers)")
+    return 0
+
+
+def _program_files(args: argparse.Namespace, program, recording, experiment, station) -> tuple[dict, dict]:
+    """The files ``graphcal program`` writes (path -> text or bytes) and the note beside each path."""
+    from graphcal.cli.plan import noise_value
+
     outputs, notes = {}, {}
     if recording is not None:
         from graphcal.program.recording import experiment_toml
@@ -141,11 +153,7 @@ def cmd_program(args: argparse.Namespace) -> int:
         from graphcal.report.robot_plots import program_figure
 
         outputs[args.plot] = figure_png(program_figure(program))
-    write(outputs, notes)
-    if program.unreachable:
-        print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
-              "(counted by cause above; each with its reason in the CSV and RAPID headers)")
-    return 0
+    return outputs, notes
 
 
 def _station(args: argparse.Namespace) -> tuple[tuple[float, ...], str] | None:

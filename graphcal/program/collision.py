@@ -174,13 +174,7 @@ def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: C
             change[k] = turned - q[k]
     if not change and not vias:
         return None
-    delta, weight = np.zeros_like(q), np.zeros(len(q))
-    for k, dk in change.items():
-        for j in range(k - REORIENT_BLEND, k + REORIENT_BLEND + 1):
-            w = 1.0 - abs(j - k) / (REORIENT_BLEND + 1)
-            if 0 <= j < len(q) and program.passes[j] == program.passes[k] and program.kinds[j] not in FIXED_KINDS \
-                    and w > weight[j]:
-                delta[j], weight[j] = w * dk, w
+    delta, weight = _blended(program, change)
     moved = np.flatnonzero(weight > 0)
     blended, ok = project_to_sphere(model, q[moved] + delta[moved], fixture, program.rod_length)
     keep = ok & (tool_tilts(model, blended, fixture) <= options.tilt_limit)  # a neighbour the blend tilts too far
@@ -189,6 +183,21 @@ def reorient(program: Program, check: CollisionCheck, model: RobotModel, cell: C
         return None
     replanned = _with_vias(replace(program, joints=q), vias)
     return (replanned, len(change), len(vias)) if _runnable(replanned, program, model, options) else None
+
+
+def _blended(program: Program, change: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Each target's share of the turns ``change`` (target -> joint change, rad): the targets
+    :data:`REORIENT_BLEND` either side of a turned one, in its pass and not fixed, take part of it, falling
+    off linearly. Returns (joint changes (N, n) rad, weights (N,))."""
+    q = program.joints
+    delta, weight = np.zeros_like(q), np.zeros(len(q))
+    for k, dk in change.items():
+        for j in range(k - REORIENT_BLEND, k + REORIENT_BLEND + 1):
+            w = 1.0 - abs(j - k) / (REORIENT_BLEND + 1)
+            if 0 <= j < len(q) and program.passes[j] == program.passes[k] and program.kinds[j] not in FIXED_KINDS \
+                    and w > weight[j]:
+                delta[j], weight[j] = w * dk, w
+    return delta, weight
 
 
 def _with_vias(program: Program, vias: dict[int, np.ndarray]) -> Program:

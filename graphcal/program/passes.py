@@ -30,12 +30,43 @@ from typing import Sequence
 import numpy as np
 
 from graphcal.program.chains import reused_prefixes, solve_chains_together
+from graphcal.program.follow import track_path
 from graphcal.program.options import ProgramError, ProgramOptions
-from graphcal.program.program import Program, solve_path
-from graphcal.program.spirals import plan_targets
+from graphcal.program.program import Program
+from graphcal.program.spirals import TargetPath, plan_targets
 from graphcal.robot.files import load_robot
 from graphcal.robot.kinematics import forward
 from graphcal.robot.model import RobotModel
+
+
+def solve_path(model: RobotModel, path: TargetPath, options: ProgramOptions = ProgramOptions(),
+               robot: str | None = None) -> Program:
+    """IK of the nominal ``model`` for every planned target, in order, on one arm configuration.
+
+    Each target is warm-started from the previous solution (plus a linear
+    predictor from the two before); the first reachable target starts from
+    ``options.start`` or from the best of a batch of seeds. Targets that
+    fail (see :mod:`graphcal.program.tracking`) are reported in
+    :attr:`Program.unreachable` and left out.
+
+    Parameters
+    ----------
+    model : RobotModel (the nominal robot)
+    path : TargetPath
+    options : ProgramOptions (limit margin, joint step, start, tolerance)
+    robot : robot spec stored in the program (default ``model.name``)
+
+    Returns
+    -------
+    Program
+    """
+    tracked = track_path(model, path, options)
+    idx = tracked.target
+    return Program(
+        robot=robot or model.name, fixture=tuple(path.centre), rod_length=path.rod_length, joints=tracked.joints,
+        kinds=tuple(path.kinds[i] for i in idx), spiral=path.spiral[idx], target=idx, n_planned=path.n_targets,
+        unreachable=tracked.unreachable, path=path,
+    )
 
 
 def _pass(model: RobotModel, fixture: Sequence[float], rod_length: float, options: ProgramOptions,

@@ -10,7 +10,7 @@ module each:
    of the tool's tilt from the rod and of the last joint's roll.
 2. **Inverse kinematics** of the nominal model along them
    (:func:`graphcal.program.follow.track_path`), on one arm configuration
-   inside the joint limits; :func:`solve_path` makes the :class:`Program`.
+   inside the joint limits; :func:`graphcal.program.passes.solve_path` makes the :class:`Program`.
    Targets that cannot be reached are left out and listed in
    :attr:`Program.unreachable`, in the CSV and RAPID headers and, counted
    by cause, on the command line, never dropped silently. A program whose
@@ -45,8 +45,7 @@ from graphcal.data.dataset import limit_violation
 from graphcal.errors import GraphcalError
 from graphcal.io import atomic_write, read_text
 from graphcal.lazy import pandas as pd
-from graphcal.program.follow import track_path
-from graphcal.program.options import ProgramError, ProgramOptions
+from graphcal.program.options import ProgramError
 from graphcal.program.rapid import rapid_module
 from graphcal.program.spirals import FREE_KINDS, KINDS, TargetPath
 from graphcal.program.tracking import Unreachable, excursion, tool_tilts
@@ -414,36 +413,6 @@ def _by_cause(unreachable: Sequence[Unreachable]) -> list[str]:
     return lines
 
 
-def solve_path(model: RobotModel, path: TargetPath, options: ProgramOptions = ProgramOptions(),
-               robot: str | None = None) -> Program:
-    """IK of the nominal ``model`` for every planned target, in order, on one arm configuration.
-
-    Each target is warm-started from the previous solution (plus a linear
-    predictor from the two before); the first reachable target starts from
-    ``options.start`` or from the best of a batch of seeds. Targets that
-    fail (see :mod:`graphcal.program.tracking`) are reported in
-    :attr:`Program.unreachable` and left out.
-
-    Parameters
-    ----------
-    model : RobotModel (the nominal robot)
-    path : TargetPath
-    options : ProgramOptions (limit margin, joint step, start, tolerance)
-    robot : robot spec stored in the program (default ``model.name``)
-
-    Returns
-    -------
-    Program
-    """
-    tracked = track_path(model, path, options)
-    idx = tracked.target
-    return Program(
-        robot=robot or model.name, fixture=tuple(path.centre), rod_length=path.rod_length, joints=tracked.joints,
-        kinds=tuple(path.kinds[i] for i in idx), spiral=path.spiral[idx], target=idx, n_planned=path.n_targets,
-        unreachable=tracked.unreachable, path=path,
-    )
-
-
 # ------------------------------------------------------------------ CSV in
 _UNREACHABLE_RE = re.compile(r"^target (\d+) \((?:spiral (\d+)|(dock|transport))\): (.*)$")
 
@@ -522,30 +491,7 @@ def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequenc
     for key in ("robot", "fixture", "rod_length"):
         if key not in meta:
             raise ProgramError(f"{path}: missing header line '# {key} = ...' (or give {key})")
-    q = np.empty((len(rows), len(qcols)))
-    kinds, spiral, target, wrist, passes = [], [], [], [], []
-    for r, cells in enumerate(rows):
-        line = cells[-1]
-        for j, col in enumerate(qcols):
-            try:
-                q[r, j] = float(cells[header.index(col)])
-            except ValueError:
-                raise ProgramError(f"{path}: line {line}, column '{col}': not a number") from None
-            if not math.isfinite(q[r, j]):
-                raise ProgramError(f"{path}: line {line}, column '{col}': not finite")
-        kind = cells[header.index("kind")]
-        if kind not in KINDS:
-            raise ProgramError(f"{path}: line {line}, column 'kind': '{kind}' is not one of {', '.join(KINDS)}")
-        kinds.append(kind)
-        try:
-            spiral.append(_index(cells[header.index("spiral")]) if "spiral" in header else -1)
-            target.append(_index(cells[header.index("target")]) if "target" in header else r)
-            wrist.append(_index(cells[header.index("wrist")]) if "wrist" in header else 0)
-            if "pass" in header:
-                passes.append(_index(cells[header.index("pass")]))
-        except ValueError:
-            raise ProgramError(f"{path}: line {line}: 'spiral', 'target', 'wrist' and 'pass' must be integers "
-                               f"(below {MAX_INDEX:.0e})") from None
+    q, kinds, spiral, target, wrist, passes = _program_rows(path, header, qcols, rows)
     try:
         fixture = tuple(float(v) for v in meta["fixture"].split(","))
         rod = float(meta["rod_length"])
@@ -571,6 +517,36 @@ def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequenc
         r, j, why = found
         raise ProgramError(f"{path}: line {rows[r][-1]}, column '{qcols[j]}': {why}")
     return program
+
+
+def _program_rows(path: Path, header: list[str], qcols: list[str], rows: list) -> tuple:
+    """The program CSV's rows: joints (N, n) rad, kinds, spiral, target and wrist indices, pass indices
+    (empty without a ``pass`` column); each cell checked, an error naming its line and column."""
+    q = np.empty((len(rows), len(qcols)))
+    kinds, spiral, target, wrist, passes = [], [], [], [], []
+    for r, cells in enumerate(rows):
+        line = cells[-1]
+        for j, col in enumerate(qcols):
+            try:
+                q[r, j] = float(cells[header.index(col)])
+            except ValueError:
+                raise ProgramError(f"{path}: line {line}, column '{col}': not a number") from None
+            if not math.isfinite(q[r, j]):
+                raise ProgramError(f"{path}: line {line}, column '{col}': not finite")
+        kind = cells[header.index("kind")]
+        if kind not in KINDS:
+            raise ProgramError(f"{path}: line {line}, column 'kind': '{kind}' is not one of {', '.join(KINDS)}")
+        kinds.append(kind)
+        try:
+            spiral.append(_index(cells[header.index("spiral")]) if "spiral" in header else -1)
+            target.append(_index(cells[header.index("target")]) if "target" in header else r)
+            wrist.append(_index(cells[header.index("wrist")]) if "wrist" in header else 0)
+            if "pass" in header:
+                passes.append(_index(cells[header.index("pass")]))
+        except ValueError:
+            raise ProgramError(f"{path}: line {line}: 'spiral', 'target', 'wrist' and 'pass' must be integers "
+                               f"(below {MAX_INDEX:.0e})") from None
+    return q, kinds, spiral, target, wrist, passes
 
 
 def _checked_header(path: Path, meta: dict, rod: float, fixture: tuple, q: np.ndarray, rows: list, qcols: list
