@@ -23,13 +23,13 @@ def bundled():
 
 def test_table_3_1_eight_non_identifiable(bundled):
     ident = dataset_identifiability(bundled)
-    assert ident.n_params == 28  # 24 DH, fixture x y z, rod length
+    assert ident.n_params == 29  # 24 DH, Hayati's beta2 (joints 2-3 parallel), fixture x y z, rod length
     assert len(ident.non_identifiable) == 8
     assert {"alpha6", "d1", "theta1", "rod_length"} <= set(ident.non_identifiable)
     assert set(ident.non_identifiable) == set(THESIS_FIXED) | {"rod_length"}
     assert ident.mark("alpha6") == "0" and ident.mark("theta6") == "n"  # as thesis Table 3.1 marks them
     assert "numerically zero Jacobian column" in ident.reasons["theta6"]
-    assert ident.rank_svd == ident.rank_qr == 20 == ident.n_params - 8  # 28 - 8: theta6's round-off is no rank
+    assert ident.rank_svd == ident.rank_qr == 21 == ident.n_params - 8  # 29 - 8: theta6's round-off is no rank
     assert ident.suggested_fixed == ident.non_identifiable
     assert "d1 ~ fixture0_z" in ident.reasons["d1"]
     assert ident.dependencies["d3"].keys() == {"d3", "d2"}
@@ -130,7 +130,7 @@ def test_cli_identifiability_json(tmp_path, capsys):
     data = json.loads(out.read_text())
     for key in ("rank", "n_params", "non_identifiable", "groups", "condition_number", "observability"):
         assert key in data
-    assert data["rank"] == 20 and data["n_params"] == 28
+    assert data["rank"] == 21 and data["n_params"] == 29
     assert set(data["observability"]) >= {"O1", "O2", "O3", "O4"}
     assert ["d1", "fixture0_z"] in data["groups"]
 
@@ -159,11 +159,11 @@ def test_rank_from_chunked_r_matches_the_svd_of_the_whole_jacobian(monkeypatch):
 
 
 def test_identifiability_of_a_simulated_sphere_has_the_thesis_rank(tmp_path, capsys):
-    """Issue 20: a simulated IRB 140 sphere, every parameter free: rank 20 of 28 and the thesis's 8."""
+    """A simulated IRB 140 sphere, every parameter free: rank 21 of 29 (beta2 counts) and the thesis's 8."""
     assert main(["simulate", str(tmp_path / "s"), "--robot", "irb140", "--poses", "300", "--seed", "2"]) == 0
     capsys.readouterr()
     assert main(["identifiability", str(tmp_path / "s"), "--free", "all"]) == 0
     out = capsys.readouterr().out
-    assert "rank (SVD)           = 20 of 28" in out and "rank (pivoted QR)    = 20 of 28" in out
+    assert "rank (SVD)           = 21 of 29" in out and "rank (pivoted QR)    = 21 of 29" in out
     assert "non-identifiable     = 8: alpha6, d1, d3, d5, theta1, theta5, theta6, rod_length" in out
     assert "       6    -        0    -        n" in out  # Table 3.1's link 6: alpha6 zero, theta6 n

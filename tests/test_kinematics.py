@@ -100,7 +100,7 @@ def test_parameter_jacobian_matches_finite_differences(seed, name):
     q = random_joints(model, 8, seed=seed % 1000)
     names = model.parameter_names
     analytic = jacobians(model, q, names).parameters
-    assert analytic.shape == (8, 3, 27)
+    assert analytic.shape == (8, 3, 27 + sum(model.has_beta))  # 24 DH, the tool, the declared betas
     numeric = _fd_parameter_jacobian(model, q, names)
     assert np.max(np.abs(analytic - numeric)) < 1e-7
 

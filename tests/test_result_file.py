@@ -97,6 +97,11 @@ def test_a_result_file_of_format_1_still_loads():
     for name, entry in data["parameters"].items():
         assert table.loc[name, "estimate"] == entry["estimate"] and bool(table.loc[name, "fixed"]) == entry["fixed"]
     ref = results_report = with_poses(old, load_dataset("irb140_table52")).report().splitlines()
+    # the built-in robot file has declared Hayati's beta2 since the file was written: the file does not
+    # list it, so it was held at nominal; its row and its place in the fixed list are all that is new
+    assert "    beta2:                   0 rad  (fixed)" in ref
+    assert old.layout.fixed[-1] == "beta2" and "beta2" not in data["parameters"]
+    ref = results_report = [line.replace(", beta2", "") for line in ref if not line.startswith("    beta2:")]
     expected = V1_REPORT.read_text().splitlines()
     assert len(ref) == len(expected)
     differ = [e.strip() for e, g in zip(expected, results_report) if e != g]

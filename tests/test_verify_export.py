@@ -303,7 +303,8 @@ def test_changes_table(calibrated):
     assert theta2[1] == "deg" and theta2[5] == "mrad"
     assert float(theta2[4]) == pytest.approx((result.identified.value("theta2") + math.pi / 2) * 1e3, abs=1e-3)
     assert lines["d1"].endswith("(fixed)")
-    assert len(lines) == 1 + 24 + 3  # header + 24 DH parameters + tool
+    assert len(lines) == 1 + 24 + 1 + 3  # header + 24 DH parameters + beta2 + tool
+    assert lines["beta2"].endswith("(fixed)")
 
 
 def _urdf_tool_frames(text: str, q: np.ndarray) -> np.ndarray:

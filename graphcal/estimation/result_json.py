@@ -146,7 +146,7 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
         for fid in r.layout.fixture_ids
     }
     out: dict[str, Any] = {"robot": r.robot_spec}
-    if r.nominal.is_standard_six_axis:
+    if r.nominal.is_standard_six_axis and r.identified.is_standard_six_axis:  # a freed beta is in 'model' only
         out["dh"] = r.identified.dh.tolist()
         out["dh_nominal"] = r.nominal.dh.tolist()
     d = r.descriptions
@@ -219,6 +219,8 @@ def _float(value: Any) -> float:
 def _v1_layout(data: Mapping[str, Any], parameter_names: tuple[str, ...]) -> Layout:
     params = data["parameters"]
     fixed = tuple(data.get("options", {}).get("fixed") or [n for n in parameter_names if params[n].get("fixed")])
+    # a parameter the file does not list (a Hayati beta its robot file declared later) was held at nominal
+    fixed += tuple(n for n in parameter_names if n not in params and n not in fixed)
     return Layout(free=tuple(n for n in parameter_names if n not in fixed), fixed=fixed,
                   fixture_ids=tuple(sorted(int(f) for f in data.get("fixtures", {}))),
                   rod_free=not bool(data.get("rod_length", {}).get("fixed", True)),

@@ -128,7 +128,7 @@ def _constants(model: RobotModel) -> tuple[_Links | None, list[int], np.ndarray]
     entry = _LINKS.get(id(model))
     if entry is None or entry[0] is not model:
         links = None
-        if not (model.is_urdf or any(model.has_beta) or any(c != "dh" for c in model.convention)):
+        if not (model.is_urdf or any(model.beta) or any(c != "dh" for c in model.convention)):
             alpha = np.asarray(model.alpha)
             links = _Links(np.asarray(model.theta), np.cos(alpha), np.sin(alpha), np.asarray(model.a),
                            np.asarray(model.d))

@@ -180,7 +180,7 @@ _EDGE = 1e-12
 def spherical_wrist(model: RobotModel) -> str:
     """Why :func:`spherical_wrist_ik` cannot solve ``model`` ("" when it can).
 
-    It needs six revolute joints in standard DH without Hayati rotations,
+    It needs six revolute joints in standard DH without (non-zero) Hayati rotations,
     joint 1 at right angles to joint 2 (``alpha1 = +/-90 deg``), joints 2
     and 3 parallel (``alpha2 = 0``) and a spherical wrist: ``a4 = a5 = d5 = 0``
     with joints 4-5 and 5-6 not parallel, so that joints 4, 5 and 6 meet in
@@ -189,7 +189,7 @@ def spherical_wrist(model: RobotModel) -> str:
     """
     if model.is_urdf or model.n_joints != 6 or any(c != "dh" for c in model.convention):
         return f"robot '{model.name}' is not a six-joint standard-DH chain"
-    if any(model.has_beta):
+    if any(model.beta):  # a declared beta of zero is the DH chain itself
         return f"robot '{model.name}' has Hayati rotations (beta), which the closed-form IK does not take"
     alpha = np.asarray(model.alpha)
     checks = (

@@ -255,11 +255,11 @@ class RobotModel:
 
     @property
     def is_standard_six_axis(self) -> bool:
-        """True for a six-joint, all-standard-DH model with no Hayati rotation."""
+        """True for a six-joint, all-standard-DH model with no Hayati rotation (or only zero ones)."""
         return (
             self.n_joints == 6
             and all(c == "dh" for c in self.convention)
-            and not any(self.has_beta)
+            and not any(self.beta)
         )
 
     @property
@@ -515,7 +515,7 @@ def default_fixed(model: RobotModel) -> tuple[str, ...]:
     """
     if model.fixed_default is not None:
         return model.fixed_default
-    if model.is_standard_six_axis:
+    if model.is_standard_six_axis and not any(model.has_beta):
         return THESIS_FIXED + TOOL_NAMES
     raise ModelError(
         f"robot '{model.name}': no default fixed set for a {model.n_joints}-joint "
