@@ -39,7 +39,7 @@ from graphcal.robot.geometry import default_setup
 from graphcal.robot.kinematics import tool_positions
 from graphcal.simulation.program_run import simulate_program
 from graphcal.simulation.shadow import THESIS_TABLE_4_1, random_errors
-from graphcal.studies.table42 import SCALE_CHAIN, TABLE_4_2_ROWS, Table42Options, table_4_2
+from graphcal.studies.table42 import SCALE_CHAIN, TABLE_4_2_ROWS, THESIS_TOOL, Table42Options, table_4_2
 
 #: Thesis Tables B.1 (IRB6640) and B.2 (IRB140): joint limits in degrees (identical tables).
 THESIS_LIMITS_DEG = {
@@ -247,6 +247,8 @@ def test_simulated_program_solves_to_the_shadow_errors(programs, tmp_path):
 def test_table_4_2_qualitative_claims():
     table = table_4_2(Table42Options())
     assert set(table.statuses) == {"converged"}
+    # the thesis's tool (its ball 266 mm along z6 from joint 5): every target of both programs reachable
+    assert table.options.tool == THESIS_TOOL and table.unreachable == (0, 0)
     runs = table.runs[~table.runs["fixed"]]
     # 1. N1: the identified errors are close to the truth (within a few reported std, every run).
     n1 = runs[runs["noise"] == "N1"]
@@ -273,6 +275,15 @@ def test_table_4_2_qualitative_claims():
     assert rows == list(TABLE_4_2_ROWS)
     assert "Known rod" in text and "Unknown rod" in text and "um" in text and "urad" in text
     assert sum(line.count("(fixed)") for line in text.splitlines()[4:]) == 4 * 7
+    # Beside the thesis's Table 4.2: graphcal's RMS error (over 3 seeds) within a factor 3 of the thesis's
+    # (one run), every case, lengths and angles apart.
+    for noise in ("N1", "N2"):
+        for rod in ("known", "unknown"):
+            for kind in ("length", "angle"):
+                assert 1 / 3 < table.thesis_ratio(noise, rod, kind) < 3.0, (noise, rod, kind)
+    side = table.thesis_report()
+    assert "tool [0, 0, 200.5] mm" in side and "137.02" in side and "-795.57" in side
+    assert side.splitlines()[4].split()[:3] == ["a1", "162.00", "|"]
 
 
 def test_pictures(programs):

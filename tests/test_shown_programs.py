@@ -124,17 +124,15 @@ def test_the_notebooks_spiral_programs_check_clean():
     from graphcal import ProgramOptions, load_robot, make_program
     from graphcal.program.passes import first_complete_program
     from graphcal.robot.geometry import default_fixture_candidates, default_setup
-    from graphcal.studies.table42 import Table42Options
+    from graphcal.studies.table42 import table42_programs
 
     model = load_robot("irb140")
     _, rod = default_setup(model)
     first, _ = first_complete_program(model, default_fixture_candidates(model), rod, robot="irb140")
-    table = Table42Options()
     programs = {  # programs.ipynb
         "programs: the default centre": first,
         "programs: the other side": make_program("irb140", (0.30, 0.30, 0.30), rod),
-        **{f"programs: table 4.2 fixture {k}": make_program(table.robot, f, table.rod_length, table.program)
-           for k, f in enumerate(table.fixtures)},
+        **{f"programs: table 4.2 fixture {k}": p for k, p in enumerate(table42_programs())},  # with its tool
     }
     fixture = (0.35, -0.3, 0.2)  # planning.ipynb
     programs["planning: one wrist"] = make_program("irb140", fixture, 0.25)
