@@ -2,7 +2,7 @@
 
 Thesis Table 4.2's unknown-rod columns are its known-rod ones scaled; the
 scale and the d6 column give the ball's distance from joint 5, so the tool
-the study gives the IRB 140. joints 2 and 3 of the IRB 140 and IRB 6640 are
+the study gives the IRB 140. Joints 2 and 3 of the IRB 140 and IRB 6640 are
 parallel: the built-in files declare Hayati's beta2, held at nominal by
 default, identifiable when freed.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import pytest
 
+from graphcal.errors import GraphcalError
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
 from graphcal.robot.files import load_robot
@@ -19,7 +20,7 @@ from graphcal.robot.model import THESIS_FIXED, TOOL_NAMES, default_fixed
 from graphcal.simulation.shadow import THESIS_TABLE_4_1, SimulationSpec, simulate
 from graphcal.studies.identifiability import dataset_identifiability
 from graphcal.studies.table42 import (
-    _SCALE_NOMINAL,
+    SCALE_NOMINAL,
     THESIS_TABLE_4_2_PRINTED,
     THESIS_TOOL,
     thesis_ball_distance,
@@ -30,7 +31,7 @@ from graphcal.studies.table42 import (
 def test_the_thesis_table_4_2_scaling_puts_its_ball_266_mm_from_joint_5():
     # each length of the scale chain gives the same scale: the unknown-rod columns are the known-rod ones scaled
     for known, unknown, scale in ((0, 2, 3.10e-5), (1, 3, 6.42e-4)):
-        for name, length in _SCALE_NOMINAL.items():
+        for name, length in SCALE_NOMINAL.items():
             row = THESIS_TABLE_4_2_PRINTED[name]
             s = (length * 1e6 + row[unknown]) / (length * 1e6 + row[known]) - 1.0
             assert s == pytest.approx(scale, rel=0.01), name
@@ -39,7 +40,7 @@ def test_the_thesis_table_4_2_scaling_puts_its_ball_266_mm_from_joint_5():
     d6 = load_robot("irb140").d[5]
     assert d6 == 0.065 and abs(d6 + THESIS_TOOL[2] - n1) < 3e-4 and abs(d6 + THESIS_TOOL[2] - n2) < 3e-4
     assert THESIS_TOOL[:2] == (0.0, 0.0)
-    with pytest.raises(Exception, match="'N1' or 'N2'"):
+    with pytest.raises(GraphcalError, match="'N1' or 'N2'"):
         thesis_ball_distance("N3")
 
 

@@ -90,7 +90,7 @@ THESIS_TABLE_4_2_PRINTED: dict[str, tuple[float, float, float, float]] = {
     "theta4": (-89.00, -795.57, -89.00, -795.57),
 }
 #: The IRB 140's nominal a1, a2, d4 (m, thesis Table B.4), the scale chain's lengths without d6.
-_SCALE_NOMINAL = {"a1": 0.070, "a2": 0.360, "d4": 0.380}
+SCALE_NOMINAL = {"a1": 0.070, "a2": 0.360, "d4": 0.380}
 #: The IRB 140's nominal d6, m (thesis Table B.4): joint 5 to the flange.
 _D6_NOMINAL = 0.065
 #: The thesis's tool (the ball centre in the flange frame, m): d6 plus this is the
@@ -117,8 +117,8 @@ def thesis_ball_distance(noise: str = "N1") -> float:
         raise GraphcalError(f"noise must be 'N1' or 'N2', got {noise!r}")
     known, unknown = (0, 2) if noise == "N1" else (1, 3)
     table = {k: (v[known] * 1e-6, v[unknown] * 1e-6) for k, v in THESIS_TABLE_4_2_PRINTED.items()}
-    scale = (sum(table[n][1] - table[n][0] for n in _SCALE_NOMINAL)
-             / sum(length + table[n][0] for n, length in _SCALE_NOMINAL.items()))
+    scale = (sum(table[n][1] - table[n][0] for n in SCALE_NOMINAL)
+             / sum(length + table[n][0] for n, length in SCALE_NOMINAL.items()))
     e_known, e_unknown = table["d6"]
     return (e_unknown - e_known) / scale - e_known
 
