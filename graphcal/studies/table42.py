@@ -91,8 +91,6 @@ THESIS_TABLE_4_2_PRINTED: dict[str, tuple[float, float, float, float]] = {
 }
 #: The IRB 140's nominal a1, a2, d4 (m, thesis Table B.4), the scale chain's lengths without d6.
 SCALE_NOMINAL = {"a1": 0.070, "a2": 0.360, "d4": 0.380}
-#: The IRB 140's nominal d6, m (thesis Table B.4): joint 5 to the flange.
-_D6_NOMINAL = 0.065
 #: The thesis's tool (the ball centre in the flange frame, m): d6 plus this is the
 #: :func:`thesis_ball_distance` of thesis Table 4.2 (265.5 mm from N1, 265.6 mm from N2; 200.5 mm tool).
 THESIS_TOOL = (0.0, 0.0, 0.2005)
@@ -145,8 +143,9 @@ class Table42Options:
     fixtures : the two fixture centres, m (their distance fixes the scale)
     rod_length : m
     distance_sigma : std of the measured fixture distance, m
-    n_poses : recorded poses per run over both fixtures (sets the target
-        spacing); None keeps ``program.spiral.spacing``
+    n_poses : recorded poses per run over both fixtures, about (sets the target
+        spacing; with ``program.wrist == "both"`` each target is recorded in both
+        wrists); None keeps ``program.spiral.spacing``
     program : the program for each fixture (spirals, IK options; default
         :data:`THESIS_DIRECTIONS`)
     """
@@ -309,7 +308,7 @@ def table42_programs(options: Table42Options = Table42Options()) -> list[Program
     """The study's programs, one per fixture, planned for the robot with :attr:`Table42Options.tool`."""
     prog_opts = options.program
     if options.n_poses is not None:
-        per_fixture = options.n_poses / len(options.fixtures)
+        per_fixture = options.n_poses / len(options.fixtures) / (2 if prog_opts.wrist == "both" else 1)
         spacing = spacing_for_poses(int(math.ceil(per_fixture)), len(prog_opts.directions), prog_opts.spiral,
                                     options.rod_length)
         prog_opts = replace(prog_opts, spiral=replace(prog_opts.spiral, spacing=spacing))
