@@ -44,8 +44,9 @@ ident = dataset_identifiability(dataset)
 print(ident.report())
 """,
 """## The thesis finds exactly eight non-identifiable quantities: alpha6, d1, d3, d5,
-theta1, theta5, theta6 and the rod length, so the rank is 28 - 8 = 20. `alpha6`
-is marked `0`: its Jacobian column is exactly zero. `theta6` is marked `n`, as
+theta1, theta5, theta6 and the rod length, so the rank is 29 - 8 = 21 (24 DH
+parameters, Hayati's beta2 for the parallel joints 2-3, the fixture and the rod;
+beta2 is identifiable). `alpha6` is marked `0`: its Jacobian column is exactly zero. `theta6` is marked `n`, as
 in the thesis: with the ball on joint 6's axis its column is zero to round-off
 (norm about 5e-12 against 2e5), and it is treated as zero before the columns
 are scaled to unit length (scaled, it would count as one more rank).""",
