@@ -88,3 +88,14 @@ def test_beta2_is_identifiable_on_one_sphere_of_the_irb6640():
     assert ident.n_params == 29 and ident.rank_svd == 21  # 24 DH + beta2 + fixture x y z + rod; the thesis's 8 not
     assert "beta2" in ident.identifiable
     assert set(ident.non_identifiable) == set(THESIS_FIXED) | {"rod_length"}
+
+
+def test_the_thesis_sensitivity_tables_hold_beta2():
+    """Tables 3.2-3.8 are the thesis's DH model: beta2, held by default, stays held (marked f), and the
+    parameters a d1 error moves are the thesis's (only the fixture height), not beta2 and its partners."""
+    from graphcal.data.dataset import load_dataset
+    from graphcal.studies.sensitivity import sensitivity
+
+    s = sensitivity(load_dataset("irb140_table52"), "d1")
+    assert s.marks["beta2"] == "f"
+    assert sorted(n for n, m in s.marks.items() if m == "a") == ["fixture0_z"]

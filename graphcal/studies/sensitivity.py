@@ -93,7 +93,9 @@ def sensitivity(
     The truth is the nominal robot with the dataset's fixture guesses and rod
     length; the dataset's poses are moved onto that truth's sphere (noise
     free) so only the error moves anything. The fixed set is the thesis's
-    (or ``fixed``), with ``parameter`` in it; the rod is held fixed.
+    (or ``fixed``), with ``parameter`` in it, and the Hayati betas the robot
+    file holds at nominal by default (the thesis's model has none); the rod
+    is held fixed.
     """
     truth = dataset.robot
     if truth.is_urdf:
@@ -103,7 +105,9 @@ def sensitivity(
         truth.check_names([parameter])
     centres = {f.id: np.asarray(f.centre, dtype=float) for f in dataset.fixtures}
     exact = exact_dataset(dataset, truth, centres, dataset.rod_length)
-    base = tuple(fixed) if fixed is not None else THESIS_FIXED
+    # the thesis's model has no Hayati beta: one its robot file holds at nominal by default stays held
+    held_betas = tuple(n for n in truth.fixed_default or () if n.startswith("beta"))
+    base = tuple(fixed) if fixed is not None else THESIS_FIXED + held_betas
     if parameter == "rod_length":
         start_rod = dataset.rod_length + error
         fixed_set = base
