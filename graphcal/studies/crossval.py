@@ -41,6 +41,7 @@ import pandas as pd
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError, param
 from graphcal.estimation.graph import resolve_fixed
+from graphcal.estimation.heldout import model_error_factors, predict_at
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
@@ -209,6 +210,17 @@ class CrossValidation(Reportable):
         agg.columns = [f"{c}_{s}_um" for c, s in agg.columns]
         return agg
 
+    def prediction_summary(self) -> pd.DataFrame:
+        """Per training size: the median model-error factor and the median observed / predicted held-out
+        consistency, calibrated and not (empty for a table without predictions)."""
+        t = self.folds
+        if "predicted" not in t:
+            return pd.DataFrame()
+        ratio = pd.DataFrame({"train_size": t["train_size"], "model_error_factor": t["model_error_factor"],
+                              "observed_over_predicted": t["consistency"] / t["predicted"],
+                              "observed_over_uncalibrated": t["consistency"] / t["predicted_uncalibrated"]})
+        return ratio.groupby("train_size").median()
+
     def table(self) -> pd.DataFrame:
         """One row per (fold, held-out group), m: :attr:`folds`."""
         return self.folds
@@ -246,6 +258,11 @@ class CrossValidation(Reportable):
                 f"{row['nominal_distortion_mean_um']:>14.1f} {row['distortion_mean_um']:>16.1f} / "
                 f"{row['distortion_median_um']:<11.1f}"
             )
+        for k, row in self.prediction_summary().iterrows():
+            lines.append(f"    predicted held-out consistency, train on {int(k)}: model-error factor "
+                         f"{row['model_error_factor']:.2f} (median), observed / predicted median "
+                         f"{row['observed_over_predicted']:.2f} ({row['observed_over_uncalibrated']:.2f} with the "
+                         "covariance alone)")
         if self.in_sample:
             v = np.array(list(self.in_sample.values())) * 1e6
             lines.append(f"    one fit to all {len(v)} groups, judged on each (in-sample): consistency "
@@ -306,10 +323,34 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
                     continue
                 nominal = judge(dataset.robot, dataset, groups[test])
                 calibrated = judge(result.identified, dataset, groups[test])
+                predicted = predict_at(result, dataset, np.flatnonzero(np.isin(dataset.fixture_id, groups[test])))
                 records.append({
                     "train_size": size, "train": "+".join(train), "test": test, "status": result.status,
                     "nominal_consistency": nominal[0], "consistency": calibrated[0], "floor": floor[test],
                     "nominal_distortion": nominal[1], "distortion": calibrated[1],
                     "selected_fix": ",".join(extra),
+                    "predicted_noise": predicted.noise, "predicted_parameter": predicted.parameter,
                 })
-    return CrossValidation(pd.DataFrame.from_records(records), in_sample)
+    return CrossValidation(with_predictions(pd.DataFrame.from_records(records)), in_sample)
+
+
+def with_predictions(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with the model-error factor and the predicted held-out consistency of every row.
+
+    Each row's factor (:func:`graphcal.estimation.heldout.model_error_factors`) is measured on the rows of
+    its training size that neither train on nor judge its held-out group, so no row's prediction has seen
+    the placement it predicts; ``predicted`` is ``sqrt(noise^2 + (factor * parameter)^2)`` and
+    ``predicted_uncalibrated`` the same with factor 1 (m).
+    """
+    out = table.copy()
+    out["model_error_factor"] = np.nan
+    for _, rows in out.groupby("train_size"):
+        factors = model_error_factors(rows["consistency"].to_numpy(), rows["predicted_noise"].to_numpy(),
+                                      rows["predicted_parameter"].to_numpy(),
+                                      [set(t.split("+")) | {h} for t, h in zip(rows["train"], rows["test"])],
+                                      list(rows["test"]))
+        out.loc[rows.index, "model_error_factor"] = factors
+    k = out["model_error_factor"].fillna(1.0)
+    out["predicted"] = np.hypot(out["predicted_noise"], k * out["predicted_parameter"])
+    out["predicted_uncalibrated"] = np.hypot(out["predicted_noise"], out["predicted_parameter"])
+    return out
