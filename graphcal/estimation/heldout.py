@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from graphcal.estimation.seating import SEATING_MAX
 from graphcal.io import json_number
 from graphcal.robot.kinematics import jacobians
 from graphcal.robot.model import RobotModel
@@ -125,6 +126,19 @@ def joint_variance(result: CalibrationResult, dataset: Dataset, index: np.ndarra
                            (len(index), dataset.q.shape[1])).copy()
 
 
+def model_scale(result: CalibrationResult) -> float:
+    """The factor on the noise model's variance: the full reduced chi-square when the inlier statistic is
+    undefined or an estimated seating error sits at a bound of its search (0, or
+    :data:`~graphcal.estimation.seating.SEATING_MAX`): then the noise model does not describe the residuals
+    and only the residuals themselves say how large they are; else 1."""
+    seat = result.seating
+    at_bound = (seat is not None and seat[1] is not None and not 0.0 < seat[0] < SEATING_MAX)
+    red = result.reduced_chi2
+    if (at_bound or not np.isfinite(result.reduced_chi2_inliers)) and np.isfinite(red) and red > 1.0:
+        return float(red)
+    return 1.0
+
+
 def predict_at(result: CalibrationResult, dataset: Dataset, index: np.ndarray, factor: float = 1.0,
                factor_source: str = "none", configurations: str = "held-out poses") -> HeldOutPrediction:
     """The prediction for the poses ``index`` of ``dataset`` (their fixtures the sockets), the noise part
@@ -132,8 +146,10 @@ def predict_at(result: CalibrationResult, dataset: Dataset, index: np.ndarray, f
     q, group = dataset.q[index], dataset.fixture_id[index]
     names, cov = robot_covariance(result)
     model = result.identified
-    noise = noise_spread(model, q, group, joint_variance(result, dataset, index), seating_of(result))
-    par = parameter_spread(model, names, cov, q, group)
+    scale = model_scale(result)
+    noise = scale * noise_spread(model, q, group, joint_variance(result, dataset, index), seating_of(result))
+    par = scale / max(result.covariance_scale, 1.0) * parameter_spread(model, names, cov, q, group) \
+        if scale != 1.0 else parameter_spread(model, names, cov, q, group)
     return HeldOutPrediction(float(np.sqrt(noise)), float(np.sqrt(max(par, 0.0))), float(factor), factor_source,
                              configurations)
 
