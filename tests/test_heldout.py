@@ -88,3 +88,47 @@ def test_a_wrong_parameter_held_fixed_is_measured_as_model_error():
     assert summary["observed_over_uncalibrated"] > 1.25
     assert summary["model_error_factor"] > 1.4
     assert 0.8 < summary["observed_over_predicted"] < 1.25
+
+
+def test_a_socket_solve_reports_and_writes_its_predicted_held_out_error(tmp_path):
+    """On data that follow the model the solve's prediction at virtual sockets matches what a placement it did not
+    see shows; the report and the result JSON carry it, and it reads back."""
+    from graphcal.estimation.result import CalibrationResult
+    from graphcal.estimation.solve import solve
+    from graphcal.studies.crossval import fixture_groups, judge, restrict
+
+    errors = _errors(11)
+    errors["a3"] = 0.0
+    ds = _boards(load_robot("panda").with_errors(errors), 15, 11)
+    groups = fixture_groups(ds)
+    train = restrict(ds, groups["board0"] + groups["board1"])
+    result = solve(train, HELD)
+    p = result.held_out
+    assert p is not None and p.factor == 1.0 and p.factor_source == "none" and "virtual sockets" in p.configurations
+    assert p.noise > 0 and p.parameter > 0
+    observed = np.median([judge(result.identified, ds, groups[g])[0] for g in ("board2", "board3", "board4")])
+    print(f"\nobserved {observed * 1e6:.1f} um, predicted {p.predicted * 1e6:.1f} um")
+    assert 0.7 < observed / p.predicted < 1.4, (observed, p)
+    text = result.report()
+    assert "predicted held-out = " in text and "graphcal crossval measures it" in text
+    data = result.to_json()
+    assert data["predicted_held_out"]["predicted"] == pytest.approx(p.predicted)
+    back = CalibrationResult.from_json(data)
+    assert back.held_out == p and back.report() == text
+
+
+def test_a_seating_at_its_bound_scales_the_prediction_by_the_full_reduced_chi_square():
+    from dataclasses import replace
+
+    from graphcal.estimation.heldout import model_scale
+    from graphcal.estimation.solve import solve
+    from graphcal.studies.crossval import fixture_groups, restrict
+
+    ds = _boards(load_robot("panda").with_errors(_errors(11)), 15, 11)
+    result = solve(restrict(ds, fixture_groups(ds)["board0"]))
+    assert result.seating[1] is not None and 0 < result.seating[0]  # estimated, inside its range
+    assert model_scale(result) == 1.0
+    at_zero = replace(result, seating=(0.0, float("nan")), chi2=4.0 * result.dof)
+    assert model_scale(at_zero) == pytest.approx(4.0)
+    undefined = replace(result, reduced_chi2_inliers=float("nan"), chi2=2.0 * result.dof)
+    assert model_scale(undefined) == pytest.approx(2.0)

@@ -99,6 +99,8 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         rows.append(("socket seating", (diag.seating.text() if diag.seating else "")
                      or f"{given * 1e6:.1f} um per axis (given)"
                      + (f", {result.seating[0] * 1e6:.1f} um with the noise scale" if result.options.noise_scale else "")))
+    if result.held_out is not None:
+        rows.append(("predicted held-out", result.held_out.text()))
     if diag.held is not None and diag.held.names:
         rows.append(("held at nominal", f"{', '.join(diag.held.names)}: free by default only where the "
                      f"data identify them (robot file: free_if_identified); tied here even away from nominal: "

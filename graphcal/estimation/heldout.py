@@ -36,7 +36,8 @@ import numpy as np
 
 from graphcal.estimation.seating import SEATING_MAX
 from graphcal.io import json_number
-from graphcal.robot.kinematics import jacobians
+from graphcal.robot.ik import position_ik
+from graphcal.robot.kinematics import jacobians, tool_positions
 from graphcal.robot.model import RobotModel
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -72,6 +73,26 @@ class HeldOutPrediction:
                 "parameter": json_number(self.parameter), "uncalibrated": json_number(self.uncalibrated),
                 "model_error_factor": json_number(self.factor), "factor_source": self.factor_source,
                 "configurations": self.configurations}
+
+    @classmethod
+    def from_json(cls, data: Any) -> HeldOutPrediction | None:
+        """What :meth:`to_json` wrote (None for None)."""
+        if data is None:
+            return None
+
+        def number(key: str) -> float:
+            return float("nan") if data.get(key) is None else float(data[key])
+
+        return cls(number("noise"), number("parameter"), number("model_error_factor"), str(data["factor_source"]),
+                   str(data["configurations"]))
+
+    def text(self) -> str:
+        """One line for the report, um."""
+        factor = (f"model-error factor {self.factor:.2f} ({self.factor_source})" if self.factor_source != "none"
+                  else "covariance alone, no model-error factor: graphcal crossval measures it where there are two "
+                       "or more placements")
+        return (f"{self.predicted * 1e6:.1f} um consistency at a placement not seen (noise {self.noise * 1e6:.1f} um, "
+                f"parameters {self.parameter * 1e6:.1f} um at {self.configurations}; {factor})")
 
 
 def _group_mean(values: np.ndarray, group: np.ndarray) -> np.ndarray:
@@ -179,3 +200,57 @@ def model_error_factors(observed: np.ndarray, noise: np.ndarray, parameter: np.n
         if use.any():
             out[i] = excess_factor(observed[use], noise[use], parameter[use])
     return out
+
+
+#: Virtual sockets a solve's prediction is taken at, and the poses tried at each.
+VIRTUAL_SOCKETS = 16
+POSES_PER_VIRTUAL_SOCKET = 24
+
+
+def virtual_sockets(model: RobotModel, q: np.ndarray, fixture_id: np.ndarray, n_sockets: int = VIRTUAL_SOCKETS,
+                    per_socket: int = POSES_PER_VIRTUAL_SOCKET, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Held-out-like socket poses: ``(q (M, n) rad, virtual socket of each (M,))``.
+
+    Each virtual socket is the tool point of a random in-limit configuration; its poses start from that
+    configuration plus the joint deviations of recorded poses from their own socket's mean (``q``,
+    ``fixture_id``: the recorded socket poses), so they spread about the socket as the data do, and are
+    pulled onto it by :func:`graphcal.robot.ik.position_ik`; poses that leave the joint limits are dropped.
+    Deterministic (``seed``).
+    """
+    rng = np.random.default_rng(seed)
+    deviation = q - _group_mean(q, fixture_id)
+    mid, half = model.sampling_range()
+    centre_q = mid + half * rng.uniform(-0.9, 0.9, (n_sockets, model.n_joints))
+    seeds = np.repeat(centre_q, per_socket, axis=0) + deviation[rng.integers(0, len(q), n_sockets * per_socket)]
+    group = np.repeat(np.arange(n_sockets), per_socket)
+    targets = tool_positions(model, centre_q)[group]
+    found, ok = position_ik(model, targets, seeds, tol=1e-9)
+    ok &= model.within_limits(found)
+    counts = np.bincount(group[ok], minlength=n_sockets)
+    ok &= counts[group] >= 2
+    return found[ok], group[ok]
+
+
+def predict_solve(result: CalibrationResult, dataset: Dataset, factor: float = 1.0,
+                  factor_source: str = "none") -> HeldOutPrediction | None:
+    """The predicted held-out consistency of a solve's calibration at virtual sockets (:func:`virtual_sockets`)
+    reached the way ``dataset``'s socket poses are; None without socket poses or a finite covariance."""
+    if result.seating is None or not np.all(np.isfinite(result.covariance)):
+        return None
+    sockets = {f.id for f in dataset.fixtures if f.kind == "socket"}
+    index = np.flatnonzero(np.isin(dataset.fixture_id, list(sockets)) & ~np.isin(dataset.rows, result.excluded_rows))
+    if index.size < 2:
+        return None
+    model = result.identified
+    q, group = virtual_sockets(model, dataset.q[index], dataset.fixture_id[index])
+    if not q.size:
+        return None
+    names, cov = robot_covariance(result)
+    scale = model_scale(result)
+    joint_var = np.broadcast_to(np.asarray(dataset.joint_noise, float) ** 2 * (result.options.noise_scale or 1.0) ** 2,
+                                q.shape)
+    noise = scale * noise_spread(model, q, group, joint_var, seating_of(result))
+    par = parameter_spread(model, names, cov, q, group) * (scale / max(result.covariance_scale, 1.0) if scale != 1.0
+                                                           else 1.0)
+    return HeldOutPrediction(float(np.sqrt(noise)), float(np.sqrt(max(par, 0.0))), float(factor), factor_source,
+                             f"{len(np.unique(group))} virtual sockets, {len(q)} random in-limit poses")

@@ -12,6 +12,7 @@ import numpy as np
 from graphcal.estimation.diagnostics import Diagnostics, Status
 from graphcal.estimation.far import far_from_nominal
 from graphcal.estimation.fit_report import calibration_report
+from graphcal.estimation.heldout import HeldOutPrediction
 from graphcal.estimation.layout import Layout, fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import expected_by_chance, pose_thresholds, threshold
@@ -105,6 +106,8 @@ class CalibrationResult(Reportable):
     #: what the solve found on its way: ties, held parameters, the Gauss-Newton start, the seating, the
     #: covariance basis (:mod:`graphcal.estimation.diagnostics`)
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    #: the predicted held-out consistency at virtual sockets (socket data; :mod:`graphcal.estimation.heldout`)
+    held_out: HeldOutPrediction | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.status, Status):  # a status read as a string

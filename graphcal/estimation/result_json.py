@@ -31,6 +31,7 @@ from graphcal.data.export import nominal_and_calibrated
 from graphcal.data.results import read_result_json
 from graphcal.errors import GraphcalError, ModelError
 from graphcal.estimation.diagnostics import Diagnostics, Held, Tied
+from graphcal.estimation.heldout import HeldOutPrediction
 from graphcal.estimation.layout import Layout, fixture_names
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions, options_from_json, options_to_json
 from graphcal.estimation.outliers import threshold
@@ -205,6 +206,7 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
         "reduced_chi2_inliers": json_number(r.reduced_chi2_inliers),
         "correlation": {"names": list(r.names), "matrix": [[json_number(v) for v in row] for row in r.correlation_matrix]},
         "diagnostics": r.diagnostics.to_json(),
+        **({"predicted_held_out": r.held_out.to_json()} if r.held_out is not None else {}),
         "result_format": RESULT_FORMAT,
         "solution": _solution(r),
     })
@@ -374,6 +376,7 @@ def _fields(data: Mapping[str, Any], where: Path, fmt: int) -> dict[str, Any]:
         seating=_seating(solution["seating"]),
         recorded={} if poses is not None else {k: v for k, v in recorded.items() if v is not None},
         diagnostics=_diagnostics(data),
+        held_out=HeldOutPrediction.from_json(data.get("predicted_held_out")),
     )
 
 

@@ -43,6 +43,7 @@ from graphcal.estimation.diagnostics import (
     Tied,
 )
 from graphcal.estimation.graph import STATE_KEY, Problem, Setup, all_priors, decide_setup
+from graphcal.estimation.heldout import predict_solve
 from graphcal.estimation.lm import STEP_TOLERANCE, LMRun, gauss_newton_start, optimize, remaining_step
 from graphcal.estimation.options import OUTLIER_THRESHOLD, SolveOptions
 from graphcal.estimation.priors import uses_weak_priors, weak_priors
@@ -108,7 +109,7 @@ def _result(
         final_error = float(problem.graph.error(values))  # GTSAM's (robust) cost
     seat = diagnostics.seating
     seating_std = seat.std if seat is not None and seat.estimated else None
-    return CalibrationResult(
+    result = CalibrationResult(
         dataset_name=ds.name,
         dataset_path=str(Path(ds.path).resolve()),  # absolute: the result is read from anywhere
         dataset_fingerprint=ds.fingerprint,
@@ -154,6 +155,7 @@ def _result(
         reduced_chi2_inliers=inlier_reduced_chi2(res[: problem.n_pose_rows], len(problem.layout.estimated_names)),
         diagnostics=diagnostics,
     )
+    return replace(result, held_out=predict_solve(result, ds)) if status.ok else result
 
 
 def inlier_reduced_chi2(z: np.ndarray, n_params: int, threshold: float = OUTLIER_THRESHOLD) -> float:
