@@ -10,7 +10,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.estimation.heldout import excess_factor, model_error_factors
 from graphcal.estimation.options import SolveOptions
 from graphcal.simulation.shadow import reach_socket
-from graphcal.studies.crossval import crossval
+from graphcal.studies.crossval import CrossValidation, crossval
 
 #: Board placements, each two sockets 50 mm apart along y (m, base frame of the Panda).
 BOARDS = ((0.45, 0.15, 0.1), (0.3, -0.4, 0.2), (0.55, -0.05, 0.35), (0.35, 0.35, 0.3), (0.5, -0.3, 0.05))
@@ -88,6 +88,12 @@ def test_a_wrong_parameter_held_fixed_is_measured_as_model_error():
     assert summary["observed_over_uncalibrated"] > 1.25
     assert summary["model_error_factor"] > 1.4
     assert 0.8 < summary["observed_over_predicted"] < 1.25
+    # the fit to all placements carries the factor crossval measured; the JSON keeps it
+    assert cv.predicted_all["model_error_factor"] == pytest.approx(summary["model_error_factor"])
+    assert cv.predicted_all["factor_source"] == "crossval, trained on 1"
+    assert cv.predicted_all["predicted"] > cv.predicted_all["uncalibrated"]
+    back = CrossValidation.from_json(cv.to_json())
+    assert back.report() == cv.report() and "one fit to all groups, predicted held-out" in back.report()
 
 
 def test_a_socket_solve_reports_and_writes_its_predicted_held_out_error(tmp_path):

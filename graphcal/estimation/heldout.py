@@ -29,7 +29,7 @@ in-limit tool points, each reached from starts spread like the data's own socket
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
@@ -67,6 +67,10 @@ class HeldOutPrediction:
     def uncalibrated(self) -> float:
         """The prediction without the model-error factor, m."""
         return float(np.hypot(self.noise, self.parameter))
+
+    def calibrated(self, factor: float, source: str) -> HeldOutPrediction:
+        """The same parts with the model-error factor ``factor`` measured by ``source``."""
+        return replace(self, factor=float(factor), factor_source=source)
 
     def to_json(self) -> dict[str, Any]:
         return {"predicted": json_number(self.predicted), "noise": json_number(self.noise),

@@ -41,7 +41,7 @@ import pandas as pd
 from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError, param
 from graphcal.estimation.graph import resolve_fixed
-from graphcal.estimation.heldout import model_error_factors, predict_at
+from graphcal.estimation.heldout import HeldOutPrediction, model_error_factors, predict_at
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
@@ -201,6 +201,9 @@ class CrossValidation(Reportable):
 
     folds: pd.DataFrame
     in_sample: dict[str, float] = field(default_factory=dict)
+    #: the fit to all groups: its predicted held-out consistency (:meth:`HeldOutPrediction.to_json`, m) with the
+    #: model-error factor measured at the largest training size (median over its rows); empty when not predicted
+    predicted_all: dict[str, Any] = field(default_factory=dict)
 
     def by_train_size(self) -> pd.DataFrame:
         """Mean and median over folds and held-out groups, per training size, in um."""
@@ -229,7 +232,8 @@ class CrossValidation(Reportable):
         """Every fold's numbers (NaN as null) and the in-sample scores, m."""
         folds = self.folds.astype(object).where(self.folds.notna(), None)  # NaN is not JSON
         return {"table": folds.to_dict(orient="records"), "in_sample": self.in_sample,
-                "columns": {str(c): str(t) for c, t in self.folds.dtypes.items()}}
+                "columns": {str(c): str(t) for c, t in self.folds.dtypes.items()},
+                **({"predicted_all": self.predicted_all} if self.predicted_all else {})}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> CrossValidation:
@@ -238,7 +242,8 @@ class CrossValidation(Reportable):
         folds = pd.DataFrame.from_records(data["table"], columns=list(columns))
         for name, dtype in columns.items():
             folds[name] = folds[name].astype(dtype)
-        return cls(folds=folds, in_sample={k: float(v) for k, v in data["in_sample"].items()})
+        return cls(folds=folds, in_sample={k: float(v) for k, v in data["in_sample"].items()},
+                   predicted_all=dict(data.get("predicted_all") or {}))
 
     def report(self) -> str:
         lines = ["[[Cross-validation]] by fixture group: train on some placements, judge on the others (um)",
@@ -263,6 +268,9 @@ class CrossValidation(Reportable):
                          f"{row['model_error_factor']:.2f} (median), observed / predicted median "
                          f"{row['observed_over_predicted']:.2f} ({row['observed_over_uncalibrated']:.2f} with the "
                          "covariance alone)")
+        if self.predicted_all:
+            p = HeldOutPrediction.from_json(self.predicted_all)
+            lines.append(f"    one fit to all groups, predicted held-out: {p.text()}")
         if self.in_sample:
             v = np.array(list(self.in_sample.values())) * 1e6
             lines.append(f"    one fit to all {len(v)} groups, judged on each (in-sample): consistency "
@@ -310,7 +318,8 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
             alone[g] = fit((g,))
             bar.update(1)
         floor = {g: judge(alone[g].identified, dataset, groups[g])[0] for g in names}
-        together = fit(tuple(names)).identified
+        together_result = fit(tuple(names))
+        together = together_result.identified
         bar.update(1)
         in_sample = {g: judge(together, dataset, groups[g])[0] for g in names}
         records = []
@@ -331,7 +340,14 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
                     "selected_fix": ",".join(extra),
                     "predicted_noise": predicted.noise, "predicted_parameter": predicted.parameter,
                 })
-    return CrossValidation(with_predictions(pd.DataFrame.from_records(records)), in_sample)
+    table = with_predictions(pd.DataFrame.from_records(records))
+    predicted_all: dict[str, Any] = {}
+    if together_result.held_out is not None:
+        largest = table[table["train_size"] == table["train_size"].max()]["model_error_factor"].median()
+        if np.isfinite(largest):
+            predicted_all = together_result.held_out.calibrated(
+                largest, f"crossval, trained on {int(table['train_size'].max())}").to_json()
+    return CrossValidation(table, in_sample, predicted_all)
 
 
 def with_predictions(table: pd.DataFrame) -> pd.DataFrame:
