@@ -14,6 +14,7 @@ from graphcal.estimation.diagnostics import Diagnostics, Status
 from graphcal.estimation.far import far_from_nominal
 from graphcal.estimation.fit_report import calibration_report
 from graphcal.estimation.generalisation import Generalisation, generalisation
+from graphcal.estimation.heldout import HeldOutPrediction
 from graphcal.estimation.layout import Layout, fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import expected_by_chance, pose_thresholds, threshold
@@ -112,6 +113,8 @@ class CalibrationResult(Reportable):
     #: (their coordinates are in its last frame)
     positioner: Positioner | None = None
     positioner_fixtures: tuple[int, ...] = ()
+    #: the predicted held-out consistency at virtual sockets (socket data; :mod:`graphcal.estimation.heldout`)
+    held_out: HeldOutPrediction | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.status, Status):  # a status read as a string
