@@ -262,12 +262,12 @@ print("rms of (error / std):", round(float(np.sqrt(np.mean(np.square(list(z.valu
 an unknown base frame that each model gets fitted.""",
 """
 from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
-from graphcal import load_models, load_verification, verify
+from graphcal import CalibrationResult, load_models, load_verification, verify
 
 result.write_json(tmp / "result.json")
 measured = simulate_verification(load_truth(path), VerificationSpec(path="random", n_poses=50))
 csv_path, _ = measured.write(tmp / "measured.csv")
-verification = verify(load_models(tmp / "result.json"), load_verification(csv_path))
+verification = verify(load_models(CalibrationResult.read(tmp / "result.json")), load_verification(csv_path))
 print(verification.report())
 from graphcal.report.result_figures import verification_figure
 verification_figure(verification)
@@ -284,7 +284,7 @@ is identified both ways, and is measured along the square.""",
 """
 import tempfile, dataclasses
 from pathlib import Path
-from graphcal import simulate, SimulationSpec, load_dataset, solve, load_models, load_verification, verify
+from graphcal import CalibrationResult, simulate, SimulationSpec, load_dataset, solve, load_models, load_verification, verify
 from graphcal.simulation.shadow import THESIS_TABLE_5_2
 from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
 
@@ -304,11 +304,11 @@ data = load_verification(csv_path)
 """## Table 5.6: the model identified without the dynamics (the measured joints are corrected
 only for the model that was identified with the correction).""",
 """
-print(verify(load_models(tmp / "without.json"), data, compliance=False).report())
+print(verify(load_models(CalibrationResult.read(tmp / "without.json")), data, compliance=False).report())
 """,
 """## Table 5.7: identified with the stiffness correction, joints corrected the same way:""",
 """
-v = verify(load_models(tmp / "with.json"), data)
+v = verify(load_models(CalibrationResult.read(tmp / "with.json")), data)
 print(v.report())
 from graphcal.report.result_figures import verification_figure
 verification_figure(v)
@@ -321,7 +321,7 @@ hide part of its error in a base frame of its own (`graphcal verify --base-frame
 import json
 truth = json.loads((tmp / "square.truth.json").read_text())
 measured_base = [*truth["base_translation"], *truth["base_rotation_vector"]]
-given = verify(load_models(tmp / "with.json"), data, base_frame=measured_base)
+given = verify(load_models(CalibrationResult.read(tmp / "with.json")), data, base_frame=measured_base)
 print(given.report())
 for label in ("nominal", "calibrated"):
     print(f"{label:>10}: mean |dp| {v.result(label).as_dict()['dp_mean'] * 1e3:.3f} mm with fitted frames, "

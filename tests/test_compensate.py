@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
+from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
 from graphcal.program.compensate import compensate
 from graphcal.program.options import ProgramOptions, SpiralOptions
@@ -78,7 +79,7 @@ def test_rapid_jointtargets_and_robtargets_are_rewritten_in_place(calibrated, tm
                         "[9E9,9E9,9E9,9E9,9E9,9E9]];  ! taught\n")
     module = tmp_path / "p.mod"
     module.write_text(text.replace("    PROC main()", "".join(declared) + "    PROC main()"))
-    done = compensate(module, root / "r.json")
+    done = compensate(module, CalibrationResult.read(root / "r.json"))
     assert done.n_compensated == program.n_targets + 2 and done.kinds.count("robtarget") == 2
     out = done.text
     assert out.count("! taught") == 2 and "! compensated by graphcal" in out.splitlines()[1]

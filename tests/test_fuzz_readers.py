@@ -231,10 +231,11 @@ def test_fuzz_program_csv(tmp_path_factory, good, damage_list):
 @_settings(150)
 @given(damage_list=damages)
 def test_fuzz_rapid(tmp_path_factory, good, damage_list):
+    from graphcal.estimation.result import CalibrationResult
     from graphcal.program.compensate import compensate
 
     path = _case(tmp_path_factory, good, "rapid", damage_list, None, "rapid")
-    read_or_refuse(lambda p: compensate(p, good["result"]).report(), path)
+    read_or_refuse(lambda p: compensate(p, CalibrationResult.read(good["result"])).report(), path)
 
 
 # ------------------------------------------------------------------ measurements and results
@@ -258,10 +259,11 @@ def test_fuzz_socket_csv(tmp_path_factory, good, damage_list):
 @_settings(200)
 @given(damage_list=damages, changes=changes_or_none)
 def test_fuzz_result_json(tmp_path_factory, good, damage_list, changes):
-    from graphcal.data.export import load_calibrated_model, robot_toml
+    from graphcal.data.export import robot_toml
+    from graphcal.estimation.result import CalibrationResult
 
     path = _case(tmp_path_factory, good, "result", damage_list, changes, "json")
-    read_or_refuse(lambda p: robot_toml(load_calibrated_model(p)), path)
+    read_or_refuse(lambda p: robot_toml(CalibrationResult.read(p)), path)
 
 
 @_settings(200)
@@ -297,10 +299,11 @@ def test_fuzz_result_solution_block(tmp_path_factory, good, changes):
 @_settings(200)
 @given(damage_list=damages)
 def test_fuzz_verification_csv(tmp_path_factory, good, damage_list):
+    from graphcal.estimation.result import CalibrationResult
     from graphcal.verification.data import load_models, load_verification
     from graphcal.verification.verify import verify
 
-    models = load_models(str(good["result"]))
+    models = load_models(CalibrationResult.read(good["result"]))
     path = _case(tmp_path_factory, good, "verification", damage_list, None, "csv")
     read_or_refuse(lambda p: verify(models, load_verification(p)).report(), path)
 

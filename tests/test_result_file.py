@@ -71,6 +71,9 @@ def test_from_json_of_to_json_is_the_result(results, kind):
             assert dict(getattr(back, f.name)) == dict(getattr(r, f.name)), f.name
         elif f.name == "diagnostics":  # dataclasses of numbers, a NaN std among them: compared as written
             assert back.diagnostics.to_json() == r.diagnostics.to_json()
+        elif f.name == "nominal_spec":  # how the reading named the nominal: a robot path is located, made absolute
+            located = Path(r.dataset_path) / r.nominal_spec
+            assert back.nominal_spec == (str(located.resolve()) if located.is_file() else r.nominal_spec)
         else:
             _same(getattr(r, f.name), getattr(back, f.name), f.name)
     assert back.report() == r.report()
@@ -190,7 +193,7 @@ def test_verification_and_tracker_checks_read_back(tmp_path):
     json_path = solve(load_dataset(ds_dir)).write_json(tmp_path / "r.json")
     vsim = simulate_verification(load_truth(ds_dir), VerificationSpec(path="random", n_poses=12, repeats=3, seed=8))
     csv_path, _ = vsim.write(tmp_path / "v.csv")
-    _reads_back(verify(load_models(json_path), load_verification(csv_path)))
+    _reads_back(verify(load_models(CalibrationResult.read(json_path)), load_verification(csv_path)))
     rng = np.random.default_rng(2)
     direction = rng.normal(size=(300, 3))
     points = np.array([0.4, 0.0, 0.2]) + 0.25 * direction / np.linalg.norm(direction, axis=1, keepdims=True)
@@ -265,3 +268,54 @@ def test_a_format_1_file_reports_and_reproduces(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.startswith("[[Reproducibility]]") and "[[Calibration]]" in out
     assert "## Residuals" in (tmp_path / "r.md").read_text()  # its per-pose residuals evaluated on the dataset
+
+
+def test_export_verify_and_compensate_read_a_format_1_file(tmp_path, capsys):
+    """The three commands that take a result read it as ``CalibrationResult.read``: an old file (no solution
+    block) exports the numbers it records, and verifies and compensates as the same result written today."""
+    from graphcal.cli import main
+
+    data = json.loads(V1.read_text())
+    assert main(["export", str(V1), "--changes", str(tmp_path / "v1.txt"), "--toml", str(tmp_path / "v1.toml")]) == 0
+    changes = (tmp_path / "v1.txt").read_text()
+    assert (f"result {V1}, dataset irb140_table52, {data['n_poses']} poses, residual rms "
+            f"{data['residual_rms'] * 1e6:.1f} um, status converged") in changes
+    a1 = data["parameters"]["a1"]
+    assert f"{(a1['estimate'] - a1['nominal']) * 1e6:+.3f} um" in changes and f"{a1['stddev'] * 1e6:.3f}" in changes
+    toml = (tmp_path / "v1.toml").read_text()
+    assert f"residual_rms = {data['residual_rms']!r}" in toml and 'nominal_robot = "irb140"' in toml
+    # the same result in today's format: the same verification and the same compensated program
+    new = tmp_path / "v2.json"
+    CalibrationResult.read(V1).write_json(new)
+    assert "solution" in json.loads(new.read_text()) and "solution" not in data
+    truth = Path(load_dataset("irb140_table52").path)
+    assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(truth), "--poses", "12"]) == 0
+    assert main(["program", "--robot", "irb140", "--poses", "40", "--csv", str(tmp_path / "p.csv")]) == 0
+    for name, result in (("v1", V1), ("v2", new)):
+        assert main(["verify", str(result), str(tmp_path / "m.csv"), "--json", str(tmp_path / f"verify_{name}.json")]) == 0
+        assert main(["compensate", str(tmp_path / "p.csv"), str(result), str(tmp_path / f"comp_{name}.csv")]) == 0
+    capsys.readouterr()
+    verified = [json.loads((tmp_path / f"verify_{n}.json").read_text()) for n in ("v1", "v2")]
+    for v in verified:
+        v.pop("provenance")
+        v.pop("source", None)
+    assert verified[0] == verified[1]
+    body = [(tmp_path / f"comp_{n}.csv").read_text().splitlines()[2:] for n in ("v1", "v2")]
+    assert body[0] == body[1] and len(body[0]) > 10
+
+
+def test_the_library_takes_the_result_itself():
+    """``load_models`` and ``compensate`` take a read result; a path to a result JSON is refused with a line
+    naming ``CalibrationResult.read``."""
+    from graphcal.program.compensate import compensate
+    from graphcal.program.options import ProgramError
+    from graphcal.verification.data import load_models
+
+    old = CalibrationResult.read(V1)
+    models = load_models(old)
+    assert models.kind == "result" and models.source == str(V1) and models.nominal.name == "irb140"
+    assert models.calibrated.a[0] == pytest.approx(json.loads(V1.read_text())["parameters"]["a1"]["estimate"])
+    with pytest.raises(GraphcalError, match="CalibrationResult.read"):
+        load_models(str(V1))
+    with pytest.raises(ProgramError, match="CalibrationResult.read"):
+        compensate("p.csv", str(V1))

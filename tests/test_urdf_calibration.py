@@ -14,11 +14,11 @@ import pytest
 from graphcal import load_robot
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
-from graphcal.data.export import load_calibrated_model
 from graphcal.data.export import urdf as urdf_text
 from graphcal.data.sockets import import_sockets
 from graphcal.estimation.graph import data_fixed
 from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
 from graphcal.robot.files import robot_from_dict
 from graphcal.robot.kinematics import forward, jacobians, joint_axes, link_frames, tool_positions
@@ -192,7 +192,7 @@ def test_the_calibrated_urdf_changes_only_joint_origins_and_reloads_to_the_resul
     changed = [(a, b) for a, b in zip(before, after) if a != b]
     assert changed and all("<origin " in b for _, b in changed)  # nothing but origins moved
     assert "<!-- a comment that the calibrated URDF keeps -->" in after[2]
-    cal = load_calibrated_model(out)
+    cal = CalibrationResult.read(out)
     reloaded = load_robot(tmp_path / "cal.urdf", tip="ball")
     q = _q(reloaded, 300, seed=9)
     assert np.abs(tool_positions(reloaded, q) - tool_positions(cal.calibrated, q)).max() < 1e-9
@@ -365,7 +365,7 @@ def test_continuous_joints_simulate_round_trip_and_export(tmp_path, slider, caps
     assert re.search(r"beta_j4_roll +deg", capsys.readouterr().out)
     assert main(["export", str(out), "--toml", str(tmp_path / "cal.toml")]) == 0
     calibrated = load_robot(tmp_path / "cal.toml")
-    assert calibrated.upper[3] == np.inf and calibrated == replace(load_calibrated_model(out).calibrated,
+    assert calibrated.upper[3] == np.inf and calibrated == replace(CalibrationResult.read(out).calibrated,
                                                                    name=calibrated.name, description=calibrated.description,
                                                                    source=calibrated.source)
     ver = tmp_path / "ver.csv"

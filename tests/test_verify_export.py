@@ -23,12 +23,14 @@ from graphcal.data.dataset import load_dataset
 from graphcal.data.export import (
     changes_table,
     exported_model,
+    fixed_parameters,
     joint_origins,
-    load_calibrated_model,
+    parameter_stddev,
     robot_toml,
     urdf,
 )
 from graphcal.errors import DatasetError, GraphcalError
+from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
 from graphcal.report.result_figures import verification_figure
 from graphcal.robot.files import load_robot
@@ -91,7 +93,7 @@ def test_acceptance_random_poses(calibrated, tmp_path):
                                                         noise_position=NOISE_POSITION, noise_orientation=1e-4))
     csv_path, truth_path = sim.write(tmp_path / "random.csv")
     assert truth_path.is_file()
-    out = verify(load_models(json_path), load_verification(csv_path))
+    out = verify(load_models(CalibrationResult.read(json_path)), load_verification(csv_path))
     nominal, cal = out.result("nominal").as_dict(), out.result("calibrated").as_dict()
 
     ident = position_rms(tool_positions(result.identified, sim.q_true), tool_positions(truth.true, sim.q_true))
@@ -154,7 +156,7 @@ def test_square_path_cli_and_plot(calibrated, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "ISO 9283 position accuracy AP_p" in text and "|dpz| mean [mm]" in text
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    out = verify(load_models(json_path), data)
+    out = verify(load_models(CalibrationResult.read(json_path)), data)
     assert out.result("calibrated").as_dict()["dp_mean"] < out.result("nominal").as_dict()["dp_mean"]
     assert len(verification_figure(out).axes) == 4
 
@@ -165,7 +167,7 @@ def test_repeated_visits_ap(calibrated):
     sim = simulate_verification(load_truth(ds_dir), VerificationSpec(path="random", n_poses=12, repeats=4, seed=8,
                                                                      noise_position=NOISE_POSITION))
     data = load_verification_from(sim)
-    out = verify(load_models(json_path), data)
+    out = verify(load_models(CalibrationResult.read(json_path)), data)
     nominal, cal = out.result("nominal").accuracy, out.result("calibrated").accuracy
     assert list(cal.visits) == [4] * 12
     assert cal.mean < 0.2 * nominal.mean
@@ -205,7 +207,7 @@ def test_gravity_compliance(tmp_path):
     assert vsim.torques is not None and np.max(np.abs(vsim.q_true - vsim.q_command)) > 1e-4
     data = load_verification_from(vsim)
     assert data.torques is not None
-    models = load_models(tmp_path / "r.json")
+    models = load_models(CalibrationResult.read(tmp_path / "r.json"))
     with_c = verify(models, data).result("calibrated").as_dict()["dp_mean"]
     without = verify(models, data, compliance=False).result("calibrated").as_dict()["dp_mean"]
     assert with_c < 0.7 * without
@@ -218,7 +220,7 @@ def test_tool_offset_fit(calibrated):
     offset = (0.01, -0.005, 0.1)
     data = load_verification_from(simulate_verification(truth, VerificationSpec(path="random", seed=4,
                                                                                 marker_offset=offset)))
-    models = load_models(json_path)
+    models = load_models(CalibrationResult.read(json_path))
     plain = verify(models, data).result("calibrated").as_dict()["dp_mean"]
     fitted = verify(models, data, fit_tool_offset=True)
     cal = fitted.result("calibrated")
@@ -245,18 +247,18 @@ def test_pose_ik_converges():
 def test_load_models_variants(calibrated, tmp_path):
     """Result JSON (with --nominal override), robot TOML with nominal_robot, built-in name alone."""
     _, json_path, result = calibrated
-    m = load_models(json_path)
+    m = load_models(CalibrationResult.read(json_path))
     assert m.nominal.name == "irb140" and m.kind == "result"
     assert m.calibrated.parameters() == pytest.approx(result.identified.parameters(), abs=0)
-    assert load_models(json_path, nominal="irb140").nominal.name == "irb140"
+    assert load_models(CalibrationResult.read(json_path, nominal="irb140")).nominal.name == "irb140"
     alone = load_models("irb140")
     assert alone.nominal is None and [label for label, _ in alone.labelled()] == ["model"]
     with pytest.raises(GraphcalError, match="unknown robot 'nope'"):
-        load_models(json_path, nominal="nope")
+        load_models(CalibrationResult.read(json_path, nominal="nope"))
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     with pytest.raises(GraphcalError, match=r"bad\.json: JSON syntax error at line 1"):
-        load_models(bad)
+        CalibrationResult.read(bad)
 
 
 # ==================================================================== export
@@ -265,7 +267,7 @@ def test_toml_round_trip_exact(calibrated, tmp_path, capsys):
     ds_dir, json_path, result = calibrated
     assert _cli(["export", str(json_path), "--toml", str(tmp_path / "cal.toml"),
                  "--urdf", str(tmp_path / "cal.urdf"), "--changes", str(tmp_path / "cal.txt")]) == 0
-    cal = load_calibrated_model(json_path)
+    cal = CalibrationResult.read(json_path)
     expected = exported_model(cal)
     loaded = load_robot(str(tmp_path / "cal.toml"))
     assert loaded == expected
@@ -285,15 +287,15 @@ def test_toml_round_trip_exact(calibrated, tmp_path, capsys):
     # verify with the TOML finds its nominal and gives the JSON's numbers
     data = load_verification_from(simulate_verification(load_truth(ds_dir), VerificationSpec(path="random",
                                                                                              n_poses=20)))
-    a = verify(load_models(json_path), data).table()
+    a = verify(load_models(CalibrationResult.read(json_path)), data).table()
     b = verify(load_models(tmp_path / "cal.toml"), data).table()
     assert np.allclose(a.to_numpy(), b.to_numpy(), rtol=1e-12, atol=0)
 
 
 def test_changes_table(calibrated):
     _, json_path, result = calibrated
-    cal = load_calibrated_model(json_path)
-    text = changes_table(cal.nominal, exported_model(cal), cal.stddev(), cal.fixed(), source="test")
+    cal = CalibrationResult.read(json_path)
+    text = changes_table(cal.nominal, exported_model(cal), parameter_stddev(cal), fixed_parameters(cal), source="test")
     lines = {line.split()[0]: line for line in text.splitlines() if not line.startswith("#")}
     a2 = lines["a2"].split()
     assert a2[1] == "mm" and float(a2[2]) == pytest.approx(360.0)
@@ -339,7 +341,7 @@ def _urdf_tool_frames(text: str, q: np.ndarray) -> np.ndarray:
 def test_urdf_matches_forward(kind, calibrated):
     """URDF joint origins chained with the joint rotations reproduce graphcal's forward kinematics."""
     if kind == "irb140-calibrated":
-        model = exported_model(load_calibrated_model(calibrated[1]))
+        model = exported_model(CalibrationResult.read(calibrated[1]))
     elif kind == "panda":
         nominal = load_robot("panda")
         model = nominal.with_errors(random_errors(nominal, np.random.default_rng(2), exclude=()))

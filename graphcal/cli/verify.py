@@ -14,13 +14,18 @@ from graphcal.simulation.options import DEFAULT_POSES
 def cmd_verify(args: argparse.Namespace) -> int:
     """``graphcal verify MODEL_OR_RESULT VERIFICATION.csv``: Tables 5.5-5.7, AP, plots."""
     from graphcal.figures import figure_png
-    from graphcal.verification.data import load_models, load_verification
+    from graphcal.verification.data import is_result_spec, load_models, load_verification
     from graphcal.verification.verify import verify
 
     frame_files = [Path(v) for v in (args.base_frame, args.tool_offset) if v and v.endswith(".toml")]
     check_outputs({"--plot": args.plot, "--json": args.json},
                   inputs=[args.verification, *spec_files(args.model), *frame_files])
-    models = load_models(args.model, nominal=args.nominal)
+    if is_result_spec(args.model):
+        from graphcal.estimation.result import CalibrationResult
+
+        models = load_models(CalibrationResult.read(args.model, nominal=args.nominal))
+    else:
+        models = load_models(args.model, nominal=args.nominal)
     data = load_verification(args.verification)
     result = verify(models, data, fit_tool_offset=args.fit_tool_offset, compliance=args.compliance,
                     base_frame=_frame_arg(args.base_frame, "base_frame", 6) if args.base_frame else None,
@@ -91,19 +96,21 @@ def cmd_export(args: argparse.Namespace) -> int:
         changes_table,
         export_summary,
         exported_model,
-        load_calibrated_model,
+        fixed_parameters,
+        parameter_stddev,
         robot_toml,
         urdf,
     )
+    from graphcal.estimation.result import CalibrationResult
 
     flags = {"--toml": args.toml, "--urdf": args.urdf, "--changes": args.changes}
     check_outputs(flags, inputs=[args.result])  # before any work
-    cal = load_calibrated_model(args.result, nominal=args.nominal)
+    cal = CalibrationResult.read(args.result, nominal=args.nominal)
     # and the files the result names, once they are known: the nominal robot, the URDF it writes back
     read = [cal.nominal_spec, cal.calibrated.urdf[0] if cal.calibrated.urdf else None]
     check_outputs(flags, inputs=[args.result, *(f for spec in read if spec for f in spec_files(spec))])
     model = exported_model(cal)
-    table = changes_table(cal.nominal, model, cal.stddev(), cal.fixed(), source=export_summary(cal))
+    table = changes_table(cal.nominal, model, parameter_stddev(cal), fixed_parameters(cal), source=export_summary(cal))
     if args.toml is None and args.urdf is None and args.changes is None:
         print(table, end="")
         return 0
@@ -138,10 +145,11 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_compensate(args: argparse.Namespace) -> int:
     """``graphcal compensate PROGRAM RESULT.json OUT``: the program rewritten for the calibrated robot."""
+    from graphcal.estimation.result import CalibrationResult
     from graphcal.program.compensate import compensate
 
     check_outputs({"OUT": args.out, "--json": args.json}, inputs=[args.program, args.result])
-    result = compensate(args.program, args.result, nominal=args.nominal)
+    result = compensate(args.program, CalibrationResult.read(args.result, nominal=args.nominal))
     print(result.report(), end="")
     outputs = {args.out: result.text}
     if args.json is not None:

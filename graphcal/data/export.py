@@ -39,15 +39,14 @@ Without any output flag the table of changes is printed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Protocol, Sequence
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 import tomli_w
 
-from graphcal.data.results import read_result_json
 from graphcal.errors import GraphcalError, ModelError, param
 from graphcal.robot.files import is_urdf_spec, load_robot, looks_like_path
 from graphcal.robot.geometry import check_dimensions
@@ -62,43 +61,70 @@ _OPS = {
 
 
 # ============================================================ loading results
-@dataclass(frozen=True, eq=False)
-class CalibratedModel:
-    """A calibrated model read from a result JSON, with its nominal.
+class Calibration(Protocol):
+    """What an export (and a verification, a compensation) takes of a calibration: a result read from its file
+    (``CalibrationResult.read``, :mod:`graphcal.estimation.result`) is one. SI units."""
 
-    Attributes
-    ----------
-    calibrated : RobotModel
-        The nominal robot with the result's ``model`` block (and estimated
-        spring constants) applied; SI units.
-    nominal : RobotModel
-        The nominal robot (the result's ``robot``, or the override).
-    nominal_spec : str
-        How the nominal was named: a built-in name or an absolute path.
-    source : str
-        Path of the result JSON.
-    result : dict
-        The parsed result JSON.
-    """
+    @property
+    def nominal(self) -> RobotModel:
+        """The nominal robot."""
 
-    calibrated: RobotModel
-    nominal: RobotModel
-    nominal_spec: str
-    source: str
-    result: Mapping[str, Any] = field(repr=False)
+    @property
+    def calibrated(self) -> RobotModel:
+        """The nominal robot with the identified kinematics and the estimated spring constants in."""
 
-    def stddev(self) -> dict[str, float]:
-        """The result's marginal std of every robot parameter (m, rad; 0 for fixed)."""
-        out = {}
-        for name, entry in dict(self.result.get("parameters", {})).items():
-            if isinstance(entry, Mapping) and isinstance(entry.get("stddev"), (int, float)):
-                out[name] = float(entry["stddev"])
-        return out
+    @property
+    def nominal_spec(self) -> str:
+        """How the nominal was named: a built-in name or an absolute path."""
 
-    def fixed(self) -> set[str]:
-        """Names of the parameters the result held fixed."""
-        return {n for n, e in dict(self.result.get("parameters", {})).items()
-                if isinstance(e, Mapping) and e.get("fixed")}
+    @property
+    def source(self) -> str:
+        """The result file it was read from ("" for a result in memory)."""
+
+    @property
+    def dataset_name(self) -> str: ...
+
+    @property
+    def dataset_path(self) -> str: ...
+
+    @property
+    def converged(self) -> bool: ...
+
+    @property
+    def n_poses(self) -> int: ...
+
+    @property
+    def residual_rms(self) -> float:
+        """m"""
+
+    @property
+    def status(self) -> str: ...
+
+    def parameter_rows(self) -> Mapping[str, Mapping[str, Any]]:
+        """Per parameter its ``nominal``, ``estimate``, ``stddev`` and ``fixed``."""
+
+
+def parameter_stddev(cal: Calibration) -> dict[str, float]:
+    """The marginal std of every robot parameter with a finite one (m, rad; 0 for fixed)."""
+    rows = cal.parameter_rows()
+    return {name: float(rows[name]["stddev"]) for name in cal.nominal.parameter_names
+            if math.isfinite(float(rows[name]["stddev"]))}
+
+
+def fixed_parameters(cal: Calibration) -> set[str]:
+    """Names of the robot parameters the calibration held fixed."""
+    rows = cal.parameter_rows()
+    return {name for name in cal.nominal.parameter_names if rows[name]["fixed"]}
+
+
+def _locate(spec: str, bases: Sequence[Path]) -> Path:
+    """A robot path: a relative one is tried against ``bases`` in turn, then as given (current directory)."""
+    path = Path(spec)
+    if not path.is_absolute():
+        for base in bases:
+            if (base / path).is_file():
+                return base / path
+    return path
 
 
 def resolve_robot(spec: str, bases: Sequence[Path], **links: str) -> tuple[RobotModel, str]:
@@ -108,12 +134,7 @@ def resolve_robot(spec: str, bases: Sequence[Path], **links: str) -> tuple[Robot
     A relative path is tried against ``bases`` in turn, then as given (current directory).
     """
     if looks_like_path(spec):
-        path = Path(spec)
-        if not path.is_absolute():
-            for base in bases:
-                if (base / path).is_file():
-                    path = base / path
-                    break
+        path = _locate(spec, bases)
         model = load_robot(path, **links)
         return model, str(path.resolve())
     return load_robot(spec), spec
@@ -204,9 +225,9 @@ def _urdf_origin(nominal: RobotModel, joint: Any, i: int, origin: str) -> tuple[
     return tuple(float(v) for v in xyz + rpy)
 
 
-def _spring_estimates(result: Mapping[str, Any], nominal: RobotModel) -> tuple[float, ...] | None:
-    """The nominal spring constants with the result's estimates (``spring<i>``) put in."""
-    block = result.get("spring_constants")
+def spring_estimates(block: Any, nominal: RobotModel) -> tuple[float, ...] | None:
+    """The nominal spring constants with the estimates of a result's ``spring_constants`` block
+    (``{"spring<i>": {"estimate": ...}}``) put in."""
     if not isinstance(block, Mapping) or not block:
         return nominal.spring_constant
     k = list(nominal.spring_constant) if nominal.spring_constant is not None else [math.nan] * nominal.n_joints
@@ -241,48 +262,29 @@ def _check_same_nominal(path: Path, data: Mapping[str, Any], model: RobotModel, 
                                 f"nominal {name} = {recorded:.9g}: not the robot it was solved for")
 
 
-def load_calibrated_model(path: Path | str, nominal: str | None = None) -> CalibratedModel:
-    """The calibrated and the nominal model of a result JSON.
-
-    Parameters
-    ----------
-    path : result JSON written by ``graphcal solve --json``.
-    nominal : optional override of the result's ``robot`` (built-in name or TOML path).
-
-    A relative robot path is looked up next to the dataset the result was
-    solved from (``dataset_path``, as ``experiment.toml`` does), then next
-    to the result, then in the current directory.
-    """
-    path = Path(path)
-    data = read_result_json(path)
-    nominal_model, calibrated, nominal_spec = nominal_and_calibrated(data, path, nominal)
-    return CalibratedModel(calibrated=calibrated, nominal=nominal_model, nominal_spec=nominal_spec,
-                           source=str(path), result=data)
-
-
 def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | None = None, *,
                            nominal_model: RobotModel | None = None, springs: bool = True,
                            ) -> tuple[RobotModel, RobotModel, str]:
     """The nominal model, the calibrated model and how the nominal was named, of the result JSON ``data``.
 
-    The one place a result's models are rebuilt (:func:`load_calibrated_model`,
-    ``CalibrationResult.from_json``). ``nominal`` overrides the result's
+    The one place a result's models are rebuilt (``CalibrationResult.from_json`` and ``read``). ``nominal`` overrides the result's
     ``robot`` (checked to be the robot it was solved for); ``nominal_model``
-    is the nominal model itself when the file records it in full. ``springs`` puts the estimated spring
+    is the nominal model itself when the file records it in full (the nominal's name is still located, as a
+    relative robot path is: next to the dataset the result was solved from, then next to the result). ``springs`` puts the estimated spring
     constants into the calibrated model (what an export writes); a result's ``identified`` model keeps the
     nominal ones, as the solve does.
     """
     spec = nominal if nominal is not None else data.get("robot")
     if not isinstance(spec, str) or not spec:
         raise GraphcalError(f"{path}: no 'robot' entry naming the nominal model; give one ({param('nominal')})")
+    bases = []
+    dataset_path = data.get("dataset_path")
+    if nominal is None and isinstance(dataset_path, str) and dataset_path:
+        bases.append(Path(dataset_path))
+    bases.append(path.parent)
     if nominal_model is not None and nominal is None:
-        nominal_spec = spec
+        nominal_spec = str(_locate(spec, bases).resolve()) if looks_like_path(spec) else spec
     else:
-        bases = []
-        dataset_path = data.get("dataset_path")
-        if nominal is None and isinstance(dataset_path, str) and dataset_path:
-            bases.append(Path(dataset_path))
-        bases.append(path.parent)
         block = data.get("model")
         links = {k: block[k] for k in ("tip", "base") if isinstance(block, Mapping) and isinstance(block.get(k), str)
                  and block[k] and is_urdf_spec(spec)}
@@ -303,26 +305,24 @@ def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | N
     else:
         raise GraphcalError(f"{path}: no 'model' block: not the result JSON graphcal solve writes")
     if springs:
-        calibrated = replace(calibrated, spring_constant=_spring_estimates(data, nominal_model))
+        calibrated = replace(calibrated, spring_constant=spring_estimates(data.get("spring_constants"), nominal_model))
     return nominal_model, calibrated, nominal_spec
 
 
 # ================================================================ robot TOML
-def export_summary(cal: CalibratedModel) -> str:
-    r = cal.result
+def export_summary(cal: Calibration) -> str:
+    """One line naming the calibration: its file, dataset, poses, residual rms and status."""
     parts = [f"result {cal.source}"]
-    if r.get("dataset"):
-        parts.append(f"dataset {r['dataset']}")
-    if isinstance(r.get("n_poses"), int):
-        parts.append(f"{r['n_poses']} poses")
-    if isinstance(r.get("residual_rms"), (int, float)):
-        parts.append(f"residual rms {r['residual_rms'] * 1e6:.1f} um")
-    if "status" in r:
-        parts.append(f"status {r['status']}")
+    if cal.dataset_name:
+        parts.append(f"dataset {cal.dataset_name}")
+    parts.append(f"{cal.n_poses} poses")
+    if math.isfinite(cal.residual_rms):
+        parts.append(f"residual rms {cal.residual_rms * 1e6:.1f} um")
+    parts.append(f"status {getattr(cal.status, 'value', cal.status)}")
     return ", ".join(parts)
 
 
-def exported_model(cal: CalibratedModel) -> RobotModel:
+def exported_model(cal: Calibration) -> RobotModel:
     """The calibrated model with the name, description and source the export writes."""
     nominal = cal.nominal
     return replace(
@@ -333,7 +333,7 @@ def exported_model(cal: CalibratedModel) -> RobotModel:
     )
 
 
-def robot_toml(cal: CalibratedModel) -> str:
+def robot_toml(cal: Calibration) -> str:
     """Robot TOML text of the calibrated model (full precision; loads back exactly).
 
     ``load_robot(path)`` of the written file equals :func:`exported_model`
@@ -345,14 +345,12 @@ def robot_toml(cal: CalibratedModel) -> str:
     data = model.to_dict()
     joints = data.pop("joint")
     data["nominal_robot"] = cal.nominal_spec
-    r = cal.result
-    calib: dict[str, Any] = {"result": str(Path(cal.source).resolve())}
-    for key in ("dataset", "dataset_path", "status"):
-        if isinstance(r.get(key), str):
-            calib[key] = r[key]
-    for key in ("n_poses", "residual_rms", "converged"):
-        if isinstance(r.get(key), (int, float, bool)):
-            calib[key] = r[key]
+    calib: dict[str, Any] = {"result": str(Path(cal.source).resolve()), "dataset": cal.dataset_name,
+                             "dataset_path": cal.dataset_path, "status": getattr(cal.status, "value", cal.status),
+                             "n_poses": cal.n_poses}
+    if math.isfinite(cal.residual_rms):
+        calib["residual_rms"] = cal.residual_rms
+    calib["converged"] = cal.converged
     data["calibration"] = calib
     data["joint"] = joints
     header = (

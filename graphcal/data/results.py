@@ -1,10 +1,10 @@
 """Reading a result JSON (the contract ``graphcal solve --json`` writes).
 
 One reader for every command that takes a result: it is under
-``CalibrationResult.read`` (``report``, its ``--resolve``, ``fleet``) and
-under :func:`graphcal.data.export.load_calibrated_model` (``export``,
-``verify``, ``compensate``: the stages below or beside the estimation,
-which take the models alone). Each error is one line naming the file.
+``CalibrationResult.read`` (``report``, its ``--resolve``, ``fleet``,
+``export``, ``verify`` and ``compensate``; the stages below or beside the
+estimation take the result read, as a :class:`graphcal.data.export.Calibration`).
+Each error is one line naming the file.
 
 graphcal writes strict JSON (no NaN or Infinity, every number a finite
 double), so the reader refuses anything else, and checks the type of every

@@ -9,6 +9,7 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
+from graphcal.data.export import spring_estimates
 from graphcal.estimation.diagnostics import Diagnostics, Status
 from graphcal.estimation.far import far_from_nominal
 from graphcal.estimation.fit_report import calibration_report
@@ -105,10 +106,16 @@ class CalibrationResult(Reportable):
     #: what the solve found on its way: ties, held parameters, the Gauss-Newton start, the seating, the
     #: covariance basis (:mod:`graphcal.estimation.diagnostics`)
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    #: how the nominal robot was named: a built-in name or an absolute path ("": :attr:`robot_spec`)
+    nominal_spec: str = ""
+    #: the result file this was read from ("" for a result in memory)
+    source: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.status, Status):  # a status read as a string
             object.__setattr__(self, "status", Status(self.status))
+        if not self.nominal_spec:
+            object.__setattr__(self, "nominal_spec", self.robot_spec)
 
     # -------------------------------------------------------------- basics
     @property
@@ -120,6 +127,12 @@ class CalibrationResult(Reportable):
         """What the solve moved beyond any manufacturing error, with the likely cause
         (:mod:`graphcal.estimation.far`); empty when nothing did."""
         return far_from_nominal(self)
+
+    @property
+    def calibrated(self) -> RobotModel:
+        """The identified model with the estimated spring constants in: what ``graphcal export`` writes, what
+        ``graphcal verify`` and ``compensate`` use (:attr:`identified` keeps the nominal ones, as the solve does)."""
+        return replace(self.identified, spring_constant=spring_estimates(self.spring_constants(), self.nominal))
 
     @property
     def converged(self) -> bool:
@@ -320,10 +333,14 @@ class CalibrationResult(Reportable):
         return cls(**result_fields(data, path))
 
     @classmethod
-    def read(cls, path: Path | str, what: str = "") -> CalibrationResult:
+    def read(cls, path: Path | str, what: str = "", nominal: str | None = None) -> CalibrationResult:
         """The result in the file ``path`` (written by ``graphcal solve --json`` or :meth:`write_json`);
-        ``what`` is added to the message when the file is missing (e.g. how to make it)."""
-        return cls(**read_result_fields(path, what))
+        ``what`` is added to the message when the file is missing (e.g. how to make it). ``nominal`` (a built-in
+        name or robot path) replaces the nominal robot the file names, checked to be the one it was solved for.
+
+        A relative robot path is looked up next to the dataset the result was solved from (``dataset_path``,
+        as ``experiment.toml`` does), then next to the result, then in the current directory."""
+        return cls(**read_result_fields(path, what, nominal))
 
     # -------------------------------------------------------------- report
     def report(self, fmt: str = "text", min_correl: float = 0.5) -> str:

@@ -282,10 +282,13 @@ def _rank(block: Mapping[str, Any] | None) -> RankAnalysis | None:
                         directions=tuple({k: _float(v) for k, v in d.items()} for d in block["directions"]))
 
 
-def result_fields(data: Mapping[str, Any], path: Path | str | None = None) -> dict[str, Any]:
+def result_fields(data: Mapping[str, Any], path: Path | str | None = None, nominal: str | None = None,
+                  ) -> dict[str, Any]:
     """The keyword arguments of :class:`CalibrationResult` that the result JSON ``data`` records.
 
     ``path`` (the file, for messages and for finding a relative robot file) may be None for data in memory.
+    ``nominal`` (a built-in name or robot path) replaces the nominal robot the file names, checked to be the one
+    it was solved from.
     Raises :class:`GraphcalError` naming the file and the entry when the data are not a result JSON.
     """
     where = Path(path) if path is not None else Path("<result JSON>")
@@ -296,7 +299,7 @@ def result_fields(data: Mapping[str, Any], path: Path | str | None = None) -> di
         raise GraphcalError(f"{where}: result_format {fmt} is newer than this graphcal reads ({RESULT_FORMAT}); "
                             "update graphcal")
     try:
-        return _fields(data, where, fmt)
+        return _fields(data, where, fmt, nominal, source="" if path is None else str(path))
     except GraphcalError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
@@ -304,7 +307,8 @@ def result_fields(data: Mapping[str, Any], path: Path | str | None = None) -> di
                             "not as graphcal solve writes its result JSON") from None
 
 
-def _fields(data: Mapping[str, Any], where: Path, fmt: int) -> dict[str, Any]:
+def _fields(data: Mapping[str, Any], where: Path, fmt: int, nominal_spec: str | None, source: str,
+            ) -> dict[str, Any]:
     solution = data.get("solution") if fmt >= 2 else None
     if fmt >= 2:
         check_solution(solution, where)
@@ -314,7 +318,7 @@ def _fields(data: Mapping[str, Any], where: Path, fmt: int) -> dict[str, Any]:
             given = robot_from_dict(solution["nominal_model"], f"{where}: solution: nominal_model")
         except ModelError as exc:
             raise GraphcalError(str(exc)) from None
-    nominal, identified, _ = nominal_and_calibrated(data, where, nominal_model=given, springs=False)
+    nominal, identified, spec = nominal_and_calibrated(data, where, nominal_spec, nominal_model=given, springs=False)
     if solution is None:
         solution = _v1_solution(data, _v1_layout(data, nominal.parameter_names))
     lay = solution["layout"]
@@ -336,6 +340,8 @@ def _fields(data: Mapping[str, Any], where: Path, fmt: int) -> dict[str, Any]:
         dataset_path=data.get("dataset_path", ""),
         dataset_fingerprint=data.get("dataset_sha256", ""),
         robot_spec=data["robot"],
+        nominal_spec=spec,
+        source=source,
         nominal=nominal,
         identified=identified,
         layout=layout,
@@ -431,7 +437,8 @@ def _check_summary(data: Mapping[str, Any], solution: Mapping[str, Any], layout:
                                 "wrote it; solve it again and write the result JSON anew")
 
 
-def read_result_fields(path: Path | str, what: str = "") -> dict[str, Any]:
+def read_result_fields(path: Path | str, what: str = "", nominal: str | None = None) -> dict[str, Any]:
     """:func:`result_fields` of the result JSON file ``path`` (checked by :func:`graphcal.data.results.read_result_json`;
-    ``what`` is added to its not-found message)."""
-    return result_fields(read_result_json(path, required=("robot", "parameters", "options", "status"), what=what), path)
+    ``what`` is added to its not-found message; ``nominal`` as in :func:`result_fields`)."""
+    return result_fields(read_result_json(path, required=("robot", "parameters", "options", "status"), what=what), path,
+                         nominal)

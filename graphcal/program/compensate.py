@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.export import load_calibrated_model
+from graphcal.data.export import Calibration
 from graphcal.data.tables import shown
 from graphcal.errors import GraphcalWarning
 from graphcal.io import json_number, read_text
@@ -305,10 +305,12 @@ def _shift(nominal: RobotModel, original: np.ndarray, compensated: np.ndarray) -
     return out
 
 
-def compensate(program: Path | str, result: Path | str, nominal: str | None = None) -> Compensation:
-    """A RAPID module (``.mod``/``.modx``/``.prg``) or a program CSV rewritten for the calibration in the
-    result JSON ``result`` (see the module docstring)."""
-    program, cal = Path(program), load_calibrated_model(result, nominal=nominal)
+def compensate(program: Path | str, cal: Calibration) -> Compensation:
+    """A RAPID module (``.mod``/``.modx``/``.prg``) or a program CSV rewritten for the calibration ``cal``
+    (``CalibrationResult.read`` of a result JSON; see the module docstring)."""
+    if isinstance(cal, (str, Path)):
+        raise ProgramError(f"{cal}: a result JSON is read with CalibrationResult.read(path); pass the result")
+    program, result = Path(program), cal.source
     if not program.is_file():
         raise ProgramError(f"{program}: program file not found")
     if program.suffix.lower() == ".csv":

@@ -37,10 +37,11 @@ file line beside it (:mod:`graphcal.data.tables`).
 
 MODEL_OR_RESULT
 ---------------
-A result JSON of ``graphcal solve --json`` (the calibrated model is its
-``model`` block, the nominal the robot its ``robot`` entry names), or a
-robot TOML / built-in name (compared against ``--nominal``, or the file's
-``nominal_robot`` as ``graphcal export`` writes it; alone otherwise).
+A calibration result (``CalibrationResult.read`` of a ``graphcal solve --json``
+file: the calibrated model is its ``model`` block, the nominal the robot its
+``robot`` entry names), or a robot TOML / built-in name (compared against
+``--nominal``, or the file's ``nominal_robot`` as ``graphcal export`` writes it;
+alone otherwise).
 """
 
 from __future__ import annotations
@@ -53,9 +54,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.export import load_calibrated_model, resolve_robot
+from graphcal.data.export import Calibration, resolve_robot
 from graphcal.data.tables import Table, read_table
-from graphcal.errors import DatasetError, GraphcalError
+from graphcal.errors import DatasetError, GraphcalError, param
 from graphcal.io import read_text
 from graphcal.robot.files import is_urdf_spec, load_robot
 from graphcal.robot.model import RobotModel
@@ -239,20 +240,29 @@ class ModelsToVerify:
         return [("nominal", self.nominal), ("calibrated", self.calibrated)]
 
 
-def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
-    """Load MODEL_OR_RESULT: a result JSON, a robot TOML path or a built-in robot name.
+def is_result_spec(spec: str | Path) -> bool:
+    """Whether MODEL_OR_RESULT names a result JSON (read with ``CalibrationResult.read``)."""
+    return str(spec).endswith(".json")
+
+
+def load_models(spec: str | Path | Calibration, nominal: str | None = None) -> ModelsToVerify:
+    """The models of MODEL_OR_RESULT: a calibration result, a robot TOML path or a built-in robot name.
 
     Parameters
     ----------
-    spec : a ``graphcal solve --json`` result (``*.json``), robot TOML path or built-in name.
-    nominal : the nominal robot to compare with (built-in name or TOML path). For a
-        result, default its ``robot``; for a robot TOML, default its
-        ``nominal_robot`` key (as ``graphcal export`` writes it), else none.
+    spec : a calibration result (``CalibrationResult.read(path, nominal=...)`` of a ``graphcal solve --json``
+        file; its nominal is the one it was read with), a robot TOML path or a built-in name.
+    nominal : for a robot TOML or name, the nominal robot to compare with (built-in name or TOML path);
+        default the file's ``nominal_robot`` key (as ``graphcal export`` writes it), else none.
     """
+    if not isinstance(spec, (str, Path)):
+        if nominal is not None:
+            raise GraphcalError(f"{spec.source or 'result'}: a result's nominal is the one it was read with: "
+                                f"give {param('nominal')} to CalibrationResult.read")
+        return ModelsToVerify(calibrated=spec.calibrated, nominal=spec.nominal, source=spec.source, kind="result")
     text = str(spec)
-    if text.endswith(".json"):
-        cal = load_calibrated_model(text, nominal=nominal)
-        return ModelsToVerify(calibrated=cal.calibrated, nominal=cal.nominal, source=text, kind="result")
+    if is_result_spec(text):
+        raise GraphcalError(f"{text}: a result JSON is read with CalibrationResult.read(path); pass the result")
     model = load_robot(text)
     ref = nominal
     bases: list[Path] = []
