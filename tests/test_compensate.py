@@ -12,7 +12,7 @@ from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
 from graphcal.estimation.result import CalibrationResult
 from graphcal.estimation.solve import solve
-from graphcal.program.compensate import compensate
+from graphcal.program.compensate import Compensation, compensate
 from graphcal.program.options import ProgramOptions, SpiralOptions
 from graphcal.program.passes import make_program
 from graphcal.program.program import load_program
@@ -122,6 +122,11 @@ def test_targets_that_cannot_be_compensated_are_kept_and_listed(calibrated, tmp_
         row = int(item["target"].split("row ")[1].rstrip(")")) - 1
         assert np.array_equal(kept.joints[row], joints[row])  # left as it was
     assert "# compensated = " in out.read_text().splitlines()[1]
+    # the JSON reads back: the same report and table, the same JSON
+    back = Compensation.from_json(summary)
+    assert back.report() == printed.split("wrote ")[0] and back.n_compensated == summary["compensated"]
+    done = compensate(edge, CalibrationResult.read(root / "r.json"))
+    assert back.table().equals(done.table()) and back.json_text() == done.json_text()
     assert main(["compensate", str(tmp_path / "missing.csv"), str(root / "r.json"), str(tmp_path / "x.csv")]) == 2
 
 

@@ -37,8 +37,8 @@ def _classes_with_report():
 
 
 #: Results with a file form that does not read back yet: a set-up search holds whole programs and collision
-#: checks, a compensation its programs (graphcal.program).
-NOT_READ_BACK = {"SetupSearch", "Compensation"}
+#: checks (graphcal.program), which its JSON summarises.
+NOT_READ_BACK = {"SetupSearch"}
 
 
 def test_every_result_with_a_file_form_reads_back():
@@ -49,7 +49,7 @@ def test_every_result_with_a_file_form_reads_back():
     assert writes - reads == NOT_READ_BACK
     assert reads <= writes
     assert {"CalibrationResult", "Identifiability", "Sensitivity", "Prediction", "Verification", "RodConstancy",
-            "FixedPoint"} <= reads
+            "FixedPoint", "Compensation"} <= reads
 
 
 def test_every_class_with_a_report_is_a_reportable_result():

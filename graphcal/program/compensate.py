@@ -135,10 +135,35 @@ class Compensation(Reportable):
         return f"<pre>{html.escape(self.report())}</pre>\n{self.table().to_html(max_rows=20)}"
 
     def to_json(self) -> dict:
+        """The summary, then every target (``per_target``: name, kind, joints before and after in rad, shift in
+        m); the rewritten program itself is its own file."""
         return {"source": self.source, "result": self.result, "targets": len(self.names),
                 "compensated": self.n_compensated, "left": [{"target": n, "reason": w} for n, w in self.left],
                 "shift_mean": json_number(float(self.shift.mean())), "shift_max": json_number(float(self.shift.max())),
-                "large_joint_changes": [{"target": n, "joint": j, "change": v} for n, j, v in self.large_changes()]}
+                "large_joint_changes": [{"target": n, "joint": j, "change": v} for n, j, v in self.large_changes()],
+                "per_target": {"names": list(self.names), "kinds": list(self.kinds),
+                               "original": [[json_number(float(v)) for v in row] for row in self.original],
+                               "compensated": [[json_number(float(v)) for v in row] for row in self.compensated],
+                               "shift": [json_number(float(v)) for v in self.shift]}}
+
+    @classmethod
+    def from_json(cls, data: dict) -> Compensation:
+        """The compensation :meth:`to_json` wrote (its report and table as they were; ``text``, the rewritten
+        program, is the file written beside it, not in the JSON: empty here)."""
+        try:
+            per = data["per_target"]
+            n = len(per["names"])
+
+            def joints(rows: list) -> np.ndarray:
+                return np.array([[math.nan if v is None else float(v) for v in row] for row in rows],
+                                dtype=float).reshape(n, -1)
+            return cls(source=str(data["source"]), result=str(data["result"]), names=tuple(per["names"]),
+                       kinds=tuple(per["kinds"]), original=joints(per["original"]),
+                       compensated=joints(per["compensated"]),
+                       shift=np.array([math.nan if v is None else float(v) for v in per["shift"]], dtype=float),
+                       left=tuple((str(e["target"]), str(e["reason"])) for e in data["left"]), text="")
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ProgramError(f"not the JSON of graphcal compensate ({type(exc).__name__}: {exc})") from None
 
 
 def compensate_joints(nominal: RobotModel, calibrated: RobotModel, q: np.ndarray, margin: float = 0.0
