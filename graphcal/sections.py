@@ -1,12 +1,13 @@
-"""The section model of a report, and its renderers: one document, in Markdown or in HTML.
+"""The section model of a report, and its renderers: one document, in plain text, Markdown or HTML.
 
 A report is a title, a subtitle and a list of :class:`Section` s, each a heading with an id and a few
-blocks: paragraphs (:class:`Para`), tables (:class:`Table`) and figures (:class:`Image`, a key into a
-mapping of PNG bytes). :func:`render_markdown` and :func:`render_html` write every report graphcal makes
-in those formats (the calibration report of :mod:`graphcal.report.document`, a result's Markdown report
-and its notebook view, :mod:`graphcal.estimation.fit_report`). The HTML page is one file: inline CSS,
-images as ``data:`` URIs, every text escaped; :func:`render_html_body` is the same without the page
-around it (for a notebook cell).
+blocks: paragraphs (:class:`Para`), tables (:class:`Table`), item = value lists (:class:`Fields`) and
+figures (:class:`Image`, a key into a mapping of PNG bytes). :func:`render_markdown` and :func:`render_html`
+write every report graphcal makes in those formats (the calibration report of :mod:`graphcal.report.document`,
+a result's Markdown report and its notebook view); :func:`render_text` writes the plain-text report of a
+calibration (:mod:`graphcal.estimation.fit_report`): ``[[heading]] (note)`` lines, each block indented
+under it, figures left out. The HTML page is one file: inline CSS, images as ``data:`` URIs, every text
+escaped; :func:`render_html_body` is the same without the page around it (for a notebook cell).
 """
 
 from __future__ import annotations
@@ -27,11 +28,24 @@ class Para:
 
 @dataclass(frozen=True)
 class Table:
-    """A table: a header row and body rows of plain-text cells."""
+    """A table: a header row and body rows of plain-text cells.
+
+    In plain text the columns are padded to their widths, ``align`` giving each ``"l"`` or ``"r"`` (default
+    right), ``gaps`` the spaces between neighbours (default 2); an empty header is left out.
+    """
 
     header: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
     caption: str = ""
+    align: str = ""
+    gaps: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Fields:
+    """Items and their values: ``item = value`` lines in plain text, an (item, value) table elsewhere."""
+
+    items: tuple[tuple[str, str], ...]
 
 
 @dataclass(frozen=True)
@@ -43,14 +57,23 @@ class Image:
     caption: str
 
 
-Block = Union[Para, Table, Image]
+Block = Union[Para, Table, Fields, Image]
 
 
 @dataclass(frozen=True)
 class Section:
+    """A heading and its blocks; ``note`` follows the heading in plain text, ``text_heading`` (default
+    ``heading``) is its plain-text heading."""
+
     id: str
     heading: str
     blocks: tuple[Block, ...]
+    note: str = ""
+    text_heading: str = ""
+
+
+def _as_table(block: Fields) -> Table:
+    return Table(("item", "value"), tuple((str(k), str(v)) for k, v in block.items))
 
 
 def table(header: Sequence[str], rows: Sequence[Sequence[str]], caption: str = "") -> Table:
@@ -91,6 +114,8 @@ def _is_number_cell(text: str) -> bool:
 
 def _html_block(block: Block, images: Mapping[str, bytes]) -> str:
     esc = html.escape
+    if isinstance(block, Fields):
+        block = _as_table(block)
     if isinstance(block, Para):
         return f"<p>{esc(block.text)}</p>"
     if isinstance(block, Image):
@@ -144,6 +169,8 @@ def _md_text(text: str) -> str:
 
 
 def _md_block(block: Block, links: Mapping[str, str]) -> list[str]:
+    if isinstance(block, Fields):
+        block = _as_table(block)
     if isinstance(block, Para):
         return [_md_text(block.text), ""]
     if isinstance(block, Image):
@@ -166,3 +193,47 @@ def render_markdown(title: str, subtitle: str, sections: Sequence[Section], link
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
+
+
+# --------------------------------------------------------------- plain text
+#: Indent of every block under its heading in plain text.
+TEXT_INDENT = "    "
+
+
+def _text_table(block: Table) -> list[str]:
+    rows = ([block.header] if block.header else []) + list(block.rows)
+    if not rows:
+        return []
+    n = max(len(r) for r in rows)
+    rows = [tuple(r) + ("",) * (n - len(r)) for r in rows]
+    widths = [max(len(r[c]) for r in rows) for c in range(n)]
+    align = block.align or "r" * n
+    gaps = block.gaps or (2,) * (n - 1)
+    out = []
+    for r in rows:
+        cells = [cell.ljust(w) if a == "l" else cell.rjust(w) for cell, w, a in zip(r, widths, align)]
+        line = cells[0] + "".join(" " * g + c for g, c in zip(gaps, cells[1:]))
+        out.append((TEXT_INDENT + line).rstrip())
+    return out
+
+
+def _text_block(block: Block) -> list[str]:
+    if isinstance(block, Para):
+        return [TEXT_INDENT + block.text]
+    if isinstance(block, Fields):
+        width = max((len(k) for k, _ in block.items), default=0)
+        return [f"{TEXT_INDENT}{k:<{width}} = {v}" for k, v in block.items]
+    if isinstance(block, Table):
+        return _text_table(block)
+    return []  # a figure has no text
+
+
+def render_text(sections: Sequence[Section]) -> str:
+    """Plain text of ``sections``: per section ``[[heading]] (note)``, then its blocks indented (figures left
+    out)."""
+    lines = []
+    for s in sections:
+        lines.append(f"[[{s.text_heading or s.heading}]]" + (f" ({s.note})" if s.note else ""))
+        for block in s.blocks:
+            lines += _text_block(block)
+    return "\n".join(lines) + "\n"

@@ -2,7 +2,9 @@
 
 The report follows lmfit's ``fit_report``: a statistics block, one
 line per parameter (``estimate +/- std``, or ``(fixed)``), then the
-correlations above a threshold sorted by size. Deviations from nominal are
+correlations above a threshold sorted by size. It is made of sections of
+:mod:`graphcal.sections` (:func:`text_sections`), rendered by its plain-text
+renderer, as the Markdown and HTML reports are by theirs. Deviations from nominal are
 shown like thesis Table 5.2: lengths in um, angles in mrad, always labelled.
 """
 
@@ -15,6 +17,7 @@ import numpy as np
 
 from graphcal.estimation.priors import uses_weak_priors
 from graphcal.robot.model import DH_KINDS, ORIGIN_KINDS, is_angle, origin_prefix
+from graphcal.sections import TEXT_INDENT, Fields, Para, Section, Table, render_text, table
 
 if TYPE_CHECKING:  # pragma: no cover
     from graphcal.estimation.result import CalibrationResult
@@ -174,42 +177,43 @@ def deviation_table(result: "CalibrationResult") -> list[list[str]]:
     return rows
 
 
-def _text_table(rows: list[list[str]], indent: str = "    ") -> list[str]:
-    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
-    return [indent + "  ".join(cell.rjust(w) for cell, w in zip(r, widths)).rstrip() for r in rows]
-
-
 PRIOR_HEADER = ("posterior std / prior std, per parameter with a prior: near 0 the data determined it, "
                 "from 0.7 on the prior did")
 
 
 def calibration_report(result: "CalibrationResult", fmt: str = "text", min_correl: float = 0.5) -> str:
-    """The fit report as plain text (the Markdown report is the document's sections:
-    :func:`graphcal.estimation.report_sections.summary_markdown`)."""
+    """The fit report as plain text: :func:`text_sections` through :func:`graphcal.sections.render_text` (the
+    Markdown report is the document's sections: :func:`graphcal.estimation.report_sections.summary_markdown`)."""
     if fmt != "text":
         raise ValueError(f"fmt must be 'text' (or 'markdown' through CalibrationResult.report), got {fmt!r}")
-    stats = statistics_rows(result)
+    return render_text(text_sections(result, min_correl))
+
+
+def text_sections(result: "CalibrationResult", min_correl: float = 0.5) -> tuple[Section, ...]:
+    """The sections of the text report: statistics, parameters, deviations (the table of the Markdown report's
+    section), data and prior (with priors), correlations from ``min_correl`` on, outliers."""
     params = _parameter_lines(result)
-    corrs = correlation_pairs(result, min_correl)
     dev = deviation_table(result)
-    width = max(len(k) for k, _ in stats)
-    lines = ["[[Calibration]]"]
-    lines += [f"    {k:<{width}} = {v}" for k, v in stats]
-    lines += ["[[Parameters]] (deviation = estimate - nominal; lengths in um, angles in mrad)"]
-    nw = max(len(p[0]) for p in params)
-    ew = max(len(p[1]) for p in params)
-    dw = max(len(p[2]) for p in params)
-    lines += [f"    {n + ':':<{nw + 1}} {e:>{ew}}  {d:<{dw}}  {i}".rstrip() for n, e, d, i in params]
-    lines += ["[[Deviations]] (thesis Table 5.2 layout; f = fixed; x, y, z = fixture move from its guess)"]
-    lines += _text_table(dev)
+    out = [
+        Section("statistics", "Statistics", (Fields(tuple(statistics_rows(result))),), text_heading="Calibration"),
+        Section("parameters", "Parameters", (Table((), tuple((f"{n}:", e, d, i) for n, e, d, i in params),
+                                                   align="lrll", gaps=(1, 2, 2)),),
+                note="deviation = estimate - nominal; lengths in um, angles in mrad"),
+        Section("deviations", "Deviations in the layout of thesis Table 5.2", (table(dev[0], dev[1:]),),
+                note="thesis Table 5.2 layout; f = fixed; x, y, z = fixture move from its guess",
+                text_heading="Deviations"),
+    ]
     if result.prior_shares():
-        lines += [f"[[Data and prior]] ({PRIOR_HEADER})"]
-        lines += prior_lines(result)
-    lines += [f"[[Correlations]] (unreported correlations are < {min_correl:.3f})"]
-    lines += [f"    C({a}, {b}) = {c:+.4f}" for a, b, c in corrs] or ["    none"]
-    lines += [f"[[Outliers]] (|residual| > {result.outlier_threshold_text()}; row = poses.csv data row)"]
-    lines += _outlier_lines(result) or ["    none"]
-    return "\n".join(lines) + "\n"
+        out.append(Section("priors", "Data and prior", tuple(Para(line.removeprefix(TEXT_INDENT))
+                                                             for line in prior_lines(result)), note=PRIOR_HEADER))
+    corrs = correlation_pairs(result, min_correl)
+    out.append(Section("correlations", "Correlations",
+                       tuple(Para(f"C({a}, {b}) = {c:+.4f}") for a, b, c in corrs) or (Para("none"),),
+                       note=f"unreported correlations are < {min_correl:.3f}"))
+    out.append(Section("outliers", "Outliers",
+                       tuple(Para(line.removeprefix(TEXT_INDENT)) for line in _outlier_lines(result)) or (Para("none"),),
+                       note=f"|residual| > {result.outlier_threshold_text()}; row = poses.csv data row"))
+    return tuple(out)
 
 
 #: Parameters whose posterior/prior std ratio is below this are summarised in one line of the report.

@@ -23,7 +23,7 @@ from graphcal.estimation.fit_report import (
     statistics_rows,
 )
 from graphcal.robot.model import is_angle
-from graphcal.sections import Block, Image, Para, Section, render_html_body, render_markdown, table
+from graphcal.sections import Block, Fields, Image, Para, Section, render_html_body, render_markdown, table
 from graphcal.version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -50,7 +50,7 @@ def statistics_section(result: CalibrationResult) -> Section:
     return Section("statistics", "Statistics", (
         Para(f"Fit of {result.n_poses} poses of {result.dataset_name} (robot {result.robot_spec}); "
              f"the same statistics as the text report of graphcal solve."),
-        table(("item", "value"), rows),
+        Fields(tuple(rows)),
     ))
 
 
