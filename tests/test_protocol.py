@@ -36,9 +36,8 @@ def _classes_with_report():
     return found
 
 
-#: Results with a file form that does not read back yet: a set-up search holds whole programs and collision
-#: checks (graphcal.program), which its JSON summarises.
-NOT_READ_BACK = {"SetupSearch"}
+#: Results with a file form that does not read back (none: a class that writes JSON reads it back).
+NOT_READ_BACK: set[str] = set()
 
 
 def test_every_result_with_a_file_form_reads_back():
@@ -49,7 +48,7 @@ def test_every_result_with_a_file_form_reads_back():
     assert writes - reads == NOT_READ_BACK
     assert reads <= writes
     assert {"CalibrationResult", "Identifiability", "Sensitivity", "Prediction", "Verification", "RodConstancy",
-            "FixedPoint", "Compensation"} <= reads
+            "FixedPoint", "Compensation", "SetupSearch"} <= reads
 
 
 def test_every_class_with_a_report_is_a_reportable_result():
@@ -104,6 +103,9 @@ def test_a_prediction_speaks_the_protocol(tmp_path):
     found = graphcal.search_setup("irb140", ((0.25, -0.35, 0.2), (0.25, -0.3, 0.2)), 0.25, 200, steps=2,
                                   turns=(0.0,), refine=0)
     _check(found, tmp_path, has_json=True)
+    back = type(found).from_json(json.loads(found.json_text()))  # its programs and checks too
+    assert back.json_text() == found.json_text() and [p.csv() for p in back.programs] == [
+        p.csv() for p in found.programs] and back.clean == found.clean
 
 
 def test_a_collision_check_speaks_the_protocol(tmp_path):

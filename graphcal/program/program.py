@@ -448,8 +448,10 @@ def solve_path(model: RobotModel, path: TargetPath, options: ProgramOptions = Pr
 _UNREACHABLE_RE = re.compile(r"^target (\d+) \((?:spiral (\d+)|(dock|transport))\): (.*)$")
 
 
-def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], list[str], list[list[str]]]:
-    """The ``#`` set-up lines, the unreachable targets, the header and the rows of a program CSV.
+def _read_program_csv(path: Path, text: str | None = None,
+                      ) -> tuple[dict[str, str], list[Unreachable], list[str], list[list[str]]]:
+    """The ``#`` set-up lines, the unreachable targets, the header and the rows of a program CSV (the file
+    ``path``, or ``text`` when given, ``path`` then naming it in messages).
 
     Each row's cells are followed by its line number in the file.
     """
@@ -457,7 +459,7 @@ def _read_program_csv(path: Path) -> tuple[dict[str, str], list[Unreachable], li
     unreachable: list[Unreachable] = []
     rows: list[list[str]] = []
     header: list[str] | None = None
-    for number, raw in enumerate(read_text(path, ProgramError).splitlines(), start=1):
+    for number, raw in enumerate((read_text(path, ProgramError) if text is None else text).splitlines(), start=1):
         line = raw.strip()
         if not line:
             continue
@@ -500,17 +502,18 @@ def _index(text: str) -> int:
 
 
 def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequence[float] | None = None,
-                 rod_length: float | None = None) -> Program:
+                 rod_length: float | None = None, text: str | None = None) -> Program:
     """Read a program CSV written by :meth:`Program.csv` (joints in rad).
 
     ``robot``, ``fixture`` (m) and ``rod_length`` (m), when given, replace
     the CSV's set-up lines (a program written elsewhere may have none).
+    ``text``, when given, is the CSV itself (held in another file), ``path`` naming it in messages.
     Raises :class:`ProgramError` naming the file, line and column of anything malformed.
     """
     path = Path(path)
-    if not path.is_file():
+    if text is None and not path.is_file():
         raise ProgramError(f"{path}: program file not found")
-    meta, unreachable, header, rows = _read_program_csv(path)
+    meta, unreachable, header, rows = _read_program_csv(path, text)
     for key, value in (("robot", robot), ("fixture", fixture), ("rod_length", rod_length)):
         if value is not None:
             meta[key] = (str(value) if key == "robot" else ", ".join(repr(float(v)) for v in value)

@@ -39,7 +39,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from graphcal.cell.check import CollisionCheck, check_setup
+from graphcal.cell.check import CollisionCheck, Contact, check_setup
 from graphcal.cell.description import Cell, CellError, load_cell
 from graphcal.errors import GraphcalError, param
 from graphcal.lazy import pandas as pd
@@ -47,7 +47,7 @@ from graphcal.program.chains import reused_prefixes, solve_chains_together
 from graphcal.program.collision import avoid_collisions, check_program
 from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOURED, POOL_FACTOR, ProgramOptions
 from graphcal.program.passes import program_or_one_wrist
-from graphcal.program.program import Program
+from graphcal.program.program import Program, load_program
 from graphcal.program.spirals import options_for_poses, plan_targets
 from graphcal.progress import progress
 from graphcal.protocol import Reportable
@@ -186,7 +186,27 @@ class SetupSearch(Reportable):
                 "fixtures": [list(f) for f in self.fixtures], "prediction": self.prediction.to_json(),
                 "thesis_example": against,
                 "collision_checks": [_check_json(check) for check in self.checks],
-                "candidates": self.candidates.astype(object).where(self.candidates.notna(), None).to_dict("records")}
+                "candidates": self.candidates.astype(object).where(self.candidates.notna(), None).to_dict("records"),
+                "kept": self.kept,
+                # what reads it back: each program as its CSV, each collision check in full
+                "programs": [p.csv() for p in self.programs],
+                "checks": [_check_full(check) for check in self.checks]}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> SetupSearch:
+        """The search :meth:`to_json` wrote: its programs, predictions and checks, reporting as it did."""
+        try:
+            against = data["thesis_example"]
+            return cls(robot=str(data["robot"]), rod_length=float(data["rod_length"]), poses=int(data["poses"]),
+                       candidates=pd.DataFrame.from_records(data["candidates"]),
+                       programs=tuple(load_program(f"{data['robot']} set-up search: program {k + 1}", text=text)
+                                      for k, text in enumerate(data["programs"])),
+                       prediction=Prediction.from_json(data["prediction"]),
+                       reference=None if against is None else Prediction.from_json(against["prediction"]),
+                       reference_fixture=None if against is None else tuple(float(v) for v in against["fixture"]),
+                       kept=str(data["kept"]), checks=tuple(_check_from(c) for c in data["checks"]))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise GraphcalError(f"not the JSON of a set-up search ({type(exc).__name__}: {exc})") from None
 
 
 def _check_json(check: CollisionCheck) -> dict:
@@ -198,6 +218,24 @@ def _check_json(check: CollisionCheck) -> dict:
     return {"clean": check.clean, "clearance": check.clearance, "replanned": check.replanned,
             "closest_per_pass": [contact(c) for c in check.closest],
             "collisions": [contact(c) for c in check.collisions]}
+
+
+def _check_full(check: CollisionCheck) -> dict:
+    """A collision check in full, as :func:`_check_from` reads it back (distances m, step rad)."""
+    def contact(c: Contact) -> list:
+        return [c.where, c.fraction, c.first, c.second, c.distance]
+    return {"collisions": [contact(c) for c in check.collisions], "closest": [contact(c) for c in check.closest],
+            "labels": list(check.labels), "n_samples": check.n_samples, "step": check.step, "margin": check.margin,
+            "radii_note": check.radii_note, "replanned": check.replanned}
+
+
+def _check_from(data: Mapping[str, Any]) -> CollisionCheck:
+    def contact(c: Sequence[Any]) -> Contact:
+        return Contact(int(c[0]), float(c[1]), str(c[2]), str(c[3]), float(c[4]))
+    return CollisionCheck(collisions=tuple(contact(c) for c in data["collisions"]),
+                          closest=tuple(contact(c) for c in data["closest"]), labels=tuple(data["labels"]),
+                          n_samples=int(data["n_samples"]), step=float(data["step"]), margin=float(data["margin"]),
+                          radii_note=str(data["radii_note"]), replanned=str(data["replanned"]))
 
 
 def _grid(box: Sequence[Sequence[float]], steps: int) -> list[tuple[float, float, float]]:
