@@ -133,6 +133,11 @@ def test_the_set_up_search_keeps_the_best_predicted_candidate_and_writes_its_pro
     assert f"kept              = {kept}" in printed
     assert "[[Against the thesis example]] one fixture at (0.454, 0.000, 0.147) m" in printed
     grid = [c for c in data["candidates"] if c["pattern"] == "6 spirals"]
+    # the file reads back: the search it wrote, its programs the CSV's, its report the one printed
+    from graphcal.studies.setup_search import SetupSearch
+
+    back = SetupSearch.from_json(data)
+    assert back.report() in printed and back.programs[0].csv() in out.read_text()
     usable = [c for c in grid if c["complete"]]
     assert len(grid) == 4 and usable  # 2 positions x 2 turns of the spirals
     best = min(usable, key=lambda c: c["d_criterion"])
