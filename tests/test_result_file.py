@@ -317,5 +317,9 @@ def test_the_library_takes_the_result_itself():
     assert models.calibrated.a[0] == pytest.approx(json.loads(V1.read_text())["parameters"]["a1"]["estimate"])
     with pytest.raises(GraphcalError, match="CalibrationResult.read"):
         load_models(str(V1))
+    with pytest.raises(GraphcalError, match="nominal"):
+        load_models(old, nominal="irb140")
+    in_memory = CalibrationResult.from_json(json.loads(V1.read_text()))
+    assert in_memory.source == "" and load_models(in_memory).source == "the calibration of irb140_table52 in memory"
     with pytest.raises(ProgramError, match="CalibrationResult.read"):
         compensate("p.csv", str(V1))

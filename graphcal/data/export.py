@@ -104,6 +104,11 @@ class Calibration(Protocol):
         """Per parameter its ``nominal``, ``estimate``, ``stddev`` and ``fixed``."""
 
 
+def calibration_name(cal: Calibration) -> str:
+    """How messages and reports name a calibration: its result file, or for a result in memory its dataset."""
+    return cal.source or f"the calibration of {cal.dataset_name or 'a dataset'} in memory"
+
+
 def parameter_stddev(cal: Calibration) -> dict[str, float]:
     """The marginal std of every robot parameter with a finite one (m, rad; 0 for fixed)."""
     rows = cal.parameter_rows()
@@ -312,7 +317,7 @@ def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | N
 # ================================================================ robot TOML
 def export_summary(cal: Calibration) -> str:
     """One line naming the calibration: its file, dataset, poses, residual rms and status."""
-    parts = [f"result {cal.source}"]
+    parts = [f"result {cal.source}" if cal.source else calibration_name(cal)]
     if cal.dataset_name:
         parts.append(f"dataset {cal.dataset_name}")
     parts.append(f"{cal.n_poses} poses")

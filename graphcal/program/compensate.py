@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.export import Calibration
+from graphcal.data.export import Calibration, calibration_name
 from graphcal.data.tables import shown
 from graphcal.errors import GraphcalWarning
 from graphcal.io import json_number, read_text
@@ -335,7 +335,7 @@ def compensate(program: Path | str, cal: Calibration) -> Compensation:
     (``CalibrationResult.read`` of a result JSON; see the module docstring)."""
     if isinstance(cal, (str, Path)):
         raise ProgramError(f"{cal}: a result JSON is read with CalibrationResult.read(path); pass the result")
-    program, result = Path(program), cal.source
+    program, result = Path(program), calibration_name(cal)
     if not program.is_file():
         raise ProgramError(f"{program}: program file not found")
     if program.suffix.lower() == ".csv":

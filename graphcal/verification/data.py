@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.export import Calibration, resolve_robot
+from graphcal.data.export import Calibration, calibration_name, resolve_robot
 from graphcal.data.tables import Table, read_table
 from graphcal.errors import DatasetError, GraphcalError, param
 from graphcal.io import read_text
@@ -257,9 +257,10 @@ def load_models(spec: str | Path | Calibration, nominal: str | None = None) -> M
     """
     if not isinstance(spec, (str, Path)):
         if nominal is not None:
-            raise GraphcalError(f"{spec.source or 'result'}: a result's nominal is the one it was read with: "
+            raise GraphcalError(f"{calibration_name(spec)}: a result's nominal is the one it was read with: "
                                 f"give {param('nominal')} to CalibrationResult.read")
-        return ModelsToVerify(calibrated=spec.calibrated, nominal=spec.nominal, source=spec.source, kind="result")
+        return ModelsToVerify(calibrated=spec.calibrated, nominal=spec.nominal, source=calibration_name(spec),
+                              kind="result")
     text = str(spec)
     if is_result_spec(text):
         raise GraphcalError(f"{text}: a result JSON is read with CalibrationResult.read(path); pass the result")
