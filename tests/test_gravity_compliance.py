@@ -79,11 +79,11 @@ def test_compliance_alone_where_the_data_see_none_says_so():
 
 
 def test_the_calibrated_robot_carries_the_estimated_compliances(panda_sockets, tmp_path):
-    from graphcal.data.export import load_calibrated_model
+    from graphcal.estimation.result import CalibrationResult
 
     result = solve(load_dataset(panda_sockets), SolveOptions(compliance=("spring2", "spring4")))
     (tmp_path / "r.json").write_text(result.json_text())
-    calibrated = load_calibrated_model(tmp_path / "r.json").calibrated
+    calibrated = CalibrationResult.read(tmp_path / "r.json").calibrated
     springs = result.spring_constants()
     assert calibrated.spring_constant is None  # the Panda's file has arm-side compliances, no motor side
     assert calibrated.compliance[1] == springs["spring2"]["estimate"] != 0.0

@@ -1,10 +1,10 @@
 """Reading a result JSON (the contract ``graphcal solve --json`` writes).
 
 One reader for every command that takes a result: it is under
-``CalibrationResult.read`` (``report``, its ``--resolve``, ``fleet``) and
-under :func:`graphcal.data.export.load_calibrated_model` (``export``,
-``verify``, ``compensate``: the stages below or beside the estimation,
-which take the models alone). Each error is one line naming the file.
+``CalibrationResult.read`` (``report``, its ``--resolve``, ``fleet``,
+``export``, ``verify`` and ``compensate``; the stages below or beside the
+estimation take the result read, as a :class:`graphcal.data.export.Calibration`).
+Each error is one line naming the file.
 
 graphcal writes strict JSON (no NaN or Infinity, every number a finite
 double), so the reader refuses anything else, and checks the type of every
@@ -186,24 +186,22 @@ def read_result_json(path: Path | str, required: Sequence[str] = (), what: str =
     return data
 
 
-def check_usable(data: Mapping[str, Any], path: Path | str, force: bool = False) -> None:
-    """Refuse to use a result JSON's calibration when its solve did not converge; warn when its generalisation
-    check (``checks.generalisation``) is not ``ok``.
+def check_usable(cal: Any, where: str, force: bool = False) -> None:
+    """Refuse to use a calibration (a read result: ``status``, ``message``, ``converged``,
+    ``generalisation``) whose solve did not converge; warn when its generalisation check is not ``ok``.
 
     A solve that stopped at its iteration limit, stalled or was rank-deficient leaves estimates where LM
     stopped (often the nominal start itself): writing them as a calibration would call the nominal model
-    calibrated. ``force`` uses them anyway (with a warning).
+    calibrated. ``force`` uses them anyway (with a warning). ``where`` names the calibration (its file).
     """
-    status = str(data.get("status", "converged" if data.get("converged", True) else "not converged"))
-    if status != "converged" or data.get("converged") is False:
-        message = str(data.get("message", "")).strip()
-        text = f"{path}: the solve did not converge ({status}{': ' + message if message else ''})"
+    if not cal.converged:
+        message = str(cal.message).strip()
+        text = f"{where}: the solve did not converge ({cal.status}{': ' + message if message else ''})"
         if not force:
             raise GraphcalError(f"{text}; its estimates are not a calibration ({param('force')} to use them anyway)")
         warnings.warn(GraphcalWarning(f"{text}; its estimates used anyway, as forced"), stacklevel=2)
-    check = (data.get("checks") or {}).get("generalisation") or {}
-    verdict = check.get("verdict")
-    if verdict not in (None, "ok"):
-        reasons = "; ".join(str(r) for r in check.get("reasons", []))
-        warnings.warn(GraphcalWarning(f"{path}: generalisation {verdict}" + (f": {reasons}" if reasons else "")),
+    check = cal.generalisation
+    if check.verdict != "ok":
+        reasons = "; ".join(str(r) for r in check.reasons)
+        warnings.warn(GraphcalWarning(f"{where}: generalisation {check.verdict}" + (f": {reasons}" if reasons else "")),
                       stacklevel=2)

@@ -48,10 +48,11 @@ file line beside it (:mod:`graphcal.data.tables`).
 
 MODEL_OR_RESULT
 ---------------
-A result JSON of ``graphcal solve --json`` (the calibrated model is its
-``model`` block, the nominal the robot its ``robot`` entry names), or a
-robot TOML / built-in name (compared against ``--nominal``, or the file's
-``nominal_robot`` as ``graphcal export`` writes it; alone otherwise).
+A calibration result (``CalibrationResult.read`` of a ``graphcal solve --json``
+file: the calibrated model is its ``model`` block, the nominal the robot its
+``robot`` entry names), or a robot TOML / built-in name (compared against
+``--nominal``, or the file's ``nominal_robot`` as ``graphcal export`` writes it;
+alone otherwise).
 """
 
 from __future__ import annotations
@@ -66,9 +67,9 @@ from scipy.spatial.transform import Rotation
 
 from graphcal.data.compliance import Dynamics
 from graphcal.data.experiment import Experiment
-from graphcal.data.export import load_calibrated_model, resolve_robot
+from graphcal.data.export import Calibration, calibration_name, resolve_robot
 from graphcal.data.tables import Table, read_table, read_toml
-from graphcal.errors import DatasetError, GraphcalError
+from graphcal.errors import DatasetError, GraphcalError, param
 from graphcal.io import read_text
 from graphcal.robot.files import has_urdf_suffix, load_robot
 from graphcal.robot.model import RobotModel
@@ -317,21 +318,30 @@ class ModelsToVerify:
         return [("nominal", self.nominal), ("calibrated", self.calibrated)]
 
 
-def load_models(spec: str | Path, nominal: str | None = None) -> ModelsToVerify:
-    """Load MODEL_OR_RESULT: a result JSON, a robot TOML path or a built-in robot name.
+def is_result_spec(spec: str | Path) -> bool:
+    """Whether MODEL_OR_RESULT names a result JSON (read with ``CalibrationResult.read``)."""
+    return str(spec).endswith(".json")
+
+
+def load_models(spec: str | Path | Calibration, nominal: str | None = None) -> ModelsToVerify:
+    """The models of MODEL_OR_RESULT: a calibration result, a robot TOML path or a built-in robot name.
 
     Parameters
     ----------
-    spec : a ``graphcal solve --json`` result (``*.json``), robot TOML path or built-in name.
-    nominal : the nominal robot to compare with (built-in name or TOML path). For a
-        result, default its ``robot``; for a robot TOML, default its
-        ``nominal_robot`` key (as ``graphcal export`` writes it), else none.
+    spec : a calibration result (``CalibrationResult.read(path, nominal=...)`` of a ``graphcal solve --json``
+        file; its nominal is the one it was read with), a robot TOML path or a built-in name.
+    nominal : for a robot TOML or name, the nominal robot to compare with (built-in name or TOML path);
+        default the file's ``nominal_robot`` key (as ``graphcal export`` writes it), else none.
     """
+    if not isinstance(spec, (str, Path)):
+        if nominal is not None:
+            raise GraphcalError(f"{calibration_name(spec)}: a result's nominal is the one it was read with: "
+                                f"give {param('nominal')} to CalibrationResult.read")
+        return ModelsToVerify(calibrated=spec.calibrated, nominal=spec.nominal, source=calibration_name(spec),
+                              kind="result")
     text = str(spec)
-    if text.endswith(".json"):
-        cal = load_calibrated_model(text, nominal=nominal)
-        return ModelsToVerify(calibrated=cal.calibrated, nominal=cal.nominal, source=text, kind="result",
-                              dataset=_dataset_directory(cal.result.get("dataset_path"), Path(text)))
+    if is_result_spec(text):
+        raise GraphcalError(f"{text}: a result JSON is read with CalibrationResult.read(path); pass the result")
     model = load_robot(text)
     ref = nominal
     bases: list[Path] = []
