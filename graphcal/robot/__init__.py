@@ -1,6 +1,7 @@
 """The robot: kinematic models and what follows from them alone.
 
 - ``model``: :class:`RobotModel` (DH, modified DH, Hayati's beta), named parameters, TOML I/O;
+- ``chain``: the chain interface (DH, modified DH, Hayati, URDF): parameters, elementary motions, capabilities;
 - ``files``: built-in names, robot TOML files and URDFs read into a model; ``urdf``: a URDF's serial chain;
 - ``kinematics``: vectorised forward kinematics and analytic Jacobians;
 - ``ik``: inverse kinematics (position, pose, onto a sphere);

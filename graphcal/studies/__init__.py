@@ -3,5 +3,5 @@
 and planning: ``planning`` (a program's prediction), ``pose_choice`` (its recorded targets), ``pose_bound``
 (the reachable-pose bound and scattered choices), ``linearised`` (identifiability at a given model, no solve),
 ``spiral_plan`` (the spiral program), ``positioner_plan`` (what station programs identify), ``program_plan`` (the default program), ``setup_search``
-with ``setup_goals`` (the set-up search and what it aims for).
+with ``setup_goals`` and ``setup_candidates`` (the set-up search, what it aims for, each candidate planned).
 """

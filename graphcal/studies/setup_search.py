@@ -34,6 +34,7 @@ import os
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
@@ -43,21 +44,27 @@ from graphcal.cell.check import CollisionCheck, Contact, check_setup
 from graphcal.cell.description import Cell, CellError, load_cell
 from graphcal.errors import GraphcalError, param
 from graphcal.lazy import pandas as pd
-from graphcal.program.chains import reused_prefixes, solve_chains_together
-from graphcal.program.collision import avoid_collisions, check_program
-from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOURED, POOL_FACTOR, ProgramOptions
-from graphcal.program.passes import program_or_one_wrist
+from graphcal.program.chains import reused_prefixes
+from graphcal.program.collision import check_program
+from graphcal.program.options import DEFAULT_DIRECTIONS, DENSE_DIRECTIONS, FAVOURED, ProgramOptions
 from graphcal.program.program import Program, load_program
-from graphcal.program.spirals import options_for_poses, plan_targets
+from graphcal.program.spirals import options_for_poses
 from graphcal.progress import progress
 from graphcal.protocol import Reportable
 from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_setup
 from graphcal.robot.model import RobotModel, is_angle
 from graphcal.studies.planning import Prediction, predict
-from graphcal.studies.pose_bound import scattered_choice
-from graphcal.studies.pose_choice import choose_recorded
-from graphcal.studies.program_plan import POOL_CLEARANCE
+from graphcal.studies.setup_candidates import (
+    checked,
+    given,
+    plan_candidate,
+    plan_chosen,
+    plan_scattered,
+    predicted,
+    program_at,
+    solve_guides,
+)
 from graphcal.studies.setup_goals import (
     DIRECTION_TURNS,
     WRIST_GOAL,
@@ -84,7 +91,7 @@ def thesis_example(robot: str | RobotModel, rod_length: float, poses: int, noise
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
     fixture, _ = default_setup(model)
-    program = _program(spec, model, fixture, rod_length, poses, replace(options, wrist="one", split=True))
+    program = program_at(spec, model, fixture, rod_length, poses, replace(options, wrist="one", split=True))
     if program is None or program.incomplete:
         raise GraphcalError(f"the thesis example set-up of {spec} (fixture {list(fixture)} m, rod {rod_length} m) "
                             f"cannot be completed: nothing to compare with ({param('against_thesis=False')} searches "
@@ -371,6 +378,34 @@ def _quiet_worker() -> None:
     os.environ["GRAPHCAL_PROGRESS"] = "0"
 
 
+def _plan_grid(model: RobotModel, spec: str, grid: list, turns: Sequence[float], rod_length: float, poses: int,
+               noise: float, n_fixtures: int, options: ProgramOptions, bar, submit: Callable[..., Any],
+               row: Callable[..., dict]) -> tuple[list[dict], list[tuple]]:
+    """Every grid position and turn of the spirals planned by ``submit``: the rows of the search's table
+    (``row``) and the complete candidates (D-criterion, fixture, program, prediction, options, row index),
+    best first."""
+    rows: list[dict] = []
+    found: list[tuple] = []
+    candidates = [(fixture, turn, replace(options, directions=turned(options.directions, turn)))
+                  for fixture, turn in itertools.product(grid, turns)]
+    bar.set_postfix_str("the candidates' IK, together")
+    solve_guides(model, [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
+                  rod_length, options)
+    planned = [submit(plan_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
+               for fixture, _, turned_options in candidates]
+    for (fixture, turn, turned_options), future in zip(candidates, planned, strict=True):
+        program, prediction = future.result()
+        rows.append(row(fixture, float(turn), [program] if program else [], prediction,
+                        f"{len(options.directions)} spirals"))
+        if prediction is not None:
+            found.append((d_criterion(prediction), fixture, program, prediction, turned_options, len(rows) - 1))
+    if not found:
+        raise GraphcalError(f"no fixture position in the box {[grid[0], grid[-1]]} gives a program that can be "
+                            "completed")
+    found.sort(key=lambda item: item[0])
+    return rows, found
+
+
 def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, poses: int, noise: float,
             n_fixtures: int, options: ProgramOptions, pair_from: int, turns: Sequence[float], choose: bool,
             against_thesis: bool, refine: int, refine_directions: Sequence[Sequence[float]], scatter: int,
@@ -385,86 +420,40 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     goals = None if reference is None else goal_stds(reference[1], 1.0)
     wrist_goals = None if reference is None else goal_stds(reference[1])  # the issue's goal: wrist 3 x, none larger
 
-    def row(fixture, turn: float, programs: Sequence[Program], prediction: Prediction | None, pattern: str,
-            checks: Sequence[CollisionCheck | None] | None = None) -> dict:
-        bar.update(1)
-        bar.set_postfix_str(pattern)
-        return {"fixture": fixture, "turn_deg": turn, "pattern": pattern, "complete": prediction is not None,
-                "poses": prediction.n_poses if prediction else 0,
-                "wrist_configurations": max((int(p.wrist.max()) + 1 for p in programs), default=0),
-                "d_criterion": d_criterion(prediction) if prediction else math.nan,
-                "worst_wrist": wrist_worst(prediction)[0] if prediction else "",
-                "worst_wrist_std": wrist_worst(prediction)[1] if prediction else math.nan,
-                "worst_ratio": goal_ratio(prediction, goals)[1] if prediction and goals else math.nan,
-                **_check_columns(checks)}
+    row = partial(_row, bar, goals)
 
-    rows, found = [], []
-    candidates = [(fixture, turn, replace(options, directions=turned(options.directions, turn)))
-                  for fixture, turn in itertools.product(grid, turns)]
-    bar.set_postfix_str("the candidates' IK, together")
-    _solve_guides(model, [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
-                  rod_length, options)
-    planned = [submit(_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
-               for fixture, _, turned_options in candidates]
-    for (fixture, turn, turned_options), future in zip(candidates, planned, strict=True):
-        program, prediction = future.result()
-        rows.append(row(fixture, float(turn), [program] if program else [], prediction,
-                        f"{len(options.directions)} spirals"))
-        if prediction is not None:
-            found.append((d_criterion(prediction), fixture, program, prediction, turned_options, len(rows) - 1))
-    if not found:
-        raise GraphcalError(f"no fixture position in the box {[grid[0], grid[-1]]} gives a program that can be "
-                            "completed")
-    found.sort(key=lambda item: item[0])
+    rows, found = _plan_grid(model, spec, grid, turns, rod_length, poses, noise, n_fixtures, options, bar, submit, row)
     grid_best, grid_row = ((found[0][2],), found[0][3]), found[0][5]
     if n_fixtures == 2:
         grid_best, grid_row = _best_pair(found, pair_from, noise, grid, rows, row)
     # the grid's best checked (and re-planned) about its collisions while the programs below are planned
-    grid_checks = [submit(_checked, model, cell, options, _given, p) for p in grid_best[0]]
+    grid_checks = [submit(checked, model, cell, options, given, p) for p in grid_best[0]]
     pattern = f"{len(options.directions)} spirals"
     kept = f"the {pattern}, every target recorded (D-optimality)"
 
-    def rank(prediction: Prediction, checks: Sequence[CollisionCheck | None]) -> tuple:
-        """Clean first; against the example then the goal met, then the smaller worst std ratio."""
-        clean = bool(checks) and all(c is not None and c.clean for c in checks)
-        if goals is None:
-            return (clean,)
-        return clean, goal_ratio(prediction, wrist_goals)[1] <= 1.0, -goal_ratio(prediction, goals)[1]
-
     def better(prediction: Prediction, checks: Sequence[CollisionCheck | None]) -> bool:  # than the best so far
-        new, old = rank(prediction, checks), rank(best[1], best[2])
+        new, old = _rank(goals, wrist_goals, prediction, checks), _rank(goals, wrist_goals, best[1], best[2])
         # without a reference the targets are chosen for the wrist (FAVOURED), as graphcal program does: the
         # later program is kept unless it collides and the earlier does not
         return new > old if goals is not None else new >= old
 
-    if choose:
-        used = {id(item[2]): item[4] for item in found}  # each program's own options (its turn of the spirals)
-        per = poses // len(grid_best[0])
-        # every program below is planned at once by the workers; they are compared in this order
-        chosen_jobs = [submit(_checked, model, cell, options, _chosen, spec, model, p.fixture, used[id(p)],
-                              rod_length, per, noise, goals) for p in grid_best[0]]
-        dense = replace(options, directions=tuple(tuple(float(v) for v in d) for d in refine_directions))
-        sets = ([] if goals is None or refine <= 0 else
-                [grid_best[0]] if len(grid_best[0]) == 2 else [(item[2],) for item in _distinct(found)[:refine]])
-        refine_jobs = [[submit(_checked, model, cell, options, _chosen, spec, model, p.fixture, dense, rod_length,
-                               per, noise, goals) for p in programs] for programs in sets]
-        scatter_items = (_distinct(found)[:max(refine, 1)] if wrist_goals is not None and scatter
-                         and len(grid_best[0]) == 1 else [])
-        scatter_jobs = [submit(_checked, model, cell, options, _scattered, model, spec, item[1], rod_length, poses,
-                               wrist_goals, noise, replace(options, cell=cell), scatter) for item in scatter_items]
+    if choose:  # every program below is planned at once by the workers; they are compared in this order
+        chosen_jobs, sets, refine_jobs, scatter_items, scatter_jobs = _submit_choices(
+            submit, model, spec, cell, options, found, grid_best[0], rod_length, poses, noise, goals, wrist_goals,
+            refine, refine_directions, scatter)
     best = _checked_best(grid_best, [job.result() for job in grid_checks], noise, model, cell)
     rows[grid_row].update(_check_columns(best[2]))
     if choose:
         chosen, chosen_checks = zip(*(job.result() for job in chosen_jobs), strict=True)
         if all(p is not None for p in chosen):
-            prediction = _predicted(chosen, noise)
+            prediction = predicted(chosen, noise)
             rows.append(row(_where(chosen), math.nan, chosen, prediction, f"{pattern}, chosen", chosen_checks))
             if prediction is not None and better(prediction, chosen_checks):
                 best, kept = (tuple(chosen), prediction, chosen_checks), f"the {pattern}, {_aim(goals)}"
         if sets:
             for programs, jobs in zip(sets, refine_jobs, strict=True):
                 refined, refined_checks = zip(*(job.result() for job in jobs), strict=True)
-                prediction = _predicted(refined, noise) if all(p is not None for p in refined) else None
+                prediction = predicted(refined, noise) if all(p is not None for p in refined) else None
                 rows.append(row(_where([p or q for p, q in zip(refined, programs, strict=True)]), math.nan,
                                 [p for p in refined if p is not None], prediction,
                                 f"{len(refine_directions)} cap spirals, chosen", refined_checks))
@@ -475,7 +464,7 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
             for item, job in zip(scatter_items, scatter_jobs, strict=True):
                 bar.set_postfix_str("scattered poses")
                 program, check = job.result()
-                prediction = _predicted([program], noise) if program is not None and not program.incomplete else None
+                prediction = predicted([program], noise) if program is not None and not program.incomplete else None
                 rows.append(row(item[1], math.nan, [program] if program else [], prediction, "scattered poses, chosen",
                                 [check]))
                 if prediction is not None and better(prediction, [check]):
@@ -489,6 +478,54 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
                        reference=None if reference is None else reference[1],
                        reference_fixture=None if reference is None else reference[0].fixture, kept=kept,
                        checks=tuple(check for check in best[2] if check is not None))
+
+
+def _row(bar, goals: Mapping[str, float] | None, fixture, turn: float, programs: Sequence[Program],
+         prediction: Prediction | None, pattern: str, checks: Sequence[CollisionCheck | None] | None = None) -> dict:
+    """One row of the search's candidates table (a step of ``bar``): the programs planned at ``fixture`` with
+    the spirals turned by ``turn`` (deg), their prediction and collision checks."""
+    bar.update(1)
+    bar.set_postfix_str(pattern)
+    return {"fixture": fixture, "turn_deg": turn, "pattern": pattern, "complete": prediction is not None,
+            "poses": prediction.n_poses if prediction else 0,
+            "wrist_configurations": max((int(p.wrist.max()) + 1 for p in programs), default=0),
+            "d_criterion": d_criterion(prediction) if prediction else math.nan,
+            "worst_wrist": wrist_worst(prediction)[0] if prediction else "",
+            "worst_wrist_std": wrist_worst(prediction)[1] if prediction else math.nan,
+            "worst_ratio": goal_ratio(prediction, goals)[1] if prediction and goals else math.nan,
+            **_check_columns(checks)}
+
+
+def _rank(goals: Mapping[str, float] | None, wrist_goals: Mapping[str, float] | None, prediction: Prediction,
+          checks: Sequence[CollisionCheck | None]) -> tuple:
+    """A kept program's rank: clean first; against the example then the goal met, then the smaller worst std
+    ratio."""
+    clean = bool(checks) and all(c is not None and c.clean for c in checks)
+    if goals is None:
+        return (clean,)
+    return clean, goal_ratio(prediction, wrist_goals)[1] <= 1.0, -goal_ratio(prediction, goals)[1]
+
+
+def _submit_choices(submit: Callable[..., Any], model: RobotModel, spec: str, cell: Cell, options: ProgramOptions,
+                    found: list, best: tuple[Program, ...], rod_length: float, poses: int, noise: float,
+                    goals: Mapping[str, float] | None, wrist_goals: Mapping[str, float] | None, refine: int,
+                    refine_directions: Sequence[Sequence[float]], scatter: int) -> tuple:
+    """The programs the search plans after the grid, submitted at once: the grid's best with its targets
+    chosen, the refined cap spirals at the best positions (``sets``), the scattered programs. Returns
+    (chosen jobs, sets, refine jobs per set, scatter items, scatter jobs)."""
+    used = {id(item[2]): item[4] for item in found}  # each program's own options (its turn of the spirals)
+    per = poses // len(best)
+    chosen_jobs = [submit(checked, model, cell, options, plan_chosen, spec, model, p.fixture, used[id(p)],
+                          rod_length, per, noise, goals) for p in best]
+    dense = replace(options, directions=tuple(tuple(float(v) for v in d) for d in refine_directions))
+    sets = ([] if goals is None or refine <= 0 else
+            [best] if len(best) == 2 else [(item[2],) for item in _distinct(found)[:refine]])
+    refine_jobs = [[submit(checked, model, cell, options, plan_chosen, spec, model, p.fixture, dense, rod_length,
+                           per, noise, goals) for p in programs] for programs in sets]
+    scatter_items = _distinct(found)[:max(refine, 1)] if wrist_goals is not None and scatter and len(best) == 1 else []
+    scatter_jobs = [submit(checked, model, cell, options, plan_scattered, model, spec, item[1], rod_length, poses,
+                           wrist_goals, noise, replace(options, cell=cell), scatter) for item in scatter_items]
+    return chosen_jobs, sets, refine_jobs, scatter_items, scatter_jobs
 
 
 def _best_pair(found: list, pair_from: int, noise: float, grid: list, rows: list, row: Callable[..., dict]):
@@ -516,87 +553,24 @@ def _check_columns(checks: Sequence[CollisionCheck | None] | None) -> dict:
             "clearance_m": min(c.clearance for c in done)}
 
 
-def _given(program: Program) -> Program:
-    return program
-
-
-def _checked(model: RobotModel, cell: Cell, options: ProgramOptions, plan: Callable[..., Program | None],
-             *args: Any) -> tuple[Program | None, CollisionCheck | None]:
-    """The program ``plan(*args)`` gives, re-planned about its collisions in ``cell``
-    (:func:`~graphcal.program.collision.avoid_collisions`), and its check; ``(program, None)`` for a program
-    that is None or cannot be completed."""
-    program = plan(*args)
-    if program is None or program.incomplete:
-        return program, None
-    return avoid_collisions(program, cell, model, options)
-
-
 def _checked_best(best: tuple[tuple[Program, ...], Prediction], checked: Sequence[tuple], noise: float,
                   model: RobotModel, cell: Cell,
                   ) -> tuple[tuple[Program, ...], Prediction, tuple[CollisionCheck | None, ...]]:
-    """The grid's best with its checked programs (:func:`_checked`): predicted again when re-planning changed them;
+    """The grid's best with its checked programs (:func:`checked`): predicted again when re-planning changed them;
     as it was, with the check of each program as planned, when the re-planned programs cannot be predicted."""
     programs = tuple(p for p, _ in checked)
     checks = tuple(c for _, c in checked)
     if all(new is old for new, old in zip(programs, best[0], strict=True)):
         return best[0], best[1], checks
-    prediction = _predicted(programs, noise)
+    prediction = predicted(programs, noise)
     if prediction is None:
         return best[0], best[1], tuple(check_program(p, cell, model) for p in best[0])
     return programs, prediction, checks
 
 
-def _solve_guides(model: RobotModel, planned: Sequence[tuple[tuple[float, float, float], ProgramOptions]],
-                  rod_length: float, options: ProgramOptions) -> None:
-    """Solve the IK along the guides of the candidates' programs (fixture, options) all at once
-    (:func:`~graphcal.program.chains.solve_chains_together`), so that planning each candidate finds its
-    guide solved (inside :func:`~graphcal.program.chains.reused_prefixes`); the programs are the same."""
-    if model.n_joints != 6 or not model.chain.plans_programs:
-        return  # no program is planned for them
-    lower = np.asarray(model.lower) + options.limit_margin
-    upper = np.asarray(model.upper) - options.limit_margin
-    if np.any(lower >= upper):
-        return
-    guides = []
-    for fixture, candidate in planned:
-        try:
-            path = plan_targets(fixture, rod_length, candidate)
-        except GraphcalError:
-            continue
-        guides.append(path.guide() or path)
-    solve_chains_together(model, guides, options, lower, upper)
-
-
-def _candidate(spec: str, model: RobotModel, fixture: tuple[float, float, float], rod_length: float, poses: int,
-               options: ProgramOptions, noise: float) -> tuple[Program | None, Prediction | None]:
-    """One grid candidate: its program (:func:`_program`) and, when it can be completed, its prediction."""
-    program = _program(spec, model, fixture, rod_length, poses, options)
-    complete = program is not None and not program.incomplete
-    return program, (predict(program, noise=noise) if complete else None)
-
-
-def _scattered(model: RobotModel, spec: str, fixture: tuple[float, float, float], rod_length: float, poses: int,
-               goals: Mapping[str, float], noise: float, options: ProgramOptions, draws: int) -> Program | None:
-    """The scattered program chosen for ``goals`` at ``fixture`` (None when it cannot be planned); with
-    ``options.cell`` its poses drawn :data:`~graphcal.studies.program_plan.POOL_CLEARANCE` clear of the cell."""
-    try:
-        return scattered_choice(model, spec, fixture, rod_length, poses, goals, noise, options, n_draws=draws,
-                                clearance=POOL_CLEARANCE)
-    except GraphcalError:
-        return None
-
-
 def _aim(goals: Mapping[str, float] | None) -> str:
     return ("the targets chosen for the smallest worst std ratio against the thesis example" if goals is not None
             else f"the targets chosen for {', '.join(FAVOURED)}")
-
-
-def _predicted(programs: Sequence[Program], noise: float) -> Prediction | None:
-    """The prediction of ``programs``, or None when they cannot identify the free parameters."""
-    try:
-        return predict(list(programs), noise=noise)
-    except GraphcalError:
-        return None
 
 
 def _where(programs: Sequence[Program]):
@@ -612,27 +586,3 @@ def _distinct(found: list) -> list:
             seen.add(item[1])
             out.append(item)
     return out
-
-
-def _program(spec: str, model: RobotModel, fixture: tuple[float, float, float], rod_length: float, poses: int,
-             options: ProgramOptions) -> Program | None:
-    """The program at ``fixture`` for about ``poses`` recorded poses (both wrists when it can; else one)."""
-    def for_budget(wrist: str) -> ProgramOptions:
-        return options_for_poses(replace(options, wrist=wrist), poses, rod_length)
-
-    try:
-        program, _, _ = program_or_one_wrist(model, [fixture], rod_length, for_budget(options.wrist),
-                                             for_budget("one"), robot=spec)
-    except GraphcalError:
-        return None
-    return program
-
-
-def _chosen(spec: str, model: RobotModel, fixture: tuple[float, float, float], options: ProgramOptions,
-            rod_length: float, poses: int, noise: float, goals: Mapping[str, float] | None = None) -> Program | None:
-    """The program at ``fixture`` planned POOL_FACTOR times denser, recording the ``poses`` targets chosen for
-    the wrist (or, with ``goals``, for the smallest largest std / goal); None when it cannot be completed."""
-    pool = _program(spec, model, fixture, rod_length, poses * POOL_FACTOR, replace(options, split=True))
-    if pool is None or pool.incomplete:
-        return None
-    return choose_recorded(pool, poses, noise=noise, motion_spacing=options.motion_spacing, targets=goals)
