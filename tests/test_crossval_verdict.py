@@ -79,3 +79,32 @@ def test_compare_compliance_needs_the_spring_constants_named(capsys):
     one_line_error(capsys, ["crossval", "irb140_table52", "--compare-compliance"], "--compliance", "spring constants")
     one_line_error(capsys, ["crossval", "irb140_table52", "--compare-compliance", "--compliance", "spring2",
                             "--select", "block-cv"], "--compare-compliance and --select")
+
+
+def test_crossval_applies_a_gravity_compliance_to_the_held_out_joints(tmp_path):
+    """Poses without torque columns: the solve loads the compliance with the robot's gravity torques, and the
+    held-out joints are judged with the same load and the estimated compliance (not as measured)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from graphcal.estimation.options import SolveOptions
+    from graphcal.estimation.solve import solve
+    from graphcal.robot.gravity import gravity_torques
+    from graphcal.studies.crossval import calibrated_joints
+
+    sim = simulate(SimulationSpec(n_poses=240, seed=2, gravity=True, torque_noise=0.0, fixture_kind="socket",
+                                  fixtures=BOARDS, noise=2e-5, distance_sigma=1e-6))
+    ds = load_dataset(_boards(sim.write(tmp_path / "ds")))
+    bare = replace(ds, torques=None, dynamics=None, q=ds.q_measured)  # the readings alone
+    result = solve(bare, SolveOptions(compliance=("spring2", "spring3")))
+    assert result.layout.compliance == ("spring2", "spring3")
+    q = calibrated_joints(result, bare)
+    robot = bare.robot  # the IRB 140's file: motor-side spring constants; the motor torque tau / G loads them
+    k = np.asarray(robot.spring_constant, dtype=float).copy()
+    for name in ("spring2", "spring3"):
+        k[int(name[6:]) - 1] = result.estimates[result.names.index(name)]
+    tau = gravity_torques(robot, bare.q_measured)
+    gear = np.asarray(robot.gear_ratio)
+    np.testing.assert_allclose(q, bare.q_measured - (tau / gear) * k / gear, rtol=0, atol=1e-15)  # eq. 5.1
+    assert np.max(np.abs(q - bare.q)) > 1e-5  # the deflection is applied, tenths of a mrad

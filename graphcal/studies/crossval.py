@@ -42,6 +42,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import SolveError, param
 from graphcal.estimation.generalisation import VERDICTS as GENERALISATION_VERDICTS
 from graphcal.estimation.graph import resolve_fixed
+from graphcal.estimation.gravity_load import with_gravity_torques
 from graphcal.estimation.heldout import HeldOutPrediction, model_error_factors, predict_at
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.result import CalibrationResult
@@ -73,7 +74,10 @@ def restrict(dataset: Dataset, fixture_ids: tuple[int, ...]) -> Dataset:
 
 def calibrated_joints(result: CalibrationResult, dataset: Dataset) -> np.ndarray:
     """The joints (N, n) rad of ``dataset`` as ``result`` sees them: with its estimated spring constants applied
-    (eq. 5.1, ``q_measured - tau / (G k)`` with the estimated ``k``), else ``dataset.q``."""
+    (eq. 5.1, ``q_measured - tau / (G k)`` with the estimated ``k``; without torque columns the load is the
+    robot's gravity torque, as the solve took it), else ``dataset.q``."""
+    if result.layout.compliance and dataset.torques is None:
+        dataset = with_gravity_torques(dataset, result.options)
     if not result.layout.compliance or dataset.dynamics is None or dataset.load_torques is None:
         return dataset.q
     k = np.asarray(dataset.dynamics.spring_constant, dtype=float).copy()
