@@ -112,7 +112,8 @@ def _number(value: float) -> str:
 
 
 #: A dimension of a robot or its tool: a DH a or d, a URDF joint origin, a tool or marker offset.
-LINK = Plausible("length", "m", 5.0, "a length in a robot cell, a link, a tool or an offset, is at most 5 m", ("mm", 1e-3))
+LINK = Plausible("length", "m", 5.0, "a length in a robot cell, a link, a tool or an offset, is at most 5 m",
+                 ("mm", 1e-3))
 #: A ball-bar rod, or the distance between two fixtures.
 ROD = Plausible("length", "m", 5.0, "a ball-bar rod is 0.01 to 5 m", ("mm", 1e-3), low=0.01, positive=True)
 #: A point in the robot's cell: a fixture centre, a base frame's origin, a tracker's measured position.

@@ -201,8 +201,8 @@ class FleetReport(Reportable):
             k, unit = (MRAD, "mrad") if r.unit == "rad" else (UM, "um")
             lines.append(f"  {r.robot:<20} {r.parameter:<{w}} deviation {r.deviation * k:10.2f} {unit:<4} "
                          f"(fleet median {r.median * k:.2f}) z {r.z:+.1f}")
-        lines.append(f"[[Scale]] s = identified / nominal (least squares over {', '.join(self.scale_lengths) or 'none'})"
-                     "; rod / s corrects a roughly measured rod")
+        lines.append("[[Scale]] s = identified / nominal (least squares over "
+                     f"{', '.join(self.scale_lengths) or 'none'}); rod / s corrects a roughly measured rod")
         if not len(self.scale):
             lines.append("  not computed: no free lengths to compare")
         else:
@@ -226,14 +226,15 @@ class FleetReport(Reportable):
             if len(other):
                 lines.append(f"  no rod correction for {', '.join(other.index)}: the scale was fixed by more than the "
                              "rod (the result's scale_fixed_by)")
-            lines.append(f"  fleet: mean s - 1 = {(self.scale_mean - 1) * PPM:.1f} ppm, std {_fmt(self.scale_std * PPM)} ppm, "
-                         f"standard error {_fmt(self.scale_sem * PPM)} ppm ({len(self.scale)} robots)")
+            lines.append(f"  fleet: mean s - 1 = {(self.scale_mean - 1) * PPM:.1f} ppm, std "
+                         f"{_fmt(self.scale_std * PPM)} ppm, standard error {_fmt(self.scale_sem * PPM)} ppm "
+                         f"({len(self.scale)} robots)")
             rod = self.shared_rod
             if rod is not None:
                 est = rod / self.scale_mean
                 sem = rod * self.scale_sem / self.scale_mean**2
-                lines.append(f"  one rod for the fleet: {rod:.6f} m as measured -> {est:.6f} m +/- {_fmt(sem * 1e6)} um "
-                             "from the fleet's mean scale")
+                lines.append(f"  one rod for the fleet: {rod:.6f} m as measured -> {est:.6f} m +/- {_fmt(sem * 1e6)} "
+                             "um from the fleet's mean scale")
         return "\n".join(lines) + "\n"
 
     def png(self) -> bytes:
@@ -347,7 +348,8 @@ def fleet_report(
         raise GraphcalError(f"fleet: {len(results)} results but {len(names)} names")
     types = sorted({r.robot_spec for r in results})
     if len(types) > 1:
-        raise GraphcalError(f"a fleet is one robot type, these results are of {', '.join(types)}: choose one with {param('robot')}")
+        raise GraphcalError(f"a fleet is one robot type, these results are of {', '.join(types)}: choose one with "
+                            f"{param('robot')}")
     results, names, notes = _one_result_per_dataset(results, names)
     tables = [_parameters(r) for r in results]
     order = list(tables[0])

@@ -289,7 +289,8 @@ def run_batch(
     try:
         out_dir.mkdir(exist_ok=True)
     except OSError as exc:
-        raise GraphcalError(f"{out_dir}: cannot make the {param('out_dir')} directory ({exc.strerror or type(exc).__name__})") from None
+        raise GraphcalError(f"{out_dir}: cannot make the {param('out_dir')} directory "
+                            f"({exc.strerror or type(exc).__name__})") from None
     check_writable_directory(out_dir, f"{out_dir}: the --out directory")
     with _out_dir_lock(out_dir):
         return _run_locked(entries, skipped, out_dir, options)
@@ -385,8 +386,8 @@ def _out_dir_lock(out_dir: Path) -> Iterator[None]:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise GraphcalError(f"{out_dir}: another graphcal batch is writing this {param('out_dir')} directory; wait for it "
-                                "or give another one") from None
+            raise GraphcalError(f"{out_dir}: another graphcal batch is writing this {param('out_dir')} directory; wait "
+                                "for it or give another one") from None
         yield
     finally:
         os.close(fd)

@@ -91,7 +91,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("clamping", help="spring constants and backlash from a clamping file (thesis 3.6)")
     p.add_argument("file", type=Path, metavar="FILE", help="CSV: joint, motor_position (rad), motor_torque (N m)")
     p.add_argument("--band", type=fraction, default=DEFAULT_BAND, metavar="FRACTION",
-                   help=f"leave out torques below this fraction of each joint's largest absolute torque (default {DEFAULT_BAND:g})")
+                   help="leave out torques below this fraction of each joint's largest absolute torque (default "
+                        f"{DEFAULT_BAND:g})")
     p.add_argument("--regress", choices=("torque", "position"), default="torque",
                    help="regress torque on position (default: the encoder is the precise sensor) or position on torque")
     p.add_argument("--robot", metavar="NAME", help="robot model (built-in name or TOML path) for gear ratios")

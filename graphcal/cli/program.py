@@ -342,7 +342,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --record: write the program as URScript for a UR robot (movej, "
                         "get_actual_joint_positions, socket_open)")
     p.add_argument("--csv", type=Path, metavar="OUT.csv", help="write the program CSV (rad) here")
-    p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the program: the robot at a spiral target, the sphere, spirals, transport "
+    p.add_argument("--plot", type=Path, metavar="FILE.png",
+                   help="draw the program: the robot at a spiral target, the sphere, spirals, transport "
                         "paths, the tool orientation along a spiral, joints and tilt along the program")
     p.add_argument("--predict", action="store_true",
                    help="print the std every free parameter will have (graphcal plan), from the program alone")

@@ -204,8 +204,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the gimbal on an external positioner (built-in positioner2, or a positioner TOML): "
                         "the poses are shared among its stations and poses.csv gets e1, e2")
     p.add_argument("--station", type=lambda t: floats(t, None, "--station"), action="append", metavar="E1,E2",
-                   help="with --positioner: a station's readings in rad (repeat; --station=-0.5,1 for a negative first; default a 3 x 4 grid of tilt "
-                        "and turn)")
+                   help="with --positioner: a station's readings in rad (repeat; --station=-0.5,1 for a negative "
+                        "first; default a 3 x 4 grid of tilt and turn)")
     p.add_argument("--gimbal", type=point, metavar="X,Y,Z",
                    help="with --positioner: the gimbal point in its last frame, m (default 0.15,0,0.10)")
     p.add_argument("--positioner-noise", type=non_negative, metavar="SIGMA",

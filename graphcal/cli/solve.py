@@ -30,7 +30,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
         result = solve(dataset, options, refit_outliers=args.exclude_outliers)
     if result.refit:
         rows = result.options.exclude_rows
-        print(f"[[Refit]] excluding {len(rows)} pose(s), the outliers and any --exclude-rows: rows {', '.join(map(str, rows))}")
+        print(f"[[Refit]] excluding {len(rows)} pose(s), the outliers and any --exclude-rows: rows "
+              f"{', '.join(map(str, rows))}")
     if not result.status.ok:
         raise GraphcalError(f"{dataset.path}: {result.message}")
     print(result.report(), end="")

@@ -200,7 +200,8 @@ def register_checks(sub: argparse._SubParsersAction) -> None:
                                      "sphere fit, residuals, the fraction within the band)"),
                        ("fixed-point-check", "a point on the gimbal: does the fixed point stay still? (thesis "
                                              "Fig. 5.8: deviations from the mean)")):
-        p = sub.add_parser(name, help=f"tracker points of {what.split(':')[0]}", description=f"Tracker points of {what}. "
+        p = sub.add_parser(name, help=f"tracker points of {what.split(':')[0]}",
+                           description=f"Tracker points of {what}. "
                            "SI units: m.")
         p.add_argument("tracker", type=Path, metavar="TRACKER.csv", help="CSV with px, py, pz (m) per measurement")
         p.add_argument("--band", type=float, default=90e-6, metavar="M",
@@ -251,7 +252,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--toml", type=Path, metavar="OUT.toml", help="robot TOML that loads back as robot = \"OUT.toml\"")
     p.add_argument("--urdf", type=Path, metavar="OUT.urdf", help="URDF with joint origins from the DH table")
     p.add_argument("--changes", type=Path, metavar="OUT.txt", help="plain-text table of changes against nominal")
-    p.add_argument("--nominal", metavar="NAME", help="nominal robot (built-in name or TOML path) instead of the result's")
+    p.add_argument("--nominal", metavar="NAME",
+                   help="nominal robot (built-in name or TOML path) instead of the result's")
     p.add_argument("--force", action="store_true", help="export a result whose solve did not converge")
     p.set_defaults(func=cmd_export)
 

@@ -234,7 +234,8 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
     if missing:
         raise DatasetError(f"{what}: missing {', '.join(missing)} (eq. 3.6 per joint, as the TOML of "
                            "graphcal friction has them)")
-    columns = [_per_joint(block[k], n, f"{what} {k}", positive=k in ("vs", "alpha"), nonnegative=k not in ("vs", "alpha"))
+    columns = [_per_joint(block[k], n, f"{what} {k}", positive=k in ("vs", "alpha"),
+                          nonnegative=k not in ("vs", "alpha"))
                for k in FRICTION_KEYS]
     return Friction(parameters=tuple(tuple(float(c[j]) for c in columns) for j in range(n)))
 
@@ -291,7 +292,8 @@ def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
 #: The keys of experiment.toml that graphcal reads, per table ("" is the top level). The contract lets other
 #: tools add fields freely, so an unknown key is kept; one that is a near miss of a known key is a typo.
 KNOWN_KEYS: dict[str, tuple[str, ...]] = {
-    "": ("robot", "tip", "base", "inertials", "ballbar", "joints", "fixture", "fixture_distance", "dynamics", "friction", "identification", "parameter_prior", "positioner"),
+    "": ("robot", "tip", "base", "inertials", "ballbar", "joints", "fixture", "fixture_distance", "dynamics",
+         "friction", "identification", "parameter_prior", "positioner"),
     "ballbar": ("rod_length", "rod_length_known", "rod_length_sigma"),
     "joints": ("noise_sigma", "limits", "quantum"),
     "fixture": ("id", "centre", "kind", "group"),

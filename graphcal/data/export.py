@@ -220,8 +220,8 @@ def _check_same_nominal(path: Path, data: Mapping[str, Any], model: RobotModel, 
     for name in model.parameter_names:
         recorded, given = float(params[name]["nominal"]), model.value(name)
         if not math.isclose(recorded, given, rel_tol=NOMINAL_TOLERANCE, abs_tol=NOMINAL_TOLERANCE):
-            raise GraphcalError(f"{path}: {param('nominal')} {spec} has {name} = {given:.9g}, the result was solved from a "
-                                f"nominal {name} = {recorded:.9g}: not the robot it was solved for")
+            raise GraphcalError(f"{path}: {param('nominal')} {spec} has {name} = {given:.9g}, the result was solved "
+                                f"from a nominal {name} = {recorded:.9g}: not the robot it was solved for")
 
 
 def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | None = None, *,
@@ -411,7 +411,8 @@ def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:
         lines.append(f'    <child link="{links[i + 1]}"/>')
         lines.append(f"    {_origin_xml(origin)}")
         lines.append('    <axis xyz="0 0 1"/>')
-        lines.append(f'    <limit lower="{repr(model.lower[i])}" upper="{repr(model.upper[i])}" effort="0" velocity="0"/>')
+        lines.append(f'    <limit lower="{repr(model.lower[i])}" upper="{repr(model.upper[i])}" effort="0" '
+                     'velocity="0"/>')
         lines.append("  </joint>")
     lines.append('  <joint name="ball_joint" type="fixed">')
     lines.append(f'    <parent link="{links[-2]}"/>')
@@ -451,7 +452,8 @@ def changes_table(
         lines.append(f"# {c}: {FORMULAS[c]}")
     lines.append("# Values in mm (lengths) and deg (angles); change = calibrated - nominal in um and mrad.")
     width = max(10, *(len(n) for n in names))
-    lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
+    lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} "
+                 f"{'stddev':>10}")
     for name in names:
         angle = is_angle(name)
         # a Hayati rotation one of the two models does not declare is zero in it

@@ -25,7 +25,8 @@ def check_setup(toml_path: Path, robot: RobotModel, rod_length: float, fixtures:
     """Refuse a rod length (m, 0: no rod), fixtures (``.id``, ``.centre`` m), fixture distances (``.between``,
     ``.distance`` m) or joint noise (rad, per joint) no cell, or no cell of ``robot``, can have."""
     values = [(ROD, rod_length, "[ballbar] rod_length")] if rod_length else []
-    values += [(POSITION, c, f"[[fixture]] id {f.id}: centre {x}") for f in fixtures for x, c in zip("xyz", f.centre, strict=True)]
+    values += [(POSITION, c, f"[[fixture]] id {f.id}: centre {x}") for f in fixtures for x, c in zip("xyz", f.centre,
+                                                                                                     strict=True)]
     values += [(ROD, d.distance, f"[[fixture_distance]] {d.between[0]}-{d.between[1]}: distance") for d in distances]
     per_joint = len(set(noise)) > 1
     values += [(JOINT_NOISE, v, "[joints] noise_sigma" + (f"[{j + 1}]" if per_joint else "")) for j, v in enumerate(noise)]

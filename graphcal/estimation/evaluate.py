@@ -30,8 +30,9 @@ def with_poses(result: CalibrationResult, dataset: Dataset) -> CalibrationResult
     options = replace(result.problem_options, fixed=tuple(result.layout.fixed))
     problem = build_problem(dataset, options, check_scale=False)
     if problem.layout.estimated_names != result.names:
-        raise GraphcalError(f"{dataset.path}: the dataset's problem estimates {', '.join(problem.layout.estimated_names)}; "
-                            f"the result has {', '.join(result.names)}: not the dataset it was solved from")
+        raise GraphcalError(f"{dataset.path}: the dataset's problem estimates "
+                            f"{', '.join(problem.layout.estimated_names)}; the result has {', '.join(result.names)}: "
+                            "not the dataset it was solved from")
     values = values_from_vector(problem, result.estimates)
     residuals, z = problem.pose_residuals(values)
     jac, _ = problem.whitened_jacobian(values, robust=True, weak=False)

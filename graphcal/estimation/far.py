@@ -70,8 +70,8 @@ def _cause(result: "CalibrationResult", values: dict[str, float]) -> str:
                 return (f"every length came out about {ratio:.3g} times nominal: the declared rod length "
                         f"({result.rod_length:.4g} m) is likely wrong, the data fit a rod of about "
                         f"{result.rod_length / ratio:.4g} m (or the lengths are in other units)")
-            return (f"every length came out about {ratio:.3g} times nominal: what fixes the scale ({scale or 'nothing'}) "
-                    "is likely wrong, or the lengths are in other units")
+            return (f"every length came out about {ratio:.3g} times nominal: what fixes the scale "
+                    f"({scale or 'nothing'}) is likely wrong, or the lengths are in other units")
     if any(values.get(fixture_names(f)[0]) is not None for f in result.fixture_guess):
         return ("check the fixture guesses (m, in the robot's base frame), the declared rod length and the robot "
                 "model (the right robot, joint zeros and directions)")

@@ -243,8 +243,8 @@ def prior_lines(result: "CalibrationResult") -> list[str]:
             verdict = "the prior"
         else:
             verdict = "the data (with help from the prior)" if info["ratio"] > 0.3 else "the data"
-        out.append(f"    {name + ':':<10} std {_short(info['stddev'], angle)}, {kind} {_short(info['prior_sigma'], angle)}, "
-                   f"ratio {info['ratio']:.3f}: {verdict}")
+        out.append(f"    {name + ':':<10} std {_short(info['stddev'], angle)}, {kind} "
+                   f"{_short(info['prior_sigma'], angle)}, ratio {info['ratio']:.3f}: {verdict}")
     if rest:
         out.append(f"    {len(rest)} {'more' if out else 'parameters'}, each ratio below {SHOWN_RATIO:g} "
                    f"(largest {max(rest):.2g}): the data")

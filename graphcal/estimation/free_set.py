@@ -114,8 +114,9 @@ def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tupl
                 return tuple(n for n in robot_names if n in fixed), reasons  # not the robot's: for the solve to report
             name = max(robot, key=order.index)
             fixed.append(name)
-            reasons[name] = (f"nearly dependent (scaled singular value {rank.singular_values[-1] / rank.singular_values[0]:.1e}"
-                             f"): {name} ~ {', '.join(n for n in group if n != name)}")
+            reasons[name] = ("nearly dependent (scaled singular value "
+                             f"{rank.singular_values[-1] / rank.singular_values[0]:.1e}): {name} ~ "
+                             f"{', '.join(n for n in group if n != name)}")
     return tuple(n for n in robot_names if n in fixed), reasons
 
 

@@ -174,7 +174,8 @@ def generalisation(result: CalibrationResult) -> Generalisation:
     reasons: list[tuple[str, str]] = []
     if not result.converged:
         signals["status"] = "doubtful"
-        reasons.append(("doubtful", f"the solve did not converge ({result.status}): its estimates are where LM stopped"))
+        reasons.append(("doubtful",
+                        f"the solve did not converge ({result.status}): its estimates are where LM stopped"))
     red, dof = result.reduced_chi2, result.dof
     limit = chi2_quantile(CHI2_QUANTILE, dof) / dof if dof > 0 else float("nan")
     basis = result.diagnostics.covariance_basis

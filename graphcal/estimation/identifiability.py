@@ -194,7 +194,8 @@ class Identifiability(Reportable):
         lines = [
             f"[[Identifiability]] at the {self.at}, {self.n_params} parameters, {self.n_rows} rows",
             f"    rank (SVD)           = {self.rank_svd} of {self.n_params} (relative tolerance {self.tolerance:g})",
-            f"    rank (pivoted QR)    = {self.rank_qr} of {self.n_params} (Khalil and Gautier; |R_ii| relative tolerance {self.tolerance:g})",
+            f"    rank (pivoted QR)    = {self.rank_qr} of {self.n_params} (Khalil and Gautier; |R_ii| relative "
+            f"tolerance {self.tolerance:g})",
             f"    full rank            = {'yes' if self.full_rank else 'no'}",
             f"    non-identifiable     = {len(self.non_identifiable)}: {', '.join(self.non_identifiable) or 'none'}",
         ]

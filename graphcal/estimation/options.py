@@ -136,8 +136,8 @@ class SolveOptions:
                                  "sigma finite and positive (m or rad)")
         fixed_with_prior = sorted({name for name, _, _ in self.priors} & set(self.fix))
         if fixed_with_prior:
-            raise SolveError(f"{', '.join(fixed_with_prior)}: {param('fix')} holds it at nominal and a prior estimates it; "
-                             "give one or the other")
+            raise SolveError(f"{', '.join(fixed_with_prior)}: {param('fix')} holds it at nominal and a prior estimates "
+                             "it; give one or the other")
 
 
 def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:

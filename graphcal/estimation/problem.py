@@ -315,7 +315,8 @@ class Problem:
 
 def _initial_values(layout: Layout, theta0: np.ndarray, start: Mapping[int, np.ndarray], rod0: float) -> gtsam.Values:
     """The starting state: theta, every fixture centre (m), the rod length (m) when it is a variable."""
-    x0 = np.concatenate([np.asarray(theta0, dtype=float), *(np.asarray(start[fid], dtype=float) for fid in layout.fixture_ids),
+    x0 = np.concatenate([np.asarray(theta0, dtype=float),
+                         *(np.asarray(start[fid], dtype=float) for fid in layout.fixture_ids),
                          [rod0] if layout.rod_free else []])
     initial = gtsam.Values()
     initial.insert(STATE_KEY, x0)

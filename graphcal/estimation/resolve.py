@@ -49,7 +49,8 @@ def _with_recorded_reasons(result: CalibrationResult, recorded: CalibrationResul
     """The re-solve holds the recorded fixed set as given; the reasons the first solve had for it (a fixed set
     chosen from the data, parameters held at nominal) come back from the recorded result."""
     if recorded.descriptions.get("chosen_fixed") and not result.descriptions.get("chosen_fixed"):
-        result = replace(result, descriptions={**result.descriptions, "chosen_fixed": recorded.descriptions["chosen_fixed"]})
+        result = replace(result,
+                         descriptions={**result.descriptions, "chosen_fixed": recorded.descriptions["chosen_fixed"]})
     held = recorded.diagnostics.held
     if held is not None and held.names and result.diagnostics.held is None:
         result = replace(result, diagnostics=replace(result.diagnostics, held=Held(tuple(held.names), recorded=True)))

@@ -338,7 +338,8 @@ class CalibrationResult(Reportable):
     def prior_shares(self) -> dict[str, dict[str, float | bool | str]]:
         """Per robot parameter with a prior: std, prior std, their ratio, weak or not, and whether the data or
         the prior determined it (:func:`graphcal.estimation.priors.prior_shares`)."""
-        return prior_shares(dict(zip(self.names, self.stddev.tolist(), strict=True)), self.prior_sigma, self.weak_prior_names)
+        return prior_shares(dict(zip(self.names, self.stddev.tolist(), strict=True)), self.prior_sigma,
+                            self.weak_prior_names)
 
     def non_identifiable(self) -> tuple[str, ...]:
         """Free quantities in the null space, or with a std above 1 mm / 1 mrad."""

@@ -166,7 +166,8 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
     tied, held = r.diagnostics.tied, r.diagnostics.held
     out.update({
         "parameters": params,
-        "rod_length": {"estimate": r.rod_length, "stddev": json_number(r.rod_length_std), "fixed": not r.layout.rod_free},
+        "rod_length": {"estimate": r.rod_length, "stddev": json_number(r.rod_length_std),
+                       "fixed": not r.layout.rod_free},
         "fixtures": fixtures,
         "residual_rms": r.residual_rms,
         "iterations": r.iterations,
@@ -216,7 +217,8 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
         "excluded_rows": list(r.excluded_rows),
         "spring_constants": r.spring_constants(),
         "reduced_chi2_inliers": json_number(r.reduced_chi2_inliers),
-        "correlation": {"names": list(r.names), "matrix": [[json_number(v) for v in row] for row in r.correlation_matrix]},
+        "correlation": {"names": list(r.names),
+                        "matrix": [[json_number(v) for v in row] for row in r.correlation_matrix]},
         "diagnostics": r.diagnostics.to_json(),
         "checks": {"generalisation": r.generalisation.to_json()},
         **({"predicted_held_out": r.held_out.to_json()} if r.held_out is not None else {}),

@@ -363,8 +363,8 @@ def describe(setup: Setup) -> dict[str, str]:
             if options.noise == "isotropic"
             else "per pose, joint noise propagated through the joint Jacobian at the current parameters"
             + (" incl. stiffness-correction variance" if dataset.dynamics is not None else "")
-            + (f"; socket poses: full 3x3 covariance plus {options.socket_sigma * (options.noise_scale or 1.0) * 1e6:.0f}"
-               " um seating error per axis"
+            + ("; socket poses: full 3x3 covariance plus "
+               f"{options.socket_sigma * (options.noise_scale or 1.0) * 1e6:.0f} um seating error per axis"
                if setup.has_socket else "")
             + (f"; scaled by {options.noise_scale:.4g} from the data (robust scale of the whitened residuals)"
                if options.noise_scale not in (None, 1.0) else "")

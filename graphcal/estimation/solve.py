@@ -82,7 +82,8 @@ def _covariance(problem: Problem, values: gtsam.Values) -> np.ndarray:
     """
     jac, res = problem.whitened_jacobian(values, robust=True)
     linear = gtsam.GaussianFactorGraph()
-    linear.add(gtsam.JacobianFactor(STATE_KEY, np.asarray(jac), -np.asarray(res), gtsam.noiseModel.Unit.Create(res.size)))
+    linear.add(gtsam.JacobianFactor(STATE_KEY, np.asarray(jac), -np.asarray(res),
+                                    gtsam.noiseModel.Unit.Create(res.size)))
     return np.array(gtsam.Marginals(linear, values).marginalCovariance(STATE_KEY))
 
 
@@ -525,7 +526,8 @@ def _conclude(state: Fit, start: Start, diagnostics: Diagnostics) -> Calibration
     if options.robust == "none":
         basis = CovarianceBasis("reduced chi-square", float(np.sum(plain**2)) / max(plain.size - len(names), 1))
     else:  # outliers must not inflate the scale: use the inliers
-        basis = CovarianceBasis("inlier reduced chi-square", inlier_reduced_chi2(plain[: problem.n_pose_rows], len(names)))
+        basis = CovarianceBasis("inlier reduced chi-square",
+                                inlier_reduced_chi2(plain[: problem.n_pose_rows], len(names)))
     red, mode = basis.value, options.covariance_scale
     scale = red if (mode == "always" or (mode == "auto" and red > 1.0)) and np.isfinite(red) else 1.0
 
@@ -541,4 +543,5 @@ def _conclude(state: Fit, start: Start, diagnostics: Diagnostics) -> Calibration
     if status is not Status.CONVERGED:
         message += _stuck(problem, start, values, final_error, rank)
     return _result(problem, values, status=status, message=message, covariance=covariance * scale, scale=scale,
-                   final_step=final_step, rank=rank, **{**common, "diagnostics": replace(diagnostics, covariance_basis=basis)})
+                   final_step=final_step, rank=rank,
+                   **{**common, "diagnostics": replace(diagnostics, covariance_basis=basis)})

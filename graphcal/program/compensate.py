@@ -230,7 +230,8 @@ def _joint_degrees(values: list[float], n: int, what: str) -> np.ndarray:
     q = np.radians(values[:n])
     for j, (deg, rad) in enumerate(zip(values, q, strict=True)):
         if JOINT_ANGLE.problem(rad, "") is not None:
-            raise ProgramError(f"{what}: axis {j + 1} {deg:.6g} deg is not a plausible joint angle ({JOINT_ANGLE.reason})")
+            raise ProgramError(f"{what}: axis {j + 1} {deg:.6g} deg is not a plausible joint angle "
+                               f"({JOINT_ANGLE.reason})")
     return q[None]
 
 

@@ -57,7 +57,8 @@ def route(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarra
     out: list[np.ndarray] = []
     points = [a, *ways, b]
     legs = list(zip(points[:-1], points[1:], strict=True))
-    for k, ((start, end), (leg, tried)) in enumerate(zip(legs, _joins(model, centre, rod_length, legs, options), strict=True)):
+    for k, ((start, end), (leg, tried)) in enumerate(zip(legs, _joins(model, centre, rod_length, legs, options),
+                                                         strict=True)):
         if leg is None:
             leg, leg_why = _join(model, centre, rod_length, start, end, options, tried)
             if leg is None:

@@ -237,7 +237,8 @@ def with_both_wrists(program: Program, model: RobotModel, options: ProgramOption
     again = np.cumsum(np.concatenate([[0], program.passes[rows][1:] != program.passes[rows][:-1]]))
     note = ("; ".join(notes) + " (the other passes run in both configurations)") if notes else ""
     return replace(
-        program, joints=np.vstack([program.joints, flipped]), kinds=program.kinds + tuple(program.kinds[i] for i in rows),
+        program, joints=np.vstack([program.joints, flipped]),
+        kinds=program.kinds + tuple(program.kinds[i] for i in rows),
         spiral=np.concatenate([program.spiral, np.where(program.spiral[rows] >= 0, program.spiral[rows] + k, -1)]),
         target=np.concatenate([program.target, program.target[rows] + n]), n_planned=2 * n,
         unreachable=program.unreachable + shifted, path=None,

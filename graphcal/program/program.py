@@ -555,7 +555,8 @@ def _program_rows(path: Path, header: list[str], qcols: list[str], rows: list) -
 def _checked_header(path: Path, meta: dict, rod: float, fixture: tuple, q: np.ndarray, rows: list, qcols: list
                     ) -> tuple[float, float, float] | None:
     """The program CSV's rod, fixture and joints checked against the plausibility table; its tool (m) or None."""
-    for found in (ROD.problem(rod, "rod_length"), *(POSITION.problem(v, f"fixture {c}") for c, v in zip("xyz", fixture, strict=True))):
+    for found in (ROD.problem(rod, "rod_length"),
+                  *(POSITION.problem(v, f"fixture {c}") for c, v in zip("xyz", fixture, strict=True))):
         if found is not None:
             raise ProgramError(f"{path}: '# {found.split(' ', 1)[0]} = ...' line: {found}")
     big = np.abs(q) > JOINT_ANGLE.high

@@ -70,7 +70,8 @@ def _support(options: RecordOptions, axes: int, head: str) -> list[str]:
         leave = [f"        SetDO {out_signal}, 0;", f"        WaitDI {in_signal}, 0;"]
     else:
         take = [f"        TPWrite {_string('graphcal: take the ball-bar, then press Start')};", "        Stop;"]
-        leave = [f"        TPWrite {_string('graphcal: press Start once the ball-bar is in its dock')};", "        Stop;"]
+        leave = [f"        TPWrite {_string('graphcal: press Start once the ball-bar is in its dock')};",
+                 "        Stop;"]
     where = f"{options.host}:{options.port}"
     cells = [f"gcValue(gcNow.robax.rax_{i + 1})" for i in range(axes)]
     if options.torques:

@@ -356,7 +356,8 @@ def _advance(state: _Pass, model: RobotModel, dock: np.ndarray, group: np.ndarra
             state.end = known
             break
         dropped = state.segments.pop()
-        state.lost.append(Unreachable(dropped[2][-1], "spiral", spiral, f"no move from it to the end dock ({known[1]})"))
+        state.lost.append(Unreachable(dropped[2][-1], "spiral", spiral,
+                                      f"no move from it to the end dock ({known[1]})"))
         state.lost += [Unreachable(t, "transport", -1, "a via-point to a pose left out") for t in dropped[2][:-1]]
     return None
 
@@ -394,7 +395,8 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             _advance(state.copy(), model, dock, group, options.limit_margin, spiral, ahead, rank)
         except _Enough:
             pass
-        for (a, b), found in zip(pending, solve_moves(model, centre, rod_length, list(pending.values()), options), strict=True):
+        for (a, b), found in zip(pending, solve_moves(model, centre, rod_length, list(pending.values()), options),
+                                 strict=True):
             memo[(*key, a, b)] = found
     vias, why = state.end
     segments, lost, planned = state.segments, state.lost, state.planned

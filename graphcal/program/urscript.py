@@ -69,7 +69,8 @@ def urscript_program(program: Program, options: RecordOptions, name: str = "grap
         out, inp = (_port(s) for s in options.tool_changer)
         take = [f"    set_standard_digital_out({out}, True)", f"    while not get_standard_digital_in({inp}):",
                 "      sync()", "    end"]
-        leave = ["    textmsg(text)", f"    set_standard_digital_out({out}, False)", f"    while get_standard_digital_in({inp}):",
+        leave = ["    textmsg(text)", f"    set_standard_digital_out({out}, False)",
+                 f"    while get_standard_digital_in({inp}):",
                  "      sync()", "    end"]
     else:
         take = [f"    popup({_text('graphcal: take the ball-bar, then OK')}, \"graphcal\", blocking=True)"]

@@ -75,8 +75,8 @@ def parse_address(text: str, allow_remote: bool = False) -> tuple[str, int]:
             return host, int(port)
         raise RecordError(f"{param('listen')} {shown(text)}: '{shown(host)}' is not an IP address (or localhost)") from None
     if not loopback and not allow_remote:
-        raise RecordError(f"{param('listen')} {shown(text)}: {host} is not a loopback address; the server accepts other "
-                          f"machines only when asked ({param('allow_remote')})")
+        raise RecordError(f"{param('listen')} {shown(text)}: {host} is not a loopback address; the server accepts "
+                          f"other machines only when asked ({param('allow_remote')})")
     return host, int(port)
 
 
@@ -107,7 +107,8 @@ def _escaped(text: str) -> str:
     return shown(text, None)
 
 
-def check_options(update_every: int = UPDATE_EVERY, update_seconds: float | None = None, idle_timeout: float = IDLE_TIMEOUT,
+def check_options(update_every: int = UPDATE_EVERY, update_seconds: float | None = None,
+                  idle_timeout: float = IDLE_TIMEOUT,
                   **_: object) -> None:
     """Refuse a live-update interval or an idle timeout the server cannot keep, naming the parameter."""
     if isinstance(update_every, bool) or not isinstance(update_every, int) or update_every < 1:

@@ -275,7 +275,8 @@ def render_outputs(
         out.update({md_path.parent / name: data for name, data in files.items()})
         out[md_path] = text
     if html_path is not None:
-        out[html_path] = render_html(report_title(result), report_subtitle(result), report_sections(result, dataset, ident),
+        out[html_path] = render_html(report_title(result), report_subtitle(result),
+                                     report_sections(result, dataset, ident),
                                      images)
     return out
 

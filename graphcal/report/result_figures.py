@@ -119,7 +119,8 @@ def crossval_figure(cv: CrossValidation) -> Figure:
     nominal = cv.folds["nominal_consistency"].median() * 1e6
     ax.axhline(nominal, color="grey", ls="--", label=f"nominal model (median {nominal:.0f} um)")
     floor = cv.folds["floor"].median() * 1e6
-    ax.axhline(floor, color="tab:green", ls=":", label=f"floor: each placement fitted to itself (median {floor:.0f} um)")
+    ax.axhline(floor, color="tab:green", ls=":",
+               label=f"floor: each placement fitted to itself (median {floor:.0f} um)")
     ax.set_ylabel("held-out consistency [um]")
     ax.set_yscale("log")
     ax.legend()

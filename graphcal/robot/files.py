@@ -73,8 +73,8 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
     if has_urdf_suffix(path):
         if tip is None:
             links = ", ".join(link.name for link in parse(path).links)
-            raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, {param('tip')}): "
-                             f"the link of the ball centre (links: {links})")
+            raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, "
+                             f"{param('tip')}): the link of the ball centre (links: {links})")
         if inertials is None:
             return check_dimensions(robot_from_urdf(path, tip, base), str(path))
         given = load_inertials(inertials, base_dir)
@@ -375,5 +375,6 @@ def load_inertials(spec: str | Path, base_dir: Path | str | None = None) -> Iner
     masses = {name: (m, c) for name, m, c in zip(names, model.mass, model.com, strict=True)}
     compliance = {}
     if model.compliance is not None and model.compliance_sigma is not None:
-        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma, strict=True)}
+        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma,
+                                                           strict=True)}
     return Inertials(str(spec), masses, compliance)

@@ -316,7 +316,8 @@ class Simulation:
         if self.stations is not None and looks_like_path(self.spec.positioner):  # carried, as the robot file is
             files["positioner.toml"] = Path(self.spec.positioner)
             dataset = replace(dataset, config={**dataset.config,
-                                               "positioner": {**dataset.config["positioner"], "model": "positioner.toml"}})
+                                               "positioner": {**dataset.config["positioner"],
+                                                              "model": "positioner.toml"}})
         files["truth.json"] = json.dumps(self.truth(), indent=2) + "\n"
         files["truth_poses.csv"] = self.truth_csv()
         return write_dataset(dataset, outdir, overwrite=overwrite, inputs=[*self.input_files, *inputs],
@@ -368,8 +369,8 @@ def _check_set_up_values(spec: SimulationSpec) -> None:
     if not (np.isfinite(spec.torque_noise) and spec.torque_noise >= 0):
         raise GraphcalError(f"{param('torque_noise')} must be zero or more (N m), got {spec.torque_noise}")
     if spec.friction and not spec.gravity:
-        raise GraphcalError(f"{param('friction')} puts friction into the motor torques: it needs {param('gravity')} (the "
-                            "torques)")
+        raise GraphcalError(f"{param('friction')} puts friction into the motor torques: it needs {param('gravity')} "
+                            "(the torques)")
     if spec.friction and not (np.isfinite(spec.joint_speed) and spec.joint_speed > 0):
         raise GraphcalError(f"{param('joint_speed')} must be positive (rad/s), got {spec.joint_speed}")
     if not (np.isfinite(spec.quantum) and spec.quantum >= 0):

@@ -27,7 +27,8 @@ from graphcal.simulation.shadow import Simulation
 def simulate_station_programs(programs: ProgramLike | Sequence[ProgramLike], positioner: str,
                               stations: Sequence[Sequence[float]], gimbal: Sequence[float], *,
                               errors: Mapping[str, float] | None = None,
-                              positioner_errors: Mapping[str, float] | None = None, noise: float | Sequence[float] = 1e-4,
+                              positioner_errors: Mapping[str, float] | None = None,
+                              noise: float | Sequence[float] = 1e-4,
                               positioner_noise: float = 0.0, seed: int = 1, rod_length: float | None = None,
                               fixture_guess_error: float = 3e-3) -> Simulation:
     """The programs (one per station, in order) run by the shadow robot on the true positioner; lengths in m,
@@ -44,8 +45,8 @@ def simulate_station_programs(programs: ProgramLike | Sequence[ProgramLike], pos
         off = float(np.linalg.norm(np.asarray(prog.fixture, dtype=float) - centre))
         if off > 1e-6:
             raise GraphcalError(f"program {k + 1}: its fixture is {off * 1e3:.3f} mm from the gimbal at station "
-                                f"{k + 1} {plan.stations[k].tolist()} rad; plan it for its station ({param('positioner')}, "
-                                f"{param('stations')}, {param('gimbal')})")
+                                f"{k + 1} {plan.stations[k].tolist()} rad; plan it for its station "
+                                f"({param('positioner')}, {param('stations')}, {param('gimbal')})")
     sim = simulate_program(progs, errors=errors, noise=noise, seed=seed, rod_length=rod_length,
                            fixtures=[tuple(c) for c in plan.centres], fixture_guess_error=fixture_guess_error)
     e_true = plan.stations[sim.fixture_id]

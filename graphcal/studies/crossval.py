@@ -233,8 +233,8 @@ class CrossValidation(Reportable):
         for size, group in t.groupby("train_size"):
             cal, nom = group["consistency"].mean(), group["nominal_consistency"].mean()
             worse = int((group["consistency"] > group["nominal_consistency"]).sum())
-            text = (f"trained on {int(size)}: calibrated {cal * 1e6:.1f} um against nominal {nom * 1e6:.1f} um held-out "
-                    f"(mean), {worse} of {len(group)} folds worse than nominal")
+            text = (f"trained on {int(size)}: calibrated {cal * 1e6:.1f} um against nominal {nom * 1e6:.1f} um "
+                    f"held-out (mean), {worse} of {len(group)} folds worse than nominal")
             if "verdict" in group:
                 counts = group.drop_duplicates("train")["verdict"].value_counts()
                 text += "; training fits " + ", ".join(f"{int(counts[v])} {v}" for v in GENERALISATION_VERDICTS
@@ -415,7 +415,8 @@ def with_predictions(table: pd.DataFrame) -> pd.DataFrame:
     for _, rows in out.groupby("train_size"):
         factors = model_error_factors(rows["consistency"].to_numpy(), rows["predicted_noise"].to_numpy(),
                                       rows["predicted_parameter"].to_numpy(),
-                                      [set(t.split("+")) | {h} for t, h in zip(rows["train"], rows["test"], strict=True)],
+                                      [set(t.split("+")) | {h} for t, h in zip(rows["train"], rows["test"],
+                                                                               strict=True)],
                                       list(rows["test"]))
         out.loc[rows.index, "model_error_factor"] = factors
     k = out["model_error_factor"].fillna(1.0)

@@ -59,8 +59,9 @@ class DynamicsComparison(Reportable):
 def dynamics_comparison(dataset: Dataset, options: SolveOptions = SolveOptions()) -> DynamicsComparison:
     """Identify ``dataset`` with its ``[dynamics]`` correction and again on the raw readings."""
     if dataset.dynamics is None:
-        raise SolveError(f"{dataset.path}: the comparison with and without the [dynamics] correction needs a [dynamics] block and "
-                         "torque columns")
+        raise SolveError(f"{dataset.path}: the comparison with and without the [dynamics] correction needs a "
+                         "[dynamics] block and torque columns")
     raw = replace(dataset, dynamics=None, q=dataset.q_measured)
-    return DynamicsComparison(without=solve(raw, replace(options, compliance=())), with_correction=solve(dataset, options))
+    return DynamicsComparison(without=solve(raw, replace(options, compliance=())),
+                              with_correction=solve(dataset, options))
 

@@ -136,7 +136,8 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
     rank = result.rank
     return Prediction(
         robot=progs[0].robot, n_poses=dataset.n_poses, noise=tuple(float(v) for v in sim.noise_sigma),
-        std={n: float(s) for n, s in zip(result.names, result.stddev, strict=True)}, rank=rank.rank, n_params=rank.n_params,
+        std={n: float(s) for n, s in zip(result.names, result.stddev, strict=True)}, rank=rank.rank,
+        n_params=rank.n_params,
         condition_number=rank.condition_number,
         observability=observability(rank.singular_values, result.n_poses), fixed=tuple(result.layout.fixed),
     )

@@ -257,7 +257,8 @@ def scattered(robot: str | RobotModel, fixture: Sequence[float] | None = None, r
             ref = reachable_reference(model, spec, centre, rod, poses, noise, options, n_draws, seed, tool, cell)
             aim = (f"({n_draws} drawn) for the smallest largest std / the std of {poses} random ones (every free "
                    "parameter)" + (f", blended {ref.blend:g} with one over the column norms for a scaled condition "
-                                   f"number under {CONDITION_AIM:g} (the bound's poses give {ref.chooser.condition(ref.chosen):.0f})"
+                                   f"number under {CONDITION_AIM:g} (the bound's poses give "
+                                   f"{ref.chooser.condition(ref.chosen):.0f})"
                                    if ref.blend else ""))
             program = planned_choice(ref.aimed, model, spec, centre, rod, poses, options, seed, aim,
                                      ref.aimed_chosen)

@@ -54,7 +54,8 @@ class Sensitivity(Reportable):
     def table(self) -> pd.DataFrame:
         """One row per parameter: its thesis mark and its change from the truth (m or rad; NaN when held fixed)."""
         names = list(self.marks)
-        return pd.DataFrame({"mark": [self.marks[n] for n in names], "moved": [self.moved.get(n, np.nan) for n in names]},
+        return pd.DataFrame({"mark": [self.marks[n] for n in names],
+                             "moved": [self.moved.get(n, np.nan) for n in names]},
                             index=pd.Index(names, name="name"))
 
     def report(self) -> str:

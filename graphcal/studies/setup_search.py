@@ -312,7 +312,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
     grid = _in_cell(_grid(box, steps), cell, rod_length)
-    total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine, 1 if n_fixtures == 2 else len(grid))
+    total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine,
+                                                                              1 if n_fixtures == 2 else len(grid))
                                                                             if choose and against_thesis else 0)
     total += min(max(refine, 1), len(grid)) if scatter and choose and against_thesis and n_fixtures == 1 else 0
     # the chains solved before the workers fork are theirs too (the candidates' guides, solved together)
@@ -402,7 +403,8 @@ def _search(robot, model: RobotModel, spec: str, grid: list, rod_length: float, 
     candidates = [(fixture, turn, replace(options, directions=turned(options.directions, turn)))
                   for fixture, turn in itertools.product(grid, turns)]
     bar.set_postfix_str("the candidates' IK, together")
-    _solve_guides(model, [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
+    _solve_guides(model,
+                  [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
                   rod_length, options)
     planned = [submit(_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
                for fixture, _, turned_options in candidates]

@@ -264,8 +264,8 @@ def base_frame_from_points(motions: Mapping[str, np.ndarray], model: RobotModel,
     for a, u, b, w in (("x", dx, "y", dy), ("x", dx, "z", dz), ("y", dy, "z", dz)):
         cos = float(u @ w / (np.linalg.norm(u) * np.linalg.norm(w)))
         if abs(cos) > MAX_SKEW:
-            raise DatasetError(f"{source}: the {a} and {b} moves are {math.degrees(math.acos(np.clip(cos, -1, 1))):.3g} "
-                               "deg apart, not along two base axes")
+            raise DatasetError(f"{source}: the {a} and {b} moves are "
+                               f"{math.degrees(math.acos(np.clip(cos, -1, 1))):.3g} deg apart, not along two base axes")
     rotation = project_rotation(np.column_stack([dx, dy, dz / np.linalg.norm(dz)]))
     normal = c1.normal if c1.normal @ rotation @ a1 >= 0 else -c1.normal  # axis 1 along the model's
     c1 = Circle(c1.centre, normal, c1.radius, c1.rms, c1.arc, c1.n)

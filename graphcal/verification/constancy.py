@@ -262,7 +262,8 @@ class FixedPoint(Reportable):
         return {"points": int(d.size), "rms": float(np.sqrt(np.mean(d**2))), "max": float(d.max()),
                 "range_x": float(span[0]), "range_y": float(span[1]), "range_z": float(span[2]),
                 "within_band": self.within_band, "band": self.band,
-                **{f"noise_{c}": float(v) for c, v in zip("xyz", self.noise, strict=True)}, "noise_estimated": self.noise_estimated,
+                **{f"noise_{c}": float(v) for c, v in zip("xyz", self.noise, strict=True)},
+                "noise_estimated": self.noise_estimated,
                 **{f"drift_{c}": float(v) for c, v in zip("xyz", self.drift, strict=True)}, "changed": self.changed}
 
     def table(self) -> pd.DataFrame:

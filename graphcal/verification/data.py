@@ -278,7 +278,8 @@ def load_verification(path: Path | str) -> VerificationData:
         k, c = (int(v) for v in np.argwhere(big)[0])
         raise DatasetError(f"{table.where(k, POSITION_COLUMNS[c])}: {position[k, c]:.6g} m is not a measured "
                            f"position (more than {MAX_POSITION:g} m from the measurement frame's origin)")
-    table.check_plausible(position, POSITION_COLUMNS, TRACKER, "the positions look like mm: a verification CSV is in m (divide px, py, pz by 1000)")
+    table.check_plausible(position, POSITION_COLUMNS, TRACKER,
+                          "the positions look like mm: a verification CSV is in m (divide px, py, pz by 1000)")
     with np.errstate(over="ignore", invalid="ignore"):
         spread = np.linalg.svd(position - position.mean(axis=0), compute_uv=False)
     if spread[1] < 1e-6 * max(spread[0], 1e-300) or spread[0] < 1e-9:

@@ -167,7 +167,8 @@ class Verification(Reportable):
     def report(self) -> str:
         """The verification report as plain text: frames, Tables 5.5-5.7, improvement, ISO 9283 AP_p."""
         d = self.data
-        parts = [f"{d.n_poses} poses", "positions" + (" and orientations" if d.rotvec is not None else "") + " measured"]
+        parts = [f"{d.n_poses} poses",
+                 "positions" + (" and orientations" if d.rotvec is not None else "") + " measured"]
         if d.target is not None:
             parts.append(f"{len(np.unique(d.target))} targets, {d.n_repeated_targets} visited repeatedly")
         if self.compliance_applied and self.dynamics_source:
@@ -233,7 +234,8 @@ class Verification(Reportable):
             "notes": list(self.notes),
             # everything the report and the table are made of, to read the verification back (from_json)
             "state": {"data": plain(self.data),
-                      "results": [{**plain({f: getattr(r, f) for f in _ERROR_FIELDS}), "model": plain(r.model.to_dict())}
+                      "results": [{**plain({f: getattr(r, f) for f in _ERROR_FIELDS}),
+                                   "model": plain(r.model.to_dict())}
                                   for r in self.results]},
         }
 
