@@ -153,8 +153,8 @@ def main() -> None:
         work = Path(tmp)
         base = _extract(args.baseline, (work / "baseline"))
         current = ROOT if args.current is None else _extract(args.current, work / "current")
-        print(f"baseline {args.baseline} (git archive), current {args.current or ROOT}; CPU = user + system s of the child; "
-              f"load average {os.getloadavg()[0]:.1f}")
+        print(f"baseline {args.baseline} (git archive), current {args.current or ROOT}; CPU = user + system s of the "
+              f"child; load average {os.getloadavg()[0]:.1f}")
         print(f"{'case':>14} {'code':>9} {'cpu s':>8} {'wall s':>8}  (best of the rounds)")
         for name in names:
             argv = cases[name]

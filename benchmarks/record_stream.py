@@ -131,8 +131,9 @@ def main() -> None:
             old_live, _, old_log = _run(lines, root / "sim" / "experiment.toml", root / "live_baseline",
                                         "--update-every", str(args.every), tree=tree)
             old = np.array([ms for _, ms in _updates(old_log)])
-            print(f"  baseline {args.baseline}: {n / old_live:7.0f} poses/s, {len(old)} updates, median {np.median(old):.0f} "
-                  f"ms, total update time {old.sum() / 1e3:.1f} s; current/baseline total {total / old.sum():.3f}")
+            print(f"  baseline {args.baseline}: {n / old_live:7.0f} poses/s, {len(old)} updates, median "
+                  f"{np.median(old):.0f} ms, total update time {old.sum() / 1e3:.1f} s; current/baseline total "
+                  f"{total / old.sum():.3f}")
 
 
 if __name__ == "__main__":

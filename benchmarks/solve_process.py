@@ -54,7 +54,8 @@ def child_scipy(dataset: str, out: str, analytic: bool) -> None:
 
 
 #: the import baseline: a process that imports what ``graphcal solve`` imports, and stops
-IMPORTS = [sys.executable, "-c", "import graphcal.cli, graphcal.cli.solve, graphcal.data.dataset, graphcal.estimation.solve"]
+IMPORTS = [sys.executable, "-c",
+           "import graphcal.cli, graphcal.cli.solve, graphcal.data.dataset, graphcal.estimation.solve"]
 
 
 def run(argv: list[str]) -> tuple[float, float, float]:
@@ -92,7 +93,8 @@ def main() -> None:
         for n in (int(s) for s in args.sizes.split(",")):
             ds = Path(tmp) / f"n{n}"
             subprocess.run(graphcal + ["simulate", str(ds), "--robot", "irb140", "--poses", str(n), "--noise", "1e-4",
-                                       "--seed", str(n), "--errors", "thesis-5.2"], check=True, stdout=subprocess.DEVNULL)
+                                       "--seed", str(n), "--errors", "thesis-5.2"], check=True,
+                           stdout=subprocess.DEVNULL)
             runs = {
                 "graphcal": graphcal + ["solve", str(ds), "--json", str(Path(tmp) / "g.json")],
                 "scipy-jac": me + ["scipy-jac", str(ds), str(Path(tmp) / "j.json")],

@@ -38,7 +38,8 @@ def mdh_points(a, alpha, d, theta, tool, q):
 
 def named_points(values: dict[str, float], n_joints: int, q: np.ndarray) -> np.ndarray:
     """Tool points (N, 3), m, of the parameters ``values`` named as graphcal names them (``a1``, ``tool_x``)."""
-    a, alpha, d, theta = (np.array([values[f"{k}{i + 1}"] for i in range(n_joints)]) for k in ("a", "alpha", "d", "theta"))
+    a, alpha, d, theta = (np.array([values[f"{k}{i + 1}"] for i in range(n_joints)]) for k in ("a", "alpha", "d",
+                                                                                               "theta"))
     return mdh_points(a, alpha, d, theta, [values["tool_x"], values["tool_y"], values["tool_z"]], q)
 
 

@@ -96,7 +96,8 @@ def test_tracker_positions_in_mm_are_named(tmp_path, capsys):
     table = pd.read_csv(tmp_path / "m.csv")
     table[["px", "py", "pz"]] *= 1000.0
     table.to_csv(tmp_path / "mm.csv", index=False)
-    one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "mm.csv"], "look like mm", "divide px, py, pz by 1000")
+    one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "mm.csv"], "look like mm",
+                   "divide px, py, pz by 1000")
     assert main(["verify", str(tmp_path / "r.json"), str(tmp_path / "m.csv")]) == 0
 
 

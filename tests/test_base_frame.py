@@ -105,7 +105,8 @@ def test_base_frame_writes_the_file_verify_reads(tmp_path, capsys):
     rng = np.random.default_rng(5)
     q = rng.uniform(-0.5, 0.5, (12, 6))
     p = forward(MODEL, q)[:, :3, 3] @ rotation.T + translation
-    rows = ["q1,q2,q3,q4,q5,q6,px,py,pz"] + [",".join(repr(float(v)) for v in [*a, *b]) for a, b in zip(q, p, strict=True)]
+    rows = ["q1,q2,q3,q4,q5,q6,px,py,pz"] + [",".join(repr(float(v)) for v in [*a, *b]) for a, b in zip(q, p,
+                                                                                                        strict=True)]
     (tmp_path / "v.csv").write_text("\n".join(rows) + "\n")
     assert main(["verify", "irb140", str(tmp_path / "v.csv"), "--base-frame", str(out)]) == 0
     report = capsys.readouterr().out

@@ -220,7 +220,8 @@ def test_socket_seating_error_enters_the_noise_model(tmp_path):
     seated = solve(ds, SolveOptions(robust="none", socket_sigma=1e-4))
     assert 0.8 < seated.reduced_chi2 < 1.25
     assert "100 um seating error per axis" in seated.report()
-    z = np.array([(seated.identified.value(n) - true.value(n)) / s for n, s in zip(seated.names, seated.stddev, strict=True)
+    z = np.array([(seated.identified.value(n) - true.value(n)) / s for n, s in zip(seated.names, seated.stddev,
+                                                                                   strict=True)
                   if n in true.parameter_names])
     assert np.max(np.abs(z)) < 4 and 0.5 < np.sqrt(np.mean(z**2)) < 1.5
     joints_only = solve(ds, SolveOptions(robust="none", socket_sigma=0.0))
@@ -357,8 +358,9 @@ def test_real_panda_graphcal_against_an_independent_least_squares_fit(tmp_path):
     for size in (1, 4):
         ours = t[t.train_size == size]
         theirs = np.array([ref[size, tr, te] for tr, te in zip(ours.train, ours.test, strict=True)])
-        print(f"train on {size}: graphcal {ours.consistency.mean() * 1e6:.0f} / {ours.consistency.median() * 1e6:.0f} um,"
-              f" independent least squares {theirs.mean() * 1e6:.0f} / {np.median(theirs) * 1e6:.0f} um (mean/median)")
+        print(f"train on {size}: graphcal {ours.consistency.mean() * 1e6:.0f} / {ours.consistency.median() * 1e6:.0f} "
+              f"um, independent least squares {theirs.mean() * 1e6:.0f} / {np.median(theirs) * 1e6:.0f} um "
+              "(mean/median)")
         # at least as good with the same free set (weak priors, the estimated seating error, Huber)
         assert ours.consistency.median() <= np.median(theirs)
         assert ours.consistency.mean() <= theirs.mean()

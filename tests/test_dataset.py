@@ -241,7 +241,8 @@ def test_semicolon_separated_poses_csv_gets_a_hint(capsys, dataset_dir):
 def test_tab_separated_poses_csv_gets_a_hint(capsys, dataset_dir):
     csv = dataset_dir / "poses.csv"
     csv.write_text(csv.read_text().replace(",", "\t"))
-    one_line_error(capsys, ["info", dataset_dir], "poses.csv", "looks tab-separated: graphcal reads comma-separated CSV")
+    one_line_error(capsys, ["info", dataset_dir], "poses.csv",
+                   "looks tab-separated: graphcal reads comma-separated CSV")
 
 
 def test_a_bom_in_poses_csv_is_tolerated(dataset_dir):

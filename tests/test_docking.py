@@ -43,7 +43,8 @@ def test_between_passes_the_tool_backs_off_the_docked_ball_and_approaches_the_ne
         assert np.abs(moved[:, :3, :3] - dock[:3, :3]).max() < 1e-9  # the tool's orientation held
         # backed off along the tool's own axis, away from the fixture
         assert np.abs(moved[:, :3, 3] - (dock[:3, 3] - away[:, None] * dock[:3, 2])).max() < 1e-9
-    assert np.allclose(docked.joints[k - 1], program.joints[k - 1]) and np.allclose(docked.joints[-1], program.joints[-1])
+    assert np.allclose(docked.joints[k - 1], program.joints[k - 1]) and np.allclose(docked.joints[-1],
+                                                                                    program.joints[-1])
     # the ball-bar is let go at the end dock: the retract belongs to the next pass, in the old wrist configuration
     assert docked.passes[k] == 1 and docked.wrist[k] == docked.wrist[k - 1] != docked.wrist[k + steps]
     # planned indices numbered on: every one either a target or a target left out, none twice

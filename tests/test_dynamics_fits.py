@@ -339,7 +339,8 @@ def test_clamping_file_in_degrees_is_refused(tmp_path, capsys):
     data = simulate_clamping(TABLE_5_1, 0.02, np.random.default_rng(0))
     path = tmp_path / "clamp_deg.csv"
     text = ["joint,motor_position,motor_torque"] + [
-        f"{j},{float(np.degrees(p))!r},{float(t)!r}" for j, p, t in zip(data.joint, data.position, data.torque, strict=True)]
+        f"{j},{float(np.degrees(p))!r},{float(t)!r}" for j, p, t in zip(data.joint, data.position, data.torque,
+                                                                        strict=True)]
     path.write_text("\n".join(text) + "\n")
     one_line_error(capsys, ["clamping", path], "clamp_deg.csv", "column 'motor_position'", "joint 1",
                    "looks like degrees; the file must be in rad")

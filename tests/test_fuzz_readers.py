@@ -225,7 +225,8 @@ def test_fuzz_dataset(tmp_path_factory, good, target, damage_list, changes):
 def test_fuzz_program_csv(tmp_path_factory, good, damage_list):
     from graphcal.program.program import load_program
 
-    read_or_refuse(lambda p: load_program(p).report(), _case(tmp_path_factory, good, "program", damage_list, None, "csv"))
+    read_or_refuse(lambda p: load_program(p).report(),
+                   _case(tmp_path_factory, good, "program", damage_list, None, "csv"))
 
 
 @_settings(150)

@@ -62,7 +62,8 @@ def test_import_graphcal_is_cheap_and_every_public_name_resolves():
 
 
 def test_the_wheel_holds_every_subpackage_and_data_file(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path), str(ROOT)],
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(tmp_path),
+                           str(ROOT)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     (wheel,) = tmp_path.glob("graphcal-*.whl")
@@ -144,7 +145,8 @@ def test_the_vendored_dataset_contract_matches_the_shared_one():
     assert ours.read_bytes() == shared.read_bytes(), "docs/dataset-format.md differs from ../shared/dataset-format.md"
 
 
-@pytest.mark.parametrize("argv", [["solve", "irb140_table52", "--json", "r.json"], ["simulate", "sim", "--poses", "50"]],
+@pytest.mark.parametrize("argv",
+                         [["solve", "irb140_table52", "--json", "r.json"], ["simulate", "sim", "--poses", "50"]],
                          ids=["solve", "simulate"])
 def test_solve_and_simulate_import_no_module_they_do_not_need(argv, tmp_path):
     """`graphcal solve DS --json OUT` and `graphcal simulate` import neither pandas, matplotlib nor scipy

@@ -75,10 +75,12 @@ def test_verify_refuses_to_overwrite_its_measurements(tmp_path, capsys):
     assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "sim")]) == 0
     capsys.readouterr()
     data = (tmp_path / "m.csv").read_bytes()
-    one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "m.csv", "--json", tmp_path / "m.csv"], "--json", "reads")
+    one_line_error(capsys, ["verify", tmp_path / "r.json", tmp_path / "m.csv", "--json", tmp_path / "m.csv"], "--json",
+                   "reads")
     assert (tmp_path / "m.csv").read_bytes() == data
     # a simulated file is not replaced without --overwrite; with it, it is
-    one_line_error(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", tmp_path / "sim"], "exists", "--overwrite")
+    one_line_error(capsys, ["simulate-verification", tmp_path / "m.csv", "--truth", tmp_path / "sim"], "exists",
+                   "--overwrite")
     assert (tmp_path / "m.csv").read_bytes() == data
     assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(tmp_path / "sim"),
                  "--seed", "9", "--overwrite"]) == 0
@@ -111,11 +113,13 @@ def test_an_output_that_is_a_directory_is_refused_before_any_work(ds, tmp_path, 
 
 def test_an_unwritable_output_is_one_line_and_nothing_is_written(ds, tmp_path, capsys):
     good = tmp_path / "good.json"
-    line = one_line_error(capsys, ["solve", ds, "--json", good, "--report", UNWRITABLE / "r.md"], "--report", "not writable")
+    line = one_line_error(capsys, ["solve", ds, "--json", good, "--report", UNWRITABLE / "r.md"], "--report",
+                          "not writable")
     assert "internal error" not in line
     assert not good.exists()
     one_line_error(capsys, ["simulate-clamping", UNWRITABLE / "c.csv"], "not writable")
-    one_line_error(capsys, ["program", "--csv", tmp_path / "p.csv", "--plot", UNWRITABLE / "p.png"], "--plot", "not writable")
+    one_line_error(capsys, ["program", "--csv", tmp_path / "p.csv", "--plot", UNWRITABLE / "p.png"], "--plot",
+                   "not writable")
     assert not (tmp_path / "p.csv").exists()
 
 

@@ -53,7 +53,8 @@ def _in_degrees(csv: Path, out: Path, scale: float = 180.0 / math.pi) -> Path:
         if header is None:
             header = cells
         else:
-            cells = [repr(float(c) * scale) if re.fullmatch(r"q\d+", h) else c for h, c in zip(header, cells, strict=True)]
+            cells = [repr(float(c) * scale) if re.fullmatch(r"q\d+", h) else c for h, c in zip(header, cells,
+                                                                                               strict=True)]
         lines.append(",".join(cells))
     out.write_text("\n".join(lines) + "\n")
     return out

@@ -47,7 +47,8 @@ def test_spirals_that_cannot_run_in_one_pass_run_in_several_each_from_the_dock_t
 
 
 def test_passes_and_notes_survive_the_csv_and_become_stops_in_rapid(tmp_path):
-    program = make_program("irb140", ISSUE_FIXTURE, ROD, ProgramOptions(wrist="both", spiral=SpiralOptions(spacing=0.03)))
+    program = make_program("irb140", ISSUE_FIXTURE, ROD,
+                           ProgramOptions(wrist="both", spiral=SpiralOptions(spacing=0.03)))
     assert program.n_passes == 6 and program.wrist.any()  # three passes, each again with the wrist flipped
     back = load_program(program.write_csv(tmp_path / "p.csv"))
     assert np.array_equal(back.passes, program.passes) and np.array_equal(back.wrist, program.wrist)
@@ -93,7 +94,8 @@ def test_the_greedy_choice_over_many_columns_matches_the_brute_force_one():
 
 
 def test_chosen_targets_beat_evenly_spaced_ones_and_keep_the_motion_fine(tmp_path):
-    pool = make_program("irb140", (0.35, -0.3, 0.2), ROD, ProgramOptions(wrist="both", spiral=SpiralOptions(spacing=0.01)))
+    pool = make_program("irb140", (0.35, -0.3, 0.2), ROD,
+                        ProgramOptions(wrist="both", spiral=SpiralOptions(spacing=0.01)))
     chosen = choose_recorded(pool, 200)
     assert chosen.n_recorded == 200 and chosen.incomplete == ""
     assert chosen.choice_note.startswith(f"200 of {pool.n_recorded} spiral targets recorded")

@@ -37,7 +37,8 @@ def test_program_positioner_flags_are_one_line_errors(tmp_path, capsys):
     one_line_error(capsys, [*base, "--station", "0,0", "--gimbal", "0.15,0,0.1", "--predict"], "--predict",
                    "graphcal plan")
     assert not (tmp_path / "p.mod").exists()
-    one_line_error(capsys, ["plan", tmp_path / "p.csv", "--station", "0,0"], "--station", "for programs on --positioner")
+    one_line_error(capsys, ["plan", tmp_path / "p.csv", "--station", "0,0"], "--station",
+                   "for programs on --positioner")
     one_line_error(capsys, ["plan", tmp_path / "p.csv", "--positioner", "positioner2"], "--station", "--gimbal")
 
 
@@ -82,7 +83,8 @@ def test_simulate_runs_station_programs_on_the_true_positioner(station_programs,
     paths = [p.write_csv(tmp_path / f"p{k}.csv") for k, p in enumerate(station_programs)]
     out = tmp_path / "sim"
     argv = ["simulate", str(out), *[a for p in paths for a in ("--program", str(p))], "--positioner", "positioner2",
-            *[f"--station={s[0]},{s[1]}" for s in STATIONS], "--gimbal", "0.15,0,0.1", "--positioner-noise", "1e-4", "--seed", "2"]
+            *[f"--station={s[0]},{s[1]}" for s in STATIONS], "--gimbal", "0.15,0,0.1", "--positioner-noise", "1e-4",
+            "--seed", "2"]
     assert main(argv) == 0
     assert "from 4 station program(s) on positioner2" in capsys.readouterr().out
     ds = load_dataset(out)

@@ -172,9 +172,10 @@ def test_the_dock_moves_import_no_scipy():
     import subprocess
     import sys
 
-    probe = ("import sys, numpy as np\nfrom graphcal.robot.files import load_robot\nfrom graphcal.robot.ik import pose_ik\n"
-             "from graphcal.robot.kinematics import forward\nm = load_robot('irb140')\nq = np.full((1, 6), 0.3)\n"
-             "f = forward(m, q)\nq2, ok = pose_ik(m, f[:, :3, 3], f[:, :3, :3], q + 0.05)\n"
+    probe = ("import sys, numpy as np\nfrom graphcal.robot.files import load_robot\n"
+             "from graphcal.robot.ik import pose_ik\nfrom graphcal.robot.kinematics import forward\n"
+             "m = load_robot('irb140')\nq = np.full((1, 6), 0.3)\nf = forward(m, q)\n"
+             "q2, ok = pose_ik(m, f[:, :3, 3], f[:, :3, :3], q + 0.05)\n"
              "print(bool(ok[0]), 'scipy.spatial' in sys.modules)")
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert run.stdout.split() == ["True", "False"], run.stderr[-2000:]

@@ -109,7 +109,8 @@ def _first_joint(text: str, old: str, new: str) -> str:
 @pytest.mark.parametrize(("edit", "needles"), [
     (lambda t: "joint = 3\n" + t.replace("[[joint]]", "[[other]]"), ("no [[joint]] tables",)),
     (lambda t: t.replace("[[joint]]", "joint = [1, 2]\n[[other]]"), ("joint 1 must be a [[joint]] table", "1")),
-    (lambda t: _first_joint(t, "limits_deg = [-170, 170]", "limits_deg = 5"), ("joint 1 'limits_deg'", "[lower, upper]")),
+    (lambda t: _first_joint(t, "limits_deg = [-170, 170]", "limits_deg = 5"),
+     ("joint 1 'limits_deg'", "[lower, upper]")),
     (lambda t: _first_joint(t, "limits_deg = [-170, 170]", "limits_deg = [1, 2, 3]"), ("[lower, upper]",)),
     (lambda t: _first_joint(t, "d = 0.352", "d = 1" + "0" * 400), ("joint 1 'd'", "integer of 401 digits")),
     (lambda t: _first_joint(t, "d = 0.352", "d = 1" + "0" * 5000), ("integer too long",)),

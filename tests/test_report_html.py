@@ -173,9 +173,9 @@ def test_every_axis_is_labelled_with_a_unit(solved):
 def test_plots_leave_pyplot_alone():
     code = (
         "import sys\n"
-        "from graphcal.data.dataset import load_dataset\nfrom graphcal.estimation.solve import solve\nfrom graphcal import figures\nfrom graphcal.report import plots\n"
-        f"ds = load_dataset('{BUNDLED}'); r = solve(ds)\n"
-        "figures.figure_png(plots.residual_index_figure(r))\n"
+        "from graphcal.data.dataset import load_dataset\nfrom graphcal.estimation.solve import solve\n"
+        "from graphcal import figures\nfrom graphcal.report import plots\n"
+        f"ds = load_dataset('{BUNDLED}'); r = solve(ds)\nfigures.figure_png(plots.residual_index_figure(r))\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -164,7 +164,8 @@ def test_outliers_listed_and_refit_excludes_them(tmp_path, capsys):
     assert sorted(data2["excluded_rows"]) == sorted(rows)
     assert data2["n_poses"] == 300 - len(rows)
     assert "[[Refit]] excluding" in text2
-    assert any(line.startswith("    excluded rows") and line.endswith(f"= {len(rows)}: " + ", ".join(map(str, sorted(rows))))
+    assert any(line.startswith("    excluded rows") and line.endswith(f"= {len(rows)}: " + ", ".join(map(str,
+                                                                                                         sorted(rows))))
                for line in text2.splitlines())
 
 

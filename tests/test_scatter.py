@@ -159,7 +159,8 @@ def test_the_first_tries_solved_together_give_each_move_its_own_reason():
                 continue
             seen.add(first if first == FINER else first.split(":")[0][:20])
             again = _join(model, centre, ROD, a, b, options, first)
-            assert again[1] == alone[1] and ((again[0] is None and alone[0] is None) or np.array_equal(again[0], alone[0]))
+            assert again[1] == alone[1] and ((again[0] is None and alone[0] is None) or np.array_equal(again[0],
+                                                                                                       alone[0]))
             if first != FINER:
                 assert alone[0] is None and alone[1] == first
     assert len(seen) >= 3, seen  # the cardan, the limits, finer via-points or a collision

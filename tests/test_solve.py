@@ -89,7 +89,8 @@ def test_fix_and_free_and_identification_block(tmp_path):
     ds = load_dataset("irb140_table52")
     result = solve(ds, SolveOptions(fix=("a6",), free=("tool_z",), ))
     assert "a6" in result.layout.fixed and "tool_z" not in result.layout.fixed
-    sim = simulate(SimulationSpec(n_poses=200, seed=3, fixed=("alpha6", "d1", "d3", "d5", "theta1", "theta5", "theta6", "a5")))
+    sim = simulate(SimulationSpec(n_poses=200, seed=3,
+                                  fixed=("alpha6", "d1", "d3", "d5", "theta1", "theta5", "theta6", "a5")))
     r2 = solve(load_dataset(sim.write(tmp_path / "fx")))
     assert r2.layout.fixed == ("a5", "alpha6", "d1", "d3", "d5", "theta1", "theta5", "theta6")
 
@@ -302,7 +303,8 @@ def test_covariance_is_gtsam_marginals_of_the_nonlinear_graph(tmp_path, case):
 
         ds, options = load_dataset(import_sockets(REAL, tmp_path / "panda")), SolveOptions()
     elif case == "prior+distance":
-        sim = simulate(SimulationSpec(robot="irb6640", n_poses=300, seed=8, fixtures=((1.6, 0.3, 0.4), (1.5, -0.4, 0.9)),
+        sim = simulate(SimulationSpec(robot="irb6640", n_poses=300, seed=8,
+                                      fixtures=((1.6, 0.3, 0.4), (1.5, -0.4, 0.9)),
                                       rod_length_known=False, distance_sigma=1e-5))
         ds = load_dataset(sim.write(tmp_path / "two"))
         options = SolveOptions(priors=(("a2", ds.robot.value("a2"), 1e-4),))

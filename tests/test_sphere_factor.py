@@ -158,13 +158,16 @@ def test_chunked_evaluation_matches_one_pass(kind, monkeypatch):
     theta0 = model.parameter_vector(names)
     if kind == "sphere":
         make = lambda: SphereBatch(_point_model(model, q, names), STATE_KEY, p + 7, slice(0, p), theta0,  # noqa: E731
-                                   {0: p, 1: p + 3}, fixture_of_pose, p + 6, 0.25, whiten=1.0 / rng.uniform(5e-5, 2e-4, 11))
+                                   {0: p, 1: p + 3}, fixture_of_pose, p + 6, 0.25,
+                                   whiten=1.0 / rng.uniform(5e-5, 2e-4, 11))
     else:
-        w = np.linalg.inv(np.linalg.cholesky(np.eye(3) * 1e-8 + np.einsum("nij,nkj->nik", *(2 * [rng.normal(0, 1e-4, (11, 3, 3))]))))
+        w = np.linalg.inv(np.linalg.cholesky(np.eye(3) * 1e-8 + np.einsum("nij,nkj->nik",
+                                                                          *(2 * [rng.normal(0, 1e-4, (11, 3, 3))]))))
         make = lambda: PointBatch(_point_model(model, q, names), STATE_KEY, p + 6, slice(0, p), theta0,  # noqa: E731
                                   {0: p, 1: p + 3}, fixture_of_pose, whiten=w)
     one = make()
-    x = np.concatenate([theta0 + rng.normal(0, 1e-3, p), [0.45, 0.1, 0.15, 0.4, -0.2, 0.3], [0.27] if kind == "sphere" else []])
+    x = np.concatenate([theta0 + rng.normal(0, 1e-3, p), [0.45, 0.1, 0.15, 0.4, -0.2, 0.3],
+                        [0.27] if kind == "sphere" else []])
     want = one.state_rows(_values(x)), one.residuals(_values(x))
     monkeypatch.setattr(batch_module, "CHUNK", 4)
     chunked = one.__class__.__new__(one.__class__)

@@ -59,7 +59,8 @@ def test_rpy_near_gimbal_lock_composes_back_to_rounding():
     for offset in (0.0, 1e-13, 1e-12, 1e-11, 1e-10, 1e-8, 1e-6):
         for sign in (1.0, -1.0):
             for _ in range(40):
-                exact = rpy_matrix((rng.uniform(-np.pi, np.pi), sign * (np.pi / 2 - offset), rng.uniform(-np.pi, np.pi)))
+                exact = rpy_matrix((rng.uniform(-np.pi, np.pi), sign * (np.pi / 2 - offset),
+                                    rng.uniform(-np.pi, np.pi)))
                 a = rpy_matrix(rng.uniform(-np.pi, np.pi, 3))
                 rot = a @ (a.T @ exact)  # the same rotation, with rounding in every entry
                 worst = max(worst, float(np.max(np.abs(rpy_matrix(matrix_rpy(rot)) - rot))))
@@ -77,7 +78,8 @@ def test_rpy_round_trip():
 
 def test_refusals_name_the_file_and_what_is_wrong(tmp_path):
     path = URDF / "panda.urdf"
-    with pytest.raises(ModelError, match=r"panda\.urdf: tip link 'nope' is not a link of this URDF \(links: panda_link0"):
+    with pytest.raises(ModelError,
+                       match=r"panda\.urdf: tip link 'nope' is not a link of this URDF \(links: panda_link0"):
         load_urdf(path, "nope")
     with pytest.raises(ModelError, match=r"tip link 'panda_link0' is not below the base link 'panda_link7' "
                                          r"\(links below it: panda_link8"):

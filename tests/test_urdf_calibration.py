@@ -167,7 +167,8 @@ def test_simulated_urdf_robots_recover_the_identifiable_origin_errors(tmp_path, 
     assert 0.8 <= float(np.mean(chi2)) <= 1.25, chi2
     # the fixed set is named with its dependency: the base's translations are the fixtures'
     base_joint = result.nominal.joint_names[0].replace("-", "_")
-    assert f"{base_joint}_x" in fixed and re.search(rf"{base_joint}_x ~ fixture0_x", result.descriptions["chosen_fixed"])
+    assert f"{base_joint}_x" in fixed and re.search(rf"{base_joint}_x ~ fixture0_x",
+                                                    result.descriptions["chosen_fixed"])
     assert all(reasons[p] for p in fixed)
     assert "fixed from the data" in result.report()
     assert json.loads(json.dumps(result.to_json()))["identifiability"]["fixed_from_data"]
@@ -366,7 +367,8 @@ def test_continuous_joints_simulate_round_trip_and_export(tmp_path, slider, caps
     assert main(["export", str(out), "--toml", str(tmp_path / "cal.toml")]) == 0
     calibrated = load_robot(tmp_path / "cal.toml")
     assert calibrated.upper[3] == np.inf and calibrated == replace(CalibrationResult.read(out).calibrated,
-                                                                   name=calibrated.name, description=calibrated.description,
+                                                                   name=calibrated.name,
+                                                                   description=calibrated.description,
                                                                    source=calibrated.source)
     ver = tmp_path / "ver.csv"
     assert main(["simulate-verification", str(ver), "--truth", str(ds.path), "--path", "random", "--poses", "30"]) == 0
@@ -376,8 +378,8 @@ def test_continuous_joints_simulate_round_trip_and_export(tmp_path, slider, caps
 
 def test_write_back_ignores_commented_out_xml(tmp_path, slider):
     text = slider.read_text().replace('<joint name="j2" type="revolute">',
-                                      '<!-- <joint name="j2" type="revolute"> an old one --><joint name="j2" type="revolute">'
-                                      '<!-- <origin xyz="9 9 9"/> -->')
+                                      '<!-- <joint name="j2" type="revolute"> an old one --><joint name="j2" '
+                                      'type="revolute"><!-- <origin xyz="9 9 9"/> -->')
     path = tmp_path / "commented.urdf"
     path.write_text(text)
     model = load_robot(path, tip="ball").with_errors({"j2_x": 1e-3, "j2_roll": 2e-3})
