@@ -85,7 +85,8 @@ def test_a_circle_fit_refuses_a_short_arc_and_a_line():
 
 
 def _write_tracker(path, points):
-    lines = ["motion,px,py,pz"] + [f"{m},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for m, pts in points.items() for p in pts]
+    lines = ["motion,px,py,pz"] + [f"{m},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for m, pts in points.items()
+                                   for p in pts]
     path.write_text("\n".join(lines) + "\n")
 
 

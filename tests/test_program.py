@@ -130,7 +130,8 @@ def test_program_speaks_the_result_protocol(programs):
     program = programs["irb140"]
     table = program.table()
     assert len(table) == program.n_targets and table.index.name == "index"
-    assert list(table.columns) == (["kind", "spiral", "target", "recorded", "wrist", "pass"] + [f"q{i}" for i in range(1, 7)]
+    assert list(table.columns) == (["kind", "spiral", "target", "recorded", "wrist", "pass"]
+                                   + [f"q{i}" for i in range(1, 7)]
                                    + ["sphere_error", "tool_tilt"])
     np.testing.assert_array_equal(table[[f"q{i}" for i in range(1, 7)]].to_numpy(), program.joints)
     assert tuple(table["kind"]) == program.kinds and table["recorded"].sum() == program.kinds.count("spiral")

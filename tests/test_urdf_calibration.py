@@ -145,7 +145,8 @@ def _recover(tmp_path, robot, tip, fixtures, rod, seed, n=500):
     truth = {p: sim.true.value(p) for p in model.parameter_names if p not in result.layout.fixed}
     for fid, centre in sim.fixtures.items():
         truth.update({f"fixture{fid}_{a}": float(c) for a, c in zip("xyz", centre, strict=True)})
-    z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)] for p, v in truth.items()}
+    z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)]
+         for p, v in truth.items()}
     return result, z, fixed, reasons
 
 

@@ -248,7 +248,8 @@ def add_solve_flags(p: argparse.ArgumentParser) -> None:
                    help="a URDF robot's link masses for --compliance from a built-in robot, robot TOML or URDF, "
                         "matched by link name")
     p.add_argument("--exclude-outliers", action="store_true",
-                   help="solve, then refit without the outliers (the poses the noise model does not explain; listed as excluded)")
+                   help="solve, then refit without the outliers (the poses the noise model does not explain; listed "
+                        "as excluded)")
 
 
 def inertials_spec(spec: str | None) -> str | None:

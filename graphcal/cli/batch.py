@@ -70,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "exit status 1 when any dataset failed.",
     )
     p.add_argument("datasets", nargs="+", metavar="DATASET",
-                   help="dataset directory, a glob pattern (quoted, so that the shell leaves it) or bundled dataset name")
+                   help="dataset directory, a glob pattern (quoted, so that the shell leaves it) or bundled "
+                        "dataset name")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--jobs", type=positive_int, default=1, metavar="N",
                    help="solve in N worker processes on this machine (default 1: in this process)")

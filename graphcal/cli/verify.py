@@ -17,7 +17,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from graphcal.verification.data import is_result_spec, load_models, load_verification
     from graphcal.verification.verify import verify
 
-    frame_files = [Path(v) for v in (args.base_frame, args.tool_offset, args.tool_rotation) if v and v.endswith(".toml")]
+    frame_files = [Path(v) for v in (args.base_frame, args.tool_offset, args.tool_rotation)
+                   if v and v.endswith(".toml")]
     check_outputs({"--plot": args.plot, "--json": args.json},
                   inputs=[args.verification, *spec_files(args.model), *frame_files])
     if is_result_spec(args.model):

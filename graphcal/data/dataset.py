@@ -277,7 +277,8 @@ def widened_limits(q: np.ndarray, robot: RobotModel, where: str) -> RobotModel:
     low, high = np.minimum(lower, q.min(axis=0)), np.maximum(upper, q.max(axis=0))
     for j in np.flatnonzero((low < lower - LIMIT_TOLERANCE) | (high > upper + LIMIT_TOLERANCE)):
         name = f" ({robot.joint_names[j]})" if robot.joint_names else ""
-        parts = [f"{side} limit {limit:.4g} rad by {abs(now - limit):.4g} rad ({math.degrees(abs(now - limit)):.1f} deg)"
+        parts = [f"{side} limit {limit:.4g} rad by {abs(now - limit):.4g} rad "
+                 f"({math.degrees(abs(now - limit)):.1f} deg)"
                  for side, limit, now in (("lower", lower[j], low[j]), ("upper", upper[j], high[j]))
                  if abs(now - limit) > LIMIT_TOLERANCE]
         warnings.warn(f"{where}: joint {j + 1}{name} reads beyond its {' and its '.join(parts)}: "

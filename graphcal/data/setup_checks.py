@@ -29,7 +29,8 @@ def check_setup(toml_path: Path, robot: RobotModel, rod_length: float, fixtures:
                                                                                                      strict=True)]
     values += [(ROD, d.distance, f"[[fixture_distance]] {d.between[0]}-{d.between[1]}: distance") for d in distances]
     per_joint = len(set(noise)) > 1
-    values += [(JOINT_NOISE, v, "[joints] noise_sigma" + (f"[{j + 1}]" if per_joint else "")) for j, v in enumerate(noise)]
+    values += [(JOINT_NOISE, v, "[joints] noise_sigma" + (f"[{j + 1}]" if per_joint else ""))
+               for j, v in enumerate(noise)]
     for table, value, what in dict.fromkeys(values):  # a noise given once is checked once
         table.check(value, f"{toml_path}: {what}", DatasetError)
     lengths = [(rod_length, "[ballbar] rod_length")]

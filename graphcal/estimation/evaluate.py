@@ -68,7 +68,8 @@ def result_dataset(result: CalibrationResult, path: Path | str) -> Dataset:
                             f"{dataset.path} no longer match its sha256; solve it again and write the result JSON anew")
     if result.has_poses:
         by_row = dict(zip(np.asarray(dataset.rows).tolist(), np.asarray(dataset.fixture_id).tolist(), strict=True))
-        wrong = [(int(r), int(f)) for r, f in zip(result.rows, result.fixture_id, strict=True) if by_row.get(int(r)) != int(f)]
+        wrong = [(int(r), int(f)) for r, f in zip(result.rows, result.fixture_id, strict=True)
+                 if by_row.get(int(r)) != int(f)]
         if wrong or len(set(result.rows.tolist())) != result.rows.size:
             row, fixture = wrong[0] if wrong else (None, None)
             what = (f"row {row} on fixture {fixture}: the dataset has " +

@@ -49,7 +49,8 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
     basis = diag.covariance_basis.text() if diag.covariance_basis else f"reduced chi-square {result.reduced_chi2:.4g}"
     scale = (
         f"scaled by the {basis}" if result.covariance_scaled
-        else f"not scaled ({basis}" + (", at most 1" if result.options.covariance_scale == "auto" else ", scaling off") + ")"
+        else f"not scaled ({basis}"
+        + (", at most 1" if result.options.covariance_scale == "auto" else ", scaling off") + ")"
     )
     how = "gtsam.LevenbergMarquardtOptimizer"
     if diag.gauss_newton_start:
@@ -112,7 +113,8 @@ def statistics_rows(result: "CalibrationResult") -> list[tuple[str, str]]:
         given = result.options.socket_sigma or 0.0
         rows.append(("socket seating", (diag.seating.text() if diag.seating else "")
                      or f"{given * 1e6:.1f} um per axis (given)"
-                     + (f", {result.seating[0] * 1e6:.1f} um with the noise scale" if result.options.noise_scale else "")))
+                     + (f", {result.seating[0] * 1e6:.1f} um with the noise scale" if result.options.noise_scale
+                        else "")))
     if result.held_out is not None:
         rows.append(("predicted held-out", result.held_out.text()))
     if diag.held is not None and diag.held.names:
@@ -220,7 +222,8 @@ def text_sections(result: "CalibrationResult", min_correl: float = 0.5) -> tuple
                        tuple(Para(f"C({a}, {b}) = {c:+.4f}") for a, b, c in corrs) or (Para("none"),),
                        note=f"unreported correlations are < {min_correl:.3f}"))
     out.append(Section("outliers", "Outliers",
-                       tuple(Para(line.removeprefix(TEXT_INDENT)) for line in _outlier_lines(result)) or (Para("none"),),
+                       tuple(Para(line.removeprefix(TEXT_INDENT)) for line in _outlier_lines(result))
+                       or (Para("none"),),
                        note=f"|residual| > {result.outlier_threshold_text()}; row = poses.csv data row"))
     return tuple(out)
 

@@ -129,7 +129,8 @@ class SolveOptions:
             raise SolveError("max_iterations must be at least 1")
         both = sorted(set(self.fix) & set(self.free))
         if both:
-            raise SolveError(f"{param('fix')} and {param('free')} both name {', '.join(both)}; say once whether each is fixed")
+            raise SolveError(f"{param('fix')} and {param('free')} both name {', '.join(both)}; say once whether "
+                             "each is fixed")
         for name, value, sigma in self.priors:
             if not (math.isfinite(value) and math.isfinite(sigma) and sigma > 0):
                 raise SolveError(f"prior on {name}: value {value:g}, sigma {sigma:g}: the value must be finite and the "

@@ -282,7 +282,8 @@ def _v1_solution(data: Mapping[str, Any], layout: Layout) -> dict[str, Any]:
         "rod_length_nominal": data["rod_length"].get("nominal", data["rod_length"]["estimate"]),
         "poses": None, "final_step": None, "refit": False, "rank": None, "descriptions": descriptions,
         "spring_nominal": {n: springs[n]["nominal"] for n in layout.compliance},
-        "spring_prior_sigma": {n: springs[n]["prior_sigma"] for n in layout.compliance if springs[n].get("prior_sigma")},
+        "spring_prior_sigma": {n: springs[n]["prior_sigma"] for n in layout.compliance
+                               if springs[n].get("prior_sigma")},
         "prior_sigma": {n: p["prior_sigma"] for n, p in (ident.get("priors") or {}).items() if "prior_sigma" in p},
         "weak_prior_names": [n for n, p in (ident.get("priors") or {}).items() if p.get("weak")],
         "seating": None if not seating else [seating["sigma"], seating.get("stddev"), bool(seating.get("estimated"))],

@@ -218,7 +218,8 @@ def solve_chains_together(model: RobotModel, paths: list[TargetPath], options: P
     chains = [_resumed(_chain_key(model, path, options, lower, upper), path) for path in paths]
     first = [len(chain.state) - 1 for chain in chains]
     while True:
-        live = [i for i, (chain, path) in enumerate(zip(chains, paths, strict=True)) if len(chain.state) - 1 < path.n_targets]
+        live = [i for i, (chain, path) in enumerate(zip(chains, paths, strict=True))
+                if len(chain.state) - 1 < path.n_targets]
         if not live:
             break
         tries: dict[int, list] = {}  # chain -> [attempts, next attempt, first reason]

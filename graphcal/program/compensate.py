@@ -345,7 +345,8 @@ def compensate(program: Path | str, cal: Calibration, force: bool = False) -> Co
     if program.suffix.lower() == ".csv":
         prog = load_program(program)
         new, why = compensate_joints(cal.nominal, cal.calibrated, prog.joints)
-        left = tuple((f"target {int(t)} (row {i + 1})", w) for i, (t, w) in enumerate(zip(prog.target, why, strict=True)) if w)
+        left = tuple((f"target {int(t)} (row {i + 1})", w)
+                     for i, (t, w) in enumerate(zip(prog.target, why, strict=True)) if w)
         text = replace(prog, joints=new).csv()
         note = (f"# compensated = for the calibration {result}: {len(why) - len(left)} of {len(why)} targets; "
                 f"{len(left)} left as they were" + "".join(f"; {n}: {w}" for n, w in left) + "\n")

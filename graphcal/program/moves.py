@@ -218,7 +218,8 @@ def _closed_form_arc(model: RobotModel, centre: np.ndarray, rod_length: float, a
     out, on = project_to_sphere(model, poses, centre, radius)
     here = np.vstack([a[None], out[:-1]])
     good = (on & model.within_limits(out, tol=-options.limit_margin) & (arm_of(model, out) == arm_of(model, here))
-            & (wrist_of(model, out) == wrist_of(model, here)) & (tool_tilts(model, out, centre) <= 0.5 * options.tilt_limit))
+            & (wrist_of(model, out) == wrist_of(model, here))
+            & (tool_tilts(model, out, centre) <= 0.5 * options.tilt_limit))
     # each pose as upright() gives it: where the projection moved one, the next was solved from another seed
     moved = np.any(out != poses, axis=1)
     stop = min(int(np.argmin(good)) if not good.all() else len(ways),

@@ -211,7 +211,8 @@ def markdown_parts(
     names = image_filenames(prefix)
     # link by URL (a space or parenthesis in a file name would end a Markdown link early)
     links = {k: quote(v) for k, v in names.items()}
-    return render_markdown(report_title(result), report_subtitle(result), sections, links), {names[k]: images[k] for k in names}
+    text = render_markdown(report_title(result), report_subtitle(result), sections, links)
+    return text, {names[k]: images[k] for k in names}
 
 
 def report_markdown(

@@ -75,7 +75,8 @@ def verification_figure(verification: Verification, width: float = 10.0, height:
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
     axes[0, 0].set_aspect("equal", adjustable="datalim")
-    title = "path, robot base frame (top view)" + (", mean of the visits" if len(groups) < verification.data.n_poses else "")
+    title = "path, robot base frame (top view)" + (", mean of the visits" if len(groups) < verification.data.n_poses
+                                                   else "")
     axes[0, 0].set_title(title, fontsize=10)
     axes[0, 0].legend(fontsize=8, loc="best")
     k = int(np.argmax(path_measured[:, 0] - path_measured[:, 1]))

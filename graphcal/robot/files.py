@@ -203,7 +203,8 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
     per_joint = {}
     for key in ("gear_ratio", "spring_constant", "mass", "com", *COMPLIANCE_KEYS):
         if key in cols and len(cols[key]) != len(joints):
-            raise ModelError(f"{origin}: '{key}' is given for {len(cols[key])} of {len(joints)} joints; give all or none")
+            raise ModelError(f"{origin}: '{key}' is given for {len(cols[key])} of {len(joints)} joints; "
+                             "give all or none")
         per_joint[key] = tuple(cols[key]) if key in cols else None
     tool = data.get("tool", [0.0, 0.0, 0.0])
     if not isinstance(tool, list) or len(tool) != 3:

@@ -65,7 +65,8 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
     root = Path(dataset_dir)
     truth_path = root / "truth.json"
     if not truth_path.is_file():
-        raise GraphcalError(f"{truth_path}: not found; {param('truth')} takes a dataset directory written by graphcal simulate")
+        raise GraphcalError(f"{truth_path}: not found; {param('truth')} takes a dataset directory written by "
+                            "graphcal simulate")
     ds = load_dataset(root)
     try:
         truth = json.loads(read_text(truth_path))
@@ -83,7 +84,8 @@ def load_truth(dataset_dir: Path | str) -> ShadowTruth:
         if dh.shape != (ds.robot.n_joints, 4):
             raise GraphcalError(f"{truth_path}: 'dh' must be a {ds.robot.n_joints}x4 table [a, alpha, d, theta]")
         true = model_from_block(ds.robot, {"convention": list(ds.robot.convention),
-                                           "joints": [dict(zip(("a", "alpha", "d", "theta"), row, strict=True)) for row in dh.tolist()],
+                                           "joints": [dict(zip(("a", "alpha", "d", "theta"), row, strict=True))
+                                                      for row in dh.tolist()],
                                            "tool": list(ds.robot.tool)}, f"{truth_path}: 'dh'")
     else:
         raise GraphcalError(f"{truth_path}: has neither 'model' nor 'dh': not written by graphcal simulate")

@@ -452,7 +452,8 @@ class ComplianceComparison(Reportable):
         name = f"geometry + compliance ({', '.join(self.springs)})" if better == "compliance" else "geometry alone"
         return better, (f"{name} generalises better: held-out consistency geometry {g.mean() * 1e6:.1f} / "
                         f"{g.median() * 1e6:.1f} um, with compliance {c.mean() * 1e6:.1f} / {c.median() * 1e6:.1f} um "
-                        f"(mean/median over {len(g)} folds); compliance lower on {wins} of {len(per)} held-out placements")
+                        f"(mean/median over {len(g)} folds); compliance lower on {wins} of {len(per)} "
+                        "held-out placements")
 
     def table(self) -> pd.DataFrame:
         return self.held_out()

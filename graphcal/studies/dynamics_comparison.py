@@ -46,7 +46,8 @@ class DynamicsComparison(Reportable):
             scale, unit = (1e3, "mrad") if is_angle(str(name)) else (1e6, "um")
             lines.append(
                 f"    {str(name):<12} {row['without'] * scale:>10.2f} +/- {row['without_std'] * scale:<7.2f}"
-                f" {row['with'] * scale:>10.2f} +/- {row['with_std'] * scale:<7.2f} {row['change'] * scale:>10.2f} {unit}"
+                f" {row['with'] * scale:>10.2f} +/- {row['with_std'] * scale:<7.2f} "
+                f"{row['change'] * scale:>10.2f} {unit}"
             )
         for label, r in (("Table 5.2 layout, without", self.without), ("Table 5.3 layout, with", self.with_correction)):
             rows = deviation_table(r)

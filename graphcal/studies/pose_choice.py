@@ -146,7 +146,8 @@ def choose_recorded(program: Program, poses: int, noise: float | Sequence[float]
     if targets is not None:
         scale = np.array([targets[n] ** -2 if n in targets else 0.0 for n in columns])
     else:
-        scale = np.array([1.0 if is_angle(n) else program.rod_length ** -2 for n in names] + [program.rod_length ** -2] * 3)
+        scale = np.array([1.0 if is_angle(n) else program.rod_length ** -2 for n in names]
+                         + [program.rod_length ** -2] * 3)
     seed = np.unique(np.linspace(0, rows.shape[0] - 1, max(poses // 10, min(poses, rows.shape[1]))).round().astype(int))
     keep = greedy_choice(rows, poses, [columns.index(n) for n in wanted], scale, seed)
     recorded = np.flatnonzero(program.recorded)

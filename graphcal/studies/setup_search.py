@@ -241,7 +241,8 @@ def _check_from(data: Mapping[str, Any]) -> CollisionCheck:
 def _grid(box: Sequence[Sequence[float]], steps: int) -> list[tuple[float, float, float]]:
     lo, hi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
     if lo.shape != (3,) or hi.shape != (3,) or np.any(hi < lo):
-        raise GraphcalError(f"the fixture box needs a lower and an upper corner X,Y,Z (m) with lower <= upper, got {box}")
+        raise GraphcalError("the fixture box needs a lower and an upper corner X,Y,Z (m) with lower <= "
+                            f"upper, got {box}")
     axes = [np.linspace(a, b, steps) if b > a else np.array([a]) for a, b in zip(lo, hi, strict=True)]
     return [tuple(round(float(v), 4) for v in p) for p in itertools.product(*axes)]
 

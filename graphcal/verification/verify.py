@@ -212,7 +212,8 @@ class Verification(Reportable):
                          + " ".join(f"{a.accuracy[k] * MM:>20.4f}" for a in acc if a is not None)
                          + f" {acc[0].repeatability[k] * MM:>10.4f}")
         for name, fn in (("max", np.max), ("mean", np.mean)):
-            lines.append(f"  {name:>6} {'':>6} " + " ".join(f"{fn(a.accuracy) * MM:>20.4f}" for a in acc if a is not None)
+            lines.append(f"  {name:>6} {'':>6} "
+                         + " ".join(f"{fn(a.accuracy) * MM:>20.4f}" for a in acc if a is not None)
                          + f" {fn(acc[0].repeatability) * MM:>10.4f}")
         return lines
 
