@@ -88,7 +88,8 @@ def main() -> None:
         return
     graphcal = [sys.executable, "-m", "graphcal"]
     me = [sys.executable, __file__, "--child"]
-    print(f"{'poses':>7} {'kind':>10} {'cpu s':>7} {'wall s':>7} {'MiB':>6} {'cpu ratio':>10}  (median of {args.pairs})")
+    print(f"{'poses':>7} {'kind':>10} {'cpu s':>7} {'wall s':>7} {'MiB':>6} {'cpu ratio':>10}  (median of "
+          f"{args.pairs})")
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(s) for s in args.sizes.split(",")):
             ds = Path(tmp) / f"n{n}"

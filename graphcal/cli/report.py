@@ -77,7 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "on the fitted sphere, identifiability and observability.",
     )
     p.add_argument("dataset_or_result", metavar="DATASET_OR_RESULT",
-                   help="dataset directory, bundled dataset name (e.g. irb140_table52) or result JSON of graphcal solve")
+                   help="dataset directory, bundled dataset name (e.g. irb140_table52) or result JSON of "
+                        "graphcal solve")
     p.add_argument("--html", type=Path, metavar="OUT.html", help="write the report as one self-contained HTML file")
     p.add_argument("--markdown", type=Path, metavar="OUT.md",
                    help="write the report as Markdown, with its PNGs beside it (OUT_<figure>.png)")

@@ -291,7 +291,8 @@ def exported_model(cal: Calibration) -> RobotModel:
         cal.calibrated,
         name=f"{nominal.name}-calibrated",
         description=f"{nominal.description or nominal.name}, calibrated by graphcal".strip(),
-        source=f"Identified by graphcal ({export_summary(cal)}); nominal model {cal.nominal_spec}: {nominal.source}".strip(),
+        source=f"Identified by graphcal ({export_summary(cal)}); nominal model {cal.nominal_spec}: "
+               f"{nominal.source}".strip(),
     )
 
 

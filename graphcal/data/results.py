@@ -175,9 +175,11 @@ def read_result_json(path: Path | str, required: Sequence[str] = (), what: str =
         raise GraphcalError(f"{path}: {'' if line is None else f'line {line}: '}'{shown(exc.token)}' is not a "
                             "finite number (a result JSON holds finite numbers only)") from None
     except (ValueError, RecursionError) as exc:  # e.g. nesting too deep for the parser
-        raise GraphcalError(f"{path}: not a readable JSON file ({type(exc).__name__}: {shown(str(exc), None)})") from None
+        raise GraphcalError(f"{path}: not a readable JSON file ({type(exc).__name__}: "
+                            f"{shown(str(exc), None)})") from None
     if not isinstance(data, dict):
-        raise GraphcalError(f"{path}: a result JSON is an object with 'robot' and 'model' (as graphcal solve writes it)")
+        raise GraphcalError(f"{path}: a result JSON is an object with 'robot' and 'model' (as graphcal "
+                            "solve writes it)")
     missing = [k for k in required if k not in data]
     if missing:
         raise GraphcalError(f"{path}: not a graphcal result JSON (no {', '.join(missing)}); "

@@ -83,7 +83,8 @@ def interpolate_rod_length(
         distances.append(float(np.linalg.norm(centres[0] - centres[1])))
     (l1, l2), (d1, d2) = lengths, distances
     if d2 == d1:
-        raise SolveError(f"{dataset.path}: the fixture distance does not change with the rod length; cannot interpolate")
+        raise SolveError(f"{dataset.path}: the fixture distance does not change with the rod length; "
+                         "cannot interpolate")
     rod = (l2 - l1) / (d2 - d1) * (fd.distance - d1) + l1
     final = solve(_fixed_rod(dataset, rod), opts)
     if refit_outliers:

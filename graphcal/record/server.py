@@ -73,7 +73,8 @@ def parse_address(text: str, allow_remote: bool = False) -> tuple[str, int]:
     except ValueError:
         if allow_remote:  # a host name: only where other machines are meant
             return host, int(port)
-        raise RecordError(f"{param('listen')} {shown(text)}: '{shown(host)}' is not an IP address (or localhost)") from None
+        raise RecordError(f"{param('listen')} {shown(text)}: '{shown(host)}' is not an IP address "
+                          "(or localhost)") from None
     if not loopback and not allow_remote:
         raise RecordError(f"{param('listen')} {shown(text)}: {host} is not a loopback address; the server accepts "
                           f"other machines only when asked ({param('allow_remote')})")

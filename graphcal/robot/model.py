@@ -191,7 +191,8 @@ class RobotModel:
         if self.link_radius is not None:
             object.__setattr__(self, "link_radius", tuple(float(v) for v in self.link_radius))
             if len(self.link_radius) != n:
-                raise ModelError(f"robot '{self.name}': 'link_radius' has {len(self.link_radius)} entries, expected {n}")
+                raise ModelError(f"robot '{self.name}': 'link_radius' has {len(self.link_radius)} entries, "
+                                 f"expected {n}")
         if self.base_radius is not None:
             object.__setattr__(self, "base_radius", float(self.base_radius))
         for i, r in [*enumerate(self.link_radius or ()), (-1, self.base_radius if self.base_radius is not None else 0)]:

@@ -300,7 +300,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     if n_fixtures not in (1, 2):
         raise GraphcalError(f"the set-up search places 1 or 2 fixtures, got {n_fixtures}")
     if refine < 0:
-        raise GraphcalError(f"{param('refine')} takes the number of best positions to re-plan (0 or more), got {refine}")
+        raise GraphcalError(f"{param('refine')} takes the number of best positions to re-plan (0 or more), "
+                            f"got {refine}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise GraphcalError(f"steps (grid points per axis of the box) must be 1 or more, got {steps}")
     ROD.check(rod_length, "rod_length")

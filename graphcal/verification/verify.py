@@ -424,7 +424,8 @@ def verify(
     if base_frame is not None:
         values = np.asarray(base_frame, dtype=float)
         if values.shape != (6,) or not np.all(np.isfinite(values)):
-            raise GraphcalError(f"the base frame needs X,Y,Z (m) and a rotation vector RX,RY,RZ (rad), got {base_frame}")
+            raise GraphcalError("the base frame needs X,Y,Z (m) and a rotation vector RX,RY,RZ (rad), got "
+                                f"{base_frame}")
         for key, value in zip(("x", "y", "z"), values[:3], strict=True):
             POSITION.check(value, f"base_frame {key}")
         for key, value in zip(("rx", "ry", "rz"), values[3:], strict=True):
