@@ -1,4 +1,5 @@
-"""The architecture stays as drawn in the README: cheap command-line start, small modules, a public API, a complete wheel."""
+"""The architecture stays as drawn in the README: cheap command-line start, small modules, a public API, a complete
+wheel."""
 
 from __future__ import annotations
 

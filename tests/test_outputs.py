@@ -225,7 +225,8 @@ def test_markdown_image_links_survive_spaces_in_the_file_name(solved, tmp_path, 
 
 @pytest.mark.parametrize("epoch", ["99999999999999", "\u00b2", "soon"])
 def test_a_bad_source_date_epoch_is_one_line_before_any_work(ds, tmp_path, capsys, monkeypatch, epoch):
-    """SOURCE_DATE_EPOCH that is no Unix time: exit 2 with one line naming it, nothing written (no exit 3 at the end)."""
+    """SOURCE_DATE_EPOCH that is no Unix time: exit 2 with one line naming it, nothing written (no exit 3 at the
+    end)."""
     monkeypatch.setenv("SOURCE_DATE_EPOCH", epoch)
     one_line_error(capsys, ["solve", ds, "--json", tmp_path / "r.json"], "SOURCE_DATE_EPOCH", "not a Unix time")
     assert not (tmp_path / "r.json").exists()

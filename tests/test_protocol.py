@@ -1,4 +1,5 @@
-"""Every result object speaks one protocol: report() -> str, table() -> DataFrame, _repr_html_(), JSON where it has a file form."""
+"""Every result object speaks one protocol: report() -> str, table() -> DataFrame, _repr_html_(), JSON where it has a
+file form."""
 
 from __future__ import annotations
 

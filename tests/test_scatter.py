@@ -113,9 +113,9 @@ def test_a_dock_outside_the_cardan_limit_is_not_taken_and_small_budgets_are_refu
 
 
 def test_moves_solved_together_are_the_moves_solved_one_by_one():
-    """The tour solves its moves in batches (:func:`graphcal.program.moves.solve_moves`): the same via-points, and the same refusals with the
-    same reasons, as :func:`graphcal.program.moves.route` of each move alone, with and without a cell (some moves collide, some need the
-    bisection or the way by the tool pointing at the fixture, some fail)."""
+    """The tour solves its moves in batches (:func:`graphcal.program.moves.solve_moves`): the same via-points, and the
+    same refusals with the same reasons, as :func:`graphcal.program.moves.route` of each move alone, with and without a
+    cell (some moves collide, some need the bisection or the way by the tool pointing at the fixture, some fail)."""
     from graphcal.cell.description import load_cell
     from graphcal.program.moves import route as _route
     from graphcal.program.moves import solve_moves as _routes

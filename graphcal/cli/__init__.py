@@ -11,8 +11,8 @@ non-zero and never show a traceback (set ``GRAPHCAL_DEBUG=1`` to see one).
 
 The command modules: ``solve`` (solve, identifiability, sensitivity), ``report``, ``dataset`` (info),
 ``plan``, ``program``, ``check`` (check-program), ``simulate``, ``sockets`` (import-sockets), ``record``,
-``verify`` (verify, simulate-verification, export), ``crossval``, ``frames`` (base-frame), ``dynamics`` (clamping, friction and
-their simulations), ``batch`` (batch, fleet); shared by them: ``args`` (argument types, shared flags),
+``verify`` (verify, simulate-verification, export), ``crossval``, ``frames`` (base-frame), ``dynamics`` (clamping,
+friction and their simulations), ``batch`` (batch, fleet); shared by them: ``args`` (argument types, shared flags),
 ``flags`` (library parameter names to flags), ``output`` (writing a command's outputs).
 """
 

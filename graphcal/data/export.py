@@ -229,12 +229,12 @@ def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | N
                            ) -> tuple[RobotModel, RobotModel, str]:
     """The nominal model, the calibrated model and how the nominal was named, of the result JSON ``data``.
 
-    The one place a result's models are rebuilt (``CalibrationResult.from_json`` and ``read``). ``nominal`` overrides the result's
-    ``robot`` (checked to be the robot it was solved for); ``nominal_model``
+    The one place a result's models are rebuilt (``CalibrationResult.from_json`` and ``read``). ``nominal`` overrides
+    the result's ``robot`` (checked to be the robot it was solved for); ``nominal_model``
     is the nominal model itself when the file records it in full (the nominal's name is still located, as a
-    relative robot path is: next to the dataset the result was solved from, then next to the result). ``springs`` puts the estimated spring
-    constants into the calibrated model (what an export writes); a result's ``identified`` model keeps the
-    nominal ones, as the solve does.
+    relative robot path is: next to the dataset the result was solved from, then next to the result). ``springs`` puts
+    the estimated spring constants into the calibrated model (what an export writes); a result's ``identified`` model
+    keeps the nominal ones, as the solve does.
     """
     spec = nominal if nominal is not None else data.get("robot")
     if not isinstance(spec, str) or not spec:

@@ -473,7 +473,8 @@ def _check_summary(data: Mapping[str, Any], solution: Mapping[str, Any], layout:
 
 
 def read_result_fields(path: Path | str, what: str = "", nominal: str | None = None) -> dict[str, Any]:
-    """:func:`result_fields` of the result JSON file ``path`` (checked by :func:`graphcal.data.results.read_result_json`;
-    ``what`` is added to its not-found message; ``nominal`` as in :func:`result_fields`)."""
+    """:func:`result_fields` of the result JSON file ``path`` (checked by
+    :func:`graphcal.data.results.read_result_json`; ``what`` is added to its not-found message; ``nominal`` as in
+    :func:`result_fields`)."""
     return result_fields(read_result_json(path, required=("robot", "parameters", "options", "status"), what=what), path,
                          nominal)

@@ -94,8 +94,8 @@ def turnable(model: RobotModel) -> tuple[int, ...]:
 
 def near_turns(model: RobotModel, pose: np.ndarray, here: np.ndarray, margin: float) -> np.ndarray:
     """``pose`` with its :func:`turnable` joints turned by whole turns (the same flange pose) towards ``here``,
-    inside the limits less ``margin`` rad. (Joint 6 is not otherwise free, even with the ball on its axis: it turns the directions in which
-    a6 and the other last-link parameters move the ball.)"""
+    inside the limits less ``margin`` rad. (Joint 6 is not otherwise free, even with the ball on its axis: it turns the
+    directions in which a6 and the other last-link parameters move the ball.)"""
     out = np.array(pose, dtype=float)
     for j in turnable(model):
         best = out[j]

@@ -11,8 +11,8 @@ interpolated at its arc length (:func:`_guide_start`) and is put on its
 position by minimum-norm steps (:func:`~graphcal.program.tracking.track_ik`
 without the tool-axis task; a target that fails is tried once more, like
 the tracker's last attempt, with the tool-axis task and a pull towards the
-guide's joints), and the tracker's checks run on all targets at once (:func:`_target_reasons`, :func:`_move_reasons`), with a Python
-loop only over the few targets left out for their move from the last one
+guide's joints), and the tracker's checks run on all targets at once (:func:`_target_reasons`, :func:`_move_reasons`),
+with a Python loop only over the few targets left out for their move from the last one
 kept (:func:`_continuity_reasons`). A program costs the guide plus one
 vectorised pass (100,000 targets in seconds), and a finer program has the
 guide's arm configuration and tool-axis lag, so it keeps the same fraction

@@ -179,8 +179,8 @@ def load_urdf(path: str | Path, tip: str, base: str | None = None, inertials: Li
     """The chain of the URDF at ``path`` from ``base`` (default: the root link) to the link ``tip``.
 
     ``inertials`` (masses by link name) replace the file's ``<inertial>`` elements; a chain joint whose link
-    they do not name is refused, the names listed. Raises :class:`~graphcal.errors.ModelError` naming the file for a tip or
-    base that is not a link, a tip not below the base (with the links that
+    they do not name is refused, the names listed. Raises :class:`~graphcal.errors.ModelError` naming the file for a tip
+    or base that is not a link, a tip not below the base (with the links that
     are), a ``mimic`` joint or a floating/planar joint in the chain.
     """
     path = Path(path)

@@ -2,6 +2,6 @@
 (Tables 3.2-3.8), ``dynamics_comparison`` (Tables 5.2 vs 5.3), ``crossval`` (by fixture group), ``table42``;
 and planning: ``planning`` (a program's prediction), ``pose_choice`` (its recorded targets), ``pose_bound``
 (the reachable-pose bound and scattered choices), ``linearised`` (identifiability at a given model, no solve),
-``spiral_plan`` (the spiral program), ``positioner_plan`` (what station programs identify), ``program_plan`` (the default program), ``setup_search``
-with ``setup_goals`` (the set-up search and what it aims for).
+``spiral_plan`` (the spiral program), ``positioner_plan`` (what station programs identify), ``program_plan`` (the
+default program), ``setup_search`` with ``setup_goals`` (the set-up search and what it aims for).
 """

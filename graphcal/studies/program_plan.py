@@ -158,10 +158,10 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
                  compare_tool: bool = True, cell: Cell | Path | str | None = None) -> Program:
     """The measurement program at a set-up, planned, checked in the cell and re-planned about its collisions.
 
-    ``pattern`` ``"scattered"`` (the default): ``poses`` (default :data:`graphcal.program.options.DEFAULT_POSES`) poses chosen for every
-    free parameter, with their prediction (:func:`scattered`); ``"spirals"``: the spiral program of thesis 4.2
-    shaped by ``spirals`` (:func:`graphcal.studies.spiral_plan.plan_spirals`; ``poses`` recorded targets chosen
-    unless ``spirals`` records every one; ``tool`` is the robot file's). Either is then checked in ``cell`` with
+    ``pattern`` ``"scattered"`` (the default): ``poses`` (default :data:`graphcal.program.options.DEFAULT_POSES`) poses
+    chosen for every free parameter, with their prediction (:func:`scattered`); ``"spirals"``: the spiral program of
+    thesis 4.2 shaped by ``spirals`` (:func:`graphcal.studies.spiral_plan.plan_spirals`; ``poses`` recorded targets
+    chosen unless ``spirals`` records every one; ``tool`` is the robot file's). Either is then checked in ``cell`` with
     the moves between its passes planned, and re-planned about its collisions
     (:func:`graphcal.program.collision.avoid_collisions`): ``Program.collision`` is that check (None for a
     program that cannot be completed, ``Program.incomplete`` saying why). This is ``graphcal program``.

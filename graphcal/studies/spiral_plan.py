@@ -64,7 +64,8 @@ class SpiralPlan:
         return not self.record_all and self.spacing is None
 
     def recorded(self, poses: int | None) -> int | None:
-        """The recorded poses asked for: ``poses``, or :data:`graphcal.program.options.DEFAULT_POSES` when choosing, else None (all)."""
+        """The recorded poses asked for: ``poses``, or :data:`graphcal.program.options.DEFAULT_POSES` when choosing,
+        else None (all)."""
         return poses if poses is not None else DEFAULT_POSES if self.choosing else None
 
     def options(self, base: ProgramOptions, poses: int | None, rod_length: float) -> ProgramOptions:

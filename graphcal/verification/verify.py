@@ -297,8 +297,8 @@ def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool
     With ``dynamics`` (a dataset's ``[dynamics]`` block, :func:`~graphcal.verification.data.load_dynamics`)
     its spring constants and gear ratios, with the friction of its ``[friction]`` block (eq. 3.6 at the
     velocities ``dq1..dqn``, and the stiction at rest with ``approach1..approachn`` or the ``dq``
-    history) filtered out of the torques first, as the dataset loader does for the solve. Without, the model's spring constants and
-    gear ratios (a result's estimated spring constants when it has them). Without torques, or with
+    history) filtered out of the torques first, as the dataset loader does for the solve. Without, the model's spring
+    constants and gear ratios (a result's estimated spring constants when it has them). Without torques, or with
     ``compliance`` False, the readings as they are.
     """
     if data.torques is None or not compliance:
