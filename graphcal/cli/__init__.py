@@ -78,7 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.command_line = ["graphcal", *(sys.argv[1:] if argv is None else [str(a) for a in argv])]
     with warnings.catch_warnings(record=True) as caught:
         code = _run(func, args)
-    if code in (0, 1) and not sys.stderr.closed:  # a failure's one line says what went wrong; its side warnings would only confuse
+    # a failure's one line says what went wrong; its side warnings would only confuse
+    if code in (0, 1) and not sys.stderr.closed:
         for text in dict.fromkeys(str(w.message) if issubclass(w.category, GraphcalWarning)
                                   else f"{w.category.__name__}: {w.message}" for w in caught):
             print(f"graphcal: warning: {text}", file=sys.stderr)

@@ -144,7 +144,8 @@ def _program_files(args: argparse.Namespace, program, recording, experiment, sta
         from graphcal.program.urscript import urscript_program
 
         outputs[args.urscript] = urscript_program(program, recording)
-        notes[args.urscript] = f"URScript program, {program.n_targets} joint targets, {program.n_recorded} poses sent to {recording.address}"
+        notes[args.urscript] = (f"URScript program, {program.n_targets} joint targets, {program.n_recorded} poses sent "
+                                f"to {recording.address}")
     if args.csv is not None:
         outputs[args.csv] = program.csv()
         notes[args.csv] = f"{program.n_targets} targets (rad)"

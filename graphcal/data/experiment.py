@@ -80,7 +80,8 @@ def _number(value: Any, what: str, *, positive: bool = False, nonnegative: bool 
     return value
 
 
-def _per_joint(value: Any, n: int, what: str, *, positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
+def _per_joint(value: Any, n: int, what: str, *, positive: bool = False,
+               nonnegative: bool = False) -> tuple[float, ...]:
     """A scalar (applied to every joint) or a list of n numbers."""
     if isinstance(value, list):
         if len(value) != n:

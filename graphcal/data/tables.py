@@ -84,7 +84,8 @@ def _separator_hint(fields: Sequence[str]) -> str:
         return ""
     for sep, name in ((";", "semicolon"), ("\t", "tab")):
         if sep in fields[0]:
-            return f"; looks {name}-separated: graphcal reads comma-separated CSV (a comma between cells, a dot for decimals)"
+            return (f"; looks {name}-separated: graphcal reads comma-separated CSV (a comma between cells, a dot "
+                    "for decimals)")
     return ""
 
 

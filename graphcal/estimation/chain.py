@@ -43,7 +43,8 @@ class Chain:
             return self._last[1]
         self._last = None
         nf = len(self.free)
-        m = self.model.with_parameters(dict(zip(self.free, theta[:nf].tolist(), strict=True))) if self.free else self.model
+        m = (self.model.with_parameters(dict(zip(self.free, theta[:nf].tolist(), strict=True))) if self.free
+             else self.model)
         if self.springs:
             k = self.k0.copy()
             k[self.springs] = theta[nf:]

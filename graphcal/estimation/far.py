@@ -64,7 +64,8 @@ def _cause(result: "CalibrationResult", values: dict[str, float]) -> str:
         nominal = np.array([result.nominal.value(n) for n in lengths])
         estimate = np.array([values[n] for n in lengths])
         ratio = float(nominal @ estimate / (nominal @ nominal))
-        if abs(ratio - 1.0) > SCALE_RATIO and np.max(np.abs(estimate - ratio * nominal)) < 0.5 * abs(ratio - 1.0) * np.max(np.abs(nominal)):
+        if (abs(ratio - 1.0) > SCALE_RATIO
+                and np.max(np.abs(estimate - ratio * nominal)) < 0.5 * abs(ratio - 1.0) * np.max(np.abs(nominal))):
             scale = result.descriptions.get("scale", "")
             if "rod length" in scale and not result.layout.rod_free:
                 return (f"every length came out about {ratio:.3g} times nominal: the declared rod length "

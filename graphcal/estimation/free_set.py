@@ -85,7 +85,8 @@ class ChosenFixed:
 
 
 def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tuple[str, ...],
-                 tolerance: float = RANK_TOLERANCE, last: tuple[str, ...] = ()) -> tuple[tuple[str, ...], dict[str, str]]:
+                 tolerance: float = RANK_TOLERANCE,
+                 last: tuple[str, ...] = ()) -> tuple[tuple[str, ...], dict[str, str]]:
     """The robot parameters whose columns depend exactly on those preferred to them, in model order, and why.
 
     ``jacobian`` is the whitened Jacobian (rows x ``len(names)``) with every

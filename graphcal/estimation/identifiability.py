@@ -356,7 +356,8 @@ def analyse(
         if rel < tolerance or std_given > limit:
             coef = np.linalg.lstsq(scaled[:, [index[a] for a in admitted]], col, rcond=None)[0] if admitted else []
             # ties are meaningful when the column lies (nearly) in the span of the admitted ones
-            ties = {a: -float(c) for a, c in zip(admitted, coef, strict=True) if abs(c) > GROUP_THRESHOLD} if rel < 0.1 else {}
+            ties = ({a: -float(c) for a, c in zip(admitted, coef, strict=True) if abs(c) > GROUP_THRESHOLD}
+                    if rel < 0.1 else {})
             dependencies[name] = {name: 1.0, **ties}
             tied = ", ".join(ties) or ("no strong tie: its column is small" if rel >= 0.1 else "nothing admitted")
             if rel < tolerance:

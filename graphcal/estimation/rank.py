@@ -100,7 +100,8 @@ def _scaled_r(jac: np.ndarray, keep: np.ndarray, norms: np.ndarray) -> np.ndarra
     return parts[0] if len(parts) == 1 else np.linalg.qr(np.vstack(parts), mode="r")
 
 
-def _null_groups(null_rows: np.ndarray, names: list[str]) -> tuple[tuple[tuple[str, ...], ...], tuple[dict[str, float], ...]]:
+def _null_groups(null_rows: np.ndarray,
+                 names: list[str]) -> tuple[tuple[tuple[str, ...], ...], tuple[dict[str, float], ...]]:
     """Connected groups of parameters tied by the null space, and one direction per group."""
     if null_rows.size == 0:
         return (), ()

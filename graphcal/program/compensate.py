@@ -50,7 +50,8 @@ from graphcal.robot.model import RobotModel
 from graphcal.units import JOINT_ANGLE, POSITION
 
 _LIST = r"\[([^\[\]]*)\]"
-_JOINT_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+jointtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*){_LIST}(\s*,\s*{_LIST}\s*\]\s*;)",
+_JOINT_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+jointtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*)"
+                       rf"{_LIST}(\s*,\s*{_LIST}\s*\]\s*;)",
                        re.IGNORECASE)
 _ROB_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+robtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*){_LIST}(\s*,\s*){_LIST}"
                      rf"(\s*,\s*){_LIST}(\s*,\s*{_LIST}\s*\]\s*;)", re.IGNORECASE)

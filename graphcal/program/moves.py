@@ -287,7 +287,8 @@ def _joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list
     failed = np.zeros(len(vias), dtype=int)
     if vias.size:
         owner = np.repeat(np.arange(len(moves)), counts)
-        same = (wrist_of(model, vias) == wrist_of(model, ends)[owner]) & (arm_of(model, vias) == arm_of(model, ends)[owner])
+        same = ((wrist_of(model, vias) == wrist_of(model, ends)[owner])
+                & (arm_of(model, vias) == arm_of(model, ends)[owner]))
         checks = (on, model.within_limits(vias, tol=-options.limit_margin),
                   tool_tilts(model, vias, centre) <= options.tilt_limit, same)
         for code, ok in reversed(list(enumerate(checks, start=1))):

@@ -262,7 +262,8 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
         "    ! written beside this module before the program.",
     ]
     lines += target_declarations(program, names)
-    lines.append(f"    PERS tooldata gcBall:=[TRUE,[[{tcp}],[1,0,0,0]],[{options.tool_mass:g},[{tcp}],[1,0,0,0],0,0,0]];")
+    lines.append(f"    PERS tooldata gcBall:=[TRUE,[[{tcp}],[1,0,0,0]],"
+                 f"[{options.tool_mass:g},[{tcp}],[1,0,0,0],0,0,0]];")
     lines += ["", *_support(options, axes, head), "", "    PROC main()",
               "        gcLost := 0;", "        gcIdentified := FALSE;",
               "        ! the server first: it must be there before the ball-bar is taken",

@@ -335,7 +335,8 @@ def _robot_file_name(robot: str) -> str | None:
     if not looks_like_path(robot):
         return None
     source = Path(robot)
-    return source.name if source.name not in (EXPERIMENT, POSES, "truth.json", "truth_poses.csv") else "robot" + source.suffix
+    return (source.name if source.name not in (EXPERIMENT, POSES, "truth.json", "truth_poses.csv")
+            else "robot" + source.suffix)
 
 
 def check_simulation_values(spec: SimulationSpec, n_joints: int) -> np.ndarray:

@@ -164,7 +164,8 @@ def planned_choice(chooser: "PoseChooser", model: RobotModel, robot: str, fixtur
     memo: dict = {}  # the moves solved, for the rounds after
     order = docks = None  # the rounds after the first replay the tour before, the new poses inserted (most moves known)
     for round_ in range(ROUNDS):
-        note = f"{poses} poses chosen from {q.shape[0]} random reachable ones {aim}, in {round_ + 1} round(s) of planning"
+        note = (f"{poses} poses chosen from {q.shape[0]} random reachable ones {aim}, in {round_ + 1} round(s) "
+                "of planning")
         try:
             program = scatter_program(model, robot, fixture, rod_length, q[chosen], options, note, memo, order, docks)
         except ProgramError as exc:  # no dock for these poses: other poses may have one

@@ -65,7 +65,8 @@ class Sensitivity(Reportable):
                 f"{'rad' if self.parameter != 'rod_length' and is_angle(self.parameter) else 'm'}; "
                 f"affected = moved more than {self.threshold_length * 1e6:g} um / {self.threshold_angle * 1e6:g} urad "
                 f"(f: fixed, e: error, -: not affected, a: affected); residual rms {self.residual_rms * 1e6:.2f} um")
-        return "\n".join([head] + ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]) + "\n"
+        body = ["    " + "  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+        return "\n".join([head] + body) + "\n"
 
     def to_json(self) -> dict:
         return {"parameter": self.parameter, "error": self.error, "marks": self.marks,

@@ -273,7 +273,8 @@ class Table42(Reportable):
         """graphcal's Table 4.2 beside the thesis's: per case graphcal's mean (over seeds) and the thesis's
         value, um and urad, and per case the ratio of the RMS errors (:meth:`thesis_ratio`)."""
         side = self.beside_thesis()
-        tool = "the robot file's" if self.options.tool is None else f"[{', '.join(f'{v * 1e3:g}' for v in self.options.tool)}] mm"
+        tool = ("the robot file's" if self.options.tool is None
+                else f"[{', '.join(f'{v * 1e3:g}' for v in self.options.tool)}] mm")
         lines = [
             f"Thesis Table 4.2 beside graphcal's: tool {tool} (ball centre in the flange frame), "
             f"{self.n_poses} recorded poses per run, graphcal's mean over {len(self.options.seeds)} seed(s) "
