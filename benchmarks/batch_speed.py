@@ -77,7 +77,8 @@ def main() -> None:
         (root / "data").mkdir()
         t = time.perf_counter()
         for i in range(args.datasets):
-            simulate(SimulationSpec(robot="irb140", n_poses=args.poses, seed=1000 + i)).write(root / "data" / f"r{i:02d}")
+            sim = simulate(SimulationSpec(robot="irb140", n_poses=args.poses, seed=1000 + i))
+            sim.write(root / "data" / f"r{i:02d}")
         print(f"{args.datasets} simulated IRB140 datasets of {args.poses} poses in {time.perf_counter() - t:.1f} s; "
               f"{os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f} at start")
         specs = [str(root / "data" / "r*")]

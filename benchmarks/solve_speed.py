@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the command line runs (graphcal/cli/__init__.py), for both sides
+# as the command line runs (graphcal/cli/__init__.py), for both sides
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import statistics

@@ -134,7 +134,8 @@ for n in result.layout.positioner:
     z = (rows[n]["estimate"] - truth[n]) / rows[n]["stddev"]
     print(f"{n:11s} estimate - truth = {z:+.2f} std")
     assert abs(z) < 3
-assert set(both.non_identifiable) - set(result.layout.fixed) - {"rod_length"} == set(positioned.positioner.default_fixed())
+assert (set(both.non_identifiable) - set(result.layout.fixed) - {"rod_length"}
+        == set(positioned.positioner.default_fixed()))
 """,
 ])
 
@@ -171,7 +172,8 @@ q = sim.q_true + np.random.default_rng(0).normal(0, 0.05, sim.q_true.shape)
 tau = motor_torques(sim.true, q)
 readings = q + deflection(sim.true, tau)
 truth = tool_positions(sim.true, q)
-e_with = position_rms(tool_positions(comparison.with_correction.identified, readings - deflection(sim.nominal, tau)), truth)
+e_with = position_rms(tool_positions(comparison.with_correction.identified, readings - deflection(sim.nominal, tau)),
+                      truth)
 e_without = position_rms(tool_positions(comparison.without.identified, readings), truth)
 print(f"with the correction {e_with * 1e6:.1f} um, without {e_without * 1e6:.1f} um")
 """,
@@ -320,7 +322,8 @@ is identified both ways, and is measured along the square.""",
 """
 import tempfile, dataclasses
 from pathlib import Path
-from graphcal import CalibrationResult, simulate, SimulationSpec, load_dataset, solve, load_models, load_verification, verify
+from graphcal import (CalibrationResult, simulate, SimulationSpec, load_dataset, solve, load_models,
+                      load_verification, verify)
 from graphcal.simulation.shadow import THESIS_TABLE_5_2
 from graphcal.simulation.verification import VerificationSpec, load_truth, simulate_verification
 
@@ -496,7 +499,8 @@ diff = list(difflib.unified_diff(URDF.read_text().splitlines(), written.read_tex
                                  "iiwa14_calibrated.urdf", n=0, lineterm=""))
 print("\\n".join(diff))
 reloaded = load_robot(written, tip="ball_link")
-print("reloaded FK vs the result:", np.abs(tool_positions(reloaded, q) - tool_positions(result.identified, q)).max(), "m")
+print("reloaded FK vs the result:", np.abs(tool_positions(reloaded, q) - tool_positions(result.identified, q)).max(),
+      "m")
 """,
 ])
 

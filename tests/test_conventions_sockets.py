@@ -418,7 +418,8 @@ def test_socket_seating_error_is_estimated_from_the_residuals(tmp_path):
     assert result.converged, result.message
     seat, std = result.seating
     assert abs(seat - 1e-4) < 0.15e-4 and abs(seat - 1e-4) < 4 * std and 0 < std < 1e-5
-    assert result.options.socket_sigma is None and abs(result.reduced_chi2_inliers - 1) < 0.01  # re-solving re-estimates
+    # re-solving re-estimates
+    assert result.options.socket_sigma is None and abs(result.reduced_chi2_inliers - 1) < 0.01
     assert "estimated (inlier reduced chi-square 1)" in result.report()
     assert result.to_json()["socket_seating"] == {"sigma": seat, "stddev": std, "estimated": True}
     given = solve(ds, SolveOptions(socket_sigma=2e-4))

@@ -38,7 +38,8 @@ def test_crossval_worse_than_nominal_says_poor_and_exits_1(tmp_path, capsys):
     out = tmp_path / "cv.json"
     assert main(["crossval", str(path), "--json", str(out)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert lines[-1].startswith("verdict: poor: trained on 1: calibrated ") and "6 of 6 folds worse than nominal" in lines[-1]
+    assert (lines[-1].startswith("verdict: poor: trained on 1: calibrated ")
+            and "6 of 6 folds worse than nominal" in lines[-1])
     assert "(6 of the 6 worse folds flagged by their check)" in lines[-1]
     assert json.loads(out.read_text())["checks"]["generalisation"]["verdict"] == "poor"
 

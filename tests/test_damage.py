@@ -36,7 +36,8 @@ BUNDLED = Path(__file__).resolve().parents[1] / "datasets" / "irb140_table52"
 #: Cell texts worth trying besides random text.
 ODD_TEXTS = (
     "", " ", "NaN", "nan", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e999", "-0", "0", "-1", "1e-320",
-    "abc", "9" * 400, "9" * 5000, "é", "∞", "１２", "0x10", "1_0", "1,5", '"', "'", "true", "null", "[]", "{}", "[1, 2]",
+    "abc", "9" * 400, "9" * 5000, "é", "∞", "１２", "0x10", "1_0", "1,5", '"', "'", "true", "null", "[]", "{}",
+    "[1, 2]",
     "\x00", "\ufeff", "q1", "#", "=",
 )
 

@@ -157,4 +157,5 @@ def test_cli_compare_dynamics(tmp_path, capsys):
     path = simulate(SimulationSpec(n_poses=300, seed=2, gravity=True)).write(tmp_path / "g")
     assert main(["solve", str(path), "--compare-dynamics"]) == 0
     out = capsys.readouterr().out
-    assert "[[Dynamics comparison]]" in out and "[Table 5.2 layout, without]" in out and "[Table 5.3 layout, with]" in out
+    assert ("[[Dynamics comparison]]" in out and "[Table 5.2 layout, without]" in out
+            and "[Table 5.3 layout, with]" in out)

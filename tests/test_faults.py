@@ -215,7 +215,8 @@ def test_simulate_killed_at_random_moments_leaves_a_complete_dataset_or_none(tmp
         proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         if k % 2:  # a random moment of the write: once its temporary directory exists
             deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and proc.poll() is None and not list(tmp_path.glob(".sim.graphcal-*.tmp")):
+            while (time.monotonic() < deadline and proc.poll() is None
+                   and not list(tmp_path.glob(".sim.graphcal-*.tmp"))):
                 time.sleep(0.005)
             time.sleep(rng.uniform(0.0, 0.1))  # it lives about 0.14 s (2-core machine)
         else:  # a random moment of the whole run

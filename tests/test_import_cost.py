@@ -32,7 +32,8 @@ def _first_to_load_matplotlib(names: list[str]) -> str:
 
 def test_no_module_imports_matplotlib_until_it_draws():
     names = _modules()
-    assert {"graphcal.dynamics.friction", "graphcal.figures", "graphcal.report.plots", "graphcal.batch.fleet"} <= set(names)
+    assert ({"graphcal.dynamics.friction", "graphcal.figures", "graphcal.report.plots", "graphcal.batch.fleet"}
+            <= set(names))
     assert _first_to_load_matplotlib(names) == ""
 
 

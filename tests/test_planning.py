@@ -74,7 +74,8 @@ def test_program_runs_every_spiral_in_both_wrist_configurations(tmp_path, capsys
             "--record-all"]
     assert main([*args, "--csv", str(csv), "--rapid", str(mod)]) == 0
     out = capsys.readouterr().out
-    assert "wrist as planned: spirals 0-5" in out and "wrist flipped: q4 +/- 180 deg, -q5, q6 +/- 180 deg: spirals 6-11" in out
+    assert ("wrist as planned: spirals 0-5" in out
+            and "wrist flipped: q4 +/- 180 deg, -q5, q6 +/- 180 deg: spirals 6-11" in out)
     both = load_program(csv)
     on = ~both.free  # the passes, without the tool's retract from the docked ball and approach to the next dock
     assert both.free.sum() == 4 and both.kinds[int(np.flatnonzero(both.free)[0]) - 1] == "dock"

@@ -56,6 +56,7 @@ def test_export_and_compensate_print_a_verdict_that_is_not_ok(results, capsys, t
     assert "generalisation" not in capsys.readouterr().err
     assert main(["export", str(root / "poor.json"), "--toml", str(tmp_path / "poor.toml")]) == 0
     err = capsys.readouterr().err.splitlines()
-    assert any(line.startswith("graphcal: warning: ") and "generalisation poor: prediction:" in line for line in err), err
+    assert any(line.startswith("graphcal: warning: ") and "generalisation poor: prediction:" in line
+               for line in err), err
     assert main(["compensate", str(csv), str(root / "poor.json"), str(tmp_path / "c.csv")]) == 0
     assert "generalisation poor" in capsys.readouterr().err

@@ -298,12 +298,14 @@ def test_the_text_report_is_the_section_model_in_plain_text(solved):
     result = solved[0]
     text = text_sections(result)
     assert result.report() == render_text(text)
-    assert result.report().startswith("[[Calibration]]\n    status ") and "\n[[Outliers]] (|residual| > " in result.report()
+    assert (result.report().startswith("[[Calibration]]\n    status ")
+            and "\n[[Outliers]] (|residual| > " in result.report())
     md = {s.id: s for s in result_sections(result, images=False)}
     assert text[0].blocks[0] == md["statistics"].blocks[1] and isinstance(text[0].blocks[0], Fields)
     assert text[2].blocks[0] == md["deviations"].blocks[1]
     # the renderer: heading and note, fields aligned at '=', table columns by align and gaps, header kept
     demo = (Section("a", "A", (Fields((("x", "1"), ("long", "2"))), Para("p")), note="n", text_heading="T"),
             Section("b", "B", (Table(("h", "hh"), (("1", "22"), ("333", "4")), align="lr", gaps=(1,)),)))
-    assert render_text(demo) == "[[T]] (n)\n    x    = 1\n    long = 2\n    p\n[[B]]\n    h   hh\n    1   22\n    333  4\n"
+    assert render_text(demo) == ("[[T]] (n)\n    x    = 1\n    long = 2\n    p\n"
+                                 "[[B]]\n    h   hh\n    1   22\n    333  4\n")
     assert "| item | value |\n| --- | --- |\n| x | 1 |" in render_markdown("t", "s", demo, {})

@@ -299,7 +299,8 @@ def test_export_verify_and_compensate_read_a_format_1_file(tmp_path, capsys):
     assert main(["simulate-verification", str(tmp_path / "m.csv"), "--truth", str(truth), "--poses", "12"]) == 0
     assert main(["program", "--robot", "irb140", "--poses", "40", "--csv", str(tmp_path / "p.csv")]) == 0
     for name, result in (("v1", V1), ("v2", new)):
-        assert main(["verify", str(result), str(tmp_path / "m.csv"), "--json", str(tmp_path / f"verify_{name}.json")]) == 0
+        assert main(["verify", str(result), str(tmp_path / "m.csv"),
+                     "--json", str(tmp_path / f"verify_{name}.json")]) == 0
         assert main(["compensate", str(tmp_path / "p.csv"), str(result), str(tmp_path / f"comp_{name}.csv")]) == 0
     capsys.readouterr()
     verified = [json.loads((tmp_path / f"verify_{n}.json").read_text()) for n in ("v1", "v2")]

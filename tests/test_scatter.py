@@ -228,7 +228,8 @@ def test_the_upright_pose_in_closed_form_is_the_one_the_tracker_converges_to():
         assert arm_of(model, up[None])[0] == arm_of(model, q[None])[0] and up[4] * q[4] > 0 and up[5] == q[5]
         assert model.within_limits(up[None], tol=-0.02)[0]
         tracked, err, _ = track_ik(model, ball, rod, q[None], lower, upper)
-        if err[0] < 1e-9 and tool_tilts(model, tracked, centre)[0] < 1e-9 and wrist_of(model, tracked)[0] == wrist_of(model, q[None])[0]:
+        if (err[0] < 1e-9 and tool_tilts(model, tracked, centre)[0] < 1e-9
+                and wrist_of(model, tracked)[0] == wrist_of(model, q[None])[0]):
             assert np.abs(tracked[0] - up).max() < 1e-9
             same += 1
     assert found > 100 and same > 80, (found, same)

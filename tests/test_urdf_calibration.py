@@ -49,7 +49,8 @@ PRISMATIC = """<?xml version="1.0"?>
   <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
     <origin xyz="0.05 0 0" rpy="0 0 0"/><axis xyz="0 0.6 0.8"/><limit lower="-2.5" upper="2.5" effort="1" velocity="1"/>
   </joint>
-  <joint name="ball_joint" type="fixed"><parent link="l4"/><child link="ball"/><origin xyz="0.08 0.02 0.03" rpy="0 0 0"/>
+  <joint name="ball_joint" type="fixed"><parent link="l4"/><child link="ball"/>
+    <origin xyz="0.08 0.02 0.03" rpy="0 0 0"/>
   </joint>
 </robot>
 """
@@ -80,7 +81,8 @@ def test_the_urdf_convention_is_the_chain_and_its_jacobians_are_the_finite_diffe
     jac = jacobians(model, q, model.parameter_names)
     h = 1e-6
     for k, pname in enumerate(model.parameter_names):
-        fd = (tool_positions(model.with_errors({pname: h}), q) - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
+        fd = (tool_positions(model.with_errors({pname: h}), q)
+              - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
         np.testing.assert_allclose(jac.parameters[:, :, k], fd, atol=1e-8, err_msg=pname)
     for j in range(model.n_joints):
         step = h * np.eye(model.n_joints)[j]
@@ -108,7 +110,8 @@ def test_a_prismatic_joint_and_a_tilted_axis_have_exact_jacobians(slider):
         fd = (tool_positions(model, q + step) - tool_positions(model, q - step)) / (2 * h)
         np.testing.assert_allclose(jac.joints[:, :, j], fd, atol=1e-8)
     for k, pname in enumerate(model.parameter_names):
-        fd = (tool_positions(model.with_errors({pname: h}), q) - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
+        fd = (tool_positions(model.with_errors({pname: h}), q)
+              - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
         np.testing.assert_allclose(jac.parameters[:, :, k], fd, atol=1e-8, err_msg=pname)
 
 
@@ -388,7 +391,8 @@ def test_write_back_ignores_commented_out_xml(tmp_path, slider):
     assert '<!-- <origin xyz="9 9 9"/> -->' in written and "an old one" in written
     (tmp_path / "back.urdf").write_text(written)
     q = _q(model, 50, seed=2)
-    assert np.abs(tool_positions(load_robot(tmp_path / "back.urdf", tip="ball"), q) - tool_positions(model, q)).max() < 1e-9
+    back = load_robot(tmp_path / "back.urdf", tip="ball")
+    assert np.abs(tool_positions(back, q) - tool_positions(model, q)).max() < 1e-9
 
 
 def test_sensitivity_refuses_a_urdf_chain(tmp_path, slider, capsys):
