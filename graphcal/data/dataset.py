@@ -123,8 +123,7 @@ class Dataset:
     def from_arrays(cls, experiment: Mapping[str, Any], q: Any, fixture_id: Any = None, torques: Any = None,
                     velocities: Any = None, extra: Mapping[str, Sequence[str]] | None = None, *,
                     path: Path | str | None = None, base_dir: Path | str | None = None,
-                    source: Path | str = "experiment", robot: RobotModel | None = None,
-                    e: Any = None) -> "Dataset":
+                    source: Path | str = "experiment", robot: RobotModel | None = None, e: Any = None) -> "Dataset":
         """A dataset made in memory, checked as :func:`load_dataset` checks a directory.
 
         ``experiment`` is experiment.toml's content (the tables, as ``tomllib`` parses them); ``q`` (N, n)
