@@ -54,7 +54,8 @@ def child_scipy(dataset: str, out: str, analytic: bool) -> None:
 
 
 #: the import baseline: a process that imports what ``graphcal solve`` imports, and stops
-IMPORTS = [sys.executable, "-c", "import graphcal.cli, graphcal.cli.solve, graphcal.data.dataset, graphcal.estimation.solve"]
+IMPORTS = [sys.executable, "-c",
+           "import graphcal.cli, graphcal.cli.solve, graphcal.data.dataset, graphcal.estimation.solve"]
 
 
 def run(argv: list[str]) -> tuple[float, float, float]:
@@ -87,12 +88,14 @@ def main() -> None:
         return
     graphcal = [sys.executable, "-m", "graphcal"]
     me = [sys.executable, __file__, "--child"]
-    print(f"{'poses':>7} {'kind':>10} {'cpu s':>7} {'wall s':>7} {'MiB':>6} {'cpu ratio':>10}  (median of {args.pairs})")
+    print(f"{'poses':>7} {'kind':>10} {'cpu s':>7} {'wall s':>7} {'MiB':>6} {'cpu ratio':>10}  (median of "
+          f"{args.pairs})")
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(s) for s in args.sizes.split(",")):
             ds = Path(tmp) / f"n{n}"
             subprocess.run(graphcal + ["simulate", str(ds), "--robot", "irb140", "--poses", str(n), "--noise", "1e-4",
-                                       "--seed", str(n), "--errors", "thesis-5.2"], check=True, stdout=subprocess.DEVNULL)
+                                       "--seed", str(n), "--errors", "thesis-5.2"], check=True,
+                           stdout=subprocess.DEVNULL)
             runs = {
                 "graphcal": graphcal + ["solve", str(ds), "--json", str(Path(tmp) / "g.json")],
                 "scipy-jac": me + ["scipy-jac", str(ds), str(Path(tmp) / "j.json")],

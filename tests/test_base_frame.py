@@ -85,7 +85,8 @@ def test_a_circle_fit_refuses_a_short_arc_and_a_line():
 
 
 def _write_tracker(path, points):
-    lines = ["motion,px,py,pz"] + [f"{m},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for m, pts in points.items() for p in pts]
+    lines = ["motion,px,py,pz"] + [f"{m},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for m, pts in points.items()
+                                   for p in pts]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -105,7 +106,8 @@ def test_base_frame_writes_the_file_verify_reads(tmp_path, capsys):
     rng = np.random.default_rng(5)
     q = rng.uniform(-0.5, 0.5, (12, 6))
     p = forward(MODEL, q)[:, :3, 3] @ rotation.T + translation
-    rows = ["q1,q2,q3,q4,q5,q6,px,py,pz"] + [",".join(repr(float(v)) for v in [*a, *b]) for a, b in zip(q, p, strict=True)]
+    rows = ["q1,q2,q3,q4,q5,q6,px,py,pz"] + [",".join(repr(float(v)) for v in [*a, *b]) for a, b in zip(q, p,
+                                                                                                        strict=True)]
     (tmp_path / "v.csv").write_text("\n".join(rows) + "\n")
     assert main(["verify", "irb140", str(tmp_path / "v.csv"), "--base-frame", str(out)]) == 0
     report = capsys.readouterr().out

@@ -36,7 +36,8 @@ BUNDLED = Path(__file__).resolve().parents[1] / "datasets" / "irb140_table52"
 #: Cell texts worth trying besides random text.
 ODD_TEXTS = (
     "", " ", "NaN", "nan", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e999", "-0", "0", "-1", "1e-320",
-    "abc", "9" * 400, "9" * 5000, "é", "∞", "１２", "0x10", "1_0", "1,5", '"', "'", "true", "null", "[]", "{}", "[1, 2]",
+    "abc", "9" * 400, "9" * 5000, "é", "∞", "１２", "0x10", "1_0", "1,5", '"', "'", "true", "null", "[]", "{}",
+    "[1, 2]",
     "\x00", "\ufeff", "q1", "#", "=",
 )
 
@@ -369,7 +370,8 @@ FOUND = [
     ("result-huge-integer", "report", "result",
      _raw_json(lambda doc, m: doc["parameters"]["a2"].__setitem__("estimate", m), "9" * 400),
      ["result.json", "line ", "is not a finite number"]),
-    ("result-5000-digit-integer", "export", "result", _raw_json(lambda doc, m: doc.__setitem__("n_poses", m), "9" * 5000),
+    ("result-5000-digit-integer", "export", "result",
+     _raw_json(lambda doc, m: doc.__setitem__("n_poses", m), "9" * 5000),
      ["result.json", "is not a finite number"]),
     ("result-infinity", "report", "result",
      _raw_json(lambda doc, m: doc["options"].__setitem__("max_iterations", m), "Infinity"),

@@ -113,9 +113,9 @@ def test_a_dock_outside_the_cardan_limit_is_not_taken_and_small_budgets_are_refu
 
 
 def test_moves_solved_together_are_the_moves_solved_one_by_one():
-    """The tour solves its moves in batches (:func:`graphcal.program.moves.solve_moves`): the same via-points, and the same refusals with the
-    same reasons, as :func:`graphcal.program.moves.route` of each move alone, with and without a cell (some moves collide, some need the
-    bisection or the way by the tool pointing at the fixture, some fail)."""
+    """The tour solves its moves in batches (:func:`graphcal.program.moves.solve_moves`): the same via-points, and the
+    same refusals with the same reasons, as :func:`graphcal.program.moves.route` of each move alone, with and without a
+    cell (some moves collide, some need the bisection or the way by the tool pointing at the fixture, some fail)."""
     from graphcal.cell.description import load_cell
     from graphcal.program.moves import route as _route
     from graphcal.program.moves import solve_moves as _routes
@@ -159,7 +159,8 @@ def test_the_first_tries_solved_together_give_each_move_its_own_reason():
                 continue
             seen.add(first if first == FINER else first.split(":")[0][:20])
             again = _join(model, centre, ROD, a, b, options, first)
-            assert again[1] == alone[1] and ((again[0] is None and alone[0] is None) or np.array_equal(again[0], alone[0]))
+            assert again[1] == alone[1] and ((again[0] is None and alone[0] is None) or np.array_equal(again[0],
+                                                                                                       alone[0]))
             if first != FINER:
                 assert alone[0] is None and alone[1] == first
     assert len(seen) >= 3, seen  # the cardan, the limits, finer via-points or a collision
@@ -227,7 +228,8 @@ def test_the_upright_pose_in_closed_form_is_the_one_the_tracker_converges_to():
         assert arm_of(model, up[None])[0] == arm_of(model, q[None])[0] and up[4] * q[4] > 0 and up[5] == q[5]
         assert model.within_limits(up[None], tol=-0.02)[0]
         tracked, err, _ = track_ik(model, ball, rod, q[None], lower, upper)
-        if err[0] < 1e-9 and tool_tilts(model, tracked, centre)[0] < 1e-9 and wrist_of(model, tracked)[0] == wrist_of(model, q[None])[0]:
+        if (err[0] < 1e-9 and tool_tilts(model, tracked, centre)[0] < 1e-9
+                and wrist_of(model, tracked)[0] == wrist_of(model, q[None])[0]):
             assert np.abs(tracked[0] - up).max() < 1e-9
             same += 1
     assert found > 100 and same > 80, (found, same)

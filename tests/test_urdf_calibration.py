@@ -49,7 +49,8 @@ PRISMATIC = """<?xml version="1.0"?>
   <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
     <origin xyz="0.05 0 0" rpy="0 0 0"/><axis xyz="0 0.6 0.8"/><limit lower="-2.5" upper="2.5" effort="1" velocity="1"/>
   </joint>
-  <joint name="ball_joint" type="fixed"><parent link="l4"/><child link="ball"/><origin xyz="0.08 0.02 0.03" rpy="0 0 0"/>
+  <joint name="ball_joint" type="fixed"><parent link="l4"/><child link="ball"/>
+    <origin xyz="0.08 0.02 0.03" rpy="0 0 0"/>
   </joint>
 </robot>
 """
@@ -80,7 +81,8 @@ def test_the_urdf_convention_is_the_chain_and_its_jacobians_are_the_finite_diffe
     jac = jacobians(model, q, model.parameter_names)
     h = 1e-6
     for k, pname in enumerate(model.parameter_names):
-        fd = (tool_positions(model.with_errors({pname: h}), q) - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
+        fd = (tool_positions(model.with_errors({pname: h}), q)
+              - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
         np.testing.assert_allclose(jac.parameters[:, :, k], fd, atol=1e-8, err_msg=pname)
     for j in range(model.n_joints):
         step = h * np.eye(model.n_joints)[j]
@@ -108,7 +110,8 @@ def test_a_prismatic_joint_and_a_tilted_axis_have_exact_jacobians(slider):
         fd = (tool_positions(model, q + step) - tool_positions(model, q - step)) / (2 * h)
         np.testing.assert_allclose(jac.joints[:, :, j], fd, atol=1e-8)
     for k, pname in enumerate(model.parameter_names):
-        fd = (tool_positions(model.with_errors({pname: h}), q) - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
+        fd = (tool_positions(model.with_errors({pname: h}), q)
+              - tool_positions(model.with_errors({pname: -h}), q)) / (2 * h)
         np.testing.assert_allclose(jac.parameters[:, :, k], fd, atol=1e-8, err_msg=pname)
 
 
@@ -145,7 +148,8 @@ def _recover(tmp_path, robot, tip, fixtures, rod, seed, n=500):
     truth = {p: sim.true.value(p) for p in model.parameter_names if p not in result.layout.fixed}
     for fid, centre in sim.fixtures.items():
         truth.update({f"fixture{fid}_{a}": float(c) for a, c in zip("xyz", centre, strict=True)})
-    z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)] for p, v in truth.items()}
+    z = {p: (result.estimates[result.names.index(p)] - v) / result.stddev[result.names.index(p)]
+         for p, v in truth.items()}
     return result, z, fixed, reasons
 
 
@@ -167,7 +171,8 @@ def test_simulated_urdf_robots_recover_the_identifiable_origin_errors(tmp_path, 
     assert 0.8 <= float(np.mean(chi2)) <= 1.25, chi2
     # the fixed set is named with its dependency: the base's translations are the fixtures'
     base_joint = result.nominal.joint_names[0].replace("-", "_")
-    assert f"{base_joint}_x" in fixed and re.search(rf"{base_joint}_x ~ fixture0_x", result.descriptions["chosen_fixed"])
+    assert f"{base_joint}_x" in fixed and re.search(rf"{base_joint}_x ~ fixture0_x",
+                                                    result.descriptions["chosen_fixed"])
     assert all(reasons[p] for p in fixed)
     assert "fixed from the data" in result.report()
     assert json.loads(json.dumps(result.to_json()))["identifiability"]["fixed_from_data"]
@@ -366,7 +371,8 @@ def test_continuous_joints_simulate_round_trip_and_export(tmp_path, slider, caps
     assert main(["export", str(out), "--toml", str(tmp_path / "cal.toml")]) == 0
     calibrated = load_robot(tmp_path / "cal.toml")
     assert calibrated.upper[3] == np.inf and calibrated == replace(CalibrationResult.read(out).calibrated,
-                                                                   name=calibrated.name, description=calibrated.description,
+                                                                   name=calibrated.name,
+                                                                   description=calibrated.description,
                                                                    source=calibrated.source)
     ver = tmp_path / "ver.csv"
     assert main(["simulate-verification", str(ver), "--truth", str(ds.path), "--path", "random", "--poses", "30"]) == 0
@@ -376,8 +382,8 @@ def test_continuous_joints_simulate_round_trip_and_export(tmp_path, slider, caps
 
 def test_write_back_ignores_commented_out_xml(tmp_path, slider):
     text = slider.read_text().replace('<joint name="j2" type="revolute">',
-                                      '<!-- <joint name="j2" type="revolute"> an old one --><joint name="j2" type="revolute">'
-                                      '<!-- <origin xyz="9 9 9"/> -->')
+                                      '<!-- <joint name="j2" type="revolute"> an old one --><joint name="j2" '
+                                      'type="revolute"><!-- <origin xyz="9 9 9"/> -->')
     path = tmp_path / "commented.urdf"
     path.write_text(text)
     model = load_robot(path, tip="ball").with_errors({"j2_x": 1e-3, "j2_roll": 2e-3})
@@ -385,7 +391,8 @@ def test_write_back_ignores_commented_out_xml(tmp_path, slider):
     assert '<!-- <origin xyz="9 9 9"/> -->' in written and "an old one" in written
     (tmp_path / "back.urdf").write_text(written)
     q = _q(model, 50, seed=2)
-    assert np.abs(tool_positions(load_robot(tmp_path / "back.urdf", tip="ball"), q) - tool_positions(model, q)).max() < 1e-9
+    back = load_robot(tmp_path / "back.urdf", tip="ball")
+    assert np.abs(tool_positions(back, q) - tool_positions(model, q)).max() < 1e-9
 
 
 def test_sensitivity_refuses_a_urdf_chain(tmp_path, slider, capsys):

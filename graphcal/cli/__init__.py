@@ -11,8 +11,8 @@ non-zero and never show a traceback (set ``GRAPHCAL_DEBUG=1`` to see one).
 
 The command modules: ``solve`` (solve, identifiability, sensitivity), ``report``, ``dataset`` (info),
 ``plan``, ``program``, ``check`` (check-program), ``simulate``, ``sockets`` (import-sockets), ``record``,
-``verify`` (verify, simulate-verification, export), ``crossval``, ``frames`` (base-frame), ``dynamics`` (clamping, friction and
-their simulations), ``batch`` (batch, fleet); shared by them: ``args`` (argument types, shared flags),
+``verify`` (verify, simulate-verification, export), ``crossval``, ``frames`` (base-frame), ``dynamics`` (clamping,
+friction and their simulations), ``batch`` (batch, fleet); shared by them: ``args`` (argument types, shared flags),
 ``flags`` (library parameter names to flags), ``output`` (writing a command's outputs).
 """
 
@@ -78,7 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.command_line = ["graphcal", *(sys.argv[1:] if argv is None else [str(a) for a in argv])]
     with warnings.catch_warnings(record=True) as caught:
         code = _run(func, args)
-    if code in (0, 1) and not sys.stderr.closed:  # a failure's one line says what went wrong; its side warnings would only confuse
+    # a failure's one line says what went wrong; its side warnings would only confuse
+    if code in (0, 1) and not sys.stderr.closed:
         for text in dict.fromkeys(str(w.message) if issubclass(w.category, GraphcalWarning)
                                   else f"{w.category.__name__}: {w.message}" for w in caught):
             print(f"graphcal: warning: {text}", file=sys.stderr)

@@ -123,8 +123,7 @@ class Dataset:
     def from_arrays(cls, experiment: Mapping[str, Any], q: Any, fixture_id: Any = None, torques: Any = None,
                     velocities: Any = None, extra: Mapping[str, Sequence[str]] | None = None, *,
                     path: Path | str | None = None, base_dir: Path | str | None = None,
-                    source: Path | str = "experiment", robot: RobotModel | None = None,
-                    e: Any = None) -> "Dataset":
+                    source: Path | str = "experiment", robot: RobotModel | None = None, e: Any = None) -> "Dataset":
         """A dataset made in memory, checked as :func:`load_dataset` checks a directory.
 
         ``experiment`` is experiment.toml's content (the tables, as ``tomllib`` parses them); ``q`` (N, n)
@@ -277,7 +276,8 @@ def widened_limits(q: np.ndarray, robot: RobotModel, where: str) -> RobotModel:
     low, high = np.minimum(lower, q.min(axis=0)), np.maximum(upper, q.max(axis=0))
     for j in np.flatnonzero((low < lower - LIMIT_TOLERANCE) | (high > upper + LIMIT_TOLERANCE)):
         name = f" ({robot.joint_names[j]})" if robot.joint_names else ""
-        parts = [f"{side} limit {limit:.4g} rad by {abs(now - limit):.4g} rad ({math.degrees(abs(now - limit)):.1f} deg)"
+        parts = [f"{side} limit {limit:.4g} rad by {abs(now - limit):.4g} rad "
+                 f"({math.degrees(abs(now - limit)):.1f} deg)"
                  for side, limit, now in (("lower", lower[j], low[j]), ("upper", upper[j], high[j]))
                  if abs(now - limit) > LIMIT_TOLERANCE]
         warnings.warn(f"{where}: joint {j + 1}{name} reads beyond its {' and its '.join(parts)}: "

@@ -220,8 +220,8 @@ def _check_same_nominal(path: Path, data: Mapping[str, Any], model: RobotModel, 
     for name in model.parameter_names:
         recorded, given = float(params[name]["nominal"]), model.value(name)
         if not math.isclose(recorded, given, rel_tol=NOMINAL_TOLERANCE, abs_tol=NOMINAL_TOLERANCE):
-            raise GraphcalError(f"{path}: {param('nominal')} {spec} has {name} = {given:.9g}, the result was solved from a "
-                                f"nominal {name} = {recorded:.9g}: not the robot it was solved for")
+            raise GraphcalError(f"{path}: {param('nominal')} {spec} has {name} = {given:.9g}, the result was solved "
+                                f"from a nominal {name} = {recorded:.9g}: not the robot it was solved for")
 
 
 def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | None = None, *,
@@ -229,12 +229,12 @@ def nominal_and_calibrated(data: Mapping[str, Any], path: Path, nominal: str | N
                            ) -> tuple[RobotModel, RobotModel, str]:
     """The nominal model, the calibrated model and how the nominal was named, of the result JSON ``data``.
 
-    The one place a result's models are rebuilt (``CalibrationResult.from_json`` and ``read``). ``nominal`` overrides the result's
-    ``robot`` (checked to be the robot it was solved for); ``nominal_model``
+    The one place a result's models are rebuilt (``CalibrationResult.from_json`` and ``read``). ``nominal`` overrides
+    the result's ``robot`` (checked to be the robot it was solved for); ``nominal_model``
     is the nominal model itself when the file records it in full (the nominal's name is still located, as a
-    relative robot path is: next to the dataset the result was solved from, then next to the result). ``springs`` puts the estimated spring
-    constants into the calibrated model (what an export writes); a result's ``identified`` model keeps the
-    nominal ones, as the solve does.
+    relative robot path is: next to the dataset the result was solved from, then next to the result). ``springs`` puts
+    the estimated spring constants into the calibrated model (what an export writes); a result's ``identified`` model
+    keeps the nominal ones, as the solve does.
     """
     spec = nominal if nominal is not None else data.get("robot")
     if not isinstance(spec, str) or not spec:
@@ -291,7 +291,8 @@ def exported_model(cal: Calibration) -> RobotModel:
         cal.calibrated,
         name=f"{nominal.name}-calibrated",
         description=f"{nominal.description or nominal.name}, calibrated by graphcal".strip(),
-        source=f"Identified by graphcal ({export_summary(cal)}); nominal model {cal.nominal_spec}: {nominal.source}".strip(),
+        source=f"Identified by graphcal ({export_summary(cal)}); nominal model {cal.nominal_spec}: "
+               f"{nominal.source}".strip(),
     )
 
 
@@ -411,7 +412,8 @@ def urdf(model: RobotModel, name: str | None = None, source: str = "") -> str:
         lines.append(f'    <child link="{links[i + 1]}"/>')
         lines.append(f"    {_origin_xml(origin)}")
         lines.append('    <axis xyz="0 0 1"/>')
-        lines.append(f'    <limit lower="{repr(model.lower[i])}" upper="{repr(model.upper[i])}" effort="0" velocity="0"/>')
+        lines.append(f'    <limit lower="{repr(model.lower[i])}" upper="{repr(model.upper[i])}" effort="0" '
+                     'velocity="0"/>')
         lines.append("  </joint>")
     lines.append('  <joint name="ball_joint" type="fixed">')
     lines.append(f'    <parent link="{links[-2]}"/>')
@@ -451,7 +453,8 @@ def changes_table(
         lines.append(f"# {c}: {FORMULAS[c]}")
     lines.append("# Values in mm (lengths) and deg (angles); change = calibrated - nominal in um and mrad.")
     width = max(10, *(len(n) for n in names))
-    lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} {'stddev':>10}")
+    lines.append(f"{'parameter':<{width}} {'unit':<4} {'nominal':>16} {'calibrated':>16} {'change':>12} {'':<4} "
+                 f"{'stddev':>10}")
     for name in names:
         angle = is_angle(name)
         # a Hayati rotation one of the two models does not declare is zero in it

@@ -30,8 +30,9 @@ def with_poses(result: CalibrationResult, dataset: Dataset) -> CalibrationResult
     options = replace(result.problem_options, fixed=tuple(result.layout.fixed))
     problem = build_problem(dataset, options, check_scale=False)
     if problem.layout.estimated_names != result.names:
-        raise GraphcalError(f"{dataset.path}: the dataset's problem estimates {', '.join(problem.layout.estimated_names)}; "
-                            f"the result has {', '.join(result.names)}: not the dataset it was solved from")
+        raise GraphcalError(f"{dataset.path}: the dataset's problem estimates "
+                            f"{', '.join(problem.layout.estimated_names)}; the result has {', '.join(result.names)}: "
+                            "not the dataset it was solved from")
     values = values_from_vector(problem, result.estimates)
     residuals, z = problem.pose_residuals(values)
     jac, _ = problem.whitened_jacobian(values, robust=True, weak=False)
@@ -67,7 +68,8 @@ def result_dataset(result: CalibrationResult, path: Path | str) -> Dataset:
                             f"{dataset.path} no longer match its sha256; solve it again and write the result JSON anew")
     if result.has_poses:
         by_row = dict(zip(np.asarray(dataset.rows).tolist(), np.asarray(dataset.fixture_id).tolist(), strict=True))
-        wrong = [(int(r), int(f)) for r, f in zip(result.rows, result.fixture_id, strict=True) if by_row.get(int(r)) != int(f)]
+        wrong = [(int(r), int(f)) for r, f in zip(result.rows, result.fixture_id, strict=True)
+                 if by_row.get(int(r)) != int(f)]
         if wrong or len(set(result.rows.tolist())) != result.rows.size:
             row, fixture = wrong[0] if wrong else (None, None)
             what = (f"row {row} on fixture {fixture}: the dataset has " +

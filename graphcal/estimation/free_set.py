@@ -85,7 +85,8 @@ class ChosenFixed:
 
 
 def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tuple[str, ...],
-                 tolerance: float = RANK_TOLERANCE, last: tuple[str, ...] = ()) -> tuple[tuple[str, ...], dict[str, str]]:
+                 tolerance: float = RANK_TOLERANCE,
+                 last: tuple[str, ...] = ()) -> tuple[tuple[str, ...], dict[str, str]]:
     """The robot parameters whose columns depend exactly on those preferred to them, in model order, and why.
 
     ``jacobian`` is the whitened Jacobian (rows x ``len(names)``) with every
@@ -114,8 +115,9 @@ def choose_fixed(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tupl
                 return tuple(n for n in robot_names if n in fixed), reasons  # not the robot's: for the solve to report
             name = max(robot, key=order.index)
             fixed.append(name)
-            reasons[name] = (f"nearly dependent (scaled singular value {rank.singular_values[-1] / rank.singular_values[0]:.1e}"
-                             f"): {name} ~ {', '.join(n for n in group if n != name)}")
+            reasons[name] = ("nearly dependent (scaled singular value "
+                             f"{rank.singular_values[-1] / rank.singular_values[0]:.1e}): {name} ~ "
+                             f"{', '.join(n for n in group if n != name)}")
     return tuple(n for n in robot_names if n in fixed), reasons
 
 

@@ -194,7 +194,8 @@ class Identifiability(Reportable):
         lines = [
             f"[[Identifiability]] at the {self.at}, {self.n_params} parameters, {self.n_rows} rows",
             f"    rank (SVD)           = {self.rank_svd} of {self.n_params} (relative tolerance {self.tolerance:g})",
-            f"    rank (pivoted QR)    = {self.rank_qr} of {self.n_params} (Khalil and Gautier; |R_ii| relative tolerance {self.tolerance:g})",
+            f"    rank (pivoted QR)    = {self.rank_qr} of {self.n_params} (Khalil and Gautier; |R_ii| relative "
+            f"tolerance {self.tolerance:g})",
             f"    full rank            = {'yes' if self.full_rank else 'no'}",
             f"    non-identifiable     = {len(self.non_identifiable)}: {', '.join(self.non_identifiable) or 'none'}",
         ]
@@ -355,7 +356,8 @@ def analyse(
         if rel < tolerance or std_given > limit:
             coef = np.linalg.lstsq(scaled[:, [index[a] for a in admitted]], col, rcond=None)[0] if admitted else []
             # ties are meaningful when the column lies (nearly) in the span of the admitted ones
-            ties = {a: -float(c) for a, c in zip(admitted, coef, strict=True) if abs(c) > GROUP_THRESHOLD} if rel < 0.1 else {}
+            ties = ({a: -float(c) for a, c in zip(admitted, coef, strict=True) if abs(c) > GROUP_THRESHOLD}
+                    if rel < 0.1 else {})
             dependencies[name] = {name: 1.0, **ties}
             tied = ", ".join(ties) or ("no strong tie: its column is small" if rel >= 0.1 else "nothing admitted")
             if rel < tolerance:

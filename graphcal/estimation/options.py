@@ -129,15 +129,16 @@ class SolveOptions:
             raise SolveError("max_iterations must be at least 1")
         both = sorted(set(self.fix) & set(self.free))
         if both:
-            raise SolveError(f"{param('fix')} and {param('free')} both name {', '.join(both)}; say once whether each is fixed")
+            raise SolveError(f"{param('fix')} and {param('free')} both name {', '.join(both)}; say once whether "
+                             "each is fixed")
         for name, value, sigma in self.priors:
             if not (math.isfinite(value) and math.isfinite(sigma) and sigma > 0):
                 raise SolveError(f"prior on {name}: value {value:g}, sigma {sigma:g}: the value must be finite and the "
                                  "sigma finite and positive (m or rad)")
         fixed_with_prior = sorted({name for name, _, _ in self.priors} & set(self.fix))
         if fixed_with_prior:
-            raise SolveError(f"{', '.join(fixed_with_prior)}: {param('fix')} holds it at nominal and a prior estimates it; "
-                             "give one or the other")
+            raise SolveError(f"{', '.join(fixed_with_prior)}: {param('fix')} holds it at nominal and a prior estimates "
+                             "it; give one or the other")
 
 
 def options_to_json(options: SolveOptions, fixed: Sequence[str]) -> dict:

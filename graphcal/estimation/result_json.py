@@ -166,7 +166,8 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
     tied, held = r.diagnostics.tied, r.diagnostics.held
     out.update({
         "parameters": params,
-        "rod_length": {"estimate": r.rod_length, "stddev": json_number(r.rod_length_std), "fixed": not r.layout.rod_free},
+        "rod_length": {"estimate": r.rod_length, "stddev": json_number(r.rod_length_std),
+                       "fixed": not r.layout.rod_free},
         "fixtures": fixtures,
         "residual_rms": r.residual_rms,
         "iterations": r.iterations,
@@ -216,7 +217,8 @@ def result_to_json(r: CalibrationResult) -> dict[str, Any]:
         "excluded_rows": list(r.excluded_rows),
         "spring_constants": r.spring_constants(),
         "reduced_chi2_inliers": json_number(r.reduced_chi2_inliers),
-        "correlation": {"names": list(r.names), "matrix": [[json_number(v) for v in row] for row in r.correlation_matrix]},
+        "correlation": {"names": list(r.names),
+                        "matrix": [[json_number(v) for v in row] for row in r.correlation_matrix]},
         "diagnostics": r.diagnostics.to_json(),
         "checks": {"generalisation": r.generalisation.to_json()},
         **({"predicted_held_out": r.held_out.to_json()} if r.held_out is not None else {}),
@@ -280,7 +282,8 @@ def _v1_solution(data: Mapping[str, Any], layout: Layout) -> dict[str, Any]:
         "rod_length_nominal": data["rod_length"].get("nominal", data["rod_length"]["estimate"]),
         "poses": None, "final_step": None, "refit": False, "rank": None, "descriptions": descriptions,
         "spring_nominal": {n: springs[n]["nominal"] for n in layout.compliance},
-        "spring_prior_sigma": {n: springs[n]["prior_sigma"] for n in layout.compliance if springs[n].get("prior_sigma")},
+        "spring_prior_sigma": {n: springs[n]["prior_sigma"] for n in layout.compliance
+                               if springs[n].get("prior_sigma")},
         "prior_sigma": {n: p["prior_sigma"] for n, p in (ident.get("priors") or {}).items() if "prior_sigma" in p},
         "weak_prior_names": [n for n, p in (ident.get("priors") or {}).items() if p.get("weak")],
         "seating": None if not seating else [seating["sigma"], seating.get("stddev"), bool(seating.get("estimated"))],
@@ -470,7 +473,8 @@ def _check_summary(data: Mapping[str, Any], solution: Mapping[str, Any], layout:
 
 
 def read_result_fields(path: Path | str, what: str = "", nominal: str | None = None) -> dict[str, Any]:
-    """:func:`result_fields` of the result JSON file ``path`` (checked by :func:`graphcal.data.results.read_result_json`;
-    ``what`` is added to its not-found message; ``nominal`` as in :func:`result_fields`)."""
+    """:func:`result_fields` of the result JSON file ``path`` (checked by
+    :func:`graphcal.data.results.read_result_json`; ``what`` is added to its not-found message; ``nominal`` as in
+    :func:`result_fields`)."""
     return result_fields(read_result_json(path, required=("robot", "parameters", "options", "status"), what=what), path,
                          nominal)

@@ -50,7 +50,8 @@ from graphcal.robot.model import RobotModel
 from graphcal.units import JOINT_ANGLE, POSITION
 
 _LIST = r"\[([^\[\]]*)\]"
-_JOINT_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+jointtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*){_LIST}(\s*,\s*{_LIST}\s*\]\s*;)",
+_JOINT_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+jointtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*)"
+                       rf"{_LIST}(\s*,\s*{_LIST}\s*\]\s*;)",
                        re.IGNORECASE)
 _ROB_RE = re.compile(rf"((?:CONST|PERS|VAR)\s+robtarget\s+([A-Za-z]\w*)\s*:=\s*\[\s*){_LIST}(\s*,\s*){_LIST}"
                      rf"(\s*,\s*){_LIST}(\s*,\s*{_LIST}\s*\]\s*;)", re.IGNORECASE)
@@ -230,7 +231,8 @@ def _joint_degrees(values: list[float], n: int, what: str) -> np.ndarray:
     q = np.radians(values[:n])
     for j, (deg, rad) in enumerate(zip(values, q, strict=True)):
         if JOINT_ANGLE.problem(rad, "") is not None:
-            raise ProgramError(f"{what}: axis {j + 1} {deg:.6g} deg is not a plausible joint angle ({JOINT_ANGLE.reason})")
+            raise ProgramError(f"{what}: axis {j + 1} {deg:.6g} deg is not a plausible joint angle "
+                               f"({JOINT_ANGLE.reason})")
     return q[None]
 
 
@@ -344,7 +346,8 @@ def compensate(program: Path | str, cal: Calibration, force: bool = False) -> Co
     if program.suffix.lower() == ".csv":
         prog = load_program(program)
         new, why = compensate_joints(cal.nominal, cal.calibrated, prog.joints)
-        left = tuple((f"target {int(t)} (row {i + 1})", w) for i, (t, w) in enumerate(zip(prog.target, why, strict=True)) if w)
+        left = tuple((f"target {int(t)} (row {i + 1})", w)
+                     for i, (t, w) in enumerate(zip(prog.target, why, strict=True)) if w)
         text = replace(prog, joints=new).csv()
         note = (f"# compensated = for the calibration {result}: {len(why) - len(left)} of {len(why)} targets; "
                 f"{len(left)} left as they were" + "".join(f"; {n}: {w}" for n, w in left) + "\n")

@@ -57,7 +57,8 @@ def route(model: RobotModel, centre: np.ndarray, rod_length: float, a: np.ndarra
     out: list[np.ndarray] = []
     points = [a, *ways, b]
     legs = list(zip(points[:-1], points[1:], strict=True))
-    for k, ((start, end), (leg, tried)) in enumerate(zip(legs, _joins(model, centre, rod_length, legs, options), strict=True)):
+    for k, ((start, end), (leg, tried)) in enumerate(zip(legs, _joins(model, centre, rod_length, legs, options),
+                                                         strict=True)):
         if leg is None:
             leg, leg_why = _join(model, centre, rod_length, start, end, options, tried)
             if leg is None:
@@ -217,7 +218,8 @@ def _closed_form_arc(model: RobotModel, centre: np.ndarray, rod_length: float, a
     out, on = project_to_sphere(model, poses, centre, radius)
     here = np.vstack([a[None], out[:-1]])
     good = (on & model.within_limits(out, tol=-options.limit_margin) & (arm_of(model, out) == arm_of(model, here))
-            & (wrist_of(model, out) == wrist_of(model, here)) & (tool_tilts(model, out, centre) <= 0.5 * options.tilt_limit))
+            & (wrist_of(model, out) == wrist_of(model, here))
+            & (tool_tilts(model, out, centre) <= 0.5 * options.tilt_limit))
     # each pose as upright() gives it: where the projection moved one, the next was solved from another seed
     moved = np.any(out != poses, axis=1)
     stop = min(int(np.argmin(good)) if not good.all() else len(ways),
@@ -285,7 +287,8 @@ def _joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list
     failed = np.zeros(len(vias), dtype=int)
     if vias.size:
         owner = np.repeat(np.arange(len(moves)), counts)
-        same = (wrist_of(model, vias) == wrist_of(model, ends)[owner]) & (arm_of(model, vias) == arm_of(model, ends)[owner])
+        same = ((wrist_of(model, vias) == wrist_of(model, ends)[owner])
+                & (arm_of(model, vias) == arm_of(model, ends)[owner]))
         checks = (on, model.within_limits(vias, tol=-options.limit_margin),
                   tool_tilts(model, vias, centre) <= options.tilt_limit, same)
         for code, ok in reversed(list(enumerate(checks, start=1))):

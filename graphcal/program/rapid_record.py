@@ -70,7 +70,8 @@ def _support(options: RecordOptions, axes: int, head: str) -> list[str]:
         leave = [f"        SetDO {out_signal}, 0;", f"        WaitDI {in_signal}, 0;"]
     else:
         take = [f"        TPWrite {_string('graphcal: take the ball-bar, then press Start')};", "        Stop;"]
-        leave = [f"        TPWrite {_string('graphcal: press Start once the ball-bar is in its dock')};", "        Stop;"]
+        leave = [f"        TPWrite {_string('graphcal: press Start once the ball-bar is in its dock')};",
+                 "        Stop;"]
     where = f"{options.host}:{options.port}"
     cells = [f"gcValue(gcNow.robax.rax_{i + 1})" for i in range(axes)]
     if options.torques:
@@ -261,7 +262,8 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
         "    ! written beside this module before the program.",
     ]
     lines += target_declarations(program, names)
-    lines.append(f"    PERS tooldata gcBall:=[TRUE,[[{tcp}],[1,0,0,0]],[{options.tool_mass:g},[{tcp}],[1,0,0,0],0,0,0]];")
+    lines.append(f"    PERS tooldata gcBall:=[TRUE,[[{tcp}],[1,0,0,0]],"
+                 f"[{options.tool_mass:g},[{tcp}],[1,0,0,0],0,0,0]];")
     lines += ["", *_support(options, axes, head), "", "    PROC main()",
               "        gcLost := 0;", "        gcIdentified := FALSE;",
               "        ! the server first: it must be there before the ball-bar is taken",

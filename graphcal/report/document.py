@@ -211,7 +211,8 @@ def markdown_parts(
     names = image_filenames(prefix)
     # link by URL (a space or parenthesis in a file name would end a Markdown link early)
     links = {k: quote(v) for k, v in names.items()}
-    return render_markdown(report_title(result), report_subtitle(result), sections, links), {names[k]: images[k] for k in names}
+    text = render_markdown(report_title(result), report_subtitle(result), sections, links)
+    return text, {names[k]: images[k] for k in names}
 
 
 def report_markdown(
@@ -275,7 +276,8 @@ def render_outputs(
         out.update({md_path.parent / name: data for name, data in files.items()})
         out[md_path] = text
     if html_path is not None:
-        out[html_path] = render_html(report_title(result), report_subtitle(result), report_sections(result, dataset, ident),
+        out[html_path] = render_html(report_title(result), report_subtitle(result),
+                                     report_sections(result, dataset, ident),
                                      images)
     return out
 

@@ -73,8 +73,8 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
     if has_urdf_suffix(path):
         if tip is None:
             links = ", ".join(link.name for link in parse(path).links)
-            raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, {param('tip')}): "
-                             f"the link of the ball centre (links: {links})")
+            raise ModelError(f"{path}: a URDF robot needs its tip link (tip = \"...\" in experiment.toml, "
+                             f"{param('tip')}): the link of the ball centre (links: {links})")
         if inertials is None:
             return check_dimensions(robot_from_urdf(path, tip, base), str(path))
         given = load_inertials(inertials, base_dir)
@@ -203,7 +203,8 @@ def _urdf_chain_from_dict(data: Mapping[str, Any], joints: list, origin: str) ->
     per_joint = {}
     for key in ("gear_ratio", "spring_constant", "mass", "com", *COMPLIANCE_KEYS):
         if key in cols and len(cols[key]) != len(joints):
-            raise ModelError(f"{origin}: '{key}' is given for {len(cols[key])} of {len(joints)} joints; give all or none")
+            raise ModelError(f"{origin}: '{key}' is given for {len(cols[key])} of {len(joints)} joints; "
+                             "give all or none")
         per_joint[key] = tuple(cols[key]) if key in cols else None
     tool = data.get("tool", [0.0, 0.0, 0.0])
     if not isinstance(tool, list) or len(tool) != 3:
@@ -375,5 +376,6 @@ def load_inertials(spec: str | Path, base_dir: Path | str | None = None) -> Iner
     masses = {name: (m, c) for name, m, c in zip(names, model.mass, model.com, strict=True)}
     compliance = {}
     if model.compliance is not None and model.compliance_sigma is not None:
-        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma, strict=True)}
+        compliance = {name: (c, sd) for name, c, sd in zip(names, model.compliance, model.compliance_sigma,
+                                                           strict=True)}
     return Inertials(str(spec), masses, compliance)

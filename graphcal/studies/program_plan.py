@@ -158,10 +158,10 @@ def plan_program(robot: str | RobotModel, fixture: Sequence[float] | None = None
                  compare_tool: bool = True, cell: Cell | Path | str | None = None) -> Program:
     """The measurement program at a set-up, planned, checked in the cell and re-planned about its collisions.
 
-    ``pattern`` ``"scattered"`` (the default): ``poses`` (default :data:`graphcal.program.options.DEFAULT_POSES`) poses chosen for every
-    free parameter, with their prediction (:func:`scattered`); ``"spirals"``: the spiral program of thesis 4.2
-    shaped by ``spirals`` (:func:`graphcal.studies.spiral_plan.plan_spirals`; ``poses`` recorded targets chosen
-    unless ``spirals`` records every one; ``tool`` is the robot file's). Either is then checked in ``cell`` with
+    ``pattern`` ``"scattered"`` (the default): ``poses`` (default :data:`graphcal.program.options.DEFAULT_POSES`) poses
+    chosen for every free parameter, with their prediction (:func:`scattered`); ``"spirals"``: the spiral program of
+    thesis 4.2 shaped by ``spirals`` (:func:`graphcal.studies.spiral_plan.plan_spirals`; ``poses`` recorded targets
+    chosen unless ``spirals`` records every one; ``tool`` is the robot file's). Either is then checked in ``cell`` with
     the moves between its passes planned, and re-planned about its collisions
     (:func:`graphcal.program.collision.avoid_collisions`): ``Program.collision`` is that check (None for a
     program that cannot be completed, ``Program.incomplete`` saying why). This is ``graphcal program``.
@@ -257,7 +257,8 @@ def scattered(robot: str | RobotModel, fixture: Sequence[float] | None = None, r
             ref = reachable_reference(model, spec, centre, rod, poses, noise, options, n_draws, seed, tool, cell)
             aim = (f"({n_draws} drawn) for the smallest largest std / the std of {poses} random ones (every free "
                    "parameter)" + (f", blended {ref.blend:g} with one over the column norms for a scaled condition "
-                                   f"number under {CONDITION_AIM:g} (the bound's poses give {ref.chooser.condition(ref.chosen):.0f})"
+                                   f"number under {CONDITION_AIM:g} (the bound's poses give "
+                                   f"{ref.chooser.condition(ref.chosen):.0f})"
                                    if ref.blend else ""))
             program = planned_choice(ref.aimed, model, spec, centre, rod, poses, options, seed, aim,
                                      ref.aimed_chosen)

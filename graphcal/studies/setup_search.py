@@ -248,7 +248,8 @@ def _check_from(data: Mapping[str, Any]) -> CollisionCheck:
 def _grid(box: Sequence[Sequence[float]], steps: int) -> list[tuple[float, float, float]]:
     lo, hi = np.asarray(box[0], dtype=float), np.asarray(box[1], dtype=float)
     if lo.shape != (3,) or hi.shape != (3,) or np.any(hi < lo):
-        raise GraphcalError(f"the fixture box needs a lower and an upper corner X,Y,Z (m) with lower <= upper, got {box}")
+        raise GraphcalError("the fixture box needs a lower and an upper corner X,Y,Z (m) with lower <= "
+                            f"upper, got {box}")
     axes = [np.linspace(a, b, steps) if b > a else np.array([a]) for a, b in zip(lo, hi, strict=True)]
     return [tuple(round(float(v), 4) for v in p) for p in itertools.product(*axes)]
 
@@ -306,7 +307,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     if n_fixtures not in (1, 2):
         raise GraphcalError(f"the set-up search places 1 or 2 fixtures, got {n_fixtures}")
     if refine < 0:
-        raise GraphcalError(f"{param('refine')} takes the number of best positions to re-plan (0 or more), got {refine}")
+        raise GraphcalError(f"{param('refine')} takes the number of best positions to re-plan (0 or more), "
+                            f"got {refine}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise GraphcalError(f"steps (grid points per axis of the box) must be 1 or more, got {steps}")
     ROD.check(rod_length, "rod_length")
@@ -319,7 +321,8 @@ def search_setup(robot: str | RobotModel, box: Sequence[Sequence[float]], rod_le
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     spec = robot if isinstance(robot, str) else model.name
     grid = _in_cell(_grid(box, steps), cell, rod_length)
-    total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine, 1 if n_fixtures == 2 else len(grid))
+    total = len(grid) * len(turns) + int(against_thesis) + int(choose) + (min(refine,
+                                                                              1 if n_fixtures == 2 else len(grid))
                                                                             if choose and against_thesis else 0)
     total += min(max(refine, 1), len(grid)) if scatter and choose and against_thesis and n_fixtures == 1 else 0
     # the chains solved before the workers fork are theirs too (the candidates' guides, solved together)
@@ -389,8 +392,9 @@ def _plan_grid(model: RobotModel, spec: str, grid: list, turns: Sequence[float],
     candidates = [(fixture, turn, replace(options, directions=turned(options.directions, turn)))
                   for fixture, turn in itertools.product(grid, turns)]
     bar.set_postfix_str("the candidates' IK, together")
-    solve_guides(model, [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
-                  rod_length, options)
+    solve_guides(model,
+                 [(fixture, options_for_poses(o, poses // n_fixtures, rod_length)) for fixture, _, o in candidates],
+                 rod_length, options)
     planned = [submit(plan_candidate, spec, model, fixture, rod_length, poses // n_fixtures, turned_options, noise)
                for fixture, _, turned_options in candidates]
     for (fixture, turn, turned_options), future in zip(candidates, planned, strict=True):

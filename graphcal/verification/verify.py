@@ -167,7 +167,8 @@ class Verification(Reportable):
     def report(self) -> str:
         """The verification report as plain text: frames, Tables 5.5-5.7, improvement, ISO 9283 AP_p."""
         d = self.data
-        parts = [f"{d.n_poses} poses", "positions" + (" and orientations" if d.rotvec is not None else "") + " measured"]
+        parts = [f"{d.n_poses} poses",
+                 "positions" + (" and orientations" if d.rotvec is not None else "") + " measured"]
         if d.target is not None:
             parts.append(f"{len(np.unique(d.target))} targets, {d.n_repeated_targets} visited repeatedly")
         if self.compliance_applied and self.dynamics_source:
@@ -211,7 +212,8 @@ class Verification(Reportable):
                          + " ".join(f"{a.accuracy[k] * MM:>20.4f}" for a in acc if a is not None)
                          + f" {acc[0].repeatability[k] * MM:>10.4f}")
         for name, fn in (("max", np.max), ("mean", np.mean)):
-            lines.append(f"  {name:>6} {'':>6} " + " ".join(f"{fn(a.accuracy) * MM:>20.4f}" for a in acc if a is not None)
+            lines.append(f"  {name:>6} {'':>6} "
+                         + " ".join(f"{fn(a.accuracy) * MM:>20.4f}" for a in acc if a is not None)
                          + f" {fn(acc[0].repeatability) * MM:>10.4f}")
         return lines
 
@@ -233,7 +235,8 @@ class Verification(Reportable):
             "notes": list(self.notes),
             # everything the report and the table are made of, to read the verification back (from_json)
             "state": {"data": plain(self.data),
-                      "results": [{**plain({f: getattr(r, f) for f in _ERROR_FIELDS}), "model": plain(r.model.to_dict())}
+                      "results": [{**plain({f: getattr(r, f) for f in _ERROR_FIELDS}),
+                                   "model": plain(r.model.to_dict())}
                                   for r in self.results]},
         }
 
@@ -294,8 +297,8 @@ def corrected_joints(model: RobotModel, data: VerificationData, compliance: bool
     With ``dynamics`` (a dataset's ``[dynamics]`` block, :func:`~graphcal.verification.data.load_dynamics`)
     its spring constants and gear ratios, with the friction of its ``[friction]`` block (eq. 3.6 at the
     velocities ``dq1..dqn``, and the stiction at rest with ``approach1..approachn`` or the ``dq``
-    history) filtered out of the torques first, as the dataset loader does for the solve. Without, the model's spring constants and
-    gear ratios (a result's estimated spring constants when it has them). Without torques, or with
+    history) filtered out of the torques first, as the dataset loader does for the solve. Without, the model's spring
+    constants and gear ratios (a result's estimated spring constants when it has them). Without torques, or with
     ``compliance`` False, the readings as they are.
     """
     if data.torques is None or not compliance:
@@ -421,7 +424,8 @@ def verify(
     if base_frame is not None:
         values = np.asarray(base_frame, dtype=float)
         if values.shape != (6,) or not np.all(np.isfinite(values)):
-            raise GraphcalError(f"the base frame needs X,Y,Z (m) and a rotation vector RX,RY,RZ (rad), got {base_frame}")
+            raise GraphcalError("the base frame needs X,Y,Z (m) and a rotation vector RX,RY,RZ (rad), got "
+                                f"{base_frame}")
         for key, value in zip(("x", "y", "z"), values[:3], strict=True):
             POSITION.check(value, f"base_frame {key}")
         for key, value in zip(("rx", "ry", "rz"), values[3:], strict=True):
