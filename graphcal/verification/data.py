@@ -339,7 +339,7 @@ def load_models(spec: str | Path | Calibration, nominal: str | None = None) -> M
             raise GraphcalError(f"{calibration_name(spec)}: a result's nominal is the one it was read with: "
                                 f"give {param('nominal')} to CalibrationResult.read")
         return ModelsToVerify(calibrated=spec.calibrated, nominal=spec.nominal, source=calibration_name(spec),
-                              kind="result")
+                              kind="result", dataset=_dataset_directory(spec.dataset_path, Path(spec.source or ".")))
     text = str(spec)
     if is_result_spec(text):
         raise GraphcalError(f"{text}: a result JSON is read with CalibrationResult.read(path); pass the result")
@@ -366,7 +366,6 @@ def load_models(spec: str | Path | Calibration, nominal: str | None = None) -> M
             raise GraphcalError(f"{text}: has {model.n_joints} joints, the nominal '{reference.name}' "
                                 f"has {reference.n_joints}")
     return ModelsToVerify(calibrated=model, nominal=reference, source=text, kind="robot")
-
 
 
 def _dataset_directory(recorded: object, result: Path) -> str | None:
