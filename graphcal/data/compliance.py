@@ -38,6 +38,16 @@ FRICTION_KEYS = ("Fc", "Fs", "vs", "alpha", "Fv")
 FRICTION_UNITS = {"Fc": "N m", "Fs": "N m", "vs": "rad/s", "alpha": "1", "Fv": "N m s/rad"}
 
 
+#: how a cell of ``approach1..approachn`` that is not a sign is refused (after the file, row and column)
+NOT_A_SIGN = "is not the sign of the joint's last motion (+1, -1, or 0 when not known)"
+
+
+def first_not_a_sign(values: np.ndarray) -> tuple[int, int] | None:
+    """The (row, joint) of the first cell of the ``approach`` columns (N, n) that is not +1, -1 or 0; None."""
+    bad = ~np.isin(values, (-1.0, 0.0, 1.0))
+    return (int(np.argwhere(bad)[0][0]), int(np.argwhere(bad)[0][1])) if bad.any() else None
+
+
 def approach_from_velocities(velocity: np.ndarray) -> np.ndarray:
     """The sign of each joint's last motion (N, n) from the velocities (N, n) rad/s in recorded order: at a
     row with ``dq = 0`` the sign of the last non-zero ``dq`` before it, 0 before any (not known)."""

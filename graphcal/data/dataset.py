@@ -29,7 +29,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from graphcal.data.compliance import Dynamics, approach_from_velocities
+from graphcal.data.compliance import NOT_A_SIGN, Dynamics, approach_from_velocities, first_not_a_sign
 from graphcal.data.experiment import (
     EXPERIMENT,
     FIXTURE_KINDS,
@@ -542,11 +542,10 @@ def _approach(rows: _FileRows | _ArrayRows, n: int, velocities: np.ndarray) -> n
         derived = approach_from_velocities(velocities)
         return derived if np.any((velocities == 0) & (derived != 0)) else None
     values = rows.numeric(cols)
-    bad = ~np.isin(values, (-1.0, 0.0, 1.0))
-    if bad.any():
-        k, j = (int(v) for v in np.argwhere(bad)[0])
-        raise DatasetError(f"{rows.where(k, cols[j])}: {rows.text(k, cols[j])} is not the sign of the joint's last "
-                           "motion (+1, -1, or 0 when not known)")
+    found = first_not_a_sign(values)
+    if found is not None:
+        k, j = found
+        raise DatasetError(f"{rows.where(k, cols[j])}: {rows.text(k, cols[j])} {NOT_A_SIGN}")
     return values
 
 

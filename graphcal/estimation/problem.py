@@ -391,10 +391,8 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
         noise_model = chain.sphere_noise(var_q[sphere_index]) if propagated else None
         carried = None
         if pos is not None:
-            point_model = robot_part(point_model, n_robot, n_theta, 1)
-            noise_model = None if noise_model is None else robot_part(noise_model, n_robot, n_theta, 1)
-            carried = CarriedFixtures(pos, layout.positioner, n_robot, n_theta, dataset.e[sphere_index],
-                                      dataset.on_positioner[sphere_index])
+            point_model, noise_model, carried = _carried(point_model, noise_model, pos, layout, n_robot, n_theta,
+                                                         dataset, sphere_index)
             var_e = np.square(dataset.positioner_noise) * (options.noise_scale or 1.0) ** 2
             if propagated and np.any(var_e > 0):  # the positioner's encoders' noise in every carried pose's sigma
                 noise_model = sphere_noise_with_positioner(chain, carried, var_q[sphere_index],
@@ -425,10 +423,8 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
         noise_model = chain.socket_noise(var_q[socket_index], seat**2) if propagated else None
         carried = None
         if pos is not None:
-            point_model = robot_part(point_model, n_robot, n_theta, 1)
-            noise_model = None if noise_model is None else robot_part(noise_model, n_robot, n_theta, 1)
-            carried = CarriedFixtures(pos, layout.positioner, n_robot, n_theta, dataset.e[socket_index],
-                                      dataset.on_positioner[socket_index])
+            point_model, noise_model, carried = _carried(point_model, noise_model, pos, layout, n_robot, n_theta,
+                                                         dataset, socket_index)
         point_batch = PointBatch(
             point_model=point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
@@ -461,3 +457,12 @@ def values_from_vector(problem: Problem, x: Sequence[float]) -> gtsam.Values:
     values = gtsam.Values()
     values.insert(STATE_KEY, np.array(x, dtype=float))
     return values
+
+
+def _carried(point_model, noise_model, pos, layout, n_robot: int, n_theta: int, dataset, index: np.ndarray) -> tuple:
+    """The robot's point and noise models restricted to its own columns, and the fixture centres the
+    positioner carries at the poses ``index``: (point model, noise model or None, CarriedFixtures)."""
+    point_model = robot_part(point_model, n_robot, n_theta, 1)
+    noise_model = None if noise_model is None else robot_part(noise_model, n_robot, n_theta, 1)
+    return point_model, noise_model, CarriedFixtures(pos, layout.positioner, n_robot, n_theta, dataset.e[index],
+                                                     dataset.on_positioner[index])

@@ -86,15 +86,20 @@ def load_robot(spec: str | Path, base_dir: Path | str | None = None, *, tip: str
     return robot_from_toml_text(read_text(path, ModelError), str(path))
 
 
-def robot_from_toml_text(text: str, origin: str) -> RobotModel:
-    """Parse robot TOML text; ``origin`` names the file in error messages."""
+def toml_tables(text: str, origin: str) -> dict[str, Any]:
+    """The tables of a robot or positioner file's TOML text; ``origin`` names the file in a
+    :class:`~graphcal.errors.ModelError`."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{origin}: TOML syntax error: {exc}") from None
     except ValueError:  # tomllib's int() of more than 4300 digits
         raise ModelError(f"{origin}: an integer too long to read (more than 4300 digits)") from None
-    return check_dimensions(robot_from_dict(data, origin), origin)
+
+
+def robot_from_toml_text(text: str, origin: str) -> RobotModel:
+    """Parse robot TOML text; ``origin`` names the file in error messages."""
+    return check_dimensions(robot_from_dict(toml_tables(text, origin), origin), origin)
 
 
 def _angle(joint: Mapping[str, Any], key: str, origin: str, index: int) -> float:

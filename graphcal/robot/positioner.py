@@ -26,7 +26,6 @@ robot file (:func:`load_positioner`); the built-in ones live in
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -36,6 +35,7 @@ import numpy as np
 
 from graphcal.errors import ModelError
 from graphcal.io import read_text
+from graphcal.robot.files import toml_tables
 from graphcal.units import LINK, POSITION
 
 PREFIX = "pos_"
@@ -286,13 +286,8 @@ def load_positioner(spec: str | Path, base_dir: Path | str | None = None) -> Pos
 
 
 def positioner_from_toml_text(text: str, origin: str) -> Positioner:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{origin}: TOML syntax error: {exc}") from None
-    except ValueError:  # tomllib's int() of more than 4300 digits
-        raise ModelError(f"{origin}: an integer too long to read (more than 4300 digits)") from None
-    return positioner_from_dict(data, origin)
+    """Parse positioner TOML text; ``origin`` names the file in error messages."""
+    return positioner_from_dict(toml_tables(text, origin), origin)
 
 
 def _num(value: Any, what: str) -> float:

@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.compliance import Dynamics
+from graphcal.data.compliance import NOT_A_SIGN, Dynamics, first_not_a_sign
 from graphcal.data.experiment import Experiment
 from graphcal.data.export import Calibration, calibration_name, resolve_robot
 from graphcal.data.tables import Table, read_table, read_toml
@@ -192,11 +192,10 @@ def _marker_orientation(table: Table, position: np.ndarray) -> np.ndarray:
 def _approach(table: Table, columns: list[str]) -> np.ndarray:
     """The columns ``approach1..approachn`` (N, n): each cell +1, -1 or 0."""
     values = table.numeric(columns)
-    bad = ~np.isin(values, (-1.0, 0.0, 1.0))
-    if bad.any():
-        k, j = (int(v) for v in np.argwhere(bad)[0])
-        raise DatasetError(f"{table.where(k, columns[j])}: {table.cell(k, columns[j])} is not the sign of the joint's "
-                           "last motion (+1, -1, or 0 when not known)")
+    found = first_not_a_sign(values)
+    if found is not None:
+        k, j = found
+        raise DatasetError(f"{table.where(k, columns[j])}: {table.cell(k, columns[j])} {NOT_A_SIGN}")
     return values
 
 
