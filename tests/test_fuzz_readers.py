@@ -133,6 +133,10 @@ def good(tmp_path_factory) -> dict[str, Path]:
     np.savetxt(root / "tracker.csv", points + rng.normal(0, 2e-5, points.shape), delimiter=",", header="px,py,pz",
                comments="")
     files["tracker"] = root / "tracker.csv"
+    from .test_base_frame import _tracker_points, _write_tracker
+
+    _write_tracker(root / "base_tracker.csv", _tracker_points(1, 30)[2])
+    files["base_tracker"] = root / "base_tracker.csv"
     files["sockets"] = SOCKETS / "high" / "hole_0.csv"
     assert main(["simulate", str(root / "ds"), "--poses", "60", "--seed", "2"]) == 0
     assert main(["solve", str(root / "ds"), "--json", str(root / "r.json")]) == 0
@@ -247,6 +251,16 @@ def test_fuzz_tracker_csv(tmp_path_factory, good, check, damage_list):
 
     path = _case(tmp_path_factory, good, "tracker", damage_list, None, "csv")
     read_or_refuse(lambda p: (rod_constancy if check == "rod" else fixed_point)(p).report(), path)
+
+
+@_settings(300)
+@given(damage_list=damages)
+def test_fuzz_base_frame_tracker_csv(tmp_path_factory, good, damage_list):
+    from graphcal.robot.files import load_robot
+    from graphcal.verification.base_frame import measure_base_frame
+
+    path = _case(tmp_path_factory, good, "base_tracker", damage_list, None, "csv")
+    read_or_refuse(lambda p: measure_base_frame(p, load_robot("irb140")).report(), path)
 
 
 @_settings(300)
