@@ -126,6 +126,11 @@ def test_base_frame_refuses_bad_tracker_files(tmp_path, capsys):
     _write_tracker(tracker, {k: v * 1000 for k, v in points.items()})
     one_line_error(capsys, ["base-frame", tracker, out], "look like mm")
     assert not out.exists()
+    _write_tracker(tracker, points)
+    before = tracker.read_bytes()
+    one_line_error(capsys, ["base-frame", tracker, tracker], "tracker.csv")  # the output would overwrite the input
+    one_line_error(capsys, ["base-frame", tracker, out, "--height", "-0.3"], "--height")
+    assert tracker.read_bytes() == before and not out.exists()
 
 
 def test_the_tcp_frame_from_three_markers_is_orthonormal_with_z_x_cross_y():
