@@ -377,16 +377,18 @@ def crossval(dataset: Dataset, train_sizes: tuple[int, ...] = (1,), options: Sol
         bar.update(1)
         q_together = calibrated_joints(together, dataset)
         in_sample = {g: judge(together.identified, dataset, groups[g], q_together)[0] for g in names}
+        nominal_of = {g: judge(dataset.robot, dataset, groups[g]) for g in names}  # the same in every fold
         records = []
         for size, train in all_folds:
             extra = select_fixed(part_of(train), options, blocks) if select else ()
             result = alone[train[0]] if size == 1 and not extra else fit(train, extra)
             bar.update(1)
+            q_result = calibrated_joints(result, dataset)  # once per fold: every held-out group reads it
             for test in names:
                 if test in train:
                     continue
-                nominal = judge(dataset.robot, dataset, groups[test])
-                calibrated = judge(result.identified, dataset, groups[test], calibrated_joints(result, dataset))
+                nominal = nominal_of[test]
+                calibrated = judge(result.identified, dataset, groups[test], q_result)
                 predicted = predict_at(result, dataset, np.flatnonzero(np.isin(dataset.fixture_id, groups[test])))
                 records.append({
                     "train_size": size, "train": "+".join(train), "test": test, "status": result.status,
