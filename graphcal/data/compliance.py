@@ -44,8 +44,8 @@ NOT_A_SIGN = "is not the sign of the joint's last motion (+1, -1, or 0 when not 
 
 def first_not_a_sign(values: np.ndarray) -> tuple[int, int] | None:
     """The (row, joint) of the first cell of the ``approach`` columns (N, n) that is not +1, -1 or 0; None."""
-    bad = ~np.isin(values, (-1.0, 0.0, 1.0))
-    return (int(np.argwhere(bad)[0][0]), int(np.argwhere(bad)[0][1])) if bad.any() else None
+    bad = np.argwhere(~np.isin(values, (-1.0, 0.0, 1.0)))
+    return (int(bad[0][0]), int(bad[0][1])) if len(bad) else None
 
 
 def approach_from_velocities(velocity: np.ndarray) -> np.ndarray:
