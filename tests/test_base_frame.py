@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -17,11 +18,22 @@ from tests.helpers import one_line_error
 
 SIGMA = 50e-6  # marker noise per axis, m
 MODEL = load_robot("irb140")
+LINE = 0.8  # length of each linear move, m
+#: The thesis-like motions: joint 1 over 340 deg, joint 2 over 170 deg, the marker on link 2 300 mm towards axis 2.
+THESIS_SPANS = ((-math.radians(170), math.radians(170)), (-math.radians(85), math.radians(85)))
+THESIS_MARKERS = ((0.05, 0.3, 0.0), (-0.3, 0.0, 0.1))
+#: A cell's motions: joint 1 over 300 deg (-150..150, clear of a fixture behind the robot), joint 2 over 140 deg
+#: (-60..80, joint 3 set to keep the arm clear of the table); a marker on link 1 120 mm from axis 1 and 52 mm
+#: above the base, one at the elbow 360 mm from axis 2.
+CELL_SPANS = ((-math.radians(150), math.radians(150)), (-math.radians(60), math.radians(80)))
+CELL_MARKERS = ((0.05, 0.3, 0.0), (0.0, 0.0, 0.1))
 
 
-def _tracker_points(seed: int, n: int, sigma: float = SIGMA):
-    """A true base frame (tracker <- robot base) and the tracker's points of the five motions: a marker on
-    link 1 while joint 1 turns 340 deg, on link 2 while joint 2 turns 170 deg, the tool along base x, y, z."""
+def _tracker_points(seed: int, n: int, sigma: float = SIGMA, spans=THESIS_SPANS, markers=THESIS_MARKERS):
+    """A true base frame (tracker <- robot base), the tracker's points of the five motions and the joint
+    readings at each point: a marker on link 1 while joint 1 turns over ``spans[0]`` (rad, from, to), on link 2
+    while joint 2 turns over ``spans[1]``, the tool along base x, y, z (0.8 m each). The tracker's noise is
+    isotropic, ``sigma`` per axis; the readings are exact."""
     rng = np.random.default_rng(seed)
     rotation = Rotation.from_rotvec(rng.normal(0.0, 0.3, 3)).as_matrix()
     translation = rng.uniform(-2.0, 2.0, 3)
@@ -31,30 +43,33 @@ def _tracker_points(seed: int, n: int, sigma: float = SIGMA):
 
     def marker(joint, span, offset):
         q = np.zeros((n, 6))
-        q[:, joint] = np.linspace(-span / 2, span / 2, n)
+        q[:, joint] = np.linspace(*span, n)
         f = link_frames(MODEL, q)[:, joint]
-        return f[:, :3, :3] @ np.asarray(offset) + f[:, :3, 3]
+        return f[:, :3, :3] @ np.asarray(offset) + f[:, :3, 3], q
 
-    s = np.linspace(0.0, 0.8, n)[:, None]
+    s = np.linspace(0.0, LINE, n)[:, None]
     start = np.array([0.4, -0.2, 0.3])
-    points = {"joint1": measured(marker(0, math.radians(340), (0.05, 0.3, 0.0))),
-              "joint2": measured(marker(1, math.radians(170), (-0.3, 0.0, 0.1)))}
-    points.update({axis: measured(start + s * np.eye(3)[k]) for k, axis in enumerate("xyz")})
-    return rotation, translation, points
+    points, joints = {}, {}
+    for k, motion in enumerate(("joint1", "joint2")):
+        p, joints[motion] = marker(k, spans[k], markers[k])
+        points[motion] = measured(p)
+    for k, axis in enumerate("xyz"):
+        points[axis], joints[axis] = measured(start + s * np.eye(3)[k]), np.zeros((n, 6))
+    return rotation, translation, points, joints
 
 
 def _errors(n: int, seeds=range(20)):
-    """Per seed the translation error (3,) m and rotation error (rotation vector, 3,) rad."""
+    """Per seed the translation error (3,) m and rotation error (rotation vector, 3,) rad of the circles."""
     dt, dr = [], []
     for seed in seeds:
-        rotation, translation, points = _tracker_points(seed, n)
+        rotation, translation, points, _ = _tracker_points(seed, n)
         frame = base_frame_from_points(points, MODEL)
         dt.append(frame.translation - translation)
         dr.append(Rotation.from_matrix(frame.rotation @ rotation.T).as_rotvec())
     return np.array(dt), np.array(dr)
 
 
-def test_the_base_frame_is_recovered_to_the_marker_noise_over_sqrt_n():
+def test_the_circles_recover_the_base_frame_to_a_few_times_the_marker_noise_over_sqrt_n():
     for n in (100, 400):
         dt, dr = _errors(n)
         unit = SIGMA / math.sqrt(n)
@@ -67,13 +82,80 @@ def test_the_base_frame_is_recovered_to_the_marker_noise_over_sqrt_n():
 
 
 def test_noise_free_points_give_the_base_frame_exactly():
-    rotation, translation, points = _tracker_points(7, 30, sigma=0.0)
+    rotation, translation, points, _ = _tracker_points(7, 30, sigma=0.0)
     frame = base_frame_from_points(points, MODEL)
     np.testing.assert_allclose(frame.translation, translation, atol=1e-12)
     np.testing.assert_allclose(frame.rotation, rotation, atol=1e-12)
     assert frame.axis_tilt < 1e-9
     without_z = base_frame_from_points({k: v for k, v in points.items() if k != "z"}, MODEL)
     np.testing.assert_allclose(without_z.rotation, rotation, atol=1e-12)
+
+
+@functools.lru_cache(maxsize=None)
+def _joint_fits(n: int, seeds: int = 200, method: str = "joints"):
+    """Over ``seeds`` simulated cells (CELL_SPANS, CELL_MARKERS): the errors (seeds, 6) of the translation (m) and
+    rotation (rotation vector, rad), both in tracker axes, the translation errors in the base axes (seeds, 3), and
+    the fit's reported stds (seeds, 6) and those of the translation in base axes (seeds, 3)."""
+    errors, base, std, base_std = [], [], [], []
+    for seed in range(seeds):
+        rotation, translation, points, joints = _tracker_points(seed, n, spans=CELL_SPANS, markers=CELL_MARKERS)
+        frame = base_frame_from_points(points, MODEL, joints=joints, method=method)
+        dt = frame.translation - translation
+        errors.append([*dt, *Rotation.from_matrix(frame.rotation @ rotation.T).as_rotvec()])
+        base.append(rotation.T @ dt)
+        if frame.covariance is not None:
+            std.append(frame.std)
+            base_std.append(np.sqrt(np.diag(rotation.T @ frame.covariance[:3, :3] @ rotation)))
+    return tuple(np.array(a) for a in (errors, base, std, base_std))
+
+
+def _rms(a):
+    return np.sqrt(np.mean(np.asarray(a) ** 2, axis=0))
+
+
+def test_the_joint_fit_recovers_the_base_frame_to_its_predicted_std_near_the_marker_noise_over_sqrt_n():
+    # the angular bound: each base axis is seen turning by two of the three linear moves, each a lever of
+    # LINE/sqrt(12) rms along it
+    angular = math.sqrt(12.0) / LINE / math.sqrt(2.0)  # rad per (sigma/sqrt(N) m)
+    for n in (100, 400):
+        errors, base, std, base_std = _joint_fits(n)
+        unit = SIGMA / math.sqrt(n)
+        rms_t, rms_r, predicted = _rms(errors[:, :3]), _rms(errors[:, 3:]), _rms(std)
+        # the empirical error is the predicted one (200 seeds: 5 % sampling error on an rms)
+        assert np.all(rms_t <= 1.15 * predicted[:3]), (rms_t / unit, predicted[:3] / unit)
+        assert np.all(rms_r <= 1.15 * predicted[3:]), (rms_r / unit, predicted[3:] / unit)
+        # across axis 1 (base x, y, seen by joint 1's 300 deg arc and axis 2) the marker noise over sqrt(N);
+        # along it (base z, seen only by joint 2's 140 deg arc, whose centre its radius and phase blur) 1.6 times
+        in_plane, along = _rms(base_std)[:2] / unit, _rms(base_std)[2] / unit
+        assert np.all(in_plane <= 1.1) and along <= 1.7, (in_plane, along)
+        assert np.all(_rms(base)[:2] <= 1.15 * unit) and _rms(base)[2] <= 1.8 * unit, _rms(base) / unit
+        assert np.all(predicted[3:] <= angular * unit) and np.all(rms_r <= angular * unit), (rms_r / unit, angular)
+    # better than the circles of the same points in every coordinate, by 1.3 times or more
+    circles = _rms(_joint_fits(100, method="circles")[0])
+    assert np.all(circles[:3] > 1.3 * _rms(_joint_fits(100)[0])[:3])
+
+
+def test_the_joint_fit_reports_the_std_the_errors_have():
+    for n in (100, 400):
+        errors, _, std, _ = _joint_fits(n)
+        spread = np.std(errors / std, axis=0)  # 1 where the reported std is the errors' own
+        assert np.all((spread > 0.7) & (spread < 1.3)), spread
+        assert np.all(np.abs(np.mean(errors / std, axis=0)) < 0.25)  # no bias: 200 seeds, 0.07 std of a mean
+
+
+def test_noise_free_points_and_readings_give_the_base_frame_exactly_by_the_joint_fit(tmp_path):
+    rotation, translation, points, joints = _tracker_points(7, 30, sigma=0.0, spans=CELL_SPANS, markers=CELL_MARKERS)
+    for given in (points, {m: points[m] for m in ("joint1", "joint2")}):  # the lines are optional
+        frame = base_frame_from_points(given, MODEL, joints=joints)
+        assert frame.method == "joints"
+        np.testing.assert_allclose(frame.translation, translation, atol=1e-12)
+        np.testing.assert_allclose(frame.rotation, rotation, atol=1e-12)
+        np.testing.assert_allclose(frame.markers["joint1"], CELL_MARKERS[0], atol=1e-12)
+        np.testing.assert_allclose(frame.markers["joint2"], CELL_MARKERS[1], atol=1e-12)
+        assert np.all(frame.std < 1e-12)
+    # another height of axis 2 above the base moves the origin along axis 1 only
+    higher = base_frame_from_points(points, MODEL, joints=joints, height=0.362)
+    np.testing.assert_allclose(higher.translation, translation - 0.01 * rotation[:, 2], atol=1e-12)
 
 
 def test_a_circle_fit_refuses_a_short_arc_and_a_line():
@@ -84,14 +166,17 @@ def test_a_circle_fit_refuses_a_short_arc_and_a_line():
         fit_circle(np.column_stack([t, 2 * t, 3 * t]), "joint1")
 
 
-def _write_tracker(path, points):
-    lines = ["motion,px,py,pz"] + [f"{m},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}" for m, pts in points.items()
-                                   for p in pts]
+def _write_tracker(path, points, joints=None):
+    """The tracker CSV of ``points`` (by motion), with the columns q1..q6 when ``joints`` (by motion) are given."""
+    head = "motion,px,py,pz" + (",q1,q2,q3,q4,q5,q6" if joints is not None else "")
+    lines = [head] + [",".join([m, *(repr(float(v)) for v in p), *(repr(float(v)) for v in
+                                                                   (joints[m][k] if joints is not None else ()))])
+                      for m, pts in points.items() for k, p in enumerate(pts)]
     path.write_text("\n".join(lines) + "\n")
 
 
 def test_base_frame_writes_the_file_verify_reads(tmp_path, capsys):
-    rotation, translation, points = _tracker_points(3, 100)
+    rotation, translation, points, _ = _tracker_points(3, 100)
     tracker, out = tmp_path / "tracker.csv", tmp_path / "base.toml"
     _write_tracker(tracker, points)
     assert main(["base-frame", str(tracker), str(out), "--robot", "irb140", "--json", str(tmp_path / "b.json")]) == 0
@@ -117,7 +202,7 @@ def test_base_frame_writes_the_file_verify_reads(tmp_path, capsys):
 
 
 def test_base_frame_refuses_bad_tracker_files(tmp_path, capsys):
-    _, _, points = _tracker_points(3, 20)
+    _, _, points, _ = _tracker_points(3, 20)
     tracker, out = tmp_path / "tracker.csv", tmp_path / "base.toml"
     _write_tracker(tracker, {**points, "joint3": points["x"][:2]})
     one_line_error(capsys, ["base-frame", tracker, out], "tracker.csv", "row 101", "motion", "'joint3' is not a motion")

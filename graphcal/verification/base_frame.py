@@ -252,12 +252,13 @@ def joint_fit(motions: Mapping[str, np.ndarray], joints: Mapping[str, np.ndarray
         return np.concatenate([rot[k] @ markers[k] + off[k] for k in range(2)])
 
     a = design(R)
-    sol = np.linalg.lstsq(-a, (x - base_points([np.zeros(3), np.zeros(3)]) @ R.T).reshape(-1), rcond=None)[0]
+    sol = np.linalg.solve(a.T @ a, -a.T @ (x - base_points([np.zeros(3), np.zeros(3)]) @ R.T).reshape(-1))
     t, markers = sol[0:3], [sol[3:6], sol[6:9]]
     done = 0
     for done in range(1, iterations + 1):
         p = base_points(markers) @ R.T
-        blocks = [np.column_stack([design(R)[:, 0:3], _skew(p).reshape(-1, 3), design(R)[:, 3:9]])]
+        a = design(R)
+        blocks = [np.column_stack([a[:, 0:3], _skew(p).reshape(-1, 3), a[:, 3:9]])]
         residuals = [(x - p - t).reshape(-1)]
         for k, y in lines:
             d = R[:, k]
