@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -216,6 +217,59 @@ def test_base_frame_refuses_bad_tracker_files(tmp_path, capsys):
     one_line_error(capsys, ["base-frame", tracker, tracker], "tracker.csv")  # the output would overwrite the input
     one_line_error(capsys, ["base-frame", tracker, out, "--height", "-0.3"], "--height")
     assert tracker.read_bytes() == before and not out.exists()
+
+
+def test_base_frame_with_joint_readings_fits_them_and_writes_the_std(tmp_path, capsys):
+    rotation, translation, points, joints = _tracker_points(3, 100, spans=CELL_SPANS, markers=CELL_MARKERS)
+    tracker, out, js = tmp_path / "tracker.csv", tmp_path / "base.toml", tmp_path / "b.json"
+    _write_tracker(tracker, points, joints)
+    assert main(["base-frame", str(tracker), str(out), "--json", str(js)]) == 0
+    printed = capsys.readouterr().out
+    assert "joint fit of the joint1 and joint2 points" in printed and "std translation [" in printed
+    assert "joint2: marker at [0.00, 0.00, 100.00] mm in link 2's frame" in printed.replace("-0.00", "0.00")
+    written = json.loads(js.read_text())
+    again = BaseFrame.from_json(written)
+    assert again.method == "joints" and printed.startswith(again.report()) and again.toml() == out.read_text()
+    std = np.array(written["base_frame_std"])
+    config = tomllib.loads(out.read_text())
+    np.testing.assert_allclose(config["base_frame_std"], std)
+    unit = SIGMA / math.sqrt(100)
+    assert np.all(std[:3] < 2 * unit) and np.all(std[:3] > 0.5 * unit)  # m
+    assert np.all(np.abs(np.subtract(config["base_frame"][:3], translation)) < 4 * std[:3])
+    # the same file read by the circles
+    assert main(["base-frame", str(tracker), str(out), "--method", "circles"]) == 0
+    assert "circles of joints 1 and 2" in capsys.readouterr().out and "base_frame_std" not in out.read_text()
+    # verify reads the file with the std in it
+    q = np.random.default_rng(5).uniform(-0.5, 0.5, (12, 6))
+    p = forward(MODEL, q)[:, :3, 3] @ rotation.T + translation
+    rows = ["q1,q2,q3,q4,q5,q6,px,py,pz"] + [",".join(repr(float(v)) for v in [*a, *b]) for a, b in zip(q, p,
+                                                                                                        strict=True)]
+    (tmp_path / "v.csv").write_text("\n".join(rows) + "\n")
+    assert main(["base-frame", str(tracker), str(out)]) == 0
+    assert main(["verify", "irb140", str(tmp_path / "v.csv"), "--base-frame", str(out)]) == 0
+
+
+def test_base_frame_refuses_bad_joint_readings(tmp_path, capsys):
+    _, _, points, joints = _tracker_points(3, 20, spans=CELL_SPANS, markers=CELL_MARKERS)
+    tracker, out = tmp_path / "tracker.csv", tmp_path / "base.toml"
+    _write_tracker(tracker, points)
+    one_line_error(capsys, ["base-frame", tracker, out, "--method", "joints"], "tracker.csv", "joint readings",
+                   "q1..q6", "circles")
+    _write_tracker(tracker, points, {m: np.degrees(q) for m, q in joints.items()})
+    one_line_error(capsys, ["base-frame", tracker, out], "tracker.csv", "row 1", "q1", "look like deg")
+    _write_tracker(tracker, points, joints)
+    text = tracker.read_text().splitlines()
+    tracker.write_text("\n".join(",".join(line.split(",")[:-1]) for line in text) + "\n")  # no q6
+    one_line_error(capsys, ["base-frame", tracker, out], "tracker.csv", "q6", "all of q1..q6")
+    frozen = {m: np.zeros_like(q) for m, q in joints.items()}  # readings that never change
+    _write_tracker(tracker, points, frozen)
+    one_line_error(capsys, ["base-frame", tracker, out], "tracker.csv", "do not fix the base frame")
+    swapped = {**joints, "joint1": joints["joint1"][::-1]}  # readings that belong to other points
+    _write_tracker(tracker, {m: points[m] for m in ("joint1", "joint2")}, swapped)
+    one_line_error(capsys, ["base-frame", tracker, out], "tracker.csv", "from the joint fit", "do not match")
+    _write_tracker(tracker, {m: points[m] for m in ("joint1", "x", "y")}, joints)
+    one_line_error(capsys, ["base-frame", tracker, out], "no points of motion joint2")
+    assert not out.exists()
 
 
 def test_the_tcp_frame_from_three_markers_is_orthonormal_with_z_x_cross_y():

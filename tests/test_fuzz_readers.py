@@ -135,7 +135,7 @@ def good(tmp_path_factory) -> dict[str, Path]:
     files["tracker"] = root / "tracker.csv"
     from .test_base_frame import _tracker_points, _write_tracker
 
-    _write_tracker(root / "base_tracker.csv", _tracker_points(1, 30)[2])
+    _write_tracker(root / "base_tracker.csv", *_tracker_points(1, 30)[2:])  # with the joint readings
     files["base_tracker"] = root / "base_tracker.csv"
     files["sockets"] = SOCKETS / "high" / "hole_0.csv"
     assert main(["simulate", str(root / "ds"), "--poses", "60", "--seed", "2"]) == 0

@@ -98,6 +98,10 @@ MAX_SKEW = 0.1
 LINE_SPREAD = 1e-6
 #: The base-frame methods: ``joints`` needs the joint readings; ``auto`` is ``joints`` when the file has them.
 METHODS = ("auto", "joints", "circles")
+#: The joint fit refuses readings that leave its points this many times farther off than their circles are ...
+MAX_RMS_RATIO = 3.0
+#: ... plus this much, m (noise-free points fit both to rounding).
+RMS_FLOOR = 1e-6
 #: The joint fit refuses a design whose normal matrix is this ill-conditioned (the points do not fix the frame).
 MAX_CONDITION = 1e12
 
@@ -251,8 +255,14 @@ def joint_fit(motions: Mapping[str, np.ndarray], joints: Mapping[str, np.ndarray
     def base_points(markers: list[np.ndarray]) -> np.ndarray:
         return np.concatenate([rot[k] @ markers[k] + off[k] for k in range(2)])
 
+    def solve(normal: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        if not np.linalg.cond(normal) < MAX_CONDITION:
+            raise DatasetError(f"{source}: the joint1 and joint2 points do not fix the base frame (a marker on its "
+                               "joint's axis, or joint readings that do not change?)")
+        return np.linalg.solve(normal, rhs)
+
     a = design(R)
-    sol = np.linalg.solve(a.T @ a, -a.T @ (x - base_points([np.zeros(3), np.zeros(3)]) @ R.T).reshape(-1))
+    sol = solve(a.T @ a, -a.T @ (x - base_points([np.zeros(3), np.zeros(3)]) @ R.T).reshape(-1))
     t, markers = sol[0:3], [sol[3:6], sol[6:9]]
     done = 0
     for done in range(1, iterations + 1):
@@ -270,15 +280,15 @@ def joint_fit(motions: Mapping[str, np.ndarray], joints: Mapping[str, np.ndarray
             blocks.append(block)
         jac, r = np.vstack(blocks), np.concatenate(residuals)
         normal = jac.T @ jac
-        if not np.linalg.cond(normal) < MAX_CONDITION:
-            raise DatasetError(f"{source}: the joint1 and joint2 points do not fix the base frame (a marker on its "
-                               "joint's axis, or a joint that does not turn?)")
-        step = np.linalg.solve(normal, -jac.T @ r)
+        step = solve(normal, -jac.T @ r)
         t = t + step[0:3]
         R = Rotation.from_rotvec(step[3:6]).as_matrix() @ R
         markers = [markers[0] + step[6:9], markers[1] + step[9:12]]
         if np.linalg.norm(step) < 1e-12:
             break
+    else:
+        raise DatasetError(f"{source}: the joint fit of the base frame did not converge in {iterations} iterations "
+                           f"(last step {np.linalg.norm(step):.3g}); do the joint readings belong to the points?")
     dof = r.size - 12 - sum(len(y) + 2 for _, y in lines)  # a line's residual has no part along it; 2 for its place
     s2 = float(r @ r) / max(dof, 1)
     covariance = s2 * np.linalg.inv(normal)[:6, :6]
@@ -445,9 +455,18 @@ def base_frame_from_points(motions: Mapping[str, np.ndarray], model: RobotModel,
         assert joints is not None
         n1 = _turning_normal(c1, motions["joint1"], joints["joint1"][:, 0])
         n2 = _turning_normal(c2, motions["joint2"], joints["joint2"][:, 1])
+        if abs(n1 @ n2) > MAX_SKEW:
+            raise DatasetError(f"{source}: the joint1 and joint2 circles turn about axes "
+                               f"{math.degrees(math.acos(np.clip(abs(n1 @ n2), 0, 1))):.3g} deg apart; axes 1 and 2 "
+                               "are perpendicular")
         axes, _ = joint_axes(model, joints["joint2"].mean(axis=0))
         start = Rotation.align_vectors(np.array([n1, n2]), axes[0, :2])[0].as_matrix()
         fit = joint_fit(motions, joints, model, start, source)
+        circle_rms = max(c1.rms, c2.rms) / math.sqrt(2.0)  # per axis: a circle's rms is of two directions
+        if fit.rms > MAX_RMS_RATIO * circle_rms + RMS_FLOOR:
+            raise DatasetError(f"{source}: the points are {fit.rms * 1e6:.1f} um rms per axis from the joint fit but "
+                               f"{circle_rms * 1e6:.1f} um from their circles: the joint readings do not match the "
+                               "points (another robot, or rows out of order?); the circles method does without them")
         rotation = fit.rotation
         # the nominal model puts axis 2 the nominal height above the origin: another height moves it along axis 1
         translation = fit.translation + rotation @ a1 * (nominal - h2)
