@@ -144,6 +144,18 @@ def test_the_joint_fit_reports_the_std_the_errors_have():
         assert np.all(np.abs(np.mean(errors / std, axis=0)) < 0.25)  # no bias: 200 seeds, 0.07 std of a mean
 
 
+def test_the_height_is_as_good_as_joint_2s_arc_lets_it_be():
+    # the predicted std along axis 1 (base z), with the noise's own sigma: 140 deg of joint 2 against a full turn
+    unit = SIGMA / math.sqrt(100)
+    for span, low, high in ((CELL_SPANS[1], 1.45, 1.75), ((-math.pi, math.pi * (1 - 1 / 100)), 0.9, 1.15)):
+        along = []
+        for seed in range(5):
+            rotation, _, points, joints = _tracker_points(seed, 100, spans=(CELL_SPANS[0], span), markers=CELL_MARKERS)
+            frame = base_frame_from_points(points, MODEL, joints=joints)
+            along.append(math.sqrt(rotation[:, 2] @ frame.covariance[:3, :3] @ rotation[:, 2]) * SIGMA / frame.rms)
+        assert low < np.mean(along) / unit < high, (span, np.mean(along) / unit)
+
+
 def test_noise_free_points_and_readings_give_the_base_frame_exactly_by_the_joint_fit(tmp_path):
     rotation, translation, points, joints = _tracker_points(7, 30, sigma=0.0, spans=CELL_SPANS, markers=CELL_MARKERS)
     for given in (points, {m: points[m] for m in ("joint1", "joint2")}):  # the lines are optional
