@@ -261,6 +261,18 @@ def test_base_frame_with_joint_readings_fits_them_and_writes_the_std(tmp_path, c
     assert main(["verify", "irb140", str(tmp_path / "v.csv"), "--base-frame", str(out)]) == 0
 
 
+def test_a_linear_move_off_its_base_axis_shows_as_its_angle_not_as_bad_readings():
+    rotation, translation, points, joints = _tracker_points(4, 100, spans=CELL_SPANS, markers=CELL_MARKERS)
+    x = points["x"]
+    turn = Rotation.from_rotvec(0.002 * rotation[:, 2]).as_matrix()  # the x move 2 mrad off, about base z
+    tilted = {**points, "x": (x - x[0]) @ turn.T + x[0]}
+    frame = base_frame_from_points(tilted, MODEL, joints=joints)
+    angles = frame.line_angles()
+    assert 1.0e-3 < angles["x"] < 2.5e-3 and angles["y"] < 1.0e-3, angles
+    assert frame.rms < 2.0 * SIGMA  # the lines pull the rotation, the joint1, joint2 points follow
+    assert "mrad from the fitted base x axis" in frame.report()
+
+
 def test_base_frame_refuses_bad_joint_readings(tmp_path, capsys):
     _, _, points, joints = _tracker_points(3, 20, spans=CELL_SPANS, markers=CELL_MARKERS)
     tracker, out = tmp_path / "tracker.csv", tmp_path / "base.toml"

@@ -215,7 +215,8 @@ class JointFit:
     """The joint least-squares fit (:func:`joint_fit`): ``rotation`` (3, 3) and ``translation`` (3,) m of the
     base frame in the tracker frame; ``markers``: each motion's marker in its link frame (3,) m;
     ``covariance`` (6, 6): of ``translation`` (m) and of the rotation's error ``w`` (rad, ``R = exp([w]x) R_fit``,
-    tracker axes); ``rms`` m: the points' residual (3-D, per axis); ``iterations`` of Gauss-Newton."""
+    tracker axes, from all points); ``rms`` m: the joint1 and joint2 points' residual per axis (the lines' own are
+    their angles from the fitted axes); ``iterations`` of Gauss-Newton."""
 
     rotation: np.ndarray
     translation: np.ndarray
@@ -292,8 +293,10 @@ def joint_fit(motions: Mapping[str, np.ndarray], joints: Mapping[str, np.ndarray
     dof = r.size - 12 - sum(len(y) + 2 for _, y in lines)  # a line's residual has no part along it; 2 for its place
     s2 = float(r @ r) / max(dof, 1)
     covariance = s2 * np.linalg.inv(normal)[:6, :6]
+    circles = residuals[0]
     return JointFit(rotation=project_rotation(R), translation=t, covariance=covariance,
-                    markers={"joint1": markers[0], "joint2": markers[1]}, rms=math.sqrt(s2), iterations=done)
+                    markers={"joint1": markers[0], "joint2": markers[1]},
+                    rms=math.sqrt(float(circles @ circles) / max(circles.size - 12, 1)), iterations=done)
 
 
 @dataclass(frozen=True, eq=False)
@@ -375,7 +378,8 @@ class BaseFrame(Reportable):
         if self.std is not None:
             lines.append(f"  std translation [{', '.join(f'{v * 1e6:.1f}' for v in self.std[:3])}] um, rotation "
                          f"[{', '.join(f'{v * 1e6:.1f}' for v in self.std[3:])}] urad about the tracker's x, y, z "
-                         f"(from the fit; points' rms residual {(self.rms or 0.0) * 1e6:.1f} um per axis)")
+                         f"(from the fit; the joint1, joint2 points' rms residual {(self.rms or 0.0) * 1e6:.1f} um "
+                         "per axis)")
             for m, marker in (self.markers or {}).items():
                 lines.append(f"  {m}: marker at [{', '.join(f'{v * 1e3:.2f}' for v in marker)}] mm in link "
                              f"{m[-1]}'s frame")
