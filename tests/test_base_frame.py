@@ -122,14 +122,14 @@ def test_the_joint_fit_recovers_the_base_frame_to_its_predicted_std_near_the_mar
         errors, base, std, base_std = _joint_fits(n)
         unit = SIGMA / math.sqrt(n)
         rms_t, rms_r, predicted = _rms(errors[:, :3]), _rms(errors[:, 3:]), _rms(std)
-        # the empirical error is the predicted one (200 seeds: 5 % sampling error on an rms)
+        # the empirical error is the predicted one (200 seeds: 5 % sampling error on an rms, 1.15 is 3 of them)
         assert np.all(rms_t <= 1.15 * predicted[:3]), (rms_t / unit, predicted[:3] / unit)
         assert np.all(rms_r <= 1.15 * predicted[3:]), (rms_r / unit, predicted[3:] / unit)
         # across axis 1 (base x, y, seen by joint 1's 300 deg arc and axis 2) the marker noise over sqrt(N);
         # along it (base z, seen only by joint 2's 140 deg arc, whose centre its radius and phase blur) 1.6 times
         in_plane, along = _rms(base_std)[:2] / unit, _rms(base_std)[2] / unit
         assert np.all(in_plane <= 1.1) and along <= 1.7, (in_plane, along)
-        assert np.all(_rms(base)[:2] <= 1.15 * unit) and _rms(base)[2] <= 1.8 * unit, _rms(base) / unit
+        assert np.all(_rms(base) <= 1.15 * _rms(base_std)), (_rms(base) / unit, _rms(base_std) / unit)
         assert np.all(predicted[3:] <= angular * unit) and np.all(rms_r <= angular * unit), (rms_r / unit, angular)
     # better than the circles of the same points in every coordinate, by 1.3 times or more
     circles = _rms(_joint_fits(100, method="circles")[0])
