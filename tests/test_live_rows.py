@@ -38,8 +38,15 @@ def test_a_fixture_without_poses_yet_waits_and_a_single_pose_is_taken(tmp_path):
     first = np.flatnonzero(sim.fixture_id == 0)[:40]
     live.add(sim.q_measured[first], sim.fixture_id[first])
     assert live.update() is None  # fixture 1 has no pose: the dataset is not complete yet
-    live.add(sim.q_measured[np.flatnonzero(sim.fixture_id == 1)[0]], 1)  # one pose, (n,)
-    assert live.update().n_poses == 41
+    on_1 = np.flatnonzero(sim.fixture_id == 1)
+    live.add(sim.q_measured[on_1[0]], 1)  # one pose, (n,)
+    # one distance for fixture 1's three coordinates: no estimate (not a 10^11 m std), and it starts again
+    assert live.update() is None and "do not determine" in live.last_error
+    for k in on_1[1:3]:
+        live.add(sim.q_measured[k], 1)
+    estimate = live.update()
+    assert estimate.n_poses == 43 and estimate.per_fixture == {0: 40, 1: 3}
+    assert np.all(estimate.stddev < 0.01) and estimate.residual_rms < 1e-3
 
 
 def test_a_resumed_recording_gives_the_live_estimate_the_poses_stored_before(tmp_path):
@@ -56,6 +63,6 @@ def test_a_resumed_recording_gives_the_live_estimate_the_poses_stored_before(tmp
     try:
         assert live.n_added == 40
         assert live.update().n_poses == 40
-        assert np.array_equal(live._dataset().q_measured, sim.q_measured[:40])
+        assert np.array_equal(np.concatenate([p.dataset.q_measured for p in live.parts]), sim.q_measured[:40])
     finally:
         server.listener.close()

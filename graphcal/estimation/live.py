@@ -1,17 +1,26 @@
-"""The estimate while the robot is still recording: new poses into ``gtsam.ISAM2`` as they arrive.
+"""The estimate while the robot is still recording: each update costs the new poses, not all of them.
 
-:class:`LiveEstimator` takes the poses as they are recorded (:meth:`LiveEstimator.add`,
-arrays; it reads no file), builds the factors
-of the poses added since its last update exactly as the batch solve builds
-them (:func:`graphcal.estimation.graph.build_problem`: the same per-pose noise
-models, the same robust loss, the same priors, added once with the first
-poses) and gives them to ``gtsam.ISAM2``, which folds them into its Bayes tree
-without starting over. Each update yields a :class:`LiveEstimate`: the
-estimate, the marginal stds (``ISAM2.marginalCovariance`` of the state), the
-residual rms and the poses beyond the robust threshold so far.
+:class:`LiveEstimator` takes the poses as they are recorded (:meth:`LiveEstimator.add`, arrays; it
+reads no file). At each update it checks the poses added since the last one (only those) and builds
+their factors exactly as the batch solve builds them
+(:func:`graphcal.estimation.graph.build_problem`: the same per-pose noise models, the same robust
+loss, the same priors, taken once with the first poses, which are solved by Levenberg-Marquardt from
+nominal).
 
-The live estimate is for watching and stopping early; the result a recording
-writes when it ends is the batch solve of the same poses. SI units.
+Every pose factor is on the one state variable, so an incremental smoother (``gtsam.ISAM2``) would
+re-eliminate and relinearise every pose at every update. Here the poses already folded in are kept
+as their linearisation instead: the square-root information ``R`` and ``d`` of their whitened rows
+(robust weights included; each chunk of poses at the estimate it was evaluated at), so that their
+cost near the estimate is ``||R x - d||^2`` plus a constant. An update evaluates the new poses only:
+Gauss-Newton steps on their rows, ``R`` and the priors, then one QR folds the new rows into ``R``.
+Every chunk is relinearised at the current estimate (one evaluation each) when the estimate has
+moved by more than ``relinearize_threshold`` of its std since the last such pass, or the poses have
+grown by :data:`REFRESH_GROWTH` since then; between passes no old pose is evaluated, so the work of a
+whole recording grows linearly with its poses. The marginal stds are those of ``R`` with the priors;
+the residual rms and the poses beyond the robust threshold are each chunk's at its last evaluation.
+
+The live estimate is for watching and stopping early; the result a recording writes when it ends
+is the batch solve of the same poses. SI units.
 """
 
 from __future__ import annotations
@@ -26,10 +35,34 @@ import numpy as np
 
 from graphcal.data.dataset import Dataset, Experiment
 from graphcal.errors import DatasetError, GraphcalError
-from graphcal.estimation.graph import STATE_KEY, Problem, build_problem
+from graphcal.estimation.graph import STATE_KEY, Problem, build_problem, values_from_vector
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import equivalent_threshold
 from graphcal.robot.model import is_angle
+
+#: every chunk is relinearised when the poses have grown by this fraction since the last such pass
+REFRESH_GROWTH = 0.25
+#: rows folded into ``R`` by one QR: small enough for a single-threaded LAPACK call (a tall one goes
+#: multi-threaded, which on a loaded machine is several times slower)
+FOLD_ROWS = 256
+#: the smallest diagonal of the column-scaled ``R`` against its largest below which the poses so far
+#: do not determine every estimated quantity
+RANK_TOLERANCE = 1e-10
+
+
+class _Undetermined(Exception):
+    """The rows so far do not determine every estimated quantity."""
+
+
+def _joined(parts: list[tuple]) -> tuple:
+    """:meth:`LiveEstimator.add`'s arrays of several calls as one (q, fixture ids, torques, velocities)."""
+    if len(parts) == 1:
+        return parts[0]
+    columns = [[p[i] for p in parts] for i in range(4)]
+    for name, column in zip(("torques", "velocities"), columns[2:], strict=True):
+        if any(a is None for a in column) and any(a is not None for a in column):
+            raise GraphcalError(f"{name}: given for some of the poses added, not all")
+    return tuple(None if c[0] is None else np.concatenate(c) for c in columns)
 
 
 @dataclass(frozen=True)
@@ -72,11 +105,12 @@ class LiveEstimator:
 
     ``experiment`` is the recording's checked experiment.toml
     (:meth:`graphcal.data.experiment.Experiment.from_mapping`); the poses come through :meth:`add`;
-    ``path`` is the directory the datasets of the updates name.
+    ``path`` is the directory the datasets of the updates name. ``relinearize_threshold`` is the move
+    of the estimate, in stds of each estimated quantity, that has every chunk relinearised.
     """
 
     def __init__(self, experiment: Experiment, options: SolveOptions = SolveOptions(), start_after: int = 30,
-                 relinearize_threshold: float = 1e-4, path: Path | str | None = None) -> None:
+                 relinearize_threshold: float = 0.5, path: Path | str | None = None) -> None:
         self.experiment = experiment
         self.path = None if path is None else Path(path)
         self.options = replace(options, noise_scale=options.noise_scale or 1.0)  # the batch's model, no rescaling
@@ -85,8 +119,12 @@ class LiveEstimator:
         self.last_error = ""
         #: the last update's estimate (None before the first)
         self.latest: LiveEstimate | None = None
-        self._rows: dict[str, list[np.ndarray]] = {"q": [], "fixture_id": [], "torques": [], "velocities": []}
+        #: per :meth:`add` call: q, fixture ids, torques or None, velocities or None
+        self._added: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]] = []
+        self._given = {"torques": 0, "velocities": 0}
         self.n_added = 0
+        #: full relinearisations so far (every chunk evaluated at the estimate)
+        self.refreshes = 0
         self.reset()
 
     def add(self, q: np.ndarray, fixture_id: np.ndarray | int | None = None, torques: np.ndarray | None = None,
@@ -99,83 +137,245 @@ class LiveEstimator:
             if len(self.experiment.fixtures) > 1:
                 raise GraphcalError(f"fixture_id: needed, the experiment has {len(self.experiment.fixtures)} fixtures")
             fixture_id = self.experiment.fixtures[0].id
-        self._rows["q"].append(q)
-        self._rows["fixture_id"].append(np.broadcast_to(np.asarray(fixture_id, dtype=float), (q.shape[0],)))
-        for name, value in (("torques", torques), ("velocities", velocities)):
+        fid = np.broadcast_to(np.asarray(fixture_id, dtype=float), (q.shape[0],))
+        extra = [None if value is None else np.atleast_2d(np.asarray(value, dtype=float))
+                 for value in (torques, velocities)]
+        for name, value in zip(("torques", "velocities"), extra, strict=True):
             if value is not None:
-                self._rows[name].append(np.atleast_2d(np.asarray(value, dtype=float)))
+                self._given[name] += value.shape[0]
+        self._added.append((q, fid, *extra))
         self.n_added += q.shape[0]
-
-    def _dataset(self) -> Dataset:
-        """Every pose added so far, checked (:meth:`Dataset.from_experiment`)."""
-        rows = {name: np.concatenate(parts) if parts else None for name, parts in self._rows.items()}
-        self._rows = {name: [] if value is None else [value] for name, value in rows.items()}  # joined once
-        for name in ("torques", "velocities"):
-            if rows[name] is not None and len(rows[name]) != self.n_added:
-                raise GraphcalError(f"{name}: given for {len(rows[name])} of the {self.n_added} poses added")
-        return Dataset.from_experiment(self.experiment, rows["q"], rows["fixture_id"], rows["torques"],
-                                       rows["velocities"], path=self.path)
 
     def reset(self) -> None:
         """Forget the estimate: the next update starts again from every pose."""
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(self.relinearize_threshold)
-        params.relinearizeSkip = 1
-        params.setFactorization("QR")  # Cholesky fails on the early, ill-conditioned systems (cond > 1e12)
-        self.isam = gtsam.ISAM2(params)
         self.parts: list[Problem] = []
+        #: per part: sum of squared pose residuals (m^2) and poses beyond the robust threshold, at its last
+        #: evaluation
+        self._stats: list[tuple[float, int]] = []
         self.n_done = 0
+        self._adds_done = 0  # the add() calls folded in
         self.names: tuple[str, ...] = ()
+        self.x: np.ndarray | None = None
+        self._priors: Problem | None = None  # the chunk whose priors are the estimate's (the first)
+        self._r = self._d = None  # the square-root information of the folded poses: ||R x - d||^2
+        self._refreshed = (0, None)  # poses and estimate at the last full relinearisation
+        self._context: dict[int, tuple] = {}  # fixture id -> one checked pose on it (q, fid, torques, velocities)
+        self._sign: np.ndarray | None = None  # each joint's last motion sign after the poses folded in
+        self.per_fixture = {f.id: 0 for f in self.experiment.fixtures}
 
+    # ------------------------------------------------------------------ rows
+    def _pending(self) -> tuple[np.ndarray, ...]:
+        """The poses added since the last update, as arrays (q, fixture ids, torques or None, velocities
+        or None)."""
+        for name, given in self._given.items():
+            if given and given != self.n_added:
+                raise GraphcalError(f"{name}: given for {given} of the {self.n_added} poses added")
+        joined = _joined(self._added[self._adds_done:])
+        self._added[self._adds_done:] = [joined]
+        return joined
+
+    def _new_rows(self) -> Dataset:
+        """The poses added since the last update, checked (:meth:`Dataset.from_experiment`).
+
+        A fixture without a new pose is given the first pose taken on it (checked before), left out again
+        after the checks; with ``[friction]`` the approach signs follow the velocity history of every pose.
+        """
+        q, fid, torques, velocities = self._pending()
+        missing = [c for f, c in self._context.items() if not np.any(fid == f)]
+        rows = [np.concatenate([c[i] for c in missing] + [a]) if a is not None else None
+                for i, a in enumerate((q, fid, torques, velocities))]
+        extra = None
+        dyn = self.experiment.dynamics
+        if dyn is not None and dyn.friction is not None and velocities is not None:
+            signs = self._approach(velocities)
+            signs = np.concatenate([c[4] for c in missing] + [signs])
+            extra = {f"approach{j + 1}": [repr(float(s)) for s in signs[:, j]] for j in range(signs.shape[1])}
+        dataset = Dataset.from_experiment(self.experiment, *rows, extra, path=self.path)
+        if not missing:
+            return dataset
+        new = np.ones(dataset.n_poses, dtype=bool)
+        new[: len(missing)] = False
+        return dataset.subset(new)
+
+    def _approach(self, velocities: np.ndarray) -> np.ndarray:
+        """The sign of each joint's last motion at each new pose, from the poses folded in before."""
+        last = np.zeros(velocities.shape[1]) if self._sign is None else self._sign
+        out = np.empty_like(velocities)
+        for k, row in enumerate(np.sign(velocities)):
+            last = np.where(row != 0, row, last)
+            out[k] = last
+        return out
+
+    def _commit_rows(self) -> None:
+        """The pending poses are folded in: remember one pose per fixture, the motion signs, the counts."""
+        q, fid, torques, velocities = self._pending()
+        signs = None
+        if velocities is not None and self.experiment.dynamics is not None and self.experiment.dynamics.friction:
+            signs = self._approach(velocities)
+            self._sign = signs[-1]
+        for f in self.per_fixture:
+            on = np.flatnonzero(fid == f)
+            self.per_fixture[f] += int(on.size)
+            if on.size and f not in self._context:
+                k = on[:1]
+                self._context[f] = (q[k], fid[k], None if torques is None else torques[k],
+                                    None if velocities is None else velocities[k], None if signs is None else signs[k])
+        self._adds_done = len(self._added)
+        self.n_done = self.n_added
+
+    # ---------------------------------------------------------------- update
     def update(self) -> LiveEstimate | None:
         """Fold the poses added since the last update in; None while there are too few to estimate."""
         start = time.perf_counter()
         if self.n_added < self.start_after or self.n_added == self.n_done:
             return None
         try:
-            dataset = self._dataset()
+            dataset = self._new_rows()
         except DatasetError:  # a fixture without poses yet
             return None
-        new = np.zeros(dataset.n_poses, dtype=bool)
-        new[self.n_done:] = True
-        chunk = self._chunk(dataset.subset(new), first=not self.parts)
+        chunk = self._chunk(dataset, first=not self.parts)
         try:
-            if not self.parts:  # the first poses: Levenberg-Marquardt from nominal, then ISAM2 from its solution
-                solved = gtsam.LevenbergMarquardtOptimizer(chunk.graph, chunk.initial).optimize()
-                self.isam.update(chunk.graph, solved)
-                self.names = chunk.layout.estimated_names
+            if not self.parts:
+                self._first(chunk)
             else:
                 if chunk.layout.estimated_names != self.names:
                     raise GraphcalError("the estimated quantities changed while recording; restart the live estimate")
-                graph = gtsam.NonlinearFactorGraph()
-                for i in range(chunk.n_poses):  # the pose factors come first, then the priors
-                    graph.add(chunk.graph.at(i))
-                self.isam.update(graph, gtsam.Values())
-            self.isam.update()  # one more relinearisation pass at the new estimate
-            values = self.isam.calculateEstimate()
-            cov = self.isam.marginalCovariance(STATE_KEY)
+                self._fold_new(chunk)
+            self._commit_rows()
+            if self._refresh_due():
+                self._refresh()
+            cov = self._covariance()
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystemException: start again with every pose
             self.reset()
             self.last_error = str(exc).splitlines()[0]
             return None
-        self.parts.append(chunk)
-        self.n_done = dataset.n_poses
-        residuals, z = zip(*(p.pose_residuals(values) for p in self.parts), strict=True)
-        r, zz = np.concatenate(residuals), np.concatenate(z)
-        k = self.options.robust_threshold if self.options.robust != "none" else math.inf
-        thresholds = []
-        for p in self.parts:  # a socket pose's 3-D norm against the chi quantile of the same tail
-            t = np.full(p.n_poses, k)
-            t[p.socket_index] = equivalent_threshold(k, 3)
-            thresholds.append(t)
-        threshold = np.concatenate(thresholds)
-        self.latest = LiveEstimate(n_poses=self.n_done, names=self.names,
-                                   estimates=np.array(values.atVector(STATE_KEY)),
+        except _Undetermined as exc:
+            self.reset()
+            self.last_error = str(exc)
+            return None
+        ssq, outliers = (sum(s) for s in zip(*self._stats, strict=True))
+        self.latest = LiveEstimate(n_poses=self.n_done, names=self.names, estimates=self.x.copy(),
                                    stddev=np.sqrt(np.clip(np.diag(cov), 0.0, None)),
-                                   residual_rms=float(np.sqrt(np.mean(r**2))),
-                                   outliers=int(np.sum(np.abs(zz) > threshold)), seconds=time.perf_counter() - start,
-                                   per_fixture=dataset.poses_per_fixture())
+                                   residual_rms=float(np.sqrt(ssq / self.n_done)), outliers=int(outliers),
+                                   seconds=time.perf_counter() - start, per_fixture=dict(self.per_fixture))
         return self.latest
+
+    def _first(self, chunk: Problem) -> None:
+        """The first poses: Levenberg-Marquardt from nominal, then their rows at its solution."""
+        solved = gtsam.LevenbergMarquardtOptimizer(chunk.graph, chunk.initial).optimize()
+        self.names = chunk.layout.estimated_names
+        self.x = np.array(solved.atVector(STATE_KEY), dtype=float)
+        self._priors = chunk
+        self.parts.append(chunk)
+        self._stats.append((0.0, 0))
+        self._r, self._d = np.zeros((0, len(self.names))), np.zeros(0)
+        self._fold(0, self.x)
+        self._refreshed = (chunk.n_poses, self.x.copy())
+
+    def _fold_new(self, chunk: Problem) -> None:
+        """The new chunk's rows at the estimate into ``R``, then a Gauss-Newton step."""
+        self.parts.append(chunk)
+        self._stats.append((0.0, 0))
+        self._fold(len(self.parts) - 1, self.x)
+        self.x = self.x + self._step(self.x)[0]
+
+    def _refresh_due(self) -> bool:
+        """Whether every chunk is relinearised now: the poses have grown by REFRESH_GROWTH, or the estimate
+        has moved by ``relinearize_threshold`` of its std, since the last full relinearisation."""
+        n, x = self._refreshed
+        if self.n_done >= (1.0 + REFRESH_GROWTH) * n:
+            return True
+        std = np.sqrt(np.clip(np.diag(self._covariance()), 0.0, None))
+        return bool(np.any(np.abs(self.x - x) > self.relinearize_threshold * std))
+
+    def _refresh(self) -> None:
+        """Every pose relinearised at the estimate, as one chunk (one vectorised evaluation), then a
+        Gauss-Newton step."""
+        merged = self._merged()
+        if merged is not None:
+            self.parts, self._stats = [merged], [(0.0, 0)]
+        self._r, self._d = np.zeros((0, len(self.names))), np.zeros(0)
+        for k in range(len(self.parts)):
+            self._fold(k, self.x)
+        self.x = self.x + self._step(self.x)[0]
+        self._refreshed = (self.n_done, self.x.copy())
+        self.refreshes += 1
+
+    def _merged(self) -> Problem | None:
+        """The factors of every pose folded in as one chunk (None: they do not make one the same way)."""
+        joined = _joined(self._added[: self._adds_done])
+        self._added[: self._adds_done] = [joined]
+        self._adds_done = 1
+        try:
+            chunk = self._chunk(Dataset.from_experiment(self.experiment, *joined, path=self.path), first=False)
+        except DatasetError:
+            return None
+        return chunk if chunk.layout.estimated_names == self.names else None
+
+    def _fold(self, k: int, x: np.ndarray) -> None:
+        """Part ``k``'s pose rows at ``x`` into ``R``."""
+        jac, res = self._pose_rows(k, x)
+        self._r, self._d = self._stack(jac, jac @ x - res)
+
+    # ------------------------------------------------------------- algebra
+    def _pose_rows(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Part ``k``'s whitened pose rows at ``x`` (the robust weights of GTSAM's linearisation), and its
+        residual statistics there (one evaluation of its poses)."""
+        part = self.parts[k]
+        values = values_from_vector(part, x)
+        jac, res = part.whitened_jacobian(values, robust=True)
+        n = part.n_pose_rows
+        jac, res = np.array(jac[:n]), np.array(res[:n])
+        part.forget_whitened()
+        r, z = part.pose_residuals(values)  # the same evaluation
+        c = self.options.robust_threshold if self.options.robust != "none" else math.inf
+        t = np.full(part.n_poses, c)
+        t[part.socket_index] = equivalent_threshold(c, 3)  # a socket pose's 3-D norm: the same tail
+        self._stats[k] = (float(np.sum(r**2)), int(np.sum(np.abs(z) > t)))
+        return jac, res
+
+    def _prior_rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The whitened rows of the priors (the first chunk's factors other than the poses') at ``x``."""
+        return self.parts[0]._extra_rows(values_from_vector(self.parts[0], x))
+
+    def _stack(self, jac: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``R`` and ``d`` of ``||R x - d||^2 + ||jac x - rhs||^2``: the triangle of QRs of the rows with their
+        right side as a last column (Q is not formed), FOLD_ROWS rows at a time."""
+        n = len(self.names)
+        r, d = self._r, self._d
+        for start in range(0, len(rhs), FOLD_ROWS):
+            rows = slice(start, start + FOLD_ROWS)
+            t = np.linalg.qr(np.block([[r, d[:, None]], [jac[rows], rhs[rows, None]]]), mode="r")
+            r, d = t[:n, :n], t[:n, n]
+        return r, d
+
+    def _system(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The linear system at ``x`` (the folded rows, then the priors'): matrix and right side."""
+        pj, pr = self._priors._extra_rows(values_from_vector(self._priors, x))
+        return np.vstack([self._r, pj]), np.concatenate([self._d - self._r @ x, -pr])
+
+    def _triangular(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Q and R of ``a`` with its columns scaled to unit norm, and the scale; :class:`_Undetermined`
+        when a column is (numerically) a combination of the others."""
+        scale = np.linalg.norm(a, axis=0)
+        if a.shape[0] < a.shape[1] or not np.all(scale > 0):
+            raise _Undetermined("the poses so far do not determine every estimated quantity")
+        q, r = np.linalg.qr(a / scale)
+        diag = np.abs(np.diag(r))
+        if diag.min() <= RANK_TOLERANCE * diag.max():
+            raise _Undetermined("the poses so far do not determine every estimated quantity")
+        return q, r, scale
+
+    def _step(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Gauss-Newton step at ``x`` and the covariance of the estimate there (``(A^T A)^-1``)."""
+        a, b = self._system(x)
+        q, r, scale = self._triangular(a)
+        rinv = np.linalg.inv(r) / scale[:, None]
+        return rinv @ (q.T @ b), rinv @ rinv.T
+
+    def _covariance(self) -> np.ndarray:
+        """The covariance of the estimate (:meth:`_step`'s)."""
+        return self._step(self.x)[1]
 
     def _chunk(self, dataset: Dataset, first: bool) -> Problem:
         """The factors of ``dataset``'s poses. Later chunks keep the first chunk's fixed set and rod setting,
