@@ -66,3 +66,36 @@ def test_a_resumed_recording_gives_the_live_estimate_the_poses_stored_before(tmp
         assert np.array_equal(np.concatenate([p.dataset.q_measured for p in live.parts]), sim.q_measured[:40])
     finally:
         server.listener.close()
+
+
+def test_an_update_evaluates_the_new_poses_and_every_pose_only_now_and_then(monkeypatch):
+    """The poses whose kinematics an update evaluates do not grow with the poses stored (amortised: every
+    pose is relinearised only when the recording has grown by a fraction), where relinearising every pose
+    at every update would make the later updates evaluate several times more than the early ones."""
+    import graphcal.estimation.chain as chain
+
+    evaluated = []
+
+    def counting(real):
+        def spy(model, q, *args, **kwargs):
+            evaluated.append(len(q))
+            return real(model, q, *args, **kwargs)
+        return spy
+
+    for name in ("jacobians", "second_order_jacobians"):
+        monkeypatch.setattr(chain, name, counting(getattr(chain, name)))
+    sim = simulate(SimulationSpec(n_poses=1240, seed=11))
+    live = LiveEstimator(Experiment.from_mapping(sim.experiment()))
+    live.add(sim.q_measured[:40], sim.fixture_id[:40])
+    assert live.update() is not None  # Levenberg-Marquardt from nominal on the first 40
+    per_update = []
+    for start in range(40, 1240, 20):
+        live.add(sim.q_measured[start:start + 20], sim.fixture_id[start:start + 20])
+        evaluated.clear()
+        assert live.update().n_poses == start + 20
+        per_update.append(sum(evaluated))
+    assert len(per_update) == 60 and min(per_update) >= 20  # each update evaluates its new poses at least
+    early, late = sum(per_update[5:25]), sum(per_update[40:60])  # 140-540 poses stored against 840-1240
+    # relinearising every pose at every update: 16,100 and 45,440 (89,020 in all); here 1,900 and 2,660
+    assert late <= 2 * early and late <= 8 * 400, (early, late)
+    assert sum(per_update) <= 10 * 1240, sum(per_update)

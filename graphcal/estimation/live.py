@@ -110,7 +110,7 @@ class LiveEstimator:
     """
 
     def __init__(self, experiment: Experiment, options: SolveOptions = SolveOptions(), start_after: int = 30,
-                 relinearize_threshold: float = 0.5, path: Path | str | None = None) -> None:
+                 relinearize_threshold: float = 1.0, path: Path | str | None = None) -> None:
         self.experiment = experiment
         self.path = None if path is None else Path(path)
         self.options = replace(options, noise_scale=options.noise_scale or 1.0)  # the batch's model, no rescaling
