@@ -8,8 +8,10 @@ and streams the poses through :class:`graphcal.record.Client`:
 
 - first as fast as the server answers, to report its sustained rate (poses/s) against the target rate
   (the ratio says how much faster than ``--rate`` it keeps up);
-- the live update times against the pose count (from the server's own lines), and how they grow;
-- the time from the end of the stream to ``result.json`` on disk.
+- the live update times against the pose count (from the server's own lines): by quarter, at 1,000, 4,000,
+  8,000 and 12,000 poses, and how they grow;
+- the time from the end of the stream to ``result.json`` on disk;
+- the same poses through a live estimator in this process, its last estimate against the batch solve.
 
 The baseline is the same stream into a server without the live estimate (``--no-live``), in the same run.
 ``--baseline REV`` also streams into the live server of revision ``REV`` (its ``graphcal`` and ``factors``
@@ -89,6 +91,27 @@ def _run(lines: list[str], experiment: Path, out: Path, *extra: str,
     return seconds, result_after, log.splitlines()
 
 
+def _against_batch(directory: Path, every: int) -> tuple[float, float]:
+    """The recorded poses through a :class:`~graphcal.estimation.live.LiveEstimator` in this process, an
+    update every ``every`` poses, against the batch solve of the same dataset: the largest
+    ``|live - batch| / std`` of the estimates, and the largest ``|live std / batch std - 1|``."""
+    from graphcal.data.dataset import load_dataset
+    from graphcal.data.experiment import Experiment
+    from graphcal.estimation.live import LiveEstimator
+    from graphcal.estimation.solve import solve
+
+    dataset = load_dataset(directory)
+    live = LiveEstimator(Experiment.from_mapping(dataset.experiment))
+    for start in range(0, dataset.n_poses, every):
+        live.add(dataset.q_measured[start:start + every], dataset.fixture_id[start:start + every])
+        live.update()
+    batch = solve(dataset)
+    last = live.latest
+    assert last.n_poses == dataset.n_poses and last.names == batch.names
+    return (float(np.max(np.abs(last.estimates - batch.estimates) / batch.stddev)),
+            float(np.max(np.abs(last.stddev / batch.stddev - 1))))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=int, default=12000)
@@ -122,10 +145,17 @@ def main() -> None:
                 if sel.any():
                     print(f"    poses {lo:>6}-{hi:<6}: median update {np.median(ms[sel]):6.1f} ms "
                           f"({np.median(ms[sel]) / args.every:.2f} ms per new pose)")
+            marks = [m for m in (1000, 4000, 8000, 12000) if m <= poses.max()]
+            at = [ms[np.argmin(np.abs(poses - m))] for m in marks]
+            shown = ", ".join(f"{m:,} poses {t:.0f} ms" for m, t in zip(marks, at, strict=True))
+            print(f"  update at        : {shown}")
             slope = np.polyfit(poses, ms, 1)[0]
             print(f"  growth           : {slope * 1000:.2f} ms per 1,000 poses stored (linear fit of update time)")
             total = float(np.sum(ms))
             print(f"  total update time: {total / 1e3:.1f} s over {len(updates)} updates")
+        moved, spread = _against_batch(root / "live", args.every)
+        print(f"  last live update : {moved:.4f} std from the batch solve of the same poses (largest), stds "
+              f"within {spread * 100:.2f} %")
         if args.baseline:
             tree = _extract(args.baseline, root / "baseline")
             old_live, _, old_log = _run(lines, root / "sim" / "experiment.toml", root / "live_baseline",

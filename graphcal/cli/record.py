@@ -80,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="listen on an address that is not loopback (other machines can then send poses; the "
                         "protocol is plaintext and unauthenticated: a trusted network only)")
     p.add_argument("--update-every", type=positive_int, default=UPDATE_EVERY, metavar="K",
-                   help=f"update the live estimate (GTSAM ISAM2) every K poses (default {UPDATE_EVERY})")
+                   help=f"update the live estimate every K poses (default {UPDATE_EVERY})")
     p.add_argument("--update-seconds", type=non_negative, metavar="T",
                    help="also update it when T seconds have passed since the last update (and a pose came in)")
     p.add_argument("--idle-timeout", type=positive, default=IDLE_TIMEOUT, metavar="SECONDS",

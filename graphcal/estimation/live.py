@@ -12,12 +12,13 @@ re-eliminate and relinearise every pose at every update. Here the poses already 
 as their linearisation instead: the square-root information ``R`` and ``d`` of their whitened rows
 (robust weights included; each chunk of poses at the estimate it was evaluated at), so that their
 cost near the estimate is ``||R x - d||^2`` plus a constant. An update evaluates the new poses only:
-Gauss-Newton steps on their rows, ``R`` and the priors, then one QR folds the new rows into ``R``.
-Every chunk is relinearised at the current estimate (one evaluation each) when the estimate has
-moved by more than ``relinearize_threshold`` of its std since the last such pass, or the poses have
-grown by :data:`REFRESH_GROWTH` since then; between passes no old pose is evaluated, so the work of a
-whole recording grows linearly with its poses. The marginal stds are those of ``R`` with the priors;
-the residual rms and the poses beyond the robust threshold are each chunk's at its last evaluation.
+their rows at the estimate are folded into ``R`` (QR), then one Gauss-Newton step with the priors
+moves the estimate. Every pose is relinearised at the current estimate, as one merged chunk (one
+vectorised evaluation), when the estimate has moved by more than ``relinearize_threshold`` of its std
+since the last such pass, or the poses have grown by :data:`REFRESH_GROWTH` since then; between
+passes no old pose is evaluated, so the work of a whole recording grows linearly with its poses.
+The marginal stds are those of ``R`` with the priors; the residual rms and the poses beyond the
+robust threshold are each chunk's at its last evaluation.
 
 The live estimate is for watching and stopping early; the result a recording writes when it ends
 is the batch solve of the same poses. SI units.
@@ -40,7 +41,7 @@ from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import equivalent_threshold
 from graphcal.robot.model import is_angle
 
-#: every chunk is relinearised when the poses have grown by this fraction since the last such pass
+#: every pose is relinearised when the poses have grown by this fraction since the last such pass
 REFRESH_GROWTH = 0.25
 #: rows folded into ``R`` by one QR: small enough for a single-threaded LAPACK call (a tall one goes
 #: multi-threaded, which on a loaded machine is several times slower)
@@ -110,7 +111,7 @@ class LiveEstimator:
     """
 
     def __init__(self, experiment: Experiment, options: SolveOptions = SolveOptions(), start_after: int = 30,
-                 relinearize_threshold: float = 1.0, path: Path | str | None = None) -> None:
+                 relinearize_threshold: float = 0.5, path: Path | str | None = None) -> None:
         self.experiment = experiment
         self.path = None if path is None else Path(path)
         self.options = replace(options, noise_scale=options.noise_scale or 1.0)  # the batch's model, no rescaling
@@ -280,7 +281,7 @@ class LiveEstimator:
         self.x = self.x + self._step(self.x)[0]
 
     def _refresh_due(self) -> bool:
-        """Whether every chunk is relinearised now: the poses have grown by REFRESH_GROWTH, or the estimate
+        """Whether every pose is relinearised now: the poses have grown by REFRESH_GROWTH, or the estimate
         has moved by ``relinearize_threshold`` of its std, since the last full relinearisation."""
         n, x = self._refreshed
         if self.n_done >= (1.0 + REFRESH_GROWTH) * n:
@@ -334,10 +335,6 @@ class LiveEstimator:
         self._stats[k] = (float(np.sum(r**2)), int(np.sum(np.abs(z) > t)))
         return jac, res
 
-    def _prior_rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The whitened rows of the priors (the first chunk's factors other than the poses') at ``x``."""
-        return self.parts[0]._extra_rows(values_from_vector(self.parts[0], x))
-
     def _stack(self, jac: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``R`` and ``d`` of ``||R x - d||^2 + ||jac x - rhs||^2``: the triangle of QRs of the rows with their
         right side as a last column (Q is not formed), FOLD_ROWS rows at a time."""
@@ -382,7 +379,7 @@ class LiveEstimator:
         so that what is estimated does not depend on which poses a chunk holds (only socket poses, say)."""
         if first:
             return build_problem(dataset, self.options)
-        layout = self.parts[0].layout
+        layout = self._priors.layout
         pinned = replace(self.options, fixed=tuple(layout.fixed), fix=(), free=(),
                          rod="free" if layout.rod_free else "fixed")
         return build_problem(dataset, pinned, check_scale=False)
