@@ -69,9 +69,10 @@ def test_a_resumed_recording_gives_the_live_estimate_the_poses_stored_before(tmp
 
 
 def test_an_update_evaluates_the_new_poses_and_every_pose_only_now_and_then(monkeypatch):
-    """The poses whose kinematics an update evaluates do not grow with the poses stored (amortised: every
-    pose is relinearised only when the recording has grown by a fraction), where relinearising every pose
-    at every update would make the later updates evaluate several times more than the early ones."""
+    """The poses whose kinematics an update evaluates, and the rows it checks, do not grow with the poses
+    stored (amortised: every pose is relinearised only when the estimate has moved or the recording has
+    grown by a fraction), where relinearising every pose at every update would make the later updates
+    evaluate several times more than the early ones."""
     import graphcal.estimation.chain as chain
 
     evaluated = []
@@ -84,18 +85,49 @@ def test_an_update_evaluates_the_new_poses_and_every_pose_only_now_and_then(monk
 
     for name in ("jacobians", "second_order_jacobians"):
         monkeypatch.setattr(chain, name, counting(getattr(chain, name)))
+    checked = []
+    real_check = Dataset.from_experiment.__func__
+
+    def check_spy(cls, experiment, q, *args, **kwargs):
+        checked.append(len(q))
+        return real_check(cls, experiment, q, *args, **kwargs)
+
+    monkeypatch.setattr(Dataset, "from_experiment", classmethod(check_spy))
     sim = simulate(SimulationSpec(n_poses=1240, seed=11))
     live = LiveEstimator(Experiment.from_mapping(sim.experiment()))
     live.add(sim.q_measured[:40], sim.fixture_id[:40])
     assert live.update() is not None  # Levenberg-Marquardt from nominal on the first 40
-    per_update = []
+    per_update, per_check = [], []
     for start in range(40, 1240, 20):
         live.add(sim.q_measured[start:start + 20], sim.fixture_id[start:start + 20])
         evaluated.clear()
+        checked.clear()
         assert live.update().n_poses == start + 20
         per_update.append(sum(evaluated))
+        per_check.append(sum(checked))
     assert len(per_update) == 60 and min(per_update) >= 20  # each update evaluates its new poses at least
     early, late = sum(per_update[5:25]), sum(per_update[40:60])  # 140-540 poses stored against 840-1240
     # relinearising every pose at every update: 16,100 and 45,440 (89,020 in all); here 3,580 and 4,620 (14,640)
     assert late <= 2 * early and late <= 15 * 400, (early, late)
     assert sum(per_update) <= 20 * 1240, sum(per_update)
+    # the rows checked: the new ones, and every one only when every pose is relinearised (the same counts)
+    early, late = sum(per_check[5:25]), sum(per_check[40:60])
+    assert late <= 2 * early and late <= 15 * 400, (early, late)
+
+
+def test_the_new_rows_alone_are_corrected_as_the_whole_recording_would_be():
+    """Only the new rows are checked at an update, yet a pose at rest right after an update takes the sign
+    of the motion before it (the stiction of ``[friction]``), as in the dataset of every pose."""
+    sim = simulate(SimulationSpec(n_poses=120, seed=5, gravity=True, friction=True))
+    v = sim.velocities.copy()
+    v[50:53] = 0.0  # at rest: the first poses of the second update, the motion before them in the first
+    v[80:90:2] = 0.0
+    whole = Dataset.from_arrays(sim.experiment(), sim.q_measured, sim.fixture_id, sim.torques, v)
+    assert np.any(whole.approach[50:53] != 0)
+    live = LiveEstimator(Experiment.from_mapping(sim.experiment()))
+    for start in range(0, 120, 50):
+        part = slice(start, start + 50)
+        live.add(sim.q_measured[part], sim.fixture_id[part], sim.torques[part], v[part])
+        rows = live._new_rows()
+        assert np.array_equal(rows.approach, whole.approach[part]) and np.array_equal(rows.q, whole.q[part])
+        assert live.update().n_poses == min(120, start + 50)
