@@ -34,8 +34,10 @@ def test_program_positioner_flags_are_one_line_errors(tmp_path, capsys):
     one_line_error(capsys, ["program", "--station", "0,0", *out], "--station", "--positioner")
     one_line_error(capsys, [*base, "--station", "0,0"], "--gimbal")
     one_line_error(capsys, [*base, "--station", "3,0", "--gimbal", "0.15,0,0.1"], "--station 3.0,0.0", "limits")
-    one_line_error(capsys, [*base, "--station", "0,0", "--gimbal", "0.15,0,0.1", "--predict"], "--predict",
-                   "graphcal plan")
+    one_line_error(capsys, [*base, "--station", "0,0", "--station", "0,9", "--gimbal", "0.15,0,0.1"],
+                   "--station 0.0,9.0", "limits")
+    one_line_error(capsys, [*base, "--station", "0,0", "--gimbal", "0.15,0,0.1", "--fixture", "1,0,0.5"],
+                   "not --fixture")
     assert not (tmp_path / "p.mod").exists()
     one_line_error(capsys, ["plan", tmp_path / "p.csv", "--station", "0,0"], "--station",
                    "for programs on --positioner")
@@ -66,9 +68,17 @@ def test_prediction_of_station_programs_covers_robot_and_positioner(station_prog
     assert all(np.isfinite(v) and v > 0 for v in both.std.values())
     noisy = predict(programs, positioner="positioner2", stations=stations, gimbal=gimbal, positioner_noise=3e-4)
     assert all(noisy.std[n] > 1.01 * both.std[n] for n in ("pos_a1", "pos_rz"))  # its noise costs
-    # three stations cannot place two axes and a point: the prediction says so
-    with pytest.raises(GraphcalError, match="rank-deficient"):
-        predict(programs[:3], positioner="positioner2", stations=stations[:3], gimbal=gimbal)
+    assert both.positioner_note[0].startswith("positioner: 4 station(s) identify pos_a1, pos_alpha1, pos_x")
+    assert len(both.positioner_note) == 1  # nothing held
+    # three stations cannot place two axes and a point (9 coordinates for 11 unknowns): the two turns of the
+    # placement the stations cannot see are held, named with their ties, and the rest predicted
+    three = predict(programs[:3], positioner="positioner2", stations=stations[:3], gimbal=gimbal)
+    assert three.rank == three.n_params and "pos_rx" in three.std
+    assert not {"pos_ry", "pos_rz"} & set(three.std)
+    held = three.positioner_note[1]
+    assert held.startswith("positioner: held at nominal, not identifiable from these stations: pos_ry ~ ")
+    assert "; pos_rz ~ " in held and held in three.report()
+    assert type(three).from_json(three.to_json()).positioner_note == three.positioner_note
     with pytest.raises(GraphcalError, match="program 1: its fixture .* mm from the gimbal at station 1"):
         predict(programs, positioner="positioner2", stations=stations[::-1], gimbal=gimbal)
 
@@ -106,3 +116,113 @@ def test_record_refuses_a_positioner_experiment_in_one_line(tmp_path, capsys):
     one_line_error(capsys, ["record", tmp_path / "rec", "--listen", "127.0.0.1:0", "--experiment", experiment],
                    "[positioner]", "does not record a positioner's readings yet")
     assert not (tmp_path / "rec").exists()
+
+
+THREE = ["--station=-0.4,-1.5", "--station", "0.4,-0.5", "--station", "0,0.5"]
+COARSE = ["--pattern", "spirals", "--spiral", "0,0,1", "--spacing", "0.15", "--wrist", "one"]
+#: the shadow robot's and the positioner's errors (m, rad): none on pos_ry, pos_rz, which three stations cannot see
+ERRORS = ("a1=2e-4,a2=3e-4,d4=-2e-4,alpha3=5e-4,theta2=3e-4,theta4=-4e-4,"
+          "pos_a1=1e-3,pos_alpha1=1e-3,pos_x=2e-3,pos_y=-1e-3,pos_z=1e-3,pos_rx=2e-3")
+
+
+@pytest.fixture(scope="module")
+def three_stations(tmp_path_factory):
+    """``graphcal program`` over three stations of the built-in positioner: its CSV, RAPID and printed report."""
+    import contextlib
+    import io
+
+    from graphcal.cli import main
+
+    out = tmp_path_factory.mktemp("stations")
+    argv = ["program", "--robot", "irb6640", "--positioner", "positioner2", *THREE, "--gimbal", "0.15,0,0.1",
+            *COARSE, "--csv", str(out / "s.csv"), "--rapid", str(out / "s.mod"), "--predict"]
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(argv) == 0
+    return out / "s.csv", out / "s.mod", printed.getvalue()
+
+
+def test_one_program_over_three_stations_moves_the_positioner_between_them(three_stations):
+    from graphcal.program.stations import load_station_program
+
+    csv, mod, printed = three_stations
+    held = load_station_program(csv)
+    assert held.n_stations == 3 and [p.n_recorded for p in held.programs] == [21, 21, 21]
+    pos = load_positioner("positioner2")
+    np.testing.assert_allclose([p.fixture for p in held.programs],
+                               pos.fixture_points(held.stations, GIMBAL).centre, atol=1e-12)
+    # every jointtarget carries the readings of its moment: each station's, and on the move between two
+    # stations the robot's last retract pose twice, once per station (the positioner moves alone)
+    parsed = parse_rapid(mod.read_text())
+    import io
+
+    import pandas as pd
+
+    table = pd.read_csv(io.StringIO("\n".join(ln for ln in csv.read_text().splitlines() if not ln.startswith("#"))))
+    assert parsed.joints.shape[0] == len(table) == 532
+    np.testing.assert_allclose(parsed.external[:, :2], np.degrees(np.column_stack([table["e1"], table["e2"]])),
+                               atol=1e-6)
+    np.testing.assert_allclose(parsed.joints, np.column_stack([table[f"q{j}"] for j in range(1, 7)]), atol=1e-8)
+    moves = np.flatnonzero(table["target"] == -1)
+    assert len(moves) == 2 * 5 and set(table["kind"].iloc[moves]) == {"retract", "approach"}
+    hold = [k for k in moves[1:] if np.allclose(parsed.joints[k], parsed.joints[k - 1], atol=1e-9)]
+    assert len(hold) == 2 and all(np.any(parsed.external[k, :2] != parsed.external[k - 1, :2]) for k in hold)
+    assert "! station 1: the positioner moves to e1 = 22.918312 deg, e2 = -28.647890 deg" in mod.read_text()
+    # each move checked in the cell, leaving and arriving; the prediction names what three stations identify
+    assert printed.count("move station") == 2 and printed.count("  arriving: smallest clearance") == 2
+    assert "positioner: 3 station(s) identify pos_a1, pos_alpha1, pos_x, pos_y, pos_z, pos_rx" in printed
+    assert "condition number" in printed
+
+
+def test_three_station_program_simulated_and_solved_recovers_robot_and_positioner(three_stations, tmp_path,
+                                                                                   capsys):
+    import json
+
+    from graphcal.cli import main
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.options import SolveOptions
+    from graphcal.estimation.solve import solve
+
+    csv, _, _ = three_stations
+    out = tmp_path / "sim"
+    assert main(["simulate", str(out), "--program", str(csv), "--errors", ERRORS, "--noise", "0"]) == 0
+    assert "from 3 station program(s) on positioner2" in capsys.readouterr().out
+    ds = load_dataset(out)
+    assert ds.n_poses == 63 and ds.positioner is not None
+    result = solve(ds, SolveOptions(fix=("pos_ry", "pos_rz")))
+    truth = json.loads((out / "truth.json").read_text())
+    rows = result.parameter_rows()
+    assert result.converged
+    positioner = max(abs(rows[n]["estimate"] - truth["positioner"]["parameters"][n]) for n in result.layout.positioner)
+    robot = np.abs(result.identified.dh - np.array(truth["dh"])).max()
+    assert positioner < 1e-6 and robot < 1e-6, (positioner, robot)
+    # its own stations: --positioner, --station and --gimbal are refused beside it, and a plain program with it
+    one_line_error(capsys, ["simulate", tmp_path / "x", "--program", csv, "--positioner", "positioner2"],
+                   "names its positioner, stations and gimbal")
+    from graphcal.program.stations import load_station_program
+
+    plain = load_station_program(csv).programs[0].write_csv(tmp_path / "plain.csv")
+    one_line_error(capsys, ["simulate", tmp_path / "x", "--program", csv, "--program", plain],
+                   "plain.csv is a plain program", "give either kind alone")
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_station_program_csv_is_refused_where_one_fixture_is_read(three_stations, tmp_path, capsys):
+    from graphcal.program.program import load_program
+    from graphcal.program.stations import load_station_program
+
+    csv, _, _ = three_stations
+    with pytest.raises(GraphcalError, match="a program over 3 stations of positioner positioner2"):
+        load_program(csv)
+    one_line_error(capsys, ["check-program", csv], "a program over 3 stations", "load_station_program")
+    lines = csv.read_text().splitlines()
+    header = next(k for k, ln in enumerate(lines) if ln.startswith("q1,"))
+    row = lines[header + 5].split(",")
+    row[-1] = "0.7"  # e2 of a station 0 target off its station
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines[:header + 5] + [",".join(row)] + lines[header + 6:]) + "\n")
+    with pytest.raises(GraphcalError, match=rf"line {header + 6}, column 'e2': the readings of a station's target"):
+        load_station_program(bad)
+    bad.write_text("\n".join(ln for ln in lines if not ln.startswith("# station 2 =")) + "\n")
+    with pytest.raises(GraphcalError, match="needs one '# station K = E1, E2' line for each K from 0 to 2"):
+        load_station_program(bad)

@@ -67,20 +67,24 @@ def cmd_program(args: argparse.Namespace) -> int:
     from graphcal.robot.geometry import default_setup
 
     recording = _recording(args)  # before any planning: a bad address or option writes nothing
-    station = _station(args)  # the positioner's station: the fixture centre and the RAPID external axes
+    stations = _stations(args)  # the positioner's stations: their readings, the gimbal's centres there
     experiment = None
     if recording is not None:
         experiment = args.experiment or (args.rapid or args.urscript).with_name("experiment.toml")
     check_outputs({"--rapid": args.rapid, "--urscript": args.urscript, "--experiment": experiment, "--csv": args.csv,
-                   "--plot": args.plot}, inputs=[*spec_files(args.robot), args.cell])
+                   "--plot": args.plot}, inputs=[*spec_files(args.robot), args.cell,
+                                                 *(spec_files(args.positioner) if args.positioner else [])])
     model = load_robot(args.robot, **robot_links(args))
     _, rod0 = default_setup(model)
-    cell = _cell(args, args.rod_length if args.rod_length is not None else rod0)  # refused before any planning
+    rod = args.rod_length if args.rod_length is not None else rod0
     kind = pattern(args)
-    from graphcal.studies.program_plan import plan_program
-
     options = ProgramOptions(dock=args.dock, limit_margin=args.limit_margin, max_joint_step=args.max_joint_step,
                              cardan_limit=args.cardan_limit)
+    if stations is not None:
+        return _station_program(args, model, rod, kind, options, stations, recording, experiment)
+    cell = _cell(args, rod)  # refused before any planning
+    from graphcal.studies.program_plan import plan_program
+
     plan = spiral_plan(args)
     program = plan_program(model if robot_links(args) else args.robot, args.fixture, args.rod_length,
                            poses=args.poses, pattern=kind, spirals=plan, tool=args.tool,
@@ -106,7 +110,7 @@ def cmd_program(args: argparse.Namespace) -> int:
         from graphcal.studies.planning import predict
 
         print(predict(program, noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma).report(), end="")
-    outputs, notes = _program_files(args, program, recording, experiment, station)
+    outputs, notes = _program_files(args, program, recording, experiment)
     write(outputs, notes)
     if program.unreachable:
         print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
@@ -114,7 +118,80 @@ def cmd_program(args: argparse.Namespace) -> int:
     return 0
 
 
-def _program_files(args: argparse.Namespace, program, recording, experiment, station) -> tuple[dict, dict]:
+def _station_program(args: argparse.Namespace, model, rod: float, kind: str, options, stations, recording,
+                     experiment) -> int:
+    """``graphcal program --positioner P --station E ... --gimbal X,Y,Z``: one program per station, planned
+    about the gimbal's nominal centre there, joined by the planned moves between stations; refused (nothing
+    written) when a station's program cannot be completed, anything collides, or with ``--strict`` a target
+    is unreachable."""
+    from graphcal.cell.check import check_setup
+    from graphcal.cell.description import load_cell
+    from graphcal.cli.plan import noise_value
+    from graphcal.program.stations import join_stations
+    from graphcal.studies.program_plan import plan_program
+
+    readings, centres = stations
+    cell = load_cell(args.cell)
+    for centre in centres:  # every station's gimbal checked against the cell before any planning
+        check_setup(cell, centre, rod)
+    plan = spiral_plan(args)
+    programs = [plan_program(model if robot_links(args) else args.robot, tuple(centre), args.rod_length,
+                             poses=args.poses, pattern=kind, spirals=plan, tool=args.tool,
+                             noise=noise_value(args.noise), options=options, cell=cell) for centre in centres]
+    for k, program in enumerate(programs):
+        if program.incomplete:
+            print(program.report(), end="")
+            raise ProgramError(f"station {k}: {program.incomplete} (--station, --gimbal, --spiral, --dock); nothing "
+                               "written")
+    joined = join_stations(programs, args.positioner, readings, args.gimbal, model=programs[0].model(),
+                           options=options, cell=cell)
+    print(joined.report(), end="")
+    for k, program in enumerate(programs):
+        if program.collision is not None and not program.collision.clean:
+            raise ProgramError(f"station {k}: the program collides at {len(program.collision.collisions)} target(s) "
+                               "or move(s) (listed above) and leaving them out cannot make it clear (--station, "
+                               "--gimbal, --spiral, --cell); nothing written")
+    for k, move in enumerate(joined.moves):
+        if not move.clean:
+            raise ProgramError(f"the move from station {k} to station {k + 1} collides (listed above) (--station, "
+                               "--cell); nothing written")
+    if joined.unreachable and args.strict:
+        raise ProgramError(f"{len(joined.unreachable)} of {joined.n_planned} planned target(s) unreachable "
+                           "(--strict); nothing written")
+    if args.predict:
+        from graphcal.studies.planning import predict
+
+        print(predict(list(programs), noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma,
+                      positioner=args.positioner, stations=readings, gimbal=args.gimbal).report(), end="")
+    outputs, notes = _station_files(args, joined, recording, experiment)
+    write(outputs, notes)
+    if joined.unreachable:
+        print(f"{len(joined.unreachable)} of {joined.n_planned} planned targets unreachable and left out "
+              "(counted by cause above; each with its reason in the CSV and RAPID headers)")
+    return 0
+
+
+def _station_files(args: argparse.Namespace, joined, recording, experiment) -> tuple[dict, dict]:
+    """The files ``graphcal program --positioner`` writes (path -> text or bytes) and the note beside each."""
+    outputs, notes = {}, {}
+    where = f"{joined.n_stations} station(s) of positioner {args.positioner}"
+    if args.rapid is not None:
+        outputs[args.rapid] = joined.rapid(args.module)
+        notes[args.rapid] = (f"RAPID module {args.module}, {joined.n_targets} jointtargets (deg) over {where}, "
+                             "the positioner's readings in the external axes")
+    if args.csv is not None:
+        outputs[args.csv] = joined.csv()
+        notes[args.csv] = f"{joined.n_targets} targets (rad) over {where}, with station and e columns"
+    if args.plot is not None:
+        from graphcal.figures import figure_png
+        from graphcal.report.robot_plots import program_figure
+
+        outputs[args.plot] = figure_png(program_figure(joined.programs[0]))
+        notes[args.plot] = "station 0's program"
+    return outputs, notes
+
+
+def _program_files(args: argparse.Namespace, program, recording, experiment) -> tuple[dict, dict]:
     """The files ``graphcal program`` writes (path -> text or bytes) and the note beside each path."""
     from graphcal.cli.plan import noise_value
 
@@ -131,12 +208,6 @@ def _program_files(args: argparse.Namespace, program, recording, experiment, sta
         outputs[args.rapid] = recording_module(program, recording, args.module)
         notes[args.rapid] = (f"RAPID module {args.module}, {program.n_targets} jointtargets (deg), "
                              f"{program.n_recorded} poses sent to {recording.address}")
-    elif args.rapid is not None and station is not None:
-        from graphcal.program.rapid import rapid_module
-
-        outputs[args.rapid] = rapid_module(program, args.module, external=station[0], external_note=station[1])
-        notes[args.rapid] = (f"RAPID module {args.module}, {program.n_targets} jointtargets (deg), the positioner's "
-                             "station in the external axes")
     elif args.rapid is not None:
         outputs[args.rapid] = program.rapid(args.module)
         notes[args.rapid] = f"RAPID module {args.module}, {program.n_targets} jointtargets (deg)"
@@ -157,9 +228,9 @@ def _program_files(args: argparse.Namespace, program, recording, experiment, sta
     return outputs, notes
 
 
-def _station(args: argparse.Namespace) -> tuple[tuple[float, ...], str] | None:
-    """``--positioner`` at ``--station`` with the gimbal at ``--gimbal``: sets ``args.fixture`` to the gimbal's
-    nominal centre there and returns (the readings, rad; the RAPID comment naming them), or None."""
+def _stations(args: argparse.Namespace):
+    """``--positioner`` at the ``--station``s with the gimbal at ``--gimbal``: (the readings (K, m) rad, the
+    gimbal's nominal centres there (K, 3) m), or None without ``--positioner``."""
     given = [f for f, v in (("--station", args.station), ("--gimbal", args.gimbal)) if v is not None]
     if args.positioner is None:
         if given:
@@ -167,26 +238,22 @@ def _station(args: argparse.Namespace) -> tuple[tuple[float, ...], str] | None:
         return None
     import numpy as np
 
+    from graphcal.program.stations import station_centres
     from graphcal.robot.positioner import load_positioner
 
     if args.station is None or args.gimbal is None or args.fixture is not None:
-        raise ProgramError("--positioner plans one station: give --station E1,E2 (rad) and --gimbal X,Y,Z (m, in "
-                           "its last frame), not --fixture (the gimbal's centre there is computed)")
-    if args.predict:
-        raise ProgramError("--positioner with --predict: one station cannot identify the positioner; plan one "
-                           "program per station and predict them together with graphcal plan P1.csv ... "
-                           "--positioner, --station per program, --gimbal")
+        raise ProgramError("--positioner: give each --station E1,E2 (rad; repeat for several) and --gimbal X,Y,Z "
+                           "(m, in its last frame), not --fixture (the gimbal's centre at each station is computed)")
     if args.record is not None or args.urscript is not None:
         raise ProgramError("--positioner: --record and --urscript do not know the positioner yet; write the "
-                           "station's program with --rapid / --csv")
+                           "program with --rapid / --csv")
     pos = load_positioner(args.positioner)
-    if len(args.station) != pos.n_joints or not pos.in_limits(np.asarray(args.station)).all():
-        raise ProgramError(f"--station {','.join(map(str, args.station))}: positioner '{pos.name}' takes "
-                           f"{pos.n_joints} reading(s) in rad inside its limits")
-    args.fixture = tuple(float(v) for v in pos.fixture_points(np.asarray([args.station]), args.gimbal).centre[0])
-    readings = ", ".join(f"e{j + 1} = {np.degrees(v):.6f} deg" for j, v in enumerate(args.station))
-    return tuple(args.station), (f"external axes: positioner {pos.name} at {readings}; the gimbal at "
-                                 f"[{', '.join(f'{v:.6f}' for v in args.fixture)}] m in the robot's base frame")
+    for station in args.station:
+        if len(station) != pos.n_joints or not pos.in_limits(np.asarray(station)).all():
+            raise ProgramError(f"--station {','.join(map(str, station))}: positioner '{pos.name}' takes "
+                               f"{pos.n_joints} reading(s) in rad inside its limits")
+    readings = np.array(args.station, dtype=float)
+    return readings, station_centres(pos, readings, args.gimbal)
 
 
 #: the flags that shape a recording program; each needs --record
@@ -258,10 +325,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fixture", type=point, metavar="X,Y,Z",
                    help="fixture (sphere) centre in m, base frame (default: scaled to the robot)")
     p.add_argument("--positioner", metavar="NAME_OR_TOML",
-                   help="the gimbal on an external positioner (built-in positioner2, or a positioner TOML): plan the "
-                        "program of one --station, its readings in the RAPID jointtargets' external axes")
-    p.add_argument("--station", type=lambda t: floats(t, None, "--station"), metavar="E1,E2",
-                   help="with --positioner: the station's readings, rad (--station=-0.5,1 for a negative first)")
+                   help="the gimbal on an external positioner (built-in positioner2, or a positioner TOML): plan one "
+                        "program per --station, joined by the moves between stations (the robot backs off its "
+                        "dock, the positioner moves, the robot approaches the next dock), the positioner's "
+                        "readings in the RAPID jointtargets' external axes and the CSV's e1, e2 columns")
+    p.add_argument("--station", type=lambda t: floats(t, None, "--station"), action="append", metavar="E1,E2",
+                   help="with --positioner: a station's readings, rad (repeat for several, in the order run; "
+                        "--station=-0.5,1 for a negative first)")
     p.add_argument("--gimbal", type=point, metavar="X,Y,Z",
                    help="with --positioner: the gimbal point in its last frame, m")
     p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")

@@ -38,11 +38,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     inputs = [*(args.program or ()), *spec_files(args.robot), *spec_files(args.inertials or ""),
               *(spec_files(args.positioner) if args.positioner else [])]
     check_output_directory(args.outdir, inputs, overwrite=args.overwrite, marker=EXPERIMENT)
-    if args.positioner is None and (args.station or args.gimbal or args.positioner_noise):
+    held = _station_csvs(args)
+    if args.positioner is None and (args.station or args.gimbal or (args.positioner_noise and held is None)):
         raise GraphcalError("--station, --gimbal and --positioner-noise are for a gimbal on --positioner")
     if args.program:
-        if args.positioner is not None:
-            return _simulate_station_programs(args, inputs)
+        if args.positioner is not None or held is not None:
+            return _simulate_station_programs(args, inputs, held)
         return _simulate_program(args, inputs)
     if args.stream is not None:
         raise GraphcalError("--stream sends a program's recorded poses: give the program with --program")
@@ -89,11 +90,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path]) -> int:
-    """``graphcal simulate OUTDIR --program P1.csv ... --positioner P --station E ... --gimbal X,Y,Z``."""
+def _station_csvs(args: argparse.Namespace):
+    """The ``--program`` files as one :class:`~graphcal.program.stations.StationProgram` when they are programs
+    over positioner stations (``graphcal program --positioner``), else None; refused in one line when they mix
+    with plain programs, with one another's positioner or gimbal, or with ``--positioner``."""
+    if not args.program:
+        return None
+    from graphcal.program.stations import is_station_csv, merge_station_programs
+
+    kinds = [is_station_csv(p) for p in args.program]
+    if not any(kinds):
+        return None
+    if not all(kinds):
+        raise GraphcalError(f"--program {args.program[kinds.index(False)]} is a plain program and "
+                            f"{args.program[kinds.index(True)]} one over positioner stations: give either kind alone")
+    if args.positioner is not None or args.station or args.gimbal:
+        raise GraphcalError(f"--program {args.program[0]} names its positioner, stations and gimbal: leave out "
+                            "--positioner, --station and --gimbal")
+    return merge_station_programs(args.program)
+
+
+def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path], held=None) -> int:
+    """``graphcal simulate OUTDIR --program P1.csv ... --positioner P --station E ... --gimbal X,Y,Z``, or the
+    programs over positioner stations ``held`` (their positioner, stations and gimbal)."""
     from graphcal.simulation.shadow import errors_from_spec
     from graphcal.simulation.station_run import simulate_station_programs
 
+    if held is not None:
+        args.positioner, args.gimbal = held.positioner, held.gimbal
+        args.station = [tuple(s) for s in held.stations.tolist()]
+        args.program = list(held.programs)
     if args.station is None or args.gimbal is None:
         raise GraphcalError("--positioner with --program: give each program's --station (in order) and the --gimbal "
                             "they were planned for")

@@ -59,26 +59,31 @@ def external_axes(external: Sequence[float] | None) -> str:
 
 def target_declarations(program: Program, names: list[str], external: Sequence[float] | None = None) -> list[str]:
     """The module's comment lines on the targets left out, then one ``CONST jointtarget`` per target (axes in
-    degrees to 1e-6 deg, external axes ``external`` rad in degrees, else 9E9)."""
+    degrees to 1e-6 deg, external axes ``external`` rad in degrees, else 9E9; ``external`` (m,) for every
+    target, or (N, m) one row per target)."""
     lines = []
     if program.unreachable:
         lines.append(f"    ! {len(program.unreachable)} planned target(s) unreachable and left out:")
         lines += [f"    !   {u}" for u in program.unreachable]
-    ext = external_axes(external)
-    for name, row in zip(names, np.degrees(program.joints), strict=True):
+    per_target = external is not None and np.ndim(external) == 2
+    if per_target and len(external) != program.n_targets:
+        raise ProgramError(f"external axes: {len(external)} rows for {program.n_targets} targets")
+    ext = [external_axes(row) for row in external] if per_target else [external_axes(external)] * program.n_targets
+    for name, row, axes_e in zip(names, np.degrees(program.joints), ext, strict=True):
         axes = ",".join(f"{_no_negative_zero(v, 6):.6f}" for v in row)
-        lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{ext}]];")
+        lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{axes_e}]];")
     return lines
 
 
 def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str = "v50",
                  transport_speed: str = "v100", tool: str = "tool0", external: Sequence[float] | None = None,
-                 external_note: str = "") -> str:
+                 external_note: str = "", notes: dict[int, str] | None = None) -> str:
     """The program as a RAPID module (:meth:`graphcal.program.program.Program.rapid`).
 
     One ``CONST jointtarget`` per target (axes in degrees, printed to
     1e-6 deg; external axes 9E9, or ``external``, rad, in degrees: a
-    positioner's station, ``external_note`` a comment naming it), and a ``PROC main()`` that runs
+    positioner's station, or (N, m) per target; ``external_note`` a comment naming it; ``notes`` comments
+    before some targets' moves, by index), and a ``PROC main()`` that runs
     ``MoveAbsJ`` through them in order: recorded spiral targets and
     the dock at ``speed`` with zone ``fine`` (the robot stops there),
     transport targets at ``transport_speed`` with zone ``z5``.
@@ -100,6 +105,8 @@ def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str =
     wrist, starts = program.wrist, program.pass_starts
     for k, (name, kind, spiral) in enumerate(zip(names, program.kinds, program.spiral, strict=True)):
         label = f"spiral {spiral}" if kind == "spiral" else kind
+        if notes and k in notes:
+            lines.append(f"        ! {notes[k]}")
         if starts[k]:  # at the dock: leave the ball-bar, change the configuration, take it again
             if wrist[k] != wrist[k - 1]:
                 lines += ["        ! the other wrist configuration: the same flange pose, joint 5 mirrored",

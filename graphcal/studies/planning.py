@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import html
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 from graphcal.errors import GraphcalError, param
@@ -31,7 +31,9 @@ from graphcal.lazy import pandas as pd
 from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
 from graphcal.robot.model import is_angle
+from graphcal.robot.positioner import is_positioner_name
 from graphcal.simulation.program_run import ProgramLike, _as_programs, simulate_program
+from graphcal.studies.identifiability import dataset_identifiability
 from graphcal.studies.positioner_plan import positioner_dataset
 
 
@@ -55,6 +57,9 @@ class Prediction(Reportable):
     condition_number: float
     observability: Observability
     fixed: tuple[str, ...]
+    #: with a positioner: which of its parameters the stations identify and which they cannot (held at
+    #: nominal, each with its tie); () otherwise
+    positioner_note: tuple[str, ...] = ()
 
     def worst(self) -> tuple[str, float]:
         """The robot parameter with the largest predicted std relative to its kind's unit (um or mrad)."""
@@ -79,6 +84,7 @@ class Prediction(Reportable):
                  f"    condition number   = {self.condition_number:.4g} (column-scaled Jacobian of the data)",
                  f"    observability      = O1 {o.o1:.4g}, O2 {o.o2:.4g}, O3 {o.o3:.4g}, O4 {o.o4:.4g}; {o.verdict}",
                  f"    fixed              = {', '.join(self.fixed) or 'none'}",
+                 *[f"    {line}" for line in self.positioner_note],
                  "[[Predicted std]] (lengths in um, angles in mrad)"]
         width = max((len(n) for n in self.std), default=4)
         for name, s in self.std.items():
@@ -96,14 +102,15 @@ class Prediction(Reportable):
         return {"robot": self.robot, "n_poses": self.n_poses, "noise": list(self.noise),
                 "std": {n: num(s) for n, s in self.std.items()}, "rank": self.rank, "n_params": self.n_params,
                 "condition_number": num(self.condition_number), "observability": self.observability.to_json(),
-                "fixed": list(self.fixed)}
+                "fixed": list(self.fixed), "positioner_note": list(self.positioner_note)}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Prediction:
         """The prediction :meth:`to_json` wrote (a condition number written as null is infinite)."""
         cond = data["condition_number"]
         return dataclass_from(cls, data, condition_number=math.inf if cond is None else float(cond),
-                              observability=Observability.from_json(data["observability"]))
+                              observability=Observability.from_json(data["observability"]),
+                              positioner_note=tuple(data.get("positioner_note", ())))
 
 
 def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequence[float] = 1e-4,
@@ -118,7 +125,9 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
     ``positioner`` the programs are one per station (``stations``, rad) about
     the ``gimbal`` (m, its last frame), and the stds are those of the robot and
     the positioner identified together (:mod:`graphcal.studies.positioner_plan`;
-    ``positioner_noise`` rad its encoders').
+    ``positioner_noise`` rad its encoders'). The positioner's parameters the stations cannot identify (too few
+    stations to place its axes and the gimbal point) are held at nominal, each named with its tie in
+    :attr:`Prediction.positioner_note`, and the others predicted.
     """
     progs: list[Program] = _as_programs(programs)
     sim = simulate_program(progs, errors={}, noise=noise, fixture_guess_error=0.0, rod_length_sigma=rod_length_sigma,
@@ -128,7 +137,9 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
             raise GraphcalError(f"{param('positioner')}: give the programs' {param('stations')} and the "
                                 f"{param('gimbal')}")
         dataset = positioner_dataset(sim, progs, positioner, stations, gimbal, positioner_noise)
+        options, note = _held_positioner(dataset, options, len(progs))
     else:
+        note = ()
         dataset = sim.dataset(exact=True, path="predicted")  # the nominal poses, on the sphere: no noise drawn
     result = solve(dataset, options)
     if not result.status.ok:
@@ -140,7 +151,29 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
         n_params=rank.n_params,
         condition_number=rank.condition_number,
         observability=observability(rank.singular_values, result.n_poses), fixed=tuple(result.layout.fixed),
+        positioner_note=note,
     )
+
+
+def _held_positioner(dataset, options: SolveOptions, n_stations: int) -> tuple[SolveOptions, tuple[str, ...]]:
+    """``options`` with the positioner parameters ``dataset``'s stations cannot identify added to the fixed set,
+    and the lines that say which are identified and which held (each with its tie). Only exact dependencies
+    are held: one the stations see weakly is predicted, its std saying how weakly."""
+    pos = dataset.positioner
+    base = pos.default_fixed() if options.positioner_fixed is None else tuple(options.positioner_fixed)
+    fixed = (set(base) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
+    free = [n for n in pos.parameter_names if n not in fixed]
+    ident = dataset_identifiability(dataset, parameters=[*free, *(f"fixture{f}_{c}" for f in dataset.fixture_ids
+                                                                   for c in "xyz")],
+                                    threshold_length=math.inf, threshold_angle=math.inf, options=options)
+    held = [n for n in free if n in ident.non_identifiable]
+    seen = [n for n in free if n not in held]
+    lines = [f"positioner: {n_stations} station(s) identify {', '.join(seen) or 'none of its free parameters'}"]
+    if held:
+        lines.append("positioner: held at nominal, not identifiable from these stations: "
+                     + "; ".join(ident.reasons[n].rpartition(": ")[2] for n in held))
+        options = replace(options, fix=tuple(options.fix or ()) + tuple(held))
+    return options, tuple(lines)
 
 
 def relative_differences(predicted: Prediction, stddev: dict[str, float]) -> dict[str, float]:
