@@ -226,3 +226,14 @@ def test_a_station_program_csv_is_refused_where_one_fixture_is_read(three_statio
     bad.write_text("\n".join(ln for ln in lines if not ln.startswith("# station 2 =")) + "\n")
     with pytest.raises(GraphcalError, match="needs one '# station K = E1, E2' line for each K from 0 to 2"):
         load_station_program(bad)
+
+
+def test_plan_predicts_a_station_program_from_its_own_stations(three_stations, capsys):
+    from graphcal.cli import main
+
+    csv, _, _ = three_stations
+    assert main(["plan", str(csv), "--positioner-noise", "1e-4"]) == 0
+    out = capsys.readouterr().out
+    assert "positioner: 3 station(s) identify pos_a1, pos_alpha1, pos_x, pos_y, pos_z, pos_rx" in out
+    assert "pos_rx" in out.split("[[Predicted std]]")[1]
+    one_line_error(capsys, ["plan", csv, "--positioner", "positioner2"], "names its positioner, stations and gimbal")

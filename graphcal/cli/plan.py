@@ -25,8 +25,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from graphcal.studies.planning import predict
 
     check_outputs({"--json": args.json}, inputs=list(args.programs))
-    programs: list = [str(p) for p in args.programs]
-    if args.tool is not None:
+    held = _station_programs(args)
+    if held is not None:  # the programs name their positioner, stations and gimbal
+        args.positioner, args.gimbal = held.positioner, held.gimbal
+        args.station = [tuple(r) for r in held.stations.tolist()]
+    programs: list = [str(p) for p in args.programs] if held is None else list(held.programs)
+    if args.tool is not None and held is not None:
+        from dataclasses import replace
+
+        programs = [replace(p, tool=tuple(args.tool)) for p in programs]
+    elif args.tool is not None:
         from dataclasses import replace
 
         from graphcal.program.program import load_program
@@ -47,6 +55,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.json is not None:
         write({args.json: prediction.json_text(stamp(args))})
     return 0
+
+
+def _station_programs(args: argparse.Namespace):
+    """The programs as one :class:`~graphcal.program.stations.StationProgram` when they are programs over
+    positioner stations (``graphcal program --positioner``), else None."""
+    from graphcal.program.stations import is_station_csv, merge_station_programs
+
+    kinds = [is_station_csv(p) for p in args.programs]
+    if not any(kinds):
+        return None
+    if not all(kinds):
+        raise GraphcalError(f"{args.programs[kinds.index(False)]} is a plain program and "
+                            f"{args.programs[kinds.index(True)]} one over positioner stations: give either kind alone")
+    if args.positioner is not None or args.station or args.gimbal:
+        raise GraphcalError(f"{args.programs[0]} names its positioner, stations and gimbal: leave out --positioner, "
+                            "--station and --gimbal")
+    return merge_station_programs(args.programs)
 
 
 def noise_value(values: list[float] | tuple[float, ...]) -> float | tuple[float, ...]:
