@@ -356,6 +356,8 @@ _STATION_RE = re.compile(r"^#\s*station\s+(\d+)\s*(=|:)(.*)$")
 
 def is_station_csv(path: Path | str, text: str | None = None) -> bool:
     """Whether the program CSV ``path`` (or ``text``) is a program over positioner stations (``# positioner``)."""
+    if text is None and not Path(path).is_file():  # what reads it says it is not there
+        return False
     text = read_text(Path(path), ProgramError) if text is None else text
     return any(re.match(r"^#\s*positioner\s*=", line.strip()) for line in text.splitlines()
                if line.startswith("#"))
