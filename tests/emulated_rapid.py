@@ -228,6 +228,8 @@ class Controller:
         self.consts: dict[str, object] = {}
         self.globals: dict[str, object] = {}
         self.targets: dict[str, tuple[int, list[float]]] = {}
+        #: per jointtarget its external axes (deg) that are there (not 9E9)
+        self.external_axes: dict[str, list[float]] = {}
         self.routines: dict[str, Routine] = {}
         self.tool: str | None = None
         self.sockets: dict[str, socket.socket | None] = {}
@@ -258,9 +260,14 @@ class Controller:
             m = re.fullmatch(rf"CONST jointtarget ({NAME}):=\[\[([^\]]*)\],\[([^\]]*)\]\];", line)
             if m:
                 axes = [float(v) for v in m.group(2).split(",")]
-                if len(axes) != 6 or m.group(3) != ",".join(["9E9"] * 6):
-                    raise Refused(f"a jointtarget that is not six axes and no external axis: {line}")
+                ext = m.group(3).split(",")
+                used = [v for v in ext if v != "9E9"]
+                if len(axes) != 6 or len(ext) != 6 or ext[len(used):] != ["9E9"] * (6 - len(used)) or not all(
+                        re.fullmatch(r"-?\d+\.\d{6}", v) for v in used):
+                    raise Refused(f"a jointtarget that is not six axes and its first external axes (deg, the "
+                                  f"others 9E9): {line}")
                 self.targets[self._name(m.group(1))] = (len(self.targets), axes)
+                self.external_axes[m.group(1)] = [float(v) for v in used]
                 k += 1
                 continue
             m = re.fullmatch(rf"PERS tooldata ({NAME}):=\[TRUE,\[\[([^\]]*)\],\[1,0,0,0\]\],\[([\d.]+),\[([^\]]*)\],"
@@ -499,6 +506,11 @@ class Controller:
             if "." in name:
                 base, *path = name.split(".")
                 value = self.eval(("name", base), frame)
+                if len(path) == 2 and path[0] == "extax" and re.fullmatch(r"eax_[a-f]", path[1]):
+                    axis = "abcdef".index(path[1][-1])
+                    if axis >= len(value) - 6:
+                        raise Refused(f"{name}: an external axis the jointtarget moved to has not (9E9)")
+                    return value[6 + axis]
                 if path[:1] != ["robax"] or len(path) != 2 or not re.fullmatch(r"rax_[1-6]", path[1]):
                     raise Refused(f"a component the emulated controller does not know: {name}")
                 return value[int(path[1][-1]) - 1]
@@ -548,7 +560,8 @@ class Controller:
         if name == "CJointT" and not values:
             if self.position is None:
                 raise Refused("CJointT before any move")
-            return [float(v) for v in self.reading(self.position)]
+            name = next(n for n, (k, _) in self.targets.items() if k == self.position)
+            return [float(v) for v in self.reading(self.position)] + self.external_axes[name]
         if name == "GetMotorTorque_AxisNo" and len(values) == 1:
             if self.torques is None or self.position is None:
                 raise Refused("GetMotorTorque where the emulated robot has no torques")

@@ -109,15 +109,6 @@ def test_simulate_runs_station_programs_on_the_true_positioner(station_programs,
                                        "--overwrite"], "program 1: its fixture is", "mm from the gimbal")
 
 
-def test_record_refuses_a_positioner_experiment_in_one_line(tmp_path, capsys):
-    from graphcal.data.dataset import resolve_dataset
-
-    experiment = resolve_dataset("irb6640_positioner") / "experiment.toml"
-    one_line_error(capsys, ["record", tmp_path / "rec", "--listen", "127.0.0.1:0", "--experiment", experiment],
-                   "[positioner]", "does not record a positioner's readings yet")
-    assert not (tmp_path / "rec").exists()
-
-
 THREE = ["--station=-0.4,-1.5", "--station", "0.4,-0.5", "--station", "0,0.5"]
 COARSE = ["--pattern", "spirals", "--spiral", "0,0,1", "--spacing", "0.15", "--wrist", "one"]
 #: the shadow robot's and the positioner's errors (m, rad): none on pos_ry, pos_rz, which three stations cannot see

@@ -175,7 +175,16 @@ def _station_files(args: argparse.Namespace, joined, recording, experiment) -> t
     """The files ``graphcal program --positioner`` writes (path -> text or bytes) and the note beside each."""
     outputs, notes = {}, {}
     where = f"{joined.n_stations} station(s) of positioner {args.positioner}"
-    if args.rapid is not None:
+    if recording is not None:
+        from graphcal.cli.plan import noise_value
+
+        outputs[experiment] = joined.experiment(noise_value(args.noise), recording)
+        notes[experiment] = (f"the experiment to start graphcal record with (--listen {recording.address}, the "
+                             "address the robot connects to), the gimbal on the positioner")
+        outputs[args.rapid] = joined.recording(recording, args.module)
+        notes[args.rapid] = (f"RAPID module {args.module}, {joined.n_targets} jointtargets (deg) over {where}, "
+                             f"{joined.n_recorded} poses sent with the positioner's readings to {recording.address}")
+    elif args.rapid is not None:
         outputs[args.rapid] = joined.rapid(args.module)
         notes[args.rapid] = (f"RAPID module {args.module}, {joined.n_targets} jointtargets (deg) over {where}, "
                              "the positioner's readings in the external axes")
@@ -244,9 +253,10 @@ def _stations(args: argparse.Namespace):
     if args.station is None or args.gimbal is None or args.fixture is not None:
         raise ProgramError("--positioner: give each --station E1,E2 (rad; repeat for several) and --gimbal X,Y,Z "
                            "(m, in its last frame), not --fixture (the gimbal's centre at each station is computed)")
-    if args.record is not None or args.urscript is not None:
-        raise ProgramError("--positioner: --record and --urscript do not know the positioner yet; write the "
-                           "program with --rapid / --csv")
+    if args.urscript is not None:
+        raise ProgramError("--urscript with --positioner: a UR controller drives no external axes, so a URScript "
+                           "program can neither move the positioner nor send its readings; write the RAPID module "
+                           "(--rapid)")
     pos = load_positioner(args.positioner)
     for station in args.station:
         if len(station) != pos.n_joints or not pos.in_limits(np.asarray(station)).all():

@@ -29,6 +29,7 @@ from graphcal.errors import DatasetError, GraphcalError
 from graphcal.estimation.graph import STATE_KEY, Problem, build_problem
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import equivalent_threshold
+from graphcal.estimation.rank import analyse_rank
 from graphcal.robot.model import is_angle
 
 
@@ -85,15 +86,17 @@ class LiveEstimator:
         self.last_error = ""
         #: the last update's estimate (None before the first)
         self.latest: LiveEstimate | None = None
-        self._rows: dict[str, list[np.ndarray]] = {"q": [], "fixture_id": [], "torques": [], "velocities": []}
+        self._rows: dict[str, list[np.ndarray]] = {"q": [], "fixture_id": [], "torques": [], "velocities": [],
+                                                   "e": []}
         self.n_added = 0
         self.reset()
 
     def add(self, q: np.ndarray, fixture_id: np.ndarray | int | None = None, torques: np.ndarray | None = None,
-            velocities: np.ndarray | None = None) -> None:
+            velocities: np.ndarray | None = None, e: np.ndarray | None = None) -> None:
         """Take recorded poses: ``q`` (k, n) rad (or one pose, (n,)), each one's ``fixture_id`` (None: the
-        experiment's one fixture), ``torques`` (k, n) N m and ``velocities`` (k, n) rad/s when recorded. They
-        are checked (as the dataset loader checks them) at the next :meth:`update`."""
+        experiment's one fixture), ``torques`` (k, n) N m and ``velocities`` (k, n) rad/s when recorded, ``e``
+        (k, m) rad a positioner's readings (with ``[positioner]``). They are checked (as the dataset loader
+        checks them) at the next :meth:`update`."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if fixture_id is None:
             if len(self.experiment.fixtures) > 1:
@@ -101,7 +104,7 @@ class LiveEstimator:
             fixture_id = self.experiment.fixtures[0].id
         self._rows["q"].append(q)
         self._rows["fixture_id"].append(np.broadcast_to(np.asarray(fixture_id, dtype=float), (q.shape[0],)))
-        for name, value in (("torques", torques), ("velocities", velocities)):
+        for name, value in (("torques", torques), ("velocities", velocities), ("e", e)):
             if value is not None:
                 self._rows[name].append(np.atleast_2d(np.asarray(value, dtype=float)))
         self.n_added += q.shape[0]
@@ -110,11 +113,11 @@ class LiveEstimator:
         """Every pose added so far, checked (:meth:`Dataset.from_experiment`)."""
         rows = {name: np.concatenate(parts) if parts else None for name, parts in self._rows.items()}
         self._rows = {name: [] if value is None else [value] for name, value in rows.items()}  # joined once
-        for name in ("torques", "velocities"):
+        for name in ("torques", "velocities", "e"):
             if rows[name] is not None and len(rows[name]) != self.n_added:
                 raise GraphcalError(f"{name}: given for {len(rows[name])} of the {self.n_added} poses added")
         return Dataset.from_experiment(self.experiment, rows["q"], rows["fixture_id"], rows["torques"],
-                                       rows["velocities"], path=self.path)
+                                       rows["velocities"], path=self.path, e=rows["e"])
 
     def reset(self) -> None:
         """Forget the estimate: the next update starts again from every pose."""
@@ -139,6 +142,13 @@ class LiveEstimator:
         new = np.zeros(dataset.n_poses, dtype=bool)
         new[self.n_done:] = True
         chunk = self._chunk(dataset.subset(new), first=not self.parts)
+        if not self.parts and dataset.positioner is not None:
+            # a positioner is placed only once enough stations are in: until then its directions are free
+            jac, _ = chunk.whitened_jacobian(chunk.initial, weak=False)
+            rank = analyse_rank(jac, chunk.layout.estimated_names, self.options.rank_tolerance)
+            if not rank.full_rank:
+                self.last_error = f"rank {rank.rank} of {rank.n_params} with the stations so far: {rank.describe()}"
+                return None
         try:
             if not self.parts:  # the first poses: Levenberg-Marquardt from nominal, then ISAM2 from its solution
                 solved = gtsam.LevenbergMarquardtOptimizer(chunk.graph, chunk.initial).optimize()

@@ -31,6 +31,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from graphcal.program.options import ProgramError
 from graphcal.program.rapid import _no_negative_zero, set_up_comment, target_declarations, target_names
 from graphcal.program.recording import NAME, RecordOptions, dock_roles, header, leave_text, softening_targets
@@ -61,7 +63,7 @@ def _name(text: str, what: str) -> str:
     return text
 
 
-def _support(options: RecordOptions, axes: int, head: str) -> list[str]:
+def _support(options: RecordOptions, axes: int, head: str, external: int = 0) -> list[str]:
     """The data and routines of the recording (module level)."""
     tcp_changer = options.tool_changer
     if tcp_changer is not None:
@@ -74,6 +76,7 @@ def _support(options: RecordOptions, axes: int, head: str) -> list[str]:
                  "        Stop;"]
     where = f"{options.host}:{options.port}"
     cells = [f"gcValue(gcNow.robax.rax_{i + 1})" for i in range(axes)]
+    cells += [f"gcValue(gcNow.extax.eax_{'abcdef'[j]})" for j in range(external)]  # a positioner's readings
     if options.torques:
         cells += [f"gcTorque(gcTau{i + 1})" for i in range(axes)]
     ends = ['","'] * (len(cells) - 1) + ['"\\0A"']  # a comma after each value, the line feed after the last
@@ -230,13 +233,18 @@ def _support(options: RecordOptions, axes: int, head: str) -> list[str]:
 
 
 def recording_module(program: Program, options: RecordOptions, module: str = "GraphcalBallbar",
-                     speed: str = "v50", transport_speed: str = "v100") -> str:
+                     speed: str = "v50", transport_speed: str = "v100", external: np.ndarray | None = None,
+                     notes: dict[int, str] | None = None, leave: dict[int, str] | None = None) -> str:
     """The program as a RAPID module that records every recorded target to ``graphcal record``.
 
     ``options`` (:class:`~graphcal.program.recording.RecordOptions`): the
     server's address, the settle time, the softness, the tool's load and the
     tool changer. The tool ``gcBall`` is the program's ball (TCP in mm) with
-    ``options.tool_mass`` at the ball.
+    ``options.tool_mass`` at the ball. ``external`` (N, m) rad: a positioner's
+    readings per target, in the jointtargets' external axes, and each recorded
+    pose sends the controller's external axes with its joints (``e1..em``);
+    ``notes``: comments before some targets' moves, by index; ``leave``: what the
+    operator is told at some leave docks, by index.
     """
     _name(module, "RAPID module name")
     axes = program.joints.shape[1]
@@ -244,7 +252,8 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
         raise ProgramError(f"a RAPID recording module is for six-axis robots; this program has {axes} joints")
     roles = dock_roles(program.kinds, program.passes)
     back = softening_targets(program, roles)
-    head = ",".join(header(program, options.torques))
+    m = 0 if external is None else int(np.shape(external)[1])
+    head = ",".join(header(program, options.torques, m))
     names = target_names(program)
     tcp = ",".join(f"{_no_negative_zero(v * 1e3, 4):.4f}" for v in program.model().tool)
     changer = (f"tool changer I/O {options.tool_changer[0]} (out) and {options.tool_changer[1]} (in)"
@@ -261,10 +270,10 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
         "    ! Messaging) and dnum (RobotWare 5.60 or later). Start graphcal record with the experiment.toml",
         "    ! written beside this module before the program.",
     ]
-    lines += target_declarations(program, names)
+    lines += target_declarations(program, names, external)
     lines.append(f"    PERS tooldata gcBall:=[TRUE,[[{tcp}],[1,0,0,0]],"
                  f"[{options.tool_mass:g},[{tcp}],[1,0,0,0],0,0,0]];")
-    lines += ["", *_support(options, axes, head), "", "    PROC main()",
+    lines += ["", *_support(options, axes, head, m), "", "    PROC main()",
               "        gcLost := 0;", "        gcIdentified := FALSE;",
               "        ! the server first: it must be there before the ball-bar is taken",
               "        gcConnect;", "        SocketClose gcSock;"]
@@ -274,6 +283,8 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
     last_leave = max((k for k, r in roles.items() if r == "leave"), default=-1)
     for k, (name, kind) in enumerate(zip(names, program.kinds, strict=True)):
         label = f"spiral {program.spiral[k]}" if kind == "spiral" else kind
+        if notes and k in notes:
+            lines.append(f"        ! {notes[k]}")
         if label != previous and kind != "dock":
             lines.append(f"        ! {label}")
         previous = label
@@ -289,7 +300,8 @@ def recording_module(program: Program, options: RecordOptions, module: str = "Gr
         elif role == "leave":
             # hardened at the very jointtarget it was softened at (a move of nothing when the joints agree)
             lines.append(f"        MoveAbsJ {names[back[k]]}, {speed}, fine, gcBall;")
-            lines += ["        gcHarden;", f"        TPWrite {_string(leave_text(program, roles, k))};",
+            text = (leave or {}).get(k) or leave_text(program, roles, k)
+            lines += ["        gcHarden;", f"        TPWrite {_string(text)};",
                       "        gcLeave;"]
             if k != last_leave:
                 lines += ["        IF gcIdentified THEN", "            gcFinish;", "        ENDIF"]

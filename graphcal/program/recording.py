@@ -111,10 +111,12 @@ def record_options(address: str, **options) -> RecordOptions:
     return RecordOptions(host=host, port=int(port), **options)
 
 
-def header(program: Program, torques: bool = False) -> tuple[str, ...]:
-    """The ``poses.csv`` header the robot sends: ``q1..qn`` (one fixture), then ``tau1..taun`` with ``torques``."""
+def header(program: Program, torques: bool = False, external: int = 0) -> tuple[str, ...]:
+    """The ``poses.csv`` header the robot sends: ``q1..qn`` (one fixture), ``e1..em`` with ``external`` axes (a
+    positioner's readings), then ``tau1..taun`` with ``torques``."""
     n = program.joints.shape[1]
-    return tuple(f"q{i + 1}" for i in range(n)) + (tuple(f"tau{i + 1}" for i in range(n)) if torques else ())
+    return (tuple(f"q{i + 1}" for i in range(n)) + tuple(f"e{j + 1}" for j in range(external))
+            + (tuple(f"tau{i + 1}" for i in range(n)) if torques else ()))
 
 
 def dock_roles(kinds: Sequence[str], passes: Sequence[int]) -> dict[int, str]:
@@ -190,7 +192,8 @@ def _toml_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def experiment_toml(program: Program, noise: float | Sequence[float], options: RecordOptions) -> str:
+def experiment_toml(program: Program, noise: float | Sequence[float], options: RecordOptions,
+                    positioner: tuple[str, Sequence[float]] | None = None) -> str:
     """The ``experiment.toml`` to start ``graphcal record`` with for this program.
 
     The robot as the program names it (a robot file by its absolute path),
@@ -199,7 +202,10 @@ def experiment_toml(program: Program, noise: float | Sequence[float], options: R
     ``options.torques`` the ``[dynamics]`` block of the robot's spring
     constants and gear ratios (the rows then carry the motor torques). A
     program planned for another tool than its robot file's is refused: the
-    experiment names the robot file, whose tool the solve would use.
+    experiment names the robot file, whose tool the solve would use. With ``positioner`` (its spec, a built-in
+    name or a positioner file, and the gimbal point in its last frame, m) the gimbal on that positioner: the
+    ``[positioner]`` block, the fixture the gimbal point (a guess the solve refines), the rows carrying its
+    readings ``e1..em``.
     """
     if program.tool is not None:
         raise ProgramError(f"the program is planned for tool {list(program.tool)} m, not its robot file's: the "
@@ -227,6 +233,13 @@ def experiment_toml(program: Program, noise: float | Sequence[float], options: R
         f"centre = [{', '.join(repr(float(v)) for v in program.fixture)}]  # m, the programmed centre: a guess",
         "",
     ]
+    if positioner is not None:
+        spec, gimbal = positioner
+        spec = str(Path(spec).resolve()) if looks_like_path(spec) else spec
+        lines[-2] = (f"centre = [{', '.join(repr(float(v)) for v in gimbal)}]  # m, the gimbal point in the "
+                     "positioner's last frame: a guess")
+        lines += ["[positioner]  # the gimbal on it: every row carries its readings e1.. (rad)",
+                  f"model = {_toml_string(spec)}", ""]
     if options.torques:
         model = program.model()
         if model.spring_constant is None or model.gear_ratio is None:

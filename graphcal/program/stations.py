@@ -47,6 +47,8 @@ from graphcal.program.docking import backed_off
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program, load_program
 from graphcal.program.rapid import rapid_module
+from graphcal.program.rapid_record import recording_module
+from graphcal.program.recording import RecordOptions, experiment_toml
 from graphcal.program.tracking import Unreachable
 from graphcal.protocol import Reportable
 from graphcal.robot.files import looks_like_path
@@ -246,6 +248,22 @@ class StationProgram(Reportable):
         return rapid_module(self.combined(), module, external=e, notes=notes,
                             external_note=f"external axes: positioner {pos.name}, {self.n_stations} station(s) "
                                           f"({stations})")
+
+    def recording(self, options: RecordOptions, module: str = "GraphcalBallbar") -> str:
+        """The RAPID module that records itself (:func:`~graphcal.program.rapid_record.recording_module`): every
+        recorded pose sends its joints and the controller's external axes, the positioner's readings
+        (``e1..em``, rad); at the end dock before each station change the operator is told the positioner
+        moves next."""
+        joints, *_, station, e, notes = self._rows()
+        changes = np.flatnonzero(station[1:] != station[:-1])  # the end dock of every station left
+        leave = {int(k): f"graphcal: leave the ball-bar in its dock; station {int(station[k + 1])} next"
+                 for k in changes}
+        return recording_module(self.combined(), options, module, external=e, notes=notes, leave=leave)
+
+    def experiment(self, noise: float | Sequence[float], options: RecordOptions) -> str:
+        """The experiment.toml to start ``graphcal record`` with (:func:`~graphcal.program.recording.experiment_toml`):
+        the gimbal point on the positioner, the rows carrying its readings."""
+        return experiment_toml(self.programs[0], noise, options, positioner=(self.positioner, self.gimbal))
 
     def csv(self) -> str:
         """The program CSV: a program CSV (:meth:`Program.csv`) with ``station`` and ``e1 .. em`` (rad)."""

@@ -37,7 +37,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from graphcal.data.dataset import EXPERIMENT, POSES, Experiment, limit_violation
+from graphcal.data.dataset import EXPERIMENT, LIMIT_TOLERANCE, POSES, Experiment, limit_violation
 from graphcal.data.tables import Table, decode_text, parse_floats, read_table, read_toml, shown
 from graphcal.errors import DatasetError, GraphcalError
 from graphcal.io import atomic_write
@@ -138,9 +138,6 @@ class PoseStore:
             setup = Experiment.from_mapping(config, source=experiment, base_dir=base)
         except GraphcalError as exc:
             raise RecordError(str(exc)) from None
-        if setup.positioner is not None:  # the live estimate takes no positioner readings yet
-            raise RecordError(f"{experiment}: [positioner]: graphcal record does not record a positioner's readings "
-                              "yet; record the station programs' poses and solve the dataset")
         robot, ids = setup.robot, setup.fixture_ids
         if not resuming:
             try:
@@ -165,8 +162,10 @@ class PoseStore:
             names = [f"{prefix}{i + 1}" for i in range(n)]
             return np.column_stack([columns[c] for c in names]) if all(c in columns for c in names) else None
 
+        pos = self.experiment.positioner
+        e = None if pos is None else np.column_stack([columns[c] for c in pos.joint_columns])
         return {"q": block("q"), "fixture_id": columns.get("fixture"), "torques": block("tau"),
-                "velocities": block("dq")}
+                "velocities": block("dq"), **({} if pos is None else {"e": e})}
 
     @property
     def last_pose(self) -> dict[str, np.ndarray | None]:
@@ -302,6 +301,13 @@ class PoseStore:
         found = limit_violation(q, self.robot)
         if found is not None:
             raise RecordError(f"column 'q{found[1] + 1}': {found[2].split(' (')[0]}")
+        pos = self.experiment.positioner
+        if pos is not None:  # its readings inside its limits, as the loader checks them
+            for j, name in enumerate(pos.joint_columns):
+                if not pos.lower[j] - LIMIT_TOLERANCE <= values[name] <= pos.upper[j] + LIMIT_TOLERANCE:
+                    raise RecordError(f"column '{name}': {values[name]:.6g} rad is outside positioner joint "
+                                      f"{name}'s limits [{math.degrees(pos.lower[j]):.1f}, "
+                                      f"{math.degrees(pos.upper[j]):.1f}] deg")
         if "fixture" in values:
             fid = values["fixture"]
             if fid != int(fid) or int(fid) not in self.fixture_ids:
