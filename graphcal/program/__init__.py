@@ -3,5 +3,6 @@ sphere), ``tracking`` (the IK that follows them target by target) and ``chains``
 ``follow`` (a whole program from its guide, vectorised), ``passes`` (passes and wrist flips), ``scatter``
 (scattered poses toured) with ``moves`` and ``configurations``, ``docking`` (the moves between passes),
 ``collision`` (checked and re-planned in the cell), ``compensate``, ``rapid``, ``rapid_record``,
-``recording`` and ``urscript`` (controller programs that record), ``program`` (:class:`Program`).
+``recording`` and ``urscript`` (controller programs that record), ``program`` (:class:`Program`),
+``stations`` (one program over a positioner's stations, the moves between them).
 """
