@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from graphcal.estimation.noise import MIN_SIGMA
+from graphcal.estimation.noise import MIN_SIGMA, socket_whitening
 from graphcal.robot.positioner import Positioner
 
 
@@ -155,5 +155,34 @@ def sphere_noise_with_positioner(chain, carried: CarriedFixtures, var_q: np.ndar
         sigma = np.maximum(sigma, MIN_SIGMA)
         scale = np.where(held, 0.0, -1.0 / sigma**3)[:, None]
         return 1.0 / sigma, grad_t * scale, grad_c * scale, grad_l * scale
+
+    return noise_model
+
+
+def socket_noise_with_positioner(chain, carried: CarriedFixtures, var_q: np.ndarray, var_e: np.ndarray,
+                                 seat_var: float, n_robot: int, n_theta: int) -> Callable:
+    """The socket batch's noise model with the positioner's encoder noise: per pose the whitening of
+
+        Sigma = J_q diag(var_q) J_q^T + D diag(var_e) D^T + seat_var I
+
+    (:func:`graphcal.estimation.noise.socket_whitening` with the positioner's joints beside the robot's),
+    ``D = dc / de`` the carried centre's motion per positioner joint (zero for a socket it does not carry).
+    Returns ``(W, dW/dtheta, None, dW/dlocal)``: the whitening moves with theta and the gimbal point, not
+    with the centre columns' own values. ``var_q`` (n, J), ``var_e`` (n, m) rad^2 per pose."""
+
+    def noise_model(theta: np.ndarray, part: slice, points: np.ndarray, centres: np.ndarray):
+        _, _, jq, d_jq = chain.at(theta[:n_robot], part)
+        n, _, joints = jq.shape
+        d_jq = (np.zeros((*jq.shape, n_theta)) if d_jq is None
+                else np.concatenate([d_jq, np.zeros((*d_jq.shape[:3], n_theta - d_jq.shape[-1]))], axis=3))
+        d, d_theta, d_local = carried.joint_motion(theta, part)
+        m = d.shape[2]
+        jac = np.concatenate([jq, d], axis=2)
+        # derivatives on theta, then on the gimbal point (the robot's joints do not move with it)
+        on_theta = np.concatenate([d_jq, d_theta], axis=2)
+        on_local = np.concatenate([np.zeros((n, 3, joints, 3)), d_local], axis=2)
+        w, dw = socket_whitening(jac, np.concatenate([on_theta, on_local], axis=3),
+                                 np.concatenate([var_q[part], var_e[part][:, :m]], axis=1), seat_var)
+        return w, dw[..., :n_theta], None, dw[..., n_theta:]
 
     return noise_model

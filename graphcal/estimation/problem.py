@@ -46,7 +46,12 @@ from graphcal.estimation.noise import (
 )
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import equivalent_threshold
-from graphcal.estimation.positioner import CarriedFixtures, robot_part, sphere_noise_with_positioner
+from graphcal.estimation.positioner import (
+    CarriedFixtures,
+    robot_part,
+    socket_noise_with_positioner,
+    sphere_noise_with_positioner,
+)
 from graphcal.estimation.setup import Setup
 from graphcal.robot.model import RobotModel
 from graphcal.robot.positioner import Positioner
@@ -425,6 +430,11 @@ def build(setup: Setup, centres: Mapping[int, Sequence[float]] | None = None) ->
         if pos is not None:
             point_model, noise_model, carried = _carried(point_model, noise_model, pos, layout, n_robot, n_theta,
                                                          dataset, socket_index)
+            var_e = np.square(dataset.positioner_noise) * (options.noise_scale or 1.0) ** 2
+            if propagated and np.any(var_e > 0):  # the positioner's encoders' noise in every carried socket's
+                noise_model = socket_noise_with_positioner(chain, carried, var_q[socket_index],
+                                                           np.broadcast_to(var_e, (socket_index.size, pos.n_joints)),
+                                                           seat**2, n_robot, n_theta)
         point_batch = PointBatch(
             point_model=point_model,
             key=STATE_KEY, n_state=layout.n_state, theta_cols=theta_cols, theta_value=theta0,
