@@ -228,3 +228,42 @@ def test_plan_predicts_a_station_program_from_its_own_stations(three_stations, c
     assert "positioner: 3 station(s) identify pos_a1, pos_alpha1, pos_x, pos_y, pos_z, pos_rx" in out
     assert "pos_rx" in out.split("[[Predicted std]]")[1]
     one_line_error(capsys, ["plan", csv, "--positioner", "positioner2"], "names its positioner, stations and gimbal")
+
+
+def test_the_ball_bar_is_left_at_a_dock_and_taken_again_at_the_next_dock(three_stations):
+    """Between two stations (as between two passes) the operator leaves the ball-bar at the end dock, before
+    the tool backs off it, and takes it again at the next dock, once the tool has approached it."""
+    csv, mod, _ = three_stations
+    kinds = [ln.split(",")[6] for ln in csv.read_text().splitlines() if ln and not ln.startswith(("#", "q1,"))]
+    lines = [ln.strip() for ln in mod.read_text().splitlines()]
+    main = lines[lines.index("PROC main()"):]
+    moved = [k for k, ln in enumerate(main) if ln.startswith("MoveAbsJ ")]
+
+    def kind_before(k: int) -> str:  # the kind of the target the robot stands at when line k runs
+        last = max(j for j in moved if j < k)
+        return kinds[int(main[last].split()[1].rstrip(",")[2:]) - 1]
+
+    takes = [k for k, ln in enumerate(main) if "take the ball-bar again" in ln]
+    leaves = [k for k, ln in enumerate(main) if "leave the ball-bar in its dock; station" in ln]
+    assert len(takes) == len(leaves) == 2
+    assert [kind_before(k) for k in takes + leaves] == ["dock"] * 4
+    assert all(main[k + 1] == "Stop;" for k in takes + leaves)
+
+
+def test_a_wrist_flip_between_passes_is_said_and_the_ball_bar_taken_at_the_dock(tmp_path):
+    """A two-pass program with the moves between passes: the operator is told the wrist flips (the
+    retract is still in the old configuration, the dock after the approach in the new one) and takes the
+    ball-bar at that dock, not at the first retract target."""
+    from graphcal.cli import main
+
+    mod = tmp_path / "p.mod"
+    assert main(["program", "--robot", "irb140", "--fixture", "0.35,-0.3,0.2", "--rod-length", "0.25",
+                 "--pattern", "spirals", "--spiral", "0,0,1", "--spacing", "0.05", "--wrist", "both",
+                 "--rapid", str(mod), "--csv", str(tmp_path / "p.csv")]) == 0
+    lines = [ln.strip() for ln in mod.read_text().splitlines()]
+    leave = next(k for k, ln in enumerate(lines) if "leave the ball-bar in its dock" in ln)
+    take = next(k for k, ln in enumerate(lines) if "take the ball-bar again" in ln)
+    assert "the wrist flips next" in lines[leave] and lines[leave + 1] == "Stop;"
+    between = [ln for ln in lines[leave:take] if ln.startswith("MoveAbsJ")]
+    assert len(between) >= 3 and between[-1].endswith("fine, tool0;")  # retract, approach, then the dock
+    assert lines[take - 1] == between[-1] and lines[take + 1] == "Stop;"

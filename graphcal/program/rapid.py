@@ -77,16 +77,20 @@ def target_declarations(program: Program, names: list[str], external: Sequence[f
 
 def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str = "v50",
                  transport_speed: str = "v100", tool: str = "tool0", external: Sequence[float] | None = None,
-                 external_note: str = "", notes: dict[int, str] | None = None) -> str:
+                 external_note: str = "", notes: dict[int, str] | None = None,
+                 leave: dict[int, str] | None = None) -> str:
     """The program as a RAPID module (:meth:`graphcal.program.program.Program.rapid`).
 
     One ``CONST jointtarget`` per target (axes in degrees, printed to
     1e-6 deg; external axes 9E9, or ``external``, rad, in degrees: a
     positioner's station, or (N, m) per target; ``external_note`` a comment naming it; ``notes`` comments
-    before some targets' moves, by index), and a ``PROC main()`` that runs
+    before some targets' moves, by index; ``leave``: what the operator is told where a pass begins, by
+    index), and a ``PROC main()`` that runs
     ``MoveAbsJ`` through them in order: recorded spiral targets and
     the dock at ``speed`` with zone ``fine`` (the robot stops there),
-    transport targets at ``transport_speed`` with zone ``z5``.
+    transport targets at ``transport_speed`` with zone ``z5``. Between two passes the operator leaves the
+    ball-bar in its dock (a ``Stop``) before the tool backs off it, and takes it again (a ``Stop``) once the
+    tool has approached the next dock.
     """
     if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,31}", module):
         raise ProgramError(f"RAPID module name '{module}' must be a letter then up to 31 letters, digits or _")
@@ -102,21 +106,27 @@ def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str =
     ]
     lines += ["", "    PROC main()"]
     previous = None
-    wrist, starts = program.wrist, program.pass_starts
+    wrist, starts, free = program.wrist, program.pass_starts, program.free
+    take_at = -1  # the dock where the ball-bar is taken again, after the tool's approach to it
     for k, (name, kind, spiral) in enumerate(zip(names, program.kinds, program.spiral, strict=True)):
         label = f"spiral {spiral}" if kind == "spiral" else kind
         if notes and k in notes:
             lines.append(f"        ! {notes[k]}")
         if starts[k]:  # at the dock: leave the ball-bar, change the configuration, take it again
-            if wrist[k] != wrist[k - 1]:
+            take_at = next((j for j in range(k, program.n_targets) if not free[j]), k)
+            if leave and k in leave:
+                lines += [f"        ! pass {int(program.passes[k]) + 1}", f'        TPWrite "{leave[k]}";']
+            elif wrist[take_at] != wrist[k - 1]:
                 lines += ["        ! the other wrist configuration: the same flange pose, joint 5 mirrored",
                           '        TPWrite "graphcal: leave the ball-bar in its dock; the wrist flips next";']
             else:
                 lines += [f"        ! pass {int(program.passes[k]) + 1}: the next spirals start from the dock afresh",
                           '        TPWrite "graphcal: leave the ball-bar in its dock; the arm changes '
                           'configuration next";']
-            lines += ["        Stop;",
-                      f"        MoveAbsJ {name}, {speed}, fine, {tool};",
+            lines.append("        Stop;")
+            previous = label if take_at == k else None
+        if k == take_at:
+            lines += [f"        MoveAbsJ {name}, {speed}, fine, {tool};",
                       '        TPWrite "graphcal: take the ball-bar again, then continue";',
                       "        Stop;"]
             previous = label

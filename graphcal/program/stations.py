@@ -245,7 +245,7 @@ class StationProgram(Reportable):
         stations = "; ".join(f"station {k}: " + ", ".join(f"e{j + 1} = {math.degrees(v):.6f} deg"
                                                            for j, v in enumerate(s))
                              for k, s in enumerate(self.stations))
-        return rapid_module(self.combined(), module, external=e, notes=notes,
+        return rapid_module(self.combined(), module, external=e, notes=notes, leave=self._leave_texts(),
                             external_note=f"external axes: positioner {pos.name}, {self.n_stations} station(s) "
                                           f"({stations})")
 
@@ -254,11 +254,16 @@ class StationProgram(Reportable):
         recorded pose sends its joints and the controller's external axes, the positioner's readings
         (``e1..em``, rad); at the end dock before each station change the operator is told the positioner
         moves next."""
-        joints, *_, station, e, notes = self._rows()
-        changes = np.flatnonzero(station[1:] != station[:-1])  # the end dock of every station left
-        leave = {int(k): f"graphcal: leave the ball-bar in its dock; station {int(station[k + 1])} next"
-                 for k in changes}
+        *_, e, notes = self._rows()
+        leave = {k - 1: text for k, text in self._leave_texts().items()}  # said at the dock left
         return recording_module(self.combined(), options, module, external=e, notes=notes, leave=leave)
+
+    def _leave_texts(self) -> dict[int, str]:
+        """``{row: text}``: at the first row of every station after the first, what the operator is told as
+        the ball-bar is left in its dock."""
+        station = self._rows()[6]
+        return {int(k) + 1: f"graphcal: leave the ball-bar in its dock; station {int(station[k + 1])} next"
+                for k in np.flatnonzero(station[1:] != station[:-1])}
 
     def experiment(self, noise: float | Sequence[float], options: RecordOptions) -> str:
         """The experiment.toml to start ``graphcal record`` with (:func:`~graphcal.program.recording.experiment_toml`):
