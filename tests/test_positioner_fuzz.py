@@ -50,3 +50,25 @@ def test_fuzz_positioner_dataset(tmp_path_factory, positioner_dataset, which, da
     fmt = "toml" if which.endswith(".toml") else "csv"
     (case / which).write_bytes(damaged((positioner_dataset / which).read_bytes(), fmt, damage_list, changes))
     read_or_refuse(load_dataset, case)
+
+
+@pytest.fixture(scope="module")
+def station_program_csv(tmp_path_factory) -> Path:
+    """A program over two stations of positioner2 (graphcal program --positioner), as its CSV."""
+    from graphcal.cli import main
+
+    path = tmp_path_factory.mktemp("posprog") / "s.csv"
+    assert main(["program", "--robot", "irb6640", "--positioner", "positioner2", "--station", "0,0",
+                 "--station", "0.3,1", "--gimbal", "0.15,0,0.1", "--pattern", "spirals", "--spiral", "0,0,1",
+                 "--spacing", "0.3", "--wrist", "one", "--csv", str(path)]) == 0
+    return path
+
+
+@_settings(250)
+@given(damage_list=damages, changes=changes_or_none)
+def test_fuzz_station_program_csv(tmp_path_factory, station_program_csv, damage_list, changes):
+    from graphcal.program.stations import load_station_program
+
+    case = tmp_path_factory.mktemp("posprog") / "s.csv"
+    case.write_bytes(damaged(station_program_csv.read_bytes(), "csv", damage_list, changes))
+    read_or_refuse(load_station_program, case)
