@@ -205,7 +205,8 @@ def test_a_station_program_csv_is_refused_where_one_fixture_is_read(three_statio
     csv, _, _ = three_stations
     with pytest.raises(GraphcalError, match="a program over 3 stations of positioner positioner2"):
         load_program(csv)
-    one_line_error(capsys, ["check-program", csv], "a program over 3 stations", "load_station_program")
+    one_line_error(capsys, ["check-program", csv, "--fixture", "1,0,0.5"], "--fixture",
+                   "a program over positioner stations")
     lines = csv.read_text().splitlines()
     header = next(k for k, ln in enumerate(lines) if ln.startswith("q1,"))
     row = lines[header + 5].split(",")
@@ -267,3 +268,24 @@ def test_a_wrist_flip_between_passes_is_said_and_the_ball_bar_taken_at_the_dock(
     between = [ln for ln in lines[leave:take] if ln.startswith("MoveAbsJ")]
     assert len(between) >= 3 and between[-1].endswith("fine, tool0;")  # retract, approach, then the dock
     assert lines[take - 1] == between[-1] and lines[take + 1] == "Stop;"
+
+
+def test_check_program_checks_every_station_and_every_move_between_them(three_stations, tmp_path, capsys):
+    from graphcal.cli import main
+    from graphcal.program.stations import load_station_program
+
+    csv, _, _ = three_stations
+    held = load_station_program(csv)  # the moves between stations as the CSV holds them
+    assert [len(m.retract) for m in held.moves] == [len(m.approach) for m in held.moves] == [2, 2]
+    assert held.n_targets == 532
+    assert main(["check-program", str(csv)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("collisions: none") == 3 and out.count("move station") == 4
+    # a lamp hung where the ball reaches station 1's dock: its program and the moves to and from it collide
+    lamp = tmp_path / "cell.toml"
+    lamp.write_text('[[box]]\nname = "lamp"\nmin = [1.50, -0.11, 1.13]\nmax = [1.58, -0.03, 1.21]\n')
+    assert main(["check-program", str(csv), "--cell", str(lamp)]) == 1
+    out = capsys.readouterr().out
+    assert "move station 0 -> 1, arriving: smallest clearance -" in out and "(ball vs box 'lamp')" in out
+    assert "move station 0 -> 1, leaving: smallest clearance 37.5 mm" in out
+    assert out.split("station 1:")[1].split("station 2:")[0].count("box 'lamp'") > 0

@@ -25,6 +25,10 @@ def cmd_check_program(args: argparse.Namespace) -> int:
     from graphcal.robot.files import load_robot
 
     cell = load_cell(args.cell)
+    from graphcal.program.stations import is_station_csv
+
+    if is_station_csv(args.program):
+        return _check_station_program(args, cell)
     program = load_program(args.program, robot=args.robot, fixture=args.fixture, rod_length=args.rod_length)
     model = load_robot(program.robot, **(robot_links(args) or program.links))
     if program.tool is not None:  # the CSV's '# tool' line: the ball and tool where the program has them
@@ -37,6 +41,34 @@ def cmd_check_program(args: argparse.Namespace) -> int:
     check = check_program(program, cell, model, step=math.radians(args.step))
     print(check.report(), end="")
     return 0 if check.clean else 1
+
+
+def _check_station_program(args: argparse.Namespace, cell) -> int:
+    """``check-program S.csv`` of a program over positioner stations: every station's program with the gimbal
+    where the positioner puts it, and every move between stations; exit 1 when anything collides."""
+    from graphcal.errors import GraphcalError
+    from graphcal.program.stations import check_station_program, load_station_program
+
+    given = [f for f, v in (("--robot", args.robot), ("--fixture", args.fixture), ("--rod-length", args.rod_length))
+             if v is not None]
+    if given:
+        raise GraphcalError(f"{', '.join(given)}: {args.program} is a program over positioner stations; its robot, "
+                            "rod and the gimbal at every station come from its header lines")
+    held = load_station_program(args.program)
+    model = held.programs[0].model()
+    checks, moves = check_station_program(held, cell, model, step=math.radians(args.step))
+    for k, check in enumerate(checks):
+        print(f"station {k}:")
+        print("".join(f"  {line}\n" for line in check.report().splitlines()), end="")
+    for k, move in enumerate(moves):
+        for what, check in (("leaving", move.leave), ("arriving", move.arrive)):
+            closest = min(check.closest, key=lambda c: c.distance)
+            print(f"move station {k} -> {k + 1}, {what}: smallest clearance {closest.distance * 1e3:.1f} mm "
+                  f"({closest.first} vs {closest.second})"
+                  + ("" if check.clean else f", {len(check.collisions)} collision(s)"))
+            print("".join(f"  {c.describe(check.labels[c.where])}\n" for c in check.collisions), end="")
+    clean = all(c.clean for c in checks) and all(m.clean for m in moves)
+    return 0 if clean else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -40,9 +40,10 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from graphcal.cell.check import check_motion
+from graphcal.cell.check import DEFAULT_STEP, check_motion
 from graphcal.cell.description import load_cell
 from graphcal.io import atomic_write, read_text
+from graphcal.program.collision import check_program
 from graphcal.program.docking import backed_off
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.program import Program, load_program
@@ -358,19 +359,41 @@ def join_stations(programs: Sequence[Program], positioner: str, stations: Sequen
                 f"the start dock of station {k}", why_a)
             raise ProgramError(f"station {k - 1} -> {k}: {which}: {why}; the robot cannot move clear of the "
                                "ball-bar while the positioner moves (other stations, --dock)")
-        approach = approach[::-1]
-        label = [f"station {k - 1} end dock"] + [f"station {k - 1} retract {j}" for j in range(len(retract))]
-        leave = check_motion(model, np.vstack([end[None], retract]), centres[k - 1], programs[k - 1].rod_length,
-                             cell, labels=label, free=np.arange(len(retract) + 1) > 0)
-        # run backwards from the next dock: the rod is in that dock while the robot moves to it
-        back = np.vstack([start[None], approach[::-1], retract[-1:]])
-        label = ([f"station {k} start dock"] + [f"station {k} approach {j}" for j in range(len(approach))][::-1]
-                 + [f"station {k - 1} last retract (the positioner at station {k})"])
-        arrive = check_motion(model, back, centres[k], programs[k].rod_length, cell, labels=label,
-                              free=np.arange(len(back)) > 0)
-        moves.append(StationMove(retract=retract, approach=approach, leave=leave, arrive=arrive))
+        moves.append(checked_move(programs, centres, k, retract, approach[::-1], model, cell))
     return StationProgram(positioner=positioner, gimbal=tuple(gimbal), stations=stations, programs=tuple(programs),
                           moves=tuple(moves))
+
+
+def checked_move(programs: Sequence[Program], centres: np.ndarray, k: int, retract: np.ndarray, approach: np.ndarray,
+                 model: RobotModel, cell: Cell, step: float = DEFAULT_STEP) -> StationMove:
+    """The move from station ``k - 1`` to station ``k`` (``retract`` and ``approach`` (r, n) rad, in the order
+    run) checked in ``cell``: leaving with the gimbal at ``centres[k - 1]``, arriving (the joint move and the
+    approach, the rod in the next dock) at ``centres[k]``; ``step`` the moves' sampling, rad."""
+    end, start = programs[k - 1].joints[-1], programs[k].joints[0]
+    label = [f"station {k - 1} end dock"] + [f"station {k - 1} retract {j}" for j in range(len(retract))]
+    leave = check_motion(model, np.vstack([end[None], retract]), centres[k - 1], programs[k - 1].rod_length,
+                         cell, labels=label, free=np.arange(len(retract) + 1) > 0, step=step)
+    # run backwards from the next dock: the rod is in that dock while the robot moves to it
+    back = np.vstack([start[None], approach[::-1], retract[-1:]])
+    label = ([f"station {k} start dock"] + [f"station {k} approach {j}" for j in range(len(approach))][::-1]
+             + [f"station {k - 1} last retract (the positioner at station {k})"])
+    arrive = check_motion(model, back, centres[k], programs[k].rod_length, cell, labels=label,
+                          free=np.arange(len(back)) > 0, step=step)
+    return StationMove(retract=retract, approach=approach, leave=leave, arrive=arrive)
+
+
+def check_station_program(held: StationProgram, cell: Cell | Path | str | None = None,
+                          model: RobotModel | None = None, step: float = DEFAULT_STEP
+                          ) -> tuple[tuple[CollisionCheck, ...], tuple[StationMove, ...]]:
+    """Every station's program (:func:`~graphcal.program.collision.check_program`) and every move between
+    stations the program holds (:attr:`StationProgram.moves`, as read from its CSV) checked in ``cell``."""
+    cell = load_cell(cell)
+    model = held.programs[0].model() if model is None else model
+    checks = tuple(check_program(p, cell, model, step=step) for p in held.programs)
+    centres = held.centres()
+    moves = tuple(checked_move(held.programs, centres, k + 1, m.retract, m.approach, model, cell, step)
+                  for k, m in enumerate(held.moves))
+    return checks, moves
 
 
 # ------------------------------------------------------------------ CSV in
@@ -398,7 +421,7 @@ def load_station_program(path: Path | str) -> StationProgram:
     spec, gimbal, stations = _station_set_up(path, meta, readings)
     pos = load_positioner(spec)
     centres = station_centres(pos, stations, gimbal)
-    belongs = _station_rows(path, lines, header_at, pos, stations)
+    belongs, between = _station_rows(path, lines, header_at, pos, stations)
     common = [(n, raw) for n, raw in enumerate(lines[:header_at]) if raw.strip().startswith("#")
               and _STATION_RE.match(raw.strip()) is None
               and not re.match(r"^#\s*(positioner|gimbal|stations|fixture)\s*=", raw.strip())]
@@ -419,7 +442,34 @@ def load_station_program(path: Path | str) -> StationProgram:
             raise ProgramError(f"{path}: station {k}: its '# station {k}: fixture' is {off * 1e3:.3f} mm from the "
                                "gimbal's nominal centre at its readings")
         programs.append(program)
-    return StationProgram(positioner=spec, gimbal=gimbal, stations=stations, programs=tuple(programs))
+    return StationProgram(positioner=spec, gimbal=gimbal, stations=stations, programs=tuple(programs),
+                          moves=_moves(path, lines, header_at, between, stations))
+
+
+def _moves(path: Path, lines: list[str], header_at: int, between: list[list[int]], stations: np.ndarray
+           ) -> tuple[StationMove, ...]:
+    """The moves between stations a station program CSV holds (``target`` -1 rows before each station after
+    the first: retract targets at the station left, the same pose at the next, approach targets); () when it
+    holds none."""
+    if not any(between):
+        return ()
+    columns = [c.strip() for c in lines[header_at].split(",")]
+    q_cols = [k for k, c in enumerate(columns) if re.fullmatch(r"q\d+", c)]
+    moves = []
+    for k in range(1, len(stations)):
+        rows = [[c.strip() for c in lines[n].split(",")] for n in between[k]]
+        kinds = [r[columns.index("kind")] for r in rows]
+        try:
+            q = np.array([[float(r[j]) for j in q_cols] for r in rows]).reshape(len(rows), len(q_cols))
+        except ValueError:
+            raise ProgramError(f"{path}: station {k}: a move's joints are not numbers (rad)") from None
+        n_retract = kinds.count("retract") - 1  # the last retract pose again, the positioner at the next station
+        if n_retract < 1 or "approach" not in kinds or kinds != ["retract"] * (n_retract + 1) + ["approach"] * (
+                len(kinds) - n_retract - 1) or not np.all(np.isfinite(q)):
+            raise ProgramError(f"{path}: station {k}: the move to it must be retract targets, the last of them "
+                               "again at the new station, then approach targets (rows with target -1)")
+        moves.append(StationMove(retract=q[:n_retract], approach=q[n_retract + 1:]))
+    return tuple(moves)
 
 
 def _station_header(path: Path, lines: list[str]) -> tuple[dict, dict, dict, int]:
@@ -476,8 +526,8 @@ def _station_set_up(path: Path, meta: dict, readings: dict) -> tuple[str, tuple,
 
 
 def _station_rows(path: Path, lines: list[str], header_at: int, pos: Positioner, stations: np.ndarray
-                  ) -> list[list[int]]:
-    """Per station the indices of its targets' lines (the moves between stations, ``target`` -1, left out),
+                  ) -> tuple[list[list[int]], list[list[int]]]:
+    """Per station the indices of its targets' lines, and of the lines of the move to it (``target`` -1),
     each row's station and readings checked."""
     columns = [c.strip() for c in lines[header_at].split(",")]
     e_cols = [f"e{j + 1}" for j in range(pos.n_joints)]
@@ -485,6 +535,7 @@ def _station_rows(path: Path, lines: list[str], header_at: int, pos: Positioner,
     if missing:
         raise ProgramError(f"{path}: missing column(s) {', '.join(repr(c) for c in missing)}")
     belongs: list[list[int]] = [[] for _ in stations]
+    between: list[list[int]] = [[] for _ in stations]
     for number in range(header_at + 1, len(lines)):
         if not lines[number].strip() or lines[number].lstrip().startswith("#"):
             continue
@@ -501,13 +552,14 @@ def _station_rows(path: Path, lines: list[str], header_at: int, pos: Positioner,
             raise ProgramError(f"{path}: line {number + 1}, column 'station': {k} is not one of the "
                                f"{len(stations)} stations")
         if target < 0:  # a move between stations: its readings are the station left or the one reached
+            between[k].append(number)
             continue
         far = [c for c, v, s in zip(e_cols, e, stations[k], strict=True) if not abs(v - s) <= READING_TOLERANCE]
         if far:
             raise ProgramError(f"{path}: line {number + 1}, column '{far[0]}': the readings of a station's target "
                                f"must be its station's ({stations[k].tolist()} rad)")
         belongs[k].append(number)
-    return belongs
+    return belongs, between
 
 
 def merge_station_programs(paths: Sequence[Path | str]) -> StationProgram:
