@@ -484,9 +484,9 @@ def load_program(path: Path | str, *, robot: str | None = None, fixture: Sequenc
         raise ProgramError(f"{path}: program file not found")
     meta, unreachable, header, rows = _read_program_csv(path, text)
     if meta.get("stations", "1") != "1" and "positioner" in meta:
-        raise ProgramError(f"{path}: a program over {meta['stations']} stations of positioner {meta['positioner']} "
-                           "(graphcal program --positioner): read it with load_station_program; graphcal simulate "
-                           "--program and graphcal plan take it whole")
+        raise ProgramError(f"{path}: a program over {meta['stations']} stations of positioner {meta['positioner']}: "
+                           "read it with load_station_program (graphcal simulate, plan and check-program take it "
+                           "whole)")
     for key, value in (("robot", robot), ("fixture", fixture), ("rod_length", rod_length)):
         if value is not None:
             meta[key] = (str(value) if key == "robot" else ", ".join(repr(float(v)) for v in value)

@@ -358,7 +358,7 @@ def join_stations(programs: Sequence[Program], positioner: str, stations: Sequen
             which, why = (f"the end dock of station {k - 1}", why_r) if retract is None else (
                 f"the start dock of station {k}", why_a)
             raise ProgramError(f"station {k - 1} -> {k}: {which}: {why}; the robot cannot move clear of the "
-                               "ball-bar while the positioner moves (other stations, --dock)")
+                               "ball-bar while the positioner moves (other stations, or another dock direction)")
         moves.append(checked_move(programs, centres, k, retract, approach[::-1], model, cell))
     return StationProgram(positioner=positioner, gimbal=tuple(gimbal), stations=stations, programs=tuple(programs),
                           moves=tuple(moves))
