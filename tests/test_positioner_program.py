@@ -187,6 +187,23 @@ def test_three_station_program_simulated_and_solved_recovers_robot_and_positione
     positioner = max(abs(rows[n]["estimate"] - truth["positioner"]["parameters"][n]) for n in result.layout.positioner)
     robot = np.abs(result.identified.dh - np.array(truth["dh"])).max()
     assert positioner < 1e-6 and robot < 1e-6, (positioner, robot)
+    # the calibrated robot's program: the RAPID module's joints compensated, the positioner's readings kept
+    result = tmp_path / "result.json"
+    assert main(["solve", str(out), "--fix", "pos_ry,pos_rz", "--json", str(result)]) == 0
+    _, mod, _ = three_stations
+    assert main(["compensate", str(mod), str(result), str(tmp_path / "c.mod")]) == 0
+    before, after = parse_rapid(mod.read_text()), parse_rapid((tmp_path / "c.mod").read_text())
+    assert np.array_equal(after.external, before.external)
+    assert 1e-5 < np.abs(after.joints - before.joints).max() < 0.05
+    capsys.readouterr()
+    from graphcal.program.stations import StationProgram, load_station_program
+
+    held = load_station_program(csv)  # one station alone: a plain program's rewrite would drop its e columns
+    one = StationProgram(held.positioner, held.gimbal, held.stations[:1], held.programs[:1]).write_csv(
+        tmp_path / "one.csv")
+    one_line_error(capsys, ["compensate", one, result, tmp_path / "c.csv"], "a program over positioner stations",
+                   "compensate its RAPID module")
+    assert not (tmp_path / "c.csv").exists()
     # its own stations: --positioner, --station and --gimbal are refused beside it, and a plain program with it
     one_line_error(capsys, ["simulate", tmp_path / "x", "--program", csv, "--positioner", "positioner2"],
                    "names its positioner, stations and gimbal")

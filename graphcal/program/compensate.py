@@ -43,6 +43,7 @@ from graphcal.lazy import pandas as pd
 from graphcal.program.options import ProgramError
 from graphcal.program.program import load_program
 from graphcal.program.rapid import _NUM
+from graphcal.program.stations import is_station_csv
 from graphcal.protocol import Reportable
 from graphcal.robot.ik import pose_ik
 from graphcal.robot.kinematics import forward
@@ -344,6 +345,9 @@ def compensate(program: Path | str, cal: Calibration, force: bool = False) -> Co
     if not program.is_file():
         raise ProgramError(f"{program}: program file not found")
     if program.suffix.lower() == ".csv":
+        if is_station_csv(program):  # its CSV's moves and readings would not survive a plain program's rewrite
+            raise ProgramError(f"{program}: a program over positioner stations; compensate its RAPID module "
+                               "instead (the positioner's external axes are kept as they are)")
         prog = load_program(program)
         new, why = compensate_joints(cal.nominal, cal.calibrated, prog.joints)
         left = tuple((f"target {int(t)} (row {i + 1})", w)
