@@ -28,7 +28,9 @@ def recording(tmp_path_factory):
     return root, port
 
 
-def test_the_rapid_module_sends_the_positioner_readings_and_the_server_stores_and_estimates_with_them(recording):
+@pytest.mark.parametrize("kill_at", [None, 50])
+def test_the_rapid_module_sends_the_positioner_readings_and_the_server_stores_and_estimates_with_them(recording,
+                                                                                                        kill_at):
     root, port = recording
     held = load_station_program(root / "p.csv")
     sim = simulate_station_programs(list(held.programs), held.positioner, held.stations, held.gimbal, seed=1)
@@ -41,18 +43,23 @@ def test_the_rapid_module_sends_the_positioner_readings_and_the_server_stores_an
         return list(np.degrees(q))
 
     assert "[positioner]" in (root / "experiment.toml").read_text()
-    operator = Operator(root / "run", root / "experiment.toml", port, None, "--update-every", "21")
+    run = root / f"run{kill_at}"
+    operator = Operator(run, root / "experiment.toml", port, kill_at, "--update-every", "21")
     controller = emulated_rapid.Controller((root / "p.mod").read_text(), reading, on_stop=operator.on_stop,
                                            on_send=operator.on_send)
-    head, got, want, log = _stored_and_simulated(controller, operator, root / "run", root, 8)
+    head, got, want, log = _stored_and_simulated(controller, operator, run, root, 8)
     assert head == "q1,q2,q3,q4,q5,q6,e1,e2" and len(got) == 84
     assert np.abs(got[:, :6] - want[:, :6]).max() < 1e-9  # the joints, to the 9 decimals sent (rad)
     # the readings as the controller holds its external axes: the jointtargets' degrees to 1e-6 deg
     assert np.abs(got[:, 6:] - np.repeat(held.stations, 21, axis=0)).max() < np.radians(1e-6)
     assert "graphcal: leave the ball-bar in its dock; station 1 next" in controller.pendant
     # the live estimate takes the readings: it places the positioner once four stations are in
-    assert "live estimate: not determined yet (rank 23 of 28 with the stations so far" in log, log
-    live = next(ln for ln in log.splitlines() if ln.startswith("live: 84 poses, residual rms "))
+    if kill_at:  # killed in station 2: the restarted server resumed from the 49 rows stored, their readings too
+        assert operator.restarts == 1 and f": {kill_at - 1} poses stored; listening on" in log, log
+    else:
+        assert "live estimate: not determined yet (rank 23 of 28 with the stations so far" in log, log
+    # updates every 21 poses from the start, or from the 49 the restarted server resumed with
+    live = next(ln for ln in log.splitlines() if ln.startswith(f"live: {70 if kill_at else 84} poses, residual rms "))
     assert float(live.split("residual rms ")[1].split()[0]) < 200, live  # um: the 1e-4 rad noise, no divergence
 
 
