@@ -100,3 +100,36 @@ def test_the_server_refuses_a_reading_outside_the_positioner_limits(recording, t
     assert code == 0, log
     lines = (tmp_path / "rec" / "poses.csv").read_text().splitlines()
     assert lines == ["q1,q2,q3,q4,q5,q6,e1,e2", "0,0,0,0,0.5,0,0.5,1"]
+
+
+def test_simulate_streams_a_station_program_with_its_readings(recording, tmp_path, capsys):
+    from tests.test_record import Server
+
+    root, _ = recording
+    server = Server(tmp_path / "rec", root / "experiment.toml", "--no-live")
+    try:
+        assert main(["simulate", str(tmp_path / "sim"), "--program", str(root / "p.csv"), "--seed", "1",
+                     "--stream", f"127.0.0.1:{server.port}"]) == 0
+    finally:
+        code, log = server.stop()
+    assert code == 0, log
+    assert "the server holds 84 of the 84 poses, each with the positioner's readings" in capsys.readouterr().out
+    assert (tmp_path / "rec" / "poses.csv").read_text() == (tmp_path / "sim" / "poses.csv").read_text()
+    # what the station programs' simulation does not model is refused, not ignored
+    for flags, needle in ((["--friction"], "--friction"), (["--torque-noise", "1"], "--torque-noise"),
+                          (["--sockets"], "--sockets")):
+        one_line_error(capsys, ["simulate", tmp_path / "x", "--program", root / "p.csv", *flags], needle)
+    assert not (tmp_path / "x").exists()
+
+
+def test_simulate_of_a_station_program_writes_the_known_rod_fixed_set_and_quantum(recording, tmp_path):
+    from graphcal.data.dataset import load_dataset
+
+    root, _ = recording
+    assert main(["simulate", str(tmp_path / "sim"), "--program", str(root / "p.csv"), "--no-rod-known",
+                 "--fixed", "d1,theta1", "--quantum", "1.745e-4"]) == 0
+    ds = load_dataset(tmp_path / "sim")
+    assert not ds.rod_length_known and ds.fixed == ("d1", "theta1")
+    assert ds.config["joints"]["quantum"] == pytest.approx(1.745e-4)
+    steps = ds.q / 1.745e-4
+    assert np.abs(steps - np.round(steps)).max() < 1e-6  # every reading a multiple of the encoders' quantum

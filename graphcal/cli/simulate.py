@@ -123,17 +123,34 @@ def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path], hel
     if args.station is None or args.gimbal is None:
         raise GraphcalError("--positioner with --program: give each program's --station (in order) and the --gimbal "
                             "they were planned for")
-    for flag, given in (("--fixture", args.fixture), ("--stream", args.stream), ("--gravity", args.gravity),
-                        ("--distance-sigma", args.distance_sigma)):
+    for flag, given in (("--fixture", args.fixture), ("--distance-sigma", args.distance_sigma),
+                        ("--sockets", args.sockets), ("--seat-sigma", args.seat_sigma)):
         if given:
             raise GraphcalError(f"{flag}: not with --positioner and --program (the positioner places the gimbal)")
+    for flag, given in (("--gravity", args.gravity), ("--friction", args.friction),
+                        ("--torque-noise", args.torque_noise), ("--inertials", args.inertials)):
+        if given:
+            raise GraphcalError(f"{flag}: the station programs' simulation has no joint dynamics; leave it out")
+    address = None
+    if args.stream is not None:  # before any work: a bad address writes nothing
+        from graphcal.record.server import parse_address
+
+        address = parse_address(args.stream, allow_remote=True)
     errors = errors_from_spec(args.errors)
     own = None if errors is None else {k: v for k, v in errors.items() if k.startswith("pos_")}
     robot = None if errors is None else {k: v for k, v in errors.items() if not k.startswith("pos_")}
     sim = simulate_station_programs(args.program, args.positioner, [tuple(s) for s in args.station], args.gimbal,
                                     errors=robot, positioner_errors=own, noise=_noise(args),
                                     positioner_noise=args.positioner_noise or 0.0, seed=args.seed,
-                                    rod_length=args.rod_length)
+                                    rod_length=args.rod_length, rod_length_known=args.rod_known, fixed=args.fixed,
+                                    quantum=args.quantum)
+    if address is not None:  # first: a server that cannot be reached leaves no OUTDIR
+        from graphcal.record.client import stream_csv
+
+        stored, refused = stream_csv(sim.poses_csv(), *address, rate=args.rate)
+        print(f"streamed to {address[0]}:{address[1]}: the server holds {stored} of the {sim.q_true.shape[0]} "
+              "poses, each with the positioner's readings (it stops early once it answers 'identified')"
+              + (f"; {len(refused)} refused, the first: {refused[0]}" if refused else ""))
     sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
     print(f"wrote {args.outdir}: {sim.q_true.shape[0]} recorded spiral poses of a shadow {sim.nominal.name} from "
           f"{len(args.program)} station program(s) on {sim.stations.nominal.name}; rod {sim.rod_length} m, noise "

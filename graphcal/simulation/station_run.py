@@ -30,9 +30,12 @@ def simulate_station_programs(programs: ProgramLike | Sequence[ProgramLike], pos
                               positioner_errors: Mapping[str, float] | None = None,
                               noise: float | Sequence[float] = 1e-4,
                               positioner_noise: float = 0.0, seed: int = 1, rod_length: float | None = None,
-                              fixture_guess_error: float = 3e-3) -> Simulation:
+                              fixture_guess_error: float = 3e-3, rod_length_known: bool = True,
+                              fixed: Sequence[str] | None = None, quantum: float = 0.0) -> Simulation:
     """The programs (one per station, in order) run by the shadow robot on the true positioner; lengths in m,
-    angles in rad; ``errors`` / ``positioner_errors`` None draw random ones from ``seed``."""
+    angles in rad; ``errors`` / ``positioner_errors`` None draw random ones from ``seed``; ``rod_length_known``,
+    ``fixed`` and ``quantum`` (the robot's encoders) as :func:`~graphcal.simulation.program_run.simulate_program`
+    takes them."""
     progs = _as_programs(programs)
     pos = load_positioner(positioner)
     if len(stations) != len(progs):
@@ -48,7 +51,8 @@ def simulate_station_programs(programs: ProgramLike | Sequence[ProgramLike], pos
                                 f"{k + 1} {plan.stations[k].tolist()} rad; plan it for its station "
                                 f"({param('positioner')}, {param('stations')}, {param('gimbal')})")
     sim = simulate_program(progs, errors=errors, noise=noise, seed=seed, rod_length=rod_length,
-                           fixtures=[tuple(c) for c in plan.centres], fixture_guess_error=fixture_guess_error)
+                           fixtures=[tuple(c) for c in plan.centres], fixture_guess_error=fixture_guess_error,
+                           rod_length_known=rod_length_known, fixed=fixed, quantum=quantum)
     e_true = plan.stations[sim.fixture_id]
     e_measured = e_true + rng.normal(0.0, 1.0, e_true.shape) * positioner_noise
     offset = rng.normal(0.0, fixture_guess_error, 3)
