@@ -338,7 +338,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the gimbal on an external positioner (built-in positioner2, or a positioner TOML): plan one "
                         "program per --station, joined by the moves between stations (the robot backs off its "
                         "dock, the positioner moves, the robot approaches the next dock), the positioner's "
-                        "readings in the RAPID jointtargets' external axes and the CSV's e1, e2 columns")
+                        "readings in the RAPID jointtargets' external axes and the CSV's e1, e2 columns; every "
+                        "station's program records --poses poses")
     p.add_argument("--station", type=lambda t: floats(t, None, "--station"), action="append", metavar="E1,E2",
                    help="with --positioner: a station's readings, rad (repeat for several, in the order run; "
                         "--station=-0.5,1 for a negative first)")
