@@ -306,3 +306,30 @@ def test_check_program_checks_every_station_and_every_move_between_them(three_st
     assert "move station 0 -> 1, arriving: smallest clearance -" in out and "(ball vs box 'lamp')" in out
     assert "move station 0 -> 1, leaving: smallest clearance 37.5 mm" in out
     assert out.split("station 1:")[1].split("station 2:")[0].count("box 'lamp'") > 0
+
+
+def test_the_positioner_noise_goes_into_the_prediction_and_the_recording_experiment(three_stations, tmp_path,
+                                                                                     capsys):
+    from graphcal.cli import main
+    from graphcal.data.dataset import load_dataset
+
+    def std(printed: str, name: str) -> float:
+        return float(next(ln for ln in printed.split("[[Predicted std]]")[1].splitlines()
+                          if ln.split()[:1] == [name]).split()[1])
+
+    _, _, quiet = three_stations
+    argv = ["program", "--robot", "irb6640", "--positioner", "positioner2", *THREE, "--gimbal", "0.15,0,0.1",
+            *COARSE, "--rapid", str(tmp_path / "p.mod"), "--record", "127.0.0.1:5005", "--predict",
+            "--positioner-noise", "3e-4"]
+    assert main(argv) == 0
+    noisy = capsys.readouterr().out
+    assert all(std(noisy, n) > 1.01 * std(quiet, n) for n in ("pos_a1", "pos_x", "pos_rx"))
+    assert "noise_sigma = 0.0003  # rad, its encoders" in (tmp_path / "experiment.toml").read_text()
+    # the experiment as a dataset loads it (one pose at the first station's start dock)
+    first = next(ln for ln in (tmp_path / "p.mod").read_text().splitlines() if "CONST jointtarget" in ln)
+    q = np.radians([float(v) for v in first.split("[[")[1].split("]")[0].split(",")])
+    row = ",".join(repr(float(v)) for v in q)
+    (tmp_path / "poses.csv").write_text(f"q1,q2,q3,q4,q5,q6,e1,e2\n{row},-0.4,-1.5\n")
+    assert load_dataset(tmp_path).positioner_noise == (3e-4, 3e-4)
+    one_line_error(capsys, ["program", "--positioner-noise", "1e-4", "--csv", tmp_path / "x.csv"],
+                   "--positioner-noise", "for a gimbal on --positioner")

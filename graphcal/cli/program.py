@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from graphcal.cli.args import add_robot_flags, floats, point, robot_links, spec_files
+from graphcal.cli.args import add_robot_flags, floats, non_negative, point, robot_links, spec_files
 from graphcal.cli.check import add_cell_flag
 from graphcal.cli.output import write
 from graphcal.cli.plan import add_prediction_flags
@@ -162,7 +162,8 @@ def _station_program(args: argparse.Namespace, model, rod: float, kind: str, opt
         from graphcal.studies.planning import predict
 
         print(predict(list(programs), noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma,
-                      positioner=args.positioner, stations=readings, gimbal=args.gimbal).report(), end="")
+                      positioner=args.positioner, stations=readings, gimbal=args.gimbal,
+                      positioner_noise=args.positioner_noise or 0.0).report(), end="")
     outputs, notes = _station_files(args, joined, recording, experiment)
     write(outputs, notes)
     if joined.unreachable:
@@ -178,7 +179,7 @@ def _station_files(args: argparse.Namespace, joined, recording, experiment) -> t
     if recording is not None:
         from graphcal.cli.plan import noise_value
 
-        outputs[experiment] = joined.experiment(noise_value(args.noise), recording)
+        outputs[experiment] = joined.experiment(noise_value(args.noise), recording, args.positioner_noise or 0.0)
         notes[experiment] = (f"the experiment to start graphcal record with (--listen {recording.address}, the "
                              "address the robot connects to), the gimbal on the positioner")
         outputs[args.rapid] = joined.recording(recording, args.module)
@@ -240,7 +241,8 @@ def _program_files(args: argparse.Namespace, program, recording, experiment) -> 
 def _stations(args: argparse.Namespace):
     """``--positioner`` at the ``--station``s with the gimbal at ``--gimbal``: (the readings (K, m) rad, the
     gimbal's nominal centres there (K, 3) m), or None without ``--positioner``."""
-    given = [f for f, v in (("--station", args.station), ("--gimbal", args.gimbal)) if v is not None]
+    given = [f for f, v in (("--station", args.station), ("--gimbal", args.gimbal),
+                            ("--positioner-noise", args.positioner_noise)) if v is not None]
     if args.positioner is None:
         if given:
             raise ProgramError(f"{', '.join(given)}: for a gimbal on --positioner")
@@ -345,6 +347,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "--station=-0.5,1 for a negative first)")
     p.add_argument("--gimbal", type=point, metavar="X,Y,Z",
                    help="with --positioner: the gimbal point in its last frame, m")
+    p.add_argument("--positioner-noise", type=non_negative, metavar="SIGMA",
+                   help="with --positioner: its encoder noise std, rad, for --predict and the experiment --record "
+                        "writes ([positioner] noise_sigma; default 0)")
     p.add_argument("--rod-length", type=float, metavar="L", help="rod length in m (default: scaled to the robot)")
     p.add_argument("--tool", type=point, metavar="X,Y,Z",
                    help="the ball centre in the last link's frame, m: where the ball sits beyond the flange on its "

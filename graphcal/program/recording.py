@@ -193,7 +193,7 @@ def _toml_string(text: str) -> str:
 
 
 def experiment_toml(program: Program, noise: float | Sequence[float], options: RecordOptions,
-                    positioner: tuple[str, Sequence[float]] | None = None) -> str:
+                    positioner: tuple[str, Sequence[float], float] | None = None) -> str:
     """The ``experiment.toml`` to start ``graphcal record`` with for this program.
 
     The robot as the program names it (a robot file by its absolute path),
@@ -203,9 +203,9 @@ def experiment_toml(program: Program, noise: float | Sequence[float], options: R
     constants and gear ratios (the rows then carry the motor torques). A
     program planned for another tool than its robot file's is refused: the
     experiment names the robot file, whose tool the solve would use. With ``positioner`` (its spec, a built-in
-    name or a positioner file, and the gimbal point in its last frame, m) the gimbal on that positioner: the
-    ``[positioner]`` block, the fixture the gimbal point (a guess the solve refines), the rows carrying its
-    readings ``e1..em``.
+    name or a positioner file, the gimbal point in its last frame, m, and its encoders' noise, rad) the gimbal
+    on that positioner: the ``[positioner]`` block, the fixture the gimbal point (a guess the solve refines),
+    the rows carrying its readings ``e1..em``.
     """
     if program.tool is not None:
         raise ProgramError(f"the program is planned for tool {list(program.tool)} m, not its robot file's: the "
@@ -234,12 +234,13 @@ def experiment_toml(program: Program, noise: float | Sequence[float], options: R
         "",
     ]
     if positioner is not None:
-        spec, gimbal = positioner
+        spec, gimbal, sigma = positioner
         spec = str(Path(spec).resolve()) if looks_like_path(spec) else spec
         lines[-2] = (f"centre = [{', '.join(repr(float(v)) for v in gimbal)}]  # m, the gimbal point in the "
                      "positioner's last frame: a guess")
         lines += ["[positioner]  # the gimbal on it: every row carries its readings e1.. (rad)",
-                  f"model = {_toml_string(spec)}", ""]
+                  f"model = {_toml_string(spec)}",
+                  *([f"noise_sigma = {float(sigma)!r}  # rad, its encoders"] if sigma else []), ""]
     if options.torques:
         model = program.model()
         if model.spring_constant is None or model.gear_ratio is None:

@@ -266,10 +266,13 @@ class StationProgram(Reportable):
         return {int(k) + 1: f"graphcal: leave the ball-bar in its dock; station {int(station[k + 1])} next"
                 for k in np.flatnonzero(station[1:] != station[:-1])}
 
-    def experiment(self, noise: float | Sequence[float], options: RecordOptions) -> str:
+    def experiment(self, noise: float | Sequence[float], options: RecordOptions, positioner_noise: float = 0.0
+                   ) -> str:
         """The experiment.toml to start ``graphcal record`` with (:func:`~graphcal.program.recording.experiment_toml`):
-        the gimbal point on the positioner, the rows carrying its readings."""
-        return experiment_toml(self.programs[0], noise, options, positioner=(self.positioner, self.gimbal))
+        the gimbal point on the positioner, the rows carrying its readings, ``positioner_noise`` (rad) its
+        encoders' noise."""
+        return experiment_toml(self.programs[0], noise, options,
+                               positioner=(self.positioner, self.gimbal, positioner_noise))
 
     def csv(self) -> str:
         """The program CSV: a program CSV (:meth:`Program.csv`) with ``station`` and ``e1 .. em`` (rad)."""
