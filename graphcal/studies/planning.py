@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 from graphcal.errors import GraphcalError, param
+from graphcal.estimation.graph import decide_setup
 from graphcal.estimation.identifiability import Observability, observability
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.solve import solve
@@ -31,7 +32,6 @@ from graphcal.lazy import pandas as pd
 from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
 from graphcal.robot.model import is_angle
-from graphcal.robot.positioner import is_positioner_name
 from graphcal.simulation.program_run import ProgramLike, _as_programs, simulate_program
 from graphcal.studies.identifiability import dataset_identifiability
 from graphcal.studies.positioner_plan import positioner_dataset
@@ -159,12 +159,11 @@ def _held_positioner(dataset, options: SolveOptions, n_stations: int) -> tuple[S
     """``options`` with the positioner parameters ``dataset``'s stations cannot identify added to the fixed set,
     and the lines that say which are identified and which held (each with its tie). Only exact dependencies
     are held: one the stations see weakly is predicted, its std saying how weakly."""
-    pos = dataset.positioner
-    base = pos.default_fixed() if options.positioner_fixed is None else tuple(options.positioner_fixed)
-    fixed = (set(base) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
-    free = [n for n in pos.parameter_names if n not in fixed]
-    ident = dataset_identifiability(dataset, parameters=[*free, *(f"fixture{f}_{c}" for f in dataset.fixture_ids
-                                                                   for c in "xyz")],
+    layout = decide_setup(dataset, options).layout  # what the solve estimates: the robot's, the positioner's
+    free = list(layout.positioner)
+    ident = dataset_identifiability(dataset, parameters=[*layout.free, *free,
+                                                         *(f"fixture{f}_{c}" for f in layout.fixture_ids
+                                                           for c in "xyz")],
                                     threshold_length=math.inf, threshold_angle=math.inf, options=options)
     held = [n for n in free if n in ident.non_identifiable]
     seen = [n for n in free if n not in held]
