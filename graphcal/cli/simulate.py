@@ -38,11 +38,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     inputs = [*(args.program or ()), *spec_files(args.robot), *spec_files(args.inertials or ""),
               *(spec_files(args.positioner) if args.positioner else [])]
     check_output_directory(args.outdir, inputs, overwrite=args.overwrite, marker=EXPERIMENT)
-    if args.positioner is None and (args.station or args.gimbal or args.positioner_noise):
+    held = _station_csvs(args)
+    if args.positioner is None and (args.station or args.gimbal or (args.positioner_noise and held is None)):
         raise GraphcalError("--station, --gimbal and --positioner-noise are for a gimbal on --positioner")
     if args.program:
-        if args.positioner is not None:
-            return _simulate_station_programs(args, inputs)
+        if args.positioner is not None or held is not None:
+            return _simulate_station_programs(args, inputs, held)
         return _simulate_program(args, inputs)
     if args.stream is not None:
         raise GraphcalError("--stream sends a program's recorded poses: give the program with --program")
@@ -89,25 +90,67 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path]) -> int:
-    """``graphcal simulate OUTDIR --program P1.csv ... --positioner P --station E ... --gimbal X,Y,Z``."""
+def _station_csvs(args: argparse.Namespace):
+    """The ``--program`` files as one :class:`~graphcal.program.stations.StationProgram` when they are programs
+    over positioner stations (``graphcal program --positioner``), else None; refused in one line when they mix
+    with plain programs, with one another's positioner or gimbal, or with ``--positioner``."""
+    if not args.program:
+        return None
+    from graphcal.program.stations import is_station_csv, merge_station_programs
+
+    kinds = [is_station_csv(p) for p in args.program]
+    if not any(kinds):
+        return None
+    if not all(kinds):
+        raise GraphcalError(f"--program {args.program[kinds.index(False)]} is a plain program and "
+                            f"{args.program[kinds.index(True)]} one over positioner stations: give either kind alone")
+    if args.positioner is not None or args.station or args.gimbal:
+        raise GraphcalError(f"--program {args.program[0]} names its positioner, stations and gimbal: leave out "
+                            "--positioner, --station and --gimbal")
+    return merge_station_programs(args.program)
+
+
+def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path], held=None) -> int:
+    """``graphcal simulate OUTDIR --program P1.csv ... --positioner P --station E ... --gimbal X,Y,Z``, or the
+    programs over positioner stations ``held`` (their positioner, stations and gimbal)."""
     from graphcal.simulation.shadow import errors_from_spec
     from graphcal.simulation.station_run import simulate_station_programs
 
+    if held is not None:
+        args.positioner, args.gimbal = held.positioner, held.gimbal
+        args.station = [tuple(s) for s in held.stations.tolist()]
+        args.program = list(held.programs)
     if args.station is None or args.gimbal is None:
         raise GraphcalError("--positioner with --program: give each program's --station (in order) and the --gimbal "
                             "they were planned for")
-    for flag, given in (("--fixture", args.fixture), ("--stream", args.stream), ("--gravity", args.gravity),
-                        ("--distance-sigma", args.distance_sigma)):
+    for flag, given in (("--fixture", args.fixture), ("--distance-sigma", args.distance_sigma),
+                        ("--sockets", args.sockets), ("--seat-sigma", args.seat_sigma)):
         if given:
             raise GraphcalError(f"{flag}: not with --positioner and --program (the positioner places the gimbal)")
+    for flag, given in (("--gravity", args.gravity), ("--friction", args.friction),
+                        ("--torque-noise", args.torque_noise), ("--inertials", args.inertials)):
+        if given:
+            raise GraphcalError(f"{flag}: the station programs' simulation has no joint dynamics; leave it out")
+    address = None
+    if args.stream is not None:  # before any work: a bad address writes nothing
+        from graphcal.record.server import parse_address
+
+        address = parse_address(args.stream, allow_remote=True)
     errors = errors_from_spec(args.errors)
     own = None if errors is None else {k: v for k, v in errors.items() if k.startswith("pos_")}
     robot = None if errors is None else {k: v for k, v in errors.items() if not k.startswith("pos_")}
     sim = simulate_station_programs(args.program, args.positioner, [tuple(s) for s in args.station], args.gimbal,
                                     errors=robot, positioner_errors=own, noise=_noise(args),
                                     positioner_noise=args.positioner_noise or 0.0, seed=args.seed,
-                                    rod_length=args.rod_length)
+                                    rod_length=args.rod_length, rod_length_known=args.rod_known, fixed=args.fixed,
+                                    quantum=args.quantum)
+    if address is not None:  # first: a server that cannot be reached leaves no OUTDIR
+        from graphcal.record.client import stream_csv
+
+        stored, refused = stream_csv(sim.poses_csv(), *address, rate=args.rate)
+        print(f"streamed to {address[0]}:{address[1]}: the server holds {stored} of the {sim.q_true.shape[0]} "
+              "poses, each with the positioner's readings (it stops early once it answers 'identified')"
+              + (f"; {len(refused)} refused, the first: {refused[0]}" if refused else ""))
     sim.write(args.outdir, overwrite=args.overwrite, inputs=inputs)
     print(f"wrote {args.outdir}: {sim.q_true.shape[0]} recorded spiral poses of a shadow {sim.nominal.name} from "
           f"{len(args.program)} station program(s) on {sim.stations.nominal.name}; rod {sim.rod_length} m, noise "

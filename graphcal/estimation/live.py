@@ -39,6 +39,7 @@ from graphcal.errors import DatasetError, GraphcalError
 from graphcal.estimation.graph import STATE_KEY, Problem, build_problem, values_from_vector
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import equivalent_threshold
+from graphcal.estimation.rank import analyse_rank
 from graphcal.robot.model import is_angle
 
 #: every pose is relinearised when the poses have grown by this fraction since the last such pass
@@ -56,11 +57,12 @@ class _Undetermined(Exception):
 
 
 def _joined(parts: list[tuple]) -> tuple:
-    """:meth:`LiveEstimator.add`'s arrays of several calls as one (q, fixture ids, torques, velocities)."""
+    """:meth:`LiveEstimator.add`'s arrays of several calls as one (q, fixture ids, torques, velocities,
+    positioner readings)."""
     if len(parts) == 1:
         return parts[0]
-    columns = [[p[i] for p in parts] for i in range(4)]
-    for name, column in zip(("torques", "velocities"), columns[2:], strict=True):
+    columns = [[p[i] for p in parts] for i in range(5)]
+    for name, column in zip(("torques", "velocities", "e"), columns[2:], strict=True):
         if any(a is None for a in column) and any(a is not None for a in column):
             raise GraphcalError(f"{name}: given for some of the poses added, not all")
     return tuple(None if c[0] is None else np.concatenate(c) for c in columns)
@@ -120,19 +122,20 @@ class LiveEstimator:
         self.last_error = ""
         #: the last update's estimate (None before the first)
         self.latest: LiveEstimate | None = None
-        #: per :meth:`add` call: q, fixture ids, torques or None, velocities or None
-        self._added: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]] = []
-        self._given = {"torques": 0, "velocities": 0}
+        #: per :meth:`add` call: q, fixture ids, torques or None, velocities or None, readings e or None
+        self._added: list[tuple[np.ndarray, ...]] = []
+        self._given = {"torques": 0, "velocities": 0, "e": 0}
         self.n_added = 0
         #: full relinearisations so far (every chunk evaluated at the estimate)
         self.refreshes = 0
         self.reset()
 
     def add(self, q: np.ndarray, fixture_id: np.ndarray | int | None = None, torques: np.ndarray | None = None,
-            velocities: np.ndarray | None = None) -> None:
+            velocities: np.ndarray | None = None, e: np.ndarray | None = None) -> None:
         """Take recorded poses: ``q`` (k, n) rad (or one pose, (n,)), each one's ``fixture_id`` (None: the
-        experiment's one fixture), ``torques`` (k, n) N m and ``velocities`` (k, n) rad/s when recorded. They
-        are checked (as the dataset loader checks them) at the next :meth:`update`."""
+        experiment's one fixture), ``torques`` (k, n) N m and ``velocities`` (k, n) rad/s when recorded, ``e``
+        (k, m) rad a positioner's readings (with ``[positioner]``). They are checked (as the dataset loader
+        checks them) at the next :meth:`update`."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if fixture_id is None:
             if len(self.experiment.fixtures) > 1:
@@ -140,8 +143,8 @@ class LiveEstimator:
             fixture_id = self.experiment.fixtures[0].id
         fid = np.broadcast_to(np.asarray(fixture_id, dtype=float), (q.shape[0],))
         extra = [None if value is None else np.atleast_2d(np.asarray(value, dtype=float))
-                 for value in (torques, velocities)]
-        for name, value in zip(("torques", "velocities"), extra, strict=True):
+                 for value in (torques, velocities, e)]
+        for name, value in zip(("torques", "velocities", "e"), extra, strict=True):
             if value is not None:
                 self._given[name] += value.shape[0]
         self._added.append((q, fid, *extra))
@@ -160,14 +163,15 @@ class LiveEstimator:
         self._priors: Problem | None = None  # the chunk whose priors are the estimate's (the first)
         self._r = self._d = None  # the square-root information of the folded poses: ||R x - d||^2
         self._refreshed = (0, None)  # poses and estimate at the last full relinearisation
-        self._context: dict[int, tuple] = {}  # fixture id -> one checked pose on it (q, fid, torques, velocities)
+        self._context: dict[int, tuple] = {}  # fixture id -> one checked pose on it (q, fid, torques, velocities, e,
+        # motion signs)
         self._sign: np.ndarray | None = None  # each joint's last motion sign after the poses folded in
         self.per_fixture = {f.id: 0 for f in self.experiment.fixtures}
 
     # ------------------------------------------------------------------ rows
     def _pending(self) -> tuple[np.ndarray, ...]:
         """The poses added since the last update, as arrays (q, fixture ids, torques or None, velocities
-        or None)."""
+        or None, positioner readings or None)."""
         for name, given in self._given.items():
             if given and given != self.n_added:
                 raise GraphcalError(f"{name}: given for {given} of the {self.n_added} poses added")
@@ -181,17 +185,17 @@ class LiveEstimator:
         A fixture without a new pose is given the first pose taken on it (checked before), left out again
         after the checks; with ``[friction]`` the approach signs follow the velocity history of every pose.
         """
-        q, fid, torques, velocities = self._pending()
+        q, fid, torques, velocities, e = self._pending()
         missing = [c for f, c in self._context.items() if not np.any(fid == f)]
         rows = [np.concatenate([c[i] for c in missing] + [a]) if a is not None else None
-                for i, a in enumerate((q, fid, torques, velocities))]
+                for i, a in enumerate((q, fid, torques, velocities, e))]
         extra = None
         dyn = self.experiment.dynamics
         if dyn is not None and dyn.friction is not None and velocities is not None:
             signs = self._approach(velocities)
-            signs = np.concatenate([c[4] for c in missing] + [signs])
+            signs = np.concatenate([c[5] for c in missing] + [signs])
             extra = {f"approach{j + 1}": [repr(float(s)) for s in signs[:, j]] for j in range(signs.shape[1])}
-        dataset = Dataset.from_experiment(self.experiment, *rows, extra, path=self.path)
+        dataset = Dataset.from_experiment(self.experiment, *rows[:4], extra, path=self.path, e=rows[4])
         if not missing:
             return dataset
         new = np.ones(dataset.n_poses, dtype=bool)
@@ -209,7 +213,7 @@ class LiveEstimator:
 
     def _commit_rows(self) -> None:
         """The pending poses are folded in: remember one pose per fixture, the motion signs, the counts."""
-        q, fid, torques, velocities = self._pending()
+        q, fid, torques, velocities, e = self._pending()
         signs = None
         if velocities is not None and self.experiment.dynamics is not None and self.experiment.dynamics.friction:
             signs = self._approach(velocities)
@@ -219,8 +223,8 @@ class LiveEstimator:
             self.per_fixture[f] += int(on.size)
             if on.size and f not in self._context:
                 k = on[:1]
-                self._context[f] = (q[k], fid[k], None if torques is None else torques[k],
-                                    None if velocities is None else velocities[k], None if signs is None else signs[k])
+                self._context[f] = (q[k], fid[k],
+                                    *(None if a is None else a[k] for a in (torques, velocities, e, signs)))
         self._adds_done = len(self._added)
         self.n_done = self.n_added
 
@@ -235,6 +239,13 @@ class LiveEstimator:
         except DatasetError:  # a fixture without poses yet
             return None
         chunk = self._chunk(dataset, first=not self.parts)
+        if not self.parts and dataset.positioner is not None:
+            # a positioner is placed only once enough stations are in: until then its directions are free
+            jac, _ = chunk.whitened_jacobian(chunk.initial, weak=False)
+            rank = analyse_rank(jac, chunk.layout.estimated_names, self.options.rank_tolerance)
+            if not rank.full_rank:
+                self.last_error = f"rank {rank.rank} of {rank.n_params} with the stations so far: {rank.describe()}"
+                return None
         try:
             if not self.parts:
                 self._first(chunk)
@@ -308,7 +319,8 @@ class LiveEstimator:
         self._added[: self._adds_done] = [joined]
         self._adds_done = 1
         try:
-            chunk = self._chunk(Dataset.from_experiment(self.experiment, *joined, path=self.path), first=False)
+            chunk = self._chunk(Dataset.from_experiment(self.experiment, *joined[:4], path=self.path, e=joined[4]),
+                                first=False)
         except DatasetError:
             return None
         return chunk if chunk.layout.estimated_names == self.names else None

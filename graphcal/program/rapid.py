@@ -59,29 +59,38 @@ def external_axes(external: Sequence[float] | None) -> str:
 
 def target_declarations(program: Program, names: list[str], external: Sequence[float] | None = None) -> list[str]:
     """The module's comment lines on the targets left out, then one ``CONST jointtarget`` per target (axes in
-    degrees to 1e-6 deg, external axes ``external`` rad in degrees, else 9E9)."""
+    degrees to 1e-6 deg, external axes ``external`` rad in degrees, else 9E9; ``external`` (m,) for every
+    target, or (N, m) one row per target)."""
     lines = []
     if program.unreachable:
         lines.append(f"    ! {len(program.unreachable)} planned target(s) unreachable and left out:")
         lines += [f"    !   {u}" for u in program.unreachable]
-    ext = external_axes(external)
-    for name, row in zip(names, np.degrees(program.joints), strict=True):
+    per_target = external is not None and np.ndim(external) == 2
+    if per_target and len(external) != program.n_targets:
+        raise ProgramError(f"external axes: {len(external)} rows for {program.n_targets} targets")
+    ext = [external_axes(row) for row in external] if per_target else [external_axes(external)] * program.n_targets
+    for name, row, axes_e in zip(names, np.degrees(program.joints), ext, strict=True):
         axes = ",".join(f"{_no_negative_zero(v, 6):.6f}" for v in row)
-        lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{ext}]];")
+        lines.append(f"    CONST jointtarget {name}:=[[{axes}],[{axes_e}]];")
     return lines
 
 
 def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str = "v50",
                  transport_speed: str = "v100", tool: str = "tool0", external: Sequence[float] | None = None,
-                 external_note: str = "") -> str:
+                 external_note: str = "", notes: dict[int, str] | None = None,
+                 leave: dict[int, str] | None = None) -> str:
     """The program as a RAPID module (:meth:`graphcal.program.program.Program.rapid`).
 
     One ``CONST jointtarget`` per target (axes in degrees, printed to
     1e-6 deg; external axes 9E9, or ``external``, rad, in degrees: a
-    positioner's station, ``external_note`` a comment naming it), and a ``PROC main()`` that runs
+    positioner's station, or (N, m) per target; ``external_note`` a comment naming it; ``notes`` comments
+    before some targets' moves, by index; ``leave``: what the operator is told where a pass begins, by
+    index), and a ``PROC main()`` that runs
     ``MoveAbsJ`` through them in order: recorded spiral targets and
     the dock at ``speed`` with zone ``fine`` (the robot stops there),
-    transport targets at ``transport_speed`` with zone ``z5``.
+    transport targets at ``transport_speed`` with zone ``z5``. Between two passes the operator leaves the
+    ball-bar in its dock (a ``Stop``) before the tool backs off it, and takes it again (a ``Stop``) once the
+    tool has approached the next dock.
     """
     if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,31}", module):
         raise ProgramError(f"RAPID module name '{module}' must be a letter then up to 31 letters, digits or _")
@@ -97,19 +106,27 @@ def rapid_module(program: Program, module: str = "GraphcalBallbar", speed: str =
     ]
     lines += ["", "    PROC main()"]
     previous = None
-    wrist, starts = program.wrist, program.pass_starts
+    wrist, starts, free = program.wrist, program.pass_starts, program.free
+    take_at = -1  # the dock where the ball-bar is taken again, after the tool's approach to it
     for k, (name, kind, spiral) in enumerate(zip(names, program.kinds, program.spiral, strict=True)):
         label = f"spiral {spiral}" if kind == "spiral" else kind
+        if notes and k in notes:
+            lines.append(f"        ! {notes[k]}")
         if starts[k]:  # at the dock: leave the ball-bar, change the configuration, take it again
-            if wrist[k] != wrist[k - 1]:
+            take_at = next((j for j in range(k, program.n_targets) if not free[j]), k)
+            if leave and k in leave:
+                lines += [f"        ! pass {int(program.passes[k]) + 1}", f'        TPWrite "{leave[k]}";']
+            elif wrist[take_at] != wrist[k - 1]:
                 lines += ["        ! the other wrist configuration: the same flange pose, joint 5 mirrored",
                           '        TPWrite "graphcal: leave the ball-bar in its dock; the wrist flips next";']
             else:
                 lines += [f"        ! pass {int(program.passes[k]) + 1}: the next spirals start from the dock afresh",
                           '        TPWrite "graphcal: leave the ball-bar in its dock; the arm changes '
                           'configuration next";']
-            lines += ["        Stop;",
-                      f"        MoveAbsJ {name}, {speed}, fine, {tool};",
+            lines.append("        Stop;")
+            previous = label if take_at == k else None
+        if k == take_at:
+            lines += [f"        MoveAbsJ {name}, {speed}, fine, {tool};",
                       '        TPWrite "graphcal: take the ball-bar again, then continue";',
                       "        Stop;"]
             previous = label
