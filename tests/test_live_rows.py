@@ -131,3 +131,30 @@ def test_the_new_rows_alone_are_corrected_as_the_whole_recording_would_be():
         rows = live._new_rows()
         assert np.array_equal(rows.approach, whole.approach[part]) and np.array_equal(rows.q, whole.q[part])
         assert live.update().n_poses == min(120, start + 50)
+
+
+def test_the_live_stds_are_gtsam_marginals_of_the_batch_graph_at_the_live_estimate():
+    """The live covariance (``gtsam.Marginals`` of the folded rows and the priors) against
+    ``gtsam.Marginals`` of the batch graph of the same poses, linearised at the live estimate: equal at the
+    first update (every row evaluated where the batch graph is), within 0.1 % after the estimate has moved
+    (the folded rows are each chunk's at the estimate it was evaluated at)."""
+    import gtsam
+
+    from graphcal.estimation.graph import STATE_KEY, build_problem, values_from_vector
+
+    sim = simulate(SimulationSpec(n_poses=200, seed=7, fixtures=((0.45, 0.1, 0.15), (0.45, -0.1, 0.15))))
+    order = np.random.default_rng(0).permutation(200)
+    q, fid = sim.q_measured[order], sim.fixture_id[order]
+    live = LiveEstimator(Experiment.from_mapping(sim.experiment()))
+    gaps = []
+    for stop in (40, 100, 140, 160, 170, 180, 200):
+        live.add(q[live.n_added:stop], fid[live.n_added:stop])
+        passes = live.refreshes
+        estimate = live.update()
+        batch = build_problem(Dataset.from_arrays(sim.experiment(), q[:stop], fid[:stop]), live.options)
+        assert batch.layout.estimated_names == estimate.names
+        cov = gtsam.Marginals(batch.graph, values_from_vector(batch, estimate.estimates)).marginalCovariance(STATE_KEY)
+        gaps.append((live.refreshes > passes, float(np.max(np.abs(np.sqrt(np.diag(cov)) / estimate.stddev - 1)))))
+    assert gaps[0][1] < 1e-9, gaps
+    assert all(gap < 1e-3 for _, gap in gaps), gaps
+    assert any(r for r, _ in gaps[1:]) and not all(r for r, _ in gaps[1:]), gaps  # both kinds of update

@@ -9,16 +9,25 @@ nominal).
 
 Every pose factor is on the one state variable, so an incremental smoother (``gtsam.ISAM2``) would
 re-eliminate and relinearise every pose at every update. Here the poses already folded in are kept
-as their linearisation instead: the square-root information ``R`` and ``d`` of their whitened rows
-(robust weights included; each chunk of poses at the estimate it was evaluated at), so that their
-cost near the estimate is ``||R x - d||^2`` plus a constant. An update evaluates the new poses only:
-their rows at the estimate are folded into ``R`` (QR), then one Gauss-Newton step with the priors
-moves the estimate. Every pose is relinearised at the current estimate, as one merged chunk (one
-vectorised evaluation), when the estimate has moved by more than ``relinearize_threshold`` of its std
-since the last such pass, or the poses have grown by :data:`REFRESH_GROWTH` since then; between
-passes no old pose is evaluated, so the work of a whole recording grows linearly with its poses.
-The marginal stds are those of ``R`` with the priors; the residual rms and the poses beyond the
-robust threshold are each chunk's at its last evaluation.
+as their linearisation instead: one ``gtsam.JacobianFactor`` on the state with the square-root
+information ``R`` and ``d`` of their whitened rows (robust weights included; each chunk of poses at
+the estimate it was evaluated at), wrapped in a ``gtsam.LinearContainerFactor`` at the estimate it
+was last linearised at, so that their cost near the estimate is ``||R dx - d||^2`` plus a constant.
+An update evaluates the new poses only: their rows at the estimate (the rows GTSAM's linearisation of
+their factors gives, from one vectorised evaluation rather than a call per factor) are folded into
+``R`` by GTSAM's QR elimination; then one ``gtsam.GaussNewtonOptimizer`` iteration on the small graph
+of that factor and the priors' factors (the batch graph's own) moves the estimate. Gauss-Newton, not
+the batch solve's Levenberg-Marquardt: an update takes one step from an estimate already near the
+minimum, and the full step is the one the folded rows define. Every pose is relinearised at the
+current estimate, as one merged chunk (one vectorised evaluation), when the estimate has moved by more
+than ``relinearize_threshold`` of its std since the last such pass, or the poses have grown by
+:data:`REFRESH_GROWTH` since then; between passes no old pose is evaluated, so the work of a whole
+recording grows linearly with its poses. The marginal stds are those of the ``R`` of GTSAM's QR
+elimination of the small graph at the estimate, inverted with numpy: ``gtsam.Marginals`` factors the
+information by Cholesky, which GTSAM 4.3 refuses once the condition number of the (equilibrated)
+information exceeds ``1 / sqrt(eps)``, as it does while the first few hundred poses leave a parameter
+poorly determined. The residual rms and the poses beyond the robust threshold are each chunk's at its
+last evaluation.
 
 The live estimate is for watching and stopping early; the result a recording writes when it ends
 is the batch solve of the same poses. SI units.
@@ -43,8 +52,8 @@ from graphcal.robot.model import is_angle
 
 #: every pose is relinearised when the poses have grown by this fraction since the last such pass
 REFRESH_GROWTH = 0.25
-#: rows folded into ``R`` by one QR: small enough for a single-threaded LAPACK call (a tall one goes
-#: multi-threaded, which on a loaded machine is several times slower)
+#: rows folded into ``R`` by one QR elimination: GTSAM's QR of a tall block costs more per row than
+#: of blocks of this many rows
 FOLD_ROWS = 256
 #: the smallest diagonal of the column-scaled ``R`` against its largest below which the poses so far
 #: do not determine every estimated quantity
@@ -126,6 +135,11 @@ class LiveEstimator:
         self.n_added = 0
         #: full relinearisations so far (every chunk evaluated at the estimate)
         self.refreshes = 0
+        self._ordering = gtsam.Ordering()
+        self._ordering.push_back(STATE_KEY)
+        #: one Gauss-Newton iteration per step, its linear system solved by QR
+        self._params = gtsam.GaussNewtonParams()
+        self._params.setLinearSolverType("MULTIFRONTAL_QR")
         self.reset()
 
     def add(self, q: np.ndarray, fixture_id: np.ndarray | int | None = None, torques: np.ndarray | None = None,
@@ -158,7 +172,10 @@ class LiveEstimator:
         self.names: tuple[str, ...] = ()
         self.x: np.ndarray | None = None
         self._priors: Problem | None = None  # the chunk whose priors are the estimate's (the first)
-        self._r = self._d = None  # the square-root information of the folded poses: ||R x - d||^2
+        #: the folded poses' rows as one linear factor on the state (``R`` and ``d`` of their QR), at the
+        #: estimate it was last linearised at
+        self._folded: gtsam.LinearContainerFactor | None = None
+        self._prior_factors: list[gtsam.NonlinearFactor] = []  # the first chunk's prior factors
         self._refreshed = (0, None)  # poses and estimate at the last full relinearisation
         self._context: dict[int, tuple] = {}  # fixture id -> one checked pose on it (q, fid, torques, velocities)
         self._sign: np.ndarray | None = None  # each joint's last motion sign after the poses folded in
@@ -267,9 +284,11 @@ class LiveEstimator:
         self.names = chunk.layout.estimated_names
         self.x = np.array(solved.atVector(STATE_KEY), dtype=float)
         self._priors = chunk
+        self._prior_factors = [chunk.graph.at(i) for i in range(chunk.graph.size() - len(chunk.extra_rows),
+                                                                 chunk.graph.size())]
         self.parts.append(chunk)
         self._stats.append((0.0, 0))
-        self._r, self._d = np.zeros((0, len(self.names))), np.zeros(0)
+        self._folded = None
         self._fold(0, self.x)
         self._refreshed = (chunk.n_poses, self.x.copy())
 
@@ -278,7 +297,7 @@ class LiveEstimator:
         self.parts.append(chunk)
         self._stats.append((0.0, 0))
         self._fold(len(self.parts) - 1, self.x)
-        self.x = self.x + self._step(self.x)[0]
+        self.x = self._step(self.x)
 
     def _refresh_due(self) -> bool:
         """Whether every pose is relinearised now: the poses have grown by REFRESH_GROWTH, or the estimate
@@ -295,10 +314,10 @@ class LiveEstimator:
         merged = self._merged()
         if merged is not None:
             self.parts, self._stats = [merged], [(0.0, 0)]
-        self._r, self._d = np.zeros((0, len(self.names))), np.zeros(0)
+        self._folded = None
         for k in range(len(self.parts)):
             self._fold(k, self.x)
-        self.x = self.x + self._step(self.x)[0]
+        self.x = self._step(self.x)
         self._refreshed = (self.n_done, self.x.copy())
         self.refreshes += 1
 
@@ -314,9 +333,31 @@ class LiveEstimator:
         return chunk if chunk.layout.estimated_names == self.names else None
 
     def _fold(self, k: int, x: np.ndarray) -> None:
-        """Part ``k``'s pose rows at ``x`` into ``R``."""
+        """Part ``k``'s pose rows at ``x`` into the folded factor, which is then linearised at ``x``."""
         jac, res = self._pose_rows(k, x)
-        self._r, self._d = self._stack(jac, jac @ x - res)
+        values = values_from_vector(self._priors, x)
+        old = None if self._folded is None else self._folded.linearize(values)  # the old rows, in steps from x
+        for start in range(0, len(res), FOLD_ROWS):
+            rows = slice(start, start + FOLD_ROWS)
+            old = self._eliminated(old, gtsam.JacobianFactor(STATE_KEY, jac[rows], -res[rows],
+                                                             gtsam.noiseModel.Unit.Create(len(res[rows]))))
+        if old is not None:
+            self._folded = gtsam.LinearContainerFactor(old, values)
+
+    def _eliminated(self, old: gtsam.JacobianFactor | None, new: gtsam.JacobianFactor) -> gtsam.JacobianFactor:
+        """One factor with the information of ``old`` (None: no rows yet) and ``new``: the ``R`` and ``d`` of
+        GTSAM's QR elimination of their rows (``R`` square), or those rows while they are no more than the
+        estimated quantities."""
+        linear = gtsam.GaussianFactorGraph()
+        if old is not None:
+            linear.add(old)
+        linear.add(new)
+        if new.rows() + (0 if old is None else old.rows()) <= len(self.names):
+            return gtsam.JacobianFactor(linear)
+        bayes = linear.eliminateSequential(self._ordering, gtsam.EliminateQR)
+        conditional = bayes.at(0)
+        r, d = np.array(conditional.R()), np.array(conditional.d())  # copies: R() is a view into the net
+        return gtsam.JacobianFactor(STATE_KEY, r, d, gtsam.noiseModel.Unit.Create(d.size))
 
     # ------------------------------------------------------------- algebra
     def _pose_rows(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -335,44 +376,46 @@ class LiveEstimator:
         self._stats[k] = (float(np.sum(r**2)), int(np.sum(np.abs(z) > t)))
         return jac, res
 
-    def _stack(self, jac: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``R`` and ``d`` of ``||R x - d||^2 + ||jac x - rhs||^2``: the triangle of QRs of the rows with their
-        right side as a last column (Q is not formed), FOLD_ROWS rows at a time."""
-        n = len(self.names)
-        r, d = self._r, self._d
-        for start in range(0, len(rhs), FOLD_ROWS):
-            rows = slice(start, start + FOLD_ROWS)
-            t = np.linalg.qr(np.block([[r, d[:, None]], [jac[rows], rhs[rows, None]]]), mode="r")
-            r, d = t[:n, :n], t[:n, n]
-        return r, d
+    def _graph(self) -> gtsam.NonlinearFactorGraph:
+        """The small graph of an update: the folded poses' factor and the priors' factors."""
+        graph = gtsam.NonlinearFactorGraph()
+        graph.add(self._folded)
+        for factor in self._prior_factors:
+            graph.add(factor)
+        return graph
 
-    def _system(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The linear system at ``x`` (the folded rows, then the priors'): matrix and right side."""
-        pj, pr = self._priors._extra_rows(values_from_vector(self._priors, x))
-        return np.vstack([self._r, pj]), np.concatenate([self._d - self._r @ x, -pr])
-
-    def _triangular(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Q and R of ``a`` with its columns scaled to unit norm, and the scale; :class:`_Undetermined`
-        when a column is (numerically) a combination of the others."""
-        scale = np.linalg.norm(a, axis=0)
-        if a.shape[0] < a.shape[1] or not np.all(scale > 0):
-            raise _Undetermined("the poses so far do not determine every estimated quantity")
-        q, r = np.linalg.qr(a / scale)
+    def _root(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The ``R`` of GTSAM's QR elimination of :meth:`_graph` linearised at ``x`` (``R^T R`` is the
+        information), its columns scaled to unit norm, and the scale; :class:`_Undetermined` unless it has
+        no (numerically) zero pivot, i.e. the graph determines every estimated quantity."""
+        undetermined = _Undetermined("the poses so far do not determine every estimated quantity")
+        linear = self._graph().linearize(values_from_vector(self._priors, x))
+        try:
+            bayes = linear.eliminateSequential(self._ordering, gtsam.EliminateQR)
+        except RuntimeError:  # fewer rows than estimated quantities
+            raise undetermined from None
+        r = np.array(bayes.at(0).R())
+        scale = np.linalg.norm(r, axis=0)  # the column norms of the rows eliminated
+        if not np.all(scale > 0):
+            raise undetermined
+        r = r / scale
         diag = np.abs(np.diag(r))
         if diag.min() <= RANK_TOLERANCE * diag.max():
-            raise _Undetermined("the poses so far do not determine every estimated quantity")
-        return q, r, scale
+            raise undetermined
+        return r, scale
 
-    def _step(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The Gauss-Newton step at ``x`` and the covariance of the estimate there (``(A^T A)^-1``)."""
-        a, b = self._system(x)
-        q, r, scale = self._triangular(a)
-        rinv = np.linalg.inv(r) / scale[:, None]
-        return rinv @ (q.T @ b), rinv @ rinv.T
+    def _step(self, x: np.ndarray) -> np.ndarray:
+        """The estimate after one ``gtsam.GaussNewtonOptimizer`` iteration from ``x`` on :meth:`_graph`."""
+        self._root(x)
+        optimizer = gtsam.GaussNewtonOptimizer(self._graph(), values_from_vector(self._priors, x), self._params)
+        optimizer.iterate()
+        return np.array(optimizer.values().atVector(STATE_KEY), dtype=float)
 
     def _covariance(self) -> np.ndarray:
-        """The covariance of the estimate (:meth:`_step`'s)."""
-        return self._step(self.x)[1]
+        """The covariance of the estimate, ``(R^T R)^-1`` of :meth:`_root` there."""
+        r, scale = self._root(self.x)
+        rinv = np.linalg.inv(r) / scale[:, None]
+        return rinv @ rinv.T
 
     def _chunk(self, dataset: Dataset, first: bool) -> Problem:
         """The factors of ``dataset``'s poses. Later chunks keep the first chunk's fixed set and rod setting,
