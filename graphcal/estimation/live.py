@@ -260,9 +260,10 @@ class LiveEstimator:
                     raise GraphcalError("the estimated quantities changed while recording; restart the live estimate")
                 self._fold_new(chunk)
             self._commit_rows()
-            if self._refresh_due():
-                self._refresh()
             cov = self._covariance()
+            if self._refresh_due(cov):
+                self._refresh()
+                cov = self._covariance()
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystemException: start again with every pose
             self.reset()
             self.last_error = str(exc).splitlines()[0]
@@ -299,13 +300,14 @@ class LiveEstimator:
         self._fold(len(self.parts) - 1, self.x)
         self.x = self._step(self.x)
 
-    def _refresh_due(self) -> bool:
+    def _refresh_due(self, cov: np.ndarray) -> bool:
         """Whether every pose is relinearised now: the poses have grown by REFRESH_GROWTH, or the estimate
-        has moved by ``relinearize_threshold`` of its std, since the last full relinearisation."""
+        has moved by ``relinearize_threshold`` of its std (``cov``, the covariance of the estimate), since the
+        last full relinearisation."""
         n, x = self._refreshed
         if self.n_done >= (1.0 + REFRESH_GROWTH) * n:
             return True
-        std = np.sqrt(np.clip(np.diag(self._covariance()), 0.0, None))
+        std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
         return bool(np.any(np.abs(self.x - x) > self.relinearize_threshold * std))
 
     def _refresh(self) -> None:
