@@ -165,6 +165,18 @@ def test_one_program_over_three_stations_moves_the_positioner_between_them(three
     assert "condition number" in printed
 
 
+def test_a_station_program_speaks_the_protocol(three_stations):
+    from graphcal.program.stations import load_station_program
+
+    held = load_station_program(three_stations[0])
+    table = held.table()
+    assert len(table) == held.n_targets and list(table["station"].unique()) == [0, 1, 2]
+    assert (table["target"] == -1).sum() == sum(len(m.retract) + 1 + len(m.approach) for m in held.moves)
+    np.testing.assert_array_equal(table[["e1", "e2"]].to_numpy()[table["station"].to_numpy() == 2][-1],
+                                  held.stations[2])
+    assert held.report().startswith("program over 3 station(s)") and "<table" in held._repr_html_()
+
+
 def test_three_station_program_simulated_and_solved_recovers_robot_and_positioner(three_stations, tmp_path,
                                                                                    capsys):
     import json

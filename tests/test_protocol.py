@@ -21,7 +21,7 @@ from graphcal.studies.sensitivity import sensitivity
 RESULT_CLASSES = {"CalibrationResult", "Identifiability", "Sensitivity", "DynamicsComparison", "CrossValidation",
                   "Table42", "Verification", "Program", "ClampingResult", "FrictionResult", "FleetReport",
                   "BatchResult", "Prediction", "SetupSearch", "RodConstancy", "FixedPoint", "Compensation",
-                  "CollisionCheck", "BaseFrame", "ComplianceComparison"}
+                  "CollisionCheck", "BaseFrame", "ComplianceComparison", "StationProgram"}
 
 
 def _classes_with_report():

@@ -43,6 +43,7 @@ import numpy as np
 from graphcal.cell.check import DEFAULT_STEP, check_motion
 from graphcal.cell.description import load_cell
 from graphcal.io import atomic_write, read_text
+from graphcal.lazy import pandas as pd
 from graphcal.program.collision import check_program
 from graphcal.program.docking import backed_off
 from graphcal.program.options import ProgramError, ProgramOptions
@@ -56,6 +57,7 @@ from graphcal.robot.files import looks_like_path
 from graphcal.robot.positioner import Positioner, load_positioner
 
 if TYPE_CHECKING:  # pragma: no cover
+
     from graphcal.cell.check import CollisionCheck
     from graphcal.cell.description import Cell
     from graphcal.robot.model import RobotModel
@@ -236,6 +238,16 @@ class StationProgram(Reportable):
                              f"{closest.second}){'' if check.clean else f', {len(check.collisions)} collision(s)'}")
                 lines += [f"    {c.describe(check.labels[c.where])}" for c in check.collisions]
         return "\n".join(lines) + "\n"
+
+    def table(self) -> pd.DataFrame:
+        """One row per target in the order run (the moves between stations included): ``station``, ``kind``,
+        ``spiral``, ``target`` (-1 on the moves), ``wrist``, ``pass`` (counted over the whole program),
+        ``q1 .. qn`` and ``e1 .. em`` (rad)."""
+        joints, kinds, spiral, target, wrist, passes, station, e, _ = self._rows()
+        columns = {"station": station, "kind": list(kinds), "spiral": spiral, "target": target, "wrist": wrist,
+                   "pass": passes, **{f"q{i + 1}": joints[:, i] for i in range(joints.shape[1])},
+                   **{f"e{j + 1}": e[:, j] for j in range(e.shape[1])}}
+        return pd.DataFrame(columns)
 
     # ------------------------------------------------------------ export
     def rapid(self, module: str = "GraphcalBallbar") -> str:

@@ -127,7 +127,7 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
     the positioner identified together (:mod:`graphcal.studies.positioner_plan`;
     ``positioner_noise`` rad its encoders'). The positioner's parameters the stations cannot identify (too few
     stations to place its axes and the gimbal point) are held at nominal, each named with its tie in
-    :attr:`Prediction.positioner_note`, and the others predicted.
+    ``positioner_note``, and the others predicted.
     """
     progs: list[Program] = _as_programs(programs)
     sim = simulate_program(progs, errors={}, noise=noise, fixture_guess_error=0.0, rod_length_sigma=rod_length_sigma,
