@@ -333,3 +333,50 @@ def test_the_positioner_noise_goes_into_the_prediction_and_the_recording_experim
     assert load_dataset(tmp_path).positioner_noise == (3e-4, 3e-4)
     one_line_error(capsys, ["program", "--positioner-noise", "1e-4", "--csv", tmp_path / "x.csv"],
                    "--positioner-noise", "for a gimbal on --positioner")
+
+
+def test_the_solve_holds_what_the_stations_cannot_identify_with_its_tie(three_stations, tmp_path, capsys):
+    """No --fix: the solve finds pos_ry, pos_rz unidentifiable from three stations, holds them with their tie
+    and recovers the robot and the positioner; one station holds more, each named."""
+    import json
+
+    from graphcal.cli import main
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.graph import decide_setup
+    from graphcal.estimation.options import SolveOptions
+    from graphcal.program.stations import StationProgram, load_station_program
+
+    csv, _, _ = three_stations
+    out = tmp_path / "sim"
+    assert main(["simulate", str(out), "--program", str(csv), "--errors", ERRORS, "--noise", "0"]) == 0
+    result = tmp_path / "result.json"
+    assert main(["solve", str(out), "--json", str(result)]) == 0
+    printed = capsys.readouterr().out
+    data = json.loads(result.read_text())
+    truth = json.loads((out / "truth.json").read_text())
+    assert data["converged"]
+    rows = data["positioner"]["parameters"]
+    free = [n for n, r in rows.items() if not r["fixed"]]
+    assert free == ["pos_a1", "pos_alpha1", "pos_x", "pos_y", "pos_z", "pos_rx"]
+    err = max(abs(rows[n]["estimate"] - truth["positioner"]["parameters"][n]) for n in free)
+    robot = np.abs(np.array(data["dh"]) - np.array(truth["dh"])).max()
+    assert err < 1e-6 and robot < 1e-6, (err, robot)
+    assert data["options"]["positioner_fixed"][-2:] == ["pos_ry", "pos_rz"]
+    assert all(f"{n} (not identifiable from these poses: {n} ~ fixture0_x" in printed for n in ("pos_ry", "pos_rz"))
+    setup = decide_setup(load_dataset(out))
+    held = {f.name: f for f in setup.positioner_fixed}
+    assert held["pos_ry"].source == held["pos_rz"].source == "data" and " ~ " in held["pos_ry"].reason
+    # an explicit choice still wins: --free pos_rz is the user's (and refused as rank-deficient, named)
+    assert "pos_rz" in decide_setup(load_dataset(out), SolveOptions(free=("pos_rz",))).layout.positioner
+    one_line_error(capsys, ["solve", out, "--free", "pos_rz"], "pos_rz")
+    # one station: nothing of the positioner moves the gimbal centre apart from its coordinates, all held, named
+    held3 = load_station_program(csv)
+    one = StationProgram(held3.positioner, held3.gimbal, held3.stations[:1], held3.programs[:1]).write_csv(
+        tmp_path / "one.csv")
+    assert main(["simulate", str(tmp_path / "one"), "--program", str(one), "--noise", "0"]) == 0
+    capsys.readouterr()
+    single = decide_setup(load_dataset(tmp_path / "one"))
+    data_held = [f.name for f in single.positioner_fixed if f.source == "data"]
+    assert set(data_held) > {"pos_ry", "pos_rz"} and all(" ~ " in f.reason for f in single.positioner_fixed
+                                                          if f.source == "data")
+    assert single.layout.positioner == () and len(data_held) == 8  # one gimbal centre: the positioner is still

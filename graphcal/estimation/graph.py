@@ -5,13 +5,15 @@ the noise model) is decided before any graph is built; :func:`graphcal.estimatio
 then only builds it. For a URDF chain without a fixed set the set-up stage first chooses one from
 the data (:func:`data_fixed`): it builds the all-free problem at the two geometries of
 :func:`graphcal.estimation.free_set.study_points` and hands their whitened Jacobians to
-:func:`graphcal.estimation.free_set.choose_from_data`.
+:func:`graphcal.estimation.free_set.choose_from_data`. A positioner's parameters the data cannot
+identify (too few stations to place it) are chosen the same way (:func:`positioner_data_fixed`).
 
 :func:`build_problem` is the one-call form for studies and tests: decide, then build.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import replace
 from typing import Mapping, Sequence
@@ -22,6 +24,7 @@ from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalWarning
 from graphcal.estimation.free_set import ChosenFixed, choose_from_data, study_options, study_points
 from graphcal.estimation.gravity_load import every_spring, seen_springs, wants_all, with_gravity_torques
+from graphcal.estimation.identifiability import analyse
 from graphcal.estimation.layout import Layout, fixture_names
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.problem import STATE_KEY, ExtraRow, Problem, build, values_from_vector
@@ -40,7 +43,8 @@ from graphcal.robot.model import RobotModel
 
 __all__ = [
     "STATE_KEY", "ExtraRow", "Layout", "Problem", "Setup", "all_priors", "build_problem", "chooses_from_data",
-    "data_fixed", "decide_setup", "fixture_names", "resolve_fixed", "scale_fixed_by", "values_from_vector",
+    "data_fixed", "decide_setup", "fixture_names", "positioner_data_fixed", "resolve_fixed", "scale_fixed_by",
+    "values_from_vector",
 ]
 
 
@@ -53,6 +57,28 @@ def data_fixed(dataset: Dataset, options: SolveOptions) -> ChosenFixed:
         jac, _ = problem.whitened_jacobian(problem.initial)
         jacobians.append((jac, problem.layout.estimated_names))
     return choose_from_data(dataset, options, jacobians)
+
+
+def positioner_data_fixed(dataset: Dataset, options: SolveOptions, model: RobotModel,
+                          chosen: ChosenFixed | None = None) -> dict[str, str]:
+    """The positioner parameters ``dataset``'s poses cannot identify beside the robot's free set, each with
+    its dependency (name -> reason): as :func:`graphcal.estimation.identifiability.analyse` finds them in the
+    whitened Jacobian at the start (no weak prior), the fixture coordinates and the robot's free parameters
+    admitted first, so the positioner's placement rotations are the first to be held. Only exact dependencies
+    count (to the solve's rank tolerance): a direction the stations see weakly stays free, its std saying
+    how weakly. Empty without a positioner, when its fixed set is given (``options.positioner_fixed``), or
+    when nothing of it is free; a parameter ``options.free`` names is never chosen."""
+    if dataset.positioner is None or options.positioner_fixed is not None:
+        return {}
+    setup = settle(dataset, options, model, chosen=chosen, check_scale=False)
+    if not setup.layout.positioner:
+        return {}
+    problem = build(setup)
+    jac, _ = problem.whitened_jacobian(problem.initial, weak=False)
+    ident = analyse(jac, problem.layout.estimated_names, threshold_length=math.inf, threshold_angle=math.inf,
+                    tolerance=options.rank_tolerance)
+    return {n: "not identifiable from these poses: " + ident.reasons[n].rpartition(": ")[2]
+            for n in setup.layout.positioner if n in ident.non_identifiable and n not in options.free}
 
 
 def seen_compliance(dataset: Dataset, options: SolveOptions, model: RobotModel, chosen: ChosenFixed | None
@@ -82,7 +108,8 @@ def decide_setup(dataset: Dataset, options: SolveOptions = SolveOptions(), model
 
     ``options.exclude_rows`` are left out of the set-up's dataset; a seating error to estimate starts at
     :data:`graphcal.estimation.seating.SEATING_START`; a URDF chain without a fixed set gets one chosen from
-    the remaining poses (:func:`data_fixed`), or ``chosen`` when the caller has made that choice already.
+    the remaining poses (:func:`data_fixed`), or ``chosen`` when the caller has made that choice already; a
+    positioner's parameters those poses cannot identify are held too (:func:`positioner_data_fixed`).
     ``check_scale`` False skips the refusal of scale-free problems (for identifiability studies, which want
     to see the scale direction); ``rod_length`` (m) overrides the starting rod length.
     """
@@ -97,8 +124,9 @@ def decide_setup(dataset: Dataset, options: SolveOptions = SolveOptions(), model
     if wants_all(options):
         options = seen_compliance(fitted, options, model, chosen)
         fitted = with_gravity_torques(without_excluded_rows(dataset, options)[0], options)
+    held = positioner_data_fixed(fitted, options, model, chosen)
     return settle(fitted, options, model, excluded=excluded, chosen=chosen, check_scale=check_scale,
-                  rod_length=rod_length, seating_estimated=estimate_seating)
+                  rod_length=rod_length, seating_estimated=estimate_seating, positioner_chosen=held)
 
 
 def resolve_fixed(model: RobotModel, dataset: Dataset, options: SolveOptions) -> tuple[str, ...]:

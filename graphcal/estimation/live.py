@@ -388,10 +388,17 @@ class LiveEstimator:
 
     def _chunk(self, dataset: Dataset, first: bool) -> Problem:
         """The factors of ``dataset``'s poses. Later chunks keep the first chunk's fixed set and rod setting,
-        so that what is estimated does not depend on which poses a chunk holds (only socket poses, say)."""
+        so that what is estimated does not depend on which poses a chunk holds (only socket poses, say). A
+        positioner holds its default fixed set (its file's or the experiment's), not one chosen from the
+        poses so far: the stations still to come place it, and the estimate waits for them."""
         if first:
-            return build_problem(dataset, self.options)
+            options = self.options
+            if dataset.positioner is not None and options.positioner_fixed is None:
+                options = replace(options, positioner_fixed=dataset.positioner.default_fixed())
+            return build_problem(dataset, options)
         layout = self._priors.layout
+        held = (None if dataset.positioner is None else
+                tuple(n for n in dataset.positioner.parameter_names if n not in layout.positioner))
         pinned = replace(self.options, fixed=tuple(layout.fixed), fix=(), free=(),
-                         rod="free" if layout.rod_free else "fixed")
+                         rod="free" if layout.rod_free else "fixed", positioner_fixed=held)
         return build_problem(dataset, pinned, check_scale=False)

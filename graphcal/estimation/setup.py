@@ -12,6 +12,7 @@ a set-up says.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Mapping
 
 import numpy as np
 
@@ -111,7 +112,8 @@ class Setup:
     #: per pose of ``dataset``, whether it is on a socket fixture
     on_socket: np.ndarray
     chosen: ChosenFixed | None = None
-    #: the positioner's parameters held at nominal (``source`` ``"default"``: its default fixed set)
+    #: the positioner's parameters held at nominal (``source`` ``"default"``: its default fixed set; ``"data"``:
+    #: the data cannot identify it, ``reason`` its dependency)
     positioner_fixed: tuple[FixedParameter, ...] = ()
 
     @property
@@ -273,14 +275,16 @@ def refuse_scale_free(dataset: Dataset, has_sphere: bool) -> SolveError:
 
 def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, excluded: tuple[int, ...] = (),
            chosen: ChosenFixed | None = None, check_scale: bool = True, rod_length: float | None = None,
-           seating_estimated: bool = False) -> Setup:
+           seating_estimated: bool = False, positioner_chosen: Mapping[str, str] | None = None) -> Setup:
     """The set-up of ``dataset`` (its excluded rows already out, ``excluded`` naming them) under ``options``
     (their seating error filled in, :func:`with_seating_start`) at the starting ``model``.
 
     ``chosen``: the data-chosen fixed set when :func:`chooses_from_data`. ``check_scale`` False skips the
     refusal of scale-free problems (identifiability studies want to see the scale direction).
     ``rod_length`` (m) overrides the starting rod length; ``seating_estimated``: the solve estimates the
-    socket seating error (the options gave none).
+    socket seating error (the options gave none). ``positioner_chosen``: the positioner parameters the data
+    cannot identify (name -> the dependency), held at nominal beside its default fixed set unless
+    ``options.free`` names them (:func:`graphcal.estimation.graph.positioner_data_fixed`).
     """
     kinds = {f.id: f.kind for f in dataset.fixtures}
     on_socket = np.array([kinds[int(f)] == "socket" for f in dataset.fixture_id], dtype=bool)
@@ -306,10 +310,18 @@ def settle(dataset: Dataset, options: SolveOptions, model: RobotModel, *, exclud
             except GraphcalError as exc:
                 raise SolveError(f"{what if what == 'positioner_fixed' else param(what)}: {exc}") from None
         base = pos.default_fixed() if given is None else tuple(given)
-        held = (set(base) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
-        pos_fixed = tuple(FixedParameter(n, ("default" if given is None else "options") if n in base else "fix",
-                                         pos.fixed_reason(n) if given is None and n in base else "")
-                          for n in pos.parameter_names if n in held)
+        data = {n: r for n, r in (positioner_chosen or {}).items() if n not in base} if given is None else {}
+        held = (set(base) | set(data) | {n for n in options.fix if is_positioner_name(n)}) - set(options.free)
+
+        def held_as(n: str) -> FixedParameter:
+            if n in base:
+                return FixedParameter(n, "default" if given is None else "options",
+                                      pos.fixed_reason(n) if given is None else "")
+            if n in data:
+                return FixedParameter(n, "data", data[n])
+            return FixedParameter(n, "fix")
+
+        pos_fixed = tuple(held_as(n) for n in pos.parameter_names if n in held)
         pos_free = tuple(n for n in dataset.positioner.parameter_names if n not in held)
     layout = Layout(free=free, fixed=fixed_names, fixture_ids=dataset.fixture_ids, rod_free=rod.free,
                     compliance=tuple(spring_name(j) for j in springs), positioner=pos_free)

@@ -33,7 +33,6 @@ from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
 from graphcal.robot.model import is_angle
 from graphcal.simulation.program_run import ProgramLike, _as_programs, simulate_program
-from graphcal.studies.identifiability import dataset_identifiability
 from graphcal.studies.positioner_plan import positioner_dataset
 
 
@@ -159,18 +158,14 @@ def _held_positioner(dataset, options: SolveOptions, n_stations: int) -> tuple[S
     """``options`` with the positioner parameters ``dataset``'s stations cannot identify added to the fixed set,
     and the lines that say which are identified and which held (each with its tie). Only exact dependencies
     are held: one the stations see weakly is predicted, its std saying how weakly."""
-    layout = decide_setup(dataset, options).layout  # what the solve estimates: the robot's, the positioner's
-    free = list(layout.positioner)
-    ident = dataset_identifiability(dataset, parameters=[*layout.free, *free,
-                                                         *(f"fixture{f}_{c}" for f in layout.fixture_ids
-                                                           for c in "xyz")],
-                                    threshold_length=math.inf, threshold_angle=math.inf, options=options)
-    held = [n for n in free if n in ident.non_identifiable]
-    seen = [n for n in free if n not in held]
+    setup = decide_setup(dataset, options)  # the solve's own choice (graph.positioner_data_fixed)
+    seen = list(setup.layout.positioner)
+    held = [f.name for f in setup.positioner_fixed if f.source == "data"]
+    reasons = {f.name: f.reason for f in setup.positioner_fixed}
     lines = [f"positioner: {n_stations} station(s) identify {', '.join(seen) or 'none of its free parameters'}"]
     if held:
         lines.append("positioner: held at nominal, not identifiable from these stations: "
-                     + "; ".join(ident.reasons[n].rpartition(": ")[2] for n in held))
+                     + "; ".join(reasons[n].rpartition(": ")[2] for n in held))
         options = replace(options, fix=tuple(options.fix or ()) + tuple(held))
     return options, tuple(lines)
 
