@@ -88,6 +88,10 @@ def test_bad_positioner_columns_are_one_line_errors(positioner_dir, tmp_path, ca
     one_line_error(capsys, ["info", d], "[positioner] noise_sigma", "joint noise")
     (d / "experiment.toml").write_text(toml.replace(own, 'model = "positioner2"\nnoise_sigma = [1e-4, 1e-4, 1e-4]'))
     one_line_error(capsys, ["info", d], "[positioner] noise_sigma has 3 entries")
+    for bad, needle in (('fixed = "pos_ry"', "'fixed' must be a list of positioner parameter names"),
+                        ('fixed = ["pos_ry", "pos_q9"]', "has no parameter 'pos_q9'")):
+        (d / "experiment.toml").write_text(toml.replace(own, f"{own}\n{bad}"))
+        one_line_error(capsys, ["info", d], "[positioner] ", needle)
 
 
 def test_info_lists_the_positioner(positioner_dir, capsys):

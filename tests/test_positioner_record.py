@@ -133,3 +133,41 @@ def test_simulate_of_a_station_program_writes_the_known_rod_fixed_set_and_quantu
     assert ds.config["joints"]["quantum"] == pytest.approx(1.745e-4)
     steps = ds.q / 1.745e-4
     assert np.abs(steps - np.round(steps)).max() < 1e-6  # every reading a multiple of the encoders' quantum
+
+
+def test_three_stations_record_live_and_solve_without_hand_edits(tmp_path):
+    """Three stations cannot place pos_ry, pos_rz: the recording's experiment holds them (named with their
+    tie), so the live estimate is determined once the stations are in and the final solve needs no --fix."""
+    root, port = tmp_path, _free_port()
+    three = ["--robot", "irb6640", "--positioner", "positioner2", *STATIONS[:5], "--gimbal", "0.15,0,0.1",
+             *PROGRAM[-8:]]
+    assert main(["program", *three, "--csv", str(root / "p.csv"), "--rapid", str(root / "p.mod"), "--record",
+                 f"127.0.0.1:{port}"]) == 0
+    experiment = (root / "experiment.toml").read_text()
+    assert 'fixed = ["pos_d1", "pos_theta1", "pos_a2", "pos_alpha2", "pos_d2", "pos_theta2", "pos_ry", "pos_rz"]' \
+        in experiment and "(pos_ry ~ fixture0_x" in experiment
+    assert main(["simulate", str(root / "sim"), "--program", str(root / "p.csv"), "--seed", "1"]) == 0
+    held = load_station_program(root / "p.csv")
+    sim = simulate_station_programs(list(held.programs), held.positioner, held.stations, held.gimbal, seed=1)
+    rows = [ln.split(",") for ln in (root / "p.csv").read_text().splitlines()
+            if ln and not ln.startswith(("#", "q1,"))]
+    row = {t: k for k, t in enumerate(i for i, cells in enumerate(rows) if cells[6] == "spiral")}
+
+    def reading(index: int) -> list[float]:
+        q = sim.q_measured[row[index]] if index in row else [float(v) for v in rows[index][:6]]
+        return list(np.degrees(q))
+
+    operator = Operator(root / "run", root / "experiment.toml", port, None, "--update-every", "21")
+    controller = emulated_rapid.Controller((root / "p.mod").read_text(), reading, on_stop=operator.on_stop,
+                                           on_send=operator.on_send)
+    _, got, _, log = _stored_and_simulated(controller, operator, root / "run", root, 8)
+    assert len(got) == 63
+    live = next(ln for ln in log.splitlines() if ln.startswith("live: 63 poses, residual rms "))
+    assert float(live.split("residual rms ")[1].split()[0]) < 200, live  # um: the 1e-4 rad noise
+    assert "wrote " in log and "converged, 63 poses" in log
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.graph import decide_setup
+
+    setup = decide_setup(load_dataset(root / "run" / "rec"))
+    assert {f.name: f.reason for f in setup.positioner_fixed}["pos_ry"].endswith("[positioner] fixed")
+    assert set(setup.layout.positioner) == {"pos_a1", "pos_alpha1", "pos_x", "pos_y", "pos_z", "pos_rx"}

@@ -178,8 +178,12 @@ def _station_files(args: argparse.Namespace, joined, recording, experiment) -> t
     where = f"{joined.n_stations} station(s) of positioner {args.positioner}"
     if recording is not None:
         from graphcal.cli.plan import noise_value
+        from graphcal.studies.planning import station_held
 
-        outputs[experiment] = joined.experiment(noise_value(args.noise), recording, args.positioner_noise or 0.0)
+        held = station_held(list(joined.programs), joined.positioner, joined.stations, joined.gimbal,
+                            args.positioner_noise or 0.0)
+        outputs[experiment] = joined.experiment(noise_value(args.noise), recording, args.positioner_noise or 0.0,
+                                                held)
         notes[experiment] = (f"the experiment to start graphcal record with (--listen {recording.address}, the "
                              "address the robot connects to), the gimbal on the positioner")
         outputs[args.rapid] = joined.recording(recording, args.module)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -242,13 +242,14 @@ def _friction(config: Mapping[str, Any], n: int, source: Path | str) -> Friction
 
 
 #: the keys of ``[positioner]``
-POSITIONER_KEYS = ("model", "placement", "placement_rotation", "fixtures", "noise_sigma")
+POSITIONER_KEYS = ("model", "placement", "placement_rotation", "fixtures", "noise_sigma", "fixed")
 
 
 def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
                 base_dir: Path | None) -> tuple[Positioner | None, tuple[int, ...], tuple[float, ...]]:
-    """``[positioner]``: the positioner (its placement overridden when given), the fixtures it carries
-    (default: every fixture) and its encoder noise per joint (rad, default 0); (None, (), ()) without it."""
+    """``[positioner]``: the positioner (its placement and fixed set overridden when given), the fixtures it
+    carries (default: every fixture) and its encoder noise per joint (rad, default 0); (None, (), ()) without
+    it."""
     if "positioner" not in config:
         return None, (), ()
     block = _table(config, "positioner", source)
@@ -275,6 +276,7 @@ def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
             raise DatasetError(f"{what} placement: {name} {v:g} m is not a plausible position (a robot cell "
                                f"is within 10 m); in mm it would be {v * 1e-3:g} m")
     pos = pos.with_parameters(values) if values else pos
+    pos = _positioner_fixed(block, pos, what)
     carried = block.get("fixtures", sorted(ids))
     if not isinstance(carried, list) or not carried or not all(
             isinstance(f, int) and not isinstance(f, bool) for f in carried):
@@ -287,6 +289,19 @@ def _positioner(config: Mapping[str, Any], ids: set[int], source: Path | str,
         if v:
             JOINT_NOISE.check(v, f"{what} noise_sigma" + (f"[{j + 1}]" if len(set(noise)) > 1 else ""), DatasetError)
     return pos, tuple(sorted(set(carried))), noise
+
+
+def _positioner_fixed(block: Mapping[str, Any], pos: Positioner, what: str) -> Positioner:
+    """``pos`` with ``[positioner] fixed`` (its parameters held at nominal) as its default fixed set, if given."""
+    if "fixed" not in block:
+        return pos
+    fixed = block["fixed"]
+    if not isinstance(fixed, list) or not all(isinstance(f, str) for f in fixed):
+        raise DatasetError(f"{what} 'fixed' must be a list of positioner parameter names, got {quoted(fixed)}")
+    try:
+        return replace(pos, fixed=pos.check_names(fixed), fixed_by=f"{what} fixed")
+    except GraphcalError as exc:
+        raise DatasetError(f"{what} fixed: {exc}") from None
 
 
 # ------------------------------------------------------------ the set-up

@@ -25,7 +25,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
@@ -193,7 +193,8 @@ def _toml_string(text: str) -> str:
 
 
 def experiment_toml(program: Program, noise: float | Sequence[float], options: RecordOptions,
-                    positioner: tuple[str, Sequence[float], float] | None = None) -> str:
+                    positioner: tuple[str, Sequence[float], float] | None = None,
+                    positioner_held: tuple[tuple[str, ...], Mapping[str, str]] | None = None) -> str:
     """The ``experiment.toml`` to start ``graphcal record`` with for this program.
 
     The robot as the program names it (a robot file by its absolute path),
@@ -205,7 +206,9 @@ def experiment_toml(program: Program, noise: float | Sequence[float], options: R
     experiment names the robot file, whose tool the solve would use. With ``positioner`` (its spec, a built-in
     name or a positioner file, the gimbal point in its last frame, m, and its encoders' noise, rad) the gimbal
     on that positioner: the ``[positioner]`` block, the fixture the gimbal point (a guess the solve refines),
-    the rows carrying its readings ``e1..em``.
+    the rows carrying its readings ``e1..em``; ``positioner_held`` (its whole held set and, for those the
+    stations cannot identify, each one's tie) its ``fixed`` list, so that the live estimate and the solve
+    hold what the stations cannot place.
     """
     if program.tool is not None:
         raise ProgramError(f"the program is planned for tool {list(program.tool)} m, not its robot file's: the "
@@ -240,7 +243,13 @@ def experiment_toml(program: Program, noise: float | Sequence[float], options: R
                      "positioner's last frame: a guess")
         lines += ["[positioner]  # the gimbal on it: every row carries its readings e1.. (rad)",
                   f"model = {_toml_string(spec)}",
-                  *([f"noise_sigma = {float(sigma)!r}  # rad, its encoders"] if sigma else []), ""]
+                  *([f"noise_sigma = {float(sigma)!r}  # rad, its encoders"] if sigma else [])]
+        if positioner_held is not None and positioner_held[1]:
+            held, ties = positioner_held
+            lines += [f"# held at nominal: its default fixed set and what the stations cannot identify "
+                      f"({'; '.join(r.rpartition(': ')[2] for r in ties.values())})",
+                      f"fixed = [{', '.join(_toml_string(n) for n in held)}]"]
+        lines.append("")
     if options.torques:
         model = program.model()
         if model.spring_constant is None or model.gear_ratio is None:

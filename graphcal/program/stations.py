@@ -36,7 +36,7 @@ import math
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
@@ -266,13 +266,14 @@ class StationProgram(Reportable):
         return {int(k) + 1: f"graphcal: leave the ball-bar in its dock; station {int(station[k + 1])} next"
                 for k in np.flatnonzero(station[1:] != station[:-1])}
 
-    def experiment(self, noise: float | Sequence[float], options: RecordOptions, positioner_noise: float = 0.0
-                   ) -> str:
+    def experiment(self, noise: float | Sequence[float], options: RecordOptions, positioner_noise: float = 0.0,
+                   held: tuple[tuple[str, ...], Mapping[str, str]] | None = None) -> str:
         """The experiment.toml to start ``graphcal record`` with (:func:`~graphcal.program.recording.experiment_toml`):
         the gimbal point on the positioner, the rows carrying its readings, ``positioner_noise`` (rad) its
-        encoders' noise."""
+        encoders' noise, ``held`` the positioner's held set and the ties of those the stations cannot identify
+        (:func:`graphcal.studies.planning.station_held`)."""
         return experiment_toml(self.programs[0], noise, options,
-                               positioner=(self.positioner, self.gimbal, positioner_noise))
+                               positioner=(self.positioner, self.gimbal, positioner_noise), positioner_held=held)
 
     def csv(self) -> str:
         """The program CSV: a program CSV (:meth:`Program.csv`) with ``station`` and ``e1 .. em`` (rad)."""

@@ -103,7 +103,8 @@ class FixturePoints:
 class Positioner:
     """A positioner's nominal geometry. ``dh`` (m, 4): a, alpha, d, theta per joint (m, rad); ``placement``
     (x, y, z m, rx, ry, rz rad); ``lower``/``upper`` joint limits (rad); ``fixed`` the default fixed set
-    (None: :meth:`default_fixed`'s rule)."""
+    (None: :meth:`default_fixed`'s rule) and ``fixed_by`` where it was given when not in the positioner's
+    file (an experiment's ``[positioner] fixed``)."""
 
     name: str
     dh: tuple[tuple[float, float, float, float], ...]
@@ -113,6 +114,7 @@ class Positioner:
     description: str = ""
     fixed: tuple[str, ...] | None = None
     path: str | None = None
+    fixed_by: str | None = None
 
     @property
     def n_joints(self) -> int:
@@ -170,13 +172,14 @@ class Positioner:
         return (f"{PREFIX}d1", f"{PREFIX}theta1") + tuple(f"{PREFIX}{k}{m}" for k in DH_KEYS)
 
     def fixed_reason(self, name: str) -> str:
-        """Why a default-fixed parameter cannot be seen by a ball-bar."""
+        """Why a default-fixed parameter is held: for two or more axes the first joint's ``d``, ``theta`` and the
+        last joint's four cannot be seen by a ball-bar; any other is held because a fixed set names it."""
         m = self.n_joints
-        if self.fixed is None and name in (f"{PREFIX}d1", f"{PREFIX}theta1"):
+        if m >= 2 and name in (f"{PREFIX}d1", f"{PREFIX}theta1"):
             return "they move the gimbal as the placement does, along and about the first axis"
-        if self.fixed is None and name in tuple(f"{PREFIX}{k}{m}" for k in DH_KEYS):
+        if m >= 2 and name in tuple(f"{PREFIX}{k}{m}" for k in DH_KEYS):
             return "they move the gimbal as its point in the last frame, the fixture coordinates, does"
-        return f"in the fixed set of positioner '{self.name}'"
+        return f"in {self.fixed_by}" if self.fixed_by else f"in the fixed set of positioner '{self.name}'"
 
     def in_limits(self, e: np.ndarray, tol: float = 0.0) -> np.ndarray:
         e = np.atleast_2d(e)

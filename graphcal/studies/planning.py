@@ -154,6 +154,19 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
     )
 
 
+def station_held(programs: Sequence[ProgramLike], positioner: str, stations: Sequence[Sequence[float]],
+                 gimbal: Sequence[float], positioner_noise: float = 0.0) -> tuple[tuple[str, ...], dict[str, str]]:
+    """What the solve of a recording of ``programs`` (one per station) will hold of the ``positioner``: its
+    whole held set (the default one and the parameters the stations cannot identify, in its parameter
+    order) and, for the latter, each one's tie (name -> reason), judged as the solve judges them
+    (:func:`graphcal.estimation.graph.positioner_data_fixed`) on the programs' nominal poses."""
+    progs: list[Program] = _as_programs(programs)
+    sim = simulate_program(progs, errors={}, noise=1e-4, fixture_guess_error=0.0, own_tool=True)
+    setup = decide_setup(positioner_dataset(sim, progs, positioner, stations, gimbal, positioner_noise))
+    return (tuple(f.name for f in setup.positioner_fixed),
+            {f.name: f.reason for f in setup.positioner_fixed if f.source == "data"})
+
+
 def _held_positioner(dataset, options: SolveOptions, n_stations: int) -> tuple[SolveOptions, tuple[str, ...]]:
     """``options`` with the positioner parameters ``dataset``'s stations cannot identify added to the fixed set,
     and the lines that say which are identified and which held (each with its tie). Only exact dependencies
