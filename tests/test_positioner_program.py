@@ -297,7 +297,7 @@ def test_check_program_checks_every_station_and_every_move_between_them(three_st
     assert held.n_targets == 532
     assert main(["check-program", str(csv)]) == 0
     out = capsys.readouterr().out
-    assert out.count("collisions: none") == 3 and out.count("move station") == 4
+    assert out.count("collisions: none") == 3 and out.count("move station") == 6  # leaving, sweeping, arriving
     # a lamp hung where the ball reaches station 1's dock: its program and the moves to and from it collide
     lamp = tmp_path / "cell.toml"
     lamp.write_text('[[box]]\nname = "lamp"\nmin = [1.50, -0.11, 1.13]\nmax = [1.58, -0.03, 1.21]\n')
@@ -380,3 +380,47 @@ def test_the_solve_holds_what_the_stations_cannot_identify_with_its_tie(three_st
     assert set(data_held) > {"pos_ry", "pos_rz"} and all(" ~ " in f.reason for f in single.positioner_fixed
                                                           if f.source == "data")
     assert single.layout.positioner == () and len(data_held) == 8  # one gimbal centre: the positioner is still
+
+
+def test_the_positioners_sweep_between_stations_is_checked_with_the_robot_holding(three_stations, tmp_path,
+                                                                                  capsys):
+    """The robot holds where the rod, left in its dock and carried by the positioner, passes midway between
+    stations 0 and 1 (clear at both stations): check-program samples the sweep and refuses it, naming the
+    move, the readings there and the bodies."""
+    from scipy.optimize import least_squares
+
+    from graphcal.cli import main
+    from graphcal.program.stations import load_station_program
+    from graphcal.robot.kinematics import tool_positions
+
+    csv, _, printed = three_stations
+    assert printed.count("  sweeping: smallest clearance") == 2  # planned: each sweep checked, clear
+    held = load_station_program(csv)
+    pos, model = load_positioner(held.positioner), held.programs[0].model()
+    mid = held.stations[:2].mean(axis=0)[None]
+    origin = pos.fixture_points(held.stations[:1], np.zeros(3))
+    dock = tool_positions(model, held.programs[0].joints[-1:])[0]
+    rod_top = pos.fixture_points(mid, origin.d_local[0].T @ (dock - origin.centre[0])).centre[0]
+    centre = pos.fixture_points(mid, GIMBAL).centre[0]
+    target = centre + 0.9 * (rod_top - centre)  # the robot's ball where the rod is at mid-sweep
+    hold = held.moves[0].retract[-1]
+    q = least_squares(lambda x: tool_positions(model, x[None])[0] - target, hold).x
+    lines = csv.read_text().splitlines()
+    rows = [k for k, ln in enumerate(lines) if ln and not ln.startswith(("#", "q1,"))]
+    joints = [[float(v) for v in lines[k].split(",")[:6]] for k in rows]
+    pair = next(i for i in range(1, len(rows)) if joints[i] == joints[i - 1] and ",-1," in lines[rows[i]]
+                and lines[rows[i]].split(",")[6] in ("retract", "approach"))
+    for i in (pair - 1, pair):
+        cells = lines[rows[i]].split(",")
+        lines[rows[i]] = ",".join([*(repr(float(v)) for v in q), *cells[6:]])
+    edited = tmp_path / "held.csv"
+    edited.write_text("\n".join(lines) + "\n")
+    assert main(["check-program", str(edited)]) == 1
+    out = capsys.readouterr().out
+    sweep = next(ln for ln in out.splitlines() if ln.startswith("move station 0 -> 1, sweeping"))
+    assert "smallest clearance -" in sweep and "vs rod)" in sweep, sweep
+    assert "  positioner sweep station 0 -> 1 at e1 " in out and "mm into each other" in out
+    assert "move station 1 -> 2, sweeping: smallest clearance" in out
+    # the same hold pose with the gimbal at either station alone is clear: only the sweep finds it
+    assert all(ln.split("clearance ")[1][0] != "-" for ln in out.splitlines()
+               if ln.startswith(("move station 0 -> 1, leaving", "move station 0 -> 1, arriving")))

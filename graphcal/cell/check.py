@@ -337,6 +337,31 @@ def clearances(model: RobotModel, samples: np.ndarray, fixture: Sequence[float],
     return best, which, pair_names
 
 
+def carried_clearances(model: RobotModel, q: np.ndarray, centres: np.ndarray, docked: np.ndarray, cell: Cell
+                       ) -> tuple[np.ndarray, list[tuple[str, str]]]:
+    """Per sample of a positioner's sweep with the robot holding still at ``q`` (n,) rad, the smallest distance
+    (m) between the robot's bodies and what the positioner carries, and that pair's names: the rod left in
+    its dock, from ``docked`` (S, 3) to the gimbal centre ``centres`` (S, 3) m, and the fixture's stand under
+    the gimbal. The ball has left the dock, so every robot body is checked against both; the robot's bodies
+    against each other and the rest of the cell do not move and are not checked here."""
+    centres, docked = np.atleast_2d(centres).astype(float), np.atleast_2d(docked).astype(float)
+    robot = robot_capsules(model, np.asarray(q, dtype=float)[None], cell)
+    shapes, names = _Shapes(robot), body_names(model)
+    mid, rot, length = _frames(docked, centres)
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    best, pairs = np.full(len(centres), np.inf), [("", "")] * len(centres)
+    for s in range(len(centres)):
+        carried = [("rod", _shape(cell.rod_radius, float(length[s])), coal.Transform3s(rot[s], mid[s]))]
+        carried += [(name, shape, pose) for name, shape, pose, _ in _cell_shapes(cell, centres[s]) if name == "stand"]
+        for k, capsule in enumerate(robot):
+            for name, shape, pose in carried:
+                result.clear()
+                d = coal.distance(shapes.shape(k, 0), shapes.transform(k, 0), shape, pose, request, result)
+                if d < best[s]:
+                    best[s], pairs[s] = d, (names[capsule.body], name)
+    return best, pairs
+
+
 def clear_poses(model: RobotModel, q: np.ndarray, fixture: Sequence[float], cell: Cell,
                 clearance: float = 0.0) -> np.ndarray:
     """The rows of ``q`` (M, n) rad whose every checked pair is more than ``clearance`` m beyond the cell's

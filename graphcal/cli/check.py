@@ -61,7 +61,7 @@ def _check_station_program(args: argparse.Namespace, cell) -> int:
         print(f"station {k}:")
         print("".join(f"  {line}\n" for line in check.report().splitlines()), end="")
     for k, move in enumerate(moves):
-        for what, check in (("leaving", move.leave), ("arriving", move.arrive)):
+        for what, check in move.checks():
             closest = min(check.closest, key=lambda c: c.distance)
             print(f"move station {k} -> {k + 1}, {what}: smallest clearance {closest.distance * 1e3:.1f} mm "
                   f"({closest.first} vs {closest.second})"

@@ -153,7 +153,10 @@ def _station_program(args: argparse.Namespace, model, rod: float, kind: str, opt
                                "--gimbal, --spiral, --cell); nothing written")
     for k, move in enumerate(joined.moves):
         if not move.clean:
-            raise ProgramError(f"the move from station {k} to station {k + 1} collides (listed above) (--station, "
+            what, check = next((w, c) for w, c in move.checks() if not c.clean)
+            worst = min(check.collisions, key=lambda c: c.distance)
+            raise ProgramError(f"the move from station {k} to station {k + 1} collides, {what}: "
+                               f"{worst.describe(check.labels[worst.where])} (all listed above) (--station, "
                                "--cell); nothing written")
     if joined.unreachable and args.strict:
         raise ProgramError(f"{len(joined.unreachable)} of {joined.n_planned} planned target(s) unreachable "
