@@ -424,3 +424,24 @@ def test_the_positioners_sweep_between_stations_is_checked_with_the_robot_holdin
     # the same hold pose with the gimbal at either station alone is clear: only the sweep finds it
     assert all(ln.split("clearance ")[1][0] != "-" for ln in out.splitlines()
                if ln.startswith(("move station 0 -> 1, leaving", "move station 0 -> 1, arriving")))
+
+
+def test_plot_of_a_station_program_draws_every_station(three_stations, tmp_path, capsys):
+    from graphcal.cli import main
+    from graphcal.program.stations import load_station_program
+    from graphcal.report.robot_plots import station_program_figure
+
+    held = load_station_program(three_stations[0])
+    fig = station_program_figure(held)
+    paths, sweep, joints, readings = fig.axes
+    assert [ln.get_label() for ln in paths.get_lines() if ln.get_label().startswith("station")] == [
+        "station 0", "station 1", "station 2"]
+    assert sum(ln.get_label() == "the positioner's sweep" for ln in sweep.get_lines()) == 1
+    assert len(sweep.get_lines()) >= 2 + 1  # two sweeps and the centres
+    np.testing.assert_allclose(readings.get_lines()[0].get_ydata()[-1], np.degrees(held.stations[-1, 0]))
+    assert len(joints.get_lines()[0].get_ydata()) == held.n_targets == 532
+    argv = ["program", "--robot", "irb6640", "--positioner", "positioner2", *THREE, "--gimbal", "0.15,0,0.1",
+            *COARSE, "--plot", str(tmp_path / "p.png")]
+    assert main(argv) == 0
+    assert "p.png: the program over 3 station(s) of positioner positioner2" in capsys.readouterr().out
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

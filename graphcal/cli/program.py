@@ -201,10 +201,10 @@ def _station_files(args: argparse.Namespace, joined, recording, experiment) -> t
         notes[args.csv] = f"{joined.n_targets} targets (rad) over {where}, with station and e columns"
     if args.plot is not None:
         from graphcal.figures import figure_png
-        from graphcal.report.robot_plots import program_figure
+        from graphcal.report.robot_plots import station_program_figure
 
-        outputs[args.plot] = figure_png(program_figure(joined.programs[0]))
-        notes[args.plot] = "station 0's program"
+        outputs[args.plot] = figure_png(station_program_figure(joined))
+        notes[args.plot] = f"the program over {where}"
     return outputs, notes
 
 

@@ -209,6 +209,12 @@ class StationProgram(Reportable):
         return (np.array(joints), tuple(kinds), np.array(spiral), np.array(target), np.array(wrist),
                 np.array(passes), np.array(station), np.array(e), notes)
 
+    def readings(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per target in the order run (as :meth:`combined`'s), its station (N,) and the positioner's readings
+        ``e`` (N, m) rad."""
+        rows = self._rows()
+        return rows[6], rows[7]
+
     def combined(self) -> Program:
         """The whole run as one :class:`Program` (station 0's fixture; every station's spirals numbered on,
         targets in run order): what the RAPID module runs."""

@@ -28,12 +28,14 @@ import numpy as np
 from graphcal.figures import figure_png, new_figure
 from graphcal.io import atomic_write
 from graphcal.robot.kinematics import forward, link_frames
+from graphcal.robot.positioner import load_positioner
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from graphcal.program.program import Program
+    from graphcal.program.stations import StationProgram
     from graphcal.robot.model import RobotModel
 
 #: Colours: one per spiral (cycled), transport, dock, robot, unreachable targets.
@@ -248,6 +250,63 @@ def program_figure(program: "Program", pose: int | None = None, spiral: int = 0,
     ax.set_ylabel("tilt of the tool z axis from the rod [rad]")
     ax.set_title("cardan joint: tool re-orientation along the program")
     ax.legend(fontsize=7, loc="upper right")
+    return fig
+
+
+def station_program_figure(held: "StationProgram", model: "RobotModel | None" = None) -> Figure:
+    """Four panels of a program over positioner stations: every station's ball path and sphere (one colour
+    each) with the robot at station 0's middle target; the gimbal's centres and the positioner's sweeps
+    between them (straight in its joints); the robot's joints and the positioner's readings along the whole
+    run, the stations shaded."""
+    model = held.programs[0].model() if model is None else model
+    pos = load_positioner(held.positioner)
+    centres = held.centres()
+    fig = new_figure(13.0, 10.0)
+    colours = [SPIRAL_COLOURS[k % len(SPIRAL_COLOURS)] for k in range(held.n_stations)]
+
+    ax = fig.add_subplot(2, 2, 1, projection="3d")
+    first = held.programs[0]
+    points = [draw_robot(ax, model, first.joints[first.n_targets // 2], label="robot at station 0")]
+    for k, (program, colour) in enumerate(zip(held.programs, colours, strict=True)):
+        pts = forward(model, program.joints)[:, :3, 3]
+        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "-", color=colour, lw=0.9, label=f"station {k}")
+        points.append(pts)
+    _set_equal(ax, np.vstack(points))
+    _label3d(ax)
+    ax.view_init(elev=25, azim=-60)
+    ax.set_title(f"{held.robot}: {held.n_stations} stations of positioner {pos.name}, {held.n_targets} targets")
+    ax.legend(loc="upper left", fontsize=7)
+
+    ax = fig.add_subplot(2, 2, 2, projection="3d")
+    spheres = [draw_sphere(ax, c, held.rod_length, colour=colour) for c, colour in zip(centres, colours, strict=True)]
+    for k in range(1, held.n_stations):
+        e = held.stations[k - 1] + np.linspace(0.0, 1.0, 60)[:, None] * (held.stations[k] - held.stations[k - 1])
+        path = pos.fixture_points(e, held.gimbal).centre
+        ax.plot(path[:, 0], path[:, 1], path[:, 2], "-", color="k", lw=1.2,
+                label="the positioner's sweep" if k == 1 else None)
+    ax.plot(centres[:, 0], centres[:, 1], centres[:, 2], "o", color="k", ms=4)
+    _set_equal(ax, np.vstack(spheres))
+    _label3d(ax)
+    ax.set_title("the gimbal at every station and between them")
+    unique = dict(zip(*reversed(ax.get_legend_handles_labels()), strict=True))  # one "fixture" for the stations
+    ax.legend(list(unique.values()), list(unique), loc="upper left", fontsize=7)
+
+    station, readings = held.readings()
+    joints = held.combined().joints
+    index = np.arange(len(station))
+    for col, (values, what, unit) in enumerate(((joints, "q", "joint position [rad]"),
+                                                (np.degrees(readings), "e", "positioner reading [deg]"))):
+        ax = fig.add_subplot(2, 2, 3 + col)
+        for j in range(values.shape[1]):
+            ax.plot(index, values[:, j], lw=1.0, label=f"{what}{j + 1}")
+        for k, colour in enumerate(colours):
+            rows = np.flatnonzero(station == k)
+            ax.axvspan(rows[0] - 0.5, rows[-1] + 0.5, color=colour, alpha=0.08, lw=0)
+        ax.set_xlabel("target index (the whole run; shaded: one station each, with the move to it)")
+        ax.set_ylabel(unit)
+        ax.legend(ncol=6, fontsize=7, loc="upper right")
+    fig.axes[2].set_title("robot joints along the run")
+    fig.axes[3].set_title("positioner readings along the run")
     return fig
 
 
