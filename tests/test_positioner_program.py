@@ -369,6 +369,13 @@ def test_the_solve_holds_what_the_stations_cannot_identify_with_its_tie(three_st
     # an explicit choice still wins: --free pos_rz is the user's (and refused as rank-deficient, named)
     assert "pos_rz" in decide_setup(load_dataset(out), SolveOptions(free=("pos_rz",))).layout.positioner
     one_line_error(capsys, ["solve", out, "--free", "pos_rz"], "pos_rz")
+    # the positioner's encoders' noise blurs no exact dependency: the readings judged at their stations
+    noisy = tmp_path / "noisy"
+    assert main(["simulate", str(noisy), "--program", str(csv), "--errors", ERRORS, "--positioner-noise",
+                 "3e-4"]) == 0
+    assert main(["solve", str(noisy), "--json", str(tmp_path / "noisy.json")]) == 0
+    rows = json.loads((tmp_path / "noisy.json").read_text())["positioner"]["parameters"]
+    assert rows["pos_ry"]["fixed"] and rows["pos_rz"]["fixed"] and not rows["pos_rx"]["fixed"]
     # one station: nothing of the positioner moves the gimbal centre apart from its coordinates, all held, named
     held3 = load_station_program(csv)
     one = StationProgram(held3.positioner, held3.gimbal, held3.stations[:1], held3.programs[:1]).write_csv(

@@ -59,6 +59,33 @@ def data_fixed(dataset: Dataset, options: SolveOptions) -> ChosenFixed:
     return choose_from_data(dataset, options, jacobians)
 
 
+#: readings (rad) within this, or 6 of the encoders' stds, of a station's first reading are at that station
+STATION_TOLERANCE = 1e-4
+
+
+def at_stations(dataset: Dataset) -> Dataset:
+    """``dataset`` with each pose's positioner readings replaced by its station's mean and no encoder noise:
+    poses whose readings are all within :data:`STATION_TOLERANCE` (or 6 of ``[positioner] noise_sigma``) of
+    a station's first reading are at that station, the others each a station of their own."""
+    if dataset.e is None or not len(dataset.e):
+        return dataset
+    e = np.asarray(dataset.e, dtype=float)
+    sigma = np.asarray(dataset.positioner_noise or (0.0,) * e.shape[1], dtype=float)
+    sigma = np.broadcast_to(sigma, (e.shape[1],))
+    tolerance = np.maximum(STATION_TOLERANCE, 6.0 * sigma)
+    first: list[np.ndarray] = []
+    station = np.empty(len(e), dtype=int)
+    for i, row in enumerate(e):
+        near = np.flatnonzero(np.all(np.abs(np.array(first) - row) <= tolerance, axis=1)) if first else []
+        if len(near):
+            station[i] = near[0]
+        else:
+            station[i] = len(first)
+            first.append(row)
+    means = np.array([e[station == k].mean(axis=0) for k in range(len(first))])
+    return replace(dataset, e=means[station], positioner_noise=(0.0,) * e.shape[1])
+
+
 def positioner_data_fixed(dataset: Dataset, options: SolveOptions, model: RobotModel,
                           chosen: ChosenFixed | None = None) -> dict[str, str]:
     """The positioner parameters ``dataset``'s poses cannot identify beside the robot's free set, each with
@@ -66,11 +93,14 @@ def positioner_data_fixed(dataset: Dataset, options: SolveOptions, model: RobotM
     whitened Jacobian at the start (no weak prior), the fixture coordinates and the robot's free parameters
     admitted first, so the positioner's placement rotations are the first to be held. Only exact dependencies
     count (to the solve's rank tolerance): a direction the stations see weakly stays free, its std saying
-    how weakly. Empty without a positioner, when its fixed set is given (``options.positioner_fixed``), or
-    when nothing of it is free; a parameter ``options.free`` names is never chosen."""
+    how weakly. The dependencies are judged with the readings at their stations (:func:`at_stations`) and
+    without the encoders' noise in the noise model (whose derivative on the positioner's joint motion, times
+    the residuals at the start, would blur an exact one). Empty without a positioner, when its fixed set is
+    given (``options.positioner_fixed``), or when nothing of it is free; a parameter ``options.free`` names is
+    never chosen."""
     if dataset.positioner is None or options.positioner_fixed is not None:
         return {}
-    setup = settle(dataset, options, model, chosen=chosen, check_scale=False)
+    setup = settle(at_stations(dataset), options, model, chosen=chosen, check_scale=False)
     if not setup.layout.positioner:
         return {}
     problem = build(setup)
