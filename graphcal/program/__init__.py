@@ -4,5 +4,6 @@ sphere), ``tracking`` (the IK that follows them target by target) and ``chains``
 (scattered poses toured) with ``moves`` and ``configurations``, ``docking`` (the moves between passes),
 ``collision`` (checked and re-planned in the cell), ``compensate``, ``rapid``, ``rapid_record``,
 ``recording`` and ``urscript`` (controller programs that record), ``program`` (:class:`Program`),
-``stations`` (one program over a positioner's stations, the moves between them).
+``stations`` (one program over a positioner's stations) and ``station_moves`` (the moves between them,
+checked).
 """
