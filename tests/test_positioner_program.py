@@ -309,7 +309,7 @@ def test_check_program_checks_every_station_and_every_move_between_them(three_st
     assert held.n_targets == 532
     assert main(["check-program", str(csv)]) == 0
     out = capsys.readouterr().out
-    assert out.count("collisions: none") == 3 and out.count("move station") == 4
+    assert out.count("collisions: none") == 3 and out.count("move station") == 6  # leaving, sweeping, arriving
     # a lamp hung where the ball reaches station 1's dock: its program and the moves to and from it collide
     lamp = tmp_path / "cell.toml"
     lamp.write_text('[[box]]\nname = "lamp"\nmin = [1.50, -0.11, 1.13]\nmax = [1.58, -0.03, 1.21]\n')
@@ -345,3 +345,122 @@ def test_the_positioner_noise_goes_into_the_prediction_and_the_recording_experim
     assert load_dataset(tmp_path).positioner_noise == (3e-4, 3e-4)
     one_line_error(capsys, ["program", "--positioner-noise", "1e-4", "--csv", tmp_path / "x.csv"],
                    "--positioner-noise", "for a gimbal on --positioner")
+
+
+def test_the_solve_holds_what_the_stations_cannot_identify_with_its_tie(three_stations, tmp_path, capsys):
+    """No --fix: the solve finds pos_ry, pos_rz unidentifiable from three stations, holds them with their tie
+    and recovers the robot and the positioner; one station holds more, each named."""
+    import json
+
+    from graphcal.cli import main
+    from graphcal.data.dataset import load_dataset
+    from graphcal.estimation.graph import decide_setup
+    from graphcal.estimation.options import SolveOptions
+    from graphcal.program.stations import StationProgram, load_station_program
+
+    csv, _, _ = three_stations
+    out = tmp_path / "sim"
+    assert main(["simulate", str(out), "--program", str(csv), "--errors", ERRORS, "--noise", "0"]) == 0
+    result = tmp_path / "result.json"
+    assert main(["solve", str(out), "--json", str(result)]) == 0
+    printed = capsys.readouterr().out
+    data = json.loads(result.read_text())
+    truth = json.loads((out / "truth.json").read_text())
+    assert data["converged"]
+    rows = data["positioner"]["parameters"]
+    free = [n for n, r in rows.items() if not r["fixed"]]
+    assert free == ["pos_a1", "pos_alpha1", "pos_x", "pos_y", "pos_z", "pos_rx"]
+    err = max(abs(rows[n]["estimate"] - truth["positioner"]["parameters"][n]) for n in free)
+    robot = np.abs(np.array(data["dh"]) - np.array(truth["dh"])).max()
+    assert err < 1e-6 and robot < 1e-6, (err, robot)
+    assert data["options"]["positioner_fixed"][-2:] == ["pos_ry", "pos_rz"]
+    assert all(f"{n} (not identifiable from these poses: {n} ~ fixture0_x" in printed for n in ("pos_ry", "pos_rz"))
+    setup = decide_setup(load_dataset(out))
+    held = {f.name: f for f in setup.positioner_fixed}
+    assert held["pos_ry"].source == held["pos_rz"].source == "data" and " ~ " in held["pos_ry"].reason
+    # an explicit choice still wins: --free pos_rz is the user's (and refused as rank-deficient, named)
+    assert "pos_rz" in decide_setup(load_dataset(out), SolveOptions(free=("pos_rz",))).layout.positioner
+    one_line_error(capsys, ["solve", out, "--free", "pos_rz"], "pos_rz")
+    # the positioner's encoders' noise blurs no exact dependency: the readings judged at their stations
+    noisy = tmp_path / "noisy"
+    assert main(["simulate", str(noisy), "--program", str(csv), "--errors", ERRORS, "--positioner-noise",
+                 "3e-4"]) == 0
+    assert main(["solve", str(noisy), "--json", str(tmp_path / "noisy.json")]) == 0
+    rows = json.loads((tmp_path / "noisy.json").read_text())["positioner"]["parameters"]
+    assert rows["pos_ry"]["fixed"] and rows["pos_rz"]["fixed"] and not rows["pos_rx"]["fixed"]
+    # one station: nothing of the positioner moves the gimbal centre apart from its coordinates, all held, named
+    held3 = load_station_program(csv)
+    one = StationProgram(held3.positioner, held3.gimbal, held3.stations[:1], held3.programs[:1]).write_csv(
+        tmp_path / "one.csv")
+    assert main(["simulate", str(tmp_path / "one"), "--program", str(one), "--noise", "0"]) == 0
+    capsys.readouterr()
+    single = decide_setup(load_dataset(tmp_path / "one"))
+    data_held = [f.name for f in single.positioner_fixed if f.source == "data"]
+    assert set(data_held) > {"pos_ry", "pos_rz"} and all(" ~ " in f.reason for f in single.positioner_fixed
+                                                          if f.source == "data")
+    assert single.layout.positioner == () and len(data_held) == 8  # one gimbal centre: the positioner is still
+
+
+def test_the_positioners_sweep_between_stations_is_checked_with_the_robot_holding(three_stations, tmp_path,
+                                                                                  capsys):
+    """The robot holds where the rod, left in its dock and carried by the positioner, passes midway between
+    stations 0 and 1 (clear at both stations): check-program samples the sweep and refuses it, naming the
+    move, the readings there and the bodies."""
+    from scipy.optimize import least_squares
+
+    from graphcal.cli import main
+    from graphcal.program.stations import load_station_program
+    from graphcal.robot.kinematics import tool_positions
+
+    csv, _, printed = three_stations
+    assert printed.count("  sweeping: smallest clearance") == 2  # planned: each sweep checked, clear
+    held = load_station_program(csv)
+    pos, model = load_positioner(held.positioner), held.programs[0].model()
+    mid = held.stations[:2].mean(axis=0)[None]
+    origin = pos.fixture_points(held.stations[:1], np.zeros(3))
+    dock = tool_positions(model, held.programs[0].joints[-1:])[0]
+    rod_top = pos.fixture_points(mid, origin.d_local[0].T @ (dock - origin.centre[0])).centre[0]
+    centre = pos.fixture_points(mid, GIMBAL).centre[0]
+    target = centre + 0.9 * (rod_top - centre)  # the robot's ball where the rod is at mid-sweep
+    hold = held.moves[0].retract[-1]
+    q = least_squares(lambda x: tool_positions(model, x[None])[0] - target, hold).x
+    lines = csv.read_text().splitlines()
+    rows = [k for k, ln in enumerate(lines) if ln and not ln.startswith(("#", "q1,"))]
+    joints = [[float(v) for v in lines[k].split(",")[:6]] for k in rows]
+    pair = next(i for i in range(1, len(rows)) if joints[i] == joints[i - 1] and ",-1," in lines[rows[i]]
+                and lines[rows[i]].split(",")[6] in ("retract", "approach"))
+    for i in (pair - 1, pair):
+        cells = lines[rows[i]].split(",")
+        lines[rows[i]] = ",".join([*(repr(float(v)) for v in q), *cells[6:]])
+    edited = tmp_path / "held.csv"
+    edited.write_text("\n".join(lines) + "\n")
+    assert main(["check-program", str(edited)]) == 1
+    out = capsys.readouterr().out
+    sweep = next(ln for ln in out.splitlines() if ln.startswith("move station 0 -> 1, sweeping"))
+    assert "smallest clearance -" in sweep and "vs rod)" in sweep, sweep
+    assert "  positioner sweep station 0 -> 1 at e1 " in out and "mm into each other" in out
+    assert "move station 1 -> 2, sweeping: smallest clearance" in out
+    # the same hold pose with the gimbal at either station alone is clear: only the sweep finds it
+    assert all(ln.split("clearance ")[1][0] != "-" for ln in out.splitlines()
+               if ln.startswith(("move station 0 -> 1, leaving", "move station 0 -> 1, arriving")))
+
+
+def test_plot_of_a_station_program_draws_every_station(three_stations, tmp_path, capsys):
+    from graphcal.cli import main
+    from graphcal.program.stations import load_station_program
+    from graphcal.report.robot_plots import station_program_figure
+
+    held = load_station_program(three_stations[0])
+    fig = station_program_figure(held)
+    paths, sweep, joints, readings = fig.axes
+    assert [ln.get_label() for ln in paths.get_lines() if ln.get_label().startswith("station")] == [
+        "station 0", "station 1", "station 2"]
+    assert sum(ln.get_label() == "the positioner's sweep" for ln in sweep.get_lines()) == 1
+    assert len(sweep.get_lines()) >= 2 + 1  # two sweeps and the centres
+    np.testing.assert_allclose(readings.get_lines()[0].get_ydata()[-1], np.degrees(held.stations[-1, 0]))
+    assert len(joints.get_lines()[0].get_ydata()) == held.n_targets == 532
+    argv = ["program", "--robot", "irb6640", "--positioner", "positioner2", *THREE, "--gimbal", "0.15,0,0.1",
+            *COARSE, "--plot", str(tmp_path / "p.png")]
+    assert main(argv) == 0
+    assert "p.png: the program over 3 station(s) of positioner positioner2" in capsys.readouterr().out
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

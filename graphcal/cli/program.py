@@ -153,7 +153,10 @@ def _station_program(args: argparse.Namespace, model, rod: float, kind: str, opt
                                "--gimbal, --spiral, --cell); nothing written")
     for k, move in enumerate(joined.moves):
         if not move.clean:
-            raise ProgramError(f"the move from station {k} to station {k + 1} collides (listed above) (--station, "
+            what, check = next((w, c) for w, c in move.checks() if not c.clean)
+            worst = min(check.collisions, key=lambda c: c.distance)
+            raise ProgramError(f"the move from station {k} to station {k + 1} collides, {what}: "
+                               f"{worst.describe(check.labels[worst.where])} (all listed above) (--station, "
                                "--cell); nothing written")
     if joined.unreachable and args.strict:
         raise ProgramError(f"{len(joined.unreachable)} of {joined.n_planned} planned target(s) unreachable "
@@ -178,8 +181,12 @@ def _station_files(args: argparse.Namespace, joined, recording, experiment) -> t
     where = f"{joined.n_stations} station(s) of positioner {args.positioner}"
     if recording is not None:
         from graphcal.cli.plan import noise_value
+        from graphcal.studies.planning import station_held
 
-        outputs[experiment] = joined.experiment(noise_value(args.noise), recording, args.positioner_noise or 0.0)
+        held = station_held(list(joined.programs), joined.positioner, joined.stations, joined.gimbal,
+                            args.positioner_noise or 0.0)
+        outputs[experiment] = joined.experiment(noise_value(args.noise), recording, args.positioner_noise or 0.0,
+                                                held)
         notes[experiment] = (f"the experiment to start graphcal record with (--listen {recording.address}, the "
                              "address the robot connects to), the gimbal on the positioner")
         outputs[args.rapid] = joined.recording(recording, args.module)
@@ -194,10 +201,10 @@ def _station_files(args: argparse.Namespace, joined, recording, experiment) -> t
         notes[args.csv] = f"{joined.n_targets} targets (rad) over {where}, with station and e columns"
     if args.plot is not None:
         from graphcal.figures import figure_png
-        from graphcal.report.robot_plots import program_figure
+        from graphcal.report.robot_plots import station_program_figure
 
-        outputs[args.plot] = figure_png(program_figure(joined.programs[0]))
-        notes[args.plot] = "station 0's program"
+        outputs[args.plot] = figure_png(station_program_figure(joined))
+        notes[args.plot] = f"the program over {where}"
     return outputs, notes
 
 

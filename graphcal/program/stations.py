@@ -20,7 +20,10 @@ Every jointtarget carries the positioner's readings of its moment
 the cell like the rest of the program: the retract with the gimbal at the
 station it leaves, the joint move and the approach with the gimbal where the
 positioner has put it (the rod in the next station's dock), so the robot's
-pose while the positioner moves is checked against the gimbal at both ends.
+pose while the positioner moves is checked against the gimbal at both ends;
+and the positioner's sweep between them with the robot holding, the rod
+left in its dock and the stand carried with the gimbal
+(:mod:`graphcal.program.station_moves`).
 
 The program CSV (:meth:`StationProgram.csv`, read by
 :func:`load_station_program`) is a program CSV with the columns ``station``,
@@ -36,11 +39,11 @@ import math
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from graphcal.cell.check import DEFAULT_STEP, check_motion
+from graphcal.cell.check import DEFAULT_STEP
 from graphcal.cell.description import load_cell
 from graphcal.io import atomic_write, read_text
 from graphcal.lazy import pandas as pd
@@ -51,6 +54,7 @@ from graphcal.program.program import Program, load_program
 from graphcal.program.rapid import rapid_module
 from graphcal.program.rapid_record import recording_module
 from graphcal.program.recording import RecordOptions, experiment_toml
+from graphcal.program.station_moves import StationMove, checked_move
 from graphcal.program.tracking import Unreachable
 from graphcal.protocol import Reportable
 from graphcal.robot.files import looks_like_path
@@ -68,23 +72,6 @@ CENTRE_TOLERANCE = 1e-6
 READING_TOLERANCE = 1e-9
 #: most stations a station program CSV holds
 MAX_STATIONS = 1000
-
-
-@dataclass(frozen=True, eq=False)
-class StationMove:
-    """The move from one station to the next: ``retract`` (r, n) rad from the end dock of the station it
-    leaves, ``approach`` (a, n) rad to the start dock of the next (in the order run), and their checks in the
-    cell (``leave``: the retract with the gimbal at the station left; ``arrive``: the joint move and the
-    approach with the gimbal at the next station); None when not checked."""
-
-    retract: np.ndarray
-    approach: np.ndarray
-    leave: CollisionCheck | None = None
-    arrive: CollisionCheck | None = None
-
-    @property
-    def clean(self) -> bool:
-        return all(c is None or c.clean for c in (self.leave, self.arrive))
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,6 +189,12 @@ class StationProgram(Reportable):
         return (np.array(joints), tuple(kinds), np.array(spiral), np.array(target), np.array(wrist),
                 np.array(passes), np.array(station), np.array(e), notes)
 
+    def readings(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per target in the order run (as :meth:`combined`'s), its station (N,) and the positioner's readings
+        ``e`` (N, m) rad."""
+        rows = self._rows()
+        return rows[6], rows[7]
+
     def combined(self) -> Program:
         """The whole run as one :class:`Program` (station 0's fixture; every station's spirals numbered on,
         targets in run order): what the RAPID module runs."""
@@ -230,9 +223,7 @@ class StationProgram(Reportable):
             lines.append(f"move station {k} -> {k + 1}: {len(move.retract)} retract target(s) at station {k}, the "
                          f"positioner moves with the robot still, {len(move.approach)} approach target(s) at "
                          f"station {k + 1}")
-            for what, check in (("leaving", move.leave), ("arriving", move.arrive)):
-                if check is None:
-                    continue
+            for what, check in move.checks():
                 closest = min(check.closest, key=lambda c: c.distance)
                 lines.append(f"  {what}: smallest clearance {closest.distance * 1e3:.1f} mm ({closest.first} vs "
                              f"{closest.second}){'' if check.clean else f', {len(check.collisions)} collision(s)'}")
@@ -278,13 +269,14 @@ class StationProgram(Reportable):
         return {int(k) + 1: f"graphcal: leave the ball-bar in its dock; station {int(station[k + 1])} next"
                 for k in np.flatnonzero(station[1:] != station[:-1])}
 
-    def experiment(self, noise: float | Sequence[float], options: RecordOptions, positioner_noise: float = 0.0
-                   ) -> str:
+    def experiment(self, noise: float | Sequence[float], options: RecordOptions, positioner_noise: float = 0.0,
+                   held: tuple[tuple[str, ...], Mapping[str, str]] | None = None) -> str:
         """The experiment.toml to start ``graphcal record`` with (:func:`~graphcal.program.recording.experiment_toml`):
         the gimbal point on the positioner, the rows carrying its readings, ``positioner_noise`` (rad) its
-        encoders' noise."""
+        encoders' noise, ``held`` the positioner's held set and the ties of those the stations cannot identify
+        (:func:`graphcal.studies.planning.station_held`)."""
         return experiment_toml(self.programs[0], noise, options,
-                               positioner=(self.positioner, self.gimbal, positioner_noise))
+                               positioner=(self.positioner, self.gimbal, positioner_noise), positioner_held=held)
 
     def csv(self) -> str:
         """The program CSV: a program CSV (:meth:`Program.csv`) with ``station`` and ``e1 .. em`` (rad)."""
@@ -374,27 +366,10 @@ def join_stations(programs: Sequence[Program], positioner: str, stations: Sequen
                 f"the start dock of station {k}", why_a)
             raise ProgramError(f"station {k - 1} -> {k}: {which}: {why}; the robot cannot move clear of the "
                                "ball-bar while the positioner moves (other stations, or another dock direction)")
-        moves.append(checked_move(programs, centres, k, retract, approach[::-1], model, cell))
+        moves.append(checked_move(programs, centres, k, retract, approach[::-1], model, cell,
+                                  sweep=(pos, stations, gimbal)))
     return StationProgram(positioner=positioner, gimbal=tuple(gimbal), stations=stations, programs=tuple(programs),
                           moves=tuple(moves))
-
-
-def checked_move(programs: Sequence[Program], centres: np.ndarray, k: int, retract: np.ndarray, approach: np.ndarray,
-                 model: RobotModel, cell: Cell, step: float = DEFAULT_STEP) -> StationMove:
-    """The move from station ``k - 1`` to station ``k`` (``retract`` and ``approach`` (r, n) rad, in the order
-    run) checked in ``cell``: leaving with the gimbal at ``centres[k - 1]``, arriving (the joint move and the
-    approach, the rod in the next dock) at ``centres[k]``; ``step`` the moves' sampling, rad."""
-    end, start = programs[k - 1].joints[-1], programs[k].joints[0]
-    label = [f"station {k - 1} end dock"] + [f"station {k - 1} retract {j}" for j in range(len(retract))]
-    leave = check_motion(model, np.vstack([end[None], retract]), centres[k - 1], programs[k - 1].rod_length,
-                         cell, labels=label, free=np.arange(len(retract) + 1) > 0, step=step)
-    # run backwards from the next dock: the rod is in that dock while the robot moves to it
-    back = np.vstack([start[None], approach[::-1], retract[-1:]])
-    label = ([f"station {k} start dock"] + [f"station {k} approach {j}" for j in range(len(approach))][::-1]
-             + [f"station {k - 1} last retract (the positioner at station {k})"])
-    arrive = check_motion(model, back, centres[k], programs[k].rod_length, cell, labels=label,
-                          free=np.arange(len(back)) > 0, step=step)
-    return StationMove(retract=retract, approach=approach, leave=leave, arrive=arrive)
 
 
 def check_station_program(held: StationProgram, cell: Cell | Path | str | None = None,
@@ -406,7 +381,9 @@ def check_station_program(held: StationProgram, cell: Cell | Path | str | None =
     model = held.programs[0].model() if model is None else model
     checks = tuple(check_program(p, cell, model, step=step) for p in held.programs)
     centres = held.centres()
-    moves = tuple(checked_move(held.programs, centres, k + 1, m.retract, m.approach, model, cell, step)
+    pos = load_positioner(held.positioner)
+    moves = tuple(checked_move(held.programs, centres, k + 1, m.retract, m.approach, model, cell, step,
+                               sweep=(pos, held.stations, held.gimbal))
                   for k, m in enumerate(held.moves))
     return checks, moves
 
