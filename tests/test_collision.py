@@ -344,6 +344,37 @@ def test_the_check_computes_exactly_what_it_reports():
     assert 5 < len(full.collisions) < len(samples)
 
 
+def test_a_point_against_segments_is_the_segment_distance_bit_for_bit():
+    from graphcal.cell.check import _point_distances, segment_distances
+
+    rng = np.random.default_rng(13)
+    a, b, c = (rng.uniform(-0.5, 0.5, (500, 3)) for _ in range(3))
+    b[:40] = a[:40]  # a sphere's segment is a point
+    c[40:60] = a[40:60]  # the point at a segment's end
+    assert np.array_equal(_point_distances(a, b, c), segment_distances(a, b, c, c))
+
+
+@pytest.mark.parametrize("within", [None, 0.0, 0.02])
+def test_the_screen_of_clear_poses_finds_what_every_distance_finds(within):
+    """Poses clear of the cell, as a program's are: most pairs' bounding spheres are far apart, and the pairs
+    they leave out change neither a sample's closest pair within the screen nor a group's closest sample."""
+    from graphcal.cell.check import clearances
+
+    model = load_robot("irb140")
+    home = np.array([0.3, 0.2, 0.1, 0.5, 0.8, 0.0])
+    q = home + np.random.default_rng(9).uniform(-0.6, 0.6, (400, 6))
+    fixture, cell = (0.45, 0.1, 0.15), load_cell(None)
+    groups = np.repeat([0, 1, 2, 3], 100)
+    full, which, _ = clearances(model, q, fixture, cell, broad_phase=False)
+    screened, which_screened, _ = clearances(model, q, fixture, cell, within=within,
+                                             closest_of=None if within is None else groups)
+    keep = np.ones(len(q), dtype=bool) if within is None else full <= within
+    for g in range(4):  # each group's closest sample
+        keep[np.flatnonzero(groups == g)[np.argmin(full[groups == g])]] = True
+    assert np.array_equal(screened[keep], full[keep]) and np.array_equal(which_screened[keep], which[keep])
+    assert (screened[~keep] > (within or 0.0)).all() and (full > 0).mean() > 0.5
+
+
 def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, capsys):
     path = _program(tmp_path, [CLEAR, FLOOR_HIT, CLEAR], _fixture(FLOOR_HIT))
     bare = tmp_path / "bare.csv"

@@ -398,8 +398,6 @@ def _cell_note(cell: Cell) -> str:
 
 #: slack (m) of the broad phase's bounds against floating-point rounding
 BOUND_SLACK = 1e-9
-#: samples whose capsule pairs are bounded at a time (the arrays of one chunk stay small)
-BOUND_CHUNK = 2048
 
 
 def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -423,29 +421,53 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     return np.linalg.norm(p1 + d1 * s[:, None] - p2 - d2 * t[:, None], axis=1)
 
 
-def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray, np.ndarray]:
+def _point_distances(p1: np.ndarray, q1: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """:func:`segment_distances` of the segments ``p1 -> q1`` (M, 3) from the points ``point`` (M, 3), the same
+    floating-point operations (its case of a second segment that is a point), fewer of them."""
+    d1, r = q1 - p1, p1 - point
+    a, c = np.einsum("ij,ij->i", d1, d1), np.einsum("ij,ij->i", d1, r)
+    point1 = a <= 1e-24
+    s = np.where(point1, 0.0, np.clip(-c / np.where(point1, 1.0, a), 0.0, 1.0))
+    return np.linalg.norm(p1 + d1 * s[:, None] - point, axis=1)
+
+
+def _chunked(distances, *ends: np.ndarray) -> np.ndarray:
+    """``distances(*ends)`` (M,) over :data:`DISTANCE_CHUNK` rows of ``ends`` (each (M, 3)) at a time: the
+    temporaries of one chunk stay in the cache."""
+    out = np.empty(len(ends[0]))
+    for start in range(0, len(out), DISTANCE_CHUNK):
+        rows = slice(start, start + DISTANCE_CHUNK)
+        out[rows] = distances(*(e[rows] for e in ends))
+    return out
+
+
+def _norms(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Lengths of the vectors with components ``x``, ``y``, ``z`` (arrays of one shape)."""
+    return np.sqrt(x * x + y * y + z * z)
+
+
+#: rows of :func:`_chunked`'s segment distances computed at a time
+DISTANCE_CHUNK = 8192
+
+
+def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | None = None,
+            closest_of: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per sample and pair a lower and an upper bound (m) of the distance: the broad phase that spares coal
     the pairs that cannot be the closest, or cannot come within a clearance. Two capsules: the distance of
     their segments less the radii (:func:`segment_distances`); a capsule and the floor: its lowest end less
     its radius (both exact but for :data:`BOUND_SLACK`); a capsule and another obstacle: the distance of its
-    segment from the obstacle's bounding sphere (a lower bound only). A URDF's own shape is unbounded."""
+    segment from the obstacle's bounding sphere (a lower bound only). A URDF's own shape is unbounded.
+
+    Two capsules whose bounding spheres (about their segments' midpoints) show them further apart than the
+    sample's threshold get +inf for both bounds instead (:func:`_thresholds`: ``within``, or the smallest
+    upper bound a row's or, with ``closest_of``, its group's pairs can have): the same pairs come out
+    needed by :func:`_distances` as with every segment distance computed."""
     caps = shapes.capsules
     n = len(caps[0].a) if caps else 0
     capsule = np.array([cap.shape is None for cap in caps], dtype=bool)
     radius = np.array([cap.radius for cap in caps])
-    lower = np.full((n, len(pairs) + len(against_cell)), -np.inf)
+    lower = np.full((len(pairs) + len(against_cell), n), -np.inf)  # a pair's samples in a row, transposed at the end
     upper = np.full(lower.shape, np.inf)
-    both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
-    if both:
-        cols, first, second = (np.array(v) for v in zip(*both, strict=True))
-        for start in range(0, n, BOUND_CHUNK):  # every pair at once, a chunk of samples at a time
-            rows = slice(start, start + BOUND_CHUNK)
-            ends = np.stack([np.stack([cap.a[rows], cap.b[rows]]) for cap in caps])  # (C, 2, m, 3)
-            m = ends.shape[2]
-            gap = segment_distances(*(ends[k, e].reshape(-1, 3) for k, e in ((first, 0), (first, 1), (second, 0),
-                                                                            (second, 1)))).reshape(len(cols), m)
-            gap -= (radius[first] + radius[second])[:, None]
-            lower[rows, cols], upper[rows, cols] = (gap - BOUND_SLACK).T, (gap + BOUND_SLACK).T
     spheres = []  # (column, capsule, obstacle's bounding sphere): their segment distances in one call
     for col, (k, o) in enumerate(against_cell, start=len(pairs)):
         ck, bound = caps[k], obstacles[o][3]
@@ -453,16 +475,48 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray
             continue
         if len(bound) == 1:  # the floor
             gap = np.minimum(ck.a[:, 2], ck.b[:, 2]) - bound[0] - radius[k]
-            lower[:, col], upper[:, col] = gap - BOUND_SLACK, gap + BOUND_SLACK
+            lower[col], upper[col] = gap - BOUND_SLACK, gap + BOUND_SLACK
         else:
             spheres.append((col, k, bound))
     if spheres:
         centres = np.concatenate([np.broadcast_to(bound[0], (n, 3)) for _, _, bound in spheres])
-        gaps = segment_distances(np.concatenate([caps[k].a for _, k, _ in spheres]),
-                                 np.concatenate([caps[k].b for _, k, _ in spheres]), centres, centres).reshape(-1, n)
+        gaps = _chunked(_point_distances, np.concatenate([caps[k].a for _, k, _ in spheres]),
+                        np.concatenate([caps[k].b for _, k, _ in spheres]), centres).reshape(-1, n)
         for (col, k, bound), gap in zip(spheres, gaps, strict=True):
-            lower[:, col] = gap - radius[k] - bound[1] - BOUND_SLACK
-    return lower, upper
+            lower[col] = gap - radius[k] - bound[1] - BOUND_SLACK
+    both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
+    if both:  # one pair at a time: each pair's arrays stay in the cache
+        ends = {k: (caps[k].a.T, caps[k].b.T) for k in {k for _, i, j in both for k in (i, j)}}  # x, y, z rows
+        mid = {k: 0.5 * (a + b) for k, (a, b) in ends.items()}
+        half = {k: 0.5 * _norms(*(b - a)) for k, (a, b) in ends.items()}
+        near = np.empty((len(both), n))  # the midpoints' distances less the radii: at least the gap
+        far = np.empty(near.shape)  # less the half lengths too: at most the gap (no point is further from its midpoint)
+        for p, (_, i, j) in enumerate(both):
+            near[p] = _norms(*(mid[i] - mid[j])) - (radius[i] + radius[j])
+            far[p] = near[p] - half[i] - half[j]
+        limit = _thresholds(np.minimum(upper.min(axis=0), near.min(axis=0)), within, closest_of) + 4 * BOUND_SLACK
+        for p, (col, i, j) in enumerate(both):
+            rows = np.flatnonzero(far[p] <= limit)
+            lower[col], upper[col] = np.inf, np.inf
+            if rows.size:
+                gap = _chunked(segment_distances, caps[i].a[rows], caps[i].b[rows], caps[j].a[rows],
+                               caps[j].b[rows]) - (radius[i] + radius[j])
+                lower[col, rows], upper[col, rows] = gap - BOUND_SLACK, gap + BOUND_SLACK
+    return lower.T, upper.T
+
+
+def _thresholds(nearest: np.ndarray, within: float | None, closest_of: np.ndarray | None) -> np.ndarray:
+    """Per sample the largest distance (m) at which a pair can still be needed by :func:`_distances`, from
+    ``nearest`` (M,), an upper bound of each sample's closest pair: that bound (the closest only), ``within``,
+    or with ``closest_of`` the larger of ``within`` and the smallest bound of the sample's group."""
+    if within is None:
+        return nearest
+    out = np.full(len(nearest), float(within))
+    if closest_of is not None:
+        for group in np.unique(closest_of):
+            rows = closest_of == group
+            out[rows] = max(float(within), float(nearest[rows].min()))
+    return out
 
 
 def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int, closest_only: bool = False,
@@ -478,17 +532,8 @@ def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int, 
     todo = [(0, i, j, None) for i, j in pairs] + [(1, k, None, o) for k, o in against_cell]
     needed = None
     if (closest_only or within is not None) and todo:
-        lower, upper = _bounds(shapes, pairs, obstacles, against_cell)
-        if within is None:
-            needed = lower <= upper.min(axis=1, keepdims=True)
-        else:
-            threshold = np.full(n_samples, float(within))
-            if closest_of is not None:  # at least each group's smallest upper bound
-                row_upper = upper.min(axis=1)
-                for group in np.unique(closest_of):
-                    rows = closest_of == group
-                    threshold[rows] = max(float(within), float(row_upper[rows].min()))
-            needed = lower <= threshold[:, None]
+        lower, upper = _bounds(shapes, pairs, obstacles, against_cell, within, closest_of)
+        needed = lower <= _thresholds(upper.min(axis=1), within, closest_of)[:, None]
     for s in range(n_samples) if needed is None else np.flatnonzero(needed.any(axis=1)):
         cols = range(len(todo)) if needed is None else np.flatnonzero(needed[s])
         tf, body = {}, {}
