@@ -100,20 +100,23 @@ def project_to_sphere(
     converged : (N,) bool array, ``|r| < tol``
     """
     q = np.array(q0, dtype=float)
-    centre = np.broadcast_to(np.asarray(centre, dtype=float), (q.shape[0], 3))
-    radius = np.broadcast_to(np.asarray(radius, dtype=float), (q.shape[0],))
+    one_centre = np.ndim(centre) == 1  # one sphere for every row (the usual case): no per-row copies of it
+    centre = np.asarray(centre, dtype=float) if one_centre else np.broadcast_to(centre, (q.shape[0], 3))
+    one_radius = np.ndim(radius) == 0
+    radius = float(radius) if one_radius else np.broadcast_to(np.asarray(radius, dtype=float), (q.shape[0],))
     r = np.full(q.shape[0], np.inf)
     active = np.arange(q.shape[0])  # the rows not yet on the sphere: a converged row takes no further step
     for it in range(max_iter):
         jac = jacobians(model, q[active], ())
-        diff = jac.position - centre[active]
+        diff = jac.position - (centre if one_centre else centre[active])
         dist = np.linalg.norm(diff, axis=1)
-        r[active] = ra = dist - radius[active]
+        r[active] = ra = dist - (radius if one_radius else radius[active])
         keep = np.abs(ra) >= tol
         if not keep.any():
             break
-        active, diff, dist, ra, jq = active[keep], diff[keep], dist[keep], ra[keep], jac.joints[keep]
-        jr = np.einsum("ni,nij->nj", diff / dist[:, None], jq)
+        # the rows' gradients first, then the rows left of them (the same values as the other way round)
+        jr = np.einsum("ni,nij->nj", diff / dist[:, None], jac.joints)[keep]
+        active, ra = active[keep], ra[keep]
         step = jr * (ra / np.einsum("nj,nj->n", jr, jr))[:, None]
         if within is not None and it in GIVE_UP_AT:
             here = q[active]
