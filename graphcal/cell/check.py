@@ -446,6 +446,8 @@ def _norms(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.sqrt(x * x + y * y + z * z)
 
 
+#: samples whose capsule pairs' midpoints are compared at a time (the arrays of one chunk stay in the cache)
+BOUND_CHUNK = 1024
 #: rows of :func:`_chunked`'s segment distances computed at a time
 DISTANCE_CHUNK = 8192
 
@@ -485,23 +487,24 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | Non
         for (col, k, bound), gap in zip(spheres, gaps, strict=True):
             lower[col] = gap - radius[k] - bound[1] - BOUND_SLACK
     both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
-    if both:  # one pair at a time: each pair's arrays stay in the cache
-        ends = {k: (caps[k].a.T, caps[k].b.T) for k in {k for _, i, j in both for k in (i, j)}}  # x, y, z rows
-        mid = {k: 0.5 * (a + b) for k, (a, b) in ends.items()}
-        half = {k: 0.5 * _norms(*(b - a)) for k, (a, b) in ends.items()}
+    if both:
+        cols, first, second = (np.array(v) for v in zip(*both, strict=True))
+        a, b = (np.stack([getattr(cap, end) for cap in caps]) for end in "ab")  # (C, n, 3)
+        mid = np.ascontiguousarray((0.5 * (a + b)).transpose(2, 0, 1))  # (3, C, n): x, y, z of every capsule
+        half = 0.5 * _norms(*(b - a).transpose(2, 0, 1))  # (C, n)
+        radii = (radius[first] + radius[second])[:, None]
         near = np.empty((len(both), n))  # the midpoints' distances less the radii: at least the gap
-        far = np.empty(near.shape)  # less the half lengths too: at most the gap (no point is further from its midpoint)
-        for p, (_, i, j) in enumerate(both):
-            near[p] = _norms(*(mid[i] - mid[j])) - (radius[i] + radius[j])
-            far[p] = near[p] - half[i] - half[j]
+        for start in range(0, n, BOUND_CHUNK):  # every pair at once, a chunk of samples at a time
+            m = mid[:, :, start:start + BOUND_CHUNK]
+            near[:, start:start + BOUND_CHUNK] = _norms(*(m[:, first] - m[:, second]))
+        near -= radii
+        far = near - half[first] - half[second]  # at most the gap: no point is further from its midpoint
         limit = _thresholds(np.minimum(upper.min(axis=0), near.min(axis=0)), within, closest_of) + 4 * BOUND_SLACK
-        for p, (col, i, j) in enumerate(both):
-            rows = np.flatnonzero(far[p] <= limit)
-            lower[col], upper[col] = np.inf, np.inf
-            if rows.size:
-                gap = _chunked(segment_distances, caps[i].a[rows], caps[i].b[rows], caps[j].a[rows],
-                               caps[j].b[rows]) - (radius[i] + radius[j])
-                lower[col, rows], upper[col, rows] = gap - BOUND_SLACK, gap + BOUND_SLACK
+        pair, row = np.nonzero(far <= limit)
+        gap = _chunked(segment_distances, a[first[pair], row], b[first[pair], row], a[second[pair], row],
+                       b[second[pair], row]) - radii[pair, 0]
+        lower[cols], upper[cols] = np.inf, np.inf
+        lower[cols[pair], row], upper[cols[pair], row] = gap - BOUND_SLACK, gap + BOUND_SLACK
     return lower.T, upper.T
 
 
