@@ -157,3 +157,18 @@ def test_the_fast_cross_product_is_numpys_bit_for_bit():
     stacked, one = rng.normal(size=(7, 6, 3)), rng.normal(size=(7, 1, 3))  # broadcast, as the tracking IK has it
     assert np.array_equal(cross(stacked, one), np.cross(stacked, one))
     assert np.array_equal(cross(a[0], b[0]), np.cross(a[0], b[0]))
+
+
+@pytest.mark.parametrize("spec,tip", [("irb140", None), ("ur5e", None), ("panda", None),
+                                      ("tests/data/mukca/urdf/panda.urdf", "ball_link")])
+def test_tool_points_and_axes_are_one_walk_of_the_two_functions_bit_for_bit(spec, tip):
+    from dataclasses import replace
+
+    from graphcal.robot.kinematics import link_frames, tool_points_and_axes
+
+    model = load_robot(spec, tip=tip)
+    model = replace(model, tool=(0.01, -0.02, 0.15))  # a tool beyond the flange moves the point, not the axis
+    q = np.random.default_rng(4).uniform(model.lower, model.upper, (200, model.n_joints))
+    point, axis = tool_points_and_axes(model, q)
+    assert np.array_equal(point, tool_positions(model, q))
+    assert np.array_equal(axis, link_frames(model, q)[:, -1, :3, 2])

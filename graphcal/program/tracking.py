@@ -51,7 +51,7 @@ from typing import NamedTuple
 import numpy as np
 
 from graphcal.program.spirals import _unit
-from graphcal.robot.kinematics import cross, link_frames, tool_positions
+from graphcal.robot.kinematics import cross, link_frames, tool_points_and_axes, tool_positions
 from graphcal.robot.model import RobotModel
 
 #: Within this distance (rad) of a joint limit the IK's joint regulariser
@@ -369,8 +369,9 @@ def _start_joints(model: RobotModel, position: np.ndarray, axis: np.ndarray, low
 
 def tool_tilts(model: RobotModel, q: np.ndarray, fixture) -> np.ndarray:
     """Angle (N,) rad between the tool z axis and the rod (ball -> fixture) at joint rows ``q`` (N, n)."""
-    rod = _unit(np.asarray(fixture, dtype=float) - tool_positions(model, q))
-    return np.arccos(np.clip(np.sum(link_frames(model, q)[:, -1, :3, 2] * rod, axis=1), -1.0, 1.0))
+    point, axis = tool_points_and_axes(model, q)
+    rod = _unit(np.asarray(fixture, dtype=float) - point)
+    return np.arccos(np.clip(np.sum(axis * rod, axis=1), -1.0, 1.0))
 
 
 def _tool_z(model: RobotModel, q: np.ndarray) -> np.ndarray:

@@ -236,6 +236,15 @@ def geometric_jacobian(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np
     return frames, jac
 
 
+def tool_points_and_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool points (N, 3) m and the last link's z axes (N, 3) for q (N, n_joints) rad, one walk of the chain:
+    the values of :func:`tool_positions` and of ``link_frames(model, q)[:, -1, :3, 2]``."""
+    q = _as_poses(model, q)
+    links: list[tuple[list[np.ndarray], np.ndarray]] = []
+    _, point, _, _ = _walk(model, q, None, links)
+    return point, links[-1][0][2]
+
+
 def tool_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool points (ball centres) in the base frame, (N, 3) in m, for q (N, n_joints) rad."""
     q = _as_poses(model, q)
