@@ -117,6 +117,8 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
             centre = frames[:, i, :3, 3]
             capsules.append(Capsule(i + 1, radius[i + 1], centre, centre))
     capsules.append(Capsule(n + 2, cell.ball_radius, ball, ball))
+    # ends of their own, not views of the frames: the (N, n, 4, 4) frames go when the caller no longer needs them
+    capsules = [Capsule(c.body, c.radius, np.ascontiguousarray(c.a), np.ascontiguousarray(c.b)) for c in capsules]
     return _with_urdf_geometry(model, capsules, frames)
 
 

@@ -501,8 +501,12 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | Non
         far = near - half[first] - half[second]  # at most the gap: no point is further from its midpoint
         limit = _thresholds(np.minimum(upper.min(axis=0), near.min(axis=0)), within, closest_of) + 4 * BOUND_SLACK
         pair, row = np.nonzero(far <= limit)
-        gap = _chunked(segment_distances, a[first[pair], row], b[first[pair], row], a[second[pair], row],
-                       b[second[pair], row]) - radii[pair, 0]
+        gap = np.empty(len(pair))
+        for start in range(0, len(pair), DISTANCE_CHUNK):  # the ends gathered a chunk at a time
+            k = slice(start, start + DISTANCE_CHUNK)
+            one, other, at = first[pair[k]], second[pair[k]], row[k]
+            gap[k] = segment_distances(a[one, at], b[one, at], a[other, at], b[other, at])
+        gap -= radii[pair, 0]
         lower[cols], upper[cols] = np.inf, np.inf
         lower[cols[pair], row], upper[cols[pair], row] = gap - BOUND_SLACK, gap + BOUND_SLACK
     return lower.T, upper.T
