@@ -42,6 +42,10 @@ scipy_linalg = LazyModule("scipy.linalg")
 #: graphcal.robot.ik (the data-chosen fixed set) without needing it, and scipy costs it about 30 MiB.
 scipy_transform = LazyModule("scipy.spatial.transform")
 
+#: the solve (and with it GTSAM), imported when a prediction first solves: ``graphcal program`` predicts a
+#: program of a robot with a default fixed set without it (:func:`graphcal.studies.program_plan.linear_prediction`).
+estimation_solve = LazyModule("graphcal.estimation.solve")
+
 #: urdf_parser_py's modules (and with them lxml), imported when a URDF is read.
 urdf_parser = LazyModule("urdf_parser_py.urdf")
 urdf_xml_reflection = LazyModule("urdf_parser_py.xml_reflection")

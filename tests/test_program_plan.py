@@ -220,3 +220,37 @@ def test_the_tour_turns_every_pose_as_the_single_pose_turn_does():
             together = _near_all(model, poses, h, 0.02)
             np.testing.assert_array_equal(together, np.array([_near(model, p, h, 0.02) for p in poses]))
             assert np.any(together[:, [3, 5]] != poses[:, [3, 5]])
+
+
+@pytest.mark.parametrize("robot", ["irb140", "irb6640"])
+def test_the_linear_prediction_is_the_solves(robot):
+    """graphcal program predicts in numpy what the solve would (the weak priors included): the stds within 1e-10
+    of graphcal's prediction, the same names, rank, condition number and fixed set."""
+    from graphcal.program.scatter import reachable_poses
+    from graphcal.robot.geometry import default_setup
+    from graphcal.studies.program_plan import _poses_program, linear_prediction
+
+    model = load_robot(robot)
+    fixture, rod = ((0.45, 0.10, 0.15), 0.25) if robot == "irb140" else default_setup(model)
+    pool = reachable_poses(model, fixture, rod, 20_000, 0.6)
+    program = _poses_program(robot, fixture, rod, pool[:120], None)
+    want, got = predict(program, noise=1e-4), linear_prediction(program, 1e-4)
+    assert list(got.std) == list(want.std) and got.fixed == want.fixed and got.noise == want.noise
+    assert max(abs(got.std[n] / want.std[n] - 1) for n in want.std) < 1e-10
+    assert (got.rank, got.n_params, got.n_poses) == (want.rank, want.n_params, want.n_poses) == (20, 20, 120)
+    assert abs(got.condition_number / want.condition_number - 1) < 1e-10
+
+
+def test_graphcal_program_predicts_without_loading_gtsam(tmp_path):
+    """The default program of a robot with a default fixed set is planned and predicted without the solve: the
+    process never imports GTSAM (about a tenth of the command's time)."""
+    import subprocess
+    import sys
+
+    script = ("import sys; from graphcal.cli import main; "
+              "code = main(['program', '--robot', 'irb140', '--fixture', '0.45,0.10,0.15', '--rod-length', '0.25', "
+              f"'--poses', '60', '--csv', {str(tmp_path / 'p.csv')!r}]); "
+              "print('gtsam' in sys.modules); sys.exit(code)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "prediction (60 recorded poses" in done.stdout and done.stdout.strip().endswith("False")

@@ -26,7 +26,7 @@ from typing import Any, Mapping, Sequence
 from graphcal.errors import GraphcalError, param
 from graphcal.estimation.identifiability import Observability, observability
 from graphcal.estimation.options import SolveOptions
-from graphcal.estimation.solve import solve
+from graphcal.lazy import estimation_solve
 from graphcal.lazy import pandas as pd
 from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
@@ -130,7 +130,7 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
         dataset = positioner_dataset(sim, progs, positioner, stations, gimbal, positioner_noise)
     else:
         dataset = sim.dataset(exact=True, path="predicted")  # the nominal poses, on the sphere: no noise drawn
-    result = solve(dataset, options)
+    result = estimation_solve.solve(dataset, options)
     if not result.status.ok:
         raise GraphcalError(f"the program cannot identify the free parameters: {result.message}")
     rank = result.rank

@@ -17,7 +17,9 @@ tool, fixture, rod) it
 4. plans those poses as a scattered program (one pass per wrist configuration from the dock through a tour
    back to the dock, :func:`graphcal.studies.pose_bound.planned_choice`), replacing the poses no move reaches
    by the next best of the pool;
-5. predicts the program (:func:`graphcal.studies.planning.predict`) and keeps the prediction's summary in
+5. predicts the program (:func:`linear_prediction`: :func:`graphcal.studies.planning.predict`'s linearised
+   problem in numpy, without the solve and GTSAM where the robot's default fixed set applies) and keeps the
+   prediction's summary in
    :attr:`Program.prediction_note`: the scaled condition number, every std against the bound and against the
    random reference, and, for a tool other than the robot file's, how the tool changes the bound.
 
@@ -36,15 +38,20 @@ import numpy as np
 from graphcal.cell.check import clear_poses
 from graphcal.cell.description import Cell, load_cell
 from graphcal.errors import GraphcalError, param
+from graphcal.estimation.identifiability import observability
+from graphcal.estimation.options import SolveOptions
+from graphcal.estimation.priors import uses_weak_priors, weak_sigma
+from graphcal.estimation.rank import analyse_rank
 from graphcal.program.collision import avoid_collisions
 from graphcal.program.options import DEFAULT_POSES, ProgramError, ProgramOptions
 from graphcal.program.program import Program
 from graphcal.program.scatter import docked, reachable_poses
 from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_fixture_candidates, default_setup
-from graphcal.robot.model import RobotModel, is_angle
+from graphcal.robot.model import RobotModel, default_fixed, is_angle
 from graphcal.studies.planning import Prediction, predict
 from graphcal.studies.pose_bound import TILT_HEADROOM, PoseBound, PoseChooser, planned_choice
+from graphcal.studies.pose_choice import sphere_rows
 from graphcal.studies.spiral_plan import SpiralPlan, plan_spirals
 from graphcal.units import JOINT_NOISE, LINK, POSITION, ROD
 
@@ -99,7 +106,7 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     n_random = max(poses, MIN_RANDOM)
     pick = np.sort(np.random.default_rng(seed + 2).choice(pool.shape[0], n_random, replace=False))
     links = _spec(model, model)[1]  # a URDF chain's tip and base: the spec alone does not load it
-    random = predict(_poses_program(spec, fixture, rod_length, pool[pick], tool, links), noise=noise)
+    random = linear_prediction(_poses_program(spec, fixture, rod_length, pool[pick], tool, links), noise)
     if n_random > poses:
         scale = math.sqrt(n_random / poses)
         random = replace(random, n_poses=poses, std={n: s * scale for n, s in random.std.items()})
@@ -278,7 +285,7 @@ def _predicted(program: Program, ref: Reference, tried: list, robot: str | Robot
                n_draws: int, seed: int, compare_tool: bool, cell: Cell) -> Program:
     """``program`` (as checked and re-planned) with its prediction against ``ref`` (the module's step 5) and
     the default centres ``tried`` before its fixture named in its ``choice_note``."""
-    lines = prediction_lines(predict(program, noise=noise), ref)
+    lines = prediction_lines(linear_prediction(program, noise), ref)
     file_model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     if compare_tool and tool is not None and tuple(tool) != tuple(file_model.tool):
         spec, _ = _spec(robot, file_model)
@@ -292,6 +299,36 @@ def _predicted(program: Program, ref: Reference, tried: list, robot: str | Robot
                                                    for centre, _ in tried)
                  + f", used ({', '.join(f'{c:g}' for c in program.fixture)}) m")
     return replace(program, prediction_note=tuple(lines), choice_note=note)
+
+
+def linear_prediction(program: Program, noise: float | Sequence[float]) -> Prediction:
+    """:func:`graphcal.studies.planning.predict` of ``program`` at joint noise ``noise`` (rad) and the default
+    solve options, without the solve where its fixed set is the robot's default: the same linearised problem
+    in numpy (the whitened sphere rows of :func:`graphcal.studies.pose_choice.sphere_rows`, the weak priors
+    toward nominal on the free robot parameters, the rank check of the rows alone,
+    :func:`graphcal.estimation.rank.analyse_rank`), the stds within 1e-11 of the solve's. Where the fixed set
+    is chosen from the data (a URDF chain without one) or the rows do not determine the free parameters (the
+    solve then holds some of them), :func:`graphcal.studies.planning.predict`."""
+    model = program.model()
+    if model.chain.fixed_from_data:
+        return predict(program, noise=noise)
+    base = set(default_fixed(model))
+    fixed = tuple(n for n in model.parameter_names if n in base)
+    free = [n for n in model.parameter_names if n not in base]
+    names = free + [f"fixture0_{a}" for a in "xyz"]
+    sigma = np.broadcast_to(np.asarray(noise, dtype=float), (model.n_joints,))
+    rows = sphere_rows(model, program.joints[program.recorded], program.fixture, free, sigma)
+    rank = analyse_rank(rows, names)
+    info = rows.T @ rows
+    if uses_weak_priors(model, SolveOptions().weak_priors):
+        info[np.arange(len(free)), np.arange(len(free))] += [weak_sigma(n) ** -2 for n in free]
+    if not rank.full_rank:  # tied at the nominal geometry (a Panda's last links): the solve decides what it holds
+        return predict(program, noise=noise)
+    std = np.sqrt(np.diag(np.linalg.inv(info)))
+    return Prediction(robot=program.robot, n_poses=int(rows.shape[0]), noise=tuple(float(v) for v in sigma),
+                      std={n: float(v) for n, v in zip(names, std, strict=True)}, rank=rank.rank,
+                      n_params=rank.n_params, condition_number=rank.condition_number,
+                      observability=observability(rank.singular_values, rows.shape[0]), fixed=fixed)
 
 
 def prediction_lines(prediction: Prediction, ref: Reference) -> list[str]:
