@@ -57,7 +57,7 @@ class Capsule:
     @property
     def solid(self) -> bool:
         """Whether it is more than a sphere about a joint (a segment of the chain, or a URDF shape)."""
-        return self.shape is not None or bool(np.linalg.norm(self.b - self.a, axis=1).max() > 0)
+        return self.shape is not None or bool(np.any(self.b != self.a))
 
 
 def body_names(model: RobotModel) -> list[str]:
@@ -99,7 +99,7 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
     frames = link_frames(model, q)
     segments = _segments(model, q, frames)
     flange, ball = segments[-1][1], segments[-1][2]
-    last = max(k for k, seg in enumerate(segments[:-1]) if np.linalg.norm(seg[2] - seg[1], axis=1).max() > _SHORT)
+    last = max(k for k, seg in enumerate(segments[:-1]) if _longest(seg[1], seg[2]) > _SHORT)
     body, start, end = segments[last]
     length = np.linalg.norm(end - start, axis=1)[:, None]
     if body == n and length.min() > radius[n]:  # the last link's round end sits on the flange face, not beyond it
@@ -109,8 +109,7 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
         segments[-1] = (n + 1, flange + cell.tool_radius * (ball - flange) / reach, ball)
     else:
         segments.pop()
-    capsules = [Capsule(body, radius[body], a, b) for body, a, b in segments
-                if np.linalg.norm(b - a, axis=1).max() > _SHORT]
+    capsules = [Capsule(body, radius[body], a, b) for body, a, b in segments if _longest(a, b) > _SHORT]
     with_length = {c.body for c in capsules}
     for i in range(n):  # a link with no length of its own: a sphere about its joint
         if i + 1 not in with_length:
@@ -120,6 +119,12 @@ def robot_capsules(model: RobotModel, q: np.ndarray, cell: Cell) -> list[Capsule
     # ends of their own, not views of the frames: the (N, n, 4, 4) frames go when the caller no longer needs them
     capsules = [Capsule(c.body, c.radius, np.ascontiguousarray(c.a), np.ascontiguousarray(c.b)) for c in capsules]
     return _with_urdf_geometry(model, capsules, frames)
+
+
+def _longest(a: np.ndarray, b: np.ndarray) -> float:
+    """The longest of the segments ``a -> b`` (each (N, 3), m)."""
+    d = b - a
+    return float(np.sqrt(np.einsum("ij,ij->i", d, d).max())) if len(d) else 0.0
 
 
 def _with_urdf_geometry(model: RobotModel, capsules: list[Capsule], frames: np.ndarray) -> list[Capsule]:
