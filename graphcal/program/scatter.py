@@ -40,9 +40,9 @@ from graphcal.program.moves import solve_moves
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.passes import flipped_wrist
 from graphcal.program.program import Program
-from graphcal.program.tracking import Unreachable, tool_tilts, track_ik
+from graphcal.program.tracking import Unreachable, tilts_of, tool_tilts, track_ik
 from graphcal.robot.ik import project_to_sphere
-from graphcal.robot.kinematics import link_frames, tool_positions
+from graphcal.robot.kinematics import link_frames, tool_points_and_axes, tool_positions
 from graphcal.robot.model import RobotModel
 
 #: how many kept poses a pose is tried from (each time the nearest not yet tried) before it is left out
@@ -66,8 +66,9 @@ def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: flo
         q, on = project_to_sphere(model, draws[start:start + DRAW_CHUNK], np.asarray(fixture, dtype=float),
                                   rod_length, within=within)
         q = q[on & model.within_limits(q, tol=-limit_margin)]
-        q = q[tool_positions(model, q)[:, 2] > floor]  # the tests one after another, each on the rows left
-        q = q[tool_tilts(model, q, fixture) <= cardan_limit]
+        point, axis = tool_points_and_axes(model, q)  # the tests one after another, each on the rows left
+        above = point[:, 2] > floor
+        q = q[above][tilts_of(point[above], axis[above], fixture) <= cardan_limit]
         q = q[arm_of(model, q) == arm_sign]
         kept.append(q[_facing(model, q, fixture)])
     return np.vstack(kept) if kept else np.zeros((0, model.n_joints))

@@ -369,7 +369,11 @@ def _start_joints(model: RobotModel, position: np.ndarray, axis: np.ndarray, low
 
 def tool_tilts(model: RobotModel, q: np.ndarray, fixture) -> np.ndarray:
     """Angle (N,) rad between the tool z axis and the rod (ball -> fixture) at joint rows ``q`` (N, n)."""
-    point, axis = tool_points_and_axes(model, q)
+    return tilts_of(*tool_points_and_axes(model, q), fixture)
+
+
+def tilts_of(point: np.ndarray, axis: np.ndarray, fixture) -> np.ndarray:
+    """:func:`tool_tilts` from the tool points (N, 3) m and z axes (N, 3) (:func:`tool_points_and_axes`)."""
     rod = _unit(np.asarray(fixture, dtype=float) - point)
     return np.arccos(np.clip(np.sum(axis * rod, axis=1), -1.0, 1.0))
 
