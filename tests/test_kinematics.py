@@ -172,3 +172,12 @@ def test_tool_points_and_axes_are_one_walk_of_the_two_functions_bit_for_bit(spec
     point, axis = tool_points_and_axes(model, q)
     assert np.array_equal(point, tool_positions(model, q))
     assert np.array_equal(axis, link_frames(model, q)[:, -1, :3, 2])
+
+
+def test_row_norms_are_numpys_bit_for_bit():
+    from graphcal.robot.kinematics import row_norms
+
+    rng = np.random.default_rng(6)
+    for shape in [(20000, 3), (40, 7, 3), (3,)]:
+        v = rng.standard_normal(shape) * 10.0 ** rng.uniform(-9, 3, shape[:-1] + (1,))
+        assert np.array_equal(row_norms(v), np.linalg.norm(v, axis=-1))

@@ -31,6 +31,7 @@ from graphcal.cell.bodies import Capsule, body_names, checked_pairs, geometry_no
 from graphcal.cell.description import Cell, CellError
 from graphcal.lazy import pandas as pd
 from graphcal.protocol import Reportable
+from graphcal.robot.kinematics import row_norms
 from graphcal.robot.model import RobotModel
 from graphcal.units import MM
 
@@ -418,7 +419,7 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     t = np.clip(t, 0.0, 1.0)
     s = np.where(point1, 0.0, np.where(point2, np.clip(-c / safe_a, 0.0, 1.0), s))
     t = np.where(point2, 0.0, np.where(point1, np.clip(f / safe_e, 0.0, 1.0), t))
-    return np.linalg.norm(p1 + d1 * s[:, None] - p2 - d2 * t[:, None], axis=1)
+    return row_norms(p1 + d1 * s[:, None] - p2 - d2 * t[:, None])
 
 
 def _point_distances(p1: np.ndarray, q1: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -428,7 +429,7 @@ def _point_distances(p1: np.ndarray, q1: np.ndarray, point: np.ndarray) -> np.nd
     a, c = np.einsum("ij,ij->i", d1, d1), np.einsum("ij,ij->i", d1, r)
     point1 = a <= 1e-24
     s = np.where(point1, 0.0, np.clip(-c / np.where(point1, 1.0, a), 0.0, 1.0))
-    return np.linalg.norm(p1 + d1 * s[:, None] - point, axis=1)
+    return row_norms(p1 + d1 * s[:, None] - point)
 
 
 def _chunked(distances, *ends: np.ndarray) -> np.ndarray:

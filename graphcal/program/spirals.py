@@ -54,6 +54,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from graphcal.program.options import ProgramError, ProgramOptions, SpiralOptions
+from graphcal.robot.kinematics import row_norms
 from graphcal.units import POSITION, ROD
 
 #: Target kinds, in the CSV's ``kind`` column: the tool's ``retract`` from the docked ball and its ``approach`` to
@@ -130,7 +131,7 @@ class TargetPath:
 
 def _unit(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=float)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / row_norms(v)[..., None] if v.shape[-1] == 3 else v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def _spiral_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

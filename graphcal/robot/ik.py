@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from graphcal.robot.kinematics import geometric_jacobian, jacobians
+from graphcal.robot.kinematics import geometric_jacobian, jacobians, row_norms
 from graphcal.robot.model import RobotModel
 
 
@@ -109,7 +109,7 @@ def project_to_sphere(
     for it in range(max_iter):
         jac = jacobians(model, q[active], ())
         diff = jac.position - (centre if one_centre else centre[active])
-        dist = np.linalg.norm(diff, axis=1)
+        dist = row_norms(diff)
         r[active] = ra = dist - (radius if one_radius else radius[active])
         keep = np.abs(ra) >= tol
         if not keep.any():

@@ -97,6 +97,13 @@ def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.nda
     return out
 
 
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` of (..., 3) vectors, the same floating-point operations (the squares summed
+    in order), several times faster: numpy's reduction over an axis of three elements costs more than the sums."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angle: np.ndarray) -> list[np.ndarray]:
     """Columns of ``R @ Rot(axis, angle)`` for a unit ``axis`` in the frame of R (Rodrigues), each (N, 3)."""
     for k in range(3):
