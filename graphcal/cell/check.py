@@ -471,7 +471,7 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | Non
     radius = np.array([cap.radius for cap in caps])
     lower = np.full((len(pairs) + len(against_cell), n), -np.inf)  # a pair's samples in a row, transposed at the end
     upper = np.full(lower.shape, np.inf)
-    spheres = []  # (column, capsule, obstacle's bounding sphere): their segment distances in one call
+    spheres = []  # (column, capsule, obstacle's bounding sphere)
     for col, (k, o) in enumerate(against_cell, start=len(pairs)):
         ck, bound = caps[k], obstacles[o][3]
         if not capsule[k]:
@@ -481,12 +481,9 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | Non
             lower[col], upper[col] = gap - BOUND_SLACK, gap + BOUND_SLACK
         else:
             spheres.append((col, k, bound))
-    if spheres:
-        centres = np.concatenate([np.broadcast_to(bound[0], (n, 3)) for _, _, bound in spheres])
-        gaps = _chunked(_point_distances, np.concatenate([caps[k].a for _, k, _ in spheres]),
-                        np.concatenate([caps[k].b for _, k, _ in spheres]), centres).reshape(-1, n)
-        for (col, k, bound), gap in zip(spheres, gaps, strict=True):
-            lower[col] = gap - radius[k] - bound[1] - BOUND_SLACK
+    for col, k, bound in spheres:
+        gap = _chunked(_point_distances, caps[k].a, caps[k].b, np.broadcast_to(bound[0], caps[k].a.shape))
+        lower[col] = gap - radius[k] - bound[1] - BOUND_SLACK
     both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
     if both:
         cols, first, second = (np.array(v) for v in zip(*both, strict=True))
