@@ -1,6 +1,7 @@
 """The collision check: coal's distances against a closed form, the cell file, check-program, graphcal program."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -383,3 +384,29 @@ def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, c
     fixture = ",".join(map(str, _fixture(FLOOR_HIT)))
     assert main(["check-program", str(bare), "--robot", "irb140", "--fixture", fixture, "--rod-length", "0.25"]) == 1
     assert "target 1 (spiral 0): link 5 vs floor" in capsys.readouterr().out
+
+
+def test_the_check_in_chunks_reports_what_one_pass_over_every_sample_does():
+    """check_motion screens about CHECK_CHUNK samples at a time, each chunk from a sample outside a dock stretch:
+    the same collisions and closest contacts as every sample's distances screened at once (to 1e-12 m: a chunk
+    whose rod keeps its length to 1e-12 m gives coal one rod shape, another one per sample)."""
+    from graphcal.cell.check import CHECK_CHUNK, _clearances_in_chunks, _summary, clearances
+
+    model = load_robot("irb140")
+    q = np.random.default_rng(14).uniform(model.lower, model.upper, (70, 6)) * 0.6
+    passes = np.repeat([0, 1], 35)
+    fixture, cell, step = (0.45, 0.1, 0.15), load_cell(None), math.radians(0.5)
+    samples, where, fraction = sample_motion(q, step)
+    assert len(samples) > 2 * CHECK_CHUNK
+    between = (fraction > 0) & (passes[np.minimum(where + 1, len(q) - 1)] != passes[where])
+    between |= (where >= 20) & (where < 24)  # a stretch with the rod in its dock, inside the first chunk or across it
+    got = _clearances_in_chunks(model, samples, np.asarray(fixture), cell, between, passes[where])
+    want = clearances(model, samples, fixture, cell, between, within=cell.margin, closest_of=passes[where])
+    assert got[2] == want[2]
+    summaries = [_summary(best, which, names, where, fraction, passes, tuple(map(str, range(len(q)))), cell.margin,
+                          step, "") for best, which, names in (got, want)]
+    chunked, whole = summaries
+    for mine, theirs in ((chunked.collisions, whole.collisions), (chunked.closest, whole.closest)):
+        assert [replace(c, distance=0.0) for c in mine] == [replace(c, distance=0.0) for c in theirs]
+        assert max(abs(a.distance - b.distance) for a, b in zip(mine, theirs, strict=True)) < 1e-12
+    assert 5 < len(whole.collisions)

@@ -294,13 +294,35 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
     if free is not None:
         free = np.asarray(free, dtype=bool)
         between |= free[where] | ((fraction > 0) & free[nxt])
-    best, which, pair_names = clearances(model, samples, fixture, cell, between, within=cell.margin,
-                                         closest_of=passes[where])
+    best, which, pair_names = _clearances_in_chunks(model, samples, fixture, cell, between, passes[where])
     _, _, found = link_radii(model)
     note = ("link radii from the robot file" if found
             else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm")
     note = ", ".join(filter(None, [note, geometry_note(model), _cell_note(cell)]))
     return _summary(best, which, pair_names, where, fraction, passes, labels, cell.margin, step, note)
+
+
+#: samples :func:`check_motion` checks at a time (the arrays of one chunk stay small)
+CHECK_CHUNK = 8192
+
+
+def _clearances_in_chunks(model: RobotModel, samples: np.ndarray, fixture: np.ndarray, cell: Cell,
+                          between: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """``clearances(..., within=cell.margin, closest_of=groups)`` of about :data:`CHECK_CHUNK` samples at a
+    time, each chunk from a sample where the rod is not held in a dock (its dock is then in the chunk). A
+    chunk's groups are screened against their own closest rows, no further than the whole groups' are: the
+    rows within the margin and each group's closest come out the same (the other rows are +inf or more)."""
+    starts = [0]
+    while starts[-1] + CHECK_CHUNK < len(samples):
+        free = np.flatnonzero(~between[starts[-1] + CHECK_CHUNK:])
+        if not free.size:
+            break
+        starts.append(starts[-1] + CHECK_CHUNK + int(free[0]))
+    parts = [clearances(model, samples[a:b], fixture, cell, between[a:b], within=cell.margin,
+                        closest_of=groups[a:b]) for a, b in zip(starts, starts[1:] + [len(samples)], strict=True)]
+    if any(part[2] != parts[0][2] for part in parts):  # a body solid in one chunk only (a prismatic link)
+        return clearances(model, samples, fixture, cell, between, within=cell.margin, closest_of=groups)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), parts[0][2]
 
 
 def clearances(model: RobotModel, samples: np.ndarray, fixture: Sequence[float], cell: Cell,
@@ -442,11 +464,6 @@ def _chunked(distances, *ends: np.ndarray) -> np.ndarray:
     return out
 
 
-def _norms(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Lengths of the vectors with components ``x``, ``y``, ``z`` (arrays of one shape)."""
-    return np.sqrt(x * x + y * y + z * z)
-
-
 #: samples whose capsule pairs' midpoints are compared at a time (the arrays of one chunk stay in the cache)
 BOUND_CHUNK = 1024
 #: rows of :func:`_chunked`'s segment distances computed at a time
@@ -489,12 +506,12 @@ def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | Non
         cols, first, second = (np.array(v) for v in zip(*both, strict=True))
         a, b = (np.stack([getattr(cap, end) for cap in caps]) for end in "ab")  # (C, n, 3)
         mid = np.ascontiguousarray((0.5 * (a + b)).transpose(2, 0, 1))  # (3, C, n): x, y, z of every capsule
-        half = 0.5 * _norms(*(b - a).transpose(2, 0, 1))  # (C, n)
+        half = 0.5 * row_norms(b - a)  # (C, n)
         radii = (radius[first] + radius[second])[:, None]
         near = np.empty((len(both), n))  # the midpoints' distances less the radii: at least the gap
         for start in range(0, n, BOUND_CHUNK):  # every pair at once, a chunk of samples at a time
             m = mid[:, :, start:start + BOUND_CHUNK]
-            near[:, start:start + BOUND_CHUNK] = _norms(*(m[:, first] - m[:, second]))
+            near[:, start:start + BOUND_CHUNK] = row_norms(np.moveaxis(m[:, first] - m[:, second], 0, -1))
         near -= radii
         far = near - half[first] - half[second]  # at most the gap: no point is further from its midpoint
         limit = _thresholds(np.minimum(upper.min(axis=0), near.min(axis=0)), within, closest_of) + 4 * BOUND_SLACK
