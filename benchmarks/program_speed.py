@@ -118,10 +118,11 @@ def _compare(old: Path, new: Path) -> str:
 def _report_difference(old: str, new: str) -> str:
     """The report lines that differ (except the ``wrote`` lines), or "same report"."""
     keep = [[line for line in text.splitlines() if not line.startswith("wrote ")] for text in (old, new)]
-    changed = [(a, b) for a, b in zip(*keep, strict=True) if a != b]
+    changed = [(a, b) for a, b in zip(*keep, strict=False) if a != b]
     if not changed and len(keep[0]) == len(keep[1]):
         return "same report"
-    return "report differs: " + "; ".join(f"{a.strip()!r} -> {b.strip()!r}" for a, b in changed[:4])
+    lines = f" ({len(keep[0])} -> {len(keep[1])} lines)" if len(keep[0]) != len(keep[1]) else ""
+    return f"report differs{lines}: " + "; ".join(f"{a.strip()!r} -> {b.strip()!r}" for a, b in changed[:4])
 
 
 def _quality(text: str) -> str:
