@@ -78,12 +78,13 @@ def greedy_choice(rows: np.ndarray, poses: int, favour: Sequence[int], scale: np
         if step % REFRESH == 0:
             cr = rows @ cov  # row i: cov r_i
             quad = np.einsum("ij,ij->i", cr, rows)  # r_i' cov r_i
+            cr = np.ascontiguousarray(cr.T)  # one row per column: the scores' columns are contiguous rows
         denom = 1.0 + quad
         best = _best_addition(cr, denom, np.diag(cov), scale, fav, chosen)
         chosen[best] = True
-        u, d = cr[best].copy(), denom[best]
+        u, d = cr[:, best].copy(), denom[best]
         w = rows @ u  # r_i' cov r_best
-        cr -= np.outer(w, u) / d
+        cr -= np.outer(u, w) / d
         quad -= w ** 2 / d
         cov -= np.outer(u, u) / d
     return np.flatnonzero(chosen)
@@ -96,12 +97,13 @@ LEADING = 6
 
 def _best_addition(cr: np.ndarray, denom: np.ndarray, var: np.ndarray, scale: np.ndarray, fav: np.ndarray,
                    chosen: np.ndarray) -> int:
-    """The row not ``chosen`` whose addition gives the smallest ``max_j (var_j - cr_ij^2 / denom_i) scale_j`` over
-    the columns ``fav`` (the first of the smallest). Its score over the :data:`LEADING` columns of the largest
-    ``var_j scale_j`` is at most a row's score (the same terms, fewer of them): the full score is needed only
-    where that bound is no more than the full score of the row with the smallest bound."""
+    """The row not ``chosen`` whose addition gives the smallest ``max_j (var_j - cr_ji^2 / denom_i) scale_j`` over
+    the columns ``fav`` (the first of the smallest; ``cr`` (P, N): column j's products with every row). Its score
+    over the :data:`LEADING` columns of the largest ``var_j scale_j`` is at most a row's score (the same terms,
+    fewer of them): the full score is needed only where that bound is no more than the full score of the row
+    with the smallest bound."""
     def scores(rows: np.ndarray | slice, cols: np.ndarray) -> np.ndarray:
-        return ((var[cols][None, :] - cr[rows][:, cols] ** 2 / denom[rows][:, None]) * scale[cols]).max(axis=1)
+        return ((var[cols][:, None] - cr[cols][:, rows] ** 2 / denom[rows][None, :]) * scale[cols][:, None]).max(axis=0)
 
     if fav.size <= LEADING:
         score = scores(slice(None), fav)
