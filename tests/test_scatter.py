@@ -281,3 +281,13 @@ def _arc(u: np.ndarray, v: np.ndarray) -> list[np.ndarray]:
         return [u, v]
     w = (v - np.cos(angle) * u) / np.sin(angle)
     return [np.cos(t) * u + np.sin(t) * w for t in np.linspace(0.0, angle, n + 1)]
+
+
+def test_the_arm_sign_takes_the_first_frames_of_the_chain_bit_for_bit():
+    """_arm_sign needs frames 0 to 4 only: the chain cut there is the whole chain's first frames, bit for bit."""
+    from graphcal.program.tracking import _chain_frames
+
+    for robot in ("irb140", "irb6640", "ur5e"):
+        model = load_robot(robot)
+        q = np.random.default_rng(3).uniform(model.lower, model.upper, (500, 6))
+        assert np.array_equal(_chain_frames(model, q, upto=4), _chain_frames(model, q)[:, :5])

@@ -138,8 +138,9 @@ def _constants(model: RobotModel) -> tuple[_Links | None, list[int], np.ndarray]
     return entry[1], entry[2], entry[3]
 
 
-def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
-    """Frames 0 (the base) to n of the chain, (M, n + 1, 4, 4), for joints q (M, n) rad (no tool offset).
+def _chain_frames(model: RobotModel, q: np.ndarray, upto: int | None = None) -> np.ndarray:
+    """Frames 0 (the base) to n of the chain, (M, n + 1, 4, 4), for joints q (M, n) rad (no tool offset); with
+    ``upto`` on a standard-DH chain, frames 0 to ``upto`` only (the same values).
 
     For a standard-DH chain without Hayati rotations, the product of the
     links' ``A_i`` matrices, all links at once (few array operations: the
@@ -151,13 +152,14 @@ def _chain_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     if links is None:
         base = np.broadcast_to(np.eye(4), (m, 1, 4, 4))
         return np.concatenate([base, link_frames(model, q)], axis=1)
-    angle = q + links.theta
+    n = n if upto is None else upto
+    angle = q[:, :n] + links.theta[:n]
     ct, st = np.cos(angle), np.sin(angle)
-    ca, sa, a = links.cos_alpha, links.sin_alpha, links.a
+    ca, sa, a = links.cos_alpha[:n], links.sin_alpha[:n], links.a[:n]
     link = np.zeros((m, n, 4, 4))
     link[..., 0, 0], link[..., 0, 1], link[..., 0, 2], link[..., 0, 3] = ct, -st * ca, st * sa, a * ct
     link[..., 1, 0], link[..., 1, 1], link[..., 1, 2], link[..., 1, 3] = st, ct * ca, -ct * sa, a * st
-    link[..., 2, 1], link[..., 2, 2], link[..., 2, 3] = sa, ca, links.d
+    link[..., 2, 1], link[..., 2, 2], link[..., 2, 3] = sa, ca, links.d[:n]
     link[..., 3, 3] = 1.0
     out = np.empty((m, n + 1, 4, 4))
     out[:, 0] = np.eye(4)
@@ -217,7 +219,7 @@ def _arm_sign(model: RobotModel, q: np.ndarray) -> np.ndarray:
     The wrist point is the origin of frame 4; the sign flips only when the
     shoulder or the elbow passes a singular pose.
     """
-    chain = _chain_frames(model, q)  # frame 0..n
+    chain = _chain_frames(model, q, upto=4)  # frames 0..4 (0..n for a chain not in standard DH)
     wrist = chain[:, 4, :3, 3]
     cols = []
     for k in _joint_frame_index(model)[:3]:
