@@ -73,9 +73,9 @@ def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> lis
     i, j = (axis + 1) % 3, (axis + 2) % 3
     c = np.cos(angle)
     s = np.sin(angle)
-    if np.ndim(angle):
-        c = c[:, None]
-        s = s[:, None]
+    if np.ndim(angle):  # each repeated over the three columns: an (N, 3) by (N, 1) product runs three at a time
+        c = np.repeat(c, 3).reshape(-1, 3)
+        s = np.repeat(s, 3).reshape(-1, 3)
     out = list(cols)
     out[i] = c * cols[i] + s * cols[j]
     out[j] = c * cols[j] - s * cols[i]
