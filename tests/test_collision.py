@@ -1,6 +1,7 @@
 """The collision check: coal's distances against a closed form, the cell file, check-program, graphcal program."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -344,6 +345,37 @@ def test_the_check_computes_exactly_what_it_reports():
     assert 5 < len(full.collisions) < len(samples)
 
 
+def test_a_point_against_segments_is_the_segment_distance_bit_for_bit():
+    from graphcal.cell.check import _point_distances, segment_distances
+
+    rng = np.random.default_rng(13)
+    a, b, c = (rng.uniform(-0.5, 0.5, (500, 3)) for _ in range(3))
+    b[:40] = a[:40]  # a sphere's segment is a point
+    c[40:60] = a[40:60]  # the point at a segment's end
+    assert np.array_equal(_point_distances(a, b, c), segment_distances(a, b, c, c))
+
+
+@pytest.mark.parametrize("within", [None, 0.0, 0.02])
+def test_the_screen_of_clear_poses_finds_what_every_distance_finds(within):
+    """Poses clear of the cell, as a program's are: most pairs' bounding spheres are far apart, and the pairs
+    they leave out change neither a sample's closest pair within the screen nor a group's closest sample."""
+    from graphcal.cell.check import clearances
+
+    model = load_robot("irb140")
+    home = np.array([0.3, 0.2, 0.1, 0.5, 0.8, 0.0])
+    q = home + np.random.default_rng(9).uniform(-0.6, 0.6, (400, 6))
+    fixture, cell = (0.45, 0.1, 0.15), load_cell(None)
+    groups = np.repeat([0, 1, 2, 3], 100)
+    full, which, _ = clearances(model, q, fixture, cell, broad_phase=False)
+    screened, which_screened, _ = clearances(model, q, fixture, cell, within=within,
+                                             closest_of=None if within is None else groups)
+    keep = np.ones(len(q), dtype=bool) if within is None else full <= within
+    for g in range(4):  # each group's closest sample
+        keep[np.flatnonzero(groups == g)[np.argmin(full[groups == g])]] = True
+    assert np.array_equal(screened[keep], full[keep]) and np.array_equal(which_screened[keep], which[keep])
+    assert (screened[~keep] > (within or 0.0)).all() and (full > 0).mean() > 0.5
+
+
 def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, capsys):
     path = _program(tmp_path, [CLEAR, FLOOR_HIT, CLEAR], _fixture(FLOOR_HIT))
     bare = tmp_path / "bare.csv"
@@ -352,3 +384,29 @@ def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, c
     fixture = ",".join(map(str, _fixture(FLOOR_HIT)))
     assert main(["check-program", str(bare), "--robot", "irb140", "--fixture", fixture, "--rod-length", "0.25"]) == 1
     assert "target 1 (spiral 0): link 5 vs floor" in capsys.readouterr().out
+
+
+def test_the_check_in_chunks_reports_what_one_pass_over_every_sample_does():
+    """check_motion screens about CHECK_CHUNK samples at a time, each chunk from a sample outside a dock stretch:
+    the same collisions and closest contacts as every sample's distances screened at once (to 1e-12 m: a chunk
+    whose rod keeps its length to 1e-12 m gives coal one rod shape, another one per sample)."""
+    from graphcal.cell.check import CHECK_CHUNK, _clearances_in_chunks, _summary, clearances
+
+    model = load_robot("irb140")
+    q = np.random.default_rng(14).uniform(model.lower, model.upper, (70, 6)) * 0.6
+    passes = np.repeat([0, 1], 35)
+    fixture, cell, step = (0.45, 0.1, 0.15), load_cell(None), math.radians(0.5)
+    samples, where, fraction = sample_motion(q, step)
+    assert len(samples) > 2 * CHECK_CHUNK
+    between = (fraction > 0) & (passes[np.minimum(where + 1, len(q) - 1)] != passes[where])
+    between |= (where >= 20) & (where < 24)  # a stretch with the rod in its dock, inside the first chunk or across it
+    got = _clearances_in_chunks(model, samples, np.asarray(fixture), cell, between, passes[where])
+    want = clearances(model, samples, fixture, cell, between, within=cell.margin, closest_of=passes[where])
+    assert got[2] == want[2]
+    summaries = [_summary(best, which, names, where, fraction, passes, tuple(map(str, range(len(q)))), cell.margin,
+                          step, "") for best, which, names in (got, want)]
+    chunked, whole = summaries
+    for mine, theirs in ((chunked.collisions, whole.collisions), (chunked.closest, whole.closest)):
+        assert [replace(c, distance=0.0) for c in mine] == [replace(c, distance=0.0) for c in theirs]
+        assert max(abs(a.distance - b.distance) for a, b in zip(mine, theirs, strict=True)) < 1e-12
+    assert 5 < len(whole.collisions)

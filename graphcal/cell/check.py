@@ -31,6 +31,7 @@ from graphcal.cell.bodies import Capsule, body_names, checked_pairs, geometry_no
 from graphcal.cell.description import Cell, CellError
 from graphcal.lazy import pandas as pd
 from graphcal.protocol import Reportable
+from graphcal.robot.kinematics import row_norms
 from graphcal.robot.model import RobotModel
 from graphcal.units import MM
 
@@ -293,13 +294,35 @@ def check_motion(model: RobotModel, joints: np.ndarray, fixture: Sequence[float]
     if free is not None:
         free = np.asarray(free, dtype=bool)
         between |= free[where] | ((fraction > 0) & free[nxt])
-    best, which, pair_names = clearances(model, samples, fixture, cell, between, within=cell.margin,
-                                         closest_of=passes[where])
+    best, which, pair_names = _clearances_in_chunks(model, samples, fixture, cell, between, passes[where])
     _, _, found = link_radii(model)
     note = ("link radii from the robot file" if found
             else f"no link radii in the robot file: every link {link_radii(model)[1][0] * MM:.0f} mm")
     note = ", ".join(filter(None, [note, geometry_note(model), _cell_note(cell)]))
     return _summary(best, which, pair_names, where, fraction, passes, labels, cell.margin, step, note)
+
+
+#: samples :func:`check_motion` checks at a time (the arrays of one chunk stay small)
+CHECK_CHUNK = 8192
+
+
+def _clearances_in_chunks(model: RobotModel, samples: np.ndarray, fixture: np.ndarray, cell: Cell,
+                          between: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """``clearances(..., within=cell.margin, closest_of=groups)`` of about :data:`CHECK_CHUNK` samples at a
+    time, each chunk from a sample where the rod is not held in a dock (its dock is then in the chunk). A
+    chunk's groups are screened against their own closest rows, no further than the whole groups' are: the
+    rows within the margin and each group's closest come out the same (the other rows are +inf or more)."""
+    starts = [0]
+    while starts[-1] + CHECK_CHUNK < len(samples):
+        free = np.flatnonzero(~between[starts[-1] + CHECK_CHUNK:])
+        if not free.size:
+            break
+        starts.append(starts[-1] + CHECK_CHUNK + int(free[0]))
+    parts = [clearances(model, samples[a:b], fixture, cell, between[a:b], within=cell.margin,
+                        closest_of=groups[a:b]) for a, b in zip(starts, starts[1:] + [len(samples)], strict=True)]
+    if any(part[2] != parts[0][2] for part in parts):  # a body solid in one chunk only (a prismatic link)
+        return clearances(model, samples, fixture, cell, between, within=cell.margin, closest_of=groups)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), parts[0][2]
 
 
 def clearances(model: RobotModel, samples: np.ndarray, fixture: Sequence[float], cell: Cell,
@@ -423,8 +446,6 @@ def _cell_note(cell: Cell) -> str:
 
 #: slack (m) of the broad phase's bounds against floating-point rounding
 BOUND_SLACK = 1e-9
-#: samples whose capsule pairs are bounded at a time (the arrays of one chunk stay small)
-BOUND_CHUNK = 2048
 
 
 def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -445,49 +466,104 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     t = np.clip(t, 0.0, 1.0)
     s = np.where(point1, 0.0, np.where(point2, np.clip(-c / safe_a, 0.0, 1.0), s))
     t = np.where(point2, 0.0, np.where(point1, np.clip(f / safe_e, 0.0, 1.0), t))
-    return np.linalg.norm(p1 + d1 * s[:, None] - p2 - d2 * t[:, None], axis=1)
+    return row_norms(p1 + d1 * s[:, None] - p2 - d2 * t[:, None])
 
 
-def _bounds(shapes: _Shapes, pairs, obstacles, against_cell) -> tuple[np.ndarray, np.ndarray]:
+def _point_distances(p1: np.ndarray, q1: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """:func:`segment_distances` of the segments ``p1 -> q1`` (M, 3) from the points ``point`` (M, 3), the same
+    floating-point operations (its case of a second segment that is a point), fewer of them."""
+    d1, r = q1 - p1, p1 - point
+    a, c = np.einsum("ij,ij->i", d1, d1), np.einsum("ij,ij->i", d1, r)
+    point1 = a <= 1e-24
+    s = np.where(point1, 0.0, np.clip(-c / np.where(point1, 1.0, a), 0.0, 1.0))
+    return row_norms(p1 + d1 * s[:, None] - point)
+
+
+def _chunked(distances, *ends: np.ndarray) -> np.ndarray:
+    """``distances(*ends)`` (M,) over :data:`DISTANCE_CHUNK` rows of ``ends`` (each (M, 3)) at a time: the
+    temporaries of one chunk stay in the cache."""
+    out = np.empty(len(ends[0]))
+    for start in range(0, len(out), DISTANCE_CHUNK):
+        rows = slice(start, start + DISTANCE_CHUNK)
+        out[rows] = distances(*(e[rows] for e in ends))
+    return out
+
+
+#: samples whose capsule pairs' midpoints are compared at a time (the arrays of one chunk stay in the cache)
+BOUND_CHUNK = 1024
+#: rows of :func:`_chunked`'s segment distances computed at a time
+DISTANCE_CHUNK = 8192
+
+
+def _bounds(shapes: _Shapes, pairs, obstacles, against_cell, within: float | None = None,
+            closest_of: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per sample and pair a lower and an upper bound (m) of the distance: the broad phase that spares coal
     the pairs that cannot be the closest, or cannot come within a clearance. Two capsules: the distance of
     their segments less the radii (:func:`segment_distances`); a capsule and the floor: its lowest end less
     its radius (both exact but for :data:`BOUND_SLACK`); a capsule and another obstacle: the distance of its
-    segment from the obstacle's bounding sphere (a lower bound only). A URDF's own shape is unbounded."""
+    segment from the obstacle's bounding sphere (a lower bound only). A URDF's own shape is unbounded.
+
+    Two capsules whose bounding spheres (about their segments' midpoints) show them further apart than the
+    sample's threshold get +inf for both bounds instead (:func:`_thresholds`: ``within``, or the smallest
+    upper bound a row's or, with ``closest_of``, its group's pairs can have): the same pairs come out
+    needed by :func:`_distances` as with every segment distance computed."""
     caps = shapes.capsules
     n = len(caps[0].a) if caps else 0
     capsule = np.array([cap.shape is None for cap in caps], dtype=bool)
     radius = np.array([cap.radius for cap in caps])
-    lower = np.full((n, len(pairs) + len(against_cell)), -np.inf)
+    lower = np.full((len(pairs) + len(against_cell), n), -np.inf)  # a pair's samples in a row, transposed at the end
     upper = np.full(lower.shape, np.inf)
-    both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
-    if both:
-        cols, first, second = (np.array(v) for v in zip(*both, strict=True))
-        for start in range(0, n, BOUND_CHUNK):  # every pair at once, a chunk of samples at a time
-            rows = slice(start, start + BOUND_CHUNK)
-            ends = np.stack([np.stack([cap.a[rows], cap.b[rows]]) for cap in caps])  # (C, 2, m, 3)
-            m = ends.shape[2]
-            gap = segment_distances(*(ends[k, e].reshape(-1, 3) for k, e in ((first, 0), (first, 1), (second, 0),
-                                                                            (second, 1)))).reshape(len(cols), m)
-            gap -= (radius[first] + radius[second])[:, None]
-            lower[rows, cols], upper[rows, cols] = (gap - BOUND_SLACK).T, (gap + BOUND_SLACK).T
-    spheres = []  # (column, capsule, obstacle's bounding sphere): their segment distances in one call
+    spheres = []  # (column, capsule, obstacle's bounding sphere)
     for col, (k, o) in enumerate(against_cell, start=len(pairs)):
         ck, bound = caps[k], obstacles[o][3]
         if not capsule[k]:
             continue
         if len(bound) == 1:  # the floor
             gap = np.minimum(ck.a[:, 2], ck.b[:, 2]) - bound[0] - radius[k]
-            lower[:, col], upper[:, col] = gap - BOUND_SLACK, gap + BOUND_SLACK
+            lower[col], upper[col] = gap - BOUND_SLACK, gap + BOUND_SLACK
         else:
             spheres.append((col, k, bound))
-    if spheres:
-        centres = np.concatenate([np.broadcast_to(bound[0], (n, 3)) for _, _, bound in spheres])
-        gaps = segment_distances(np.concatenate([caps[k].a for _, k, _ in spheres]),
-                                 np.concatenate([caps[k].b for _, k, _ in spheres]), centres, centres).reshape(-1, n)
-        for (col, k, bound), gap in zip(spheres, gaps, strict=True):
-            lower[:, col] = gap - radius[k] - bound[1] - BOUND_SLACK
-    return lower, upper
+    for col, k, bound in spheres:
+        gap = _chunked(_point_distances, caps[k].a, caps[k].b, np.broadcast_to(bound[0], caps[k].a.shape))
+        lower[col] = gap - radius[k] - bound[1] - BOUND_SLACK
+    both = [(c, i, j) for c, (i, j) in enumerate(pairs) if capsule[i] and capsule[j]]
+    if both:
+        cols, first, second = (np.array(v) for v in zip(*both, strict=True))
+        a, b = (np.stack([getattr(cap, end) for cap in caps]) for end in "ab")  # (C, n, 3)
+        mid = np.ascontiguousarray((0.5 * (a + b)).transpose(2, 0, 1))  # (3, C, n): x, y, z of every capsule
+        half = 0.5 * row_norms(b - a)  # (C, n)
+        radii = (radius[first] + radius[second])[:, None]
+        near = np.empty((len(both), n))  # the midpoints' distances less the radii: at least the gap
+        for start in range(0, n, BOUND_CHUNK):  # every pair at once, a chunk of samples at a time
+            m = mid[:, :, start:start + BOUND_CHUNK]
+            near[:, start:start + BOUND_CHUNK] = row_norms(np.moveaxis(m[:, first] - m[:, second], 0, -1))
+        near -= radii
+        far = near - half[first] - half[second]  # at most the gap: no point is further from its midpoint
+        limit = _thresholds(np.minimum(upper.min(axis=0), near.min(axis=0)), within, closest_of) + 4 * BOUND_SLACK
+        pair, row = np.nonzero(far <= limit)
+        gap = np.empty(len(pair))
+        for start in range(0, len(pair), DISTANCE_CHUNK):  # the ends gathered a chunk at a time
+            k = slice(start, start + DISTANCE_CHUNK)
+            one, other, at = first[pair[k]], second[pair[k]], row[k]
+            gap[k] = segment_distances(a[one, at], b[one, at], a[other, at], b[other, at])
+        gap -= radii[pair, 0]
+        lower[cols], upper[cols] = np.inf, np.inf
+        lower[cols[pair], row], upper[cols[pair], row] = gap - BOUND_SLACK, gap + BOUND_SLACK
+    return lower.T, upper.T
+
+
+def _thresholds(nearest: np.ndarray, within: float | None, closest_of: np.ndarray | None) -> np.ndarray:
+    """Per sample the largest distance (m) at which a pair can still be needed by :func:`_distances`, from
+    ``nearest`` (M,), an upper bound of each sample's closest pair: that bound (the closest only), ``within``,
+    or with ``closest_of`` the larger of ``within`` and the smallest bound of the sample's group."""
+    if within is None:
+        return nearest
+    out = np.full(len(nearest), float(within))
+    if closest_of is not None:
+        for group in np.unique(closest_of):
+            rows = closest_of == group
+            out[rows] = max(float(within), float(nearest[rows].min()))
+    return out
 
 
 def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int, closest_only: bool = False,
@@ -503,17 +579,8 @@ def _distances(shapes: _Shapes, pairs, obstacles, against_cell, n_samples: int, 
     todo = [(0, i, j, None) for i, j in pairs] + [(1, k, None, o) for k, o in against_cell]
     needed = None
     if (closest_only or within is not None) and todo:
-        lower, upper = _bounds(shapes, pairs, obstacles, against_cell)
-        if within is None:
-            needed = lower <= upper.min(axis=1, keepdims=True)
-        else:
-            threshold = np.full(n_samples, float(within))
-            if closest_of is not None:  # at least each group's smallest upper bound
-                row_upper = upper.min(axis=1)
-                for group in np.unique(closest_of):
-                    rows = closest_of == group
-                    threshold[rows] = max(float(within), float(row_upper[rows].min()))
-            needed = lower <= threshold[:, None]
+        lower, upper = _bounds(shapes, pairs, obstacles, against_cell, within, closest_of)
+        needed = lower <= _thresholds(upper.min(axis=1), within, closest_of)[:, None]
     for s in range(n_samples) if needed is None else np.flatnonzero(needed.any(axis=1)):
         cols = range(len(todo)) if needed is None else np.flatnonzero(needed[s])
         tf, body = {}, {}

@@ -73,9 +73,9 @@ def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> lis
     i, j = (axis + 1) % 3, (axis + 2) % 3
     c = np.cos(angle)
     s = np.sin(angle)
-    if np.ndim(angle):
-        c = c[:, None]
-        s = s[:, None]
+    if np.ndim(angle):  # each repeated over the three columns: an (N, 3) by (N, 1) product runs three at a time
+        c = np.repeat(c, 3).reshape(-1, 3)
+        s = np.repeat(s, 3).reshape(-1, 3)
     out = list(cols)
     out[i] = c * cols[i] + s * cols[j]
     out[j] = c * cols[j] - s * cols[i]
@@ -95,6 +95,13 @@ def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.nda
     out[..., 1] = a2 * b0 - a0 * b2
     out[..., 2] = a0 * b1 - a1 * b0
     return out
+
+
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` of (..., 3) vectors, the same floating-point operations (the squares summed
+    in order), several times faster: numpy's reduction over an axis of three elements costs more than the sums."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angle: np.ndarray) -> list[np.ndarray]:
@@ -234,6 +241,15 @@ def geometric_jacobian(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np
     linear = np.where(prismatic, axes, cross(axes, p - origins))
     jac = np.concatenate([linear, np.where(prismatic, 0.0, axes)], axis=2).transpose(0, 2, 1)
     return frames, jac
+
+
+def tool_points_and_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool points (N, 3) m and the last link's z axes (N, 3) for q (N, n_joints) rad, one walk of the chain:
+    the values of :func:`tool_positions` and of ``link_frames(model, q)[:, -1, :3, 2]``."""
+    q = _as_poses(model, q)
+    links: list[tuple[list[np.ndarray], np.ndarray]] = []
+    _, point, _, _ = _walk(model, q, None, links)
+    return point, links[-1][0][2]
 
 
 def tool_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from graphcal.errors import GraphcalError, param
 from graphcal.estimation.graph import decide_setup
 from graphcal.estimation.identifiability import Observability, observability
 from graphcal.estimation.options import SolveOptions
-from graphcal.estimation.solve import solve
+from graphcal.lazy import estimation_solve
 from graphcal.lazy import pandas as pd
 from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
@@ -140,7 +140,7 @@ def predict(programs: ProgramLike | Sequence[ProgramLike], noise: float | Sequen
     else:
         note = ()
         dataset = sim.dataset(exact=True, path="predicted")  # the nominal poses, on the sphere: no noise drawn
-    result = solve(dataset, options)
+    result = estimation_solve.solve(dataset, options)
     if not result.status.ok:
         raise GraphcalError(f"the program cannot identify the free parameters: {result.message}")
     rank = result.rank
