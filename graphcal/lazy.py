@@ -45,6 +45,8 @@ scipy_transform = LazyModule("scipy.spatial.transform")
 #: the solve (and with it GTSAM), imported when a prediction first solves: ``graphcal program`` predicts a
 #: program of a robot with a default fixed set without it (:func:`graphcal.studies.program_plan.linear_prediction`).
 estimation_solve = LazyModule("graphcal.estimation.solve")
+#: the solve's set-up decision (imports GTSAM), for the planning that predicts through the solve
+estimation_graph = LazyModule("graphcal.estimation.graph")
 
 #: urdf_parser_py's modules (and with them lxml), imported when a URDF is read.
 urdf_parser = LazyModule("urdf_parser_py.urdf")

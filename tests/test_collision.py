@@ -281,7 +281,7 @@ def test_the_broad_phase_finds_the_same_closest_pairs(robot):
 
 
 def test_the_broad_phase_bound_of_two_capsules_is_their_segments_distance():
-    from graphcal.cell.check import segment_distances
+    from graphcal.cell.segments import segment_distances
 
     rng = np.random.default_rng(11)
     n = 400
@@ -297,7 +297,7 @@ def test_the_broad_phase_bound_of_two_capsules_is_their_segments_distance():
 def test_segment_distances_stacked_are_the_distances_of_each_part():
     """The broad phase bounds every capsule against every obstacle's bounding sphere in one call of stacked rows:
     the same distances, bit for bit, as one call per capsule."""
-    from graphcal.cell.check import segment_distances
+    from graphcal.cell.segments import segment_distances
 
     rng = np.random.default_rng(12)
     parts = [tuple(rng.uniform(-0.5, 0.5, (m, 3)) for _ in range(2)) for m in (1, 7, 300, 33)]
@@ -346,13 +346,13 @@ def test_the_check_computes_exactly_what_it_reports():
 
 
 def test_a_point_against_segments_is_the_segment_distance_bit_for_bit():
-    from graphcal.cell.check import _point_distances, segment_distances
+    from graphcal.cell.segments import point_distances, segment_distances
 
     rng = np.random.default_rng(13)
     a, b, c = (rng.uniform(-0.5, 0.5, (500, 3)) for _ in range(3))
     b[:40] = a[:40]  # a sphere's segment is a point
     c[40:60] = a[40:60]  # the point at a segment's end
-    assert np.array_equal(_point_distances(a, b, c), segment_distances(a, b, c, c))
+    assert np.array_equal(point_distances(a, b, c), segment_distances(a, b, c, c))
 
 
 @pytest.mark.parametrize("within", [None, 0.0, 0.02])

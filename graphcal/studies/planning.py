@@ -24,10 +24,9 @@ from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 from graphcal.errors import GraphcalError, param
-from graphcal.estimation.graph import decide_setup
 from graphcal.estimation.identifiability import Observability, observability
 from graphcal.estimation.options import SolveOptions
-from graphcal.lazy import estimation_solve
+from graphcal.lazy import estimation_graph, estimation_solve
 from graphcal.lazy import pandas as pd
 from graphcal.program.program import Program
 from graphcal.protocol import Reportable, dataclass_from
@@ -162,7 +161,8 @@ def station_held(programs: Sequence[ProgramLike], positioner: str, stations: Seq
     (:func:`graphcal.estimation.graph.positioner_data_fixed`) on the programs' nominal poses."""
     progs: list[Program] = _as_programs(programs)
     sim = simulate_program(progs, errors={}, noise=1e-4, fixture_guess_error=0.0, own_tool=True)
-    setup = decide_setup(positioner_dataset(sim, progs, positioner, stations, gimbal, positioner_noise))
+    dataset = positioner_dataset(sim, progs, positioner, stations, gimbal, positioner_noise)
+    setup = estimation_graph.decide_setup(dataset)
     return (tuple(f.name for f in setup.positioner_fixed),
             {f.name: f.reason for f in setup.positioner_fixed if f.source == "data"})
 
@@ -171,7 +171,7 @@ def _held_positioner(dataset, options: SolveOptions, n_stations: int) -> tuple[S
     """``options`` with the positioner parameters ``dataset``'s stations cannot identify added to the fixed set,
     and the lines that say which are identified and which held (each with its tie). Only exact dependencies
     are held: one the stations see weakly is predicted, its std saying how weakly."""
-    setup = decide_setup(dataset, options)  # the solve's own choice (graph.positioner_data_fixed)
+    setup = estimation_graph.decide_setup(dataset, options)  # the solve's own choice (graph.positioner_data_fixed)
     seen = list(setup.layout.positioner)
     held = [f.name for f in setup.positioner_fixed if f.source == "data"]
     reasons = {f.name: f.reason for f in setup.positioner_fixed}
