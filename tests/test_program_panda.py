@@ -85,9 +85,9 @@ def test_the_default_program_plans_the_built_in_panda_within_the_bound(tmp_path,
 def test_the_panda_urdf_is_planned_named_by_its_file_and_tip_and_checked_clean(tmp_path, capsys):
     """panda.urdf with its ball link (the MUKCa ball, 88 um off the joint-7 axis): the program names the URDF and
     its tip in the CSV, so that it loads, predicts and checks clean without --tip; every std within 1.5 x of the
-    bound. Its scaled condition number is its free set's: five parameters seen only through the ball's offset
-    from the joint-7 axis (stds of mm and tens of mrad), as poorly conditioned for the bound's own poses; held,
-    as the built-in Panda holds d6 and theta6, the rest is conditioned under 200."""
+    bound, the scaled condition number under 200. Of the five wrist parameters seen only through the ball's
+    offset from the joint-7 axis, the free set holds those the poses see below the noise (as the built-in Panda
+    holds d6 and theta6); freed, the condition number is in the thousands."""
     model = load_robot(str(URDF), tip="ball_link")
     fixture, rod = default_setup(model)
     program = plan_program(model, fixture, rod, poses=POSES, n_draws=DRAWS)
@@ -99,11 +99,13 @@ def test_the_panda_urdf_is_planned_named_by_its_file_and_tip_and_checked_clean(t
     assert np.abs(back.sphere_error()).max() < 1e-9  # the URDF's own ball, not the built-in Panda's
     prediction, ratios, ref = _against_the_bound(back, model, str(URDF), fixture, rod)
     assert max(ratios.values()) < 1.5, ratios
-    assert prediction.condition_number < 1.2 * ref.chooser.condition(ref.chosen)
+    assert prediction.condition_number < 200, prediction.condition_number
+    assert f"scaled condition number {prediction.condition_number:.0f}," in program.prediction_note[0]
     weak = ("panda_joint6_y", "panda_joint6_pitch", "panda_joint7_x", "panda_joint7_y", "panda_joint7_roll")
-    assert min(prediction.std[n] for n in weak) > 1e-3  # m or rad: barely seen
-    held = predict(back, noise=1e-4, options=SolveOptions(fix=weak))
-    assert held.condition_number < 200, held.condition_number
+    held = [n for n in weak if n in prediction.fixed]
+    assert held
+    freed = predict(back, noise=1e-4, options=SolveOptions(free=tuple(held)))
+    assert freed.condition_number > 1000, freed.condition_number
     _checks_clean(capsys, csv)
 
 

@@ -37,6 +37,21 @@ exactly parallel or orthogonal axes, an origin rotation at pitch +/-90 deg):
 free by default where the data identify it away from nominal and held there
 otherwise, as a robot file's ``free_if_identified``
 (:func:`graphcal.estimation.solve.solve`).
+
+Last, a free robot parameter the poses see only below the noise is fixed too
+(:func:`below_noise`): one whose std given all the other free parameters, at
+the nominal geometry, exceeds :data:`BELOW_NOISE_LENGTH` or
+:data:`BELOW_NOISE_ANGLE`, that is, an error of that size moves the data by
+less than their noise once the others have taken up what they can. Such a
+parameter (an origin seen only through a ball a fraction of a millimetre off
+a joint axis) adds nothing the data can tell from nominal and ruins the
+problem's conditioning. The limits are ten times the identifiability
+analysis's (:data:`graphcal.estimation.identifiability.DEFAULT_THRESHOLD_LENGTH`,
+which flags a weakly seen parameter in the report): a parameter seen to a
+few millimetres still takes up a real error of that size, which held at
+nominal would bias the others. The worst is fixed first and the others
+judged again without it, so that a group of parameters that trade with each
+other gives up only as many as it must.
 """
 
 from __future__ import annotations
@@ -50,22 +65,31 @@ import numpy as np
 from graphcal.data.dataset import Dataset
 from graphcal.errors import GraphcalError
 from graphcal.estimation.consistent import exact_dataset
-from graphcal.estimation.identifiability import analyse, keep_priority
+from graphcal.estimation.identifiability import (
+    DEFAULT_THRESHOLD_ANGLE,
+    DEFAULT_THRESHOLD_LENGTH,
+    analyse,
+    keep_priority,
+)
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.rank import analyse_rank
-from graphcal.robot.model import RobotModel, own_axis_rotations
+from graphcal.robot.model import RobotModel, is_angle, own_axis_rotations
 
 #: the generic geometry: every origin parameter moved by this much (m or rad, alternating sign), seeded
 GENERIC_STEP = 1e-3
 GENERIC_SEED = 20261215
 #: the solve's own rank tolerance: a chosen free set is of full rank as the solve judges it
 RANK_TOLERANCE = SolveOptions().rank_tolerance
+#: a free robot parameter whose std given the others is above these (m, rad) is seen below the noise: fixed
+BELOW_NOISE_LENGTH = 10 * DEFAULT_THRESHOLD_LENGTH
+BELOW_NOISE_ANGLE = 10 * DEFAULT_THRESHOLD_ANGLE
 
 
 @dataclass(frozen=True)
 class ChosenFixed:
-    """A data-chosen fixed set: ``fixed`` (dependent at any geometry), ``tied_at_nominal`` (dependent at
-    the nominal geometry only) and the reason for each (name -> the analysis's reason)."""
+    """A data-chosen fixed set: ``fixed`` (dependent at any geometry, or seen below the noise),
+    ``tied_at_nominal`` (dependent at the nominal geometry only) and the reason for each (name -> the
+    analysis's reason)."""
 
     fixed: tuple[str, ...]
     tied_at_nominal: tuple[str, ...]
@@ -176,4 +200,40 @@ def choose_from_data(dataset: Dataset, options: SolveOptions,
     last = own_axis_rotations(nominal, nominal.n_joints - 1)
     at_nominal, reasons = choose_fixed(jac, names, nominal.parameter_names, options.rank_tolerance, last)
     tied = _independent_given(generic, names, at_nominal, options.rank_tolerance)
-    return ChosenFixed(fixed=tuple(n for n in at_nominal if n not in tied), tied_at_nominal=tied, reasons=reasons)
+    weak = below_noise(jac, names, nominal.parameter_names, at_nominal)
+    reasons.update(weak)
+    fixed = tuple(n for n in nominal.parameter_names if (n in at_nominal and n not in tied) or n in weak)
+    return ChosenFixed(fixed=fixed, tied_at_nominal=tied, reasons=reasons)
+
+
+def below_noise(jacobian: np.ndarray, names: tuple[str, ...], robot_names: tuple[str, ...],
+                fixed: Sequence[str], threshold_length: float = BELOW_NOISE_LENGTH,
+                threshold_angle: float = BELOW_NOISE_ANGLE) -> dict[str, str]:
+    """The robot parameters of ``robot_names`` the whitened ``jacobian`` sees only below the noise, and why.
+
+    With ``fixed`` held, the free robot parameter whose std given all the other free columns is the largest
+    multiple of its threshold (m or rad) is fixed while that multiple is above 1, the stds judged again after
+    each. Columns other than the robot's (the fixtures, the rod) stay free and are never chosen.
+    """
+    held = set(fixed)
+    out: dict[str, str] = {}
+    while True:
+        free = [i for i, n in enumerate(names) if n not in held]
+        cols = jacobian[:, free]
+        norms = np.linalg.norm(cols, axis=0)
+        norms = np.where(norms > 0, norms, 1.0)
+        _, sv, vt = np.linalg.svd(cols / norms, full_matrices=False)
+        with np.errstate(divide="ignore"):
+            std = np.sqrt(np.sum((vt / sv[:, None]) ** 2, axis=0)) / norms  # the covariance's diagonal
+        ratio = {names[i]: float(s / (threshold_angle if is_angle(names[i]) else threshold_length))
+                 for i, s in zip(free, std, strict=True) if names[i] in robot_names}
+        if not ratio:
+            return out
+        worst = max(ratio, key=ratio.__getitem__)
+        if ratio[worst] <= 1.0:
+            return out
+        limit = threshold_angle if is_angle(worst) else threshold_length
+        unit = "mrad" if is_angle(worst) else "mm"
+        out[worst] = (f"seen below the noise: std {ratio[worst] * limit * 1e3:.3g} {unit} given the other free "
+                      f"parameters exceeds {limit * 1e3:g} {unit} at these poses")
+        held.add(worst)
