@@ -73,3 +73,49 @@ def test_the_retract_is_checked_like_the_rest():
     # not re-planned by turning targets about the ball (it is off the sphere): refused with its own check
     replanned, check = avoid_collisions(program, cell, model)
     assert not check.clean and any("retract" in check.labels[c.where] for c in check.collisions)
+
+
+def test_a_dock_the_ik_finds_at_a_joint_limit_is_kept():
+    """The Gen3 lite (vendored URDF) at its default set-up: its dock IK in the q5 > 0 wrist stops with joint 6
+    at its limit less the margin (the ball is on the joint-6 axis, so nothing holds it back). The projection onto
+    the sphere after it moved that joint out by rounding and the wrist had no dock; the IK keeps a hair inside,
+    so that both wrists dock, inside the limits less the margin and the cardan limit."""
+    from pathlib import Path
+
+    from graphcal.program.configurations import wrist_of
+    from graphcal.program.scatter import _dock
+    from graphcal.program.tracking import tool_tilts
+    from graphcal.robot.geometry import default_setup
+
+    model = load_robot(Path(__file__).resolve().parent / "data" / "mukca" / "urdf" / "gen3lite.urdf", tip="ball_link")
+    fixture, rod = default_setup(model)
+    options = ProgramOptions()
+    pool = reachable_poses(model, fixture, rod, 20_000, options.tilt_limit - 0.03)
+    for sign in (1.0, -1.0):
+        group = pool[wrist_of(model, pool) == sign]
+        dock = _dock(model, np.asarray(fixture), rod, group, options)
+        assert dock is not None, sign
+        assert model.within_limits(dock[None], tol=-options.limit_margin)[0] and wrist_of(model, dock[None])[0] == sign
+        assert tool_tilts(model, dock[None], fixture)[0] <= options.tilt_limit
+
+
+def test_the_tool_turned_to_the_fixture_at_a_joint_limit_is_kept():
+    """The same on the way round a move (graphcal.program.moves.upright, the tool turned to point at the
+    fixture): of the Gen3 lite's reachable poses from 20,000 draws, the IK turns the tool at 214 of 260 inside
+    the limits less the margin (199 when a joint it stopped at the bound was pushed out by the projection)."""
+    from pathlib import Path
+
+    from graphcal.program.moves import upright
+    from graphcal.program.tracking import tool_tilts
+    from graphcal.robot.geometry import default_setup
+
+    model = load_robot(Path(__file__).resolve().parent / "data" / "mukca" / "urdf" / "gen3lite.urdf", tip="ball_link")
+    fixture, rod = default_setup(model)
+    options = ProgramOptions()
+    pool = reachable_poses(model, fixture, rod, 20_000, options.tilt_limit - 0.03)
+    turned = [upright(model, np.asarray(fixture), q, options) for q in pool]
+    ok = [t for t in turned if t is not None]
+    assert len(pool) == 260 and len(ok) >= 210, (len(pool), len(ok))
+    rows = np.array(ok)
+    assert model.within_limits(rows, tol=-options.limit_margin).all()
+    assert np.all(tool_tilts(model, rows, fixture) <= 0.5 * options.tilt_limit)

@@ -24,6 +24,10 @@ from graphcal.robot.ik import project_to_sphere, spherical_wrist, tool_pose_ik
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
 
+#: rad inside the limits less the margin that :func:`upright`'s IK keeps its joints: more than the projection onto
+#: the sphere after it moves them (the IK stops at 1e-9 m of the sphere)
+LIMIT_INSET = 1e-6
+
 #: the finest via-point spacing tried (rad of the largest joint move) before a move is given up
 FINEST_STEP = 0.01
 
@@ -124,8 +128,9 @@ def upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Progr
     not get there inside the limits less the margin."""
     ball = tool_positions(model, q[None]) if ball is None else np.asarray(ball, dtype=float)[None]
     rod = (centre - ball) / np.linalg.norm(centre - ball)
-    lower = np.asarray(model.lower) + options.limit_margin
-    upper = np.asarray(model.upper) - options.limit_margin
+    # the IK's bounds a hair inside the margin: a joint it stops at the bound stays inside after the projection
+    lower = np.asarray(model.lower) + options.limit_margin + LIMIT_INSET
+    upper = np.asarray(model.upper) - options.limit_margin - LIMIT_INSET
     out = _upright_closed_form(model, ball[0], rod[0], q, options.limit_margin)
     if out is None:
         out, _, _ = track_ik(model, ball, rod, q[None], lower, upper)

@@ -242,6 +242,10 @@ def _wrist_note(model: RobotModel) -> str:
             f"in line where it is 0)")
 
 
+#: rad inside the limits less the margin that the dock's IK keeps its joints: more than the projection onto the
+#: sphere after it moves them (the IK stops at 1e-9 m of the sphere)
+LIMIT_INSET = 1e-6
+
 #: how many of a pass's poses the dock's IK is started from, one after the other, before the dock is given up
 DOCK_SEEDS = 8
 
@@ -253,8 +257,9 @@ def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, group: np.nd
     :data:`DOCK_SEEDS` poses, then the other passes' docks (``others``) flipped; None when none gets there."""
     direction = np.asarray(options.dock if options.dock is not None else (0.0, 0.0, 1.0), dtype=float)
     direction /= np.linalg.norm(direction)
-    lower = np.asarray(model.lower) + options.limit_margin
-    upper = np.asarray(model.upper) - options.limit_margin
+    # the IK's bounds a hair inside the margin: a joint it stops at the bound stays inside after the projection
+    lower = np.asarray(model.lower) + options.limit_margin + LIMIT_INSET
+    upper = np.asarray(model.upper) - options.limit_margin - LIMIT_INSET
     sign5, arm = wrist_of(model, group[:1])[0], arm_of(model, group[:1])[0]
 
     def usable(q: np.ndarray | None) -> bool:
