@@ -1,6 +1,7 @@
 """The collision check: coal's distances against a closed form, the cell file, check-program, graphcal program."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from graphcal.cell.check import _cell_shapes, _distances, _Shapes, check_motion,
 from graphcal.cell.description import DEFAULT_CELL, Box, Cell, CellError, load_cell
 from graphcal.cli import main
 from graphcal.robot.files import builtin_robots, load_robot, robot_from_toml_text
-from graphcal.robot.kinematics import forward
+from graphcal.robot.kinematics import forward, link_frames
 from tests.helpers import one_line_error
 
 #: IRB 140 joints (deg): the wrist bent down and the arm reaching forward, low: link 5 dips below the floor
@@ -352,3 +353,85 @@ def test_a_program_written_elsewhere_takes_its_set_up_from_the_flags(tmp_path, c
     fixture = ",".join(map(str, _fixture(FLOOR_HIT)))
     assert main(["check-program", str(bare), "--robot", "irb140", "--fixture", fixture, "--rod-length", "0.25"]) == 1
     assert "target 1 (spiral 0): link 5 vs floor" in capsys.readouterr().out
+
+
+def _cylinder_stl(path, radius: float, length: float, segments: int) -> None:
+    """A binary STL of a closed cylinder along x from 0 to ``length`` (m), its circles ``segments``-gons
+    (inscribed: every vertex on the true cylinder; none on the link's -z side, where an edge's middle is)."""
+    t = 2 * math.pi * (np.arange(segments) + 0.5) / segments
+    ring = np.column_stack([np.zeros(segments), radius * np.cos(t), radius * np.sin(t)])
+    near, far = ring, ring + (length, 0.0, 0.0)
+    nxt = np.roll(np.arange(segments), -1)
+    tris = []
+    for i, j in zip(range(segments), nxt, strict=True):
+        tris += [(near[i], far[i], far[j]), (near[i], far[j], near[j])]  # the side
+        tris += [((0.0, 0.0, 0.0), near[j], near[i]), ((length, 0.0, 0.0), far[i], far[j])]  # the caps
+    tris = np.asarray(tris, dtype=float)
+    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    record = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
+    data = np.zeros(len(tris), dtype=record)
+    data["normal"], data["vertices"] = normals, tris
+    with open(path, "wb") as f:
+        f.write(b"graphcal test cylinder".ljust(80, b" "))
+        f.write(np.uint32(len(tris)).tobytes())
+        f.write(data.tobytes())
+
+
+def _mesh_arm(tmp_path, radius: float, length: float, segments: int):
+    _cylinder_stl(tmp_path / "link2.stl", radius, length, segments)
+    path = tmp_path / "mesharm.urdf"
+    path.write_text(URDF.replace("package://nowhere/link2.stl", "link2.stl"))
+    return path, load_robot(path, tip="ball_link")
+
+
+def test_a_urdf_mesh_link_is_its_mesh_to_its_tessellation(tmp_path):
+    """Link 2 of the box arm as a mesh file next to the URDF: a closed cylinder (radius 30 mm, 0.25 m along the
+    link towards the ball) written as 64-gon triangles. coal's distance from it to the floor equals the
+    closed-form distance of the true cylinder (its lowest end circle) to within the tessellation's sagitta
+    r (1 - cos(pi / 64)) = 36 um, at poses clear of the floor."""
+    radius, length, segments = 0.03, 0.25, 64
+    _, model = _mesh_arm(tmp_path, radius, length, segments)
+    q = np.radians([[0.0, 0.0], [0.0, 30.0], [0.0, -40.0], [10.0, 20.0], [20.0, -60.0], [-30.0, 75.0]])
+    mesh = [c for c in robot_capsules(model, q, DEFAULT_CELL) if c.body == 2]
+    assert len(mesh) == 1 and type(mesh[0].shape).__name__.startswith("BVHModel")
+    floor = _cell_shapes(Cell(stand_radius=0.0), np.zeros(3))
+    height = _distances(_Shapes(mesh), [], floor, [(0, 0)], len(q))[:, 0]
+    frames = link_frames(model, q)[:, 1]  # link 2's frame: the mesh's
+    axis = frames[:, :3, 0]
+    ends = np.stack([frames[:, :3, 3], frames[:, :3, 3] + length * axis])  # (2, poses, 3)
+    lowest = ends[..., 2].min(axis=0) - radius * np.sqrt(1.0 - axis[:, 2] ** 2)
+    sagitta = radius * (1 - math.cos(math.pi / segments))
+    assert np.all(lowest > 0.01), lowest
+    above = height - lowest
+    assert np.all(above >= -1e-6) and np.all(above <= sagitta + 1e-6), (above, sagitta)
+    assert above.max() > 0.5 * sagitta  # the tessellation shows: not the true cylinder
+
+
+@pytest.mark.parametrize("side, clean", [(0.035, True), (0.025, False)])
+def test_check_program_measures_a_urdf_mesh_link(tmp_path, capsys, side, clean):
+    """check-program on a program of the mesh arm (link 2 level along x, 30 mm mesh radius; the capsule it
+    would otherwise get is 44 mm): a post beside link 2, its face ``side`` m from the link's axis. At 35 mm
+    the mesh is clear by the closed form's 5 mm, to the tessellation (36 um), and the program checks clean;
+    at 25 mm it goes 5 mm in and check-program exits 1 naming link 2 and the post."""
+    radius, length, segments = 0.03, 0.25, 64
+    path, model = _mesh_arm(tmp_path, radius, length, segments)
+    ball = forward(model, np.zeros(2))[:3, 3]
+    fixture = ball + (0.25, 0.0, 0.0)  # the rod level, on along the link
+    lines = [f"# robot = {path}", "# tip = ball_link", f"# fixture = {', '.join(map(str, fixture))}",
+             "# rod_length = 0.25", "q1,q2,kind,spiral,target", "0.0,0.0,dock,-1,0", "0.0,0.0,spiral,0,1",
+             "0.0,0.0,dock,-1,2"]
+    csv = tmp_path / "mesh.csv"
+    csv.write_text("\n".join(lines) + "\n")
+    cell = tmp_path / "cell.toml"
+    cell.write_text(f"[[box]]\nname = 'post'\nmin = [0.55, {side}, 0.25]\nmax = [0.7, 0.1, 0.35]\n")
+    code = main(["check-program", str(csv), "--cell", str(cell)])
+    out = capsys.readouterr().out
+    assert "the URDF's collision geometry for base, link 1, link 2" in out
+    if clean:
+        assert code == 0 and "collisions: none" in out, out
+        mm = float(re.search(r"smallest clearance (\S+) mm \(link 2 vs box 'post'", out)[1])
+        want = (side - radius) * 1e3
+        assert want - 0.05 <= mm <= want + radius * (1 - math.cos(math.pi / segments)) * 1e3 + 0.05, (mm, want)
+    else:
+        assert code == 1 and "link 2 vs box 'post'" in out, out
