@@ -141,3 +141,32 @@ def test_the_tracker_turns_a_urdf_joint_about_its_own_axis():
     assert err.max() < 1e-10
     reached = np.einsum("ij,ij->i", link_frames(model, q)[:, -1, :3, 2], axis)
     assert np.arccos(np.clip(reached, -1.0, 1.0)).max() < 1e-6
+
+
+def test_the_iiwa_runs_each_branch_of_its_self_motion_as_a_pass_of_its_own():
+    """The iiwa's reachable poses at its default set-up lie on two branches of its self-motion in each wrist
+    configuration (the upper arm turned one way, q3 > 0, or the other), which no straight joint move inside the
+    limits joins: one tour per wrist recorded 27 of 49. The poses a tour does not join run as a further pass of
+    the same wrist from a dock of their own: 40 of 49, every pass from a dock back to it."""
+    from graphcal.program.options import ProgramOptions
+    from graphcal.program.scatter import docked, reachable_poses, scatter_program
+
+    model = load_robot("iiwa14")
+    fixture, rod = default_setup(model)
+    options = ProgramOptions()
+    pool = reachable_poses(model, fixture, rod, 20_000, options.tilt_limit - 0.03)
+    pool = pool[docked(model, fixture, rod, pool, options)]
+    assert len(pool) == 49
+    program = scatter_program(model, "iiwa14", fixture, rod, pool, options)
+    assert not program.incomplete and program.n_recorded >= 38, program.n_recorded
+    assert program.n_passes >= 3 and "more for poses the tour of their configuration does not join" in \
+        program.pass_note
+    for p in np.unique(program.passes):
+        rows = np.flatnonzero(program.passes == p)
+        assert program.kinds[rows[0]] == "dock" == program.kinds[rows[-1]]
+    # a wrist's two passes: its upper arm turned one way in one, the other way in the other
+    signs = {}
+    for k in np.unique(program.passes):
+        rows = (program.passes == k) & program.recorded
+        signs.setdefault(int(program.wrist[rows][0]), []).append(set(np.sign(program.joints[rows, 2])))
+    assert {1.0} in signs[1] and {-1.0} in signs[1], signs

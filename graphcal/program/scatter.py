@@ -47,6 +47,10 @@ from graphcal.robot.model import RobotModel
 
 #: how many kept poses a pose is tried from (each time the nearest not yet tried) before it is left out
 RETRIES = 3
+#: the passes a wrist configuration may take: the poses its tour does not join (at least :data:`MIN_PASS_POSES`
+#: of them) are planned as a further pass from a dock of their own
+PASSES_PER_WRIST = 3
+MIN_PASS_POSES = 10
 
 
 def reachable_poses(model: RobotModel, fixture: Sequence[float], rod_length: float, n_draws: int,
@@ -106,13 +110,18 @@ def _pass_of(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def pass_docks(program: Program) -> dict[int, np.ndarray]:
-    """The dock joints of every pass of a scattered program, by wrist index (its first target)."""
-    out = {}
+def pass_docks(program: Program) -> dict[tuple[int, int], np.ndarray]:
+    """The dock joints of every pass of a scattered program (its first target), by ``(wrist index, the pass's
+    number among that wrist's)``."""
+    out: dict[tuple[int, int], np.ndarray] = {}
+    seen: dict[int, int] = {}
     for p in np.unique(program.passes):
         first = int(np.flatnonzero(program.passes == p)[0])
+        wrist = int(program.wrist[first])
+        sub = seen.get(wrist, 0)
+        seen[wrist] = sub + 1
         if program.kinds[first] == "dock":
-            out[int(program.wrist[first])] = program.joints[first]
+            out[(wrist, sub)] = program.joints[first]
     return out
 
 
@@ -177,13 +186,17 @@ def docked(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np
 
 def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod_length: float, poses: np.ndarray,
                     options: ProgramOptions = ProgramOptions(), note: str = "", memo: dict | None = None,
-                    order: np.ndarray | None = None, docks: dict[int, np.ndarray] | None = None) -> Program:
+                    order: np.ndarray | None = None, docks: dict[tuple[int, int], np.ndarray] | None = None
+                    ) -> Program:
     """The program that records ``poses`` (K, n) rad (each on the sphere), one pass per wrist configuration
     (the sign of q5: ``wrist`` 0 where it is positive; one pass where :func:`wrist_passes` is False), each from
-    the dock through a nearest-neighbour tour of its poses back to the dock. ``note`` says how the poses were
+    the dock through a nearest-neighbour tour of its poses back to the dock. The poses a pass's tour does not
+    join (at least :data:`MIN_PASS_POSES`: on a seven-joint arm, another branch of its self-motion, which no
+    straight joint move inside the limits reaches) run as a further pass of that wrist configuration from a
+    dock of their own, up to :data:`PASSES_PER_WRIST` passes. ``note`` says how the poses were
     chosen (``Program.choice_note``); ``memo`` (a dict, filled) keeps the moves solved for the next call with the
     same fixture, rod and options. ``order`` (K,): the tour goes on to the first pose in this order (the
-    smallest value) that its moves join instead of the nearest, and ``docks`` (wrist index -> joints) the passes'
+    smallest value) that its moves join instead of the nearest, and ``docks`` (:func:`pass_docks`) the passes'
     docks: a tour planned before, replayed (:func:`tour_order`, :func:`pass_docks`)."""
     centre = np.asarray(fixture, dtype=float)
     q = np.array(poses, dtype=float)
@@ -194,17 +207,34 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
         raise ProgramError(f"pose {int(np.argmax(off))} is {off.max():.2e} m off the sphere")
     parts, dockless = [], []
     rank = np.arange(len(q), dtype=float) if order is None else np.asarray(order, dtype=float)
+    memo = {} if memo is None else memo
     for wrist, mask in _wrist_masks(model, q):
-        group = q[mask]
-        if group.size == 0:
-            continue
-        dock = (docks[wrist] if docks is not None and wrist in docks
-                else _dock(model, centre, rod_length, group, options, [p[1][0] for p in parts]))
-        if dock is None:  # the pass cannot be run: every pose of it is listed as left out
-            dockless.append((wrist, len(group)))
-            continue
-        parts.append((wrist, *_tour(model, centre, rod_length, dock, group, options, wrist, memo,
-                                    None if order is None else rank[mask])))
+        group, ranks = q[mask], rank[mask]
+        pending = np.arange(len(group))
+        last: tuple = ()  # the pass before planned with every pose it was given
+        for sub in range(PASSES_PER_WRIST):
+            if not pending.size:
+                break
+            dock = (docks[(wrist, sub)] if docks is not None and (wrist, sub) in docks
+                    else _dock(model, centre, rod_length, group[pending], options, [p[1][0] for p in parts]))
+            if dock is None and sub == 0:  # the pass cannot be run: every pose of it is listed as left out
+                dockless.append((wrist, len(group)))
+                break
+            tour = None if dock is None else _tour(model, centre, rod_length, dock, group[pending], options, wrist,
+                                                   memo, None if order is None else ranks[pending])
+            if sub > 0 and (tour is None or any(u.kind == "dock" for u in tour[3])):
+                parts[-1] = last  # no further pass returns to its dock: the poses left out as the pass before found
+                break
+            joined = _recorded_rows(model, group[pending], tour[0])
+            if sub + 1 == PASSES_PER_WRIST or (~joined).sum() < MIN_PASS_POSES or not joined.any():
+                parts.append((wrist, *tour))
+                break
+            # another branch of the configuration (a seven-joint arm's self-motion): a pass of its own from a
+            # dock of its own; this one planned again without those poses (the same moves, from the memo)
+            last = (wrist, *tour)
+            parts.append((wrist, *_tour(model, centre, rod_length, dock, group[pending[joined]], options, wrist,
+                                        memo, None if order is None else ranks[pending[joined]])))
+            pending = pending[~joined]
     if not parts:
         raise ProgramError("no pass of the scattered program can be planned: no dock pose in either wrist "
                            "configuration within the joint limits and the cardan limit")
@@ -226,8 +256,23 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
                    spiral=np.where(np.array(kinds) == "spiral", wrist, -1),
                    target=np.concatenate(targets), n_planned=offset + n_lost,
                    unreachable=tuple(sorted(lost, key=lambda u: u.target)), wrist=wrist, passes=passes,
-                   wrist_note=_wrist_note(model), pass_note="one pass per wrist configuration"
-                   if wrist_passes(model) else "one pass", choice_note=note)
+                   wrist_note=_wrist_note(model), pass_note=_pass_note(model, [p[0] for p in parts]),
+                   choice_note=note)
+
+
+def _pass_note(model: RobotModel, wrists: list[int]) -> str:
+    note = "one pass per wrist configuration" if wrist_passes(model) else "one pass"
+    extra = len(wrists) - len(set(wrists))
+    return note + (f", and {extra} more for poses the tour of their configuration does not join (another branch of "
+                   "the arm's self-motion), each from a dock of its own" if extra else "")
+
+
+def _recorded_rows(model: RobotModel, poses: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(K,) bool: the ``poses`` (K, n) that a pass's ``rows`` hold, the :func:`turnable` joints to whole turns."""
+    diff = poses[:, None, :] - rows[None]
+    turn = list(turnable(model))
+    diff[..., turn] = np.remainder(diff[..., turn] + math.pi, 2 * math.pi) - math.pi
+    return np.abs(diff).max(axis=2).min(axis=1) < 1e-12
 
 
 def _wrist_note(model: RobotModel) -> str:
