@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from graphcal.cell.description import Box, load_cell
 from graphcal.program.collision import avoid_collisions, check_program
@@ -119,3 +120,37 @@ def test_the_tool_turned_to_the_fixture_at_a_joint_limit_is_kept():
     rows = np.array(ok)
     assert model.within_limits(rows, tol=-options.limit_margin).all()
     assert np.all(tool_tilts(model, rows, fixture) <= 0.5 * options.tilt_limit)
+
+
+def test_a_dock_in_collision_is_refused_and_the_dock_tilts_towards_the_base():
+    """The Gen3 lite at its default set-up in the default cell: straight up, its only dock poses fold the wrist
+    to joint 5's limit with links 3 and 5 (or 4 and 6) 5.8 mm into each other, and every pass failed there. A
+    dock that is not clear is refused (no wrist docks straight up), and the dock direction tilts towards the
+    robot's base until the pool's wrists dock (60 deg here): one direction for every pass, each dock clear."""
+    from pathlib import Path
+
+    from graphcal.cell.check import clear_poses, clearances
+    from graphcal.program.configurations import wrist_of
+    from graphcal.program.scatter import _dock, dock_direction, docked
+    from graphcal.robot.geometry import default_setup
+
+    model = load_robot(Path(__file__).resolve().parent / "data" / "mukca" / "urdf" / "gen3lite.urdf", tip="ball_link")
+    fixture, rod = default_setup(model)
+    cell = load_cell(None)
+    options = replace(ProgramOptions(), cell=cell)
+    pool = clear_poses(model, reachable_poses(model, fixture, rod, 20_000, options.tilt_limit - 0.03), fixture, cell,
+                       0.005)
+    assert len(pool) > 100
+    assert docked(model, fixture, rod, pool, options).sum() == 0  # straight up: no clear dock
+    direction = dock_direction(model, fixture, rod, pool, options)
+    assert direction is not None and np.degrees(np.arccos(direction[2])) == pytest.approx(60.0)
+    assert np.dot(direction[:2], fixture[:2]) < 0  # towards the base
+    tilted = replace(options, dock=direction)
+    assert docked(model, fixture, rod, pool, tilted).all()
+    for sign in (1.0, -1.0):
+        dock = _dock(model, np.asarray(fixture), rod, pool[wrist_of(model, pool) == sign], tilted)
+        assert clearances(model, dock[None], fixture, cell)[0][0] > cell.margin
+    # the built-in robots dock straight up, as before
+    irb = load_robot("irb140")
+    q = reachable_poses(irb, (0.45, 0.10, 0.15), 0.25, 5_000, options.tilt_limit - 0.03)
+    assert dock_direction(irb, (0.45, 0.10, 0.15), 0.25, q, options) is None

@@ -147,7 +147,7 @@ def test_the_iiwa_runs_each_branch_of_its_self_motion_as_a_pass_of_its_own():
     """The iiwa's reachable poses at its default set-up lie on two branches of its self-motion in each wrist
     configuration (the upper arm turned one way, q3 > 0, or the other), which no straight joint move inside the
     limits joins: one tour per wrist recorded 27 of 49. The poses a tour does not join run as a further pass of
-    the same wrist from a dock of their own: 40 of 49, every pass from a dock back to it."""
+    the same wrist from a dock pose of its own: 40 of 49, every pass from a dock back to it."""
     from graphcal.program.options import ProgramOptions
     from graphcal.program.scatter import docked, reachable_poses, scatter_program
 

@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from graphcal.cell.check import clearances
 from graphcal.program.configurations import (
     arm_of,
     flips,
@@ -48,7 +49,7 @@ from graphcal.robot.model import RobotModel
 #: how many kept poses a pose is tried from (each time the nearest not yet tried) before it is left out
 RETRIES = 3
 #: the passes a wrist configuration may take: the poses its tour does not join (at least :data:`MIN_PASS_POSES`
-#: of them) are planned as a further pass from a dock of their own
+#: of them) are planned as a further pass from a dock pose of their own
 PASSES_PER_WRIST = 3
 MIN_PASS_POSES = 10
 
@@ -163,6 +164,36 @@ def tour_order(model: RobotModel, program: Program, poses: np.ndarray) -> np.nda
     return order
 
 
+#: the dock directions :func:`dock_direction` tries, as (tilt from straight up towards the robot's base, rad)
+DOCK_TILTS = (0.0, math.radians(30), math.radians(60))
+#: the share of a pool's poses a dock direction must dock to be taken (the Panda's wrist bent back, 2 % of its
+#: pool, docks only tilted: its program stays one pass with the dock straight up)
+DOCK_SHARE = 0.5
+
+
+def dock_direction(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np.ndarray,
+                   options: ProgramOptions = ProgramOptions()) -> tuple[float, float, float] | None:
+    """The dock's direction from the fixture for a scattered program through ``q`` (M, n) rad: ``options.dock``
+    when given, else the first of :data:`DOCK_TILTS` (straight up, None, then tilted towards the robot's base,
+    where a small robot still points its tool at the fixture) that docks at least :data:`DOCK_SHARE` of the rows
+    of ``q`` (:func:`docked`), else the one that docks the most. One direction for every pass: the ball-bar is
+    left in one dock and taken from it."""
+    if options.dock is not None or not q.shape[0]:
+        return options.dock
+    centre = np.asarray(fixture, dtype=float)
+    inwards = -centre[:2] / max(float(np.linalg.norm(centre[:2])), 1e-12)
+    best, most = None, -1
+    for tilt in DOCK_TILTS:
+        direction = None if tilt == 0.0 else (float(math.sin(tilt) * inwards[0]), float(math.sin(tilt) * inwards[1]),
+                                             float(math.cos(tilt)))
+        n = int(docked(model, fixture, rod_length, q, replace(options, dock=direction)).sum())
+        if n >= DOCK_SHARE * q.shape[0]:
+            return direction
+        if n > most:
+            best, most = direction, n
+    return best
+
+
 def docked(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np.ndarray,
            options: ProgramOptions = ProgramOptions()) -> np.ndarray:
     """(M,) bool: the rows of ``q`` (M, n) rad in a wrist configuration (:func:`_wrist_groups`) that has a dock
@@ -191,9 +222,10 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
     """The program that records ``poses`` (K, n) rad (each on the sphere), one pass per wrist configuration
     (the sign of q5: ``wrist`` 0 where it is positive; one pass where :func:`wrist_passes` is False), each from
     the dock through a nearest-neighbour tour of its poses back to the dock. The poses a pass's tour does not
-    join (at least :data:`MIN_PASS_POSES`: on a seven-joint arm, another branch of its self-motion, which no
-    straight joint move inside the limits reaches) run as a further pass of that wrist configuration from a
-    dock of their own, up to :data:`PASSES_PER_WRIST` passes. ``note`` says how the poses were
+    join (at least :data:`MIN_PASS_POSES`: on a seven-joint arm, another branch of its self-motion; on a six-joint
+    arm without a spherical wrist, a shoulder or elbow branch :func:`arm_of` does not tell apart; which no
+    straight joint move inside the limits reaches) run as a further pass of that wrist configuration from a dock
+    pose of their own (at the same dock), up to :data:`PASSES_PER_WRIST` passes. ``note`` says how the poses were
     chosen (``Program.choice_note``); ``memo`` (a dict, filled) keeps the moves solved for the next call with the
     same fixture, rod and options. ``order`` (K,): the tour goes on to the first pose in this order (the
     smallest value) that its moves join instead of the nearest, and ``docks`` (:func:`pass_docks`) the passes'
@@ -230,7 +262,7 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
                 parts.append((wrist, *tour))
                 break
             # another branch of the configuration (a seven-joint arm's self-motion): a pass of its own from a
-            # dock of its own; this one planned again without those poses (the same moves, from the memo)
+            # dock pose of its own; this one planned again without those poses (the same moves, from the memo)
             last = (wrist, *tour)
             parts.append((wrist, *_tour(model, centre, rod_length, dock, group[pending[joined]], options, wrist,
                                         memo, None if order is None else ranks[pending[joined]])))
@@ -264,7 +296,8 @@ def _pass_note(model: RobotModel, wrists: list[int]) -> str:
     note = "one pass per wrist configuration" if wrist_passes(model) else "one pass"
     extra = len(wrists) - len(set(wrists))
     return note + (f", and {extra} more for poses the tour of their configuration does not join (another branch of "
-                   "the arm's self-motion), each from a dock of its own" if extra else "")
+                   "the arm's joint space: a seven-joint arm's self-motion, a shoulder or elbow the configuration "
+                   "signs do not tell apart), each from a dock pose of its own (the same dock)" if extra else "")
 
 
 def _recorded_rows(model: RobotModel, poses: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -310,7 +343,9 @@ def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, group: np.nd
     def usable(q: np.ndarray | None) -> bool:
         return (q is not None and wrist_of(model, q)[0] == sign5 and arm_of(model, q)[0] == arm
                 and model.within_limits(q, tol=-options.limit_margin)[0]
-                and tool_tilts(model, q, centre)[0] <= options.tilt_limit)
+                and tool_tilts(model, q, centre)[0] <= options.tilt_limit
+                and (options.cell is None  # clear of the cell, the rod and the robot's own links
+                     or clearances(model, q, centre, options.cell)[0][0] > options.cell.margin))
 
     for seed in group[:DOCK_SEEDS]:
         q, err, _ = track_ik(model, (centre + rod_length * direction)[None], -direction[None], seed[None], lower, upper)

@@ -39,7 +39,7 @@ from graphcal.errors import GraphcalError, param
 from graphcal.program.collision import avoid_collisions
 from graphcal.program.options import DEFAULT_POSES, ProgramError, ProgramOptions
 from graphcal.program.program import Program
-from graphcal.program.scatter import docked, reachable_poses
+from graphcal.program.scatter import dock_direction, docked, reachable_poses
 from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_fixture_candidates, default_setup
 from graphcal.robot.model import RobotModel, is_angle
@@ -68,6 +68,7 @@ class Reference:
     aimed_chosen: np.ndarray  #: pool indices of its poses
     blend: float  #: its weight of the conditioning goal (:data:`BLENDS`)
     condition: float  #: the scaled condition number of its poses
+    dock: tuple[float, float, float] | None = None  #: the dock's direction from the fixture (None: straight up)
 
 
 def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], rod_length: float, poses: int,
@@ -88,6 +89,8 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     if cell is not None:
         pool = clear_poses(model, pool, fixture, cell, POOL_CLEARANCE)
     reached = pool.shape[0]
+    dock = dock_direction(model, fixture, rod_length, pool, options)
+    options = replace(options, dock=dock)
     pool = pool[docked(model, fixture, rod_length, pool, options)]  # a wrist configuration without a dock: no pass
     if pool.shape[0] < max(poses, MIN_RANDOM):
         undocked = (f" ({reached - pool.shape[0]} more in a wrist configuration with no dock pose inside the joint "
@@ -113,7 +116,7 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     aimed, aimed_chosen, blend, condition = (aimed_choice(chooser, poses, first, chosen) if aim
                                              else (chooser, chosen, 0.0, chooser.condition(chosen)))
     return Reference(chooser=chooser, chosen=chosen, bound=chooser.bound(chosen), random=random, draws=n_draws,
-                     aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition)
+                     aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition, dock=dock)
 
 
 #: the clearance (m) beyond the cell's margin a pool pose keeps: room for the moves between the recorded poses,
@@ -260,8 +263,8 @@ def scattered(robot: str | RobotModel, fixture: Sequence[float] | None = None, r
                                    f"number under {CONDITION_AIM:g} (the bound's poses give "
                                    f"{ref.chooser.condition(ref.chosen):.0f})"
                                    if ref.blend else ""))
-            program = planned_choice(ref.aimed, model, spec, centre, rod, poses, options, seed, aim,
-                                     ref.aimed_chosen)
+            program = planned_choice(ref.aimed, model, spec, centre, rod, poses, replace(options, dock=ref.dock),
+                                     seed, aim, ref.aimed_chosen)
         except GraphcalError as exc:
             if fixture is not None:
                 raise
