@@ -298,10 +298,11 @@ def test_socket_simulation_of_a_urdf_robot_estimates_the_seating_and_the_program
     result = solve(ds)
     assert result.converged and result.rank.full_rank
     assert abs(result.seating[0] - 5e-5) < 3 * result.seating[1]
-    # planned as a URDF chain, but no pass can start there: the tool cannot point down at the dock from above
+    # planned as a URDF chain, but with the dock straight up (given) no pass can start there: the tool cannot
+    # point down at it from above (without --dock the dock tilts towards the base: tests/test_docking.py)
     one_line_error(capsys, ["program", "--robot", URDF / "gen3lite.urdf", "--tip", "ball_link", "--fixture",
-                            "0.35,0,0.2", "--rod-length", "0.2"], "only 0 of 200000 random poses are reachable",
-                   "in a wrist configuration with no dock pose")
+                            "0.35,0,0.2", "--rod-length", "0.2", "--dock", "0,0,1"],
+                   "only 0 of 200000 random poses are reachable", "in a wrist configuration with no dock pose")
 
 
 def test_identifiability_report_and_export_of_a_urdf_result(tmp_path, capsys, slider):
