@@ -85,9 +85,9 @@ def test_the_default_program_plans_the_built_in_panda_within_the_bound(tmp_path,
 def test_the_panda_urdf_is_planned_named_by_its_file_and_tip_and_checked_clean(tmp_path, capsys):
     """panda.urdf with its ball link (the MUKCa ball, 88 um off the joint-7 axis): the program names the URDF and
     its tip in the CSV, so that it loads, predicts and checks clean without --tip; every std within 1.5 x of the
-    bound. Its scaled condition number is its free set's: five parameters seen only through the ball's offset
-    from the joint-7 axis (stds of mm and tens of mrad), as poorly conditioned for the bound's own poses; held,
-    as the built-in Panda holds d6 and theta6, the rest is conditioned under 200."""
+    bound, the scaled condition number under 200. Of the five wrist parameters seen only through the ball's
+    offset from the joint-7 axis, the free set holds those the poses see below the noise (as the built-in Panda
+    holds d6 and theta6); freed, the condition number is in the thousands."""
     model = load_robot(str(URDF), tip="ball_link")
     fixture, rod = default_setup(model)
     program = plan_program(model, fixture, rod, poses=POSES, n_draws=DRAWS)
@@ -99,11 +99,13 @@ def test_the_panda_urdf_is_planned_named_by_its_file_and_tip_and_checked_clean(t
     assert np.abs(back.sphere_error()).max() < 1e-9  # the URDF's own ball, not the built-in Panda's
     prediction, ratios, ref = _against_the_bound(back, model, str(URDF), fixture, rod)
     assert max(ratios.values()) < 1.5, ratios
-    assert prediction.condition_number < 1.2 * ref.chooser.condition(ref.chosen)
+    assert prediction.condition_number < 200, prediction.condition_number
+    assert f"scaled condition number {prediction.condition_number:.0f}," in program.prediction_note[0]
     weak = ("panda_joint6_y", "panda_joint6_pitch", "panda_joint7_x", "panda_joint7_y", "panda_joint7_roll")
-    assert min(prediction.std[n] for n in weak) > 1e-3  # m or rad: barely seen
-    held = predict(back, noise=1e-4, options=SolveOptions(fix=weak))
-    assert held.condition_number < 200, held.condition_number
+    held = [n for n in weak if n in prediction.fixed]
+    assert held
+    freed = predict(back, noise=1e-4, options=SolveOptions(free=tuple(held)))
+    assert freed.condition_number > 1000, freed.condition_number
     _checks_clean(capsys, csv)
 
 
@@ -139,3 +141,32 @@ def test_the_tracker_turns_a_urdf_joint_about_its_own_axis():
     assert err.max() < 1e-10
     reached = np.einsum("ij,ij->i", link_frames(model, q)[:, -1, :3, 2], axis)
     assert np.arccos(np.clip(reached, -1.0, 1.0)).max() < 1e-6
+
+
+def test_the_iiwa_runs_each_branch_of_its_self_motion_as_a_pass_of_its_own():
+    """The iiwa's reachable poses at its default set-up lie on two branches of its self-motion in each wrist
+    configuration (the upper arm turned one way, q3 > 0, or the other), which no straight joint move inside the
+    limits joins: one tour per wrist recorded 27 of 49. The poses a tour does not join run as a further pass of
+    the same wrist from a dock pose of its own: 40 of 49, every pass from a dock back to it."""
+    from graphcal.program.options import ProgramOptions
+    from graphcal.program.scatter import docked, reachable_poses, scatter_program
+
+    model = load_robot("iiwa14")
+    fixture, rod = default_setup(model)
+    options = ProgramOptions()
+    pool = reachable_poses(model, fixture, rod, 20_000, options.tilt_limit - 0.03)
+    pool = pool[docked(model, fixture, rod, pool, options)]
+    assert len(pool) == 49
+    program = scatter_program(model, "iiwa14", fixture, rod, pool, options)
+    assert not program.incomplete and program.n_recorded >= 38, program.n_recorded
+    assert program.n_passes >= 3 and "more for poses the tour of their configuration does not join" in \
+        program.pass_note
+    for p in np.unique(program.passes):
+        rows = np.flatnonzero(program.passes == p)
+        assert program.kinds[rows[0]] == "dock" == program.kinds[rows[-1]]
+    # a wrist's two passes: its upper arm turned one way in one, the other way in the other
+    signs = {}
+    for k in np.unique(program.passes):
+        rows = (program.passes == k) & program.recorded
+        signs.setdefault(int(program.wrist[rows][0]), []).append(set(np.sign(program.joints[rows, 2])))
+    assert {1.0} in signs[1] and {-1.0} in signs[1], signs

@@ -45,7 +45,7 @@ from graphcal.estimation.rank import analyse_rank
 from graphcal.program.collision import avoid_collisions
 from graphcal.program.options import DEFAULT_POSES, ProgramError, ProgramOptions
 from graphcal.program.program import Program
-from graphcal.program.scatter import docked, reachable_poses
+from graphcal.program.scatter import dock_direction, docked, reachable_poses
 from graphcal.robot.files import load_robot
 from graphcal.robot.geometry import default_fixture_candidates, default_setup
 from graphcal.robot.model import RobotModel, default_fixed, is_angle
@@ -75,6 +75,7 @@ class Reference:
     aimed_chosen: np.ndarray  #: pool indices of its poses
     blend: float  #: its weight of the conditioning goal (:data:`BLENDS`)
     condition: float  #: the scaled condition number of its poses
+    dock: tuple[float, float, float] | None = None  #: the dock's direction from the fixture (None: straight up)
 
 
 def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], rod_length: float, poses: int,
@@ -95,6 +96,8 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     if cell is not None:
         pool = clear_poses(model, pool, fixture, cell, POOL_CLEARANCE)
     reached = pool.shape[0]
+    dock = dock_direction(model, fixture, rod_length, pool, options)
+    options = replace(options, dock=dock)
     pool = pool[docked(model, fixture, rod_length, pool, options)]  # a wrist configuration without a dock: no pass
     if pool.shape[0] < max(poses, MIN_RANDOM):
         undocked = (f" ({reached - pool.shape[0]} more in a wrist configuration with no dock pose inside the joint "
@@ -120,7 +123,7 @@ def reachable_reference(model: RobotModel, spec: str, fixture: Sequence[float], 
     aimed, aimed_chosen, blend, condition = (aimed_choice(chooser, poses, first, chosen) if aim
                                              else (chooser, chosen, 0.0, chooser.condition(chosen)))
     return Reference(chooser=chooser, chosen=chosen, bound=chooser.bound(chosen), random=random, draws=n_draws,
-                     aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition)
+                     aimed=aimed, aimed_chosen=aimed_chosen, blend=blend, condition=condition, dock=dock)
 
 
 #: the clearance (m) beyond the cell's margin a pool pose keeps: room for the moves between the recorded poses,
@@ -267,8 +270,8 @@ def scattered(robot: str | RobotModel, fixture: Sequence[float] | None = None, r
                                    f"number under {CONDITION_AIM:g} (the bound's poses give "
                                    f"{ref.chooser.condition(ref.chosen):.0f})"
                                    if ref.blend else ""))
-            program = planned_choice(ref.aimed, model, spec, centre, rod, poses, options, seed, aim,
-                                     ref.aimed_chosen)
+            program = planned_choice(ref.aimed, model, spec, centre, rod, poses, replace(options, dock=ref.dock),
+                                     seed, aim, ref.aimed_chosen)
         except GraphcalError as exc:
             if fixture is not None:
                 raise
