@@ -25,7 +25,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from graphcal.studies.planning import predict
 
     check_outputs({"--json": args.json}, inputs=list(args.programs))
-    held = _station_programs(args)
+    held = station_programs(args, args.programs)
     if held is not None:  # the programs name their positioner, stations and gimbal
         args.positioner, args.gimbal = held.positioner, held.gimbal
         args.station = [tuple(r) for r in held.stations.tolist()]
@@ -57,21 +57,24 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _station_programs(args: argparse.Namespace):
-    """The programs as one :class:`~graphcal.program.stations.StationProgram` when they are programs over
-    positioner stations (``graphcal program --positioner``), else None."""
+def station_programs(args: argparse.Namespace, paths: list, flag: str = ""):
+    """The program files ``paths`` as one :class:`~graphcal.program.stations.StationProgram` when they are
+    programs over positioner stations (``graphcal program --positioner``), else None; refused in one line when
+    they mix with plain programs, with one another's positioner or gimbal, or with ``--positioner``,
+    ``--station`` or ``--gimbal``. ``flag``: the flag that gives the files, named before them in messages."""
     from graphcal.program.stations import is_station_csv, merge_station_programs
 
-    kinds = [is_station_csv(p) for p in args.programs]
+    named = f"{flag} " if flag else ""
+    kinds = [is_station_csv(p) for p in paths]
     if not any(kinds):
         return None
     if not all(kinds):
-        raise GraphcalError(f"{args.programs[kinds.index(False)]} is a plain program and "
-                            f"{args.programs[kinds.index(True)]} one over positioner stations: give either kind alone")
+        raise GraphcalError(f"{named}{paths[kinds.index(False)]} is a plain program and "
+                            f"{paths[kinds.index(True)]} one over positioner stations: give either kind alone")
     if args.positioner is not None or args.station or args.gimbal:
-        raise GraphcalError(f"{args.programs[0]} names its positioner, stations and gimbal: leave out --positioner, "
-                            "--station and --gimbal")
-    return merge_station_programs(args.programs)
+        raise GraphcalError(f"{named}{paths[0]} names its positioner, stations and gimbal: leave out "
+                            "--positioner, --station and --gimbal")
+    return merge_station_programs(paths)
 
 
 def noise_value(values: list[float] | tuple[float, ...]) -> float | tuple[float, ...]:

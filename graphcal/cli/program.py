@@ -103,17 +103,26 @@ def cmd_program(args: argparse.Namespace) -> int:
     if collision is not None and not collision.clean:
         raise ProgramError(f"the program collides at {len(collision.collisions)} target(s) or move(s) (listed above) "
                            "and leaving them out cannot make it clear (--fixture, --spiral, --cell); nothing written")
-    if program.unreachable and args.strict:
-        raise ProgramError(f"{len(program.unreachable)} of {program.n_planned} planned target(s) unreachable "
-                           "(--strict); nothing written")
+    _refuse_unreachable(args, program)
     if args.predict:
         from graphcal.studies.planning import predict
 
         print(predict(program, noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma).report(), end="")
-    outputs, notes = _program_files(args, program, recording, experiment)
+    return _written(program, *_program_files(args, program, recording, experiment))
+
+
+def _refuse_unreachable(args: argparse.Namespace, planned) -> None:
+    """With ``--strict``, refuse a program (or one over stations) with unreachable targets: nothing written."""
+    if planned.unreachable and args.strict:
+        raise ProgramError(f"{len(planned.unreachable)} of {planned.n_planned} planned target(s) unreachable "
+                           "(--strict); nothing written")
+
+
+def _written(planned, outputs: dict, notes: dict) -> int:
+    """Write the program's files, then say how many planned targets were left out."""
     write(outputs, notes)
-    if program.unreachable:
-        print(f"{len(program.unreachable)} of {program.n_planned} planned targets unreachable and left out "
+    if planned.unreachable:
+        print(f"{len(planned.unreachable)} of {planned.n_planned} planned targets unreachable and left out "
               "(counted by cause above; each with its reason in the CSV and RAPID headers)")
     return 0
 
@@ -158,21 +167,14 @@ def _station_program(args: argparse.Namespace, model, rod: float, kind: str, opt
             raise ProgramError(f"the move from station {k} to station {k + 1} collides, {what}: "
                                f"{worst.describe(check.labels[worst.where])} (all listed above) (--station, "
                                "--cell); nothing written")
-    if joined.unreachable and args.strict:
-        raise ProgramError(f"{len(joined.unreachable)} of {joined.n_planned} planned target(s) unreachable "
-                           "(--strict); nothing written")
+    _refuse_unreachable(args, joined)
     if args.predict:
         from graphcal.studies.planning import predict
 
         print(predict(list(programs), noise=noise_value(args.noise), rod_length_sigma=args.rod_length_sigma,
                       positioner=args.positioner, stations=readings, gimbal=args.gimbal,
                       positioner_noise=args.positioner_noise or 0.0).report(), end="")
-    outputs, notes = _station_files(args, joined, recording, experiment)
-    write(outputs, notes)
-    if joined.unreachable:
-        print(f"{len(joined.unreachable)} of {joined.n_planned} planned targets unreachable and left out "
-              "(counted by cause above; each with its reason in the CSV and RAPID headers)")
-    return 0
+    return _written(joined, *_station_files(args, joined, recording, experiment))
 
 
 def _station_files(args: argparse.Namespace, joined, recording, experiment) -> tuple[dict, dict]:

@@ -92,22 +92,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def _station_csvs(args: argparse.Namespace):
     """The ``--program`` files as one :class:`~graphcal.program.stations.StationProgram` when they are programs
-    over positioner stations (``graphcal program --positioner``), else None; refused in one line when they mix
-    with plain programs, with one another's positioner or gimbal, or with ``--positioner``."""
+    over positioner stations (:func:`graphcal.cli.plan.station_programs`), else None."""
     if not args.program:
         return None
-    from graphcal.program.stations import is_station_csv, merge_station_programs
+    from graphcal.cli.plan import station_programs
 
-    kinds = [is_station_csv(p) for p in args.program]
-    if not any(kinds):
-        return None
-    if not all(kinds):
-        raise GraphcalError(f"--program {args.program[kinds.index(False)]} is a plain program and "
-                            f"{args.program[kinds.index(True)]} one over positioner stations: give either kind alone")
-    if args.positioner is not None or args.station or args.gimbal:
-        raise GraphcalError(f"--program {args.program[0]} names its positioner, stations and gimbal: leave out "
-                            "--positioner, --station and --gimbal")
-    return merge_station_programs(args.program)
+    return station_programs(args, args.program, "--program")
 
 
 def _simulate_station_programs(args: argparse.Namespace, inputs: list[Path], held=None) -> int:
