@@ -24,8 +24,8 @@ from graphcal.robot.ik import project_to_sphere, spherical_wrist, tool_pose_ik
 from graphcal.robot.kinematics import tool_positions
 from graphcal.robot.model import RobotModel
 
-#: rad inside the limits less the margin that :func:`upright`'s IK keeps its joints: more than the projection onto
-#: the sphere after it moves them (the IK stops at 1e-9 m of the sphere)
+#: rad inside the limits less the margin that the IK of :func:`upright` and of a scattered program's dock keeps
+#: its joints: more than the projection onto the sphere after it moves them (the IK stops at 1e-9 m of the sphere)
 LIMIT_INSET = 1e-6
 
 #: the finest via-point spacing tried (rad of the largest joint move) before a move is given up

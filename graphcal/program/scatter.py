@@ -37,7 +37,7 @@ from graphcal.program.configurations import (
     wrist_passes,
     wrist_singularity,
 )
-from graphcal.program.moves import solve_moves
+from graphcal.program.moves import LIMIT_INSET, solve_moves
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.passes import flipped_wrist
 from graphcal.program.program import Program
@@ -320,10 +320,6 @@ def _wrist_note(model: RobotModel) -> str:
     return (f"scattered poses: wrist 0 has sin({angle}) > 0, wrist 1 < 0 (spiral 0 and 1; joints {w - 1} and {w + 1} "
             f"in line where it is 0)")
 
-
-#: rad inside the limits less the margin that the dock's IK keeps its joints: more than the projection onto the
-#: sphere after it moves them (the IK stops at 1e-9 m of the sphere)
-LIMIT_INSET = 1e-6
 
 #: how many of a pass's poses the dock's IK is started from, one after the other, before the dock is given up
 DOCK_SEEDS = 8
