@@ -249,6 +249,22 @@ def test_a_station_program_csv_is_refused_where_one_fixture_is_read(three_statio
         load_station_program(bad)
 
 
+def test_a_station_csvs_bad_stations_are_refused_naming_the_file(three_stations, tmp_path, capsys):
+    csv, _, _ = three_stations
+    lines = csv.read_text().splitlines()
+    outside = tmp_path / "outside.csv"
+    outside.write_text("\n".join("# station 1 = 9.0, 0.0" if ln.startswith("# station 1 =") else ln
+                                 for ln in lines) + "\n")
+    for command in ("check-program", "plan"):
+        one_line_error(capsys, [command, outside], f"{outside}: the '# station K = ...' lines: station 1 [9.0, 0.0]",
+                       "outside the limits")
+    three = tmp_path / "three.csv"  # every station with three readings for a positioner of two axes
+    three.write_text("\n".join(ln + ", 0.0" if ln.startswith("# station ") and " = " in ln else ln
+                               for ln in lines) + "\n")
+    one_line_error(capsys, ["check-program", three], f"{three}: the '# station K = ...' lines",
+                   "takes 2 reading(s) per station (rad); got 3")
+
+
 def test_plan_predicts_a_station_program_from_its_own_stations(three_stations, capsys):
     from graphcal.cli import main
 

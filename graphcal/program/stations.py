@@ -45,6 +45,7 @@ import numpy as np
 
 from graphcal.cell.check import DEFAULT_STEP
 from graphcal.cell.description import load_cell
+from graphcal.errors import param
 from graphcal.io import atomic_write, read_text
 from graphcal.lazy import pandas as pd
 from graphcal.program.collision import check_program
@@ -316,18 +317,21 @@ class StationProgram(Reportable):
         return atomic_write(path, self.rapid(module))
 
 
-def station_centres(positioner: Positioner, stations: np.ndarray, gimbal: Sequence[float]) -> np.ndarray:
-    """The gimbal's nominal centres (K, 3) m at ``stations`` (K, m) rad, each station checked inside the limits."""
+def station_centres(positioner: Positioner, stations: np.ndarray, gimbal: Sequence[float],
+                    where: str | None = None) -> np.ndarray:
+    """The gimbal's nominal centres (K, 3) m at ``stations`` (K, m) rad, each station checked inside the limits;
+    ``where`` names the stations in a refusal (None: the parameter ``stations``)."""
+    where = param("stations") if where is None else where
     stations = np.atleast_2d(np.asarray(stations, dtype=float))
     if stations.shape[1] != positioner.n_joints:
-        raise ProgramError(f"stations: positioner '{positioner.name}' takes {positioner.n_joints} reading(s) per "
+        raise ProgramError(f"{where}: positioner '{positioner.name}' takes {positioner.n_joints} reading(s) per "
                            f"station (rad); got {stations.shape[1]}")
     inside = positioner.in_limits(stations)
     if not inside.all():
         k = int(np.flatnonzero(~inside)[0])
         limits = ", ".join(f"e{j + 1} {lo:g} .. {hi:g}"
                            for j, (lo, hi) in enumerate(zip(positioner.lower, positioner.upper, strict=True)))
-        raise ProgramError(f"stations: station {k} {stations[k].tolist()} rad is outside the limits of positioner "
+        raise ProgramError(f"{where}: station {k} {stations[k].tolist()} rad is outside the limits of positioner "
                            f"'{positioner.name}' ({limits} rad)")
     return positioner.fixture_points(stations, gimbal).centre
 
@@ -345,8 +349,8 @@ def join_stations(programs: Sequence[Program], positioner: str, stations: Sequen
     stations = np.atleast_2d(np.asarray(stations, dtype=float))
     centres = station_centres(pos, stations, gimbal)
     if len(programs) != len(stations):
-        raise ProgramError(f"stations: give one station per program; got {len(stations)} for {len(programs)} "
-                           "program(s)")
+        raise ProgramError(f"{param('stations')}: give one station per program; got {len(stations)} for "
+                           f"{len(programs)} program(s)")
     for k, (program, centre) in enumerate(zip(programs, centres, strict=True)):
         off = float(np.linalg.norm(np.asarray(program.fixture) - centre))
         if off > CENTRE_TOLERANCE:
@@ -412,7 +416,7 @@ def load_station_program(path: Path | str) -> StationProgram:
     meta, readings, own, header_at = _station_header(path, lines)
     spec, gimbal, stations = _station_set_up(path, meta, readings)
     pos = load_positioner(spec)
-    centres = station_centres(pos, stations, gimbal)
+    centres = station_centres(pos, stations, gimbal, where=f"{path}: the '# station K = ...' lines")
     belongs, between = _station_rows(path, lines, header_at, pos, stations)
     common = [(n, raw) for n, raw in enumerate(lines[:header_at]) if raw.strip().startswith("#")
               and _STATION_RE.match(raw.strip()) is None
