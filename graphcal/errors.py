@@ -21,6 +21,12 @@ def param(name: str) -> str:
     return f"{_MARK}{name}{_MARK}"
 
 
+def first_line(text: str) -> str:
+    """The first line of ``text`` that is not blank, stripped ('' when there is none): the gist of a
+    library's multi-line message (GTSAM's begin with a newline)."""
+    return next((line.strip() for line in text.splitlines() if line.strip()), "")
+
+
 class GraphcalError(Exception):
     """Base of every error graphcal raises on purpose.
 

@@ -158,3 +158,19 @@ def test_the_live_stds_are_gtsam_marginals_of_the_batch_graph_at_the_live_estima
     assert gaps[0][1] < 1e-9, gaps
     assert all(gap < 1e-3 for _, gap in gaps), gaps
     assert any(r for r, _ in gaps[1:]) and not all(r for r, _ in gaps[1:]), gaps  # both kinds of update
+
+
+def test_gtsams_message_is_shown_by_its_first_line_with_words():
+    import gtsam
+    import pytest
+
+    from graphcal.errors import first_line
+
+    linear = gtsam.GaussianFactorGraph()  # one variable seen only along (1, 1): indeterminate
+    linear.add(gtsam.JacobianFactor(1, np.ones((2, 2)), np.zeros(2), gtsam.noiseModel.Unit.Create(2)))
+    with pytest.raises(RuntimeError) as caught:
+        linear.eliminateSequential()
+    text = str(caught.value)
+    assert text.splitlines()[0] == ""  # GTSAM's message starts with a newline
+    assert first_line(text).startswith("Indeterminate linear system detected")
+    assert first_line(" \n\n  second  \nthird") == "second" and first_line("") == first_line("\n \n") == ""

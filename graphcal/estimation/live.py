@@ -44,7 +44,7 @@ import gtsam
 import numpy as np
 
 from graphcal.data.dataset import Dataset, Experiment
-from graphcal.errors import DatasetError, GraphcalError
+from graphcal.errors import DatasetError, GraphcalError, first_line
 from graphcal.estimation.graph import STATE_KEY, Problem, build_problem, values_from_vector
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.outliers import equivalent_threshold
@@ -277,7 +277,7 @@ class LiveEstimator:
                 cov = self._covariance()
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystemException: start again with every pose
             self.reset()
-            self.last_error = str(exc).splitlines()[0]
+            self.last_error = first_line(str(exc))
             return None
         except _Undetermined as exc:
             self.reset()

@@ -31,7 +31,7 @@ import gtsam
 import numpy as np
 
 from graphcal.data.dataset import Dataset
-from graphcal.errors import GraphcalWarning, SolveError
+from graphcal.errors import GraphcalWarning, SolveError, first_line
 from graphcal.estimation.diagnostics import (
     AWAY_CONDITION_LIMIT,
     AwayAttempt,
@@ -513,7 +513,7 @@ def _conclude(state: Fit, start: Start, diagnostics: Diagnostics) -> Calibration
     except RuntimeError as exc:  # gtsam's IndeterminantLinearSystemException
         return _result(
             problem, values, status=Status.RANK_DEFICIENT,
-            message=f"gtsam.Marginals failed ({str(exc).splitlines()[0]}): {rank.describe() or 'ill-conditioned'}",
+            message=f"gtsam.Marginals failed ({first_line(str(exc))}): {rank.describe() or 'ill-conditioned'}",
             covariance=nan_cov, scale=1.0, final_step=float("nan"), rank=rank, **common,
         )
 
