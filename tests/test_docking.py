@@ -103,7 +103,7 @@ def test_a_dock_the_ik_finds_at_a_joint_limit_is_kept():
 def test_the_tool_turned_to_the_fixture_at_a_joint_limit_is_kept():
     """The same on the way round a move (graphcal.program.moves.upright, the tool turned to point at the
     fixture): of the Gen3 lite's reachable poses from 20,000 draws, the IK turns the tool at 214 of 260 inside
-    the limits less the margin (199 when a joint it stopped at the bound was pushed out by the projection)."""
+    the limits less the margin, a joint it stops at the bound kept inside after the projection."""
     from pathlib import Path
 
     from graphcal.program.moves import upright

@@ -235,7 +235,7 @@ def test_only_loopback_unless_asked():
 
 
 def test_live_estimates_converge_to_the_batch_solve_and_the_stop_rule_fires_at_the_crossing(tmp_path):
-    """Issue 21's acceptance: a 2,000-pose program streamed through the client, live updates every 50 poses,
+    """A 2,000-pose program streamed through the client, live updates every 50 poses,
     the stop ('identified') when every std is below its target."""
     import threading
 

@@ -167,8 +167,8 @@ def tour_order(model: RobotModel, program: Program, poses: np.ndarray) -> np.nda
 
 #: the dock directions :func:`dock_direction` tries, as (tilt from straight up towards the robot's base, rad)
 DOCK_TILTS = (0.0, math.radians(30), math.radians(60))
-#: the share of a pool's poses a dock direction must dock to be taken (the Panda's wrist bent back, 2 % of its
-#: pool, docks only tilted: its program stays one pass with the dock straight up)
+#: the share of a pool's poses a dock direction must dock to be taken (a few poses that dock only tilted, as the
+#: Panda's with its wrist bent back, leave the dock straight up)
 DOCK_SHARE = 0.5
 
 

@@ -3,7 +3,8 @@
 The protocol (fixed, so that any controller bridge can speak it):
 
 1. The client sends the ``poses.csv`` header line (``q1,...,qn``, plus
-   ``fixture``, ``tau1..``, ``dq1..`` as the experiment needs). The server
+   ``fixture``, ``e1..`` (a ``[positioner]``'s readings), ``tau1..``,
+   ``dq1..`` as the experiment needs). The server
    answers ``ready N``: N the poses already stored (0 for a new dataset,
    more when it resumes one), or ``error: REASON`` and closes.
 2. Then one CSV row per pose; each gets exactly one reply line: ``ok N``

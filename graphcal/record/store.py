@@ -8,7 +8,7 @@ the loader's own code (:meth:`graphcal.data.experiment.Experiment.from_mapping`)
 before anything is written; a header or a row is
 stored only if ``poses.csv`` with it appended reads back, cell for cell and
 row for row, as the loader reads it (no quotes, no line break inside a row,
-the numbers the loader parses, joint limits, fixture ids); the pose count a
+the numbers the loader parses, joint limits, a positioner's limits, fixture ids); the pose count a
 resumed recording answers is the loader's own row count. A server killed
 mid-write can leave a last line without its line end (never acknowledged);
 :class:`PoseStore` keeps it when it is a complete row and cuts it off

@@ -99,7 +99,7 @@ def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.nda
 
 def row_norms(v: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(v, axis=-1)`` of (..., 3) vectors, the same floating-point operations (the squares summed
-    in order), several times faster: numpy's reduction over an axis of three elements costs more than the sums."""
+    in order), without numpy's reduction over an axis of three elements, which costs more than the sums."""
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     return np.sqrt(x * x + y * y + z * z)
 

@@ -309,7 +309,7 @@ def linear_prediction(program: Program, noise: float | Sequence[float]) -> Predi
     solve options, without the solve where its fixed set is the robot's default: the same linearised problem
     in numpy (the whitened sphere rows of :func:`graphcal.studies.pose_choice.sphere_rows`, the weak priors
     toward nominal on the free robot parameters, the rank check of the rows alone,
-    :func:`graphcal.estimation.rank.analyse_rank`), the stds within 1e-11 of the solve's. Where the fixed set
+    :func:`graphcal.estimation.rank.analyse_rank`), the solve's stds to rounding. Where the fixed set
     is chosen from the data (a URDF chain without one) or the rows do not determine the free parameters (the
     solve then holds some of them), :func:`graphcal.studies.planning.predict`."""
     model = program.model()
