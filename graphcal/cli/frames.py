@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "optional, their directions added), and the frame's standard deviations are written too. "
                     "TRACKER.csv has a header row motion,px,py,pz (optionally q1..qn) and one row per measurement in"
                     " the order recorded; motion is joint1, joint2, x, y or z (z optional). SI units: m, rad.")
-    p.add_argument("tracker", type=Path, metavar="TRACKER.csv", 
+    p.add_argument("tracker", type=Path, metavar="TRACKER.csv",
                    help="CSV with motion, px, py, pz (m), optionally q1..qn (rad)")
     p.add_argument("out", type=Path, metavar="OUT.toml",
                    help="the base frame as base_frame = [x, y, z, rx, ry, rz] (m, rad), for verify --base-frame")

@@ -92,13 +92,14 @@ class LiveEstimate:
     per_fixture: dict[int, int] = field(default_factory=dict)
 
     def worst(self, length: float, angle: float) -> tuple[str, float]:
-        """The free robot parameter furthest above its target (std / target largest), and that ratio."""
+        """The free parameter of the robot or of a positioner furthest above its target (std / target largest),
+        and that ratio."""
         ratios = {n: s / (angle if is_angle(n) else length) for n, s in zip(self.names, self.stddev, strict=True)
                   if not n.startswith("fixture") and n != "rod_length"}
         return max(ratios.items(), key=lambda kv: kv[1]) if ratios else ("", 0.0)
 
     def identified(self, length: float, angle: float) -> bool:
-        """Every free robot parameter's std below its target (``length`` m, ``angle`` rad)."""
+        """Every free robot (and positioner) parameter's std below its target (``length`` m, ``angle`` rad)."""
         return self.worst(length, angle)[1] < 1.0
 
     def line(self, length: float | None = None, angle: float | None = None) -> str:
