@@ -22,6 +22,7 @@
 - ``generalisation``: will the calibration generalise beyond its poses (a verdict with reasons);
 - ``heldout``: the predicted held-out error (noise part plus the covariance at held-out-like poses);
 - ``fit_report``: the lmfit-style text and Markdown report; ``report_sections``: the sections made of the result;
-- ``live``: the estimate while the robot is still recording (each update evaluates its new poses only);
+- ``live``: the estimate while the robot is still recording (an update evaluates its new poses, every pose only
+  when the estimate has moved or the poses have grown enough);
 - ``scale``: the thesis's two-rod interpolation (3.4); ``resolve``: re-solving a result JSON.
 """

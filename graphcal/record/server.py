@@ -12,7 +12,8 @@ The protocol (fixed, so that any controller bridge can speak it):
    holds (every free parameter's std below its target), or
    ``error: REASON`` for a row that was not stored (the connection stays
    open). Every ``update_every`` poses the live estimate
-   (:class:`~graphcal.estimation.live.LiveEstimator`, which evaluates only the new poses) is
+   (:class:`~graphcal.estimation.live.LiveEstimator`: an update evaluates the new poses, every pose
+   only now and then) is
    updated and printed.
 3. When the client closes the connection, the server solves the dataset and
    writes ``OUTDIR/result.json`` and ``OUTDIR/result.md`` (the solve
