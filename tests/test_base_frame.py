@@ -306,3 +306,14 @@ def test_the_tcp_frame_from_three_markers_is_orthonormal_with_z_x_cross_y():
     np.testing.assert_allclose(got, frames, atol=1e-12)
     with pytest.raises(Exception, match="on one line"):
         tcp_frames(origin, x_marker, origin + 2 * (x_marker - origin))
+
+
+def test_a_joint_fit_that_does_not_converge_says_its_last_step_in_um_and_mrad():
+    from graphcal.errors import DatasetError
+    from graphcal.verification.base_frame import joint_fit
+
+    rotation, _, points, joints = _tracker_points(3, 30, spans=CELL_SPANS, markers=CELL_MARKERS)
+    start = Rotation.from_rotvec([0.01, -0.02, 0.03]).as_matrix() @ rotation  # 37 mrad off: more than one step
+    with pytest.raises(DatasetError, match=r"did not converge in 1 iterations \(last step [0-9.e+-]+ um, "
+                                           r"[0-9.e+-]+ mrad\)"):
+        joint_fit(points, joints, MODEL, start, iterations=1)

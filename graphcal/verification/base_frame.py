@@ -289,7 +289,8 @@ def joint_fit(motions: Mapping[str, np.ndarray], joints: Mapping[str, np.ndarray
             break
     else:
         raise DatasetError(f"{source}: the joint fit of the base frame did not converge in {iterations} iterations "
-                           f"(last step {np.linalg.norm(step):.3g}); do the joint readings belong to the points?")
+                           f"(last step {max(np.abs(step[0:3]).max(), np.abs(step[6:12]).max()) * 1e6:.3g} um, "
+                           f"{np.linalg.norm(step[3:6]) * 1e3:.3g} mrad); do the joint readings belong to the points?")
     dof = r.size - 12 - sum(len(y) + 2 for _, y in lines)  # a line's residual has no part along it; 2 for its place
     s2 = float(r @ r) / max(dof, 1)
     covariance = s2 * np.linalg.inv(normal)[:6, :6]
