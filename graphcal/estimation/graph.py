@@ -6,7 +6,8 @@ then only builds it. For a URDF chain without a fixed set the set-up stage first
 the data (:func:`data_fixed`): it builds the all-free problem at the two geometries of
 :func:`graphcal.estimation.free_set.study_points` and hands their whitened Jacobians to
 :func:`graphcal.estimation.free_set.choose_from_data`. A positioner's parameters the data cannot
-identify (too few stations to place it) are chosen the same way (:func:`positioner_data_fixed`).
+identify (too few stations to place it) are held too: the exact dependencies of the whitened Jacobian
+at the start, the readings at their stations (:func:`positioner_data_fixed`).
 
 :func:`build_problem` is the one-call form for studies and tests: decide, then build.
 """
