@@ -274,6 +274,8 @@ def test_plan_predicts_a_station_program_from_its_own_stations(three_stations, c
     assert "positioner: 3 station(s) identify pos_a1, pos_alpha1, pos_x, pos_y, pos_z, pos_rx" in out
     assert "pos_rx" in out.split("[[Predicted std]]")[1]
     one_line_error(capsys, ["plan", csv, "--positioner", "positioner2"], "names its positioner, stations and gimbal")
+    for bad in ("-1e-4", "nan"):  # the flag's own refusal, not the experiment's the prediction builds
+        one_line_error(capsys, ["plan", csv, f"--positioner-noise={bad}"], "--positioner-noise", bad)
 
 
 def test_the_ball_bar_is_left_at_a_dock_and_taken_again_at_the_next_dock(three_stations):

@@ -9,6 +9,7 @@ from graphcal.cli.args import (
     add_solve_flags,
     floats,
     joint_noise,
+    non_negative,
     non_negative_int,
     point,
     positive_int,
@@ -115,7 +116,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --positioner: each program's station, rad, in the programs' order (repeat)")
     p.add_argument("--gimbal", type=point, metavar="X,Y,Z", help="with --positioner: the gimbal point in its last "
                    "frame, m")
-    p.add_argument("--positioner-noise", type=float, metavar="SIGMA",
+    p.add_argument("--positioner-noise", type=non_negative, metavar="SIGMA",
                    help="with --positioner: its encoder noise std the recording will have, rad (default 0)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="write the prediction as JSON")
     add_solve_flags(p)
