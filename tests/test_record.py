@@ -482,6 +482,9 @@ def test_record_refuses_a_misspelt_experiment_and_a_file_as_outdir(simulated, tm
     one_line_error(capsys, ["record", tmp_path / "out", "--listen", "127.0.0.1:0", "--experiment", shapeless],
                    str(shapeless), "'fixture' must be an array of tables")
     assert not (tmp_path / "out").exists()
+    one_line_error(capsys, ["record", tmp_path / "out", "--listen", "127.0.0.1:0", "--experiment",
+                            tmp_path / "missing.toml"], "missing.toml: file not found",
+                   "graphcal record needs --experiment experiment.toml")
     (tmp_path / "file").write_text("not a directory")
     one_line_error(capsys, ["record", tmp_path / "file", "--listen", "127.0.0.1:0", "--experiment", experiment],
                    "file: exists and is not a directory")

@@ -13,6 +13,7 @@ from gtsam.utils.numerical_derivative import numericalDerivative11
 from factors.distance import component_prior_factor, distance_factor
 from graphcal.cli import main
 from graphcal.data.dataset import load_dataset
+from graphcal.errors import GraphcalError
 from graphcal.estimation.options import SolveOptions
 from graphcal.estimation.scale import compare_methods
 from graphcal.estimation.solve import solve
@@ -97,8 +98,11 @@ def test_nothing_fixes_scale_is_a_clear_error(tmp_path, capsys):
     assert main(["solve", str(path), "--json", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nothing fixes the scale" in err
-    for way in ("(1) measure the rod", "(2) measure the distance", "(3) give a known link length"):
+    for way in ("(1) measure the rod", "(2) measure the distance", "(3) give a known link length", "--prior a2="):
         assert way in err
+    with pytest.raises(GraphcalError) as raised:  # the library names its parameter, not the flag
+        solve(load_dataset(path))
+    assert "priors a2=VALUE:SIGMA" in str(raised.value) and "--prior" not in str(raised.value)
     assert not out.exists()
 
 

@@ -291,7 +291,7 @@ def run_batch(
     except OSError as exc:
         raise GraphcalError(f"{out_dir}: cannot make the {param('out_dir')} directory "
                             f"({exc.strerror or type(exc).__name__})") from None
-    check_writable_directory(out_dir, f"{out_dir}: the --out directory")
+    check_writable_directory(out_dir, f"{out_dir}: the {param('out_dir')} directory")
     with _out_dir_lock(out_dir):
         return _run_locked(entries, skipped, out_dir, options)
 

@@ -44,6 +44,8 @@ FLAGS: dict[str, str] = {
     "path": "--path",
     "quantum": "--quantum",
     "positioner": "--positioner",
+    "priors": "--prior",
+    "experiment": "--experiment",
     "stations": "--station",
     "gimbal": "--gimbal",
     "refine": "--refine",

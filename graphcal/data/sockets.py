@@ -113,7 +113,7 @@ def import_sockets(
     model = load_robot(robot, tip=tip, base=base, inertials=inertials)
     if inertials is not None and looks_like_path(inertials):  # absolute, so the dataset finds it from OUTDIR
         inertials = str(Path(inertials).resolve())
-    hint = unit_hint(distance, model, "--distance")
+    hint = unit_hint(distance, model, param("distance"))
     if hint:
         raise DatasetError(hint)
     if looks_like_path(robot):  # a path: absolute, so the dataset finds it from OUTDIR

@@ -269,7 +269,8 @@ def refuse_scale_free(dataset: Dataset, has_sphere: bool) -> SolveError:
         + "the constraints are unchanged when every length grows together (thesis 3.4); fix it one of "
         "three ways: (1) measure the rod (rod_length_known = true, with rod_length_sigma), "
         "(2) measure the distance between two fixture positions ([[fixture_distance]]), or "
-        "(3) give a known link length ([[parameter_prior]] name = \"a2\", value, sigma; or --prior a2=VALUE:SIGMA)"
+        "(3) give a known link length ([[parameter_prior]] name = \"a2\", value, sigma; or "
+        f"{param('priors')} a2=VALUE:SIGMA)"
     )
 
 

@@ -39,7 +39,7 @@ import numpy as np
 
 from graphcal.data.dataset import EXPERIMENT, LIMIT_TOLERANCE, POSES, Experiment, limit_violation
 from graphcal.data.tables import Table, decode_text, parse_floats, read_table, read_toml, shown
-from graphcal.errors import DatasetError, GraphcalError
+from graphcal.errors import DatasetError, GraphcalError, param
 from graphcal.io import atomic_write
 from graphcal.robot.files import looks_like_path
 from graphcal.robot.model import RobotModel
@@ -118,7 +118,7 @@ class PoseStore:
         directory, experiment = Path(directory), Path(experiment)
         if directory.exists() and not directory.is_dir():
             raise RecordError(f"{directory}: exists and is not a directory; OUTDIR is the dataset directory to grow")
-        config = read_toml(experiment, "graphcal record needs --experiment experiment.toml")
+        config = read_toml(experiment, f"graphcal record needs {param('experiment')} experiment.toml")
         stored = directory / EXPERIMENT
         robot_spec = config.get("robot")
         relative = isinstance(robot_spec, str) and looks_like_path(robot_spec) and not Path(robot_spec).is_absolute()
