@@ -14,7 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from graphcal.program.tracking import _arm_sign
+from graphcal.program.tracking import _arm_sign, _chain_frames, _joint_frame_index
 from graphcal.robot.kinematics import joint_axes
 from graphcal.robot.model import RobotModel
 
@@ -83,6 +83,23 @@ def arm_of(model: RobotModel, q: np.ndarray) -> np.ndarray:
         return np.ones(q.shape[0])
     middle = math.sin(0.5 * (model.lower[3] + model.upper[3]) - phi)
     return np.sign(np.sin(q[:, 3] - phi)) * (-1.0 if middle < 0 else 1.0)
+
+
+def elbow_of(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """Elbow configuration (M,) +/-1 of a six-joint arm whose joints 2 and 3 are parallel: the side of the line
+    from joint 2's axis to joint 3's on which the wrist point (frame 4's origin) lies, about joint 3's axis (0
+    with the arm stretched, where the elbow changes sign). :func:`arm_of` is the product of the shoulder's and
+    the elbow's signs: the arm leaning back with its elbow bent the other way has the same sign as the arm in
+    front, and no move inside the limits joins the two. 1 for every row of other chains."""
+    if model.n_joints != 6:
+        return np.ones(q.shape[0])
+    frames = _chain_frames(model, q, upto=4)
+    k2, k3 = _joint_frame_index(model)[1:3]
+    z2, z3 = frames[:, k2, :3, 2], frames[:, k3, :3, 2]
+    if np.abs(np.abs(np.einsum("ij,ij->i", z2, z3)) - 1.0).max() > 1e-9:
+        return np.ones(q.shape[0])
+    o2, o3, wrist = frames[:, k2, :3, 3], frames[:, k3, :3, 3], frames[:, 4, :3, 3]
+    return np.sign(np.einsum("ij,ij->i", z3, np.cross(o3 - o2, wrist - o3)))
 
 
 def turnable(model: RobotModel) -> tuple[int, ...]:

@@ -30,6 +30,7 @@ import numpy as np
 from graphcal.cell.check import clearances
 from graphcal.program.configurations import (
     arm_of,
+    elbow_of,
     flips,
     near_turns_all,
     turnable,
@@ -197,15 +198,19 @@ def dock_direction(model: RobotModel, fixture: Sequence[float], rod_length: floa
 
 def docked(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np.ndarray,
            options: ProgramOptions = ProgramOptions()) -> np.ndarray:
-    """(M,) bool: the rows of ``q`` (M, n) rad in a wrist configuration (:func:`_wrist_groups`) that has a dock
-    (:func:`_dock`, from its first poses, as :func:`scatter_program` plans a pass): a pass can be run
-    through them. (The Panda's wrist bent back, q6 > pi, cannot point the tool down at the default dock.)"""
+    """(M,) bool: the rows of ``q`` (M, n) rad in a wrist configuration (:func:`_wrist_groups`) and elbow branch
+    (:func:`graphcal.program.configurations.elbow_of`) that has a dock (:func:`_dock`, from its first poses, as
+    :func:`scatter_program` plans a pass): a pass can be run through them. (The Panda's wrist bent back,
+    q6 > pi, cannot point the tool down at the default dock; the Gen3 lite leaning back with its elbow bent
+    the other way cannot point it at the tilted dock.)"""
     keep = np.zeros(q.shape[0], dtype=bool)
     if not wrist_passes(model):
         masks = [keep | True]
     else:
         sign = wrist_of(model, q)
         masks = [sign >= 0, sign < 0]
+    elbow = elbow_of(model, q)  # an elbow branch without a dock of its own: no pass reaches its poses
+    masks = [mask & (elbow == e) for mask in masks for e in (1.0, -1.0)]
     docks: list[np.ndarray] = []
     for mask in masks:
         if mask.any():
@@ -339,10 +344,11 @@ def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, group: np.nd
     # the IK's bounds a hair inside the margin: a joint it stops at the bound stays inside after the projection
     lower = np.asarray(model.lower) + options.limit_margin + LIMIT_INSET
     upper = np.asarray(model.upper) - options.limit_margin - LIMIT_INSET
-    sign5, arm = wrist_of(model, group[:1])[0], arm_of(model, group[:1])[0]
+    sign5, arm, elbow = wrist_of(model, group[:1])[0], arm_of(model, group[:1])[0], elbow_of(model, group[:1])[0]
 
     def usable(q: np.ndarray | None) -> bool:
         return (q is not None and wrist_of(model, q)[0] == sign5 and arm_of(model, q)[0] == arm
+                and elbow_of(model, q)[0] == elbow
                 and model.within_limits(q, tol=-options.limit_margin)[0]
                 and tool_tilts(model, q, centre)[0] <= options.tilt_limit
                 and (options.cell is None  # clear of the cell, the rod and the robot's own links
