@@ -92,8 +92,9 @@ def test_a_dock_the_ik_finds_at_a_joint_limit_is_kept():
     fixture, rod = default_setup(model)
     options = ProgramOptions()
     pool = reachable_poses(model, fixture, rod, 20_000, options.tilt_limit - 0.03)
-    for sign in (1.0, -1.0):
-        group = pool[wrist_of(model, pool) == sign]
+    from graphcal.program.configurations import elbow_of
+    for sign in (1.0, -1.0):  # straight up, only the elbow bent back docks (its wrist folded to joint 5's limit)
+        group = pool[(wrist_of(model, pool) == sign) & (elbow_of(model, pool) < 0)]
         dock = _dock(model, np.asarray(fixture), rod, group, options)
         assert dock is not None, sign
         assert model.within_limits(dock[None], tol=-options.limit_margin)[0] and wrist_of(model, dock[None])[0] == sign
@@ -146,9 +147,12 @@ def test_a_dock_in_collision_is_refused_and_the_dock_tilts_towards_the_base():
     assert direction is not None and np.degrees(np.arccos(direction[2])) == pytest.approx(60.0)
     assert np.dot(direction[:2], fixture[:2]) < 0  # towards the base
     tilted = replace(options, dock=direction)
-    assert docked(model, fixture, rod, pool, tilted).all()
+    # every pose of the elbow in front docks (the elbow bent back has no dock: tests/test_program_gen3.py)
+    from graphcal.program.configurations import elbow_of
+    assert np.array_equal(docked(model, fixture, rod, pool, tilted), elbow_of(model, pool) > 0)
     for sign in (1.0, -1.0):
-        dock = _dock(model, np.asarray(fixture), rod, pool[wrist_of(model, pool) == sign], tilted)
+        front = pool[(wrist_of(model, pool) == sign) & (elbow_of(model, pool) > 0)]
+        dock = _dock(model, np.asarray(fixture), rod, front, tilted)
         assert clearances(model, dock[None], fixture, cell)[0][0] > cell.margin
     # the built-in robots dock straight up, as before
     irb = load_robot("irb140")
