@@ -45,6 +45,7 @@ def test_the_elbow_is_one_sign_where_joints_2_and_3_are_not_parallel():
     q = np.zeros((2, 6))
     q[0, 2], q[1, 2] = 0.3, -2.0  # either side of the stretched arm
     assert elbow_of(irb, q)[0] == -elbow_of(irb, q)[1] != 0
+    assert elbow_of(irb, np.zeros((0, 6))).shape == (0,)  # no poses (a fixture out of reach): none
     iiwa = load_robot("iiwa14")
     assert np.all(elbow_of(iiwa, np.zeros((3, 7))) == 1)
 

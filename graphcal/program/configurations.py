@@ -91,7 +91,7 @@ def elbow_of(model: RobotModel, q: np.ndarray) -> np.ndarray:
     with the arm stretched, where the elbow changes sign). :func:`arm_of` is the product of the shoulder's and
     the elbow's signs: the arm leaning back with its elbow bent the other way has the same sign as the arm in
     front, and no move inside the limits joins the two. 1 for every row of other chains."""
-    if model.n_joints != 6:
+    if model.n_joints != 6 or not q.shape[0]:
         return np.ones(q.shape[0])
     frames = _chain_frames(model, q, upto=4)
     k2, k3 = _joint_frame_index(model)[1:3]
