@@ -9,7 +9,7 @@ import numpy as np
 
 from graphcal.cell.check import clear_poses
 from graphcal.cell.description import load_cell
-from graphcal.program.configurations import arm_of, elbow_of
+from graphcal.program.configurations import arm_of, elbow_of, wrist_of
 from graphcal.program.options import ProgramOptions
 from graphcal.program.scatter import dock_direction, docked, reachable_poses
 from graphcal.robot.files import load_robot
@@ -64,3 +64,30 @@ def test_the_gen3_lite_default_program_is_within_the_bound():
     worst = float(line.split("worst ")[1].split(" ")[0])
     assert worst < 1.5, line
     assert np.all(elbow_of(model, program.joints[program.recorded]) > 0)
+
+
+def test_each_elbow_branch_that_docks_runs_as_passes_of_its_own():
+    """At (0.35, 0, 0.2) m, rod 0.2 m, both elbow branches dock (30 deg towards the base): each wrist's poses
+    are planned per elbow, each branch's passes from a dock in that branch. A tour of a wrist's two branches
+    together joined one branch, its other poses then ran as further passes: 5 passes (one of 3 poses) where
+    one per wrist and elbow records as many (313 of 328 from 60,000 draws)."""
+    from graphcal.program.scatter import scatter_program
+
+    model = load_robot(str(URDF), tip="ball_link")
+    fixture, rod = (0.35, 0.0, 0.2), 0.2
+    cell = load_cell(None)
+    options = replace(ProgramOptions(), cell=cell)
+    pool = clear_poses(model, reachable_poses(model, fixture, rod, 60_000, options.tilt_limit - 0.03, seed=1),
+                       fixture, cell, 0.005)
+    options = replace(options, dock=dock_direction(model, fixture, rod, pool, options))
+    pool = pool[docked(model, fixture, rod, pool, options)]
+    elbow = elbow_of(model, pool)
+    assert (elbow > 0).sum() >= 10 and (elbow < 0).sum() >= 10
+    program = scatter_program(model, str(URDF), fixture, rod, pool, options)
+    assert not program.incomplete
+    for p in np.unique(program.passes):
+        rows = (program.passes == p) & program.recorded
+        assert len(set(elbow_of(model, program.joints[rows]))) <= 1, p
+    assert program.n_recorded >= 0.9 * len(pool), (program.n_recorded, len(pool))
+    groups = {(w, e) for w, e in zip(wrist_of(model, pool) >= 0, elbow, strict=True)}
+    assert program.n_passes == len(groups) == 4, program.n_passes

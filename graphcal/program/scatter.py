@@ -227,7 +227,9 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
                     ) -> Program:
     """The program that records ``poses`` (K, n) rad (each on the sphere), one pass per wrist configuration
     (the sign of q5: ``wrist`` 0 where it is positive; one pass where :func:`wrist_passes` is False), each from
-    the dock through a nearest-neighbour tour of its poses back to the dock. The poses a pass's tour does not
+    the dock through a nearest-neighbour tour of its poses back to the dock; a wrist configuration's poses on
+    two elbow branches (:func:`graphcal.program.configurations.elbow_of`) are planned branch by branch, each
+    from a dock in its branch. The poses a pass's tour does not
     join (at least :data:`MIN_PASS_POSES`: on a seven-joint arm, another branch of its self-motion; on a six-joint
     arm without a spherical wrist, a shoulder or elbow branch :func:`arm_of` does not tell apart; which no
     straight joint move inside the limits reaches) run as a further pass of that wrist configuration from a dock
@@ -246,25 +248,31 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
     parts, dockless = [], []
     rank = np.arange(len(q), dtype=float) if order is None else np.asarray(order, dtype=float)
     memo = {} if memo is None else memo
-    for wrist, mask in _wrist_masks(model, q):
+    elbow = elbow_of(model, q)
+    used: dict[int, int] = {}
+    for wrist, mask in [(w, m & (elbow == e)) for w, m in _wrist_masks(model, q) for e in (1.0, -1.0)]:
+        if not mask.any():
+            continue
         group, ranks = q[mask], rank[mask]
         pending = np.arange(len(group))
         last: tuple = ()  # the pass before planned with every pose it was given
-        for sub in range(PASSES_PER_WRIST):
+        first_sub = used.get(wrist, 0)
+        for sub in range(first_sub, first_sub + PASSES_PER_WRIST):
+            used[wrist] = sub + 1
             if not pending.size:
                 break
             dock = (docks[(wrist, sub)] if docks is not None and (wrist, sub) in docks
                     else _dock(model, centre, rod_length, group[pending], options, [p[1][0] for p in parts]))
-            if dock is None and sub == 0:  # the pass cannot be run: every pose of it is listed as left out
+            if dock is None and sub == first_sub:  # the pass cannot be run: every pose of it is listed as left out
                 dockless.append((wrist, len(group)))
                 break
             tour = None if dock is None else _tour(model, centre, rod_length, dock, group[pending], options, wrist,
                                                    memo, None if order is None else ranks[pending])
-            if sub > 0 and (tour is None or any(u.kind == "dock" for u in tour[3])):
+            if sub > first_sub and (tour is None or any(u.kind == "dock" for u in tour[3])):
                 parts[-1] = last  # no further pass returns to its dock: the poses left out as the pass before found
                 break
             joined = _recorded_rows(model, group[pending], tour[0])
-            if sub + 1 == PASSES_PER_WRIST or (~joined).sum() < MIN_PASS_POSES or not joined.any():
+            if sub + 1 == first_sub + PASSES_PER_WRIST or (~joined).sum() < MIN_PASS_POSES or not joined.any():
                 parts.append((wrist, *tour))
                 break
             # another branch of the configuration (a seven-joint arm's self-motion): a pass of its own from a
