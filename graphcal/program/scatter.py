@@ -30,6 +30,7 @@ import numpy as np
 from graphcal.cell.check import clearances
 from graphcal.program.configurations import (
     arm_of,
+    elbow_of,
     flips,
     near_turns_all,
     turnable,
@@ -197,15 +198,19 @@ def dock_direction(model: RobotModel, fixture: Sequence[float], rod_length: floa
 
 def docked(model: RobotModel, fixture: Sequence[float], rod_length: float, q: np.ndarray,
            options: ProgramOptions = ProgramOptions()) -> np.ndarray:
-    """(M,) bool: the rows of ``q`` (M, n) rad in a wrist configuration (:func:`_wrist_groups`) that has a dock
-    (:func:`_dock`, from its first poses, as :func:`scatter_program` plans a pass): a pass can be run
-    through them. (The Panda's wrist bent back, q6 > pi, cannot point the tool down at the default dock.)"""
+    """(M,) bool: the rows of ``q`` (M, n) rad in a wrist configuration (:func:`_wrist_groups`) and elbow branch
+    (:func:`graphcal.program.configurations.elbow_of`) that has a dock (:func:`_dock`, from its first poses, as
+    :func:`scatter_program` plans a pass): a pass can be run through them. (The Panda's wrist bent back,
+    q6 > pi, cannot point the tool down at the default dock; the Gen3 lite leaning back with its elbow bent
+    the other way cannot point it at the tilted dock.)"""
     keep = np.zeros(q.shape[0], dtype=bool)
     if not wrist_passes(model):
         masks = [keep | True]
     else:
         sign = wrist_of(model, q)
         masks = [sign >= 0, sign < 0]
+    elbow = elbow_of(model, q)  # an elbow branch without a dock of its own: no pass reaches its poses
+    masks = [mask & (elbow == e) for mask in masks for e in (1.0, -1.0)]
     docks: list[np.ndarray] = []
     for mask in masks:
         if mask.any():
@@ -222,7 +227,9 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
                     ) -> Program:
     """The program that records ``poses`` (K, n) rad (each on the sphere), one pass per wrist configuration
     (the sign of q5: ``wrist`` 0 where it is positive; one pass where :func:`wrist_passes` is False), each from
-    the dock through a nearest-neighbour tour of its poses back to the dock. The poses a pass's tour does not
+    the dock through a nearest-neighbour tour of its poses back to the dock; a wrist configuration's poses on
+    two elbow branches (:func:`graphcal.program.configurations.elbow_of`) are planned branch by branch, each
+    from a dock in its branch. The poses a pass's tour does not
     join (at least :data:`MIN_PASS_POSES`: on a seven-joint arm, another branch of its self-motion; on a six-joint
     arm without a spherical wrist, a shoulder or elbow branch :func:`arm_of` does not tell apart; which no
     straight joint move inside the limits reaches) run as a further pass of that wrist configuration from a dock
@@ -241,25 +248,31 @@ def scatter_program(model: RobotModel, robot: str, fixture: Sequence[float], rod
     parts, dockless = [], []
     rank = np.arange(len(q), dtype=float) if order is None else np.asarray(order, dtype=float)
     memo = {} if memo is None else memo
-    for wrist, mask in _wrist_masks(model, q):
+    elbow = elbow_of(model, q)
+    used: dict[int, int] = {}
+    for wrist, mask in [(w, m & (elbow == e)) for w, m in _wrist_masks(model, q) for e in (1.0, -1.0)]:
+        if not mask.any():
+            continue
         group, ranks = q[mask], rank[mask]
         pending = np.arange(len(group))
         last: tuple = ()  # the pass before planned with every pose it was given
-        for sub in range(PASSES_PER_WRIST):
+        first_sub = used.get(wrist, 0)
+        for sub in range(first_sub, first_sub + PASSES_PER_WRIST):
+            used[wrist] = sub + 1
             if not pending.size:
                 break
             dock = (docks[(wrist, sub)] if docks is not None and (wrist, sub) in docks
                     else _dock(model, centre, rod_length, group[pending], options, [p[1][0] for p in parts]))
-            if dock is None and sub == 0:  # the pass cannot be run: every pose of it is listed as left out
+            if dock is None and sub == first_sub:  # the pass cannot be run: every pose of it is listed as left out
                 dockless.append((wrist, len(group)))
                 break
             tour = None if dock is None else _tour(model, centre, rod_length, dock, group[pending], options, wrist,
                                                    memo, None if order is None else ranks[pending])
-            if sub > 0 and (tour is None or any(u.kind == "dock" for u in tour[3])):
+            if sub > first_sub and (tour is None or any(u.kind == "dock" for u in tour[3])):
                 parts[-1] = last  # no further pass returns to its dock: the poses left out as the pass before found
                 break
             joined = _recorded_rows(model, group[pending], tour[0])
-            if sub + 1 == PASSES_PER_WRIST or (~joined).sum() < MIN_PASS_POSES or not joined.any():
+            if sub + 1 == first_sub + PASSES_PER_WRIST or (~joined).sum() < MIN_PASS_POSES or not joined.any():
                 parts.append((wrist, *tour))
                 break
             # another branch of the configuration (a seven-joint arm's self-motion): a pass of its own from a
@@ -335,10 +348,11 @@ def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, group: np.nd
     # the IK's bounds a hair inside the margin: a joint it stops at the bound stays inside after the projection
     lower = np.asarray(model.lower) + options.limit_margin + LIMIT_INSET
     upper = np.asarray(model.upper) - options.limit_margin - LIMIT_INSET
-    sign5, arm = wrist_of(model, group[:1])[0], arm_of(model, group[:1])[0]
+    sign5, arm, elbow = wrist_of(model, group[:1])[0], arm_of(model, group[:1])[0], elbow_of(model, group[:1])[0]
 
     def usable(q: np.ndarray | None) -> bool:
         return (q is not None and wrist_of(model, q)[0] == sign5 and arm_of(model, q)[0] == arm
+                and elbow_of(model, q)[0] == elbow
                 and model.within_limits(q, tol=-options.limit_margin)[0]
                 and tool_tilts(model, q, centre)[0] <= options.tilt_limit
                 and (options.cell is None  # clear of the cell, the rod and the robot's own links
