@@ -291,3 +291,26 @@ def test_the_arm_sign_takes_the_first_frames_of_the_chain_bit_for_bit():
         model = load_robot(robot)
         q = np.random.default_rng(3).uniform(model.lower, model.upper, (500, 6))
         assert np.array_equal(_chain_frames(model, q, upto=4), _chain_frames(model, q)[:, :5])
+
+
+def test_the_tour_routes_only_the_moves_it_asks_for_and_plans_the_same_program():
+    """The moves a tour asks for ahead of itself are tried straight together, and a move that does not join straight
+    is routed (the bisection, the way by the tool pointing at the fixture) only when the pass itself asks for it: the
+    memo keeps the others' first tries. With every one of those routed first the same program comes out."""
+    from graphcal.program.moves import route
+    from graphcal.program.scatter import _Later
+
+    model = load_robot("irb140")
+    options = ProgramOptions()
+    poses = reachable_poses(model, FIXTURE, ROD, 6000, options.tilt_limit - 0.03, seed=3)[:120]
+    memo: dict = {}
+    lazy = scatter_program(model, "irb140", FIXTURE, ROD, poses, options, memo=memo)
+    later = {k: v for k, v in memo.items() if isinstance(v, _Later)}
+    assert len(later) >= 3, len(later)
+    centre = np.asarray(FIXTURE, dtype=float)
+    for (_, _, a, b), first in later.items():  # routed, as the tour routed every move it tried before
+        memo[(centre.tobytes(), ROD, a, b)] = route(model, centre, ROD, np.frombuffer(a), np.frombuffer(b), options,
+                                                    first.first)
+    eager = scatter_program(model, "irb140", FIXTURE, ROD, poses, options, memo=memo)
+    assert eager.kinds == lazy.kinds and np.array_equal(eager.joints, lazy.joints)
+    assert eager.unreachable == lazy.unreachable

@@ -4,7 +4,8 @@
 at via-points (:func:`graphcal.robot.ik.project_to_sphere`), split at midpoints with the tool turned
 towards the fixture where it leaves the cardan range or the limits, or by way of the tool pointing at the
 fixture; every move within the joint step, the ball within ``max_excursion`` of the sphere, clear of the
-cell. :func:`solve_moves` answers many moves at once, the same answers. SI units: m, rad.
+cell. :func:`solve_moves` answers many moves at once, the same answers; :func:`straight_joins` tries many
+moves' straight joins at once and leaves :func:`route` of the others to the caller. SI units: m, rad.
 """
 
 from __future__ import annotations
@@ -39,6 +40,14 @@ def solve_moves(model: RobotModel, centre: np.ndarray, rod_length: float, moves:
     first = _joins(model, centre, rod_length, moves, options)
     return [(found[0], "") if found[0] is not None else route(model, centre, rod_length, a, b, options, found[1])
             for (a, b), found in zip(moves, first, strict=True)]
+
+
+def straight_joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list[tuple[np.ndarray, np.ndarray]],
+                   options: ProgramOptions) -> list[tuple[np.ndarray | None, str | None]]:
+    """The first try of every move ``(a, b)``, all together: ``(vias, "")`` where the straight move joins,
+    else ``(None, first)`` with ``first`` what :func:`route` goes on from (``route(..., first)`` is then the
+    move's answer, the one :func:`solve_moves` gives)."""
+    return _joins(model, centre, rod_length, moves, options)
 
 
 #: arc (rad, seen from the fixture) between the ball's waypoints on a move by way of the tool pointing at the fixture

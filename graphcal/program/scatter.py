@@ -37,7 +37,7 @@ from graphcal.program.configurations import (
     wrist_passes,
     wrist_singularity,
 )
-from graphcal.program.moves import solve_moves
+from graphcal.program.moves import route, straight_joins
 from graphcal.program.options import ProgramError, ProgramOptions
 from graphcal.program.passes import flipped_wrist
 from graphcal.program.program import Program
@@ -369,6 +369,14 @@ def _dock(model: RobotModel, centre: np.ndarray, rod_length: float, group: np.nd
 LOOKAHEAD = 16
 
 
+@dataclass(frozen=True)
+class _Later:
+    """A move whose straight first try did not join (:func:`straight_joins`), not routed yet: ``first``, the try's
+    outcome, is where :func:`route` goes on from."""
+
+    first: str | None
+
+
 class _Enough(Exception):
     """The speculative run of a tour has collected :data:`LOOKAHEAD` moves to solve."""
 
@@ -453,15 +461,21 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
     """One pass: dock, ``group`` in a nearest-neighbour order joined by via-points, dock; its rows, kinds and
     planned-target indices (from 0, the dock), the targets left out, and the planned count (:func:`_advance`).
 
-    The moves are solved :data:`LOOKAHEAD` at a time (:func:`solve_moves`): the pass is run on ahead as if each
-    unknown move joined, and the moves it asks for are solved together; the pass then goes on from where it
-    stopped with what they gave. ``memo`` keeps every move solved, (a, b) bytes -> (vias, why), for the next
-    call (the rounds of a scattered program's planning tour mostly the same poses again)."""
+    The moves' straight joins are tried :data:`LOOKAHEAD` at a time (:func:`straight_joins`): the pass is run on
+    ahead as if each unknown move joined, and the moves it asks for are tried together; the pass then goes on
+    from where it stopped with what they gave. A move they do not join is routed (:func:`route`, from its first
+    try: the answer :func:`graphcal.program.moves.solve_moves` gives) only when the pass asks for it: most of the
+    moves asked for ahead are never asked for again, and a route that fails costs a way round with an IK per
+    waypoint. ``memo`` keeps every move tried, (a, b) bytes -> (vias, why) or its first try (:class:`_Later`),
+    for the next call (the rounds of a scattered program's planning tour mostly the same poses again)."""
     memo = {} if memo is None else memo
     key = (centre.tobytes(), float(rod_length))
 
     def known(a: np.ndarray, b: np.ndarray):
-        return memo.get((*key, a.tobytes(), b.tobytes()))
+        found = memo.get(k := (*key, a.tobytes(), b.tobytes()))
+        if isinstance(found, _Later):
+            found = memo[k] = route(model, centre, rod_length, a, b, options, found.first)
+        return found
 
     state = _Pass(left=list(range(len(group))), tried={i: 0 for i in range(len(group))}, here=dock)
     optimistic = (np.zeros((0, model.n_joints)), "")
@@ -469,7 +483,9 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
         pending = {(move[0].tobytes(), move[1].tobytes()): move}
 
         def ahead(a: np.ndarray, b: np.ndarray):
-            found = known(a, b)
+            found = memo.get((*key, a.tobytes(), b.tobytes()))
+            if isinstance(found, _Later):  # tried, not routed: routed when the pass itself asks for it
+                return optimistic
             if found is not None:
                 return found
             pending.setdefault((a.tobytes(), b.tobytes()), (a, b))
@@ -481,9 +497,9 @@ def _tour(model: RobotModel, centre: np.ndarray, rod_length: float, dock: np.nda
             _advance(state.copy(), model, dock, group, options.limit_margin, spiral, ahead, rank)
         except _Enough:
             pass
-        for (a, b), found in zip(pending, solve_moves(model, centre, rod_length, list(pending.values()), options),
+        for (a, b), found in zip(pending, straight_joins(model, centre, rod_length, list(pending.values()), options),
                                  strict=True):
-            memo[(*key, a, b)] = found
+            memo[(*key, a, b)] = found if found[0] is not None else _Later(found[1])
     vias, why = state.end
     segments, lost, planned = state.segments, state.lost, state.planned
     rows = [dock] + [r for vs, pose, _ in segments for r in (*vs, pose)]
