@@ -20,6 +20,8 @@ Cases (``--cases``, comma-separated):
   ``programpanda``: the built-in Panda, ``programurdf``: ``panda.urdf --tip ball_link``,
   ``programurdf8``: ``panda.urdf --tip panda_link8 --tool 0,0,0.2405``), each run in the
   baseline's and the current code, as ``program``;
+- ``slow``: the redundant and URDF arms at their default set-ups, one case each (``programiiwa``: ``--robot
+  iiwa14``, ``programgen3``: ``gen3lite.urdf --tip ball_link``);
 - ``refine``: the same with the 16 spirals of ``DENSE_DIRECTIONS`` (the
   set-up search's refine step: the pool split into passes);
 - ``setup140``: ``graphcal setup`` over the README's IRB 140 box (``--box
@@ -50,6 +52,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 #: the commit the batched IK and the reuse of solved prefixes started from
 BASELINE = "c3f7e17"
+#: the ``slow`` cases: the redundant and URDF arms, not in the README's table
+SLOW = ["programiiwa", "programgen3"]
 
 
 def _cases() -> dict[str, list[str]]:
@@ -65,6 +69,8 @@ def _cases() -> dict[str, list[str]]:
         "programpanda": ["program", "--robot", "panda"],
         "programurdf": ["program", "--robot", urdf, "--tip", "ball_link"],
         "programurdf8": ["program", "--robot", urdf, "--tip", "panda_link8", "--tool", "0,0,0.2405"],
+        "programiiwa": ["program", "--robot", "iiwa14"],
+        "programgen3": ["program", "--robot", str(Path(urdf).with_name("gen3lite.urdf")), "--tip", "ball_link"],
         "refine": program + dense,
         "setup140": ["setup", "--robot", "irb140", "--box", "0.25,-0.35,0.1,0.5,0.35,0.3", "--rod-length", "0.25",
                      "--poses", "400"],
@@ -141,15 +147,15 @@ def _quality(text: str) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--cases", default="program,refine",
-                        help="comma-separated, of: table, " + ", ".join(_cases()))
+                        help="comma-separated, of: table, slow, " + ", ".join(_cases()))
     parser.add_argument("--repeat", type=int, default=3, help="rounds per case (setup cases: 1)")
     parser.add_argument("--current", help="git revision to measure instead of this checkout's working tree")
     parser.add_argument("--jobs", type=int, default=2, help="the current code's setup --jobs (default 2)")
     parser.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
     args = parser.parse_args()
     cases = _cases()
-    names = [n for name in args.cases.split(",")
-             for n in ([k for k in cases if k.startswith("program") and k != "program"] if name == "table" else [name])]
+    groups = {"table": [k for k in cases if k.startswith("program") and k not in ("program", *SLOW)], "slow": SLOW}
+    names = [n for name in args.cases.split(",") for n in groups.get(name, [name])]
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         base = _extract(args.baseline, (work / "baseline"))

@@ -181,3 +181,24 @@ def test_row_norms_are_numpys_bit_for_bit():
     for shape in [(20000, 3), (40, 7, 3), (3,)]:
         v = rng.standard_normal(shape) * 10.0 ** rng.uniform(-9, 3, shape[:-1] + (1,))
         assert np.array_equal(row_norms(v), np.linalg.norm(v, axis=-1))
+
+
+@pytest.mark.parametrize("robot", ["irb140", "iiwa14", "gen3lite.urdf"])
+def test_a_pose_alone_and_in_a_large_batch_has_the_same_frames_to_the_bit(robot):
+    """The walk of the chain broadcasts a joint's cosine and sine over a few rows and repeats them over many, takes a
+    URDF joint's principal axis as its frame's column and a constant angle's cosine and sine once: the same
+    floating-point products either way, so a tracking IK step (one row) and a pool (thousands) agree bit for bit."""
+    from pathlib import Path
+
+    from graphcal.robot.kinematics import link_frames, tool_points_and_axes
+
+    urdf = Path(__file__).resolve().parent / "data" / "mukca" / "urdf" / robot
+    model = load_robot(urdf, tip="ball_link") if robot.endswith(".urdf") else load_robot(robot)
+    q = random_joints(model, 300, seed=7)
+    def walks(rows):
+        return link_frames(model, rows), tool_positions(model, rows), *tool_points_and_axes(model, rows)
+
+    many = walks(q)
+    for k in (0, 150, 299):
+        for a, b in zip(many, walks(q[k:k + 1]), strict=True):
+            assert np.array_equal(a[k], b[0])

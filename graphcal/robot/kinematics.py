@@ -26,6 +26,7 @@ about (revolute) or along (prismatic) its unit axis.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -68,14 +69,32 @@ def _as_poses(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return q
 
 
+@lru_cache(maxsize=1024)
+def _cos_sin(angle: float) -> tuple[np.float64, np.float64]:
+    """``np.cos(angle), np.sin(angle)`` of a chain's constant angle, rad."""
+    return np.cos(angle), np.sin(angle)
+
+
+#: rows up to which :func:`_rotate` broadcasts a joint's cosine and sine over the three columns instead of repeating
+#: them (the same products: for a few rows the calls cost more than the products)
+BROADCAST_ROWS = 64
+
+
 def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> list[np.ndarray]:
     """Columns of ``R @ Rot_axis(angle)`` from the columns of R, each (N, 3)."""
     i, j = (axis + 1) % 3, (axis + 2) % 3
-    c = np.cos(angle)
-    s = np.sin(angle)
+    if isinstance(angle, float):  # a constant of the chain: its cosine and sine once
+        c, s = _cos_sin(angle)
+    else:
+        c = np.cos(angle)
+        s = np.sin(angle)
     if np.ndim(angle):  # each repeated over the three columns: an (N, 3) by (N, 1) product runs three at a time
-        c = np.repeat(c, 3).reshape(-1, 3)
-        s = np.repeat(s, 3).reshape(-1, 3)
+        if len(c) > BROADCAST_ROWS:
+            c = np.repeat(c, 3).reshape(-1, 3)
+            s = np.repeat(s, 3).reshape(-1, 3)
+        else:  # a few rows (a tracking IK step): the same products, broadcast, without the copies' calls
+            c = c[:, None]
+            s = s[:, None]
     out = list(cols)
     out[i] = c * cols[i] + s * cols[j]
     out[j] = c * cols[j] - s * cols[i]
@@ -116,6 +135,15 @@ def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angl
     return [sum(cols[j] * rot[:, j, m, None] for j in range(3)) for m in range(3)]
 
 
+@lru_cache(maxsize=64)
+def _principal(axis: tuple[float, float, float]) -> tuple[int, float] | None:
+    """(k, +/-1) where the unit ``axis`` is +/- the k-th axis of its frame (its other components 0), else None."""
+    for k in range(3):
+        if abs(axis[k]) == 1.0 and axis[(k + 1) % 3] == 0.0 and axis[(k + 2) % 3] == 0.0:
+            return k, axis[k]
+    return None
+
+
 def _motion(cols: list[np.ndarray], origin: np.ndarray, kind: str, axis: int, value: float, name: str,
             record: set[str] | None, motions: dict, before: int) -> tuple[list[np.ndarray], np.ndarray]:
     """One constant elementary motion (a rotation by ``value`` rad about, or a translation by ``value`` m
@@ -152,11 +180,18 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
     for i, steps in enumerate(model.chain.motions):
         for step in steps:
             if not step.joint:
+                if record is None and step.value == 0.0:  # nothing to record, no motion
+                    continue
                 cols, origin = _motion(cols, origin, step.kind, step.axis, step.value, step.name, record, motions,
                                        len(joints))
                 continue
             axis = step.axis
-            world = cols[axis] if isinstance(axis, int) else axis[0] * cols[0] + axis[1] * cols[1] + axis[2] * cols[2]
+            if isinstance(axis, int):
+                world = cols[axis]
+            elif (principal := _principal(axis)) is not None:  # the usual URDF axis: a column, no sum of products
+                world = cols[principal[0]] if principal[1] > 0 else -cols[principal[0]]
+            else:
+                world = axis[0] * cols[0] + axis[1] * cols[1] + axis[2] * cols[2]
             joints.append((world, origin))
             if record is not None and step.name in record:
                 motions[step.name] = (step.kind, world, origin, len(joints))
