@@ -314,3 +314,21 @@ def test_the_tour_routes_only_the_moves_it_asks_for_and_plans_the_same_program()
     eager = scatter_program(model, "irb140", FIXTURE, ROD, poses, options, memo=memo)
     assert eager.kinds == lazy.kinds and np.array_equal(eager.joints, lazy.joints)
     assert eager.unreachable == lazy.unreachable
+
+
+def test_upright_answers_a_pose_asked_again_from_its_store_and_hands_out_copies():
+    """:func:`graphcal.program.moves.upright` keeps its answers (every way round from one pose starts with the same
+    one): asked again it gives the same joints, and a caller changing the array it got changes nothing kept."""
+    from graphcal.program.moves import _upright, upright
+
+    model = load_robot("iiwa14")
+    options = ProgramOptions()
+    centre = np.asarray((0.498, 0.0, 0.162))
+    q = reachable_poses(model, centre, 0.269, 4000, options.tilt_limit, seed=1)[0]
+    hits = _upright.cache_info().hits
+    first = upright(model, centre, q, options)
+    assert first is not None and tool_tilts(model, first[None], centre)[0] < 1e-6
+    kept = first.copy()
+    first[:] = 0.0
+    again = upright(model, centre, q, options)
+    assert _upright.cache_info().hits == hits + 1 and np.array_equal(again, kept)

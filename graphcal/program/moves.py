@@ -134,8 +134,19 @@ def upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Progr
              ball: np.ndarray | None = None) -> np.ndarray | None:
     """Joints with the ball at ``ball`` (default: where ``q`` has it) and the tool pointing at the fixture (tilt 0,
     or at most half the cardan limit), in ``q``'s wrist and arm configuration, from ``q``; None when the IK does
-    not get there inside the limits less the margin."""
+    not get there inside the limits less the margin. Kept (:func:`_upright`): every way round from one pose
+    starts with the same one."""
     ball = tool_positions(model, q[None]) if ball is None else np.asarray(ball, dtype=float)[None]
+    found = _upright(model, np.asarray(centre, dtype=float).tobytes(), np.asarray(q, dtype=float).tobytes(),
+                     ball.tobytes(), options)
+    return None if found is None else found.copy()
+
+
+@lru_cache(maxsize=4096)
+def _upright(model: RobotModel, centre_bytes: bytes, q_bytes: bytes, ball_bytes: bytes,
+             options: ProgramOptions) -> np.ndarray | None:
+    """:func:`upright` of the arrays given as bytes (float64: the centre (3,), ``q`` (n,), the ball (1, 3))."""
+    centre, q, ball = np.frombuffer(centre_bytes), np.frombuffer(q_bytes), np.frombuffer(ball_bytes).reshape(1, 3)
     rod = (centre - ball) / np.linalg.norm(centre - ball)
     # the IK's bounds a hair inside the margin: a joint it stops at the bound stays inside after the projection
     lower = np.asarray(model.lower) + options.limit_margin + LIMIT_INSET
