@@ -120,6 +120,8 @@ class _Links(NamedTuple):
 
 #: :func:`_links` of the models seen lately, by id (each with the model, so that a reused id is not mistaken)
 _LINKS: dict[int, tuple[RobotModel, _Links | None, list[int], np.ndarray]] = {}
+#: :func:`_local_axes` of the models seen lately, by id (each with the model)
+_AXES: dict[int, tuple[RobotModel, np.ndarray | None]] = {}
 
 
 def _constants(model: RobotModel) -> tuple[_Links | None, list[int], np.ndarray]:
@@ -178,11 +180,18 @@ def _tool_point(model: RobotModel, chain: np.ndarray) -> np.ndarray:
 def _local_axes(model: RobotModel) -> np.ndarray | None:
     """The joint axes (n, 3), unit, each in its joint's frame (a URDF chain's own); None where every joint
     turns about its frame's z axis (every DH and MDH chain), which :func:`_tool_kinematics` then reads off
-    the frames."""
-    axes = np.asarray(model.chain.local_axes, dtype=float)
-    if np.all(axes[:, :2] == 0.0) and np.all(axes[:, 2] > 0.0):
-        return None
-    return axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    the frames. Computed once per model."""
+    entry = _AXES.get(id(model))
+    if entry is None or entry[0] is not model:
+        axes = np.asarray(model.chain.local_axes, dtype=float)
+        if np.all(axes[:, :2] == 0.0) and np.all(axes[:, 2] > 0.0):
+            axes = None
+        else:
+            axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+        if len(_AXES) > 32:
+            _AXES.clear()
+        entry = _AXES[id(model)] = (model, axes)
+    return entry[1]
 
 
 def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
