@@ -25,6 +25,7 @@ about (revolute) or along (prismatic) its unit axis.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Sequence
@@ -212,6 +213,93 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
     return cols, origin, motions, joints
 
 
+#: :func:`_one_row_steps` of the models seen lately, by id (each with the model, so that a reused id is not mistaken)
+_ONE_ROW: dict[int, tuple[RobotModel, tuple | None]] = {}
+
+
+def _one_row_steps(model: RobotModel) -> tuple | None:
+    """The chain's walk for :func:`_walk_one`: (constant steps, joint rotations), computed once per model; None
+    for a chain with a prismatic joint or a joint axis off its frame's axes (:func:`_walk` then).
+
+    A constant step is ``("rot", axis, cos, sin)`` or ``("trans", axis, value)``, a joint's ``("joint", axis, i)``
+    (its angle the ``i``-th of the joint rotations ``(joint, sign, constant)``: ``q_j + constant`` for a DH-family
+    joint, ``sign * q_j`` for a URDF joint, whose constant is NaN)."""
+    entry = _ONE_ROW.get(id(model))
+    if entry is not None and entry[0] is model:
+        return entry[1]
+    steps: list[tuple] = []
+    angles: list[tuple[int, float, float]] = []
+    out: tuple | None = None
+    for i, motions in enumerate(model.chain.motions):
+        for step in motions:
+            if not step.joint:
+                if step.value != 0.0:
+                    steps.append(("rot", step.axis, *(float(v) for v in _cos_sin(step.value))) if step.kind == "rot"
+                                 else ("trans", step.axis, float(step.value)))
+                continue
+            if step.kind == "trans":
+                break
+            if isinstance(step.axis, int):
+                steps.append(("joint", step.axis, len(angles)))
+                angles.append((i, 1.0, float(step.value)))
+            elif (principal := _principal(step.axis)) is not None:  # _rotate_about's rotation, -q about -axis
+                steps.append(("joint", principal[0], len(angles)))
+                angles.append((i, principal[1], math.nan))  # no constant: _walk adds none
+            else:
+                break
+        else:
+            steps.append(("link",))
+            continue
+        break
+    else:
+        out = (tuple(steps), np.array([a[0] for a in angles]), np.array([a[1] for a in angles]),
+               np.array([a[2] for a in angles]), tuple(float(v) for v in model.tool))
+    if len(_ONE_ROW) > 32:
+        _ONE_ROW.clear()
+    _ONE_ROW[id(model)] = (model, out)
+    return out
+
+
+def _walk_one(model: RobotModel, q: np.ndarray) -> tuple[list[tuple[list[list[float]], list[float]]],
+                                                         list[float]] | None:
+    """:func:`_walk` of one row ``q`` (1, n) in Python floats: every link's frame (columns, origin) and the tool
+    point, the same floating-point operations (the joints' cosines and sines from numpy, the products and sums
+    of IEEE doubles in the same order), without numpy's cost per call on (1, 3) arrays; None where
+    :func:`_one_row_steps` does not apply."""
+    walk = _one_row_steps(model)
+    if walk is None:
+        return None
+    steps, joint, sign, constant, tool = walk
+    angle = q[0, joint]
+    angle = np.where(np.isnan(constant), np.where(sign > 0, angle, -angle), angle + np.nan_to_num(constant))
+    cos, sin = np.cos(angle).tolist(), np.sin(angle).tolist()
+    cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    origin = [0.0, 0.0, 0.0]
+    links = []
+    for step in steps:
+        kind = step[0]
+        if kind == "link":
+            links.append((cols, origin))
+            continue
+        axis = step[1]
+        if kind == "trans":
+            value, col = step[2], cols[axis]
+            origin = [origin[0] + value * col[0], origin[1] + value * col[1], origin[2] + value * col[2]]
+            continue
+        c, s = (step[2], step[3]) if kind == "rot" else (cos[step[2]], sin[step[2]])
+        i, j = (axis + 1) % 3, (axis + 2) % 3
+        a, b = cols[i], cols[j]
+        cols = list(cols)
+        cols[i] = [c * a[0] + s * b[0], c * a[1] + s * b[1], c * a[2] + s * b[2]]
+        cols[j] = [c * b[0] - s * a[0], c * b[1] - s * a[1], c * b[2] - s * a[2]]
+    point = origin
+    for axis in range(3):
+        if tool[axis] != 0.0:
+            value, col = tool[axis], cols[axis]
+            point = [point[0] + value * col[0], point[1] + value * col[1], point[2] + value * col[2]]
+    return links, point
+
+
 def forward(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool frames for joint positions ``q``.
 
@@ -247,6 +335,9 @@ def link_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     Link i's frame is frame i of the chain; the tool offset is not applied.
     """
     q = _as_poses(model, q)
+    if q.shape[0] == 1 and (one := _walk_one(model, q)) is not None:  # one row: the walk in floats
+        return np.array([[[[c[0][r], c[1][r], c[2][r], o[r]] for r in range(3)] + [[0.0, 0.0, 0.0, 1.0]]
+                          for c, o in one[0]]])
     links: list[tuple[list[np.ndarray], np.ndarray]] = []
     _walk(model, q, None, links)
     out = np.zeros((q.shape[0], model.n_joints, 4, 4))
@@ -282,6 +373,8 @@ def tool_points_and_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, 
     """Tool points (N, 3) m and the last link's z axes (N, 3) for q (N, n_joints) rad, one walk of the chain:
     the values of :func:`tool_positions` and of ``link_frames(model, q)[:, -1, :3, 2]``."""
     q = _as_poses(model, q)
+    if q.shape[0] == 1 and (one := _walk_one(model, q)) is not None:  # one row: the walk in floats
+        return np.array([one[1]]), np.array([one[0][-1][0][2]])
     links: list[tuple[list[np.ndarray], np.ndarray]] = []
     _, point, _, _ = _walk(model, q, None, links)
     return point, links[-1][0][2]
@@ -290,6 +383,8 @@ def tool_points_and_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, 
 def tool_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool points (ball centres) in the base frame, (N, 3) in m, for q (N, n_joints) rad."""
     q = _as_poses(model, q)
+    if q.shape[0] == 1 and (one := _walk_one(model, q)) is not None:  # one row: the walk in floats
+        return np.array([one[1]])
     return _walk(model, q, None)[1]
 
 
