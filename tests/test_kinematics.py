@@ -186,8 +186,9 @@ def test_row_norms_are_numpys_bit_for_bit():
 @pytest.mark.parametrize("robot", ["irb140", "iiwa14", "gen3lite.urdf"])
 def test_a_pose_alone_and_in_a_large_batch_has_the_same_frames_to_the_bit(robot):
     """The walk of the chain broadcasts a joint's cosine and sine over a few rows and repeats them over many, takes a
-    URDF joint's principal axis as its frame's column and a constant angle's cosine and sine once: the same
-    floating-point products either way, so a tracking IK step (one row) and a pool (thousands) agree bit for bit."""
+    URDF joint's principal axis as its frame's column and a constant angle's cosine and sine once, and walks one row in
+    Python floats: the same floating-point products either way, so a tracking IK step (one row) and a pool
+    (thousands) agree bit for bit, frames, tool points and joint Jacobians."""
     from pathlib import Path
 
     from graphcal.robot.kinematics import link_frames, tool_points_and_axes
@@ -196,7 +197,9 @@ def test_a_pose_alone_and_in_a_large_batch_has_the_same_frames_to_the_bit(robot)
     model = load_robot(urdf, tip="ball_link") if robot.endswith(".urdf") else load_robot(robot)
     q = random_joints(model, 300, seed=7)
     def walks(rows):
-        return link_frames(model, rows), tool_positions(model, rows), *tool_points_and_axes(model, rows)
+        jac = jacobians(model, rows, ())
+        return (link_frames(model, rows), tool_positions(model, rows), *tool_points_and_axes(model, rows),
+                jac.position, jac.joints)
 
     many = walks(q)
     for k in (0, 150, 299):

@@ -260,12 +260,12 @@ def _one_row_steps(model: RobotModel) -> tuple | None:
     return out
 
 
-def _walk_one(model: RobotModel, q: np.ndarray) -> tuple[list[tuple[list[list[float]], list[float]]],
-                                                         list[float]] | None:
+def _walk_one(model: RobotModel, q: np.ndarray, joints: list | None = None
+              ) -> tuple[list[tuple[list[list[float]], list[float]]], list[float]] | None:
     """:func:`_walk` of one row ``q`` (1, n) in Python floats: every link's frame (columns, origin) and the tool
     point, the same floating-point operations (the joints' cosines and sines from numpy, the products and sums
-    of IEEE doubles in the same order), without numpy's cost per call on (1, 3) arrays; None where
-    :func:`_one_row_steps` does not apply."""
+    of IEEE doubles in the same order), without numpy's cost per call on (1, 3) arrays; every joint's (axis,
+    origin) appended to ``joints`` when given; None where :func:`_one_row_steps` does not apply."""
     walk = _one_row_steps(model)
     if walk is None:
         return None
@@ -286,7 +286,13 @@ def _walk_one(model: RobotModel, q: np.ndarray) -> tuple[list[tuple[list[list[fl
             value, col = step[2], cols[axis]
             origin = [origin[0] + value * col[0], origin[1] + value * col[1], origin[2] + value * col[2]]
             continue
-        c, s = (step[2], step[3]) if kind == "rot" else (cos[step[2]], sin[step[2]])
+        if kind == "rot":
+            c, s = step[2], step[3]
+        else:
+            c, s = cos[step[2]], sin[step[2]]
+            if joints is not None:
+                col = cols[axis]
+                joints.append((col if sign[step[2]] > 0 else [-col[0], -col[1], -col[2]], origin))
         i, j = (axis + 1) % 3, (axis + 2) % 3
         a, b = cols[i], cols[j]
         cols = list(cols)
@@ -404,6 +410,16 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     """
     q = _as_poses(model, q)
     names = tuple(model.joint_parameter_names if names is None else model.check_names(names))
+    if not names and joints and q.shape[0] == 1:  # one row's joint Jacobian: the walk in floats
+        walked: list[tuple[list[float], list[float]]] = []
+        if (one := _walk_one(model, q, walked)) is not None:
+            p = one[1]
+            columns = []
+            for (a0, a1, a2), origin in walked:  # cross(axis, p - origin), as cross() computes it
+                d0, d1, d2 = p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]
+                columns.append((a1 * d2 - a2 * d1, a2 * d0 - a0 * d2, a0 * d1 - a1 * d0))
+            return PoseJacobians(position=np.array([p]), parameters=np.empty((1, 3, 0)),
+                                 joints=np.array([[[c[r] for c in columns] for r in range(3)]]), names=names)
     _, p, motions, joint_motions = _walk(model, q, set(names))
     jp = np.empty((q.shape[0], 3, len(names)))
     for c, name in enumerate(names):
