@@ -252,8 +252,10 @@ def _one_row_steps(model: RobotModel) -> tuple | None:
             continue
         break
     else:
-        out = (tuple(steps), np.array([a[0] for a in angles]), np.array([a[1] for a in angles]),
-               np.array([a[2] for a in angles]), tuple(float(v) for v in model.tool))
+        constant = np.array([a[2] for a in angles])
+        mode = "urdf" if np.isnan(constant).all() else "dh" if not np.isnan(constant).any() else "mixed"
+        out = (tuple(steps), np.array([a[0] for a in angles]), np.array([a[1] for a in angles]), constant,
+               tuple(float(v) for v in model.tool), mode)
     if len(_ONE_ROW) > 32:
         _ONE_ROW.clear()
     _ONE_ROW[id(model)] = (model, out)
@@ -269,9 +271,15 @@ def _walk_one(model: RobotModel, q: np.ndarray, joints: list | None = None
     walk = _one_row_steps(model)
     if walk is None:
         return None
-    steps, joint, sign, constant, tool = walk
+    steps, joint, sign, constant, tool, mode = walk
     angle = q[0, joint]
-    angle = np.where(np.isnan(constant), np.where(sign > 0, angle, -angle), angle + np.nan_to_num(constant))
+    if mode == "urdf":  # sign * q: an exact negation where the axis is negative, as _rotate_about's -angle
+        angle = angle * sign
+    elif mode == "dh":
+        angle = angle + constant
+    else:
+        urdf = np.isnan(constant)
+        angle = np.where(urdf, angle * sign, angle + np.where(urdf, 0.0, constant))
     cos, sin = np.cos(angle).tolist(), np.sin(angle).tolist()
     cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     origin = [0.0, 0.0, 0.0]
