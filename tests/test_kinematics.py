@@ -205,3 +205,20 @@ def test_a_pose_alone_and_in_a_large_batch_has_the_same_frames_to_the_bit(robot)
     for k in (0, 150, 299):
         for a, b in zip(many, walks(q[k:k + 1]), strict=True):
             assert np.array_equal(a[k], b[0])
+
+
+@pytest.mark.parametrize("robot", ["irb140", "iiwa14", "gen3lite.urdf"])
+def test_the_trackers_tool_kinematics_of_one_row_are_a_batchs_row_to_the_bit(robot):
+    """The tracking IK's tool point, tool axis and their joint Jacobians of one row (its crosses taken in floats)
+    equal the row of a batch of 50, bit for bit."""
+    from pathlib import Path
+
+    from graphcal.program.tracking import _tool_kinematics
+
+    urdf = Path(__file__).resolve().parent / "data" / "mukca" / "urdf" / robot
+    model = load_robot(urdf, tip="ball_link") if robot.endswith(".urdf") else load_robot(robot)
+    q = random_joints(model, 50, seed=3)
+    many = _tool_kinematics(model, q)
+    for k in (0, 49):
+        for a, b in zip(many, _tool_kinematics(model, q[k:k + 1]), strict=True):
+            assert np.array_equal(a[k], b[0])

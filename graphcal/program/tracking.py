@@ -209,9 +209,24 @@ def _tool_kinematics(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.n
     local = _local_axes(model)
     if local is not None:  # a URDF joint turns about its own axis, given in its frame (the iiwa's y axes)
         axes = np.einsum("mnij,nj->mni", chain[:, :, :3, :3], local)
+    if q.shape[0] == 1:  # one row (a tracking IK step): the same products in floats, the same layout
+        jp, jz = _one_row_crosses(axes[0].tolist(), origins[0].tolist(), p[0].tolist(), z[0].tolist())
+        return p, jp, z, jz
     jp = cross(axes, p[:, None, :] - origins).transpose(0, 2, 1)
     jz = cross(axes, z[:, None, :]).transpose(0, 2, 1)
     return p, jp, z, jz
+
+
+def _one_row_crosses(axes: list, origins: list, p: list, z: list) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_tool_kinematics`'s ``cross(axes, p - origins)`` and ``cross(axes, z)`` of one row, each (1, 3, n) as
+    the transposed (1, n, 3) arrays it makes, from Python floats: the operations of
+    :func:`~graphcal.robot.kinematics.cross`, in its order."""
+    jp, jz = [], []
+    for (a0, a1, a2), (o0, o1, o2) in zip(axes, origins, strict=True):
+        d0, d1, d2 = p[0] - o0, p[1] - o1, p[2] - o2
+        jp.append((a1 * d2 - a2 * d1, a2 * d0 - a0 * d2, a0 * d1 - a1 * d0))
+        jz.append((a1 * z[2] - a2 * z[1], a2 * z[0] - a0 * z[2], a0 * z[1] - a1 * z[0]))
+    return np.array([jp]).transpose(0, 2, 1), np.array([jz]).transpose(0, 2, 1)
 
 
 def _damped_pinv(jac: np.ndarray, damping: float | np.ndarray) -> np.ndarray:
