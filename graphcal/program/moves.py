@@ -4,7 +4,8 @@
 at via-points (:func:`graphcal.robot.ik.project_to_sphere`), split at midpoints with the tool turned
 towards the fixture where it leaves the cardan range or the limits, or by way of the tool pointing at the
 fixture; every move within the joint step, the ball within ``max_excursion`` of the sphere, clear of the
-cell. :func:`solve_moves` answers many moves at once, the same answers. SI units: m, rad.
+cell. :func:`solve_moves` answers many moves at once, the same answers; :func:`straight_joins` tries many
+moves' straight joins at once and leaves :func:`route` of the others to the caller. SI units: m, rad.
 """
 
 from __future__ import annotations
@@ -39,6 +40,14 @@ def solve_moves(model: RobotModel, centre: np.ndarray, rod_length: float, moves:
     first = _joins(model, centre, rod_length, moves, options)
     return [(found[0], "") if found[0] is not None else route(model, centre, rod_length, a, b, options, found[1])
             for (a, b), found in zip(moves, first, strict=True)]
+
+
+def straight_joins(model: RobotModel, centre: np.ndarray, rod_length: float, moves: list[tuple[np.ndarray, np.ndarray]],
+                   options: ProgramOptions) -> list[tuple[np.ndarray | None, str | None]]:
+    """The first try of every move ``(a, b)``, all together: ``(vias, "")`` where the straight move joins,
+    else ``(None, first)`` with ``first`` what :func:`route` goes on from (``route(..., first)`` is then the
+    move's answer, the one :func:`solve_moves` gives)."""
+    return _joins(model, centre, rod_length, moves, options)
 
 
 #: arc (rad, seen from the fixture) between the ball's waypoints on a move by way of the tool pointing at the fixture
@@ -125,8 +134,19 @@ def upright(model: RobotModel, centre: np.ndarray, q: np.ndarray, options: Progr
              ball: np.ndarray | None = None) -> np.ndarray | None:
     """Joints with the ball at ``ball`` (default: where ``q`` has it) and the tool pointing at the fixture (tilt 0,
     or at most half the cardan limit), in ``q``'s wrist and arm configuration, from ``q``; None when the IK does
-    not get there inside the limits less the margin."""
+    not get there inside the limits less the margin. Kept (:func:`_upright`): every way round from one pose
+    starts with the same one."""
     ball = tool_positions(model, q[None]) if ball is None else np.asarray(ball, dtype=float)[None]
+    found = _upright(model, np.asarray(centre, dtype=float).tobytes(), np.asarray(q, dtype=float).tobytes(),
+                     ball.tobytes(), options)
+    return None if found is None else found.copy()
+
+
+@lru_cache(maxsize=4096)
+def _upright(model: RobotModel, centre_bytes: bytes, q_bytes: bytes, ball_bytes: bytes,
+             options: ProgramOptions) -> np.ndarray | None:
+    """:func:`upright` of the arrays given as bytes (float64: the centre (3,), ``q`` (n,), the ball (1, 3))."""
+    centre, q, ball = np.frombuffer(centre_bytes), np.frombuffer(q_bytes), np.frombuffer(ball_bytes).reshape(1, 3)
     rod = (centre - ball) / np.linalg.norm(centre - ball)
     # the IK's bounds a hair inside the margin: a joint it stops at the bound stays inside after the projection
     lower = np.asarray(model.lower) + options.limit_margin + LIMIT_INSET

@@ -25,7 +25,9 @@ about (revolute) or along (prismatic) its unit axis.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -68,14 +70,32 @@ def _as_poses(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return q
 
 
+@lru_cache(maxsize=1024)
+def _cos_sin(angle: float) -> tuple[np.float64, np.float64]:
+    """``np.cos(angle), np.sin(angle)`` of a chain's constant angle, rad."""
+    return np.cos(angle), np.sin(angle)
+
+
+#: rows up to which :func:`_rotate` broadcasts a joint's cosine and sine over the three columns instead of repeating
+#: them (the same products: for a few rows the calls cost more than the products)
+BROADCAST_ROWS = 64
+
+
 def _rotate(cols: list[np.ndarray], axis: int, angle: np.ndarray | float) -> list[np.ndarray]:
     """Columns of ``R @ Rot_axis(angle)`` from the columns of R, each (N, 3)."""
     i, j = (axis + 1) % 3, (axis + 2) % 3
-    c = np.cos(angle)
-    s = np.sin(angle)
+    if isinstance(angle, float):  # a constant of the chain: its cosine and sine once
+        c, s = _cos_sin(angle)
+    else:
+        c = np.cos(angle)
+        s = np.sin(angle)
     if np.ndim(angle):  # each repeated over the three columns: an (N, 3) by (N, 1) product runs three at a time
-        c = np.repeat(c, 3).reshape(-1, 3)
-        s = np.repeat(s, 3).reshape(-1, 3)
+        if len(c) > BROADCAST_ROWS:
+            c = np.repeat(c, 3).reshape(-1, 3)
+            s = np.repeat(s, 3).reshape(-1, 3)
+        else:  # a few rows (a tracking IK step): the same products, broadcast, without the copies' calls
+            c = c[:, None]
+            s = s[:, None]
     out = list(cols)
     out[i] = c * cols[i] + s * cols[j]
     out[j] = c * cols[j] - s * cols[i]
@@ -116,6 +136,15 @@ def _rotate_about(cols: list[np.ndarray], axis: tuple[float, float, float], angl
     return [sum(cols[j] * rot[:, j, m, None] for j in range(3)) for m in range(3)]
 
 
+@lru_cache(maxsize=64)
+def _principal(axis: tuple[float, float, float]) -> tuple[int, float] | None:
+    """(k, +/-1) where the unit ``axis`` is +/- the k-th axis of its frame (its other components 0), else None."""
+    for k in range(3):
+        if abs(axis[k]) == 1.0 and axis[(k + 1) % 3] == 0.0 and axis[(k + 2) % 3] == 0.0:
+            return k, axis[k]
+    return None
+
+
 def _motion(cols: list[np.ndarray], origin: np.ndarray, kind: str, axis: int, value: float, name: str,
             record: set[str] | None, motions: dict, before: int) -> tuple[list[np.ndarray], np.ndarray]:
     """One constant elementary motion (a rotation by ``value`` rad about, or a translation by ``value`` m
@@ -152,11 +181,18 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
     for i, steps in enumerate(model.chain.motions):
         for step in steps:
             if not step.joint:
+                if record is None and step.value == 0.0:  # nothing to record, no motion
+                    continue
                 cols, origin = _motion(cols, origin, step.kind, step.axis, step.value, step.name, record, motions,
                                        len(joints))
                 continue
             axis = step.axis
-            world = cols[axis] if isinstance(axis, int) else axis[0] * cols[0] + axis[1] * cols[1] + axis[2] * cols[2]
+            if isinstance(axis, int):
+                world = cols[axis]
+            elif (principal := _principal(axis)) is not None:  # the usual URDF axis: a column, no sum of products
+                world = cols[principal[0]] if principal[1] > 0 else -cols[principal[0]]
+            else:
+                world = axis[0] * cols[0] + axis[1] * cols[1] + axis[2] * cols[2]
             joints.append((world, origin))
             if record is not None and step.name in record:
                 motions[step.name] = (step.kind, world, origin, len(joints))
@@ -175,6 +211,107 @@ def _walk(model: RobotModel, q: np.ndarray, record: set[str] | None, links: list
         if value != 0.0:
             origin = origin + value * cols[axis]
     return cols, origin, motions, joints
+
+
+#: :func:`_one_row_steps` of the models seen lately, by id (each with the model, so that a reused id is not mistaken)
+_ONE_ROW: dict[int, tuple[RobotModel, tuple | None]] = {}
+
+
+def _one_row_steps(model: RobotModel) -> tuple | None:
+    """The chain's walk for :func:`_walk_one`: (constant steps, joint rotations), computed once per model; None
+    for a chain with a prismatic joint or a joint axis off its frame's axes (:func:`_walk` then).
+
+    A constant step is ``("rot", axis, cos, sin)`` or ``("trans", axis, value)``, a joint's ``("joint", axis, i)``
+    (its angle the ``i``-th of the joint rotations ``(joint, sign, constant)``: ``q_j + constant`` for a DH-family
+    joint, ``sign * q_j`` for a URDF joint, whose constant is NaN)."""
+    entry = _ONE_ROW.get(id(model))
+    if entry is not None and entry[0] is model:
+        return entry[1]
+    steps: list[tuple] = []
+    angles: list[tuple[int, float, float]] = []
+    out: tuple | None = None
+    for i, motions in enumerate(model.chain.motions):
+        for step in motions:
+            if not step.joint:
+                if step.value != 0.0:
+                    steps.append(("rot", step.axis, *(float(v) for v in _cos_sin(step.value))) if step.kind == "rot"
+                                 else ("trans", step.axis, float(step.value)))
+                continue
+            if step.kind == "trans":
+                break
+            if isinstance(step.axis, int):
+                steps.append(("joint", step.axis, len(angles)))
+                angles.append((i, 1.0, float(step.value)))
+            elif (principal := _principal(step.axis)) is not None:  # _rotate_about's rotation, -q about -axis
+                steps.append(("joint", principal[0], len(angles)))
+                angles.append((i, principal[1], math.nan))  # no constant: _walk adds none
+            else:
+                break
+        else:
+            steps.append(("link",))
+            continue
+        break
+    else:
+        constant = np.array([a[2] for a in angles])
+        mode = "urdf" if np.isnan(constant).all() else "dh" if not np.isnan(constant).any() else "mixed"
+        out = (tuple(steps), np.array([a[0] for a in angles]), np.array([a[1] for a in angles]), constant,
+               tuple(float(v) for v in model.tool), mode)
+    if len(_ONE_ROW) > 32:
+        _ONE_ROW.clear()
+    _ONE_ROW[id(model)] = (model, out)
+    return out
+
+
+def _walk_one(model: RobotModel, q: np.ndarray, joints: list | None = None
+              ) -> tuple[list[tuple[list[list[float]], list[float]]], list[float]] | None:
+    """:func:`_walk` of one row ``q`` (1, n) in Python floats: every link's frame (columns, origin) and the tool
+    point, the same floating-point operations (the joints' cosines and sines from numpy, the products and sums
+    of IEEE doubles in the same order), without numpy's cost per call on (1, 3) arrays; every joint's (axis,
+    origin) appended to ``joints`` when given; None where :func:`_one_row_steps` does not apply."""
+    walk = _one_row_steps(model)
+    if walk is None:
+        return None
+    steps, joint, sign, constant, tool, mode = walk
+    angle = q[0, joint]
+    if mode == "urdf":  # sign * q: an exact negation where the axis is negative, as _rotate_about's -angle
+        angle = angle * sign
+    elif mode == "dh":
+        angle = angle + constant
+    else:
+        urdf = np.isnan(constant)
+        angle = np.where(urdf, angle * sign, angle + np.where(urdf, 0.0, constant))
+    cos, sin = np.cos(angle).tolist(), np.sin(angle).tolist()
+    cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    origin = [0.0, 0.0, 0.0]
+    links = []
+    for step in steps:
+        kind = step[0]
+        if kind == "link":
+            links.append((cols, origin))
+            continue
+        axis = step[1]
+        if kind == "trans":
+            value, col = step[2], cols[axis]
+            origin = [origin[0] + value * col[0], origin[1] + value * col[1], origin[2] + value * col[2]]
+            continue
+        if kind == "rot":
+            c, s = step[2], step[3]
+        else:
+            c, s = cos[step[2]], sin[step[2]]
+            if joints is not None:
+                col = cols[axis]
+                joints.append((col if sign[step[2]] > 0 else [-col[0], -col[1], -col[2]], origin))
+        i, j = (axis + 1) % 3, (axis + 2) % 3
+        a, b = cols[i], cols[j]
+        cols = list(cols)
+        cols[i] = [c * a[0] + s * b[0], c * a[1] + s * b[1], c * a[2] + s * b[2]]
+        cols[j] = [c * b[0] - s * a[0], c * b[1] - s * a[1], c * b[2] - s * a[2]]
+    point = origin
+    for axis in range(3):
+        if tool[axis] != 0.0:
+            value, col = tool[axis], cols[axis]
+            point = [point[0] + value * col[0], point[1] + value * col[1], point[2] + value * col[2]]
+    return links, point
 
 
 def forward(model: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -212,6 +349,9 @@ def link_frames(model: RobotModel, q: np.ndarray) -> np.ndarray:
     Link i's frame is frame i of the chain; the tool offset is not applied.
     """
     q = _as_poses(model, q)
+    if q.shape[0] == 1 and (one := _walk_one(model, q)) is not None:  # one row: the walk in floats
+        return np.array([[[[c[0][r], c[1][r], c[2][r], o[r]] for r in range(3)] + [[0.0, 0.0, 0.0, 1.0]]
+                          for c, o in one[0]]])
     links: list[tuple[list[np.ndarray], np.ndarray]] = []
     _walk(model, q, None, links)
     out = np.zeros((q.shape[0], model.n_joints, 4, 4))
@@ -247,6 +387,8 @@ def tool_points_and_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, 
     """Tool points (N, 3) m and the last link's z axes (N, 3) for q (N, n_joints) rad, one walk of the chain:
     the values of :func:`tool_positions` and of ``link_frames(model, q)[:, -1, :3, 2]``."""
     q = _as_poses(model, q)
+    if q.shape[0] == 1 and (one := _walk_one(model, q)) is not None:  # one row: the walk in floats
+        return np.array([one[1]]), np.array([one[0][-1][0][2]])
     links: list[tuple[list[np.ndarray], np.ndarray]] = []
     _, point, _, _ = _walk(model, q, None, links)
     return point, links[-1][0][2]
@@ -255,6 +397,8 @@ def tool_points_and_axes(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, 
 def tool_positions(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Tool points (ball centres) in the base frame, (N, 3) in m, for q (N, n_joints) rad."""
     q = _as_poses(model, q)
+    if q.shape[0] == 1 and (one := _walk_one(model, q)) is not None:  # one row: the walk in floats
+        return np.array([one[1]])
     return _walk(model, q, None)[1]
 
 
@@ -274,6 +418,16 @@ def jacobians(model: RobotModel, q: np.ndarray, names: Sequence[str] | None = No
     """
     q = _as_poses(model, q)
     names = tuple(model.joint_parameter_names if names is None else model.check_names(names))
+    if not names and joints and q.shape[0] == 1:  # one row's joint Jacobian: the walk in floats
+        walked: list[tuple[list[float], list[float]]] = []
+        if (one := _walk_one(model, q, walked)) is not None:
+            p = one[1]
+            columns = []
+            for (a0, a1, a2), origin in walked:  # cross(axis, p - origin), as cross() computes it
+                d0, d1, d2 = p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]
+                columns.append((a1 * d2 - a2 * d1, a2 * d0 - a0 * d2, a0 * d1 - a1 * d0))
+            return PoseJacobians(position=np.array([p]), parameters=np.empty((1, 3, 0)),
+                                 joints=np.array([[[c[r] for c in columns] for r in range(3)]]), names=names)
     _, p, motions, joint_motions = _walk(model, q, set(names))
     jp = np.empty((q.shape[0], 3, len(names)))
     for c, name in enumerate(names):
