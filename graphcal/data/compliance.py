@@ -27,9 +27,11 @@ dataset contract; a dataset without them reads as the contract says.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
+from graphcal.errors import DatasetError
 from graphcal.robot.gravity import friction_torque, stiffness_deflection
 
 #: keys of the ``[friction]`` block, one value per joint each (thesis eq. 3.6, motor side)
@@ -42,18 +44,24 @@ FRICTION_UNITS = {"Fc": "N m", "Fs": "N m", "vs": "rad/s", "alpha": "1", "Fv": "
 NOT_A_SIGN = "is not the sign of the joint's last motion (+1, -1, or 0 when not known)"
 
 
-def first_not_a_sign(values: np.ndarray) -> tuple[int, int] | None:
-    """The (row, joint) of the first cell of the ``approach`` columns (N, n) that is not +1, -1 or 0; None."""
+def checked_signs(values: np.ndarray, columns: Sequence[str], where: Callable[[int, str], str],
+                  text: Callable[[int, str], str]) -> np.ndarray:
+    """``values``, the ``approach`` columns (N, n) named ``columns``, when every cell is +1, -1 or 0; else a
+    DatasetError at the first other cell, placed by ``where(row, column)`` and shown by ``text(row, column)``."""
     bad = np.argwhere(~np.isin(values, (-1.0, 0.0, 1.0)))
-    return (int(bad[0][0]), int(bad[0][1])) if len(bad) else None
+    if len(bad):
+        k, column = int(bad[0][0]), columns[int(bad[0][1])]
+        raise DatasetError(f"{where(k, column)}: {text(k, column)} {NOT_A_SIGN}")
+    return values
 
 
-def approach_from_velocities(velocity: np.ndarray) -> np.ndarray:
+def approach_from_velocities(velocity: np.ndarray, last: np.ndarray | None = None) -> np.ndarray:
     """The sign of each joint's last motion (N, n) from the velocities (N, n) rad/s in recorded order: at a
-    row with ``dq = 0`` the sign of the last non-zero ``dq`` before it, 0 before any (not known)."""
+    row with ``dq = 0`` the sign of the last non-zero ``dq`` before it, ``last`` (n,) before any (the signs
+    the poses before these ended with; None: 0, not known)."""
     v = np.sign(np.asarray(velocity, dtype=float))
     out = np.zeros_like(v)
-    last = np.zeros(v.shape[1])
+    last = np.zeros(v.shape[1]) if last is None else last
     for k, row in enumerate(v):
         last = np.where(row != 0, row, last)
         out[k] = last

@@ -29,7 +29,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from graphcal.data.compliance import NOT_A_SIGN, Dynamics, approach_from_velocities, first_not_a_sign
+from graphcal.data.compliance import Dynamics, approach_from_velocities, checked_signs
 from graphcal.data.experiment import (
     EXPERIMENT,
     FIXTURE_KINDS,
@@ -541,12 +541,7 @@ def _approach(rows: _FileRows | _ArrayRows, n: int, velocities: np.ndarray) -> n
     if not all(c in rows.names for c in cols):
         derived = approach_from_velocities(velocities)
         return derived if np.any((velocities == 0) & (derived != 0)) else None
-    values = rows.numeric(cols)
-    found = first_not_a_sign(values)
-    if found is not None:
-        k, j = found
-        raise DatasetError(f"{rows.where(k, cols[j])}: {rows.text(k, cols[j])} {NOT_A_SIGN}")
-    return values
+    return checked_signs(rows.numeric(cols), cols, rows.where, rows.text)
 
 
 def _positioner_readings(exp: Experiment, rows: _FileRows | _ArrayRows) -> np.ndarray | None:

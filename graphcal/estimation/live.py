@@ -43,6 +43,7 @@ from pathlib import Path
 import gtsam
 import numpy as np
 
+from graphcal.data.compliance import approach_from_velocities
 from graphcal.data.dataset import Dataset, Experiment
 from graphcal.errors import DatasetError, GraphcalError, first_line
 from graphcal.estimation.graph import STATE_KEY, Problem, build_problem, values_from_vector
@@ -210,7 +211,7 @@ class LiveEstimator:
         extra = None
         dyn = self.experiment.dynamics
         if dyn is not None and dyn.friction is not None and velocities is not None:
-            signs = self._approach(velocities)
+            signs = approach_from_velocities(velocities, self._sign)
             signs = np.concatenate([c[5] for c in missing] + [signs])
             extra = {f"approach{j + 1}": [repr(float(s)) for s in signs[:, j]] for j in range(signs.shape[1])}
         dataset = Dataset.from_experiment(self.experiment, *rows[:4], extra, path=self.path, e=rows[4])
@@ -220,21 +221,12 @@ class LiveEstimator:
         new[: len(missing)] = False
         return dataset.subset(new)
 
-    def _approach(self, velocities: np.ndarray) -> np.ndarray:
-        """The sign of each joint's last motion at each new pose, from the poses folded in before."""
-        last = np.zeros(velocities.shape[1]) if self._sign is None else self._sign
-        out = np.empty_like(velocities)
-        for k, row in enumerate(np.sign(velocities)):
-            last = np.where(row != 0, row, last)
-            out[k] = last
-        return out
-
     def _commit_rows(self) -> None:
         """The pending poses are folded in: remember one pose per fixture, the motion signs, the counts."""
         q, fid, torques, velocities, e = self._pending()
         signs = None
         if velocities is not None and self.experiment.dynamics is not None and self.experiment.dynamics.friction:
-            signs = self._approach(velocities)
+            signs = approach_from_velocities(velocities, self._sign)
             self._sign = signs[-1]
         for f in self.per_fixture:
             on = np.flatnonzero(fid == f)

@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graphcal.data.compliance import NOT_A_SIGN, Dynamics, first_not_a_sign
+from graphcal.data.compliance import Dynamics, checked_signs
 from graphcal.data.experiment import Experiment
 from graphcal.data.export import Calibration, calibration_name, resolve_robot
 from graphcal.data.tables import Table, read_table, read_toml
@@ -191,12 +191,7 @@ def _marker_orientation(table: Table, position: np.ndarray) -> np.ndarray:
 
 def _approach(table: Table, columns: list[str]) -> np.ndarray:
     """The columns ``approach1..approachn`` (N, n): each cell +1, -1 or 0."""
-    values = table.numeric(columns)
-    found = first_not_a_sign(values)
-    if found is not None:
-        k, j = found
-        raise DatasetError(f"{table.where(k, columns[j])}: {table.cell(k, columns[j])} {NOT_A_SIGN}")
-    return values
+    return checked_signs(table.numeric(columns), columns, table.where, table.cell)
 
 
 def _dynamics_columns(table: Table, path: Path, n: int) -> tuple[list[str], list[str], list[str]]:
