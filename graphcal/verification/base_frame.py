@@ -82,6 +82,7 @@ from graphcal.protocol import Reportable, dataclass_from, plain
 from graphcal.robot.kinematics import joint_axes, link_frames
 from graphcal.robot.model import RobotModel
 from graphcal.units import JOINT_ANGLE, LINK, TRACKER
+from graphcal.verification.constancy import round_fit
 from graphcal.verification.frames import project_rotation
 
 #: The motions of a base-frame tracker file.
@@ -144,17 +145,7 @@ def fit_circle(points: np.ndarray, what: str = "circle", iterations: int = 20) -
         raise DatasetError(f"{what}: the points lie on a line; they determine no circle (turn the joint further)")
     u, v, normal = vt[0], vt[1], vt[2]
     xy = np.column_stack([(p - mean) @ u, (p - mean) @ v])
-    a = np.column_stack([2.0 * xy, np.ones(len(xy))])
-    x = np.linalg.lstsq(a, np.sum(xy**2, axis=1), rcond=None)[0]
-    c, r = x[:2], float(np.sqrt(max(x[2] + x[:2] @ x[:2], 0.0)))
-    for _ in range(iterations):
-        d = xy - c
-        dist = np.linalg.norm(d, axis=1)
-        jac = np.column_stack([-d / dist[:, None], -np.ones(len(xy))])
-        step = np.linalg.lstsq(jac, -(dist - r), rcond=None)[0]
-        c, r = c + step[:2], r + float(step[2])
-        if np.linalg.norm(step) < 1e-15:
-            break
+    c, r = round_fit(xy, iterations)
     d = xy - c
     angle = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     if angle[-1] < angle[0]:

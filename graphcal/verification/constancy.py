@@ -133,20 +133,28 @@ def fit_sphere(points: np.ndarray, iterations: int = 20) -> tuple[np.ndarray, fl
     if not spread[-1] > SPHERE_SPREAD * spread[0]:
         raise DatasetError(f"the {len(p)} tracker points lie on one plane (spread {spread[-1]:.3g} m across it, "
                            f"{spread[0]:.3g} m along it): they determine no sphere; record over a cap of the sphere")
-    a = np.column_stack([2.0 * p, np.ones(len(p))])
-    x = np.linalg.lstsq(a, np.sum(p**2, axis=1), rcond=None)[0]
-    centre = x[:3]
-    radius = float(np.sqrt(max(x[3] + centre @ centre, 0.0)))
-    for _ in range(iterations):
-        d = p - centre
-        dist = np.linalg.norm(d, axis=1)
-        jac = np.column_stack([-d / dist[:, None], -np.ones(len(p))])
-        step = np.linalg.lstsq(jac, -(dist - radius), rcond=None)[0]
-        centre, radius = centre + step[:3], radius + float(step[3])
-        if np.linalg.norm(step) < 1e-15:
-            break
+    centre, radius = round_fit(p, iterations)
     if not (np.all(np.isfinite(centre)) and np.isfinite(radius)):
         raise DatasetError(f"the sphere fit of the {len(p)} tracker points does not converge")
+    return centre, radius
+
+
+def round_fit(points: np.ndarray, iterations: int) -> tuple[np.ndarray, float]:
+    """Centre (d,) and radius of the circle (d = 2) or sphere (d = 3) through ``points`` (N, d), in their
+    unit: the algebraic fit ``|p|^2 = 2 p.c + (R^2 - |c|^2)`` by linear least squares, then at most
+    ``iterations`` Gauss-Newton steps on ``|p - c| - R``."""
+    a = np.column_stack([2.0 * points, np.ones(len(points))])
+    x = np.linalg.lstsq(a, np.sum(points**2, axis=1), rcond=None)[0]
+    centre = x[:-1]
+    radius = float(np.sqrt(max(x[-1] + centre @ centre, 0.0)))
+    for _ in range(iterations):
+        d = points - centre
+        dist = np.linalg.norm(d, axis=1)
+        jac = np.column_stack([-d / dist[:, None], -np.ones(len(points))])
+        step = np.linalg.lstsq(jac, -(dist - radius), rcond=None)[0]
+        centre, radius = centre + step[:-1], radius + float(step[-1])
+        if np.linalg.norm(step) < 1e-15:
+            break
     return centre, radius
 
 
