@@ -128,8 +128,9 @@ def test_the_new_rows_alone_are_corrected_as_the_whole_recording_would_be():
     for start in range(0, 120, 50):
         part = slice(start, start + 50)
         live.add(sim.q_measured[part], sim.fixture_id[part], sim.torques[part], v[part])
-        rows = live._new_rows()
+        rows, signs = live._new_rows()
         assert np.array_equal(rows.approach, whole.approach[part]) and np.array_equal(rows.q, whole.q[part])
+        assert np.array_equal(signs, whole.approach[part])
         assert live.update().n_poses == min(120, start + 50)
 
 

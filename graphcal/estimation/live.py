@@ -198,35 +198,36 @@ class LiveEstimator:
         self._added[self._adds_done:] = [joined]
         return joined
 
-    def _new_rows(self) -> Dataset:
-        """The poses added since the last update, checked (:meth:`Dataset.from_experiment`).
+    def _new_rows(self) -> tuple[Dataset, np.ndarray | None]:
+        """The poses added since the last update, checked (:meth:`Dataset.from_experiment`), and with
+        ``[friction]`` the sign of each joint's last motion at each (N, n), following the velocity history
+        of every pose (None without).
 
         A fixture without a new pose is given the first pose taken on it (checked before), left out again
-        after the checks; with ``[friction]`` the approach signs follow the velocity history of every pose.
+        after the checks.
         """
         q, fid, torques, velocities, e = self._pending()
         missing = [c for f, c in self._context.items() if not np.any(fid == f)]
         rows = [np.concatenate([c[i] for c in missing] + [a]) if a is not None else None
                 for i, a in enumerate((q, fid, torques, velocities, e))]
-        extra = None
+        extra = signs = None
         dyn = self.experiment.dynamics
         if dyn is not None and dyn.friction is not None and velocities is not None:
             signs = approach_from_velocities(velocities, self._sign)
-            signs = np.concatenate([c[5] for c in missing] + [signs])
-            extra = {f"approach{j + 1}": [repr(float(s)) for s in signs[:, j]] for j in range(signs.shape[1])}
+            every = np.concatenate([c[5] for c in missing] + [signs])
+            extra = {f"approach{j + 1}": [repr(float(s)) for s in every[:, j]] for j in range(every.shape[1])}
         dataset = Dataset.from_experiment(self.experiment, *rows[:4], extra, path=self.path, e=rows[4])
         if not missing:
-            return dataset
+            return dataset, signs
         new = np.ones(dataset.n_poses, dtype=bool)
         new[: len(missing)] = False
-        return dataset.subset(new)
+        return dataset.subset(new), signs
 
-    def _commit_rows(self) -> None:
-        """The pending poses are folded in: remember one pose per fixture, the motion signs, the counts."""
+    def _commit_rows(self, signs: np.ndarray | None) -> None:
+        """The pending poses, whose motion signs are ``signs`` (:meth:`_new_rows`), are folded in: remember
+        one pose per fixture, the last signs, the counts."""
         q, fid, torques, velocities, e = self._pending()
-        signs = None
-        if velocities is not None and self.experiment.dynamics is not None and self.experiment.dynamics.friction:
-            signs = approach_from_velocities(velocities, self._sign)
+        if signs is not None:
             self._sign = signs[-1]
         for f in self.per_fixture:
             on = np.flatnonzero(fid == f)
@@ -245,7 +246,7 @@ class LiveEstimator:
         if self.n_added < self.start_after or self.n_added == self.n_done:
             return None
         try:
-            dataset = self._new_rows()
+            dataset, signs = self._new_rows()
         except DatasetError:  # a fixture without poses yet
             return None
         chunk = self._chunk(dataset, first=not self.parts)
@@ -263,7 +264,7 @@ class LiveEstimator:
                 if chunk.layout.estimated_names != self.names:
                     raise GraphcalError("the estimated quantities changed while recording; restart the live estimate")
                 self._fold_new(chunk)
-            self._commit_rows()
+            self._commit_rows(signs)
             cov = self._covariance()
             if self._refresh_due(cov):
                 self._refresh()
