@@ -135,7 +135,7 @@ def test_the_new_rows_alone_are_corrected_as_the_whole_recording_would_be():
 
 
 def test_the_live_stds_are_gtsam_marginals_of_the_batch_graph_at_the_live_estimate():
-    """The live covariance (``gtsam.Marginals`` of the folded rows and the priors) against
+    """The live covariance (from the QR of the folded rows and the priors, GTSAM's) against
     ``gtsam.Marginals`` of the batch graph of the same poses, linearised at the live estimate: equal at the
     first update (every row evaluated where the batch graph is), within 0.1 % after the estimate has moved
     (the folded rows are each chunk's at the estimate it was evaluated at)."""
